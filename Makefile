@@ -1,0 +1,115 @@
+# linecal: build, run and test entry points (GNU make).
+#
+#   make run                 bootstrap .venv if needed, then run the workflow
+#   make test                bootstrap .venv if needed, then lint + pytest
+#   make help                list all targets and variables
+#
+# The environment of record is env/requirements.lock (pinned, hashed). The venv
+# is built from it with uv (installed from PyPI into the venv itself, so nothing
+# but a Python >= 3.12 is needed on the machine; uv never downloads a Python).
+
+.DEFAULT_GOAL := run
+
+VENV      := .venv
+BIN       := $(VENV)/bin
+STAMP     := $(VENV)/.installed
+LOCK      := env/requirements.lock
+LOCK_IN   := env/requirements.in
+OVERRIDES := env/overrides.txt
+
+# Python version the lock was compiled for (from its header), and the uv pinned
+# in the lock if it pins one.
+LOCK_PY    := $(or $(shell sed -n 's/.*--python-version \([0-9][0-9.]*\).*/\1/p' $(LOCK) 2>/dev/null | head -n 1),3.12)
+UV_VERSION := $(or $(shell sed -n 's/^uv==\([^ ;\\]*\).*/\1/p' $(LOCK) 2>/dev/null | head -n 1),0.13.14)
+
+CORES       ?= 2
+ARGS        ?=
+PYTEST_ARGS ?=
+LOCK_ARGS   ?=
+
+UV_ENV := UV_PYTHON_DOWNLOADS=never VIRTUAL_ENV=$(CURDIR)/$(VENV)
+
+# Is there a working venv already?
+VENV_OK := $(shell $(BIN)/python -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1 && echo yes)
+
+# Resolve the base interpreter once, and only when a venv has to be created
+# for the goals asked for. `override` so that `make PYTHON=...` is validated by
+# the finder too (a PYTHON that does not work is reported and skipped).
+NO_VENV_GOALS := help clean distclean
+ifeq ($(VENV_OK),)
+ifneq ($(filter-out $(NO_VENV_GOALS),$(or $(MAKECMDGOALS),$(.DEFAULT_GOAL))),)
+override PYTHON := $(shell PYTHON='$(PYTHON)' bash env/find-python.sh $(LOCK_PY))
+PYTHON_RESOLVED := yes
+ifeq ($(PYTHON),)
+$(error No Python >= 3.12 found to create $(VENV) (see the message above). Install one \
+  (Ubuntu 24.04 / Debian 13: apt install python3 python3-venv; older: pyenv install 3.12) \
+  or name it: make PYTHON=/path/to/python3.12)
+endif
+endif
+# A venv that does not run must be rebuilt whatever its stamp says.
+$(STAMP): FORCE
+endif
+
+.PHONY: run test lint lock venv clean distclean help FORCE
+
+## run: run the workflow (extra Snakemake arguments: ARGS="...", cores: CORES=2)
+run: $(STAMP)
+	$(BIN)/snakemake --cores $(CORES) $(ARGS)
+
+## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
+test: lint
+	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+
+## lint: ruff, snakefmt --check, snakemake --lint
+lint: $(STAMP)
+	$(BIN)/ruff check $(or $(wildcard scripts tests),scripts)
+	@smk="$(wildcard Snakefile rules)"; \
+	if [ -n "$$smk" ]; then \
+	  echo "$(BIN)/snakefmt --check $$smk"; $(BIN)/snakefmt --check $$smk; \
+	else echo "no Snakefile or rules/ yet: skipping snakefmt"; fi
+	@if [ -f Snakefile ]; then \
+	  echo "$(BIN)/snakemake --lint"; $(BIN)/snakemake --lint; \
+	else echo "no Snakefile yet: skipping snakemake --lint"; fi
+
+## venv: create/refresh .venv from the lock (done automatically by run/test)
+venv: $(STAMP)
+
+$(STAMP): $(LOCK)
+	@if ! $(BIN)/python -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then \
+	  py='$(if $(PYTHON_RESOLVED),$(PYTHON))'; \
+	  if [ -z "$$py" ]; then py=$$(PYTHON='$(PYTHON)' bash env/find-python.sh $(LOCK_PY)) || exit 1; fi; \
+	  echo "creating $(VENV) with $$py"; \
+	  "$$py" -m venv $(VENV) || exit 1; \
+	fi
+	@if $(BIN)/python -m pip install --disable-pip-version-check -q "uv==$(UV_VERSION)" \
+	     && $(BIN)/uv --version >/dev/null 2>&1; then \
+	  echo "$(UV_ENV) $(BIN)/uv pip sync --require-hashes $(LOCK)"; \
+	  $(UV_ENV) $(BIN)/uv pip sync --require-hashes $(LOCK); \
+	else \
+	  echo "uv unavailable: falling back to pip"; \
+	  $(BIN)/python -m pip install --disable-pip-version-check --no-deps --require-hashes -r $(LOCK); \
+	fi
+	@touch $@
+
+## lock: re-resolve env/requirements.lock from requirements.in + overrides.txt (maintainers; LOCK_ARGS=--upgrade)
+lock: $(STAMP)
+	@test -x $(BIN)/uv || { echo "error: $(BIN)/uv is missing (pip install uv into $(VENV))" >&2; exit 1; }
+	$(UV_ENV) $(BIN)/uv pip compile $(LOCK_IN) --overrides $(OVERRIDES) --python-version 3.12 --generate-hashes $(LOCK_ARGS) -o $(LOCK)
+
+## clean: remove workflow outputs (results/, .snakemake/, generated data/synthetic/) and tool caches
+clean:
+	rm -rf results .snakemake data/synthetic .pytest_cache .ruff_cache
+	find scripts tests -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
+
+## distclean: clean, and remove .venv
+distclean: clean
+	rm -rf $(VENV)
+
+## help: this list
+help:
+	@echo "linecal make targets:"
+	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14
+	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
+	@echo "           CORES=$(CORES), ARGS, PYTEST_ARGS, LOCK_ARGS; lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
+
+FORCE:

@@ -1,0 +1,37 @@
+# linecal: calibrate line-scan cameras with a two-axis pan-tilt turntable and a
+# striped board (Zhou et al. 2017, DOI 10.11834/jig.170066), and check the
+# result against a generalised fit.
+#
+#   data/<session path>/              one session: session.yaml captures.png turntable.vnl
+#   data/synthetic/<lens>/sNN/        the built-in synthetic sessions (rule simulate)
+#   results/
+#     sessions/<session path>/
+#       edges.vnl                     one row per board edge: u_i, theta_i (both variants)
+#       observations.vnl              one row per edge per capture
+#       paper.yaml                    the paper's solver, with its iteration history
+#       calibration.yaml              the per-session result of record
+#     tables/
+#       table1..table5.{csv,md}       the paper's Tables 1-5
+#       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
+#     logs/<rule>/...                 one log per job
+
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+include: "rules/common.smk"
+include: "rules/simulate.smk"
+include: "rules/edges.smk"
+include: "rules/solve.smk"
+include: "rules/tables.smk"
+
+
+rule all:
+    input:
+        final_outputs(),
+    default_target: True

@@ -1,0 +1,114 @@
+# Helpers of the workflow: config validation, session discovery, targets.
+# Rule files hold rules only; every Python function they use lives here.
+
+import re
+import sys
+from pathlib import Path
+
+from snakemake.utils import validate
+
+sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))
+
+from linecal import session as linecal_session  # noqa: E402
+
+validate(config, "../schemas/config.schema.yaml")
+
+DATA = config["data_dir"].rstrip("/") or "."
+RESULTS = config["results_dir"].rstrip("/")
+SIM = config["simulation"]
+SIM_FOLDER = SIM["folder"]
+ENV = "../env/linecal.yaml"
+
+
+def synthetic_sessions():
+    """Session paths the simulate rule makes (empty with simulate=false)."""
+    if not config["simulate"]:
+        return []
+    unknown = [k for k in SIM["lenses"] if k not in SIM["catalog"]]
+    if unknown:
+        raise ValueError(
+            f"config simulation.lenses names {unknown}, not in simulation.catalog "
+            f"(known: {sorted(SIM['catalog'])}); add them to the catalog or drop them"
+        )
+    return [
+        f"{SIM_FOLDER}/{lens}/s{i:02d}"
+        for lens in SIM["lenses"]
+        for i in range(1, SIM["sessions_per_lens"] + 1)
+    ]
+
+
+SYNTHETIC = synthetic_sessions()
+SESSIONS = sorted(set(linecal_session.discover_sessions(DATA)) | set(SYNTHETIC))
+
+
+def alternatives(names):
+    """A regex matching exactly `names` (and nothing when there are none)."""
+    return "|".join(re.escape(n) for n in names) or "(?!x)x"
+
+
+wildcard_constraints:
+    session=alternatives(SESSIONS),
+    lens=alternatives(SIM["lenses"]),
+    index=r"\d\d",
+
+
+def session_file(name):
+    """Input function: a file of the session's data directory."""
+
+    def path(wildcards):
+        return f"{DATA}/{wildcards.session}/{name}"
+
+    return path
+
+
+def simulation_params(wildcards):
+    """The simulation block reduced to what one synthetic session depends on."""
+    keep = {k: v for k, v in SIM.items() if k not in ("lenses", "sessions_per_lens", "catalog")}
+    return {**keep, "catalog": {wildcards.lens: SIM["catalog"][wildcards.lens]}}
+
+
+def iteration_tables_session():
+    chosen = config["iteration_tables_session"]
+    if chosen is None:
+        return SESSIONS[0] if SESSIONS else None
+    if chosen not in SESSIONS:
+        raise ValueError(
+            f"config iteration_tables_session {chosen!r} is not among the sessions found "
+            f"below {DATA}; set it to one of {SESSIONS[:5]}... or to null"
+        )
+    return chosen
+
+
+def calibration_files():
+    return [f"{RESULTS}/sessions/{s}/calibration.yaml" for s in SESSIONS]
+
+
+def truth_files():
+    """truth.yaml of every synthetic session (made here or found in the data)."""
+    made = set(SYNTHETIC)
+    return [
+        f"{DATA}/{s}/truth.yaml"
+        for s in SESSIONS
+        if s in made or Path(f"{DATA}/{s}/truth.yaml").exists()
+    ]
+
+
+TABLES = ["table1", "table2", "table3", "table4", "table5"]
+
+
+def table_files_names():
+    names = TABLES + (["accuracy_vs_truth"] if truth_files() else [])
+    return [f"{n}.{ext}" for n in names for ext in ("csv", "md")]
+
+
+def table_files():
+    return [f"{RESULTS}/tables/{name}" for name in table_files_names()]
+
+
+def final_outputs():
+    if not SESSIONS:
+        raise ValueError(
+            f"no sessions found below {DATA!r} (no session.yaml) and simulate is off; "
+            "point --config data_dir=... at your sessions or set simulate=true"
+        )
+    return calibration_files() + table_files()

@@ -1,0 +1,31 @@
+rule solve_paper:
+    input:
+        session_yaml=session_file("session.yaml"),
+        edges=rules.extract_edges.output.edges,
+    output:
+        solution=f"{RESULTS}/sessions/{{session}}/paper.yaml",
+    log:
+        f"{RESULTS}/logs/solve_paper/{{session}}.log",
+    params:
+        solver=config["paper_solver"],
+        edges_variant=config["paper_edges"],
+    conda:
+        ENV
+    script:
+        "../scripts/solve_paper.py"
+
+
+rule calibration:
+    input:
+        session_yaml=session_file("session.yaml"),
+        paper=rules.solve_paper.output.solution,
+    output:
+        calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
+    log:
+        f"{RESULTS}/logs/calibration/{{session}}.log",
+    params:
+        session_path="{session}",
+    conda:
+        ENV
+    script:
+        "../scripts/assemble_calibration.py"

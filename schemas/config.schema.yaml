@@ -1,0 +1,194 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+$id: "linecal/config.schema.yaml"
+title: linecal workflow configuration (config/config.yaml)
+description: Every key, its type, its default and what it does.
+type: object
+additionalProperties: false
+properties:
+  data_dir:
+    type: string
+    description: Data root; every folder below it that holds a session.yaml is one session.
+    default: data
+  results_dir:
+    type: string
+    description: Where results go (sessions/, tables/).
+    default: results
+  simulate:
+    type: boolean
+    description: Generate the built-in synthetic sessions into <data_dir>/<simulation.folder>/.
+    default: true
+  iteration_tables_session:
+    type: [string, "null"]
+    description: Session path (relative to data_dir) shown in Tables 2-3; null = first in sorted order.
+    default: null
+  paper_edges:
+    type: string
+    enum: [subpixel, pixel]
+    description: >
+      Edges fed to the paper's solver: subpixel (sub-pixel edges, interpolated crossings) or
+      pixel (the paper as published: pixel-level edges, crossing at the nearest capture).
+    default: subpixel
+  edges:
+    type: object
+    description: Edge extraction settings (see scripts/linecal/edges.py EdgeSettings).
+    default: {}
+    additionalProperties: {type: [number, integer, boolean, string]}
+  paper_solver:
+    type: object
+    default: {}
+    additionalProperties: false
+    properties:
+      rel_tol:
+        type: number
+        exclusiveMinimum: 0
+        description: Stop rule, relative change of every parameter (the paper - 0.5 %).
+        default: 0.005
+      max_rounds:
+        type: integer
+        minimum: 1
+        description: Rounds before a session is declared not converged (the paper - 15).
+        default: 15
+      history_rounds:
+        type: integer
+        minimum: 1
+        description: Rounds recorded for Tables 2-3 (the paper shows 10); results come from the last.
+        default: 10
+      tan_theta0_bounds:
+        type: array
+        items: {type: number}
+        minItems: 2
+        maxItems: 2
+        description: Search interval of the golden-section / parabolic search for tan(theta0).
+        default: [-0.2, 0.2]
+  simulation:
+    type: object
+    default: {}
+    additionalProperties: false
+    properties:
+      seed:
+        type: integer
+        description: Base seed; each session's noise comes from (seed, lens key, session number).
+        default: 20170913
+      sessions_per_lens:
+        type: integer
+        minimum: 1
+        description: Repeated calibrations per lens (the paper's Table 1 has six).
+        default: 6
+      folder:
+        type: string
+        pattern: "^[A-Za-z0-9._-]+$"
+        description: Sub-folder of data_dir that receives the synthetic sessions.
+        default: synthetic
+      lenses:
+        type: array
+        items: {type: string}
+        description: Keys of `catalog` to simulate.
+        default: [06mm, 08mm, 16mm]
+      catalog:
+        type: object
+        description: Lenses the simulator can make, by key (folder name).
+        default: {}
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [label, nominal_focal_length_mm, fx_px, u0_px, k1, k2, distance_mm]
+          properties:
+            label: {type: string, pattern: "^[A-Za-z0-9._-]+$", description: Lens label in session.yaml.}
+            nominal_focal_length_mm: {type: number, exclusiveMinimum: 0}
+            fx_px: {type: number, exclusiveMinimum: 0, description: True focal length, px.}
+            u0_px: {type: number, description: True principal point, px.}
+            k1: {type: number}
+            k2: {type: number}
+            distance_mm: {type: number, exclusiveMinimum: 0, description: Pan axis to board.}
+            sweep_stride_steps:
+              type: integer
+              minimum: 1
+              description: Turntable steps between captures of a sweep.
+              default: 4
+            geometry: {type: object, description: Overrides of simulation.geometry for this lens.}
+            turntable: {type: object, description: Overrides of simulation.turntable for this lens.}
+            imaging: {type: object, description: Overrides of simulation.imaging for this lens.}
+      camera_seed:
+        type: integer
+        description: Seed of the camera's fixed pattern (PRNU), shared by all lenses.
+        default: 3
+      sensor:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          pixels: {type: integer, minimum: 16, default: 1436, description: Samples per capture.}
+          pixel_pitch_um: {type: number, exclusiveMinimum: 0, default: 3.2, description: Pixel pitch.}
+      turntable:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          step_deg: {type: number, exclusiveMinimum: 0, default: 0.0129, description: Pan step alpha.}
+          accuracy_deg:
+            type: number
+            minimum: 0
+            default: 0.0003
+            description: 1-sigma random error of each pan position (also stated in session.yaml).
+          periodic_amplitude_deg:
+            type: number
+            minimum: 0
+            default: 0.0
+            description: Amplitude of the gear train's periodic pan error.
+          periodic_period_deg:
+            type: number
+            exclusiveMinimum: 0
+            default: 4.0
+            description: Period (in pan reading) of that error, e.g. one worm revolution.
+          margin_deg:
+            type: number
+            minimum: 0
+            default: 0.3
+            description: Sweep beyond the outermost edge crossings.
+      board:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          seed: {type: integer, default: 7, description: Seed of the printed board's layout.}
+          stripes: {type: integer, minimum: 1, default: 10, description: Stripes swept per session.}
+          stripe_height_mm: {type: number, exclusiveMinimum: 0, default: 5.0}
+          segment_lengths_mm:
+            type: array
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 1
+            default: [10.0, 20.0, 30.0]
+      geometry:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          distance_sigma_mm: {type: number, minimum: 0, default: 5.0, description: Session-to-session spread of the board distance.}
+          board_yaw_deg: {type: number, default: 0.0, description: Systematic board yaw.}
+          board_yaw_sigma_deg: {type: number, minimum: 0, default: 0.2, description: Residual yaw after the symmetry adjustment.}
+          alignment_sigma_px: {type: number, minimum: 0, default: 0.3, description: Stripe centre off u_m at the reference pose.}
+          axis_offset_mm:
+            type: array
+            items: {type: number}
+            minItems: 2
+            maxItems: 2
+            default: [0.0, 0.0]
+            description: Projection centre in the pan head frame (x sideways, z forward), mm; the paper assumes 0.
+      imaging:
+        type: object
+        default: {}
+        additionalProperties: false
+        properties:
+          blur_sigma_px: {type: number, minimum: 0, default: 0.9, description: Gaussian optical PSF.}
+          white_level: {type: number, exclusiveMinimum: 0, default: 0.75, description: White at the image centre, fraction of full scale.}
+          black_ratio: {type: number, minimum: 0, default: 0.06, description: Black reflectance over white.}
+          vignetting_power: {type: number, minimum: 0, default: 4.0, description: cos^n vignetting.}
+          illumination_slope: {type: number, minimum: 0, default: 0.05, description: 1-sigma linear light gradient along the board.}
+          illumination_curvature: {type: number, minimum: 0, default: 0.08, description: Lamp hot spot (quadratic fall-off).}
+          illumination_scale_mm: {type: number, exclusiveMinimum: 0, default: 500.0}
+          flicker_pct: {type: number, minimum: 0, default: 0.3, description: Lamp flicker per capture, 1-sigma percent.}
+          prnu_pct: {type: number, minimum: 0, default: 0.5, description: Photo-response non-uniformity, 1-sigma percent.}
+          full_well_e: {type: number, exclusiveMinimum: 0, default: 10000.0}
+          read_noise_e: {type: number, minimum: 0, default: 3.0}
+          adc_bits: {type: integer, minimum: 1, maximum: 16, default: 8}
+          png_bits: {type: integer, enum: [8, 16], default: 8}

@@ -1,0 +1,220 @@
+"""The session reader enforces the data contract (shared/spec/session-format.md).
+
+A valid hand-made session loads with every field in place; each class of
+malformed input is refused with a LinecalError that names the offending file,
+says what is wrong and how to fix it.
+"""
+
+from __future__ import annotations
+
+import datetime
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from linecal import LinecalError, session
+
+PIXELS = 64
+
+
+def make_session(directory, rows_per_stripe=5, stripes=2, bits=8):
+    directory.mkdir(parents=True, exist_ok=True)
+    n = rows_per_stripe * stripes
+    dtype = np.uint8 if bits == 8 else np.uint16
+    image = (np.arange(n * PIXELS).reshape(n, PIXELS) % 200).astype(dtype)
+    meta = {
+        "format": 1,
+        "lens": "6mm",
+        "session": "s01",
+        "nominal_focal_length_mm": 6.0,
+        "sensor": {"pixels": PIXELS, "pixel_pitch_um": 3.2},
+        "turntable": {"step_deg": 0.0129},
+        "source": "measured",
+        "captured": datetime.date(2017, 3, 1),
+    }
+    (directory / "session.yaml").write_text(yaml.safe_dump(meta))
+    (directory / "captures.png").write_bytes(session.encode_png(image))
+    lines = ["# row stripe pan_deg reference tilt_deg"]
+    for r in range(n):
+        s = r // rows_per_stripe + 1
+        ref = int(r % rows_per_stripe == 2)
+        lines.append(f"{r} {s} {-1 + 0.0129 * (r % rows_per_stripe):.4f} {ref} 0.5")
+    (directory / "turntable.vnl").write_text("\n".join(lines) + "\n")
+    return directory
+
+
+@pytest.fixture
+def good(tmp_path):
+    return make_session(tmp_path / "data" / "lensA" / "s01")
+
+
+def load(directory):
+    return session.load_session_files(
+        directory / "session.yaml", directory / "captures.png", directory / "turntable.vnl"
+    )
+
+
+def expect_error(directory, filename, *fragments):
+    with pytest.raises(LinecalError) as e:
+        load(directory)
+    msg = str(e.value)
+    assert filename in (e.value.path or ""), msg
+    for f in fragments:
+        assert f in msg, msg
+    assert "Fix:" in msg
+    return msg
+
+
+def test_good_session_loads(good):
+    s = load(good)
+    assert s.image.shape == (10, PIXELS)
+    assert s.u_m_px == (PIXELS - 1) / 2
+    assert s.reference_row == {1: 2, 2: 7}
+    assert s.meta["captured"] == "2017-03-01"  # a YAML date is accepted
+    assert s.turntable["tilt_deg"][0] == "0.5"  # extra columns carried along
+    assert s.fx_guess_px == pytest.approx(6000 / 3.2)
+
+
+def test_sixteen_bit_png_loads(tmp_path):
+    s = load(make_session(tmp_path / "s", bits=16))
+    assert s.image.dtype == np.uint16
+
+
+def test_discovery_and_path_rules(tmp_path, good):
+    root = tmp_path / "data"
+    make_session(root / "lensA" / "s02")
+    assert session.discover_sessions(root) == ["lensA/s01", "lensA/s02"]
+    with pytest.raises(LinecalError, match="not allowed"):
+        session.check_session_path("lensA/../etc")
+    with pytest.raises(LinecalError, match="not allowed"):
+        session.check_session_path("lens A/s01")
+    outside = make_session(tmp_path / "elsewhere" / "s09")
+    os.symlink(outside, root / "lensA" / "linked")
+    with pytest.raises(LinecalError, match="outside the data root"):
+        session.discover_sessions(root)
+
+
+def test_wrong_png_width(good):
+    meta = yaml.safe_load((good / "session.yaml").read_text())
+    meta["sensor"]["pixels"] = 100
+    (good / "session.yaml").write_text(yaml.safe_dump(meta))
+    expect_error(good, "captures.png", "width is 64 px", "sensor.pixels: 100")
+
+
+def test_truncated_png(good):
+    data = (good / "captures.png").read_bytes()
+    (good / "captures.png").write_bytes(data[: len(data) // 2])
+    expect_error(good, "captures.png", "truncated PNG")
+
+
+def test_not_a_png(good):
+    (good / "captures.png").write_bytes(b"GIF89a not a png")
+    expect_error(good, "captures.png", "not a PNG")
+
+
+def test_colour_png_refused(good):
+    import cv2
+
+    ok, buf = cv2.imencode(".png", np.zeros((10, PIXELS, 3), np.uint8))
+    (good / "captures.png").write_bytes(buf.tobytes())
+    expect_error(good, "captures.png", "not grayscale")
+
+
+def test_huge_png_refused_before_decoding(good, monkeypatch):
+    monkeypatch.setattr(session, "MAX_PNG_SAMPLES", 100)
+    expect_error(good, "captures.png", "exceeds the limit")
+
+
+def edit_log(directory, func):
+    lines = (directory / "turntable.vnl").read_text().splitlines()
+    (directory / "turntable.vnl").write_text("\n".join(func(lines)) + "\n")
+
+
+def test_row_count_mismatch(good):
+    edit_log(good, lambda lines: lines[:-1])
+    expect_error(good, "turntable.vnl", "9 records but captures.png has 10 rows")
+
+
+def test_row_listed_twice(good):
+    edit_log(good, lambda lines: [*lines[:-1], lines[-2]])
+    expect_error(good, "turntable.vnl", "row 8 is listed more than once")
+
+
+def test_row_missing(good):
+    edit_log(good, lambda lines: [*lines[:-1], "10 2 -0.9 0 0.5"])
+    expect_error(good, "turntable.vnl", "row 9 has no record")
+
+
+@pytest.mark.parametrize("bad", ["abc", "nan", "inf", "-inf"])
+def test_bad_pan(good, bad):
+    edit_log(good, lambda lines: [lines[0], f"0 1 {bad} 0 0.5", *lines[2:]])
+    expect_error(good, "turntable.vnl", "pan_deg")
+
+
+def test_missing_reference(good):
+    edit_log(
+        good,
+        lambda lines: [
+            ln.replace(" 1 0.5", " 0 0.5") if ln.startswith("2 ") else ln for ln in lines
+        ],
+    )
+    expect_error(good, "turntable.vnl", "stripe 1 has 0 reference captures")
+
+
+def test_two_references(good):
+    edit_log(
+        good,
+        lambda lines: [
+            ln.replace(" 0 0.5", " 1 0.5") if ln.startswith("3 ") else ln for ln in lines
+        ],
+    )
+    expect_error(good, "turntable.vnl", "stripe 1 has 2 reference captures")
+
+
+def test_missing_column(good):
+    edit_log(good, lambda lines: ["# row stripe pan reference tilt_deg", *lines[1:]])
+    expect_error(good, "turntable.vnl", "missing column(s) pan_deg")
+
+
+def write_meta(directory, change):
+    meta = yaml.safe_load((directory / "session.yaml").read_text())
+    change(meta)
+    (directory / "session.yaml").write_text(yaml.safe_dump(meta))
+
+
+def test_unknown_key(good):
+    write_meta(good, lambda m: m.update(lense="6mm"))
+    expect_error(good, "session.yaml", "unknown key(s) lense", "extra:")
+
+
+def test_unknown_nested_key(good):
+    write_meta(good, lambda m: m["sensor"].update(pixel_pitch=3.2))
+    expect_error(good, "session.yaml", "unknown key(s) pixel_pitch in sensor")
+
+
+def test_missing_key(good):
+    write_meta(good, lambda m: m.pop("turntable"))
+    expect_error(good, "session.yaml", "'turntable' is a required property")
+
+
+def test_mistyped_key(good):
+    write_meta(good, lambda m: m["sensor"].update(pixels="1436"))
+    expect_error(good, "session.yaml", "sensor.pixels")
+
+
+def test_extra_is_free_form(good):
+    write_meta(good, lambda m: m.update(extra={"rig": {"anything": [1, 2]}}))
+    assert load(good).meta["extra"]["rig"]["anything"] == [1, 2]
+
+
+@pytest.mark.parametrize("text", ["- a\n- b\n", "just a string\n", "", "a: [unclosed\n"])
+def test_yaml_not_a_mapping(good, text):
+    (good / "session.yaml").write_text(text)
+    expect_error(good, "session.yaml")
+
+
+def test_python_tags_are_not_executed(good):
+    (good / "session.yaml").write_text("!!python/object/apply:os.system ['echo hi']\n")
+    expect_error(good, "session.yaml", "not valid YAML")
