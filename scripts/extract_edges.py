@@ -22,6 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+
 from linecal import edges, fileio, render, session, stage, vnlog
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}

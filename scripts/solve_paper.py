@@ -20,6 +20,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
+
 from linecal import LinecalError, fileio, paper, session, stage, vnlog
 
 VARIANTS = {

@@ -117,7 +117,7 @@ def test_not_a_png(good):
 def test_colour_png_refused(good):
     import cv2
 
-    ok, buf = cv2.imencode(".png", np.zeros((10, PIXELS, 3), np.uint8))
+    _, buf = cv2.imencode(".png", np.zeros((10, PIXELS, 3), np.uint8))
     (good / "captures.png").write_bytes(buf.tobytes())
     expect_error(good, "captures.png", "not grayscale")
 
