@@ -7,7 +7,7 @@
 #   results/
 #     sessions/<session path>/
 #       edges.vnl                     one row per board edge: u_i, theta_i (both variants)
-#       observations.vnl              one row per edge per capture
+#       observations.vnl.gz           one row per edge per capture (gzip vnlog)
 #       paper.yaml                    the paper's solver, with its iteration history
 #       calibration.yaml              the per-session result of record
 #     tables/
@@ -32,6 +32,6 @@ include: "rules/tables.smk"
 
 
 rule all:
+    default_target: True
     input:
         final_outputs(),
-    default_target: True

@@ -17,10 +17,14 @@ iteration_tables_session: null
 # pixel-level edges, crossing at the nearest capture).
 paper_edges: subpixel
 
+# Edge extraction settings (defaults: scripts/linecal/edges.py EdgeSettings).
+edges: {}
+
 paper_solver:
   rel_tol: 0.005        # stop when every parameter changes by less (the paper: 0.5 %)
   max_rounds: 15        # give up after this many rounds (the paper: 15)
   history_rounds: 10    # rounds recorded for Tables 2-3 (the paper shows 10)
+  distortion_step: affine  # eq. 16 with affine nuisance columns, or literal (see README)
   tan_theta0_bounds: [-0.2, 0.2]
 
 simulation:

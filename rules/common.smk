@@ -63,7 +63,11 @@ def session_file(name):
 
 def simulation_params(wildcards):
     """The simulation block reduced to what one synthetic session depends on."""
-    keep = {k: v for k, v in SIM.items() if k not in ("lenses", "sessions_per_lens", "catalog")}
+    keep = {
+        k: v
+        for k, v in SIM.items()
+        if k not in ("lenses", "sessions_per_lens", "catalog")
+    }
     return {**keep, "catalog": {wildcards.lens: SIM["catalog"][wildcards.lens]}}
 
 

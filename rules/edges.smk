@@ -5,12 +5,12 @@ rule extract_edges:
         turntable=session_file("turntable.vnl"),
     output:
         edges=f"{RESULTS}/sessions/{{session}}/edges.vnl",
-        observations=f"{RESULTS}/sessions/{{session}}/observations.vnl",
+        observations=f"{RESULTS}/sessions/{{session}}/observations.vnl.gz",
     log:
         f"{RESULTS}/logs/extract_edges/{{session}}.log",
-    params:
-        settings=config["edges"],
     conda:
         ENV
+    params:
+        settings=config["edges"],
     script:
         "../scripts/extract_edges.py"

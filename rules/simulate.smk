@@ -6,11 +6,11 @@ rule simulate:
         truth=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/truth.yaml",
     log:
         f"{RESULTS}/logs/simulate/{{lens}}/s{{index}}.log",
+    conda:
+        ENV
     params:
         simulation=simulation_params,
         lens="{lens}",
         index="{index}",
-    conda:
-        ENV
     script:
         "../scripts/simulate_session.py"

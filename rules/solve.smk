@@ -6,11 +6,11 @@ rule solve_paper:
         solution=f"{RESULTS}/sessions/{{session}}/paper.yaml",
     log:
         f"{RESULTS}/logs/solve_paper/{{session}}.log",
+    conda:
+        ENV
     params:
         solver=config["paper_solver"],
         edges_variant=config["paper_edges"],
-    conda:
-        ENV
     script:
         "../scripts/solve_paper.py"
 
@@ -23,9 +23,9 @@ rule calibration:
         calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
     log:
         f"{RESULTS}/logs/calibration/{{session}}.log",
-    params:
-        session_path="{session}",
     conda:
         ENV
+    params:
+        session_path="{session}",
     script:
         "../scripts/assemble_calibration.py"

@@ -6,11 +6,11 @@ rule tables:
         table_files(),
     log:
         f"{RESULTS}/logs/tables.log",
+    conda:
+        ENV
     params:
         out_dir=f"{RESULTS}/tables",
         data_dir=DATA,
         iteration_session=iteration_tables_session(),
-    conda:
-        ENV
     script:
         "../scripts/make_tables.py"

@@ -60,6 +60,28 @@ properties:
         maxItems: 2
         description: Search interval of the golden-section / parabolic search for tan(theta0).
         default: [-0.2, 0.2]
+      distortion_step:
+        type: string
+        enum: [affine, literal]
+        description: >
+          Eq. 16 with affine nuisance columns (settles like the paper's Table 3) or taken
+          literally (contracts ~6 %/round; does not settle within 15 rounds).
+        default: affine
+      k_abs_tol_px:
+        type: number
+        minimum: 0
+        description: k1, k2 also count as settled when their change moves no edge by more.
+        default: 0.05
+      settle_tol_px:
+        type: number
+        minimum: 0
+        description: After the stop rule, iterate until no predicted u moves by more (0 = stop).
+        default: 1.0e-6
+      settle_max_rounds:
+        type: integer
+        minimum: 1
+        description: Upper limit of rounds while settling.
+        default: 2000
   simulation:
     type: object
     default: {}

@@ -7,8 +7,6 @@ Puts the session's identity and sensor next to the blocks the solvers wrote
 (`paper`, `applicability`), in the layout of shared/spec/session-format.md.
 """
 
-from __future__ import annotations
-
 import argparse
 import sys
 from pathlib import Path

@@ -1,7 +1,7 @@
 """Extract, track and time every board edge of one session.
 
     python scripts/extract_edges.py SESSION_DIR --edges OUT/edges.vnl \
-        --observations OUT/observations.vnl
+        --observations OUT/observations.vnl.gz
 
 Reads session.yaml, captures.png and turntable.vnl (validated together), finds
 the sub-pixel and pixel-level position of every edge in every capture, tracks
@@ -10,10 +10,9 @@ each edge through its stripe's sweep, and writes
   (minus the reference pan) at which it crosses the image centre u_m, for both
   linecal's variant (sub-pixel, interpolated) and the paper's (pixel-level,
   nearest capture);
-- observations.vnl: one row per edge per capture, for fits that use them all.
+- observations.vnl.gz: one row per edge per capture, for fits that use them all
+  (gzip-compressed vnlog: ~240k rows for a 6 mm session).
 """
-
-from __future__ import annotations
 
 import argparse
 import sys
@@ -26,7 +25,13 @@ import numpy as np
 from linecal import edges, fileio, render, session, stage, vnlog
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
-OBS_FORMATS = {"pan_deg": "%.7f", "u_px": "%.4f", "contrast": "%.4f", "width_px": "%.3f"}
+OBS_FORMATS = {
+    "pan_deg": "%.7f",
+    "u_px": "%.4f",
+    "contrast": "%.4f",
+    "width_px": "%.3f",
+    "fit_rms": "%.5f",
+}
 
 
 def run(
@@ -64,8 +69,8 @@ def run(
     ]
     edges_text = vnlog.format_table(edge_table, EDGE_FORMATS, comments)
     obs_text = vnlog.format_table(obs_table, OBS_FORMATS, comments[:1])
-    fileio.write_text_atomic(observations_out, obs_text)
-    fileio.write_text_atomic(edges_out, edges_text)
+    fileio.write_bytes_atomic(observations_out, vnlog.encode(obs_text, observations_out))
+    fileio.write_bytes_atomic(edges_out, vnlog.encode(edges_text, edges_out))
 
 
 def main(argv=None) -> int:

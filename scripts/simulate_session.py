@@ -7,8 +7,6 @@ Writes session.yaml, captures.png, turntable.vnl and truth.yaml into --out; the
 same config, lens and index always give byte-identical files.
 """
 
-from __future__ import annotations
-
 import argparse
 import sys
 from pathlib import Path

@@ -11,8 +11,6 @@ does not converge is an error (the paper: the data are wrong, recapture);
 one outside Section 3.3's range is solved but marked `ok: false`.
 """
 
-from __future__ import annotations
-
 import argparse
 import sys
 from pathlib import Path
@@ -32,16 +30,13 @@ VARIANTS = {
 def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log_path=None):
     log = stage.start("solve_paper", log_path)
     meta = session.read_session_meta(session_yaml)
-    table = vnlog.read_numeric(edges_vnl, required=("in_reference", *VARIANTS[edges_variant]))
+    table = vnlog.read_numeric(edges_vnl, ("in_reference", *VARIANTS[edges_variant]))
     u_col, theta_col = VARIANTS[edges_variant]
     use = (table["in_reference"] == 1) & np.isfinite(table[u_col]) & np.isfinite(table[theta_col])
     u_px, theta_rad = table[u_col][use], np.radians(table[theta_col][use])
     u_m = float(meta["sensor"]["image_center_px"])
     log.info("%d edges (%s variant), u_m = %.2f px", int(use.sum()), edges_variant, u_m)
-    opts = dict(solver or {})
-    if "tan_theta0_bounds" in opts:
-        opts["tan_theta0_bounds"] = tuple(opts["tan_theta0_bounds"])
-    sol = paper.solve_paper(u_px, theta_rad, u_m, **opts)
+    sol = paper.solve_paper(u_px, theta_rad, u_m, paper.PaperSettings.from_mapping(solver))
     for row in sol.joint_history:
         log.info("round %(iteration)d: fx %(fx_px).2f u0 %(u0_px).2f k1 %(k1).5f k2 %(k2).5f", row)
     if not sol.converged:
@@ -61,21 +56,7 @@ def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log
             appl["beta_deg"],
             appl["alpha_deg"],
         )
-    residuals = np.asarray(sol.residuals_px)
-    block = {
-        "fx_px": sol.fx_px,
-        "u0_px": sol.u0_px,
-        "k1": sol.k1,
-        "k2": sol.k2,
-        "tan_theta0": sol.tan_theta0,
-        "converged": bool(sol.converged),
-        "iterations": int(sol.iterations),
-        "message": sol.message,
-        "edges_variant": edges_variant,
-        "n_edges": int(use.sum()),
-        "rms_px": float(np.sqrt(np.mean(residuals**2))) if residuals.size else None,
-        "history": {"intrinsics": sol.intrinsics_history, "joint": sol.joint_history},
-    }
+    block = {**sol.to_dict(), "edges_variant": edges_variant}
     fileio.write_yaml_atomic(
         out, {"paper": block, "applicability": appl}, header=f"the paper's solver on {edges_vnl}"
     )

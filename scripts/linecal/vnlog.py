@@ -12,6 +12,8 @@ they know which file a bad value came from and what it should have been.
 
 from __future__ import annotations
 
+import gzip
+import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -42,12 +44,14 @@ def read_text(text: str, path: str | Path | None = None):
                 columns = line[1:].split()
                 if not columns:
                     raise LinecalError(
-                        path, f"line {lineno}: the legend line '#' names no columns",
+                        path,
+                        f"line {lineno}: the legend line '#' names no columns",
                         "write the column names after '# ', e.g. '# row stripe pan_deg reference'",
                     )
                 if len(set(columns)) != len(columns):
                     raise LinecalError(
-                        path, f"line {lineno}: the legend repeats a column name ({raw.strip()!r})",
+                        path,
+                        f"line {lineno}: the legend repeats a column name ({raw.strip()!r})",
                         "give every column a unique name",
                     )
             else:
@@ -55,7 +59,8 @@ def read_text(text: str, path: str | Path | None = None):
             continue
         if columns is None:
             raise LinecalError(
-                path, f"line {lineno}: data before the legend line",
+                path,
+                f"line {lineno}: data before the legend line",
                 "start the file with a legend line '# ' followed by the column names",
             )
         fields = line.split()
@@ -68,19 +73,25 @@ def read_text(text: str, path: str | Path | None = None):
         rows.append((lineno, fields))
     if columns is None:
         raise LinecalError(
-            path, "no legend line (a line '# col col ...') was found",
+            path,
+            "no legend line (a line '# col col ...') was found",
             "start the file with '# ' followed by the column names",
         )
     return columns, rows, comments
 
 
 def read(path: str | Path):
-    """Read a vnlog file; see `read_text`."""
+    """Read a vnlog file (gzip-compressed when its name ends in .gz); see `read_text`."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
+        if path.suffix == ".gz":
+            raw = gzip.decompress(raw)
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise LinecalError(path, "file not found", "check the path") from None
+    except (OSError, EOFError, zlib.error) as e:
+        raise LinecalError(path, f"cannot read the file ({e})", "regenerate or copy it") from None
     except UnicodeDecodeError as e:
         raise LinecalError(
             path, f"not UTF-8 text ({e.reason} at byte {e.start})", "write the table as plain text"
@@ -88,24 +99,34 @@ def read(path: str | Path):
     return read_text(text, path)
 
 
-def read_numeric(path: str | Path, required: Sequence[str] = ()) -> dict[str, np.ndarray]:
-    """Read a vnlog of numbers into {column: float array}; '-' becomes NaN."""
-    columns, rows, _ = read(path)
-    missing = [c for c in required if c not in columns]
+def read_numeric(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarray]:
+    """Read the named columns of a vnlog as float arrays ('-' becomes NaN).
+
+    Other columns may hold anything; a missing or non-numeric named column is
+    a LinecalError naming the file and the line.
+    """
+    names, rows, _ = read(path)
+    missing = [c for c in columns if c not in names]
     if missing:
-        raise LinecalError(path, f"missing column(s) {', '.join(missing)}",
-                           "write a file with the columns this stage produces")
+        raise LinecalError(
+            path,
+            f"missing column(s) {', '.join(missing)}",
+            "regenerate the file with the stage that writes it",
+        )
+    idx = [names.index(c) for c in columns]
     out = np.full((len(rows), len(columns)), np.nan)
     for i, (lineno, fields) in enumerate(rows):
-        for j, field in enumerate(fields):
+        for j, k in enumerate(idx):
+            field = fields[k]
             if field == "-":
                 continue
             try:
                 out[i, j] = float(field)
             except ValueError:
                 raise LinecalError(
-                    path, f"line {lineno}: column {columns[j]} is not a number ({field!r})",
-                    "write numbers only",
+                    path,
+                    f"line {lineno}: column {columns[j]} is not a number ({field!r})",
+                    "regenerate the file with the stage that writes it",
                 ) from None
     return {c: out[:, j] for j, c in enumerate(columns)}
 
@@ -125,11 +146,13 @@ def format_table(
     arrays = [np.asarray(table[n]) for n in names]
     n = {len(a) for a in arrays}
     if len(n) > 1:
-        raise ValueError(f"columns of unequal length: {dict(zip(names, map(len, arrays)))}")
+        raise ValueError(
+            f"columns of unequal length: {dict(zip(names, map(len, arrays), strict=True))}"
+        )
     lines = [f"## {c}" if c else "##" for c in comments]
     lines.append("# " + " ".join(names))
     cols = []
-    for name, a in zip(names, arrays):
+    for name, a in zip(names, arrays, strict=True):
         fmt = formats.get(name)
         if fmt is None:
             fmt = "%d" if np.issubdtype(a.dtype, np.integer) or a.dtype == bool else "%.10g"
@@ -139,6 +162,14 @@ def format_table(
             cols.append([fmt % v for v in a.astype(np.int64).tolist()])
         else:
             cols.append([str(v) for v in a.tolist()])
-    for rec in zip(*cols):
+    for rec in zip(*cols, strict=True):
         lines.append(" ".join(rec))
     return "\n".join(lines) + "\n"
+
+
+def encode(text: str, path: str | Path) -> bytes:
+    """The bytes of a vnlog file: gzip-compressed (deterministically, mtime 0) for *.gz."""
+    data = text.encode("utf-8")
+    if Path(path).suffix == ".gz":
+        data = gzip.compress(data, compresslevel=6, mtime=0)
+    return data

@@ -1,0 +1,721 @@
+"""Edge extraction, tracking and crossings of the board's stripes.
+
+Images are float, in units of full scale (`linecal.render.to_linear`); row r
+of an image is one line capture.
+
+    det = detect_edges(image, settings)        # per capture: pixel-level and sub-pixel edges
+    edge = track_stripe(...)                   # detections -> edge tracks through one sweep
+    theta = crossings(...)                     # pan at which each track crosses u_m
+    edges, observations = extract_session(...) # all of the above for a session
+
+Detection: a Gaussian-derivative filter along the row; candidates are local
+extrema of |gradient| above a threshold from the row's robust noise, a fraction
+of its strongest gradient and a minimum step contrast. `u_pixel_px` (the
+paper's variant) is the integer pixel of the extremum. `u_px` (linecal's) comes
+from a batched Levenberg-Marquardt fit of each candidate's window of raw samples
+with I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred,
+pixel-integrated unit step of the renderer (`linecal.render.pixel_step`).
+
+Pan sign (shared/spec/session-format.md): a positive pan moves a fixed edge
+toward smaller u; theta_i is the pan at which edge i crosses u_m, minus the pan
+of the stripe's reference capture.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+
+from linecal.errors import LinecalError
+from linecal.render import step_integral_parts, to_linear
+
+# Fit status of a detection (detect_edges()["status"]).
+FIT_OK = 0
+FIT_NONFINITE = 1  # fit diverged
+FIT_MOVED = 2  # |e - j| > max_shift_px
+FIT_WIDTH = 3  # s above width_max_px
+FIT_CONTRAST = 4  # |h| below min_contrast, or sign(h) != polarity
+FIT_RESIDUAL = 5  # rms / |h| above max_rel_rms
+FIT_CROWDED = 6  # a neighbouring edge leaves too few samples on one side
+FIT_CLIPPED = 7  # window holds samples at full scale
+FIT_STATUS = ("ok", "nonfinite", "moved", "width", "contrast", "residual", "crowded", "clipped")
+
+_INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_WIDTH_FLOOR_PX = 0.01
+
+
+@dataclass(frozen=True)
+class EdgeSettings:
+    """Knobs of extraction; the defaults suit the simulator and the paper's rig."""
+
+    gradient_sigma_px: float = 1.0  # Gaussian-derivative filter along rows
+    noise_factor: float = 6.0  # threshold: x robust (MAD) gradient noise of the row
+    strongest_fraction: float = 0.1  # threshold: x the row's strongest |gradient|
+    min_contrast: float = 0.02  # minimum step height, full scale
+    window_half_px: int = 8  # fit window: j - w .. j + w
+    neighbour_margin_px: float = 2.5  # window samples kept this far from a neighbour's peak
+    width_guess_px: float = 1.0  # initial blur s of the fit
+    width_max_px: float = 5.0  # fits with wider s are rejected
+    max_shift_px: float = 1.5  # fits with |e - j| larger are rejected
+    max_rel_rms: float = 0.1  # fits with rms / |h| larger are rejected
+    max_iterations: int = 30
+    chunk: int = 100_000  # candidates per batched fit
+    saturation_level: float = 0.99  # samples at or above this are "at full scale"
+    saturated_fraction: float = 0.5  # a stripe with more such samples is saturated
+    min_reference_edges: int = 4
+    gate_fraction: float = 0.4  # tracking gate, x local edge spacing
+    gate_max_px: float = 10.0
+    velocity_moves: int = 3  # track velocity from its last moves
+    max_missed: int = 3  # captures a track may miss before it ends
+    min_track_obs: int = 3  # shorter tracks (not in the reference) are dropped
+    crossing_half_window_px: float = 4.0  # positions within this of u_m feed the crossing fit
+
+    @classmethod
+    def from_mapping(cls, values: Mapping | None) -> EdgeSettings:
+        """Settings from a config mapping; unknown keys raise ValueError."""
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown edge settings: {', '.join(unknown)}")
+        return cls(**values)
+
+
+# --------------------------------------------------------------------------- detection
+
+
+def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.ndarray]:
+    """Edges of every row of `image` (R, P), float in units of full scale.
+
+    Returns columns over all candidates: row, u_px (sub-pixel fit), u_pixel_px
+    (gradient extremum), polarity (+1 dark->bright with increasing u), contrast
+    (fitted h), width_px (fitted s), fit_rms, status (FIT_*; only FIT_OK rows
+    have a valid u_px).
+    """
+    st = settings or EdgeSettings()
+    img = np.asarray(image, dtype=float)
+    if img.ndim != 2:
+        raise ValueError("image must be (rows, pixels)")
+    n_rows, pixels = img.shape
+    w = int(st.window_half_px)
+    grad = gaussian_filter1d(img, st.gradient_sigma_px, axis=1, order=1, mode="nearest")
+    med = np.median(grad, axis=1, keepdims=True)
+    noise = 1.4826 * np.median(np.abs(grad - med), axis=1)
+    sigma_total = np.sqrt(st.gradient_sigma_px**2 + st.width_guess_px**2 + 1.0 / 12.0)
+    threshold = np.maximum.reduce(
+        [
+            st.noise_factor * noise,
+            st.strongest_fraction * np.abs(grad).max(axis=1),
+            np.full(n_rows, st.min_contrast * _INV_SQRT_2PI / sigma_total),
+        ]
+    )
+    rows, cols, pol = [], [], []
+    for sign in (1, -1):
+        g = np.maximum(sign * grad, 0.0)
+        peak = g == maximum_filter1d(g, 5, axis=1, mode="constant")
+        peak[:, 1:] &= g[:, 1:] > g[:, :-1]  # ties on a plateau: keep the leftmost
+        peak &= g > threshold[:, None]
+        peak[:, :w] = False
+        peak[:, pixels - w :] = False
+        r, c = np.nonzero(peak)
+        rows.append(r)
+        cols.append(c)
+        pol.append(np.full(r.size, sign, dtype=np.int64))
+    row = np.concatenate(rows)
+    j = np.concatenate(cols)
+    polarity = np.concatenate(pol)
+    order = np.lexsort((j, row))
+    row, j, polarity = row[order], j[order], polarity[order]
+
+    # Parabolic interpolation of the gradient peak: the fit's initial e.
+    gm, g0, gp = (grad[row, j + k] for k in (-1, 0, 1))
+    denom = gm - 2.0 * g0 + gp
+    shift = np.where(denom != 0, 0.5 * (gm - gp) / np.where(denom != 0, denom, 1.0), 0.0)
+    e0 = np.clip(shift, -0.5, 0.5)
+
+    # Distances to the neighbouring candidates of the same row limit the window.
+    same_prev = np.r_[False, row[1:] == row[:-1]]
+    same_next = np.r_[row[1:] == row[:-1], False]
+    gap_left = np.where(same_prev, j - np.r_[0, j[:-1]], np.inf)
+    gap_right = np.where(same_next, np.r_[j[1:], 0] - j, np.inf)
+
+    n = row.size
+    out = {
+        "row": row,
+        "u_px": np.full(n, np.nan),
+        "u_pixel_px": j.astype(float),
+        "polarity": polarity,
+        "contrast": np.full(n, np.nan),
+        "width_px": np.full(n, np.nan),
+        "fit_rms": np.full(n, np.nan),
+        "status": np.zeros(n, dtype=np.int64),
+    }
+    offsets = np.arange(-w, w + 1, dtype=float)
+    for c0 in range(0, n, max(1, int(st.chunk))):
+        sl = slice(c0, min(n, c0 + int(st.chunk)))
+        y = img[row[sl, None], j[sl, None] + offsets.astype(np.int64)]
+        keep = (offsets > -(gap_left[sl, None] - st.neighbour_margin_px)) & (
+            offsets < gap_right[sl, None] - st.neighbour_margin_px
+        )
+        params, rms = _fit_steps(y, keep.astype(float), offsets, e0[sl], st)
+        _, h, e, s, _ = params.T
+        status = np.full(y.shape[0], FIT_OK)
+        rel = rms / np.maximum(np.abs(h), 1e-300)
+        checks = [
+            (rel > st.max_rel_rms, FIT_RESIDUAL),
+            ((np.abs(h) < st.min_contrast) | (np.sign(h) != polarity[sl]), FIT_CONTRAST),
+            (s > st.width_max_px, FIT_WIDTH),
+            (np.abs(e) > st.max_shift_px, FIT_MOVED),
+            (~np.all(np.isfinite(params), axis=1) | ~np.isfinite(rms), FIT_NONFINITE),
+            (
+                ((keep & (offsets < 0)).sum(1) < 3) | ((keep & (offsets > 0)).sum(1) < 3),
+                FIT_CROWDED,
+            ),
+            (np.any(keep & (y >= st.saturation_level), axis=1), FIT_CLIPPED),
+        ]
+        for bad, code in checks:  # later checks take precedence
+            status[bad] = code
+        out["u_px"][sl] = j[sl] + e
+        out["contrast"][sl] = h
+        out["width_px"][sl] = s
+        out["fit_rms"][sl] = rms
+        out["status"][sl] = status
+    return out
+
+
+def _step_model(p, offsets):
+    """Model (M, W) of windows at integer offsets from j, and its Jacobian (M, 5, W).
+
+    S is evaluated as F at the W + 1 pixel boundaries (linecal.render.step_integral_parts),
+    so each boundary's F, Phi and phi serve the two pixels that share it.
+    """
+    b0, h, e, s, c1 = (p[:, k, None] for k in range(5))
+    bounds = np.append(offsets - 0.5, offsets[-1] + 0.5)
+    f, cdf, pdf = step_integral_parts(bounds - e, s)
+    step = f[:, 1:] - f[:, :-1]
+    gain = 1.0 + c1 * offsets
+    base = b0 + h * step
+    gh = gain * h
+    jac = np.empty((step.shape[0], 5, step.shape[1]))
+    jac[:, 0] = gain
+    jac[:, 1] = gain * step
+    jac[:, 2] = gh * (cdf[:, :-1] - cdf[:, 1:])
+    jac[:, 3] = gh * (pdf[:, 1:] - pdf[:, :-1])
+    jac[:, 4] = offsets * base
+    return gain * base, jac
+
+
+def _fit_steps(y, weight, offsets, e0, st: EdgeSettings):
+    """Batched Levenberg-Marquardt fit of (b0, h, e, s, c1) to windows y (M, W).
+
+    e is relative to the window centre j; weight (M, W) is 0/1. Returns params
+    (M, 5) and rms (M,).
+    """
+    m = y.shape[0]
+    left = weight * (offsets <= -2)
+    right = weight * (offsets >= 2)
+    b_left = (left * y).sum(1) / np.maximum(left.sum(1), 1.0)
+    b_right = (right * y).sum(1) / np.maximum(right.sum(1), 1.0)
+    p = np.column_stack([b_left, b_right - b_left, e0, np.full(m, st.width_guess_px), np.zeros(m)])
+
+    def normal_equations(params, idx):
+        model, jac = _step_model(params, offsets)
+        wi = weight[idx]
+        r = (y[idx] - model) * wi
+        cost = np.einsum("mw,mw->m", r, r)
+        jac *= wi[:, None, :]
+        a = np.matmul(jac, jac.transpose(0, 2, 1))
+        g = np.matmul(jac, r[..., None])[..., 0]
+        bad = ~np.isfinite(cost) | ~np.all(np.isfinite(a), axis=(1, 2))
+        cost[bad] = np.inf
+        return cost, a, g
+
+    idx = np.arange(m)
+    cost, a, g = normal_equations(p, idx)
+    lam = np.full(m, 1e-3)
+    active = idx[np.isfinite(cost)]
+    a, g = a[active], g[active]
+    eye = np.eye(5)
+    for _ in range(int(st.max_iterations)):
+        if active.size == 0:
+            break
+        diag = np.einsum("mii->mi", a)
+        scale = np.sqrt(np.where(diag > 0, diag, 1.0))
+        a_n = a / (scale[:, :, None] * scale[:, None, :]) + lam[active, None, None] * eye
+        delta = np.linalg.solve(a_n, (g / scale)[..., None])[..., 0] / scale
+        trial = p[active] + delta
+        trial[:, 3] = np.maximum(trial[:, 3], _WIDTH_FLOOR_PX)
+        t_cost, t_a, t_g = normal_equations(trial, active)
+        better = t_cost < cost[active]
+        acc = active[better]
+        p[acc] = trial[better]
+        cost[acc] = t_cost[better]
+        a[better], g[better] = t_a[better], t_g[better]
+        lam[acc] = np.maximum(lam[acc] / 3.0, 1e-9)
+        lam[active[~better]] *= 4.0
+        small = (np.abs(delta[:, 2]) < 1e-4) & (np.abs(delta[:, 3]) < 1e-3)
+        keep = ~small & (lam[active] < 1e8)
+        active, a, g = active[keep], a[keep], g[keep]
+    dof = np.maximum(weight.sum(axis=1) - 5.0, 1.0)
+    return p, np.sqrt(cost / dof)
+
+
+# --------------------------------------------------------------------------- tracking
+
+
+def track_stripe(
+    capture,
+    u_px,
+    polarity,
+    pan_deg,
+    reference: int,
+    u_m_px: float,
+    fx_guess_px: float,
+    settings: EdgeSettings | None = None,
+):
+    """Assign detections of one stripe's sweep to edge tracks.
+
+    capture (D,): index into pan_deg (C,) of each detection's capture; reference:
+    index of the reference capture. Tracks start at the reference's edges and are
+    followed outward in both pan directions (nearest same-polarity detection to
+    the predicted position, within a gate of gate_fraction x local spacing);
+    unmatched detections start new tracks. Returns edge (D,) (-1: not tracked),
+    ordered along the board (increasing u within any capture), and per edge
+    polarity and in_reference.
+    """
+    st = settings or EdgeSettings()
+    capture = np.asarray(capture, dtype=np.int64)
+    u_px = np.asarray(u_px, dtype=float)
+    polarity = np.asarray(polarity, dtype=np.int64)
+    pan_deg = np.asarray(pan_deg, dtype=float)
+    n_cap = pan_deg.size
+    by_pan = np.argsort(pan_deg, kind="stable")
+    rank = np.empty(n_cap, dtype=np.int64)
+    rank[by_pan] = np.arange(n_cap)
+    pos = rank[capture]
+    det_order = np.lexsort((u_px, pos))
+    starts = np.searchsorted(pos[det_order], np.arange(n_cap + 1))
+    pan_sorted = pan_deg[by_pan]
+    k_ref = int(rank[reference])
+
+    track = np.full(u_px.size, -1, dtype=np.int64)
+    ref_dets = det_order[starts[k_ref] : starts[k_ref + 1]]
+    track[ref_dets] = np.arange(ref_dets.size)
+    track_pol = [polarity[ref_dets]]
+    n_tracks = ref_dets.size
+    n_hist = int(st.velocity_moves) + 1
+    rad = np.pi / 180.0
+
+    for step in (1, -1):
+        # State of the active tracks; history columns oldest -> newest.
+        tid = np.arange(ref_dets.size)
+        pol = polarity[ref_dets]
+        hist_u = np.repeat(u_px[ref_dets, None], n_hist, axis=1)
+        hist_pan = np.full_like(hist_u, pan_sorted[k_ref])
+        n_seen = np.ones(tid.size, dtype=np.int64)
+        missed = np.zeros(tid.size, dtype=np.int64)
+        k = k_ref + step
+        while 0 <= k < n_cap:
+            pan = pan_sorted[k]
+            dets = det_order[starts[k] : starts[k + 1]]
+            du, dq = u_px[dets], polarity[dets]
+            matched_det = np.zeros(dets.size, dtype=bool)
+            if tid.size:
+                rows_ = np.arange(tid.size)
+                last_u, last_pan = hist_u[:, -1], hist_pan[:, -1]
+                old = n_hist - np.minimum(n_seen, n_hist)
+                dpan = last_pan - hist_pan[rows_, old]
+                moved = dpan != 0  # False while a track has one position
+                v_hist = (last_u - hist_u[rows_, old]) / np.where(moved, dpan, 1.0)
+                x = (last_u - u_m_px) / fx_guess_px
+                v_fx = -fx_guess_px * rad * (1.0 + x * x)
+                pred = last_u + np.where(moved, v_hist, v_fx) * (pan - last_pan)
+                det_of = _match(pred, pol, _gates(pred, st), du, dq)
+                hit = np.flatnonzero(det_of >= 0)
+                matched_det[det_of[hit]] = True
+                track[dets[det_of[hit]]] = tid[hit]
+                hist_u[hit, :-1] = hist_u[hit, 1:]
+                hist_u[hit, -1] = du[det_of[hit]]
+                hist_pan[hit, :-1] = hist_pan[hit, 1:]
+                hist_pan[hit, -1] = pan
+                n_seen[hit] += 1
+                missed += 1
+                missed[hit] = 0
+                if np.any(missed > st.max_missed):
+                    alive = missed <= st.max_missed
+                    tid, pol, n_seen, missed = tid[alive], pol[alive], n_seen[alive], missed[alive]
+                    hist_u, hist_pan = hist_u[alive], hist_pan[alive]
+            if not matched_det.all():
+                new = dets[~matched_det]
+                new_tid = n_tracks + np.arange(new.size)
+                n_tracks += new.size
+                track_pol.append(polarity[new])
+                track[new] = new_tid
+                tid = np.concatenate([tid, new_tid])
+                pol = np.concatenate([pol, polarity[new]])
+                hist_u = np.concatenate([hist_u, np.repeat(u_px[new, None], n_hist, axis=1)])
+                hist_pan = np.concatenate([hist_pan, np.full((new.size, n_hist), pan)])
+                n_seen = np.concatenate([n_seen, np.ones(new.size, dtype=np.int64)])
+                missed = np.concatenate([missed, np.zeros(new.size, dtype=np.int64)])
+            k += step
+
+    in_ref = np.zeros(n_tracks, dtype=bool)
+    in_ref[: ref_dets.size] = True
+    counts = np.bincount(track[track >= 0], minlength=n_tracks)
+    keep = in_ref | (counts >= st.min_track_obs)
+    track[(track >= 0) & ~keep[np.maximum(track, 0)]] = -1
+    new_id = _board_order(
+        track, pos, u_px, pan_sorted[pos] - pan_sorted[k_ref], keep, u_m_px, fx_guess_px
+    )
+    edge = np.where(track >= 0, new_id[np.maximum(track, 0)], -1)
+    kept = np.flatnonzero(keep)
+    n_edges = kept.size
+    edge_pol = np.zeros(n_edges, dtype=np.int64)
+    edge_in_ref = np.zeros(n_edges, dtype=bool)
+    edge_pol[new_id[kept]] = np.concatenate(track_pol)[kept]
+    edge_in_ref[new_id[kept]] = in_ref[kept]
+    return edge, edge_pol, edge_in_ref
+
+
+def _gates(pred, st: EdgeSettings):
+    """Gate per track: gate_fraction x the distance to the nearest other prediction."""
+    order = np.argsort(pred)
+    gaps = np.empty(pred.size + 1)
+    gaps[0] = gaps[-1] = np.inf
+    gaps[1:-1] = np.diff(pred[order])
+    spacing = np.empty_like(pred)
+    spacing[order] = np.minimum(gaps[:-1], gaps[1:])
+    return np.minimum(st.gate_fraction * spacing, st.gate_max_px)
+
+
+_POLARITY_KEY = 1e9  # separates the polarities in one sorted search
+
+
+def _match(pred, pol, gate, du, dq):
+    """Index into du of each track's nearest same-polarity detection within its gate, or -1."""
+    if du.size == 0:
+        return np.full(pred.size, -1, dtype=np.int64)
+    det_key = du + _POLARITY_KEY * (dq < 0)
+    by_key = np.argsort(det_key, kind="stable")
+    keys = det_key[by_key]
+    track_key = pred + _POLARITY_KEY * (pol < 0)
+    i = np.searchsorted(keys, track_key)
+    lo = np.maximum(i - 1, 0)
+    hi = np.minimum(i, keys.size - 1)
+    dlo, dhi = np.abs(keys[lo] - track_key), np.abs(keys[hi] - track_key)
+    use_hi = dhi < dlo
+    dist = np.where(use_hi, dhi, dlo)
+    det_of = np.where(dist <= gate, by_key[np.where(use_hi, hi, lo)], -1)
+    # One detection, one track: the nearest prediction wins.
+    claim = np.flatnonzero(det_of >= 0)
+    order = claim[np.lexsort((dist[claim], det_of[claim]))]
+    loser = order[1:][det_of[order][1:] == det_of[order][:-1]]
+    det_of[loser] = -1
+    return det_of
+
+
+def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
+    """New ids 0.. of the kept tracks, ordered along the board.
+
+    Tracks seen in one capture are ordered by u there; a topological sort of
+    those relations, ties broken by the edge's direction estimated where it is
+    nearest u_m (pan + atan((u - u_m) / fx_guess)), orders all of them.
+    """
+    n_tracks = keep.size
+    ok = np.flatnonzero(track >= 0)
+    key = np.full(n_tracks, np.inf)
+    near = ok[np.lexsort((np.abs(u_px[ok] - u_m_px), track[ok]))]
+    first = np.r_[True, track[near][1:] != track[near][:-1]]
+    nt = near[first]
+    key[track[nt]] = pan_rel[nt] + np.degrees(np.arctan((u_px[nt] - u_m_px) / fx_guess_px))
+    seq = ok[np.lexsort((u_px[ok], pos[ok]))]
+    same = pos[seq][1:] == pos[seq][:-1]
+    pairs = np.unique(np.column_stack([track[seq][:-1][same], track[seq][1:][same]]), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    succ: dict[int, list[int]] = {}
+    indeg = np.zeros(n_tracks, dtype=np.int64)
+    for a, b in pairs:
+        succ.setdefault(int(a), []).append(int(b))
+        indeg[b] += 1
+    nodes = np.flatnonzero(keep)
+    heap = [(key[t], int(t)) for t in nodes if indeg[t] == 0]
+    heapq.heapify(heap)
+    ordered: list[int] = []
+    done = np.zeros(n_tracks, dtype=bool)
+    while heap:
+        _, t = heapq.heappop(heap)
+        ordered.append(t)
+        done[t] = True
+        for b in succ.get(t, []):
+            indeg[b] -= 1
+            if indeg[b] == 0:
+                heapq.heappush(heap, (key[b], b))
+    rest = [int(t) for t in nodes[np.argsort(key[nodes], kind="stable")] if not done[t]]
+    ordered.extend(rest)  # only after a swap (a cycle); cannot happen with consistent tracks
+    new_id = np.full(n_tracks, -1, dtype=np.int64)
+    new_id[np.asarray(ordered, dtype=np.int64)] = np.arange(len(ordered))
+    return new_id
+
+
+# --------------------------------------------------------------------------- crossings
+
+
+def crossings(
+    edge,
+    pan_rel_deg,
+    u_px,
+    u_pixel_px,
+    n_edges: int,
+    u_m_px: float,
+    settings: EdgeSettings | None = None,
+):
+    """Pan (relative to the reference) at which each edge crosses u_m.
+
+    theta_deg (linecal): a quadratic (linear with < 4 points) u(pan) through the
+    sub-pixel positions within crossing_half_window_px of u_m, solved for u = u_m;
+    the points must lie on both sides of u_m. theta_nearest_deg (the paper): the
+    pan of the capture whose pixel-level edge is nearest u_m (the mean pan when
+    several captures tie, as the two pixels either side of a half-integer u_m
+    do); NaN unless that edge comes within 1 px. Returns theta_deg,
+    theta_nearest_deg and reason, one token per edge (vnlog-safe): "ok",
+    "never_near_u_m" (no position within the window), "one_side_of_u_m" (the
+    track stops short of u_m), "no_root" (the fit never reaches u_m),
+    "pixel_never_near_u_m" (only theta_nearest_deg is NaN).
+    """
+    st = settings or EdgeSettings()
+    edge = np.asarray(edge, dtype=np.int64)
+    pan = np.asarray(pan_rel_deg, dtype=float)
+    u = np.asarray(u_px, dtype=float) - u_m_px
+    up = np.abs(np.asarray(u_pixel_px, dtype=float) - u_m_px)
+    valid = edge >= 0
+    reason = np.full(n_edges, "ok", dtype=object)
+
+    # (a) interpolated crossing
+    sel = valid & (np.abs(u) <= st.crossing_half_window_px) & np.isfinite(u)
+    e, p, v = edge[sel], pan[sel], u[sel]
+    count = np.bincount(e, minlength=n_edges).astype(float)
+    below = np.bincount(e[v < 0], minlength=n_edges)
+    above = np.bincount(e[v > 0], minlength=n_edges)
+    centre = np.bincount(e, weights=p, minlength=n_edges) / np.maximum(count, 1)
+    spread = np.sqrt(
+        np.bincount(e, weights=(p - centre[e]) ** 2, minlength=n_edges) / np.maximum(count, 1)
+    )
+    spread = np.where(spread > 0, spread, 1.0)
+    q = (p - centre[e]) / spread[e]
+    sq = np.stack([np.bincount(e, weights=q**k, minlength=n_edges) for k in range(5)], axis=1)
+    tq = np.stack([np.bincount(e, weights=v * q**k, minlength=n_edges) for k in range(3)], axis=1)
+    coef = np.full((n_edges, 3), np.nan)
+    straddle = (below > 0) & (above > 0) & (count >= 2)
+    quad = straddle & (count >= 4)
+    lin = straddle & ~quad
+    for mask, deg in ((quad, 2), (lin, 1)):
+        if np.any(mask):
+            idx = np.arange(deg + 1)
+            a = sq[mask][:, idx[:, None] + idx[None, :]] + 1e-12 * np.eye(deg + 1)
+            c = np.linalg.solve(a, tq[mask][:, : deg + 1, None])[..., 0]
+            coef[mask] = 0.0
+            coef[mask, : deg + 1] = c
+    c0, c1, c2 = coef.T
+    disc = c1 * c1 - 4.0 * c2 * c0
+    root_ok = straddle & (disc >= 0) & (c1 != 0)
+    denom = c1 + np.sign(c1) * np.sqrt(np.where(disc >= 0, disc, 0.0))
+    q_root = np.where(root_ok, -2.0 * c0 / np.where(root_ok, denom, 1.0), np.nan)
+    theta = centre + q_root * spread
+    reason[~straddle & (count == 0)] = "never_near_u_m"
+    reason[~straddle & (count > 0)] = "one_side_of_u_m"
+    reason[straddle & ~root_ok] = "no_root"
+
+    # (b) nearest capture, pixel-level edge
+    ve, vp, vd = edge[valid], pan[valid], up[valid]
+    best = np.full(n_edges, np.inf)
+    np.minimum.at(best, ve, vd)
+    tie = vd <= best[ve] + 1e-9
+    n_tie = np.bincount(ve[tie], minlength=n_edges)
+    theta_nearest = np.bincount(ve[tie], weights=vp[tie], minlength=n_edges) / np.maximum(n_tie, 1)
+    far = best > 1.0
+    theta_nearest[far] = np.nan
+    reason[(reason == "ok") & far] = "pixel_never_near_u_m"
+    return theta, theta_nearest, reason.astype(str)
+
+
+# --------------------------------------------------------------------------- session
+
+
+_OBS_COLUMNS = (
+    "row",
+    "stripe",
+    "edge",
+    "pan_deg",
+    "u_px",
+    "u_pixel_px",
+    "polarity",
+    "contrast",
+    "width_px",
+    "fit_rms",
+)
+_EDGE_COLUMNS = (
+    "stripe",
+    "edge",
+    "polarity",
+    "in_reference",
+    "u_ref_px",
+    "u_ref_pixel_px",
+    "theta_deg",
+    "theta_nearest_deg",
+    "n_obs",
+    "reason",
+)
+
+
+def extract_session(
+    image,
+    stripe_of_row,
+    pan_deg_of_row,
+    reference_row_of_stripe: Mapping[int, int],
+    u_m_px: float,
+    fx_guess_px: float,
+    settings: EdgeSettings | None = None,
+    source: str | None = None,
+):
+    """Edges and observations of a whole session.
+
+    image: (N, P) captures, PNG samples (uint8/uint16) or float full scale;
+    stripe_of_row, pan_deg_of_row: (N,); reference_row_of_stripe: stripe ->
+    row of its reference capture; fx_guess_px: nominal focal length / pixel
+    pitch. `source` (the captures file) names the file in LinecalErrors.
+
+    Returns (edges, observations), column dicts of numpy arrays:
+    edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
+    theta_deg, theta_nearest_deg, n_obs, reason;
+    observations: row, stripe, edge, pan_deg, u_px, u_pixel_px, polarity,
+    contrast, width_px, fit_rms (one per tracked detection).
+    """
+    st = settings or EdgeSettings()
+    img = np.asarray(image)
+    img = to_linear(img) if img.dtype.kind in "ui" else img.astype(float)
+    stripe_of_row = np.asarray(stripe_of_row, dtype=np.int64)
+    pan_deg_of_row = np.asarray(pan_deg_of_row, dtype=float)
+    if (
+        img.ndim != 2
+        or stripe_of_row.shape != (img.shape[0],)
+        or pan_deg_of_row.shape != (img.shape[0],)
+    ):
+        raise ValueError("image must be (N, P) with one stripe and pan per row")
+    obs_parts: list[dict] = []
+    edge_parts: list[dict] = []
+    for stripe in np.unique(stripe_of_row):
+        rows = np.flatnonzero(stripe_of_row == stripe)
+        ref_row = int(reference_row_of_stripe[int(stripe)])
+        ref_cap = np.flatnonzero(rows == ref_row)
+        if ref_cap.size != 1:
+            raise ValueError(f"reference row {ref_row} is not a capture of stripe {stripe}")
+        obs, edges = _extract_stripe(
+            img[rows],
+            rows,
+            int(stripe),
+            pan_deg_of_row[rows],
+            int(ref_cap[0]),
+            u_m_px,
+            fx_guess_px,
+            st,
+            source,
+        )
+        obs_parts.append(obs)
+        edge_parts.append(edges)
+    return _concat(edge_parts, _EDGE_COLUMNS), _concat(obs_parts, _OBS_COLUMNS)
+
+
+def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, source):
+    """Observations and edges of one stripe's sweep (img: its captures)."""
+    where = f"stripe {stripe} (rows {rows.min()}-{rows.max()})"
+    clipped = np.mean(img >= st.saturation_level)
+    if clipped > st.saturated_fraction:
+        raise LinecalError(
+            source,
+            f"{where} is saturated: {100 * clipped:.0f} % of its samples are at full scale",
+            "reduce exposure time, gain or illumination and capture the stripe again",
+        )
+    smooth = gaussian_filter1d(img, 2.0, axis=1, mode="nearest")
+    span = float(np.median(np.ptp(smooth, axis=1)))
+    if span < st.min_contrast:
+        level = float(np.mean(img))
+        kind = "black" if level < 0.1 else "uniform"
+        raise LinecalError(
+            source,
+            f"{where} is {kind}: no contrast (mean level {level:.3f}, median row span "
+            f"{span:.4f} of full scale, below min_contrast {st.min_contrast:g})",
+            "check illumination, exposure and lens cap, and that the line is on the striped board",
+        )
+    det = detect_edges(img, st)
+    ok = det["status"] == FIT_OK
+    n_ref = int(np.sum(ok & (det["row"] == ref)))
+    if n_ref < st.min_reference_edges:
+        found = "no edges" if n_ref == 0 else f"only {n_ref} edge{'s' * (n_ref > 1)}"
+        rejected = np.bincount(det["status"][~ok & (det["row"] == ref)], minlength=len(FIT_STATUS))
+        why = ", ".join(f"{n} {FIT_STATUS[code]}" for code, n in enumerate(rejected) if n)
+        if why:
+            why = f" ({rejected.sum()} candidates rejected: {why})"
+        raise LinecalError(
+            source,
+            f"{where}: {found} found in the reference capture (row {rows[ref]}){why}; "
+            f"at least {st.min_reference_edges} are needed",
+            "align the line on the board's stripes, focus the lens, and set the exposure "
+            "so that white is well below full scale and black well above zero",
+        )
+    det = {k: v[ok] for k, v in det.items()}
+    edge, edge_pol, edge_in_ref = track_stripe(
+        det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st
+    )
+    n_edges = edge_pol.size
+    pan_rel = pan_deg - pan_deg[ref]
+    theta, theta_nearest, reason = crossings(
+        edge, pan_rel[det["row"]], det["u_px"], det["u_pixel_px"], n_edges, u_m_px, st
+    )
+    if not np.any(edge_in_ref & np.isfinite(theta)):
+        raise LinecalError(
+            source,
+            f"{where}: no edge of the reference capture reaches the image centre u_m = "
+            f"{u_m_px:g} px during the sweep (pan {pan_rel.min():+.4f} to "
+            f"{pan_rel.max():+.4f} deg from the reference)",
+            "sweep the turntable far enough that the stripe's edges cross the image centre, "
+            "and check the reference flags in turntable.vnl",
+        )
+    t = edge >= 0
+    order = np.lexsort((pan_deg[det["row"][t]], edge[t]))
+    sel = np.flatnonzero(t)[order]
+    obs = {
+        "row": rows[det["row"][sel]],
+        "stripe": np.full(sel.size, stripe, dtype=np.int64),
+        "edge": edge[sel],
+        "pan_deg": pan_deg[det["row"][sel]],
+        **{
+            k: det[k][sel]
+            for k in ("u_px", "u_pixel_px", "polarity", "contrast", "width_px", "fit_rms")
+        },
+    }
+    at_ref = t & (det["row"] == ref)
+    u_ref = np.full(n_edges, np.nan)
+    u_ref_pixel = np.full(n_edges, np.nan)
+    u_ref[edge[at_ref]] = det["u_px"][at_ref]
+    u_ref_pixel[edge[at_ref]] = det["u_pixel_px"][at_ref]
+    edges = {
+        "stripe": np.full(n_edges, stripe, dtype=np.int64),
+        "edge": np.arange(n_edges),
+        "polarity": edge_pol,
+        "in_reference": edge_in_ref,
+        "u_ref_px": u_ref,
+        "u_ref_pixel_px": u_ref_pixel,
+        "theta_deg": theta,
+        "theta_nearest_deg": theta_nearest,
+        "n_obs": np.bincount(edge[t], minlength=n_edges),
+        "reason": reason,
+    }
+    return obs, edges
+
+
+def _concat(parts, columns):
+    return {c: np.concatenate([p[c] for p in parts]) for c in columns}

@@ -1,0 +1,222 @@
+"""Edge extraction, tracking and crossings on rendered captures.
+
+Proves: the sub-pixel fit recovers noise-free rendered edges exactly (its model
+is the renderer's); at realistic noise (full well 10000 e-, read noise 3 e-,
+8-bit ADC, blur 0.8-1.2 px) its RMS error is ~0.024-0.037 px (the Cramer-Rao
+bound of the 5-parameter model over a +-8 px window) while the pixel-level
+variant's is ~0.29 px; under 30 % vignetting plus a local illumination ripple
+the mean signed error of each polarity on each half of the sensor stays below
+0.003 px (measured <= 0.002). On a synthetic sweep (u = u0 + fx tan(a_k - pan),
+pan step 0.0258 deg, fx 1650, fx_guess 1875, rows shuffled) every track follows
+one true edge, ids follow the board, the interpolated crossing is ~0.02 pan
+step RMS from the truth and the nearest-capture crossing ~0.16 step. Bad
+stripes raise LinecalErrors naming the captures file.
+"""
+
+import numpy as np
+import pytest
+
+from linecal.edges import FIT_OK, EdgeSettings, detect_edges, extract_session
+from linecal.errors import LinecalError
+from linecal.render import expose, render_stripe, to_linear
+
+PIXELS = 1436
+U_M = 717.5
+u = np.arange(PIXELS)
+BLACK, WHITE = 0.05, 0.8
+
+
+def random_rows(rng, rows, pixels=PIXELS, n_edges=60):
+    """Edges at random sub-pixel positions, 15-40 px apart."""
+    gaps = rng.uniform(15, 40, (rows, n_edges))
+    edges = rng.uniform(-10, 10, (rows, 1)) + np.cumsum(gaps, axis=1)
+    reflectance = np.where(np.arange(n_edges + 1) % 2 == 0, BLACK, WHITE)
+    return edges, reflectance
+
+
+def errors_vs_truth(det, edges):
+    """Signed sub-pixel and pixel-level errors of the accepted detections, and their truth."""
+    ok = det["status"] == FIT_OK
+    truth = edges[det["row"][ok]]
+    nearest = np.argmin(np.abs(truth - det["u_pixel_px"][ok, None]), axis=1)
+    true_u = truth[np.arange(nearest.size), nearest]
+    return det["u_px"][ok] - true_u, det["u_pixel_px"][ok] - true_u, true_u, det["polarity"][ok]
+
+
+def noisy(signal, rng):
+    return to_linear(expose(signal, rng, full_well_e=10000, read_noise_e=3, adc_bits=8, png_bits=8))
+
+
+@pytest.mark.parametrize("blur", [0.3, 1.0, 2.0])
+def test_noise_free_edges_are_exact(blur):
+    rng = np.random.default_rng(4)
+    edges, refl = random_rows(rng, 20, pixels=600, n_edges=25)
+    gain = 0.9 * (1 + 0.3 * (np.arange(600) - 300) / 300)  # a linear gain is in the model
+    det = detect_edges(render_stripe(edges, refl, gain, blur, 600))
+    err, _, _, _ = errors_vs_truth(det, edges)
+    assert err.size == np.sum((edges > 8) & (edges < 600 - 9))
+    assert np.abs(err).max() < 3e-3  # measured: 3e-8 (0.3, 1.0), 1.8e-3 at 2.0 (neighbour tails)
+
+
+@pytest.mark.parametrize(("blur", "rms_measured"), [(0.8, 0.024), (1.0, 0.030), (1.2, 0.037)])
+def test_subpixel_accuracy_at_realistic_noise(blur, rms_measured):
+    rng = np.random.default_rng(5)
+    edges, refl = random_rows(rng, 300)
+    det = detect_edges(noisy(render_stripe(edges, refl, 0.9, blur, PIXELS), rng))
+    err, err_pixel, _, _ = errors_vs_truth(det, edges)
+    inside = np.sum((edges > 8) & (edges < PIXELS - 9))
+    assert err.size >= 0.99 * inside
+    rms = np.sqrt(np.mean(err**2))
+    rms_pixel = np.sqrt(np.mean(err_pixel**2))
+    assert rms == pytest.approx(rms_measured, rel=0.2)
+    assert rms < 0.05
+    assert 0.27 < rms_pixel < 0.31  # uniform rounding error: 1 / sqrt(12)
+    assert rms_pixel > 6 * rms
+
+
+def test_subpixel_bias_under_vignetting():
+    rng = np.random.default_rng(6)
+    edges, refl = random_rows(rng, 400)
+    gain = 0.9 * (1 - 0.3 * ((u - U_M) / U_M) ** 2) * (1 + 0.05 * np.sin(2 * np.pi * u / 150))
+    det = detect_edges(noisy(render_stripe(edges, refl, gain, 1.0, PIXELS), rng))
+    err, _, true_u, polarity = errors_vs_truth(det, edges)
+    groups = [(polarity == q) & ((true_u > U_M) == side) for q in (1, -1) for side in (0, 1)]
+    bias = np.array([err[g].mean() for g in groups])
+    assert np.abs(bias).max() < 0.003  # measured: 0.0014
+    assert np.sqrt(np.mean(err**2)) < 0.05
+    assert np.all(
+        (det["width_px"][det["status"] == FIT_OK] > 0.7)
+        & (det["width_px"][det["status"] == FIT_OK] < 1.3)
+    )
+
+
+# --------------------------------------------------------------------------- sweep
+
+FX, U0, DISTANCE_MM, PAN_STEP = 1650.0, 725.0, 600.0, 0.0258
+
+
+def sweep(rng, pan_limit=24.0, exposure=0.9, board_mm=400.0):
+    """A stripe swept by the turntable: rows shuffled, pans offset by 3 deg."""
+    seg = np.array([10, 20, 30, 10, 30, 20, 10, 20, 30, 10, 30, 20] * 2)
+    half = np.cumsum(seg)
+    x_mm = np.r_[-half[::-1], 0, half]
+    x_mm = x_mm[np.abs(x_mm) <= board_mm]
+    angle = np.arctan(x_mm / DISTANCE_MM)
+    refl = np.where(np.arange(angle.size + 1) % 2 == 0, BLACK, WHITE)
+    n = round(pan_limit / PAN_STEP)
+    pans = np.arange(-n, n + 1) * PAN_STEP
+    rel = angle[None, :] - np.radians(pans)[:, None]
+    u_true = U0 + FX * np.tan(np.clip(rel, -1.4, 1.4))
+    gain = exposure * (1 - 0.3 * ((u - U_M) / U_M) ** 2)
+    img = noisy(render_stripe(u_true, refl, gain, 1.0, PIXELS), rng)
+    perm = rng.permutation(pans.size)
+    ref_row = int(np.flatnonzero(perm == n)[0])
+    theta_true = np.degrees(angle - np.arctan((U_M - U0) / FX))
+    return img[perm], pans[perm] + 3.0, ref_row, u_true[perm], theta_true
+
+
+def test_tracking_and_crossings():
+    rng = np.random.default_rng(7)
+    img, pan, ref_row, u_true, theta_true = sweep(rng)
+    rows = img.shape[0]
+    edges, obs = extract_session(
+        img,
+        np.ones(rows, int),
+        pan,
+        {1: ref_row},
+        U_M,
+        1875.0,
+        EdgeSettings(),
+        source="captures.png",
+    )
+    # every observation is its nearest true edge; every track follows one true edge
+    truth = u_true[obs["row"]]
+    k = np.argmin(np.abs(truth - obs["u_px"][:, None]), axis=1)
+    assert np.abs(obs["u_px"] - truth[np.arange(k.size), k]).max() < 0.2
+    true_of_edge = {}
+    for e in edges["edge"]:
+        ks = np.unique(k[obs["edge"] == e])
+        assert ks.size == 1, f"edge {e} follows true edges {ks}"
+        true_of_edge[e] = ks[0]
+    t = np.array([true_of_edge[e] for e in edges["edge"]])
+    assert np.all(np.diff(t) > 0)  # ids follow the board, one track per true edge
+    assert t.size == theta_true.size  # edges entering during the sweep are tracked too
+    # ids increase with u within every capture
+    order = np.lexsort((obs["u_px"], obs["row"]))
+    same = obs["row"][order][1:] == obs["row"][order][:-1]
+    assert np.all(np.diff(obs["edge"][order])[same] > 0)
+    assert np.all(obs["polarity"] == edges["polarity"][obs["edge"]])
+    # the reference capture's edges
+    ref = edges["in_reference"]
+    assert ref.sum() == np.sum((u_true[ref_row] > 8) & (u_true[ref_row] < PIXELS - 9))
+    assert np.abs(edges["u_ref_px"][ref] - u_true[ref_row][t[ref]]).max() < 0.15
+    assert np.all(np.isnan(edges["u_ref_px"][~ref]))
+    # crossings
+    err = edges["theta_deg"][ref] - theta_true[t[ref]]
+    err_nearest = edges["theta_nearest_deg"][ref] - theta_true[t[ref]]
+    assert np.all(np.isfinite(err)) and np.all(np.isfinite(err_nearest))
+    rms = np.sqrt(np.mean(err**2)) / PAN_STEP
+    rms_nearest = np.sqrt(np.mean(err_nearest**2)) / PAN_STEP
+    assert rms < 0.05  # measured: 0.020 pan steps (0.0005 deg)
+    assert 0.08 < rms_nearest < 0.6  # measured: 0.16 pan steps (0.004 deg)
+    assert rms_nearest > 4 * rms
+    never = np.isnan(edges["theta_deg"])
+    assert np.all(edges["reason"][~never] == "ok")
+    assert set(edges["reason"][never]) <= {"never_near_u_m", "one_side_of_u_m"}
+
+
+def test_reference_edges_never_reaching_centre():
+    rng = np.random.default_rng(8)
+    img, pan, ref_row, _, _ = sweep(rng, pan_limit=0.1)
+    with pytest.raises(LinecalError, match=r"captures\.png.*reaches the image centre"):
+        extract_session(
+            img, np.ones(img.shape[0], int), pan, {1: ref_row}, 711.0, 1875.0, source="captures.png"
+        )
+
+
+# --------------------------------------------------------------------------- bad stripes
+
+
+def stripe_rows(rng, exposure, edges_px=(200.0, 500.0, 900.0, 1200.0), rows=20, blur=1.0):
+    edges = np.tile(np.asarray(edges_px), (rows, 1)) - np.linspace(0, 5, rows)[:, None]
+    refl = np.where(np.arange(len(edges_px) + 1) % 2 == 0, BLACK, WHITE)
+    img = noisy(render_stripe(edges, refl, exposure, blur, PIXELS), rng)
+    return img, np.full(rows, 2), np.linspace(0, 0.1, rows), {2: 0}
+
+
+@pytest.mark.parametrize(
+    ("exposure", "edges_px", "message"),
+    [
+        (3.0, (100.0, 700.0, 740.0, 1336.0), r"stripe 2 .* is saturated: 8\d %"),
+        (
+            3.0,
+            (200.0, 500.0, 900.0, 1200.0),
+            r"no edges found .*\(4 candidates rejected: 4 clipped\)",
+        ),
+        (0.002, (200.0, 500.0, 900.0, 1200.0), r"stripe 2 .* is black: no contrast"),
+        (0.9, (300.0, 900.0), r"only 2 edges found in the reference capture \(row 0\)"),
+        (0.9, (3.0, 1433.0), r"no edges found in the reference capture"),
+    ],
+)
+def test_bad_stripes_raise(exposure, edges_px, message):
+    img, stripe, pan, ref = stripe_rows(np.random.default_rng(9), exposure, edges_px)
+    with pytest.raises(LinecalError, match=message) as info:
+        extract_session(img, stripe, pan, ref, U_M, 1875.0, source="data/6mm/s01/captures.png")
+    assert info.value.path == "data/6mm/s01/captures.png"
+    assert str(info.value).startswith("data/6mm/s01/captures.png: ")
+    assert "Fix: " in str(info.value)
+
+
+def test_deterministic():
+    rng = np.random.default_rng(10)
+    edges, refl = random_rows(rng, 20)
+    img = noisy(render_stripe(edges, refl, 0.9, 1.0, PIXELS), rng)
+    a, b = detect_edges(img), detect_edges(img)
+    assert all(np.array_equal(a[k], b[k], equal_nan=True) for k in a)
+
+
+def test_settings_from_mapping():
+    assert EdgeSettings.from_mapping({"window_half_px": 6}).window_half_px == 6
+    assert EdgeSettings.from_mapping(None) == EdgeSettings()
+    with pytest.raises(ValueError, match="window_half"):
+        EdgeSettings.from_mapping({"window_half": 6})

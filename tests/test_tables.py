@@ -1,0 +1,367 @@
+"""Tables 4 and 5 (linecal.tables) and the table stage (scripts/make_tables.py).
+
+Proves:
+- eq. 17 on hand values, sign of the mean kept;
+- the paper's own Table 1 (reference/zhou2017_table1.csv), fed to
+  make_tables.py by hand as a subprocess, gives the paper's Table 4 and the
+  focal-length and principal-point rows of Table 5 to printed precision (the
+  distortion row follows a documented reading that the paper's numbers do not
+  pin down; it is checked on a hand case only);
+- workflow mode on hand-written calibration.yaml files: Table 1 order
+  (nominal focal length, lens, session), Tables 2 and 3 are the chosen
+  session's histories, accuracy_vs_truth equals hand-computed differences;
+- bad input (a malformed CSV, a broken calibration.yaml, mixed sensors, one
+  session per lens) is a LinecalError naming the file, and nothing is written;
+- output is deterministic.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import make_tables
+import pytest
+import yaml
+
+from linecal.errors import LinecalError
+from linecal.tables import format_csv, format_markdown, rsd_pct, table4, table5, write_texts
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "make_tables.py"
+TABLE1 = REPO / "reference" / "zhou2017_table1.csv"
+
+
+def read_csv(path):
+    lines = Path(path).read_text().splitlines()
+    cols = lines[0].split(",")
+    return [dict(zip(cols, line.split(","), strict=True)) for line in lines[1:]]
+
+
+def test_rsd_hand():
+    assert rsd_pct([1.0, 2.0, 3.0]) == pytest.approx(50.0, rel=1e-14)  # S = 1 (n - 1), mean 2
+    assert rsd_pct([-1.0, -2.0, -3.0]) == pytest.approx(-50.0, rel=1e-14)
+    with pytest.raises(LinecalError, match="at least 2"):
+        rsd_pct([1.0])
+
+
+def test_paper_tables_4_and_5_by_hand(tmp_path):
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(SCRIPT),
+            "--table1",
+            str(TABLE1),
+            "--out",
+            str(out),
+            "--pixel-pitch-um",
+            "3.2",
+            "--pixels",
+            "1436",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        "table4.csv",
+        "table4.md",
+        "table5.csv",
+        "table5.md",
+    ]
+    t4 = {row["lens"]: row for row in read_csv(out / "table4.csv")}
+    paper4 = {  # Table 4, as printed: fx, u0 (3 decimals), k1, k2 (3 significant digits)
+        "6mm": (0.044, 0.062, -2.29, 8.22),
+        "8mm": (0.045, 0.070, -6.10, 7.99),
+        "16mm": (0.033, 0.092, -35.1, 32.6),
+    }
+    assert list(t4) == ["6mm", "8mm", "16mm"]
+    for lens, (fx, u0, k1, k2) in paper4.items():
+        row = t4[lens]
+        assert round(float(row["fx_rsd_pct"]), 3) == fx, lens
+        assert round(float(row["u0_rsd_pct"]), 3) == u0, lens
+        assert float(f"{float(row['k1_rsd_pct']):.3g}") == k1, lens
+        assert float(f"{float(row['k2_rsd_pct']):.3g}") == k2, lens
+    t5 = {row["lens"]: row for row in read_csv(out / "table5.csv")}
+    paper5 = {"6mm": (2.3, 1.6), "8mm": (3.0, 1.9), "16mm": (4.4, 2.9)}  # focal, principal point
+    for lens, (focal, pp) in paper5.items():
+        assert round(float(t5[lens]["focal_um"]), 1) == focal, lens
+        assert round(float(t5[lens]["principal_point_um"]), 1) == pp, lens
+    md = (out / "table4.md").read_text()
+    assert md.startswith("### Table 4") and "| 8mm | 0.0450 | 0.0702 | -6.10 | 7.99 |" in md
+
+
+def test_table5_distortion_hand_case():
+    # field x in [0, 500/1000] (u0 = -0.5, 500 px): far end x = 0.5; s_k1 = sqrt(0.02), s_k2 = 0
+    rows = [
+        {"lens": "L", "session": s, "fx_px": 1000.0, "u0_px": -0.5, "k1": k1, "k2": 0.0}
+        for s, k1 in [("a", 0.1), ("b", 0.3)]
+    ]
+    (row,) = table5(rows, {"L": (2.0, 500)})
+    assert row["distortion_um"] == pytest.approx(1000 * 0.02**0.5 * 0.5**3 * 2.0, rel=1e-12)
+    assert row["focal_um"] == 0.0 and row["principal_point_um"] == 0.0
+
+
+def test_one_session_per_lens_is_an_error():
+    rows = [{"lens": "6mm", "session": "1", "fx_px": 1.0, "u0_px": 1.0, "k1": 1.0, "k2": 1.0}]
+    with pytest.raises(LinecalError, match="only 1 session"):
+        table4(rows)
+
+
+def test_formats_deterministic():
+    cols = ["lens", "a", "n", "ok"]
+    rows = [{"lens": "6mm", "a": 1 / 3, "n": 4, "ok": True}]
+    assert format_csv(cols, rows) == "lens,a,n,ok\n6mm,0.3333333333,4,true\n"
+    md = format_markdown("T", cols, rows, {"a": "sig3"})
+    assert md == "### T\n\n| lens | a | n | ok |\n|---|---:|---:|---|\n| 6mm | 0.333 | 4 | yes |\n"
+
+
+def test_write_texts_all_or_nothing(tmp_path):
+    with pytest.raises(TypeError):
+        write_texts({tmp_path / "a.csv": "fine\n", tmp_path / "b.csv": 12345})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_malformed_csv_names_the_file_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text(
+        "lens,session,fx_px,u0_px,k1\n6mm,1,1654.0,801.0,-0.09\n6mm,2,1654.1,800.4,-0.1\n"
+    )
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(SCRIPT),
+            "--table1",
+            str(bad),
+            "--out",
+            str(out),
+            "--pixel-pitch-um",
+            "3.2",
+            "--pixels",
+            "1436",
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 1 and str(bad) in r.stderr and "k2" in r.stderr
+    assert not out.exists()
+    bad.write_text(
+        "lens,session,fx_px,u0_px,k1,k2\n6mm,1,1654.0,801.0,-0.09,0.2\n6mm,2,abc,800.4,-0.1,0.2\n"
+    )
+    with pytest.raises(LinecalError, match="line 3, column fx_px") as e:
+        make_tables.run(out, table1_csv=bad, pixel_pitch_um=3.2, pixels=1436)
+    assert e.value.path == str(bad)
+    assert not out.exists()
+
+
+def calibration(
+    session_path, lens, session, focal_mm, fx, u0, k1, k2, t0, truth=None, pitch=3.2, pixels=1436
+):
+    """A calibration.yaml of format 1 as the solve stage writes it (short histories)."""
+    doc = {
+        "format": 1,
+        "session_path": session_path,
+        "lens": lens,
+        "session": session,
+        "nominal_focal_length_mm": focal_mm,
+        "source": "synthetic",
+        "sensor": {"pixels": pixels, "pixel_pitch_um": pitch, "image_center_px": 717.5},
+        "paper": {
+            "fx_px": fx,
+            "u0_px": u0,
+            "k1": k1,
+            "k2": k2,
+            "tan_theta0": t0,
+            "converged": True,
+            "iterations": 1,
+            "message": "",
+            "n_edges": 100,
+            "history": {
+                "intrinsics": [
+                    {"iteration": 0, "fx_px": fx - 2.0, "tan_theta0": t0 + 0.001, "u0_px": u0 - 9},
+                    {"iteration": 1, "fx_px": fx - 1.0, "tan_theta0": t0, "u0_px": u0 - 8},
+                ],
+                "joint": [
+                    {"iteration": 0, "fx_px": fx - 1.0, "u0_px": u0 - 8, "k1": 0.0, "k2": 0.0},
+                    {"iteration": 1, "fx_px": fx, "u0_px": u0, "k1": k1, "k2": k2},
+                ],
+            },
+        },
+        "applicability": {"alpha_deg": 0.0129, "beta_deg": 0.03, "ok": True},
+    }
+    if truth is not None:
+        doc["truth"] = dict(zip(["fx_px", "u0_px", "k1", "k2", "tan_theta0"], truth, strict=True))
+    return doc
+
+
+def write_calibrations(tmp_path, docs):
+    """calibration.yaml files under results/, and each truth as data/<session_path>/truth.yaml."""
+    paths = []
+    for i, doc in enumerate(docs):
+        doc = dict(doc)
+        truth = doc.pop("truth", None)
+        p = tmp_path / "results" / f"c{i}" / "calibration.yaml"
+        p.parent.mkdir(parents=True)
+        p.write_text(yaml.safe_dump(doc, sort_keys=False))
+        paths.append(p)
+        if truth is not None:
+            t = tmp_path / "data" / doc["session_path"] / "truth.yaml"
+            t.parent.mkdir(parents=True)
+            intrinsics = {k: truth[k] for k in ("fx_px", "u0_px", "k1", "k2")}
+            t.write_text(
+                yaml.safe_dump({"intrinsics": intrinsics, "tan_theta0": truth["tan_theta0"]})
+            )
+    return paths
+
+
+DOCS = [  # deliberately out of order; "16mm" sorts before "6mm" as a string
+    calibration("synthetic/16mm/s02", "16mm", "s02", 16.0, 4212.0, 986.0, -0.007, 0.08, -0.064),
+    calibration(
+        "synthetic/06mm/s02",
+        "6mm",
+        "s02",
+        6.0,
+        1654.0,
+        800.5,
+        -0.097,
+        0.24,
+        -0.050,
+        truth=(1653.6, 801.0, -0.0983, 0.2418, -0.0505),
+    ),
+    calibration(
+        "synthetic/16mm/s01",
+        "16mm",
+        "s01",
+        16.0,
+        4211.0,
+        985.0,
+        -0.008,
+        0.07,
+        -0.063,
+        truth=(4211.4, 985.6, -0.0072, 0.0804, -0.0637),
+    ),
+    calibration("synthetic/06mm/s01", "6mm", "s01", 6.0, 1653.0, 801.5, -0.099, 0.25, -0.051),
+]
+
+
+def test_workflow_mode(tmp_path):
+    paths = write_calibrations(tmp_path, DOCS)
+    out = tmp_path / "tables"
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(SCRIPT),
+            "--calibration",
+            *map(str, paths),
+            "--out",
+            str(out),
+            "--truth-dir",
+            str(tmp_path / "data"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(
+        f"{t}.{e}"
+        for t in ["table1", "table2", "table3", "table4", "table5", "accuracy_vs_truth"]
+        for e in ["csv", "md"]
+    )
+    t1 = read_csv(out / "table1.csv")
+    assert [(r["lens"], r["session"]) for r in t1] == [
+        ("6mm", "s01"),
+        ("6mm", "s02"),
+        ("16mm", "s01"),
+        ("16mm", "s02"),
+    ]
+    assert list(t1[0]) == ["lens", "session", "fx_px", "u0_px", "k1", "k2"]
+    assert float(t1[2]["fx_px"]) == 4211.0 and float(t1[0]["k2"]) == 0.25
+    # Tables 2 and 3 default to the first session_path in sorted order: synthetic/06mm/s01
+    t2 = read_csv(out / "table2.csv")
+    assert list(t2[0]) == ["iteration", "fx_px", "tan_theta0", "u0_px"]
+    assert [(int(r["iteration"]), float(r["fx_px"]), float(r["u0_px"])) for r in t2] == [
+        (0, 1651.0, 792.5),
+        (1, 1652.0, 793.5),
+    ]
+    assert float(t2[0]["tan_theta0"]) == pytest.approx(-0.050)
+    t3 = read_csv(out / "table3.csv")
+    assert list(t3[0]) == ["iteration", "fx_px", "u0_px", "k1", "k2"]
+    assert [float(r["k1"]) for r in t3] == [0.0, -0.099]
+    t4 = read_csv(out / "table4.csv")
+    assert [r["lens"] for r in t4] == ["6mm", "16mm"]
+    assert float(t4[0]["fx_rsd_pct"]) == pytest.approx(rsd_pct([1653.0, 1654.0]), rel=1e-9)
+    acc = read_csv(out / "accuracy_vs_truth.csv")
+    assert [(r["lens"], r["session"], r["path"]) for r in acc] == [
+        ("6mm", "s02", "synthetic/06mm/s02"),
+        ("16mm", "s01", "synthetic/16mm/s01"),
+    ]
+    hand = [  # estimate minus truth, by hand
+        {
+            "fx_err_px": 0.4,
+            "u0_err_px": -0.5,
+            "k1_err": 0.0013,
+            "k2_err": -0.0018,
+            "tan_theta0_err": 0.0005,
+            "fx_err_um": 1.28,
+            "u0_err_um": -1.6,
+        },
+        {
+            "fx_err_px": -0.4,
+            "u0_err_px": -0.6,
+            "k1_err": -0.0008,
+            "k2_err": -0.0104,
+            "tan_theta0_err": 0.0007,
+            "fx_err_um": -1.28,
+            "u0_err_um": -1.92,
+        },
+    ]
+    for row, want in zip(acc, hand, strict=True):
+        for k, v in want.items():
+            assert float(row[k]) == pytest.approx(v, abs=1e-9), k
+    # --iteration-session picks another session; the output is byte-identical on a rerun
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    truths = {
+        sp: tmp_path / "data" / sp / "truth.yaml"
+        for sp in ("synthetic/06mm/s02", "synthetic/16mm/s01")
+    }
+    make_tables.run(out, calibrations=paths, iteration_session="synthetic/16mm/s02", truths=truths)
+    assert [float(r["fx_px"]) for r in read_csv(out / "table3.csv")] == [4211.0, 4212.0]
+    make_tables.run(out, calibrations=paths, truths=truths)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_workflow_without_truth_has_no_accuracy_table(tmp_path):
+    docs = [d for d in DOCS if "truth" not in d]
+    docs += [
+        calibration("real/06mm/s03", "6mm", "s03", 6.0, 1653.5, 801.0, -0.098, 0.24, -0.05),
+        calibration("real/16mm/s03", "16mm", "s03", 16.0, 4211.5, 985.5, -0.007, 0.08, -0.06),
+    ]
+    paths = write_calibrations(tmp_path, docs)
+    written = make_tables.run(tmp_path / "t", calibrations=paths)
+    assert "accuracy_vs_truth.csv" not in {p.name for p in written}
+    assert len(written) == 10
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (lambda d: d["paper"].pop("k2"), "no paper.k2"),
+        (lambda d: d["sensor"].update(pixel_pitch_um=5.5), "different lens names"),
+        (lambda d: d["paper"]["history"]["joint"][1].update(k1="x"), "joint\\[1\\].k1"),
+        (lambda d: d.update(format=2), "format 1"),
+    ],
+)
+def test_bad_calibration_names_the_file_and_writes_nothing(tmp_path, change, match):
+    docs = yaml.safe_load(yaml.safe_dump(DOCS))
+    change(docs[3])
+    paths = write_calibrations(tmp_path, docs)
+    out = tmp_path / "tables"
+    with pytest.raises(LinecalError, match=match) as e:
+        make_tables.run(out, calibrations=paths)
+    assert str(paths[3]) in str(e.value)  # mixed sensors: both files are named
+    assert not out.exists()
