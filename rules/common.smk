@@ -11,10 +11,20 @@ sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))
 
 from linecal import session as linecal_session  # noqa: E402
 
+def coerce_booleans(cfg, keys=("simulate",)):
+    """`--config simulate=false` arrives as the string 'false': make it a boolean."""
+    words = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
+    for key in keys:
+        value = cfg.get(key)
+        if isinstance(value, str) and value.strip().lower() in words:
+            cfg[key] = words[value.strip().lower()]
+
+
+coerce_booleans(config)
 validate(config, "../schemas/config.schema.yaml")
 
-DATA = config["data_dir"].rstrip("/") or "."
-RESULTS = config["results_dir"].rstrip("/")
+DATA = str(Path(config["data_dir"]))
+RESULTS = str(Path(config["results_dir"]))
 SIM = config["simulation"]
 SIM_FOLDER = SIM["folder"]
 ENV = "../env/linecal.yaml"
@@ -87,14 +97,14 @@ def calibration_files():
     return [f"{RESULTS}/sessions/{s}/calibration.yaml" for s in SESSIONS]
 
 
-def truth_files():
-    """truth.yaml of every synthetic session (made here or found in the data)."""
+def truth_sessions():
+    """Sessions with a truth.yaml (synthetic: made here or found in the data)."""
     made = set(SYNTHETIC)
-    return [
-        f"{DATA}/{s}/truth.yaml"
-        for s in SESSIONS
-        if s in made or Path(f"{DATA}/{s}/truth.yaml").exists()
-    ]
+    return [s for s in SESSIONS if s in made or Path(f"{DATA}/{s}/truth.yaml").exists()]
+
+
+def truth_files():
+    return [f"{DATA}/{s}/truth.yaml" for s in truth_sessions()]
 
 
 TABLES = ["table1", "table2", "table3", "table4", "table5"]

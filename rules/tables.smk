@@ -9,8 +9,7 @@ rule tables:
     conda:
         ENV
     params:
-        out_dir=f"{RESULTS}/tables",
-        data_dir=DATA,
+        truth_sessions=truth_sessions(),
         iteration_session=iteration_tables_session(),
     script:
         "../scripts/make_tables.py"

@@ -203,8 +203,20 @@ def _sensor_by_lens(cals: Sequence[dict]) -> dict[str, tuple[float, int]]:
 
 
 def _paper_tables(rows: list[dict], sensors: dict, where) -> list[Table]:
+    """Tables 4 and 5 over the lenses with at least two sessions (eq. 17 needs two)."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["lens"]] = counts.get(r["lens"], 0) + 1
+    single = [lens for lens, n in counts.items() if n < 2]
+    if single:
+        print(
+            f"make_tables: Tables 4-5 leave out {', '.join(single)}: one session only "
+            "(a relative standard deviation needs two)",
+            file=sys.stderr,
+        )
+    rows = [r for r in rows if counts[r["lens"]] >= 2]
     try:
-        t4, t5 = table4(rows), table5(rows, sensors)
+        t4, t5 = (table4(rows), table5(rows, sensors)) if rows else ([], [])
     except LinecalError as e:
         raise LinecalError(where, e.problem, e.fix) from e
     return [
@@ -399,8 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def snakemake_main(smk) -> int:
-    data_dir = Path(smk.params.data_dir)
-    truths = {Path(t).parent.relative_to(data_dir).as_posix(): t for t in smk.input.truths}
+    truths = dict(zip(smk.params.truth_sessions, smk.input.truths, strict=True))
     stage.start("tables", stage.snakemake_log(smk))
     return stage.main_guard(
         lambda: run(

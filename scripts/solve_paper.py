@@ -37,8 +37,15 @@ def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log
     u_m = float(meta["sensor"]["image_center_px"])
     log.info("%d edges (%s variant), u_m = %.2f px", int(use.sum()), edges_variant, u_m)
     sol = paper.solve_paper(u_px, theta_rad, u_m, paper.PaperSettings.from_mapping(solver))
-    for row in sol.joint_history:
-        log.info("round %(iteration)d: fx %(fx_px).2f u0 %(u0_px).2f k1 %(k1).5f k2 %(k2).5f", row)
+    for r in sol.joint_history:
+        log.info(
+            "Section 2.4 round %d: fx %.3f u0 %.3f k1 %.5f k2 %.5f",
+            r.iteration,
+            r.fx_px,
+            r.u0_px,
+            r.k1,
+            r.k2,
+        )
     if not sol.converged:
         raise LinecalError(
             edges_vnl,
