@@ -13,6 +13,8 @@
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
+#       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
+#     failed/<session path>/<stage>.yaml   the failure record of a failed stage
 #     logs/<rule>/...                 one log per job
 
 
@@ -29,6 +31,10 @@ include: "rules/simulate.smk"
 include: "rules/edges.smk"
 include: "rules/solve.smk"
 include: "rules/tables.smk"
+
+
+onerror:
+    tables_after_failure()
 
 
 rule all:

@@ -7,13 +7,21 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
-sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))
+sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))  # linecal, make_tables
 
 from linecal import session as linecal_session  # noqa: E402
 
+
 def coerce_booleans(cfg, keys=("simulate",)):
     """`--config simulate=false` arrives as the string 'false': make it a boolean."""
-    words = {"true": True, "yes": True, "1": True, "false": False, "no": False, "0": False}
+    words = {
+        "true": True,
+        "yes": True,
+        "1": True,
+        "false": False,
+        "no": False,
+        "0": False,
+    }
     for key in keys:
         value = cfg.get(key)
         if isinstance(value, str) and value.strip().lower() in words:
@@ -111,7 +119,9 @@ TABLES = ["table1", "table2", "table3", "table4", "table5"]
 
 
 def table_files_names():
-    names = TABLES + (["accuracy_vs_truth"] if truth_files() else [])
+    names = (
+        TABLES + ["failed_sessions"] + (["accuracy_vs_truth"] if truth_files() else [])
+    )
     return [f"{n}.{ext}" for n in names for ext in ("csv", "md")]
 
 
@@ -126,3 +136,56 @@ def final_outputs():
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     return calibration_files() + table_files()
+
+
+def tables_after_failure():
+    """onerror: build the tables from the sessions that succeeded, list those that did not.
+
+    With `--keep-going` a bad session fails alone; the `tables` rule cannot run
+    (one of its inputs is missing), so this builds the same tables from the
+    calibration.yaml files that exist and writes failed_sessions.{csv,md} with
+    each failure's file, problem and fix (sessions not attempted are listed as
+    not run). Snakemake keeps no metadata for these tables; the next complete
+    run rebuilds them through the rule.
+    """
+    import make_tables
+    from linecal import LinecalError, stage
+
+    done = [
+        s for s in SESSIONS if Path(f"{RESULTS}/sessions/{s}/calibration.yaml").exists()
+    ]
+    failures = stage.read_failures(f"{RESULTS}/failed", SESSIONS)
+    failed = {f["session_path"] for f in failures}
+    failures += [
+        {
+            "session_path": s,
+            "stage": "not run",
+            "file": None,
+            "problem": "not attempted "
+            "(an earlier failure stopped the run; use --keep-going)",
+            "fix": None,
+        }
+        for s in SESSIONS
+        if s not in done and s not in failed
+    ]
+    truths = {s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions() if s in done}
+    chosen = iteration_tables_session()
+    try:
+        (
+            make_tables.run(
+                f"{RESULTS}/tables",
+                calibrations=[f"{RESULTS}/sessions/{s}/calibration.yaml" for s in done],
+                iteration_session=chosen if chosen in done else None,
+                truths=truths,
+                failures=failures,
+            )
+            if done
+            else None
+        )
+    except LinecalError as e:
+        print(f"linecal: tables from the {len(done)} sessions that succeeded: {e}")
+        return
+    print(
+        f"linecal: {len(failures)} of {len(SESSIONS)} sessions did not finish; tables built "
+        f"from the {len(done)} that did; see {RESULTS}/tables/failed_sessions.csv"
+    )

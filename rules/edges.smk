@@ -11,6 +11,7 @@ rule extract_edges:
     conda:
         ENV
     params:
+        failure=f"{RESULTS}/failed/{{session}}/extract_edges.yaml",
         settings=config["edges"],
     script:
         "../scripts/extract_edges.py"

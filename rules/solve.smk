@@ -9,6 +9,7 @@ rule solve_paper:
     conda:
         ENV
     params:
+        failure=f"{RESULTS}/failed/{{session}}/solve_paper.yaml",
         solver=config["paper_solver"],
         edges_variant=config["paper_edges"],
     script:
@@ -26,6 +27,7 @@ rule calibration:
     conda:
         ENV
     params:
+        failure=f"{RESULTS}/failed/{{session}}/calibration.yaml",
         session_path="{session}",
     script:
         "../scripts/assemble_calibration.py"

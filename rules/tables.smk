@@ -10,6 +10,8 @@ rule tables:
         ENV
     params:
         truth_sessions=truth_sessions(),
+        sessions=SESSIONS,
+        failed_dir=f"{RESULTS}/failed",
         iteration_session=iteration_tables_session(),
     script:
         "../scripts/make_tables.py"

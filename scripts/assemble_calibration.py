@@ -57,6 +57,7 @@ def snakemake_main(sm) -> int:
             stage.snakemake_log(sm),
         ),
         "calibration",
+        sm.params.failure,
     )
 
 

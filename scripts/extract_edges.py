@@ -102,6 +102,7 @@ def snakemake_main(sm) -> int:
             stage.snakemake_log(sm),
         ),
         "extract_edges",
+        sm.params.failure,
     )
 
 

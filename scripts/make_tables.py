@@ -53,6 +53,7 @@ from linecal.tables import (
 
 TABLE2_COLUMNS = ["iteration", "fx_px", "tan_theta0", "u0_px"]
 TABLE3_COLUMNS = ["iteration", "fx_px", "u0_px", "k1", "k2"]
+FAILED_COLUMNS = ["session_path", "stage", "file", "problem", "fix"]
 ACCURACY_COLUMNS = [
     "lens",
     "session",
@@ -344,8 +345,13 @@ def run(
     pixel_pitch_um: float | None = None,
     pixels: int | None = None,
     truths: dict[str, str | Path] | None = None,
+    failures: Sequence[dict] | None = None,
 ) -> list[Path]:
-    """Compute every table, then write them all into `out_dir`; returns the paths written."""
+    """Compute every table, then write them all into `out_dir`; returns the paths written.
+
+    With `failures` (workflow mode: the failure records of the sessions that did
+    not make it, possibly none) `failed_sessions.{csv,md}` lists them.
+    """
     if (table1_csv is None) == (not calibrations):
         raise LinecalError(
             None,
@@ -364,6 +370,16 @@ def run(
         tables = _paper_tables(rows, sensors, table1_csv)
     else:
         tables = workflow_tables(calibrations, iteration_session, truths)
+    if failures is not None:
+        tables.append(
+            Table(
+                "failed_sessions",
+                f"Sessions that failed ({len(failures)}); the tables above leave them out",
+                FAILED_COLUMNS,
+                list(failures),
+                {},
+            )
+        )
     return write_tables(out_dir, tables)
 
 
@@ -419,6 +435,7 @@ def snakemake_main(smk) -> int:
             calibrations=list(smk.input.calibrations),
             iteration_session=smk.params.iteration_session,
             truths=truths,
+            failures=stage.read_failures(smk.params.failed_dir, smk.params.sessions),
         ),
         "tables",
     )

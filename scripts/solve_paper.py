@@ -100,6 +100,7 @@ def snakemake_main(sm) -> int:
             stage.snakemake_log(sm),
         ),
         "solve_paper",
+        sm.params.failure,
     )
 
 

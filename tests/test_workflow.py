@@ -8,7 +8,9 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 - a second run has nothing to do; a session copied to another data root and
   solved there with `simulate=false` gives byte-identical results (determinism,
   and the `--config data_dir=... simulate=false` contract other tools rely on);
-- a broken session fails alone, names its file, and leaves no result behind.
+- a broken session fails alone, names its file, and leaves no result behind;
+  with --keep-going the tables are built from the others and
+  failed_sessions.csv lists it with its problem and fix.
 """
 
 import csv
@@ -74,6 +76,7 @@ TABLE_COLUMNS = {
 
 def test_tables_follow_the_contract(small_run):
     tables = small_run / "results" / "tables"
+    assert read_csv(tables / "failed_sessions.csv") == []  # none failed
     for name, columns in TABLE_COLUMNS.items():
         rows = read_csv(tables / f"{name}.csv")
         assert rows and list(rows[0]) == columns, name
@@ -148,3 +151,9 @@ def test_broken_session_fails_alone_and_leaves_nothing(small_run, tmp_path):
         (tmp_path / "results" / "sessions" / "bench" / "bad").iterdir()
     )
     assert (tmp_path / "results" / "sessions" / "bench" / "good" / "calibration.yaml").exists()
+    # the tables are built from the session that succeeded; the failure is listed with its fix
+    t1 = read_csv(tmp_path / "results" / "tables" / "table1.csv")
+    assert [r["session"] for r in t1] == ["s01"]
+    failed = read_csv(tmp_path / "results" / "tables" / "failed_sessions.csv")
+    assert [(r["session_path"], r["stage"]) for r in failed] == [("bench/bad", "extract_edges")]
+    assert "sensor.pixels: 2048" in failed[0]["problem"] and failed[0]["fix"]

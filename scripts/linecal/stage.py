@@ -34,11 +34,15 @@ def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
     return log
 
 
-def main_guard(func: Callable[[], object], name: str = "linecal") -> int:
+def main_guard(
+    func: Callable[[], object], name: str = "linecal", failure: str | Path | None = None
+) -> int:
     """Run `func`; a LinecalError becomes one 'error:' line (file, problem, fix) and exit 1.
 
     The line goes to the stage's logger (its log file and stderr) when `start`
-    has set one up, else to stderr.
+    has set one up, else to stderr. With `failure` (a per-session failure
+    record, results/failed/<session>/<stage>.yaml) the error is also written
+    there for failed_sessions.csv, and a stale record is removed on success.
     """
     try:
         func()
@@ -48,8 +52,33 @@ def main_guard(func: Callable[[], object], name: str = "linecal") -> int:
             log.error("error: %s", e)
         else:
             print(f"{name}: error: {e}", file=sys.stderr)
+        if failure is not None:
+            from linecal import fileio
+
+            record = {"stage": name, "file": e.path, "problem": e.problem, "fix": e.fix}
+            fileio.write_yaml_atomic(failure, record)
         return 1
+    if failure is not None:
+        Path(failure).unlink(missing_ok=True)
     return 0
+
+
+def read_failures(failed_dir: str | Path, sessions) -> list[dict]:
+    """Failure records of `sessions` (paths) under failed_dir, sorted by session and stage."""
+    import yaml
+
+    out = []
+    for session in sorted(sessions):
+        folder = Path(failed_dir) / session
+        for rec in sorted(folder.glob("*.yaml")) if folder.is_dir() else []:
+            data = yaml.safe_load(rec.read_text()) or {}
+            out.append(
+                {
+                    "session_path": session,
+                    **{k: data.get(k) for k in ("stage", "file", "problem", "fix")},
+                }
+            )
+    return out
 
 
 def snakemake_log(snakemake) -> str | None:
