@@ -8,6 +8,8 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 - a second run has nothing to do; a session copied to another data root and
   solved there with `simulate=false` gives byte-identical results (determinism,
   and the `--config data_dir=... simulate=false` contract other tools rely on);
+- a run killed (SIGKILL) inside a stage and started again gives byte-identical
+  results;
 - a broken session fails alone, names its file, and leaves no result behind;
   with --keep-going the tables are built from the others and
   failed_sessions.csv lists it with its problem and fix.
@@ -15,9 +17,12 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 
 import csv
 import gzip
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -157,3 +162,44 @@ def test_broken_session_fails_alone_and_leaves_nothing(small_run, tmp_path):
     failed = read_csv(tmp_path / "results" / "tables" / "failed_sessions.csv")
     assert [(r["session_path"], r["stage"]) for r in failed] == [("bench/bad", "extract_edges")]
     assert "sensor.pixels: 2048" in failed[0]["problem"] and failed[0]["fix"]
+
+
+def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
+    """SIGKILL in the middle of a stage, --unlock, rerun: byte-identical to an unbroken run."""
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
+    cmd = [
+        str(SNAKEMAKE),
+        "--snakefile", str(ROOT / "Snakefile"),
+        "--directory", str(tmp_path),
+        "--configfile", str(ROOT / "config" / "config.yaml"), str(tmp_path / "small.yaml"),
+        "--cores", "2",
+    ]  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    logs = tmp_path / "results" / "logs" / "extract_edges"
+    deadline = time.monotonic() + 120
+    try:
+        while not (logs.exists() and any(logs.rglob("*.log"))):  # an edge job has started
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(1.0)  # well inside extract_edges (it takes seconds)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    assert not (tmp_path / "results" / "tables" / "table1.csv").exists()
+    snakemake(tmp_path, "--unlock")
+    snakemake(tmp_path, "--rerun-incomplete")
+    for sub in ("sessions", "tables"):
+        ours = sorted(
+            p.relative_to(tmp_path) for p in (tmp_path / "results" / sub).rglob("*") if p.is_file()
+        )
+        theirs = sorted(
+            p.relative_to(small_run)
+            for p in (small_run / "results" / sub).rglob("*")
+            if p.is_file()
+        )
+        assert ours == theirs
+        for rel in ours:
+            assert (tmp_path / rel).read_bytes() == (small_run / rel).read_bytes(), rel
