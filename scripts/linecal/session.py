@@ -121,6 +121,10 @@ def _load_yaml_mapping(path: Path, what: str) -> dict:
         ) from None
     except (UnicodeDecodeError, ValueError) as e:
         raise LinecalError(path, f"not valid YAML text ({e})", "write it as UTF-8 YAML") from None
+    except RecursionError:
+        raise LinecalError(
+            path, "YAML nested too deeply to read", "write a flat key: value mapping"
+        ) from None
     if not isinstance(data, dict):
         raise LinecalError(
             path,
@@ -156,7 +160,7 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
         e = errors[0]
         where = ".".join(str(p) for p in e.path) or "(top level)"
         if e.validator == "additionalProperties":
-            unknown = sorted(set(e.instance) - set(e.schema.get("properties", {})))
+            unknown = sorted(map(str, set(e.instance) - set(e.schema.get("properties", {}))))
             allowed = ", ".join(e.schema.get("properties", {}))
             raise LinecalError(
                 path,
@@ -343,7 +347,7 @@ def read_turntable(path: str | Path, captures: int | None = None) -> dict[str, n
             text = fields[idx[name]]
             try:
                 out[i] = int(text)
-            except ValueError:
+            except (ValueError, OverflowError):
                 raise LinecalError(
                     path,
                     f"line {lineno}: {name} {text!r} is not an integer",
