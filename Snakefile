@@ -15,6 +15,7 @@
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
 #     failed/<session path>/<stage>.yaml   the failure record of a failed stage
+#     audit/audit.{md,csv}            `snakemake audit`: every result checked against its inputs
 #     logs/<rule>/...                 one log per job
 
 
@@ -31,6 +32,7 @@ include: "rules/simulate.smk"
 include: "rules/edges.smk"
 include: "rules/solve.smk"
 include: "rules/tables.smk"
+include: "rules/audit.smk"
 
 
 onerror:

@@ -138,6 +138,14 @@ def final_outputs():
     return calibration_files() + table_files()
 
 
+def audit_state(wildcards):
+    """Digest of the state of results/ and the data (stat only): reruns audit_report on change."""
+    import audit
+
+    outs = [f"{RESULTS}/audit/audit.md", f"{RESULTS}/audit/audit.csv"]
+    return audit.state_digest(RESULTS, DATA, exclude=outs)
+
+
 def tables_after_failure():
     """onerror: build the tables from the sessions that succeeded, list those that did not.
 

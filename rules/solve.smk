@@ -19,6 +19,8 @@ rule solve_paper:
 rule calibration:
     input:
         session_yaml=session_file("session.yaml"),
+        captures=session_file("captures.png"),
+        turntable=session_file("turntable.vnl"),
         paper=rules.solve_paper.output.solution,
     output:
         calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",

@@ -1,10 +1,12 @@
 """Assemble a session's calibration.yaml, the per-session result of record.
 
-    python scripts/assemble_calibration.py SESSION_YAML PAPER_YAML --session-path PATH \
-        --out calibration.yaml
+    python scripts/assemble_calibration.py SESSION_DIR PAPER_YAML [--mrcal MRCAL_YAML] \
+        --session-path PATH --out calibration.yaml
 
 Puts the session's identity and sensor next to the blocks the solvers wrote
-(`paper`, `applicability`), in the layout of shared/spec/session-format.md.
+(`paper`, `mrcal`, `applicability`), in the layout of
+shared/spec/session-format.md, with the provenance of every input: the raw
+captures and turntable log as well as the solvers' outputs.
 """
 
 import argparse
@@ -13,12 +15,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import fileio, session, stage
+from linecal import provenance, session, stage
 
 
-def run(session_yaml, paper_yaml, session_path, out, log_path=None):
+def run(session_files: dict, paper_yaml, session_path, out, mrcal_yaml=None, log_path=None):
     log = stage.start("calibration", log_path)
-    meta = session.read_session_meta(session_yaml)
+    meta = session.read_session_meta(session_files["session_yaml"])
     solved = session.read_yaml_mapping(paper_yaml)
     calibration = {
         "format": 1,
@@ -29,31 +31,49 @@ def run(session_yaml, paper_yaml, session_path, out, log_path=None):
         "source": meta["source"],
         "sensor": meta["sensor"],
         "paper": solved["paper"],
-        "applicability": solved["applicability"],
     }
-    fileio.write_yaml_atomic(out, calibration, header=f"linecal calibration of {session_path}")
+    inputs = {**session_files, "paper": paper_yaml}
+    if mrcal_yaml is not None:
+        calibration["mrcal"] = session.read_yaml_mapping(mrcal_yaml)["mrcal"]
+        inputs["mrcal"] = mrcal_yaml
+    calibration["applicability"] = solved["applicability"]
+    prov = provenance.record("calibration", inputs, {"session_path": session_path})
+    provenance.write_yaml_with_provenance(
+        out, calibration, prov, header=f"linecal calibration of {session_path}"
+    )
     log.info("wrote %s", out)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("session_yaml")
+    p.add_argument("session_dir", type=Path)
     p.add_argument("paper_yaml")
+    p.add_argument("--mrcal", help="mrcal.yaml of the generalised fit")
     p.add_argument("--session-path", required=True, help="the session's path below the data root")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    files = {n: a.session_dir / f for n, f in SESSION_FILES.items()}
     return stage.main_guard(
-        lambda: run(a.session_yaml, a.paper_yaml, a.session_path, a.out), "calibration"
+        lambda: run(files, a.paper_yaml, a.session_path, a.out, a.mrcal), "calibration"
     )
 
 
+SESSION_FILES = {
+    "session_yaml": "session.yaml",
+    "captures": "captures.png",
+    "turntable": "turntable.vnl",
+}
+
+
 def snakemake_main(sm) -> int:
+    files = {n: sm.input[n] for n in SESSION_FILES}
     return stage.main_guard(
         lambda: run(
-            sm.input.session_yaml,
+            files,
             sm.input.paper,
             sm.params.session_path,
             sm.output.calibration,
+            sm.input.get("mrcal"),
             stage.snakemake_log(sm),
         ),
         "calibration",

@@ -32,6 +32,7 @@ import argparse
 import csv
 import hashlib
 import io
+import logging
 import os
 import sys
 from collections import Counter
@@ -69,6 +70,11 @@ class Finding:
         return "; ".join(text for _, text in ordered)
 
 
+# top-level folders of the results that hold no results: job logs, failure
+# records (results/failed/<session>/<stage>.yaml) and the audit's own reports
+NOT_RESULTS = ("logs", "failed", "audit")
+
+
 def _short(digest: str | None) -> str:
     return (digest or "none")[:12]
 
@@ -76,7 +82,7 @@ def _short(digest: str | None) -> str:
 def _skip(rel_parts: tuple[str, ...]) -> bool:
     name = rel_parts[-1]
     return (
-        rel_parts[0] == "logs"
+        rel_parts[0] in NOT_RESULTS
         or name.endswith(provenance.SIDECAR_SUFFIX)
         or (name.startswith(".") and name.endswith(".tmp"))
     )
@@ -282,7 +288,7 @@ def state_digest(results_dir: str | Path, data_dir: str | Path | None = None, ex
         h.update(f"{tag}\t{'dir' if top.is_dir() else 'missing'}\n".encode())
         for path, parts in _walk(top):
             name = parts[-1]
-            if (tag == "results" and parts[0] == "logs") or (
+            if (tag == "results" and parts[0] in NOT_RESULTS) or (
                 name.startswith(".") and name.endswith(".tmp")
             ):
                 continue
@@ -342,10 +348,28 @@ def _guarded(func) -> tuple[int, int]:
     return guard, out["status"]
 
 
+def verdict(table_csv) -> int:
+    """Exit status of an audit from its CSV: 0 when every result is ok, else 1 (rule `audit`)."""
+    import csv
+
+    with open(table_csv, newline="") as f:
+        rows = list(csv.DictReader(f))
+    bad = [r for r in rows if r["verdict"] != "ok"]
+    log = logging.getLogger("linecal.audit")
+    for r in bad:
+        log.error("%s: %s: %s", r["verdict"], r["path"], r["reason"])
+    report = Path(table_csv).with_suffix(".md")
+    log.info("%d of %d results ok (report: %s)", len(rows) - len(bad), len(rows), report)
+    return 1 if bad or not rows else 0
+
+
 def snakemake_main(sm) -> int:
+    if sm.rule == "audit":  # the verdict on the report that rule audit_report wrote
+        stage.start("audit", stage.snakemake_log(sm))
+        return verdict(sm.input.table)
     guard, status = _guarded(
         lambda: run(
-            sm.params.results_dir,
+            Path(sm.output.report).parent.parent,
             sm.output.report,
             sm.output.table,
             sm.params.get("data_dir"),

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import edges, fileio, render, session, stage, vnlog
+from linecal import edges, fileio, provenance, render, session, stage, vnlog
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
 OBS_FORMATS = {
@@ -67,8 +67,17 @@ def run(
         f"image centre u_m = {s.u_m_px} px",
         "theta: pan at the u_m crossing minus the reference pan, degrees",
     ]
-    edges_text = vnlog.format_table(edge_table, EDGE_FORMATS, comments)
-    obs_text = vnlog.format_table(obs_table, OBS_FORMATS, comments[:1])
+    prov = provenance.record(
+        "extract_edges",
+        {"session_yaml": session_yaml, "captures": captures, "turntable": turntable},
+        {"edges": dict(settings or {})},
+    )
+    edges_text = provenance.vnlog_text_with_provenance(
+        vnlog.format_table(edge_table, EDGE_FORMATS, comments), prov
+    )
+    obs_text = provenance.vnlog_text_with_provenance(
+        vnlog.format_table(obs_table, OBS_FORMATS, comments[:1]), prov
+    )
     fileio.write_bytes_atomic(observations_out, vnlog.encode(obs_text, observations_out))
     fileio.write_bytes_atomic(edges_out, vnlog.encode(edges_text, edges_out))
 

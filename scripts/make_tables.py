@@ -36,7 +36,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import session, stage
+from linecal import provenance, session, stage
 from linecal.errors import LinecalError
 from linecal.tables import (
     TABLE1_COLUMNS,
@@ -303,7 +303,15 @@ def workflow_tables(
             TABLE3_FORMATS,
         )
     )
-    tables += _paper_tables(rows, _sensor_by_lens(cals), None)
+    tables[0].sources = [[c["session_path"]] for c in cals]
+    for t in tables[1:]:
+        t.sources = [[chosen]] * len(t.rows)
+    by_lens: dict[str, list[str]] = {}
+    for c in cals:
+        by_lens.setdefault(c["lens"], []).append(c["session_path"])
+    for t in _paper_tables(rows, _sensor_by_lens(cals), None):
+        t.sources = [by_lens[r["lens"]] for r in t.rows]
+        tables.append(t)
     acc = []
     for c in cals:
         if "truth" not in c:
@@ -332,6 +340,7 @@ def workflow_tables(
                 ACCURACY_COLUMNS,
                 acc,
                 ACCURACY_FORMATS,
+                [[r["path"]] for r in acc],
             )
         )
     return tables
@@ -378,9 +387,25 @@ def run(
                 FAILED_COLUMNS,
                 list(failures),
                 {},
+                [[f["session_path"]] for f in failures],
             )
         )
-    return write_tables(out_dir, tables)
+    if table1_csv is not None:
+        inputs = {"table1_csv": table1_csv}
+        config = {"pixel_pitch_um": pixel_pitch_um, "pixels": pixels}
+    else:
+        inputs = {
+            "calibrations": list(calibrations),
+            "truths": sorted(map(str, (truths or {}).values())),
+        }
+        config = {"iteration_session": iteration_session}
+    prov = provenance.record("tables", inputs, config)
+    written = write_tables(out_dir, tables)
+    sources = {t.name: t.sources for t in tables}
+    for path in written:
+        rows = [{"row": i, "sessions": list(src)} for i, src in enumerate(sources[path.stem])]
+        provenance.write_sidecar(path, prov, extra={"rows": rows})
+    return written
 
 
 def main(argv: Sequence[str] | None = None) -> int:

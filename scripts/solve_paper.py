@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, fileio, paper, session, stage, vnlog
+from linecal import LinecalError, paper, provenance, session, stage, vnlog
 
 VARIANTS = {
     "subpixel": ("u_ref_px", "theta_deg"),
@@ -64,8 +64,16 @@ def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log
             appl["alpha_deg"],
         )
     block = {**sol.to_dict(), "edges_variant": edges_variant}
-    fileio.write_yaml_atomic(
-        out, {"paper": block, "applicability": appl}, header=f"the paper's solver on {edges_vnl}"
+    prov = provenance.record(
+        "solve_paper",
+        {"session_yaml": session_yaml, "edges": edges_vnl},
+        {"paper_solver": dict(solver or {}), "paper_edges": edges_variant},
+    )
+    provenance.write_yaml_with_provenance(
+        out,
+        {"paper": block, "applicability": appl},
+        prov,
+        header=f"the paper's solver on {edges_vnl}",
     )
     log.info(
         "fx %.2f px, u0 %.2f px, k1 %.5f, k2 %.5f after %d rounds",

@@ -214,15 +214,19 @@ def test_snakemake_main(tree):
         def get(self, key, default=None):
             return getattr(self, key, default)
 
-    out = SimpleNamespace(report="results/audit.md", table="results/audit.csv")
+    out = SimpleNamespace(report="results/audit/audit.md", table="results/audit/audit.csv")
     sm = SimpleNamespace(
-        params=Params(results_dir="results", data_dir="data"), output=out, log=["logs/a.log"]
+        rule="audit_report", params=Params(data_dir="data"), output=out, log=["logs/a.log"]
     )
     (tree / "results/extra.txt").write_text("x")
-    assert audit.snakemake_main(sm) == 0  # not strict: keep the report, say so in the log
+    assert audit.snakemake_main(sm) == 0  # the report job keeps its report ...
     assert "unknown" in Path("logs/a.log").read_text()
     sm.params.strict = True
     assert audit.snakemake_main(sm) == 1
+    # ... and rule `audit` turns it into the exit status
+    verdict = SimpleNamespace(rule="audit", input=SimpleNamespace(table=out.table), log=["v.log"])
+    assert audit.snakemake_main(verdict) == 1
+    assert "unknown: extra.txt" in Path("v.log").read_text()
 
 
 def test_state_digest(tree):

@@ -31,6 +31,10 @@ SCRIPT = REPO / "scripts" / "make_tables.py"
 TABLE1 = REPO / "reference" / "zhou2017_table1.csv"
 
 
+def is_sidecar(path):
+    return path.name.endswith(".provenance.yaml")
+
+
 def read_csv(path):
     lines = Path(path).read_text().splitlines()
     cols = lines[0].split(",")
@@ -64,7 +68,7 @@ def test_paper_tables_4_and_5_by_hand(tmp_path):
         check=False,
     )
     assert r.returncode == 0, r.stderr
-    assert sorted(p.name for p in out.iterdir()) == [
+    assert sorted(p.name for p in out.iterdir() if not is_sidecar(p)) == [
         "table4.csv",
         "table4.md",
         "table5.csv",
@@ -266,7 +270,15 @@ def test_workflow_mode(tmp_path):
         check=False,
     )
     assert r.returncode == 0, r.stderr
-    names = sorted(p.name for p in out.iterdir())
+    names = sorted(p.name for p in out.iterdir() if not is_sidecar(p))
+    for name in names:  # every table carries its provenance: inputs, and sessions per row
+        side = yaml.safe_load((out / f"{name}.provenance.yaml").read_text())
+        assert side["target"] == name and len(side["result_sha256"]) == 64
+        assert {i["name"].split("[")[0] for i in side["inputs"]} == {"calibrations", "truths"}
+    t1_side = yaml.safe_load((out / "table1.csv.provenance.yaml").read_text())
+    assert t1_side["rows"][0] == {"row": 0, "sessions": ["synthetic/06mm/s01"]}
+    t4_side = yaml.safe_load((out / "table4.csv.provenance.yaml").read_text())
+    assert sorted(t4_side["rows"][0]["sessions"]) == ["synthetic/06mm/s01", "synthetic/06mm/s02"]
     assert names == sorted(
         f"{t}.{e}"
         for t in ["table1", "table2", "table3", "table4", "table5", "accuracy_vs_truth"]

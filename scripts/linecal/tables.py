@@ -219,6 +219,7 @@ class Table:
     columns: list[str]
     rows: list[dict]
     formats: dict[str, str] = field(default_factory=dict)
+    sources: list[list[str]] = field(default_factory=list)  # per row: the sessions that fed it
 
     def texts(self) -> dict[str, str]:
         return {
