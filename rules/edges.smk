@@ -10,6 +10,9 @@ rule extract_edges:
         f"{RESULTS}/logs/extract_edges/{{session}}.log",
     conda:
         ENV
+    resources:
+        mem_mb=2000,
+        runtime=15,
     params:
         failure=f"{RESULTS}/failed/{{session}}/extract_edges.yaml",
         settings=config["edges"],

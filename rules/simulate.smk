@@ -8,6 +8,9 @@ rule simulate:
         f"{RESULTS}/logs/simulate/{{lens}}/s{{index}}.log",
     conda:
         ENV
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         simulation=simulation_params,
         lens="{lens}",

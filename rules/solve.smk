@@ -8,6 +8,9 @@ rule solve_paper:
         f"{RESULTS}/logs/solve_paper/{{session}}.log",
     conda:
         ENV
+    resources:
+        mem_mb=1000,
+        runtime=10,
     params:
         failure=f"{RESULTS}/failed/{{session}}/solve_paper.yaml",
         solver=config["paper_solver"],
@@ -26,6 +29,7 @@ rule calibration:
         calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
     log:
         f"{RESULTS}/logs/calibration/{{session}}.log",
+    localrule: True
     conda:
         ENV
     params:

@@ -6,6 +6,7 @@ rule tables:
         table_files(),
     log:
         f"{RESULTS}/logs/tables.log",
+    localrule: True
     conda:
         ENV
     params:

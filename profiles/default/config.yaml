@@ -1,0 +1,21 @@
+# linecal: the local profile (one machine). `make run` uses it.
+#
+# Snakemake 9 also applies profiles/default BY ITSELF as the "workflow
+# profile" to every run of this Snakefile (`snakemake` with no arguments, the
+# tests, and `snakemake --profile profiles/slurm` too), and its settings win
+# over those of --profile. So keep here only what is right everywhere; put
+# executor settings in profiles/slurm, and per-rule resources in the rules.
+# `--workflow-profile none` switches it off.
+
+# Local parallelism (2-core machine). With --profile profiles/slurm this only
+# caps the jobs that run on the submitting machine (localrules); cluster jobs
+# are limited by that profile's `jobs`.
+cores: 2
+
+# A job that was killed (SIGKILL, power loss, a cancelled Slurm job) leaves
+# its output marked incomplete; rerun it instead of stopping with an error.
+rerun-incomplete: true
+
+# Show the command of shell rules, and the log of a failed job, on the console.
+printshellcmds: true
+show-failed-logs: true
