@@ -63,7 +63,10 @@ def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log
             appl["beta_deg"],
             appl["alpha_deg"],
         )
+    unc = paper.paper_uncertainty(u_px, theta_rad, u_m, sol)
     block = {**sol.to_dict(), "edges_variant": edges_variant}
+    block.update({k: unc[k] for k in ("fx_sigma_px", "u0_sigma_px", "k1_sigma", "k2_sigma")})
+    block["covariance_fx_u0_k1_k2"] = unc["covariance"]
     prov = provenance.record(
         "solve_paper",
         {"session_yaml": session_yaml, "edges": edges_vnl},

@@ -482,3 +482,48 @@ def applicability(fx_px: float, u0_px: float, pixels: int, step_deg: float) -> d
     fov_rad = math.atan((u0_px + 0.5) / fx_px) + math.atan((pixels - 0.5 - u0_px) / fx_px)
     beta = math.degrees(fov_rad) / pixels
     return {"alpha_deg": float(step_deg), "beta_deg": float(beta), "ok": bool(beta > step_deg)}
+
+
+def paper_uncertainty(u_px, theta_rad, u_m_px: float, sol: PaperSolution) -> dict:
+    """1-sigma of fx, u0, k1, k2 of a paper solution, linearised, from its own residuals.
+
+    The paper reports no uncertainty. This is the covariance of the least-squares
+    fit of its model (eq. 15 with x = tan(theta_i + theta0), theta0 tied to u_m by
+    eq. 5) at the solution, sigma_u^2 (J^T J)^-1 with sigma_u^2 = sum r^2 / (n - 4)
+    from the residuals: pan errors show up as residual scatter. It treats the edges
+    as independent, so errors common to a capture or a stripe are not in it.
+    """
+    u = np.asarray(u_px, dtype=float)
+    th = np.asarray(theta_rad, dtype=float)
+    p0 = np.array([sol.fx_px, sol.u0_px, sol.k1, sol.k2])
+
+    def model(p):
+        t0 = float(undistort((u_m_px - p[1]) / p[0], p[2], p[3]))
+        return project_x(np.tan(th + math.atan(t0)), *p)
+
+    steps = np.array([1e-3, 1e-3, 1e-6, 1e-6])
+    J = np.column_stack(
+        [
+            (model(p0 + h * e) - model(p0 - h * e)) / (2 * h)
+            for h, e in zip(steps, np.eye(4), strict=True)
+        ]
+    )
+    r = u - model(p0)
+    dof = max(u.size - 4, 1)
+    sigma_u = float(np.sqrt(r @ r / dof))
+    cov = sigma_u**2 * np.linalg.inv(J.T @ J)
+    sd = np.sqrt(np.diag(cov))
+    return {
+        "fx_sigma_px": float(sd[0]),
+        "u0_sigma_px": float(sd[1]),
+        "k1_sigma": float(sd[2]),
+        "k2_sigma": float(sd[3]),
+        "noise_px": sigma_u,
+        "covariance": cov.tolist(),
+    }
+
+
+def displacement_px(u_px, fx_px: float, u0_px: float, k1: float, k2: float):
+    """Distortion displacement at pixel u: u - (u0 + fx x), x the undistorted coordinate."""
+    x = undistort((np.asarray(u_px, dtype=float) - u0_px) / fx_px, k1, k2)
+    return np.asarray(u_px, dtype=float) - (u0_px + fx_px * x)
