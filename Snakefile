@@ -9,6 +9,9 @@
 #       edges.vnl                     one row per board edge: u_i, theta_i (both variants)
 #       observations.vnl.gz           one row per edge per capture (gzip vnlog)
 #       paper.yaml                    the paper's solver, with its iteration history
+#       mrcal.yaml                    the generalised mrcal line-projection fit, with sigmas
+#       camera.cameramodel            that fit as an mrcal camera model (imagersize (N, 1))
+#       residuals.vnl                 the fit's residual of every observation
 #       calibration.yaml              the per-session result of record
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5
@@ -31,6 +34,8 @@ include: "rules/common.smk"
 include: "rules/simulate.smk"
 include: "rules/edges.smk"
 include: "rules/solve.smk"
+include: "rules/mrcal.smk"
+include: "rules/calibration.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"
 

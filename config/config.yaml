@@ -20,6 +20,13 @@ paper_edges: subpixel
 # Edge extraction settings (defaults: scripts/linecal/edges.py EdgeSettings).
 edges: {}
 
+# The generalised mrcal line-projection fit (defaults: FitSettings in
+# scripts/linecal/linefit.py): LENSMODEL_OPENCV4 on the line, the projection
+# centre's offset from the pan axis estimated where the data allow.
+mrcal_fit:
+  lensmodel: LENSMODEL_OPENCV4
+  turntable_periods_deg: []
+
 paper_solver:
   rel_tol: 0.005        # stop when every parameter changes by less (the paper: 0.5 %)
   max_rounds: 15        # give up after this many rounds (the paper: 15)

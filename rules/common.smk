@@ -135,7 +135,7 @@ def final_outputs():
             f"no sessions found below {DATA!r} (no session.yaml) and simulate is off; "
             "point --config data_dir=... at your sessions or set simulate=true"
         )
-    return calibration_files() + table_files()
+    return calibration_files() + table_files() + [f"{RESULTS}/tables/crosscheck.csv"]
 
 
 def audit_state(wildcards):
@@ -156,6 +156,7 @@ def tables_after_failure():
     not run). Snakemake keeps no metadata for these tables; the next complete
     run rebuilds them through the rule.
     """
+    import crosscheck
     import make_tables
     from linecal import LinecalError, stage
 

@@ -17,23 +17,3 @@ rule solve_paper:
         edges_variant=config["paper_edges"],
     script:
         "../scripts/solve_paper.py"
-
-
-rule calibration:
-    input:
-        session_yaml=session_file("session.yaml"),
-        captures=session_file("captures.png"),
-        turntable=session_file("turntable.vnl"),
-        paper=rules.solve_paper.output.solution,
-    output:
-        calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
-    log:
-        f"{RESULTS}/logs/calibration/{{session}}.log",
-    localrule: True
-    conda:
-        ENV
-    params:
-        failure=f"{RESULTS}/failed/{{session}}/calibration.yaml",
-        session_path="{session}",
-    script:
-        "../scripts/assemble_calibration.py"

@@ -16,3 +16,18 @@ rule tables:
         iteration_session=iteration_tables_session(),
     script:
         "../scripts/make_tables.py"
+
+
+rule crosscheck:
+    input:
+        calibrations=calibration_files(),
+    output:
+        csv=f"{RESULTS}/tables/crosscheck.csv",
+        md=f"{RESULTS}/tables/crosscheck.md",
+    log:
+        f"{RESULTS}/logs/crosscheck.log",
+    localrule: True
+    conda:
+        ENV
+    script:
+        "../scripts/crosscheck.py"

@@ -33,6 +33,13 @@ properties:
     description: Edge extraction settings (see scripts/linecal/edges.py EdgeSettings).
     default: {}
     additionalProperties: {type: [number, integer, boolean, string]}
+  mrcal_fit:
+    type: object
+    description: >
+      Settings of the generalised mrcal line-projection fit (scripts/linecal/linefit.py
+      FitSettings), e.g. lensmodel (LENSMODEL_OPENCV4 | LENSMODEL_OPENCV8),
+      turntable_periods_deg, outlier_k, fit_axis_offset_z / fit_axis_offset_x (auto | fit | hold).
+    default: {}
   paper_solver:
     type: object
     default: {}

@@ -32,12 +32,14 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from linecal import provenance, session, stage
 from linecal.errors import LinecalError
+from linecal.paper import displacement_px
 from linecal.tables import (
     TABLE1_COLUMNS,
     TABLE1_FORMATS,
@@ -65,6 +67,12 @@ ACCURACY_COLUMNS = [
     "tan_theta0_err",
     "fx_err_um",
     "u0_err_um",
+    "distortion_err_px",
+    "mrcal_fx_err_px",
+    "mrcal_u0_err_px",
+    "mrcal_fx_err_sigma",
+    "mrcal_u0_err_sigma",
+    "mrcal_distortion_err_px",
 ]
 TABLE2_FORMATS = {"fx_px": "%.1f", "tan_theta0": "%.4f", "u0_px": "%.1f"}
 TABLE3_FORMATS = {"fx_px": "%.1f", "u0_px": "%.1f", "k1": "%.4f", "k2": "%.4f"}
@@ -163,6 +171,13 @@ def read_calibration(path: str | Path) -> dict:
     }
     for k in ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]:
         cal[k] = _number(path, f"paper.{k}", _get(path, paper, k, "paper."))
+    m = doc.get("mrcal")
+    if isinstance(m, dict):
+        cal["mrcal"] = {
+            k: _number(path, f"mrcal.{k}", _get(path, m, k, "mrcal."))
+            for k in ["fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px"]
+        }
+        cal["mrcal"]["lensmodel"] = str(m.get("lensmodel"))
     for name, cols in [("intrinsics", TABLE2_COLUMNS), ("joint", TABLE3_COLUMNS)]:
         rows = _get(path, hist, name, "paper.history.")
         if not isinstance(rows, list) or not rows:
@@ -318,6 +333,23 @@ def workflow_tables(
             continue
         t, pitch = c["truth"], c["pixel_pitch_um"]
         e = {k: c[k] - t[k] for k in ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]}
+        u_field = np.linspace(0, c["pixels"] - 1, 201)
+        d_true = displacement_px(u_field, t["fx_px"], t["u0_px"], t["k1"], t["k2"])
+
+        def distortion_err(fx, u0, k1, k2, u=u_field, truth=d_true):
+            """Largest error of the distortion displacement over the sensor, px."""
+            return float(np.max(np.abs(displacement_px(u, fx, u0, k1, k2) - truth)))
+
+        m = c.get("mrcal")
+        mrcal_err = {}
+        if m is not None and m["lensmodel"] == "LENSMODEL_OPENCV4":
+            mrcal_err = {
+                "mrcal_fx_err_px": m["fx_px"] - t["fx_px"],
+                "mrcal_u0_err_px": m["u0_px"] - t["u0_px"],
+                "mrcal_fx_err_sigma": (m["fx_px"] - t["fx_px"]) / m["fx_sigma_px"],
+                "mrcal_u0_err_sigma": (m["u0_px"] - t["u0_px"]) / m["u0_sigma_px"],
+                "mrcal_distortion_err_px": distortion_err(m["fx_px"], m["u0_px"], m["k1"], m["k2"]),
+            }
         acc.append(
             {
                 "lens": c["lens"],
@@ -330,6 +362,8 @@ def workflow_tables(
                 "tan_theta0_err": e["tan_theta0"],
                 "fx_err_um": e["fx_px"] * pitch,
                 "u0_err_um": e["u0_px"] * pitch,
+                "distortion_err_px": distortion_err(c["fx_px"], c["u0_px"], c["k1"], c["k2"]),
+                **mrcal_err,
             }
         )
     if acc:

@@ -114,6 +114,13 @@ def read_numeric(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
             "regenerate the file with the stage that writes it",
         )
     idx = [names.index(c) for c in columns]
+    if rows:
+        fields = np.array([f for _, f in rows], dtype=str)[:, idx]
+        fields[fields == "-"] = "nan"
+        try:
+            return {c: fields[:, j].astype(float) for j, c in enumerate(columns)}
+        except ValueError:
+            pass  # find the offending field below, to name its line
     out = np.full((len(rows), len(columns)), np.nan)
     for i, (lineno, fields) in enumerate(rows):
         for j, k in enumerate(idx):

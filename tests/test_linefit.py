@@ -1,0 +1,344 @@
+"""The generalised line-projection fit (linecal.linefit, scripts/fit_mrcal.py).
+
+Observations are made straight from the simulator's geometry (no images):
+simulate.board_layout for the board, simulate.world_to_camera and eq. 15 for
+u, whole turntable steps, Gaussian noise on u and, per capture, on the pan.
+What the tests prove:
+- on the axis it recovers fx, u0, k1, k2 of the paper's 6 and 16 mm lenses
+  within 3 of its sigmas, and the sigmas are of the expected size;
+- with the projection centre 10 mm in front of the pan axis and the board
+  yawed 2 deg it recovers fx and c_z within a few sigmas, and reports that
+  holding c_z at 0 (the paper's assumption) would move fx by ~fx c_z / D;
+- the analytic Jacobian (mrcal's gradients and the chain rule) and the
+  block-built normal equations match finite differences and J^T J;
+- its sigmas are honest: over 48 noisy repeats, with per-capture pan errors
+  (correlated noise), fx and u0 errors fall within 3 sigma in >= 95 % of the
+  fits and std(error) / mean(sigma) is within 0.6..1.6; the same data fitted
+  as iid noise give sigmas that are too small;
+- gross outliers are rejected, listed, and do not move the estimate;
+- scripts/fit_mrcal.py writes a cameramodel that mrcal reads back (imagersize
+  (1436, 1), the lensmodel) and that projects the fitted p_cam to the fitted u.
+"""
+
+from __future__ import annotations
+
+import mrcal
+import numpy as np
+import pytest
+import yaml
+
+from linecal import lensmodel, linefit, simulate, vnlog
+
+LENS_6MM = {"fx": 1653.6, "u0": 801.0, "k1": -0.0983, "k2": 0.2418, "distance_mm": 600.0}
+LENS_16MM = {"fx": 4211.4, "u0": 985.6, "k1": -0.0072, "k2": 0.0804, "distance_mm": 1000.0}
+STEP_DEG = 0.0129
+
+
+def synthetic_observations(
+    lens,
+    *,
+    stripes=10,
+    stride=4,
+    pixels=1436,
+    c_mm=(0.0, 0.0),
+    yaw_deg=0.0,
+    u_noise_px=0.02,
+    pan_noise_deg=0.0,
+    seed=0,
+    board_seed=7,
+):
+    """observations.vnl columns (and u_true_px) of a session, from the simulator's geometry.
+
+    As simulate.simulate_session: each stripe's centre is aligned on u_m at its
+    reference pose, the board perpendicular to that line of sight (then yawed),
+    at distance / cos(tilt) from the pan axis; the sweep brings every edge seen
+    in the reference capture to u_m, in whole steps of STEP_DEG x stride.
+    """
+    rng = np.random.default_rng(seed)
+    board_rng = np.random.default_rng(board_seed)
+    fx, u0, k1, k2, distance = (lens[k] for k in ("fx", "u0", "k1", "k2", "distance_mm"))
+    u_m = (pixels - 1) / 2
+    c_x, c_z = c_mm
+    x_m = float(lensmodel.unproject_u(u_m, fx, u0, k1, k2))
+    x_lo, x_hi = lensmodel.sensor_field_x(pixels, fx, u0, k1, k2)
+    half_fov = max(abs(np.arctan(x_lo) - np.arctan(x_m)), abs(np.arctan(x_hi) - np.arctan(x_m)))
+    reach = distance * np.tan(min(2 * half_fov + np.radians(3), np.radians(80)))
+    heights = (np.arange(stripes) - (stripes - 1) / 2) * 10.0
+    ref_steps = int(rng.integers(-2000, 2000))
+    cols = {k: [] for k in ("row", "stripe", "edge", "pan_deg", "u_true_px")}
+    row0 = 0
+    for s in range(stripes):
+        D = np.hypot(distance, heights[s])
+        x_c = float(lensmodel.unproject_u(u_m + rng.normal(0, 0.3), fx, u0, k1, k2))
+        d = np.array([x_c, 1.0]) / np.hypot(x_c, 1.0)
+        cvec = np.array([c_x, c_z])
+        p0 = cvec + (-cvec @ d + np.sqrt((cvec @ d) ** 2 - cvec @ cvec + D**2)) * d
+        yaw = np.radians(yaw_deg + rng.normal(0, 0.2))
+        perp = np.array([d[1], -d[0]])
+        b = np.array(
+            [
+                perp[0] * np.cos(yaw) - perp[1] * np.sin(yaw),
+                perp[0] * np.sin(yaw) + perp[1] * np.cos(yaw),
+            ]
+        )
+        X = simulate.board_layout(board_rng, [10.0, 20.0, 30.0], reach)
+        px, pz = p0[0] + X * b[0], p0[1] + X * b[1]
+        xr, zr = simulate.world_to_camera(px, pz, 0.0, c_x, c_z)
+        u_ref = lensmodel.project_x(xr / zr, fx, u0, k1, k2)
+        seen = (u_ref > 0) & (u_ref < pixels - 1)
+        ang = np.arctan2(px[seen], pz[seen]) - np.arctan2(p0[0], p0[1])
+        margin = np.radians(0.3) + np.hypot(c_x, c_z) / distance
+        n_lo = int(np.floor(np.degrees(ang.min() - margin) / (STEP_DEG * stride)))
+        n_hi = int(np.ceil(np.degrees(ang.max() + margin) / (STEP_DEG * stride)))
+        n_steps = np.arange(n_lo, n_hi + 1) * stride
+        readings = (ref_steps + n_steps) * STEP_DEG
+        phys_deg = n_steps * STEP_DEG + rng.normal(0, pan_noise_deg, n_steps.size)
+        xc, zc = simulate.world_to_camera(
+            px[None, :], pz[None, :], np.radians(phys_deg)[:, None], c_x, c_z
+        )
+        ahead = zc > 1.0
+        xn = np.where(ahead, xc / np.where(ahead, zc, 1.0), 9.0)
+        ok = ahead & (np.abs(xn) < 2)
+        u = np.where(ok, lensmodel.project_x(np.clip(xn, -2, 2), fx, u0, k1, k2), -1.0)
+        ci, ei = np.nonzero(ok & (u >= 0.5) & (u <= pixels - 1.5))
+        cols["row"].append(row0 + ci)
+        cols["stripe"].append(np.full(ci.size, s + 1))
+        cols["edge"].append(ei)
+        cols["pan_deg"].append(readings[ci])
+        cols["u_true_px"].append(u[ci, ei])
+        row0 += n_steps.size
+    obs = {k: np.concatenate(v) for k, v in cols.items()}
+    obs["u_px"] = obs["u_true_px"] + rng.normal(0, u_noise_px, obs["u_true_px"].size)
+    return obs
+
+
+def session_meta(lens, *, pixels=1436, accuracy_deg=None, nominal_mm=6.0, label="6mm"):
+    """session.yaml contents (format 1) for synthetic observations."""
+    turntable = {"step_deg": STEP_DEG}
+    if accuracy_deg:
+        turntable["accuracy_deg"] = accuracy_deg
+    return {
+        "format": 1,
+        "lens": label,
+        "session": "s01",
+        "nominal_focal_length_mm": nominal_mm,
+        "sensor": {"pixels": pixels, "pixel_pitch_um": 3.2},
+        "turntable": turntable,
+        "board": {"distance_mm": lens["distance_mm"]},
+        "source": "synthetic",
+    }
+
+
+def errors_in_sigmas(fit, lens):
+    """(estimate - truth) / sigma of fx, u0, k1, k2."""
+    d = fit.to_dict()
+    return {
+        "fx": (d["fx_px"] - lens["fx"]) / d["fx_sigma_px"],
+        "u0": (d["u0_px"] - lens["u0"]) / d["u0_sigma_px"],
+        "k1": (d["k1"] - lens["k1"]) / d["k1_sigma"],
+        "k2": (d["k2"] - lens["k2"]) / d["k2_sigma"],
+    }
+
+
+def fit(lens, *, settings=None, accuracy_deg=None, initial=None, **kw):
+    obs = synthetic_observations(lens, **kw)
+    meta = session_meta(lens, accuracy_deg=accuracy_deg)
+    return obs, linefit.fit_session(obs, meta, settings or linefit.FitSettings(), initial)
+
+
+# measured sigmas of the full sessions below (10 stripes, every 4 steps, 0.02 px, 0.0003 deg)
+EXPECTED_SIGMAS = {
+    "6mm": {"fx": 0.0099, "u0": 0.014, "k1": 7.8e-6, "k2": 3.9e-5},
+    "16mm": {"fx": 0.49, "u0": 1.6, "k1": 7.9e-5, "k2": 1.1e-3},  # u0: c_x is free
+}
+
+
+@pytest.mark.parametrize(("label", "lens"), [("6mm", LENS_6MM), ("16mm", LENS_16MM)])
+def test_on_axis_recovers_intrinsics(label, lens):
+    obs, f = fit(lens, pan_noise_deg=0.0003, accuracy_deg=0.0003, seed=11)
+    d = f.to_dict()
+    assert d["converged"], d["message"]
+    assert d["lensmodel"] == "LENSMODEL_OPENCV4"
+    z = errors_in_sigmas(f, lens)
+    assert all(abs(v) < 3 for v in z.values()), z
+    for k, expected in EXPECTED_SIGMAS[label].items():
+        sigma = d["fx_sigma_px" if k == "fx" else "u0_sigma_px" if k == "u0" else f"{k}_sigma"]
+        assert expected / 2 < sigma < 2 * expected, (k, sigma)
+    assert abs(d["noise_px"] / 0.02 - 1) < 0.02
+    assert d["n_observations"] == obs["u_px"].size
+    band = d["distortion_band"]
+    assert len(band["u_px"]) == 50 and all(s > 0 for s in band["sigma_px"])
+    # the band is the lens model's: u - (fx x + u0) for the ray x seen at u
+    x = lensmodel.unproject_u(
+        np.array(band["u_px"]), lens["fx"], lens["u0"], lens["k1"], lens["k2"]
+    )
+    truth = np.array(band["u_px"]) - lens["fx"] * x - lens["u0"]
+    assert np.all(
+        np.abs(np.array(band["displacement_px"]) - truth) < 5 * np.array(band["sigma_px"]) + 1e-3
+    )
+
+
+@pytest.mark.parametrize(("label", "lens"), [("6mm", LENS_6MM), ("16mm", LENS_16MM)])
+def test_axis_offset_and_yawed_board(label, lens):
+    """Projection centre 10 mm in front of the pan axis, boards yawed 2 deg."""
+    _, f = fit(
+        lens, c_mm=(0.0, 10.0), yaw_deg=2.0, pan_noise_deg=0.0003, accuracy_deg=0.0003, seed=12
+    )
+    d = f.to_dict()
+    assert d["converged"], d["message"]
+    off = d["axis_offset_mm"]
+    assert "c_z" not in d["held"]
+    assert abs(d["fx_px"] - lens["fx"]) < 4 * d["fx_sigma_px"]
+    assert abs(d["u0_px"] - lens["u0"]) < 4 * d["u0_sigma_px"]
+    assert abs(off["z"] - 10.0) < 3 * off["z_sigma"]
+    # holding c_z at 0 (the paper's assumption) would move fx by about fx c_z / D
+    assert off["fx_per_mm"] == pytest.approx(-lens["fx"] / lens["distance_mm"], rel=0.1)
+    # psi is fitted now: the boards' yaw shows (psi = stripe bearing - yaw)
+    assert all(not s["psi_held"] and s["psi_sigma_deg"] < 0.2 for s in d["stripes"])
+
+
+def test_jacobian_matches_finite_differences():
+    lens = LENS_6MM
+    obs = synthetic_observations(
+        lens, stripes=2, stride=60, c_mm=(3.0, 10.0), yaw_deg=2.0, pan_noise_deg=0.0003, seed=5
+    )
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    for model in ("LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"):
+        settings = linefit.FitSettings(lensmodel=model, turntable_periods_deg=(7.0,))
+        prob = linefit._Problem(obs, meta, settings)
+        g = linefit._initial_globals(
+            prob, meta, {"fx_px": 1650.0, "u0_px": 800.0, "k1": -0.09, "k2": 0.2}
+        )
+        beta, psi = linefit._initial_bearings(prob, g)
+        prob.psi0 = psi.copy()
+        rng = np.random.default_rng(1)
+        g[prob.gi["c_z"]], g[prob.gi["c_x"]] = 8.0, 2.0
+        g[prob.gi["tt_sin_7"]] = 0.001
+        if "k3" in prob.gi:
+            g[[prob.gi[k] for k in ("k3", "k4", "k5", "k6")]] = [0.01, 0.02, -0.01, 0.005]
+        st = {"g": g, "psi": psi + 0.02, "beta": beta, "delta": rng.normal(0, 1e-5, prob.K)}
+        prob.sigma_e, prob.sigma_t = 0.02, np.radians(0.0003)
+        prob.set_layout(np.ones(len(prob.names), bool), [True, False], True, np.ones(prob.n, bool))
+        x = prob.pack(st)
+        J = prob.jacobian(x, st).toarray()
+        Jn = np.empty_like(J)
+        for j in range(x.size):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            xp, xm = x.copy(), x.copy()
+            xp[j] += h
+            xm[j] -= h
+            Jn[:, j] = (prob.residuals(xp, st) - prob.residuals(xm, st)) / (2 * h)
+        rel = np.abs(J - Jn).max(axis=0) / (np.abs(Jn).max(axis=0) + 1e-12)
+        assert rel.max() < 1e-5, (model, np.argmax(rel), rel.max())
+        # the block-built normal equations are J^T J and J^T r
+        r = prob.residuals(x, st)
+        normal = prob.normal(st)
+        H, grad, nr = J.T @ J, J.T @ r, prob.od
+        scale = np.abs(H).max()
+        assert np.abs(normal.Hrr - H[:nr, :nr]).max() < 1e-12 * scale
+        assert np.abs(normal.Hrd.toarray() - H[:nr, nr:]).max() < 1e-12 * scale
+        assert np.allclose(normal.dd, np.diag(H)[nr:], rtol=1e-12)
+        assert np.allclose(
+            np.concatenate([normal.gr, normal.gd]), grad, rtol=1e-9, atol=1e-12 * np.abs(grad).max()
+        )
+
+
+def test_sigmas_are_honest_with_correlated_pan_noise():
+    """48 repeats of a reduced session (3 stripes, every 24 steps) with a pan error of
+    0.002 deg per capture: common to all edges of a capture, it dominates fx's error."""
+    lens = LENS_6MM
+    err, sig, err_iid, sig_iid = [], [], [], []
+    for seed in range(48):
+        obs = synthetic_observations(
+            lens, stripes=3, stride=24, pan_noise_deg=0.002, seed=1000 + seed
+        )
+        meta = session_meta(lens, accuracy_deg=0.002)
+        for mode, e, s in (("auto", err, sig), ("none", err_iid, sig_iid)):
+            if mode == "none" and seed >= 12:
+                continue
+            d = linefit.fit_session(obs, meta, linefit.FitSettings(pan_noise=mode)).to_dict()
+            e.append([d["fx_px"] - lens["fx"], d["u0_px"] - lens["u0"]])
+            s.append([d["fx_sigma_px"], d["u0_sigma_px"]])
+    err, sig = np.array(err), np.array(sig)
+    within = np.mean(np.abs(err) < 3 * sig, axis=0)
+    ratio = err.std(axis=0) / sig.mean(axis=0)
+    assert np.all(within >= 0.95), within
+    assert np.all((ratio > 0.6) & (ratio < 1.6)), ratio
+    # treating the same data as iid noise understates fx's sigma several times
+    err_iid, sig_iid = np.array(err_iid), np.array(sig_iid)
+    assert np.sqrt(np.mean(err_iid[:, 0] ** 2)) / sig_iid[:, 0].mean() > 2.0
+
+
+def test_outliers_are_rejected_and_listed():
+    lens = LENS_16MM
+    obs = synthetic_observations(lens, pan_noise_deg=0.0003, seed=13)
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    clean = linefit.fit_session(obs, meta).to_dict()
+    rng = np.random.default_rng(2)
+    bad = rng.choice(obs["u_px"].size, obs["u_px"].size // 200, replace=False)
+    dirty = dict(obs, u_px=obs["u_px"].copy())
+    dirty["u_px"][bad] += rng.choice([-5.0, 5.0], bad.size)
+    f = linefit.fit_session(dirty, meta)
+    d = f.to_dict()
+    listed = {(r["row"], r["stripe"], r["edge"]) for r in d["rejected"] if r["reason"] == "outlier"}
+    planted = {(int(obs["row"][i]), int(obs["stripe"][i]), int(obs["edge"][i])) for i in bad}
+    assert planted <= listed
+    assert len(listed - planted) <= 3
+    assert f.rejected_mask[bad].all()
+    assert d["n_rejected"] == int(f.rejected_mask.sum())
+    for k in ("fx_px", "u0_px"):
+        sigma = clean[k.replace("_px", "_sigma_px")]
+        assert abs(d[k] - clean[k]) < 0.2 * sigma, k
+    assert abs(d["noise_px"] / clean["noise_px"] - 1) < 0.02
+
+
+def test_fit_mrcal_writes_a_cameramodel_that_round_trips(tmp_path):
+    import fit_mrcal
+
+    lens = LENS_6MM
+    obs = synthetic_observations(lens, stripes=3, stride=16, pan_noise_deg=0.0003, seed=14)
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    (tmp_path / "session.yaml").write_text(yaml.safe_dump(meta))
+    table = {k: obs[k] for k in ("row", "stripe", "edge", "pan_deg", "u_px")}
+    table["u_pixel_px"] = np.round(obs["u_px"])
+    obs_path = tmp_path / "observations.vnl.gz"
+    text = vnlog.format_table(table, {"pan_deg": "%.6f", "u_px": "%.6f"})
+    obs_path.write_bytes(vnlog.encode(text, obs_path))
+    (tmp_path / "paper.yaml").write_text(
+        yaml.safe_dump({"paper": {"fx_px": 1650.0, "u0_px": 805.0, "k1": -0.09, "k2": 0.2}})
+    )
+    out = tmp_path / "out"
+    f = fit_mrcal.run(
+        tmp_path / "session.yaml",
+        obs_path,
+        out / "mrcal.yaml",
+        out / "camera.cameramodel",
+        out / "residuals.vnl",
+        paper_yaml=tmp_path / "paper.yaml",
+        settings={"outlier_k": 5.0, "turntable_periods_deg": []},
+    )
+    assert sorted(p.name for p in out.iterdir()) == [
+        "camera.cameramodel",
+        "camera.cameramodel.provenance.yaml",
+        "mrcal.yaml",
+        "residuals.vnl",
+    ]
+    block = yaml.safe_load((out / "mrcal.yaml").read_text())["mrcal"]
+    for key in ("lensmodel", "fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px", "rms_px"):
+        assert isinstance(block[key], (str, float)), key
+    assert abs(block["fx_px"] - lens["fx"]) < 3 * block["fx_sigma_px"]
+    text = (out / "camera.cameramodel").read_text()
+    assert "session 6mm/s01" in text and "observations.vnl.gz" in text
+    model = mrcal.cameramodel(str(out / "camera.cameramodel"))
+    assert tuple(model.imagersize()) == (1436, 1)
+    lensmodel_name, intrinsics = model.intrinsics()
+    assert lensmodel_name == "LENSMODEL_OPENCV4"
+    assert np.allclose(intrinsics, f.intrinsics, rtol=1e-9, atol=1e-10)  # 10 digits in the file
+    assert np.allclose(model.rt_cam_ref(), 0)
+    q = mrcal.project(f.p_cam, *model.intrinsics())
+    assert np.abs(q[:, 0] - f.u_fit_px).max() < 1e-6
+    columns, _, _ = vnlog.read(out / "residuals.vnl")
+    assert columns == ["row", "stripe", "edge", "pan_deg", "u_px", "residual_px", "rejected"]
+    res = vnlog.read_numeric(out / "residuals.vnl", columns)
+    assert np.allclose(res["residual_px"], obs["u_px"] - f.u_fit_px, atol=1e-5)
+    assert int(res["rejected"].sum()) == block["n_rejected"]
