@@ -58,10 +58,15 @@ def small_run(tmp_path_factory):
     return work
 
 
-def data_lines(path: Path) -> list[bytes]:
+def data_lines(path: Path):
+    """A result's numbers without its provenance (which names the input paths)."""
     raw = path.read_bytes()
     if path.suffix == ".gz":
         raw = gzip.decompress(raw)
+    if path.suffix == ".yaml":
+        doc = yaml.safe_load(raw)
+        doc.pop("provenance")
+        return doc
     return [ln for ln in raw.splitlines() if not ln.startswith(b"#")]
 
 
@@ -82,6 +87,8 @@ TABLE_COLUMNS = {
 def test_tables_follow_the_contract(small_run):
     tables = small_run / "results" / "tables"
     assert read_csv(tables / "failed_sessions.csv") == []  # none failed
+    cross = read_csv(tables / "crosscheck.csv")
+    assert len(cross) == 4 and all(r["verdict"] for r in cross)
     for name, columns in TABLE_COLUMNS.items():
         rows = read_csv(tables / f"{name}.csv")
         assert rows and list(rows[0]) == columns, name
@@ -98,6 +105,24 @@ def test_calibration_yaml_follows_the_contract(small_run):
         for key in ("fx_px", "u0_px", "k1", "k2", "tan_theta0", "converged", "iterations"):
             assert key in paper, (path, key)
         assert paper["converged"] is True and isinstance(paper["iterations"], int)
+        m = cal["mrcal"]
+        for key in (
+            "lensmodel",
+            "fx_px",
+            "u0_px",
+            "k1",
+            "k2",
+            "fx_sigma_px",
+            "u0_sigma_px",
+            "rms_px",
+        ):
+            assert key in m, (path, key)
+        assert m["lensmodel"] == "LENSMODEL_OPENCV4" and m["fx_sigma_px"] > 0
+        import mrcal
+
+        model = mrcal.cameramodel(str(path.parent / "camera.cameramodel"))
+        assert model.imagersize().tolist() == [1436, 1]
+        assert model.intrinsics()[1][0] == pytest.approx(m["fx_px"], rel=1e-9)
         appl = cal["applicability"]
         assert set(appl) >= {"alpha_deg", "beta_deg", "ok"}
         assert appl["alpha_deg"] == 0.0129 and appl["ok"] is True  # 6 and 16 mm are in range
@@ -126,7 +151,7 @@ def test_other_data_root_without_simulation_is_identical(small_run, tmp_path):
     shutil.copytree(small_run / "data" / "synthetic" / "06mm" / "s02", data / "bench" / "s02")
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
     snakemake(tmp_path, "--config", f"data_dir={data}", "simulate=false")
-    for name in ("edges.vnl", "observations.vnl.gz", "paper.yaml"):
+    for name in ("edges.vnl", "observations.vnl.gz", "paper.yaml", "mrcal.yaml"):
         a = small_run / "results" / "sessions" / "synthetic" / "06mm" / "s02" / name
         b = tmp_path / "results" / "sessions" / "bench" / "s02" / name
         # the same numbers; only the comments naming the source folder differ
