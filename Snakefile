@@ -18,6 +18,8 @@
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
 #     failed/<session path>/<stage>.yaml   the failure record of a failed stage
+#     figures/...                     per session and per lens PNGs (also in the report)
+#     report.html                     `snakemake --report results/report.html`
 #     audit/audit.{md,csv}            `snakemake audit`: every result checked against its inputs
 #     logs/<rule>/...                 one log per job
 
@@ -30,12 +32,17 @@ min_version("9.0")
 configfile: "config/config.yaml"
 
 
+report: "report/workflow.rst"
+
+
 include: "rules/common.smk"
+include: "rules/report_helpers.smk"
 include: "rules/simulate.smk"
 include: "rules/edges.smk"
 include: "rules/solve.smk"
 include: "rules/mrcal.smk"
 include: "rules/calibration.smk"
+include: "rules/report.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"
 
@@ -48,3 +55,4 @@ rule all:
     default_target: True
     input:
         final_outputs(),
+        figure_files(),

@@ -5,9 +5,9 @@
 #
 #   .venv/bin/snakemake --cores 2 --configfile config/config.yaml config/beyond.yaml
 #
+data_dir: data-beyond
 results_dir: results-beyond
 simulation:
-  folder: synthetic-beyond
   sessions_per_lens: 3
   lenses: [06mm, 16mm, 25mm, 35mm]
   geometry:

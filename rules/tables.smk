@@ -3,7 +3,7 @@ rule tables:
         calibrations=calibration_files(),
         truths=truth_files(),
     output:
-        table_files(),
+        report_table_files(),
     log:
         f"{RESULTS}/logs/tables.log",
     localrule: True
@@ -22,7 +22,13 @@ rule crosscheck:
     input:
         calibrations=calibration_files(),
     output:
-        csv=f"{RESULTS}/tables/crosscheck.csv",
+        csv=report(
+            f"{RESULTS}/tables/crosscheck.csv",
+            caption="../report/crosscheck.rst",
+            category="Tables",
+            subcategory="Checks",
+            labels={"table": "crosscheck"},
+        ),
         md=f"{RESULTS}/tables/crosscheck.md",
     log:
         f"{RESULTS}/logs/crosscheck.log",

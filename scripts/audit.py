@@ -83,6 +83,7 @@ def _skip(rel_parts: tuple[str, ...]) -> bool:
     name = rel_parts[-1]
     return (
         rel_parts[0] in NOT_RESULTS
+        or rel_parts == ("report.html",)  # snakemake --report: a view of the results
         or name.endswith(provenance.SIDECAR_SUFFIX)
         or (name.startswith(".") and name.endswith(".tmp"))
     )

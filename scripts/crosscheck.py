@@ -114,7 +114,9 @@ def crosscheck_row(cal: dict, path) -> dict:
     row["axis_offset_z_mm"] = off.get("z", math.nan)
     row["axis_offset_z_sigma_mm"] = off.get("z_sigma", math.nan)
     worst = max(abs(row[f"{q}_diff_sigma"]) for q in ("fx", "u0", "distortion"))
-    if not worst > LIMIT_SIGMA:  # NaN sigmas count as agreement only if nothing else differs
+    if not p.get("converged", True):
+        row["verdict"] = "paper did not converge (outside Section 3.3's range): mrcal only"
+    elif not worst > LIMIT_SIGMA:  # NaN sigmas count as agreement only if nothing else differs
         row["verdict"] = "agree"
     else:
         row["verdict"] = f"DIFFER ({worst:.1f} sigma): {likely_cause(m)}"

@@ -171,6 +171,7 @@ def read_calibration(path: str | Path) -> dict:
     }
     for k in ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]:
         cal[k] = _number(path, f"paper.{k}", _get(path, paper, k, "paper."))
+    cal["converged"] = bool(paper.get("converged", True))
     m = doc.get("mrcal")
     if isinstance(m, dict):
         cal["mrcal"] = {
@@ -281,6 +282,16 @@ def workflow_tables(
             )
         seen[key] = c["file"]
     cals.sort(key=lambda c: (c["nominal_focal_length_mm"], c["lens"], c["session"]))
+    all_cals = cals
+    # a paper solve that did not converge (allowed only outside Section 3.3's range)
+    # is no result: Tables 1-5 leave it out; accuracy_vs_truth shows the fit alone
+    cals = [c for c in cals if c["converged"]]
+    if not cals:
+        raise LinecalError(
+            None,
+            "no session's paper solve converged",
+            "see each session's paper.yaml message; Tables 1-5 need at least one",
+        )
     rows = [{k: c[k] for k in TABLE1_COLUMNS} for c in cals]
     tables = [
         Table(
@@ -328,11 +339,15 @@ def workflow_tables(
         t.sources = [by_lens[r["lens"]] for r in t.rows]
         tables.append(t)
     acc = []
-    for c in cals:
+    for c in all_cals:
         if "truth" not in c:
             continue
         t, pitch = c["truth"], c["pixel_pitch_um"]
-        e = {k: c[k] - t[k] for k in ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]}
+        nan = float("nan")  # a paper solve that did not converge has no estimate
+        e = {
+            k: (c[k] - t[k]) if c["converged"] else nan
+            for k in ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]
+        }
         u_field = np.linspace(0, c["pixels"] - 1, 201)
         d_true = displacement_px(u_field, t["fx_px"], t["u0_px"], t["k1"], t["k2"])
 
@@ -362,7 +377,11 @@ def workflow_tables(
                 "tan_theta0_err": e["tan_theta0"],
                 "fx_err_um": e["fx_px"] * pitch,
                 "u0_err_um": e["u0_px"] * pitch,
-                "distortion_err_px": distortion_err(c["fx_px"], c["u0_px"], c["k1"], c["k2"]),
+                "distortion_err_px": (
+                    distortion_err(c["fx_px"], c["u0_px"], c["k1"], c["k2"])
+                    if c["converged"]
+                    else nan
+                ),
                 **mrcal_err,
             }
         )

@@ -46,16 +46,23 @@ def run(session_yaml, edges_vnl, out, solver=None, edges_variant="subpixel", log
             r.k1,
             r.k2,
         )
-    if not sol.converged:
+    appl = paper.applicability(
+        sol.fx_px, sol.u0_px, int(meta["sensor"]["pixels"]), float(meta["turntable"]["step_deg"])
+    )
+    if not sol.converged and appl["ok"]:
         raise LinecalError(
             edges_vnl,
             f"the paper's solver did not converge ({sol.message})",
             "recapture the session (the paper, Section 2.2: a solve that does not "
             "converge means the data are wrong)",
         )
-    appl = paper.applicability(
-        sol.fx_px, sol.u0_px, int(meta["sensor"]["pixels"]), float(meta["turntable"]["step_deg"])
-    )
+    if not sol.converged:
+        # outside Section 3.3's range the method makes no claim: not converging there
+        # says so, it does not say the data are wrong; the generalised fit still runs
+        log.warning(
+            "the paper's solver did not converge, as Section 3.3 warns for a lens outside "
+            "its range; its block is kept with converged: false and left out of Tables 1-5"
+        )
     if not appl["ok"]:
         log.warning(
             "outside the paper's stated range (Section 3.3): beta %.5f deg <= alpha "

@@ -1,0 +1,153 @@
+"""Check one session directory before a run: the data contract, then its edges.
+
+    .venv/bin/python scripts/check_session.py data/lab/16mm-2026-12/s01 [--data-root data]
+
+Reads session.yaml, captures.png and turntable.vnl with every check the
+workflow makes (linecal.session.load_session_files; with --data-root also the
+session path rules), extracts the edges as the extract_edges rule does (default
+EdgeSettings) and prints, per stripe, the captures, the pan range, the edges of
+the reference capture and how many of them reach the image centre u_m, then
+Section 3.3's applicability estimate from the nominal focal length
+(fx = f / pixel pitch, u0 = u_m). Writes nothing. Exit 0 when the session can
+be run; on bad input prints the problem (file, problem, fix) and exits 1.
+"""
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np
+
+from linecal import LinecalError, edges, paper, render, session, stage
+
+MIN_STRIPES = 10  # the paper, Section 3.2: ten or more groups of stripe information
+
+
+def run(directory, data_root=None) -> dict:
+    """Validate the session and extract its edges; the summary as a dict."""
+    directory = Path(directory)
+    if data_root is not None:
+        try:
+            rel = Path(os.path.abspath(directory)).relative_to(os.path.abspath(data_root))
+        except ValueError:
+            raise LinecalError(
+                directory, f"not below the data root {data_root}", "give a session below it"
+            ) from None
+        s = session.load_session(data_root, rel.as_posix())
+    else:
+        s = session.load_session_files(
+            directory / "session.yaml", directory / "captures.png", directory / "turntable.vnl"
+        )
+    st = edges.EdgeSettings()
+    edge_table, obs = edges.extract_session(
+        render.to_linear(s.image),
+        s.stripe,
+        s.pan_deg,
+        s.reference_row,
+        s.u_m_px,
+        s.fx_guess_px,
+        st,
+        source=str(directory / "captures.png"),
+    )
+    in_ref = edge_table["in_reference"].astype(bool)
+    crossed = in_ref & np.isfinite(edge_table["theta_deg"])
+    stripes = []
+    for sid, ref_row in sorted(s.reference_row.items()):
+        rows = s.stripe == sid
+        mine = edge_table["stripe"] == sid
+        pan = s.pan_deg[rows]
+        stripes.append(
+            {
+                "stripe": sid,
+                "captures": int(rows.sum()),
+                "pan_min_deg": float(pan.min()),
+                "pan_max_deg": float(pan.max()),
+                "reference_pan_deg": float(s.pan_deg[ref_row]),
+                "reference_edges": int((in_ref & mine).sum()),
+                "reach_u_m": int((crossed & mine).sum()),
+            }
+        )
+    meta = s.meta
+    appl = paper.applicability(s.fx_guess_px, s.u_m_px, s.pixels, s.step_deg)
+    return {
+        "directory": str(directory),
+        "lens": meta["lens"],
+        "session": meta["session"],
+        "source": meta["source"],
+        "pixels": s.pixels,
+        "pixel_pitch_um": s.pixel_pitch_um,
+        "u_m_px": s.u_m_px,
+        "captures": int(s.image.shape[0]),
+        "bit_depth": 8 if s.image.dtype == np.uint8 else 16,
+        "nominal_focal_length_mm": float(meta["nominal_focal_length_mm"]),
+        "fx_nominal_px": s.fx_guess_px,
+        "observations": len(obs["row"]),
+        "tracks": len(edge_table["edge"]),
+        "stripes": stripes,
+        "applicability": appl,
+    }
+
+
+def format_summary(summary: dict) -> str:
+    """The summary as the lines `main` prints."""
+    s = summary
+    out = [
+        f"{s['directory']}: lens {s['lens']}, session {s['session']} ({s['source']})",
+        f"  sensor {s['pixels']} px x {s['pixel_pitch_um']:g} um, u_m = {s['u_m_px']:g} px; "
+        f"{s['captures']} captures ({s['bit_depth']}-bit), {len(s['stripes'])} stripes",
+        f"  {s['tracks']} edge tracks, {s['observations']} edge observations",
+        "",
+        "  stripe  captures   pan min   pan max  reference pan  reference  reaching",
+        "                       (deg)     (deg)          (deg)      edges       u_m",
+    ]
+    for t in s["stripes"]:
+        out.append(
+            f"  {t['stripe']:>6}  {t['captures']:>8}  {t['pan_min_deg']:>+8.3f}  "
+            f"{t['pan_max_deg']:>+8.3f}  {t['reference_pan_deg']:>+13.3f}  "
+            f"{t['reference_edges']:>9}  {t['reach_u_m']:>8}"
+        )
+    ref = sum(t["reference_edges"] for t in s["stripes"])
+    reach = sum(t["reach_u_m"] for t in s["stripes"])
+    out.append(f"  {'all':>6}  {s['captures']:>8}  {'':>33}  {ref:>9}  {reach:>8}")
+    a = s["applicability"]
+    verdict = "ok (beta > alpha)" if a["ok"] else "OUTSIDE Section 3.3 (beta <= alpha)"
+    out += [
+        "",
+        f"  applicability (Section 3.3), estimated from the nominal focal length "
+        f"{s['nominal_focal_length_mm']:g} mm (fx = {s['fx_nominal_px']:.1f} px, u0 = u_m):",
+        f"    beta = {a['beta_deg']:.5f} deg per pixel, turntable step alpha = "
+        f"{a['alpha_deg']:g} deg: {verdict}",
+    ]
+    notes = []
+    if len(s["stripes"]) < MIN_STRIPES:
+        notes.append(f"{len(s['stripes'])} stripes: the paper asks for ten or more")
+    few = [t["stripe"] for t in s["stripes"] if t["reach_u_m"] < 4]
+    if few:
+        notes.append(f"stripe(s) {few}: fewer than 4 reference edges reach u_m; widen the sweep")
+    if not a["ok"]:
+        notes.append(
+            "an estimate: the run decides from the fitted fx (calibration.yaml applicability); "
+            "if that too gives beta <= alpha the session is solved but marked ok: false"
+        )
+    out += [f"  note: {n}" for n in notes]
+    out.append("  ready to run" if not few else "  can run; see the notes")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "directory", help="session directory (session.yaml, captures.png, turntable.vnl)"
+    )
+    p.add_argument("--data-root", help="data root: also check the session path below it")
+    a = p.parse_args(argv)
+    return stage.main_guard(
+        lambda: print(format_summary(run(a.directory, a.data_root))), "check_session"
+    )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

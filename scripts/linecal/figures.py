@@ -1,0 +1,698 @@
+"""Figures of a calibration, per session and per lens, as PNG files (matplotlib, Agg).
+
+    res = paper_residuals(edges, cal["paper"])          # edges: columns of edges.vnl
+    residuals_figure("residuals.png", res, mrcal_res)   # mrcal_res: columns of residuals.vnl
+    distortion_figure("distortion.png", 1436, cal["paper"], cal.get("mrcal"))
+    convergence_figure("convergence.png", cal["paper"])
+    sweep_figure("sweep.png", image, stripe, pan_deg, reference_row, observations, 717.5)
+    repeatability_figure("repeatability.png", sessions)  # sessions: see `session_summary`
+    applicability_figure("applicability.png", sessions)
+
+Every `*_figure` takes arrays or plain dicts and an output path, writes one PNG
+atomically (a temporary name beside it, then renamed) and returns nothing. The
+same input gives byte-identical files: no timestamp or software tag is written.
+Where the mrcal fit is missing (None) the paper's method is drawn alone and the
+legend says so. The module reads no files.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator, NullFormatter, ScalarFormatter
+
+from linecal import fileio, lensmodel
+
+PAPER = "tab:blue"
+MRCAL = "tab:orange"
+REJECTED = "tab:purple"
+DPI = 110
+RC = {
+    "font.size": 9,
+    "axes.titlesize": 9.5,
+    "axes.labelsize": 9,
+    "legend.fontsize": 7.5,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "svg.hashsalt": "linecal",
+    "path.simplify": True,
+}
+NO_MRCAL = "mrcal fit: none for this session (paper method only)"
+
+# The paper's rig (Section 3.3): a 1436-pixel, 3.2 um sensor, a 0.0129 deg turntable step.
+PAPER_PIXELS = 1436
+PAPER_PITCH_UM = 3.2
+PAPER_ALPHA_DEG = 0.0129
+
+# edges.vnl columns of the two edge variants the paper's solver can use
+EDGE_VARIANTS = {
+    "subpixel": ("u_ref_px", "theta_deg"),
+    "pixel": ("u_ref_pixel_px", "theta_nearest_deg"),
+}
+EDGE_COLUMNS = ("stripe", "in_reference", *EDGE_VARIANTS["subpixel"], *EDGE_VARIANTS["pixel"])
+
+
+def _figure(width: float, height: float) -> Figure:
+    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+
+
+def _save(fig: Figure, path: str | Path) -> None:
+    with fileio.atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=DPI, metadata={"Software": None})
+
+
+def _note(text: str) -> Line2D:
+    """A legend entry with no marker: a remark such as 'no mrcal fit'."""
+    return Line2D([], [], linestyle="none", marker="none", label=text)
+
+
+def _plain_axis(ax, axis: str = "y") -> None:
+    fmt = ScalarFormatter(useOffset=False)
+    fmt.set_scientific(False)
+    (ax.yaxis if axis == "y" else ax.xaxis).set_major_formatter(fmt)
+
+
+# ------------------------------------------------------------- computations -----
+
+
+def paper_residuals(edges: Mapping[str, np.ndarray], block: Mapping) -> dict[str, np.ndarray]:
+    """Per-edge residuals u_i minus the paper's model (eqs. 6, 15) at its solution.
+
+    edges: columns of edges.vnl (EDGE_COLUMNS, as floats); block: the `paper:`
+    block of calibration.yaml (fx_px, u0_px, k1, k2, tan_theta0, edges_variant).
+    Returns {"u_px", "residual_px", "stripe"}: (N,) over the reference edges
+    that reach u_m, the edges the solver used.
+    """
+    u_col, th_col = EDGE_VARIANTS[block.get("edges_variant", "subpixel")]
+    u, th = np.asarray(edges[u_col], float), np.asarray(edges[th_col], float)
+    use = (np.asarray(edges["in_reference"]) == 1) & np.isfinite(u) & np.isfinite(th)
+    x = np.tan(np.radians(th[use]) + math.atan(block["tan_theta0"]))
+    model = lensmodel.project_x(x, block["fx_px"], block["u0_px"], block["k1"], block["k2"])
+    return {
+        "u_px": u[use],
+        "residual_px": u[use] - model,
+        "stripe": np.asarray(edges["stripe"])[use],
+    }
+
+
+def distortion_displacement(u_px, fx: float, u0: float, k1: float, k2: float) -> np.ndarray:
+    """u - (fx x + u0) at pixels u: the distortion's displacement (px), x the ray seen at u.
+
+    NaN everywhere when the model cannot be inverted over `u_px` (not monotonic).
+    """
+    u = np.asarray(u_px, float)
+    try:
+        x = lensmodel.unproject_u(u, fx, u0, k1, k2)
+    except ValueError:
+        return np.full_like(u, np.nan)
+    return u - (fx * x + u0)
+
+
+def beta_deg(focal_mm, pixels: int = PAPER_PIXELS, pitch_um: float = PAPER_PITCH_UM):
+    """Section 3.3: field of view per pixel (deg) of a centred pinhole sensor."""
+    half = pixels * pitch_um / 2000.0
+    return np.degrees(2.0 * np.arctan(half / np.asarray(focal_mm, float))) / pixels
+
+
+def limit_focal_mm(alpha_deg: float, pixels: int = PAPER_PIXELS, pitch_um: float = PAPER_PITCH_UM):
+    """The focal length at which beta equals the turntable step alpha (Section 3.3)."""
+    half = pixels * pitch_um / 2000.0
+    return half / math.tan(math.radians(alpha_deg * pixels) / 2.0)
+
+
+def session_summary(calibration: Mapping) -> dict:
+    """What the per-lens figures need from one calibration.yaml (mrcal None when absent)."""
+    p, sensor = calibration["paper"], calibration["sensor"]
+    m = calibration.get("mrcal")
+    mrcal = None
+    if isinstance(m, Mapping) and "fx_px" in m and "u0_px" in m:
+        mrcal = {k: m.get(k) for k in ("fx_px", "u0_px", "fx_sigma_px", "u0_sigma_px")}
+    appl = calibration.get("applicability") or {}
+    return {
+        "lens": str(calibration["lens"]),
+        "session": str(calibration["session"]),
+        "nominal_focal_length_mm": float(calibration.get("nominal_focal_length_mm") or 0.0),
+        "pixels": int(sensor["pixels"]),
+        "pixel_pitch_um": float(sensor["pixel_pitch_um"]),
+        "paper": {"fx_px": float(p["fx_px"]), "u0_px": float(p["u0_px"])},
+        "mrcal": mrcal,
+        "focal_mm": float(p["fx_px"]) * float(sensor["pixel_pitch_um"]) / 1000.0,
+        "alpha_deg": appl.get("alpha_deg"),
+        "beta_deg": appl.get("beta_deg"),
+        "ok": appl.get("ok"),
+    }
+
+
+# ------------------------------------------------------------- per session -----
+
+
+def residuals_figure(
+    path,
+    paper: Mapping[str, np.ndarray],
+    mrcal: Mapping[str, np.ndarray] | None = None,
+    pixels: int | None = None,
+    title: str = "",
+) -> None:
+    """(a) Residuals against u: the paper's per-edge ones and mrcal's per observation.
+
+    paper: {"u_px", "residual_px"} (see `paper_residuals`); mrcal: columns of
+    residuals.vnl ({"u_px", "residual_px", "rejected"}), None when there is no fit.
+    """
+    have_mrcal = mrcal is not None and len(mrcal["u_px"]) > 0
+    with matplotlib.rc_context(RC):
+        fig = _figure(9.0, 5.6 if have_mrcal else 3.2)
+        axes = fig.subplots(2 if have_mrcal else 1, 1, sharex=True, squeeze=False)[:, 0]
+        ax = axes[0]
+        r = np.asarray(paper["residual_px"], float)
+        rms = float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        ax.plot(
+            paper["u_px"],
+            r,
+            "o",
+            ms=3,
+            color=PAPER,
+            alpha=0.8,
+            label=f"paper method: {r.size} reference edges, rms {rms:.3f} px",
+        )
+        handles = ax.get_legend_handles_labels()[0]
+        if not have_mrcal:
+            handles.append(_note(NO_MRCAL))
+        _headroom(ax, 0.35 if have_mrcal else 0.45)
+        ax.legend(handles=handles, loc="upper right")
+        ax.set_ylabel("$u_i$ − model (px)")
+        ax.set_title("paper method (Sections 2.2-2.4): edges of the reference captures")
+        if have_mrcal:
+            _mrcal_residuals(axes[1], mrcal)
+        axes[-1].set_xlabel("u (px)")
+        if pixels:
+            axes[-1].set_xlim(-0.5, pixels - 0.5)
+        if title:
+            fig.suptitle(f"{title}: residuals")
+        _save(fig, path)
+
+
+def _mrcal_residuals(ax, mrcal: Mapping[str, np.ndarray]) -> None:
+    u = np.asarray(mrcal["u_px"], float)
+    r = np.asarray(mrcal["residual_px"], float)
+    rej = np.asarray(mrcal["rejected"]) != 0
+    used = ~rej & np.isfinite(r)
+    rms = float(np.sqrt(np.mean(r[used] ** 2))) if used.any() else float("nan")
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.plot(u[used], r[used], ".", ms=1.0, color=MRCAL, alpha=0.25, rasterized=True)
+    handles = [
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker=".",
+            ms=7,
+            color=MRCAL,
+            label=f"mrcal fit: {int(used.sum())} observations, rms {rms:.3f} px",
+        )
+    ]
+    if used.sum() > 200:
+        centres, mean, rms_bin = _binned(u[used], r[used], 48)
+        handles += ax.plot(centres, mean, color="black", lw=1.0, label="mean in 48 bins of u")
+        handles += ax.plot(
+            centres, mean + rms_bin, color="black", lw=0.7, ls="--", label="mean ± rms"
+        )
+        ax.plot(centres, mean - rms_bin, color="black", lw=0.7, ls="--")
+    lim = 1.15 * float(np.max(np.abs(r[used]))) if used.any() else 1.0
+    if rej.any():
+        off = int(np.sum(np.abs(r[rej]) > lim))
+        handles += ax.plot(
+            u[rej],
+            np.clip(r[rej], -lim, lim),
+            "x",
+            ms=3.5,
+            color=REJECTED,
+            label=f"rejected: {int(rej.sum())}"
+            + (f" ({off} off scale, at the edge)" if off else ""),
+        )
+    ax.set_ylim(-1.05 * lim, 1.05 * lim)
+    _headroom(ax, 0.55)
+    ax.legend(handles=handles, loc="upper right")
+    ax.set_ylabel("$u$ − model (px)")
+    ax.set_title("mrcal line-projection fit: every observation of every capture")
+
+
+def _headroom(ax, fraction: float) -> None:
+    """Raise the top of the y axis by `fraction` of its span: room for the legend."""
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi + fraction * (hi - lo))
+
+
+def _binned(u, r, n_bins: int):
+    """Bin centres, mean and rms about the mean of r in `n_bins` equal bins of u."""
+    edges = np.linspace(u.min(), u.max(), n_bins + 1)
+    k = np.clip(np.searchsorted(edges, u, side="right") - 1, 0, n_bins - 1)
+    count = np.bincount(k, minlength=n_bins).astype(float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.bincount(k, r, n_bins) / count
+        var = np.bincount(k, r * r, n_bins) / count - mean**2
+    return 0.5 * (edges[:-1] + edges[1:]), mean, np.sqrt(np.maximum(var, 0.0))
+
+
+def distortion_figure(
+    path, pixels: int, paper: Mapping, mrcal: Mapping | None = None, title: str = ""
+) -> None:
+    """(b) Distortion displacement u_distorted - u_pinhole (px) across the sensor, both methods.
+
+    paper: the `paper:` block (fx_px, u0_px, k1, k2); mrcal: the `mrcal:` block,
+    whose `distortion_band` ({u_px, displacement_px, sigma_px}) gives its curve and
+    1-sigma band; None when there is no fit.
+    """
+    band = (mrcal or {}).get("distortion_band") if isinstance(mrcal, Mapping) else None
+    have_band = bool(band) and len(band.get("u_px", [])) > 1
+    u = np.linspace(0.0, pixels - 1.0, 600)
+    args = (paper["fx_px"], paper["u0_px"], paper["k1"], paper["k2"])
+    d = distortion_displacement(u, *args)
+    with matplotlib.rc_context(RC):
+        fig = _figure(9.0, 5.6 if have_band else 3.4)
+        axes = fig.subplots(
+            2 if have_band else 1,
+            1,
+            sharex=True,
+            squeeze=False,
+            gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
+        )[:, 0]
+        ax = axes[0]
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        ax.axvline(paper["u0_px"], color=PAPER, ls=":", lw=0.9, label="u0 (paper method)")
+        ax.plot(
+            u,
+            d,
+            color=PAPER,
+            lw=1.8,
+            label=f"paper method: k1 {paper['k1']:.4f}, k2 {paper['k2']:.4f}",
+        )
+        if have_band:
+            bu = np.asarray(band["u_px"], float)
+            bd = np.asarray(band["displacement_px"], float)
+            bs = np.asarray(band["sigma_px"], float)
+            ax.fill_between(bu, bd - bs, bd + bs, color=MRCAL, alpha=0.3, lw=0, label="mrcal 1σ")
+            ax.plot(bu, bd, "--", color=MRCAL, lw=1.5, label=f"mrcal fit ({mrcal['lensmodel']})")
+            low = axes[1]
+            diff = distortion_displacement(bu, *args) - bd
+            low.fill_between(
+                bu,
+                -bs,
+                bs,
+                color=MRCAL,
+                alpha=0.3,
+                lw=0,
+                label=f"mrcal 1σ (at most {bs.max():.2g} px)",
+            )
+            low.axhline(0.0, color=MRCAL, lw=1.0, ls="--")
+            low.plot(bu, diff, color=PAPER, lw=1.5, label="paper − mrcal")
+            low.set_ylabel("difference (px)")
+            low.legend(loc="upper right")
+        handles = ax.get_legend_handles_labels()[0]
+        if mrcal is None:
+            handles.append(_note(NO_MRCAL))
+        elif not have_band:
+            handles.append(_note("mrcal fit: no distortion_band in calibration.yaml"))
+        ax.legend(handles=handles, loc="best")
+        ax.set_ylabel("u distorted − u pinhole (px)")
+        axes[-1].set_xlabel("u (px)")
+        axes[-1].set_xlim(-0.5, pixels - 0.5)
+        ax.set_title("distortion of each method, against its own pinhole (fx, u0)")
+        if title:
+            fig.suptitle(f"{title}: distortion across the sensor")
+        _save(fig, path)
+
+
+def convergence_figure(path, paper: Mapping, title: str = "") -> None:
+    """(c) Tables 2 and 3 as plots: fx, u0, tan(theta0), k1, k2 against the iteration.
+
+    paper: the `paper:` block with `history.intrinsics` (Table 2, the Section 2.2
+    loop) and `history.joint` (Table 3, the Section 2.4 loop) and `iterations`.
+    """
+    hist = paper.get("history") or {}
+    t2, t3 = hist.get("intrinsics") or [], hist.get("joint") or []
+    panels = [
+        ("fx_px", "fx (px)"),
+        ("u0_px", "u0 (px)"),
+        ("tan_theta0", "tan θ0"),
+        ("k1", "k1"),
+        ("k2", "k2"),
+    ]
+    with matplotlib.rc_context(RC):
+        fig = _figure(9.0, 5.4)
+        grid = fig.subplots(2, 3).ravel()
+        for ax, (key, label) in zip(grid, panels, strict=False):
+            for rows, name, colour, marker in (
+                (t2, "Table 2: Section 2.2 loop", PAPER, "o"),
+                (t3, "Table 3: Section 2.4 loop", "tab:green", "s"),
+            ):
+                pts = [(r["iteration"], r[key]) for r in rows if key in r]
+                if pts:
+                    it, val = np.array(pts, float).T
+                    ax.plot(it, val, marker=marker, ms=3.5, lw=1.2, color=colour, label=name)
+            if t3 and key in t3[0] and paper.get("converged"):
+                ax.axvline(paper["iterations"], color="0.4", ls=":", lw=1.0)
+            ax.set_xlabel("iteration")
+            ax.set_title(label)
+            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+            _plain_axis(ax)
+        ax = grid[-1]
+        ax.axis("off")
+        handles = [
+            Line2D([], [], marker="o", ms=3.5, color=PAPER, label="Table 2: Section 2.2 loop"),
+            Line2D(
+                [], [], marker="s", ms=3.5, color="tab:green", label="Table 3: Section 2.4 loop"
+            ),
+            Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"),
+        ]
+        ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
+        state = "converged" if paper.get("converged") else "NOT converged"
+        ax.text(
+            0.0,
+            0.45,
+            f"{state}: stop rule met at round {paper.get('iterations')};\n"
+            f"result after {paper.get('rounds_run', '?')} rounds:\n"
+            f"fx = {paper['fx_px']:.2f} px\nu0 = {paper['u0_px']:.2f} px\n"
+            f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=8.5,
+            family="monospace",
+        )
+        if title:
+            fig.suptitle(f"{title}: convergence of the paper's iterations (Tables 2-3)")
+        _save(fig, path)
+
+
+def sweep_rows(stripe_of_row, pan_deg_of_row, reference_row: int, max_rows: int = 300):
+    """Rows of the reference's stripe sorted by pan, a window of `max_rows` around the reference.
+
+    Returns (rows, index of the reference in rows, captures of the stripe).
+    """
+    stripe_of_row = np.asarray(stripe_of_row)
+    pan = np.asarray(pan_deg_of_row, float)
+    rows = np.flatnonzero(stripe_of_row == stripe_of_row[reference_row])
+    rows = rows[np.lexsort((rows, pan[rows]))]
+    k = int(np.flatnonzero(rows == reference_row)[0])
+    start = min(max(k - max_rows // 2, 0), max(rows.size - max_rows, 0))
+    window = rows[start : start + max_rows]
+    return window, k - start, rows.size
+
+
+def sweep_figure(
+    path,
+    image: np.ndarray,
+    stripe_of_row,
+    pan_deg_of_row,
+    reference_row: Mapping[int, int],
+    observations: Mapping[str, np.ndarray],
+    u_m_px: float,
+    stripe: int | None = None,
+    max_rows: int = 300,
+    title: str = "",
+) -> None:
+    """(d) One sweep: captures of one stripe as an image, the detected edges drawn over it.
+
+    image: (captures, pixels) PNG samples (uint8/uint16); stripe_of_row,
+    pan_deg_of_row: (captures,); reference_row: stripe -> its reference row;
+    observations: columns row, u_px, polarity (observations.vnl); stripe: the
+    one to show (default: the first); up to `max_rows` captures around the
+    reference, sorted by pan.
+    """
+    stripe = min(reference_row) if stripe is None else int(stripe)
+    ref = int(reference_row[stripe])
+    rows, k_ref, n_stripe = sweep_rows(stripe_of_row, pan_deg_of_row, ref, max_rows)
+    pan_rel = np.asarray(pan_deg_of_row, float)[rows] - float(pan_deg_of_row[ref])
+    img = np.asarray(image)[rows]
+    full = np.iinfo(img.dtype).max if img.dtype.kind in "ui" else 1.0
+    index = np.full(int(np.max(rows)) + 1, -1)
+    index[rows] = np.arange(rows.size)
+    obs_row = np.asarray(observations["row"]).astype(np.int64)
+    keep = (obs_row <= rows.max()) & np.isfinite(np.asarray(observations["u_px"], float))
+    keep[keep] &= index[obs_row[keep]] >= 0
+    y = index[obs_row[keep]]
+    u = np.asarray(observations["u_px"], float)[keep]
+    pol = np.asarray(observations["polarity"])[keep]
+    pixels = img.shape[1]
+    with matplotlib.rc_context(RC):
+        fig = _figure(9.0, 6.0)
+        ax = fig.subplots()
+        ax.grid(False)
+        ax.imshow(
+            img,
+            cmap="gray",
+            vmin=0,
+            vmax=full,
+            aspect="auto",
+            interpolation="nearest",
+            origin="lower",
+            extent=(-0.5, pixels - 0.5, -0.5, rows.size - 0.5),
+        )
+        for sign, colour, name in (
+            (1, "tab:red", "dark → bright edges"),
+            (-1, "tab:cyan", "bright → dark edges"),
+        ):
+            m = pol == sign
+            ax.plot(
+                u[m],
+                y[m],
+                ".",
+                ms=1.6,
+                color=colour,
+                rasterized=True,
+                label=f"{name} ({int(m.sum())} detections)",
+            )
+        ax.axvline(u_m_px, color="yellow", ls="--", lw=0.9, label=f"image centre u_m = {u_m_px:g}")
+        ax.axhline(k_ref, color="tab:green", lw=0.9, label="reference capture")
+        ax.set_xlim(-0.5, pixels - 0.5)
+        ax.set_ylim(-0.5, rows.size - 0.5)
+        ticks = MaxNLocator(8).tick_values(pan_rel.min(), pan_rel.max())
+        ticks = ticks[(ticks >= pan_rel.min()) & (ticks <= pan_rel.max())]
+        ax.set_yticks(
+            np.interp(ticks, pan_rel, np.arange(rows.size)),
+            [f"{t:+g}" if t else "0" for t in ticks],
+        )
+        ax.set_xlabel("u (px)")
+        ax.set_ylabel("pan − reference pan (deg)")
+        leg = ax.legend(loc="upper right", markerscale=5, framealpha=0.85)
+        leg.set_zorder(5)
+        ax.set_title(
+            f"stripe {stripe}: {rows.size} of its {n_stripe} captures, sorted by pan "
+            f"(one row per capture)"
+        )
+        if title:
+            fig.suptitle(f"{title}: one sweep and its detected edges")
+        _save(fig, path)
+
+
+# ----------------------------------------------------------------- per lens -----
+
+
+def _lens_order(sessions: Sequence[Mapping]) -> list[str]:
+    first = {}
+    for s in sessions:
+        first.setdefault(s["lens"], (s.get("nominal_focal_length_mm") or 0.0, s["lens"]))
+    return sorted(first, key=first.get)
+
+
+def repeatability_figure(path, sessions: Sequence[Mapping], title: str = "") -> None:
+    """(e) fx and u0 of every session of each lens, both methods, with mean and +-1 sd band.
+
+    sessions: `session_summary` dicts (lens, session, paper, mrcal or None). One
+    row of panels per lens; values are drawn relative to the paper method's mean.
+    """
+    lenses = _lens_order(sessions)
+    with matplotlib.rc_context(RC):
+        fig = _figure(9.0, 0.6 + 2.5 * max(len(lenses), 1))
+        axes = fig.subplots(max(len(lenses), 1), 2, squeeze=False)
+        for row, lens in zip(axes, lenses, strict=False):
+            group = sorted((s for s in sessions if s["lens"] == lens), key=lambda s: s["session"])
+            for ax, key, name in zip(row, ("fx_px", "u0_px"), ("fx", "u0"), strict=True):
+                _repeat_panel(ax, group, key, name, lens)
+        fig.suptitle(
+            title
+            or "Repeatability across sessions (the paper's Tables 1 and 4): lines the mean, "
+            "bands ± 1 sd, bars mrcal's 1σ"
+        )
+        _save(fig, path)
+
+
+def _repeat_panel(ax, group, key: str, name: str, lens: str) -> None:
+    x = np.arange(len(group), dtype=float)
+    p = np.array([s["paper"][key] for s in group], float)
+    ref = float(p.mean())
+    handles = []
+    for values, sigmas, xs, colour, marker, who in (
+        (p, None, x - 0.08, PAPER, "o", "paper"),
+        *_mrcal_series(group, key, x + 0.08),
+    ):
+        have = np.isfinite(values)
+        v = values[have]
+        mean = float(v.mean())
+        sd = float(v.std(ddof=1)) if v.size > 1 else float("nan")
+        if np.isfinite(sd):
+            ax.axhspan(mean - ref - sd, mean - ref + sd, color=colour, alpha=0.12, lw=0)
+        ax.axhline(mean - ref, color=colour, lw=1.0, ls="-" if who == "paper" else "--")
+        err = None if sigmas is None else sigmas[have]
+        ax.errorbar(
+            xs[have],
+            v - ref,
+            yerr=err,
+            fmt=marker,
+            ms=4.5,
+            color=colour,
+            capsize=2,
+            lw=1,
+        )
+        sd_text = f"sd {sd:.3g} px" if np.isfinite(sd) else "one session"
+        if v.size < values.size:
+            sd_text += f" ({v.size} of {values.size} sessions)"
+        handles.append(
+            Line2D([], [], marker=marker, color=colour, label=f"{who}: mean {mean:.2f}, {sd_text}")
+        )
+    if not any(s["mrcal"] for s in group):
+        handles.append(_note("mrcal fit: none (paper method only)"))
+    ax.set_xticks(x, [s["session"] for s in group])
+    ax.set_xlim(-0.5, len(group) - 0.5)
+    ax.set_ylabel(f"{name} − paper mean (px)")
+    ax.set_title(f"{lens}: {name}")
+    ax.margins(y=0.15)
+    lo, hi = ax.get_ylim()
+    if hi - lo < 0.01:  # identical values: show +-0.005 px, not 1e-13
+        mid = 0.5 * (lo + hi)
+        lo, hi = mid - 0.005, mid + 0.005
+    ax.set_ylim(lo, hi + 0.5 * (hi - lo))
+    ax.legend(handles=handles, loc="upper left", fontsize=7, framealpha=0.8)
+    _plain_axis(ax)
+
+
+def _mrcal_series(group, key: str, xs):
+    blocks = [s["mrcal"] for s in group]
+    if not any(blocks):
+        return []
+    sig_key = key.replace("_px", "_sigma_px")
+    v = np.array([b[key] if b else np.nan for b in blocks], float)
+    s = np.array([(b.get(sig_key) if b else None) or 0.0 for b in blocks], float)
+    return [(v, s, xs, MRCAL, "s", "mrcal")]
+
+
+def applicability_figure(path, sessions: Sequence[Mapping], title: str = "") -> None:
+    """(f) Section 3.3: beta (field of view per pixel) against focal length, sessions on it.
+
+    Draws beta(f) for the paper's 1436-px, 3.2 um sensor (and any other sensor
+    among `sessions`), the turntable step alpha = 0.0129 deg (and any other
+    step), and each session at f = fx pitch with its applicability block's beta.
+    """
+    sensors = {(PAPER_PIXELS, PAPER_PITCH_UM)} | {
+        (s["pixels"], s["pixel_pitch_um"]) for s in sessions
+    }
+    alphas = {PAPER_ALPHA_DEG} | {float(s["alpha_deg"]) for s in sessions if s.get("alpha_deg")}
+    focal = [s["focal_mm"] for s in sessions] or [6.0]
+    f = np.geomspace(min(2.0, 0.7 * min(focal)), max(50.0, 1.4 * max(focal)), 300)
+    with matplotlib.rc_context(RC):
+        fig = _figure(8.0, 5.2)
+        ax = fig.subplots()
+        for i, (pixels, pitch) in enumerate(sorted(sensors)):
+            ax.plot(
+                f,
+                beta_deg(f, pixels, pitch),
+                color="0.15",
+                lw=1.5,
+                ls=("-", "-.", ":")[i % 3],
+                label=f"β = field of view / N: N = {pixels} px, {pitch:g} µm pixels",
+            )
+        lo = min(alphas)
+        ax.axhspan(1e-6, lo, color="tab:red", alpha=0.07, lw=0)
+        for a in sorted(alphas):
+            ax.axhline(a, color="tab:red", lw=1.2, ls="--", label=f"turntable step α = {a:g}°")
+            fl = limit_focal_mm(a)
+            ax.axvline(fl, color="tab:red", lw=0.8, ls=":")
+            ax.annotate(
+                f"β = α at f = {fl:.1f} mm",
+                (fl, a),
+                xytext=(4, -8),
+                textcoords="offset points",
+                color="tab:red",
+                fontsize=8,
+                rotation=90,
+                va="top",
+            )
+        ax.text(
+            0.02,
+            0.03,
+            "β < α: the turntable cannot resolve one pixel (outside Section 3.3)",
+            transform=ax.transAxes,
+            color="tab:red",
+            fontsize=8,
+        )
+        markers = "osD^vP*X"
+        for i, lens in enumerate(_lens_order(sessions)):
+            group = [s for s in sessions if s["lens"] == lens and s.get("beta_deg") is not None]
+            if not group:
+                continue
+            fx = np.array([s["focal_mm"] for s in group])
+            by = np.array([s["beta_deg"] for s in group], float)
+            ok = np.array([bool(s.get("ok")) for s in group])
+            n_ok = int(ok.sum())
+            for sel, colour in ((ok, "tab:green"), (~ok, "tab:red")):
+                if sel.any():
+                    ax.plot(
+                        fx[sel],
+                        by[sel],
+                        markers[i % len(markers)],
+                        ms=7,
+                        mfc=colour,
+                        mec="black",
+                        mew=0.6,
+                        alpha=0.85,
+                        ls="none",
+                    )
+            ax.plot(
+                [],
+                [],
+                markers[i % len(markers)],
+                mfc="white",
+                mec="black",
+                ls="none",
+                label=f"{lens}: {len(group)} sessions, {n_ok} with β > α",
+            )
+            ax.annotate(
+                lens,
+                (float(np.median(fx)), float(np.median(by))),
+                xytext=(8, 6),
+                textcoords="offset points",
+                fontsize=8.5,
+            )
+        handles = ax.get_legend_handles_labels()[0]
+        handles += [
+            Line2D([], [], marker="o", mfc="tab:green", mec="black", ls="none", label="ok"),
+            Line2D([], [], marker="o", mfc="tab:red", mec="black", ls="none", label="not ok"),
+        ]
+        ax.legend(handles=handles, loc="upper right")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(f[0], f[-1])
+        betas = [s["beta_deg"] for s in sessions if s.get("beta_deg")]
+        ymin = min([float(beta_deg(f[-1])), lo, *betas]) / 1.5
+        ymax = max([float(beta_deg(f[0])), *betas]) * 1.2
+        ax.set_ylim(ymin, ymax)
+        for axis in (ax.xaxis, ax.yaxis):
+            fmt = ScalarFormatter()
+            fmt.set_scientific(False)
+            axis.set_major_formatter(fmt)
+            axis.set_minor_formatter(NullFormatter())
+        ax.set_xticks([t for t in (2, 3, 4, 6, 8, 10, 16, 25, 35, 50) if f[0] <= t <= f[-1]])
+        yt = (0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15)
+        ax.set_yticks([t for t in yt if ymin <= t <= ymax])
+        ax.set_xlabel("focal length f = fx · pixel pitch (mm)")
+        ax.set_ylabel("β, field of view per pixel (deg)")
+        ax.set_title(title or "Applicability of the angle-measurement method (Section 3.3)")
+        _save(fig, path)

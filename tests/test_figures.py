@@ -1,0 +1,213 @@
+"""The figures: written, deterministic, honest without the mrcal fit.
+
+- on a real (small) synthetic session solved by the paper's method, the four
+  session figures and the two per-lens figures are PNG files of real content,
+  each with a provenance sidecar that verifies, and no temporary file is left;
+- the same input gives byte-identical PNGs (rendered twice);
+- a calibration.yaml without its `mrcal:` block, and no or an empty
+  residuals.vnl, still gives every figure (the paper method alone);
+- the paper residuals recomputed from edges.vnl and the paper block are the
+  solver's own (their rms matches paper.yaml's rms_px); the distortion
+  displacement matches the forward lens model.
+"""
+
+import copy
+import math
+
+import assemble_calibration
+import extract_edges
+import make_figures
+import numpy as np
+import pytest
+import solve_paper
+import yaml
+
+from linecal import figures, lensmodel, provenance, session, simulate, vnlog
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MIN_BYTES = 20_000  # a figure with axes, curves and text; an empty canvas is ~5 kB
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory, workflow_config):
+    """A 2-stripe 6 mm session, its edges, the paper's solution and calibration.yaml."""
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = 2
+    root = tmp_path_factory.mktemp("figures")
+    data, res = root / "data" / "s01", root / "results" / "s01"
+    spec, seeds = simulate.session_spec(sim_cfg, "06mm", 1)
+    sim = simulate.simulate_session(spec, seeds)
+    session.write_session(data, sim.meta, sim.image, sim.turntable, sim.truth)
+    files = {n: data / f for n, f in assemble_calibration.SESSION_FILES.items()}
+    extract_edges.run(
+        files["session_yaml"],
+        files["captures"],
+        files["turntable"],
+        res / "edges.vnl",
+        res / "observations.vnl.gz",
+    )
+    solve_paper.run(files["session_yaml"], res / "edges.vnl", res / "paper.yaml")
+    assemble_calibration.run(files, res / "paper.yaml", "lab/s01", res / "calibration.yaml")
+    return {"data": data, "results": res, "files": files}
+
+
+def with_mrcal(solved, tmp_path):
+    """calibration.yaml plus an mrcal block and a residuals.vnl in the contract's form."""
+    cal = yaml.safe_load((solved["results"] / "calibration.yaml").read_text())
+    p = cal["paper"]
+    u = np.linspace(0, 1435, 50)
+    d = figures.distortion_displacement(u, p["fx_px"] + 0.3, p["u0_px"] - 0.2, p["k1"], p["k2"])
+    cal["mrcal"] = {
+        "lensmodel": "LENSMODEL_OPENCV4",
+        "fx_px": p["fx_px"] + 0.3,
+        "u0_px": p["u0_px"] - 0.2,
+        "k1": p["k1"],
+        "k2": p["k2"],
+        "fx_sigma_px": 0.02,
+        "u0_sigma_px": 0.03,
+        "distortion_band": {
+            "u_px": u.tolist(),
+            "displacement_px": d.tolist(),
+            "sigma_px": (0.001 + 0.002 * np.abs(u - 717.5) / 717.5).tolist(),
+        },
+    }
+    cal_path = tmp_path / "calibration.yaml"
+    cal_path.write_text(yaml.safe_dump(cal, sort_keys=False))
+    obs = vnlog.read_numeric(solved["results"] / "observations.vnl.gz", ("row", "u_px"))
+    rng = np.random.default_rng(1)
+    n = obs["u_px"].size
+    rejected = np.zeros(n, np.int64)
+    rejected[::997] = 1
+    residual = rng.normal(0, 0.03, n) + 0.5 * rejected
+    table = {
+        "row": obs["row"].astype(np.int64),
+        "u_px": obs["u_px"],
+        "residual_px": residual,
+        "rejected": rejected,
+    }
+    res_path = tmp_path / "residuals.vnl"
+    res_path.write_text(vnlog.format_table(table))
+    return cal_path, res_path
+
+
+def session_figures(solved, out_dir, calibration=None, residuals=None):
+    r, f = solved["results"], solved["files"]
+    outputs = {n: out_dir / f"{n}.png" for n in make_figures.SESSION_FIGURES}
+    make_figures.run_session(
+        calibration or r / "calibration.yaml",
+        r / "edges.vnl",
+        r / "observations.vnl.gz",
+        f["captures"],
+        f["turntable"],
+        outputs,
+        residuals=residuals,
+    )
+    return outputs
+
+
+def check_written(outputs):
+    for name, path in outputs.items():
+        data = path.read_bytes()
+        assert data[:8] == PNG_SIGNATURE, f"{name}: not a PNG"
+        assert len(data) > MIN_BYTES, f"{name}: only {len(data)} bytes"
+        block, ok = provenance.verify_sidecar(path)
+        assert block and ok, f"{name}: provenance sidecar missing or not matching"
+    folder = next(iter(outputs.values())).parent
+    assert not list(folder.glob(".*.tmp")), "a temporary file was left behind"
+
+
+def test_session_figures_with_mrcal_are_written_and_deterministic(solved, tmp_path):
+    cal, res = with_mrcal(solved, tmp_path)
+    first = session_figures(solved, tmp_path / "a", cal, res)
+    second = session_figures(solved, tmp_path / "b", cal, res)
+    check_written(first)
+    for name in first:
+        assert first[name].read_bytes() == second[name].read_bytes(), f"{name} differs run to run"
+
+
+def test_session_figures_without_mrcal(solved, tmp_path):
+    cal = yaml.safe_load((solved["results"] / "calibration.yaml").read_text())
+    assert "mrcal" not in cal  # the paper method alone
+    check_written(session_figures(solved, tmp_path / "none"))
+    empty = tmp_path / "residuals.vnl"
+    empty.write_text("# row stripe edge pan_deg u_px residual_px rejected\n")
+    check_written(session_figures(solved, tmp_path / "empty", residuals=empty))
+
+
+def calibrations(solved, tmp_path, mrcal: bool):
+    """Six calibration.yaml of two lenses, fx and u0 spread; the mrcal block on some or none."""
+    base = yaml.safe_load((solved["results"] / "calibration.yaml").read_text())
+    if mrcal:
+        cal_path, _ = with_mrcal(solved, tmp_path)
+        base = yaml.safe_load(cal_path.read_text())
+    paths = []
+    for i in range(6):
+        cal = copy.deepcopy(base)
+        cal["lens"], cal["session"] = ("6mm", "16mm")[i % 2], f"s{i // 2 + 1:02d}"
+        if i % 2:
+            cal["nominal_focal_length_mm"] = 16
+            cal["paper"]["fx_px"] = 4211.0 + 0.2 * i
+            cal["applicability"] = {"alpha_deg": 0.0129, "beta_deg": 0.01342, "ok": True}
+            if "mrcal" in cal:
+                cal["mrcal"]["fx_px"] = 4211.3
+        cal["paper"]["u0_px"] += 0.1 * i
+        if i == 2:
+            cal.pop("mrcal", None)  # one session without the fit
+        path = tmp_path / f"cal{i}.yaml"
+        path.write_text(yaml.safe_dump(cal, sort_keys=False))
+        paths.append(path)
+    return paths
+
+
+@pytest.mark.parametrize("mrcal", [True, False])
+def test_aggregate_figures(solved, tmp_path, mrcal):
+    paths = calibrations(solved, tmp_path, mrcal)
+    out = {}
+    for run in ("a", "b"):
+        out[run] = {n: tmp_path / run / f"{n}.png" for n in make_figures.AGGREGATE_FIGURES}
+        make_figures.run_aggregate(paths, out[run])
+    check_written(out["a"])
+    for name in out["a"]:
+        assert out["a"][name].read_bytes() == out["b"][name].read_bytes(), name
+
+
+def test_paper_residuals_are_the_solvers(solved):
+    cal = yaml.safe_load((solved["results"] / "calibration.yaml").read_text())
+    edges = vnlog.read_numeric(solved["results"] / "edges.vnl", figures.EDGE_COLUMNS)
+    res = figures.paper_residuals(edges, cal["paper"])
+    assert res["u_px"].size == cal["paper"]["n_edges"]
+    rms = math.sqrt(float(np.mean(res["residual_px"] ** 2)))
+    assert rms == pytest.approx(cal["paper"]["rms_px"], rel=1e-6), "not the solver's residuals"
+
+
+def test_distortion_displacement_matches_the_forward_model():
+    fx, u0, k1, k2 = 1653.6, 801.0, -0.0983, 0.2418
+    x = np.linspace(-0.45, 0.4, 41)
+    u = lensmodel.project_x(x, fx, u0, k1, k2)
+    expected = fx * (lensmodel.distort(x, k1, k2) - x)
+    np.testing.assert_allclose(
+        figures.distortion_displacement(u, fx, u0, k1, k2), expected, atol=1e-9
+    )
+    assert figures.distortion_displacement(np.array([u0]), fx, u0, k1, k2)[0] == 0.0
+
+
+def test_applicability_curve_matches_the_paper():
+    # Section 3.3 / 4.1: the 16 mm lens (fx ~ 4210 px) is at the limit alpha = 0.0129 deg
+    f16 = 4210.5 * 3.2e-3
+    assert figures.beta_deg(f16) == pytest.approx(0.0134, abs=2e-4)
+    assert figures.beta_deg(figures.limit_focal_mm(0.0129)) == pytest.approx(0.0129, rel=1e-12)
+
+
+def test_cli_bad_calibration_is_one_clear_error(tmp_path, capsys):
+    bad = tmp_path / "calibration.yaml"
+    bad.write_text("lens: 6mm\nsession: s01\n")
+    rc = make_figures.main(["--calibration", str(bad), "--out", str(tmp_path / "out")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "calibration.yaml: no sensor, paper in calibration.yaml" in err and "Fix:" in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_cli_session_mode_needs_all_inputs(tmp_path):
+    with pytest.raises(SystemExit):
+        make_figures.main(["--calibration", "c.yaml", "--edges", "e.vnl", "--out", str(tmp_path)])
