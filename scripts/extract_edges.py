@@ -52,6 +52,7 @@ def run(
         s.fx_guess_px,
         es,
         source=str(captures),
+        progress=log.info,
     )
     ref = edge_table["in_reference"].astype(bool)
     crossed = ref & np.isfinite(edge_table["theta_deg"])

@@ -105,7 +105,7 @@ def run(
         fs.lensmodel,
         paper_yaml or "the nominal focal length",
     )
-    fit = linefit.fit_session(obs, meta, fs, initial)
+    fit = linefit.fit_session(obs, meta, fs, initial, progress=log.info)
     if not fit.converged:
         log.warning("the fit did not converge: %s", fit.message)
     for pname, why in fit.held.items():

@@ -20,7 +20,7 @@ def run(simulation: dict, lens_key: str, index: int, out_dir: str | Path, log_pa
     log = stage.start("simulate", log_path)
     spec, seeds = simulate.session_spec(simulation, lens_key, index)
     log.info("simulating %s session %s into %s", lens_key, spec["session_id"], out_dir)
-    sim = simulate.simulate_session(spec, seeds)
+    sim = simulate.simulate_session(spec, seeds, progress=log.info)
     counts = {
         int(s): int((sim.turntable["stripe"] == s).sum()) for s in set(sim.turntable["stripe"])
     }

@@ -580,13 +580,15 @@ def extract_session(
     fx_guess_px: float,
     settings: EdgeSettings | None = None,
     source: str | None = None,
+    progress=None,
 ):
     """Edges and observations of a whole session.
 
     image: (N, P) captures, PNG samples (uint8/uint16) or float full scale;
     stripe_of_row, pan_deg_of_row: (N,); reference_row_of_stripe: stripe ->
     row of its reference capture; fx_guess_px: nominal focal length / pixel
-    pitch. `source` (the captures file) names the file in LinecalErrors.
+    pitch. `source` (the captures file) names the file in LinecalErrors;
+    `progress`, a callable taking one line of text, hears of each stripe.
 
     Returns (edges, observations), column dicts of numpy arrays:
     edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
@@ -607,8 +609,11 @@ def extract_session(
         raise ValueError("image must be (N, P) with one stripe and pan per row")
     obs_parts: list[dict] = []
     edge_parts: list[dict] = []
-    for stripe in np.unique(stripe_of_row):
+    stripes = np.unique(stripe_of_row)
+    for k, stripe in enumerate(stripes, start=1):
         rows = np.flatnonzero(stripe_of_row == stripe)
+        if progress is not None:
+            progress(f"stripe {stripe} ({k} of {stripes.size}): {rows.size} captures")
         ref_row = int(reference_row_of_stripe[int(stripe)])
         ref_cap = np.flatnonzero(rows == ref_row)
         if ref_cap.size != 1:

@@ -796,7 +796,9 @@ def _choose_held(prob: _Problem, st, candidates, fixed, settings: FitSettings, f
         )
 
 
-def fit_session(obs: Mapping, meta: Mapping, settings: FitSettings | None = None, initial=None):
+def fit_session(
+    obs: Mapping, meta: Mapping, settings: FitSettings | None = None, initial=None, progress=None
+):
     """Fit the line-camera model to every observation of a session; returns a LineFit.
 
     obs: columns row, stripe, edge, pan_deg, u_px (arrays); meta: session.yaml
@@ -814,6 +816,8 @@ def fit_session(obs: Mapping, meta: Mapping, settings: FitSettings | None = None
     outlier = np.zeros(prob.n, dtype=bool)
     min_obs = settings.min_edge_observations
 
+    say = progress or (lambda _line: None)
+    say(f"stage A: intrinsics and bearings, {len(obs['u_px'])} observations")
     # stage A: fx, u0, k1, k2 and bearings; c = 0, psi held, iid noise
     free_a = np.isin(prob.names, ["fx", "u0", "k1", "k2"])
     for _ in range(2):  # gross outliers only (4 k sigma): stage B re-decides from all
@@ -864,6 +868,7 @@ def fit_session(obs: Mapping, meta: Mapping, settings: FitSettings | None = None
             "(it acts only through the projection-centre offset)"
         )
 
+    say(f"stage B: the full model, held: {', '.join(sorted(held)) or 'nothing'}")
     # stage B: the full model; outliers re-decided from all observations each round
     converged, message = False, ""
     for _ in range(settings.max_outlier_rounds):

@@ -92,7 +92,7 @@ def camera_ray_on_board(x_norm, phi, c_x, c_z, p0, b):
     return X
 
 
-def simulate_session(spec: dict, seeds: np.random.SeedSequence) -> SimulatedSession:
+def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -> SimulatedSession:
     """Make one synthetic session from a lens/rig `spec` (the config's simulation block
     merged with one lens entry) and a seed sequence (session noise; the board and
     the camera's PRNU come from `spec["board"]["seed"]` and `spec["camera_seed"]`)."""
@@ -201,6 +201,8 @@ def simulate_session(spec: dict, seeds: np.random.SeedSequence) -> SimulatedSess
         illum = 1 + g1 * (Xb / scale) + g2 * (Xb / scale) ** 2
         flicker = 1 + rng.normal(0, float(im["flicker_pct"]) / 100, (n_steps.size, 1))
         gain = float(im["white_level"]) * vignetting[None, :] * np.clip(illum, 0.2, 2.0) * flicker
+        if progress is not None:
+            progress(f"stripe {s + 1} of {n_stripes}: {n_steps.size} captures")
         signal = render.render_stripe(edges_u, refl, gain, float(im["blur_sigma_px"]), pixels)
         rows_image.append(
             render.expose(
