@@ -11,7 +11,7 @@
 #       paper.yaml                    the paper's solver, with its iteration history
 #       mrcal.yaml                    the generalised mrcal line-projection fit, with sigmas
 #       camera.cameramodel            that fit as an mrcal camera model (imagersize (N, 1))
-#       residuals.vnl                 the fit's residual of every observation
+#       residuals.vnl.gz              the fit's residual of every observation (gzip vnlog)
 #       calibration.yaml              the per-session result of record
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5

@@ -6,7 +6,7 @@ rule fit_mrcal:
     output:
         solution=f"{RESULTS}/sessions/{{session}}/mrcal.yaml",
         model=f"{RESULTS}/sessions/{{session}}/camera.cameramodel",
-        residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl",
+        residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
     log:
         f"{RESULTS}/logs/fit_mrcal/{{session}}.log",
     conda:

@@ -11,7 +11,7 @@ rule session_figures:
         observations=rules.extract_edges.output.observations,
         captures=session_file("captures.png"),
         turntable=session_file("turntable.vnl"),
-        residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl",
+        residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
     output:
         residuals=report(
             f"{FIGURES}/sessions/{{session}}/residuals.png",
