@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import edges, fileio, provenance, render, session, stage, vnlog
+from linecal import LinecalError, edges, fileio, provenance, render, session, stage, vnlog
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
 OBS_FORMATS = {
@@ -42,7 +42,12 @@ def run(
     log.info(
         "%s: %d captures x %d px, %d stripes", s.directory, *s.image.shape, len(s.reference_row)
     )
-    es = edges.EdgeSettings(**(settings or {}))
+    try:
+        es = edges.EdgeSettings.from_mapping(settings)
+    except (TypeError, ValueError) as e:
+        raise LinecalError(
+            None, f"bad edges settings in the config ({e})", "see EdgeSettings in linecal/edges.py"
+        ) from None
     edge_table, obs_table = edges.extract_session(
         render.to_linear(s.image),
         s.stripe,

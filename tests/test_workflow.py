@@ -35,8 +35,8 @@ SMALL = {
 }
 
 
-def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
-    cmd = [
+def snakemake_cmd(workdir: Path, *args: str) -> list[str]:
+    return [
         str(SNAKEMAKE),
         "--snakefile", str(ROOT / "Snakefile"),
         "--directory", str(workdir),
@@ -44,7 +44,10 @@ def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.Compl
         "--cores", "2",
         *args,
     ]  # fmt: skip
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+
+
+def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    r = subprocess.run(snakemake_cmd(workdir, *args), capture_output=True, text=True, check=False)
     if check and r.returncode != 0:
         raise AssertionError(f"snakemake failed:\n{r.stdout[-3000:]}\n{r.stderr[-5000:]}")
     return r
@@ -192,13 +195,7 @@ def test_broken_session_fails_alone_and_leaves_nothing(small_run, tmp_path):
 def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
     """SIGKILL in the middle of a stage, --unlock, rerun: byte-identical to an unbroken run."""
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
-    cmd = [
-        str(SNAKEMAKE),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(tmp_path),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(tmp_path / "small.yaml"),
-        "--cores", "2",
-    ]  # fmt: skip
+    cmd = snakemake_cmd(tmp_path)
     proc = subprocess.Popen(
         cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
     )
