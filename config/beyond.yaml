@@ -3,7 +3,7 @@
 # centre 5 mm in front of the pan axis, the board yawed 1 deg, and a periodic
 # gear error of the turntable. Run it into its own folders:
 #
-#   .venv/bin/snakemake --cores 2 --configfile config/config.yaml config/beyond.yaml
+#   .venv/bin/snakemake --cores 2 --keep-going --configfile config/config.yaml config/beyond.yaml
 #
 data_dir: data-beyond
 results_dir: results-beyond
