@@ -19,9 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import extract_edges
 import numpy as np
 
-from linecal import LinecalError, edges, paper, render, session, stage
+from linecal import LinecalError, paper, session, stage
 
 MIN_STRIPES = 10  # the paper, Section 3.2: ten or more groups of stripe information
 
@@ -41,17 +42,7 @@ def run(directory, data_root=None) -> dict:
         s = session.load_session_files(
             directory / "session.yaml", directory / "captures.png", directory / "turntable.vnl"
         )
-    st = edges.EdgeSettings()
-    edge_table, obs = edges.extract_session(
-        render.to_linear(s.image),
-        s.stripe,
-        s.pan_deg,
-        s.reference_row,
-        s.u_m_px,
-        s.fx_guess_px,
-        st,
-        source=str(directory / "captures.png"),
-    )
+    edge_table, obs = extract_edges.extract(s, source=str(directory / "captures.png"))
     in_ref = edge_table["in_reference"].astype(bool)
     crossed = in_ref & np.isfinite(edge_table["theta_deg"])
     stripes = []

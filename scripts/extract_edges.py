@@ -34,6 +34,27 @@ OBS_FORMATS = {
 }
 
 
+def extract(s: session.Session, settings=None, source=None, progress=None):
+    """(edges, observations) of a loaded session with the config's `edges` settings."""
+    try:
+        es = edges.EdgeSettings.from_mapping(settings)
+    except (TypeError, ValueError) as e:
+        raise LinecalError(
+            None, f"bad edges settings in the config ({e})", "see EdgeSettings in linecal/edges.py"
+        ) from None
+    return edges.extract_session(
+        render.to_linear(s.image),
+        s.stripe,
+        s.pan_deg,
+        s.reference_row,
+        s.u_m_px,
+        s.fx_guess_px,
+        es,
+        source=source,
+        progress=progress,
+    )
+
+
 def run(
     session_yaml, captures, turntable, edges_out, observations_out, settings=None, log_path=None
 ):
@@ -42,23 +63,7 @@ def run(
     log.info(
         "%s: %d captures x %d px, %d stripes", s.directory, *s.image.shape, len(s.reference_row)
     )
-    try:
-        es = edges.EdgeSettings.from_mapping(settings)
-    except (TypeError, ValueError) as e:
-        raise LinecalError(
-            None, f"bad edges settings in the config ({e})", "see EdgeSettings in linecal/edges.py"
-        ) from None
-    edge_table, obs_table = edges.extract_session(
-        render.to_linear(s.image),
-        s.stripe,
-        s.pan_deg,
-        s.reference_row,
-        s.u_m_px,
-        s.fx_guess_px,
-        es,
-        source=str(captures),
-        progress=log.info,
-    )
+    edge_table, obs_table = extract(s, settings, str(captures), progress=log.info)
     ref = edge_table["in_reference"].astype(bool)
     crossed = ref & np.isfinite(edge_table["theta_deg"])
     log.info(

@@ -44,10 +44,9 @@ def pipeline(sim_cfg, lens, index=1, **overrides):
         "k2": sol.k2,
         "tan_theta0": sol.tan_theta0,
     }
-    p_block.update(
-        {k: v for k, v in paper.paper_uncertainty(u, th, 717.5, sol).items() if k != "covariance"}
-    )
-    p_block["covariance_fx_u0_k1_k2"] = paper.paper_uncertainty(u, th, 717.5, sol)["covariance"]
+    unc = paper.paper_uncertainty(u, th, 717.5, sol)
+    p_block.update({k: v for k, v in unc.items() if k != "covariance"})
+    p_block["covariance_fx_u0_k1_k2"] = unc["covariance"]
     meta = {**sim.meta, "sensor": {**sim.meta["sensor"], "image_center_px": 717.5}}
     fit = linefit.fit_session(obs, meta, linefit.FitSettings(), p_block)
     cal = {

@@ -48,25 +48,16 @@ def test_rsd_hand():
         rsd_pct([1.0])
 
 
+def table1_cli(table1_csv, out):
+    """scripts/make_tables.py on a Table 1 CSV, as a user runs it."""
+    cmd = [sys.executable, str(SCRIPT), "--table1", str(table1_csv), "--out", str(out)]
+    cmd += ["--pixel-pitch-um", "3.2", "--pixels", "1436"]
+    return subprocess.run(cmd, capture_output=True, text=True, check=False)
+
+
 def test_paper_tables_4_and_5_by_hand(tmp_path):
     out = tmp_path / "out"
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(SCRIPT),
-            "--table1",
-            str(TABLE1),
-            "--out",
-            str(out),
-            "--pixel-pitch-um",
-            "3.2",
-            "--pixels",
-            "1436",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    r = table1_cli(TABLE1, out)
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in out.iterdir() if not is_sidecar(p)) == [
         "table4.csv",
@@ -133,23 +124,7 @@ def test_malformed_csv_names_the_file_and_writes_nothing(tmp_path):
         "lens,session,fx_px,u0_px,k1\n6mm,1,1654.0,801.0,-0.09\n6mm,2,1654.1,800.4,-0.1\n"
     )
     out = tmp_path / "out"
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(SCRIPT),
-            "--table1",
-            str(bad),
-            "--out",
-            str(out),
-            "--pixel-pitch-um",
-            "3.2",
-            "--pixels",
-            "1436",
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    r = table1_cli(bad, out)
     assert r.returncode == 1 and str(bad) in r.stderr and "k2" in r.stderr
     assert not out.exists()
     bad.write_text(

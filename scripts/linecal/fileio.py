@@ -9,6 +9,7 @@ the same numbers give byte-identical files.
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import tempfile
 from collections.abc import Iterator
@@ -59,20 +60,24 @@ def write_text_atomic(path: str | Path, text: str) -> None:
         f.write(text)
 
 
-def to_plain(value):
-    """Numpy scalars and arrays, tuples and Paths to plain YAML-able Python."""
+def to_plain(value, nan_as_none: bool = False):
+    """Numpy scalars and arrays, tuples and Paths to plain YAML-able Python.
+
+    With `nan_as_none`, non-finite floats become None (YAML null).
+    """
     if isinstance(value, dict):
-        return {str(k): to_plain(v) for k, v in value.items()}
+        return {str(k): to_plain(v, nan_as_none) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [to_plain(v) for v in value]
+        return [to_plain(v, nan_as_none) for v in value]
     if isinstance(value, np.ndarray):
-        return [to_plain(v) for v in value.tolist()]
-    if isinstance(value, np.bool_):
+        return [to_plain(v, nan_as_none) for v in value.tolist()]
+    if isinstance(value, (bool, np.bool_)):
         return bool(value)
     if isinstance(value, np.integer):
         return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return None if nan_as_none and not math.isfinite(value) else value
     if isinstance(value, Path):
         return str(value)
     return value

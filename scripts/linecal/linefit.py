@@ -66,6 +66,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import least_squares
 
+from linecal import fileio
 from linecal import lensmodel as lm
 from linecal.errors import LinecalError
 
@@ -202,7 +203,7 @@ class LineFit:
             "notes": list(self.notes),
             "rejected": self.rejected,
         }
-        return _plain(out)
+        return fileio.to_plain(out, nan_as_none=True)
 
     def _offset_dict(self) -> dict:
         out = {}
@@ -245,22 +246,6 @@ class LineFit:
             else "not modelled (no turntable.accuracy_deg)",
             "scale": "unobservable: degenerate with fx (fx is in the turntable's angle units)",
         }
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(k): _plain(x) for k, x in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(x) for x in value]
-    if isinstance(value, np.ndarray):
-        return [_plain(x) for x in value.tolist()]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
 
 
 def _unit(name: str) -> str:
