@@ -37,7 +37,7 @@ error and random error (`accuracy_deg`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -47,9 +47,10 @@ from linecal import lensmodel, render
 @dataclass
 class SimulatedSession:
     meta: dict
-    image: np.ndarray
+    image: np.ndarray | None  # None when made with make_image=False
     turntable: dict[str, np.ndarray]
     truth: dict
+    sweeps: list[dict] = field(default_factory=list, repr=False)  # per stripe, see below
 
 
 def board_layout(rng: np.random.Generator, segment_lengths_mm, half_length_mm: float):
@@ -92,10 +93,20 @@ def camera_ray_on_board(x_norm, phi, c_x, c_z, p0, b):
     return X
 
 
-def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -> SimulatedSession:
+def simulate_session(
+    spec: dict, seeds: np.random.SeedSequence, progress=None, make_image: bool = True
+) -> SimulatedSession:
     """Make one synthetic session from a lens/rig `spec` (the config's simulation block
     merged with one lens entry) and a seed sequence (session noise; the board and
-    the camera's PRNU come from `spec["board"]["seed"]` and `spec["camera_seed"]`)."""
+    the camera's PRNU come from `spec["board"]["seed"]` and `spec["camera_seed"]`).
+
+    `sweeps` holds, per stripe, the exact geometry behind the captures: `u_true_px`
+    (captures, edges) where each edge projects (NaN behind the camera), `ahead`,
+    `reading_deg`, `phys_deg` (physical pan relative to the reference capture),
+    the board's world points `px_mm`, `pz_mm`, its origin `p0_mm` and direction `b`.
+    With make_image=False no image is made (`image` is None): the observation-level
+    benchmarks (`linecal.obsim`) need only `sweeps`; the noise draws then differ
+    from a rendered session of the same seed."""
     rng = np.random.default_rng(seeds)
     sensor, lens, geo = spec["sensor"], spec["lens"], spec["geometry"]
     tt, board, im = spec["turntable"], spec["board"], spec["imaging"]
@@ -138,6 +149,7 @@ def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -
         )
 
     rows_image, rec_stripe, rec_pan, rec_ref, rec_tilt = [], [], [], [], []
+    sweeps: list[dict] = []
     truth_stripes = []
     for s in range(n_stripes):
         D = distance_mm / np.cos(np.radians(tilts_deg[s]))
@@ -185,6 +197,37 @@ def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -
         edges_u = np.where(ahead, edges_u, np.where(xc > 0, 1e6, -1e6))
         edges_u = np.maximum.accumulate(edges_u, axis=1)  # keep order past the field edge
 
+        rec_stripe.append(np.full(n_steps.size, s + 1))
+        rec_pan.append(readings)
+        rec_ref.append((np.arange(n_steps.size) == 0).astype(int))
+        rec_tilt.append(np.full(n_steps.size, tilts_deg[s]))
+        sweeps.append(
+            {
+                "u_true_px": np.where(ahead & (np.abs(xn) < 2.0), edges_u, np.nan),
+                "ahead": ahead,
+                "reading_deg": readings,
+                "phys_deg": phys_deg,
+                "px_mm": px,
+                "pz_mm": pz,
+                "p0_mm": p0,
+                "b": b,
+            }
+        )
+        truth_stripes.append(
+            {
+                "stripe": s + 1,
+                "distance_mm": float(D),
+                "tilt_deg": float(tilts_deg[s]),
+                "yaw_deg": float(np.degrees(yaw)),
+                "alignment_px": float(align_px),
+                "reference_reading_deg": float(ref_reading),
+                "layout_mm": X.tolist(),
+                "u_ref_px": [float(v) for v in edges_u[0][seen]],
+            }
+        )
+        if not make_image:
+            continue
+
         refl = np.where(
             (np.arange(X.size + 1) % 2) == first_white[s], 1.0, float(im["black_ratio"])
         )
@@ -215,27 +258,9 @@ def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -
                 prnu=prnu,
             )
         )
-        rec_stripe.append(np.full(n_steps.size, s + 1))
-        rec_pan.append(readings)
-        rec_ref.append((np.arange(n_steps.size) == 0).astype(int))
-        rec_tilt.append(np.full(n_steps.size, tilts_deg[s]))
 
-        # truth: physical pan at which each reference-visible edge crosses u_m
-        truth_stripes.append(
-            {
-                "stripe": s + 1,
-                "distance_mm": float(D),
-                "tilt_deg": float(tilts_deg[s]),
-                "yaw_deg": float(np.degrees(yaw)),
-                "alignment_px": float(align_px),
-                "reference_reading_deg": float(ref_reading),
-                "layout_mm": X.tolist(),
-                "u_ref_px": [float(v) for v in edges_u[0][seen]],
-            }
-        )
-
-    image = np.concatenate(rows_image, axis=0)
-    n = image.shape[0]
+    image = np.concatenate(rows_image, axis=0) if make_image else None
+    n = sum(r.size for r in rec_pan)
     turntable = {
         "row": np.arange(n),
         "stripe": np.concatenate(rec_stripe),
@@ -280,7 +305,7 @@ def simulate_session(spec: dict, seeds: np.random.SeedSequence, progress=None) -
         },
         "imaging": {k: im[k] for k in im},
     }
-    return SimulatedSession(meta, image, turntable, truth)
+    return SimulatedSession(meta, image, turntable, truth, sweeps)
 
 
 def session_spec(
