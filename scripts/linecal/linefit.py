@@ -98,7 +98,8 @@ class FitSettings:
     range_fx_rel: float = 0.05
     range_u0_rel: float = 0.05  # of the sensor length
     range_distortion: float = 0.5
-    range_offset_rel: float = 0.05  # of board.distance_mm
+    range_offset_rel: float = 0.05  # c_z (along the optical axis), of board.distance_mm
+    range_offset_x_mm: float = 5.0  # c_x (sideways): a lens mount centred on the pan axis
     range_turntable_deg: float = 0.01
     band_points: int = 50
     max_iterations: int = 30  # Levenberg-Marquardt iterations per stage-B solve
@@ -689,13 +690,17 @@ def _initial_bearings(prob: _Problem, g):
     order = np.argsort(prob.e, kind="stable")
     starts = np.searchsorted(prob.e[order], np.arange(1, prob.E))
     beta = np.array([np.median(v) for v in np.split(b[order], starts)])
-    psi = np.array(
+    return beta, _facing_middle(prob, beta)
+
+
+def _facing_middle(prob: _Problem, beta) -> np.ndarray:
+    """psi_s of each stripe: the normal toward the middle of its edges' bearings."""
+    return np.array(
         [
             0.5 * (beta[prob.edge_stripe == i].min() + beta[prob.edge_stripe == i].max())
             for i in range(prob.S)
         ]
     )
-    return beta, psi
 
 
 def _robust_sigma(r):
@@ -743,6 +748,8 @@ def _choose_held(prob: _Problem, st, candidates, fixed, settings: FitSettings, f
             scale[name] = settings.range_u0_rel * prob.pixels
         elif name in prob.dist_index:
             scale[name] = settings.range_distortion
+        elif name == "c_x":
+            scale[name] = settings.range_offset_x_mm
         elif name.startswith("c_"):
             scale[name] = settings.range_offset_rel * prob.D
         else:
@@ -767,6 +774,12 @@ def _choose_held(prob: _Problem, st, candidates, fixed, settings: FitSettings, f
                     break
             if pick:
                 break
+        if pick is None:
+            # no candidate dominates the weak direction (e.g. u0 with c_x and k2 over a
+            # narrow field): hold the one that takes the largest part in it
+            involved = [(vec[i], n) for i, n in enumerate(free) if n in candidates]
+            if involved and max(involved)[0] > 0.1 * vec.max():
+                pick = max(involved)[1]
         if pick is None:
             weak = ", ".join(f"{n} {vec[i]:.2f}" for i, n in enumerate(free))
             raise LinecalError(
@@ -816,6 +829,10 @@ def fit_session(
     active, edge_ok = _active_mask(prob, outlier, min_obs)
     prob.set_layout(free_a, False, False, active)
     prob.sigma_e = _noise_within_captures(prob, st)
+    # psi_s faces the middle of its edges: from stage A's bearings, not the start's
+    # (with the nominal focal length as the start those are scaled by its error)
+    psi = _facing_middle(prob, st["beta"])
+    prob.psi0, st["psi"] = psi.copy(), psi
 
     # observability of the candidate globals at the stage-A solution
     fixed = {}
@@ -923,6 +940,73 @@ def fit_session(
         p_cam=p_cam,
         notes=notes,
     )
+
+
+def cramer_rao_bound(
+    obs: Mapping,
+    meta: Mapping,
+    truth: Mapping,
+    edge_noise_px: float,
+    free_names=("fx", "u0", "k1", "k2"),
+    settings: FitSettings | None = None,
+) -> dict:
+    """The Cramer-Rao bound of the fit's model at the true parameters.
+
+    The inverse Fisher information of the observations `obs` (the columns
+    `fit_session` reads) with iid edge noise `edge_noise_px` and the per-capture
+    pan errors of prior sigma meta's turntable.accuracy_deg (the simulator's
+    random pan error), the globals `free_names` free (the others held at their
+    true values), every bearing free, and psi_s free where, as in the fit, the
+    data fix it to `psi_hold_ratio` of its prior. `truth` is
+    `linecal.obsim.truth_geometry`: its world frames are mapped to the fit's
+    (angles from each stripe's median pan reading; c scaled by the fit's fixed
+    board distance over the board's true normal distance).
+
+    Returns {name: 1-sigma bound} of the free globals, `covariance` (free_names
+    order) and `model_rms_px`, the RMS of u_px minus the model at the truth (on
+    noise-free observations: the model's own mismatch with the simulator).
+    """
+    settings = settings or FitSettings()
+    prob = _Problem(obs, meta, settings)
+    g = np.zeros(len(prob.names))
+    for name in ("fx", "u0", "k1", "k2"):
+        g[prob.gi[name]] = float(truth[name])
+    stripes = truth["stripes"]
+    scale = prob.D / np.mean([stripes[int(i)]["normal_distance_mm"] for i in prob.stripe_ids])
+    g[prob.gi["c_x"]] = float(truth["c_x"]) * scale
+    g[prob.gi["c_z"]] = float(truth["c_z"]) * scale
+    beta, psi = np.zeros(prob.E), np.zeros(prob.S)
+    delta = np.zeros(prob.K)
+    rows = np.asarray(obs["row"], dtype=np.int64)
+    for i, sid in enumerate(prob.stripe_ids):
+        t = stripes[int(sid)]
+        turn = math.radians(prob.r_s_deg[i] - t["reference_reading_deg"])
+        mine = prob.edge_stripe == i
+        beta[mine] = np.asarray(t["bearing_rad"])[prob.edge_keys[mine, 1]] - turn
+        psi[i] = t["psi_rad"] - turn
+        k_of = prob.k[prob.s == i]
+        r_of = rows[prob.s == i] - int(t["first_row"])
+        delta[k_of] = np.radians(np.asarray(t["pan_error_deg"])[r_of])
+    st = {"g": g, "psi": psi, "beta": beta, "delta": delta}
+    model_rms = float(np.sqrt(np.mean((prob.project(st, np.arange(prob.n))[0] - prob.u) ** 2)))
+
+    prob.sigma_e = float(edge_noise_px)
+    use_delta = prob.accuracy_deg is not None and settings.pan_noise == "auto"
+    prob.sigma_t = math.radians(prob.accuracy_deg) if use_delta else None
+    active, _ = _active_mask(prob, np.zeros(prob.n, dtype=bool), settings.min_edge_observations)
+    g_free = np.isin(prob.names, list(free_names))
+    psi_free = np.zeros(prob.S, dtype=bool)
+    if g_free[prob.gi["c_x"]] or g_free[prob.gi["c_z"]]:
+        prob.set_layout(g_free, True, use_delta, active)
+        cov = prob.normal(st).covariance()
+        psi_free = (
+            np.sqrt(np.diag(cov)[prob.op : prob.ob]) / prob.sigma_psi < settings.psi_hold_ratio
+        )
+    prob.set_layout(g_free, psi_free, use_delta, active)
+    cov = prob.normal(st).covariance()[: prob.op, : prob.op]
+    names = [str(n) for n in np.asarray(prob.names)[g_free]]
+    out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
+    return {**out, "covariance": cov, "free_names": names, "model_rms_px": model_rms}
 
 
 def _noise_within_captures(prob: _Problem, st) -> float:
