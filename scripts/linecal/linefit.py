@@ -160,6 +160,7 @@ class LineFit:
     rejected_mask: np.ndarray = field(repr=False)
     p_cam: np.ndarray = field(repr=False)  # (N, 3) fitted camera-frame points
     notes: list[str] = field(default_factory=list)
+    psi_free: list[bool] = field(default_factory=list)  # per stripe (sorted ids): psi_s fitted
 
     @property
     def fx_px(self) -> float:
@@ -939,6 +940,7 @@ def fit_session(
         rejected_mask=~active,
         p_cam=p_cam,
         notes=notes,
+        psi_free=[bool(v) for v in psi_free],
     )
 
 
@@ -949,6 +951,7 @@ def cramer_rao_bound(
     edge_noise_px: float,
     free_names=("fx", "u0", "k1", "k2"),
     settings: FitSettings | None = None,
+    psi_free=None,
 ) -> dict:
     """The Cramer-Rao bound of the fit's model at the true parameters.
 
@@ -956,8 +959,10 @@ def cramer_rao_bound(
     `fit_session` reads) with iid edge noise `edge_noise_px` and the per-capture
     pan errors of prior sigma meta's turntable.accuracy_deg (the simulator's
     random pan error), the globals `free_names` free (the others held at their
-    true values), every bearing free, and psi_s free where, as in the fit, the
-    data fix it to `psi_hold_ratio` of its prior. `truth` is
+    true values), every bearing free, and psi_s free as `psi_free` says (one
+    flag per stripe, e.g. a fit's `LineFit.psi_free`: the same layout as that
+    fit) or, when None, where the data fix it to `psi_hold_ratio` of its prior
+    (the fit's rule, applied at the truth). `truth` is
     `linecal.obsim.truth_geometry`: its world frames are mapped to the fit's
     (angles from each stripe's median pan reading; c scaled by the fit's fixed
     board distance over the board's true normal distance).
@@ -995,13 +1000,18 @@ def cramer_rao_bound(
     prob.sigma_t = math.radians(prob.accuracy_deg) if use_delta else None
     active, _ = _active_mask(prob, np.zeros(prob.n, dtype=bool), settings.min_edge_observations)
     g_free = np.isin(prob.names, list(free_names))
-    psi_free = np.zeros(prob.S, dtype=bool)
-    if g_free[prob.gi["c_x"]] or g_free[prob.gi["c_z"]]:
+    if psi_free is not None:
+        psi_free = np.asarray(psi_free, dtype=bool)
+        if psi_free.shape != (prob.S,):
+            raise ValueError(f"psi_free needs one flag per stripe ({prob.S})")
+    elif g_free[prob.gi["c_x"]] or g_free[prob.gi["c_z"]]:
         prob.set_layout(g_free, True, use_delta, active)
         cov = prob.normal(st).covariance()
         psi_free = (
             np.sqrt(np.diag(cov)[prob.op : prob.ob]) / prob.sigma_psi < settings.psi_hold_ratio
         )
+    else:
+        psi_free = np.zeros(prob.S, dtype=bool)
     prob.set_layout(g_free, psi_free, use_delta, active)
     cov = prob.normal(st).covariance()[: prob.op, : prob.op]
     names = [str(n) for n in np.asarray(prob.names)[g_free]]
