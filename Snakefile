@@ -22,6 +22,8 @@
 #     report.html                     `snakemake --report results/report.html`
 #     audit/audit.{md,csv}            `snakemake audit`: every result checked against its inputs
 #     logs/<rule>/...                 one log per job
+#     benchmarks/accuracy/...         `snakemake benchmark_accuracy`: three methods vs truth and
+#                                     the Cramer-Rao bound (summary.csv, targets.md, accuracy.png)
 
 
 from snakemake.utils import min_version
@@ -45,6 +47,7 @@ include: "rules/calibration.smk"
 include: "rules/report.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"
+include: "rules/bench_accuracy.smk"
 
 
 onerror:

@@ -34,6 +34,19 @@ paper_solver:
   distortion_step: affine  # eq. 16 with affine nuisance columns, or literal (see README)
   tan_theta0_bounds: [-0.2, 0.2]
 
+# Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 25 min on 2 cores
+# with these settings) and `benchmark_speed`; results in results/benchmarks/.
+benchmarks:
+  accuracy:
+    design: star          # one factor at a time around the baseline; full: every combination
+    seeds: 20
+    rendered_seeds: 4     # baseline sessions also rendered and run through the edge stage
+    lenses: [06mm, 08mm, 16mm, 25mm, 35mm]
+    noise_px: {low: 0.01, paper: 0.03, high: 0.1}
+    offsets_mm: [0.0, 5.0, 10.0]
+    strides: [1, 4, 16]
+    baseline: {noise: paper, offset_mm: 0.0, stride: 4}
+
 simulation:
   seed: 20170913
   sessions_per_lens: 6

@@ -10,6 +10,7 @@ from snakemake.utils import validate
 sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))  # linecal, make_tables
 
 from linecal import session as linecal_session  # noqa: E402
+from linecal import benchdesign as linecal_benchdesign  # noqa: E402
 
 
 def coerce_booleans(cfg, keys=("simulate",)):
@@ -62,6 +63,11 @@ SESSIONS = sorted(set(linecal_session.discover_sessions(DATA)) | set(SYNTHETIC))
 def alternatives(names):
     """A regex matching exactly `names` (and nothing when there are none)."""
     return "|".join(re.escape(n) for n in names) or "(?!x)x"
+
+
+BENCH_ACCURACY = config["benchmarks"]["accuracy"]
+BENCH_SCENARIOS = [sc.name for sc in linecal_benchdesign.scenarios(BENCH_ACCURACY)]
+BENCH_DIR = f"{RESULTS}/benchmarks"
 
 
 wildcard_constraints:
@@ -156,6 +162,9 @@ def tables_after_failure():
     not run). Snakemake keeps no metadata for these tables; the next complete
     run rebuilds them through the rule.
     """
+    targets = set(workflow.dag_settings.targets or ())
+    if targets and "all" not in targets:
+        return  # e.g. `snakemake benchmark_accuracy`: the tables were not asked for
     import crosscheck
     import make_tables
     from linecal import LinecalError, stage

@@ -89,6 +89,64 @@ properties:
         minimum: 1
         description: Upper limit of rounds while settling.
         default: 2000
+  benchmarks:
+    type: object
+    default: {}
+    description: Benchmarks (targets benchmark_accuracy, benchmark_speed); never part of the default run.
+    properties:
+      accuracy:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: >
+          The accuracy benchmark (scripts/bench_accuracy.py): the paper as published, the
+          paper on sub-pixel edges and the mrcal fit on the same synthetic sessions, against
+          the truth and the Cramer-Rao bound.
+        properties:
+          design:
+            type: string
+            enum: [star, full]
+            description: >
+              star - vary one factor at a time around the baseline (7 scenarios per lens);
+              full - every combination (27 per lens; hours on 2 cores).
+            default: star
+          seeds: {type: integer, minimum: 2, default: 20, description: Sessions per scenario.}
+          rendered_seeds:
+            type: integer
+            minimum: 0
+            default: 4
+            description: Baseline sessions also rendered and run through the edge stage (validation).
+          seed: {type: integer, default: 2017090622, description: Base seed of the benchmark sessions.}
+          lenses:
+            type: array
+            items: {type: string}
+            default: [06mm, 08mm, 16mm, 25mm, 35mm]
+            description: Keys of simulation.catalog.
+          noise_px:
+            type: object
+            additionalProperties: {type: number, minimum: 0}
+            default: {low: 0.01, paper: 0.03, high: 0.1}
+            description: >
+              Sub-pixel edge noise levels, px (1 sigma); paper = what the edge stage measures
+              on the simulator's replica of the paper's imaging (0.024-0.037 px).
+          offsets_mm:
+            type: array
+            items: {type: number}
+            default: [0.0, 5.0, 10.0]
+            description: Projection centre in front of the pan axis (c_z), mm.
+          strides:
+            type: array
+            items: {type: integer, minimum: 1}
+            default: [1, 4, 16]
+            description: Sweep every n turntable steps.
+          baseline:
+            type: object
+            default: {noise: paper, offset_mm: 0.0, stride: 4}
+            additionalProperties: false
+            properties:
+              noise: {type: string}
+              offset_mm: {type: number}
+              stride: {type: integer, minimum: 1}
   simulation:
     type: object
     default: {}

@@ -1,0 +1,64 @@
+# The accuracy benchmark (not part of the default run):
+#   snakemake --cores 2 benchmark_accuracy
+# One job per scenario (lens x edge noise x offset x stride, config
+# benchmarks.accuracy), then the summary table, the targets and the figure.
+
+
+rule bench_accuracy_scenario:
+    output:
+        f"{BENCH_DIR}/accuracy/scenarios/{{scenario}}.csv",
+    log:
+        f"{RESULTS}/logs/bench_accuracy/{{scenario}}.log",
+    wildcard_constraints:
+        scenario=alternatives(BENCH_SCENARIOS),
+    conda:
+        ENV
+    resources:
+        mem_mb=3000,
+        runtime=60,
+    script:
+        "../scripts/bench_accuracy.py"
+
+
+rule bench_accuracy_summary:
+    input:
+        rows=expand(
+            f"{BENCH_DIR}/accuracy/scenarios/{{scenario}}.csv",
+            scenario=BENCH_SCENARIOS,
+        ),
+    output:
+        summary=report(
+            f"{BENCH_DIR}/accuracy/summary.csv",
+            caption="../report/bench_accuracy.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "summary"},
+        ),
+        summary_md=f"{BENCH_DIR}/accuracy/summary.md",
+        targets=report(
+            f"{BENCH_DIR}/accuracy/targets.md",
+            caption="../report/bench_accuracy_targets.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "targets"},
+        ),
+        figure=report(
+            f"{BENCH_DIR}/accuracy/accuracy.png",
+            caption="../report/bench_accuracy_figure.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "figure"},
+        ),
+    log:
+        f"{RESULTS}/logs/bench_accuracy_summary.log",
+    localrule: True
+    conda:
+        ENV
+    script:
+        "../scripts/bench_accuracy.py"
+
+
+rule benchmark_accuracy:
+    input:
+        rules.bench_accuracy_summary.output,
+    localrule: True

@@ -1,0 +1,134 @@
+"""Observation-level sessions: the simulator's exact edge positions plus edge noise, no image.
+
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    edges, obs = observe(sim, edge_noise_px=0.03, rng=rng)   # the columns of the edge stage
+    truth = truth_geometry(sim)                               # for linefit.cramer_rao_bound
+
+The benchmarks need thousands of sessions; rendering and extracting each would
+take hours. `observe` replaces the image and the edge extractor by their
+measured behaviour on rendered sessions (README, "Edges"):
+
+- a sub-pixel edge is the true position plus iid Gaussian noise of
+  `edge_noise_px` (the extractor's error on the simulator's default imaging is
+  0.024-0.037 px RMS, and the fit's residual 0.028-0.030 px);
+- a pixel-level edge (the paper's) is that position rounded to the nearest
+  pixel centre (on rendered sessions u_pixel - u_px spans +-0.5 px, sd 0.29 px);
+- an edge is observed while it is at least `window_half_px` from either end of
+  the line (the extractor's fit window), and tracked without error.
+
+What it leaves out, and the rendered validation in the benchmark measures: the
+extractor's position-dependent errors (PRNU, vignetting, the neighbour margin),
+which are common to every edge crossing the same pixels, and tracking failures.
+The crossings come from `linecal.edges.crossings`, the stage's own function.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from linecal.edges import EdgeSettings, crossings
+
+
+def observe(
+    sim, edge_noise_px: float, rng: np.random.Generator, settings: EdgeSettings | None = None
+):
+    """(edges, observations) of a `make_image=False` session, as `edges.extract_session`
+    returns them (the columns the solvers read), with edge noise from `rng`."""
+    st = settings or EdgeSettings()
+    pixels = int(sim.meta["sensor"]["pixels"])
+    u_m = (pixels - 1) / 2
+    w = int(st.window_half_px)
+    obs_parts, edge_parts = [], []
+    row0 = 0
+    for stripe, sw in enumerate(sim.sweeps, start=1):
+        u_true = sw["u_true_px"]
+        n_cap = u_true.shape[0]
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(u_true) & (u_true >= w) & (u_true <= pixels - 1 - w)
+        u = u_true + rng.normal(0.0, edge_noise_px, u_true.shape)
+        u_pixel = np.round(u)
+        seen = valid.any(axis=0)
+        new_id = np.cumsum(seen) - 1
+        n_edges = int(seen.sum())
+        col, cap = np.nonzero(valid.T)  # edge-major, then by capture (the stage's order)
+        edge = new_id[col]
+        reading = sw["reading_deg"]
+        pan_rel = reading - reading[0]
+        theta, theta_nearest, reason = crossings(
+            edge, pan_rel[cap], u[cap, col], u_pixel[cap, col], n_edges, u_m, st
+        )
+        ref_valid = valid[0, seen]
+        obs_parts.append(
+            {
+                "row": row0 + cap,
+                "stripe": np.full(cap.size, stripe, dtype=np.int64),
+                "edge": edge,
+                "pan_deg": reading[cap],
+                "u_px": u[cap, col],
+                "u_pixel_px": u_pixel[cap, col],
+            }
+        )
+        edge_parts.append(
+            {
+                "stripe": np.full(n_edges, stripe, dtype=np.int64),
+                "edge": np.arange(n_edges),
+                "in_reference": ref_valid.astype(np.int64),
+                "u_ref_px": np.where(ref_valid, u[0, seen], np.nan),
+                "u_ref_pixel_px": np.where(ref_valid, u_pixel[0, seen], np.nan),
+                "theta_deg": theta,
+                "theta_nearest_deg": theta_nearest,
+                "n_obs": np.bincount(edge, minlength=n_edges),
+                "reason": reason,
+            }
+        )
+        row0 += n_cap
+    join = lambda parts: {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}  # noqa: E731
+    return join(edge_parts), join(obs_parts)
+
+
+def truth_geometry(sim) -> dict:
+    """The true sweep geometry in the terms of `linefit.cramer_rao_bound`.
+
+    Per stripe (1-based, as in the observations): `bearing_rad` of each observed
+    edge (the order of `observe`'s edge ids) and `psi_rad`, the board normal,
+    both in the world frame of the stripe's reference capture; `reference_reading_deg`;
+    `pan_error_deg` of each capture (physical pan minus the reading difference);
+    `normal_distance_mm`, the board line's distance from the pan axis;
+    `first_row`, the row of its first (reference) capture. Plus the
+    true `fx`, `u0`, `k1`, `k2` and the projection centre `c_x`, `c_z` (mm).
+    """
+    t = sim.truth
+    intr = t["intrinsics"]
+    c_x, c_z = t["geometry"]["axis_offset_mm"]
+    pixels = int(sim.meta["sensor"]["pixels"])
+    w = EdgeSettings().window_half_px
+    stripes = {}
+    first_row = 0
+    for stripe, sw in enumerate(sim.sweeps, start=1):
+        u_true = sw["u_true_px"]
+        with np.errstate(invalid="ignore"):
+            seen = (np.isfinite(u_true) & (u_true >= w) & (u_true <= pixels - 1 - w)).any(axis=0)
+        b = np.asarray(sw["b"], dtype=float)
+        n = np.array([b[1], -b[0]])
+        p0 = np.asarray(sw["p0_mm"], dtype=float)
+        if n @ p0 < 0:
+            n = -n
+        reading = sw["reading_deg"]
+        stripes[stripe] = {
+            "bearing_rad": np.arctan2(sw["px_mm"], sw["pz_mm"])[seen],
+            "psi_rad": float(np.arctan2(n[0], n[1])),
+            "normal_distance_mm": float(n @ p0),
+            "reference_reading_deg": float(reading[0]),
+            "pan_error_deg": sw["phys_deg"] - (reading - reading[0]),
+            "first_row": first_row,
+        }
+        first_row += reading.size
+    return {
+        "fx": float(intr["fx_px"]),
+        "u0": float(intr["u0_px"]),
+        "k1": float(intr["k1"]),
+        "k2": float(intr["k2"]),
+        "c_x": float(c_x),
+        "c_z": float(c_z),
+        "stripes": stripes,
+    }
