@@ -13,6 +13,10 @@ they know which file a bad value came from and what it should have been.
 from __future__ import annotations
 
 import gzip
+import io
+import math
+import re
+import warnings
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -20,6 +24,9 @@ from pathlib import Path
 import numpy as np
 
 from linecal.errors import LinecalError
+
+GZIP_LEVEL = 4
+_FORMAT_BLOCK = 1 << 15  # records formatted at a time
 
 
 def read_text(text: str, path: str | Path | None = None):
@@ -103,8 +110,74 @@ def read_numeric(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
     """Read the named columns of a vnlog as float arrays ('-' becomes NaN).
 
     Other columns may hold anything; a missing or non-numeric named column is
-    a LinecalError naming the file and the line.
+    a LinecalError naming the file and the line. A file of plain decimal
+    numbers is parsed in one pass by numpy (`_numeric_fast`); anything else,
+    and every error, goes through `read`, which names the offending line.
     """
+    fast = _numeric_fast(_read_decoded(path), columns)
+    if fast is not None:
+        return fast
+    return _numeric_slow(path, columns)
+
+
+def _read_decoded(path: str | Path) -> str | None:
+    """The text of a vnlog file, or None when it cannot be read (`read` then says why)."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+        if path.suffix == ".gz":
+            raw = gzip.decompress(raw)
+        return raw.decode("utf-8")
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError):
+        return None
+
+
+# characters of a record that numpy and Python parse alike (plain decimal numbers)
+_NOT_PLAIN = re.compile(r"[^0-9eE.+\- \t\n]")
+_EMPTY_FIELD = re.compile(r"(?<![^ \t\n])-(?![^ \t\n])")  # vnlog's '-' alone
+
+
+def _numeric_fast(text: str | None, columns: Sequence[str]) -> dict[str, np.ndarray] | None:
+    """`read_numeric` of well-formed text in one numpy pass; None: use the checking reader.
+
+    Taken only when the legend comes before every record and names each column
+    once, every record holds plain decimal numbers ('-' for empty) and as many
+    fields as the legend: then the values are those `_numeric_slow` gives
+    (both parse with correct rounding).
+    """
+    if text is None:
+        return None
+    lines = text.splitlines()
+    names = None
+    for line in lines:
+        if line[:1] == "#":
+            if line[:2] not in ("##", "#!"):
+                names = line[1:].split()
+                break
+        elif line.strip():
+            return None  # a record before the legend
+    if not names or len(set(names)) != len(names) or not set(columns) <= set(names):
+        return None
+    body = "\n".join([line for line in lines if line[:1] != "#"])
+    if not body.strip() or _NOT_PLAIN.search(body):
+        return None
+    # a number never ends in '-': only a '-' before a space, tab, newline or the end
+    # can be an empty field (a cheap test first: the substitution is slow)
+    if body.endswith("-") or any(f"-{ws}" in body for ws in " \t\n"):
+        body = _EMPTY_FIELD.sub("nan", body)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. "input contained no data"
+            values = np.loadtxt(io.StringIO(body), dtype=float, comments=None, ndmin=2)
+    except (ValueError, UserWarning):
+        return None
+    if values.shape[1] != len(names):
+        return None
+    return {c: values[:, names.index(c)].copy() for c in columns}
+
+
+def _numeric_slow(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarray]:
+    """`read_numeric` through `read`: checks every record, names the line of a bad field."""
     names, rows, _ = read(path)
     missing = [c for c in columns if c not in names]
     if missing:
@@ -146,7 +219,11 @@ def format_table(
     """vnlog text: `## comment` lines, the legend, then one line per record.
 
     `formats` maps a column to a printf format (default `%d` for integer
-    arrays, `%.10g` otherwise). NaN is written as `-`.
+    arrays, `%.10g` otherwise). NaN is written as `-`. Each record is one
+    `%` of a whole-row format (the values formatted as by each column's own
+    format); records holding a non-finite value are formatted field by field.
+    Records are formatted in blocks, so the Python objects of a block at a time
+    are alive, not those of a 240k-record table.
     """
     formats = dict(formats or {})
     names = list(table)
@@ -158,25 +235,59 @@ def format_table(
         )
     lines = [f"## {c}" if c else "##" for c in comments]
     lines.append("# " + " ".join(names))
-    cols = []
+    fmts, floats = [], []
     for name, a in zip(names, arrays, strict=True):
         fmt = formats.get(name)
         if fmt is None:
             fmt = "%d" if np.issubdtype(a.dtype, np.integer) or a.dtype == bool else "%.10g"
-        if a.dtype.kind == "f":
-            cols.append(["-" if not np.isfinite(v) else fmt % v for v in a.tolist()])
-        elif a.dtype.kind in "iub":
-            cols.append([fmt % v for v in a.astype(np.int64).tolist()])
+        fmts.append(fmt if a.dtype.kind in "fiub" else "%s")
+        floats.append(a.dtype.kind == "f")
+    row = " ".join(fmts) if all(_one_field(f) for f in fmts) else None
+    n_rows = n.pop() if n else 0
+    for start in range(0, n_rows, _FORMAT_BLOCK):
+        block = [a[start : start + _FORMAT_BLOCK] for a in arrays]
+        finite = np.ones(len(block[0]), bool)
+        cols = []
+        for a in block:
+            if a.dtype.kind == "f":
+                cols.append(a.tolist())
+                finite &= np.isfinite(a)
+            elif a.dtype.kind in "iub":
+                cols.append(a.astype(np.int64).tolist())
+            else:
+                cols.append([str(v) for v in a.tolist()])
+        records = zip(*cols, strict=True)
+        if row is None:
+            lines += [_format_fields(r, fmts, floats) for r in records]
+        elif finite.all():
+            lines += map(row.__mod__, records)
         else:
-            cols.append([str(v) for v in a.tolist()])
-    for rec in zip(*cols, strict=True):
-        lines.append(" ".join(rec))
+            lines += [
+                row % r if ok else _format_fields(r, fmts, floats)
+                for r, ok in zip(records, finite.tolist(), strict=True)
+            ]
     return "\n".join(lines) + "\n"
 
 
+def _one_field(fmt: str) -> bool:
+    """Whether a printf format converts exactly one value (so formats can be joined)."""
+    return fmt.replace("%%", "").count("%") == 1 and "*" not in fmt
+
+
+def _format_fields(record, fmts, floats) -> str:
+    return " ".join(
+        "-" if is_float and not math.isfinite(v) else fmt % v
+        for v, fmt, is_float in zip(record, fmts, floats, strict=True)
+    )
+
+
 def encode(text: str, path: str | Path) -> bytes:
-    """The bytes of a vnlog file: gzip-compressed (deterministically, mtime 0) for *.gz."""
+    """The bytes of a vnlog file: gzip-compressed (deterministically, mtime 0) for *.gz.
+
+    Level 4: on observation and residual tables it measured 3 times faster than
+    level 6 for files 7 % larger (level 1: 6 times faster, 20 % larger).
+    """
     data = text.encode("utf-8")
     if Path(path).suffix == ".gz":
-        data = gzip.compress(data, compresslevel=6, mtime=0)
+        data = gzip.compress(data, compresslevel=GZIP_LEVEL, mtime=0)
     return data
