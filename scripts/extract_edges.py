@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, edges, fileio, provenance, render, session, stage, vnlog
+from linecal import LinecalError, edges, fileio, provenance, session, stage, vnlog
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
 OBS_FORMATS = {
@@ -43,7 +43,7 @@ def extract(s: session.Session, settings=None, source=None, progress=None):
             None, f"bad edges settings in the config ({e})", "see EdgeSettings in linecal/edges.py"
         ) from None
     return edges.extract_session(
-        render.to_linear(s.image),
+        s.image,  # PNG samples: made linear stripe by stripe
         s.stripe,
         s.pan_deg,
         s.reference_row,

@@ -10,7 +10,8 @@ the mean signed error of each polarity on each half of the sensor stays below
 pan step 0.0258 deg, fx 1650, fx_guess 1875, rows shuffled) every track follows
 one true edge, ids follow the board, the interpolated crossing is ~0.02 pan
 step RMS from the truth and the nearest-capture crossing ~0.16 step. Bad
-stripes raise LinecalErrors naming the captures file.
+stripes raise LinecalErrors naming the captures file. PNG samples, made linear
+stripe by stripe, give exactly the results of the whole float image.
 """
 
 import numpy as np
@@ -220,3 +221,20 @@ def test_settings_from_mapping():
     assert EdgeSettings.from_mapping(None) == EdgeSettings()
     with pytest.raises(ValueError, match="window_half"):
         EdgeSettings.from_mapping({"window_half": 6})
+
+
+def test_samples_are_made_linear_stripe_by_stripe():
+    """PNG samples (made linear one stripe at a time) give the float image's results exactly."""
+    img, pan, ref_row, _, _ = sweep(np.random.default_rng(11), pan_limit=6.0)
+    samples = np.round(img * 255).astype(np.uint8)
+    assert np.array_equal(to_linear(samples), img)
+    stripe = np.where(np.arange(img.shape[0]) % 2 == 0, 1, 2)  # two interleaved "stripes"
+    refs = {1: 2 * (ref_row // 2), 2: 2 * (ref_row // 2) + 1}
+    args = (stripe, pan, refs, U_M, 1875.0)
+    a, b = extract_session(samples, *args), extract_session(img, *args)
+    assert a[1]["row"].size > 1000
+    for x, y in zip(a, b, strict=True):
+        assert all(np.array_equal(x[k], y[k]) for k in x if x[k].dtype.kind != "f")
+        assert all(np.array_equal(x[k], y[k], equal_nan=True) for k in x if x[k].dtype.kind == "f")
+    with pytest.raises(ValueError, match="uint8 or uint16"):
+        extract_session(samples.astype(np.int32), *args)

@@ -598,7 +598,13 @@ def extract_session(
     """
     st = settings or EdgeSettings()
     img = np.asarray(image)
-    img = to_linear(img) if img.dtype.kind in "ui" else img.astype(float)
+    # PNG samples are made linear one stripe at a time (a float copy of a whole
+    # session is 100 MB at 6 mm); an unsupported sample type is refused now
+    samples = img.dtype.kind in "ui"
+    if samples:
+        to_linear(img.reshape(-1)[:0])
+    else:
+        img = np.asarray(img, dtype=float)  # no copy of a float64 image
     stripe_of_row = np.asarray(stripe_of_row, dtype=np.int64)
     pan_deg_of_row = np.asarray(pan_deg_of_row, dtype=float)
     if (
@@ -619,7 +625,7 @@ def extract_session(
         if ref_cap.size != 1:
             raise ValueError(f"reference row {ref_row} is not a capture of stripe {stripe}")
         obs, edges = _extract_stripe(
-            img[rows],
+            to_linear(img[rows]) if samples else img[rows],
             rows,
             int(stripe),
             pan_deg_of_row[rows],

@@ -30,6 +30,7 @@ import functools
 import hashlib
 import importlib
 import importlib.metadata
+import importlib.util
 import json
 import os
 import platform
@@ -81,21 +82,27 @@ def sha256_file(path: str | Path) -> str:
 
 
 def _module_version(module: str, dist: str) -> str:
+    """The installed version of `dist` (its metadata: nothing is imported), "absent" if missing.
+
+    Reading the metadata instead of importing keeps every job from importing
+    mrcal, opencv, scipy and snakemake only to name them (a second per job). A
+    module installed without metadata is imported for its `__version__`.
+    """
+    for name in (dist, module):
+        try:
+            return importlib.metadata.version(name)
+        except (importlib.metadata.PackageNotFoundError, ValueError):
+            continue
     try:
+        if importlib.util.find_spec(module) is None:
+            return "absent"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)  # mrcal: 'pipes' is deprecated
             mod = importlib.import_module(module)
     except Exception:
         return "absent"
     version = getattr(mod, "__version__", None)
-    if isinstance(version, str) and version:
-        return version
-    for name in (dist, module):
-        try:
-            return importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            continue
-    return "unknown"
+    return version if isinstance(version, str) and version else "unknown"
 
 
 @functools.cache
