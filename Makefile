@@ -7,6 +7,9 @@
 # The environment of record is env/requirements.lock (pinned, hashed). The venv
 # is built from it with uv (installed from PyPI into the venv itself, so nothing
 # but a Python >= 3.12 is needed on the machine; uv never downloads a Python).
+# Bytecode is compiled at install time (uv does not by default): every job is a
+# new Python process, and with PYTHONDONTWRITEBYTECODE set nothing is cached
+# later, so each job would compile scipy, mrcal, matplotlib from source again.
 
 .DEFAULT_GOAL := run
 
@@ -74,7 +77,8 @@ lint: $(STAMP)
 ## venv: create/refresh .venv from the lock (done automatically by run/test)
 venv: $(STAMP)
 
-$(STAMP): $(LOCK)
+# (re)built when the lock or this recipe changes (e.g. existing venvs get their bytecode)
+$(STAMP): $(LOCK) Makefile
 	@if ! $(BIN)/python -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then \
 	  py='$(if $(PYTHON_RESOLVED),$(PYTHON))'; \
 	  if [ -z "$$py" ]; then py=$$(PYTHON='$(PYTHON)' bash env/find-python.sh $(LOCK_PY)) || exit 1; fi; \
@@ -83,8 +87,8 @@ $(STAMP): $(LOCK)
 	fi
 	@if $(BIN)/python -m pip install --disable-pip-version-check -q "uv==$(UV_VERSION)" \
 	     && $(BIN)/uv --version >/dev/null 2>&1; then \
-	  echo "$(UV_ENV) $(BIN)/uv pip sync --require-hashes $(LOCK)"; \
-	  $(UV_ENV) $(BIN)/uv pip sync --require-hashes $(LOCK); \
+	  echo "$(UV_ENV) $(BIN)/uv pip sync --require-hashes --compile-bytecode $(LOCK)"; \
+	  $(UV_ENV) $(BIN)/uv pip sync --require-hashes --compile-bytecode $(LOCK); \
 	else \
 	  echo "uv unavailable: falling back to pip"; \
 	  $(BIN)/python -m pip install --disable-pip-version-check --no-deps --require-hashes -r $(LOCK); \

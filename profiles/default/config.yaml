@@ -12,6 +12,12 @@
 # are limited by that profile's `jobs`.
 cores: 2
 
+# Pick jobs greedily: the default ILP scheduler solves an integer program at
+# every scheduling round (111 in the default run) for no gain here (no temp
+# files, independent sessions); measured, it cost Snakemake's own process
+# 14-20 s of CPU on the default run where greedy cost 11 s.
+scheduler: greedy
+
 # A job that was killed (SIGKILL, power loss, a cancelled Slurm job) leaves
 # its output marked incomplete; rerun it instead of stopping with an error.
 rerun-incomplete: true
