@@ -24,6 +24,9 @@
 #     logs/<rule>/...                 one log per job
 #     benchmarks/accuracy/...         `snakemake benchmark_accuracy`: three methods vs truth and
 #                                     the Cramer-Rao bound (summary.csv, targets.md, accuracy.png)
+#     benchmarks/speed/...            `snakemake benchmark_speed`: stage times, edge throughput,
+#                                     fit time, wall time and memory (summary.md, speed.png)
+#     benchmarks/rules/<rule>/...     every job's time and memory (Snakemake benchmark: files)
 
 
 from snakemake.utils import min_version
@@ -48,6 +51,7 @@ include: "rules/report.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"
 include: "rules/bench_accuracy.smk"
+include: "rules/bench_speed.smk"
 
 
 onerror:

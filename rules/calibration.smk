@@ -9,6 +9,8 @@ rule calibration:
         calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
     log:
         f"{RESULTS}/logs/calibration/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/calibration/{{session}}.tsv"
     localrule: True
     conda:
         ENV

@@ -37,6 +37,9 @@ RESULTS = str(Path(config["results_dir"]))
 SIM = config["simulation"]
 SIM_FOLDER = SIM["folder"]
 ENV = "../env/linecal.yaml"
+# each job's wall time, CPU time and peak memory (the rules' `benchmark:` files);
+# not results: they differ run to run, and the audit leaves them out
+RULE_BENCHMARKS = f"{RESULTS}/benchmarks/rules"
 
 
 def synthetic_sessions():

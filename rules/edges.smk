@@ -8,6 +8,8 @@ rule extract_edges:
         observations=f"{RESULTS}/sessions/{{session}}/observations.vnl.gz",
     log:
         f"{RESULTS}/logs/extract_edges/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/extract_edges/{{session}}.tsv"
     conda:
         ENV
     resources:

@@ -9,6 +9,8 @@ rule fit_mrcal:
         residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
     log:
         f"{RESULTS}/logs/fit_mrcal/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/fit_mrcal/{{session}}.tsv"
     conda:
         ENV
     resources:

@@ -43,6 +43,8 @@ rule session_figures:
         ),
     log:
         f"{RESULTS}/logs/session_figures/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/session_figures/{{session}}.tsv"
     conda:
         ENV
     params:
@@ -71,6 +73,8 @@ rule aggregate_figures:
         ),
     log:
         f"{RESULTS}/logs/aggregate_figures.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/aggregate_figures.tsv"
     conda:
         ENV
     script:

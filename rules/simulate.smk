@@ -6,6 +6,8 @@ rule simulate:
         truth=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/truth.yaml",
     log:
         f"{RESULTS}/logs/simulate/{{lens}}/s{{index}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/simulate/{SIM_FOLDER}/{{lens}}/s{{index}}.tsv"
     conda:
         ENV
     resources:

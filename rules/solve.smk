@@ -6,6 +6,8 @@ rule solve_paper:
         solution=f"{RESULTS}/sessions/{{session}}/paper.yaml",
     log:
         f"{RESULTS}/logs/solve_paper/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/solve_paper/{{session}}.tsv"
     conda:
         ENV
     resources:

@@ -6,6 +6,8 @@ rule tables:
         report_table_files(),
     log:
         f"{RESULTS}/logs/tables.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/tables.tsv"
     localrule: True
     conda:
         ENV
@@ -32,6 +34,8 @@ rule crosscheck:
         md=f"{RESULTS}/tables/crosscheck.md",
     log:
         f"{RESULTS}/logs/crosscheck.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/crosscheck.tsv"
     localrule: True
     conda:
         ENV

@@ -4,8 +4,9 @@
         [--data-dir DATA] [--root DIR]
 
 Read-only on RESULTS_DIR. One verdict per result file (everything under
-RESULTS_DIR except logs/, the audit's own outputs, *.provenance.yaml sidecars
-and .*.tmp files):
+RESULTS_DIR except logs/, failed/, the timings in benchmarks/rules/ and
+benchmarks/speed/, the audit's own outputs, *.provenance.yaml sidecars and
+.*.tmp files):
 
 - ok:       its digest and every recorded input's SHA-256 still match;
 - stale:    an input's SHA-256 differs from the recorded one, or a result it
@@ -70,9 +71,17 @@ class Finding:
         return "; ".join(text for _, text in ordered)
 
 
-# top-level folders of the results that hold no results: job logs, failure
-# records (results/failed/<session>/<stage>.yaml) and the audit's own reports
-NOT_RESULTS = ("logs", "failed", "audit")
+# folders of the results that hold no results: job logs, failure records
+# (results/failed/<session>/<stage>.yaml), the audit's own reports, and timings,
+# which differ run to run (the rules' benchmark: files, the speed benchmark;
+# results/benchmarks/accuracy holds results with provenance and is audited)
+NOT_RESULTS = ("logs", "failed", "audit", "benchmarks/rules", "benchmarks/speed")
+_NOT_RESULTS_PARTS = tuple(tuple(p.split("/")) for p in NOT_RESULTS)
+
+
+def _in_not_results(rel_parts: tuple[str, ...]) -> bool:
+    """Whether a path (parts relative to the results folder) lies in a NOT_RESULTS folder."""
+    return any(rel_parts[: len(d)] == d for d in _NOT_RESULTS_PARTS)
 
 
 def _short(digest: str | None) -> str:
@@ -82,7 +91,7 @@ def _short(digest: str | None) -> str:
 def _skip(rel_parts: tuple[str, ...]) -> bool:
     name = rel_parts[-1]
     return (
-        rel_parts[0] in NOT_RESULTS
+        _in_not_results(rel_parts)
         or rel_parts == ("report.html",)  # snakemake --report: a view of the results
         or name.endswith(provenance.SIDECAR_SUFFIX)
         or (name.startswith(".") and name.endswith(".tmp"))
@@ -289,7 +298,7 @@ def state_digest(results_dir: str | Path, data_dir: str | Path | None = None, ex
         h.update(f"{tag}\t{'dir' if top.is_dir() else 'missing'}\n".encode())
         for path, parts in _walk(top):
             name = parts[-1]
-            if (tag == "results" and parts[0] in NOT_RESULTS) or (
+            if (tag == "results" and _in_not_results(parts)) or (
                 name.startswith(".") and name.endswith(".tmp")
             ):
                 continue
