@@ -45,7 +45,7 @@ VARIANT_COLUMNS = {
     "paper_published": ("u_ref_pixel_px", "theta_nearest_deg"),
     "paper_subpixel": ("u_ref_px", "theta_deg"),
 }
-ROW_COLUMNS = (
+SCENARIO_COLUMNS = (
     "scenario",
     "data",
     "lens",
@@ -54,6 +54,9 @@ ROW_COLUMNS = (
     "edge_noise_px",
     "offset_mm",
     "stride",
+)
+ROW_COLUMNS = (
+    *SCENARIO_COLUMNS,
     "seed",
     "method",
     "converged",
@@ -75,14 +78,7 @@ ROW_COLUMNS = (
     "n_edges",
 )
 SUMMARY_COLUMNS = (
-    "scenario",
-    "data",
-    "lens",
-    "focal_mm",
-    "noise",
-    "edge_noise_px",
-    "offset_mm",
-    "stride",
+    *SCENARIO_COLUMNS,
     "method",
     "runs",
     "converged",
@@ -154,6 +150,11 @@ def _estimate_row(truth, pixels, fx, u0, k1, k2, fx_sigma, u0_sigma) -> dict:
     }
 
 
+def _problem(e: Exception) -> str:
+    """The problem of a failure, without the fix (a LinecalError carries both)."""
+    return e.problem if isinstance(e, LinecalError) else str(e)
+
+
 def run_paper(edge_table, method, u_m, truth, pixels, solver: paper.PaperSettings) -> dict:
     """One paper variant on an edge table; failures become converged False + a reason."""
     u_col, theta_col = VARIANT_COLUMNS[method]
@@ -167,7 +168,7 @@ def run_paper(edge_table, method, u_m, truth, pixels, solver: paper.PaperSetting
     try:
         sol = paper.solve_paper(u_px, theta, u_m, solver)
     except (LinecalError, ValueError, np.linalg.LinAlgError) as e:
-        return {**row, "converged": False, "failure": str(e).split(". Fix")[0]}
+        return {**row, "converged": False, "failure": _problem(e)}
     row["converged"] = bool(sol.converged)
     row["failure"] = "" if sol.converged else f"did not converge: {sol.message}"
     try:
@@ -197,7 +198,7 @@ def run_fit(obs, meta, initial, truth, pixels, settings: linefit.FitSettings) ->
     try:
         fit = linefit.fit_session(obs, meta, settings, initial=initial)
     except (LinecalError, ValueError, np.linalg.LinAlgError) as e:
-        return {**row, "converged": False, "failure": str(e).split(". Fix")[0]}
+        return {**row, "converged": False, "failure": _problem(e)}
     v, s = fit.values, fit.sigmas
     row.update(_estimate_row(truth, pixels, v["fx"], v["u0"], v["k1"], v["k2"], s["fx"], s["u0"]))
     row.update(
@@ -264,7 +265,7 @@ def run_seed(
     meta = _meta(sim)
     pixels = int(meta["sensor"]["pixels"])
     u_m = float(meta["sensor"]["image_center_px"])
-    truth = obsim.truth_geometry(sim)
+    truth = obsim.truth_geometry(sim, edge_settings)
     rows = [run_paper(edge_table, m, u_m, truth, pixels, solver) for m in VARIANT_COLUMNS]
     sub = rows[1].get("solution")
     rows.append(run_fit(obs, meta, sub, truth, pixels, fit_settings))
@@ -412,8 +413,7 @@ def summarise(rows: Sequence[Mapping], pixel_pitch_um: float) -> list[dict]:
         fx_true = float(first["focal_mm"]) * 1000 / pixel_pitch_um
         out.append(
             {
-                **{k: first[k] for k in ("scenario", "data", "lens", "focal_mm", "noise")},
-                **{k: first[k] for k in ("edge_noise_px", "offset_mm", "stride")},
+                **{k: first[k] for k in SCENARIO_COLUMNS},
                 "method": method,
                 "runs": len(rs),
                 "converged": len(converged),

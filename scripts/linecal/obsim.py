@@ -29,6 +29,13 @@ import numpy as np
 from linecal.edges import EdgeSettings, crossings
 
 
+def _observable(u_true, pixels: int, settings: EdgeSettings) -> np.ndarray:
+    """Where an edge is observed: in front of the camera, window_half_px from either end."""
+    w = int(settings.window_half_px)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(u_true) & (u_true >= w) & (u_true <= pixels - 1 - w)
+
+
 def observe(
     sim, edge_noise_px: float, rng: np.random.Generator, settings: EdgeSettings | None = None
 ):
@@ -37,14 +44,12 @@ def observe(
     st = settings or EdgeSettings()
     pixels = int(sim.meta["sensor"]["pixels"])
     u_m = (pixels - 1) / 2
-    w = int(st.window_half_px)
     obs_parts, edge_parts = [], []
     row0 = 0
     for stripe, sw in enumerate(sim.sweeps, start=1):
         u_true = sw["u_true_px"]
         n_cap = u_true.shape[0]
-        with np.errstate(invalid="ignore"):
-            valid = np.isfinite(u_true) & (u_true >= w) & (u_true <= pixels - 1 - w)
+        valid = _observable(u_true, pixels, st)
         u = u_true + rng.normal(0.0, edge_noise_px, u_true.shape)
         u_pixel = np.round(u)
         seen = valid.any(axis=0)
@@ -86,7 +91,7 @@ def observe(
     return join(edge_parts), join(obs_parts)
 
 
-def truth_geometry(sim) -> dict:
+def truth_geometry(sim, settings: EdgeSettings | None = None) -> dict:
     """The true sweep geometry in the terms of `linefit.cramer_rao_bound`.
 
     Per stripe (1-based, as in the observations): `bearing_rad` of each observed
@@ -101,13 +106,12 @@ def truth_geometry(sim) -> dict:
     intr = t["intrinsics"]
     c_x, c_z = t["geometry"]["axis_offset_mm"]
     pixels = int(sim.meta["sensor"]["pixels"])
-    w = EdgeSettings().window_half_px
+    st = settings or EdgeSettings()  # the settings `observe` was given
     stripes = {}
     first_row = 0
     for stripe, sw in enumerate(sim.sweeps, start=1):
         u_true = sw["u_true_px"]
-        with np.errstate(invalid="ignore"):
-            seen = (np.isfinite(u_true) & (u_true >= w) & (u_true <= pixels - 1 - w)).any(axis=0)
+        seen = _observable(u_true, pixels, st).any(axis=0)
         b = np.asarray(sw["b"], dtype=float)
         n = np.array([b[1], -b[0]])
         p0 = np.asarray(sw["p0_mm"], dtype=float)
