@@ -65,7 +65,7 @@ test: lint
 
 ## lint: ruff, snakefmt --check, snakemake --lint
 lint: $(STAMP)
-	$(BIN)/ruff check $(or $(wildcard scripts tests),scripts)
+	$(BIN)/ruff check $(wildcard src scripts tests)
 	@smk="$(wildcard Snakefile rules)"; \
 	if [ -n "$$smk" ]; then \
 	  echo "$(BIN)/snakefmt --check $$smk"; $(BIN)/snakefmt --check $$smk; \
@@ -77,8 +77,9 @@ lint: $(STAMP)
 ## venv: create/refresh .venv from the lock (done automatically by run/test)
 venv: $(STAMP)
 
-# (re)built when the lock or this recipe changes (e.g. existing venvs get their bytecode)
-$(STAMP): $(LOCK) Makefile
+# (re)built when the lock, this recipe or the package metadata changes; the
+# linecal package itself is installed editable (src/linecal), so code edits need no reinstall
+$(STAMP): $(LOCK) Makefile pyproject.toml
 	@if ! $(BIN)/python -c 'import sys; sys.exit(sys.version_info < (3, 12))' >/dev/null 2>&1; then \
 	  py='$(if $(PYTHON_RESOLVED),$(PYTHON))'; \
 	  if [ -z "$$py" ]; then py=$$(PYTHON='$(PYTHON)' bash env/find-python.sh $(LOCK_PY)) || exit 1; fi; \
@@ -88,10 +89,13 @@ $(STAMP): $(LOCK) Makefile
 	@if $(BIN)/python -m pip install --disable-pip-version-check -q "uv==$(UV_VERSION)" \
 	     && $(BIN)/uv --version >/dev/null 2>&1; then \
 	  echo "$(UV_ENV) $(BIN)/uv pip sync --require-hashes --compile-bytecode $(LOCK)"; \
-	  $(UV_ENV) $(BIN)/uv pip sync --require-hashes --compile-bytecode $(LOCK); \
+	  $(UV_ENV) $(BIN)/uv pip sync --require-hashes --compile-bytecode $(LOCK) || exit 1; \
+	  echo "$(UV_ENV) $(BIN)/uv pip install --no-deps --no-build-isolation -e ."; \
+	  $(UV_ENV) $(BIN)/uv pip install -q --no-deps --no-build-isolation -e . || exit 1; \
 	else \
 	  echo "uv unavailable: falling back to pip"; \
-	  $(BIN)/python -m pip install --disable-pip-version-check --no-deps --require-hashes -r $(LOCK); \
+	  $(BIN)/python -m pip install --disable-pip-version-check --no-deps --require-hashes -r $(LOCK) || exit 1; \
+	  $(BIN)/python -m pip install --disable-pip-version-check --no-deps --no-build-isolation -e . || exit 1; \
 	fi
 	@touch $@
 
@@ -102,8 +106,8 @@ lock: $(STAMP)
 
 ## clean: remove workflow outputs (results/, .snakemake/, generated data/synthetic/) and tool caches
 clean:
-	rm -rf results .snakemake data/synthetic .pytest_cache .ruff_cache
-	find scripts tests -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
+	rm -rf results .snakemake data/synthetic .pytest_cache .ruff_cache src/*.egg-info build
+	find src scripts tests -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
 
 ## distclean: clean, and remove .venv
 distclean: clean

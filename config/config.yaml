@@ -1,4 +1,4 @@
-# linecal workflow configuration. Validated against schemas/config.schema.yaml,
+# linecal workflow configuration. Validated against src/linecal/schemas/config.schema.yaml,
 # which documents every key and its default. Override on the command line,
 # e.g. `snakemake --cores 2 --config data_dir=/lab/sessions simulate=false`.
 

@@ -9,8 +9,9 @@ from snakemake.utils import validate
 
 sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))  # linecal, make_tables
 
+from linecal import config as linecal_config  # noqa: E402
 from linecal import session as linecal_session  # noqa: E402
-from linecal import benchdesign as linecal_benchdesign  # noqa: E402
+from linecal.studies import design as linecal_benchdesign  # noqa: E402
 
 
 def coerce_booleans(cfg, keys=("simulate",)):
@@ -30,7 +31,7 @@ def coerce_booleans(cfg, keys=("simulate",)):
 
 
 coerce_booleans(config)
-validate(config, "../schemas/config.schema.yaml")
+validate(config, str(linecal_config.schema_path("config")))
 
 DATA = str(Path(config["data_dir"]))
 RESULTS = str(Path(config["results_dir"]))
@@ -170,7 +171,8 @@ def tables_after_failure():
         return  # e.g. `snakemake benchmark_accuracy`: the tables were not asked for
     import crosscheck
     import make_tables
-    from linecal import LinecalError, stage
+    from linecal import LinecalError
+    from linecal.workflow import stage
 
     done = [
         s for s in SESSIONS if Path(f"{RESULTS}/sessions/{s}/calibration.yaml").exists()

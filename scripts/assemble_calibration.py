@@ -15,7 +15,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import provenance, session, stage
+from linecal import provenance, session
+from linecal.workflow import stage
 
 
 def run(session_files: dict, paper_yaml, session_path, out, mrcal_yaml=None, log_path=None):

@@ -42,7 +42,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import fileio, provenance, stage
+from linecal import fileio, provenance
+from linecal.workflow import stage
 
 VERDICTS = ("ok", "stale", "orphaned", "altered", "unknown")
 SEVERITY = {"ok": 0, "stale": 1, "orphaned": 2, "altered": 3, "unknown": 4}

@@ -23,9 +23,10 @@ os.environ.setdefault(
 )  # one core per job: deterministic, no oversubscription
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import LinecalError, edges, linefit, paper, provenance, stage, tables
-from linecal import benchaccuracy as ba
+from linecal import LinecalError, edges, linefit, paper, provenance, tables
 from linecal import config as linecal_config
+from linecal.studies import accuracy as ba
+from linecal.workflow import stage
 
 SUMMARY_FORMATS = {
     c: "sig3" for c in ba.SUMMARY_COLUMNS if c.endswith(("_px", "_um", "_pct")) or "_over_" in c

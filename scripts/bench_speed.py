@@ -43,13 +43,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 # the workflow runs get the environment this process was started with; the
 # in-process timings run on one core (set before numpy loads its BLAS)
 INHERITED_ENV = dict(os.environ)
-from linecal import benchspeed  # noqa: E402  (imports no numpy)
+from linecal.studies import speed as benchspeed  # noqa: E402  (imports no numpy)
 
 os.environ.update(benchspeed.ONE_THREAD)
 
 import yaml  # noqa: E402
 
-from linecal import LinecalError, fileio, session, stage, tables  # noqa: E402
+from linecal import LinecalError, fileio, session, tables  # noqa: E402
+from linecal.workflow import stage  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEFILE = REPO / "Snakefile"

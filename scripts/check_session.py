@@ -22,7 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import extract_edges
 import numpy as np
 
-from linecal import LinecalError, paper, session, stage
+from linecal import LinecalError, paper, session
+from linecal.workflow import stage
 
 MIN_STRIPES = 10  # the paper, Section 3.2: ten or more groups of stripe information
 

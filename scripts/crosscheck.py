@@ -21,8 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, paper, provenance, session, stage
+from linecal import LinecalError, paper, provenance, session
 from linecal.tables import Table, write_tables
+from linecal.workflow import stage
 
 COLUMNS = [
     "lens", "session", "path",

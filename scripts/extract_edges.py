@@ -22,7 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, edges, fileio, provenance, session, stage, vnlog
+from linecal import LinecalError, edges, fileio, provenance, session, vnlog
+from linecal.workflow import stage
 
 EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
 OBS_FORMATS = {

@@ -28,7 +28,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np
 
-from linecal import LinecalError, fileio, linefit, provenance, session, stage, vnlog
+from linecal import LinecalError, fileio, linefit, provenance, session, vnlog
+from linecal.workflow import stage
 
 OBS_COLUMNS = ("row", "stripe", "edge", "pan_deg", "u_px")
 RESIDUAL_FORMATS = {"pan_deg": "%.6f", "u_px": "%.4f", "residual_px": "%.5f"}

@@ -26,7 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, figures, provenance, session, stage, vnlog
+from linecal import LinecalError, provenance, session, vnlog
+from linecal.plots import figures
+from linecal.workflow import stage
 
 SESSION_FIGURES = ("residuals", "distortion", "convergence", "sweep")
 AGGREGATE_FIGURES = ("repeatability", "applicability")

@@ -37,7 +37,7 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import provenance, session, stage
+from linecal import provenance, session
 from linecal.errors import LinecalError
 from linecal.paper import displacement_px
 from linecal.tables import (
@@ -52,6 +52,7 @@ from linecal.tables import (
     table5,
     write_tables,
 )
+from linecal.workflow import stage
 
 TABLE2_COLUMNS = ["iteration", "fx_px", "tan_theta0", "u0_px"]
 TABLE3_COLUMNS = ["iteration", "fx_px", "u0_px", "k1", "k2"]

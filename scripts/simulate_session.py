@@ -13,7 +13,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from linecal import session, simulate, stage
+from linecal import session, simulate
+from linecal.workflow import stage
 
 
 def run(simulation: dict, lens_key: str, index: int, out_dir: str | Path, log_path=None):

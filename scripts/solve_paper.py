@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np
 
-from linecal import LinecalError, paper, provenance, session, stage, vnlog
+from linecal import LinecalError, paper, provenance, session, vnlog
+from linecal.workflow import stage
 
 VARIANTS = {
     "subpixel": ("u_ref_px", "theta_deg"),

@@ -30,9 +30,10 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from linecal import benchaccuracy as ba
-from linecal import linefit, obsim, simulate, tables
-from linecal.benchdesign import Scenario, scenarios
+from linecal import linefit, simulate, tables
+from linecal.studies import accuracy as ba
+from linecal.studies import obsim
+from linecal.studies.design import Scenario, scenarios
 
 
 @pytest.fixture(scope="module")

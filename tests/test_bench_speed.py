@@ -26,7 +26,7 @@ import audit
 import pytest
 import yaml
 
-from linecal import benchspeed
+from linecal.studies import speed as benchspeed
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "bench_speed.py"

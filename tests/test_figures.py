@@ -22,7 +22,8 @@ import pytest
 import solve_paper
 import yaml
 
-from linecal import figures, lensmodel, provenance, session, simulate, vnlog
+from linecal import lensmodel, provenance, session, simulate, vnlog
+from linecal.plots import figures
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MIN_BYTES = 20_000  # a figure with axes, curves and text; an empty canvas is ~5 kB

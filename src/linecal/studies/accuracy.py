@@ -36,9 +36,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from linecal import edges as edges_mod
-from linecal import linefit, obsim, paper, simulate
-from linecal.benchdesign import Scenario, is_baseline, scenarios  # noqa: F401 (re-exported)
+from linecal import linefit, paper, simulate
 from linecal.errors import LinecalError
+from linecal.studies import obsim
+from linecal.studies.design import Scenario, is_baseline, scenarios  # noqa: F401 (re-exported)
 
 METHODS = ("paper_published", "paper_subpixel", "mrcal")
 VARIANT_COLUMNS = {

@@ -31,7 +31,7 @@ import yaml
 from linecal import vnlog
 from linecal.errors import LinecalError
 
-SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "session.schema.yaml"
+SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "session.schema.yaml"
 COMPONENT = re.compile(r"^[A-Za-z0-9._-]+$")
 SESSION_PATH = r"[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*"
 TURNTABLE_COLUMNS = ("row", "stripe", "pan_deg", "reference")
@@ -145,7 +145,7 @@ def _dates_to_strings(value):
 
 
 def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
-    """Validate a parsed session.yaml against schemas/session.schema.yaml; fill defaults."""
+    """Validate a parsed session.yaml against the package's session schema; fill defaults."""
     if not isinstance(meta, dict):
         raise LinecalError(
             path, "session.yaml must be a YAML mapping", "write key: value pairs at the top level"
