@@ -16,6 +16,8 @@ What the tests prove:
   fits and std(error) / mean(sigma) is within 0.6..1.6; the same data fitted
   as iid noise give sigmas that are too small;
 - gross outliers are rejected, listed, and do not move the estimate;
+- the fit leaves the caller's arrays alone, and the problem, layout and state
+  it works on are read-only values (unpack returns a new state);
 - scripts/fit_mrcal.py writes a cameramodel that mrcal reads back (imagersize
   (1436, 1), the lensmodel) and that projects the fitted p_cam to the fitted u.
 """
@@ -197,6 +199,21 @@ def test_axis_offset_and_yawed_board(label, lens):
     assert all(not s["psi_held"] and s["psi_sigma_deg"] < 0.2 for s in d["stripes"])
 
 
+def finite_difference_jacobian(problem, lay, state, rel_step=1e-6):
+    """Central differences of linefit.residuals over the unknowns of layout lay."""
+    x = linefit.pack(lay, state)
+    columns = []
+    for j in range(x.size):
+        h = rel_step * max(1.0, abs(x[j]))
+        xp, xm = x.copy(), x.copy()
+        xp[j] += h
+        xm[j] -= h
+        rp = linefit.residuals(problem, lay, linefit.unpack(lay, xp, state))
+        rm = linefit.residuals(problem, lay, linefit.unpack(lay, xm, state))
+        columns.append((rp - rm) / (2 * h))
+    return np.stack(columns, axis=1)
+
+
 def test_jacobian_matches_finite_differences():
     lens = LENS_6MM
     obs = synthetic_observations(
@@ -205,42 +222,58 @@ def test_jacobian_matches_finite_differences():
     meta = session_meta(lens, accuracy_deg=0.0003)
     for model in ("LENSMODEL_OPENCV4", "LENSMODEL_OPENCV8"):
         settings = linefit.FitSettings(lensmodel=model, turntable_periods_deg=(7.0,))
-        prob = linefit._Problem(obs, meta, settings)
-        g = linefit._initial_globals(
-            prob, meta, {"fx_px": 1650.0, "u0_px": 800.0, "k1": -0.09, "k2": 0.2}
+        problem = linefit.Problem.from_session(obs, meta, settings)
+        g = linefit.initial_globals(
+            problem, meta, {"fx_px": 1650.0, "u0_px": 800.0, "k1": -0.09, "k2": 0.2}
         )
-        beta, psi = linefit._initial_bearings(prob, g)
-        prob.psi0 = psi.copy()
+        beta, psi = linefit.initial_bearings(problem, g)
+        gi = problem.global_index
+        g[gi["c_z"]], g[gi["c_x"]] = 8.0, 2.0
+        g[gi["tt_sin_7"]] = 0.001
+        if "k3" in gi:
+            g[[gi[k] for k in ("k3", "k4", "k5", "k6")]] = [0.01, 0.02, -0.01, 0.005]
         rng = np.random.default_rng(1)
-        g[prob.gi["c_z"]], g[prob.gi["c_x"]] = 8.0, 2.0
-        g[prob.gi["tt_sin_7"]] = 0.001
-        if "k3" in prob.gi:
-            g[[prob.gi[k] for k in ("k3", "k4", "k5", "k6")]] = [0.01, 0.02, -0.01, 0.005]
-        st = {"g": g, "psi": psi + 0.02, "beta": beta, "delta": rng.normal(0, 1e-5, prob.K)}
-        prob.sigma_e, prob.sigma_t = 0.02, np.radians(0.0003)
-        prob.set_layout(np.ones(len(prob.names), bool), [True, False], True, np.ones(prob.n, bool))
-        x = prob.pack(st)
-        J = prob.jacobian(x, st).toarray()
-        Jn = np.empty_like(J)
-        for j in range(x.size):
-            h = 1e-6 * max(1.0, abs(x[j]))
-            xp, xm = x.copy(), x.copy()
-            xp[j] += h
-            xm[j] -= h
-            Jn[:, j] = (prob.residuals(xp, st) - prob.residuals(xm, st)) / (2 * h)
+        delta = rng.normal(0, 1e-5, problem.n_captures)
+        state = linefit.FitState(g, psi + 0.02, beta, delta, sigma_u_px=0.02, psi_prior=psi)
+        every = np.ones(len(problem.names), bool)
+        lay = linefit.layout(problem, every, [True, False], True, np.ones(problem.n_obs, bool))
+        J = linefit.jacobian(problem, lay, state).toarray()
+        Jn = finite_difference_jacobian(problem, lay, state)
         rel = np.abs(J - Jn).max(axis=0) / (np.abs(Jn).max(axis=0) + 1e-12)
         assert rel.max() < 1e-5, (model, np.argmax(rel), rel.max())
         # the block-built normal equations are J^T J and J^T r
-        r = prob.residuals(x, st)
-        normal = prob.normal(st)
-        H, grad, nr = J.T @ J, J.T @ r, prob.od
+        r = linefit.residuals(problem, lay, state)
+        normal = linefit.normal_equations(problem, lay, state)
+        H, grad, nr = J.T @ J, J.T @ r, lay.col_delta
         scale = np.abs(H).max()
-        assert np.abs(normal.Hrr - H[:nr, :nr]).max() < 1e-12 * scale
-        assert np.abs(normal.Hrd.toarray() - H[:nr, nr:]).max() < 1e-12 * scale
-        assert np.allclose(normal.dd, np.diag(H)[nr:], rtol=1e-12)
-        assert np.allclose(
-            np.concatenate([normal.gr, normal.gd]), grad, rtol=1e-9, atol=1e-12 * np.abs(grad).max()
-        )
+        assert np.abs(normal.H_rr - H[:nr, :nr]).max() < 1e-12 * scale
+        assert np.abs(normal.H_rd.toarray() - H[:nr, nr:]).max() < 1e-12 * scale
+        assert np.allclose(normal.H_dd, np.diag(H)[nr:], rtol=1e-12)
+        g_all = np.concatenate([normal.g_r, normal.g_d])
+        assert np.allclose(g_all, grad, rtol=1e-9, atol=1e-12 * np.abs(grad).max())
+
+
+def test_fit_leaves_its_inputs_and_values_alone():
+    """fit_session neither changes nor locks the caller's arrays; the problem, layout
+    and state it builds are read-only values (a stage cannot edit another's)."""
+    lens = LENS_6MM
+    obs = synthetic_observations(lens, stripes=3, stride=24, pan_noise_deg=0.0003, seed=15)
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    before = {k: v.copy() for k, v in obs.items()}
+    f = linefit.fit_session(obs, meta)
+    assert f.converged, f.message
+    for k, v in obs.items():
+        assert np.array_equal(v, before[k]) and v.flags.writeable, k
+    problem = linefit.Problem.from_session(obs, meta, linefit.FitSettings())
+    state = linefit.initial_state(problem, meta, None)
+    lay = linefit.layout(problem, True, False, problem.has_pan_errors, np.ones(problem.n_obs, bool))
+    for array in (problem.u_px, problem.obs_edge, state.g, state.beta, lay.active, lay.jac_indices):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0
+    # unpack gives a new state and leaves the old one as it was
+    moved = linefit.unpack(lay, linefit.pack(lay, state) + 1e-3, state)
+    assert np.all(moved.beta != state.beta) and np.array_equal(moved.psi, state.psi)
+    assert lay.n_unknowns == len(problem.names) + problem.n_edges + problem.n_captures
 
 
 def test_sigmas_are_honest_with_correlated_pan_noise():

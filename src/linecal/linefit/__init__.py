@@ -1,0 +1,115 @@
+"""The generalised line-projection fit: every observation, through mrcal's projection.
+
+    fit = fit_session(obs, meta, FitSettings(), initial=paper_block)
+    fit.fx_px, fit.sigmas["fx"], fit.to_dict()      # plain types for YAML
+    model = cameramodel(fit, pixels)                # mrcal.cameramodel, imagersize (pixels, 1)
+    crb = cramer_rao_bound(obs, meta, truth, edge_noise_px)   # the bound at the truth
+
+`obs` holds the columns of observations.vnl (row stripe edge pan_deg u_px ...):
+one row per tracked edge per capture; `(stripe, edge)` is one physical edge.
+
+Model (the pan plane; signs as `linecal.simulate`). Stripe s is the board line
+{p: n_s . p = D}, n_s = (sin psi_s, cos psi_s), D = board.distance_mm (fixed:
+it sets the scale). Its edge e is parametrised by its bearing beta_e (angle
+from +z toward +x): p = rho_e (sin beta_e, cos beta_e), rho_e = D / cos(beta_e
+- psi_s), so X_se = D tan(beta_e - psi_s). Bearings rather than X decouple psi
+from the edges: with the projection centre on the pan axis psi has no effect
+at all. At physical pan phi the head sees (x_h, z_h) = rho (sin(beta - phi),
+cos(beta - phi)); the projection centre sits at c = (c_x, c_z) in the head
+frame, p_cam = (x_h - c_x, 0, z_h - c_z), u = mrcal.project(p_cam, lensmodel,
+intrinsics)[0]. Angles are per stripe, from its median pan reading r_s (a
+constant pan offset per stripe is exactly a rotation of its board: psi_s):
+
+    phi = (reading - r_s) + sum_j [a_j sin(2 pi reading / P_j) + b_j cos(...)] + delta_k
+
+delta_k, the random pan error of capture k, is estimated with the prior
+sigma turntable.accuracy_deg: the same as marginalising that error, which is
+common to every edge of a capture (correlated noise, not iid).
+
+Lens models: LENSMODEL_OPENCV4 (free fx = fy, cx = u0, k1, k2; cy = 0,
+p1 = p2 = 0) or LENSMODEL_OPENCV8 (free k1..k6, tangential 0).
+
+Procedure:
+1. bearings by back-projection with the initial intrinsics (closed form);
+2. stage A: fx, u0, k1, k2 and the bearings with c = 0 and iid noise, by
+   scipy's least_squares (trf, sparse analytic Jacobian from mrcal's
+   gradients); gross outliers (4 k sigma) out;
+3. observability: the normal matrix of the candidate globals, marginal over
+   the bearings and scaled by plausible ranges; a direction the data fix
+   worse than its range is held, the most dispensable parameter first (k6,
+   k5, k4, c_x, turntable terms, k3, c_z, k2), and reported with the
+   sensitivity of fx and u0 to it;
+4. stage B: the full model by Levenberg-Marquardt on the exact normal
+   equations (per-capture pan errors eliminated by a Schur complement; the
+   bearings' block is then block diagonal per stripe), with a line search;
+   trf's inexact lsmr steps need tens of evaluations here (10 s and more).
+   psi_s is freed only where the data fix it to 1/10 of its prior (it acts
+   through c: with c ~ 0 it is a flat, curved valley). Outliers (k sigma,
+   MAD) are re-decided from all observations each round.
+Covariance: the inverse normal matrix at the solution, with sigma_u from the
+residuals (chi^2 over the degrees of freedom the data use, the priors' share
+taken out).
+
+Unobservable by construction: a turntable scale error (degenerate with fx: fx
+is in units of the turntable's angle scale); without board.distance_mm the
+offset c (only c / D enters: c is held at 0 and its sensitivity reported).
+
+The fit as values (each immutable; every function takes them explicitly):
+
+    problem = Problem.from_session(obs, meta, settings)   # observations, indices, priors
+    state = initial_state(problem, meta, initial)         # FitState: g, psi, beta, delta,
+                                                          #   sigma_u_px, psi_prior
+    lay = layout(problem, g_free, psi_free, pan_errors, active_mask)   # Layout: what is free
+    r, J = residuals(problem, lay, state), jacobian(problem, lay, state)
+    normal = normal_equations(problem, lay, state)        # normal.step(lam), .covariance()
+    state = levenberg_marquardt(problem, lay, state, max_iterations).state
+
+Modules: settings (FitSettings, the pan-noise decision), problem (Problem,
+FitState, the projection), layout (Layout, pack/unpack), residuals (residuals
+and Jacobian), normal (normal equations, arrow solvers), solvers (trf,
+Levenberg-Marquardt), noise (used observations, outliers, sigma_u),
+observability (held globals, free psi_s, sensitivities), fit (the stages,
+fit_session), bound (cramer_rao_bound), result (LineFit, reports, cameramodel).
+"""
+
+from .bound import cramer_rao_bound, truth_state
+from .fit import fit_session, initial_bearings, initial_globals, initial_state
+from .layout import Layout, layout, pack, unpack
+from .normal import NormalEquations, normal_equations
+from .observability import observable_psi
+from .problem import FitState, Problem, intrinsics, project
+from .residuals import jacobian, jacobian_columns, residuals
+from .result import LineFit, cameramodel
+from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
+from .solvers import Solved, levenberg_marquardt, trf
+
+__all__ = [
+    "LENSMODELS",
+    "FitSettings",
+    "FitState",
+    "Layout",
+    "LineFit",
+    "NormalEquations",
+    "Problem",
+    "Solved",
+    "cameramodel",
+    "cramer_rao_bound",
+    "fit_session",
+    "initial_bearings",
+    "initial_globals",
+    "initial_state",
+    "intrinsics",
+    "jacobian",
+    "jacobian_columns",
+    "layout",
+    "levenberg_marquardt",
+    "normal_equations",
+    "observable_psi",
+    "pack",
+    "pan_error_sigma_rad",
+    "project",
+    "residuals",
+    "trf",
+    "truth_state",
+    "unpack",
+]

@@ -1,0 +1,103 @@
+"""The Cramer-Rao bound of the fit's model at the true parameters of a simulated session.
+
+    crb = cramer_rao_bound(obs, meta, obsim.truth_geometry(sim), edge_noise_px)
+    crb["fx"], crb["covariance"], crb["model_rms_px"]
+
+The accuracy benchmark (`linecal.studies.accuracy`) compares the fit with it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .layout import layout
+from .noise import active_observations
+from .normal import normal_equations
+from .observability import observable_psi
+from .problem import FitState, Problem, project
+from .settings import FitSettings
+
+
+def truth_state(problem: Problem, truth: Mapping, edge_noise_px: float) -> FitState:
+    """`linecal.obsim.truth_geometry` in the fit's frames: angles from each stripe's
+    median pan reading r_s, c scaled by the fit's board distance D over the board's
+    true normal distance; the pan errors the simulator drew; sigma_u = edge_noise_px."""
+    gi = problem.global_index
+    g = np.zeros(len(problem.names))
+    for name in ("fx", "u0", "k1", "k2"):
+        g[gi[name]] = float(truth[name])
+    stripes = truth["stripes"]
+    normal_mm = np.mean([stripes[int(i)]["normal_distance_mm"] for i in problem.stripe_ids])
+    scale = problem.scale_distance / normal_mm
+    g[gi["c_x"]] = float(truth["c_x"]) * scale
+    g[gi["c_z"]] = float(truth["c_z"]) * scale
+    beta, psi = np.zeros(problem.n_edges), np.zeros(problem.n_stripes)
+    delta = np.zeros(problem.n_captures)
+    rows = problem.capture_rows[problem.obs_capture]
+    for i, sid in enumerate(problem.stripe_ids):
+        t = stripes[int(sid)]
+        turn = math.radians(problem.reference_pan_deg[i] - t["reference_reading_deg"])
+        mine = problem.edge_stripe == i
+        beta[mine] = np.asarray(t["bearing_rad"])[problem.edge_keys[mine, 1]] - turn
+        psi[i] = t["psi_rad"] - turn
+        k_of = problem.obs_capture[problem.obs_stripe == i]
+        r_of = rows[problem.obs_stripe == i] - int(t["first_row"])
+        delta[k_of] = np.radians(np.asarray(t["pan_error_deg"])[r_of])
+    return FitState(
+        g=g,
+        psi=psi,
+        beta=beta,
+        delta=delta,
+        sigma_u_px=float(edge_noise_px),
+        psi_prior=np.zeros(problem.n_stripes),
+    )
+
+
+def cramer_rao_bound(
+    obs: Mapping,
+    meta: Mapping,
+    truth: Mapping,
+    edge_noise_px: float,
+    free_names=("fx", "u0", "k1", "k2"),
+    settings: FitSettings | None = None,
+    psi_free=None,
+) -> dict:
+    """The Cramer-Rao bound of the fit's model at the true parameters.
+
+    The inverse Fisher information of the observations `obs` (the columns
+    `fit_session` reads) with iid edge noise `edge_noise_px` and the per-capture
+    pan errors of prior sigma meta's turntable.accuracy_deg (the simulator's
+    random pan error; modelled as the fit models them), the globals
+    `free_names` free (the others held at their true values), every bearing
+    free, and psi_s free as `psi_free` says (one flag per stripe, e.g. a fit's
+    `LineFit.psi_free`: the same layout as that fit) or, when None, where the
+    data fix it to `psi_hold_ratio` of its prior (the fit's rule,
+    `observable_psi`, applied at the truth). `truth` is
+    `linecal.obsim.truth_geometry` (mapped to the fit's frames by `truth_state`).
+
+    Returns {name: 1-sigma bound} of the free globals, `covariance` (free_names
+    order) and `model_rms_px`, the RMS of u_px minus the model at the truth (on
+    noise-free observations: the model's own mismatch with the simulator).
+    """
+    settings = settings or FitSettings()
+    problem = Problem.from_session(obs, meta, settings)
+    state = truth_state(problem, truth, edge_noise_px)
+    u_truth = project(problem, state, np.arange(problem.n_obs))[0]
+    model_rms = float(np.sqrt(np.mean((u_truth - problem.u_px) ** 2)))
+    no_outliers = np.zeros(problem.n_obs, dtype=bool)
+    active, _ = active_observations(problem, no_outliers, settings.min_edge_observations)
+    g_free = np.isin(problem.names, list(free_names))
+    if psi_free is None:
+        psi_free = observable_psi(problem, g_free, active, state, settings.psi_hold_ratio)
+    else:
+        psi_free = np.asarray(psi_free, dtype=bool)
+        if psi_free.shape != (problem.n_stripes,):
+            raise ValueError(f"psi_free needs one flag per stripe ({problem.n_stripes})")
+    lay = layout(problem, g_free, psi_free, problem.has_pan_errors, active)
+    cov = normal_equations(problem, lay, state).covariance()[: lay.col_psi, : lay.col_psi]
+    names = list(lay.free_names)
+    out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
+    return {**out, "covariance": cov, "free_names": names, "model_rms_px": model_rms}

@@ -1,0 +1,139 @@
+"""Which unknowns a solve frees, and where they sit in x (`Layout`, immutable).
+
+    lay = layout(problem, g_free, psi_free, pan_errors, active_mask)
+    x = pack(lay, state)                     # (lay.n_unknowns,)
+    state = unpack(lay, x, state)            # a new FitState
+
+x = [free globals | free psi_s | bearings of used edges | delta_k]; the
+columns start at 0, col_psi, col_beta and col_delta. The residuals (rows) are
+[data of the used observations | psi priors of the free psi_s | delta priors].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .problem import FitState, Problem, freeze_arrays
+
+
+@dataclass(frozen=True, eq=False)
+class Layout:
+    """Free unknowns, their columns and the Jacobian's sparsity. Build with `layout`."""
+
+    g_free: np.ndarray  # (n_globals,) bool: the global is an unknown
+    free_names: tuple[str, ...]  # the free globals, Problem.names order
+    psi_free: np.ndarray  # (n_stripes,) bool: psi_s is an unknown
+    pan_errors: bool  # the delta_k are unknowns
+    active_mask: np.ndarray  # (n_obs,) bool: the observation is used
+    active: np.ndarray  # indices of the used observations (input order)
+    edge_used: np.ndarray  # (n_edges,) bool: the edge has a used observation
+    col_psi: int  # first psi column (= the number of free globals)
+    col_beta: int  # first bearing column
+    col_delta: int  # first delta column (= n_unknowns without pan errors)
+    n_unknowns: int
+    psi_column: np.ndarray  # (n_stripes,) column of psi_s, -1 where held
+    beta_column: np.ndarray  # (n_edges,) column of beta_e, -1 where unused
+    beta_blocks: tuple[tuple[int, int], ...]  # per stripe: (start, stop) after col_beta
+    jac_mask: np.ndarray  # which of the data rows' dense column slots are nonzero
+    jac_indptr: np.ndarray  # CSR row pointers of the Jacobian
+    jac_indices: np.ndarray  # CSR column indices of the Jacobian
+    n_residuals: int
+
+    def __post_init__(self):
+        freeze_arrays(self)
+
+    @property
+    def n_psi_free(self) -> int:
+        return self.col_beta - self.col_psi
+
+    @property
+    def n_beta(self) -> int:
+        return self.col_delta - self.col_beta
+
+
+def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) -> Layout:
+    """The layout freeing the globals where g_free, psi_s where psi_free (masks, or
+    one bool for all), the delta_k if pan_errors, the bearings of the edges the used
+    observations (active_mask) see."""
+    g_free = np.broadcast_to(np.asarray(g_free, dtype=bool), (len(problem.names),)).copy()
+    psi_free = np.broadcast_to(np.asarray(psi_free, dtype=bool), (problem.n_stripes,)).copy()
+    pan_errors = bool(pan_errors)
+    if pan_errors and not problem.has_pan_errors:
+        raise ValueError("pan errors requested, but the problem has no sigma for them")
+    active_mask = np.asarray(active_mask, dtype=bool).copy()
+    active = np.flatnonzero(active_mask)
+    edge_used = np.bincount(problem.obs_edge[active], minlength=problem.n_edges) > 0
+    ng, npsi, nb = int(g_free.sum()), int(psi_free.sum()), int(edge_used.sum())
+    col_psi, col_beta = ng, ng + npsi
+    col_delta = col_beta + nb
+    psi_column = np.full(problem.n_stripes, -1)
+    psi_column[psi_free] = col_psi + np.arange(npsi)
+    beta_column = np.full(problem.n_edges, -1)
+    beta_column[edge_used] = col_beta + np.arange(nb)
+    # bearings are contiguous per stripe (edges sorted by stripe, then edge)
+    counts = np.bincount(problem.edge_stripe[edge_used], minlength=problem.n_stripes)
+    ends = np.cumsum(counts)
+    blocks = tuple((int(e - c), int(e)) for c, e in zip(counts, ends, strict=True) if c)
+    columns = [np.broadcast_to(np.arange(ng), (active.size, ng))]
+    columns += [psi_column[problem.obs_stripe[active]][:, None]]
+    columns += [beta_column[problem.obs_edge[active]][:, None]]
+    if pan_errors:
+        columns.append((col_delta + problem.obs_capture[active])[:, None])
+    prior_columns = [psi_column[psi_free]]
+    if pan_errors:
+        prior_columns.append(col_delta + np.arange(problem.n_captures))
+    prior_columns = np.concatenate(prior_columns)
+    jac_mask, jac_indptr, jac_indices = _sparsity(np.concatenate(columns, axis=1), prior_columns)
+    return Layout(
+        g_free=g_free,
+        free_names=tuple(str(n) for n in np.asarray(problem.names)[g_free]),
+        psi_free=psi_free,
+        pan_errors=pan_errors,
+        active_mask=active_mask,
+        active=active,
+        edge_used=edge_used,
+        col_psi=col_psi,
+        col_beta=col_beta,
+        col_delta=col_delta,
+        n_unknowns=col_delta + (problem.n_captures if pan_errors else 0),
+        psi_column=psi_column,
+        beta_column=beta_column,
+        beta_blocks=blocks,
+        jac_mask=jac_mask,
+        jac_indptr=jac_indptr,
+        jac_indices=jac_indices,
+        n_residuals=active.size + prior_columns.size,
+    )
+
+
+def _sparsity(columns: np.ndarray, prior_columns: np.ndarray):
+    """CSR structure of the Jacobian from each data row's column slots (-1: none)
+    and the prior rows' columns (one each): (slot mask, indptr, indices)."""
+    nonzero = columns >= 0
+    nnz_row = nonzero.sum(axis=1)
+    indptr = np.concatenate(
+        [[0], np.cumsum(nnz_row), nnz_row.sum() + np.arange(1, prior_columns.size + 1)]
+    )
+    mask = nonzero.ravel()
+    indices = np.concatenate([columns.ravel()[mask], prior_columns]).astype(np.int32)
+    return mask, indptr, indices
+
+
+def pack(lay: Layout, state: FitState) -> np.ndarray:
+    """The unknowns of `state` as the vector x of layout lay."""
+    parts = [state.g[lay.g_free], state.psi[lay.psi_free], state.beta[lay.edge_used]]
+    if lay.pan_errors:
+        parts.append(state.delta)
+    return np.concatenate(parts)
+
+
+def unpack(lay: Layout, x: np.ndarray, state: FitState) -> FitState:
+    """`state` with the unknowns of layout lay taken from x."""
+    g, psi, beta = state.g.copy(), state.psi.copy(), state.beta.copy()
+    g[lay.g_free] = x[: lay.col_psi]
+    psi[lay.psi_free] = x[lay.col_psi : lay.col_beta]
+    beta[lay.edge_used] = x[lay.col_beta : lay.col_delta]
+    delta = x[lay.col_delta :].copy() if lay.pan_errors else state.delta
+    return replace(state, g=g, psi=psi, beta=beta, delta=delta)

@@ -1,0 +1,162 @@
+"""What the data fix: held globals, free psi_s, and what holding a parameter costs.
+
+    held = settings_held(problem, settings)                         # {name: reason}
+    held |= choose_held(problem, state, base, candidates, held, settings, fx0)
+    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_hold_ratio)
+    sens = sensitivities(problem, lay, state)                       # d(fx, u0) / d(held)
+
+`observable_psi` is the one rule for "which psi_s are free?" of the fit and of
+its Cramer-Rao bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from linecal.errors import LinecalError
+
+from .layout import Layout, layout
+from .normal import normal_equations, solve_arrow, solve_spd
+from .problem import FitState, Problem
+from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
+
+
+def global_normal(problem: Problem, base: Layout, state: FitState, names) -> np.ndarray:
+    """Normal matrix of the globals `names` (in that order), marginal over the psi_s,
+    bearings and pan errors that layout `base` frees, on its used observations."""
+    g_free = np.isin(problem.names, names)
+    lay = layout(problem, g_free, base.psi_free, base.pan_errors, base.active_mask)
+    normal = normal_equations(problem, lay, state)
+    H = normal.reduced()[0]
+    ng = len(names)
+    A, B, C = H[:ng, :ng], H[:ng, ng:], H[ng:, ng:]
+    order = [n for n in problem.names if n in names]
+    Hg = A - B @ solve_arrow(C, B.T, lay.n_psi_free, normal.blocks)
+    idx = [order.index(n) for n in names]
+    return Hg[np.ix_(idx, idx)]
+
+
+def offset_free(problem: Problem, g_free) -> bool:
+    """Is either projection-centre offset (c_z, c_x) free in the mask g_free?"""
+    gi = problem.global_index
+    return bool(g_free[gi["c_z"]] or g_free[gi["c_x"]])
+
+
+def observable_psi(problem: Problem, g_free, active_mask, state: FitState, hold_ratio: float):
+    """psi_s free (mask) where the data fix it to hold_ratio of its prior sigma.
+
+    psi acts only through the offset c: with c held every psi_s is held. Else
+    the covariance of the layout with every psi_s free (pan errors as the
+    problem models them) decides, at `state`.
+    """
+    if not offset_free(problem, g_free):
+        return np.zeros(problem.n_stripes, dtype=bool)
+    lay = layout(problem, g_free, True, problem.has_pan_errors, active_mask)
+    cov = normal_equations(problem, lay, state).covariance()
+    ratio = np.sqrt(np.diag(cov)[lay.col_psi : lay.col_beta]) / problem.sigma_psi_rad
+    return ratio < hold_ratio
+
+
+def settings_held(problem: Problem, settings: FitSettings) -> dict[str, str]:
+    """The offsets held whatever the data say: {name: reason}."""
+    held = {}
+    for axis in ("z", "x"):
+        mode = getattr(settings, f"fit_axis_offset_{axis}")
+        if problem.distance_mm is None:
+            held[f"c_{axis}"] = "held at 0: no board.distance_mm (the scale is unknown)"
+        elif mode == "hold":
+            held[f"c_{axis}"] = "held at 0 by the settings"
+    return held
+
+
+def hold_candidates(problem: Problem, settings: FitSettings) -> list[str]:
+    """Globals the observability check may hold (not fx, u0, k1, nor an offset set to fit)."""
+    return [
+        n
+        for n in problem.names
+        if n not in NEVER_HELD
+        and not (n.startswith("c_") and getattr(settings, f"fit_axis_offset_{n[2]}") == "fit")
+    ]
+
+
+def plausible_ranges(problem: Problem, settings: FitSettings, fx0: float) -> dict[str, float]:
+    """The range each global plausibly spans (its units): the observability check's scale."""
+    scale = {}
+    for name in problem.names:
+        if name == "fx":
+            scale[name] = settings.range_fx_rel * fx0
+        elif name == "u0":
+            scale[name] = settings.range_u0_rel * problem.pixels
+        elif name in problem.distortion_index:
+            scale[name] = settings.range_distortion
+        elif name == "c_x":
+            scale[name] = settings.range_offset_x_mm
+        elif name.startswith("c_"):
+            scale[name] = settings.range_offset_rel * problem.scale_distance
+        else:
+            scale[name] = settings.range_turntable_deg
+    return scale
+
+
+def choose_held(
+    problem: Problem, state: FitState, base: Layout, candidates, fixed, settings, fx0: float
+) -> dict[str, str]:
+    """Hold candidates the data cannot fix (scaled eigen-analysis of the globals'
+    normal matrix, marginal as `base` says; `fixed` already held); {name: reason}."""
+    scale = plausible_ranges(problem, settings, fx0)
+    names = [n for n in problem.names if n not in fixed]
+    Hall = global_normal(problem, base, state, names)
+    held = {}
+    while True:
+        idx = [names.index(n) for n in names if n not in held]
+        free = [names[i] for i in idx]
+        s = np.array([scale[n] for n in free])
+        w, v = np.linalg.eigh(Hall[np.ix_(idx, idx)] * s[:, None] * s[None, :])
+        if w[0] >= 1.0:
+            return held
+        pick = _dispensable(free, np.abs(v[:, 0]), candidates)
+        sigma = 1 / math.sqrt(max(w[0], 1e-300))
+        held[pick] = (
+            f"not observable: the data fix its weakest direction to {sigma:.3g} x the "
+            f"plausible range ({scale[pick]:g})"
+        )
+
+
+def _dispensable(free: list[str], vec: np.ndarray, candidates) -> str:
+    """The candidate to hold in the weak direction vec (|components| over `free`):
+    the first of HOLD_PRIORITY that takes part in it, else the largest part."""
+    for group in HOLD_PRIORITY:
+        for i, n in enumerate(free):
+            hit = n.startswith("tt_") if group == "tt" else n == group
+            if hit and n in candidates and vec[i] > 0.3 * vec.max():
+                return n
+    # no candidate dominates the weak direction (e.g. u0 with c_x and k2 over a
+    # narrow field): hold the one that takes the largest part in it
+    involved = [(vec[i], n) for i, n in enumerate(free) if n in candidates]
+    if involved and max(involved)[0] > 0.1 * vec.max():
+        return max(involved)[1]
+    weak = ", ".join(f"{n} {vec[i]:.2f}" for i, n in enumerate(free))
+    raise LinecalError(
+        None,
+        f"the observations do not determine the intrinsics (weakest direction: {weak})",
+        "sweep the board across the whole sensor, with more stripes",
+    )
+
+
+def sensitivities(problem: Problem, lay: Layout, state: FitState) -> dict[str, dict[str, float]]:
+    """d(fx, u0)/d(p) for every held p and for c_z, c_x: p fixed, the rest refitted
+    (the free globals of lay, marginal over its psi, bearings and pan errors)."""
+    free_names = list(lay.free_names)
+    targets = [n for n in problem.names if n not in free_names]
+    targets += [n for n in ("c_z", "c_x") if n not in targets]
+    names = free_names + [n for n in targets if n not in free_names]
+    Hall = global_normal(problem, lay, state, names)
+    out = {}
+    for name in targets:
+        rest = [i for i, n in enumerate(names) if n in free_names and n != name]
+        j = names.index(name)
+        s = -solve_spd(Hall[np.ix_(rest, rest)], Hall[rest, j])
+        out[name] = {names[i]: float(s[a]) for a, i in enumerate(rest) if names[i] in ("fx", "u0")}
+    return out

@@ -1,0 +1,235 @@
+"""What is fitted (`Problem`, immutable) and where the fit is (`FitState`), and the model.
+
+    problem = Problem.from_session(obs, meta, settings)
+    state = FitState(g, psi, beta, delta, sigma_u_px=1.0, psi_prior=psi)
+    u_px, p_cam = project(problem, state, idx)       # (len(idx),), (len(idx), 3)
+
+The model (the pan plane; see the package docstring): observation i of edge
+e (stripe s, capture k) at pan reading r_i is seen at
+
+    phi_i = (r_i - r_s) + sum_j [a_j sin(2 pi r_i / P_j) + b_j cos(...)] + delta_k
+    rho = D / cos(beta_e - psi_s)
+    p_cam = (rho sin(beta_e - phi_i) - c_x, 0, rho cos(beta_e - phi_i) - c_z)
+    u_i = mrcal.project(p_cam, lensmodel, intrinsics)[0]
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import mrcal
+import numpy as np
+
+from linecal.errors import LinecalError
+
+from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
+
+
+def turntable_name(kind: str, period_deg: float) -> str:
+    """Name of a turntable term (kind sin or cos) of period period_deg: tt_sin_7."""
+    return f"tt_{kind}_{period_deg:g}"
+
+
+def freeze_arrays(obj) -> None:
+    """Lock every numpy array field of a dataclass against writing."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if isinstance(value, np.ndarray):
+            value.flags.writeable = False
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """The observations of a session, their indexing and what is known up front. Immutable.
+
+    Indices: s (stripe index, 0..n_stripes-1, sorted ids), e (edge index: one
+    physical edge, a (stripe, edge) pair, sorted), k (capture index: one
+    observations.vnl row, sorted). Globals g (`names` order): fx, u0 (px),
+    the lens model's distortion coefficients (1), c_z, c_x (mm; in units of D
+    without board.distance_mm), the turntable terms (deg).
+    """
+
+    lensmodel: str
+    n_intrinsics: int  # length of the mrcal intrinsics vector
+    distortion_index: dict[str, int]  # distortion coefficient -> index in the mrcal vector
+    names: tuple[str, ...]  # the global parameters
+    global_index: dict[str, int]  # name -> index in g
+    col_turntable: int  # index in g of the first turntable term
+    periods_deg: tuple[float, ...]  # turntable error periods P_j
+    u_px: np.ndarray  # (n_obs,) observed edge positions
+    reading_deg: np.ndarray  # (n_obs,) pan readings r_i
+    stripe_ids: np.ndarray  # (n_stripes,) stripe ids, sorted
+    edge_keys: np.ndarray  # (n_edges, 2) stripe id and edge id of each edge
+    capture_rows: np.ndarray  # (n_captures,) observations.vnl row of each capture
+    obs_stripe: np.ndarray  # (n_obs,) stripe index s of each observation
+    obs_edge: np.ndarray  # (n_obs,) edge index e
+    obs_capture: np.ndarray  # (n_obs,) capture index k
+    edge_stripe: np.ndarray  # (n_edges,) stripe index of each edge
+    reference_pan_deg: np.ndarray  # (n_stripes,) r_s: median pan reading of the stripe
+    pan_rad: np.ndarray  # (n_obs,) r_i - r_s
+    turntable_basis: np.ndarray  # (n_obs, 2 n_periods) d phi / d(a_j, b_j) (rad per deg)
+    distance_mm: float | None  # board.distance_mm
+    scale_distance: float  # D: board.distance_mm, or 1 without it (c in units of D)
+    accuracy_deg: float | None  # turntable.accuracy_deg
+    pixels: int  # sensor length
+    sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior
+    sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
+
+    def __post_init__(self):
+        freeze_arrays(self)
+
+    @property
+    def n_obs(self) -> int:
+        return self.u_px.size
+
+    @property
+    def n_stripes(self) -> int:
+        return self.stripe_ids.size
+
+    @property
+    def n_edges(self) -> int:
+        return self.edge_keys.shape[0]
+
+    @property
+    def n_captures(self) -> int:
+        return self.capture_rows.size
+
+    @property
+    def has_pan_errors(self) -> bool:
+        """Are the per-capture pan errors delta_k modelled (`pan_error_sigma_rad`)?"""
+        return self.sigma_pan_rad is not None
+
+    @classmethod
+    def from_session(cls, obs: Mapping, meta: Mapping, settings: FitSettings) -> Problem:
+        """The problem of observations `obs` (columns row, stripe, edge, pan_deg, u_px)
+        of the session `meta` (session.yaml contents)."""
+        n_intrinsics, distortion_index = LENSMODELS[settings.lensmodel]
+        stripe = np.asarray(obs["stripe"], dtype=np.int64)
+        edge = np.asarray(obs["edge"], dtype=np.int64)
+        row = np.asarray(obs["row"], dtype=np.int64)
+        reading_deg = np.array(obs["pan_deg"], dtype=float)
+        u_px = np.array(obs["u_px"], dtype=float)
+        if u_px.size == 0:
+            raise LinecalError(None, "no observations", "run the edge stage on a session first")
+        if not (np.all(np.isfinite(u_px)) and np.all(np.isfinite(reading_deg))):
+            raise LinecalError(None, "non-finite u_px or pan_deg", "drop those observations")
+        stripe_ids, obs_stripe = np.unique(stripe, return_inverse=True)
+        span = int(edge.max() - edge.min()) + 1
+        keys, obs_edge = np.unique(
+            (stripe - stripe.min()) * span + (edge - edge.min()), return_inverse=True
+        )
+        edge_keys = np.stack([keys // span + stripe.min(), keys % span + edge.min()], 1)
+        capture_rows, obs_capture = np.unique(row, return_inverse=True)
+        n_stripes = len(stripe_ids)
+        reference_pan_deg = np.array(
+            [np.median(reading_deg[obs_stripe == i]) for i in range(n_stripes)]
+        )
+        periods = tuple(float(p) for p in settings.turntable_periods_deg)
+        names = ["fx", "u0", *distortion_index, "c_z", "c_x"]
+        col_turntable = len(names)
+        for p in periods:
+            names += [turntable_name("sin", p), turntable_name("cos", p)]
+        dist = (meta.get("board") or {}).get("distance_mm")
+        acc = (meta.get("turntable") or {}).get("accuracy_deg")
+        accuracy_deg = float(acc) if acc else None
+        return cls(
+            lensmodel=settings.lensmodel,
+            n_intrinsics=n_intrinsics,
+            distortion_index=distortion_index,
+            names=tuple(names),
+            global_index={n: i for i, n in enumerate(names)},
+            col_turntable=col_turntable,
+            periods_deg=periods,
+            u_px=u_px,
+            reading_deg=reading_deg,
+            stripe_ids=stripe_ids,
+            edge_keys=edge_keys,
+            capture_rows=capture_rows,
+            obs_stripe=obs_stripe,
+            obs_edge=obs_edge,
+            obs_capture=obs_capture,
+            edge_stripe=np.searchsorted(stripe_ids, edge_keys[:, 0]),
+            reference_pan_deg=reference_pan_deg,
+            pan_rad=np.radians(reading_deg - reference_pan_deg[obs_stripe]),
+            turntable_basis=_turntable_basis(reading_deg, periods),
+            distance_mm=float(dist) if dist else None,
+            scale_distance=float(dist) if dist else 1.0,
+            accuracy_deg=accuracy_deg,
+            pixels=int(meta["sensor"]["pixels"]),
+            sigma_psi_rad=math.radians(settings.psi_prior_deg),
+            sigma_pan_rad=pan_error_sigma_rad(accuracy_deg, settings),
+        )
+
+
+def _turntable_basis(reading_deg: np.ndarray, periods_deg) -> np.ndarray:
+    """(n_obs, 2 n_periods): sin and cos of 2 pi r / P_j, in rad per deg of amplitude."""
+    basis = np.zeros((reading_deg.size, 2 * len(periods_deg)))
+    for j, p in enumerate(periods_deg):
+        w = 2 * np.pi * reading_deg / p
+        basis[:, 2 * j] = np.radians(np.sin(w))  # amplitudes in degrees
+        basis[:, 2 * j + 1] = np.radians(np.cos(w))
+    return basis
+
+
+@dataclass(frozen=True, eq=False)
+class FitState:
+    """Where the fit is: the unknowns, and what it re-estimates between solves. Immutable
+    (build a new one with `dataclasses.replace`).
+
+    g: (n_globals,) Problem.names order; psi: (n_stripes,) board normals psi_s
+    (rad, from r_s); beta: (n_edges,) bearings beta_e (rad, from r_s); delta:
+    (n_captures,) per-capture pan errors delta_k (rad); sigma_u_px: the edge
+    noise the data residuals are divided by; psi_prior: (n_stripes,) the
+    centre of psi's prior (rad).
+    """
+
+    g: np.ndarray
+    psi: np.ndarray
+    beta: np.ndarray
+    delta: np.ndarray
+    sigma_u_px: float
+    psi_prior: np.ndarray
+
+    def __post_init__(self):
+        freeze_arrays(self)
+
+
+def intrinsics(problem: Problem, g: np.ndarray) -> np.ndarray:
+    """The mrcal intrinsics vector of globals g: fx = fy, cx = u0, cy = 0, distortion."""
+    intr = np.zeros(problem.n_intrinsics)
+    intr[0] = intr[1] = g[problem.global_index["fx"]]
+    intr[2] = g[problem.global_index["u0"]]
+    for name, i in problem.distortion_index.items():
+        intr[i] = g[problem.global_index[name]]
+    return intr
+
+
+def project(problem: Problem, state: FitState, idx: np.ndarray, jac: bool = False):
+    """u (px) and p_cam (mm) of observations idx (integer indices).
+
+    With jac, also du/dp_cam (len(idx), 3), du/dintrinsics (len(idx),
+    n_intrinsics) and the pieces of the chain rule (rho, tan(beta - psi),
+    sin(beta - phi), cos(beta - phi), x_h, z_h).
+    """
+    g = state.g
+    gi = problem.global_index
+    s, e = problem.obs_stripe[idx], problem.obs_edge[idx]
+    phi = problem.pan_rad[idx] + state.delta[problem.obs_capture[idx]]
+    if problem.periods_deg:
+        phi = phi + problem.turntable_basis[idx] @ g[problem.col_turntable :]
+    beta = state.beta[e]
+    bp = beta - state.psi[s]
+    rho = problem.scale_distance / np.cos(bp)
+    gam = beta - phi
+    sg, cg = np.sin(gam), np.cos(gam)
+    xh, zh = rho * sg, rho * cg
+    p = np.zeros((idx.size, 3))
+    p[:, 0] = xh - g[gi["c_x"]]
+    p[:, 2] = zh - g[gi["c_z"]]
+    intr = intrinsics(problem, g)
+    if not jac:
+        return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
+    q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
+    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, np.tan(bp), sg, cg, xh, zh)

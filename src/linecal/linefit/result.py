@@ -1,0 +1,218 @@
+"""The fit's result (`LineFit`) and the reports built from the final state.
+
+    fit.fx_px, fit.sigmas["fx"], fit.to_dict()      # plain types for YAML
+    model = cameramodel(fit, pixels)                # mrcal.cameramodel, imagersize (pixels, 1)
+
+The reports read the final (problem, layout, state) of `fit_session`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mrcal
+import numpy as np
+
+from linecal import fileio
+
+from .layout import Layout
+from .problem import FitState, Problem, intrinsics, turntable_name
+
+
+@dataclass
+class LineFit:
+    """Result of `fit_session`; `to_dict()` gives plain Python types.
+
+    values and sigmas are in each global's unit (`unit`: px, 1, mm, deg);
+    u_fit_px, residual_px, rejected_mask and p_cam (mm) have one row per
+    observation, in input order.
+    """
+
+    lensmodel: str
+    intrinsics: np.ndarray  # the full mrcal intrinsics vector
+    names: list[str]  # global parameters
+    values: dict[str, float]
+    sigmas: dict[str, float | None]  # None for held parameters
+    held: dict[str, str]  # held parameter -> why
+    sensitivities: dict[str, dict[str, float]]  # d(fx, u0) / d(parameter), it fixed
+    free_names: list[str]
+    covariance: np.ndarray  # of the free globals, free_names order
+    distance_mm: float | None
+    accuracy_deg: float | None
+    periods_deg: list[float]
+    noise_px: float
+    rms_px: float
+    n_observations: int
+    n_used: int
+    rejected: list[dict]
+    stripes: list[dict]
+    distortion_band: dict[str, list[float]]
+    converged: bool
+    message: str
+    runtime_s: float
+    u_fit_px: np.ndarray = field(repr=False)  # per observation, input order
+    residual_px: np.ndarray = field(repr=False)  # u_px - u_fit_px
+    rejected_mask: np.ndarray = field(repr=False)
+    p_cam: np.ndarray = field(repr=False)  # (N, 3) fitted camera-frame points
+    notes: list[str] = field(default_factory=list)
+    psi_free: list[bool] = field(default_factory=list)  # per stripe (sorted ids): psi_s fitted
+
+    @property
+    def fx_px(self) -> float:
+        return self.values["fx"]
+
+    @property
+    def u0_px(self) -> float:
+        return self.values["u0"]
+
+    def to_dict(self) -> dict:
+        v, s = self.values, self.sigmas
+        ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in v]
+        out = {
+            "lensmodel": self.lensmodel,
+            "intrinsics": self.intrinsics,
+            "fx_px": v["fx"],
+            "u0_px": v["u0"],
+            **{k: v[k] for k in ks},
+            "fx_sigma_px": s["fx"],
+            "u0_sigma_px": s["u0"],
+            **{f"{k}_sigma": s[k] for k in ks},
+            "rms_px": self.rms_px,
+            "noise_px": self.noise_px,
+            "n_observations": self.n_observations,
+            "n_used": self.n_used,
+            "n_rejected": self.n_observations - self.n_used,
+            "held": {
+                n: {
+                    "reason": why,
+                    "unit": unit(n),
+                    "fx_per_unit": self.sensitivities.get(n, {}).get("fx"),
+                    "u0_per_unit": self.sensitivities.get(n, {}).get("u0"),
+                }
+                for n, why in self.held.items()
+            },
+            "axis_offset_mm": self._offset_dict(),
+            "turntable": self._turntable_dict(),
+            "stripes": self.stripes,
+            "distortion_band": self.distortion_band,
+            "converged": self.converged,
+            "message": self.message,
+            "notes": list(self.notes),
+            "rejected": self.rejected,
+        }
+        return fileio.to_plain(out, nan_as_none=True)
+
+    def _offset_dict(self) -> dict:
+        out = {}
+        for axis in ("z", "x"):
+            name = f"c_{axis}"
+            out[axis] = self.values[name]
+            out[f"{axis}_sigma"] = self.sigmas[name]
+            if name in self.held:
+                out[f"{axis}_held"] = True
+        fx_ratio = self.sensitivities["c_z"]["fx"]  # px per mm of c_z with D as given (or 1)
+        scale = self.distance_mm or 1.0
+        out["fx_per_mm"] = fx_ratio if self.distance_mm else None
+        out["u0_per_mm_x"] = self.sensitivities["c_x"]["u0"] if self.distance_mm else None
+        out["fx_per_offset_ratio"] = fx_ratio * scale  # px per unit c_z / D
+        out["distance_mm"] = self.distance_mm
+        out["scale"] = (
+            "mm at board.distance_mm as stated: the data fix c / D; the sigmas leave out the "
+            "distance's own error"
+            if self.distance_mm
+            else "no board.distance_mm: c held at 0 (only c / D enters)"
+        )
+        return out
+
+    def _turntable_dict(self) -> dict:
+        terms = []
+        for p in self.periods_deg:
+            row = {"period_deg": p}
+            for kind in ("sin", "cos"):
+                name = turntable_name(kind, p)
+                row[f"{kind}_deg"] = self.values[name]
+                row[f"{kind}_sigma_deg"] = self.sigmas[name]
+                row[f"{kind}_held"] = name in self.held
+            terms.append(row)
+        return {
+            "periods_deg": list(self.periods_deg),
+            "terms": terms,
+            "accuracy_deg": self.accuracy_deg,
+            "per_capture_errors": "estimated with the accuracy_deg prior (marginalised)"
+            if self.accuracy_deg
+            else "not modelled (no turntable.accuracy_deg)",
+            "scale": "unobservable: degenerate with fx (fx is in the turntable's angle units)",
+        }
+
+
+def unit(name: str) -> str:
+    """Unit of a global parameter."""
+    if name in ("fx", "u0"):
+        return "px"
+    if name.startswith("c_"):
+        return "mm"
+    return "deg" if name.startswith("tt_") else "1"
+
+
+def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_red) -> list[dict]:
+    """Per stripe: psi_s (deg, with its reference pan r_s added back) and its sigma,
+    the edges and observations used, and the span of the board's edges (mm)."""
+    out = []
+    for i in range(problem.n_stripes):
+        edges = (problem.edge_stripe == i) & lay.edge_used
+        X = problem.scale_distance * np.tan(state.beta[edges] - state.psi[i])
+        free = bool(lay.psi_free[i])
+        col = lay.psi_column[i]
+        out.append(
+            {
+                "stripe": int(problem.stripe_ids[i]),
+                "psi_deg": math.degrees(state.psi[i]) + float(problem.reference_pan_deg[i]),
+                "psi_sigma_deg": math.degrees(math.sqrt(cov_red[col, col])) if free else None,
+                "psi_held": not free,
+                "pan_reference_deg": float(problem.reference_pan_deg[i]),
+                "n_edges": int(edges.sum()),
+                "n_observations": int(np.sum(problem.obs_stripe[lay.active] == i)),
+                "board_span_mm": [float(X.min()), float(X.max())] if X.size else None,
+            }
+        )
+    return out
+
+
+def distortion_band(problem: Problem, g, free_names, cov, n_points: int) -> dict:
+    """u_distorted - u_pinhole (px) at pixels across the sensor, with its 1-sigma.
+
+    At a fixed pixel u the ray x(u) moves with the intrinsics (implicit
+    differentiation of q(x) = u), so the band includes fx and u0's share.
+    `cov` is the covariance of the globals free_names.
+    """
+    u = np.linspace(0, problem.pixels - 1, n_points)
+    intr = intrinsics(problem, g)
+    fx, u0 = g[problem.global_index["fx"]], g[problem.global_index["u0"]]
+    v = mrcal.unproject(np.stack([u, np.zeros_like(u)], axis=1), problem.lensmodel, intr)
+    x = v[:, 0] / v[:, 2]
+    p = np.stack([x, np.zeros_like(x), np.ones_like(x)], axis=1)
+    _, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
+    grad = np.zeros((n_points, len(free_names)))
+    for j, n in enumerate(free_names):
+        if n == "fx":
+            dq = dq_di[:, 0, 0] + dq_di[:, 0, 1]
+        elif n == "u0":
+            dq = dq_di[:, 0, 2]
+        elif n in problem.distortion_index:
+            dq = dq_di[:, 0, problem.distortion_index[n]]
+        else:
+            continue
+        dx = -dq / dq_dp[:, 0, 0]
+        grad[:, j] = -fx * dx - (x if n == "fx" else 0.0) - (1.0 if n == "u0" else 0.0)
+    sigma = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", grad, cov, grad), 0.0))
+    return {"u_px": u, "displacement_px": u - fx * x - u0, "sigma_px": sigma}
+
+
+def cameramodel(fit: LineFit, pixels: int) -> mrcal.cameramodel:
+    """The fitted model as an mrcal.cameramodel: imagersize (pixels, 1), rt_cam_ref zero."""
+    return mrcal.cameramodel(
+        intrinsics=(fit.lensmodel, np.asarray(fit.intrinsics, dtype=float)),
+        imagersize=np.array([int(pixels), 1]),
+        rt_cam_ref=np.zeros(6),
+    )

@@ -1,0 +1,82 @@
+"""The fit's settings and the decisions it takes from them alone.
+
+    s = FitSettings.from_mapping(config["mrcal_fit"])   # ValueError on a bad key or value
+    sigma = pan_error_sigma_rad(accuracy_deg, s)        # None: no per-capture pan errors
+
+The workflow's `mrcal_fit` config block comes in through `FitSettings.from_mapping`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+LENSMODELS = {
+    # name -> (number of intrinsics, {distortion coefficient: index in the mrcal vector})
+    "LENSMODEL_OPENCV4": (8, {"k1": 4, "k2": 5}),
+    "LENSMODEL_OPENCV8": (12, {"k1": 4, "k2": 5, "k3": 8, "k4": 9, "k5": 10, "k6": 11}),
+}
+# Which candidate goes first when the data cannot fix a direction.
+HOLD_PRIORITY = ("k6", "k5", "k4", "c_x", "tt", "k3", "c_z", "k2")
+NEVER_HELD = ("fx", "u0", "k1")
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """Knobs of the fit (the workflow's `mrcal_fit` config block)."""
+
+    lensmodel: str = "LENSMODEL_OPENCV4"
+    turntable_periods_deg: tuple[float, ...] = ()
+    outlier_k: float = 5.0  # reject |residual| > k sigma (robust sigma: MAD)
+    max_outlier_rounds: int = 6
+    min_edge_observations: int = 3  # edges seen fewer times are not used
+    fit_axis_offset_z: str = "auto"  # auto (held if unobservable) | fit | hold
+    fit_axis_offset_x: str = "auto"
+    pan_noise: str = "auto"  # auto: per-capture pan errors when accuracy_deg is stated | none
+    psi_prior_deg: float = 10.0  # board normal vs. its initial value (Section 3.2's set-up)
+    psi_hold_ratio: float = 0.1  # hold psi_s when its sigma exceeds this x the prior
+    # plausible ranges for the observability check
+    range_fx_rel: float = 0.05
+    range_u0_rel: float = 0.05  # of the sensor length
+    range_distortion: float = 0.5
+    range_offset_rel: float = 0.05  # c_z (along the optical axis), of board.distance_mm
+    range_offset_x_mm: float = 5.0  # c_x (sideways): a lens mount centred on the pan axis
+    range_turntable_deg: float = 0.01
+    band_points: int = 50
+    max_iterations: int = 30  # Levenberg-Marquardt iterations per stage-B solve
+    max_nfev: int = 100  # least_squares evaluations in stage A
+
+    @classmethod
+    def from_mapping(cls, values: Mapping | None) -> FitSettings:
+        """Settings from a config mapping; unknown keys raise ValueError."""
+        values = dict(values or {})
+        unknown = sorted(set(values) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown mrcal_fit setting(s): {', '.join(unknown)}")
+        if "turntable_periods_deg" in values:
+            values["turntable_periods_deg"] = tuple(
+                float(v) for v in values["turntable_periods_deg"] or ()
+            )
+        s = cls(**values)
+        if s.lensmodel not in LENSMODELS:
+            raise ValueError(f"lensmodel {s.lensmodel!r}: use one of {', '.join(LENSMODELS)}")
+        for name in ("fit_axis_offset_z", "fit_axis_offset_x"):
+            if getattr(s, name) not in ("auto", "fit", "hold"):
+                raise ValueError(f"{name} must be auto, fit or hold")
+        if s.pan_noise not in ("auto", "none"):
+            raise ValueError("pan_noise must be auto or none")
+        if any(p <= 0 for p in s.turntable_periods_deg):
+            raise ValueError("turntable_periods_deg must be positive")
+        return s
+
+
+def pan_error_sigma_rad(accuracy_deg: float | None, settings: FitSettings) -> float | None:
+    """Prior sigma (rad) of the per-capture pan errors delta_k, or None: not modelled.
+
+    The one decision "per-capture pan noise on?" of the fit and of its bound:
+    on when the session states turntable.accuracy_deg and pan_noise is auto.
+    """
+    if accuracy_deg is not None and settings.pan_noise == "auto":
+        return math.radians(accuracy_deg)
+    return None
