@@ -2,12 +2,16 @@
 
     cfg = load_config("config/config.yaml")   # defaults filled in, like Snakemake's validate
     schema_path("config")                     # src/linecal/schemas/config.schema.yaml
+    es = settings(edges.EdgeSettings, cfg["edges"], "edges")   # a bad value: LinecalError
 
-The schemas (config and session.yaml) are package data of linecal.
+The schemas (config and session.yaml) are package data of linecal; the
+schema's defaults of `edges`, `paper_solver` and `mrcal_fit` are those of the
+settings dataclasses (tests/test_config.py checks it).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import yaml
@@ -15,6 +19,15 @@ import yaml
 from linecal.errors import LinecalError
 
 SCHEMAS = Path(__file__).resolve().parent / "schemas"
+
+# Every job of the workflow runs numpy's BLAS on one thread (rules/common.smk
+# puts these into the environment its jobs inherit): jobs run side by side, one
+# core each, and a fixed summation order keeps results byte-identical.
+BLAS_ONE_THREAD = {
+    "OPENBLAS_NUM_THREADS": "1",
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+}
 
 
 def schema_path(name: str) -> Path:
@@ -42,3 +55,16 @@ def load_config(path: str | Path, overrides: dict | None = None) -> dict:
             "see src/linecal/schemas/config.schema.yaml for every key",
         ) from None
     return cfg
+
+
+def settings[T](cls: type[T], values: Mapping | None, key: str) -> T:
+    """`cls.from_mapping(values)`: the settings of config block `key`, as a LinecalError if bad."""
+    try:
+        return cls.from_mapping(values)  # a LinecalError of its own passes as it is
+    except (TypeError, ValueError) as e:
+        raise LinecalError(
+            None,
+            f"bad {key} settings in the config ({e})",
+            f"see {key} in src/linecal/schemas/config.schema.yaml ({cls.__name__} in "
+            f"{cls.__module__})",
+        ) from None

@@ -730,3 +730,27 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
 
 def _concat(parts, columns):
     return {c: np.concatenate([p[c] for p in parts]) for c in columns}
+
+
+# ======================================================================================
+# The two edge variants the paper's solver can use, as edges.vnl columns
+# (u_i in the reference capture, theta_i), and the edges it uses. This block is
+# kept by the workflow (solve_paper, the figures, the accuracy benchmark read
+# edges.vnl through it); the rest of this module is the edge extraction.
+# ======================================================================================
+
+EDGE_VARIANTS = {
+    "subpixel": ("u_ref_px", "theta_deg"),  # linecal: sub-pixel edges, interpolated crossings
+    "pixel": ("u_ref_pixel_px", "theta_nearest_deg"),  # the paper: pixel edges, nearest capture
+}
+
+
+def solver_edges(table: Mapping[str, np.ndarray], variant: str = "subpixel") -> np.ndarray:
+    """(n_edges,) bool: the edges of `table` the paper's solver uses (in the reference
+    capture, with a finite u_i and theta_i of the variant)."""
+    u_col, theta_col = EDGE_VARIANTS[variant]
+    return (
+        (np.asarray(table["in_reference"]) == 1)
+        & np.isfinite(table[u_col])
+        & np.isfinite(table[theta_col])
+    )

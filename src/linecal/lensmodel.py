@@ -8,9 +8,13 @@ integers (the mrcal convention).
 
     u = project_x(x, fx, u0, k1, k2)          # x: (...,) normalised coordinate
     x = unproject_u(u, fx, u0, k1, k2)        # inverse, Newton iterations
+    d = displacement_px(u, fx, u0, k1, k2)    # (...,) u minus the pinhole's u of the same ray
+    J = central_differences(model, p0)        # (N, 4): d model / d (fx, u0, k1, k2)
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -57,3 +61,46 @@ def unproject_u(u, fx: float, u0: float, k1: float = 0.0, k2: float = 0.0):
 def sensor_field_x(pixels: int, fx: float, u0: float, k1: float = 0.0, k2: float = 0.0):
     """Normalised coordinates of the two outer edges of the sensor (u = -0.5, pixels - 0.5)."""
     return unproject_u(np.array([-0.5, pixels - 0.5]), fx, u0, k1, k2)
+
+
+def displacement_px(u_px, fx: float, u0: float, k1: float, k2: float):
+    """Distortion displacement at pixel u: u - (u0 + fx x), x the ray seen at u (eq. 15).
+
+    Raises ValueError where the model cannot be inverted (not monotonic).
+    """
+    u = np.asarray(u_px, dtype=float)
+    return u - (u0 + fx * unproject_u(u, fx, u0, k1, k2))
+
+
+def displacement_error_px(pixels: int, estimate, truth, points: int = 201) -> float:
+    """Largest |displacement(estimate) - displacement(truth)| over the sensor, px.
+
+    estimate, truth: (fx, u0, k1, k2); `points` pixels from 0 to pixels - 1.
+    Infinite when the estimate folds the field over (not monotonic).
+    """
+    u = np.linspace(0, pixels - 1, points)
+    d_true = displacement_px(u, *truth)
+    try:
+        return float(np.max(np.abs(displacement_px(u, *estimate) - d_true)))
+    except ValueError:
+        return math.inf
+
+
+# Central-difference steps in (fx_px, u0_px, k1, k2) for derivatives of anything
+# computed from the intrinsics (the paper solution's covariance, the cross-check's
+# displacement sigma).
+INTRINSICS_FD_STEPS = (1e-3, 1e-3, 1e-6, 1e-6)
+
+
+def central_differences(model, p0, steps=INTRINSICS_FD_STEPS) -> np.ndarray:
+    """(N, 4): d model(p) / d p at p0 = (fx, u0, k1, k2), by central differences.
+
+    model: (4,) -> (N,) or a scalar (then N = 1).
+    """
+    p0 = np.asarray(p0, dtype=float)
+    return np.column_stack(
+        [
+            (np.asarray(model(p0 + h * e)) - np.asarray(model(p0 - h * e))) / (2 * h)
+            for h, e in zip(steps, np.eye(p0.size), strict=True)
+        ]
+    )
