@@ -2,6 +2,9 @@
 #
 #   make run                 bootstrap .venv if needed, then run the workflow
 #   make test                bootstrap .venv if needed, then lint + pytest
+#   make check SESSION=DIR   check one session directory before a run (linecal-check)
+#   make audit               audit every result against its provenance (snakemake audit)
+#   make report              results/report.html (snakemake --report), after a run
 #   make help                list all targets and variables
 #
 # The environment of record is env/requirements.lock (pinned, hashed). The venv
@@ -27,6 +30,8 @@ UV_VERSION := $(or $(shell sed -n 's/^uv==\([^ ;\\]*\).*/\1/p' $(LOCK) 2>/dev/nu
 
 CORES       ?= 2
 ARGS        ?=
+SESSION     ?=
+REPORT      ?= results/report.html
 PYTEST_ARGS ?=
 LOCK_ARGS   ?=
 
@@ -53,11 +58,24 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run test lint lock venv clean distclean help FORCE
+.PHONY: run test lint check audit report lock venv clean distclean help FORCE
 
 ## run: run the workflow (extra Snakemake arguments: ARGS="...", cores: CORES=2)
 run: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(ARGS)
+
+## check: check one session directory before a run (SESSION=data/<path>)
+check: $(STAMP)
+	@test -n "$(SESSION)" || { echo "usage: make check SESSION=data/<session path>" >&2; exit 2; }
+	$(BIN)/linecal-check $(SESSION)
+
+## audit: audit every result against its inputs (results/audit/audit.{md,csv}; fails unless all ok)
+audit: $(STAMP)
+	$(BIN)/snakemake --cores $(CORES) audit $(ARGS)
+
+## report: the HTML report of the last run (REPORT=results/report.html)
+report: $(STAMP)
+	$(BIN)/snakemake --report $(REPORT) $(ARGS)
 
 ## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
 test: lint
@@ -118,6 +136,6 @@ help:
 	@echo "linecal make targets:"
 	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14
 	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
-	@echo "           CORES=$(CORES), ARGS, PYTEST_ARGS, LOCK_ARGS; lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
+	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, LOCK_ARGS; lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
 
 FORCE:

@@ -18,7 +18,7 @@ rule audit_report:
         data_dir=DATA,
         state=audit_state,
     script:
-        "../scripts/audit.py"
+        "../scripts/audit_report.py"
 
 
 rule audit:

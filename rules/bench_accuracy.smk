@@ -17,7 +17,7 @@ rule bench_accuracy_scenario:
         mem_mb=3000,
         runtime=60,
     script:
-        "../scripts/bench_accuracy.py"
+        "../scripts/bench_accuracy_scenario.py"
 
 
 rule bench_accuracy_summary:
@@ -55,7 +55,7 @@ rule bench_accuracy_summary:
     conda:
         ENV
     script:
-        "../scripts/bench_accuracy.py"
+        "../scripts/bench_accuracy_summary.py"
 
 
 rule benchmark_accuracy:

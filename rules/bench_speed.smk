@@ -62,6 +62,8 @@ rule bench_speed:
     params:
         quick=False,
         cores=2,
+        snakefile=workflow.main_snakefile,
+        configfile=f"{workflow.basedir}/config/config.yaml",
     script:
         "../scripts/bench_speed.py"
 

@@ -18,4 +18,4 @@ rule calibration:
         failure=f"{RESULTS}/failed/{{session}}/calibration.yaml",
         session_path="{session}",
     script:
-        "../scripts/assemble_calibration.py"
+        "../scripts/calibration.py"

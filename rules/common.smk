@@ -1,17 +1,22 @@
 # Helpers of the workflow: config validation, session discovery, targets.
 # Rule files hold rules only; every Python function they use lives here.
 
+import os
 import re
-import sys
 from pathlib import Path
 
 from snakemake.utils import validate
 
-sys.path.insert(0, str(Path(workflow.basedir) / "scripts"))  # linecal, make_tables
+from linecal import LinecalError
+from linecal import audit as linecal_audit
+from linecal import config as linecal_config
+from linecal import session as linecal_session
+from linecal import tables as linecal_tables
+from linecal.studies import design as linecal_benchdesign
+from linecal.workflow import stage as linecal_stage
 
-from linecal import config as linecal_config  # noqa: E402
-from linecal import session as linecal_session  # noqa: E402
-from linecal.studies import design as linecal_benchdesign  # noqa: E402
+# every job runs numpy's BLAS on one thread (jobs inherit this environment)
+os.environ.update(linecal_config.BLAS_ONE_THREAD)
 
 
 def coerce_booleans(cfg, keys=("simulate",)):
@@ -150,10 +155,8 @@ def final_outputs():
 
 def audit_state(wildcards):
     """Digest of the state of results/ and the data (stat only): reruns audit_report on change."""
-    import audit
-
     outs = [f"{RESULTS}/audit/audit.md", f"{RESULTS}/audit/audit.csv"]
-    return audit.state_digest(RESULTS, DATA, exclude=outs)
+    return linecal_audit.state_digest(RESULTS, DATA, exclude=outs)
 
 
 def tables_after_failure():
@@ -169,42 +172,20 @@ def tables_after_failure():
     targets = set(workflow.dag_settings.targets or ())
     if targets and "all" not in targets:
         return  # e.g. `snakemake benchmark_accuracy`: the tables were not asked for
-    import crosscheck
-    import make_tables
-    from linecal import LinecalError
-    from linecal.workflow import stage
-
     done = [
         s for s in SESSIONS if Path(f"{RESULTS}/sessions/{s}/calibration.yaml").exists()
     ]
-    failures = stage.read_failures(f"{RESULTS}/failed", SESSIONS)
-    failed = {f["session_path"] for f in failures}
-    failures += [
-        {
-            "session_path": s,
-            "stage": "not run",
-            "file": None,
-            "problem": "not attempted "
-            "(an earlier failure stopped the run; use --keep-going)",
-            "fix": None,
-        }
-        for s in SESSIONS
-        if s not in done and s not in failed
-    ]
-    truths = {s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions() if s in done}
+    failures = linecal_stage.read_failures(f"{RESULTS}/failed", SESSIONS, done)
     chosen = iteration_tables_session()
     try:
-        (
-            make_tables.run(
+        if done:
+            linecal_tables.write_workflow_tables(
                 f"{RESULTS}/tables",
-                calibrations=[f"{RESULTS}/sessions/{s}/calibration.yaml" for s in done],
-                iteration_session=chosen if chosen in done else None,
-                truths=truths,
-                failures=failures,
+                [f"{RESULTS}/sessions/{s}/calibration.yaml" for s in done],
+                chosen if chosen in done else None,
+                {s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions() if s in done},
+                failures,
             )
-            if done
-            else None
-        )
     except LinecalError as e:
         print(f"linecal: tables from the {len(done)} sessions that succeeded: {e}")
         return

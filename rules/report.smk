@@ -50,7 +50,7 @@ rule session_figures:
     params:
         max_rows=300,
     script:
-        "../scripts/make_figures.py"
+        "../scripts/session_figures.py"
 
 
 rule aggregate_figures:
@@ -78,4 +78,4 @@ rule aggregate_figures:
     conda:
         ENV
     script:
-        "../scripts/make_figures.py"
+        "../scripts/aggregate_figures.py"

@@ -1,9 +1,9 @@
 # Helpers of rules/report.smk: the figure targets and the tables marked for
 # `snakemake --report`. Included after rules/common.smk, before the rule files.
 
+from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES
+
 FIGURES = f"{RESULTS}/figures"
-SESSION_FIGURES = ["residuals", "distortion", "convergence", "sweep"]
-AGGREGATE_FIGURES = ["repeatability", "applicability"]
 # report subcategory of each table (a caption report/<table>.rst each)
 TABLE_GROUPS = {
     "table1": "The paper's tables",

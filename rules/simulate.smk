@@ -18,4 +18,4 @@ rule simulate:
         lens="{lens}",
         index="{index}",
     script:
-        "../scripts/simulate_session.py"
+        "../scripts/simulate.py"

@@ -17,7 +17,7 @@ rule tables:
         failed_dir=f"{RESULTS}/failed",
         iteration_session=iteration_tables_session(),
     script:
-        "../scripts/make_tables.py"
+        "../scripts/tables.py"
 
 
 rule crosscheck:

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import copy
-import sys
+import logging
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
+from linecal import config as linecal_config
+from linecal.workflow import stage
 
-from linecal import config as linecal_config  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -25,3 +25,15 @@ def small_simulation(workflow_config):
     sim = copy.deepcopy(workflow_config["simulation"])
     sim["board"]["stripes"] = 3
     return sim
+
+
+@pytest.fixture
+def linecal_log():
+    """Restores linecal's logger after a test that routes it (stage.start, run_rule)."""
+    log = logging.getLogger(stage.LOGGER)
+    saved = (list(log.handlers), log.propagate, log.level)
+    yield log
+    for handler in log.handlers:
+        if handler not in saved[0]:
+            handler.close()
+    log.handlers[:], log.propagate, log.level = saved

@@ -1,18 +1,19 @@
-"""scripts/audit.py: one verdict per result (ok, stale, orphaned, altered, unknown)."""
+"""The audit (linecal.audit, the linecal-audit tool): one verdict per result (ok, stale,
+orphaned, altered, unknown), its propagation downstream, the report, the exit status."""
 
 import csv
 import os
 import subprocess
 import sys
 from pathlib import Path
-from types import SimpleNamespace
 
-import audit
 import pytest
 
-from linecal import provenance, vnlog
+from linecal import audit, provenance, vnlog
+from linecal.cli import audit as audit_cli
+from linecal.workflow import stage
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "audit.py"
+TOOL = Path(sys.executable).parent / "linecal-audit"  # the console script `make venv` installs
 S = "sessions/lensA/s01"
 
 
@@ -51,8 +52,13 @@ def tree(tmp_path, monkeypatch):
     return tmp_path
 
 
+def run(results, report, table, **kw) -> int:
+    """The audit's exit status: 0 when every result is ok, else 1."""
+    return 0 if audit.all_ok(audit.write_audit(results, report, table, **kw)) else 1
+
+
 def run_audit(tree, results="results", **kw):
-    rc = audit.run(results, tree / "out/audit.md", tree / "out/audit.csv", **kw)
+    rc = run(results, tree / "out/audit.md", tree / "out/audit.csv", **kw)
     rows = list(csv.DictReader((tree / "out/audit.csv").open()))
     return rc, {r["path"]: r for r in rows}, (tree / "out/audit.md").read_text()
 
@@ -162,20 +168,20 @@ def test_absolute_inputs_and_root(tree, tmp_path):
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     os.chdir(elsewhere)
-    rc = audit.run(tree / "results", "a.md", "a.csv", root=tree)
+    rc = run(tree / "results", "a.md", "a.csv", root=tree)
     assert rc == 0
-    rc = audit.run(tree / "results", "a.md", "a.csv")  # relative inputs now resolve wrongly
+    rc = run(tree / "results", "a.md", "a.csv")  # relative inputs now resolve wrongly
     assert rc == 1 and ",orphaned," in Path("a.csv").read_text()
 
 
 def test_outputs_inside_results_are_not_audited_and_results_untouched(tree):
     before = {p: p.read_bytes() for p in (tree / "results").rglob("*") if p.is_file()}
-    rc = audit.run("results", "results/audit.md", "results/audit.csv")
+    rc = run("results", "results/audit.md", "results/audit.csv")
     assert rc == 0
     assert "audit.md" not in (tree / "results/audit.csv").read_text()
     after = {p: p.read_bytes() for p in (tree / "results").rglob("*") if p.is_file()}
     assert {p: b for p, b in after.items() if p.name not in ("audit.md", "audit.csv")} == before
-    assert audit.run("results", "results/audit.md", "results/audit.csv") == 0
+    assert run("results", "results/audit.md", "results/audit.csv") == 0
 
 
 def test_report_is_deterministic(tree):
@@ -187,46 +193,36 @@ def test_report_is_deterministic(tree):
     assert (tree / "out/audit.csv").read_bytes() == table
 
 
-def test_main_exit_codes(tree, capsys):
+def test_main_exit_codes(tree, capsys, linecal_log):
     args = ["--report", "o.md", "--table", "o.csv"]
-    assert audit.main(["results", *args, "--data-dir", "data"]) == 0
-    assert audit.main(["nowhere", *args]) == 2
-    assert audit.main(["results", "--report", "o.md"]) == 2
-    assert audit.main(["results", *args, "--data-dir", "nodata"]) == 2
+    assert audit_cli.main(["results", *args, "--data-dir", "data"]) == 0
+    assert audit_cli.main(["nowhere", *args]) == 2
+    assert audit_cli.main(["results", "--report", "o.md"]) == 2
+    assert audit_cli.main(["results", *args, "--data-dir", "nodata"]) == 2
     (tree / "results/extra.txt").write_text("x")
-    assert audit.main(["results", *args]) == 1
+    assert audit_cli.main(["results", *args]) == 1
     capsys.readouterr()
 
 
 def test_command_line(tree):
-    p = subprocess.run(
-        [sys.executable, str(SCRIPT), "results", "--report", "o.md", "--table", "o.csv"],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    """The README's command, through the installed console script."""
+    cmd = [str(TOOL), "results", "--report", "o.md", "--table", "o.csv", "--data-dir", "data"]
+    p = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert p.returncode == 0, p.stderr
-    assert "4 results: 4 ok" in p.stderr
+    assert "linecal-audit: 4 results: 4 ok" in p.stderr
+    assert "| ok | 4 |" in Path("o.md").read_text()
 
 
-def test_snakemake_main(tree):
-    class Params(SimpleNamespace):
-        def get(self, key, default=None):
-            return getattr(self, key, default)
-
-    out = SimpleNamespace(report="results/audit/audit.md", table="results/audit/audit.csv")
-    sm = SimpleNamespace(
-        rule="audit_report", params=Params(data_dir="data"), output=out, log=["logs/a.log"]
-    )
+def test_verdict_is_the_exit_status_of_rule_audit(tree, linecal_log):
     (tree / "results/extra.txt").write_text("x")
-    assert audit.snakemake_main(sm) == 0  # the report job keeps its report ...
-    assert "unknown" in Path("logs/a.log").read_text()
-    sm.params.strict = True
-    assert audit.snakemake_main(sm) == 1
-    # ... and rule `audit` turns it into the exit status
-    verdict = SimpleNamespace(rule="audit", input=SimpleNamespace(table=out.table), log=["v.log"])
-    assert audit.snakemake_main(verdict) == 1
+    out = {"report": "results/audit/audit.md", "table": "results/audit/audit.csv"}
+    assert run("results", out["report"], out["table"]) == 1  # what rule audit_report writes
+    stage.start("audit", "v.log")
+    assert audit.verdict(out["table"]) == 1  # ... and rule audit's exit status
     assert "unknown: extra.txt" in Path("v.log").read_text()
+    (tree / "results/extra.txt").unlink()
+    assert run("results", out["report"], out["table"]) == 0
+    assert audit.verdict(out["table"]) == 0
 
 
 def test_state_digest(tree):
@@ -248,5 +244,5 @@ def test_state_digest(tree):
 
 def test_empty_results(tmp_path):
     (tmp_path / "r").mkdir()
-    assert audit.run(tmp_path / "r", tmp_path / "a.md", tmp_path / "a.csv") == 0
+    assert run(tmp_path / "r", tmp_path / "a.md", tmp_path / "a.csv") == 0
     assert "No result files found." in (tmp_path / "a.md").read_text()

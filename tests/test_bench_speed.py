@@ -1,4 +1,4 @@
-"""The speed benchmark (scripts/bench_speed.py, linecal.benchspeed).
+"""The speed benchmark (linecal.studies.speed_benchmark, its tools linecal.studies.speed).
 
 Proves:
 - Snakemake `benchmark:` files are read into one row per job (rule, session,
@@ -22,14 +22,14 @@ import sys
 import textwrap
 from pathlib import Path
 
-import audit
 import pytest
 import yaml
 
+from linecal import audit
 from linecal.studies import speed as benchspeed
+from linecal.studies import speed_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scripts" / "bench_speed.py"
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
 
@@ -137,14 +137,10 @@ def test_the_default_run_does_not_run_the_benchmark(tmp_path):
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("speed")
-    r = subprocess.run(
-        [sys.executable, str(SCRIPT), "--quick", "--out", str(out)],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
+    outputs = {k: out / name for k, name in speed_benchmark.OUTPUTS.items()}
+    speed_benchmark.run(
+        outputs, ROOT / "Snakefile", ROOT / "config" / "config.yaml", quick=True, cores=2
     )
-    assert r.returncode == 0, r.stderr[-5000:]
     return out
 
 

@@ -1,4 +1,4 @@
-"""scripts/check_session.py: a good session gets its summary, a broken one its message.
+"""linecal-check (linecal.check): a good session gets its summary, a broken one its message.
 
 - a synthetic 2-stripe session passes: exit 0, one line per stripe with its
   captures and pan range, the reference edges and how many reach u_m (every
@@ -9,13 +9,19 @@
 """
 
 import copy
+import subprocess
+import sys
+from pathlib import Path
 
-import check_session
 import numpy as np
 import pytest
 import yaml
 
 from linecal import session, simulate
+from linecal.check import check_session
+from linecal.cli import check as check_cli
+
+TOOL = Path(sys.executable).parent / "linecal-check"  # the console script `make venv` installs
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +35,18 @@ def good(tmp_path_factory, workflow_config):
     return directory, sim
 
 
-def test_good_session_prints_the_summary(good, capsys):
+def test_good_session_prints_the_summary(good):
+    """The README's command, through the installed console script."""
     directory, sim = good
     before = sorted(p.name for p in directory.iterdir())
-    assert check_session.main([str(directory)]) == 0
-    out = capsys.readouterr().out
+    r = subprocess.run(
+        [str(TOOL), str(directory), "--data-root", str(directory.parents[1])],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
     lines = out.splitlines()
     assert "lens 6mm, session s01 (synthetic)" in lines[0]
     assert "2 stripes" in out and "1436 px" in out
@@ -53,7 +66,7 @@ def test_good_session_prints_the_summary(good, capsys):
 
 def test_summary_counts_are_the_edge_stages(good):
     directory, _ = good
-    summary = check_session.run(directory)
+    summary = check_session(directory)
     reach = sum(t["reach_u_m"] for t in summary["stripes"])
     assert reach >= 8  # enough reference edges reach u_m for the solver
     beta = summary["applicability"]["beta_deg"]
@@ -61,7 +74,7 @@ def test_summary_counts_are_the_edge_stages(good):
     assert beta == pytest.approx(np.degrees(2 * np.arctan(2.2976 / 6.0)) / 1436, rel=1e-3)
 
 
-def test_wrong_width_prints_the_message_and_exits_1(good, tmp_path, capsys):
+def test_wrong_width_prints_the_message_and_exits_1(good, tmp_path, capsys, linecal_log):
     directory, _ = good
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -70,7 +83,7 @@ def test_wrong_width_prints_the_message_and_exits_1(good, tmp_path, capsys):
     meta = yaml.safe_load((directory / "session.yaml").read_text())
     meta["sensor"]["pixels"] = 2048
     (bad / "session.yaml").write_text(yaml.safe_dump(meta))
-    assert check_session.main([str(bad)]) == 1
+    assert check_cli.main([str(bad)]) == 1
     captured = capsys.readouterr()
     assert captured.out == ""
     assert (

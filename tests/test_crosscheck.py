@@ -13,11 +13,12 @@ both solvers run on the same data (as the workflow does):
 
 import copy
 
-import crosscheck
 import numpy as np
 import pytest
 
 from linecal import edges, linefit, paper, render, simulate
+from linecal.calibration import Calibration
+from linecal.crosscheck import crosscheck_row
 
 
 def pipeline(sim_cfg, lens, index=1, **overrides):
@@ -49,14 +50,23 @@ def pipeline(sim_cfg, lens, index=1, **overrides):
     p_block["covariance_fx_u0_k1_k2"] = unc["covariance"]
     meta = {**sim.meta, "sensor": {**sim.meta["sensor"], "image_center_px": 717.5}}
     fit = linefit.fit_session(obs, meta, linefit.FitSettings(), p_block)
-    cal = {
-        "lens": sim.meta["lens"],
-        "session": "s01",
-        "session_path": "x",
-        "paper": p_block,
-        "mrcal": fit.to_dict(),
-    }
-    return sim.truth, p_block, fit.to_dict(), crosscheck.crosscheck_row(cal, "x")
+    sensor = meta["sensor"]
+    cal = Calibration(
+        path="x/calibration.yaml",
+        session_path="x",
+        lens=sim.meta["lens"],
+        session="s01",
+        nominal_focal_length_mm=sim.meta["nominal_focal_length_mm"],
+        pixels=sensor["pixels"],
+        pixel_pitch_um=sensor["pixel_pitch_um"],
+        sensor=sensor,
+        paper=p_block,
+        intrinsics_history=[],
+        joint_history=[],
+        mrcal=fit.to_dict(),
+        applicability={},
+    )
+    return sim.truth, p_block, fit.to_dict(), crosscheck_row(cal)
 
 
 @pytest.fixture

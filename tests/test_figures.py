@@ -14,16 +14,14 @@
 import copy
 import math
 
-import assemble_calibration
-import extract_edges
-import make_figures
 import numpy as np
 import pytest
-import solve_paper
 import yaml
 
-from linecal import lensmodel, provenance, session, simulate, vnlog
-from linecal.plots import figures
+from linecal import LinecalError, lensmodel, provenance, session, simulate, vnlog
+from linecal.calibration import SESSION_FILES, write_calibration
+from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figure_files, figures
+from linecal.workflow import steps
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MIN_BYTES = 20_000  # a figure with axes, curves and text; an empty canvas is ~5 kB
@@ -39,16 +37,16 @@ def solved(tmp_path_factory, workflow_config):
     spec, seeds = simulate.session_spec(sim_cfg, "06mm", 1)
     sim = simulate.simulate_session(spec, seeds)
     session.write_session(data, sim.meta, sim.image, sim.turntable, sim.truth)
-    files = {n: data / f for n, f in assemble_calibration.SESSION_FILES.items()}
-    extract_edges.run(
+    files = {n: data / f for n, f in SESSION_FILES.items()}
+    steps.extract_edges(
         files["session_yaml"],
         files["captures"],
         files["turntable"],
         res / "edges.vnl",
         res / "observations.vnl.gz",
     )
-    solve_paper.run(files["session_yaml"], res / "edges.vnl", res / "paper.yaml")
-    assemble_calibration.run(files, res / "paper.yaml", "lab/s01", res / "calibration.yaml")
+    steps.solve_paper(files["session_yaml"], res / "edges.vnl", res / "paper.yaml")
+    write_calibration(files, res / "paper.yaml", "lab/s01", res / "calibration.yaml")
     return {"data": data, "results": res, "files": files}
 
 
@@ -93,8 +91,8 @@ def with_mrcal(solved, tmp_path):
 
 def session_figures(solved, out_dir, calibration=None, residuals=None):
     r, f = solved["results"], solved["files"]
-    outputs = {n: out_dir / f"{n}.png" for n in make_figures.SESSION_FIGURES}
-    make_figures.run_session(
+    outputs = {n: out_dir / f"{n}.png" for n in SESSION_FIGURES}
+    figure_files.write_session_figures(
         calibration or r / "calibration.yaml",
         r / "edges.vnl",
         r / "observations.vnl.gz",
@@ -111,8 +109,8 @@ def check_written(outputs):
         data = path.read_bytes()
         assert data[:8] == PNG_SIGNATURE, f"{name}: not a PNG"
         assert len(data) > MIN_BYTES, f"{name}: only {len(data)} bytes"
-        block, ok = provenance.verify_sidecar(path)
-        assert block and ok, f"{name}: provenance sidecar missing or not matching"
+        found = provenance.inspect(path)
+        assert found.kind == "sidecar" and found.ok, f"{name}: provenance sidecar not matching"
     folder = next(iter(outputs.values())).parent
     assert not list(folder.glob(".*.tmp")), "a temporary file was left behind"
 
@@ -165,8 +163,8 @@ def test_aggregate_figures(solved, tmp_path, mrcal):
     paths = calibrations(solved, tmp_path, mrcal)
     out = {}
     for run in ("a", "b"):
-        out[run] = {n: tmp_path / run / f"{n}.png" for n in make_figures.AGGREGATE_FIGURES}
-        make_figures.run_aggregate(paths, out[run])
+        out[run] = {n: tmp_path / run / f"{n}.png" for n in AGGREGATE_FIGURES}
+        figure_files.write_aggregate_figures(paths, out[run])
     check_written(out["a"])
     for name in out["a"]:
         assert out["a"][name].read_bytes() == out["b"][name].read_bytes(), name
@@ -186,10 +184,23 @@ def test_distortion_displacement_matches_the_forward_model():
     x = np.linspace(-0.45, 0.4, 41)
     u = lensmodel.project_x(x, fx, u0, k1, k2)
     expected = fx * (lensmodel.distort(x, k1, k2) - x)
+    np.testing.assert_allclose(lensmodel.displacement_px(u, fx, u0, k1, k2), expected, atol=1e-9)
     np.testing.assert_allclose(
         figures.distortion_displacement(u, fx, u0, k1, k2), expected, atol=1e-9
     )
     assert figures.distortion_displacement(np.array([u0]), fx, u0, k1, k2)[0] == 0.0
+    # k1 = -3 folds the field over inside the sensor: no curve to draw, an unbounded error
+    with pytest.raises(ValueError, match="not monotonic"):
+        lensmodel.displacement_px(u, fx, u0, -3.0, 0.0)
+    assert np.isnan(figures.distortion_displacement(u, fx, u0, -3.0, 0.0)).all()
+    assert lensmodel.displacement_error_px(1436, (fx, u0, -3.0, 0.0), (fx, u0, k1, k2)) == math.inf
+    # the error over the sensor: 0 against itself, the largest difference of the curves else
+    assert lensmodel.displacement_error_px(1436, (fx, u0, k1, k2), (fx, u0, k1, k2)) == 0.0
+    xg = lensmodel.unproject_u(np.linspace(0, 1435, 201), fx, u0, k1, k2)
+    slope = 1 + 3 * k1 * xg**2 + 5 * k2 * xg**4  # d x_d / d x
+    worst = np.max(np.abs(fx * 0.01 * xg**3 / slope))  # first order in dk1 = 0.01
+    err = lensmodel.displacement_error_px(1436, (fx, u0, k1 + 0.01, k2), (fx, u0, k1, k2))
+    assert err == pytest.approx(worst, rel=0.01)
 
 
 def test_applicability_curve_matches_the_paper():
@@ -199,16 +210,11 @@ def test_applicability_curve_matches_the_paper():
     assert figures.beta_deg(figures.limit_focal_mm(0.0129)) == pytest.approx(0.0129, rel=1e-12)
 
 
-def test_cli_bad_calibration_is_one_clear_error(tmp_path, capsys):
+def test_bad_calibration_is_one_clear_error(tmp_path):
     bad = tmp_path / "calibration.yaml"
-    bad.write_text("lens: 6mm\nsession: s01\n")
-    rc = make_figures.main(["--calibration", str(bad), "--out", str(tmp_path / "out")])
-    assert rc == 1
-    err = capsys.readouterr().err
-    assert "calibration.yaml: no sensor, paper in calibration.yaml" in err and "Fix:" in err
-    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
-
-
-def test_cli_session_mode_needs_all_inputs(tmp_path):
-    with pytest.raises(SystemExit):
-        make_figures.main(["--calibration", "c.yaml", "--edges", "e.vnl", "--out", str(tmp_path)])
+    bad.write_text("format: 1\nlens: 6mm\nsession: s01\n")
+    outputs = {n: tmp_path / "out" / f"{n}.png" for n in AGGREGATE_FIGURES}
+    with pytest.raises(LinecalError, match="no sensor") as e:
+        figure_files.write_aggregate_figures([bad], outputs)
+    assert e.value.path == str(bad) and e.value.fix
+    assert not (tmp_path / "out").exists()

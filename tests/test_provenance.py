@@ -12,6 +12,13 @@ import yaml
 
 from linecal import LinecalError, provenance, vnlog
 
+
+def verify(path):
+    """(the provenance block or None, whether the file matches its digest)."""
+    found = provenance.inspect(path)
+    return found.block, found.ok
+
+
 HEX64 = re.compile(r"[0-9a-f]{64}")
 
 
@@ -118,7 +125,7 @@ def test_yaml_result_layout_and_verify(tmp_path, prov):
     body = text[: text.rindex(last)].encode()
     assert doc["provenance"]["result_sha256"] == hashlib.sha256(body).hexdigest()
     assert {k: v for k, v in doc["provenance"].items() if k != "result_sha256"} == prov
-    block, ok = provenance.verify_yaml(out)
+    block, ok = verify(out)
     assert ok and block["inputs"] == prov["inputs"]
 
 
@@ -126,16 +133,16 @@ def test_yaml_edit_is_detected(tmp_path, prov):
     out = tmp_path / "r.yaml"
     provenance.write_yaml_with_provenance(out, {"fx_px": 1653.6}, prov)
     out.write_text(out.read_text().replace("1653.6", "1653.7"))
-    block, ok = provenance.verify_yaml(out)
+    block, ok = verify(out)
     assert block is not None and not ok
     out.write_text(out.read_text() + "extra: 1\n")  # appended after the digest line
-    assert provenance.verify_yaml(out)[1] is False
+    assert verify(out)[1] is False
 
 
 def test_yaml_without_provenance(tmp_path):
     out = tmp_path / "plain.yaml"
     out.write_text("a: 1\n")
-    assert provenance.verify_yaml(out) == (None, False)
+    assert verify(out) == (None, False)
 
 
 def test_yaml_writer_refuses_a_provenance_key(tmp_path, prov):
@@ -151,7 +158,7 @@ def test_yaml_awkward_values_round_trip(tmp_path, inputs):
     out = tmp_path / "r.yaml"
     data = {"note": "a\nprovenance:\nb", "list": [{"provenance": "x"}]}
     provenance.write_yaml_with_provenance(out, data, p)
-    block, ok = provenance.verify_yaml(out)
+    block, ok = verify(out)
     assert ok and block["config"]["s"] == config["s"] and math.isnan(block["config"]["nan"])
     assert yaml.safe_load(out.read_text())["note"] == data["note"]
 
@@ -182,29 +189,29 @@ def test_vnlog_result_layout_and_verify(tmp_path, prov):
     out.write_text(text)
     columns, rows, _ = vnlog.read(out)  # still a plain vnlog for the project's reader
     assert columns == ["edge", "u_px"] and [r[1] for r in rows] == [["0", "1.5"], ["1", "2.25"]]
-    block, ok = provenance.verify_text(out)
+    block, ok = verify(out)
     assert ok and block == prov
     out.write_text(text.replace("2.25", "2.26"))
-    assert provenance.verify_text(out) == (prov, False)
+    assert verify(out) == (prov, False)
 
 
 def test_gzip_vnlog(tmp_path, prov):
     out = tmp_path / "observations.vnl.gz"
     text = provenance.vnlog_text_with_provenance(vnlog_text(), prov)
     out.write_bytes(vnlog.encode(text, out))
-    assert provenance.verify_text(out) == (prov, True)
+    assert verify(out) == (prov, True)
     assert vnlog.read(out)[0] == ["edge", "u_px"]
     raw = out.read_bytes()
     out.write_bytes(raw[:-12])  # truncated
-    assert provenance.verify_text(out) == (prov, False)
+    assert verify(out) == (prov, False)
     out.write_bytes(gzip.compress(text.replace("1.5", "1.6").encode(), mtime=0))
-    assert provenance.verify_text(out) == (prov, False)
+    assert verify(out) == (prov, False)
 
 
 def test_vnlog_without_provenance(tmp_path):
     out = tmp_path / "x.vnl"
     out.write_text(vnlog_text())
-    assert provenance.verify_text(out) == (None, False)
+    assert verify(out) == (None, False)
 
 
 def test_vnlog_is_deterministic(prov):
@@ -224,14 +231,14 @@ def test_sidecar(tmp_path, prov):
     doc = yaml.safe_load(side.read_text())
     assert doc["target"] == "table1.csv" and doc["rows"] == rows
     assert doc["result_sha256"] == provenance.sha256_file(target)
-    block, ok = provenance.verify_sidecar(target)
+    block, ok = verify(target)
     assert ok and block["inputs"] == prov["inputs"]
     first = side.read_bytes()
     provenance.write_sidecar(target, prov, extra={"rows": rows})
     assert side.read_bytes() == first
     target.write_text("lens,session\n6mm,s02\n")
-    assert provenance.verify_sidecar(target)[1] is False
-    assert provenance.verify_sidecar(tmp_path / "other.csv") == (None, False)
+    assert verify(target)[1] is False
+    assert verify(tmp_path / "other.csv") == (None, False)
 
 
 def test_inspect_dispatch(tmp_path, prov):

@@ -1,9 +1,9 @@
-"""Tables 4 and 5 (linecal.tables) and the table stage (scripts/make_tables.py).
+"""Every table (linecal.tables) and the Table 1 CSV tool (linecal-tables).
 
 Proves:
 - eq. 17 on hand values, sign of the mean kept;
-- the paper's own Table 1 (reference/zhou2017_table1.csv), fed to
-  make_tables.py by hand as a subprocess, gives the paper's Table 4 and the
+- the paper's own Table 1 (reference/zhou2017_table1.csv), fed to the
+  linecal-tables console script as a user runs it, gives the paper's Table 4 and the
   focal-length and principal-point rows of Table 5 to printed precision (the
   distortion row follows a documented reading that the paper's numbers do not
   pin down; it is checked on a hand case only);
@@ -19,15 +19,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import make_tables
 import pytest
 import yaml
 
+from linecal import tables
 from linecal.errors import LinecalError
 from linecal.tables import format_csv, format_markdown, rsd_pct, table4, table5, write_texts
 
 REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "make_tables.py"
+TOOL = Path(sys.executable).parent / "linecal-tables"  # the console script `make venv` installs
 TABLE1 = REPO / "reference" / "zhou2017_table1.csv"
 
 
@@ -49,8 +49,8 @@ def test_rsd_hand():
 
 
 def table1_cli(table1_csv, out):
-    """scripts/make_tables.py on a Table 1 CSV, as a user runs it."""
-    cmd = [sys.executable, str(SCRIPT), "--table1", str(table1_csv), "--out", str(out)]
+    """linecal-tables on a Table 1 CSV, as a user runs it."""
+    cmd = [str(TOOL), "--table1", str(table1_csv), "--out", str(out)]
     cmd += ["--pixel-pitch-um", "3.2", "--pixels", "1436"]
     return subprocess.run(cmd, capture_output=True, text=True, check=False)
 
@@ -59,6 +59,8 @@ def test_paper_tables_4_and_5_by_hand(tmp_path):
     out = tmp_path / "out"
     r = table1_cli(TABLE1, out)
     assert r.returncode == 0, r.stderr
+    names = ("table4.csv", "table4.md", "table5.csv", "table5.md")
+    assert r.stdout.split() == [str(out / n) for n in names]  # it prints what it wrote
     assert sorted(p.name for p in out.iterdir() if not is_sidecar(p)) == [
         "table4.csv",
         "table4.md",
@@ -131,7 +133,7 @@ def test_malformed_csv_names_the_file_and_writes_nothing(tmp_path):
         "lens,session,fx_px,u0_px,k1,k2\n6mm,1,1654.0,801.0,-0.09,0.2\n6mm,2,abc,800.4,-0.1,0.2\n"
     )
     with pytest.raises(LinecalError, match="line 3, column fx_px") as e:
-        make_tables.run(out, table1_csv=bad, pixel_pitch_um=3.2, pixels=1436)
+        tables.write_table1_tables(out, bad, 3.2, 1436)
     assert e.value.path == str(bad)
     assert not out.exists()
 
@@ -226,25 +228,14 @@ DOCS = [  # deliberately out of order; "16mm" sorts before "6mm" as a string
 ]
 
 
-def test_workflow_mode(tmp_path):
+def test_workflow_tables(tmp_path):
     paths = write_calibrations(tmp_path, DOCS)
     out = tmp_path / "tables"
-    r = subprocess.run(
-        [
-            sys.executable,
-            str(SCRIPT),
-            "--calibration",
-            *map(str, paths),
-            "--out",
-            str(out),
-            "--truth-dir",
-            str(tmp_path / "data"),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert r.returncode == 0, r.stderr
+    truths = {
+        sp: tmp_path / "data" / sp / "truth.yaml"
+        for sp in ("synthetic/06mm/s02", "synthetic/16mm/s01")
+    }
+    tables.write_workflow_tables(out, paths, truths=truths)
     names = sorted(p.name for p in out.iterdir() if not is_sidecar(p))
     for name in names:  # every table carries its provenance: inputs, and sessions per row
         side = yaml.safe_load((out / f"{name}.provenance.yaml").read_text())
@@ -254,11 +245,10 @@ def test_workflow_mode(tmp_path):
     assert t1_side["rows"][0] == {"row": 0, "sessions": ["synthetic/06mm/s01"]}
     t4_side = yaml.safe_load((out / "table4.csv.provenance.yaml").read_text())
     assert sorted(t4_side["rows"][0]["sessions"]) == ["synthetic/06mm/s01", "synthetic/06mm/s02"]
-    assert names == sorted(
-        f"{t}.{e}"
-        for t in ["table1", "table2", "table3", "table4", "table5", "accuracy_vs_truth"]
-        for e in ["csv", "md"]
-    )
+    tables_written = ["table1", "table2", "table3", "table4", "table5", "accuracy_vs_truth"]
+    tables_written.append("failed_sessions")  # written by the rule too (none failed here)
+    assert names == sorted(f"{t}.{e}" for t in tables_written for e in ["csv", "md"])
+    assert read_csv(out / "failed_sessions.csv") == []  # none failed
     t1 = read_csv(out / "table1.csv")
     assert [(r["lens"], r["session"]) for r in t1] == [
         ("6mm", "s01"),
@@ -310,15 +300,11 @@ def test_workflow_mode(tmp_path):
     for row, want in zip(acc, hand, strict=True):
         for k, v in want.items():
             assert float(row[k]) == pytest.approx(v, abs=1e-9), k
-    # --iteration-session picks another session; the output is byte-identical on a rerun
+    # another iteration session; the output is byte-identical on a rerun
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    truths = {
-        sp: tmp_path / "data" / sp / "truth.yaml"
-        for sp in ("synthetic/06mm/s02", "synthetic/16mm/s01")
-    }
-    make_tables.run(out, calibrations=paths, iteration_session="synthetic/16mm/s02", truths=truths)
+    tables.write_workflow_tables(out, paths, "synthetic/16mm/s02", truths)
     assert [float(r["fx_px"]) for r in read_csv(out / "table3.csv")] == [4211.0, 4212.0]
-    make_tables.run(out, calibrations=paths, truths=truths)
+    tables.write_workflow_tables(out, paths, truths=truths)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
@@ -329,9 +315,9 @@ def test_workflow_without_truth_has_no_accuracy_table(tmp_path):
         calibration("real/16mm/s03", "16mm", "s03", 16.0, 4211.5, 985.5, -0.007, 0.08, -0.06),
     ]
     paths = write_calibrations(tmp_path, docs)
-    written = make_tables.run(tmp_path / "t", calibrations=paths)
+    written = tables.write_workflow_tables(tmp_path / "t", paths)
     assert "accuracy_vs_truth.csv" not in {p.name for p in written}
-    assert len(written) == 10
+    assert len(written) == 12  # Tables 1-5 and failed_sessions, CSV and Markdown
 
 
 @pytest.mark.parametrize(
@@ -349,6 +335,6 @@ def test_bad_calibration_names_the_file_and_writes_nothing(tmp_path, change, mat
     paths = write_calibrations(tmp_path, docs)
     out = tmp_path / "tables"
     with pytest.raises(LinecalError, match=match) as e:
-        make_tables.run(out, calibrations=paths)
+        tables.write_workflow_tables(out, paths)
     assert str(paths[3]) in str(e.value)  # mixed sensors: both files are named
     assert not out.exists()

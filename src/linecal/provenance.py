@@ -20,8 +20,9 @@ and `result_sha256` is the SHA-256 of every byte before that line (for a
 - Anything else: a sidecar `<file>.provenance.yaml` holding the block plus
   `target: <file name>` and `result_sha256`: the SHA-256 of the target's bytes.
 
-The `verify_*` functions return `(block or None, digest_ok)`: `None` when the
-file carries no provenance, `{}` when it carries a block that cannot be read.
+`inspect(path)` finds a result's provenance whichever way it is kept: an
+`Inspection` with its kind, the block (`None` when the file carries none, `{}`
+when it carries one that cannot be read) and whether the digest matches (`ok`).
 """
 
 from __future__ import annotations
@@ -461,21 +462,3 @@ def inspect(path: str | Path) -> Inspection:
     if found.kind is None:
         found = inspect_text(path)
     return found
-
-
-def verify_yaml(path: str | Path) -> tuple[dict | None, bool]:
-    """(the embedded provenance block or None, whether the file matches its digest)."""
-    i = inspect_yaml(path)
-    return i.block, i.ok
-
-
-def verify_text(path: str | Path) -> tuple[dict | None, bool]:
-    """(the `## provenance` block or None, whether the text matches its digest)."""
-    i = inspect_text(path)
-    return i.block, i.ok
-
-
-def verify_sidecar(target: str | Path) -> tuple[dict | None, bool]:
-    """(the sidecar's block or None, whether `target`'s bytes match its result_sha256)."""
-    i = inspect_sidecar(target)
-    return i.block, i.ok

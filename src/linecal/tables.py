@@ -1,13 +1,22 @@
-"""Tables 4 and 5 of the paper (eq. 17 and Section 4.2), and table output.
+"""Every table of the workflow: the paper's Tables 1-5, accuracy_vs_truth, failed_sessions.
 
     rsd_pct([1654.0, 1654.1, ...])                  # eq. 17, percent, sign of the mean kept
     t4 = table4(rows)               # rows: dicts with lens, session, fx_px, u0_px, k1, k2
     t5 = table5(rows, {"6mm": (3.2, 1436), ...})    # lens: (pixel_pitch_um, pixels)
-    write_tables(out_dir, [Table("table4", "Table 4 ...", TABLE4_COLUMNS, t4, TABLE4_FORMATS)])
+    tables = workflow_tables(calibration_yamls, "synthetic/06mm/s01", truths)  # [Table, ...]
+    write_workflow_tables("results/tables", calibration_yamls, truths=..., failures=...)
+    write_table1_tables("out", "reference/zhou2017_table1.csv", 3.2, 1436)  # Tables 4-5
+
+Table 1 rows are sorted by nominal focal length, lens, session; Tables 2 and 3
+are the iteration histories (Sections 2.2 and 2.4) of one session (the first
+session_path in sorted order unless chosen); Tables 4 and 5 group the
+sessions by lens (pitch and pixel count from each file's `sensor` block).
 
 A table is a list of row dicts plus a column order. CSV keeps ~10 significant
 digits (`%.10g`); Markdown rounds for reading (`formats`, per column). Output
-is deterministic and written atomically.
+is deterministic; all the tables of a call are written together (temporary
+names, then renamed) with a provenance sidecar each that lists the sessions
+behind every row.
 """
 
 from __future__ import annotations
@@ -15,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,16 +32,55 @@ from pathlib import Path
 
 import numpy as np
 
+from linecal import lensmodel, provenance, session
+from linecal.calibration import (
+    INTRINSICS_HISTORY_COLUMNS,
+    JOINT_HISTORY_COLUMNS,
+    Calibration,
+    finite,
+    read_calibration,
+    required,
+)
 from linecal.errors import LinecalError
 from linecal.fileio import atomic_open
 
+LOG = logging.getLogger(__name__)
+
 TABLE1_COLUMNS = ["lens", "session", "fx_px", "u0_px", "k1", "k2"]
+TABLE2_COLUMNS = list(INTRINSICS_HISTORY_COLUMNS)
+TABLE3_COLUMNS = list(JOINT_HISTORY_COLUMNS)
 TABLE4_COLUMNS = ["lens", "fx_rsd_pct", "u0_rsd_pct", "k1_rsd_pct", "k2_rsd_pct"]
 TABLE5_COLUMNS = ["lens", "focal_um", "principal_point_um", "distortion_um"]
+FAILED_COLUMNS = ["session_path", "stage", "file", "problem", "fix"]
+ACCURACY_COLUMNS = [
+    "lens",
+    "session",
+    "path",
+    "fx_err_px",
+    "u0_err_px",
+    "k1_err",
+    "k2_err",
+    "tan_theta0_err",
+    "fx_err_um",
+    "u0_err_um",
+    "distortion_err_px",
+    "mrcal_fx_err_px",
+    "mrcal_u0_err_px",
+    "mrcal_fx_err_sigma",
+    "mrcal_u0_err_sigma",
+    "mrcal_distortion_err_px",
+]
 
 TABLE1_FORMATS = {"fx_px": "%.1f", "u0_px": "%.1f", "k1": "%.4f", "k2": "%.4f"}
+TABLE2_FORMATS = {"fx_px": "%.1f", "tan_theta0": "%.4f", "u0_px": "%.1f"}
+TABLE3_FORMATS = {"fx_px": "%.1f", "u0_px": "%.1f", "k1": "%.4f", "k2": "%.4f"}
 TABLE4_FORMATS = {c: "sig3" for c in TABLE4_COLUMNS[1:]}
 TABLE5_FORMATS = {c: "%.2f" for c in TABLE5_COLUMNS[1:]}
+ACCURACY_FORMATS = {c: "sig3" for c in ACCURACY_COLUMNS[3:]}
+
+T1_TITLE = "Table 1. Calibration results per session"
+T4_TITLE = "Table 4. Relative standard deviation (eq. 17), % of the mean"
+T5_TITLE = "Table 5. Calibration precision, um (RSD x mean x pixel pitch)"
 
 _PARAMS = ["fx_px", "u0_px", "k1", "k2"]
 
@@ -136,6 +185,9 @@ def table5(rows: Sequence[Mapping], sensor_by_lens: Mapping[str, tuple[float, in
     return out
 
 
+# ------------------------------------------------------------- formatting -----
+
+
 def _csv_cell(v) -> str:
     if v is None:
         return ""
@@ -232,16 +284,6 @@ def write_csv(path: str | Path, columns: Sequence[str], rows: Sequence[Mapping])
     write_texts({Path(path): format_csv(columns, rows)})
 
 
-def write_markdown(
-    path: str | Path,
-    title: str,
-    columns: Sequence[str],
-    rows: Sequence[Mapping],
-    formats: Mapping[str, str] | None = None,
-) -> None:
-    write_texts({Path(path): format_markdown(title, columns, rows, formats)})
-
-
 def write_texts(files: Mapping[Path, str]) -> None:
     """Write several files together: all to temporary names first, then all renamed.
 
@@ -259,3 +301,313 @@ def write_tables(out_dir: str | Path, tables: Sequence[Table]) -> list[Path]:
     files = {out_dir / name: text for t in tables for name, text in t.texts().items()}
     write_texts(files)
     return list(files)
+
+
+def write_with_provenance(
+    out_dir: str | Path, tables: Sequence[Table], prov: Mapping
+) -> list[Path]:
+    """write_tables, then each file's provenance sidecar with the sessions of every row."""
+    written = write_tables(out_dir, tables)
+    sources = {t.name: t.sources for t in tables}
+    for path in written:
+        rows = [{"row": i, "sessions": list(src)} for i, src in enumerate(sources[path.stem])]
+        provenance.write_sidecar(path, prov, extra={"rows": rows})
+    return written
+
+
+# ------------------------------------------------------------- Tables 1-5 -----
+
+
+def read_table1_csv(path: str | Path) -> list[dict]:
+    """Rows of a CSV with Table 1's columns (extra columns are ignored)."""
+    path = Path(path)
+    fix = f"give the CSV a header row with {', '.join(TABLE1_COLUMNS)} and one row per session"
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise LinecalError(path, f"cannot read the file ({e.strerror})", fix) from e
+    reader = csv.DictReader(text.splitlines())
+    header = reader.fieldnames or []
+    missing = [c for c in TABLE1_COLUMNS if c not in header]
+    if missing:
+        raise LinecalError(
+            path,
+            f"missing column(s) {', '.join(missing)} (header: {', '.join(header) or 'none'})",
+            fix,
+        )
+    rows = []
+    for lineno, rec in enumerate(reader, start=2):
+        if None in rec or any(rec[c] is None for c in TABLE1_COLUMNS):
+            raise LinecalError(path, f"line {lineno}: {len(header)} columns expected", fix)
+        row = {"lens": rec["lens"].strip(), "session": rec["session"].strip()}
+        if not row["lens"] or not row["session"]:
+            raise LinecalError(path, f"line {lineno}: empty lens or session", fix)
+        for c in TABLE1_COLUMNS[2:]:
+            row[c] = finite(path, f"line {lineno}, column {c}", rec[c])
+        rows.append(row)
+    if not rows:
+        raise LinecalError(path, "no data rows", fix)
+    return rows
+
+
+def paper_tables(rows: list[dict], sensors: dict, where=None) -> list[Table]:
+    """Tables 4 and 5 over the lenses with at least two sessions (eq. 17 needs two)."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["lens"]] = counts.get(r["lens"], 0) + 1
+    single = [lens for lens, n in counts.items() if n < 2]
+    if single:
+        LOG.warning(
+            "Tables 4-5 leave out %s: one session only (a relative standard deviation needs two)",
+            ", ".join(single),
+        )
+    rows = [r for r in rows if counts[r["lens"]] >= 2]
+    try:
+        t4, t5 = (table4(rows), table5(rows, sensors)) if rows else ([], [])
+    except LinecalError as e:
+        raise LinecalError(where, e.problem, e.fix) from e
+    return [
+        Table("table4", T4_TITLE, TABLE4_COLUMNS, t4, TABLE4_FORMATS),
+        Table("table5", T5_TITLE, TABLE5_COLUMNS, t5, TABLE5_FORMATS),
+    ]
+
+
+def sensors_by_lens(cals: Sequence[Calibration]) -> dict[str, tuple[float, int]]:
+    """lens: (pixel_pitch_um, pixels); one sensor per lens name, else a LinecalError."""
+    out: dict[str, tuple[float, int]] = {}
+    first: dict[str, str] = {}
+    for c in cals:
+        s = (c.pixel_pitch_um, c.pixels)
+        if c.lens in out and out[c.lens] != s:
+            raise LinecalError(
+                c.path,
+                f"lens {c.lens} has sensor {s[1]} px x {s[0]} um here but "
+                f"{out[c.lens][1]} px x {out[c.lens][0]} um in {first[c.lens]}",
+                "give sessions on different sensors different lens names",
+            )
+        out.setdefault(c.lens, s)
+        first.setdefault(c.lens, c.path)
+    return out
+
+
+def _check_unique(cals: Sequence[Calibration]) -> None:
+    seen: dict[tuple[str, str], str] = {}
+    for c in cals:
+        key = (c.lens, c.session)
+        if key in seen:
+            raise LinecalError(
+                c.path,
+                f"lens {key[0]} session {key[1]} is also {seen[key]}",
+                "give every session of a lens its own session name",
+            )
+        seen[key] = c.path
+
+
+def iteration_tables(cals: Sequence[Calibration], chosen: str | None) -> list[Table]:
+    """Tables 2 and 3: the Section 2.2 and 2.4 rounds of session `chosen` (None: the first)."""
+    by_path = {c.session_path: c for c in cals}
+    chosen = chosen if chosen is not None else sorted(by_path)[0]
+    if chosen not in by_path:
+        raise LinecalError(
+            None,
+            f"the iteration session {chosen} is none of the sessions",
+            f"choose one of {', '.join(sorted(by_path))} (config iteration_tables_session)",
+        )
+    it = by_path[chosen]
+    return [
+        Table(
+            "table2",
+            f"Table 2. Section 2.2 iterations (no distortion), {chosen}",
+            TABLE2_COLUMNS,
+            it.intrinsics_history,
+            TABLE2_FORMATS,
+            [[chosen]] * len(it.intrinsics_history),
+        ),
+        Table(
+            "table3",
+            f"Table 3. Section 2.4 iterations (with distortion), {chosen}",
+            TABLE3_COLUMNS,
+            it.joint_history,
+            TABLE3_FORMATS,
+            [[chosen]] * len(it.joint_history),
+        ),
+    ]
+
+
+def table1_row(c: Calibration) -> dict:
+    return {"lens": c.lens, "session": c.session, **{k: c.paper[k] for k in TABLE1_COLUMNS[2:]}}
+
+
+def paper_tables_of(cals: Sequence[Calibration], iteration_session: str | None) -> list[Table]:
+    """Tables 1-5 of the converged sessions, `cals` sorted as Table 1 lists them."""
+    rows = [table1_row(c) for c in cals]
+    tables = [
+        Table(
+            "table1",
+            T1_TITLE,
+            TABLE1_COLUMNS,
+            rows,
+            TABLE1_FORMATS,
+            [[c.session_path] for c in cals],
+        )
+    ]
+    tables += iteration_tables(cals, iteration_session)
+    by_lens: dict[str, list[str]] = {}
+    for c in cals:
+        by_lens.setdefault(c.lens, []).append(c.session_path)
+    for t in paper_tables(rows, sensors_by_lens(cals)):
+        t.sources = [by_lens[r["lens"]] for r in t.rows]
+        tables.append(t)
+    return tables
+
+
+# ------------------------------------------------------- against the truth -----
+
+
+def read_truth(path: str | Path) -> dict:
+    """The generating fx_px, u0_px, k1, k2 and tan_theta0 of a synthetic session (truth.yaml)."""
+    path = Path(path)
+    doc = session.read_truth(path)
+    intr = required(path, doc, "intrinsics")
+    out = {
+        k: finite(path, f"intrinsics.{k}", required(path, intr, k, "intrinsics."))
+        for k in ["fx_px", "u0_px", "k1", "k2"]
+    }
+    out["tan_theta0"] = finite(path, "tan_theta0", required(path, doc, "tan_theta0"))
+    return out
+
+
+def _intrinsics(block: Mapping) -> tuple[float, float, float, float]:
+    return block["fx_px"], block["u0_px"], block["k1"], block["k2"]
+
+
+def accuracy_row(c: Calibration, truth: Mapping) -> dict:
+    """Estimate minus truth of one session: the paper's (NaN if its solve did not
+    converge) and, for an OPENCV4 fit, mrcal's, also in units of its sigma."""
+    nan = math.nan
+    keys = ["fx_px", "u0_px", "k1", "k2", "tan_theta0"]
+    e = {k: (c.paper[k] - truth[k]) if c.converged else nan for k in keys}
+    row = {
+        "lens": c.lens,
+        "session": c.session,
+        "path": c.session_path,
+        "fx_err_px": e["fx_px"],
+        "u0_err_px": e["u0_px"],
+        "k1_err": e["k1"],
+        "k2_err": e["k2"],
+        "tan_theta0_err": e["tan_theta0"],
+        "fx_err_um": e["fx_px"] * c.pixel_pitch_um,
+        "u0_err_um": e["u0_px"] * c.pixel_pitch_um,
+        "distortion_err_px": (
+            lensmodel.displacement_error_px(c.pixels, _intrinsics(c.paper), _intrinsics(truth))
+            if c.converged
+            else nan
+        ),
+    }
+    m = c.mrcal
+    if m is not None and m.get("lensmodel") == "LENSMODEL_OPENCV4":
+        row |= {
+            "mrcal_fx_err_px": m["fx_px"] - truth["fx_px"],
+            "mrcal_u0_err_px": m["u0_px"] - truth["u0_px"],
+            "mrcal_fx_err_sigma": (m["fx_px"] - truth["fx_px"]) / m["fx_sigma_px"],
+            "mrcal_u0_err_sigma": (m["u0_px"] - truth["u0_px"]) / m["u0_sigma_px"],
+            "mrcal_distortion_err_px": lensmodel.displacement_error_px(
+                c.pixels, _intrinsics(m), _intrinsics(truth)
+            ),
+        }
+    return row
+
+
+# ----------------------------------------------------------- the workflow's -----
+
+
+def workflow_tables(
+    calibrations: Sequence[str | Path],
+    iteration_session: str | None = None,
+    truths: Mapping[str, str | Path] | None = None,
+) -> list[Table]:
+    """Tables 1-5 (and accuracy_vs_truth) from calibration.yaml files.
+
+    `truths` maps a session path to its truth.yaml (synthetic sessions only):
+    the calibration files never carry the truth, only this report reads it.
+    A paper solve that did not converge (allowed only outside Section 3.3's
+    range) is no result: Tables 1-5 leave it out; accuracy_vs_truth shows the
+    fit alone.
+    """
+    if not calibrations:
+        raise LinecalError(None, "no calibration files", "run the workflow's calibration rule")
+    cals = sorted(
+        (read_calibration(p) for p in calibrations),
+        key=lambda c: (c.nominal_focal_length_mm, c.lens, c.session),
+    )
+    truths = truths or {}
+    truth = {
+        c.session_path: read_truth(truths[c.session_path]) for c in cals if c.session_path in truths
+    }
+    _check_unique(cals)
+    converged = [c for c in cals if c.converged]
+    if not converged:
+        raise LinecalError(
+            None,
+            "no session's paper solve converged",
+            "see each session's paper.yaml message; Tables 1-5 need at least one",
+        )
+    tables = paper_tables_of(converged, iteration_session)
+    acc = [accuracy_row(c, truth[c.session_path]) for c in cals if c.session_path in truth]
+    if acc:
+        tables.append(
+            Table(
+                "accuracy_vs_truth",
+                "Estimate minus truth (synthetic sessions)",
+                ACCURACY_COLUMNS,
+                acc,
+                ACCURACY_FORMATS,
+                [[r["path"]] for r in acc],
+            )
+        )
+    return tables
+
+
+def failed_table(failures: Sequence[Mapping]) -> Table:
+    """failed_sessions: one row per failure record (stage.read_failures), possibly none."""
+    return Table(
+        "failed_sessions",
+        f"Sessions that failed ({len(failures)}); the tables above leave them out",
+        FAILED_COLUMNS,
+        [dict(f) for f in failures],
+        {},
+        [[f["session_path"]] for f in failures],
+    )
+
+
+def write_workflow_tables(
+    out_dir: str | Path,
+    calibrations: Sequence[str | Path],
+    iteration_session: str | None = None,
+    truths: Mapping[str, str | Path] | None = None,
+    failures: Sequence[Mapping] = (),
+) -> list[Path]:
+    """Every table of the `tables` rule, then all written into `out_dir`; the paths written.
+
+    Nothing is written unless every table was computed.
+    """
+    tables = workflow_tables(calibrations, iteration_session, truths)
+    tables.append(failed_table(failures))
+    inputs = {
+        "calibrations": list(calibrations),
+        "truths": sorted(map(str, (truths or {}).values())),
+    }
+    prov = provenance.record("tables", inputs, {"iteration_session": iteration_session})
+    return write_with_provenance(out_dir, tables, prov)
+
+
+def write_table1_tables(
+    out_dir: str | Path, table1_csv: str | Path, pixel_pitch_um: float, pixels: int
+) -> list[Path]:
+    """Tables 4 and 5 from a CSV with Table 1's columns, one sensor for every lens."""
+    rows = read_table1_csv(table1_csv)
+    sensors = {r["lens"]: (float(pixel_pitch_um), int(pixels)) for r in rows}
+    tables = paper_tables(rows, sensors, table1_csv)
+    config = {"pixel_pitch_um": pixel_pitch_um, "pixels": pixels}
+    prov = provenance.record("tables", {"table1_csv": table1_csv}, config)
+    return write_with_provenance(out_dir, tables, prov)

@@ -1,11 +1,12 @@
 """Figures of a calibration, per session and per lens, as PNG files (matplotlib, Agg).
 
-    res = paper_residuals(edges, cal["paper"])          # edges: columns of edges.vnl
+    cal = read_calibration("calibration.yaml")         # linecal.calibration
+    res = paper_residuals(edge_table, cal.paper)        # edge_table: columns of edges.vnl
     residuals_figure("residuals.png", res, mrcal_res)   # mrcal_res: columns of residuals.vnl
-    distortion_figure("distortion.png", 1436, cal["paper"], cal.get("mrcal"))
-    convergence_figure("convergence.png", cal["paper"])
+    distortion_figure("distortion.png", 1436, cal.paper, cal.mrcal)
+    convergence_figure("convergence.png", cal.paper)
     sweep_figure("sweep.png", image, stripe, pan_deg, reference_row, observations, 717.5)
-    repeatability_figure("repeatability.png", sessions)  # sessions: see `session_summary`
+    repeatability_figure("repeatability.png", sessions)  # [session_summary(cal), ...]
     applicability_figure("applicability.png", sessions)
 
 Every `*_figure` takes arrays or plain dicts and an output path, writes one PNG
@@ -28,6 +29,8 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, NullFormatter, ScalarFormatter
 
 from linecal import fileio, lensmodel
+from linecal.calibration import Calibration
+from linecal.edges import EDGE_VARIANTS, solver_edges
 
 PAPER = "tab:blue"
 MRCAL = "tab:orange"
@@ -52,12 +55,8 @@ PAPER_PIXELS = 1436
 PAPER_PITCH_UM = 3.2
 PAPER_ALPHA_DEG = 0.0129
 
-# edges.vnl columns of the two edge variants the paper's solver can use
-EDGE_VARIANTS = {
-    "subpixel": ("u_ref_px", "theta_deg"),
-    "pixel": ("u_ref_pixel_px", "theta_nearest_deg"),
-}
-EDGE_COLUMNS = ("stripe", "in_reference", *EDGE_VARIANTS["subpixel"], *EDGE_VARIANTS["pixel"])
+# the edges.vnl columns the residuals figure reads (both edge variants)
+EDGE_COLUMNS = ("stripe", "in_reference", *(c for v in EDGE_VARIANTS.values() for c in v))
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -83,37 +82,30 @@ def _plain_axis(ax, axis: str = "y") -> None:
 # ------------------------------------------------------------- computations -----
 
 
-def paper_residuals(edges: Mapping[str, np.ndarray], block: Mapping) -> dict[str, np.ndarray]:
+def paper_residuals(edge_table: Mapping[str, np.ndarray], block: Mapping) -> dict[str, np.ndarray]:
     """Per-edge residuals u_i minus the paper's model (eqs. 6, 15) at its solution.
 
-    edges: columns of edges.vnl (EDGE_COLUMNS, as floats); block: the `paper:`
-    block of calibration.yaml (fx_px, u0_px, k1, k2, tan_theta0, edges_variant).
-    Returns {"u_px", "residual_px", "stripe"}: (N,) over the reference edges
-    that reach u_m, the edges the solver used.
+    edge_table: columns of edges.vnl (EDGE_COLUMNS, as floats); block: the
+    `paper:` block of calibration.yaml (fx_px, u0_px, k1, k2, tan_theta0,
+    edges_variant). Returns {"u_px", "residual_px", "stripe"}: (N,) over the
+    reference edges that reach u_m, the edges the solver used.
     """
-    u_col, th_col = EDGE_VARIANTS[block.get("edges_variant", "subpixel")]
-    u, th = np.asarray(edges[u_col], float), np.asarray(edges[th_col], float)
-    use = (np.asarray(edges["in_reference"]) == 1) & np.isfinite(u) & np.isfinite(th)
-    x = np.tan(np.radians(th[use]) + math.atan(block["tan_theta0"]))
+    variant = block.get("edges_variant", "subpixel")
+    u_col, th_col = EDGE_VARIANTS[variant]
+    use = solver_edges(edge_table, variant)
+    u, th = np.asarray(edge_table[u_col], float)[use], np.asarray(edge_table[th_col], float)[use]
+    x = np.tan(np.radians(th) + math.atan(block["tan_theta0"]))
     model = lensmodel.project_x(x, block["fx_px"], block["u0_px"], block["k1"], block["k2"])
-    return {
-        "u_px": u[use],
-        "residual_px": u[use] - model,
-        "stripe": np.asarray(edges["stripe"])[use],
-    }
+    return {"u_px": u, "residual_px": u - model, "stripe": np.asarray(edge_table["stripe"])[use]}
 
 
 def distortion_displacement(u_px, fx: float, u0: float, k1: float, k2: float) -> np.ndarray:
-    """u - (fx x + u0) at pixels u: the distortion's displacement (px), x the ray seen at u.
-
-    NaN everywhere when the model cannot be inverted over `u_px` (not monotonic).
-    """
-    u = np.asarray(u_px, float)
+    """lensmodel.displacement_px, NaN everywhere where the model cannot be inverted over
+    `u_px` (not monotonic): a curve that is not drawn."""
     try:
-        x = lensmodel.unproject_u(u, fx, u0, k1, k2)
+        return lensmodel.displacement_px(u_px, fx, u0, k1, k2)
     except ValueError:
-        return np.full_like(u, np.nan)
-    return u - (fx * x + u0)
+        return np.full_like(np.asarray(u_px, float), np.nan)
 
 
 def beta_deg(focal_mm, pixels: int = PAPER_PIXELS, pitch_um: float = PAPER_PITCH_UM):
@@ -128,23 +120,22 @@ def limit_focal_mm(alpha_deg: float, pixels: int = PAPER_PIXELS, pitch_um: float
     return half / math.tan(math.radians(alpha_deg * pixels) / 2.0)
 
 
-def session_summary(calibration: Mapping) -> dict:
+def session_summary(cal: Calibration) -> dict:
     """What the per-lens figures need from one calibration.yaml (mrcal None when absent)."""
-    p, sensor = calibration["paper"], calibration["sensor"]
-    m = calibration.get("mrcal")
+    p, m = cal.paper, cal.mrcal
     mrcal = None
-    if isinstance(m, Mapping) and "fx_px" in m and "u0_px" in m:
+    if m is not None:
         mrcal = {k: m.get(k) for k in ("fx_px", "u0_px", "fx_sigma_px", "u0_sigma_px")}
-    appl = calibration.get("applicability") or {}
+    appl = cal.applicability
     return {
-        "lens": str(calibration["lens"]),
-        "session": str(calibration["session"]),
-        "nominal_focal_length_mm": float(calibration.get("nominal_focal_length_mm") or 0.0),
-        "pixels": int(sensor["pixels"]),
-        "pixel_pitch_um": float(sensor["pixel_pitch_um"]),
-        "paper": {"fx_px": float(p["fx_px"]), "u0_px": float(p["u0_px"])},
+        "lens": cal.lens,
+        "session": cal.session,
+        "nominal_focal_length_mm": cal.nominal_focal_length_mm,
+        "pixels": cal.pixels,
+        "pixel_pitch_um": cal.pixel_pitch_um,
+        "paper": {"fx_px": p["fx_px"], "u0_px": p["u0_px"]},
         "mrcal": mrcal,
-        "focal_mm": float(p["fx_px"]) * float(sensor["pixel_pitch_um"]) / 1000.0,
+        "focal_mm": p["fx_px"] * cal.pixel_pitch_um / 1000.0,
         "alpha_deg": appl.get("alpha_deg"),
         "beta_deg": appl.get("beta_deg"),
         "ok": appl.get("ok"),

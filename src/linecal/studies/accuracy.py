@@ -29,23 +29,24 @@ paper's model: the bound of an estimator that knows c = 0).
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 
+from linecal import config, lensmodel, linefit, paper, provenance, simulate, tables
 from linecal import edges as edges_mod
-from linecal import linefit, paper, simulate
 from linecal.errors import LinecalError
 from linecal.studies import obsim
-from linecal.studies.design import Scenario, is_baseline, scenarios  # noqa: F401 (re-exported)
+from linecal.studies.design import Scenario, is_baseline, scenarios
 
+LOG = logging.getLogger(__name__)
 METHODS = ("paper_published", "paper_subpixel", "mrcal")
-VARIANT_COLUMNS = {
-    "paper_published": ("u_ref_pixel_px", "theta_nearest_deg"),
-    "paper_subpixel": ("u_ref_px", "theta_deg"),
-}
+# the edge variant (linecal.edges.EDGE_VARIANTS) of each paper method, in run order
+PAPER_VARIANTS = {"paper_published": "pixel", "paper_subpixel": "subpixel"}
 SCENARIO_COLUMNS = (
     "scenario",
     "data",
@@ -129,23 +130,15 @@ def _meta(sim) -> dict:
     return meta
 
 
-def _distortion_err(pixels, truth, fx, u0, k1, k2) -> float:
-    """Largest error of the distortion displacement over the sensor (201 points), px."""
-    u = np.linspace(0, pixels - 1, 201)
-    d_true = paper.displacement_px(u, truth["fx"], truth["u0"], truth["k1"], truth["k2"])
-    try:
-        return float(np.max(np.abs(paper.displacement_px(u, fx, u0, k1, k2) - d_true)))
-    except ValueError:  # k1, k2 fold the field over (not monotonic): unbounded error
-        return math.inf
-
-
 def _estimate_row(truth, pixels, fx, u0, k1, k2, fx_sigma, u0_sigma) -> dict:
     return {
         "fx_err_px": fx - truth["fx"],
         "u0_err_px": u0 - truth["u0"],
         "k1_err": k1 - truth["k1"],
         "k2_err": k2 - truth["k2"],
-        "distortion_err_px": _distortion_err(pixels, truth, fx, u0, k1, k2),
+        "distortion_err_px": lensmodel.displacement_error_px(
+            pixels, (fx, u0, k1, k2), (truth["fx"], truth["u0"], truth["k1"], truth["k2"])
+        ),
         "fx_sigma_px": fx_sigma,
         "u0_sigma_px": u0_sigma,
     }
@@ -158,12 +151,8 @@ def _problem(e: Exception) -> str:
 
 def run_paper(edge_table, method, u_m, truth, pixels, solver: paper.PaperSettings) -> dict:
     """One paper variant on an edge table; failures become converged False + a reason."""
-    u_col, theta_col = VARIANT_COLUMNS[method]
-    use = (
-        (edge_table["in_reference"] == 1)
-        & np.isfinite(edge_table[u_col])
-        & np.isfinite(edge_table[theta_col])
-    )
+    u_col, theta_col = edges_mod.EDGE_VARIANTS[PAPER_VARIANTS[method]]
+    use = edges_mod.solver_edges(edge_table, PAPER_VARIANTS[method])
     u_px, theta = edge_table[u_col][use], np.radians(edge_table[theta_col][use])
     row = {"method": method, "n_edges": int(use.sum())}
     try:
@@ -267,7 +256,7 @@ def run_seed(
     pixels = int(meta["sensor"]["pixels"])
     u_m = float(meta["sensor"]["image_center_px"])
     truth = obsim.truth_geometry(sim, edge_settings)
-    rows = [run_paper(edge_table, m, u_m, truth, pixels, solver) for m in VARIANT_COLUMNS]
+    rows = [run_paper(edge_table, m, u_m, truth, pixels, solver) for m in PAPER_VARIANTS]
     sub = rows[1].get("solution")
     rows.append(run_fit(obs, meta, sub, truth, pixels, fit_settings))
 
@@ -454,7 +443,7 @@ METHOD_LABELS = {
 
 
 def targets(summary: Sequence[Mapping], bench: Mapping) -> list[dict]:
-    """The issue's targets, evaluated on the summary (observation-level rows)."""
+    """linecal's accuracy targets, evaluated on the summary (observation-level rows)."""
     obs = [r for r in summary if r["data"] == "observations"]
     base = bench["baseline"]
     out = []
@@ -651,3 +640,96 @@ def read_rows(path) -> list[dict]:
                     out[k] = float(v) if v != "" else math.nan
             rows.append(out)
     return rows
+
+
+# ------------------------------------------------------------------ files -----
+
+SUMMARY_FORMATS = {
+    c: "sig3" for c in SUMMARY_COLUMNS if c.endswith(("_px", "_um", "_pct")) or "_over_" in c
+}
+SUMMARY_SHOWN = (  # the columns of summary.md (summary.csv has them all)
+    "scenario",
+    "data",
+    "method",
+    "converged",
+    "used",
+    "fx_err_mean_px",
+    "fx_err_sd_px",
+    "fx_err_rms_pct",
+    "u0_err_mean_px",
+    "u0_err_sd_px",
+    "distortion_err_max_px",
+    "fx_sd_over_sigma",
+    "crb_fx_px",
+    "fx_sd_over_crb",
+    "u0_sd_over_crb",
+)
+
+
+def scenario_named(bench: Mapping, name: str) -> Scenario:
+    """The scenario of the design `bench` called `name`, else a LinecalError."""
+    known = {sc.name: sc for sc in scenarios(bench)}
+    if name not in known:
+        raise LinecalError(
+            None,
+            f"unknown scenario {name!r}",
+            f"use one of {', '.join(known)} (config benchmarks.accuracy)",
+        )
+    return known[name]
+
+
+def _settings(cfg: Mapping) -> dict:
+    return {
+        "edge_settings": config.settings(edges_mod.EdgeSettings, cfg.get("edges"), "edges"),
+        "solver": config.settings(paper.PaperSettings, cfg.get("paper_solver"), "paper_solver"),
+        "fit_settings": config.settings(linefit.FitSettings, cfg.get("mrcal_fit"), "mrcal_fit"),
+    }
+
+
+def _config_record(cfg: Mapping) -> dict:
+    keep = ("edges", "paper_solver", "mrcal_fit", "simulation")
+    return {**{k: cfg.get(k) for k in keep}, "benchmarks_accuracy": cfg["benchmarks"]["accuracy"]}
+
+
+def write_scenario(cfg: Mapping, name: str, out) -> None:
+    """One scenario's CSV (one row per seed and method) with its provenance sidecar;
+    cfg: the validated workflow config."""
+    bench = cfg["benchmarks"]["accuracy"]
+    sc = scenario_named(bench, name)
+    rows = run_scenario(cfg["simulation"], bench, sc, progress=LOG.info, **_settings(cfg))
+    tables.write_csv(out, ROW_COLUMNS, rows)
+    provenance.write_sidecar(out, provenance.record("bench_accuracy", {}, _config_record(cfg)))
+    LOG.info("wrote %s (%d rows)", out, len(rows))
+
+
+def write_summary(cfg: Mapping, row_files: Sequence, out_dir) -> list[dict]:
+    """summary.csv/.md (one row per scenario, data and method), targets.md and
+    accuracy.png in `out_dir`, each with a provenance sidecar; the targets."""
+    bench = cfg["benchmarks"]["accuracy"]
+    rows = [r for path in row_files for r in read_rows(path)]
+    summary = summarise(rows, float(cfg["simulation"]["sensor"]["pixel_pitch_um"]))
+    out_dir = Path(out_dir)
+    found = targets(summary, bench)
+    files = {
+        out_dir / "summary.csv": tables.format_csv(SUMMARY_COLUMNS, summary),
+        out_dir / "summary.md": tables.format_markdown(
+            "Accuracy benchmark: error against the truth and the Cramer-Rao bound",
+            SUMMARY_SHOWN,
+            summary,
+            SUMMARY_FORMATS,
+        ),
+        out_dir / "targets.md": tables.format_markdown(
+            "Accuracy targets", ("target", "measured", "met"), found
+        ),
+    }
+    tables.write_texts(files)
+    figure = out_dir / "accuracy.png"
+    accuracy_figure(figure, summary, bench)
+    prov = provenance.record(
+        "bench_accuracy_summary", {"rows": list(row_files)}, _config_record(cfg)
+    )
+    for path in [*files, figure]:
+        provenance.write_sidecar(path, prov)
+    for t in found:
+        LOG.info("%s: %s (%s)", t["target"], t["measured"], "met" if t["met"] else "missed")
+    return found

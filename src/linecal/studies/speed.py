@@ -1,4 +1,4 @@
-"""The speed benchmark's measuring tools (scripts/bench_speed.py runs them).
+"""The speed benchmark's measuring tools (linecal.studies.speed_benchmark runs them).
 
     run = run_monitored(["snakemake", ...], cwd=work, log_path=work / "run.log")
     run.wall_s, run.cpu_s, run.peak_rss_mb        # the whole process tree
@@ -40,12 +40,6 @@ STAGES = (
     "crosscheck",
     "aggregate_figures",
 )
-# environment of one-core timings (numpy's BLAS threads read these when loaded)
-ONE_THREAD = {
-    "OPENBLAS_NUM_THREADS": "1",
-    "OMP_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-}
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 
 

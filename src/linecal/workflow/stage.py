@@ -1,30 +1,41 @@
-"""Plumbing shared by the stage scripts in scripts/: logging and error reporting.
+"""The one stage runner of the rule adapters in scripts/, and its plumbing.
 
-    log = stage.start("extract_edges", log_path)   # logs to the rule's log file and stderr
-    stage.main_guard(lambda: run(...))           # LinecalError -> one clear line, exit 1
+    # scripts/<rule>.py, run by Snakemake's `script:` directive
+    run_rule(snakemake, lambda: steps.extract_edges(snakemake.input.session_yaml, ...))
 
-The math modules never import this: it is for the thin tools on top.
+`run_rule` routes linecal's log (every module's `logging.getLogger(__name__)`)
+to the rule's log file and stderr, runs the work, turns a LinecalError into one
+`error:` line (file, problem, fix), writes or clears the session's failure
+record (the rule's `params.failure`, results/failed/<session>/<rule>.yaml, read
+back by `read_failures` for failed_sessions.csv), and exits with the work's
+status. The command-line tools (linecal.cli) use `start` and `guard` the same
+way. The library modules never import this.
 """
 
 from __future__ import annotations
 
 import logging
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import NoReturn
 
+from linecal import fileio
 from linecal.errors import LinecalError
+
+LOGGER = "linecal"  # the parent of every module's logger
 
 
 def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
-    """A logger writing to stderr and, when given, to `log_path` (truncated)."""
-    log = logging.getLogger(f"linecal.{name}")
+    """linecal's logger, writing `name: message` to stderr and, when given, to `log_path`."""
+    log = logging.getLogger(LOGGER)
     log.setLevel(logging.INFO)
+    for handler in log.handlers:
+        handler.close()
     log.handlers.clear()
     log.propagate = False
-    fmt = logging.Formatter(f"{name}: %(message)s")
     err = logging.StreamHandler(sys.stderr)
-    err.setFormatter(fmt)
+    err.setFormatter(logging.Formatter(f"{name}: %(message)s"))
     log.addHandler(err)
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
@@ -34,39 +45,59 @@ def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
     return log
 
 
-def main_guard(
+def guard(
     func: Callable[[], object], name: str = "linecal", failure: str | Path | None = None
 ) -> int:
-    """Run `func`; a LinecalError becomes one 'error:' line (file, problem, fix) and exit 1.
+    """Run `func`; its status (an int it returns, else 0), or 1 after a LinecalError.
 
-    The line goes to the stage's logger (its log file and stderr) when `start`
-    has set one up, else to stderr. With `failure` (a per-session failure
-    record, results/failed/<session>/<stage>.yaml) the error is also written
-    there for failed_sessions.csv, and a stale record is removed on success.
+    The error is one 'error:' line (file, problem, fix) on linecal's logger
+    when `start` has set one up, else on
+    stderr. With `failure` (a session's failure record) the error is written
+    there as {stage: name, file, problem, fix}, and a stale record is removed
+    on success.
     """
     try:
-        func()
+        status = func()
     except LinecalError as e:
-        log = logging.getLogger(f"linecal.{name}")
+        log = logging.getLogger(LOGGER)
         if log.handlers:
             log.error("error: %s", e)
         else:
             print(f"{name}: error: {e}", file=sys.stderr)
         if failure is not None:
-            from linecal import fileio
-
             record = {"stage": name, "file": e.path, "problem": e.problem, "fix": e.fix}
             fileio.write_yaml_atomic(failure, record)
         return 1
     if failure is not None:
         Path(failure).unlink(missing_ok=True)
-    return 0
+    return status if isinstance(status, int) else 0
 
 
-def read_failures(failed_dir: str | Path, sessions) -> list[dict]:
-    """Failure records of `sessions` (paths) under failed_dir, sorted by session and stage."""
+def run_rule(snakemake, func: Callable[[], object]) -> NoReturn:
+    """Run one rule's work under Snakemake: log, failure record, exit status.
+
+    The stage is the rule's name; its log the rule's first `log:` file; its
+    failure record `params.failure` when the rule names one.
+    """
+    log_path = str(snakemake.log[0]) if len(snakemake.log) else None
+    start(snakemake.rule, log_path)
+    sys.exit(guard(func, snakemake.rule, snakemake.params.get("failure")))
+
+
+NOT_RUN = "not attempted (an earlier failure stopped the run; use --keep-going)"
+
+
+def read_failures(
+    failed_dir: str | Path, sessions: Iterable[str], done: Iterable[str] | None = None
+) -> list[dict]:
+    """Failure records of `sessions` under failed_dir, sorted by session and stage.
+
+    With `done` (the sessions that finished), every session neither done nor
+    failed is listed too, as stage "not run".
+    """
     import yaml
 
+    sessions = list(sessions)
     out = []
     for session in sorted(sessions):
         folder = Path(failed_dir) / session
@@ -78,9 +109,11 @@ def read_failures(failed_dir: str | Path, sessions) -> list[dict]:
                     **{k: data.get(k) for k in ("stage", "file", "problem", "fix")},
                 }
             )
+    if done is not None:
+        settled = set(done) | {f["session_path"] for f in out}
+        out += [
+            {"session_path": s, "stage": "not run", "file": None, "problem": NOT_RUN, "fix": None}
+            for s in sessions
+            if s not in settled
+        ]
     return out
-
-
-def snakemake_log(snakemake) -> str | None:
-    """The first log file of a Snakemake job, or None."""
-    return str(snakemake.log[0]) if len(snakemake.log) else None

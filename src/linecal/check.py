@@ -1,35 +1,39 @@
 """Check one session directory before a run: the data contract, then its edges.
 
-    .venv/bin/python scripts/check_session.py data/lab/16mm-2026-12/s01 [--data-root data]
+    summary = check_session("data/lab/16mm-2026-12/s01", data_root="data")
+    print(format_summary(summary))
 
 Reads session.yaml, captures.png and turntable.vnl with every check the
-workflow makes (linecal.session.load_session_files; with --data-root also the
-session path rules), extracts the edges as the extract_edges rule does (default
-EdgeSettings) and prints, per stripe, the captures, the pan range, the edges of
-the reference capture and how many of them reach the image centre u_m, then
-Section 3.3's applicability estimate from the nominal focal length
-(fx = f / pixel pitch, u0 = u_m). Writes nothing. Exit 0 when the session can
-be run; on bad input prints the problem (file, problem, fix) and exits 1.
+workflow makes (linecal.session.load_session_files; with a data root also the
+session path rules), extracts the edges as the extract_edges rule does
+(default edge settings) and summarises, per stripe, the captures, the pan
+range, the edges of the reference capture and how many of them reach the
+image centre u_m, then Section 3.3's applicability estimate from the nominal
+focal length (fx = f / pixel pitch, u0 = u_m). Writes nothing.
 """
 
-import argparse
+from __future__ import annotations
+
 import os
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import extract_edges
 import numpy as np
 
-from linecal import LinecalError, paper, session
-from linecal.workflow import stage
+from linecal import paper, session
+from linecal.errors import LinecalError
+from linecal.workflow import steps
 
 MIN_STRIPES = 10  # the paper, Section 3.2: ten or more groups of stripe information
 
 
-def run(directory, data_root=None) -> dict:
-    """Validate the session and extract its edges; the summary as a dict."""
+def check_session(directory, data_root=None) -> dict:
+    """Validate the session and extract its edges as the workflow does; the summary.
+
+    Keys: directory, lens, session, source, pixels, pixel_pitch_um, u_m_px,
+    captures, bit_depth, nominal_focal_length_mm, fx_nominal_px, observations,
+    tracks, stripes (per stripe: captures, pan range, reference pan, reference
+    edges, reach_u_m) and applicability (Section 3.3 from the nominal focal length).
+    """
     directory = Path(directory)
     if data_root is not None:
         try:
@@ -43,7 +47,7 @@ def run(directory, data_root=None) -> dict:
         s = session.load_session_files(
             directory / "session.yaml", directory / "captures.png", directory / "turntable.vnl"
         )
-    edge_table, obs = extract_edges.extract(s, source=str(directory / "captures.png"))
+    edge_table, obs = steps.session_edges(s, source=str(directory / "captures.png"))
     in_ref = edge_table["in_reference"].astype(bool)
     crossed = in_ref & np.isfinite(edge_table["theta_deg"])
     stripes = []
@@ -84,7 +88,7 @@ def run(directory, data_root=None) -> dict:
 
 
 def format_summary(summary: dict) -> str:
-    """The summary as the lines `main` prints."""
+    """The summary as the lines `linecal-check` prints."""
     s = summary
     out = [
         f"{s['directory']}: lens {s['lens']}, session {s['session']} ({s['source']})",
@@ -127,19 +131,3 @@ def format_summary(summary: dict) -> str:
     out += [f"  note: {n}" for n in notes]
     out.append("  ready to run" if not few else "  can run; see the notes")
     return "\n".join(out)
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument(
-        "directory", help="session directory (session.yaml, captures.png, turntable.vnl)"
-    )
-    p.add_argument("--data-root", help="data root: also check the session path below it")
-    a = p.parse_args(argv)
-    return stage.main_guard(
-        lambda: print(format_summary(run(a.directory, a.data_root))), "check_session"
-    )
-
-
-if __name__ == "__main__":
-    sys.exit(main())

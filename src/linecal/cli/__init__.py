@@ -1,0 +1,10 @@
+"""linecal's command-line tools (console scripts of the package, `make check`/`make audit`):
+
+- `linecal-check`   check one session directory before a run (linecal.check)
+- `linecal-audit`   audit every result against its provenance (linecal.audit)
+- `linecal-tables`  the paper's Tables 4-5 from a CSV with Table 1's columns (linecal.tables)
+
+Each parses its arguments (its docstring is the --help text), makes a few
+library calls and prints; a LinecalError is one line (file, problem, fix) and
+exit status 1.
+"""

@@ -1,0 +1,127 @@
+"""The figure rules' work: read a session's results, draw (linecal.plots.figures), write
+the PNGs with their provenance.
+
+    outputs = {name: f"{folder}/{name}.png" for name in SESSION_FIGURES}
+    write_session_figures("calibration.yaml", "edges.vnl", "observations.vnl.gz",
+                          "captures.png", "turntable.vnl", outputs, residuals="residuals.vnl.gz")
+    write_aggregate_figures(calibration_yamls, {name: ... for name in AGGREGATE_FIGURES})
+
+Per session: residuals.png (both methods against u), distortion.png
+(displacement across the sensor, mrcal's 1-sigma band), convergence.png
+(Tables 2-3 as plots), sweep.png (one stripe's captures with the detected
+edges). Across sessions: repeatability.png (fx, u0 per session of each lens)
+and applicability.png (Section 3.3). A calibration.yaml without an `mrcal:`
+block, or no residuals, gives the paper method's figures alone. Each PNG is
+written atomically, with its provenance in <name>.png.provenance.yaml.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import logging
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from linecal import provenance, session, vnlog
+from linecal.calibration import Calibration, read_calibration
+from linecal.errors import LinecalError
+from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
+
+LOG = logging.getLogger(__name__)
+
+OBS_COLUMNS = ("row", "u_px", "polarity")
+RESIDUAL_COLUMNS = ("u_px", "residual_px", "rejected")
+
+
+def read_residuals(path) -> dict | None:
+    """residuals.vnl of the mrcal fit as float columns; None when it holds no rows."""
+    if path is None:
+        return None
+    table = vnlog.read_numeric(path, RESIDUAL_COLUMNS)
+    return table if table["u_px"].size else None
+
+
+def _label(cal: Calibration) -> str:
+    return f"{cal.session_path or cal.lens + '/' + cal.session} ({cal.lens})"
+
+
+def _record(name: str, inputs: dict, settings: dict) -> dict:
+    return provenance.record(
+        name,
+        {k: v for k, v in inputs.items() if v is not None},
+        settings,
+        extra={"matplotlib": importlib.metadata.version("matplotlib")},
+    )
+
+
+def _reference_rows(turntable: Mapping) -> dict[int, int]:
+    ref = turntable["reference"]
+    rows, stripes = turntable["row"], turntable["stripe"]
+    return {int(s): int(rows[ref & (stripes == s)][0]) for s in np.unique(stripes)}
+
+
+def write_session_figures(
+    calibration,
+    edges_vnl,
+    observations,
+    captures,
+    turntable,
+    outputs: Mapping,
+    residuals=None,
+    max_rows: int = 300,
+) -> None:
+    """The four session figures; `outputs` maps each of SESSION_FIGURES to its PNG path."""
+    cal = read_calibration(calibration)
+    label, paper, mrcal = _label(cal), cal.paper, cal.mrcal
+    if mrcal is None:
+        LOG.info("%s: no mrcal block in %s: the paper method alone", label, calibration)
+    res = figures.paper_residuals(vnlog.read_numeric(edges_vnl, figures.EDGE_COLUMNS), paper)
+    mrcal_res = read_residuals(residuals)
+    if residuals is not None and mrcal_res is None:
+        LOG.info("%s: %s holds no observations", label, residuals)
+    figures.residuals_figure(outputs["residuals"], res, mrcal_res, cal.pixels, label)
+    figures.distortion_figure(outputs["distortion"], cal.pixels, paper, mrcal, label)
+    figures.convergence_figure(outputs["convergence"], paper, label)
+    image = session.read_captures(captures, cal.pixels)
+    table = session.read_turntable(turntable, captures=image.shape[0])
+    obs = vnlog.read_numeric(observations, OBS_COLUMNS)
+    u_m = float(cal.sensor.get("image_center_px", (cal.pixels - 1) / 2))
+    figures.sweep_figure(
+        outputs["sweep"],
+        image,
+        table["stripe"],
+        table["pan_deg"],
+        _reference_rows(table),
+        obs,
+        u_m,
+        max_rows=max_rows,
+        title=label,
+    )
+    inputs = {
+        "calibration": calibration,
+        "edges": edges_vnl,
+        "observations": observations,
+        "captures": captures,
+        "turntable": turntable,
+        "residuals": residuals,
+    }
+    prov = _record("session_figures", inputs, {"max_rows": max_rows})
+    for name in SESSION_FIGURES:
+        provenance.write_sidecar(outputs[name], prov)
+        LOG.info("wrote %s", outputs[name])
+
+
+def write_aggregate_figures(calibrations: Sequence, outputs: Mapping) -> None:
+    """repeatability.png and applicability.png from every session's calibration.yaml."""
+    if not calibrations:
+        raise LinecalError(None, "no calibration.yaml given", "run the calibration rule first")
+    sessions = [figures.session_summary(read_calibration(c)) for c in calibrations]
+    with_mrcal = sum(s["mrcal"] is not None for s in sessions)
+    LOG.info("%d sessions, %d with an mrcal fit", len(sessions), with_mrcal)
+    figures.repeatability_figure(outputs["repeatability"], sessions)
+    figures.applicability_figure(outputs["applicability"], sessions)
+    prov = _record("aggregate_figures", {"calibrations": list(calibrations)}, {})
+    for name in AGGREGATE_FIGURES:
+        provenance.write_sidecar(outputs[name], prov)
+        LOG.info("wrote %s", outputs[name])

@@ -1,0 +1,91 @@
+"""The stage runner of the rule adapters (linecal.workflow.stage.run_rule).
+
+Proves, with a stand-in for Snakemake's `snakemake` object:
+- the work's log lines and its LinecalError (file, problem, fix) go to the
+  rule's log file, and the exit status is 0, the work's own status, or 1;
+- a failure writes the session's failure record (stage = the rule), a later
+  success removes it, and `read_failures` reads the records back, sorted,
+  with the sessions neither done nor failed listed as not run.
+"""
+
+import logging
+from types import SimpleNamespace
+
+import pytest
+import yaml
+
+from linecal import LinecalError
+from linecal.workflow import stage
+
+
+class Params(SimpleNamespace):
+    def get(self, key, default=None):  # as Snakemake's Params
+        return getattr(self, key, default)
+
+
+def job(tmp_path, rule="extract_edges", session="lens/s01"):
+    return SimpleNamespace(
+        rule=rule,
+        log=[str(tmp_path / "logs" / rule / f"{session}.log")],
+        params=Params(failure=str(tmp_path / "failed" / session / f"{rule}.yaml")),
+    )
+
+
+def run(sm, func) -> int:
+    with pytest.raises(SystemExit) as e:
+        stage.run_rule(sm, func)
+    return e.value.code
+
+
+def test_success_logs_and_exits_0(tmp_path, linecal_log):
+    sm = job(tmp_path)
+
+    def work():
+        logging.getLogger("linecal.workflow.steps").info("found %d edges", 42)
+
+    assert run(sm, work) == 0
+    assert "linecal.workflow.steps: found 42 edges" in open(sm.log[0]).read()
+    assert run(sm, lambda: 3) == 3  # the work's own status
+    assert run(sm, lambda: ["a", "list"]) == 0  # a result that is not a status
+
+
+def test_failure_is_recorded_and_cleared(tmp_path, linecal_log):
+    sm = job(tmp_path)
+
+    def bad():
+        raise LinecalError("data/lens/s01/captures.png", "width is 1400 px", "re-export it")
+
+    assert run(sm, bad) == 1
+    text = open(sm.log[0]).read()
+    assert "error: data/lens/s01/captures.png: width is 1400 px. Fix: re-export it" in text
+    record = yaml.safe_load(open(sm.params.failure).read())
+    assert record == {
+        "stage": "extract_edges",
+        "file": "data/lens/s01/captures.png",
+        "problem": "width is 1400 px",
+        "fix": "re-export it",
+    }
+    other = job(tmp_path, "fit_mrcal", "lens/s03")
+    assert run(other, bad) == 1
+    sessions = ["lens/s03", "lens/s01", "lens/s02", "lens/s04"]
+    found = stage.read_failures(tmp_path / "failed", sessions)
+    assert [(f["session_path"], f["stage"]) for f in found] == [
+        ("lens/s01", "extract_edges"),
+        ("lens/s03", "fit_mrcal"),
+    ]
+    found = stage.read_failures(tmp_path / "failed", sessions, done=["lens/s04"])
+    assert [(f["session_path"], f["stage"]) for f in found][2:] == [("lens/s02", "not run")]
+    assert found[2]["problem"] == stage.NOT_RUN
+    assert run(sm, lambda: None) == 0  # the session succeeds on a rerun
+    assert not (tmp_path / "failed" / "lens" / "s01" / "extract_edges.yaml").exists()
+    assert [f["session_path"] for f in stage.read_failures(tmp_path / "failed", sessions)] == [
+        "lens/s03"
+    ]
+
+
+def test_guard_without_a_logger_prints_one_line(capsys):
+    def bad():
+        raise LinecalError(None, "no sessions", "add one")
+
+    assert stage.guard(bad, "linecal-x") == 1
+    assert capsys.readouterr().err == "linecal-x: error: no sessions. Fix: add one\n"
