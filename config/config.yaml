@@ -17,22 +17,20 @@ iteration_tables_session: null
 # pixel-level edges, crossing at the nearest capture).
 paper_edges: subpixel
 
-# Edge extraction settings (defaults: scripts/linecal/edges.py EdgeSettings).
+# Edge extraction settings; every key and its default: `edges` in the schema.
 edges: {}
 
-# The generalised mrcal line-projection fit (defaults: FitSettings in
-# scripts/linecal/linefit.py): LENSMODEL_OPENCV4 on the line, the projection
-# centre's offset from the pan axis estimated where the data allow.
+# The generalised mrcal line-projection fit: LENSMODEL_OPENCV4 on the line, the
+# projection centre's offset from the pan axis estimated where the data allow.
+# Every key and its default: `mrcal_fit` in the schema.
 mrcal_fit:
   lensmodel: LENSMODEL_OPENCV4
   turntable_periods_deg: []
 
-paper_solver:
-  rel_tol: 0.005        # stop when every parameter changes by less (the paper: 0.5 %)
-  max_rounds: 15        # give up after this many rounds (the paper: 15)
-  history_rounds: 10    # rounds recorded for Tables 2-3 (the paper shows 10)
-  distortion_step: affine  # eq. 16 with affine nuisance columns, or literal (see README)
-  tan_theta0_bounds: [-0.2, 0.2]
+# The paper's solver: its stop rule (0.5 %), 15 rounds at most, 10 rounds on
+# record for Tables 2-3, eq. 16 with affine nuisance columns. Every key and its
+# default: `paper_solver` in the schema.
+paper_solver: {}
 
 # Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 25 min on 2 cores
 # with these settings) and `benchmark_speed`; results in results/benchmarks/.

@@ -30,18 +30,69 @@ properties:
     default: subpixel
   edges:
     type: object
-    description: Edge extraction settings (see scripts/linecal/edges.py EdgeSettings).
+    description: Edge extraction settings (EdgeSettings in src/linecal/edges.py).
     default: {}
-    additionalProperties: {type: [number, integer, boolean, string]}
+    additionalProperties: false
+    properties:
+      gradient_sigma_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: Gaussian-derivative filter along rows.}
+      noise_factor: {type: number, minimum: 0, default: 6.0, description: Detection threshold, x the row's robust (MAD) gradient noise.}
+      strongest_fraction: {type: number, minimum: 0, default: 0.1, description: Detection threshold, x the row's strongest gradient.}
+      min_contrast: {type: number, minimum: 0, default: 0.02, description: Smallest step height, fraction of full scale.}
+      window_half_px: {type: integer, minimum: 1, default: 8, description: Half width w of the fit window (j - w .. j + w).}
+      neighbour_margin_px: {type: number, minimum: 0, default: 2.5, description: Window samples kept this far from a neighbouring edge's peak.}
+      width_guess_px: {type: number, exclusiveMinimum: 0, default: 1.0, description: Initial blur s of the step fit.}
+      width_max_px: {type: number, exclusiveMinimum: 0, default: 5.0, description: Fits with a wider blur s are rejected.}
+      max_shift_px: {type: number, exclusiveMinimum: 0, default: 1.5, description: Fits that move the edge farther from the gradient peak are rejected.}
+      max_rel_rms: {type: number, exclusiveMinimum: 0, default: 0.1, description: Fits with rms over step height larger are rejected.}
+      max_iterations: {type: integer, minimum: 1, default: 30, description: Levenberg-Marquardt iterations of the step fit.}
+      chunk: {type: integer, minimum: 1, default: 100000, description: Candidates per batched fit (memory, not results).}
+      saturation_level: {type: number, exclusiveMinimum: 0, default: 0.99, description: Samples at or above this fraction of full scale are saturated.}
+      saturated_fraction: {type: number, minimum: 0, default: 0.5, description: A stripe with more saturated samples than this is refused.}
+      min_reference_edges: {type: integer, minimum: 1, default: 4, description: Edges a stripe's reference capture must show.}
+      gate_fraction: {type: number, exclusiveMinimum: 0, default: 0.4, description: Tracking gate, x the local edge spacing.}
+      gate_max_px: {type: number, exclusiveMinimum: 0, default: 10.0, description: Largest tracking gate.}
+      velocity_moves: {type: integer, minimum: 1, default: 3, description: A track's velocity from its last moves.}
+      max_missed: {type: integer, minimum: 0, default: 3, description: Captures a track may miss before it ends.}
+      min_track_obs: {type: integer, minimum: 1, default: 3, description: Shorter tracks (not in the reference capture) are dropped.}
+      crossing_half_window_px: {type: number, exclusiveMinimum: 0, default: 4.0, description: Positions within this of u_m feed the crossing fit.}
   mrcal_fit:
     type: object
     description: >
-      Settings of the generalised mrcal line-projection fit (scripts/linecal/linefit.py
-      FitSettings), e.g. lensmodel (LENSMODEL_OPENCV4 | LENSMODEL_OPENCV8),
-      turntable_periods_deg, outlier_k, fit_axis_offset_z / fit_axis_offset_x (auto | fit | hold).
+      Settings of the generalised mrcal line-projection fit (FitSettings in
+      src/linecal/linefit.py).
     default: {}
+    additionalProperties: false
+    properties:
+      lensmodel:
+        type: string
+        enum: [LENSMODEL_OPENCV4, LENSMODEL_OPENCV8]
+        default: LENSMODEL_OPENCV4
+        description: OPENCV4 is the paper's eq. 15 (k1, k2); OPENCV8 adds k3-k6 for a lens it cannot describe.
+      turntable_periods_deg:
+        type: array
+        items: {type: number, exclusiveMinimum: 0}
+        default: []
+        description: Periods (pan reading, deg) of periodic turntable errors to fit, e.g. one worm revolution.
+      outlier_k: {type: number, exclusiveMinimum: 0, default: 5.0, description: Reject residuals above k robust (MAD) sigmas.}
+      max_outlier_rounds: {type: integer, minimum: 0, default: 6, description: Rounds of rejection and refit.}
+      min_edge_observations: {type: integer, minimum: 1, default: 3, description: Edges seen fewer times are not used.}
+      fit_axis_offset_z: {type: string, enum: [auto, fit, hold], default: auto, description: Projection centre offset along the optical axis; auto holds it where the data cannot fix it.}
+      fit_axis_offset_x: {type: string, enum: [auto, fit, hold], default: auto, description: The same, sideways.}
+      pan_noise: {type: string, enum: [auto, none], default: auto, description: auto - per-capture pan errors when session.yaml states accuracy_deg.}
+      psi_prior_deg: {type: number, exclusiveMinimum: 0, default: 10.0, description: Prior on each board normal against its initial value (Section 3.2's set-up).}
+      psi_hold_ratio: {type: number, exclusiveMinimum: 0, default: 0.1, description: Hold a board normal when its sigma exceeds this x the prior.}
+      range_fx_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of fx for the observability check, relative.}
+      range_u0_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of u0, of the sensor length.}
+      range_distortion: {type: number, exclusiveMinimum: 0, default: 0.5, description: Plausible range of the distortion coefficients.}
+      range_offset_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of c_z, of the board distance.}
+      range_offset_x_mm: {type: number, exclusiveMinimum: 0, default: 5.0, description: Plausible range of c_x (a lens mount centred on the pan axis), mm.}
+      range_turntable_deg: {type: number, exclusiveMinimum: 0, default: 0.01, description: Plausible range of the periodic turntable terms, deg.}
+      band_points: {type: integer, minimum: 2, default: 50, description: Points of the distortion band in mrcal.yaml.}
+      max_iterations: {type: integer, minimum: 1, default: 30, description: Levenberg-Marquardt iterations per solve.}
+      max_nfev: {type: integer, minimum: 1, default: 100, description: least_squares evaluations of the first stage.}
   paper_solver:
     type: object
+    description: Settings of the paper's solver (PaperSettings in src/linecal/paper.py).
     default: {}
     additionalProperties: false
     properties:
@@ -99,7 +150,7 @@ properties:
         default: {}
         additionalProperties: false
         description: >
-          The accuracy benchmark (scripts/bench_accuracy.py): the paper as published, the
+          The accuracy benchmark (linecal.studies.accuracy): the paper as published, the
           paper on sub-pixel edges and the mrcal fit on the same synthetic sessions, against
           the truth and the Cramer-Rao bound.
         properties:

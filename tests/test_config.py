@@ -1,0 +1,64 @@
+"""The configuration: the schema's defaults are the settings dataclasses' defaults.
+
+Proves:
+- the schema's `edges`, `paper_solver` and `mrcal_fit` blocks list exactly the
+  fields of EdgeSettings, PaperSettings and FitSettings, each with the
+  dataclass default (same value and type; a list where the field is a tuple);
+- config/config.yaml, validated, gives exactly the dataclass defaults (nothing
+  it restates differs from them);
+- a misspelt or mistyped setting is a LinecalError naming the config block, in
+  the schema's validation and in `config.settings`.
+"""
+
+import dataclasses
+
+import pytest
+import yaml
+
+from linecal import LinecalError, config, edges, linefit, paper
+
+BLOCKS = {
+    "edges": edges.EdgeSettings,
+    "paper_solver": paper.PaperSettings,
+    "mrcal_fit": linefit.FitSettings,
+}
+
+
+def schema_block(key):
+    schema = yaml.safe_load(config.schema_path("config").read_text())
+    return schema["properties"][key]
+
+
+@pytest.mark.parametrize("key", BLOCKS)
+def test_schema_defaults_are_the_dataclass_defaults(key):
+    block = schema_block(key)
+    assert block["additionalProperties"] is False, f"{key}: a typo must be an error"
+    fields = {f.name: f.default for f in dataclasses.fields(BLOCKS[key])}
+    listed = block["properties"]
+    assert set(listed) == set(fields), f"{key}: schema and {BLOCKS[key].__name__} differ"
+    for name, default in fields.items():
+        given = listed[name]["default"]
+        if isinstance(default, tuple):
+            given = tuple(given)
+        assert given == default and type(given) is type(default), (key, name, given, default)
+        assert listed[name].get("description"), f"{key}.{name} has no description"
+
+
+def test_the_config_file_gives_the_defaults(workflow_config):
+    for key, cls in BLOCKS.items():
+        assert config.settings(cls, workflow_config[key], key) == cls(), key
+
+
+def test_bad_settings_are_a_linecal_error(tmp_path, workflow_config):
+    with pytest.raises(LinecalError, match="bad edges settings") as e:
+        config.settings(edges.EdgeSettings, {"window_half_pixels": 8}, "edges")
+    assert "edges" in e.value.fix
+    with pytest.raises(LinecalError, match="bad mrcal_fit settings"):
+        config.settings(linefit.FitSettings, {"lensmodel": "LENSMODEL_PINHOLE"}, "mrcal_fit")
+    with pytest.raises(LinecalError, match="unknown paper_solver setting"):
+        config.settings(paper.PaperSettings, {"max_round": 3}, "paper_solver")
+    bad = tmp_path / "config.yaml"
+    bad.write_text(yaml.safe_dump({"edges": {"window_half_pixels": 8}}))
+    with pytest.raises(LinecalError, match="window_half_pixels") as e:
+        config.load_config(bad)
+    assert e.value.path == str(bad)
