@@ -5,7 +5,7 @@ Proves:
   serves exactly one rule;
 - a script imports the package (and the standard library) only, never another
   script, and holds no function of its own;
-- nothing edits sys.path (the package is installed, `make venv`);
+- nothing edits the module search path (the package is installed, `make venv`);
 - docs/code-map.md names every such rule.
 """
 
@@ -53,12 +53,14 @@ def test_scripts_are_adapters_over_the_package():
         assert len(path.read_text().splitlines()) <= 80, f"{path.name} is not thin"
 
 
-def test_nothing_edits_sys_path():
+SEARCH_PATH = re.compile(r"\bsys\.path\b")
+
+
+def test_nothing_edits_the_module_search_path():
     files = [ROOT / "Snakefile", *(ROOT / "rules").glob("*.smk")]
     for folder in ("src", "scripts", "tests"):
         files += (ROOT / folder).rglob("*.py")
-    hits = [str(p) for p in files if "sys.path" in p.read_text() and p != Path(__file__)]
-    assert hits == []
+    assert [str(p) for p in files if SEARCH_PATH.search(p.read_text())] == []
 
 
 def test_code_map_names_every_rule():

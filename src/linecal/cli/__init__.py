@@ -8,3 +8,16 @@ Each parses its arguments (its docstring is the --help text), makes a few
 library calls and prints; a LinecalError is one line (file, problem, fix) and
 exit status 1.
 """
+
+import argparse
+
+
+def parser(prog: str, doc: str) -> argparse.ArgumentParser:
+    """An argument parser whose --help is the tool's docstring `doc`."""
+    summary, _, rest = doc.partition("\n\n")
+    return argparse.ArgumentParser(
+        prog=prog,
+        description=summary,
+        epilog=rest,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )

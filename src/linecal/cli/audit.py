@@ -14,21 +14,16 @@ atomically; exits 0 when every result is ok, 1 otherwise, 2 on a usage error.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from linecal.audit import all_ok, write_audit
+from linecal.cli import parser
 from linecal.workflow.stage import guard, start
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="linecal-audit",
-        description=__doc__.split("\n\n")[0],
-        epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser("linecal-audit", __doc__)
     p.add_argument("results_dir", type=Path, help="the results folder to audit (read-only)")
     p.add_argument("--report", type=Path, required=True, help="Markdown report to write")
     p.add_argument("--table", type=Path, required=True, help="CSV (path,verdict,reason) to write")

@@ -14,19 +14,13 @@ bad input prints the problem (file, problem, fix) and exits 1.
 
 from __future__ import annotations
 
-import argparse
-
 from linecal.check import check_session, format_summary
+from linecal.cli import parser
 from linecal.workflow.stage import guard, start
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="linecal-check",
-        description=__doc__.split("\n\n")[0],
-        epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser("linecal-check", __doc__)
     p.add_argument(
         "directory", help="session directory (session.yaml, captures.png, turntable.vnl)"
     )

@@ -13,20 +13,15 @@ computed. The workflow makes every table itself (rule tables).
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
+from linecal.cli import parser
 from linecal.tables import write_table1_tables
 from linecal.workflow.stage import guard, start
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(
-        prog="linecal-tables",
-        description=__doc__.split("\n\n")[0],
-        epilog=__doc__.split("\n\n", 1)[1],
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = parser("linecal-tables", __doc__)
     p.add_argument(
         "--table1", type=Path, required=True, help="CSV: lens, session, fx_px, u0_px, k1, k2"
     )
