@@ -67,9 +67,9 @@ def test_good_session_prints_the_summary(good):
 def test_summary_counts_are_the_edge_stages(good):
     directory, _ = good
     summary = check_session(directory)
-    reach = sum(t["reach_u_m"] for t in summary["stripes"])
+    reach = sum(t.reach_u_m for t in summary.stripes)
     assert reach >= 8  # enough reference edges reach u_m for the solver
-    beta = summary["applicability"]["beta_deg"]
+    beta = summary.applicability["beta_deg"]
     # nominal 6 mm on the 1436 x 3.2 um sensor: FOV = 2 atan(2.2976 / 6) = 42.0 deg
     assert beta == pytest.approx(np.degrees(2 * np.arctan(2.2976 / 6.0)) / 1436, rel=1e-3)
 
