@@ -591,99 +591,113 @@ def applicability_figure(path, sessions: Sequence[Mapping], title: str = "") -> 
     with matplotlib.rc_context(RC):
         fig = _figure(8.0, 5.2)
         ax = fig.subplots()
-        for i, (pixels, pitch) in enumerate(sorted(sensors)):
-            ax.plot(
-                f,
-                beta_deg(f, pixels, pitch),
-                color="0.15",
-                lw=1.5,
-                ls=("-", "-.", ":")[i % 3],
-                label=f"β = field of view / N: N = {pixels} px, {pitch:g} µm pixels",
-            )
-        lo = min(alphas)
-        ax.axhspan(1e-6, lo, color="tab:red", alpha=0.07, lw=0)
-        for a in sorted(alphas):
-            ax.axhline(a, color="tab:red", lw=1.2, ls="--", label=f"turntable step α = {a:g}°")
-            fl = limit_focal_mm(a)
-            ax.axvline(fl, color="tab:red", lw=0.8, ls=":")
-            ax.annotate(
-                f"β = α at f = {fl:.1f} mm",
-                (fl, a),
-                xytext=(4, -8),
-                textcoords="offset points",
-                color="tab:red",
-                fontsize=8,
-                rotation=90,
-                va="top",
-            )
-        ax.text(
-            0.02,
-            0.03,
-            "β < α: the turntable cannot resolve one pixel (outside Section 3.3)",
-            transform=ax.transAxes,
-            color="tab:red",
-            fontsize=8,
-        )
-        markers = "osD^vP*X"
-        for i, lens in enumerate(_lens_order(sessions)):
-            group = [s for s in sessions if s["lens"] == lens and s.get("beta_deg") is not None]
-            if not group:
-                continue
-            fx = np.array([s["focal_mm"] for s in group])
-            by = np.array([s["beta_deg"] for s in group], float)
-            ok = np.array([bool(s.get("ok")) for s in group])
-            n_ok = int(ok.sum())
-            for sel, colour in ((ok, "tab:green"), (~ok, "tab:red")):
-                if sel.any():
-                    ax.plot(
-                        fx[sel],
-                        by[sel],
-                        markers[i % len(markers)],
-                        ms=7,
-                        mfc=colour,
-                        mec="black",
-                        mew=0.6,
-                        alpha=0.85,
-                        ls="none",
-                    )
-            ax.plot(
-                [],
-                [],
-                markers[i % len(markers)],
-                mfc="white",
-                mec="black",
-                ls="none",
-                label=f"{lens}: {len(group)} sessions, {n_ok} with β > α",
-            )
-            ax.annotate(
-                lens,
-                (float(np.median(fx)), float(np.median(by))),
-                xytext=(8, 6),
-                textcoords="offset points",
-                fontsize=8.5,
-            )
+        _applicability_limits(ax, f, sensors, alphas)
+        _applicability_sessions(ax, sessions)
         handles = ax.get_legend_handles_labels()[0]
         handles += [
             Line2D([], [], marker="o", mfc="tab:green", mec="black", ls="none", label="ok"),
             Line2D([], [], marker="o", mfc="tab:red", mec="black", ls="none", label="not ok"),
         ]
         ax.legend(handles=handles, loc="upper right")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlim(f[0], f[-1])
-        betas = [s["beta_deg"] for s in sessions if s.get("beta_deg")]
-        ymin = min([float(beta_deg(f[-1])), lo, *betas]) / 1.5
-        ymax = max([float(beta_deg(f[0])), *betas]) * 1.2
-        ax.set_ylim(ymin, ymax)
-        for axis in (ax.xaxis, ax.yaxis):
-            fmt = ScalarFormatter()
-            fmt.set_scientific(False)
-            axis.set_major_formatter(fmt)
-            axis.set_minor_formatter(NullFormatter())
-        ax.set_xticks([t for t in (2, 3, 4, 6, 8, 10, 16, 25, 35, 50) if f[0] <= t <= f[-1]])
-        yt = (0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15)
-        ax.set_yticks([t for t in yt if ymin <= t <= ymax])
-        ax.set_xlabel("focal length f = fx · pixel pitch (mm)")
-        ax.set_ylabel("β, field of view per pixel (deg)")
+        _applicability_axes(ax, f, sessions, min(alphas))
         ax.set_title(title or "Applicability of the angle-measurement method (Section 3.3)")
         _save(fig, path)
+
+
+def _applicability_limits(ax, f, sensors, alphas) -> None:
+    """beta(f) of each sensor, each turntable step alpha and the focal length where they meet."""
+    for i, (pixels, pitch) in enumerate(sorted(sensors)):
+        ax.plot(
+            f,
+            beta_deg(f, pixels, pitch),
+            color="0.15",
+            lw=1.5,
+            ls=("-", "-.", ":")[i % 3],
+            label=f"β = field of view / N: N = {pixels} px, {pitch:g} µm pixels",
+        )
+    ax.axhspan(1e-6, min(alphas), color="tab:red", alpha=0.07, lw=0)
+    for a in sorted(alphas):
+        ax.axhline(a, color="tab:red", lw=1.2, ls="--", label=f"turntable step α = {a:g}°")
+        fl = limit_focal_mm(a)
+        ax.axvline(fl, color="tab:red", lw=0.8, ls=":")
+        ax.annotate(
+            f"β = α at f = {fl:.1f} mm",
+            (fl, a),
+            xytext=(4, -8),
+            textcoords="offset points",
+            color="tab:red",
+            fontsize=8,
+            rotation=90,
+            va="top",
+        )
+    ax.text(
+        0.02,
+        0.03,
+        "β < α: the turntable cannot resolve one pixel (outside Section 3.3)",
+        transform=ax.transAxes,
+        color="tab:red",
+        fontsize=8,
+    )
+
+
+def _applicability_sessions(ax, sessions: Sequence[Mapping]) -> None:
+    """Each lens's sessions at (f, beta), green where beta > alpha, red where not."""
+    markers = "osD^vP*X"
+    for i, lens in enumerate(_lens_order(sessions)):
+        group = [s for s in sessions if s["lens"] == lens and s.get("beta_deg") is not None]
+        if not group:
+            continue
+        fx = np.array([s["focal_mm"] for s in group])
+        by = np.array([s["beta_deg"] for s in group], float)
+        ok = np.array([bool(s.get("ok")) for s in group])
+        n_ok = int(ok.sum())
+        for sel, colour in ((ok, "tab:green"), (~ok, "tab:red")):
+            if sel.any():
+                ax.plot(
+                    fx[sel],
+                    by[sel],
+                    markers[i % len(markers)],
+                    ms=7,
+                    mfc=colour,
+                    mec="black",
+                    mew=0.6,
+                    alpha=0.85,
+                    ls="none",
+                )
+        ax.plot(
+            [],
+            [],
+            markers[i % len(markers)],
+            mfc="white",
+            mec="black",
+            ls="none",
+            label=f"{lens}: {len(group)} sessions, {n_ok} with β > α",
+        )
+        ax.annotate(
+            lens,
+            (float(np.median(fx)), float(np.median(by))),
+            xytext=(8, 6),
+            textcoords="offset points",
+            fontsize=8.5,
+        )
+
+
+def _applicability_axes(ax, f, sessions: Sequence[Mapping], lowest_alpha: float) -> None:
+    """Log-log axes over the focal lengths and betas shown, with plain tick labels."""
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlim(f[0], f[-1])
+    betas = [s["beta_deg"] for s in sessions if s.get("beta_deg")]
+    ymin = min([float(beta_deg(f[-1])), lowest_alpha, *betas]) / 1.5
+    ymax = max([float(beta_deg(f[0])), *betas]) * 1.2
+    ax.set_ylim(ymin, ymax)
+    for axis in (ax.xaxis, ax.yaxis):
+        fmt = ScalarFormatter()
+        fmt.set_scientific(False)
+        axis.set_major_formatter(fmt)
+        axis.set_minor_formatter(NullFormatter())
+    ax.set_xticks([t for t in (2, 3, 4, 6, 8, 10, 16, 25, 35, 50) if f[0] <= t <= f[-1]])
+    yt = (0.002, 0.003, 0.005, 0.0075, 0.01, 0.015, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15)
+    ax.set_yticks([t for t in yt if ymin <= t <= ymax])
+    ax.set_xlabel("focal length f = fx · pixel pitch (mm)")
+    ax.set_ylabel("β, field of view per pixel (deg)")
