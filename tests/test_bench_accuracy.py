@@ -1,5 +1,5 @@
-"""The accuracy benchmark's parts (linecal.obsim, linefit.cramer_rao_bound,
-linecal.benchaccuracy, scripts/bench_accuracy.py), on small, fast scenarios.
+"""The accuracy benchmark's parts (linecal.studies.obsim, linefit.cramer_rao_bound,
+linecal.studies.accuracy and its rules), on small, fast scenarios.
 
 What the tests prove:
 - the observation-level model is the simulator's geometry: noise-free, the
