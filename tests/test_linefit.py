@@ -1,4 +1,4 @@
-"""The generalised line-projection fit (linecal.linefit, scripts/fit_mrcal.py).
+"""The generalised line-projection fit (linecal.linefit).
 
 Observations are made straight from the simulator's geometry (no images):
 simulate.board_layout for the board, simulate.world_to_camera and eq. 15 for
@@ -17,19 +17,16 @@ What the tests prove:
   as iid noise give sigmas that are too small;
 - gross outliers are rejected, listed, and do not move the estimate;
 - the fit leaves the caller's arrays alone, and the problem, layout and state
-  it works on are read-only values (unpack returns a new state);
-- scripts/fit_mrcal.py writes a cameramodel that mrcal reads back (imagersize
-  (1436, 1), the lensmodel) and that projects the fitted p_cam to the fitted u.
+  it works on are read-only values (unpack returns a new state).
+(The fit stage's camera.cameramodel round trip: tests/test_steps.py.)
 """
 
 from __future__ import annotations
 
-import mrcal
 import numpy as np
 import pytest
-import yaml
 
-from linecal import lensmodel, linefit, simulate, vnlog
+from linecal import lensmodel, linefit, simulate
 
 LENS_6MM = {"fx": 1653.6, "u0": 801.0, "k1": -0.0983, "k2": 0.2418, "distance_mm": 600.0}
 LENS_16MM = {"fx": 4211.4, "u0": 985.6, "k1": -0.0072, "k2": 0.0804, "distance_mm": 1000.0}
@@ -323,55 +320,3 @@ def test_outliers_are_rejected_and_listed():
         sigma = clean[k.replace("_px", "_sigma_px")]
         assert abs(d[k] - clean[k]) < 0.2 * sigma, k
     assert abs(d["noise_px"] / clean["noise_px"] - 1) < 0.02
-
-
-def test_fit_mrcal_writes_a_cameramodel_that_round_trips(tmp_path):
-    import fit_mrcal
-
-    lens = LENS_6MM
-    obs = synthetic_observations(lens, stripes=3, stride=16, pan_noise_deg=0.0003, seed=14)
-    meta = session_meta(lens, accuracy_deg=0.0003)
-    (tmp_path / "session.yaml").write_text(yaml.safe_dump(meta))
-    table = {k: obs[k] for k in ("row", "stripe", "edge", "pan_deg", "u_px")}
-    table["u_pixel_px"] = np.round(obs["u_px"])
-    obs_path = tmp_path / "observations.vnl.gz"
-    text = vnlog.format_table(table, {"pan_deg": "%.6f", "u_px": "%.6f"})
-    obs_path.write_bytes(vnlog.encode(text, obs_path))
-    (tmp_path / "paper.yaml").write_text(
-        yaml.safe_dump({"paper": {"fx_px": 1650.0, "u0_px": 805.0, "k1": -0.09, "k2": 0.2}})
-    )
-    out = tmp_path / "out"
-    f = fit_mrcal.run(
-        tmp_path / "session.yaml",
-        obs_path,
-        out / "mrcal.yaml",
-        out / "camera.cameramodel",
-        out / "residuals.vnl",
-        paper_yaml=tmp_path / "paper.yaml",
-        settings={"outlier_k": 5.0, "turntable_periods_deg": []},
-    )
-    assert sorted(p.name for p in out.iterdir()) == [
-        "camera.cameramodel",
-        "camera.cameramodel.provenance.yaml",
-        "mrcal.yaml",
-        "residuals.vnl",
-    ]
-    block = yaml.safe_load((out / "mrcal.yaml").read_text())["mrcal"]
-    for key in ("lensmodel", "fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px", "rms_px"):
-        assert isinstance(block[key], (str, float)), key
-    assert abs(block["fx_px"] - lens["fx"]) < 3 * block["fx_sigma_px"]
-    text = (out / "camera.cameramodel").read_text()
-    assert "session 6mm/s01" in text and "observations.vnl.gz" in text
-    model = mrcal.cameramodel(str(out / "camera.cameramodel"))
-    assert tuple(model.imagersize()) == (1436, 1)
-    lensmodel_name, intrinsics = model.intrinsics()
-    assert lensmodel_name == "LENSMODEL_OPENCV4"
-    assert np.allclose(intrinsics, f.intrinsics, rtol=1e-9, atol=1e-10)  # 10 digits in the file
-    assert np.allclose(model.rt_cam_ref(), 0)
-    q = mrcal.project(f.p_cam, *model.intrinsics())
-    assert np.abs(q[:, 0] - f.u_fit_px).max() < 1e-6
-    columns, _, _ = vnlog.read(out / "residuals.vnl")
-    assert columns == ["row", "stripe", "edge", "pan_deg", "u_px", "residual_px", "rejected"]
-    res = vnlog.read_numeric(out / "residuals.vnl", columns)
-    assert np.allclose(res["residual_px"], obs["u_px"] - f.u_fit_px, atol=1e-5)
-    assert int(res["rejected"].sum()) == block["n_rejected"]
