@@ -7,6 +7,8 @@ x exposure). Signals are in units of full scale (1.0 = full well).
 
     signal = render_stripe(edges_u_px, reflectance, gain, blur_sigma_px, pixels)
     png = expose(signal, rng, full_well_e=10000, read_noise_e=3, adc_bits=8, png_bits=8)
+    # or in blocks of rows: e = photo_electrons(block, rng, ...) for each block,
+    # then read_out(e_block, rng, ...) for each block, in the same order
     linear = to_linear(png)
 
 A unit step at e, blurred and integrated over pixel j, gives
@@ -113,22 +115,53 @@ def expose(
     png_bits: int,
     prnu=None,
     dark_e: float = 0.0,
+    bias_e: float = 0.0,
 ):
     """PNG samples (uint8/uint16) of a signal in units of full scale.
 
     Electrons = signal x full_well_e (x prnu, per pixel) + dark_e, with Poisson
-    shot noise, plus Gaussian read noise; an ADC of adc_bits quantises full well
-    to 2**adc_bits - 1, clips, and the code is stored MSB-aligned:
-    value = code << (png_bits - adc_bits).
+    shot noise, plus a fixed offset bias_e and Gaussian read noise; an ADC of
+    adc_bits quantises full well to 2**adc_bits - 1, clips, and the code is
+    stored MSB-aligned: value = code << (png_bits - adc_bits).
+
+    The same as `read_out(photo_electrons(...))`: a caller may draw the shot
+    noise block by block and then the read noise block by block (rows in order)
+    and get the very samples of one call on the whole signal.
     """
+    _check_adc(adc_bits, png_bits)
+    electrons = photo_electrons(signal, rng, full_well_e, prnu, dark_e)
+    return read_out(electrons, rng, full_well_e, read_noise_e, adc_bits, png_bits, bias_e)
+
+
+def _check_adc(adc_bits: int, png_bits: int) -> None:
     if png_bits not in (8, 16):
         raise ValueError("png_bits must be 8 or 16")
     if not 1 <= adc_bits <= png_bits:
         raise ValueError(f"adc_bits must be 1..{png_bits}")
+
+
+def photo_electrons(signal, rng: np.random.Generator, full_well_e: float, prnu=None, dark_e=0.0):
+    """Collected electrons (int64): Poisson of signal x full_well_e (x prnu) + dark_e."""
     electrons = np.clip(np.asarray(signal, dtype=float), 0.0, None) * full_well_e
     if prnu is not None:
         electrons = electrons * np.asarray(prnu, dtype=float)
-    electrons = rng.poisson(electrons + dark_e).astype(float)
+    return rng.poisson(electrons + dark_e)
+
+
+def read_out(
+    electrons,
+    rng: np.random.Generator,
+    full_well_e: float,
+    read_noise_e: float,
+    adc_bits: int,
+    png_bits: int,
+    bias_e: float = 0.0,
+):
+    """PNG samples of collected electrons: + bias_e, + read noise, ADC, MSB-aligned."""
+    _check_adc(adc_bits, png_bits)
+    electrons = np.asarray(electrons).astype(float)
+    if bias_e:
+        electrons += bias_e
     if read_noise_e > 0:
         electrons += rng.normal(0.0, read_noise_e, electrons.shape)
     levels = 2**adc_bits - 1
