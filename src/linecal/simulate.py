@@ -20,15 +20,34 @@ so that at the reference pose the image centre u_m looks at the stripe centre
 (up to an alignment error of a fraction of a pixel), the board perpendicular to
 that line of sight (up to a small yaw error), at the stated distance from the
 pan axis (the turntable tilts between stripes, so each stripe's distance is
-distance / cos(tilt)). The board is printed once: every session sweeps the same
-stripes. Each stripe is symmetric about its centre, which is an edge; segments
-are 10, 20 and 30 mm long.
+distance / cos(tilt)). The board's layout comes from its own seed (the same
+draws in every session, each stripe long enough to cover the session's field);
+each stripe is symmetric about its centre, which is an edge; segments are 10,
+20 and 30 mm long. With `board.same_layout` every stripe is printed with one
+layout, long enough for the entry's farthest distance, and session.yaml states
+it (`board.layout_mm`).
 
 Image formation: the segment pattern is blurred by a Gaussian PSF and integrated
 over each pixel (`render.render_stripe`), multiplied by a smooth gain (cos^4
 vignetting, uneven illumination along the board, lamp flicker per capture),
-then exposed with photo-response non-uniformity (one per camera), shot and
-read noise and quantised by the ADC (`render.expose`).
+then exposed with photo-response non-uniformity (one pattern per camera), shot
+and read noise, an optional dark offset, and quantised by the ADC
+(`render.photo_electrons`, `render.read_out`), block by block of rows so that a
+16k-pixel sweep never needs more than a few blocks of float memory. With a
+`flat_field` block the camera also takes flat.png (a uniformly lit white target
+through the same lens) and dark.png (lens capped), from their own noise stream.
+
+Cameras: the default sensor (`simulation.sensor`) is one camera, its PRNU from
+`camera_seed`; a catalog entry's `sensor` override is another camera, named by
+its `camera` key (default "<pixels>px-<pitch>um"), its PRNU from (camera_seed,
+name): all entries of one camera share one pattern, as a real camera does.
+
+Mounts: a catalog entry with `mount: {distances_mm: [...]}` makes every group
+of `sessions` consecutive session numbers (default: one per distance) one
+mounting of the camera on the turntable, `mount.id` "<lens key>-mNN", the
+board distance cycling through `distances_mm` within the group, the projection
+centre at `mount.axis_offset_mm`; `prior_sigma_mm` adds a hand-measured prior
+(the truth plus a draw of that sigma, one per mount) to session.yaml.
 
 The turntable moves in whole steps: every pan reading is an integer multiple
 of `step_deg`; the physical pan is the reading plus an optional periodic gear
@@ -43,6 +62,17 @@ import numpy as np
 
 from linecal import lensmodel, render
 
+# Spawn keys of the noise streams of optional features: each draws from its own
+# stream, so enabling it never changes the draws of anything else.
+FLAT_STREAM = 0x666C6174  # flat.png and dark.png of a session
+PRIOR_STREAM = 0x6D6F756E  # a mount's hand-measured axis-offset prior (one per mount)
+# Normalised coordinates beyond the field are clipped here (kept beyond any field).
+X_CLIP = 2.0
+# Samples per rendered block of rows (float64 temporaries of ~30 MB each).
+BLOCK_SAMPLES = 4_000_000
+# White level of a simulated flat (full scale at the image centre) unless set.
+FLAT_WHITE_LEVEL = 0.7
+
 
 @dataclass
 class SimulatedSession:
@@ -51,6 +81,8 @@ class SimulatedSession:
     turntable: dict[str, np.ndarray]
     truth: dict
     sweeps: list[dict] = field(default_factory=list, repr=False)  # per stripe, see below
+    flat: np.ndarray | None = None  # flat.png samples (rows, pixels), with a flat_field block
+    dark: np.ndarray | None = None  # dark.png samples (rows, pixels)
 
 
 def board_layout(rng: np.random.Generator, segment_lengths_mm, half_length_mm: float):
@@ -93,188 +125,382 @@ def camera_ray_on_board(x_norm, phi, c_x, c_z, p0, b):
     return X
 
 
+def camera_prnu(spec: dict) -> np.ndarray | None:
+    """The camera's fixed photo-response pattern (pixels,): 1 + N(0, prnu_pct %), or None at 0.
+
+    Drawn from `spec["camera_seed"]` alone, so every session of one camera has
+    the same pattern (scaled by its `prnu_pct`).
+    """
+    pct = float(spec["imaging"]["prnu_pct"])
+    if pct <= 0:
+        return None
+    pixels = int(spec["sensor"]["pixels"])
+    seed = spec["camera_seed"]
+    seed = int(seed) if np.isscalar(seed) else [int(v) for v in seed]
+    return 1 + np.random.default_rng(seed).normal(0, pct / 100, pixels)
+
+
+@dataclass(frozen=True)
+class _Lens:
+    pixels: int
+    u_m: float
+    fx: float
+    u0: float
+    k1: float
+    k2: float
+    x_m: float  # tan(theta0): the normalised coordinate seen at u_m
+    half_fov_rad: float
+    x_clip: float  # normalised coordinates are clipped beyond the field to +-x_clip
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> _Lens:
+        lens = spec["lens"]
+        pixels = int(spec["sensor"]["pixels"])
+        u_m = (pixels - 1) / 2
+        fx, u0, k1, k2 = (float(lens[k]) for k in ("fx_px", "u0_px", "k1", "k2"))
+        x_m = float(lensmodel.unproject_u(u_m, fx, u0, k1, k2))
+        x_lo, x_hi = lensmodel.sensor_field_x(pixels, fx, u0, k1, k2)
+        half_fov = max(abs(np.arctan(x_lo) - np.arctan(x_m)), abs(np.arctan(x_hi) - np.arctan(x_m)))
+        x_clip = max(X_CLIP, 1.25 * max(abs(x_lo), abs(x_hi)))  # X_CLIP for narrow fields
+        return cls(pixels, u_m, fx, u0, k1, k2, x_m, float(half_fov), float(x_clip))
+
+    def project(self, x):
+        return lensmodel.project_x(x, self.fx, self.u0, self.k1, self.k2)
+
+    def unproject(self, u):
+        return lensmodel.unproject_u(u, self.fx, self.u0, self.k1, self.k2)
+
+
+def printed_board(board: dict, half_fov_rad: float, distance_mm: float, design_distance_mm):
+    """(layouts, first_white) of every stripe, from the board's own seed.
+
+    Each stripe covers the view at the ends of the sweep (twice the half field
+    of view) at `distance_mm`; with `same_layout` one layout covering it at
+    `design_distance_mm` is printed on every stripe."""
+    board_rng = np.random.default_rng(int(board["seed"]))
+    n_stripes = int(board["stripes"])
+    view = np.tan(min(2 * half_fov_rad + np.radians(3), np.radians(80)))
+    if board.get("same_layout", False):
+        layout = board_layout(board_rng, board["segment_lengths_mm"], design_distance_mm * view)
+        layouts = [layout] * n_stripes
+    else:
+        reach = distance_mm * view
+        layouts = [
+            board_layout(board_rng, board["segment_lengths_mm"], reach) for _ in range(n_stripes)
+        ]
+    return layouts, board_rng.integers(0, 2, n_stripes)
+
+
+@dataclass(frozen=True)
+class _Rig:
+    """What every stripe's sweep of one session shares."""
+
+    lens: _Lens
+    c_x: float  # projection centre in the head frame, mm
+    c_z: float
+    step_deg: float
+    stride: int
+    turntable: dict
+    phase_rad: float  # of the periodic pan error
+    reference_steps: int  # pan reading of the reference captures, in steps
+    margin_rad: float
+
+    def pan_error_deg(self, reading_deg):
+        a = float(self.turntable["periodic_amplitude_deg"])
+        period = float(self.turntable["periodic_period_deg"])
+        return a * np.sin(2 * np.pi * reading_deg / period + self.phase_rad)
+
+
+def _place_stripe(rig: _Rig, geo: dict, D: float, rng):
+    """(alignment px, p0, yaw rad, b): the stripe centre p0 on the line of sight of
+    u_m + alignment at distance D from the pan axis, the board along b."""
+    align_px = rng.normal(0, float(geo["alignment_sigma_px"]))
+    x_c = float(rig.lens.unproject(rig.lens.u_m + align_px))
+    d = np.array([x_c, 1.0]) / np.hypot(x_c, 1.0)
+    cvec = np.array([rig.c_x, rig.c_z])
+    t = -cvec @ d + np.sqrt((cvec @ d) ** 2 - cvec @ cvec + D**2)
+    p0 = cvec + t * d
+    yaw = np.radians(rng.normal(float(geo["board_yaw_deg"]), float(geo["board_yaw_sigma_deg"])))
+    perp = np.array([d[1], -d[0]])
+    b = np.array(
+        [
+            perp[0] * np.cos(yaw) - perp[1] * np.sin(yaw),
+            perp[0] * np.sin(yaw) + perp[1] * np.cos(yaw),
+        ]
+    )
+    return align_px, p0, yaw, b
+
+
+def _sweep_stripe(rig: _Rig, geo: dict, D: float, X: np.ndarray, rng):
+    """One stripe's sweep: (sweep dict, truth fields, edges_u (captures, edges) for rendering).
+
+    The pan range brings every edge seen in the reference capture to u_m, plus a margin."""
+    lens, c_x, c_z = rig.lens, rig.c_x, rig.c_z
+    align_px, p0, yaw, b = _place_stripe(rig, geo, D, rng)
+    px, pz = p0[0] + X * b[0], p0[1] + X * b[1]
+    xr, zr = world_to_camera(px, pz, 0.0, c_x, c_z)
+    u_ref = np.where(zr > 0, lens.project(xr / np.where(zr > 0, zr, 1)), np.nan)
+    seen = (u_ref > 0) & (u_ref < lens.pixels - 1)
+    ang = np.arctan2(px[seen], pz[seen]) - np.arctan2(p0[0], p0[1])
+    lo, hi = ang.min() - rig.margin_rad, ang.max() + rig.margin_rad
+    n_lo = int(np.floor(np.degrees(lo) / (rig.step_deg * rig.stride)))
+    n_hi = int(np.ceil(np.degrees(hi) / (rig.step_deg * rig.stride)))
+    n_steps = np.concatenate([[0], np.arange(n_lo, n_hi + 1) * rig.stride])
+    readings = (rig.reference_steps + n_steps) * rig.step_deg
+    ref_reading = rig.reference_steps * rig.step_deg
+    noise = rng.normal(0, float(rig.turntable["accuracy_deg"]), n_steps.size)
+    phys_deg = (readings - ref_reading) + (
+        rig.pan_error_deg(readings) - rig.pan_error_deg(ref_reading)
+    )
+    phys_deg = phys_deg + noise - noise[0]
+    phi = np.radians(phys_deg)[:, None]
+
+    xc, zc = world_to_camera(px[None, :], pz[None, :], phi, c_x, c_z)
+    ahead = zc > 1.0
+    xn = np.where(ahead, xc / np.where(ahead, zc, 1.0), 0.0)
+    xn = np.clip(xn, -lens.x_clip, lens.x_clip)  # far outside the field of view
+    edges_u = lens.project(xn)
+    edges_u = np.where(ahead, edges_u, np.where(xc > 0, 1e6, -1e6))
+    edges_u = np.maximum.accumulate(edges_u, axis=1)  # keep order past the field edge
+    sweep = {
+        "u_true_px": np.where(ahead & (np.abs(xn) < lens.x_clip), edges_u, np.nan),
+        "ahead": ahead,
+        "reading_deg": readings,
+        "phys_deg": phys_deg,
+        "px_mm": px,
+        "pz_mm": pz,
+        "p0_mm": p0,
+        "b": b,
+    }
+    truth = {
+        "yaw_deg": float(np.degrees(yaw)),
+        "alignment_px": float(align_px),
+        "reference_reading_deg": float(ref_reading),
+        "layout_mm": X.tolist(),
+        "u_ref_px": [float(v) for v in edges_u[0][seen]],
+    }
+    return sweep, truth, edges_u
+
+
+def _count_dtype(full_well_e: float):
+    return np.uint32 if full_well_e < 2**30 else np.int64
+
+
+def _expose_stripe(rig: _Rig, im: dict, sweep: dict, edges_u, reflectance, prnu, rng):
+    """PNG samples (captures, pixels) of one stripe's sweep, rendered in blocks of rows.
+
+    Gain per pixel: exposure x cos^n vignetting x illumination along the board x
+    flicker per capture. Shot noise is drawn for every block, then read noise for
+    every block: the same draws as one `render.expose` call on the whole sweep."""
+    lens = rig.lens
+    pixels = lens.pixels
+    x_pix = lens.unproject(np.arange(pixels, dtype=float))
+    vignetting = _vignetting(lens, im)
+    phi = np.radians(sweep["phys_deg"])[:, None]
+    n = phi.shape[0]
+    g1, g2 = (
+        rng.normal(0, float(im["illumination_slope"])),
+        -abs(float(im["illumination_curvature"])),
+    )
+    scale = float(im["illumination_scale_mm"])
+    flicker = 1 + rng.normal(0, float(im["flicker_pct"]) / 100, (n, 1))
+    full_well, blur = float(im["full_well_e"]), float(im["blur_sigma_px"])
+    block_rows = max(1, BLOCK_SAMPLES // pixels)
+    blocks = [slice(r0, r0 + block_rows) for r0 in range(0, n, block_rows)]
+    electrons = np.empty((n, pixels), _count_dtype(full_well))
+    for sl in blocks:
+        Xb = camera_ray_on_board(
+            x_pix[None, :], phi[sl], rig.c_x, rig.c_z, sweep["p0_mm"], sweep["b"]
+        )
+        illum = 1 + g1 * (Xb / scale) + g2 * (Xb / scale) ** 2
+        white = float(im["white_level"])
+        gain = white * vignetting[None, :] * np.clip(illum, 0.2, 2.0) * flicker[sl]
+        signal = render.render_stripe(edges_u[sl], reflectance, gain, blur, pixels)
+        electrons[sl] = render.photo_electrons(signal, rng, full_well, prnu)
+    return _read_out_blocks(electrons, blocks, rng, im)
+
+
+def _read_out_blocks(electrons, blocks, rng, im: dict):
+    adc, png = int(im["adc_bits"]), int(im["png_bits"])
+    out = np.empty(electrons.shape, np.uint8 if png == 8 else np.uint16)
+    for sl in blocks:
+        out[sl] = render.read_out(
+            electrons[sl],
+            rng,
+            float(im["full_well_e"]),
+            float(im["read_noise_e"]),
+            adc,
+            png,
+            bias_e=float(im.get("dark_offset_e", 0.0)),
+        )
+    return out
+
+
 def simulate_session(
     spec: dict, seeds: np.random.SeedSequence, progress=None, make_image: bool = True
 ) -> SimulatedSession:
-    """Make one synthetic session from a lens/rig `spec` (the config's simulation block
-    merged with one lens entry) and a seed sequence (session noise; the board and
-    the camera's PRNU come from `spec["board"]["seed"]` and `spec["camera_seed"]`).
+    """Make one synthetic session from a lens/rig `spec` (`session_spec`: the config's
+    simulation block merged with one catalog entry) and a seed sequence (session
+    noise; the board and the camera's PRNU come from `spec["board"]["seed"]` and
+    `spec["camera_seed"]`, a flat/dark and a mount prior from their own streams).
 
     `sweeps` holds, per stripe, the exact geometry behind the captures: `u_true_px`
     (captures, edges) where each edge projects (NaN behind the camera), `ahead`,
     `reading_deg`, `phys_deg` (physical pan relative to the reference capture),
     the board's world points `px_mm`, `pz_mm`, its origin `p0_mm` and direction `b`.
-    With make_image=False no image is made (`image` is None): the observation-level
-    benchmarks (`linecal.obsim`) need only `sweeps`; the noise draws then differ
-    from a rendered session of the same seed."""
+    With make_image=False no image (nor flat, nor dark) is made (`image` is None):
+    the observation-level benchmarks (`linecal.obsim`) need only `sweeps`; the
+    noise draws then differ from a rendered session of the same seed."""
     rng = np.random.default_rng(seeds)
-    sensor, lens, geo = spec["sensor"], spec["lens"], spec["geometry"]
-    tt, board, im = spec["turntable"], spec["board"], spec["imaging"]
-    pixels = int(sensor["pixels"])
-    u_m = (pixels - 1) / 2
-    fx, u0, k1, k2 = (float(lens[k]) for k in ("fx_px", "u0_px", "k1", "k2"))
-    step = float(tt["step_deg"])
-    stride = int(tt["sweep_stride_steps"])
+    lens = _Lens.from_spec(spec)
+    geo, tt, board, im = spec["geometry"], spec["turntable"], spec["board"], spec["imaging"]
     c_x, c_z = (float(v) for v in geo["axis_offset_mm"])
 
-    x_m = float(lensmodel.unproject_u(u_m, fx, u0, k1, k2))
-    x_lo, x_hi = lensmodel.sensor_field_x(pixels, fx, u0, k1, k2)
-    half_fov_rad = max(abs(np.arctan(x_lo) - np.arctan(x_m)), abs(np.arctan(x_hi) - np.arctan(x_m)))
-
-    board_rng = np.random.default_rng(int(board["seed"]))
-    n_stripes = int(board["stripes"])
     distance_mm = float(geo["distance_mm"]) + rng.normal(0, float(geo["distance_sigma_mm"]))
+    n_stripes = int(board["stripes"])
     stripe_pitch_mm = 2 * float(board["stripe_height_mm"])
     heights_mm = (np.arange(n_stripes) - (n_stripes - 1) / 2) * stripe_pitch_mm
     tilts_deg = np.degrees(np.arctan2(heights_mm, distance_mm))
-    # the board must cover the view at the ends of the sweep: twice the half field of view
-    reach = distance_mm * np.tan(min(2 * half_fov_rad + np.radians(3), np.radians(80)))
-    layouts = [
-        board_layout(board_rng, board["segment_lengths_mm"], reach) for _ in range(n_stripes)
-    ]
-    first_white = board_rng.integers(0, 2, n_stripes)
-
-    def pan_error_deg(reading_deg):
-        a = float(tt["periodic_amplitude_deg"])
-        return a * np.sin(2 * np.pi * reading_deg / float(tt["periodic_period_deg"]) + tt_phase)
-
+    layouts, first_white = printed_board(
+        board, lens.half_fov_rad, distance_mm, _board_design_distance_mm(spec)
+    )
     tt_phase = rng.uniform(0, 2 * np.pi)
-    reference_reading_steps = rng.integers(-2000, 2000)
-    margin_rad = np.radians(float(tt["margin_deg"])) + np.hypot(c_x, c_z) / distance_mm
+    reference_steps = rng.integers(-2000, 2000)
+    rig = _Rig(
+        lens,
+        c_x,
+        c_z,
+        float(tt["step_deg"]),
+        int(tt["sweep_stride_steps"]),
+        tt,
+        tt_phase,
+        reference_steps,
+        np.radians(float(tt["margin_deg"])) + np.hypot(c_x, c_z) / distance_mm,
+    )
+    prnu = camera_prnu(spec)
 
-    prnu = None
-    if float(im["prnu_pct"]) > 0:
-        prnu = 1 + np.random.default_rng(int(spec["camera_seed"])).normal(
-            0, float(im["prnu_pct"]) / 100, pixels
-        )
-
-    rows_image, rec_stripe, rec_pan, rec_ref, rec_tilt = [], [], [], [], []
-    sweeps: list[dict] = []
-    truth_stripes = []
+    rows_image, records, sweeps, truth_stripes = [], [], [], []
     for s in range(n_stripes):
         D = distance_mm / np.cos(np.radians(tilts_deg[s]))
-        # line of sight to the stripe centre at the reference pose (alignment error in px)
-        align_px = rng.normal(0, float(geo["alignment_sigma_px"]))
-        x_c = float(lensmodel.unproject_u(u_m + align_px, fx, u0, k1, k2))
-        d = np.array([x_c, 1.0]) / np.hypot(x_c, 1.0)
-        cvec = np.array([c_x, c_z])
-        t = -cvec @ d + np.sqrt((cvec @ d) ** 2 - cvec @ cvec + D**2)
-        p0 = cvec + t * d
-        yaw = np.radians(rng.normal(float(geo["board_yaw_deg"]), float(geo["board_yaw_sigma_deg"])))
-        perp = np.array([d[1], -d[0]])
-        b = np.array(
-            [
-                perp[0] * np.cos(yaw) - perp[1] * np.sin(yaw),
-                perp[0] * np.sin(yaw) + perp[1] * np.cos(yaw),
-            ]
-        )
         X = layouts[s]
-        px, pz = p0[0] + X * b[0], p0[1] + X * b[1]
-
-        # pan range: bring every edge seen in the reference capture to u_m, plus a margin
-        xr, zr = world_to_camera(px, pz, 0.0, c_x, c_z)
-        u_ref = np.where(
-            zr > 0, lensmodel.project_x(xr / np.where(zr > 0, zr, 1), fx, u0, k1, k2), np.nan
-        )
-        seen = (u_ref > 0) & (u_ref < pixels - 1)
-        ang = np.arctan2(px[seen], pz[seen]) - np.arctan2(p0[0], p0[1])
-        lo, hi = ang.min() - margin_rad, ang.max() + margin_rad
-        n_lo = int(np.floor(np.degrees(lo) / (step * stride)))
-        n_hi = int(np.ceil(np.degrees(hi) / (step * stride)))
-        n_steps = np.concatenate([[0], np.arange(n_lo, n_hi + 1) * stride])
-        readings = (reference_reading_steps + n_steps) * step
-        ref_reading = reference_reading_steps * step
-        noise = rng.normal(0, float(tt["accuracy_deg"]), n_steps.size)
-        phys_deg = (readings - ref_reading) + (pan_error_deg(readings) - pan_error_deg(ref_reading))
-        phys_deg = phys_deg + noise - noise[0]
-        phi = np.radians(phys_deg)[:, None]
-
-        xc, zc = world_to_camera(px[None, :], pz[None, :], phi, c_x, c_z)
-        ahead = zc > 1.0
-        xn = np.where(ahead, xc / np.where(ahead, zc, 1.0), 0.0)
-        xn = np.clip(xn, -2.0, 2.0)  # far outside any field of view here
-        edges_u = lensmodel.project_x(xn, fx, u0, k1, k2)
-        edges_u = np.where(ahead, edges_u, np.where(xc > 0, 1e6, -1e6))
-        edges_u = np.maximum.accumulate(edges_u, axis=1)  # keep order past the field edge
-
-        rec_stripe.append(np.full(n_steps.size, s + 1))
-        rec_pan.append(readings)
-        rec_ref.append((np.arange(n_steps.size) == 0).astype(int))
-        rec_tilt.append(np.full(n_steps.size, tilts_deg[s]))
-        sweeps.append(
-            {
-                "u_true_px": np.where(ahead & (np.abs(xn) < 2.0), edges_u, np.nan),
-                "ahead": ahead,
-                "reading_deg": readings,
-                "phys_deg": phys_deg,
-                "px_mm": px,
-                "pz_mm": pz,
-                "p0_mm": p0,
-                "b": b,
-            }
-        )
+        sweep, truth_stripe, edges_u = _sweep_stripe(rig, geo, D, X, rng)
+        n = sweep["reading_deg"].size
+        records.append((s + 1, sweep["reading_deg"], tilts_deg[s]))
+        sweeps.append(sweep)
         truth_stripes.append(
-            {
-                "stripe": s + 1,
-                "distance_mm": float(D),
-                "tilt_deg": float(tilts_deg[s]),
-                "yaw_deg": float(np.degrees(yaw)),
-                "alignment_px": float(align_px),
-                "reference_reading_deg": float(ref_reading),
-                "layout_mm": X.tolist(),
-                "u_ref_px": [float(v) for v in edges_u[0][seen]],
-            }
+            {"stripe": s + 1, "distance_mm": float(D), "tilt_deg": float(tilts_deg[s])}
+            | truth_stripe
         )
         if not make_image:
             continue
-
-        refl = np.where(
+        if progress is not None:
+            progress(f"stripe {s + 1} of {n_stripes}: {n} captures")
+        reflectance = np.where(
             (np.arange(X.size + 1) % 2) == first_white[s], 1.0, float(im["black_ratio"])
         )
-        # smooth gain per pixel: exposure x cos^4 vignetting x illumination along the board
-        u_pix = np.arange(pixels, dtype=float)
-        x_pix = lensmodel.unproject_u(u_pix, fx, u0, k1, k2)
-        vignetting = np.cos(np.arctan(x_pix)) ** float(im["vignetting_power"])
-        Xb = camera_ray_on_board(x_pix[None, :], phi, c_x, c_z, p0, b)
-        g1, g2 = (
-            rng.normal(0, float(im["illumination_slope"])),
-            -abs(float(im["illumination_curvature"])),
-        )
-        scale = float(im["illumination_scale_mm"])
-        illum = 1 + g1 * (Xb / scale) + g2 * (Xb / scale) ** 2
-        flicker = 1 + rng.normal(0, float(im["flicker_pct"]) / 100, (n_steps.size, 1))
-        gain = float(im["white_level"]) * vignetting[None, :] * np.clip(illum, 0.2, 2.0) * flicker
-        if progress is not None:
-            progress(f"stripe {s + 1} of {n_stripes}: {n_steps.size} captures")
-        signal = render.render_stripe(edges_u, refl, gain, float(im["blur_sigma_px"]), pixels)
-        rows_image.append(
-            render.expose(
-                signal,
-                rng,
-                float(im["full_well_e"]),
-                float(im["read_noise_e"]),
-                int(im["adc_bits"]),
-                int(im["png_bits"]),
-                prnu=prnu,
-            )
+        rows_image.append(_expose_stripe(rig, im, sweep, edges_u, reflectance, prnu, rng))
+
+    image = _stack(rows_image) if make_image else None
+    flat, dark = _flat_and_dark(spec, seeds, lens, prnu) if make_image else (None, None)
+    turntable = _turntable(records)
+    meta = _session_meta(spec, layouts[0] if board.get("same_layout") else None)
+    truth = _session_truth(spec, lens, distance_mm, truth_stripes, tt_phase)
+    return SimulatedSession(meta, image, turntable, truth, sweeps, flat, dark)
+
+
+def _stack(parts: list[np.ndarray]) -> np.ndarray:
+    """np.concatenate(parts) that frees each part once copied (peak: image + one part)."""
+    out = np.empty((sum(p.shape[0] for p in parts), parts[0].shape[1]), parts[0].dtype)
+    r0 = 0
+    while parts:
+        part = parts.pop(0)
+        out[r0 : r0 + part.shape[0]] = part
+        r0 += part.shape[0]
+    return out
+
+
+def _turntable(records) -> dict[str, np.ndarray]:
+    stripe = np.concatenate([np.full(r.size, s) for s, r, _ in records])
+    n = stripe.size
+    return {
+        "row": np.arange(n),
+        "stripe": stripe,
+        "pan_deg": np.concatenate([r for _, r, _ in records]),
+        "reference": np.concatenate([(np.arange(r.size) == 0).astype(int) for _, r, _ in records]),
+        "tilt_deg": np.concatenate([np.full(r.size, t) for _, r, t in records]),
+    }
+
+
+def _vignetting(lens: _Lens, im: dict) -> np.ndarray:
+    """cos^n of each pixel's field angle (pixels,)."""
+    x_pix = lens.unproject(np.arange(lens.pixels, dtype=float))
+    return np.cos(np.arctan(x_pix)) ** float(im["vignetting_power"])
+
+
+def _stream(seeds: np.random.SeedSequence, key: int) -> np.random.Generator:
+    """A generator of its own stream below `seeds` (independent of the session's draws)."""
+    return np.random.default_rng(
+        np.random.SeedSequence(seeds.entropy, spawn_key=(*seeds.spawn_key, key))
+    )
+
+
+def _flat_and_dark(spec: dict, seeds, lens: _Lens, prnu):
+    """flat.png and dark.png samples, or (None, None) without a `flat_field` block.
+
+    Flat: `flat_rows` captures of a uniformly lit white target of `white_level`
+    (full scale at the image centre) through the same lens (vignetting), with
+    the camera's PRNU, lamp flicker per capture, shot and read noise and dark
+    offset. Dark: `dark_rows` captures with the lens capped (read noise, offset)."""
+    ff = spec.get("flat_field")
+    if not ff or int(ff.get("flat_rows", 0)) <= 0:
+        return None, None
+    im = spec["imaging"]
+    rng = _stream(seeds, FLAT_STREAM)
+
+    def expose(signal):
+        return render.expose(
+            signal,
+            rng,
+            float(im["full_well_e"]),
+            float(im["read_noise_e"]),
+            int(im["adc_bits"]),
+            int(im["png_bits"]),
+            prnu=prnu,
+            bias_e=float(im.get("dark_offset_e", 0.0)),
         )
 
-    image = np.concatenate(rows_image, axis=0) if make_image else None
-    n = sum(r.size for r in rec_pan)
-    turntable = {
-        "row": np.arange(n),
-        "stripe": np.concatenate(rec_stripe),
-        "pan_deg": np.concatenate(rec_pan),
-        "reference": np.concatenate(rec_ref),
-        "tilt_deg": np.concatenate(rec_tilt),
-    }
+    rows = int(ff["flat_rows"])
+    flicker = 1 + rng.normal(0, float(im["flicker_pct"]) / 100, (rows, 1))
+    white = float(ff.get("white_level", FLAT_WHITE_LEVEL))
+    flat = expose(white * _vignetting(lens, im)[None, :] * flicker)
+    dark_rows = int(ff.get("dark_rows", 0))
+    dark = expose(np.zeros((dark_rows, lens.pixels))) if dark_rows > 0 else None
+    return flat, dark
+
+
+def _board_design_distance_mm(spec: dict) -> float:
+    """The distance a `same_layout` board is printed for: the entry's farthest board
+    distance plus four times its session-to-session spread."""
+    geo, mount = spec["geometry"], spec.get("mount")
+    far = max(mount["distances_mm"]) if mount else float(geo["distance_mm"])
+    return far + 4 * float(geo["distance_sigma_mm"])
+
+
+def _session_meta(spec: dict, layout_mm) -> dict:
+    """session.yaml of a simulated session (format 1; `mount` and `board.layout_mm`
+    only where the spec has them)."""
+    sensor, lens, geo = spec["sensor"], spec["lens"], spec["geometry"]
+    tt, board = spec["turntable"], spec["board"]
     meta = {
         "format": 1,
         "lens": str(spec["lens_label"]),
         "session": str(spec["session_id"]),
         "nominal_focal_length_mm": float(lens["nominal_focal_length_mm"]),
-        "sensor": {"pixels": pixels, "pixel_pitch_um": float(sensor["pixel_pitch_um"])},
-        "turntable": {"step_deg": step, "accuracy_deg": float(tt["accuracy_deg"])},
+        "sensor": {
+            "pixels": int(sensor["pixels"]),
+            "pixel_pitch_um": float(sensor["pixel_pitch_um"]),
+        },
+        "turntable": {"step_deg": float(tt["step_deg"]), "accuracy_deg": float(tt["accuracy_deg"])},
         "board": {
             "stripe_height_mm": float(board["stripe_height_mm"]),
             "segment_lengths_mm": [float(v) for v in board["segment_lengths_mm"]],
@@ -282,22 +508,41 @@ def simulate_session(
         },
         "source": "synthetic",
         "notes": "made by linecal's simulator (scripts/simulate_session.py); truth in truth.yaml",
-        "extra": {"simulator": {"sweep_stride_steps": stride}},
     }
+    if layout_mm is not None:
+        meta["board"]["layout_mm"] = [float(v) for v in layout_mm]
+    mount = spec.get("mount")
+    if mount:
+        meta["mount"] = {"id": mount["id"]}
+        if "prior_error_mm" in mount:
+            true = [float(v) for v in geo["axis_offset_mm"]]
+            meta["mount"]["axis_offset_mm"] = [
+                round(t + e, 2) for t, e in zip(true, mount["prior_error_mm"], strict=True)
+            ]
+            meta["mount"]["axis_offset_sigma_mm"] = mount["prior_sigma_mm"]
+    meta["extra"] = {"simulator": {"sweep_stride_steps": int(tt["sweep_stride_steps"])}}
+    if "camera" in spec:
+        meta["extra"]["simulator"]["camera"] = spec["camera"]
+    return meta
+
+
+def _session_truth(spec: dict, lens: _Lens, distance_mm, stripes, tt_phase) -> dict:
+    """truth.yaml: every parameter the session was made with."""
+    tt, im = spec["turntable"], spec["imaging"]
     truth = {
         "format": 1,
         "lensmodel": "LENSMODEL_OPENCV4",
-        "intrinsics": {"fx_px": fx, "u0_px": u0, "k1": k1, "k2": k2},
-        "tan_theta0": x_m,
-        "image_center_px": u_m,
+        "intrinsics": {"fx_px": lens.fx, "u0_px": lens.u0, "k1": lens.k1, "k2": lens.k2},
+        "tan_theta0": lens.x_m,
+        "image_center_px": lens.u_m,
         "geometry": {
             "distance_mm": distance_mm,
-            "axis_offset_mm": [c_x, c_z],
-            "stripes": truth_stripes,
+            "axis_offset_mm": [float(v) for v in spec["geometry"]["axis_offset_mm"]],
+            "stripes": stripes,
         },
         "turntable": {
-            "step_deg": step,
-            "sweep_stride_steps": stride,
+            "step_deg": float(tt["step_deg"]),
+            "sweep_stride_steps": int(tt["sweep_stride_steps"]),
             "accuracy_deg": float(tt["accuracy_deg"]),
             "periodic_amplitude_deg": float(tt["periodic_amplitude_deg"]),
             "periodic_period_deg": float(tt["periodic_period_deg"]),
@@ -305,7 +550,76 @@ def simulate_session(
         },
         "imaging": {k: im[k] for k in im},
     }
-    return SimulatedSession(meta, image, turntable, truth, sweeps)
+    if "camera" in spec:
+        truth["camera"] = {"name": spec["camera"], "camera_seed": spec["camera_seed"]}
+    mount = spec.get("mount")
+    if mount:
+        truth["mount"] = {
+            "id": mount["id"],
+            "sessions": mount["sessions"],
+            "distances_mm": mount["distances_mm"],
+            "distance_mm": float(spec["geometry"]["distance_mm"]),
+            "axis_offset_mm": truth["geometry"]["axis_offset_mm"],
+        }
+    if spec.get("flat_field"):
+        ff = spec["flat_field"]
+        truth["flat_field"] = {
+            "flat_rows": int(ff["flat_rows"]),
+            "dark_rows": int(ff.get("dark_rows", 0)),
+            "white_level": float(ff.get("white_level", FLAT_WHITE_LEVEL)),
+        }
+    return truth
+
+
+def _name_key(name: str) -> int:
+    return int.from_bytes(name.encode(), "little") % (2**63)
+
+
+def _camera(simulation: dict, entry: dict):
+    """(sensor, camera name or None, camera seed) of a catalog entry: the default
+    sensor is the camera of `camera_seed`; a `sensor` override is the camera it
+    names (default "<pixels>px-<pitch>um"), seeded by (camera_seed, name)."""
+    override = entry.get("sensor")
+    if override is None:
+        return dict(simulation["sensor"]), None, simulation["camera_seed"]
+    sensor = {
+        "pixels": int(override["pixels"]),
+        "pixel_pitch_um": float(override["pixel_pitch_um"]),
+    }
+    name = str(override.get("camera") or f"{sensor['pixels']}px-{sensor['pixel_pitch_um']:g}um")
+    return sensor, name, [int(simulation["camera_seed"]), _name_key(name)]
+
+
+def _mount(simulation: dict, lens_key: str, mount: dict, index: int) -> dict:
+    """Which mount session `index` belongs to, its board distance and its prior error.
+
+    Sessions 1..n are mount 1, n+1..2n mount 2, ... (n = `sessions`, default one
+    per distance); within a mount the distance cycles through `distances_mm`.
+    The prior error (hand measurement minus truth) is drawn once per mount."""
+    distances = [float(d) for d in mount["distances_mm"]]
+    per_mount = int(mount.get("sessions", len(distances)))
+    number = (index - 1) // per_mount + 1
+    out = {
+        "id": f"{lens_key}-m{number:02d}",
+        "number": number,
+        "sessions": per_mount,
+        "distances_mm": distances,
+        "distance_mm": distances[((index - 1) % per_mount) % len(distances)],
+    }
+    sigma = mount.get("prior_sigma_mm")
+    if sigma is not None:
+        sigma_xz = np.broadcast_to(np.asarray(sigma, dtype=float), (2,))
+        seq = [int(simulation["seed"]), _name_key(lens_key), number]
+        prng = np.random.default_rng(np.random.SeedSequence(seq, spawn_key=(PRIOR_STREAM,)))
+        out["prior_error_mm"] = [float(v) for v in prng.normal(0.0, 1.0, 2) * sigma_xz]
+        out["prior_sigma_mm"] = sigma if np.isscalar(sigma) else [float(v) for v in sigma]
+    return out
+
+
+def mount_id(simulation: dict, lens_key: str, index: int) -> str | None:
+    """The `mount.id` synthetic session `index` of catalog entry `lens_key` carries (or None)."""
+    mount = simulation["catalog"][lens_key].get("mount")
+    return _mount(simulation, lens_key, mount, index)["id"] if mount else None
 
 
 def session_spec(
@@ -314,18 +628,21 @@ def session_spec(
     """The spec of synthetic session `index` (1-based) of catalog lens `lens_key`.
 
     `simulation` is the validated `simulation` block of the workflow config. A
-    lens entry's `geometry`, `turntable` and `imaging` dicts override the common
-    blocks. Seeds depend on (seed, lens key, index) only, so adding a lens or a
-    session never changes the others.
+    catalog entry's `geometry`, `turntable`, `imaging`, `board` and `flat_field`
+    dicts override the common blocks; its `sensor` replaces the default camera;
+    its `mount` sets the board distance and projection centre of each session.
+    Seeds depend on (seed, lens key, index) only, so adding a lens or a session
+    never changes the others.
     """
     try:
         lens = simulation["catalog"][lens_key]
     except KeyError:
         raise KeyError(f"lens {lens_key!r} is not in simulation.catalog") from None
+    sensor, camera, camera_seed = _camera(simulation, lens)
     spec = {
         "lens_label": lens["label"],
         "session_id": f"s{index:02d}",
-        "sensor": dict(simulation["sensor"]),
+        "sensor": sensor,
         "lens": {k: lens[k] for k in ("nominal_focal_length_mm", "fx_px", "u0_px", "k1", "k2")},
         "geometry": {
             **simulation["geometry"],
@@ -337,9 +654,24 @@ def session_spec(
             "sweep_stride_steps": lens.get("sweep_stride_steps", 4),
             **lens.get("turntable", {}),
         },
-        "board": dict(simulation["board"]),
+        "board": {**simulation["board"], **lens.get("board", {})},
         "imaging": {**simulation["imaging"], **lens.get("imaging", {})},
-        "camera_seed": simulation["camera_seed"],
+        "camera_seed": camera_seed,
     }
+    if camera is not None:
+        spec["camera"] = camera
+    if lens.get("mount"):
+        spec["mount"] = _mount(simulation, lens_key, lens["mount"], index)
+        spec["geometry"]["distance_mm"] = spec["mount"]["distance_mm"]
+        if "axis_offset_mm" in lens["mount"]:
+            spec["geometry"]["axis_offset_mm"] = [float(v) for v in lens["mount"]["axis_offset_mm"]]
+    flat_field = {**simulation.get("flat_field", {}), **lens.get("flat_field", {})}
+    if int(flat_field.get("flat_rows", 0)) > 0:
+        spec["flat_field"] = flat_field
+    elif int(flat_field.get("dark_rows", 0)) > 0:
+        raise ValueError(
+            f"simulation flat_field of {lens_key!r}: dark_rows needs flat_rows > 0 "
+            "(a dark capture is only used with a flat)"
+        )
     key = int.from_bytes(lens_key.encode(), "little") % (2**63)
     return spec, np.random.SeedSequence([int(simulation["seed"]), key, index])
