@@ -1,11 +1,14 @@
-"""Reading and validating session directories (shared/spec/session-format.md, format 1).
+"""Reading and validating session directories (docs/session-format.md: format 1, revision 2).
 
     paths = discover_sessions("data")               # ["synthetic/06mm/s01", ...]
-    s = load_session("data", "synthetic/06mm/s01")  # validates all three files together
+    s = load_session("data", "synthetic/06mm/s01")  # validates all its files together
     s.image          # (captures, pixels) uint8/uint16, row r = capture r
     s.pan_deg        # (captures,) pan reading of each row
     s.stripe         # (captures,) stripe id of each row
     s.reference_row  # {stripe: row of its reference capture}
+    s.flat_field     # linecal.flatfield.FlatField from flat.png (+ dark.png), or None
+    s.mount          # Mount (id, optional axis-offset prior), or None
+    s.input_files()  # every file the session was read from (provenance)
 
 Every problem raises `LinecalError` naming the file, the problem and the fix.
 YAML is read with `yaml.safe_load` only. Session paths are confined to the data
@@ -16,6 +19,7 @@ root (no `..`, no symlink that leaves it) and made of letters, digits, `.`,
 from __future__ import annotations
 
 import datetime
+import io
 import os
 import re
 import struct
@@ -30,14 +34,18 @@ import yaml
 
 from linecal import vnlog
 from linecal.errors import LinecalError
+from linecal.flatfield import FlatField
 
 SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "session.schema.yaml"
 COMPONENT = re.compile(r"^[A-Za-z0-9._-]+$")
 SESSION_PATH = r"[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*"
 TURNTABLE_COLUMNS = ("row", "stripe", "pan_deg", "reference")
 
-# Refuse images whose header promises more than this before decoding them.
-MAX_PNG_SAMPLES = 200_000_000
+# Refuse images whose header promises more than this before decoding them:
+# 2**30 samples (1 GiB as 8-bit) holds a 16384-px session of 3000+ captures per
+# stripe and ten stripes.
+MAX_PNG_SAMPLES = 2**30
+DOCS = "docs/session-format.md"
 MAX_YAML_BYTES = 1_000_000
 MAX_VNL_BYTES = 200_000_000
 
@@ -104,9 +112,7 @@ def _load_yaml_mapping(path: Path, what: str) -> dict:
     try:
         size = path.stat().st_size
     except FileNotFoundError:
-        raise LinecalError(
-            path, f"{what} is missing", f"write {path.name} (see the README)"
-        ) from None
+        raise LinecalError(path, f"{what} is missing", f"write {path.name} (see {DOCS})") from None
     if size > MAX_YAML_BYTES:
         raise LinecalError(
             path,
@@ -129,7 +135,7 @@ def _load_yaml_mapping(path: Path, what: str) -> dict:
         raise LinecalError(
             path,
             f"{what} must be a YAML mapping, found {type(data).__name__}",
-            "write key: value pairs at the top level (see the README)",
+            f"write key: value pairs at the top level (see {DOCS})",
         )
     return data
 
@@ -142,6 +148,52 @@ def _dates_to_strings(value):
     if isinstance(value, (datetime.date, datetime.datetime)):
         return value.isoformat()
     return value
+
+
+def _schema_error(e: jsonschema.ValidationError, path) -> LinecalError:
+    """A LinecalError for the first schema violation, in the contract's words."""
+    where = ".".join(str(p) for p in e.path) or "(top level)"
+    if e.validator == "additionalProperties":
+        unknown = sorted(map(str, set(e.instance) - set(e.schema.get("properties", {}))))
+        allowed = ", ".join(e.schema.get("properties", {}))
+        return LinecalError(
+            path,
+            f"unknown key(s) {', '.join(unknown)} in {where}",
+            f"check the spelling; allowed here: {allowed} (free-form data goes under extra:)",
+        )
+    if e.validator == "required":
+        return LinecalError(path, f"{where}: {e.message}", f"add the missing key (see {DOCS})")
+    if e.validator == "dependentRequired":
+        key, missing = next(
+            (k, [n for n in needs if n not in e.instance])
+            for k, needs in e.validator_value.items()
+            if k in e.instance and any(n not in e.instance for n in needs)
+        )
+        return LinecalError(
+            path,
+            f"{where}: {key} is given without {', '.join(missing)}",
+            f"add {', '.join(missing)} or leave {key} out (see {DOCS})",
+        )
+    described = e.schema.get("description", "").strip()
+    fix = f"correct the value: {described}" if described else "correct the value"
+    return LinecalError(path, f"{where}: {e.message}", f"{fix} (see {DOCS})")
+
+
+def _first_non_finite(value, where=""):
+    """(dotted key, value) of the first NaN or infinity in a parsed mapping, or None."""
+    if isinstance(value, dict):
+        items = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    else:
+        if isinstance(value, float) and not np.isfinite(value):
+            return where, value
+        return None
+    for k, v in items:
+        found = _first_non_finite(v, f"{where}.{k}" if where else str(k))
+        if found is not None:
+            return found
+    return None
 
 
 def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
@@ -157,26 +209,13 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
     validator = jsonschema.Draft202012Validator(session_schema())
     errors = sorted(validator.iter_errors(meta), key=lambda e: (list(e.path), e.message))
     if errors:
-        e = errors[0]
-        where = ".".join(str(p) for p in e.path) or "(top level)"
-        if e.validator == "additionalProperties":
-            unknown = sorted(map(str, set(e.instance) - set(e.schema.get("properties", {}))))
-            allowed = ", ".join(e.schema.get("properties", {}))
-            raise LinecalError(
-                path,
-                f"unknown key(s) {', '.join(unknown)} in {where}",
-                f"check the spelling; allowed here: {allowed} (free-form data goes under extra:)",
-            )
-        if e.validator == "required":
-            raise LinecalError(
-                path,
-                f"{where}: {e.message}",
-                "add the missing key (see the session format in the README)",
-            )
+        raise _schema_error(errors[0], path)
+    bad = _first_non_finite({k: v for k, v in meta.items() if k != "extra"})
+    if bad is not None:
         raise LinecalError(
             path,
-            f"{where}: {e.message}",
-            "correct the value (see the session format in the README)",
+            f"{bad[0]} is {bad[1]} (not a finite number)",
+            f"write a finite value (see {DOCS})",
         )
     meta = dict(meta)
     sensor = dict(meta["sensor"])
@@ -210,36 +249,68 @@ def read_truth(path: str | Path) -> dict:
 # ---------------------------------------------------------------- PNG -----
 
 
-def png_header(data: bytes, path: str | Path) -> tuple[int, int, int, int]:
-    """(width, height, bit_depth, color_type) from a PNG, after checking its chunk structure.
+@dataclass(frozen=True)
+class PngRole:
+    """What a PNG of a session holds, for the reader's messages."""
+
+    name: str  # file name in the contract
+    noun: str  # "the captures", ...
+    width_fix: str
+
+
+CAPTURES_PNG = PngRole(
+    "captures.png",
+    "the captures",
+    "re-export the captures at full sensor width or correct sensor.pixels",
+)
+FLAT_PNG = PngRole(
+    "flat.png",
+    "the flat-field captures",
+    "capture the flat at full sensor width, with the camera settings of captures.png",
+)
+DARK_PNG = PngRole(
+    "dark.png",
+    "the dark captures",
+    "capture the dark at full sensor width, with the camera settings of captures.png",
+)
+
+
+def png_header(data: bytes, path: str | Path, role: PngRole = CAPTURES_PNG):
+    """(width, height, bit_depth, color_type) from PNG bytes, after checking its chunk structure.
 
     Walks every chunk and checks its CRC, so a truncated or corrupted file is
     refused with a clear message before any decoding (and before a huge image
     is allocated).
     """
-    fix = "re-export the captures as a grayscale PNG (row r = capture r)"
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
+    return _png_header(io.BytesIO(data), len(data), path, role)
+
+
+def _png_header(f, size: int, path, role: PngRole):
+    """`png_header` of an open binary file of `size` bytes, read chunk by chunk."""
+    fix = f"re-export {role.noun} as a grayscale PNG (row r = capture r)"
+    if f.read(8) != b"\x89PNG\r\n\x1a\n":
         raise LinecalError(path, "not a PNG file (bad signature)", fix)
     pos, header, seen_end = 8, None, False
-    while pos < len(data):
-        if pos + 12 > len(data):
+    while pos < size:
+        head = f.read(8)
+        if pos + 12 > size or len(head) < 8:
             raise LinecalError(
                 path,
                 f"truncated PNG (chunk header cut at byte {pos})",
                 "copy the file again; it is incomplete",
             )
-        length, ctype = struct.unpack(">I4s", data[pos : pos + 8])
+        length, ctype = struct.unpack(">I4s", head)
         end = pos + 12 + length
-        if end > len(data):
+        if end > size:
             raise LinecalError(
                 path,
                 f"truncated PNG ({ctype.decode('latin1')!r} chunk needs "
-                f"{end} bytes, file has {len(data)})",
+                f"{end} bytes, file has {size})",
                 "copy the file again; it is incomplete",
             )
-        body = data[pos + 8 : pos + 8 + length]
-        (crc,) = struct.unpack(">I", data[pos + 8 + length : end])
-        if zlib.crc32(ctype + body) & 0xFFFFFFFF != crc:
+        body = f.read(length)
+        (crc,) = struct.unpack(">I", f.read(4))
+        if zlib.crc32(body, zlib.crc32(ctype)) & 0xFFFFFFFF != crc:
             raise LinecalError(
                 path,
                 f"corrupted PNG (CRC mismatch in chunk {ctype.decode('latin1')!r} at byte {pos})",
@@ -262,16 +333,23 @@ def png_header(data: bytes, path: str | Path) -> tuple[int, int, int, int]:
 
 def read_captures(path: str | Path, pixels: int) -> np.ndarray:
     """The line captures as a (captures, pixels) uint8 or uint16 array, validated."""
+    return read_png_samples(path, pixels, CAPTURES_PNG)
+
+
+def read_png_samples(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG) -> np.ndarray:
+    """A session PNG (captures, flat or dark) as a (rows, pixels) uint8/uint16 array, validated."""
     import cv2
 
     path = Path(path)
     try:
-        data = path.read_bytes()
+        with path.open("rb") as f:  # checked chunk by chunk: the file is never held whole
+            width, height, bit_depth, color_type = _png_header(
+                f, os.fstat(f.fileno()).st_size, path, role
+            )
     except FileNotFoundError:
         raise LinecalError(
-            path, "captures.png is missing", "write the line captures as captures.png"
+            path, f"{role.name} is missing", f"write {role.noun} as {role.name}"
         ) from None
-    width, height, bit_depth, color_type = png_header(data, path)
     if width * height > MAX_PNG_SAMPLES:
         raise LinecalError(
             path,
@@ -283,7 +361,7 @@ def read_captures(path: str | Path, pixels: int) -> np.ndarray:
         raise LinecalError(
             path,
             f"PNG colour type {color_type} is not grayscale",
-            "store the captures as a single-channel (grayscale) PNG",
+            f"store {role.noun} as a single-channel (grayscale) PNG",
         )
     if bit_depth not in (8, 16):
         raise LinecalError(
@@ -295,17 +373,17 @@ def read_captures(path: str | Path, pixels: int) -> np.ndarray:
         raise LinecalError(
             path,
             f"width is {width} px but session.yaml says sensor.pixels: {pixels}",
-            "re-export the captures at full sensor width or correct sensor.pixels",
+            role.width_fix,
         )
-    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if image is None or image.ndim != 2 or image.shape != (height, width):
-        raise LinecalError(path, "PNG could not be decoded", "re-export the captures")
+        raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
     expected = np.uint8 if bit_depth == 8 else np.uint16
     if image.dtype != expected:
         raise LinecalError(
             path,
             f"decoded as {image.dtype}, expected {expected.__name__}",
-            "re-export the captures",
+            f"re-export {role.noun}",
         )
     return image
 
@@ -416,9 +494,35 @@ def read_turntable(path: str | Path, captures: int | None = None) -> dict[str, n
     return out
 
 
+@dataclass(frozen=True)
+class Mount:
+    """A session's `mount` block: sessions sharing `id` are one rig, calibrated jointly."""
+
+    id: str
+    axis_offset_mm: tuple[float, float] | None = None  # hand-measured prior [x, z]
+    axis_offset_sigma_mm: tuple[float, float] | None = None  # its 1-sigma [x, z]
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> Mount | None:
+        """From validated session.yaml contents; a scalar sigma applies to x and z."""
+        block = meta.get("mount")
+        if block is None:
+            return None
+        offset = block.get("axis_offset_mm")
+        if offset is None:
+            return cls(str(block["id"]))
+        sigma = block["axis_offset_sigma_mm"]
+        sigma_xz = (sigma, sigma) if isinstance(sigma, (int, float)) else sigma
+        return cls(
+            str(block["id"]),
+            (float(offset[0]), float(offset[1])),
+            (float(sigma_xz[0]), float(sigma_xz[1])),
+        )
+
+
 @dataclass
 class Session:
-    """One validated session: metadata, captures and turntable log, consistent."""
+    """One validated session: metadata, captures, turntable log and flat field, consistent."""
 
     path: str
     directory: Path
@@ -426,6 +530,8 @@ class Session:
     image: np.ndarray
     turntable: dict[str, np.ndarray]
     reference_row: dict[int, int] = field(default_factory=dict)
+    flat_field: FlatField | None = None  # from flat.png (+ dark.png) beside the captures
+    files: tuple[Path, ...] = ()  # session.yaml, captures.png, turntable.vnl as read
 
     @property
     def pixels(self) -> int:
@@ -455,23 +561,45 @@ class Session:
     def fx_guess_px(self) -> float:
         return self.meta["nominal_focal_length_mm"] * 1000.0 / self.pixel_pitch_um
 
+    @property
+    def mount(self) -> Mount | None:
+        return Mount.from_meta(self.meta)
+
     def input_files(self) -> list[Path]:
-        return [self.directory / n for n in ("session.yaml", "captures.png", "turntable.vnl")]
+        """Every file the session was read from: the three of format 1, then flat/dark."""
+        files = list(self.files) or [
+            self.directory / n for n in ("session.yaml", "captures.png", "turntable.vnl")
+        ]
+        return files + (list(self.flat_field.files) if self.flat_field is not None else [])
 
 
-def load_session(data_root: str | Path, rel: str) -> Session:
-    """Read and cross-check session.yaml, captures.png and turntable.vnl of one session."""
+OPTIONAL_FILES = ("flat.png", "dark.png", "truth.yaml")
+
+
+def load_session(data_root: str | Path, rel: str, flat_field: bool = True) -> Session:
+    """Read and cross-check every file of one session (flat.png and dark.png where present)."""
     check_session_path(rel, data_root)
     d = Path(data_root) / rel
-    for name in ("session.yaml", "captures.png", "turntable.vnl", "truth.yaml"):
+    for name in ("session.yaml", "captures.png", "turntable.vnl", *OPTIONAL_FILES):
         check_session_path(f"{rel}/{name}", data_root)  # no file may link out of the root
-    return load_session_files(d / "session.yaml", d / "captures.png", d / "turntable.vnl", rel)
+    return load_session_files(
+        d / "session.yaml", d / "captures.png", d / "turntable.vnl", rel, flat_field=flat_field
+    )
 
 
 def load_session_files(
-    session_yaml, captures_png, turntable_vnl, rel: str | None = None
+    session_yaml,
+    captures_png,
+    turntable_vnl,
+    rel: str | None = None,
+    flat_png=None,
+    dark_png=None,
+    flat_field: bool = True,
 ) -> Session:
-    """`load_session` from explicit file paths (how the stage scripts are called)."""
+    """`load_session` from explicit file paths (how the stage scripts are called).
+
+    flat_png / dark_png default to flat.png / dark.png beside captures_png when
+    those exist; flat_field=False ignores both (the uncorrected captures)."""
     meta = read_session_meta(session_yaml)
     image = read_captures(captures_png, meta["sensor"]["pixels"])
     turntable = read_turntable(turntable_vnl, captures=image.shape[0])
@@ -479,8 +607,67 @@ def load_session_files(
         int(s): int(turntable["row"][(turntable["stripe"] == s) & turntable["reference"]][0])
         for s in np.unique(turntable["stripe"])
     }
+    ff = None
+    if flat_field:
+        flat_png, dark_png = find_flat_files(captures_png, flat_png, dark_png)
+        if flat_png is not None:
+            ff = FlatField.from_files(flat_png, dark_png, meta["sensor"]["pixels"])
     directory = Path(session_yaml).parent
-    return Session(rel or directory.as_posix(), directory, meta, image, turntable, reference_row)
+    files = tuple(Path(f) for f in (session_yaml, captures_png, turntable_vnl))
+    return Session(
+        rel or directory.as_posix(), directory, meta, image, turntable, reference_row, ff, files
+    )
+
+
+def find_flat_files(captures_png, flat_png=None, dark_png=None) -> tuple[Path | None, Path | None]:
+    """(flat.png, dark.png) of a session: the given paths, else the files beside
+    captures.png that exist; a dark without a flat is refused."""
+    beside = Path(captures_png).parent
+    if flat_png is None and (beside / "flat.png").is_file():
+        flat_png = beside / "flat.png"
+    if dark_png is None and (beside / "dark.png").is_file():
+        dark_png = beside / "dark.png"
+    if dark_png is not None and flat_png is None:
+        raise LinecalError(
+            dark_png,
+            "dark.png without flat.png: a dark capture is only used to correct with a flat",
+            "add flat.png (a uniformly lit white target, same lens and exposure) or remove "
+            f"dark.png (see {DOCS})",
+        )
+    return (
+        None if flat_png is None else Path(flat_png),
+        None if dark_png is None else Path(dark_png),
+    )
+
+
+def group_mounts(metas: dict[str, dict], data_root: str | Path | None = None) -> dict:
+    """{mount id: sorted session paths} of the sessions (path -> validated meta) that
+    have a `mount`; refuses a mount whose sessions differ in lens, sensor or prior."""
+    groups: dict[str, list[str]] = {}
+    for rel in sorted(metas):
+        mount = Mount.from_meta(metas[rel])
+        if mount is not None:
+            groups.setdefault(mount.id, []).append(rel)
+    for mount_id, paths in groups.items():
+        first = metas[paths[0]]
+        for rel in paths[1:]:
+            problem = _mount_mismatch(first, metas[rel])
+            if problem:
+                where = Path(data_root) / rel if data_root is not None else Path(rel)
+                raise LinecalError(
+                    where / "session.yaml",
+                    f"mount {mount_id!r}: {problem} in {paths[0]}",
+                    "sessions of one mount share one lens and one mounting: give this "
+                    "session another mount id, or correct it",
+                )
+    return groups
+
+
+def _mount_mismatch(a: dict, b: dict) -> str | None:
+    for key, what in (("lens", "lens label"), ("sensor", "sensor"), ("mount", "mount prior")):
+        if a.get(key) != b.get(key):
+            return f"its {what} {b.get(key)!r} differs from {a.get(key)!r}"
+    return None
 
 
 # ------------------------------------------------------------- writing -----
@@ -513,17 +700,34 @@ def format_turntable(turntable: dict[str, np.ndarray], comments=()) -> str:
 
 
 def write_session(
-    directory: str | Path, meta: dict, image: np.ndarray, turntable: dict, truth: dict | None = None
+    directory: str | Path,
+    meta: dict,
+    image: np.ndarray,
+    turntable: dict,
+    truth: dict | None = None,
+    flat: np.ndarray | None = None,
+    dark: np.ndarray | None = None,
 ) -> list[Path]:
-    """Write a session directory in the contract's form; each file atomically."""
+    """Write a session directory in the contract's form; each file atomically.
+
+    flat.png / dark.png are written when given and removed when not (a stale
+    flat from an earlier run must not correct new captures)."""
     from linecal import fileio
 
     directory = Path(directory)
     validate_session_meta(meta, directory / "session.yaml")  # never write an invalid session
+    if dark is not None and flat is None:
+        raise ValueError("a dark capture needs a flat (dark.png without flat.png is refused)")
     paths = []
     png = directory / "captures.png"
     fileio.write_bytes_atomic(png, encode_png(image))
     paths.append(png)
+    for name, samples in (("flat.png", flat), ("dark.png", dark)):
+        if samples is None:
+            (directory / name).unlink(missing_ok=True)
+            continue
+        fileio.write_bytes_atomic(directory / name, encode_png(samples))
+        paths.append(directory / name)
     vnl = directory / "turntable.vnl"
     fileio.write_text_atomic(vnl, format_turntable(turntable, ["pan readings in degrees"]))
     paths.append(vnl)

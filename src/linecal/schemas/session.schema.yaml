@@ -1,10 +1,10 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
 $id: "linecal/session.schema.yaml"
-title: session.yaml (session data contract, format 1)
+title: session.yaml (session data contract, format 1, revision 2)
 description: >
   Metadata of one calibration session (one repeated calibration of one lens).
-  The reference is shared/spec/session-format.md; unknown keys are an error
-  except under `extra`.
+  The reference is docs/session-format.md; unknown keys are an error except
+  under `extra`. Revision 2 adds the optional `mount` block.
 type: object
 additionalProperties: false
 required: [format, lens, session, nominal_focal_length_mm, sensor, turntable, source]
@@ -69,7 +69,9 @@ properties:
         type: number
         exclusiveMinimum: 0
       layout_mm:
-        description: Edge positions of the stripe in mm from its centre, when known.
+        description: >
+          Edge positions of the stripe in mm from its centre, ascending, when the
+          board is known (every stripe printed with this layout).
         type: array
         items: {type: number}
   source:
@@ -80,6 +82,42 @@ properties:
     type: string
   notes:
     type: string
+  mount:
+    description: >
+      How the camera sits on the turntable (revision 2): sessions with the same
+      id share one lens and one mounting (not re-mounted in between) and are
+      calibrated jointly, as one rig.
+    type: object
+    additionalProperties: false
+    required: [id]
+    dependentRequired:
+      axis_offset_mm: [axis_offset_sigma_mm]
+      axis_offset_sigma_mm: [axis_offset_mm]
+    properties:
+      id:
+        description: >
+          Mount id: letters, digits, '.', '_' and '-' (not '.' or '..'); its results
+          go to results/mounts/<id>/.
+        type: string
+        pattern: "^(?!\\.\\.?$)[A-Za-z0-9._-]+$"
+      axis_offset_mm:
+        description: >
+          Hand-measured prior [x, z], mm: the projection centre in the turntable
+          head frame (z toward the board at pan 0, x along +u across it).
+        type: array
+        items: {type: number}
+        minItems: 2
+        maxItems: 2
+      axis_offset_sigma_mm:
+        description: >
+          1-sigma of axis_offset_mm, mm, > 0: one value for both coordinates or
+          [x, z].
+        oneOf:
+          - {type: number, exclusiveMinimum: 0}
+          - type: array
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 2
+            maxItems: 2
   extra:
     description: Free-form rig metadata.
     type: object
