@@ -66,3 +66,44 @@ simulation:
            k1: -0.05, k2: 0.0, distance_mm: 1500, sweep_stride_steps: 1}
     35mm: {label: 35mm, nominal_focal_length_mm: 35, fx_px: 10937.5, u0_px: 690.0,
            k1: 0.03, k2: 0.0, distance_mm: 2000, sweep_stride_steps: 1}
+    # Data contract revision 2. Mounts: sessions 1, 2 are mount <key>-m01 at 1 and
+    # 2 m, sessions 3, 4 mount -m02, ...; the projection centre 10 mm in front of
+    # the pan axis, unknown to the solvers (35mm-mount also states a hand-measured
+    # prior of 3 mm sigma); every stripe printed alike and stated (board.layout_mm).
+    16mm-mount: {label: 16mm-mount, nominal_focal_length_mm: 16, fx_px: 4211.4, u0_px: 985.6,
+                 k1: -0.0072, k2: 0.0804, distance_mm: 1000, sweep_stride_steps: 2,
+                 mount: {distances_mm: [1000, 2000], axis_offset_mm: [0.0, 10.0]},
+                 board: {same_layout: true}}
+    35mm-mount: {label: 35mm-mount, nominal_focal_length_mm: 35, fx_px: 10937.5, u0_px: 690.0,
+                 k1: 0.03, k2: 0.0, distance_mm: 1000, sweep_stride_steps: 1,
+                 mount: {distances_mm: [1000, 2000], axis_offset_mm: [0.0, 10.0],
+                         prior_sigma_mm: 3.0},
+                 board: {same_layout: true}}
+    # Flat-field: the default camera with a 2 % PRNU and a dark offset of 100 e-,
+    # with 64 rows of flat.png and of dark.png per session.
+    08mm-flat: {label: 8mm-flat, nominal_focal_length_mm: 8, fx_px: 2107.8, u0_px: 838.6,
+                k1: -0.1004, k2: 0.5905, distance_mm: 700, sweep_stride_steps: 4,
+                imaging: {prnu_pct: 2.0, dark_offset_e: 100.0},
+                flat_field: {flat_rows: 64, dark_rows: 64}}
+    16mm-flat: {label: 16mm-flat, nominal_focal_length_mm: 16, fx_px: 4211.4, u0_px: 985.6,
+                k1: -0.0072, k2: 0.0804, distance_mm: 1000, sweep_stride_steps: 2,
+                imaging: {prnu_pct: 2.0, dark_offset_e: 100.0},
+                flat_field: {flat_rows: 64, dark_rows: 64}}
+    # Sensor presets (issue 15), each its own camera: beta = pitch / focal length
+    # against the turntable step alpha = 0.0129 deg (Section 3.3): 2k 16 mm 1.94 alpha,
+    # 4k 25 mm 1.24, 8k 12 mm 1.30, 16k 14 mm 1.11. The wide lenses fall off as
+    # cos^2 (a retrofocus design), and their lamps light a wider board.
+    2k-16mm: {label: 2k-16mm, nominal_focal_length_mm: 16, fx_px: 2285.7, u0_px: 1036.0,
+              k1: -0.05, k2: 0.02, distance_mm: 800, sweep_stride_steps: 4,
+              sensor: {pixels: 2048, pixel_pitch_um: 7.0, camera: 2k7um}}
+    4k-25mm: {label: 4k-25mm, nominal_focal_length_mm: 25, fx_px: 3571.4, u0_px: 2062.0,
+              k1: -0.03, k2: 0.0, distance_mm: 1000, sweep_stride_steps: 4,
+              sensor: {pixels: 4096, pixel_pitch_um: 7.0, camera: 4k7um}}
+    8k-12mm: {label: 8k-12mm, nominal_focal_length_mm: 12, fx_px: 3428.6, u0_px: 4110.0,
+              k1: -0.02, k2: 0.0, distance_mm: 800, sweep_stride_steps: 4,
+              sensor: {pixels: 8192, pixel_pitch_um: 3.5, camera: 8k3.5um},
+              imaging: {vignetting_power: 2.0, illumination_scale_mm: 1500.0}}
+    16k-14mm: {label: 16k-14mm, nominal_focal_length_mm: 14, fx_px: 4000.0, u0_px: 8205.0,
+               k1: -0.01, k2: 0.0, distance_mm: 800, sweep_stride_steps: 3,
+               sensor: {pixels: 16384, pixel_pitch_um: 3.5, camera: 16k3.5um},
+               imaging: {vignetting_power: 2.0, illumination_scale_mm: 1500.0}}

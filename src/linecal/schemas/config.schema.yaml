@@ -3,6 +3,27 @@ $id: "linecal/config.schema.yaml"
 title: linecal workflow configuration (config/config.yaml)
 description: Every key, its type, its default and what it does.
 type: object
+$defs:
+  flat_field:
+    type: object
+    additionalProperties: false
+    description: >
+      Flat and dark captures written as flat.png / dark.png (session format revision 2),
+      made when flat_rows > 0.
+    properties:
+      flat_rows:
+        type: integer
+        minimum: 0
+        description: Captures of a uniformly lit white target through the same lens (0 = no flat.png).
+      dark_rows:
+        type: integer
+        minimum: 0
+        description: Captures with the lens capped (0 = no dark.png); needs flat_rows > 0.
+      white_level:
+        type: number
+        exclusiveMinimum: 0
+        maximum: 1
+        description: The white target at the image centre, fraction of full scale; default 0.7.
 additionalProperties: false
 properties:
   data_dir:
@@ -195,10 +216,70 @@ properties:
             geometry: {type: object, description: Overrides of simulation.geometry for this lens.}
             turntable: {type: object, description: Overrides of simulation.turntable for this lens.}
             imaging: {type: object, description: Overrides of simulation.imaging for this lens.}
+            board: {type: object, description: Overrides of simulation.board for this lens.}
+            flat_field:
+              $ref: "#/$defs/flat_field"
+              description: Overrides of simulation.flat_field for this lens.
+            sensor:
+              type: object
+              additionalProperties: false
+              required: [pixels, pixel_pitch_um]
+              description: >
+                This lens on another camera than simulation.sensor, with its own fixed
+                pattern (PRNU, seeded by camera_seed and the camera's name): entries
+                naming the same camera share it.
+              properties:
+                pixels: {type: integer, minimum: 16, maximum: 65536, description: Samples per capture.}
+                pixel_pitch_um: {type: number, exclusiveMinimum: 0}
+                camera:
+                  type: string
+                  pattern: "^[A-Za-z0-9._-]+$"
+                  description: Camera name; default "<pixels>px-<pitch>um".
+            mount:
+              type: object
+              additionalProperties: false
+              required: [distances_mm]
+              description: >
+                Sessions of one mounting at several board distances (session.yaml
+                mount.id "<lens key>-mNN"): sessions_per_mount consecutive session
+                numbers form one mount, the distance cycling through distances_mm.
+              properties:
+                distances_mm:
+                  type: array
+                  items: {type: number, exclusiveMinimum: 0}
+                  minItems: 1
+                  description: Pan axis to board of the mount's sessions, in turn (replaces distance_mm).
+                sessions_per_mount:
+                  type: integer
+                  minimum: 1
+                  description: Sessions per mount; default one per distance.
+                axis_offset_mm:
+                  type: array
+                  items: {type: number}
+                  minItems: 2
+                  maxItems: 2
+                  description: >
+                    True projection centre [x, z] in the pan head frame, mm (unknown to
+                    the solvers); default simulation.geometry.axis_offset_mm.
+                prior_sigma_mm:
+                  description: >
+                    Write a hand-measured prior into session.yaml: the truth plus a draw
+                    of this 1-sigma (one per mount), mm, one value or [x, z]; default none.
+                  oneOf:
+                    - {type: number, exclusiveMinimum: 0}
+                    - type: array
+                      items: {type: number, exclusiveMinimum: 0}
+                      minItems: 2
+                      maxItems: 2
       camera_seed:
         type: integer
-        description: Seed of the camera's fixed pattern (PRNU), shared by all lenses.
+        description: >
+          Seed of the default camera's fixed pattern (PRNU), shared by every lens on
+          simulation.sensor; a catalog entry's sensor is its own camera.
         default: 3
+      flat_field:
+        $ref: "#/$defs/flat_field"
+        description: Flat and dark captures of every synthetic session (default none).
       sensor:
         type: object
         default: {}
@@ -245,6 +326,11 @@ properties:
             items: {type: number, exclusiveMinimum: 0}
             minItems: 1
             default: [10.0, 20.0, 30.0]
+          same_layout:
+            type: boolean
+            description: >
+              Print every stripe with one layout (sized for the entry's farthest distance)
+              and state it in session.yaml as board.layout_mm; default false.
       geometry:
         type: object
         default: {}
@@ -279,3 +365,7 @@ properties:
           read_noise_e: {type: number, minimum: 0, default: 3.0}
           adc_bits: {type: integer, minimum: 1, maximum: 16, default: 8}
           png_bits: {type: integer, enum: [8, 16], default: 8}
+          dark_offset_e:
+            type: number
+            minimum: 0
+            description: Fixed dark offset of every sample (captures, flat, dark), electrons; default 0.
