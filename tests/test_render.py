@@ -2,14 +2,24 @@
 (200 sub-samples per pixel, Gaussian blur by numerical convolution, box
 integration by averaging) to < 1e-5 of full scale, with no blur too; edges
 outside the sensor have no effect; `expose` stores ADC codes MSB-aligned with
-the expected shot noise, and `to_linear` maps the PNG maximum to 1.0.
+the expected shot noise, and `to_linear` maps the PNG maximum to 1.0; the shot
+noise and then the read noise drawn block by block of rows give the very
+samples of one `expose` call (how the simulator renders 16k-pixel sweeps); a
+dark offset raises every sample by its level without adding shot noise.
 """
 
 import numpy as np
 import pytest
 from scipy.signal import fftconvolve
 
-from linecal.render import expose, pixel_step, render_stripe, to_linear
+from linecal.render import (
+    expose,
+    photo_electrons,
+    pixel_step,
+    read_out,
+    render_stripe,
+    to_linear,
+)
 
 
 def brute_force(edges, reflectance, gain, sigma, pixels, sub=200, pad=12):
@@ -78,3 +88,26 @@ def test_expose_prnu_and_deterministic():
     b = expose(np.full((3, 64), 0.5), np.random.default_rng(3), 1e4, 3, 10, 16, prnu=prnu)
     assert np.array_equal(a, b)
     assert to_linear(a)[:, -8:].mean() > to_linear(a)[:, :8].mean() + 0.05
+
+
+@pytest.mark.parametrize("block_rows", [1, 7, 50])
+def test_expose_in_blocks_draws_the_same_samples(block_rows):
+    rng_signal = np.random.default_rng(4)
+    signal = rng_signal.uniform(0.0, 0.9, (50, 96))
+    prnu = 1 + rng_signal.normal(0, 0.02, 96)
+    whole = expose(signal, np.random.default_rng(5), 1e4, 3.0, 12, 16, prnu=prnu)
+    rng = np.random.default_rng(5)
+    blocks = [slice(r, r + block_rows) for r in range(0, 50, block_rows)]
+    electrons = np.concatenate([photo_electrons(signal[b], rng, 1e4, prnu) for b in blocks])
+    parts = [read_out(electrons[b], rng, 1e4, 3.0, 12, 16) for b in blocks]
+    assert np.array_equal(np.concatenate(parts), whole)
+
+
+def test_dark_offset_is_a_level_without_shot_noise():
+    rng = np.random.default_rng(6)
+    dark = to_linear(expose(np.zeros((400, 500)), rng, 1e4, 3.0, 12, 16, bias_e=100.0))
+    assert dark.mean() == pytest.approx(0.01, abs=2e-4)  # 100 e- of a 10000 e- full well
+    # read noise and quantisation only; shot noise of 100 e- would give 1e-3
+    assert dark.std() == pytest.approx(np.sqrt(9 + 10000**2 / 4095**2 / 12) / 1e4, rel=0.1)
+    no_offset = expose(np.zeros((1, 8)), rng, 1e4, 0.0, 12, 16)
+    assert np.all(no_offset == 0)

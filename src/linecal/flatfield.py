@@ -34,7 +34,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from linecal.errors import LinecalError
 
-SATURATED_FRACTION = 0.001  # flat samples at full scale allowed (hot pixels)
+SATURATION_LEVEL = 0.99  # samples at or above this fraction of full scale are saturated
+SATURATED_FRACTION = 0.001  # saturated flat samples allowed (hot pixels)
 MIN_FLAT_LEVEL = 0.05  # median of flat - dark, full scale
 MAX_DARK_RATIO = 0.5  # median dark over median flat: above it, not a dark capture
 SHADING_SIGMA_FRACTION = 1 / 50  # smoothing of the shading profile, x pixels (at least 8 px)
@@ -80,13 +81,13 @@ class FlatField:
     def from_samples(cls, flat, dark=None, flat_path=None, dark_path=None) -> FlatField:
         """From PNG samples (rows, pixels) uint8/uint16 of the flat and (optionally) the dark."""
         flat_level = _row_mean(flat)
-        full = np.iinfo(flat.dtype).max
-        at_full = np.count_nonzero(flat == full)
+        clipped = flat >= SATURATION_LEVEL * np.iinfo(flat.dtype).max
+        at_full = np.count_nonzero(clipped)
         if at_full > SATURATED_FRACTION * flat.size:
             raise LinecalError(
                 flat_path,
                 f"saturated: {100 * at_full / flat.size:.2g} % of its samples are at full "
-                f"scale ({np.count_nonzero(np.any(flat == full, axis=0))} pixels reach it)",
+                f"scale ({np.count_nonzero(np.any(clipped, axis=0))} pixels reach it)",
                 "dim the light on the white target until its brightest pixels stay below "
                 "full scale (about 70-80 %); keep the lens, focus and exposure of the captures",
             )
@@ -105,8 +106,7 @@ class FlatField:
             )
         if dark is not None and np.any(signal <= 0):
             _refuse_dark_above_flat(signal, flat_level, dark_level, dark_path)
-        sigma = max(8.0, SHADING_SIGMA_FRACTION * signal.size)
-        shading = gaussian_filter1d(signal, sigma, mode="nearest")
+        shading = smooth_shading(signal)
         variation = _check_looks_flat(signal / shading - 1.0, flat_path)
         scale = float(shading.max())
         files = tuple(Path(p) for p in (flat_path, dark_path) if p is not None)
@@ -145,6 +145,15 @@ class FlatField:
             "shading_min": self.shading_min,
             "gain_range": [float(self.gain.min()), float(self.gain.max())],
         }
+
+
+def smooth_shading(signal: np.ndarray) -> np.ndarray:
+    """The lens shading of a flat profile: a Gaussian of pixels / 50 px (at least 8),
+    the ends extended by odd reflection so that a slope there is kept, not flattened."""
+    sigma = max(8.0, SHADING_SIGMA_FRACTION * signal.size)
+    pad = min(int(4 * sigma), signal.size - 1)
+    padded = np.pad(signal, pad, mode="reflect", reflect_type="odd")
+    return gaussian_filter1d(padded, sigma, mode="nearest")[pad : pad + signal.size]
 
 
 def _row_mean(samples: np.ndarray) -> np.ndarray:
