@@ -57,7 +57,8 @@ def fit_edge(row, e0, half=6):
 
 
 def edge_shift_rms(image, edges_px):
-    return float(np.sqrt(np.mean([(fit_edge(r, e) - e) ** 2 for r, e in zip(image, edges_px, strict=True)])))
+    shifts = [fit_edge(r, e) - e for r, e in zip(image, edges_px, strict=True)]
+    return float(np.sqrt(np.mean(np.square(shifts))))
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,10 @@
-"""The session reader enforces the data contract (shared/spec/session-format.md).
+"""The session reader enforces the data contract (docs/session-format.md, revision 2).
 
 A valid hand-made session loads with every field in place; each class of
 malformed input is refused with a LinecalError that names the offending file,
-says what is wrong and how to fix it.
+says what is wrong and how to fix it. Revision 2: a session with a `mount`
+block (with or without a prior) or with flat.png / dark.png loads, lists every
+file it was read from, and a format-1 session loads exactly as before.
 """
 
 from __future__ import annotations
@@ -218,3 +220,112 @@ def test_yaml_not_a_mapping(good, text):
 def test_python_tags_are_not_executed(good):
     (good / "session.yaml").write_text("!!python/object/apply:os.system ['echo hi']\n")
     expect_error(good, "session.yaml", "not valid YAML")
+
+
+# ---------------------------------------------------------- revision 2 -----
+
+
+def test_mount_block(good):
+    assert load(good).mount is None
+    write_meta(good, lambda m: m.update(mount={"id": "rigA-2026.12"}))
+    assert load(good).mount == session.Mount("rigA-2026.12")
+    prior = {"id": "rigA", "axis_offset_mm": [0.5, 12], "axis_offset_sigma_mm": 3}
+    write_meta(good, lambda m: m.update(mount=prior))
+    assert load(good).mount == session.Mount("rigA", (0.5, 12.0), (3.0, 3.0))
+    write_meta(good, lambda m: m["mount"].update(axis_offset_sigma_mm=[1, 4.5]))
+    assert load(good).mount.axis_offset_sigma_mm == (1.0, 4.5)
+
+
+@pytest.mark.parametrize(
+    "mount, fragments",
+    [
+        ({"id": "rigA", "axis_offset_mm": [0, 12]}, ["axis_offset_mm is given without"]),
+        ({"id": "rigA", "axis_offset_sigma_mm": 2}, ["axis_offset_sigma_mm is given without"]),
+        ({"id": "rig A"}, ["mount.id", "letters, digits"]),
+        ({"id": ".."}, ["mount.id"]),
+        ({"axis_offset_mm": [0, 1], "axis_offset_sigma_mm": 1}, ["'id' is a required"]),
+        ({"id": "r", "axis_offset_mm": [0], "axis_offset_sigma_mm": 1}, ["axis_offset_mm"]),
+        ({"id": "r", "axis_offset_mm": [0, 1], "axis_offset_sigma_mm": 0}, ["sigma", "> 0"]),
+        ({"id": "r", "axis_offset_mm": [0, 1], "axis_offset_sigma_mm": [1, 2, 3]}, ["sigma"]),
+        ({"id": "r", "offset": 1}, ["unknown key(s) offset in mount"]),
+        ({"id": "r", "axis_offset_mm": [0, ".inf"], "axis_offset_sigma_mm": 1}, ["not a finite"]),
+    ],
+)
+def test_bad_mount_block(good, mount, fragments):
+    text = yaml.safe_dump({"mount": mount}).replace("'.inf'", ".inf")
+    (good / "session.yaml").write_text((good / "session.yaml").read_text() + text)
+    expect_error(good, "session.yaml", *fragments)
+
+
+def flat_rows(level=180, rows=4, width=PIXELS):
+    return np.full((rows, width), level, np.uint8)
+
+
+def test_flat_and_dark_load_and_are_inputs(good):
+    (good / "flat.png").write_bytes(session.encode_png(flat_rows()))
+    s = load(good)
+    assert s.flat_field is not None and s.flat_field.dark_rows == 0
+    assert [p.name for p in s.input_files()] == [
+        "session.yaml", "captures.png", "turntable.vnl", "flat.png"
+    ]  # fmt: skip
+    (good / "dark.png").write_bytes(session.encode_png(flat_rows(level=5)))
+    s = load(good)
+    assert s.flat_field.dark_rows == 4
+    assert [p.name for p in s.input_files()][-2:] == ["flat.png", "dark.png"]
+    assert np.allclose(s.flat_field.correct(np.full(PIXELS, 5 / 255)), 0.0)
+    assert (
+        session.load_session_files(
+            good / "session.yaml", good / "captures.png", good / "turntable.vnl", flat_field=False
+        ).flat_field
+        is None
+    )
+
+
+def test_format_1_session_is_read_as_before(good):
+    s = load(good)
+    assert s.flat_field is None and s.mount is None
+    assert s.input_files() == [good / n for n in ("session.yaml", "captures.png", "turntable.vnl")]
+
+
+def test_flat_of_the_wrong_width_named(good):
+    (good / "flat.png").write_bytes(session.encode_png(flat_rows(width=PIXELS + 2)))
+    msg = expect_error(good, "flat.png", "width is 66 px", "sensor.pixels: 64")
+    assert "flat" in msg.split("Fix:")[1]
+
+
+def test_dark_without_flat_refused(good):
+    (good / "dark.png").write_bytes(session.encode_png(flat_rows(level=5)))
+    expect_error(good, "dark.png", "dark.png without flat.png")
+
+
+def test_flat_may_not_link_out_of_the_data_root(tmp_path, good):
+    outside = tmp_path / "flat.png"
+    outside.write_bytes(session.encode_png(flat_rows()))
+    os.symlink(outside, good / "flat.png")
+    with pytest.raises(LinecalError, match="outside the data root"):
+        session.load_session(tmp_path / "data", "lensA/s01")
+
+
+def test_group_mounts(tmp_path):
+    root = tmp_path / "data"
+    metas = {}
+    for name, mount in (("s01", "m1"), ("s02", "m1"), ("s03", None), ("s04", "m2")):
+        make_session(root / "lensA" / name)
+        if mount:
+            write_meta(root / "lensA" / name, lambda m, i=mount: m.update(mount={"id": i}))
+        metas[f"lensA/{name}"] = session.read_session_meta(root / "lensA" / name / "session.yaml")
+    assert session.group_mounts(metas) == {"m1": ["lensA/s01", "lensA/s02"], "m2": ["lensA/s04"]}
+    metas["lensA/s02"]["lens"] = "8mm"
+    with pytest.raises(LinecalError, match="mount 'm1': its lens label '8mm' differs") as e:
+        session.group_mounts(metas, root)
+    assert e.value.path.endswith("lensA/s02/session.yaml")
+
+
+def test_write_session_writes_and_clears_flat_and_dark(tmp_path, good):
+    s = load(good)
+    out = tmp_path / "copy"
+    session.write_session(out, s.meta, s.image, s.turntable, flat=flat_rows(), dark=flat_rows(5))
+    assert load(out).flat_field.dark_rows == 4
+    session.write_session(out, s.meta, s.image, s.turntable)
+    assert not (out / "flat.png").exists() and not (out / "dark.png").exists()
+    assert load(out).flat_field is None

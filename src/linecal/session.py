@@ -174,8 +174,10 @@ def _schema_error(e: jsonschema.ValidationError, path) -> LinecalError:
             f"{where}: {key} is given without {', '.join(missing)}",
             f"add {', '.join(missing)} or leave {key} out (see {DOCS})",
         )
-    described = e.schema.get("description", "").strip()
+    described = " ".join(e.schema.get("description", "").split()).rstrip(".")
     fix = f"correct the value: {described}" if described else "correct the value"
+    if e.validator in ("pattern", "oneOf", "anyOf"):  # jsonschema's words are a regex or vague
+        return LinecalError(path, f"{where}: {e.instance!r} is not allowed", f"{fix} (see {DOCS})")
     return LinecalError(path, f"{where}: {e.message}", f"{fix} (see {DOCS})")
 
 

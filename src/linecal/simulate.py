@@ -43,7 +43,7 @@ its `camera` key (default "<pixels>px-<pitch>um"), its PRNU from (camera_seed,
 name): all entries of one camera share one pattern, as a real camera does.
 
 Mounts: a catalog entry with `mount: {distances_mm: [...]}` makes every group
-of `sessions` consecutive session numbers (default: one per distance) one
+of `sessions_per_mount` consecutive session numbers (default: one per distance) one
 mounting of the camera on the turntable, `mount.id` "<lens key>-mNN", the
 board distance cycling through `distances_mm` within the group, the projection
 centre at `mount.axis_offset_mm`; `prior_sigma_mm` adds a hand-measured prior
@@ -556,7 +556,7 @@ def _session_truth(spec: dict, lens: _Lens, distance_mm, stripes, tt_phase) -> d
     if mount:
         truth["mount"] = {
             "id": mount["id"],
-            "sessions": mount["sessions"],
+            "sessions_per_mount": mount["sessions_per_mount"],
             "distances_mm": mount["distances_mm"],
             "distance_mm": float(spec["geometry"]["distance_mm"]),
             "axis_offset_mm": truth["geometry"]["axis_offset_mm"],
@@ -593,16 +593,16 @@ def _camera(simulation: dict, entry: dict):
 def _mount(simulation: dict, lens_key: str, mount: dict, index: int) -> dict:
     """Which mount session `index` belongs to, its board distance and its prior error.
 
-    Sessions 1..n are mount 1, n+1..2n mount 2, ... (n = `sessions`, default one
+    Sessions 1..n are mount 1, n+1..2n mount 2, ... (n = `sessions_per_mount`, default one
     per distance); within a mount the distance cycles through `distances_mm`.
     The prior error (hand measurement minus truth) is drawn once per mount."""
     distances = [float(d) for d in mount["distances_mm"]]
-    per_mount = int(mount.get("sessions", len(distances)))
+    per_mount = int(mount.get("sessions_per_mount", len(distances)))
     number = (index - 1) // per_mount + 1
     out = {
         "id": f"{lens_key}-m{number:02d}",
         "number": number,
-        "sessions": per_mount,
+        "sessions_per_mount": per_mount,
         "distances_mm": distances,
         "distance_mm": distances[((index - 1) % per_mount) % len(distances)],
     }
