@@ -188,12 +188,29 @@ def test_dark_that_is_not_dark(tmp_path):
     assert e.path.endswith("dark.png") and "not dark" in e.problem
 
 
-def test_dark_as_bright_as_the_flat_at_a_pixel(tmp_path):
+def test_dark_as_bright_as_the_flat_at_many_pixels(tmp_path):
     flat = good_flat()
     dark = np.full_like(flat, 40 * 16)
-    dark[:, 37] = flat[:, 37].max()
+    dark[:, 37:47] = flat[:, 37:47].max()  # 5 % of the pixels
     e = refused(tmp_path, flat, dark)
-    assert e.path.endswith("dark.png") and "at 1 of 200 pixels (first at u = 37" in e.problem
+    assert e.path.endswith("dark.png") and "at 10 of 200 pixels (first at u = 37" in e.problem
+
+
+def test_flat_with_a_hole_is_refused(tmp_path):
+    flat = good_flat()
+    flat[:, 150:160] = 16  # a dark blot over 5 % of the view
+    e = refused(tmp_path, flat)
+    assert e.path.endswith("flat.png") and "dark at 10 of 200 pixels" in e.problem
+
+
+def test_a_dead_pixel_is_corrected_for_shading_only():
+    prnu, shading = camera()
+    flat = flat_samples(prnu, shading)
+    flat[:, 120] = 0  # dead in the flat (and in every capture)
+    ff = FlatField.from_samples(flat)
+    assert ff.dead_pixels == (120,)
+    assert np.all(np.isfinite(ff.gain))
+    assert ff.gain[120] == pytest.approx(ff.scale / (0.7 * shading[120]), rel=0.05)
 
 
 def test_the_striped_board_is_not_a_flat(tmp_path):

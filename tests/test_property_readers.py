@@ -1,5 +1,8 @@
 """Property: any bytes given to the session readers give a result or a LinecalError.
 
+Also: any flat / dark samples give a FlatField whose gain is finite and
+positive, or a LinecalError.
+
 Raw bytes rarely get past the first check, so most examples are built from
 near-valid pieces (a legend, records, YAML keys) with awkward values mixed in.
 
@@ -19,6 +22,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from linecal import LinecalError, session, vnlog
+from linecal.flatfield import FlatField
 
 SETTINGS = settings(
     max_examples=200,
@@ -81,6 +85,7 @@ GOOD_META = {
     "source": "synthetic",
     "captured": "2017-03-01",
     "notes": "",
+    "mount": {"id": "rigA", "axis_offset_mm": [0.0, 12.0], "axis_offset_sigma_mm": 3.0},
     "extra": {},
 }
 SCALARS = st.one_of(
@@ -103,6 +108,7 @@ KEYS = st.sampled_from(
     [
         *("format", "lens", "sensor", "pixels", "pixel_pitch_um", "image_center_px"),
         *("turntable", "step_deg", "board", "layout_mm", "source", "captured", "extra"),
+        *("mount", "id", "axis_offset_mm", "axis_offset_sigma_mm"),
         *("typo", 1, None, True),
     ]
 )
@@ -121,7 +127,7 @@ def session_yaml_bytes(draw):
         return (opener * depth + "1" + closer * draw(st.integers(0, depth))).encode()
     meta = {k: (dict(v) if isinstance(v, dict) else v) for k, v in GOOD_META.items()}
     for _ in range(draw(st.integers(1, 4))):
-        where = draw(st.sampled_from([None, "sensor", "turntable", "board", "extra"]))
+        where = draw(st.sampled_from([None, "sensor", "turntable", "board", "mount", "extra"]))
         target = meta if where is None or not isinstance(meta.get(where), dict) else meta[where]
         key = draw(KEYS)
         if draw(st.booleans()) and target:
@@ -179,6 +185,40 @@ def test_read_session_meta_gives_a_mapping_or_a_linecal_error(data):
         return
     assert isinstance(meta, dict) and meta["format"] == 1
     assert 0 <= meta["sensor"]["image_center_px"] <= meta["sensor"]["pixels"] - 1
+    mount = session.Mount.from_meta(meta)
+    if mount is not None and mount.axis_offset_mm is not None:
+        assert all(np.isfinite(mount.axis_offset_mm)) and min(mount.axis_offset_sigma_mm) > 0
+
+
+def samples(shape_rows):
+    """uint8 samples: levels with a pattern (flat-like, striped, noisy) or raw draws."""
+    pattern = st.sampled_from(["flat", "steps", "noise", "raw"])
+    return st.tuples(pattern, st.integers(0, 255), st.integers(1, shape_rows), st.integers(0, 9))
+
+
+def make_samples(kind, level, rows, seed, pixels=48):
+    rng = np.random.default_rng(seed)
+    base = np.full((rows, pixels), float(level))
+    if kind == "steps":
+        base *= np.where(np.arange(pixels) // 6 % 2, 1.0, 0.1)
+    if kind == "noise":
+        base *= 1 + rng.normal(0, 0.2, (rows, pixels))
+    if kind == "raw":
+        base = rng.integers(0, 256, (rows, pixels))
+    return np.clip(np.rint(base), 0, 255).astype(np.uint8)
+
+
+@SETTINGS
+@given(samples(4), st.one_of(st.none(), samples(4)))
+def test_flat_field_gives_a_correction_or_a_linecal_error(flat, dark):
+    try:
+        ff = FlatField.from_samples(
+            make_samples(*flat), None if dark is None else make_samples(*dark)
+        )
+    except LinecalError:
+        return
+    assert np.all(np.isfinite(ff.gain)) and np.all(ff.gain > 0)
+    assert np.all(np.isfinite(ff.correct(np.full(48, 0.5))))
 
 
 # ------------------------------- examples the property tests found, pinned -----

@@ -19,9 +19,12 @@ saturation and contrast thresholds (in full scale) keep their meaning.
 
 A flat that cannot serve is refused with a LinecalError naming the file: one
 with samples at full scale (saturated), one too dark to divide by (black), a
-dark brighter than the flat, and one that does not look like a flat: strong
-step edges (the striped board in view) or a pixel-to-pixel variation far
-beyond PRNU and lens shading.
+dark brighter than the flat, more than 2 % of the pixels dead (below 10 % of
+the shading around them, or the dark as bright as the flat there), and one
+that does not look like a flat: strong step edges (the striped board in view)
+or a pixel-to-pixel variation far beyond PRNU and lens shading. A few dead
+pixels are corrected for the lens shading only (`dead_pixels`): dividing by
+their near-zero flat would blow up their noise.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ MAX_DARK_RATIO = 0.5  # median dark over median flat: above it, not a dark captu
 SHADING_SIGMA_FRACTION = 1 / 50  # smoothing of the shading profile, x pixels (at least 8 px)
 STEP_DEVIATION = 0.25  # |flat / shading - 1| above this is structure, not shading
 MAX_STEP_FRACTION = 0.02  # of the pixels
+DEAD_FRACTION = 0.1  # a pixel whose flat - dark is below this x its shading is dead
 MAX_PIXEL_VARIATION = 0.05  # robust 1-sigma of flat / shading - 1 (PRNU is ~0.5-2 %)
 
 _FLAT_FIX = (
@@ -60,6 +64,7 @@ class FlatField:
     dark_rows: int  # 0 without dark.png
     pixel_variation: float  # robust 1-sigma of (flat - dark) / shading - 1 (PRNU + noise)
     shading_min: float  # lowest of the smoothed shading over its peak
+    dead_pixels: tuple[int, ...] = ()  # corrected for shading only (no gain of their own)
     files: tuple[Path, ...] = ()  # flat.png[, dark.png]
 
     @property
@@ -104,20 +109,26 @@ class FlatField:
                 f"{MIN_FLAT_LEVEL}",
                 "uncap the lens and light the white target evenly; aim for 50-80 % of full scale",
             )
-        if dark is not None and np.any(signal <= 0):
-            _refuse_dark_above_flat(signal, flat_level, dark_level, dark_path)
         shading = smooth_shading(signal)
-        variation = _check_looks_flat(signal / shading - 1.0, flat_path)
+        dead = (signal <= 0) | (signal < DEAD_FRACTION * shading)
+        if np.mean(dead) > MAX_STEP_FRACTION or np.any(shading[dead] <= 0):
+            _refuse_dead_pixels(
+                dead, flat_level, dark_level, flat_path, dark_path, dark is not None
+            )
+        if np.any(dead):  # the shading without the dead pixels pulling it down
+            shading = smooth_shading(np.where(dead, shading, signal))
+        variation = _check_looks_flat(signal[~dead] / shading[~dead] - 1.0, flat_path)
         scale = float(shading.max())
         files = tuple(Path(p) for p in (flat_path, dark_path) if p is not None)
         return cls(
-            gain=(scale / signal).astype(np.float32),
+            gain=(scale / np.where(dead, shading, signal)).astype(np.float32),
             dark=dark_level.astype(np.float32),
             scale=scale,
             flat_rows=int(flat.shape[0]),
             dark_rows=0 if dark is None else int(dark.shape[0]),
             pixel_variation=variation,
             shading_min=float(shading.min() / scale),
+            dead_pixels=tuple(int(j) for j in np.flatnonzero(dead)),
             files=files,
         )
 
@@ -136,6 +147,7 @@ class FlatField:
     def summary(self) -> dict:
         """What the correction is, in plain values (for provenance and logs)."""
         return {
+            "dead_pixels": list(self.dead_pixels),
             "files": [p.name for p in self.files],
             "flat_rows": self.flat_rows,
             "dark_rows": self.dark_rows,
@@ -182,15 +194,25 @@ def _check_dark(flat_level, dark_level, flat_path, dark_path) -> None:
     )
 
 
-def _refuse_dark_above_flat(signal, flat_level, dark_level, dark_path) -> None:
-    bad = np.flatnonzero(signal <= 0)
+def _refuse_dead_pixels(dead, flat_level, dark_level, flat_path, dark_path, has_dark) -> None:
+    """Too many pixels to correct: the dark as bright as the flat there, or the flat dark."""
+    bad = np.flatnonzero(dead)
     j = int(bad[0])
+    above = np.flatnonzero(dark_level[bad] >= flat_level[bad]) if has_dark else []
+    if len(above):
+        k = int(bad[above[0]])
+        raise LinecalError(
+            dark_path,
+            f"as bright as the flat or brighter at {len(above)} of {dead.size} pixels (first "
+            f"at u = {k}: dark {dark_level[k]:.3f}, flat {flat_level[k]:.3f} of full scale)",
+            "capture both at the exposure of the captures: flat.png of the lit white "
+            "target, dark.png with the lens capped",
+        )
     raise LinecalError(
-        dark_path,
-        f"as bright as the flat or brighter at {bad.size} of {signal.size} pixels (first at "
-        f"u = {j}: dark {dark_level[j]:.3f}, flat {flat_level[j]:.3f} of full scale)",
-        "capture both at the exposure of the captures: flat.png of the lit white target, "
-        "dark.png with the lens capped (a pixel dead in the flat cannot be corrected)",
+        flat_path,
+        f"dark at {bad.size} of {dead.size} pixels (below {DEAD_FRACTION:.0%} of the shading "
+        f"around them; first at u = {j}, {flat_level[j] - dark_level[j]:.3f} of full scale)",
+        "clean the white target and the lens, and make the target fill the whole view",
     )
 
 
