@@ -89,10 +89,13 @@ simulation:
                 k1: -0.0072, k2: 0.0804, distance_mm: 1000, sweep_stride_steps: 2,
                 imaging: {prnu_pct: 2.0, dark_offset_e: 100.0},
                 flat_field: {flat_rows: 64, dark_rows: 64}}
-    # Sensor presets (issue 15), each its own camera: beta = pitch / focal length
-    # against the turntable step alpha = 0.0129 deg (Section 3.3): 2k 16 mm 1.94 alpha,
-    # 4k 25 mm 1.24, 8k 12 mm 1.30, 16k 14 mm 1.11. The wide lenses fall off as
-    # cos^2 (a retrofocus design), and their lamps light a wider board.
+    # Sensor presets (issue 15), each its own camera. beta = pitch / focal length
+    # against the turntable step alpha = 0.0129 deg (Section 3.3), like the paper's
+    # lenses from well inside the range to beyond it: 2k 16 mm 1.94 alpha, 4k 25 mm
+    # 1.24, 8k 12 mm 1.30 (at the limit in field of view per pixel, 0.95), 16k
+    # 35 mm 0.44 (beyond it, as 35mm above; 3000+ captures per stripe at stride 2).
+    # The 8k's wide lens falls off as cos^2 (a retrofocus design), its lamps light
+    # a wider board.
     2k-16mm: {label: 2k-16mm, nominal_focal_length_mm: 16, fx_px: 2285.7, u0_px: 1036.0,
               k1: -0.05, k2: 0.02, distance_mm: 800, sweep_stride_steps: 4,
               sensor: {pixels: 2048, pixel_pitch_um: 7.0, camera: 2k7um}}
@@ -103,7 +106,6 @@ simulation:
               k1: -0.02, k2: 0.0, distance_mm: 800, sweep_stride_steps: 4,
               sensor: {pixels: 8192, pixel_pitch_um: 3.5, camera: 8k3.5um},
               imaging: {vignetting_power: 2.0, illumination_scale_mm: 1500.0}}
-    16k-14mm: {label: 16k-14mm, nominal_focal_length_mm: 14, fx_px: 4000.0, u0_px: 8205.0,
-               k1: -0.01, k2: 0.0, distance_mm: 800, sweep_stride_steps: 3,
-               sensor: {pixels: 16384, pixel_pitch_um: 3.5, camera: 16k3.5um},
-               imaging: {vignetting_power: 2.0, illumination_scale_mm: 1500.0}}
+    16k-35mm: {label: 16k-35mm, nominal_focal_length_mm: 35, fx_px: 10000.0, u0_px: 8205.0,
+               k1: -0.01, k2: 0.0, distance_mm: 1000, sweep_stride_steps: 2,
+               sensor: {pixels: 16384, pixel_pitch_um: 3.5, camera: 16k3.5um}}
