@@ -68,8 +68,8 @@ FLAT_STREAM = 0x666C6174  # flat.png and dark.png of a session
 PRIOR_STREAM = 0x6D6F756E  # a mount's hand-measured axis-offset prior (one per mount)
 # Normalised coordinates beyond the field are clipped here (kept beyond any field).
 X_CLIP = 2.0
-# Samples per rendered block of rows (float64 temporaries of ~30 MB each).
-BLOCK_SAMPLES = 4_000_000
+# Samples per rendered block of rows (float64 temporaries of 8 MB each).
+BLOCK_SAMPLES = 1_000_000
 # White level of a simulated flat (full scale at the image centre) unless set.
 FLAT_WHITE_LEVEL = 0.7
 
@@ -283,7 +283,8 @@ def _sweep_stripe(rig: _Rig, geo: dict, D: float, X: np.ndarray, rng):
 
 
 def _count_dtype(full_well_e: float):
-    return np.uint32 if full_well_e < 2**30 else np.int64
+    """Smallest integer type for collected electrons (signals stay below 4 x full well)."""
+    return next(t for t in (np.uint16, np.uint32, np.int64) if 4 * full_well_e < np.iinfo(t).max)
 
 
 def _expose_stripe(rig: _Rig, im: dict, sweep: dict, edges_u, reflectance, prnu, rng):
@@ -316,7 +317,10 @@ def _expose_stripe(rig: _Rig, im: dict, sweep: dict, edges_u, reflectance, prnu,
         white = float(im["white_level"])
         gain = white * vignetting[None, :] * np.clip(illum, 0.2, 2.0) * flicker[sl]
         signal = render.render_stripe(edges_u[sl], reflectance, gain, blur, pixels)
-        electrons[sl] = render.photo_electrons(signal, rng, full_well, prnu)
+        counts = render.photo_electrons(signal, rng, full_well, prnu)
+        if counts.max(initial=0) > np.iinfo(electrons.dtype).max:
+            raise ValueError(f"a simulated signal exceeds 4 x full well ({counts.max()} e-)")
+        electrons[sl] = counts
     return _read_out_blocks(electrons, blocks, rng, im)
 
 
