@@ -110,6 +110,8 @@ def test_flat_and_dark_from_their_own_stream(small_simulation):
     _, seeds = simulate.session_spec(small_simulation, "06mm", 1)  # the same session noise
     with_flat = simulate.simulate_session(spec, seeds)
     assert np.array_equal(plain.image, with_flat.image)  # the captures do not change
+    assert simulate.flat_files(small_simulation, key) == ("flat.png", "dark.png")
+    assert simulate.flat_files(small_simulation, "06mm") == ()
     assert plain.flat is None and with_flat.flat.shape == (32, 1436)
     assert with_flat.dark.shape == (8, 1436)
     assert with_flat.truth["flat_field"] == {"flat_rows": 32, "dark_rows": 8, "white_level": 0.7}

@@ -626,6 +626,20 @@ def mount_id(simulation: dict, lens_key: str, index: int) -> str | None:
     return _mount(simulation, lens_key, mount, index)["id"] if mount else None
 
 
+def _flat_field_block(simulation: dict, entry: dict) -> dict:
+    """A catalog entry's flat_field over the common simulation.flat_field."""
+    return {**simulation.get("flat_field", {}), **entry.get("flat_field", {})}
+
+
+def flat_files(simulation: dict, lens_key: str) -> tuple[str, ...]:
+    """The optional files ("flat.png", "dark.png") the sessions of `lens_key` get (for
+    a rule's outputs): flat.png with flat_rows > 0, dark.png also with dark_rows > 0."""
+    block = _flat_field_block(simulation, simulation["catalog"][lens_key])
+    if int(block.get("flat_rows", 0)) <= 0:
+        return ()
+    return ("flat.png", "dark.png") if int(block.get("dark_rows", 0)) > 0 else ("flat.png",)
+
+
 def session_spec(
     simulation: dict, lens_key: str, index: int
 ) -> tuple[dict, np.random.SeedSequence]:
@@ -669,8 +683,8 @@ def session_spec(
         spec["geometry"]["distance_mm"] = spec["mount"]["distance_mm"]
         if "axis_offset_mm" in lens["mount"]:
             spec["geometry"]["axis_offset_mm"] = [float(v) for v in lens["mount"]["axis_offset_mm"]]
-    flat_field = {**simulation.get("flat_field", {}), **lens.get("flat_field", {})}
-    if int(flat_field.get("flat_rows", 0)) > 0:
+    flat_field = _flat_field_block(simulation, lens)
+    if flat_files(simulation, lens_key):
         spec["flat_field"] = flat_field
     elif int(flat_field.get("dark_rows", 0)) > 0:
         raise ValueError(
