@@ -1,27 +1,35 @@
-"""The paper's solver (linecal.paper) against ground truth.
+"""The paper's model and solver (linecal.paper) against ground truth.
 
 Synthetic edges come from known fx, u0, k1, k2 through the lens model of
 record (eq. 15, `linecal.lensmodel`), with theta0 the direction of the image
-centre u_m, over the Table 1 means of the paper's three lenses.
+centre u_m, over the Table 1 means of the paper's three lenses: either spread
+evenly over the sensor (`synth`) or where the simulator's board puts them in
+the reference captures of a session (`sim_edges`, the realistic edge set).
 
 Proves:
 - eq. 8 and eq. 11 (Brent) on hand-checkable data; a Brent optimum on a bound,
-  and bad input, are LinecalErrors;
-- without distortion the truth is a fixed point of every Section 2.2 round and
-  is recovered by `solve_paper` (6 mm: fx to 1e-9 relative, u0 to 1e-6 px);
-- with distortion the truth is a fixed point of the Section 2.4 round (both
-  readings of eq. 16) and the solver with its defaults recovers it (fx to
-  1e-7 relative, u0 to 0.01 px on all three lenses); eq. 16 taken literally
-  contracts only ~6 %/round, so within the paper's 15 rounds it does NOT
-  settle (asserted), while linecal's reading (affine nuisance columns)
-  settles the 6 mm replica within 8 rounds the way the paper's Table 3 does;
-- the Section 2.2 loop on distorted data behaves like the paper's Table 2;
-- noisy data (0.02 px, 0.0005 deg) land within 4 sigma of the linearised
-  least-squares spread;
-- non-convergence is reported with the paper's recapture advice;
-- the Section 3.3 applicability figure.
+  and bad input, are LinecalErrors; too few edges is a solution with
+  converged False and a message, not an exception;
+- the Section 2.2 round has the truth as its fixed point, and its loop on
+  distorted data behaves like the paper's Table 2; both readings of eq. 16
+  have the truth as the fixed point of the Section 2.4 round;
+- the analytic Jacobian of eq. 15 (theta0 through eq. 5) is the model's
+  derivative; the least-squares solution recovers noise-free replicas exactly
+  (fx 1e-10 relative) on all three lenses, whatever the history's reading,
+  even where the paper's stop rule is not met (reported, not decisive);
+- the round map's leading eigenvalue (literal eq. 16 ~0.94 at 6 mm, > 0.97 at
+  16 mm) is the contraction the recorded rounds show, and neither reading
+  settles by round 4 as the paper's Table 3 does;
+- noisy replicas: the least-squares u0/fx spread matches the least-squares
+  bound of the model and its own stated sigma; weights from per-edge sigmas
+  lower the spread where the noise varies, and chi^2/dof ~ 1;
+- `common_offset_sensitivity` equals the truth's response to crossings placed
+  at u_m + delta, and is ~15x smaller for least squares than for the affine
+  fixed point at 16 mm;
+- the Section 3.3 applicability figure and the YAML form of a solution.
 """
 
+import functools
 import itertools
 import math
 
@@ -29,16 +37,25 @@ import numpy as np
 import pytest
 import yaml
 
+from linecal import simulate
 from linecal.errors import LinecalError
-from linecal.lensmodel import project_x, undistort, unproject_u
+from linecal.lensmodel import undistort, unproject_u
 from linecal.paper import (
+    ESTIMATORS,
     PaperSettings,
     applicability,
+    common_offset_sensitivity,
     distortion_eq16,
+    eq15_model,
+    estimate,
     initial_fx,
     intrinsics_loop,
     intrinsics_round,
     joint_round,
+    least_squares_bound,
+    paper_uncertainty,
+    round_map_eigenvalues,
+    rounds_fixed_point,
     solve_paper,
     solve_tan_theta0,
 )
@@ -50,15 +67,48 @@ LENSES = {  # Table 1 means: fx_px, u0_px, k1, k2
     "8mm": (2107.8, 838.6, -0.1004, 0.5905),
     "16mm": (4211.4, 985.6, -0.0072, 0.0804),
 }
+CATALOG = {"6mm": "06mm", "8mm": "08mm", "16mm": "16mm"}
+SIGMA_U_PX = 0.03  # the simulator's edge noise
+SIGMA_THETA_RAD = math.radians(5e-4)  # a crossing's error on simulated sessions: 5-8e-4 deg
+
+
+def theta_of(u_px, fx, u0, k1, k2, u_ref_px=U_M):
+    """Exact theta of edges at u_px: pan from the direction of pixel u_ref_px to theirs."""
+    x = unproject_u(np.asarray(u_px, dtype=float), fx, u0, k1, k2)
+    return np.arctan(x) - math.atan(float(unproject_u(u_ref_px, fx, u0, k1, k2)))
 
 
 def synth(fx, u0, k1, k2, n=250):
     """Noise-free edges over the sensor: (u_px, theta_rad, tan_theta0_true)."""
     t0 = float(undistort((U_M - u0) / fx, k1, k2))  # the image centre looks along theta0
-    x = unproject_u(np.linspace(5.0, PIXELS - 6.0, n), fx, u0, k1, k2)
-    theta = np.arctan(x) - math.atan(t0)
-    u = project_x(np.tan(theta + math.atan(t0)), fx, u0, k1, k2)
-    return u, theta, t0
+    u = np.linspace(5.0, PIXELS - 6.0, n)
+    return u, theta_of(u, fx, u0, k1, k2), t0
+
+
+@pytest.fixture(scope="module")
+def sim_edges(workflow_config):
+    """sim_edges(lens, seed): the true (u_px, theta_rad) of the edges in the reference
+    captures of simulated session `seed` of a catalog lens (true intrinsics = LENSES)."""
+
+    @functools.cache
+    def make(lens: str, seed: int):
+        sim_cfg = workflow_config["simulation"]
+        spec, seeds = simulate.session_spec(sim_cfg, CATALOG[lens], seed)
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        assert sim.meta["sensor"]["pixels"] == PIXELS
+        u = np.concatenate([sw["u_true_px"][0] for sw in sim.sweeps])
+        u = u[np.isfinite(u) & (u >= 4) & (u <= PIXELS - 5)]
+        return u, theta_of(u, *LENSES[lens])
+
+    return make
+
+
+def noisy(u, theta, seed, sigma_u=SIGMA_U_PX, sigma_theta=SIGMA_THETA_RAD):
+    rng = np.random.default_rng(seed)
+    return u + rng.normal(0, sigma_u, u.size), theta + rng.normal(0, sigma_theta, u.size)
+
+
+# ----------------------------------------------------------------- Section 2.2
 
 
 def test_initial_fx_hand():
@@ -88,18 +138,20 @@ def test_brent_on_bound_is_an_error():
 
 
 @pytest.mark.parametrize(
-    ("u", "theta", "match"),
+    ("u", "theta", "sigmas", "match"),
     [
-        ([1.0, 2.0, 3.0], [0.1, 0.2, 0.3], "only 3 edges"),
-        ([1.0, 2.0, np.nan, 4.0], [0.1, 0.2, 0.3, 0.4], "NaN"),
-        ([1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 0.0], "~0"),
-        ([1.0, 2.0, 3.0, 4.0], [0.1, 0.2, 0.3], "theta_rad values"),
-        ([1.0, 2.0, 3.0, 4.0], [10.0, 20.0, 30.0, 40.0], "degrees"),
+        ([1.0, 2.0, np.nan, 4.0], [0.1, 0.2, 0.3, 0.4], {}, "NaN"),
+        ([1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 0.0], {}, "~0"),
+        ([1.0, 2.0, 3.0, 4.0], [0.1, 0.2, 0.3], {}, "theta_rad values"),
+        ([1.0, 2.0, 3.0, 4.0], [10.0, 20.0, 30.0, 40.0], {}, "degrees"),
+        ([1.0, 2.0, 3.0], [0.1, 0.2, 0.3], {"theta_sigma_rad": [1e-5, 1e-5]}, "one per edge"),
+        ([1.0, 2.0, 3.0], [0.1, 0.2, 0.3], {"u_sigma_px": -0.1}, "u_sigma_px"),
+        ([1.0, 2.0, 3.0], [0.1, 0.2, 0.3], {"u_sigma_px": 0.0}, "zero variance"),
     ],
 )
-def test_bad_input(u, theta, match):
+def test_bad_input(u, theta, sigmas, match):
     with pytest.raises(LinecalError, match=match) as e:
-        solve_paper(u, theta, U_M)
+        solve_paper(u, theta, U_M, **sigmas)
     assert e.value.path is None and e.value.fix
 
 
@@ -113,95 +165,11 @@ def test_no_distortion_round_fixed_point(lens):
     assert t01 == pytest.approx(t0, abs=2e-9)
     assert u01 == pytest.approx(u0, abs=1e-5)
     # ... and the Section 2.2 loop from eq. 8 reaches it (16 mm contracts at 0.81/round)
-    loop = intrinsics_loop(u, theta, U_M, PaperSettings(max_rounds=250, history_rounds=250))
+    st = PaperSettings(max_rounds=250, history_rounds=250, settle_tol_px=1e-9)
+    loop = intrinsics_loop(u, theta, U_M, st)
     assert loop.converged
     assert loop.fx_px == pytest.approx(fx, rel=1e-10)
     assert loop.u0_px == pytest.approx(u0, abs=1e-5)
-
-
-def test_no_distortion_recovered_with_paper_defaults():
-    fx, u0, _, _ = LENSES["6mm"]
-    u, theta, t0 = synth(fx, u0, 0.0, 0.0)
-    s = solve_paper(u, theta, U_M)
-    # measured: fx 8e-11 relative, u0 7e-8 px, k1, k2 ~ 4e-9
-    assert s.fx_px == pytest.approx(fx, rel=1e-9)
-    assert s.u0_px == pytest.approx(u0, abs=1e-6)
-    assert s.tan_theta0 == pytest.approx(t0, abs=1e-9)
-    assert abs(s.k1) < 1e-7 and abs(s.k2) < 1e-7
-    assert np.max(np.abs(s.residuals_px)) < 1e-5
-
-
-@pytest.mark.parametrize("lens", LENSES)
-def test_distorted_joint_round_fixed_point(lens):
-    fx, u0, k1, k2 = LENSES[lens]
-    u, theta, t0 = synth(fx, u0, k1, k2)
-    assert distortion_eq16(u, theta, fx, u0, t0) == pytest.approx((k1, k2), abs=1e-12)
-    literal = distortion_eq16(u, theta, fx, u0, t0, affine=False)
-    assert literal == pytest.approx((k1, k2), abs=1e-12)
-    k1r, k2r, sub = joint_round(u, theta, U_M, fx, u0, t0, PaperSettings(settle_tol_px=1e-10))
-    assert (k1r, k2r) == pytest.approx((k1, k2), abs=1e-12)
-    assert sub.fx_px == pytest.approx(fx, rel=1e-10)
-    assert sub.u0_px == pytest.approx(u0, abs=1e-5)
-    assert sub.tan_theta0 == pytest.approx(t0, abs=1e-9)
-
-
-@pytest.mark.parametrize(
-    # fx relative, u0 px, k1, k2, tan theta0; measured with the defaults (settle_tol_px 1e-6):
-    # 6 mm 1e-8 / 2e-5 px, 8 mm 2e-8 / 1e-4 px, 16 mm 3e-8 / 2e-3 px
-    ("lens", "tol"),
-    [
-        ("6mm", (1e-7, 1e-3, 1e-6, 1e-5, 1e-7)),
-        ("8mm", (1e-7, 1e-3, 1e-6, 1e-5, 1e-7)),
-        ("16mm", (1e-7, 1e-2, 1e-5, 1e-4, 1e-6)),
-    ],
-)
-def test_distorted_recovered(lens, tol):
-    fx, u0, k1, k2 = LENSES[lens]
-    u, theta, t0 = synth(fx, u0, k1, k2)
-    s = solve_paper(u, theta, U_M)
-    assert s.converged, s.message
-    assert s.iterations <= 15
-    assert s.fx_px == pytest.approx(fx, rel=tol[0])
-    assert s.u0_px == pytest.approx(u0, abs=tol[1])
-    assert s.k1 == pytest.approx(k1, abs=tol[2])
-    assert s.k2 == pytest.approx(k2, abs=tol[3])
-    assert s.tan_theta0 == pytest.approx(t0, abs=tol[4])
-    assert len(s.joint_history) == 11  # the paper's 10 rounds on record, then on to settle
-    assert s.rounds_run >= 10
-
-
-def test_literal_eq16_does_not_settle_in_the_papers_rounds():
-    """Eq. 16 alone heads for the truth at ~6 %/round: 15 rounds are not enough."""
-    fx, u0, k1, k2 = LENSES["6mm"]
-    u, theta, _ = synth(fx, u0, k1, k2)
-    s = solve_paper(u, theta, U_M, distortion_step="literal")
-    assert not s.converged and s.iterations == 15
-    assert "recapture" in s.message
-    rows = s.joint_history
-    assert all(b.fx_px > a.fx_px and b.u0_px > a.u0_px for a, b in itertools.pairwise(rows))
-    assert 1.0 < fx - s.fx_px < 10.0  # measured 4.4 px low
-    assert 1.0 < u0 - s.u0_px < 10.0  # measured 3.7 px low
-
-
-def test_replica_converges_the_papers_way():
-    """Table 3: a big first step in fx, u0 and k, then settling within a few rounds.
-
-    The paper: fx 1648.0 -> 1658.6 -> 1657.5 -> 1657.2, u0 788.8 -> 799.1 -> 800.7
-    -> 801.1, k1 -0.078 at round 1, settled at round 4. Measured here: fx
-    1642.2 -> 1653.8 -> 1653.5, u0 789.8 -> 797.0 -> 799.4 -> 800.4, k1 -0.115 at
-    round 1, the 0.5 % rule met at round 7 (k2 is the last to settle).
-    """
-    fx, u0, k1, k2 = LENSES["6mm"]
-    u, theta, _ = synth(fx, u0, k1, k2)
-    s = solve_paper(u, theta, U_M)
-    rows = s.joint_history
-    assert s.converged and 3 <= s.iterations <= 8
-    assert (rows[0].k1, rows[0].k2) == (0.0, 0.0)
-    assert rows[0].fx_px == s.intrinsics_history[-1].fx_px  # Table 3 row 0 = Table 2 result
-    assert rows[1].fx_px - rows[0].fx_px > 5.0  # the paper: +10.6 px
-    assert rows[1].u0_px - rows[0].u0_px > 5.0  # the paper: +10.3 px
-    assert rows[1].k1 < 0 and rows[1].k2 > 0
-    assert abs(rows[4].u0_px - u0) < 0.5 and abs(rows[4].fx_px - fx) < 0.1
 
 
 def test_section22_loop_on_distorted_data_like_table2():
@@ -222,59 +190,266 @@ def test_section22_loop_on_distorted_data_like_table2():
     assert 5.0 < fx - h[-1].fx_px < 20.0 and 5.0 < u0 - h[-1].u0_px < 20.0
 
 
-def linearised_sd(fx, u0, k1, k2, u, theta, sigma_u, sigma_theta):
-    """1-sigma of (fx, u0, k1, k2) for weighted least squares of eq. 15 (theta0 from u_m)."""
-
-    def model(p):
-        t0 = float(undistort((U_M - p[1]) / p[0], p[2], p[3]))
-        return project_x(np.tan(theta + math.atan(t0)), *p)
-
-    p0 = np.array([fx, u0, k1, k2])
-    h = np.array([1e-4, 1e-4, 1e-7, 1e-7])
-    J = np.column_stack(
-        [
-            (model(p0 + h[j] * e) - model(p0 - h[j] * e)) / (2 * h[j])
-            for j, e in enumerate(np.eye(4))
-        ]
-    )
-    t0 = float(undistort((U_M - u0) / fx, k1, k2))
-    x = np.tan(theta + math.atan(t0))
-    du_dtheta = fx * (1 + 3 * k1 * x**2 + 5 * k2 * x**4) * (1 + x**2)
-    var = sigma_u**2 + (du_dtheta * sigma_theta) ** 2
-    return np.sqrt(np.diag(np.linalg.inv(J.T @ (J / var[:, None]))))
+# ----------------------------------------------------------------- Section 2.4
 
 
-def test_noisy_within_expected_spread():
+@pytest.mark.parametrize("lens", LENSES)
+def test_distorted_joint_round_fixed_point(lens):
+    fx, u0, k1, k2 = LENSES[lens]
+    u, theta, t0 = synth(fx, u0, k1, k2)
+    assert distortion_eq16(u, theta, fx, u0, t0) == pytest.approx((k1, k2), abs=1e-12)
+    affine = distortion_eq16(u, theta, fx, u0, t0, affine=True)
+    assert affine == pytest.approx((k1, k2), abs=1e-12)
+    k1r, k2r, sub = joint_round(u, theta, U_M, fx, u0, t0, PaperSettings(settle_tol_px=1e-10))
+    assert (k1r, k2r) == pytest.approx((k1, k2), abs=1e-12)
+    assert sub.fx_px == pytest.approx(fx, rel=1e-10)
+    assert sub.u0_px == pytest.approx(u0, abs=1e-5)
+    assert sub.tan_theta0 == pytest.approx(t0, abs=1e-9)
+
+
+@pytest.mark.parametrize("step", ["literal", "affine"])
+@pytest.mark.parametrize("lens", LENSES)
+def test_rounds_fixed_point_is_the_truth(sim_edges, lens, step):
+    u, theta = sim_edges(lens, 1)
+    fp = rounds_fixed_point(u, theta, U_M, PaperSettings(distortion_step=step))
+    assert fp.reached
+    # measured: 1e-8 px (6 mm) to 2e-6 px (16 mm; Brent's resolution in tan theta0)
+    assert fp.params == pytest.approx(LENSES[lens], rel=1e-8, abs=1e-5)
+
+
+@pytest.mark.parametrize(("lens", "low", "high"), [("6mm", 0.9, 0.97), ("16mm", 0.97, 0.995)])
+def test_literal_rounds_contract_at_the_round_maps_eigenvalue(lens, low, high):
+    """Eq. 16 taken literally: the Section 2.4 loop shrinks its error by the leading
+    eigenvalue of its round map each round (measured 0.941 / 0.982), so 15 rounds leave
+    most of the first error; the affine reading contracts fast (0.41 at 6 mm)."""
+    fx, u0, k1, k2 = LENSES[lens]
+    u, theta, _ = synth(fx, u0, k1, k2)
+    lam = abs(round_map_eigenvalues(u, theta, U_M, PaperSettings())[0])
+    assert low < lam < high
+    s = solve_paper(u, theta, U_M, history_rounds=15)
+    err = [abs(r.u0_px - u0) for r in s.joint_history]
+    ratios = [b / a for a, b in itertools.pairwise(err[8:])]
+    assert ratios == pytest.approx([lam] * len(ratios), abs=0.02)
+    affine = abs(round_map_eigenvalues(u, theta, U_M, PaperSettings(distortion_step="affine"))[0])
+    assert affine < lam - 0.05 and (lens != "6mm" or affine < 0.5)
+
+
+def test_table3_is_not_reproduced_by_either_reading():
+    """Table 3 (6 mm): fx, u0 identical at print precision (0.1 px) from round 3 on.
+
+    Measured on the noise-free 6 mm replica: the round 3 -> 4 change of u0 is
+    0.65 px (literal) and 0.37 px (affine), and the 0.5 % rule is met by neither
+    (literal) or only at round 7 (affine). The paper's rows stand for its
+    text; no reading of it found gives them.
+    """
     fx, u0, k1, k2 = LENSES["6mm"]
     u, theta, _ = synth(fx, u0, k1, k2)
-    sigma_u, sigma_theta = 0.02, math.radians(0.0005)
-    sd = linearised_sd(fx, u0, k1, k2, u, theta, sigma_u, sigma_theta)
-    # about fx 0.021 px, u0 0.033 px, k1 2.3e-4, k2 9e-4
-    rng = np.random.default_rng(2017)
-    s = solve_paper(
-        u + rng.normal(0, sigma_u, u.size),
-        theta + rng.normal(0, sigma_theta, u.size),
-        U_M,
+    for step in ("literal", "affine"):
+        s = solve_paper(u, theta, U_M, distortion_step=step)
+        r3, r4 = s.joint_history[3], s.joint_history[4]
+        assert max(abs(r4.fx_px - r3.fx_px), abs(r4.u0_px - r3.u0_px)) > 0.1, step
+        assert not (s.stop_rule.met and s.stop_rule.round <= 4), step
+        assert s.converged and s.u0_px == pytest.approx(u0, abs=1e-6)  # the LS still is right
+
+
+# ----------------------------------------------------------------- least squares
+
+
+def test_eq15_jacobian_is_the_models_derivative():
+    params = np.array(LENSES["8mm"])
+    _, theta, _ = synth(*params, n=40)
+    _, jac, du_dtheta, t0, dt0 = eq15_model(theta, U_M, params)
+    h = np.array([1e-3, 1e-3, 1e-6, 1e-6])
+    for j in range(4):
+        e = np.eye(4)[j] * h[j]
+        plus, minus = eq15_model(theta, U_M, params + e), eq15_model(theta, U_M, params - e)
+        assert jac[:, j] == pytest.approx((plus[0] - minus[0]) / (2 * h[j]), rel=1e-6, abs=1e-6)
+        assert dt0[j] == pytest.approx((plus[3] - minus[3]) / (2 * h[j]), rel=1e-6)
+    dth = 1e-7
+    fd = (eq15_model(theta + dth, U_M, params)[0] - eq15_model(theta - dth, U_M, params)[0]) / (
+        2 * dth
     )
-    err = np.array([s.fx_px - fx, s.u0_px - u0, s.k1 - k1, s.k2 - k2])
-    assert s.converged
-    assert np.all(np.abs(err) < 4 * sd), f"errors / sigma = {err / sd}"
-    assert 0.5 * sigma_u < np.std(s.residuals_px) < 2 * math.hypot(sigma_u, fx * sigma_theta)
+    assert du_dtheta == pytest.approx(fd, rel=1e-7)
+    assert t0 == pytest.approx(float(undistort((U_M - params[1]) / params[0], *params[2:])))
 
 
-def test_not_converged_reports_recapture():
+@pytest.mark.parametrize("step", ["literal", "affine"])
+@pytest.mark.parametrize("lens", LENSES)
+def test_least_squares_recovers_noise_free_replicas(sim_edges, lens, step):
+    fx, u0, k1, k2 = LENSES[lens]
+    for u, theta in (synth(fx, u0, k1, k2)[:2], sim_edges(lens, 1)):
+        s = solve_paper(u, theta, U_M, distortion_step=step)
+        assert s.converged, s.message
+        assert s.iterations <= 6  # measured 1-3
+        # measured, worst case: fx 1.6e-12 relative, u0 2.1e-8 px, k1 6e-11, k2 1.0e-9
+        assert s.fx_px == pytest.approx(fx, rel=1e-10)
+        assert s.u0_px == pytest.approx(u0, abs=1e-7)
+        assert (s.k1, s.k2) == pytest.approx((k1, k2), abs=1e-8)
+        assert s.tan_theta0 == pytest.approx(float(undistort((U_M - u0) / fx, k1, k2)), abs=1e-10)
+        assert np.max(np.abs(s.residuals_px)) < 1e-8
+        assert s.joint_history[0].k1 == 0.0 and len(s.joint_history) == 11
+
+
+def test_stop_rule_is_reported_not_decisive():
     fx, u0, k1, k2 = LENSES["6mm"]
     u, theta, _ = synth(fx, u0, k1, k2)
-    s = solve_paper(u, theta, U_M, rel_tol=1e-12, max_rounds=1)
-    assert not s.converged and s.iterations == 1
-    assert "recapture" in s.message and len(s.joint_history) == 2
+    s = solve_paper(u, theta, U_M)  # literal eq. 16: 0.94/round, not settled in 15
+    assert s.stop_rule.met is False and s.stop_rule.round is None
+    assert s.stop_rule.rounds_run == 15
+    rows = s.joint_history
+    assert 1.0 < fx - rows[-1].fx_px < 10.0  # the rounds end 4.4 px low (measured)
+    assert s.converged and s.fx_px == pytest.approx(fx, rel=1e-10)
+    t = solve_paper(u, theta, U_M, rel_tol=1e-12, max_rounds=1, history_rounds=1)
+    assert not t.stop_rule.met and len(t.joint_history) == 2 and t.stop_rule.rounds_run == 1
+    assert t.converged and t.u0_px == pytest.approx(u0, abs=1e-7)
+    # 16 mm: the rule is met at round 1 although the rounds are far from their end
+    fx, u0, k1, k2 = LENSES["16mm"]
+    u, theta, _ = synth(fx, u0, k1, k2)
+    s16 = solve_paper(u, theta, U_M)
+    assert s16.stop_rule.met and s16.stop_rule.round <= 2
+    assert abs(s16.joint_history[s16.stop_rule.round].u0_px - u0) > 1.0  # measured 6.7 px
+
+
+@pytest.mark.parametrize(("lens", "seeds"), [("6mm", 40), ("16mm", 30)])
+def test_noisy_spread_matches_bound_and_stated_sigma(sim_edges, lens, seeds):
+    """Independent edge errors (0.03 px, 5e-4 deg): the least-squares solution is as
+    precise as the model allows (measured u0 sd / bound 0.95 at 16 mm), and says so."""
+    truth = np.array(LENSES[lens])
+    u, theta = sim_edges(lens, 1)
+    bound = np.sqrt(np.diag(least_squares_bound(theta, U_M, truth, SIGMA_U_PX, SIGMA_THETA_RAD)))
+    err, stated = [], []
+    for seed in range(seeds):
+        s = solve_paper(*noisy(u, theta, seed), U_M)
+        assert s.converged, s.message
+        err.append(s.params - truth)
+        stated.append(s.sigmas)
+    sd = np.std(err, axis=0, ddof=1)
+    # chi-square 95 % range of sd / sigma for 30-40 samples: about 0.75-1.25
+    assert sd[:2] / bound[:2] == pytest.approx([1.0, 1.0], abs=0.25), sd / bound
+    assert np.mean(stated, axis=0)[:2] == pytest.approx(bound[:2], rel=0.1)
+    assert np.all(np.abs(np.mean(err, axis=0)[:2]) < 3 * sd[:2] / math.sqrt(seeds))  # no bias
+
+
+def test_weights_from_per_edge_sigmas(sim_edges):
+    """Where the crossings' errors differ (a third of them 10x worse in theta), weighting
+    by sigma_u^2 + (du/dtheta)^2 sigma_theta^2 reaches the weighted bound, the
+    unweighted fit spreads as its sandwich covariance says (wider), and chi^2/dof ~ 1
+    when the sigmas are right."""
+    truth = np.array(LENSES["6mm"])
+    u, theta = sim_edges("6mm", 1)
+    sig_theta = np.where(np.arange(u.size) % 3 == 0, 10.0, 1.0) * SIGMA_THETA_RAD
+    bound = least_squares_bound(theta, U_M, truth, SIGMA_U_PX, sig_theta)
+    _, jac, du_dtheta, _, _ = eq15_model(theta, U_M, truth)
+    var = SIGMA_U_PX**2 + (du_dtheta * sig_theta) ** 2
+    ols = np.linalg.pinv(jac)
+    sandwich = ols @ (var[:, None] * ols.T)
+    sd_bound, sd_sandwich = np.sqrt(np.diag(bound)), np.sqrt(np.diag(sandwich))
+    assert np.all(sd_bound[:2] < 0.9 * sd_sandwich[:2])  # the weights should matter here
+    e_w, e_u, chi2 = [], [], []
+    for seed in range(30):
+        un, tn = noisy(u, theta, seed, sigma_theta=sig_theta)
+        w = solve_paper(un, tn, U_M, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
+        assert w.converged and w.weighted
+        e_w.append(w.params - truth)
+        chi2.append(w.chi2_per_dof)
+        e_u.append(solve_paper(un, tn, U_M).params - truth)
+    sd_w, sd_u = np.std(e_w, axis=0, ddof=1), np.std(e_u, axis=0, ddof=1)
+    assert sd_w[:2] / sd_bound[:2] == pytest.approx([1.0, 1.0], abs=0.25)
+    assert sd_u[:2] / sd_sandwich[:2] == pytest.approx([1.0, 1.0], abs=0.25)
+    assert np.all(sd_w[:2] < sd_u[:2])
+    assert np.mean(chi2) == pytest.approx(1.0, abs=0.05)
+    # noise-free data with weights: still exact
+    s = solve_paper(u, theta, U_M, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
+    assert s.converged and s.params == pytest.approx(truth, rel=1e-10, abs=1e-8)
+
+
+# ----------------------------------------------------------------- common crossing offset
+
+
+@pytest.mark.parametrize("lens", LENSES)
+def test_common_offset_sensitivity_against_truth(sim_edges, lens):
+    """Crossings all measured at u_m +- delta (the same pixels' bias): the least-squares
+    solution moves by delta * sensitivity; at 16 mm about 15x less than the affine fixed
+    point's (measured 14 vs 222 px of u0 per px on this edge set)."""
+    truth = np.array(LENSES[lens])
+    u, theta = sim_edges(lens, 1)
+    delta = 0.01
+    at = {d: theta_of(u, *truth, u_ref_px=U_M + d) for d in (delta, -delta)}  # crossings
+
+    def response(name):  # two-sided, from data whose crossings really are off
+        return (estimate(u, at[delta], U_M, name) - estimate(u, at[-delta], U_M, name)) / (
+            2 * delta
+        )
+
+    sens = common_offset_sensitivity(u, theta, U_M, "least_squares", delta_px=delta)
+    assert sens.d_params[:2] == pytest.approx(response("least_squares")[:2], rel=0.01, abs=0.02)
+    # the first-order prediction, J^+ dm/du_m, from the model's own derivatives
+    _, jac, du_dtheta, t0, _ = eq15_model(theta, U_M, truth)
+    fx, _, k1, k2 = truth
+    dm_dum = du_dtheta / (1 + t0**2) / (fx * (1 + 3 * k1 * t0**2 + 5 * k2 * t0**4))
+    first_order = np.linalg.lstsq(jac, dm_dum, rcond=None)[0]
+    assert sens.d_params[:2] == pytest.approx(first_order[:2], rel=0.01)
+    assert abs(sens.u0_px_per_px) < 20.0  # measured 11.2 / 14.1 / 14.3
+    if lens == "16mm":
+        affine = common_offset_sensitivity(u, theta, U_M, "affine", delta_px=delta)
+        assert affine.u0_px_per_px == pytest.approx(response("affine")[1], rel=0.02)
+        assert abs(affine.u0_px_per_px) > 5 * abs(sens.u0_px_per_px)
+
+
+def test_estimators():
+    fx, u0, k1, k2 = LENSES["8mm"]
+    u, theta, _ = synth(fx, u0, k1, k2, n=80)
+    for name in ESTIMATORS:
+        assert estimate(u, theta, U_M, name) == pytest.approx(LENSES["8mm"], rel=1e-8, abs=1e-5)
+    with pytest.raises(LinecalError, match="estimator"):
+        estimate(u, theta, U_M, "paper")
+
+
+# ----------------------------------------------------------------- too little data, output
+
+
+@pytest.mark.parametrize("n", [0, 3, 5])
+def test_too_few_edges_is_a_solution_saying_so(n):
+    fx, u0, k1, k2 = LENSES["6mm"]
+    u, theta, _ = synth(fx, u0, k1, k2, n=max(n, 1))
+    s = solve_paper(u[:n], theta[:n], U_M)
+    assert not s.converged and f"only {n} edges" in s.message and "min_edges" in s.message
+    assert math.isnan(s.fx_px) and s.n_edges == n and not s.stop_rule.met
+    d = s.to_dict()
+    assert d["converged"] is False and d["history"]["joint"] == []
+    yaml.safe_dump(d)
+
+
+def test_edges_that_do_not_determine_the_model():
+    """Enough edges, but on only three distinct directions: rank < 4, no exception."""
+    fx, u0, k1, k2 = LENSES["6mm"]
+    u, theta, _ = synth(fx, u0, k1, k2, n=3)
+    s = solve_paper(np.tile(u, 4), np.tile(theta, 4), U_M)
+    assert not s.converged and "do not determine" in s.message
+    assert np.all(np.isnan(s.covariance))
+
+
+def test_uncertainty_belongs_to_the_solution(sim_edges):
+    u, theta = noisy(*sim_edges("16mm", 2), seed=7)
+    s = solve_paper(u, theta, U_M)
+    unc = paper_uncertainty(u, theta, U_M, s)
+    assert unc["u0_sigma_px"] == s.u0_sigma_px and unc["covariance"] == s.covariance.tolist()
+    # s^2 (J^T J)^-1 at the solution: the bound with the residuals' noise, at the estimate
+    s2 = float(s.residuals_px @ s.residuals_px) / (u.size - 4)
+    again = least_squares_bound(theta, U_M, s.params, u_sigma_px=math.sqrt(s2))
+    assert s.covariance == pytest.approx(again, rel=1e-6)
+    assert s.noise_px == pytest.approx(math.sqrt(s2))
+    with pytest.raises(LinecalError, match="not those"):
+        paper_uncertainty(u[:-1], theta[:-1], U_M, s)
 
 
 def test_to_dict_is_plain_yaml():
     fx, u0, k1, k2 = LENSES["8mm"]
     u, theta, _ = synth(fx, u0, k1, k2, n=40)
-    d = solve_paper(u, theta, U_M).to_dict()
-    assert list(d)[:10] == [
+    u, theta = noisy(u, theta, 3)
+    sol = solve_paper(u, theta, U_M, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=SIGMA_THETA_RAD)
+    d = sol.to_dict()
+    assert list(d)[:8] == [
         "fx_px",
         "u0_px",
         "k1",
@@ -282,16 +457,17 @@ def test_to_dict_is_plain_yaml():
         "tan_theta0",
         "converged",
         "iterations",
-        "rounds_run",
         "message",
-        "n_edges",
     ]
-    assert d["n_edges"] == 40 and type(d["converged"]) is bool
+    assert d["n_edges"] == 40 and type(d["converged"]) is bool and d["weighted"] is True
+    assert d["fx_sigma_px"] == sol.fx_sigma_px > 0
+    assert list(d["stop_rule"]) == ["met", "round", "rounds_run", "failure"]
+    assert d["history"]["distortion_step"] == "literal"
     assert list(d["history"]["intrinsics"][0]) == ["iteration", "fx_px", "tan_theta0", "u0_px"]
     assert list(d["history"]["joint"][0]) == ["iteration", "fx_px", "u0_px", "k1", "k2"]
     assert yaml.safe_load(yaml.safe_dump(d)) == d  # safe_dump refuses numpy types
     assert "residuals_px" not in d
-    assert len(solve_paper(u, theta, U_M).to_dict(residuals=True)["residuals_px"]) == 40
+    assert len(sol.to_dict(residuals=True)["residuals_px"]) == 40
 
 
 def test_applicability():

@@ -1,50 +1,65 @@
-"""The paper's solver, as published (Zhou et al. 2017, Sections 2.2-2.4, 3.3).
+"""The paper's model (Zhou et al. 2017, eqs. 5, 15), solved by least squares.
 
 Inputs are the edges of all stripes pooled: `u_px[i]`, the pixel position of
 edge i in the reference capture, and `theta_rad[i]`, the pan angle that brings
 edge i to the image centre `u_m_px`, minus the reference pan (theta_i > 0 for
 u_i > u_m, the paper's sign convention).
 
-    sol = solve_paper(u_px, theta_rad, u_m_px=717.5)     # u_px, theta_rad: (N,)
-    sol.fx_px, sol.u0_px, sol.k1, sol.k2, sol.tan_theta0
-    sol.intrinsics_history     # Table 2: Section 2.2 loop on the uncorrected data
-    sol.joint_history          # Table 3: Section 2.4 loop, row 0 = Table 2's result
-    sol.to_dict()              # plain types for YAML
+    sol = solve_paper(u_px, theta_rad, u_m_px=717.5)      # u_px, theta_rad: (N,)
+    sol = solve_paper(u_px, theta_rad, 717.5, u_sigma_px=0.03, theta_sigma_rad=s)  # weighted
+    sol.fx_px, sol.u0_px, sol.k1, sol.k2, sol.tan_theta0   # the least-squares solution
+    sol.fx_sigma_px, sol.u0_sigma_px, sol.covariance       # ... and its covariance
+    sol.stop_rule                # the paper's 0.5 % / 15-round rule on its own rounds
+    sol.intrinsics_history       # Table 2: Section 2.2 loop on the uncorrected data
+    sol.joint_history            # Table 3: Section 2.4 loop, row 0 = Table 2's result
+    sol.to_dict()                # plain types for YAML
 
-The model (eqs. 5, 6, 15): u_i = u0 + fx * x_d(tan(theta_i + theta0)) and
-u_m = u0 + fx * x_d(tan theta0) -- the image centre looks along theta0.
+The model (eqs. 5, 15): u_i = u0 + fx x_d(tan(theta_i + theta0)), x_d(x) =
+x (1 + k1 x^2 + k2 x^4), with theta0 the direction of the image centre, u_m =
+u0 + fx x_d(tan theta0) (eq. 5, with eq. 15's distortion). Four unknowns: fx,
+u0, k1, k2; tan theta0 follows from them.
 
-Section 2.2: fx from eq. 8 (tan theta_i * fx = u_i - u_m, which drops the
-tan theta_i tan theta0 term of eq. 6); tan theta0 = argmin of eq. 11 (exact
-given fx: eq. 9 is eq. 6 multiplied out) by Brent's bounded search; u0 from
-eq. 5; then rounds of (fx by least squares of eq. 6, tan theta0 re-solved by
-eq. 11 with that fx, u0 by eq. 5). Section 2.3: k1, k2 by eq. 16 with
-x_i = tan(theta_i + theta0). Section 2.4: rounds of (k1, k2 by eq. 16;
-undistort u_i and u_m with them; the Section 2.2 procedure on the corrected
-coordinates).
+The reported estimate is the least-squares solution of that model: residuals
+u_i - [u0 + fx x_d(tan(theta_i + theta0))], Gauss-Newton with a Levenberg-
+Marquardt safeguard and the analytic Jacobian (theta0 differentiated through
+eq. 5), optionally weighted by each edge's variance sigma_u^2 + (du/dtheta)^2
+sigma_theta^2. It starts from the paper's own procedure, which is kept and
+recorded round by round for Tables 2-3:
+- Section 2.2: fx from eq. 8; tan theta0 = argmin of eq. 11 (exact given fx)
+  by Brent's bounded search; u0 from eq. 5; then rounds of (fx by least
+  squares of eq. 6, tan theta0 by eq. 11, u0 by eq. 5), run to their fixed
+  point (`settle_tol_px`) once the paper's rule is met;
+- Section 2.4: rounds of (k1, k2 by eq. 16, x_i = tan(theta_i + theta0);
+  undistort u_i and u_m with them; the Section 2.2 procedure on the corrected
+  coordinates), `history_rounds` of them on record.
+The paper's stop rule (every parameter changing by < 0.5 % within 15
+rounds) is reported as `stop_rule` (met, round); it no longer decides anything.
 
-Both loops use the paper's stop rule: the relative change of every parameter
-below `rel_tol` (0.5 %) within `max_rounds` (15), or the session has failed.
-That rule is loose (0.5 % of fx is 8 px at 6 mm), so once it is met linecal
-keeps iterating the same rounds to their fixed point (until no edge's
-predicted u moves by `settle_tol_px`), and reports those values; the first
-`history_rounds` (10, as the paper printed) are on record for Tables 2-3, and
-`iterations` is the round at which the paper's rule was met.
+Meaning of the contract's fields (paper: ... converged iterations):
+- `converged`: the least-squares minimum was reached (a Gauss-Newton step at
+  the reported values moves no edge's prediction by more than `ls_tol_px`),
+  so fx, u0, k1, k2 and their covariance belong to the estimator reported.
+  False, with `message`, when there are too few edges, the edges do not
+  determine the four unknowns, or the iterations fail; the values are then
+  NaN or the last iterate.
+- `iterations`: the Gauss-Newton iterations from the end of the Section 2.4
+  rounds to that minimum.
 
-Two readings had to be chosen, measured on noise-free replicas of the
-paper's lenses (Table 1 means, 250 edges; tests/test_paper_solver.py):
-- Eq. 16 taken literally (k1, k2 fitted to what the current fx, u0 leave
-  over) shrinks k by the near-collinearity of x^3 with x over the field: the
-  Section 2.4 loop then contracts by only ~0.94 per round (6 mm), never meets
-  the stop rule within 15 rounds and stops 4.4 px low in fx. The paper reports
-  settling by round 4 with a large first step (its Table 3). With the affine
-  columns [1, x] added to eq. 16 as nuisance unknowns (`distortion_step:
-  affine`, the default) the loop behaves as the paper's does (first step
-  +11.6 px in fx, settled by the rule at round 7) and has the same fixed point;
-  `distortion_step: literal` keeps the literal reading.
-- A relative rule never settles a coefficient near zero (k1 of the 16 mm
-  lens): k1, k2 also count as settled when their change moves no edge by
-  more than `k_abs_tol_px`.
+Why not the rounds' values. Eq. 16 taken literally (`distortion_step:
+literal`, the history's default) is what the paper says; its Section 2.4
+loop is an alternation of two nearly collinear least-squares fits (x^3 is
+nearly collinear with x over the field), and contracts slowly: leading
+eigenvalue of the round map at its fixed point 0.94 / 0.97 / 0.98 at 6 / 8
+/ 16 mm (`round_map_eigenvalues`, measured on noise-free Table 1 replicas).
+It does not meet the paper's 15-round rule, and no reading of the text found
+reproduces the paper's Table 3 (settled by round 4 from a first step of
++10.6 px in fx): Table 3 is not reproducible from the text. `distortion_step:
+affine` adds the columns [1, x] to eq. 16 as nuisance unknowns: its loop
+contracts fast and has the same noise-free fixed point, but that fixed point
+is not the least-squares solution on noisy data, and it amplifies a common
+error of the crossings (all measured on the same few pixels around u_m) into
+u0 about 15 times more than least squares does at 16 mm
+(`common_offset_sensitivity`). Neither variant is "the paper's behaviour".
 """
 
 from __future__ import annotations
@@ -56,12 +71,14 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from linecal.errors import LinecalError
-from linecal.lensmodel import project_x, undistort
+from linecal.lensmodel import distort, project_x, undistort
 
 RECAPTURE = (
-    "the paper's rule: an iteration that does not settle means the data are wrong; "
-    "recapture the session (check the stripe alignment, the turntable angles and the edges)"
+    "check the stripe alignment, the turntable angles and the edges, and recapture the session "
+    "if they are wrong"
 )
+ESTIMATORS = ("least_squares", "affine", "literal")
+PARAMS = ("fx_px", "u0_px", "k1", "k2")
 
 
 @dataclass(frozen=True)
@@ -69,13 +86,16 @@ class PaperSettings:
     """Settings of the paper's solver (config key `paper_solver`)."""
 
     rel_tol: float = 0.005  # the paper's stop rule: relative change < 0.5 %
-    max_rounds: int = 15  # the paper: a loop not settled after 15 rounds has failed
+    max_rounds: int = 15  # ... within 15 rounds (reported, no longer decisive)
     history_rounds: int = 10  # rounds on record for Tables 2-3 (the paper prints 10)
     tan_theta0_bounds: tuple[float, float] = (-0.2, 0.2)
-    distortion_step: str = "affine"  # eq. 16 with affine nuisance columns, or "literal"
+    distortion_step: str = "literal"  # eq. 16 of the history's rounds: "literal" or "affine"
     k_abs_tol_px: float = 0.05  # k1, k2 also settled when their change moves no edge more
-    settle_tol_px: float = 1e-6  # after the stop rule, iterate to this fixed-point change
+    settle_tol_px: float = 1e-4  # Section 2.2 loops run to this fixed-point change (px)
     settle_max_rounds: int = 2000
+    min_edges: int = 6  # fewer: valid but insufficient data (4 unknowns + the noise)
+    ls_tol_px: float = 1e-8  # least squares reached: a step moves no prediction by more
+    ls_max_iterations: int = 50
 
     @classmethod
     def from_mapping(cls, values: dict | None) -> PaperSettings:
@@ -94,11 +114,15 @@ class PaperSettings:
     def check(self) -> None:
         if self.distortion_step not in ("affine", "literal"):
             raise LinecalError(
-                None, f"distortion_step {self.distortion_step!r}", "use 'affine' or 'literal'"
+                None, f"distortion_step {self.distortion_step!r}", "use 'literal' or 'affine'"
             )
         if self.settle_max_rounds < self.max_rounds:
             raise LinecalError(
                 None, "settle_max_rounds < max_rounds", "give settle_max_rounds >= max_rounds"
+            )
+        if self.min_edges < 5:
+            raise LinecalError(
+                None, f"min_edges {self.min_edges}", "give min_edges >= 5 (4 unknowns + noise)"
             )
 
 
@@ -136,8 +160,61 @@ class IntrinsicsLoop:
 
 
 @dataclass
+class StopRule:
+    """The paper's rule on its own rounds: every parameter changes by < rel_tol within
+    max_rounds (Sections 2.2 and 2.4). `round`: the Section 2.4 round where it was met."""
+
+    met: bool
+    round: int | None
+    rounds_run: int
+    failure: str = ""  # why the Section 2.4 rounds stopped early, if they did
+
+    def to_dict(self) -> dict:
+        return {
+            "met": bool(self.met),
+            "round": None if self.round is None else int(self.round),
+            "rounds_run": int(self.rounds_run),
+            "failure": str(self.failure),
+        }
+
+
+@dataclass
+class Rounds:
+    """The paper's procedure (Sections 2.2, 2.4) as run: history, rule, last state."""
+
+    intrinsics: IntrinsicsLoop
+    joint_history: list[JointRow]
+    stop_rule: StopRule
+    fx_px: float
+    u0_px: float
+    k1: float
+    k2: float
+    tan_theta0: float
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.array([self.fx_px, self.u0_px, self.k1, self.k2])
+
+
+@dataclass
+class LeastSquaresFit:
+    """Result of `least_squares_eq15`."""
+
+    params: np.ndarray  # fx, u0, k1, k2
+    tan_theta0: float
+    converged: bool
+    iterations: int
+    message: str
+    covariance: np.ndarray  # of fx, u0, k1, k2: s^2 (J^T W J)^-1
+    tan_theta0_sigma: float
+    residuals_px: np.ndarray
+    noise_px: float  # sqrt(sum r^2 / (n - 4))
+    chi2_per_dof: float  # sum w r^2 / (n - 4), weighted fits only (else NaN)
+
+
+@dataclass
 class PaperSolution:
-    """Result of `solve_paper` (Sections 2.2-2.4)."""
+    """Result of `solve_paper`: the least-squares solution, the rounds it started from."""
 
     fx_px: float
     u0_px: float
@@ -146,22 +223,48 @@ class PaperSolution:
     tan_theta0: float
     converged: bool
     iterations: int
-    rounds_run: int
     message: str
+    stop_rule: StopRule
+    distortion_step: str
     intrinsics_history: list[IntrinsicsRow]
     joint_history: list[JointRow]
+    covariance: np.ndarray = field(repr=False)
+    tan_theta0_sigma: float
+    noise_px: float
+    weighted: bool
+    chi2_per_dof: float
     residuals_px: np.ndarray = field(repr=False)
     n_edges: int
 
     @property
+    def params(self) -> np.ndarray:
+        return np.array([self.fx_px, self.u0_px, self.k1, self.k2])
+
+    @property
+    def sigmas(self) -> np.ndarray:
+        """1-sigma of fx, u0, k1, k2 (the square roots of the covariance's diagonal)."""
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(np.diag(self.covariance))
+
+    @property
+    def fx_sigma_px(self) -> float:
+        return float(self.sigmas[0])
+
+    @property
+    def u0_sigma_px(self) -> float:
+        return float(self.sigmas[1])
+
+    @property
     def rms_px(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals_px**2)))
+        r = self.residuals_px
+        return float(np.sqrt(np.mean(r**2))) if r.size else math.nan
 
     def to_dict(self, residuals: bool = False) -> dict:
         """Plain floats/ints/bools/lists, in a fixed key order, for YAML.
 
         The per-edge residuals are included only with `residuals=True`.
         """
+        sd = self.sigmas
         out = {
             "fx_px": float(self.fx_px),
             "u0_px": float(self.u0_px),
@@ -170,11 +273,22 @@ class PaperSolution:
             "tan_theta0": float(self.tan_theta0),
             "converged": bool(self.converged),
             "iterations": int(self.iterations),
-            "rounds_run": int(self.rounds_run),
             "message": str(self.message),
+            "estimator": "least_squares_eq15",
+            "weighted": bool(self.weighted),
             "n_edges": int(self.n_edges),
             "rms_px": self.rms_px,
+            "noise_px": float(self.noise_px),
+            "chi2_per_dof": float(self.chi2_per_dof),
+            "fx_sigma_px": float(sd[0]),
+            "u0_sigma_px": float(sd[1]),
+            "k1_sigma": float(sd[2]),
+            "k2_sigma": float(sd[3]),
+            "tan_theta0_sigma": float(self.tan_theta0_sigma),
+            "covariance_fx_u0_k1_k2": [[float(v) for v in row] for row in self.covariance],
+            "stop_rule": self.stop_rule.to_dict(),
             "history": {
+                "distortion_step": str(self.distortion_step),
                 "intrinsics": [_plain(asdict(r)) for r in self.intrinsics_history],
                 "joint": [_plain(asdict(r)) for r in self.joint_history],
             },
@@ -186,6 +300,9 @@ class PaperSolution:
 
 def _plain(row: dict) -> dict:
     return {k: (int(v) if k == "iteration" else float(v)) for k, v in row.items()}
+
+
+# --------------------------------------------------------------------- Section 2.2
 
 
 def initial_fx(u_px, theta_rad, u_m_px: float) -> float:
@@ -261,19 +378,17 @@ def intrinsics_round(
 
 
 def distortion_eq16(
-    u_px, theta_rad, fx_px: float, u0_px: float, tan_theta0: float, affine: bool = True
+    u_px, theta_rad, fx_px: float, u0_px: float, tan_theta0: float, affine: bool = False
 ):
     """Eq. 16: k1, k2 by linear least squares, D = [fx x^3, fx x^5], d = u - u0 - fx x.
 
     x_i = tan(theta_i + theta0), the "standard angle" coordinate of Section 2.3.
-    With `affine` (linecal's default) D also holds the columns [1, x], whose
-    coefficients (corrections to u0 and fx, discarded here: Section 2.4 re-solves
-    them) keep k1, k2 from being fitted to what the current, distortion-biased
-    fx and u0 leave over. Taken literally (`affine=False`) the k are shrunk by
-    the near-collinearity of x^3 with x over the field, and the Section 2.4 loop
-    contracts by only ~0.94 per round (measured: the 6 mm replica needs ~47 rounds,
-    the paper reports 4); with the affine columns it settles in 5-7 rounds with
-    the same fixed point (the truth, on noise-free data).
+    Taken literally (the default) k1, k2 are fitted to what the current,
+    distortion-biased fx and u0 leave over, and are shrunk by the near-
+    collinearity of x^3 with x over the field. With `affine` D also holds the
+    columns [1, x], whose coefficients (corrections to u0 and fx) are discarded
+    here (Section 2.4 re-solves them). Both have the truth as their noise-free
+    fixed point; see the module docstring for how their rounds behave.
     """
     x = np.tan(np.asarray(theta_rad, dtype=float) + math.atan(tan_theta0))
     cols = [fx_px * x**3, fx_px * x**5]
@@ -305,8 +420,8 @@ def intrinsics_loop(u_px, theta_rad, u_m_px: float, settings: PaperSettings, rec
     Stops when the paper's rule (fx and u0 change by < rel_tol) has been met,
     the model's prediction of every u_i changes by < settle_tol_px (the loop's
     fixed point, which the paper's loose rule alone leaves up to ~1 px away at
-    16 mm), and, when `record`, `history_rounds` rounds are on record. Fails
-    (converged False) when the paper's rule is not met within max_rounds.
+    16 mm), and, when `record`, `history_rounds` rounds are on record.
+    `converged` False: the paper's rule was not met within max_rounds.
     """
     fx = initial_fx(u_px, theta_rad, u_m_px)
     if not (np.isfinite(fx) and fx > 0):
@@ -337,6 +452,9 @@ def intrinsics_loop(u_px, theta_rad, u_m_px: float, settings: PaperSettings, rec
     return IntrinsicsLoop(
         fx, t0, u0, settled_at is not None, settled_at if settled_at is not None else r, history
     )
+
+
+# --------------------------------------------------------------------- Section 2.4
 
 
 def joint_round(
@@ -372,23 +490,340 @@ def joint_round(
     return k1, k2, intrinsics_loop(uc, theta_rad, umc, settings, record=False)
 
 
+def _k_settled(k_old, k_new, x, fx, st: PaperSettings) -> bool:
+    """k1, k2 settled: the paper's relative rule, or a change moving no edge by k_abs_tol_px
+    (a relative rule can never settle a coefficient near zero, e.g. k1 of the 16 mm lens)."""
+    moves_px = fx * (
+        abs(k_new[0] - k_old[0]) * np.abs(x) ** 3 + abs(k_new[1] - k_old[1]) * np.abs(x) ** 5
+    )
+    return float(np.max(moves_px)) < st.k_abs_tol_px or _settled(
+        zip(k_old, k_new, strict=True), st.rel_tol
+    )
+
+
+def section24_rounds(u_px, theta_rad, u_m_px: float, settings: PaperSettings) -> Rounds:
+    """Sections 2.2 then 2.4 as the paper states them, with its stop rule reported.
+
+    Row 0 of the joint history is the Section 2.2 result with k1 = k2 = 0;
+    each later row is one `joint_round`. The rounds run until the rule is met or
+    `max_rounds` have run, and at least `history_rounds` (the rows on record).
+    A round that cannot be computed (k not invertible, eq. 11 on its bound)
+    ends the rounds there; the failure is in `stop_rule.failure`.
+    """
+    st = settings
+    base = intrinsics_loop(u_px, theta_rad, u_m_px, st)
+    fx, t0, u0, k = base.fx_px, base.tan_theta0, base.u0_px, (0.0, 0.0)
+    joint = [JointRow(0, fx, u0, *k)]
+    inner_ok, met_at, failure, r = base.converged, None, "", 0
+    x = np.tan(theta_rad + math.atan(t0))
+    for r in range(1, max(st.max_rounds, st.history_rounds) + 1):
+        try:
+            k1n, k2n, sub = joint_round(u_px, theta_rad, u_m_px, fx, u0, t0, st)
+        except LinecalError as e:
+            failure, r = f"Section 2.4 round {r}: {e.problem}", r - 1
+            break
+        inner_ok = inner_ok and sub.converged
+        if (
+            met_at is None
+            and r <= st.max_rounds
+            and _k_settled(k, (k1n, k2n), x, sub.fx_px, st)
+            and _settled([(fx, sub.fx_px), (u0, sub.u0_px)], st.rel_tol)
+        ):
+            met_at = r
+        fx, t0, u0, k = sub.fx_px, sub.tan_theta0, sub.u0_px, (k1n, k2n)
+        if r <= st.history_rounds:
+            joint.append(JointRow(r, fx, u0, *k))
+        if r >= st.history_rounds and (met_at is not None or r >= st.max_rounds):
+            break
+    met = met_at is not None and inner_ok
+    rule = StopRule(met, met_at if met else None, r, failure)
+    return Rounds(base, joint, rule, fx, u0, k[0], k[1], t0)
+
+
+@dataclass
+class FixedPoint:
+    """Where the Section 2.4 rounds of one eq. 16 reading lead (`rounds_fixed_point`)."""
+
+    params: np.ndarray  # fx, u0, k1, k2
+    tan_theta0: float
+    jacobian: np.ndarray  # of the round map (fx, u0, tan theta0) -> next, at the last state
+    reached: bool
+
+
+def _round_map(u, th, u_m, st: PaperSettings):
+    """One Section 2.4 round as a map of the state s = (fx, u0, tan theta0): (s', (k1, k2))."""
+
+    def step(s):
+        k1, k2, sub = joint_round(u, th, u_m, s[0], s[1], s[2], st)
+        return np.array([sub.fx_px, sub.u0_px, sub.tan_theta0]), (k1, k2)
+
+    return step
+
+
+def _map_jacobian(step, s, rel_step: float) -> np.ndarray:
+    """Central differences of the round map, steps rel_step * (fx, fx, 1)."""
+    h = rel_step * np.array([s[0], s[0], 1.0])
+    cols = [
+        (step(s + hj * e)[0] - step(s - hj * e)[0]) / (2 * hj)
+        for hj, e in zip(h, np.eye(3), strict=True)
+    ]
+    return np.column_stack(cols)
+
+
+def rounds_fixed_point(
+    u_px,
+    theta_rad,
+    u_m_px: float,
+    settings: PaperSettings,
+    tol_px: float = 1e-8,
+    max_newton: int = 20,
+    rel_step: float = 1e-4,
+) -> FixedPoint:
+    """The fixed point of the Section 2.4 rounds (`settings.distortion_step`), for comparisons.
+
+    The rounds contract slowly (module docstring), so the fixed point s = F(s) of
+    the round map is found by Newton's method on F(s) - s (F's Jacobian by
+    central differences), from the Section 2.2 result after three plain rounds,
+    with the Section 2.2 loops settled to tol_px / 100. Reached: one more round
+    moves no edge's predicted u by tol_px. Not the paper's rule, nor its procedure.
+    """
+    u, th, u_m = _check_input(u_px, theta_rad, u_m_px)
+    st = replace(settings, settle_tol_px=min(settings.settle_tol_px, tol_px / 100))
+    loop = intrinsics_loop(u, th, u_m, st, record=False)
+    step = _round_map(u, th, u_m, st)
+    s = np.array([loop.fx_px, loop.u0_px, loop.tan_theta0])
+    for _ in range(3):
+        s = step(s)[0]
+    jac, reached = np.eye(3), False
+    for _ in range(max_newton):
+        f, k = step(s)
+        moved = np.abs(_predicted_u(th, *f[[0, 2, 1]], *k) - _predicted_u(th, *s[[0, 2, 1]], *k))
+        jac = _map_jacobian(step, s, rel_step)
+        if float(np.max(moved)) < tol_px:
+            s, reached = f, True
+            break
+        s = s - np.linalg.solve(jac - np.eye(3), f - s)
+    return FixedPoint(np.array([s[0], s[1], *k]), float(s[2]), jac, reached)
+
+
+def round_map_eigenvalues(u_px, theta_rad, u_m_px: float, settings: PaperSettings) -> np.ndarray:
+    """Eigenvalues (largest modulus first) of the Section 2.4 round map at its fixed point.
+
+    The map takes the state (fx, u0, tan theta0) of one round to the next (k1, k2
+    follow from it by eq. 16); the leading modulus is the factor by which the
+    rounds shrink their error once close to the fixed point.
+    """
+    ev = np.linalg.eigvals(rounds_fixed_point(u_px, theta_rad, u_m_px, settings).jacobian)
+    return ev[np.argsort(-np.abs(ev))]
+
+
+# --------------------------------------------------------------------- least squares
+
+
+def eq15_model(theta_rad, u_m_px: float, params):
+    """Eq. 15 at x_i = tan(theta_i + theta0), theta0 tied to u_m by eq. 5, and its Jacobian.
+
+    tan theta0 = t0 solves u_m = u0 + fx x_d(t0); implicit differentiation gives
+    dt0/dp = -(x_d(t0), 1, fx t0^3, fx t0^5) / (fx x_d'(t0)) for p = (fx, u0, k1, k2),
+    and dx_i/dt0 = (1 + x_i^2) / (1 + t0^2). Returns (u_hat (N,), J (N, 4) =
+    du_hat/dp, du_hat/dtheta (N,), t0, dt0/dp (4,)). Raises ValueError where
+    x_d is not monotonic.
+    """
+    fx, u0, k1, k2 = (float(v) for v in params)
+    t0 = float(undistort((u_m_px - u0) / fx, k1, k2))
+    slope_t0 = 1.0 + 3.0 * k1 * t0**2 + 5.0 * k2 * t0**4
+    dt0 = -np.array([float(distort(t0, k1, k2)), 1.0, fx * t0**3, fx * t0**5]) / (fx * slope_t0)
+    x = np.tan(np.asarray(theta_rad, dtype=float) + math.atan(t0))
+    du_dx = fx * (1.0 + 3.0 * k1 * x**2 + 5.0 * k2 * x**4)
+    direct = np.column_stack([distort(x, k1, k2), np.ones_like(x), fx * x**3, fx * x**5])
+    jac = direct + (du_dx * (1.0 + x**2) / (1.0 + t0**2))[:, None] * dt0[None, :]
+    return fx * distort(x, k1, k2) + u0, jac, du_dx * (1.0 + x**2), t0, dt0
+
+
+def edge_variance_px2(du_dtheta, u_sigma_px=None, theta_sigma_rad=None):
+    """Each edge's variance in px^2, sigma_u^2 + (du/dtheta)^2 sigma_theta^2 (None: neither
+    sigma given, unweighted). Sigmas are scalars or one per edge."""
+    if u_sigma_px is None and theta_sigma_rad is None:
+        return None
+    n = np.asarray(du_dtheta).size
+    var = np.zeros(n)
+    for name, s, gain in (
+        ("u_sigma_px", u_sigma_px, 1.0),
+        ("theta_sigma_rad", theta_sigma_rad, np.asarray(du_dtheta, dtype=float)),
+    ):
+        if s is None:
+            continue
+        s = (
+            np.broadcast_to(np.asarray(s, dtype=float), (n,))
+            if np.ndim(s) == 0
+            else np.asarray(s, dtype=float)
+        )
+        if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+            raise LinecalError(
+                None,
+                f"{name} must be one finite value >= 0 or one per edge ({n})",
+                f"pass {name} as a scalar or an array of {n} finite sigmas",
+            )
+        var = var + (gain * s) ** 2
+    if np.any(var <= 0):
+        raise LinecalError(
+            None, "an edge has zero variance", "give u_sigma_px > 0 or theta_sigma_rad > 0"
+        )
+    return var
+
+
+def _scaled_svd(jac, w):
+    """SVD of the column-scaled weighted Jacobian: (U, s, Vt, column scale)."""
+    a = jac * np.sqrt(w)[:, None]
+    scale = np.linalg.norm(a, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    uu, s, vt = np.linalg.svd(a / scale, full_matrices=False)
+    return uu, s, vt, scale
+
+
+def _covariance_from(jac, w) -> np.ndarray:
+    """(J^T W J)^-1, through the SVD of the column-scaled Jacobian."""
+    _, s, vt, scale = _scaled_svd(jac, w)
+    inv = (vt.T / s**2) @ vt
+    return inv / np.outer(scale, scale)
+
+
+def least_squares_bound(theta_rad, u_m_px: float, params, u_sigma_px=None, theta_sigma_rad=None):
+    """Covariance of fx, u0, k1, k2 of the weighted least-squares solution of eq. 15 (eq. 5
+    tying theta0), linearised at `params` with the given per-edge sigmas: the bound of the
+    paper's model for independent edge errors."""
+    _, jac, du_dtheta, _, _ = eq15_model(theta_rad, u_m_px, params)
+    var = edge_variance_px2(du_dtheta, u_sigma_px, theta_sigma_rad)
+    if var is None:
+        raise LinecalError(None, "no sigma given", "give u_sigma_px and/or theta_sigma_rad")
+    return _covariance_from(jac, 1.0 / var)
+
+
+def _lm_step(jac, r, w, lam: float) -> np.ndarray:
+    """argmin ||W^1/2 (r - J dp)||^2 + lam ||D dp||^2, D the column scale (Marquardt)."""
+    a = jac * np.sqrt(w)[:, None]
+    scale = np.linalg.norm(a, axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    a = a / scale
+    b = r * np.sqrt(w)
+    if lam > 0:
+        a = np.vstack([a, math.sqrt(lam) * np.eye(a.shape[1])])
+        b = np.concatenate([b, np.zeros(a.shape[1])])
+    dp, *_ = np.linalg.lstsq(a, b, rcond=None)
+    return dp / scale
+
+
+def _cost(u, theta, u_m, p, w) -> float:
+    try:
+        m = eq15_model(theta, u_m, p)[0]
+    except ValueError:
+        return math.inf
+    r = u - m
+    c = float(np.sum(w * r * r))
+    return c if p[0] > 0 and math.isfinite(c) else math.inf
+
+
+def least_squares_eq15(
+    u_px,
+    theta_rad,
+    u_m_px: float,
+    start,
+    weights=None,
+    tol_px: float = 1e-8,
+    max_iterations: int = 50,
+    rcond: float = 1e-12,
+) -> LeastSquaresFit:
+    """Least-squares solution of eq. 15 (theta0 by eq. 5) from `start` = (fx, u0, k1, k2).
+
+    Gauss-Newton, the step damped (Levenberg-Marquardt) only when it raises
+    sum w r^2 beyond rounding; `weights` are 1 / variance per edge (None: unweighted).
+    Converged: the Gauss-Newton step at the result moves no prediction by more
+    than `tol_px`. Not converged (the message says why): the scaled Jacobian has
+    rank < 4 (singular values below `rcond`), or no step lowers the cost, or
+    `max_iterations`. The covariance is s^2 (J^T W J)^-1, s^2 = sum w r^2 / (n - 4).
+    """
+    u, th = np.asarray(u_px, dtype=float), np.asarray(theta_rad, dtype=float)
+    w = np.ones_like(u) if weights is None else np.asarray(weights, dtype=float)
+    p = np.asarray(start, dtype=float).copy()
+    lam, steps, converged, message = 0.0, 0, False, ""
+    while True:
+        try:
+            m, jac, _, _, _ = eq15_model(th, u_m_px, p)
+        except ValueError:
+            message = "the start values make eq. 15 non-monotonic over the edges"
+            break
+        s = _scaled_svd(jac, w)[1]
+        if s[-1] < rcond * s[0]:
+            message = (
+                f"the edges do not determine fx, u0, k1, k2 (scaled Jacobian singular values "
+                f"{s[-1]:.2g} / {s[0]:.2g}): too few edges, or too narrow a spread over the field"
+            )
+            break
+        r = u - m
+        if float(np.max(np.abs(jac @ _lm_step(jac, r, w, 0.0)))) < tol_px:
+            converged = True
+            break
+        if steps == max_iterations:
+            message = f"the least-squares iterations did not converge within {max_iterations}"
+            break
+        cost = float(np.sum(w * r * r))
+        for _ in range(40):
+            p_try = p + _lm_step(jac, r, w, lam)
+            # a rise within rounding (relative 1e-9) is no rise: near the minimum the
+            # cost's own rounding (eps |u| / |r| relative) exceeds a step's gain
+            if _cost(u, th, u_m_px, p_try, w) <= cost * (1 + 1e-9):
+                p, lam, steps = p_try, (lam / 10 if lam > 1e-12 else 0.0), steps + 1
+                break
+            lam = max(10 * lam, 1e-6)
+        else:
+            message = "no least-squares step lowers the residuals (a local minimum or bad data)"
+            break
+    return _fit_result(u, th, u_m_px, p, w, weights is not None, converged, steps, message)
+
+
+def _fit_result(u, th, u_m_px, p, w, weighted, converged, steps, message) -> LeastSquaresFit:
+    """LeastSquaresFit at p; the covariance only where the minimum was reached."""
+    dof = u.size - 4
+    try:
+        m, jac, _, t0, dt0 = eq15_model(th, u_m_px, p)
+    except ValueError:
+        m, t0, dt0 = np.full_like(u, math.nan), math.nan, np.full(4, math.nan)
+    r = u - m
+    s2 = float(np.sum(w * r * r)) / dof if dof > 0 else math.nan
+    cov = s2 * _covariance_from(jac, w) if converged else np.full((4, 4), math.nan)
+    return LeastSquaresFit(
+        params=p,
+        tan_theta0=t0,
+        converged=converged,
+        iterations=steps,
+        message=message,
+        covariance=cov,
+        tan_theta0_sigma=float(np.sqrt(dt0 @ cov @ dt0)),
+        residuals_px=r,
+        noise_px=float(np.sqrt(r @ r / dof)) if dof > 0 else math.nan,
+        chi2_per_dof=s2 if weighted else math.nan,
+    )
+
+
+# --------------------------------------------------------------------- the solver
+
+
 def _check_input(u_px, theta_rad, u_m_px):
+    """Bad input raises; valid input (even too little of it) comes back as arrays."""
     u = np.asarray(u_px, dtype=float).ravel()
     th = np.asarray(theta_rad, dtype=float).ravel()
-    fix = "pass one u_px and one theta_rad per edge, at least 4 edges spread over the field"
+    fix = "pass one u_px and one theta_rad per edge, spread over the field"
     if u.shape != th.shape:
         raise LinecalError(None, f"{u.size} u_px values but {th.size} theta_rad values", fix)
-    if u.size < 4:
-        raise LinecalError(None, f"only {u.size} edges (the solver needs at least 4)", fix)
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(th)) and np.isfinite(u_m_px)):
         raise LinecalError(None, "u_px, theta_rad or u_m_px contains NaN or infinity", fix)
-    if np.max(np.abs(th)) < 1e-9:
+    if u.size and np.max(np.abs(th)) < 1e-9:
         raise LinecalError(
             None,
             "every theta_rad is ~0: the pan angles carry no information",
             "give the pan angle minus the reference pan, in radians",
         )
-    if np.max(np.abs(th)) >= math.pi / 2:
+    if u.size and np.max(np.abs(th)) >= math.pi / 2:
         raise LinecalError(
             None,
             f"|theta| reaches {np.max(np.abs(th)):.3g} rad (>= pi/2)",
@@ -397,79 +832,110 @@ def _check_input(u_px, theta_rad, u_m_px):
     return u, th, float(u_m_px)
 
 
-def solve_paper(
-    u_px, theta_rad, u_m_px: float, settings: PaperSettings | None = None, **overrides
-) -> PaperSolution:
-    """Sections 2.2-2.4: fx, u0, k1, k2 and tan(theta0) from pooled edges.
+def _not_solved(u, th, st: PaperSettings, message: str, rounds: Rounds | None = None):
+    """A PaperSolution saying why there is no least-squares solution (valid, too little data)."""
+    nan4 = np.full(4, math.nan)
+    p = nan4 if rounds is None else rounds.params
+    return PaperSolution(
+        *p,
+        tan_theta0=math.nan if rounds is None else rounds.tan_theta0,
+        converged=False,
+        iterations=0,
+        message=message,
+        stop_rule=StopRule(False, None, 0) if rounds is None else rounds.stop_rule,
+        distortion_step=st.distortion_step,
+        intrinsics_history=[] if rounds is None else rounds.intrinsics.history,
+        joint_history=[] if rounds is None else rounds.joint_history,
+        covariance=np.full((4, 4), math.nan),
+        tan_theta0_sigma=math.nan,
+        noise_px=math.nan,
+        weighted=False,
+        chi2_per_dof=math.nan,
+        residuals_px=np.full(u.size, math.nan),
+        n_edges=int(u.size),
+    )
 
-    Row 0 of the joint history is the Section 2.2 result with k1 = k2 = 0;
-    each later row is one `joint_round` (the whole Section 2.2 procedure,
-    from eq. 8, on the corrected coordinates). The paper's stop rule covers fx,
-    u0, k1, k2; a distortion coefficient also counts as settled when its change
-    moves no edge by more than `k_abs_tol_px` (a relative rule can never settle
-    a coefficient near zero, e.g. k1 of the 16 mm lens). After the rule is met
-    the rounds go on to the fixed point (`settle_tol_px`), recording
-    `history_rounds`. Raises LinecalError on bad input or a Brent optimum on a
-    bound. Keyword overrides (rel_tol=..., max_rounds=...) amend `settings`.
+
+def solve_paper(
+    u_px,
+    theta_rad,
+    u_m_px: float,
+    settings: PaperSettings | None = None,
+    *,
+    u_sigma_px=None,
+    theta_sigma_rad=None,
+    **overrides,
+) -> PaperSolution:
+    """The least-squares solution of eq. 15 (theta0 by eq. 5), from the paper's rounds.
+
+    `section24_rounds` (Sections 2.2, 2.4, their history and stop rule), then
+    `least_squares_eq15` from where the rounds end, weighted when `u_sigma_px`
+    and/or `theta_sigma_rad` (scalars or one per edge) are given, the weights
+    evaluated at that start. Fewer than `min_edges` edges, or edges that do not
+    determine the four unknowns, give converged False and a message (no
+    exception). Raises LinecalError on bad input (shapes, NaN, degrees, sigmas)
+    or when eq. 8 / eq. 11 find no answer in round 0 (a sign-convention or
+    alignment problem). Keyword overrides (rel_tol=...) amend `settings`.
     """
     st = replace(settings or PaperSettings(), **overrides)
     st.check()
     u, th, u_m = _check_input(u_px, theta_rad, u_m_px)
-    base = intrinsics_loop(u, th, u_m, st)
-    fx, t0, u0, k1, k2 = base.fx_px, base.tan_theta0, base.u0_px, 0.0, 0.0
-    joint = [JointRow(0, fx, u0, k1, k2)]
-    inner_ok = base.converged
-    x = np.tan(th + math.atan(t0))
-    x3, x5 = np.abs(x) ** 3, np.abs(x) ** 5
-    pred = _predicted_u(th, fx, t0, u0)
-    settled_at = None
-    for r in range(1, st.settle_max_rounds + 1):
-        k1n, k2n, sub = joint_round(u, th, u_m, fx, u0, t0, st)
-        inner_ok = inner_ok and sub.converged
-        k_moves_px = float(np.max(sub.fx_px * (abs(k1n - k1) * x3 + abs(k2n - k2) * x5)))
-        k_ok = k_moves_px < st.k_abs_tol_px or _settled([(k1, k1n), (k2, k2n)], st.rel_tol)
-        if settled_at is None and k_ok and _settled([(fx, sub.fx_px), (u0, sub.u0_px)], st.rel_tol):
-            settled_at = r
-        fx, t0, u0, k1, k2 = sub.fx_px, sub.tan_theta0, sub.u0_px, k1n, k2n
-        pred_new = _predicted_u(th, fx, t0, u0, k1, k2)
-        still = float(np.max(np.abs(pred_new - pred))) < st.settle_tol_px
-        pred = pred_new
-        if r <= st.history_rounds:
-            joint.append(JointRow(r, fx, u0, k1, k2))
-        if settled_at is None and r >= st.max_rounds:
-            break
-        if settled_at is not None and still and r >= st.history_rounds:
-            break
-    rounds_run = r
-    converged = settled_at is not None and inner_ok
-    if converged:
-        message = ""
-    elif settled_at is None:
-        message = (
-            f"fx, u0, k1, k2 did not settle to {st.rel_tol:g} relative within {st.max_rounds} "
-            f"rounds (Section 2.4); {RECAPTURE}"
+    edge_variance_px2(np.ones(u.size), u_sigma_px, theta_sigma_rad)  # bad sigmas raise here
+    if u.size < st.min_edges:
+        return _not_solved(
+            u,
+            th,
+            st,
+            f"only {u.size} edges with a crossing: the paper's model has 4 unknowns and "
+            f"linecal needs at least {st.min_edges} (paper_solver.min_edges); sweep more "
+            "stripes (the paper asks for 10 or more) or check why the edge stage kept so few",
         )
-    else:
-        message = (
-            f"a Section 2.2 loop did not settle to {st.rel_tol:g} relative within "
-            f"{st.max_rounds} rounds; {RECAPTURE}"
-        )
-    residuals = u - _predicted_u(th, fx, t0, u0, k1, k2)
+    rounds = section24_rounds(u, th, u_m, st)
+    try:
+        du_dtheta = eq15_model(th, u_m, rounds.params)[2]
+    except ValueError:
+        return _not_solved(u, th, st, "the rounds end at a non-monotonic k1, k2", rounds)
+    var = edge_variance_px2(du_dtheta, u_sigma_px, theta_sigma_rad)
+    fit = least_squares_eq15(
+        u,
+        th,
+        u_m,
+        rounds.params,
+        None if var is None else 1.0 / var,
+        st.ls_tol_px,
+        st.ls_max_iterations,
+    )
     return PaperSolution(
-        fx_px=fx,
-        u0_px=u0,
-        k1=k1,
-        k2=k2,
-        tan_theta0=t0,
-        converged=converged,
-        iterations=settled_at if settled_at is not None else rounds_run,
-        rounds_run=rounds_run,
-        message=message,
-        intrinsics_history=base.history,
-        joint_history=joint,
-        residuals_px=residuals,
+        *fit.params,
+        tan_theta0=fit.tan_theta0,
+        converged=fit.converged,
+        iterations=fit.iterations,
+        message=fit.message,
+        stop_rule=rounds.stop_rule,
+        distortion_step=st.distortion_step,
+        intrinsics_history=rounds.intrinsics.history,
+        joint_history=rounds.joint_history,
+        covariance=fit.covariance,
+        tan_theta0_sigma=fit.tan_theta0_sigma,
+        noise_px=fit.noise_px,
+        weighted=var is not None,
+        chi2_per_dof=fit.chi2_per_dof,
+        residuals_px=fit.residuals_px,
         n_edges=int(u.size),
     )
+
+
+def paper_uncertainty(u_px, theta_rad, u_m_px: float, sol: PaperSolution) -> dict:
+    """1-sigma of fx, u0, k1, k2 of `sol`: its own least-squares covariance (for the current
+    callers; `sol.to_dict()` holds the same keys). u_px, theta_rad, u_m_px must be what
+    `sol` was solved from (the edge count is checked)."""
+    if np.asarray(u_px).size != sol.n_edges or np.asarray(theta_rad).size != sol.n_edges:
+        raise LinecalError(None, "the edges are not those of the solution", "pass the same edges")
+    d = sol.to_dict()
+    return {
+        **{k: d[k] for k in ("fx_sigma_px", "u0_sigma_px", "k1_sigma", "k2_sigma", "noise_px")},
+        "covariance": d["covariance_fx_u0_k1_k2"],
+    }
 
 
 def applicability(fx_px: float, u0_px: float, pixels: int, step_deg: float) -> dict:
@@ -484,46 +950,71 @@ def applicability(fx_px: float, u0_px: float, pixels: int, step_deg: float) -> d
     return {"alpha_deg": float(step_deg), "beta_deg": float(beta), "ok": bool(beta > step_deg)}
 
 
-def paper_uncertainty(u_px, theta_rad, u_m_px: float, sol: PaperSolution) -> dict:
-    """1-sigma of fx, u0, k1, k2 of a paper solution, linearised, from its own residuals.
-
-    The paper reports no uncertainty. This is the covariance of the least-squares
-    fit of its model (eq. 15 with x = tan(theta_i + theta0), theta0 tied to u_m by
-    eq. 5) at the solution, sigma_u^2 (J^T J)^-1 with sigma_u^2 = sum r^2 / (n - 4)
-    from the residuals: pan errors show up as residual scatter. It treats the edges
-    as independent, so errors common to a capture or a stripe are not in it.
-    """
-    u = np.asarray(u_px, dtype=float)
-    th = np.asarray(theta_rad, dtype=float)
-    p0 = np.array([sol.fx_px, sol.u0_px, sol.k1, sol.k2])
-
-    def model(p):
-        t0 = float(undistort((u_m_px - p[1]) / p[0], p[2], p[3]))
-        return project_x(np.tan(th + math.atan(t0)), *p)
-
-    steps = np.array([1e-3, 1e-3, 1e-6, 1e-6])
-    J = np.column_stack(
-        [
-            (model(p0 + h * e) - model(p0 - h * e)) / (2 * h)
-            for h, e in zip(steps, np.eye(4), strict=True)
-        ]
-    )
-    r = u - model(p0)
-    dof = max(u.size - 4, 1)
-    sigma_u = float(np.sqrt(r @ r / dof))
-    cov = sigma_u**2 * np.linalg.inv(J.T @ J)
-    sd = np.sqrt(np.diag(cov))
-    return {
-        "fx_sigma_px": float(sd[0]),
-        "u0_sigma_px": float(sd[1]),
-        "k1_sigma": float(sd[2]),
-        "k2_sigma": float(sd[3]),
-        "noise_px": sigma_u,
-        "covariance": cov.tolist(),
-    }
-
-
 def displacement_px(u_px, fx_px: float, u0_px: float, k1: float, k2: float):
     """Distortion displacement at pixel u: u - (u0 + fx x), x the undistorted coordinate."""
     x = undistort((np.asarray(u_px, dtype=float) - u0_px) / fx_px, k1, k2)
     return np.asarray(u_px, dtype=float) - (u0_px + fx_px * x)
+
+
+# --------------------------------------------------------------------- comparisons
+
+
+def estimate(
+    u_px,
+    theta_rad,
+    u_m_px: float,
+    estimator: str = "least_squares",
+    settings: PaperSettings | None = None,
+    **sigmas,
+) -> np.ndarray:
+    """fx, u0, k1, k2 by one of ESTIMATORS: the least-squares solution (`solve_paper`, NaN
+    unless converged), or the fixed point of the Section 2.4 rounds with eq. 16 `affine`
+    or `literal` (`rounds_fixed_point`)."""
+    st = settings or PaperSettings()
+    if estimator == "least_squares":
+        sol = solve_paper(u_px, theta_rad, u_m_px, st, **sigmas)
+        return sol.params if sol.converged else np.full(4, math.nan)
+    if estimator not in ESTIMATORS:
+        raise LinecalError(None, f"estimator {estimator!r}", f"use one of {ESTIMATORS}")
+    return rounds_fixed_point(
+        u_px, theta_rad, u_m_px, replace(st, distortion_step=estimator)
+    ).params
+
+
+@dataclass
+class OffsetSensitivity:
+    """d(fx, u0, k1, k2) / d delta, delta a common shift (px) of every crossing's pixel."""
+
+    estimator: str
+    delta_px: float
+    d_params: np.ndarray  # per px of delta: fx px/px, u0 px/px, k1 /px, k2 /px
+
+    @property
+    def u0_px_per_px(self) -> float:
+        return float(self.d_params[1])
+
+    @property
+    def fx_px_per_px(self) -> float:
+        return float(self.d_params[0])
+
+
+def common_offset_sensitivity(
+    u_px,
+    theta_rad,
+    u_m_px: float,
+    estimator: str = "least_squares",
+    settings: PaperSettings | None = None,
+    delta_px: float = 0.01,
+    **sigmas,
+) -> OffsetSensitivity:
+    """How a common error of the crossings moves an estimator's result.
+
+    Every theta_i is measured where edge i crosses the same pixels around u_m,
+    so an error common to those pixels (a PRNU or vignetting bias of the edge
+    positions there, a misplaced u_m) puts every crossing at u_m + delta. That
+    is the same data as crossings at u_m with the solver told u_m - delta, so
+    this is the central difference of `estimate` over u_m -/+ delta.
+    """
+    plus = estimate(u_px, theta_rad, u_m_px - delta_px, estimator, settings, **sigmas)
+    minus = estimate(u_px, theta_rad, u_m_px + delta_px, estimator, settings, **sigmas)
+    return OffsetSensitivity(estimator, float(delta_px), (plus - minus) / (2 * delta_px))

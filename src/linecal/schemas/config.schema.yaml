@@ -44,51 +44,70 @@ properties:
     type: object
     default: {}
     additionalProperties: false
+    description: >
+      The paper's model (eqs. 5, 15) solved by least squares, started from the paper's
+      Section 2.2/2.4 rounds, which are recorded for Tables 2-3 (see linecal.paper).
     properties:
       rel_tol:
         type: number
         exclusiveMinimum: 0
-        description: Stop rule, relative change of every parameter (the paper - 0.5 %).
+        description: The paper's stop rule on its rounds, relative change of every parameter (0.5 %); reported, not decisive.
         default: 0.005
       max_rounds:
         type: integer
         minimum: 1
-        description: Rounds before a session is declared not converged (the paper - 15).
+        description: Rounds within which the paper's rule must be met (the paper - 15); reported as stop_rule.met.
         default: 15
       history_rounds:
         type: integer
         minimum: 1
-        description: Rounds recorded for Tables 2-3 (the paper shows 10); results come from the last.
+        description: Section 2.2 and 2.4 rounds recorded for Tables 2-3 (the paper shows 10).
         default: 10
       tan_theta0_bounds:
         type: array
         items: {type: number}
         minItems: 2
         maxItems: 2
-        description: Search interval of the golden-section / parabolic search for tan(theta0).
+        description: Search interval of the golden-section / parabolic search for tan(theta0) (eq. 11).
         default: [-0.2, 0.2]
       distortion_step:
         type: string
-        enum: [affine, literal]
+        enum: [literal, affine]
         description: >
-          Eq. 16 with affine nuisance columns (settles like the paper's Table 3) or taken
-          literally (contracts ~6 %/round; does not settle within 15 rounds).
-        default: affine
+          Eq. 16 in the recorded rounds - as written (literal; contracts at 0.94-0.98 per
+          round) or with affine nuisance columns [1, x] (0.40-0.90 per round). The
+          reported solution is the least-squares one either way.
+        default: literal
       k_abs_tol_px:
         type: number
         minimum: 0
-        description: k1, k2 also count as settled when their change moves no edge by more.
+        description: In the stop rule, k1, k2 also count as settled when their change moves no edge by more.
         default: 0.05
       settle_tol_px:
         type: number
-        minimum: 0
-        description: After the stop rule, iterate until no predicted u moves by more (0 = stop).
-        default: 1.0e-6
+        exclusiveMinimum: 0
+        description: Each Section 2.2 loop runs until no predicted u moves by more (its fixed point).
+        default: 1.0e-4
       settle_max_rounds:
         type: integer
         minimum: 1
-        description: Upper limit of rounds while settling.
+        description: Upper limit of rounds of a Section 2.2 loop.
         default: 2000
+      min_edges:
+        type: integer
+        minimum: 5
+        description: Fewer edges with a crossing give converged false and a message (4 unknowns + the noise).
+        default: 6
+      ls_tol_px:
+        type: number
+        exclusiveMinimum: 0
+        description: Least squares reached when a Gauss-Newton step moves no edge's prediction by more.
+        default: 1.0e-8
+      ls_max_iterations:
+        type: integer
+        minimum: 1
+        description: Gauss-Newton / Levenberg-Marquardt iterations before converged false.
+        default: 50
   benchmarks:
     type: object
     default: {}
