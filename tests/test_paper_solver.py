@@ -46,6 +46,7 @@ from linecal.paper import (
     applicability,
     common_offset_sensitivity,
     distortion_eq16,
+    edge_errors,
     eq15_model,
     estimate,
     initial_fx,
@@ -70,6 +71,9 @@ LENSES = {  # Table 1 means: fx_px, u0_px, k1, k2
 CATALOG = {"6mm": "06mm", "8mm": "08mm", "16mm": "16mm"}
 SIGMA_U_PX = 0.03  # the simulator's edge noise
 SIGMA_THETA_RAD = math.radians(5e-4)  # a crossing's error on simulated sessions: 5-8e-4 deg
+# one recorded round: the least-squares solution does not depend on where it starts
+# (test_stop_rule_is_reported_not_decisive), and the Monte Carlo tests run 5x faster
+ONE_ROUND = PaperSettings(max_rounds=1, history_rounds=1)
 
 
 def theta_of(u_px, fx, u0, k1, k2, u_ref_px=U_M):
@@ -310,22 +314,28 @@ def test_stop_rule_is_reported_not_decisive():
     assert abs(s16.joint_history[s16.stop_rule.round].u0_px - u0) > 1.0  # measured 6.7 px
 
 
-@pytest.mark.parametrize(("lens", "seeds"), [("6mm", 40), ("16mm", 30)])
+@pytest.mark.parametrize(("lens", "seeds"), [("6mm", 60), ("16mm", 60)])
 def test_noisy_spread_matches_bound_and_stated_sigma(sim_edges, lens, seeds):
     """Independent edge errors (0.03 px, 5e-4 deg): the least-squares solution is as
     precise as the model allows (measured u0 sd / bound 0.95 at 16 mm), and says so."""
     truth = np.array(LENSES[lens])
     u, theta = sim_edges(lens, 1)
-    bound = np.sqrt(np.diag(least_squares_bound(theta, U_M, truth, SIGMA_U_PX, SIGMA_THETA_RAD)))
+    bound = np.sqrt(
+        np.diag(
+            least_squares_bound(
+                theta, U_M, truth, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=SIGMA_THETA_RAD
+            )
+        )
+    )
     err, stated = [], []
     for seed in range(seeds):
-        s = solve_paper(*noisy(u, theta, seed), U_M)
+        s = solve_paper(*noisy(u, theta, seed), U_M, ONE_ROUND)
         assert s.converged, s.message
         err.append(s.params - truth)
         stated.append(s.sigmas)
     sd = np.std(err, axis=0, ddof=1)
-    # chi-square 95 % range of sd / sigma for 30-40 samples: about 0.75-1.25
-    assert sd[:2] / bound[:2] == pytest.approx([1.0, 1.0], abs=0.25), sd / bound
+    # chi-square 95 % range of sd / sigma for 60 samples: about 0.82-1.18
+    assert sd[:2] / bound[:2] == pytest.approx([1.0, 1.0], abs=0.2), sd / bound
     assert np.mean(stated, axis=0)[:2] == pytest.approx(bound[:2], rel=0.1)
     assert np.all(np.abs(np.mean(err, axis=0)[:2]) < 3 * sd[:2] / math.sqrt(seeds))  # no bias
 
@@ -338,7 +348,7 @@ def test_weights_from_per_edge_sigmas(sim_edges):
     truth = np.array(LENSES["6mm"])
     u, theta = sim_edges("6mm", 1)
     sig_theta = np.where(np.arange(u.size) % 3 == 0, 10.0, 1.0) * SIGMA_THETA_RAD
-    bound = least_squares_bound(theta, U_M, truth, SIGMA_U_PX, sig_theta)
+    bound = least_squares_bound(theta, U_M, truth, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
     _, jac, du_dtheta, _, _ = eq15_model(theta, U_M, truth)
     var = SIGMA_U_PX**2 + (du_dtheta * sig_theta) ** 2
     ols = np.linalg.pinv(jac)
@@ -346,21 +356,71 @@ def test_weights_from_per_edge_sigmas(sim_edges):
     sd_bound, sd_sandwich = np.sqrt(np.diag(bound)), np.sqrt(np.diag(sandwich))
     assert np.all(sd_bound[:2] < 0.9 * sd_sandwich[:2])  # the weights should matter here
     e_w, e_u, chi2 = [], [], []
-    for seed in range(30):
+    for seed in range(60):
         un, tn = noisy(u, theta, seed, sigma_theta=sig_theta)
-        w = solve_paper(un, tn, U_M, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
+        w = solve_paper(un, tn, U_M, ONE_ROUND, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
         assert w.converged and w.weighted
         e_w.append(w.params - truth)
         chi2.append(w.chi2_per_dof)
-        e_u.append(solve_paper(un, tn, U_M).params - truth)
+        e_u.append(solve_paper(un, tn, U_M, ONE_ROUND).params - truth)
     sd_w, sd_u = np.std(e_w, axis=0, ddof=1), np.std(e_u, axis=0, ddof=1)
-    assert sd_w[:2] / sd_bound[:2] == pytest.approx([1.0, 1.0], abs=0.25)
-    assert sd_u[:2] / sd_sandwich[:2] == pytest.approx([1.0, 1.0], abs=0.25)
+    assert sd_w[:2] / sd_bound[:2] == pytest.approx([1.0, 1.0], abs=0.2)
+    assert sd_u[:2] / sd_sandwich[:2] == pytest.approx([1.0, 1.0], abs=0.2)
     assert np.all(sd_w[:2] < sd_u[:2])
     assert np.mean(chi2) == pytest.approx(1.0, abs=0.05)
     # noise-free data with weights: still exact
     s = solve_paper(u, theta, U_M, u_sigma_px=SIGMA_U_PX, theta_sigma_rad=sig_theta)
     assert s.converged and s.params == pytest.approx(truth, rel=1e-10, abs=1e-8)
+
+
+def test_edge_errors_whiten_to_unit_covariance():
+    g = np.linspace(1000.0, 1400.0, 12)
+    stripe = np.repeat([3, 1, 2], 4)
+    model = edge_errors(g, 0.03, 1e-5, stripe=stripe, reference_sigma_rad=5e-6)
+    c = model.matrix()
+    assert c[0, 1] == pytest.approx(5e-6**2 * g[0] * g[1]) and c[0, 4] == 0.0
+    w = model.whiten(np.eye(12))
+    assert w @ c @ w.T == pytest.approx(np.eye(12), abs=1e-12)
+    assert edge_errors(g) is None
+    with pytest.raises(LinecalError, match="go together"):
+        edge_errors(g, 0.03, stripe=stripe)
+
+
+def test_reference_pan_error_common_to_a_stripe(workflow_config):
+    """The reference capture's pan error (the turntable's 3e-4 deg) shifts every theta_i
+    of its stripe: independent-edge sigmas then understate the fx spread at 16 mm;
+    with `stripe` and `reference_sigma_rad` the fit weights it (generalised least
+    squares), spreads as its bound says and states a sigma that covers."""
+    truth = np.array(LENSES["16mm"])
+    spec, seeds = simulate.session_spec(workflow_config["simulation"], "16mm", 1)
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    u_parts = [sw["u_true_px"][0] for sw in sim.sweeps]
+    stripe = np.concatenate([np.full(p.size, i) for i, p in enumerate(u_parts)])
+    u = np.concatenate(u_parts)
+    keep = np.isfinite(u) & (u >= 4) & (u <= PIXELS - 5)
+    u, stripe = u[keep], stripe[keep]
+    theta = theta_of(u, *truth)
+    sigma_ref = math.radians(3e-4)
+    errors = {"u_sigma_px": SIGMA_U_PX, "theta_sigma_rad": SIGMA_THETA_RAD}
+    with_ref = {**errors, "stripe": stripe, "reference_sigma_rad": sigma_ref}
+    bound = np.sqrt(np.diag(least_squares_bound(theta, U_M, truth, **with_ref)))
+    e_plain, s_plain, e_ref, s_ref = [], [], [], []
+    for seed in range(60):
+        un, tn = noisy(u, theta, seed)
+        tn = tn + np.random.default_rng(10_000 + seed).normal(0, sigma_ref, 10)[stripe]
+        plain = solve_paper(un, tn, U_M, ONE_ROUND, **errors)
+        ref = solve_paper(un, tn, U_M, ONE_ROUND, **with_ref)
+        assert plain.converged and ref.converged
+        e_plain.append(plain.params - truth)
+        s_plain.append(plain.sigmas)
+        e_ref.append(ref.params - truth)
+        s_ref.append(ref.sigmas)
+    sd_plain, sd_ref = np.std(e_plain, axis=0, ddof=1), np.std(e_ref, axis=0, ddof=1)
+    stated_plain, stated_ref = np.mean(s_plain, axis=0), np.mean(s_ref, axis=0)
+    assert sd_plain[0] > 1.2 * stated_plain[0]  # fx: confidently wrong without the term
+    assert sd_ref[:2] / bound[:2] == pytest.approx([1.0, 1.0], abs=0.2)
+    assert stated_ref[:2] / sd_ref[:2] == pytest.approx([1.0, 1.0], abs=0.2)
+    assert sd_ref[0] < sd_plain[0]
 
 
 # ----------------------------------------------------------------- common crossing offset

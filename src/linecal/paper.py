@@ -640,72 +640,126 @@ def eq15_model(theta_rad, u_m_px: float, params):
     return fx * distort(x, k1, k2) + u0, jac, du_dx * (1.0 + x**2), t0, dt0
 
 
-def edge_variance_px2(du_dtheta, u_sigma_px=None, theta_sigma_rad=None):
-    """Each edge's variance in px^2, sigma_u^2 + (du/dtheta)^2 sigma_theta^2 (None: neither
-    sigma given, unweighted). Sigmas are scalars or one per edge."""
-    if u_sigma_px is None and theta_sigma_rad is None:
-        return None
-    n = np.asarray(du_dtheta).size
-    var = np.zeros(n)
-    for name, s, gain in (
-        ("u_sigma_px", u_sigma_px, 1.0),
-        ("theta_sigma_rad", theta_sigma_rad, np.asarray(du_dtheta, dtype=float)),
-    ):
-        if s is None:
-            continue
-        s = (
-            np.broadcast_to(np.asarray(s, dtype=float), (n,))
-            if np.ndim(s) == 0
-            else np.asarray(s, dtype=float)
+def _per_edge(name: str, s, n: int) -> np.ndarray:
+    s = np.full(n, float(s)) if np.ndim(s) == 0 else np.asarray(s, dtype=float)
+    if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise LinecalError(
+            None,
+            f"{name} must be one finite value >= 0 or one per edge ({n})",
+            f"pass {name} as a scalar or an array of {n} finite sigmas",
         )
-        if s.shape != (n,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+    return s
+
+
+@dataclass(frozen=True)
+class EdgeErrors:
+    """Covariance (px^2) of the edges' errors: diag(var_px2) + sum_s c_s c_s^T, one c_s per
+    stripe (the reference pan's error times du/dtheta on that stripe's edges, 0 elsewhere)."""
+
+    var_px2: np.ndarray  # (N,)
+    common_px: np.ndarray  # (stripes, N); no rows without a per-stripe term
+
+    def matrix(self) -> np.ndarray:
+        return np.diag(self.var_px2) + self.common_px.T @ self.common_px
+
+    def whiten(self, a):
+        """C^-1/2 a (a: (N,) or (N, k)). The stripes are disjoint, so with v_s = D^-1/2 c_s,
+        (I + sum v_s v_s^T)^-1/2 = I - sum (1 - 1/sqrt(1 + |v_s|^2)) v_s v_s^T / |v_s|^2."""
+        sd = np.sqrt(self.var_px2)
+        b = a / (sd if np.ndim(a) == 1 else sd[:, None])
+        v = self.common_px / sd
+        n2 = np.sum(v * v, axis=1)
+        if not v.size or not np.any(n2 > 0):
+            return b
+        n2 = np.where(n2 > 0, n2, 1.0)
+        shrink = (1.0 - 1.0 / np.sqrt(1.0 + n2)) / n2
+        return b - (v.T * shrink) @ (v @ b)
+
+
+def edge_errors(
+    du_dtheta, u_sigma_px=None, theta_sigma_rad=None, stripe=None, reference_sigma_rad=None
+) -> EdgeErrors | None:
+    """The edges' error model, for weighting eq. 15's residuals.
+
+    Each edge: sigma_u^2 + (du/dtheta)^2 sigma_theta^2 (sigmas scalar or one per
+    edge). With `stripe` (one id per edge) and `reference_sigma_rad`, plus the
+    reference capture's pan error, common to every theta_i of a stripe:
+    reference_sigma^2 g_s g_s^T, g_s = du/dtheta on the edges of stripe s.
+    None when no sigma is given (unweighted).
+    """
+    g = np.asarray(du_dtheta, dtype=float)
+    n = g.size
+    if u_sigma_px is None and theta_sigma_rad is None:
+        if reference_sigma_rad is not None:
             raise LinecalError(
-                None,
-                f"{name} must be one finite value >= 0 or one per edge ({n})",
-                f"pass {name} as a scalar or an array of {n} finite sigmas",
+                None, "reference_sigma_rad without per-edge sigmas", "give u_sigma_px too"
             )
-        var = var + (gain * s) ** 2
+        return None
+    var = np.zeros(n)
+    if u_sigma_px is not None:
+        var += _per_edge("u_sigma_px", u_sigma_px, n) ** 2
+    if theta_sigma_rad is not None:
+        var += (g * _per_edge("theta_sigma_rad", theta_sigma_rad, n)) ** 2
     if np.any(var <= 0):
         raise LinecalError(
             None, "an edge has zero variance", "give u_sigma_px > 0 or theta_sigma_rad > 0"
         )
-    return var
+    if (stripe is None) != (reference_sigma_rad is None):
+        raise LinecalError(
+            None,
+            "stripe and reference_sigma_rad go together",
+            "give both (the reference pan's error per stripe) or neither",
+        )
+    if stripe is None:
+        return EdgeErrors(var, np.zeros((0, n)))
+    stripe = np.asarray(stripe).ravel()
+    sr = float(reference_sigma_rad)
+    if stripe.shape != (n,) or not (math.isfinite(sr) and sr >= 0):
+        raise LinecalError(
+            None,
+            f"stripe needs one id per edge ({n}) and reference_sigma_rad a value >= 0",
+            "pass the edge table's stripe column and the turntable's accuracy in radians",
+        )
+    common = np.where(stripe[None, :] == np.unique(stripe)[:, None], g[None, :], 0.0) * sr
+    return EdgeErrors(var, common)
 
 
-def _scaled_svd(jac, w):
-    """SVD of the column-scaled weighted Jacobian: (U, s, Vt, column scale)."""
-    a = jac * np.sqrt(w)[:, None]
+def _whitener(errors: EdgeErrors | None):
+    """a -> C^-1/2 a for the edges' error model (None: the identity)."""
+    return (lambda a: a) if errors is None else errors.whiten
+
+
+def _scaled_svd(a):
+    """SVD of the column-scaled (whitened) Jacobian: (s, Vt, column scale)."""
     scale = np.linalg.norm(a, axis=0)
     scale = np.where(scale > 0, scale, 1.0)
-    uu, s, vt = np.linalg.svd(a / scale, full_matrices=False)
-    return uu, s, vt, scale
+    _, s, vt = np.linalg.svd(a / scale, full_matrices=False)
+    return s, vt, scale
 
 
-def _covariance_from(jac, w) -> np.ndarray:
-    """(J^T W J)^-1, through the SVD of the column-scaled Jacobian."""
-    _, s, vt, scale = _scaled_svd(jac, w)
-    inv = (vt.T / s**2) @ vt
-    return inv / np.outer(scale, scale)
+def _covariance_from(a) -> np.ndarray:
+    """(A^T A)^-1 of the whitened Jacobian A, through the SVD of its scaled columns."""
+    s, vt, scale = _scaled_svd(a)
+    return ((vt.T / s**2) @ vt) / np.outer(scale, scale)
 
 
-def least_squares_bound(theta_rad, u_m_px: float, params, u_sigma_px=None, theta_sigma_rad=None):
+def least_squares_bound(theta_rad, u_m_px: float, params, **errors) -> np.ndarray:
     """Covariance of fx, u0, k1, k2 of the weighted least-squares solution of eq. 15 (eq. 5
-    tying theta0), linearised at `params` with the given per-edge sigmas: the bound of the
-    paper's model for independent edge errors."""
+    tying theta0), linearised at `params` for edges with the errors of
+    `edge_errors(..., **errors)` (u_sigma_px, theta_sigma_rad, stripe,
+    reference_sigma_rad): the bound of the paper's model for that error model."""
     _, jac, du_dtheta, _, _ = eq15_model(theta_rad, u_m_px, params)
-    var = edge_variance_px2(du_dtheta, u_sigma_px, theta_sigma_rad)
-    if var is None:
+    model = edge_errors(du_dtheta, **errors)
+    if model is None:
         raise LinecalError(None, "no sigma given", "give u_sigma_px and/or theta_sigma_rad")
-    return _covariance_from(jac, 1.0 / var)
+    return _covariance_from(model.whiten(jac))
 
 
-def _lm_step(jac, r, w, lam: float) -> np.ndarray:
-    """argmin ||W^1/2 (r - J dp)||^2 + lam ||D dp||^2, D the column scale (Marquardt)."""
-    a = jac * np.sqrt(w)[:, None]
+def _lm_step(a, b, lam: float) -> np.ndarray:
+    """argmin ||b - A dp||^2 + lam ||D dp||^2 (whitened A, b), D A's column norms."""
     scale = np.linalg.norm(a, axis=0)
     scale = np.where(scale > 0, scale, 1.0)
     a = a / scale
-    b = r * np.sqrt(w)
     if lam > 0:
         a = np.vstack([a, math.sqrt(lam) * np.eye(a.shape[1])])
         b = np.concatenate([b, np.zeros(a.shape[1])])
@@ -713,13 +767,12 @@ def _lm_step(jac, r, w, lam: float) -> np.ndarray:
     return dp / scale
 
 
-def _cost(u, theta, u_m, p, w) -> float:
+def _cost(u, theta, u_m, p, white) -> float:
     try:
-        m = eq15_model(theta, u_m, p)[0]
+        r = white(u - eq15_model(theta, u_m, p)[0])
     except ValueError:
         return math.inf
-    r = u - m
-    c = float(np.sum(w * r * r))
+    c = float(r @ r)
     return c if p[0] > 0 and math.isfinite(c) else math.inf
 
 
@@ -728,22 +781,23 @@ def least_squares_eq15(
     theta_rad,
     u_m_px: float,
     start,
-    weights=None,
+    errors: EdgeErrors | None = None,
     tol_px: float = 1e-8,
     max_iterations: int = 50,
     rcond: float = 1e-12,
 ) -> LeastSquaresFit:
     """Least-squares solution of eq. 15 (theta0 by eq. 5) from `start` = (fx, u0, k1, k2).
 
-    Gauss-Newton, the step damped (Levenberg-Marquardt) only when it raises
-    sum w r^2 beyond rounding; `weights` are 1 / variance per edge (None: unweighted).
-    Converged: the Gauss-Newton step at the result moves no prediction by more
-    than `tol_px`. Not converged (the message says why): the scaled Jacobian has
-    rank < 4 (singular values below `rcond`), or no step lowers the cost, or
-    `max_iterations`. The covariance is s^2 (J^T W J)^-1, s^2 = sum w r^2 / (n - 4).
+    Minimises r^T C^-1 r, C the edges' covariance (`errors`, `edge_errors`; None:
+    unweighted), by Gauss-Newton, the step damped (Levenberg-Marquardt) only
+    when it raises the cost beyond rounding. Converged: the Gauss-Newton step at
+    the result moves no prediction by more than `tol_px`. Not converged (the
+    message says why): the scaled Jacobian has rank < 4 (singular values below
+    `rcond`), or no step lowers the cost, or `max_iterations`. The covariance is
+    s^2 (J^T C^-1 J)^-1, s^2 = r^T C^-1 r / (n - 4).
     """
     u, th = np.asarray(u_px, dtype=float), np.asarray(theta_rad, dtype=float)
-    w = np.ones_like(u) if weights is None else np.asarray(weights, dtype=float)
+    white = _whitener(errors)
     p = np.asarray(start, dtype=float).copy()
     lam, steps, converged, message = 0.0, 0, False, ""
     while True:
@@ -752,36 +806,37 @@ def least_squares_eq15(
         except ValueError:
             message = "the start values make eq. 15 non-monotonic over the edges"
             break
-        s = _scaled_svd(jac, w)[1]
+        a, b = white(jac), white(u - m)
+        s = _scaled_svd(a)[0]
         if s[-1] < rcond * s[0]:
             message = (
                 f"the edges do not determine fx, u0, k1, k2 (scaled Jacobian singular values "
                 f"{s[-1]:.2g} / {s[0]:.2g}): too few edges, or too narrow a spread over the field"
             )
             break
-        r = u - m
-        if float(np.max(np.abs(jac @ _lm_step(jac, r, w, 0.0)))) < tol_px:
+        if float(np.max(np.abs(jac @ _lm_step(a, b, 0.0)))) < tol_px:
             converged = True
             break
         if steps == max_iterations:
             message = f"the least-squares iterations did not converge within {max_iterations}"
             break
-        cost = float(np.sum(w * r * r))
+        cost = float(b @ b)
         for _ in range(40):
-            p_try = p + _lm_step(jac, r, w, lam)
+            p_try = p + _lm_step(a, b, lam)
             # a rise within rounding (relative 1e-9) is no rise: near the minimum the
             # cost's own rounding (eps |u| / |r| relative) exceeds a step's gain
-            if _cost(u, th, u_m_px, p_try, w) <= cost * (1 + 1e-9):
+            if _cost(u, th, u_m_px, p_try, white) <= cost * (1 + 1e-9):
                 p, lam, steps = p_try, (lam / 10 if lam > 1e-12 else 0.0), steps + 1
                 break
             lam = max(10 * lam, 1e-6)
         else:
             message = "no least-squares step lowers the residuals (a local minimum or bad data)"
             break
-    return _fit_result(u, th, u_m_px, p, w, weights is not None, converged, steps, message)
+    weighted = errors is not None
+    return _fit_result(u, th, u_m_px, p, white, weighted, converged, steps, message)
 
 
-def _fit_result(u, th, u_m_px, p, w, weighted, converged, steps, message) -> LeastSquaresFit:
+def _fit_result(u, th, u_m_px, p, white, weighted, converged, steps, message):
     """LeastSquaresFit at p; the covariance only where the minimum was reached."""
     dof = u.size - 4
     try:
@@ -789,8 +844,9 @@ def _fit_result(u, th, u_m_px, p, w, weighted, converged, steps, message) -> Lea
     except ValueError:
         m, t0, dt0 = np.full_like(u, math.nan), math.nan, np.full(4, math.nan)
     r = u - m
-    s2 = float(np.sum(w * r * r)) / dof if dof > 0 else math.nan
-    cov = s2 * _covariance_from(jac, w) if converged else np.full((4, 4), math.nan)
+    rw = white(r)
+    s2 = float(rw @ rw) / dof if dof > 0 else math.nan
+    cov = s2 * _covariance_from(white(jac)) if converged else np.full((4, 4), math.nan)
     return LeastSquaresFit(
         params=p,
         tan_theta0=t0,
@@ -832,7 +888,7 @@ def _check_input(u_px, theta_rad, u_m_px):
     return u, th, float(u_m_px)
 
 
-def _not_solved(u, th, st: PaperSettings, message: str, rounds: Rounds | None = None):
+def _not_solved(u, st: PaperSettings, message: str, rounds: Rounds | None = None):
     """A PaperSolution saying why there is no least-squares solution (valid, too little data)."""
     nan4 = np.full(4, math.nan)
     p = nan4 if rounds is None else rounds.params
@@ -864,27 +920,36 @@ def solve_paper(
     *,
     u_sigma_px=None,
     theta_sigma_rad=None,
+    stripe=None,
+    reference_sigma_rad=None,
     **overrides,
 ) -> PaperSolution:
     """The least-squares solution of eq. 15 (theta0 by eq. 5), from the paper's rounds.
 
     `section24_rounds` (Sections 2.2, 2.4, their history and stop rule), then
     `least_squares_eq15` from where the rounds end, weighted when `u_sigma_px`
-    and/or `theta_sigma_rad` (scalars or one per edge) are given, the weights
-    evaluated at that start. Fewer than `min_edges` edges, or edges that do not
-    determine the four unknowns, give converged False and a message (no
-    exception). Raises LinecalError on bad input (shapes, NaN, degrees, sigmas)
-    or when eq. 8 / eq. 11 find no answer in round 0 (a sign-convention or
-    alignment problem). Keyword overrides (rel_tol=...) amend `settings`.
+    and/or `theta_sigma_rad` (scalars or one per edge) are given, and with the
+    reference pan's error common to a stripe when `stripe` (one id per edge) and
+    `reference_sigma_rad` are (`edge_errors`, evaluated at that start).
+    Fewer than `min_edges` edges, or edges that do not determine the four
+    unknowns, give converged False and a message (no exception). Raises
+    LinecalError on bad input (shapes, NaN, degrees, sigmas) or when eq. 8 /
+    eq. 11 find no answer in round 0 (a sign-convention or alignment problem).
+    Keyword overrides (rel_tol=...) amend `settings`.
     """
     st = replace(settings or PaperSettings(), **overrides)
     st.check()
     u, th, u_m = _check_input(u_px, theta_rad, u_m_px)
-    edge_variance_px2(np.ones(u.size), u_sigma_px, theta_sigma_rad)  # bad sigmas raise here
+    errors = {
+        "u_sigma_px": u_sigma_px,
+        "theta_sigma_rad": theta_sigma_rad,
+        "stripe": stripe,
+        "reference_sigma_rad": reference_sigma_rad,
+    }
+    edge_errors(np.ones(u.size), **errors)  # bad sigmas raise here
     if u.size < st.min_edges:
         return _not_solved(
             u,
-            th,
             st,
             f"only {u.size} edges with a crossing: the paper's model has 4 unknowns and "
             f"linecal needs at least {st.min_edges} (paper_solver.min_edges); sweep more "
@@ -894,17 +959,9 @@ def solve_paper(
     try:
         du_dtheta = eq15_model(th, u_m, rounds.params)[2]
     except ValueError:
-        return _not_solved(u, th, st, "the rounds end at a non-monotonic k1, k2", rounds)
-    var = edge_variance_px2(du_dtheta, u_sigma_px, theta_sigma_rad)
-    fit = least_squares_eq15(
-        u,
-        th,
-        u_m,
-        rounds.params,
-        None if var is None else 1.0 / var,
-        st.ls_tol_px,
-        st.ls_max_iterations,
-    )
+        return _not_solved(u, st, "the rounds end at a non-monotonic k1, k2", rounds)
+    model = edge_errors(du_dtheta, **errors)
+    fit = least_squares_eq15(u, th, u_m, rounds.params, model, st.ls_tol_px, st.ls_max_iterations)
     return PaperSolution(
         *fit.params,
         tan_theta0=fit.tan_theta0,
@@ -918,7 +975,7 @@ def solve_paper(
         covariance=fit.covariance,
         tan_theta0_sigma=fit.tan_theta0_sigma,
         noise_px=fit.noise_px,
-        weighted=var is not None,
+        weighted=model is not None,
         chi2_per_dof=fit.chi2_per_dof,
         residuals_px=fit.residuals_px,
         n_edges=int(u.size),
@@ -968,8 +1025,9 @@ def estimate(
     **sigmas,
 ) -> np.ndarray:
     """fx, u0, k1, k2 by one of ESTIMATORS: the least-squares solution (`solve_paper`, NaN
-    unless converged), or the fixed point of the Section 2.4 rounds with eq. 16 `affine`
-    or `literal` (`rounds_fixed_point`)."""
+    unless converged; `sigmas` u_sigma_px / theta_sigma_rad weight it), or the fixed
+    point of the Section 2.4 rounds with eq. 16 `affine` or `literal` (unweighted,
+    `rounds_fixed_point`)."""
     st = settings or PaperSettings()
     if estimator == "least_squares":
         sol = solve_paper(u_px, theta_rad, u_m_px, st, **sigmas)
@@ -1011,9 +1069,12 @@ def common_offset_sensitivity(
 
     Every theta_i is measured where edge i crosses the same pixels around u_m,
     so an error common to those pixels (a PRNU or vignetting bias of the edge
-    positions there, a misplaced u_m) puts every crossing at u_m + delta. That
-    is the same data as crossings at u_m with the solver told u_m - delta, so
-    this is the central difference of `estimate` over u_m -/+ delta.
+    positions there, a misplaced u_m) puts every crossing at u_m + delta. To
+    first order that is crossings at u_m with the solver told u_m - delta, so
+    this is the central difference of `estimate` over u_m -/+ delta (tested
+    against crossings really placed at u_m +- delta). The reference pan's error,
+    common to every edge of a stripe, acts the same way: delta = its angle times
+    du/dtheta at u_m.
     """
     plus = estimate(u_px, theta_rad, u_m_px - delta_px, estimator, settings, **sigmas)
     minus = estimate(u_px, theta_rad, u_m_px + delta_px, estimator, settings, **sigmas)
