@@ -22,7 +22,9 @@ Proves:
   settles by round 4 as the paper's Table 3 does;
 - noisy replicas: the least-squares u0/fx spread matches the least-squares
   bound of the model and its own stated sigma; weights from per-edge sigmas
-  lower the spread where the noise varies, and chi^2/dof ~ 1;
+  lower the spread where the noise varies, and chi^2/dof ~ 1; the reference
+  pan's error, common to a stripe, is weighted when given (and the fx sigma
+  understates the spread at 16 mm when it is not);
 - `common_offset_sensitivity` equals the truth's response to crossings placed
   at u_m + delta, and is ~15x smaller for least squares than for the affine
   fixed point at 16 mm;
@@ -224,8 +226,8 @@ def test_rounds_fixed_point_is_the_truth(sim_edges, lens, step):
 @pytest.mark.parametrize(("lens", "low", "high"), [("6mm", 0.9, 0.97), ("16mm", 0.97, 0.995)])
 def test_literal_rounds_contract_at_the_round_maps_eigenvalue(lens, low, high):
     """Eq. 16 taken literally: the Section 2.4 loop shrinks its error by the leading
-    eigenvalue of its round map each round (measured 0.941 / 0.982), so 15 rounds leave
-    most of the first error; the affine reading contracts fast (0.41 at 6 mm)."""
+    eigenvalue of its round map each round (measured 0.938 / 0.984), so 15 rounds leave
+    most of the first error; the affine reading contracts faster (0.40 / 0.90)."""
     fx, u0, k1, k2 = LENSES[lens]
     u, theta, _ = synth(fx, u0, k1, k2)
     lam = abs(round_map_eigenvalues(u, theta, U_M, PaperSettings())[0])
@@ -242,9 +244,8 @@ def test_table3_is_not_reproduced_by_either_reading():
     """Table 3 (6 mm): fx, u0 identical at print precision (0.1 px) from round 3 on.
 
     Measured on the noise-free 6 mm replica: the round 3 -> 4 change of u0 is
-    0.65 px (literal) and 0.37 px (affine), and the 0.5 % rule is met by neither
-    (literal) or only at round 7 (affine). The paper's rows stand for its
-    text; no reading of it found gives them.
+    0.43 px (literal) and 0.35 px (affine), and the 0.5 % rule is not met
+    (literal) or met at round 7 (affine).
     """
     fx, u0, k1, k2 = LENSES["6mm"]
     u, theta, _ = synth(fx, u0, k1, k2)
@@ -301,7 +302,7 @@ def test_stop_rule_is_reported_not_decisive():
     assert s.stop_rule.met is False and s.stop_rule.round is None
     assert s.stop_rule.rounds_run == 15
     rows = s.joint_history
-    assert 1.0 < fx - rows[-1].fx_px < 10.0  # the rounds end 4.4 px low (measured)
+    assert 1.0 < fx - rows[-1].fx_px < 10.0  # round 10 is 6.2 px low (measured)
     assert s.converged and s.fx_px == pytest.approx(fx, rel=1e-10)
     t = solve_paper(u, theta, U_M, rel_tol=1e-12, max_rounds=1, history_rounds=1)
     assert not t.stop_rule.met and len(t.joint_history) == 2 and t.stop_rule.rounds_run == 1
@@ -311,13 +312,14 @@ def test_stop_rule_is_reported_not_decisive():
     u, theta, _ = synth(fx, u0, k1, k2)
     s16 = solve_paper(u, theta, U_M)
     assert s16.stop_rule.met and s16.stop_rule.round <= 2
-    assert abs(s16.joint_history[s16.stop_rule.round].u0_px - u0) > 1.0  # measured 6.7 px
+    assert abs(s16.joint_history[s16.stop_rule.round].u0_px - u0) > 1.0  # measured 2.5 px
 
 
 @pytest.mark.parametrize(("lens", "seeds"), [("6mm", 60), ("16mm", 60)])
 def test_noisy_spread_matches_bound_and_stated_sigma(sim_edges, lens, seeds):
     """Independent edge errors (0.03 px, 5e-4 deg): the least-squares solution is as
-    precise as the model allows (measured u0 sd / bound 0.95 at 16 mm), and says so."""
+    precise as the model allows, and says so (measured sd / bound for fx, u0: 1.12, 1.03
+    at 6 mm, 0.90, 0.97 at 16 mm; stated sigma / bound 0.99-1.00)."""
     truth = np.array(LENSES[lens])
     u, theta = sim_edges(lens, 1)
     bound = np.sqrt(
@@ -390,7 +392,9 @@ def test_reference_pan_error_common_to_a_stripe(workflow_config):
     """The reference capture's pan error (the turntable's 3e-4 deg) shifts every theta_i
     of its stripe: independent-edge sigmas then understate the fx spread at 16 mm;
     with `stripe` and `reference_sigma_rad` the fit weights it (generalised least
-    squares), spreads as its bound says and states a sigma that covers."""
+    squares), spreads as its bound says and states a sigma that covers. Measured: fx
+    spread / stated sigma 1.44 without the term; with it, spread / bound 0.87 (fx),
+    0.97 (u0), stated / spread 1.14, 1.02, and the fx spread 0.73x smaller."""
     truth = np.array(LENSES["16mm"])
     spec, seeds = simulate.session_spec(workflow_config["simulation"], "16mm", 1)
     sim = simulate.simulate_session(spec, seeds, make_image=False)

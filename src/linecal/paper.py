@@ -45,21 +45,28 @@ Meaning of the contract's fields (paper: ... converged iterations):
 - `iterations`: the Gauss-Newton iterations from the end of the Section 2.4
   rounds to that minimum.
 
-Why not the rounds' values. Eq. 16 taken literally (`distortion_step:
-literal`, the history's default) is what the paper says; its Section 2.4
-loop is an alternation of two nearly collinear least-squares fits (x^3 is
-nearly collinear with x over the field), and contracts slowly: leading
-eigenvalue of the round map at its fixed point 0.94 / 0.97 / 0.98 at 6 / 8
-/ 16 mm (`round_map_eigenvalues`, measured on noise-free Table 1 replicas).
-It does not meet the paper's 15-round rule, and no reading of the text found
-reproduces the paper's Table 3 (settled by round 4 from a first step of
-+10.6 px in fx): Table 3 is not reproducible from the text. `distortion_step:
-affine` adds the columns [1, x] to eq. 16 as nuisance unknowns: its loop
-contracts fast and has the same noise-free fixed point, but that fixed point
-is not the least-squares solution on noisy data, and it amplifies a common
-error of the crossings (all measured on the same few pixels around u_m) into
-u0 about 15 times more than least squares does at 16 mm
-(`common_offset_sensitivity`). Neither variant is "the paper's behaviour".
+Why not the rounds' values (measured on Table 1 replicas; tests/test_paper_solver.py).
+- Eq. 16 taken literally (`distortion_step: literal`, the history's default)
+  is what the paper says. Its Section 2.4 loop alternates two nearly collinear
+  least-squares fits (x^3 is nearly collinear with x over the field) and
+  contracts slowly: leading eigenvalue of the round map at its fixed point
+  0.94 / 0.95 / 0.98 at 6 / 8 / 16 mm (`round_map_eigenvalues`). At 6 and 8
+  mm it does not meet the 0.5 % rule within 15 rounds; at 16 mm the rule is
+  met at round 1-2 with u0 still ~2.5 px from where the rounds lead.
+- With the columns [1, x] added to eq. 16 as nuisance unknowns
+  (`distortion_step: affine`) the loop contracts at 0.40 / 0.52 / 0.90 and
+  has the same noise-free fixed point, but that fixed point is not the
+  least-squares solution on noisy data: at 16 mm its u0 spreads 1.5x the
+  least-squares bound, and a common offset delta of the crossings (all
+  measured on the same few pixels around u_m) moves its u0 by 120-220 px per
+  px, against 14-22 for least squares (`common_offset_sensitivity`).
+- The paper's Table 3 (6 mm: first step +10.6 px in fx, +10.3 px in u0, then
+  settled at its print precision by round 3-4; its steps shrink by 0.10-0.27
+  per round) is not reproducible from the text: neither reading's round map
+  contracts that fast (literal: first step +0.5 px in fx, then 0.94 per round;
+  affine: +11.8 px, then 0.40 per round, u0 still moving 0.35 px from round 3
+  to 4), and the independent review found no other reading that does.
+Neither reading is "the paper's behaviour"; both are kept only as the record.
 """
 
 from __future__ import annotations
