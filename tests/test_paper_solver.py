@@ -39,6 +39,7 @@ import numpy as np
 import pytest
 import yaml
 
+from linecal import paper as paper_module
 from linecal import simulate
 from linecal.errors import LinecalError
 from linecal.lensmodel import undistort, unproject_u
@@ -491,6 +492,28 @@ def test_edges_that_do_not_determine_the_model():
     s = solve_paper(np.tile(u, 4), np.tile(theta, 4), U_M)
     assert not s.converged and "do not determine" in s.message
     assert np.all(np.isnan(s.covariance))
+
+
+def test_failures_after_round_0_are_reported_not_raised(monkeypatch):
+    fx, u0, k1, k2 = LENSES["6mm"]
+    u, theta, _ = synth(fx, u0, k1, k2)
+    # the least-squares iterations cut short: converged False, no covariance
+    s = solve_paper(u, theta, U_M, ls_max_iterations=1)
+    assert not s.converged and "within 1" in s.message and np.all(np.isnan(s.covariance))
+    # a Section 2.4 round that cannot be computed ends the record, not the solve
+    real, calls = paper_module.joint_round, []
+
+    def failing_round(*args):
+        calls.append(1)
+        if len(calls) == 3:
+            raise LinecalError(None, "k1, k2 cannot be inverted", "recapture")
+        return real(*args)
+
+    monkeypatch.setattr(paper_module, "joint_round", failing_round)
+    s = solve_paper(u, theta, U_M)
+    assert s.stop_rule.rounds_run == 2 and len(s.joint_history) == 3
+    assert "round 3" in s.stop_rule.failure and not s.stop_rule.met
+    assert s.converged and s.u0_px == pytest.approx(u0, abs=1e-7)
 
 
 def test_uncertainty_belongs_to_the_solution(sim_edges):
