@@ -9,7 +9,10 @@ the mean signed error of each polarity on each half of the sensor stays below
 0.003 px (measured <= 0.002). On a synthetic sweep (u = u0 + fx tan(a_k - pan),
 pan step 0.0258 deg, fx 1650, fx_guess 1875, rows shuffled) every track follows
 one true edge, ids follow the board, the interpolated crossing is ~0.02 pan
-step RMS from the truth and the nearest-capture crossing ~0.16 step. Bad
+step RMS from the truth and the nearest-capture crossing ~0.16 step. Crossings
+at any stride (1-60 px between captures at u_m; rendered sweeps, exact sweeps of
+a distorted 6 mm lens, the simulator's 25 mm lens every 16 steps): every track
+that straddles u_m gets one, and its stated sigma covers its error. Bad
 stripes raise LinecalErrors naming the captures file. PNG samples, made linear
 stripe by stripe, give exactly the results of the whole float image.
 """
@@ -17,7 +20,14 @@ stripe by stripe, give exactly the results of the whole float image.
 import numpy as np
 import pytest
 
-from linecal.edges import FIT_OK, EdgeSettings, detect_edges, extract_session
+from linecal import lensmodel, simulate
+from linecal.edges import (
+    FIT_OK,
+    EdgeSettings,
+    detect_edges,
+    extract_session,
+    locate_crossings,
+)
 from linecal.errors import LinecalError
 from linecal.render import expose, render_stripe, to_linear
 
@@ -96,23 +106,33 @@ def test_subpixel_bias_under_vignetting():
 FX, U0, DISTANCE_MM, PAN_STEP = 1650.0, 725.0, 600.0, 0.0258
 
 
-def sweep(rng, pan_limit=24.0, exposure=0.9, board_mm=400.0):
-    """A stripe swept by the turntable: rows shuffled, pans offset by 3 deg."""
+def sweep(
+    rng,
+    pan_limit=24.0,
+    exposure=0.9,
+    board_mm=400.0,
+    pan_step=PAN_STEP,
+    k1=0.0,
+    distance_mm=DISTANCE_MM,
+):
+    """A stripe swept by the turntable: rows shuffled, pans offset by 3 deg.
+
+    u = U0 + FX x (1 + k1 x^2), x = tan(angle - pan) (eq. 15 with k2 = 0)."""
     seg = np.array([10, 20, 30, 10, 30, 20, 10, 20, 30, 10, 30, 20] * 2)
     half = np.cumsum(seg)
     x_mm = np.r_[-half[::-1], 0, half]
     x_mm = x_mm[np.abs(x_mm) <= board_mm]
-    angle = np.arctan(x_mm / DISTANCE_MM)
+    angle = np.arctan(x_mm / distance_mm)
     refl = np.where(np.arange(angle.size + 1) % 2 == 0, BLACK, WHITE)
-    n = round(pan_limit / PAN_STEP)
-    pans = np.arange(-n, n + 1) * PAN_STEP
-    rel = angle[None, :] - np.radians(pans)[:, None]
-    u_true = U0 + FX * np.tan(np.clip(rel, -1.4, 1.4))
+    n = round(pan_limit / pan_step)
+    pans = np.arange(-n, n + 1) * pan_step
+    x = np.tan(np.clip(angle[None, :] - np.radians(pans)[:, None], -1.4, 1.4))
+    u_true = lensmodel.project_x(x, FX, U0, k1)
     gain = exposure * (1 - 0.3 * ((u - U_M) / U_M) ** 2)
     img = noisy(render_stripe(u_true, refl, gain, 1.0, PIXELS), rng)
     perm = rng.permutation(pans.size)
     ref_row = int(np.flatnonzero(perm == n)[0])
-    theta_true = np.degrees(angle - np.arctan((U_M - U0) / FX))
+    theta_true = np.degrees(angle - np.arctan(lensmodel.unproject_u(U_M, FX, U0, k1)))
     return img[perm], pans[perm] + 3.0, ref_row, u_true[perm], theta_true
 
 
@@ -163,16 +183,110 @@ def test_tracking_and_crossings():
     assert rms_nearest > 4 * rms
     never = np.isnan(edges["theta_deg"])
     assert np.all(edges["reason"][~never] == "ok")
-    assert set(edges["reason"][never]) <= {"never_near_u_m", "one_side_of_u_m"}
+    assert set(edges["reason"][never]) <= {"one_side_of_u_m", "too_few_points"}
+    # the stated sigma covers the error (0.74 px between captures at u_m)
+    z = err / edges["theta_sigma_deg"][ref]
+    assert 0.6 < np.sqrt(np.mean(z**2)) < 1.5  # measured: 1.02
+
+
+def true_edge_of_tracks(edges, obs, u_true):
+    """Index of the true edge each track follows (its observations' nearest, by majority)."""
+    truth = u_true[obs["row"]]
+    k = np.argmin(np.abs(truth - obs["u_px"][:, None]), axis=1)
+    return np.array([np.bincount(k[obs["edge"] == e]).argmax() for e in edges["edge"]])
+
+
+@pytest.mark.parametrize("stride_px", [1, 2, 10, 30, 60])
+def test_crossings_at_any_stride(stride_px):
+    """Rendered sweeps (k1 = -0.1, edges >= 55 px apart as a 25 mm lens sees the board)
+    with stride_px between captures at u_m: every track that straddles u_m gets a
+    crossing, its error covered by its sigma."""
+    rng = np.random.default_rng(100 + stride_px)
+    step = np.degrees(stride_px / FX)
+    img, pan, ref_row, u_true, theta_true = sweep(
+        rng, pan_step=step, k1=-0.1, distance_mm=300.0, board_mm=250.0
+    )
+    edges, obs = extract_session(img, np.ones(img.shape[0], int), pan, {1: ref_row}, U_M, 1875.0)
+    t = true_edge_of_tracks(edges, obs, u_true)
+    crossed = np.isfinite(edges["theta_deg"])
+    seen = np.isin(np.arange(u_true.shape[1]), t[crossed])
+    straddles = np.any((u_true > U_M) & (u_true < PIXELS - 9), axis=0) & np.any(
+        (u_true < U_M) & (u_true > 8), axis=0
+    )
+    assert np.all(seen[straddles])  # measured: 28 of 28 true crossings at 1-30 px, 21 at 60
+    assert np.all(edges["reason"][~crossed] == "one_side_of_u_m")
+    err = edges["theta_deg"][crossed] - theta_true[t[crossed]]
+    sigma = edges["theta_sigma_deg"][crossed]
+    z = err / sigma
+    assert 0.4 < np.sqrt(np.mean(z**2)) < 1.6  # measured: 0.60-1.29 over 3 seeds per stride
+    assert np.abs(z).max() < 4.0  # measured: <= 2.7
+    px = np.pi / 180 * FX  # px at u_m per degree of pan
+    assert np.sqrt(np.mean(err**2)) * px < 0.04  # measured: 0.013-0.024 px
+    assert np.median(sigma) * px < 0.04  # measured: 0.015-0.032 px
+
+
+@pytest.mark.parametrize("stride_px", [0.3, 1, 2, 10, 30, 60])
+def test_crossing_sigma_covers_exact_sweeps(stride_px):
+    """Exact u(pan) of a 6 mm lens (eq. 15, the paper's Table 1 means: u0 84 px from u_m,
+    k1 -0.098, k2 0.24) plus Gaussian noise that varies from edge to edge, given
+    (u_sigma_px) or not: the crossing errors' spread is their stated sigma."""
+    fx, u0, k1, k2 = 1653.6, 801.0, -0.0983, 0.2418
+    rng = np.random.default_rng(int(10 * stride_px))
+    n_edges = 800
+    beta = np.radians(rng.uniform(-8.0, 8.0, n_edges))
+    step = np.degrees(stride_px / fx)
+    n = int(12.0 / step)
+    pan = (np.arange(-n, n + 1) + rng.uniform()) * step
+    u = lensmodel.project_x(np.tan(beta - np.radians(pan)[:, None]), fx, u0, k1, k2)
+    noise = rng.uniform(0.01, 0.05, n_edges)  # px, per edge
+    cap, e = np.nonzero((u > 8) & (u < PIXELS - 9))
+    u_obs = u[cap, e] + rng.normal(0.0, noise[e])
+    theta_true = np.degrees(beta - np.arctan(lensmodel.unproject_u(U_M, fx, u0, k1, k2)))
+    px = np.pi / 180 * fx
+    for given in (noise[e], None):
+        c = locate_crossings(e, pan[cap], u_obs, np.round(u_obs), n_edges, U_M, None, given)
+        ok = np.isfinite(c.theta_deg)
+        assert ok.sum() > 0.97 * n_edges  # the others: tracks ending at the sweep's ends
+        assert set(c.reason[~ok]) <= {"one_side_of_u_m", "too_few_points"}
+        z = (c.theta_deg - theta_true)[ok] / c.theta_sigma_deg[ok]
+        rms_z = np.sqrt(np.mean(z**2))
+        if given is not None:  # weighted by the positions' sigmas
+            # at 60 px the quadratic's misfit (distortion, ~k1 fx tau^3) inflates the
+            # pooled residual more than it moves the root: sigma errs on the safe side
+            low = 0.6 if stride_px >= 60 else 0.85
+            assert low < rms_z < 1.15  # measured: 0.94-1.07; 0.70 at 60 px
+            assert abs(z.mean()) < 0.15
+        else:  # uniform weights: one pooled noise for edges of noise 0.01-0.05 px
+            assert 0.6 < rms_z < 1.4  # measured: 0.86-1.00
+        assert np.median(c.theta_sigma_deg[ok]) * px < 0.04  # measured: 0.011-0.031 px
+
+
+def test_crossing_reasons():
+    """One edge per case: straddles (ok), stops short of u_m, straddles with 2 captures."""
+    pan = np.arange(10) * 0.03
+    u = U_M + 5.0 - 1650 * np.radians(pan)  # crosses u_m near capture 5.8
+    edge = np.r_[np.zeros(10), np.ones(5), np.full(2, 2)].astype(int)
+    pans = np.r_[pan, pan[:5], pan[5:7]]
+    us = np.r_[u, u[:5], u[5:7]]
+    c = locate_crossings(edge, pans, us, np.round(us), 3, U_M)
+    assert list(c.reason) == ["ok", "one_side_of_u_m", "too_few_points"]
+    assert c.theta_deg[0] == pytest.approx(np.degrees(5.0 / 1650), abs=1e-7)  # 3e-6 px
+    assert np.isnan(c.theta_deg[1:]).all() and np.isnan(c.theta_sigma_deg[1:]).all()
+    assert list(c.n_fit) == [8, 0, 2]  # edge 0: the 4 + 4 captures within 4 px of u_m
 
 
 def test_reference_edges_never_reaching_centre():
+    """A sweep of +-0.1 deg: edges not at u_m say so; the session is not refused."""
     rng = np.random.default_rng(8)
-    img, pan, ref_row, _, _ = sweep(rng, pan_limit=0.1)
-    with pytest.raises(LinecalError, match=r"captures\.png.*reaches the image centre"):
-        extract_session(
-            img, np.ones(img.shape[0], int), pan, {1: ref_row}, 711.0, 1875.0, source="captures.png"
-        )
+    img, pan, ref_row, u_true, _ = sweep(rng, pan_limit=0.1)
+    edges, obs = extract_session(
+        img, np.ones(img.shape[0], int), pan, {1: ref_row}, 711.0, 1875.0, source="captures.png"
+    )
+    t = true_edge_of_tracks(edges, obs, u_true)
+    straddles = np.any(u_true > 711.0, axis=0) & np.any(u_true < 711.0, axis=0)
+    crossed = np.isfinite(edges["theta_deg"])
+    assert np.array_equal(crossed, straddles[t])  # measured: 1 of 26 edges straddles 711 px
+    assert np.all(edges["reason"][~crossed] == "one_side_of_u_m")
 
 
 # --------------------------------------------------------------------------- bad stripes
@@ -238,3 +352,41 @@ def test_samples_are_made_linear_stripe_by_stripe():
         assert all(np.array_equal(x[k], y[k], equal_nan=True) for k in x if x[k].dtype.kind == "f")
     with pytest.raises(ValueError, match="uint8 or uint16"):
         extract_session(samples.astype(np.int32), *args)
+
+
+def test_simulated_long_lens_at_a_coarse_stride(small_simulation):
+    """The simulator's 25 mm lens swept every 16 steps (28 px between captures at u_m;
+    refused by the edge stage before crossings at any stride): reference edges that
+    cross u_m get crossings, against the truth theta_i = bearing_i - atan(x_m)."""
+    spec, seeds = simulate.session_spec(small_simulation, "25mm", 1)
+    spec["turntable"].update(
+        sweep_stride_steps=16, accuracy_deg=0.0, periodic_amplitude_deg=0.0
+    )  # pan readings exact, so the truth is in reading terms
+    sim = simulate.simulate_session(spec, seeds)
+    t = sim.turntable
+    ref = {
+        int(s): int(np.flatnonzero((t["stripe"] == s) & (t["reference"] == 1))[0])
+        for s in (1, 2, 3)
+    }
+    fx_guess = 25e3 / sim.meta["sensor"]["pixel_pitch_um"]
+    edges, _ = extract_session(sim.image, t["stripe"], t["pan_deg"], ref, U_M, fx_guess)
+    lens = sim.truth["intrinsics"]
+    x_m = lensmodel.unproject_u(U_M, lens["fx_px"], lens["u0_px"], lens["k1"], lens["k2"])
+    z = []
+    for s, sw in enumerate(sim.sweeps, start=1):
+        mine = (edges["stripe"] == s) & (edges["in_reference"] == 1)
+        u_ref = sw["u_true_px"][0]
+        k = np.nanargmin(np.abs(u_ref[None, :] - edges["u_ref_px"][mine, None]), axis=1)
+        theta_true = np.degrees(np.arctan2(sw["px_mm"], sw["pz_mm"]) - np.arctan(x_m))[k]
+        u = sw["u_true_px"][:, k]
+        straddles = np.any((u > U_M) & (u < PIXELS - 9), 0) & np.any((u < U_M) & (u > 8), 0)
+        crossed = np.isfinite(edges["theta_deg"][mine])
+        assert np.all(crossed[straddles])  # measured: 11, 15, 11 of 11, 15, 11
+        z.append(
+            (edges["theta_deg"][mine] - theta_true)[crossed]
+            / edges["theta_sigma_deg"][mine][crossed]
+        )
+    z = np.concatenate(z)
+    assert z.size >= 20  # measured: 37
+    assert 0.5 < np.sqrt(np.mean(z**2)) < 1.6  # measured: 0.90
+    assert np.abs(z).max() < 4.0  # measured: 2.5

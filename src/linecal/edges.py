@@ -5,7 +5,7 @@ of an image is one line capture.
 
     det = detect_edges(image, settings)        # per capture: pixel-level and sub-pixel edges
     edge = track_stripe(...)                   # detections -> edge tracks through one sweep
-    theta = crossings(...)                     # pan at which each track crosses u_m
+    cross = locate_crossings(...)              # pan at which each track crosses u_m, sigma
     edges, observations = extract_session(...) # all of the above for a session
 
 Detection: a Gaussian-derivative filter along the row; candidates are local
@@ -45,6 +45,7 @@ FIT_CLIPPED = 7  # window holds samples at full scale
 FIT_STATUS = ("ok", "nonfinite", "moved", "width", "contrast", "residual", "crowded", "clipped")
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_CROSSING_DEGREE = 2  # of the local fit in tau (`locate_crossings`)
 _WIDTH_FLOOR_PX = 0.01
 
 
@@ -72,7 +73,8 @@ class EdgeSettings:
     velocity_moves: int = 3  # track velocity from its last moves
     max_missed: int = 3  # captures a track may miss before it ends
     min_track_obs: int = 3  # shorter tracks (not in the reference) are dropped
-    crossing_half_window_px: float = 4.0  # positions within this of u_m feed the crossing fit
+    crossing_side_captures: int = 3  # captures each side of u_m in the crossing fit, at least
+    crossing_half_window_px: float = 4.0  # ... or all within this of u_m where there are more
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> EdgeSettings:
@@ -283,9 +285,11 @@ def track_stripe(
     index of the reference capture. Tracks start at the reference's edges and are
     followed outward in both pan directions (nearest same-polarity detection to
     the predicted position, within a gate of gate_fraction x local spacing);
-    unmatched detections start new tracks. Returns edge (D,) (-1: not tracked),
-    ordered along the board (increasing u within any capture), and per edge
-    polarity and in_reference.
+    unmatched detections start new tracks. A track without a history moves as at
+    fx_guess_px scaled by the sweep's learned fx / fx_guess (the median over the
+    tracks that moved; at the first move, from a first match). Returns edge (D,)
+    (-1: not tracked), ordered along the board (increasing u within any capture),
+    and per edge polarity and in_reference.
     """
     st = settings or EdgeSettings()
     capture = np.asarray(capture, dtype=np.int64)
@@ -310,6 +314,8 @@ def track_stripe(
     n_hist = int(st.velocity_moves) + 1
     rad = np.pi / 180.0
 
+    gain = 1.0  # velocity of an edge / its velocity at fx_guess (learned, kept across directions)
+    learned = False
     for step in (1, -1):
         # State of the active tracks; history columns oldest -> newest.
         tid = np.arange(ref_dets.size)
@@ -333,8 +339,17 @@ def track_stripe(
                 v_hist = (last_u - hist_u[rows_, old]) / np.where(moved, dpan, 1.0)
                 x = (last_u - u_m_px) / fx_guess_px
                 v_fx = -fx_guess_px * rad * (1.0 + x * x)
-                pred = last_u + np.where(moved, v_hist, v_fx) * (pan - last_pan)
+                if moved.any():
+                    gain = float(np.median(v_hist[moved] / v_fx[moved]))
+                pred = last_u + np.where(moved, v_hist, gain * v_fx) * (pan - last_pan)
                 det_of = _match(pred, pol, _gates(pred, st), du, dq)
+                hit = (det_of >= 0) & (pan != last_pan)
+                if not learned and hit.any():  # the first move: learn fx / fx_guess, match again
+                    moves = (du[det_of[hit]] - last_u[hit]) / (v_fx[hit] * (pan - last_pan[hit]))
+                    gain *= float(np.median(moves))
+                    pred = last_u + np.where(moved, v_hist, gain * v_fx) * (pan - last_pan)
+                    det_of = _match(pred, pol, _gates(pred, st), du, dq)
+                    learned = True
                 hit = np.flatnonzero(det_of >= 0)
                 matched_det[det_of[hit]] = True
                 track[dets[det_of[hit]]] = tid[hit]
@@ -464,7 +479,23 @@ def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
 # --------------------------------------------------------------------------- crossings
 
 
-def crossings(
+@dataclass(frozen=True)
+class Crossings:
+    """Per edge of a stripe: the pan at which its track crosses u_m (`locate_crossings`).
+
+    theta_deg, theta_sigma_deg: linecal's local fit and its 1-sigma; theta_nearest_deg:
+    the paper's nearest capture; reason: a vnlog-safe token per edge; n_fit: the
+    captures in the local fit (0 where there is none).
+    """
+
+    theta_deg: np.ndarray
+    theta_sigma_deg: np.ndarray
+    theta_nearest_deg: np.ndarray
+    reason: np.ndarray
+    n_fit: np.ndarray
+
+
+def locate_crossings(
     edge,
     pan_rel_deg,
     u_px,
@@ -472,74 +503,149 @@ def crossings(
     n_edges: int,
     u_m_px: float,
     settings: EdgeSettings | None = None,
-):
-    """Pan (relative to the reference) at which each edge crosses u_m.
+    u_sigma_px=None,
+) -> Crossings:
+    """Pan (relative to the reference) at which each edge's track crosses u_m.
 
-    theta_deg (linecal): a quadratic (linear with < 4 points) u(pan) through the
-    sub-pixel positions within crossing_half_window_px of u_m, solved for u = u_m;
-    the points must lie on both sides of u_m. theta_nearest_deg (the paper): the
-    pan of the capture whose pixel-level edge is nearest u_m (the mean pan when
-    several captures tie, as the two pixels either side of a half-integer u_m
-    do); NaN unless that edge comes within 1 px. Returns theta_deg,
-    theta_nearest_deg and reason, one token per edge (vnlog-safe): "ok",
-    "never_near_u_m" (no position within the window), "one_side_of_u_m" (the
-    track stops short of u_m), "no_root" (the fit never reaches u_m),
-    "pixel_never_near_u_m" (only theta_nearest_deg is NaN).
+    theta_deg (linecal): near u_m, u(pan) = u0 + fx x_d(tan(beta - pan)) (eq. 15);
+    with tau = tan(pan_c - pan), pan_c between the two captures that straddle u_m,
+    tan(beta - pan) = (T + tau) / (1 - T tau) for T = tan(beta - pan_c) ~ (u_m - u0) / fx,
+    so u is a quadratic in tau up to terms of order fx k1 tau^3 (distortion). That
+    quadratic (a line below 5 points), weighted by 1 / u_sigma_px^2 (uniform when not
+    given), is fitted to the crossing_side_captures captures on each side of u_m, or
+    to all captures within crossing_half_window_px of it where there are more (fine
+    strides), and solved for u = u_m. theta_sigma_deg propagates the fit's
+    covariance through the root, scaled by the residuals pooled over all the
+    stripe's fits (chi^2 per degree of freedom: the positions' noise as the local
+    fits see it). theta_nearest_deg (the paper): the pan of the capture whose
+    pixel-level edge is nearest u_m (the mean pan when several captures tie, as
+    the two pixels either side of a half-integer u_m do); NaN unless that edge
+    comes within 1 px.
+
+    reason, per edge: "ok"; "one_side_of_u_m" (the track never straddles u_m);
+    "too_few_points" (fewer than 3 captures around the crossing); "no_root" (the
+    local fit does not reach u_m between its captures); "pixel_never_near_u_m"
+    (only theta_nearest_deg is NaN).
     """
     st = settings or EdgeSettings()
     edge = np.asarray(edge, dtype=np.int64)
     pan = np.asarray(pan_rel_deg, dtype=float)
-    u = np.asarray(u_px, dtype=float) - u_m_px
-    up = np.abs(np.asarray(u_pixel_px, dtype=float) - u_m_px)
-    valid = edge >= 0
-    reason = np.full(n_edges, "ok", dtype=object)
-
-    # (a) interpolated crossing
-    sel = valid & (np.abs(u) <= st.crossing_half_window_px) & np.isfinite(u)
-    e, p, v = edge[sel], pan[sel], u[sel]
-    count = np.bincount(e, minlength=n_edges).astype(float)
-    below = np.bincount(e[v < 0], minlength=n_edges)
-    above = np.bincount(e[v > 0], minlength=n_edges)
-    centre = np.bincount(e, weights=p, minlength=n_edges) / np.maximum(count, 1)
-    spread = np.sqrt(
-        np.bincount(e, weights=(p - centre[e]) ** 2, minlength=n_edges) / np.maximum(count, 1)
+    u = np.asarray(u_px, dtype=float)
+    sig = np.ones_like(u) if u_sigma_px is None else np.asarray(u_sigma_px, dtype=float)
+    valid = (edge >= 0) & np.isfinite(u) & np.isfinite(pan) & (sig > 0)
+    ok = np.flatnonzero(valid)
+    ok = ok[np.lexsort((pan[ok], edge[ok]))]  # edge-major, by pan: one segment per edge
+    fit = _crossing_fits(
+        edge[ok], pan[ok], u[ok] - u_m_px, 1.0 / sig[ok] ** 2, n_edges, st, u_sigma_px is None
     )
-    spread = np.where(spread > 0, spread, 1.0)
-    q = (p - centre[e]) / spread[e]
-    sq = np.stack([np.bincount(e, weights=q**k, minlength=n_edges) for k in range(5)], axis=1)
-    tq = np.stack([np.bincount(e, weights=v * q**k, minlength=n_edges) for k in range(3)], axis=1)
-    coef = np.full((n_edges, 3), np.nan)
-    straddle = (below > 0) & (above > 0) & (count >= 2)
-    quad = straddle & (count >= 4)
-    lin = straddle & ~quad
-    for mask, deg in ((quad, 2), (lin, 1)):
-        if np.any(mask):
-            idx = np.arange(deg + 1)
-            a = sq[mask][:, idx[:, None] + idx[None, :]] + 1e-12 * np.eye(deg + 1)
-            c = np.linalg.solve(a, tq[mask][:, : deg + 1, None])[..., 0]
-            coef[mask] = 0.0
-            coef[mask, : deg + 1] = c
-    c0, c1, c2 = coef.T
-    disc = c1 * c1 - 4.0 * c2 * c0
-    root_ok = straddle & (disc >= 0) & (c1 != 0)
-    denom = c1 + np.sign(c1) * np.sqrt(np.where(disc >= 0, disc, 0.0))
-    q_root = np.where(root_ok, -2.0 * c0 / np.where(root_ok, denom, 1.0), np.nan)
-    theta = centre + q_root * spread
-    reason[~straddle & (count == 0)] = "never_near_u_m"
-    reason[~straddle & (count > 0)] = "one_side_of_u_m"
-    reason[straddle & ~root_ok] = "no_root"
+    theta_nearest = _nearest_crossing(edge, pan, u_pixel_px, edge >= 0, n_edges, u_m_px)
+    reason = fit.reason.copy()
+    reason[(reason == "ok") & np.isnan(theta_nearest)] = "pixel_never_near_u_m"
+    return Crossings(
+        fit.theta_deg, fit.theta_sigma_deg, theta_nearest, reason.astype(str), fit.n_fit
+    )
 
-    # (b) nearest capture, pixel-level edge
+
+def crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, settings=None):
+    """(theta_deg, theta_nearest_deg, reason) of `locate_crossings`, for callers that
+    predate theta_sigma_deg."""
+    c = locate_crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, settings)
+    return c.theta_deg, c.theta_nearest_deg, c.reason
+
+
+def _crossing_window(e, p, v, n_edges: int, st: EdgeSettings):
+    """Which points (sorted by edge e, then pan p; v = u - u_m) feed each edge's
+    crossing fit: (sel, split, n_fit, straddle, usable); split is the index of the
+    first point past u_m, n_fit the points around it."""
+    count = lambda m: np.bincount(e, m, n_edges)  # noqa: E731  (per-edge sums)
+    n_pts = np.bincount(e, minlength=n_edges)
+    start = np.r_[0, np.cumsum(n_pts)[:-1]]
+    above, below = v > 0, v < 0
+    n_above, n_below = count(above).astype(np.int64), count(below).astype(np.int64)
+    # u falls with pan (shared/spec: a positive pan moves an edge toward smaller u); a
+    # monotonic track crosses after as many points as lie on its first side
+    falling = count(p * above) * n_below <= count(p * below) * n_above
+    split = start + np.where(falling, n_above, n_below)
+    i = np.arange(e.size)
+    before = i < split[e]
+    near = np.abs(v) <= st.crossing_half_window_px
+    k_side = int(st.crossing_side_captures)
+    n_lo = np.minimum(split - start, np.maximum(k_side, count(near & before)))
+    n_hi = np.minimum(start + n_pts - split, np.maximum(k_side, count(near & ~before)))
+    straddle = (n_above > 0) & (n_below > 0)
+    n_fit = np.where(straddle, n_lo + n_hi, 0).astype(np.int64)
+    usable = straddle & (n_lo >= 1) & (n_hi >= 1) & (n_fit >= 3)
+    sel = usable[e] & (i >= (split - n_lo)[e]) & (i < (split + n_hi)[e])
+    return sel, split, n_fit, straddle, usable
+
+
+def _crossing_fits(e, p, v, w, n_edges: int, st: EdgeSettings, unit_weights: bool) -> Crossings:
+    """The local fits of `locate_crossings` on points sorted by (edge e, pan p);
+    v = u - u_m, w = 1 / sigma^2. theta_nearest_deg is left NaN."""
+    sel, split, n_fit, straddle, usable = _crossing_window(e, p, v, n_edges, st)
+    pan_c = np.zeros(n_edges)
+    at = split[usable]
+    pan_c[usable] = 0.5 * (p[at - 1] + p[at])
+    es, vs, ws = e[sel], v[sel], w[sel]
+    tau = np.tan(np.radians(pan_c[es] - p[sel]))
+    scale = np.zeros(n_edges)
+    np.maximum.at(scale, es, np.abs(tau))
+    scale = np.where(scale > 0, scale, 1.0)
+    q = tau / scale[es]
+    deg = np.clip(n_fit - 1, 1, _CROSSING_DEGREE)  # 3 points: the interpolating quadratic
+    k = np.arange(_CROSSING_DEGREE + 1)
+    sums = lambda y, n: np.stack([np.bincount(es, y * q**j, n_edges) for j in range(n)], 1)  # noqa: E731
+    used = (k[None, :] <= deg[:, None]) & usable[:, None]  # active coefficients
+    pair = used[:, :, None] & used[:, None, :]
+    normal = np.where(pair, sums(ws, 2 * k.size - 1)[:, k[:, None] + k[None, :]], np.eye(k.size))
+    normal += 1e-12 * np.eye(k.size)  # repeated pans: no exact singularity
+    cov = np.where(pair, np.linalg.inv(normal), 0.0)
+    coef = np.einsum("eij,ej->ei", cov, np.where(used, sums(ws * vs, k.size), 0.0))
+    resid = vs - np.einsum("pk,pk->p", q[:, None] ** k, coef[es])
+    dof = np.where(usable, n_fit - deg - 1, 0).sum()
+    if dof > 0:
+        noise2 = np.bincount(es, ws * resid**2, n_edges)[usable].sum() / dof
+    else:  # no residual: the positions' own sigmas, if given, stand alone
+        noise2 = np.nan if unit_weights else 1.0
+
+    # the root nearest the split: Newton from the line's, the curve being nearly straight
+    poly = np.polynomial.polynomial.polyval
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q_root = np.where(usable, -coef[:, 0] / coef[:, 1], np.nan)
+        for _ in range(6):
+            slope = poly(q_root, (coef[:, 1:] * k[1:]).T, tensor=False)
+            q_root = q_root - poly(q_root, coef.T, tensor=False) / slope
+        slope = poly(q_root, (coef[:, 1:] * k[1:]).T, tensor=False)
+    q_lo = np.full(n_edges, np.inf)
+    q_hi = np.full(n_edges, -np.inf)
+    np.minimum.at(q_lo, es, q)
+    np.maximum.at(q_hi, es, q)
+    root_ok = usable & np.isfinite(q_root) & (q_root >= q_lo) & (q_root <= q_hi)
+    q_root = np.where(root_ok, q_root, np.nan)
+    g = q_root[:, None] ** k
+    var_q = noise2 * np.einsum("ei,eij,ej->e", g, cov, g) / slope**2
+    tau_root = q_root * scale
+    theta = pan_c - np.degrees(np.arctan(tau_root))
+    sigma = np.degrees(scale * np.sqrt(var_q) / (1.0 + tau_root**2))
+    reason = np.full(n_edges, "ok", dtype=object)
+    reason[~straddle] = "one_side_of_u_m"
+    reason[straddle & ~usable] = "too_few_points"
+    reason[usable & ~root_ok] = "no_root"
+    return Crossings(theta, sigma, np.full(n_edges, np.nan), reason, n_fit)
+
+
+def _nearest_crossing(edge, pan, u_pixel_px, valid, n_edges: int, u_m_px: float):
+    """theta_nearest_deg of `locate_crossings`: the paper's nearest capture."""
+    up = np.abs(np.asarray(u_pixel_px, dtype=float) - u_m_px)
+    valid = valid & np.isfinite(up)
     ve, vp, vd = edge[valid], pan[valid], up[valid]
     best = np.full(n_edges, np.inf)
     np.minimum.at(best, ve, vd)
     tie = vd <= best[ve] + 1e-9
     n_tie = np.bincount(ve[tie], minlength=n_edges)
     theta_nearest = np.bincount(ve[tie], weights=vp[tie], minlength=n_edges) / np.maximum(n_tie, 1)
-    far = best > 1.0
-    theta_nearest[far] = np.nan
-    reason[(reason == "ok") & far] = "pixel_never_near_u_m"
-    return theta, theta_nearest, reason.astype(str)
+    theta_nearest[best > 1.0] = np.nan
+    return theta_nearest
 
 
 # --------------------------------------------------------------------------- session
@@ -565,6 +671,7 @@ _EDGE_COLUMNS = (
     "u_ref_px",
     "u_ref_pixel_px",
     "theta_deg",
+    "theta_sigma_deg",
     "theta_nearest_deg",
     "n_obs",
     "reason",
@@ -592,7 +699,8 @@ def extract_session(
 
     Returns (edges, observations), column dicts of numpy arrays:
     edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
-    theta_deg, theta_nearest_deg, n_obs, reason;
+    theta_deg, theta_sigma_deg, theta_nearest_deg, n_obs, reason (`locate_crossings`;
+    NaN thetas where a track does not reach u_m, its reason says why);
     observations: row, stripe, edge, pan_deg, u_px, u_pixel_px, polarity,
     contrast, width_px, fit_rms (one per tracked detection).
     """
@@ -683,18 +791,10 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
     )
     n_edges = edge_pol.size
     pan_rel = pan_deg - pan_deg[ref]
-    theta, theta_nearest, reason = crossings(
+    # a track that never reaches u_m says why (its reason); the solvers decide what they can do
+    cross = locate_crossings(
         edge, pan_rel[det["row"]], det["u_px"], det["u_pixel_px"], n_edges, u_m_px, st
     )
-    if not np.any(edge_in_ref & np.isfinite(theta)):
-        raise LinecalError(
-            source,
-            f"{where}: no edge of the reference capture reaches the image centre u_m = "
-            f"{u_m_px:g} px during the sweep (pan {pan_rel.min():+.4f} to "
-            f"{pan_rel.max():+.4f} deg from the reference)",
-            "sweep the turntable far enough that the stripe's edges cross the image centre, "
-            "and check the reference flags in turntable.vnl",
-        )
     t = edge >= 0
     order = np.lexsort((pan_deg[det["row"][t]], edge[t]))
     sel = np.flatnonzero(t)[order]
@@ -720,10 +820,11 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         "in_reference": edge_in_ref,
         "u_ref_px": u_ref,
         "u_ref_pixel_px": u_ref_pixel,
-        "theta_deg": theta,
-        "theta_nearest_deg": theta_nearest,
+        "theta_deg": cross.theta_deg,
+        "theta_sigma_deg": cross.theta_sigma_deg,
+        "theta_nearest_deg": cross.theta_nearest_deg,
         "n_obs": np.bincount(edge[t], minlength=n_edges),
-        "reason": reason,
+        "reason": cross.reason,
     }
     return obs, edges
 
