@@ -9,7 +9,9 @@ speed: simulated sessions of two sensors, rendered once and cached under
 --cache (PNG samples, as the stage gets them): "default" (the config's 6 mm
 session, 1436 px) and "8192px" (8192 px x 3.5 um, a 25 mm lens, the same board
 segments 10/20/30 mm). Mpx/s = pixels x captures / seconds, the best of N
-repeats; plus the first call (JIT caches loaded or compiled) in a new process.
+repeats, in wall time and in the process's CPU time (the machine is shared:
+CPU time is what one core spends); plus the first call (JIT caches loaded or
+compiled) in a new process.
 
 memory: a large session of straight sweeps (analytic u(pan), rendered in
 blocks and exposed to uint16 samples), then extract_session on it; prints
@@ -93,18 +95,20 @@ def speed(a) -> None:
         args = make_session(name, a.cache)
         image = args[0]
         mpx = image.size / 1e6
-        times = []
+        times, cpu = [], []
         for _ in range(a.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             edge_table, obs = run_extract(args)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         best = min(times)
         n_rows = image.shape[0]
         print(
             f"{name}: {n_rows} captures x {image.shape[1]} px = {mpx:.2f} Mpx, "
             f"{len(obs['row'])} observations ({len(obs['row']) / n_rows:.1f} per capture), "
             f"{len(edge_table['edge'])} edges; best of {a.repeats}: {best:.3f} s = "
-            f"{mpx / best:.1f} Mpx/s (median {np.median(times):.3f} s)"
+            f"{mpx / best:.1f} Mpx/s (median {np.median(times):.3f} s); CPU time, best: "
+            f"{min(cpu):.3f} s = {mpx / min(cpu):.1f} Mpx/s"
         )
         if a.first_call:
             code = (

@@ -243,7 +243,7 @@ def test_crossing_sigma_covers_exact_sweeps(stride_px):
     u_obs = u[cap, e] + rng.normal(0.0, noise[e])
     theta_true = np.degrees(beta - np.arctan(lensmodel.unproject_u(U_M, fx, u0, k1, k2)))
     px = np.pi / 180 * fx
-    for given in (noise[e], None):
+    for given in (noise[e] / 0.03, None):  # relative sigmas; the residuals set the scale
         c = locate_crossings(e, pan[cap], u_obs, np.round(u_obs), n_edges, U_M, None, given)
         ok = np.isfinite(c.theta_deg)
         assert ok.sum() > 0.97 * n_edges  # the others: tracks ending at the sweep's ends

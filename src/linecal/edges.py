@@ -28,10 +28,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from linecal.errors import LinecalError
-from linecal.render import step_integral_parts, to_linear
+from linecal.render import to_linear
 
 # Fit status of a detection (detect_edges()["status"]).
 FIT_OK = 0
@@ -64,7 +64,7 @@ class EdgeSettings:
     max_shift_px: float = 1.5  # fits with |e - j| larger are rejected
     max_rel_rms: float = 0.1  # fits with rms / |h| larger are rejected
     max_iterations: int = 30
-    chunk: int = 100_000  # candidates per batched fit
+    block_pixels: int = 1 << 21  # rows x pixels made float at a time where a block is, 16 MB
     saturation_level: float = 0.99  # samples at or above this are "at full scale"
     saturated_fraction: float = 0.5  # a stripe with more such samples is saturated
     min_reference_edges: int = 4
@@ -91,179 +91,99 @@ class EdgeSettings:
 
 
 def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.ndarray]:
-    """Edges of every row of `image` (R, P), float in units of full scale.
+    """Edges of every row of `image` (R, P): PNG samples (uint8/uint16) or float in
+    units of full scale.
 
     Returns columns over all candidates: row, u_px (sub-pixel fit), u_pixel_px
     (gradient extremum), polarity (+1 dark->bright with increasing u), contrast
-    (fitted h), width_px (fitted s), fit_rms, status (FIT_*; only FIT_OK rows
-    have a valid u_px).
+    (fitted h), width_px (fitted s), fit_rms, u_sigma_px (the fit's 1-sigma of
+    u_px: its covariance scaled by fit_rms), status (FIT_*; only FIT_OK rows have
+    a valid u_px).
     """
-    st = settings or EdgeSettings()
-    img = np.asarray(image, dtype=float)
+    img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError("image must be (rows, pixels)")
-    n_rows, pixels = img.shape
+    return _detect_rows(img, np.arange(img.shape[0]), settings or EdgeSettings())[0]
+
+
+def _detect_rows(img, rows, st: EdgeSettings):
+    """`detect_edges` on rows `rows` of img, one row at a time (no float copy of the
+    image), and the number of samples at or above saturation_level.
+
+    Per row: a Gaussian-derivative filter (scipy's gaussian_filter1d weights, mode
+    "nearest"), the threshold, the local extrema of |gradient| and, per candidate,
+    the Levenberg-Marquardt fit of its window (`linecal._edge_kernels`).
+    """
+    from linecal import _edge_kernels as kernels
+
     w = int(st.window_half_px)
-    grad = gaussian_filter1d(img, st.gradient_sigma_px, axis=1, order=1, mode="nearest")
-    med = np.median(grad, axis=1, keepdims=True)
-    noise = 1.4826 * np.median(np.abs(grad - med), axis=1)
     sigma_total = np.sqrt(st.gradient_sigma_px**2 + st.width_guess_px**2 + 1.0 / 12.0)
-    threshold = np.maximum.reduce(
+    params = np.array(
         [
-            st.noise_factor * noise,
-            st.strongest_fraction * np.abs(grad).max(axis=1),
-            np.full(n_rows, st.min_contrast * _INV_SQRT_2PI / sigma_total),
+            st.noise_factor,
+            st.strongest_fraction,
+            st.min_contrast * _INV_SQRT_2PI / sigma_total,
+            st.neighbour_margin_px,
+            st.width_guess_px,
+            st.saturation_level,
+            st.min_contrast,
+            st.width_max_px,
+            st.max_shift_px,
+            st.max_rel_rms,
+            st.gradient_sigma_px,
         ]
     )
-    rows, cols, pol = [], [], []
-    for sign in (1, -1):
-        g = np.maximum(sign * grad, 0.0)
-        peak = g == maximum_filter1d(g, 5, axis=1, mode="constant")
-        peak[:, 1:] &= g[:, 1:] > g[:, :-1]  # ties on a plateau: keep the leftmost
-        peak &= g > threshold[:, None]
-        peak[:, :w] = False
-        peak[:, pixels - w :] = False
-        r, c = np.nonzero(peak)
-        rows.append(r)
-        cols.append(c)
-        pol.append(np.full(r.size, sign, dtype=np.int64))
-    row = np.concatenate(rows)
-    j = np.concatenate(cols)
-    polarity = np.concatenate(pol)
-    order = np.lexsort((j, row))
-    row, j, polarity = row[order], j[order], polarity[order]
-
-    # Parabolic interpolation of the gradient peak: the fit's initial e.
-    gm, g0, gp = (grad[row, j + k] for k in (-1, 0, 1))
-    denom = gm - 2.0 * g0 + gp
-    shift = np.where(denom != 0, 0.5 * (gm - gp) / np.where(denom != 0, denom, 1.0), 0.0)
-    e0 = np.clip(shift, -0.5, 0.5)
-
-    # Distances to the neighbouring candidates of the same row limit the window.
-    same_prev = np.r_[False, row[1:] == row[:-1]]
-    same_next = np.r_[row[1:] == row[:-1], False]
-    gap_left = np.where(same_prev, j - np.r_[0, j[:-1]], np.inf)
-    gap_right = np.where(same_next, np.r_[j[1:], 0] - j, np.inf)
-
-    n = row.size
-    out = {
-        "row": row,
-        "u_px": np.full(n, np.nan),
-        "u_pixel_px": j.astype(float),
-        "polarity": polarity,
-        "contrast": np.full(n, np.nan),
-        "width_px": np.full(n, np.nan),
-        "fit_rms": np.full(n, np.nan),
-        "status": np.zeros(n, dtype=np.int64),
+    iparams = np.array([w, int(st.max_iterations)], dtype=np.int64)
+    coef = _gradient_weights(st.gradient_sigma_px)
+    if img.dtype.kind in "ui":
+        lut = to_linear(np.arange(np.iinfo(img.dtype).max + 1, dtype=img.dtype))
+    else:
+        lut = np.zeros(1)  # unused: float samples are already full scale
+    out_int, out_float, n_out, n_saturated = kernels.detect_rows(
+        np.ascontiguousarray(img),  # no copy of a decoded image
+        np.ascontiguousarray(rows, dtype=np.int64),
+        lut,
+        coef,
+        params,
+        iparams,
+        np.empty((max(64, rows.size * 32), 4), dtype=np.int64),
+        np.empty((max(64, rows.size * 32), 6)),
+    )
+    oi, of = out_int[:n_out], out_float[:n_out]
+    det = {
+        "row": oi[:, 0].copy(),
+        "u_px": of[:, 0].copy(),
+        "u_pixel_px": oi[:, 1].astype(float),
+        "polarity": oi[:, 2].copy(),
+        "contrast": of[:, 1].copy(),
+        "width_px": of[:, 2].copy(),
+        "fit_rms": of[:, 3].copy(),
+        "u_sigma_px": of[:, 4].copy(),
+        "status": oi[:, 3].copy(),
     }
-    offsets = np.arange(-w, w + 1, dtype=float)
-    for c0 in range(0, n, max(1, int(st.chunk))):
-        sl = slice(c0, min(n, c0 + int(st.chunk)))
-        y = img[row[sl, None], j[sl, None] + offsets.astype(np.int64)]
-        keep = (offsets > -(gap_left[sl, None] - st.neighbour_margin_px)) & (
-            offsets < gap_right[sl, None] - st.neighbour_margin_px
-        )
-        params, rms = _fit_steps(y, keep.astype(float), offsets, e0[sl], st)
-        _, h, e, s, _ = params.T
-        status = np.full(y.shape[0], FIT_OK)
-        rel = rms / np.maximum(np.abs(h), 1e-300)
-        checks = [
-            (rel > st.max_rel_rms, FIT_RESIDUAL),
-            ((np.abs(h) < st.min_contrast) | (np.sign(h) != polarity[sl]), FIT_CONTRAST),
-            (s > st.width_max_px, FIT_WIDTH),
-            (np.abs(e) > st.max_shift_px, FIT_MOVED),
-            (~np.all(np.isfinite(params), axis=1) | ~np.isfinite(rms), FIT_NONFINITE),
-            (
-                ((keep & (offsets < 0)).sum(1) < 3) | ((keep & (offsets > 0)).sum(1) < 3),
-                FIT_CROWDED,
-            ),
-            (np.any(keep & (y >= st.saturation_level), axis=1), FIT_CLIPPED),
-        ]
-        for bad, code in checks:  # later checks take precedence
-            status[bad] = code
-        out["u_px"][sl] = j[sl] + e
-        out["contrast"][sl] = h
-        out["width_px"][sl] = s
-        out["fit_rms"][sl] = rms
-        out["status"][sl] = status
-    return out
+    return det, int(n_saturated)
 
 
-def _step_model(p, offsets):
-    """Model (M, W) of windows at integer offsets from j, and its Jacobian (M, 5, W).
-
-    S is evaluated as F at the W + 1 pixel boundaries (linecal.render.step_integral_parts),
-    so each boundary's F, Phi and phi serve the two pixels that share it.
-    """
-    b0, h, e, s, c1 = (p[:, k, None] for k in range(5))
-    bounds = np.append(offsets - 0.5, offsets[-1] + 0.5)
-    f, cdf, pdf = step_integral_parts(bounds - e, s)
-    step = f[:, 1:] - f[:, :-1]
-    gain = 1.0 + c1 * offsets
-    base = b0 + h * step
-    gh = gain * h
-    jac = np.empty((step.shape[0], 5, step.shape[1]))
-    jac[:, 0] = gain
-    jac[:, 1] = gain * step
-    jac[:, 2] = gh * (cdf[:, :-1] - cdf[:, 1:])
-    jac[:, 3] = gh * (pdf[:, 1:] - pdf[:, :-1])
-    jac[:, 4] = offsets * base
-    return gain * base, jac
+def _linear_block(img, rows):
+    """Rows `rows` of img as C-contiguous float64, full scale (PNG samples made linear)."""
+    if img.dtype.kind in "ui":
+        return to_linear(_take_rows(img, rows))
+    return np.ascontiguousarray(_take_rows(img, rows), dtype=float)
 
 
-def _fit_steps(y, weight, offsets, e0, st: EdgeSettings):
-    """Batched Levenberg-Marquardt fit of (b0, h, e, s, c1) to windows y (M, W).
+def _take_rows(img, rows):
+    """img[rows], a view when the rows are consecutive."""
+    if rows.size and rows[-1] - rows[0] == rows.size - 1 and np.all(np.diff(rows) == 1):
+        return img[rows[0] : rows[-1] + 1]
+    return img[rows]
 
-    e is relative to the window centre j; weight (M, W) is 0/1. Returns params
-    (M, 5) and rms (M,).
-    """
-    m = y.shape[0]
-    left = weight * (offsets <= -2)
-    right = weight * (offsets >= 2)
-    b_left = (left * y).sum(1) / np.maximum(left.sum(1), 1.0)
-    b_right = (right * y).sum(1) / np.maximum(right.sum(1), 1.0)
-    p = np.column_stack([b_left, b_right - b_left, e0, np.full(m, st.width_guess_px), np.zeros(m)])
 
-    def normal_equations(params, idx):
-        model, jac = _step_model(params, offsets)
-        wi = weight[idx]
-        r = (y[idx] - model) * wi
-        cost = np.einsum("mw,mw->m", r, r)
-        jac *= wi[:, None, :]
-        a = np.matmul(jac, jac.transpose(0, 2, 1))
-        g = np.matmul(jac, r[..., None])[..., 0]
-        bad = ~np.isfinite(cost) | ~np.all(np.isfinite(a), axis=(1, 2))
-        cost[bad] = np.inf
-        return cost, a, g
-
-    idx = np.arange(m)
-    cost, a, g = normal_equations(p, idx)
-    lam = np.full(m, 1e-3)
-    active = idx[np.isfinite(cost)]
-    a, g = a[active], g[active]
-    eye = np.eye(5)
-    for _ in range(int(st.max_iterations)):
-        if active.size == 0:
-            break
-        diag = np.einsum("mii->mi", a)
-        scale = np.sqrt(np.where(diag > 0, diag, 1.0))
-        a_n = a / (scale[:, :, None] * scale[:, None, :]) + lam[active, None, None] * eye
-        delta = np.linalg.solve(a_n, (g / scale)[..., None])[..., 0] / scale
-        trial = p[active] + delta
-        trial[:, 3] = np.maximum(trial[:, 3], _WIDTH_FLOOR_PX)
-        t_cost, t_a, t_g = normal_equations(trial, active)
-        better = t_cost < cost[active]
-        acc = active[better]
-        p[acc] = trial[better]
-        cost[acc] = t_cost[better]
-        a[better], g[better] = t_a[better], t_g[better]
-        lam[acc] = np.maximum(lam[acc] / 3.0, 1e-9)
-        lam[active[~better]] *= 4.0
-        small = (np.abs(delta[:, 2]) < 1e-4) & (np.abs(delta[:, 3]) < 1e-3)
-        keep = ~small & (lam[active] < 1e8)
-        active, a, g = active[keep], a[keep], g[keep]
-    dof = np.maximum(weight.sum(axis=1) - 5.0, 1.0)
-    return p, np.sqrt(cost / dof)
+def _gradient_weights(sigma_px: float) -> np.ndarray:
+    """Correlation weights c_k (k = -r..r) of gaussian_filter1d(order=1, sigma_px)."""
+    r = int(4.0 * sigma_px + 0.5)
+    delta = np.zeros(2 * r + 1)
+    delta[r] = 1.0
+    return gaussian_filter1d(delta, sigma_px, order=1, mode="constant")[::-1].copy()
 
 
 # --------------------------------------------------------------------------- tracking
@@ -306,80 +226,25 @@ def track_stripe(
     pan_sorted = pan_deg[by_pan]
     k_ref = int(rank[reference])
 
-    track = np.full(u_px.size, -1, dtype=np.int64)
-    ref_dets = det_order[starts[k_ref] : starts[k_ref + 1]]
-    track[ref_dets] = np.arange(ref_dets.size)
-    track_pol = [polarity[ref_dets]]
-    n_tracks = ref_dets.size
-    n_hist = int(st.velocity_moves) + 1
-    rad = np.pi / 180.0
+    from linecal import _edge_kernels as kernels
 
-    gain = 1.0  # velocity of an edge / its velocity at fx_guess (learned, kept across directions)
-    learned = False
-    for step in (1, -1):
-        # State of the active tracks; history columns oldest -> newest.
-        tid = np.arange(ref_dets.size)
-        pol = polarity[ref_dets]
-        hist_u = np.repeat(u_px[ref_dets, None], n_hist, axis=1)
-        hist_pan = np.full_like(hist_u, pan_sorted[k_ref])
-        n_seen = np.ones(tid.size, dtype=np.int64)
-        missed = np.zeros(tid.size, dtype=np.int64)
-        k = k_ref + step
-        while 0 <= k < n_cap:
-            pan = pan_sorted[k]
-            dets = det_order[starts[k] : starts[k + 1]]
-            du, dq = u_px[dets], polarity[dets]
-            matched_det = np.zeros(dets.size, dtype=bool)
-            if tid.size:
-                rows_ = np.arange(tid.size)
-                last_u, last_pan = hist_u[:, -1], hist_pan[:, -1]
-                old = n_hist - np.minimum(n_seen, n_hist)
-                dpan = last_pan - hist_pan[rows_, old]
-                moved = dpan != 0  # False while a track has one position
-                v_hist = (last_u - hist_u[rows_, old]) / np.where(moved, dpan, 1.0)
-                x = (last_u - u_m_px) / fx_guess_px
-                v_fx = -fx_guess_px * rad * (1.0 + x * x)
-                if moved.any():
-                    gain = float(np.median(v_hist[moved] / v_fx[moved]))
-                pred = last_u + np.where(moved, v_hist, gain * v_fx) * (pan - last_pan)
-                det_of = _match(pred, pol, _gates(pred, st), du, dq)
-                hit = (det_of >= 0) & (pan != last_pan)
-                if not learned and hit.any():  # the first move: learn fx / fx_guess, match again
-                    moves = (du[det_of[hit]] - last_u[hit]) / (v_fx[hit] * (pan - last_pan[hit]))
-                    gain *= float(np.median(moves))
-                    pred = last_u + np.where(moved, v_hist, gain * v_fx) * (pan - last_pan)
-                    det_of = _match(pred, pol, _gates(pred, st), du, dq)
-                    learned = True
-                hit = np.flatnonzero(det_of >= 0)
-                matched_det[det_of[hit]] = True
-                track[dets[det_of[hit]]] = tid[hit]
-                hist_u[hit, :-1] = hist_u[hit, 1:]
-                hist_u[hit, -1] = du[det_of[hit]]
-                hist_pan[hit, :-1] = hist_pan[hit, 1:]
-                hist_pan[hit, -1] = pan
-                n_seen[hit] += 1
-                missed += 1
-                missed[hit] = 0
-                if np.any(missed > st.max_missed):
-                    alive = missed <= st.max_missed
-                    tid, pol, n_seen, missed = tid[alive], pol[alive], n_seen[alive], missed[alive]
-                    hist_u, hist_pan = hist_u[alive], hist_pan[alive]
-            if not matched_det.all():
-                new = dets[~matched_det]
-                new_tid = n_tracks + np.arange(new.size)
-                n_tracks += new.size
-                track_pol.append(polarity[new])
-                track[new] = new_tid
-                tid = np.concatenate([tid, new_tid])
-                pol = np.concatenate([pol, polarity[new]])
-                hist_u = np.concatenate([hist_u, np.repeat(u_px[new, None], n_hist, axis=1)])
-                hist_pan = np.concatenate([hist_pan, np.full((new.size, n_hist), pan)])
-                n_seen = np.concatenate([n_seen, np.ones(new.size, dtype=np.int64)])
-                missed = np.concatenate([missed, np.zeros(new.size, dtype=np.int64)])
-            k += step
+    track_sorted, track_pol, n_tracks = kernels.track_sweep(
+        np.ascontiguousarray(u_px[det_order]),
+        np.ascontiguousarray(polarity[det_order]),
+        starts,
+        pan_sorted,
+        k_ref,
+        float(u_m_px),
+        float(fx_guess_px),
+        np.array([st.gate_fraction, st.gate_max_px]),
+        np.array([int(st.velocity_moves) + 1, int(st.max_missed)], dtype=np.int64),
+    )
+    track = np.empty(u_px.size, dtype=np.int64)
+    track[det_order] = track_sorted
+    n_ref = int(starts[k_ref + 1] - starts[k_ref])
 
     in_ref = np.zeros(n_tracks, dtype=bool)
-    in_ref[: ref_dets.size] = True
+    in_ref[:n_ref] = True
     counts = np.bincount(track[track >= 0], minlength=n_tracks)
     keep = in_ref | (counts >= st.min_track_obs)
     track[(track >= 0) & ~keep[np.maximum(track, 0)]] = -1
@@ -391,46 +256,9 @@ def track_stripe(
     n_edges = kept.size
     edge_pol = np.zeros(n_edges, dtype=np.int64)
     edge_in_ref = np.zeros(n_edges, dtype=bool)
-    edge_pol[new_id[kept]] = np.concatenate(track_pol)[kept]
+    edge_pol[new_id[kept]] = track_pol[kept]
     edge_in_ref[new_id[kept]] = in_ref[kept]
     return edge, edge_pol, edge_in_ref
-
-
-def _gates(pred, st: EdgeSettings):
-    """Gate per track: gate_fraction x the distance to the nearest other prediction."""
-    order = np.argsort(pred)
-    gaps = np.empty(pred.size + 1)
-    gaps[0] = gaps[-1] = np.inf
-    gaps[1:-1] = np.diff(pred[order])
-    spacing = np.empty_like(pred)
-    spacing[order] = np.minimum(gaps[:-1], gaps[1:])
-    return np.minimum(st.gate_fraction * spacing, st.gate_max_px)
-
-
-_POLARITY_KEY = 1e9  # separates the polarities in one sorted search
-
-
-def _match(pred, pol, gate, du, dq):
-    """Index into du of each track's nearest same-polarity detection within its gate, or -1."""
-    if du.size == 0:
-        return np.full(pred.size, -1, dtype=np.int64)
-    det_key = du + _POLARITY_KEY * (dq < 0)
-    by_key = np.argsort(det_key, kind="stable")
-    keys = det_key[by_key]
-    track_key = pred + _POLARITY_KEY * (pol < 0)
-    i = np.searchsorted(keys, track_key)
-    lo = np.maximum(i - 1, 0)
-    hi = np.minimum(i, keys.size - 1)
-    dlo, dhi = np.abs(keys[lo] - track_key), np.abs(keys[hi] - track_key)
-    use_hi = dhi < dlo
-    dist = np.where(use_hi, dhi, dlo)
-    det_of = np.where(dist <= gate, by_key[np.where(use_hi, hi, lo)], -1)
-    # One detection, one track: the nearest prediction wins.
-    claim = np.flatnonzero(det_of >= 0)
-    order = claim[np.lexsort((dist[claim], det_of[claim]))]
-    loser = order[1:][det_of[order][1:] == det_of[order][:-1]]
-    det_of[loser] = -1
-    return det_of
 
 
 def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
@@ -449,7 +277,8 @@ def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
     key[track[nt]] = pan_rel[nt] + np.degrees(np.arctan((u_px[nt] - u_m_px) / fx_guess_px))
     seq = ok[np.lexsort((u_px[ok], pos[ok]))]
     same = pos[seq][1:] == pos[seq][:-1]
-    pairs = np.unique(np.column_stack([track[seq][:-1][same], track[seq][1:][same]]), axis=0)
+    code = np.unique(track[seq][:-1][same] * n_tracks + track[seq][1:][same])
+    pairs = np.column_stack([code // n_tracks, code % n_tracks])
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     succ: dict[int, list[int]] = {}
     indeg = np.zeros(n_tracks, dtype=np.int64)
@@ -511,16 +340,17 @@ def locate_crossings(
     with tau = tan(pan_c - pan), pan_c between the two captures that straddle u_m,
     tan(beta - pan) = (T + tau) / (1 - T tau) for T = tan(beta - pan_c) ~ (u_m - u0) / fx,
     so u is a quadratic in tau up to terms of order fx k1 tau^3 (distortion). That
-    quadratic (a line below 5 points), weighted by 1 / u_sigma_px^2 (uniform when not
-    given), is fitted to the crossing_side_captures captures on each side of u_m, or
-    to all captures within crossing_half_window_px of it where there are more (fine
+    quadratic (through 3 points, least squares through more), weighted by
+    1 / u_sigma_px^2 (relative sigmas, any common scale; uniform when not given),
+    is fitted to the crossing_side_captures captures on each side of u_m, or to
+    all captures within crossing_half_window_px of it where there are more (fine
     strides), and solved for u = u_m. theta_sigma_deg propagates the fit's
     covariance through the root, scaled by the residuals pooled over all the
     stripe's fits (chi^2 per degree of freedom: the positions' noise as the local
-    fits see it). theta_nearest_deg (the paper): the pan of the capture whose
-    pixel-level edge is nearest u_m (the mean pan when several captures tie, as
-    the two pixels either side of a half-integer u_m do); NaN unless that edge
-    comes within 1 px.
+    fits see it; NaN if no fit has a residual). theta_nearest_deg (the paper): the
+    pan of the capture whose pixel-level edge is nearest u_m (the mean pan when
+    several captures tie, as the two pixels either side of a half-integer u_m
+    do); NaN unless that edge comes within 1 px.
 
     reason, per edge: "ok"; "one_side_of_u_m" (the track never straddles u_m);
     "too_few_points" (fewer than 3 captures around the crossing); "no_root" (the
@@ -535,9 +365,7 @@ def locate_crossings(
     valid = (edge >= 0) & np.isfinite(u) & np.isfinite(pan) & (sig > 0)
     ok = np.flatnonzero(valid)
     ok = ok[np.lexsort((pan[ok], edge[ok]))]  # edge-major, by pan: one segment per edge
-    fit = _crossing_fits(
-        edge[ok], pan[ok], u[ok] - u_m_px, 1.0 / sig[ok] ** 2, n_edges, st, u_sigma_px is None
-    )
+    fit = _crossing_fits(edge[ok], pan[ok], u[ok] - u_m_px, 1.0 / sig[ok] ** 2, n_edges, st)
     theta_nearest = _nearest_crossing(edge, pan, u_pixel_px, edge >= 0, n_edges, u_m_px)
     reason = fit.reason.copy()
     reason[(reason == "ok") & np.isnan(theta_nearest)] = "pixel_never_near_u_m"
@@ -579,7 +407,7 @@ def _crossing_window(e, p, v, n_edges: int, st: EdgeSettings):
     return sel, split, n_fit, straddle, usable
 
 
-def _crossing_fits(e, p, v, w, n_edges: int, st: EdgeSettings, unit_weights: bool) -> Crossings:
+def _crossing_fits(e, p, v, w, n_edges: int, st: EdgeSettings) -> Crossings:
     """The local fits of `locate_crossings` on points sorted by (edge e, pan p);
     v = u - u_m, w = 1 / sigma^2. theta_nearest_deg is left NaN."""
     sel, split, n_fit, straddle, usable = _crossing_window(e, p, v, n_edges, st)
@@ -603,10 +431,7 @@ def _crossing_fits(e, p, v, w, n_edges: int, st: EdgeSettings, unit_weights: boo
     coef = np.einsum("eij,ej->ei", cov, np.where(used, sums(ws * vs, k.size), 0.0))
     resid = vs - np.einsum("pk,pk->p", q[:, None] ** k, coef[es])
     dof = np.where(usable, n_fit - deg - 1, 0).sum()
-    if dof > 0:
-        noise2 = np.bincount(es, ws * resid**2, n_edges)[usable].sum() / dof
-    else:  # no residual: the positions' own sigmas, if given, stand alone
-        noise2 = np.nan if unit_weights else 1.0
+    noise2 = np.bincount(es, ws * resid**2, n_edges)[usable].sum() / dof if dof else np.nan
 
     # the root nearest the split: Newton from the line's, the curve being nearly straight
     poly = np.polynomial.polynomial.polyval
@@ -706,13 +531,12 @@ def extract_session(
     """
     st = settings or EdgeSettings()
     img = np.asarray(image)
-    # PNG samples are made linear one stripe at a time (a float copy of a whole
-    # session is 100 MB at 6 mm); an unsupported sample type is refused now
-    samples = img.dtype.kind in "ui"
-    if samples:
+    # PNG samples are made linear one row at a time, inside the kernel: a float copy of
+    # a whole 16k-pixel session would be 4 GB; an unsupported sample type is refused now
+    if img.dtype.kind in "ui":
         to_linear(img.reshape(-1)[:0])
-    else:
-        img = np.asarray(img, dtype=float)  # no copy of a float64 image
+    elif img.dtype != np.float64:
+        img = np.asarray(img, dtype=float)
     stripe_of_row = np.asarray(stripe_of_row, dtype=np.int64)
     pan_deg_of_row = np.asarray(pan_deg_of_row, dtype=float)
     if (
@@ -733,7 +557,7 @@ def extract_session(
         if ref_cap.size != 1:
             raise ValueError(f"reference row {ref_row} is not a capture of stripe {stripe}")
         obs, edges = _extract_stripe(
-            to_linear(img[rows]) if samples else img[rows],
+            img,
             rows,
             int(stripe),
             pan_deg_of_row[rows],
@@ -749,30 +573,20 @@ def extract_session(
 
 
 def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, source):
-    """Observations and edges of one stripe's sweep (img: its captures)."""
+    """Observations and edges of one stripe's sweep (rows `rows` of img)."""
     where = f"stripe {stripe} (rows {rows.min()}-{rows.max()})"
-    clipped = np.mean(img >= st.saturation_level)
+    det, n_saturated = _detect_rows(img, rows, st)
+    clipped = n_saturated / (rows.size * img.shape[1])
     if clipped > st.saturated_fraction:
         raise LinecalError(
             source,
             f"{where} is saturated: {100 * clipped:.0f} % of its samples are at full scale",
             "reduce exposure time, gain or illumination and capture the stripe again",
         )
-    smooth = gaussian_filter1d(img, 2.0, axis=1, mode="nearest")
-    span = float(np.median(np.ptp(smooth, axis=1)))
-    if span < st.min_contrast:
-        level = float(np.mean(img))
-        kind = "black" if level < 0.1 else "uniform"
-        raise LinecalError(
-            source,
-            f"{where} is {kind}: no contrast (mean level {level:.3f}, median row span "
-            f"{span:.4f} of full scale, below min_contrast {st.min_contrast:g})",
-            "check illumination, exposure and lens cap, and that the line is on the striped board",
-        )
-    det = detect_edges(img, st)
     ok = det["status"] == FIT_OK
     n_ref = int(np.sum(ok & (det["row"] == ref)))
     if n_ref < st.min_reference_edges:
+        _refuse_without_contrast(img, rows, where, st, source)
         found = "no edges" if n_ref == 0 else f"only {n_ref} edge{'s' * (n_ref > 1)}"
         rejected = np.bincount(det["status"][~ok & (det["row"] == ref)], minlength=len(FIT_STATUS))
         why = ", ".join(f"{n} {FIT_STATUS[code]}" for code, n in enumerate(rejected) if n)
@@ -793,7 +607,14 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
     pan_rel = pan_deg - pan_deg[ref]
     # a track that never reaches u_m says why (its reason); the solvers decide what they can do
     cross = locate_crossings(
-        edge, pan_rel[det["row"]], det["u_px"], det["u_pixel_px"], n_edges, u_m_px, st
+        edge,
+        pan_rel[det["row"]],
+        det["u_px"],
+        det["u_pixel_px"],
+        n_edges,
+        u_m_px,
+        st,
+        det["u_sigma_px"] / det["fit_rms"],  # weights from the fit's geometry, not its noise
     )
     t = edge >= 0
     order = np.lexsort((pan_deg[det["row"][t]], edge[t]))
@@ -827,6 +648,27 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         "reason": cross.reason,
     }
     return obs, edges
+
+
+def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source):
+    """Raise for a black or uniform stripe: the median row span (after a 2-px Gaussian)
+    below min_contrast. Only asked when the reference capture has too few edges."""
+    span, total, n = [], 0.0, 0
+    step = max(1, int(st.block_pixels) // max(img.shape[1], 1))
+    for r0 in range(0, rows.size, step):
+        block = _linear_block(img, rows[r0 : r0 + step])
+        span.append(np.ptp(gaussian_filter1d(block, 2.0, axis=1, mode="nearest"), axis=1))
+        total, n = total + float(block.sum()), n + block.size
+    median_span = float(np.median(np.concatenate(span)))
+    if median_span < st.min_contrast:
+        level = total / n
+        kind = "black" if level < 0.1 else "uniform"
+        raise LinecalError(
+            source,
+            f"{where} is {kind}: no contrast (mean level {level:.3f}, median row span "
+            f"{median_span:.4f} of full scale, below min_contrast {st.min_contrast:g})",
+            "check illumination, exposure and lens cap, and that the line is on the striped board",
+        )
 
 
 def _concat(parts, columns):

@@ -1,0 +1,745 @@
+"""Compiled kernels of `linecal.edges` (numba): detection, the sub-pixel fit, tracking.
+
+Imported on first use by `linecal.edges` (numba's import and its cached machine
+code cost ~0.3 s per process, which obsim-only users do not pay). Every kernel is
+`cache=True`: compiled once per machine into __pycache__ (or NUMBA_CACHE_DIR),
+loaded from there by every later process. The maths is that of `linecal.edges`
+and `linecal.render.step_integral_parts`, one candidate or capture at a time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, types
+from numba.extending import overload
+
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+_INV_SQRT_2 = 1.0 / math.sqrt(2.0)
+_WIDTH_FLOOR_PX = 0.01
+_N_PAR = 5  # b0, h, e, s, c1
+_MAD_STRIDE = 8  # noise estimate of a row from every 8th gradient sample
+_STEP_E_PX, _STEP_S_PX = 1e-3, 1e-2  # the last step, taken unevaluated
+_FAR_Z = 7.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 to 1e-11
+
+# status codes: the FIT_* of linecal.edges
+_OK, _NONFINITE, _MOVED, _WIDTH, _CONTRAST, _RESIDUAL, _CROWDED, _CLIPPED = range(8)
+
+
+# --------------------------------------------------------------------------- detection
+
+
+@njit(cache=True, nogil=True)
+def _gradient_row(x, coef, out):
+    """out = sum_k coef[k] x[j + k - r] (mode "nearest"): scipy's gaussian_filter1d of
+    order 1, whose weights are odd (coef[r + k] = -coef[r - k]): r products per sample."""
+    n = x.size
+    r = (coef.size - 1) // 2
+    if r == 4 and n > 2 * r:  # gradient_sigma_px 1: unrolled, so it vectorises
+        c1, c2, c3, c4 = coef[5], coef[6], coef[7], coef[8]
+        for i in range(4, n - 4):
+            out[i] = (
+                c1 * (x[i + 1] - x[i - 1])
+                + c2 * (x[i + 2] - x[i - 2])
+                + c3 * (x[i + 3] - x[i - 3])
+                + c4 * (x[i + 4] - x[i - 4])
+            )
+    elif n > 2 * r:
+        for i in range(r, n - r):
+            acc = 0.0
+            for k in range(1, r + 1):
+                acc += coef[r + k] * (x[i + k] - x[i - k])
+            out[i] = acc
+    for j in range(n):
+        if r <= j < n - r:
+            continue
+        acc = 0.0
+        for k in range(1, r + 1):
+            acc += coef[r + k] * (x[min(j + k, n - 1)] - x[max(j - k, 0)])
+        out[j] = acc
+
+
+@njit(cache=True, nogil=True)
+def _row_threshold(g, scratch, noise_factor, strongest_fraction, floor):
+    """max(noise_factor x MAD noise, strongest_fraction x max |g|, floor) of one row; the
+    median absolute deviation from every _MAD_STRIDE-th sample (rows of 8 x 128 or more)."""
+    n = g.size
+    stride = _MAD_STRIDE if n >= _MAD_STRIDE * 128 else 1
+    m = (n + stride - 1) // stride
+    top = 0.0
+    for j in range(n):
+        top = max(top, abs(g[j]))
+    sub = scratch[:m]
+    for i in range(m):
+        sub[i] = g[i * stride]
+    med = np.median(sub)
+    for i in range(m):
+        sub[i] = abs(g[i * stride] - med)
+    noise = 1.4826 * np.median(sub)
+    return max(noise_factor * noise, strongest_fraction * top, floor)
+
+
+@njit(cache=True, nogil=True)
+def _row_peaks(g, thr, w, cols, signs):
+    """Local extrema of |g| above thr (5-sample maximum, ties: the leftmost), w from
+    either end; returns how many were written to cols/signs (ascending)."""
+    n = g.size
+    m = 0
+    for j in range(max(w, 2), n - max(w, 2)):
+        a = g[j]
+        s = 1.0 if a > 0 else -1.0
+        v = s * a
+        if v <= thr:
+            continue
+        if v > s * g[j - 1] and v >= s * g[j + 1] and v >= s * g[j - 2] and v >= s * g[j + 2]:
+            cols[m] = j
+            signs[m] = int(s)
+            m += 1
+    return m
+
+
+# --------------------------------------------------------------------------- fit
+
+
+@njit(cache=True, nogil=True)
+def _peak_start(gm, g0, gp, var_fixed, width_guess):
+    """Start (e0, s0) of a fit from the gradient at j - 1, j, j + 1: a Gaussian through
+    the three (log-parabola: its centre, and its variance = gradient_sigma^2 + s^2 +
+    1/12 of the pixel box), the parabolic peak and width_guess where that fails."""
+    denom = gm - 2.0 * g0 + gp
+    e0 = 0.5 * (gm - gp) / denom if denom != 0 else 0.0
+    s0 = width_guess
+    if gm * g0 > 0 and gp * g0 > 0:
+        lm, l0, lp = math.log(abs(gm)), math.log(abs(g0)), math.log(abs(gp))
+        curv = lm - 2.0 * l0 + lp
+        if curv < 0:
+            e0 = 0.5 * (lm - lp) / curv
+            s2 = -1.0 / curv - var_fixed
+            if s2 > 0.04:
+                s0 = min(math.sqrt(s2), 3.0)
+    return min(max(e0, -0.5), 0.5), s0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _cdf_from_exp(z, ex):
+    """Phi(z) given ex = exp(-z^2 / 2): Abramowitz & Stegun 7.1.26 (|error| < 7.5e-8),
+    a quarter of the cost of math.erfc."""
+    t = 1.0 / (1.0 + 0.3275911 * _INV_SQRT_2 * abs(z))
+    tail = (
+        0.5
+        * ex
+        * t
+        * (
+            0.254829592
+            + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429)))
+        )
+    )
+    return 1.0 - tail if z > 0 else tail
+
+
+@njit(cache=True, nogil=True)
+def _normal_equations(p, y, wt, offs, a, g):
+    """Cost, normal matrix a (5, 5) and gradient g (5,) of I(u) = (1 + c1 o)(b0 + h S)
+    over the window, S(o) = F(o + 0.5 - e) - F(o - 0.5 - e), F(t) = t Phi(t/s) + s phi(t/s)
+    (linecal.render.step_integral_parts); inf if not finite."""
+    b0, h, e, s, c1 = p[0], p[1], p[2], p[3], p[4]
+    a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
+    a40 = a41 = a42 = a43 = a44 = 0.0
+    g0 = g1 = g2 = g3 = g4 = 0.0
+    cost = 0.0
+    # Phi and phi at the boundaries z_k = (o_k - 0.5 - e) / s, k = 0..W: 0 or 1 and 0 beyond
+    # _FAR_Z; inside, exp(-z^2 / 2) by the recurrence of unit steps in t (3 exps in all)
+    inv_s = 1.0 / s
+    t_first = offs[0] - 0.5 - e
+    ex = ratio = 0.0
+    started = False
+    q = math.exp(-inv_s * inv_s)
+    cdf0, pdf0, f0 = 0.0, 0.0, 0.0
+    for k in range(y.size + 1):
+        t = t_first + k
+        z = t * inv_s
+        if z < -_FAR_Z:
+            cdf1, pdf1 = 0.0, 0.0
+        elif z > _FAR_Z:
+            cdf1, pdf1 = 1.0, 0.0
+        else:
+            if started:
+                ex *= ratio
+                ratio *= q
+            else:
+                ex = math.exp(-0.5 * z * z)
+                ratio = math.exp(-z * inv_s - 0.5 * inv_s * inv_s)
+                started = True
+            cdf1, pdf1 = _cdf_from_exp(z, ex), _INV_SQRT_2PI * ex
+        f1 = t * cdf1 + s * pdf1
+        if k == 0:
+            cdf0, pdf0, f0 = cdf1, pdf1, f1
+            continue
+        kk = k - 1
+        wk = wt[kk]
+        if wk != 0.0:
+            step = f1 - f0
+            gain = 1.0 + c1 * offs[kk]
+            base = b0 + h * step
+            r = (y[kk] - gain * base) * wk
+            cost += r * r
+            gh = gain * h * wk
+            j0 = gain * wk
+            j1 = j0 * step
+            j2 = gh * (cdf0 - cdf1)
+            j3 = gh * (pdf1 - pdf0)
+            j4 = offs[kk] * base * wk
+            g0 += j0 * r
+            g1 += j1 * r
+            g2 += j2 * r
+            g3 += j3 * r
+            g4 += j4 * r
+            a00 += j0 * j0
+            a10 += j1 * j0
+            a11 += j1 * j1
+            a20 += j2 * j0
+            a21 += j2 * j1
+            a22 += j2 * j2
+            a30 += j3 * j0
+            a31 += j3 * j1
+            a32 += j3 * j2
+            a33 += j3 * j3
+            a40 += j4 * j0
+            a41 += j4 * j1
+            a42 += j4 * j2
+            a43 += j4 * j3
+            a44 += j4 * j4
+        cdf0, pdf0, f0 = cdf1, pdf1, f1
+    a[0, 0], a[1, 1], a[2, 2], a[3, 3], a[4, 4] = a00, a11, a22, a33, a44
+    a[1, 0] = a[0, 1] = a10
+    a[2, 0] = a[0, 2] = a20
+    a[2, 1] = a[1, 2] = a21
+    a[3, 0] = a[0, 3] = a30
+    a[3, 1] = a[1, 3] = a31
+    a[3, 2] = a[2, 3] = a32
+    a[4, 0] = a[0, 4] = a40
+    a[4, 1] = a[1, 4] = a41
+    a[4, 2] = a[2, 4] = a42
+    a[4, 3] = a[3, 4] = a43
+    g[0], g[1], g[2], g[3], g[4] = g0, g1, g2, g3, g4
+    total = cost + a00 + a11 + a22 + a33 + a44 + a10 + a20 + a21 + a30 + a31 + a32
+    if not math.isfinite(total + a40 + a41 + a42 + a43):
+        return math.inf
+    return cost
+
+
+@njit(cache=True, nogil=True)
+def _solve_spd(m, b, out):
+    """out = m^-1 b for a symmetric positive definite (5, 5) m by Cholesky, unrolled.
+    Returns [m^-1]_22 (the variance of e per unit noise when m is the normal matrix),
+    or -1 if m is not positive definite (m is not modified)."""
+    m00 = m[0, 0]
+    m10 = m[1, 0]
+    m11 = m[1, 1]
+    m20 = m[2, 0]
+    m21 = m[2, 1]
+    m22 = m[2, 2]
+    m30 = m[3, 0]
+    m31 = m[3, 1]
+    m32 = m[3, 2]
+    m33 = m[3, 3]
+    m40 = m[4, 0]
+    m41 = m[4, 1]
+    m42 = m[4, 2]
+    m43 = m[4, 3]
+    m44 = m[4, 4]
+    d = m00
+    if not d > 0.0:
+        return -1.0
+    l00 = math.sqrt(d)
+    r0 = 1.0 / l00
+    l10 = (m10) * r0
+    l20 = (m20) * r0
+    l30 = (m30) * r0
+    l40 = (m40) * r0
+    d = m11 - l10 * l10
+    if not d > 0.0:
+        return -1.0
+    l11 = math.sqrt(d)
+    r1 = 1.0 / l11
+    l21 = (m21 - l20 * l10) * r1
+    l31 = (m31 - l30 * l10) * r1
+    l41 = (m41 - l40 * l10) * r1
+    d = m22 - l20 * l20 - l21 * l21
+    if not d > 0.0:
+        return -1.0
+    l22 = math.sqrt(d)
+    r2 = 1.0 / l22
+    l32 = (m32 - l30 * l20 - l31 * l21) * r2
+    l42 = (m42 - l40 * l20 - l41 * l21) * r2
+    d = m33 - l30 * l30 - l31 * l31 - l32 * l32
+    if not d > 0.0:
+        return -1.0
+    l33 = math.sqrt(d)
+    r3 = 1.0 / l33
+    l43 = (m43 - l40 * l30 - l41 * l31 - l42 * l32) * r3
+    d = m44 - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43
+    if not d > 0.0:
+        return -1.0
+    l44 = math.sqrt(d)
+    r4 = 1.0 / l44
+    w0 = (b[0]) * r0
+    w1 = (b[1] - l10 * w0) * r1
+    w2 = (b[2] - l20 * w0 - l21 * w1) * r2
+    w3 = (b[3] - l30 * w0 - l31 * w1 - l32 * w2) * r3
+    w4 = (b[4] - l40 * w0 - l41 * w1 - l42 * w2 - l43 * w3) * r4
+    x4 = (w4) * r4
+    x3 = (w3 - l43 * x4) * r3
+    x2 = (w2 - l32 * x3 - l42 * x4) * r2
+    x1 = (w1 - l21 * x2 - l31 * x3 - l41 * x4) * r1
+    x0 = (w0 - l10 * x1 - l20 * x2 - l30 * x3 - l40 * x4) * r0
+    out[0], out[1], out[2], out[3], out[4] = x0, x1, x2, x3, x4
+    v3 = -l32 * r2 * r3  # column 2 of L^-1, for [m^-1]_22
+    v4 = -(l42 * r2 + l43 * v3) * r4
+    return r2 * r2 + v3 * v3 + v4 * v4
+
+
+@njit(cache=True, nogil=True)
+def _lm_step(a, g, lam, work, delta):
+    """delta = the Levenberg-Marquardt step (a scaled to unit diagonal, + lam I). Returns
+    [A^-1]_ee of the damped matrix (A's to a relative ~lam), or -1 if it is not positive
+    definite. work: (7, 5) scratch."""
+    an = work[:5]
+    rhs = work[5]
+    inv = work[6]
+    for i in range(_N_PAR):
+        inv[i] = 1.0 / math.sqrt(a[i, i]) if a[i, i] > 0 else 1.0
+    for i in range(_N_PAR):
+        for jj in range(_N_PAR):
+            an[i, jj] = a[i, jj] * (inv[i] * inv[jj])
+        an[i, i] += lam
+        rhs[i] = g[i] * inv[i]
+    var_e = _solve_spd(an, rhs, delta)
+    if var_e < 0:
+        return -1.0
+    for i in range(_N_PAR):
+        delta[i] *= inv[i]
+    return var_e * inv[2] * inv[2]
+
+
+@njit(cache=True, nogil=True)
+def _fit_window(y, wt, offs, e0, s0, max_iterations, p, work):
+    """Levenberg-Marquardt fit of (b0, h, e, s, c1) to one window, from e0, s0 and the
+    side means (linecal.edges' model and damping). It stops when the next step would
+    move e by < _STEP_E_PX and s by < _STEP_S_PX, taking that step unevaluated (its cost
+    change is of second order, and what it leaves of e is ~its square), or when the
+    damping reaches 1e8. p receives the
+    parameters; work: (21, 5) scratch. Returns (cost, sqrt([A^-1]_ee), evaluations).
+    """
+    nl = nr = sl = sr = 0.0
+    for k in range(y.size):
+        if offs[k] <= -2:
+            nl += wt[k]
+            sl += wt[k] * y[k]
+        elif offs[k] >= 2:
+            nr += wt[k]
+            sr += wt[k] * y[k]
+    b_left = sl / max(nl, 1.0)
+    b_right = sr / max(nr, 1.0)
+    p[0], p[1], p[2], p[3], p[4] = b_left, b_right - b_left, e0, s0, 0.0
+    a, ta = work[0:5], work[5:10]
+    g, tg, delta, trial = work[10], work[11], work[12], work[13]
+    scratch = work[14:21]
+    cost = _normal_equations(p, y, wt, offs, a, g)
+    n_eval = 1
+    lam = 1e-3
+    var_e = _lm_step(a, g, lam, scratch, delta) if math.isfinite(cost) else -1.0
+    converged = False
+    if var_e >= 0:
+        for _ in range(max_iterations):
+            for i in range(_N_PAR):
+                trial[i] = p[i] + delta[i]
+            trial[3] = max(trial[3], _WIDTH_FLOOR_PX)
+            t_cost = _normal_equations(trial, y, wt, offs, ta, tg)
+            n_eval += 1
+            accepted = t_cost < cost
+            if accepted:
+                p[:] = trial
+                cost = t_cost
+                a[:, :] = ta
+                g[:] = tg
+                lam = max(lam / 3.0, 1e-9)
+            else:
+                lam *= 4.0
+            if lam >= 1e8:
+                break
+            var_e = _lm_step(a, g, lam, scratch, delta)
+            if var_e < 0:
+                break
+            if abs(delta[2]) < _STEP_E_PX and abs(delta[3]) < _STEP_S_PX:
+                if accepted:
+                    for i in range(_N_PAR):
+                        p[i] += delta[i]
+                    p[3] = max(p[3], _WIDTH_FLOOR_PX)
+                converged = lam < 1e-2  # var_e is then A's own to ~1 %
+                break
+    if not converged and math.isfinite(cost):  # sigma of e from A itself
+        var_e = _solve_spd(a, g, delta)
+    if math.isfinite(cost) and var_e > 0:
+        return cost, math.sqrt(var_e), n_eval
+    return cost, math.nan, n_eval
+
+
+@njit(cache=True, nogil=True)
+def _fit_status(p, rms, pol, n_left, n_right, clipped, min_contrast, width_max, max_shift, rel_rms):
+    """FIT_* status of one fit; later checks take precedence, as in linecal.edges."""
+    h, e, s = p[1], p[2], p[3]
+    status = _OK
+    if rms / max(abs(h), 1e-300) > rel_rms:
+        status = _RESIDUAL
+    if abs(h) < min_contrast or (1 if h > 0 else (-1 if h < 0 else 0)) != pol:
+        status = _CONTRAST
+    if s > width_max:
+        status = _WIDTH
+    if abs(e) > max_shift:
+        status = _MOVED
+    finite = math.isfinite(rms)
+    for i in range(_N_PAR):
+        finite = finite and math.isfinite(p[i])
+    if not finite:
+        status = _NONFINITE
+    if n_left < 3 or n_right < 3:
+        status = _CROWDED
+    if clipped:
+        status = _CLIPPED
+    return status
+
+
+def _load_row(image, r, lut, out):
+    """out = row r of image in units of full scale (lut[sample] for PNG samples)."""
+    raise NotImplementedError  # compiled only: see the overload below
+
+
+@overload(_load_row, jit_options={"cache": True})
+def _load_row_impl(image, r, lut, out):
+    if isinstance(image.dtype, types.Integer):
+
+        def load_samples(image, r, lut, out):
+            for j in range(out.size):
+                out[j] = lut[image[r, j]]
+
+        return load_samples
+
+    def load_float(image, r, lut, out):
+        for j in range(out.size):
+            out[j] = image[r, j]
+
+    return load_float
+
+
+@njit(cache=True, nogil=True)
+def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
+    """Candidates and fits of rows `rows` of image (N, P): PNG samples (made linear by
+    lut, one row at a time: no float copy of the image) or float full scale.
+
+    params: noise_factor, strongest_fraction, grad_floor, neighbour_margin,
+    width_guess, saturation_level, min_contrast, width_max, max_shift, max_rel_rms,
+    gradient_sigma; iparams: window_half, max_iterations. Fills out_int (N, 4: index
+    into rows, j, polarity, status) and out_float (N, 6: u, h, s, rms, u_sigma,
+    evaluations), growing them (returned) when full. Returns (out_int, out_float,
+    count, samples at or above saturation_level).
+    """
+    noise_factor, strongest, floor, margin, width_guess, sat = params[:6]
+    min_contrast, width_max, max_shift, rel_rms, grad_sigma = params[6:11]
+    w, max_iterations = iparams[0], iparams[1]
+    n_pix = image.shape[1]
+    n_out = 0
+    n_saturated = 0
+    xr = np.empty(n_pix)
+    grad = np.empty(n_pix)
+    scratch = np.empty(n_pix)
+    cols = np.empty(n_pix, dtype=np.int64)
+    signs = np.empty(n_pix, dtype=np.int64)
+    nwin = 2 * w + 1
+    offs = np.empty(nwin)
+    for k in range(nwin):
+        offs[k] = k - w
+    wt = np.empty(nwin)
+    p = np.empty(_N_PAR)
+    work = np.empty((21, _N_PAR))
+    var_fixed = grad_sigma * grad_sigma + 1.0 / 12.0
+    for r in range(rows.size):
+        _load_row(image, rows[r], lut, xr)
+        for j in range(n_pix):
+            n_saturated += xr[j] >= sat
+        _gradient_row(xr, coef, grad)
+        thr = _row_threshold(grad, scratch, noise_factor, strongest, floor)
+        m = _row_peaks(grad, thr, w, cols, signs)
+        if n_out + m > out_int.shape[0]:
+            grow = max(2 * out_int.shape[0], n_out + m)
+            oi = np.empty((grow, out_int.shape[1]), dtype=out_int.dtype)
+            of = np.empty((grow, out_float.shape[1]))
+            oi[:n_out] = out_int[:n_out]
+            of[:n_out] = out_float[:n_out]
+            out_int, out_float = oi, of
+        for c in range(m):
+            j = cols[c]
+            e0, s0 = _peak_start(grad[j - 1], grad[j], grad[j + 1], var_fixed, width_guess)
+            gap_l = j - cols[c - 1] if c > 0 else math.inf
+            gap_r = cols[c + 1] - j if c + 1 < m else math.inf
+            n_left = 0
+            n_right = 0
+            n_kept = 0
+            clipped = False
+            for k in range(nwin):
+                o = offs[k]
+                keep = o > -(gap_l - margin) and o < gap_r - margin
+                wt[k] = 1.0 if keep else 0.0
+                if keep:
+                    n_kept += 1
+                    n_left += o < 0
+                    n_right += o > 0
+                    clipped = clipped or xr[j + k - w] >= sat
+            y = xr[j - w : j + w + 1]
+            cost, sig_e, n_eval = _fit_window(y, wt, offs, e0, s0, max_iterations, p, work)
+            dof = max(n_kept - float(_N_PAR), 1.0)
+            rms = math.sqrt(cost / dof)
+            status = _fit_status(
+                p,
+                rms,
+                signs[c],
+                n_left,
+                n_right,
+                clipped,
+                min_contrast,
+                width_max,
+                max_shift,
+                rel_rms,
+            )
+            i = n_out + c
+            out_int[i, 0] = r
+            out_int[i, 1] = j
+            out_int[i, 2] = signs[c]
+            out_int[i, 3] = status
+            out_float[i, 0] = j + p[2]
+            out_float[i, 1] = p[1]
+            out_float[i, 2] = p[3]
+            out_float[i, 3] = rms
+            out_float[i, 4] = sig_e * rms
+            out_float[i, 5] = n_eval
+        n_out += m
+    return out_int, out_float, n_out, n_saturated
+
+
+# --------------------------------------------------------------------------- tracking
+
+_POLARITY_KEY = 1e9  # separates the polarities in one sorted search
+
+
+@njit(cache=True, nogil=True)
+def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work):
+    """det_of[:n]: index into du of each track's nearest same-polarity detection within
+    its gate (gate_fraction x the distance to the nearest other prediction, at most
+    gate_max), or -1; one detection, one track: the nearest prediction wins (the first
+    track on a tie). du is ascending. work: (4, >= max(n, du.size)) scratch."""
+    nd = du.size
+    for i in range(n):
+        det_of[i] = -1
+    if nd == 0 or n == 0:
+        return
+    order = np.argsort(pred[:n])
+    gate = work[0]
+    for a in range(n):
+        i = order[a]
+        left = pred[i] - pred[order[a - 1]] if a > 0 else math.inf
+        right = pred[order[a + 1]] - pred[i] if a + 1 < n else math.inf
+        gate[i] = min(gate_fraction * min(left, right), gate_max)
+    # detections by key: the positive polarity in u order, then the negative
+    keys = work[1]
+    by_key = np.empty(nd, dtype=np.int64)
+    m = 0
+    for neg in (False, True):
+        for d in range(nd):
+            if (dq[d] < 0) == neg:
+                keys[m] = du[d] + (_POLARITY_KEY if neg else 0.0)
+                by_key[m] = d
+                m += 1
+    sorted_keys = keys[:nd]
+    for i in range(n):
+        key = pred[i] + (_POLARITY_KEY if pol[i] < 0 else 0.0)
+        at = np.searchsorted(sorted_keys, key)
+        lo = max(at - 1, 0)
+        hi = min(at, nd - 1)
+        dlo = abs(sorted_keys[lo] - key)
+        dhi = abs(sorted_keys[hi] - key)
+        best = hi if dhi < dlo else lo
+        dist[i] = min(dlo, dhi)
+        if dist[i] <= gate[i]:
+            det_of[i] = by_key[best]
+    claim = np.full(nd, -1, dtype=np.int64)
+    for i in range(n):
+        d = det_of[i]
+        if d >= 0 and (claim[d] < 0 or dist[i] < dist[claim[d]]):
+            claim[d] = i
+    for i in range(n):
+        d = det_of[i]
+        if d >= 0 and claim[d] != i:
+            det_of[i] = -1
+
+
+@njit(cache=True, nogil=True)
+def _predict(hist_u, hist_pan, n_seen, n, pan, u_m, fx_guess, gain, pred, v_hist, v_fx, moved):
+    """Predicted u at `pan` of the n active tracks: their own velocity over their last
+    moves, or (one position yet) the velocity at fx_guess times `gain`."""
+    n_hist = hist_u.shape[1]
+    rad = math.pi / 180.0
+    for i in range(n):
+        old = n_hist - min(n_seen[i], n_hist)
+        last_u = hist_u[i, n_hist - 1]
+        last_pan = hist_pan[i, n_hist - 1]
+        dpan = last_pan - hist_pan[i, old]
+        moved[i] = dpan != 0
+        v_hist[i] = (last_u - hist_u[i, old]) / dpan if moved[i] else 0.0
+        x = (last_u - u_m) / fx_guess
+        v_fx[i] = -fx_guess * rad * (1.0 + x * x)
+        v = v_hist[i] if moved[i] else gain * v_fx[i]
+        pred[i] = last_u + v * (pan - last_pan)
+
+
+@njit(cache=True, nogil=True)
+def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params, iparams):
+    """Tracks of one sweep (linecal.edges.track_stripe, one capture at a time).
+
+    du_all, dq_all (D,): u and polarity of the detections, by capture in pan order
+    (capture k: starts[k]..starts[k + 1]), ascending u within a capture. params:
+    gate_fraction, gate_max; iparams: n_hist, max_missed. Returns track (D,) (-1:
+    none), the polarity of each track and the number of tracks; tracks 0.. are the
+    reference capture's detections.
+    """
+    gate_fraction, gate_max = params[0], params[1]
+    n_hist, max_missed = iparams[0], iparams[1]
+    n_det = du_all.size
+    n_cap = pan_sorted.size
+    track = np.full(n_det, -1, dtype=np.int64)
+    track_pol = np.empty(max(n_det, 1), dtype=np.int64)
+    r0, r1 = starts[k_ref], starts[k_ref + 1]
+    n_ref = r1 - r0
+    for d in range(n_ref):
+        track[r0 + d] = d
+        track_pol[d] = dq_all[r0 + d]
+    n_tracks = n_ref
+    cap = max(n_det, 1)
+    tid = np.empty(cap, dtype=np.int64)
+    pol = np.empty(cap, dtype=np.int64)
+    hist_u = np.empty((cap, n_hist))
+    hist_pan = np.empty((cap, n_hist))
+    n_seen = np.empty(cap, dtype=np.int64)
+    missed = np.empty(cap, dtype=np.int64)
+    pred = np.empty(cap)
+    v_hist = np.empty(cap)
+    v_fx = np.empty(cap)
+    moved = np.empty(cap, dtype=np.bool_)
+    det_of = np.empty(cap, dtype=np.int64)
+    dist = np.empty(cap)
+    ratio = np.empty(cap)
+    work = np.empty((2, cap))
+    matched = np.empty(cap, dtype=np.bool_)
+    gain = 1.0  # an edge's velocity / its velocity at fx_guess: learned, kept across directions
+    learned = False
+    for step in (1, -1):
+        n = n_ref
+        for i in range(n):
+            tid[i] = i
+            pol[i] = dq_all[r0 + i]
+            hist_u[i, :] = du_all[r0 + i]
+            hist_pan[i, :] = pan_sorted[k_ref]
+            n_seen[i] = 1
+            missed[i] = 0
+        k = k_ref + step
+        while 0 <= k < n_cap:
+            pan = pan_sorted[k]
+            d0, d1 = starts[k], starts[k + 1]
+            du, dq = du_all[d0:d1], dq_all[d0:d1]
+            matched[: d1 - d0] = False
+            if n > 0:
+                _predict(
+                    hist_u, hist_pan, n_seen, n, pan, u_m, fx_guess, gain, pred, v_hist, v_fx, moved
+                )
+                m = 0
+                for i in range(n):
+                    if moved[i]:
+                        ratio[m] = v_hist[i] / v_fx[i]
+                        m += 1
+                if m > 0:
+                    gain = np.median(ratio[:m])
+                    _predict(
+                        hist_u,
+                        hist_pan,
+                        n_seen,
+                        n,
+                        pan,
+                        u_m,
+                        fx_guess,
+                        gain,
+                        pred,
+                        v_hist,
+                        v_fx,
+                        moved,
+                    )
+                _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work)
+                if not learned:  # the first move: learn fx / fx_guess, match again
+                    m = 0
+                    for i in range(n):
+                        last_pan = hist_pan[i, n_hist - 1]
+                        if det_of[i] >= 0 and pan != last_pan:
+                            move = du[det_of[i]] - hist_u[i, n_hist - 1]
+                            ratio[m] = move / (v_fx[i] * (pan - last_pan))
+                            m += 1
+                    if m > 0:
+                        gain *= np.median(ratio[:m])
+                        _predict(
+                            hist_u,
+                            hist_pan,
+                            n_seen,
+                            n,
+                            pan,
+                            u_m,
+                            fx_guess,
+                            gain,
+                            pred,
+                            v_hist,
+                            v_fx,
+                            moved,
+                        )
+                        _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work)
+                        learned = True
+                alive = 0
+                for i in range(n):
+                    d = det_of[i]
+                    if d >= 0:
+                        matched[d] = True
+                        track[d0 + d] = tid[i]
+                        for c in range(n_hist - 1):
+                            hist_u[i, c] = hist_u[i, c + 1]
+                            hist_pan[i, c] = hist_pan[i, c + 1]
+                        hist_u[i, n_hist - 1] = du[d]
+                        hist_pan[i, n_hist - 1] = pan
+                        n_seen[i] += 1
+                        missed[i] = 0
+                    else:
+                        missed[i] += 1
+                    if missed[i] <= max_missed:  # keep, in order
+                        tid[alive], pol[alive] = tid[i], pol[i]
+                        hist_u[alive, :] = hist_u[i, :]
+                        hist_pan[alive, :] = hist_pan[i, :]
+                        n_seen[alive], missed[alive] = n_seen[i], missed[i]
+                        alive += 1
+                n = alive
+            for d in range(d1 - d0):
+                if not matched[d]:
+                    track[d0 + d] = n_tracks
+                    track_pol[n_tracks] = dq[d]
+                    tid[n], pol[n] = n_tracks, dq[d]
+                    hist_u[n, :] = du[d]
+                    hist_pan[n, :] = pan
+                    n_seen[n], missed[n] = 1, 0
+                    n += 1
+                    n_tracks += 1
+            k += step
+    return track, track_pol[:n_tracks].copy(), n_tracks
