@@ -19,9 +19,12 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 _INV_SQRT_2 = 1.0 / math.sqrt(2.0)
 _WIDTH_FLOOR_PX = 0.01
 _N_PAR = 5  # b0, h, e, s, c1
+# LLVM may contract to FMA, reassociate, use reciprocals and fast exp; no "no-NaN" or
+# "no-inf" (the fits test finiteness): deterministic for one machine's compiled code
+_FAST = {"contract", "arcp", "afn", "reassoc", "nsz"}
 _MAD_STRIDE = 8  # noise estimate of a row from every 8th gradient sample
-_STEP_E_PX, _STEP_S_PX = 1e-3, 1e-2  # the last step, taken unevaluated
-_FAR_Z = 7.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 to 1e-11
+_STEP_E_PX, _STEP_S_PX = 3e-3, 3e-2  # the last step, taken unevaluated
+_FAR_Z = 6.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 (to 1e-9 of the step)
 
 # status codes: the FIT_* of linecal.edges
 _OK, _NONFINITE, _MOVED, _WIDTH, _CONTRAST, _RESIDUAL, _CROWDED, _CLIPPED = range(8)
@@ -30,7 +33,7 @@ _OK, _NONFINITE, _MOVED, _WIDTH, _CONTRAST, _RESIDUAL, _CROWDED, _CLIPPED = rang
 # --------------------------------------------------------------------------- detection
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _gradient_row(x, coef, out):
     """out = sum_k coef[k] x[j + k - r] (mode "nearest"): scipy's gaussian_filter1d of
     order 1, whose weights are odd (coef[r + k] = -coef[r - k]): r products per sample."""
@@ -102,7 +105,7 @@ def _row_peaks(g, thr, w, cols, signs):
 # --------------------------------------------------------------------------- fit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _peak_start(gm, g0, gp, var_fixed, width_guess):
     """Start (e0, s0) of a fit from the gradient at j - 1, j, j + 1: a Gaussian through
     the three (log-parabola: its centre, and its variance = gradient_sigma^2 + s^2 +
@@ -121,7 +124,7 @@ def _peak_start(gm, g0, gp, var_fixed, width_guess):
     return min(max(e0, -0.5), 0.5), s0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True, fastmath=_FAST, inline="always")
 def _cdf_from_exp(z, ex):
     """Phi(z) given ex = exp(-z^2 / 2): Abramowitz & Stegun 7.1.26 (|error| < 7.5e-8),
     a quarter of the cost of math.erfc."""
@@ -138,7 +141,7 @@ def _cdf_from_exp(z, ex):
     return 1.0 - tail if z > 0 else tail
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _normal_equations(p, y, wt, offs, a, g):
     """Cost, normal matrix a (5, 5) and gradient g (5,) of I(u) = (1 + c1 o)(b0 + h S)
     over the window, S(o) = F(o + 0.5 - e) - F(o - 0.5 - e), F(t) = t Phi(t/s) + s phi(t/s)
@@ -229,7 +232,7 @@ def _normal_equations(p, y, wt, offs, a, g):
     return cost
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _solve_spd(m, b, out):
     """out = m^-1 b for a symmetric positive definite (5, 5) m by Cholesky, unrolled.
     Returns [m^-1]_22 (the variance of e per unit noise when m is the normal matrix),
@@ -300,7 +303,7 @@ def _solve_spd(m, b, out):
     return r2 * r2 + v3 * v3 + v4 * v4
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _lm_step(a, g, lam, work, delta):
     """delta = the Levenberg-Marquardt step (a scaled to unit diagonal, + lam I). Returns
     [A^-1]_ee of the damped matrix (A's to a relative ~lam), or -1 if it is not positive
@@ -323,7 +326,7 @@ def _lm_step(a, g, lam, work, delta):
     return var_e * inv[2] * inv[2]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _fit_window(y, wt, offs, e0, s0, max_iterations, p, work):
     """Levenberg-Marquardt fit of (b0, h, e, s, c1) to one window, from e0, s0 and the
     side means (linecal.edges' model and damping). It stops when the next step would
@@ -533,17 +536,23 @@ _POLARITY_KEY = 1e9  # separates the polarities in one sorted search
 
 
 @njit(cache=True, nogil=True)
-def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work):
+def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork):
     """det_of[:n]: index into du of each track's nearest same-polarity detection within
     its gate (gate_fraction x the distance to the nearest other prediction, at most
     gate_max), or -1; one detection, one track: the nearest prediction wins (the first
-    track on a tie). du is ascending. work: (4, >= max(n, du.size)) scratch."""
+    track on a tie). du is ascending. work (2, C), iwork (3, C): scratch, C >= n, du.size."""
     nd = du.size
     for i in range(n):
         det_of[i] = -1
     if nd == 0 or n == 0:
         return
-    order = np.argsort(pred[:n])
+    order = iwork[0]
+    for a in range(n):  # insertion sort: the tracks are nearly in u order already
+        i = a
+        while i > 0 and pred[order[i - 1]] > pred[a]:
+            order[i] = order[i - 1]
+            i -= 1
+        order[i] = a
     gate = work[0]
     for a in range(n):
         i = order[a]
@@ -552,7 +561,7 @@ def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work):
         gate[i] = min(gate_fraction * min(left, right), gate_max)
     # detections by key: the positive polarity in u order, then the negative
     keys = work[1]
-    by_key = np.empty(nd, dtype=np.int64)
+    by_key = iwork[1]
     m = 0
     for neg in (False, True):
         for d in range(nd):
@@ -572,7 +581,8 @@ def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work):
         dist[i] = min(dlo, dhi)
         if dist[i] <= gate[i]:
             det_of[i] = by_key[best]
-    claim = np.full(nd, -1, dtype=np.int64)
+    claim = iwork[2]
+    claim[:nd] = -1
     for i in range(n):
         d = det_of[i]
         if d >= 0 and (claim[d] < 0 or dist[i] < dist[claim[d]]):
@@ -584,22 +594,29 @@ def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work):
 
 
 @njit(cache=True, nogil=True)
-def _predict(hist_u, hist_pan, n_seen, n, pan, u_m, fx_guess, gain, pred, v_hist, v_fx, moved):
-    """Predicted u at `pan` of the n active tracks: their own velocity over their last
-    moves, or (one position yet) the velocity at fx_guess times `gain`."""
+def _velocities(hist_u, hist_pan, n_seen, n, u_m, fx_guess, v_hist, v_fx, moved):
+    """Per active track: its velocity over its last moves (moved: it has one) and its
+    velocity at fx_guess, px per degree of pan."""
     n_hist = hist_u.shape[1]
     rad = math.pi / 180.0
     for i in range(n):
         old = n_hist - min(n_seen[i], n_hist)
         last_u = hist_u[i, n_hist - 1]
-        last_pan = hist_pan[i, n_hist - 1]
-        dpan = last_pan - hist_pan[i, old]
+        dpan = hist_pan[i, n_hist - 1] - hist_pan[i, old]
         moved[i] = dpan != 0
         v_hist[i] = (last_u - hist_u[i, old]) / dpan if moved[i] else 0.0
         x = (last_u - u_m) / fx_guess
         v_fx[i] = -fx_guess * rad * (1.0 + x * x)
+
+
+@njit(cache=True, nogil=True)
+def _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred):
+    """Predicted u at `pan`: a track's own velocity, or (one position yet) the velocity
+    at fx_guess times `gain`."""
+    n_hist = hist_u.shape[1]
+    for i in range(n):
         v = v_hist[i] if moved[i] else gain * v_fx[i]
-        pred[i] = last_u + v * (pan - last_pan)
+        pred[i] = hist_u[i, n_hist - 1] + v * (pan - hist_pan[i, n_hist - 1])
 
 
 @njit(cache=True, nogil=True)
@@ -639,6 +656,7 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
     dist = np.empty(cap)
     ratio = np.empty(cap)
     work = np.empty((2, cap))
+    iwork = np.empty((3, cap), dtype=np.int64)
     matched = np.empty(cap, dtype=np.bool_)
     gain = 1.0  # an edge's velocity / its velocity at fx_guess: learned, kept across directions
     learned = False
@@ -658,31 +676,16 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
             du, dq = du_all[d0:d1], dq_all[d0:d1]
             matched[: d1 - d0] = False
             if n > 0:
-                _predict(
-                    hist_u, hist_pan, n_seen, n, pan, u_m, fx_guess, gain, pred, v_hist, v_fx, moved
-                )
+                _velocities(hist_u, hist_pan, n_seen, n, u_m, fx_guess, v_hist, v_fx, moved)
                 m = 0
                 for i in range(n):
                     if moved[i]:
                         ratio[m] = v_hist[i] / v_fx[i]
                         m += 1
-                if m > 0:
+                if m > 0:  # the tracks without a history move as these do
                     gain = np.median(ratio[:m])
-                    _predict(
-                        hist_u,
-                        hist_pan,
-                        n_seen,
-                        n,
-                        pan,
-                        u_m,
-                        fx_guess,
-                        gain,
-                        pred,
-                        v_hist,
-                        v_fx,
-                        moved,
-                    )
-                _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work)
+                _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
+                _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork)
                 if not learned:  # the first move: learn fx / fx_guess, match again
                     m = 0
                     for i in range(n):
@@ -693,21 +696,10 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
                             m += 1
                     if m > 0:
                         gain *= np.median(ratio[:m])
-                        _predict(
-                            hist_u,
-                            hist_pan,
-                            n_seen,
-                            n,
-                            pan,
-                            u_m,
-                            fx_guess,
-                            gain,
-                            pred,
-                            v_hist,
-                            v_fx,
-                            moved,
+                        _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
+                        _match(
+                            pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork
                         )
-                        _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work)
                         learned = True
                 alive = 0
                 for i in range(n):

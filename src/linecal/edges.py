@@ -249,7 +249,7 @@ def track_stripe(
     keep = in_ref | (counts >= st.min_track_obs)
     track[(track >= 0) & ~keep[np.maximum(track, 0)]] = -1
     new_id = _board_order(
-        track, pos, u_px, pan_sorted[pos] - pan_sorted[k_ref], keep, u_m_px, fx_guess_px
+        track, pos, det_order, u_px, pan_sorted[pos] - pan_sorted[k_ref], keep, u_m_px, fx_guess_px
     )
     edge = np.where(track >= 0, new_id[np.maximum(track, 0)], -1)
     kept = np.flatnonzero(keep)
@@ -261,21 +261,25 @@ def track_stripe(
     return edge, edge_pol, edge_in_ref
 
 
-def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
+def _board_order(track, pos, det_order, u_px, pan_rel, keep, u_m_px, fx_guess_px):
     """New ids 0.. of the kept tracks, ordered along the board.
 
     Tracks seen in one capture are ordered by u there; a topological sort of
     those relations, ties broken by the edge's direction estimated where it is
     nearest u_m (pan + atan((u - u_m) / fx_guess)), orders all of them.
+    det_order: the detections by capture (pos), then u.
     """
     n_tracks = keep.size
     ok = np.flatnonzero(track >= 0)
     key = np.full(n_tracks, np.inf)
-    near = ok[np.lexsort((np.abs(u_px[ok] - u_m_px), track[ok]))]
-    first = np.r_[True, track[near][1:] != track[near][:-1]]
-    nt = near[first]
+    dist = np.abs(u_px[ok] - u_m_px)
+    nearest = np.full(n_tracks, np.inf)
+    np.minimum.at(nearest, track[ok], dist)
+    at_min = ok[dist == nearest[track[ok]]]
+    _, first = np.unique(track[at_min], return_index=True)  # the first detection on a tie
+    nt = at_min[first]
     key[track[nt]] = pan_rel[nt] + np.degrees(np.arctan((u_px[nt] - u_m_px) / fx_guess_px))
-    seq = ok[np.lexsort((u_px[ok], pos[ok]))]
+    seq = det_order[track[det_order] >= 0]
     same = pos[seq][1:] == pos[seq][:-1]
     code = np.unique(track[seq][:-1][same] * n_tracks + track[seq][1:][same])
     pairs = np.column_stack([code // n_tracks, code % n_tracks])
