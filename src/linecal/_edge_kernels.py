@@ -142,24 +142,25 @@ def _cdf_from_exp(z, ex):
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def _normal_equations(p, y, wt, offs, a, g):
-    """Cost, normal matrix a (5, 5) and gradient g (5,) of I(u) = (1 + c1 o)(b0 + h S)
-    over the window, S(o) = F(o + 0.5 - e) - F(o - 0.5 - e), F(t) = t Phi(t/s) + s phi(t/s)
-    (linecal.render.step_integral_parts); inf if not finite."""
-    b0, h, e, s, c1 = p[0], p[1], p[2], p[3], p[4]
-    a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
-    a40 = a41 = a42 = a43 = a44 = 0.0
+def _normal_equations(b0, h, e, s, c1, xr, j0, wt):
+    """Cost, the normal matrix (its 15 lower entries a_ij) and the gradient g_i of
+    I(o) = (1 + c1 o)(b0 + h S(o)) over the window xr[j0 + o], o = -w..w, weights wt:
+    S(o) = F(o + 0.5 - e) - F(o - 0.5 - e), F(t) = t Phi(t/s) + s phi(t/s)
+    (linecal.render.step_integral_parts). Scalars only (no array is made: this is the
+    inner loop). The cost is inf if anything is not finite."""
+    w = (wt.size - 1) // 2
+    a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = a40 = a41 = a42 = a43 = a44 = 0.0
     g0 = g1 = g2 = g3 = g4 = 0.0
     cost = 0.0
-    # Phi and phi at the boundaries z_k = (o_k - 0.5 - e) / s, k = 0..W: 0 or 1 and 0 beyond
+    # Phi and phi at the boundaries z_k = (k - w - 0.5 - e) / s: 0 or 1 and 0 beyond
     # _FAR_Z; inside, exp(-z^2 / 2) by the recurrence of unit steps in t (3 exps in all)
     inv_s = 1.0 / s
-    t_first = offs[0] - 0.5 - e
+    t_first = -w - 0.5 - e
     ex = ratio = 0.0
     started = False
     q = math.exp(-inv_s * inv_s)
-    cdf0, pdf0, f0 = 0.0, 0.0, 0.0
-    for k in range(y.size + 1):
+    cdf0 = pdf0 = f0 = 0.0
+    for k in range(wt.size + 1):
         t = t_first + k
         z = t * inv_s
         if z < -_FAR_Z:
@@ -176,217 +177,233 @@ def _normal_equations(p, y, wt, offs, a, g):
                 started = True
             cdf1, pdf1 = _cdf_from_exp(z, ex), _INV_SQRT_2PI * ex
         f1 = t * cdf1 + s * pdf1
-        if k == 0:
-            cdf0, pdf0, f0 = cdf1, pdf1, f1
-            continue
-        kk = k - 1
-        wk = wt[kk]
-        if wk != 0.0:
+        if k > 0 and wt[k - 1] != 0.0:
+            wk = wt[k - 1]
+            o = k - 1 - w
             step = f1 - f0
-            gain = 1.0 + c1 * offs[kk]
+            gain = 1.0 + c1 * o
             base = b0 + h * step
-            r = (y[kk] - gain * base) * wk
+            r = (xr[j0 + o] - gain * base) * wk
             cost += r * r
             gh = gain * h * wk
-            j0 = gain * wk
-            j1 = j0 * step
-            j2 = gh * (cdf0 - cdf1)
-            j3 = gh * (pdf1 - pdf0)
-            j4 = offs[kk] * base * wk
-            g0 += j0 * r
-            g1 += j1 * r
-            g2 += j2 * r
-            g3 += j3 * r
-            g4 += j4 * r
-            a00 += j0 * j0
-            a10 += j1 * j0
-            a11 += j1 * j1
-            a20 += j2 * j0
-            a21 += j2 * j1
-            a22 += j2 * j2
-            a30 += j3 * j0
-            a31 += j3 * j1
-            a32 += j3 * j2
-            a33 += j3 * j3
-            a40 += j4 * j0
-            a41 += j4 * j1
-            a42 += j4 * j2
-            a43 += j4 * j3
-            a44 += j4 * j4
+            j_0 = gain * wk
+            j_1 = j_0 * step
+            j_2 = gh * (cdf0 - cdf1)
+            j_3 = gh * (pdf1 - pdf0)
+            j_4 = o * base * wk
+            g0 += j_0 * r
+            g1 += j_1 * r
+            g2 += j_2 * r
+            g3 += j_3 * r
+            g4 += j_4 * r
+            a00 += j_0 * j_0
+            a10 += j_1 * j_0
+            a11 += j_1 * j_1
+            a20 += j_2 * j_0
+            a21 += j_2 * j_1
+            a22 += j_2 * j_2
+            a30 += j_3 * j_0
+            a31 += j_3 * j_1
+            a32 += j_3 * j_2
+            a33 += j_3 * j_3
+            a40 += j_4 * j_0
+            a41 += j_4 * j_1
+            a42 += j_4 * j_2
+            a43 += j_4 * j_3
+            a44 += j_4 * j_4
         cdf0, pdf0, f0 = cdf1, pdf1, f1
-    a[0, 0], a[1, 1], a[2, 2], a[3, 3], a[4, 4] = a00, a11, a22, a33, a44
-    a[1, 0] = a[0, 1] = a10
-    a[2, 0] = a[0, 2] = a20
-    a[2, 1] = a[1, 2] = a21
-    a[3, 0] = a[0, 3] = a30
-    a[3, 1] = a[1, 3] = a31
-    a[3, 2] = a[2, 3] = a32
-    a[4, 0] = a[0, 4] = a40
-    a[4, 1] = a[1, 4] = a41
-    a[4, 2] = a[2, 4] = a42
-    a[4, 3] = a[3, 4] = a43
-    g[0], g[1], g[2], g[3], g[4] = g0, g1, g2, g3, g4
-    total = cost + a00 + a11 + a22 + a33 + a44 + a10 + a20 + a21 + a30 + a31 + a32
-    if not math.isfinite(total + a40 + a41 + a42 + a43):
-        return math.inf
-    return cost
+    if not math.isfinite(
+        cost
+        + a00
+        + a10
+        + a11
+        + a20
+        + a21
+        + a22
+        + a30
+        + a31
+        + a32
+        + a33
+        + a40
+        + a41
+        + a42
+        + a43
+        + a44
+    ):
+        cost = math.inf
+    return (
+        cost,
+        a00,
+        a10,
+        a11,
+        a20,
+        a21,
+        a22,
+        a30,
+        a31,
+        a32,
+        a33,
+        a40,
+        a41,
+        a42,
+        a43,
+        a44,
+        g0,
+        g1,
+        g2,
+        g3,
+        g4,
+    )
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def _solve_spd(m, b, out):
-    """out = m^-1 b for a symmetric positive definite (5, 5) m by Cholesky, unrolled.
-    Returns [m^-1]_22 (the variance of e per unit noise when m is the normal matrix),
-    or -1 if m is not positive definite (m is not modified)."""
-    m00 = m[0, 0]
-    m10 = m[1, 0]
-    m11 = m[1, 1]
-    m20 = m[2, 0]
-    m21 = m[2, 1]
-    m22 = m[2, 2]
-    m30 = m[3, 0]
-    m31 = m[3, 1]
-    m32 = m[3, 2]
-    m33 = m[3, 3]
-    m40 = m[4, 0]
-    m41 = m[4, 1]
-    m42 = m[4, 2]
-    m43 = m[4, 3]
-    m44 = m[4, 4]
-    d = m00
+def _solve_spd(
+    a00, a10, a11, a20, a21, a22, a30, a31, a32, a33, a40, a41, a42, a43, a44, b0, b1, b2, b3, b4
+):
+    """x = m^-1 b for a symmetric positive definite 5 x 5 m (its lower entries m_ij =
+    a_ij) by Cholesky, unrolled. Returns ([m^-1]_22, x0..x4): [m^-1]_22 is the variance
+    of e per unit noise when m is the normal matrix; -1 if m is not positive definite."""
+    d = a00
     if not d > 0.0:
-        return -1.0
-    l00 = math.sqrt(d)
-    r0 = 1.0 / l00
-    l10 = (m10) * r0
-    l20 = (m20) * r0
-    l30 = (m30) * r0
-    l40 = (m40) * r0
-    d = m11 - l10 * l10
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r0 = 1.0 / math.sqrt(d)
+    l10 = (a10) * r0
+    l20 = (a20) * r0
+    l30 = (a30) * r0
+    l40 = (a40) * r0
+    d = a11 - l10 * l10
     if not d > 0.0:
-        return -1.0
-    l11 = math.sqrt(d)
-    r1 = 1.0 / l11
-    l21 = (m21 - l20 * l10) * r1
-    l31 = (m31 - l30 * l10) * r1
-    l41 = (m41 - l40 * l10) * r1
-    d = m22 - l20 * l20 - l21 * l21
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r1 = 1.0 / math.sqrt(d)
+    l21 = (a21 - l20 * l10) * r1
+    l31 = (a31 - l30 * l10) * r1
+    l41 = (a41 - l40 * l10) * r1
+    d = a22 - l20 * l20 - l21 * l21
     if not d > 0.0:
-        return -1.0
-    l22 = math.sqrt(d)
-    r2 = 1.0 / l22
-    l32 = (m32 - l30 * l20 - l31 * l21) * r2
-    l42 = (m42 - l40 * l20 - l41 * l21) * r2
-    d = m33 - l30 * l30 - l31 * l31 - l32 * l32
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r2 = 1.0 / math.sqrt(d)
+    l32 = (a32 - l30 * l20 - l31 * l21) * r2
+    l42 = (a42 - l40 * l20 - l41 * l21) * r2
+    d = a33 - l30 * l30 - l31 * l31 - l32 * l32
     if not d > 0.0:
-        return -1.0
-    l33 = math.sqrt(d)
-    r3 = 1.0 / l33
-    l43 = (m43 - l40 * l30 - l41 * l31 - l42 * l32) * r3
-    d = m44 - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r3 = 1.0 / math.sqrt(d)
+    l43 = (a43 - l40 * l30 - l41 * l31 - l42 * l32) * r3
+    d = a44 - l40 * l40 - l41 * l41 - l42 * l42 - l43 * l43
     if not d > 0.0:
-        return -1.0
-    l44 = math.sqrt(d)
-    r4 = 1.0 / l44
-    w0 = (b[0]) * r0
-    w1 = (b[1] - l10 * w0) * r1
-    w2 = (b[2] - l20 * w0 - l21 * w1) * r2
-    w3 = (b[3] - l30 * w0 - l31 * w1 - l32 * w2) * r3
-    w4 = (b[4] - l40 * w0 - l41 * w1 - l42 * w2 - l43 * w3) * r4
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    r4 = 1.0 / math.sqrt(d)
+    w0 = (b0) * r0
+    w1 = (b1 - l10 * w0) * r1
+    w2 = (b2 - l20 * w0 - l21 * w1) * r2
+    w3 = (b3 - l30 * w0 - l31 * w1 - l32 * w2) * r3
+    w4 = (b4 - l40 * w0 - l41 * w1 - l42 * w2 - l43 * w3) * r4
     x4 = (w4) * r4
     x3 = (w3 - l43 * x4) * r3
     x2 = (w2 - l32 * x3 - l42 * x4) * r2
     x1 = (w1 - l21 * x2 - l31 * x3 - l41 * x4) * r1
     x0 = (w0 - l10 * x1 - l20 * x2 - l30 * x3 - l40 * x4) * r0
-    out[0], out[1], out[2], out[3], out[4] = x0, x1, x2, x3, x4
     v3 = -l32 * r2 * r3  # column 2 of L^-1, for [m^-1]_22
     v4 = -(l42 * r2 + l43 * v3) * r4
-    return r2 * r2 + v3 * v3 + v4 * v4
+    return r2 * r2 + v3 * v3 + v4 * v4, x0, x1, x2, x3, x4
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def _lm_step(a, g, lam, work, delta):
-    """delta = the Levenberg-Marquardt step (a scaled to unit diagonal, + lam I). Returns
-    [A^-1]_ee of the damped matrix (A's to a relative ~lam), or -1 if it is not positive
-    definite. work: (7, 5) scratch."""
-    an = work[:5]
-    rhs = work[5]
-    inv = work[6]
-    for i in range(_N_PAR):
-        inv[i] = 1.0 / math.sqrt(a[i, i]) if a[i, i] > 0 else 1.0
-    for i in range(_N_PAR):
-        for jj in range(_N_PAR):
-            an[i, jj] = a[i, jj] * (inv[i] * inv[jj])
-        an[i, i] += lam
-        rhs[i] = g[i] * inv[i]
-    var_e = _solve_spd(an, rhs, delta)
+def _lm_step(ne, lam):
+    """The Levenberg-Marquardt step (d0..d4) of normal equations ne (_normal_equations'
+    tuple): the matrix scaled to unit diagonal, + lam I. Returns ([A^-1]_ee of the damped
+    matrix, A's to a relative ~lam, or -1 if it is not positive definite; d0..d4)."""
+    a00, a10, a11, a20, a21, a22, a30, a31, a32, a33, a40, a41, a42, a43, a44 = ne[1:16]
+    g0, g1, g2, g3, g4 = ne[16:21]
+    u0 = 1.0 / math.sqrt(a00) if a00 > 0 else 1.0
+    u1 = 1.0 / math.sqrt(a11) if a11 > 0 else 1.0
+    u2 = 1.0 / math.sqrt(a22) if a22 > 0 else 1.0
+    u3 = 1.0 / math.sqrt(a33) if a33 > 0 else 1.0
+    u4 = 1.0 / math.sqrt(a44) if a44 > 0 else 1.0
+    var_e, x0, x1, x2, x3, x4 = _solve_spd(
+        a00 * (u0 * u0) + lam,
+        a10 * (u1 * u0),
+        a11 * (u1 * u1) + lam,
+        a20 * (u2 * u0),
+        a21 * (u2 * u1),
+        a22 * (u2 * u2) + lam,
+        a30 * (u3 * u0),
+        a31 * (u3 * u1),
+        a32 * (u3 * u2),
+        a33 * (u3 * u3) + lam,
+        a40 * (u4 * u0),
+        a41 * (u4 * u1),
+        a42 * (u4 * u2),
+        a43 * (u4 * u3),
+        a44 * (u4 * u4) + lam,
+        g0 * u0,
+        g1 * u1,
+        g2 * u2,
+        g3 * u3,
+        g4 * u4,
+    )
     if var_e < 0:
-        return -1.0
-    for i in range(_N_PAR):
-        delta[i] *= inv[i]
-    return var_e * inv[2] * inv[2]
+        return -1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return var_e * u2 * u2, x0 * u0, x1 * u1, x2 * u2, x3 * u3, x4 * u4
 
 
 @njit(cache=True, nogil=True, fastmath=_FAST)
-def _fit_window(y, wt, offs, e0, s0, max_iterations, p, work):
-    """Levenberg-Marquardt fit of (b0, h, e, s, c1) to one window, from e0, s0 and the
-    side means (linecal.edges' model and damping). It stops when the next step would
-    move e by < _STEP_E_PX and s by < _STEP_S_PX, taking that step unevaluated (its cost
-    change is of second order, and what it leaves of e is ~its square), or when the
-    damping reaches 1e8. p receives the
-    parameters; work: (21, 5) scratch. Returns (cost, sqrt([A^-1]_ee), evaluations).
-    """
+def _fit_window(xr, j0, wt, e0, s0, max_iterations):
+    """Levenberg-Marquardt fit of (b0, h, e, s, c1) to the window xr[j0 - w .. j0 + w]
+    (weights wt), from e0, s0 and the side means (linecal.edges' model and damping). It
+    stops when the next step would move e by < _STEP_E_PX and s by < _STEP_S_PX, taking
+    that step unevaluated (its cost change is of second order, and what it leaves of e
+    is ~its square), or when the damping reaches 1e8. Returns (b0, h, e, s, c1, cost,
+    sqrt([A^-1]_ee) or NaN, evaluations)."""
+    w = (wt.size - 1) // 2
     nl = nr = sl = sr = 0.0
-    for k in range(y.size):
-        if offs[k] <= -2:
+    for k in range(wt.size):
+        o = k - w
+        if o <= -2:
             nl += wt[k]
-            sl += wt[k] * y[k]
-        elif offs[k] >= 2:
+            sl += wt[k] * xr[j0 + o]
+        elif o >= 2:
             nr += wt[k]
-            sr += wt[k] * y[k]
-    b_left = sl / max(nl, 1.0)
-    b_right = sr / max(nr, 1.0)
-    p[0], p[1], p[2], p[3], p[4] = b_left, b_right - b_left, e0, s0, 0.0
-    a, ta = work[0:5], work[5:10]
-    g, tg, delta, trial = work[10], work[11], work[12], work[13]
-    scratch = work[14:21]
-    cost = _normal_equations(p, y, wt, offs, a, g)
+            sr += wt[k] * xr[j0 + o]
+    b0 = sl / max(nl, 1.0)
+    h = sr / max(nr, 1.0) - b0
+    e, s, c1 = e0, s0, 0.0
+    ne = _normal_equations(b0, h, e, s, c1, xr, j0, wt)
+    cost = ne[0]
     n_eval = 1
     lam = 1e-3
-    var_e = _lm_step(a, g, lam, scratch, delta) if math.isfinite(cost) else -1.0
+    step = _lm_step(ne, lam) if math.isfinite(cost) else (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     converged = False
-    if var_e >= 0:
+    if step[0] >= 0:
         for _ in range(max_iterations):
-            for i in range(_N_PAR):
-                trial[i] = p[i] + delta[i]
-            trial[3] = max(trial[3], _WIDTH_FLOOR_PX)
-            t_cost = _normal_equations(trial, y, wt, offs, ta, tg)
+            tb0, th, te = b0 + step[1], h + step[2], e + step[3]
+            ts, tc1 = max(s + step[4], _WIDTH_FLOOR_PX), c1 + step[5]
+            trial = _normal_equations(tb0, th, te, ts, tc1, xr, j0, wt)
             n_eval += 1
-            accepted = t_cost < cost
+            accepted = trial[0] < cost
             if accepted:
-                p[:] = trial
-                cost = t_cost
-                a[:, :] = ta
-                g[:] = tg
+                b0, h, e, s, c1 = tb0, th, te, ts, tc1
+                ne = trial
+                cost = trial[0]
                 lam = max(lam / 3.0, 1e-9)
             else:
                 lam *= 4.0
             if lam >= 1e8:
                 break
-            var_e = _lm_step(a, g, lam, scratch, delta)
-            if var_e < 0:
+            step = _lm_step(ne, lam)
+            if step[0] < 0:
                 break
-            if abs(delta[2]) < _STEP_E_PX and abs(delta[3]) < _STEP_S_PX:
+            if abs(step[3]) < _STEP_E_PX and abs(step[4]) < _STEP_S_PX:
                 if accepted:
-                    for i in range(_N_PAR):
-                        p[i] += delta[i]
-                    p[3] = max(p[3], _WIDTH_FLOOR_PX)
-                converged = lam < 1e-2  # var_e is then A's own to ~1 %
+                    b0, h, e, c1 = b0 + step[1], h + step[2], e + step[3], c1 + step[5]
+                    s = max(s + step[4], _WIDTH_FLOOR_PX)
+                converged = lam < 1e-2  # step[0] is then A's own [A^-1]_ee to ~1 %
                 break
+    var_e = step[0] if converged else -1.0
     if not converged and math.isfinite(cost):  # sigma of e from A itself
-        var_e = _solve_spd(a, g, delta)
-    if math.isfinite(cost) and var_e > 0:
-        return cost, math.sqrt(var_e), n_eval
-    return cost, math.nan, n_eval
+        var_e = _solve_spd(*ne[1:16], 0.0, 0.0, 0.0, 0.0, 0.0)[0]
+    sigma_e = math.sqrt(var_e) if math.isfinite(cost) and var_e > 0 else math.nan
+    return b0, h, e, s, c1, cost, sigma_e, n_eval
 
 
 @njit(cache=True, nogil=True)
@@ -465,7 +482,6 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
         offs[k] = k - w
     wt = np.empty(nwin)
     p = np.empty(_N_PAR)
-    work = np.empty((21, _N_PAR))
     var_fixed = grad_sigma * grad_sigma + 1.0 / 12.0
     for r in range(rows.size):
         _load_row(image, rows[r], lut, xr)
@@ -499,8 +515,10 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
                     n_left += o < 0
                     n_right += o > 0
                     clipped = clipped or xr[j + k - w] >= sat
-            y = xr[j - w : j + w + 1]
-            cost, sig_e, n_eval = _fit_window(y, wt, offs, e0, s0, max_iterations, p, work)
+            b0, h, e, s_fit, c1, cost, sig_e, n_eval = _fit_window(
+                xr, j, wt, e0, s0, max_iterations
+            )
+            p[0], p[1], p[2], p[3], p[4] = b0, h, e, s_fit, c1
             dof = max(n_kept - float(_N_PAR), 1.0)
             rms = math.sqrt(cost / dof)
             status = _fit_status(
