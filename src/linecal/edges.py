@@ -1,7 +1,7 @@
 """Edge extraction, tracking and crossings of the board's stripes.
 
-Images are float, in units of full scale (`linecal.render.to_linear`); row r
-of an image is one line capture.
+Images are PNG samples (uint8/uint16, made linear by `linecal.render.to_linear`'s
+scale) or float in units of full scale; row r of an image is one line capture.
 
     det = detect_edges(image, settings)        # per capture: pixel-level and sub-pixel edges
     edge = track_stripe(...)                   # detections -> edge tracks through one sweep
@@ -12,9 +12,12 @@ Detection: a Gaussian-derivative filter along the row; candidates are local
 extrema of |gradient| above a threshold from the row's robust noise, a fraction
 of its strongest gradient and a minimum step contrast. `u_pixel_px` (the
 paper's variant) is the integer pixel of the extremum. `u_px` (linecal's) comes
-from a batched Levenberg-Marquardt fit of each candidate's window of raw samples
-with I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred,
-pixel-integrated unit step of the renderer (`linecal.render.pixel_step`).
+from a Levenberg-Marquardt fit of each candidate's window of raw samples with
+I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred, pixel-integrated
+unit step of the renderer (`linecal.render.pixel_step`); `u_sigma_px` is its
+1-sigma. Detection and tracking are compiled (`linecal._edge_kernels`, numba,
+cached per machine) and stream the image one row at a time: the only float copy
+is one row, whatever the session's size.
 
 Pan sign (shared/spec/session-format.md): a positive pan moves a fixed edge
 toward smaller u; theta_i is the pan at which edge i crosses u_m, minus the pan
