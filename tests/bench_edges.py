@@ -13,9 +13,10 @@ repeats, in wall time and in the process's CPU time (the machine is shared:
 CPU time is what one core spends); plus the first call (JIT caches loaded or
 compiled) in a new process.
 
-memory: a large session of straight sweeps (analytic u(pan), rendered in
-blocks and exposed to uint16 samples), then extract_session on it; prints
-ru_maxrss of the process before and after extraction, and the image's size.
+memory: a large session of sweeps (analytic u(pan), rendered in blocks and
+exposed to 12-bit samples in uint16; first run: makes and caches it), then
+extract_session on it; prints ru_maxrss of the process before and after
+extraction, and the image's size. Run it under /usr/bin/time -v.
 """
 
 from __future__ import annotations
@@ -122,11 +123,11 @@ def speed(a) -> None:
             subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parent, check=True)
 
 
-def big_session(pixels: int, captures: int, stripes: int, rng):
-    """uint16 samples of `stripes` sweeps, edges moving ~0.5 px per capture."""
+def big_session(pixels: int, captures: int, stripes: int, pitch: float, rng):
+    """uint16 samples of `stripes` sweeps, edges `pitch` px apart at the image centre,
+    moving ~0.5 px per capture."""
     fx = pixels * 0.9
     u_m = (pixels - 1) / 2
-    pitch = 60.0  # px between edges at the image centre
     x = (np.arange(-pixels, pixels, pitch) + 0.3) / fx  # tan of the edge directions
     beta = np.arctan(x)
     refl = np.where(np.arange(x.size + 1) % 2 == 0, 0.06, 0.75)
@@ -148,10 +149,10 @@ def big_session(pixels: int, captures: int, stripes: int, rng):
 
 
 def memory(a) -> None:
-    path = a.cache / f"bench_edges_big_{a.pixels}_{a.captures}_{a.stripes}.npz"
+    path = a.cache / f"bench_edges_big_{a.pixels}_{a.captures}_{a.stripes}_{a.pitch:g}.npz"
     if not path.exists():
         image, stripe, pan, ref, u_m, fx = big_session(
-            a.pixels, a.captures, a.stripes, np.random.default_rng(1)
+            a.pixels, a.captures, a.stripes, a.pitch, np.random.default_rng(1)
         )
         a.cache.mkdir(parents=True, exist_ok=True)
         np.savez(path, image=image, stripe=stripe, pan_deg=pan, u_m=u_m, fx=fx)
@@ -187,6 +188,7 @@ def main() -> None:
     m.add_argument("--pixels", type=int, default=16384)
     m.add_argument("--captures", type=int, default=3000)
     m.add_argument("--stripes", type=int, default=10)
+    m.add_argument("--pitch", type=float, default=250.0, help="px between edges (250: ~65 a row)")
     for q in (s, m):
         q.add_argument("--cache", type=Path, default=Path("/tmp/linecal-bench"))
     a = p.parse_args()

@@ -659,7 +659,12 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
         track[r0 + d] = d
         track_pol[d] = dq_all[r0 + d]
     n_tracks = n_ref
-    cap = max(n_det, 1)
+    # a live track was matched or started in one of the last max_missed + 1 captures,
+    # each time on its own detection: so many tracks are alive at most (with the new ones)
+    per_capture = 1
+    for k in range(n_cap):
+        per_capture = max(per_capture, starts[k + 1] - starts[k])
+    cap = (max_missed + 2) * per_capture
     tid = np.empty(cap, dtype=np.int64)
     pol = np.empty(cap, dtype=np.int64)
     hist_u = np.empty((cap, n_hist))
@@ -741,6 +746,8 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
                         n_seen[alive], missed[alive] = n_seen[i], missed[i]
                         alive += 1
                 n = alive
+            if n + (d1 - d0) > cap:  # cannot happen (see cap); no write past the arrays
+                raise RuntimeError("track_sweep: more live tracks than its bound")
             for d in range(d1 - d0):
                 if not matched[d]:
                     track[d0 + d] = n_tracks

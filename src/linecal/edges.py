@@ -679,4 +679,11 @@ def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source):
 
 
 def _concat(parts, columns):
-    return {c: np.concatenate([p[c] for p in parts]) for c in columns}
+    """One table of the per-stripe tables `parts`, column by column, each part's column
+    released once copied (the peak is the table plus one column, not twice the table)."""
+    out = {}
+    for c in columns:
+        out[c] = np.concatenate([p[c] for p in parts])
+        for p in parts:
+            del p[c]
+    return out
