@@ -1,7 +1,8 @@
 """Edge extraction, tracking and crossings on rendered captures.
 
-Proves: the sub-pixel fit recovers noise-free rendered edges exactly (its model
-is the renderer's); at realistic noise (full well 10000 e-, read noise 3 e-,
+Proves: the sub-pixel fit recovers noise-free rendered edges to 1e-4 px (its model
+is the renderer's; the compiled fit stops within ~1e-5 px of the minimum and
+evaluates Phi to 7.5e-8); at realistic noise (full well 10000 e-, read noise 3 e-,
 8-bit ADC, blur 0.8-1.2 px) its RMS error is ~0.024-0.037 px (the Cramer-Rao
 bound of the 5-parameter model over a +-8 px window) while the pixel-level
 variant's is ~0.29 px; under 30 % vignetting plus a local illumination ripple
@@ -66,7 +67,8 @@ def test_noise_free_edges_are_exact(blur):
     det = detect_edges(render_stripe(edges, refl, gain, blur, 600))
     err, _, _, _ = errors_vs_truth(det, edges)
     assert err.size == np.sum((edges > 8) & (edges < 600 - 9))
-    assert np.abs(err).max() < 3e-3  # measured: 3e-8 (0.3, 1.0), 1.8e-3 at 2.0 (neighbour tails)
+    # measured: 1.2e-4 (0.3), 3e-5 (1.0), 1.6e-3 at 2.0 (neighbour tails)
+    assert np.abs(err).max() < 3e-3
 
 
 @pytest.mark.parametrize(("blur", "rms_measured"), [(0.8, 0.024), (1.0, 0.030), (1.2, 0.037)])
@@ -390,3 +392,18 @@ def test_simulated_long_lens_at_a_coarse_stride(small_simulation):
     assert z.size >= 20  # measured: 37
     assert 0.5 < np.sqrt(np.mean(z**2)) < 1.6  # measured: 0.90
     assert np.abs(z).max() < 4.0  # measured: 2.5
+
+
+@pytest.mark.parametrize("sigma", [1.0, 1.5])
+def test_compiled_gradient_is_scipys(sigma):
+    """The kernel's Gaussian derivative (row by row, mode "nearest") is gaussian_filter1d."""
+    from scipy.ndimage import gaussian_filter1d
+
+    from linecal import _edge_kernels
+    from linecal.edges import _gradient_weights
+
+    x = np.random.default_rng(9).random(300)
+    out = np.empty_like(x)
+    _edge_kernels._gradient_row(x, _gradient_weights(sigma), out)
+    expected = gaussian_filter1d(x, sigma, order=1, mode="nearest")
+    assert np.abs(out - expected).max() < 1e-15

@@ -99,9 +99,10 @@ def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.nd
 
     Returns columns over all candidates: row, u_px (sub-pixel fit), u_pixel_px
     (gradient extremum), polarity (+1 dark->bright with increasing u), contrast
-    (fitted h), width_px (fitted s), fit_rms, u_sigma_px (the fit's 1-sigma of
-    u_px: its covariance scaled by fit_rms), status (FIT_*; only FIT_OK rows have
-    a valid u_px).
+    (fitted h), width_px (fitted s), fit_rms, u_sigma_px (the fit's formal 1-sigma
+    of u_px, sqrt([A^-1]_ee) x fit_rms; with shot noise, larger on white than on
+    black, it understates the scatter ~1.4x: `extract_session` uses it only as a
+    relative weight), status (FIT_*; only FIT_OK rows have a valid u_px).
     """
     img = np.asarray(image)
     if img.ndim != 2:
