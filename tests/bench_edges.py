@@ -163,16 +163,17 @@ def memory(a) -> None:
     stripe, pan = z["stripe"], z["pan_deg"]
     ref = {int(s): int(np.flatnonzero(stripe == s)[0] + a.captures // 2) for s in np.unique(stripe)}
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     _, obs = edges.extract_session(
         image, stripe, pan, ref, float(z["u_m"]), float(z["fx"]), edges.EdgeSettings()
     )
-    seconds = time.perf_counter() - t0
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
     print(
         f"{image.shape[0]} captures x {image.shape[1]} px = {image.size / 1e6:.0f} Mpx "
         f"({image.nbytes / 1e9:.2f} GB {image.dtype}); {len(obs['row'])} observations; "
-        f"{seconds:.1f} s = {image.size / 1e6 / seconds:.1f} Mpx/s; peak RSS "
+        f"{seconds:.1f} s = {image.size / 1e6 / seconds:.1f} Mpx/s (CPU {cpu:.1f} s = "
+        f"{image.size / 1e6 / cpu:.1f} Mpx/s); peak RSS "
         f"{before:.2f} GB before extraction, {after:.2f} GB after"
     )
 
