@@ -24,7 +24,7 @@ _N_PAR = 5  # b0, h, e, s, c1
 _FAST = {"contract", "arcp", "afn", "reassoc", "nsz"}
 _MAD_STRIDE = 8  # noise estimate of a row from every 8th gradient sample
 _STEP_E_PX, _STEP_S_PX = 3e-3, 3e-2  # the last step, taken unevaluated
-_FAR_Z = 6.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 (to 1e-9 of the step)
+_FAR_Z = 5.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 (to 1.5e-6 of the step)
 
 # status codes: the FIT_* of linecal.edges
 _OK, _NONFINITE, _MOVED, _WIDTH, _CONTRAST, _RESIDUAL, _CROWDED, _CLIPPED = range(8)
@@ -54,8 +54,9 @@ def _gradient_row(x, coef, out):
             for k in range(1, r + 1):
                 acc += coef[r + k] * (x[i + k] - x[i - k])
             out[i] = acc
-    for j in range(n):
-        if r <= j < n - r:
+    for jj in range(2 * r):  # the ends, clamped
+        j = jj if jj < r else n - 2 * r + jj
+        if j < 0 or j >= n or (jj >= r and j < r):
             continue
         acc = 0.0
         for k in range(1, r + 1):
@@ -64,6 +65,43 @@ def _gradient_row(x, coef, out):
 
 
 @njit(cache=True, nogil=True)
+def _select(a, n, k):
+    """The k-th smallest of a[:n] (0-based), reordering a[:n] (Hoare's quickselect)."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
+
+
+@njit(cache=True, nogil=True)
+def _median(a, n):
+    """np.median of a[:n], in place (a[:n] is reordered)."""
+    upper = _select(a, n, n // 2)
+    if n % 2:
+        return upper
+    lower = a[0]
+    for i in range(1, n // 2):  # after the select, a[:n // 2] holds the smaller half
+        lower = max(lower, a[i])
+    return 0.5 * (lower + upper)
+
+
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _row_threshold(g, scratch, noise_factor, strongest_fraction, floor):
     """max(noise_factor x MAD noise, strongest_fraction x max |g|, floor) of one row; the
     median absolute deviation from every _MAD_STRIDE-th sample (rows of 8 x 128 or more)."""
@@ -73,13 +111,12 @@ def _row_threshold(g, scratch, noise_factor, strongest_fraction, floor):
     top = 0.0
     for j in range(n):
         top = max(top, abs(g[j]))
-    sub = scratch[:m]
     for i in range(m):
-        sub[i] = g[i * stride]
-    med = np.median(sub)
+        scratch[i] = g[i * stride]
+    med = _median(scratch, m)
     for i in range(m):
-        sub[i] = abs(g[i * stride] - med)
-    noise = 1.4826 * np.median(sub)
+        scratch[i] = abs(g[i * stride] - med)
+    noise = 1.4826 * _median(scratch, m)
     return max(noise_factor * noise, strongest_fraction * top, floor)
 
 
