@@ -225,7 +225,7 @@ def track_stripe(
     rank = np.empty(n_cap, dtype=np.int64)
     rank[by_pan] = np.arange(n_cap)
     pos = rank[capture]
-    det_order = np.lexsort((u_px, pos))
+    det_order = _by_capture_then_u(capture, pos, u_px, by_pan)
     starts = np.searchsorted(pos[det_order], np.arange(n_cap + 1))
     pan_sorted = pan_deg[by_pan]
     k_ref = int(rank[reference])
@@ -263,6 +263,24 @@ def track_stripe(
     edge_pol[new_id[kept]] = track_pol[kept]
     edge_in_ref[new_id[kept]] = in_ref[kept]
     return edge, edge_pol, edge_in_ref
+
+
+def _by_capture_then_u(capture, pos, u_px, by_pan):
+    """np.lexsort((u_px, pos)): detections by capture in pan order, then u. Detections
+    that come by capture with u ascending (as `detect_edges` gives them, but for a rare
+    swap of adjacent fits) need no sort: their capture blocks are put in pan order."""
+    n = capture.size
+    if n and np.all(capture[1:] >= capture[:-1]) and capture[0] >= 0:
+        counts = np.bincount(capture, minlength=by_pan.size)
+        first = np.r_[0, np.cumsum(counts)[:-1]]
+        lengths = counts[by_pan]
+        out_first = np.r_[0, np.cumsum(lengths)[:-1]]
+        order = np.repeat(first[by_pan] - out_first, lengths) + np.arange(n)
+        u = u_px[order]
+        p = pos[order]
+        if not np.any((p[1:] == p[:-1]) & (u[1:] < u[:-1])):
+            return order
+    return np.lexsort((u_px, pos))
 
 
 def _board_order(track, pos, det_order, u_px, pan_rel, keep, u_m_px, fx_guess_px):
@@ -372,7 +390,9 @@ def locate_crossings(
     sig = np.ones_like(u) if u_sigma_px is None else np.asarray(u_sigma_px, dtype=float)
     valid = (edge >= 0) & np.isfinite(u) & np.isfinite(pan) & (sig > 0)
     ok = np.flatnonzero(valid)
-    ok = ok[np.lexsort((pan[ok], edge[ok]))]  # edge-major, by pan: one segment per edge
+    de, dp = np.diff(edge[ok]), np.diff(pan[ok])
+    if not np.all((de > 0) | ((de == 0) & (dp >= 0))):  # edge-major, by pan (stable)
+        ok = ok[np.lexsort((pan[ok], edge[ok]))]
     fit = _crossing_fits(edge[ok], pan[ok], u[ok] - u_m_px, 1.0 / sig[ok] ** 2, n_edges, st)
     theta_nearest = _nearest_crossing(edge, pan, u_pixel_px, edge >= 0, n_edges, u_m_px)
     reason = fit.reason.copy()
@@ -612,18 +632,6 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st
     )
     n_edges = edge_pol.size
-    pan_rel = pan_deg - pan_deg[ref]
-    # a track that never reaches u_m says why (its reason); the solvers decide what they can do
-    cross = locate_crossings(
-        edge,
-        pan_rel[det["row"]],
-        det["u_px"],
-        det["u_pixel_px"],
-        n_edges,
-        u_m_px,
-        st,
-        det["u_sigma_px"] / det["fit_rms"],  # weights from the fit's geometry, not its noise
-    )
     t = edge >= 0
     order = np.lexsort((pan_deg[det["row"][t]], edge[t]))
     sel = np.flatnonzero(t)[order]
@@ -637,6 +645,17 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
             for k in ("u_px", "u_pixel_px", "polarity", "contrast", "width_px", "fit_rms")
         },
     }
+    # a track that never reaches u_m says why (its reason); the solvers decide what they can do
+    cross = locate_crossings(
+        obs["edge"],
+        obs["pan_deg"] - pan_deg[ref],
+        obs["u_px"],
+        obs["u_pixel_px"],
+        n_edges,
+        u_m_px,
+        st,
+        (det["u_sigma_px"] / det["fit_rms"])[sel],  # weights from the fit's geometry, not its noise
+    )
     at_ref = t & (det["row"] == ref)
     u_ref = np.full(n_edges, np.nan)
     u_ref_pixel = np.full(n_edges, np.nan)
