@@ -153,17 +153,17 @@ def _detect_rows(img, rows, st: EdgeSettings):
         np.empty((max(64, rows.size * 32), 4), dtype=np.int64),
         np.empty((max(64, rows.size * 32), 6)),
     )
-    oi, of = out_int[:n_out], out_float[:n_out]
+    oi, of = out_int[:n_out].T, out_float[:n_out].T  # column views, no copies
     det = {
-        "row": oi[:, 0].copy(),
-        "u_px": of[:, 0].copy(),
-        "u_pixel_px": oi[:, 1].astype(float),
-        "polarity": oi[:, 2].copy(),
-        "contrast": of[:, 1].copy(),
-        "width_px": of[:, 2].copy(),
-        "fit_rms": of[:, 3].copy(),
-        "u_sigma_px": of[:, 4].copy(),
-        "status": oi[:, 3].copy(),
+        "row": oi[0],
+        "u_px": of[0],
+        "u_pixel_px": oi[1].astype(float),
+        "polarity": oi[2],
+        "contrast": of[1],
+        "width_px": of[2],
+        "fit_rms": of[3],
+        "u_sigma_px": of[4],
+        "status": oi[3],
     }
     return det, int(n_saturated)
 
@@ -627,7 +627,8 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
             "align the line on the board's stripes, focus the lens, and set the exposure "
             "so that white is well below full scale and black well above zero",
         )
-    det = {k: v[ok] for k, v in det.items()}
+    if not ok.all():
+        det = {k: v[ok] for k, v in det.items()}
     edge, edge_pol, edge_in_ref = track_stripe(
         det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st
     )
