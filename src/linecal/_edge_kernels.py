@@ -491,6 +491,26 @@ def _load_row_impl(image, r, lut, out):
 
 
 @njit(cache=True, nogil=True)
+def _window_weights(xr, j, gap_l, gap_r, margin, sat, wt):
+    """wt (0/1) of the window xr[j - w .. j + w]: samples neighbour_margin from the next
+    candidates' peaks (gap_l, gap_r px away). Returns (kept left of j, right of j, all
+    kept, any kept sample at or above saturation)."""
+    w = (wt.size - 1) // 2
+    n_left = n_right = n_kept = 0
+    clipped = False
+    for k in range(wt.size):
+        o = k - w
+        keep = o > -(gap_l - margin) and o < gap_r - margin
+        wt[k] = 1.0 if keep else 0.0
+        if keep:
+            n_kept += 1
+            n_left += o < 0
+            n_right += o > 0
+            clipped = clipped or xr[j + o] >= sat
+    return n_left, n_right, n_kept, clipped
+
+
+@njit(cache=True, nogil=True)
 def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
     """Candidates and fits of rows `rows` of image (N, P): PNG samples (made linear by
     lut, one row at a time: no float copy of the image) or float full scale.
@@ -513,11 +533,7 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
     scratch = np.empty(n_pix)
     cols = np.empty(n_pix, dtype=np.int64)
     signs = np.empty(n_pix, dtype=np.int64)
-    nwin = 2 * w + 1
-    offs = np.empty(nwin)
-    for k in range(nwin):
-        offs[k] = k - w
-    wt = np.empty(nwin)
+    wt = np.empty(2 * w + 1)
     p = np.empty(_N_PAR)
     var_fixed = grad_sigma * grad_sigma + 1.0 / 12.0
     for r in range(rows.size):
@@ -539,19 +555,7 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
             e0, s0 = _peak_start(grad[j - 1], grad[j], grad[j + 1], var_fixed, width_guess)
             gap_l = j - cols[c - 1] if c > 0 else math.inf
             gap_r = cols[c + 1] - j if c + 1 < m else math.inf
-            n_left = 0
-            n_right = 0
-            n_kept = 0
-            clipped = False
-            for k in range(nwin):
-                o = offs[k]
-                keep = o > -(gap_l - margin) and o < gap_r - margin
-                wt[k] = 1.0 if keep else 0.0
-                if keep:
-                    n_kept += 1
-                    n_left += o < 0
-                    n_right += o > 0
-                    clipped = clipped or xr[j + k - w] >= sat
+            n_left, n_right, n_kept, clipped = _window_weights(xr, j, gap_l, gap_r, margin, sat, wt)
             b0, h, e, s_fit, c1, cost, sig_e, n_eval = _fit_window(
                 xr, j, wt, e0, s0, max_iterations
             )
@@ -675,6 +679,52 @@ def _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred):
 
 
 @njit(cache=True, nogil=True)
+def _first_move_gain(hist_u, hist_pan, n, pan, du, det_of, v_fx, ratio):
+    """fx / fx_guess from a first match: the median of each matched track's move over its
+    move at fx_guess; -1 if no track moved."""
+    n_hist = hist_u.shape[1]
+    m = 0
+    for i in range(n):
+        last_pan = hist_pan[i, n_hist - 1]
+        if det_of[i] >= 0 and pan != last_pan:
+            move = du[det_of[i]] - hist_u[i, n_hist - 1]
+            ratio[m] = move / (v_fx[i] * (pan - last_pan))
+            m += 1
+    return np.median(ratio[:m]) if m > 0 else -1.0
+
+
+@njit(cache=True, nogil=True)
+def _advance_tracks(
+    det_of, n, d0, du, pan, max_missed, tid, pol, hist_u, hist_pan, n_seen, missed, matched, track
+):
+    """Record this capture's matches (det_of) in the n live tracks, drop those that missed
+    more than max_missed captures (the others keep their order); returns how many live."""
+    n_hist = hist_u.shape[1]
+    alive = 0
+    for i in range(n):
+        d = det_of[i]
+        if d >= 0:
+            matched[d] = True
+            track[d0 + d] = tid[i]
+            for c in range(n_hist - 1):
+                hist_u[i, c] = hist_u[i, c + 1]
+                hist_pan[i, c] = hist_pan[i, c + 1]
+            hist_u[i, n_hist - 1] = du[d]
+            hist_pan[i, n_hist - 1] = pan
+            n_seen[i] += 1
+            missed[i] = 0
+        else:
+            missed[i] += 1
+        if missed[i] <= max_missed:
+            tid[alive], pol[alive] = tid[i], pol[i]
+            hist_u[alive, :] = hist_u[i, :]
+            hist_pan[alive, :] = hist_pan[i, :]
+            n_seen[alive], missed[alive] = n_seen[i], missed[i]
+            alive += 1
+    return alive
+
+
+@njit(cache=True, nogil=True)
 def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params, iparams):
     """Tracks of one sweep (linecal.edges.track_stripe, one capture at a time).
 
@@ -702,22 +752,14 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
     for k in range(n_cap):
         per_capture = max(per_capture, starts[k + 1] - starts[k])
     cap = (max_missed + 2) * per_capture
-    tid = np.empty(cap, dtype=np.int64)
-    pol = np.empty(cap, dtype=np.int64)
-    hist_u = np.empty((cap, n_hist))
-    hist_pan = np.empty((cap, n_hist))
-    n_seen = np.empty(cap, dtype=np.int64)
-    missed = np.empty(cap, dtype=np.int64)
-    pred = np.empty(cap)
-    v_hist = np.empty(cap)
-    v_fx = np.empty(cap)
-    moved = np.empty(cap, dtype=np.bool_)
-    det_of = np.empty(cap, dtype=np.int64)
-    dist = np.empty(cap)
-    ratio = np.empty(cap)
-    work = np.empty((2, cap))
-    iwork = np.empty((3, cap), dtype=np.int64)
-    matched = np.empty(cap, dtype=np.bool_)
+    hist_u, hist_pan = np.empty((cap, n_hist)), np.empty((cap, n_hist))
+    ints = np.empty((5, cap), dtype=np.int64)  # per live track (matched: per detection)
+    tid, pol, n_seen, missed, det_of = ints[0], ints[1], ints[2], ints[3], ints[4]
+    floats = np.empty((5, cap))
+    pred, v_hist, v_fx, dist, ratio = floats[0], floats[1], floats[2], floats[3], floats[4]
+    flags = np.empty((2, cap), dtype=np.bool_)
+    moved, matched = flags[0], flags[1]
+    work, iwork = np.empty((2, cap)), np.empty((3, cap), dtype=np.int64)  # for _match
     gain = 1.0  # an edge's velocity / its velocity at fx_guess: learned, kept across directions
     learned = False
     for step in (1, -1):
@@ -747,42 +789,30 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
                 _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
                 _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork)
                 if not learned:  # the first move: learn fx / fx_guess, match again
-                    m = 0
-                    for i in range(n):
-                        last_pan = hist_pan[i, n_hist - 1]
-                        if det_of[i] >= 0 and pan != last_pan:
-                            move = du[det_of[i]] - hist_u[i, n_hist - 1]
-                            ratio[m] = move / (v_fx[i] * (pan - last_pan))
-                            m += 1
-                    if m > 0:
-                        gain *= np.median(ratio[:m])
+                    factor = _first_move_gain(hist_u, hist_pan, n, pan, du, det_of, v_fx, ratio)
+                    if factor > 0:
+                        gain *= factor
                         _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
                         _match(
                             pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork
                         )
                         learned = True
-                alive = 0
-                for i in range(n):
-                    d = det_of[i]
-                    if d >= 0:
-                        matched[d] = True
-                        track[d0 + d] = tid[i]
-                        for c in range(n_hist - 1):
-                            hist_u[i, c] = hist_u[i, c + 1]
-                            hist_pan[i, c] = hist_pan[i, c + 1]
-                        hist_u[i, n_hist - 1] = du[d]
-                        hist_pan[i, n_hist - 1] = pan
-                        n_seen[i] += 1
-                        missed[i] = 0
-                    else:
-                        missed[i] += 1
-                    if missed[i] <= max_missed:  # keep, in order
-                        tid[alive], pol[alive] = tid[i], pol[i]
-                        hist_u[alive, :] = hist_u[i, :]
-                        hist_pan[alive, :] = hist_pan[i, :]
-                        n_seen[alive], missed[alive] = n_seen[i], missed[i]
-                        alive += 1
-                n = alive
+                n = _advance_tracks(
+                    det_of,
+                    n,
+                    d0,
+                    du,
+                    pan,
+                    max_missed,
+                    tid,
+                    pol,
+                    hist_u,
+                    hist_pan,
+                    n_seen,
+                    missed,
+                    matched,
+                    track,
+                )
             if n + (d1 - d0) > cap:  # cannot happen (see cap); no write past the arrays
                 raise RuntimeError("track_sweep: more live tracks than its bound")
             for d in range(d1 - d0):
