@@ -1,20 +1,23 @@
 """Edge extraction, tracking and crossings of the board's stripes.
 
-Images are float, in units of full scale (`linecal.render.to_linear`); row r
-of an image is one line capture.
+Images are PNG samples (uint8/uint16, made linear by `linecal.render.to_linear`'s
+scale) or float in units of full scale; row r of an image is one line capture.
 
     det = detect_edges(image, settings)        # per capture: pixel-level and sub-pixel edges
     edge = track_stripe(...)                   # detections -> edge tracks through one sweep
-    theta = crossings(...)                     # pan at which each track crosses u_m
+    cross = locate_crossings(...)              # pan at which each track crosses u_m, sigma
     edges, observations = extract_session(...) # all of the above for a session
 
 Detection: a Gaussian-derivative filter along the row; candidates are local
 extrema of |gradient| above a threshold from the row's robust noise, a fraction
 of its strongest gradient and a minimum step contrast. `u_pixel_px` (the
 paper's variant) is the integer pixel of the extremum. `u_px` (linecal's) comes
-from a batched Levenberg-Marquardt fit of each candidate's window of raw samples
-with I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred,
-pixel-integrated unit step of the renderer (`linecal.render.pixel_step`).
+from a Levenberg-Marquardt fit of each candidate's window of raw samples with
+I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred, pixel-integrated
+unit step of the renderer (`linecal.render.pixel_step`); `u_sigma_px` is its
+1-sigma. Detection and tracking are compiled (`linecal._edge_kernels`, numba,
+cached per machine) and stream the image one row at a time: the only float copy
+is one row, whatever the session's size.
 
 Pan sign (shared/spec/session-format.md): a positive pan moves a fixed edge
 toward smaller u; theta_i is the pan at which edge i crosses u_m, minus the pan
@@ -28,10 +31,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, maximum_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from linecal.errors import LinecalError
-from linecal.render import step_integral_parts, to_linear
+from linecal.render import to_linear
 
 # Fit status of a detection (detect_edges()["status"]).
 FIT_OK = 0
@@ -45,6 +48,7 @@ FIT_CLIPPED = 7  # window holds samples at full scale
 FIT_STATUS = ("ok", "nonfinite", "moved", "width", "contrast", "residual", "crowded", "clipped")
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+_CROSSING_DEGREE = 2  # of the local fit in tau (`locate_crossings`)
 _WIDTH_FLOOR_PX = 0.01
 
 
@@ -63,7 +67,7 @@ class EdgeSettings:
     max_shift_px: float = 1.5  # fits with |e - j| larger are rejected
     max_rel_rms: float = 0.1  # fits with rms / |h| larger are rejected
     max_iterations: int = 30
-    chunk: int = 100_000  # candidates per batched fit
+    block_pixels: int = 1 << 21  # rows x pixels made float at a time where a block is, 16 MB
     saturation_level: float = 0.99  # samples at or above this are "at full scale"
     saturated_fraction: float = 0.5  # a stripe with more such samples is saturated
     min_reference_edges: int = 4
@@ -72,7 +76,8 @@ class EdgeSettings:
     velocity_moves: int = 3  # track velocity from its last moves
     max_missed: int = 3  # captures a track may miss before it ends
     min_track_obs: int = 3  # shorter tracks (not in the reference) are dropped
-    crossing_half_window_px: float = 4.0  # positions within this of u_m feed the crossing fit
+    crossing_side_captures: int = 3  # captures each side of u_m in the crossing fit, at least
+    crossing_half_window_px: float = 4.0  # ... or all within this of u_m where there are more
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> EdgeSettings:
@@ -89,179 +94,100 @@ class EdgeSettings:
 
 
 def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.ndarray]:
-    """Edges of every row of `image` (R, P), float in units of full scale.
+    """Edges of every row of `image` (R, P): PNG samples (uint8/uint16) or float in
+    units of full scale.
 
     Returns columns over all candidates: row, u_px (sub-pixel fit), u_pixel_px
     (gradient extremum), polarity (+1 dark->bright with increasing u), contrast
-    (fitted h), width_px (fitted s), fit_rms, status (FIT_*; only FIT_OK rows
-    have a valid u_px).
+    (fitted h), width_px (fitted s), fit_rms, u_sigma_px (the fit's formal 1-sigma
+    of u_px, sqrt([A^-1]_ee) x fit_rms; with shot noise, larger on white than on
+    black, it understates the scatter ~1.4x: `extract_session` uses it only as a
+    relative weight), status (FIT_*; only FIT_OK rows have a valid u_px).
     """
-    st = settings or EdgeSettings()
-    img = np.asarray(image, dtype=float)
+    img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError("image must be (rows, pixels)")
-    n_rows, pixels = img.shape
+    return _detect_rows(img, np.arange(img.shape[0]), settings or EdgeSettings())[0]
+
+
+def _detect_rows(img, rows, st: EdgeSettings):
+    """`detect_edges` on rows `rows` of img, one row at a time (no float copy of the
+    image), and the number of samples at or above saturation_level.
+
+    Per row: a Gaussian-derivative filter (scipy's gaussian_filter1d weights, mode
+    "nearest"), the threshold, the local extrema of |gradient| and, per candidate,
+    the Levenberg-Marquardt fit of its window (`linecal._edge_kernels`).
+    """
+    from linecal import _edge_kernels as kernels
+
     w = int(st.window_half_px)
-    grad = gaussian_filter1d(img, st.gradient_sigma_px, axis=1, order=1, mode="nearest")
-    med = np.median(grad, axis=1, keepdims=True)
-    noise = 1.4826 * np.median(np.abs(grad - med), axis=1)
     sigma_total = np.sqrt(st.gradient_sigma_px**2 + st.width_guess_px**2 + 1.0 / 12.0)
-    threshold = np.maximum.reduce(
+    params = np.array(
         [
-            st.noise_factor * noise,
-            st.strongest_fraction * np.abs(grad).max(axis=1),
-            np.full(n_rows, st.min_contrast * _INV_SQRT_2PI / sigma_total),
+            st.noise_factor,
+            st.strongest_fraction,
+            st.min_contrast * _INV_SQRT_2PI / sigma_total,
+            st.neighbour_margin_px,
+            st.width_guess_px,
+            st.saturation_level,
+            st.min_contrast,
+            st.width_max_px,
+            st.max_shift_px,
+            st.max_rel_rms,
+            st.gradient_sigma_px,
         ]
     )
-    rows, cols, pol = [], [], []
-    for sign in (1, -1):
-        g = np.maximum(sign * grad, 0.0)
-        peak = g == maximum_filter1d(g, 5, axis=1, mode="constant")
-        peak[:, 1:] &= g[:, 1:] > g[:, :-1]  # ties on a plateau: keep the leftmost
-        peak &= g > threshold[:, None]
-        peak[:, :w] = False
-        peak[:, pixels - w :] = False
-        r, c = np.nonzero(peak)
-        rows.append(r)
-        cols.append(c)
-        pol.append(np.full(r.size, sign, dtype=np.int64))
-    row = np.concatenate(rows)
-    j = np.concatenate(cols)
-    polarity = np.concatenate(pol)
-    order = np.lexsort((j, row))
-    row, j, polarity = row[order], j[order], polarity[order]
-
-    # Parabolic interpolation of the gradient peak: the fit's initial e.
-    gm, g0, gp = (grad[row, j + k] for k in (-1, 0, 1))
-    denom = gm - 2.0 * g0 + gp
-    shift = np.where(denom != 0, 0.5 * (gm - gp) / np.where(denom != 0, denom, 1.0), 0.0)
-    e0 = np.clip(shift, -0.5, 0.5)
-
-    # Distances to the neighbouring candidates of the same row limit the window.
-    same_prev = np.r_[False, row[1:] == row[:-1]]
-    same_next = np.r_[row[1:] == row[:-1], False]
-    gap_left = np.where(same_prev, j - np.r_[0, j[:-1]], np.inf)
-    gap_right = np.where(same_next, np.r_[j[1:], 0] - j, np.inf)
-
-    n = row.size
-    out = {
-        "row": row,
-        "u_px": np.full(n, np.nan),
-        "u_pixel_px": j.astype(float),
-        "polarity": polarity,
-        "contrast": np.full(n, np.nan),
-        "width_px": np.full(n, np.nan),
-        "fit_rms": np.full(n, np.nan),
-        "status": np.zeros(n, dtype=np.int64),
+    iparams = np.array([w, int(st.max_iterations)], dtype=np.int64)
+    coef = _gradient_weights(st.gradient_sigma_px)
+    if img.dtype.kind in "ui":
+        lut = to_linear(np.arange(np.iinfo(img.dtype).max + 1, dtype=img.dtype))
+    else:
+        lut = np.zeros(1)  # unused: float samples are already full scale
+    out_int, out_float, n_out, n_saturated = kernels.detect_rows(
+        np.ascontiguousarray(img),  # no copy of a decoded image
+        np.ascontiguousarray(rows, dtype=np.int64),
+        lut,
+        coef,
+        params,
+        iparams,
+        np.empty((max(64, rows.size * 32), 4), dtype=np.int64),
+        np.empty((max(64, rows.size * 32), 6)),
+    )
+    oi, of = out_int[:n_out].T, out_float[:n_out].T  # column views, no copies
+    det = {
+        "row": oi[0],
+        "u_px": of[0],
+        "u_pixel_px": oi[1].astype(float),
+        "polarity": oi[2],
+        "contrast": of[1],
+        "width_px": of[2],
+        "fit_rms": of[3],
+        "u_sigma_px": of[4],
+        "status": oi[3],
     }
-    offsets = np.arange(-w, w + 1, dtype=float)
-    for c0 in range(0, n, max(1, int(st.chunk))):
-        sl = slice(c0, min(n, c0 + int(st.chunk)))
-        y = img[row[sl, None], j[sl, None] + offsets.astype(np.int64)]
-        keep = (offsets > -(gap_left[sl, None] - st.neighbour_margin_px)) & (
-            offsets < gap_right[sl, None] - st.neighbour_margin_px
-        )
-        params, rms = _fit_steps(y, keep.astype(float), offsets, e0[sl], st)
-        _, h, e, s, _ = params.T
-        status = np.full(y.shape[0], FIT_OK)
-        rel = rms / np.maximum(np.abs(h), 1e-300)
-        checks = [
-            (rel > st.max_rel_rms, FIT_RESIDUAL),
-            ((np.abs(h) < st.min_contrast) | (np.sign(h) != polarity[sl]), FIT_CONTRAST),
-            (s > st.width_max_px, FIT_WIDTH),
-            (np.abs(e) > st.max_shift_px, FIT_MOVED),
-            (~np.all(np.isfinite(params), axis=1) | ~np.isfinite(rms), FIT_NONFINITE),
-            (
-                ((keep & (offsets < 0)).sum(1) < 3) | ((keep & (offsets > 0)).sum(1) < 3),
-                FIT_CROWDED,
-            ),
-            (np.any(keep & (y >= st.saturation_level), axis=1), FIT_CLIPPED),
-        ]
-        for bad, code in checks:  # later checks take precedence
-            status[bad] = code
-        out["u_px"][sl] = j[sl] + e
-        out["contrast"][sl] = h
-        out["width_px"][sl] = s
-        out["fit_rms"][sl] = rms
-        out["status"][sl] = status
-    return out
+    return det, int(n_saturated)
 
 
-def _step_model(p, offsets):
-    """Model (M, W) of windows at integer offsets from j, and its Jacobian (M, 5, W).
-
-    S is evaluated as F at the W + 1 pixel boundaries (linecal.render.step_integral_parts),
-    so each boundary's F, Phi and phi serve the two pixels that share it.
-    """
-    b0, h, e, s, c1 = (p[:, k, None] for k in range(5))
-    bounds = np.append(offsets - 0.5, offsets[-1] + 0.5)
-    f, cdf, pdf = step_integral_parts(bounds - e, s)
-    step = f[:, 1:] - f[:, :-1]
-    gain = 1.0 + c1 * offsets
-    base = b0 + h * step
-    gh = gain * h
-    jac = np.empty((step.shape[0], 5, step.shape[1]))
-    jac[:, 0] = gain
-    jac[:, 1] = gain * step
-    jac[:, 2] = gh * (cdf[:, :-1] - cdf[:, 1:])
-    jac[:, 3] = gh * (pdf[:, 1:] - pdf[:, :-1])
-    jac[:, 4] = offsets * base
-    return gain * base, jac
+def _linear_block(img, rows):
+    """Rows `rows` of img as C-contiguous float64, full scale (PNG samples made linear)."""
+    if img.dtype.kind in "ui":
+        return to_linear(_take_rows(img, rows))
+    return np.ascontiguousarray(_take_rows(img, rows), dtype=float)
 
 
-def _fit_steps(y, weight, offsets, e0, st: EdgeSettings):
-    """Batched Levenberg-Marquardt fit of (b0, h, e, s, c1) to windows y (M, W).
+def _take_rows(img, rows):
+    """img[rows], a view when the rows are consecutive."""
+    if rows.size and rows[-1] - rows[0] == rows.size - 1 and np.all(np.diff(rows) == 1):
+        return img[rows[0] : rows[-1] + 1]
+    return img[rows]
 
-    e is relative to the window centre j; weight (M, W) is 0/1. Returns params
-    (M, 5) and rms (M,).
-    """
-    m = y.shape[0]
-    left = weight * (offsets <= -2)
-    right = weight * (offsets >= 2)
-    b_left = (left * y).sum(1) / np.maximum(left.sum(1), 1.0)
-    b_right = (right * y).sum(1) / np.maximum(right.sum(1), 1.0)
-    p = np.column_stack([b_left, b_right - b_left, e0, np.full(m, st.width_guess_px), np.zeros(m)])
 
-    def normal_equations(params, idx):
-        model, jac = _step_model(params, offsets)
-        wi = weight[idx]
-        r = (y[idx] - model) * wi
-        cost = np.einsum("mw,mw->m", r, r)
-        jac *= wi[:, None, :]
-        a = np.matmul(jac, jac.transpose(0, 2, 1))
-        g = np.matmul(jac, r[..., None])[..., 0]
-        bad = ~np.isfinite(cost) | ~np.all(np.isfinite(a), axis=(1, 2))
-        cost[bad] = np.inf
-        return cost, a, g
-
-    idx = np.arange(m)
-    cost, a, g = normal_equations(p, idx)
-    lam = np.full(m, 1e-3)
-    active = idx[np.isfinite(cost)]
-    a, g = a[active], g[active]
-    eye = np.eye(5)
-    for _ in range(int(st.max_iterations)):
-        if active.size == 0:
-            break
-        diag = np.einsum("mii->mi", a)
-        scale = np.sqrt(np.where(diag > 0, diag, 1.0))
-        a_n = a / (scale[:, :, None] * scale[:, None, :]) + lam[active, None, None] * eye
-        delta = np.linalg.solve(a_n, (g / scale)[..., None])[..., 0] / scale
-        trial = p[active] + delta
-        trial[:, 3] = np.maximum(trial[:, 3], _WIDTH_FLOOR_PX)
-        t_cost, t_a, t_g = normal_equations(trial, active)
-        better = t_cost < cost[active]
-        acc = active[better]
-        p[acc] = trial[better]
-        cost[acc] = t_cost[better]
-        a[better], g[better] = t_a[better], t_g[better]
-        lam[acc] = np.maximum(lam[acc] / 3.0, 1e-9)
-        lam[active[~better]] *= 4.0
-        small = (np.abs(delta[:, 2]) < 1e-4) & (np.abs(delta[:, 3]) < 1e-3)
-        keep = ~small & (lam[active] < 1e8)
-        active, a, g = active[keep], a[keep], g[keep]
-    dof = np.maximum(weight.sum(axis=1) - 5.0, 1.0)
-    return p, np.sqrt(cost / dof)
+def _gradient_weights(sigma_px: float) -> np.ndarray:
+    """Correlation weights c_k (k = -r..r) of gaussian_filter1d(order=1, sigma_px)."""
+    r = int(4.0 * sigma_px + 0.5)
+    delta = np.zeros(2 * r + 1)
+    delta[r] = 1.0
+    return gaussian_filter1d(delta, sigma_px, order=1, mode="constant")[::-1].copy()
 
 
 # --------------------------------------------------------------------------- tracking
@@ -283,9 +209,11 @@ def track_stripe(
     index of the reference capture. Tracks start at the reference's edges and are
     followed outward in both pan directions (nearest same-polarity detection to
     the predicted position, within a gate of gate_fraction x local spacing);
-    unmatched detections start new tracks. Returns edge (D,) (-1: not tracked),
-    ordered along the board (increasing u within any capture), and per edge
-    polarity and in_reference.
+    unmatched detections start new tracks. A track without a history moves as at
+    fx_guess_px scaled by the sweep's learned fx / fx_guess (the median over the
+    tracks that moved; at the first move, from a first match). Returns edge (D,)
+    (-1: not tracked), ordered along the board (increasing u within any capture),
+    and per edge polarity and in_reference.
     """
     st = settings or EdgeSettings()
     capture = np.asarray(capture, dtype=np.int64)
@@ -297,144 +225,86 @@ def track_stripe(
     rank = np.empty(n_cap, dtype=np.int64)
     rank[by_pan] = np.arange(n_cap)
     pos = rank[capture]
-    det_order = np.lexsort((u_px, pos))
+    det_order = _by_capture_then_u(capture, pos, u_px, by_pan)
     starts = np.searchsorted(pos[det_order], np.arange(n_cap + 1))
     pan_sorted = pan_deg[by_pan]
     k_ref = int(rank[reference])
 
-    track = np.full(u_px.size, -1, dtype=np.int64)
-    ref_dets = det_order[starts[k_ref] : starts[k_ref + 1]]
-    track[ref_dets] = np.arange(ref_dets.size)
-    track_pol = [polarity[ref_dets]]
-    n_tracks = ref_dets.size
-    n_hist = int(st.velocity_moves) + 1
-    rad = np.pi / 180.0
+    from linecal import _edge_kernels as kernels
 
-    for step in (1, -1):
-        # State of the active tracks; history columns oldest -> newest.
-        tid = np.arange(ref_dets.size)
-        pol = polarity[ref_dets]
-        hist_u = np.repeat(u_px[ref_dets, None], n_hist, axis=1)
-        hist_pan = np.full_like(hist_u, pan_sorted[k_ref])
-        n_seen = np.ones(tid.size, dtype=np.int64)
-        missed = np.zeros(tid.size, dtype=np.int64)
-        k = k_ref + step
-        while 0 <= k < n_cap:
-            pan = pan_sorted[k]
-            dets = det_order[starts[k] : starts[k + 1]]
-            du, dq = u_px[dets], polarity[dets]
-            matched_det = np.zeros(dets.size, dtype=bool)
-            if tid.size:
-                rows_ = np.arange(tid.size)
-                last_u, last_pan = hist_u[:, -1], hist_pan[:, -1]
-                old = n_hist - np.minimum(n_seen, n_hist)
-                dpan = last_pan - hist_pan[rows_, old]
-                moved = dpan != 0  # False while a track has one position
-                v_hist = (last_u - hist_u[rows_, old]) / np.where(moved, dpan, 1.0)
-                x = (last_u - u_m_px) / fx_guess_px
-                v_fx = -fx_guess_px * rad * (1.0 + x * x)
-                pred = last_u + np.where(moved, v_hist, v_fx) * (pan - last_pan)
-                det_of = _match(pred, pol, _gates(pred, st), du, dq)
-                hit = np.flatnonzero(det_of >= 0)
-                matched_det[det_of[hit]] = True
-                track[dets[det_of[hit]]] = tid[hit]
-                hist_u[hit, :-1] = hist_u[hit, 1:]
-                hist_u[hit, -1] = du[det_of[hit]]
-                hist_pan[hit, :-1] = hist_pan[hit, 1:]
-                hist_pan[hit, -1] = pan
-                n_seen[hit] += 1
-                missed += 1
-                missed[hit] = 0
-                if np.any(missed > st.max_missed):
-                    alive = missed <= st.max_missed
-                    tid, pol, n_seen, missed = tid[alive], pol[alive], n_seen[alive], missed[alive]
-                    hist_u, hist_pan = hist_u[alive], hist_pan[alive]
-            if not matched_det.all():
-                new = dets[~matched_det]
-                new_tid = n_tracks + np.arange(new.size)
-                n_tracks += new.size
-                track_pol.append(polarity[new])
-                track[new] = new_tid
-                tid = np.concatenate([tid, new_tid])
-                pol = np.concatenate([pol, polarity[new]])
-                hist_u = np.concatenate([hist_u, np.repeat(u_px[new, None], n_hist, axis=1)])
-                hist_pan = np.concatenate([hist_pan, np.full((new.size, n_hist), pan)])
-                n_seen = np.concatenate([n_seen, np.ones(new.size, dtype=np.int64)])
-                missed = np.concatenate([missed, np.zeros(new.size, dtype=np.int64)])
-            k += step
+    track_sorted, track_pol, n_tracks = kernels.track_sweep(
+        np.ascontiguousarray(u_px[det_order]),
+        np.ascontiguousarray(polarity[det_order]),
+        starts,
+        pan_sorted,
+        k_ref,
+        float(u_m_px),
+        float(fx_guess_px),
+        np.array([st.gate_fraction, st.gate_max_px]),
+        np.array([int(st.velocity_moves) + 1, int(st.max_missed)], dtype=np.int64),
+    )
+    track = np.empty(u_px.size, dtype=np.int64)
+    track[det_order] = track_sorted
+    n_ref = int(starts[k_ref + 1] - starts[k_ref])
 
     in_ref = np.zeros(n_tracks, dtype=bool)
-    in_ref[: ref_dets.size] = True
+    in_ref[:n_ref] = True
     counts = np.bincount(track[track >= 0], minlength=n_tracks)
     keep = in_ref | (counts >= st.min_track_obs)
     track[(track >= 0) & ~keep[np.maximum(track, 0)]] = -1
     new_id = _board_order(
-        track, pos, u_px, pan_sorted[pos] - pan_sorted[k_ref], keep, u_m_px, fx_guess_px
+        track, pos, det_order, u_px, pan_sorted[pos] - pan_sorted[k_ref], keep, u_m_px, fx_guess_px
     )
     edge = np.where(track >= 0, new_id[np.maximum(track, 0)], -1)
     kept = np.flatnonzero(keep)
     n_edges = kept.size
     edge_pol = np.zeros(n_edges, dtype=np.int64)
     edge_in_ref = np.zeros(n_edges, dtype=bool)
-    edge_pol[new_id[kept]] = np.concatenate(track_pol)[kept]
+    edge_pol[new_id[kept]] = track_pol[kept]
     edge_in_ref[new_id[kept]] = in_ref[kept]
     return edge, edge_pol, edge_in_ref
 
 
-def _gates(pred, st: EdgeSettings):
-    """Gate per track: gate_fraction x the distance to the nearest other prediction."""
-    order = np.argsort(pred)
-    gaps = np.empty(pred.size + 1)
-    gaps[0] = gaps[-1] = np.inf
-    gaps[1:-1] = np.diff(pred[order])
-    spacing = np.empty_like(pred)
-    spacing[order] = np.minimum(gaps[:-1], gaps[1:])
-    return np.minimum(st.gate_fraction * spacing, st.gate_max_px)
+def _by_capture_then_u(capture, pos, u_px, by_pan):
+    """np.lexsort((u_px, pos)): detections by capture in pan order, then u. Detections
+    that come by capture with u ascending (as `detect_edges` gives them, but for a rare
+    swap of adjacent fits) need no sort: their capture blocks are put in pan order."""
+    n = capture.size
+    if n and np.all(capture[1:] >= capture[:-1]) and capture[0] >= 0:
+        counts = np.bincount(capture, minlength=by_pan.size)
+        first = np.r_[0, np.cumsum(counts)[:-1]]
+        lengths = counts[by_pan]
+        out_first = np.r_[0, np.cumsum(lengths)[:-1]]
+        order = np.repeat(first[by_pan] - out_first, lengths) + np.arange(n)
+        u = u_px[order]
+        p = pos[order]
+        if not np.any((p[1:] == p[:-1]) & (u[1:] < u[:-1])):
+            return order
+    return np.lexsort((u_px, pos))
 
 
-_POLARITY_KEY = 1e9  # separates the polarities in one sorted search
-
-
-def _match(pred, pol, gate, du, dq):
-    """Index into du of each track's nearest same-polarity detection within its gate, or -1."""
-    if du.size == 0:
-        return np.full(pred.size, -1, dtype=np.int64)
-    det_key = du + _POLARITY_KEY * (dq < 0)
-    by_key = np.argsort(det_key, kind="stable")
-    keys = det_key[by_key]
-    track_key = pred + _POLARITY_KEY * (pol < 0)
-    i = np.searchsorted(keys, track_key)
-    lo = np.maximum(i - 1, 0)
-    hi = np.minimum(i, keys.size - 1)
-    dlo, dhi = np.abs(keys[lo] - track_key), np.abs(keys[hi] - track_key)
-    use_hi = dhi < dlo
-    dist = np.where(use_hi, dhi, dlo)
-    det_of = np.where(dist <= gate, by_key[np.where(use_hi, hi, lo)], -1)
-    # One detection, one track: the nearest prediction wins.
-    claim = np.flatnonzero(det_of >= 0)
-    order = claim[np.lexsort((dist[claim], det_of[claim]))]
-    loser = order[1:][det_of[order][1:] == det_of[order][:-1]]
-    det_of[loser] = -1
-    return det_of
-
-
-def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
+def _board_order(track, pos, det_order, u_px, pan_rel, keep, u_m_px, fx_guess_px):
     """New ids 0.. of the kept tracks, ordered along the board.
 
     Tracks seen in one capture are ordered by u there; a topological sort of
     those relations, ties broken by the edge's direction estimated where it is
     nearest u_m (pan + atan((u - u_m) / fx_guess)), orders all of them.
+    det_order: the detections by capture (pos), then u.
     """
     n_tracks = keep.size
     ok = np.flatnonzero(track >= 0)
     key = np.full(n_tracks, np.inf)
-    near = ok[np.lexsort((np.abs(u_px[ok] - u_m_px), track[ok]))]
-    first = np.r_[True, track[near][1:] != track[near][:-1]]
-    nt = near[first]
+    dist = np.abs(u_px[ok] - u_m_px)
+    nearest = np.full(n_tracks, np.inf)
+    np.minimum.at(nearest, track[ok], dist)
+    at_min = ok[dist == nearest[track[ok]]]
+    _, first = np.unique(track[at_min], return_index=True)  # the first detection on a tie
+    nt = at_min[first]
     key[track[nt]] = pan_rel[nt] + np.degrees(np.arctan((u_px[nt] - u_m_px) / fx_guess_px))
-    seq = ok[np.lexsort((u_px[ok], pos[ok]))]
+    seq = det_order[track[det_order] >= 0]
     same = pos[seq][1:] == pos[seq][:-1]
-    pairs = np.unique(np.column_stack([track[seq][:-1][same], track[seq][1:][same]]), axis=0)
+    code = np.unique(track[seq][:-1][same] * n_tracks + track[seq][1:][same])
+    pairs = np.column_stack([code // n_tracks, code % n_tracks])
     pairs = pairs[pairs[:, 0] != pairs[:, 1]]
     succ: dict[int, list[int]] = {}
     indeg = np.zeros(n_tracks, dtype=np.int64)
@@ -464,7 +334,23 @@ def _board_order(track, pos, u_px, pan_rel, keep, u_m_px, fx_guess_px):
 # --------------------------------------------------------------------------- crossings
 
 
-def crossings(
+@dataclass(frozen=True)
+class Crossings:
+    """Per edge of a stripe: the pan at which its track crosses u_m (`locate_crossings`).
+
+    theta_deg, theta_sigma_deg: linecal's local fit and its 1-sigma; theta_nearest_deg:
+    the paper's nearest capture; reason: a vnlog-safe token per edge; n_fit: the
+    captures in the local fit (0 where there is none).
+    """
+
+    theta_deg: np.ndarray
+    theta_sigma_deg: np.ndarray
+    theta_nearest_deg: np.ndarray
+    reason: np.ndarray
+    n_fit: np.ndarray
+
+
+def locate_crossings(
     edge,
     pan_rel_deg,
     u_px,
@@ -472,74 +358,147 @@ def crossings(
     n_edges: int,
     u_m_px: float,
     settings: EdgeSettings | None = None,
-):
-    """Pan (relative to the reference) at which each edge crosses u_m.
+    u_sigma_px=None,
+) -> Crossings:
+    """Pan (relative to the reference) at which each edge's track crosses u_m.
 
-    theta_deg (linecal): a quadratic (linear with < 4 points) u(pan) through the
-    sub-pixel positions within crossing_half_window_px of u_m, solved for u = u_m;
-    the points must lie on both sides of u_m. theta_nearest_deg (the paper): the
+    theta_deg (linecal): near u_m, u(pan) = u0 + fx x_d(tan(beta - pan)) (eq. 15);
+    with tau = tan(pan_c - pan), pan_c between the two captures that straddle u_m,
+    tan(beta - pan) = (T + tau) / (1 - T tau) for T = tan(beta - pan_c) ~ (u_m - u0) / fx,
+    so u is a quadratic in tau up to terms of order fx k1 tau^3 (distortion). That
+    quadratic (through 3 points, least squares through more), weighted by
+    1 / u_sigma_px^2 (relative sigmas, any common scale; uniform when not given),
+    is fitted to the crossing_side_captures captures on each side of u_m, or to
+    all captures within crossing_half_window_px of it where there are more (fine
+    strides), and solved for u = u_m. theta_sigma_deg propagates the fit's
+    covariance through the root, scaled by the residuals pooled over all the
+    stripe's fits (chi^2 per degree of freedom: the positions' noise as the local
+    fits see it; NaN if no fit has a residual). theta_nearest_deg (the paper): the
     pan of the capture whose pixel-level edge is nearest u_m (the mean pan when
     several captures tie, as the two pixels either side of a half-integer u_m
-    do); NaN unless that edge comes within 1 px. Returns theta_deg,
-    theta_nearest_deg and reason, one token per edge (vnlog-safe): "ok",
-    "never_near_u_m" (no position within the window), "one_side_of_u_m" (the
-    track stops short of u_m), "no_root" (the fit never reaches u_m),
-    "pixel_never_near_u_m" (only theta_nearest_deg is NaN).
+    do); NaN unless that edge comes within 1 px.
+
+    reason, per edge: "ok"; "one_side_of_u_m" (the track never straddles u_m);
+    "too_few_points" (fewer than 3 captures around the crossing); "no_root" (the
+    local fit does not reach u_m between its captures); "pixel_never_near_u_m"
+    (only theta_nearest_deg is NaN).
     """
     st = settings or EdgeSettings()
     edge = np.asarray(edge, dtype=np.int64)
     pan = np.asarray(pan_rel_deg, dtype=float)
-    u = np.asarray(u_px, dtype=float) - u_m_px
-    up = np.abs(np.asarray(u_pixel_px, dtype=float) - u_m_px)
-    valid = edge >= 0
-    reason = np.full(n_edges, "ok", dtype=object)
-
-    # (a) interpolated crossing
-    sel = valid & (np.abs(u) <= st.crossing_half_window_px) & np.isfinite(u)
-    e, p, v = edge[sel], pan[sel], u[sel]
-    count = np.bincount(e, minlength=n_edges).astype(float)
-    below = np.bincount(e[v < 0], minlength=n_edges)
-    above = np.bincount(e[v > 0], minlength=n_edges)
-    centre = np.bincount(e, weights=p, minlength=n_edges) / np.maximum(count, 1)
-    spread = np.sqrt(
-        np.bincount(e, weights=(p - centre[e]) ** 2, minlength=n_edges) / np.maximum(count, 1)
+    u = np.asarray(u_px, dtype=float)
+    sig = np.ones_like(u) if u_sigma_px is None else np.asarray(u_sigma_px, dtype=float)
+    valid = (edge >= 0) & np.isfinite(u) & np.isfinite(pan) & (sig > 0)
+    ok = np.flatnonzero(valid)
+    de, dp = np.diff(edge[ok]), np.diff(pan[ok])
+    if not np.all((de > 0) | ((de == 0) & (dp >= 0))):  # edge-major, by pan (stable)
+        ok = ok[np.lexsort((pan[ok], edge[ok]))]
+    fit = _crossing_fits(edge[ok], pan[ok], u[ok] - u_m_px, 1.0 / sig[ok] ** 2, n_edges, st)
+    theta_nearest = _nearest_crossing(edge, pan, u_pixel_px, edge >= 0, n_edges, u_m_px)
+    reason = fit.reason.copy()
+    reason[(reason == "ok") & np.isnan(theta_nearest)] = "pixel_never_near_u_m"
+    return Crossings(
+        fit.theta_deg, fit.theta_sigma_deg, theta_nearest, reason.astype(str), fit.n_fit
     )
-    spread = np.where(spread > 0, spread, 1.0)
-    q = (p - centre[e]) / spread[e]
-    sq = np.stack([np.bincount(e, weights=q**k, minlength=n_edges) for k in range(5)], axis=1)
-    tq = np.stack([np.bincount(e, weights=v * q**k, minlength=n_edges) for k in range(3)], axis=1)
-    coef = np.full((n_edges, 3), np.nan)
-    straddle = (below > 0) & (above > 0) & (count >= 2)
-    quad = straddle & (count >= 4)
-    lin = straddle & ~quad
-    for mask, deg in ((quad, 2), (lin, 1)):
-        if np.any(mask):
-            idx = np.arange(deg + 1)
-            a = sq[mask][:, idx[:, None] + idx[None, :]] + 1e-12 * np.eye(deg + 1)
-            c = np.linalg.solve(a, tq[mask][:, : deg + 1, None])[..., 0]
-            coef[mask] = 0.0
-            coef[mask, : deg + 1] = c
-    c0, c1, c2 = coef.T
-    disc = c1 * c1 - 4.0 * c2 * c0
-    root_ok = straddle & (disc >= 0) & (c1 != 0)
-    denom = c1 + np.sign(c1) * np.sqrt(np.where(disc >= 0, disc, 0.0))
-    q_root = np.where(root_ok, -2.0 * c0 / np.where(root_ok, denom, 1.0), np.nan)
-    theta = centre + q_root * spread
-    reason[~straddle & (count == 0)] = "never_near_u_m"
-    reason[~straddle & (count > 0)] = "one_side_of_u_m"
-    reason[straddle & ~root_ok] = "no_root"
 
-    # (b) nearest capture, pixel-level edge
+
+def crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, settings=None):
+    """(theta_deg, theta_nearest_deg, reason) of `locate_crossings`, for callers that
+    predate theta_sigma_deg."""
+    c = locate_crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, settings)
+    return c.theta_deg, c.theta_nearest_deg, c.reason
+
+
+def _crossing_window(e, p, v, n_edges: int, st: EdgeSettings):
+    """Which points (sorted by edge e, then pan p; v = u - u_m) feed each edge's
+    crossing fit: (sel, split, n_fit, straddle, usable); split is the index of the
+    first point past u_m, n_fit the points around it."""
+    count = lambda m: np.bincount(e, m, n_edges)  # noqa: E731  (per-edge sums)
+    n_pts = np.bincount(e, minlength=n_edges)
+    start = np.r_[0, np.cumsum(n_pts)[:-1]]
+    above, below = v > 0, v < 0
+    n_above, n_below = count(above).astype(np.int64), count(below).astype(np.int64)
+    # u falls with pan (shared/spec: a positive pan moves an edge toward smaller u); a
+    # monotonic track crosses after as many points as lie on its first side
+    falling = count(p * above) * n_below <= count(p * below) * n_above
+    split = start + np.where(falling, n_above, n_below)
+    i = np.arange(e.size)
+    before = i < split[e]
+    near = np.abs(v) <= st.crossing_half_window_px
+    k_side = int(st.crossing_side_captures)
+    n_lo = np.minimum(split - start, np.maximum(k_side, count(near & before)))
+    n_hi = np.minimum(start + n_pts - split, np.maximum(k_side, count(near & ~before)))
+    straddle = (n_above > 0) & (n_below > 0)
+    n_fit = np.where(straddle, n_lo + n_hi, 0).astype(np.int64)
+    usable = straddle & (n_lo >= 1) & (n_hi >= 1) & (n_fit >= 3)
+    sel = usable[e] & (i >= (split - n_lo)[e]) & (i < (split + n_hi)[e])
+    return sel, split, n_fit, straddle, usable
+
+
+def _crossing_fits(e, p, v, w, n_edges: int, st: EdgeSettings) -> Crossings:
+    """The local fits of `locate_crossings` on points sorted by (edge e, pan p);
+    v = u - u_m, w = 1 / sigma^2. theta_nearest_deg is left NaN."""
+    sel, split, n_fit, straddle, usable = _crossing_window(e, p, v, n_edges, st)
+    pan_c = np.zeros(n_edges)
+    at = split[usable]
+    pan_c[usable] = 0.5 * (p[at - 1] + p[at])
+    es, vs, ws = e[sel], v[sel], w[sel]
+    tau = np.tan(np.radians(pan_c[es] - p[sel]))
+    scale = np.zeros(n_edges)
+    np.maximum.at(scale, es, np.abs(tau))
+    scale = np.where(scale > 0, scale, 1.0)
+    q = tau / scale[es]
+    deg = np.clip(n_fit - 1, 1, _CROSSING_DEGREE)  # 3 points: the interpolating quadratic
+    k = np.arange(_CROSSING_DEGREE + 1)
+    sums = lambda y, n: np.stack([np.bincount(es, y * q**j, n_edges) for j in range(n)], 1)  # noqa: E731
+    used = (k[None, :] <= deg[:, None]) & usable[:, None]  # active coefficients
+    pair = used[:, :, None] & used[:, None, :]
+    normal = np.where(pair, sums(ws, 2 * k.size - 1)[:, k[:, None] + k[None, :]], np.eye(k.size))
+    normal += 1e-12 * np.eye(k.size)  # repeated pans: no exact singularity
+    cov = np.where(pair, np.linalg.inv(normal), 0.0)
+    coef = np.einsum("eij,ej->ei", cov, np.where(used, sums(ws * vs, k.size), 0.0))
+    resid = vs - np.einsum("pk,pk->p", q[:, None] ** k, coef[es])
+    dof = np.where(usable, n_fit - deg - 1, 0).sum()
+    noise2 = np.bincount(es, ws * resid**2, n_edges)[usable].sum() / dof if dof else np.nan
+
+    # the root nearest the split: Newton from the line's, the curve being nearly straight
+    poly = np.polynomial.polynomial.polyval
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q_root = np.where(usable, -coef[:, 0] / coef[:, 1], np.nan)
+        for _ in range(6):
+            slope = poly(q_root, (coef[:, 1:] * k[1:]).T, tensor=False)
+            q_root = q_root - poly(q_root, coef.T, tensor=False) / slope
+        slope = poly(q_root, (coef[:, 1:] * k[1:]).T, tensor=False)
+    q_lo = np.full(n_edges, np.inf)
+    q_hi = np.full(n_edges, -np.inf)
+    np.minimum.at(q_lo, es, q)
+    np.maximum.at(q_hi, es, q)
+    root_ok = usable & np.isfinite(q_root) & (q_root >= q_lo) & (q_root <= q_hi)
+    q_root = np.where(root_ok, q_root, np.nan)
+    g = q_root[:, None] ** k
+    var_q = noise2 * np.einsum("ei,eij,ej->e", g, cov, g) / slope**2
+    tau_root = q_root * scale
+    theta = pan_c - np.degrees(np.arctan(tau_root))
+    sigma = np.degrees(scale * np.sqrt(var_q) / (1.0 + tau_root**2))
+    reason = np.full(n_edges, "ok", dtype=object)
+    reason[~straddle] = "one_side_of_u_m"
+    reason[straddle & ~usable] = "too_few_points"
+    reason[usable & ~root_ok] = "no_root"
+    return Crossings(theta, sigma, np.full(n_edges, np.nan), reason, n_fit)
+
+
+def _nearest_crossing(edge, pan, u_pixel_px, valid, n_edges: int, u_m_px: float):
+    """theta_nearest_deg of `locate_crossings`: the paper's nearest capture."""
+    up = np.abs(np.asarray(u_pixel_px, dtype=float) - u_m_px)
+    valid = valid & np.isfinite(up)
     ve, vp, vd = edge[valid], pan[valid], up[valid]
     best = np.full(n_edges, np.inf)
     np.minimum.at(best, ve, vd)
     tie = vd <= best[ve] + 1e-9
     n_tie = np.bincount(ve[tie], minlength=n_edges)
     theta_nearest = np.bincount(ve[tie], weights=vp[tie], minlength=n_edges) / np.maximum(n_tie, 1)
-    far = best > 1.0
-    theta_nearest[far] = np.nan
-    reason[(reason == "ok") & far] = "pixel_never_near_u_m"
-    return theta, theta_nearest, reason.astype(str)
+    theta_nearest[best > 1.0] = np.nan
+    return theta_nearest
 
 
 # --------------------------------------------------------------------------- session
@@ -565,6 +524,7 @@ _EDGE_COLUMNS = (
     "u_ref_px",
     "u_ref_pixel_px",
     "theta_deg",
+    "theta_sigma_deg",
     "theta_nearest_deg",
     "n_obs",
     "reason",
@@ -592,19 +552,19 @@ def extract_session(
 
     Returns (edges, observations), column dicts of numpy arrays:
     edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
-    theta_deg, theta_nearest_deg, n_obs, reason;
+    theta_deg, theta_sigma_deg, theta_nearest_deg, n_obs, reason (`locate_crossings`;
+    NaN thetas where a track does not reach u_m, its reason says why);
     observations: row, stripe, edge, pan_deg, u_px, u_pixel_px, polarity,
     contrast, width_px, fit_rms (one per tracked detection).
     """
     st = settings or EdgeSettings()
     img = np.asarray(image)
-    # PNG samples are made linear one stripe at a time (a float copy of a whole
-    # session is 100 MB at 6 mm); an unsupported sample type is refused now
-    samples = img.dtype.kind in "ui"
-    if samples:
+    # PNG samples are made linear one row at a time, inside the kernel: a float copy of
+    # a whole 16k-pixel session would be 4 GB; an unsupported sample type is refused now
+    if img.dtype.kind in "ui":
         to_linear(img.reshape(-1)[:0])
-    else:
-        img = np.asarray(img, dtype=float)  # no copy of a float64 image
+    elif img.dtype != np.float64:
+        img = np.asarray(img, dtype=float)
     stripe_of_row = np.asarray(stripe_of_row, dtype=np.int64)
     pan_deg_of_row = np.asarray(pan_deg_of_row, dtype=float)
     if (
@@ -625,7 +585,7 @@ def extract_session(
         if ref_cap.size != 1:
             raise ValueError(f"reference row {ref_row} is not a capture of stripe {stripe}")
         obs, edges = _extract_stripe(
-            to_linear(img[rows]) if samples else img[rows],
+            img,
             rows,
             int(stripe),
             pan_deg_of_row[rows],
@@ -641,30 +601,20 @@ def extract_session(
 
 
 def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, source):
-    """Observations and edges of one stripe's sweep (img: its captures)."""
+    """Observations and edges of one stripe's sweep (rows `rows` of img)."""
     where = f"stripe {stripe} (rows {rows.min()}-{rows.max()})"
-    clipped = np.mean(img >= st.saturation_level)
+    det, n_saturated = _detect_rows(img, rows, st)
+    clipped = n_saturated / (rows.size * img.shape[1])
     if clipped > st.saturated_fraction:
         raise LinecalError(
             source,
             f"{where} is saturated: {100 * clipped:.0f} % of its samples are at full scale",
             "reduce exposure time, gain or illumination and capture the stripe again",
         )
-    smooth = gaussian_filter1d(img, 2.0, axis=1, mode="nearest")
-    span = float(np.median(np.ptp(smooth, axis=1)))
-    if span < st.min_contrast:
-        level = float(np.mean(img))
-        kind = "black" if level < 0.1 else "uniform"
-        raise LinecalError(
-            source,
-            f"{where} is {kind}: no contrast (mean level {level:.3f}, median row span "
-            f"{span:.4f} of full scale, below min_contrast {st.min_contrast:g})",
-            "check illumination, exposure and lens cap, and that the line is on the striped board",
-        )
-    det = detect_edges(img, st)
     ok = det["status"] == FIT_OK
     n_ref = int(np.sum(ok & (det["row"] == ref)))
     if n_ref < st.min_reference_edges:
+        _refuse_without_contrast(img, rows, where, st, source)
         found = "no edges" if n_ref == 0 else f"only {n_ref} edge{'s' * (n_ref > 1)}"
         rejected = np.bincount(det["status"][~ok & (det["row"] == ref)], minlength=len(FIT_STATUS))
         why = ", ".join(f"{n} {FIT_STATUS[code]}" for code, n in enumerate(rejected) if n)
@@ -677,24 +627,12 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
             "align the line on the board's stripes, focus the lens, and set the exposure "
             "so that white is well below full scale and black well above zero",
         )
-    det = {k: v[ok] for k, v in det.items()}
+    if not ok.all():
+        det = {k: v[ok] for k, v in det.items()}
     edge, edge_pol, edge_in_ref = track_stripe(
         det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st
     )
     n_edges = edge_pol.size
-    pan_rel = pan_deg - pan_deg[ref]
-    theta, theta_nearest, reason = crossings(
-        edge, pan_rel[det["row"]], det["u_px"], det["u_pixel_px"], n_edges, u_m_px, st
-    )
-    if not np.any(edge_in_ref & np.isfinite(theta)):
-        raise LinecalError(
-            source,
-            f"{where}: no edge of the reference capture reaches the image centre u_m = "
-            f"{u_m_px:g} px during the sweep (pan {pan_rel.min():+.4f} to "
-            f"{pan_rel.max():+.4f} deg from the reference)",
-            "sweep the turntable far enough that the stripe's edges cross the image centre, "
-            "and check the reference flags in turntable.vnl",
-        )
     t = edge >= 0
     order = np.lexsort((pan_deg[det["row"][t]], edge[t]))
     sel = np.flatnonzero(t)[order]
@@ -708,6 +646,17 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
             for k in ("u_px", "u_pixel_px", "polarity", "contrast", "width_px", "fit_rms")
         },
     }
+    # a track that never reaches u_m says why (its reason); the solvers decide what they can do
+    cross = locate_crossings(
+        obs["edge"],
+        obs["pan_deg"] - pan_deg[ref],
+        obs["u_px"],
+        obs["u_pixel_px"],
+        n_edges,
+        u_m_px,
+        st,
+        (det["u_sigma_px"] / det["fit_rms"])[sel],  # weights from the fit's geometry, not its noise
+    )
     at_ref = t & (det["row"] == ref)
     u_ref = np.full(n_edges, np.nan)
     u_ref_pixel = np.full(n_edges, np.nan)
@@ -720,16 +669,45 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         "in_reference": edge_in_ref,
         "u_ref_px": u_ref,
         "u_ref_pixel_px": u_ref_pixel,
-        "theta_deg": theta,
-        "theta_nearest_deg": theta_nearest,
+        "theta_deg": cross.theta_deg,
+        "theta_sigma_deg": cross.theta_sigma_deg,
+        "theta_nearest_deg": cross.theta_nearest_deg,
         "n_obs": np.bincount(edge[t], minlength=n_edges),
-        "reason": reason,
+        "reason": cross.reason,
     }
     return obs, edges
 
 
+def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source):
+    """Raise for a black or uniform stripe: the median row span (after a 2-px Gaussian)
+    below min_contrast. Only asked when the reference capture has too few edges."""
+    span, total, n = [], 0.0, 0
+    step = max(1, int(st.block_pixels) // max(img.shape[1], 1))
+    for r0 in range(0, rows.size, step):
+        block = _linear_block(img, rows[r0 : r0 + step])
+        span.append(np.ptp(gaussian_filter1d(block, 2.0, axis=1, mode="nearest"), axis=1))
+        total, n = total + float(block.sum()), n + block.size
+    median_span = float(np.median(np.concatenate(span)))
+    if median_span < st.min_contrast:
+        level = total / n
+        kind = "black" if level < 0.1 else "uniform"
+        raise LinecalError(
+            source,
+            f"{where} is {kind}: no contrast (mean level {level:.3f}, median row span "
+            f"{median_span:.4f} of full scale, below min_contrast {st.min_contrast:g})",
+            "check illumination, exposure and lens cap, and that the line is on the striped board",
+        )
+
+
 def _concat(parts, columns):
-    return {c: np.concatenate([p[c] for p in parts]) for c in columns}
+    """One table of the per-stripe tables `parts`, column by column, each part's column
+    released once copied (the peak is the table plus one column, not twice the table)."""
+    out = {}
+    for c in columns:
+        out[c] = np.concatenate([p[c] for p in parts])
+        for p in parts:
+            del p[c]
+    return out
 
 
 # ======================================================================================

@@ -66,6 +66,7 @@ SOFTWARE = {
     "opencv": ("cv2", "opencv-python-headless"),
     "snakemake": ("snakemake", "snakemake"),
     "pyyaml": ("yaml", "PyYAML"),
+    "numba": ("numba", "numba"),  # the compiled edge kernels
 }
 
 
@@ -114,7 +115,7 @@ def _software_versions() -> tuple[tuple[str, str], ...]:
 
 
 def software_versions() -> dict[str, str]:
-    """Versions of python, numpy, scipy, mrcal, opencv, snakemake, pyyaml ("absent" if missing)."""
+    """Versions of python and the SOFTWARE packages ("absent" if missing)."""
     return dict(_software_versions())
 
 

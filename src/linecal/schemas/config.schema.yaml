@@ -66,7 +66,7 @@ properties:
       max_shift_px: {type: number, exclusiveMinimum: 0, default: 1.5, description: Fits that move the edge farther from the gradient peak are rejected.}
       max_rel_rms: {type: number, exclusiveMinimum: 0, default: 0.1, description: Fits with rms over step height larger are rejected.}
       max_iterations: {type: integer, minimum: 1, default: 30, description: Levenberg-Marquardt iterations of the step fit.}
-      chunk: {type: integer, minimum: 1, default: 100000, description: Candidates per batched fit (memory, not results).}
+      block_pixels: {type: integer, minimum: 1, default: 2097152, description: Rows x pixels made float at a time (memory, not results).}
       saturation_level: {type: number, exclusiveMinimum: 0, default: 0.99, description: Samples at or above this fraction of full scale are saturated.}
       saturated_fraction: {type: number, minimum: 0, default: 0.5, description: A stripe with more saturated samples than this is refused.}
       min_reference_edges: {type: integer, minimum: 1, default: 4, description: Edges a stripe's reference capture must show.}
@@ -75,7 +75,8 @@ properties:
       velocity_moves: {type: integer, minimum: 1, default: 3, description: A track's velocity from its last moves.}
       max_missed: {type: integer, minimum: 0, default: 3, description: Captures a track may miss before it ends.}
       min_track_obs: {type: integer, minimum: 1, default: 3, description: Shorter tracks (not in the reference capture) are dropped.}
-      crossing_half_window_px: {type: number, exclusiveMinimum: 0, default: 4.0, description: Positions within this of u_m feed the crossing fit.}
+      crossing_side_captures: {type: integer, minimum: 1, default: 3, description: Captures on each side of u_m in the local crossing fit (at least).}
+      crossing_half_window_px: {type: number, exclusiveMinimum: 0, default: 4.0, description: Or every capture within this of u_m where there are more (fine strides).}
   mrcal_fit:
     type: object
     description: >

@@ -30,7 +30,12 @@ from linecal.errors import LinecalError
 
 LOG = logging.getLogger(__name__)
 
-EDGE_FORMATS = {"u_ref_px": "%.5f", "theta_deg": "%.7f", "theta_nearest_deg": "%.7f"}
+EDGE_FORMATS = {
+    "u_ref_px": "%.5f",
+    "theta_deg": "%.7f",
+    "theta_sigma_deg": "%.3e",
+    "theta_nearest_deg": "%.7f",
+}
 OBS_FORMATS = {
     "pan_deg": "%.7f",
     "u_px": "%.4f",
