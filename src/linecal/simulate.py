@@ -640,6 +640,39 @@ def flat_files(simulation: dict, lens_key: str) -> tuple[str, ...]:
     return ("flat.png", "dark.png") if int(block.get("dark_rows", 0)) > 0 else ("flat.png",)
 
 
+# Peak memory of one simulate job (measured, 8-bit PNGs: 1436 px x 8806 captures 199 MB,
+# 4096 x 11562 272 MB, 8192 x 19687 633 MB, 16384 x 30600 1.18 GB): a base plus
+# 3 bytes per PNG byte of the captures, rounded up for safety.
+SIMULATE_BASE_MB = 300
+SIMULATE_BYTES_PER_PNG_BYTE = 3
+SIMULATE_MIN_MB = 1000
+
+
+def expected_captures(simulation: dict, lens_key: str) -> int:
+    """About how many captures a session of `lens_key` has: per stripe, the field of
+    view plus the sweep margins in pan steps of `step_deg * sweep_stride_steps`."""
+    spec, _ = session_spec(simulation, lens_key, 1)
+    tt = spec["turntable"]
+    sweep_deg = 2 * np.degrees(_Lens.from_spec(spec).half_fov_rad) + 2 * float(tt["margin_deg"])
+    per_stripe = sweep_deg / (float(tt["step_deg"]) * int(tt["sweep_stride_steps"]))
+    return int(np.ceil(per_stripe)) * int(spec["board"]["stripes"])
+
+
+def memory_mb(simulation: dict, lens_key: str) -> int:
+    """Memory to reserve for simulating one session of `lens_key` (a rule's mem_mb)."""
+    spec, _ = session_spec(simulation, lens_key, 1)
+    png_bytes = 1 if int(spec["imaging"]["png_bits"]) == 8 else 2
+    samples = expected_captures(simulation, lens_key) * int(spec["sensor"]["pixels"])
+    estimate = SIMULATE_BASE_MB + SIMULATE_BYTES_PER_PNG_BYTE * samples * png_bytes / 1e6
+    return max(SIMULATE_MIN_MB, int(np.ceil(estimate / 100) * 100))
+
+
+def lenses_with_files(simulation: dict, files: tuple[str, ...]) -> list[str]:
+    """The keys of `simulation.lenses` whose sessions get exactly the optional `files`
+    (`flat_files`): the lenses one simulate rule, declaring those outputs, makes."""
+    return [k for k in simulation["lenses"] if flat_files(simulation, k) == tuple(files)]
+
+
 def session_spec(
     simulation: dict, lens_key: str, index: int
 ) -> tuple[dict, np.random.SeedSequence]:

@@ -47,7 +47,8 @@ RESIDUAL_FORMATS = {"pan_deg": "%.6f", "u_px": "%.4f", "residual_px": "%.5f"}
 
 def simulate(simulation: dict, lens_key: str, index: int, out_dir: str | Path) -> list[Path]:
     """One synthetic session of the built-in rig (session.yaml, captures.png,
-    turntable.vnl, truth.yaml) into `out_dir`; the same arguments give the same bytes."""
+    turntable.vnl, truth.yaml, and flat.png / dark.png for a catalog entry with a
+    `flat_field` block) into `out_dir`; the same arguments give the same bytes."""
     spec, seeds = simulator.session_spec(simulation, lens_key, index)
     LOG.info("simulating %s session %s into %s", lens_key, spec["session_id"], out_dir)
     sim = simulator.simulate_session(spec, seeds, progress=LOG.info)
@@ -59,7 +60,9 @@ def simulate(simulation: dict, lens_key: str, index: int, out_dir: str | Path) -
         len(counts),
         sorted(set(counts.values())),
     )
-    paths = session.write_session(out_dir, sim.meta, sim.image, sim.turntable, sim.truth)
+    paths = session.write_session(
+        out_dir, sim.meta, sim.image, sim.turntable, sim.truth, flat=sim.flat, dark=sim.dark
+    )
     for p in paths:
         LOG.info("wrote %s (%d bytes)", p, p.stat().st_size)
     return paths
