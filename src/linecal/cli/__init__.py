@@ -1,6 +1,7 @@
 """linecal's command-line tools (console scripts of the package, `make check`/`make audit`):
 
 - `linecal-check`   check one session directory before a run (linecal.check)
+- `linecal-import`  a rig's own images and CSV log as a session directory (linecal.importer)
 - `linecal-audit`   audit every result against its provenance (linecal.audit)
 - `linecal-tables`  the paper's Tables 4-5 from a CSV with Table 1's columns (linecal.tables)
 
