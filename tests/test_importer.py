@@ -38,14 +38,13 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from test_workflow import snakemake  # the workflow on a work folder with small.yaml
 
 from linecal import importer, session, simulate
 from linecal.errors import LinecalError
 from linecal.importer import CaptureTimes, ImportRequest, LogColumns, SampleFormat
 
-ROOT = Path(__file__).resolve().parents[1]
 TOOL = Path(sys.executable).parent / "linecal-import"
-SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 INTERVAL_S = 0.02  # capture interval of the exported rig
 CLOCK_OFFSET_S = 12.5  # the log's clock minus the camera's
 TEMPLATE = {
@@ -440,17 +439,7 @@ def test_imported_session_runs_through_the_workflow(sim, imported, tmp_path):
     data, _ = imported
     (tmp_path / "small.yaml").write_text(yaml.safe_dump({"simulate": False}))
     target = "results/sessions/6mm/s01/calibration.yaml"
-    cmd = [
-        str(SNAKEMAKE),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(tmp_path),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(tmp_path / "small.yaml"),
-        "--config", f"data_dir={data}",
-        "--cores", "2",
-        target,
-    ]  # fmt: skip
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    assert r.returncode == 0, f"snakemake failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
+    snakemake(tmp_path, target, "--config", f"data_dir={data}")
     cal = yaml.safe_load((tmp_path / target).read_text())
     truth = sim.truth["intrinsics"]
     assert cal["paper"]["converged"] is True

@@ -12,18 +12,14 @@
 """
 
 import copy
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from test_workflow import snakemake  # the workflow on a work folder with small.yaml
 
 from linecal import session, simulate
 
-ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 FLAT_ROWS, DARK_ROWS = 16, 12
 SMALL = {
     "simulation": {
@@ -33,20 +29,6 @@ SMALL = {
         "catalog": {"08mm-flat": {"flat_field": {"flat_rows": FLAT_ROWS, "dark_rows": DARK_ROWS}}},
     }
 }
-
-
-def snakemake(workdir: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [
-        str(SNAKEMAKE),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(workdir),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(workdir / "small.yaml"),
-        "--cores", "2",
-        *args,
-    ]  # fmt: skip
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    assert r.returncode == 0, f"snakemake failed:\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}"
-    return r
 
 
 def test_flat_field_entry_gets_flat_and_dark(tmp_path, workflow_config):
