@@ -156,6 +156,7 @@ class Matching:
     mode: str  # "row", "time" or "order"
     record: np.ndarray  # (captures,) index into the log's records
     dt_s: np.ndarray | None = None  # time matching: capture time minus record time
+    time_s: np.ndarray | None = None  # time matching: the time of each capture's record
     tolerance_s: float | None = None
     unused_records: int = 0
 
@@ -321,7 +322,17 @@ def read_captures(source: Path, fmt: SampleFormat, pattern: str | None = None) -
     entries = _image_entries(source, pattern)
     if source.is_file() and len(entries) == 1:
         return _captures_of_rows(source, entries[0][2](), fmt)
-    return _captures_of_images(entries, fmt)
+    return _captures_of_images(source, entries, fmt)
+
+
+def _check_size(captures: int, pixels: int, source) -> None:
+    if captures * pixels > session.MAX_PNG_SAMPLES:
+        raise LinecalError(
+            source,
+            f"{captures} captures x {pixels} px exceeds the limit of "
+            f"{session.MAX_PNG_SAMPLES:,} samples per session",
+            "split the captures into several sessions (e.g. a few stripes each)",
+        )
 
 
 def _captures_of_rows(path: Path, image: np.ndarray, fmt: SampleFormat) -> Captures:
@@ -335,6 +346,7 @@ def _captures_of_rows(path: Path, image: np.ndarray, fmt: SampleFormat) -> Captu
             "check --rows-per-capture, or crop the image to whole captures",
         )
     n = rows // per
+    _check_size(n, pixels, path)
     png_bits = png_bits_for(fmt, per)
     out = np.empty((n, pixels), np.uint8 if png_bits == 8 else np.uint16)
     block = max(1, BLOCK_SAMPLES // (pixels * per))
@@ -348,7 +360,7 @@ def _captures_of_rows(path: Path, image: np.ndarray, fmt: SampleFormat) -> Captu
     return Captures(out, names, [path] * n, per, 8 if image.dtype == np.uint8 else 16)
 
 
-def _captures_of_images(entries: list, fmt: SampleFormat) -> Captures:
+def _captures_of_images(source: Path, entries: list, fmt: SampleFormat) -> Captures:
     """One capture per image file (or page), its rows averaged; all alike in size and depth."""
     name0, path0, load0 = entries[0]
     image0 = load0()
@@ -359,6 +371,7 @@ def _captures_of_images(entries: list, fmt: SampleFormat) -> Captures:
             f"{rows0} rows per image but {fmt.rows_per_capture} rows per capture stated",
             "leave out --rows-per-capture: every row of an image file is averaged",
         )
+    _check_size(len(entries), pixels, source)
     png_bits = png_bits_for(fmt, rows0)
     out = np.empty((len(entries), pixels), np.uint8 if png_bits == 8 else np.uint16)
     for i, (name, path, load) in enumerate(entries):
@@ -712,7 +725,7 @@ def _match_times(
             "narrow --time-tolerance, or check the timestamps (too coarse? a dropped record?)",
         )
     unused = len(log.records) - len(record)
-    return Matching("time", record, dt, float(tolerance), unused)
+    return Matching("time", record, dt, t_log[record], float(tolerance), unused)
 
 
 # ------------------------------------------------------------ turntable -----
@@ -746,10 +759,8 @@ def turntable_of(log: LogTable, matching: Matching, columns: LogColumns) -> dict
     else:
         reference = _flags(log, rec, columns.reference, stripe)
     out = {"row": np.arange(rec.size), "stripe": stripe, "pan_deg": pan, "reference": reference}
-    if matching.dt_s is not None:
-        values, lines = _picked(log, rec, columns.time, "--time-column")
-        t = parse_times(values, columns.time_unit_s, log.path, lines, "time")
-        out["time_s"] = np.array([f"{v:.6f}" for v in t - t[0]])
+    if matching.time_s is not None:
+        out["time_s"] = np.array([f"{v:.6f}" for v in matching.time_s - matching.time_s[0]])
         out["dt_s"] = np.array([f"{v:.6f}" for v in matching.dt_s])
     for name in columns.keep:
         key = VNL_NAME.sub("_", name)
@@ -941,42 +952,41 @@ def _in_rig_terms(e: LinecalError, tmp: Path, request: ImportRequest) -> Linecal
     return LinecalError(origin, f"{e.problem} (in the {made.name} made from it)", e.fix)
 
 
-def _write_checked(out: Path, request: ImportRequest, files: dict) -> check.SessionCheck:
-    """Write the session into a temporary folder beside `out`, check it, rename it to `out`.
-
-    The temporary name (`.<name>.importing~<hex>`) is not a valid session path, so
-    a workflow run that meets one stops and names it instead of using it."""
+def _temporary_folder(out: Path) -> Path:
+    """A new folder beside `out` (removing those a killed import left). Its name
+    (`.<name>.importing~<hex>`) is not a valid session path, so a workflow run that
+    meets one stops and names it instead of using it."""
     out.parent.mkdir(parents=True, exist_ok=True)
     for stale in out.parent.glob(f".{out.name}.importing~*"):
         shutil.rmtree(stale, ignore_errors=True)
     tmp = out.parent / f".{out.name}.importing~{secrets.token_hex(4)}"
     tmp.mkdir()  # the umask's mode, as the user's own files
+    return tmp
+
+
+def _checked(tmp: Path, request: ImportRequest) -> check.SessionCheck:
+    """check_session of the written session; its errors restated about the rig's files."""
     try:
-        session.write_session(tmp, **files)
-        try:
-            summary = check.check_session(tmp)
-        except LinecalError as e:
-            restated = _in_rig_terms(e, tmp, request)
-            if restated is e:
-                raise
-            raise restated from e
-        if out.is_dir() and any(out.iterdir()):
-            old = out.parent / f".{out.name}.replaced~{secrets.token_hex(4)}"
-            os.rename(out, old)
-            os.rename(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return dataclasses.replace(summary, directory=str(out))
+        return check.check_session(tmp)
+    except LinecalError as e:
+        restated = _in_rig_terms(e, tmp, request)
+        if restated is e:
+            raise
+        raise restated from e
 
 
-def import_session(request: ImportRequest, out_dir, overwrite: bool = False) -> ImportResult:
-    """Read the rig's files, write the session directory `out_dir` and check it."""
-    out = Path(out_dir)
-    _check_destination(out, overwrite)
+def _rename_into_place(tmp: Path, out: Path) -> None:
+    if out.is_dir() and any(out.iterdir()):  # a session to replace (_check_destination)
+        old = out.parent / f".{out.name}.replaced~{secrets.token_hex(4)}"
+        os.rename(out, old)
+        os.rename(tmp, out)
+        shutil.rmtree(old)
+    else:
+        os.replace(tmp, out)
+
+
+def _session_files(request: ImportRequest) -> tuple[dict, dict]:
+    """(write_session's arguments, ImportResult's fields known before writing)."""
     captures = read_captures(request.captures, request.samples, request.pattern)
     log = read_log(request.log, request.columns.delimiter)
     matching = match_records(log, captures, request.columns, request.times)
@@ -993,21 +1003,41 @@ def import_session(request: ImportRequest, out_dir, overwrite: bool = False) -> 
         flat = read_rows(request.flat, request.samples, png_bits, request.pattern)
     if request.dark is not None:
         dark = read_rows(request.dark, request.samples, png_bits, request.pattern)
-    pixels = captures.image.shape[1]
+    n, pixels = captures.image.shape
     meta = session_meta(request, pixels, _import_record(request, captures, matching))
     files = {"meta": meta, "image": captures.image, "turntable": turntable}
-    summary = _write_checked(out, request, {**files, "flat": flat, "dark": dark})
+    facts = {
+        "captures": n,
+        "pixels": pixels,
+        "bits": request.samples.bits,
+        "png_bits": png_bits,
+        "rows_averaged": captures.rows_averaged,
+        "matching": matching,
+        "notes": _notes(captures, request.samples, matching),
+    }
+    return {**files, "flat": flat, "dark": dark}, facts
+
+
+def import_session(request: ImportRequest, out_dir, overwrite: bool = False) -> ImportResult:
+    """Read the rig's files, write the session directory `out_dir` and check it; on any
+    error nothing is left (an existing session stays as it was)."""
+    out = Path(out_dir)
+    _check_destination(out, overwrite)
+    files, facts = _session_files(request)
+    tmp = _temporary_folder(out)
+    try:
+        session.write_session(tmp, **files)
+        del files  # the checker reads the session back: hold one copy of the captures, not two
+        summary = _checked(tmp, request)
+        _rename_into_place(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return ImportResult(
         directory=out,
-        captures=captures.image.shape[0],
-        pixels=pixels,
-        bits=request.samples.bits,
-        png_bits=png_bits,
-        rows_averaged=captures.rows_averaged,
-        matching=matching,
         files=sorted(p for p in out.iterdir() if p.is_file()),
-        check=summary,
-        notes=_notes(captures, request.samples, matching),
+        check=dataclasses.replace(summary, directory=str(out)),
+        **facts,
     )
 
 
