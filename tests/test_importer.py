@@ -28,6 +28,8 @@ The tests check:
 import copy
 import csv
 import dataclasses
+import datetime
+import os
 import re
 import shutil
 import subprocess
@@ -446,3 +448,33 @@ def test_imported_session_runs_through_the_workflow(sim, imported, tmp_path):
     assert cal["paper"]["fx_px"] == pytest.approx(truth["fx_px"], abs=1.0)
     assert cal["paper"]["u0_px"] == pytest.approx(truth["u0_px"], abs=0.3)
     assert cal["mrcal"]["fx_px"] == pytest.approx(truth["fx_px"], abs=1.0)
+
+
+def test_times_of_one_multi_row_image_and_iso_log_times(sim, tmp_path):
+    """Captures of one PNG get their times in order from a time-only CSV; a log in ISO 8601
+    date-times (naive: UTC) matches camera times in epoch seconds; file mtimes serve too."""
+    n = 40
+    t_s = 1.8e9 + np.arange(n) * INTERVAL_S + np.random.default_rng(3).normal(0, 0.001, n)
+    cv2.imwrite(str(tmp_path / "all.png"), sim.image[:n] >> 4)
+    caps = importer.read_captures(tmp_path / "all.png", SampleFormat(12))
+    (tmp_path / "times.csv").write_text("time\n" + "".join(f"{t:.6f}\n" for t in t_s))
+    iso = [
+        datetime.datetime.fromtimestamp(t, datetime.UTC).replace(tzinfo=None) for t in t_s + 0.002
+    ]
+    rows = [f"{stamp.isoformat()},{k % 7},{k + 0.5}\n" for k, stamp in enumerate(iso)]
+    (tmp_path / "log.csv").write_text("when,stripe,pan_deg\n" + "".join(rows))
+    columns = LogColumns(time="when", reference=None)
+    log = importer.read_log(tmp_path / "log.csv")
+    matching = importer.match_records(log, caps, columns, CaptureTimes(str(tmp_path / "times.csv")))
+    np.testing.assert_array_equal(matching.record, np.arange(n))
+    np.testing.assert_allclose(matching.dt_s, -0.002, atol=1e-5)
+    # one time too few, and no file column to say which capture lacks it
+    (tmp_path / "times.csv").write_text("time\n" + "".join(f"{t:.6f}\n" for t in t_s[1:]))
+    with pytest.raises(LinecalError, match="39 capture times for 40 captures"):
+        importer.match_records(log, caps, columns, CaptureTimes(str(tmp_path / "times.csv")))
+    # a folder of files with their modification times
+    files = write_images(tmp_path / "frames", sim.image[:n] >> 4)
+    for path, t in zip(files, t_s, strict=True):
+        os.utime(path, ns=(round(t * 1e9), round(t * 1e9)))
+    caps = importer.read_captures(tmp_path / "frames", SampleFormat(12))
+    np.testing.assert_allclose(importer.capture_times(caps, CaptureTimes("mtime")), t_s, atol=1e-6)
