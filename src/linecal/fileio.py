@@ -2,7 +2,9 @@
 
 Every result is written to a temporary name in its destination folder and
 renamed into place, so a failure (or a kill) never leaves a partial file that
-looks like a result. YAML is dumped with a fixed key order and float format so
+looks like a result. The file gets the mode a plain `open` would give it
+(0o666 less the umask: readable by a lab group with umask 002 or 022), not
+the 0600 of a temporary file. YAML is dumped with a fixed key order and float format so
 the same numbers give byte-identical files.
 """
 
@@ -35,11 +37,42 @@ def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO]:
             yield f
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, default_mode())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary path beside `path` for a writer that takes a file name (mrcal's
+    cameramodel.write); renamed to `path`, with the default mode, on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def current_umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def default_mode() -> int:
+    """The mode `open(path, "w")` gives a new file: 0o666 less the umask."""
+    return 0o666 & ~current_umask()
 
 
 def remove_stale_temporaries(path: str | Path) -> None:
