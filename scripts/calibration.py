@@ -1,5 +1,5 @@
-"""Rule calibration: a session's calibration.yaml, the result of record
-(linecal.calibration.write_calibration)."""
+"""Rule calibration: a session's calibration.yaml, the result of record, and
+camera.cameramodel of its recommended result (linecal.calibration.write_calibration)."""
 
 from linecal.calibration import SESSION_FILES, write_calibration
 from linecal.workflow.stage import run_rule
@@ -12,5 +12,6 @@ run_rule(
         snakemake.params.session_path,
         snakemake.output.calibration,
         snakemake.input.mrcal,
+        snakemake.output.model,
     ),
 )

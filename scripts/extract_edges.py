@@ -1,5 +1,5 @@
 """Rule extract_edges: every board edge of one session, tracked and timed
-(linecal.workflow.steps.extract_edges)."""
+(linecal.workflow.steps.extract_edges), flat-field corrected when it has a flat."""
 
 from linecal.workflow import steps
 from linecal.workflow.stage import run_rule
@@ -13,5 +13,7 @@ run_rule(
         snakemake.output.edges,
         snakemake.output.observations,
         dict(snakemake.params.settings),
+        flat_png=snakemake.input.get("flat"),
+        dark_png=snakemake.input.get("dark"),
     ),
 )

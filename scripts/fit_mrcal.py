@@ -10,9 +10,7 @@ run_rule(
         snakemake.input.session_yaml,
         snakemake.input.observations,
         snakemake.output.solution,
-        snakemake.output.model,
         snakemake.output.residuals,
-        snakemake.input.paper,
         dict(snakemake.params.settings),
     ),
 )

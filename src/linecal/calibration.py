@@ -1,24 +1,33 @@
 """calibration.yaml, the per-session result of record: written once, read and checked once.
 
-    write_calibration(files, "paper.yaml", "synthetic/06mm/s01", "calibration.yaml", "mrcal.yaml")
+    write_calibration(files, "paper.yaml", "synthetic/06mm/s01", "calibration.yaml",
+                      "mrcal.yaml", "camera.cameramodel")
     cal = read_calibration("results/sessions/synthetic/06mm/s01/calibration.yaml")
-    cal.paper["fx_px"], cal.mrcal, cal.intrinsics_history   # the tables, figures, cross-check
+    cal.recommended["method"], cal.paper["fx_px"], cal.mrcal   # tables, figures, cross-check
 
 A calibration.yaml (format 1) puts the session's identity and sensor next to
-the blocks the solvers wrote: `paper` (paper.yaml, with its Section 2.2 and 2.4
-iteration histories), `mrcal` (mrcal.yaml, optional) and `applicability`
-(Section 3.3), with the provenance of every input. `read_calibration` checks
-every field the tables, the figures and the cross-check use, so each of them
-can trust what it gets.
+the blocks the two methods wrote: `recommended` (the answer of record,
+linecal.recommend), `mount` (its id, when session.yaml has a mount block),
+`paper` (paper.yaml, with its Section 2.2 and 2.4 iteration histories),
+`mrcal` (mrcal.yaml) and `applicability` (Section 3.3), with the provenance of
+every input. Either method may have failed (its block says `converged: false`
+and why); a session where neither gave a result gets no calibration.yaml (a
+LinecalError naming both reasons). camera.cameramodel is the recommended
+result as an mrcal camera model.
+
+`read_calibration` checks every field the tables, the figures and the
+cross-check use, so each of them can trust what it gets: a converged block's
+numbers are finite; an unconverged paper block's are NaN or null (its
+histories may be empty); a fit without a result is `Calibration.mrcal` None.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from linecal import provenance, session
+from linecal import fileio, provenance, session
 from linecal.errors import LinecalError
 
 SESSION_FILES = {
@@ -34,17 +43,55 @@ MRCAL_KEYS = ("fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px")
 REGENERATE = "regenerate the file with the workflow (calibration.yaml format 1)"
 
 
+def _read_blocks(paper_yaml, mrcal_yaml) -> tuple[dict, dict, dict]:
+    solved = session.read_yaml_mapping(paper_yaml)
+    fitted = session.read_yaml_mapping(mrcal_yaml)
+    for path, doc, key in ((paper_yaml, solved, "paper"), (mrcal_yaml, fitted, "mrcal")):
+        if not isinstance(doc.get(key), dict):
+            raise LinecalError(path, f"no {key}: block", "rerun the workflow for the session")
+    return solved["paper"], fitted["mrcal"], solved.get("applicability") or {}
+
+
+def no_result(session_path: str, session_dir, paper: dict, mrcal: dict, results_dir) -> None:
+    """The session's one error when neither method gave a result (file, problem, fix)."""
+    fixes = [mrcal.get("fix")] if mrcal.get("fix") else []
+    fixes.append(
+        "check the captures (make check SESSION=<its folder>) and the edge stage's log: "
+        "the board must be swept across the whole sensor in every stripe"
+    )
+    raise LinecalError(
+        session_dir,
+        f"neither method gave a calibration of {session_path}: the paper's method: "
+        f"{paper.get('message') or 'no solution'}; the generalised fit: "
+        f"{mrcal.get('message') or 'no solution'} (paper.yaml and mrcal.yaml in {results_dir})",
+        "; ".join(fixes),
+    )
+
+
 def write_calibration(
-    session_files: dict, paper_yaml, session_path: str, out, mrcal_yaml=None
-) -> None:
-    """calibration.yaml of one session from its session.yaml, paper.yaml and mrcal.yaml.
+    session_files: dict,
+    paper_yaml,
+    session_path: str,
+    out,
+    mrcal_yaml,
+    model_out=None,
+) -> dict:
+    """calibration.yaml of one session from its session.yaml, paper.yaml and mrcal.yaml,
+    and (with `model_out`) camera.cameramodel of the recommended result; returns the
+    `recommended` block.
 
     session_files: {"session_yaml", "captures", "turntable": path}; the raw
-    captures and turntable log are recorded as inputs too.
+    captures and turntable log are recorded as inputs too. Raises a LinecalError
+    (and writes nothing) when neither method gave a result.
     """
+    from linecal import recommend  # it reads Calibration objects of this module
+
     meta = session.read_session_meta(session_files["session_yaml"])
-    solved = session.read_yaml_mapping(paper_yaml)
-    calibration = {
+    paper, mrcal, appl = _read_blocks(paper_yaml, mrcal_yaml)
+    if not (_has_result(paper) or _has_result(mrcal)):
+        session_dir = Path(str(session_files["session_yaml"])).parent
+        no_result(session_path, session_dir, paper, mrcal, Path(str(paper_yaml)).parent)
+    doc = {
         "format": 1,
         "session_path": session_path,
         "lens": meta["lens"],
@@ -52,27 +99,70 @@ def write_calibration(
         "nominal_focal_length_mm": meta["nominal_focal_length_mm"],
         "source": meta["source"],
         "sensor": meta["sensor"],
-        "paper": solved["paper"],
     }
-    inputs = {**session_files, "paper": paper_yaml}
-    if mrcal_yaml is not None:
-        calibration["mrcal"] = session.read_yaml_mapping(mrcal_yaml)["mrcal"]
-        inputs["mrcal"] = mrcal_yaml
-    calibration["applicability"] = solved["applicability"]
+    mount = session.Mount.from_meta(meta)
+    blocks = {"paper": paper, "mrcal": mrcal, "applicability": appl}
+    rec = recommend.recommend(parse_calibration({**doc, **blocks}, out))
+    doc["recommended"] = rec.to_dict()
+    if mount is not None:
+        doc["mount"] = {"id": mount.id}
+    doc |= blocks
+    inputs = {**session_files, "paper": paper_yaml, "mrcal": mrcal_yaml}
     prov = provenance.record("calibration", inputs, {"session_path": session_path})
+    if model_out is not None:
+        write_cameramodel(model_out, rec, meta, session_path, prov)
     provenance.write_yaml_with_provenance(
-        out, calibration, prov, header=f"linecal calibration of {session_path}"
+        out, doc, prov, header=f"linecal calibration of {session_path}"
     )
+    return doc["recommended"]
+
+
+def write_cameramodel(path, rec, meta: dict, session_path: str, prov: dict) -> None:
+    """camera.cameramodel: the recommended intrinsics (the generalised fit's when no
+    method is recommended), imagersize (pixels, 1), rt_cam_ref zero; provenance in a
+    sidecar (mrcal keeps no extra keys)."""
+    import mrcal
+    import numpy as np
+
+    pixels = int(meta["sensor"]["pixels"])
+    model = mrcal.cameramodel(
+        intrinsics=(rec.model_lensmodel, np.asarray(rec.model_intrinsics, dtype=float)),
+        imagersize=np.array([pixels, 1]),
+        rt_cam_ref=np.zeros(6),
+    )
+    note = (
+        f"linecal calibration of {session_path}: {rec.model_note}\n"
+        f"a line camera: imagersize ({pixels}, 1), only q[0] is meaningful"
+    )
+    with fileio.atomic_path(path, ".cameramodel") as tmp:
+        model.write(str(tmp), note=note)
+    provenance.write_sidecar(path, prov)
+
+
+def _has_result(block: dict) -> bool:
+    """Whether a method's block holds a result: converged, fx and u0 finite."""
+    if block.get("converged") is not True:
+        return False
+    return all(_is_finite(block.get(k)) for k in ("fx_px", "u0_px"))
+
+
+def _is_finite(value) -> bool:
+    try:
+        return not isinstance(value, bool) and math.isfinite(float(value))
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass(frozen=True)
 class Calibration:
     """One checked calibration.yaml.
 
-    paper: the `paper:` block as written, its PAPER_KEYS as floats;
-    intrinsics_history, joint_history: paper.history's rounds (Tables 2 and 3),
-    typed; mrcal: the `mrcal:` block (its MRCAL_KEYS as floats), None when the
-    session has no generalised fit.
+    paper: the `paper:` block as written, its PAPER_KEYS as floats (NaN when the
+    solve has no result: `converged` False); intrinsics_history, joint_history:
+    paper.history's rounds (Tables 2 and 3), typed; mrcal: the `mrcal:` block (its
+    MRCAL_KEYS as floats), None when the session has no generalised fit result
+    (`mrcal_message` then says why); recommended: the answer of record; mount: the
+    mount id or None.
     """
 
     path: str
@@ -88,10 +178,13 @@ class Calibration:
     joint_history: list[dict]
     mrcal: dict | None
     applicability: dict
+    recommended: dict = field(default_factory=dict)
+    mount: str | None = None
+    mrcal_message: str = ""
 
     @property
     def converged(self) -> bool:
-        """Whether the paper's solve converged (allowed not to only outside Section 3.3)."""
+        """Whether the paper's solve reached its least-squares solution (a result)."""
         return bool(self.paper.get("converged", True))
 
 
@@ -108,6 +201,18 @@ def finite(path, where: str, value) -> float:
     return x
 
 
+def number_or_nan(path, where: str, value) -> float:
+    """`value` as a float, NaN for null / .nan (a block without a result)."""
+    if value is None:
+        return math.nan
+    try:
+        if isinstance(value, bool):
+            raise TypeError
+        return float(value)
+    except (TypeError, ValueError):
+        raise LinecalError(path, f"{where}: {value!r} is not a number", REGENERATE) from None
+
+
 def required(path, block, key: str, where: str = ""):
     """block[key], else a LinecalError 'no <where><key>'."""
     if not isinstance(block, dict) or key not in block:
@@ -115,13 +220,14 @@ def required(path, block, key: str, where: str = ""):
     return block[key]
 
 
-def _numbers(path, block: dict, keys, where: str) -> dict:
-    return {k: finite(path, f"{where}{k}", required(path, block, k, where)) for k in keys}
+def _numbers(path, block: dict, keys, where: str, solved: bool = True) -> dict:
+    read = finite if solved else number_or_nan
+    return {k: read(path, f"{where}{k}", required(path, block, k, where)) for k in keys}
 
 
-def _history(path, paper: dict, name: str, columns) -> list[dict]:
+def _history(path, paper: dict, name: str, columns, solved: bool) -> list[dict]:
     rows = required(path, required(path, paper, "history", "paper."), name, "paper.history.")
-    if not isinstance(rows, list) or not rows:
+    if not isinstance(rows, list) or (solved and not rows):
         raise LinecalError(path, f"paper.history.{name} is not a non-empty list", REGENERATE)
     return [
         {
@@ -136,21 +242,24 @@ def _history(path, paper: dict, name: str, columns) -> list[dict]:
     ]
 
 
-def read_calibration(path: str | Path) -> Calibration:
-    """One calibration.yaml (format 1), every field the tables, figures and cross-check use
-    checked: a LinecalError names the file and the field."""
-    path = Path(path)
-    doc = session.read_yaml_mapping(path, "calibration.yaml")
-    if doc.get("format") != 1:
-        raise LinecalError(
-            path, "not a calibration.yaml of format 1", "pass the workflow's calibration.yaml files"
-        )
+def _mrcal_block(path, doc: dict) -> tuple[dict | None, str]:
+    """(the mrcal block with its numbers checked, or None; why there is none)."""
+    mrcal = doc.get("mrcal")
+    if not isinstance(mrcal, dict):
+        return None, "no generalised fit"
+    if mrcal.get("converged", True) is not True:
+        return None, str(mrcal.get("message") or "the fit did not converge")
+    return {**mrcal, **_numbers(path, mrcal, MRCAL_KEYS, "mrcal.")}, ""
+
+
+def parse_calibration(doc: dict, path) -> Calibration:
+    """A Calibration from calibration.yaml's contents (`read_calibration` without the file)."""
     sensor, paper = required(path, doc, "sensor"), required(path, doc, "paper")
     if not isinstance(paper, dict) or not isinstance(sensor, dict):
         raise LinecalError(path, "sensor and paper must be mappings", REGENERATE)
-    mrcal = doc.get("mrcal")
-    if isinstance(mrcal, dict):
-        mrcal = {**mrcal, **_numbers(path, mrcal, MRCAL_KEYS, "mrcal.")}
+    solved = paper.get("converged", True) is True
+    mrcal, why = _mrcal_block(path, doc)
+    mount = doc.get("mount")
     return Calibration(
         path=str(path),
         session_path=str(required(path, doc, "session_path")),
@@ -164,9 +273,24 @@ def read_calibration(path: str | Path) -> Calibration:
             path, "sensor.pixel_pitch_um", required(path, sensor, "pixel_pitch_um", "sensor.")
         ),
         sensor=sensor,
-        paper={**paper, **_numbers(path, paper, PAPER_KEYS, "paper.")},
-        intrinsics_history=_history(path, paper, "intrinsics", INTRINSICS_HISTORY_COLUMNS),
-        joint_history=_history(path, paper, "joint", JOINT_HISTORY_COLUMNS),
-        mrcal=mrcal if isinstance(mrcal, dict) else None,
+        paper={**paper, **_numbers(path, paper, PAPER_KEYS, "paper.", solved)},
+        intrinsics_history=_history(path, paper, "intrinsics", INTRINSICS_HISTORY_COLUMNS, solved),
+        joint_history=_history(path, paper, "joint", JOINT_HISTORY_COLUMNS, solved),
+        mrcal=mrcal,
         applicability=doc.get("applicability") or {},
+        recommended=doc.get("recommended") or {},
+        mount=str(mount["id"]) if isinstance(mount, dict) and "id" in mount else None,
+        mrcal_message=why,
     )
+
+
+def read_calibration(path: str | Path) -> Calibration:
+    """One calibration.yaml (format 1), every field the tables, figures and cross-check use
+    checked: a LinecalError names the file and the field."""
+    path = Path(path)
+    doc = session.read_yaml_mapping(path, "calibration.yaml")
+    if doc.get("format") != 1:
+        raise LinecalError(
+            path, "not a calibration.yaml of format 1", "pass the workflow's calibration.yaml files"
+        )
+    return parse_calibration(doc, path)

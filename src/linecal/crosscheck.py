@@ -5,11 +5,15 @@
 
 Per session: paper minus mrcal for fx, u0 and the distortion displacement at
 the sensor end farther from u0, each also in units of the combined 1-sigma
-(both methods' sigmas in quadrature), and a verdict. A session whose
-estimates differ by more than LIMIT_SIGMA is flagged, with the likely cause
-named where the fit can tell: a projection-centre offset from the pan axis
-(which the paper assumes away), outliers, or a lens model too poor for the
-lens (residuals above the noise).
+(both methods' sigmas in quadrature), the fit's split-half cross-validation
+(odd against even stripes, when the fit ran one: its worst |diff| / sigma over
+the sensor and whether it is within 3 sigma), the recommended method and a
+verdict. A session whose estimates differ by more than LIMIT_SIGMA is flagged,
+with the likely cause named where the fit can tell: a projection-centre
+offset from the pan axis (which the paper assumes away), outliers, or a lens
+model too poor for the lens (residuals above the noise); one whose halves
+disagree says "halves disagree"; one where a method gave no result says which
+(the other's numbers alone, NaN for the differences).
 """
 
 from __future__ import annotations
@@ -23,7 +27,6 @@ import numpy as np
 
 from linecal import lensmodel, provenance, tables
 from linecal.calibration import Calibration, read_calibration
-from linecal.errors import LinecalError
 
 LOG = logging.getLogger(__name__)
 
@@ -34,9 +37,10 @@ COLUMNS = [
     "edge_u_px", "distortion_paper_px", "distortion_mrcal_px", "distortion_diff_px",
     "distortion_diff_sigma",
     "axis_offset_z_mm", "axis_offset_z_sigma_mm",
-    "verdict",
+    "cv_worst_sigma", "cv_ok", "recommended", "verdict",
 ]  # fmt: skip
 FORMATS = {c: "%.3f" for c in COLUMNS if c.endswith(("_px", "_sigma", "_mm"))}
+FORMATS["cv_worst_sigma"] = "%.2f"
 FORMATS.update({"fx_paper_px": "%.2f", "fx_mrcal_px": "%.2f", "edge_u_px": "%.1f"})
 LIMIT_SIGMA = 3.0
 
@@ -73,50 +77,110 @@ def likely_cause(m: dict) -> str:
     return "cause not identified by the fit"
 
 
+def cross_validation(m: dict | None) -> dict | None:
+    """The fit's split-half cross-validation block ({ok, worst_sigma, ...}), when it ran."""
+    cv = (m or {}).get("cross_validation")
+    return cv if isinstance(cv, dict) and "ok" in cv else None
+
+
 def crosscheck_row(cal: Calibration) -> dict:
-    """One row of crosscheck.csv: paper minus mrcal, in px and in combined sigmas."""
-    p, m = cal.paper, cal.mrcal
-    if not p or not m:
-        raise LinecalError(cal.path, "no paper or no mrcal block", "rerun the workflow for it")
-    band = m["distortion_band"]
-    u_band = np.asarray(band["u_px"])
-    # the sensor end farther from the principal point: where distortion is largest
-    k = 0 if abs(u_band[0] - m["u0_px"]) > abs(u_band[-1] - m["u0_px"]) else -1
-    u_edge = float(u_band[k])
-    d_paper = float(lensmodel.displacement_px(u_edge, p["fx_px"], p["u0_px"], p["k1"], p["k2"]))
-    d_mrcal = float(band["displacement_px"][k])
-    row = {
-        "lens": cal.lens,
-        "session": cal.session,
-        "path": cal.session_path,
-        "edge_u_px": u_edge,
-        "distortion_paper_px": d_paper,
-        "distortion_mrcal_px": d_mrcal,
-    }
-    sig = {
-        "fx": math.hypot(p.get("fx_sigma_px", 0.0), m["fx_sigma_px"]),
-        "u0": math.hypot(p.get("u0_sigma_px", 0.0), m["u0_sigma_px"]),
-        "distortion": math.hypot(paper_displacement_sigma(p, u_edge), band["sigma_px"][k]),
-    }
-    for q in ("fx", "u0"):
-        row[f"{q}_paper_px"], row[f"{q}_mrcal_px"] = p[f"{q}_px"], m[f"{q}_px"]
-        row[f"{q}_diff_px"] = p[f"{q}_px"] - m[f"{q}_px"]
-    row["distortion_diff_px"] = d_paper - d_mrcal
-    for q in ("fx", "u0", "distortion"):
-        row[f"{q}_diff_sigma"] = row[f"{q}_diff_px"] / sig[q] if sig[q] > 0 else math.nan
-    off = m.get("axis_offset_mm", {})
-    row["axis_offset_z_mm"] = off.get("z", math.nan)
-    row["axis_offset_z_sigma_mm"] = off.get("z_sigma", math.nan)
-    row["verdict"] = _verdict(cal, max(abs(row[f"{q}_diff_sigma"]) for q in sig))
+    """One row of crosscheck.csv: paper minus mrcal, in px and in combined sigmas (NaN
+    where a method gave no result), the fit's split-half cross-validation, a verdict."""
+    p, m = (cal.paper if cal.converged else None), cal.mrcal
+    row = {"lens": cal.lens, "session": cal.session, "path": cal.session_path}
+    row |= dict.fromkeys(COLUMNS[3:-4], math.nan)
+    if m is not None:
+        row |= _mrcal_side(m)
+    if p is not None:
+        if m is None:
+            row["edge_u_px"] = _far_end(cal, p)
+        row |= _paper_side(p, row["edge_u_px"])
+    if p is not None and m is not None:
+        row |= _differences(p, m, row)
+    row.pop("_distortion_mrcal_sigma_px", None)
+    cv = cross_validation(m)
+    row["cv_worst_sigma"] = cv.get("worst_sigma", math.nan) if cv else math.nan
+    row["cv_ok"] = bool(cv["ok"]) if cv else None
+    row["recommended"] = cal.recommended.get("method", "")
+    row["verdict"] = verdict(cal, row)
     return row
 
 
-def _verdict(cal: Calibration, worst_sigma: float) -> str:
+def _far_end(cal: Calibration, block: dict) -> float:
+    """The sensor end farther from the principal point: where distortion is largest."""
+    ends = (0.0, cal.pixels - 1.0)
+    return max(ends, key=lambda u: abs(u - block["u0_px"]))
+
+
+def _mrcal_side(m: dict) -> dict:
+    band = m["distortion_band"]
+    u_band = np.asarray(band["u_px"])
+    k = 0 if abs(u_band[0] - m["u0_px"]) > abs(u_band[-1] - m["u0_px"]) else -1
+    off = m.get("axis_offset_mm", {})
+    return {
+        "fx_mrcal_px": m["fx_px"],
+        "u0_mrcal_px": m["u0_px"],
+        "edge_u_px": float(u_band[k]),
+        "distortion_mrcal_px": float(band["displacement_px"][k]),
+        "_distortion_mrcal_sigma_px": float(band["sigma_px"][k]),
+        "axis_offset_z_mm": off.get("z", math.nan),
+        "axis_offset_z_sigma_mm": off.get("z_sigma", math.nan),
+    }
+
+
+def _paper_side(p: dict, u_edge: float) -> dict:
+    d = float(lensmodel.displacement_px(u_edge, p["fx_px"], p["u0_px"], p["k1"], p["k2"]))
+    return {"fx_paper_px": p["fx_px"], "u0_paper_px": p["u0_px"], "distortion_paper_px": d}
+
+
+def _differences(p: dict, m: dict, row: dict) -> dict:
+    u_edge = row["edge_u_px"]
+    sig = {
+        "fx": math.hypot(p.get("fx_sigma_px", 0.0), m["fx_sigma_px"]),
+        "u0": math.hypot(p.get("u0_sigma_px", 0.0), m["u0_sigma_px"]),
+        "distortion": math.hypot(
+            paper_displacement_sigma(p, u_edge), row["_distortion_mrcal_sigma_px"]
+        ),
+    }
+    out = {
+        "fx_diff_px": p["fx_px"] - m["fx_px"],
+        "u0_diff_px": p["u0_px"] - m["u0_px"],
+        "distortion_diff_px": row["distortion_paper_px"] - row["distortion_mrcal_px"],
+    }
+    for q in ("fx", "u0", "distortion"):
+        out[f"{q}_diff_sigma"] = out[f"{q}_diff_px"] / sig[q] if sig[q] > 0 else math.nan
+    return out
+
+
+def worst_sigma(row: dict) -> float:
+    """The largest |paper - mrcal| / sigma of a row (NaN when not both methods gave one)."""
+    values = [abs(row[f"{q}_diff_sigma"]) for q in ("fx", "u0", "distortion")]
+    finite_values = [v for v in values if math.isfinite(v)]
+    return max(finite_values) if finite_values else math.nan
+
+
+def differs(row: dict) -> bool:
+    """Whether the two methods disagree by more than LIMIT_SIGMA."""
+    return worst_sigma(row) > LIMIT_SIGMA
+
+
+def verdict(cal: Calibration, row: dict) -> str:
+    """One phrase per finding, worst first: halves disagree, a method without a result,
+    the methods' agreement."""
+    parts = []
+    if row["cv_ok"] is False:
+        parts.append(f"halves disagree ({row['cv_worst_sigma']:.1f} sigma)")
     if not cal.converged:
-        return "paper did not converge (outside Section 3.3's range): mrcal only"
-    if not worst_sigma > LIMIT_SIGMA:  # NaN sigmas count as agreement only if nothing else differs
-        return "agree"
-    return f"DIFFER ({worst_sigma:.1f} sigma): {likely_cause(cal.mrcal)}"
+        parts.append(f"paper gave no result ({cal.paper.get('message', '')}): mrcal only")
+    if cal.mrcal is None:
+        parts.append(f"generalised fit gave no result ({cal.mrcal_message}): paper only")
+    if cal.converged and cal.mrcal is not None:
+        w = worst_sigma(row)
+        # NaN sigmas count as agreement
+        parts.append(
+            f"DIFFER ({w:.1f} sigma): {likely_cause(cal.mrcal)}" if w > LIMIT_SIGMA else "agree"
+        )
+    return "; ".join(parts)
 
 
 def write_crosscheck(calibrations: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
@@ -124,17 +188,25 @@ def write_crosscheck(calibrations: Sequence[str | Path], out_dir: str | Path) ->
     rows = sorted(
         (crosscheck_row(read_calibration(c)) for c in calibrations), key=lambda r: r["path"]
     )
+    return tables.write_with_provenance(out_dir, [crosscheck_table(rows)], _record(calibrations))
+
+
+def _record(calibrations) -> dict:
+    return provenance.record("crosscheck", {"calibrations": list(calibrations)}, {})
+
+
+def crosscheck_table(rows: list[dict]) -> tables.Table:
+    """The crosscheck Table of `rows` (crosscheck_row), the flagged ones logged."""
     flagged = [r for r in rows if r["verdict"] != "agree"]
     for r in flagged:
         LOG.warning("%s: %s", r["path"], r["verdict"])
     LOG.info("%d sessions, %d flagged", len(rows), len(flagged))
-    table = tables.Table(
+    return tables.Table(
         "crosscheck",
-        f"Paper minus mrcal, in px and in combined sigmas (|diff| > {LIMIT_SIGMA:g} sigma flagged)",
+        f"Paper minus mrcal, in px and in combined sigmas (|diff| > {LIMIT_SIGMA:g} sigma "
+        "flagged); the fit's split halves (odd vs even stripes) in sigmas",
         COLUMNS,
         rows,
         FORMATS,
         [[r["path"]] for r in rows],
     )
-    prov = provenance.record("crosscheck", {"calibrations": list(calibrations)}, {})
-    return tables.write_with_provenance(out_dir, [table], prov)

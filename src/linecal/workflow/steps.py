@@ -1,10 +1,12 @@
 """The per-session stages of the workflow as functions of files: read, compute, write.
 
     simulate(cfg["simulation"], "06mm", 1, "data/synthetic/06mm/s01")
-    extract_edges(session_yaml, captures, turntable, "edges.vnl", "observations.vnl.gz")
-    solve_paper(session_yaml, "edges.vnl", "paper.yaml", cfg["paper_solver"], "subpixel")
-    fit_mrcal(session_yaml, "observations.vnl.gz", "mrcal.yaml", "camera.cameramodel",
-              "residuals.vnl.gz", paper_yaml="paper.yaml", settings=cfg["mrcal_fit"])
+    extract_edges(session_yaml, captures, turntable, "edges.vnl", "observations.vnl.gz",
+                  cfg["edges"], flat_png=None, dark_png=None)
+    solve_paper(session_yaml, "edges.vnl", "observations.vnl.gz", "paper.yaml",
+                cfg["paper_solver"], "subpixel")
+    fit_mrcal(session_yaml, "observations.vnl.gz", "mrcal.yaml", "residuals.vnl.gz",
+              settings=cfg["mrcal_fit"])
 
 Each is the whole work of the rule of the same name (scripts/<rule>.py calls it
 through linecal.workflow.stage.run_rule); the math is in linecal.simulate,
@@ -12,19 +14,24 @@ linecal.edges, linecal.paper and linecal.linefit. Every output carries its
 provenance and is written to a temporary name and renamed; bad input is a
 LinecalError (file, problem, fix). No Snakemake here: the functions take paths
 and plain config blocks.
+
+The two methods run side by side on the edges and neither needs the other:
+solve_paper always writes paper.yaml and fit_mrcal always writes mrcal.yaml,
+a method that cannot give a result saying so (`converged: false` and its
+`message`); the calibration rule (linecal.calibration) fails a session only
+when neither did.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
-import tempfile
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from linecal import config, edges, fileio, paper, provenance, session, vnlog
+from linecal import config, edges, fileio, paper, provenance, render, session, vnlog
 from linecal import simulate as simulator
 from linecal.errors import LinecalError
 
@@ -40,6 +47,9 @@ OBS_FORMATS = {
 }
 OBS_COLUMNS = ("row", "stripe", "edge", "pan_deg", "u_px")  # what the generalised fit reads
 RESIDUAL_FORMATS = {"pan_deg": "%.6f", "u_px": "%.4f", "residual_px": "%.5f"}
+# the failures of a method's math that leave the other method's result standing (a
+# bug elsewhere, a TypeError or KeyError, still stops the stage)
+METHOD_FAILURES = (LinecalError, ValueError, ArithmeticError)
 
 
 # ---------------------------------------------------------------- simulate -----
@@ -68,10 +78,31 @@ def simulate(simulation: dict, lens_key: str, index: int, out_dir: str | Path) -
 # ----------------------------------------------------------- extract_edges -----
 
 
+def flat_corrected(s: session.Session) -> np.ndarray:
+    """The captures to extract edges from: the PNG samples as read, or with flat.png
+    (and dark.png) present, (capture - dark) * gain in linear full scale (float64).
+
+    The hook of the flat-field correction: edges.extract_session makes PNG samples
+    linear itself (one stripe or one row at a time), so a corrected session is
+    handed over as one float image, filled one stripe at a time. Once the edge
+    stage takes a per-row correction, pass s.flat_field to it instead and drop
+    this copy (8 bytes per sample).
+    """
+    ff = s.flat_field
+    if ff is None:
+        return s.image
+    out = np.empty(s.image.shape, dtype=float)
+    for stripe in np.unique(s.stripe):
+        rows = np.flatnonzero(s.stripe == stripe)
+        out[rows] = ff.correct(render.to_linear(s.image[rows]))
+    return out
+
+
 def session_edges(s: session.Session, settings: dict | None = None, source=None, progress=None):
-    """(edges, observations) of a loaded session with the config's `edges` settings."""
+    """(edges, observations) of a loaded session with the config's `edges` settings,
+    flat-field corrected when the session has a flat (`flat_corrected`)."""
     return edges.extract_session(
-        s.image,  # PNG samples: made linear stripe by stripe
+        flat_corrected(s),
         s.stripe,
         s.pan_deg,
         s.reference_row,
@@ -84,14 +115,30 @@ def session_edges(s: session.Session, settings: dict | None = None, source=None,
 
 
 def extract_edges(
-    session_yaml, captures, turntable, edges_out, observations_out, settings: dict | None = None
+    session_yaml,
+    captures,
+    turntable,
+    edges_out,
+    observations_out,
+    settings: dict | None = None,
+    flat_png=None,
+    dark_png=None,
 ) -> None:
     """edges.vnl (one row per edge: u_i and theta_i of both variants) and
-    observations.vnl.gz (one row per edge per capture) of one session."""
-    s = session.load_session_files(session_yaml, captures, turntable)
+    observations.vnl.gz (one row per edge per capture) of one session.
+
+    flat_png / dark_png (the rule's inputs when the session has them; None: the
+    files beside the captures, if any) correct the captures first; their files
+    and FlatField.summary() are recorded in the provenance of both outputs.
+    """
+    s = session.load_session_files(
+        session_yaml, captures, turntable, flat_png=flat_png, dark_png=dark_png
+    )
     LOG.info(
         "%s: %d captures x %d px, %d stripes", s.directory, *s.image.shape, len(s.reference_row)
     )
+    if s.flat_field is not None:
+        LOG.info("flat-field correction: %s", s.flat_field.summary())
     edge_table, obs_table = session_edges(s, settings, str(captures), progress=LOG.info)
     ref = edge_table["in_reference"].astype(bool)
     crossed = ref & np.isfinite(edge_table["theta_deg"])
@@ -107,10 +154,12 @@ def extract_edges(
         f"image centre u_m = {s.u_m_px} px",
         "theta: pan at the u_m crossing minus the reference pan, degrees",
     ]
+    names = ("session_yaml", "captures", "turntable", "flat", "dark")
     prov = provenance.record(
         "extract_edges",
-        {"session_yaml": session_yaml, "captures": captures, "turntable": turntable},
+        dict(zip(names, s.input_files(), strict=False)),
         {"edges": dict(settings or {})},
+        extra={"flat_field": s.flat_field.summary()} if s.flat_field is not None else None,
     )
     edges_text = provenance.vnlog_text_with_provenance(
         vnlog.format_table(edge_table, EDGE_FORMATS, comments), prov
@@ -125,77 +174,170 @@ def extract_edges(
 # ------------------------------------------------------------- solve_paper -----
 
 
-def solve_paper(
-    session_yaml, edges_vnl, out, solver: dict | None = None, edges_variant: str = "subpixel"
-) -> None:
-    """paper.yaml: the paper's solver (eqs. 5-11, 16; Sections 2.2-2.4) on the reference
-    edges of every stripe, its iteration history, sigmas and Section 3.3's check.
+def position_noise_px(obs: dict[str, np.ndarray]) -> float:
+    """1-sigma of one edge position (px), from the tracks themselves: the third
+    differences of u over four consecutive captures of a track (a smooth motion
+    leaves ~0 there), robustly (MAD), over sqrt(20). It includes the per-capture
+    pan jitter (a few thousandths of a pixel per 1e-4 deg), so it errs high. NaN
+    when no track has four consecutive captures."""
+    key = np.lexsort((obs["row"], obs["edge"], obs["stripe"]))
+    row, u = obs["row"][key], obs["u_px"][key]
+    track = obs["stripe"][key] * (int(obs["edge"].max()) + 1) + obs["edge"][key]
+    consecutive = (np.diff(row) == 1) & (np.diff(track) == 0)
+    run = consecutive[:-2] & consecutive[1:-1] & consecutive[2:]
+    d3 = (u[3:] - 3 * u[2:-1] + 3 * u[1:-2] - u[:-3])[run]
+    if d3.size == 0:
+        return math.nan
+    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / math.sqrt(20.0))
 
-    A solve that does not converge is an error (the paper: the data are wrong,
-    recapture), except outside Section 3.3's range, where it is kept with
-    converged: false; a session outside that range is marked applicability.ok: false.
+
+@dataclass
+class PaperEdges:
+    """The edges the paper's solver uses and their error model (paper.edge_errors)."""
+
+    u_px: np.ndarray
+    theta_rad: np.ndarray
+    sigmas: dict  # u_sigma_px, theta_sigma_rad, stripe, reference_sigma_rad (or empty)
+    note: str  # how the edges are weighted, for the log and paper.yaml
+
+
+def paper_edges(edges_vnl, observations_vnl, meta: dict, variant: str) -> PaperEdges:
+    """u_i, theta_i of the reference edges (`variant`) and, when edges.vnl carries
+    theta_sigma_deg (linecal's crossings), their weights: theta's sigma, the
+    positions' noise (`position_noise_px`) and, with turntable.accuracy_deg
+    stated, the reference pan's error common to every theta_i of a stripe."""
+    u_col, theta_col = edges.EDGE_VARIANTS[variant]
+    columns = vnlog.read(edges_vnl)[0]
+    weighted = variant == "subpixel" and "theta_sigma_deg" in columns
+    wanted = ("in_reference", "stripe", u_col, theta_col)
+    table = vnlog.read_numeric(edges_vnl, wanted + (("theta_sigma_deg",) if weighted else ()))
+    use = edges.solver_edges(table, variant)
+    u_px, theta_rad = table[u_col][use], np.radians(table[theta_col][use])
+    if not weighted:
+        why = "the paper's variant" if variant == "pixel" else "edges.vnl has no theta_sigma_deg"
+        return PaperEdges(u_px, theta_rad, {}, f"unweighted ({why})")
+    theta_sigma = np.radians(table["theta_sigma_deg"][use])
+    noise = position_noise_px(read_observations(observations_vnl))
+    if not (np.all(np.isfinite(theta_sigma) & (theta_sigma > 0)) and noise > 0):
+        return PaperEdges(u_px, theta_rad, {}, "unweighted (a crossing or the noise has no sigma)")
+    sigmas = {"u_sigma_px": noise, "theta_sigma_rad": theta_sigma}
+    note = f"weighted: theta_sigma_deg per edge, u_sigma_px {noise:.4f} (the tracks' noise)"
+    accuracy = meta["turntable"].get("accuracy_deg")
+    if accuracy:
+        sigmas |= {"stripe": table["stripe"][use], "reference_sigma_rad": math.radians(accuracy)}
+        note += f", reference pan error {accuracy:g} deg per stripe (turntable.accuracy_deg)"
+    return PaperEdges(u_px, theta_rad, sigmas, note)
+
+
+def solve_paper(
+    session_yaml,
+    edges_vnl,
+    observations_vnl,
+    out,
+    solver: dict | None = None,
+    edges_variant: str = "subpixel",
+) -> None:
+    """paper.yaml: the least-squares solution of the paper's model (eqs. 5, 15; linecal.paper)
+    on the reference edges of every stripe, its Section 2.2/2.4 rounds, sigmas, the paper's
+    stop rule and Section 3.3's check.
+
+    Always written: a solve without a result (too few crossings, edges that do not
+    determine the four unknowns, eq. 8 / eq. 11 without an answer) has converged:
+    false and its message; Section 3.3's check then uses the nominal focal length.
+    A bad paper_solver setting is an error (nothing written).
     """
     meta = session.read_session_meta(session_yaml)
-    u_col, theta_col = edges.EDGE_VARIANTS[edges_variant]
-    table = vnlog.read_numeric(edges_vnl, ("in_reference", u_col, theta_col))
-    use = edges.solver_edges(table, edges_variant)
-    u_px, theta_rad = table[u_col][use], np.radians(table[theta_col][use])
-    u_m = float(meta["sensor"]["image_center_px"])
-    LOG.info("%d edges (%s variant), u_m = %.2f px", int(use.sum()), edges_variant, u_m)
     settings = config.settings(paper.PaperSettings, solver, "paper_solver")
-    sol = paper.solve_paper(u_px, theta_rad, u_m, settings)
-    for r in sol.joint_history:
-        LOG.info(
-            "Section 2.4 round %d: fx %.3f u0 %.3f k1 %.5f k2 %.5f",
-            *(r.iteration, r.fx_px, r.u0_px, r.k1, r.k2),
-        )
-    appl = paper.applicability(
-        sol.fx_px, sol.u0_px, int(meta["sensor"]["pixels"]), float(meta["turntable"]["step_deg"])
+    sensor = meta["sensor"]
+    u_m = float(sensor["image_center_px"])
+    pe = paper_edges(edges_vnl, observations_vnl, meta, edges_variant)
+    LOG.info("%d edges (%s variant), u_m = %.2f px, %s", pe.u_px.size, edges_variant, u_m, pe.note)
+    try:
+        block = paper.solve_paper(pe.u_px, pe.theta_rad, u_m, settings, **pe.sigmas).to_dict()
+    except METHOD_FAILURES as e:
+        block = unsolved_paper_block(e, pe.u_px.size, settings)
+    block |= {"edges_variant": edges_variant, "weights": pe.note}
+    _log_paper(block)
+    solved = block["converged"]
+    fx_px = (
+        block["fx_px"]
+        if solved
+        else meta["nominal_focal_length_mm"] * 1e3 / sensor["pixel_pitch_um"]
     )
-    _judge_paper(sol, appl, edges_vnl)
-    unc = paper.paper_uncertainty(u_px, theta_rad, u_m, sol)
-    block = {**sol.to_dict(), "edges_variant": edges_variant}
-    block.update({k: unc[k] for k in ("fx_sigma_px", "u0_sigma_px", "k1_sigma", "k2_sigma")})
-    block["covariance_fx_u0_k1_k2"] = unc["covariance"]
+    appl = paper.applicability(
+        fx_px,
+        block["u0_px"] if solved else u_m,
+        int(sensor["pixels"]),
+        float(meta["turntable"]["step_deg"]),
+    )
+    appl["fx_from"] = "paper" if solved else "nominal focal length"
+    _warn_applicability(appl)
     prov = provenance.record(
         "solve_paper",
-        {"session_yaml": session_yaml, "edges": edges_vnl},
+        {"session_yaml": session_yaml, "edges": edges_vnl}
+        | ({"observations": observations_vnl} if pe.sigmas else {}),
         {"paper_solver": dict(solver or {}), "paper_edges": edges_variant},
     )
     provenance.write_yaml_with_provenance(
         out,
         {"paper": block, "applicability": appl},
         prov,
-        header=f"the paper's solver on {edges_vnl}",
+        header=f"the paper's model solved on {edges_vnl}",
     )
+
+
+def unsolved_paper_block(error: Exception, n_edges: int, settings: paper.PaperSettings) -> dict:
+    """The paper block of a solve that raised on valid edges (eq. 8 / eq. 11 without an
+    answer in round 0): no values, the error as the message."""
+    message = f"{error.problem}; {error.fix}" if isinstance(error, LinecalError) else f"{error}"
+    nan = math.nan
+    return {
+        **dict.fromkeys(("fx_px", "u0_px", "k1", "k2", "tan_theta0"), nan),
+        "converged": False,
+        "iterations": 0,
+        "message": message,
+        "n_edges": int(n_edges),
+        "stop_rule": {"met": False, "round": None, "rounds_run": 0, "failure": message},
+        "history": {"distortion_step": settings.distortion_step, "intrinsics": [], "joint": []},
+    }
+
+
+def _log_paper(block: dict) -> None:
+    for r in block["history"]["joint"]:
+        LOG.info(
+            "Section 2.4 round %d: fx %.3f u0 %.3f k1 %.5f k2 %.5f",
+            *(r["iteration"], r["fx_px"], r["u0_px"], r["k1"], r["k2"]),
+        )
+    rule = block["stop_rule"]
     LOG.info(
-        "fx %.2f px, u0 %.2f px, k1 %.5f, k2 %.5f after %d rounds",
-        *(sol.fx_px, sol.u0_px, sol.k1, sol.k2, sol.iterations),
+        "the paper's stop rule (reported, not decisive): %s after %d rounds%s",
+        f"met at round {rule['round']}" if rule["met"] else "not met",
+        rule["rounds_run"],
+        f" ({rule['failure']})" if rule.get("failure") else "",
+    )
+    if not block["converged"]:
+        LOG.warning(
+            "the paper's model has no least-squares solution here: %s; paper.yaml says "
+            "converged: false (Tables 1-5 leave the session out; the generalised fit still runs)",
+            block["message"],
+        )
+        return
+    LOG.info(
+        "least squares: fx %.3f +- %.3f px, u0 %.3f +- %.3f px, k1 %.5f, k2 %.5f "
+        "(%d Gauss-Newton iterations)",
+        *(block["fx_px"], block["fx_sigma_px"], block["u0_px"], block["u0_sigma_px"]),
+        *(block["k1"], block["k2"], block["iterations"]),
     )
 
 
-def _judge_paper(sol, appl: dict, edges_vnl) -> None:
-    """The paper's rule on a solve that did not converge, and Section 3.3's warning."""
-    if not sol.converged and appl["ok"]:
-        raise LinecalError(
-            edges_vnl,
-            f"the paper's solver did not converge ({sol.message})",
-            "recapture the session (the paper, Section 2.2: a solve that does not "
-            "converge means the data are wrong)",
-        )
-    if not sol.converged:
-        # outside Section 3.3's range the method makes no claim: not converging there
-        # says so, it does not say the data are wrong; the generalised fit still runs
-        LOG.warning(
-            "the paper's solver did not converge, as Section 3.3 warns for a lens outside "
-            "its range; its block is kept with converged: false and left out of Tables 1-5"
-        )
+def _warn_applicability(appl: dict) -> None:
     if not appl["ok"]:
         LOG.warning(
             "outside the paper's stated range (Section 3.3): beta %.5f deg <= alpha "
-            "%.5f deg; results are marked applicability.ok: false",
+            "%.5f deg (fx from the %s); results are marked applicability.ok: false",
             appl["beta_deg"],
             appl["alpha_deg"],
+            appl["fx_from"],
         )
 
 
@@ -209,76 +351,53 @@ def read_observations(path) -> dict[str, np.ndarray]:
     for c in ("row", "stripe", "edge"):
         ok &= np.isfinite(table[c])
     if not ok.any():
-        raise LinecalError(path, "no observation has a finite u_px", "rerun the edge stage")
+        raise LinecalError(
+            path,
+            "no observation has a finite u_px: the edge stage tracked no edge",
+            "check the captures (contrast, focus, exposure) with linecal-check and rerun",
+        )
     obs = {c: table[c][ok] for c in OBS_COLUMNS}
     for c in ("row", "stripe", "edge"):
         obs[c] = obs[c].astype(np.int64)
     return obs
 
 
-def read_initial(paper_yaml) -> dict | None:
-    """fx_px, u0_px, k1, k2 of the paper's solution (paper.yaml, `paper:` block)."""
-    if not paper_yaml:
-        return None
-    block = session.read_yaml_mapping(paper_yaml, "paper.yaml").get("paper")
-    if not isinstance(block, dict) or not {"fx_px", "u0_px"} <= set(block):
-        raise LinecalError(
-            paper_yaml,
-            "no paper: block with fx_px and u0_px",
-            "pass the paper.yaml of the solve_paper rule, or none",
-        )
-    return {k: block.get(k) for k in ("fx_px", "u0_px", "k1", "k2")}
-
-
-def write_cameramodel_atomic(model, path, note: str) -> None:
-    """mrcal writes to a path: write a temporary .cameramodel beside `path`, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".cameramodel", dir=path.parent)
-    os.close(fd)
-    try:
-        model.write(tmp, note=note)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def fit_mrcal(
-    session_yaml,
-    observations_vnl,
-    out_yaml,
-    out_model,
-    out_residuals,
-    paper_yaml=None,
-    settings: dict | None = None,
+    session_yaml, observations_vnl, out_yaml, out_residuals, settings: dict | None = None
 ):
-    """mrcal.yaml, camera.cameramodel and residuals.vnl(.gz) of the generalised fit
-    (linecal.linefit) of every observation, started from the paper's solution.
+    """mrcal.yaml and residuals.vnl(.gz) of the generalised fit (linecal.linefit) of every
+    observation, started from the nominal focal length (the paper's solve is not needed).
 
     mrcal.yaml's `mrcal:` block: intrinsics, sigmas, axis offset, turntable
-    terms, distortion band, rejected observations; the cameramodel has
-    imagersize (pixels, 1) and rt_cam_ref zero, its provenance in a sidecar
-    (mrcal keeps no extra keys); residuals: one row per observation. Returns
-    the linefit.LineFit.
+    terms, distortion band, rejected observations (and the fit's split-half
+    cross-validation when it runs one); residuals: one row per observation.
+    A fit that cannot give a result writes `mrcal: {lensmodel, converged: false,
+    message}` and residuals without rows. A bad mrcal_fit setting is an error.
+    Returns the linefit.LineFit, or None.
     """
     from linecal import linefit  # imports mrcal: only where the fit runs
 
     meta = session.read_session_meta(session_yaml)
-    obs = read_observations(observations_vnl)
     fs = config.settings(linefit.FitSettings, settings, "mrcal_fit")
-    initial = read_initial(paper_yaml)
     name = f"{meta['lens']}/{meta['session']}"
-    LOG.info(
-        "%s: %d observations, %s, initial intrinsics from %s",
-        *(name, obs["u_px"].size, fs.lensmodel, paper_yaml or "the nominal focal length"),
-    )
-    fit = linefit.fit_session(obs, meta, fs, initial, progress=LOG.info)
-    block = fit.to_dict()
-    _log_fit(fit, block)
+    fit, obs = None, None
+    try:
+        obs = read_observations(observations_vnl)
+        LOG.info(
+            "%s: %d observations, %s, from the nominal focal length",
+            name,
+            obs["u_px"].size,
+            fs.lensmodel,
+        )
+        fit = linefit.fit_session(obs, meta, fs, None, progress=LOG.info)
+        block = fit.to_dict()
+        _log_fit(fit, block)
+    except METHOD_FAILURES as e:
+        LOG.warning(
+            "the generalised fit gave no result: %s", e, exc_info=not isinstance(e, LinecalError)
+        )
+        block = failed_fit_block(e, fs.lensmodel)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
-    inputs |= {"paper": paper_yaml} if paper_yaml else {}
     prov = provenance.record("fit_mrcal", inputs, {"mrcal_fit": dict(settings or {})})
     listed = ", ".join(map(str, inputs.values()))
     provenance.write_yaml_with_provenance(
@@ -287,11 +406,25 @@ def fit_mrcal(
         prov,
         header=f"linecal generalised line-projection fit of {name}\ninputs: {listed}",
     )
-    note = _cameramodel_note(fit, block, meta, name, Path(session_yaml).parent, listed)
-    write_cameramodel_atomic(linefit.cameramodel(fit, meta["sensor"]["pixels"]), out_model, note)
-    provenance.write_sidecar(out_model, prov)
     _write_residuals(out_residuals, obs, fit, name, prov)
     return fit
+
+
+def failed_fit_block(error: Exception, lensmodel: str) -> dict:
+    """The mrcal block of a fit that gave no result: the error as the message (and its fix)."""
+    if isinstance(error, LinecalError):
+        return {
+            "lensmodel": lensmodel,
+            "converged": False,
+            "message": error.problem,
+            "fix": error.fix,
+        }
+    return {
+        "lensmodel": lensmodel,
+        "converged": False,
+        "message": f"the fit failed ({type(error).__name__}: {error})",
+        "fix": "report it with the session (the log has the traceback)",
+    }
 
 
 def _log_fit(fit, block: dict) -> None:
@@ -311,29 +444,31 @@ def _log_fit(fit, block: dict) -> None:
         block["n_rejected"],
         fit.runtime_s,
     )
+    cv = block.get("cross_validation")
+    if isinstance(cv, dict):
+        LOG.info(
+            "split halves %s: worst %.2f sigma over the sensor",
+            "agree" if cv.get("ok") else "DISAGREE",
+            cv.get("worst_sigma", math.nan),
+        )
 
 
-def _cameramodel_note(fit, block: dict, meta: dict, name: str, directory: Path, inputs) -> str:
-    return (
-        f"linecal fit_mrcal: session {name} ({directory})\n"
-        f"inputs: {inputs}\n"
-        "method: generalised line-projection fit (linecal.linefit): every edge observation, "
-        f"{fit.lensmodel}, axis offset and turntable terms, per-capture pan errors; "
-        f"fx {fit.fx_px:.3f} +- {block['fx_sigma_px']:.3f} px, "
-        f"u0 {fit.u0_px:.3f} +- {block['u0_sigma_px']:.3f} px, rms {fit.rms_px:.4f} px\n"
-        f"a line camera: imagersize ({meta['sensor']['pixels']}, 1), only q[0] is meaningful"
-    )
-
-
-def _write_residuals(path, obs: dict, fit, name: str, prov: dict) -> None:
-    table = {
-        **{c: obs[c] for c in OBS_COLUMNS},
-        "residual_px": fit.residual_px,
-        "rejected": fit.rejected_mask.astype(np.int64),
-    }
+def _write_residuals(path, obs: dict | None, fit, name: str, prov: dict) -> None:
+    """residuals.vnl.gz: one row per observation; without a fit, the columns alone."""
+    columns = (*OBS_COLUMNS, "residual_px", "rejected")
+    if fit is None:
+        table = {c: np.zeros(0) for c in columns}
+    else:
+        table = {
+            **{c: obs[c] for c in OBS_COLUMNS},
+            "residual_px": fit.residual_px,
+            "rejected": fit.rejected_mask.astype(np.int64),
+        }
     comments = [
         f"linecal fit_mrcal residuals of {name}",
-        "residual_px = u_px - the fitted model's u; rejected = 1: not used in the fit",
+        "residual_px = u_px - the fitted model's u; rejected = 1: not used in the fit"
+        if fit is not None
+        else "the fit gave no result (mrcal.yaml says why): no rows",
     ]
     text = provenance.vnlog_text_with_provenance(
         vnlog.format_table(table, RESIDUAL_FORMATS, comments), prov

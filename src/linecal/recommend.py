@@ -1,0 +1,150 @@
+"""The answer of record of a session: which method's result a reader should use, and why.
+
+    rec = recommend(parse_calibration(doc, path))   # a Calibration without `recommended`
+    rec.method, rec.reason, rec.flags               # "mrcal" | "paper" | "none"
+    rec.to_dict()                                   # calibration.yaml's `recommended:` block
+
+The rule (issue 11.5):
+- mrcal, the generalised fit, when it converged and its split-half
+  cross-validation (odd against even stripes, when it ran) is within 3 sigma:
+  it models the projection-centre offset and the pan errors the paper's method
+  assumes away;
+- else the paper's method, when it converged within Section 3.3's range
+  (beta > alpha);
+- else none: a result exists but no method is trustworthy (the blocks stay in
+  calibration.yaml, the reason says what is wrong).
+`flags` lists everything a reader must see whatever the choice: a method
+without a result, a lens outside Section 3.3's range, the methods differing
+(linecal.crosscheck, > 3 sigma), the split halves disagreeing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from linecal import crosscheck
+from linecal.calibration import Calibration
+
+VALUE_KEYS = ("fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px")
+DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "k5", "k6")
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """The recommended method, its values (a copy of its block's) and what to look at."""
+
+    method: str  # mrcal | paper | none
+    reason: str
+    values: dict  # lensmodel, fx_px, fx_sigma_px, u0_px, u0_sigma_px, k1, k2, k1_sigma, ...
+    flags: list[str] = field(default_factory=list)
+    model_lensmodel: str = "LENSMODEL_OPENCV4"  # camera.cameramodel's
+    model_intrinsics: tuple[float, ...] = ()
+    model_note: str = ""
+
+    def to_dict(self) -> dict:
+        return {"method": self.method, "reason": self.reason, **self.values, "flags": self.flags}
+
+
+def _copy(block: dict, lensmodel: str) -> dict:
+    """The block's values and 1-sigma, in the recommended block's order (k1.. as present)."""
+    out = {"lensmodel": lensmodel, **{k: block.get(k) for k in VALUE_KEYS}}
+    for k in DISTORTION_KEYS:
+        if k in block:
+            out[k] = block[k]
+    for k in DISTORTION_KEYS:
+        if k in block:
+            out[f"{k}_sigma"] = block.get(f"{k}_sigma")
+    return out
+
+
+def paper_intrinsics(p: dict) -> tuple[float, ...]:
+    """The paper's fx, u0, k1, k2 as LENSMODEL_OPENCV4 intrinsics (fy = fx, cy = 0, p = 0)."""
+    return (p["fx_px"], p["fx_px"], p["u0_px"], 0.0, p["k1"], p["k2"], 0.0, 0.0)
+
+
+def _flags(cal: Calibration, row: dict) -> list[str]:
+    flags = []
+    if not cal.converged:
+        flags.append(f"the paper's method gave no result: {cal.paper.get('message', '')}")
+    if cal.mrcal is None:
+        flags.append(f"the generalised fit gave no result: {cal.mrcal_message}")
+    appl = cal.applicability
+    if appl and appl.get("ok") is False:
+        flags.append(
+            f"outside Section 3.3's range: beta {appl['beta_deg']:.5f} deg <= alpha "
+            f"{appl['alpha_deg']:.5f} deg (the paper's method makes no claim there)"
+        )
+    if crosscheck.differs(row):
+        flags.append(
+            f"the two methods differ by {crosscheck.worst_sigma(row):.1f} sigma: "
+            f"{crosscheck.likely_cause(cal.mrcal)}"
+        )
+    if row["cv_ok"] is False:
+        flags.append(
+            f"split halves disagree by {row['cv_worst_sigma']:.1f} sigma (odd against even "
+            "stripes): the fit may sit in a wrong minimum"
+        )
+    return flags
+
+
+def _fit_state(cal: Calibration, row: dict) -> tuple[bool, str]:
+    """(whether the generalised fit is the answer, what is said of it)."""
+    if cal.mrcal is None:
+        return False, f"the generalised fit gave no result ({cal.mrcal_message})"
+    if row["cv_ok"] is False:
+        return (
+            False,
+            f"the generalised fit's split halves disagree by {row['cv_worst_sigma']:.1f} sigma",
+        )
+    cv = (
+        f", its split halves agree within {row['cv_worst_sigma']:.1f} sigma" if row["cv_ok"] else ""
+    )
+    return True, f"the generalised fit converged{cv}"
+
+
+def _agreement(row: dict) -> str:
+    w = crosscheck.worst_sigma(row)
+    if not math.isfinite(w):
+        return ""
+    return (
+        f"; the paper's method differs by {w:.1f} sigma"
+        if w > crosscheck.LIMIT_SIGMA
+        else f"; the paper's method agrees within {w:.1f} sigma"
+    )
+
+
+def recommend(cal: Calibration) -> Recommendation:
+    """The answer of record of one session (module docstring)."""
+    row = crosscheck.crosscheck_row(cal)
+    flags = _flags(cal, row)
+    fit_ok, fit_said = _fit_state(cal, row)
+    in_range = cal.applicability.get("ok") is not False
+    m = cal.mrcal
+    if fit_ok:
+        reason = f"{fit_said}{_agreement(row)}"
+        values = _copy(m, m["lensmodel"])
+        model = (m["lensmodel"], tuple(m["intrinsics"]))
+        return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
+    model_of = {"paper": ("LENSMODEL_OPENCV4", paper_intrinsics(cal.paper))}
+    if cal.converged and in_range:
+        reason = f"{fit_said}; the paper's method converged within Section 3.3's range"
+        values = _copy(cal.paper, "LENSMODEL_OPENCV4")
+        return Recommendation(
+            "paper", reason, values, flags, *model_of["paper"], f"paper: {reason}"
+        )
+    paper_said = (
+        "the paper's method converged outside Section 3.3's range"
+        if cal.converged
+        else "the paper's method gave no result"
+    )
+    reason = f"no method is trustworthy: {fit_said}; {paper_said}"
+    values = {"lensmodel": None, **dict.fromkeys(VALUE_KEYS), "k1": None, "k2": None}
+    values |= {"k1_sigma": None, "k2_sigma": None}
+    # camera.cameramodel must exist: the fit's values if it has any, else the paper's
+    if m is not None:
+        lens, intr, whose = m["lensmodel"], tuple(m["intrinsics"]), "the generalised fit's"
+    else:
+        lens, intr, whose = *model_of["paper"], "the paper's"
+    note = f"NOT RECOMMENDED ({reason}); {whose} values"
+    return Recommendation("none", reason, values, flags, lens, intr, note)
