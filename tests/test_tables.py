@@ -12,6 +12,12 @@ Proves:
   session's histories, accuracy_vs_truth equals hand-computed differences;
 - bad input (a malformed CSV, a broken calibration.yaml, mixed sensors, one
   session per lens) is a LinecalError naming the file, and nothing is written;
+- a session whose paper solve has no result is left out of Tables 1-5 and
+  named below Table 1, a lens left with one session or none is named below
+  Tables 4-5 with why; no result at all gives empty tables, not an error;
+- Tables 2-3 come from a stable choice (the config's session, else the first
+  built-in one whose solve converged, even when a session of one's own sorts
+  first), named in the title and in a note;
 - output is deterministic.
 """
 
@@ -338,3 +344,66 @@ def test_bad_calibration_names_the_file_and_writes_nothing(tmp_path, change, mat
         tables.write_workflow_tables(out, paths)
     assert str(paths[3]) in str(e.value)  # mixed sensors: both files are named
     assert not out.exists()
+
+
+def unsolved(doc):
+    """The calibration.yaml of `doc`'s session with a paper solve that has no result."""
+    doc = yaml.safe_load(yaml.safe_dump(doc))
+    nan = float("nan")
+    doc["paper"].update(fx_px=nan, u0_px=nan, k1=nan, k2=nan, tan_theta0=nan, converged=False)
+    doc["paper"]["message"] = "only 3 edges with a crossing"
+    doc["paper"]["history"] = {"intrinsics": [], "joint": []}
+    return doc
+
+
+def test_sessions_and_lenses_left_out_are_named(tmp_path):
+    docs = [d for d in DOCS if d["session_path"] != "synthetic/16mm/s02"]
+    docs.append(unsolved(next(d for d in DOCS if d["session_path"] == "synthetic/16mm/s02")))
+    lone = calibration("real/35mm/s01", "35mm", "s01", 35.0, 10937.0, 690.0, 0.03, 0.0, 0.01)
+    docs += [lone, unsolved(calibration("real/25mm/s01", "25mm", "s01", 25.0, 1, 1, 0, 0, 0))]
+    out = tmp_path / "tables"
+    tables.write_workflow_tables(out, write_calibrations(tmp_path, docs))
+    t1 = read_csv(out / "table1.csv")
+    assert [r["session"] for r in t1 if r["lens"] == "16mm"] == ["s01"]
+    md1 = (out / "table1.md").read_text()
+    assert "Left out: synthetic/16mm/s02: the paper's method gave no result (only 3 edges" in md1
+    assert [r["lens"] for r in read_csv(out / "table4.csv")] == ["6mm"]
+    for name in ("table4", "table5"):
+        md = (out / f"{name}.md").read_text()
+        assert "Left out: 16mm: one session only" in md
+        assert "Left out: 35mm: one session only" in md
+        assert "Left out: 25mm: no session's paper solve converged" in md
+
+
+def test_no_paper_result_at_all_gives_empty_tables(tmp_path):
+    out = tmp_path / "tables"
+    tables.write_workflow_tables(out, write_calibrations(tmp_path, [unsolved(d) for d in DOCS]))
+    for name in ("table1", "table2", "table3", "table4", "table5"):
+        assert read_csv(out / f"{name}.csv") == [], name
+    assert "no session's paper solve converged" in (out / "table2.md").read_text()
+    tables.write_workflow_tables(tmp_path / "none", [])  # e.g. after every session failed
+    assert read_csv(tmp_path / "none" / "table1.csv") == []
+
+
+def test_tables_2_3_prefer_the_built_in_sessions(tmp_path):
+    own = calibration("lab/06mm/a", "6mm", "a", 6.0, 1650.0, 800.0, -0.1, 0.25, -0.05)
+    paths = write_calibrations(tmp_path, [*DOCS, own])
+    out = tmp_path / "tables"
+    tables.write_workflow_tables(out, paths, builtin="synthetic")
+    md = (out / "table2.md").read_text()
+    assert md.startswith(
+        "### Table 2. Section 2.2 iterations (no distortion), session synthetic/06mm/s01"
+    )
+    assert "the first built-in session (synthetic/) whose paper solve converged" in md
+    # without a built-in folder: the first in sorted order (lab/ before synthetic/)
+    tables.write_workflow_tables(out, paths)
+    assert "session lab/06mm/a" in (out / "table3.md").read_text()
+    # the config's choice, unless its solve has no result
+    tables.write_workflow_tables(out, paths, "synthetic/16mm/s01", builtin="synthetic")
+    assert "chosen by config iteration_tables_session" in (out / "table2.md").read_text()
+    docs = [unsolved(DOCS[2]) if d is DOCS[2] else d for d in DOCS]
+    paths = write_calibrations(tmp_path / "b", docs)
+    tables.write_workflow_tables(out, paths, "synthetic/16mm/s01", builtin="synthetic")
+    md = (out / "table2.md").read_text()
+    assert "session synthetic/06mm/s01" in md.splitlines()[0]
+    assert "names synthetic/16mm/s01, whose paper solve did not converge" in md

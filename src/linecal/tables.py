@@ -3,14 +3,17 @@
     rsd_pct([1654.0, 1654.1, ...])                  # eq. 17, percent, sign of the mean kept
     t4 = table4(rows)               # rows: dicts with lens, session, fx_px, u0_px, k1, k2
     t5 = table5(rows, {"6mm": (3.2, 1436), ...})    # lens: (pixel_pitch_um, pixels)
-    tables = workflow_tables(calibration_yamls, "synthetic/06mm/s01", truths)  # [Table, ...]
+    tables = workflow_tables(calibration_yamls, None, truths, builtin="synthetic")  # [Table, ...]
     write_workflow_tables("results/tables", calibration_yamls, truths=..., failures=...)
     write_table1_tables("out", "reference/zhou2017_table1.csv", 3.2, 1436)  # Tables 4-5
 
-Table 1 rows are sorted by nominal focal length, lens, session; Tables 2 and 3
-are the iteration histories (Sections 2.2 and 2.4) of one session (the first
-session_path in sorted order unless chosen); Tables 4 and 5 group the
-sessions by lens (pitch and pixel count from each file's `sensor` block).
+Table 1 rows are sorted by nominal focal length, lens, session, and hold the
+sessions whose paper solve converged (the others are named below the table);
+Tables 2 and 3 are the iteration histories (Sections 2.2 and 2.4) of one
+session, chosen stably (`choose_iteration_session`: the config's, else the
+first built-in one) and named in the title; Tables 4 and 5 group the sessions
+by lens (pitch and pixel count from each file's `sensor` block) and name the
+lenses they leave out, and why.
 
 A table is a list of row dicts plus a column order. CSV keeps ~10 significant
 digits (`%.10g`); Markdown rounds for reading (`formats`, per column). Output
@@ -236,8 +239,9 @@ def format_markdown(
     columns: Sequence[str],
     rows: Sequence[Mapping],
     formats: Mapping[str, str] | None = None,
+    notes: Sequence[str] = (),
 ) -> str:
-    """A Markdown pipe table under a `### title` line.
+    """A Markdown pipe table under a `### title` line, `notes` below it (one paragraph each).
 
     `formats[col]` is a %-format ("%.2f") or "sigN" (N significant digits);
     other floats get %.6g. Numeric columns are right-aligned.
@@ -259,6 +263,8 @@ def format_markdown(
         "|" + "|".join("---:" if n else "---" for n in numeric) + "|",
     ]
     lines += ["| " + " | ".join(r) + " |" for r in cells]
+    for note in notes:
+        lines += ["", note]
     return "\n".join(lines) + "\n"
 
 
@@ -272,12 +278,11 @@ class Table:
     rows: list[dict]
     formats: dict[str, str] = field(default_factory=dict)
     sources: list[list[str]] = field(default_factory=list)  # per row: the sessions that fed it
+    notes: list[str] = field(default_factory=list)  # below the Markdown table: what is left out
 
     def texts(self) -> dict[str, str]:
-        return {
-            f"{self.name}.csv": format_csv(self.columns, self.rows),
-            f"{self.name}.md": format_markdown(self.title, self.columns, self.rows, self.formats),
-        }
+        md = format_markdown(self.title, self.columns, self.rows, self.formats, self.notes)
+        return {f"{self.name}.csv": format_csv(self.columns, self.rows), f"{self.name}.md": md}
 
 
 def write_csv(path: str | Path, columns: Sequence[str], rows: Sequence[Mapping]) -> None:
@@ -350,25 +355,33 @@ def read_table1_csv(path: str | Path) -> list[dict]:
     return rows
 
 
-def paper_tables(rows: list[dict], sensors: dict, where=None) -> list[Table]:
-    """Tables 4 and 5 over the lenses with at least two sessions (eq. 17 needs two)."""
+def paper_tables(
+    rows: list[dict], sensors: dict, where=None, left_out: Mapping[str, str] | None = None
+) -> list[Table]:
+    """Tables 4 and 5 over the lenses with at least two sessions (eq. 17 needs two).
+
+    Their Markdown names every lens left out and why: one session only, or
+    `left_out` (lens: reason, e.g. no session's paper solve converged)."""
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["lens"]] = counts.get(r["lens"], 0) + 1
-    single = [lens for lens, n in counts.items() if n < 2]
-    if single:
-        LOG.warning(
-            "Tables 4-5 leave out %s: one session only (a relative standard deviation needs two)",
-            ", ".join(single),
-        )
+    why = {
+        lens: "one session only (a relative standard deviation needs two)"
+        for lens, n in counts.items()
+        if n < 2
+    }
+    why |= {lens: reason for lens, reason in (left_out or {}).items() if lens not in counts}
+    notes = [f"Left out: {lens}: {reason}." for lens, reason in why.items()]
+    for note in notes:
+        LOG.warning("Tables 4-5: %s", note)
     rows = [r for r in rows if counts[r["lens"]] >= 2]
     try:
         t4, t5 = (table4(rows), table5(rows, sensors)) if rows else ([], [])
     except LinecalError as e:
         raise LinecalError(where, e.problem, e.fix) from e
     return [
-        Table("table4", T4_TITLE, TABLE4_COLUMNS, t4, TABLE4_FORMATS),
-        Table("table5", T5_TITLE, TABLE5_COLUMNS, t5, TABLE5_FORMATS),
+        Table("table4", T4_TITLE, TABLE4_COLUMNS, t4, TABLE4_FORMATS, notes=list(notes)),
+        Table("table5", T5_TITLE, TABLE5_COLUMNS, t5, TABLE5_FORMATS, notes=list(notes)),
     ]
 
 
@@ -403,33 +416,68 @@ def _check_unique(cals: Sequence[Calibration]) -> None:
         seen[key] = c.path
 
 
-def iteration_tables(cals: Sequence[Calibration], chosen: str | None) -> list[Table]:
-    """Tables 2 and 3: the Section 2.2 and 2.4 rounds of session `chosen` (None: the first)."""
-    by_path = {c.session_path: c for c in cals}
-    chosen = chosen if chosen is not None else sorted(by_path)[0]
-    if chosen not in by_path:
-        raise LinecalError(
-            None,
-            f"the iteration session {chosen} is none of the sessions",
-            f"choose one of {', '.join(sorted(by_path))} (config iteration_tables_session)",
+@dataclass(frozen=True)
+class IterationChoice:
+    """Which session's rounds Tables 2-3 show, and why (their title and note say so)."""
+
+    session_path: str | None
+    why: str
+
+
+def choose_iteration_session(
+    cals: Sequence[Calibration], requested: str | None = None, builtin: str | None = None
+) -> IterationChoice:
+    """The session of Tables 2-3: `requested` (config iteration_tables_session) if its
+    paper solve converged; else the first converged built-in session (session path under
+    `builtin/`, the simulator's folder) in sorted order; else the first converged one.
+    Adding a session of one's own never changes the choice while a built-in one exists."""
+    solved = sorted(c.session_path for c in cals if c.converged and c.joint_history)
+    if requested is not None and requested in solved:
+        return IterationChoice(requested, "chosen by config iteration_tables_session")
+    prefix = f"{builtin.rstrip('/')}/" if builtin else None
+    ours = [p for p in solved if prefix and p.startswith(prefix)]
+    pick = (ours or solved or [None])[0]
+    if pick is None:
+        why = "no session's paper solve converged: no rounds to show"
+    elif ours:
+        why = "the first built-in session (" + builtin + "/) whose paper solve converged"
+    else:
+        why = "the first session in sorted order whose paper solve converged"
+    if requested is not None:
+        why = (
+            f"config iteration_tables_session names {requested}, whose paper solve did not "
+            f"converge; shown instead: {why}"
         )
-    it = by_path[chosen]
+    elif pick is not None:
+        why += " (config iteration_tables_session: null)"
+    return IterationChoice(pick, why)
+
+
+def iteration_tables(cals: Sequence[Calibration], choice: IterationChoice) -> list[Table]:
+    """Tables 2 and 3: the Section 2.2 and 2.4 rounds of the chosen session."""
+    it = {c.session_path: c for c in cals}.get(choice.session_path)
+    shown = f", session {choice.session_path}" if it is not None else ""
+    rounds = (it.intrinsics_history, it.joint_history) if it is not None else ([], [])
+    src = [[choice.session_path]] if it is not None else []
+    note = [f"Session: {choice.why}."]
     return [
         Table(
             "table2",
-            f"Table 2. Section 2.2 iterations (no distortion), {chosen}",
+            f"Table 2. Section 2.2 iterations (no distortion){shown}",
             TABLE2_COLUMNS,
-            it.intrinsics_history,
+            rounds[0],
             TABLE2_FORMATS,
-            [[chosen]] * len(it.intrinsics_history),
+            src * len(rounds[0]),
+            note,
         ),
         Table(
             "table3",
-            f"Table 3. Section 2.4 iterations (with distortion), {chosen}",
+            f"Table 3. Section 2.4 iterations (with distortion){shown}",
             TABLE3_COLUMNS,
-            it.joint_history,
+            rounds[1],
             TABLE3_FORMATS,
-            [[chosen]] * len(it.joint_history),
+            src * len(rounds[1]),
+            note,
         ),
     ]
 
@@ -438,9 +486,17 @@ def table1_row(c: Calibration) -> dict:
     return {"lens": c.lens, "session": c.session, **{k: c.paper[k] for k in TABLE1_COLUMNS[2:]}}
 
 
-def paper_tables_of(cals: Sequence[Calibration], iteration_session: str | None) -> list[Table]:
-    """Tables 1-5 of the converged sessions, `cals` sorted as Table 1 lists them."""
-    rows = [table1_row(c) for c in cals]
+def paper_tables_of(cals: Sequence[Calibration], choice: IterationChoice) -> list[Table]:
+    """Tables 1-5 of the sessions whose paper solve converged (`cals`: every session,
+    sorted as Table 1 lists them); the Markdown names the sessions and lenses left out."""
+    solved = [c for c in cals if c.converged]
+    left = [c for c in cals if not c.converged]
+    rows = [table1_row(c) for c in solved]
+    notes = [
+        f"Left out: {c.session_path}: the paper's method gave no result "
+        f"({c.paper.get('message') or 'did not converge'})."
+        for c in left
+    ]
     tables = [
         Table(
             "table1",
@@ -448,14 +504,20 @@ def paper_tables_of(cals: Sequence[Calibration], iteration_session: str | None) 
             TABLE1_COLUMNS,
             rows,
             TABLE1_FORMATS,
-            [[c.session_path] for c in cals],
+            [[c.session_path] for c in solved],
+            notes,
         )
     ]
-    tables += iteration_tables(cals, iteration_session)
+    tables += iteration_tables(solved, choice)
     by_lens: dict[str, list[str]] = {}
-    for c in cals:
+    for c in solved:
         by_lens.setdefault(c.lens, []).append(c.session_path)
-    for t in paper_tables(rows, sensors_by_lens(cals)):
+    unsolved = {
+        c.lens: "no session's paper solve converged (see Table 1's notes)"
+        for c in left
+        if c.lens not in by_lens
+    }
+    for t in paper_tables(rows, sensors_by_lens(solved), left_out=unsolved):
         t.sources = [by_lens[r["lens"]] for r in t.rows]
         tables.append(t)
     return tables
@@ -525,17 +587,17 @@ def workflow_tables(
     calibrations: Sequence[str | Path],
     iteration_session: str | None = None,
     truths: Mapping[str, str | Path] | None = None,
+    builtin: str | None = None,
 ) -> list[Table]:
     """Tables 1-5 (and accuracy_vs_truth) from calibration.yaml files.
 
     `truths` maps a session path to its truth.yaml (synthetic sessions only):
     the calibration files never carry the truth, only this report reads it.
-    A paper solve that did not converge (allowed only outside Section 3.3's
-    range) is no result: Tables 1-5 leave it out; accuracy_vs_truth shows the
-    fit alone.
+    A paper solve without a result is none: Tables 1-5 leave the session out
+    and say so below the table; accuracy_vs_truth shows the fit alone. Tables
+    2-3 show `choose_iteration_session(cals, iteration_session, builtin)`. No
+    calibration files give empty tables (after a run where every session failed).
     """
-    if not calibrations:
-        raise LinecalError(None, "no calibration files", "run the workflow's calibration rule")
     cals = sorted(
         (read_calibration(p) for p in calibrations),
         key=lambda c: (c.nominal_focal_length_mm, c.lens, c.session),
@@ -545,14 +607,14 @@ def workflow_tables(
         c.session_path: read_truth(truths[c.session_path]) for c in cals if c.session_path in truths
     }
     _check_unique(cals)
-    converged = [c for c in cals if c.converged]
-    if not converged:
+    if iteration_session is not None and iteration_session not in {c.session_path for c in cals}:
         raise LinecalError(
             None,
-            "no session's paper solve converged",
-            "see each session's paper.yaml message; Tables 1-5 need at least one",
+            f"the iteration session {iteration_session} is none of the sessions",
+            f"choose one of {', '.join(sorted(c.session_path for c in cals))} "
+            "(config iteration_tables_session)",
         )
-    tables = paper_tables_of(converged, iteration_session)
+    tables = paper_tables_of(cals, choose_iteration_session(cals, iteration_session, builtin))
     acc = [accuracy_row(c, truth[c.session_path]) for c in cals if c.session_path in truth]
     if acc:
         tables.append(
@@ -586,18 +648,24 @@ def write_workflow_tables(
     iteration_session: str | None = None,
     truths: Mapping[str, str | Path] | None = None,
     failures: Sequence[Mapping] = (),
+    builtin: str | None = None,
+    data_dir: str | None = None,
 ) -> list[Path]:
     """Every table of the `tables` rule, then all written into `out_dir`; the paths written.
 
-    Nothing is written unless every table was computed.
+    Nothing is written unless every table was computed. `data_dir`, the data root
+    the sessions are under, is recorded in the provenance (the workflow refuses to
+    mix two data roots in one results folder).
     """
-    tables = workflow_tables(calibrations, iteration_session, truths)
+    tables = workflow_tables(calibrations, iteration_session, truths, builtin)
     tables.append(failed_table(failures))
     inputs = {
         "calibrations": list(calibrations),
         "truths": sorted(map(str, (truths or {}).values())),
     }
-    prov = provenance.record("tables", inputs, {"iteration_session": iteration_session})
+    settings = {"iteration_session": iteration_session}
+    settings |= {"data_dir": data_dir} if data_dir is not None else {}
+    prov = provenance.record("tables", inputs, settings)
     return write_with_provenance(out_dir, tables, prov)
 
 
