@@ -246,3 +246,20 @@ def test_empty_results(tmp_path):
     (tmp_path / "r").mkdir()
     assert run(tmp_path / "r", tmp_path / "a.md", tmp_path / "a.csv") == 0
     assert "No result files found." in (tmp_path / "a.md").read_text()
+
+
+def test_current_check_follows_the_chain_and_the_settings(tree):
+    """A result is current when it, and every result it was made from, matches its inputs
+    and (for the stages named) the settings it was made with."""
+    cal = Path("results") / S / "calibration.yaml"
+    assert audit.CurrentCheck("results").why(cal) == ""
+    check = audit.CurrentCheck("results", settings={"extract_edges": {"edges": {}}})
+    assert check.why(cal) == ""
+    check = audit.CurrentCheck("results", settings={"extract_edges": {"edges": {"x": 1}}})
+    assert "made from edges.vnl" in check.why(cal) and "other extract_edges settings" in check.why(
+        cal
+    )
+    Path("data/lensA/s01/turntable.vnl").write_text("# row stripe pan_deg reference\n0 1 0.1 1\n")
+    why = audit.CurrentCheck("results").why(cal)
+    assert why.startswith("made from edges.vnl, which is not current (edges.vnl is stale")
+    assert audit.CurrentCheck("results").why("results/none.yaml").endswith("does not exist")

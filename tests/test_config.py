@@ -62,3 +62,12 @@ def test_bad_settings_are_a_linecal_error(tmp_path, workflow_config):
     with pytest.raises(LinecalError, match="window_half_pixels") as e:
         config.load_config(bad)
     assert e.value.path == str(bad)
+
+
+def test_selected_sessions():
+    sessions = ["lab/12mm/s01", "lab/12mm/s02", "synthetic/06mm/s01", "synthetic/16mm/s01"]
+    assert config.selected_sessions(sessions, None) == sessions
+    assert config.selected_sessions(sessions, "lab/*") == sessions[:2]
+    assert config.selected_sessions(sessions, ["*/s01", "lab/12mm/s02"]) == sessions
+    with pytest.raises(LinecalError, match="config sessions: lab/8mm/\\* matches none"):
+        config.selected_sessions(sessions, ["lab/*", "lab/8mm/*"])

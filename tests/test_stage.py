@@ -5,7 +5,10 @@ Proves, with a stand-in for Snakemake's `snakemake` object:
   rule's log file, and the exit status is 0, the work's own status, or 1;
 - a failure writes the session's failure record (stage = the rule), a later
   success removes it, and `read_failures` reads the records back, sorted,
-  with the sessions neither done nor failed listed as not run.
+  with the sessions neither done nor failed listed as not run (and why);
+- a failure (a LinecalError or a crash) removes the session's results made
+  after the stage (`params.stale`), keeping what it was made from and other
+  jobs' temporaries.
 """
 
 import logging
@@ -89,3 +92,49 @@ def test_guard_without_a_logger_prints_one_line(capsys):
 
     assert stage.guard(bad, "linecal-x") == 1
     assert capsys.readouterr().err == "linecal-x: error: no sessions. Fix: add one\n"
+
+
+def test_a_failed_stage_removes_the_sessions_later_results(tmp_path, linecal_log):
+    """The session's results made after the failed stage go, what it was made from stays,
+    and so do other jobs' temporaries; a success removes nothing."""
+    res, figs = tmp_path / "results" / "sessions" / "lens/s01", tmp_path / "figures" / "lens/s01"
+    names = ["edges.vnl", "paper.yaml", "paper.yaml.provenance.yaml", "calibration.yaml"]
+    names += ["camera.cameramodel", "camera.cameramodel.provenance.yaml", ".mrcal.yaml.x.tmp"]
+    for folder, files in ((res, names), (figs / "sub", ["sweep.png", "sweep.png.provenance.yaml"])):
+        folder.mkdir(parents=True)
+        for n in files:
+            (folder / n).write_text(n)
+    sm = job(tmp_path, "fit_mrcal")
+    sm.params.stale = {
+        "folders": [str(res), str(figs)],
+        "keep": [str(res / "edges.vnl"), str(res / "paper.yaml")],
+    }
+    assert run(sm, lambda: None) == 0
+    assert len(list(res.iterdir())) == len(names)  # a success removes nothing
+
+    def bad():
+        raise LinecalError(None, "no observation", "rerun the edge stage")
+
+    assert run(sm, bad) == 1
+    left = ["edges.vnl", "paper.yaml", "paper.yaml.provenance.yaml", ".mrcal.yaml.x.tmp"]
+    assert sorted(p.name for p in res.iterdir()) == sorted(left)
+    assert not figs.exists()  # emptied folders go too
+    assert "removed 5 older result(s)" in open(sm.log[0]).read()
+    (res / "calibration.yaml").write_text("old")
+
+    def crash():
+        raise ZeroDivisionError("a bug")
+
+    with pytest.raises(ZeroDivisionError):  # a crash is re-raised, after the same cleanup
+        stage.guard(crash, "fit_mrcal", stale=sm.params.stale)
+    assert not (res / "calibration.yaml").exists()
+
+
+def test_not_run_sessions_say_why(tmp_path):
+    found = stage.read_failures(
+        tmp_path / "failed", ["a/s1", "a/s2", "a/s3"], ["a/s1"], {"a/s3": "not selected"}
+    )
+    assert [(f["session_path"], f["problem"]) for f in found] == [
+        ("a/s2", stage.NOT_RUN),
+        ("a/s3", "not selected"),
+    ]

@@ -21,12 +21,15 @@ When several apply, altered > orphaned > stale. Relative input paths are
 resolved against `root` (where Snakemake runs). With a data folder, the
 report also lists the data sessions that no result was made from.
 `state_digest` is the stat-only digest of both trees that reruns the
-audit_report rule exactly when a file changed.
+audit_report rule exactly when a file changed. `CurrentCheck` asks the same of
+single results and the chain they were made from, adding the settings each
+stage was run with (the tables after a partial run use it).
 """
 
 import csv
 import hashlib
 import io
+import json
 import logging
 import os
 from collections import Counter
@@ -200,6 +203,57 @@ def audit(results_dir: str | Path, root: str | Path = ".", exclude=()) -> list[F
     ]
     _propagate(findings)
     return findings
+
+
+def _same_config(recorded, expected) -> bool:
+    """Whether two configuration blocks are equal as plain data (key order aside)."""
+    plain = lambda v: json.dumps(fileio.to_plain(v), sort_keys=True)  # noqa: E731
+    return plain(recorded) == plain(expected)
+
+
+class CurrentCheck:
+    """Whether results are current: made from the files and settings as they are now.
+
+    A result is current when its own digest and every recorded input's SHA-256
+    match, each input that is itself a result (under `results_dir`) is current,
+    and, for a stage named in `settings` ({stage: config block as the rule passes
+    it}), its recorded configuration equals that block. `why(path)` is "" for a
+    current result, else the first reason it is not (files read once each).
+    """
+
+    def __init__(self, results_dir, root=".", settings: dict | None = None):
+        self.results_dir = os.path.abspath(results_dir)
+        self.root = Path(root)
+        self.settings = settings or {}
+        self.hasher = Hasher()
+        self.memo: dict[str, str] = {}
+
+    def _inside(self, path: Path) -> bool:
+        return os.path.abspath(path).startswith(self.results_dir + os.sep)
+
+    def why(self, path: str | Path) -> str:
+        key = os.path.abspath(path)
+        if key not in self.memo:
+            self.memo[key] = "part of a provenance cycle"
+            self.memo[key] = self._why(Path(path))
+        return self.memo[key]
+
+    def _why(self, path: Path) -> str:
+        if not path.exists():
+            return f"{path} does not exist"
+        f = _check(path, path.as_posix(), self.root, self.hasher)
+        if f.verdict != "ok":
+            return f"{path.name} is {f.verdict}: {f.reason}"
+        block = f.inspection.block or {}
+        stage = block.get("stage")
+        if stage in self.settings and not _same_config(block.get("config"), self.settings[stage]):
+            return f"{path.name} was made with other {stage} settings than the config's"
+        for up in f.upstream:
+            if self._inside(up):
+                reason = self.why(up)
+                if reason:
+                    return f"made from {Path(up).name}, which is not current ({reason})"
+        return ""
 
 
 def unused_sessions(data_dir: str | Path, findings: list[Finding]) -> list[str]:

@@ -11,7 +11,8 @@ settings dataclasses (tests/test_config.py checks it).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import fnmatch
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import yaml
@@ -68,3 +69,23 @@ def settings[T](cls: type[T], values: Mapping | None, key: str) -> T:
             f"see {key} in src/linecal/schemas/config.schema.yaml ({cls.__name__} in "
             f"{cls.__module__})",
         ) from None
+
+
+def selected_sessions(sessions: Sequence[str], patterns: str | Sequence[str] | None) -> list[str]:
+    """The sessions (paths below the data root) that config `sessions` selects: all for
+    None, else those matching one of the shell-style patterns (fnmatch, `*` matches `/`
+    too). A pattern that matches no session is a LinecalError (a typo runs nothing)."""
+    if patterns is None:
+        return list(sessions)
+    patterns = [patterns] if isinstance(patterns, str) else list(patterns)
+    unmatched = [p for p in patterns if not fnmatch.filter(sessions, p)]
+    if unmatched or not patterns:
+        shown = ", ".join(list(sessions)[:6]) + (", ..." if len(sessions) > 6 else "")
+        raise LinecalError(
+            None,
+            f"config sessions: {', '.join(unmatched) or '[]'} matches none of the sessions "
+            f"under the data root ({shown or 'none found'})",
+            "give patterns of session paths below data_dir, e.g. --config 'sessions=lab/*', "
+            "or sessions=null for all",
+        )
+    return [s for s in sessions if any(fnmatch.fnmatchcase(s, p) for p in patterns)]

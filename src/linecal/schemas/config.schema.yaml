@@ -28,19 +28,38 @@ additionalProperties: false
 properties:
   data_dir:
     type: string
-    description: Data root; every folder below it that holds a session.yaml is one session.
+    description: >
+      Data root; every folder below it that holds a session.yaml is one session, named by
+      its path below the root (results/sessions/<that path>/). The tables and the figures
+      across sessions always describe the sessions under the current data root; a results
+      folder holds the results of one data root (a run with another is refused: give it its
+      own results_dir, or run part of this root with `sessions`).
     default: data
   results_dir:
     type: string
-    description: Where results go (sessions/, tables/).
+    description: Where results go (sessions/, tables/, figures/); one data root per results folder.
     default: results
+  sessions:
+    type: [string, array, "null"]
+    items: {type: string}
+    description: >
+      Run only the sessions whose path below data_dir matches one of these shell-style
+      patterns (fnmatch; `*` also matches `/`), e.g. `lab/*` or [lab/16mm-*, synthetic/06mm/s01];
+      null = every session. The other sessions' results are left as they are (never
+      recomputed); the tables and figures across sessions are rebuilt after the run from
+      every session under the data root whose result is current, the others listed in
+      failed_sessions as not run.
+    default: null
   simulate:
     type: boolean
     description: Generate the built-in synthetic sessions into <data_dir>/<simulation.folder>/.
     default: true
   iteration_tables_session:
     type: [string, "null"]
-    description: Session path (relative to data_dir) shown in Tables 2-3; null = first in sorted order.
+    description: >
+      Session path (relative to data_dir) shown in Tables 2-3; null = the first built-in
+      synthetic session (under simulation.folder) in sorted order whose paper solve converged,
+      else the first such session of any kind. The tables name the session and why.
     default: null
   paper_edges:
     type: string

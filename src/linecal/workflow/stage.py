@@ -8,20 +8,26 @@ to the rule's log file and stderr, runs the work, turns a LinecalError into one
 `error:` line (file, problem, fix), writes or clears the session's failure
 record (the rule's `params.failure`, results/failed/<session>/<rule>.yaml, read
 back by `read_failures` for failed_sessions.csv), and exits with the work's
-status. The command-line tools (linecal.cli) use `start` and `guard` the same
-way. The library modules never import this.
+status. A stage that fails also removes the session's results made after it
+(the rule's `params.stale`: `remove_stale`), so that no table, figure or
+report finds an older result of a session whose current inputs failed. The
+command-line tools (linecal.cli) use `start` and `guard` the same way. The
+library modules never import this.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import NoReturn
 
 from linecal import fileio
 from linecal.errors import LinecalError
+from linecal.provenance import SIDECAR_SUFFIX
 
 LOGGER = "linecal"  # the parent of every module's logger
 
@@ -45,8 +51,44 @@ def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
     return log
 
 
+def remove_stale(folders: Iterable[str | Path], keep: Iterable[str | Path] = ()) -> list[Path]:
+    """Remove every result file in `folders` (recursively) except `keep` and their
+    provenance sidecars; the removed paths. Files whose name starts with '.' (a
+    writer's temporary, another job's) are left; emptied folders are removed."""
+    kept = {os.path.abspath(k) for k in keep}
+    kept |= {k + SIDECAR_SUFFIX for k in kept}
+    removed = []
+    for folder in map(Path, folders):
+        if not folder.is_dir():
+            continue
+        for path in sorted(p for p in folder.rglob("*") if p.is_file() or p.is_symlink()):
+            if path.name.startswith(".") or os.path.abspath(path) in kept:
+                continue
+            path.unlink(missing_ok=True)
+            removed.append(path)
+        for sub in [*sorted((p for p in folder.rglob("*") if p.is_dir()), reverse=True), folder]:
+            with contextlib.suppress(OSError):
+                sub.rmdir()  # only when empty
+    return removed
+
+
+def _remove_stale(stale: Mapping | None) -> None:
+    if not stale:
+        return
+    removed = remove_stale(stale.get("folders", ()), stale.get("keep", ()))
+    if removed:
+        logging.getLogger(LOGGER).info(
+            "removed %d older result(s) of this session made after this stage: %s",
+            len(removed),
+            ", ".join(p.name for p in removed),
+        )
+
+
 def guard(
-    func: Callable[[], object], name: str = "linecal", failure: str | Path | None = None
+    func: Callable[[], object],
+    name: str = "linecal",
+    failure: str | Path | None = None,
+    stale: Mapping | None = None,
 ) -> int:
     """Run `func`; its status (an int it returns, else 0), or 1 after a LinecalError.
 
@@ -54,11 +96,14 @@ def guard(
     when `start` has set one up, else on
     stderr. With `failure` (a session's failure record) the error is written
     there as {stage: name, file, problem, fix}, and a stale record is removed
-    on success.
+    on success. With `stale` ({folders, keep}: `remove_stale`), a failure of
+    any kind (a LinecalError, or another exception, which is re-raised) removes
+    the session's results made after this stage.
     """
     try:
         status = func()
     except LinecalError as e:
+        _remove_stale(stale)
         log = logging.getLogger(LOGGER)
         if log.handlers:
             log.error("error: %s", e)
@@ -68,6 +113,9 @@ def guard(
             record = {"stage": name, "file": e.path, "problem": e.problem, "fix": e.fix}
             fileio.write_yaml_atomic(failure, record)
         return 1
+    except Exception:
+        _remove_stale(stale)
+        raise
     if failure is not None:
         Path(failure).unlink(missing_ok=True)
     return status if isinstance(status, int) else 0
@@ -77,23 +125,29 @@ def run_rule(snakemake, func: Callable[[], object]) -> NoReturn:
     """Run one rule's work under Snakemake: log, failure record, exit status.
 
     The stage is the rule's name; its log the rule's first `log:` file; its
-    failure record `params.failure` when the rule names one.
+    failure record `params.failure` and the results it invalidates when it fails
+    `params.stale` ({folders, keep}), when the rule names them.
     """
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
     start(snakemake.rule, log_path)
-    sys.exit(guard(func, snakemake.rule, snakemake.params.get("failure")))
+    params = snakemake.params
+    sys.exit(guard(func, snakemake.rule, params.get("failure"), params.get("stale")))
 
 
 NOT_RUN = "not attempted (an earlier failure stopped the run; use --keep-going)"
 
 
 def read_failures(
-    failed_dir: str | Path, sessions: Iterable[str], done: Iterable[str] | None = None
+    failed_dir: str | Path,
+    sessions: Iterable[str],
+    done: Iterable[str] | None = None,
+    not_run: Mapping[str, str] | None = None,
 ) -> list[dict]:
     """Failure records of `sessions` under failed_dir, sorted by session and stage.
 
     With `done` (the sessions that finished), every session neither done nor
-    failed is listed too, as stage "not run".
+    failed is listed too, as stage "not run", with its reason from `not_run`
+    (default NOT_RUN).
     """
     import yaml
 
@@ -111,9 +165,16 @@ def read_failures(
             )
     if done is not None:
         settled = set(done) | {f["session_path"] for f in out}
+        reasons = not_run or {}
         out += [
-            {"session_path": s, "stage": "not run", "file": None, "problem": NOT_RUN, "fix": None}
-            for s in sessions
+            {
+                "session_path": s,
+                "stage": "not run",
+                "file": None,
+                "problem": reasons.get(s, NOT_RUN),
+                "fix": None,
+            }
+            for s in sorted(sessions)
             if s not in settled
         ]
     return out

@@ -1,0 +1,116 @@
+"""The tables and figures across sessions after a run that did not build them all.
+
+    run = PartialRun(results_dir="results", sessions=SESSIONS, ...)
+    print(write_partial(run))    # tables, crosscheck and aggregate figures; one summary line
+
+A run with a failed session (with or without --keep-going) cannot run the
+rules across sessions (tables, crosscheck, aggregate figures: their inputs
+are every session's calibration.yaml), and neither does a run of a subset
+(config `sessions:`), which must not recompute the other sessions. Snakemake's
+onerror and onsuccess hooks (rules/common.smk) then build them here, with the
+functions the rules use, from the sessions whose calibration.yaml is current:
+no failure record, and its provenance chain (calibration.yaml, paper.yaml,
+mrcal.yaml, edges, observations) matches the data and the settings as they
+are now (linecal.audit.CurrentCheck). Every other session under the data root
+is listed in failed_sessions: its failure record, or "not run" and why. So the
+tables always describe the sessions under the current data root, and never a
+result that the current inputs did not produce.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from linecal import audit, crosscheck, provenance, tables
+from linecal.errors import LinecalError
+from linecal.workflow import stage
+
+LOG = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class PartialRun:
+    """What the hooks know of the run: folders, sessions, the tables' choices."""
+
+    results_dir: str
+    data_dir: str
+    sessions: Sequence[str]  # every session under the data root
+    truths: Mapping[str, str] = field(default_factory=dict)  # session: truth.yaml
+    iteration_session: str | None = None
+    builtin: str | None = None  # the simulator's folder (Tables 2-3 prefer it)
+    settings: Mapping[str, Mapping] = field(default_factory=dict)  # stage: its config block
+    not_selected: Sequence[str] = ()  # sessions left out by config `sessions:`
+    figures: Mapping[str, str] = field(default_factory=dict)  # aggregate figure: path
+
+    def calibration(self, session: str) -> Path:
+        return Path(self.results_dir) / "sessions" / session / "calibration.yaml"
+
+    @property
+    def failed_dir(self) -> Path:
+        return Path(self.results_dir) / "failed"
+
+
+def current_sessions(run: PartialRun) -> tuple[list[str], dict[str, str]]:
+    """(sessions with a current calibration.yaml, {other session: why it is not})."""
+    check = audit.CurrentCheck(run.results_dir, settings=run.settings)
+    failed = {f["session_path"] for f in stage.read_failures(run.failed_dir, run.sessions)}
+    skipped = set(run.not_selected)
+    done, why = [], {}
+    for s in run.sessions:
+        path = run.calibration(s)
+        if s in failed:
+            continue  # listed with its failure record
+        if not path.exists():
+            why[s] = "not selected by config sessions" if s in skipped else stage.NOT_RUN
+            continue
+        reason = check.why(path)
+        if reason:
+            why[s] = f"not rerun: its calibration.yaml is out of date ({reason})"
+            if s in skipped:
+                why[s] += "; not selected by config sessions"
+            continue
+        done.append(s)
+    return done, why
+
+
+def write_partial(run: PartialRun) -> str:
+    """The tables, crosscheck and aggregate figures from the current sessions; a summary.
+
+    A table or figure that cannot describe them (accuracy_vs_truth without a
+    synthetic session, the figures without any session) is removed, not left over.
+    """
+    done, why = current_sessions(run)
+    failures = stage.read_failures(run.failed_dir, run.sessions, done, why)
+    out = Path(run.results_dir) / "tables"
+    cals = [str(run.calibration(s)) for s in done]
+    truths = {s: run.truths[s] for s in done if s in run.truths}
+    iteration = run.iteration_session if run.iteration_session in done else None
+    try:
+        written = tables.write_workflow_tables(
+            out, cals, iteration, truths, failures, run.builtin, run.data_dir
+        )
+        written += crosscheck.write_crosscheck(cals, out)
+        if not truths:
+            _remove(out / f"accuracy_vs_truth.{ext}" for ext in ("csv", "md"))
+        if cals and run.figures:
+            from linecal.plots.figure_files import write_aggregate_figures
+
+            write_aggregate_figures(cals, dict(run.figures))
+        else:
+            _remove(map(Path, run.figures.values()))
+    except LinecalError as e:
+        return f"linecal: tables from the {len(done)} current sessions: {e}"
+    return (
+        f"linecal: tables and figures describe the {len(done)} of {len(run.sessions)} sessions "
+        f"under {run.data_dir} with a current result; the {len(failures)} others are listed in "
+        f"{out / 'failed_sessions.csv'}"
+    )
+
+
+def _remove(paths) -> None:
+    for p in paths:
+        for f in (p, provenance.sidecar_path(p)):
+            f.unlink(missing_ok=True)
