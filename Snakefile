@@ -8,11 +8,13 @@
 #     sessions/<session path>/
 #       edges.vnl                     one row per board edge: u_i, theta_i (both variants)
 #       observations.vnl.gz           one row per edge per capture (gzip vnlog)
-#       paper.yaml                    the paper's solver, with its iteration history
+#       paper.yaml                    the paper's model solved, with its iteration history
 #       mrcal.yaml                    the generalised mrcal line-projection fit, with sigmas
-#       camera.cameramodel            that fit as an mrcal camera model (imagersize (N, 1))
 #       residuals.vnl.gz              the fit's residual of every observation (gzip vnlog)
-#       calibration.yaml              the per-session result of record
+#       calibration.yaml              the per-session result of record: both methods and
+#                                     the recommended one (either method may fail alone)
+#       camera.cameramodel            the recommended result as an mrcal camera model
+#                                     (imagersize (N, 1))
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
@@ -55,11 +57,15 @@ include: "rules/bench_speed.smk"
 
 
 onerror:
-    tables_after_failure()
+    after_partial_run("error")
+
+
+onsuccess:
+    after_partial_run("success")
 
 
 rule all:
     default_target: True
     input:
         final_outputs(),
-        figure_files(),
+        of_selected(figure_files()),

@@ -2,14 +2,20 @@
 # which documents every key and its default. Override on the command line,
 # e.g. `snakemake --cores 2 --config data_dir=/lab/sessions simulate=false`.
 
-# Root below which every folder holding a session.yaml is one session.
+# Root below which every folder holding a session.yaml is one session. The tables
+# always describe the sessions under this root; one results folder per data root.
 data_dir: data
+
+# Run only these sessions (shell-style patterns of session paths below data_dir,
+# e.g. `--config 'sessions=lab/*'`); the others are left as they are and the tables
+# are rebuilt from every session with a current result. null = every session.
+sessions: null
 
 # Generate the built-in synthetic sessions (data/synthetic/...) before solving.
 simulate: true
 
 # Session path (relative to data_dir) whose iteration histories make Tables 2-3;
-# null = the first session in sorted order.
+# null = the first built-in synthetic session whose paper solve converged.
 iteration_tables_session: null
 
 # Which edges feed the paper's solver: "subpixel" (linecal: sub-pixel edges,
@@ -27,9 +33,9 @@ mrcal_fit:
   lensmodel: LENSMODEL_OPENCV4
   turntable_periods_deg: []
 
-# The paper's solver: its stop rule (0.5 %), 15 rounds at most, 10 rounds on
-# record for Tables 2-3, eq. 16 with affine nuisance columns. Every key and its
-# default: `paper_solver` in the schema.
+# The paper's model solved by least squares, from its Section 2.2/2.4 rounds (10 on
+# record for Tables 2-3; the 0.5 % / 15-round stop rule reported, not decisive).
+# Every key and its default: `paper_solver` in the schema.
 paper_solver: {}
 
 # Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 25 min on 2 cores

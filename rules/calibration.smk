@@ -1,3 +1,7 @@
+# The result of record: both methods' blocks, the recommended one, and its camera model.
+# A session fails here, once, only when neither method gave a result.
+
+
 rule calibration:
     input:
         session_yaml=session_file("session.yaml"),
@@ -7,6 +11,7 @@ rule calibration:
         mrcal=rules.fit_mrcal.output.solution,
     output:
         calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
+        model=f"{RESULTS}/sessions/{{session}}/camera.cameramodel",
     log:
         f"{RESULTS}/logs/calibration/{{session}}.log",
     benchmark:
@@ -16,6 +21,7 @@ rule calibration:
         ENV
     params:
         failure=f"{RESULTS}/failed/{{session}}/calibration.yaml",
+        stale=stale_results("calibration"),
         session_path="{session}",
     script:
         "../scripts/calibration.py"

@@ -7,13 +7,15 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
+import yaml
+
 from linecal import LinecalError
 from linecal import audit as linecal_audit
 from linecal import config as linecal_config
 from linecal import session as linecal_session
-from linecal import tables as linecal_tables
+from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
-from linecal.workflow import stage as linecal_stage
+from linecal.workflow import partial as linecal_partial
 
 # every job runs numpy's BLAS on one thread (jobs inherit this environment)
 os.environ.update(linecal_config.BLAS_ONE_THREAD)
@@ -49,24 +51,54 @@ RULE_BENCHMARKS = f"{RESULTS}/benchmarks/rules"
 
 
 def synthetic_sessions():
-    """Session paths the simulate rule makes (empty with simulate=false)."""
+    """{session path: lens key} of the sessions the simulate rule makes (none with
+    simulate=false)."""
     if not config["simulate"]:
-        return []
+        return {}
     unknown = [k for k in SIM["lenses"] if k not in SIM["catalog"]]
     if unknown:
         raise ValueError(
             f"config simulation.lenses names {unknown}, not in simulation.catalog "
             f"(known: {sorted(SIM['catalog'])}); add them to the catalog or drop them"
         )
-    return [
-        f"{SIM_FOLDER}/{lens}/s{i:02d}"
+    return {
+        f"{SIM_FOLDER}/{lens}/s{i:02d}": lens
         for lens in SIM["lenses"]
         for i in range(1, SIM["sessions_per_lens"] + 1)
-    ]
+    }
+
+
+def one_data_root():
+    """Refuse a data root other than the one whose results are in RESULTS already (the
+    tables' provenance records it): two roots would share results/sessions/ and the
+    tables."""
+    record = Path(f"{RESULTS}/tables/failed_sessions.csv.provenance.yaml")
+    if not record.is_file():
+        return
+    before = (
+        (yaml.safe_load(record.read_text()) or {}).get("config", {}).get("data_dir")
+    )
+    if before is None or os.path.abspath(before) == os.path.abspath(DATA):
+        return
+    raise ValueError(
+        f"{RESULTS}/ holds the results of data root {before!r}, and this run's data_dir is "
+        f"{DATA!r}: its sessions would go beside the others under {RESULTS}/sessions/ and "
+        "the tables would describe them alone. To run part of the data root, keep data_dir "
+        "and select sessions, e.g. --config 'sessions=lab/*'; to keep another data root's "
+        "results apart, give it its own results_dir=..."
+    )
 
 
 SYNTHETIC = synthetic_sessions()
 SESSIONS = sorted(set(linecal_session.discover_sessions(DATA)) | set(SYNTHETIC))
+# config `sessions`: the sessions this run builds (all by default); the others stay as
+# they are, and the tables are rebuilt after the run (`after_partial_run`)
+try:
+    SELECTED = linecal_config.selected_sessions(SESSIONS, config["sessions"])
+except LinecalError as e:
+    raise ValueError(str(e)) from None
+PARTIAL = SELECTED != SESSIONS
+one_data_root()
 
 
 def alternatives(names):
@@ -94,6 +126,55 @@ def session_file(name):
     return path
 
 
+def flat_files(wildcards):
+    """{flat, dark: path} of the session's flat-field captures, those it has: for a
+    synthetic session those its catalog entry makes, for other data those present."""
+    lens = SYNTHETIC.get(wildcards.session)
+    if lens is not None:
+        names = linecal_simulate.flat_files(SIM, lens)
+    else:
+        names = [
+            n
+            for n in ("flat.png", "dark.png")
+            if Path(f"{DATA}/{wildcards.session}/{n}").is_file()
+        ]
+    return {Path(n).stem: f"{DATA}/{wildcards.session}/{n}" for n in names}
+
+
+# The results of a session made after each stage: a stage that fails removes them
+# (linecal.workflow.stage.remove_stale), keeping only what it was made from and its
+# sibling method's result.
+SESSION_RESULTS = {
+    "edges": ("edges.vnl", "observations.vnl.gz"),
+    "paper": ("paper.yaml",),
+    "mrcal": ("mrcal.yaml", "residuals.vnl.gz"),
+}
+KEEP_ON_FAILURE = {
+    "extract_edges": (),
+    "solve_paper": ("edges", "mrcal"),
+    "fit_mrcal": ("edges", "paper"),
+    "calibration": ("edges", "paper", "mrcal"),
+}
+
+
+def stale_results(stage):
+    """Param function: {folders, keep} of what a failure of `stage` leaves of the session."""
+
+    def stale(wildcards):
+        folder = f"{RESULTS}/sessions/{wildcards.session}"
+        keep = [
+            f"{folder}/{n}"
+            for part in KEEP_ON_FAILURE[stage]
+            for n in SESSION_RESULTS[part]
+        ]
+        return {
+            "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
+            "keep": keep,
+        }
+
+    return stale
+
+
 def simulation_params(wildcards):
     """The simulation block reduced to what one synthetic session depends on."""
     keep = {
@@ -106,9 +187,7 @@ def simulation_params(wildcards):
 
 def iteration_tables_session():
     chosen = config["iteration_tables_session"]
-    if chosen is None:
-        return SESSIONS[0] if SESSIONS else None
-    if chosen not in SESSIONS:
+    if chosen is not None and chosen not in SESSIONS:
         raise ValueError(
             f"config iteration_tables_session {chosen!r} is not among the sessions found "
             f"below {DATA}; set it to one of {SESSIONS[:5]}... or to null"
@@ -116,14 +195,18 @@ def iteration_tables_session():
     return chosen
 
 
-def calibration_files():
-    return [f"{RESULTS}/sessions/{s}/calibration.yaml" for s in SESSIONS]
+def calibration_files(sessions=None):
+    return [
+        f"{RESULTS}/sessions/{s}/calibration.yaml"
+        for s in (SESSIONS if sessions is None else sessions)
+    ]
 
 
 def truth_sessions():
     """Sessions with a truth.yaml (synthetic: made here or found in the data)."""
-    made = set(SYNTHETIC)
-    return [s for s in SESSIONS if s in made or Path(f"{DATA}/{s}/truth.yaml").exists()]
+    return [
+        s for s in SESSIONS if s in SYNTHETIC or Path(f"{DATA}/{s}/truth.yaml").exists()
+    ]
 
 
 def truth_files():
@@ -145,12 +228,25 @@ def table_files():
 
 
 def final_outputs():
+    """Every session's calibration, the tables and the cross-check; with config `sessions`,
+    the selected sessions' calibrations alone (the tables follow after the run)."""
     if not SESSIONS:
         raise ValueError(
             f"no sessions found below {DATA!r} (no session.yaml) and simulate is off; "
             "point --config data_dir=... at your sessions or set simulate=true"
         )
+    if PARTIAL:
+        return calibration_files(SELECTED)
     return calibration_files() + table_files() + [f"{RESULTS}/tables/crosscheck.csv"]
+
+
+def of_selected(paths):
+    """The paths of the selected sessions (`/sessions/<path>/` in them); all paths on a
+    full run, none across sessions on a partial one."""
+    if not PARTIAL:
+        return list(paths)
+    marks = [f"/sessions/{s}/" for s in SELECTED]
+    return [p for p in paths if any(m in str(p) for m in marks)]
 
 
 def audit_state(wildcards):
@@ -159,37 +255,41 @@ def audit_state(wildcards):
     return linecal_audit.state_digest(RESULTS, DATA, exclude=outs)
 
 
-def tables_after_failure():
-    """onerror: build the tables from the sessions that succeeded, list those that did not.
+def stage_settings():
+    """Each stage's config block as its rule passes it; results made with others are stale."""
+    return {
+        "extract_edges": {"edges": dict(config["edges"])},
+        "solve_paper": {
+            "paper_solver": dict(config["paper_solver"]),
+            "paper_edges": config["paper_edges"],
+        },
+        "fit_mrcal": {"mrcal_fit": dict(config["mrcal_fit"])},
+    }
 
-    With `--keep-going` a bad session fails alone; the `tables` rule cannot run
-    (one of its inputs is missing), so this builds the same tables from the
-    calibration.yaml files that exist and writes failed_sessions.{csv,md} with
-    each failure's file, problem and fix (sessions not attempted are listed as
-    not run). Snakemake keeps no metadata for these tables; the next complete
-    run rebuilds them through the rule.
+
+def after_partial_run(when):
+    """onerror / onsuccess: the tables and figures across sessions from the sessions whose
+    result is current (linecal.workflow.partial), after a run that did not build them.
+
+    On error (a failed session, with or without --keep-going) and after a run of
+    selected sessions (config `sessions`); not for other targets (e.g. `snakemake
+    benchmark_accuracy`), which did not ask for the tables. Snakemake keeps no
+    metadata for these files; the next complete run rebuilds them through the rules.
     """
     targets = set(workflow.dag_settings.targets or ())
     if targets and "all" not in targets:
-        return  # e.g. `snakemake benchmark_accuracy`: the tables were not asked for
-    done = [
-        s for s in SESSIONS if Path(f"{RESULTS}/sessions/{s}/calibration.yaml").exists()
-    ]
-    failures = linecal_stage.read_failures(f"{RESULTS}/failed", SESSIONS, done)
-    chosen = iteration_tables_session()
-    try:
-        if done:
-            linecal_tables.write_workflow_tables(
-                f"{RESULTS}/tables",
-                [f"{RESULTS}/sessions/{s}/calibration.yaml" for s in done],
-                chosen if chosen in done else None,
-                {s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions() if s in done},
-                failures,
-            )
-    except LinecalError as e:
-        print(f"linecal: tables from the {len(done)} sessions that succeeded: {e}")
         return
-    print(
-        f"linecal: {len(failures)} of {len(SESSIONS)} sessions did not finish; tables built "
-        f"from the {len(done)} that did; see {RESULTS}/tables/failed_sessions.csv"
+    if when == "success" and not PARTIAL:
+        return
+    run = linecal_partial.PartialRun(
+        results_dir=RESULTS,
+        data_dir=DATA,
+        sessions=SESSIONS,
+        truths={s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions()},
+        iteration_session=iteration_tables_session(),
+        builtin=SIM_FOLDER,
+        settings=stage_settings(),
+        not_selected=[s for s in SESSIONS if s not in SELECTED],
+        figures={name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
     )
+    print(linecal_partial.write_partial(run))

@@ -1,5 +1,6 @@
 rule extract_edges:
     input:
+        unpack(flat_files),
         session_yaml=session_file("session.yaml"),
         captures=session_file("captures.png"),
         turntable=session_file("turntable.vnl"),
@@ -17,6 +18,7 @@ rule extract_edges:
         runtime=15,
     params:
         failure=f"{RESULTS}/failed/{{session}}/extract_edges.yaml",
+        stale=stale_results("extract_edges"),
         settings=config["edges"],
     script:
         "../scripts/extract_edges.py"

@@ -1,11 +1,12 @@
+# The generalised fit needs only the edges: it runs beside the paper's solver, not after it.
+
+
 rule fit_mrcal:
     input:
         session_yaml=session_file("session.yaml"),
         observations=rules.extract_edges.output.observations,
-        paper=rules.solve_paper.output.solution,
     output:
         solution=f"{RESULTS}/sessions/{{session}}/mrcal.yaml",
-        model=f"{RESULTS}/sessions/{{session}}/camera.cameramodel",
         residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
     log:
         f"{RESULTS}/logs/fit_mrcal/{{session}}.log",
@@ -18,6 +19,7 @@ rule fit_mrcal:
         runtime=15,
     params:
         failure=f"{RESULTS}/failed/{{session}}/fit_mrcal.yaml",
+        stale=stale_results("fit_mrcal"),
         settings=config["mrcal_fit"],
     script:
         "../scripts/fit_mrcal.py"

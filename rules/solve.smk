@@ -2,6 +2,7 @@ rule solve_paper:
     input:
         session_yaml=session_file("session.yaml"),
         edges=rules.extract_edges.output.edges,
+        observations=rules.extract_edges.output.observations,
     output:
         solution=f"{RESULTS}/sessions/{{session}}/paper.yaml",
     log:
@@ -15,6 +16,7 @@ rule solve_paper:
         runtime=10,
     params:
         failure=f"{RESULTS}/failed/{{session}}/solve_paper.yaml",
+        stale=stale_results("solve_paper"),
         solver=config["paper_solver"],
         edges_variant=config["paper_edges"],
     script:

@@ -16,6 +16,8 @@ rule tables:
         sessions=SESSIONS,
         failed_dir=f"{RESULTS}/failed",
         iteration_session=iteration_tables_session(),
+        builtin=SIM_FOLDER,
+        data_root=lambda wildcards: DATA,
     script:
         "../scripts/tables.py"
 

@@ -15,5 +15,7 @@ run_rule(
         params.iteration_session,
         dict(zip(params.truth_sessions, snakemake.input.truths, strict=True)),
         read_failures(params.failed_dir, params.sessions),
+        params.builtin,
+        params.data_root,
     ),
 )

@@ -12,7 +12,15 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
   results;
 - a broken session fails alone, names its file, and leaves no result behind;
   with --keep-going the tables are built from the others and
-  failed_sessions.csv lists it with its problem and fix.
+  failed_sessions.csv lists it with its problem and fix;
+- a calibrated session broken afterwards (truncated captures.png), rerun with
+  and without --keep-going, keeps none of its results: no calibration.yaml,
+  paper.yaml, mrcal.yaml, camera.cameramodel or figures of it remain, and no
+  table or figure (their provenance lists their inputs) is made from it;
+- a run of selected sessions (config `sessions:`) builds those alone, rewrites
+  no other session's result, makes no second folder, and its tables describe
+  every session under the data root (Tables 2-3 still from the built-in
+  session); a run pointing another data root at the same results is refused.
 """
 
 import csv
@@ -97,8 +105,10 @@ def test_tables_follow_the_contract(small_run):
         assert rows and list(rows[0]) == columns, name
         assert (tables / f"{name}.md").read_text().count("|") > 10
     assert [r["lens"] for r in read_csv(tables / "table4.csv")] == ["6mm", "16mm"]
-    # Tables 2-3 default to the first session in sorted order
-    assert "synthetic/06mm/s01" in (tables / "table2.md").read_text()
+    # Tables 2-3 default to the first built-in session, named in the title
+    assert "session synthetic/06mm/s01" in (tables / "table2.md").read_text().splitlines()[0]
+    assert {"cv_worst_sigma", "cv_ok", "recommended"} <= set(cross[0])
+    assert {r["recommended"] for r in cross} <= {"mrcal", "paper", "none"}
 
 
 def test_calibration_yaml_follows_the_contract(small_run):
@@ -125,11 +135,15 @@ def test_calibration_yaml_follows_the_contract(small_run):
 
         model = mrcal.cameramodel(str(path.parent / "camera.cameramodel"))
         assert model.imagersize().tolist() == [1436, 1]
-        assert model.intrinsics()[1][0] == pytest.approx(m["fx_px"], rel=1e-9)
         appl = cal["applicability"]
         assert set(appl) >= {"alpha_deg", "beta_deg", "ok"}
         assert appl["alpha_deg"] == 0.0129 and appl["ok"] is True  # 6 and 16 mm are in range
         assert "truth" not in cal  # the solvers never see the truth
+        rec = cal["recommended"]
+        assert rec["method"] in ("mrcal", "paper") and rec["reason"], rec
+        chosen = m if rec["method"] == "mrcal" else paper
+        assert rec["fx_px"] == chosen["fx_px"] and rec["u0_sigma_px"] == chosen["u0_sigma_px"]
+        assert model.intrinsics()[1][0] == pytest.approx(rec["fx_px"], rel=1e-9)
 
 
 def test_paper_solver_accuracy_against_truth(small_run):
@@ -225,3 +239,88 @@ def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
         assert ours == theirs
         for rel in ours:
             assert (tmp_path / rel).read_bytes() == (small_run / rel).read_bytes(), rel
+
+
+def copy_run(small_run, tmp_path) -> Path:
+    """The small run's folder (data, results, Snakemake's metadata) copied: reruns start
+    from a calibrated state without recomputing it."""
+    work = tmp_path / "run"
+    shutil.copytree(small_run, work, symlinks=True)
+    shutil.rmtree(work / ".snakemake" / "locks", ignore_errors=True)
+    return work
+
+
+def made_from(path: Path) -> list[str]:
+    """The input paths a table's or figure's provenance sidecar lists."""
+    side = yaml.safe_load(Path(f"{path}.provenance.yaml").read_text())
+    return [i["path"] for i in side["inputs"]]
+
+
+BROKEN = "synthetic/06mm/s02"
+
+
+def assert_nothing_of_broken(work: Path):
+    res = work / "results"
+    left = res / "sessions" / BROKEN
+    assert not left.exists() or not list(left.iterdir()), list(left.iterdir())
+    assert not (res / "figures" / "sessions" / BROKEN).exists()
+    tables = res / "tables"
+    assert ("6mm", "s02") not in [
+        (r["lens"], r["session"]) for r in read_csv(tables / "table1.csv")
+    ]
+    for name in ("crosscheck", "accuracy_vs_truth"):
+        assert BROKEN not in [r["path"] for r in read_csv(tables / f"{name}.csv")], name
+    failed = read_csv(tables / "failed_sessions.csv")
+    assert [(r["session_path"], r["stage"]) for r in failed] == [(BROKEN, "extract_edges")]
+    assert "Left out: 6mm: one session only" in (tables / "table4.md").read_text()
+    made = [*tables.glob("*.csv"), *tables.glob("*.md"), *(res / "figures").glob("*.png")]
+    assert len(made) >= 17
+    for path in made:  # every table and figure across sessions, from its provenance
+        assert not [p for p in made_from(path) if f"/{BROKEN}/" in p], path
+
+
+def test_a_broken_calibrated_session_keeps_no_result(small_run, tmp_path):
+    work = copy_run(small_run, tmp_path)
+    captures = work / "data" / BROKEN / "captures.png"
+    assert (work / "results" / "sessions" / BROKEN / "calibration.yaml").exists()
+    captures.write_bytes(captures.read_bytes()[: captures.stat().st_size // 2])
+    r = snakemake(work, check=False)
+    assert r.returncode != 0
+    assert "tables and figures describe the 3 of 4 sessions" in r.stdout + r.stderr
+    assert_nothing_of_broken(work)
+    r = snakemake(work, "--keep-going", check=False)
+    assert r.returncode != 0
+    assert_nothing_of_broken(work)
+
+
+def test_selected_sessions_run_alone(small_run, tmp_path):
+    work = copy_run(small_run, tmp_path)
+    lab = work / "data" / "lab" / "6mm-bench" / "s01"
+    shutil.copytree(work / "data" / "synthetic" / "06mm" / "s01", lab)
+    (lab / "truth.yaml").unlink()
+    meta = yaml.safe_load((lab / "session.yaml").read_text())
+    (lab / "session.yaml").write_text(yaml.safe_dump({**meta, "lens": "6mm-bench"}))
+    others = {
+        p: p.stat().st_mtime_ns
+        for p in (work / "results").rglob("*")
+        if p.is_file() and "/sessions/" in str(p)
+    }
+    r = snakemake(work, "--config", "sessions=lab/*")
+    assert (
+        work / "results" / "sessions" / "lab" / "6mm-bench" / "s01" / "calibration.yaml"
+    ).exists()
+    assert (work / "results" / "figures" / "sessions" / "lab" / "6mm-bench" / "s01").is_dir()
+    assert {p: p.stat().st_mtime_ns for p in others} == others  # no other session rewritten
+    assert sorted(p.name for p in (work / "results" / "sessions").iterdir()) == ["lab", "synthetic"]
+    assert "describe the 5 of 5 sessions" in r.stdout + r.stderr
+    tables = work / "results" / "tables"
+    t1 = [(row["lens"], row["session"]) for row in read_csv(tables / "table1.csv")]
+    assert ("6mm-bench", "s01") in t1 and len(t1) == 5
+    assert len(read_csv(tables / "crosscheck.csv")) == 5
+    assert read_csv(tables / "failed_sessions.csv") == []
+    # adding a session of one's own does not move Tables 2-3 (lab/ sorts first)
+    assert "session synthetic/06mm/s01" in (tables / "table2.md").read_text().splitlines()[0]
+    # the same results folder for another data root: refused, with the way to do it
+    r = snakemake(work, "-n", "--config", "data_dir=data/lab", "simulate=false", check=False)
+    out = r.stdout + r.stderr
+    assert r.returncode != 0 and "sessions=lab/*" in out and "holds the results" in out, out[-2000:]
