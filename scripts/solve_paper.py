@@ -9,9 +9,9 @@ run_rule(
     lambda: steps.solve_paper(
         snakemake.input.session_yaml,
         snakemake.input.edges,
-        snakemake.input.observations,
         snakemake.output.solution,
         dict(snakemake.params.solver),
         snakemake.params.edges_variant,
+        snakemake.input.observations,
     ),
 )

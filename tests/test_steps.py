@@ -51,7 +51,10 @@ def staged(tmp_path_factory, workflow_config):
     files = {n: data / f for n, f in SESSION_FILES.items()}
     steps.extract_edges(*files.values(), res / "edges.vnl", res / "observations.vnl.gz")
     steps.solve_paper(
-        files["session_yaml"], res / "edges.vnl", res / "observations.vnl.gz", res / "paper.yaml"
+        files["session_yaml"],
+        res / "edges.vnl",
+        res / "paper.yaml",
+        observations_vnl=res / "observations.vnl.gz",
     )
     fit = steps.fit_mrcal(
         files["session_yaml"],
@@ -152,13 +155,7 @@ def test_bad_settings_write_nothing(staged, tmp_path):
     files = staged["files"]
     res = staged["res"]
     with pytest.raises(LinecalError, match="paper_solver"):
-        steps.solve_paper(
-            files["session_yaml"],
-            res / "edges.vnl",
-            res / "observations.vnl.gz",
-            tmp_path / "p.yaml",
-            {"tol": 1},
-        )
+        steps.solve_paper(files["session_yaml"], res / "edges.vnl", tmp_path / "p.yaml", {"tol": 1})
     with pytest.raises(LinecalError, match="mrcal_fit"):
         obs = res / "observations.vnl.gz"
         steps.fit_mrcal(
@@ -177,13 +174,7 @@ def failed_methods(staged, tmp_path_factory, workflow_config):
     """paper.yaml of a solve with too few edges, mrcal.yaml of a fit with no usable edge."""
     out, res, files = tmp_path_factory.mktemp("failed"), staged["res"], staged["files"]
     solver = {**workflow_config["paper_solver"], "min_edges": 10_000}
-    steps.solve_paper(
-        files["session_yaml"],
-        res / "edges.vnl",
-        res / "observations.vnl.gz",
-        out / "paper.yaml",
-        solver,
-    )
+    steps.solve_paper(files["session_yaml"], res / "edges.vnl", out / "paper.yaml", solver)
     fit = {**workflow_config["mrcal_fit"], "min_edge_observations": 1_000_000}
     steps.fit_mrcal(
         files["session_yaml"],
@@ -327,11 +318,15 @@ def test_the_paper_is_weighted_when_the_edges_have_theta_sigma(staged, tmp_path)
         out.append(line)
     edges_vnl = tmp_path / "edges.vnl"
     edges_vnl.write_text("\n".join(out) + "\n")
-    steps.solve_paper(
-        files["session_yaml"], edges_vnl, res / "observations.vnl.gz", tmp_path / "p.yaml"
-    )
+    obs = res / "observations.vnl.gz"
+    steps.solve_paper(files["session_yaml"], edges_vnl, tmp_path / "p.yaml", observations_vnl=obs)
     doc = yaml.safe_load((tmp_path / "p.yaml").read_text())
     p = doc["paper"]
+    steps.solve_paper(files["session_yaml"], edges_vnl, tmp_path / "u.yaml")  # no observations
+    assert (
+        "unweighted (no observations"
+        in yaml.safe_load((tmp_path / "u.yaml").read_text())["paper"]["weights"]
+    )
     assert p["weighted"] is True and p["converged"] is True
     assert "reference pan error 0.0003 deg" in p["weights"] and "u_sigma_px 0.0" in p["weights"]
     assert "observations" in {i["name"] for i in doc["provenance"]["inputs"]}

@@ -43,13 +43,15 @@ MRCAL_KEYS = ("fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px")
 REGENERATE = "regenerate the file with the workflow (calibration.yaml format 1)"
 
 
-def _read_blocks(paper_yaml, mrcal_yaml) -> tuple[dict, dict, dict]:
+def _read_blocks(paper_yaml, mrcal_yaml) -> tuple[dict, dict | None, dict]:
+    """paper.yaml's paper and applicability blocks, mrcal.yaml's mrcal block (None: no fit)."""
     solved = session.read_yaml_mapping(paper_yaml)
-    fitted = session.read_yaml_mapping(mrcal_yaml)
+    fitted = None if mrcal_yaml is None else session.read_yaml_mapping(mrcal_yaml)
     for path, doc, key in ((paper_yaml, solved, "paper"), (mrcal_yaml, fitted, "mrcal")):
-        if not isinstance(doc.get(key), dict):
+        if doc is not None and not isinstance(doc.get(key), dict):
             raise LinecalError(path, f"no {key}: block", "rerun the workflow for the session")
-    return solved["paper"], fitted["mrcal"], solved.get("applicability") or {}
+    mrcal = None if fitted is None else fitted["mrcal"]
+    return solved["paper"], mrcal, solved.get("applicability") or {}
 
 
 def no_result(session_path: str, session_dir, paper: dict, mrcal: dict, results_dir) -> None:
@@ -73,7 +75,7 @@ def write_calibration(
     paper_yaml,
     session_path: str,
     out,
-    mrcal_yaml,
+    mrcal_yaml=None,
     model_out=None,
 ) -> dict:
     """calibration.yaml of one session from its session.yaml, paper.yaml and mrcal.yaml,
@@ -81,16 +83,17 @@ def write_calibration(
     `recommended` block.
 
     session_files: {"session_yaml", "captures", "turntable": path}; the raw
-    captures and turntable log are recorded as inputs too. Raises a LinecalError
-    (and writes nothing) when neither method gave a result.
+    captures and turntable log are recorded as inputs too. Without mrcal_yaml
+    the calibration has no `mrcal` block (the paper's method alone). Raises a
+    LinecalError (and writes nothing) when neither method gave a result.
     """
     from linecal import recommend  # it reads Calibration objects of this module
 
     meta = session.read_session_meta(session_files["session_yaml"])
     paper, mrcal, appl = _read_blocks(paper_yaml, mrcal_yaml)
-    if not (_has_result(paper) or _has_result(mrcal)):
+    if not (_has_result(paper) or _has_result(mrcal or {})):
         session_dir = Path(str(session_files["session_yaml"])).parent
-        no_result(session_path, session_dir, paper, mrcal, Path(str(paper_yaml)).parent)
+        no_result(session_path, session_dir, paper, mrcal or {}, Path(str(paper_yaml)).parent)
     doc = {
         "format": 1,
         "session_path": session_path,
@@ -101,13 +104,15 @@ def write_calibration(
         "sensor": meta["sensor"],
     }
     mount = session.Mount.from_meta(meta)
-    blocks = {"paper": paper, "mrcal": mrcal, "applicability": appl}
+    blocks = {"paper": paper, **({"mrcal": mrcal} if mrcal is not None else {})}
+    blocks["applicability"] = appl
     rec = recommend.recommend(parse_calibration({**doc, **blocks}, out))
     doc["recommended"] = rec.to_dict()
     if mount is not None:
         doc["mount"] = {"id": mount.id}
     doc |= blocks
-    inputs = {**session_files, "paper": paper_yaml, "mrcal": mrcal_yaml}
+    inputs = {**session_files, "paper": paper_yaml}
+    inputs |= {"mrcal": mrcal_yaml} if mrcal_yaml is not None else {}
     prov = provenance.record("calibration", inputs, {"session_path": session_path})
     if model_out is not None:
         write_cameramodel(model_out, rec, meta, session_path, prov)

@@ -1014,12 +1014,6 @@ def applicability(fx_px: float, u0_px: float, pixels: int, step_deg: float) -> d
     return {"alpha_deg": float(step_deg), "beta_deg": float(beta), "ok": bool(beta > step_deg)}
 
 
-def displacement_px(u_px, fx_px: float, u0_px: float, k1: float, k2: float):
-    """Distortion displacement at pixel u: u - (u0 + fx x), x the undistorted coordinate."""
-    x = undistort((np.asarray(u_px, dtype=float) - u0_px) / fx_px, k1, k2)
-    return np.asarray(u_px, dtype=float) - (u0_px + fx_px * x)
-
-
 # --------------------------------------------------------------------- comparisons
 
 

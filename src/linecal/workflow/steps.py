@@ -3,8 +3,8 @@
     simulate(cfg["simulation"], "06mm", 1, "data/synthetic/06mm/s01")
     extract_edges(session_yaml, captures, turntable, "edges.vnl", "observations.vnl.gz",
                   cfg["edges"], flat_png=None, dark_png=None)
-    solve_paper(session_yaml, "edges.vnl", "observations.vnl.gz", "paper.yaml",
-                cfg["paper_solver"], "subpixel")
+    solve_paper(session_yaml, "edges.vnl", "paper.yaml", cfg["paper_solver"], "subpixel",
+                observations_vnl="observations.vnl.gz")
     fit_mrcal(session_yaml, "observations.vnl.gz", "mrcal.yaml", "residuals.vnl.gz",
               settings=cfg["mrcal_fit"])
 
@@ -213,8 +213,12 @@ def paper_edges(edges_vnl, observations_vnl, meta: dict, variant: str) -> PaperE
     table = vnlog.read_numeric(edges_vnl, wanted + (("theta_sigma_deg",) if weighted else ()))
     use = edges.solver_edges(table, variant)
     u_px, theta_rad = table[u_col][use], np.radians(table[theta_col][use])
-    if not weighted:
-        why = "the paper's variant" if variant == "pixel" else "edges.vnl has no theta_sigma_deg"
+    if not weighted or observations_vnl is None:
+        why = "no observations to measure the positions' noise from"
+        if not weighted:
+            why = (
+                "the paper's variant" if variant == "pixel" else "edges.vnl has no theta_sigma_deg"
+            )
         return PaperEdges(u_px, theta_rad, {}, f"unweighted ({why})")
     theta_sigma = np.radians(table["theta_sigma_deg"][use])
     noise = position_noise_px(read_observations(observations_vnl))
@@ -232,10 +236,10 @@ def paper_edges(edges_vnl, observations_vnl, meta: dict, variant: str) -> PaperE
 def solve_paper(
     session_yaml,
     edges_vnl,
-    observations_vnl,
     out,
     solver: dict | None = None,
     edges_variant: str = "subpixel",
+    observations_vnl=None,
 ) -> None:
     """paper.yaml: the least-squares solution of the paper's model (eqs. 5, 15; linecal.paper)
     on the reference edges of every stripe, its Section 2.2/2.4 rounds, sigmas, the paper's
@@ -244,7 +248,9 @@ def solve_paper(
     Always written: a solve without a result (too few crossings, edges that do not
     determine the four unknowns, eq. 8 / eq. 11 without an answer) has converged:
     false and its message; Section 3.3's check then uses the nominal focal length.
-    A bad paper_solver setting is an error (nothing written).
+    The edges are weighted (`paper_edges`) when edges.vnl has theta_sigma_deg and
+    observations.vnl.gz is given (the positions' noise). A bad paper_solver
+    setting is an error (nothing written).
     """
     meta = session.read_session_meta(session_yaml)
     settings = config.settings(paper.PaperSettings, solver, "paper_solver")
@@ -342,6 +348,23 @@ def _warn_applicability(appl: dict) -> None:
 
 
 # --------------------------------------------------------------- fit_mrcal -----
+
+
+def read_initial(paper_yaml) -> dict | None:
+    """fx_px, u0_px, k1, k2 of a converged paper block (paper.yaml), else None: a start
+    for linefit.fit_session where one is wanted (the workflow's fit needs none)."""
+    if not paper_yaml:
+        return None
+    block = session.read_yaml_mapping(paper_yaml, "paper.yaml").get("paper")
+    if not isinstance(block, dict) or not {"fx_px", "u0_px"} <= set(block):
+        raise LinecalError(
+            paper_yaml,
+            "no paper: block with fx_px and u0_px",
+            "pass the paper.yaml of the solve_paper rule, or none",
+        )
+    if block.get("converged") is False:
+        return None
+    return {k: block.get(k) for k in ("fx_px", "u0_px", "k1", "k2")}
 
 
 def read_observations(path) -> dict[str, np.ndarray]:
