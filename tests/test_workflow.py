@@ -131,6 +131,8 @@ def test_calibration_yaml_follows_the_contract(small_run):
         ):
             assert key in m, (path, key)
         assert m["lensmodel"] == "LENSMODEL_OPENCV4" and m["fx_sigma_px"] > 0
+        fitted = yaml.safe_load((path.parent / "mrcal.yaml").read_text())["provenance"]
+        assert {i["name"] for i in fitted["inputs"]} == {"session_yaml", "observations"}
         import mrcal
 
         model = mrcal.cameramodel(str(path.parent / "camera.cameramodel"))
