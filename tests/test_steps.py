@@ -308,16 +308,8 @@ def test_position_noise_of_known_tracks():
 
 def test_the_paper_is_weighted_when_the_edges_have_theta_sigma(staged, tmp_path):
     res, files, truth = staged["res"], staged["files"], staged["truth"]
-    lines = (res / "edges.vnl").read_text().splitlines()
-    out = []
-    for line in lines:
-        if line.startswith("# "):
-            line += " theta_sigma_deg"
-        elif not line.startswith("#"):
-            line += " -" if line.split()[6] == "-" else " 0.0004"
-        out.append(line)
-    edges_vnl = tmp_path / "edges.vnl"
-    edges_vnl.write_text("\n".join(out) + "\n")
+    edges_vnl = res / "edges.vnl"
+    assert "theta_sigma_deg" in edges_vnl.read_text().split("\n# ", 1)[1].splitlines()[0]
     obs = res / "observations.vnl.gz"
     steps.solve_paper(files["session_yaml"], edges_vnl, tmp_path / "p.yaml", observations_vnl=obs)
     doc = yaml.safe_load((tmp_path / "p.yaml").read_text())
