@@ -117,12 +117,15 @@ def stage_a(problem: Problem, state: FitState, settings: FitSettings):
 def held_globals(problem: Problem, state: FitState, active, settings: FitSettings, fx0: float):
     """{name: reason} of the globals stage B holds: by the settings or the missing
     board distance, then those the data cannot fix (at `state`, psi held, pan errors as
-    modelled); fx0 (px) scales fx's plausible range."""
+    modelled, every candidate at 0: over a narrow field stage A's c = 0 model drives
+    the weak ones, e.g. k2, to values that change what the data fix); fx0 (px) scales
+    fx's plausible range."""
     fixed = settings_held(problem, settings)
     stage_a_free = np.isin(problem.names, STAGE_A_GLOBALS)
     base = layout(problem, stage_a_free, False, problem.has_pan_errors, active)
     candidates = hold_candidates(problem, settings)
-    return {**fixed, **choose_held(problem, state, base, candidates, fixed, settings, fx0)}
+    neutral = replace(state, g=np.where(np.isin(problem.names, candidates), 0.0, state.g))
+    return {**fixed, **choose_held(problem, neutral, base, candidates, fixed, settings, fx0)}
 
 
 def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSettings):
@@ -193,6 +196,7 @@ def fit_session(
     state, outlier, active = stage_a(problem, state, settings)
     held = held_globals(problem, state, active, settings, fx0)
     g_free = np.array([n not in held for n in problem.names])
+    state = replace(state, g=np.where(g_free, state.g, 0.0))  # held at 0, not stage A's value
     state, psi_free = stage_b0(problem, state, g_free, active, settings)
     say(f"stage B: the full model, held: {', '.join(sorted(held)) or 'nothing'}")
     end = stage_b(problem, state, g_free, psi_free, outlier, settings)

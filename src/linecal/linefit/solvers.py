@@ -10,8 +10,10 @@ psi_prior) come with the state and stay as they are.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numpy as np
 from scipy.optimize import least_squares
 
 from .layout import Layout, pack, unpack
@@ -49,10 +51,14 @@ def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved
 def levenberg_marquardt(
     problem: Problem, lay: Layout, state: FitState, max_iterations: int, tol_cost: float = 1e-4
 ) -> Solved:
-    """Levenberg-Marquardt on the exact normal equations, with a line search along
-    the step (a weak, curved direction makes plain Gauss-Newton converge linearly).
-    Converged when a step lowers the cost (chi^2 / 2) by less than tol_cost: no
-    combination of the parameters then moves by more than ~0.015 sigma."""
+    """Gauss-Newton on the exact normal equations, damped (Levenberg-Marquardt) only
+    after a step that does not lower the cost, with a line search along undamped steps.
+
+    Undamped first: over a narrow field the weak directions (fx with c_z, u0 with
+    c_x) have eigenvalues many orders below the diagonal, and any Marquardt
+    damping lam diag(H) stalls the steps along them. Converged when a step lowers
+    the cost (chi^2 / 2) by less than tol_cost: no combination of the parameters
+    then moves by more than ~0.015 sigma."""
     x = pack(lay, state)
 
     def cost_at(xt):
@@ -60,29 +66,46 @@ def levenberg_marquardt(
         return 0.5 * rt @ rt
 
     cost = cost_at(x)
-    lam = 1e-4
+    lam = 0.0
     for it in range(max_iterations):
         normal = normal_equations(problem, lay, unpack(lay, x, state))
         while True:
-            dx, predicted = normal.step(lam)
-            cost_new = cost_at(x + dx)
+            dx, predicted = _step(normal, lam)
+            cost_new = cost_at(x + dx) if dx is not None else math.inf
             if cost_new <= cost:
                 break
-            lam *= 10
-            if lam > 1e8 or predicted < 1e-12:
+            lam = max(10 * lam, 1e-6)
+            if lam > 1e8 or (dx is not None and predicted < 1e-12):
                 message = f"converged (no lower cost; {it} iterations)"
                 return Solved(unpack(lay, x, state), True, message)
         alpha = 1.0
-        if lam < 1e-3 and cost - cost_new > tol_cost:
-            c2 = cost_at(x + 2 * dx)
-            if c2 < cost_new:
-                a = 0.5 * (c2 - 2 * cost_new + cost)
-                b = cost_new - cost - a
-                alpha_q = min(-b / (2 * a), 8.0) if a > 0 else 8.0
-                cq = cost_at(x + alpha_q * dx)
-                alpha, cost_new = (alpha_q, cq) if cq < c2 else (2.0, c2)
+        if lam == 0.0 and cost - cost_new > tol_cost:
+            alpha, cost_new = _extrapolate(cost_at, x, dx, cost, cost_new)
         x, decrease, cost = x + alpha * dx, cost - cost_new, cost_new
-        lam = max(lam / 10, 1e-9)
+        lam = lam / 10 if lam > 1e-6 else 0.0
         if decrease < tol_cost and predicted < 10 * tol_cost:
             return Solved(unpack(lay, x, state), True, f"converged in {it + 1} iterations")
     return Solved(unpack(lay, x, state), False, f"not converged after {max_iterations} iterations")
+
+
+def _step(normal, lam: float):
+    """The damped step and its predicted decrease; (None, 0) where the normal matrix
+    is singular at this damping."""
+    try:
+        return normal.step(lam)
+    except np.linalg.LinAlgError:
+        return None, 0.0
+
+
+def _extrapolate(cost_at, x, dx, cost: float, cost_new: float):
+    """(alpha, cost) along dx beyond the full step where the cost keeps falling: a
+    parabola through alpha = 0, 1, 2 (a weak, curved direction makes plain
+    Gauss-Newton converge linearly)."""
+    c2 = cost_at(x + 2 * dx)
+    if c2 >= cost_new:
+        return 1.0, cost_new
+    a = 0.5 * (c2 - 2 * cost_new + cost)
+    b = cost_new - cost - a
+    alpha_q = min(-b / (2 * a), 8.0) if a > 0 else 8.0
+    cq = cost_at(x + alpha_q * dx)
+    return (alpha_q, cq) if cq < c2 else (2.0, c2)
