@@ -244,13 +244,24 @@ def test_jacobian_matches_finite_differences():
         # the block-built normal equations are J^T J and J^T r
         r = linefit.residuals(problem, lay, state)
         normal = linefit.normal_equations(problem, lay, state)
-        H, grad, nr = J.T @ J, J.T @ r, lay.col_delta
-        scale = np.abs(H).max()
-        assert np.abs(normal.H_rr - H[:nr, :nr]).max() < 1e-12 * scale
-        assert np.abs(normal.H_rd.toarray() - H[:nr, nr:]).max() < 1e-12 * scale
-        assert np.allclose(normal.H_dd, np.diag(H)[nr:], rtol=1e-12)
-        g_all = np.concatenate([normal.g_r, normal.g_d])
-        assert np.allclose(g_all, grad, rtol=1e-9, atol=1e-12 * np.abs(grad).max())
+        H, grad = J.T @ J, J.T @ r
+        Hn, gn = normal.dense()
+        assert np.abs(Hn - H).max() < 1e-12 * np.abs(H).max()
+        assert np.allclose(gn, grad, rtol=1e-9, atol=1e-12 * np.abs(grad).max())
+        # the arrow solver solves J^T J x = b, and its covariance is (J^T J)^-1 (checked
+        # where the dense solve is accurate: OPENCV8 with every term free is ill-posed)
+        if model == "LENSMODEL_OPENCV4":
+            b = np.random.default_rng(3).normal(size=H.shape[0])
+            na, nb = lay.col_beta, lay.n_beta
+            x = normal.factor(0.0).solve(b[:na], b[na : na + nb], b[na + nb :])
+            x_dense = np.linalg.solve(H, b)
+            assert np.abs(x - x_dense).max() < 1e-7 * np.abs(x_dense).max()
+            cov, inv = normal.covariance(), np.linalg.inv(H)
+            assert np.allclose(cov.aa, inv[:na, :na], rtol=1e-6, atol=1e-9 * np.abs(inv).max())
+            assert np.allclose(cov.var_d, np.diag(inv)[na + nb :], rtol=1e-6)
+        # J^T w of the data rows
+        w = np.random.default_rng(4).normal(size=lay.active.size)
+        assert np.allclose(np.concatenate(normal.jt(w)), J[: w.size].T @ w)
 
 
 def test_fit_leaves_its_inputs_and_values_alone():
@@ -267,7 +278,8 @@ def test_fit_leaves_its_inputs_and_values_alone():
     problem = linefit.Problem.from_session(obs, meta, linefit.FitSettings())
     state = linefit.initial_state(problem, meta, None)
     lay = linefit.layout(problem, True, False, problem.has_pan_errors, np.ones(problem.n_obs, bool))
-    for array in (problem.u_px, problem.obs_edge, state.g, state.beta, lay.active, lay.jac_indices):
+    arrays = (problem.u_px, problem.obs_edge, state.g, state.beta, lay.active, lay.stripe_order)
+    for array in arrays:
         with pytest.raises(ValueError, match="read-only"):
             array[0] = 0
     # unpack gives a new state and leaves the old one as it was

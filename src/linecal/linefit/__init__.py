@@ -73,28 +73,42 @@ fit_session), bound (cramer_rao_bound), result (LineFit, reports, cameramodel).
 """
 
 from .bound import cramer_rao_bound, truth_state
-from .fit import fit_session, initial_bearings, initial_globals, initial_state
+from .crossval import CrossValidation, projection_diff, split_half_cross_validation
+from .fit import (
+    fit_observations,
+    fit_session,
+    initial_bearings,
+    initial_globals,
+    initial_state,
+)
 from .layout import Layout, layout, pack, unpack
 from .normal import NormalEquations, normal_equations
 from .observability import observable_psi
 from .problem import FitState, Problem, intrinsics, project
 from .residuals import jacobian, jacobian_columns, residuals
 from .result import LineFit, cameramodel
+from .search import YawSearch, yaw_search
 from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
 from .solvers import Solved, levenberg_marquardt, trf
+from .start import FitStart, fit_start, track_start
 
 __all__ = [
     "LENSMODELS",
+    "CrossValidation",
     "FitSettings",
+    "FitStart",
     "FitState",
     "Layout",
     "LineFit",
     "NormalEquations",
     "Problem",
     "Solved",
+    "YawSearch",
     "cameramodel",
     "cramer_rao_bound",
+    "fit_observations",
     "fit_session",
+    "fit_start",
     "initial_bearings",
     "initial_globals",
     "initial_state",
@@ -108,8 +122,12 @@ __all__ = [
     "pack",
     "pan_error_sigma_rad",
     "project",
+    "projection_diff",
     "residuals",
+    "split_half_cross_validation",
+    "track_start",
     "trf",
     "truth_state",
     "unpack",
+    "yaw_search",
 ]

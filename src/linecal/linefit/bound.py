@@ -74,8 +74,8 @@ def cramer_rao_bound(
     `free_names` free (the others held at their true values), every bearing
     free, and psi_s free as `psi_free` says (one flag per stripe, e.g. a fit's
     `LineFit.psi_free`: the same layout as that fit) or, when None, where the
-    data fix it to `psi_hold_ratio` of its prior (the fit's rule,
-    `observable_psi`, applied at the truth). `truth` is
+    offset is significant (the fit's rule, `observable_psi`, applied at the
+    truth). `truth` is
     `linecal.obsim.truth_geometry` (mapped to the fit's frames by `truth_state`).
 
     Returns {name: 1-sigma bound} of the free globals, `covariance` (free_names
@@ -91,13 +91,13 @@ def cramer_rao_bound(
     active, _ = active_observations(problem, no_outliers, settings.min_edge_observations)
     g_free = np.isin(problem.names, list(free_names))
     if psi_free is None:
-        psi_free = observable_psi(problem, g_free, active, state, settings.psi_hold_ratio)
+        psi_free = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
     else:
         psi_free = np.asarray(psi_free, dtype=bool)
         if psi_free.shape != (problem.n_stripes,):
             raise ValueError(f"psi_free needs one flag per stripe ({problem.n_stripes})")
     lay = layout(problem, g_free, psi_free, problem.has_pan_errors, active)
-    cov = normal_equations(problem, lay, state).covariance()[: lay.col_psi, : lay.col_psi]
+    cov = normal_equations(problem, lay, state).covariance().aa[: lay.col_psi, : lay.col_psi]
     names = list(lay.free_names)
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
     return {**out, "covariance": cov, "free_names": names, "model_rms_px": model_rms}

@@ -1,11 +1,15 @@
 """`fit_session`: the fit as a sequence of named stages on (problem, layout, state).
 
-    fit = fit_session(obs, meta, FitSettings(), initial=paper_block)
+    fit = fit_session(obs, meta, FitSettings())            # from the tracked edges alone
+    fit = fit_observations(obs, meta, settings, held=...)  # one fit, no cross-validation
 
-Stages (the package docstring says why): the initial state; stage A (the
-paper's parameters and the bearings, c = 0, iid noise, gross outliers out);
-the held globals (observability); stage B0 (which psi_s are free); stage B
-(the full model, outliers re-decided each round); the result.
+Stages (the package docstring says why): the start (`start.fit_start`: the
+rates of the tracked edges, or a given `initial`); stage A (the paper's
+parameters and the bearings, c = 0, iid noise, gross outliers out); the held
+globals (observability); stage B0 (the offset with psi held; are psi_s
+free?); the global search over the board yaw where it is poorly fixed
+(`search.yaw_search`); stage B (the full model, outliers re-decided each
+round); the result; the split-half cross-validation (`crossval`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from linecal import lensmodel as lm
+from linecal.errors import LinecalError
 
 from .layout import Layout, layout
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
@@ -32,28 +37,28 @@ from .observability import (
 )
 from .problem import FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
+from .search import needs_search, polished, yaw_search
 from .settings import FitSettings
-from .solvers import levenberg_marquardt, trf
+from .solvers import levenberg_marquardt
+from .start import FitStart, fit_start
 
 # Stage A fits these globals only (the paper's parameters), with c = 0.
 STAGE_A_GLOBALS = ("fx", "u0", "k1", "k2")
 
 
 def initial_globals(problem: Problem, meta: Mapping, initial: Mapping | None) -> np.ndarray:
-    """Globals to start from: `initial` (fx_px, u0_px and optionally k1, k2: the paper's
-    solution) when it has finite fx_px and u0_px, else the nominal focal length over
-    the pixel pitch and the sensor's centre; everything else 0."""
+    """Globals to start from (`start_globals` of `start.fit_start`): `initial` (fx_px,
+    u0_px, optionally k1, k2) when it has finite fx_px and u0_px, else fx and u0 from
+    the rates of the tracked edges; everything else 0."""
+    return start_globals(problem, fit_start(problem, meta, initial))
+
+
+def start_globals(problem: Problem, start: FitStart) -> np.ndarray:
+    """The globals of `start`: fx, u0, k1, k2 as it says, everything else 0."""
     gi = problem.global_index
     g = np.zeros(len(problem.names))
-    if initial and all(np.isfinite(float(initial.get(k, np.nan))) for k in ("fx_px", "u0_px")):
-        g[gi["fx"]] = float(initial["fx_px"])
-        g[gi["u0"]] = float(initial["u0_px"])
-        g[gi["k1"]] = float(initial.get("k1") or 0.0)
-        g[gi["k2"]] = float(initial.get("k2") or 0.0)
-    else:
-        pitch_mm = float(meta["sensor"]["pixel_pitch_um"]) / 1000
-        g[gi["fx"]] = float(meta["nominal_focal_length_mm"]) / pitch_mm
-        g[gi["u0"]] = float(meta["sensor"].get("image_center_px", (problem.pixels - 1) / 2))
+    g[gi["fx"]], g[gi["u0"]] = start.fx_px, start.u0_px
+    g[gi["k1"]], g[gi["k2"]] = start.k1, start.k2
     return g
 
 
@@ -82,16 +87,19 @@ def facing_middle(problem: Problem, beta: np.ndarray) -> np.ndarray:
     )
 
 
-def initial_state(problem: Problem, meta: Mapping, initial: Mapping | None) -> FitState:
-    """The start: `initial_globals`, `initial_bearings`, no pan errors, sigma_u 1 px."""
-    g = initial_globals(problem, meta, initial)
+def initial_state(
+    problem: Problem, meta: Mapping, initial: Mapping | None, start: FitStart | None = None
+) -> FitState:
+    """The start (`start`, else `fit_start`): its globals, `initial_bearings`, no pan
+    errors, sigma_u 1 px."""
+    g = start_globals(problem, start or fit_start(problem, meta, initial))
     beta, psi = initial_bearings(problem, g)
     delta = np.zeros(problem.n_captures)
     return FitState(g=g, psi=psi, beta=beta, delta=delta, sigma_u_px=1.0, psi_prior=psi)
 
 
 def stage_a(problem: Problem, state: FitState, settings: FitSettings):
-    """fx, u0, k1, k2 and the bearings by trf, c = 0, psi held, iid noise; gross outliers
+    """fx, u0, k1, k2 and the bearings (Gauss-Newton), c = 0, psi held, iid noise; gross outliers
     (4 k sigma) out. Returns (state, outlier mask, active mask): the state with
     sigma_u from the residuals within captures and psi_s (and its prior) facing the
     middle of the fitted bearings."""
@@ -101,7 +109,7 @@ def stage_a(problem: Problem, state: FitState, settings: FitSettings):
     for _ in range(2):  # gross outliers only (4 k sigma): stage B re-decides from all
         active, edge_ok = active_observations(problem, outlier, min_obs)
         lay = layout(problem, free, False, False, active)
-        state = trf(problem, lay, state, settings.max_nfev).state
+        state = levenberg_marquardt(problem, lay, state, settings.max_iterations).state
         new = outliers(problem, state, active, edge_ok, 4 * settings.outlier_k)
         if np.array_equal(new, outlier):
             break
@@ -129,13 +137,19 @@ def held_globals(problem: Problem, state: FitState, active, settings: FitSetting
 
 
 def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSettings):
-    """Which psi_s stage B frees (`observable_psi`), after (with an offset free) two
-    iterations of c with psi held and iid noise: c's size is all psi's question needs.
+    """The offset (with an offset free) with psi held, pan errors as modelled, and sigma_u
+    of that model; then whether psi_s is free (`observable_psi`: where the offset is
+    significant).
     Returns (state, psi_free mask)."""
     if offset_free(problem, g_free):
-        lay = layout(problem, g_free, False, False, active)
-        state = levenberg_marquardt(problem, lay, state, 2).state
-    return state, observable_psi(problem, g_free, active, state, settings.psi_hold_ratio)
+        lay = layout(problem, g_free, False, problem.has_pan_errors, active)
+        state = levenberg_marquardt(problem, lay, state, settings.max_iterations).state
+        # stage A's sigma_u carries its c = 0 misfit (x2 at 35 mm): c's significance needs
+        # the noise of this model
+        iid = layout(problem, g_free, False, False, active)
+        state = replace(state, sigma_u_px=noise_within_captures(problem, iid, state))
+    sigmas = settings.psi_free_offset_sigmas
+    return state, observable_psi(problem, g_free, active, state, sigmas)
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,36 +194,77 @@ def fit_session(
     initial: Mapping | None = None,
     progress=None,
 ) -> LineFit:
-    """Fit the line-camera model to every observation of a session; returns a LineFit.
+    """Fit the line-camera model to every observation of a session; returns a LineFit,
+    with the split-half cross-validation (`crossval`) where settings.cross_validation.
 
     obs: columns row, stripe, edge, pan_deg, u_px (arrays); meta: session.yaml
-    contents; initial: the paper's solution (fx_px, u0_px, k1, k2) or None;
-    progress: a callable taking one line of text per stage.
+    contents (nominal_focal_length_mm, sensor, board.distance_mm, turntable);
+    initial: a start (fx_px, u0_px, k1, k2; e.g. the paper's solution) or None:
+    the rates of the tracked edges; progress: a callable taking one line of
+    text per stage.
     """
+    from .crossval import split_half_cross_validation  # it fits halves: a cycle at import
+
+    settings = settings or FitSettings()
+    fit = fit_observations(obs, meta, settings, initial, progress=progress)
+    if not settings.cross_validation:
+        return fit
+    t0 = time.perf_counter()
+    say = progress or (lambda _line: None)
+    say("cross-validation: odd stripes against even stripes")
+    try:
+        cv = split_half_cross_validation(obs, meta, settings, held=fit.held)
+    except LinecalError as e:
+        return replace(fit, notes=[*fit.notes, f"no split-half cross-validation: {e.problem}"])
+    return replace(fit, cross_validation=cv, runtime_s=fit.runtime_s + time.perf_counter() - t0)
+
+
+def fit_observations(
+    obs: Mapping,
+    meta: Mapping,
+    settings: FitSettings | None = None,
+    initial: Mapping | None = None,
+    held: Mapping[str, str] | None = None,
+    progress=None,
+) -> LineFit:
+    """One fit of `obs` (no cross-validation): `fit_session`'s stages. held: the globals
+    to hold at 0 ({name: reason}) instead of those the observability check picks."""
     t0 = time.perf_counter()
     settings = settings or FitSettings()
     say = progress or (lambda _line: None)
     problem = Problem.from_session(obs, meta, settings)
-    state = initial_state(problem, meta, initial)
-    fx0 = float(state.g[problem.global_index["fx"]])
-    say(f"stage A: intrinsics and bearings, {len(obs['u_px'])} observations")
+    start = fit_start(problem, meta, initial)
+    state = initial_state(problem, meta, initial, start)
+    say(
+        f"start ({start.source}): fx {start.fx_px:.1f} px, u0 {start.u0_px:.1f} px; "
+        f"stage A: intrinsics and bearings, {problem.n_obs} observations"
+    )
     state, outlier, active = stage_a(problem, state, settings)
-    held = held_globals(problem, state, active, settings, fx0)
+    if held is None:
+        held = held_globals(problem, state, active, settings, start.fx_px)
+    held = dict(held)
     g_free = np.array([n not in held for n in problem.names])
     state = replace(state, g=np.where(g_free, state.g, 0.0))  # held at 0, not stage A's value
     state, psi_free = stage_b0(problem, state, g_free, active, settings)
+    search, starts = None, [state]
+    if needs_search(problem, state, g_free, psi_free, active, settings):
+        say("global search: the board yaw, the offset fitted at each")
+        search, starts = yaw_search(problem, state, g_free, active, settings)
     say(f"stage B: the full model, held: {', '.join(sorted(held)) or 'nothing'}")
-    end = stage_b(problem, state, g_free, psi_free, outlier, settings)
-    return _line_fit(problem, end, held, settings, t0)
+    ends = [stage_b(problem, s, g_free, psi_free, outlier, settings) for s in starts]
+    best = 0
+    if search is not None:
+        offsets = [float(search.psi0_deg[i]) for i in search.minima[: len(starts)]]
+        best, search = polished(problem, search, ends, offsets)
+    return _line_fit(problem, ends[best], held, settings, t0, start, search)
 
 
-def _notes(problem: Problem, end: StageB) -> list[str]:
-    notes = []
-    psi_free = end.layout.psi_free
-    if not np.all(psi_free):
+def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
+    notes = list(start.notes)
+    if not np.any(end.layout.psi_free):
         notes.append(
-            f"psi held for {int((~psi_free).sum())} of {problem.n_stripes} stripes: the data "
-            "do not fix it (it acts only through the projection-centre offset)"
+            "psi held (the board normals facing the middle of their edges): it acts only "
+            "through the projection-centre offset, held or not distinguishable from 0"
         )
     if not end.settled:
         notes.append("outlier rejection did not settle within max_outlier_rounds")
@@ -236,12 +291,14 @@ def _rejected(problem: Problem, end: StageB, residual_px: np.ndarray) -> list[di
     return out
 
 
-def _line_fit(problem: Problem, end: StageB, held, settings: FitSettings, t0: float) -> LineFit:
+def _line_fit(
+    problem: Problem, end: StageB, held, settings: FitSettings, t0: float, start, search
+) -> LineFit:
     """The LineFit of stage B's end: covariance with the final sigma_u, reports."""
     lay, state, g = end.layout, end.state, end.state.g
     cov_red = normal_equations(problem, lay, state).covariance()
     free_names = list(lay.free_names)
-    cov = cov_red[: lay.col_psi, : lay.col_psi]
+    cov = cov_red.aa[: lay.col_psi, : lay.col_psi]
     sigmas = dict.fromkeys(problem.names)
     sigmas.update({n: float(math.sqrt(cov[i, i])) for i, n in enumerate(free_names)})
     u_fit, p_cam = project(problem, state, np.arange(problem.n_obs))
@@ -274,6 +331,8 @@ def _line_fit(problem: Problem, end: StageB, held, settings: FitSettings, t0: fl
         residual_px=resid,
         rejected_mask=~active,
         p_cam=p_cam,
-        notes=_notes(problem, end),
+        notes=_notes(problem, end, start),
         psi_free=[bool(v) for v in lay.psi_free],
+        start=start,
+        search=search,
     )

@@ -7,6 +7,7 @@
 x = [free globals | free psi_s | bearings of used edges | delta_k]; the
 columns start at 0, col_psi, col_beta and col_delta. The residuals (rows) are
 [data of the used observations | psi priors of the free psi_s | delta priors].
+The Jacobian's sparsity (`jacobian_structure`) is built only for scipy's trf.
 """
 
 from __future__ import annotations
@@ -36,9 +37,8 @@ class Layout:
     psi_column: np.ndarray  # (n_stripes,) column of psi_s, -1 where held
     beta_column: np.ndarray  # (n_edges,) column of beta_e, -1 where unused
     beta_blocks: tuple[tuple[int, int], ...]  # per stripe: (start, stop) after col_beta
-    jac_mask: np.ndarray  # which of the data rows' dense column slots are nonzero
-    jac_indptr: np.ndarray  # CSR row pointers of the Jacobian
-    jac_indices: np.ndarray  # CSR column indices of the Jacobian
+    stripe_order: np.ndarray  # positions in `active` grouped by stripe (stable)
+    stripe_bounds: np.ndarray  # (n_stripes + 1,) stripe i is stripe_order[b[i]:b[i + 1]]
     n_residuals: int
 
     def __post_init__(self):
@@ -76,16 +76,8 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
     counts = np.bincount(problem.edge_stripe[edge_used], minlength=problem.n_stripes)
     ends = np.cumsum(counts)
     blocks = tuple((int(e - c), int(e)) for c, e in zip(counts, ends, strict=True) if c)
-    columns = [np.broadcast_to(np.arange(ng), (active.size, ng))]
-    columns += [psi_column[problem.obs_stripe[active]][:, None]]
-    columns += [beta_column[problem.obs_edge[active]][:, None]]
-    if pan_errors:
-        columns.append((col_delta + problem.obs_capture[active])[:, None])
-    prior_columns = [psi_column[psi_free]]
-    if pan_errors:
-        prior_columns.append(col_delta + np.arange(problem.n_captures))
-    prior_columns = np.concatenate(prior_columns)
-    jac_mask, jac_indptr, jac_indices = _sparsity(np.concatenate(columns, axis=1), prior_columns)
+    n_prior = npsi + (problem.n_captures if pan_errors else 0)
+    obs_stripe = problem.obs_stripe[active]
     return Layout(
         g_free=g_free,
         free_names=tuple(str(n) for n in np.asarray(problem.names)[g_free]),
@@ -101,16 +93,27 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
         psi_column=psi_column,
         beta_column=beta_column,
         beta_blocks=blocks,
-        jac_mask=jac_mask,
-        jac_indptr=jac_indptr,
-        jac_indices=jac_indices,
-        n_residuals=active.size + prior_columns.size,
+        stripe_order=np.argsort(obs_stripe, kind="stable"),
+        stripe_bounds=np.searchsorted(np.sort(obs_stripe), np.arange(problem.n_stripes + 1)),
+        n_residuals=active.size + n_prior,
     )
 
 
-def _sparsity(columns: np.ndarray, prior_columns: np.ndarray):
-    """CSR structure of the Jacobian from each data row's column slots (-1: none)
-    and the prior rows' columns (one each): (slot mask, indptr, indices)."""
+def jacobian_structure(problem: Problem, lay: Layout):
+    """CSR structure of the Jacobian of lay (`residuals.jacobian`, for scipy's trf):
+    (mask of the data rows' nonzero column slots, indptr, indices)."""
+    a = lay.active
+    ng = lay.col_psi
+    columns = [np.broadcast_to(np.arange(ng), (a.size, ng))]
+    columns += [lay.psi_column[problem.obs_stripe[a]][:, None]]
+    columns += [lay.beta_column[problem.obs_edge[a]][:, None]]
+    if lay.pan_errors:
+        columns.append((lay.col_delta + problem.obs_capture[a])[:, None])
+    prior_columns = [lay.psi_column[lay.psi_free]]
+    if lay.pan_errors:
+        prior_columns.append(lay.col_delta + np.arange(problem.n_captures))
+    prior_columns = np.concatenate(prior_columns)
+    columns = np.concatenate(columns, axis=1)
     nonzero = columns >= 0
     nnz_row = nonzero.sum(axis=1)
     indptr = np.concatenate(

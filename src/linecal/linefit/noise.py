@@ -57,19 +57,16 @@ def noise_within_captures(problem: Problem, lay: Layout, state: FitState) -> flo
     return float(state.sigma_u_px * np.sqrt(chi2 / max(dof, 1)))
 
 
-def noise_estimate(problem: Problem, lay: Layout, state: FitState) -> float:
+def noise_estimate(problem: Problem, lay: Layout, state: FitState, normal=None) -> float:
     """sigma_u (px): chi^2 of the data over the degrees of freedom the data use
-    (the priors' share, their posterior leverage, taken out)."""
-    normal = normal_equations(problem, lay, state)
+    (the priors' share, their posterior leverage, taken out); `normal`: the normal
+    equations at `state`, if at hand."""
+    normal = normal or normal_equations(problem, lay, state)
     r_px = residuals(problem, lay, state)[: lay.active.size] * state.sigma_u_px
     cov = normal.covariance()
-    prior_leverage = float(np.sum(np.diag(cov)[lay.col_psi : lay.col_beta]))
+    prior_leverage = float(np.trace(cov.aa[lay.col_psi :, lay.col_psi :]))
     prior_leverage /= problem.sigma_psi_rad**2
     if lay.pan_errors:
-        # marginal posterior variance of each delta_k: 1/dd + (h^T cov h) / dd^2
-        ht = normal.H_rd.T.tocsr()
-        hch = np.asarray(ht.multiply(ht @ cov).sum(axis=1)).ravel()
-        var = 1 / normal.H_dd + hch / normal.H_dd**2
-        prior_leverage += float(np.sum(var)) / problem.sigma_pan_rad**2
+        prior_leverage += float(np.sum(cov.var_d)) / problem.sigma_pan_rad**2
     dof = max(lay.active.size - (lay.n_unknowns - prior_leverage), 1.0)
     return float(np.sqrt(r_px @ r_px / dof))

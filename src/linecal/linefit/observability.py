@@ -2,7 +2,7 @@
 
     held = settings_held(problem, settings)                         # {name: reason}
     held |= choose_held(problem, state, base, candidates, held, settings, fx0)
-    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_hold_ratio)
+    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_free_offset_sigmas)
     sens = sensitivities(problem, lay, state)                       # d(fx, u0) / d(held)
 
 `observable_psi` is the one rule for "which psi_s are free?" of the fit and of
@@ -18,7 +18,7 @@ import numpy as np
 from linecal.errors import LinecalError
 
 from .layout import Layout, layout
-from .normal import normal_equations, solve_arrow, solve_spd
+from .normal import normal_equations, solve_spd
 from .problem import FitState, Problem
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
 
@@ -28,12 +28,12 @@ def global_normal(problem: Problem, base: Layout, state: FitState, names) -> np.
     bearings and pan errors that layout `base` frees, on its used observations."""
     g_free = np.isin(problem.names, names)
     lay = layout(problem, g_free, base.psi_free, base.pan_errors, base.active_mask)
-    normal = normal_equations(problem, lay, state)
-    H = normal.reduced()[0]
-    ng = len(names)
-    A, B, C = H[:ng, :ng], H[:ng, ng:], H[ng:, ng:]
+    S = normal_equations(problem, lay, state).factor(0.0).schur  # [globals | psi]
+    ng = lay.col_psi
+    Hg = S[:ng, :ng]
+    if lay.n_psi_free:
+        Hg = Hg - S[:ng, ng:] @ solve_spd(S[ng:, ng:], S[ng:, :ng])
     order = [n for n in problem.names if n in names]
-    Hg = A - B @ solve_arrow(C, B.T, lay.n_psi_free, normal.blocks)
     idx = [order.index(n) for n in names]
     return Hg[np.ix_(idx, idx)]
 
@@ -44,19 +44,29 @@ def offset_free(problem: Problem, g_free) -> bool:
     return bool(g_free[gi["c_z"]] or g_free[gi["c_x"]])
 
 
-def observable_psi(problem: Problem, g_free, active_mask, state: FitState, hold_ratio: float):
-    """psi_s free (mask) where the data fix it to hold_ratio of its prior sigma.
+def observable_psi(
+    problem: Problem, g_free, active_mask, state: FitState, offset_sigmas: float
+) -> np.ndarray:
+    """psi_s free (mask, all stripes or none) where the offset c at `state` differs from
+    0 by more than offset_sigmas (Mahalanobis, psi held, pan errors as modelled).
 
-    psi acts only through the offset c: with c held every psi_s is held. Else
-    the covariance of the layout with every psi_s free (pan errors as the
-    problem models them) decides, at `state`.
+    psi acts only through c (the parallax of the board's edges, ~ c / rho_e with
+    rho_e = D / cos(beta_e - psi_s)): with c held, or not distinguishable from
+    0, psi_s has no effect worth fitting and, near c = 0, makes the cost a
+    saddle in (c, psi) that Gauss-Newton crosses only slowly. Where c is
+    significant psi is free, with its prior: holding it at a wrong board yaw
+    (1 deg) biases u0 by several sigmas at 25 mm.
     """
+    none = np.zeros(problem.n_stripes, dtype=bool)
     if not offset_free(problem, g_free):
-        return np.zeros(problem.n_stripes, dtype=bool)
-    lay = layout(problem, g_free, True, problem.has_pan_errors, active_mask)
-    cov = normal_equations(problem, lay, state).covariance()
-    ratio = np.sqrt(np.diag(cov)[lay.col_psi : lay.col_beta]) / problem.sigma_psi_rad
-    return ratio < hold_ratio
+        return none
+    base = layout(problem, g_free, False, problem.has_pan_errors, active_mask)
+    names = list(base.free_names)
+    cov = np.linalg.inv(global_normal(problem, base, state, names))
+    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
+    c = state.g[[problem.global_index[names[i]] for i in ci]]
+    distance2 = float(c @ np.linalg.solve(cov[np.ix_(ci, ci)], c))
+    return none | (distance2 > offset_sigmas**2)
 
 
 def settings_held(problem: Problem, settings: FitSettings) -> dict[str, str]:

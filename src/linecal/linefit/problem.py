@@ -67,6 +67,7 @@ class Problem:
     obs_edge: np.ndarray  # (n_obs,) edge index e
     obs_capture: np.ndarray  # (n_obs,) capture index k
     edge_stripe: np.ndarray  # (n_edges,) stripe index of each edge
+    capture_stripe: np.ndarray  # (n_captures,) stripe index of each capture
     reference_pan_deg: np.ndarray  # (n_stripes,) r_s: median pan reading of the stripe
     pan_rad: np.ndarray  # (n_obs,) r_i - r_s
     turntable_basis: np.ndarray  # (n_obs, 2 n_periods) d phi / d(a_j, b_j) (rad per deg)
@@ -122,6 +123,14 @@ class Problem:
         )
         edge_keys = np.stack([keys // span + stripe.min(), keys % span + edge.min()], 1)
         capture_rows, obs_capture = np.unique(row, return_inverse=True)
+        capture_stripe = np.zeros(capture_rows.size, dtype=np.int64)
+        capture_stripe[obs_capture] = obs_stripe
+        if np.any(capture_stripe[obs_capture] != obs_stripe):
+            raise LinecalError(
+                None,
+                "a row of observations.vnl holds edges of two stripes (a capture is one stripe)",
+                "rerun the edge stage on turntable.vnl and captures.png",
+            )
         n_stripes = len(stripe_ids)
         reference_pan_deg = np.array(
             [np.median(reading_deg[obs_stripe == i]) for i in range(n_stripes)]
@@ -151,6 +160,7 @@ class Problem:
             obs_edge=obs_edge,
             obs_capture=obs_capture,
             edge_stripe=np.searchsorted(stripe_ids, edge_keys[:, 0]),
+            capture_stripe=capture_stripe,
             reference_pan_deg=reference_pan_deg,
             pan_rad=np.radians(reading_deg - reference_pan_deg[obs_stripe]),
             turntable_basis=_turntable_basis(reading_deg, periods),

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .layout import Layout
+from .layout import Layout, jacobian_structure
 from .problem import FitState, Problem, project
 
 
@@ -68,13 +68,12 @@ def jacobian(problem: Problem, lay: Layout, state: FitState) -> sp.csr_matrix:
     _, V = jacobian_columns(problem, lay, state)
     if not lay.pan_errors:
         V = V[:, :-1]
+    mask, indptr, indices = jacobian_structure(problem, lay)
     values = [
-        np.ravel(V, order="C")[lay.jac_mask],
+        np.ravel(V, order="C")[mask],
         np.full(lay.n_psi_free, 1 / problem.sigma_psi_rad),
     ]
     if lay.pan_errors:
         values.append(np.full(problem.n_captures, 1 / problem.sigma_pan_rad))
     values = np.concatenate(values)
-    return sp.csr_matrix(
-        (values, lay.jac_indices, lay.jac_indptr), shape=(lay.n_residuals, lay.n_unknowns)
-    )
+    return sp.csr_matrix((values, indices, indptr), shape=(lay.n_residuals, lay.n_unknowns))

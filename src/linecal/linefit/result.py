@@ -18,6 +18,7 @@ from linecal import fileio
 
 from .layout import Layout
 from .problem import FitState, Problem, intrinsics, turntable_name
+from .settings import LENSMODELS
 
 
 @dataclass
@@ -57,6 +58,9 @@ class LineFit:
     p_cam: np.ndarray = field(repr=False)  # (N, 3) fitted camera-frame points
     notes: list[str] = field(default_factory=list)
     psi_free: list[bool] = field(default_factory=list)  # per stripe (sorted ids): psi_s fitted
+    start: object = None  # start.FitStart: where the fit started
+    search: object = None  # search.YawSearch, or None where the search did not run
+    cross_validation: object = None  # crossval.CrossValidation, or None
 
     @property
     def fx_px(self) -> float:
@@ -99,6 +103,11 @@ class LineFit:
             "converged": self.converged,
             "message": self.message,
             "notes": list(self.notes),
+            "start": self.start.to_dict() if self.start is not None else None,
+            "global_search": self.search.to_dict() if self.search is not None else None,
+            "cross_validation": (
+                self.cross_validation.to_dict() if self.cross_validation is not None else None
+            ),
             "rejected": self.rejected,
         }
         return fileio.to_plain(out, nan_as_none=True)
@@ -168,7 +177,7 @@ def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_red) -> li
             {
                 "stripe": int(problem.stripe_ids[i]),
                 "psi_deg": math.degrees(state.psi[i]) + float(problem.reference_pan_deg[i]),
-                "psi_sigma_deg": math.degrees(math.sqrt(cov_red[col, col])) if free else None,
+                "psi_sigma_deg": math.degrees(math.sqrt(cov_red.aa[col, col])) if free else None,
                 "psi_held": not free,
                 "pan_reference_deg": float(problem.reference_pan_deg[i]),
                 "n_edges": int(edges.sum()),
@@ -177,6 +186,21 @@ def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_red) -> li
             }
         )
     return out
+
+
+def intrinsics_gradient(lensmodel: str, du_dintrinsics: np.ndarray, free_names) -> np.ndarray:
+    """(N, len(free_names)): du/d(each free global) from mrcal's du/d(intrinsics vector)
+    (N, n_intrinsics); fx moves fx and fy; 0 for globals that are not intrinsics."""
+    distortion_index = LENSMODELS[lensmodel][1]
+    grad = np.zeros((du_dintrinsics.shape[0], len(free_names)))
+    for j, n in enumerate(free_names):
+        if n == "fx":
+            grad[:, j] = du_dintrinsics[:, 0] + du_dintrinsics[:, 1]
+        elif n == "u0":
+            grad[:, j] = du_dintrinsics[:, 2]
+        elif n in distortion_index:
+            grad[:, j] = du_dintrinsics[:, distortion_index[n]]
+    return grad
 
 
 def distortion_band(problem: Problem, g, free_names, cov, n_points: int) -> dict:
@@ -193,18 +217,12 @@ def distortion_band(problem: Problem, g, free_names, cov, n_points: int) -> dict
     x = v[:, 0] / v[:, 2]
     p = np.stack([x, np.zeros_like(x), np.ones_like(x)], axis=1)
     _, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
-    grad = np.zeros((n_points, len(free_names)))
+    dq = intrinsics_gradient(problem.lensmodel, dq_di[:, 0, :], free_names)
+    dx = -dq / dq_dp[:, 0, 0:1]  # the ray at fixed u moves with the intrinsics
+    grad = -fx * dx
     for j, n in enumerate(free_names):
-        if n == "fx":
-            dq = dq_di[:, 0, 0] + dq_di[:, 0, 1]
-        elif n == "u0":
-            dq = dq_di[:, 0, 2]
-        elif n in problem.distortion_index:
-            dq = dq_di[:, 0, problem.distortion_index[n]]
-        else:
-            continue
-        dx = -dq / dq_dp[:, 0, 0]
-        grad[:, j] = -fx * dx - (x if n == "fx" else 0.0) - (1.0 if n == "u0" else 0.0)
+        if n in ("fx", "u0"):
+            grad[:, j] -= x if n == "fx" else 1.0
     sigma = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", grad, cov, grad), 0.0))
     return {"u_px": u, "displacement_px": u - fx * x - u0, "sigma_px": sigma}
 

@@ -35,7 +35,7 @@ class FitSettings:
     fit_axis_offset_x: str = "auto"
     pan_noise: str = "auto"  # auto: per-capture pan errors when accuracy_deg is stated | none
     psi_prior_deg: float = 10.0  # board normal vs. its initial value (Section 3.2's set-up)
-    psi_hold_ratio: float = 0.1  # hold psi_s when its sigma exceeds this x the prior
+    psi_free_offset_sigmas: float = 3.0  # free psi_s where c differs from 0 by more sigmas
     # plausible ranges for the observability check
     range_fx_rel: float = 0.05
     range_u0_rel: float = 0.05  # of the sensor length
@@ -45,7 +45,20 @@ class FitSettings:
     range_turntable_deg: float = 0.01
     band_points: int = 50
     max_iterations: int = 30  # Levenberg-Marquardt iterations per stage-B solve
-    max_nfev: int = 100  # least_squares evaluations in stage A
+    max_nfev: int = 100  # least_squares evaluations (`solvers.trf`)
+    # the global search over the board yaw (`search`): auto runs it where the data fix
+    # the common yaw of the stripes worse than search_yaw_sigma_deg
+    global_search: str = "auto"  # auto | always | never
+    search_yaw_sigma_deg: float = 0.5
+    search_yaw_range_deg: float = 10.0  # the grid spans +- this about the start
+    search_yaw_points: int = 11
+    search_max_observations: int = 40_000  # every n-th capture beyond this
+    search_polish_chi2: float = 25.0  # stage B polishes the profile's minima this close
+    search_polish_max: int = 3
+    # the split-half cross-validation (`crossval`): odd against even stripes
+    cross_validation: bool = True
+    cv_threshold_sigma: float = 3.0  # flagged where the halves differ by more
+    cv_points: int = 101  # pixels across the sensor where the projections are compared
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> FitSettings:
@@ -64,6 +77,10 @@ class FitSettings:
         for name in ("fit_axis_offset_z", "fit_axis_offset_x"):
             if getattr(s, name) not in ("auto", "fit", "hold"):
                 raise ValueError(f"{name} must be auto, fit or hold")
+        if s.global_search not in ("auto", "always", "never"):
+            raise ValueError("global_search must be auto, always or never")
+        if s.search_yaw_points < 1 or s.cv_points < 2:
+            raise ValueError("search_yaw_points must be >= 1 and cv_points >= 2")
         if s.pan_noise not in ("auto", "none"):
             raise ValueError("pan_noise must be auto or none")
         if any(p <= 0 for p in s.turntable_periods_deg):

@@ -1,8 +1,8 @@
-"""The two solvers: scipy's trf (stage A) and Levenberg-Marquardt on the exact normal
-equations (stage B).
+"""The two solvers: Levenberg-Marquardt on the exact normal equations (every stage), and
+scipy's trf (kept for comparison: its inexact lsmr steps need tens of evaluations).
 
     solved = levenberg_marquardt(problem, lay, state, max_iterations)
-    solved.state, solved.converged, solved.message
+    solved.state, solved.converged, solved.message, solved.normal
 
 Both move only the unknowns the layout frees; the weights (sigma_u_px,
 psi_prior) come with the state and stay as they are.
@@ -17,18 +17,21 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from .layout import Layout, pack, unpack
-from .normal import normal_equations
+from .normal import NormalEquations, normal_equations
 from .problem import FitState, Problem
 from .residuals import jacobian, residuals
 
 
 @dataclass(frozen=True, eq=False)
 class Solved:
-    """A solver's result: the state it reached, whether it converged, and how."""
+    """A solver's result: the state it reached, whether it converged, and how; `normal`,
+    the normal equations at the last linearisation point (within the convergence
+    tolerance of `state`; None from trf)."""
 
     state: FitState
     converged: bool
     message: str
+    normal: NormalEquations | None = None
 
 
 def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved:
@@ -51,8 +54,11 @@ def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved
 def levenberg_marquardt(
     problem: Problem, lay: Layout, state: FitState, max_iterations: int, tol_cost: float = 1e-4
 ) -> Solved:
-    """Gauss-Newton on the exact normal equations, damped (Levenberg-Marquardt) only
-    after a step that does not lower the cost, with a line search along undamped steps.
+    """Gauss-Newton on the exact normal equations, with a line search along its step
+    (backtracking, or beyond the full step where the cost keeps falling), damped
+    (Levenberg-Marquardt) only where no step length lowers the cost; after a step
+    that had to be shortened, with geodesic acceleration (Transtrum & Sethna 2012:
+    the step bent along the valley by the residuals' second derivative along it).
 
     Undamped first: over a narrow field the weak directions (fx with c_z, u0 with
     c_x) have eigenvalues many orders below the diagonal, and any Marquardt
@@ -66,26 +72,47 @@ def levenberg_marquardt(
         return 0.5 * rt @ rt
 
     cost = cost_at(x)
-    lam = 0.0
+    lam, bent, normal = 0.0, False, None
     for it in range(max_iterations):
         normal = normal_equations(problem, lay, unpack(lay, x, state))
         while True:
             dx, predicted = _step(normal, lam)
-            cost_new = cost_at(x + dx) if dx is not None else math.inf
+            if dx is not None and bent and lam == 0.0:
+                dx = _accelerated(problem, lay, state, normal, x, dx)
+            alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
             if cost_new <= cost:
                 break
             lam = max(10 * lam, 1e-6)
             if lam > 1e8 or (dx is not None and predicted < 1e-12):
                 message = f"converged (no lower cost; {it} iterations)"
-                return Solved(unpack(lay, x, state), True, message)
-        alpha = 1.0
-        if lam == 0.0 and cost - cost_new > tol_cost:
+                return Solved(unpack(lay, x, state), True, message, normal)
+        bent = alpha < 1.0 or lam > 0.0
+        if lam == 0.0 and alpha == 1.0 and cost - cost_new > tol_cost:
             alpha, cost_new = _extrapolate(cost_at, x, dx, cost, cost_new)
+        predicted *= alpha
         x, decrease, cost = x + alpha * dx, cost - cost_new, cost_new
         lam = lam / 10 if lam > 1e-6 else 0.0
         if decrease < tol_cost and predicted < 10 * tol_cost:
-            return Solved(unpack(lay, x, state), True, f"converged in {it + 1} iterations")
-    return Solved(unpack(lay, x, state), False, f"not converged after {max_iterations} iterations")
+            message = f"converged in {it + 1} iterations"
+            return Solved(unpack(lay, x, state), True, message, normal)
+    message = f"not converged after {max_iterations} iterations"
+    return Solved(unpack(lay, x, state), False, message, normal)
+
+
+def _accelerated(problem, lay, state, normal, x, v, h: float = 0.1, ratio: float = 0.75):
+    """v + a / 2, a = -(J^T J)^-1 J^T r_vv with r_vv the second derivative of the data
+    residuals along v (central differences at h v); v where |a| > 2 ratio |v| (in the
+    metric of the diagonal of J^T J): the second-order term is not small there."""
+    n = lay.active.size
+    r_plus = residuals(problem, lay, unpack(lay, x + h * v, state))[:n]
+    r_minus = residuals(problem, lay, unpack(lay, x - h * v, state))[:n]
+    r_vv = (r_plus - 2 * normal.r + r_minus) / h**2
+    parts = normal.jt(r_vv)
+    a = -normal.factor(0.0).solve(*parts, *([] if normal.has_pan_errors else [None]))
+    diag = normal.diagonal()
+    if math.sqrt(diag @ (a * a)) > 2 * ratio * math.sqrt(diag @ (v * v)):
+        return v
+    return v + 0.5 * a
 
 
 def _step(normal, lam: float):
@@ -95,6 +122,23 @@ def _step(normal, lam: float):
         return normal.step(lam)
     except np.linalg.LinAlgError:
         return None, 0.0
+
+
+def _search(cost_at, x, dx, cost: float, backtrack: bool):
+    """(alpha, cost) of the full step, or, for an undamped step that raises the cost,
+    of the first of alpha = 1/2, 1/4, 1/8 that lowers it: over a curved valley the
+    Gauss-Newton direction is right and its length is not (damping would turn it
+    toward the gradient and crawl)."""
+    if dx is None:
+        return 1.0, math.inf
+    cost_new = cost_at(x + dx)
+    if cost_new <= cost or not backtrack:
+        return 1.0, cost_new
+    for alpha in (0.5, 0.25, 0.125):
+        cost_a = cost_at(x + alpha * dx)
+        if cost_a <= cost:
+            return alpha, cost_a
+    return 1.0, cost_new
 
 
 def _extrapolate(cost_at, x, dx, cost: float, cost_new: float):
