@@ -26,9 +26,10 @@ from linecal.errors import LinecalError
 
 from .layout import Layout, layout
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
-from .normal import normal_equations
+from .normal import inv_spd
 from .observability import (
     choose_held,
+    global_information,
     hold_candidates,
     observable_psi,
     offset_free,
@@ -37,7 +38,7 @@ from .observability import (
 )
 from .problem import FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
-from .search import needs_search, polished, yaw_search
+from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
 from .solvers import levenberg_marquardt
 from .start import FitStart, fit_start
@@ -99,23 +100,32 @@ def initial_state(
 
 
 def stage_a(problem: Problem, state: FitState, settings: FitSettings):
-    """fx, u0, k1, k2 and the bearings (Gauss-Newton), c = 0, psi held, iid noise; gross outliers
-    (4 k sigma) out. Returns (state, outlier mask, active mask): the state with
-    sigma_u from the residuals within captures and psi_s (and its prior) facing the
-    middle of the fitted bearings."""
+    """fx, u0, k1, k2 and the bearings (Gauss-Newton), c = 0, psi held, iid noise, on
+    every n-th capture (stage_a_max_observations: a start needs no more), then every
+    bearing by back-projection; gross outliers (4 k sigma) out of all observations.
+    Returns (state, outlier mask, active mask): the state with sigma_u from the
+    residuals within captures and psi_s (and its prior) facing the middle of the
+    fitted bearings."""
     free = np.isin(problem.names, STAGE_A_GLOBALS)
     min_obs = settings.min_edge_observations
     outlier = np.zeros(problem.n_obs, dtype=bool)
     for _ in range(2):  # gross outliers only (4 k sigma): stage B re-decides from all
         active, edge_ok = active_observations(problem, outlier, min_obs)
-        lay = layout(problem, free, False, False, active)
-        state = levenberg_marquardt(problem, lay, state, settings.max_iterations).state
+        used, _ = active_observations(
+            problem, ~subsample(problem, active, settings.stage_a_max_observations), min_obs
+        )
+        lay = layout(problem, free, False, False, used)
+        solved = levenberg_marquardt(problem, lay, state, settings.max_iterations)
+        beta = np.where(
+            lay.edge_used, solved.state.beta, initial_bearings(problem, solved.state.g)[0]
+        )
+        state = replace(solved.state, beta=beta)
         new = outliers(problem, state, active, edge_ok, 4 * settings.outlier_k)
         if np.array_equal(new, outlier):
             break
         outlier = new
     active, _ = active_observations(problem, outlier, min_obs)
-    sigma_u = noise_within_captures(problem, layout(problem, free, False, False, active), state)
+    sigma_u = noise_within_captures(problem, lay, state, solved.normal)
     # psi_s faces the middle of its edges: from stage A's bearings, not the start's
     # (with the nominal focal length as the start those are scaled by its error)
     psi = facing_middle(problem, state.beta)
@@ -137,19 +147,20 @@ def held_globals(problem: Problem, state: FitState, active, settings: FitSetting
 
 
 def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSettings):
-    """The offset (with an offset free) with psi held, pan errors as modelled, and sigma_u
-    of that model; then whether psi_s is free (`observable_psi`: where the offset is
-    significant).
-    Returns (state, psi_free mask)."""
-    if offset_free(problem, g_free):
-        lay = layout(problem, g_free, False, problem.has_pan_errors, active)
-        state = levenberg_marquardt(problem, lay, state, settings.max_iterations).state
-        # stage A's sigma_u carries its c = 0 misfit (x2 at 35 mm): c's significance needs
-        # the noise of this model
-        iid = layout(problem, g_free, False, False, active)
-        state = replace(state, sigma_u_px=noise_within_captures(problem, iid, state))
-    sigmas = settings.psi_free_offset_sigmas
-    return state, observable_psi(problem, g_free, active, state, sigmas)
+    """With an offset free: the full model with psi held (pan errors as modelled), the
+    offset's significance at the noise of that model, and so whether psi_s is free
+    (`observable_psi`). Returns (state, psi_free mask, the solved psi-held model or
+    None): stage B continues from it where psi stays held."""
+    none = np.zeros(problem.n_stripes, dtype=bool)
+    if not offset_free(problem, g_free):
+        return state, none, None
+    lay = layout(problem, g_free, False, problem.has_pan_errors, active)
+    solved = levenberg_marquardt(problem, lay, state, settings.max_iterations)
+    # stage A's sigma_u carries its c = 0 misfit (x2 at 35 mm)
+    sigma_u = noise_estimate(problem, lay, solved.state, solved.normal)
+    state = replace(solved.state, sigma_u_px=sigma_u)
+    psi_free = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
+    return state, psi_free, (None if psi_free.any() else solved)
 
 
 @dataclass(frozen=True, eq=False)
@@ -167,16 +178,21 @@ class StageB:
     settled: bool
 
 
-def stage_b(problem: Problem, state: FitState, g_free, psi_free, outlier, settings) -> StageB:
+def stage_b(
+    problem: Problem, state: FitState, g_free, psi_free, outlier, settings, first=None
+) -> StageB:
     """The full model by Levenberg-Marquardt; each round re-decides the outliers from
-    all observations and re-estimates sigma_u, until neither changes."""
+    all observations and re-estimates sigma_u, until neither changes (sigma_u within
+    10 % of the one the round's solve weighed with). first: a Solved of the first
+    round's layout (stage B0's), used instead of solving it again."""
     converged, message, settled = False, "", False
     for _ in range(settings.max_outlier_rounds):
         active, edge_ok = active_observations(problem, outlier, settings.min_edge_observations)
         lay = layout(problem, g_free, psi_free, problem.has_pan_errors, active)
-        solved = levenberg_marquardt(problem, lay, state, settings.max_iterations)
+        solved = first or levenberg_marquardt(problem, lay, state, settings.max_iterations)
+        first = None
         state, converged, message = solved.state, solved.converged, solved.message
-        sigma_new = noise_estimate(problem, lay, state)
+        sigma_new = noise_estimate(problem, lay, state, solved.normal)
         new = outliers(problem, state, active, edge_ok, settings.outlier_k)
         stable = np.array_equal(new, outlier) and abs(sigma_new / state.sigma_u_px - 1) < 0.1
         state = replace(state, sigma_u_px=sigma_new)
@@ -245,13 +261,13 @@ def fit_observations(
     held = dict(held)
     g_free = np.array([n not in held for n in problem.names])
     state = replace(state, g=np.where(g_free, state.g, 0.0))  # held at 0, not stage A's value
-    state, psi_free = stage_b0(problem, state, g_free, active, settings)
+    state, psi_free, first = stage_b0(problem, state, g_free, active, settings)
     search, starts = None, [state]
     if needs_search(problem, state, g_free, psi_free, active, settings):
         say("global search: the board yaw, the offset fitted at each")
         search, starts = yaw_search(problem, state, g_free, active, settings)
     say(f"stage B: the full model, held: {', '.join(sorted(held)) or 'nothing'}")
-    ends = [stage_b(problem, s, g_free, psi_free, outlier, settings) for s in starts]
+    ends = [stage_b(problem, s, g_free, psi_free, outlier, settings, first) for s in starts]
     best = 0
     if search is not None:
         offsets = [float(search.psi0_deg[i]) for i in search.minima[: len(starts)]]
@@ -296,9 +312,12 @@ def _line_fit(
 ) -> LineFit:
     """The LineFit of stage B's end: covariance with the final sigma_u, reports."""
     lay, state, g = end.layout, end.state, end.state.g
-    cov_red = normal_equations(problem, lay, state).covariance()
+    info = global_information(problem, lay, state)  # every global: the sensitivities too
     free_names = list(lay.free_names)
-    cov = cov_red.aa[: lay.col_psi, : lay.col_psi]
+    ng = len(problem.names)
+    keep = [problem.global_index[n] for n in free_names] + list(range(ng, info.shape[0]))
+    cov_a = inv_spd(info[np.ix_(keep, keep)])  # [free globals | free psi]
+    cov = cov_a[: lay.col_psi, : lay.col_psi]
     sigmas = dict.fromkeys(problem.names)
     sigmas.update({n: float(math.sqrt(cov[i, i])) for i, n in enumerate(free_names)})
     u_fit, p_cam = project(problem, state, np.arange(problem.n_obs))
@@ -311,7 +330,7 @@ def _line_fit(
         values={n: float(g[i]) for i, n in enumerate(problem.names)},
         sigmas=sigmas,
         held=held,
-        sensitivities=sensitivities(problem, lay, state),
+        sensitivities=sensitivities(problem, free_names, info),
         free_names=free_names,
         covariance=cov,
         distance_mm=problem.distance_mm,
@@ -322,7 +341,7 @@ def _line_fit(
         n_observations=problem.n_obs,
         n_used=int(active.sum()),
         rejected=_rejected(problem, end, resid),
-        stripes=stripe_report(problem, lay, state, cov_red),
+        stripes=stripe_report(problem, lay, state, cov_a),
         distortion_band=distortion_band(problem, g, free_names, cov, settings.band_points),
         converged=bool(end.converged),
         message=str(end.message),

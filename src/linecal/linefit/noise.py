@@ -35,18 +35,39 @@ def active_observations(problem: Problem, outlier: np.ndarray, min_obs: int):
         active &= ok
 
 
+def edge_medians(problem: Problem, r: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(n_edges,) the median of r over each edge's observations in mask (over all its
+    observations where mask has none)."""
+    e = problem.obs_edge
+    has = np.bincount(e[mask], minlength=problem.n_edges) > 0
+    idx = np.flatnonzero(mask | ~has[e])
+    order = idx[np.lexsort((r[idx], e[idx]))]
+    counts = np.bincount(e[order], minlength=problem.n_edges)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    lo = np.minimum(starts + (counts - 1) // 2, max(order.size - 1, 0))
+    hi = np.minimum(starts + counts // 2, max(order.size - 1, 0))
+    return np.where(counts > 0, 0.5 * (r[order[lo]] + r[order[hi]]), 0.0)
+
+
 def outliers(problem: Problem, state: FitState, active_mask, edge_ok, k: float) -> np.ndarray:
-    """Observations (of well-seen edges) off the model by more than k robust sigmas
-    of the used ones' residuals."""
+    """Observations (of well-seen edges) off the model by more than k robust sigmas of
+    the used ones' residuals, each residual less its edge's median: over a short track
+    an outlier pulls the edge's bearing, and every one of its observations would
+    look bad (and the edge would come and go between rounds)."""
     r = problem.u_px - project(problem, state, np.arange(problem.n_obs))[0]
-    return edge_ok & (np.abs(r) > k * robust_sigma(r[active_mask]))
+    d = r - edge_medians(problem, r, active_mask)[problem.obs_edge]
+    return edge_ok & (np.abs(d) > k * robust_sigma(d[active_mask]))
 
 
-def noise_within_captures(problem: Problem, lay: Layout, state: FitState) -> float:
+def noise_within_captures(problem: Problem, lay: Layout, state: FitState, normal=None) -> float:
     """sigma_u (px) from iid-fit residuals, less each capture's common pan-error component
-    (the projection of its residuals on g = du/dphi): the start for stage B."""
-    r, V = jacobian_columns(problem, lay, state)
-    g = V[:, -1]
+    (the projection of its residuals on g = du/dphi): the start for stage B. normal:
+    the normal equations of lay near `state` (their residuals and columns), if at hand."""
+    if normal is not None:
+        r, g = normal.r, normal.columns.vd
+    else:
+        r, V = jacobian_columns(problem, lay, state)
+        g = V[:, -1]
     k = problem.obs_capture[lay.active]
     K = problem.n_captures
     gr = np.bincount(k, g * r, K)

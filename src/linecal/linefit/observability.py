@@ -3,7 +3,8 @@
     held = settings_held(problem, settings)                         # {name: reason}
     held |= choose_held(problem, state, base, candidates, held, settings, fx0)
     psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_free_offset_sigmas)
-    sens = sensitivities(problem, lay, state)                       # d(fx, u0) / d(held)
+    info = global_information(problem, lay, state)                  # [globals | psi]
+    sens = sensitivities(problem, lay.free_names, info)             # d(fx, u0) / d(held)
 
 `observable_psi` is the one rule for "which psi_s are free?" of the fit and of
 its Cramer-Rao bound.
@@ -23,19 +24,31 @@ from .problem import FitState, Problem
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
 
 
+def global_information(problem: Problem, base: Layout, state: FitState) -> np.ndarray:
+    """The information matrix of [every global (Problem.names order) | the psi_s that
+    `base` frees], marginal over the bearings and pan errors, on base's used observations.
+    Its sub-blocks are the information of any subset with the other globals held."""
+    lay = layout(problem, True, base.psi_free, base.pan_errors, base.active_mask)
+    return normal_equations(problem, lay, state).factor(0.0).schur
+
+
+def marginal(info: np.ndarray, n_globals: int, keep) -> np.ndarray:
+    """The information of the globals `keep` (indices) from `global_information`, the
+    globals not kept held, the psi_s (the rows after n_globals) marginalised."""
+    keep = list(keep)
+    A = info[np.ix_(keep, keep)]
+    psi = list(range(n_globals, info.shape[0]))
+    if psi:
+        B = info[np.ix_(keep, psi)]
+        A = A - B @ solve_spd(info[np.ix_(psi, psi)], B.T)
+    return A
+
+
 def global_normal(problem: Problem, base: Layout, state: FitState, names) -> np.ndarray:
-    """Normal matrix of the globals `names` (in that order), marginal over the psi_s,
-    bearings and pan errors that layout `base` frees, on its used observations."""
-    g_free = np.isin(problem.names, names)
-    lay = layout(problem, g_free, base.psi_free, base.pan_errors, base.active_mask)
-    S = normal_equations(problem, lay, state).factor(0.0).schur  # [globals | psi]
-    ng = lay.col_psi
-    Hg = S[:ng, :ng]
-    if lay.n_psi_free:
-        Hg = Hg - S[:ng, ng:] @ solve_spd(S[ng:, ng:], S[ng:, :ng])
-    order = [n for n in problem.names if n in names]
-    idx = [order.index(n) for n in names]
-    return Hg[np.ix_(idx, idx)]
+    """Normal matrix of the globals `names` (in that order), the others held, marginal
+    over the psi_s, bearings and pan errors that layout `base` frees."""
+    info = global_information(problem, base, state)
+    return marginal(info, len(problem.names), [problem.global_index[n] for n in names])
 
 
 def offset_free(problem: Problem, g_free) -> bool:
@@ -155,18 +168,17 @@ def _dispensable(free: list[str], vec: np.ndarray, candidates) -> str:
     )
 
 
-def sensitivities(problem: Problem, lay: Layout, state: FitState) -> dict[str, dict[str, float]]:
-    """d(fx, u0)/d(p) for every held p and for c_z, c_x: p fixed, the rest refitted
-    (the free globals of lay, marginal over its psi, bearings and pan errors)."""
-    free_names = list(lay.free_names)
+def sensitivities(problem: Problem, free_names, info: np.ndarray) -> dict[str, dict[str, float]]:
+    """d(fx, u0)/d(p) for every held p and for c_z, c_x: p fixed, the free globals
+    refitted; info: `global_information` at the solution (psi as fitted)."""
+    gi = problem.global_index
+    full = marginal(info, len(problem.names), range(len(problem.names)))
     targets = [n for n in problem.names if n not in free_names]
     targets += [n for n in ("c_z", "c_x") if n not in targets]
-    names = free_names + [n for n in targets if n not in free_names]
-    Hall = global_normal(problem, lay, state, names)
     out = {}
     for name in targets:
-        rest = [i for i, n in enumerate(names) if n in free_names and n != name]
-        j = names.index(name)
-        s = -solve_spd(Hall[np.ix_(rest, rest)], Hall[rest, j])
-        out[name] = {names[i]: float(s[a]) for a, i in enumerate(rest) if names[i] in ("fx", "u0")}
+        rest = [gi[n] for n in free_names if n != name]
+        s = -solve_spd(full[np.ix_(rest, rest)], full[rest, gi[name]])
+        out[name] = {n: float(s[a]) for a, n in enumerate(problem.names[i] for i in rest)}
+        out[name] = {k: v for k, v in out[name].items() if k in ("fx", "u0")}
     return out

@@ -164,9 +164,10 @@ def unit(name: str) -> str:
     return "deg" if name.startswith("tt_") else "1"
 
 
-def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_red) -> list[dict]:
+def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list[dict]:
     """Per stripe: psi_s (deg, with its reference pan r_s added back) and its sigma,
-    the edges and observations used, and the span of the board's edges (mm)."""
+    the edges and observations used, and the span of the board's edges (mm); cov_a:
+    the covariance of [free globals | free psi]."""
     out = []
     for i in range(problem.n_stripes):
         edges = (problem.edge_stripe == i) & lay.edge_used
@@ -177,7 +178,7 @@ def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_red) -> li
             {
                 "stripe": int(problem.stripe_ids[i]),
                 "psi_deg": math.degrees(state.psi[i]) + float(problem.reference_pan_deg[i]),
-                "psi_sigma_deg": math.degrees(math.sqrt(cov_red.aa[col, col])) if free else None,
+                "psi_sigma_deg": math.degrees(math.sqrt(cov_a[col, col])) if free else None,
                 "psi_held": not free,
                 "pan_reference_deg": float(problem.reference_pan_deg[i]),
                 "n_edges": int(edges.sum()),

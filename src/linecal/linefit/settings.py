@@ -46,6 +46,7 @@ class FitSettings:
     band_points: int = 50
     max_iterations: int = 30  # Levenberg-Marquardt iterations per stage-B solve
     max_nfev: int = 100  # least_squares evaluations (`solvers.trf`)
+    stage_a_max_observations: int = 60_000  # stage A fits every n-th capture beyond this
     # the global search over the board yaw (`search`): auto runs it where the data fix
     # the common yaw of the stripes worse than search_yaw_sigma_deg
     global_search: str = "auto"  # auto | always | never
