@@ -85,7 +85,7 @@ def cramer_rao_bound(
     settings = settings or FitSettings()
     problem = Problem.from_session(obs, meta, settings)
     state = truth_state(problem, truth, edge_noise_px)
-    u_truth = project(problem, state, np.arange(problem.n_obs))[0]
+    u_truth = project(problem, state)[0]
     model_rms = float(np.sqrt(np.mean((u_truth - problem.u_px) ** 2)))
     no_outliers = np.zeros(problem.n_obs, dtype=bool)
     active, _ = active_observations(problem, no_outliers, settings.min_edge_observations)

@@ -320,7 +320,7 @@ def _line_fit(
     cov = cov_a[: lay.col_psi, : lay.col_psi]
     sigmas = dict.fromkeys(problem.names)
     sigmas.update({n: float(math.sqrt(cov[i, i])) for i, n in enumerate(free_names)})
-    u_fit, p_cam = project(problem, state, np.arange(problem.n_obs))
+    u_fit, p_cam = project(problem, state)
     resid = problem.u_px - u_fit
     active = lay.active_mask
     return LineFit(

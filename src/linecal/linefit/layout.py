@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .problem import FitState, Problem, freeze_arrays
+from .problem import FitState, Problem, Selection, freeze_arrays, select
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +37,7 @@ class Layout:
     psi_column: np.ndarray  # (n_stripes,) column of psi_s, -1 where held
     beta_column: np.ndarray  # (n_edges,) column of beta_e, -1 where unused
     beta_blocks: tuple[tuple[int, int], ...]  # per stripe: (start, stop) after col_beta
+    obs: Selection  # the columns of the used observations
     stripe_order: np.ndarray  # positions in `active` grouped by stripe (stable)
     stripe_bounds: np.ndarray  # (n_stripes + 1,) stripe i is stripe_order[b[i]:b[i + 1]]
     n_residuals: int
@@ -93,6 +94,7 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
         psi_column=psi_column,
         beta_column=beta_column,
         beta_blocks=blocks,
+        obs=select(problem, active),
         stripe_order=np.argsort(obs_stripe, kind="stable"),
         stripe_bounds=np.searchsorted(np.sort(obs_stripe), np.arange(problem.n_stripes + 1)),
         n_residuals=active.size + n_prior,

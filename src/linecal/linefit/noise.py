@@ -41,7 +41,8 @@ def edge_medians(problem: Problem, r: np.ndarray, mask: np.ndarray) -> np.ndarra
     e = problem.obs_edge
     has = np.bincount(e[mask], minlength=problem.n_edges) > 0
     idx = np.flatnonzero(mask | ~has[e])
-    order = idx[np.lexsort((r[idx], e[idx]))]
+    # one sort by edge, then residual: the key e + (0.5 + atan(r) / pi) rises with both
+    order = idx[np.argsort(e[idx] + (0.5 + np.arctan(r[idx]) / np.pi) * 0.5)]
     counts = np.bincount(e[order], minlength=problem.n_edges)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     lo = np.minimum(starts + (counts - 1) // 2, max(order.size - 1, 0))
@@ -54,7 +55,7 @@ def outliers(problem: Problem, state: FitState, active_mask, edge_ok, k: float) 
     the used ones' residuals, each residual less its edge's median: over a short track
     an outlier pulls the edge's bearing, and every one of its observations would
     look bad (and the edge would come and go between rounds)."""
-    r = problem.u_px - project(problem, state, np.arange(problem.n_obs))[0]
+    r = problem.u_px - project(problem, state)[0]
     d = r - edge_medians(problem, r, active_mask)[problem.obs_edge]
     return edge_ok & (np.abs(d) > k * robust_sigma(d[active_mask]))
 

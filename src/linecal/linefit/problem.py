@@ -3,6 +3,7 @@
     problem = Problem.from_session(obs, meta, settings)
     state = FitState(g, psi, beta, delta, sigma_u_px=1.0, psi_prior=psi)
     u_px, p_cam = project(problem, state, idx)       # (len(idx),), (len(idx), 3)
+    sel = select(problem, idx)                       # the columns project reads
 
 The model (the pan plane; see the package docstring): observation i of edge
 e (stripe s, capture k) at pan reading r_i is seen at
@@ -216,30 +217,59 @@ def intrinsics(problem: Problem, g: np.ndarray) -> np.ndarray:
     return intr
 
 
-def project(problem: Problem, state: FitState, idx: np.ndarray, jac: bool = False):
-    """u (px) and p_cam (mm) of observations idx (integer indices).
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """The columns of a set of observations (`Problem.select`): what `project` reads."""
 
-    With jac, also du/dp_cam (len(idx), 3), du/dintrinsics (len(idx),
-    n_intrinsics) and the pieces of the chain rule (rho, tan(beta - psi),
-    sin(beta - phi), cos(beta - phi), x_h, z_h).
+    n: int
+    edge: np.ndarray
+    capture: np.ndarray
+    pan_rad: np.ndarray
+    basis: np.ndarray  # turntable_basis rows
+    u_px: np.ndarray
+
+
+def select(problem: Problem, idx: np.ndarray | None = None) -> Selection:
+    """The observations idx (integer indices; None: all, without a copy)."""
+    if idx is None:
+        cols = (problem.obs_edge, problem.obs_capture, problem.pan_rad, problem.turntable_basis)
+        return Selection(problem.n_obs, *cols, problem.u_px)
+    return Selection(
+        int(idx.size),
+        problem.obs_edge[idx],
+        problem.obs_capture[idx],
+        problem.pan_rad[idx],
+        problem.turntable_basis[idx],
+        problem.u_px[idx],
+    )
+
+
+def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
+    """u (px) and p_cam (mm) of observations idx (integer indices, a `Selection`, or
+    None: all).
+
+    With jac, also du/dp_cam (n, 3), du/dintrinsics (n, n_intrinsics) and the
+    pieces of the chain rule (rho, tan(beta - psi), sin(beta - phi),
+    cos(beta - phi), x_h, z_h).
     """
+    sel = idx if isinstance(idx, Selection) else select(problem, idx)
     g = state.g
     gi = problem.global_index
-    s, e = problem.obs_stripe[idx], problem.obs_edge[idx]
-    phi = problem.pan_rad[idx] + state.delta[problem.obs_capture[idx]]
+    phi = sel.pan_rad + state.delta[sel.capture]
     if problem.periods_deg:
-        phi = phi + problem.turntable_basis[idx] @ g[problem.col_turntable :]
-    beta = state.beta[e]
-    bp = beta - state.psi[s]
-    rho = problem.scale_distance / np.cos(bp)
+        phi = phi + sel.basis @ g[problem.col_turntable :]
+    beta = state.beta[sel.edge]
+    bp_edge = state.beta - state.psi[problem.edge_stripe]  # per edge: rho and tan once
+    rho = (problem.scale_distance / np.cos(bp_edge))[sel.edge]
     gam = beta - phi
     sg, cg = np.sin(gam), np.cos(gam)
-    xh, zh = rho * sg, rho * cg
-    p = np.zeros((idx.size, 3))
-    p[:, 0] = xh - g[gi["c_x"]]
-    p[:, 2] = zh - g[gi["c_z"]]
+    p = np.zeros((sel.n, 3))
+    xh, zh = np.multiply(rho, sg), np.multiply(rho, cg)
+    np.subtract(xh, g[gi["c_x"]], out=p[:, 0])
+    np.subtract(zh, g[gi["c_z"]], out=p[:, 2])
     intr = intrinsics(problem, g)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
     q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
-    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, np.tan(bp), sg, cg, xh, zh)
+    tbp = np.tan(bp_edge)[sel.edge]
+    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, tbp, sg, cg, xh, zh)

@@ -20,8 +20,8 @@ from .problem import FitState, Problem, project
 
 def residuals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
     """The weighted residuals (dimensionless) of `state` under layout lay."""
-    u_fit, _ = project(problem, state, lay.active)
-    parts = [(u_fit - problem.u_px[lay.active]) / state.sigma_u_px]
+    u_fit, _ = project(problem, state, lay.obs)
+    parts = [(u_fit - lay.obs.u_px) / state.sigma_u_px]
     parts.append((state.psi - state.psi_prior)[lay.psi_free] / problem.sigma_psi_rad)
     if lay.pan_errors:
         parts.append(state.delta / problem.sigma_pan_rad)
@@ -35,32 +35,40 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
     (lay.free_names order), then d/dpsi_s, d/dbeta_e and d/ddelta_k of each
     observation (each row has one of each): what the normal equations need.
     """
-    a = lay.active
-    u_fit, _, dudp, dudi, (rho, tbp, sg, cg, xh, zh) = project(problem, state, a, jac=True)
-    dudx, dudz = dudp[:, 0], dudp[:, 2]
+    u_fit, _, dudp, dudi, (rho, tbp, sg, cg, xh, zh) = project(problem, state, lay.obs, jac=True)
+    w = 1 / state.sigma_u_px  # every column and the residuals are weighted
+    dudx = dudp[:, 0] * w  # contiguous copies: the strided views are read many times
+    dudz = dudp[:, 2] * w
     ng = len(lay.free_names)
-    V = np.empty((a.size, ng + 3), order="F")
+    V = np.empty((lay.obs.n, ng + 3), order="F")
     dudphi = V[:, ng + 2]
     np.subtract(dudz * xh, dudx * zh, out=dudphi)  # delta
     for j, name in enumerate(lay.free_names):
         if name == "fx":
             np.add(dudi[:, 0], dudi[:, 1], out=V[:, j])
+            V[:, j] *= w
         elif name == "u0":
-            V[:, j] = dudi[:, 2]
+            np.multiply(dudi[:, 2], w, out=V[:, j])
         elif name in problem.distortion_index:
-            V[:, j] = dudi[:, problem.distortion_index[name]]
+            np.multiply(dudi[:, problem.distortion_index[name]], w, out=V[:, j])
         elif name == "c_x":
             np.negative(dudx, out=V[:, j])
         elif name == "c_z":
             np.negative(dudz, out=V[:, j])
         else:
             term = problem.global_index[name] - problem.col_turntable
-            np.multiply(dudphi, problem.turntable_basis[a, term], out=V[:, j])
+            np.multiply(dudphi, lay.obs.basis[:, term], out=V[:, j])
     rt = rho * tbp
-    V[:, ng] = -rt * (dudx * sg + dudz * cg)  # psi
-    V[:, ng + 1] = dudx * (rt * sg + rho * cg) + dudz * (rt * cg - rho * sg)  # beta
-    V *= 1 / state.sigma_u_px
-    return (u_fit - problem.u_px[a]) / state.sigma_u_px, V
+    a, b = dudx * sg, dudz * cg
+    np.add(a, b, out=V[:, ng])
+    V[:, ng] *= -rt  # psi
+    # beta: dudx (rt sg + rho cg) + dudz (rt cg - rho sg) = rt (a + b) + rho (dudx cg - dudz sg)
+    np.multiply(dudx, cg, out=a)
+    np.multiply(dudz, sg, out=b)
+    np.subtract(a, b, out=a)
+    np.multiply(rho, a, out=V[:, ng + 1])
+    V[:, ng + 1] -= V[:, ng]
+    return (u_fit - lay.obs.u_px) * w, V
 
 
 def jacobian(problem: Problem, lay: Layout, state: FitState) -> sp.csr_matrix:

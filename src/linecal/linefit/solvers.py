@@ -63,8 +63,9 @@ def levenberg_marquardt(
     Undamped first: over a narrow field the weak directions (fx with c_z, u0 with
     c_x) have eigenvalues many orders below the diagonal, and any Marquardt
     damping lam diag(H) stalls the steps along them. Converged when a step lowers
-    the cost (chi^2 / 2) by less than tol_cost: no combination of the parameters
-    then moves by more than ~0.015 sigma."""
+    the cost (chi^2 / 2) by less than tol_cost, or the next would: no combination of
+    the parameters then moves by more than ~0.015 sigma. The line search beyond the
+    full step is skipped where the linear model predicted the decrease to 10 %."""
     x = pack(lay, state)
 
     def cost_at(xt):
@@ -77,6 +78,9 @@ def levenberg_marquardt(
         normal = normal_equations(problem, lay, unpack(lay, x, state))
         while True:
             dx, predicted = _step(normal, lam)
+            if lam == 0.0 and dx is not None and 0 <= predicted < tol_cost:
+                message = f"converged in {it} iterations"  # the step would change nothing
+                return Solved(unpack(lay, x, state), True, message, normal)
             if dx is not None and bent and lam == 0.0:
                 dx = _accelerated(problem, lay, state, normal, x, dx)
             alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
@@ -87,7 +91,8 @@ def levenberg_marquardt(
                 message = f"converged (no lower cost; {it} iterations)"
                 return Solved(unpack(lay, x, state), True, message, normal)
         bent = alpha < 1.0 or lam > 0.0
-        if lam == 0.0 and alpha == 1.0 and cost - cost_new > tol_cost:
+        accurate = abs((cost - cost_new) / max(predicted, 1e-300) - 1) < 0.1
+        if lam == 0.0 and alpha == 1.0 and cost - cost_new > tol_cost and not accurate:
             alpha, cost_new = _extrapolate(cost_at, x, dx, cost, cost_new)
         predicted *= alpha
         x, decrease, cost = x + alpha * dx, cost - cost_new, cost_new
