@@ -16,6 +16,15 @@ What the tests prove:
   fits and std(error) / mean(sigma) is within 0.6..1.6; the same data fitted
   as iid noise give sigmas that are too small;
 - gross outliers are rejected, listed, and do not move the estimate;
+- the fit starts from the tracked edges alone: fx within 1 % and u0 within 3 % of
+  the line from the rates of the tracks, with a wrong nominal focal length; a
+  reversed pan sign is refused;
+- at 35 mm with the centre off the axis and the board yawed 1 deg (where fits
+  settled in wrong minima) fx and u0 end within 3 sigma of the truth, with the
+  global search over the board yaw as its rule says and forced;
+- the split-half cross-validation passes a consistent session (both halves
+  within 4 sigma of the truth) and flags a camera moved 0.5 px between the
+  stripes of one half, measuring the 0.5 px at every pixel;
 - the fit leaves the caller's arrays alone, and the problem, layout and state
   it works on are read-only values (unpack returns a new state);
 - scripts/fit_mrcal.py writes a cameramodel that mrcal reads back (imagersize
@@ -30,9 +39,11 @@ import pytest
 import yaml
 
 from linecal import lensmodel, linefit, simulate, vnlog
+from linecal.errors import LinecalError
 
 LENS_6MM = {"fx": 1653.6, "u0": 801.0, "k1": -0.0983, "k2": 0.2418, "distance_mm": 600.0}
 LENS_16MM = {"fx": 4211.4, "u0": 985.6, "k1": -0.0072, "k2": 0.0804, "distance_mm": 1000.0}
+LENS_35MM = {"fx": 10937.5, "u0": 690.0, "k1": 0.03, "k2": 0.0, "distance_mm": 2000.0}
 STEP_DEG = 0.0129
 
 
@@ -142,10 +153,13 @@ def errors_in_sigmas(fit, lens):
     }
 
 
+NO_CV = linefit.FitSettings(cross_validation=False)  # where the test is not about it
+
+
 def fit(lens, *, settings=None, accuracy_deg=None, initial=None, **kw):
     obs = synthetic_observations(lens, **kw)
     meta = session_meta(lens, accuracy_deg=accuracy_deg)
-    return obs, linefit.fit_session(obs, meta, settings or linefit.FitSettings(), initial)
+    return obs, linefit.fit_session(obs, meta, settings or NO_CV, initial)
 
 
 # measured sigmas of the full sessions below (10 stripes, every 4 steps, 0.02 px, 0.0003 deg)
@@ -301,7 +315,8 @@ def test_sigmas_are_honest_with_correlated_pan_noise():
         for mode, e, s in (("auto", err, sig), ("none", err_iid, sig_iid)):
             if mode == "none" and seed >= 12:
                 continue
-            d = linefit.fit_session(obs, meta, linefit.FitSettings(pan_noise=mode)).to_dict()
+            settings = linefit.FitSettings(pan_noise=mode, cross_validation=False)
+            d = linefit.fit_session(obs, meta, settings).to_dict()
             e.append([d["fx_px"] - lens["fx"], d["u0_px"] - lens["u0"]])
             s.append([d["fx_sigma_px"], d["u0_sigma_px"]])
     err, sig = np.array(err), np.array(sig)
@@ -318,12 +333,12 @@ def test_outliers_are_rejected_and_listed():
     lens = LENS_16MM
     obs = synthetic_observations(lens, pan_noise_deg=0.0003, seed=13)
     meta = session_meta(lens, accuracy_deg=0.0003)
-    clean = linefit.fit_session(obs, meta).to_dict()
+    clean = linefit.fit_session(obs, meta, NO_CV).to_dict()
     rng = np.random.default_rng(2)
     bad = rng.choice(obs["u_px"].size, obs["u_px"].size // 200, replace=False)
     dirty = dict(obs, u_px=obs["u_px"].copy())
     dirty["u_px"][bad] += rng.choice([-5.0, 5.0], bad.size)
-    f = linefit.fit_session(dirty, meta)
+    f = linefit.fit_session(dirty, meta, NO_CV)
     d = f.to_dict()
     listed = {(r["row"], r["stripe"], r["edge"]) for r in d["rejected"] if r["reason"] == "outlier"}
     planted = {(int(obs["row"][i]), int(obs["stripe"][i]), int(obs["edge"][i])) for i in bad}
@@ -335,6 +350,79 @@ def test_outliers_are_rejected_and_listed():
         sigma = clean[k.replace("_px", "_sigma_px")]
         assert abs(d[k] - clean[k]) < 0.2 * sigma, k
     assert abs(d["noise_px"] / clean["noise_px"] - 1) < 0.02
+
+
+@pytest.mark.parametrize(("lens", "stride"), [(LENS_6MM, 16), (LENS_16MM, 4), (LENS_35MM, 8)])
+def test_the_start_comes_from_the_tracks_alone(lens, stride):
+    """fx and u0 from the rates of the tracked edges (no crossings, no paper solve), with
+    the nominal focal length of session_meta (6 mm for every lens) far off."""
+    obs = synthetic_observations(lens, stride=stride, c_mm=(0.0, 5.0), seed=21)
+    meta = session_meta(lens)
+    problem = linefit.Problem.from_session(obs, meta, NO_CV)
+    start = linefit.track_start(problem, meta)
+    assert start.source == "tracks" and start.n_rates > 1000
+    # the offset scales the rate by ~(1 + c_z / D): 0.5 % at 16 mm
+    assert abs(start.fx_px / lens["fx"] - 1) < 0.01, start
+    assert abs(start.u0_px - lens["u0"]) < 0.03 * 1436, start
+    f = linefit.fit_session(obs, meta, NO_CV)
+    assert f.to_dict()["start"]["source"] == "tracks"
+    assert abs(f.fx_px - lens["fx"]) < 4 * f.sigmas["fx"]
+
+
+def test_a_reversed_pan_sign_is_refused():
+    obs = synthetic_observations(LENS_6MM, stripes=2, stride=24, seed=22)
+    flipped = dict(obs, pan_deg=-obs["pan_deg"])
+    with pytest.raises(LinecalError, match="pan sign"):
+        linefit.fit_session(flipped, session_meta(LENS_6MM), NO_CV)
+
+
+def test_long_lens_with_offset_and_yaw_ends_at_the_truth():
+    """35 mm at 2000 mm, the projection centre 10 mm in front of the axis, the board
+    yawed 1 deg (config/beyond.yaml's kind of geometry, where fits settled on c_x 10-11
+    mm with fx +90 px against a 6 px sigma): fx and u0 within 3 sigma, with the search
+    over the board yaw on its own rule and forced; the search records its profile and
+    the polished minima, the answer the lowest."""
+    lens = LENS_35MM
+    obs = synthetic_observations(
+        lens, stride=4, c_mm=(0.0, 10.0), yaw_deg=1.0, pan_noise_deg=0.0003, seed=23
+    )
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    for mode in ("auto", "always"):
+        settings = linefit.FitSettings(global_search=mode, cross_validation=False)
+        f = linefit.fit_session(obs, meta, settings)
+        assert f.converged, f.message
+        for k in ("fx", "u0"):
+            assert abs(f.values[k] - lens[k]) < 3 * f.sigmas[k], (mode, k, f.values[k])
+    search = f.to_dict()["global_search"]
+    assert search["n_minima"] >= 1 and len(search["psi0_deg"]) == len(search["chi2"]) == 11
+    assert search["polished"][0]["delta_chi2"] == 0.0
+    assert all(m["delta_chi2"] >= 0 for m in search["polished"])
+    assert search["polished"][0]["fx_px"] == pytest.approx(f.fx_px)
+
+
+def test_cross_validation_agrees_on_one_camera_and_flags_a_moved_one():
+    """The odd and the even stripes fitted apart agree within their sigmas on a
+    consistent session; a camera that moved 0.5 px along the line between the stripes
+    of one half is flagged, the difference read at every pixel."""
+    lens = LENS_6MM
+    obs = synthetic_observations(lens, stride=16, pan_noise_deg=0.0003, seed=24)
+    meta = session_meta(lens, accuracy_deg=0.0003)
+    f = linefit.fit_session(obs, meta)  # cross-validation on by default
+    cv = f.cross_validation
+    assert cv.ok and cv.worst_sigma < 3, cv.worst_sigma
+    d = f.to_dict()["cross_validation"]
+    assert [h["stripes"] for h in d["halves"]] == [[1, 3, 5, 7, 9], [2, 4, 6, 8, 10]]
+    assert len(d["u_px"]) == len(d["diff_px"]) == len(d["sigma_px"]) == 101
+    for half in cv.halves:
+        assert abs(half.fx_px - lens["fx"]) < 4 * half.fx_sigma_px
+        assert abs(half.u0_px - lens["u0"]) < 4 * half.u0_sigma_px
+    diff, sigma = linefit.projection_diff(f, f, cv.u_px)
+    assert np.abs(diff).max() < 1e-6 and np.all(sigma > 0)
+    even = np.isin(obs["stripe"], [2, 4, 6, 8, 10])
+    moved = dict(obs, u_px=np.where(even, obs["u_px"] + 0.5, obs["u_px"]))
+    cv = linefit.split_half_cross_validation(moved, meta, NO_CV, held=f.held)
+    assert not cv.ok and cv.worst_sigma > 5
+    assert np.all(np.abs(cv.diff_px - 0.5) < 0.1)
 
 
 def test_fit_mrcal_writes_a_cameramodel_that_round_trips(tmp_path):

@@ -47,8 +47,9 @@ class FitSettings:
     max_iterations: int = 30  # Levenberg-Marquardt iterations per stage-B solve
     max_nfev: int = 100  # least_squares evaluations (`solvers.trf`)
     stage_a_max_observations: int = 60_000  # stage A fits every n-th capture beyond this
-    # the global search over the board yaw (`search`): auto runs it where the data fix
-    # the common yaw of the stripes worse than search_yaw_sigma_deg
+    # the global search over the board yaw (`search`), where psi_s is free (elsewhere the
+    # yaw has no effect worth searching): auto where the data fix the common yaw of the
+    # stripes worse than search_yaw_sigma_deg, always, or never
     global_search: str = "auto"  # auto | always | never
     search_yaw_sigma_deg: float = 0.5
     search_yaw_range_deg: float = 10.0  # the grid spans +- this about the start
