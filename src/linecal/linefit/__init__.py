@@ -1,7 +1,8 @@
 """The generalised line-projection fit: every observation, through mrcal's projection.
 
-    fit = fit_session(obs, meta, FitSettings(), initial=paper_block)
+    fit = fit_session(obs, meta, FitSettings())     # from the tracked edges alone
     fit.fx_px, fit.sigmas["fx"], fit.to_dict()      # plain types for YAML
+    fit.cross_validation.ok                         # odd against even stripes (crossval)
     model = cameramodel(fit, pixels)                # mrcal.cameramodel, imagersize (pixels, 1)
     crb = cramer_rao_bound(obs, meta, truth, edge_noise_px)   # the bound at the truth
 
@@ -29,23 +30,34 @@ common to every edge of a capture (correlated noise, not iid).
 Lens models: LENSMODEL_OPENCV4 (free fx = fy, cx = u0, k1, k2; cy = 0,
 p1 = p2 = 0) or LENSMODEL_OPENCV8 (free k1..k6, tangential 0).
 
-Procedure:
-1. bearings by back-projection with the initial intrinsics (closed form);
+Procedure (fit.py; nothing from the paper's solve or the crossings is needed):
+1. the start (start.py): fx and u0 from the rate at which the tracked edges
+   cross the line (|du/dpan| = fx (1 + x^2) x_d'(x), smallest at u0), or a
+   given `initial`; bearings by back-projection (closed form);
 2. stage A: fx, u0, k1, k2 and the bearings with c = 0 and iid noise, by
-   scipy's least_squares (trf, sparse analytic Jacobian from mrcal's
-   gradients); gross outliers (4 k sigma) out;
-3. observability: the normal matrix of the candidate globals, marginal over
-   the bearings and scaled by plausible ranges; a direction the data fix
-   worse than its range is held, the most dispensable parameter first (k6,
-   k5, k4, c_x, turntable terms, k3, c_z, k2), and reported with the
-   sensitivity of fx and u0 to it;
-4. stage B: the full model by Levenberg-Marquardt on the exact normal
-   equations (per-capture pan errors eliminated by a Schur complement; the
-   bearings' block is then block diagonal per stripe), with a line search;
-   trf's inexact lsmr steps need tens of evaluations here (10 s and more).
-   psi_s is freed only where the data fix it to 1/10 of its prior (it acts
-   through c: with c ~ 0 it is a flat, curved valley). Outliers (k sigma,
-   MAD) are re-decided from all observations each round.
+   Gauss-Newton on every n-th capture; every bearing then by robust
+   back-projection; gross outliers (4 k sigma) out;
+3. observability: the normal matrix of the candidate globals (each at 0),
+   marginal over the bearings and pan errors and scaled by plausible ranges;
+   a direction the data fix worse than its range is held at 0, the most
+   dispensable parameter first (k6, k5, k4, c_x, turntable terms, k3, c_z,
+   k2), and reported with the sensitivity of fx and u0 to it;
+4. stage B0: the full model with psi held; psi_s is freed where the offset
+   differs from 0 by more than 3 sigma (psi acts only through c: near c = 0
+   the cost is a saddle in (c, psi) and a free psi soaks up noise);
+5. the global search (search.py) where psi is free and the common board yaw
+   is fixed worse than 0.5 deg: a profile of chi^2 over the yaw, the offset
+   fitted at each point (given the yaw the model is nearly linear in c);
+   stage B polishes its minima and the lowest is kept;
+6. stage B: the full model by Gauss-Newton / Levenberg-Marquardt on the exact
+   normal equations (normal.py: an arrow by stripe, the per-capture pan
+   errors and then the bearings eliminated by Schur complements), with a
+   line search and geodesic acceleration in curved valleys. Outliers (k
+   sigma, MAD, against each edge's median residual) are re-decided from all
+   observations each round;
+7. the split-half cross-validation (crossval.py): the odd and the even
+   stripes fitted apart, their projections across the line compared
+   against the combined sigma; flagged beyond 3 sigma anywhere.
 Covariance: the inverse normal matrix at the solution, with sigma_u from the
 residuals (chi^2 over the degrees of freedom the data use, the priors' share
 taken out).
@@ -66,10 +78,17 @@ The fit as values (each immutable; every function takes them explicitly):
 
 Modules: settings (FitSettings, the pan-noise decision), problem (Problem,
 FitState, the projection), layout (Layout, pack/unpack), residuals (residuals
-and Jacobian), normal (normal equations, arrow solvers), solvers (trf,
-Levenberg-Marquardt), noise (used observations, outliers, sigma_u),
-observability (held globals, free psi_s, sensitivities), fit (the stages,
-fit_session), bound (cramer_rao_bound), result (LineFit, reports, cameramodel).
+and Jacobian), normal (normal equations, arrow solvers, covariance), solvers
+(Levenberg-Marquardt, trf), noise (used observations, outliers, sigma_u),
+observability (held globals, free psi_s, information, sensitivities), start
+(FitStart from the tracks), search (YawSearch), fit (the stages, fit_session,
+fit_observations), crossval (CrossValidation), bound (cramer_rao_bound),
+result (LineFit, reports, cameramodel).
+
+A joint fit of several sessions of one mount (later) fits the same way: one
+set of globals, and per session its own stripes (psi_s, bearings, pan errors:
+more blocks of the same arrow); the board layout as known segment lengths
+would tie each stripe's bearings to one shift.
 """
 
 from .bound import cramer_rao_bound, truth_state

@@ -244,11 +244,25 @@ def fit_observations(
     progress=None,
 ) -> LineFit:
     """One fit of `obs` (no cross-validation): `fit_session`'s stages. held: the globals
-    to hold at 0 ({name: reason}) instead of those the observability check picks."""
+    to hold at 0 ({name: reason}) instead of those the observability check picks.
+    Raises LinecalError where the observations cannot give a result."""
     t0 = time.perf_counter()
     settings = settings or FitSettings()
     say = progress or (lambda _line: None)
     problem = Problem.from_session(obs, meta, settings)
+    try:
+        return _stages(problem, meta, settings, initial, held, say, t0)
+    except np.linalg.LinAlgError as e:
+        raise LinecalError(
+            None,
+            f"the fit's normal equations are singular ({e}): the observations do not fix "
+            "every free parameter",
+            "sweep the board across the whole sensor, with more stripes; or hold the offset "
+            "(mrcal_fit: fit_axis_offset_z / fit_axis_offset_x: hold)",
+        ) from None
+
+
+def _stages(problem: Problem, meta, settings: FitSettings, initial, held, say, t0) -> LineFit:
     start = fit_start(problem, meta, initial)
     state = initial_state(problem, meta, initial, start)
     say(
