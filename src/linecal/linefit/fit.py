@@ -331,7 +331,8 @@ def _line_fit(
     ng = len(problem.names)
     keep = [problem.global_index[n] for n in free_names] + list(range(ng, info.shape[0]))
     cov_a = inv_spd(info[np.ix_(keep, keep)])  # [free globals | free psi]
-    cov = cov_a[: lay.col_psi, : lay.col_psi]
+    ng_free = lay.col_psi
+    cov = cov_a[:ng_free, :ng_free]
     sigmas = dict.fromkeys(problem.names)
     sigmas.update({n: float(math.sqrt(cov[i, i])) for i, n in enumerate(free_names)})
     u_fit, p_cam = project(problem, state)
@@ -366,6 +367,8 @@ def _line_fit(
         p_cam=p_cam,
         notes=_notes(problem, end, start),
         psi_free=[bool(v) for v in lay.psi_free],
+        yaw_deg=math.degrees(state.yaw),
+        yaw_sigma_deg=math.degrees(math.sqrt(cov_a[ng_free, ng_free])) if lay.yaw_free else None,
         start=start,
         search=search,
     )

@@ -4,9 +4,11 @@
     x = pack(lay, state)                     # (lay.n_unknowns,)
     state = unpack(lay, x, state)            # a new FitState
 
-x = [free globals | free psi_s | bearings of used edges | delta_k]; the
-columns start at 0, col_psi, col_beta and col_delta. The residuals (rows) are
-[data of the used observations | psi priors of the free psi_s | delta priors].
+x = [free globals | the board: yaw, free psi_s | bearings of used edges | delta_k];
+the columns start at 0, col_psi, col_beta and col_delta; the common board yaw is
+free (column col_psi) with any psi_s. The residuals (rows) are [data of the used
+observations | priors of the free psi_s (about psi_prior + yaw) | the yaw's prior |
+delta priors].
 The Jacobian's sparsity (`jacobian_structure`) is built only for scipy's trf.
 """
 
@@ -30,7 +32,7 @@ class Layout:
     active_mask: np.ndarray  # (n_obs,) bool: the observation is used
     active: np.ndarray  # indices of the used observations (input order)
     edge_used: np.ndarray  # (n_edges,) bool: the edge has a used observation
-    col_psi: int  # first psi column (= the number of free globals)
+    col_psi: int  # first board column, the yaw's where free (= the number of free globals)
     col_beta: int  # first bearing column
     col_delta: int  # first delta column (= n_unknowns without pan errors)
     n_unknowns: int
@@ -47,6 +49,16 @@ class Layout:
 
     @property
     def n_psi_free(self) -> int:
+        """The free psi_s (the board's columns less the yaw)."""
+        return int(self.psi_free.sum())
+
+    @property
+    def yaw_free(self) -> bool:
+        return bool(self.psi_free.any())
+
+    @property
+    def n_board(self) -> int:
+        """Columns of the board: the yaw and the free psi_s (0 where psi is held)."""
         return self.col_beta - self.col_psi
 
     @property
@@ -67,17 +79,18 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
     active = np.flatnonzero(active_mask)
     edge_used = np.bincount(problem.obs_edge[active], minlength=problem.n_edges) > 0
     ng, npsi, nb = int(g_free.sum()), int(psi_free.sum()), int(edge_used.sum())
-    col_psi, col_beta = ng, ng + npsi
+    n_board = npsi + (1 if npsi else 0)  # the common yaw with any psi_s
+    col_psi, col_beta = ng, ng + n_board
     col_delta = col_beta + nb
     psi_column = np.full(problem.n_stripes, -1)
-    psi_column[psi_free] = col_psi + np.arange(npsi)
+    psi_column[psi_free] = col_psi + 1 + np.arange(npsi)
     beta_column = np.full(problem.n_edges, -1)
     beta_column[edge_used] = col_beta + np.arange(nb)
     # bearings are contiguous per stripe (edges sorted by stripe, then edge)
     counts = np.bincount(problem.edge_stripe[edge_used], minlength=problem.n_stripes)
     ends = np.cumsum(counts)
     blocks = tuple((int(e - c), int(e)) for c, e in zip(counts, ends, strict=True) if c)
-    n_prior = npsi + (problem.n_captures if pan_errors else 0)
+    n_prior = n_board + (problem.n_captures if pan_errors else 0)
     obs_stripe = problem.obs_stripe[active]
     return Layout(
         g_free=g_free,
@@ -102,8 +115,8 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
 
 
 def jacobian_structure(problem: Problem, lay: Layout):
-    """CSR structure of the Jacobian of lay (`residuals.jacobian`, for scipy's trf):
-    (mask of the data rows' nonzero column slots, indptr, indices)."""
+    """CSR structure of the data rows of the Jacobian of lay (`residuals.jacobian`, for
+    scipy's trf): (mask of their nonzero column slots, indptr, indices)."""
     a = lay.active
     ng = lay.col_psi
     columns = [np.broadcast_to(np.arange(ng), (a.size, ng))]
@@ -111,24 +124,17 @@ def jacobian_structure(problem: Problem, lay: Layout):
     columns += [lay.beta_column[problem.obs_edge[a]][:, None]]
     if lay.pan_errors:
         columns.append((lay.col_delta + problem.obs_capture[a])[:, None])
-    prior_columns = [lay.psi_column[lay.psi_free]]
-    if lay.pan_errors:
-        prior_columns.append(lay.col_delta + np.arange(problem.n_captures))
-    prior_columns = np.concatenate(prior_columns)
     columns = np.concatenate(columns, axis=1)
     nonzero = columns >= 0
-    nnz_row = nonzero.sum(axis=1)
-    indptr = np.concatenate(
-        [[0], np.cumsum(nnz_row), nnz_row.sum() + np.arange(1, prior_columns.size + 1)]
-    )
+    indptr = np.concatenate([[0], np.cumsum(nonzero.sum(axis=1))])
     mask = nonzero.ravel()
-    indices = np.concatenate([columns.ravel()[mask], prior_columns]).astype(np.int32)
-    return mask, indptr, indices
+    return mask, indptr, columns.ravel()[mask].astype(np.int32)
 
 
 def pack(lay: Layout, state: FitState) -> np.ndarray:
     """The unknowns of `state` as the vector x of layout lay."""
-    parts = [state.g[lay.g_free], state.psi[lay.psi_free], state.beta[lay.edge_used]]
+    yaw = [state.yaw] if lay.yaw_free else []
+    parts = [state.g[lay.g_free], yaw, state.psi[lay.psi_free], state.beta[lay.edge_used]]
     if lay.pan_errors:
         parts.append(state.delta)
     return np.concatenate(parts)
@@ -138,7 +144,8 @@ def unpack(lay: Layout, x: np.ndarray, state: FitState) -> FitState:
     """`state` with the unknowns of layout lay taken from x."""
     g, psi, beta = state.g.copy(), state.psi.copy(), state.beta.copy()
     g[lay.g_free] = x[: lay.col_psi]
-    psi[lay.psi_free] = x[lay.col_psi : lay.col_beta]
+    yaw = float(x[lay.col_psi]) if lay.yaw_free else state.yaw
+    psi[lay.psi_free] = x[lay.col_psi + lay.yaw_free : lay.col_beta]
     beta[lay.edge_used] = x[lay.col_beta : lay.col_delta]
     delta = x[lay.col_delta :].copy() if lay.pan_errors else state.delta
-    return replace(state, g=g, psi=psi, beta=beta, delta=delta)
+    return replace(state, g=g, psi=psi, beta=beta, delta=delta, yaw=yaw)

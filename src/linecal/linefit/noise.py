@@ -15,7 +15,7 @@ import numpy as np
 from .layout import Layout
 from .normal import normal_equations
 from .problem import FitState, Problem, project
-from .residuals import jacobian_columns, residuals
+from .residuals import board_prior, jacobian_columns, residuals
 
 
 def robust_sigma(r: np.ndarray) -> float:
@@ -86,8 +86,8 @@ def noise_estimate(problem: Problem, lay: Layout, state: FitState, normal=None) 
     normal = normal or normal_equations(problem, lay, state)
     r_px = residuals(problem, lay, state)[: lay.active.size] * state.sigma_u_px
     cov = normal.covariance()
-    prior_leverage = float(np.trace(cov.aa[lay.col_psi :, lay.col_psi :]))
-    prior_leverage /= problem.sigma_psi_rad**2
+    J_board = board_prior(problem, lay, state)[1]
+    prior_leverage = float(np.sum((J_board.T @ J_board) * cov.aa[lay.col_psi :, lay.col_psi :]))
     if lay.pan_errors:
         prior_leverage += float(np.sum(cov.var_d)) / problem.sigma_pan_rad**2
     dof = max(lay.active.size - (lay.n_unknowns - prior_leverage), 1.0)

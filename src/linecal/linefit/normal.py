@@ -27,7 +27,7 @@ import scipy.linalg
 
 from .layout import Layout
 from .problem import FitState, Problem
-from .residuals import jacobian_columns
+from .residuals import board_prior, jacobian_columns
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,14 +238,14 @@ class _Columns:
 
 
 def _columns(problem: Problem, lay: Layout, V: np.ndarray) -> _Columns:
-    ng, npsi = lay.col_psi, lay.n_psi_free
+    ng = lay.col_psi
     n = V.shape[0]
-    Va = np.zeros((n, ng + npsi), order="F")
+    Va = np.zeros((n, lay.col_beta), order="F")  # the board's yaw: no data column
     Va[:, :ng] = V[:, :ng]
-    if npsi:
-        pc = lay.psi_column[problem.obs_stripe[lay.active]] - lay.col_psi
+    if lay.n_psi_free:
+        pc = lay.psi_column[problem.obs_stripe[lay.active]]
         free = pc >= 0
-        Va[np.flatnonzero(free), ng + pc[free]] = V[free, ng]
+        Va[np.flatnonzero(free), pc[free]] = V[free, ng]
     eb = lay.beta_column[problem.obs_edge[lay.active]] - lay.col_beta
     return _Columns(Va, V[:, ng + 1], V[:, ng + 2], eb, problem.obs_capture[lay.active])
 
@@ -254,13 +254,12 @@ def normal_equations(problem: Problem, lay: Layout, state: FitState) -> NormalEq
     """J^T J and J^T r of layout lay at `state`, assembled block by block from the columns."""
     r, V = jacobian_columns(problem, lay, state)
     c = _columns(problem, lay, V)
-    ng, npsi, nb = lay.col_psi, lay.n_psi_free, lay.n_beta
+    ng, nb = lay.col_psi, lay.n_beta
     H_aa = c.Va.T @ c.Va
     g_a = c.Va.T @ r
-    if npsi:
-        prior = 1 / problem.sigma_psi_rad**2
-        H_aa[np.arange(ng, ng + npsi), np.arange(ng, ng + npsi)] += prior
-        g_a[ng:] += (state.psi - state.psi_prior)[lay.psi_free] * prior
+    r_board, J_board = board_prior(problem, lay, state)
+    H_aa[ng:, ng:] += J_board.T @ J_board
+    g_a[ng:] += J_board.T @ r_board
     H_ab = _sum_per(c.Va, c.eb, c.vb, nb)
     H_bb = np.bincount(c.eb, c.vb * c.vb, nb)
     g_b = np.bincount(c.eb, c.vb * r, nb)

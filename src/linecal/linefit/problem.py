@@ -76,7 +76,8 @@ class Problem:
     scale_distance: float  # D: board.distance_mm, or 1 without it (c in units of D)
     accuracy_deg: float | None  # turntable.accuracy_deg
     pixels: int  # sensor length
-    sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior
+    sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior + FitState.yaw
+    sigma_yaw_rad: float  # prior sigma of the common board yaw FitState.yaw about 0
     sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
 
     def __post_init__(self):
@@ -169,7 +170,8 @@ class Problem:
             scale_distance=float(dist) if dist else 1.0,
             accuracy_deg=accuracy_deg,
             pixels=int(meta["sensor"]["pixels"]),
-            sigma_psi_rad=math.radians(settings.psi_prior_deg),
+            sigma_psi_rad=math.radians(settings.psi_stripe_sigma_deg),
+            sigma_yaw_rad=math.radians(settings.psi_prior_deg),
             sigma_pan_rad=pan_error_sigma_rad(accuracy_deg, settings),
         )
 
@@ -193,7 +195,9 @@ class FitState:
     (rad, from r_s); beta: (n_edges,) bearings beta_e (rad, from r_s); delta:
     (n_captures,) per-capture pan errors delta_k (rad); sigma_u_px: the edge
     noise the data residuals are divided by; psi_prior: (n_stripes,) the
-    centre of psi's prior (rad).
+    board facing the middle of its edges (rad); yaw: the board's common yaw from
+    there (rad). The board is one object: psi_s has the prior psi_prior_s + yaw
+    (Problem.sigma_psi_rad, the per-stripe set-up), yaw its own (sigma_yaw_rad).
     """
 
     g: np.ndarray
@@ -202,6 +206,7 @@ class FitState:
     delta: np.ndarray
     sigma_u_px: float
     psi_prior: np.ndarray
+    yaw: float = 0.0
 
     def __post_init__(self):
         freeze_arrays(self)

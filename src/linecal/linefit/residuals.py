@@ -4,9 +4,9 @@
     J = jacobian(problem, lay, state)         # CSR (lay.n_residuals, lay.n_unknowns)
     r_data, V = jacobian_columns(problem, lay, state)
 
-Rows: [(u_fit - u) / sigma_u of the used observations, (psi - psi_prior) /
-sigma_psi of the free psi_s, delta / sigma_pan when the layout frees the
-pan errors].
+Rows: [(u_fit - u) / sigma_u of the used observations | the board's prior
+(`board_prior`: (psi_s - psi_prior_s - yaw) / sigma_psi of the free psi_s, yaw /
+sigma_yaw) | delta / sigma_pan when the layout frees the pan errors].
 """
 
 from __future__ import annotations
@@ -18,11 +18,28 @@ from .layout import Layout, jacobian_structure
 from .problem import FitState, Problem, project
 
 
+def board_prior(problem: Problem, lay: Layout, state: FitState):
+    """The board's prior rows and their Jacobian over its columns [yaw | free psi_s]:
+    (r (n_board,), J (n_board, n_board)); empty where psi is held. One board: each
+    free psi_s about psi_prior_s + yaw (sigma_psi_rad), the yaw about 0 (sigma_yaw_rad)."""
+    n = lay.n_psi_free
+    if not n:
+        return np.zeros(0), np.zeros((0, 0))
+    s_psi, s_yaw = problem.sigma_psi_rad, problem.sigma_yaw_rad
+    dev = (state.psi - state.psi_prior)[lay.psi_free] - state.yaw
+    r = np.concatenate([dev / s_psi, [state.yaw / s_yaw]])
+    J = np.zeros((n + 1, n + 1))
+    J[np.arange(n), 1 + np.arange(n)] = 1 / s_psi
+    J[:n, 0] = -1 / s_psi
+    J[n, 0] = 1 / s_yaw
+    return r, J
+
+
 def residuals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
     """The weighted residuals (dimensionless) of `state` under layout lay."""
     u_fit, _ = project(problem, state, lay.obs)
     parts = [(u_fit - lay.obs.u_px) / state.sigma_u_px]
-    parts.append((state.psi - state.psi_prior)[lay.psi_free] / problem.sigma_psi_rad)
+    parts.append(board_prior(problem, lay, state)[0])
     if lay.pan_errors:
         parts.append(state.delta / problem.sigma_pan_rad)
     return np.concatenate(parts)
@@ -77,11 +94,22 @@ def jacobian(problem: Problem, lay: Layout, state: FitState) -> sp.csr_matrix:
     if not lay.pan_errors:
         V = V[:, :-1]
     mask, indptr, indices = jacobian_structure(problem, lay)
-    values = [
-        np.ravel(V, order="C")[mask],
-        np.full(lay.n_psi_free, 1 / problem.sigma_psi_rad),
-    ]
+    data = sp.csr_matrix(
+        (np.ravel(V, order="C")[mask], indices, indptr), shape=(lay.active.size, lay.n_unknowns)
+    )
+    _, J_board = board_prior(problem, lay, state)
+    board = sp.lil_matrix((J_board.shape[0], lay.n_unknowns))
+    board[:, lay.col_psi : lay.col_beta] = J_board
+    parts = [data, board.tocsr()]
     if lay.pan_errors:
-        values.append(np.full(problem.n_captures, 1 / problem.sigma_pan_rad))
-    values = np.concatenate(values)
-    return sp.csr_matrix((values, indices, indptr), shape=(lay.n_residuals, lay.n_unknowns))
+        K = problem.n_captures
+        parts.append(
+            sp.csr_matrix(
+                (
+                    np.full(K, 1 / problem.sigma_pan_rad),
+                    (np.arange(K), lay.col_delta + np.arange(K)),
+                ),
+                shape=(K, lay.n_unknowns),
+            )
+        )
+    return sp.vstack(parts, format="csr")

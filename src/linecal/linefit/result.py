@@ -58,6 +58,8 @@ class LineFit:
     p_cam: np.ndarray = field(repr=False)  # (N, 3) fitted camera-frame points
     notes: list[str] = field(default_factory=list)
     psi_free: list[bool] = field(default_factory=list)  # per stripe (sorted ids): psi_s fitted
+    yaw_deg: float = 0.0  # the board's common yaw from facing its edges
+    yaw_sigma_deg: float | None = None  # None where psi is held
     start: object = None  # start.FitStart: where the fit started
     search: object = None  # search.YawSearch, or None where the search did not run
     cross_validation: object = None  # crossval.CrossValidation, or None
@@ -98,6 +100,12 @@ class LineFit:
             },
             "axis_offset_mm": self._offset_dict(),
             "turntable": self._turntable_dict(),
+            "board_yaw": {
+                "yaw_deg": self.yaw_deg,
+                "sigma_deg": self.yaw_sigma_deg,
+                "fitted": self.yaw_sigma_deg is not None,
+                "note": "common to every stripe, from the board facing the middle of its edges",
+            },
             "stripes": self.stripes,
             "distortion_band": self.distortion_band,
             "converged": self.converged,

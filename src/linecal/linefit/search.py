@@ -12,8 +12,8 @@ offset has one minimum per yaw and a grid over c would find it again and
 again; the products c psi are what make the cost non-convex (two branches of
 the hyperbola c_z (psi - psi_0) = const, one of them with fx off by ~2 c_z fx /
 D). So every grid point holds every psi_s at its prior centre plus a common
-yaw offset (the board is one object) and fits everything else with pan errors
-as modelled, on every n-th capture (search_max_observations); the lowest chi^2
+yaw offset (the board is one object: `FitState.yaw`) and fits everything else
+with pan errors as modelled, on every n-th capture (search_max_observations); the lowest chi^2
 starts stage B, which frees psi_s again. The profile's local minima are the
 distinct minima the search found.
 """
@@ -97,10 +97,10 @@ class YawSearch:
 
 
 def yaw_sigma_deg(problem: Problem, state: FitState, g_free, active) -> float:
-    """1-sigma (deg) of the stripes' common yaw (the mean of psi_s), every psi_s free."""
+    """1-sigma (deg) of the board's common yaw, every psi_s free."""
     lay = layout(problem, g_free, True, problem.has_pan_errors, active)
-    block = normal_equations(problem, lay, state).covariance().aa[lay.col_psi :, lay.col_psi :]
-    return math.degrees(math.sqrt(max(float(block.mean()), 0.0)))
+    var = normal_equations(problem, lay, state).covariance().aa[lay.col_psi, lay.col_psi]
+    return math.degrees(math.sqrt(max(float(var), 0.0)))
 
 
 def needs_search(problem: Problem, state, g_free, psi_free, active, settings: FitSettings):
@@ -143,10 +143,11 @@ def yaw_search(problem: Problem, state: FitState, g_free, active, settings: FitS
     gi = problem.global_index
     rows, states = [], []
     for offset in grid:
-        start = replace(state, psi=state.psi_prior + math.radians(offset))
+        yaw = math.radians(offset)
+        start = replace(state, psi=state.psi_prior + yaw, yaw=yaw)
         end = levenberg_marquardt(problem, lay, start, settings.max_iterations).state
         r = residuals(problem, lay, end)
-        prior = problem.n_stripes * (math.radians(offset) / problem.sigma_psi_rad) ** 2
+        prior = (yaw / problem.sigma_yaw_rad) ** 2
         rows.append([r @ r + prior, *(end.g[gi[n]] for n in ("fx", "u0", "c_z", "c_x"))])
         states.append(end)
     chi2, fx, u0, c_z, c_x = np.array(rows).T
@@ -155,7 +156,7 @@ def yaw_search(problem: Problem, state: FitState, g_free, active, settings: FitS
     near = [i for i in minima if chi2[i] - chi2[minima[0]] <= settings.search_polish_chi2]
     # the bearings and pan errors of captures the search left out stay at the start's
     starts = [
-        replace(state, g=states[i].g, psi=states[i].psi, beta=states[i].beta)
+        replace(state, g=states[i].g, psi=states[i].psi, beta=states[i].beta, yaw=states[i].yaw)
         for i in near[: settings.search_polish_max]
     ]
     return search, starts
