@@ -3,6 +3,7 @@
     problem = Problem.from_session(obs, meta, settings)
     state = FitState(g, psi, beta, delta, sigma_u_px=1.0, psi_prior=psi)
     u_px, p_cam = project(problem, state, idx)       # (len(idx),), (len(idx), 3)
+    sel = select(problem, idx)                       # the columns project reads
 
 The model (the pan plane; see the package docstring): observation i of edge
 e (stripe s, capture k) at pan reading r_i is seen at
@@ -67,6 +68,7 @@ class Problem:
     obs_edge: np.ndarray  # (n_obs,) edge index e
     obs_capture: np.ndarray  # (n_obs,) capture index k
     edge_stripe: np.ndarray  # (n_edges,) stripe index of each edge
+    capture_stripe: np.ndarray  # (n_captures,) stripe index of each capture
     reference_pan_deg: np.ndarray  # (n_stripes,) r_s: median pan reading of the stripe
     pan_rad: np.ndarray  # (n_obs,) r_i - r_s
     turntable_basis: np.ndarray  # (n_obs, 2 n_periods) d phi / d(a_j, b_j) (rad per deg)
@@ -74,7 +76,8 @@ class Problem:
     scale_distance: float  # D: board.distance_mm, or 1 without it (c in units of D)
     accuracy_deg: float | None  # turntable.accuracy_deg
     pixels: int  # sensor length
-    sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior
+    sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior + FitState.yaw
+    sigma_yaw_rad: float  # prior sigma of the common board yaw FitState.yaw about 0
     sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
 
     def __post_init__(self):
@@ -122,6 +125,14 @@ class Problem:
         )
         edge_keys = np.stack([keys // span + stripe.min(), keys % span + edge.min()], 1)
         capture_rows, obs_capture = np.unique(row, return_inverse=True)
+        capture_stripe = np.zeros(capture_rows.size, dtype=np.int64)
+        capture_stripe[obs_capture] = obs_stripe
+        if np.any(capture_stripe[obs_capture] != obs_stripe):
+            raise LinecalError(
+                None,
+                "a row of observations.vnl holds edges of two stripes (a capture is one stripe)",
+                "rerun the edge stage on turntable.vnl and captures.png",
+            )
         n_stripes = len(stripe_ids)
         reference_pan_deg = np.array(
             [np.median(reading_deg[obs_stripe == i]) for i in range(n_stripes)]
@@ -151,6 +162,7 @@ class Problem:
             obs_edge=obs_edge,
             obs_capture=obs_capture,
             edge_stripe=np.searchsorted(stripe_ids, edge_keys[:, 0]),
+            capture_stripe=capture_stripe,
             reference_pan_deg=reference_pan_deg,
             pan_rad=np.radians(reading_deg - reference_pan_deg[obs_stripe]),
             turntable_basis=_turntable_basis(reading_deg, periods),
@@ -158,7 +170,8 @@ class Problem:
             scale_distance=float(dist) if dist else 1.0,
             accuracy_deg=accuracy_deg,
             pixels=int(meta["sensor"]["pixels"]),
-            sigma_psi_rad=math.radians(settings.psi_prior_deg),
+            sigma_psi_rad=math.radians(settings.psi_stripe_sigma_deg),
+            sigma_yaw_rad=math.radians(settings.psi_prior_deg),
             sigma_pan_rad=pan_error_sigma_rad(accuracy_deg, settings),
         )
 
@@ -182,7 +195,9 @@ class FitState:
     (rad, from r_s); beta: (n_edges,) bearings beta_e (rad, from r_s); delta:
     (n_captures,) per-capture pan errors delta_k (rad); sigma_u_px: the edge
     noise the data residuals are divided by; psi_prior: (n_stripes,) the
-    centre of psi's prior (rad).
+    board facing the middle of its edges (rad); yaw: the board's common yaw from
+    there (rad). The board is one object: psi_s has the prior psi_prior_s + yaw
+    (Problem.sigma_psi_rad, the per-stripe set-up), yaw its own (sigma_yaw_rad).
     """
 
     g: np.ndarray
@@ -191,6 +206,7 @@ class FitState:
     delta: np.ndarray
     sigma_u_px: float
     psi_prior: np.ndarray
+    yaw: float = 0.0
 
     def __post_init__(self):
         freeze_arrays(self)
@@ -206,30 +222,59 @@ def intrinsics(problem: Problem, g: np.ndarray) -> np.ndarray:
     return intr
 
 
-def project(problem: Problem, state: FitState, idx: np.ndarray, jac: bool = False):
-    """u (px) and p_cam (mm) of observations idx (integer indices).
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """The columns of a set of observations (`Problem.select`): what `project` reads."""
 
-    With jac, also du/dp_cam (len(idx), 3), du/dintrinsics (len(idx),
-    n_intrinsics) and the pieces of the chain rule (rho, tan(beta - psi),
-    sin(beta - phi), cos(beta - phi), x_h, z_h).
+    n: int
+    edge: np.ndarray
+    capture: np.ndarray
+    pan_rad: np.ndarray
+    basis: np.ndarray  # turntable_basis rows
+    u_px: np.ndarray
+
+
+def select(problem: Problem, idx: np.ndarray | None = None) -> Selection:
+    """The observations idx (integer indices; None: all, without a copy)."""
+    if idx is None:
+        cols = (problem.obs_edge, problem.obs_capture, problem.pan_rad, problem.turntable_basis)
+        return Selection(problem.n_obs, *cols, problem.u_px)
+    return Selection(
+        int(idx.size),
+        problem.obs_edge[idx],
+        problem.obs_capture[idx],
+        problem.pan_rad[idx],
+        problem.turntable_basis[idx],
+        problem.u_px[idx],
+    )
+
+
+def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
+    """u (px) and p_cam (mm) of observations idx (integer indices, a `Selection`, or
+    None: all).
+
+    With jac, also du/dp_cam (n, 3), du/dintrinsics (n, n_intrinsics) and the
+    pieces of the chain rule (rho, tan(beta - psi), sin(beta - phi),
+    cos(beta - phi), x_h, z_h).
     """
+    sel = idx if isinstance(idx, Selection) else select(problem, idx)
     g = state.g
     gi = problem.global_index
-    s, e = problem.obs_stripe[idx], problem.obs_edge[idx]
-    phi = problem.pan_rad[idx] + state.delta[problem.obs_capture[idx]]
+    phi = sel.pan_rad + state.delta[sel.capture]
     if problem.periods_deg:
-        phi = phi + problem.turntable_basis[idx] @ g[problem.col_turntable :]
-    beta = state.beta[e]
-    bp = beta - state.psi[s]
-    rho = problem.scale_distance / np.cos(bp)
+        phi = phi + sel.basis @ g[problem.col_turntable :]
+    beta = state.beta[sel.edge]
+    bp_edge = state.beta - state.psi[problem.edge_stripe]  # per edge: rho and tan once
+    rho = (problem.scale_distance / np.cos(bp_edge))[sel.edge]
     gam = beta - phi
     sg, cg = np.sin(gam), np.cos(gam)
-    xh, zh = rho * sg, rho * cg
-    p = np.zeros((idx.size, 3))
-    p[:, 0] = xh - g[gi["c_x"]]
-    p[:, 2] = zh - g[gi["c_z"]]
+    p = np.zeros((sel.n, 3))
+    xh, zh = np.multiply(rho, sg), np.multiply(rho, cg)
+    np.subtract(xh, g[gi["c_x"]], out=p[:, 0])
+    np.subtract(zh, g[gi["c_z"]], out=p[:, 2])
     intr = intrinsics(problem, g)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
     q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
-    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, np.tan(bp), sg, cg, xh, zh)
+    tbp = np.tan(bp_edge)[sel.edge]
+    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, tbp, sg, cg, xh, zh)

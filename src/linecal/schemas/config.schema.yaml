@@ -100,7 +100,7 @@ properties:
     type: object
     description: >
       Settings of the generalised mrcal line-projection fit (FitSettings in
-      src/linecal/linefit.py).
+      src/linecal/linefit/settings.py).
     default: {}
     additionalProperties: false
     properties:
@@ -120,8 +120,9 @@ properties:
       fit_axis_offset_z: {type: string, enum: [auto, fit, hold], default: auto, description: Projection centre offset along the optical axis; auto holds it where the data cannot fix it.}
       fit_axis_offset_x: {type: string, enum: [auto, fit, hold], default: auto, description: The same, sideways.}
       pan_noise: {type: string, enum: [auto, none], default: auto, description: auto - per-capture pan errors when session.yaml states accuracy_deg.}
-      psi_prior_deg: {type: number, exclusiveMinimum: 0, default: 10.0, description: Prior on each board normal against its initial value (Section 3.2's set-up).}
-      psi_hold_ratio: {type: number, exclusiveMinimum: 0, default: 0.1, description: Hold a board normal when its sigma exceeds this x the prior.}
+      psi_prior_deg: {type: number, exclusiveMinimum: 0, default: 10.0, description: "Prior (sigma) on the board's common yaw against facing its edges (Section 3.2's set-up), deg."}
+      psi_stripe_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Each stripe's normal against the board's common yaw (a flat printed board), deg."}
+      psi_free_offset_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: "Board normals are fitted where the axis offset differs from 0 by more than this many sigmas."}
       range_fx_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of fx for the observability check, relative.}
       range_u0_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of u0, of the sensor length.}
       range_distortion: {type: number, exclusiveMinimum: 0, default: 0.5, description: Plausible range of the distortion coefficients.}
@@ -130,7 +131,18 @@ properties:
       range_turntable_deg: {type: number, exclusiveMinimum: 0, default: 0.01, description: Plausible range of the periodic turntable terms, deg.}
       band_points: {type: integer, minimum: 2, default: 50, description: Points of the distortion band in mrcal.yaml.}
       max_iterations: {type: integer, minimum: 1, default: 30, description: Levenberg-Marquardt iterations per solve.}
-      max_nfev: {type: integer, minimum: 1, default: 100, description: least_squares evaluations of the first stage.}
+      max_nfev: {type: integer, minimum: 1, default: 100, description: least_squares evaluations of a trust-region solve (the first stage, the search's polish).}
+      stage_a_max_observations: {type: integer, minimum: 1, default: 60000, description: The first stage fits every n-th capture beyond this many observations.}
+      global_search: {type: string, enum: [auto, always, never], default: auto, description: "Global search over the board yaw; auto where the data fix the stripes' common yaw worse than search_yaw_sigma_deg."}
+      search_yaw_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.5, description: The yaw uncertainty (deg) above which auto searches.}
+      search_yaw_range_deg: {type: number, exclusiveMinimum: 0, default: 10.0, description: The search grid spans +- this about the start, deg.}
+      search_yaw_points: {type: integer, minimum: 1, default: 11, description: Points of the yaw grid.}
+      search_max_observations: {type: integer, minimum: 1, default: 40000, description: The search fits every n-th capture beyond this many observations.}
+      search_polish_chi2: {type: number, exclusiveMinimum: 0, default: 25.0, description: Profile minima within this chi-square of the best are polished by the full fit.}
+      search_polish_max: {type: integer, minimum: 1, default: 3, description: At most this many minima polished.}
+      cross_validation: {type: boolean, default: true, description: "Split-half cross-validation: the fit of odd stripes against that of even ones."}
+      cv_threshold_sigma: {type: number, exclusiveMinimum: 0, default: 3.0, description: The halves are flagged where their projections differ by more than this many sigmas.}
+      cv_points: {type: integer, minimum: 2, default: 101, description: Pixels across the sensor where the halves' projections are compared.}
   paper_solver:
     type: object
     description: Settings of the paper's solver (PaperSettings in src/linecal/paper.py).
