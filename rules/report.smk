@@ -1,7 +1,8 @@
-# Figures for users and for `snakemake --report`: four per session, two across
-# sessions (per lens, and Section 3.3's applicability chart). Each output is a
-# plain PNG under results/figures/ with a provenance sidecar, and is marked for
-# the report with a one-sentence caption from report/.
+# Figures and certificates for users and for `snakemake --report`: four figures
+# per session, two across sessions (per lens, and Section 3.3's applicability
+# chart), and one calibration certificate per session (and per mount). Each
+# output is a plain file with a provenance sidecar; rules/report_helpers.smk
+# marks those that exist for the report, with a caption from report/.
 
 
 rule session_figures:
@@ -13,34 +14,10 @@ rule session_figures:
         turntable=session_file("turntable.vnl"),
         residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
     output:
-        residuals=report(
-            f"{FIGURES}/sessions/{{session}}/residuals.png",
-            caption="../report/fig_residuals.rst",
-            category="Sessions",
-            subcategory="Residuals",
-            labels={"session": "{session}", "figure": "residuals"},
-        ),
-        distortion=report(
-            f"{FIGURES}/sessions/{{session}}/distortion.png",
-            caption="../report/fig_distortion.rst",
-            category="Sessions",
-            subcategory="Distortion",
-            labels={"session": "{session}", "figure": "distortion"},
-        ),
-        convergence=report(
-            f"{FIGURES}/sessions/{{session}}/convergence.png",
-            caption="../report/fig_convergence.rst",
-            category="Sessions",
-            subcategory="Convergence (Tables 2-3)",
-            labels={"session": "{session}", "figure": "convergence"},
-        ),
-        sweep=report(
-            f"{FIGURES}/sessions/{{session}}/sweep.png",
-            caption="../report/fig_sweep.rst",
-            category="Sessions",
-            subcategory="Sweep and edges",
-            labels={"session": "{session}", "figure": "sweep"},
-        ),
+        residuals=f"{FIGURES}/sessions/{{session}}/residuals.png",
+        distortion=f"{FIGURES}/sessions/{{session}}/distortion.png",
+        convergence=f"{FIGURES}/sessions/{{session}}/convergence.png",
+        sweep=f"{FIGURES}/sessions/{{session}}/sweep.png",
     log:
         f"{RESULTS}/logs/session_figures/{{session}}.log",
     benchmark:
@@ -57,20 +34,8 @@ rule aggregate_figures:
     input:
         calibrations=calibration_files(),
     output:
-        repeatability=report(
-            f"{FIGURES}/repeatability.png",
-            caption="../report/fig_repeatability.rst",
-            category="Lenses",
-            subcategory="Repeatability",
-            labels={"figure": "repeatability"},
-        ),
-        applicability=report(
-            f"{FIGURES}/applicability.png",
-            caption="../report/fig_applicability.rst",
-            category="Lenses",
-            subcategory="Applicability (Section 3.3)",
-            labels={"figure": "applicability"},
-        ),
+        repeatability=f"{FIGURES}/repeatability.png",
+        applicability=f"{FIGURES}/applicability.png",
     log:
         f"{RESULTS}/logs/aggregate_figures.log",
     benchmark:
@@ -79,3 +44,35 @@ rule aggregate_figures:
         ENV
     script:
         "../scripts/aggregate_figures.py"
+
+
+rule certificate:
+    input:
+        calibration=rules.calibration.output.calibration,
+    output:
+        certificate=f"{RESULTS}/sessions/{{session}}/certificate.html",
+    log:
+        f"{RESULTS}/logs/certificate/{{session}}.log",
+    localrule: True
+    conda:
+        ENV
+    params:
+        failure=f"{RESULTS}/failed/{{session}}/certificate.yaml",
+    script:
+        "../scripts/certificate.py"
+
+
+# per mount (contract rev 2: results/mounts/<id>/calibration.yaml, made by the
+# mount rules); `snakemake results/mounts/<id>/certificate.html`
+rule mount_certificate:
+    input:
+        calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
+    output:
+        certificate=f"{RESULTS}/mounts/{{mount}}/certificate.html",
+    log:
+        f"{RESULTS}/logs/mount_certificate/{{mount}}.log",
+    localrule: True
+    conda:
+        ENV
+    script:
+        "../scripts/mount_certificate.py"

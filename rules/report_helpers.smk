@@ -1,44 +1,116 @@
-# Helpers of rules/report.smk: the figure targets and the tables marked for
-# `snakemake --report`. Included after rules/common.smk, before the rule files.
+# Helpers of rules/report.smk: the figure and certificate targets, and what
+# `snakemake --report` shows. Included after rules/common.smk, before the rule files.
+#
+# The report marks files on the inputs of rule all, not on the rules' outputs,
+# and only files that exist: `--report` then works after any run (a failed
+# session, a session added since, no run at all) and shows what there is. In a
+# report run the pages of linecal.report (the landing overview, one page per
+# table) are written first, from the results as they are.
 
+import sys
+
+from linecal import report as linecal_report
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES
 
 FIGURES = f"{RESULTS}/figures"
-# report subcategory of each table (a caption report/<table>.rst each)
-TABLE_GROUPS = {
-    "table1": "The paper's tables",
-    "table2": "The paper's tables",
-    "table3": "The paper's tables",
-    "table4": "The paper's tables",
-    "table5": "The paper's tables",
-    "accuracy_vs_truth": "Checks",
-    "crosscheck": "Checks",
-    "failed_sessions": "Checks",
+REPORT_PAGES = f"{RESULTS}/report"
+CAPTIONS = Path(workflow.basedir) / "report"
+# `snakemake --report FILE` (--report-after-run is not: its pages would predate the run)
+REPORT_RUN = any(a == "--report" or a.startswith("--report=") for a in sys.argv)
+TABLE_GROUPS = {"sessions": "Results", **{t: "The paper's tables" for t in TABLES}}
+FIGURE_GROUPS = {
+    "residuals": "Residuals",
+    "distortion": "Distortion",
+    "convergence": "Convergence (Tables 2-3)",
+    "sweep": "Sweep and edges",
+    "repeatability": "Repeatability",
+    "applicability": "Applicability (Section 3.3)",
 }
 
 
-def figure_files():
-    """Every figure of the run: four per session, two across sessions."""
-    per_session = [
-        f"{FIGURES}/sessions/{s}/{name}.png"
-        for s in SESSIONS
-        for name in SESSION_FIGURES
+def certificate_files():
+    return [f"{RESULTS}/sessions/{s}/certificate.html" for s in SESSIONS]
+
+
+def report_entries():
+    """(path, caption, category, subcategory, labels) of everything the report can show."""
+    entries = []
+    for s in SESSIONS:
+        entries.append(
+            (
+                f"{RESULTS}/sessions/{s}/certificate.html",
+                "certificate.rst",
+                "Certificates",
+                Path(s).parent.name or "sessions",
+                {"session": s},
+            )
+        )
+        entries += [
+            (
+                f"{FIGURES}/sessions/{s}/{name}.png",
+                f"fig_{name}.rst",
+                "Sessions",
+                FIGURE_GROUPS[name],
+                {"session": s, "figure": name},
+            )
+            for name in SESSION_FIGURES
+        ]
+    entries += [
+        (
+            f"{FIGURES}/{name}.png",
+            f"fig_{name}.rst",
+            "Lenses",
+            FIGURE_GROUPS[name],
+            {"figure": name},
+        )
+        for name in AGGREGATE_FIGURES
     ]
-    return per_session + [f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES]
+    entries += [
+        (str(p), "certificate.rst", "Certificates", "mounts", {"mount": p.parent.name})
+        for p in sorted(Path(RESULTS, "mounts").glob("*/certificate.html"))
+    ]
+    entries += [
+        (
+            f"{REPORT_PAGES}/tables/{name}.html",
+            f"{name}.rst",
+            "Tables",
+            TABLE_GROUPS.get(name, "Checks"),
+            {"table": linecal_report.table_title(name)},
+        )
+        for name in linecal_report.PAGE_NAMES
+    ]
+    return entries
+
+
+def report_files():
+    """Rule all's figures and certificates; in a report run, those that exist and the
+    report pages, each marked for the report."""
+    if not REPORT_RUN:
+        figures = [
+            f"{FIGURES}/sessions/{s}/{n}.png" for s in SESSIONS for n in SESSION_FIGURES
+        ]
+        return (
+            figures
+            + [f"{FIGURES}/{n}.png" for n in AGGREGATE_FIGURES]
+            + certificate_files()
+        )
+    linecal_report.write_report_pages(RESULTS, SESSIONS, REPORT_PAGES)
+    return [
+        marked_for_report(path, str(CAPTIONS / caption), category, subcategory, labels)
+        for path, caption, category, subcategory, labels in report_entries()
+        if Path(path).is_file()
+    ]
+
+
+def marked_for_report(path, caption, category, subcategory, labels):
+    flag = dict(caption=caption, category=category, subcategory=subcategory)
+    return report(path, labels=labels, **flag)
+
+
+# the Snakefile's rule all names it so (to be renamed report_files there)
+figure_files = report_files
 
 
 def report_table_files():
-    """table_files() with each table's CSV marked for the report (its .md left as is)."""
-    marked = []
-    for path in table_files():
-        name, ext = Path(path).name.rsplit(".", 1)
-        if ext == "csv" and name in TABLE_GROUPS:
-            path = report(
-                path,
-                caption=f"../report/{name}.rst",
-                category="Tables",
-                subcategory=TABLE_GROUPS[name],
-                labels={"table": name},
-            )
-        marked.append(path)
-    return marked
+    """The tables rule's outputs (no longer marked: the report shows their pages)."""
+    return table_files()
