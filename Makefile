@@ -1,10 +1,11 @@
 # linecal: build, run and test entry points (GNU make).
 #
 #   make run                 bootstrap .venv if needed, then run the workflow
+#   make plan                what a run would do (a dry run), without running it
 #   make test                bootstrap .venv if needed, then lint + pytest
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
-#   make audit               audit every result against its provenance (snakemake audit)
-#   make report              results/report.html (snakemake --report), after a run
+#   make audit               audit every result against its provenance; prints the verdict
+#   make report              results/report.html (snakemake --report), after any run
 #   make help                list all targets and variables
 #
 # The environment of record is env/requirements.lock (pinned, hashed). The venv
@@ -31,7 +32,9 @@ UV_VERSION := $(or $(shell sed -n 's/^uv==\([^ ;\\]*\).*/\1/p' $(LOCK) 2>/dev/nu
 CORES       ?= 2
 ARGS        ?=
 SESSION     ?=
-REPORT      ?= results/report.html
+RESULTS     ?= results
+DATA        ?= data
+REPORT      ?= $(RESULTS)/report.html
 PYTEST_ARGS ?=
 LOCK_ARGS   ?=
 
@@ -58,24 +61,35 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run test lint check audit report lock venv clean distclean help FORCE
+.PHONY: run plan test lint check audit report lock venv clean distclean help FORCE
 
-## run: run the workflow (extra Snakemake arguments: ARGS="...", cores: CORES=2)
+## run: run the workflow (extra Snakemake arguments: ARGS="...", e.g. ARGS=--verbose for Snakemake's full console; cores: CORES=2)
 run: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) $(ARGS)
+
+## plan: what `make run` would do: the jobs per rule, nothing run (ARGS as for run)
+plan: $(STAMP)
+	$(BIN)/snakemake --cores $(CORES) --dry-run $(ARGS)
 
 ## check: check one session directory before a run (SESSION=data/<path>)
 check: $(STAMP)
 	@test -n "$(SESSION)" || { echo "usage: make check SESSION=data/<session path>" >&2; exit 2; }
 	$(BIN)/linecal-check $(SESSION)
 
-## audit: audit every result against its inputs (results/audit/audit.{md,csv}; fails unless all ok)
+## audit: check every result against its inputs; prints the verdict and the next step (report: results/audit/audit.md; fails unless all ok)
 audit: $(STAMP)
-	$(BIN)/snakemake --cores $(CORES) audit $(ARGS)
+	@$(BIN)/linecal-audit $(RESULTS) --report $(RESULTS)/audit/audit.md --table $(RESULTS)/audit/audit.csv \
+	  $(if $(wildcard $(DATA)),--data-dir $(DATA)); rc=$$?; \
+	case $$rc in \
+	  0) echo "audit: every result matches its inputs (details: $(RESULTS)/audit/audit.md)";; \
+	  1) echo "audit: not every result matches its inputs; each file and why: $(RESULTS)/audit/audit.md" >&2; \
+	     echo "next: make run (recomputes what changed), then make audit again" >&2;; \
+	  *) echo "audit: nothing audited; next: make run first" >&2;; \
+	esac; exit $$rc
 
-## report: the HTML report of the last run (REPORT=results/report.html)
+## report: the HTML report of what results/ holds now, after any run (REPORT=results/report.html)
 report: $(STAMP)
-	$(BIN)/snakemake --report $(REPORT) $(ARGS)
+	@$(BIN)/snakemake --report $(REPORT) $(ARGS) && echo "report: $(REPORT) (one file; open it in a browser)"
 
 ## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
 test: lint
@@ -134,8 +148,9 @@ distclean: clean
 ## help: this list
 help:
 	@echo "linecal make targets:"
-	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14
+	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14 | fold -s -w 100 | sed '2,$$s/^\([^ ]\)/              \1/' 
 	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
-	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, LOCK_ARGS; lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
+	@echo "           CORES=$(CORES), ARGS, SESSION, RESULTS=$(RESULTS), DATA=$(DATA), REPORT, PYTEST_ARGS, LOCK_ARGS;"
+	@echo "           lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
 
 FORCE:

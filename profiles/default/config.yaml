@@ -22,6 +22,10 @@ scheduler: greedy
 # its output marked incomplete; rerun it instead of stopping with an error.
 rerun-incomplete: true
 
-# Show the command of shell rules, and the log of a failed job, on the console.
-printshellcmds: true
+# The console: linecal's logger (src/snakemake_logger_plugin_linecal): one
+# line for the plan, one progress line with an estimate of the time left, each
+# failed job once (its session, stage and error: file, problem, fix), one
+# closing line. `--verbose` gives Snakemake's own console back, which then also
+# prints the log of a failed job (show-failed-logs).
+logger: [linecal]
 show-failed-logs: true

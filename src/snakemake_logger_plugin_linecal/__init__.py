@@ -1,0 +1,245 @@
+"""linecal's console for Snakemake 9 (`--logger linecal`; profiles/default sets it).
+
+A run fits on a screen: one line naming the jobs to run, one progress line
+(rewritten in place on a terminal; on a pipe or in CI, one line per tenth of
+the run) with the count done, the time taken and an estimate of the time
+left, each failed job once (its session, stage and the `error:` line of its
+log: file, problem, fix), and a closing line. Snakemake's own job blocks,
+shell commands, "Select jobs to execute..." and the RuleException /
+CalledProcessError / WorkflowError repetitions of a job failure are left
+out; every other message (a workflow error, a warning, a dry run's job
+table, `--summary`) is passed on as Snakemake wrote it.
+
+`--verbose` gives Snakemake's own console back (every job, every reason).
+"""
+
+from __future__ import annotations
+
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from snakemake_interface_logger_plugins.base import LogHandlerBase
+from snakemake_interface_logger_plugins.common import LogEvent
+
+# messages of a job failure that the failed job's one line replaces
+FAILURE_ECHOES = (
+    "Exiting because a job execution failed",
+    "Shutting down, this might take some time",
+    "At least one job did not complete successfully",
+)
+# Snakemake's chatter that a user does not act on
+CHATTER = re.compile(
+    r"^(Building DAG of jobs|Using shell:|Provided (cores|resources)|Rules claiming more threads"
+    r"|Conda environments: ignored|Singularity containers: ignored|Select jobs to execute"
+    r"|Execute \d+ jobs|Assuming unrestricted shared filesystem|Complete log\(s\):"
+    r"|Elapsed time:|Loading script code for rule|Adding .* \(.*\)\.$|Job stats:"
+    r"|Downloading and installing remote packages|Using workflow specific profile)"
+)
+ERROR_LINE = re.compile(r"(?:^|: )(error: .*)$")
+
+
+def _duration(seconds: float) -> str:
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds} s"
+    minutes, seconds = divmod(seconds, 60)
+    if minutes < 60:
+        return f"{minutes} min {seconds:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
+
+
+def job_label(rule: str, wildcards: dict | None) -> str:
+    """'extract_edges synthetic/06mm/s01': the rule and what it ran on."""
+    wildcards = wildcards or {}
+    what = (
+        wildcards.get("session")
+        or wildcards.get("mount")
+        or "/".join(str(v) for v in wildcards.values())
+    )
+    return f"{rule} {what}".strip()
+
+
+def log_errors(logs) -> list[str]:
+    """The `error: ...` lines of a failed job's logs (linecal's file, problem, fix)."""
+    found = []
+    for log in logs or ():
+        try:
+            text = Path(log).read_text(errors="replace")
+        except OSError:
+            continue
+        for line in text.splitlines():
+            m = ERROR_LINE.search(line)
+            if m:
+                found.append(m.group(1))
+    return found
+
+
+@dataclass
+class Progress:
+    """Counts and timing of one run; the estimate assumes the jobs left take as long."""
+
+    total: int = 0
+    done: int = 0
+    started: float = field(default_factory=time.monotonic)
+    failed: list = field(default_factory=list)
+
+    def line(self, now: float | None = None) -> str:
+        now = time.monotonic() if now is None else now
+        elapsed = now - self.started
+        pct = 100 * self.done // self.total if self.total else 100
+        text = f"[{self.done:>{len(str(self.total))}}/{self.total} jobs, {pct:3d}%] "
+        text += f"{_duration(elapsed)}"
+        if 0 < self.done < self.total:
+            text += f", about {_duration(elapsed / self.done * (self.total - self.done))} left"
+        if self.failed:
+            text += f", {len(self.failed)} failed"
+        return text
+
+
+class LogHandler(LogHandlerBase):
+    def __post_init__(self) -> None:
+        self.stream = sys.stderr
+        self.tty = self.stream.isatty()
+        self.progress = Progress()
+        self.jobs: dict = {}  # jobid -> label
+        self.shown_decile = -1
+        self.line_open = False  # a progress line waits to be rewritten (terminal)
+        self.fallback = None
+        self.closed = False
+        if self.common_settings.verbose:
+            from snakemake.logging import DefaultFilter, DefaultFormatter
+
+            s = self.common_settings
+            self.fallback = (
+                DefaultFilter(s.quiet, s.debug_dag, s.verbose, s.dryrun, s.printshellcmds),
+                DefaultFormatter(s.quiet, s.show_failed_logs),
+            )
+
+    @property
+    def writes_to_stream(self) -> bool:
+        return True
+
+    @property
+    def writes_to_file(self) -> bool:
+        return False
+
+    @property
+    def has_filter(self) -> bool:
+        return True
+
+    @property
+    def has_formatter(self) -> bool:
+        return True
+
+    @property
+    def needs_rulegraph(self) -> bool:
+        return False
+
+    def write(self, text: str) -> None:
+        if self.line_open:
+            self.stream.write("\r\033[K")
+            self.line_open = False
+        self.stream.write(text.rstrip("\n") + "\n")
+        self.stream.flush()
+
+    def show_progress(self) -> None:
+        p = self.progress
+        if self.tty:
+            self.stream.write(("\r\033[K" if self.line_open else "") + p.line())
+            self.stream.flush()
+            self.line_open = True
+            return
+        decile = 10 * p.done // p.total if p.total else 10
+        if decile != self.shown_decile:
+            self.shown_decile = decile
+            self.write(p.line())
+
+    def emit(self, record) -> None:
+        try:
+            if self.fallback is not None:
+                if self.fallback[0].filter(record):
+                    self.write(self.fallback[1].format(record))
+                return
+            self.route(record)
+        except Exception:  # a console must never stop the run
+            self.handleError(record)
+
+    def route(self, record) -> None:
+        event = getattr(record, "event", None)
+        if event == LogEvent.RUN_INFO:
+            self.run_info(getattr(record, "stats", {}) or {}, record.getMessage())
+        elif event == LogEvent.JOB_INFO:
+            self.jobs[record.jobid] = job_label(record.rule_name, record.wildcards)
+        elif event == LogEvent.PROGRESS:
+            self.progress.done, self.progress.total = record.done, record.total
+            self.show_progress()
+        elif event in (LogEvent.JOB_ERROR, LogEvent.GROUP_ERROR):
+            self.job_error(record)
+        elif event == LogEvent.ERROR:
+            if not self.is_job_command_failure(record):
+                self.message(record)
+        elif event is None:
+            self.message(record)
+
+    @staticmethod
+    def is_job_command_failure(record) -> bool:
+        """A job's script or shell command exited non-zero: its JOB_ERROR says it better."""
+        text = record.getMessage()
+        return getattr(record, "exception", "") == "RuleException" and (
+            "CalledProcessError" in text and "non-zero exit status" in text
+        )
+
+    def run_info(self, stats: dict, text: str) -> None:
+        if self.common_settings.dryrun:
+            self.write(text)
+            return
+        total = int(stats.get("total", 0))
+        self.progress = Progress(total=total)
+        rules = ", ".join(f"{n} {r}" for r, n in stats.items() if r not in ("total", "all"))
+        self.write(f"linecal: {total} jobs to run ({rules})")
+
+    def job_error(self, record) -> None:
+        label = self.jobs.get(getattr(record, "jobid", None), getattr(record, "rule_name", "?"))
+        self.progress.failed.append(label)
+        logs = getattr(record, "log", None) or []
+        errors = log_errors(logs)
+        where = f" (log: {', '.join(logs)})" if logs else ""
+        if errors:
+            self.write(f"FAILED {label}: " + "\n    ".join(errors) + where)
+        else:
+            self.write(f"FAILED {label}: no error line in its log{where}; rerun with --verbose")
+
+    def message(self, record) -> None:
+        text = record.getMessage() if record.msg is not None else ""
+        if not text.strip():
+            return
+        if self.progress.failed and any(e in text for e in FAILURE_ECHOES):
+            return
+        if record.levelno < 30 and CHATTER.match(text.strip()):
+            return
+        self.write(text)
+
+    def close(self) -> None:
+        if self.closed:  # Snakemake closes it, and logging.shutdown again at exit
+            return
+        self.closed = True
+        p = self.progress
+        if self.fallback is not None:
+            pass
+        elif p.total and not self.common_settings.dryrun:
+            if p.failed:
+                self.write(
+                    f"linecal: {len(p.failed)} of {p.total} jobs failed "
+                    f"({p.done} done, {_duration(time.monotonic() - p.started)}): "
+                    + ", ".join(p.failed)
+                )
+            elif p.done >= p.total:
+                self.write(f"linecal: all {p.total} jobs done in "
+                           f"{_duration(time.monotonic() - p.started)}")  # fmt: skip
+        elif self.line_open:
+            self.write("")
+        super().close()
