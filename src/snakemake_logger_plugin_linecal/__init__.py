@@ -39,6 +39,7 @@ CHATTER = re.compile(
     r"|Downloading and installing remote packages|Using workflow specific profile)"
 )
 ERROR_LINE = re.compile(r"(?:^|: )(error: .*)$")
+LOG_PREFIX = re.compile(r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d+ \S+: ")  # linecal's log lines
 
 
 def _duration(seconds: float) -> str:
@@ -64,18 +65,17 @@ def job_label(rule: str, wildcards: dict | None) -> str:
 
 
 def log_errors(logs) -> list[str]:
-    """The `error: ...` lines of a failed job's logs (linecal's file, problem, fix)."""
-    found = []
+    """The `error: ...` lines of a failed job's logs (linecal's file, problem, fix); without
+    one, the log's last line."""
+    found, last = [], []
     for log in logs or ():
         try:
-            text = Path(log).read_text(errors="replace")
+            lines = Path(log).read_text(errors="replace").splitlines()
         except OSError:
             continue
-        for line in text.splitlines():
-            m = ERROR_LINE.search(line)
-            if m:
-                found.append(m.group(1))
-    return found
+        found += [m.group(1) for m in map(ERROR_LINE.search, lines) if m]
+        last += [LOG_PREFIX.sub("", line.strip()) for line in lines if line.strip()][-1:]
+    return found or last
 
 
 @dataclass
@@ -211,7 +211,7 @@ class LogHandler(LogHandlerBase):
         if errors:
             self.write(f"FAILED {label}: " + "\n    ".join(errors) + where)
         else:
-            self.write(f"FAILED {label}: no error line in its log{where}; rerun with --verbose")
+            self.write(f"FAILED {label}: its log is empty{where}; rerun with --verbose")
 
     def message(self, record) -> None:
         text = record.getMessage() if record.msg is not None else ""
