@@ -33,9 +33,11 @@ def certificate_files():
 
 
 def report_entries():
-    """(path, caption, category, subcategory, labels) of everything the report can show."""
+    """(path, caption, category, subcategory, labels) of everything the report can show
+    (nothing of a session that failed: what it left is not its current inputs')."""
     entries = []
-    for s in SESSIONS:
+    failed = linecal_report.failed_sessions(RESULTS)
+    for s in [s for s in SESSIONS if s not in failed]:
         entries.append(
             (
                 f"{RESULTS}/sessions/{s}/certificate.html",

@@ -213,6 +213,13 @@ def _code(text) -> str:
     return f'<span style="font-family: monospace">{esc(text)}</span>'
 
 
+def failed_sessions(results_dir) -> set[str]:
+    """The sessions results_dir/tables/failed_sessions.csv lists (their older results, if
+    any are left, are not the current inputs')."""
+    rows = read_failures_csv(Path(results_dir) / "tables" / "failed_sessions.csv")
+    return {r.get("session_path") for r in rows}
+
+
 def overview_html(
     rows: Sequence[SessionRow], failures: Sequence[Mapping], pending: Sequence[str]
 ) -> str:
@@ -267,7 +274,7 @@ def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Pa
     results_dir, out_dir = Path(results_dir), Path(out_dir)
     failures_csv = results_dir / "tables" / "failed_sessions.csv"
     failures = read_failures_csv(failures_csv)
-    failed = {f.get("session_path") for f in failures}
+    failed = failed_sessions(results_dir)
     cals = {s: results_dir / "sessions" / s / "calibration.yaml" for s in sessions}
     done = [s for s in sessions if s not in failed and cals[s].is_file()]
     pending = [s for s in sessions if s not in failed and not cals[s].is_file()]

@@ -1,0 +1,225 @@
+"""linecal's console (src/snakemake_logger_plugin_linecal), fed the records Snakemake 9 logs.
+
+- the plan is one line, the progress one line per tenth of the run on a pipe
+  (rewritten in place on a terminal), with the count and an estimate;
+- a failed job is reported once: its session, stage and the `error:` line of
+  its log (file, problem, fix); the RuleException / CalledProcessError and
+  "Exiting because a job execution failed" echoes of the same failure are left
+  out, a workflow error of another kind is not;
+- Snakemake's chatter ("Select jobs to execute...", job blocks, shell commands)
+  is left out, "Nothing to be done" is not; the closing line comes once;
+- Snakemake finds the plugin by its name (`--logger linecal`).
+
+The whole-run figures (lines and bytes of a first run) are measured in
+tests/test_report.py on a real run.
+"""
+
+import io
+import logging
+import types
+
+import pytest
+from snakemake_interface_logger_plugins.common import LogEvent
+
+import snakemake_logger_plugin_linecal as console
+
+
+def settings(**kw):
+    base = dict(
+        verbose=False,
+        dryrun=False,
+        quiet=set(),
+        debug_dag=False,
+        printshellcmds=False,
+        show_failed_logs=True,
+        nocolor=True,
+        stdout=False,
+    )
+    return types.SimpleNamespace(**{**base, **kw})
+
+
+class Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def handler(stream=None, **kw):
+    h = console.LogHandler(settings(**kw), None)
+    h.stream = stream if stream is not None else io.StringIO()
+    h.tty = h.stream.isatty()
+    return h
+
+
+def record(msg=None, level=logging.INFO, **extra):
+    r = logging.LogRecord("snakemake", level, __file__, 1, msg, None, None)
+    r.__dict__.update(extra)
+    return r
+
+
+def run_info(total=10):
+    return record(
+        "Job stats: ...",
+        event=LogEvent.RUN_INFO,
+        stats={"extract_edges": total - 1, "all": 1, "total": total},
+    )
+
+
+def test_plan_progress_and_closing_line_on_a_pipe():
+    h = handler()
+    h.emit(run_info(10))
+    for done in range(1, 11):
+        h.emit(record(event=LogEvent.PROGRESS, done=done, total=10))
+    h.close()
+    h.close()  # Snakemake closes it, logging.shutdown again: the closing line comes once
+    lines = h.stream.getvalue().splitlines()
+    assert lines[0] == "linecal: 10 jobs to run (9 extract_edges)"
+    progress = [line for line in lines if line.startswith("[")]
+    assert len(progress) == 10 and progress[0].startswith("[ 1/10 jobs,  10%]")
+    assert "left" in progress[4] and "left" not in progress[-1]
+    assert lines[-1].startswith("linecal: all 10 jobs done in ")
+    assert len(lines) == 12
+
+
+def test_progress_rewrites_one_line_on_a_terminal():
+    h = handler(Tty())
+    h.emit(run_info(200))
+    for done in range(1, 201):
+        h.emit(record(event=LogEvent.PROGRESS, done=done, total=200))
+    h.close()
+    out = h.stream.getvalue()
+    assert out.count("\n") == 2  # the plan and the closing line
+    assert out.count("\r\033[K") == 200  # each update rewrites the progress line
+
+
+def test_a_failed_job_is_reported_once_with_its_error_line(tmp_path):
+    log = tmp_path / "s01.log"
+    log.write_text(
+        "2026-12-16 04:50:14,792 linecal: error: data/lab/s01/captures.png: truncated PNG "
+        "('IDAT' chunk needs 8237 bytes, file has 5000). Fix: copy the file again\n"
+    )
+    h = handler()
+    h.emit(run_info(4))
+    h.emit(
+        record(
+            " Rule: extract_edges, Jobid: 4",
+            event=LogEvent.JOB_INFO,
+            jobid=4,
+            rule_name="extract_edges",
+            wildcards={"session": "lab/s01"},
+        )
+    )
+    h.emit(record("Shell command: None", event=LogEvent.SHELLCMD, shellcmd=None))
+    h.emit(
+        record(
+            'RuleException:\nCalledProcessError in file "rules/edges.smk", line 22:\n'
+            "Command 'python x.py' returned non-zero exit status 1.",
+            logging.ERROR,
+            event=LogEvent.ERROR,
+            exception="RuleException",
+        )
+    )
+    h.emit(
+        record(
+            "Error in rule extract_edges, jobid: 4",
+            logging.ERROR,
+            event=LogEvent.JOB_ERROR,
+            jobid=4,
+            rule_name="extract_edges",
+            log=[str(log)],
+        )
+    )
+    h.emit(
+        record(
+            "Exiting because a job execution failed. Look above for error messages", logging.ERROR
+        )
+    )
+    h.emit(
+        record(
+            "At least one job did not complete successfully.",
+            logging.ERROR,
+            event=LogEvent.ERROR,
+            exception="WorkflowError",
+        )
+    )
+    h.close()
+    out = h.stream.getvalue()
+    assert out.count("truncated PNG") == 1
+    assert "FAILED extract_edges lab/s01: error: data/lab/s01/captures.png: truncated PNG" in out
+    assert f"(log: {log})" in out
+    for noise in (
+        "RuleException",
+        "CalledProcessError",
+        "Exiting because",
+        "Shell command",
+        "did not complete",
+    ):
+        assert noise not in out, noise
+    assert out.splitlines()[-1].startswith("linecal: 1 of 4 jobs failed")
+
+
+def test_other_errors_and_useful_messages_pass_chatter_does_not():
+    h = handler()
+    for chatter in (
+        "Building DAG of jobs...",
+        "Select jobs to execute...",
+        "Execute 2 jobs...",
+        "Using shell: /usr/bin/bash",
+        "Provided cores: 2",
+        "Complete log(s): /x.log",
+        "Elapsed time: 0:00:03",
+    ):
+        h.emit(record(chatter))
+    h.emit(record("Nothing to be done (all requested files are present and up to date)."))
+    h.emit(
+        record(
+            "MissingInputException in rule tables:\nMissing input files: x.yaml",
+            logging.ERROR,
+            event=LogEvent.ERROR,
+            exception="MissingInputException",
+        )
+    )
+    h.emit(
+        record(
+            'RuleException:\nNameError in file "rules/x.smk", line 3: name "y"',
+            logging.ERROR,
+            event=LogEvent.ERROR,
+            exception="RuleException",
+        )
+    )
+    out = h.stream.getvalue()
+    assert out.splitlines() == [
+        "Nothing to be done (all requested files are present and up to date).",
+        "MissingInputException in rule tables:",
+        "Missing input files: x.yaml",
+        "RuleException:",
+        'NameError in file "rules/x.smk", line 3: name "y"',
+    ]
+
+
+def test_a_failed_job_without_an_error_line_shows_its_logs_last_line(tmp_path):
+    log = tmp_path / "audit.log"
+    log.write_text("2026-12-16 05:00:00,000 linecal.audit: 36 of 64 results ok (report: a.md)\n")
+    h = handler()
+    h.emit(
+        record(
+            "Error in rule audit",
+            logging.ERROR,
+            event=LogEvent.JOB_ERROR,
+            jobid=1,
+            rule_name="audit",
+            log=[str(log)],
+        )
+    )
+    assert f"FAILED audit: 36 of 64 results ok (report: a.md) (log: {log})" in h.stream.getvalue()
+
+
+def test_verbose_gives_snakemakes_own_console_back():
+    h = handler(verbose=True)
+    h.emit(record("Select jobs to execute..."))
+    assert "Select jobs to execute..." in h.stream.getvalue()
+
+
+def test_snakemake_finds_the_plugin_by_name():
+    registry = pytest.importorskip("snakemake_interface_logger_plugins.registry")
+    plugin = registry.LoggerPluginRegistry().get_plugin("linecal")
+    assert plugin.log_handler is console.LogHandler

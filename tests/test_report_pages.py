@@ -1,0 +1,153 @@
+"""The report's own pages (linecal.report), from results written here with known numbers.
+
+- a table's Markdown (heading, pipe table, notes) renders as an HTML table,
+  numbers right-aligned, under the paper's title ("Table 4: relative standard
+  deviations, %");
+- the landing overview gives per lens the mean fx and u0 of the sessions'
+  answers of record with a session's expanded uncertainty (k = 2) and their
+  spread, flags a lens whose session failed a check, lists the failed sessions
+  (file, problem, fix) and the sessions not computed yet; a session listed as
+  failed is not shown with an older result;
+- every page written has a provenance sidecar that verifies; only tables that
+  exist get a page.
+"""
+
+import csv
+import html as htmllib
+import math
+
+import yaml
+
+from linecal import provenance, report
+from linecal.htmlpage import markdown_html
+
+TABLE4_MD = """### Table 4. Relative standard deviation (eq. 17), % of the mean
+
+| lens | fx_rsd_pct | u0_rsd_pct |
+|---|---:|---:|
+| 6mm | 0.00190 | 0.00804 |
+| 16mm | 0.00214 | 0.117 |
+
+Lenses left out: 25mm (one session).
+"""
+
+
+def test_markdown_table_renders_as_an_html_table():
+    out = markdown_html(TABLE4_MD)
+    assert "<h4>Table 4. Relative standard deviation (eq. 17), % of the mean</h4>" in out
+    assert "<th>lens</th><th>fx_rsd_pct</th><th>u0_rsd_pct</th>" in out
+    assert '<tr><td>6mm</td><td class="num">0.00190</td><td class="num">0.00804</td></tr>' in out
+    assert '<p class="note">Lenses left out: 25mm (one session).</p>' in out
+
+
+def test_table_page_is_titled_as_the_papers():
+    page = report.table_page("table4", TABLE4_MD)
+    assert "<h1>Table 4: relative standard deviations, %</h1>" in page
+    assert page.count("<table>") == 1
+
+
+def write_cal(results, path, lens, focal_mm, fx, fx_sigma, u0, u0_sigma, applicable=True):
+    doc = {
+        "format": 1,
+        "session_path": path,
+        "lens": lens,
+        "session": path.rsplit("/", 1)[-1],
+        "nominal_focal_length_mm": focal_mm,
+        "source": "lab",
+        "sensor": {"pixels": 1436, "pixel_pitch_um": 3.2},
+        "paper": {
+            "fx_px": fx,
+            "u0_px": u0,
+            "k1": -0.1,
+            "k2": 0.2,
+            "tan_theta0": 0.0,
+            "fx_sigma_px": fx_sigma,
+            "u0_sigma_px": u0_sigma,
+            "history": {
+                "intrinsics": [{"iteration": 0, "fx_px": fx, "tan_theta0": 0.0, "u0_px": u0}],
+                "joint": [{"iteration": 0, "fx_px": fx, "u0_px": u0, "k1": 0.0, "k2": 0.0}],
+            },
+        },
+        "applicability": {"alpha_deg": 0.0129, "beta_deg": 0.02, "ok": applicable},
+    }
+    out = results / "sessions" / path / "calibration.yaml"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def results_tree(tmp_path):
+    results = tmp_path / "results"
+    write_cal(results, "lab/16mm/s01", "16mm", 16, 4210.0, 0.4, 985.0, 1.5)
+    write_cal(results, "lab/16mm/s02", "16mm", 16, 4212.0, 0.3, 987.0, 1.7)
+    write_cal(results, "lab/6mm/s01", "6mm", 6, 1653.6, 0.07, 801.0, 0.05, applicable=False)
+    write_cal(results, "lab/6mm/s02", "6mm", 6, 1653.7, 0.07, 801.1, 0.05)  # failed since
+    tables = results / "tables"
+    tables.mkdir(parents=True)
+    (tables / "table4.md").write_text(TABLE4_MD)
+    with open(tables / "failed_sessions.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["session_path", "stage", "file", "problem", "fix"])
+        w.writerow(
+            [
+                "lab/6mm/s02",
+                "extract_edges",
+                "data/lab/6mm/s02/captures.png",
+                "truncated PNG",
+                "copy the file again",
+            ]
+        )
+    return results
+
+
+SESSIONS = ["lab/16mm/s01", "lab/16mm/s02", "lab/6mm/s01", "lab/6mm/s02", "lab/6mm/s03"]
+
+
+def test_overview_per_lens_failures_and_pending(tmp_path):
+    results = results_tree(tmp_path)
+    written = report.write_report_pages(results, SESSIONS, results / "report")
+    names = sorted(p.name for p in written)
+    assert names == ["overview.html", "sessions.html", "table4.html"]  # only tables that exist
+    for p in written:
+        assert provenance.inspect(p).ok, p
+    text = htmllib.unescape((results / "report" / "overview.html").read_text())
+    # 16 mm: mean 4211.0; U = 2 x median(0.4, 0.3) = 0.70; spread stdev(4210, 4212) = 1.414
+    assert "4211.00 ± 0.70" in text and "spread 1.414" in text
+    # u0: mean 986.0, U = 2 x 1.6 = 3.2, spread 1.414
+    assert "986.0 ± 3.2" in text
+    # 6 mm: only s01 counts (s02 failed since): no spread with one session
+    assert "1653.60 ± 0.14" in text
+    assert "1 flagged: lab/6mm/s01" in text  # Section 3.3 says beyond reach
+    assert text.index("16mm") > text.index("6mm")  # by focal length, not by name
+    assert "Failed sessions (1)" in text and "truncated PNG. Fix: copy the file again" in text
+    assert "Not computed yet (1)" in text and "lab/6mm/s03" in text
+    sessions = htmllib.unescape((results / "report" / "tables" / "sessions.html").read_text())
+    assert "lab/6mm/s02" not in sessions  # failed: its older calibration.yaml is not shown
+    assert "4210.00 ± 0.80 (k = 2)" in sessions
+
+
+def test_lens_summary_numbers():
+    rows = [
+        report.SessionRow("a/s1", "8mm", 8.0, res(2107.0, 0.1), "agree", True, True),
+        report.SessionRow("a/s2", "8mm", 8.0, res(2109.0, 0.3), "DIFFER (4.0 sigma)", True, True),
+        report.SessionRow("a/s3", "8mm", 8.0, res(2108.0, 0.2), "agree", None, True),
+    ]
+    (entry,) = report.lens_summary(rows)
+    assert entry["sessions"] == 3 and math.isclose(entry["fx_px"], 2108.0)
+    assert math.isclose(entry["fx_px_spread"], 1.0) and math.isclose(entry["fx_px_U"], 0.4)
+    assert entry["flagged"] == ["a/s2"]
+
+
+def res(fx, sigma):
+    return report.Result(
+        "mrcal",
+        "",
+        "LENSMODEL_OPENCV4",
+        {"fx_px": fx, "u0_px": 800.0, "k1": 0.0, "k2": 0.0},
+        {"fx_px": sigma, "u0_px": 0.1, "k1": 0.0, "k2": 0.0},
+    )
+
+
+def test_overview_without_results_says_what_to_do(tmp_path):
+    report.write_report_pages(tmp_path / "results", [], tmp_path / "results" / "report")
+    text = (tmp_path / "results" / "report" / "overview.html").read_text()
+    assert "No results yet" in text and "make run" in text
