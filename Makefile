@@ -32,6 +32,7 @@ UV_VERSION := $(or $(shell sed -n 's/^uv==\([^ ;\\]*\).*/\1/p' $(LOCK) 2>/dev/nu
 CORES       ?= 2
 ARGS        ?=
 SESSION     ?=
+WORKDIR     ?= .
 RESULTS     ?= results
 DATA        ?= data
 REPORT      ?= $(RESULTS)/report.html
@@ -78,8 +79,8 @@ check: $(STAMP)
 
 ## audit: check every result against its inputs; prints the verdict and the next step (report: results/audit/audit.md; fails unless all ok)
 audit: $(STAMP)
-	@$(BIN)/linecal-audit $(RESULTS) --report $(RESULTS)/audit/audit.md --table $(RESULTS)/audit/audit.csv \
-	  $(if $(wildcard $(DATA)),--data-dir $(DATA)); rc=$$?; \
+	@cd $(WORKDIR) && $(CURDIR)/$(BIN)/linecal-audit $(RESULTS) --report $(RESULTS)/audit/audit.md \
+	  --table $(RESULTS)/audit/audit.csv $(if $(wildcard $(WORKDIR)/$(DATA)),--data-dir $(DATA)); rc=$$?; \
 	case $$rc in \
 	  0) echo "audit: every result matches its inputs (details: $(RESULTS)/audit/audit.md)";; \
 	  1) echo "audit: not every result matches its inputs; each file and why: $(RESULTS)/audit/audit.md" >&2; \
@@ -150,7 +151,8 @@ help:
 	@echo "linecal make targets:"
 	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14 | fold -s -w 100 | sed '2,$$s/^\([^ ]\)/              \1/' 
 	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
-	@echo "           CORES=$(CORES), ARGS, SESSION, RESULTS=$(RESULTS), DATA=$(DATA), REPORT, PYTEST_ARGS, LOCK_ARGS;"
+	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, LOCK_ARGS;"
+	@echo "           audit: WORKDIR=$(WORKDIR) (where Snakemake ran), RESULTS=$(RESULTS), DATA=$(DATA) (below it);"
 	@echo "           lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
 
 FORCE:
