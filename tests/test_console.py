@@ -56,6 +56,17 @@ def record(msg=None, level=logging.INFO, **extra):
     return r
 
 
+def job_error(jobid, rule, log):
+    return record(
+        f"Error in rule {rule}, jobid: {jobid}",
+        logging.ERROR,
+        event=LogEvent.JOB_ERROR,
+        jobid=jobid,
+        rule_name=rule,
+        log=[str(log)],
+    )
+
+
 def run_info(total=10):
     return record(
         "Job stats: ...",
@@ -118,16 +129,7 @@ def test_a_failed_job_is_reported_once_with_its_error_line(tmp_path):
             exception="RuleException",
         )
     )
-    h.emit(
-        record(
-            "Error in rule extract_edges, jobid: 4",
-            logging.ERROR,
-            event=LogEvent.JOB_ERROR,
-            jobid=4,
-            rule_name="extract_edges",
-            log=[str(log)],
-        )
-    )
+    h.emit(job_error(4, "extract_edges", log))
     h.emit(
         record(
             "Exiting because a job execution failed. Look above for error messages", logging.ERROR
@@ -200,16 +202,7 @@ def test_a_failed_job_without_an_error_line_shows_its_logs_last_line(tmp_path):
     log = tmp_path / "audit.log"
     log.write_text("2026-12-16 05:00:00,000 linecal.audit: 36 of 64 results ok (report: a.md)\n")
     h = handler()
-    h.emit(
-        record(
-            "Error in rule audit",
-            logging.ERROR,
-            event=LogEvent.JOB_ERROR,
-            jobid=1,
-            rule_name="audit",
-            log=[str(log)],
-        )
-    )
+    h.emit(job_error(1, "audit", log))
     assert f"FAILED audit: 36 of 64 results ok (report: a.md) (log: {log})" in h.stream.getvalue()
 
 
