@@ -84,10 +84,10 @@ def test_plan_progress_and_closing_line_on_a_pipe():
     h.close()  # Snakemake closes it, logging.shutdown again: the closing line comes once
     lines = h.stream.getvalue().splitlines()
     assert lines[0] == "linecal: 10 jobs to run (9 extract_edges)"
-    progress = [line for line in lines if line.startswith("[")]
-    assert len(progress) == 10 and progress[0].startswith("[ 1/10 jobs,  10%]")
+    progress = [line for line in lines if " steps (" in line and not line.startswith("linecal")]
+    assert len(progress) == 10 and progress[0].startswith("1 of 10 steps (10%) done, ")
     assert "left" in progress[4] and "left" not in progress[-1]
-    assert lines[-1].startswith("linecal: all 10 jobs done in ")
+    assert lines[-1].startswith("linecal: 10 of 10 steps (100%) done in ")
     assert len(lines) == 12
 
 
@@ -156,7 +156,9 @@ def test_a_failed_job_is_reported_once_with_its_error_line(tmp_path):
         "did not complete",
     ):
         assert noise not in out, noise
-    assert out.splitlines()[-1].startswith("linecal: 1 of 4 jobs failed")
+    assert out.splitlines()[-1].startswith(
+        "linecal: 1 of 4 jobs failed: extract_edges lab/s01; 0 of 4 steps (0%) done in "
+    )
 
 
 def test_other_errors_and_useful_messages_pass_chatter_does_not():

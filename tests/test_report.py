@@ -108,8 +108,8 @@ def test_first_run_console_fits_on_a_screen(run):
     ours = [line for line in lines if not STAGE_OUTPUT.match(line)]
     assert ours[0].startswith("Using workflow specific profile")
     assert re.match(r"linecal: \d+ jobs to run \(\d+ simulate, ", ours[1])
-    assert ours[-1].startswith("linecal: all ") and " jobs done in " in ours[-1]
-    assert all(line.startswith("[") for line in ours[2:-1]), ours
+    assert re.match(r"linecal: (\d+) of \1 steps \(100%\) done in ", ours[-1])
+    assert all(re.match(r"\d+ of \d+ steps \(\d+%\) done, ", x) for x in ours[2:-1]), ours
     assert len(ours) <= 14  # one progress line per tenth of the run (on a pipe)
     for noise in (
         "Shell command",

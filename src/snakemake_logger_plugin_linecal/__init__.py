@@ -2,9 +2,10 @@
 
 A run fits on a screen: one line naming the jobs to run, one progress line
 (rewritten in place on a terminal; on a pipe or in CI, one line per tenth of
-the run) with the count done, the time taken and an estimate of the time
-left, each failed job once (its session, stage and the `error:` line of its
-log: file, problem, fix), and a closing line. Snakemake's own job blocks,
+the run) with the count done in Snakemake's words ("45 of 112 steps (40%)
+done", which tools parse), the time taken and an estimate of the time left,
+each failed job once (its session, stage and the `error:` line of its log:
+file, problem, fix), and a closing line. Snakemake's own job blocks,
 shell commands, "Select jobs to execute..." and the RuleException /
 CalledProcessError / WorkflowError repetitions of a job failure are left
 out; every other message (a workflow error, a warning, a dry run's job
@@ -87,12 +88,17 @@ class Progress:
     started: float = field(default_factory=time.monotonic)
     failed: list = field(default_factory=list)
 
-    def line(self, now: float | None = None) -> str:
-        now = time.monotonic() if now is None else now
-        elapsed = now - self.started
+    def steps(self) -> str:
+        """Snakemake's own words ('45 of 112 steps (40%) done'): tools that parse them work."""
         pct = 100 * self.done // self.total if self.total else 100
-        text = f"[{self.done:>{len(str(self.total))}}/{self.total} jobs, {pct:3d}%] "
-        text += f"{_duration(elapsed)}"
+        return f"{self.done} of {self.total} steps ({pct}%) done"
+
+    def elapsed(self, now: float | None = None) -> float:
+        return (time.monotonic() if now is None else now) - self.started
+
+    def line(self, now: float | None = None) -> str:
+        elapsed = self.elapsed(now)
+        text = f"{self.steps()}, {_duration(elapsed)}"
         if 0 < self.done < self.total:
             text += f", about {_duration(elapsed / self.done * (self.total - self.done))} left"
         if self.failed:
@@ -102,7 +108,7 @@ class Progress:
 
 class LogHandler(LogHandlerBase):
     def __post_init__(self) -> None:
-        self.stream = sys.stderr
+        self.stream = sys.stdout if getattr(self.common_settings, "stdout", False) else sys.stderr
         self.tty = self.stream.isatty()
         self.progress = Progress()
         self.jobs: dict = {}  # jobid -> label
@@ -231,15 +237,12 @@ class LogHandler(LogHandlerBase):
         if self.fallback is not None:
             pass
         elif p.total and not self.common_settings.dryrun:
+            took = _duration(p.elapsed())
             if p.failed:
-                self.write(
-                    f"linecal: {len(p.failed)} of {p.total} jobs failed "
-                    f"({p.done} done, {_duration(time.monotonic() - p.started)}): "
-                    + ", ".join(p.failed)
-                )
+                self.write(f"linecal: {len(p.failed)} of {p.total} jobs failed: "
+                           f"{', '.join(p.failed)}; {p.steps()} in {took}")  # fmt: skip
             elif p.done >= p.total:
-                self.write(f"linecal: all {p.total} jobs done in "
-                           f"{_duration(time.monotonic() - p.started)}")  # fmt: skip
+                self.write(f"linecal: {p.steps()} in {took}")
         elif self.line_open:
             self.write("")
         super().close()
