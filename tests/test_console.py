@@ -218,3 +218,12 @@ def test_snakemake_finds_the_plugin_by_name():
     registry = pytest.importorskip("snakemake_interface_logger_plugins.registry")
     plugin = registry.LoggerPluginRegistry().get_plugin("linecal")
     assert plugin.log_handler is console.LogHandler
+
+
+def test_a_dry_run_shows_its_job_table_once():
+    h = handler(dryrun=True)
+    h.emit(run_info(10))
+    h.emit(record("Select jobs to execute..."))
+    h.emit(run_info(10))  # Snakemake logs the table again at the end of a dry run
+    h.close()
+    assert h.stream.getvalue() == "Job stats: ...\n"

@@ -259,3 +259,14 @@ def test_report_with_a_session_not_computed_yet(run, broken):
     snakemake(run["dir"], "--report", str(report))
     html = report.read_text()
     assert "Not computed yet (1)" in html and ADDED in html
+
+
+def test_make_help_lists_what_a_user_runs():
+    r = subprocess.run(
+        ["make", "--no-print-directory", "-C", str(ROOT), "help"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    targets = {line.split()[0] for line in r.stdout.splitlines() if line.startswith("  ")}
+    assert {"run", "plan", "check", "audit", "report", "test", "clean"} <= targets

@@ -116,6 +116,7 @@ class LogHandler(LogHandlerBase):
         self.line_open = False  # a progress line waits to be rewritten (terminal)
         self.fallback = None
         self.closed = False
+        self.dry_run_table = None
         if self.common_settings.verbose:
             from snakemake.logging import DefaultFilter, DefaultFormatter
 
@@ -201,7 +202,9 @@ class LogHandler(LogHandlerBase):
 
     def run_info(self, stats: dict, text: str) -> None:
         if self.common_settings.dryrun:
-            self.write(text)
+            if text != self.dry_run_table:  # a dry run logs it twice
+                self.dry_run_table = text
+                self.write(text)
             return
         total = int(stats.get("total", 0))
         self.progress = Progress(total=total)
