@@ -227,3 +227,21 @@ def test_a_dry_run_shows_its_job_table_once():
     h.emit(run_info(10))  # Snakemake logs the table again at the end of a dry run
     h.close()
     assert h.stream.getvalue() == "Job stats: ...\n"
+
+
+def test_a_report_run_counts_files_without_metadata_in_one_line():
+    h = handler()
+    for name in ("a.csv", "b.md", "c.yaml"):
+        h.emit(
+            record(
+                f"Missing metadata for file results/{name}. Maybe metadata was deleted "
+                "or it was created using an older version of Snakemake. This is a non "
+                "critical warning.",
+                logging.WARNING,
+            )
+        )
+    h.emit(record("Report created."))
+    h.close()
+    lines = h.stream.getvalue().splitlines()
+    assert lines[0] == "Report created."
+    assert lines[1].startswith("linecal: 3 files have no Snakemake metadata") and len(lines) == 2

@@ -117,6 +117,7 @@ class LogHandler(LogHandlerBase):
         self.fallback = None
         self.closed = False
         self.dry_run_table = None
+        self.missing_metadata = 0  # files Snakemake has no record of (a report run)
         if self.common_settings.verbose:
             from snakemake.logging import DefaultFilter, DefaultFormatter
 
@@ -226,6 +227,9 @@ class LogHandler(LogHandlerBase):
         text = record.getMessage() if record.msg is not None else ""
         if not text.strip():
             return
+        if text.startswith("Missing metadata for file "):  # one per file not made by a job
+            self.missing_metadata += 1
+            return
         if self.progress.failed and any(e in text for e in FAILURE_ECHOES):
             return
         if record.levelno < 30 and CHATTER.match(text.strip()):
@@ -242,10 +246,18 @@ class LogHandler(LogHandlerBase):
         elif p.total and not self.common_settings.dryrun:
             took = _duration(p.elapsed())
             if p.failed:
-                self.write(f"linecal: {len(p.failed)} of {p.total} jobs failed: "
-                           f"{', '.join(p.failed)}; {p.steps()} in {took}")  # fmt: skip
+                self.write(
+                    f"linecal: {len(p.failed)} of {p.total} jobs failed: "
+                    f"{', '.join(p.failed)}; {p.steps()} in {took}"
+                )
             elif p.done >= p.total:
                 self.write(f"linecal: {p.steps()} in {took}")
         elif self.line_open:
             self.write("")
+        if self.missing_metadata:
+            self.write(
+                f"linecal: {self.missing_metadata} files have no Snakemake metadata "
+                "(not made yet, or written outside a job, such as the tables after a "
+                "failure); `--verbose` lists them"
+            )
         super().close()
