@@ -261,6 +261,19 @@ def test_report_with_a_session_not_computed_yet(run, broken):
     assert "Not computed yet (1)" in html and ADDED in html
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="rules/tables.smk marks crosscheck.csv for the report on the rule's output, which "
+    "fails while it does not exist: needs the lead's change (drop that report()); then drop "
+    "this mark",
+)
+def test_report_before_any_run(tmp_path):
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
+    snakemake(tmp_path, "--report", str(tmp_path / "report.html"))
+    html = (tmp_path / "report.html").read_text()
+    assert "Not computed yet (4)" in html
+
+
 def test_make_help_lists_what_a_user_runs():
     r = subprocess.run(
         ["make", "--no-print-directory", "-C", str(ROOT), "help"],
