@@ -240,3 +240,11 @@ def test_mount_certificate_states_one_intrinsics_set_and_the_offset(tmp_path):
     assert "2 sessions" in html and "lab/rig1/s02" in html
     assert "fx = 1653.602 ± 0.029 px (k = 2)" in html
     assert "x = 1.25 ± 0.10 mm (k = 2); z = -0.40 ± 0.22 mm (k = 2)" in html
+
+
+def test_no_result_of_record_is_said_and_draws_no_curve(tmp_path):
+    doc = calibration_doc(tmp_path)
+    doc["recommended"] = {"method": "none", "reason": "neither method converged", "flags": []}
+    html = certificate(tmp_path, doc)
+    assert "No result of record: neither method converged." in html
+    assert "<svg" not in html and "fx = " not in html

@@ -297,7 +297,7 @@ def provenance_html(prov: Mapping | None, calibration_sha256: str) -> str:
 
 def result_html(res: Result, pitch_um: float) -> str:
     if res.method == "none":
-        return f'<p class="bad">No result of record: {esc(res.reason)}.</p>'
+        return f'<p class="bad">No result of record: {esc(res.reason.rstrip(". "))}.</p>'
     lines = "".join(f'<p class="result">{esc(s)}</p>\n' for s in stated_lines(res, pitch_um))
     origin = "" if res.stated else " Chosen here: calibration.yaml has no recommended block."
     flags = "".join(f'<li class="bad">{esc(f)}</li>' for f in res.flags)
@@ -312,7 +312,7 @@ def result_html(res: Result, pitch_um: float) -> str:
     ]
     return (
         f"{lines}<p>Method: <b>{esc(res.method)}</b> ({esc(res.lensmodel)}): "
-        f"{esc(res.reason)}.{esc(origin)}</p>\n"
+        f"{esc(res.reason.rstrip(". "))}.{esc(origin)}</p>\n"
         + (f"<ul>{flags}</ul>\n" if flags else "")
         + table_html(
             [
@@ -331,7 +331,8 @@ def certificate_html(cal: Calibration, doc: Mapping, calibration_sha256: str) ->
     """The certificate of one session's calibration.yaml as an HTML document."""
     res = answer_of_record(cal, doc)
     pitch = cal.pixel_pitch_um
-    u, d, sigma = distortion_curve(cal, res) if res.method != "none" else ([], [], None)
+    drawable = res.method != "none" and all(math.isfinite(res.values[q]) for q in QUANTITIES)
+    u, d, sigma = distortion_curve(cal, res) if drawable else ([], [], None)
     band_note = (
         f"Shaded: the k = {COVERAGE_K:g} band, up to {COVERAGE_K * max(sigma):.2g} px."
         if sigma is not None and len(sigma)
