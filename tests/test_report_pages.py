@@ -151,3 +151,12 @@ def test_overview_without_results_says_what_to_do(tmp_path):
     report.write_report_pages(tmp_path / "results", [], tmp_path / "results" / "report")
     text = (tmp_path / "results" / "report" / "overview.html").read_text()
     assert "No results yet" in text and "make run" in text
+
+
+def test_an_unreadable_calibration_is_listed_not_fatal(tmp_path):
+    results = results_tree(tmp_path)
+    (results / "sessions" / "lab/16mm/s02" / "calibration.yaml").write_text("format: 1\n")
+    report.write_report_pages(results, SESSIONS, results / "report")
+    text = htmllib.unescape((results / "report" / "overview.html").read_text())
+    assert "Failed sessions (2)" in text and "lab/16mm/s02</span>, report: no " in text
+    assert "4210.00 ± 0.80" in text  # the other 16 mm session is still shown

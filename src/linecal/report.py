@@ -5,7 +5,7 @@ failures). They are views of what exists under results/, remade each time the re
     write_report_pages("results", sessions, "results/report")
         -> results/report/overview.html            (a fragment: the report's landing page)
            results/report/tables/<name>.html       (one page per results/tables/<name>.md)
-    lens_summary(session_rows(calibration_paths))   # the overview's per-lens numbers
+    lens_summary([session_row(p) for p in calibration_yamls])   # the per-lens numbers
 
 A table page renders results/tables/<name>.md (its heading, table and notes)
 under the paper's title ("Table 4: relative standard deviations, %"). The
@@ -91,10 +91,6 @@ def session_row(calibration_yaml) -> SessionRow:
         cross_validation_ok=bool(cv.get("ok")) if isinstance(cv, Mapping) else None,
         applicable=bool(app["ok"]) if "ok" in app else None,
     )
-
-
-def session_rows(calibration_yamls: Sequence) -> list[SessionRow]:
-    return [session_row(p) for p in calibration_yamls]
 
 
 def _spread(values: list[float]) -> float:
@@ -278,7 +274,20 @@ def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Pa
     cals = {s: results_dir / "sessions" / s / "calibration.yaml" for s in sessions}
     done = [s for s in sessions if s not in failed and cals[s].is_file()]
     pending = [s for s in sessions if s not in failed and not cals[s].is_file()]
-    rows = session_rows([cals[s] for s in done])
+    rows = []
+    for s in done:
+        try:
+            rows.append(session_row(cals[s]))
+        except LinecalError as e:  # the report shows the rest, and why not this one
+            failures.append(
+                {
+                    "session_path": s,
+                    "stage": "report",
+                    "file": e.path,
+                    "problem": e.problem,
+                    "fix": e.fix,
+                }
+            )
     sources = {"calibrations": [cals[s] for s in done]}
     if failures_csv.is_file():
         sources["failed_sessions"] = failures_csv
