@@ -105,6 +105,7 @@ def report_files():
 
 
 def marked_for_report(path, caption, category, subcategory, labels):
+    """`path` marked for the report (snakemake.io.report)."""
     flag = dict(caption=caption, category=category, subcategory=subcategory)
     return report(path, labels=labels, **flag)
 
