@@ -85,10 +85,10 @@ def test_plan_progress_and_closing_line_on_a_pipe():
     lines = h.stream.getvalue().splitlines()
     assert lines[0] == "linecal: 10 jobs to run (9 extract_edges)"
     progress = [line for line in lines if " steps (" in line and not line.startswith("linecal")]
-    assert len(progress) == 10 and progress[0].startswith("1 of 10 steps (10%) done, ")
-    assert "left" in progress[4] and "left" not in progress[-1]
+    assert len(progress) == 9 and progress[0].startswith("1 of 10 steps (10%) done, ")
+    assert all("left" in line for line in progress)
     assert lines[-1].startswith("linecal: 10 of 10 steps (100%) done in ")
-    assert len(lines) == 12
+    assert len(lines) == 11
 
 
 def test_progress_rewrites_one_line_on_a_terminal():

@@ -162,7 +162,7 @@ class LogHandler(LogHandlerBase):
             self.line_open = True
             return
         decile = 10 * p.done // p.total if p.total else 10
-        if decile != self.shown_decile:
+        if decile != self.shown_decile and p.done < p.total:  # the closing line says 100 %
             self.shown_decile = decile
             self.write(p.line())
 
