@@ -116,6 +116,11 @@ def expanded(value: float, sigma: float, k: float = COVERAGE_K) -> str:
     return f"{value:.{decimals}f} ± {u:.{decimals}f}"
 
 
+def two_digits(x: float) -> str:
+    """x to two significant digits, a trailing zero kept (3.0, not 3)."""
+    return f"{x:#.2g}".rstrip(".") if math.isfinite(x) else "-"
+
+
 def stated_lines(res: Result, pitch_um: float) -> list[str]:
     """The headline statements: 'fx = 4211.05 ± 0.72 px (k = 2)' and its kin."""
     if res.method == "none":
@@ -305,8 +310,8 @@ def result_html(res: Result, pitch_um: float) -> str:
         [
             LABELS[q],
             f"{res.values[q]:.6g}",
-            f"{res.sigmas[q]:.2g}",
-            f"{COVERAGE_K * res.sigmas[q]:.2g}",
+            two_digits(res.sigmas[q]),
+            two_digits(COVERAGE_K * res.sigmas[q]),
         ]
         for q in QUANTITIES
     ]
