@@ -4,6 +4,7 @@
 #   make plan                what a run would do (a dry run), without running it
 #   make test                bootstrap .venv if needed, then lint + pytest
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
+#   make import ARGS="..."   a session directory from a rig's own frames and motion log
 #   make audit               audit every result against its provenance; prints the verdict
 #   make report              results/report.html (snakemake --report), after any run
 #   make help                list all targets and variables
@@ -62,7 +63,7 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run plan test lint check audit report lock venv clean distclean help FORCE
+.PHONY: run plan test lint check import audit report lock venv clean distclean help FORCE
 
 ## run: run the workflow (extra Snakemake arguments: ARGS="...", e.g. ARGS=--verbose for Snakemake's full console; cores: CORES=2)
 run: $(STAMP)
@@ -76,6 +77,11 @@ plan: $(STAMP)
 check: $(STAMP)
 	@test -n "$(SESSION)" || { echo "usage: make check SESSION=data/<session path>" >&2; exit 2; }
 	$(BIN)/linecal-check $(SESSION)
+
+## import: write a session directory from a rig's own files (ARGS="OUT --captures DIR --log LOG.csv --bits 12 ..."; see linecal-import --help)
+import: $(STAMP)
+	@test -n "$(ARGS)" || { echo "usage: make import ARGS=\"data/<session path> --captures FRAMES --log LOG.csv --bits N ...\" (linecal-import --help)" >&2; exit 2; }
+	$(BIN)/linecal-import $(ARGS)
 
 ## audit: check every result against its inputs; prints the verdict and the next step (report: results/audit/audit.md; fails unless all ok)
 audit: $(STAMP)

@@ -14,6 +14,7 @@
 import copy
 import math
 
+import matplotlib.axes
 import numpy as np
 import pytest
 import yaml
@@ -218,3 +219,42 @@ def test_bad_calibration_is_one_clear_error(tmp_path):
         figure_files.write_aggregate_figures([bad], outputs)
     assert e.value.path == str(bad) and e.value.fix
     assert not (tmp_path / "out").exists()
+
+
+def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_path):
+    """The dotted line is the round where the paper's 0.5 % rule was met (stop_rule),
+    not the least-squares iteration count; a rule not met draws no line."""
+    rows = [
+        {"iteration": i, "fx_px": 1650.0 + i, "u0_px": 800.0, "k1": -0.1, "k2": 0.2}
+        for i in range(6)
+    ]
+    paper = {
+        "converged": True,
+        "iterations": 4,
+        "fx_px": 1653.6,
+        "u0_px": 801.0,
+        "tan_theta0": 0.001,
+        "k1": -0.098,
+        "k2": 0.24,
+        "history": {"intrinsics": rows, "joint": rows},
+        "stop_rule": {"met": True, "round": 3, "rounds_run": 6},
+    }
+    seen = []
+    real = matplotlib.axes.Axes.axvline
+
+    def spy(ax, x=0, *a, **k):
+        seen.append(x)
+        return real(ax, x, *a, **k)
+
+    matplotlib.axes.Axes.axvline = spy
+    try:
+        figures.convergence_figure(tmp_path / "met.png", paper)
+        assert seen and set(seen) == {3}
+        seen.clear()
+        figures.convergence_figure(
+            tmp_path / "not.png", {**paper, "stop_rule": {"met": False, "rounds_run": 15}}
+        )
+        assert seen == []
+    finally:
+        matplotlib.axes.Axes.axvline = real
+    assert (tmp_path / "met.png").stat().st_size > 1000

@@ -2,7 +2,7 @@
 
 Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 - every per-session result and every table of the data contract appears, with
-  the columns and keys shared/spec/session-format.md names;
+  the columns and keys docs/session-format.md names;
 - the paper's solver recovers the generating fx and u0 (6 mm: fx within 1 px,
   u0 within 0.3 px, the issue's acceptance figures);
 - a second run has nothing to do; a session copied to another data root and

@@ -19,7 +19,7 @@ unit step of the renderer (`linecal.render.pixel_step`); `u_sigma_px` is its
 cached per machine) and stream the image one row at a time: the only float copy
 is one row, whatever the session's size.
 
-Pan sign (shared/spec/session-format.md): a positive pan moves a fixed edge
+Pan sign (docs/session-format.md): a positive pan moves a fixed edge
 toward smaller u; theta_i is the pan at which edge i crosses u_m, minus the pan
 of the stripe's reference capture.
 """
@@ -418,7 +418,7 @@ def _crossing_window(e, p, v, n_edges: int, st: EdgeSettings):
     start = np.r_[0, np.cumsum(n_pts)[:-1]]
     above, below = v > 0, v < 0
     n_above, n_below = count(above).astype(np.int64), count(below).astype(np.int64)
-    # u falls with pan (shared/spec: a positive pan moves an edge toward smaller u); a
+    # u falls with pan (docs/session-format.md: a positive pan moves an edge toward smaller u); a
     # monotonic track crosses after as many points as lie on its first side
     falling = count(p * above) * n_below <= count(p * below) * n_above
     split = start + np.where(falling, n_above, n_below)

@@ -326,8 +326,10 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
     """(c) Tables 2 and 3 as plots: fx, u0, tan(theta0), k1, k2 against the iteration.
 
     paper: the `paper:` block with `history.intrinsics` (Table 2, the Section 2.2
-    loop) and `history.joint` (Table 3, the Section 2.4 loop) and `iterations`.
+    loop), `history.joint` (Table 3, the Section 2.4 loop) and `stop_rule` (the
+    round where the paper's 0.5 % rule was met, if it was; reported, not decisive).
     """
+    rule = paper.get("stop_rule") or {}
     hist = paper.get("history") or {}
     t2, t3 = hist.get("intrinsics") or [], hist.get("joint") or []
     panels = [
@@ -349,8 +351,8 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
                 if pts:
                     it, val = np.array(pts, float).T
                     ax.plot(it, val, marker=marker, ms=3.5, lw=1.2, color=colour, label=name)
-            if t3 and key in t3[0] and paper.get("converged"):
-                ax.axvline(paper["iterations"], color="0.4", ls=":", lw=1.0)
+            if t3 and key in t3[0] and rule.get("met") and rule.get("round") is not None:
+                ax.axvline(rule["round"], color="0.4", ls=":", lw=1.0)
             ax.set_xlabel("iteration")
             ax.set_title(label)
             ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -365,12 +367,16 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
             Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"),
         ]
         ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
-        state = "converged" if paper.get("converged") else "NOT converged"
+        state = "least squares reached" if paper.get("converged") else "NO least-squares result"
+        met = (
+            f"stop rule met at round {rule.get('round')}"
+            if rule.get("met")
+            else f"stop rule not met in {rule.get('rounds_run', '?')} rounds"
+        )
         ax.text(
             0.0,
             0.45,
-            f"{state}: stop rule met at round {paper.get('iterations')};\n"
-            f"result after {paper.get('rounds_run', '?')} rounds:\n"
+            f"{state};\n{met} (reported only);\nthe least-squares result:\n"
             f"fx = {paper['fx_px']:.2f} px\nu0 = {paper['u0_px']:.2f} px\n"
             f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}",
             transform=ax.transAxes,
