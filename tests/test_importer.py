@@ -438,11 +438,15 @@ def test_cli_error_is_one_line_and_missing_metadata_names_the_options(sim, tmp_p
 
 
 def test_imported_session_runs_through_the_workflow(sim, imported, tmp_path):
+    """16-bit TIFF frames (12-bit samples), a CSV log with timestamps on another clock:
+    imported, then through the workflow to its certificate."""
     data, _ = imported
     (tmp_path / "small.yaml").write_text(yaml.safe_dump({"simulate": False}))
-    target = "results/sessions/6mm/s01/calibration.yaml"
+    target = "results/sessions/6mm/s01/certificate.html"
     snakemake(tmp_path, target, "--config", f"data_dir={data}")
-    cal = yaml.safe_load((tmp_path / target).read_text())
+    html = (tmp_path / target).read_text()
+    assert "Calibration certificate: 6mm/s01" in html and "(k = 2)" in html
+    cal = yaml.safe_load((tmp_path / "results/sessions/6mm/s01/calibration.yaml").read_text())
     truth = sim.truth["intrinsics"]
     assert cal["paper"]["converged"] is True
     assert cal["paper"]["fx_px"] == pytest.approx(truth["fx_px"], abs=1.0)
