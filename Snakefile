@@ -15,14 +15,17 @@
 #                                     the recommended one (either method may fail alone)
 #       camera.cameramodel            the recommended result as an mrcal camera model
 #                                     (imagersize (N, 1))
+#       certificate.html              the result at a glance, k = 2 uncertainties
+#     mounts/<id>/                    the joint calibration of the sessions of one mount
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5
+#       crosscheck.{csv,md}           paper minus mrcal per session, verdicts
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
 #     failed/<session path>/<stage>.yaml   the failure record of a failed stage
 #     figures/...                     per session and per lens PNGs (also in the report)
-#     report.html                     `snakemake --report results/report.html`
-#     audit/audit.{md,csv}            `snakemake audit`: every result checked against its inputs
+#     report.html                     `make report` (snakemake --report results/report.html)
+#     audit/audit.{md,csv}            `make audit`: every result checked against its inputs
 #     logs/<rule>/...                 one log per job
 #     benchmarks/accuracy/...         `snakemake benchmark_accuracy`: three methods vs truth and
 #                                     the Cramer-Rao bound (summary.csv, targets.md, accuracy.png)
@@ -68,4 +71,4 @@ rule all:
     default_target: True
     input:
         final_outputs(),
-        of_selected(figure_files()),
+        of_selected(report_files()),

@@ -110,10 +110,6 @@ def marked_for_report(path, caption, category, subcategory, labels):
     return report(path, labels=labels, **flag)
 
 
-# the Snakefile's rule all names it so (to be renamed report_files there)
-figure_files = report_files
-
-
 def report_table_files():
     """The tables rule's outputs (no longer marked: the report shows their pages)."""
     return table_files()

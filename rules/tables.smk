@@ -26,13 +26,7 @@ rule crosscheck:
     input:
         calibrations=calibration_files(),
     output:
-        csv=report(
-            f"{RESULTS}/tables/crosscheck.csv",
-            caption="../report/crosscheck.rst",
-            category="Tables",
-            subcategory="Checks",
-            labels={"table": "crosscheck"},
-        ),
+        csv=f"{RESULTS}/tables/crosscheck.csv",
         md=f"{RESULTS}/tables/crosscheck.md",
     log:
         f"{RESULTS}/logs/crosscheck.log",

@@ -54,7 +54,7 @@ TABLES = {
 FIGURES = ["residuals", "distortion", "convergence", "sweep", "repeatability", "applicability"]
 PNG_BASE64 = "iVBORw0KGgo"  # the PNG signature, base64-encoded
 BROKEN = "synthetic/06mm/s01"
-# what the stage scripts print themselves (until run_rule logs to the file only)
+# what the stage scripts print themselves (their warnings, under linecal's console)
 STAGE_OUTPUT = re.compile(
     r"^(simulate|extract_edges|solve_paper|fit_mrcal|calibration|certificate|session_figures"
     r"|aggregate_figures|tables|crosscheck): "
@@ -225,11 +225,6 @@ def test_a_failed_session_is_shown_with_its_file_problem_and_fix(broken):
     assert console.splitlines()[-1].startswith("linecal: 1 of ")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the stage scripts print their error on stderr too: needs the lead's change to "
-    "linecal.workflow.stage.run_rule (log file only under Snakemake); then drop this mark",
-)
 def test_a_failed_session_error_is_printed_once(broken):
     assert broken["console"].count("truncated PNG") == 1
 
@@ -242,10 +237,22 @@ def test_report_after_a_failure_names_it_without_its_old_results(broken):
 
 
 def test_make_audit_prints_its_verdict_and_the_next_step(run, broken):
-    r = make_audit(run["dir"])
+    """After the failed run nothing of the broken session is left to audit (all ok); a
+    good session's log edited afterwards makes its results stale: the verdict and the
+    next step, not a crash."""
+    assert make_audit(run["dir"]).returncode == 0
+    log = next(
+        p for p in sorted((run["dir"] / "data").rglob("turntable.vnl")) if BROKEN not in str(p)
+    )
+    before = log.read_bytes()
+    try:
+        log.write_bytes(before + b"## edited after the run\n")
+        r = make_audit(run["dir"])
+    finally:
+        log.write_bytes(before)
     out = r.stdout + r.stderr
     assert r.returncode != 0
-    assert re.search(r"linecal-audit: \d+ results: \d+ ok, \d+ orphaned", out), out
+    assert re.search(r"linecal-audit: \d+ results: \d+ ok, \d+ stale", out), out
     assert "next: make run (recomputes what changed), then make audit again" in out
     for noise in ("Exiting because", "WorkflowError", "Traceback"):
         assert noise not in out
@@ -261,12 +268,6 @@ def test_report_with_a_session_not_computed_yet(run, broken):
     assert "Not computed yet (1)" in html and ADDED in html
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="rules/tables.smk marks crosscheck.csv for the report on the rule's output, which "
-    "fails while it does not exist: needs the lead's change (drop that report()); then drop "
-    "this mark",
-)
 def test_report_before_any_run(tmp_path):
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
     snakemake(tmp_path, "--report", str(tmp_path / "report.html"))

@@ -16,6 +16,7 @@ table, `--summary`) is passed on as Snakemake wrote it.
 
 from __future__ import annotations
 
+import os
 import re
 import sys
 import time
@@ -118,6 +119,10 @@ class LogHandler(LogHandlerBase):
         self.closed = False
         self.dry_run_table = None
         self.missing_metadata = 0  # files Snakemake has no record of (a report run)
+        if not self.common_settings.verbose:
+            # the jobs (local ones inherit it) print warnings only; their errors and
+            # progress stay in their logs, and each error is printed here once
+            os.environ["LINECAL_QUIET_STAGES"] = "1"
         if self.common_settings.verbose:
             from snakemake.logging import DefaultFilter, DefaultFormatter
 

@@ -4,13 +4,15 @@
     run_rule(snakemake, lambda: steps.extract_edges(snakemake.input.session_yaml, ...))
 
 `run_rule` routes linecal's log (every module's `logging.getLogger(__name__)`)
-to the rule's log file and stderr, runs the work, turns a LinecalError into one
-`error:` line (file, problem, fix), writes or clears the session's failure
-record (the rule's `params.failure`, results/failed/<session>/<rule>.yaml, read
-back by `read_failures` for failed_sessions.csv), and exits with the work's
-status. A stage that fails also removes the session's results made after it
-(the rule's `params.stale`: `remove_stale`), so that no table, figure or
-report finds an older result of a session whose current inputs failed. The
+to the rule's log file and stderr (only warnings on stderr under linecal's
+console, which shows a failed job's error line from its log), runs the work,
+turns a LinecalError into one `error:` line (file, problem, fix), writes or
+clears the session's failure record (the rule's `params.failure`,
+results/failed/<session>/<rule>.yaml, read back by `read_failures` for
+failed_sessions.csv), and exits with the work's status. A stage that fails
+also removes the session's results made after it (the rule's `params.stale`:
+`remove_stale`), so that no table, figure or report finds an older result of
+a session whose current inputs failed. The
 command-line tools (linecal.cli) use `start` and `guard` the same way. The
 library modules never import this.
 """
@@ -30,10 +32,19 @@ from linecal.errors import LinecalError
 from linecal.provenance import SIDECAR_SUFFIX
 
 LOGGER = "linecal"  # the parent of every module's logger
+# set by linecal's console (snakemake_logger_plugin_linecal) for the jobs it runs: it
+# prints each failed job's error line from the job's log, so the job's stderr carries
+# its warnings only
+QUIET_ENV = "LINECAL_QUIET_STAGES"
+
+
+def _warnings_only(record: logging.LogRecord) -> bool:
+    return record.levelno == logging.WARNING
 
 
 def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
-    """linecal's logger, writing `name: message` to stderr and, when given, to `log_path`."""
+    """linecal's logger, writing `name: message` to stderr and, when given, to `log_path`
+    (with a log file under linecal's console, stderr gets the warnings only)."""
     log = logging.getLogger(LOGGER)
     log.setLevel(logging.INFO)
     for handler in log.handlers:
@@ -42,6 +53,8 @@ def start(name: str, log_path: str | Path | None = None) -> logging.Logger:
     log.propagate = False
     err = logging.StreamHandler(sys.stderr)
     err.setFormatter(logging.Formatter(f"{name}: %(message)s"))
+    if log_path and os.environ.get(QUIET_ENV) == "1":
+        err.addFilter(_warnings_only)
     log.addHandler(err)
     if log_path:
         Path(log_path).parent.mkdir(parents=True, exist_ok=True)
