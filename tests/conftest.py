@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import copy
 import logging
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from linecal import config as linecal_config
 from linecal.workflow import stage
@@ -37,3 +41,39 @@ def linecal_log():
         if handler not in saved[0]:
             handler.close()
     log.handlers[:], log.propagate, log.level = saved
+
+
+# The small workflow configuration of the end-to-end tests: 2 sessions each of 6 and
+# 16 mm, 3 stripes per session.
+SMALL_WORKFLOW = {
+    "simulation": {"sessions_per_lens": 2, "lenses": ["06mm", "16mm"], "board": {"stripes": 3}}
+}
+
+
+@pytest.fixture(scope="session")
+def small_workflow(tmp_path_factory):
+    """One run of the small configuration from scratch, shared by the end-to-end tests
+    (which read it, or copy it with `copy_workflow` to change it): its folder and the
+    console of that first run."""
+    work = tmp_path_factory.mktemp("small_workflow")
+    (work / "small.yaml").write_text(yaml.safe_dump(SMALL_WORKFLOW))
+    cmd = [
+        str(Path(sys.executable).parent / "snakemake"),
+        "--snakefile", str(ROOT / "Snakefile"),
+        "--directory", str(work),
+        "--configfile", str(ROOT / "config" / "config.yaml"), str(work / "small.yaml"),
+        "--cores", "2",
+    ]  # fmt: skip
+    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    console = r.stdout + r.stderr
+    if r.returncode != 0:
+        raise AssertionError(f"snakemake exit {r.returncode}:\n{console[-6000:]}")
+    return work, console
+
+
+def copy_workflow(src: Path, dest: Path) -> Path:
+    """A run's folder (data, results, Snakemake's metadata) copied: reruns start from a
+    calibrated state without recomputing it."""
+    shutil.copytree(src, dest, symlinks=True)
+    shutil.rmtree(dest / ".snakemake" / "locks", ignore_errors=True)
+    return dest

@@ -33,13 +33,12 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import SMALL_WORKFLOW, copy_workflow
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEFILE = ROOT / "Snakefile"
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
-SMALL = {
-    "simulation": {"sessions_per_lens": 2, "lenses": ["06mm", "16mm"], "board": {"stripes": 3}}
-}
+SMALL = SMALL_WORKFLOW
 TABLES = {
     "table1": "Table 1: repeated calibration results",
     "table2": "Table 2: iterative process of the internal parameters (Section 2.2)",
@@ -92,10 +91,11 @@ def embedded(html: str, name: str, mime: str = "text/html") -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    workdir = tmp_path_factory.mktemp("report")
-    (workdir / "small.yaml").write_text(yaml.safe_dump(SMALL))
-    console = snakemake(workdir)
+def run(small_workflow, tmp_path_factory):
+    """A copy of the shared small run (conftest.small_workflow, its first console) and
+    its report."""
+    src, console = small_workflow
+    workdir = copy_workflow(src, tmp_path_factory.mktemp("report") / "run")
     report = workdir / "report.html"
     snakemake(workdir, "--report", str(report))
     return {"dir": workdir, "console": console, "html": report.read_text()}

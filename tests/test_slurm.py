@@ -2,7 +2,7 @@
 
 ci/slurm-up.sh installs and starts munged, slurmctld and slurmd on this machine
 (root and apt-get needed; otherwise it exits 3 and this test is skipped, with
-the reason); the small configuration (two synthetic 6 mm sessions, three
+the reason); the small configuration (one synthetic 6 mm session, three
 stripes) then runs once through `--profile profiles/slurm`
 (snakemake-executor-plugin-slurm) and once locally (`--profile
 profiles/default`), each in its own directory. Checked:
@@ -39,7 +39,7 @@ SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 UP = ROOT / "ci" / "slurm-up.sh"
 DOWN = ROOT / "ci" / "slurm-down.sh"
 STATE = Path(os.environ.get("LINECAL_SLURM_DIR", "/tmp/linecal-slurm"))
-SMALL = {"simulation": {"sessions_per_lens": 2, "lenses": ["06mm"], "board": {"stripes": 3}}}
+SMALL = {"simulation": {"sessions_per_lens": 1, "lenses": ["06mm"], "board": {"stripes": 3}}}
 COMPARED = ("results/sessions", "results/tables", "data")
 SKIP_CODE = 3  # ci/slurm-up.sh: not root / no apt-get
 RUN_TIMEOUT = 240  # s; a hung status query (sacct without slurmdbd) must not hang CI

@@ -35,12 +35,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import SMALL_WORKFLOW, copy_workflow
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
-SMALL = {
-    "simulation": {"sessions_per_lens": 2, "lenses": ["06mm", "16mm"], "board": {"stripes": 3}}
-}
+SMALL = SMALL_WORKFLOW
 
 
 def snakemake_cmd(workdir: Path, *args: str) -> list[str]:
@@ -62,11 +61,9 @@ def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.Compl
 
 
 @pytest.fixture(scope="module")
-def small_run(tmp_path_factory):
-    work = tmp_path_factory.mktemp("workflow")
-    (work / "small.yaml").write_text(yaml.safe_dump(SMALL))
-    snakemake(work)
-    return work
+def small_run(small_workflow):
+    """The shared small run (conftest.small_workflow): read here, copied to be changed."""
+    return small_workflow[0]
 
 
 def data_lines(path: Path):
@@ -209,16 +206,25 @@ def test_broken_session_fails_alone_and_leaves_nothing(small_run, tmp_path):
 
 
 def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
-    """SIGKILL in the middle of a stage, --unlock, rerun: byte-identical to an unbroken run."""
-    (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL))
-    cmd = snakemake_cmd(tmp_path)
+    """SIGKILL in the middle of a stage, --unlock, rerun: byte-identical to an unbroken run.
+
+    From a copy of the small run with one session's results removed (so that only it,
+    and what is made from it, is recomputed): killed inside its edge extraction."""
+    work = copy_workflow(small_run, tmp_path / "killed")
+    session = "synthetic/06mm/s01"
+    shutil.rmtree(work / "results" / "sessions" / session)
+    shutil.rmtree(work / "results" / "tables")
+    log = work / "results" / "logs" / "extract_edges" / f"{session}.log"
+    log.unlink()
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+        snakemake_cmd(work),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
     )
-    logs = tmp_path / "results" / "logs" / "extract_edges"
     deadline = time.monotonic() + 120
     try:
-        while not (logs.exists() and any(logs.rglob("*.log"))):  # an edge job has started
+        while not log.exists():  # its edge job has started
             assert proc.poll() is None, "the run ended before it could be killed"
             assert time.monotonic() < deadline
             time.sleep(0.05)
@@ -226,12 +232,12 @@ def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    assert not (tmp_path / "results" / "tables" / "table1.csv").exists()
-    snakemake(tmp_path, "--unlock")
-    snakemake(tmp_path, "--rerun-incomplete")
+    assert not (work / "results" / "tables" / "table1.csv").exists()
+    snakemake(work, "--unlock")
+    snakemake(work, "--rerun-incomplete")
     for sub in ("sessions", "tables"):
         ours = sorted(
-            p.relative_to(tmp_path) for p in (tmp_path / "results" / sub).rglob("*") if p.is_file()
+            p.relative_to(work) for p in (work / "results" / sub).rglob("*") if p.is_file()
         )
         theirs = sorted(
             p.relative_to(small_run)
@@ -240,16 +246,13 @@ def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
         )
         assert ours == theirs
         for rel in ours:
-            assert (tmp_path / rel).read_bytes() == (small_run / rel).read_bytes(), rel
+            assert (work / rel).read_bytes() == (small_run / rel).read_bytes(), rel
 
 
 def copy_run(small_run, tmp_path) -> Path:
     """The small run's folder (data, results, Snakemake's metadata) copied: reruns start
     from a calibrated state without recomputing it."""
-    work = tmp_path / "run"
-    shutil.copytree(small_run, work, symlinks=True)
-    shutil.rmtree(work / ".snakemake" / "locks", ignore_errors=True)
-    return work
+    return copy_workflow(small_run, tmp_path / "run")
 
 
 def made_from(path: Path) -> list[str]:
