@@ -85,10 +85,12 @@ observability (held globals, free psi_s, information, sensitivities), start
 fit_observations), crossval (CrossValidation), bound (cramer_rao_bound),
 result (LineFit, reports, cameramodel).
 
-A joint fit of several sessions of one mount (later) fits the same way: one
-set of globals, and per session its own stripes (psi_s, bearings, pan errors:
-more blocks of the same arrow); the board layout as known segment lengths
-would tie each stripe's bearings to one shift.
+A joint fit of several sessions of one mount (`mount`: fit_mount,
+cramer_rao_bound_mount) fits the same way: one set of shared globals (the
+intrinsics and the offset c), and per session its own stripes (psi_s,
+bearings, pan errors) and turntable terms: one more level of the same arrow.
+The board layout as known segment lengths would tie each stripe's bearings to
+one shift (not modelled yet).
 """
 
 from .bound import cramer_rao_bound, truth_state
@@ -101,6 +103,7 @@ from .fit import (
     initial_state,
 )
 from .layout import Layout, layout, pack, unpack
+from .mount import MountFit, cramer_rao_bound_mount, fit_mount
 from .normal import NormalEquations, normal_equations
 from .observability import observable_psi
 from .problem import FitState, Problem, intrinsics, project
@@ -119,12 +122,15 @@ __all__ = [
     "FitState",
     "Layout",
     "LineFit",
+    "MountFit",
     "NormalEquations",
     "Problem",
     "Solved",
     "YawSearch",
     "cameramodel",
     "cramer_rao_bound",
+    "cramer_rao_bound_mount",
+    "fit_mount",
     "fit_observations",
     "fit_session",
     "fit_start",

@@ -371,4 +371,7 @@ def _line_fit(
         yaw_sigma_deg=math.degrees(math.sqrt(cov_a[ng_free, ng_free])) if lay.yaw_free else None,
         start=start,
         search=search,
+        problem=problem,
+        layout=lay,
+        state=state,
     )

@@ -167,6 +167,13 @@ class Factor:
 
     def solve(self, b_a: np.ndarray, b_b: np.ndarray, b_d: np.ndarray | None) -> np.ndarray:
         """x with (damped J^T J) x = [b_a | b_b | b_d] (layout order)."""
+        rhs, ys = self.reduce(b_a, b_b, b_d)
+        return self.back_substitute(_cho_solve(self._schur_cholesky, rhs), ys, b_d)
+
+    def reduce(self, b_a: np.ndarray, b_b: np.ndarray, b_d: np.ndarray | None):
+        """The right-hand side over a with b and d eliminated, (rhs, ys): `schur` x_a =
+        rhs; ys, the bearings' partial solutions `back_substitute` needs. A mount's
+        joint solve (`mount`) sums several sessions' reduced systems over shared a."""
         n = self.normal
         if n.has_pan_errors:
             b_a = b_a - self.Wa @ b_d
@@ -176,7 +183,11 @@ class Factor:
             y = _cho_solve(chol, bb)
             rhs -= Hab @ y
             ys.append(y)
-        x_a = _cho_solve(self._schur_cholesky, rhs)
+        return rhs, ys
+
+    def back_substitute(self, x_a: np.ndarray, ys, b_d: np.ndarray | None) -> np.ndarray:
+        """The whole x (layout order) from x_a and `reduce`'s ys (b_d as given to it)."""
+        n = self.normal
         x_b = [y - Y @ x_a for y, (_, _, Y, _) in zip(ys, self.parts, strict=True)]
         x = [x_a, *x_b]
         if n.has_pan_errors:

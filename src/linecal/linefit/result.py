@@ -63,6 +63,10 @@ class LineFit:
     start: object = None  # start.FitStart: where the fit started
     search: object = None  # search.YawSearch, or None where the search did not run
     cross_validation: object = None  # crossval.CrossValidation, or None
+    # where stage B ended (a mount's joint fit starts each session from there)
+    problem: Problem | None = field(default=None, repr=False)
+    layout: Layout | None = field(default=None, repr=False)
+    state: FitState | None = field(default=None, repr=False)
 
     @property
     def fx_px(self) -> float:

@@ -62,6 +62,8 @@ class FitSettings:
     cross_validation: bool = True
     cv_threshold_sigma: float = 3.0  # flagged where the halves differ by more
     cv_points: int = 101  # pixels across the sensor where the projections are compared
+    # a mount's joint fit (`mount`): each session's stated board.distance_mm is a prior
+    mount_distance_sigma_mm: float = 5.0
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> FitSettings:

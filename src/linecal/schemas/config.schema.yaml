@@ -143,6 +143,7 @@ properties:
       cross_validation: {type: boolean, default: true, description: "Split-half cross-validation: the fit of odd stripes against that of even ones."}
       cv_threshold_sigma: {type: number, exclusiveMinimum: 0, default: 3.0, description: The halves are flagged where their projections differ by more than this many sigmas.}
       cv_points: {type: integer, minimum: 2, default: 101, description: Pixels across the sensor where the halves' projections are compared.}
+      mount_distance_sigma_mm: {type: number, exclusiveMinimum: 0, default: 5.0, description: "A mount's joint fit: 1-sigma of each session's stated board.distance_mm (its prior), mm."}
   paper_solver:
     type: object
     description: Settings of the paper's solver (PaperSettings in src/linecal/paper.py).

@@ -1,0 +1,700 @@
+"""The joint fit of a mount: one set of intrinsics and one projection-centre offset for
+the sessions of one mounting of the camera, taken at several board distances (issue 12).
+
+    fit = fit_mount([(obs, meta), ...], FitSettings())     # MountFit
+    fit.fx_px, fit.sigmas["fx"], fit.values["c_z"]         # c in mm, the head frame
+    fit.to_dict()                                          # the per-mount mrcal block
+    crb = cramer_rao_bound_mount([(obs, meta, truth), ...], edge_noise_px, fit.free_names)
+
+Why: the offset c of the projection centre from the pan axis enters a session's
+data as about fx c_z / D (the focal length seen at distance D); from one distance
+fx and c_z trade, from two they separate.
+
+Model: each session as the session fit models it (`problem`: its board normals
+psi_s and common yaw, its bearings beta_e, its pan errors delta_k, its turntable
+terms), with the shared globals g_s = (fx, u0, distortion, c_z, c_x) one value
+for the whole mount. The cost is
+
+    chi^2 / 2 = sum_i |r_i(g_s, l_i)|^2 / 2 + sum_{c in c_x, c_z} (c - c_prior)^2 / (2 sigma_c^2)
+
+with r_i session i's weighted residuals (`residuals`), l_i its local unknowns, and
+the second term the hand-measured `mount.axis_offset_mm` prior where stated.
+
+Normal equations: each session's arrow (`normal`: pan errors, then bearings
+eliminated stripe by stripe) reduces to its Schur complement over a_i = [globals |
+board]; a_i splits into the shared columns and the session's own (turntable terms,
+yaw, psi_s), which are eliminated per session: one more level of the arrow,
+S = sum_i (S_ss - S_sl S_ll^-1 S_ls) + P over the shared globals alone.
+
+Procedure: every session fitted alone (`fit_observations`: its outliers, its
+psi_s decision, its sigma_u); the joint start is the information-weighted mean of
+their shared globals (each session's marginal information); each session's own
+unknowns re-fitted at that start; Gauss-Newton on the joint problem (damped
+where no step length lowers the cost), sigma_u of each session re-estimated
+from its residuals (`noise_estimate`) and the joint problem solved again until
+they settle. The covariance of g_s is S^-1 at the solution: its sigmas carry the
+residual noise through sigma_u, as the session fit's do.
+
+Held: fx, u0, k1 never; the other distortion terms where every session's fit
+held them; c_z and c_x as the settings say, or (auto, no prior) where the joint
+data fix them worse than their plausible ranges (range_offset_rel of the
+nearest distance, range_offset_x_mm). Outliers stay as each session's fit
+decided them.
+
+Distances: each session's board.distance_mm is held as stated, as the session
+fit holds it (it sets the scale of the board's geometry; the session model does
+not use the board's segment lengths, which would fix each distance). The data fix
+c / D_i, so a stated distance off by dD_i acts as an offset off by c dD_i / D_i in
+that session (0.05 mm for c = 10 mm and dD = 5 mm at 1 m), and moves fx by about
+fx c dD_i / D_i^2; the sigmas leave that out.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.linalg
+
+from linecal import fileio
+from linecal.errors import LinecalError
+
+from .bound import truth_state
+from .fit import fit_observations
+from .layout import Layout, layout, pack, unpack
+from .noise import active_observations, noise_estimate
+from .normal import NormalEquations, inv_spd, normal_equations
+from .observability import observable_psi
+from .problem import FitState, Problem, intrinsics
+from .residuals import residuals
+from .result import LineFit
+from .settings import NEVER_HELD, FitSettings
+from .solvers import levenberg_marquardt
+
+OFFSETS = ("c_z", "c_x")
+
+
+def is_shared(name: str) -> bool:
+    """Is global `name` one value for the whole mount (intrinsics and offset), not per
+    session (the turntable terms)?"""
+    return not name.startswith("tt_")
+
+
+def session_name(meta: Mapping) -> str:
+    """A session's name in messages: session.yaml's `path` when the caller set one, else
+    lens/session."""
+    return str(meta.get("path") or f"{meta.get('lens', '?')}/{meta.get('session', '?')}")
+
+
+def check_sessions(metas: Sequence[Mapping]) -> None:
+    """Refuse sessions that cannot be one mount: they must agree on lens, sensor and the
+    mount block (LinecalError naming the first session that differs)."""
+    if not metas:
+        raise LinecalError(None, "a mount with no sessions", "give the mount its sessions")
+    first = metas[0]
+    for meta in metas[1:]:
+        for key in ("lens", "sensor", "mount"):
+            if meta.get(key) != first.get(key):
+                raise LinecalError(
+                    session_name(meta),
+                    f"its {key} ({meta.get(key)!r}) differs from {session_name(first)}'s "
+                    f"({first.get(key)!r}): the sessions of one mount share one lens, one "
+                    "sensor and one mounting",
+                    "give it its own mount.id, or correct its session.yaml",
+                )
+
+
+@dataclass(frozen=True)
+class OffsetPrior:
+    """The hand-measured `mount.axis_offset_mm` prior: {c_x, c_z: (value mm, sigma mm)}."""
+
+    terms: dict
+
+    @classmethod
+    def from_meta(cls, meta: Mapping) -> OffsetPrior:
+        m = meta.get("mount") or {}
+        if m.get("axis_offset_mm") is None:
+            return cls({})
+        x, z = (float(v) for v in m["axis_offset_mm"])
+        s = np.broadcast_to(np.asarray(m["axis_offset_sigma_mm"], dtype=float), (2,))
+        return cls({"c_x": (x, float(s[0])), "c_z": (z, float(s[1]))})
+
+    def normal(self, names: Sequence[str], g_s: np.ndarray):
+        """(H, g, cost) of the prior over the shared globals `names` at g_s."""
+        n = len(names)
+        H, g, cost = np.zeros((n, n)), np.zeros(n), 0.0
+        for j, name in enumerate(names):
+            if name in self.terms:
+                value, sigma = self.terms[name]
+                r = (g_s[j] - value) / sigma
+                H[j, j], g[j], cost = 1 / sigma**2, r / sigma, cost + 0.5 * r * r
+        return H, g, cost
+
+
+@dataclass(frozen=True, eq=False)
+class MountSession:
+    """One session of the joint problem: its problem, layout (shared globals and its own
+    turntable terms free), state, and distance scale k = D_stated / D (the session's
+    offset is k c in its own frame; prior 1 +- sigma_scale; None where no offset is
+    free)."""
+
+    name: str
+    problem: Problem
+    layout: Layout
+    state: FitState
+    scale: float = 1.0
+    sigma_scale: float | None = None
+
+    def shared_columns(self, shared: Sequence[str]):
+        """Positions in a (= [free globals | board]) of the shared globals and of the rest."""
+        names = list(self.layout.free_names)
+        si = np.array([names.index(n) for n in shared], dtype=int)
+        li = np.setdiff1d(np.arange(self.layout.col_beta), si)
+        return si, li
+
+    def shared_values(self, shared: Sequence[str]) -> np.ndarray:
+        """The shared globals (the offset in the mount's frame: c = g_c / k)."""
+        gi = self.problem.global_index
+        k = self.scale
+        return np.array([self.state.g[gi[n]] / (k if n in OFFSETS else 1.0) for n in shared])
+
+    def transform(self, shared: Sequence[str]) -> np.ndarray | None:
+        """T with a = T [a with c as the mount's | k] to first order (g_c = k c): the
+        session's reduced system over the mount's unknowns is T^T S T. None without k."""
+        if self.sigma_scale is None:
+            return None
+        n_a = self.layout.col_beta
+        T = np.eye(n_a, n_a + 1)
+        c = self.shared_values(shared)
+        for j, n in enumerate(shared):
+            if n in OFFSETS:
+                T[j, j] = self.scale
+                T[j, n_a] = c[j]
+        return T
+
+    def scale_cost(self) -> float:
+        if self.sigma_scale is None:
+            return 0.0
+        return 0.5 * ((self.scale - 1) / self.sigma_scale) ** 2
+
+
+@dataclass(frozen=True, eq=False)
+class SessionPart:
+    """A session's share of the joint system: its Factor, the positions of the shared
+    (si) and own (li) unknowns, its own block's Cholesky factor, Y = A_ll^-1 A_ls and
+    y = A_ll^-1 r_l, the Factor's partial solutions (ys, b_d), T (or None)."""
+
+    factor: object
+    si: np.ndarray
+    li: np.ndarray
+    chol: object
+    Y: np.ndarray | None
+    y: np.ndarray | None
+    ys: list
+    b_d: np.ndarray | None
+    T: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class JointSystem:
+    """The joint normal equations reduced to the shared globals (module docstring): S,
+    its right-hand side, and what the back-substitution into each session needs."""
+
+    S: np.ndarray
+    rhs: np.ndarray
+    parts: tuple
+    gradient_dot: tuple  # per session: its gradient (layout order), diagonal, g of k's prior
+
+    def step(self, lam: float, prior_g: np.ndarray):
+        """(the shared step, per session (dx_i in its layout order, dk_i or 0), the
+        predicted cost decrease)."""
+        x_s = scipy.linalg.solve(self.S, self.rhs, assume_a="pos")
+        steps, predicted = [], -0.5 * (prior_g @ -x_s)
+        for p, (grad, diag, g_k) in zip(self.parts, self.gradient_dot, strict=True):
+            x_m = np.zeros(p.si.size + p.li.size)  # the mount's unknowns of the session
+            x_m[p.si] = x_s
+            if p.li.size:
+                x_m[p.li] = p.y - p.Y @ x_s
+            x_a, dk = (x_m, 0.0) if p.T is None else (p.T @ x_m, -x_m[-1])
+            dx = -p.factor.back_substitute(x_a, p.ys, p.b_d)
+            predicted += -0.5 * (grad @ dx) + 0.5 * lam * (diag @ (dx * dx)) - 0.5 * g_k * dk
+            steps.append((dx, dk))
+        return -x_s, steps, float(predicted)
+
+
+def joint_system(
+    sessions: Sequence[MountSession],
+    normals: Sequence[NormalEquations],
+    shared: Sequence[str],
+    prior_H: np.ndarray,
+    prior_g: np.ndarray,
+    lam: float = 0.0,
+) -> JointSystem:
+    """The joint system damped by lam (each session's Marquardt damping, `Factor`):
+    every session's reduced system, its own columns eliminated, summed over the shared
+    globals with the prior. LinAlgError where it is singular."""
+    S, rhs = prior_H.copy(), prior_g.copy()
+    parts, grads = [], []
+    for ms, ne in zip(sessions, normals, strict=True):
+        factor = ne.factor(lam)
+        b_d = ne.g_d
+        r, ys = factor.reduce(ne.g_a, ne.g_b, b_d)
+        A = factor.schur
+        si, li = ms.shared_columns(shared)
+        T, g_k = ms.transform(shared), 0.0
+        if T is not None:  # the mount's unknowns: c in its frame and the distance scale k
+            A, r = T.T @ A @ T, T.T @ r
+            g_k = (ms.scale - 1) / ms.sigma_scale**2
+            A[-1, -1] += 1 / ms.sigma_scale**2
+            r[-1] += g_k
+            li = np.append(li, A.shape[0] - 1)
+        chol = Y = y = None
+        S_ss, r_s = A[np.ix_(si, si)], r[si]
+        if li.size:
+            chol = scipy.linalg.cho_factor(A[np.ix_(li, li)])
+            Y = scipy.linalg.cho_solve(chol, A[np.ix_(li, si)])
+            y = scipy.linalg.cho_solve(chol, r[li])
+            S_ss = S_ss - A[np.ix_(si, li)] @ Y
+            r_s = r_s - A[np.ix_(si, li)] @ y
+        S += S_ss
+        rhs += r_s
+        parts.append(SessionPart(factor, si, li, chol, Y, y, ys, b_d, T))
+        grad = np.concatenate([ne.g_a, ne.g_b, *([b_d] if ne.has_pan_errors else [])])
+        grads.append((grad, ne.diagonal(), g_k))
+    return JointSystem(S, rhs, tuple(parts), tuple(grads))
+
+
+def joint_information(sessions, shared, prior: OffsetPrior) -> np.ndarray:
+    """The information (S at lam 0) of the shared globals at the sessions' states, every
+    session's own unknowns and distance scale marginalised."""
+    normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+    H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
+    return joint_system(sessions, normals, shared, H, g).S
+
+
+def scale_sigmas(sessions, shared, prior: OffsetPrior) -> list[float | None]:
+    """The 1-sigma of each session's distance scale k (None where it has none): from the
+    inverse of the whole joint system over [shared | every k], by the Schur complement."""
+    normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+    H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
+    system = joint_system(sessions, normals, shared, H, g)
+    C_ss = inv_spd(system.S)
+    out = []
+    for p in system.parts:
+        if p.T is None:
+            out.append(None)
+            continue
+        # cov of the own unknowns: A_ll^-1 + Y C_ss Y^T; k is the last of them
+        e = np.zeros(p.li.size)
+        e[-1] = 1.0
+        v = scipy.linalg.cho_solve(p.chol, e)[-1] + p.Y[-1] @ C_ss @ p.Y[-1]
+        out.append(float(math.sqrt(v)))
+    return out
+
+
+def joint_cost(sessions, prior: OffsetPrior, shared) -> float:
+    """chi^2 / 2 of the joint problem (the module docstring's, with the k priors)."""
+    cost = sum(
+        0.5 * float(r @ r) + m.scale_cost()
+        for m, r in ((m, residuals(m.problem, m.layout, m.state)) for m in sessions)
+    )
+    return cost + prior.normal(shared, sessions[0].shared_values(shared))[2]
+
+
+@dataclass(frozen=True, eq=False)
+class JointSolved:
+    sessions: tuple[MountSession, ...]
+    converged: bool
+    message: str
+
+
+def joint_gauss_newton(
+    sessions, shared, prior: OffsetPrior, max_iterations: int, tol_cost: float = 1e-4
+) -> JointSolved:
+    """Gauss-Newton on the joint problem with a backtracking line search, damped
+    (Levenberg-Marquardt) only where no step length lowers the cost; converged when the
+    predicted decrease is below tol_cost (as `solvers.levenberg_marquardt`)."""
+    sessions = tuple(sessions)
+    cost, lam = joint_cost(sessions, prior, shared), 0.0
+    for it in range(max_iterations):
+        normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+        pH, pg, _ = prior.normal(shared, sessions[0].shared_values(shared))
+        while True:
+            try:
+                system = joint_system(sessions, normals, shared, pH, pg, lam)
+                dx_s, steps, predicted = system.step(lam, pg)
+            except np.linalg.LinAlgError:
+                steps, predicted = None, 0.0
+            if steps is not None and lam == 0.0 and 0 <= predicted < tol_cost:
+                return JointSolved(sessions, True, f"converged in {it} iterations")
+            trial, cost_new = None, math.inf
+            for alpha in (1.0, 0.5, 0.25, 0.125) if steps is not None else ():
+                trial = tuple(
+                    _moved(m, shared, alpha * dx_s, alpha * dx, alpha * dk)
+                    for m, (dx, dk) in zip(sessions, steps, strict=True)
+                )
+                cost_new = joint_cost(trial, prior, shared)
+                if cost_new <= cost or lam > 0:
+                    break
+            if cost_new <= cost:
+                break
+            lam = max(10 * lam, 1e-6)
+            if lam > 1e8:
+                return JointSolved(sessions, True, f"converged (no lower cost; {it} iterations)")
+        decrease = cost - cost_new
+        sessions, cost = trial, cost_new
+        lam = lam / 10 if lam > 1e-6 else 0.0
+        if decrease < tol_cost and predicted < 10 * tol_cost:
+            return JointSolved(sessions, True, f"converged in {it + 1} iterations")
+    return JointSolved(sessions, False, f"not converged after {max_iterations} iterations")
+
+
+def _moved(ms: MountSession, shared, dx_s, dx: np.ndarray, dk: float) -> MountSession:
+    """The session moved by its step; with a distance scale, its offset is k c exactly
+    (the step moved it to first order)."""
+    c_s = ms.shared_values(shared) + dx_s
+    state = unpack(ms.layout, pack(ms.layout, ms.state) + dx, ms.state)
+    if ms.sigma_scale is None:
+        return replace(ms, state=state)
+    k = ms.scale + dk
+    g = state.g.copy()
+    for j, n in enumerate(shared):
+        if n in OFFSETS:
+            g[ms.problem.global_index[n]] = k * c_s[j]
+    return replace(ms, state=replace(state, g=g), scale=k)
+
+
+@dataclass
+class MountFit:
+    """Result of `fit_mount`. values and sigmas: the shared globals (px, 1, mm; None for
+    a held sigma); covariance over free_names; sessions: per session its fit alone,
+    the joint fit's residuals in it, and the difference in sigmas (`session_reports`)."""
+
+    lensmodel: str
+    intrinsics: np.ndarray
+    names: list[str]
+    values: dict[str, float]
+    sigmas: dict[str, float | None]
+    held: dict[str, str]
+    free_names: list[str]
+    covariance: np.ndarray
+    noise_px: float  # pooled over the sessions
+    rms_px: float
+    n_observations: int
+    n_used: int
+    converged: bool
+    message: str
+    sessions: list[dict]
+    psi_free: list[list[bool]]  # per session, per stripe
+    prior: dict = field(default_factory=dict)  # {c_x, c_z: (mm, sigma mm)} where stated
+    notes: list[str] = field(default_factory=list)
+    session_fits: list[LineFit] = field(default_factory=list, repr=False)
+
+    @property
+    def fx_px(self) -> float:
+        return self.values["fx"]
+
+    @property
+    def u0_px(self) -> float:
+        return self.values["u0"]
+
+    def to_dict(self) -> dict:
+        """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
+        v, s = self.values, self.sigmas
+        ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in v]
+        out = {
+            "lensmodel": self.lensmodel,
+            "intrinsics": self.intrinsics,
+            "fx_px": v["fx"],
+            "u0_px": v["u0"],
+            **{k: v[k] for k in ks},
+            "fx_sigma_px": s["fx"],
+            "u0_sigma_px": s["u0"],
+            **{f"{k}_sigma": s[k] for k in ks},
+            "axis_offset_mm": [v["c_x"], v["c_z"]],
+            "axis_offset_sigma_mm": [s["c_x"], s["c_z"]],
+            "axis_offset_prior_mm": {k[-1]: list(t) for k, t in self.prior.items()} or None,
+            "rms_px": self.rms_px,
+            "noise_px": self.noise_px,
+            "n_observations": self.n_observations,
+            "n_used": self.n_used,
+            "n_rejected": self.n_observations - self.n_used,
+            "held": dict(self.held),
+            "free": list(self.free_names),
+            "converged": self.converged,
+            "message": self.message,
+            "notes": list(self.notes),
+            "sessions": self.sessions,
+        }
+        return fileio.to_plain(out, nan_as_none=True)
+
+
+def fit_mount(
+    sessions: Sequence[tuple[Mapping, Mapping]],
+    settings: FitSettings | None = None,
+    progress=None,
+) -> MountFit:
+    """The joint fit of a mount's sessions [(obs, meta), ...] (module docstring).
+
+    obs: each session's observations.vnl columns; meta: its session.yaml (they must
+    agree on lens, sensor and mount: `check_sessions`; a `path` key names the session
+    in messages). Raises LinecalError where they cannot be one mount or the joint
+    problem is singular."""
+    settings = settings or FitSettings()
+    say = progress or (lambda _line: None)
+    metas = [m for _, m in sessions]
+    check_sessions(metas)
+    fits = []
+    for obs, meta in sessions:
+        say(f"{session_name(meta)}: the session alone")
+        fits.append(fit_observations(obs, meta, settings))
+    prior = OffsetPrior.from_meta(metas[0])
+    try:
+        return _joint(fits, metas, settings, prior, say)
+    except np.linalg.LinAlgError as e:
+        raise LinecalError(
+            session_name(metas[0]),
+            f"the mount's joint normal equations are singular ({e})",
+            "take the sessions at distances further apart, or hold the offset "
+            "(mrcal_fit: fit_axis_offset_z / fit_axis_offset_x: hold)",
+        ) from None
+
+
+def _shared_free(problem: Problem, fits, settings: FitSettings, prior) -> list[str]:
+    """The shared globals the joint fit frees before its observability check."""
+    free = []
+    for name in problem.names:
+        if not is_shared(name):
+            continue
+        if name in OFFSETS:
+            mode = settings.fit_axis_offset_z if name == "c_z" else settings.fit_axis_offset_x
+            if mode != "hold" and (problem.distance_mm or name in prior.terms):
+                free.append(name)
+        elif name in NEVER_HELD or any(name in f.free_names for f in fits):
+            free.append(name)
+    return free
+
+
+def distance_scale_sigma(problem: Problem, shared, settings: FitSettings) -> float | None:
+    """The prior sigma of a session's distance scale k: mount_distance_sigma_mm over its
+    stated distance; None where no offset is free (k then has no effect)."""
+    if problem.distance_mm is None or not any(n in OFFSETS for n in shared):
+        return None
+    return settings.mount_distance_sigma_mm / problem.distance_mm
+
+
+def _sessions_at(fits, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
+    """Every session at the shared values g_s (held shared globals at 0), k = 1, its
+    layout freeing `shared` and (g_free_local) its own free turntable terms."""
+    out = []
+    for f, name in zip(fits, names, strict=True):
+        p = f.problem
+        g = f.state.g.copy()
+        for n in p.names:
+            if is_shared(n):
+                g[p.global_index[n]] = 0.0
+        for n, v in zip(shared, g_s, strict=True):
+            g[p.global_index[n]] = v
+        own = np.array([(n in f.free_names) and not is_shared(n) for n in p.names])
+        g_free = np.isin(p.names, list(shared)) | (own if g_free_local else False)
+        lay = layout(p, g_free, f.layout.psi_free, p.has_pan_errors, f.layout.active_mask)
+        sigma_k = distance_scale_sigma(p, shared, settings)
+        out.append(MountSession(name, p, lay, replace(f.state, g=g), 1.0, sigma_k))
+    return out
+
+
+def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
+    """The information-weighted mean of the sessions' shared globals: each session's
+    marginal information over those of `shared` it fitted (held ones carry none)."""
+    n = len(shared)
+    info, rhs = np.zeros((n, n)), np.zeros(n)
+    for f in fits:
+        mine = [j for j, name in enumerate(shared) if name in f.free_names]
+        cols = [f.free_names.index(shared[j]) for j in mine]
+        I_f = inv_spd(f.covariance[np.ix_(cols, cols)])
+        x = np.array([f.values[shared[j]] for j in mine])
+        info[np.ix_(mine, mine)] += I_f
+        rhs[mine] += I_f @ x
+    fitted = np.diag(info) > 0
+    out = np.zeros(n)
+    out[fitted] = np.linalg.solve(info[np.ix_(fitted, fitted)], rhs[fitted])
+    return out
+
+
+def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> MountFit:
+    names = [session_name(m) for m in metas]
+    p0 = fits[0].problem
+    shared = _shared_free(p0, fits, settings, prior)
+    g_s = weighted_start(fits, shared)
+    held = {n: "held by the settings or no board.distance_mm" for n in OFFSETS if n not in shared}
+    for n in p0.names:
+        if is_shared(n) and n not in shared and n not in OFFSETS:
+            held[n] = "held in every session's fit: the data do not fix it"
+    # auto offsets the joint data do not fix within their plausible ranges are held
+    sessions = _sessions_at(fits, names, shared, g_s, False, settings)
+    info = joint_information(sessions, shared, prior)
+    cov = inv_spd(info)
+    near_mm = min(f.problem.scale_distance for f in fits)
+    ranges = {"c_z": settings.range_offset_rel * near_mm, "c_x": settings.range_offset_x_mm}
+    for n in OFFSETS:
+        mode = settings.fit_axis_offset_z if n == "c_z" else settings.fit_axis_offset_x
+        j = shared.index(n) if n in shared else None
+        if j is not None and mode == "auto" and math.sqrt(cov[j, j]) > ranges[n]:
+            held[n] = (
+                f"the joint data fix it to {math.sqrt(cov[j, j]):.3g} mm, worse than its "
+                f"plausible range {ranges[n]:.3g} mm"
+            )
+    keep = [j for j, n in enumerate(shared) if n not in held]
+    shared, g_s = [shared[j] for j in keep], g_s[keep]
+    say(f"joint start: fx {g_s[0]:.2f} px, u0 {g_s[1]:.2f} px; free: {', '.join(shared)}")
+    # each session's own unknowns re-fitted at the joint start
+    sessions = []
+    for ms in _sessions_at(fits, names, shared, g_s, True, settings):
+        own = ms.layout.g_free & ~np.isin(ms.problem.names, shared)
+        lay = layout(
+            ms.problem, own, ms.layout.psi_free, ms.layout.pan_errors, ms.layout.active_mask
+        )
+        solved = levenberg_marquardt(ms.problem, lay, ms.state, settings.max_iterations)
+        sessions.append(replace(ms, state=solved.state))
+    solved = None
+    for _ in range(settings.max_outlier_rounds):
+        solved = joint_gauss_newton(sessions, shared, prior, settings.max_iterations)
+        sessions = list(solved.sessions)
+        settled = True
+        for i, ms in enumerate(sessions):
+            sigma = noise_estimate(ms.problem, ms.layout, ms.state)
+            settled &= abs(sigma / ms.state.sigma_u_px - 1) < 0.1
+            sessions[i] = replace(ms, state=replace(ms.state, sigma_u_px=sigma))
+        if settled:
+            break
+    say(f"joint fit: {solved.message}")
+    cov = inv_spd(joint_information(sessions, shared, prior))
+    sigma_k = scale_sigmas(sessions, shared, prior)
+    return _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved)
+
+
+def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> MountFit:
+    p0 = sessions[0].problem
+    names = [n for n in p0.names if is_shared(n)]
+    values = dict(zip(names, (float(v) for v in sessions[0].shared_values(names)), strict=True))
+    g = sessions[0].state.g.copy()
+    for n in OFFSETS:
+        g[p0.global_index[n]] = values[n]
+    sigmas = dict.fromkeys(names)
+    sigmas.update({n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)})
+    n_used = sum(int(m.layout.active.size) for m in sessions)
+    sq = 0.0
+    reports = []
+    for f, ms, s_k in zip(fits, sessions, sigma_k, strict=True):
+        r = residuals(ms.problem, ms.layout, ms.state)[: ms.layout.active.size]
+        r_px = r * ms.state.sigma_u_px
+        sq += float(r_px @ r_px)
+        reports.append(session_report(f, ms, values, sigmas, s_k))
+    noise = math.sqrt(
+        sum(m.state.sigma_u_px**2 * m.layout.active.size for m in sessions) / max(n_used, 1)
+    )
+    notes = [
+        "each session's board.distance_mm a prior (mrcal_fit: mount_distance_sigma_mm), its "
+        "fitted distance in sessions; outliers as each session's own fit rejected them"
+    ]
+    if not solved.converged:
+        notes.append(solved.message)
+    return MountFit(
+        lensmodel=p0.lensmodel,
+        intrinsics=intrinsics(p0, g),
+        names=names,
+        values=values,
+        sigmas=sigmas,
+        held=held,
+        free_names=list(shared),
+        covariance=cov,
+        noise_px=noise,
+        rms_px=math.sqrt(sq / max(n_used, 1)),
+        n_observations=sum(m.problem.n_obs for m in sessions),
+        n_used=n_used,
+        converged=bool(solved.converged),
+        message=str(solved.message),
+        sessions=reports,
+        psi_free=[[bool(v) for v in m.layout.psi_free] for m in sessions],
+        prior=dict(prior.terms),
+        notes=notes,
+        session_fits=list(fits),
+    )
+
+
+def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None) -> dict:
+    """One session against its mount: its own fit's fx and u0 minus the mount's, in
+    sigmas of the difference sqrt(|sigma_session^2 - sigma_mount^2|) (the mount's
+    estimate includes the session's data; where the session held what the mount
+    frees, e.g. c_x, this is only a guide), its fitted distance D_stated / k, and the
+    joint fit's residuals in it."""
+    r = residuals(ms.problem, ms.layout, ms.state)[: ms.layout.active.size] * ms.state.sigma_u_px
+    D = ms.problem.distance_mm
+    fitted = ms.sigma_scale is not None and D is not None
+    out = {
+        "session": ms.name,
+        "distance_mm": D,
+        "distance_fit_mm": D / ms.scale if fitted else None,
+        "distance_fit_sigma_mm": D * sigma_k / ms.scale**2 if fitted and sigma_k else None,
+        "n_used": int(ms.layout.active.size),
+        "noise_px": ms.state.sigma_u_px,
+        "rms_px": float(np.sqrt(np.mean(r**2))) if r.size else None,
+    }
+    for q in ("fx", "u0"):
+        s_sess, s_mount = fit.sigmas[q], sigmas[q]
+        diff = fit.values[q] - values[q]
+        s_diff = math.sqrt(abs(s_sess**2 - s_mount**2)) if s_sess and s_mount else math.nan
+        out[f"{q}_px"] = fit.values[q]
+        out[f"{q}_sigma_px"] = s_sess
+        out[f"{q}_minus_mount_px"] = diff
+        out[f"{q}_minus_mount_sigmas"] = diff / s_diff if s_diff > 0 else math.nan
+    out["c_z_mm"], out["c_z_held"] = fit.values["c_z"], "c_z" in fit.held
+    return out
+
+
+def cramer_rao_bound_mount(
+    sessions: Sequence[tuple[Mapping, Mapping, Mapping]],
+    edge_noise_px: float,
+    free_names=("fx", "u0", "k1", "k2", "c_z", "c_x"),
+    settings: FitSettings | None = None,
+    psi_free=None,
+) -> dict:
+    """The Cramer-Rao bound of the joint model at the truth: sessions [(obs, meta,
+    truth), ...], truth `linecal.studies.obsim.truth_geometry` (each mapped by
+    `truth_state`), iid edge noise edge_noise_px, the pan errors as the fit models
+    them, the shared globals `free_names` free (the turntable terms held at the
+    truth), every bearing free, psi_s as psi_free says (per session, per stripe,
+    e.g. MountFit.psi_free) or, when None, where each session's offset is
+    significant (`observable_psi`), each stated distance a prior as in the fit, and
+    the mount's axis-offset prior where stated.
+
+    Returns {name: 1-sigma} of the free globals, `covariance` and `free_names`."""
+    settings = settings or FitSettings()
+    check_sessions([m for _, m, _ in sessions])
+    shared = None
+    items = []
+    for i, (obs, meta, truth) in enumerate(sessions):
+        problem = Problem.from_session(obs, meta, settings)
+        state = truth_state(problem, truth, edge_noise_px)
+        normal_mm = np.mean(
+            [truth["stripes"][int(s)]["normal_distance_mm"] for s in problem.stripe_ids]
+        )
+        shared = [n for n in problem.names if n in set(free_names) and is_shared(n)]
+        active, _ = active_observations(
+            problem, np.zeros(problem.n_obs, dtype=bool), settings.min_edge_observations
+        )
+        g_free = np.isin(problem.names, shared)
+        if psi_free is None:
+            psi = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
+        else:
+            psi = np.asarray(psi_free[i], dtype=bool)
+        lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
+        k = problem.scale_distance / normal_mm  # truth_state's: g_c = k c
+        sigma_k = distance_scale_sigma(problem, shared, settings)
+        items.append(MountSession(session_name(meta), problem, lay, state, k, sigma_k))
+    prior = OffsetPrior.from_meta(sessions[0][1])
+    cov = inv_spd(joint_information(items, shared, prior))
+    out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}
+    return {**out, "covariance": cov, "free_names": list(shared)}
