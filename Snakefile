@@ -15,8 +15,14 @@
 #                                     the recommended one (either method may fail alone)
 #       camera.cameramodel            the recommended result as an mrcal camera model
 #                                     (imagersize (N, 1))
+#     mounts/<mount id>/
+#       calibration.yaml              the joint fit of the sessions sharing mount.id: one
+#                                     set of intrinsics and one projection-centre offset
+#       camera.cameramodel            that joint fit as an mrcal camera model
+#       certificate.html              its calibration certificate
 #     tables/
 #       table1..table5.{csv,md}       the paper's Tables 1-5
+#       mounts.{csv,md}               one row per mount (when some session has a mount)
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
 #     failed/<session path>/<stage>.yaml   the failure record of a failed stage
@@ -49,6 +55,7 @@ include: "rules/edges.smk"
 include: "rules/solve.smk"
 include: "rules/mrcal.smk"
 include: "rules/calibration.smk"
+include: "rules/mounts.smk"
 include: "rules/report.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"

@@ -15,6 +15,7 @@ from linecal import config as linecal_config
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
+from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
 
 # every job runs numpy's BLAS on one thread (jobs inherit this environment)
@@ -101,6 +102,19 @@ PARTIAL = SELECTED != SESSIONS
 one_data_root()
 
 
+def synthetic_mount_ids():
+    """{session path: mount.id or None} of the synthetic sessions (their session.yaml
+    may not be written yet)."""
+    return {
+        s: linecal_simulate.mount_id(SIM, lens, int(Path(s).name.lstrip("s")))
+        for s, lens in SYNTHETIC.items()
+    }
+
+
+# {mount id: [session paths]}: the sessions sharing mount.id, grouped at DAG build
+MOUNTS = linecal_mounts.mount_groups(DATA, SESSIONS, synthetic_mount_ids())
+
+
 def alternatives(names):
     """A regex matching exactly `names` (and nothing when there are none)."""
     return "|".join(re.escape(n) for n in names) or "(?!x)x"
@@ -113,6 +127,7 @@ BENCH_DIR = f"{RESULTS}/benchmarks"
 
 wildcard_constraints:
     session=alternatives(SESSIONS),
+    mount=alternatives(MOUNTS),
     lens=alternatives(SIM["lenses"]),
     index=r"\d\d",
 
@@ -237,7 +252,39 @@ def final_outputs():
         )
     if PARTIAL:
         return calibration_files(SELECTED)
-    return calibration_files() + table_files() + [f"{RESULTS}/tables/crosscheck.csv"]
+    return (
+        calibration_files()
+        + table_files()
+        + [f"{RESULTS}/tables/crosscheck.csv"]
+        + mount_outputs()
+    )
+
+
+def mount_inputs(name):
+    """Input function: a file of every session of the mount (`MOUNTS`): the session.yaml
+    (name "session.yaml") or a result of the session (e.g. "observations.vnl.gz")."""
+
+    def paths(wildcards):
+        sessions = MOUNTS[wildcards.mount]
+        if name == "session.yaml":
+            return [f"{DATA}/{s}/session.yaml" for s in sessions]
+        return [f"{RESULTS}/sessions/{s}/{name}" for s in sessions]
+
+    return paths
+
+
+def mount_calibration_files():
+    return [f"{RESULTS}/mounts/{m}/calibration.yaml" for m in MOUNTS]
+
+
+def mount_outputs():
+    """Each mount's results and certificate, and the mounts table (none without mounts)."""
+    if not MOUNTS:
+        return []
+    files = ("calibration.yaml", "camera.cameramodel", "certificate.html")
+    return [f"{RESULTS}/mounts/{m}/{f}" for m in MOUNTS for f in files] + [
+        f"{RESULTS}/tables/mounts.{ext}" for ext in ("csv", "md")
+    ]
 
 
 def of_selected(paths):

@@ -1,4 +1,4 @@
-"""Every table of the workflow: the paper's Tables 1-5, accuracy_vs_truth, failed_sessions.
+"""Every table of the workflow: the paper's Tables 1-5, accuracy_vs_truth, failed_sessions, mounts.
 
     rsd_pct([1654.0, 1654.1, ...])                  # eq. 17, percent, sign of the mean kept
     t4 = table4(rows)               # rows: dicts with lens, session, fx_px, u0_px, k1, k2
@@ -6,6 +6,7 @@
     tables = workflow_tables(calibration_yamls, None, truths, builtin="synthetic")  # [Table, ...]
     write_workflow_tables("results/tables", calibration_yamls, truths=..., failures=...)
     write_table1_tables("out", "reference/zhou2017_table1.csv", 3.2, 1436)  # Tables 4-5
+    write_mounts_table("results/tables", mount_calibration_yamls)   # mounts.{csv,md}
 
 Table 1 rows are sorted by nominal focal length, lens, session, and hold the
 sessions whose paper solve converged (the others are named below the table);
@@ -679,3 +680,70 @@ def write_table1_tables(
     config = {"pixel_pitch_um": pixel_pitch_um, "pixels": pixels}
     prov = provenance.record("tables", {"table1_csv": table1_csv}, config)
     return write_with_provenance(out_dir, tables, prov)
+
+
+# ------------------------------------------------------------------ mounts -----
+
+MOUNTS_COLUMNS = [
+    "mount",
+    "sessions",
+    "fx_px",
+    "fx_sigma_px",
+    "u0_px",
+    "u0_sigma_px",
+    "k1",
+    "k2",
+    "axis_offset_x_mm",
+    "axis_offset_z_mm",
+]
+MOUNTS_FORMATS = {
+    "fx_px": "%.3f",
+    "fx_sigma_px": "sig3",
+    "u0_px": "%.3f",
+    "u0_sigma_px": "sig3",
+    "k1": "%.5f",
+    "k2": "%.5f",
+    "axis_offset_x_mm": "%.2f",
+    "axis_offset_z_mm": "%.2f",
+}
+
+
+def mounts_table(calibrations: Sequence[str | Path]) -> Table:
+    """mounts: one row per results/mounts/<id>/calibration.yaml (the joint fit of a
+    mount: `linecal.workflow.mounts.fit_mount`), sorted by mount id."""
+    rows, sources = [], []
+    for path in calibrations:
+        doc = session.read_yaml_mapping(path, "calibration.yaml")
+        m = doc.get("mrcal") or {}
+        off = doc.get("axis_offset_mm") or [math.nan, math.nan]
+        sessions = [str(s) for s in doc.get("sessions") or []]
+        rows.append(
+            {
+                "mount": str((doc.get("mount") or {}).get("id", Path(path).parent.name)),
+                "sessions": " ".join(sessions),
+                "fx_px": m.get("fx_px"),
+                "fx_sigma_px": m.get("fx_sigma_px"),
+                "u0_px": m.get("u0_px"),
+                "u0_sigma_px": m.get("u0_sigma_px"),
+                "k1": m.get("k1"),
+                "k2": m.get("k2"),
+                "axis_offset_x_mm": off[0],
+                "axis_offset_z_mm": off[1],
+            }
+        )
+        sources.append(sessions)
+    order = sorted(range(len(rows)), key=lambda i: rows[i]["mount"])
+    return Table(
+        "mounts",
+        "Mounts: one set of intrinsics and one projection-centre offset per mount",
+        MOUNTS_COLUMNS,
+        [rows[i] for i in order],
+        MOUNTS_FORMATS,
+        [sources[i] for i in order],
+    )
+
+
+def write_mounts_table(out_dir: str | Path, calibrations: Sequence[str | Path]) -> list[Path]:
+    """mounts.csv and mounts.md (with provenance) into `out_dir`; the paths written."""
+    prov = provenance.record("mounts_table", {"calibrations": list(calibrations)})
+    return write_with_provenance(out_dir, [mounts_table(calibrations)], prov)

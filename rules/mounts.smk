@@ -1,0 +1,44 @@
+# The joint fit of each mount: the sessions sharing mount.id in session.yaml (grouped
+# when the workflow starts: MOUNTS in rules/common.smk), one set of intrinsics and one
+# projection-centre offset for all of them (linecal.linefit.fit_mount); and the
+# mounts table. `snakemake results/mounts/<id>/calibration.yaml`
+
+
+rule mount_fit:
+    input:
+        session_yamls=mount_inputs("session.yaml"),
+        observations=mount_inputs("observations.vnl.gz"),
+    output:
+        calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
+        model=f"{RESULTS}/mounts/{{mount}}/camera.cameramodel",
+    log:
+        f"{RESULTS}/logs/mount_fit/{{mount}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/mount_fit/{{mount}}.tsv"
+    conda:
+        ENV
+    resources:
+        mem_mb=4000,
+        runtime=30,
+    params:
+        sessions=lambda wildcards: MOUNTS[wildcards.mount],
+        settings=config["mrcal_fit"],
+    script:
+        "../scripts/mount_fit.py"
+
+
+rule mounts_table:
+    input:
+        calibrations=mount_calibration_files(),
+    output:
+        csv=f"{RESULTS}/tables/mounts.csv",
+        md=f"{RESULTS}/tables/mounts.md",
+    log:
+        f"{RESULTS}/logs/mounts_table.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/mounts_table.tsv"
+    localrule: True
+    conda:
+        ENV
+    script:
+        "../scripts/mounts_table.py"
