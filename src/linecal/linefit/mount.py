@@ -35,6 +35,12 @@ from its residuals (`noise_estimate`) and the joint problem solved again until
 they settle. The covariance of g_s is S^-1 at the solution: its sigmas carry the
 residual noise through sigma_u, as the session fit's do.
 
+psi_s: as each session's fit decided (`observable_psi`: free where that
+session's offset alone is significant). Where only the joint data make c
+significant psi_s stays held: freeing it there needs the session fit's global
+search over the board yaw (`search`), not done here (measured at 35 mm without
+it: the common yaw wandered to 6.7 deg and fx's sigma rose 1.6x above the bound).
+
 Held: fx, u0, k1 never; the other distortion terms where every session's fit
 held them; c_z and c_x as the settings say, or (auto, no prior) where the joint
 data fix them worse than their plausible ranges (range_offset_rel of the
