@@ -311,6 +311,7 @@ def stage_settings():
             "paper_edges": config["paper_edges"],
         },
         "fit_mrcal": {"mrcal_fit": dict(config["mrcal_fit"])},
+        "mount_fit": {"mrcal_fit": dict(config["mrcal_fit"])},
     }
 
 
