@@ -5,6 +5,7 @@
     fit.cross_validation.ok                         # odd against even stripes (crossval)
     model = cameramodel(fit, pixels)                # mrcal.cameramodel, imagersize (pixels, 1)
     crb = cramer_rao_bound(obs, meta, truth, edge_noise_px)   # the bound at the truth
+    mount = fit_mount([(obs1, meta1), (obs2, meta2)])        # one mount, two distances
 
 `obs` holds the columns of observations.vnl (row stripe edge pan_deg u_px ...):
 one row per tracked edge per capture; `(stripe, edge)` is one physical edge.
@@ -83,7 +84,8 @@ and Jacobian), normal (normal equations, arrow solvers, covariance), solvers
 observability (held globals, free psi_s, information, sensitivities), start
 (FitStart from the tracks), search (YawSearch), fit (the stages, fit_session,
 fit_observations), crossval (CrossValidation), bound (cramer_rao_bound),
-result (LineFit, reports, cameramodel).
+result (LineFit, reports, cameramodel), mount (fit_mount, cramer_rao_bound_mount,
+MountFit: the joint fit of a mount's sessions).
 
 A joint fit of several sessions of one mount (`mount`: fit_mount,
 cramer_rao_bound_mount) fits the same way: one set of shared globals (the
