@@ -14,7 +14,8 @@ the simulator's 5 mm spread, the stripes tilted), with the projection centre
 - a stated axis_offset_mm prior tighter than the data tightens c;
 - its to_dict() is the per-mount mrcal block (axis_offset_mm [x, z] with its
   sigmas, one entry per session with its difference from the mount), and it makes
-  an mrcal cameramodel;
+  an mrcal cameramodel; sessions of one camera are not flagged against their
+  mount, a session whose line is stretched by 0.1 % is (and so is its partner);
 - sessions that disagree on lens or sensor are refused with a LinecalError that
   names the session, the problem and the fix.
 """
@@ -94,7 +95,7 @@ def test_sigmas_are_the_bound(mount):
 
 
 def test_result_is_the_mount_block_and_a_cameramodel(mount):
-    _, sessions, fit, _ = mount
+    key, sessions, fit, _ = mount
     d = fit.to_dict()
     for k in ("lensmodel", "fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px"):
         assert k in d, k
@@ -105,7 +106,9 @@ def test_result_is_the_mount_block_and_a_cameramodel(mount):
     for s in d["sessions"]:
         diff = (s["fx_px"] - d["fx_px"]) / s["fx_minus_mount_px"]
         assert diff == pytest.approx(1.0)
-        assert abs(s["fx_minus_mount_sigmas"]) < 4
+        assert abs(s["fx_minus_mount_sigmas"]) < 3 and not s["flagged"]
+        # 35 mm: one distance alone cannot fix c_x, the mount does
+        assert s["held_in_session"] == (["c_x"] if key == "35mm-mount" else [])
     model = linefit.cameramodel(fit, sessions[0][1]["sensor"]["pixels"])
     assert model.intrinsics()[1][0] == pytest.approx(fit.fx_px)
 
@@ -123,6 +126,21 @@ def test_axis_offset_prior_tightens_c(workflow_config):
     for q in ("c_z", "c_x"):
         assert tight.sigmas[q] < 0.9 * plain.sigmas[q]
     assert tight.to_dict()["axis_offset_prior_mm"]["z"] == [8.0, 0.05]
+
+
+def test_sessions_that_disagree_with_their_mount_are_flagged(workflow_config):
+    """The second session's line stretched by 0.1 % about the centre (its fx 4 px, ~7 of
+    its sigmas, off the first's): both sessions are flagged against the mount (from two
+    sessions neither can be told to be the one that moved; measured -8.9 and -4.4
+    sigma), where without the stretch neither is (test above)."""
+    sessions = mount_sessions(workflow_config, "16mm-mount")
+    (obs1, meta1, _, _), (obs2, meta2, _, _) = sessions
+    u_m = (meta2["sensor"]["pixels"] - 1) / 2
+    obs2 = {**obs2, "u_px": u_m + (np.asarray(obs2["u_px"]) - u_m) * 1.001}
+    fit = linefit.fit_mount([(obs1, meta1), (obs2, meta2)], SETTINGS)
+    entries = fit.to_dict()["sessions"]
+    print("fx differences", [round(e["fx_minus_mount_sigmas"], 1) for e in entries], "sigma")
+    assert all(e["flagged"] and abs(e["fx_minus_mount_sigmas"]) > 3 for e in entries)
 
 
 @pytest.mark.parametrize(

@@ -80,6 +80,7 @@ from .settings import NEVER_HELD, FitSettings
 from .solvers import levenberg_marquardt
 
 OFFSETS = ("c_z", "c_x")
+CROSSCHECK_SIGMAS = 3.0  # a session whose fx or u0 differs from the mount's by more is flagged
 
 
 def is_shared(name: str) -> bool:
@@ -634,8 +635,9 @@ def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None)
     """One session against its mount: its own fit's fx and u0 minus the mount's, in
     sigmas of the difference sqrt(|sigma_session^2 - sigma_mount^2|) (the mount's
     estimate includes the session's data; where the session held what the mount
-    frees, e.g. c_x, this is only a guide), its fitted distance D_stated / k, and the
-    joint fit's residuals in it."""
+    frees, e.g. c_x, named in `held_in_session`, this is only a guide), flagged beyond
+    CROSSCHECK_SIGMAS, its fitted distance D_stated / k, and the joint fit's
+    residuals in it."""
     r = residuals(ms.problem, ms.layout, ms.state)[: ms.layout.active.size] * ms.state.sigma_u_px
     D = ms.problem.distance_mm
     fitted = ms.sigma_scale is not None and D is not None
@@ -657,6 +659,9 @@ def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None)
         out[f"{q}_minus_mount_px"] = diff
         out[f"{q}_minus_mount_sigmas"] = diff / s_diff if s_diff > 0 else math.nan
     out["c_z_mm"], out["c_z_held"] = fit.values["c_z"], "c_z" in fit.held
+    out["held_in_session"] = sorted(n for n in fit.held if sigmas.get(n) is not None)
+    z = [abs(out[f"{q}_minus_mount_sigmas"]) for q in ("fx", "u0")]
+    out["flagged"] = bool(any(v > CROSSCHECK_SIGMAS for v in z if math.isfinite(v)))
     return out
 
 

@@ -92,6 +92,16 @@ def fit_mount(
         fit.values["c_z"],
         fit.message,
     )
+    for entry in block["sessions"]:
+        if entry["flagged"]:
+            LOG.warning(
+                "%s differs from its mount %s: fx by %.1f sigma, u0 by %.1f sigma (moved "
+                "between sessions? another lens setting?)",
+                entry["session"],
+                mount_id,
+                entry["fx_minus_mount_sigmas"],
+                entry["u0_minus_mount_sigmas"],
+            )
     meta0 = {k: v for k, v in metas[0].items() if k != "path"}
     doc = {
         "mount": dict(meta0["mount"]),
