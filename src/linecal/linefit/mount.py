@@ -15,14 +15,17 @@ psi_s and common yaw, its bearings beta_e, its pan errors delta_k, its turntable
 terms), with the shared globals g_s = (fx, u0, distortion, c_z, c_x) one value
 for the whole mount. The cost is
 
-    chi^2 / 2 = sum_i |r_i(g_s, l_i)|^2 / 2 + sum_{c in c_x, c_z} (c - c_prior)^2 / (2 sigma_c^2)
+    chi^2 / 2 = sum_i [|r_i(g_s, l_i, k_i)|^2 + (k_i - 1)^2 / sigma_k_i^2] / 2
+              + sum_{c in c_x, c_z} (c - c_prior)^2 / (2 sigma_c^2)
 
-with r_i session i's weighted residuals (`residuals`), l_i its local unknowns, and
-the second term the hand-measured `mount.axis_offset_mm` prior where stated.
+with r_i session i's weighted residuals (`residuals`), l_i its local unknowns,
+k_i its distance scale (below), and the last term the hand-measured
+`mount.axis_offset_mm` prior where stated.
 
 Normal equations: each session's arrow (`normal`: pan errors, then bearings
 eliminated stripe by stripe) reduces to its Schur complement over a_i = [globals |
-board]; a_i splits into the shared columns and the session's own (turntable terms,
+board], mapped to the mount's unknowns by T_i (g_c = k_i c: T^T S T); a_i splits
+into the shared columns and the session's own (k_i, turntable terms,
 yaw, psi_s), which are eliminated per session: one more level of the arrow,
 S = sum_i (S_ss - S_sl S_ll^-1 S_ls) + P over the shared globals alone.
 
@@ -47,12 +50,15 @@ data fix them worse than their plausible ranges (range_offset_rel of the
 nearest distance, range_offset_x_mm). Outliers stay as each session's fit
 decided them.
 
-Distances: each session's board.distance_mm is held as stated, as the session
-fit holds it (it sets the scale of the board's geometry; the session model does
-not use the board's segment lengths, which would fix each distance). The data fix
-c / D_i, so a stated distance off by dD_i acts as an offset off by c dD_i / D_i in
-that session (0.05 mm for c = 10 mm and dD = 5 mm at 1 m), and moves fx by about
-fx c dD_i / D_i^2; the sigmas leave that out.
+Distances: the data fix c / D_i, not c. Session i keeps its board.distance_mm
+as the scale of its geometry (as the session fit does) and sees the offset
+k_i c, k_i = D_stated_i / D_i its distance scale, a local unknown with the prior
+1 +- mount_distance_sigma_mm / D_stated_i (the stated distance as a prior, not a
+constant). Held at 1, a 10 mm error at 1 m biased fx by 13 sigma at 16 mm. The
+board's known segment lengths (board.layout_mm) would fix each D_i; the session
+model does not use them yet, so the mount's fx sigma carries the distance
+prior's share (16 mm, 1 + 2 m: 0.14 / 0.17 / 0.18 px at 0.015 / 0.03 / 0.06 px
+of edge noise).
 """
 
 from __future__ import annotations
