@@ -81,7 +81,7 @@ from .normal import NormalEquations, inv_spd, normal_equations
 from .observability import observable_psi
 from .problem import FitState, Problem, intrinsics
 from .residuals import residuals
-from .result import LineFit
+from .result import LineFit, intrinsics_block
 from .settings import NEVER_HELD, FitSettings
 from .solvers import levenberg_marquardt
 
@@ -416,16 +416,8 @@ class MountFit:
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
         v, s = self.values, self.sigmas
-        ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in v]
         out = {
-            "lensmodel": self.lensmodel,
-            "intrinsics": self.intrinsics,
-            "fx_px": v["fx"],
-            "u0_px": v["u0"],
-            **{k: v[k] for k in ks},
-            "fx_sigma_px": s["fx"],
-            "u0_sigma_px": s["u0"],
-            **{f"{k}_sigma": s[k] for k in ks},
+            **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
             "axis_offset_mm": [v["c_x"], v["c_z"]],
             "axis_offset_sigma_mm": [s["c_x"], s["c_z"]],
             "axis_offset_prior_mm": {k[-1]: list(t) for k, t in self.prior.items()} or None,

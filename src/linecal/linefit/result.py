@@ -9,6 +9,7 @@ The reports read the final (problem, layout, state) of `fit_session`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import mrcal
@@ -19,6 +20,22 @@ from linecal import fileio
 from .layout import Layout
 from .problem import FitState, Problem, intrinsics, turntable_name
 from .settings import LENSMODELS
+
+
+def intrinsics_block(lensmodel: str, intrinsics, values: Mapping, sigmas: Mapping) -> dict:
+    """The head of an `mrcal` block: lensmodel, intrinsics, fx_px, u0_px, the distortion
+    coefficients present (k1, k2, ...) and their 1-sigma (fx_sigma_px, ..., k1_sigma)."""
+    ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in values]
+    return {
+        "lensmodel": lensmodel,
+        "intrinsics": intrinsics,
+        "fx_px": values["fx"],
+        "u0_px": values["u0"],
+        **{k: values[k] for k in ks},
+        "fx_sigma_px": sigmas["fx"],
+        "u0_sigma_px": sigmas["u0"],
+        **{f"{k}_sigma": sigmas[k] for k in ks},
+    }
 
 
 @dataclass
@@ -78,16 +95,8 @@ class LineFit:
 
     def to_dict(self) -> dict:
         v, s = self.values, self.sigmas
-        ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in v]
         out = {
-            "lensmodel": self.lensmodel,
-            "intrinsics": self.intrinsics,
-            "fx_px": v["fx"],
-            "u0_px": v["u0"],
-            **{k: v[k] for k in ks},
-            "fx_sigma_px": s["fx"],
-            "u0_sigma_px": s["u0"],
-            **{f"{k}_sigma": s[k] for k in ks},
+            **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
             "rms_px": self.rms_px,
             "noise_px": self.noise_px,
             "n_observations": self.n_observations,
