@@ -32,18 +32,32 @@ mrcal_fit:
 # default: `paper_solver` in the schema.
 paper_solver: {}
 
-# Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 25 min on 2 cores
-# with these settings) and `benchmark_speed`; results in results/benchmarks/.
+# Benchmarks: `snakemake --cores 2 benchmark_accuracy` (many hours on 2 cores with
+# these settings: README, "Benchmarks") and `benchmark_speed`; results in
+# results/benchmarks/.
 benchmarks:
   accuracy:
     design: star          # one factor at a time around the baseline; full: every combination
     seeds: 20
-    rendered_seeds: 4     # baseline sessions also rendered and run through the edge stage
+    rendered_seeds: 3     # per lens x stride (baseline noise, offset), through the edge stage
     lenses: [06mm, 08mm, 16mm, 25mm, 35mm]
     noise_px: {low: 0.01, paper: 0.03, high: 0.1}
     offsets_mm: [0.0, 5.0, 10.0]
-    strides: [1, 4, 16]
+    strides: [1, 4, 8, 16]
     baseline: {noise: paper, offset_mm: 0.0, stride: 4}
+    # the camera's fixed pattern (PRNU), one for all its sessions; rendered with
+    # flat/dark captures, every session's edges extracted raw and flat-field corrected
+    fixed_pattern:
+      lenses: [08mm, 16mm]
+      prnu_pct: [0.5, 2.0]
+      seeds: 8
+    # mounts: one session per board distance, fitted one by one and jointly
+    mount:
+      lenses: [16mm, 25mm, 35mm]
+      offsets_mm: [0.0, 5.0, 10.0]
+      distances_mm: [[1000, 1000], [1000, 2000]]   # one distance (twice) vs two
+      seeds: 20
+      rendered_seeds: 2
 
 simulation:
   seed: 20170913

@@ -1,7 +1,8 @@
 # The accuracy benchmark (not part of the default run):
 #   snakemake --cores 2 benchmark_accuracy
-# One job per scenario (lens x edge noise x offset x stride, config
-# benchmarks.accuracy), then the summary table, the targets and the figure.
+# One job per scenario (config benchmarks.accuracy: sessions, lens x edge noise x
+# offset x stride; fixed pattern, lens x PRNU; mounts, lens x offset x board
+# distances), then the summary tables, the targets and the figure.
 
 
 rule bench_accuracy_scenario:
@@ -15,7 +16,7 @@ rule bench_accuracy_scenario:
         ENV
     resources:
         mem_mb=3000,
-        runtime=60,
+        runtime=240,
     script:
         "../scripts/bench_accuracy_scenario.py"
 
@@ -35,6 +36,27 @@ rule bench_accuracy_summary:
             labels={"benchmark": "accuracy", "file": "summary"},
         ),
         summary_md=f"{BENCH_DIR}/accuracy/summary.md",
+        sessions=report(
+            f"{BENCH_DIR}/accuracy/sessions.md",
+            caption="../report/bench_accuracy_sessions.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "sessions"},
+        ),
+        fixed_pattern=report(
+            f"{BENCH_DIR}/accuracy/fixed_pattern.md",
+            caption="../report/bench_accuracy_fixed_pattern.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "fixed pattern"},
+        ),
+        mount=report(
+            f"{BENCH_DIR}/accuracy/mount.md",
+            caption="../report/bench_accuracy_mount.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "mount"},
+        ),
         targets=report(
             f"{BENCH_DIR}/accuracy/targets.md",
             caption="../report/bench_accuracy_targets.rst",

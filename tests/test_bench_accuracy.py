@@ -1,5 +1,6 @@
-"""The accuracy benchmark's parts (linecal.studies.obsim, linefit.cramer_rao_bound,
-linecal.studies.accuracy and its rules), on small, fast scenarios.
+"""The accuracy benchmark's parts (linecal.studies.{design, sessions, obsim, methods, mount,
+summary, targets, accuracy}, linefit.cramer_rao_bound and the rules), on small, fast
+scenarios.
 
 What the tests prove:
 - the observation-level model is the simulator's geometry: noise-free, the
@@ -10,15 +11,23 @@ What the tests prove:
 - the Cramer-Rao bound is the spread of an efficient estimator: over 16 noisy
   repeats the fit's fx and u0 spread lies within the 95 % interval of the
   bound, and the fit's own sigma at the solution equals the bound within 15 %;
-- with the centre held on the axis the bound is tighter (it knows more);
-- a benchmark scenario runs all three methods on the same data, and the
-  summary, the targets and the figure come out with finite, sane figures (the
-  paper as published is worse than on sub-pixel edges; sub-pixel edges with
-  no noise recover fx within 0.05 px);
-- the design has 7 scenarios per lens (star) or 27 (full), names unique;
-- a fit that earlier stopped on "the observations do not determine the
-  intrinsics" (35 mm, every 4 steps: u0, c_x and k2 share the weak direction)
-  now holds c_x and fits.
+  with the centre held on the axis the bound is tighter (it knows more);
+- the paper block (least squares) on noise-free sub-pixel edges recovers fx
+  and u0, and its bound and common-offset sensitivity are finite;
+- the design: 8 session scenarios per lens (star) or 36 (full) with the
+  default levels, every lens x stride rendered at the baseline noise and
+  offset, fixed-pattern and mount scenarios named by their factor;
+- mount sessions are one mount (one id, the true offset, one session per
+  distance, the same intrinsics), and the joint method is skipped with its
+  reason until linefit has a joint fit, and reports against the truth once it
+  has one;
+- a fixed-pattern session is extracted raw and flat-field corrected; with a 2 %
+  PRNU the corrected edges are closer to the true positions;
+- the summary counts wrong minima (> 5 stated sigmas) and the flagged ones,
+  and the fixed-pattern table finds a bias beyond the noise where there is one;
+- a scenario runs every method on the same data; the summary, the tables, the
+  targets and the figure come out; `snakemake benchmark_accuracy` and its
+  report run on a tiny design.
 """
 
 from __future__ import annotations
@@ -32,8 +41,10 @@ from scipy.stats import chi2
 
 from linecal import linefit, simulate, tables
 from linecal.studies import accuracy as ba
-from linecal.studies import obsim
-from linecal.studies.design import Scenario, scenarios
+from linecal.studies import mount, obsim, sessions
+from linecal.studies import summary as summ
+from linecal.studies.design import Scenario, scenarios, seed_plan, session_scenarios
+from linecal.studies.methods import BenchSettings, run_least_squares
 
 
 @pytest.fixture(scope="module")
@@ -41,15 +52,18 @@ def cfg(workflow_config):
     return workflow_config
 
 
-def small_session(cfg, lens="16mm", stride=16, offset_mm=0.0, stripes=4, seed=1):
+def small_simulation(cfg, stripes: int) -> dict:
     simulation = copy.deepcopy(cfg["simulation"])
     simulation["board"]["stripes"] = stripes
+    return simulation
+
+
+def small_session(cfg, lens="16mm", stride=16, offset_mm=0.0, stripes=4, seed=1):
     bench = cfg["benchmarks"]["accuracy"]
-    spec, seeds = ba.session_for(
-        simulation, bench, Scenario(lens, "paper", offset_mm, stride), seed
-    )
+    sc = Scenario(lens, "paper", offset_mm, stride)
+    spec, seeds = sessions.session_spec(small_simulation(cfg, stripes), bench, sc, seed)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
-    return sim, ba._meta(sim)
+    return sim, sessions.session_meta(sim)
 
 
 @pytest.mark.parametrize(("offset_mm", "tol_px"), [(0.0, 1e-9), (10.0, 1e-2)])
@@ -62,14 +76,18 @@ def test_truth_mapping_reproduces_noise_free_observations(cfg, offset_mm, tol_px
     assert set(np.unique(edges["in_reference"])) <= {0, 1}
 
 
-def test_noise_free_subpixel_paper_is_nearly_exact(cfg):
+def test_noise_free_paper_block_is_nearly_exact(cfg):
     sim, _ = small_session(cfg, lens="06mm", stride=4, stripes=10)
-    edges, _ = obsim.observe(sim, 0.0, np.random.default_rng(0))
-    truth = obsim.truth_geometry(sim)
-    row = ba.run_paper(edges, "paper_subpixel", 717.5, truth, 1436, ba.paper.PaperSettings())
-    assert row["converged"]
-    assert abs(row["fx_err_px"]) < 0.05
-    assert abs(row["u0_err_px"]) < 0.1
+    data = sessions.observed(sim, 0.0, np.random.default_rng(0), None)
+    row = run_least_squares(data, BenchSettings())
+    assert row["converged"], row["failure"]
+    assert abs(row["fx_err_px"]) < 0.05 and abs(row["u0_err_px"]) < 0.1
+    # noisy: the bound of the paper's model covers the error; u0's response to a
+    # common crossing offset is that of least squares at 6 mm (measured -11 px/px)
+    noisy = sessions.observed(sim, 0.03, np.random.default_rng(1), None)
+    row = run_least_squares(noisy, BenchSettings())
+    assert abs(row["u0_err_px"]) < 5 * row["crb_ls_u0_px"] < 5
+    assert 5 < abs(row["u0_per_px"]) < 20
 
 
 def test_bound_matches_the_fit_spread_and_sigma(cfg):
@@ -102,65 +120,178 @@ def test_bound_matches_the_fit_spread_and_sigma(cfg):
     assert axis["fx"] < bound["fx"]
 
 
-def test_design_star_and_full(cfg):
-    bench = cfg["benchmarks"]["accuracy"]
-    star = scenarios(bench)
-    assert len(star) == 7 * len(bench["lenses"])
-    assert len({sc.name for sc in star}) == len(star)
-    assert ba.is_baseline(star[0], bench)
-    full = scenarios({**bench, "design": "full"})
-    assert len(full) == 27 * len(bench["lenses"])
-    assert {sc.name for sc in star} <= {sc.name for sc in full}
-
-
-def test_scenario_summary_targets_and_figure(cfg, tmp_path):
-    simulation = copy.deepcopy(cfg["simulation"])
-    simulation["board"]["stripes"] = 4
-    bench = {**cfg["benchmarks"]["accuracy"], "seeds": 3, "rendered_seeds": 0}
-    rows = []
-    for sc in (Scenario("16mm", "paper", 0.0, 1), Scenario("16mm", "paper", 0.0, 16)):
-        rows += ba.run_scenario(simulation, bench, sc)
-    assert len(rows) == 2 * 3 * len(ba.METHODS)
-    assert {r["method"] for r in rows} == set(ba.METHODS)
-    # the same data for every method of a seed
-    by_seed = {}
-    for r in rows:
-        by_seed.setdefault((r["scenario"], r["seed"]), set()).add((r["n_obs"], r["crb_fx_px"]))
-    assert all(len(v) == 1 for v in by_seed.values())
-
-    path = tmp_path / "rows.csv"
-    tables.write_csv(path, ba.ROW_COLUMNS, rows)
-    back = ba.read_rows(path)
-    assert [r["method"] for r in back] == [r["method"] for r in rows]
-    assert [r["converged"] for r in back] == [r["converged"] for r in rows]
-
-    summary = ba.summarise(back, 3.2)
-    assert len(summary) == 2 * len(ba.METHODS)
-    every_step = {r["method"]: r for r in summary if r["stride"] == 1}
-    fit, sub, pub = every_step["mrcal"], every_step["paper_subpixel"], every_step["paper_published"]
-    assert fit["converged"] == 3 and sub["converged"] == 3
-    for key in ("fx_err_sd_px", "crb_fx_px", "crb_axis_fx_px", "fx_sd_over_crb"):
-        assert math.isfinite(fit[key]) and fit[key] > 0
-    assert fit["crb_axis_fx_px"] < fit["crb_fx_px"]
-    assert fit["fx_sd_over_crb_lo95"] < fit["fx_sd_over_crb"] < fit["fx_sd_over_crb_hi95"]
-    assert fit["distortion_err_max_px"] < 0.1
-    if pub["converged"]:
-        assert pub["fx_err_rms_px"] > sub["fx_err_rms_px"]
-
-    t = ba.targets(summary, bench)
-    assert [x["met"] in (True, False) for x in t] == [True] * 3
-    assert "16mm" not in t[2]["measured"] and "not run" in t[2]["measured"]
-    png = tmp_path / "accuracy.png"
-    ba.accuracy_figure(png, summary, {**bench, "baseline": {**bench["baseline"], "stride": 1}})
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
-
-
 def test_narrow_field_fit_holds_c_x_instead_of_failing(cfg):
+    """35 mm, every 4 steps: u0, c_x and k2 share the weak direction; the fit holds c_x."""
     sim, meta = small_session(cfg, lens="35mm", stride=4, stripes=10)
     _, obs = obsim.observe(sim, 0.03, np.random.default_rng(5))
     fit = linefit.fit_session(obs, meta)
     assert "c_x" in fit.held
     assert abs(fit.fx_px - sim.truth["intrinsics"]["fx_px"]) < 5 * fit.sigmas["fx"]
+
+
+def test_design(cfg):
+    bench = cfg["benchmarks"]["accuracy"]
+    star = session_scenarios(bench)
+    assert len(star) == 8 * len(bench["lenses"])
+    full = session_scenarios({**bench, "design": "full"})
+    assert len(full) == 36 * len(bench["lenses"])
+    assert {sc.name for sc in star} <= {sc.name for sc in full}
+    every = scenarios(bench)
+    assert len({sc.name for sc in every}) == len(every)
+    # rendered seeds for every lens x stride at the baseline noise and offset, no others
+    rendered = {(sc.lens, sc.stride) for sc in star if any(r for _, r in seed_plan(sc, bench))}
+    assert rendered == {(lens, s) for lens in bench["lenses"] for s in bench["strides"]}
+    fp = [sc for sc in every if sc.kind == "fixed_pattern"]
+    assert [sc.name for sc in fp][-1] == "16mm-paper-z0mm-x4-prnu2pct"
+    assert all(r for sc in fp for _, r in seed_plan(sc, bench))  # rendered only
+    mounts = [sc for sc in every if sc.kind == "mount"]
+    assert "35mm-paper-z10mm-x4-mount1000+2000" in {sc.name for sc in mounts}
+    assert len(mounts) == 3 * 3 * 2
+
+
+def mount_scenario(lens="16mm", offset_mm=10.0, distances=(1000.0, 2000.0)):
+    return Scenario(lens, "paper", offset_mm, 16, "mount", None, distances)
+
+
+def test_mount_sessions_and_the_joint_hook(cfg, monkeypatch):
+    bench = cfg["benchmarks"]["accuracy"]
+    sc = mount_scenario()
+    data = sessions.seed_sessions(small_simulation(cfg, 3), bench, sc, 2, False)
+    assert [d.board_distance_mm for d in data] == [1000.0, 2000.0]
+    assert len({d.meta["mount"]["id"] for d in data}) == 1
+    assert all(d.truth["c_z"] == 10.0 and d.truth["fx"] == data[0].truth["fx"] for d in data)
+    st = BenchSettings()
+    row = mount.joint_row(data, st)
+    assert row["converged"] is False and "fit_mount" in row["failure"]
+    assert row["board_mm"] == "1000+2000"
+
+    # once linefit has a joint fit (here: the first session's own fit and bound,
+    # a real estimate), the row reports it against the mount's truth
+    def fit_mount(items, settings):
+        return linefit.fit_session(*items[0], settings)
+
+    def bound_mount(items, noise, free_names, settings):
+        return linefit.cramer_rao_bound(*items[0], noise, free_names, settings)
+
+    monkeypatch.setattr(linefit, "fit_mount", fit_mount, raising=False)
+    monkeypatch.setattr(linefit, "cramer_rao_bound_mount", bound_mount, raising=False)
+    row = mount.joint_row(data, st)
+    own = linefit.fit_session(data[0].obs, data[0].meta, st.fit)
+    assert row["fx_err_px"] == pytest.approx(own.fx_px - data[0].truth["fx"])
+    assert 0 < row["crb_fx_px"] < 10 * own.sigmas["fx"]
+
+
+def _matched_errors(sim, data) -> np.ndarray:
+    """Every observation's position minus the nearest true edge of its capture (< 1 px)."""
+    out, first_row = [], 0
+    for stripe, sw in enumerate(sim.sweeps, start=1):
+        mine = data.obs["stripe"] == stripe
+        u_true = sw["u_true_px"][data.obs["row"][mine] - first_row]
+        d = data.obs["u_px"][mine][:, None] - u_true
+        d = np.where(np.isfinite(d), d, np.inf)
+        best = d[np.arange(d.shape[0]), np.argmin(np.abs(d), axis=1)]
+        out.append(best[np.abs(best) < 1])
+        first_row += sw["u_true_px"].shape[0]
+    return np.concatenate(out)
+
+
+def test_fixed_pattern_raw_and_corrected(cfg):
+    """2 % PRNU: the flat-field corrected edges are closer to the truth (measured RMS
+    0.06 px raw, 0.03 px corrected on this session)."""
+    bench = cfg["benchmarks"]["accuracy"]
+    sc = Scenario("08mm", "paper", 0.0, 16, "fixed_pattern", 2.0)
+    spec, seeds = sessions.session_spec(small_simulation(cfg, 2), bench, sc, 1)
+    sim = simulate.simulate_session(spec, seeds, make_image=True)
+    raw, corrected = sessions.rendered(sim, None)
+    assert (raw.flat_field, corrected.flat_field) == ("raw", "corrected")
+    rms = [float(np.sqrt(np.mean(_matched_errors(sim, d) ** 2))) for d in (raw, corrected)]
+    assert rms[1] < 0.75 * rms[0], rms
+
+
+def fake_rows(values, **kw):
+    base = {
+        "scenario": "s", "kind": "session", "data": "observations", "flat_field": "",
+        "lens": "16mm", "focal_mm": 16.0, "noise": "paper", "offset_mm": 0.0, "stride": 4,
+        "prnu_pct": math.nan, "board_mm": "1000", "method": "mrcal", "converged": True,
+    }  # fmt: skip
+    return [summ.output_row({**base, **kw, **v, "seed": i + 1}) for i, v in enumerate(values)]
+
+
+def test_wrong_minima_and_bias_statistics():
+    rng = np.random.default_rng(3)
+    good = [{"fx_err_px": e, "u0_err_px": e, "fx_sigma_px": 1.0, "u0_sigma_px": 1.0,
+             "err_over_sigma": abs(e), "cv_ok": "yes"} for e in rng.normal(0, 1, 18)]  # fmt: skip
+    wrong = [
+        {"fx_err_px": 9.0, "u0_err_px": 0.0, "fx_sigma_px": 1.0, "u0_sigma_px": 1.0,
+         "err_over_sigma": 9.0, "cv_ok": ok} for ok in ("no", "yes")
+    ]  # fmt: skip
+    (s,) = summ.summarise(fake_rows(good + wrong), 3.2)
+    assert (s["used"], s["wrong"], s["wrong_flagged"], s["cv_flagged"]) == (20, 2, 1, 1)
+
+    # u0 biased by +1 px raw, unbiased corrected (sd 0.5 px, 12 seeds)
+    noise = rng.normal(0, 0.5, 12)
+    rows = []
+    for view, bias in (("raw", 1.0), ("corrected", 0.0)):
+        rows += fake_rows(
+            [{"u0_err_px": bias + e, "fx_err_px": 0.0} for e in noise],
+            kind="fixed_pattern", method="paper_subpixel", flat_field=view, prnu_pct=2.0,
+        )  # fmt: skip
+    (t,) = summ.fixed_pattern_table(rows)
+    assert (t["raw_biased"], t["corrected_biased"]) == ("yes", "no")
+    assert t["raw_minus_corrected_u0_mean_px"] == pytest.approx(1.0)
+    assert t["raw_minus_corrected_u0_se_px"] < 1e-12  # the same noise: paired
+
+
+def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
+    simulation = small_simulation(cfg, 4)
+    bench = copy.deepcopy(cfg["benchmarks"]["accuracy"])
+    bench.update(seeds=3, rendered_seeds=0)
+    bench["mount"].update(seeds=2, rendered_seeds=0)
+    rows = []
+    for sc in (
+        Scenario("16mm", "paper", 0.0, 4),
+        Scenario("16mm", "paper", 0.0, 16),
+        mount_scenario(distances=(1000.0, 1000.0)),
+    ):
+        rows += ba.run_scenario(simulation, bench, sc)
+    assert len(rows) == 2 * 3 * 3 + 2 * (2 * 3 + 1)
+    assert {r["method"] for r in rows} == set(ba.METHODS)
+    # the same data for every method of a session
+    by_session = {}
+    for r in rows:
+        if r["method"] != "mrcal_mount":
+            key = (r["scenario"], r["seed"], r["session"])
+            by_session.setdefault(key, set()).add((r["n_obs"], r["crb_fx_px"]))
+    assert all(len(v) == 1 for v in by_session.values())
+
+    path = tmp_path / "rows.csv"
+    tables.write_csv(path, summ.ROW_COLUMNS, rows)
+    back = summ.read_rows(path)
+    assert [(r["method"], r["converged"]) for r in back] == [
+        (r["method"], r["converged"]) for r in rows
+    ]
+    summary = summ.summarise(back, 3.2)
+    baseline = {r["method"]: r for r in summary if r["stride"] == 4 and r["kind"] == "session"}
+    fit, ls = baseline["mrcal"], baseline["paper_subpixel"]
+    assert fit["converged"] == 3 and ls["converged"] == 3
+    for key in ("fx_err_sd_px", "crb_fx_px", "crb_axis_fx_px", "fx_sd_over_crb"):
+        assert math.isfinite(fit[key]) and fit[key] > 0
+    assert fit["crb_axis_fx_px"] < fit["crb_fx_px"]
+    assert fit["fx_sd_over_crb_lo95"] < fit["fx_sd_over_crb"] < fit["fx_sd_over_crb_hi95"]
+    assert math.isfinite(ls["u0_sd_over_crb_ls"]) and math.isfinite(ls["u0_per_px"])
+    # a one-distance mount: both sessions at 1 m in one single-distance group
+    single = [r for r in summary if r["kind"] == "mount" and r["method"] == "mrcal"]
+    assert [(r["board_mm"], r["runs"]) for r in single] == [("1000", 4)]
+
+    texts, made = ba.summary_texts({**cfg, "benchmarks": {"accuracy": bench}}, back)
+    assert "| observations | 16mm | 16 | 3 | 3 |" in texts["sessions.md"]
+    met = {t["target"]: t["met"] for t in made["targets"]}
+    assert all(v in ("yes", "no", "not measured") for v in met.values())
+    joint = [t for t in made["targets"] if "joint fit" in t["target"]]
+    assert joint[0]["met"] == "not measured" and "fit_mount" in joint[0]["measured"]
+    png = tmp_path / "accuracy.png"
+    ba.accuracy_figure(png, made["summary"], made["fixed_pattern"], bench)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
 
 
 def test_snakemake_target_and_report(tmp_path):
@@ -182,6 +313,8 @@ def test_snakemake_target_and_report(tmp_path):
                 "offsets_mm": [0.0],
                 "strides": [16],
                 "baseline": {"noise": "paper", "offset_mm": 0.0, "stride": 16},
+                "fixed_pattern": {"lenses": []},
+                "mount": {"lenses": []},
             }
         },
     }
@@ -203,8 +336,9 @@ def test_snakemake_target_and_report(tmp_path):
         "16mm-low-z0mm-x16.csv",
         "16mm-paper-z0mm-x16.csv",
     ]
-    assert len(ba.read_rows(out / "scenarios" / "16mm-paper-z0mm-x16.csv")) == 2 * len(ba.METHODS)
-    for name in ("summary.csv", "summary.md", "targets.md", "accuracy.png"):
+    assert len(summ.read_rows(out / "scenarios" / "16mm-paper-z0mm-x16.csv")) == 2 * 3
+    names = ("summary.csv", "summary.md", "sessions.md", "fixed_pattern.md", "mount.md")
+    for name in (*names, "targets.md", "accuracy.png"):
         assert (out / name).is_file() and (out / f"{name}.provenance.yaml").is_file()
     assert not (tmp_path / "results" / "tables").exists()  # the default target was not run
     html = (tmp_path / "report.html").read_text()

@@ -198,15 +198,17 @@ properties:
             type: string
             enum: [star, full]
             description: >
-              star - vary one factor at a time around the baseline (7 scenarios per lens);
-              full - every combination (27 per lens; hours on 2 cores).
+              star - vary one factor at a time around the baseline (8 session scenarios per
+              lens with the default levels); full - every combination (hours on 2 cores).
             default: star
-          seeds: {type: integer, minimum: 2, default: 20, description: Sessions per scenario.}
+          seeds: {type: integer, minimum: 2, default: 20, description: Observation-level sessions per session scenario.}
           rendered_seeds:
             type: integer
             minimum: 0
-            default: 4
-            description: Baseline sessions also rendered and run through the edge stage (validation).
+            default: 3
+            description: >
+              Sessions also rendered and run through the edge stage, per session scenario at
+              the baseline noise and offset (every lens x stride).
           seed: {type: integer, default: 2017090622, description: Base seed of the benchmark sessions.}
           lenses:
             type: array
@@ -228,7 +230,7 @@ properties:
           strides:
             type: array
             items: {type: integer, minimum: 1}
-            default: [1, 4, 16]
+            default: [1, 4, 8, 16]
             description: Sweep every n turntable steps.
           baseline:
             type: object
@@ -238,6 +240,66 @@ properties:
               noise: {type: string}
               offset_mm: {type: number}
               stride: {type: integer, minimum: 1}
+          fixed_pattern:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: >
+              The camera's fixed pattern: rendered sessions of the default camera with a PRNU
+              shared by all of them and flat/dark captures, each session's edges extracted raw
+              and flat-field corrected (linecal.flatfield); the baseline noise, offset and
+              stride.
+            properties:
+              lenses:
+                type: array
+                items: {type: string}
+                default: [08mm, 16mm]
+                description: Keys of simulation.catalog ([] - no fixed-pattern scenarios).
+              prnu_pct:
+                type: array
+                items: {type: number, exclusiveMinimum: 0}
+                default: [0.5, 2.0]
+                description: The camera's PRNU levels, 1-sigma percent.
+              seeds: {type: integer, minimum: 2, default: 8, description: Rendered sessions per scenario.}
+              stride: {type: integer, minimum: 1, description: Sweep stride (default the baseline's).}
+              flat_field:
+                type: object
+                default: {flat_rows: 64, dark_rows: 64}
+                description: The simulator's flat_field block of these sessions.
+              dark_offset_e:
+                type: number
+                minimum: 0
+                default: 100.0
+                description: The camera's dark offset (simulation imaging.dark_offset_e).
+          mount:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: >
+              Mounts: the sessions of one mount (one camera, lens and offset), one per board
+              distance, each fitted on its own and all jointly (linefit.fit_mount, once it
+              exists); the baseline noise and stride.
+            properties:
+              lenses:
+                type: array
+                items: {type: string}
+                default: [16mm, 25mm, 35mm]
+                description: Keys of simulation.catalog ([] - no mount scenarios).
+              offsets_mm:
+                type: array
+                items: {type: number}
+                default: [0.0, 5.0, 10.0]
+                description: Projection centre in front of the pan axis (c_z), mm, unknown to the fits.
+              distances_mm:
+                type: array
+                items: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1}
+                default: [[1000, 1000], [1000, 2000]]
+                description: >
+                  Per distance set, the board distance of each session of a mount, mm: one
+                  distance repeated (the same data without a second distance) or two.
+              seeds: {type: integer, minimum: 2, default: 20, description: Observation-level mounts per scenario.}
+              rendered_seeds: {type: integer, minimum: 0, default: 2, description: Rendered mounts per scenario.}
+              stride: {type: integer, minimum: 1, description: Sweep stride (default the baseline's).}
   simulation:
     type: object
     default: {}

@@ -19,14 +19,28 @@ measured behaviour on rendered sessions (README, "Edges"):
 What it leaves out, and the rendered validation in the benchmark measures: the
 extractor's position-dependent errors (PRNU, vignetting, the neighbour margin),
 which are common to every edge crossing the same pixels, and tracking failures.
-The crossings come from `linecal.edges.crossings`, the stage's own function.
+The crossings come from the edge stage's own function (`edges.locate_crossings`,
+with theta_sigma_deg; `edges.crossings` and NaN sigmas with edges that predate it).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from linecal.edges import EdgeSettings, crossings
+from linecal import edges as edges_mod
+from linecal.edges import EdgeSettings
+
+
+def _crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges: int, u_m_px: float, st):
+    """(theta_deg, theta_sigma_deg, theta_nearest_deg, reason) by the edge stage's function."""
+    locate = getattr(edges_mod, "locate_crossings", None)
+    if locate is None:  # edges without theta_sigma_deg (drop once the new edges are merged)
+        theta, nearest, reason = edges_mod.crossings(
+            edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, st
+        )
+        return theta, np.full(n_edges, np.nan), nearest, reason
+    c = locate(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, st)
+    return c.theta_deg, c.theta_sigma_deg, c.theta_nearest_deg, c.reason
 
 
 def _observable(u_true, pixels: int, settings: EdgeSettings) -> np.ndarray:
@@ -59,7 +73,7 @@ def observe(
         edge = new_id[col]
         reading = sw["reading_deg"]
         pan_rel = reading - reading[0]
-        theta, theta_nearest, reason = crossings(
+        theta, theta_sigma, theta_nearest, reason = _crossings(
             edge, pan_rel[cap], u[cap, col], u_pixel[cap, col], n_edges, u_m, st
         )
         ref_valid = valid[0, seen]
@@ -81,6 +95,7 @@ def observe(
                 "u_ref_px": np.where(ref_valid, u[0, seen], np.nan),
                 "u_ref_pixel_px": np.where(ref_valid, u_pixel[0, seen], np.nan),
                 "theta_deg": theta,
+                "theta_sigma_deg": theta_sigma,
                 "theta_nearest_deg": theta_nearest,
                 "n_obs": np.bincount(edge, minlength=n_edges),
                 "reason": reason,

@@ -1,0 +1,197 @@
+"""The sessions of an accuracy-benchmark scenario, as the methods see them.
+
+    for data in seed_sessions(simulation, bench, sc, seed, rendered, edge_settings):
+        data.edges, data.obs, data.truth, data.meta     # one SessionData per estimate
+
+A seed of a `session` scenario is one simulator session; of a `fixed_pattern`
+scenario one rendered session with flat/dark captures, seen twice (edges
+extracted raw and flat-field corrected); of a `mount` scenario one mount, a
+session per board distance. Observation-level sessions come from
+`linecal.studies.obsim`; rendered ones from `linecal.simulate` images through
+the edge stage's own function (`edges.extract_session`), flat-field corrected
+by `linecal.flatfield.FlatField` as the workflow's edge stage does.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from linecal import edges as edges_mod
+from linecal import render, simulate
+from linecal.errors import LinecalError
+from linecal.flatfield import FlatField
+from linecal.studies import obsim
+from linecal.studies.design import Scenario
+
+
+@dataclass(frozen=True)
+class SessionData:
+    """One session's edges and observations, with what the benchmark knows about it."""
+
+    sim: simulate.SimulatedSession
+    meta: dict  # session.yaml, with sensor.image_center_px
+    truth: dict  # obsim.truth_geometry
+    data: str  # "observations" or "rendered"
+    flat_field: str  # "" (no flat captured), "raw" (not applied) or "corrected"
+    noise_px: float | None  # the edge noise the observations were made with (None: rendered)
+    edges: dict | None = None  # None where the edge stage refused the session
+    obs: dict | None = None
+    failure: str = ""  # the edge stage's refusal
+
+    @property
+    def u_m_px(self) -> float:
+        return float(self.meta["sensor"]["image_center_px"])
+
+    @property
+    def pixels(self) -> int:
+        return int(self.meta["sensor"]["pixels"])
+
+    @property
+    def board_distance_mm(self) -> float:
+        return float(self.meta["board"]["distance_mm"])
+
+    def ideal_observations(self, settings: edges_mod.EdgeSettings | None) -> dict:
+        """Noise-free observations of the true geometry (for the bounds: a rendered session's
+        edge ids are the tracker's, not the truth's)."""
+        if self.data == "observations":
+            return self.obs
+        return obsim.observe(self.sim, 0.0, np.random.default_rng(0), settings)[1]
+
+
+def session_meta(sim) -> dict:
+    """session.yaml of `sim` with the sensor's centre `image_center_px` (u_m)."""
+    meta = {**sim.meta, "sensor": dict(sim.meta["sensor"])}
+    meta["sensor"]["image_center_px"] = (int(meta["sensor"]["pixels"]) - 1) / 2
+    return meta
+
+
+def _mount_simulation(simulation: Mapping, sc: Scenario) -> dict:
+    """The simulation block whose catalog lens `sc.lens` is a mount of `sc`'s distances
+    (one session each) and offset, on one board printed for all of them."""
+    sim_cfg = copy.deepcopy(dict(simulation))
+    entry = sim_cfg["catalog"][sc.lens]
+    entry["mount"] = {
+        "distances_mm": list(sc.distances_mm),
+        "sessions_per_mount": len(sc.distances_mm),
+        "axis_offset_mm": [0.0, sc.offset_mm],
+    }
+    entry["board"] = {**entry.get("board", {}), "same_layout": True}
+    return sim_cfg
+
+
+def session_spec(simulation: Mapping, bench: Mapping, sc: Scenario, seed: int, session: int = 1):
+    """(spec, seed sequence) of session `session` (1-based, mounts only) of seed `seed`:
+    the catalog lens with the scenario's stride and offset (and PRNU, flat/dark
+    captures, mount). Seeds are shared by scenarios of the same lens and kind
+    (common random numbers: factor effects are not masked by seed-to-seed spread)."""
+    sim_cfg = {**simulation, "seed": int(bench["seed"])}
+    if sc.kind == "mount":
+        n = len(sc.distances_mm)
+        spec, seeds = simulate.session_spec(
+            _mount_simulation(sim_cfg, sc), sc.lens, (seed - 1) * n + session
+        )
+    else:
+        spec, seeds = simulate.session_spec(sim_cfg, sc.lens, seed)
+        spec["geometry"] = {**spec["geometry"], "axis_offset_mm": [0.0, sc.offset_mm]}
+    spec["turntable"] = {**spec["turntable"], "sweep_stride_steps": sc.stride}
+    if sc.kind == "fixed_pattern":
+        fp = bench["fixed_pattern"]
+        spec["imaging"] = {
+            **spec["imaging"],
+            "prnu_pct": float(sc.prnu_pct),
+            "dark_offset_e": float(fp["dark_offset_e"]),
+        }
+        spec["flat_field"] = dict(fp["flat_field"])
+    return spec, seeds
+
+
+def observed(sim, noise_px: float, rng, settings: edges_mod.EdgeSettings | None) -> SessionData:
+    """An observation-level session (`obsim.observe`) of edge noise `noise_px`."""
+    edges, obs = obsim.observe(sim, noise_px, rng, settings)
+    return SessionData(
+        sim,
+        session_meta(sim),
+        obsim.truth_geometry(sim, settings),
+        "observations",
+        "",
+        float(noise_px),
+        edges,
+        obs,
+    )
+
+
+def extract(sim, image, settings: edges_mod.EdgeSettings | None):
+    """(edges, observations) of `image` (captures of `sim`) by the edge stage's function."""
+    t = sim.turntable
+    ref = {
+        int(s): int(np.flatnonzero((t["stripe"] == s) & (t["reference"] == 1))[0])
+        for s in np.unique(t["stripe"])
+    }
+    sensor = sim.meta["sensor"]
+    fx_guess = sim.meta["nominal_focal_length_mm"] / (sensor["pixel_pitch_um"] / 1000)
+    return edges_mod.extract_session(
+        image,
+        t["stripe"],
+        t["pan_deg"],
+        ref,
+        (int(sensor["pixels"]) - 1) / 2,
+        fx_guess,
+        settings,
+    )
+
+
+def rendered(sim, settings: edges_mod.EdgeSettings | None) -> list[SessionData]:
+    """A rendered session through the edge stage: once, or, where it has a flat
+    capture, raw and flat-field corrected (each block corrected before extraction).
+    A refusal of the edge stage (or of the flat) is a SessionData with `failure`."""
+    meta, truth = session_meta(sim), obsim.truth_geometry(sim, settings)
+    views = [("", sim.image)] if sim.flat is None else [("raw", sim.image), ("corrected", None)]
+    out = []
+    for flat_field, image in views:
+        try:
+            if image is None:
+                ff = FlatField.from_samples(sim.flat, sim.dark)
+                image = ff.correct(render.to_linear(sim.image)).astype(float)
+            edges, obs = extract(sim, image, settings)
+        except LinecalError as e:  # the workflow's edge stage refuses the session too
+            out.append(
+                SessionData(
+                    sim,
+                    meta,
+                    truth,
+                    "rendered",
+                    flat_field,
+                    None,
+                    failure=f"edge stage: {e.problem}",
+                )
+            )
+            continue
+        out.append(SessionData(sim, meta, truth, "rendered", flat_field, None, edges, obs))
+    return out
+
+
+def seed_sessions(
+    simulation: Mapping,
+    bench: Mapping,
+    sc: Scenario,
+    seed: int,
+    rendered_seed: bool,
+    settings: edges_mod.EdgeSettings | None = None,
+) -> list[SessionData]:
+    """Every SessionData of one seed of `sc`, in a fixed order (a mount: session by
+    session; a flat-captured session: raw, then corrected)."""
+    n_sessions = len(sc.distances_mm) if sc.kind == "mount" else 1
+    out = []
+    for k in range(1, n_sessions + 1):
+        spec, seeds = session_spec(simulation, bench, sc, seed, k)
+        sim = simulate.simulate_session(spec, seeds, make_image=rendered_seed)
+        if rendered_seed:
+            out += rendered(sim, settings)
+        else:
+            rng = np.random.default_rng(seeds.spawn(1)[0])
+            out.append(observed(sim, float(bench["noise_px"][sc.noise]), rng, settings))
+    return out

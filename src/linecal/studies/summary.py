@@ -1,0 +1,430 @@
+"""The accuracy benchmark's rows and what is made of them.
+
+    rows = read_rows("scenarios/16mm-paper-z0mm-x4.csv")      # one row per seed, session, method
+    summary = summarise(rows, pixel_pitch_um)                 # one row per scenario and method
+    sessions_table(rows, bench), fixed_pattern_table(rows)    # issue 11's and 12's tables
+
+Statistics are over the runs whose estimate the method stands by (`used`):
+the paper's converged solves, every fit that produced a finite fx (the
+workflow reports a fit that ran out of iterations too, flagged converged:
+false). sd over sigma: the actual spread over the mean stated sigma (1 =
+honest); sd over crb: the spread over the median bound of the runs (>= 1 for
+an unbiased estimator; lo95 / hi95 its 95 % interval from the number of
+runs); wrong: |error| > 5 stated sigmas (fx or u0), flagged: a wrong one the
+split-half cross-validation flagged.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from linecal.errors import LinecalError
+from linecal.studies.methods import SESSION_METHODS, WRONG_MINIMUM_SIGMAS
+
+SCENARIO_COLUMNS = (
+    "scenario",
+    "kind",
+    "data",
+    "flat_field",
+    "lens",
+    "focal_mm",
+    "noise",
+    "offset_mm",
+    "stride",
+    "prnu_pct",
+    "board_mm",
+)
+ROW_COLUMNS = (
+    *SCENARIO_COLUMNS,
+    "seed",
+    "session",
+    "method",
+    "converged",
+    "failure",
+    "fx_err_px",
+    "u0_err_px",
+    "k1_err",
+    "k2_err",
+    "distortion_err_px",
+    "fx_sigma_px",
+    "u0_sigma_px",
+    "err_over_sigma",
+    "cv_ok",
+    "cv_worst_sigma",
+    "edge_noise_px",
+    "crb_fx_px",
+    "crb_u0_px",
+    "crb_axis_fx_px",
+    "crb_axis_u0_px",
+    "crb_ls_fx_px",
+    "crb_ls_u0_px",
+    "fx_per_px",
+    "u0_per_px",
+    "c_z_mm",
+    "held",
+    "n_obs",
+    "n_tracks",
+    "n_crossings",
+    "n_edges",
+)
+TEXT_COLUMNS = {
+    "scenario", "kind", "data", "flat_field", "lens", "noise", "board_mm", "method",
+    "failure", "held", "cv_ok",
+}  # fmt: skip
+INT_COLUMNS = {"seed", "session", "stride", "n_obs", "n_tracks", "n_crossings", "n_edges"}
+FIT_METHODS = ("mrcal", "mrcal_mount")
+SUMMARY_COLUMNS = (
+    *SCENARIO_COLUMNS,
+    "method",
+    "runs",
+    "converged",
+    "used",
+    "held",
+    "cv_run",
+    "cv_flagged",
+    "wrong",
+    "wrong_flagged",
+    "fx_err_mean_px",
+    "fx_err_sd_px",
+    "fx_err_rms_px",
+    "fx_err_rms_pct",
+    "fx_err_sd_um",
+    "u0_err_mean_px",
+    "u0_err_sd_px",
+    "u0_err_se_px",
+    "u0_err_rms_px",
+    "u0_err_sd_um",
+    "distortion_err_mean_px",
+    "distortion_err_max_px",
+    "fx_sigma_mean_px",
+    "u0_sigma_mean_px",
+    "fx_sd_over_sigma",
+    "u0_sd_over_sigma",
+    "crb_fx_px",
+    "crb_u0_px",
+    "crb_axis_fx_px",
+    "crb_axis_u0_px",
+    "fx_sd_over_crb",
+    "fx_sd_over_crb_lo95",
+    "fx_sd_over_crb_hi95",
+    "u0_sd_over_crb",
+    "u0_sd_over_crb_lo95",
+    "u0_sd_over_crb_hi95",
+    "fx_sd_over_crb_axis",
+    "crb_ls_fx_px",
+    "crb_ls_u0_px",
+    "u0_sd_over_crb_ls",
+    "u0_sd_over_crb_ls_lo95",
+    "u0_sd_over_crb_ls_hi95",
+    "fx_per_px",
+    "u0_per_px",
+)
+
+
+def _cell(key: str, text: str):
+    if key in TEXT_COLUMNS:
+        return text
+    if key == "converged":
+        return text == "true"
+    if key in INT_COLUMNS:
+        return int(text) if text not in ("", "nan") else math.nan
+    return float(text) if text != "" else math.nan
+
+
+def read_rows(path) -> list[dict]:
+    """Rows of a scenario CSV (as `tables.write_csv` wrote them), typed back."""
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in ROW_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise LinecalError(
+                path,
+                f"not a benchmark scenario table (missing columns {', '.join(missing)})",
+                "rerun the benchmark_accuracy target (the scenario rule writes these files)",
+            )
+        return [{k: _cell(k, r[k]) for k in ROW_COLUMNS} for r in reader]
+
+
+def output_row(values: Mapping) -> dict:
+    """One output row: every ROW_COLUMNS key (NaN where unknown, "" for text)."""
+    row = {c: values.get(c, math.nan) for c in ROW_COLUMNS}
+    for c in TEXT_COLUMNS:
+        if not isinstance(row[c], str):
+            row[c] = ""
+    return row
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def sd_ci95(sd: float, n: int) -> tuple[float, float]:
+    """95 % interval of a standard deviation from n normal samples (chi-square)."""
+    from scipy.stats import chi2
+
+    if n < 2 or not math.isfinite(sd):
+        return math.nan, math.nan
+    return (
+        sd * math.sqrt((n - 1) / chi2.ppf(0.975, n - 1)),
+        sd * math.sqrt((n - 1) / chi2.ppf(0.025, n - 1)),
+    )
+
+
+def values(rows, key) -> np.ndarray:
+    return np.array([float(r[key]) for r in rows], dtype=float)
+
+
+def _finite(a: np.ndarray) -> np.ndarray:
+    return a[np.isfinite(a)]
+
+
+def mean(a) -> float:
+    a = _finite(np.asarray(a, dtype=float))
+    return float(np.mean(a)) if a.size else math.nan
+
+
+def median(a) -> float:
+    a = _finite(np.asarray(a, dtype=float))
+    return float(np.median(a)) if a.size else math.nan
+
+
+def _rms(a) -> float:
+    return float(np.sqrt(np.mean(a**2))) if a.size else math.nan
+
+
+def sd(a) -> float:
+    return float(np.std(a, ddof=1)) if a.size > 1 else math.nan
+
+
+def ratio(a: float, b: float) -> float:
+    return a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
+
+
+def used_runs(method: str, rows: Sequence[Mapping]) -> list[Mapping]:
+    """The runs a method stands by: converged paper solves, every fit with a finite fx."""
+    if method in FIT_METHODS:
+        return [r for r in rows if math.isfinite(float(r["fx_err_px"]))]
+    return [r for r in rows if r["converged"] is True]
+
+
+def _held_summary(rows) -> str:
+    """The fit's held parameters over the runs, e.g. "c_x k2: 15, k2: 5"."""
+    counts: dict[str, int] = {}
+    for r in rows:
+        key = r["held"] or "none"
+        counts[key] = counts.get(key, 0) + 1
+    return ", ".join(f"{k}: {n}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def _over_bound(spread: float, bound: float, n: int, key: str) -> dict:
+    """spread / bound with its 95 % interval, as `<key>`, `<key>_lo95`, `<key>_hi95`."""
+    lo, hi = sd_ci95(spread, n)
+    return {
+        key: ratio(spread, bound),
+        f"{key}_lo95": ratio(lo, bound),
+        f"{key}_hi95": ratio(hi, bound),
+    }
+
+
+def _minima(ok: Sequence[Mapping]) -> dict:
+    """Cross-validation and wrong-minimum counts of the used runs."""
+    wrong = [r for r in ok if float(r["err_over_sigma"]) > WRONG_MINIMUM_SIGMAS]
+    return {
+        "cv_run": sum(r["cv_ok"] in ("yes", "no") for r in ok),
+        "cv_flagged": sum(r["cv_ok"] == "no" for r in ok),
+        "wrong": len(wrong),
+        "wrong_flagged": sum(r["cv_ok"] == "no" for r in wrong),
+    }
+
+
+def summary_row(rs: Sequence[Mapping], pixel_pitch_um: float) -> dict:
+    """The statistics of one group (one scenario, data, flat field, method, board)."""
+    first, method = rs[0], rs[0]["method"]
+    ok = used_runs(method, rs)
+    fx, u0 = values(ok, "fx_err_px"), values(ok, "u0_err_px")
+    dist = values(ok, "distortion_err_px")
+    fx_sd, u0_sd, n = sd(fx), sd(u0), len(ok)
+    # the bound of the median seed: a seed where the fit held a different set
+    # (e.g. c_x free: u0's bound 45 px instead of 0.4) must not dominate it
+    crb = {k: median(values(ok, k)) for k in SUMMARY_COLUMNS if k.startswith("crb_")}
+    fx_true = float(first["focal_mm"]) * 1000 / pixel_pitch_um
+    sigma = {k: mean(values(ok, f"{k}_sigma_px")) for k in ("fx", "u0")}
+    return {
+        **{k: first[k] for k in SCENARIO_COLUMNS},
+        "method": method,
+        "runs": len(rs),
+        "converged": sum(r["converged"] is True for r in rs),
+        "used": n,
+        "held": _held_summary(rs) if method in FIT_METHODS else "",
+        **(_minima(ok) if method in FIT_METHODS else {}),
+        "fx_err_mean_px": mean(fx),
+        "fx_err_sd_px": fx_sd,
+        "fx_err_rms_px": _rms(fx),
+        "fx_err_rms_pct": 100 * _rms(fx) / fx_true,
+        "fx_err_sd_um": fx_sd * pixel_pitch_um,
+        "u0_err_mean_px": mean(u0),
+        "u0_err_sd_px": u0_sd,
+        "u0_err_se_px": u0_sd / math.sqrt(n) if n > 1 else math.nan,
+        "u0_err_rms_px": _rms(u0),
+        "u0_err_sd_um": u0_sd * pixel_pitch_um,
+        "distortion_err_mean_px": mean(dist),
+        "distortion_err_max_px": float(np.max(dist)) if dist.size else math.nan,
+        "fx_sigma_mean_px": sigma["fx"],
+        "u0_sigma_mean_px": sigma["u0"],
+        "fx_sd_over_sigma": ratio(fx_sd, sigma["fx"]),
+        "u0_sd_over_sigma": ratio(u0_sd, sigma["u0"]),
+        **crb,
+        **_over_bound(fx_sd, crb["crb_fx_px"], n, "fx_sd_over_crb"),
+        **_over_bound(u0_sd, crb["crb_u0_px"], n, "u0_sd_over_crb"),
+        "fx_sd_over_crb_axis": ratio(fx_sd, crb["crb_axis_fx_px"]),
+        **_over_bound(u0_sd, crb["crb_ls_u0_px"], n, "u0_sd_over_crb_ls"),
+        "fx_per_px": median(values(ok, "fx_per_px")),
+        "u0_per_px": median(values(ok, "u0_per_px")),
+    }
+
+
+def group_key(r: Mapping) -> tuple:
+    return (r["scenario"], r["data"], r["flat_field"], r["method"], r["board_mm"])
+
+
+def summarise(rows: Sequence[Mapping], pixel_pitch_um: float) -> list[dict]:
+    """One row per (scenario, data, flat field, method, board distances), in row order."""
+    groups: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        groups.setdefault(group_key(r), []).append(r)
+    return [
+        {c: row.get(c, math.nan) for c in SUMMARY_COLUMNS}
+        for row in (summary_row(rs, pixel_pitch_um) for rs in groups.values())
+    ]
+
+
+# ------------------------------------------------------------------ tables
+
+
+SESSION_TABLE_COLUMNS = (
+    "data",
+    "lens",
+    "stride",
+    "sessions",
+    "edge_stage_ok",
+    "crossings_median",
+    "tracks_median",
+    "with_crossings",
+    "paper_result",
+    "published_converged",
+    "fit_produced",
+    "fit_converged",
+    "cv_flagged",
+    "wrong",
+)
+
+
+def sessions_table(rows: Sequence[Mapping], bench: Mapping, min_edges: int) -> list[dict]:
+    """Issue 11's first Done-when: per lens x stride (baseline noise and offset), how many
+    sessions the edge stage took, their crossings, and whether the paper block (least
+    squares, sub-pixel) has a result wherever the crossings exist (>= min_edges edges
+    with a crossing: `with_crossings`) and the fit produced one."""
+    base = bench["baseline"]
+    cells: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if r["kind"] == "session" and (r["noise"], float(r["offset_mm"])) == (
+            base["noise"],
+            float(base["offset_mm"]),
+        ):
+            cells.setdefault((r["data"], r["lens"], int(r["stride"])), []).append(r)
+    out = []
+    for (data, lens, stride), rs in sorted(cells.items()):
+        by = {m: [r for r in rs if r["method"] == m] for m in SESSION_METHODS}
+        fits = by["mrcal"]
+        took = [r for r in fits if not r["failure"].startswith("edge stage")]
+        crossing = [r for r in by["paper_subpixel"] if _count(r["n_edges"]) >= min_edges]
+        out.append(
+            {
+                "data": data,
+                "lens": lens,
+                "stride": stride,
+                "sessions": len(fits),
+                "edge_stage_ok": len(took),
+                "crossings_median": median(values(took, "n_crossings")),
+                "tracks_median": median(values(took, "n_tracks")),
+                "with_crossings": len(crossing),
+                "paper_result": len(used_runs("paper_subpixel", crossing)),
+                "published_converged": len(used_runs("paper_published", by["paper_published"])),
+                "fit_produced": len(used_runs("mrcal", fits)),
+                "fit_converged": sum(r["converged"] is True for r in fits),
+                "cv_flagged": sum(r["cv_ok"] == "no" for r in fits),
+                "wrong": sum(float(r["err_over_sigma"]) > WRONG_MINIMUM_SIGMAS for r in fits),
+            }
+        )
+    return out
+
+
+def _count(v) -> int:
+    return int(v) if isinstance(v, (int, float)) and math.isfinite(v) else 0
+
+
+FIXED_PATTERN_COLUMNS = (
+    "lens",
+    "prnu_pct",
+    "method",
+    "seeds",
+    "raw_u0_err_mean_px",
+    "raw_u0_err_se_px",
+    "raw_biased",
+    "corrected_u0_err_mean_px",
+    "corrected_u0_err_se_px",
+    "corrected_biased",
+    "raw_minus_corrected_u0_mean_px",
+    "raw_minus_corrected_u0_se_px",
+)
+
+
+def _bias(a: np.ndarray) -> tuple[float, float, str]:
+    """(mean, standard error, "yes"/"no": the mean beyond its noise, two-sided t 95 %)."""
+    from scipy.stats import t
+
+    if a.size < 2:
+        return mean(a), math.nan, "n/a"
+    se = sd(a) / math.sqrt(a.size)
+    return float(np.mean(a)), se, "yes" if abs(np.mean(a)) > t.ppf(0.975, a.size - 1) * se else "no"
+
+
+def fixed_pattern_table(rows: Sequence[Mapping]) -> list[dict]:
+    """Issue 12's PRNU Done-when: per lens, PRNU level and method, u0's bias over the
+    seeds raw and flat-field corrected (mean, standard error, beyond its noise?), and
+    the paired difference raw - corrected of the same sessions."""
+    cells: dict[tuple, dict[int, dict[str, float]]] = {}
+    fixed = [r for r in rows if r["kind"] == "fixed_pattern"]
+    for method in SESSION_METHODS:
+        for r in used_runs(method, [r for r in fixed if r["method"] == method]):
+            key = (r["lens"], float(r["prnu_pct"]), method)
+            by_seed = cells.setdefault(key, {}).setdefault(int(r["seed"]), {})
+            by_seed[r["flat_field"]] = float(r["u0_err_px"])
+    out = []
+    for (lens, prnu, method), seeds in sorted(cells.items()):
+        raw = np.array([v["raw"] for v in seeds.values() if "raw" in v])
+        cor = np.array([v["corrected"] for v in seeds.values() if "corrected" in v])
+        pair = np.array([v["raw"] - v["corrected"] for v in seeds.values() if len(v) == 2])
+        m_raw, se_raw, b_raw = _bias(raw)
+        m_cor, se_cor, b_cor = _bias(cor)
+        m_pair, se_pair, _ = _bias(pair)
+        out.append(
+            {
+                "lens": lens,
+                "prnu_pct": prnu,
+                "method": method,
+                "seeds": len(seeds),
+                "raw_u0_err_mean_px": m_raw,
+                "raw_u0_err_se_px": se_raw,
+                "raw_biased": b_raw,
+                "corrected_u0_err_mean_px": m_cor,
+                "corrected_u0_err_se_px": se_cor,
+                "corrected_biased": b_cor,
+                "raw_minus_corrected_u0_mean_px": m_pair,
+                "raw_minus_corrected_u0_se_px": se_pair,
+            }
+        )
+    return out
