@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -144,33 +144,30 @@ def extract(sim, image, settings: edges_mod.EdgeSettings | None):
     )
 
 
+def flat_corrected(sim) -> np.ndarray:
+    """The captures of `sim` flat-field corrected by its flat/dark (linear, full scale)."""
+    ff = FlatField.from_samples(sim.flat, sim.dark)
+    return ff.correct(render.to_linear(sim.image)).astype(float)
+
+
 def rendered(sim, settings: edges_mod.EdgeSettings | None) -> list[SessionData]:
     """A rendered session through the edge stage: once, or, where it has a flat
-    capture, raw and flat-field corrected (each block corrected before extraction).
-    A refusal of the edge stage (or of the flat) is a SessionData with `failure`."""
+    capture, raw and flat-field corrected (every capture corrected before extraction).
+    A refusal of the flat or of the edge stage is a SessionData with `failure`."""
     meta, truth = session_meta(sim), obsim.truth_geometry(sim, settings)
-    views = [("", sim.image)] if sim.flat is None else [("raw", sim.image), ("corrected", None)]
+    views = [""] if sim.flat is None else ["raw", "corrected"]
     out = []
-    for flat_field, image in views:
-        try:
-            if image is None:
-                ff = FlatField.from_samples(sim.flat, sim.dark)
-                image = ff.correct(render.to_linear(sim.image)).astype(float)
+    for flat_field in views:
+        view = SessionData(sim, meta, truth, "rendered", flat_field, None)
+        step = "flat field"
+        try:  # the workflow's edge stage refuses the session too
+            image = flat_corrected(sim) if flat_field == "corrected" else sim.image
+            step = "edge stage"
             edges, obs = extract(sim, image, settings)
-        except LinecalError as e:  # the workflow's edge stage refuses the session too
-            out.append(
-                SessionData(
-                    sim,
-                    meta,
-                    truth,
-                    "rendered",
-                    flat_field,
-                    None,
-                    failure=f"edge stage: {e.problem}",
-                )
-            )
+        except LinecalError as e:
+            out.append(replace(view, failure=f"{step}: {e.problem}"))
             continue
-        out.append(SessionData(sim, meta, truth, "rendered", flat_field, None, edges, obs))
+        out.append(replace(view, edges=edges, obs=obs))
     return out
 
 

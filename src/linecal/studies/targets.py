@@ -173,6 +173,15 @@ def _two_distances(r: Mapping) -> bool:
     return len(set(r["board_mm"].split("+"))) > 1
 
 
+def _two_distance_singles(summary) -> list[Mapping]:
+    """The single-session fits (observation-level) of the mounts at two distances."""
+    rows = _fits(summary, "mount", "mrcal")
+    boards: dict[str, set] = {}
+    for r in rows:
+        boards.setdefault(r["scenario"], set()).add(r["board_mm"])
+    return [r for r in rows if len(boards[r["scenario"]]) > 1]
+
+
 def _singles(summary, joint: Mapping) -> list[Mapping]:
     """The single-session fits of the mounts of `joint`'s scenario, by board distance."""
     rows = _fits(summary, "mount", "mrcal", joint["data"])
