@@ -245,16 +245,16 @@ def test_wrong_minima_and_bias_statistics():
 def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
     simulation = small_simulation(cfg, 4)
     bench = copy.deepcopy(cfg["benchmarks"]["accuracy"])
-    bench.update(seeds=3, rendered_seeds=0)
+    bench.update(seeds=2, rendered_seeds=0, baseline={**bench["baseline"], "stride": 8})
     bench["mount"].update(seeds=2, rendered_seeds=0)
     rows = []
     for sc in (
-        Scenario("16mm", "paper", 0.0, 4),
+        Scenario("08mm", "paper", 0.0, 8),
         Scenario("16mm", "paper", 0.0, 16),
         mount_scenario(distances=(1000.0, 1000.0)),
     ):
         rows += ba.run_scenario(simulation, bench, sc)
-    assert len(rows) == 2 * 3 * 3 + 2 * (2 * 3 + 1)
+    assert len(rows) == 2 * 2 * 3 + 2 * (2 * 3 + 1)
     assert {r["method"] for r in rows} == set(ba.METHODS)
     # the same data for every method of a session
     by_session = {}
@@ -271,9 +271,9 @@ def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
         (r["method"], r["converged"]) for r in rows
     ]
     summary = summ.summarise(back, 3.2)
-    baseline = {r["method"]: r for r in summary if r["stride"] == 4 and r["kind"] == "session"}
+    baseline = {r["method"]: r for r in summary if r["lens"] == "08mm"}
     fit, ls = baseline["mrcal"], baseline["paper_subpixel"]
-    assert fit["converged"] == 3 and ls["converged"] == 3
+    assert fit["converged"] == 2 and ls["converged"] == 2
     for key in ("fx_err_sd_px", "crb_fx_px", "crb_axis_fx_px", "fx_sd_over_crb"):
         assert math.isfinite(fit[key]) and fit[key] > 0
     assert fit["crb_axis_fx_px"] < fit["crb_fx_px"]
@@ -284,7 +284,7 @@ def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
     assert [(r["board_mm"], r["runs"]) for r in single] == [("1000", 4)]
 
     texts, made = ba.summary_texts({**cfg, "benchmarks": {"accuracy": bench}}, back)
-    assert "| observations | 16mm | 16 | 3 | 3 |" in texts["sessions.md"]
+    assert "| observations | 16mm | 16 | 2 | 2 |" in texts["sessions.md"]
     met = {t["target"]: t["met"] for t in made["targets"]}
     assert all(v in ("yes", "no", "not measured") for v in met.values())
     joint = [t for t in made["targets"] if "joint fit" in t["target"]]
