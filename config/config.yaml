@@ -32,9 +32,9 @@ mrcal_fit:
 # default: `paper_solver` in the schema.
 paper_solver: {}
 
-# Benchmarks: `snakemake --cores 2 benchmark_accuracy` (many hours on 2 cores with
-# these settings: README, "Benchmarks") and `benchmark_speed`; results in
-# results/benchmarks/.
+# Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 65 CPU-minutes with
+# these settings, half an hour or more on 2 free cores; 6 and 8 mm every step cost
+# most) and `benchmark_speed`; results in results/benchmarks/.
 benchmarks:
   accuracy:
     design: star          # one factor at a time around the baseline; full: every combination
@@ -50,7 +50,7 @@ benchmarks:
     fixed_pattern:
       lenses: [08mm, 16mm]
       prnu_pct: [0.5, 2.0]
-      seeds: 8
+      seeds: 20
     # mounts: one session per board distance, fitted one by one and jointly
     mount:
       lenses: [16mm, 25mm, 35mm]

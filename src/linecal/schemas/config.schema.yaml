@@ -260,7 +260,7 @@ properties:
                 items: {type: number, exclusiveMinimum: 0}
                 default: [0.5, 2.0]
                 description: The camera's PRNU levels, 1-sigma percent.
-              seeds: {type: integer, minimum: 2, default: 8, description: Rendered sessions per scenario.}
+              seeds: {type: integer, minimum: 2, default: 20, description: Rendered sessions per scenario.}
               stride: {type: integer, minimum: 1, description: Sweep stride (default the baseline's).}
               flat_field:
                 type: object

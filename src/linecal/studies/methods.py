@@ -5,8 +5,8 @@
 - `paper_published`: the paper as published: pixel-level edges, each crossing
   at the nearest capture, the Section 2.2/2.4 rounds (eq. 16 as
   `paper_solver.distortion_step` reads it) stopped by the paper's rule (every
-  parameter within 0.5 %, 15 rounds at most); converged = the rule was met;
-  the paper states no uncertainty;
+  parameter within 0.5 %, 15 rounds at most): its answer where the rounds stop,
+  converged = the rule was met; the paper states no uncertainty;
 - `paper_subpixel`: the paper block of the workflow: the least-squares solution
   of eq. 15 (`paper.solve_paper`) on sub-pixel edges with interpolated
   crossings, weighted by the edge noise, each crossing's theta_sigma_deg (where

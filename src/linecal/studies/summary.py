@@ -5,13 +5,15 @@
     sessions_table(rows, bench), fixed_pattern_table(rows)    # issue 11's and 12's tables
 
 Statistics are over the runs whose estimate the method stands by (`used`):
-the paper's converged solves, every fit that produced a finite fx (the
-workflow reports a fit that ran out of iterations too, flagged converged:
-false). sd over sigma: the actual spread over the mean stated sigma (1 =
-honest); sd over crb: the spread over the median bound of the runs (>= 1 for
-an unbiased estimator; lo95 / hi95 its 95 % interval from the number of
-runs); wrong: |error| > 5 stated sigmas (fx or u0), flagged: a wrong one the
-split-half cross-validation flagged.
+the paper block's converged least-squares solves; the published procedure's
+answer where its rounds stop, its rule met or not (`converged` counts the
+former); every fit that produced a finite fx (the workflow reports a fit that
+ran out of iterations too, flagged converged: false). sd over sigma: the
+actual spread over the mean stated sigma (1 = honest); sd over crb: the
+spread over the median bound of the runs (>= 1 for an unbiased estimator;
+lo95 / hi95 its 95 % interval from the number of runs); wrong: |error| > 5
+stated sigmas (fx or u0); wrong_flagged: a wrong one the split-half
+cross-validation flagged.
 """
 
 from __future__ import annotations
@@ -77,6 +79,7 @@ TEXT_COLUMNS = {
 }  # fmt: skip
 INT_COLUMNS = {"seed", "session", "stride", "n_obs", "n_tracks", "n_crossings", "n_edges"}
 FIT_METHODS = ("mrcal", "mrcal_mount")
+CONVERGED_ONLY = ("paper_subpixel",)  # a least-squares solve that did not converge is no answer
 SUMMARY_COLUMNS = (
     *SCENARIO_COLUMNS,
     "method",
@@ -204,10 +207,11 @@ def ratio(a: float, b: float) -> float:
 
 
 def used_runs(method: str, rows: Sequence[Mapping]) -> list[Mapping]:
-    """The runs a method stands by: converged paper solves, every fit with a finite fx."""
-    if method in FIT_METHODS:
-        return [r for r in rows if math.isfinite(float(r["fx_err_px"]))]
-    return [r for r in rows if r["converged"] is True]
+    """The runs a method stands by: converged least-squares solves of the paper block,
+    every other run with a finite fx (the published rounds and the fits)."""
+    if method in CONVERGED_ONLY:
+        return [r for r in rows if r["converged"] is True]
+    return [r for r in rows if math.isfinite(float(r["fx_err_px"]))]
 
 
 def _held_summary(rows) -> str:
@@ -352,7 +356,7 @@ def sessions_table(rows: Sequence[Mapping], bench: Mapping, min_edges: int) -> l
                 "tracks_median": median(values(took, "n_tracks")),
                 "with_crossings": len(crossing),
                 "paper_result": len(used_runs("paper_subpixel", crossing)),
-                "published_converged": len(used_runs("paper_published", by["paper_published"])),
+                "published_converged": sum(r["converged"] is True for r in by["paper_published"]),
                 "fit_produced": len(used_runs("mrcal", fits)),
                 "fit_converged": sum(r["converged"] is True for r in fits),
                 "cv_flagged": sum(r["cv_ok"] == "no" for r in fits),
