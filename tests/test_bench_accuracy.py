@@ -208,6 +208,27 @@ def test_fixed_pattern_raw_and_corrected(cfg):
     assert rms[1] < 0.75 * rms[0], rms
 
 
+def test_crossing_bias_is_the_position_error_at_the_crossings(cfg):
+    """Every position within 30 px of u_m (but in the reference capture) moved by +0.05
+    px: the crossings' common error comes out as 0.05 px (noise 0.03 px per edge)."""
+    import dataclasses
+
+    sim, _ = small_session(cfg, lens="16mm", stride=4, stripes=4)
+    base = sessions.observed(sim, 0.03, np.random.default_rng(1), None)
+    moved = []
+    for sw in sim.sweeps:
+        u = sw["u_true_px"].copy()
+        near = np.abs(u - base.u_m_px) < 30
+        near[0] = False  # the reference capture: u_i of the paper's model unchanged
+        moved.append({**sw, "u_true_px": np.where(near, u + 0.05, u)})
+    edges, obs = obsim.observe(
+        dataclasses.replace(sim, sweeps=moved), 0.03, np.random.default_rng(1)
+    )
+    b0 = sessions.crossing_bias_px(base, None)
+    b1 = sessions.crossing_bias_px(dataclasses.replace(base, edges=edges, obs=obs), None)
+    assert abs(b0) < 0.01 and b1 - b0 == pytest.approx(0.05, abs=0.005)
+
+
 def fake_rows(values, **kw):
     base = {
         "scenario": "s", "kind": "session", "data": "observations", "flat_field": "",

@@ -33,7 +33,7 @@ import numpy as np
 from linecal import edges as edges_mod
 from linecal import lensmodel, linefit, paper
 from linecal.errors import LinecalError
-from linecal.studies.sessions import SessionData
+from linecal.studies.sessions import SessionData, crossing_bias_px
 
 SESSION_METHODS = ("paper_published", "paper_subpixel", "mrcal")
 WRONG_MINIMUM_SIGMAS = 5.0  # |error| beyond this many stated sigmas: a wrong minimum
@@ -216,6 +216,8 @@ def session_rows(data: SessionData, st: BenchSettings) -> list[dict]:
     common["n_tracks"] = int(np.asarray(data.edges["theta_deg"]).size)
     common["n_crossings"] = int(np.isfinite(data.edges["theta_deg"]).sum())
     common["n_obs"] = int(np.asarray(data.obs["u_px"]).size)
+    if data.data == "rendered":  # the image's position errors common to the crossings
+        common["crossing_bias_px"] = crossing_bias_px(data, st.edges)
     rows = [run_published(data, st.solver), run_least_squares(data, st), run_fit(data, st.fit)]
     common.update(fit_bounds(data, rows[2], st))
     return [{**common, **{k: v for k, v in r.items() if k not in INTERNAL_KEYS}} for r in rows]

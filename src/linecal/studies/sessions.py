@@ -15,13 +15,14 @@ by `linecal.flatfield.FlatField` as the workflow's edge stage does.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from linecal import edges as edges_mod
-from linecal import render, simulate
+from linecal import paper, render, simulate
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
 from linecal.studies import obsim
@@ -60,6 +61,41 @@ class SessionData:
         if self.data == "observations":
             return self.obs
         return obsim.observe(self.sim, 0.0, np.random.default_rng(0), settings)[1]
+
+
+def crossing_bias_px(data: SessionData, settings: edges_mod.EdgeSettings | None) -> float:
+    """The error common to the edge positions where the crossings are measured (around
+    u_m): measured minus true position, px, averaged over the edges with a crossing.
+
+    Each edge's crossing theta_i against its crossing in the noise-free observations of
+    the same session (the same captures, pan errors and crossing fit: all but the
+    position errors cancel), b_i = du/dtheta(u_m) (theta_i - theta_ideal_i), eq. 15 at
+    the true intrinsics; edges matched by their position in the reference capture
+    (within 0.5 px). A PRNU or shading pattern biases every b_i alike; the paper's u0
+    then moves by -b times `paper.common_offset_sensitivity` (crossings at u_m - b).
+    NaN without edges."""
+    if data.edges is None:
+        return math.nan
+    ideal = obsim.observe(data.sim, 0.0, np.random.default_rng(0), settings)[0]
+    t = data.truth
+    slope = paper.eq15_model(np.zeros(1), data.u_m_px, [t["fx"], t["u0"], t["k1"], t["k2"]])[2][0]
+    b = []
+    for stripe in np.unique(data.edges["stripe"]):
+        mine = [solver_mask(e) & (np.asarray(e["stripe"]) == stripe) for e in (data.edges, ideal)]
+        u, u_ideal = data.edges["u_ref_px"][mine[0]], ideal["u_ref_px"][mine[1]]
+        if not u.size or not u_ideal.size:
+            continue
+        j = np.argmin(np.abs(u[:, None] - u_ideal[None, :]), axis=1)
+        near = np.abs(u - u_ideal[j]) < 0.5
+        d_theta = data.edges["theta_deg"][mine[0]][near] - ideal["theta_deg"][mine[1]][j[near]]
+        b.append(slope * np.radians(d_theta))
+    b = np.concatenate(b) if b else np.zeros(0)
+    return float(np.mean(b)) if b.size else math.nan
+
+
+def solver_mask(edges: Mapping) -> np.ndarray:
+    """The edges the paper block uses: in the reference capture, with a sub-pixel crossing."""
+    return edges_mod.solver_edges(edges, "subpixel")
 
 
 def session_meta(sim) -> dict:

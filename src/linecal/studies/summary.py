@@ -66,6 +66,7 @@ ROW_COLUMNS = (
     "crb_ls_u0_px",
     "fx_per_px",
     "u0_per_px",
+    "crossing_bias_px",
     "c_z_mm",
     "held",
     "n_obs",
@@ -125,6 +126,7 @@ SUMMARY_COLUMNS = (
     "u0_sd_over_crb_ls_hi95",
     "fx_per_px",
     "u0_per_px",
+    "crossing_bias_mean_px",
 )
 
 
@@ -287,6 +289,7 @@ def summary_row(rs: Sequence[Mapping], pixel_pitch_um: float) -> dict:
         **_over_bound(u0_sd, crb["crb_ls_u0_px"], n, "u0_sd_over_crb_ls"),
         "fx_per_px": median(values(ok, "fx_per_px")),
         "u0_per_px": median(values(ok, "u0_per_px")),
+        "crossing_bias_mean_px": mean(values(rs, "crossing_bias_px")),
     }
 
 
@@ -383,52 +386,66 @@ FIXED_PATTERN_COLUMNS = (
     "corrected_biased",
     "raw_minus_corrected_u0_mean_px",
     "raw_minus_corrected_u0_se_px",
+    "raw_crossing_bias_px",
+    "raw_crossing_bias_se_px",
+    "corrected_crossing_bias_px",
+    "corrected_crossing_bias_se_px",
+    "raw_u0_from_crossing_bias_px",
+    "corrected_u0_from_crossing_bias_px",
 )
+VIEWS = ("raw", "corrected")
 
 
 def _bias(a: np.ndarray) -> tuple[float, float, str]:
     """(mean, standard error, "yes"/"no": the mean beyond its noise, two-sided t 95 %)."""
     from scipy.stats import t
 
+    a = _finite(np.asarray(a, dtype=float))
     if a.size < 2:
         return mean(a), math.nan, "n/a"
     se = sd(a) / math.sqrt(a.size)
     return float(np.mean(a)), se, "yes" if abs(np.mean(a)) > t.ppf(0.975, a.size - 1) * se else "no"
 
 
+def _fixed_pattern_cell(runs: Sequence[Mapping], method: str) -> dict:
+    """One lens, PRNU level and method: u0's error raw and corrected, their paired
+    difference, the crossings' common position error and the u0 bias it predicts
+    (the paper block: -b times u0's common-offset sensitivity)."""
+    by_seed: dict[int, dict[str, Mapping]] = {}
+    for r in runs:
+        by_seed.setdefault(int(r["seed"]), {})[r["flat_field"]] = r
+    out = {"seeds": len(by_seed)}
+    for view in VIEWS:
+        rs = [v[view] for v in by_seed.values() if view in v]
+        m, se, biased = _bias(values(rs, "u0_err_px"))
+        out.update(
+            {f"{view}_u0_err_mean_px": m, f"{view}_u0_err_se_px": se, f"{view}_biased": biased}
+        )
+        b, b_se, _ = _bias(values(rs, "crossing_bias_px"))
+        out.update({f"{view}_crossing_bias_px": b, f"{view}_crossing_bias_se_px": b_se})
+        sens = median(values(rs, "u0_per_px")) if method == "paper_subpixel" else math.nan
+        out[f"{view}_u0_from_crossing_bias_px"] = -sens * b
+    pair = [
+        float(v["raw"]["u0_err_px"]) - float(v["corrected"]["u0_err_px"])
+        for v in by_seed.values()
+        if len(v) == 2
+    ]
+    m, se, _ = _bias(np.array(pair))
+    return {**out, "raw_minus_corrected_u0_mean_px": m, "raw_minus_corrected_u0_se_px": se}
+
+
 def fixed_pattern_table(rows: Sequence[Mapping]) -> list[dict]:
     """Issue 12's PRNU Done-when: per lens, PRNU level and method, u0's bias over the
-    seeds raw and flat-field corrected (mean, standard error, beyond its noise?), and
-    the paired difference raw - corrected of the same sessions."""
-    cells: dict[tuple, dict[int, dict[str, float]]] = {}
+    seeds raw and flat-field corrected (mean, standard error, beyond its noise?), the
+    paired difference raw - corrected of the same sessions, and the mechanism: the
+    error common to the crossings' positions (`sessions.crossing_bias_px`) and the u0
+    bias it predicts for the paper block."""
+    cells: dict[tuple, list[Mapping]] = {}
     fixed = [r for r in rows if r["kind"] == "fixed_pattern"]
     for method in SESSION_METHODS:
         for r in used_runs(method, [r for r in fixed if r["method"] == method]):
-            key = (r["lens"], float(r["prnu_pct"]), method)
-            by_seed = cells.setdefault(key, {}).setdefault(int(r["seed"]), {})
-            by_seed[r["flat_field"]] = float(r["u0_err_px"])
-    out = []
-    for (lens, prnu, method), seeds in sorted(cells.items()):
-        raw = np.array([v["raw"] for v in seeds.values() if "raw" in v])
-        cor = np.array([v["corrected"] for v in seeds.values() if "corrected" in v])
-        pair = np.array([v["raw"] - v["corrected"] for v in seeds.values() if len(v) == 2])
-        m_raw, se_raw, b_raw = _bias(raw)
-        m_cor, se_cor, b_cor = _bias(cor)
-        m_pair, se_pair, _ = _bias(pair)
-        out.append(
-            {
-                "lens": lens,
-                "prnu_pct": prnu,
-                "method": method,
-                "seeds": len(seeds),
-                "raw_u0_err_mean_px": m_raw,
-                "raw_u0_err_se_px": se_raw,
-                "raw_biased": b_raw,
-                "corrected_u0_err_mean_px": m_cor,
-                "corrected_u0_err_se_px": se_cor,
-                "corrected_biased": b_cor,
-                "raw_minus_corrected_u0_mean_px": m_pair,
-                "raw_minus_corrected_u0_se_px": se_pair,
-            }
-        )
-    return out
+            cells.setdefault((r["lens"], float(r["prnu_pct"]), method), []).append(r)
+    return [
+        {"lens": lens, "prnu_pct": prnu, "method": method, **_fixed_pattern_cell(runs, method)}
+        for (lens, prnu, method), runs in sorted(cells.items())
+    ]

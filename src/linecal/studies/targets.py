@@ -285,7 +285,11 @@ def fixed_pattern_target(fixed: Sequence[Mapping]) -> dict:
         f"{fmt(r['raw_u0_err_se_px'])} px (beyond noise: {r['raw_biased']}), corrected "
         f"{fmt(r['corrected_u0_err_mean_px'])} +- {fmt(r['corrected_u0_err_se_px'])} px "
         f"({r['corrected_biased']}); raw - corrected {fmt(r['raw_minus_corrected_u0_mean_px'])} "
-        f"+- {fmt(r['raw_minus_corrected_u0_se_px'])} px"
+        f"+- {fmt(r['raw_minus_corrected_u0_se_px'])} px; the crossings' common position "
+        f"error {fmt(r['raw_crossing_bias_px'])} +- {fmt(r['raw_crossing_bias_se_px'])} px raw, "
+        f"{fmt(r['corrected_crossing_bias_px'])} +- {fmt(r['corrected_crossing_bias_se_px'])} px "
+        f"corrected, a u0 bias of {fmt(r['raw_u0_from_crossing_bias_px'])} and "
+        f"{fmt(r['corrected_u0_from_crossing_bias_px'])} px"
         for r in rows
     ]
     lenses = {r["lens"] for r in rows}
