@@ -12,5 +12,6 @@ run_rule(
         snakemake.output.solution,
         dict(snakemake.params.solver),
         snakemake.params.edges_variant,
+        snakemake.input.observations,
     ),
 )

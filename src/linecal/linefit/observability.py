@@ -2,8 +2,9 @@
 
     held = settings_held(problem, settings)                         # {name: reason}
     held |= choose_held(problem, state, base, candidates, held, settings, fx0)
-    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_hold_ratio)
-    sens = sensitivities(problem, lay, state)                       # d(fx, u0) / d(held)
+    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_free_offset_sigmas)
+    info = global_information(problem, lay, state)                  # [globals | psi]
+    sens = sensitivities(problem, lay.free_names, info)             # d(fx, u0) / d(held)
 
 `observable_psi` is the one rule for "which psi_s are free?" of the fit and of
 its Cramer-Rao bound.
@@ -18,24 +19,36 @@ import numpy as np
 from linecal.errors import LinecalError
 
 from .layout import Layout, layout
-from .normal import normal_equations, solve_arrow, solve_spd
+from .normal import normal_equations, solve_spd
 from .problem import FitState, Problem
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
 
 
+def global_information(problem: Problem, base: Layout, state: FitState) -> np.ndarray:
+    """The information matrix of [every global (Problem.names order) | the psi_s that
+    `base` frees], marginal over the bearings and pan errors, on base's used observations.
+    Its sub-blocks are the information of any subset with the other globals held."""
+    lay = layout(problem, True, base.psi_free, base.pan_errors, base.active_mask)
+    return normal_equations(problem, lay, state).factor(0.0).schur
+
+
+def marginal(info: np.ndarray, n_globals: int, keep) -> np.ndarray:
+    """The information of the globals `keep` (indices) from `global_information`, the
+    globals not kept held, the psi_s (the rows after n_globals) marginalised."""
+    keep = list(keep)
+    A = info[np.ix_(keep, keep)]
+    psi = list(range(n_globals, info.shape[0]))
+    if psi:
+        B = info[np.ix_(keep, psi)]
+        A = A - B @ solve_spd(info[np.ix_(psi, psi)], B.T)
+    return A
+
+
 def global_normal(problem: Problem, base: Layout, state: FitState, names) -> np.ndarray:
-    """Normal matrix of the globals `names` (in that order), marginal over the psi_s,
-    bearings and pan errors that layout `base` frees, on its used observations."""
-    g_free = np.isin(problem.names, names)
-    lay = layout(problem, g_free, base.psi_free, base.pan_errors, base.active_mask)
-    normal = normal_equations(problem, lay, state)
-    H = normal.reduced()[0]
-    ng = len(names)
-    A, B, C = H[:ng, :ng], H[:ng, ng:], H[ng:, ng:]
-    order = [n for n in problem.names if n in names]
-    Hg = A - B @ solve_arrow(C, B.T, lay.n_psi_free, normal.blocks)
-    idx = [order.index(n) for n in names]
-    return Hg[np.ix_(idx, idx)]
+    """Normal matrix of the globals `names` (in that order), the others held, marginal
+    over the psi_s, bearings and pan errors that layout `base` frees."""
+    info = global_information(problem, base, state)
+    return marginal(info, len(problem.names), [problem.global_index[n] for n in names])
 
 
 def offset_free(problem: Problem, g_free) -> bool:
@@ -44,19 +57,29 @@ def offset_free(problem: Problem, g_free) -> bool:
     return bool(g_free[gi["c_z"]] or g_free[gi["c_x"]])
 
 
-def observable_psi(problem: Problem, g_free, active_mask, state: FitState, hold_ratio: float):
-    """psi_s free (mask) where the data fix it to hold_ratio of its prior sigma.
+def observable_psi(
+    problem: Problem, g_free, active_mask, state: FitState, offset_sigmas: float
+) -> np.ndarray:
+    """psi_s free (mask, all stripes or none) where the offset c at `state` differs from
+    0 by more than offset_sigmas (Mahalanobis, psi held, pan errors as modelled).
 
-    psi acts only through the offset c: with c held every psi_s is held. Else
-    the covariance of the layout with every psi_s free (pan errors as the
-    problem models them) decides, at `state`.
+    psi acts only through c (the parallax of the board's edges, ~ c / rho_e with
+    rho_e = D / cos(beta_e - psi_s)): with c held, or not distinguishable from
+    0, psi_s has no effect worth fitting and, near c = 0, makes the cost a
+    saddle in (c, psi) that Gauss-Newton crosses only slowly. Where c is
+    significant psi is free, with its prior: holding it at a wrong board yaw
+    (1 deg) biases u0 by several sigmas at 25 mm.
     """
+    none = np.zeros(problem.n_stripes, dtype=bool)
     if not offset_free(problem, g_free):
-        return np.zeros(problem.n_stripes, dtype=bool)
-    lay = layout(problem, g_free, True, problem.has_pan_errors, active_mask)
-    cov = normal_equations(problem, lay, state).covariance()
-    ratio = np.sqrt(np.diag(cov)[lay.col_psi : lay.col_beta]) / problem.sigma_psi_rad
-    return ratio < hold_ratio
+        return none
+    base = layout(problem, g_free, False, problem.has_pan_errors, active_mask)
+    names = list(base.free_names)
+    cov = np.linalg.inv(global_normal(problem, base, state, names))
+    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
+    c = state.g[[problem.global_index[names[i]] for i in ci]]
+    distance2 = float(c @ np.linalg.solve(cov[np.ix_(ci, ci)], c))
+    return none | (distance2 > offset_sigmas**2)
 
 
 def settings_held(problem: Problem, settings: FitSettings) -> dict[str, str]:
@@ -145,18 +168,17 @@ def _dispensable(free: list[str], vec: np.ndarray, candidates) -> str:
     )
 
 
-def sensitivities(problem: Problem, lay: Layout, state: FitState) -> dict[str, dict[str, float]]:
-    """d(fx, u0)/d(p) for every held p and for c_z, c_x: p fixed, the rest refitted
-    (the free globals of lay, marginal over its psi, bearings and pan errors)."""
-    free_names = list(lay.free_names)
+def sensitivities(problem: Problem, free_names, info: np.ndarray) -> dict[str, dict[str, float]]:
+    """d(fx, u0)/d(p) for every held p and for c_z, c_x: p fixed, the free globals
+    refitted; info: `global_information` at the solution (psi as fitted)."""
+    gi = problem.global_index
+    full = marginal(info, len(problem.names), range(len(problem.names)))
     targets = [n for n in problem.names if n not in free_names]
     targets += [n for n in ("c_z", "c_x") if n not in targets]
-    names = free_names + [n for n in targets if n not in free_names]
-    Hall = global_normal(problem, lay, state, names)
     out = {}
     for name in targets:
-        rest = [i for i, n in enumerate(names) if n in free_names and n != name]
-        j = names.index(name)
-        s = -solve_spd(Hall[np.ix_(rest, rest)], Hall[rest, j])
-        out[name] = {names[i]: float(s[a]) for a, i in enumerate(rest) if names[i] in ("fx", "u0")}
+        rest = [gi[n] for n in free_names if n != name]
+        s = -solve_spd(full[np.ix_(rest, rest)], full[rest, gi[name]])
+        out[name] = {n: float(s[a]) for a, n in enumerate(problem.names[i] for i in rest)}
+        out[name] = {k: v for k, v in out[name].items() if k in ("fx", "u0")}
     return out

@@ -20,7 +20,7 @@ What it leaves out, and the rendered validation in the benchmark measures: the
 extractor's position-dependent errors (PRNU, vignetting, the neighbour margin),
 which are common to every edge crossing the same pixels, and tracking failures.
 The crossings come from the edge stage's own function (`edges.locate_crossings`,
-with theta_sigma_deg; `edges.crossings` and NaN sigmas with edges that predate it).
+with theta_sigma_deg).
 """
 
 from __future__ import annotations
@@ -33,13 +33,7 @@ from linecal.edges import EdgeSettings
 
 def _crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges: int, u_m_px: float, st):
     """(theta_deg, theta_sigma_deg, theta_nearest_deg, reason) by the edge stage's function."""
-    locate = getattr(edges_mod, "locate_crossings", None)
-    if locate is None:  # edges without theta_sigma_deg (drop once the new edges are merged)
-        theta, nearest, reason = edges_mod.crossings(
-            edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, st
-        )
-        return theta, np.full(n_edges, np.nan), nearest, reason
-    c = locate(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, st)
+    c = edges_mod.locate_crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges, u_m_px, st)
     return c.theta_deg, c.theta_sigma_deg, c.theta_nearest_deg, c.reason
 
 
