@@ -43,6 +43,13 @@ rule bench_accuracy_summary:
             subcategory="Accuracy",
             labels={"benchmark": "accuracy", "file": "sessions"},
         ),
+        lens_stride=report(
+            f"{BENCH_DIR}/accuracy/lens_stride.md",
+            caption="../report/bench_accuracy_lens_stride.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "lens x stride"},
+        ),
         fixed_pattern=report(
             f"{BENCH_DIR}/accuracy/fixed_pattern.md",
             caption="../report/bench_accuracy_fixed_pattern.rst",

@@ -307,6 +307,7 @@ def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
 
     texts, made = ba.summary_texts({**cfg, "benchmarks": {"accuracy": bench}}, back)
     assert "| observations | 16mm | 16 | 2 | 2 |" in texts["sessions.md"]
+    assert "| observations | 16mm | 16 | 2 | " in texts["lens_stride.md"]
     met = {t["target"]: t["met"] for t in made["targets"]}
     assert all(v in ("yes", "no", "not measured") for v in met.values())
     joint = [t for t in made["targets"] if "joint fit" in t["target"]]
@@ -315,6 +316,46 @@ def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
     png = tmp_path / "accuracy.png"
     ba.accuracy_figure(png, made["summary"], made["fixed_pattern"], bench)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_lens_stride_table_counts_and_coverage():
+    """Per lens x stride: each method's calibrated sessions, the fit's error over its
+    sigma, sigma and spread over the bound; other noise levels and kinds left out."""
+    bench = {"baseline": {"noise": "paper", "offset_mm": 0.0, "stride": 4}}
+    cell = {"kind": "session", "noise": "paper", "offset_mm": 0.0, "lens": "08mm", "stride": 4}
+    nan = math.nan
+    rows = []
+    for seed, (fx_err, u0_err) in enumerate([(1.0, 0.5), (-3.0, -0.5), (2.0, 1.5)], start=1):
+        common = {**cell, "data": "rendered", "seed": seed}
+        rows += [
+            {**common, "method": "paper_published", "converged": False, "fx_err_px": 5.0},
+            {**common, "method": "paper_subpixel", "converged": seed != 2, "fx_err_px": 1.0},
+            {
+                **common,
+                "method": "mrcal",
+                "converged": True,
+                "fx_err_px": fx_err,
+                "u0_err_px": u0_err,
+                "fx_sigma_px": 1.0,
+                "u0_sigma_px": 0.5,
+                "crb_fx_px": 0.5,
+                "crb_u0_px": 0.5,
+            },
+        ]
+    rows.append({**rows[-1], "noise": "high"})  # another scenario: not in the table
+    rows.append({**rows[-2], "kind": "fixed_pattern"})
+    rows.append({**cell, "data": "rendered", "seed": 4, "method": "mrcal", "converged": False,
+                 "fx_err_px": nan, "u0_err_px": nan, "fx_sigma_px": nan, "u0_sigma_px": nan,
+                 "crb_fx_px": 0.5, "crb_u0_px": 0.5})  # fmt: skip
+    (row,) = summ.lens_stride_table(rows, bench)
+    assert (row["data"], row["lens"], row["stride"], row["sessions"]) == ("rendered", "08mm", 4, 4)
+    assert (row["paper_published"], row["paper_subpixel"]) == ("3/3", "2/3")
+    assert (row["mrcal"], row["mrcal_converged"]) == ("3/4", "3/4")
+    assert row["fx_z_rms"] == pytest.approx(math.sqrt((1 + 9 + 4) / 3))
+    assert (row["fx_within_2sigma"], row["u0_within_2sigma"]) == ("2/3", "2/3")
+    assert row["fx_sigma_over_crb"] == pytest.approx(2.0)
+    assert row["u0_sigma_over_crb"] == pytest.approx(1.0)
+    assert row["fx_sd_over_crb"] == pytest.approx(np.std([1.0, -3.0, 2.0], ddof=1) / 0.5)
 
 
 def test_snakemake_target_and_report(tmp_path):
@@ -360,7 +401,14 @@ def test_snakemake_target_and_report(tmp_path):
         "16mm-paper-z0mm-x16.csv",
     ]
     assert len(summ.read_rows(out / "scenarios" / "16mm-paper-z0mm-x16.csv")) == 2 * 3
-    names = ("summary.csv", "summary.md", "sessions.md", "fixed_pattern.md", "mount.md")
+    names = (
+        "summary.csv",
+        "summary.md",
+        "sessions.md",
+        "lens_stride.md",
+        "fixed_pattern.md",
+        "mount.md",
+    )
     for name in (*names, "targets.md", "accuracy.png"):
         assert (out / name).is_file() and (out / f"{name}.provenance.yaml").is_file()
     assert not (tmp_path / "results" / "tables").exists()  # the default target was not run

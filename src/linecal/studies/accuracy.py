@@ -214,6 +214,14 @@ def summary_texts(cfg: Mapping, rows: Sequence[Mapping]) -> tuple[dict[str, str]
             sessions,
             {"crossings_median": "%.0f", "tracks_median": "%.0f"},
         ),
+        "lens_stride.md": md(
+            "Lens x stride (baseline noise and offset): sessions calibrated per method, "
+            "the fit's error over its sigma (z rms, within 2 sigma), sigma and spread "
+            "over the Cramer-Rao bound",
+            summ.LENS_STRIDE_COLUMNS,
+            summ.lens_stride_table(rows, bench),
+            {c: "sig3" for c in summ.LENS_STRIDE_COLUMNS if c.endswith(("_rms", "_crb"))},
+        ),
         "fixed_pattern.md": md(
             "Fixed pattern (a camera's PRNU): u0 error raw and flat-field corrected",
             summ.FIXED_PATTERN_COLUMNS,

@@ -3,6 +3,7 @@
     rows = read_rows("scenarios/16mm-paper-z0mm-x4.csv")      # one row per seed, session, method
     summary = summarise(rows, pixel_pitch_um)                 # one row per scenario and method
     sessions_table(rows, bench), fixed_pattern_table(rows)    # issue 11's and 12's tables
+    lens_stride_table(rows, bench)                            # issue 11's lens x stride
 
 Statistics are over the runs whose estimate the method stands by (`used`):
 the paper block's converged least-squares solves; the published procedure's
@@ -366,6 +367,74 @@ def sessions_table(rows: Sequence[Mapping], bench: Mapping, min_edges: int) -> l
                 "wrong": sum(float(r["err_over_sigma"]) > WRONG_MINIMUM_SIGMAS for r in fits),
             }
         )
+    return out
+
+
+LENS_STRIDE_COLUMNS = (
+    "data",
+    "lens",
+    "stride",
+    "sessions",
+    "paper_published",
+    "paper_subpixel",
+    "mrcal",
+    "mrcal_converged",
+    "fx_z_rms",
+    "fx_within_2sigma",
+    "u0_z_rms",
+    "u0_within_2sigma",
+    "fx_sigma_over_crb",
+    "u0_sigma_over_crb",
+    "fx_sd_over_crb",
+    "u0_sd_over_crb",
+)
+
+
+def _z(rs: Sequence[Mapping], key: str) -> np.ndarray:
+    """Each run's error over its own stated sigma (finite ones)."""
+    return _finite(values(rs, f"{key}_err_px") / values(rs, f"{key}_sigma_px"))
+
+
+def lens_stride_table(rows: Sequence[Mapping], bench: Mapping) -> list[dict]:
+    """Issue 11's lens x stride table (baseline noise and offset): how many sessions
+    each method calibrated (the published rounds: an answer; the paper block: a
+    converged solve; the fit: a finite fx), and the fit's coverage: the rms of
+    error / stated sigma over the runs (1: honest), the runs within 2 sigma, the
+    stated sigma over the Cramer-Rao bound (median of the runs) and the spread
+    over the bound."""
+    base = bench["baseline"]
+    cells: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if r["kind"] == "session" and (r["noise"], float(r["offset_mm"])) == (
+            base["noise"],
+            float(base["offset_mm"]),
+        ):
+            cells.setdefault((r["data"], r["lens"], int(r["stride"])), []).append(r)
+    out = []
+    for (data, lens, stride), rs in sorted(
+        cells.items(), key=lambda kv: (kv[0][0] != "rendered", kv[0])
+    ):
+        by = {m: [r for r in rs if r["method"] == m] for m in SESSION_METHODS}
+        n = len(by["mrcal"])
+        fits = used_runs("mrcal", by["mrcal"])
+        row = {
+            "data": data,
+            "lens": lens,
+            "stride": stride,
+            "sessions": n,
+            **{m: f"{len(used_runs(m, by[m]))}/{len(by[m])}" for m in SESSION_METHODS},
+            "mrcal_converged": f"{sum(r['converged'] is True for r in by['mrcal'])}/{n}",
+        }
+        for key in ("fx", "u0"):
+            z = _z(fits, key)
+            row[f"{key}_z_rms"] = _rms(z)
+            row[f"{key}_within_2sigma"] = f"{int(np.sum(np.abs(z) <= 2))}/{z.size}"
+            ratio_run = values(fits, f"{key}_sigma_px") / values(fits, f"crb_{key}_px")
+            row[f"{key}_sigma_over_crb"] = median(ratio_run)
+            row[f"{key}_sd_over_crb"] = ratio(
+                sd(_finite(values(fits, f"{key}_err_px"))), median(values(fits, f"crb_{key}_px"))
+            )
+        out.append(row)
     return out
 
 
