@@ -161,25 +161,17 @@ def test_mount_sessions_and_the_joint_hook(cfg, monkeypatch):
     assert len({d.meta["mount"]["id"] for d in data}) == 1
     assert all(d.truth["c_z"] == 10.0 and d.truth["fx"] == data[0].truth["fx"] for d in data)
     st = BenchSettings()
-    if mount.joint_available():  # until linefit has the joint fit: skipped, with the reason
-        row = mount.joint_row(data, st)
-        assert row["converged"] is False and "fit_mount" in row["failure"]
-        assert row["board_mm"] == "1000+2000"
-
-    # once linefit has a joint fit (here: the first session's own fit and bound,
-    # a real estimate), the row reports it against the mount's truth
-    def fit_mount(items, settings):
-        return linefit.fit_session(*items[0], settings)
-
-    def bound_mount(items, noise, free_names, settings):
-        return linefit.cramer_rao_bound(*items[0], noise, free_names, settings)
-
-    monkeypatch.setattr(linefit, "fit_mount", fit_mount, raising=False)
-    monkeypatch.setattr(linefit, "cramer_rao_bound_mount", bound_mount, raising=False)
+    assert mount.joint_available() == ""  # linefit has the joint fit and its bound
     row = mount.joint_row(data, st)
-    own = linefit.fit_session(data[0].obs, data[0].meta, st.fit)
-    assert row["fx_err_px"] == pytest.approx(own.fx_px - data[0].truth["fx"])
-    assert 0 < row["crb_fx_px"] < 10 * own.sigmas["fx"]
+    assert row["converged"] is True, row.get("failure")
+    assert row["board_mm"] == "1000+2000"
+    own = [linefit.fit_session(d.obs, d.meta, st.fit) for d in data]
+    print(
+        f"joint fx error {row['fx_err_px']:+.3f} px, bound {row['crb_fx_px']:.3f} px; "
+        f"single-distance fx sigmas {[round(f.sigmas['fx'], 3) for f in own]}"
+    )
+    assert abs(row["fx_err_px"]) < 4 * row["crb_fx_px"]
+    assert row["crb_fx_px"] < min(f.sigmas["fx"] for f in own)  # two distances help
 
 
 def _matched_errors(sim, data) -> np.ndarray:
