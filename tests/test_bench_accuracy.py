@@ -153,7 +153,7 @@ def mount_scenario(lens="16mm", offset_mm=10.0, distances=(1000.0, 2000.0)):
     return Scenario(lens, "paper", offset_mm, 16, "mount", None, distances)
 
 
-def test_mount_sessions_and_the_joint_hook(cfg, monkeypatch):
+def test_mount_sessions_and_the_joint_hook(cfg):
     bench = cfg["benchmarks"]["accuracy"]
     sc = mount_scenario()
     data = sessions.seed_sessions(small_simulation(cfg, 3), bench, sc, 2, False)
