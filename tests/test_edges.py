@@ -23,6 +23,7 @@ import pytest
 
 from linecal import lensmodel, simulate
 from linecal.edges import (
+    FIT_CLIPPED,
     FIT_OK,
     EdgeSettings,
     detect_edges,
@@ -30,6 +31,7 @@ from linecal.edges import (
     locate_crossings,
 )
 from linecal.errors import LinecalError
+from linecal.flatfield import FlatField
 from linecal.render import expose, render_stripe, to_linear
 
 PIXELS = 1436
@@ -407,3 +409,83 @@ def test_compiled_gradient_is_scipys(sigma):
     _edge_kernels._gradient_row(x, _gradient_weights(sigma), out)
     expected = gaussian_filter1d(x, sigma, order=1, mode="nearest")
     assert np.abs(out - expected).max() < 1e-15
+
+
+# --------------------------------------------------------------------------- flat field
+
+
+def prnu_camera(rng, pixels=PIXELS, prnu_pct=2.0):
+    """A camera's fixed pattern: per-pixel gain (PRNU) and a 30 % lens fall-off."""
+    prnu = 1 + rng.normal(0, prnu_pct / 100, pixels)
+    return prnu, 1 - 0.3 * ((np.arange(pixels) - pixels / 2) / (pixels / 2)) ** 2
+
+
+def flat_and_dark(rng, prnu, shading, rows=64, bias_e=200.0):
+    """A FlatField from noisy 12-bit flat and dark captures (full well 10000 e-)."""
+    size = (rows, prnu.size)
+    flat = expose(np.broadcast_to(0.7 * shading, size), rng, 1e4, 3, 12, 16, prnu, bias_e=bias_e)
+    dark = expose(np.zeros(size), rng, 1e4, 3, 12, 16, bias_e=bias_e)
+    return FlatField.from_samples(flat, dark)
+
+
+def uint16_captures(signal, prnu, dark_level=0.02):
+    """Noise-free 16-bit captures of `signal` through the PRNU, over a dark offset."""
+    return np.rint(np.clip(signal * prnu + dark_level, 0, 1) * 65535).astype(np.uint16)
+
+
+def test_flat_field_removes_the_prnu_edge_bias():
+    """Rendered edges under a 2 % PRNU (noise-free, so what is left is the pattern and the
+    flat's own noise): the raw edges are off by the pattern, the corrected ones are not."""
+    rng = np.random.default_rng(21)
+    prnu, shading = prnu_camera(rng)
+    edges, refl = random_rows(rng, 200)
+    img = uint16_captures(render_stripe(edges, refl, 0.8 * shading, 1.0, PIXELS), prnu)
+    ff = flat_and_dark(rng, prnu, shading)
+    raw, _, _, _ = errors_vs_truth(detect_edges(img), edges)
+    corrected, _, _, _ = errors_vs_truth(detect_edges(img, flat_field=ff), edges)
+    assert min(raw.size, corrected.size) > 9000  # measured: 10245, 10246
+    raw_rms, corrected_rms = np.sqrt(np.mean(raw**2)), np.sqrt(np.mean(corrected**2))
+    assert raw_rms > 0.03  # measured: 0.043 px
+    assert corrected_rms < 0.006  # measured: 0.0034 px (the 64-row flat's noise)
+    assert abs(corrected.mean()) < 5e-4
+
+
+def test_flat_field_in_the_kernel_is_flatfield_correct():
+    """Correcting each row inside the kernel gives the edges of FlatField.correct applied
+    to the whole image first (the float32 of correct: ~1e-7 px apart)."""
+    rng = np.random.default_rng(22)
+    img, pan, ref_row, _, _ = sweep(rng, pan_limit=6.0)
+    prnu, shading = prnu_camera(rng)
+    samples = uint16_captures(img, prnu)
+    ff = flat_and_dark(rng, prnu, shading)
+    args = (np.ones(img.shape[0], int), pan, {1: ref_row}, U_M, 1875.0)
+    inside = extract_session(samples, *args, flat_field=ff)
+    before = extract_session(ff.correct(to_linear(samples)).astype(float), *args)
+    assert inside[1]["row"].size > 2000
+    for x, y in zip(inside, before, strict=True):
+        assert all(np.array_equal(x[k], y[k]) for k in x if x[k].dtype.kind not in "fO")
+    assert np.abs(inside[1]["u_px"] - before[1]["u_px"]).max() < 1e-6  # measured: 3e-7
+    assert np.nanmax(np.abs(inside[0]["u_ref_px"] - before[0]["u_ref_px"])) < 1e-6
+    assert np.nanmax(np.abs(inside[0]["theta_deg"] - before[0]["theta_deg"])) < 1e-7
+    with pytest.raises(LinecalError, match="flat field of 200 px for captures of 1436 px"):
+        extract_session(samples, *args, flat_field=FlatField.from_samples(flat_samples(200)))
+
+
+def flat_samples(pixels, level=0.5, rows=4):
+    return np.full((rows, pixels), round(level * 65535), dtype=np.uint16)
+
+
+def test_flat_field_saturation_is_of_the_raw_samples():
+    """A flat that scales white down does not hide samples clipped at full scale: the
+    stripe is still saturated, and fits over clipped samples still rejected."""
+    dim = FlatField.from_samples(flat_samples(PIXELS, level=0.4))
+    dim = FlatField(**{**dim.__dict__, "gain": np.full(PIXELS, 0.3, dtype=np.float32)})
+    for edges_px, message in (
+        ((100.0, 700.0, 740.0, 1336.0), r"is saturated: 8\d %"),
+        ((200.0, 500.0, 900.0, 1200.0), r"\(4 candidates rejected: 4 clipped\)"),
+    ):
+        img, stripe, pan, ref = stripe_rows(np.random.default_rng(9), 3.0, edges_px)
+        assert dim.correct(img).max() < 0.99 * 0.31  # nothing at full scale once corrected
+        with pytest.raises(LinecalError, match=message):
+            extract_session(img, stripe, pan, ref, U_M, 1875.0, flat_field=dim)
+    assert np.all(detect_edges(img[:1], flat_field=dim)["status"] == FIT_CLIPPED)

@@ -492,7 +492,8 @@ def _load_row_impl(image, r, lut, out):
 
 @njit(cache=True, nogil=True)
 def _window_weights(xr, j, gap_l, gap_r, margin, sat, wt):
-    """wt (0/1) of the window xr[j - w .. j + w]: samples neighbour_margin from the next
+    """wt (0/1) of the window xr[j - w .. j + w] (the raw row: saturation is of the
+    samples, not of a flat-field correction): samples neighbour_margin from the next
     candidates' peaks (gap_l, gap_r px away). Returns (kept left of j, right of j, all
     kept, any kept sample at or above saturation)."""
     w = (wt.size - 1) // 2
@@ -510,10 +511,19 @@ def _window_weights(xr, j, gap_l, gap_r, margin, sat, wt):
     return n_left, n_right, n_kept, clipped
 
 
+@njit(cache=True, nogil=True, fastmath=_FAST)
+def _flat_row(raw, gain, dark, out):
+    """out = (raw - dark) * gain: linecal.flatfield.FlatField.correct of one row."""
+    for j in range(out.size):
+        out[j] = (raw[j] - dark[j]) * gain[j]
+
+
 @njit(cache=True, nogil=True)
-def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
+def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float, gain, dark):
     """Candidates and fits of rows `rows` of image (N, P): PNG samples (made linear by
-    lut, one row at a time: no float copy of the image) or float full scale.
+    lut, one row at a time: no float copy of the image) or float full scale; with a
+    flat field (gain, dark: (P,); empty: none) each row corrected as (x - dark) x gain
+    after it is made linear, the saturation counts and clipping tests on the raw row.
 
     params: noise_factor, strongest_fraction, grad_floor, neighbour_margin,
     width_guess, saturation_level, min_contrast, width_max, max_shift, max_rel_rms,
@@ -528,7 +538,9 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
     n_pix = image.shape[1]
     n_out = 0
     n_saturated = 0
-    xr = np.empty(n_pix)
+    flat = gain.size > 0
+    raw = np.empty(n_pix)
+    xr = np.empty(n_pix) if flat else raw  # the row the fits see
     grad = np.empty(n_pix)
     scratch = np.empty(n_pix)
     cols = np.empty(n_pix, dtype=np.int64)
@@ -537,9 +549,11 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
     p = np.empty(_N_PAR)
     var_fixed = grad_sigma * grad_sigma + 1.0 / 12.0
     for r in range(rows.size):
-        _load_row(image, rows[r], lut, xr)
+        _load_row(image, rows[r], lut, raw)
         for j in range(n_pix):
-            n_saturated += xr[j] >= sat
+            n_saturated += raw[j] >= sat
+        if flat:
+            _flat_row(raw, gain, dark, xr)
         _gradient_row(xr, coef, grad)
         thr = _row_threshold(grad, scratch, noise_factor, strongest, floor)
         m = _row_peaks(grad, thr, w, cols, signs)
@@ -555,7 +569,9 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float):
             e0, s0 = _peak_start(grad[j - 1], grad[j], grad[j + 1], var_fixed, width_guess)
             gap_l = j - cols[c - 1] if c > 0 else math.inf
             gap_r = cols[c + 1] - j if c + 1 < m else math.inf
-            n_left, n_right, n_kept, clipped = _window_weights(xr, j, gap_l, gap_r, margin, sat, wt)
+            n_left, n_right, n_kept, clipped = _window_weights(
+                raw, j, gap_l, gap_r, margin, sat, wt
+            )
             b0, h, e, s_fit, c1, cost, sig_e, n_eval = _fit_window(
                 xr, j, wt, e0, s0, max_iterations
             )

@@ -17,7 +17,9 @@ I(u) = (1 + c1 (u - j)) (b0 + h S(u - e; s)), S the blurred, pixel-integrated
 unit step of the renderer (`linecal.render.pixel_step`); `u_sigma_px` is its
 1-sigma. Detection and tracking are compiled (`linecal._edge_kernels`, numba,
 cached per machine) and stream the image one row at a time: the only float copy
-is one row, whatever the session's size.
+is one row, whatever the session's size. A flat field (`linecal.flatfield.FlatField`,
+`extract_session(..., flat_field=...)`) corrects each row there too, once it is
+linear; saturation is judged on the raw samples.
 
 Pan sign (shared/spec/session-format.md): a positive pan moves a fixed edge
 toward smaller u; theta_i is the pan at which edge i crosses u_m, minus the pan
@@ -93,9 +95,12 @@ class EdgeSettings:
 # --------------------------------------------------------------------------- detection
 
 
-def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.ndarray]:
+def detect_edges(
+    image, settings: EdgeSettings | None = None, flat_field=None
+) -> dict[str, np.ndarray]:
     """Edges of every row of `image` (R, P): PNG samples (uint8/uint16) or float in
-    units of full scale.
+    units of full scale; flat_field (a linecal.flatfield.FlatField, or None) corrects
+    each row once it is linear (`extract_session`).
 
     Returns columns over all candidates: row, u_px (sub-pixel fit), u_pixel_px
     (gradient extremum), polarity (+1 dark->bright with increasing u), contrast
@@ -107,16 +112,19 @@ def detect_edges(image, settings: EdgeSettings | None = None) -> dict[str, np.nd
     img = np.asarray(image)
     if img.ndim != 2:
         raise ValueError("image must be (rows, pixels)")
-    return _detect_rows(img, np.arange(img.shape[0]), settings or EdgeSettings())[0]
+    st = settings or EdgeSettings()
+    return _detect_rows(img, np.arange(img.shape[0]), st, _flat_arrays(flat_field, img))[0]
 
 
-def _detect_rows(img, rows, st: EdgeSettings):
+def _detect_rows(img, rows, st: EdgeSettings, flat):
     """`detect_edges` on rows `rows` of img, one row at a time (no float copy of the
-    image), and the number of samples at or above saturation_level.
+    image), and the number of raw samples at or above saturation_level.
 
-    Per row: a Gaussian-derivative filter (scipy's gaussian_filter1d weights, mode
-    "nearest"), the threshold, the local extrema of |gradient| and, per candidate,
-    the Levenberg-Marquardt fit of its window (`linecal._edge_kernels`).
+    Per row: linear samples, the flat-field correction (x - dark) x gain where
+    `flat` (`_flat_arrays`) is not empty, a Gaussian-derivative filter (scipy's
+    gaussian_filter1d weights, mode "nearest"), the threshold, the local extrema of
+    |gradient| and, per candidate, the Levenberg-Marquardt fit of its window
+    (`linecal._edge_kernels`).
     """
     from linecal import _edge_kernels as kernels
 
@@ -152,6 +160,7 @@ def _detect_rows(img, rows, st: EdgeSettings):
         iparams,
         np.empty((max(64, rows.size * 32), 4), dtype=np.int64),
         np.empty((max(64, rows.size * 32), 6)),
+        *flat,
     )
     oi, of = out_int[:n_out].T, out_float[:n_out].T  # column views, no copies
     det = {
@@ -168,11 +177,32 @@ def _detect_rows(img, rows, st: EdgeSettings):
     return det, int(n_saturated)
 
 
-def _linear_block(img, rows):
-    """Rows `rows` of img as C-contiguous float64, full scale (PNG samples made linear)."""
+def _flat_arrays(flat_field, img):
+    """(gain, dark) float64 (P,) of a linecal.flatfield.FlatField for the kernels (both
+    empty without one); a flat field of another width is refused."""
+    if flat_field is None:
+        return np.zeros(0), np.zeros(0)
+    if flat_field.pixels != img.shape[1]:
+        where = flat_field.files[0] if flat_field.files else None
+        raise LinecalError(
+            where,
+            f"a flat field of {flat_field.pixels} px for captures of {img.shape[1]} px",
+            "capture the flat with the camera of the captures, at full sensor width",
+        )
+    return (
+        np.ascontiguousarray(flat_field.gain, dtype=float),
+        np.ascontiguousarray(flat_field.dark, dtype=float),  # zeros without dark.png
+    )
+
+
+def _linear_block(img, rows, flat_field=None):
+    """Rows `rows` of img as C-contiguous float, full scale (PNG samples made linear),
+    flat-field corrected where flat_field is given."""
     if img.dtype.kind in "ui":
-        return to_linear(_take_rows(img, rows))
-    return np.ascontiguousarray(_take_rows(img, rows), dtype=float)
+        block = to_linear(_take_rows(img, rows))
+    else:
+        block = np.ascontiguousarray(_take_rows(img, rows), dtype=float)
+    return block if flat_field is None else flat_field.correct(block)
 
 
 def _take_rows(img, rows):
@@ -541,6 +571,7 @@ def extract_session(
     settings: EdgeSettings | None = None,
     source: str | None = None,
     progress=None,
+    flat_field=None,
 ):
     """Edges and observations of a whole session.
 
@@ -549,6 +580,9 @@ def extract_session(
     row of its reference capture; fx_guess_px: nominal focal length / pixel
     pitch. `source` (the captures file) names the file in LinecalErrors;
     `progress`, a callable taking one line of text, hears of each stripe.
+    flat_field: a linecal.flatfield.FlatField (Session.flat_field) or None; each
+    row is corrected once it is linear, inside the kernel (no float copy of the
+    session); saturation is judged on the raw samples.
 
     Returns (edges, observations), column dicts of numpy arrays:
     edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
@@ -573,6 +607,7 @@ def extract_session(
         or pan_deg_of_row.shape != (img.shape[0],)
     ):
         raise ValueError("image must be (N, P) with one stripe and pan per row")
+    flat = _flat_arrays(flat_field, img)
     obs_parts: list[dict] = []
     edge_parts: list[dict] = []
     stripes = np.unique(stripe_of_row)
@@ -594,16 +629,18 @@ def extract_session(
             fx_guess_px,
             st,
             source,
+            (flat, flat_field),
         )
         obs_parts.append(obs)
         edge_parts.append(edges)
     return _concat(edge_parts, _EDGE_COLUMNS), _concat(obs_parts, _OBS_COLUMNS)
 
 
-def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, source):
-    """Observations and edges of one stripe's sweep (rows `rows` of img)."""
+def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, source, flat):
+    """Observations and edges of one stripe's sweep (rows `rows` of img); flat: the
+    kernels' (gain, dark) and the FlatField (or None)."""
     where = f"stripe {stripe} (rows {rows.min()}-{rows.max()})"
-    det, n_saturated = _detect_rows(img, rows, st)
+    det, n_saturated = _detect_rows(img, rows, st, flat[0])
     clipped = n_saturated / (rows.size * img.shape[1])
     if clipped > st.saturated_fraction:
         raise LinecalError(
@@ -614,7 +651,7 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
     ok = det["status"] == FIT_OK
     n_ref = int(np.sum(ok & (det["row"] == ref)))
     if n_ref < st.min_reference_edges:
-        _refuse_without_contrast(img, rows, where, st, source)
+        _refuse_without_contrast(img, rows, where, st, source, flat[1])
         found = "no edges" if n_ref == 0 else f"only {n_ref} edge{'s' * (n_ref > 1)}"
         rejected = np.bincount(det["status"][~ok & (det["row"] == ref)], minlength=len(FIT_STATUS))
         why = ", ".join(f"{n} {FIT_STATUS[code]}" for code, n in enumerate(rejected) if n)
@@ -678,13 +715,13 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
     return obs, edges
 
 
-def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source):
+def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source, flat_field=None):
     """Raise for a black or uniform stripe: the median row span (after a 2-px Gaussian)
     below min_contrast. Only asked when the reference capture has too few edges."""
     span, total, n = [], 0.0, 0
     step = max(1, int(st.block_pixels) // max(img.shape[1], 1))
     for r0 in range(0, rows.size, step):
-        block = _linear_block(img, rows[r0 : r0 + step])
+        block = _linear_block(img, rows[r0 : r0 + step], flat_field)
         span.append(np.ptp(gaussian_filter1d(block, 2.0, axis=1, mode="nearest"), axis=1))
         total, n = total + float(block.sum()), n + block.size
     median_span = float(np.median(np.concatenate(span)))
