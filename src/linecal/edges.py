@@ -33,7 +33,6 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from linecal.errors import LinecalError
 from linecal.render import to_linear
@@ -213,11 +212,13 @@ def _take_rows(img, rows):
 
 
 def _gradient_weights(sigma_px: float) -> np.ndarray:
-    """Correlation weights c_k (k = -r..r) of gaussian_filter1d(order=1, sigma_px)."""
+    """Correlation weights c_k (k = -r..r, r = int(4 sigma + 0.5)) of scipy's
+    gaussian_filter1d(order=1, sigma_px): c_k = k / sigma^2 x g_k, g the Gaussian
+    normalised to unit sum over -r..r (numpy only: no scipy import for the edge stage)."""
     r = int(4.0 * sigma_px + 0.5)
-    delta = np.zeros(2 * r + 1)
-    delta[r] = 1.0
-    return gaussian_filter1d(delta, sigma_px, order=1, mode="constant")[::-1].copy()
+    k = np.arange(-r, r + 1, dtype=float)
+    g = np.exp(-0.5 * (k / sigma_px) ** 2)
+    return k / sigma_px**2 * (g / g.sum())
 
 
 # --------------------------------------------------------------------------- tracking
@@ -718,6 +719,8 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
 def _refuse_without_contrast(img, rows, where, st: EdgeSettings, source, flat_field=None):
     """Raise for a black or uniform stripe: the median row span (after a 2-px Gaussian)
     below min_contrast. Only asked when the reference capture has too few edges."""
+    from scipy.ndimage import gaussian_filter1d
+
     span, total, n = [], 0.0, 0
     step = max(1, int(st.block_pixels) // max(img.shape[1], 1))
     for r0 in range(0, rows.size, step):

@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 from linecal.errors import LinecalError
 
@@ -162,6 +161,8 @@ class FlatField:
 def smooth_shading(signal: np.ndarray) -> np.ndarray:
     """The lens shading of a flat profile: a Gaussian of pixels / 50 px (at least 8),
     the ends extended by odd reflection so that a slope there is kept, not flattened."""
+    from scipy.ndimage import gaussian_filter1d  # here: scipy for the jobs that read flats
+
     sigma = max(8.0, SHADING_SIGMA_FRACTION * signal.size)
     pad = min(int(4 * sigma), signal.size - 1)
     padded = np.pad(signal, pad, mode="reflect", reflect_type="odd")

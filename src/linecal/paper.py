@@ -75,7 +75,6 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from linecal.errors import LinecalError
 from linecal.lensmodel import distort, project_x, undistort
@@ -337,6 +336,8 @@ def solve_tan_theta0(
     `xatol` says. An optimum on (within 1e-6 of the width of) a bound is not an
     answer: raises LinecalError.
     """
+    from scipy.optimize import minimize_scalar  # here: scipy for solve_paper only
+
     lo, hi = float(bounds[0]), float(bounds[1])
     if not lo < hi:
         raise LinecalError(

@@ -19,7 +19,6 @@ F(j + 0.5 - e) - F(j - 0.5 - e) with F(t) = t Phi(t/s) + s phi(t/s)
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import ndtr
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
 _CHUNK_ELEMENTS = 2_000_000
@@ -32,6 +31,8 @@ def step_integral(t_px, sigma_px):
 
 def step_integral_parts(t_px, sigma_px):
     """F(t) and its derivatives dF/dt = Phi(t/s), dF/ds = phi(t/s) (step, 0 at s = 0)."""
+    from scipy.special import ndtr  # here: to_linear's users (the edge stage) need no scipy
+
     t = np.asarray(t_px, dtype=float)
     s = np.asarray(sigma_px, dtype=float)
     sharp = s <= 0

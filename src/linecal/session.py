@@ -27,10 +27,13 @@ import zlib
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import jsonschema
 import numpy as np
 import yaml
+
+if TYPE_CHECKING:
+    import jsonschema
 
 from linecal import vnlog
 from linecal.errors import LinecalError
@@ -207,6 +210,8 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
     bad_keys = [k for k in meta if not isinstance(k, str)]
     if bad_keys:
         raise LinecalError(path, f"key {bad_keys[0]!r} is not a string", "use plain names as keys")
+    import jsonschema  # here: jobs that read no session.yaml do not import it
+
     meta = _dates_to_strings(meta)
     validator = jsonschema.Draft202012Validator(session_schema())
     errors = sorted(validator.iter_errors(meta), key=lambda e: (list(e.path), e.message))
