@@ -2,8 +2,12 @@
 
     run = run_monitored(["snakemake", ...], cwd=work, log_path=work / "run.log")
     run.wall_s, run.cpu_s, run.peak_rss_mb        # the whole process tree
+    proc = best_of(3, lambda: run_process([python, "-c", "pass"]))  # exact CPU, peak RSS
+    floor = measure_floor(python, captures_pngs)  # decode every captures.png + one pass
     jobs = read_rule_benchmarks("results/benchmarks/rules")  # Snakemake benchmark: files
     stage_summary(jobs)                           # per rule: jobs, mean/median/max s, CPU, memory
+    kept = kept_jobs(work)                        # job scripts of --skip-script-cleanup
+    profile = parse_importtime(stderr)            # python -X importtime: seconds per package
     seconds = time_call(func, repeats=3)          # best of the repeats, perf_counter
     fit = linear_fit(sessions, wall_s)            # intercept, slope, r2, worst relative residual
     obs_every = subsample_captures(observations, stride=4)
@@ -11,21 +15,26 @@
 Timings are not results: they differ run to run and carry no provenance. The
 peak memory of a process tree is the largest sum, over one sample, of the
 resident set sizes of every process in it (shared pages count once per
-process, so it is an upper bound of the memory the tree needs).
+process, so it is an upper bound of the memory the tree needs); that of one
+process (`run_process`) is its own high-water mark (VmHWM, polled).
 """
 
 from __future__ import annotations
 
+import ast
 import csv
 import math
 import os
+import pickle
 import platform
 import re
 import statistics
 import subprocess
+import sys
 import time
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 # the per-session stages in pipeline order, then the ones over all sessions
@@ -126,6 +135,85 @@ def run_monitored(
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return Run(wall, cpu, own, peak / 2**20, proc.returncode, samples, load_before, os.getloadavg())
+
+
+@dataclass(frozen=True)
+class Process:
+    """One process run to its end: wall and CPU (user + system) seconds, peak resident
+    memory (the high-water mark of its own address space, VmHWM, polled while it runs)."""
+
+    wall_s: float
+    cpu_s: float
+    peak_rss_mb: float
+    returncode: int
+
+
+HWM_POLL_S = 0.01
+
+
+def run_process(cmd: Sequence, cwd=None, env=None, log_path=None) -> Process:
+    """Run `cmd` and wait for it with os.wait4: its own exact CPU time, and its peak memory.
+
+    Not the kernel's ru_maxrss: Linux carries the parent's high-water mark over the
+    fork and exec, so a child of a large process would report the parent's. The
+    child's /proc/<pid>/status VmHWM (its address space since exec, a high-water mark
+    itself) is polled every HWM_POLL_S instead; growth in its last poll interval is
+    missed. stdout and stderr go to `log_path` (else are discarded)."""
+    out = open(log_path, "w") if log_path else subprocess.DEVNULL
+    try:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(
+            list(map(str, cmd)),
+            cwd=cwd,
+            env=dict(env) if env is not None else None,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+        status_file = f"/proc/{proc.pid}/status"
+        hwm_kb = 0
+        while True:
+            hwm_kb = max(hwm_kb, _vm_hwm_kb(status_file))
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            time.sleep(HWM_POLL_S)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)  # so Popen does not wait again
+    finally:
+        if log_path:
+            out.close()
+    return Process(wall, usage.ru_utime + usage.ru_stime, hwm_kb / 1024, proc.returncode)
+
+
+def _vm_hwm_kb(status_file: str) -> int:
+    """VmHWM of a /proc/<pid>/status, kB (0 once the process is gone or a zombie)."""
+    try:
+        with open(status_file) as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except (OSError, ValueError, IndexError):
+        pass
+    return 0
+
+
+def best_of(repeats: int, run: Callable[[], Process]) -> Process:
+    """The best wall and the best CPU seconds of `repeats` runs (each its own minimum: a
+    shared machine only ever adds time), the largest peak memory; a failed run raises."""
+    return best([run() for _ in range(max(1, int(repeats)))])
+
+
+def best(runs: Sequence[Process]) -> Process:
+    """`best_of` of runs already made."""
+    failed = [p.returncode for p in runs if p.returncode != 0]
+    if failed:
+        raise RuntimeError(f"a measured process failed (exit {failed[0]})")
+    return replace(
+        runs[0],
+        wall_s=min(p.wall_s for p in runs),
+        cpu_s=min(p.cpu_s for p in runs),
+        peak_rss_mb=max(p.peak_rss_mb for p in runs),
+    )
 
 
 def snakemake_steps(log_text: str) -> int | None:
@@ -299,3 +387,187 @@ def tree_size_mb(folder: str | Path) -> float:
             except OSError:
                 continue
     return total / 1e6
+
+
+# ----------------------------------------------------------------- the floor -----
+
+# Issue 15's floor: one process that decodes every captures.png (as the sessions are
+# read: OpenCV, samples unchanged) and takes one numpy pass over its pixels. Prints the
+# seconds spent in the loop and the number of pixels.
+FLOOR_CODE = """
+import sys, time
+import cv2
+import numpy as np
+t0 = time.perf_counter()
+pixels = total = 0
+for path in sys.argv[1:]:
+    img = cv2.imread(path, cv2.IMREAD_UNCHANGED)
+    total += int(img.sum(dtype=np.uint64))
+    pixels += img.size
+print(time.perf_counter() - t0, pixels, total)
+"""
+
+
+@dataclass(frozen=True)
+class Floor:
+    """The floor over `sessions` captures files: the process (start-up, imports, decoding,
+    the pass) and, inside it, the decoding and the pass alone; best of the repeats."""
+
+    sessions: int
+    megapixels: float
+    process: Process
+    loop_s: float
+
+    @property
+    def per_session_s(self) -> float:
+        return self.process.wall_s / self.sessions
+
+    @property
+    def per_session_cpu_s(self) -> float:
+        return self.process.cpu_s / self.sessions
+
+
+def measure_floor(python, captures: Sequence, repeats: int = 3, scratch=None) -> Floor:
+    """`FLOOR_CODE` run as its own process over the captures files."""
+    out = Path(scratch or ".") / "floor.out"
+    runs, loops, pixels = [], [], 0
+    for _ in range(max(1, int(repeats))):
+        runs.append(run_process([python, "-c", FLOOR_CODE, *captures], log_path=out))
+        loop_s, pixels, _ = out.read_text().split()[:3]
+        loops.append(float(loop_s))
+    return Floor(len(captures), int(pixels) / 1e6, best(runs), min(loops))
+
+
+# ------------------------------------------------------------ per-job costs -----
+
+
+@dataclass(frozen=True)
+class KeptJob:
+    """A job script Snakemake kept (--skip-script-cleanup): its rule, session, file."""
+
+    rule: str
+    session: str
+    script: Path
+
+
+def kept_jobs(workdir) -> list[KeptJob]:
+    """The job scripts of a run with --skip-script-cleanup (.snakemake/scripts), the
+    rule and session of each read from the job object its preamble unpickles."""
+    jobs = []
+    for path in sorted((Path(workdir) / ".snakemake" / "scripts").glob("*.py")):
+        job = _preamble_job(path.read_text().splitlines()[1])
+        if job is not None:
+            wildcards = dict(job.wildcards)
+            session = wildcards.get("session") or "/".join(map(str, wildcards.values()))
+            jobs.append(KeptJob(job.rule, session or "all", path))
+    return sorted(jobs, key=lambda j: (j.rule, j.session))
+
+
+def _preamble_job(line: str):
+    """Snakemake's job object from its script preamble's pickle.loads(b'...') (None if
+    the line holds none)."""
+    for node in ast.walk(ast.parse(line)):
+        if (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "attr", None) == "loads"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, bytes)
+        ):
+            return pickle.loads(node.args[0].value)  # the benchmark's own run wrote it
+    return None
+
+
+_IMPORT_LINE = re.compile(r"import time:\s+(\d+) \|\s+(\d+) \| ( *)(\S+)")
+
+
+@dataclass(frozen=True)
+class ImportProfile:
+    """What one process imported (python -X importtime): seconds in all, per top-level
+    package, and the modules imported at the top (each with what it pulled in)."""
+
+    seconds: float
+    by_package: dict[str, float]
+    top_modules: tuple[str, ...]
+
+
+def parse_importtime(stderr: str) -> ImportProfile:
+    """The ImportProfile of `python -X importtime` output (its self times summed)."""
+    by_package: Counter = Counter()
+    top = []
+    for line in stderr.splitlines():
+        m = _IMPORT_LINE.match(line)
+        if not m:
+            continue
+        name = m.group(4)
+        by_package[name.split(".")[0]] += int(m.group(1)) / 1e6
+        if not m.group(3):
+            top.append(name)
+    return ImportProfile(sum(by_package.values()), dict(by_package.most_common()), tuple(top))
+
+
+def import_profile(python, script, cwd=None, env=None) -> tuple[ImportProfile, Process]:
+    """Run a job script once under -X importtime: what it imports, and the run."""
+    log = Path(script).with_suffix(".importtime")
+    proc = run_process([python, "-X", "importtime", script], cwd=cwd, env=env, log_path=log)
+    return parse_importtime(log.read_text(errors="replace")), proc
+
+
+def imports_code(modules: Sequence[str], script=None) -> str:
+    """Python code importing `modules` in order after the sys.path lines of a job
+    script's preamble (its first `import sys;sys.path.extend(...)` statement)."""
+    head = ""
+    if script is not None:
+        line = Path(script).read_text().splitlines()[1]
+        head = line.split(";import pickle", 1)[0] + "\n"
+    return head + "".join(f"import {m}\n" for m in modules)
+
+
+# ------------------------------------------------- Snakemake's own per-job cost -----
+
+NOOP_SNAKEFILE = """
+N = int(config["jobs"])
+
+
+rule all:
+    input:
+        expand("noop/{kind}/{i}.txt", kind=config["kind"], i=range(N)),
+
+
+rule noop_shell:
+    output:
+        "noop/shell/{i}.txt",
+    shell:
+        "touch {output}"
+
+
+rule noop_script:
+    output:
+        "noop/script/{i}.txt",
+    script:
+        "noop.py"
+"""
+NOOP_SCRIPT = "open(snakemake.output[0], 'w').close()\n"
+
+
+def noop_run(snakemake, folder, kind: str, jobs: int, cores: int) -> Run:
+    """A Snakemake run of `jobs` no-op jobs (kind "shell": `touch`; "script": a Python
+    script that touches its output) in `folder`, from scratch."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "Snakefile").write_text(NOOP_SNAKEFILE)
+    (folder / "noop.py").write_text(NOOP_SCRIPT)
+    cmd = [
+        snakemake,
+        "--snakefile", folder / "Snakefile",
+        "--directory", folder,
+        "--cores", str(cores),
+        "--config", f"jobs={jobs}", f"kind={kind}",
+        "--forceall",
+    ]  # fmt: skip
+    return run_monitored(cmd, cwd=folder, log_path=folder / f"{kind}-{jobs}.log")
+
+
+def python_executable() -> str:
+    """The interpreter of this process (the venv's: the one Snakemake's jobs run)."""
+    return sys.executable
