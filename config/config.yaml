@@ -33,7 +33,8 @@ mrcal_fit:
 paper_solver: {}
 
 # Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 25 min on 2 cores
-# with these settings) and `benchmark_speed`; results in results/benchmarks/.
+# with these settings) and `snakemake --cores 2 benchmark_speed`; results in
+# results/benchmarks/.
 benchmarks:
   accuracy:
     design: star          # one factor at a time around the baseline; full: every combination
@@ -44,6 +45,19 @@ benchmarks:
     offsets_mm: [0.0, 5.0, 10.0]
     strides: [1, 4, 16]
     baseline: {noise: paper, offset_mm: 0.0, stride: 4}
+  # The reduced configuration (about 30 min on 2 loaded cores); the full one:
+  # sessions [1, 10, 50, 100], scale_stripes null, repeats 3, fit_strides
+  # [32, 16, 8, 4, 2, 1] (about an hour on 2 quiet cores, peaks near 2 GB).
+  speed:
+    sessions: [1, 10, 30]   # small sessions: sessions_lens, sessions_stripes stripes each
+    sessions_lens: 06mm
+    sessions_stripes: 2
+    scale: [2k-16mm, 4k-25mm, 8k-12mm, 16k-35mm]   # one session each
+    scale_stripes: 2        # captures per stripe the preset's own (16k: 3000+); null: 10
+    repeats: 2
+    noop_jobs: 20
+    fit_strides: [16, 4, 1]
+    edge_sessions: 3
 
 simulation:
   seed: 20170913

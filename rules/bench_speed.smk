@@ -1,10 +1,14 @@
 # The speed benchmark (not part of the default run):
 #   snakemake --cores 2 benchmark_speed
-# One job that runs the workflow from scratch several times in temporary
-# folders (the default configuration; 1, 10 and 50 sessions; 2, 5 and 10
-# stripes) and times edge extraction and the generalised fit on one core:
-# about 15 min on 2 cores. It takes every core, so that nothing runs beside it.
-# Timings are not results: no provenance, and the audit leaves them out.
+# One job that simulates sessions, then runs the workflow from scratch on them many
+# times in temporary folders (the default configuration and its per-job floor; a
+# series of small sessions; one session of each sensor preset, 2k to 16k pixels;
+# one job per session) and times edge extraction and the generalised fit on one
+# core. Sizes: config benchmarks.speed, the reduced configuration by default (about
+# 30 min on 2 loaded cores; the full one about an hour on 2 quiet cores). It takes
+# every core, so that nothing runs beside it. Timings are not results: no
+# provenance, and the audit leaves them out. results/benchmarks/speed/summary.md
+# is the page to read.
 
 
 rule bench_speed:
@@ -25,6 +29,29 @@ rule bench_speed:
             subcategory="Speed",
             labels={"benchmark": "speed", "file": "stages"},
         ),
+        floor=report(
+            f"{RESULTS}/benchmarks/speed/floor.csv",
+            caption="../report/bench_speed_floor.rst",
+            category="Benchmarks",
+            subcategory="Speed",
+            labels={"benchmark": "speed", "file": "against the floor"},
+        ),
+        job_floor=report(
+            f"{RESULTS}/benchmarks/speed/job_floor.csv",
+            caption="../report/bench_speed_job_floor.rst",
+            category="Benchmarks",
+            subcategory="Speed",
+            labels={"benchmark": "speed", "file": "per-job floor"},
+        ),
+        imports=f"{RESULTS}/benchmarks/speed/imports.csv",
+        snakemake=f"{RESULTS}/benchmarks/speed/snakemake.csv",
+        scale=report(
+            f"{RESULTS}/benchmarks/speed/scale.csv",
+            caption="../report/bench_speed_scale.rst",
+            category="Benchmarks",
+            subcategory="Speed",
+            labels={"benchmark": "speed", "file": "sensor sizes"},
+        ),
         edges=report(
             f"{RESULTS}/benchmarks/speed/edges.csv",
             caption="../report/bench_speed_edges.rst",
@@ -38,6 +65,13 @@ rule bench_speed:
             category="Benchmarks",
             subcategory="Speed",
             labels={"benchmark": "speed", "file": "generalised fit"},
+        ),
+        chain=report(
+            f"{RESULTS}/benchmarks/speed/chain.csv",
+            caption="../report/bench_speed_chain.rst",
+            category="Benchmarks",
+            subcategory="Speed",
+            labels={"benchmark": "speed", "file": "one job per session"},
         ),
         growth=report(
             f"{RESULTS}/benchmarks/speed/growth.csv",
@@ -62,6 +96,8 @@ rule bench_speed:
     params:
         quick=False,
         cores=2,
+        settings=config["benchmarks"]["speed"],
+        simulation=config["simulation"],
         snakefile=workflow.main_snakefile,
         configfile=f"{workflow.basedir}/config/config.yaml",
     script:

@@ -11,5 +11,7 @@ run_rule(
         snakemake.params.configfile,
         quick=bool(snakemake.params.quick),
         cores=int(snakemake.params.cores),
+        settings=dict(snakemake.params.settings),
+        simulation=dict(snakemake.params.simulation),
     ),
 )

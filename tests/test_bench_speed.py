@@ -7,12 +7,19 @@ Proves:
   power law;
 - the peak memory of a process tree is the sum over its processes (a child
   and a grandchild each holding memory), and its CPU time is counted;
+- the peak memory of one process is its own, not the high-water mark of the
+  large process that started it (which Linux's ru_maxrss would report);
+- `python -X importtime` output is read into seconds per top-level package and
+  the modules imported at the top;
+- config benchmarks.speed gives the benchmark's sizes (the reduced configuration
+  by default, as config.yaml states it; scale_stripes null: the board's);
 - the audit leaves the timings out (results/benchmarks/rules and speed) but
   still judges results/benchmarks/accuracy;
 - the default run does not run the benchmark;
-- the quick mode runs end to end (three tiny workflow runs, the in-process
-  timings) and writes every table and the figure with sane numbers. It checks
-  that figures are produced, not that a timing is met.
+- the quick mode runs end to end (simulations, the default run and its floor, the
+  per-job floor, one job per session, a session series, one sensor preset, no-op
+  Snakemake runs, the in-process timings) and writes every table and the figure
+  with sane numbers. It checks that figures are produced, not that a timing is met.
 """
 
 import csv
@@ -25,7 +32,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from linecal import audit
+from linecal import audit, config
 from linecal.studies import speed as benchspeed
 from linecal.studies import speed_benchmark
 
@@ -104,6 +111,52 @@ def test_peak_memory_is_summed_over_the_process_tree(tmp_path):
     assert run.cpu_s > 0
 
 
+def test_one_process_peak_memory_is_its_own(tmp_path):
+    hold = "a = bytearray(200 * 2**20); a[::4096] = b'x' * len(a[::4096])"
+    big = benchspeed.run_process([sys.executable, "-c", hold + "; import time; time.sleep(0.3)"])
+    assert big.returncode == 0 and 200 < big.peak_rss_mb < 400 and big.cpu_s > 0
+    ballast = bytearray(300 * 2**20)  # this process's high-water mark goes up by 300 MB
+    ballast[::4096] = b"x" * len(ballast[::4096])
+    small = benchspeed.run_process([sys.executable, "-c", "pass"], log_path=tmp_path / "log")
+    assert small.returncode == 0 and small.peak_rss_mb < 100
+    del ballast
+    failed = benchspeed.run_process([sys.executable, "-c", "raise SystemExit(3)"])
+    assert failed.returncode == 3
+    with pytest.raises(RuntimeError):
+        benchspeed.best([small, failed])
+
+
+def test_importtime_is_read_per_package():
+    stderr = (
+        "import time: self [us] | cumulative | imported package\n"
+        "import time:       100 |        100 |     _io\n"
+        "import time:      2000 |       2100 |   numpy.core\n"
+        "import time:      3000 |       5100 | numpy\n"
+        "import time:       500 |        500 | yaml\n"
+        "something else\n"
+    )
+    p = benchspeed.parse_importtime(stderr)
+    assert p.by_package == pytest.approx({"numpy": 0.005, "yaml": 0.0005, "_io": 0.0001})
+    assert p.seconds == pytest.approx(0.0056) and p.top_modules == ("numpy", "yaml")
+    assert benchspeed.imports_code(["numpy", "yaml"]) == "import numpy\nimport yaml\n"
+
+
+def test_config_gives_the_benchmark_sizes():
+    cfg = config.load_config(ROOT / "config" / "config.yaml")
+    settings = cfg["benchmarks"]["speed"]
+    sizes = speed_benchmark.sizes_from_settings(settings, cfg["simulation"])
+    assert sizes == speed_benchmark.REDUCED  # config.yaml states the schema's defaults
+    assert sizes.sessions == (1, 10, 30) and sizes.sessions_simulation["sessions_per_lens"] == 30
+    assert sizes.scale == speed_benchmark.SCALE_PRESETS
+    assert sizes.scale_simulation["board"]["stripes"] == 2
+    full = speed_benchmark.sizes_from_settings({"scale_stripes": None}, cfg["simulation"])
+    assert full.scale_simulation["board"]["stripes"] == cfg["simulation"]["board"]["stripes"]
+    assert speed_benchmark.FULL.sessions == (1, 10, 50, 100)
+    bad = {**settings, "sessions": [0]}
+    with pytest.raises(Exception, match=r"invalid configuration"):
+        config.load_config(ROOT / "config" / "config.yaml", {"benchmarks": {"speed": bad}})
+
+
 def test_audit_leaves_the_timings_out(tmp_path):
     results = tmp_path / "results"
     timing = results / "benchmarks" / "rules" / "fit_mrcal" / "synthetic" / "06mm" / "s01.tsv"
@@ -152,57 +205,98 @@ def positive(rows, *columns):
 
 
 def test_quick_benchmark_writes_every_file(quick):
-    for name in (
-        "workflow.csv",
-        "stages.csv",
-        "stage_summary.csv",
-        "edges.csv",
-        "fit.csv",
-        "growth.csv",
-        "summary.md",
-        "speed.png",
-    ):
-        assert (quick / name).is_file() and (quick / name).stat().st_size > 100, name
+    for name in speed_benchmark.OUTPUTS.values():
+        assert (quick / name).is_file() and (quick / name).stat().st_size > 50, name
     assert (quick / "speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     md = (quick / "summary.md").read_text()
-    assert "Default run" in md and "cores 2" in md and "numpy" in md and "peak memory" in md
+    words = ["Against the floor", "Where it goes", "Per-job floor", "Snakemake's own", "Scale"]
+    words += ["One job per session", "Edge extraction", "Configuration: cores 2"]
+    for w in words:
+        assert w in md, w
 
 
-def test_quick_workflow_runs_are_sane(quick):
-    runs = read_csv(quick / "workflow.csv")
-    assert len(runs) == 3
-    positive(runs, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
-    assert [int(r["sessions"]) for r in runs] == [2, 1, 1]
-    by_name = {r["run"]: r for r in runs}
-    one, two = by_name["1 session, 1 stripe"], by_name["1 session, 2 stripes"]
-    assert int(one["captures"]) < int(two["captures"])  # more stripes, more captures
-    assert int(one["jobs"]) < int(runs[0]["jobs"])  # more sessions, more jobs
-    assert all(50 < float(r["peak_rss_mb"]) < 20_000 for r in runs)
+def test_quick_workflow_runs_and_floors_are_sane(quick):
+    runs = {r["run"]: r for r in read_csv(quick / "workflow.csv")}
+    assert set(runs) == {
+        "simulate default",
+        "default",
+        "default, one job per session (chain)",
+        "1 sessions",
+        "simulate scale",
+        "scale 2k-16mm",
+    }
+    timed = [r for r in runs.values() if r["series"] != "simulate"]
+    positive(timed, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
+    assert int(runs["default"]["sessions"]) == 2 and int(runs["1 sessions"]["sessions"]) == 1
+    assert int(runs["1 sessions"]["jobs"]) < int(runs["default"]["jobs"])
+    assert all(50 < float(r["peak_rss_mb"]) < 20_000 for r in timed)
+    floors = {f["run"]: f for f in read_csv(quick / "floor.csv")}
+    assert set(floors) == {r["run"] for r in timed}
+    positive(floors.values(), "floor_wall_s", "floor_cpu_s", "decode_pass_s", "ratio", "load")
+    d = floors["default"]
+    assert float(d["decode_pass_s"]) < float(d["floor_wall_s"])
+    wall = float(runs["default"]["wall_s"]) / float(d["floor_wall_s"])
+    assert float(d["ratio"]) == pytest.approx(wall, rel=0.02)
 
 
 def test_quick_stage_times_are_sane(quick):
     summary = read_csv(quick / "stage_summary.csv")
-    assert [s["rule"] for s in summary] == list(benchspeed.STAGES)
+    assert [s["rule"] for s in summary] == [s for s in benchspeed.STAGES if s != "simulate"]
     positive(summary, "mean_s", "max_s", "total_s")
-    jobs = read_csv(quick / "stages.csv")
-    assert len(jobs) == 2 * 6 + 3  # 2 sessions x 6 per-session rules, 3 over all sessions
+    jobs = [j for j in read_csv(quick / "stages.csv") if j["run"] == "default"]
+    per_session = len(speed_benchmark.SESSION_STAGES)
+    assert len(jobs) == 2 * per_session + len(speed_benchmark.AGGREGATE_STAGES)
     assert {j["job"] for j in jobs if j["rule"] == "fit_mrcal"} == {
         "synthetic/06mm/s01",
         "synthetic/06mm/s02",
     }
 
 
+def test_quick_job_floor_and_noop_are_sane(quick):
+    floor = {r["stage"]: r for r in read_csv(quick / "job_floor.csv")}
+    stages = speed_benchmark.SESSION_STAGES + speed_benchmark.AGGREGATE_STAGES
+    assert set(floor) == {*stages, "edge kernels (numba cache)"}
+    for stage in stages:
+        r = floor[stage]
+        positive([r], "startup_cpu_s", "imports_cpu_s", "job_cpu_s", "job_peak_mb", "modules")
+        assert float(r["startup_cpu_s"]) < float(r["imports_cpu_s"]) <= float(r["job_cpu_s"]) + 0.2
+    assert "numba" in floor["extract_edges"]["top_imports"]
+    imports = read_csv(quick / "imports.csv")
+    assert {"extract_edges", "fit_mrcal"} <= {i["rule"] for i in imports}
+    noop = read_csv(quick / "snakemake.csv")
+    assert [(r["kind"], int(r["jobs"])) for r in noop] == [
+        ("shell", 1), ("shell", 3), ("script", 1), ("script", 3)
+    ]  # fmt: skip
+    positive(noop, "wall_s", "cpu_s", "snakemake_cpu_s")
+
+
+def test_quick_scale_and_chain_are_sane(quick):
+    scale = read_csv(quick / "scale.csv")
+    assert {r["sensor"] for r in scale} == {"default (06mm)", "2k-16mm"}
+    assert [r["stage"] for r in scale if r["sensor"] == "2k-16mm"] == list(
+        speed_benchmark.SESSION_STAGES
+    )
+    positive(scale, "pixels", "captures", "megapixels", "wall_s", "cpu_s", "peak_rss_mb")
+    assert len({r["peak_rss_mb"] for r in scale}) > 2  # each process its own peak
+    chain = read_csv(quick / "chain.csv")
+    assert [c["session"] for c in chain] == ["synthetic/06mm/s01", "synthetic/06mm/s02"]
+    stage_columns = [f"{s}_s" for s in speed_benchmark.SESSION_STAGES]
+    positive(chain, "chain_wall_s", "chain_cpu_s", "chain_peak_mb", *stage_columns)
+
+
 def test_quick_edge_and_fit_timings_are_sane(quick):
-    edges = read_csv(quick / "edges.csv")
-    assert len(edges) == 1
-    positive(edges, "seconds", "megapixels", "mpx_per_s_per_core", "observations")
-    assert 0.01 < float(edges[0]["mpx_per_s_per_core"]) < 1000
+    edges = {e["sensor"]: e for e in read_csv(quick / "edges.csv")}
+    assert set(edges) == {"default", "2k-16mm"}
+    assert int(edges["default"]["pixels"]) == 1436 and int(edges["2k-16mm"]["pixels"]) == 2048
+    positive(edges.values(), "seconds", "megapixels", "mpx_per_cpu_s", "observations")
+    assert all(0.5 < float(e["mpx_per_cpu_s"]) < 1000 for e in edges.values())
     fit = read_csv(quick / "fit.csv")
     assert [int(f["capture_stride"]) for f in fit] == [4, 2, 1]
     positive(fit, "seconds", "observations", "us_per_observation")
     obs = [int(f["observations"]) for f in fit]
     assert obs == sorted(obs) and obs[0] < obs[-1]
     assert all(f["converged"] == "true" for f in fit)
-    growth = {g["series"]: g for g in read_csv(quick / "growth.csv")}
-    assert set(growth) == {"sessions", "captures", "fit"}
-    assert float(growth["fit"]["slope"]) > 0 and int(growth["fit"]["points"]) == 3
+    growth = {(g["series"], g["y"]): g for g in read_csv(quick / "growth.csv")}
+    assert {("sessions", "wall_s"), ("scale calibrate", "cpu_s"), ("fit", "seconds")} <= set(growth)
+    assert float(growth[("fit", "seconds")]["slope"]) > 0
+    assert int(growth[("fit", "seconds")]["points"]) == 3

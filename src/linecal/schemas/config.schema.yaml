@@ -239,6 +239,46 @@ properties:
               noise: {type: string}
               offset_mm: {type: number}
               stride: {type: integer, minimum: 1}
+      speed:
+        type: object
+        default: {}
+        additionalProperties: false
+        description: >
+          The speed benchmark (linecal.studies.speed_benchmark): the default run against the
+          floor, the per-job floor, a sessions series, one session per sensor preset, one job
+          per session. The defaults are the reduced configuration (about 30 min on 2 loaded
+          cores); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,
+          fit_strides [32, 16, 8, 4, 2, 1] (about an hour on 2 quiet cores).
+        properties:
+          sessions:
+            type: array
+            items: {type: integer, minimum: 1}
+            minItems: 1
+            default: [1, 10, 30]
+            description: The sessions series, small sessions (sessions_lens, sessions_stripes).
+          sessions_lens: {type: string, default: 06mm, description: Key of simulation.catalog.}
+          sessions_stripes: {type: integer, minimum: 1, default: 2, description: Stripes of each series session.}
+          scale:
+            type: array
+            items: {type: string}
+            default: [2k-16mm, 4k-25mm, 8k-12mm, 16k-35mm]
+            description: Sensor presets (keys of simulation.catalog), one session each.
+          scale_stripes:
+            type: [integer, "null"]
+            minimum: 1
+            default: 2
+            description: >
+              Stripes of each scale session (captures per stripe are the preset's own: 3000+
+              on the 16k); null = simulation.board.stripes.
+          repeats: {type: integer, minimum: 1, default: 2, description: Best of n for the floors and in-process timings.}
+          noop_jobs: {type: integer, minimum: 2, default: 20, description: Jobs of the no-op Snakemake runs.}
+          fit_strides:
+            type: array
+            items: {type: integer, minimum: 1}
+            minItems: 1
+            default: [16, 4, 1]
+            description: The generalised fit on every n-th capture of one default session.
+          edge_sessions: {type: integer, minimum: 1, default: 3, description: Default sessions timed in-process (one per lens).}
   simulation:
     type: object
     default: {}

@@ -1,161 +1,258 @@
-"""Time the workflow: each stage per session, edge extraction throughput, the generalised
-fit against its number of observations, the default run's wall time and peak memory, and
-the wall time against the number of sessions and of captures.
+"""Time the workflow against issue 15's floor: per session, per stage, per job, against the
+sensor's size and the number of sessions, and with one job per session instead of five.
 
     outputs = {key: f"results/benchmarks/speed/{name}" for key, name in OUTPUTS.items()}
-    run(outputs, "Snakefile", "config/config.yaml", quick=False, cores=2)
+    run(outputs, "Snakefile", "config/config.yaml", cores=2, settings=cfg["benchmarks"]["speed"])
 
-The work of rule bench_speed (`snakemake --cores 2 benchmark_speed`). Every
-workflow run is a separate `snakemake --cores N` from scratch in a directory
-of its own (`--directory`, with the given Snakefile and config file and an
-override file), so it never touches the checkout's
-results or its .snakemake lock: the default configuration (18 sessions), then
-1, 10 and 50 sessions of the 6 mm lens, and one 6 mm session with 2, 5 and 10
-stripes (captures). Edge extraction and the generalised fit are also timed in
-this process on one core (the workflow's jobs hold BLAS to one thread), on
-sessions of the default run. Writes the `outputs` (keys of OUTPUTS):
+The work of rule bench_speed (`snakemake --cores 2 benchmark_speed`). Synthetic
+sessions are simulated first (`snakemake --until simulate`, timed apart) and
+hard-linked into a fresh folder for each timed run, which is the workflow on
+those sessions as data (`simulate: false`): the calibration, not the
+simulator, is what is timed, as a user's run on real data. Every run is its
+own `snakemake --cores N --directory <folder>` from scratch with the given
+Snakefile and config file, so it never touches the checkout's results. In one
+benchmark:
 
-- workflow.csv       one row per run: sessions, captures, jobs, wall and CPU s, peak memory
-- stages.csv         every job of the default run (the rules' `benchmark:` files)
-- stage_summary.csv  per rule of the default run: jobs, mean/median/max s, CPU s, memory
-- edges.csv          edge extraction (linecal.edges.extract_session): Mpx/s on one core
-- fit.csv            the generalised fit (linecal.linefit.fit_session) against observations
-- growth.csv         linear fits: wall time against sessions and captures, fit time
-                     against observations (slope, r2, exponent of a power law)
-- summary.md         all of it, with the machine (cores, CPU, versions) and its load
-- speed.png          the growth plots and the stage times
+- the default run (the config's sessions) and the floor of issue 15 on its
+  sessions (`linecal.studies.speed.FLOOR_CODE`: one process decoding every
+  captures.png and taking one numpy pass over its pixels): their ratio, per
+  session, and each stage's share (the rules' `benchmark:` files);
+- the per-job floor: interpreter start-up, each stage's imports (the very job
+  scripts of the default run, kept with --skip-script-cleanup, rerun under
+  `python -X importtime`, then their imports alone), Snakemake's own cost per
+  job (no-op rules), and each job's own time, so the work is what is left;
+- the scale benchmark: one session of each sensor preset (2k-16k pixels), each
+  stage rerun as its own process for its exact time and peak memory, against
+  pixels x captures (a straight-line fit per stage, r2);
+- sessions scaling: 1, 10, 50 and 100 small sessions (time per session,
+  Snakemake's own share);
+- one job per session (`linecal.workflow.chain`, not in the rules): every
+  session's five stages in one process, then Snakemake for the rest;
+- edge extraction throughput and the generalised fit against its
+  observations, in this process, on one core.
 
-quick: tiny sizes, for the test suite (well under a minute). Timings are not
-results: they carry no provenance and the audit leaves results/benchmarks/speed
-out. Run it on a quiet machine: the load averages before and after each run
-are recorded so that a disturbed measurement shows.
+Outputs: the keys of OUTPUTS (`linecal.studies.speed_report` writes them);
+summary.md is the page for people. quick: tiny sizes, for the test suite.
+Timings are not results: no provenance, and the audit leaves
+results/benchmarks/speed out. The load average before and after every run is
+recorded: on a shared machine, read the CPU columns.
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import shutil
 import sys
 import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
-from linecal import config, fileio, session, tables
+from linecal import config, session
 from linecal.errors import LinecalError
 from linecal.studies import speed as benchspeed
-from linecal.workflow import steps
+from linecal.studies import speed_report
 
 LOG = logging.getLogger(__name__)
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
-OUTPUTS = {
-    "workflow": "workflow.csv",
-    "stages": "stages.csv",
-    "stage_summary": "stage_summary.csv",
-    "edges": "edges.csv",
-    "fit": "fit.csv",
-    "growth": "growth.csv",
-    "summary": "summary.md",
-    "figure": "speed.png",
-}
-TARGET_S = 180.0  # linecal's target for the default run on 2 cores
-
-
-@dataclass(frozen=True)
-class Plan:
-    """A workflow run: its name, config override, and the growth series it belongs to."""
-
-    name: str
-    override: dict
-    series: tuple[str, ...] = ()
-
-
-def one_lens(sessions: int, stripes: int | None = None, lens: str = "06mm") -> dict:
-    sim = {"lenses": [lens], "sessions_per_lens": sessions}
-    if stripes is not None:
-        sim["board"] = {"stripes": stripes}
-    return {"simulation": sim}
+PYTHON = sys.executable
+OUTPUTS = speed_report.OUTPUTS
+SESSION_STAGES = ("extract_edges", "solve_paper", "fit_mrcal", "calibration", "session_figures")
+AGGREGATE_STAGES = ("tables", "crosscheck", "aggregate_figures")
+SCALE_PRESETS = ("2k-16mm", "4k-25mm", "8k-12mm", "16k-35mm")
 
 
 @dataclass(frozen=True)
 class Sizes:
-    """What one mode measures."""
+    """What one mode measures. Simulation blocks override the config's `simulation`."""
 
-    runs: tuple[Plan, ...]
+    default: dict  # the default run's sessions ({}: the config's)
+    sessions: tuple[int, ...]  # the sessions series
+    sessions_simulation: dict | None  # its pool (None: the default run's, which joins it)
+    scale: tuple[str, ...]  # sensor presets, one session each
+    scale_simulation: dict
+    noop_jobs: int
+    repeats: int
     fit_strides: tuple[int, ...]
     edge_sessions: int  # sessions of the default run timed in-process
-    repeats: int
 
 
-FULL = Sizes(
-    runs=(
-        Plan("default", {}, ("default",)),
-        Plan("1 session", one_lens(1), ("sessions", "captures")),
-        Plan("10 sessions", one_lens(10), ("sessions",)),
-        Plan("50 sessions", one_lens(50), ("sessions",)),
-        Plan("1 session, 2 stripes", one_lens(1, 2), ("captures",)),
-        Plan("1 session, 5 stripes", one_lens(1, 5), ("captures",)),
-    ),
-    fit_strides=(32, 16, 8, 4, 2, 1),
-    edge_sessions=3,
-    repeats=3,
+def sizes_from_settings(settings: dict | None, simulation: dict | None = None) -> Sizes:
+    """The Sizes of config `benchmarks.speed` (the schema's defaults filled in: the
+    reduced configuration); `simulation` is the config's block (the board's stripes when
+    scale_stripes is null)."""
+    s = dict(settings or {})
+    stripes = s.get("scale_stripes", 2)
+    if stripes is None:
+        stripes = ((simulation or {}).get("board") or {}).get("stripes", 10)
+    sessions = tuple(int(n) for n in s.get("sessions", (1, 10, 30)))
+    return Sizes(
+        default={},
+        sessions=sessions,
+        sessions_simulation={
+            "lenses": [s.get("sessions_lens", "06mm")],
+            "sessions_per_lens": max(sessions),
+            "board": {"stripes": int(s.get("sessions_stripes", 2))},
+        },
+        scale=tuple(s.get("scale", SCALE_PRESETS)),
+        scale_simulation={"sessions_per_lens": 1, "board": {"stripes": int(stripes)}},
+        noop_jobs=int(s.get("noop_jobs", 20)),
+        repeats=int(s.get("repeats", 2)),
+        fit_strides=tuple(int(n) for n in s.get("fit_strides", (16, 4, 1))),
+        edge_sessions=int(s.get("edge_sessions", 3)),
+    )
+
+
+FULL = sizes_from_settings(
+    {
+        "sessions": [1, 10, 50, 100],
+        "scale_stripes": 10,
+        "repeats": 3,
+        "fit_strides": [32, 16, 8, 4, 2, 1],
+    }
 )
+REDUCED = sizes_from_settings({})
 QUICK = Sizes(
-    runs=(
-        Plan("default (quick: 2 sessions, 1 stripe)", one_lens(2, 1), ("default", "sessions")),
-        Plan("1 session, 1 stripe", one_lens(1, 1), ("sessions", "captures")),
-        Plan("1 session, 2 stripes", one_lens(1, 2), ("captures",)),
-    ),
+    default={"lenses": ["06mm"], "sessions_per_lens": 2, "board": {"stripes": 1}},
+    sessions=(1,),  # and the default run's 2
+    sessions_simulation=None,
+    scale=("2k-16mm",),
+    scale_simulation={"sessions_per_lens": 1, "board": {"stripes": 1}},
+    noop_jobs=3,
+    repeats=1,
     fit_strides=(4, 2, 1),
     edge_sessions=1,
-    repeats=1,
 )
+
+
+def sizes_row(sizes: Sizes, cores: int) -> dict:
+    """The configuration measured, in words (summary.md's Configuration line)."""
+    sim = sizes.sessions_simulation or {}
+    return {
+        "cores": cores,
+        "default run": "the config's sessions" if not sizes.default else str(sizes.default),
+        "sessions series": ", ".join(map(str, sizes.sessions))
+        + (f" ({sim['lenses'][0]}, {sim['board']['stripes']} stripes)" if sim else ""),
+        "scale": ", ".join(sizes.scale)
+        + f" ({sizes.scale_simulation.get('board', {}).get('stripes', 'config')} stripes)",
+        "repeats": sizes.repeats,
+        "no-op jobs": sizes.noop_jobs,
+        "fit strides": ", ".join(map(str, sizes.fit_strides)),
+    }
 
 
 @dataclass
 class Measured:
+    """Everything measured (rows of the output tables, `speed_report`)."""
+
+    info: dict = field(default_factory=dict)
     runs: list[dict] = field(default_factory=list)
     stages: list[dict] = field(default_factory=list)
+    floors: list[dict] = field(default_factory=list)
+    job_floor: list[dict] = field(default_factory=list)
+    imports: list[dict] = field(default_factory=list)
+    snakemake: list[dict] = field(default_factory=list)
+    scale: list[dict] = field(default_factory=list)
     edges: list[dict] = field(default_factory=list)
     fit: list[dict] = field(default_factory=list)
+    chain: list[dict] = field(default_factory=list)
+    quick: bool = False
+    sizes: dict = field(default_factory=dict)  # what was measured (Sizes, as a mapping)
 
 
-# ------------------------------------------------------------ workflow runs -----
+@dataclass(frozen=True)
+class Bench:
+    """Where and how the runs are made."""
+
+    root: Path
+    snakefile: Path
+    configfile: Path
+    cores: int
+    repeats: int
+
+    def snakemake(self, work: Path, override: dict, *extra) -> list:
+        (work / "bench.yaml").write_text(yaml.safe_dump(override))
+        return [
+            SNAKEMAKE,
+            "--snakefile", self.snakefile,
+            "--directory", work,
+            "--configfile", self.configfile, work / "bench.yaml",
+            "--cores", str(self.cores),
+            *extra,
+        ]  # fmt: skip
+
+
+# ------------------------------------------------------------------ the runs -----
 
 
 def _slug(name: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in name).strip("-")
 
 
-def workflow_run(plan: Plan, work: Path, cores: int, snakefile, configfile) -> dict:
-    """Run the workflow from scratch in `work`; its row of workflow.csv (and its jobs)."""
-    work.mkdir(parents=True, exist_ok=False)
-    (work / "bench.yaml").write_text(yaml.safe_dump(plan.override or {"simulate": True}))
-    cmd = [
-        SNAKEMAKE,
-        "--snakefile", snakefile,
-        "--directory", work,
-        "--configfile", configfile, work / "bench.yaml",
-        "--cores", str(cores),
-    ]  # fmt: skip
-    LOG.info("%s: snakemake --cores %d in %s", plan.name, cores, work)
-    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
-    text = (work / "run.log").read_text(errors="replace")
+def _checked(run: benchspeed.Run, log: Path, what: str) -> str:
+    text = log.read_text(errors="replace")
     if run.returncode != 0:
         raise LinecalError(
-            work / "run.log",
-            f"the workflow run {plan.name!r} failed (exit {run.returncode}): "
-            + " | ".join(text.strip().splitlines()[-5:]),
-            "run the same command by hand in that folder (--keep-scratch keeps it)",
+            log,
+            f"{what} failed (exit {run.returncode}): " + " | ".join(text.strip().splitlines()[-5:]),
+            "run the same command by hand in that folder (keep_scratch keeps it)",
         )
-    captures, megapixels, sessions = _data_size(work / "data")
-    row = {
-        "run": plan.name,
-        "series": " ".join(plan.series),
+    return text
+
+
+def simulate_pool(b: Bench, name: str, simulation: dict) -> tuple[Path, dict]:
+    """Simulate sessions once (snakemake --until simulate); their folder and a
+    workflow.csv row of the simulation."""
+    work = b.root / f"pool-{_slug(name)}"
+    work.mkdir(parents=True)
+    cmd = b.snakemake(work, {"simulation": simulation} if simulation else {}, "--until", "simulate")
+    LOG.info("simulating %s in %s", name, work)
+    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
+    text = _checked(run, work / "run.log", f"simulating {name}")
+    row = _run_row(f"simulate {name}", "simulate", work / "data", run, text, b.cores)
+    return work / "data", row
+
+
+def link_sessions(pool: Path, sessions, work: Path) -> Path:
+    """Hard links of the sessions' files (the pool's) in work/data."""
+    for rel in sessions:
+        src, dst = pool / rel, work / "data" / rel
+        dst.mkdir(parents=True)
+        for f in src.iterdir():
+            os.link(f, dst / f.name)
+    return work / "data"
+
+
+def workflow_run(b: Bench, name: str, series: str, pool: Path, sessions, keep_scripts=False):
+    """The workflow on `sessions` of `pool`, from scratch: (work folder, its row)."""
+    work = b.root / _slug(name)
+    work.mkdir(parents=True)
+    data = link_sessions(pool, sessions, work)
+    extra = ["--skip-script-cleanup"] if keep_scripts else []
+    cmd = b.snakemake(work, {"simulate": False}, *extra)
+    LOG.info("%s: %d sessions in %s", name, len(sessions), work)
+    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
+    row = _run_row(name, series, data, run, _checked(run, work / "run.log", name), b.cores)
+    LOG.info(
+        "%s: %d jobs, %.1f s wall, %.1f s CPU (Snakemake %.1f s), peak %.0f MB, load %.1f",
+        *(name, row["jobs"] or 0, row["wall_s"], row["cpu_s"], row["snakemake_cpu_s"]),
+        *(row["peak_rss_mb"], row["load_before"]),
+    )
+    return work, row
+
+
+def _run_row(name, series, data: Path, run: benchspeed.Run, text: str, cores: int) -> dict:
+    captures, megapixels, sessions = _data_size(data)
+    return {
+        "run": name,
+        "series": series,
         "sessions": sessions,
         "captures": captures,
-        "megapixels": round(megapixels, 1),
+        "megapixels": round(megapixels, 2),
         "jobs": benchspeed.snakemake_steps(text),
         "cores": cores,
         "wall_s": round(run.wall_s, 2),
@@ -163,88 +260,270 @@ def workflow_run(plan: Plan, work: Path, cores: int, snakefile, configfile) -> d
         "parallelism": round(run.cpu_s / run.wall_s, 2),
         "snakemake_cpu_s": round(run.own_cpu_s, 2),
         "peak_rss_mb": round(run.peak_rss_mb, 1),
-        "data_mb": round(benchspeed.tree_size_mb(work / "data"), 1),
-        "results_mb": round(benchspeed.tree_size_mb(work / "results"), 1),
+        "data_mb": round(benchspeed.tree_size_mb(data), 1),
         "load_before": round(run.load_before[0], 2),
         "load_after": round(run.load_after[0], 2),
     }
-    LOG.info(
-        "%s: %d sessions, %d jobs, %.1f s wall, %.1f s CPU, peak %.0f MB (load %.2f -> %.2f)",
-        plan.name,
-        sessions,
-        row["jobs"] or 0,
-        run.wall_s,
-        run.cpu_s,
-        run.peak_rss_mb,
-        run.load_before[0],
-        run.load_after[0],
-    )
-    return row
 
 
 def _data_size(data: Path) -> tuple[int, float, int]:
     """(captures, megapixels, sessions) of the sessions below `data`."""
     captures, megapixels, sessions = 0, 0.0, 0
     for rel in session.discover_sessions(data):
-        meta = session.read_session_meta(data / rel / "session.yaml")
-        with open(data / rel / "turntable.vnl") as f:
-            n = sum(1 for line in f if line.strip() and not line.startswith("#"))
+        n, pixels = _session_size(data / rel)
         captures += n
-        megapixels += n * int(meta["sensor"]["pixels"]) / 1e6
+        megapixels += n * pixels / 1e6
         sessions += 1
     return captures, megapixels, sessions
 
 
-# ---------------------------------------------------------- in-process timings -----
+def _session_size(folder: Path) -> tuple[int, int]:
+    """(captures, pixels) of one session folder."""
+    meta = session.read_session_meta(folder / "session.yaml")
+    with open(folder / "turntable.vnl") as f:
+        n = sum(1 for line in f if line.strip() and not line.startswith("#"))
+    return n, int(meta["sensor"]["pixels"])
 
 
-def edge_throughput(work: Path, sessions: list[str], repeats: int) -> list[dict]:
-    """linecal.edges.extract_session on each session's captures, one core."""
+def rule_jobs(work: Path, run: str) -> list[dict]:
+    return [
+        {"run": run, **j}
+        for j in benchspeed.read_rule_benchmarks(work / "results/benchmarks/rules")
+    ]
+
+
+# ------------------------------------------------------------- the floors -----
+
+
+def floor_row(b: Bench, row: dict, data: Path) -> dict:
+    """The floor on the sessions of a run, and the run's ratio to it (wall and CPU)."""
+    captures = [data / rel / "captures.png" for rel in session.discover_sessions(data)]
+    f = benchspeed.measure_floor(PYTHON, captures, b.repeats, b.root)
+    n = row["sessions"]
+    out = {
+        "run": row["run"],
+        "sessions": n,
+        "megapixels": round(f.megapixels, 2),
+        "floor_wall_s": round(f.process.wall_s, 3),
+        "floor_cpu_s": round(f.process.cpu_s, 3),
+        "decode_pass_s": round(f.loop_s, 3),
+        "floor_per_session_s": round(f.per_session_s, 4),
+        "workflow_per_session_s": round(row["wall_s"] / n, 3),
+        "ratio": round(row["wall_s"] / f.process.wall_s, 1),
+        "floor_cpu_per_session_s": round(f.per_session_cpu_s, 4),
+        "workflow_cpu_per_session_s": round(row["cpu_s"] / n, 3),
+        "cpu_ratio": round(row["cpu_s"] / f.process.cpu_s, 1),
+        "load": round(os.getloadavg()[0], 2),
+    }
+    LOG.info(
+        "%s: floor %.3f s per session, workflow %.2f s: %.0fx (CPU %.0fx)",
+        *(row["run"], out["floor_per_session_s"], out["workflow_per_session_s"]),
+        *(out["ratio"], out["cpu_ratio"]),
+    )
+    return out
+
+
+def job_floors(b: Bench, work: Path, m: Measured) -> None:
+    """Per stage: start-up, imports, the job's own run (the default run's kept scripts of
+    its first session, and of the rules over all sessions); Snakemake's own per-job cost."""
+    startup = benchspeed.best_of(b.repeats, lambda: benchspeed.run_process([PYTHON, "-c", "pass"]))
+    kept = benchspeed.kept_jobs(work)
+    first = min(j.session for j in kept if j.rule == SESSION_STAGES[0])
+    for rule in SESSION_STAGES + AGGREGATE_STAGES:
+        job = next(j for j in kept if j.rule == rule and j.session in (first, "all"))
+        profile, _ = benchspeed.import_profile(PYTHON, job.script, cwd=work)
+        code = benchspeed.imports_code(profile.top_modules, job.script)
+        imports = benchspeed.best_of(
+            b.repeats, lambda code=code: benchspeed.run_process([PYTHON, "-c", code], cwd=work)
+        )
+        whole = benchspeed.best_of(
+            b.repeats, lambda s=job.script: benchspeed.run_process([PYTHON, s], cwd=work)
+        )
+        m.job_floor.append(_job_floor_row(rule, job.session, startup, imports, whole, profile))
+        m.imports += [
+            {"rule": rule, "package": pkg, "import_s": round(sec, 4)}
+            for pkg, sec in profile.by_package.items()
+            if sec >= 0.005
+        ]
+        LOG.info(
+            "%s: start-up + imports %.2f s CPU of the job's %.2f s (%s)",
+            *(rule, imports.cpu_s, whole.cpu_s, m.job_floor[-1]["top_imports"]),
+        )
+    m.job_floor.append(kernel_load_row(b, startup))
+
+
+def _job_floor_row(rule, session_path, startup, imports, whole, profile) -> dict:
+    top = sorted(profile.by_package.items(), key=lambda kv: -kv[1])[:5]
+    return {
+        "stage": rule,
+        "session": session_path,
+        "startup_s": round(startup.wall_s, 3),
+        "startup_cpu_s": round(startup.cpu_s, 3),
+        "imports_wall_s": round(imports.wall_s, 3),
+        "imports_cpu_s": round(imports.cpu_s, 3),
+        "importtime_s": round(profile.seconds, 3),
+        "modules": len(profile.top_modules),
+        "job_wall_s": round(whole.wall_s, 3),
+        "job_cpu_s": round(whole.cpu_s, 3),
+        "job_peak_mb": round(whole.peak_rss_mb, 1),
+        "work_cpu_s": round(whole.cpu_s - imports.cpu_s, 3),
+        "fixed_share_pct": round(100 * imports.cpu_s / whole.cpu_s, 1),
+        "top_imports": " ".join(f"{k}:{v:.2f}" for k, v in top),
+    }
+
+
+KERNEL_IMPORT = "import numpy as np\nfrom linecal import edges, _edge_kernels\n"
+KERNEL_CALL = (
+    "edges.detect_edges(np.zeros((2, 64), np.uint8))\n"
+    "edges.track_stripe(np.array([0, 1]), np.array([10.0, 10.5]), np.array([1, 1]),"
+    " np.array([0.0, 0.1]), 0, 5.0, 100.0)\n"
+)
+
+
+def warm_kernels() -> float:
+    """Compile the edge kernels into numba's cache if they are not there (seconds)."""
+    code = KERNEL_IMPORT + KERNEL_CALL + KERNEL_CALL.replace("np.uint8", "np.uint16")
+    return benchspeed.run_process([PYTHON, "-c", code]).wall_s
+
+
+def warm_kernels_here() -> None:
+    """Load the edge kernels (both sample types) in this process, so that the in-process
+    timings leave their first-call loading out (kernel_load_row measures it apart)."""
+    code = KERNEL_IMPORT + KERNEL_CALL + KERNEL_CALL.replace("np.uint8", "np.uint16")
+    exec(compile(code, "<warm kernels>", "exec"), {})  # the module's own constant code
+
+
+def kernel_load_row(b: Bench, startup) -> dict:
+    """The edge stage's numba kernels loaded from the cache at their first call: a process
+    that imports them and calls them on a tiny input, against one that only imports."""
+    imports = benchspeed.best_of(
+        b.repeats, lambda: benchspeed.run_process([PYTHON, "-c", KERNEL_IMPORT])
+    )
+    called = benchspeed.best_of(
+        b.repeats, lambda: benchspeed.run_process([PYTHON, "-c", KERNEL_IMPORT + KERNEL_CALL])
+    )
+    return {
+        "stage": "edge kernels (numba cache)",
+        "session": "",
+        "startup_s": round(startup.wall_s, 3),
+        "startup_cpu_s": round(startup.cpu_s, 3),
+        "imports_wall_s": round(imports.wall_s, 3),
+        "imports_cpu_s": round(imports.cpu_s, 3),
+        "job_wall_s": round(called.wall_s, 3),
+        "job_cpu_s": round(called.cpu_s, 3),
+        "job_peak_mb": round(called.peak_rss_mb, 1),
+        "work_cpu_s": round(called.cpu_s - imports.cpu_s, 3),
+        "top_imports": "first call: detect_rows (uint8), track_sweep",
+    }
+
+
+def snakemake_noop(b: Bench, jobs: int) -> list[dict]:
+    """No-op rules (shell `touch`, and a Python script) with 1 and `jobs` jobs."""
+    rows = []
+    for kind in ("shell", "script"):
+        for n in (1, jobs):
+            folder = b.root / f"noop-{kind}-{n}"
+            run = benchspeed.noop_run(SNAKEMAKE, folder, kind, n, b.cores)
+            _checked(run, folder / f"{kind}-{n}.log", f"the no-op {kind} run")
+            rows.append(
+                {
+                    "kind": kind,
+                    "jobs": n,
+                    "cores": b.cores,
+                    "wall_s": round(run.wall_s, 3),
+                    "cpu_s": round(run.cpu_s, 3),
+                    "snakemake_cpu_s": round(run.own_cpu_s, 3),
+                    "load": round(run.load_before[0], 2),
+                }
+            )
+    return rows
+
+
+# ----------------------------------------------------------------- the scale -----
+
+
+def stage_reruns(b: Bench, work: Path, label: str, data: Path, rel: str) -> list[dict]:
+    """Each per-session stage of `rel` rerun as its own process (its kept job script):
+    exact CPU seconds and peak memory, with the session's size."""
+    captures, pixels = _session_size(data / rel)
+    kept = {j.rule: j for j in benchspeed.kept_jobs(work) if j.session == rel}
+    rows = []
+    for rule in SESSION_STAGES:
+        p = benchspeed.run_process([PYTHON, kept[rule].script], cwd=work)
+        if p.returncode != 0:
+            raise LinecalError(kept[rule].script, f"{rule} failed on rerun", "run it by hand")
+        rows.append(
+            {
+                "sensor": label,
+                "session": rel,
+                "pixels": pixels,
+                "captures": captures,
+                "megapixels": round(captures * pixels / 1e6, 2),
+                "stage": rule,
+                "wall_s": round(p.wall_s, 3),
+                "cpu_s": round(p.cpu_s, 3),
+                "peak_rss_mb": round(p.peak_rss_mb, 1),
+                "load": round(os.getloadavg()[0], 2),
+            }
+        )
+        LOG.info("%s %s: %.2f s CPU, peak %.0f MB", label, rule, p.cpu_s, p.peak_rss_mb)
+    return rows
+
+
+def scale_benchmark(b: Bench, sizes: Sizes, m: Measured) -> None:
+    """One session of each sensor preset: the workflow, the floor, each stage rerun."""
+    sim = {**sizes.scale_simulation, "lenses": list(sizes.scale)}
+    pool, row = simulate_pool(b, "scale", sim)
+    m.runs.append(row)
+    for preset in sizes.scale:
+        rel = next(r for r in session.discover_sessions(pool) if f"/{preset}/" in f"/{r}/")
+        work, row = workflow_run(b, f"scale {preset}", "scale", pool, [rel], keep_scripts=True)
+        m.runs.append(row)
+        m.stages += rule_jobs(work, row["run"])
+        m.floors.append(floor_row(b, row, work / "data"))
+        m.scale += stage_reruns(b, work, preset, work / "data", rel)
+        m.edges += edge_throughput(work, [rel], 1, preset)
+        shutil.rmtree(work, ignore_errors=True)
+
+
+# ----------------------------------------------------- in-process timings -----
+
+
+def edge_throughput(work: Path, sessions, repeats: int, label: str = "default") -> list[dict]:
+    """linecal.edges.extract_session on each session's captures in this process, one
+    core, the kernels loaded first: the best wall and CPU seconds of the repeats (two at
+    least)."""
     from linecal import edges
 
+    warm_kernels_here()
     rows = []
     for rel in sessions:
         d = work / "data" / rel
         s = session.load_session_files(d / "session.yaml", d / "captures.png", d / "turntable.vnl")
-        image = s.image  # PNG samples, as the stage passes them (made linear stripe by stripe)
-        settings = edges.EdgeSettings()
-
-        def go(s=s, image=image, settings=settings, source=str(d / "captures.png")):
-            return edges.extract_session(
-                image,
-                s.stripe,
-                s.pan_deg,
-                s.reference_row,
-                s.u_m_px,
-                s.fx_guess_px,
-                settings,
-                source=source,
-            )
-
-        seconds, (edge_table, obs) = benchspeed.time_call(go, repeats)
-        read_s, _ = benchspeed.time_call(
-            lambda d=d: steps.session_edges(
-                session.load_session_files(
-                    d / "session.yaml", d / "captures.png", d / "turntable.vnl"
-                )
-            ),
-            repeats,
-        )
-        mpx = image.size / 1e6
+        args = (s.image, s.stripe, s.pan_deg, s.reference_row, s.u_m_px, s.fx_guess_px)
+        wall, cpu, obs = float("inf"), float("inf"), None
+        for _ in range(max(2, repeats)):  # the first may load kernels warm_kernels_here missed
+            t0, c0 = time.perf_counter(), time.process_time()
+            _, obs = edges.extract_session(*args, edges.EdgeSettings(), flat_field=s.flat_field)
+            wall = min(wall, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+        mpx = s.image.size / 1e6
         rows.append(
             {
+                "sensor": label,
                 "session": rel,
-                "captures": image.shape[0],
-                "pixels": image.shape[1],
+                "captures": s.image.shape[0],
+                "pixels": s.image.shape[1],
                 "megapixels": round(mpx, 3),
                 "observations": len(obs["row"]),
-                "edges": len(edge_table["edge"]),
-                "seconds": round(seconds, 3),
-                "mpx_per_s_per_core": round(mpx / seconds, 3),
-                "with_reading_s": round(read_s, 3),
+                "seconds": round(wall, 3),
+                "cpu_s": round(cpu, 3),
+                "mpx_per_s": round(mpx / wall, 2),
+                "mpx_per_cpu_s": round(mpx / cpu, 2),
             }
         )
-        LOG.info("edges %s: %.2f Mpx in %.2f s: %.2f Mpx/s", rel, mpx, seconds, mpx / seconds)
+        LOG.info("edges %s: %.1f Mpx, %.2f s CPU: %.1f Mpx/s per core", rel, mpx, cpu, mpx / cpu)
+        del s, args
     return rows
 
 
@@ -253,6 +532,7 @@ def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list
     import numpy as np
 
     from linecal import linefit
+    from linecal.workflow import steps
 
     res = work / "results" / "sessions" / rel
     obs = steps.read_observations(res / "observations.vnl.gz")
@@ -283,280 +563,115 @@ def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list
                 "fx_px": round(float(fit.fx_px), 3),
             }
         )
-        LOG.info(
-            "fit, every %d-th capture: %d observations in %.2f s",
-            stride,
-            part["u_px"].size,
-            seconds,
-        )
+        LOG.info("fit, every %d-th capture: %d obs in %.2f s", stride, part["u_px"].size, seconds)
     return rows
 
 
-# ------------------------------------------------------------------- output -----
-
-WORKFLOW_COLUMNS = [
-    "run",
-    "series",
-    "sessions",
-    "captures",
-    "megapixels",
-    "jobs",
-    "cores",
-    "wall_s",
-    "cpu_s",
-    "parallelism",
-    "snakemake_cpu_s",
-    "peak_rss_mb",
-    "data_mb",
-    "results_mb",
-    "load_before",
-    "load_after",
-]
-STAGE_COLUMNS = ["rule", "job", "s", "cpu_s", "max_rss_mb"]
-SUMMARY_COLUMNS = [
-    "rule",
-    "jobs",
-    "mean_s",
-    "median_s",
-    "max_s",
-    "total_s",
-    "mean_cpu_s",
-    "max_rss_mb",
-    "share_pct",
-]
-EDGE_COLUMNS = [
-    "session",
-    "captures",
-    "pixels",
-    "megapixels",
-    "observations",
-    "edges",
-    "seconds",
-    "mpx_per_s_per_core",
-    "with_reading_s",
-]
-FIT_COLUMNS = [
-    "session",
-    "capture_stride",
-    "captures",
-    "observations",
-    "seconds",
-    "us_per_observation",
-    "converged",
-    "fx_px",
-]
-GROWTH_COLUMNS = [
-    "series",
-    "x",
-    "y",
-    "points",
-    "intercept",
-    "slope",
-    "r2",
-    "max_rel_residual",
-    "exponent",
-]
+# ------------------------------------------------------ one job per session -----
 
 
-def growth(m: Measured) -> list[dict]:
-    """Linear fits of wall time against sessions and captures, fit time against observations."""
-    out = []
-    for series, x, y, rows in (
-        ("sessions", "sessions", "wall_s", [r for r in m.runs if "sessions" in r["series"]]),
-        ("captures", "captures", "wall_s", [r for r in m.runs if "captures" in r["series"]]),
-        ("fit", "observations", "seconds", m.fit),
-    ):
-        rows = sorted(rows, key=lambda r: r[x])
-        xs, ys = [r[x] for r in rows], [r[y] for r in rows]
-        fit = benchspeed.linear_fit(xs, ys)
-        out.append(
+def chain_run(b: Bench, pool: Path, sessions, m: Measured) -> None:
+    """`linecal.workflow.chain` on every session (one process each, `cores` at a time),
+    then Snakemake for what is left (the tables, cross-check and aggregate figures)."""
+    work = b.root / "chain"
+    work.mkdir(parents=True)
+    data = link_sessions(pool, sessions, work)
+    (work / "bench.yaml").write_text(yaml.safe_dump({"simulate": False}))
+
+    def one(rel):
+        cmd = [PYTHON, "-m", "linecal.workflow.chain", data, work / "results", b.configfile, rel]
+        log = work / f"chain-{_slug(rel)}.log"
+        return rel, benchspeed.run_process(cmd, cwd=work, log_path=log), log
+
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=b.cores) as pool_:
+        done = list(pool_.map(one, sessions))
+    chains_s = time.perf_counter() - t0
+    for rel, p, log in done:
+        if p.returncode != 0:
+            raise LinecalError(log, f"the chain failed on {rel}", "run it by hand")
+        m.chain.append(
             {
-                "series": series,
-                "x": x,
-                "y": y,
-                "points": len(rows),
-                **{k: _round(v, 6) for k, v in fit.items()},
-                "exponent": _round(benchspeed.log_slope(xs, ys), 3),
+                "session": rel,
+                "chain_wall_s": round(p.wall_s, 3),
+                "chain_cpu_s": round(p.cpu_s, 3),
+                "chain_peak_mb": round(p.peak_rss_mb, 1),
+                **_stage_seconds(log),
             }
         )
+    cmd = b.snakemake(work, {"simulate": False})
+    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
+    row = _run_row(
+        "default, one job per session (chain)",
+        "chain",
+        data,
+        run,
+        _checked(run, work / "run.log", "the chain's Snakemake run"),
+        b.cores,
+    )
+    cpu = sum(c["chain_cpu_s"] for c in m.chain)
+    row.update(
+        wall_s=round(chains_s + run.wall_s, 2),
+        cpu_s=round(cpu + run.cpu_s, 2),
+        parallelism=round((cpu + run.cpu_s) / (chains_s + run.wall_s), 2),
+        jobs=len(sessions) + (row["jobs"] or 0),
+        load_before=round(load, 2),
+    )
+    m.runs.append(row)
+    m.stages += rule_jobs(work, row["run"])
+    m.floors.append(floor_row(b, row, data))
+    shutil.rmtree(work, ignore_errors=True)
+
+
+def _stage_seconds(log: Path) -> dict:
+    """{"<stage>_s": seconds} of a chain's `session stage seconds` lines."""
+    out = {}
+    for line in log.read_text(errors="replace").splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[1] in SESSION_STAGES:
+            out[f"{parts[1]}_s"] = float(parts[2])
     return out
 
 
-def _round(v, digits):
-    return round(v, digits) if isinstance(v, float) and v == v else v
+# ------------------------------------------------------------------- run -----
 
 
-def _stage_rows(jobs):
-    return [{k: _round(v, 3) if isinstance(v, float) else v for k, v in j.items()} for j in jobs]
+def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[Path, list]:
+    """The default run, its floor, stage shares, per-job floor, in-process timings and the
+    chain on its sessions; returns its pool and sessions (the quick sessions series)."""
+    pool, row = simulate_pool(b, "default", sizes.default)
+    m.runs.append(row)
+    rels = session.discover_sessions(pool)
+    series = "default" if sizes.sessions_simulation else "default sessions"
+    work, row = workflow_run(b, "default", series, pool, rels, keep_scripts=True)
+    m.runs.append(row)
+    m.stages += rule_jobs(work, row["run"])
+    m.floors.append(floor_row(b, row, work / "data"))
+    job_floors(b, work, m)
+    m.scale += stage_reruns(b, work, "default (06mm)", work / "data", rels[0])
+    firsts = sorted({r.rsplit("/", 1)[0]: r for r in reversed(rels)}.values())
+    m.edges += edge_throughput(work, firsts[: sizes.edge_sessions], b.repeats)
+    m.fit = fit_scaling(work, rels[0], sizes.fit_strides, max(1, b.repeats - 1), configfile)
+    shutil.rmtree(work, ignore_errors=True)
+    chain_run(b, pool, rels, m)
+    return pool, rels
 
 
-def findings(m: Measured, grow: list[dict]) -> list[str]:
-    """The growth figures in words (Markdown list items)."""
-    g = {x["series"]: x for x in grow}
-    out = []
-    runs = sorted((r for r in m.runs if "sessions" in r["series"]), key=lambda r: r["sessions"])
-    if len(runs) >= 2:
-        a, b = runs[-2], runs[-1]
-        marginal = (b["wall_s"] - a["wall_s"]) / (b["sessions"] - a["sessions"])
-        out.append(
-            f"- Sessions: {g['sessions']['slope']:.1f} s of wall time per session (r2 "
-            f"{g['sessions']['r2']:.4f}), {marginal:.1f} s per session between the two largest "
-            f"runs; a single session's jobs form one chain, so it keeps "
-            f"{runs[0]['parallelism']:.2f} of the 2 cores busy."
-        )
-    if g["captures"]["points"] >= 2:
-        out.append(
-            f"- Captures (one session): {1000 * g['captures']['slope']:.2f} s per 1000 captures "
-            f"on top of {g['captures']['intercept']:.1f} s for the session's jobs themselves."
-        )
-    if g["fit"]["points"] >= 2:
-        out.append(
-            f"- The generalised fit: {1e6 * g['fit']['slope']:.1f} us per observation on one "
-            f"core (power-law exponent {g['fit']['exponent']:.2f})."
-        )
-    if m.edges:
-        speeds = [e["mpx_per_s_per_core"] for e in m.edges]
-        out.append(f"- Edge extraction: {min(speeds):.2f}-{max(speeds):.2f} Mpx/s on one core.")
-    out.append(
-        "- Snakemake samples a job's CPU time and memory about every half second: jobs "
-        "shorter than that (calibration) show no CPU time and the memory of the shell only."
-    )
-    return out
-
-
-def summary_markdown(m: Measured, summary: list[dict], grow: list[dict], info: dict, quick: bool):
-    default = next(r for r in m.runs if "default" in r["series"])
-    met = "met" if default["wall_s"] < TARGET_S else "NOT met"
-    lines = [
-        "# Speed benchmark" + (" (quick mode: tiny sizes, not figures of record)" if quick else ""),
-        "",
-        f"Default run ({default['run']}): {default['sessions']} sessions, {default['jobs']} jobs, "
-        f"**{default['wall_s']:.1f} s wall** on {default['cores']} cores "
-        f"(target < {TARGET_S:.0f} s: {met}), {default['cpu_s']:.1f} s CPU "
-        f"({default['snakemake_cpu_s']:.1f} s of it Snakemake's own process), "
-        f"**peak memory {default['peak_rss_mb']:.0f} MB** (summed RSS of the process tree), "
-        f"{default['data_mb']:.0f} MB of data and {default['results_mb']:.0f} MB of results.",
-        "",
-        "Machine: "
-        + ", ".join(f"{k} {v}" for k, v in info.items())
-        + ". The load average (1 min) before and after each run is in the run table.",
-        "",
-        *findings(m, grow),
-        "",
-    ]
-    per_session = [s for s in summary if s["rule"] in benchspeed.STAGES[:6]]
-    job_s = sum(s["mean_s"] for s in per_session)
-    lines += [
-        tables.format_markdown(
-            "Workflow runs, each from scratch",
-            WORKFLOW_COLUMNS,
-            m.runs,
-            {"wall_s": "%.1f", "cpu_s": "%.1f", "peak_rss_mb": "%.0f"},
-        ),
-        tables.format_markdown(
-            f"Stages of the default run (the rules' benchmark files); one session's jobs "
-            f"take {job_s:.1f} s in all",
-            SUMMARY_COLUMNS,
-            summary,
-            {c: "%.2f" for c in SUMMARY_COLUMNS[2:]} | {"share_pct": "%.1f", "max_rss_mb": "%.0f"},
-        ),
-        tables.format_markdown(
-            "Edge extraction on one core (linecal.edges.extract_session)",
-            EDGE_COLUMNS,
-            m.edges,
-            {"seconds": "%.2f", "mpx_per_s_per_core": "%.2f", "with_reading_s": "%.2f"},
-        ),
-        tables.format_markdown(
-            "The generalised fit on one core against its observations "
-            "(every capture_stride-th capture of one session)",
-            FIT_COLUMNS,
-            m.fit,
-            {"seconds": "%.2f", "us_per_observation": "%.1f"},
-        ),
-        tables.format_markdown(
-            "Growth: y = intercept + slope x (exponent: of a power law y ~ x^b, 1 = linear)",
-            GROWTH_COLUMNS,
-            grow,
-            {"intercept": "sig3", "slope": "sig3", "r2": "%.4f", "max_rel_residual": "%.3f"},
-        ),
-    ]
-    return "\n".join(lines)
-
-
-def figure(path: Path, m: Measured, summary: list[dict], grow: list[dict]) -> None:
-    """speed.png: wall time against sessions and captures, fit time against observations,
-    and the mean time of each stage."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    fits = {g["series"]: g for g in grow}
-    fig = Figure(figsize=(10, 7.5), dpi=100, layout="constrained")
-    axes = fig.subplots(2, 2)
-    panels = (
-        (axes[0, 0], "sessions", "sessions", "wall_s", m.runs, "sessions", "wall time, s"),
-        (axes[0, 1], "captures", "captures", "wall_s", m.runs, "captures", "wall time, s"),
-        (axes[1, 0], "fit", "observations", "seconds", m.fit, "observations", "fit time, s"),
-    )
-    for ax, series, x, y, rows, xlabel, ylabel in panels:
-        if series != "fit":
-            rows = [r for r in rows if series in r["series"]]
-        rows = sorted(rows, key=lambda r: r[x])
-        xs, ys = [r[x] for r in rows], [r[y] for r in rows]
-        ax.plot(xs, ys, "o", color="tab:blue", label="measured")
-        g = fits.get(series)
-        if g and g["slope"] == g["slope"] and xs:
-            line = [0, max(xs)]
-            ax.plot(
-                line,
-                [g["intercept"] + g["slope"] * v for v in line],
-                "-",
-                color="tab:orange",
-                label=f"linear: {g['intercept']:.3g} + {g['slope']:.3g} x (r2 {g['r2']:.4f})",
-            )
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
-        ax.set_xlim(left=0)
-        ax.set_ylim(bottom=0)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0, 0].set_title("whole workflow against sessions (2 cores)", fontsize=10)
-    axes[0, 1].set_title("whole workflow against captures (1 session)", fontsize=10)
-    axes[1, 0].set_title("generalised fit against observations (1 core)", fontsize=10)
-    ax = axes[1, 1]
-    names = [s["rule"] for s in summary]
-    ax.barh(names, [s["mean_s"] for s in summary], color="tab:blue", label="wall")
-    ax.barh(names, [s["mean_cpu_s"] for s in summary], color="tab:orange", height=0.4, label="CPU")
-    ax.invert_yaxis()
-    ax.set_xlabel("seconds per job (mean)")
-    ax.set_title("stages of the default run", fontsize=10)
-    ax.grid(alpha=0.3, axis="x")
-    ax.legend(fontsize=8)
-    with fileio.atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", metadata={"Software": None})
-
-
-def write_outputs(out: dict[str, Path], m: Measured, info: dict, quick: bool) -> None:
-    default = next(r for r in m.runs if "default" in r["series"])
-    jobs = [j for j in m.stages if j["run"] == default["run"]]
-    summary = [{k: _round(v, 3) for k, v in s.items()} for s in benchspeed.stage_summary(jobs)]
-    grow = growth(m)
-    tables.write_texts(
-        {
-            out["workflow"]: tables.format_csv(WORKFLOW_COLUMNS, m.runs),
-            out["stages"]: tables.format_csv(STAGE_COLUMNS, _stage_rows(jobs)),
-            out["stage_summary"]: tables.format_csv(SUMMARY_COLUMNS, summary),
-            out["edges"]: tables.format_csv(EDGE_COLUMNS, m.edges),
-            out["fit"]: tables.format_csv(FIT_COLUMNS, m.fit),
-            out["growth"]: tables.format_csv(GROWTH_COLUMNS, grow),
-            out["summary"]: summary_markdown(m, summary, grow, info, quick),
-        }
-    )
-    figure(out["figure"], m, summary, grow)
-
-
-# ---------------------------------------------------------------------- run -----
+def sessions_benchmark(b: Bench, sizes: Sizes, m: Measured, pool: Path, rels) -> None:
+    """The workflow on 1 .. N sessions (the default run's pool in quick mode)."""
+    if sizes.sessions_simulation is not None:
+        pool, row = simulate_pool(b, "sessions", sizes.sessions_simulation)
+        m.runs.append(row)
+        rels = session.discover_sessions(pool)
+    for n in sizes.sessions:
+        if n > len(rels):
+            raise ValueError(f"the sessions series asks for {n} of {len(rels)} sessions")
+        work, row = workflow_run(b, f"{n} sessions", "sessions", pool, rels[:n])
+        m.runs.append(row)
+        m.stages += rule_jobs(work, row["run"])
+        m.floors.append(floor_row(b, row, work / "data"))
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def run(
@@ -565,38 +680,31 @@ def run(
     configfile: str | Path,
     quick: bool = False,
     cores: int = 2,
+    settings: dict | None = None,
+    simulation: dict | None = None,
     scratch: str | Path | None = None,
     keep_scratch: bool = False,
 ) -> Measured:
-    """Every measurement of the benchmark, written into `outputs` (keys of OUTPUTS)."""
-    out = {k: Path(v) for k, v in outputs.items()}
-    sizes = QUICK if quick else FULL
-    info = benchspeed.machine_info()
-    LOG.info("machine: %s", ", ".join(f"{k} {v}" for k, v in info.items()))
+    """Every measurement of the benchmark, written into `outputs` (keys of OUTPUTS).
+    settings: config `benchmarks.speed` (None: the reduced configuration), simulation: the
+    config's `simulation` block; quick: the QUICK sizes instead."""
+    sizes = QUICK if quick else sizes_from_settings(settings, simulation)
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="linecal-speed-"))
+    if root.exists() and any(root.iterdir()):
+        shutil.rmtree(root)
     root.mkdir(parents=True, exist_ok=True)
-    m = Measured()
+    b = Bench(root, Path(snakefile).resolve(), Path(configfile).resolve(), cores, sizes.repeats)
+    m = Measured(info=benchspeed.machine_info(), quick=quick, sizes=sizes_row(sizes, cores))
+    LOG.info("machine: %s", ", ".join(f"{k} {v}" for k, v in m.info.items()))
     try:
-        for plan in sizes.runs:
-            work = root / _slug(plan.name)
-            if work.exists():
-                shutil.rmtree(work)
-            m.runs.append(workflow_run(plan, work, cores, snakefile, configfile))
-            m.stages += [
-                {"run": plan.name, **j}
-                for j in benchspeed.read_rule_benchmarks(work / "results/benchmarks/rules")
-            ]
-            if "default" in plan.series:
-                rels = session.discover_sessions(work / "data")
-                firsts = sorted({r.rsplit("/", 1)[0]: r for r in reversed(rels)}.values())
-                m.edges = edge_throughput(work, firsts[: sizes.edge_sessions], sizes.repeats)
-                repeats = max(1, sizes.repeats - 1)
-                m.fit = fit_scaling(work, rels[0], sizes.fit_strides, repeats, configfile)
-            if not keep_scratch:
-                shutil.rmtree(work, ignore_errors=True)
-        write_outputs(out, m, info, quick)
+        LOG.info("edge kernels compiled or loaded in %.1f s", warm_kernels())
+        pool, rels = default_benchmark(b, sizes, m, configfile)
+        sessions_benchmark(b, sizes, m, pool, rels)
+        scale_benchmark(b, sizes, m)
+        m.snakemake = snakemake_noop(b, sizes.noop_jobs)
+        speed_report.write_outputs({k: Path(v) for k, v in outputs.items()}, m)
     finally:
-        if not keep_scratch and not scratch:
+        if not keep_scratch:
             shutil.rmtree(root, ignore_errors=True)
-    LOG.info("wrote %s", ", ".join(str(p) for p in out.values()))
+    LOG.info("wrote %s", ", ".join(str(p) for p in outputs.values()))
     return m
