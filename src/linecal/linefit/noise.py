@@ -15,7 +15,7 @@ import numpy as np
 from .layout import Layout
 from .normal import normal_equations
 from .problem import FitState, Problem, project
-from .residuals import jacobian_columns, residuals
+from .residuals import board_prior, jacobian_columns, residuals
 
 
 def robust_sigma(r: np.ndarray) -> float:
@@ -35,18 +35,40 @@ def active_observations(problem: Problem, outlier: np.ndarray, min_obs: int):
         active &= ok
 
 
+def edge_medians(problem: Problem, r: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(n_edges,) the median of r over each edge's observations in mask (over all its
+    observations where mask has none)."""
+    e = problem.obs_edge
+    has = np.bincount(e[mask], minlength=problem.n_edges) > 0
+    idx = np.flatnonzero(mask | ~has[e])
+    # one sort by edge, then residual: the key e + (0.5 + atan(r) / pi) rises with both
+    order = idx[np.argsort(e[idx] + (0.5 + np.arctan(r[idx]) / np.pi) * 0.5)]
+    counts = np.bincount(e[order], minlength=problem.n_edges)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    lo = np.minimum(starts + (counts - 1) // 2, max(order.size - 1, 0))
+    hi = np.minimum(starts + counts // 2, max(order.size - 1, 0))
+    return np.where(counts > 0, 0.5 * (r[order[lo]] + r[order[hi]]), 0.0)
+
+
 def outliers(problem: Problem, state: FitState, active_mask, edge_ok, k: float) -> np.ndarray:
-    """Observations (of well-seen edges) off the model by more than k robust sigmas
-    of the used ones' residuals."""
-    r = problem.u_px - project(problem, state, np.arange(problem.n_obs))[0]
-    return edge_ok & (np.abs(r) > k * robust_sigma(r[active_mask]))
+    """Observations (of well-seen edges) off the model by more than k robust sigmas of
+    the used ones' residuals, each residual less its edge's median: over a short track
+    an outlier pulls the edge's bearing, and every one of its observations would
+    look bad (and the edge would come and go between rounds)."""
+    r = problem.u_px - project(problem, state)[0]
+    d = r - edge_medians(problem, r, active_mask)[problem.obs_edge]
+    return edge_ok & (np.abs(d) > k * robust_sigma(d[active_mask]))
 
 
-def noise_within_captures(problem: Problem, lay: Layout, state: FitState) -> float:
+def noise_within_captures(problem: Problem, lay: Layout, state: FitState, normal=None) -> float:
     """sigma_u (px) from iid-fit residuals, less each capture's common pan-error component
-    (the projection of its residuals on g = du/dphi): the start for stage B."""
-    r, V = jacobian_columns(problem, lay, state)
-    g = V[:, -1]
+    (the projection of its residuals on g = du/dphi): the start for stage B. normal:
+    the normal equations of lay near `state` (their residuals and columns), if at hand."""
+    if normal is not None:
+        r, g = normal.r, normal.columns.vd
+    else:
+        r, V = jacobian_columns(problem, lay, state)
+        g = V[:, -1]
     k = problem.obs_capture[lay.active]
     K = problem.n_captures
     gr = np.bincount(k, g * r, K)
@@ -57,19 +79,16 @@ def noise_within_captures(problem: Problem, lay: Layout, state: FitState) -> flo
     return float(state.sigma_u_px * np.sqrt(chi2 / max(dof, 1)))
 
 
-def noise_estimate(problem: Problem, lay: Layout, state: FitState) -> float:
+def noise_estimate(problem: Problem, lay: Layout, state: FitState, normal=None) -> float:
     """sigma_u (px): chi^2 of the data over the degrees of freedom the data use
-    (the priors' share, their posterior leverage, taken out)."""
-    normal = normal_equations(problem, lay, state)
+    (the priors' share, their posterior leverage, taken out); `normal`: the normal
+    equations at `state`, if at hand."""
+    normal = normal or normal_equations(problem, lay, state)
     r_px = residuals(problem, lay, state)[: lay.active.size] * state.sigma_u_px
     cov = normal.covariance()
-    prior_leverage = float(np.sum(np.diag(cov)[lay.col_psi : lay.col_beta]))
-    prior_leverage /= problem.sigma_psi_rad**2
+    J_board = board_prior(problem, lay, state)[1]
+    prior_leverage = float(np.sum((J_board.T @ J_board) * cov.aa[lay.col_psi :, lay.col_psi :]))
     if lay.pan_errors:
-        # marginal posterior variance of each delta_k: 1/dd + (h^T cov h) / dd^2
-        ht = normal.H_rd.T.tocsr()
-        hch = np.asarray(ht.multiply(ht @ cov).sum(axis=1)).ravel()
-        var = 1 / normal.H_dd + hch / normal.H_dd**2
-        prior_leverage += float(np.sum(var)) / problem.sigma_pan_rad**2
+        prior_leverage += float(np.sum(cov.var_d)) / problem.sigma_pan_rad**2
     dof = max(lay.active.size - (lay.n_unknowns - prior_leverage), 1.0)
     return float(np.sqrt(r_px @ r_px / dof))
