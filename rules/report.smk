@@ -53,6 +53,8 @@ rule certificate:
         certificate=f"{RESULTS}/sessions/{{session}}/certificate.html",
     log:
         f"{RESULTS}/logs/certificate/{{session}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/certificate/{{session}}.tsv"
     localrule: True
     conda:
         ENV

@@ -315,7 +315,7 @@ def result_html(res: Result, pitch_um: float) -> str:
     ]
     return (
         f"{lines}<p>Method: <b>{esc(res.method)}</b> ({esc(res.lensmodel)}): "
-        f"{esc(res.reason.rstrip(". "))}.{esc(origin)}</p>\n"
+        f"{esc(res.reason.rstrip('. '))}.{esc(origin)}</p>\n"
         + (f"<ul>{flags}</ul>\n" if flags else "")
         + table_html(
             [

@@ -45,6 +45,7 @@ STAGES = (
     "fit_mrcal",
     "calibration",
     "session_figures",
+    "certificate",
     "tables",
     "crosscheck",
     "aggregate_figures",

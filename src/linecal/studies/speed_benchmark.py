@@ -1,5 +1,5 @@
 """Time the workflow against issue 15's floor: per session, per stage, per job, against the
-sensor's size and the number of sessions, and with one job per session instead of five.
+sensor's size and the number of sessions, and with one job per session instead of six.
 
     outputs = {key: f"results/benchmarks/speed/{name}" for key, name in OUTPUTS.items()}
     run(outputs, "Snakefile", "config/config.yaml", cores=2, settings=cfg["benchmarks"]["speed"])
@@ -27,7 +27,7 @@ benchmark:
 - sessions scaling: 1, 10, 50 and 100 small sessions (time per session,
   Snakemake's own share);
 - one job per session (`linecal.workflow.chain`, not in the rules): every
-  session's five stages in one process, then Snakemake for the rest;
+  session's six stages in one process, then Snakemake for the rest;
 - edge extraction throughput and the generalised fit against its
   observations, in this process, on one core.
 
@@ -61,7 +61,14 @@ LOG = logging.getLogger(__name__)
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 PYTHON = sys.executable
 OUTPUTS = speed_report.OUTPUTS
-SESSION_STAGES = ("extract_edges", "solve_paper", "fit_mrcal", "calibration", "session_figures")
+SESSION_STAGES = (
+    "extract_edges",
+    "solve_paper",
+    "fit_mrcal",
+    "calibration",
+    "session_figures",
+    "certificate",
+)
 AGGREGATE_STAGES = ("tables", "crosscheck", "aggregate_figures")
 SCALE_PRESETS = ("2k-16mm", "4k-25mm", "8k-12mm", "16k-35mm")
 
@@ -528,7 +535,8 @@ def edge_throughput(work: Path, sessions, repeats: int, label: str = "default") 
 
 
 def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list[dict]:
-    """linecal.linefit.fit_session on every stride-th capture of one session, one core."""
+    """linecal.linefit.fit_session on every stride-th capture of one session, one core,
+    from the nominal focal length as the workflow's fit starts (no paper.yaml needed)."""
     import numpy as np
 
     from linecal import linefit
@@ -537,7 +545,6 @@ def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list
     res = work / "results" / "sessions" / rel
     obs = steps.read_observations(res / "observations.vnl.gz")
     meta = session.read_session_meta(work / "data" / rel / "session.yaml")
-    initial = steps.read_initial(res / "paper.yaml")
     fs = config.settings(
         linefit.FitSettings, config.load_config(configfile)["mrcal_fit"], "mrcal_fit"
     )
@@ -546,7 +553,7 @@ def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list
         part = benchspeed.subsample_captures(obs, stride)
         try:
             seconds, fit = benchspeed.time_call(
-                lambda part=part: linefit.fit_session(part, meta, fs, initial), repeats
+                lambda part=part: linefit.fit_session(part, meta, fs), repeats
             )
         except LinecalError as e:
             LOG.info("fit, every %d-th capture: %s", stride, e)

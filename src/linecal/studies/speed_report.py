@@ -47,7 +47,7 @@ TARGET_RATIO, NEXT_RATIO = 20.0, 10.0  # issue 15: x the floor per session
 EDGE_TARGET_MPX_S = 30.0  # issue 15: Mpx/s per core
 MEMORY_TARGET_MB = 2048.0  # issue 15: a 16k session calibrates under 2 GB
 CALIBRATE = ("extract_edges", "solve_paper", "fit_mrcal", "calibration")
-SESSION_JOBS = (*CALIBRATE, "session_figures")  # a session's jobs after the data
+SESSION_JOBS = (*CALIBRATE, "session_figures", "certificate")  # a session's jobs after the data
 
 COLUMNS = {
     "workflow": [
@@ -86,8 +86,7 @@ COLUMNS = {
     ],
     "chain": [
         "session", "chain_wall_s", "chain_cpu_s", "chain_peak_mb",
-        *(f"{s}_s" for s in ("extract_edges", "solve_paper", "fit_mrcal", "calibration",
-                             "session_figures")),
+        *(f"{s}_s" for s in SESSION_JOBS),
     ],
     "growth": [
         "series", "x", "y", "points", "intercept", "slope", "r2", "max_rel_residual", "exponent",
@@ -293,8 +292,8 @@ def _chain_findings(m) -> list[str]:
     per_rules = sum(rules.values()) / max(len(rules), 1)
     per_chain = sum(c["chain_cpu_s"] for c in m.chain) / len(m.chain)
     return [
-        f"- **One job per session** (linecal.workflow.chain, the five stages in one process): "
-        f"{per_chain:.2f} s CPU per session against {per_rules:.2f} s in five jobs; the whole run "
+        f"- **One job per session** (linecal.workflow.chain, six stages in one process): "
+        f"{per_chain:.2f} s CPU per session against {per_rules:.2f} s in six jobs; the whole run "
         f"{chain['wall_s']:.1f} s against {d['wall_s']:.1f} s: **{fc['ratio']:.0f}x the floor** "
         f"(against {fd['ratio']:.0f}x), CPU {fc['cpu_ratio']:.0f}x (against "
         f"{fd['cpu_ratio']:.0f}x)."

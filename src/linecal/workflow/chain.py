@@ -3,16 +3,16 @@
     paths = session_paths("data", "results", "synthetic/06mm/s01")
     seconds = run_session(paths, cfg)   # {stage: wall seconds}, each stage's files written
 
-The rules run a session as five jobs (extract_edges, solve_paper, fit_mrcal,
-calibration, session_figures), each a new Python process that starts an
+The rules run a session as six jobs (extract_edges, solve_paper, fit_mrcal,
+calibration, session_figures, certificate), each a new Python process that starts an
 interpreter, unpickles Snakemake's job object and imports its own libraries
 (numba and its cached kernels, scipy, mrcal, matplotlib) before it works.
 `run_session` calls the very functions of those rules (scripts/<rule>.py) in
 one process, in the same order, each stage writing the files of its rule at
 the rule's paths: the libraries are imported once per session, not once per
-job, and Snakemake schedules one job instead of five. Not wired into the rules
+job, and Snakemake schedules one job instead of six. Not wired into the rules
 (the speed benchmark measures it: `linecal.studies.speed_benchmark`); a rule
-running it would declare every output of the five.
+running it would declare every output of the six.
 
 `python -m linecal.workflow.chain DATA RESULTS CONFIG SESSION...` runs it on
 sessions one after another (the benchmark's process per session).
@@ -25,7 +25,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-STAGES = ("extract_edges", "solve_paper", "fit_mrcal", "calibration", "session_figures")
+STAGES = (
+    "extract_edges",
+    "solve_paper",
+    "fit_mrcal",
+    "calibration",
+    "session_figures",
+    "certificate",
+)
 FIGURE_ROWS = 300  # rule session_figures' params.max_rows
 
 
@@ -60,6 +67,7 @@ def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, floa
     """Run `stages` (in STAGES order) of one session with the workflow config `cfg`;
     wall seconds per stage. A LinecalError stops the chain (the rules would record it)."""
     from linecal.calibration import SESSION_FILES, write_calibration
+    from linecal.certificate import write_certificate
     from linecal.plots import SESSION_FIGURES
     from linecal.plots.figure_files import write_session_figures
     from linecal.workflow import steps
@@ -80,14 +88,13 @@ def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, floa
             r("paper.yaml"),
             dict(cfg["paper_solver"]),
             cfg["paper_edges"],
+            r("observations.vnl.gz"),
         ),
         "fit_mrcal": lambda: steps.fit_mrcal(
             p("session.yaml"),
             r("observations.vnl.gz"),
             r("mrcal.yaml"),
-            r("camera.cameramodel"),
             r("residuals.vnl.gz"),
-            r("paper.yaml"),
             dict(cfg["mrcal_fit"]),
         ),
         "calibration": lambda: write_calibration(
@@ -96,6 +103,7 @@ def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, floa
             paths.session,
             r("calibration.yaml"),
             r("mrcal.yaml"),
+            r("camera.cameramodel"),
         ),
         "session_figures": lambda: write_session_figures(
             r("calibration.yaml"),
@@ -107,6 +115,7 @@ def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, floa
             residuals=r("residuals.vnl.gz"),
             max_rows=FIGURE_ROWS,
         ),
+        "certificate": lambda: write_certificate(r("calibration.yaml"), r("certificate.html")),
     }
     seconds = {}
     for stage in (s for s in STAGES if s in stages):

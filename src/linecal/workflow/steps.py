@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import config, edges, fileio, paper, provenance, render, session, vnlog
+from linecal import config, edges, fileio, paper, provenance, session, vnlog
 from linecal import simulate as simulator
 from linecal.errors import LinecalError
 
@@ -86,31 +86,12 @@ def simulate(simulation: dict, lens_key: str, index: int, out_dir: str | Path) -
 # ----------------------------------------------------------- extract_edges -----
 
 
-def flat_corrected(s: session.Session) -> np.ndarray:
-    """The captures to extract edges from: the PNG samples as read, or with flat.png
-    (and dark.png) present, (capture - dark) * gain in linear full scale (float64).
-
-    The hook of the flat-field correction: edges.extract_session makes PNG samples
-    linear itself (one stripe or one row at a time), so a corrected session is
-    handed over as one float image, filled one stripe at a time. Once the edge
-    stage takes a per-row correction, pass s.flat_field to it instead and drop
-    this copy (8 bytes per sample).
-    """
-    ff = s.flat_field
-    if ff is None:
-        return s.image
-    out = np.empty(s.image.shape, dtype=float)
-    for stripe in np.unique(s.stripe):
-        rows = np.flatnonzero(s.stripe == stripe)
-        out[rows] = ff.correct(render.to_linear(s.image[rows]))
-    return out
-
-
 def session_edges(s: session.Session, settings: dict | None = None, source=None, progress=None):
     """(edges, observations) of a loaded session with the config's `edges` settings,
-    flat-field corrected when the session has a flat (`flat_corrected`)."""
+    flat-field corrected when the session has a flat: s.flat_field is applied inside the
+    edge kernels, per row once its samples are linear (no float copy of the captures)."""
     return edges.extract_session(
-        flat_corrected(s),
+        s.image,  # PNG samples: made linear row by row in the kernels
         s.stripe,
         s.pan_deg,
         s.reference_row,
@@ -119,6 +100,7 @@ def session_edges(s: session.Session, settings: dict | None = None, source=None,
         config.settings(edges.EdgeSettings, settings, "edges"),
         source=source,
         progress=progress,
+        flat_field=s.flat_field,
     )
 
 
