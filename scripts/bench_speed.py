@@ -1,4 +1,12 @@
-"""Rule bench_speed: the speed benchmark (linecal.studies.speed_benchmark.run)."""
+"""Rule bench_speed: the speed benchmark (linecal.studies.speed_benchmark.run).
+
+BLAS on one thread in this process (its in-process fit timings) and in every process it
+starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
+threads (every core), which would time the fit and the reruns on two BLAS threads."""
+
+import os
+
+os.environ.update({k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
 
 from linecal.studies import speed_benchmark
 from linecal.workflow.stage import run_rule
