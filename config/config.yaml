@@ -51,9 +51,10 @@ benchmarks:
     offsets_mm: [0.0, 5.0, 10.0]
     strides: [1, 4, 16]
     baseline: {noise: paper, offset_mm: 0.0, stride: 4}
-  # The reduced configuration (about 30 min on 2 loaded cores); the full one:
-  # sessions [1, 10, 50, 100], scale_stripes null, repeats 3, fit_strides
-  # [32, 16, 8, 4, 2, 1] (about an hour on 2 quiet cores, peaks near 2 GB).
+  # The reduced configuration (measured: 37 min on 2 cores at load 4-8, see
+  # docs/benchmarks/speed.md); the full one: sessions [1, 10, 50, 100],
+  # scale_stripes null, repeats 3, fit_strides [32, 16, 8, 4, 2, 1] (estimated
+  # at about an hour on 2 quiet cores; not measured).
   speed:
     sessions: [1, 10, 30]   # small sessions: sessions_lens, sessions_stripes stripes each
     sessions_lens: 06mm

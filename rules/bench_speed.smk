@@ -5,7 +5,7 @@
 # series of small sessions; one session of each sensor preset, 2k to 16k pixels;
 # one job per session) and times edge extraction and the generalised fit on one
 # core. Sizes: config benchmarks.speed, the reduced configuration by default (about
-# 30 min on 2 loaded cores; the full one about an hour on 2 quiet cores). It takes
+# 37 min on 2 cores at load 4-8; the full one is estimated at an hour). It takes
 # every core, so that nothing runs beside it. Timings are not results: no
 # provenance, and the audit leaves them out. results/benchmarks/speed/summary.md
 # is the page to read.

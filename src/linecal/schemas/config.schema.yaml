@@ -277,9 +277,9 @@ properties:
         description: >
           The speed benchmark (linecal.studies.speed_benchmark): the default run against the
           floor, the per-job floor, a sessions series, one session per sensor preset, one job
-          per session. The defaults are the reduced configuration (about 30 min on 2 loaded
-          cores); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,
-          fit_strides [32, 16, 8, 4, 2, 1] (about an hour on 2 quiet cores).
+          per session. The defaults are the reduced configuration (37 min measured on 2 cores at
+          load 4-8); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,
+          fit_strides [32, 16, 8, 4, 2, 1] (estimated at about an hour on 2 quiet cores).
         properties:
           sessions:
             type: array
