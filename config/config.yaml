@@ -40,7 +40,8 @@ paper_solver: {}
 
 # Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 65 CPU-minutes with
 # these settings, half an hour or more on 2 free cores; 6 and 8 mm every step cost
-# most) and `benchmark_speed`; results in results/benchmarks/.
+# most) and `snakemake --cores 2 benchmark_speed` (37 min measured at load 4-8);
+# results in results/benchmarks/.
 benchmarks:
   accuracy:
     design: star          # one factor at a time around the baseline; full: every combination
@@ -64,6 +65,20 @@ benchmarks:
       distances_mm: [[1000, 1000], [1000, 2000]]   # one distance (twice) vs two
       seeds: 20
       rendered_seeds: 2
+  # The reduced configuration (measured: 37 min on 2 cores at load 4-8, see
+  # docs/benchmarks/speed.md); the full one: sessions [1, 10, 50, 100],
+  # scale_stripes null, repeats 3, fit_strides [32, 16, 8, 4, 2, 1] (estimated
+  # at about an hour on 2 quiet cores; not measured).
+  speed:
+    sessions: [1, 10, 30]   # small sessions: sessions_lens, sessions_stripes stripes each
+    sessions_lens: 06mm
+    sessions_stripes: 2
+    scale: [2k-16mm, 4k-25mm, 8k-12mm, 16k-35mm]   # one session each
+    scale_stripes: 2        # captures per stripe the preset's own (16k: 3000+); null: 10
+    repeats: 2
+    noop_jobs: 20
+    fit_strides: [16, 4, 1]
+    edge_sessions: 3
 
 simulation:
   seed: 20170913
