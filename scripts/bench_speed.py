@@ -4,12 +4,12 @@ BLAS on one thread in this process (its in-process fit timings) and in every pro
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
 threads (every core), which would time the fit and the reruns on two BLAS threads."""
 
-import os
+from linecal import config
 
-os.environ.update({k: "1" for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")})
+config.use_one_blas_thread()  # before numpy is imported (below)
 
-from linecal.studies import speed_benchmark
-from linecal.workflow.stage import run_rule
+from linecal.studies import speed_benchmark  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 run_rule(
     snakemake,

@@ -1,6 +1,7 @@
 """The joint fit of a mount against its Cramer-Rao bound and the single-distance fits.
 
-    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python tests/bench_mount.py --seeds 8
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python tests/bench_mount.py --seeds 20
+    ... --seeds 2 --rendered    (captures rendered and through the edge stage)
 
 Not a test (pytest does not collect it): it prints measured figures. For every
 lens (16, 25, 35 mm) and unknown offset c_z (5, 10 mm): `--seeds` mounts of the
@@ -31,7 +32,7 @@ from linecal.studies.methods import BenchSettings
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def scenario_rows(lens: str, offset_mm: float, seeds: int) -> list[dict]:
+def scenario_rows(lens: str, offset_mm: float, seeds: int, rendered: bool = False) -> list[dict]:
     cfg = config.load_config(ROOT / "config" / "config.yaml")
     bench = cfg["benchmarks"]["accuracy"]
     simulation = copy.deepcopy(cfg["simulation"])
@@ -40,7 +41,7 @@ def scenario_rows(lens: str, offset_mm: float, seeds: int) -> list[dict]:
     sc = Scenario(lens, "paper", offset_mm, 4, "mount", None, (1000.0, 2000.0))
     rows = []
     for seed in range(1, seeds + 1):
-        data = sessions.seed_sessions(simulation, bench, sc, seed, False)
+        data = sessions.seed_sessions(simulation, bench, sc, seed, rendered)
         row = mount.joint_row(data, st)
         row["single_fx_sigma"] = min(
             linefit.fit_session(d.obs, d.meta, st.fit).sigmas["fx"] for d in data
@@ -61,7 +62,9 @@ def summary(lens: str, offset_mm: float, rows: list[dict]) -> str:
         f"fx sigma {a['fx_sigma_px'].mean():.3f} px, u0 sigma {a['u0_sigma_px'].mean():.3f} px; "
         f"within 2 sigma fx {np.sum(np.abs(a['fx_err_px']) < 2 * a['fx_sigma_px'])}/{len(ok)}, "
         f"u0 {np.sum(np.abs(a['u0_err_px']) < 2 * a['u0_sigma_px'])}/{len(ok)}; "
-        f"single-distance fx sigma {np.median(a['single_fx_sigma']):.3f} px"
+        f"single-distance fx sigma {np.median(a['single_fx_sigma']):.3f} px; "
+        f"fx error RMS {np.sqrt(np.mean(a['fx_err_px'] ** 2)):.3f} px, "
+        f"u0 error RMS {np.sqrt(np.mean(a['u0_err_px'] ** 2)):.3f} px"
     )
 
 
@@ -70,10 +73,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--lenses", nargs="+", default=["16mm", "25mm", "35mm"])
     ap.add_argument("--offsets-mm", nargs="+", type=float, default=[5.0, 10.0])
+    ap.add_argument("--rendered", action="store_true", help="render the captures, extract edges")
     args = ap.parse_args()
     for lens in args.lenses:
         for offset_mm in args.offsets_mm:
-            print(summary(lens, offset_mm, scenario_rows(lens, offset_mm, args.seeds)), flush=True)
+            rows = scenario_rows(lens, offset_mm, args.seeds, args.rendered)
+            print(summary(lens, offset_mm, rows), flush=True)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ settings dataclasses (tests/test_config.py checks it).
 from __future__ import annotations
 
 import fnmatch
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -29,6 +30,12 @@ BLAS_ONE_THREAD = {
     "OMP_NUM_THREADS": "1",
     "MKL_NUM_THREADS": "1",
 }
+
+
+def use_one_blas_thread() -> None:
+    """BLAS_ONE_THREAD in this process's environment (and its children's): effective
+    only before numpy is first imported."""
+    os.environ.update(BLAS_ONE_THREAD)
 
 
 def schema_path(name: str) -> Path:

@@ -515,8 +515,8 @@ def import_profile(python, script, cwd=None, env=None) -> tuple[ImportProfile, P
 
 
 def imports_code(modules: Sequence[str], script=None) -> str:
-    """Python code importing `modules` in order after the sys.path lines of a job
-    script's preamble (its first `import sys;sys.path.extend(...)` statement)."""
+    """Python code importing `modules` in order after the module-search-path lines of
+    a job script's preamble (its first statement, up to `;import pickle`)."""
     head = ""
     if script is not None:
         line = Path(script).read_text().splitlines()[1]
