@@ -37,19 +37,10 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from linecal.workflow.chain import STAGES as SESSION_STAGES
+
 # the per-session stages in pipeline order, then the ones over all sessions
-STAGES = (
-    "simulate",
-    "extract_edges",
-    "solve_paper",
-    "fit_mrcal",
-    "calibration",
-    "session_figures",
-    "certificate",
-    "tables",
-    "crosscheck",
-    "aggregate_figures",
-)
+STAGES = ("simulate", *SESSION_STAGES, "tables", "crosscheck", "aggregate_figures")
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 
 

@@ -61,14 +61,7 @@ LOG = logging.getLogger(__name__)
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 PYTHON = sys.executable
 OUTPUTS = speed_report.OUTPUTS
-SESSION_STAGES = (
-    "extract_edges",
-    "solve_paper",
-    "fit_mrcal",
-    "calibration",
-    "session_figures",
-    "certificate",
-)
+SESSION_STAGES = benchspeed.SESSION_STAGES  # the per-session rules (workflow.chain's)
 AGGREGATE_STAGES = ("tables", "crosscheck", "aggregate_figures")
 SCALE_PRESETS = ("2k-16mm", "4k-25mm", "8k-12mm", "16k-35mm")
 
