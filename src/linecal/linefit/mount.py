@@ -81,7 +81,7 @@ from .normal import NormalEquations, inv_spd, normal_equations
 from .observability import observable_psi
 from .problem import FitState, Problem, intrinsics
 from .residuals import residuals
-from .result import LineFit, intrinsics_block
+from .result import FittedIntrinsics, LineFit, intrinsics_block
 from .settings import NEVER_HELD, FitSettings
 from .solvers import levenberg_marquardt
 
@@ -380,7 +380,7 @@ def _moved(ms: MountSession, shared, dx_s, dx: np.ndarray, dk: float) -> MountSe
 
 
 @dataclass
-class MountFit:
+class MountFit(FittedIntrinsics):
     """Result of `fit_mount`. values and sigmas: the shared globals (px, 1, mm; None for
     a held sigma); covariance over free_names; sessions: per session its fit alone,
     the joint fit's residuals in it, and the difference in sigmas (`session_reports`)."""
@@ -404,14 +404,6 @@ class MountFit:
     prior: dict = field(default_factory=dict)  # {c_x, c_z: (mm, sigma mm)} where stated
     notes: list[str] = field(default_factory=list)
     session_fits: list[LineFit] = field(default_factory=list, repr=False)
-
-    @property
-    def fx_px(self) -> float:
-        return self.values["fx"]
-
-    @property
-    def u0_px(self) -> float:
-        return self.values["u0"]
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""

@@ -38,8 +38,22 @@ def intrinsics_block(lensmodel: str, intrinsics, values: Mapping, sigmas: Mappin
     }
 
 
+class FittedIntrinsics:
+    """fx_px and u0_px of a fit's `values` (a session's LineFit, a mount's MountFit)."""
+
+    values: dict
+
+    @property
+    def fx_px(self) -> float:
+        return self.values["fx"]
+
+    @property
+    def u0_px(self) -> float:
+        return self.values["u0"]
+
+
 @dataclass
-class LineFit:
+class LineFit(FittedIntrinsics):
     """Result of `fit_session`; `to_dict()` gives plain Python types.
 
     values and sigmas are in each global's unit (`unit`: px, 1, mm, deg);
@@ -84,14 +98,6 @@ class LineFit:
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
     state: FitState | None = field(default=None, repr=False)
-
-    @property
-    def fx_px(self) -> float:
-        return self.values["fx"]
-
-    @property
-    def u0_px(self) -> float:
-        return self.values["u0"]
 
     def to_dict(self) -> dict:
         v, s = self.values, self.sigmas

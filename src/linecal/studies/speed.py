@@ -47,6 +47,17 @@ _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 # ----------------------------------------------------------- process trees -----
 
 
+def _start(cmd: Sequence, cwd, env, out) -> subprocess.Popen:
+    """`cmd` started with stdout and stderr to `out` (a file or DEVNULL)."""
+    return subprocess.Popen(
+        list(map(str, cmd)),
+        cwd=cwd,
+        env=dict(env) if env is not None else None,
+        stdout=out,
+        stderr=subprocess.STDOUT,
+    )
+
+
 @dataclass(frozen=True)
 class Run:
     """One monitored command: wall and CPU seconds (of the tree, and of the command's own
@@ -102,13 +113,7 @@ def run_monitored(
     out = open(log_path, "w") if log_path else subprocess.DEVNULL
     try:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(
-            list(map(str, cmd)),
-            cwd=cwd,
-            env=dict(env) if env is not None else None,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-        )
+        proc = _start(cmd, cwd, env, out)
         root = psutil.Process(proc.pid)
         peak, samples, own = 0, 0, 0.0
         while proc.poll() is None:
@@ -154,13 +159,7 @@ def run_process(cmd: Sequence, cwd=None, env=None, log_path=None) -> Process:
     out = open(log_path, "w") if log_path else subprocess.DEVNULL
     try:
         t0 = time.perf_counter()
-        proc = subprocess.Popen(
-            list(map(str, cmd)),
-            cwd=cwd,
-            env=dict(env) if env is not None else None,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-        )
+        proc = _start(cmd, cwd, env, out)
         status_file = f"/proc/{proc.pid}/status"
         hwm_kb = 0
         while True:

@@ -330,19 +330,23 @@ SESSION_TABLE_COLUMNS = (
 )
 
 
+def baseline_cells(rows: Sequence[Mapping], bench: Mapping) -> dict[tuple, list[Mapping]]:
+    """The session rows of the baseline noise and offset, by (data, lens, stride)."""
+    base = bench["baseline"]
+    key = (base["noise"], float(base["offset_mm"]))
+    cells: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if r["kind"] == "session" and (r["noise"], float(r["offset_mm"])) == key:
+            cells.setdefault((r["data"], r["lens"], int(r["stride"])), []).append(r)
+    return cells
+
+
 def sessions_table(rows: Sequence[Mapping], bench: Mapping, min_edges: int) -> list[dict]:
     """Issue 11's first Done-when: per lens x stride (baseline noise and offset), how many
     sessions the edge stage took, their crossings, and whether the paper block (least
     squares, sub-pixel) has a result wherever the crossings exist (>= min_edges edges
     with a crossing: `with_crossings`) and the fit produced one."""
-    base = bench["baseline"]
-    cells: dict[tuple, list[Mapping]] = {}
-    for r in rows:
-        if r["kind"] == "session" and (r["noise"], float(r["offset_mm"])) == (
-            base["noise"],
-            float(base["offset_mm"]),
-        ):
-            cells.setdefault((r["data"], r["lens"], int(r["stride"])), []).append(r)
+    cells = baseline_cells(rows, bench)
     out = []
     for (data, lens, stride), rs in sorted(cells.items()):
         by = {m: [r for r in rs if r["method"] == m] for m in SESSION_METHODS}
@@ -402,14 +406,7 @@ def lens_stride_table(rows: Sequence[Mapping], bench: Mapping) -> list[dict]:
     error / stated sigma over the runs (1: honest), the runs within 2 sigma, the
     stated sigma over the Cramer-Rao bound (median of the runs) and the spread
     over the bound."""
-    base = bench["baseline"]
-    cells: dict[tuple, list[Mapping]] = {}
-    for r in rows:
-        if r["kind"] == "session" and (r["noise"], float(r["offset_mm"])) == (
-            base["noise"],
-            float(base["offset_mm"]),
-        ):
-            cells.setdefault((r["data"], r["lens"], int(r["stride"])), []).append(r)
+    cells = baseline_cells(rows, bench)
     out = []
     for (data, lens, stride), rs in sorted(
         cells.items(), key=lambda kv: (kv[0][0] != "rendered", kv[0])
