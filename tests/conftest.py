@@ -50,6 +50,19 @@ SMALL_WORKFLOW = {
 }
 
 
+def workflow_cmd(workdir: Path, *args: str, overlay: str = "small.yaml") -> list[str]:
+    """The workflow's command line on `workdir`: the project's config, then the
+    workdir's `overlay` config, 2 cores, then `args`."""
+    return [
+        str(Path(sys.executable).parent / "snakemake"),
+        "--snakefile", str(ROOT / "Snakefile"),
+        "--directory", str(workdir),
+        "--configfile", str(ROOT / "config" / "config.yaml"), str(workdir / overlay),
+        "--cores", "2",
+        *args,
+    ]  # fmt: skip
+
+
 @pytest.fixture(scope="session")
 def small_workflow(tmp_path_factory):
     """One run of the small configuration from scratch, shared by the end-to-end tests
@@ -57,14 +70,7 @@ def small_workflow(tmp_path_factory):
     console of that first run."""
     work = tmp_path_factory.mktemp("small_workflow")
     (work / "small.yaml").write_text(yaml.safe_dump(SMALL_WORKFLOW))
-    cmd = [
-        str(Path(sys.executable).parent / "snakemake"),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(work),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(work / "small.yaml"),
-        "--cores", "2",
-    ]  # fmt: skip
-    r = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    r = subprocess.run(workflow_cmd(work), capture_output=True, text=True, check=False)
     console = r.stdout + r.stderr
     if r.returncode != 0:
         raise AssertionError(f"snakemake exit {r.returncode}:\n{console[-6000:]}")

@@ -28,16 +28,13 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
-from conftest import SMALL_WORKFLOW, copy_workflow
+from conftest import SMALL_WORKFLOW, copy_workflow, workflow_cmd
 
 ROOT = Path(__file__).resolve().parents[1]
-SNAKEFILE = ROOT / "Snakefile"
-SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 SMALL = SMALL_WORKFLOW
 TABLES = {
     "table1": "Table 1: repeated calibration results",
@@ -62,19 +59,7 @@ ADDED = "lab/16mm/new"
 
 
 def snakemake(workdir: Path, *args: str, ok: bool = True) -> str:
-    cmd = [
-        str(SNAKEMAKE),
-        "--snakefile",
-        str(SNAKEFILE),
-        "--directory",
-        str(workdir),
-        "--configfile",
-        str(ROOT / "config" / "config.yaml"),
-        str(workdir / "small.yaml"),
-        "--cores",
-        "2",
-        *args,
-    ]
+    cmd = workflow_cmd(workdir, *args)
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     console = r.stdout + r.stderr
     if (r.returncode == 0) != ok:

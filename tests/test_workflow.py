@@ -29,28 +29,18 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
-from conftest import SMALL_WORKFLOW, copy_workflow
+from conftest import SMALL_WORKFLOW, copy_workflow, workflow_cmd
 
-ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 SMALL = SMALL_WORKFLOW
 
 
 def snakemake_cmd(workdir: Path, *args: str) -> list[str]:
-    return [
-        str(SNAKEMAKE),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(workdir),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(workdir / "small.yaml"),
-        "--cores", "2",
-        *args,
-    ]  # fmt: skip
+    return workflow_cmd(workdir, *args)
 
 
 def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:

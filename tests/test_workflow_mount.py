@@ -15,15 +15,13 @@ stripes, every second pan step. What the test proves:
 
 import csv
 import subprocess
-import sys
 from pathlib import Path
 
 import mrcal
 import pytest
 import yaml
+from conftest import workflow_cmd
 
-ROOT = Path(__file__).resolve().parents[1]
-SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 MOUNT = "35mm-mount-m01"
 TINY = {
     "simulation": {
@@ -39,14 +37,7 @@ TRUTH = {"fx": 10937.5, "u0": 690.0, "c_z": 10.0}  # config/config.yaml's 35mm-m
 
 def snakemake(workdir: Path, config: dict, *args: str) -> str:
     (workdir / "tiny.yaml").write_text(yaml.safe_dump(config))
-    cmd = [
-        str(SNAKEMAKE),
-        "--snakefile", str(ROOT / "Snakefile"),
-        "--directory", str(workdir),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(workdir / "tiny.yaml"),
-        "--cores", "2",
-        *args,
-    ]  # fmt: skip
+    cmd = workflow_cmd(workdir, *args, overlay="tiny.yaml")
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if r.returncode != 0:
         raise AssertionError(f"snakemake failed:\n{r.stdout[-3000:]}\n{r.stderr[-5000:]}")
