@@ -7,10 +7,11 @@ the simulator's 5 mm spread, the stripes tilted), with the projection centre
 8 mm in front of the pan axis, unknown to the fit. What the tests prove:
 - the joint fit recovers fx, u0 and c_z within 4 of its sigmas at 16 and 35 mm;
 - its fx sigma is far below either single-distance fit's (the ratio printed:
-  measured 3.6x at 16 mm every 4 steps, 34x at 35 mm), because from one distance
-  fx and c_z trade (fx c_z / D) and from two they separate;
+  measured 38x at 16 mm every 4 steps, 138x at 35 mm, with the boards' stated
+  layout; 3.6x and 34x without it), because from one distance fx and c_z trade
+  (fx c_z / D), from two they separate, and the layout fixes each distance;
 - its sigmas are the Cramer-Rao bound of the joint model at the truth within
-  1.5x (measured 0.96-1.01);
+  1.5x (measured 0.99-1.01);
 - a stated axis_offset_mm prior tighter than the data tightens c;
 - its to_dict() is the per-mount mrcal block (axis_offset_mm [x, z] with its
   sigmas, one entry per session with its difference from the mount), and it makes
@@ -116,16 +117,18 @@ def test_result_is_the_mount_block_and_a_cameramodel(mount):
 def test_axis_offset_prior_tightens_c(workflow_config):
     sessions = mount_sessions(workflow_config, "35mm-mount")
     plain = linefit.fit_mount([(o, m) for o, m, _, _ in sessions], SETTINGS)
+    # a prior tighter than the data (0.016 mm with the board's layout, 0.08 without)
+    sigma_mm = round(0.5 * min(plain.sigmas["c_z"], plain.sigmas["c_x"]), 4)
     with_prior = []
     for obs, meta, _, _ in sessions:
         meta = {**meta, "mount": {**meta["mount"], "axis_offset_mm": list(C_MM)}}
-        meta["mount"]["axis_offset_sigma_mm"] = 0.05  # tighter than the data's 0.08 mm
+        meta["mount"]["axis_offset_sigma_mm"] = sigma_mm
         with_prior.append((obs, meta))
     tight = linefit.fit_mount(with_prior, SETTINGS)
     print(f"c_z sigma {plain.sigmas['c_z']:.4f} mm, with the prior {tight.sigmas['c_z']:.4f}")
     for q in ("c_z", "c_x"):
         assert tight.sigmas[q] < 0.9 * plain.sigmas[q]
-    assert tight.to_dict()["axis_offset_prior_mm"]["z"] == [8.0, 0.05]
+    assert tight.to_dict()["axis_offset_prior_mm"]["z"] == [8.0, sigma_mm]
 
 
 def test_sessions_that_disagree_with_their_mount_are_flagged(workflow_config):

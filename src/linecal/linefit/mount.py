@@ -54,11 +54,15 @@ Distances: the data fix c / D_i, not c. Session i keeps its board.distance_mm
 as the scale of its geometry (as the session fit does) and sees the offset
 k_i c, k_i = D_stated_i / D_i its distance scale, a local unknown with the prior
 1 +- mount_distance_sigma_mm / D_stated_i (the stated distance as a prior, not a
-constant). Held at 1, a 10 mm error at 1 m biased fx by 13 sigma at 16 mm. The
-board's known segment lengths (board.layout_mm) would fix each D_i; the session
-model does not use them yet, so the mount's fx sigma carries the distance
-prior's share (16 mm, 1 + 2 m: 0.14 / 0.17 / 0.18 px at 0.015 / 0.03 / 0.06 px
-of edge noise).
+constant). Held at 1, a 10 mm error at 1 m biased fx by 13 sigma at 16 mm.
+Where the session states board.layout_mm (`board`), its edges are matched to the
+printed positions and the board's rows tie its bearings and k to them: the
+segment lengths fix each D_i (to ~0.01 mm at 1 m) and leave a stripe three
+unknowns (shift, psi_s, k) instead of one bearing per edge; psi_s is then free on
+every matched stripe (the layout fixes the board's normal). k is a column of the
+session's reduced system, eliminated with its other own unknowns. Without the
+layout the mount's fx sigma carries the distance prior's share (16 mm, 1 + 2 m:
+0.14 / 0.17 / 0.18 px at 0.015 / 0.03 / 0.06 px of edge noise).
 """
 
 from __future__ import annotations
@@ -73,6 +77,7 @@ import scipy.linalg
 from linecal import fileio
 from linecal.errors import LinecalError
 
+from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
 from .bound import truth_state
 from .fit import fit_observations
 from .layout import Layout, layout, pack, unpack
@@ -159,12 +164,30 @@ class MountSession:
     state: FitState
     scale: float = 1.0
     sigma_scale: float | None = None
+    board: BoardLayout | None = None  # board.layout_mm matched: k is then a column of a
+
+    @property
+    def has_scale(self) -> bool:
+        """Is k an unknown (a free offset sees it, or the board's layout fixes it)?"""
+        return self.sigma_scale is not None or self.board is not None
+
+    @property
+    def n_a(self) -> int:
+        """Columns of a: [free globals | board], and k last with the board's layout."""
+        return self.layout.col_beta + (self.board is not None)
+
+    def normal(self) -> NormalEquations:
+        """The session's normal equations at its state, with the board's rows."""
+        ne = normal_equations(self.problem, self.layout, self.state)
+        if self.board is None:
+            return ne
+        return with_board(ne, self.problem, self.layout, self.state, self.board, self.scale)
 
     def shared_columns(self, shared: Sequence[str]):
-        """Positions in a (= [free globals | board]) of the shared globals and of the rest."""
+        """Positions in a of the shared globals and of the rest (k last where in a)."""
         names = list(self.layout.free_names)
         si = np.array([names.index(n) for n in shared], dtype=int)
-        li = np.setdiff1d(np.arange(self.layout.col_beta), si)
+        li = np.setdiff1d(np.arange(self.n_a), si)
         return si, li
 
     def shared_values(self, shared: Sequence[str]) -> np.ndarray:
@@ -175,22 +198,27 @@ class MountSession:
 
     def transform(self, shared: Sequence[str]) -> np.ndarray | None:
         """T with a = T [a with c as the mount's | k] to first order (g_c = k c): the
-        session's reduced system over the mount's unknowns is T^T S T. None without k."""
+        session's reduced system over the mount's unknowns is T^T S T (with the board's
+        layout k is already a's last column). None where no offset sees k."""
         if self.sigma_scale is None:
             return None
         n_a = self.layout.col_beta
-        T = np.eye(n_a, n_a + 1)
+        T = np.eye(self.n_a) if self.board is not None else np.eye(n_a, n_a + 1)
         c = self.shared_values(shared)
         for j, n in enumerate(shared):
             if n in OFFSETS:
                 T[j, j] = self.scale
-                T[j, n_a] = c[j]
+                T[j, -1] = c[j]
         return T
 
-    def scale_cost(self) -> float:
-        if self.sigma_scale is None:
-            return 0.0
-        return 0.5 * ((self.scale - 1) / self.sigma_scale) ** 2
+    def own_cost(self) -> float:
+        """chi^2 / 2 of k's prior and of the board's rows."""
+        cost = 0.0
+        if self.sigma_scale is not None:
+            cost += 0.5 * ((self.scale - 1) / self.sigma_scale) ** 2
+        if self.board is not None:
+            cost += board_cost(self.problem, self.board, self.state, self.scale)
+        return cost
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,6 +236,8 @@ class SessionPart:
     ys: list
     b_d: np.ndarray | None
     T: np.ndarray | None
+    k_column: int | None  # where k sits in the session's x (the board's layout), else None
+    has_scale: bool
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,10 +260,11 @@ class JointSystem:
             x_m[p.si] = x_s
             if p.li.size:
                 x_m[p.li] = p.y - p.Y @ x_s
-            x_a, dk = (x_m, 0.0) if p.T is None else (p.T @ x_m, -x_m[-1])
+            x_a = x_m if p.T is None else p.T @ x_m
+            dk = -x_m[-1] if p.has_scale else 0.0
             dx = -p.factor.back_substitute(x_a, p.ys, p.b_d)
             predicted += -0.5 * (grad @ dx) + 0.5 * lam * (diag @ (dx * dx)) - 0.5 * g_k * dk
-            steps.append((dx, dk))
+            steps.append((dx if p.k_column is None else np.delete(dx, p.k_column), dk))
         return -x_s, steps, float(predicted)
 
 
@@ -262,7 +293,8 @@ def joint_system(
             g_k = (ms.scale - 1) / ms.sigma_scale**2
             A[-1, -1] += 1 / ms.sigma_scale**2
             r[-1] += g_k
-            li = np.append(li, A.shape[0] - 1)
+            if ms.board is None:
+                li = np.append(li, A.shape[0] - 1)
         chol = Y = y = None
         S_ss, r_s = A[np.ix_(si, si)], r[si]
         if li.size:
@@ -273,7 +305,8 @@ def joint_system(
             r_s = r_s - A[np.ix_(si, li)] @ y
         S += S_ss
         rhs += r_s
-        parts.append(SessionPart(factor, si, li, chol, Y, y, ys, b_d, T))
+        k_column = ms.layout.col_beta if ms.board is not None else None
+        parts.append(SessionPart(factor, si, li, chol, Y, y, ys, b_d, T, k_column, ms.has_scale))
         grad = np.concatenate([ne.g_a, ne.g_b, *([b_d] if ne.has_pan_errors else [])])
         grads.append((grad, ne.diagonal(), g_k))
     return JointSystem(S, rhs, tuple(parts), tuple(grads))
@@ -282,7 +315,7 @@ def joint_system(
 def joint_information(sessions, shared, prior: OffsetPrior) -> np.ndarray:
     """The information (S at lam 0) of the shared globals at the sessions' states, every
     session's own unknowns and distance scale marginalised."""
-    normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+    normals = [m.normal() for m in sessions]
     H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
     return joint_system(sessions, normals, shared, H, g).S
 
@@ -290,13 +323,13 @@ def joint_information(sessions, shared, prior: OffsetPrior) -> np.ndarray:
 def scale_sigmas(sessions, shared, prior: OffsetPrior) -> list[float | None]:
     """The 1-sigma of each session's distance scale k (None where it has none): from the
     inverse of the whole joint system over [shared | every k], by the Schur complement."""
-    normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+    normals = [m.normal() for m in sessions]
     H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
     system = joint_system(sessions, normals, shared, H, g)
     C_ss = inv_spd(system.S)
     out = []
     for p in system.parts:
-        if p.T is None:
+        if not p.has_scale:
             out.append(None)
             continue
         # cov of the own unknowns: A_ll^-1 + Y C_ss Y^T; k is the last of them
@@ -310,7 +343,7 @@ def scale_sigmas(sessions, shared, prior: OffsetPrior) -> list[float | None]:
 def joint_cost(sessions, prior: OffsetPrior, shared) -> float:
     """chi^2 / 2 of the joint problem (the module docstring's, with the k priors)."""
     cost = sum(
-        0.5 * float(r @ r) + m.scale_cost()
+        0.5 * float(r @ r) + m.own_cost()
         for m, r in ((m, residuals(m.problem, m.layout, m.state)) for m in sessions)
     )
     return cost + prior.normal(shared, sessions[0].shared_values(shared))[2]
@@ -332,7 +365,7 @@ def joint_gauss_newton(
     sessions = tuple(sessions)
     cost, lam = joint_cost(sessions, prior, shared), 0.0
     for it in range(max_iterations):
-        normals = [normal_equations(m.problem, m.layout, m.state) for m in sessions]
+        normals = [m.normal() for m in sessions]
         pH, pg, _ = prior.normal(shared, sessions[0].shared_values(shared))
         while True:
             try:
@@ -369,9 +402,11 @@ def _moved(ms: MountSession, shared, dx_s, dx: np.ndarray, dk: float) -> MountSe
     (the step moved it to first order)."""
     c_s = ms.shared_values(shared) + dx_s
     state = unpack(ms.layout, pack(ms.layout, ms.state) + dx, ms.state)
-    if ms.sigma_scale is None:
+    if not ms.has_scale:
         return replace(ms, state=state)
     k = ms.scale + dk
+    if ms.sigma_scale is None:
+        return replace(ms, state=state, scale=k)
     g = state.g.copy()
     for j, n in enumerate(shared):
         if n in OFFSETS:
@@ -482,23 +517,38 @@ def distance_scale_sigma(problem: Problem, shared, settings: FitSettings) -> flo
     return settings.mount_distance_sigma_mm / problem.distance_mm
 
 
-def _sessions_at(fits, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
-    """Every session at the shared values g_s (held shared globals at 0), k = 1, its
-    layout freeing `shared` and (g_free_local) its own free turntable terms."""
+def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
+    """The session's board.layout_mm matched at `state` (`board.match_layout`), or None
+    where it states none, the settings do not use it, or no stripe matched."""
+    layout_mm = (meta.get("board") or {}).get("layout_mm")
+    if not settings.use_board_layout or not layout_mm:
+        return None
+    board = match_layout(problem, state, edge_used, layout_mm, settings.board_layout_sigma_mm)
+    return board if board.n_matched else None
+
+
+def _sessions_at(fits, metas, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
+    """Every session at the shared values g_s (held shared globals at 0), its layout
+    freeing `shared` and (g_free_local) its own free turntable terms; with its board's
+    layout matched (`session_board`), k from the match and psi_s free on the matched
+    stripes (the layout fixes the board's normal), else k = 1."""
     out = []
-    for f, name in zip(fits, names, strict=True):
+    for f, meta, name in zip(fits, metas, names, strict=True):
         p = f.problem
+        board = session_board(p, f.state, f.layout.edge_used, meta, settings)
+        k = board.scale() if board is not None else 1.0
         g = f.state.g.copy()
         for n in p.names:
             if is_shared(n):
                 g[p.global_index[n]] = 0.0
         for n, v in zip(shared, g_s, strict=True):
-            g[p.global_index[n]] = v
+            g[p.global_index[n]] = v * (k if n in OFFSETS else 1.0)
         own = np.array([(n in f.free_names) and not is_shared(n) for n in p.names])
         g_free = np.isin(p.names, list(shared)) | (own if g_free_local else False)
-        lay = layout(p, g_free, f.layout.psi_free, p.has_pan_errors, f.layout.active_mask)
+        psi_free = f.layout.psi_free | (board.matched_stripes(p) if board is not None else False)
+        lay = layout(p, g_free, psi_free, p.has_pan_errors, f.layout.active_mask)
         sigma_k = distance_scale_sigma(p, shared, settings)
-        out.append(MountSession(name, p, lay, replace(f.state, g=g), 1.0, sigma_k))
+        out.append(MountSession(name, p, lay, replace(f.state, g=g), k, sigma_k, board))
     return out
 
 
@@ -530,7 +580,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
         if is_shared(n) and n not in shared and n not in OFFSETS:
             held[n] = "held in every session's fit: the data do not fix it"
     # auto offsets the joint data do not fix within their plausible ranges are held
-    sessions = _sessions_at(fits, names, shared, g_s, False, settings)
+    sessions = _sessions_at(fits, metas, names, shared, g_s, False, settings)
     info = joint_information(sessions, shared, prior)
     cov = inv_spd(info)
     near_mm = min(f.problem.scale_distance for f in fits)
@@ -548,7 +598,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
     say(f"joint start: fx {g_s[0]:.2f} px, u0 {g_s[1]:.2f} px; free: {', '.join(shared)}")
     # each session's own unknowns re-fitted at the joint start
     sessions = []
-    for ms in _sessions_at(fits, names, shared, g_s, True, settings):
+    for ms in _sessions_at(fits, metas, names, shared, g_s, True, settings):
         own = ms.layout.g_free & ~np.isin(ms.problem.names, shared)
         lay = layout(
             ms.problem, own, ms.layout.psi_free, ms.layout.pan_errors, ms.layout.active_mask
@@ -621,6 +671,23 @@ def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> Mou
     )
 
 
+def board_report(ms: MountSession) -> dict | None:
+    """How the session's edges matched board.layout_mm and how the joint fit meets it:
+    stripes matched, the residual of the printed positions (mm RMS), each stripe's
+    match (None where the session states no layout or none matched)."""
+    if ms.board is None:
+        return None
+    r_mm = board_residuals_mm(ms.problem, ms.board, ms.state, ms.scale)
+    return {
+        "stripes_matched": ms.board.n_matched,
+        "stripes": ms.problem.n_stripes,
+        "edges_matched": int(r_mm.size),
+        "rms_mm": float(np.sqrt(np.mean(r_mm**2))) if r_mm.size else None,
+        "sigma_mm": ms.board.sigma_mm,
+        "matches": [dict(m) for m in ms.board.stripes],
+    }
+
+
 def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None) -> dict:
     """One session against its mount: its own fit's fx and u0 minus the mount's, in
     sigmas of the difference sqrt(|sigma_session^2 - sigma_mount^2|) (the mount's
@@ -630,7 +697,7 @@ def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None)
     residuals in it."""
     r = residuals(ms.problem, ms.layout, ms.state)[: ms.layout.active.size] * ms.state.sigma_u_px
     D = ms.problem.distance_mm
-    fitted = ms.sigma_scale is not None and D is not None
+    fitted = ms.has_scale and D is not None
     out = {
         "session": ms.name,
         "distance_mm": D,
@@ -639,6 +706,7 @@ def session_report(fit: LineFit, ms: MountSession, values, sigmas, sigma_k=None)
         "n_used": int(ms.layout.active.size),
         "noise_px": ms.state.sigma_u_px,
         "rms_px": float(np.sqrt(np.mean(r**2))) if r.size else None,
+        "board_layout": board_report(ms),
     }
     for q in ("fx", "u0"):
         s_sess, s_mount = fit.sigmas[q], sigmas[q]
@@ -692,9 +760,13 @@ def cramer_rao_bound_mount(
         else:
             psi = np.asarray(psi_free[i], dtype=bool)
         lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
+        board = session_board(problem, state, lay.edge_used, meta, settings)
+        if board is not None and psi_free is None:
+            psi = psi | board.matched_stripes(problem)
+            lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
         k = problem.scale_distance / normal_mm  # truth_state's: g_c = k c
         sigma_k = distance_scale_sigma(problem, shared, settings)
-        items.append(MountSession(session_name(meta), problem, lay, state, k, sigma_k))
+        items.append(MountSession(session_name(meta), problem, lay, state, k, sigma_k, board))
     prior = OffsetPrior.from_meta(sessions[0][1])
     cov = inv_spd(joint_information(items, shared, prior))
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}

@@ -19,7 +19,7 @@ on small blocks, linear in the number of observations and captures.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -41,6 +41,8 @@ class StripeBlock:
     H_bb: np.ndarray  # (n_b_s,) the diagonal
     g_b: np.ndarray  # (n_b_s,)
     H_bd: np.ndarray | None  # (n_b_s, n_captures_s); None without pan errors
+    H_bb_dense: np.ndarray | None = None  # (n_b_s, n_b_s) where rows couple the bearings
+    # (the board's layout, `board`); H_bb is then its diagonal
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,7 +113,7 @@ class NormalEquations:
         for blk in self.blocks:
             b = slice(na + blk.beta.start, na + blk.beta.stop)
             H[:na, b] = blk.H_ab
-            H[b, b] = np.diag(blk.H_bb)
+            H[b, b] = np.diag(blk.H_bb) if blk.H_bb_dense is None else blk.H_bb_dense
             if self.has_pan_errors:
                 H[b, na + nb + blk.captures] = blk.H_bd
         if self.has_pan_errors:
@@ -149,7 +151,10 @@ class Factor:
             H = H - self.Wa @ normal.H_ad.T
         self.parts = []  # per block: (H_ab reduced, Cholesky of H_bb reduced, Y, W_b)
         for blk in normal.blocks:
-            Hbb = np.diag(blk.H_bb * (1 + lam))
+            if blk.H_bb_dense is None:
+                Hbb = np.diag(blk.H_bb * (1 + lam))
+            else:
+                Hbb = blk.H_bb_dense + lam * np.diag(blk.H_bb)
             Hab, Wb = blk.H_ab, None
             if normal.has_pan_errors:
                 Wb = blk.H_bd / self.D[blk.captures]
@@ -246,6 +251,12 @@ class _Columns:
     vd: np.ndarray  # d/d(its capture's pan error)
     eb: np.ndarray  # its bearing's index in b
     kk: np.ndarray  # its capture index
+
+    def padded(self, n: int) -> _Columns:
+        """The same with n more unknowns at the end of a that no observation sees."""
+        Va = np.zeros((self.Va.shape[0], self.Va.shape[1] + n), order="F")
+        Va[:, : self.Va.shape[1]] = self.Va
+        return replace(self, Va=Va)
 
 
 def _columns(problem: Problem, lay: Layout, V: np.ndarray) -> _Columns:

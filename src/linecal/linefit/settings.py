@@ -64,6 +64,9 @@ class FitSettings:
     cv_points: int = 101  # pixels across the sensor where the projections are compared
     # a mount's joint fit (`mount`): each session's stated board.distance_mm is a prior
     mount_distance_sigma_mm: float = 5.0
+    # ... and ties each session's bearings and distance to board.layout_mm (`board`)
+    use_board_layout: bool = True
+    board_layout_sigma_mm: float = 0.01  # each printed edge position, 1-sigma
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> FitSettings:

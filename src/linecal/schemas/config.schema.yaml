@@ -144,6 +144,8 @@ properties:
       cv_threshold_sigma: {type: number, exclusiveMinimum: 0, default: 3.0, description: The halves are flagged where their projections differ by more than this many sigmas.}
       cv_points: {type: integer, minimum: 2, default: 101, description: Pixels across the sensor where the halves' projections are compared.}
       mount_distance_sigma_mm: {type: number, exclusiveMinimum: 0, default: 5.0, description: "A mount's joint fit: 1-sigma of each session's stated board.distance_mm (its prior), mm."}
+      board_layout_sigma_mm: {type: number, exclusiveMinimum: 0, default: 0.01, description: "A mount's joint fit: 1-sigma of each printed edge position of board.layout_mm (the print's accuracy), mm."}
+      use_board_layout: {type: boolean, default: true, description: "A mount's joint fit: tie each session's bearings and distance to board.layout_mm where the session states it."}
   paper_solver:
     type: object
     description: Settings of the paper's solver (PaperSettings in src/linecal/paper.py).

@@ -3,23 +3,12 @@
     row = joint_row(sessions, bench_settings)  # method "mrcal_mount", one row per mount
 
 A mount is the sessions of one camera, lens and projection-centre offset at
-several board distances; the joint fit has one set of intrinsics and one
-offset for all of them (issue 12). Until `linefit` provides it the row is
-skipped with that reason (converged false, `failure` says why), so the
-benchmark runs, and counts the joint method as not measured.
-
-Switched on by `linefit` exporting both of (the interface this module calls):
-
-    fit = linefit.fit_mount(sessions, settings)
-        # sessions: [(obs, meta), ...] in mount order; a result with fx_px, u0_px,
-        # values {"fx", "u0", "k1", "k2", "c_z"}, sigmas {"fx", "u0"}, converged,
-        # message, free_names (and psi_free per session where it has them)
-    bound = linefit.cramer_rao_bound_mount(sessions, edge_noise_px, free_names, settings)
-        # sessions: [(obs, meta, truth), ...], truth = obsim.truth_geometry;
-        # returns {"fx": sigma, "u0": sigma, ...} of the joint model at the truth
-
-If the fit lands with another signature, `_fit_mount` and `_bound_mount`
-below are the only two places to change.
+several board distances; the joint fit (`linefit.fit_mount`) has one set of
+intrinsics and one offset for all of them (issue 12), its bound
+`linefit.cramer_rao_bound_mount` the joint model's at the truth. The benchmark's
+mounts print one board for all sessions and state it (board.layout_mm), so the
+fit and its bound use the segment lengths. A mount with a session without edges
+is skipped (converged false, `failure` says why).
 """
 
 from __future__ import annotations
