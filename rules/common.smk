@@ -251,7 +251,7 @@ def final_outputs():
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     if PARTIAL:
-        return calibration_files(SELECTED)
+        return calibration_files(SELECTED) + mount_outputs(selected_mounts(), table=False)
     return (
         calibration_files()
         + table_files()
@@ -277,14 +277,21 @@ def mount_calibration_files():
     return [f"{RESULTS}/mounts/{m}/calibration.yaml" for m in MOUNTS]
 
 
-def mount_outputs():
-    """Each mount's results and certificate, and the mounts table (none without mounts)."""
-    if not MOUNTS:
+def selected_mounts():
+    """The mounts a run of selected sessions (config `sessions`) builds: those whose
+    sessions are all selected (a mount needs every one of its sessions)."""
+    return [m for m, sessions in MOUNTS.items() if set(sessions) <= set(SELECTED)]
+
+
+def mount_outputs(mounts=None, table=True):
+    """Each mount's results and certificate (of `mounts`, default all), and the mounts
+    table (none without mounts)."""
+    mounts = list(MOUNTS) if mounts is None else mounts
+    if not mounts:
         return []
     files = ("calibration.yaml", "camera.cameramodel", "certificate.html")
-    return [f"{RESULTS}/mounts/{m}/{f}" for m in MOUNTS for f in files] + [
-        f"{RESULTS}/tables/mounts.{ext}" for ext in ("csv", "md")
-    ]
+    out = [f"{RESULTS}/mounts/{m}/{f}" for m in mounts for f in files]
+    return out + ([f"{RESULTS}/tables/mounts.{e}" for e in ("csv", "md")] if table else [])
 
 
 def of_selected(paths):

@@ -10,7 +10,8 @@ stripes, every second pan step. What the test proves:
 - the joint fit recovers fx, u0 and c_z within 4 sigma of the simulator's truth;
 - the mounts table has the contract's columns and one row per mount, and the
   mount certificate is built from the calibration.yaml;
-- without a mount in any session there is no mount job.
+- without a mount in any session there is no mount job; a run of selected sessions
+  (config `sessions`) builds a mount whose sessions are all selected, and no other.
 """
 
 import csv
@@ -93,3 +94,13 @@ def test_no_mount_no_mount_job(tmp_path):
     config = {"simulation": {"sessions_per_lens": 1, "lenses": ["06mm"]}}
     out = snakemake(tmp_path, config, "-n", "--quiet", "rules")
     assert "mount_fit" not in out and "mounts_table" not in out and "simulate" in out
+
+
+def test_selected_sessions_build_their_whole_mounts(tmp_path):
+    def jobs(pattern):
+        out = snakemake(tmp_path, TINY, "-n", "--quiet", "rules", "--config", f"sessions={pattern}")
+        return out
+
+    assert "mount_fit" in jobs("synthetic/35mm-mount/*")
+    only_one = jobs("synthetic/35mm-mount/s01")
+    assert "mount_fit" not in only_one and "fit_mrcal" in only_one
