@@ -232,6 +232,18 @@ def test_mount_certificate_states_one_intrinsics_set_and_the_offset(tmp_path):
         "axis_offset_mm": [1.25, -0.4],
         "axis_offset_sigma_mm": [0.05, 0.11],
     }
+    doc["mrcal"]["sessions"] = [
+        {
+            "session": "lab/rig1/s01",
+            "distance_mm": 1000.0,
+            "distance_fit_mm": 1003.2104,
+            "distance_fit_sigma_mm": 0.0123,
+            "board_layout": {"stripes_matched": 9, "stripes": 10, "rms_mm": 0.0081},
+            "fx_minus_mount_sigmas": 0.42,
+            "u0_minus_mount_sigmas": -1.31,
+            "flagged": False,
+        }
+    ]
     path = tmp_path / "calibration.yaml"
     path.write_text(yaml.safe_dump(doc))
     write_mount_certificate(path, tmp_path / "certificate.html")
@@ -240,6 +252,9 @@ def test_mount_certificate_states_one_intrinsics_set_and_the_offset(tmp_path):
     assert "2 sessions" in html and "lab/rig1/s02" in html
     assert "fx = 1653.602 ± 0.029 px (k = 2)" in html
     assert "x = 1.25 ± 0.10 mm (k = 2); z = -0.40 ± 0.22 mm (k = 2)" in html
+    row = re.search(r"<tr><td>lab/rig1/s01</td>.*?</tr>", html, re.S).group(0)
+    for cell in ("1000.0", "1003.210 ± 0.012", "9 of 10, 8.1 um RMS", "+0.4", "-1.3", "agrees"):
+        assert cell in row, (cell, row)
 
 
 def test_no_result_of_record_is_said_and_draws_no_curve(tmp_path):

@@ -274,6 +274,43 @@ def cross_validation_html(mrcal: Mapping | None) -> str:
     return f"<p>{verdict_html(ok, text)}.</p>\n{halves}"
 
 
+def mount_sessions_html(entries: Sequence) -> str:
+    """Each session of a mount: its stated and fitted board distance, how its edges met
+    board.layout_mm, and its own fx and u0 against the mount's."""
+    rows = []
+    for e in entries:
+        if not isinstance(e, Mapping):
+            continue
+        fit_mm, fit_s = _num(e.get("distance_fit_mm")), _num(e.get("distance_fit_sigma_mm"))
+        board = e.get("board_layout") or {}
+        rms = _num(board.get("rms_mm"))
+        rows.append(
+            [
+                str(e.get("session", "")),
+                f"{_num(e.get('distance_mm')):.1f}",
+                f"{fit_mm:.3f} ± {fit_s:.3f}" if math.isfinite(fit_s) else f"{fit_mm:.3f}",
+                f"{board.get('stripes_matched')} of {board.get('stripes')}, {rms * 1000:.1f} um RMS"
+                if board
+                else "not used",
+                f"{_num(e.get('fx_minus_mount_sigmas')):+.1f}",
+                f"{_num(e.get('u0_minus_mount_sigmas')):+.1f}",
+                "flagged" if e.get("flagged") else "agrees",
+            ]
+        )
+    if not rows:
+        return "<p>No per-session entries recorded.</p>"
+    head = [
+        "session",
+        "stated distance, mm",
+        "fitted distance, mm (1 sigma)",
+        "board.layout_mm: stripes matched, fit",
+        "fx - mount, sigma",
+        "u0 - mount, sigma",
+        "verdict",
+    ]
+    return table_html(head, rows, [False, True, True, False, True, True, False])
+
+
 def provenance_html(prov: Mapping | None, calibration_sha256: str) -> str:
     prov = prov or {}
     inputs = [
@@ -400,6 +437,8 @@ def mount_certificate_html(doc: Mapping, calibration_sha256: str) -> str:
         result_html(res, pitch),
         "<h2>Projection centre from the pan axis</h2>",
         "<p>" + ("; ".join(esc(o) for o in offsets) or "not recorded") + ".</p>",
+        "<h2>Sessions against the mount</h2>",
+        mount_sessions_html(m.get("sessions") or []),
         "<h2>Cross-validation: split halves</h2>",
         cross_validation_html(m),
         provenance_html(doc.get("provenance"), calibration_sha256),
