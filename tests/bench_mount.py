@@ -6,7 +6,7 @@
 Not a test (pytest does not collect it): it prints measured figures. For every
 lens (16, 25, 35 mm) and unknown offset c_z (5, 10 mm): `--seeds` mounts of the
 accuracy benchmark's mount scenario (`linecal.studies`: two sessions of one
-camera, boards at 1000 and 2000 mm, 4 stripes, every 4 steps, observation-level
+camera, boards at 1000 and 2000 mm (`--distances-mm`), 4 stripes, every 4 steps, observation-level
 edges with the benchmark's paper-like noise), each fitted jointly
 (`studies.mount.joint_row`: `linefit.fit_mount` and
 `linefit.cramer_rao_bound_mount` at the truth) and each session on its own
@@ -32,13 +32,15 @@ from linecal.studies.methods import BenchSettings
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def scenario_rows(lens: str, offset_mm: float, seeds: int, rendered: bool = False) -> list[dict]:
+def scenario_rows(
+    lens: str, offset_mm: float, seeds: int, rendered: bool = False, distances=(1000.0, 2000.0)
+) -> list[dict]:
     cfg = config.load_config(ROOT / "config" / "config.yaml")
     bench = cfg["benchmarks"]["accuracy"]
     simulation = copy.deepcopy(cfg["simulation"])
     simulation["board"]["stripes"] = 4
     st = BenchSettings()
-    sc = Scenario(lens, "paper", offset_mm, 4, "mount", None, (1000.0, 2000.0))
+    sc = Scenario(lens, "paper", offset_mm, 4, "mount", None, tuple(distances))
     rows = []
     for seed in range(1, seeds + 1):
         data = sessions.seed_sessions(simulation, bench, sc, seed, rendered)
@@ -74,10 +76,14 @@ def main() -> None:
     ap.add_argument("--lenses", nargs="+", default=["16mm", "25mm", "35mm"])
     ap.add_argument("--offsets-mm", nargs="+", type=float, default=[5.0, 10.0])
     ap.add_argument("--rendered", action="store_true", help="render the captures, extract edges")
+    ap.add_argument(
+        "--distances-mm", nargs="+", type=float, default=[1000.0, 2000.0],
+        help="one session per board distance (e.g. 1000 1000: one distance, twice)",
+    )  # fmt: skip
     args = ap.parse_args()
     for lens in args.lenses:
         for offset_mm in args.offsets_mm:
-            rows = scenario_rows(lens, offset_mm, args.seeds, args.rendered)
+            rows = scenario_rows(lens, offset_mm, args.seeds, args.rendered, args.distances_mm)
             print(summary(lens, offset_mm, rows), flush=True)
 
 
