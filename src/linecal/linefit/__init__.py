@@ -85,14 +85,16 @@ observability (held globals, free psi_s, information, sensitivities), start
 (FitStart from the tracks), search (YawSearch), fit (the stages, fit_session,
 fit_observations), crossval (CrossValidation), bound (cramer_rao_bound),
 result (LineFit, reports, cameramodel), mount (fit_mount, cramer_rao_bound_mount,
-MountFit: the joint fit of a mount's sessions).
+MountFit: the joint fit of a mount's sessions), board (board.layout_mm: matching
+and its rows).
 
 A joint fit of several sessions of one mount (`mount`: fit_mount,
 cramer_rao_bound_mount) fits the same way: one set of shared globals (the
 intrinsics and the offset c), and per session its own stripes (psi_s,
 bearings, pan errors) and turntable terms: one more level of the same arrow.
-The board layout as known segment lengths would tie each stripe's bearings to
-one shift (not modelled yet).
+Where a session states board.layout_mm (`board`), the printed segment lengths
+tie each stripe's bearings to one shift and fix the session's distance (a
+distance-scale column per session); the session fit does not use them.
 """
 
 from .bound import cramer_rao_bound, truth_state
