@@ -6,6 +6,7 @@
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
 #   make import ARGS="..."   a session directory from a rig's own frames and motion log
 #   make audit               audit every result against its provenance; prints the verdict
+#   make figures             every session's figures (not drawn by make run by default)
 #   make report              results/report.html (snakemake --report), after any run
 #   make help                list all targets and variables
 #
@@ -63,7 +64,7 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run plan test lint check import audit report lock venv clean distclean help FORCE
+.PHONY: run plan test lint check import audit figures report lock venv clean distclean help FORCE
 
 ## run: run the workflow (extra Snakemake arguments: ARGS="...", e.g. ARGS=--verbose for Snakemake's full console; cores: CORES=2)
 run: $(STAMP)
@@ -94,8 +95,13 @@ audit: $(STAMP)
 	  *) echo "audit: nothing audited; next: make run first" >&2;; \
 	esac; exit $$rc
 
-## report: the HTML report of what results/ holds now, after any run (REPORT=results/report.html)
+## figures: draw every session's four figures and the two across sessions (snakemake figures; not in `make run` unless config session_figures: true)
+figures: $(STAMP)
+	$(BIN)/snakemake --cores $(CORES) figures $(ARGS)
+
+## report: the HTML report of what results/ holds now, after any run, its session figures drawn first (REPORT=results/report.html)
 report: $(STAMP)
+	@$(BIN)/snakemake --cores $(CORES) figures $(ARGS) || echo "report: some figures could not be drawn (a failed session?); the report shows those that exist" >&2
 	@$(BIN)/snakemake --report $(REPORT) $(ARGS) && echo "report: $(REPORT) (one file; open it in a browser)"
 
 ## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")

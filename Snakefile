@@ -28,10 +28,11 @@
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
 #     failed/<session path>/<stage>.yaml   the failure record of a failed stage
-#     figures/...                     per session and per lens PNGs (also in the report)
+#     figures/...                     per session PNGs (`make report`, target figures)
+#                                     and per lens PNGs (also in the report)
 #     report.html                     `make report` (snakemake --report results/report.html)
 #     audit/audit.{md,csv}            `make audit`: every result checked against its inputs
-#     logs/<rule>/...                 one log per job
+#     logs/<stage>/...                one log per stage of a session, per job otherwise
 #     benchmarks/accuracy/...         `snakemake benchmark_accuracy`: three methods vs truth and
 #                                     the Cramer-Rao bound (summary.csv, targets.md, accuracy.png)
 #     benchmarks/speed/...            `snakemake benchmark_speed`: stage times, edge throughput,
@@ -53,10 +54,22 @@ report: "report/workflow.rst"
 include: "rules/common.smk"
 include: "rules/report_helpers.smk"
 include: "rules/simulate.smk"
-include: "rules/edges.smk"
-include: "rules/solve.smk"
-include: "rules/mrcal.smk"
-include: "rules/calibration.smk"
+
+
+# a session's stages: one job per session (config session_jobs: one) or one per stage
+if ONE_JOB:
+
+    include: "rules/session.smk"
+
+else:
+
+    include: "rules/edges.smk"
+    include: "rules/solve.smk"
+    include: "rules/mrcal.smk"
+    include: "rules/calibration.smk"
+    include: "rules/certificate.smk"
+
+
 include: "rules/mounts.smk"
 include: "rules/report.smk"
 include: "rules/tables.smk"

@@ -14,6 +14,16 @@ sessions: null
 # Generate the built-in synthetic sessions (data/synthetic/...) before solving.
 simulate: true
 
+# How a session's stages run: "one" job per session (rule session: edges, both
+# methods, calibration and certificate in one process, each stage still a file-based
+# step with its own log, provenance and failure record) or one job per stage
+# ("stages": rules extract_edges, solve_paper, fit_mrcal, calibration, certificate).
+session_jobs: one
+
+# Draw each session's four figures in every run (results/figures/sessions/...). Off:
+# `make report` and `snakemake --cores 2 figures` draw them when asked.
+session_figures: false
+
 # Session path (relative to data_dir) whose iteration histories make Tables 2-3;
 # null = the first built-in synthetic session whose paper solve converged.
 iteration_tables_session: null

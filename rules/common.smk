@@ -15,6 +15,7 @@ from linecal import config as linecal_config
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
+from linecal.workflow import chain as linecal_chain
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
 
@@ -188,6 +189,36 @@ def stale_results(stage):
         }
 
     return stale
+
+
+# config session_jobs: "one" job per session (rule session) or one job per "stages"
+ONE_JOB = config["session_jobs"] == "one"
+JOB_STAGES = linecal_chain.JOB_STAGES
+
+
+def failure_records(stages):
+    """Param function: {stage: its failure record} of the session (rule session)."""
+
+    def records(wildcards):
+        return {s: f"{RESULTS}/failed/{wildcards.session}/{s}.yaml" for s in stages}
+
+    return records
+
+
+def session_stale_results(wildcards):
+    """Param function: {stage: stale_results(stage)} of the stages that remove later
+    results when they fail (rule session)."""
+    return {s: stale_results(s)(wildcards) for s in KEEP_ON_FAILURE}
+
+
+def session_settings():
+    """The config blocks of rule session's stages (those their own rules pass)."""
+    return {
+        "edges": dict(config["edges"]),
+        "paper_solver": dict(config["paper_solver"]),
+        "paper_edges": config["paper_edges"],
+        "mrcal_fit": dict(config["mrcal_fit"]),
+    }
 
 
 def simulation_params(wildcards):

@@ -1,15 +1,18 @@
 # Figures and certificates for users and for `snakemake --report`: four figures
 # per session, two across sessions (per lens, and Section 3.3's applicability
-# chart), and one calibration certificate per session (and per mount). Each
-# output is a plain file with a provenance sidecar; rules/report_helpers.smk
-# marks those that exist for the report, with a caption from report/.
+# chart), and one calibration certificate per mount (a session's certificate is
+# made by rule session, or rule certificate in rules/certificate.smk). Each output
+# is a plain file with a provenance sidecar; rules/report_helpers.smk marks those
+# that exist for the report, with a caption from report/. The session figures are
+# drawn for `make report` and the target `figures` (and in every run with config
+# session_figures: true).
 
 
 rule session_figures:
     input:
-        calibration=rules.calibration.output.calibration,
-        edges=rules.extract_edges.output.edges,
-        observations=rules.extract_edges.output.observations,
+        calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
+        edges=f"{RESULTS}/sessions/{{session}}/edges.vnl",
+        observations=f"{RESULTS}/sessions/{{session}}/observations.vnl.gz",
         captures=session_file("captures.png"),
         turntable=session_file("turntable.vnl"),
         residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
@@ -46,24 +49,6 @@ rule aggregate_figures:
         "../scripts/aggregate_figures.py"
 
 
-rule certificate:
-    input:
-        calibration=rules.calibration.output.calibration,
-    output:
-        certificate=f"{RESULTS}/sessions/{{session}}/certificate.html",
-    log:
-        f"{RESULTS}/logs/certificate/{{session}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/certificate/{{session}}.tsv"
-    localrule: True
-    conda:
-        ENV
-    params:
-        failure=f"{RESULTS}/failed/{{session}}/certificate.yaml",
-    script:
-        "../scripts/certificate.py"
-
-
 # per mount (contract rev 2: results/mounts/<id>/calibration.yaml, made by the
 # mount rules); `snakemake results/mounts/<id>/certificate.html`
 rule mount_certificate:
@@ -78,3 +63,12 @@ rule mount_certificate:
         ENV
     script:
         "../scripts/mount_certificate.py"
+
+
+# `snakemake --cores 2 figures`: every session's four figures and the two across
+# sessions (`make report` asks for them before writing the report)
+rule figures:
+    input:
+        session_figure_files(),
+        [f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES],
+    localrule: True

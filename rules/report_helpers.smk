@@ -28,6 +28,13 @@ FIGURE_GROUPS = {
 }
 
 
+def session_figure_files():
+    """The four figures of every session (rule session_figures)."""
+    return [
+        f"{FIGURES}/sessions/{s}/{n}.png" for s in SESSIONS for n in SESSION_FIGURES
+    ]
+
+
 def certificate_files():
     return [f"{RESULTS}/sessions/{s}/certificate.html" for s in SESSIONS]
 
@@ -85,12 +92,11 @@ def report_entries():
 
 
 def report_files():
-    """Rule all's figures and certificates; in a report run, those that exist and the
+    """Rule all's figures (the session figures with config session_figures) and
+    certificates; in a report run, those that exist and the
     report pages, each marked for the report."""
     if not REPORT_RUN:
-        figures = [
-            f"{FIGURES}/sessions/{s}/{n}.png" for s in SESSIONS for n in SESSION_FIGURES
-        ]
+        figures = session_figure_files() if config["session_figures"] else []
         return (
             figures
             + [f"{FIGURES}/{n}.png" for n in AGGREGATE_FIGURES]

@@ -222,6 +222,9 @@ class LogHandler(LogHandlerBase):
         self.progress.failed.append(label)
         logs = getattr(record, "log", None) or []
         errors = log_errors(logs)
+        # a job of several stages (rule session) has a log per stage: name those with the error
+        logs = [log for log in logs if log_errors([log]) and set(log_errors([log])) & set(errors)]
+        logs = logs or list(getattr(record, "log", None) or [])
         where = f" (log: {', '.join(logs)})" if logs else ""
         if errors:
             self.write(f"FAILED {label}: " + "\n    ".join(errors) + where)

@@ -54,6 +54,30 @@ properties:
     type: boolean
     description: Generate the built-in synthetic sessions into <data_dir>/<simulation.folder>/.
     default: true
+  session_jobs:
+    type: string
+    enum: [one, stages]
+    description: >
+      How a session's stages run. "one": one job per session (rule session) runs
+      extract_edges, solve_paper, fit_mrcal, calibration and certificate one after
+      another in one process, each still reading its input files and writing its
+      output files, log, provenance and timing (results/benchmarks/rules/<stage>/); the
+      libraries are imported once and Snakemake schedules one job instead of five.
+      "stages": one job per stage (rules extract_edges, solve_paper, fit_mrcal,
+      calibration, certificate), e.g. to rerun or submit one stage alone. A stage's
+      failure is recorded alike (results/failed/<session>/<stage>.yaml, the error's
+      file, problem and fix in the stage's log); with "one" the failed job leaves none
+      of the session's results, with "stages" the stages before the failed one keep
+      theirs.
+    default: one
+  session_figures:
+    type: boolean
+    description: >
+      Draw the four figures of every session (results/figures/sessions/<session>/) in a
+      run of the workflow. Off by default: they are not needed to calibrate and cost
+      about as much as a session's fit; `make report` and the target `figures`
+      (`snakemake --cores 2 figures`) draw them whatever this says.
+    default: false
   iteration_tables_session:
     type: [string, "null"]
     description: >

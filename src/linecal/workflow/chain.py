@@ -1,30 +1,44 @@
-"""Every per-session stage in one process: a prototype of fewer, larger jobs per session.
+"""A session's stages in one process: the job of rule session (config session_jobs: one).
 
-    paths = session_paths("data", "results", "synthetic/06mm/s01")
-    seconds = run_session(paths, cfg)   # {stage: wall seconds}, each stage's files written
+    # scripts/session.py, run by Snakemake's `script:` directive
+    run_rule(snakemake, lambda: session_job(inputs, outputs, logs, failures, stale, settings,
+                                            session_path))
 
-The rules run a session as six jobs (extract_edges, solve_paper, fit_mrcal,
-calibration, session_figures, certificate), each a new Python process that starts an
-interpreter, unpickles Snakemake's job object and imports its own libraries
-(numba and its cached kernels, scipy, mrcal, matplotlib) before it works.
-`run_session` calls the very functions of those rules (scripts/<rule>.py) in
-one process, in the same order, each stage writing the files of its rule at
-the rule's paths: the libraries are imported once per session, not once per
-job, and Snakemake schedules one job instead of six. Not wired into the rules
-(the speed benchmark measures it: `linecal.studies.speed_benchmark`); a rule
-running it would declare every output of the six.
+With config `session_jobs: stages` each per-session stage (extract_edges,
+solve_paper, fit_mrcal, calibration, certificate) is its own job: a new Python
+process that starts an interpreter, unpickles Snakemake's job object and imports
+its own libraries (numba and its cached kernels, scipy, mrcal) before it works.
+`session_job` runs the same stages, the very functions their rules call
+(scripts/<rule>.py), in one process and in the same order. Each stage stays a
+file-based step: it reads its input files and writes its output files at its
+rule's paths, with their provenance, its own log (results/logs/<stage>/...), its
+failure record (results/failed/<session>/<stage>.yaml, cleared when it succeeds)
+and its timing (a Snakemake-style benchmark file, results/benchmarks/rules/<stage>/).
+The first stage that fails stops the job: its error (file, problem, fix) is in its
+log and failure record, it removes the session's results made after it
+(`stage.guard`, as the stage rules do), and the job exits non-zero, so Snakemake
+removes the job's outputs: a failed session keeps no result. Stages that did
+not run leave no log.
 
-`python -m linecal.workflow.chain DATA RESULTS CONFIG SESSION...` runs it on
-sessions one after another (the benchmark's process per session).
+The session figures are not a stage of this job (rule session_figures, drawn for
+`make report` and the target `figures`, or in every run with config
+`session_figures: true`).
+
+`python -m linecal.workflow.chain DATA RESULTS CONFIG SESSION...` runs the six
+stages of the stage rules (figures included) on sessions one after another,
+outside Snakemake (`run_session`).
 """
 
 from __future__ import annotations
 
+import resource
 import sys
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+# the per-session stage rules, in the order a session runs them
 STAGES = (
     "extract_edges",
     "solve_paper",
@@ -33,7 +47,19 @@ STAGES = (
     "session_figures",
     "certificate",
 )
+# the stages of rule session's job (the figures are their own rule)
+JOB_STAGES = tuple(s for s in STAGES if s != "session_figures")
 FIGURE_ROWS = 300  # rule session_figures' params.max_rows
+# the output names of rule session (rules/session.smk), each stage's outputs
+JOB_OUTPUTS = {
+    "extract_edges": ("edges", "observations"),
+    "solve_paper": ("paper",),
+    "fit_mrcal": ("mrcal", "residuals"),
+    "calibration": ("calibration", "model"),
+    "certificate": ("certificate",),
+}
+# the columns of Snakemake's benchmark files (what speed.read_rule_benchmarks reads)
+TIMING_COLUMNS = ("s", "h:m:s", "max_rss", "cpu_time")
 
 
 @dataclass(frozen=True)
@@ -63,65 +89,174 @@ def session_paths(data_dir, results_dir, session: str) -> SessionPaths:
     )
 
 
-def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, float]:
-    """Run `stages` (in STAGES order) of one session with the workflow config `cfg`;
-    wall seconds per stage. A LinecalError stops the chain (the rules would record it)."""
+def stage_work(
+    inputs: Mapping, outputs: Mapping, settings: Mapping, session_path: str
+) -> dict[str, Callable[[], object]]:
+    """{stage: its work} of JOB_STAGES on the files named in `inputs` (session_yaml,
+    captures, turntable, and flat / dark when the session has them) and `outputs`
+    (JOB_OUTPUTS' names), with the config blocks in `settings` (edges, paper_solver,
+    paper_edges, mrcal_fit), each the call its stage rule's script makes."""
     from linecal.calibration import SESSION_FILES, write_calibration
     from linecal.certificate import write_certificate
-    from linecal.plots import SESSION_FIGURES
-    from linecal.plots.figure_files import write_session_figures
     from linecal.workflow import steps
 
-    p, r = paths.data_file, paths.result
-    work = {
+    i, o = inputs, outputs
+    return {
         "extract_edges": lambda: steps.extract_edges(
-            p("session.yaml"),
-            p("captures.png"),
-            p("turntable.vnl"),
-            r("edges.vnl"),
-            r("observations.vnl.gz"),
-            dict(cfg["edges"]),
+            i["session_yaml"],
+            i["captures"],
+            i["turntable"],
+            o["edges"],
+            o["observations"],
+            dict(settings["edges"]),
+            flat_png=i.get("flat"),
+            dark_png=i.get("dark"),
         ),
         "solve_paper": lambda: steps.solve_paper(
-            p("session.yaml"),
-            r("edges.vnl"),
-            r("paper.yaml"),
-            dict(cfg["paper_solver"]),
-            cfg["paper_edges"],
-            r("observations.vnl.gz"),
+            i["session_yaml"],
+            o["edges"],
+            o["paper"],
+            dict(settings["paper_solver"]),
+            settings["paper_edges"],
+            o["observations"],
         ),
         "fit_mrcal": lambda: steps.fit_mrcal(
-            p("session.yaml"),
-            r("observations.vnl.gz"),
-            r("mrcal.yaml"),
-            r("residuals.vnl.gz"),
-            dict(cfg["mrcal_fit"]),
+            i["session_yaml"],
+            o["observations"],
+            o["mrcal"],
+            o["residuals"],
+            dict(settings["mrcal_fit"]),
         ),
         "calibration": lambda: write_calibration(
-            {key: p(name) for key, name in SESSION_FILES.items()},
-            r("paper.yaml"),
-            paths.session,
-            r("calibration.yaml"),
-            r("mrcal.yaml"),
-            r("camera.cameramodel"),
+            {name: i[name] for name in SESSION_FILES},
+            o["paper"],
+            session_path,
+            o["calibration"],
+            o["mrcal"],
+            o["model"],
         ),
-        "session_figures": lambda: write_session_figures(
-            r("calibration.yaml"),
-            r("edges.vnl"),
-            r("observations.vnl.gz"),
-            p("captures.png"),
-            p("turntable.vnl"),
-            {name: paths.figures / f"{name}.png" for name in SESSION_FIGURES},
-            residuals=r("residuals.vnl.gz"),
-            max_rows=FIGURE_ROWS,
-        ),
-        "certificate": lambda: write_certificate(r("calibration.yaml"), r("certificate.html")),
+        "certificate": lambda: write_certificate(o["calibration"], o["certificate"]),
     }
+
+
+def _peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
+
+
+def write_timing(path, wall_s: float, cpu_s: float, peak_rss_mb: float) -> None:
+    """One stage's timing as a Snakemake benchmark file (s, h:m:s, max_rss in MB: the
+    process's peak so far, cpu_time)."""
+    whole = int(wall_s)
+    hms = f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(
+        "\t".join(TIMING_COLUMNS) + "\n" + f"{wall_s:.4f}\t{hms}\t{peak_rss_mb:.2f}\t{cpu_s:.4f}\n"
+    )
+
+
+def run_stages(
+    work: Mapping[str, Callable[[], object]],
+    logs: Mapping,
+    failures: Mapping | None = None,
+    stale: Mapping | None = None,
+    timings: Mapping | None = None,
+    session_log=None,
+) -> int:
+    """Run `work`'s stages in order, each under `stage.guard` with its log, failure
+    record and stale results (the mappings are by stage; a stage missing from
+    `failures` / `stale` has none); stop at the first that fails and return its
+    status (0: all done). Every stage's log is removed first, so a stage not reached
+    leaves none. Each finished stage's wall and CPU seconds go to its `timings` file
+    and, with `session_log`, one line each there."""
+    from linecal.workflow import stage
+
+    failures, stale, timings = failures or {}, stale or {}, timings or {}
+    for name in work:
+        Path(logs[name]).unlink(missing_ok=True)
+    done = []
+    status = 0
+    for name, func in work.items():
+        stage.start(name, logs[name])
+        t0, c0 = time.perf_counter(), time.process_time()
+        status = stage.guard(func, name, failures.get(name), stale.get(name))
+        wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        if status != 0:
+            break
+        done.append((name, wall_s, cpu_s))
+        if name in timings:
+            write_timing(timings[name], wall_s, cpu_s, _peak_rss_mb())
+    if session_log is not None:
+        log = stage.start("session", session_log)
+        for name, wall_s, cpu_s in done:
+            log.info("%s done in %.2f s (%.2f s CPU)", name, wall_s, cpu_s)
+        if status != 0:
+            log.info(
+                "%s failed (its error: %s); the stages after it did not run",
+                name,
+                logs[name],
+            )
+        log.info("peak memory %.0f MB", _peak_rss_mb())
+    return status
+
+
+def session_job(
+    inputs: Mapping,
+    outputs: Mapping,
+    logs: Mapping,
+    failures: Mapping,
+    stale: Mapping,
+    settings: Mapping,
+    session_path: str,
+) -> int:
+    """Rule session's work: JOB_STAGES of one session (`stage_work`, `run_stages`).
+    `outputs` also holds each stage's timing file as "timing_<stage>", `logs` each
+    stage's log and the job's own ("session")."""
+    work = stage_work(inputs, outputs, settings, session_path)
+    return run_stages(
+        work,
+        logs,
+        failures,
+        stale,
+        {name: outputs[f"timing_{name}"] for name in work},
+        session_log=logs["session"],
+    )
+
+
+def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, float]:
+    """Run `stages` (in STAGES order, figures included) of one session with the workflow
+    config `cfg`, outside Snakemake; wall seconds per stage. A LinecalError stops it."""
+    from linecal.calibration import SESSION_FILES
+    from linecal.plots import SESSION_FIGURES
+    from linecal.plots.figure_files import write_session_figures
+
+    p, r = paths.data_file, paths.result
+    inputs = {key: p(name) for key, name in SESSION_FILES.items()}
+    outputs = {
+        "edges": r("edges.vnl"),
+        "observations": r("observations.vnl.gz"),
+        "paper": r("paper.yaml"),
+        "mrcal": r("mrcal.yaml"),
+        "residuals": r("residuals.vnl.gz"),
+        "calibration": r("calibration.yaml"),
+        "model": r("camera.cameramodel"),
+        "certificate": r("certificate.html"),
+    }
+    work = stage_work(inputs, outputs, cfg, paths.session)
+    work["session_figures"] = lambda: write_session_figures(
+        r("calibration.yaml"),
+        r("edges.vnl"),
+        r("observations.vnl.gz"),
+        p("captures.png"),
+        p("turntable.vnl"),
+        {name: paths.figures / f"{name}.png" for name in SESSION_FIGURES},
+        residuals=r("residuals.vnl.gz"),
+        max_rows=FIGURE_ROWS,
+    )
     seconds = {}
-    for stage in (s for s in STAGES if s in stages):
+    for name in (s for s in STAGES if s in stages):
         t0 = time.perf_counter()
-        work[stage]()
-        seconds[stage] = time.perf_counter() - t0
+        work[name]()
+        seconds[name] = time.perf_counter() - t0
     return seconds
 
 
