@@ -16,10 +16,13 @@ Proves:
 - the audit leaves the timings out (results/benchmarks/rules and speed) but
   still judges results/benchmarks/accuracy;
 - the default run does not run the benchmark;
-- the quick mode runs end to end (simulations, the default run and its floor, the
-  per-job floor, one job per session, a session series, one sensor preset, no-op
-  Snakemake runs, the in-process timings) and writes every table and the figure
-  with sane numbers. It checks that figures are produced, not that a timing is met.
+- a session job (rule session) is summarised by its stages' timing files and what it
+  spent outside them, each second once;
+- the quick mode runs end to end (simulations, the default run (one job per session)
+  and its floor, its figures, the run with one job per stage and the per-job floor, a
+  session series, one sensor preset, no-op Snakemake runs, the in-process timings)
+  and writes every table and the figure with sane numbers. It checks that figures
+  are produced, not that a timing is met.
 """
 
 import csv
@@ -82,6 +85,27 @@ def test_rule_benchmarks_are_read_and_summarised(tmp_path):
     assert edges["mean_cpu_s"] == 3.5 and edges["max_rss_mb"] == 400.0
     assert sum(s["share_pct"] for s in summary.values()) == pytest.approx(100.0)
     assert benchspeed.read_rule_benchmarks(tmp_path / "none") == []
+
+
+def test_a_session_job_counts_by_its_stages_and_what_it_spent_outside_them(tmp_path):
+    """Rule session's job (its benchmark file) and the timing files its stages write
+    (linecal.workflow.chain.write_timing): each second once in the summary."""
+    from linecal.workflow import chain
+
+    rules = tmp_path / "rules"
+    write_tsv(rules / "session" / "lab" / "s01.tsv", "5.0\t0:00:05\t300.0\t1\t1\t1\t0\t0\t90\t4.5")
+    chain.write_timing(rules / "extract_edges" / "lab" / "s01.tsv", 2.0, 1.75, 250.0)
+    chain.write_timing(rules / "fit_mrcal" / "lab" / "s01.tsv", 1.5, 1.25, 290.0)
+    jobs = benchspeed.read_rule_benchmarks(rules)
+    assert {j["rule"] for j in jobs} == {"session", "extract_edges", "fit_mrcal"}
+    fit = next(j for j in jobs if j["rule"] == "fit_mrcal")
+    assert (fit["s"], fit["cpu_s"], fit["max_rss_mb"]) == (1.5, 1.25, 290.0)
+    summary = {s["rule"]: s for s in benchspeed.stage_summary(jobs)}
+    assert list(summary) == ["extract_edges", "fit_mrcal", benchspeed.OUTSIDE_STAGES]
+    outside = summary[benchspeed.OUTSIDE_STAGES]
+    assert outside["mean_s"] == pytest.approx(1.5) and outside["mean_cpu_s"] == pytest.approx(1.5)
+    assert summary["extract_edges"]["share_pct"] == pytest.approx(40.0)  # 2 of the job's 5 s
+    assert sum(s["share_pct"] for s in summary.values()) == pytest.approx(100.0)
 
 
 def test_growth_fits():
@@ -184,7 +208,7 @@ def test_the_default_run_does_not_run_the_benchmark(tmp_path):
     ]  # fmt: skip
     r = subprocess.run(cmd, capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert "extract_edges" in r.stdout and "bench_speed" not in r.stdout
+    assert "session" in r.stdout and "bench_speed" not in r.stdout
 
 
 @pytest.fixture(scope="module")
@@ -220,7 +244,8 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     assert set(runs) == {
         "simulate default",
         "default",
-        "default, one job per session (chain)",
+        "default: snakemake figures",
+        "default, one job per stage",
         "1 sessions",
         "simulate scale",
         "scale 2k-16mm",
@@ -229,9 +254,20 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     positive(timed, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
     assert int(runs["default"]["sessions"]) == 2 and int(runs["1 sessions"]["sessions"]) == 1
     assert int(runs["1 sessions"]["jobs"]) < int(runs["default"]["jobs"])
+    # one job per session: fewer jobs than one per stage (2 sessions x 5 stages, figures)
+    assert int(runs["default"]["jobs"]) < int(runs["default, one job per stage"]["jobs"])
     assert all(50 < float(r["peak_rss_mb"]) < 20_000 for r in timed)
     floors = {f["run"]: f for f in read_csv(quick / "floor.csv")}
-    assert set(floors) == {r["run"] for r in timed}
+    # the figures are set against the floor together with the run they were drawn after
+    assert set(floors) == {r["run"] for r in timed if r["series"] != "figures"} | {
+        "default + figures"
+    }
+    with_figures = float(runs["default"]["wall_s"]) + float(
+        runs["default: snakemake figures"]["wall_s"]
+    )
+    assert float(floors["default + figures"]["ratio"]) == pytest.approx(
+        with_figures / float(floors["default + figures"]["floor_wall_s"]), rel=0.02
+    )
     positive(floors.values(), "floor_wall_s", "floor_cpu_s", "decode_pass_s", "ratio", "load")
     d = floors["default"]
     assert float(d["decode_pass_s"]) < float(d["floor_wall_s"])
@@ -241,10 +277,15 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
 
 def test_quick_stage_times_are_sane(quick):
     summary = read_csv(quick / "stage_summary.csv")
-    assert [s["rule"] for s in summary] == [s for s in benchspeed.STAGES if s != "simulate"]
-    positive(summary, "mean_s", "max_s", "total_s")
+    # the default run: one job per session, counted by its stages and what it spent
+    # outside them, no session figures
+    assert [s["rule"] for s in summary] == [
+        s for s in benchspeed.STAGES if s not in ("simulate", "session_figures")
+    ]
+    positive([s for s in summary if s["rule"] != benchspeed.OUTSIDE_STAGES], "mean_s", "max_s")
+    assert sum(float(s["share_pct"]) for s in summary) == pytest.approx(100, abs=0.5)
     jobs = [j for j in read_csv(quick / "stages.csv") if j["run"] == "default"]
-    per_session = len(speed_benchmark.SESSION_STAGES)
+    per_session = len(speed_benchmark.JOB_STAGES) + 1  # its stages' timings and the job's
     assert len(jobs) == 2 * per_session + len(speed_benchmark.AGGREGATE_STAGES)
     assert {j["job"] for j in jobs if j["rule"] == "fit_mrcal"} == {
         "synthetic/06mm/s01",
@@ -280,8 +321,11 @@ def test_quick_scale_and_chain_are_sane(quick):
     assert len({r["peak_rss_mb"] for r in scale}) > 2  # each process its own peak
     chain = read_csv(quick / "chain.csv")
     assert [c["session"] for c in chain] == ["synthetic/06mm/s01", "synthetic/06mm/s02"]
-    stage_columns = [f"{s}_s" for s in speed_benchmark.SESSION_STAGES]
-    positive(chain, "chain_wall_s", "chain_cpu_s", "chain_peak_mb", *stage_columns)
+    stage_columns = [f"{s}_s" for s in speed_benchmark.JOB_STAGES]
+    positive(chain, "job_wall_s", "job_cpu_s", "job_peak_mb", "outside_stages_s", *stage_columns)
+    for c in chain:  # the job's time holds its stages'
+        inside = sum(float(c[k]) for k in stage_columns)
+        assert inside + float(c["outside_stages_s"]) == pytest.approx(float(c["job_wall_s"]))
 
 
 def test_quick_edge_and_fit_timings_are_sane(quick):

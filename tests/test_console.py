@@ -161,6 +161,44 @@ def test_a_failed_job_is_reported_once_with_its_error_line(tmp_path):
     )
 
 
+def test_a_failed_session_job_is_reported_by_the_stage_that_failed(tmp_path):
+    """Rule session: one log per stage (logs/<stage>/<session>.log); the error is named by
+    the stage whose log holds it, with that log alone."""
+    logs = {
+        stage: tmp_path / "logs" / stage / "lab" / "s01.log"
+        for stage in ("session", "extract_edges", "solve_paper")
+    }
+    for path in logs.values():
+        path.parent.mkdir(parents=True)
+    logs["session"].write_text("2026-12-16 04:50:14,792 linecal: extract_edges failed, see it\n")
+    logs["extract_edges"].write_text(
+        "2026-12-16 04:50:14,792 linecal: error: data/lab/s01/captures.png: truncated PNG. "
+        "Fix: copy the file again\n"
+    )  # solve_paper never ran: no log
+    h = handler()
+    h.emit(run_info(4))
+    h.emit(
+        record(
+            " Rule: session, Jobid: 4",
+            event=LogEvent.JOB_INFO,
+            jobid=4,
+            rule_name="session",
+            wildcards={"session": "lab/s01"},
+        )
+    )
+    error = job_error(4, "session", logs["session"])
+    error.log = [str(p) for p in logs.values()]
+    h.emit(error)
+    h.close()
+    out = h.stream.getvalue()
+    assert out.count("truncated PNG") == 1
+    assert (
+        "FAILED extract_edges lab/s01: error: data/lab/s01/captures.png: truncated PNG. "
+        f"Fix: copy the file again (log: {logs['extract_edges']})"
+    ) in out
+    assert "failed: extract_edges lab/s01;" in out.splitlines()[-1]
+
+
 def test_other_errors_and_useful_messages_pass_chatter_does_not():
     h = handler()
     for chatter in (

@@ -6,12 +6,13 @@ temporary --directory:
 - the first run's console fits on a screen: the plan, the progress, one
   closing line; no job blocks, no "Shell command: None", no rule `all`
   echoing its inputs (the lines and bytes are printed for the record);
-- `--report` then holds every table as an HTML page titled as the paper's
-  ("Table 4: relative standard deviations, %"), a certificate per session,
-  every figure, and a landing page with the results per lens; a headless
-  Chromium shows a rendered table there and in a table's page (Debian's
-  chromium: installed here when CI=true and we are root with apt, else the
-  browser check is skipped and says why);
+- `make report` (the target figures, which a run does not draw, then `--report`)
+  then holds every table as an HTML page titled as the paper's ("Table 4:
+  relative standard deviations, %"), a certificate per session, every figure,
+  and a landing page with the results per lens; a headless Chromium shows a
+  rendered table there and in a table's page (Debian's chromium: installed here
+  when CI=true and we are root with apt, else the browser check is skipped and
+  says why);
 - after a session is broken (truncated captures.png) and the run repeated
   with --keep-going, the failure is shown once with its file, problem and
   fix, `--report` still works and names it, without its old certificate;
@@ -78,10 +79,13 @@ def embedded(html: str, name: str, mime: str = "text/html") -> list[str]:
 @pytest.fixture(scope="module")
 def run(small_workflow, tmp_path_factory):
     """A copy of the shared small run (conftest.small_workflow, its first console) and
-    its report."""
+    its report as `make report` makes it: the session figures drawn (the target
+    figures; a run does not draw them), then --report."""
     src, console = small_workflow
     workdir = copy_workflow(src, tmp_path_factory.mktemp("report") / "run")
     report = workdir / "report.html"
+    assert not (workdir / "results" / "figures" / "sessions").exists()
+    snakemake(workdir, "figures")
     snakemake(workdir, "--report", str(report))
     return {"dir": workdir, "console": console, "html": report.read_text()}
 

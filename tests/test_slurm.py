@@ -9,7 +9,7 @@ profiles/default`), each in its own directory. Checked:
 
 - the jobs really went through Slurm: every job id the executor reports is seen
   by `squeue` during the run and is started and completed (exit 0) in
-  slurmctld's log, and the per-session work (extract_edges) is among them;
+  slurmctld's log, and the per-session work (rule session) is among them;
 - every file under results/sessions, results/tables and the simulated data/ is
   byte-identical between the two runs (results/logs is not compared);
 - both wall times are printed (`pytest -s`) and recorded as properties.
@@ -166,7 +166,8 @@ def test_slurm_run_matches_local_run(slurm_cluster, tmp_path, record_property):
     )
     assert submitted, f"no job was submitted to Slurm:\n{output[-3000:]}"
     rules = set(submitted.values())
-    assert "extract_edges" in rules, f"extract_edges ran outside Slurm (submitted: {rules})"
+    # the per-session work: rule session (config session_jobs: one, the default)
+    assert "session" in rules, f"the session jobs ran outside Slurm (submitted: {rules})"
     print(f"Slurm jobs: {len(submitted)}, rules {sorted(rules)}")
     record_property("slurm_jobs", len(submitted))
 

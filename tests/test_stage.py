@@ -138,3 +138,53 @@ def test_not_run_sessions_say_why(tmp_path):
         ("a/s2", stage.NOT_RUN),
         ("a/s3", "not selected"),
     ]
+
+
+def test_a_session_job_runs_its_stages_in_order_and_stops_at_the_first_failure(
+    tmp_path, linecal_log
+):
+    """linecal.workflow.chain.run_stages (rule session's job): each stage logs to its own
+    log, writes its timing and clears its old failure record; the first that fails
+    writes its record, removes the session's later results, and no later stage runs or
+    keeps a log from before."""
+    from linecal.workflow import chain
+
+    res = tmp_path / "results" / "sessions" / "lens/s01"
+    res.mkdir(parents=True)
+    names = ("a", "b", "c")
+    logs = {n: tmp_path / "logs" / n / "lens/s01.log" for n in names}
+    failures = {n: tmp_path / "failed" / "lens/s01" / f"{n}.yaml" for n in names}
+    timings = {n: tmp_path / "benchmarks" / n / "lens/s01.tsv" for n in names}
+    ran = []
+
+    def write(n):
+        ran.append(n)
+        logging.getLogger("linecal.workflow.steps").info("stage %s writes", n)
+        (res / f"{n}.out").write_text(n)
+
+    work = {n: (lambda n=n: write(n)) for n in names}
+    failures["a"].parent.mkdir(parents=True)
+    failures["a"].write_text("stage: a\n")  # from an earlier run
+    session_log = tmp_path / "logs" / "session" / "lens/s01.log"
+    assert chain.run_stages(work, logs, failures, {}, timings, session_log) == 0
+    assert ran == ["a", "b", "c"] and not failures["a"].exists()
+    assert "stage b writes" in logs["b"].read_text()
+    assert all(t.read_text().startswith("s\th:m:s\tmax_rss\tcpu_time\n") for t in timings.values())
+    assert "c done in" in session_log.read_text()
+
+    def bad():
+        raise LinecalError("data/lens/s01/captures.png", "truncated PNG", "copy it again")
+
+    ran.clear()
+    for t in timings.values():
+        t.unlink()
+    stale = {"b": {"folders": [str(res)], "keep": [str(res / "a.out")]}}
+    assert chain.run_stages({**work, "b": bad}, logs, failures, stale, timings, session_log) == 1
+    assert ran == ["a"]  # c never ran ...
+    assert not logs["c"].exists()  # ... and keeps no log of the run before
+    assert sorted(p.name for p in res.iterdir()) == ["a.out"]  # b's and c's results gone
+    record = yaml.safe_load(failures["b"].read_text())
+    assert record["stage"] == "b" and record["problem"] == "truncated PNG"
+    assert "error: data/lens/s01/captures.png: truncated PNG" in logs["b"].read_text()
+    assert "error:" not in session_log.read_text()  # the console prints it once, from b's log
+    assert timings["a"].exists() and not timings["b"].exists() and not timings["c"].exists()

@@ -304,7 +304,11 @@ def test_selected_sessions_run_alone(small_run, tmp_path):
     assert (
         work / "results" / "sessions" / "lab" / "6mm-bench" / "s01" / "calibration.yaml"
     ).exists()
-    assert (work / "results" / "figures" / "sessions" / "lab" / "6mm-bench" / "s01").is_dir()
+    assert (
+        work / "results" / "sessions" / "lab" / "6mm-bench" / "s01" / "certificate.html"
+    ).is_file()
+    # the session figures are drawn for `make report` / the target figures, not by a run
+    assert not (work / "results" / "figures" / "sessions" / "lab").exists()
     assert {p: p.stat().st_mtime_ns for p in others} == others  # no other session rewritten
     assert sorted(p.name for p in (work / "results" / "sessions").iterdir()) == ["lab", "synthetic"]
     assert "describe the 5 of 5 sessions" in r.stdout + r.stderr

@@ -80,6 +80,29 @@ def log_errors(logs) -> list[str]:
     return found or last
 
 
+def stage_of(label: str, logs, wildcards: dict | None) -> tuple[str, list]:
+    """(label, logs) of a failed job of several stages, each with its own log
+    (logs/<stage>/<session>.log: rule session): the stage whose log holds the error
+    line, and that log alone; else (label, logs) as they are."""
+    logs = list(logs or [])
+    session = (wildcards or {}).get("session")
+    failed = [log for log in logs if any(map(ERROR_LINE.search, _lines(log)))]
+    if len(logs) < 2 or len(failed) != 1 or not session:
+        return label, logs
+    path = Path(failed[0]).as_posix()
+    tail = f"/{session}.log"
+    if not path.endswith(tail):
+        return label, failed
+    return job_label(Path(path[: -len(tail)]).name, wildcards), failed
+
+
+def _lines(log) -> list[str]:
+    try:
+        return Path(log).read_text(errors="replace").splitlines()
+    except OSError:
+        return []
+
+
 @dataclass
 class Progress:
     """Counts and timing of one run; the estimate assumes the jobs left take as long."""
@@ -113,6 +136,7 @@ class LogHandler(LogHandlerBase):
         self.tty = self.stream.isatty()
         self.progress = Progress()
         self.jobs: dict = {}  # jobid -> label
+        self.wildcards: dict = {}  # jobid -> its wildcards
         self.shown_decile = -1
         self.line_open = False  # a progress line waits to be rewritten (terminal)
         self.fallback = None
@@ -187,6 +211,7 @@ class LogHandler(LogHandlerBase):
             self.run_info(getattr(record, "stats", {}) or {}, record.getMessage())
         elif event == LogEvent.JOB_INFO:
             self.jobs[record.jobid] = job_label(record.rule_name, record.wildcards)
+            self.wildcards[record.jobid] = dict(record.wildcards or {})
         elif event == LogEvent.PROGRESS:
             self.progress.done, self.progress.total = record.done, record.total
             self.show_progress()
@@ -219,12 +244,11 @@ class LogHandler(LogHandlerBase):
 
     def job_error(self, record) -> None:
         label = self.jobs.get(getattr(record, "jobid", None), getattr(record, "rule_name", "?"))
-        self.progress.failed.append(label)
         logs = getattr(record, "log", None) or []
         errors = log_errors(logs)
-        # a job of several stages (rule session) has a log per stage: name those with the error
-        logs = [log for log in logs if log_errors([log]) and set(log_errors([log])) & set(errors)]
-        logs = logs or list(getattr(record, "log", None) or [])
+        wildcards = self.wildcards.get(getattr(record, "jobid", None))
+        label, logs = stage_of(label, logs, wildcards)
+        self.progress.failed.append(label)
         where = f" (log: {', '.join(logs)})" if logs else ""
         if errors:
             self.write(f"FAILED {label}: " + "\n    ".join(errors) + where)

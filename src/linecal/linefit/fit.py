@@ -71,11 +71,24 @@ def initial_bearings(problem: Problem, g: np.ndarray):
         x = lm.unproject_u(problem.u_px, fx, u0, k1, k2)
     except ValueError:
         x = lm.unproject_u(problem.u_px, fx, u0)
-    b = np.arctan(x) + problem.pan_rad
-    order = np.argsort(problem.obs_edge, kind="stable")
-    starts = np.searchsorted(problem.obs_edge[order], np.arange(1, problem.n_edges))
-    beta = np.array([np.median(v) for v in np.split(b[order], starts)])
+    beta = median_per(problem.obs_edge, np.arctan(x) + problem.pan_rad, problem.n_edges)
     return beta, facing_middle(problem, beta)
+
+
+def median_per(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """(n,) np.median of `values` over each value 0..n-1 of `index` (NaN where none), with
+    one sort instead of a median per group; the same numbers (the middle value, or the
+    mean of the two middle ones). Non-finite values: a median per group."""
+    counts = np.bincount(index, minlength=n)
+    if not np.all(np.isfinite(values)) or not np.all(counts):
+        order = np.argsort(index, kind="stable")
+        starts = np.searchsorted(index[order], np.arange(1, n))
+        with np.errstate(invalid="ignore"):
+            groups = np.split(values[order], starts)
+            return np.array([np.median(v) if v.size else np.nan for v in groups])
+    v = values[np.lexsort((values, index))]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    return 0.5 * (v[starts + (counts - 1) // 2] + v[starts + counts // 2])
 
 
 def facing_middle(problem: Problem, beta: np.ndarray) -> np.ndarray:

@@ -39,8 +39,18 @@ from pathlib import Path
 
 from linecal.workflow.chain import STAGES as SESSION_STAGES
 
-# the per-session stages in pipeline order, then the ones over all sessions
-STAGES = ("simulate", *SESSION_STAGES, "tables", "crosscheck", "aggregate_figures")
+# the per-session stages in pipeline order, then the ones over all sessions; "session" is
+# rule session's job, whose stages write their own timings (linecal.workflow.chain)
+SESSION_JOB = "session"
+OUTSIDE_STAGES = "session job outside its stages"
+STAGES = (
+    "simulate",
+    *SESSION_STAGES,
+    OUTSIDE_STAGES,
+    "tables",
+    "crosscheck",
+    "aggregate_figures",
+)
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 
 
@@ -258,9 +268,40 @@ def _number(text) -> float:
         return math.nan
 
 
+def outside_stages(jobs: Sequence[Mapping]) -> list[dict]:
+    """`jobs` with each of rule session's jobs replaced by what it spent outside its
+    stages (its own seconds and CPU minus those of the stages its timing files give:
+    start-up, imports, Snakemake's wrapper), rule OUTSIDE_STAGES: every second once."""
+    stages: dict[str, dict] = {}
+    for j in jobs:
+        if j["rule"] in SESSION_STAGES:
+            mine = stages.setdefault(j["job"], {"s": 0.0, "cpu_s": 0.0})
+            mine["s"] += j["s"] if math.isfinite(j["s"]) else 0.0
+            mine["cpu_s"] += j["cpu_s"] if math.isfinite(j["cpu_s"]) else 0.0
+    out = []
+    for j in jobs:
+        if j["rule"] != SESSION_JOB:
+            out.append(dict(j))
+            continue
+        inner = stages.get(j["job"], {"s": 0.0, "cpu_s": 0.0})
+        out.append(
+            {
+                **j,
+                "rule": OUTSIDE_STAGES,
+                "s": j["s"] - inner["s"],
+                "cpu_s": j["cpu_s"] - inner["cpu_s"],
+            }
+        )
+    order = {r: i for i, r in enumerate(STAGES)}
+    return sorted(out, key=lambda r: (order.get(r["rule"], len(order)), r["rule"], r["job"]))
+
+
 def stage_summary(jobs: Sequence[Mapping]) -> list[dict]:
     """Per rule (pipeline order): jobs, mean, median, max and total seconds, mean CPU
-    seconds, largest peak memory (MB), and its share of all the jobs' seconds."""
+    seconds, largest peak memory (MB), and its share of all the jobs' seconds. Rule
+    session's jobs count by their stages, and apart what they spent outside them
+    (`outside_stages`)."""
+    jobs = outside_stages(jobs)
     total_all = sum(j["s"] for j in jobs if math.isfinite(j["s"])) or math.nan
     out = []
     for rule in dict.fromkeys(j["rule"] for j in jobs):

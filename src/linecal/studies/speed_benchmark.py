@@ -1,5 +1,5 @@
 """Time the workflow against issue 15's floor: per session, per stage, per job, against the
-sensor's size and the number of sessions, and with one job per session instead of six.
+sensor's size and the number of sessions, with one job per session and one per stage.
 
     outputs = {key: f"results/benchmarks/speed/{name}" for key, name in OUTPUTS.items()}
     run(outputs, "Snakefile", "config/config.yaml", cores=2, settings=cfg["benchmarks"]["speed"])
@@ -13,21 +13,25 @@ own `snakemake --cores N --directory <folder>` from scratch with the given
 Snakefile and config file, so it never touches the checkout's results. In one
 benchmark:
 
-- the default run (the config's sessions) and the floor of issue 15 on its
-  sessions (`linecal.studies.speed.FLOOR_CODE`: one process decoding every
-  captures.png and taking one numpy pass over its pixels): their ratio, per
-  session, and each stage's share (the rules' `benchmark:` files);
+- the default run (the config's sessions, the config's own settings: one job per
+  session, rule session) and the floor of issue 15 on its sessions
+  (`linecal.studies.speed.FLOOR_CODE`: one process decoding every captures.png
+  and taking one numpy pass over its pixels), measured right after it: their
+  ratio, per session, and each stage's share (the timing files its stages write,
+  and the session job's own `benchmark:` file); then `snakemake figures` on it
+  (the session figures, which a default run does not draw), timed and set against
+  the same floor with the run: the ratio with figures;
+- the same sessions with one job per stage (config session_jobs: stages,
+  session_figures: true: the workflow before rule session), its floor and ratio;
 - the per-job floor: interpreter start-up, each stage's imports (the very job
-  scripts of the default run, kept with --skip-script-cleanup, rerun under
+  scripts of that run, kept with --skip-script-cleanup, rerun under
   `python -X importtime`, then their imports alone), Snakemake's own cost per
   job (no-op rules), and each job's own time, so the work is what is left;
-- the scale benchmark: one session of each sensor preset (2k-16k pixels), each
-  stage rerun as its own process for its exact time and peak memory, against
-  pixels x captures (a straight-line fit per stage, r2);
+- the scale benchmark: one session of each sensor preset (2k-16k pixels, one job
+  per stage, figures drawn), each stage rerun as its own process for its exact
+  time and peak memory, against pixels x captures (a straight-line fit per stage, r2);
 - sessions scaling: 1, 10, 50 and 100 small sessions (time per session,
   Snakemake's own share);
-- one job per session (`linecal.workflow.chain`, not in the rules): every
-  session's six stages in one process, then Snakemake for the rest;
 - edge extraction throughput and the generalised fit against its
   observations, in this process, on one core.
 
@@ -46,7 +50,6 @@ import shutil
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,13 +59,17 @@ from linecal import config, session
 from linecal.errors import LinecalError
 from linecal.studies import speed as benchspeed
 from linecal.studies import speed_report
+from linecal.workflow import chain
 
 LOG = logging.getLogger(__name__)
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
 PYTHON = sys.executable
 OUTPUTS = speed_report.OUTPUTS
 SESSION_STAGES = benchspeed.SESSION_STAGES  # the per-session rules (workflow.chain's)
+# one job per stage, every session's figures drawn: the stage rules' jobs (to rerun alone)
+PER_STAGE = {"session_jobs": "stages", "session_figures": True}
 AGGREGATE_STAGES = ("tables", "crosscheck", "aggregate_figures")
+JOB_STAGES = chain.JOB_STAGES  # the stages of rule session's job
 SCALE_PRESETS = ("2k-16mm", "4k-25mm", "8k-12mm", "16k-35mm")
 
 
@@ -227,13 +234,16 @@ def link_sessions(pool: Path, sessions, work: Path) -> Path:
     return work / "data"
 
 
-def workflow_run(b: Bench, name: str, series: str, pool: Path, sessions, keep_scripts=False):
-    """The workflow on `sessions` of `pool`, from scratch: (work folder, its row)."""
+def workflow_run(
+    b: Bench, name: str, series: str, pool: Path, sessions, keep_scripts=False, override=None
+):
+    """The workflow on `sessions` of `pool`, from scratch, with the config `override`
+    (e.g. PER_STAGE) on top of the config file's: (work folder, its row)."""
     work = b.root / _slug(name)
     work.mkdir(parents=True)
     data = link_sessions(pool, sessions, work)
     extra = ["--skip-script-cleanup"] if keep_scripts else []
-    cmd = b.snakemake(work, {"simulate": False}, *extra)
+    cmd = b.snakemake(work, {"simulate": False, **(override or {})}, *extra)
     LOG.info("%s: %d sessions in %s", name, len(sessions), work)
     run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
     row = _run_row(name, series, data, run, _checked(run, work / "run.log", name), b.cores)
@@ -477,7 +487,9 @@ def scale_benchmark(b: Bench, sizes: Sizes, m: Measured) -> None:
     m.runs.append(row)
     for preset in sizes.scale:
         rel = next(r for r in session.discover_sessions(pool) if f"/{preset}/" in f"/{r}/")
-        work, row = workflow_run(b, f"scale {preset}", "scale", pool, [rel], keep_scripts=True)
+        work, row = workflow_run(
+            b, f"scale {preset}", "scale", pool, [rel], keep_scripts=True, override=PER_STAGE
+        )
         m.runs.append(row)
         m.stages += rule_jobs(work, row["run"])
         m.floors.append(floor_row(b, row, work / "data"))
@@ -570,91 +582,81 @@ def fit_scaling(work: Path, rel: str, strides, repeats: int, configfile) -> list
 # ------------------------------------------------------ one job per session -----
 
 
-def chain_run(b: Bench, pool: Path, sessions, m: Measured) -> None:
-    """`linecal.workflow.chain` on every session (one process each, `cores` at a time),
-    then Snakemake for what is left (the tables, cross-check and aggregate figures)."""
-    work = b.root / "chain"
-    work.mkdir(parents=True)
-    data = link_sessions(pool, sessions, work)
-    (work / "bench.yaml").write_text(yaml.safe_dump({"simulate": False}))
-
-    def one(rel):
-        cmd = [PYTHON, "-m", "linecal.workflow.chain", data, work / "results", b.configfile, rel]
-        log = work / f"chain-{_slug(rel)}.log"
-        return rel, benchspeed.run_process(cmd, cwd=work, log_path=log), log
-
-    load = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=b.cores) as pool_:
-        done = list(pool_.map(one, sessions))
-    chains_s = time.perf_counter() - t0
-    for rel, p, log in done:
-        if p.returncode != 0:
-            raise LinecalError(log, f"the chain failed on {rel}", "run it by hand")
-        m.chain.append(
+def session_jobs(jobs) -> list[dict]:
+    """One row per rule session job of `jobs` (rule_jobs of one run): the job's wall,
+    CPU and peak memory (its benchmark file), the wall seconds of each of its stages
+    (their timing files) and what it spent outside them."""
+    out = []
+    for j in (j for j in jobs if j["rule"] == benchspeed.SESSION_JOB):
+        stages = {s["rule"]: s for s in jobs if s["job"] == j["job"] and s["rule"] in JOB_STAGES}
+        inside = sum(s["s"] for s in stages.values())
+        out.append(
             {
-                "session": rel,
-                "chain_wall_s": round(p.wall_s, 3),
-                "chain_cpu_s": round(p.cpu_s, 3),
-                "chain_peak_mb": round(p.peak_rss_mb, 1),
-                **_stage_seconds(log),
+                "session": j["job"],
+                "job_wall_s": round(j["s"], 3),
+                "job_cpu_s": round(j["cpu_s"], 3),
+                "job_peak_mb": round(j["max_rss_mb"], 1),
+                "outside_stages_s": round(j["s"] - inside, 3),
+                **{f"{name}_s": round(stages[name]["s"], 3) for name in stages},
             }
         )
-    cmd = b.snakemake(work, {"simulate": False})
-    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
-    row = _run_row(
-        "default, one job per session (chain)",
-        "chain",
-        data,
-        run,
-        _checked(run, work / "run.log", "the chain's Snakemake run"),
-        b.cores,
-    )
-    cpu = sum(c["chain_cpu_s"] for c in m.chain)
-    row.update(
-        wall_s=round(chains_s + run.wall_s, 2),
-        cpu_s=round(cpu + run.cpu_s, 2),
-        parallelism=round((cpu + run.cpu_s) / (chains_s + run.wall_s), 2),
-        jobs=len(sessions) + (row["jobs"] or 0),
-        load_before=round(load, 2),
-    )
-    m.runs.append(row)
-    m.stages += rule_jobs(work, row["run"])
-    m.floors.append(floor_row(b, row, data))
-    shutil.rmtree(work, ignore_errors=True)
-
-
-def _stage_seconds(log: Path) -> dict:
-    """{"<stage>_s": seconds} of a chain's `session stage seconds` lines."""
-    out = {}
-    for line in log.read_text(errors="replace").splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[1] in SESSION_STAGES:
-            out[f"{parts[1]}_s"] = float(parts[2])
     return out
+
+
+def figures_run(b: Bench, work: Path, data: Path, run_row: dict, m: Measured) -> None:
+    """`snakemake figures` in a finished run's folder (the session figures a default run
+    leaves to `make report`), timed; its row, its jobs, and the run with it against the
+    floor of the same sessions."""
+    cmd = b.snakemake(work, {"simulate": False}, "figures")
+    LOG.info("figures of %s in %s", run_row["run"], work)
+    log = work / "figures.log"
+    run = benchspeed.run_monitored(cmd, cwd=work, log_path=log)
+    name = f"{run_row['run']}: snakemake figures"
+    row = _run_row(name, "figures", data, run, _checked(run, log, name), b.cores)
+    m.runs.append(row)
+    m.stages += [
+        {**j, "run": name} for j in rule_jobs(work, name) if j["rule"] == "session_figures"
+    ]
+    both = {
+        **run_row,
+        "run": f"{run_row['run']} + figures",
+        "wall_s": round(run_row["wall_s"] + row["wall_s"], 2),
+        "cpu_s": round(run_row["cpu_s"] + row["cpu_s"], 2),
+    }
+    m.floors.append(floor_row(b, both, data))
 
 
 # ------------------------------------------------------------------- run -----
 
 
 def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[Path, list]:
-    """The default run, its floor, stage shares, per-job floor, in-process timings and the
-    chain on its sessions; returns its pool and sessions (the quick sessions series)."""
+    """The default run (one job per session) and its floor, stage shares and figures
+    (`figures_run`); the same sessions with one job per stage, its floor, per-job floor
+    and stage reruns; in-process timings. Returns the pool and its sessions (the quick
+    sessions series)."""
     pool, row = simulate_pool(b, "default", sizes.default)
     m.runs.append(row)
     rels = session.discover_sessions(pool)
     series = "default" if sizes.sessions_simulation else "default sessions"
-    work, row = workflow_run(b, "default", series, pool, rels, keep_scripts=True)
+    work, row = workflow_run(b, "default", series, pool, rels)
+    m.runs.append(row)
+    jobs = rule_jobs(work, row["run"])
+    m.stages += jobs
+    m.chain = session_jobs(jobs)
+    m.floors.append(floor_row(b, row, work / "data"))
+    figures_run(b, work, work / "data", row, m)
+    firsts = sorted({r.rsplit("/", 1)[0]: r for r in reversed(rels)}.values())
+    m.edges += edge_throughput(work, firsts[: sizes.edge_sessions], b.repeats)
+    m.fit = fit_scaling(work, rels[0], sizes.fit_strides, max(1, b.repeats - 1), configfile)
+    shutil.rmtree(work, ignore_errors=True)
+    name = "default, one job per stage"
+    work, row = workflow_run(b, name, "stages", pool, rels, keep_scripts=True, override=PER_STAGE)
     m.runs.append(row)
     m.stages += rule_jobs(work, row["run"])
     m.floors.append(floor_row(b, row, work / "data"))
     job_floors(b, work, m)
     m.scale += stage_reruns(b, work, "default (06mm)", work / "data", rels[0])
-    firsts = sorted({r.rsplit("/", 1)[0]: r for r in reversed(rels)}.values())
-    m.edges += edge_throughput(work, firsts[: sizes.edge_sessions], b.repeats)
-    m.fit = fit_scaling(work, rels[0], sizes.fit_strides, max(1, b.repeats - 1), configfile)
     shutil.rmtree(work, ignore_errors=True)
-    chain_run(b, pool, rels, m)
     return pool, rels
 
 

@@ -4,7 +4,7 @@
 
 - summary.md         the page for people: the ratio to the floor, where the time
                      goes, the per-job floor, scale, sessions, one job per session
-- workflow.csv       every run (simulations, timed workflow runs, the chain)
+- workflow.csv       every run (simulations, timed workflow runs, the figures)
 - stages.csv         every job of every timed run (the rules' benchmark: files)
 - stage_summary.csv  per rule of the default run: time, CPU, memory, share
 - floor.csv          the floor on each run's sessions and the run's ratio to it
@@ -14,7 +14,7 @@
 - scale.csv          per sensor and stage: seconds, CPU, peak memory, size
 - edges.csv          edge extraction in-process: Mpx/s per core
 - fit.csv            the generalised fit against its observations
-- chain.csv          one process per session: seconds of each stage
+- chain.csv          one job per session (rule session): the job, each of its stages
 - growth.csv         straight-line fits (sessions, scale per stage, fit)
 - speed.png          the growth plots, the stage shares and the per-job floor
 """
@@ -48,6 +48,7 @@ EDGE_TARGET_MPX_S = 30.0  # issue 15: Mpx/s per core
 MEMORY_TARGET_MB = 2048.0  # issue 15: a 16k session calibrates under 2 GB
 CALIBRATE = ("extract_edges", "solve_paper", "fit_mrcal", "calibration")
 SESSION_JOBS = (*CALIBRATE, "session_figures", "certificate")  # a session's jobs after the data
+JOB_STAGES = (*CALIBRATE, "certificate")  # rule session's stages
 
 COLUMNS = {
     "workflow": [
@@ -85,8 +86,8 @@ COLUMNS = {
         "us_per_observation", "converged", "fx_px",
     ],
     "chain": [
-        "session", "chain_wall_s", "chain_cpu_s", "chain_peak_mb",
-        *(f"{s}_s" for s in SESSION_JOBS),
+        "session", "job_wall_s", "job_cpu_s", "job_peak_mb", "outside_stages_s",
+        *(f"{s}_s" for s in JOB_STAGES),
     ],
     "growth": [
         "series", "x", "y", "points", "intercept", "slope", "r2", "max_rel_residual", "exponent",
@@ -189,6 +190,13 @@ def _ratio_findings(m) -> list[str]:
     verdict = "met" if f["ratio"] <= TARGET_RATIO else "NOT met"
     shares = sorted(stage_rows(m, d["run"]), key=lambda s: -s["share_pct"])
     top = ", ".join(f"{s['rule']} {s['share_pct']:.0f} %" for s in shares[:4])
+    figures = [
+        f"- **With the session figures** (`snakemake figures` after the run, as `make report` "
+        f"draws them; the default run does not): {x['workflow_per_session_s']:.2f} s per session: "
+        f"**{x['ratio']:.0f}x the floor**, CPU {x['cpu_ratio']:.0f}x (the same floor)."
+        for x in m.floors
+        if x["run"] == f"{d['run']} + figures"
+    ]
     return [
         f"- **Against the floor:** the default run ({d['sessions']} sessions, "
         f"{d['megapixels']:.0f} Mpx) took {f['workflow_per_session_s']:.2f} s per session "
@@ -200,7 +208,9 @@ def _ratio_findings(m) -> list[str]:
         f"{f['floor_cpu_per_session_s']:.3f} s per session: {f['cpu_ratio']:.0f}x. Load "
         f"average {f['load']:.1f} on "
         f"{m.info.get('usable_cores')} cores.",
-        f"- **Where it goes** (the rules' benchmark files, share of all jobs' seconds): {top}.",
+        *figures,
+        f"- **Where it goes** (the jobs' and stages' timing files, share of all jobs' seconds): "
+        f"{top}.",
     ]
 
 
@@ -279,24 +289,27 @@ def _sessions_findings(m) -> list[str]:
 
 
 def _chain_findings(m) -> list[str]:
-    chain = next((r for r in m.runs if _in(r, "chain")), None)
-    if chain is None or not m.chain:
+    stages = next((r for r in m.runs if _in(r, "stages")), None)
+    if stages is None or not m.chain:
         return []
     d = default_run(m)
     fd = next(x for x in m.floors if x["run"] == d["run"])
-    fc = next(x for x in m.floors if x["run"] == chain["run"])
+    fs = next(x for x in m.floors if x["run"] == stages["run"])
     rules: dict[str, float] = {}
     for j in m.stages:
-        if j["run"] == d["run"] and j["rule"] in SESSION_JOBS and math.isfinite(j["cpu_s"]):
+        if j["run"] == stages["run"] and j["rule"] in JOB_STAGES and math.isfinite(j["cpu_s"]):
             rules[j["job"]] = rules.get(j["job"], 0.0) + j["cpu_s"]
     per_rules = sum(rules.values()) / max(len(rules), 1)
-    per_chain = sum(c["chain_cpu_s"] for c in m.chain) / len(m.chain)
+    per_job = sum(c["job_cpu_s"] for c in m.chain) / len(m.chain)
+    outside = sum(c["outside_stages_s"] for c in m.chain) / len(m.chain)
     return [
-        f"- **One job per session** (linecal.workflow.chain, six stages in one process): "
-        f"{per_chain:.2f} s CPU per session against {per_rules:.2f} s in six jobs; the whole run "
-        f"{chain['wall_s']:.1f} s against {d['wall_s']:.1f} s: **{fc['ratio']:.0f}x the floor** "
-        f"(against {fd['ratio']:.0f}x), CPU {fc['cpu_ratio']:.0f}x (against "
-        f"{fd['cpu_ratio']:.0f}x)."
+        f"- **One job per session** (rule session, the default): {per_job:.2f} s CPU per "
+        f"session job ({outside:.2f} s wall of it outside its stages: start-up, imports) "
+        f"against {per_rules:.2f} s in the {len(JOB_STAGES)} stage jobs of the same stages "
+        f"(config session_jobs: stages). One job per stage with figures (the workflow before "
+        f"rule session): {fs['workflow_per_session_s']:.2f} s per session, "
+        f"**{fs['ratio']:.0f}x the floor**, CPU {fs['cpu_ratio']:.0f}x (against "
+        f"{fd['ratio']:.0f}x and {fd['cpu_ratio']:.0f}x by default)."
     ]
 
 
@@ -326,12 +339,13 @@ FORMATS = {
 }
 TITLES = {
     "floor": "The floor of issue 15 on each run's sessions, and the run's ratio to it",
-    "stage_summary": "Stages of the default run (the rules' benchmark files)",
+    "stage_summary": "Stages of the default run (its stages' timing files; the session "
+    "job outside its stages)",
     "job_floor": "Per-job floor: start-up + imports (a process importing what the job "
     "imports) against the job itself (its kept script rerun); work = job - imports, CPU s",
     "snakemake": "Snakemake's own cost: no-op rules (shell touch; a Python script)",
     "scale": "Scale: each stage of one session per sensor, rerun as its own process",
-    "chain": "One job per session (linecal.workflow.chain): each process and its stages",
+    "chain": "One job per session (rule session): each job and the wall seconds of its stages",
     "edges": "Edge extraction in this process, one core (linecal.edges.extract_session)",
     "fit": "The generalised fit against its observations (every capture_stride-th capture)",
     "growth": "Straight-line fits y = intercept + slope x (exponent of y ~ x^b: 1 = linear)",

@@ -173,14 +173,14 @@ def run_stages(
     failures, stale, timings = failures or {}, stale or {}, timings or {}
     for name in work:
         Path(logs[name]).unlink(missing_ok=True)
-    done = []
-    status = 0
+    done, failed, status = [], None, 0
     for name, func in work.items():
         stage.start(name, logs[name])
         t0, c0 = time.perf_counter(), time.process_time()
         status = stage.guard(func, name, failures.get(name), stale.get(name))
         wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
         if status != 0:
+            failed = name
             break
         done.append((name, wall_s, cpu_s))
         if name in timings:
@@ -189,12 +189,8 @@ def run_stages(
         log = stage.start("session", session_log)
         for name, wall_s, cpu_s in done:
             log.info("%s done in %.2f s (%.2f s CPU)", name, wall_s, cpu_s)
-        if status != 0:
-            log.info(
-                "%s failed (its error: %s); the stages after it did not run",
-                name,
-                logs[name],
-            )
+        if failed is not None:  # its error line is in its own log (printed once from there)
+            log.info("%s failed, see %s; the stages after it did not run", failed, logs[failed])
         log.info("peak memory %.0f MB", _peak_rss_mb())
     return status
 
