@@ -116,7 +116,8 @@ lint: $(STAMP)
 	  echo "$(BIN)/snakefmt --check $$smk"; $(BIN)/snakefmt --check $$smk; \
 	else echo "no Snakefile or rules/ yet: skipping snakefmt"; fi
 	@if [ -f Snakefile ]; then \
-	  echo "$(BIN)/snakemake --lint"; $(BIN)/snakemake --lint; \
+	  echo "$(BIN)/snakemake --lint (both session_jobs modes)"; $(BIN)/snakemake --lint && \
+	  $(BIN)/snakemake --lint --config session_jobs=stages; \
 	else echo "no Snakefile yet: skipping snakemake --lint"; fi
 
 ## venv: create/refresh .venv from the lock (done automatically by run/test)

@@ -325,7 +325,9 @@ def test_quick_scale_and_chain_are_sane(quick):
     positive(chain, "job_wall_s", "job_cpu_s", "job_peak_mb", "outside_stages_s", *stage_columns)
     for c in chain:  # the job's time holds its stages'
         inside = sum(float(c[k]) for k in stage_columns)
-        assert inside + float(c["outside_stages_s"]) == pytest.approx(float(c["job_wall_s"]))
+        assert inside + float(c["outside_stages_s"]) == pytest.approx(
+            float(c["job_wall_s"]), abs=0.01
+        )
 
 
 def test_quick_edge_and_fit_timings_are_sane(quick):

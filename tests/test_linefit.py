@@ -420,3 +420,21 @@ def test_cross_validation_agrees_on_one_camera_and_flags_a_moved_one():
     cv = linefit.split_half_cross_validation(moved, meta, NO_CV, held=f.held)
     assert not cv.ok and cv.worst_sigma > 5
     assert np.all(np.abs(cv.diff_px - 0.5) < 0.1)
+
+
+def test_median_per_group_is_numpys_median_of_each_group():
+    """fit.median_per (the start's bearing of each edge): the median of each group's
+    values as np.median gives it, odd and even groups, with a NaN, a group left empty."""
+    from linecal.linefit.fit import median_per
+
+    rng = np.random.default_rng(7)
+    index = np.repeat(np.arange(6), [1, 2, 3, 4, 7, 8])
+    rng.shuffle(index)
+    values = rng.normal(size=index.size)
+    expect = np.array([np.median(values[index == i]) for i in range(6)])
+    assert np.array_equal(median_per(index, values, 6), expect)
+    values[np.flatnonzero(index == 2)[0]] = np.nan
+    got = median_per(index, values, 7)  # group 6 has no value
+    assert np.isnan(got[2]) and np.isnan(got[6])
+    keep = [0, 1, 3, 4, 5]
+    assert np.array_equal(got[keep], expect[keep])

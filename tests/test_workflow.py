@@ -20,12 +20,16 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 - a run of selected sessions (config `sessions:`) builds those alone, rewrites
   no other session's result, makes no second folder, and its tables describe
   every session under the data root (Tables 2-3 still from the built-in
-  session); a run pointing another data root at the same results is refused.
+  session); a run pointing another data root at the same results is refused;
+- one job per stage (config session_jobs: stages) gives byte-identical results and
+  tables to one job per session (the default), and a broken session keeps none of
+  its results there too.
 """
 
 import csv
 import gzip
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -323,3 +327,34 @@ def test_selected_sessions_run_alone(small_run, tmp_path):
     r = snakemake(work, "-n", "--config", "data_dir=data/lab", "simulate=false", check=False)
     out = r.stdout + r.stderr
     assert r.returncode != 0 and "sessions=lab/*" in out and "holds the results" in out, out[-2000:]
+
+
+def test_one_job_per_stage_gives_the_same_results_and_failures(small_run, tmp_path):
+    """config session_jobs: stages (rules extract_edges ... certificate) on the small run's
+    data gives byte-identical session results and tables to the default (one job per
+    session), and a broken session keeps none of its results there too."""
+    work = tmp_path / "stages"
+    work.mkdir()
+    shutil.copytree(small_run / "data", work / "data")
+    shutil.copy(small_run / "small.yaml", work / "small.yaml")
+    r = snakemake(work, "--config", "session_jobs=stages")
+    plan = next(ln for ln in (r.stdout + r.stderr).splitlines() if "jobs to run" in ln)
+    assert "extract_edges" in plan and not re.search(r"\d+ session\b", plan), plan
+    assert (work / "results" / "logs" / "fit_mrcal" / "synthetic" / "16mm" / "s02.log").is_file()
+    for sub in ("sessions", "tables"):
+        ours = sorted(
+            p.relative_to(work) for p in (work / "results" / sub).rglob("*") if p.is_file()
+        )
+        theirs = sorted(
+            p.relative_to(small_run)
+            for p in (small_run / "results" / sub).rglob("*")
+            if p.is_file()
+        )
+        assert ours == theirs
+        for rel in ours:
+            assert (work / rel).read_bytes() == (small_run / rel).read_bytes(), rel
+    captures = work / "data" / BROKEN / "captures.png"
+    captures.write_bytes(captures.read_bytes()[: captures.stat().st_size // 2])
+    r = snakemake(work, "--config", "session_jobs=stages", "--keep-going", check=False)
+    assert r.returncode != 0
+    assert_nothing_of_broken(work)
