@@ -14,6 +14,7 @@ Proves:
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -71,11 +72,27 @@ def test_fast_reader_reads_gzip_and_empty_fields(tmp_path):
     text = vnlog.format_table({"row": [1, 2, 3], "u": [1.5, math.nan, -2.25]}, {"u": "%.3f"})
     path = tmp_path / "t.vnl.gz"
     path.write_bytes(vnlog.encode(text, path))
-    assert vnlog._numeric_fast(text, ("u", "row")) is not None  # the one-pass path is taken
+    assert vnlog._numeric_fast(text) is not None  # the one-pass path is taken
     got = vnlog.read_numeric(path, ("u", "row"))
     assert got["row"].tolist() == [1.0, 2.0, 3.0]
     assert got["u"][0] == 1.5 and math.isnan(got["u"][1]) and got["u"][2] == -2.25
     assert vnlog.encode(text, path) == vnlog.encode(text, path)  # deterministic gzip
+
+
+def test_a_file_read_again_is_its_new_bytes_not_the_kept_parse(tmp_path):
+    """read_numeric keeps the parse of the bytes it read (a second stage of the same
+    process reading them again): the same numbers, arrays of the caller's own; a file
+    rewritten with other bytes is read as it is now; a column it lacks is an error."""
+    path = tmp_path / "obs.vnl.gz"
+    path.write_bytes(vnlog.encode(vnlog.format_table({"row": [1, 2], "u": [0.5, 1.5]}), path))
+    first = vnlog.read_numeric(path, ("u",))
+    first["u"][0] = 99.0  # the caller's array: the kept parse is not changed
+    again = vnlog.read_numeric(path, ("u", "row"))
+    assert again["u"].tolist() == [0.5, 1.5] and again["row"].tolist() == [1.0, 2.0]
+    path.write_bytes(vnlog.encode(vnlog.format_table({"row": [1, 2], "u": [0.5, 2.5]}), path))
+    assert vnlog.read_numeric(path, ("u",))["u"].tolist() == [0.5, 2.5]
+    with pytest.raises(LinecalError, match="missing column"):
+        vnlog.read_numeric(path, ("pan_deg",))
 
 
 def field_by_field(table, formats):

@@ -13,6 +13,7 @@ they know which file a bad value came from and what it should have been.
 from __future__ import annotations
 
 import gzip
+import hashlib
 import io
 import math
 import re
@@ -113,22 +114,49 @@ def read_numeric(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarr
     a LinecalError naming the file and the line. A file of plain decimal
     numbers is parsed in one pass by numpy (`_numeric_fast`); anything else,
     and every error, goes through `read`, which names the offending line.
+
+    The file is read every time; its parse is kept for the last few files of
+    this process by a digest of their bytes (`_PARSED`): a second stage of the
+    same process reading the same bytes (rule session: solve_paper, then
+    fit_mrcal, each reading observations.vnl.gz) gets the same arrays without
+    parsing them again.
     """
-    fast = _numeric_fast(_read_decoded(path), columns)
-    if fast is not None:
-        return fast
+    raw = _read_bytes(path)
+    key = None if raw is None else (hashlib.blake2b(raw).digest(), Path(path).suffix)
+    table = _PARSED.get(key) if key is not None else None
+    if table is None:
+        table = _numeric_fast(_decoded(raw, path))
+        if table is not None and key is not None:
+            _PARSED[key] = table
+            while len(_PARSED) > _PARSED_FILES:
+                _PARSED.pop(next(iter(_PARSED)))
+    if table is not None and set(columns) <= set(table):
+        return {c: table[c].copy() for c in columns}
     return _numeric_slow(path, columns)
 
 
-def _read_decoded(path: str | Path) -> str | None:
-    """The text of a vnlog file, or None when it cannot be read (`read` then says why)."""
-    path = Path(path)
+# the parsed columns of the last files read_numeric parsed, by a digest of their bytes
+_PARSED: dict = {}
+_PARSED_FILES = 4
+
+
+def _read_bytes(path: str | Path) -> bytes | None:
     try:
-        raw = path.read_bytes()
-        if path.suffix == ".gz":
+        return Path(path).read_bytes()
+    except OSError:
+        return None
+
+
+def _decoded(raw: bytes | None, path: str | Path) -> str | None:
+    """The text of a vnlog file's bytes, or None when it cannot be read (`read` then
+    says why)."""
+    if raw is None:
+        return None
+    try:
+        if Path(path).suffix == ".gz":
             raw = gzip.decompress(raw)
         return raw.decode("utf-8")
-    except (OSError, EOFError, zlib.error, UnicodeDecodeError):
+    except (EOFError, zlib.error, UnicodeDecodeError, OSError):
         return None
 
 
@@ -137,8 +165,8 @@ _NOT_PLAIN = re.compile(r"[^0-9eE.+\- \t\n]")
 _EMPTY_FIELD = re.compile(r"(?<![^ \t\n])-(?![^ \t\n])")  # vnlog's '-' alone
 
 
-def _numeric_fast(text: str | None, columns: Sequence[str]) -> dict[str, np.ndarray] | None:
-    """`read_numeric` of well-formed text in one numpy pass; None: use the checking reader.
+def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
+    """Every column of well-formed text in one numpy pass; None: use the checking reader.
 
     Taken only when the legend comes before every record and names each column
     once, every record holds plain decimal numbers ('-' for empty) and as many
@@ -156,7 +184,7 @@ def _numeric_fast(text: str | None, columns: Sequence[str]) -> dict[str, np.ndar
                 break
         elif line.strip():
             return None  # a record before the legend
-    if not names or len(set(names)) != len(names) or not set(columns) <= set(names):
+    if not names or len(set(names)) != len(names):
         return None
     body = "\n".join([line for line in lines if line[:1] != "#"])
     if not body.strip() or _NOT_PLAIN.search(body):
@@ -173,7 +201,7 @@ def _numeric_fast(text: str | None, columns: Sequence[str]) -> dict[str, np.ndar
         return None
     if values.shape[1] != len(names):
         return None
-    return {c: values[:, names.index(c)].copy() for c in columns}
+    return {c: values[:, i].copy() for i, c in enumerate(names)}
 
 
 def _numeric_slow(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarray]:

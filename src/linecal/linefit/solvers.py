@@ -14,7 +14,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .layout import Layout, pack, unpack
 from .normal import NormalEquations, normal_equations
@@ -36,6 +35,8 @@ class Solved:
 
 def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved:
     """scipy's least_squares (trf, lsmr steps, x_scale jac) from `state`."""
+    from scipy.optimize import least_squares  # 0.1-0.2 s to import: only where trf runs
+
     res = least_squares(
         lambda x: residuals(problem, lay, unpack(lay, x, state)),
         pack(lay, state),

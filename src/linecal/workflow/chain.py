@@ -18,7 +18,9 @@ The first stage that fails stops the job: its error (file, problem, fix) is in i
 log and failure record, it removes the session's results made after it
 (`stage.guard`, as the stage rules do), and the job exits non-zero, so Snakemake
 removes the job's outputs: a failed session keeps no result. Stages that did
-not run leave no log.
+not run leave no log. A stage reading a table an earlier stage of the job has
+read (observations.vnl.gz: solve_paper, then fit_mrcal) still reads the file; its
+parse is reused when the bytes are the same (`vnlog.read_numeric`).
 
 The session figures are not a stage of this job (rule session_figures, drawn for
 `make report` and the target `figures`, or in every run with config
