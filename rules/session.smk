@@ -3,7 +3,8 @@
 # (linecal.workflow.chain.session_job): each stage reads its input files and writes
 # its outputs, provenance, log, failure record and timing, as its own rule would
 # (rules/edges.smk ... calibration.smk, certificate.smk: config session_jobs: stages).
-# The figures of a session are rule session_figures (rules/report.smk).
+# The figures of a session are rule session_figures (rules/report.smk); the job
+# removes those drawn from the results it replaces.
 
 
 rule session:
@@ -46,5 +47,6 @@ rule session:
         stale_by_stage=session_stale_results,
         settings=session_settings(),
         session_path="{session}",
+        figures=f"{FIGURES}/sessions/{{session}}",
     script:
         "../scripts/session.py"

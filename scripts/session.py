@@ -14,5 +14,6 @@ run_rule(
         dict(snakemake.params.stale_by_stage),
         dict(snakemake.params.settings),
         snakemake.params.session_path,
+        snakemake.params.figures,
     ),
 )

@@ -358,3 +358,29 @@ def test_one_job_per_stage_gives_the_same_results_and_failures(small_run, tmp_pa
     r = snakemake(work, "--config", "session_jobs=stages", "--keep-going", check=False)
     assert r.returncode != 0
     assert_nothing_of_broken(work)
+
+
+def test_a_session_run_again_leaves_no_figure_of_its_old_results(small_run, tmp_path):
+    """The session figures (`snakemake figures`) of a session whose job runs again are
+    removed with the results they were drawn from; the others stay, and the audit
+    finds nothing stale."""
+    work = copy_run(small_run, tmp_path)
+    snakemake(work, "figures")
+    figures = work / "results" / "figures" / "sessions" / "synthetic"
+    assert len(list(figures.rglob("*.png"))) == 4 * 4
+    snakemake(work, "--force", f"results/sessions/{BROKEN}/calibration.yaml")  # its job again
+    assert not (figures / "06mm" / "s02").exists()
+    assert len(list((figures / "16mm").rglob("*.png"))) == 2 * 4
+    assert (
+        "removed the older figures"
+        in (work / "results" / "logs" / "session" / f"{BROKEN}.log").read_text()
+    )
+    audit = Path(workflow_cmd(work)[0]).parent / "linecal-audit"
+    r = subprocess.run(
+        [audit, "results", "--report", "a.md", "--table", "a.csv", "--data-dir", "data"],
+        cwd=work,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -163,13 +163,14 @@ def run_stages(
     stale: Mapping | None = None,
     timings: Mapping | None = None,
     session_log=None,
+    notes=(),
 ) -> int:
     """Run `work`'s stages in order, each under `stage.guard` with its log, failure
     record and stale results (the mappings are by stage; a stage missing from
     `failures` / `stale` has none); stop at the first that fails and return its
     status (0: all done). Every stage's log is removed first, so a stage not reached
     leaves none. Each finished stage's wall and CPU seconds go to its `timings` file
-    and, with `session_log`, one line each there."""
+    and, with `session_log`, one line each there, after the lines `notes`."""
     from linecal.workflow import stage
 
     failures, stale, timings = failures or {}, stale or {}, timings or {}
@@ -189,6 +190,8 @@ def run_stages(
             write_timing(timings[name], wall_s, cpu_s, _peak_rss_mb())
     if session_log is not None:
         log = stage.start("session", session_log)
+        for note in notes:
+            log.info("%s", note)
         for name, wall_s, cpu_s in done:
             log.info("%s done in %.2f s (%.2f s CPU)", name, wall_s, cpu_s)
         if failed is not None:  # its error line is in its own log (printed once from there)
@@ -205,10 +208,17 @@ def session_job(
     stale: Mapping,
     settings: Mapping,
     session_path: str,
+    figures=None,
 ) -> int:
     """Rule session's work: JOB_STAGES of one session (`stage_work`, `run_stages`).
     `outputs` also holds each stage's timing file as "timing_<stage>", `logs` each
-    stage's log and the job's own ("session")."""
+    stage's log and the job's own ("session"). figures: the session's figure folder,
+    emptied first: figures drawn from the results this job replaces would be stale
+    (`make figures` draws them again)."""
+    from linecal.workflow import stage
+
+    removed = stage.remove_stale([figures]) if figures is not None else []
+    notes = [f"removed the older figures of this session: {', '.join(p.name for p in removed)}"]
     work = stage_work(inputs, outputs, settings, session_path)
     return run_stages(
         work,
@@ -217,6 +227,7 @@ def session_job(
         stale,
         {name: outputs[f"timing_{name}"] for name in work},
         session_log=logs["session"],
+        notes=notes if removed else (),
     )
 
 
