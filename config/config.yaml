@@ -50,7 +50,7 @@ paper_solver: {}
 
 # Benchmarks: `snakemake --cores 2 benchmark_accuracy` (about 65 CPU-minutes with
 # these settings, half an hour or more on 2 free cores; 6 and 8 mm every step cost
-# most) and `snakemake --cores 2 benchmark_speed` (37 min measured at load 4-8);
+# most) and `snakemake --cores 2 benchmark_speed` (11 min measured at load 1-2);
 # results in results/benchmarks/.
 benchmarks:
   accuracy:
@@ -75,7 +75,7 @@ benchmarks:
       distances_mm: [[1000, 1000], [1000, 2000]]   # one distance (twice) vs two
       seeds: 20
       rendered_seeds: 2
-  # The reduced configuration (measured: 37 min on 2 cores at load 4-8, see
+  # The reduced configuration (measured: 11 min on 2 cores at load 1-2, see
   # docs/benchmarks/speed.md); the full one: sessions [1, 10, 50, 100],
   # scale_stripes null, repeats 3, fit_strides [32, 16, 8, 4, 2, 1] (estimated
   # at about an hour on 2 quiet cores; not measured).

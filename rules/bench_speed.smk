@@ -3,9 +3,9 @@
 # One job that simulates sessions, then runs the workflow from scratch on them many
 # times in temporary folders (the default configuration and its per-job floor; a
 # series of small sessions; one session of each sensor preset, 2k to 16k pixels;
-# one job per session) and times edge extraction and the generalised fit on one
+# the default run's figures and the same sessions with one job per stage) and times edge extraction and the generalised fit on one
 # core. Sizes: config benchmarks.speed, the reduced configuration by default (about
-# 37 min on 2 cores at load 4-8; the full one is estimated at an hour). It takes
+# 11 min on 2 cores at load 1-2; the full one is not measured). It takes
 # every core, so that nothing runs beside it. Timings are not results: no
 # provenance, and the audit leaves them out. results/benchmarks/speed/summary.md
 # is the page to read.

@@ -363,9 +363,9 @@ properties:
         additionalProperties: false
         description: >
           The speed benchmark (linecal.studies.speed_benchmark): the default run against the
-          floor, the per-job floor, a sessions series, one session per sensor preset, one job
-          per session. The defaults are the reduced configuration (37 min measured on 2 cores at
-          load 4-8); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,
+          floor (with and without the session figures, and with one job per stage), the per-job
+          floor, a sessions series, one session per sensor preset. The defaults are the reduced
+          configuration (11 min measured on 2 cores at load 1-2); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,
           fit_strides [32, 16, 8, 4, 2, 1] (estimated at about an hour on 2 quiet cores).
         properties:
           sessions:
