@@ -282,7 +282,9 @@ def final_outputs():
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     if PARTIAL:
-        return calibration_files(SELECTED) + mount_outputs(selected_mounts(), table=False)
+        return calibration_files(SELECTED) + mount_outputs(
+            selected_mounts(), table=False
+        )
     return (
         calibration_files()
         + table_files()
@@ -322,7 +324,9 @@ def mount_outputs(mounts=None, table=True):
         return []
     files = ("calibration.yaml", "camera.cameramodel", "certificate.html")
     out = [f"{RESULTS}/mounts/{m}/{f}" for m in mounts for f in files]
-    return out + ([f"{RESULTS}/tables/mounts.{e}" for e in ("csv", "md")] if table else [])
+    return out + (
+        [f"{RESULTS}/tables/mounts.{e}" for e in ("csv", "md")] if table else []
+    )
 
 
 def of_selected(paths):
