@@ -130,7 +130,7 @@ wildcard_constraints:
     session=alternatives(SESSIONS),
     mount=alternatives(MOUNTS),
     lens=alternatives(SIM["lenses"]),
-    index=r"\d\d",
+    index=r"\d\d+",  # s01 .. s99, s100 ..
 
 
 def session_file(name):

@@ -75,3 +75,12 @@ def test_memory_follows_the_sensor(workflow_config):
         spec, seeds = simulate.session_spec(sim, key, 1)
         made = simulate.simulate_session(spec, seeds, make_image=False).turntable["row"].size
         assert simulate.expected_captures(sim, key) == pytest.approx(made, rel=0.15), key
+
+
+def test_more_than_99_sessions_per_lens_are_planned(tmp_path):
+    """Session ids are s01 .. s99, then s100 ..: the simulate rule makes every one."""
+    (tmp_path / "small.yaml").write_text(
+        yaml.safe_dump({"simulation": {"sessions_per_lens": 101, "lenses": ["06mm"]}})
+    )
+    r = snakemake(tmp_path, "-n", "data/synthetic/06mm/s101/captures.png")
+    assert "simulate" in r.stdout + r.stderr
