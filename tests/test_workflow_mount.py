@@ -15,6 +15,7 @@ stripes, every second pan step. What the test proves:
 """
 
 import csv
+import re
 import subprocess
 from pathlib import Path
 
@@ -103,4 +104,5 @@ def test_selected_sessions_build_their_whole_mounts(tmp_path):
 
     assert "mount_fit" in jobs("synthetic/35mm-mount/*")
     only_one = jobs("synthetic/35mm-mount/s01")
-    assert "mount_fit" not in only_one and "fit_mrcal" in only_one
+    assert "mount_fit" not in only_one
+    assert re.search(r"^session\s+1$", only_one, re.M), only_one  # its own job still runs
