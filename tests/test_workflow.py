@@ -229,18 +229,23 @@ def test_killed_run_resumes_to_identical_results(small_run, tmp_path):
     assert not (work / "results" / "tables" / "table1.csv").exists()
     snakemake(work, "--unlock")
     snakemake(work, "--rerun-incomplete")
+    assert_same_results(work, small_run)
+
+
+def assert_same_results(work: Path, reference: Path) -> None:
+    """The sessions' and tables' result files of two runs: the same files, byte for byte."""
     for sub in ("sessions", "tables"):
         ours = sorted(
             p.relative_to(work) for p in (work / "results" / sub).rglob("*") if p.is_file()
         )
         theirs = sorted(
-            p.relative_to(small_run)
-            for p in (small_run / "results" / sub).rglob("*")
+            p.relative_to(reference)
+            for p in (reference / "results" / sub).rglob("*")
             if p.is_file()
         )
         assert ours == theirs
         for rel in ours:
-            assert (work / rel).read_bytes() == (small_run / rel).read_bytes(), rel
+            assert (work / rel).read_bytes() == (reference / rel).read_bytes(), rel
 
 
 def copy_run(small_run, tmp_path) -> Path:
@@ -341,18 +346,7 @@ def test_one_job_per_stage_gives_the_same_results_and_failures(small_run, tmp_pa
     plan = next(ln for ln in (r.stdout + r.stderr).splitlines() if "jobs to run" in ln)
     assert "extract_edges" in plan and not re.search(r"\d+ session\b", plan), plan
     assert (work / "results" / "logs" / "fit_mrcal" / "synthetic" / "16mm" / "s02.log").is_file()
-    for sub in ("sessions", "tables"):
-        ours = sorted(
-            p.relative_to(work) for p in (work / "results" / sub).rglob("*") if p.is_file()
-        )
-        theirs = sorted(
-            p.relative_to(small_run)
-            for p in (small_run / "results" / sub).rglob("*")
-            if p.is_file()
-        )
-        assert ours == theirs
-        for rel in ours:
-            assert (work / rel).read_bytes() == (small_run / rel).read_bytes(), rel
+    assert_same_results(work, small_run)
     captures = work / "data" / BROKEN / "captures.png"
     captures.write_bytes(captures.read_bytes()[: captures.stat().st_size // 2])
     r = snakemake(work, "--config", "session_jobs=stages", "--keep-going", check=False)
