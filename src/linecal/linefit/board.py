@@ -71,7 +71,7 @@ class BoardLayout:
         return out
 
     def scale(self) -> float:
-        """k from the matches (least squares over every matched stripe), 1 without."""
+        """k from the matches (the median over the matched stripes), 1 without."""
         ks = [s["scale"] for s in self.stripes if s["matched"]]
         return float(np.median(ks)) if ks else 1.0
 
@@ -193,7 +193,11 @@ def with_board(
     H_aa = np.zeros((na + 1, na + 1))
     H_aa[:na, :na] = normal.H_aa
     g_a = np.append(normal.g_a, 0.0)
-    blocks = list(normal.blocks)
+    # every stripe's block gets k's row (zero where no row of the board reaches it)
+    blocks = [
+        replace(blk, H_ab=np.vstack([blk.H_ab, np.zeros(blk.H_ab.shape[1])]))
+        for blk in normal.blocks
+    ]
     start_of = np.array([blk.beta.start for blk in blocks])
     for e in board.groups:
         s, d, Py, PX, Pd = _group_terms(problem, board, state, k, e)
@@ -201,7 +205,7 @@ def with_board(
         i = int(np.searchsorted(start_of, bi[0], side="right") - 1)
         blk = blocks[i]
         local = bi - blk.beta.start
-        H_ab = np.vstack([blk.H_ab, np.zeros(blk.H_ab.shape[1])])
+        H_ab = blk.H_ab.copy()
         H_bb = blk.H_bb.copy()
         dense = np.diag(blk.H_bb) if blk.H_bb_dense is None else blk.H_bb_dense.copy()
         g_b = blk.g_b.copy()
@@ -219,9 +223,6 @@ def with_board(
             H_aa[na, pc] += w2 * float(d @ PX)
             g_a[pc] += -w2 * float(d @ Py)
         blocks[i] = replace(blk, H_ab=H_ab, H_bb=H_bb, g_b=g_b, H_bb_dense=dense)
-    for i, blk in enumerate(blocks):  # the stripes without a match: a zero row for k
-        if blk.H_ab.shape[0] == na:
-            blocks[i] = replace(blk, H_ab=np.vstack([blk.H_ab, np.zeros(blk.H_ab.shape[1])]))
     H_ad = None if normal.H_ad is None else np.vstack([normal.H_ad, np.zeros(normal.H_ad.shape[1])])
     return replace(
         normal,

@@ -39,7 +39,8 @@ they settle. The covariance of g_s is S^-1 at the solution: its sigmas carry the
 residual noise through sigma_u, as the session fit's do.
 
 psi_s: as each session's fit decided (`observable_psi`: free where that
-session's offset alone is significant). Where only the joint data make c
+session's offset alone is significant), and free on every stripe matched to
+board.layout_mm (below). Where only the joint data make c
 significant psi_s stays held: freeing it there needs the session fit's global
 search over the board yaw (`search`), not done here (measured at 35 mm without
 it: the common yaw wandered to 6.7 deg and fx's sigma rose 1.6x above the bound).
@@ -527,15 +528,14 @@ def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, s
     return board if board.n_matched else None
 
 
-def _sessions_at(fits, metas, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
+def _sessions_at(fits, boards, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
     """Every session at the shared values g_s (held shared globals at 0), its layout
     freeing `shared` and (g_free_local) its own free turntable terms; with its board's
-    layout matched (`session_board`), k from the match and psi_s free on the matched
-    stripes (the layout fixes the board's normal), else k = 1."""
+    layout matched (boards: `session_board` of each, or None), k from the match and
+    psi_s free on the matched stripes (the layout fixes the board's normal), else k = 1."""
     out = []
-    for f, meta, name in zip(fits, metas, names, strict=True):
+    for f, board, name in zip(fits, boards, names, strict=True):
         p = f.problem
-        board = session_board(p, f.state, f.layout.edge_used, meta, settings)
         k = board.scale() if board is not None else 1.0
         g = f.state.g.copy()
         for n in p.names:
@@ -572,6 +572,10 @@ def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
 
 def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> MountFit:
     names = [session_name(m) for m in metas]
+    boards = [
+        session_board(f.problem, f.state, f.layout.edge_used, m, settings)
+        for f, m in zip(fits, metas, strict=True)
+    ]
     p0 = fits[0].problem
     shared = _shared_free(p0, fits, settings, prior)
     g_s = weighted_start(fits, shared)
@@ -580,7 +584,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
         if is_shared(n) and n not in shared and n not in OFFSETS:
             held[n] = "held in every session's fit: the data do not fix it"
     # auto offsets the joint data do not fix within their plausible ranges are held
-    sessions = _sessions_at(fits, metas, names, shared, g_s, False, settings)
+    sessions = _sessions_at(fits, boards, names, shared, g_s, False, settings)
     info = joint_information(sessions, shared, prior)
     cov = inv_spd(info)
     near_mm = min(f.problem.scale_distance for f in fits)
@@ -598,7 +602,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
     say(f"joint start: fx {g_s[0]:.2f} px, u0 {g_s[1]:.2f} px; free: {', '.join(shared)}")
     # each session's own unknowns re-fitted at the joint start
     sessions = []
-    for ms in _sessions_at(fits, metas, names, shared, g_s, True, settings):
+    for ms in _sessions_at(fits, boards, names, shared, g_s, True, settings):
         own = ms.layout.g_free & ~np.isin(ms.problem.names, shared)
         lay = layout(
             ms.problem, own, ms.layout.psi_free, ms.layout.pan_errors, ms.layout.active_mask
