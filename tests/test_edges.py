@@ -24,6 +24,7 @@ import pytest
 from linecal import lensmodel, simulate
 from linecal.edges import (
     FIT_CLIPPED,
+    FIT_CROWDED,
     FIT_OK,
     EdgeSettings,
     detect_edges,
@@ -409,6 +410,47 @@ def test_compiled_gradient_is_scipys(sigma):
     _edge_kernels._gradient_row(x, _gradient_weights(sigma), out)
     expected = gaussian_filter1d(x, sigma, order=1, mode="nearest")
     assert np.abs(out - expected).max() < 1e-15
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        np.random.default_rng(1).normal(size=1001),
+        np.random.default_rng(2).normal(size=1024),
+        np.zeros(1024),  # one value: Lomuto's rounds shrink by one, Hoare's finish
+        np.repeat(np.random.default_rng(3).normal(size=4), 256),
+        np.round(np.random.default_rng(4).normal(size=999), 1),
+        np.arange(512.0)[::-1].copy(),
+        np.array([3.0]),
+        np.array([2.0, 1.0]),
+    ],
+)
+def test_compiled_median_is_numpys(values):
+    """The kernels' median (branch-free quickselect, Hoare's for many equal values) is
+    np.median, and every selected rank is np.partition's."""
+    from linecal import _edge_kernels
+
+    assert _edge_kernels._median(values.copy(), values.size) == np.median(values)
+    for k in {0, values.size // 3, values.size // 2, values.size - 1}:
+        a = values.copy()
+        assert _edge_kernels._select(a, a.size, k) == np.partition(values, k)[k]
+        assert np.all(a[:k] <= a[k]) and np.all(a[k + 1 :] >= a[k])
+
+
+def test_crowded_and_clipped_candidates_are_not_fitted():
+    """A candidate whose window leaves too few samples on a side, or holds a clipped
+    sample, has that status without a fit (no evaluations; u at its pixel)."""
+    x = np.full((1, 200), 0.1)
+    x[0, 60:63] = 0.8  # a 3 px bright bar: two edges 3 px apart, crowded windows
+    x[0, 120:] = 1.0  # a step to full scale: clipped
+    det = detect_edges(x)
+    assert det["status"].size >= 3
+    crowded = det["status"] == FIT_CROWDED
+    clipped = det["status"] == FIT_CLIPPED
+    assert crowded.sum() == 2 and clipped.sum() == 1
+    skipped = crowded | clipped
+    assert np.array_equal(det["u_px"][skipped], det["u_pixel_px"][skipped])
+    assert np.all(np.isnan(det["contrast"][skipped]) & np.isnan(det["fit_rms"][skipped]))
 
 
 # --------------------------------------------------------------------------- flat field

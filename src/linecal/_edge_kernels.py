@@ -23,6 +23,8 @@ _N_PAR = 5  # b0, h, e, s, c1
 # "no-inf" (the fits test finiteness): deterministic for one machine's compiled code
 _FAST = {"contract", "arcp", "afn", "reassoc", "nsz"}
 _MAD_STRIDE = 8  # noise estimate of a row from every 8th gradient sample
+_MIN_SIDE = 3  # kept window samples a fit needs on either side of its peak
+_SELECT_ROUNDS = 40  # branch-free partition rounds of _select before Hoare's
 _STEP_E_PX, _STEP_S_PX = 3e-3, 3e-2  # the last step, taken unevaluated
 _FAR_Z = 5.0  # |t / s| beyond which Phi is 0 or 1 and phi 0 (to 1.5e-6 of the step)
 
@@ -41,12 +43,13 @@ def _gradient_row(x, coef, out):
     r = (coef.size - 1) // 2
     if r == 4 and n > 2 * r:  # gradient_sigma_px 1: unrolled, so it vectorises
         c1, c2, c3, c4 = coef[5], coef[6], coef[7], coef[8]
-        for i in range(4, n - 4):
-            out[i] = (
-                c1 * (x[i + 1] - x[i - 1])
-                + c2 * (x[i + 2] - x[i - 2])
-                + c3 * (x[i + 3] - x[i - 3])
-                + c4 * (x[i + 4] - x[i - 4])
+        inner = out[4 : n - 4]  # a view from 0: LLVM then vectorises the loop (4x)
+        for i in range(n - 8):
+            inner[i] = (
+                c1 * (x[i + 5] - x[i + 3])
+                + c2 * (x[i + 6] - x[i + 2])
+                + c3 * (x[i + 7] - x[i + 1])
+                + c4 * (x[i + 8] - x[i])
             )
     elif n > 2 * r:
         for i in range(r, n - r):
@@ -66,8 +69,47 @@ def _gradient_row(x, coef, out):
 
 @njit(cache=True, nogil=True)
 def _select(a, n, k):
-    """The k-th smallest of a[:n] (0-based), reordering a[:n] (Hoare's quickselect)."""
+    """The k-th smallest of a[:n] (0-based), reordering a[:n] so that a[:k] <= a[k]:
+    a branch-free Lomuto quickselect (median-of-three pivot; the compare feeds an index,
+    not a jump, which halves its time on noise), Hoare's for what is left after
+    _SELECT_ROUNDS rounds (many equal values, where Lomuto's rounds shrink by one)."""
     lo, hi = 0, n - 1
+    for _ in range(_SELECT_ROUNDS):
+        if hi <= lo:
+            return a[k]
+        mid = (lo + hi) // 2
+        x, y, z = a[lo], a[mid], a[hi]
+        if (x <= y) == (y <= z):
+            at = mid
+        elif (y <= x) == (x <= z):
+            at = lo
+        else:
+            at = hi
+        pivot = a[at]
+        a[at] = a[hi]
+        a[hi] = pivot
+        store = lo
+        for i in range(lo, hi):
+            v = a[i]
+            less = v < pivot
+            a[i] = a[store]
+            a[store] = v
+            store += less
+        a[hi] = a[store]
+        a[store] = pivot
+        if k == store:
+            return pivot
+        if k < store:
+            hi = store - 1
+        else:
+            lo = store + 1
+    return _select_hoare(a, lo, hi, k)
+
+
+@njit(cache=True, nogil=True)
+def _select_hoare(a, lo, hi, k):
+    """The k-th smallest of a (0-based, lo <= k <= hi), a[lo:hi + 1] reordered
+    (Hoare's quickselect: robust to equal values)."""
     while lo < hi:
         pivot = a[(lo + hi) // 2]
         i, j = lo, hi
@@ -108,9 +150,18 @@ def _row_threshold(g, scratch, noise_factor, strongest_fraction, floor):
     n = g.size
     stride = _MAD_STRIDE if n >= _MAD_STRIDE * 128 else 1
     m = (n + stride - 1) // stride
-    top = 0.0
-    for j in range(n):
-        top = max(top, abs(g[j]))
+    # max |g| in four running maxima: one would be a serial chain (max is not
+    # reassociated without "no-NaN"); four run side by side, 4x faster
+    t0 = t1 = t2 = t3 = 0.0
+    n4 = n - n % 4
+    for j in range(0, n4, 4):
+        t0 = max(t0, abs(g[j]))
+        t1 = max(t1, abs(g[j + 1]))
+        t2 = max(t2, abs(g[j + 2]))
+        t3 = max(t3, abs(g[j + 3]))
+    for j in range(n4, n):
+        t0 = max(t0, abs(g[j]))
+    top = max(max(t0, t1), max(t2, t3))
     for i in range(m):
         scratch[i] = g[i * stride]
     med = _median(scratch, m)
@@ -444,8 +495,9 @@ def _fit_window(xr, j0, wt, e0, s0, max_iterations):
 
 
 @njit(cache=True, nogil=True)
-def _fit_status(p, rms, pol, n_left, n_right, clipped, min_contrast, width_max, max_shift, rel_rms):
-    """FIT_* status of one fit; later checks take precedence, as in linecal.edges."""
+def _fit_status(p, rms, pol, min_contrast, width_max, max_shift, rel_rms):
+    """FIT_* status of one fit; later checks take precedence, as in linecal.edges (a
+    window too crowded or clipped is judged before the fit: `_window_status`)."""
     h, e, s = p[1], p[2], p[3]
     status = _OK
     if rms / max(abs(h), 1e-300) > rel_rms:
@@ -461,11 +513,18 @@ def _fit_status(p, rms, pol, n_left, n_right, clipped, min_contrast, width_max, 
         finite = finite and math.isfinite(p[i])
     if not finite:
         status = _NONFINITE
-    if n_left < 3 or n_right < 3:
-        status = _CROWDED
-    if clipped:
-        status = _CLIPPED
     return status
+
+
+@njit(cache=True, nogil=True)
+def _window_status(n_left, n_right, clipped):
+    """FIT_CLIPPED or FIT_CROWDED (fewer than _MIN_SIDE samples on a side) of a window
+    before its fit, whose status they override; FIT_OK otherwise."""
+    if clipped:
+        return _CLIPPED
+    if n_left < _MIN_SIDE or n_right < _MIN_SIDE:
+        return _CROWDED
+    return _OK
 
 
 def _load_row(image, r, lut, out):
@@ -572,6 +631,17 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float, gai
             n_left, n_right, n_kept, clipped = _window_weights(
                 raw, j, gap_l, gap_r, margin, sat, wt
             )
+            i = n_out + c
+            out_int[i, 0] = r
+            out_int[i, 1] = j
+            out_int[i, 2] = signs[c]
+            window = _window_status(n_left, n_right, clipped)
+            if window != _OK:  # no fit: it would not change the status (nor make u valid)
+                out_int[i, 3] = window
+                out_float[i, 0] = j
+                out_float[i, 1:5] = math.nan
+                out_float[i, 5] = 0.0
+                continue
             b0, h, e, s_fit, c1, cost, sig_e, n_eval = _fit_window(
                 xr, j, wt, e0, s0, max_iterations
             )
@@ -582,18 +652,11 @@ def detect_rows(image, rows, lut, coef, params, iparams, out_int, out_float, gai
                 p,
                 rms,
                 signs[c],
-                n_left,
-                n_right,
-                clipped,
                 min_contrast,
                 width_max,
                 max_shift,
                 rel_rms,
             )
-            i = n_out + c
-            out_int[i, 0] = r
-            out_int[i, 1] = j
-            out_int[i, 2] = signs[c]
             out_int[i, 3] = status
             out_float[i, 0] = j + p[2]
             out_float[i, 1] = p[1]

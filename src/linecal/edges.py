@@ -106,7 +106,9 @@ def detect_edges(
     (fitted h), width_px (fitted s), fit_rms, u_sigma_px (the fit's formal 1-sigma
     of u_px, sqrt([A^-1]_ee) x fit_rms; with shot noise, larger on white than on
     black, it understates the scatter ~1.4x: `extract_session` uses it only as a
-    relative weight), status (FIT_*; only FIT_OK rows have a valid u_px).
+    relative weight), status (FIT_*; only FIT_OK rows have a valid u_px; FIT_CROWDED
+    and FIT_CLIPPED candidates are judged by their window and not fitted: u_px is their
+    pixel, contrast, width_px, fit_rms and u_sigma_px NaN).
     """
     img = np.asarray(image)
     if img.ndim != 2:
