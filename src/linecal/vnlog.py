@@ -12,22 +12,36 @@ they know which file a bad value came from and what it should have been.
 
 from __future__ import annotations
 
-import gzip
 import hashlib
 import io
 import math
 import re
+import sys
 import warnings
 import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from isal import igzip, isal_zlib
 
 from linecal.errors import LinecalError
 
-GZIP_LEVEL = 4
+# gzip by ISA-L (python-isal): standard gzip streams, 5x faster to write than zlib at
+# the same size (level 3 of its 0-3: 0.05 s against zlib level 4's 0.26 s for a 14 MB
+# observation table, 0.8 % larger) and 2.5x faster to read
+GZIP_LEVEL = 3
+_GZIP_ERRORS = (OSError, EOFError, zlib.error, isal_zlib.error)
 _FORMAT_BLOCK = 1 << 15  # records formatted at a time
+# Tables from this size on are written and read by linecal._vnlog_kernels (3-5x
+# faster: 0.08 s against 0.39 s to write a 240k-record observation table, 0.10 s
+# against 0.31 s to read it) where numba is loaded already (edge extraction loads
+# it: rule session's later stages then pay nothing), or where the table is so large
+# that loading numba (~0.4 s) pays for itself; else by Python and numpy.
+_COMPILED_MIN_ROWS = 4096
+_COMPILED_MIN_CHARS = 1 << 18
+_COMPILED_LOAD_ROWS = 1_000_000  # records from which loading numba pays
+_FIXED_FORMAT = re.compile(r"%\.(\d{1,2})f\Z")
 
 
 def read_text(text: str, path: str | Path | None = None):
@@ -94,11 +108,11 @@ def read(path: str | Path):
     try:
         raw = path.read_bytes()
         if path.suffix == ".gz":
-            raw = gzip.decompress(raw)
+            raw = igzip.decompress(raw)
         text = raw.decode("utf-8")
     except FileNotFoundError:
         raise LinecalError(path, "file not found", "check the path") from None
-    except (OSError, EOFError, zlib.error) as e:
+    except _GZIP_ERRORS as e:
         raise LinecalError(path, f"cannot read the file ({e})", "regenerate or copy it") from None
     except UnicodeDecodeError as e:
         raise LinecalError(
@@ -154,9 +168,9 @@ def _decoded(raw: bytes | None, path: str | Path) -> str | None:
         return None
     try:
         if Path(path).suffix == ".gz":
-            raw = gzip.decompress(raw)
+            raw = igzip.decompress(raw)
         return raw.decode("utf-8")
-    except (EOFError, zlib.error, UnicodeDecodeError, OSError):
+    except (*_GZIP_ERRORS, UnicodeDecodeError):
         return None
 
 
@@ -175,6 +189,10 @@ def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
     """
     if text is None:
         return None
+    if _compiled_pays(len(text) >= _COMPILED_MIN_CHARS, len(text) >= 60 * _COMPILED_LOAD_ROWS):
+        table = _numeric_compiled(text)
+        if table is not None:
+            return table
     lines = text.splitlines()
     names = None
     for line in lines:
@@ -202,6 +220,39 @@ def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
     if values.shape[1] != len(names):
         return None
     return {c: values[:, i].copy() for i, c in enumerate(names)}
+
+
+# the line breaks of str.splitlines besides "\n"
+_OTHER_BREAKS = re.compile("[\r\x0b\x0c\x1c-\x1e\x85\u2028\u2029]")
+
+
+def _numeric_compiled(text: str) -> dict[str, np.ndarray] | None:
+    """`_numeric_fast`'s table by linecal._vnlog_kernels.parse_records (the same values:
+    both round correctly), or None where the kernel cannot say (then numpy's reader)."""
+    names, start = None, 0
+    while start < len(text):  # the legend: the first '#' line that is not '##' or '#!'
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        line = text[start:end]
+        if _OTHER_BREAKS.search(line):
+            return None
+        if line[:1] == "#":
+            if line[:2] not in ("##", "#!"):
+                names = line[1:].split()
+                break
+        elif line.strip():
+            return None  # a record before the legend
+        start = end + 1
+    if not names or len(set(names)) != len(names):
+        return None
+    from linecal import _vnlog_kernels
+
+    buf = np.frombuffer(text.encode("utf-8"), dtype=np.uint8)
+    guess = max(text.count("\n", 0, 1 << 16) * max(len(text) >> 16, 1), 1024)
+    values, rows, ok = _vnlog_kernels.parse_records(buf, len(names), np.empty((guess, len(names))))
+    if not ok or rows == 0:
+        return None
+    return {c: values[:rows, i].copy() for i, c in enumerate(names)}
 
 
 def _numeric_slow(path: str | Path, columns: Sequence[str]) -> dict[str, np.ndarray]:
@@ -272,6 +323,11 @@ def format_table(
         floats.append(a.dtype.kind == "f")
     row = " ".join(fmts) if all(_one_field(f) for f in fmts) else None
     n_rows = n.pop() if n else 0
+    compiled = _compiled_pays(n_rows >= _COMPILED_MIN_ROWS, n_rows >= _COMPILED_LOAD_ROWS)
+    plan = _compiled_plan(fmts, arrays) if compiled else None
+    if plan is not None:
+        head = "\n".join(lines) + "\n"
+        return head + "".join(_compiled_records(arrays, fmts, floats, plan, n_rows))
     for start in range(0, n_rows, _FORMAT_BLOCK):
         block = [a[start : start + _FORMAT_BLOCK] for a in arrays]
         finite = np.ones(len(block[0]), bool)
@@ -297,6 +353,69 @@ def format_table(
     return "\n".join(lines) + "\n"
 
 
+def _compiled_pays(large: bool, huge: bool) -> bool:
+    """Whether a table goes through linecal._vnlog_kernels: large enough, and numba
+    loaded already or the table huge (the same text and values either way)."""
+    return large and ("numba" in sys.modules or huge)
+
+
+def _compiled_plan(fmts, arrays):
+    """(kind, index, decimals) of linecal._vnlog_kernels.format_block for columns all
+    `%d` of integers or `%.Nf` of floats (N <= 15); None otherwise."""
+    kind, index, decimals = [], [], []
+    n_int = n_float = 0
+    for fmt, a in zip(fmts, arrays, strict=True):
+        fixed = _FIXED_FORMAT.match(fmt)
+        if fmt == "%d" and a.dtype.kind in "iub":
+            kind.append(0)
+            index.append(n_int)
+            decimals.append(0)
+            n_int += 1
+        elif fixed and a.dtype.kind == "f" and int(fixed[1]) <= 15:
+            kind.append(1)
+            index.append(n_float)
+            decimals.append(int(fixed[1]))
+            n_float += 1
+        else:
+            return None
+    return (np.array(kind, np.int64), np.array(index, np.int64), np.array(decimals, np.int64))
+
+
+def _compiled_records(arrays, fmts, floats, plan, n_rows):
+    """The records' text, a block at a time, by the compiled formatter; a record it
+    flags (a near-tie of the rounding, a huge value) written by Python's printf."""
+    from linecal import _vnlog_kernels
+
+    kind, index, decimals = plan
+    width = _vnlog_kernels.record_width(kind.tolist(), decimals.tolist())
+    int_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k == 0]
+    float_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k == 1]
+    for start in range(0, n_rows, _FORMAT_BLOCK):
+        stop = min(start + _FORMAT_BLOCK, n_rows)
+        m = stop - start
+        ivals = np.empty((m, len(int_cols)), np.int64)
+        for j, a in enumerate(int_cols):
+            ivals[:, j] = a[start:stop]
+        fvals = np.empty((m, len(float_cols)))
+        for j, a in enumerate(float_cols):
+            fvals[:, j] = a[start:stop]
+        buf = np.empty(m * width, np.uint8)
+        row_end = np.empty(m, np.int64)
+        slow = np.empty(m, np.bool_)
+        used = _vnlog_kernels.format_block(fvals, ivals, kind, index, decimals, buf, row_end, slow)
+        data = buf[:used].tobytes()
+        done = 0
+        for r in np.flatnonzero(slow).tolist():
+            begin = int(row_end[r - 1]) if r > 0 else 0
+            yield data[done:begin].decode("ascii")
+            record = [
+                a[start + r].item() if a.dtype.kind == "f" else int(a[start + r]) for a in arrays
+            ]
+            yield _format_fields(record, fmts, floats) + "\n"
+            done = int(row_end[r])
+        yield data[done:used].decode("ascii")
+
+
 def _one_field(fmt: str) -> bool:
     """Whether a printf format converts exactly one value (so formats can be joined)."""
     return fmt.replace("%%", "").count("%") == 1 and "*" not in fmt
@@ -310,12 +429,9 @@ def _format_fields(record, fmts, floats) -> str:
 
 
 def encode(text: str, path: str | Path) -> bytes:
-    """The bytes of a vnlog file: gzip-compressed (deterministically, mtime 0) for *.gz.
-
-    Level 4: on observation and residual tables it measured 3 times faster than
-    level 6 for files 7 % larger (level 1: 6 times faster, 20 % larger).
-    """
+    """The bytes of a vnlog file: gzip-compressed for *.gz (deterministically: mtime 0,
+    no name; ISA-L at GZIP_LEVEL, the same bytes for the same text and isal version)."""
     data = text.encode("utf-8")
     if Path(path).suffix == ".gz":
-        data = gzip.compress(data, compresslevel=GZIP_LEVEL, mtime=0)
+        data = igzip.compress(data, compresslevel=GZIP_LEVEL, mtime=0)
     return data
