@@ -29,7 +29,10 @@ dependencies:
       - numpy==2.5.5
       - scipy==1.18.1
       - opencv-python-headless==5.1.0.95
+      - numba==0.68.1
+      - isal==1.9.1
       - snakemake==9.27.1
+      - snakemake-executor-plugin-slurm==2.8.0
       - pyyaml==6.0.4
       - jsonschema==4.26.0
       - matplotlib==3.11.2
@@ -38,3 +41,4 @@ dependencies:
       - hypothesis==6.173.2
       - ruff==0.17.7
       - snakefmt==2.1.0
+      - setuptools==84.2.1

@@ -47,7 +47,17 @@ def test_sha256_file_matches_hashlib(tmp_path):
 def test_software_versions_shape():
     sw = provenance.software_versions()
     assert list(sw) == sorted(sw)
-    expected = {"python", "numpy", "scipy", "mrcal", "opencv", "snakemake", "pyyaml", "numba"}
+    expected = {
+        "python",
+        "numpy",
+        "scipy",
+        "mrcal",
+        "opencv",
+        "snakemake",
+        "pyyaml",
+        "numba",
+        "isal",
+    }
     assert set(sw) == expected
     assert all(isinstance(v, str) and v for v in sw.values())
     assert sw["numpy"] != "absent" and sw["pyyaml"] == yaml.__version__

@@ -66,7 +66,8 @@ SOFTWARE = {
     "opencv": ("cv2", "opencv-python-headless"),
     "snakemake": ("snakemake", "snakemake"),
     "pyyaml": ("yaml", "PyYAML"),
-    "numba": ("numba", "numba"),  # the compiled edge kernels
+    "numba": ("numba", "numba"),  # the compiled edge, fit and vnlog kernels
+    "isal": ("isal", "isal"),  # the gzip of *.vnl.gz results
 }
 
 
