@@ -19,8 +19,9 @@ from linecal.workflow import chain as linecal_chain
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
 
-# every job runs numpy's BLAS on one thread (jobs inherit this environment)
-os.environ.update(linecal_config.BLAS_ONE_THREAD)
+# every job runs numpy's BLAS on one thread, without numpy's huge-page advice
+# (jobs inherit this environment; linecal.config says why)
+linecal_config.set_job_environment()
 
 
 def coerce_booleans(cfg, keys=("simulate",)):

@@ -6,7 +6,7 @@ threads (every core), which would time the fit and the reruns on two BLAS thread
 
 from linecal import config
 
-config.use_one_blas_thread()  # before numpy is imported (below)
+config.set_job_environment()  # before numpy is imported (below)
 
 from linecal.studies import speed_benchmark  # noqa: E402
 from linecal.workflow.stage import run_rule  # noqa: E402

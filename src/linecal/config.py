@@ -32,10 +32,20 @@ BLAS_ONE_THREAD = {
 }
 
 
-def use_one_blas_thread() -> None:
-    """BLAS_ONE_THREAD in this process's environment (and its children's): effective
-    only before numpy is first imported."""
+# numpy advises transparent huge pages for arrays of 4 MB and more (on kernels whose
+# policy is `madvise`): in a job's fresh process every such first touch is a 2 MB
+# page the kernel must zero (and often compact memory for). Measured on the default
+# run (18 sessions, 2 cores): 15-20 s of kernel CPU with the advice, 7-8 s without,
+# 5-10 % less wall time, the same results. A user's own setting is kept.
+NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
+
+
+def set_job_environment() -> None:
+    """BLAS_ONE_THREAD in this process's environment (and its children's), and
+    NUMPY_NO_HUGEPAGES unless set: effective only before numpy is first imported."""
     os.environ.update(BLAS_ONE_THREAD)
+    for key, value in NUMPY_NO_HUGEPAGES.items():
+        os.environ.setdefault(key, value)
 
 
 def schema_path(name: str) -> Path:

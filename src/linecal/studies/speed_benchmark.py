@@ -693,7 +693,7 @@ def run(
     sizes = QUICK if quick else sizes_from_settings(settings, simulation)
     # every process it starts runs BLAS on one thread, as the workflow's jobs do: the rule
     # holds every core, and Snakemake sets OMP/OPENBLAS/MKL_NUM_THREADS to its threads
-    os.environ.update(config.BLAS_ONE_THREAD)
+    config.set_job_environment()
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="linecal-speed-"))
     if root.exists() and any(root.iterdir()):
         shutil.rmtree(root)
