@@ -235,11 +235,11 @@ class Covariance:
 
 
 def _sum_per(Vg: np.ndarray, index: np.ndarray, w: np.ndarray, n: int) -> np.ndarray:
-    """(n_globals, n): the sum of Vg[:, j] w over each value of index, per global column j."""
-    out = np.empty((Vg.shape[1], n))
-    for j in range(Vg.shape[1]):
-        out[j] = np.bincount(index, Vg[:, j] * w, n)
-    return out
+    """(n_globals, n): the sum of Vg[:, j] w over each value of index, per global column j
+    (`_kernels.sum_per`: bincount's sums, one pass)."""
+    from . import _kernels
+
+    return _kernels.sum_per(Vg, index, w, n)
 
 
 @dataclass(frozen=True, eq=False)

@@ -254,27 +254,39 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
     None: all).
 
     With jac, also du/dp_cam (n, 3), du/dintrinsics (n, n_intrinsics) and the
-    pieces of the chain rule (rho, tan(beta - psi), sin(beta - phi),
-    cos(beta - phi), x_h, z_h).
+    pieces of the chain rule: per observation rho, sin(beta - phi), cos(beta - phi),
+    x_h, z_h, and tan(beta - psi) per edge, as (rho, tan_edge, sg, cg, xh, zh).
+
+    The points: rho = D / cos(beta_e - psi_s), phi = pan + delta_k (+ the turntable's
+    periodic terms), p = (rho sin(beta_e - phi) - c_x, 0, rho cos(beta_e - phi) - c_z)
+    (`_kernels.camera_points`, one pass).
     """
+    from . import _kernels  # numba: loaded where a fit runs, not where results are read
+
     sel = idx if isinstance(idx, Selection) else select(problem, idx)
     g = state.g
     gi = problem.global_index
-    phi = sel.pan_rad + state.delta[sel.capture]
     if problem.periods_deg:
-        phi = phi + sel.basis @ g[problem.col_turntable :]
-    beta = state.beta[sel.edge]
+        phi_extra = sel.basis @ g[problem.col_turntable :]
+    else:
+        phi_extra = np.zeros(0)
     bp_edge = state.beta - state.psi[problem.edge_stripe]  # per edge: rho and tan once
-    rho = (problem.scale_distance / np.cos(bp_edge))[sel.edge]
-    gam = beta - phi
-    sg, cg = np.sin(gam), np.cos(gam)
-    p = np.zeros((sel.n, 3))
-    xh, zh = np.multiply(rho, sg), np.multiply(rho, cg)
-    np.subtract(xh, g[gi["c_x"]], out=p[:, 0])
-    np.subtract(zh, g[gi["c_z"]], out=p[:, 2])
+    rho_edge = problem.scale_distance / np.cos(bp_edge)
+    p = np.empty((sel.n, 3))
+    rho, sg, cg, xh, zh = _kernels.camera_points(
+        sel.edge,
+        sel.capture,
+        sel.pan_rad,
+        phi_extra,
+        state.delta,
+        state.beta,
+        rho_edge,
+        float(g[gi["c_x"]]),
+        float(g[gi["c_z"]]),
+        p,
+    )
     intr = intrinsics(problem, g)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
     q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
-    tbp = np.tan(bp_edge)[sel.edge]
-    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, tbp, sg, cg, xh, zh)
+    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, np.tan(bp_edge), sg, cg, xh, zh)

@@ -52,40 +52,57 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
     (lay.free_names order), then d/dpsi_s, d/dbeta_e and d/ddelta_k of each
     observation (each row has one of each): what the normal equations need.
     """
-    u_fit, _, dudp, dudi, (rho, tbp, sg, cg, xh, zh) = project(problem, state, lay.obs, jac=True)
-    w = 1 / state.sigma_u_px  # every column and the residuals are weighted
-    dudx = dudp[:, 0] * w  # contiguous copies: the strided views are read many times
-    dudz = dudp[:, 2] * w
-    ng = len(lay.free_names)
-    V = np.empty((lay.obs.n, ng + 3), order="F")
-    dudphi = V[:, ng + 2]
-    np.subtract(dudz * xh, dudx * zh, out=dudphi)  # delta
+    from . import _kernels
+
+    u_fit, _, dudp, dudi, (rho, tan_edge, sg, cg, xh, zh) = project(
+        problem, state, lay.obs, jac=True
+    )
+    kind, arg = _column_kinds(problem, lay)
+    V = np.empty((lay.obs.n, kind.size + 3), order="F")
+    r = _kernels.jacobian_columns(
+        u_fit,
+        lay.obs.u_px,
+        dudp,
+        dudi,
+        rho,
+        tan_edge,
+        lay.obs.edge,
+        sg,
+        cg,
+        xh,
+        zh,
+        lay.obs.basis,
+        kind,
+        arg,
+        1 / state.sigma_u_px,  # every column and the residuals are weighted
+        V,
+    )
+    return r, V
+
+
+def _column_kinds(problem: Problem, lay: Layout):
+    """(kind, arg) of each free global for `_kernels.jacobian_columns`: fx (du/dfx +
+    du/dfy), u0, a distortion coefficient (its index in mrcal's intrinsics), c_x, c_z,
+    a turntable term (its column of the turntable basis)."""
+    from . import _kernels
+
+    kind = np.empty(len(lay.free_names), np.int64)
+    arg = np.zeros(len(lay.free_names), np.int64)
     for j, name in enumerate(lay.free_names):
         if name == "fx":
-            np.add(dudi[:, 0], dudi[:, 1], out=V[:, j])
-            V[:, j] *= w
+            kind[j] = _kernels.FX
         elif name == "u0":
-            np.multiply(dudi[:, 2], w, out=V[:, j])
+            kind[j] = _kernels.U0
         elif name in problem.distortion_index:
-            np.multiply(dudi[:, problem.distortion_index[name]], w, out=V[:, j])
+            kind[j], arg[j] = _kernels.DISTORTION, problem.distortion_index[name]
         elif name == "c_x":
-            np.negative(dudx, out=V[:, j])
+            kind[j] = _kernels.C_X
         elif name == "c_z":
-            np.negative(dudz, out=V[:, j])
+            kind[j] = _kernels.C_Z
         else:
-            term = problem.global_index[name] - problem.col_turntable
-            np.multiply(dudphi, lay.obs.basis[:, term], out=V[:, j])
-    rt = rho * tbp
-    a, b = dudx * sg, dudz * cg
-    np.add(a, b, out=V[:, ng])
-    V[:, ng] *= -rt  # psi
-    # beta: dudx (rt sg + rho cg) + dudz (rt cg - rho sg) = rt (a + b) + rho (dudx cg - dudz sg)
-    np.multiply(dudx, cg, out=a)
-    np.multiply(dudz, sg, out=b)
-    np.subtract(a, b, out=a)
-    np.multiply(rho, a, out=V[:, ng + 1])
-    V[:, ng + 1] -= V[:, ng]
-    return (u_fit - lay.obs.u_px) * w, V
+            kind[j] = _kernels.TURNTABLE
+            arg[j] = problem.global_index[name] - problem.col_turntable
+    return kind, arg
 
 
 def jacobian(problem: Problem, lay: Layout, state: FitState) -> sp.csr_matrix:
