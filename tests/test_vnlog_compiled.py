@@ -2,10 +2,11 @@
 values.
 
 Proves, against Python's own printf and float() (independent of linecal's code):
-- `%d` and `%.Nf` records written by the kernel are the bytes of `fmt % value` field by
-  field, on random doubles of every magnitude, exact ties of the rounding (0.125 as
-  %.2f), values one ulp from a tie, -0.0, negatives that round to zero, NaN and
-  infinities ('-'), values too large for the fast path, and int64 extremes;
+- `%d`, `%.Nf` and `%.Ng` (whole numbers) records written by the kernel are the bytes
+  of `fmt % value` field by field, on random doubles of every magnitude, exact ties
+  of the rounding (0.125 as %.2f), values one ulp from a tie, -0.0, negatives that
+  round to zero, NaN and infinities ('-'), values too large for the fast path, and
+  int64 extremes;
 - records read by the kernel are float(field) bit for bit (the sign of -0.0 too), on
   random decimal fields of up to 15 significant digits with exponents; anything it
   cannot read exactly (16+ digits, a huge exponent, another width, a stray byte,
@@ -85,6 +86,25 @@ def test_fixed_point_records_are_python_printf(compiled, decimals):
     assert text.endswith("\n")
 
 
+@pytest.mark.parametrize("digits", [1, 3, 10, 15])
+def test_whole_numbers_in_g_format_are_python_printf(compiled, digits):
+    """%.Ng of pixel indices kept as floats: whole numbers below 10^N as their digits,
+    anything else (fractions, 10^N and above, -0.0 as '-0') as Python writes it."""
+    rng = np.random.default_rng(digits)
+    x = np.concatenate(
+        [
+            rng.integers(-2000, 2000, 500).astype(float),
+            [0.0, -0.0, 10.0**digits, 10.0**digits - 1, -(10.0**digits), 0.5, 1e-7, 2.0**60],
+            rng.normal(0, 1e6, 100),
+            [np.nan, np.inf],
+        ]
+    )
+    fmt = f"%.{digits}g"
+    text = vnlog.format_table({"x": x}, {"x": fmt})
+    assert vnlog._compiled_plan([fmt], [x])[0].tolist() == [2]
+    assert text.splitlines()[1:] == printf_records([x], [fmt])
+
+
 @SETTINGS
 @given(
     values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1),
@@ -105,7 +125,7 @@ def test_blocks_and_other_formats(compiled, monkeypatch):
     table = {"i": np.arange(x.size), "x": x}
     text = vnlog.format_table(table, {"x": "%.2f"})
     assert text.splitlines()[1:] == printf_records([table["i"], x], ["%d", "%.2f"])
-    assert vnlog._compiled_plan(["%d", "%.10g"], [table["i"], x]) is None
+    assert vnlog._compiled_plan(["%d", "%.3e"], [table["i"], x]) is None
     assert vnlog._compiled_plan(["%d", "%d"], [table["i"], x]) is None
     assert vnlog._compiled_plan(["%d", "%.16f"], [table["i"], x]) is None
     assert vnlog._compiled_plan(["%d", "%.4f"], [table["i"], x]) is not None

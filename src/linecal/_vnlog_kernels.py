@@ -7,6 +7,7 @@ Python gives, or say they cannot:
 - `format_block`: `%d` and `%.Nf` fields, exactly as Python's printf (round half to
   even of the exact binary value): q = rint(v 10^N) is taken only where v 10^N, one
   rounding away from the exact product, is farther than two of its ulps from a tie;
+  `%.Ng` fields of whole numbers below 10^N (pixel indices as floats: their digits);
   a record holding any other field is flagged for Python to write.
 - `parse_records`: plain decimal fields ('-': NaN) as correctly rounded doubles by
   Clinger's fast path (at most 15 significant digits, |power of ten| <= 22: one
@@ -72,9 +73,10 @@ def _fixed_digits(v, decimals):
 def format_block(fvals, ivals, kind, index, decimals, buf, row_end, slow):
     """Records of one block into buf (ASCII, '\\n' after each): column c is
     ivals[:, index[c]] as %d (kind 0) or fvals[:, index[c]] as %.{decimals[c]}f (kind
-    1; NaN and infinities '-'). row_end[r]: the end of record r in buf; slow[r]: Python
-    must write record r (its bytes in buf are then not to be used). buf must hold
-    every record (`record_width`). Returns the bytes written."""
+    1) or %.{decimals[c]}g (kind 2: whole numbers below 10^decimals only, which %g
+    writes as their digits); NaN and infinities '-'. row_end[r]: the end of record r in
+    buf; slow[r]: Python must write record r (its bytes in buf are then not to be used).
+    buf must hold every record (`record_width`). Returns the bytes written."""
     n_rows = row_end.size
     n_cols = kind.size
     at = 0
@@ -101,6 +103,15 @@ def format_block(fvals, ivals, kind, index, decimals, buf, row_end, slow):
                 at += 1
                 continue
             d = decimals[c]
+            if kind[c] == 2:  # %.{d}g of a whole number below 10^d: its digits
+                if not (v == math.floor(v) and abs(v) < _POW10[d]):
+                    slow[r] = True
+                    continue
+                if v < 0 or (v == 0 and math.copysign(1.0, v) < 0):
+                    buf[at] = _MINUS
+                    at += 1
+                at = _write_uint(buf, at, np.int64(abs(v)), 1)
+                continue
             q = _fixed_digits(v, d)
             if q < 0:
                 slow[r] = True
@@ -124,7 +135,8 @@ def format_block(fvals, ivals, kind, index, decimals, buf, row_end, slow):
 
 def record_width(kind, decimals) -> int:
     """Bytes a record of these columns can take in `format_block` at most: 20 per %d,
-    sign + 16 digits + point + N per %.Nf (|v 10^N| < 2^50), separators, newline."""
+    sign + 16 digits + point + N per %.Nf (|v 10^N| < 2^50), sign + N digits per %.Ng
+    (N <= 15), separators, newline."""
     width = 0
     for k, d in zip(kind, decimals, strict=True):
         width += 20 if k == 0 else 18 + int(d)

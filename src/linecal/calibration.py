@@ -45,8 +45,8 @@ REGENERATE = "regenerate the file with the workflow (calibration.yaml format 1)"
 
 def _read_blocks(paper_yaml, mrcal_yaml) -> tuple[dict, dict | None, dict]:
     """paper.yaml's paper and applicability blocks, mrcal.yaml's mrcal block (None: no fit)."""
-    solved = session.read_yaml_mapping(paper_yaml)
-    fitted = None if mrcal_yaml is None else session.read_yaml_mapping(mrcal_yaml)
+    solved = session.read_result_yaml(paper_yaml)
+    fitted = None if mrcal_yaml is None else session.read_result_yaml(mrcal_yaml)
     for path, doc, key in ((paper_yaml, solved, "paper"), (mrcal_yaml, fitted, "mrcal")):
         if doc is not None and not isinstance(doc.get(key), dict):
             raise LinecalError(path, f"no {key}: block", "rerun the workflow for the session")
@@ -293,7 +293,7 @@ def read_calibration(path: str | Path) -> Calibration:
     """One calibration.yaml (format 1), every field the tables, figures and cross-check use
     checked: a LinecalError names the file and the field."""
     path = Path(path)
-    doc = session.read_yaml_mapping(path, "calibration.yaml")
+    doc = session.read_result_yaml(path, "calibration.yaml")
     if doc.get("format") != 1:
         raise LinecalError(
             path, "not a calibration.yaml of format 1", "pass the workflow's calibration.yaml files"

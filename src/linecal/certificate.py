@@ -410,7 +410,7 @@ def _write(out, text: str, source, stage: str) -> None:
 def write_certificate(calibration_yaml, out) -> None:
     """certificate.html (and its provenance sidecar) of one session's calibration.yaml."""
     cal = read_calibration(calibration_yaml)
-    doc = session.read_yaml_mapping(calibration_yaml, "calibration.yaml")
+    doc = session.read_result_yaml(calibration_yaml, "calibration.yaml")
     digest = provenance.sha256_file(calibration_yaml)
     _write(out, certificate_html(cal, doc, digest), calibration_yaml, "certificate")
 
@@ -448,6 +448,6 @@ def mount_certificate_html(doc: Mapping, calibration_sha256: str) -> str:
 
 def write_mount_certificate(calibration_yaml, out) -> None:
     """certificate.html (and its provenance sidecar) of one mount's calibration.yaml."""
-    doc = session.read_yaml_mapping(calibration_yaml, "calibration.yaml")
+    doc = session.read_result_yaml(calibration_yaml, "calibration.yaml")
     digest = provenance.sha256_file(calibration_yaml)
     _write(out, mount_certificate_html(doc, digest), calibration_yaml, "mount_certificate")

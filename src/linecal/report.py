@@ -75,7 +75,7 @@ class SessionRow:
 
 def session_row(calibration_yaml) -> SessionRow:
     cal = read_calibration(calibration_yaml)
-    doc = session.read_yaml_mapping(calibration_yaml, "calibration.yaml")
+    doc = session.read_result_yaml(calibration_yaml, "calibration.yaml")
     try:
         check = crosscheck.crosscheck_row(cal)["verdict"] if cal.mrcal else None
     except (LinecalError, KeyError):

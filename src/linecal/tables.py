@@ -713,7 +713,7 @@ def mounts_table(calibrations: Sequence[str | Path]) -> Table:
     mount: `linecal.workflow.mounts.fit_mount`), sorted by mount id."""
     rows, sources = [], []
     for path in calibrations:
-        doc = session.read_yaml_mapping(path, "calibration.yaml")
+        doc = session.read_result_yaml(path, "calibration.yaml")
         m = doc.get("mrcal") or {}
         off = doc.get("axis_offset_mm") or [math.nan, math.nan]
         sessions = [str(s) for s in doc.get("sessions") or []]

@@ -42,6 +42,7 @@ _COMPILED_MIN_ROWS = 4096
 _COMPILED_MIN_CHARS = 1 << 18
 _COMPILED_LOAD_ROWS = 1_000_000  # records from which loading numba pays
 _FIXED_FORMAT = re.compile(r"%\.(\d{1,2})f\Z")
+_GENERAL_FORMAT = re.compile(r"%\.(\d{1,2})g\Z")
 
 
 def read_text(text: str, path: str | Path | None = None):
@@ -361,11 +362,12 @@ def _compiled_pays(large: bool, huge: bool) -> bool:
 
 def _compiled_plan(fmts, arrays):
     """(kind, index, decimals) of linecal._vnlog_kernels.format_block for columns all
-    `%d` of integers or `%.Nf` of floats (N <= 15); None otherwise."""
+    `%d` of integers, `%.Nf` or `%.Ng` of floats (N <= 15); None otherwise."""
     kind, index, decimals = [], [], []
     n_int = n_float = 0
     for fmt, a in zip(fmts, arrays, strict=True):
         fixed = _FIXED_FORMAT.match(fmt)
+        general = _GENERAL_FORMAT.match(fmt)
         if fmt == "%d" and a.dtype.kind in "iub":
             kind.append(0)
             index.append(n_int)
@@ -375,6 +377,11 @@ def _compiled_plan(fmts, arrays):
             kind.append(1)
             index.append(n_float)
             decimals.append(int(fixed[1]))
+            n_float += 1
+        elif general and a.dtype.kind == "f" and 1 <= int(general[1]) <= 15:
+            kind.append(2)  # whole numbers only (others: Python, record by record)
+            index.append(n_float)
+            decimals.append(int(general[1]))
             n_float += 1
         else:
             return None

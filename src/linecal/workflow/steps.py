@@ -345,7 +345,7 @@ def read_initial(paper_yaml) -> dict | None:
     for linefit.fit_session where one is wanted (the workflow's fit needs none)."""
     if not paper_yaml:
         return None
-    block = session.read_yaml_mapping(paper_yaml, "paper.yaml").get("paper")
+    block = session.read_result_yaml(paper_yaml, "paper.yaml").get("paper")
     if not isinstance(block, dict) or not {"fx_px", "u0_px"} <= set(block):
         raise LinecalError(
             paper_yaml,
