@@ -105,6 +105,30 @@ def test_whole_numbers_in_g_format_are_python_printf(compiled, digits):
     assert text.splitlines()[1:] == printf_records([x], [fmt])
 
 
+def test_an_observation_table_needs_python_for_no_record(compiled, monkeypatch):
+    """Columns as observations.vnl.gz has them (%d, %.Nf, whole pixels as %.10g): the
+    kernel writes every record itself (a record left to Python would still be right,
+    only slow)."""
+    left = []
+    monkeypatch.setattr(vnlog, "_format_fields", lambda *a: left.append(a) or "")
+    rng = np.random.default_rng(8)
+    u = rng.uniform(0, 1436, 5000)
+    table = {
+        "row": np.arange(5000),
+        "pan_deg": rng.integers(-3000, 3000, 5000) * 0.0129,
+        "u_px": u,
+        "u_pixel_px": np.round(u),
+        "polarity": rng.choice([-1, 1], 5000),
+        "fit_rms": rng.uniform(0, 0.01, 5000),
+    }
+    formats = {"pan_deg": "%.7f", "u_px": "%.4f", "fit_rms": "%.5f"}
+    text = vnlog.format_table(table, formats)
+    assert left == []
+    cols = list(table.values())
+    fmts = ["%d", "%.7f", "%.4f", "%.10g", "%d", "%.5f"]
+    assert text.splitlines()[1:] == printf_records(cols, fmts)
+
+
 @SETTINGS
 @given(
     values=st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=1),

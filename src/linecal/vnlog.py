@@ -396,7 +396,7 @@ def _compiled_records(arrays, fmts, floats, plan, n_rows):
     kind, index, decimals = plan
     width = _vnlog_kernels.record_width(kind.tolist(), decimals.tolist())
     int_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k == 0]
-    float_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k == 1]
+    float_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k != 0]
     for start in range(0, n_rows, _FORMAT_BLOCK):
         stop = min(start + _FORMAT_BLOCK, n_rows)
         m = stop - start
