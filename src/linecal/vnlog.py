@@ -195,15 +195,8 @@ def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
         if table is not None:
             return table
     lines = text.splitlines()
-    names = None
-    for line in lines:
-        if line[:1] == "#":
-            if line[:2] not in ("##", "#!"):
-                names = line[1:].split()
-                break
-        elif line.strip():
-            return None  # a record before the legend
-    if not names or len(set(names)) != len(names):
+    names = _legend_names(lines)
+    if names is None:
         return None
     body = "\n".join([line for line in lines if line[:1] != "#"])
     if not body.strip() or _NOT_PLAIN.search(body):
@@ -223,28 +216,41 @@ def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
     return {c: values[:, i].copy() for i, c in enumerate(names)}
 
 
+def _legend_names(lines) -> list[str] | None:
+    """The column names of the legend, the first '#' line that is not '##' or '#!';
+    None without one, with a record before it, or with a name repeated."""
+    for line in lines:
+        if line[:1] == "#":
+            if line[:2] not in ("##", "#!"):
+                names = line[1:].split()
+                return names if names and len(set(names)) == len(names) else None
+        elif line.strip():
+            return None  # a record before the legend
+    return None
+
+
 # the line breaks of str.splitlines besides "\n"
 _OTHER_BREAKS = re.compile("[\r\x0b\x0c\x1c-\x1e\x85\u2028\u2029]")
+
+
+def _lines_at_newlines(text: str):
+    """text's lines split at '\\n' alone, lazily (the legend is near the start); a line
+    holding another of splitlines' breaks comes as "\\0", which no legend or blank
+    line is: the caller then takes the reader that splits as splitlines does."""
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start)
+        end = len(text) if end < 0 else end
+        line = text[start:end]
+        yield "\0" if _OTHER_BREAKS.search(line) else line
+        start = end + 1
 
 
 def _numeric_compiled(text: str) -> dict[str, np.ndarray] | None:
     """`_numeric_fast`'s table by linecal._vnlog_kernels.parse_records (the same values:
     both round correctly), or None where the kernel cannot say (then numpy's reader)."""
-    names, start = None, 0
-    while start < len(text):  # the legend: the first '#' line that is not '##' or '#!'
-        end = text.find("\n", start)
-        end = len(text) if end < 0 else end
-        line = text[start:end]
-        if _OTHER_BREAKS.search(line):
-            return None
-        if line[:1] == "#":
-            if line[:2] not in ("##", "#!"):
-                names = line[1:].split()
-                break
-        elif line.strip():
-            return None  # a record before the legend
-        start = end + 1
-    if not names or len(set(names)) != len(names):
+    names = _legend_names(_lines_at_newlines(text))
+    if names is None:
         return None
     from linecal import _vnlog_kernels
 
