@@ -333,12 +333,14 @@ def floor_row(b: Bench, row: dict, data: Path) -> dict:
     return out
 
 
-def job_floors(b: Bench, work: Path, m: Measured) -> None:
+def job_floors(b: Bench, work: Path, m: Measured) -> tuple[str, dict]:
     """Per stage: start-up, imports, the job's own run (the default run's kept scripts of
-    its first session, and of the rules over all sessions); Snakemake's own per-job cost."""
+    its first session, and of the rules over all sessions); Snakemake's own per-job cost.
+    Returns that first session and its stages' runs ({rule: (Process, load)}: `stage_rows`)."""
     startup = benchspeed.best_of(b.repeats, lambda: benchspeed.run_process([PYTHON, "-c", "pass"]))
     kept = benchspeed.kept_jobs(work)
     first = min(j.session for j in kept if j.rule == SESSION_STAGES[0])
+    runs = {}
     for rule in SESSION_STAGES + AGGREGATE_STAGES:
         job = next(j for j in kept if j.rule == rule and j.session in (first, "all"))
         profile, _ = benchspeed.import_profile(PYTHON, job.script, cwd=work)
@@ -350,6 +352,7 @@ def job_floors(b: Bench, work: Path, m: Measured) -> None:
             b.repeats, lambda s=job.script: benchspeed.run_process([PYTHON, s], cwd=work)
         )
         m.job_floor.append(_job_floor_row(rule, job.session, startup, imports, whole, profile))
+        runs[rule] = (whole, os.getloadavg()[0])
         m.imports += [
             {"rule": rule, "package": pkg, "import_s": round(sec, 4)}
             for pkg, sec in profile.by_package.items()
@@ -360,6 +363,7 @@ def job_floors(b: Bench, work: Path, m: Measured) -> None:
             *(rule, imports.cpu_s, whole.cpu_s, m.job_floor[-1]["top_imports"]),
         )
     m.job_floor.append(kernel_load_row(b, startup))
+    return first, {rule: runs[rule] for rule in SESSION_STAGES}
 
 
 def _job_floor_row(rule, session_path, startup, imports, whole, profile) -> dict:
@@ -454,14 +458,23 @@ def snakemake_noop(b: Bench, jobs: int) -> list[dict]:
 
 def stage_reruns(b: Bench, work: Path, label: str, data: Path, rel: str) -> list[dict]:
     """Each per-session stage of `rel` rerun as its own process (its kept job script):
-    exact CPU seconds and peak memory, with the session's size."""
-    captures, pixels = _session_size(data / rel)
+    exact CPU seconds and peak memory, with the session's size (`stage_rows`)."""
     kept = {j.rule: j for j in benchspeed.kept_jobs(work) if j.session == rel}
-    rows = []
+    runs = {}
     for rule in SESSION_STAGES:
         p = benchspeed.run_process([PYTHON, kept[rule].script], cwd=work)
         if p.returncode != 0:
             raise LinecalError(kept[rule].script, f"{rule} failed on rerun", "run it by hand")
+        runs[rule] = (p, os.getloadavg()[0])
+    return stage_rows(label, data, rel, runs)
+
+
+def stage_rows(label: str, data: Path, rel: str, runs: dict) -> list[dict]:
+    """The scale table's rows of session `rel`'s stage runs ({rule: (Process, the load
+    average just after it)})."""
+    captures, pixels = _session_size(data / rel)
+    rows = []
+    for rule, (p, load) in runs.items():
         rows.append(
             {
                 "sensor": label,
@@ -473,7 +486,7 @@ def stage_reruns(b: Bench, work: Path, label: str, data: Path, rel: str) -> list
                 "wall_s": round(p.wall_s, 3),
                 "cpu_s": round(p.cpu_s, 3),
                 "peak_rss_mb": round(p.peak_rss_mb, 1),
-                "load": round(os.getloadavg()[0], 2),
+                "load": round(load, 2),
             }
         )
         LOG.info("%s %s: %.2f s CPU, peak %.0f MB", label, rule, p.cpu_s, p.peak_rss_mb)
@@ -654,8 +667,8 @@ def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[
     m.runs.append(row)
     m.stages += rule_jobs(work, row["run"])
     m.floors.append(floor_row(b, row, work / "data"))
-    job_floors(b, work, m)
-    m.scale += stage_reruns(b, work, "default (06mm)", work / "data", rels[0])
+    first, runs = job_floors(b, work, m)  # its job reruns are the scale table's rows too
+    m.scale += stage_rows("default (06mm)", work / "data", first, runs)
     shutil.rmtree(work, ignore_errors=True)
     return pool, rels
 
