@@ -127,6 +127,8 @@ def _load_yaml_mapping(path: Path, what: str, loader=yaml.SafeLoader) -> dict:
         try:
             data = yaml.load(raw, Loader=loader)  # a safe loader: SafeLoader or CSafeLoader
         except yaml.YAMLError:
+            if loader is yaml.SafeLoader:
+                raise
             data = yaml.safe_load(raw)  # the Python parser's message, or its reading
     except yaml.YAMLError as e:
         raise LinecalError(

@@ -41,6 +41,7 @@ _FORMAT_BLOCK = 1 << 15  # records formatted at a time
 _COMPILED_MIN_ROWS = 4096
 _COMPILED_MIN_CHARS = 1 << 18
 _COMPILED_LOAD_ROWS = 1_000_000  # records from which loading numba pays
+_COMPILED_LOAD_CHARS = 60 * _COMPILED_LOAD_ROWS  # the same in text (~60 chars a record)
 _FIXED_FORMAT = re.compile(r"%\.(\d{1,2})f\Z")
 _GENERAL_FORMAT = re.compile(r"%\.(\d{1,2})g\Z")
 
@@ -107,10 +108,7 @@ def read(path: str | Path):
     """Read a vnlog file (gzip-compressed when its name ends in .gz); see `read_text`."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
-        if path.suffix == ".gz":
-            raw = igzip.decompress(raw)
-        text = raw.decode("utf-8")
+        text = _text_of(path.read_bytes(), path)
     except FileNotFoundError:
         raise LinecalError(path, "file not found", "check the path") from None
     except _GZIP_ERRORS as e:
@@ -162,15 +160,20 @@ def _read_bytes(path: str | Path) -> bytes | None:
         return None
 
 
+def _text_of(raw: bytes, path: str | Path) -> str:
+    """The text of a vnlog file's bytes (gunzipped for *.gz); raises _GZIP_ERRORS or
+    UnicodeDecodeError."""
+    if Path(path).suffix == ".gz":
+        raw = igzip.decompress(raw)
+    return raw.decode("utf-8")
+
+
 def _decoded(raw: bytes | None, path: str | Path) -> str | None:
-    """The text of a vnlog file's bytes, or None when it cannot be read (`read` then
-    says why)."""
+    """`_text_of`, or None when the file cannot be read (`read` then says why)."""
     if raw is None:
         return None
     try:
-        if Path(path).suffix == ".gz":
-            raw = igzip.decompress(raw)
-        return raw.decode("utf-8")
+        return _text_of(raw, path)
     except (*_GZIP_ERRORS, UnicodeDecodeError):
         return None
 
@@ -190,7 +193,7 @@ def _numeric_fast(text: str | None) -> dict[str, np.ndarray] | None:
     """
     if text is None:
         return None
-    if _compiled_pays(len(text) >= _COMPILED_MIN_CHARS, len(text) >= 60 * _COMPILED_LOAD_ROWS):
+    if _compiled_pays(len(text) >= _COMPILED_MIN_CHARS, len(text) >= _COMPILED_LOAD_CHARS):
         table = _numeric_compiled(text)
         if table is not None:
             return table
@@ -375,22 +378,17 @@ def _compiled_plan(fmts, arrays):
         fixed = _FIXED_FORMAT.match(fmt)
         general = _GENERAL_FORMAT.match(fmt)
         if fmt == "%d" and a.dtype.kind in "iub":
-            kind.append(0)
-            index.append(n_int)
-            decimals.append(0)
-            n_int += 1
+            k, d = 0, 0
         elif fixed and a.dtype.kind == "f" and int(fixed[1]) <= 15:
-            kind.append(1)
-            index.append(n_float)
-            decimals.append(int(fixed[1]))
-            n_float += 1
+            k, d = 1, int(fixed[1])
         elif general and a.dtype.kind == "f" and 1 <= int(general[1]) <= 15:
-            kind.append(2)  # whole numbers only (others: Python, record by record)
-            index.append(n_float)
-            decimals.append(int(general[1]))
-            n_float += 1
+            k, d = 2, int(general[1])  # whole numbers only (others: Python, record by record)
         else:
             return None
+        kind.append(k)
+        decimals.append(d)
+        index.append(n_int if k == 0 else n_float)
+        n_int, n_float = (n_int + 1, n_float) if k == 0 else (n_int, n_float + 1)
     return (np.array(kind, np.int64), np.array(index, np.int64), np.array(decimals, np.int64))
 
 
@@ -400,9 +398,10 @@ def _compiled_records(arrays, fmts, floats, plan, n_rows):
     from linecal import _vnlog_kernels
 
     kind, index, decimals = plan
-    width = _vnlog_kernels.record_width(kind.tolist(), decimals.tolist())
-    int_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k == 0]
-    float_cols = [a for a, k in zip(arrays, kind.tolist(), strict=True) if k != 0]
+    kinds = kind.tolist()
+    width = _vnlog_kernels.record_width(kinds, decimals.tolist())
+    int_cols = [a for a, k in zip(arrays, kinds, strict=True) if k == 0]
+    float_cols = [a for a, k in zip(arrays, kinds, strict=True) if k != 0]
     for start in range(0, n_rows, _FORMAT_BLOCK):
         stop = min(start + _FORMAT_BLOCK, n_rows)
         m = stop - start

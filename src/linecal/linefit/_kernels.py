@@ -79,6 +79,8 @@ def jacobian_columns(
                 V[i, j] = -dudz
             else:
                 V[i, j] = dudphi * basis[i, arg[j]]
+        # psi: -rt (dudx sg + dudz cg), rt = rho tan(beta - psi); beta: dudx (rt sg +
+        # rho cg) + dudz (rt cg - rho sg) = rho (dudx cg - dudz sg) - d/dpsi
         rt = rho[i] * tan_edge[edge[i]]
         psi = (dudx * sg[i] + dudz * cg[i]) * -rt
         V[i, ng] = psi
