@@ -345,8 +345,11 @@ def job_floors(b: Bench, work: Path, m: Measured) -> tuple[str, dict]:
         job = next(j for j in kept if j.rule == rule and j.session in (first, "all"))
         profile, _ = benchspeed.import_profile(PYTHON, job.script, cwd=work)
         code = benchspeed.imports_code(profile.top_modules, job.script)
+        # two at least: a process of imports alone is short, one load spike (the machine
+        # is shared) would put it above the whole job it is part of
         imports = benchspeed.best_of(
-            b.repeats, lambda code=code: benchspeed.run_process([PYTHON, "-c", code], cwd=work)
+            max(2, b.repeats),
+            lambda code=code: benchspeed.run_process([PYTHON, "-c", code], cwd=work),
         )
         whole = benchspeed.best_of(
             b.repeats, lambda s=job.script: benchspeed.run_process([PYTHON, s], cwd=work)
