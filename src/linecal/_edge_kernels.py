@@ -732,73 +732,134 @@ def _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iw
 
 
 @njit(cache=True, nogil=True)
-def _velocities(hist_u, hist_pan, n_seen, n, u_m, fx_guess, v_hist, v_fx, moved):
-    """Per active track: its velocity over its last moves (moved: it has one) and its
-    velocity at fx_guess, px per degree of pan."""
-    n_hist = hist_u.shape[1]
-    rad = math.pi / 180.0
-    for i in range(n):
-        old = n_hist - min(n_seen[i], n_hist)
-        last_u = hist_u[i, n_hist - 1]
-        dpan = hist_pan[i, n_hist - 1] - hist_pan[i, old]
-        moved[i] = dpan != 0
-        v_hist[i] = (last_u - hist_u[i, old]) / dpan if moved[i] else 0.0
-        x = (last_u - u_m) / fx_guess
-        v_fx[i] = -fx_guess * rad * (1.0 + x * x)
+def _azimuth_term(u, u_m, fx_guess):
+    """a = atan((u - u_m) / fx_guess): the nominal azimuth of a pixel, rad."""
+    return math.atan((u - u_m) / fx_guess)
 
 
 @njit(cache=True, nogil=True)
-def _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred):
-    """Predicted u at `pan`: a track's own velocity, or (one position yet) the velocity
-    at fx_guess times `gain`."""
-    n_hist = hist_u.shape[1]
-    for i in range(n):
-        v = v_hist[i] if moved[i] else gain * v_fx[i]
-        pred[i] = hist_u[i, n_hist - 1] + v * (pan - hist_pan[i, n_hist - 1])
+def _motion(c, a):
+    """(h, dh/da) of the sweep's motion model h(a) = sum_j c_j a^(j+1) (Horner)."""
+    h = 0.0
+    dh = 0.0
+    for j in range(c.size - 1, -1, -1):
+        dh = dh * a + h
+        h = h * a + c[j]
+    return h * a, dh * a + h
 
 
 @njit(cache=True, nogil=True)
-def _first_move_gain(hist_u, hist_pan, n, pan, du, det_of, v_fx, ratio):
-    """fx / fx_guess from a first match: the median of each matched track's move over its
-    move at fx_guess; -1 if no track moved."""
-    n_hist = hist_u.shape[1]
+def _predict_motion(u_last, pan_last, pan, c, u_m, fx_guess):
+    """u at `pan` of an edge seen at u_last at pan_last: h(a(u)) + pan is one edge's
+    constant (its azimuth on the board; a positive pan lowers u), solved by Newton.
+    NaN where the model is not monotonic there."""
+    a1 = _azimuth_term(u_last, u_m, fx_guess)
+    h1, d1 = _motion(c, a1)
+    if not d1 > 0.0:
+        return math.nan
+    target = h1 - (pan - pan_last) * (math.pi / 180.0)
+    a = a1 + (target - h1) / d1
+    for _ in range(4):
+        h, d = _motion(c, a)
+        if not d > 0.0:
+            return math.nan
+        a -= (h - target) / d
+    if not -1.5 < a < 1.5:
+        return math.nan
+    return u_m + fx_guess * math.tan(a)
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_move(normal, rhs, c, a1, a2, dpan_rad):
+    """A move of one edge from azimuth term a1 to a2 over dpan_rad into the normal
+    equations of h(a2) - h(a1) = -dpan (linear in c)."""
+    n = c.size
+    p1 = a1
+    p2 = a2
+    for j in range(n):
+        c[j] = p2 - p1  # the row, kept in c's scratch
+        p1 *= a1
+        p2 *= a2
+    for i in range(n):
+        rhs[i] -= c[i] * dpan_rad
+        for j in range(n):
+            normal[i, j] += c[i] * c[j]
+
+
+@njit(cache=True, nogil=True)
+def _solve_motion(normal, rhs, prior_w, out):
+    """c of the motion model: (normal + prior_w I) c = rhs + prior_w c_prior, c_prior
+    the nominal pinhole (h = a); out unchanged where the system is singular."""
+    n = out.size
+    m = normal.copy()
+    b = rhs.copy()
+    for i in range(n):
+        m[i, i] += prior_w
+    b[0] += prior_w
+    for col in range(n):  # Gaussian elimination with partial pivoting
+        piv = col
+        for r in range(col + 1, n):
+            if abs(m[r, col]) > abs(m[piv, col]):
+                piv = r
+        if not abs(m[piv, col]) > 0.0:
+            return
+        if piv != col:
+            for k in range(n):
+                m[col, k], m[piv, k] = m[piv, k], m[col, k]
+            b[col], b[piv] = b[piv], b[col]
+        for r in range(col + 1, n):
+            f = m[r, col] / m[col, col]
+            for k in range(col, n):
+                m[r, k] -= f * m[col, k]
+            b[r] -= f * b[col]
+    x = np.empty(n)
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for k in range(r + 1, n):
+            acc -= m[r, k] * x[k]
+        x[r] = acc / m[r, r]
+    if np.all(np.isfinite(x)):
+        out[:] = x
+
+
+@njit(cache=True, nogil=True)
+def _first_move_ratio(last_u, last_pan, n, pan, du, det_of, pred, u_m, fx_guess, min_move, work):
+    """The median over matched tracks of their move in a over the model's predicted
+    move, from the first capture at least min_move (deg) from the tracks' last pans;
+    -1 where no track moved so far."""
     m = 0
     for i in range(n):
-        last_pan = hist_pan[i, n_hist - 1]
-        if det_of[i] >= 0 and pan != last_pan:
-            move = du[det_of[i]] - hist_u[i, n_hist - 1]
-            ratio[m] = move / (v_fx[i] * (pan - last_pan))
-            m += 1
-    return np.median(ratio[:m]) if m > 0 else -1.0
+        d = det_of[i]
+        if d >= 0 and abs(pan - last_pan[i]) >= min_move:
+            a1 = _azimuth_term(last_u[i], u_m, fx_guess)
+            da_pred = _azimuth_term(pred[i], u_m, fx_guess) - a1
+            if da_pred != 0.0:
+                work[m] = (_azimuth_term(du[d], u_m, fx_guess) - a1) / da_pred
+                m += 1
+    return np.median(work[:m]) if m > 0 else -1.0
 
 
 @njit(cache=True, nogil=True)
 def _advance_tracks(
-    det_of, n, d0, du, pan, max_missed, tid, pol, hist_u, hist_pan, n_seen, missed, matched, track
+    det_of, n, d0, du, pan, max_missed, tid, pol, last_u, last_pan, missed, matched, track
 ):
     """Record this capture's matches (det_of) in the n live tracks, drop those that missed
     more than max_missed captures (the others keep their order); returns how many live."""
-    n_hist = hist_u.shape[1]
     alive = 0
     for i in range(n):
         d = det_of[i]
         if d >= 0:
             matched[d] = True
             track[d0 + d] = tid[i]
-            for c in range(n_hist - 1):
-                hist_u[i, c] = hist_u[i, c + 1]
-                hist_pan[i, c] = hist_pan[i, c + 1]
-            hist_u[i, n_hist - 1] = du[d]
-            hist_pan[i, n_hist - 1] = pan
-            n_seen[i] += 1
+            last_u[i] = du[d]
+            last_pan[i] = pan
             missed[i] = 0
         else:
             missed[i] += 1
         if missed[i] <= max_missed:
             tid[alive], pol[alive] = tid[i], pol[i]
-            hist_u[alive, :] = hist_u[i, :]
-            hist_pan[alive, :] = hist_pan[i, :]
-            n_seen[alive], missed[alive] = n_seen[i], missed[i]
+            last_u[alive], last_pan[alive] = last_u[i], last_pan[i]
+            missed[alive] = missed[i]
             alive += 1
     return alive
 
@@ -809,12 +870,18 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
 
     du_all, dq_all (D,): u and polarity of the detections, by capture in pan order
     (capture k: starts[k]..starts[k + 1]), ascending u within a capture. params:
-    gate_fraction, gate_max; iparams: n_hist, max_missed. Returns track (D,) (-1:
-    none), the polarity of each track and the number of tracks; tracks 0.. are the
-    reference capture's detections.
+    gate_fraction, gate_max, accept_fraction, prior_weight; iparams: motion_terms,
+    max_missed. Every edge of a sweep moves alike: h(a(u)) + pan is constant along one
+    edge, a(u) = atan((u - u_m) / fx_guess) and h a polynomial (`_motion`) learned from
+    the sweep's own accepted moves (links within accept_fraction x the gate of their
+    prediction), starting from the nominal pinhole h = a and kept across both
+    directions. A track is predicted from its last position alone, so two captures at
+    nearly one pan (a reference beside a sweep capture) cannot corrupt a velocity.
+    Returns track (D,) (-1: none), the polarity of each track, the number of tracks
+    and the model's coefficients; tracks 0.. are the reference capture's detections.
     """
-    gate_fraction, gate_max = params[0], params[1]
-    n_hist, max_missed = iparams[0], iparams[1]
+    gate_fraction, gate_max, accept_fraction, prior_w = params[0], params[1], params[2], params[3]
+    n_terms, max_missed = iparams[0], iparams[1]
     n_det = du_all.size
     n_cap = pan_sorted.size
     track = np.full(n_det, -1, dtype=np.int64)
@@ -831,24 +898,30 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
     for k in range(n_cap):
         per_capture = max(per_capture, starts[k + 1] - starts[k])
     cap = (max_missed + 2) * per_capture
-    hist_u, hist_pan = np.empty((cap, n_hist)), np.empty((cap, n_hist))
-    ints = np.empty((5, cap), dtype=np.int64)  # per live track (matched: per detection)
-    tid, pol, n_seen, missed, det_of = ints[0], ints[1], ints[2], ints[3], ints[4]
-    floats = np.empty((5, cap))
-    pred, v_hist, v_fx, dist, ratio = floats[0], floats[1], floats[2], floats[3], floats[4]
-    flags = np.empty((2, cap), dtype=np.bool_)
-    moved, matched = flags[0], flags[1]
+    ints = np.empty((4, cap), dtype=np.int64)  # per live track (matched: per detection)
+    tid, pol, missed, det_of = ints[0], ints[1], ints[2], ints[3]
+    floats = np.empty((4, cap))
+    pred, dist, last_u, last_pan = floats[0], floats[1], floats[2], floats[3]
+    matched = np.empty(cap, dtype=np.bool_)
     work, iwork = np.empty((2, cap)), np.empty((3, cap), dtype=np.int64)  # for _match
-    gain = 1.0  # an edge's velocity / its velocity at fx_guess: learned, kept across directions
+    coef = np.zeros(n_terms)
+    coef[0] = 1.0  # the nominal pinhole: h = a
+    row = np.empty(n_terms)
+    normal = np.zeros((n_terms, n_terms))
+    rhs = np.zeros(n_terms)
+    prior = prior_w  # the nominal pinhole's weight (`linecal.edges.track_stripe`)
+    steps = np.diff(pan_sorted)
+    steps = steps[steps > 0]
+    min_move = 0.5 * np.median(steps) if steps.size else 0.0  # a real move, not a repeat
+    scratch = np.empty(cap)
     learned = False
     for step in (1, -1):
         n = n_ref
         for i in range(n):
             tid[i] = i
             pol[i] = dq_all[r0 + i]
-            hist_u[i, :] = du_all[r0 + i]
-            hist_pan[i, :] = pan_sorted[k_ref]
-            n_seen[i] = 1
+            last_u[i] = du_all[r0 + i]
+            last_pan[i] = pan_sorted[k_ref]
             missed[i] = 0
         k = k_ref + step
         while 0 <= k < n_cap:
@@ -857,25 +930,35 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
             du, dq = du_all[d0:d1], dq_all[d0:d1]
             matched[: d1 - d0] = False
             if n > 0:
-                _velocities(hist_u, hist_pan, n_seen, n, u_m, fx_guess, v_hist, v_fx, moved)
-                m = 0
                 for i in range(n):
-                    if moved[i]:
-                        ratio[m] = v_hist[i] / v_fx[i]
-                        m += 1
-                if m > 0:  # the tracks without a history move as these do
-                    gain = np.median(ratio[:m])
-                _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
+                    p = _predict_motion(last_u[i], last_pan[i], pan, coef, u_m, fx_guess)
+                    pred[i] = p if p == p else math.inf  # no prediction: matches nothing
                 _match(pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork)
-                if not learned:  # the first move: learn fx / fx_guess, match again
-                    factor = _first_move_gain(hist_u, hist_pan, n, pan, du, det_of, v_fx, ratio)
-                    if factor > 0:
-                        gain *= factor
-                        _predict(hist_u, hist_pan, n, pan, gain, v_hist, v_fx, moved, pred)
+                if not learned:  # the first real move: scale the nominal model, match again
+                    ratio = _first_move_ratio(
+                        last_u, last_pan, n, pan, du, det_of, pred, u_m, fx_guess, min_move, scratch
+                    )
+                    if ratio > 0.0:
+                        coef /= ratio
+                        learned = True
+                        for i in range(n):
+                            p = _predict_motion(last_u[i], last_pan[i], pan, coef, u_m, fx_guess)
+                            pred[i] = p if p == p else math.inf
                         _match(
                             pred, pol, n, du, dq, gate_fraction, gate_max, det_of, dist, work, iwork
                         )
-                        learned = True
+                gate = work[0]
+                n_acc = 0
+                for i in range(n):
+                    d = det_of[i]
+                    if d >= 0 and dist[i] <= accept_fraction * gate[i]:
+                        a1 = _azimuth_term(last_u[i], u_m, fx_guess)
+                        a2 = _azimuth_term(du[d], u_m, fx_guess)
+                        dpan = (pan - last_pan[i]) * (math.pi / 180.0)
+                        _accumulate_move(normal, rhs, row, a1, a2, dpan)
+                        n_acc += 1
+                if n_acc > 0:
+                    _solve_motion(normal, rhs, prior, coef)
                 n = _advance_tracks(
                     det_of,
                     n,
@@ -885,9 +968,8 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
                     max_missed,
                     tid,
                     pol,
-                    hist_u,
-                    hist_pan,
-                    n_seen,
+                    last_u,
+                    last_pan,
                     missed,
                     matched,
                     track,
@@ -899,10 +981,10 @@ def track_sweep(du_all, dq_all, starts, pan_sorted, k_ref, u_m, fx_guess, params
                     track[d0 + d] = n_tracks
                     track_pol[n_tracks] = dq[d]
                     tid[n], pol[n] = n_tracks, dq[d]
-                    hist_u[n, :] = du[d]
-                    hist_pan[n, :] = pan
-                    n_seen[n], missed[n] = 1, 0
+                    last_u[n] = du[d]
+                    last_pan[n] = pan
+                    missed[n] = 0
                     n += 1
                     n_tracks += 1
             k += step
-    return track, track_pol[:n_tracks].copy(), n_tracks
+    return track, track_pol[:n_tracks].copy(), n_tracks, coef

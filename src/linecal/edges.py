@@ -74,7 +74,10 @@ class EdgeSettings:
     min_reference_edges: int = 4
     gate_fraction: float = 0.4  # tracking gate, x local edge spacing
     gate_max_px: float = 10.0
-    velocity_moves: int = 3  # track velocity from its last moves
+    motion_terms: int = 5  # terms of the sweep's motion model h(a) (`track_stripe`)
+    motion_accept_fraction: float = 0.5  # links this close (x gate) teach the model
+    motion_prior_moves: float = 10.0  # the nominal pinhole's weight, in typical moves
+    link_tolerance_fraction: float = 0.3  # a link whose azimuth jumps more (x spacing) is cut
     max_missed: int = 3  # captures a track may miss before it ends
     min_track_obs: int = 3  # shorter tracks (not in the reference) are dropped
     crossing_side_captures: int = 3  # captures each side of u_m in the crossing fit, at least
@@ -235,18 +238,28 @@ def track_stripe(
     u_m_px: float,
     fx_guess_px: float,
     settings: EdgeSettings | None = None,
+    with_links: bool = False,
 ):
     """Assign detections of one stripe's sweep to edge tracks.
 
     capture (D,): index into pan_deg (C,) of each detection's capture; reference:
-    index of the reference capture. Tracks start at the reference's edges and are
-    followed outward in both pan directions (nearest same-polarity detection to
-    the predicted position, within a gate of gate_fraction x local spacing);
-    unmatched detections start new tracks. A track without a history moves as at
-    fx_guess_px scaled by the sweep's learned fx / fx_guess (the median over the
-    tracks that moved; at the first move, from a first match). Returns edge (D,)
-    (-1: not tracked), ordered along the board (increasing u within any capture),
-    and per edge polarity and in_reference.
+    index of the reference capture. Every edge of a sweep moves alike: with
+    a(u) = atan((u - u_m) / fx_guess), h(a(u)) + pan is one edge's constant (its
+    azimuth), h a polynomial of motion_terms terms learned from the sweep's own
+    links (`linecal._edge_kernels.track_sweep`). Tracks start at the reference's
+    edges and are followed outward in both pan directions: each track's next
+    position is predicted from its last by that model (never from a velocity over
+    two captures at nearly one pan), and the nearest same-polarity detection within
+    a gate (gate_fraction x the spacing to the nearest other prediction, at most
+    gate_max_px) continues it; unmatched detections start new tracks.
+
+    Then every link is checked against the model (`_check_links`): where a track's
+    azimuth jumps by more than link_tolerance_fraction of the spacing between
+    neighbouring edges, the track is cut there (it continued on another edge);
+    fragments of one edge (same polarity, one azimuth, never in one capture) are
+    joined. Returns edge (D,) (-1: not tracked), ordered along the board
+    (increasing u within any capture), and per edge polarity and in_reference; with
+    with_links, also per edge its link token ("ok", "cut", "merged", "cut+merged").
     """
     st = settings or EdgeSettings()
     capture = np.asarray(capture, dtype=np.int64)
@@ -262,10 +275,13 @@ def track_stripe(
     starts = np.searchsorted(pos[det_order], np.arange(n_cap + 1))
     pan_sorted = pan_deg[by_pan]
     k_ref = int(rank[reference])
+    steps = np.abs(np.diff(pan_sorted))
+    steps = steps[steps > 0]
+    typical_move = np.radians(np.median(steps)) if steps.size else 1e-3
 
     from linecal import _edge_kernels as kernels
 
-    track_sorted, track_pol, n_tracks = kernels.track_sweep(
+    track_sorted, _, _, coef = kernels.track_sweep(
         np.ascontiguousarray(u_px[det_order]),
         np.ascontiguousarray(polarity[det_order]),
         starts,
@@ -273,15 +289,25 @@ def track_stripe(
         k_ref,
         float(u_m_px),
         float(fx_guess_px),
-        np.array([st.gate_fraction, st.gate_max_px]),
-        np.array([int(st.velocity_moves) + 1, int(st.max_missed)], dtype=np.int64),
+        np.array(
+            [
+                st.gate_fraction,
+                st.gate_max_px,
+                st.motion_accept_fraction,
+                st.motion_prior_moves * typical_move**2,
+            ]
+        ),
+        np.array([int(st.motion_terms), int(st.max_missed)], dtype=np.int64),
     )
     track = np.empty(u_px.size, dtype=np.int64)
     track[det_order] = track_sorted
-    n_ref = int(starts[k_ref + 1] - starts[k_ref])
-
+    azimuth = np.radians(pan_deg[capture]) + _motion_model(coef, u_px, u_m_px, fx_guess_px)
+    track, link = _check_links(track, pos, azimuth, polarity, k_ref, st)
+    n_tracks = link.size
     in_ref = np.zeros(n_tracks, dtype=bool)
-    in_ref[:n_ref] = True
+    in_ref[track[(track >= 0) & (pos == k_ref)]] = True
+    track_pol = np.zeros(n_tracks, dtype=np.int64)
+    track_pol[track[track >= 0]] = polarity[track >= 0]
     counts = np.bincount(track[track >= 0], minlength=n_tracks)
     keep = in_ref | (counts >= st.min_track_obs)
     track[(track >= 0) & ~keep[np.maximum(track, 0)]] = -1
@@ -293,9 +319,93 @@ def track_stripe(
     n_edges = kept.size
     edge_pol = np.zeros(n_edges, dtype=np.int64)
     edge_in_ref = np.zeros(n_edges, dtype=bool)
+    edge_link = np.empty(n_edges, dtype=object)
     edge_pol[new_id[kept]] = track_pol[kept]
     edge_in_ref[new_id[kept]] = in_ref[kept]
+    edge_link[new_id[kept]] = link[kept]
+    if with_links:
+        return edge, edge_pol, edge_in_ref, edge_link.astype(str)
     return edge, edge_pol, edge_in_ref
+
+
+def _motion_model(coef, u_px, u_m_px: float, fx_guess_px: float) -> np.ndarray:
+    """h(a(u)), rad: the sweep's motion model of `track_stripe` (a polynomial in
+    a = atan((u - u_m) / fx_guess) without a constant term)."""
+    a = np.arctan((np.asarray(u_px, dtype=float) - u_m_px) / fx_guess_px)
+    return a * np.polynomial.polynomial.polyval(a, np.asarray(coef, dtype=float))
+
+
+def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
+    """Tracks that are one physical edge each: (track, link).
+
+    azimuth (D,), rad: pan + h(a(u)) of each detection, constant along one edge
+    up to noise and model error. The spacing between neighbouring edges is the
+    median azimuth step between adjacent detections of the reference capture; a
+    link (consecutive detections of a track, by pan) whose azimuth steps by more
+    than link_tolerance_fraction of it is cut (the track continued on another edge:
+    both pieces are kept, as tracks of their own). Then fragments of one edge,
+    tracks of one polarity whose median azimuths agree within that tolerance and
+    that never share a capture, are joined. link per new track: "ok", "cut" (a
+    piece of a cut track), "merged" or "cut+merged".
+    """
+    track = track.copy()
+    ok = np.flatnonzero(track >= 0)
+    if ok.size == 0:
+        return track, np.zeros(0, dtype=object)
+    ref = ok[pos[ok] == k_ref]
+    ref_az = np.sort(azimuth[ref])
+    gaps = np.diff(ref_az)
+    gaps = gaps[gaps > 0]
+    if gaps.size:
+        spacing = float(np.median(gaps))
+    else:  # no two reference edges: the tracks' own spread between neighbours
+        spacing = float(np.median(np.diff(np.sort(azimuth[ok])))) * 10.0 or 1e-2
+    tol = st.link_tolerance_fraction * spacing
+
+    # cut: consecutive detections of one track (by pan) whose azimuth jumps
+    o = ok[np.lexsort((pos[ok], track[ok]))]
+    same = track[o][1:] == track[o][:-1]
+    jump = same & (np.abs(np.diff(azimuth[o])) > tol)
+    piece = np.cumsum(np.r_[True, ~same | jump])  # 1.. per piece of a track
+    was_cut = np.zeros(piece[-1] + 1, dtype=bool)
+    cut_tracks = np.unique(track[o][1:][jump])
+    was_cut[np.unique(piece[np.isin(track[o], cut_tracks)])] = True
+    track[o] = piece
+
+    # merge: fragments of one edge, by polarity and median azimuth
+    n_piece = piece[-1] + 1
+    med = np.full(n_piece, np.nan)
+    order = np.lexsort((azimuth[o], piece))
+    bounds = np.searchsorted(piece[order], np.arange(n_piece + 1))
+    for t in range(1, n_piece):
+        med[t] = azimuth[o][order][bounds[t] : bounds[t + 1]][(bounds[t + 1] - bounds[t]) // 2]
+    pol = np.zeros(n_piece, dtype=np.int64)
+    pol[piece] = polarity[o]
+    group = np.arange(n_piece)
+    captures = [None] + [set() for _ in range(1, n_piece)]
+    for t, p in zip(piece, pos[o], strict=True):
+        captures[t].add(int(p))
+    merged = np.zeros(n_piece, dtype=bool)
+    by_az = np.lexsort((med[1:], pol[1:])) + 1
+    head = by_az[0]
+    for t in by_az[1:]:
+        if pol[t] == pol[head] and abs(med[t] - med[head]) <= tol and not (
+            captures[t] & captures[head]
+        ):
+            group[t] = head
+            captures[head] |= captures[t]
+            merged[head] = merged[t] = True
+        else:
+            head = t
+    new = group[piece]
+    ids, compact = np.unique(new, return_inverse=True)
+    track[o] = compact
+    cut_new = np.zeros(ids.size, dtype=bool)
+    np.logical_or.at(cut_new, compact, was_cut[piece])
+    merged_new = merged[ids]
+    link = np.where(cut_new & merged_new, "cut+merged", np.where(cut_new, "cut", "ok"))
+    link = np.where(~cut_new & merged_new, "merged", link).astype(object)
+    return track, link
 
 
 def _by_capture_then_u(capture, pos, u_px, by_pan):
@@ -561,6 +671,7 @@ _EDGE_COLUMNS = (
     "theta_nearest_deg",
     "n_obs",
     "reason",
+    "link",
 )
 
 
@@ -590,7 +701,9 @@ def extract_session(
     Returns (edges, observations), column dicts of numpy arrays:
     edges: stripe, edge, polarity, in_reference, u_ref_px, u_ref_pixel_px,
     theta_deg, theta_sigma_deg, theta_nearest_deg, n_obs, reason (`locate_crossings`;
-    NaN thetas where a track does not reach u_m, its reason says why);
+    NaN thetas where a track does not reach u_m, its reason says why), link
+    (`track_stripe`: "ok", or the track was cut at a link onto another edge and/or
+    joined from fragments);
     observations: row, stripe, edge, pan_deg, u_px, u_pixel_px, polarity,
     contrast, width_px, fit_rms (one per tracked detection).
     """
@@ -669,8 +782,8 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         )
     if not ok.all():
         det = {k: v[ok] for k, v in det.items()}
-    edge, edge_pol, edge_in_ref = track_stripe(
-        det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st
+    edge, edge_pol, edge_in_ref, edge_link = track_stripe(
+        det["row"], det["u_px"], det["polarity"], pan_deg, ref, u_m_px, fx_guess_px, st, True
     )
     n_edges = edge_pol.size
     t = edge >= 0
@@ -714,6 +827,7 @@ def _extract_stripe(img, rows, stripe, pan_deg, ref, u_m_px, fx_guess_px, st, so
         "theta_nearest_deg": cross.theta_nearest_deg,
         "n_obs": np.bincount(edge[t], minlength=n_edges),
         "reason": cross.reason,
+        "link": edge_link,
     }
     return obs, edges
 

@@ -115,7 +115,10 @@ properties:
       min_reference_edges: {type: integer, minimum: 1, default: 4, description: Edges a stripe's reference capture must show.}
       gate_fraction: {type: number, exclusiveMinimum: 0, default: 0.4, description: Tracking gate, x the local edge spacing.}
       gate_max_px: {type: number, exclusiveMinimum: 0, default: 10.0, description: Largest tracking gate.}
-      velocity_moves: {type: integer, minimum: 1, default: 3, description: A track's velocity from its last moves.}
+      motion_terms: {type: integer, minimum: 1, maximum: 9, default: 5, description: "Terms of the sweep's motion model h(a), a = atan((u - u_m) / fx_guess): h(a) + pan is constant along one edge."}
+      motion_accept_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.5, description: Links this close to their prediction (x the gate) teach the motion model.}
+      motion_prior_moves: {type: number, minimum: 0, default: 10.0, description: "The nominal pinhole's weight in the motion model, in typical moves."}
+      link_tolerance_fraction: {type: number, exclusiveMinimum: 0, maximum: 0.5, default: 0.3, description: "A link whose azimuth jumps by more (x the spacing of neighbouring edges) is cut; fragments within it are joined."}
       max_missed: {type: integer, minimum: 0, default: 3, description: Captures a track may miss before it ends.}
       min_track_obs: {type: integer, minimum: 1, default: 3, description: Shorter tracks (not in the reference capture) are dropped.}
       crossing_side_captures: {type: integer, minimum: 1, default: 3, description: Captures on each side of u_m in the local crossing fit (at least).}
