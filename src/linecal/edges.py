@@ -389,8 +389,10 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     by_az = np.lexsort((med[1:], pol[1:])) + 1
     head = by_az[0]
     for t in by_az[1:]:
-        if pol[t] == pol[head] and abs(med[t] - med[head]) <= tol and not (
-            captures[t] & captures[head]
+        if (
+            pol[t] == pol[head]
+            and abs(med[t] - med[head]) <= tol
+            and not (captures[t] & captures[head])
         ):
             group[t] = head
             captures[head] |= captures[t]
