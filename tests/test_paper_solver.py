@@ -365,7 +365,8 @@ def test_weights_from_per_edge_sigmas(sim_edges):
         assert w.converged and w.weighted
         e_w.append(w.params - truth)
         chi2.append(w.chi2_per_dof)
-        e_u.append(solve_paper(un, tn, U_M, ONE_ROUND).params - truth)
+        # the plain (unweighted, no rejection) least squares: its sandwich covariance
+        e_u.append(solve_paper(un, tn, U_M, ONE_ROUND, reject_sigma=0.0).params - truth)
     sd_w, sd_u = np.std(e_w, axis=0, ddof=1), np.std(e_u, axis=0, ddof=1)
     assert sd_w[:2] / sd_bound[:2] == pytest.approx([1.0, 1.0], abs=0.2)
     assert sd_u[:2] / sd_sandwich[:2] == pytest.approx([1.0, 1.0], abs=0.2)
@@ -567,3 +568,45 @@ def test_applicability():
     b16 = applicability(*LENSES["16mm"][:2], PIXELS, 0.0129)["beta_deg"]
     assert 1.0 < b16 / 0.0129 < 1.1
     assert applicability(*LENSES["6mm"][:2], PIXELS, 0.0129)["beta_deg"] > 2 * 0.0129
+
+
+# ------------------------------------------------------------ gross outliers
+
+
+@pytest.mark.parametrize("lens", ["6mm", "8mm", "16mm"])
+def test_least_squares_shrugs_off_crossings_on_the_wrong_edge(lens, sim_edges):
+    """A few crossings on a neighbouring edge (theta 0.4-18 deg off, as tracks that swapped
+    gave on independent sessions) leave the least-squares answer where the clean edges
+    put it: every outlier rejected (and named), no clean edge rejected, fx and u0 within
+    3 sigma of the truth; with rejection off the same edges break the paper's rounds
+    (eq. 11 on its bound) or move fx by many sigmas."""
+    u, theta = sim_edges(lens, 1)
+    u, theta = noisy(u, theta, 7)
+    bad = np.array([3, 40, 77, 120, 151]) % u.size
+    offsets_deg = np.array([0.4, -2.2, 4.3, -9.0, 18.0])
+    theta_bad = theta.copy()
+    theta_bad[bad] += np.radians(offsets_deg)
+    sigmas = {"u_sigma_px": SIGMA_U_PX, "theta_sigma_rad": SIGMA_THETA_RAD}
+    sol = solve_paper(u, theta_bad, U_M, ONE_ROUND, **sigmas)
+    assert sol.converged
+    assert set(np.flatnonzero(sol.rejected)) == set(bad)
+    fx, u0 = LENSES[lens][:2]
+    assert abs(sol.fx_px - fx) < 3 * sol.fx_sigma_px
+    assert abs(sol.u0_px - u0) < 3 * sol.u0_sigma_px
+    assert sol.to_dict()["n_rejected"] == bad.size
+    try:
+        plain = solve_paper(u, theta_bad, U_M, ONE_ROUND, reject_sigma=0.0, **sigmas)
+    except LinecalError as e:
+        assert "eq. 11" in e.problem
+    else:
+        assert plain.n_rejected == 0
+        assert abs(plain.fx_px - fx) > 10 * sol.fx_sigma_px  # what the rejection removed
+
+
+def test_rejection_leaves_clean_edges_alone(sim_edges):
+    """Gaussian edges: nothing is rejected at 5 robust sigmas, the answer is the plain one."""
+    u, theta = noisy(*sim_edges("8mm", 2), 11)
+    sol = solve_paper(u, theta, U_M, ONE_ROUND, u_sigma_px=SIGMA_U_PX)
+    plain = solve_paper(u, theta, U_M, ONE_ROUND, u_sigma_px=SIGMA_U_PX, reject_sigma=0.0)
+    assert sol.n_rejected == 0
+    np.testing.assert_array_equal(sol.params, plain.params)

@@ -102,6 +102,8 @@ class PaperSettings:
     min_edges: int = 6  # fewer: valid but insufficient data (4 unknowns + the noise)
     ls_tol_px: float = 1e-8  # least squares reached: a step moves no prediction by more
     ls_max_iterations: int = 50
+    reject_sigma: float = 5.0  # edges beyond this many robust sigmas are left out; 0: none
+    reject_rounds: int = 10  # rejection and refit, until the kept edges stay the same
 
     @classmethod
     def from_mapping(cls, values: dict | None) -> PaperSettings:
@@ -241,10 +243,15 @@ class PaperSolution:
     chi2_per_dof: float
     residuals_px: np.ndarray = field(repr=False)
     n_edges: int
+    rejected: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool), repr=False)
 
     @property
     def params(self) -> np.ndarray:
         return np.array([self.fx_px, self.u0_px, self.k1, self.k2])
+
+    @property
+    def n_rejected(self) -> int:
+        return int(np.count_nonzero(self.rejected))
 
     @property
     def sigmas(self) -> np.ndarray:
@@ -283,7 +290,8 @@ class PaperSolution:
             "estimator": "least_squares_eq15",
             "weighted": bool(self.weighted),
             "n_edges": int(self.n_edges),
-            "rms_px": self.rms_px,
+            "n_rejected": self.n_rejected,
+            "rms_px": self.rms_kept_px,
             "noise_px": float(self.noise_px),
             "chi2_per_dof": float(self.chi2_per_dof),
             "fx_sigma_px": float(sd[0]),
@@ -302,6 +310,12 @@ class PaperSolution:
         if residuals:
             out["residuals_px"] = [float(r) for r in self.residuals_px]
         return out
+
+    @property
+    def rms_kept_px(self) -> float:
+        """RMS of the residuals of the edges the solution kept."""
+        r = self.residuals_px[~self.rejected] if self.rejected.size else self.residuals_px
+        return float(np.sqrt(np.mean(r**2))) if r.size else math.nan
 
 
 def _plain(row: dict) -> dict:
@@ -963,13 +977,17 @@ def solve_paper(
             f"linecal needs at least {st.min_edges} (paper_solver.min_edges); sweep more "
             "stripes (the paper asks for 10 or more) or check why the edge stage kept so few",
         )
-    rounds = section24_rounds(u, th, u_m, st)
+    screened = (
+        screen_edges(u, th, st.reject_sigma) if st.reject_sigma > 0 else np.ones(u.size, bool)
+    )
+    rounds = section24_rounds(u[screened], th[screened], u_m, st)
     try:
         du_dtheta = eq15_model(th, u_m, rounds.params)[2]
     except ValueError:
         return _not_solved(u, st, "the rounds end at a non-monotonic k1, k2", rounds)
-    model = edge_errors(du_dtheta, **errors)
-    fit = least_squares_eq15(u, th, u_m, rounds.params, model, st.ls_tol_px, st.ls_max_iterations)
+    fit, model, rejected = _robust_least_squares(
+        u, th, u_m, rounds.params, du_dtheta, errors, st, screened
+    )
     return PaperSolution(
         *fit.params,
         tan_theta0=fit.tan_theta0,
@@ -987,7 +1005,98 @@ def solve_paper(
         chi2_per_dof=fit.chi2_per_dof,
         residuals_px=fit.residuals_px,
         n_edges=int(u.size),
+        rejected=rejected,
     )
+
+
+_SCREEN_DEGREE = 7  # of theta in u: atan and the distortion to ~1e-5 deg over the field
+_SCREEN_FACTOR = 2.0  # the screen is looser than the least squares' own rejection
+
+
+def screen_edges(u_px, theta_rad, reject_sigma: float) -> np.ndarray:
+    """(N,) bool: the edges that lie on one smooth curve theta(u), before the paper's
+    rounds see them (one crossing on the wrong edge can break eq. 8 and eq. 11).
+
+    theta is fitted as a polynomial of degree 7 in u (the positions are the reliable
+    coordinate and spread over the sensor, so an outlier in theta has no leverage):
+    first by least absolute deviations (iteratively reweighted), then edges beyond
+    _SCREEN_FACTOR x reject_sigma robust sigmas (1.4826 x the median |residual| of
+    the kept) are left out and the rest fitted again, until the kept edges stay the
+    same. Gaussian edges keep every edge.
+    """
+    u = np.asarray(u_px, dtype=float)
+    th = np.asarray(theta_rad, dtype=float)
+    keep = np.ones(u.size, dtype=bool)
+    if u.size <= 2 * (_SCREEN_DEGREE + 1):
+        return keep
+    centre, half = 0.5 * (u.max() + u.min()), max(0.5 * float(np.ptp(u)), 1.0)
+    basis = np.polynomial.chebyshev.chebvander((u - centre) / half, _SCREEN_DEGREE)
+    w = np.ones(u.size)
+    for _ in range(30):  # least absolute deviations: weights 1 / |r|
+        coef, *_ = np.linalg.lstsq(basis * w[:, None], th * w, rcond=None)
+        r = np.abs(th - basis @ coef)
+        w = 1.0 / np.sqrt(np.maximum(r, 1e-12 + 1e-6 * float(np.median(r))))
+    for _ in range(20):
+        scale = 1.4826 * float(np.median(r[keep]))
+        if not scale > 0:
+            break
+        new_keep = r <= _SCREEN_FACTOR * reject_sigma * scale
+        if np.array_equal(new_keep, keep) or new_keep.sum() <= 2 * (_SCREEN_DEGREE + 1):
+            break
+        keep = new_keep
+        coef, *_ = np.linalg.lstsq(basis[keep], th[keep], rcond=None)
+        r = np.abs(th - basis @ coef)
+    return keep
+
+
+def _subset_errors(errors: dict, keep: np.ndarray) -> dict:
+    """The per-edge entries of solve_paper's error keywords restricted to `keep`."""
+    n = keep.size
+    return {
+        k: (np.asarray(v)[keep] if np.ndim(v) and np.size(v) == n else v) for k, v in errors.items()
+    }
+
+
+def _robust_least_squares(u, th, u_m, start, du_dtheta, errors: dict, st: PaperSettings, keep):
+    """`least_squares_eq15` that shrugs off a few gross outliers: (fit, model, rejected).
+
+    The first fit is of the edges `keep` (`screen_edges`); after each fit every edge's residual is divided by its own marginal sigma
+    (`edge_errors`: its own variance and its stripe's common term; 1 unweighted); edges beyond reject_sigma robust
+    sigmas (1.4826 x the median |z| of the kept) are left out and the rest fitted
+    again from the last solution, until the kept edges stay the same (at most
+    reject_rounds). A rejected edge comes back when the new solution explains it.
+    fit.residuals_px are every edge's, at the final solution; its covariance and
+    noise are the kept edges'.
+    """
+    n = u.size
+    keep = np.asarray(keep, dtype=bool).copy()
+    p = np.asarray(start, dtype=float)
+    full = edge_errors(du_dtheta, **errors)  # each edge's marginal sigma, its stripe's term too
+    sd = np.ones(n) if full is None else np.sqrt(full.var_px2 + np.sum(full.common_px**2, axis=0))
+    for _ in range(max(int(st.reject_rounds), 0) + 1):
+        model = edge_errors(du_dtheta[keep], **_subset_errors(errors, keep))
+        fit = least_squares_eq15(
+            u[keep], th[keep], u_m, p, model, st.ls_tol_px, st.ls_max_iterations
+        )
+        if not fit.converged or st.reject_sigma <= 0:
+            break
+        p = fit.params
+        try:
+            z = (u - eq15_model(th, u_m, p)[0]) / sd
+        except ValueError:
+            break
+        scale = 1.4826 * float(np.median(np.abs(z[keep])))
+        new_keep = np.abs(z) <= st.reject_sigma * scale if scale > 0 else keep
+        if np.array_equal(new_keep, keep) or new_keep.sum() < st.min_edges:
+            break
+        keep = new_keep
+    residuals = np.full(n, math.nan)
+    try:
+        residuals = u - eq15_model(th, u_m, fit.params)[0]
+    except ValueError:
+        residuals[keep] = fit.residuals_px
+    fit = replace(fit, residuals_px=residuals)
+    return fit, model, ~keep
 
 
 def paper_uncertainty(u_px, theta_rad, u_m_px: float, sol: PaperSolution) -> dict:

@@ -242,6 +242,16 @@ properties:
         minimum: 1
         description: Gauss-Newton / Levenberg-Marquardt iterations before converged false.
         default: 50
+      reject_sigma:
+        type: number
+        minimum: 0
+        description: Edges whose residual exceeds this many robust sigmas (1.4826 x median |z|) are left out of the least squares and listed in paper.yaml (rejected_edges); 0 keeps every edge.
+        default: 5.0
+      reject_rounds:
+        type: integer
+        minimum: 0
+        description: Rounds of rejection and refit, until the kept edges stay the same.
+        default: 10
   benchmarks:
     type: object
     default: {}

@@ -189,6 +189,8 @@ class PaperEdges:
     theta_rad: np.ndarray
     sigmas: dict  # u_sigma_px, theta_sigma_rad, stripe, reference_sigma_rad (or empty)
     note: str  # how the edges are weighted, for the log and paper.yaml
+    stripe: np.ndarray  # of each edge, as in edges.vnl
+    edge: np.ndarray
 
 
 def paper_edges(edges_vnl, observations_vnl, meta: dict, variant: str) -> PaperEdges:
@@ -199,28 +201,31 @@ def paper_edges(edges_vnl, observations_vnl, meta: dict, variant: str) -> PaperE
     u_col, theta_col = edges.EDGE_VARIANTS[variant]
     columns = vnlog.read(edges_vnl)[0]
     weighted = variant == "subpixel" and "theta_sigma_deg" in columns
-    wanted = ("in_reference", "stripe", u_col, theta_col)
+    wanted = ("in_reference", "stripe", "edge", u_col, theta_col)
     table = vnlog.read_numeric(edges_vnl, wanted + (("theta_sigma_deg",) if weighted else ()))
     use = edges.solver_edges(table, variant)
     u_px, theta_rad = table[u_col][use], np.radians(table[theta_col][use])
+    ids = (table["stripe"][use].astype(np.int64), table["edge"][use].astype(np.int64))
     if not weighted or observations_vnl is None:
         why = "no observations to measure the positions' noise from"
         if not weighted:
             why = (
                 "the paper's variant" if variant == "pixel" else "edges.vnl has no theta_sigma_deg"
             )
-        return PaperEdges(u_px, theta_rad, {}, f"unweighted ({why})")
+        return PaperEdges(u_px, theta_rad, {}, f"unweighted ({why})", *ids)
     theta_sigma = np.radians(table["theta_sigma_deg"][use])
     noise = position_noise_px(read_observations(observations_vnl))
     if not (np.all(np.isfinite(theta_sigma) & (theta_sigma > 0)) and noise > 0):
-        return PaperEdges(u_px, theta_rad, {}, "unweighted (a crossing or the noise has no sigma)")
+        return PaperEdges(
+            u_px, theta_rad, {}, "unweighted (a crossing or the noise has no sigma)", *ids
+        )
     sigmas = {"u_sigma_px": noise, "theta_sigma_rad": theta_sigma}
     note = f"weighted: theta_sigma_deg per edge, u_sigma_px {noise:.4f} (the tracks' noise)"
     accuracy = meta["turntable"].get("accuracy_deg")
     if accuracy:
         sigmas |= {"stripe": table["stripe"][use], "reference_sigma_rad": math.radians(accuracy)}
         note += f", reference pan error {accuracy:g} deg per stripe (turntable.accuracy_deg)"
-    return PaperEdges(u_px, theta_rad, sigmas, note)
+    return PaperEdges(u_px, theta_rad, sigmas, note, *ids)
 
 
 def solve_paper(
@@ -249,11 +254,12 @@ def solve_paper(
     pe = paper_edges(edges_vnl, observations_vnl, meta, edges_variant)
     LOG.info("%d edges (%s variant), u_m = %.2f px, %s", pe.u_px.size, edges_variant, u_m, pe.note)
     try:
-        block = paper.solve_paper(pe.u_px, pe.theta_rad, u_m, settings, **pe.sigmas).to_dict()
+        sol = paper.solve_paper(pe.u_px, pe.theta_rad, u_m, settings, **pe.sigmas)
+        block = sol.to_dict() | {"rejected_edges": _rejected_edges(sol, pe)}
     except METHOD_FAILURES as e:
         block = unsolved_paper_block(e, pe.u_px.size, settings)
     block |= {"edges_variant": edges_variant, "weights": pe.note}
-    _log_paper(block)
+    _log_paper(block, settings)
     solved = block["converged"]
     fx_px = (
         block["fx_px"]
@@ -282,6 +288,14 @@ def solve_paper(
     )
 
 
+def _rejected_edges(sol: paper.PaperSolution, pe: PaperEdges) -> list[dict]:
+    """The edges the least squares left out as gross outliers, as edges.vnl names them."""
+    return [
+        {"stripe": int(pe.stripe[i]), "edge": int(pe.edge[i]), "residual_px": float(r)}
+        for i, r in zip(np.flatnonzero(sol.rejected), sol.residuals_px[sol.rejected], strict=True)
+    ]
+
+
 def unsolved_paper_block(error: Exception, n_edges: int, settings: paper.PaperSettings) -> dict:
     """The paper block of a solve that raised on valid edges (eq. 8 / eq. 11 without an
     answer in round 0): no values, the error as the message."""
@@ -298,7 +312,7 @@ def unsolved_paper_block(error: Exception, n_edges: int, settings: paper.PaperSe
     }
 
 
-def _log_paper(block: dict) -> None:
+def _log_paper(block: dict, settings: paper.PaperSettings) -> None:
     for r in block["history"]["joint"]:
         LOG.info(
             "Section 2.4 round %d: fx %.3f u0 %.3f k1 %.5f k2 %.5f",
@@ -324,6 +338,14 @@ def _log_paper(block: dict) -> None:
         *(block["fx_px"], block["fx_sigma_px"], block["u0_px"], block["u0_sigma_px"]),
         *(block["k1"], block["k2"], block["iterations"]),
     )
+    if block.get("n_rejected"):
+        LOG.warning(
+            "least squares left out %d of %d edges as gross outliers (beyond %g robust sigmas; "
+            "paper.yaml rejected_edges): a crossing on the wrong edge or a bad capture",
+            block["n_rejected"],
+            block["n_edges"],
+            settings.reject_sigma,
+        )
 
 
 def _warn_applicability(appl: dict) -> None:
