@@ -1060,8 +1060,9 @@ def _subset_errors(errors: dict, keep: np.ndarray) -> dict:
 def _robust_least_squares(u, th, u_m, start, du_dtheta, errors: dict, st: PaperSettings, keep):
     """`least_squares_eq15` that shrugs off a few gross outliers: (fit, model, rejected).
 
-    The first fit is of the edges `keep` (`screen_edges`); after each fit every edge's residual is divided by its own marginal sigma
-    (`edge_errors`: its own variance and its stripe's common term; 1 unweighted); edges beyond reject_sigma robust
+    The first fit is of the edges `keep` (`screen_edges`); after each fit every
+    edge's residual is divided by its own marginal sigma (`edge_errors`: its own
+    variance and its stripe's common term; 1 unweighted); edges beyond reject_sigma robust
     sigmas (1.4826 x the median |z| of the kept) are left out and the rest fitted
     again from the last solution, until the kept edges stay the same (at most
     reject_rounds). A rejected edge comes back when the new solution explains it.
