@@ -362,7 +362,14 @@ def test_the_start_comes_from_the_tracks_alone(lens, stride):
     assert abs(start.fx_px / lens["fx"] - 1) < 0.01, start
     assert abs(start.u0_px - lens["u0"]) < 0.03 * 1436, start
     f = linefit.fit_session(obs, meta, NO_CV)
-    assert f.to_dict()["start"]["source"] == "tracks"
+    chosen = f.to_dict()["start"]
+    if start.sane(1436):
+        # beyond 2x the stated nominal the tracks' start is not used (issue 20's sanity
+        # rule): the candidates say why, and the nominal start reaches the same answer
+        tracks = [c for c in chosen["candidates"] if c["source"] == "tracks"]
+        assert tracks and not tracks[0]["used"] and "2x the nominal" in tracks[0]["reason"]
+    else:
+        assert chosen["source"] == "tracks"
     assert abs(f.fx_px - lens["fx"]) < 4 * f.sigmas["fx"]
 
 

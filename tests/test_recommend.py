@@ -3,8 +3,12 @@
 
 - both methods converged and agree, halves agree: mrcal, no flags;
 - the fit's halves disagree (cross_validation.ok false): the paper is the
-  answer within Section 3.3's range, none outside it; the flag and the
-  cross-check verdict say "halves disagree" with the worst sigma;
+  answer within Section 3.3's range when it agrees with the fit, its sigmas
+  widened to cover the difference; never when it differs (an offset the paper
+  assumes away: the foreign 16 mm session's +42 px at a 0.12 px sigma), then
+  the fit with its sigmas widened to cover its halves' difference; none where
+  neither is possible; the flag and the cross-check verdict say "halves
+  disagree" with the worst sigma;
 - the methods differ by more than 3 sigma: mrcal, flagged with the cause;
 - a method without a result: the other, flagged, the cross-check showing the
   other's numbers alone (NaN differences) and saying which;
@@ -157,3 +161,37 @@ def test_outside_section_33_the_paper_alone_is_not_recommended():
     rec = recommend(calibration(paper_block(), None, in_range=False))
     assert rec.method == "none" and "outside Section 3.3's range" in rec.reason
     assert "NOT RECOMMENDED" in rec.model_note and rec.model_intrinsics[2] == 801.0
+
+
+def with_halves(block, fx_a, fx_b, u0_a, u0_b):
+    block["cross_validation"]["halves"] = [
+        {"fx_px": fx_a, "u0_px": u0_a, "fx_sigma_px": 0.05, "u0_sigma_px": 0.06},
+        {"fx_px": fx_b, "u0_px": u0_b, "fx_sigma_px": 0.05, "u0_sigma_px": 0.06},
+    ]
+    return block
+
+
+def test_a_paper_result_the_fit_contradicts_is_never_the_fallback():
+    """Halves disagree, and the paper's fx is 42 px from the fit (an axis offset it cannot
+    model): the answer is the fit, with sigmas that cover its halves' difference."""
+    fit = with_halves(mrcal_block(cv=7.0), 1653.0, 1654.2, 800.5, 801.9)
+    fit["axis_offset_mm"] = {"z": 9.9, "z_sigma": 0.1, "fx_per_mm": -4.2}
+    cal = calibration(paper_block(fx=1695.6), fit)
+    rec = recommend(cal).to_dict()
+    assert rec["method"] == "mrcal"
+    assert "the paper's method differs by" in rec["reason"] and "projection centre" in rec["reason"]
+    assert rec["fx_px"] == 1653.6
+    assert rec["fx_sigma_px"] == pytest.approx(math.hypot(0.03, 1.2))
+    assert rec["u0_sigma_px"] == pytest.approx(math.hypot(0.04, 1.4))
+    assert rec["fx_sigma_px"] >= 1.2 and rec["u0_sigma_px"] >= 1.4
+
+
+def test_halves_disagree_the_agreeing_paper_states_the_difference():
+    """Halves disagree, the paper agrees with the fit within 3 sigma: the paper's values,
+    their sigmas covering the paper-minus-fit difference."""
+    fit = with_halves(mrcal_block(fx=1653.45, cv=5.0), 1653.0, 1654.0, 800.0, 802.0)
+    rec = recommend(calibration(paper_block(fx=1653.6, u0=801.1), fit)).to_dict()
+    assert rec["method"] == "paper" and "widened" in rec["reason"]
+    assert rec["fx_px"] == 1653.6
+    assert rec["fx_sigma_px"] == pytest.approx(math.hypot(0.06, 0.15))
+    assert rec["u0_sigma_px"] == pytest.approx(math.hypot(0.09, 0.1))

@@ -4,15 +4,22 @@
     rec.method, rec.reason, rec.flags               # "mrcal" | "paper" | "none"
     rec.to_dict()                                   # calibration.yaml's `recommended:` block
 
-The rule (issue 11.5):
+The rule (issue 11.5, made never confidently wrong by issue 20):
 - mrcal, the generalised fit, when it converged and its split-half
   cross-validation (odd against even stripes, when it ran) is within 3 sigma:
   it models the projection-centre offset and the pan errors the paper's method
   assumes away;
-- else the paper's method, when it converged within Section 3.3's range
-  (beta > alpha);
+- when the fit converged but its halves disagree: the paper's method only if it
+  converged within Section 3.3's range and agrees with the fit (within
+  linecal.crosscheck's 3 sigma, so no offset, yaw or gear error sets them
+  apart), its sigmas widened to cover its difference from the fit; else the
+  fit, its fx and u0 sigmas widened to cover its halves' difference;
+- when the fit has no result: the paper's method when it converged within
+  Section 3.3's range (the only witness: flagged);
 - else none: a result exists but no method is trustworthy (the blocks stay in
   calibration.yaml, the reason says what is wrong).
+A widened sigma is sqrt(sigma^2 + d^2), d the difference it covers: a fallback
+never states a sigma that its own evidence contradicts.
 `flags` lists everything a reader must see whatever the choice: a method
 without a result, a lens outside Section 3.3's range, the methods differing
 (linecal.crosscheck, > 3 sigma), the split halves disagreeing.
@@ -114,12 +121,37 @@ def _agreement(row: dict) -> str:
     )
 
 
+def _widened(values: dict, differences: dict) -> dict:
+    """values with each `<q>_sigma_px` widened to sqrt(sigma^2 + d^2), d = differences[q]."""
+    out = dict(values)
+    for q, d in differences.items():
+        key = f"{q}_sigma_px"
+        out[key] = math.hypot(float(out[key]), float(d))
+    return out
+
+
+def _halves_difference(cal: Calibration) -> dict | None:
+    """|fx_a - fx_b|, |u0_a - u0_b| of the fit's split halves (None unless both finite)."""
+    cv = crosscheck.cross_validation(cal.mrcal)
+    halves = (cv or {}).get("halves") or []
+    if len(halves) != 2:
+        return None
+    try:
+        d = {
+            q: abs(float(halves[0][f"{q}_px"]) - float(halves[1][f"{q}_px"])) for q in ("fx", "u0")
+        }
+    except (KeyError, TypeError, ValueError):
+        return None
+    return d if all(math.isfinite(v) for v in d.values()) else None
+
+
 def recommend(cal: Calibration) -> Recommendation:
     """The answer of record of one session (module docstring)."""
     row = crosscheck.crosscheck_row(cal)
     flags = _flags(cal, row)
     fit_ok, fit_said = _fit_state(cal, row)
     in_range = cal.applicability.get("ok") is not False
+    paper_usable = cal.converged and in_range
     m = cal.mrcal
     if fit_ok:
         reason = f"{fit_said}{_agreement(row)}"
@@ -127,7 +159,37 @@ def recommend(cal: Calibration) -> Recommendation:
         model = (m["lensmodel"], tuple(m["intrinsics"]))
         return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
     model_of = {"paper": ("LENSMODEL_OPENCV4", paper_intrinsics(cal.paper))}
-    if cal.converged and in_range:
+    agree = not crosscheck.differs(row)
+    if m is not None and paper_usable and agree:
+        w = crosscheck.worst_sigma(row)
+        reason = (
+            f"{fit_said}; the paper's method converged within Section 3.3's range and agrees "
+            f"with the fit within {w:.1f} sigma: its result, its fx and u0 sigmas widened to "
+            "cover its difference from the fit"
+        )
+        d = {q: abs(row[f"{q}_diff_px"]) for q in ("fx", "u0")}
+        values = _widened(_copy(cal.paper, "LENSMODEL_OPENCV4"), d)
+        return Recommendation(
+            "paper", reason, values, flags, *model_of["paper"], f"paper: {reason}"
+        )
+    halves = _halves_difference(cal) if m is not None else None
+    if halves is not None:
+        why_not_paper = (
+            "the paper's method gave no result"
+            if not cal.converged
+            else "the paper's method is outside Section 3.3's range"
+            if not in_range
+            else f"the paper's method differs by {crosscheck.worst_sigma(row):.1f} sigma "
+            f"({crosscheck.likely_cause(m)})"
+        )
+        reason = (
+            f"{fit_said}; {why_not_paper}: the fit's result, its fx and u0 sigmas widened to "
+            f"cover its halves' difference (fx {halves['fx']:.3g} px, u0 {halves['u0']:.3g} px)"
+        )
+        values = _widened(_copy(m, m["lensmodel"]), halves)
+        model = (m["lensmodel"], tuple(m["intrinsics"]))
+        return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
+    if m is None and paper_usable:
         reason = f"{fit_said}; the paper's method converged within Section 3.3's range"
         values = _copy(cal.paper, "LENSMODEL_OPENCV4")
         return Recommendation(
@@ -135,6 +197,8 @@ def recommend(cal: Calibration) -> Recommendation:
         )
     paper_said = (
         "the paper's method converged outside Section 3.3's range"
+        if cal.converged and not in_range
+        else f"the paper's method differs from the fit by {crosscheck.worst_sigma(row):.1f} sigma"
         if cal.converged
         else "the paper's method gave no result"
     )

@@ -50,6 +50,9 @@ TURNTABLE_COLUMNS = ("row", "stripe", "pan_deg", "reference")
 MAX_PNG_SAMPLES = 2**30
 DOCS = "docs/session-format.md"
 MAX_YAML_BYTES = 1_000_000
+# the results the workflow writes itself (a 16k-pixel session's mrcal.yaml is 2 MB): a
+# stage never refuses a file a stage wrote
+MAX_RESULT_YAML_BYTES = 256_000_000
 MAX_VNL_BYTES = 200_000_000
 
 
@@ -111,16 +114,18 @@ def discover_sessions(data_root: str | Path) -> list[str]:
     return sorted(found)
 
 
-def _load_yaml_mapping(path: Path, what: str, loader=yaml.SafeLoader) -> dict:
+def _load_yaml_mapping(
+    path: Path, what: str, loader=yaml.SafeLoader, max_bytes: int = MAX_YAML_BYTES
+) -> dict:
     try:
         size = path.stat().st_size
     except FileNotFoundError:
         raise LinecalError(path, f"{what} is missing", f"write {path.name} (see {DOCS})") from None
-    if size > MAX_YAML_BYTES:
+    if size > max_bytes:
         raise LinecalError(
             path,
             f"{size} bytes is far too large for {what}",
-            f"keep {path.name} under {MAX_YAML_BYTES} bytes",
+            f"keep {path.name} under {max_bytes} bytes",
         )
     try:
         raw = path.read_bytes()
@@ -266,7 +271,7 @@ def read_result_yaml(path: str | Path, what: str | None = None) -> dict:
     calibration.yaml): the same mapping, by libyaml; a file it cannot read goes to the
     Python parser, for its message."""
     path = Path(path)
-    return _load_yaml_mapping(path, what or path.name, _RESULT_LOADER)
+    return _load_yaml_mapping(path, what or path.name, _RESULT_LOADER, MAX_RESULT_YAML_BYTES)
 
 
 def read_truth(path: str | Path) -> dict:

@@ -41,10 +41,11 @@ from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
 from .solvers import levenberg_marquardt
-from .start import FitStart, fit_start
+from .start import FitStart, fit_start, start_candidates
 
 # Stage A fits these globals only (the paper's parameters), with c = 0.
 STAGE_A_GLOBALS = ("fx", "u0", "k1", "k2")
+START_COST_MARGIN = 0.9  # a later start must lower stage A's cost by 10 % to win
 
 
 def initial_globals(problem: Problem, meta: Mapping, initial: Mapping | None) -> np.ndarray:
@@ -275,14 +276,56 @@ def fit_observations(
         ) from None
 
 
+def choose_start(problem: Problem, meta, settings: FitSettings, initial, say):
+    """Stage A from every sane start (`start.start_candidates`), the one with the lowest
+    cost kept: (start, stage A's state, outlier and active masks). The cost is the
+    median |residual| over every observation after stage A (robust, and the same set
+    of observations for every start: each start's stage A rejects its own outliers).
+    A later start wins only with a cost below START_COST_MARGIN x the best so far (two
+    starts that reach one minimum tie: the earlier, preferred one is kept). The start
+    records every candidate, its cost or why it was not used."""
+    tried, best = [], None
+    for cand in start_candidates(problem, meta, initial):
+        row = {"source": cand.source, "fx_px": float(cand.fx_px), "u0_px": float(cand.u0_px)}
+        why = cand.sane(problem.pixels)
+        if why:
+            tried.append(row | {"used": False, "reason": why})
+            continue
+        say(
+            f"start ({cand.source}): fx {cand.fx_px:.1f} px, u0 {cand.u0_px:.1f} px; "
+            f"stage A: intrinsics and bearings, {problem.n_obs} observations"
+        )
+        try:
+            state, outlier, active = stage_a(
+                problem, initial_state(problem, meta, initial, cand), settings
+            )
+            cost = float(np.median(np.abs(problem.u_px - project(problem, state)[0])))
+        except (LinecalError, np.linalg.LinAlgError, ValueError) as e:
+            tried.append(row | {"used": False, "reason": f"stage A failed: {e}"})
+            continue
+        if not math.isfinite(cost):
+            tried.append(row | {"used": False, "reason": "stage A ended without finite residuals"})
+            continue
+        tried.append(row | {"used": True, "median_abs_residual_px": cost})
+        if best is None or cost < START_COST_MARGIN * best[0]:  # ties: the preferred start
+            best = (cost, cand, state, outlier, active)
+    if best is None:
+        reasons = "; ".join(f"{t['source']}: {t['reason']}" for t in tried)
+        raise LinecalError(
+            None,
+            f"no start of the fit is usable ({reasons})",
+            "check nominal_focal_length_mm, pixel_pitch_um and sensor.image_center_px in "
+            "session.yaml, and that the edge stage tracked the edges across the sensor",
+        )
+    _, cand, state, outlier, active = best
+    if len(tried) > 1:
+        cand = replace(cand, candidates=tuple(tried))
+        say(f"start chosen: {cand.source} (lowest median |residual| after stage A)")
+    return cand, state, outlier, active
+
+
 def _stages(problem: Problem, meta, settings: FitSettings, initial, held, say, t0) -> LineFit:
-    start = fit_start(problem, meta, initial)
-    state = initial_state(problem, meta, initial, start)
-    say(
-        f"start ({start.source}): fx {start.fx_px:.1f} px, u0 {start.u0_px:.1f} px; "
-        f"stage A: intrinsics and bearings, {problem.n_obs} observations"
-    )
-    state, outlier, active = stage_a(problem, state, settings)
+    start, state, outlier, active = choose_start(problem, meta, settings, initial, say)
     if held is None:
         held = held_globals(problem, state, active, settings, start.fx_px)
     held = dict(held)

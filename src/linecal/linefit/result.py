@@ -137,6 +137,13 @@ class LineFit(FittedIntrinsics):
             ),
             "rejected": self.rejected,
         }
+        if not self.converged:  # the last iterate is no result: no sigmas as if it were
+            for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
+                out[k] = None
+            out["not_a_result"] = (
+                "the fit did not converge: its values are the last iterate, without sigmas; "
+                "calibration.yaml does not use them"
+            )
         return fileio.to_plain(out, nan_as_none=True)
 
     def _offset_dict(self) -> dict:

@@ -53,9 +53,10 @@ class FitStart:
     notes: tuple[str, ...] = ()
     k1: float = 0.0
     k2: float = 0.0
+    candidates: tuple[dict, ...] = ()  # every start tried (`fit.choose_start`), if several
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "source": self.source,
             "fx_px": float(self.fx_px),
             "u0_px": float(self.u0_px),
@@ -65,6 +66,20 @@ class FitStart:
             "n_rates": int(self.n_rates),
             "notes": list(self.notes),
         }
+        if self.candidates:
+            out["candidates"] = [dict(c) for c in self.candidates]
+        return out
+
+    def sane(self, pixels: int) -> str:
+        """Why this start is not worth a fit ('' if it is): u0 off the sensor, or fx
+        beyond a factor 2 of the nominal focal length."""
+        if not (math.isfinite(self.fx_px) and math.isfinite(self.u0_px)):
+            return "not finite"
+        if not 0.0 <= self.u0_px <= pixels - 1:
+            return f"u0 {self.u0_px:.1f} px is off the sensor (0-{pixels - 1})"
+        if not self.nominal_fx_px / 2 <= self.fx_px <= 2 * self.nominal_fx_px:
+            return f"fx {self.fx_px:.1f} px is beyond 2x the nominal {self.nominal_fx_px:.1f} px"
+        return ""
 
 
 def nominal_fx_px(meta: Mapping) -> float:
@@ -150,6 +165,30 @@ def fit_start(problem: Problem, meta: Mapping, initial: Mapping | None = None) -
         return track_start(problem, meta)
     k1, k2 = (k if math.isfinite(k) else 0.0 for k in (k1, k2))
     return FitStart(fx, u0, "initial", nominal_fx_px(meta), 0, (), k1, k2)
+
+
+def start_candidates(problem: Problem, meta: Mapping, initial: Mapping | None) -> list[FitStart]:
+    """The starts worth a stage A, in order of preference: `initial` (when it has finite
+    fx_px and u0_px), the tracks' rates (`track_start`), the nominal focal length at the
+    image centre; each only once (a start within 1 % in fx and 2 px in u0 of an earlier
+    one is the same start)."""
+    out: list[FitStart] = []
+    if initial is not None:
+        given = fit_start(problem, meta, initial)
+        if given.source == "initial":
+            out.append(given)
+    tracks = track_start(problem, meta)
+    out.append(tracks)
+    nominal = nominal_fx_px(meta)
+    out.append(FitStart(nominal, image_centre_px(problem, meta), "nominal", nominal, 0))
+    unique: list[FitStart] = []
+    for s in out:
+        if not any(
+            abs(s.fx_px - t.fx_px) <= 0.01 * t.fx_px and abs(s.u0_px - t.u0_px) <= 2.0
+            for t in unique
+        ):
+            unique.append(s)
+    return unique
 
 
 def track_start(problem: Problem, meta: Mapping) -> FitStart:
