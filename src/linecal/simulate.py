@@ -11,8 +11,9 @@ line camera sees nothing else). World frame W = the turntable head at the
 physical pan of the stripe's reference capture: z forward, x toward +u. At a
 physical pan phi (radians, positive turns the view toward +u) a world point p
 is, in the head frame, x_H = x cos(phi) - z sin(phi), z_H = x sin(phi) + z cos(phi);
-the projection centre sits at `c_H = (axis_offset_x_mm, axis_offset_z_mm)` in the
-head frame (the paper assumes (0, 0)); the camera looks along head +z. A point
+the projection centre sits at `axis_offset_mm` = (x, z) in the contract's head frame
+(z along the line of sight of u_m in the reference pose; the paper assumes (0, 0)),
+turned into this frame, whose +z is the camera's optical axis (`linecal.headframe`). A point
 projects to u through the lens model of record (eq. 15).
 
 Placement follows Section 3.2 of the paper: for each stripe the board is set up
@@ -60,7 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from linecal import lensmodel, render
+from linecal import headframe, lensmodel, render
 
 # Spawn keys of the noise streams of optional features: each draws from its own
 # stream, so enabling it never changes the draws of anything else.
@@ -156,13 +157,18 @@ class _Lens:
     def from_spec(cls, spec: dict) -> _Lens:
         lens = spec["lens"]
         pixels = int(spec["sensor"]["pixels"])
-        u_m = (pixels - 1) / 2
+        u_m = float(spec["sensor"].get("image_center_px", (pixels - 1) / 2))
         fx, u0, k1, k2 = (float(lens[k]) for k in ("fx_px", "u0_px", "k1", "k2"))
         x_m = float(lensmodel.unproject_u(u_m, fx, u0, k1, k2))
         x_lo, x_hi = lensmodel.sensor_field_x(pixels, fx, u0, k1, k2)
         half_fov = max(abs(np.arctan(x_lo) - np.arctan(x_m)), abs(np.arctan(x_hi) - np.arctan(x_m)))
         x_clip = max(X_CLIP, 1.25 * max(abs(x_lo), abs(x_hi)))  # X_CLIP for narrow fields
         return cls(pixels, u_m, fx, u0, k1, k2, x_m, float(half_fov), float(x_clip))
+
+    @property
+    def angle_m(self) -> float:
+        """The angle (rad) of u_m's line of sight from the optical axis: the head frame's turn."""
+        return float(np.arctan(self.x_m))
 
     def project(self, x):
         return lensmodel.project_x(x, self.fx, self.u0, self.k1, self.k2)
@@ -358,7 +364,9 @@ def simulate_session(
     rng = np.random.default_rng(seeds)
     lens = _Lens.from_spec(spec)
     geo, tt, board, im = spec["geometry"], spec["turntable"], spec["board"], spec["imaging"]
-    c_x, c_z = (float(v) for v in geo["axis_offset_mm"])
+    # the offset is stated in the head frame (z along u_m's line of sight, as the contract
+    # has it); the rig is rendered in the camera frame
+    c_x, c_z = headframe.head_to_camera(*(float(v) for v in geo["axis_offset_mm"]), lens.angle_m)
 
     distance_mm = float(geo["distance_mm"]) + rng.normal(0, float(geo["distance_sigma_mm"]))
     n_stripes = int(board["stripes"])
@@ -503,6 +511,11 @@ def _session_meta(spec: dict, layout_mm) -> dict:
         "sensor": {
             "pixels": int(sensor["pixels"]),
             "pixel_pitch_um": float(sensor["pixel_pitch_um"]),
+            **(
+                {"image_center_px": float(sensor["image_center_px"])}
+                if "image_center_px" in sensor
+                else {}
+            ),
         },
         "turntable": {"step_deg": float(tt["step_deg"]), "accuracy_deg": float(tt["accuracy_deg"])},
         "board": {

@@ -33,6 +33,7 @@ from .observability import (
     hold_candidates,
     observable_psi,
     offset_free,
+    plausible_ranges,
     sensitivities,
     settings_held,
 )
@@ -345,6 +346,36 @@ def _stages(problem: Problem, meta, settings: FitSettings, initial, held, say, t
     return _line_fit(problem, ends[best], held, settings, t0, start, search)
 
 
+HELD_RANGE_SIGMAS = 2.0  # a held global's plausible range is taken as 2 of its sigmas
+
+
+def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx: float) -> dict:
+    """{fx, u0: 1-sigma px} that what the fit holds leaves in fx and u0.
+
+    Each held global (held at 0) may be anywhere in its plausible range
+    (`observability.plausible_ranges`, taken as HELD_RANGE_SIGMAS sigmas) and moves fx,
+    u0 by its sensitivity (d(fx, u0)/d(it), the free globals refitted) per unit. The
+    turntable's angle scale is held too (it is degenerate with fx: fx is in the
+    turntable's angle units): a systematic pan error of turntable.accuracy_deg at the
+    ends of the sweeps (a gear's periodic error, a datasheet's accuracy) is a scale
+    error of accuracy / half the sweep's span, and fx carries it in full. In
+    quadrature."""
+    ranges = plausible_ranges(problem, settings, fx)
+    out = {}
+    for q in ("fx", "u0"):
+        terms = [
+            (sens[n].get(q, 0.0) * ranges[n] / HELD_RANGE_SIGMAS) ** 2
+            for n in held
+            if n in sens and n in ranges
+        ]
+        if q == "fx" and problem.accuracy_deg:
+            half_span_deg = math.degrees(0.5 * float(np.ptp(problem.pan_rad)))
+            if half_span_deg > 0:
+                terms.append((fx * problem.accuracy_deg / half_span_deg) ** 2)
+        out[q] = float(math.sqrt(sum(terms)))
+    return out
+
+
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
     notes = list(start.notes)
     if not np.any(end.layout.psi_free):
@@ -394,6 +425,7 @@ def _line_fit(
     u_fit, p_cam = project(problem, state)
     resid = problem.u_px - u_fit
     active = lay.active_mask
+    sens = sensitivities(problem, free_names, info)
     return LineFit(
         lensmodel=problem.lensmodel,
         intrinsics=intrinsics(problem, g),
@@ -401,7 +433,8 @@ def _line_fit(
         values={n: float(g[i]) for i, n in enumerate(problem.names)},
         sigmas=sigmas,
         held=held,
-        sensitivities=sensitivities(problem, free_names, info),
+        sensitivities=sens,
+        held_sigma=held_sigma(problem, held, sens, settings, float(g[problem.global_index["fx"]])),
         free_names=free_names,
         covariance=cov,
         distance_mm=problem.distance_mm,

@@ -75,7 +75,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import scipy.linalg
 
-from linecal import fileio
+from linecal import fileio, headframe
 from linecal.errors import LinecalError
 
 from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
@@ -140,6 +140,22 @@ class OffsetPrior:
         s = np.broadcast_to(np.asarray(m["axis_offset_sigma_mm"], dtype=float), (2,))
         return cls({"c_x": (x, float(s[0])), "c_z": (z, float(s[1]))})
 
+    def in_camera_frame(self, a: float) -> OffsetPrior:
+        """The prior (stated in the head frame) in the fit's camera frame, turned by
+        a (`headframe`); its sigmas turned as a diagonal covariance (exact when one
+        sigma is given for both)."""
+        if not self.terms:
+            return self
+        (x, sx), (z, sz) = self.terms["c_x"], self.terms["c_z"]
+        cx, cz = headframe.head_to_camera(x, z, a)
+        c, s = math.cos(a), math.sin(a)
+        return OffsetPrior(
+            {
+                "c_x": (cx, math.sqrt((c * sx) ** 2 + (s * sz) ** 2)),
+                "c_z": (cz, math.sqrt((s * sx) ** 2 + (c * sz) ** 2)),
+            }
+        )
+
     def normal(self, names: Sequence[str], g_s: np.ndarray):
         """(H, g, cost) of the prior over the shared globals `names` at g_s."""
         n = len(names)
@@ -166,6 +182,7 @@ class MountSession:
     scale: float = 1.0
     sigma_scale: float | None = None
     board: BoardLayout | None = None  # board.layout_mm matched: k is then a column of a
+    layout_match: BoardLayout | None = None  # the attempt, matched or not (for its reasons)
 
     @property
     def has_scale(self) -> bool:
@@ -438,16 +455,33 @@ class MountFit(FittedIntrinsics):
     sessions: list[dict]
     psi_free: list[list[bool]]  # per session, per stripe
     prior: dict = field(default_factory=dict)  # {c_x, c_z: (mm, sigma mm)} where stated
+    u_m_angle_rad: float = 0.0  # the head frame's turn from the camera frame (`headframe`)
     notes: list[str] = field(default_factory=list)
     session_fits: list[LineFit] = field(default_factory=list, repr=False)
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
         v, s = self.values, self.sigmas
+        a = self.u_m_angle_rad
+        head = headframe.camera_to_head(v["c_x"], v["c_z"], a)
+        cov = np.zeros((2, 2))
+        idx = [self.free_names.index(n) if n in self.free_names else None for n in ("c_x", "c_z")]
+        for i, p in enumerate(idx):
+            for j, q in enumerate(idx):
+                if p is not None and q is not None:
+                    cov[i, j] = self.covariance[p, q]
+        head_sigma = headframe.head_sigmas(cov, a)
         out = {
             **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
-            "axis_offset_mm": [v["c_x"], v["c_z"]],
-            "axis_offset_sigma_mm": [s["c_x"], s["c_z"]],
+            # the contract's head frame (z along u_m's line of sight, `linefit.headframe`)
+            "axis_offset_mm": list(head),
+            "axis_offset_sigma_mm": [
+                h if s[n] is not None else None
+                for h, n in zip(head_sigma, ("c_x", "c_z"), strict=True)
+            ],
+            "axis_offset_camera_mm": [v["c_x"], v["c_z"]],
+            "axis_offset_camera_sigma_mm": [s["c_x"], s["c_z"]],
+            "u_m_angle_deg": math.degrees(a),
             "axis_offset_prior_mm": {k[-1]: list(t) for k, t in self.prior.items()} or None,
             "rms_px": self.rms_px,
             "noise_px": self.noise_px,
@@ -483,9 +517,11 @@ def fit_mount(
     for obs, meta in sessions:
         say(f"{session_name(meta)}: the session alone")
         fits.append(fit_observations(obs, meta, settings))
-    prior = OffsetPrior.from_meta(metas[0])
+    stated = OffsetPrior.from_meta(metas[0])  # in the head frame, as the contract says
+    f0 = fits[0]
+    a = headframe.u_m_angle_rad(f0.lensmodel, f0.intrinsics, f0.problem.u_m_px)
     try:
-        return _joint(fits, metas, settings, prior, say)
+        mount = _joint(fits, metas, settings, stated.in_camera_frame(a), say)
     except np.linalg.LinAlgError as e:
         raise LinecalError(
             session_name(metas[0]),
@@ -493,6 +529,8 @@ def fit_mount(
             "take the sessions at distances further apart, or hold the offset "
             "(mrcal_fit: fit_axis_offset_z / fit_axis_offset_x: hold)",
         ) from None
+    a = headframe.u_m_angle_rad(mount.lensmodel, mount.intrinsics, f0.problem.u_m_px)
+    return replace(mount, prior=dict(stated.terms), u_m_angle_rad=a)
 
 
 def _shared_free(problem: Problem, fits, settings: FitSettings, prior) -> list[str]:
@@ -518,23 +556,32 @@ def distance_scale_sigma(problem: Problem, shared, settings: FitSettings) -> flo
     return settings.mount_distance_sigma_mm / problem.distance_mm
 
 
-def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
-    """The session's board.layout_mm matched at `state` (`board.match_layout`), or None
-    where it states none, the settings do not use it, or no stripe matched."""
+def session_layout_match(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
+    """The session's board.layout_mm matched at `state` (`board.match_layout`: every
+    stripe's match or the reason it has none), or None where it states no layout or the
+    settings do not use it."""
     layout_mm = (meta.get("board") or {}).get("layout_mm")
     if not settings.use_board_layout or not layout_mm:
         return None
-    board = match_layout(problem, state, edge_used, layout_mm, settings.board_layout_sigma_mm)
-    return board if board.n_matched else None
+    return match_layout(problem, state, edge_used, layout_mm, settings.board_layout_sigma_mm)
 
 
-def _sessions_at(fits, boards, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
+def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
+    """`session_layout_match` where some stripe matched (the layout then enters the
+    fit), else None."""
+    board = session_layout_match(problem, state, edge_used, meta, settings)
+    return board if board is not None and board.n_matched else None
+
+
+def _sessions_at(fits, attempts, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
     """Every session at the shared values g_s (held shared globals at 0), its layout
     freeing `shared` and (g_free_local) its own free turntable terms; with its board's
-    layout matched (boards: `session_board` of each, or None), k from the match and
-    psi_s free on the matched stripes (the layout fixes the board's normal), else k = 1."""
+    layout matched (attempts: `session_layout_match` of each, or None; a layout enters
+    where some stripe matched), k from the match and psi_s free on the matched stripes
+    (the layout fixes the board's normal), else k = 1."""
     out = []
-    for f, board, name in zip(fits, boards, names, strict=True):
+    for f, attempt, name in zip(fits, attempts, names, strict=True):
+        board = attempt if attempt is not None and attempt.n_matched else None
         p = f.problem
         k = board.scale() if board is not None else 1.0
         g = f.state.g.copy()
@@ -548,7 +595,8 @@ def _sessions_at(fits, boards, names, shared, g_s, g_free_local, settings) -> li
         psi_free = f.layout.psi_free | (board.matched_stripes(p) if board is not None else False)
         lay = layout(p, g_free, psi_free, p.has_pan_errors, f.layout.active_mask)
         sigma_k = distance_scale_sigma(p, shared, settings)
-        out.append(MountSession(name, p, lay, replace(f.state, g=g), k, sigma_k, board))
+        state = replace(f.state, g=g)
+        out.append(MountSession(name, p, lay, state, k, sigma_k, board, attempt))
     return out
 
 
@@ -573,7 +621,7 @@ def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
 def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> MountFit:
     names = [session_name(m) for m in metas]
     boards = [
-        session_board(f.problem, f.state, f.layout.edge_used, m, settings)
+        session_layout_match(f.problem, f.state, f.layout.edge_used, m, settings)
         for f, m in zip(fits, metas, strict=True)
     ]
     p0 = fits[0].problem
@@ -678,11 +726,24 @@ def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> Mou
 def board_report(ms: MountSession) -> dict | None:
     """How the session's edges matched board.layout_mm and how the joint fit meets it:
     stripes matched, the residual of the printed positions (mm RMS), each stripe's
-    match (None where the session states no layout or none matched)."""
+    match, or the reason it has none (None where the session states no layout or the
+    settings do not use it); `used`: whether the layout entered the joint fit (some
+    stripe matched)."""
     if ms.board is None:
-        return None
+        if ms.layout_match is None:
+            return None
+        return {
+            "used": False,
+            "stripes_matched": 0,
+            "stripes": ms.problem.n_stripes,
+            "edges_matched": 0,
+            "rms_mm": None,
+            "sigma_mm": ms.layout_match.sigma_mm,
+            "matches": [dict(m) for m in ms.layout_match.stripes],
+        }
     r_mm = board_residuals_mm(ms.problem, ms.board, ms.state, ms.scale)
     return {
+        "used": True,
         "stripes_matched": ms.board.n_matched,
         "stripes": ms.problem.n_stripes,
         "edges_matched": int(r_mm.size),
@@ -771,7 +832,9 @@ def cramer_rao_bound_mount(
         k = problem.scale_distance / normal_mm  # truth_state's: g_c = k c
         sigma_k = distance_scale_sigma(problem, shared, settings)
         items.append(MountSession(session_name(meta), problem, lay, state, k, sigma_k, board))
-    prior = OffsetPrior.from_meta(sessions[0][1])
+    p0, s0 = items[0].problem, items[0].state
+    a = headframe.u_m_angle_rad(p0.lensmodel, intrinsics(p0, s0.g), p0.u_m_px)
+    prior = OffsetPrior.from_meta(sessions[0][1]).in_camera_frame(a)
     cov = inv_spd(joint_information(items, shared, prior))
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}
     return {**out, "covariance": cov, "free_names": list(shared)}

@@ -79,6 +79,7 @@ class Problem:
     sigma_psi_rad: float  # prior sigma of psi_s about FitState.psi_prior + FitState.yaw
     sigma_yaw_rad: float  # prior sigma of the common board yaw FitState.yaw about 0
     sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
+    u_m_px: float = math.nan  # sensor.image_center_px (the head frame's z: its ray, `headframe`)
 
     def __post_init__(self):
         freeze_arrays(self)
@@ -173,6 +174,9 @@ class Problem:
             sigma_psi_rad=math.radians(settings.psi_stripe_sigma_deg),
             sigma_yaw_rad=math.radians(settings.psi_prior_deg),
             sigma_pan_rad=pan_error_sigma_rad(accuracy_deg, settings),
+            u_m_px=float(
+                meta["sensor"].get("image_center_px", (int(meta["sensor"]["pixels"]) - 1) / 2)
+            ),
         )
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import mrcal
 import numpy as np
 
-from linecal import fileio
+from linecal import fileio, headframe
 
 from .layout import Layout
 from .problem import FitState, Problem, intrinsics, turntable_name
@@ -94,15 +94,30 @@ class LineFit(FittedIntrinsics):
     start: object = None  # start.FitStart: where the fit started
     search: object = None  # search.YawSearch, or None where the search did not run
     cross_validation: object = None  # crossval.CrossValidation, or None
+    # 1-sigma (px) of fx and u0 from the held globals over half their plausible ranges
+    # (`fit.held_sigma`): what holding them at 0 may cost; in the stated sigmas
+    held_sigma: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
     state: FitState | None = field(default=None, repr=False)
 
+    def stated_sigmas(self) -> dict[str, float | None]:
+        """The sigmas with the held globals' share in fx and u0 (`held_sigma`): the
+        covariance alone is conditional on every held global being exactly 0."""
+        out = dict(self.sigmas)
+        for q, extra in self.held_sigma.items():
+            if out.get(q) is not None and extra:
+                out[q] = math.hypot(out[q], extra)
+        return out
+
     def to_dict(self) -> dict:
-        v, s = self.values, self.sigmas
+        v, s = self.values, self.stated_sigmas()
         out = {
             **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
+            "fx_sigma_free_px": self.sigmas["fx"],
+            "u0_sigma_free_px": self.sigmas["u0"],
+            "held_sigma_px": {q: float(x) for q, x in self.held_sigma.items()},
             "rms_px": self.rms_px,
             "noise_px": self.noise_px,
             "n_observations": self.n_observations,
@@ -146,6 +161,34 @@ class LineFit(FittedIntrinsics):
             )
         return fileio.to_plain(out, nan_as_none=True)
 
+    def offset_covariance(self) -> np.ndarray:
+        """2 x 2 covariance of (c_x, c_z), camera frame (0 for a held one)."""
+        cov = np.zeros((2, 2))
+        idx = [self.free_names.index(n) if n in self.free_names else None for n in ("c_x", "c_z")]
+        for i, a in enumerate(idx):
+            for j, b in enumerate(idx):
+                if a is not None and b is not None:
+                    cov[i, j] = self.covariance[a, b]
+        return cov
+
+    def _head_frame(self) -> dict | None:
+        """The offset in the contract's head frame (`headframe`), or None without u_m."""
+        u_m = getattr(self.problem, "u_m_px", math.nan)
+        if not math.isfinite(u_m):
+            return None
+        a = headframe.u_m_angle_rad(self.lensmodel, self.intrinsics, u_m)
+        x, z = headframe.camera_to_head(self.values["c_x"], self.values["c_z"], a)
+        sx, sz = headframe.head_sigmas(self.offset_covariance(), a)
+        return {
+            "x": x,
+            "z": z,
+            "x_sigma": sx,
+            "z_sigma": sz,
+            "u_m_angle_deg": math.degrees(a),
+            "note": "z along the line of sight of u_m in the reference pose (the contract's "
+            "head frame); x, z above are the camera frame's (z the optical axis)",
+        }
+
     def _offset_dict(self) -> dict:
         out = {}
         for axis in ("z", "x"):
@@ -160,6 +203,7 @@ class LineFit(FittedIntrinsics):
         out["u0_per_mm_x"] = self.sensitivities["c_x"]["u0"] if self.distance_mm else None
         out["fx_per_offset_ratio"] = fx_ratio * scale  # px per unit c_z / D
         out["distance_mm"] = self.distance_mm
+        out["head_frame"] = self._head_frame()
         out["scale"] = (
             "mm at board.distance_mm as stated: the data fix c / D; the sigmas leave out the "
             "distance's own error"

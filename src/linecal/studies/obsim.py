@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from linecal import edges as edges_mod
+from linecal import headframe
 from linecal.edges import EdgeSettings
 
 
@@ -51,7 +52,7 @@ def observe(
     returns them (the columns the solvers read), with edge noise from `rng`."""
     st = settings or EdgeSettings()
     pixels = int(sim.meta["sensor"]["pixels"])
-    u_m = (pixels - 1) / 2
+    u_m = float(sim.meta["sensor"].get("image_center_px", (pixels - 1) / 2))
     obs_parts, edge_parts = [], []
     row0 = 0
     for stripe, sw in enumerate(sim.sweeps, start=1):
@@ -113,7 +114,10 @@ def truth_geometry(sim, settings: EdgeSettings | None = None) -> dict:
     """
     t = sim.truth
     intr = t["intrinsics"]
-    c_x, c_z = t["geometry"]["axis_offset_mm"]
+    # the fit's frame (z the optical axis) from the head frame the truth states it in
+    c_x, c_z = headframe.head_to_camera(
+        *t["geometry"]["axis_offset_mm"], float(np.arctan(t["tan_theta0"]))
+    )
     pixels = int(sim.meta["sensor"]["pixels"])
     st = settings or EdgeSettings()  # the settings `observe` was given
     stripes = {}
