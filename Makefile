@@ -64,7 +64,7 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run plan test lint check import audit figures report lock venv clean distclean help FORCE
+.PHONY: run plan test lint check import audit figures report bench-realism lock venv clean distclean help FORCE
 
 ## run: run the workflow (extra Snakemake arguments: ARGS="...", e.g. ARGS=--verbose for Snakemake's full console; cores: CORES=2)
 run: $(STAMP)
@@ -104,13 +104,17 @@ report: $(STAMP)
 	@$(BIN)/snakemake --cores $(CORES) figures $(ARGS) || echo "report: some figures could not be drawn (a failed session?); the report shows those that exist" >&2
 	@$(BIN)/snakemake --report $(REPORT) $(ARGS) && echo "report: $(REPORT) (one file; open it in a browser)"
 
+## bench-realism: the randomised realism suite (benchmarks/realism.py: 200 observation-level and 40 rendered sessions of random rigs, about 40 min on 2 cores); its summary into docs/benchmarks/accuracy.md (ARGS="--observed N --rendered N")
+bench-realism: $(STAMP)
+	$(BIN)/python benchmarks/realism.py --jobs $(CORES) --doc docs/benchmarks/accuracy.md $(ARGS)
+
 ## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
 test: lint
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 ## lint: ruff, snakefmt --check, snakemake --lint
 lint: $(STAMP)
-	$(BIN)/ruff check $(wildcard src scripts tests)
+	$(BIN)/ruff check $(wildcard src scripts tests benchmarks)
 	@smk="$(wildcard Snakefile rules)"; \
 	if [ -n "$$smk" ]; then \
 	  echo "$(BIN)/snakefmt --check $$smk"; $(BIN)/snakefmt --check $$smk; \

@@ -159,7 +159,14 @@ def test_mount_sessions_and_the_joint_hook(cfg):
     data = sessions.seed_sessions(small_simulation(cfg, 3), bench, sc, 2, False)
     assert [d.board_distance_mm for d in data] == [1000.0, 2000.0]
     assert len({d.meta["mount"]["id"] for d in data}) == 1
-    assert all(d.truth["c_z"] == 10.0 and d.truth["fx"] == data[0].truth["fx"] for d in data)
+    # 10 mm along the head frame's z (u_m's line of sight): the fit's frame turns it by
+    # the angle of u_m's ray (linecal.headframe)
+    for d in data:
+        assert d.sim.truth["geometry"]["axis_offset_mm"] == [0.0, 10.0]
+        a = np.arctan(d.sim.truth["tan_theta0"])
+        assert d.truth["c_z"] == pytest.approx(10.0 * np.cos(a))
+        assert d.truth["c_x"] == pytest.approx(10.0 * np.sin(a))
+        assert d.truth["fx"] == data[0].truth["fx"]
     st = BenchSettings()
     assert mount.joint_available() == ""  # linefit has the joint fit and its bound
     row = mount.joint_row(data, st)

@@ -56,13 +56,15 @@ def synthetic_observations(
     pan_noise_deg=0.0,
     seed=0,
     board_seed=7,
+    gear_error=(0.0, 1.0, 0.0),
 ):
     """observations.vnl columns (and u_true_px) of a session, from the simulator's geometry.
 
     As simulate.simulate_session: each stripe's centre is aligned on u_m at its
     reference pose, the board perpendicular to that line of sight (then yawed),
     at distance / cos(tilt) from the pan axis; the sweep brings every edge seen
-    in the reference capture to u_m, in whole steps of STEP_DEG x stride.
+    in the reference capture to u_m, in whole steps of STEP_DEG x stride. gear_error:
+    (amplitude deg, period deg, phase rad) of a periodic pan error of the readings.
     """
     rng = np.random.default_rng(seed)
     board_rng = np.random.default_rng(board_seed)
@@ -102,7 +104,11 @@ def synthetic_observations(
         n_hi = int(np.ceil(np.degrees(ang.max() + margin) / (STEP_DEG * stride)))
         n_steps = np.arange(n_lo, n_hi + 1) * stride
         readings = (ref_steps + n_steps) * STEP_DEG
+        amp, period, phase = gear_error
+        gear = amp * (np.sin(2 * np.pi * readings / period + phase))
+        gear_ref = amp * np.sin(2 * np.pi * ref_steps * STEP_DEG / period + phase)
         phys_deg = n_steps * STEP_DEG + rng.normal(0, pan_noise_deg, n_steps.size)
+        phys_deg = phys_deg + gear - gear_ref
         xc, zc = simulate.world_to_camera(
             px[None, :], pz[None, :], np.radians(phys_deg)[:, None], c_x, c_z
         )
@@ -175,8 +181,12 @@ def test_on_axis_recovers_intrinsics(label, lens):
     z = errors_in_sigmas(f, lens)
     assert all(abs(v) < 3 for v in z.values()), z
     for k, expected in EXPECTED_SIGMAS[label].items():
-        sigma = d["fx_sigma_px" if k == "fx" else "u0_sigma_px" if k == "u0" else f"{k}_sigma"]
+        # the covariance's own sigmas (fx_sigma_px adds what the fit holds, the turntable's
+        # angle scale among it: test_stated_sigma_covers_a_gear_error)
+        key = "fx_sigma_free_px" if k == "fx" else "u0_sigma_free_px" if k == "u0" else f"{k}_sigma"
+        sigma = d[key]
         assert expected / 2 < sigma < 2 * expected, (k, sigma)
+    assert d["fx_sigma_px"] >= d["fx_sigma_free_px"] and d["u0_sigma_px"] >= d["u0_sigma_free_px"]
     assert abs(d["noise_px"] / 0.02 - 1) < 0.02
     assert d["n_observations"] == obs["u_px"].size
     band = d["distortion_band"]
@@ -301,7 +311,9 @@ def test_fit_leaves_its_inputs_and_values_alone():
 
 def test_sigmas_are_honest_with_correlated_pan_noise():
     """48 repeats of a reduced session (3 stripes, every 24 steps) with a pan error of
-    0.002 deg per capture: common to all edges of a capture, it dominates fx's error."""
+    0.002 deg per capture: common to all edges of a capture, it dominates fx's error.
+    Independent from capture to capture, it is what the covariance models: its sigmas
+    (fx_sigma_free_px) are honest; the stated ones add a possible angle-scale error."""
     lens = LENS_6MM
     err, sig, err_iid, sig_iid = [], [], [], []
     for seed in range(48):
@@ -315,7 +327,7 @@ def test_sigmas_are_honest_with_correlated_pan_noise():
             settings = linefit.FitSettings(pan_noise=mode, cross_validation=False)
             d = linefit.fit_session(obs, meta, settings).to_dict()
             e.append([d["fx_px"] - lens["fx"], d["u0_px"] - lens["u0"]])
-            s.append([d["fx_sigma_px"], d["u0_sigma_px"]])
+            s.append([d["fx_sigma_free_px"], d["u0_sigma_free_px"]])
     err, sig = np.array(err), np.array(sig)
     within = np.mean(np.abs(err) < 3 * sig, axis=0)
     ratio = err.std(axis=0) / sig.mean(axis=0)
@@ -324,6 +336,34 @@ def test_sigmas_are_honest_with_correlated_pan_noise():
     # treating the same data as iid noise understates fx's sigma several times
     err_iid, sig_iid = np.array(err_iid), np.array(sig_iid)
     assert np.sqrt(np.mean(err_iid[:, 0] ** 2)) / sig_iid[:, 0].mean() > 2.0
+
+
+def test_stated_sigma_covers_a_gear_error():
+    """A gear's periodic error within the stated accuracy (amplitude 0.0005 deg, period
+    about the sweep's span, accuracy_deg 0.0005) tilts the pan scale over the sweep,
+    which fx carries in full and no angle measurement can see: over 12 phases the
+    covariance's own fx sigma misses the error (measured: |z| up to 4.3), the stated
+    one (systematic_pan_sigma_px: Legendre P1-P3 of the stated accuracy added to the
+    readings, the fit's response) covers it within 3 sigma (measured: up to 1.7)."""
+    lens = LENS_6MM
+    meta = session_meta(lens, accuracy_deg=0.0005)
+    z_free, z_stated = [], []
+    for k in range(12):
+        obs = synthetic_observations(
+            lens, stripes=3, stride=16, seed=300 + k, gear_error=(0.0005, 40.0, k * np.pi / 6)
+        )
+        d = linefit.fit_session(obs, meta, NO_CV).to_dict()
+        if not d["converged"]:  # (4 of 12 need more than 30 iterations: no sigmas then)
+            assert d["fx_sigma_px"] is None and "not_a_result" in d
+            continue
+        err = d["fx_px"] - lens["fx"]
+        z_free.append(err / d["fx_sigma_free_px"])
+        z_stated.append(err / d["fx_sigma_px"])
+        assert d["systematic_pan_sigma_px"]["fx"] > 0
+    print(f"|z| free max {np.max(np.abs(z_free)):.1f}, stated max {np.max(np.abs(z_stated)):.2f}")
+    assert len(z_stated) >= 6
+    assert np.max(np.abs(z_free)) > 3  # the conditional sigma is not enough here
+    assert np.max(np.abs(z_stated)) <= 3
 
 
 def test_outliers_are_rejected_and_listed():

@@ -101,7 +101,10 @@ def test_result_is_the_mount_block_and_a_cameramodel(mount):
     for k in ("lensmodel", "fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px"):
         assert k in d, k
     assert d["lensmodel"] == "LENSMODEL_OPENCV4" and d["converged"]
-    assert d["axis_offset_mm"] == pytest.approx([fit.values["c_x"], fit.values["c_z"]])
+    assert d["axis_offset_camera_mm"] == pytest.approx([fit.values["c_x"], fit.values["c_z"]])
+    # the contract's head frame (z along u_m's line of sight): the simulated offset as stated
+    for got, sigma, true in zip(d["axis_offset_mm"], d["axis_offset_sigma_mm"], C_MM, strict=True):
+        assert abs(got - true) < 4 * sigma, (got, true, sigma)
     assert all(s > 0 for s in d["axis_offset_sigma_mm"])
     assert [s["distance_mm"] for s in d["sessions"]] == [1000.0, 2000.0]
     for s in d["sessions"]:

@@ -24,9 +24,9 @@ import numpy as np
 from linecal import lensmodel as lm
 from linecal.errors import LinecalError
 
-from .layout import Layout, layout
+from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
-from .normal import inv_spd
+from .normal import inv_spd, normal_equations
 from .observability import (
     choose_held,
     global_information,
@@ -41,7 +41,7 @@ from .problem import FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
-from .solvers import levenberg_marquardt
+from .solvers import _step, levenberg_marquardt
 from .start import FitStart, fit_start, start_candidates
 
 # Stage A fits these globals only (the paper's parameters), with c = 0.
@@ -238,6 +238,7 @@ def fit_session(
 
     settings = settings or FitSettings()
     fit = fit_observations(obs, meta, settings, initial, progress=progress)
+    fit = with_systematic_sigma(fit, settings.systematic_pan_shapes)
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()
@@ -349,18 +350,14 @@ def _stages(problem: Problem, meta, settings: FitSettings, initial, held, say, t
 HELD_RANGE_SIGMAS = 2.0  # a held global's plausible range is taken as 2 of its sigmas
 
 
-def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx: float) -> dict:
+def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx0: float) -> dict:
     """{fx, u0: 1-sigma px} that what the fit holds leaves in fx and u0.
 
     Each held global (held at 0) may be anywhere in its plausible range
     (`observability.plausible_ranges`, taken as HELD_RANGE_SIGMAS sigmas) and moves fx,
-    u0 by its sensitivity (d(fx, u0)/d(it), the free globals refitted) per unit. The
-    turntable's angle scale is held too (it is degenerate with fx: fx is in the
-    turntable's angle units): a systematic pan error of turntable.accuracy_deg at the
-    ends of the sweeps (a gear's periodic error, a datasheet's accuracy) is a scale
-    error of accuracy / half the sweep's span, and fx carries it in full. In
-    quadrature."""
-    ranges = plausible_ranges(problem, settings, fx)
+    u0 by its sensitivity (d(fx, u0)/d(it), the free globals refitted) per unit; in
+    quadrature. (The turntable's smooth systematic errors: `systematic_pan_sigma`.)"""
+    ranges = plausible_ranges(problem, settings, fx0)
     out = {}
     for q in ("fx", "u0"):
         terms = [
@@ -368,12 +365,57 @@ def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx: float) -
             for n in held
             if n in sens and n in ranges
         ]
-        if q == "fx" and problem.accuracy_deg:
-            half_span_deg = math.degrees(0.5 * float(np.ptp(problem.pan_rad)))
-            if half_span_deg > 0:
-                terms.append((fx * problem.accuracy_deg / half_span_deg) ** 2)
         out[q] = float(math.sqrt(sum(terms)))
     return out
+
+
+def _gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
+    """The globals one Gauss-Newton step from `state` reaches (the linear response)."""
+    dx, _ = _step(normal_equations(problem, lay, state), 0.0)
+    if dx is None:
+        raise np.linalg.LinAlgError("singular normal equations")
+    return unpack(lay, pack(lay, state) + dx, state).g
+
+
+def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes: int = 3) -> dict:
+    """{fx, u0: 1-sigma px} of a smooth systematic turntable error of the stated size.
+
+    turntable.accuracy_deg is a datasheet's whole error: besides the per-capture error
+    the fit models, the readings may carry a smooth error over the sweep (a gear's
+    periodic error, a scale error) that no angle measurement can see: its linear part
+    is degenerate with fx, its curvature and cubic with the distortion and the offset
+    c_z. Each of Legendre P1..P`shapes` (mrcal_fit: systematic_pan_shapes) of the
+    reading over the session's span, with accuracy_deg at its ends,
+    is added to the pan readings and the fit's linear response (one Gauss-Newton step
+    from its solution, the same step of the unperturbed data subtracted) taken as one
+    sigma's worth; in quadrature. Zero without accuracy_deg."""
+    acc = problem.accuracy_deg
+    r = problem.reading_deg
+    half = 0.5 * float(np.ptp(r))
+    if not acc or half <= 0 or shapes <= 0:
+        return {"fx": 0.0, "u0": 0.0}
+    t = (r - 0.5 * (r.max() + r.min())) / half
+    gi = problem.global_index
+    base = _gauss_newton_globals(problem, lay, state)
+    sq = {"fx": 0.0, "u0": 0.0}
+    for n in range(1, shapes + 1):
+        e_deg = acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0])
+        shifted = replace(problem, pan_rad=problem.pan_rad + np.radians(e_deg))
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        d = _gauss_newton_globals(shifted, lay_s, state) - base
+        for q in sq:
+            sq[q] += float(d[gi[q]]) ** 2
+    return {q: math.sqrt(v) for q, v in sq.items()}
+
+
+def with_systematic_sigma(fit: LineFit, shapes: int) -> LineFit:
+    """The fit with `systematic_pan_sigma` in its held_sigma (and so its stated sigmas)."""
+    try:
+        extra = systematic_pan_sigma(fit.problem, fit.layout, fit.state, shapes)
+    except np.linalg.LinAlgError:
+        return fit
+    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), extra[q]) for q in extra}
+    return replace(fit, held_sigma=held, systematic_sigma=extra)
 
 
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
@@ -434,7 +476,7 @@ def _line_fit(
         sigmas=sigmas,
         held=held,
         sensitivities=sens,
-        held_sigma=held_sigma(problem, held, sens, settings, float(g[problem.global_index["fx"]])),
+        held_sigma=held_sigma(problem, held, sens, settings, start.nominal_fx_px),
         free_names=free_names,
         covariance=cov,
         distance_mm=problem.distance_mm,

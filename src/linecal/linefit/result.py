@@ -97,6 +97,8 @@ class LineFit(FittedIntrinsics):
     # 1-sigma (px) of fx and u0 from the held globals over half their plausible ranges
     # (`fit.held_sigma`): what holding them at 0 may cost; in the stated sigmas
     held_sigma: dict[str, float] = field(default_factory=dict)
+    # the part of it from a smooth systematic turntable error (`fit.systematic_pan_sigma`)
+    systematic_sigma: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
@@ -118,6 +120,7 @@ class LineFit(FittedIntrinsics):
             "fx_sigma_free_px": self.sigmas["fx"],
             "u0_sigma_free_px": self.sigmas["u0"],
             "held_sigma_px": {q: float(x) for q, x in self.held_sigma.items()},
+            "systematic_pan_sigma_px": {q: float(x) for q, x in self.systematic_sigma.items()},
             "rms_px": self.rms_px,
             "noise_px": self.noise_px,
             "n_observations": self.n_observations,
