@@ -87,7 +87,7 @@ from .normal import NormalEquations, inv_spd, normal_equations
 from .observability import observable_psi
 from .problem import FitState, Problem, intrinsics
 from .residuals import residuals
-from .result import FittedIntrinsics, LineFit, intrinsics_block
+from .result import FittedIntrinsics, LineFit, intrinsics_block, offset_covariance
 from .settings import NEVER_HELD, FitSettings
 from .solvers import levenberg_marquardt
 
@@ -464,13 +464,7 @@ class MountFit(FittedIntrinsics):
         v, s = self.values, self.sigmas
         a = self.u_m_angle_rad
         head = headframe.camera_to_head(v["c_x"], v["c_z"], a)
-        cov = np.zeros((2, 2))
-        idx = [self.free_names.index(n) if n in self.free_names else None for n in ("c_x", "c_z")]
-        for i, p in enumerate(idx):
-            for j, q in enumerate(idx):
-                if p is not None and q is not None:
-                    cov[i, j] = self.covariance[p, q]
-        head_sigma = headframe.head_sigmas(cov, a)
+        head_sigma = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
         out = {
             **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
             # the contract's head frame (z along u_m's line of sight, `linefit.headframe`)

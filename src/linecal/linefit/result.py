@@ -38,6 +38,18 @@ def intrinsics_block(lensmodel: str, intrinsics, values: Mapping, sigmas: Mappin
     }
 
 
+def offset_covariance(free_names, covariance) -> np.ndarray:
+    """2 x 2 covariance of (c_x, c_z), camera frame, from a fit's covariance over its
+    free globals (free_names order; 0 for a held one)."""
+    cov = np.zeros((2, 2))
+    idx = [list(free_names).index(n) if n in free_names else None for n in ("c_x", "c_z")]
+    for i, a in enumerate(idx):
+        for j, b in enumerate(idx):
+            if a is not None and b is not None:
+                cov[i, j] = covariance[a, b]
+    return cov
+
+
 class FittedIntrinsics:
     """fx_px and u0_px of a fit's `values` (a session's LineFit, a mount's MountFit)."""
 
@@ -164,16 +176,6 @@ class LineFit(FittedIntrinsics):
             )
         return fileio.to_plain(out, nan_as_none=True)
 
-    def offset_covariance(self) -> np.ndarray:
-        """2 x 2 covariance of (c_x, c_z), camera frame (0 for a held one)."""
-        cov = np.zeros((2, 2))
-        idx = [self.free_names.index(n) if n in self.free_names else None for n in ("c_x", "c_z")]
-        for i, a in enumerate(idx):
-            for j, b in enumerate(idx):
-                if a is not None and b is not None:
-                    cov[i, j] = self.covariance[a, b]
-        return cov
-
     def _head_frame(self) -> dict | None:
         """The offset in the contract's head frame (`headframe`), or None without u_m."""
         u_m = getattr(self.problem, "u_m_px", math.nan)
@@ -181,7 +183,7 @@ class LineFit(FittedIntrinsics):
             return None
         a = headframe.u_m_angle_rad(self.lensmodel, self.intrinsics, u_m)
         x, z = headframe.camera_to_head(self.values["c_x"], self.values["c_z"], a)
-        sx, sz = headframe.head_sigmas(self.offset_covariance(), a)
+        sx, sz = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
         return {
             "x": x,
             "z": z,
