@@ -145,6 +145,20 @@ def _halves_difference(cal: Calibration) -> dict | None:
     return d if all(math.isfinite(v) for v in d.values()) else None
 
 
+def _sigma_note(m: dict) -> str:
+    """What the fit's stated fx, u0 sigmas carry beyond its covariance (held globals, a
+    smooth systematic turntable error), when they carry anything."""
+    held = m.get("held_sigma_px") or {}
+    free = (m.get("fx_sigma_free_px"), m.get("u0_sigma_free_px"))
+    if not (held.get("fx") or held.get("u0")) or None in free:
+        return ""
+    return (
+        f"; its sigmas carry {held.get('fx', 0.0):.3g} px (fx) and {held.get('u0', 0.0):.3g} px "
+        "(u0) for what the fit holds and a smooth turntable error of turntable.accuracy_deg "
+        f"(the covariance alone: {free[0]:.3g}, {free[1]:.3g} px)"
+    )
+
+
 def recommend(cal: Calibration) -> Recommendation:
     """The answer of record of one session (module docstring)."""
     row = crosscheck.crosscheck_row(cal)
@@ -154,7 +168,7 @@ def recommend(cal: Calibration) -> Recommendation:
     paper_usable = cal.converged and in_range
     m = cal.mrcal
     if fit_ok:
-        reason = f"{fit_said}{_agreement(row)}"
+        reason = f"{fit_said}{_agreement(row)}{_sigma_note(m)}"
         values = _copy(m, m["lensmodel"])
         model = (m["lensmodel"], tuple(m["intrinsics"]))
         return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
@@ -185,6 +199,7 @@ def recommend(cal: Calibration) -> Recommendation:
         reason = (
             f"{fit_said}; {why_not_paper}: the fit's result, its fx and u0 sigmas widened to "
             f"cover its halves' difference (fx {halves['fx']:.3g} px, u0 {halves['u0']:.3g} px)"
+            f"{_sigma_note(m)}"
         )
         values = _widened(_copy(m, m["lensmodel"]), halves)
         model = (m["lensmodel"], tuple(m["intrinsics"]))
