@@ -344,8 +344,9 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     link (consecutive detections of a track, by pan) whose azimuth steps by more
     than link_tolerance_fraction of it is cut (the track continued on another edge:
     both pieces are kept, as tracks of their own). Then fragments of one edge,
-    tracks of one polarity whose median azimuths agree within that tolerance and
-    that never share a capture, are joined. link per new track: "ok", "cut" (a
+    tracks of min_track_obs detections or more, of one polarity, whose median
+    azimuths agree within that tolerance, whose pan ranges do not overlap and whose
+    facing ends continue one another (`_joins`), are joined. link per new track: "ok", "cut" (a
     piece of a cut track), "merged" or "cut+merged".
     """
     track = track.copy()
@@ -381,24 +382,27 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
         med[t] = azimuth[o][order][bounds[t] : bounds[t + 1]][(bounds[t + 1] - bounds[t]) // 2]
     pol = np.zeros(n_piece, dtype=np.int64)
     pol[piece] = polarity[o]
+    first = np.searchsorted(piece, np.arange(n_piece))  # o is by piece, then pan
+    last = np.searchsorted(piece, np.arange(n_piece), side="right") - 1
+    lo, hi = pos[o][first], pos[o][last]
+    az_lo, az_hi = azimuth[o][first], azimuth[o][last]
     group = np.arange(n_piece)
-    captures = [None] + [set() for _ in range(1, n_piece)]
-    for t, p in zip(piece, pos[o], strict=True):
-        captures[t].add(int(p))
+    members: dict[int, list[int]] = {}
     merged = np.zeros(n_piece, dtype=bool)
     by_az = np.lexsort((med[1:], pol[1:])) + 1
     head = by_az[0]
+    members[head] = [head]
+    n_obs = last - first + 1
     for t in by_az[1:]:
-        if (
-            pol[t] == pol[head]
-            and abs(med[t] - med[head]) <= tol
-            and not (captures[t] & captures[head])
-        ):
+        # a piece of fewer than min_track_obs detections is no fragment worth trusting
+        long_enough = n_obs[t] >= st.min_track_obs and n_obs[head] >= st.min_track_obs
+        if long_enough and _joins(t, members[head], pol, med, lo, hi, az_lo, az_hi, tol):
             group[t] = head
-            captures[head] |= captures[t]
+            members[head].append(t)
             merged[head] = merged[t] = True
         else:
             head = t
+            members[head] = [head]
     new = group[piece]
     ids, compact = np.unique(new, return_inverse=True)
     track[o] = compact
@@ -408,6 +412,26 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     link = np.where(cut_new & merged_new, "cut+merged", np.where(cut_new, "cut", "ok"))
     link = np.where(~cut_new & merged_new, "merged", link).astype(object)
     return track, link
+
+
+def _joins(t, group, pol, med, lo, hi, az_lo, az_hi, tol) -> bool:
+    """Whether piece t continues the pieces `group` (`_check_links`' fragments of one
+    edge): its polarity, its median azimuth within tol of the group's first, its pan
+    range (capture ranks lo..hi) apart from every member's (two edges each detected
+    now and then interleave; one edge lost and found again does not), and its azimuth
+    at the end facing the nearest member within tol of that member's."""
+    head = group[0]
+    if pol[t] != pol[head] or abs(med[t] - med[head]) > tol:
+        return False
+    if any(not (hi[m] < lo[t] or hi[t] < lo[m]) for m in group):
+        return False
+    _, step = min(
+        (lo[t] - hi[m], abs(az_lo[t] - az_hi[m]))
+        if hi[m] < lo[t]
+        else (lo[m] - hi[t], abs(az_lo[m] - az_hi[t]))
+        for m in group
+    )
+    return step <= tol
 
 
 def _by_capture_then_u(capture, pos, u_px, by_pan):
