@@ -324,3 +324,15 @@ def test_the_paper_is_weighted_when_the_edges_have_theta_sigma(staged, tmp_path)
     assert "observations" in {i["name"] for i in doc["provenance"]["inputs"]}
     for key in ("fx_px", "u0_px"):
         assert abs(p[key] - truth[key]) < 4 * p[key.replace("_px", "_sigma_px")], key
+
+
+def test_a_paper_result_that_folds_the_line_over_is_no_result():
+    """k1, k2 that make eq. 15 non-monotonic on the sensor (a defocused, dim session's
+    least squares) give no pixel-to-ray map: converged false with the reason, where
+    the cross-check once raised "not monotonic" and lost the session's calibration."""
+    from linecal.workflow.steps import _monotonic_over_sensor
+
+    good = {"converged": True, "fx_px": 2107.8, "u0_px": 838.6, "k1": -0.1004, "k2": 0.5905}
+    assert _monotonic_over_sensor(good, 1436) == good
+    folded = _monotonic_over_sensor(good | {"k1": -3.0, "k2": 0.0}, 1436)
+    assert folded["converged"] is False and "fold the line over" in folded["message"]

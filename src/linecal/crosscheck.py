@@ -51,7 +51,10 @@ def paper_displacement_sigma(block: dict, u_edge: float) -> float:
     if cov is None:
         return math.nan
     p0 = np.array([block["fx_px"], block["u0_px"], block["k1"], block["k2"]])
-    grad = lensmodel.central_differences(lambda p: lensmodel.displacement_px(u_edge, *p), p0)[0]
+    try:
+        grad = lensmodel.central_differences(lambda p: lensmodel.displacement_px(u_edge, *p), p0)[0]
+    except ValueError:  # the model folds the line over at u_edge: no displacement there
+        return math.nan
     return float(np.sqrt(grad @ np.asarray(cov) @ grad))
 
 
@@ -129,7 +132,10 @@ def _mrcal_side(m: dict) -> dict:
 
 
 def _paper_side(p: dict, u_edge: float) -> dict:
-    d = float(lensmodel.displacement_px(u_edge, p["fx_px"], p["u0_px"], p["k1"], p["k2"]))
+    try:
+        d = float(lensmodel.displacement_px(u_edge, p["fx_px"], p["u0_px"], p["k1"], p["k2"]))
+    except ValueError:  # the paper's k1, k2 fold the line over at u_edge
+        d = math.nan
     return {"fx_paper_px": p["fx_px"], "u0_paper_px": p["u0_px"], "distortion_paper_px": d}
 
 

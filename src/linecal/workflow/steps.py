@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import config, edges, fileio, paper, provenance, session, vnlog
+from linecal import config, edges, fileio, lensmodel, paper, provenance, session, vnlog
 from linecal import simulate as simulator
 from linecal.errors import LinecalError
 
@@ -259,6 +259,7 @@ def solve_paper(
     except METHOD_FAILURES as e:
         block = unsolved_paper_block(e, pe.u_px.size, settings)
     block |= {"edges_variant": edges_variant, "weights": pe.note}
+    block = _monotonic_over_sensor(block, int(sensor["pixels"]))
     _log_paper(block, settings)
     solved = block["converged"]
     fx_px = (
@@ -286,6 +287,24 @@ def solve_paper(
         prov,
         header=f"the paper's model solved on {edges_vnl}",
     )
+
+
+def _monotonic_over_sensor(block: dict, pixels: int) -> dict:
+    """The paper block, no result where its k1, k2 fold the line over somewhere on the
+    sensor (eq. 15 not monotonic there: no pixel-to-ray map; the edges it was fitted on
+    may all lie where it is): converged false, the values kept as the last iterate."""
+    if not block.get("converged"):
+        return block
+    u = np.linspace(0.0, pixels - 1.0, 201)
+    try:
+        lensmodel.displacement_px(u, block["fx_px"], block["u0_px"], block["k1"], block["k2"])
+    except ValueError:
+        message = (
+            "the least-squares k1, k2 fold the line over on the sensor (eq. 15 is not "
+            "monotonic between pixel 0 and the last): no pixel-to-ray map, so no result"
+        )
+        return block | {"converged": False, "message": message, "not_a_result": message}
+    return block
 
 
 def _rejected_edges(sol: paper.PaperSolution, pe: PaperEdges) -> list[dict]:
