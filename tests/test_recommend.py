@@ -150,6 +150,10 @@ def test_a_method_without_a_result():
     cal = calibration(paper_block(), None)
     rec = recommend(cal)
     assert rec.method == "paper" and rec.flags[0].startswith("the generalised fit gave no result")
+    # no fit measured the offset the paper assumes away: its sigmas widened for one
+    # (no board distance here: fx x 0.005)
+    assert rec.to_dict()["fx_sigma_px"] == pytest.approx(math.hypot(0.06, 1653.6 * 0.005))
+    assert "widened" in rec.reason
     assert rec.model_intrinsics == (1653.6, 1653.6, 801.0, 0.0, -0.0983, 0.2418, 0.0, 0.0)
     row = crosscheck_row(cal)
     assert row["fx_paper_px"] == 1653.6 and math.isnan(row["fx_mrcal_px"])
@@ -195,3 +199,18 @@ def test_halves_disagree_the_agreeing_paper_states_the_difference():
     assert rec["fx_px"] == 1653.6
     assert rec["fx_sigma_px"] == pytest.approx(math.hypot(0.06, 0.15))
     assert rec["u0_sigma_px"] == pytest.approx(math.hypot(0.09, 0.1))
+
+
+def test_the_paper_alone_states_the_offset_it_assumes_away():
+    """No fit (it did not converge), the paper's fx 42 px off at a stated 0.12 px (a
+    centre 10 mm off the axis at 1 m, as an independent 16 mm session had it): the answer
+    is the paper's, its sigma widened by fx x 5 mm / D, so the truth is within 3 of it."""
+    from dataclasses import replace
+
+    true_fx = 4211.4
+    cal = replace(calibration(paper_block(fx=true_fx + 42.2), None), board_distance_mm=1000.0)
+    cal.paper["fx_sigma_px"] = 0.12
+    rec = recommend(cal).to_dict()
+    assert rec["method"] == "paper" and "5 mm / D" in rec["reason"]
+    assert rec["fx_sigma_px"] == pytest.approx(math.hypot(0.12, (true_fx + 42.2) * 5 / 1000))
+    assert abs(rec["fx_px"] - true_fx) <= 3 * rec["fx_sigma_px"]

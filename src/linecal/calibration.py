@@ -103,6 +103,9 @@ def write_calibration(
         "source": meta["source"],
         "sensor": meta["sensor"],
     }
+    distance = (meta.get("board") or {}).get("distance_mm")
+    if distance:
+        doc["board_distance_mm"] = float(distance)  # what the paper-alone answer is widened by
     mount = session.Mount.from_meta(meta)
     blocks = {"paper": paper, **({"mrcal": mrcal} if mrcal is not None else {})}
     blocks["applicability"] = appl
@@ -186,6 +189,7 @@ class Calibration:
     recommended: dict = field(default_factory=dict)
     mount: str | None = None
     mrcal_message: str = ""
+    board_distance_mm: float | None = None  # session.yaml's board.distance_mm, where stated
 
     @property
     def converged(self) -> bool:
@@ -286,6 +290,11 @@ def parse_calibration(doc: dict, path) -> Calibration:
         recommended=doc.get("recommended") or {},
         mount=str(mount["id"]) if isinstance(mount, dict) and "id" in mount else None,
         mrcal_message=why,
+        board_distance_mm=(
+            finite(path, "board_distance_mm", doc["board_distance_mm"])
+            if doc.get("board_distance_mm") is not None
+            else None
+        ),
     )
 
 

@@ -15,7 +15,9 @@ The rule (issue 11.5, made never confidently wrong by issue 20):
   apart), its sigmas widened to cover its difference from the fit; else the
   fit, its fx and u0 sigmas widened to cover its halves' difference;
 - when the fit has no result: the paper's method when it converged within
-  Section 3.3's range (the only witness: flagged);
+  Section 3.3's range (the only witness: flagged), its sigmas widened by fx x
+  PAPER_OFFSET_SIGMA_MM / D (D: board.distance_mm; without it fx x
+  PAPER_OFFSET_RATIO) for the offset it assumes away;
 - else none: a result exists but no method is trustworthy (the blocks stay in
   calibration.yaml, the reason says what is wrong).
 A widened sigma is sqrt(sigma^2 + d^2), d the difference it covers: a fallback
@@ -34,6 +36,11 @@ from linecal import crosscheck
 from linecal.calibration import Calibration
 
 VALUE_KEYS = ("fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px")
+# The paper's model has no term for the projection centre's offset c from the pan axis,
+# which biases its fx by about fx c_z / D and its u0 by about fx c_x / D: where no fit
+# measured c, a few mm (docs/method.md) are taken as one sigma of it.
+PAPER_OFFSET_SIGMA_MM = 5.0
+PAPER_OFFSET_RATIO = 0.005  # c / D where the session states no board distance (5 mm at 1 m)
 DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "k5", "k6")
 
 
@@ -205,8 +212,21 @@ def recommend(cal: Calibration) -> Recommendation:
         model = (m["lensmodel"], tuple(m["intrinsics"]))
         return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
     if m is None and paper_usable:
-        reason = f"{fit_said}; the paper's method converged within Section 3.3's range"
-        values = _copy(cal.paper, "LENSMODEL_OPENCV4")
+        ratio, how = (
+            (
+                PAPER_OFFSET_SIGMA_MM / cal.board_distance_mm,
+                f"fx x {PAPER_OFFSET_SIGMA_MM:g} mm / D",
+            )
+            if cal.board_distance_mm
+            else (PAPER_OFFSET_RATIO, f"fx x {PAPER_OFFSET_RATIO:g}: no board.distance_mm")
+        )
+        widen = cal.paper["fx_px"] * ratio
+        reason = (
+            f"{fit_said}; the paper's method converged within Section 3.3's range: its result, "
+            f"its fx and u0 sigmas widened by {widen:.3g} px ({how}) for the projection "
+            "centre's offset from the pan axis, which it assumes to be 0 and no fit measured"
+        )
+        values = _widened(_copy(cal.paper, "LENSMODEL_OPENCV4"), {"fx": widen, "u0": widen})
         return Recommendation(
             "paper", reason, values, flags, *model_of["paper"], f"paper: {reason}"
         )

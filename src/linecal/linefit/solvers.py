@@ -52,6 +52,9 @@ def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved
     return Solved(unpack(lay, res.x, state), res.status > 0, res.message)
 
 
+CREEP_TOLERANCE = 0.125  # chi^2 / 2: a step of Mahalanobis length 0.5 (`levenberg_marquardt`)
+
+
 def levenberg_marquardt(
     problem: Problem, lay: Layout, state: FitState, max_iterations: int, tol_cost: float = 1e-4
 ) -> Solved:
@@ -101,6 +104,18 @@ def levenberg_marquardt(
         if decrease < tol_cost and predicted < 10 * tol_cost:
             message = f"converged in {it + 1} iterations"
             return Solved(unpack(lay, x, state), True, message, normal)
+    # out of iterations, creeping along a flat, curved valley (fx with the offset over a
+    # narrow field): where the full Gauss-Newton step from here would lower chi^2 / 2 by
+    # less than CREEP_TOLERANCE, the minimum of the local quadratic is within 0.5 sigma
+    # (its Mahalanobis distance d has d^2 / 2 = the decrease): statistically reached
+    normal = normal_equations(problem, lay, unpack(lay, x, state))
+    dx, predicted = _step(normal, 0.0)
+    if dx is not None and 0 <= predicted < CREEP_TOLERANCE:
+        message = (
+            f"converged to within 0.5 sigma after {max_iterations} iterations (the last "
+            f"Gauss-Newton step would lower chi^2 / 2 by {predicted:.3g})"
+        )
+        return Solved(unpack(lay, x, state), True, message, normal)
     message = f"not converged after {max_iterations} iterations"
     return Solved(unpack(lay, x, state), False, message, normal)
 
