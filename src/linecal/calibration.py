@@ -104,15 +104,16 @@ def write_calibration(
         "sensor": meta["sensor"],
     }
     distance = (meta.get("board") or {}).get("distance_mm")
-    if distance:
-        doc["board_distance_mm"] = float(distance)  # what the paper-alone answer is widened by
+    # what a paper-alone answer is widened by (`recommend`), after the answer in the file
+    extra = {"board_distance_mm": float(distance)} if distance else {}
     mount = session.Mount.from_meta(meta)
     blocks = {"paper": paper, **({"mrcal": mrcal} if mrcal is not None else {})}
     blocks["applicability"] = appl
-    rec = recommend.recommend(parse_calibration({**doc, **blocks}, out))
+    rec = recommend.recommend(parse_calibration({**doc, **extra, **blocks}, out))
     doc["recommended"] = rec.to_dict()
     if mount is not None:
         doc["mount"] = {"id": mount.id}
+    doc |= extra
     doc |= blocks
     inputs = {**session_files, "paper": paper_yaml}
     inputs |= {"mrcal": mrcal_yaml} if mrcal_yaml is not None else {}
