@@ -386,6 +386,12 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     last = np.searchsorted(piece, np.arange(n_piece), side="right") - 1
     lo, hi = pos[o][first], pos[o][last]
     az_lo, az_hi = azimuth[o][first], azimuth[o][last]
+    # each detection's local spacing, as the model sees it there: the azimuth gap to
+    # its nearest neighbour in its own capture (where the model errs, at a wide lens's
+    # border, it errs alike for both)
+    local = _neighbour_gap(pos[o], azimuth[o])
+    gap_lo = st.gate_fraction * local[first]
+    gap_hi = st.gate_fraction * local[last]
     group = np.arange(n_piece)
     members: dict[int, list[int]] = {}
     merged = np.zeros(n_piece, dtype=bool)
@@ -396,7 +402,8 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     for t in by_az[1:]:
         # a piece of fewer than min_track_obs detections is no fragment worth trusting
         long_enough = n_obs[t] >= st.min_track_obs and n_obs[head] >= st.min_track_obs
-        if long_enough and _joins(t, members[head], pol, med, lo, hi, az_lo, az_hi, tol):
+        ends = (lo, hi, az_lo, az_hi, gap_lo, gap_hi)
+        if long_enough and _joins(t, members[head], pol, med, ends, tol):
             group[t] = head
             members[head].append(t)
             merged[head] = merged[t] = True
@@ -414,24 +421,38 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     return track, link
 
 
-def _joins(t, group, pol, med, lo, hi, az_lo, az_hi, tol) -> bool:
+def _joins(t, group, pol, med, ends, tol) -> bool:
     """Whether piece t continues the pieces `group` (`_check_links`' fragments of one
     edge): its polarity, its median azimuth within tol of the group's first, its pan
     range (capture ranks lo..hi) apart from every member's (two edges each detected
     now and then interleave; one edge lost and found again does not), and its azimuth
-    at the end facing the nearest member within tol of that member's."""
+    at the end facing the nearest member within tol, and within gate_fraction of the
+    local spacing at both facing ends (gap_lo, gap_hi), of that member's."""
+    lo, hi, az_lo, az_hi, gap_lo, gap_hi = ends
     head = group[0]
     if pol[t] != pol[head] or abs(med[t] - med[head]) > tol:
         return False
     if any(not (hi[m] < lo[t] or hi[t] < lo[m]) for m in group):
         return False
-    _, step = min(
-        (lo[t] - hi[m], abs(az_lo[t] - az_hi[m]))
+    _, step, local = min(
+        (lo[t] - hi[m], abs(az_lo[t] - az_hi[m]), min(gap_lo[t], gap_hi[m]))
         if hi[m] < lo[t]
-        else (lo[m] - hi[t], abs(az_lo[m] - az_hi[t]))
+        else (lo[m] - hi[t], abs(az_lo[m] - az_hi[t]), min(gap_lo[m], gap_hi[t]))
         for m in group
     )
-    return step <= tol
+    return step <= min(tol, local)
+
+
+def _neighbour_gap(pos, azimuth) -> np.ndarray:
+    """Per detection: the azimuth gap to its nearest neighbour in the same capture
+    (pos), inf where it is alone."""
+    order = np.lexsort((azimuth, pos))
+    p, a = pos[order], azimuth[order]
+    step = np.where(p[1:] == p[:-1], np.diff(a), np.inf)
+    gap = np.minimum(np.r_[np.inf, step], np.r_[step, np.inf])
+    out = np.empty_like(gap)
+    out[order] = gap
+    return out
 
 
 def _by_capture_then_u(capture, pos, u_px, by_pan):
