@@ -326,14 +326,15 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
 
 
-def summary(rows: list[dict], argv: list[str], wall_s: float) -> str:
+def summary(rows: list[dict], argv: list[str], wall_s: float, note: str = "") -> str:
     """summary.md: the property per kind and overall, the worst cases."""
     lines = [
         "## Randomised realism suite (issue 20): measured",
         "",
         f"`python benchmarks/realism.py {' '.join(argv)}`, {time.strftime('%Y-%m-%d')}, "
         f"{wall_s / 60:.1f} min wall. Every number below is from results/benchmarks/realism/"
-        "sessions.csv of that run (the conditions of each session are there).",
+        "sessions.csv of that run (the conditions of each session are there)."
+        + (f" {note}" if note else ""),
         "",
         "| sessions | answered | within 3 sigma | beyond 5 sigma | method none | failed | "
         "tracks swapped (rendered) |",
@@ -392,6 +393,21 @@ def summary(rows: list[dict], argv: list[str], wall_s: float) -> str:
     return "\n".join(lines) + "\n"
 
 
+def read_csv(path: Path) -> list[dict]:
+    """The rows of a sessions.csv `write_csv` wrote, numbers as numbers."""
+
+    def value(v: str):
+        for kind in (int, float):
+            try:
+                return kind(v)
+            except ValueError:
+                pass
+        return v
+
+    with path.open(newline="") as f:
+        return [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
 def write_doc(page: Path, text: str) -> None:
     """Replace the marked section of `page` with `text` (appended, marked, if absent)."""
     body = page.read_text()
@@ -413,7 +429,35 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "realism")
     ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
+    ap.add_argument(
+        "--from-csv",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="no runs: the summary of these sessions.csv files (rows of one kind from one "
+        "file each; a later file's kind replaces an earlier one's), with --wall-min",
+    )
+    ap.add_argument("--wall-min", type=float, default=math.nan)
+    ap.add_argument("--note", default="", help="a sentence on how the rows were made")
     args = ap.parse_args(argv)
+    if args.from_csv:
+        by_kind: dict[str, list[dict]] = {}
+        for path in args.from_csv:
+            rows = read_csv(path)
+            for kind in {r["kind"] for r in rows}:
+                by_kind[kind] = [r for r in rows if r["kind"] == kind]
+        rows = sorted(
+            (r for k in by_kind.values() for r in k), key=lambda r: (r["kind"], r["seed"])
+        )
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_csv(args.out / "sessions.csv", rows)
+        shown = ["--from-csv", *(str(p) for p in args.from_csv)]
+        text = summary(rows, shown, args.wall_min * 60, args.note)
+        (args.out / "summary.md").write_text(text)
+        print(text)
+        if args.doc is not None:
+            write_doc(args.doc, text)
+        return 0
     cfg = linecal_config.load_config(args.config)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
