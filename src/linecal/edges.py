@@ -49,6 +49,7 @@ FIT_CLIPPED = 7  # window holds samples at full scale
 FIT_STATUS = ("ok", "nonfinite", "moved", "width", "contrast", "residual", "crowded", "clipped")
 
 _INV_SQRT_2PI = 1.0 / np.sqrt(2.0 * np.pi)
+BACKWARD_PX = 1.0  # a link running against the sweep's motion by more is cut (`_check_links`)
 _CROSSING_DEGREE = 2  # of the local fit in tau (`locate_crossings`)
 _WIDTH_FLOOR_PX = 0.01
 
@@ -302,7 +303,7 @@ def track_stripe(
     track = np.empty(u_px.size, dtype=np.int64)
     track[det_order] = track_sorted
     azimuth = np.radians(pan_deg[capture]) + _motion_model(coef, u_px, u_m_px, fx_guess_px)
-    track, link = _check_links(track, pos, azimuth, polarity, k_ref, st)
+    track, link = _check_links(track, pos, azimuth, polarity, k_ref, st, u_px)
     n_tracks = link.size
     in_ref = np.zeros(n_tracks, dtype=bool)
     in_ref[track[(track >= 0) & (pos == k_ref)]] = True
@@ -335,14 +336,16 @@ def _motion_model(coef, u_px, u_m_px: float, fx_guess_px: float) -> np.ndarray:
     return a * np.polynomial.polynomial.polyval(a, np.asarray(coef, dtype=float))
 
 
-def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
+def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_px=None):
     """Tracks that are one physical edge each: (track, link).
 
     azimuth (D,), rad: pan + h(a(u)) of each detection, constant along one edge
     up to noise and model error. The spacing between neighbouring edges is the
     median azimuth step between adjacent detections of the reference capture; a
     link (consecutive detections of a track, by pan) whose azimuth steps by more
-    than link_tolerance_fraction of it is cut (the track continued on another edge:
+    than link_tolerance_fraction of it, or than half the spacing to the nearest
+    other detection of either capture, or that runs against the sweep's motion by
+    more than BACKWARD_PX, is cut (the track continued on another edge:
     both pieces are kept, as tracks of their own). Then fragments of one edge,
     tracks of min_track_obs detections or more, of one polarity, whose median
     azimuths agree within that tolerance, whose pan ranges do not overlap and whose
@@ -366,7 +369,23 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     # cut: consecutive detections of one track (by pan) whose azimuth jumps
     o = ok[np.lexsort((pos[ok], track[ok]))]
     same = track[o][1:] == track[o][:-1]
-    jump = same & (np.abs(np.diff(azimuth[o])) > tol)
+    # a link steps by noise; onto another edge it steps by a neighbour's spacing or more:
+    # cut beyond tol, or half the local spacing at either end where that is less (at the
+    # line's ends the tracker's gate has no neighbouring prediction to shrink it)
+    near = _neighbour_gap(pos[o], azimuth[o])
+    limit = np.minimum(tol, 0.5 * np.minimum(near[1:], near[:-1]))
+    jump = same & (np.abs(np.diff(azimuth[o])) > limit)
+    if u_px is not None and same.any():
+        # every edge of a sweep moves one way along the line as the pan grows (the
+        # sweep's own majority): a link that runs back by more than BACKWARD_PX is on
+        # another edge (at the line's ends the gate has no neighbour to shrink it)
+        du = np.diff(np.asarray(u_px, dtype=float)[o])
+        way = (
+            np.sign(np.median(du[same & (np.diff(pos[o]) > 0)]))
+            if np.any(same & (np.diff(pos[o]) > 0))
+            else 0.0
+        )
+        jump |= same & (np.diff(pos[o]) > 0) & (way * du < -BACKWARD_PX)
     piece = np.cumsum(np.r_[True, ~same | jump])  # 1.. per piece of a track
     was_cut = np.zeros(piece[-1] + 1, dtype=bool)
     cut_tracks = np.unique(track[o][1:][jump])
@@ -390,6 +409,11 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings):
     # its nearest neighbour in its own capture (where the model errs, at a wide lens's
     # border, it errs alike for both)
     local = _neighbour_gap(pos[o], azimuth[o])
+    if u_px is not None:  # no join at an end within two fit windows of the line's ends,
+        # where edges enter and leave and a wide lens's azimuth model is least sure
+        u = np.asarray(u_px, dtype=float)[o]
+        margin = 2 * st.window_half_px
+        local[(u < u.min() + margin) | (u > u.max() - margin)] = 0.0
     gap_lo = st.gate_fraction * local[first]
     gap_hi = st.gate_fraction * local[last]
     group = np.arange(n_piece)
@@ -427,7 +451,8 @@ def _joins(t, group, pol, med, ends, tol) -> bool:
     range (capture ranks lo..hi) apart from every member's (two edges each detected
     now and then interleave; one edge lost and found again does not), and its azimuth
     at the end facing the nearest member within tol, and within gate_fraction of the
-    local spacing at both facing ends (gap_lo, gap_hi), of that member's."""
+    local spacing at both facing ends (gap_lo, gap_hi; 0 within two fit windows of the
+    line's ends), of that member's."""
     lo, hi, az_lo, az_hi, gap_lo, gap_hi = ends
     head = group[0]
     if pol[t] != pol[head] or abs(med[t] - med[head]) > tol:
