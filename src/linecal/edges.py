@@ -254,11 +254,11 @@ def track_stripe(
     a gate (gate_fraction x the spacing to the nearest other prediction, at most
     gate_max_px) continues it; unmatched detections start new tracks.
 
-    Then every link is checked against the model (`_check_links`): where a track's
-    azimuth jumps by more than link_tolerance_fraction of the spacing between
-    neighbouring edges, the track is cut there (it continued on another edge);
-    fragments of one edge (same polarity, one azimuth, never in one capture) are
-    joined. Returns edge (D,) (-1: not tracked), ordered along the board
+    Then every link is checked (`_check_links`): where a track's azimuth jumps by
+    more than link_tolerance_fraction of the spacing between neighbouring edges (or
+    half the local spacing), or it runs against the sweep's motion, it is cut there
+    (it continued on another edge); fragments of one edge are joined (`_joins`).
+    Returns edge (D,) (-1: not tracked), ordered along the board
     (increasing u within any capture), and per edge polarity and in_reference; with
     with_links, also per edge its link token ("ok", "cut", "merged", "cut+merged").
     """
@@ -336,7 +336,7 @@ def _motion_model(coef, u_px, u_m_px: float, fx_guess_px: float) -> np.ndarray:
     return a * np.polynomial.polynomial.polyval(a, np.asarray(coef, dtype=float))
 
 
-def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_px=None):
+def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_px):
     """Tracks that are one physical edge each: (track, link).
 
     azimuth (D,), rad: pan + h(a(u)) of each detection, constant along one edge
@@ -372,20 +372,17 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_
     # a link steps by noise; onto another edge it steps by a neighbour's spacing or more:
     # cut beyond tol, or half the local spacing at either end where that is less (at the
     # line's ends the tracker's gate has no neighbouring prediction to shrink it)
-    near = _neighbour_gap(pos[o], azimuth[o])
+    near = _neighbour_gap(pos[o], azimuth[o])  # o's order is kept below: reused there
     limit = np.minimum(tol, 0.5 * np.minimum(near[1:], near[:-1]))
     jump = same & (np.abs(np.diff(azimuth[o])) > limit)
-    if u_px is not None and same.any():
-        # every edge of a sweep moves one way along the line as the pan grows (the
-        # sweep's own majority): a link that runs back by more than BACKWARD_PX is on
-        # another edge (at the line's ends the gate has no neighbour to shrink it)
-        du = np.diff(np.asarray(u_px, dtype=float)[o])
-        way = (
-            np.sign(np.median(du[same & (np.diff(pos[o]) > 0)]))
-            if np.any(same & (np.diff(pos[o]) > 0))
-            else 0.0
-        )
-        jump |= same & (np.diff(pos[o]) > 0) & (way * du < -BACKWARD_PX)
+    # every edge of a sweep moves one way along the line as the pan grows (the sweep's
+    # own majority): a link that runs back by more than BACKWARD_PX is on another edge
+    u = np.asarray(u_px, dtype=float)[o]
+    du = np.diff(u)
+    moving = same & (np.diff(pos[o]) > 0)
+    if moving.any():
+        way = np.sign(np.median(du[moving]))
+        jump |= moving & (way * du < -BACKWARD_PX)
     piece = np.cumsum(np.r_[True, ~same | jump])  # 1.. per piece of a track
     was_cut = np.zeros(piece[-1] + 1, dtype=bool)
     cut_tracks = np.unique(track[o][1:][jump])
@@ -408,12 +405,11 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_
     # each detection's local spacing, as the model sees it there: the azimuth gap to
     # its nearest neighbour in its own capture (where the model errs, at a wide lens's
     # border, it errs alike for both)
-    local = _neighbour_gap(pos[o], azimuth[o])
-    if u_px is not None:  # no join at an end within two fit windows of the line's ends,
-        # where edges enter and leave and a wide lens's azimuth model is least sure
-        u = np.asarray(u_px, dtype=float)[o]
-        margin = 2 * st.window_half_px
-        local[(u < u.min() + margin) | (u > u.max() - margin)] = 0.0
+    # no join at an end within two fit windows of the line's ends, where edges enter and
+    # leave and a wide lens's azimuth model is least sure
+    local = near.copy()
+    margin = 2 * st.window_half_px
+    local[(u < u.min() + margin) | (u > u.max() - margin)] = 0.0
     gap_lo = st.gate_fraction * local[first]
     gap_hi = st.gate_fraction * local[last]
     group = np.arange(n_piece)
@@ -423,10 +419,10 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_
     head = by_az[0]
     members[head] = [head]
     n_obs = last - first + 1
+    ends = (lo, hi, az_lo, az_hi, gap_lo, gap_hi)
     for t in by_az[1:]:
         # a piece of fewer than min_track_obs detections is no fragment worth trusting
         long_enough = n_obs[t] >= st.min_track_obs and n_obs[head] >= st.min_track_obs
-        ends = (lo, hi, az_lo, az_hi, gap_lo, gap_hi)
         if long_enough and _joins(t, members[head], pol, med, ends, tol):
             group[t] = head
             members[head].append(t)
