@@ -263,3 +263,60 @@ def test_no_result_of_record_is_said_and_draws_no_curve(tmp_path):
     html = certificate(tmp_path, doc)
     assert "No result of record: neither method converged." in html
     assert "<svg" not in html and "fx = " not in html
+
+
+# an LENSMODEL_OPENCV8 fit: k3..k6 beside k1, k2, with sigmas whose U (k = 2) is known
+OPENCV8_K = {"k3": (0.0125, 0.0011), "k4": (-0.25, 0.012), "k5": (0.031, 0.0042), "k6": (1.5, 0.26)}
+OPENCV8_U = {
+    "k3": "k3 = 0.0125 ± 0.0022",
+    "k4": "k4 = -0.250 ± 0.024",
+    "k5": "k5 = 0.0310 ± 0.0084",
+    "k6": "k6 = 1.50 ± 0.52",
+}
+
+
+def opencv8_block():
+    m = mrcal_block()
+    m["lensmodel"] = "LENSMODEL_OPENCV8"
+    for k, (v, s) in OPENCV8_K.items():
+        m[k], m[f"{k}_sigma"] = v, s
+    # mrcal's order: fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, k5, k6
+    m["intrinsics"] = [m["fx_px"], m["fx_px"], m["u0_px"], 0.0, m["k1"], m["k2"], 0.0, 0.0]
+    m["intrinsics"] += [OPENCV8_K[k][0] for k in ("k3", "k4", "k5", "k6")]
+    return m
+
+
+@pytest.mark.parametrize("stated", [False, True])
+def test_opencv8_certificate_states_k3_to_k6(tmp_path, stated):
+    doc = calibration_doc(tmp_path)
+    doc["mrcal"] = opencv8_block()
+    if stated:  # the recommended block as calibration.yaml carries it
+        from linecal.calibration import parse_calibration
+        from linecal.recommend import recommend
+
+        doc["recommended"] = recommend(parse_calibration(doc, tmp_path / "c.yaml")).to_dict()
+        assert doc["recommended"]["method"] == "mrcal"
+    html = certificate(tmp_path, doc)
+    for k, text in OPENCV8_U.items():
+        assert f"{text} (k = 2)" in html, k
+        v, s = OPENCV8_K[k]
+        assert f'<td>{k}</td><td class="num">{v:.6g}</td><td class="num">{s:#.2g}</td>' in html
+    assert "k1 = -0.09830 ± 0.00020 (k = 2)" in html  # eq. 15's terms as before
+
+
+def test_opencv8_mount_certificate_states_k3_to_k6(tmp_path):
+    doc = {
+        "mount": {"id": "rig8"},
+        "sensor": {"pixels": 1436, "pixel_pitch_um": PITCH_UM},
+        "mrcal": opencv8_block(),
+        "sessions": ["lab/rig8/s01"],
+        "axis_offset_mm": [1.25, -0.4],
+        "axis_offset_sigma_mm": [0.05, 0.11],
+    }
+    doc["mrcal"]["sessions"] = []
+    path = tmp_path / "calibration.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    write_mount_certificate(path, tmp_path / "certificate.html")
+    html = htmllib.unescape((tmp_path / "certificate.html").read_text())
+    for text in OPENCV8_U.values():
+        assert f"{text} (k = 2)" in html

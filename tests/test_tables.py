@@ -407,3 +407,26 @@ def test_tables_2_3_prefer_the_built_in_sessions(tmp_path):
     md = (out / "table2.md").read_text()
     assert "session synthetic/06mm/s01" in md.splitlines()[0]
     assert "names synthetic/16mm/s01, whose paper solve did not converge" in md
+
+
+def test_mounts_table_shows_every_fitted_coefficient(tmp_path):
+    """An LENSMODEL_OPENCV8 mount's k3..k6 get columns; an OPENCV4 mount leaves them empty."""
+    k = {"k1": -0.09, "k2": 0.21, "k3": 0.0125, "k4": -0.25, "k5": 0.031, "k6": 1.5}
+    paths = []
+    for mount, model, ks in (
+        ("a4", "LENSMODEL_OPENCV4", ("k1", "k2")),
+        ("b8", "LENSMODEL_OPENCV8", tuple(k)),
+    ):
+        m = {"lensmodel": model, "fx_px": 1650.0, "fx_sigma_px": 0.1, "u0_px": 800.0}
+        m |= {"u0_sigma_px": 0.2, **{c: k[c] for c in ks}}
+        doc = {"mount": {"id": mount}, "mrcal": m, "sessions": [f"lab/{mount}/s01"]}
+        path = tmp_path / mount / "calibration.yaml"
+        path.parent.mkdir()
+        path.write_text(yaml.safe_dump(doc | {"axis_offset_mm": [1.0, -2.0]}))
+        paths.append(path)
+    tables.write_mounts_table(tmp_path / "t", paths)
+    rows = read_csv(tmp_path / "t" / "mounts.csv")
+    assert list(rows[0])[6:12] == ["k1", "k2", "k3", "k4", "k5", "k6"]
+    assert [r["k3"] for r in rows] == ["", "0.0125"] and rows[1]["k6"] == "1.5"
+    md = (tmp_path / "t" / "mounts.md").read_text()
+    assert "| -0.25000 | 0.03100 | 1.50000 |" in md

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from linecal import fileio, provenance, session
+from linecal import fileio, lensmodel, provenance, session
 from linecal.errors import LinecalError
 
 SESSION_FILES = {
@@ -37,10 +37,15 @@ SESSION_FILES = {
 }
 # the columns of paper.history (Tables 2 and 3 print them as they are)
 INTRINSICS_HISTORY_COLUMNS = ("iteration", "fx_px", "tan_theta0", "u0_px")  # Section 2.2
-JOINT_HISTORY_COLUMNS = ("iteration", "fx_px", "u0_px", "k1", "k2")  # Section 2.4
-PAPER_KEYS = ("fx_px", "u0_px", "k1", "k2", "tan_theta0")
-MRCAL_KEYS = ("fx_px", "u0_px", "k1", "k2", "fx_sigma_px", "u0_sigma_px")
+JOINT_HISTORY_COLUMNS = ("iteration", "fx_px", "u0_px", *lensmodel.EQ15_DISTORTION)  # 2.4
+PAPER_KEYS = ("fx_px", "u0_px", *lensmodel.EQ15_DISTORTION, "tan_theta0")
 REGENERATE = "regenerate the file with the workflow (calibration.yaml format 1)"
+
+
+def mrcal_keys(block: dict) -> tuple[str, ...]:
+    """The numbers of an mrcal block the readers use: fx_px, u0_px, the distortion
+    coefficients its lens model frees (`lensmodel.distortion_of`), fx and u0's sigmas."""
+    return ("fx_px", "u0_px", *lensmodel.distortion_of(block), "fx_sigma_px", "u0_sigma_px")
 
 
 def _read_blocks(paper_yaml, mrcal_yaml) -> tuple[dict, dict | None, dict]:
@@ -169,7 +174,7 @@ class Calibration:
     paper: the `paper:` block as written, its PAPER_KEYS as floats (NaN when the
     solve has no result: `converged` False); intrinsics_history, joint_history:
     paper.history's rounds (Tables 2 and 3), typed; mrcal: the `mrcal:` block (its
-    MRCAL_KEYS as floats), None when the session has no generalised fit result
+    `mrcal_keys` as floats), None when the session has no generalised fit result
     (`mrcal_message` then says why); recommended: the answer of record; mount: the
     mount id or None.
     """
@@ -259,7 +264,11 @@ def _mrcal_block(path, doc: dict) -> tuple[dict | None, str]:
         return None, "no generalised fit"
     if mrcal.get("converged", True) is not True:
         return None, str(mrcal.get("message") or "the fit did not converge")
-    return {**mrcal, **_numbers(path, mrcal, MRCAL_KEYS, "mrcal.")}, ""
+    try:
+        keys = mrcal_keys(mrcal)
+    except ValueError as e:  # a lens model linecal does not describe
+        raise LinecalError(path, f"mrcal.lensmodel: {e}", REGENERATE) from None
+    return {**mrcal, **_numbers(path, mrcal, keys, "mrcal.")}, ""
 
 
 def parse_calibration(doc: dict, path) -> Calibration:

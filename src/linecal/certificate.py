@@ -48,8 +48,8 @@ class Result:
     method: str  # mrcal | paper | none
     reason: str
     lensmodel: str
-    values: dict = field(default_factory=dict)  # fx_px u0_px k1 k2
-    sigmas: dict = field(default_factory=dict)  # fx_px u0_px k1 k2 (1-sigma)
+    values: dict = field(default_factory=dict)  # fx_px u0_px k1 k2 ... (`quantities`)
+    sigmas: dict = field(default_factory=dict)  # the same keys, 1-sigma
     flags: tuple[str, ...] = ()
     stated: bool = False
 
@@ -61,18 +61,30 @@ def _num(value) -> float:
         return math.nan
 
 
-QUANTITIES = ("fx_px", "u0_px", "k1", "k2")
-LABELS = {"fx_px": "fx, px", "u0_px": "u0, px", "k1": "k1", "k2": "k2"}
-SIGMA_KEYS = {"fx_px": "fx_sigma_px", "u0_px": "u0_sigma_px", "k1": "k1_sigma", "k2": "k2_sigma"}
+def quantities(block: Mapping) -> tuple[str, ...]:
+    """The quantities a certificate states of a result block: fx_px, u0_px and every
+    distortion coefficient its lens model frees (`lensmodel.distortion_of`)."""
+    return ("fx_px", "u0_px", *lensmodel.distortion_of(block))
+
+
+def label(q: str) -> str:
+    """'fx, px' for fx_px; a unitless coefficient as it is (k1)."""
+    return f"{q.removesuffix('_px')}, px" if q.endswith("_px") else q
+
+
+def sigma_key(q: str) -> str:
+    """The key of q's 1-sigma in a result block: fx_sigma_px for fx_px, k1_sigma for k1."""
+    return f"{q.removesuffix('_px')}_sigma_px" if q.endswith("_px") else f"{q}_sigma"
 
 
 def _result(method: str, reason: str, block: Mapping, flags=(), stated=False) -> Result:
+    qs = quantities(block)
     return Result(
         method=method,
         reason=reason,
-        lensmodel=str(block.get("lensmodel", "LENSMODEL_OPENCV4")),
-        values={q: _num(block.get(q)) for q in QUANTITIES},
-        sigmas={q: _num(block.get(SIGMA_KEYS[q])) for q in QUANTITIES},
+        lensmodel=str(block.get("lensmodel", lensmodel.EQ15_LENSMODEL)),
+        values={q: _num(block.get(q)) for q in qs},
+        sigmas={q: _num(block.get(sigma_key(q))) for q in qs},
         flags=tuple(str(f) for f in (flags or ())),
         stated=stated,
     )
@@ -98,7 +110,7 @@ def answer_of_record(cal: Calibration, doc: Mapping) -> Result:
         return _result(
             "paper",
             "the paper's method: this session has no generalised fit",
-            {**cal.paper, "lensmodel": "LENSMODEL_OPENCV4"},
+            {**cal.paper, "lensmodel": lensmodel.EQ15_LENSMODEL},
         )
     return _result("none", "neither the mrcal fit nor the paper's method converged", {})
 
@@ -134,8 +146,7 @@ def stated_lines(res: Result, pitch_um: float) -> list[str]:
         f"u0 = {expanded(v['u0_px'], s['u0_px'])} px {k}"
         + in_mm("u0_px", "")
         + (" from the centre of pixel 0" if mm else ""),
-        f"k1 = {expanded(v['k1'], s['k1'])} {k}",
-        f"k2 = {expanded(v['k2'], s['k2'])} {k}",
+        *(f"{q} = {expanded(v[q], s[q])} {k}" for q in v if not q.endswith("_px")),
     ]
 
 
@@ -343,12 +354,12 @@ def result_html(res: Result, pitch_um: float) -> str:
     flags = "".join(f'<li class="bad">{esc(f)}</li>' for f in res.flags)
     rows = [
         [
-            LABELS[q],
+            label(q),
             f"{res.values[q]:.6g}",
             two_digits(res.sigmas[q]),
             two_digits(COVERAGE_K * res.sigmas[q]),
         ]
-        for q in QUANTITIES
+        for q in res.values
     ]
     return (
         f"{lines}<p>Method: <b>{esc(res.method)}</b> ({esc(res.lensmodel)}): "
@@ -371,7 +382,7 @@ def certificate_html(cal: Calibration, doc: Mapping, calibration_sha256: str) ->
     """The certificate of one session's calibration.yaml as an HTML document."""
     res = answer_of_record(cal, doc)
     pitch = cal.pixel_pitch_um
-    drawable = res.method != "none" and all(math.isfinite(res.values[q]) for q in QUANTITIES)
+    drawable = res.method != "none" and all(math.isfinite(x) for x in res.values.values())
     u, d, sigma = distortion_curve(cal, res) if drawable else ([], [], None)
     band_note = (
         f"Shaded: the k = {COVERAGE_K:g} band, up to {COVERAGE_K * max(sigma):.2g} px."

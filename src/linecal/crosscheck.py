@@ -75,7 +75,7 @@ def likely_cause(m: dict) -> str:
     if m.get("rms_px") and m.get("noise_px") and m["rms_px"] > 1.5 * m["noise_px"]:
         return (
             f"lens model too poor: residuals {m['rms_px']:.3f} px against noise "
-            f"{m['noise_px']:.3f} px (try mrcal_fit.lensmodel: LENSMODEL_OPENCV8)"
+            f"{m['noise_px']:.3f} px (try mrcal_fit.lensmodel: {lensmodel.SUPPORTED[-1]})"
         )
     return "cause not identified by the fit"
 

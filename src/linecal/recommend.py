@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass, field
 
 from linecal import crosscheck
+from linecal import lensmodel as lm
 from linecal.calibration import Calibration
 
 VALUE_KEYS = ("fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px")
@@ -41,7 +42,6 @@ VALUE_KEYS = ("fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px")
 # measured c, a few mm (docs/method.md) are taken as one sigma of it.
 PAPER_OFFSET_SIGMA_MM = 5.0
 PAPER_OFFSET_RATIO = 0.005  # c / D where the session states no board distance (5 mm at 1 m)
-DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "k5", "k6")
 
 
 @dataclass(frozen=True)
@@ -50,9 +50,9 @@ class Recommendation:
 
     method: str  # mrcal | paper | none
     reason: str
-    values: dict  # lensmodel, fx_px, fx_sigma_px, u0_px, u0_sigma_px, k1, k2, k1_sigma, ...
+    values: dict  # lensmodel, fx_px, fx_sigma_px, u0_px, u0_sigma_px, k1, k2, ..., k1_sigma, ...
     flags: list[str] = field(default_factory=list)
-    model_lensmodel: str = "LENSMODEL_OPENCV4"  # camera.cameramodel's
+    model_lensmodel: str = lm.EQ15_LENSMODEL  # camera.cameramodel's
     model_intrinsics: tuple[float, ...] = ()
     model_note: str = ""
 
@@ -61,20 +61,18 @@ class Recommendation:
 
 
 def _copy(block: dict, lensmodel: str) -> dict:
-    """The block's values and 1-sigma, in the recommended block's order (k1.. as present)."""
+    """The block's values and 1-sigma, in the recommended block's order: the distortion
+    coefficients `lensmodel` frees (`lensmodel.describe`), as present."""
     out = {"lensmodel": lensmodel, **{k: block.get(k) for k in VALUE_KEYS}}
-    for k in DISTORTION_KEYS:
-        if k in block:
-            out[k] = block[k]
-    for k in DISTORTION_KEYS:
-        if k in block:
-            out[f"{k}_sigma"] = block.get(f"{k}_sigma")
+    ks = [k for k in lm.describe(lensmodel).distortion if k in block]
+    out |= {k: block[k] for k in ks}
+    out |= {f"{k}_sigma": block.get(f"{k}_sigma") for k in ks}
     return out
 
 
 def paper_intrinsics(p: dict) -> tuple[float, ...]:
     """The paper's fx, u0, k1, k2 as LENSMODEL_OPENCV4 intrinsics (fy = fx, cy = 0, p = 0)."""
-    return (p["fx_px"], p["fx_px"], p["u0_px"], 0.0, p["k1"], p["k2"], 0.0, 0.0)
+    return lm.describe(lm.EQ15_LENSMODEL).intrinsics(p)
 
 
 def _flags(cal: Calibration, row: dict) -> list[str]:
@@ -179,7 +177,7 @@ def recommend(cal: Calibration) -> Recommendation:
         values = _copy(m, m["lensmodel"])
         model = (m["lensmodel"], tuple(m["intrinsics"]))
         return Recommendation("mrcal", reason, values, flags, *model, f"mrcal: {reason}")
-    model_of = {"paper": ("LENSMODEL_OPENCV4", paper_intrinsics(cal.paper))}
+    model_of = {"paper": (lm.EQ15_LENSMODEL, paper_intrinsics(cal.paper))}
     agree = not crosscheck.differs(row)
     if m is not None and paper_usable and agree:
         w = crosscheck.worst_sigma(row)
@@ -189,7 +187,7 @@ def recommend(cal: Calibration) -> Recommendation:
             "cover its difference from the fit"
         )
         d = {q: abs(row[f"{q}_diff_px"]) for q in ("fx", "u0")}
-        values = _widened(_copy(cal.paper, "LENSMODEL_OPENCV4"), d)
+        values = _widened(_copy(cal.paper, lm.EQ15_LENSMODEL), d)
         return Recommendation(
             "paper", reason, values, flags, *model_of["paper"], f"paper: {reason}"
         )
@@ -226,7 +224,7 @@ def recommend(cal: Calibration) -> Recommendation:
             f"its fx and u0 sigmas widened by {widen:.3g} px ({how}) for the projection "
             "centre's offset from the pan axis, which it assumes to be 0 and no fit measured"
         )
-        values = _widened(_copy(cal.paper, "LENSMODEL_OPENCV4"), {"fx": widen, "u0": widen})
+        values = _widened(_copy(cal.paper, lm.EQ15_LENSMODEL), {"fx": widen, "u0": widen})
         return Recommendation(
             "paper", reason, values, flags, *model_of["paper"], f"paper: {reason}"
         )
@@ -238,8 +236,8 @@ def recommend(cal: Calibration) -> Recommendation:
         else "the paper's method gave no result"
     )
     reason = f"no method is trustworthy: {fit_said}; {paper_said}"
-    values = {"lensmodel": None, **dict.fromkeys(VALUE_KEYS), "k1": None, "k2": None}
-    values |= {"k1_sigma": None, "k2_sigma": None}
+    values = {"lensmodel": None, **dict.fromkeys(VALUE_KEYS), **dict.fromkeys(lm.EQ15_DISTORTION)}
+    values |= dict.fromkeys(f"{k}_sigma" for k in lm.EQ15_DISTORTION)
     # camera.cameramodel must exist: the fit's values if it has any, else the paper's
     if m is not None:
         lens, intr, whose = m["lensmodel"], tuple(m["intrinsics"]), "the generalised fit's"

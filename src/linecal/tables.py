@@ -568,7 +568,7 @@ def accuracy_row(c: Calibration, truth: Mapping) -> dict:
         ),
     }
     m = c.mrcal
-    if m is not None and m.get("lensmodel") == "LENSMODEL_OPENCV4":
+    if m is not None and lensmodel.distortion_of(m) == lensmodel.EQ15_DISTORTION:
         row |= {
             "mrcal_fx_err_px": m["fx_px"] - truth["fx_px"],
             "mrcal_u0_err_px": m["u0_px"] - truth["u0_px"],
@@ -684,34 +684,32 @@ def write_table1_tables(
 
 # ------------------------------------------------------------------ mounts -----
 
-MOUNTS_COLUMNS = [
-    "mount",
-    "sessions",
-    "fx_px",
-    "fx_sigma_px",
-    "u0_px",
-    "u0_sigma_px",
-    "k1",
-    "k2",
-    "axis_offset_x_mm",
-    "axis_offset_z_mm",
-]
+# the mounts table's columns: its distortion columns are those the mounts' lens models
+# free (`mounts_columns`), eq. 15's k1, k2 at the least
+MOUNTS_HEAD = ["mount", "sessions", "fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px"]
+MOUNTS_TAIL = ["axis_offset_x_mm", "axis_offset_z_mm"]
 MOUNTS_FORMATS = {
     "fx_px": "%.3f",
     "fx_sigma_px": "sig3",
     "u0_px": "%.3f",
     "u0_sigma_px": "sig3",
-    "k1": "%.5f",
-    "k2": "%.5f",
+    **dict.fromkeys(lensmodel.OPENCV_DISTORTION, "%.5f"),
     "axis_offset_x_mm": "%.2f",
     "axis_offset_z_mm": "%.2f",
 }
 
 
+def mounts_columns(blocks: Sequence[Mapping]) -> list[str]:
+    """MOUNTS_HEAD, every distortion coefficient the blocks' lens models free (eq. 15's
+    k1, k2 at the least, in OpenCV's order), MOUNTS_TAIL."""
+    ks = {k for b in blocks for k in lensmodel.distortion_of(b)} | set(lensmodel.EQ15_DISTORTION)
+    return [*MOUNTS_HEAD, *(k for k in lensmodel.OPENCV_DISTORTION if k in ks), *MOUNTS_TAIL]
+
+
 def mounts_table(calibrations: Sequence[str | Path]) -> Table:
     """mounts: one row per results/mounts/<id>/calibration.yaml (the joint fit of a
     mount: `linecal.workflow.mounts.fit_mount`), sorted by mount id."""
-    rows, sources = [], []
+    rows, sources, blocks = [], [], []
     for path in calibrations:
         doc = session.read_result_yaml(path, "calibration.yaml")
         m = doc.get("mrcal") or {}
@@ -721,22 +719,19 @@ def mounts_table(calibrations: Sequence[str | Path]) -> Table:
             {
                 "mount": str((doc.get("mount") or {}).get("id", Path(path).parent.name)),
                 "sessions": " ".join(sessions),
-                "fx_px": m.get("fx_px"),
-                "fx_sigma_px": m.get("fx_sigma_px"),
-                "u0_px": m.get("u0_px"),
-                "u0_sigma_px": m.get("u0_sigma_px"),
-                "k1": m.get("k1"),
-                "k2": m.get("k2"),
+                **{k: m.get(k) for k in MOUNTS_HEAD[2:]},
+                **{k: m.get(k) for k in lensmodel.distortion_of(m)},
                 "axis_offset_x_mm": off[0],
                 "axis_offset_z_mm": off[1],
             }
         )
         sources.append(sessions)
+        blocks.append(m)
     order = sorted(range(len(rows)), key=lambda i: rows[i]["mount"])
     return Table(
         "mounts",
         "Mounts: one set of intrinsics and one projection-centre offset per mount",
-        MOUNTS_COLUMNS,
+        mounts_columns(blocks),
         [rows[i] for i in order],
         MOUNTS_FORMATS,
         [sources[i] for i in order],

@@ -45,7 +45,7 @@ from .solvers import _step, levenberg_marquardt
 from .start import FitStart, fit_start, start_candidates
 
 # Stage A fits these globals only (the paper's parameters), with c = 0.
-STAGE_A_GLOBALS = ("fx", "u0", "k1", "k2")
+STAGE_A_GLOBALS = ("fx", "u0", *lm.EQ15_DISTORTION)
 START_COST_MARGIN = 0.9  # a later start must lower stage A's cost by 10 % to win
 
 

@@ -16,16 +16,17 @@ import mrcal
 import numpy as np
 
 from linecal import fileio, headframe
+from linecal import lensmodel as lm
 
 from .layout import Layout
 from .problem import FitState, Problem, intrinsics, turntable_name
-from .settings import LENSMODELS
 
 
 def intrinsics_block(lensmodel: str, intrinsics, values: Mapping, sigmas: Mapping) -> dict:
     """The head of an `mrcal` block: lensmodel, intrinsics, fx_px, u0_px, the distortion
-    coefficients present (k1, k2, ...) and their 1-sigma (fx_sigma_px, ..., k1_sigma)."""
-    ks = [k for k in ("k1", "k2", "k3", "k4", "k5", "k6") if k in values]
+    coefficients the model frees (k1, k2, ...: `lensmodel.describe`) and their 1-sigma
+    (fx_sigma_px, ..., k1_sigma)."""
+    ks = lm.describe(lensmodel).distortion
     return {
         "lensmodel": lensmodel,
         "intrinsics": intrinsics,
@@ -275,15 +276,13 @@ def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list
 def intrinsics_gradient(lensmodel: str, du_dintrinsics: np.ndarray, free_names) -> np.ndarray:
     """(N, len(free_names)): du/d(each free global) from mrcal's du/d(intrinsics vector)
     (N, n_intrinsics); fx moves fx and fy; 0 for globals that are not intrinsics."""
-    distortion_index = LENSMODELS[lensmodel][1]
+    model = lm.describe(lensmodel)
     grad = np.zeros((du_dintrinsics.shape[0], len(free_names)))
     for j, n in enumerate(free_names):
         if n == "fx":
-            grad[:, j] = du_dintrinsics[:, 0] + du_dintrinsics[:, 1]
-        elif n == "u0":
-            grad[:, j] = du_dintrinsics[:, 2]
-        elif n in distortion_index:
-            grad[:, j] = du_dintrinsics[:, distortion_index[n]]
+            grad[:, j] = du_dintrinsics[:, model.index("fx")] + du_dintrinsics[:, model.index("fy")]
+        elif n in model.fitted:
+            grad[:, j] = du_dintrinsics[:, model.index(n)]
     return grad
 
 

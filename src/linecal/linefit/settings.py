@@ -12,21 +12,23 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
+from linecal import lensmodel as lm
+
+# name -> (number of intrinsics, {distortion coefficient: index in the mrcal vector}) of
+# every supported lens model (`lensmodel.describe`)
 LENSMODELS = {
-    # name -> (number of intrinsics, {distortion coefficient: index in the mrcal vector})
-    "LENSMODEL_OPENCV4": (8, {"k1": 4, "k2": 5}),
-    "LENSMODEL_OPENCV8": (12, {"k1": 4, "k2": 5, "k3": 8, "k4": 9, "k5": 10, "k6": 11}),
+    name: (lm.describe(name).n_intrinsics, lm.describe(name).distortion_index())
+    for name in lm.SUPPORTED
 }
-# Which candidate goes first when the data cannot fix a direction.
-HOLD_PRIORITY = ("k6", "k5", "k4", "c_x", "tt", "k3", "c_z", "k2")
-NEVER_HELD = ("fx", "u0", "k1")
+# Which candidate goes first when the data cannot fix a direction (declared in lensmodel)
+HOLD_PRIORITY, NEVER_HELD = lm.HOLD_PRIORITY, lm.NEVER_HELD
 
 
 @dataclass(frozen=True)
 class FitSettings:
     """Knobs of the fit (the workflow's `mrcal_fit` config block)."""
 
-    lensmodel: str = "LENSMODEL_OPENCV4"
+    lensmodel: str = lm.DEFAULT
     turntable_periods_deg: tuple[float, ...] = ()
     outlier_k: float = 5.0  # reject |residual| > k sigma (robust sigma: MAD)
     max_outlier_rounds: int = 6

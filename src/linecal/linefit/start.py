@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from linecal import lensmodel as lm
 from linecal.errors import LinecalError
 
 from .problem import Problem
@@ -156,7 +157,7 @@ def _vertex(u_mid, rate, centre, half):
 def fit_start(problem: Problem, meta: Mapping, initial: Mapping | None = None) -> FitStart:
     """The start: `initial` (fx_px, u0_px and optionally k1, k2, e.g. a paper block)
     where it has finite fx_px and u0_px, else `track_start`."""
-    values = {k: (initial or {}).get(k) for k in ("fx_px", "u0_px", "k1", "k2")}
+    values = {k: (initial or {}).get(k) for k in ("fx_px", "u0_px", *lm.EQ15_DISTORTION)}
     try:
         fx, u0, k1, k2 = (float(values[k] or 0.0) for k in values)
     except (TypeError, ValueError):
