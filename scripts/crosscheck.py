@@ -3,7 +3,7 @@
 
 from pathlib import Path
 
-from linecal.crosscheck import write_crosscheck
+from linecal.tables import write_crosscheck
 from linecal.workflow.stage import run_rule
 
 run_rule(

@@ -39,7 +39,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from linecal import linefit, simulate, tables
+from linecal import linefit, simulate, tableformat
 from linecal.studies import accuracy as ba
 from linecal.studies import mount, obsim, sessions
 from linecal.studies import summary as summ
@@ -286,7 +286,7 @@ def test_scenarios_summary_targets_and_figure(cfg, tmp_path):
     assert all(len(v) == 1 for v in by_session.values())
 
     path = tmp_path / "rows.csv"
-    tables.write_csv(path, summ.ROW_COLUMNS, rows)
+    tableformat.write_csv(path, summ.ROW_COLUMNS, rows)
     back = summ.read_rows(path)
     assert [(r["method"], r["converged"]) for r in back] == [
         (r["method"], r["converged"]) for r in rows

@@ -25,7 +25,6 @@ import pytest
 import yaml
 
 from linecal import lensmodel, provenance
-from linecal.calibration import read_calibration
 from linecal.certificate import (
     answer_of_record,
     distortion_svg,
@@ -33,6 +32,7 @@ from linecal.certificate import (
     write_certificate,
     write_mount_certificate,
 )
+from linecal.record import read_calibration
 
 PITCH_UM = 3.2
 PAPER = {
@@ -291,8 +291,8 @@ def test_opencv8_certificate_states_k3_to_k6(tmp_path, stated):
     doc = calibration_doc(tmp_path)
     doc["mrcal"] = opencv8_block()
     if stated:  # the recommended block as calibration.yaml carries it
-        from linecal.calibration import parse_calibration
         from linecal.recommend import recommend
+        from linecal.record import parse_calibration
 
         doc["recommended"] = recommend(parse_calibration(doc, tmp_path / "c.yaml")).to_dict()
         assert doc["recommended"]["method"] == "mrcal"

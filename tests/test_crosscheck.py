@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from linecal import edges, linefit, paper, render, simulate
-from linecal.calibration import Calibration
 from linecal.crosscheck import crosscheck_row
+from linecal.record import Calibration
 
 
 def pipeline(sim_cfg, lens, index=1, **overrides):

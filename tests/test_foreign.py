@@ -29,7 +29,7 @@ import yaml
 from conftest import ROOT, workflow_cmd
 
 from linecal import lensmodel, vnlog
-from linecal.calibration import read_calibration
+from linecal.record import read_calibration
 
 FOREIGN = ROOT / "tests" / "data" / "foreign"
 LABELS = sorted(p.name for p in (FOREIGN / "sessions").iterdir())

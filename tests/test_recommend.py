@@ -19,9 +19,9 @@ import math
 
 import pytest
 
-from linecal.calibration import Calibration
 from linecal.crosscheck import COLUMNS, crosscheck_row
 from linecal.recommend import recommend
+from linecal.record import Calibration
 
 PIXELS = 1436
 

@@ -37,7 +37,8 @@ import pytest
 import yaml
 
 from linecal import LinecalError, provenance, session, vnlog
-from linecal.calibration import SESSION_FILES, read_calibration, write_calibration
+from linecal.calibration import SESSION_FILES, write_calibration
+from linecal.record import read_calibration
 from linecal.workflow import steps
 
 

@@ -30,7 +30,8 @@ import yaml
 
 from linecal import tables
 from linecal.errors import LinecalError
-from linecal.tables import format_csv, format_markdown, rsd_pct, table4, table5, write_texts
+from linecal.tableformat import format_csv, format_markdown, write_texts
+from linecal.tables import rsd_pct, table4, table5
 
 REPO = Path(__file__).resolve().parents[1]
 TOOL = Path(sys.executable).parent / "linecal-tables"  # the console script `make venv` installs

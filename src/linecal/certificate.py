@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from linecal import crosscheck, fileio, lensmodel, provenance, session
-from linecal.calibration import Calibration, read_calibration
 from linecal.errors import LinecalError
 from linecal.htmlpage import esc, page, table_html, verdict_html
+from linecal.record import Calibration, read_calibration
 
 COVERAGE_K = 2.0  # coverage factor of every expanded uncertainty stated
 

@@ -1,7 +1,9 @@
 """Cross-check the paper's method against the generalised mrcal fit, per session.
 
     row = crosscheck_row(read_calibration("calibration.yaml"))   # one row of crosscheck.csv
-    write_crosscheck(calibration_yamls, "results/tables")       # crosscheck.{csv,md}
+
+The table of every session's row, crosscheck.{csv,md}, is
+`linecal.tables.write_crosscheck`.
 
 Per session: paper minus mrcal for fx, u0 and the distortion displacement at
 the sensor end farther from u0, each also in units of the combined 1-sigma
@@ -18,17 +20,12 @@ disagree says "halves disagree"; one where a method gave no result says which
 
 from __future__ import annotations
 
-import logging
 import math
-from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
-from linecal import lensmodel, provenance, tables
-from linecal.calibration import Calibration, read_calibration
-
-LOG = logging.getLogger(__name__)
+from linecal import lensmodel
+from linecal.record import Calibration
 
 COLUMNS = [
     "lens", "session", "path",
@@ -39,9 +36,6 @@ COLUMNS = [
     "axis_offset_z_mm", "axis_offset_z_sigma_mm",
     "cv_worst_sigma", "cv_ok", "recommended", "verdict",
 ]  # fmt: skip
-FORMATS = {c: "%.3f" for c in COLUMNS if c.endswith(("_px", "_sigma", "_mm"))}
-FORMATS["cv_worst_sigma"] = "%.2f"
-FORMATS.update({"fx_paper_px": "%.2f", "fx_mrcal_px": "%.2f", "edge_u_px": "%.1f"})
 LIMIT_SIGMA = 3.0
 
 
@@ -187,32 +181,3 @@ def verdict(cal: Calibration, row: dict) -> str:
             f"DIFFER ({w:.1f} sigma): {likely_cause(cal.mrcal)}" if w > LIMIT_SIGMA else "agree"
         )
     return "; ".join(parts)
-
-
-def write_crosscheck(calibrations: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
-    """crosscheck.{csv,md} in `out_dir` from calibration.yaml files; the paths written."""
-    rows = sorted(
-        (crosscheck_row(read_calibration(c)) for c in calibrations), key=lambda r: r["path"]
-    )
-    return tables.write_with_provenance(out_dir, [crosscheck_table(rows)], _record(calibrations))
-
-
-def _record(calibrations) -> dict:
-    return provenance.record("crosscheck", {"calibrations": list(calibrations)}, {})
-
-
-def crosscheck_table(rows: list[dict]) -> tables.Table:
-    """The crosscheck Table of `rows` (crosscheck_row), the flagged ones logged."""
-    flagged = [r for r in rows if r["verdict"] != "agree"]
-    for r in flagged:
-        LOG.warning("%s: %s", r["path"], r["verdict"])
-    LOG.info("%d sessions, %d flagged", len(rows), len(flagged))
-    return tables.Table(
-        "crosscheck",
-        f"Paper minus mrcal, in px and in combined sigmas (|diff| > {LIMIT_SIGMA:g} sigma "
-        "flagged); the fit's split halves (odd vs even stripes) in sigmas",
-        COLUMNS,
-        rows,
-        FORMATS,
-        [[r["path"]] for r in rows],
-    )

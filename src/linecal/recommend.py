@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 from linecal import crosscheck
 from linecal import lensmodel as lm
-from linecal.calibration import Calibration
+from linecal.record import Calibration
 
 VALUE_KEYS = ("fx_px", "fx_sigma_px", "u0_px", "u0_sigma_px")
 # The paper's model has no term for the projection centre's offset c from the pan axis,

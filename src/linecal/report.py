@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from linecal import crosscheck, fileio, provenance, session
-from linecal.calibration import read_calibration
 from linecal.certificate import COVERAGE_K, Result, answer_of_record, expanded
 from linecal.errors import LinecalError
 from linecal.htmlpage import esc, markdown_html, page, table_html, verdict_html
+from linecal.record import read_calibration
 
 # results/tables/<name>: (label, title after the paper's captions), in the report's order
 TABLE_TITLES = {

@@ -1,4 +1,5 @@
-"""Every table of the workflow: the paper's Tables 1-5, accuracy_vs_truth, failed_sessions, mounts.
+"""Every table of the workflow: the paper's Tables 1-5, accuracy_vs_truth, failed_sessions,
+mounts, crosscheck.
 
     rsd_pct([1654.0, 1654.1, ...])                  # eq. 17, percent, sign of the mean kept
     t4 = table4(rows)               # rows: dicts with lens, session, fx_px, u0_px, k1, k2
@@ -7,6 +8,7 @@
     write_workflow_tables("results/tables", calibration_yamls, truths=..., failures=...)
     write_table1_tables("out", "reference/zhou2017_table1.csv", 3.2, 1436)  # Tables 4-5
     write_mounts_table("results/tables", mount_calibration_yamls)   # mounts.{csv,md}
+    write_crosscheck(calibration_yamls, "results/tables")       # crosscheck.{csv,md}
 
 Table 1 rows are sorted by nominal focal length, lens, session, and hold the
 sessions whose paper solve converged (the others are named below the table);
@@ -16,28 +18,24 @@ first built-in one) and named in the title; Tables 4 and 5 group the sessions
 by lens (pitch and pixel count from each file's `sensor` block) and name the
 lenses they leave out, and why.
 
-A table is a list of row dicts plus a column order. CSV keeps ~10 significant
-digits (`%.10g`); Markdown rounds for reading (`formats`, per column). Output
-is deterministic; all the tables of a call are written together (temporary
-names, then renamed) with a provenance sidecar each that lists the sessions
-behind every row.
+A table is a `tableformat.Table`: row dicts plus a column order, written as
+CSV and Markdown with a provenance sidecar (`tableformat.write_with_provenance`).
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import io
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from linecal import lensmodel, provenance, session
-from linecal.calibration import (
+from linecal import crosscheck, lensmodel, provenance, session
+from linecal.errors import LinecalError
+from linecal.record import (
     INTRINSICS_HISTORY_COLUMNS,
     JOINT_HISTORY_COLUMNS,
     Calibration,
@@ -45,8 +43,7 @@ from linecal.calibration import (
     read_calibration,
     required,
 )
-from linecal.errors import LinecalError
-from linecal.fileio import atomic_open
+from linecal.tableformat import Table, write_with_provenance
 
 LOG = logging.getLogger(__name__)
 
@@ -187,138 +184,6 @@ def table5(rows: Sequence[Mapping], sensor_by_lens: Mapping[str, tuple[float, in
             }
         )
     return out
-
-
-# ------------------------------------------------------------- formatting -----
-
-
-def _csv_cell(v) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, (bool, np.bool_)):
-        return "true" if v else "false"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        return f"{float(v):.10g}"
-    return str(v)
-
-
-def _sig(v: float, digits: int) -> str:
-    """v to `digits` significant digits, trailing zeros kept (-6.10, 0.0438)."""
-    if v == 0 or not math.isfinite(v):
-        return f"{v:g}"
-    s = f"{v:#.{digits}g}"
-    return s.rstrip(".") if "e" not in s else s
-
-
-def _md_cell(v, fmt: str | None) -> str:
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        if fmt is None:
-            return f"{v:.6g}"
-        if fmt.startswith("sig"):
-            return _sig(v, int(fmt[3:]))
-        return fmt % v
-    return _csv_cell(v).replace("|", "\\|")
-
-
-def format_csv(columns: Sequence[str], rows: Sequence[Mapping]) -> str:
-    """CSV text: header row, then one line per row; floats as %.10g."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(columns)
-    for row in rows:
-        w.writerow([_csv_cell(row.get(c)) for c in columns])
-    return buf.getvalue()
-
-
-def format_markdown(
-    title: str,
-    columns: Sequence[str],
-    rows: Sequence[Mapping],
-    formats: Mapping[str, str] | None = None,
-    notes: Sequence[str] = (),
-) -> str:
-    """A Markdown pipe table under a `### title` line, `notes` below it (one paragraph each).
-
-    `formats[col]` is a %-format ("%.2f") or "sigN" (N significant digits);
-    other floats get %.6g. Numeric columns are right-aligned.
-    """
-    formats = formats or {}
-    cells = [[_md_cell(row.get(c), formats.get(c)) for c in columns] for row in rows]
-    numeric = [
-        all(
-            isinstance(r.get(c), (int, float, np.number)) and not isinstance(r.get(c), bool)
-            for r in rows
-        )
-        and bool(rows)
-        for c in columns
-    ]
-    lines = [
-        f"### {title}",
-        "",
-        "| " + " | ".join(columns) + " |",
-        "|" + "|".join("---:" if n else "---" for n in numeric) + "|",
-    ]
-    lines += ["| " + " | ".join(r) + " |" for r in cells]
-    for note in notes:
-        lines += ["", note]
-    return "\n".join(lines) + "\n"
-
-
-@dataclass
-class Table:
-    """One output table: files `<name>.csv` and `<name>.md`."""
-
-    name: str
-    title: str
-    columns: list[str]
-    rows: list[dict]
-    formats: dict[str, str] = field(default_factory=dict)
-    sources: list[list[str]] = field(default_factory=list)  # per row: the sessions that fed it
-    notes: list[str] = field(default_factory=list)  # below the Markdown table: what is left out
-
-    def texts(self) -> dict[str, str]:
-        md = format_markdown(self.title, self.columns, self.rows, self.formats, self.notes)
-        return {f"{self.name}.csv": format_csv(self.columns, self.rows), f"{self.name}.md": md}
-
-
-def write_csv(path: str | Path, columns: Sequence[str], rows: Sequence[Mapping]) -> None:
-    write_texts({Path(path): format_csv(columns, rows)})
-
-
-def write_texts(files: Mapping[Path, str]) -> None:
-    """Write several files together: all to temporary names first, then all renamed.
-
-    A failure while writing any of them leaves none of them changed.
-    """
-    with contextlib.ExitStack() as stack:
-        handles = [(stack.enter_context(atomic_open(p, "w")), text) for p, text in files.items()]
-        for f, text in handles:
-            f.write(text)
-
-
-def write_tables(out_dir: str | Path, tables: Sequence[Table]) -> list[Path]:
-    """Write every table as CSV and Markdown into `out_dir`; returns the paths."""
-    out_dir = Path(out_dir)
-    files = {out_dir / name: text for t in tables for name, text in t.texts().items()}
-    write_texts(files)
-    return list(files)
-
-
-def write_with_provenance(
-    out_dir: str | Path, tables: Sequence[Table], prov: Mapping
-) -> list[Path]:
-    """write_tables, then each file's provenance sidecar with the sessions of every row."""
-    written = write_tables(out_dir, tables)
-    sources = {t.name: t.sources for t in tables}
-    for path in written:
-        rows = [{"row": i, "sessions": list(src)} for i, src in enumerate(sources[path.stem])]
-        provenance.write_sidecar(path, prov, extra={"rows": rows})
-    return written
 
 
 # ------------------------------------------------------------- Tables 1-5 -----
@@ -742,3 +607,37 @@ def write_mounts_table(out_dir: str | Path, calibrations: Sequence[str | Path]) 
     """mounts.csv and mounts.md (with provenance) into `out_dir`; the paths written."""
     prov = provenance.record("mounts_table", {"calibrations": list(calibrations)})
     return write_with_provenance(out_dir, [mounts_table(calibrations)], prov)
+
+
+# -------------------------------------------------------------- cross-check -----
+
+CROSSCHECK_FORMATS = {c: "%.3f" for c in crosscheck.COLUMNS if c.endswith(("_px", "_sigma", "_mm"))}
+CROSSCHECK_FORMATS["cv_worst_sigma"] = "%.2f"
+CROSSCHECK_FORMATS.update({"fx_paper_px": "%.2f", "fx_mrcal_px": "%.2f", "edge_u_px": "%.1f"})
+
+
+def crosscheck_table(rows: list[dict]) -> Table:
+    """The crosscheck Table of `rows` (`crosscheck.crosscheck_row`), the flagged ones logged."""
+    flagged = [r for r in rows if r["verdict"] != "agree"]
+    for r in flagged:
+        LOG.warning("%s: %s", r["path"], r["verdict"])
+    LOG.info("%d sessions, %d flagged", len(rows), len(flagged))
+    return Table(
+        "crosscheck",
+        f"Paper minus mrcal, in px and in combined sigmas (|diff| > {crosscheck.LIMIT_SIGMA:g} "
+        "sigma flagged); the fit's split halves (odd vs even stripes) in sigmas",
+        crosscheck.COLUMNS,
+        rows,
+        CROSSCHECK_FORMATS,
+        [[r["path"]] for r in rows],
+    )
+
+
+def write_crosscheck(calibrations: Sequence[str | Path], out_dir: str | Path) -> list[Path]:
+    """crosscheck.{csv,md} in `out_dir` from calibration.yaml files; the paths written."""
+    rows = sorted(
+        (crosscheck.crosscheck_row(read_calibration(c)) for c in calibrations),
+        key=lambda r: r["path"],
+    )
+    prov = provenance.record("crosscheck", {"calibrations": list(calibrations)}, {})
+    return write_with_provenance(out_dir, [crosscheck_table(rows)], prov)

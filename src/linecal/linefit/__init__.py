@@ -82,8 +82,8 @@ FitState, the projection), layout (Layout, pack/unpack), residuals (residuals
 and Jacobian), normal (normal equations, arrow solvers, covariance), solvers
 (Levenberg-Marquardt, trf), noise (used observations, outliers, sigma_u),
 observability (held globals, free psi_s, information, sensitivities), start
-(FitStart from the tracks), search (YawSearch), fit (the stages, fit_session,
-fit_observations), crossval (CrossValidation), bound (cramer_rao_bound),
+(FitStart from the tracks), search (YawSearch), fit (the stages,
+fit_observations), crossval (CrossValidation, fit_session), bound (cramer_rao_bound),
 result (LineFit, reports, cameramodel), mount (fit_mount, cramer_rao_bound_mount,
 MountFit: the joint fit of a mount's sessions), board (board.layout_mm: matching
 and its rows).
@@ -98,10 +98,9 @@ distance-scale column per session); the session fit does not use them.
 """
 
 from .bound import cramer_rao_bound, truth_state
-from .crossval import CrossValidation, projection_diff, split_half_cross_validation
+from .crossval import CrossValidation, fit_session, projection_diff, split_half_cross_validation
 from .fit import (
     fit_observations,
-    fit_session,
     initial_bearings,
     initial_globals,
     initial_state,

@@ -1,5 +1,7 @@
-"""Split-half cross-validation: the fit on odd stripes against the fit on even stripes.
+"""Split-half cross-validation: the fit on odd stripes against the fit on even stripes;
+and `fit_session`, a session's fit with its cross-validation.
 
+    fit = fit_session(obs, meta, FitSettings())            # fit.cross_validation: cv
     cv = split_half_cross_validation(obs, meta, settings, held=fit.held)
     cv.ok, cv.worst_sigma, cv.to_dict()
     diff_px, sigma_px = projection_diff(fit_a, fit_b, u_px)
@@ -27,15 +29,16 @@ by ~fx y over a narrow field), the very thing the check is for.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mrcal
 import numpy as np
 
 from linecal.errors import LinecalError
 
-from .fit import fit_observations
+from .fit import fit_observations, with_systematic_sigma
 from .result import LineFit, intrinsics_gradient
 from .settings import FitSettings
 
@@ -167,3 +170,35 @@ def split_half_cross_validation(
         halves=(_half(halves[0], fits[0]), _half(halves[1], fits[1])),
         threshold_sigma=settings.cv_threshold_sigma,
     )
+
+
+def fit_session(
+    obs: Mapping,
+    meta: Mapping,
+    settings: FitSettings | None = None,
+    initial: Mapping | None = None,
+    progress=None,
+) -> LineFit:
+    """Fit the line-camera model to every observation of a session (`fit.fit_observations`,
+    its stated sigmas with a smooth turntable error: `fit.with_systematic_sigma`); returns
+    a LineFit, with the split-half cross-validation where settings.cross_validation.
+
+    obs: columns row, stripe, edge, pan_deg, u_px (arrays); meta: session.yaml
+    contents (nominal_focal_length_mm, sensor, board.distance_mm, turntable);
+    initial: a start (fx_px, u0_px, k1, k2; e.g. the paper's solution) or None:
+    the rates of the tracked edges; progress: a callable taking one line of
+    text per stage.
+    """
+    settings = settings or FitSettings()
+    fit = fit_observations(obs, meta, settings, initial, progress=progress)
+    fit = with_systematic_sigma(fit, settings.systematic_pan_shapes)
+    if not settings.cross_validation:
+        return fit
+    t0 = time.perf_counter()
+    say = progress or (lambda _line: None)
+    say("cross-validation: odd stripes against even stripes")
+    try:
+        cv = split_half_cross_validation(obs, meta, settings, held=fit.held)
+    except LinecalError as e:
+        return replace(fit, notes=[*fit.notes, f"no split-half cross-validation: {e.problem}"])
+    return replace(fit, cross_validation=cv, runtime_s=fit.runtime_s + time.perf_counter() - t0)

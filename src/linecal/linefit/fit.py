@@ -1,6 +1,5 @@
-"""`fit_session`: the fit as a sequence of named stages on (problem, layout, state).
+"""`fit_observations`: the fit as a sequence of named stages on (problem, layout, state).
 
-    fit = fit_session(obs, meta, FitSettings())            # from the tracked edges alone
     fit = fit_observations(obs, meta, settings, held=...)  # one fit, no cross-validation
 
 Stages (the package docstring says why): the start (`start.fit_start`: the
@@ -9,7 +8,7 @@ parameters and the bearings, c = 0, iid noise, gross outliers out); the held
 globals (observability); stage B0 (the offset with psi held; are psi_s
 free?); the global search over the board yaw where it is poorly fixed
 (`search.yaw_search`); stage B (the full model, outliers re-decided each
-round); the result; the split-half cross-validation (`crossval`).
+round); the result. `crossval.fit_session` adds the split-half cross-validation.
 """
 
 from __future__ import annotations
@@ -216,39 +215,6 @@ def stage_b(
             break
         outlier = new
     return StageB(state, lay, outlier, edge_ok, converged, message, settled)
-
-
-def fit_session(
-    obs: Mapping,
-    meta: Mapping,
-    settings: FitSettings | None = None,
-    initial: Mapping | None = None,
-    progress=None,
-) -> LineFit:
-    """Fit the line-camera model to every observation of a session; returns a LineFit,
-    with the split-half cross-validation (`crossval`) where settings.cross_validation.
-
-    obs: columns row, stripe, edge, pan_deg, u_px (arrays); meta: session.yaml
-    contents (nominal_focal_length_mm, sensor, board.distance_mm, turntable);
-    initial: a start (fx_px, u0_px, k1, k2; e.g. the paper's solution) or None:
-    the rates of the tracked edges; progress: a callable taking one line of
-    text per stage.
-    """
-    from .crossval import split_half_cross_validation  # it fits halves: a cycle at import
-
-    settings = settings or FitSettings()
-    fit = fit_observations(obs, meta, settings, initial, progress=progress)
-    fit = with_systematic_sigma(fit, settings.systematic_pan_shapes)
-    if not settings.cross_validation:
-        return fit
-    t0 = time.perf_counter()
-    say = progress or (lambda _line: None)
-    say("cross-validation: odd stripes against even stripes")
-    try:
-        cv = split_half_cross_validation(obs, meta, settings, held=fit.held)
-    except LinecalError as e:
-        return replace(fit, notes=[*fit.notes, f"no split-half cross-validation: {e.problem}"])
-    return replace(fit, cross_validation=cv, runtime_s=fit.runtime_s + time.perf_counter() - t0)
 
 
 def fit_observations(

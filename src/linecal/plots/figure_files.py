@@ -24,9 +24,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from linecal import provenance, session, vnlog
-from linecal.calibration import Calibration, read_calibration
 from linecal.errors import LinecalError
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
+from linecal.record import Calibration, read_calibration
 
 LOG = logging.getLogger(__name__)
 

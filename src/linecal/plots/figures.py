@@ -29,8 +29,8 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, NullFormatter, ScalarFormatter
 
 from linecal import fileio, lensmodel
-from linecal.calibration import Calibration
 from linecal.edges import EDGE_VARIANTS, solver_edges
+from linecal.record import Calibration
 
 PAPER = "tab:blue"
 MRCAL = "tab:orange"

@@ -31,7 +31,7 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from linecal import config, linefit, paper, provenance, tables
+from linecal import config, linefit, paper, provenance, tableformat
 from linecal import edges as edges_mod
 from linecal.errors import LinecalError
 from linecal.studies import summary as summ
@@ -184,7 +184,7 @@ def write_scenario(cfg: Mapping, name: str, out) -> None:
     bench = cfg["benchmarks"]["accuracy"]
     sc = scenario_named(bench, name)
     rows = run_scenario(cfg["simulation"], bench, sc, LOG.info, bench_settings(cfg))
-    tables.write_csv(out, summ.ROW_COLUMNS, rows)
+    tableformat.write_csv(out, summ.ROW_COLUMNS, rows)
     provenance.write_sidecar(out, provenance.record("bench_accuracy", {}, _config_record(cfg)))
     LOG.info("wrote %s (%d rows)", out, len(rows))
 
@@ -198,9 +198,9 @@ def summary_texts(cfg: Mapping, rows: Sequence[Mapping]) -> tuple[dict[str, str]
     sessions = summ.sessions_table(rows, bench, min_edges)
     fixed = summ.fixed_pattern_table(rows)
     found = targets(summary, sessions, fixed, bench, joint_available())
-    md = tables.format_markdown
+    md = tableformat.format_markdown
     texts = {
-        "summary.csv": tables.format_csv(summ.SUMMARY_COLUMNS, summary),
+        "summary.csv": tableformat.format_csv(summ.SUMMARY_COLUMNS, summary),
         "summary.md": md(
             "Accuracy benchmark: error against the truth and the Cramer-Rao bounds",
             SUMMARY_SHOWN,
@@ -246,7 +246,7 @@ def write_summary(cfg: Mapping, row_files: Sequence, out_dir) -> list[dict]:
     texts, made = summary_texts(cfg, rows)
     out_dir = Path(out_dir)
     files = {out_dir / name: text for name, text in texts.items()}
-    tables.write_texts(files)
+    tableformat.write_texts(files)
     figure = out_dir / "accuracy.png"
     accuracy_figure(figure, made["summary"], made["fixed_pattern"], cfg["benchmarks"]["accuracy"])
     prov = provenance.record(

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from linecal import fileio, tables
+from linecal import fileio, tableformat
 from linecal.studies import speed as benchspeed
 
 OUTPUTS = {
@@ -370,7 +370,7 @@ def summary_markdown(m, tables_rows: dict) -> str:
     for key in ("floor", "stage_summary", "job_floor", "snakemake", "scale", "chain", "edges",
                 "fit", "growth", "workflow"):  # fmt: skip
         cols = [c for c in COLUMNS[key] if key != "job_floor" or c != "top_imports"]
-        lines.append(tables.format_markdown(TITLES[key], cols, tables_rows[key], FORMATS[key]))
+        lines.append(tableformat.format_markdown(TITLES[key], cols, tables_rows[key], FORMATS[key]))
     return "\n".join(lines)
 
 
@@ -468,7 +468,7 @@ def write_outputs(out: dict[str, Path], m) -> None:
         "chain": m.chain,
         "growth": growth(m),
     }
-    texts = {out[k]: tables.format_csv(COLUMNS[k], v) for k, v in rows.items()}
+    texts = {out[k]: tableformat.format_csv(COLUMNS[k], v) for k, v in rows.items()}
     texts[out["summary"]] = summary_markdown(m, rows)
-    tables.write_texts(texts)
+    tableformat.write_texts(texts)
     figure(out["figure"], m, stage_summary)

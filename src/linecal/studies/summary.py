@@ -142,7 +142,7 @@ def _cell(key: str, text: str):
 
 
 def read_rows(path) -> list[dict]:
-    """Rows of a scenario CSV (as `tables.write_csv` wrote them), typed back."""
+    """Rows of a scenario CSV (as `tableformat.write_csv` wrote them), typed back."""
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         missing = [c for c in ROW_COLUMNS if c not in (reader.fieldnames or [])]

@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from linecal import audit, crosscheck, provenance, tables
+from linecal import audit, provenance, tables
 from linecal.errors import LinecalError
 from linecal.workflow import stage
 
@@ -92,7 +92,7 @@ def write_partial(run: PartialRun) -> str:
         written = tables.write_workflow_tables(
             out, cals, iteration, truths, failures, run.builtin, run.data_dir
         )
-        written += crosscheck.write_crosscheck(cals, out)
+        written += tables.write_crosscheck(cals, out)
         if not truths:
             _remove(out / f"accuracy_vs_truth.{ext}" for ext in ("csv", "md"))
         if cals and run.figures:
