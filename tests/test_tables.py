@@ -21,8 +21,10 @@ Proves:
 - output is deterministic.
 """
 
+import copy
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -431,3 +433,44 @@ def test_mounts_table_shows_every_fitted_coefficient(tmp_path):
     assert [r["k3"] for r in rows] == ["", "0.0125"] and rows[1]["k6"] == "1.5"
     md = (tmp_path / "t" / "mounts.md").read_text()
     assert "| -0.25000 | 0.03100 | 1.50000 |" in md
+
+
+def test_a_new_table1_column_is_one_declaration(tmp_path, monkeypatch):
+    """One Column appended to tables.TABLE1 (the worked example in docs/code-map.md): Table 1's
+    CSV and Markdown show it, the paper's reference CSV (without it) is still read and gives
+    the same Tables 4-5; declared with rsd, Table 4 states its eq. 17 as well."""
+    before = tmp_path / "before"
+    assert table1_cli(TABLE1, before).returncode == 0
+    docs = copy.deepcopy(DOCS)
+    for i, d in enumerate(docs):
+        d["paper"]["fx_sigma_px"] = 0.125 * (i + 1)  # 0.125, 0.25, ...: exact in binary
+    new = tables.Column("fx_sigma_px", "px", "fx_sigma_px", "%.2f")
+    monkeypatch.setattr(tables, "TABLE1", (*tables.TABLE1, new))
+    out = tmp_path / "t"
+    tables.write_workflow_tables(out, write_calibrations(tmp_path, docs))
+    t1 = read_csv(out / "table1.csv")
+    assert list(t1[0]) == ["lens", "session", "fx_px", "u0_px", "k1", "k2", "fx_sigma_px"]
+    # sorted as Table 1 lists them: 6mm s01 (DOCS[3]), 6mm s02 (DOCS[1]), 16mm s01, 16mm s02
+    assert [r["fx_sigma_px"] for r in t1] == ["0.5", "0.25", "0.375", "0.125"]
+    md = (out / "table1.md").read_text()
+    assert "| k2 | fx_sigma_px |" in md and "| 0.2500 | 0.50 |" in md
+    rsd = ["fx_rsd_pct", "u0_rsd_pct", "k1_rsd_pct", "k2_rsd_pct"]
+    assert list(read_csv(out / "table4.csv")[0]) == ["lens", *rsd]  # no rsd: not in Table 4
+    after = tmp_path / "after"
+    r = table1_cli(TABLE1, after)  # a subprocess: the declaration as shipped
+    assert r.returncode == 0, r.stderr
+    rows = tables.read_table1_csv(TABLE1)  # this process: with the new column declared
+    got = tables.paper_tables(rows, {r["lens"]: (3.2, 1436) for r in rows})[0].rows
+    want = read_csv(before / "table4.csv")  # %.10g in the CSV
+    assert [r["lens"] for r in got] == [r["lens"] for r in want]
+    for g, w in zip(got, want, strict=True):
+        assert list(g) == list(w)
+        assert [g[k] for k in rsd] == pytest.approx([float(w[k]) for k in rsd], rel=1e-9)
+    monkeypatch.setattr(tables, "TABLE1", (*tables.TABLE1[:-1], replace(new, rsd=True)))
+    tables.write_workflow_tables(out, write_calibrations(tmp_path / "rsd", docs))
+    t4 = read_csv(out / "table4.csv")
+    assert list(t4[0])[-1] == "fx_sigma_rsd_pct"
+    # 6mm: 0.5 and 0.25, S = 0.25 / sqrt(2), mean 0.375
+    assert float(t4[0]["fx_sigma_rsd_pct"]) == pytest.approx(100 * 0.25 / 2**0.5 / 0.375)
+    with pytest.raises(LinecalError, match=r"missing column\(s\) fx_sigma_px"):
+        tables.read_table1_csv(TABLE1)  # an RSD needs the column

@@ -47,10 +47,34 @@ from linecal.tableformat import Table, write_with_provenance
 
 LOG = logging.getLogger(__name__)
 
-TABLE1_COLUMNS = ["lens", "session", "fx_px", "u0_px", "k1", "k2"]
+
+@dataclass(frozen=True)
+class Column:
+    """One column of Table 1, declared once: `name` (the CSV header), `unit`, the paper
+    block's field it shows (`source`), its Markdown format (`fmt`) and whether Table 4
+    states its relative standard deviation (eq. 17; a Table 1 CSV read in must then have
+    it: `rsd`)."""
+
+    name: str
+    unit: str
+    source: str
+    fmt: str
+    rsd: bool = False
+
+
+# Table 1 (the paper's method per session, after lens and session): every place Table 1
+# is written, read back (`read_table1_csv`, the reference CSV) or aggregated
+# (`table4`) derives from this
+TABLE1 = (
+    Column("fx_px", "px", "fx_px", "%.1f", rsd=True),
+    Column("u0_px", "px", "u0_px", "%.1f", rsd=True),
+    *(Column(k, "1", k, "%.4f", rsd=True) for k in lensmodel.EQ15_DISTORTION),
+)
+TABLE1_KEYS = ("lens", "session")
+# Table 5's inputs: eq. 15's parameters, the paper's Section 4.2
+TABLE5_INPUTS = ("fx_px", "u0_px", *lensmodel.EQ15_DISTORTION)
 TABLE2_COLUMNS = list(INTRINSICS_HISTORY_COLUMNS)
 TABLE3_COLUMNS = list(JOINT_HISTORY_COLUMNS)
-TABLE4_COLUMNS = ["lens", "fx_rsd_pct", "u0_rsd_pct", "k1_rsd_pct", "k2_rsd_pct"]
 TABLE5_COLUMNS = ["lens", "focal_um", "principal_point_um", "distortion_um"]
 FAILED_COLUMNS = ["session_path", "stage", "file", "problem", "fix"]
 ACCURACY_COLUMNS = [
@@ -72,10 +96,8 @@ ACCURACY_COLUMNS = [
     "mrcal_distortion_err_px",
 ]
 
-TABLE1_FORMATS = {"fx_px": "%.1f", "u0_px": "%.1f", "k1": "%.4f", "k2": "%.4f"}
 TABLE2_FORMATS = {"fx_px": "%.1f", "tan_theta0": "%.4f", "u0_px": "%.1f"}
 TABLE3_FORMATS = {"fx_px": "%.1f", "u0_px": "%.1f", "k1": "%.4f", "k2": "%.4f"}
-TABLE4_FORMATS = {c: "sig3" for c in TABLE4_COLUMNS[1:]}
 TABLE5_FORMATS = {c: "%.2f" for c in TABLE5_COLUMNS[1:]}
 ACCURACY_FORMATS = {c: "sig3" for c in ACCURACY_COLUMNS[3:]}
 
@@ -83,7 +105,21 @@ T1_TITLE = "Table 1. Calibration results per session"
 T4_TITLE = "Table 4. Relative standard deviation (eq. 17), % of the mean"
 T5_TITLE = "Table 5. Calibration precision, um (RSD x mean x pixel pitch)"
 
-_PARAMS = ["fx_px", "u0_px", "k1", "k2"]
+
+def table1_columns() -> list[str]:
+    """Table 1's header: lens, session, then every declared column (`TABLE1`)."""
+    return [*TABLE1_KEYS, *(c.name for c in TABLE1)]
+
+
+def table1_inputs() -> list[str]:
+    """The columns Tables 4-5 need of a Table 1 row (a CSV read in must have them)."""
+    need = [c.name for c in TABLE1 if c.rsd]
+    return [*TABLE1_KEYS, *need, *(c for c in TABLE5_INPUTS if c not in need)]
+
+
+def table4_columns() -> list[str]:
+    """lens, then `<name>_rsd_pct` of every Table 1 column with `rsd` (fx_px: fx_rsd_pct)."""
+    return ["lens", *(f"{c.name.removesuffix('_px')}_rsd_pct" for c in TABLE1 if c.rsd)]
 
 
 def rsd_pct(values) -> float:
@@ -110,12 +146,12 @@ def _by_lens(rows: Sequence[Mapping]) -> dict[str, list[Mapping]]:
     """Rows grouped by lens, in order of first appearance; >= 2 sessions each."""
     groups: dict[str, list[Mapping]] = {}
     for i, row in enumerate(rows):
-        missing = [c for c in TABLE1_COLUMNS if c not in row]
+        missing = [c for c in table1_inputs() if c not in row]
         if missing:
             raise LinecalError(
                 None,
                 f"row {i + 1} lacks {', '.join(missing)}",
-                f"give every row {', '.join(TABLE1_COLUMNS)}",
+                f"give every row {', '.join(table1_inputs())}",
             )
         groups.setdefault(str(row["lens"]), []).append(row)
     if not groups:
@@ -132,12 +168,13 @@ def _by_lens(rows: Sequence[Mapping]) -> dict[str, list[Mapping]]:
 
 
 def table4(rows: Sequence[Mapping]) -> list[dict]:
-    """Table 4: per lens, RSD (eq. 17, %) of fx, u0, k1, k2 over its sessions."""
+    """Table 4: per lens, RSD (eq. 17, %) over its sessions of every Table 1 column
+    declared with `rsd` (fx, u0, k1, k2)."""
     out = []
     for lens, g in _by_lens(rows).items():
         row = {"lens": lens}
-        for p in _PARAMS:
-            row[p.removesuffix("_px") + "_rsd_pct"] = rsd_pct([float(r[p]) for r in g])
+        for c in (c for c in TABLE1 if c.rsd):
+            row[c.name.removesuffix("_px") + "_rsd_pct"] = rsd_pct([float(r[c.name]) for r in g])
         out.append(row)
     return out
 
@@ -170,7 +207,7 @@ def table5(rows: Sequence[Mapping], sensor_by_lens: Mapping[str, tuple[float, in
                 "give the pixel pitch and pixel count of every lens's sensor",
             )
         pitch_um, pixels = sensor_by_lens[lens]
-        v = {p: np.array([float(r[p]) for r in g]) for p in _PARAMS}
+        v = {p: np.array([float(r[p]) for r in g]) for p in TABLE5_INPUTS}
         sd = {p: float(np.std(a, ddof=1)) for p, a in v.items()}
         fx, u0 = float(np.mean(v["fx_px"])), float(np.mean(v["u0_px"]))
         x_far = max(abs((-0.5 - u0) / fx), abs((pixels - 0.5 - u0) / fx))
@@ -190,16 +227,19 @@ def table5(rows: Sequence[Mapping], sensor_by_lens: Mapping[str, tuple[float, in
 
 
 def read_table1_csv(path: str | Path) -> list[dict]:
-    """Rows of a CSV with Table 1's columns (extra columns are ignored)."""
+    """Rows of a CSV with Table 1's columns: those Tables 4-5 need (`table1_inputs`), the
+    other declared ones where the header has them; extra columns are ignored."""
     path = Path(path)
-    fix = f"give the CSV a header row with {', '.join(TABLE1_COLUMNS)} and one row per session"
+    units = {c.name: f" ({c.unit})" for c in TABLE1}
+    named = ", ".join(f"{c}{units.get(c, '')}" for c in table1_inputs())
+    fix = f"give the CSV a header row with {named} and one row per session"
     try:
         text = path.read_text()
     except OSError as e:
         raise LinecalError(path, f"cannot read the file ({e.strerror})", fix) from e
     reader = csv.DictReader(text.splitlines())
     header = reader.fieldnames or []
-    missing = [c for c in TABLE1_COLUMNS if c not in header]
+    missing = [c for c in table1_inputs() if c not in header]
     if missing:
         raise LinecalError(
             path,
@@ -207,13 +247,14 @@ def read_table1_csv(path: str | Path) -> list[dict]:
             fix,
         )
     rows = []
+    present = [c.name for c in TABLE1 if c.name in header]
     for lineno, rec in enumerate(reader, start=2):
-        if None in rec or any(rec[c] is None for c in TABLE1_COLUMNS):
+        if None in rec or any(rec[c] is None for c in (*TABLE1_KEYS, *present)):
             raise LinecalError(path, f"line {lineno}: {len(header)} columns expected", fix)
         row = {"lens": rec["lens"].strip(), "session": rec["session"].strip()}
         if not row["lens"] or not row["session"]:
             raise LinecalError(path, f"line {lineno}: empty lens or session", fix)
-        for c in TABLE1_COLUMNS[2:]:
+        for c in present:
             row[c] = finite(path, f"line {lineno}, column {c}", rec[c])
         rows.append(row)
     if not rows:
@@ -245,8 +286,11 @@ def paper_tables(
         t4, t5 = (table4(rows), table5(rows, sensors)) if rows else ([], [])
     except LinecalError as e:
         raise LinecalError(where, e.problem, e.fix) from e
+    t4_cols = table4_columns()
     return [
-        Table("table4", T4_TITLE, TABLE4_COLUMNS, t4, TABLE4_FORMATS, notes=list(notes)),
+        Table(
+            "table4", T4_TITLE, t4_cols, t4, dict.fromkeys(t4_cols[1:], "sig3"), notes=list(notes)
+        ),
         Table("table5", T5_TITLE, TABLE5_COLUMNS, t5, TABLE5_FORMATS, notes=list(notes)),
     ]
 
@@ -349,7 +393,12 @@ def iteration_tables(cals: Sequence[Calibration], choice: IterationChoice) -> li
 
 
 def table1_row(c: Calibration) -> dict:
-    return {"lens": c.lens, "session": c.session, **{k: c.paper[k] for k in TABLE1_COLUMNS[2:]}}
+    """One session's Table 1 row: lens, session and every declared column's source field."""
+    return {
+        "lens": c.lens,
+        "session": c.session,
+        **{col.name: c.paper[col.source] for col in TABLE1},
+    }
 
 
 def paper_tables_of(cals: Sequence[Calibration], choice: IterationChoice) -> list[Table]:
@@ -367,9 +416,9 @@ def paper_tables_of(cals: Sequence[Calibration], choice: IterationChoice) -> lis
         Table(
             "table1",
             T1_TITLE,
-            TABLE1_COLUMNS,
+            table1_columns(),
             rows,
-            TABLE1_FORMATS,
+            {col.name: col.fmt for col in TABLE1},
             [[c.session_path] for c in solved],
             notes,
         )
