@@ -135,7 +135,7 @@ def _paper_side(p: dict, u_edge: float) -> dict:
 
 def _differences(p: dict, m: dict, row: dict) -> dict:
     u_edge = row["edge_u_px"]
-    sig = {
+    combined_sigma_px = {
         "fx": math.hypot(p.get("fx_sigma_px", 0.0), m["fx_sigma_px"]),
         "u0": math.hypot(p.get("u0_sigma_px", 0.0), m["u0_sigma_px"]),
         "distortion": math.hypot(
@@ -148,7 +148,9 @@ def _differences(p: dict, m: dict, row: dict) -> dict:
         "distortion_diff_px": row["distortion_paper_px"] - row["distortion_mrcal_px"],
     }
     for q in ("fx", "u0", "distortion"):
-        out[f"{q}_diff_sigma"] = out[f"{q}_diff_px"] / sig[q] if sig[q] > 0 else math.nan
+        out[f"{q}_diff_sigma"] = (
+            out[f"{q}_diff_px"] / combined_sigma_px[q] if combined_sigma_px[q] > 0 else math.nan
+        )
     return out
 
 

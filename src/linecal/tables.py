@@ -500,7 +500,7 @@ def accuracy_row(c: Calibration, truth: Mapping) -> dict:
 
 def workflow_tables(
     calibrations: Sequence[str | Path],
-    iteration_session: str | None = None,
+    iteration_session_path: str | None = None,
     truths: Mapping[str, str | Path] | None = None,
     builtin: str | None = None,
 ) -> list[Table]:
@@ -510,7 +510,7 @@ def workflow_tables(
     the calibration files never carry the truth, only this report reads it.
     A paper solve without a result is none: Tables 1-5 leave the session out
     and say so below the table; accuracy_vs_truth shows the fit alone. Tables
-    2-3 show `choose_iteration_session(cals, iteration_session, builtin)`. No
+    2-3 show `choose_iteration_session(cals, iteration_session_path, builtin)`. No
     calibration files give empty tables (after a run where every session failed).
     """
     cals = sorted(
@@ -522,14 +522,16 @@ def workflow_tables(
         c.session_path: read_truth(truths[c.session_path]) for c in cals if c.session_path in truths
     }
     _check_unique(cals)
-    if iteration_session is not None and iteration_session not in {c.session_path for c in cals}:
+    if iteration_session_path is not None and iteration_session_path not in {
+        c.session_path for c in cals
+    }:
         raise LinecalError(
             None,
-            f"the iteration session {iteration_session} is none of the sessions",
+            f"the iteration session {iteration_session_path} is none of the sessions",
             f"choose one of {', '.join(sorted(c.session_path for c in cals))} "
             "(config iteration_tables_session)",
         )
-    tables = paper_tables_of(cals, choose_iteration_session(cals, iteration_session, builtin))
+    tables = paper_tables_of(cals, choose_iteration_session(cals, iteration_session_path, builtin))
     acc = [accuracy_row(c, truth[c.session_path]) for c in cals if c.session_path in truth]
     if acc:
         tables.append(
@@ -560,7 +562,7 @@ def failed_table(failures: Sequence[Mapping]) -> Table:
 def write_workflow_tables(
     out_dir: str | Path,
     calibrations: Sequence[str | Path],
-    iteration_session: str | None = None,
+    iteration_session_path: str | None = None,
     truths: Mapping[str, str | Path] | None = None,
     failures: Sequence[Mapping] = (),
     builtin: str | None = None,
@@ -572,13 +574,13 @@ def write_workflow_tables(
     the sessions are under, is recorded in the provenance (the workflow refuses to
     mix two data roots in one results folder).
     """
-    tables = workflow_tables(calibrations, iteration_session, truths, builtin)
+    tables = workflow_tables(calibrations, iteration_session_path, truths, builtin)
     tables.append(failed_table(failures))
     inputs = {
         "calibrations": list(calibrations),
         "truths": sorted(map(str, (truths or {}).values())),
     }
-    settings = {"iteration_session": iteration_session}
+    settings = {"iteration_session_path": iteration_session_path}
     settings |= {"data_dir": data_dir} if data_dir is not None else {}
     prov = provenance.record("tables", inputs, settings)
     return write_with_provenance(out_dir, tables, prov)

@@ -101,7 +101,7 @@ def half_stripes(stripe_ids) -> tuple[np.ndarray, np.ndarray]:
     return ids[0::2], ids[1::2]
 
 
-def projection_sigma(fit: LineFit, p: np.ndarray) -> np.ndarray:
+def projection_sigma_px(fit: LineFit, p: np.ndarray) -> np.ndarray:
     """1-sigma (px) of the fit's projection of camera-frame rays p (N, 3), from its
     covariance of the free intrinsics."""
     _, _, dq_di = mrcal.project(p, fit.lensmodel, fit.intrinsics, get_gradients=True)
@@ -117,7 +117,7 @@ def projection_diff(fit_a: LineFit, fit_b: LineFit, u_px: np.ndarray):
     v = mrcal.unproject(q, fit_a.lensmodel, fit_a.intrinsics)
     p = v / v[:, 2:3]
     u_b = mrcal.project(p, fit_b.lensmodel, fit_b.intrinsics)[:, 0]
-    sigma = np.hypot(projection_sigma(fit_a, p), projection_sigma(fit_b, p))
+    sigma = np.hypot(projection_sigma_px(fit_a, p), projection_sigma_px(fit_b, p))
     return u_b - u_px, sigma
 
 
