@@ -3,6 +3,7 @@
 The math of the workflow, importable without Snakemake:
 
 - `lensmodel`   the line lens model of record (eq. 15; mrcal LENSMODEL_OPENCV4 on one row)
+                and every supported mrcal lens model's coefficients (`describe`)
 - `session`     reading and validating session directories (the README's session format)
 - `simulate`    the built-in synthetic rig (board, turntable, image formation)
 - `render`      image formation of one line capture (blur, pixel integration, noise)
@@ -12,9 +13,11 @@ The math of the workflow, importable without Snakemake:
 
 The results and their files:
 
-- `calibration` calibration.yaml, the per-session result of record: written, read, checked
-- `tables`      Tables 1-5 (eq. 17), accuracy_vs_truth, failed_sessions
-- `crosscheck`  the paper's method against the generalised fit, per session
+- `calibration` calibration.yaml, the per-session result of record, written (`recommend`:
+                its answer of record); `record` reads and checks it
+- `tables`      Tables 1-5 (eq. 17), accuracy_vs_truth, failed_sessions, mounts, crosscheck;
+                `tableformat` writes every table (CSV, Markdown, provenance)
+- `crosscheck`  the paper's method against the generalised fit, per session (the maths)
 - `provenance`  where every result came from; `audit` checks it
 - `check`       checking one session directory before a run
 - `config`      the workflow configuration and its schema (`schemas/`, package data)
