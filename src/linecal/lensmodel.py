@@ -18,6 +18,7 @@ from mrcal's own metadata (`describe`):
     m.coefficients        # mrcal's intrinsics vector: fx, fy, cx, cy, k1, k2, p1, p2, k3, ...
     m.index("k3"), m.distortion, m.fitted   # 8; (k1, k2, k3, k4, k5, k6); (fx, u0, k1, ...)
     m.hold_priority       # (k6, k5, k4, k3, k2): held in this order where the data cannot
+                          # fix them (HOLD_PRIORITY ranks them among the head's globals)
 """
 
 from __future__ import annotations
@@ -104,8 +105,8 @@ class LensModel:
 def describe(name: str) -> LensModel:
     """The LensModel `name` from mrcal's metadata (its core and its number of parameters);
     ValueError for a model linecal cannot describe (no core, or not an LENSMODEL_OPENCVn)."""
-    # imported here for start-up speed (0.4 s): readers of result files that never meet an
-    # mrcal block (Tables 1-5 of the paper's method) do without it
+    # imported here for start-up speed: importing the readers of result files (tables,
+    # certificates, figures, linecal-tables) costs no mrcal until one meets a lens model
     import mrcal
 
     try:
