@@ -251,6 +251,7 @@ def test_workflow_tables(tmp_path):
         assert side["target"] == name and len(side["result_sha256"]) == 64
         assert {i["name"].split("[")[0] for i in side["inputs"]} == {"calibrations", "truths"}
     t1_side = yaml.safe_load((out / "table1.csv.provenance.yaml").read_text())
+    assert t1_side["config"] == {"iteration_session": None}  # the data contract's key
     assert t1_side["rows"][0] == {"row": 0, "sessions": ["synthetic/06mm/s01"]}
     t4_side = yaml.safe_load((out / "table4.csv.provenance.yaml").read_text())
     assert sorted(t4_side["rows"][0]["sessions"]) == ["synthetic/06mm/s01", "synthetic/06mm/s02"]

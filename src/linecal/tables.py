@@ -580,7 +580,7 @@ def write_workflow_tables(
         "calibrations": list(calibrations),
         "truths": sorted(map(str, (truths or {}).values())),
     }
-    settings = {"iteration_session_path": iteration_session_path}
+    settings = {"iteration_session": iteration_session_path}  # the provenance key as before
     settings |= {"data_dir": data_dir} if data_dir is not None else {}
     prov = provenance.record("tables", inputs, settings)
     return write_with_provenance(out_dir, tables, prov)
