@@ -5,7 +5,9 @@
   sensor row as OpenCV's formula says that coefficient does (the rational radial
   model, y = 0), and nothing else;
 - the config schema's enum of mrcal_fit.lensmodel is the descriptor's list;
-- every coefficient a line fit frees is either never held or ranked in HOLD_PRIORITY.
+- every coefficient a line fit frees is either never held or ranked in HOLD_PRIORITY;
+- an OPENCV8 fit's block lists k1..k6 with their sigmas, and its gradient takes each
+  from its place in mrcal's vector.
 """
 
 import mrcal
@@ -71,3 +73,19 @@ def test_unknown_or_undescribed_models_are_refused():
         lensmodel.describe("LENSMODEL_PINHOLE")
     with pytest.raises(ValueError, match="LENSMODEL_OPENCV4, LENSMODEL_OPENCV8"):
         FitSettings.from_mapping({"lensmodel": "LENSMODEL_OPENCV5"})
+
+
+def test_an_opencv8_result_block_and_gradient_carry_every_freed_coefficient():
+    from linecal.linefit.result import intrinsics_block, intrinsics_gradient
+
+    names = ("fx", "u0", "k1", "k2", "k3", "k4", "k5", "k6")
+    values = {n: float(i + 1) for i, n in enumerate(names)}
+    sigmas = {n: 0.1 * (i + 1) for i, n in enumerate(names)}
+    block = intrinsics_block("LENSMODEL_OPENCV8", [0.0] * 12, values, sigmas)
+    ks = [f"k{i}" for i in range(1, 7)]
+    assert list(block)[4:] == [*ks, "fx_sigma_px", "u0_sigma_px", *(f"{k}_sigma" for k in ks)]
+    assert block["k6"] == 8.0 and block["k3_sigma"] == pytest.approx(0.5)
+    # du/d(intrinsics) = its index: fx moves fx and fy (0 + 1), u0 is cx (2), k3 is entry 8
+    du = np.arange(12.0)[None, :]
+    grad = intrinsics_gradient("LENSMODEL_OPENCV8", du, [*names, "c_z"])
+    assert grad.tolist() == [[1.0, 2.0, 4.0, 5.0, 8.0, 9.0, 10.0, 11.0, 0.0]]
