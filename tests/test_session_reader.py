@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from linecal import LinecalError, session
+from linecal import LinecalError, pngfile, session
 
 PIXELS = 64
 
@@ -125,7 +125,7 @@ def test_colour_png_refused(good):
 
 
 def test_huge_png_refused_before_decoding(good, monkeypatch):
-    monkeypatch.setattr(session, "MAX_PNG_SAMPLES", 100)
+    monkeypatch.setattr(pngfile, "MAX_PNG_SAMPLES", 100)
     expect_error(good, "captures.png", "exceeds the limit")
 
 

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from linecal.errors import LinecalError
+from linecal.pngfile import DARK_PNG, FLAT_PNG, read_png_samples
 
 SATURATION_LEVEL = 0.99  # samples at or above this fraction of full scale are saturated
 SATURATED_FRACTION = 0.001  # saturated flat samples allowed (hot pixels)
@@ -73,12 +74,10 @@ class FlatField:
     @classmethod
     def from_files(cls, flat_png, dark_png, pixels: int) -> FlatField:
         """Read flat.png (and dark.png unless None), check and average them."""
-        from linecal import session  # session imports this module
-
-        flat = session.read_png_samples(flat_png, pixels, session.FLAT_PNG)
+        flat = read_png_samples(flat_png, pixels, FLAT_PNG)
         dark = None
         if dark_png is not None:
-            dark = session.read_png_samples(dark_png, pixels, session.DARK_PNG)
+            dark = read_png_samples(dark_png, pixels, DARK_PNG)
         return cls.from_samples(flat, dark, flat_png, dark_png)
 
     @classmethod

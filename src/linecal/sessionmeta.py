@@ -1,0 +1,156 @@
+"""session.yaml: its schema, validated with the contract's messages, and its mount block.
+
+meta = read_session_meta("data/6mm/s01/session.yaml")   # defaults filled in
+meta = validate_session_meta(parsed, "session.yaml")
+Mount.from_meta(meta)                                   # or None
+"""
+
+from __future__ import annotations
+
+import datetime
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import yaml
+
+if TYPE_CHECKING:
+    import jsonschema
+
+from linecal.errors import LinecalError
+from linecal.safeyaml import DOCS, _load_yaml_mapping
+
+SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "session.schema.yaml"
+
+
+@cache
+def session_schema() -> dict:
+    return yaml.safe_load(SCHEMA_PATH.read_text())
+
+
+def _dates_to_strings(value):
+    if isinstance(value, dict):
+        return {k: _dates_to_strings(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_dates_to_strings(v) for v in value]
+    if isinstance(value, (datetime.date, datetime.datetime)):
+        return value.isoformat()
+    return value
+
+
+def _schema_error(e: jsonschema.ValidationError, path) -> LinecalError:
+    """A LinecalError for the first schema violation, in the contract's words."""
+    where = ".".join(str(p) for p in e.path) or "(top level)"
+    if e.validator == "additionalProperties":
+        unknown = sorted(map(str, set(e.instance) - set(e.schema.get("properties", {}))))
+        allowed = ", ".join(e.schema.get("properties", {}))
+        return LinecalError(
+            path,
+            f"unknown key(s) {', '.join(unknown)} in {where}",
+            f"check the spelling; allowed here: {allowed} (free-form data goes under extra:)",
+        )
+    if e.validator == "required":
+        return LinecalError(path, f"{where}: {e.message}", f"add the missing key (see {DOCS})")
+    if e.validator == "dependentRequired":
+        key, missing = next(
+            (k, [n for n in needs if n not in e.instance])
+            for k, needs in e.validator_value.items()
+            if k in e.instance and any(n not in e.instance for n in needs)
+        )
+        return LinecalError(
+            path,
+            f"{where}: {key} is given without {', '.join(missing)}",
+            f"add {', '.join(missing)} or leave {key} out (see {DOCS})",
+        )
+    described = " ".join(e.schema.get("description", "").split()).rstrip(".")
+    fix = f"correct the value: {described}" if described else "correct the value"
+    if e.validator in ("pattern", "oneOf", "anyOf"):  # jsonschema's words are a regex or vague
+        return LinecalError(path, f"{where}: {e.instance!r} is not allowed", f"{fix} (see {DOCS})")
+    return LinecalError(path, f"{where}: {e.message}", f"{fix} (see {DOCS})")
+
+
+def _first_non_finite(value, where=""):
+    """(dotted key, value) of the first NaN or infinity in a parsed mapping, or None."""
+    if isinstance(value, dict):
+        items = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    else:
+        if isinstance(value, float) and not np.isfinite(value):
+            return where, value
+        return None
+    for k, v in items:
+        found = _first_non_finite(v, f"{where}.{k}" if where else str(k))
+        if found is not None:
+            return found
+    return None
+
+
+def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
+    """Validate a parsed session.yaml against the package's session schema; fill defaults."""
+    if not isinstance(meta, dict):
+        raise LinecalError(
+            path, "session.yaml must be a YAML mapping", "write key: value pairs at the top level"
+        )
+    bad_keys = [k for k in meta if not isinstance(k, str)]
+    if bad_keys:
+        raise LinecalError(path, f"key {bad_keys[0]!r} is not a string", "use plain names as keys")
+    import jsonschema  # here: jobs that read no session.yaml do not import it
+
+    meta = _dates_to_strings(meta)
+    validator = jsonschema.Draft202012Validator(session_schema())
+    errors = sorted(validator.iter_errors(meta), key=lambda e: (list(e.path), e.message))
+    if errors:
+        raise _schema_error(errors[0], path)
+    bad = _first_non_finite({k: v for k, v in meta.items() if k != "extra"})
+    if bad is not None:
+        raise LinecalError(
+            path,
+            f"{bad[0]} is {bad[1]} (not a finite number)",
+            f"write a finite value (see {DOCS})",
+        )
+    meta = dict(meta)
+    sensor = dict(meta["sensor"])
+    sensor.setdefault("image_center_px", (sensor["pixels"] - 1) / 2)
+    if not 0 <= sensor["image_center_px"] <= sensor["pixels"] - 1:
+        raise LinecalError(
+            path,
+            f"sensor.image_center_px {sensor['image_center_px']} is off the "
+            f"sensor (0 .. {sensor['pixels'] - 1})",
+            "leave it out to use (pixels - 1) / 2",
+        )
+    meta["sensor"] = sensor
+    return meta
+
+
+def read_session_meta(path: str | Path) -> dict:
+    path = Path(path)
+    return validate_session_meta(_load_yaml_mapping(path, "session.yaml"), path)
+
+
+@dataclass(frozen=True)
+class Mount:
+    """A session's `mount` block: sessions sharing `id` are one rig, calibrated jointly."""
+
+    id: str
+    axis_offset_mm: tuple[float, float] | None = None  # hand-measured prior [x, z]
+    axis_offset_sigma_mm: tuple[float, float] | None = None  # its 1-sigma [x, z]
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> Mount | None:
+        """From validated session.yaml contents; a scalar sigma applies to x and z."""
+        block = meta.get("mount")
+        if block is None:
+            return None
+        offset = block.get("axis_offset_mm")
+        if offset is None:
+            return cls(str(block["id"]))
+        sigma = block["axis_offset_sigma_mm"]
+        sigma_xz = (sigma, sigma) if isinstance(sigma, (int, float)) else sigma
+        return cls(
+            str(block["id"]),
+            (float(offset[0]), float(offset[1])),
+            (float(sigma_xz[0]), float(sigma_xz[1])),
+        )
