@@ -306,21 +306,6 @@ def test_flat_may_not_link_out_of_the_data_root(tmp_path, good):
         session.load_session(tmp_path / "data", "lensA/s01")
 
 
-def test_group_mounts(tmp_path):
-    root = tmp_path / "data"
-    metas = {}
-    for name, mount in (("s01", "m1"), ("s02", "m1"), ("s03", None), ("s04", "m2")):
-        make_session(root / "lensA" / name)
-        if mount:
-            write_meta(root / "lensA" / name, lambda m, i=mount: m.update(mount={"id": i}))
-        metas[f"lensA/{name}"] = session.read_session_meta(root / "lensA" / name / "session.yaml")
-    assert session.group_mounts(metas) == {"m1": ["lensA/s01", "lensA/s02"], "m2": ["lensA/s04"]}
-    metas["lensA/s02"]["lens"] = "8mm"
-    with pytest.raises(LinecalError, match="mount 'm1': its lens label '8mm' differs") as e:
-        session.group_mounts(metas, root)
-    assert e.value.path.endswith("lensA/s02/session.yaml")
-
-
 def test_write_session_writes_and_clears_flat_and_dark(tmp_path, good):
     s = load(good)
     out = tmp_path / "copy"

@@ -83,7 +83,6 @@ __all__ = [
     "encode_png",
     "find_flat_files",
     "format_turntable",
-    "group_mounts",
     "load_session",
     "load_session_files",
     "png_header",
@@ -218,33 +217,3 @@ def find_flat_files(captures_png, flat_png=None, dark_png=None) -> tuple[Path | 
         None if flat_png is None else Path(flat_png),
         None if dark_png is None else Path(dark_png),
     )
-
-
-def group_mounts(metas: dict[str, dict], data_root: str | Path | None = None) -> dict:
-    """{mount id: sorted session paths} of the sessions (path -> validated meta) that
-    have a `mount`; refuses a mount whose sessions differ in lens, sensor or prior."""
-    groups: dict[str, list[str]] = {}
-    for rel in sorted(metas):
-        mount = Mount.from_meta(metas[rel])
-        if mount is not None:
-            groups.setdefault(mount.id, []).append(rel)
-    for mount_id, paths in groups.items():
-        first = metas[paths[0]]
-        for rel in paths[1:]:
-            problem = _mount_mismatch(first, metas[rel])
-            if problem:
-                where = Path(data_root) / rel if data_root is not None else Path(rel)
-                raise LinecalError(
-                    where / "session.yaml",
-                    f"mount {mount_id!r}: {problem} in {paths[0]}",
-                    "sessions of one mount share one lens and one mounting: give this "
-                    "session another mount id, or correct it",
-                )
-    return groups
-
-
-def _mount_mismatch(a: dict, b: dict) -> str | None:
-    for key, what in (("lens", "lens label"), ("sensor", "sensor"), ("mount", "mount prior")):
-        if a.get(key) != b.get(key):
-            return f"its {what} {b.get(key)!r} differs from {a.get(key)!r}"
-    return None
