@@ -7,11 +7,10 @@ from pathlib import Path
 
 from snakemake.utils import validate
 
-import yaml
-
 from linecal import LinecalError
 from linecal import audit as linecal_audit
 from linecal import config as linecal_config
+from linecal import safeyaml as linecal_safeyaml
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
@@ -79,7 +78,9 @@ def one_data_root():
     if not record.is_file():
         return
     before = (
-        (yaml.safe_load(record.read_text()) or {}).get("config", {}).get("data_dir")
+        (linecal_safeyaml.load(record, result=True) or {})
+        .get("config", {})
+        .get("data_dir")
     )
     if before is None or os.path.abspath(before) == os.path.abspath(DATA):
         return

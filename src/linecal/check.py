@@ -63,8 +63,11 @@ class SessionCheck:
     applicability: dict  # Section 3.3 (paper.applicability) from the nominal focal length
 
 
-def _load(directory: Path, data_root) -> session.Session:
+def load_checked(directory: Path, data_root) -> session.Session:
+    """The session in `directory`, every file inside `data_root` (symlinks resolved) or,
+    without one, inside the session folder itself."""
     if data_root is None:
+        _files_inside(Path(directory))
         return session.load_session_files(
             directory / "session.yaml", directory / "captures.png", directory / "turntable.vnl"
         )
@@ -77,11 +80,24 @@ def _load(directory: Path, data_root) -> session.Session:
     return session.load_session(data_root, rel.as_posix())
 
 
+def _files_inside(directory: Path) -> None:
+    folder = directory.resolve()
+    for name in (*session.SESSION_FILES, *session.OPTIONAL_FILES):
+        real = (directory / name).resolve()
+        if folder not in real.parents:
+            raise LinecalError(
+                directory / name,
+                f"{name} resolves to {real}, outside the session folder {folder}",
+                "copy the file into the session folder, or give --data-root to allow links "
+                "within the data root",
+            )
+
+
 def check_session(directory, data_root=None) -> SessionCheck:
     """Validate the session (with `data_root`, its path too) and extract its edges as the
     workflow does; a LinecalError (file, problem, fix) on bad input."""
     directory = Path(directory)
-    s = _load(directory, data_root)
+    s = load_checked(directory, data_root)
     edge_table, obs = steps.session_edges(s, source=str(directory / "captures.png"))
     in_ref = edge_table["in_reference"].astype(bool)
     crossed = in_ref & np.isfinite(edge_table["theta_deg"])

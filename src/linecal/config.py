@@ -16,8 +16,7 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import yaml
-
+from linecal import safeyaml
 from linecal.errors import LinecalError
 
 SCHEMAS = Path(__file__).resolve().parent / "schemas"
@@ -60,7 +59,7 @@ def load_config(path: str | Path, overrides: dict | None = None) -> dict:
     from snakemake.utils import validate
 
     path = Path(path)
-    cfg = yaml.safe_load(path.read_text()) or {}
+    cfg = safeyaml.load(path, "the config") or {}
     if not isinstance(cfg, dict):
         raise LinecalError(path, "the config must be a YAML mapping", "write key: value pairs")
     cfg.update(overrides or {})

@@ -6,6 +6,10 @@ looks like a result. The file gets the mode a plain `open` would give it
 (0o666 less the umask: readable by a lab group with umask 002 or 022), not
 the 0600 of a temporary file. YAML is dumped with a fixed key order and float format so
 the same numbers give byte-identical files.
+
+Input files are opened by `open_regular`: anything but a regular file (a FIFO,
+a device, a folder) is refused before it is opened, so no reader can block on a
+pipe or read a device forever.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,6 +25,8 @@ from typing import IO
 
 import numpy as np
 import yaml
+
+from linecal.errors import LinecalError
 
 
 @contextlib.contextmanager
@@ -119,3 +126,58 @@ def write_yaml_atomic(path: str | Path, data, header: str = "") -> None:
     if header:
         text = "".join(f"# {line}\n" if line else "#\n" for line in header.splitlines()) + text
     write_text_atomic(path, text)
+
+
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _not_regular(path: Path, mode: int, what: str) -> LinecalError:
+    kind = next((name for test, name in _FILE_KINDS if test(mode)), "not a regular file")
+    return LinecalError(
+        path,
+        f"{what} is {kind}, not a regular file",
+        f"put the {what} file itself there (reading a pipe or a device could block or never end)",
+    )
+
+
+def open_regular(path: str | Path, what: str | None = None) -> IO[bytes]:
+    """`path` opened for binary reading, after checking that it is a regular file
+    (followed through symlinks; checked again on the open descriptor). A missing file
+    raises FileNotFoundError for the caller's own message; anything else is a
+    LinecalError naming the file."""
+    path = Path(path)
+    what = what or path.name
+    mode = os.stat(path).st_mode  # FileNotFoundError passes
+    if not stat.S_ISREG(mode):
+        raise _not_regular(path, mode, what)
+    try:  # O_NONBLOCK: a file swapped for a FIFO after the stat cannot block the open
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | os.O_CLOEXEC)
+    except PermissionError:
+        raise LinecalError(
+            path,
+            f"{what} cannot be read (permission denied)",
+            f"make it readable (chmod a+r {path})",
+        ) from None
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        raise _not_regular(path, mode, what)
+    return os.fdopen(fd, "rb")
+
+
+def read_regular(path: str | Path, what: str, max_bytes: int, too_large_fix: str) -> bytes:
+    """The bytes of the regular file `path` (`open_regular`), refused unread when it has
+    more than `max_bytes`."""
+    with open_regular(path, what) as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > max_bytes:
+            raise LinecalError(
+                path, f"{size} bytes is far too large for {what} (limit {max_bytes})", too_large_fix
+            )
+        return f.read()

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linecal import fileio
 from linecal.errors import LinecalError
 
 # Refuse images whose header promises more than this before decoding them:
@@ -120,7 +121,7 @@ def read_png_samples(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG
 
     path = Path(path)
     try:
-        with path.open("rb") as f:  # checked chunk by chunk: the file is never held whole
+        with fileio.open_regular(path, role.name) as f:  # chunk by chunk, never held whole
             width, height, bit_depth, color_type = _png_header(
                 f, os.fstat(f.fileno()).st_size, path, role
             )

@@ -43,9 +43,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
-from linecal import fileio
+from linecal import fileio, safeyaml
 from linecal.errors import LinecalError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -296,8 +294,8 @@ def _yaml_block(data: bytes) -> dict | None:
         return None
     tail = data[found[-1].start() :].lstrip(b"\n")
     try:
-        doc = yaml.safe_load(tail)
-    except (yaml.YAMLError, ValueError, RecursionError):
+        doc = safeyaml.loads(tail, result=True)
+    except LinecalError:
         return {}
     block = doc.get(YAML_KEY) if isinstance(doc, dict) else None
     return block if isinstance(block, dict) else {}
@@ -375,8 +373,8 @@ def write_sidecar(target: str | Path, prov: Mapping, extra: Mapping | None = Non
 
 def _read_sidecar(path: Path) -> dict:
     try:
-        doc = yaml.safe_load(path.read_bytes())
-    except (OSError, yaml.YAMLError, ValueError, RecursionError):
+        doc = safeyaml.load(path, result=True)
+    except (OSError, LinecalError):
         return {}
     return doc if isinstance(doc, dict) else {}
 

@@ -1,18 +1,35 @@
-"""YAML files read safely: a size limit, a safe loader, and a LinecalError for every problem.
+"""Every YAML file linecal reads, read with limits; every problem a LinecalError.
 
     meta = read_yaml_mapping("data/6mm/s01/session.yaml", "session.yaml")
     doc = read_result_yaml("results/sessions/6mm/s01/calibration.yaml", "calibration.yaml")
+    data = loads(text, "results/.../x.provenance.yaml")       # any YAML value
 
-What people write (session.yaml, templates, truth.yaml) is read by PyYAML's Python
-parser, whose messages the errors quote; the workflow's own results by libyaml.
+The limits, checked before anything is built from the file:
+- a regular file only (a FIFO or a device is refused unopened: `fileio.open_regular`),
+  and at most MAX_YAML_BYTES (MAX_RESULT_YAML_BYTES for the workflow's own results);
+- aliases (`*name`): at most MAX_ALIASES uses, and the tree they expand to at most
+  MAX_ALIAS_NODES nodes larger than the file's own (a 649-byte file of nested aliases
+  would otherwise expand to a billion nodes in every reader that walks it);
+- a key given twice in one mapping is refused with both lines (YAML would keep the last);
+- an invalid date (`2026-13-45`) is refused with its line and a fix;
+- numbers with underscores (YAML 1.1's `1_0.5`, read by PyYAML as 10.5) are read as
+  text, as YAML 1.2 reads them: a schema asking for a number then refuses them.
+
+What people write (session.yaml, templates, truth.yaml, the config) is read by
+PyYAML's Python parser, whose messages the errors quote; the workflow's results by
+libyaml where PyYAML has it (6-9x faster on calibration.yaml), the same loader
+otherwise.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import yaml
+from yaml.nodes import MappingNode, ScalarNode, SequenceNode
 
+from linecal import fileio
 from linecal.errors import LinecalError
 
 DOCS = "docs/session-format.md"
@@ -20,39 +37,210 @@ MAX_YAML_BYTES = 1_000_000
 # the results the workflow writes itself (a 16k-pixel session's mrcal.yaml is 2 MB): a
 # stage never refuses a file a stage wrote
 MAX_RESULT_YAML_BYTES = 256_000_000
+MAX_ALIASES = 100  # alias uses in one file (linecal writes none; people rarely need any)
+MAX_ALIAS_NODES = 100_000  # nodes the aliases may add to the file's own tree
+_BOM = b"\xef\xbb\xbf"
+_NUMBER_TAGS = ("tag:yaml.org,2002:int", "tag:yaml.org,2002:float")
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
-def _load_yaml_mapping(
-    path: Path, what: str, loader=yaml.SafeLoader, max_bytes: int = MAX_YAML_BYTES
-) -> dict:
-    try:
-        size = path.stat().st_size
-    except FileNotFoundError:
-        raise LinecalError(path, f"{what} is missing", f"write {path.name} (see {DOCS})") from None
-    if size > max_bytes:
-        raise LinecalError(
-            path,
-            f"{size} bytes is far too large for {what}",
-            f"keep {path.name} under {max_bytes} bytes",
+class _Refused(Exception):
+    """A limit of this module, found while loading: (problem, fix)."""
+
+    def __init__(self, problem: str, fix: str):
+        super().__init__(problem)
+        self.problem, self.fix = problem, fix
+
+
+def _line(node) -> int:
+    return node.start_mark.line + 1
+
+
+def _children(node) -> list:
+    if isinstance(node, SequenceNode):
+        return node.value
+    if isinstance(node, MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def check_aliases(root) -> None:
+    """Refuse a composed YAML tree whose aliases are too many, recursive, or expand it by
+    more than MAX_ALIAS_NODES nodes (counted once per distinct node: no expansion made)."""
+    visited, on_path, size = {id(root)}, {id(root)}, {}
+    aliases, stack = 0, [(root, iter(_children(root)))]
+    while stack:
+        node, pending = stack[-1]
+        child = next(pending, None)
+        if child is None:
+            stack.pop()
+            on_path.discard(id(node))
+            size[id(node)] = 1 + sum(size[id(c)] for c in _children(node))
+            continue
+        if id(child) in on_path:
+            raise _Refused(
+                f"line {_line(child)}: an alias refers to a node that contains it (a "
+                "recursive structure)",
+                "write the values out instead of referring back with an alias",
+            )
+        if id(child) in visited:
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                raise _Refused(
+                    f"more than {MAX_ALIASES} YAML aliases (*name) (line {_line(child)})",
+                    "write the values out instead of repeating them with anchors and aliases",
+                )
+            continue
+        visited.add(id(child))
+        on_path.add(id(child))
+        stack.append((child, iter(_children(child))))
+    added = size[id(root)] - len(visited)
+    if added > MAX_ALIAS_NODES:
+        raise _Refused(
+            f"its aliases (*name) expand it by {added:,} nodes, over the limit of "
+            f"{MAX_ALIAS_NODES:,} (an 'alias bomb')",
+            "write the values out instead of nesting anchors and aliases",
         )
-    try:
-        raw = path.read_bytes()
+
+
+class _Limited:
+    """The checks of this module, mixed into PyYAML's safe loaders."""
+
+    anchors_possible = True  # False for a text without '&': no anchor, so no alias
+
+    def construct_document(self, node):
+        if self.anchors_possible:
+            check_aliases(node)
+        return super().construct_document(node)
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE_TAG or not isinstance(key_node, ScalarNode):
+                    continue
+                key = self.construct_object(key_node)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: the constructor says so
+                    continue
+                if first is not None:
+                    raise _Refused(
+                        f"line {_line(key_node)}: key {key!r} is given a second time "
+                        f"(first on line {first})",
+                        "give each key once (YAML would silently keep the last value)",
+                    )
+                seen[key] = _line(key_node)
+        return super().construct_mapping(node, deep)
+
+    def construct_yaml_timestamp(self, node):
         try:
-            data = yaml.load(raw, Loader=loader)  # a safe loader: SafeLoader or CSafeLoader
+            return super().construct_yaml_timestamp(node)
+        except ValueError as e:
+            raise _Refused(
+                f"line {_line(node)}: {node.value!r} is not a valid date ({e})",
+                "write a real date as YYYY-MM-DD, or quote the value to keep it as text",
+            ) from None
+
+
+def _without_underscores(resolvers: dict) -> dict:
+    """YAML 1.1's implicit int and float patterns without `_` digit separators."""
+    out = {}
+    for first, entries in resolvers.items():
+        out[first] = [
+            (tag, re.compile(rx.pattern.replace("_]", "]"), rx.flags))
+            if tag in _NUMBER_TAGS
+            else (tag, rx)
+            for tag, rx in entries
+        ]
+    return out
+
+
+def _limited(base: type) -> type:
+    cls = type(f"Limited{base.__name__}", (_Limited, base), {})
+    cls.yaml_implicit_resolvers = _without_underscores(base.yaml_implicit_resolvers)
+    cls.add_constructor("tag:yaml.org,2002:timestamp", _Limited.construct_yaml_timestamp)
+    return cls
+
+
+PYTHON_LOADER = _limited(yaml.SafeLoader)
+_HAS_LIBYAML = hasattr(yaml, "CSafeLoader")
+RESULT_LOADER = _limited(yaml.CSafeLoader) if _HAS_LIBYAML else PYTHON_LOADER
+
+
+def _text_problem(raw: bytes) -> _Refused | None:
+    """A byte-order mark past the start (a UTF-8 BOM at the start is read as UTF-8)."""
+    at = raw.find(_BOM, 1)
+    if at < 0:
+        return None
+    return _Refused(
+        f"line {raw.count(b'\n', 0, at) + 1}: a byte-order mark (U+FEFF) inside the text "
+        "(two files joined?)",
+        "remove it: save the file as UTF-8 without a BOM",
+    )
+
+
+def _load(raw: bytes, loader_class: type):
+    loader = loader_class(raw)
+    loader.anchors_possible = b"&" in raw
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+def loads(raw: bytes | str, path: str | Path | None = None, result: bool = False):
+    """The YAML value of `raw` (the text of `path`), with this module's limits; a
+    LinecalError naming `path` for every problem. `result`: libyaml's loader."""
+    if isinstance(raw, str):
+        raw = raw.encode("utf-8", "surrogatepass")
+    try:
+        problem = _text_problem(raw)
+        if problem is not None:
+            raise problem
+        try:
+            return _load(raw, RESULT_LOADER if result else PYTHON_LOADER)
         except yaml.YAMLError:
-            if loader is yaml.SafeLoader:
+            if not result or not _HAS_LIBYAML:
                 raise
-            data = yaml.safe_load(raw)  # the Python parser's message, or its reading
+            return _load(raw, PYTHON_LOADER)  # the Python parser's message
+    except _Refused as e:
+        raise LinecalError(path, e.problem, e.fix) from None
     except yaml.YAMLError as e:
         raise LinecalError(
             path, f"not valid YAML ({str(e).splitlines()[0]})", "fix the YAML syntax"
         ) from None
-    except (UnicodeDecodeError, ValueError) as e:
-        raise LinecalError(path, f"not valid YAML text ({e})", "write it as UTF-8 YAML") from None
+    except UnicodeDecodeError as e:
+        raise LinecalError(
+            path,
+            f"not UTF-8 text ({e.reason} at byte {e.start})",
+            "save the file as UTF-8 (plain text)",
+        ) from None
+    except ValueError as e:  # a value the constructor could not build
+        raise LinecalError(path, f"a value YAML cannot read ({e})", "correct the value") from None
     except RecursionError:
         raise LinecalError(
             path, "YAML nested too deeply to read", "write a flat key: value mapping"
         ) from None
+
+
+def load(path: str | Path, what: str | None = None, result: bool = False):
+    """The YAML value of the file `path` (a regular file, size-limited; see `loads`)."""
+    path = Path(path)
+    what = what or path.name
+    limit = MAX_RESULT_YAML_BYTES if result else MAX_YAML_BYTES
+    try:
+        raw = fileio.read_regular(path, what, limit, f"keep {path.name} under {limit} bytes")
+    except FileNotFoundError:
+        raise LinecalError(path, f"{what} is missing", f"write {path.name} (see {DOCS})") from None
+    return loads(raw, path, result)
+
+
+def read_mapping(path: str | Path, what: str | None = None, result: bool = False) -> dict:
+    """`load` of a file that must hold a mapping."""
+    path = Path(path)
+    what = what or path.name
+    data = load(path, what, result)
     if not isinstance(data, dict):
         raise LinecalError(
             path,
@@ -63,23 +251,14 @@ def _load_yaml_mapping(
 
 
 def read_yaml_mapping(path: str | Path, what: str | None = None) -> dict:
-    """A YAML file that must hold a mapping (safe_load, size-limited)."""
-    path = Path(path)
-    return _load_yaml_mapping(path, what or path.name)
-
-
-# libyaml's safe loader where PyYAML has it (6-9x faster on calibration.yaml): for the
-# workflow's own results (written by yaml.safe_dump); what people write (session.yaml,
-# the config) is read by the Python parser, whose messages the errors quote
-_RESULT_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+    """A YAML file people write that must hold a mapping (session.yaml, a template)."""
+    return read_mapping(path, what)
 
 
 def read_result_yaml(path: str | Path, what: str | None = None) -> dict:
-    """`read_yaml_mapping` of a result the workflow wrote (paper.yaml, mrcal.yaml,
-    calibration.yaml): the same mapping, by libyaml; a file it cannot read goes to the
-    Python parser, for its message."""
-    path = Path(path)
-    return _load_yaml_mapping(path, what or path.name, _RESULT_LOADER, MAX_RESULT_YAML_BYTES)
+    """A result the workflow wrote (paper.yaml, mrcal.yaml, calibration.yaml), by libyaml;
+    a file it cannot read goes to the Python parser, for its message."""
+    return read_mapping(path, what, result=True)
 
 
 def read_truth(path: str | Path) -> dict:

@@ -73,6 +73,7 @@ __all__ = [
     "MAX_YAML_BYTES",
     "OPTIONAL_FILES",
     "SCHEMA_PATH",
+    "SESSION_FILES",
     "SESSION_PATH",
     "TURNTABLE_COLUMNS",
     "Mount",
@@ -146,12 +147,11 @@ class Session:
 
     def input_files(self) -> list[Path]:
         """Every file the session was read from: the three of format 1, then flat/dark."""
-        files = list(self.files) or [
-            self.directory / n for n in ("session.yaml", "captures.png", "turntable.vnl")
-        ]
+        files = list(self.files) or [self.directory / n for n in SESSION_FILES]
         return files + (list(self.flat_field.files) if self.flat_field is not None else [])
 
 
+SESSION_FILES = ("session.yaml", "captures.png", "turntable.vnl")  # format 1's three
 OPTIONAL_FILES = ("flat.png", "dark.png", "truth.yaml")
 
 
@@ -159,7 +159,7 @@ def load_session(data_root: str | Path, rel: str, flat_field: bool = True) -> Se
     """Read and cross-check every file of one session (flat.png and dark.png where present)."""
     check_session_path(rel, data_root)
     d = Path(data_root) / rel
-    for name in ("session.yaml", "captures.png", "turntable.vnl", *OPTIONAL_FILES):
+    for name in (*SESSION_FILES, *OPTIONAL_FILES):
         check_session_path(f"{rel}/{name}", data_root)  # no file may link out of the root
     return load_session_files(
         d / "session.yaml", d / "captures.png", d / "turntable.vnl", rel, flat_field=flat_field

@@ -14,20 +14,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import yaml
 
 if TYPE_CHECKING:
     import jsonschema
 
 from linecal.errors import LinecalError
-from linecal.safeyaml import DOCS, _load_yaml_mapping
+from linecal.safeyaml import DOCS, load, read_mapping
 
 SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "session.schema.yaml"
 
 
 @cache
 def session_schema() -> dict:
-    return yaml.safe_load(SCHEMA_PATH.read_text())
+    return load(SCHEMA_PATH)
 
 
 def _dates_to_strings(value):
@@ -127,7 +126,7 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
 
 def read_session_meta(path: str | Path) -> dict:
     path = Path(path)
-    return validate_session_meta(_load_yaml_mapping(path, "session.yaml"), path)
+    return validate_session_meta(read_mapping(path, "session.yaml"), path)
 
 
 @dataclass(frozen=True)

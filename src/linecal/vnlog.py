@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from isal import igzip, isal_zlib
 
+from linecal import fileio
 from linecal.errors import LinecalError
 
 # gzip by ISA-L (python-isal): standard gzip streams, 5x faster to write than zlib at
@@ -57,6 +58,12 @@ def read_text(text: str, path: str | Path | None = None):
     columns: list[str] | None = None
     rows: list[tuple[int, list[str]]] = []
     comments: list[str] = []
+    if text.startswith("\ufeff"):
+        raise LinecalError(
+            path,
+            "the file starts with a byte-order mark (U+FEFF), which hides its legend line",
+            "save it as UTF-8 without a BOM (a spreadsheet's 'CSV UTF-8' adds one)",
+        )
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if not line:
@@ -108,7 +115,8 @@ def read(path: str | Path):
     """Read a vnlog file (gzip-compressed when its name ends in .gz); see `read_text`."""
     path = Path(path)
     try:
-        text = _text_of(path.read_bytes(), path)
+        with fileio.open_regular(path) as f:  # a FIFO or a device refused unopened
+            text = _text_of(f.read(), path)
     except FileNotFoundError:
         raise LinecalError(path, "file not found", "check the path") from None
     except _GZIP_ERRORS as e:
@@ -155,8 +163,9 @@ _PARSED_FILES = 4
 
 def _read_bytes(path: str | Path) -> bytes | None:
     try:
-        return Path(path).read_bytes()
-    except OSError:
+        with fileio.open_regular(path) as f:
+            return f.read()
+    except (OSError, LinecalError):  # `read` names the problem
         return None
 
 

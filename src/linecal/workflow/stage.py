@@ -27,7 +27,7 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import NoReturn
 
-from linecal import fileio
+from linecal import fileio, safeyaml
 from linecal.errors import LinecalError
 from linecal.provenance import SIDECAR_SUFFIX
 
@@ -162,14 +162,12 @@ def read_failures(
     failed is listed too, as stage "not run", with its reason from `not_run`
     (default NOT_RUN).
     """
-    import yaml
-
     sessions = list(sessions)
     out = []
     for session in sorted(sessions):
         folder = Path(failed_dir) / session
         for rec in sorted(folder.glob("*.yaml")) if folder.is_dir() else []:
-            data = yaml.safe_load(rec.read_text()) or {}
+            data = safeyaml.load(rec, result=True) or {}
             out.append(
                 {
                     "session_path": session,

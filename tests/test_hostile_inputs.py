@@ -1,0 +1,233 @@
+"""Hostile and clumsy input to the session readers and the checker (issue 23, input side).
+
+Each case of the issue, against the file a user would write: a clear LinecalError
+naming the file, within the time and memory the issue sets (5 s and 500 MB for the
+alias bomb and the images, measured in a fresh process with resource.getrusage).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import yaml
+from test_session_reader import PIXELS, make_session
+
+from linecal import LinecalError, check, fileio, safeyaml, session
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX file types")
+
+MAX_SECONDS = 5.0
+MAX_RSS_MB = 500.0
+
+
+@pytest.fixture
+def good(tmp_path):
+    return make_session(tmp_path / "data" / "lensA" / "s01")
+
+
+def alias_bomb(levels: int = 9) -> str:
+    """`extra:` holding nine levels of nine aliases each: 9**9 leaves once expanded."""
+    lines = ['  a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    for i in range(1, levels):
+        refs = ", ".join([f"*a{i - 1}"] * 9)
+        lines.append(f"  a{i}: &a{i} [{refs}]")
+    return "extra:\n" + "\n".join(lines) + "\n"
+
+
+def run_measured(code: str, timeout: float = 60.0) -> tuple[str, float, float]:
+    """(stdout, wall seconds, peak RSS in MB) of `code` in a fresh Python process; the
+    times and memory are of the process's work after its imports (printed by it)."""
+    prelude = textwrap.dedent(
+        """
+        import resource, time
+        from linecal import LinecalError, check, session
+        t0 = time.perf_counter()
+        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        """
+    )
+    epilogue = textwrap.dedent(
+        """
+        print("SECONDS", time.perf_counter() - t0)
+        print("RSS_MB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", prelude + textwrap.dedent(code) + epilogue],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=True,
+    ).stdout
+    values = dict(line.split(" ", 1) for line in out.splitlines() if line.split(" ")[0].isupper())
+    return out, float(values["SECONDS"]), float(values["RSS_MB"])
+
+
+def test_alias_bomb_refused_quickly_and_small(good):
+    text = (good / "session.yaml").read_text() + alias_bomb()
+    assert 500 < len(text.encode()) - len((good / "session.yaml").read_bytes()) < 700
+    (good / "session.yaml").write_text(text)
+    out, seconds, rss_mb = run_measured(
+        f"""
+        try:
+            check.check_session({str(good)!r})
+        except LinecalError as e:
+            print("ERROR", e)
+        """
+    )
+    assert "ERROR" in out and "session.yaml" in out and "alias" in out, out
+    assert seconds < MAX_SECONDS, out
+    assert rss_mb < MAX_RSS_MB, out
+
+
+def test_aliases_within_the_limits_are_read():
+    doc = safeyaml.loads("base: &b {x: 1}\nfirst: *b\nsecond:\n  <<: *b\n  y: 2\n")
+    assert doc == {"base": {"x": 1}, "first": {"x": 1}, "second": {"x": 1, "y": 2}}
+
+
+def test_too_many_aliases_and_recursive_aliases_refused():
+    many = "a: &a 1\nb: [" + ", ".join(["*a"] * (safeyaml.MAX_ALIASES + 1)) + "]\n"
+    with pytest.raises(LinecalError, match="more than 100 YAML aliases"):
+        safeyaml.loads(many, "x.yaml")
+    with pytest.raises(LinecalError, match="recursive"):
+        safeyaml.loads("a: &a [1, *a]\n", "x.yaml")
+
+
+@pytest.mark.parametrize("result", [False, True], ids=["python", "libyaml"])
+def test_duplicate_keys_refused_with_key_and_lines(result):
+    text = "format: 1\nsensor:\n  pixels: 64\n  pixels: 65\n"
+    with pytest.raises(LinecalError) as e:
+        safeyaml.loads(text, "session.yaml", result=result)
+    assert e.value.problem == "line 4: key 'pixels' is given a second time (first on line 3)"
+    assert e.value.path == "session.yaml"
+
+
+def test_duplicate_key_in_session_yaml_names_the_file(good):
+    text = (good / "session.yaml").read_text() + "lens: 8mm\n"
+    (good / "session.yaml").write_text(text)
+    with pytest.raises(LinecalError, match="key 'lens' is given a second time") as e:
+        session.read_session_meta(good / "session.yaml")
+    assert e.value.path.endswith("session.yaml")
+
+
+def test_invalid_date_gets_a_date_fix(good):
+    meta = (good / "session.yaml").read_text().replace("2017-03-01", "2017-02-30")
+    (good / "session.yaml").write_text(meta)
+    with pytest.raises(LinecalError) as e:
+        session.read_session_meta(good / "session.yaml")
+    assert "'2017-02-30' is not a valid date (day is out of range for month)" in e.value.problem
+    assert "YYYY-MM-DD" in e.value.fix
+
+
+def test_underscore_numbers_are_text_not_numbers(good):
+    """YAML 1.1 reads `1_0.5` as 10.5; linecal reads it as text (YAML 1.2), so the
+    schema refuses it where a number belongs."""
+    assert safeyaml.loads("a: 1_0.5\nb: 1_000\nc: 10.5\nd: 0x1F\n") == {
+        "a": "1_0.5",
+        "b": "1_000",
+        "c": 10.5,
+        "d": 31,
+    }
+    assert safeyaml.loads("a: 1_0.5\n", result=True) == {"a": "1_0.5"}
+    meta = (
+        (good / "session.yaml")
+        .read_text()
+        .replace("nominal_focal_length_mm: 6.0", "nominal_focal_length_mm: 1_0.5")
+    )
+    (good / "session.yaml").write_text(meta)
+    with pytest.raises(LinecalError, match=r"nominal_focal_length_mm: '1_0\.5' is not of type"):
+        session.read_session_meta(good / "session.yaml")
+
+
+def test_byte_order_marks(good):
+    path = good / "session.yaml"
+    text = path.read_bytes()
+    path.write_bytes(b"\xef\xbb\xbf" + text)  # a UTF-8 BOM at the start is UTF-8
+    assert session.read_session_meta(path)["lens"] == "6mm"
+    path.write_bytes(text + b"\xef\xbb\xbfextra: {}\n")
+    with pytest.raises(LinecalError, match="byte-order mark") as e:
+        session.read_session_meta(path)
+    assert "without a BOM" in e.value.fix
+    vnl = good / "turntable.vnl"
+    vnl.write_bytes(b"\xef\xbb\xbf" + vnl.read_bytes())
+    with pytest.raises(LinecalError, match="byte-order mark") as e:
+        session.read_turntable(vnl)
+    assert e.value.path == str(vnl) and "without a BOM" in e.value.fix
+
+
+@pytest.mark.parametrize("name", ["captures.png", "turntable.vnl", "session.yaml"])
+def test_fifo_refused_without_blocking(good, name):
+    """A named pipe in place of a session file is refused before it is opened (an open
+    would block until a writer came): run in a fresh process with a timeout."""
+    (good / name).unlink()
+    os.mkfifo(good / name)
+    out, seconds, _ = run_measured(
+        f"""
+        try:
+            check.check_session({str(good)!r})
+        except LinecalError as e:
+            print("ERROR", e)
+        """,
+        timeout=30,
+    )
+    assert f"{name}: {name} is a named pipe (FIFO), not a regular file" in out, out
+    assert seconds < MAX_SECONDS
+
+
+def test_folder_and_device_refused(tmp_path):
+    (tmp_path / "session.yaml").mkdir()
+    with pytest.raises(LinecalError, match=r"session\.yaml is a folder, not a regular file"):
+        session.read_session_meta(tmp_path / "session.yaml")
+    with pytest.raises(LinecalError, match="is a character device, not a regular file"):
+        fileio.open_regular("/dev/zero", "captures.png")
+
+
+def test_config_read_by_the_same_loader(tmp_path):
+    bad = tmp_path / "config.yaml"
+    bad.write_text("data_dir: data\ndata_dir: other\n")
+    from linecal import config
+
+    with pytest.raises(LinecalError, match="key 'data_dir' is given a second time"):
+        config.load_config(bad)
+
+
+@pytest.mark.parametrize("name", ["captures.png", "turntable.vnl", "session.yaml"])
+def test_file_links_out_of_the_data_root_refused(tmp_path, good, name):
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    (good / name).rename(outside / name)
+    os.symlink(outside / name, good / name)
+    data = tmp_path / "data"
+    with pytest.raises(LinecalError, match="outside the data root"):
+        session.load_session(data, "lensA/s01")
+    with pytest.raises(LinecalError, match="outside the data root"):
+        check.check_session(good, data_root=data)
+    with pytest.raises(LinecalError, match="outside the session folder") as e:
+        check.check_session(good)  # no data root: a file must stay in its session folder
+    assert "--data-root" in e.value.fix
+
+
+def test_file_link_inside_the_data_root_accepted(tmp_path, good):
+    shared = make_session(tmp_path / "data" / "lensA" / "s02")
+    (good / "captures.png").unlink()
+    os.symlink(shared / "captures.png", good / "captures.png")
+    data = tmp_path / "data"
+    s = session.load_session(data, "lensA/s01")
+    assert s.image.shape[1] == PIXELS
+    assert check.load_checked(good, data).image.shape[1] == PIXELS
+    with pytest.raises(LinecalError, match="outside the session folder"):
+        check.load_checked(good, None)
+
+
+def test_valid_session_reads_as_before(good):
+    """The limits change nothing for a valid session: the same mapping as PyYAML's."""
+    path = good / "session.yaml"
+    expected = yaml.safe_load(path.read_text())
+    expected["captured"] = expected["captured"].isoformat()
+    meta = session.read_session_meta(path)
+    assert {k: meta[k] for k in expected if k != "sensor"} == {
+        k: v for k, v in expected.items() if k != "sensor"
+    }
