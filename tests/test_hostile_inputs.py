@@ -8,6 +8,7 @@ alias bomb and the images, measured in a fresh process with resource.getrusage).
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -16,7 +17,7 @@ import pytest
 import yaml
 from test_session_reader import PIXELS, make_session
 
-from linecal import LinecalError, check, fileio, safeyaml, session
+from linecal import LinecalError, check, config, fileio, safeyaml, session
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX file types")
 
@@ -188,8 +189,6 @@ def test_folder_and_device_refused(tmp_path):
 def test_config_read_by_the_same_loader(tmp_path):
     bad = tmp_path / "config.yaml"
     bad.write_text("data_dir: data\ndata_dir: other\n")
-    from linecal import config
-
     with pytest.raises(LinecalError, match="key 'data_dir' is given a second time"):
         config.load_config(bad)
 
@@ -231,3 +230,45 @@ def test_valid_session_reads_as_before(good):
     assert {k: meta[k] for k in expected if k != "sensor"} == {
         k: v for k, v in expected.items() if k != "sensor"
     }
+
+
+def name_patterns() -> list[str]:
+    """Every `pattern` of the package's schemas that matches a plain name."""
+    found = []
+
+    def walk(node):
+        if isinstance(node, dict):
+            if isinstance(node.get("pattern"), str):
+                found.append(node["pattern"])
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    for name in ("session", "config"):
+        walk(safeyaml.load(config.schema_path(name)))
+    return [p for p in found if re.search(p, "s02")]
+
+
+def test_schema_name_patterns_refuse_a_final_newline():
+    patterns = name_patterns()
+    assert len(patterns) >= 6, patterns
+    assert [p for p in patterns if re.search(p, "s02\n") or re.search(p, "s02\nx")] == []
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("session", "s02\n"), ("lens", "6mm\n"), ("mount", {"id": "m1\n"})]
+)
+def test_names_ending_in_a_newline_refused_in_session_yaml(good, key, value):
+    meta = yaml.safe_load((good / "session.yaml").read_text())
+    meta[key] = value
+    with pytest.raises(LinecalError, match="is not allowed"):
+        session.validate_session_meta(meta, good / "session.yaml")
+
+
+def test_session_path_ending_in_a_newline_refused():
+    for rel in ("lensA/s02\n", "lensA\n/s02", "lensA/s02\r"):
+        with pytest.raises(LinecalError, match="is not allowed"):
+            session.check_session_path(rel)
+    assert session.check_session_path("lensA/s02") == "lensA/s02"

@@ -909,7 +909,7 @@ def _import_record(request: ImportRequest, captures: Captures, matching: Matchin
 
 
 def _check_destination(out: Path, overwrite: bool) -> None:
-    if not session.COMPONENT.match(out.name) or out.name in (".", ".."):
+    if not session.COMPONENT.fullmatch(out.name) or out.name in (".", ".."):
         raise LinecalError(
             out,
             f"{out.name!r} cannot be a session folder name",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from linecal.errors import LinecalError
 
-COMPONENT = re.compile(r"^[A-Za-z0-9._-]+$")
+COMPONENT = re.compile(r"[A-Za-z0-9._-]+")  # a whole name: COMPONENT.fullmatch
 SESSION_PATH = r"[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*"
 
 
@@ -24,7 +24,7 @@ def check_session_path(rel: str, data_root: str | Path | None = None) -> str:
     """Validate a session path relative to the data root; return it in posix form."""
     parts = rel.split("/")
     for part in parts:
-        if part in ("", ".", "..") or not COMPONENT.match(part):
+        if part in ("", ".", "..") or not COMPONENT.fullmatch(part):
             raise LinecalError(
                 rel,
                 f"session path component {part!r} is not allowed",

@@ -176,7 +176,6 @@ properties:
       use_board_layout: {type: boolean, default: true, description: "A mount's joint fit: tie each session's bearings and distance to board.layout_mm where the session states it."}
   paper_solver:
     type: object
-    description: Settings of the paper's solver (PaperSettings in src/linecal/paper.py).
     default: {}
     additionalProperties: false
     description: >
@@ -429,7 +428,7 @@ properties:
         default: 6
       folder:
         type: string
-        pattern: "^[A-Za-z0-9._-]+$"
+        pattern: "^[A-Za-z0-9._-]+$(?!\\n)"
         description: Sub-folder of data_dir that receives the synthetic sessions.
         default: synthetic
       lenses:
@@ -446,7 +445,7 @@ properties:
           additionalProperties: false
           required: [label, nominal_focal_length_mm, fx_px, u0_px, k1, k2, distance_mm]
           properties:
-            label: {type: string, pattern: "^[A-Za-z0-9._-]+$", description: Lens label in session.yaml.}
+            label: {type: string, pattern: "^[A-Za-z0-9._-]+$(?!\\n)", description: Lens label in session.yaml.}
             nominal_focal_length_mm: {type: number, exclusiveMinimum: 0}
             fx_px: {type: number, exclusiveMinimum: 0, description: True focal length, px.}
             u0_px: {type: number, description: True principal point, px.}
@@ -478,7 +477,7 @@ properties:
                 pixel_pitch_um: {type: number, exclusiveMinimum: 0}
                 camera:
                   type: string
-                  pattern: "^[A-Za-z0-9._-]+$"
+                  pattern: "^[A-Za-z0-9._-]+$(?!\\n)"
                   description: Camera name; default "<pixels>px-<pitch>um".
             mount:
               type: object

@@ -12,14 +12,16 @@ properties:
   format:
     description: Version of the session data contract.
     const: 1
+  # a name pattern ends in $(?!\n): Python's $ (jsonschema's re.search) also matches
+  # before a final newline, the lookahead refuses that; ECMA-262's $ is the end alone
   lens:
     description: Lens label; sessions with the same label are repeats of one lens.
     type: string
-    pattern: "^[A-Za-z0-9._-]+$"
+    pattern: "^[A-Za-z0-9._-]+$(?!\\n)"
   session:
     description: Session id, unique within its lens.
     type: string
-    pattern: "^[A-Za-z0-9._-]+$"
+    pattern: "^[A-Za-z0-9._-]+$(?!\\n)"
   nominal_focal_length_mm:
     description: Focal length printed on the lens, mm.
     type: number
@@ -99,7 +101,7 @@ properties:
           Mount id: letters, digits, '.', '_' and '-' (not '.' or '..'); its results
           go to results/mounts/<id>/.
         type: string
-        pattern: "^(?!\\.\\.?$)[A-Za-z0-9._-]+$"
+        pattern: "^(?!\\.\\.?$)[A-Za-z0-9._-]+$(?!\\n)"
       axis_offset_mm:
         description: >
           Hand-measured prior [x, z], mm: the projection centre in the turntable
