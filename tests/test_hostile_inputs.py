@@ -7,17 +7,21 @@ alias bomb and the images, measured in a fresh process with resource.getrusage).
 
 from __future__ import annotations
 
+import io
 import os
 import re
+import struct
 import subprocess
 import sys
 import textwrap
+import zlib
 
+import numpy as np
 import pytest
 import yaml
 from test_session_reader import PIXELS, make_session
 
-from linecal import LinecalError, check, config, fileio, safeyaml, session
+from linecal import LinecalError, check, config, fileio, pngfile, safeyaml, session
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX file types")
 
@@ -272,3 +276,95 @@ def test_session_path_ending_in_a_newline_refused():
         with pytest.raises(LinecalError, match="is not allowed"):
             session.check_session_path(rel)
     assert session.check_session_path("lensA/s02") == "lensA/s02"
+
+
+# ---------------------------------------------------------------- PNG -----
+
+
+def chunk(ctype: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + ctype + body + struct.pack(">I", zlib.crc32(ctype + body))
+
+
+def png_bytes(width: int, height: int, bit_depth: int = 8, idat: bytes = b"") -> bytes:
+    """A PNG of this header and IDAT body (not necessarily decodable)."""
+    ihdr = struct.pack(">IIBBBBB", width, height, bit_depth, 0, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def test_png_of_747000_rows_refused_before_decoding_within_limits(good):
+    """1.5 MB whose header claims 747,000 rows of 1436 px at 16 bit (2.1 GB decoded)."""
+    meta = (good / "session.yaml").read_text().replace(f"pixels: {PIXELS}", "pixels: 1436")
+    (good / "session.yaml").write_text(meta)
+    idat = zlib.compress(bytes(1_500_000), 0)  # stored: 1.5 MB on disk
+    (good / "captures.png").write_bytes(png_bytes(1436, 747_000, 16, idat))
+    assert 1_000_000 < (good / "captures.png").stat().st_size < 2_000_000
+    out, seconds, rss_mb = run_measured(
+        f"""
+        try:
+            check.check_session({str(good)!r})
+        except LinecalError as e:
+            print("ERROR", e)
+        """
+    )
+    assert "captures.png: a 1,500," in out and "747,000 rows" in out, out
+    assert seconds < MAX_SECONDS and rss_mb < MAX_RSS_MB, out
+
+
+def test_png_rows_compared_with_turntable_before_decoding(good, monkeypatch):
+    image = np.zeros((12, PIXELS), np.uint8)  # the turntable has 10 records
+    (good / "captures.png").write_bytes(session.encode_png(image))
+
+    def no_decode(*args):
+        raise AssertionError("decoded before its rows were compared with turntable.vnl")
+
+    monkeypatch.setattr(pngfile, "decode", no_decode)
+    with pytest.raises(LinecalError, match=r"10 records but captures\.png has 12 rows") as e:
+        session.load_session_files(
+            good / "session.yaml", good / "captures.png", good / "turntable.vnl"
+        )
+    assert e.value.path.endswith("turntable.vnl")
+
+
+def test_png_chunk_bodies_read_in_blocks():
+    """A chunk's body is CRC-checked block by block: a 2 GB chunk is never read whole."""
+    body = bytes(3 * pngfile._READ_BLOCK + 5)
+    data = png_bytes(PIXELS, 10, 8, body)
+    reads = []
+
+    class Recording(io.BytesIO):
+        def read(self, n=-1):
+            reads.append(n)
+            return super().read(n)
+
+    assert pngfile._png_header(Recording(data), len(data), "x.png", pngfile.CAPTURES_PNG)[:2] == (
+        PIXELS,
+        10,
+    )
+    assert max(reads) == pngfile._READ_BLOCK and -1 not in reads
+
+
+def test_png_chunk_longer_than_the_file_refused_unread(tmp_path):
+    data = png_bytes(PIXELS, 10)
+    claim = data[:33] + struct.pack(">I", 2**31) + b"IDAT" + bytes(100)
+    (tmp_path / "captures.png").write_bytes(claim)
+    with pytest.raises(
+        LinecalError, match=f"'IDAT' chunk needs {33 + 12 + 2**31} bytes, file has 141"
+    ):
+        pngfile.check_header(tmp_path / "captures.png", PIXELS)
+
+
+@pytest.mark.parametrize(("width", "height"), [(PIXELS, 0), (0, 10)])
+def test_png_without_rows_gets_a_precise_message(tmp_path, width, height):
+    (tmp_path / "captures.png").write_bytes(png_bytes(width, height))
+    with pytest.raises(LinecalError) as e:
+        pngfile.check_header(tmp_path / "captures.png", PIXELS)
+    assert e.value.problem == (
+        f"its header says {width} px x {height} rows: captures.png holds no samples"
+    )
+
+
+def test_png_with_a_short_ihdr_refused(tmp_path):
+    data = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", b"\x00\x01") + chunk(b"IEND", b"")
+    (tmp_path / "captures.png").write_bytes(data)
+    with pytest.raises(LinecalError, match="not a valid PNG"):
+        pngfile.check_header(tmp_path / "captures.png", PIXELS)

@@ -26,6 +26,12 @@ from linecal.errors import LinecalError
 # 2**30 samples (1 GiB as 8-bit) holds a 16384-px session of 3000+ captures per
 # stripe and ten stripes.
 MAX_PNG_SAMPLES = 2**30
+# A PNG that would decode to more than BOMB_MIN_BYTES at over MAX_COMPRESSION times its
+# file size is refused undecoded: line captures hold sensor noise and compress a few
+# times, not a thousand (a 1-2 MB file claiming 747,000 rows decodes to 2-4 GB)
+BOMB_MIN_BYTES = 64 * 2**20
+MAX_COMPRESSION = 256
+_READ_BLOCK = 1 << 20  # a chunk's body is checked in blocks of this many bytes
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,20 @@ DARK_PNG = PngRole(
 )
 
 
+@dataclass(frozen=True)
+class PngHeader:
+    """A session PNG's IHDR, checked against session.yaml: what decoding it would give."""
+
+    width: int  # px: sensor.pixels
+    height: int  # rows: captures
+    bit_depth: int  # 8 or 16
+    file_bytes: int
+
+    @property
+    def decoded_bytes(self) -> int:
+        return self.width * self.height * (self.bit_depth // 8)
+
+
 def png_header(data: bytes, path: str | Path, role: PngRole = CAPTURES_PNG):
     """(width, height, bit_depth, color_type) from PNG bytes, after checking its chunk structure.
 
@@ -62,6 +82,24 @@ def png_header(data: bytes, path: str | Path, role: PngRole = CAPTURES_PNG):
     is allocated).
     """
     return _png_header(io.BytesIO(data), len(data), path, role)
+
+
+def _crc_of_body(f, ctype: bytes, length: int, path, pos: int) -> tuple[int, bytes]:
+    """(CRC, first 13 bytes) of a chunk's body, read in blocks: never held whole."""
+    crc, first, left = zlib.crc32(ctype), b"", length
+    while left:
+        block = f.read(min(left, _READ_BLOCK))
+        if not block:
+            raise LinecalError(
+                path,
+                f"truncated PNG (chunk {ctype.decode('latin1')!r} at byte {pos} cut short)",
+                "copy the file again; it is incomplete",
+            )
+        if len(first) < 13:
+            first += block[: 13 - len(first)]
+        crc = zlib.crc32(block, crc)
+        left -= len(block)
+    return crc & 0xFFFFFFFF, first
 
 
 def _png_header(f, size: int, path, role: PngRole):
@@ -87,16 +125,24 @@ def _png_header(f, size: int, path, role: PngRole):
                 f"{end} bytes, file has {size})",
                 "copy the file again; it is incomplete",
             )
-        body = f.read(length)
-        (crc,) = struct.unpack(">I", f.read(4))
-        if zlib.crc32(body, zlib.crc32(ctype)) & 0xFFFFFFFF != crc:
+        if (ctype == b"IHDR") != (pos == 8) or (ctype == b"IHDR" and length != 13):
+            raise LinecalError(path, f"not a valid PNG (chunk {ctype!r} at byte {pos})", fix)
+        body_crc, first = _crc_of_body(f, ctype, length, path, pos)
+        tail = f.read(4)
+        if len(tail) < 4:
+            raise LinecalError(
+                path,
+                "truncated PNG (a chunk's CRC is cut)",
+                "copy the file again; it is incomplete",
+            )
+        if body_crc != struct.unpack(">I", tail)[0]:
             raise LinecalError(
                 path,
                 f"corrupted PNG (CRC mismatch in chunk {ctype.decode('latin1')!r} at byte {pos})",
                 "copy the file again; it is damaged",
             )
         if ctype == b"IHDR":
-            header = struct.unpack(">IIBB", body[:10])
+            header = struct.unpack(">IIBB", first[:10])
         if ctype == b"IEND":
             seen_end = True
             break
@@ -117,18 +163,28 @@ def read_captures(path: str | Path, pixels: int) -> np.ndarray:
 
 def read_png_samples(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG) -> np.ndarray:
     """A session PNG (captures, flat or dark) as a (rows, pixels) uint8/uint16 array, validated."""
-    import cv2
+    return decode(path, check_header(path, pixels, role), role)
 
+
+def check_header(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG) -> PngHeader:
+    """The PNG's header, every chunk checked and its size, colour, depth and width
+    compared with session.yaml: nothing decoded, nothing allocated."""
     path = Path(path)
     try:
         with fileio.open_regular(path, role.name) as f:  # chunk by chunk, never held whole
-            width, height, bit_depth, color_type = _png_header(
-                f, os.fstat(f.fileno()).st_size, path, role
-            )
+            size = os.fstat(f.fileno()).st_size
+            width, height, bit_depth, color_type = _png_header(f, size, path, role)
     except FileNotFoundError:
         raise LinecalError(
             path, f"{role.name} is missing", f"write {role.noun} as {role.name}"
         ) from None
+    if width == 0 or height == 0:
+        raise LinecalError(
+            path,
+            f"its header says {width} px x {height} rows: {role.name} holds no samples",
+            f"write {role.noun} as one PNG row per capture (at least one row of "
+            "sensor.pixels samples)",
+        )
     if width * height > MAX_PNG_SAMPLES:
         raise LinecalError(
             path,
@@ -154,10 +210,33 @@ def read_png_samples(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG
             f"width is {width} px but session.yaml says sensor.pixels: {pixels}",
             role.width_fix,
         )
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim != 2 or image.shape != (height, width):
+    header = PngHeader(width, height, bit_depth, size)
+    ratio = header.decoded_bytes / max(size, 1)
+    if header.decoded_bytes > BOMB_MIN_BYTES and ratio > MAX_COMPRESSION:
+        raise LinecalError(
+            path,
+            f"a {size:,}-byte file whose header promises {height:,} rows "
+            f"({header.decoded_bytes:,} bytes decoded, {ratio:.0f}:1): no capture "
+            "compresses that far",
+            f"re-export {role.noun}: the header's height must be the number of captures",
+        )
+    return header
+
+
+def decode(path: str | Path, header: PngHeader, role: PngRole = CAPTURES_PNG) -> np.ndarray:
+    """The samples of a PNG whose header `check_header` passed, decoded from the bytes
+    of the regular file read once (the file checked is the file decoded)."""
+    import cv2
+
+    path = Path(path)
+    with fileio.open_regular(path, role.name) as f:
+        data = f.read(header.file_bytes + 1)
+    if len(data) != header.file_bytes:
+        raise LinecalError(path, "the file changed while it was read", "read it again")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None or image.ndim != 2 or image.shape != (header.height, header.width):
         raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
-    expected = np.uint8 if bit_depth == 8 else np.uint16
+    expected = np.uint8 if header.bit_depth == 8 else np.uint16
     if image.dtype != expected:
         raise LinecalError(
             path,

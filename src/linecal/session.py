@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from linecal import pngfile
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
 from linecal.pngfile import (
@@ -180,8 +181,9 @@ def load_session_files(
     flat_png / dark_png default to flat.png / dark.png beside captures_png when
     those exist; flat_field=False ignores both (the uncorrected captures)."""
     meta = read_session_meta(session_yaml)
-    image = read_captures(captures_png, meta["sensor"]["pixels"])
-    turntable = read_turntable(turntable_vnl, captures=image.shape[0])
+    header = pngfile.check_header(captures_png, meta["sensor"]["pixels"], CAPTURES_PNG)
+    turntable = read_turntable(turntable_vnl, captures=header.height)  # before decoding
+    image = pngfile.decode(captures_png, header, CAPTURES_PNG)
     reference_row = {
         int(s): int(turntable["row"][(turntable["stripe"] == s) & turntable["reference"]][0])
         for s in np.unique(turntable["stripe"])
