@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -314,3 +316,58 @@ def test_write_session_writes_and_clears_flat_and_dark(tmp_path, good):
     session.write_session(out, s.meta, s.image, s.turntable)
     assert not (out / "flat.png").exists() and not (out / "dark.png").exists()
     assert load(out).flat_field is None
+
+
+def docs_turntable_table() -> dict[str, str]:
+    """{column: meaning} of the column table under '### turntable.vnl' in the contract."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "session-format.md").read_text()
+    section = text.split("### turntable.vnl", 1)[1].split("\n### ", 1)[0]
+    rows = re.findall(r"^\| `(\w+)` \| (.*) \|$", section, re.M)
+    return dict(rows)
+
+
+def test_docs_column_table_matches_the_column_spec():
+    """docs/session-format.md lists exactly the declared columns, in order, each with its
+    unit and its allowed words; the reader requires exactly the required ones."""
+    from linecal import turntable
+
+    table = docs_turntable_table()
+    assert list(table) == [c.name for c in turntable.COLUMNS]
+    for c in turntable.COLUMNS:
+        meaning = table[c.name]
+        assert ("degrees" in meaning) == (c.unit == "deg"), (c.name, meaning)
+        assert ("integer" in meaning or "0-based" in meaning) == (c.kind == "integer"), c.name
+        assert ("finite" in meaning) == (c.kind == "number"), c.name
+        assert all(re.search(rf"\b{v}\b", meaning) for v in c.values), c.name
+    assert turntable.TURNTABLE_COLUMNS == tuple(c.name for c in turntable.COLUMNS if c.required)
+
+
+def test_optional_declared_column_parsed_and_missing_allowed(good, monkeypatch):
+    """A column declared with required=False (as issue 22's tilt_deg will be) is parsed by
+    its kind where present and not needed where absent: one entry extends the spec."""
+    from linecal import turntable
+
+    tilt = turntable.Column("tilt_deg", "number", unit="deg", required=False, fix="degrees")
+    monkeypatch.setattr(turntable, "COLUMNS", (*turntable.COLUMNS, tilt))
+    table = session.read_turntable(good / "turntable.vnl")
+    assert table["tilt_deg"].dtype == float and list(table["tilt_deg"]) == [0.5] * 10
+    lines = (good / "turntable.vnl").read_text().splitlines()
+    (good / "turntable.vnl").write_text(
+        "\n".join(" ".join(line.split()[: 5 if line[0] == "#" else 4]) for line in lines) + "\n"
+    )
+    assert "tilt_deg" not in session.read_turntable(good / "turntable.vnl")
+    lines[3] = lines[3].rsplit(" ", 1)[0] + " level"
+    (good / "turntable.vnl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LinecalError, match="line 4: tilt_deg 'level' is not a number"):
+        session.read_turntable(good / "turntable.vnl")
+
+
+@pytest.mark.parametrize("text", ["1_0", "\u0663", "0x10"])
+def test_turntable_numbers_are_ascii_decimals(good, text):
+    """int() and float() take '1_0' and other scripts' digits: the reader does not."""
+    lines = (good / "turntable.vnl").read_text().splitlines()
+    fields = lines[2].split()
+    lines[2] = " ".join([fields[0], text, *fields[2:]])
+    (good / "turntable.vnl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LinecalError, match=f"line 3: stripe {text!r} is not an integer"):
+        session.read_turntable(good / "turntable.vnl")
