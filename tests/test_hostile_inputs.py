@@ -7,6 +7,7 @@ alias bomb and the images, measured in a fresh process with resource.getrusage).
 
 from __future__ import annotations
 
+import errno
 import io
 import os
 import re
@@ -21,7 +22,7 @@ import pytest
 import yaml
 from test_session_reader import PIXELS, make_session
 
-from linecal import LinecalError, check, config, fileio, pngfile, safeyaml, session
+from linecal import LinecalError, check, config, fileio, importer, pngfile, safeyaml, session
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX file types")
 
@@ -368,3 +369,90 @@ def test_png_with_a_short_ihdr_refused(tmp_path):
     (tmp_path / "captures.png").write_bytes(data)
     with pytest.raises(LinecalError, match="not a valid PNG"):
         pngfile.check_header(tmp_path / "captures.png", PIXELS)
+
+
+# ----------------------------------------------------- importer and tools -----
+
+
+def motion_log(path, stripe="1", extra=""):
+    rows = ["t,pan,stripe,ref,note"]
+    rows += [
+        f"{k},{0.01 * k:.3f},{stripe if k == 2 else 1},{int(k == 0)},{extra}" for k in range(4)
+    ]
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def test_csv_field_beyond_the_csv_limit_is_a_message(tmp_path):
+    log = motion_log(tmp_path / "motion.csv", extra="x" * 131_073)
+    with pytest.raises(LinecalError) as e:
+        importer.read_log(log)
+    assert e.value.path == str(log)
+    assert e.value.problem.startswith("line 2: not a CSV record (field larger than field limit")
+
+
+@pytest.mark.parametrize("stripe", ["1e30", "-1e30", "inf", "nan", "1.5", "9223372036854775808"])
+def test_stripe_beyond_an_integer_is_a_message(tmp_path, stripe):
+    log = importer.read_log(motion_log(tmp_path / "motion.csv", stripe=stripe))
+    values, lines = log.column("stripe", "--stripe-column")
+    with pytest.raises(LinecalError) as e:
+        importer._integers(log, values, lines, "stripe")
+    assert e.value.problem == f"line 4: stripe {stripe!r} is not an integer"
+    assert e.value.path == str(log.path)
+
+
+def test_log_that_is_a_fifo_or_a_folder_is_refused(tmp_path):
+    os.mkfifo(tmp_path / "motion.csv")
+    with pytest.raises(LinecalError, match="is a named pipe"):
+        importer.read_log(tmp_path / "motion.csv")
+    with pytest.raises(LinecalError, match="is a folder"):
+        importer.read_log(tmp_path)
+    os.mkfifo(tmp_path / "cap_1.png")
+    with pytest.raises(LinecalError, match="is a named pipe"):
+        importer.read_image_pages(tmp_path / "cap_1.png")
+
+
+def tool_mains():
+    from linecal.cli import audit as audit_cli
+    from linecal.cli import check as check_cli
+    from linecal.cli import import_session as import_cli
+
+    return {
+        "linecal-check": (check_cli, "check_session", ["some/session"]),
+        "linecal-audit": (audit_cli, "write_audit", ["{tmp}", "--report", "r.md", "--table", "t"]),
+        "linecal-import": (
+            import_cli,
+            "import_session",
+            ["{tmp}/out", "--captures", "c", "--bits", "12", "--log", "l.csv"],
+        ),
+    }
+
+
+@pytest.mark.parametrize("tool", ["linecal-check", "linecal-audit", "linecal-import"])
+@pytest.mark.parametrize(
+    ("error", "expected"),
+    [
+        (
+            OSError(errno.ENOSPC, "No space left on device", "results/x.yaml"),
+            "results/x.yaml: No space left on device. Fix: free space on that disk",
+        ),
+        (RuntimeError("boom"), "unexpected RuntimeError (boom). Fix: this is a bug in linecal"),
+    ],
+    ids=["disk-full", "bug"],
+)
+def test_tools_end_in_one_line_without_a_traceback(
+    tmp_path, capsys, monkeypatch, tool, error, expected
+):
+    module, name, argv = tool_mains()[tool]
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+
+    def fail(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(module, name, fail)
+    assert module.main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"{tool}: error: {expected}"), err
+    with pytest.raises(type(error)):
+        module.main([*argv, "--verbose"])

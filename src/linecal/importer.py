@@ -71,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import check, session
+from linecal import check, fileio, session
 from linecal.errors import LinecalError
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
@@ -80,6 +80,7 @@ TRUE_WORDS = ("1", "true", "yes", "y", "t")
 FALSE_WORDS = ("0", "false", "no", "n", "f")
 VNL_NAME = re.compile(r"[^A-Za-z0-9_.]")
 DELIMITERS = (",", ";", "\t", "|")
+MAX_LOG_BYTES = 200_000_000  # a CSV log (or capture-time table), as turntable.vnl
 
 
 # ------------------------------------------------------------- requests -----
@@ -195,6 +196,10 @@ def read_image_pages(path: Path) -> list[np.ndarray]:
     """The pages of a PNG or TIFF as 2-D uint8/uint16 arrays (one for a PNG)."""
     import cv2
 
+    try:
+        fileio.open_regular(path).close()  # a FIFO would block the decoder
+    except FileNotFoundError:
+        raise LinecalError(path, "file not found", "check the path") from None
     with _quiet_opencv():
         pages: list = []
         if path.is_file() and cv2.imcount(str(path)) > 1:
@@ -436,10 +441,18 @@ class LogTable:
         return [f[k] for _, f in self.records], [n for n, _ in self.records]
 
 
-def _split_fields(line: str, delimiter: str | None) -> list[str]:
+def _split_fields(line: str, delimiter: str | None, path=None, lineno: int = 0) -> list[str]:
     if delimiter is None:
         return line.split()
-    return [f.strip() for f in next(csv.reader([line], delimiter=delimiter))]
+    try:
+        return [f.strip() for f in next(csv.reader([line], delimiter=delimiter))]
+    except csv.Error as e:  # a field over csv's limit (131,072 characters), a stray quote
+        raise LinecalError(
+            path,
+            f"line {lineno}: not a CSV record ({e})",
+            "export the log as CSV with one short value per field (check the delimiter "
+            "and the quotes)",
+        ) from None
 
 
 def read_log(path: Path, delimiter: str | None = None, what: str = "log") -> LogTable:
@@ -447,7 +460,8 @@ def read_log(path: Path, delimiter: str | None = None, what: str = "log") -> Log
     `,` `;` tab `|` (whitespace when it has none) unless given."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        raw = fileio.read_regular(path, f"the {what}", MAX_LOG_BYTES, "split the log")
+        text = raw.decode("utf-8-sig")  # a spreadsheet's BOM is read as UTF-8
     except FileNotFoundError:
         raise LinecalError(path, f"the {what} file is missing", "check the path") from None
     except UnicodeDecodeError as e:
@@ -466,7 +480,7 @@ def read_log(path: Path, delimiter: str | None = None, what: str = "log") -> Log
         counts = {d: header.count(d) for d in DELIMITERS}
         best = max(counts, key=counts.get)
         delimiter = best if counts[best] else None
-    columns = _split_fields(header, delimiter)
+    columns = _split_fields(header, delimiter, path, header_no)
     if len(set(columns)) != len(columns) or "" in columns:
         raise LinecalError(
             path,
@@ -475,7 +489,7 @@ def read_log(path: Path, delimiter: str | None = None, what: str = "log") -> Log
         )
     records = []
     for n, line in lines[1:]:
-        fields = _split_fields(line, delimiter)
+        fields = _split_fields(line, delimiter, path, n)
         if len(fields) != len(columns):
             raise LinecalError(
                 path,
@@ -778,7 +792,7 @@ def _integers(log: LogTable, values: list[str], lines: list[int], what: str) -> 
     for i, text in enumerate(values):
         try:
             number = float(text)
-            if number != int(number):
+            if not -(2**63) <= number < 2**63 or number != int(number):  # int64, whole
                 raise ValueError
         except (ValueError, OverflowError):
             raise LinecalError(

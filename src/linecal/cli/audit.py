@@ -18,12 +18,12 @@ import sys
 from pathlib import Path
 
 from linecal.audit import all_ok, write_audit
-from linecal.cli import parser
-from linecal.workflow.stage import guard, start
+from linecal.cli import parser, run
+from linecal.workflow.stage import start
 
 
 def main(argv=None) -> int:
-    p = parser("linecal-audit", __doc__)
+    p = parser("linecal-audit", __doc__, verbose=True)
     p.add_argument("results_dir", type=Path, help="the results folder to audit (read-only)")
     p.add_argument("--report", type=Path, required=True, help="Markdown report to write")
     p.add_argument("--table", type=Path, required=True, help="CSV (path,verdict,reason) to write")
@@ -40,9 +40,10 @@ def main(argv=None) -> int:
             print(f"{p.prog}: {what} {d} is not a folder", file=sys.stderr)
             return 2
     start(p.prog)
-    return guard(
+    return run(
         lambda: (
             0 if all_ok(write_audit(a.results_dir, a.report, a.table, a.data_dir, a.root)) else 1
         ),
         p.prog,
+        a.verbose,
     )

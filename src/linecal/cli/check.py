@@ -15,16 +15,18 @@ bad input prints the problem (file, problem, fix) and exits 1.
 from __future__ import annotations
 
 from linecal.check import check_session, format_summary
-from linecal.cli import parser
-from linecal.workflow.stage import guard, start
+from linecal.cli import parser, run
+from linecal.workflow.stage import start
 
 
 def main(argv=None) -> int:
-    p = parser("linecal-check", __doc__)
+    p = parser("linecal-check", __doc__, verbose=True)
     p.add_argument(
         "directory", help="session directory (session.yaml, captures.png, turntable.vnl)"
     )
     p.add_argument("--data-root", help="data root: also check the session path below it")
     a = p.parse_args(argv)
     start(p.prog)
-    return guard(lambda: print(format_summary(check_session(a.directory, a.data_root))), p.prog)
+    return run(
+        lambda: print(format_summary(check_session(a.directory, a.data_root))), p.prog, a.verbose
+    )

@@ -59,7 +59,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from linecal.cli import parser
+from linecal.cli import parser, run
 from linecal.importer import (
     CaptureTimes,
     ImportRequest,
@@ -68,7 +68,7 @@ from linecal.importer import (
     format_result,
     import_session,
 )
-from linecal.workflow.stage import guard, start
+from linecal.workflow.stage import start
 
 TIME_UNITS_S = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 # option -> session.yaml key path
@@ -95,7 +95,7 @@ def _lengths(text: str) -> list[float]:
 
 
 def _arguments():
-    p = parser("linecal-import", __doc__)
+    p = parser("linecal-import", __doc__, verbose=True)
     p.add_argument("out", type=Path, help="the session directory to write (e.g. data/lab/16mm/s01)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing session there")
     g = p.add_argument_group("images")
@@ -198,4 +198,6 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     request = _request(a, p)
     start(p.prog)
-    return guard(lambda: print(format_result(import_session(request, a.out, a.overwrite))), p.prog)
+    return run(
+        lambda: print(format_result(import_session(request, a.out, a.overwrite))), p.prog, a.verbose
+    )
