@@ -11,9 +11,11 @@
     s.input_files()  # every file the session was read from (provenance)
 
 Every problem raises `LinecalError` naming the file, the problem and the fix.
-YAML is read with `yaml.safe_load` only. Session paths are confined to the data
-root (no `..`, no symlink that leaves it) and made of letters, digits, `.`,
-`_`, `-`, so no name can smuggle anything into a shell command or a path.
+YAML is read by a safe loader with limits (`linecal.safeyaml`), every file only
+if it is a regular file, captures.png's header checked against turntable.vnl
+before it is decoded. Session paths are confined to the data root (no `..`, no
+symlink that leaves it) and made of letters, digits, `.`, `_`, `-`, so no name
+can smuggle anything into a shell command or a path.
 
 The session's parts live in their own modules, re-exported here for callers:
 `linecal.sessionpaths` (names, discovery), `linecal.safeyaml` (YAML read with
