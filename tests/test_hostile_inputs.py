@@ -183,6 +183,22 @@ def test_fifo_refused_without_blocking(good, name):
     assert seconds < MAX_SECONDS
 
 
+@pytest.mark.parametrize("name", ["flat.png", "dark.png"])
+def test_fifo_or_dangling_flat_refused_not_skipped(good, name):
+    (good / "flat.png").write_bytes(session.encode_png(np.full((4, PIXELS), 200, np.uint8)))
+    if name == "dark.png":  # a named pipe
+        os.mkfifo(good / name)
+    else:  # a link to nothing
+        (good / name).unlink()
+        os.symlink(good / "gone.png", good / name)
+    with pytest.raises(LinecalError) as e:
+        session.load_session_files(
+            good / "session.yaml", good / "captures.png", good / "turntable.vnl"
+        )
+    assert e.value.path.endswith(name)
+    assert ("named pipe" if name == "dark.png" else "is missing") in e.value.problem
+
+
 def test_folder_and_device_refused(tmp_path):
     (tmp_path / "session.yaml").mkdir()
     with pytest.raises(LinecalError, match=r"session\.yaml is a folder, not a regular file"):

@@ -26,6 +26,7 @@ limits), `linecal.sessionmeta` (session.yaml and its mount block),
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -204,11 +205,12 @@ def load_session_files(
 
 def find_flat_files(captures_png, flat_png=None, dark_png=None) -> tuple[Path | None, Path | None]:
     """(flat.png, dark.png) of a session: the given paths, else the files beside
-    captures.png that exist; a dark without a flat is refused."""
+    captures.png that exist (of any type: a FIFO or a dangling link is refused by the
+    reader, not skipped); a dark without a flat is refused."""
     beside = Path(captures_png).parent
-    if flat_png is None and (beside / "flat.png").is_file():
+    if flat_png is None and os.path.lexists(beside / "flat.png"):
         flat_png = beside / "flat.png"
-    if dark_png is None and (beside / "dark.png").is_file():
+    if dark_png is None and os.path.lexists(beside / "dark.png"):
         dark_png = beside / "dark.png"
     if dark_png is not None and flat_png is None:
         raise LinecalError(
