@@ -28,7 +28,7 @@ from linecal.errors import LinecalError
 MAX_PNG_SAMPLES = 2**30
 # A PNG that would decode to more than BOMB_MIN_BYTES at over MAX_COMPRESSION times its
 # file size is refused undecoded: line captures hold sensor noise and compress a few
-# times, not a thousand (a 1-2 MB file claiming 747,000 rows decodes to 2-4 GB)
+# times, not a thousand
 BOMB_MIN_BYTES = 64 * 2**20
 MAX_COMPRESSION = 256
 _READ_BLOCK = 1 << 20  # a chunk's body is checked in blocks of this many bytes

@@ -8,8 +8,8 @@ The limits, checked before anything is built from the file:
 - a regular file only (a FIFO or a device is refused unopened: `fileio.open_regular`),
   and at most MAX_YAML_BYTES (MAX_RESULT_YAML_BYTES for the workflow's own results);
 - aliases (`*name`): at most MAX_ALIASES uses, and the tree they expand to at most
-  MAX_ALIAS_NODES nodes larger than the file's own (a 649-byte file of nested aliases
-  would otherwise expand to a billion nodes in every reader that walks it);
+  MAX_ALIAS_NODES nodes larger than the file's own (nine levels of nine aliases, a few
+  hundred bytes, stand for 9**9 nodes in every reader that walks the tree);
 - a key given twice in one mapping is refused with both lines (YAML would keep the last);
 - an invalid date (`2026-13-45`) is refused with its line and a fix;
 - numbers with underscores (YAML 1.1's `1_0.5`, read by PyYAML as 10.5) are read as
@@ -17,7 +17,7 @@ The limits, checked before anything is built from the file:
 
 What people write (session.yaml, templates, truth.yaml, the config) is read by
 PyYAML's Python parser, whose messages the errors quote; the workflow's results by
-libyaml where PyYAML has it (6-9x faster on calibration.yaml), the same loader
+libyaml where PyYAML has it (several times faster), the same loader
 otherwise.
 """
 
