@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import datetime
 import os
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
-from linecal import LinecalError, session
+from linecal import LinecalError, pngfile, session
 
 PIXELS = 64
 
@@ -125,7 +127,7 @@ def test_colour_png_refused(good):
 
 
 def test_huge_png_refused_before_decoding(good, monkeypatch):
-    monkeypatch.setattr(session, "MAX_PNG_SAMPLES", 100)
+    monkeypatch.setattr(pngfile, "MAX_PNG_SAMPLES", 100)
     expect_error(good, "captures.png", "exceeds the limit")
 
 
@@ -306,21 +308,6 @@ def test_flat_may_not_link_out_of_the_data_root(tmp_path, good):
         session.load_session(tmp_path / "data", "lensA/s01")
 
 
-def test_group_mounts(tmp_path):
-    root = tmp_path / "data"
-    metas = {}
-    for name, mount in (("s01", "m1"), ("s02", "m1"), ("s03", None), ("s04", "m2")):
-        make_session(root / "lensA" / name)
-        if mount:
-            write_meta(root / "lensA" / name, lambda m, i=mount: m.update(mount={"id": i}))
-        metas[f"lensA/{name}"] = session.read_session_meta(root / "lensA" / name / "session.yaml")
-    assert session.group_mounts(metas) == {"m1": ["lensA/s01", "lensA/s02"], "m2": ["lensA/s04"]}
-    metas["lensA/s02"]["lens"] = "8mm"
-    with pytest.raises(LinecalError, match="mount 'm1': its lens label '8mm' differs") as e:
-        session.group_mounts(metas, root)
-    assert e.value.path.endswith("lensA/s02/session.yaml")
-
-
 def test_write_session_writes_and_clears_flat_and_dark(tmp_path, good):
     s = load(good)
     out = tmp_path / "copy"
@@ -329,3 +316,58 @@ def test_write_session_writes_and_clears_flat_and_dark(tmp_path, good):
     session.write_session(out, s.meta, s.image, s.turntable)
     assert not (out / "flat.png").exists() and not (out / "dark.png").exists()
     assert load(out).flat_field is None
+
+
+def docs_turntable_table() -> dict[str, str]:
+    """{column: meaning} of the column table under '### turntable.vnl' in the contract."""
+    text = (Path(__file__).resolve().parents[1] / "docs" / "session-format.md").read_text()
+    section = text.split("### turntable.vnl", 1)[1].split("\n### ", 1)[0]
+    rows = re.findall(r"^\| `(\w+)` \| (.*) \|$", section, re.M)
+    return dict(rows)
+
+
+def test_docs_column_table_matches_the_column_spec():
+    """docs/session-format.md lists exactly the declared columns, in order, each with its
+    unit and its allowed words; the reader requires exactly the required ones."""
+    from linecal import turntable
+
+    table = docs_turntable_table()
+    assert list(table) == [c.name for c in turntable.COLUMNS]
+    for c in turntable.COLUMNS:
+        meaning = table[c.name]
+        assert ("degrees" in meaning) == (c.unit == "deg"), (c.name, meaning)
+        assert ("integer" in meaning or "0-based" in meaning) == (c.kind == "integer"), c.name
+        assert ("finite" in meaning) == (c.kind == "number"), c.name
+        assert all(re.search(rf"\b{v}\b", meaning) for v in c.values), c.name
+    assert turntable.TURNTABLE_COLUMNS == tuple(c.name for c in turntable.COLUMNS if c.required)
+
+
+def test_optional_declared_column_parsed_and_missing_allowed(good, monkeypatch):
+    """A column declared with required=False (as issue 22's tilt_deg will be) is parsed by
+    its kind where present and not needed where absent: one entry extends the spec."""
+    from linecal import turntable
+
+    tilt = turntable.Column("tilt_deg", "number", unit="deg", required=False, fix="degrees")
+    monkeypatch.setattr(turntable, "COLUMNS", (*turntable.COLUMNS, tilt))
+    table = session.read_turntable(good / "turntable.vnl")
+    assert table["tilt_deg"].dtype == float and list(table["tilt_deg"]) == [0.5] * 10
+    lines = (good / "turntable.vnl").read_text().splitlines()
+    (good / "turntable.vnl").write_text(
+        "\n".join(" ".join(line.split()[: 5 if line[0] == "#" else 4]) for line in lines) + "\n"
+    )
+    assert "tilt_deg" not in session.read_turntable(good / "turntable.vnl")
+    lines[3] = lines[3].rsplit(" ", 1)[0] + " level"
+    (good / "turntable.vnl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LinecalError, match="line 4: tilt_deg 'level' is not a number"):
+        session.read_turntable(good / "turntable.vnl")
+
+
+@pytest.mark.parametrize("text", ["1_0", "\u0663", "0x10"])
+def test_turntable_numbers_are_ascii_decimals(good, text):
+    """int() and float() take '1_0' and other scripts' digits: the reader does not."""
+    lines = (good / "turntable.vnl").read_text().splitlines()
+    fields = lines[2].split()
+    lines[2] = " ".join([fields[0], text, *fields[2:]])
+    (good / "turntable.vnl").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LinecalError, match=f"line 3: stripe {text!r} is not an integer"):
+        session.read_turntable(good / "turntable.vnl")
