@@ -14,8 +14,6 @@ from pathlib import Path
 import linecal
 
 SRC = Path(linecal.__file__).resolve().parent
-# removed when session.py is split (issue 21 item 5)
-EXPECTED_CYCLES = [{"linecal.flatfield", "linecal.session"}]
 
 
 def module_name(path: Path, root: Path) -> str:
@@ -95,6 +93,5 @@ def test_the_graph_sees_imports_inside_functions(tmp_path):
 
 
 def test_no_import_cycle():
-    found = cycles(import_graph())
-    unexpected = [sorted(c) for c in found if c not in EXPECTED_CYCLES]
-    assert not unexpected, f"import cycles: {unexpected}"
+    found = [sorted(c) for c in cycles(import_graph())]
+    assert not found, f"import cycles: {found}"
