@@ -457,7 +457,7 @@ def tool_mains():
     ids=["disk-full", "bug"],
 )
 def test_tools_end_in_one_line_without_a_traceback(
-    tmp_path, capsys, monkeypatch, tool, error, expected
+    tmp_path, capsys, monkeypatch, linecal_log, tool, error, expected
 ):
     module, name, argv = tool_mains()[tool]
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
