@@ -225,6 +225,8 @@ def test_file_links_out_of_the_data_root_refused(tmp_path, good, name):
         session.load_session(data, "lensA/s01")
     with pytest.raises(LinecalError, match="outside the data root"):
         check.check_session(good, data_root=data)
+    with pytest.raises(LinecalError, match=f"{name} resolves to .*, outside the data root"):
+        session.load_session_files(*(good / n for n in session.SESSION_FILES), data_root=data)
     with pytest.raises(LinecalError, match="outside the session folder") as e:
         check.check_session(good)  # no data root: a file must stay in its session folder
     assert "--data-root" in e.value.fix
@@ -238,6 +240,8 @@ def test_file_link_inside_the_data_root_accepted(tmp_path, good):
     s = session.load_session(data, "lensA/s01")
     assert s.image.shape[1] == PIXELS
     assert check.load_checked(good, data).image.shape[1] == PIXELS
+    files = [good / n for n in session.SESSION_FILES]
+    assert session.load_session_files(*files, data_root=data).image.shape[1] == PIXELS
     with pytest.raises(LinecalError, match="outside the session folder"):
         check.load_checked(good, None)
 

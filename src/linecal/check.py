@@ -81,16 +81,14 @@ def load_checked(directory: Path, data_root) -> session.Session:
 
 
 def _files_inside(directory: Path) -> None:
-    folder = directory.resolve()
     for name in (*session.SESSION_FILES, *session.OPTIONAL_FILES):
-        real = (directory / name).resolve()
-        if folder not in real.parents:
-            raise LinecalError(
-                directory / name,
-                f"{name} resolves to {real}, outside the session folder {folder}",
-                "copy the file into the session folder, or give --data-root to allow links "
-                "within the data root",
-            )
+        session.check_inside(
+            directory / name,
+            directory,
+            "the session folder",
+            "copy the file into the session folder, or give --data-root to allow links "
+            "within the data root",
+        )
 
 
 def check_session(directory, data_root=None) -> SessionCheck:

@@ -61,7 +61,13 @@ from linecal.sessionmeta import (
     session_schema,
     validate_session_meta,
 )
-from linecal.sessionpaths import COMPONENT, SESSION_PATH, check_session_path, discover_sessions
+from linecal.sessionpaths import (
+    COMPONENT,
+    SESSION_PATH,
+    check_inside,
+    check_session_path,
+    discover_sessions,
+)
 from linecal.sessionwrite import write_session
 from linecal.turntable import MAX_VNL_BYTES, TURNTABLE_COLUMNS, format_turntable, read_turntable
 
@@ -83,6 +89,7 @@ __all__ = [
     "Mount",
     "PngRole",
     "Session",
+    "check_inside",
     "check_session_path",
     "discover_sessions",
     "encode_png",
@@ -155,6 +162,7 @@ class Session:
         return files + (list(self.flat_field.files) if self.flat_field is not None else [])
 
 
+_LINK_FIX = "copy the file into the session instead of linking to it"
 SESSION_FILES = ("session.yaml", "captures.png", "turntable.vnl")  # format 1's three
 OPTIONAL_FILES = ("flat.png", "dark.png", "truth.yaml")
 
@@ -178,11 +186,16 @@ def load_session_files(
     flat_png=None,
     dark_png=None,
     flat_field: bool = True,
+    data_root=None,
 ) -> Session:
     """`load_session` from explicit file paths (how the stage scripts are called).
 
     flat_png / dark_png default to flat.png / dark.png beside captures_png when
-    those exist; flat_field=False ignores both (the uncorrected captures)."""
+    those exist; flat_field=False ignores both (the uncorrected captures). With
+    `data_root`, a file that resolves outside it (a symlink out) is refused."""
+    given = [session_yaml, captures_png, turntable_vnl, flat_png, dark_png]
+    for path in [p for p in given if p is not None] if data_root is not None else []:
+        check_inside(path, data_root, "the data root", _LINK_FIX)
     meta = read_session_meta(session_yaml)
     header = pngfile.check_header(captures_png, meta["sensor"]["pixels"], CAPTURES_PNG)
     turntable = read_turntable(turntable_vnl, captures=header.height)  # before decoding
@@ -194,6 +207,8 @@ def load_session_files(
     ff = None
     if flat_field:
         flat_png, dark_png = find_flat_files(captures_png, flat_png, dark_png)
+        for path in [p for p in (flat_png, dark_png) if p is not None and data_root is not None]:
+            check_inside(path, data_root, "the data root", _LINK_FIX)
         if flat_png is not None:
             ff = FlatField.from_files(flat_png, dark_png, meta["sensor"]["pixels"])
     directory = Path(session_yaml).parent

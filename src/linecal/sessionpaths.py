@@ -43,6 +43,15 @@ def check_session_path(rel: str, data_root: str | Path | None = None) -> str:
     return rel
 
 
+def check_inside(path: str | Path, root: str | Path, root_name: str, fix: str) -> None:
+    """Refuse a file whose real path (symlinks resolved) is not below `root`."""
+    real, top = Path(path).resolve(), Path(root).resolve()
+    if top not in real.parents:
+        raise LinecalError(
+            path, f"{Path(path).name} resolves to {real}, outside {root_name} {top}", fix
+        )
+
+
 def discover_sessions(data_root: str | Path) -> list[str]:
     """Sorted paths (relative to `data_root`) of every folder holding a session.yaml.
 
