@@ -22,10 +22,19 @@ The results and their files:
 
 Subpackages: `workflow` (the stages as functions of files, and the runner of
 the rule adapters in scripts/), `plots` (figures), `studies` (the accuracy and
-speed benchmarks), `cli` (the linecal-* command-line tools). docs/code-map.md
-maps every rule to the function that does its work.
+speed benchmarks), `cli` (the linecal-* command-line tools), `tools` (hand-over,
+verify and drift: docs/tools.md; `linecal.load(path)` reads a calibration for use).
+docs/code-map.md maps every rule to the function that does its work.
 """
 
 from linecal.errors import LinecalError
 
-__all__ = ["LinecalError"]
+__all__ = ["LinecalError", "load"]
+
+
+def load(path):
+    """A calibration for use (`linecal.tools.handover.load`): `path` a calibration.yaml
+    or its folder; `angle(u)`, `pixel(angle)`, `sigma_angle(u)` in deg and px."""
+    from linecal.tools.handover import load as load_calibration  # imports mrcal when used
+
+    return load_calibration(path)

@@ -1,0 +1,165 @@
+"""The hand-over (linecal.tools.handover, linecal-export, linecal.load) on one small
+synthetic 6 mm session (three stripes) made by the stage functions the rules run:
+
+- angle(u) and pixel(angle) are mrcal's projection of camera.cameramodel (the file
+  the workflow wrote, read by mrcal): rays to 1e-9 deg, pixels round-trip to 1e-6 px;
+- the true ray of every pixel (the simulator's intrinsics, eq. 15 by
+  linecal.lensmodel) is within 4 sigma_angle of angle(u) with the refitted covariance,
+  whose fx, u0 sigmas are the stated ones;
+- sigma_angle is the spread of the angle under draws from the covariance (Monte Carlo
+  through linecal.lensmodel, not mrcal);
+- opencv.yaml reads back with cv2.FileStorage and cv2.projectPoints gives mrcal's u to
+  1e-6 px; the resampling table maps each pinhole pixel to the calibrated pixel of the
+  same ray (mrcal on camera.cameramodel, 1e-6 px);
+- covariance.json is read back by load for the same calibration.yaml only;
+- errors name the file: no calibration.yaml, an observation file changed since the fit.
+"""
+
+import copy
+import json
+import shutil
+
+import mrcal
+import numpy as np
+import pytest
+import yaml
+
+import linecal
+from linecal import LinecalError, lensmodel
+from linecal.calibration import SESSION_FILES, write_calibration
+from linecal.cli import export
+from linecal.tools import handover
+from linecal.workflow import steps
+
+PX_TOL = 1e-6  # px: the issue's round-trip tolerance
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory, workflow_config):
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = 3
+    root = tmp_path_factory.mktemp("handover")
+    data, res = root / "data" / "lab" / "s01", root / "results" / "sessions" / "lab" / "s01"
+    steps.simulate(sim_cfg, "06mm", 1, data)
+    files = {n: data / f for n, f in SESSION_FILES.items()}
+    steps.extract_edges(*files.values(), res / "edges.vnl", res / "observations.vnl.gz")
+    steps.solve_paper(files["session_yaml"], res / "edges.vnl", res / "paper.yaml")
+    steps.fit_mrcal(
+        files["session_yaml"],
+        res / "observations.vnl.gz",
+        res / "mrcal.yaml",
+        res / "residuals.vnl.gz",
+        settings=workflow_config["mrcal_fit"],
+    )
+    write_calibration(
+        files,
+        res / "paper.yaml",
+        "lab/s01",
+        res / "calibration.yaml",
+        res / "mrcal.yaml",
+        res / "camera.cameramodel",
+    )
+    truth = yaml.safe_load((data / "truth.yaml").read_text())["intrinsics"]
+    refit = handover.with_refit_covariance(handover.load(res))
+    return {"res": res, "truth": truth, "refit": refit, "root": root}
+
+
+def model_of(res):
+    return mrcal.cameramodel(str(res / "camera.cameramodel"))
+
+
+def test_angle_and_pixel_are_mrcals_projection_of_the_cameramodel(staged):
+    cal = linecal.load(staged["res"] / "calibration.yaml")
+    m = model_of(staged["res"])
+    u = np.linspace(0, cal.pixels - 1, 97)
+    v = mrcal.unproject(np.stack([u, 0 * u], 1), *m.intrinsics())
+    np.testing.assert_allclose(cal.angle(u), np.degrees(np.arctan2(v[:, 0], v[:, 2])), atol=1e-9)
+    a = cal.angle(u)
+    np.testing.assert_allclose(cal.pixel(a), u, atol=PX_TOL)
+    p = np.stack([np.sin(np.radians(a)), 0 * a, np.cos(np.radians(a))], 1)
+    np.testing.assert_allclose(mrcal.project(p, *m.intrinsics())[:, 0], u, atol=PX_TOL)
+    assert isinstance(cal.angle(10.0), float) and isinstance(cal.pixel(1.0), float)
+
+
+def test_the_true_rays_are_within_the_stated_angle_sigma(staged):
+    cal, t = staged["refit"], staged["truth"]
+    assert cal.covariance_source == "refit"
+    sig = np.sqrt(np.diag(cal.covariance))
+    np.testing.assert_allclose(sig[:2], cal.sigmas[:2], rtol=1e-9)  # fx, u0 as stated
+    assert np.all(np.linalg.eigvalsh(cal.covariance) > 0)
+    u = np.linspace(0, cal.pixels - 1, 201)
+    true = np.degrees(np.arctan(lensmodel.unproject_u(u, t["fx_px"], t["u0_px"], t["k1"], t["k2"])))
+    z = (cal.angle(u) - true) / cal.sigma_angle(u)
+    assert np.max(np.abs(z)) < 4.0, f"true ray off by {np.max(np.abs(z)):.2f} sigma"
+
+
+def test_sigma_angle_is_the_spread_under_the_covariance(staged):
+    cal = staged["refit"]
+    rng = np.random.default_rng(7)
+    draws = rng.multivariate_normal(cal.values, cal.covariance, size=4000)
+    u = np.array([5.0, 400.0, 800.0, 1200.0, 1430.0])
+    angles = np.array(
+        [np.degrees(np.arctan(lensmodel.unproject_u(u, *d))) for d in draws]
+    )  # (4000, 5): linecal.lensmodel's eq. 15, not mrcal
+    np.testing.assert_allclose(angles.std(axis=0), cal.sigma_angle(u), rtol=0.06)
+
+
+def test_the_exports_round_trip_through_opencv_and_mrcal(staged, tmp_path):
+    import cv2
+
+    cal = staged["refit"]
+    paths = handover.write_exports(cal, tmp_path)
+    fs = cv2.FileStorage(str(paths["opencv"]), cv2.FILE_STORAGE_READ)
+    K, dist = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    assert int(fs.getNode("image_width").real()) == cal.pixels
+    fs.release()
+    u = np.linspace(0, cal.pixels - 1, 97)
+    x = np.tan(np.radians(cal.angle(u)))
+    pts = np.stack([x, 0 * x, 1 + 0 * x], 1).reshape(-1, 1, 3)
+    q, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K, dist)
+    np.testing.assert_allclose(q[:, 0, 0], u, atol=PX_TOL)
+    np.testing.assert_allclose(q[:, 0, 1], 0.0, atol=PX_TOL)
+
+    table = np.loadtxt(paths["table"])
+    np.testing.assert_array_equal(table[:, 0], np.arange(cal.pixels))
+    np.testing.assert_allclose(table[:, 1], cal.angle(table[:, 0]), atol=1e-9)
+    lut = np.loadtxt(paths["lut"])
+    m = model_of(staged["res"])
+    pin = np.arctan((lut[:, 0] - cal.u0_px) / cal.fx_px)
+    p = np.stack([np.sin(pin), 0 * pin, np.cos(pin)], 1)
+    np.testing.assert_allclose(lut[:, 1], mrcal.project(p, *m.intrinsics())[:, 0], atol=PX_TOL)
+    assert lut[:, 2].sum() > 0.9 * cal.pixels
+
+    doc = json.loads(paths["covariance"].read_text())
+    np.testing.assert_allclose(doc["covariance"], cal.covariance, rtol=1e-12)
+    assert doc["names"] == ["fx", "u0", "k1", "k2"] and doc["source"] == "refit"
+
+
+def test_load_reads_the_exported_covariance_of_the_same_file_only(staged, tmp_path):
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    assert handover.load(res).covariance_source == "diagonal"
+    assert export.main([str(res), "--no-refit"]) == 0
+    handover.write_exports(staged["refit"], res / "handover")  # the refitted covariance
+    got = handover.load(res)
+    assert got.covariance_source == "covariance.json"
+    np.testing.assert_allclose(got.covariance, staged["refit"].covariance, rtol=1e-12)
+    cal_yaml = res / "calibration.yaml"
+    cal_yaml.write_text(cal_yaml.read_text() + "\n# edited\n")
+    assert handover.load(res).covariance_source == "diagonal"
+
+
+def test_errors_name_the_file(staged, tmp_path):
+    with pytest.raises(LinecalError, match=r"no calibration\.yaml"):
+        handover.load(tmp_path)
+    assert export.main([str(tmp_path)]) == 1
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    fit_yaml = res / "mrcal.yaml"
+    doc = yaml.safe_load(fit_yaml.read_text())
+    for entry in doc["provenance"]["inputs"]:
+        entry["sha256"] = "0" * 64  # as if the observations had changed since the fit
+    fit_yaml.write_text(yaml.safe_dump(doc))
+    cal = handover.load(res)
+    with pytest.raises(LinecalError, match="sha256 differs"):
+        handover.with_refit_covariance(cal)
