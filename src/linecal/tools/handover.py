@@ -285,6 +285,15 @@ def load(path) -> LineCalibration:
     return with_saved_covariance(cal, saved) if saved.is_file() else cal
 
 
+def load_with_covariance(path, refit: bool = True) -> LineCalibration:
+    """`load`, then, where no exported covariance.json was found and `refit`, the full
+    covariance by `with_refit_covariance` (tens of seconds per session)."""
+    cal = load(path)
+    if refit and cal.covariance_source == "diagonal":
+        cal = with_refit_covariance(cal)
+    return cal
+
+
 def with_saved_covariance(cal: LineCalibration, json_path) -> LineCalibration:
     """`cal` with the covariance of a covariance.json written for the same calibration.yaml
     (its sha256); `cal` unchanged where it was written for another."""
@@ -334,7 +343,7 @@ def _inputs(prov: dict, name: str, near: Path) -> list[Path]:
     return [_resolve(r["path"], r["sha256"], near) for r in rows]
 
 
-def _provenance(path: Path) -> dict:
+def provenance_of(path: Path) -> dict:
     import yaml
 
     doc = yaml.safe_load(path.read_text())
@@ -390,6 +399,26 @@ def stated_covariance(names, sigmas, cov_free: np.ndarray, responses: np.ndarray
     return cov + np.diag(gap)
 
 
+def fit_covariance(fit, names, sigmas, shapes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(stated, free) covariance of the intrinsics `names` of a fit: `free` its
+    covariance (0 for a held name), `stated` that plus the response to a smooth
+    systematic turntable error (a session's LineFit with its problem; `shapes`
+    Legendre terms) plus the rest of `sigmas`^2 on the diagonal (`stated_covariance`)."""
+    free = list(fit.free_names)
+    idx = [free.index(n) if n in free else None for n in names]
+    cov_free = np.zeros((len(idx), len(idx)))
+    for a, i in enumerate(idx):
+        for b, j in enumerate(idx):
+            if i is not None and j is not None:
+                cov_free[a, b] = fit.covariance[i, j]
+    resp = np.zeros((0, len(names)))
+    if getattr(fit, "problem", None) is not None and fit.state is not None:
+        full = systematic_responses(fit.problem, fit.layout, fit.state, shapes)
+        gi = fit.problem.global_index
+        resp = full[:, [gi[n] for n in names]] if full.size else resp
+    return stated_covariance(names, sigmas, cov_free, resp), cov_free
+
+
 def with_refit_covariance(cal: LineCalibration) -> LineCalibration:
     """`cal` with its full covariance from a refit of the fit's own inputs (the
     provenance of mrcal.yaml beside a session's calibration.yaml, or of a mount's
@@ -402,7 +431,7 @@ def with_refit_covariance(cal: LineCalibration) -> LineCalibration:
     if cal.method != "mrcal":
         return cal
     source = path if cal.kind == "mount" else path.parent / "mrcal.yaml"
-    prov = _provenance(source)
+    prov = provenance_of(source)
     fs = config.settings(
         linefit.FitSettings, (prov.get("config") or {}).get("mrcal_fit"), "mrcal_fit"
     )
@@ -412,26 +441,15 @@ def with_refit_covariance(cal: LineCalibration) -> LineCalibration:
         raise LinecalError(source, "its provenance names no observations", "rerun the workflow")
     if cal.kind == "mount":
         fit = linefit.fit_mount(list(zip(obs, metas, strict=True)), fs)
-        responses = np.zeros((0, len(fit.names)))
     else:
         fit = linefit.fit_session(obs[0], metas[0], fs, None)
-        responses = systematic_responses(
-            fit.problem, fit.layout, fit.state, fs.systematic_pan_shapes
-        )
     _check_refit(cal, fit.values, source)
-    free = list(fit.free_names)
-    missing = [n for n in cal.names if n not in free and cal.sigmas[cal.names.index(n)] > 0]
+    missing = [
+        n for n, s in zip(cal.names, cal.sigmas, strict=True) if n not in fit.free_names and s > 0
+    ]
     if missing:
         raise LinecalError(source, f"the refit holds {missing} the file states sigmas of", "rerun")
-    idx = [free.index(n) if n in free else None for n in cal.names]
-    cov_free = np.zeros((len(idx), len(idx)))
-    for a, i in enumerate(idx):
-        for b, j in enumerate(idx):
-            if i is not None and j is not None:
-                cov_free[a, b] = fit.covariance[i, j]
-    gi = {n: k for k, n in enumerate(fit.names)}
-    resp = responses[:, [gi[n] for n in cal.names]] if responses.size else responses
-    cov = stated_covariance(cal.names, cal.sigmas, cov_free, resp)
+    cov, cov_free = fit_covariance(fit, cal.names, cal.sigmas, fs.systematic_pan_shapes)
     return replace(cal, covariance=cov, covariance_free=cov_free, covariance_source="refit")
 
 

@@ -1,0 +1,478 @@
+"""Verify and drift: is this lens still what its calibration says?
+
+    cal = handover.load("results/sessions/lab/s01")            # the calibration
+    v = verify_sweep(cal, obs, meta)                          # a new sweep's observations
+    v.passed, v.d2, v.threshold, v.rms_held_px                # the verdict and its numbers
+    d = projection_diff(cal_a, cal_b)                         # {u_px, diff_px, sigma_px}
+    h = lens_history(cals, dates)                             # one lens over its sessions
+    h.verdict, draw_history(h, "drift.png")
+
+`verify_sweep` fits the new sweep (linecal.linefit.fit_session: its geometry and
+its own intrinsics), then refits its geometry with the calibration's intrinsics
+held (the prediction of the sweep by the calibration: `rms_held_px` against the
+sweep's own `rms_free_px`). The verdict compares the two sets of intrinsics with
+both uncertainties: d2 = dp' (C_cal + C_sweep)^-1 dp, dp the difference of the
+intrinsics, C the stated covariances (`handover.fit_covariance`: the fit's and
+a smooth systematic turntable error's); it passes below the chi-square quantile
+`quantile` (0.99) of len(dp) degrees of freedom. To first order d2 is the
+increase of the sweep's chi^2 when the intrinsics are held, with the
+calibration's own uncertainty added.
+
+`projection_diff` is mrcal-show-projection-diff for a line: each pixel u of A
+sent through A's ray to B, diff = u_B - u, with its 1-sigma from both
+covariances, after the one pan turn that fits B best (as mrcal fits a rotation).
+
+`lens_history`: the sessions of one lens label in the order of their
+`captured` dates (session order where none is stated), each one's fx and u0
+against the weighted mean of the sessions before it, with k = 2 bands of the
+combined sigma; the verdict: `drifted` where the newest session is outside
+k = 2 of the earlier ones, `trend` where a weighted straight line through
+all of them has a slope beyond k = 2 of its sigma, else `stable`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from linecal.errors import LinecalError
+from linecal.tools import handover
+
+K_BAND = 2.0  # the drift band, in combined sigmas
+QUANTILE = 0.99  # verify's chi-square quantile
+HISTORY_QUANTITIES = ("fx", "u0")
+
+
+@dataclass(frozen=True)
+class Verification:
+    """A new sweep against a calibration (`verify_sweep`)."""
+
+    calibration: str
+    names: tuple[str, ...]
+    calibration_values: tuple[float, ...]
+    sweep_values: tuple[float, ...]
+    combined_sigmas: tuple[float, ...]  # of the difference, per name
+    d2: float  # Mahalanobis distance^2 of the difference
+    dof: int
+    threshold: float  # chi-square quantile of dof
+    rms_free_px: float  # the sweep's residuals, its own intrinsics
+    rms_held_px: float  # ... the calibration's intrinsics held, its geometry refitted
+    worst_u_px: float  # where the projections differ most, in sigmas
+    worst_sigmas: float
+    notes: tuple[str, ...] = ()
+
+    @property
+    def passed(self) -> bool:
+        return self.d2 <= self.threshold
+
+    def to_dict(self) -> dict:
+        rows = {
+            n: {
+                "calibration": c,
+                "sweep": s,
+                "difference": s - c,
+                "combined_sigma": sig,
+                "sigmas": (s - c) / sig if sig > 0 else math.inf,
+            }
+            for n, c, s, sig in zip(
+                self.names,
+                self.calibration_values,
+                self.sweep_values,
+                self.combined_sigmas,
+                strict=True,
+            )
+        }
+        return {
+            "calibration": self.calibration,
+            "passed": self.passed,
+            "d2": self.d2,
+            "dof": self.dof,
+            "threshold": self.threshold,
+            "quantile": QUANTILE,
+            "rms_free_px": self.rms_free_px,
+            "rms_held_px": self.rms_held_px,
+            "worst_u_px": self.worst_u_px,
+            "worst_sigmas": self.worst_sigmas,
+            "intrinsics": rows,
+            "notes": list(self.notes),
+        }
+
+    def summary(self) -> str:
+        """A few lines for the operator: the verdict, the numbers, what to do."""
+        lines = [
+            f"{'PASS' if self.passed else 'FAIL'}: d2 = {self.d2:.2f} against "
+            f"{self.threshold:.2f} (chi-square {QUANTILE:.0%}, {self.dof} dof)",
+            f"residuals: {self.rms_free_px:.4f} px with the sweep's own intrinsics, "
+            f"{self.rms_held_px:.4f} px with the calibration's",
+        ]
+        for n, c, s, sig in zip(
+            self.names,
+            self.calibration_values,
+            self.sweep_values,
+            self.combined_sigmas,
+            strict=True,
+        ):
+            lines.append(f"  {n}: {c:.6g} -> {s:.6g} ({(s - c) / sig:+.2f} sigma)")
+        lines.append(
+            f"projection: largest difference at u = {self.worst_u_px:.0f} px, "
+            f"{self.worst_sigmas:.2f} sigma"
+        )
+        if not self.passed:
+            lines.append(
+                "next: the lens has changed (refocus, knock, temperature) or the sweep is "
+                "bad: check the sweep (make check), then recalibrate (a new session, make run)"
+            )
+        return "\n".join([*lines, *self.notes])
+
+
+def held_intrinsics_rms(fit, cal: handover.LineCalibration, max_iterations: int = 30) -> float:
+    """RMS (px) of the sweep's used observations with `cal`'s intrinsics held and the
+    sweep's geometry (bearings, board, pan errors, offset) refitted from the fit's end."""
+    from linecal.linefit import layout, levenberg_marquardt, project
+
+    problem, lay, state = fit.problem, fit.layout, fit.state
+    g = state.g.copy()
+    gi = problem.global_index
+    for n, v in zip(cal.names, cal.values, strict=True):
+        g[gi[n]] = v
+    g_free = lay.g_free.copy()
+    for n in cal.names:
+        g_free[gi[n]] = False
+    held = layout(problem, g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+    solved = levenberg_marquardt(problem, held, replace(state, g=g), max_iterations)
+    u = project(problem, solved.state)[0]
+    r = (problem.u_px - u)[held.active]
+    return float(np.sqrt(np.mean(r * r)))
+
+
+def sweep_calibration(fit, cal: handover.LineCalibration, shapes: int):
+    """The sweep's fit as a LineCalibration on `cal`'s names (its stated covariance)."""
+    stated = fit.stated_sigmas()
+    sig = tuple(float(stated.get(n) or 0.0) for n in cal.names)
+    vals = tuple(float(fit.values[n]) for n in cal.names)
+    cov, cov_free = handover.fit_covariance(fit, cal.names, sig, shapes)
+    return replace(
+        cal,
+        path="(the sweep)",
+        values=vals,
+        sigmas=sig,
+        intrinsics=handover.full_intrinsics(cal.lensmodel, cal.names, vals),
+        covariance=cov,
+        covariance_free=cov_free,
+        covariance_source="refit",
+    )
+
+
+def chi2_quantile(q: float, dof: int) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(q, dof))
+
+
+def verify_sweep(
+    cal: handover.LineCalibration, obs, meta, settings=None, quantile: float = QUANTILE
+) -> Verification:
+    """The new sweep `obs` (observations.vnl's columns) of session.yaml `meta` against
+    `cal` (module docstring). A LinecalError where the sweep gives no fit, or its
+    lens model or sensor is not the calibration's."""
+    from linecal import linefit
+
+    fs = settings or linefit.FitSettings(lensmodel=cal.lensmodel)
+    if fs.lensmodel != cal.lensmodel:
+        fs = replace(fs, lensmodel=cal.lensmodel)
+    pixels = int(meta["sensor"]["pixels"])
+    if pixels != cal.pixels:
+        raise LinecalError(
+            cal.path,
+            f"the calibration is of a {cal.pixels}-px line, the sweep of {pixels} px",
+            "verify a sweep of the same camera",
+        )
+    fit = linefit.fit_session(obs, meta, replace(fs, cross_validation=False), None)
+    if not fit.converged:
+        raise LinecalError(None, f"the sweep's fit did not converge: {fit.message}", "recapture")
+    notes = []
+    if cal.covariance_source == "diagonal":
+        notes.append(
+            "note: the calibration's covariance is its stated sigmas only (no correlations): "
+            "export it first (linecal-export) for the full one"
+        )
+    mine = sweep_calibration(fit, cal, fs.systematic_pan_shapes)
+    dp = np.asarray(mine.values) - np.asarray(cal.values)
+    C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
+    d2 = float(dp @ np.linalg.solve(C, dp))
+    diff = projection_diff(cal, mine)
+    z = np.abs(diff["diff_px"]) / diff["sigma_px"]
+    j = int(np.argmax(z))
+    return Verification(
+        calibration=cal.path,
+        names=cal.names,
+        calibration_values=cal.values,
+        sweep_values=mine.values,
+        combined_sigmas=tuple(float(s) for s in np.sqrt(np.diag(C))),
+        d2=d2,
+        dof=len(dp),
+        threshold=chi2_quantile(quantile, len(dp)),
+        rms_free_px=float(fit.rms_px),
+        rms_held_px=held_intrinsics_rms(fit, cal),
+        worst_u_px=float(diff["u_px"][j]),
+        worst_sigmas=float(z[j]),
+        notes=tuple(notes),
+    )
+
+
+def projection_diff(
+    a: handover.LineCalibration,
+    b: handover.LineCalibration,
+    points: int = 101,
+    fit_rotation: bool = True,
+) -> dict:
+    """{u_px, diff_px, sigma_px, rotation_deg}: pixel u of A through A's ray into B,
+    u_B - u, and its 1-sigma from both covariances (first order; the two independent).
+
+    With fit_rotation (as mrcal-show-projection-diff by default) A's rays are first
+    turned by the one pan angle `rotation_deg` that fits B best (least squares over
+    the line): each calibration's optical axis is its own, and a shift of u0 is
+    nearly a turn of the camera; the sigma is then that of the difference with the
+    turn refitted (the gradients projected off the turn's direction)."""
+    import mrcal
+
+    from linecal.linefit.result import intrinsics_gradient
+
+    u = np.linspace(0, a.pixels - 1, points)
+    theta = np.radians(a.angle(u))
+    rotation = 0.0
+
+    def at(r):
+        x = np.tan(theta + r)
+        p = np.stack([x, np.zeros_like(x), np.ones_like(x)], axis=1)
+        q, dq_dp, dq_di = mrcal.project(
+            p, b.lensmodel, np.asarray(b.intrinsics), get_gradients=True
+        )
+        return x, q[:, 0] - u, dq_dp[:, 0, 0], dq_di[:, 0, :]
+
+    x, diff, dq_dx, dq_di = at(rotation)
+    for _ in range(4 if fit_rotation else 0):  # Gauss-Newton on the one turn
+        h = dq_dx * (1.0 + x * x)
+        rotation -= float(h @ diff / (h @ h))
+        x, diff, dq_dx, dq_di = at(rotation)
+    g_b = intrinsics_gradient(b.lensmodel, dq_di, b.names)
+    # A's ray at fixed u moves by d theta / dp_A (handover: angle_gradient)
+    g_a = (dq_dx * (1.0 + x * x))[:, None] * a.angle_gradient(u)
+    if fit_rotation:
+        h = (dq_dx * (1.0 + x * x))[:, None]
+        g_a = g_a - h @ np.linalg.lstsq(h, g_a, rcond=None)[0]
+        g_b = g_b - h @ np.linalg.lstsq(h, g_b, rcond=None)[0]
+    var = np.einsum("ij,jk,ik->i", g_a, a.covariance, g_a)
+    var += np.einsum("ij,jk,ik->i", g_b, b.covariance, g_b)
+    return {
+        "u_px": u,
+        "diff_px": diff,
+        "sigma_px": np.sqrt(np.maximum(var, 0.0)),
+        "rotation_deg": math.degrees(rotation),
+    }
+
+
+# --- drift: one lens over its sessions -----------------------------------------------
+
+
+@dataclass(frozen=True)
+class LensHistory:
+    """One lens label's sessions in capture order (`lens_history`)."""
+
+    lens: str
+    sessions: tuple[str, ...]
+    dates: tuple[str, ...]  # as stated, or "" (then in session order)
+    values: dict[str, np.ndarray]  # per quantity (HISTORY_QUANTITIES), per session
+    sigmas: dict[str, np.ndarray]
+    # per quantity, per session: against the weighted mean of the earlier sessions, in
+    # combined sigmas (NaN for the first)
+    sigmas_from_earlier: dict[str, np.ndarray]
+    slope_sigmas: dict[str, float]  # the weighted line's slope over its sigma, per quantity
+    verdict: str  # stable | drifted | trend | too few sessions
+    reasons: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict:
+        return {
+            "lens": self.lens,
+            "verdict": self.verdict,
+            "reasons": list(self.reasons),
+            "k": K_BAND,
+            "sessions": [
+                {
+                    "session": s,
+                    "captured": d or None,
+                    **{f"{q}_px": float(self.values[q][i]) for q in self.values},
+                    **{f"{q}_sigma_px": float(self.sigmas[q][i]) for q in self.values},
+                    **{
+                        f"{q}_sigmas_from_earlier": float(self.sigmas_from_earlier[q][i])
+                        for q in self.values
+                    },
+                }
+                for i, (s, d) in enumerate(zip(self.sessions, self.dates, strict=True))
+            ],
+            "slope_sigmas": dict(self.slope_sigmas),
+        }
+
+
+def weighted_mean(v: np.ndarray, s: np.ndarray) -> tuple[float, float]:
+    """(mean, its sigma) of values v with 1-sigma s, inverse-variance weighted."""
+    w = 1.0 / (s * s)
+    return float(np.sum(w * v) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+
+
+def lens_history(cals, dates) -> LensHistory:
+    """The history of one lens (module docstring): `cals` its LineCalibrations, `dates`
+    their `captured` values (str, "" where not stated); sorted by date, then session."""
+    if len({c.lens for c in cals}) != 1:
+        raise ValueError("lens_history takes the sessions of one lens label")
+    order = sorted(range(len(cals)), key=lambda i: (str(dates[i]), cals[i].name))
+    cals = [cals[i] for i in order]
+    dates = tuple(str(dates[i]) for i in order)
+    values, sigmas, earlier, slopes = {}, {}, {}, {}
+    reasons = []
+    for q in HISTORY_QUANTITIES:
+        j = cals[0].names.index(q)
+        v = np.array([c.values[j] for c in cals])
+        s = np.array([c.sigmas[j] for c in cals])
+        z = np.full(v.size, np.nan)
+        for i in range(1, v.size):
+            m, sm = weighted_mean(v[:i], s[:i])
+            z[i] = (v[i] - m) / math.hypot(sm, s[i])
+        values[q], sigmas[q], earlier[q] = v, s, z
+        slopes[q] = _slope_sigmas(v, s)
+        if v.size >= 2 and abs(z[-1]) > K_BAND:
+            reasons.append(f"{q}: the newest session is {z[-1]:+.1f} sigma from the earlier ones")
+        if v.size >= 3 and abs(slopes[q]) > K_BAND:
+            reasons.append(f"{q}: a trend over the sessions, slope {slopes[q]:+.1f} sigma")
+    if len(cals) < 2:
+        verdict = "too few sessions"
+    elif any("newest" in r for r in reasons):
+        verdict = "drifted"
+    elif reasons:
+        verdict = "trend"
+    else:
+        verdict = "stable"
+    return LensHistory(
+        lens=cals[0].lens,
+        sessions=tuple(c.name for c in cals),
+        dates=dates,
+        values=values,
+        sigmas=sigmas,
+        sigmas_from_earlier=earlier,
+        slope_sigmas=slopes,
+        verdict=verdict,
+        reasons=tuple(reasons),
+    )
+
+
+def _slope_sigmas(v: np.ndarray, s: np.ndarray) -> float:
+    """The slope of a weighted straight line through v over the session index, in its
+    own sigmas (0 with fewer than 3 sessions)."""
+    if v.size < 3:
+        return 0.0
+    t = np.arange(v.size, dtype=float)
+    A = np.stack([np.ones_like(t), t], axis=1) / s[:, None]
+    cov = np.linalg.inv(A.T @ A)
+    coef = cov @ A.T @ (v / s)
+    return float(coef[1] / math.sqrt(cov[1, 1]))
+
+
+def draw_history(h: LensHistory, path) -> None:
+    """The trend figure: per quantity, each session's value minus the weighted mean of all,
+    with its k = 2 bar, and the k = 2 band of the mean; the verdict in the title."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linecal import fileio
+
+    fig, axes = plt.subplots(len(h.values), 1, figsize=(7, 2.4 * len(h.values)), sharex=True)
+    axes = np.atleast_1d(axes)
+    x = np.arange(len(h.sessions))
+    for ax, q in zip(axes, h.values, strict=True):
+        v, s = h.values[q], h.sigmas[q]
+        m, sm = weighted_mean(v, s)
+        ax.errorbar(x, v - m, yerr=K_BAND * s, fmt="o", capsize=3)
+        ax.axhspan(-K_BAND * sm, K_BAND * sm, color="0.85", label=f"mean, k = {K_BAND:g}")
+        ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_ylabel(f"{q} - mean (px)")
+        ax.legend(loc="best", fontsize=8)
+    labels = [f"{n}\n{d}" if d else n for n, d in zip(h.sessions, h.dates, strict=True)]
+    axes[-1].set_xticks(x, labels, fontsize=7, rotation=30)
+    fig.suptitle(f"lens {h.lens}: {h.verdict} (bars k = {K_BAND:g})")
+    fig.tight_layout()
+    with fileio.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def captured_date(cal: handover.LineCalibration) -> str:
+    """session.yaml's `captured` of a session's calibration ("" where not stated or the
+    session.yaml its provenance names is not found)."""
+    from linecal import session
+
+    path = Path(cal.path)
+    prov = handover.provenance_of(path)
+    for row in prov.get("inputs", []):
+        if row["name"] != "session_yaml":
+            continue
+        rec = Path(row["path"])
+        for c in [rec, Path.cwd() / rec, *(d / rec for d in path.resolve().parents)]:
+            if c.is_file():
+                value = session.read_session_meta(c).get("captured")
+                return "" if value is None else str(value)
+    return ""
+
+
+def results_histories(results_dir, lens: str | None = None) -> list[LensHistory]:
+    """`lens_history` of every lens label (or `lens`) under results_dir/sessions, from the
+    calibration.yaml files with a recommended result (the others are left out)."""
+    import logging
+
+    found = sorted(Path(results_dir, "sessions").rglob("calibration.yaml"))
+    by_lens: dict[str, list] = {}
+    for path in found:
+        try:
+            cal = handover.load(path)
+        except LinecalError as e:
+            logging.getLogger("linecal").warning("left out: %s", e)
+            continue
+        if lens is None or cal.lens == lens:
+            by_lens.setdefault(cal.lens, []).append((cal, captured_date(cal)))
+    if not by_lens:
+        raise LinecalError(
+            results_dir,
+            "no calibration.yaml with a recommended result" + (f" of lens {lens}" if lens else ""),
+            "run the workflow first (make run), or name another results folder or lens",
+        )
+    return [
+        lens_history([c for c, _ in rows], [d for _, d in rows])
+        for _, rows in sorted(by_lens.items())
+    ]
+
+
+def draw_diff(d: dict, path, title: str) -> None:
+    """The projection difference across the line with its k = 2 band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linecal import fileio
+
+    fig, ax = plt.subplots(figsize=(7, 3))
+    u, v, s = d["u_px"], d["diff_px"], d["sigma_px"]
+    ax.fill_between(u, -K_BAND * s, K_BAND * s, color="0.85", label=f"k = {K_BAND:g}")
+    ax.plot(u, v, label="u_B - u")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("projection difference (px)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with fileio.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)

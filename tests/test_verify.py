@@ -1,0 +1,143 @@
+"""Verify and drift (linecal.tools.verify) on observation-level 6 mm sweeps of the
+built-in simulator (linecal.tools.sweeps; four stripes, known intrinsics):
+
+- the calibration's stated covariance covers its error against the truth
+  (chi-square 99 %, four intrinsics);
+- a repeat sweep of the same lens passes; a refocus of fx by +0.05 % and a lens of
+  the same label with u0 10 px and k1 0.008 away fail; with the calibration's
+  intrinsics held the refocused sweep's residuals grow;
+- projection_diff is eq. 15 (linecal.lensmodel, not mrcal) of B at A's rays; the
+  fitted turn leaves a difference orthogonal to a turn; its sigma is the spread
+  under draws from both covariances;
+- lens_history: stable repeats are stable; a newest session moved by 5 sigma is
+  `drifted`; a steady walk of 0.5 sigma per session is a `trend`; sessions sort by
+  their captured dates.
+"""
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from linecal import lensmodel, linefit
+from linecal.tools import handover, sweeps, verify
+
+NAMES = ("fx", "u0", "k1", "k2")
+
+
+@pytest.fixture(scope="module")
+def simulation(workflow_config):
+    sim = copy.deepcopy(workflow_config["simulation"])
+    sim["board"]["stripes"] = 4
+    return sim
+
+
+def blank(pixels=1436, lens="6mm"):
+    return handover.LineCalibration(
+        path="(test)", kind="session", name="test", lens=lens, method="mrcal",
+        lensmodel="LENSMODEL_OPENCV4", intrinsics=(), pixels=pixels, names=NAMES,
+        values=(), sigmas=(), covariance=np.eye(4),
+    )  # fmt: skip
+
+
+def known(values, cov, name="test", lens="6mm"):
+    """A LineCalibration of given intrinsics and covariance."""
+    return replace(
+        blank(lens=lens),
+        name=name,
+        values=tuple(values),
+        sigmas=tuple(np.sqrt(np.diag(cov))),
+        intrinsics=handover.full_intrinsics("LENSMODEL_OPENCV4", NAMES, values),
+        covariance=np.asarray(cov),
+    )
+
+
+@pytest.fixture(scope="module")
+def calibrated(simulation):
+    obs, meta, sim = sweeps.simulated_sweep(simulation, "06mm", 1, 0.03)
+    fs = linefit.FitSettings(cross_validation=False)
+    fit = linefit.fit_session(obs, meta, fs)
+    cal = replace(verify.sweep_calibration(fit, blank(), fs.systematic_pan_shapes), path="s01")
+    return cal, sim.truth["intrinsics"]
+
+
+def test_the_stated_covariance_covers_the_truth(calibrated):
+    cal, t = calibrated
+    d = np.asarray(cal.values) - [t["fx_px"], t["u0_px"], t["k1"], t["k2"]]
+    d2 = float(d @ np.linalg.solve(cal.covariance, d))
+    assert d2 < verify.chi2_quantile(0.99, 4), f"d2 {d2:.1f}"
+
+
+def test_a_repeat_passes_a_refocus_and_another_lens_fail(calibrated, simulation):
+    cal, t = calibrated
+    repeat = verify.verify_sweep(cal, *sweeps.simulated_sweep(simulation, "06mm", 2, 0.03)[:2])
+    assert repeat.passed, repeat.summary()
+    refocus = {"fx_px": t["fx_px"] * 1.0005}
+    moved = verify.verify_sweep(
+        cal, *sweeps.simulated_sweep(simulation, "06mm", 3, 0.03, refocus)[:2]
+    )
+    assert not moved.passed, moved.summary()
+    assert moved.rms_held_px > moved.rms_free_px
+    other = {"u0_px": t["u0_px"] + 10.0, "k1": t["k1"] + 0.008}
+    lens = verify.verify_sweep(cal, *sweeps.simulated_sweep(simulation, "06mm", 4, 0.03, other)[:2])
+    assert not lens.passed and lens.d2 > moved.d2, lens.summary()
+    assert set(lens.to_dict()["intrinsics"]) == set(NAMES)
+
+
+def test_projection_diff_is_eq15_of_b_at_as_rays():
+    a = known([1653.6, 801.0, -0.098, 0.24], np.diag([0.1, 0.2, 1e-5, 6e-5]) ** 2)
+    b = known([1654.4, 803.0, -0.097, 0.24], np.diag([0.1, 0.2, 1e-5, 6e-5]) ** 2)
+    d = verify.projection_diff(a, b, 57, fit_rotation=False)
+    x_a = lensmodel.unproject_u(d["u_px"], *a.values)
+    np.testing.assert_allclose(
+        d["diff_px"], lensmodel.project_x(x_a, *b.values) - d["u_px"], atol=1e-6
+    )
+    r = verify.projection_diff(a, b, 57)
+    x_r = np.tan(np.arctan(x_a) + np.radians(r["rotation_deg"]))
+    np.testing.assert_allclose(
+        r["diff_px"], lensmodel.project_x(x_r, *b.values) - r["u_px"], atol=1e-6
+    )
+    t_r = np.arctan(x_r)  # the turn's direction: d u_B / d angle
+    h = lensmodel.project_x(np.tan(t_r + 1e-7), *b.values) - lensmodel.project_x(
+        np.tan(t_r - 1e-7), *b.values
+    )
+    assert abs(h @ r["diff_px"]) / (np.linalg.norm(h) * np.linalg.norm(r["diff_px"])) < 1e-4
+
+
+def test_projection_diff_sigma_is_the_spread_of_draws():
+    rng = np.random.default_rng(3)
+    L = rng.normal(size=(4, 4)) * np.array([0.2, 0.5, 2e-5, 8e-5])
+    cov = L.T @ L / 4 + np.diag([0.1, 0.2, 1e-5, 6e-5]) ** 2
+    a = known([1653.6, 801.0, -0.098, 0.24], cov)
+    b = known([1653.6, 801.0, -0.098, 0.24], cov * 0.5)
+    d = verify.projection_diff(a, b, 9, fit_rotation=False)
+    u = d["u_px"]
+    pa = rng.multivariate_normal(a.values, a.covariance, 4000)
+    pb = rng.multivariate_normal(b.values, b.covariance, 4000)
+    diffs = np.array(
+        [
+            lensmodel.project_x(lensmodel.unproject_u(u, *x), *y) - u
+            for x, y in zip(pa, pb, strict=True)
+        ]
+    )
+    np.testing.assert_allclose(diffs.std(axis=0), d["sigma_px"], rtol=0.06)
+
+
+def history(values_fx, sigma=0.1, dates=None):
+    cals = [
+        known([fx, 801.0, -0.098, 0.24], np.diag([sigma, 0.2, 1e-5, 6e-5]) ** 2, name=f"s{i:02d}")
+        for i, fx in enumerate(values_fx)
+    ]
+    return verify.lens_history(cals, dates or [""] * len(cals))
+
+
+def test_lens_history_verdicts():
+    rng = np.random.default_rng(5)
+    assert history(1653.6 + 0.1 * rng.normal(size=6)).verdict == "stable"
+    moved = history([*(1653.6 + 0.1 * rng.normal(size=5)), 1653.6 + 0.5 * np.sqrt(1.2)])
+    assert moved.verdict == "drifted" and moved.sigmas_from_earlier["fx"][-1] > 2
+    assert history(1653.6 + 0.05 * np.arange(8)).verdict == "trend"  # 0.5 sigma a session
+    dated = history([1.0, 2.0, 3.0], dates=["2026-12-03", "2026-11-01", "2026-12-01"])
+    assert dated.sessions == ("s01", "s02", "s00") and dated.dates[0] == "2026-11-01"
+    assert history([1653.6]).verdict == "too few sessions"
