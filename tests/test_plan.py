@@ -1,0 +1,59 @@
+"""linecal-plan's prediction (linecal.tools.plan) on small 6 mm rigs of the simulator:
+
+- the predicted bound and stated sigma of fx and u0 are what the fit itself states on
+  a noisy session of the planned rig (its covariance at its own solution, within 25 %:
+  the bound is evaluated at the truth);
+- with no pan errors (accuracy 0) the bound is proportional to the edge noise (the
+  Fisher information scales as 1 / noise^2): half the noise, half the bound;
+- two distances give a mount's bound; the changes come ranked, best first, each
+  with its own prediction.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from linecal import linefit
+from linecal.tools import plan
+
+
+@pytest.fixture(scope="module")
+def simulation(workflow_config):
+    sim = copy.deepcopy(workflow_config["simulation"])
+    sim["board"]["stripes"] = 3
+    return sim
+
+
+def test_the_prediction_is_what_the_fit_states(simulation):
+    setup = plan.Setup.from_catalog(simulation, "06mm")
+    pred = plan.predict(setup)
+    obs, meta, _ = plan.planned_sweep(setup, setup.distances_mm[0], 1, noise_px=0.03)
+    fit = linefit.fit_session(obs, meta, linefit.FitSettings(cross_validation=False))
+    row = pred.sessions[0]
+    stated = fit.stated_sigmas()
+    for q in ("fx", "u0"):
+        np.testing.assert_allclose(row["bound"][q], fit.sigmas[q], rtol=0.25, err_msg=q)
+        np.testing.assert_allclose(row["stated"][q], stated[q], rtol=0.25, err_msg=q)
+    assert pred.mount is None and pred.answer_fx_pct == pytest.approx(
+        100 * row["stated"]["fx"] / pred.fx_px
+    )
+
+
+def test_the_bound_scales_with_the_edge_noise(simulation):
+    base = plan.Setup.from_catalog(simulation, "06mm", accuracy_deg=0.0, edge_noise_px=0.04)
+    half = plan.Setup.from_catalog(simulation, "06mm", accuracy_deg=0.0, edge_noise_px=0.02)
+    a, b = plan.predict(base).sessions[0]["bound"], plan.predict(half).sessions[0]["bound"]
+    for q in plan.QUANTITIES:
+        assert b[q] == pytest.approx(a[q] / 2, rel=1e-6), q
+
+
+def test_a_mount_and_the_ranked_changes(simulation):
+    setup = plan.Setup.from_catalog(simulation, "06mm", distances_mm=(600, 1200), stride_steps=8)
+    pred = plan.predict(setup)
+    assert pred.mount is not None and len(pred.sessions) == 2
+    assert pred.answer["fx"] == pred.mount["fx"]
+    changes = plan.rank_changes(plan.Setup.from_catalog(simulation, "06mm", stride_steps=8))
+    fx = [c.prediction.answer["fx"] for c in changes]
+    assert fx == sorted(fx) and len(changes) == 5
+    assert any("stride 4" in c.label for c in changes)
