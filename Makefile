@@ -173,3 +173,30 @@ help:
 	@echo "           lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
 
 FORCE:
+
+# --- tools beside the workflow (issue 24; docs/tools.md) ---------------------------
+.PHONY: plan-capture align verify drift export
+CAL ?=
+
+## plan-capture: predicted 1-sigma of fx, u0, k1, k2 for a planned setup and what to change (ARGS="--lens 16mm --distances 1000 2000 --target-fx-pct 0.005"; linecal-plan --help)
+plan-capture: $(STAMP)
+	$(BIN)/linecal-plan $(ARGS)
+
+## align: stripe centre, board yaw, exposure and focus from one capture row (ARGS="data/<path>/session.yaml --png ROWS.png" or "--watch FILE"; linecal-align --help)
+align: $(STAMP)
+	@test -n "$(ARGS)" || { echo "usage: make align ARGS=\"data/<path>/session.yaml --png ROWS.png\"" >&2; exit 2; }
+	$(BIN)/linecal-align $(ARGS)
+
+## verify: a new session against a calibration, its intrinsics held (ARGS="results/sessions/<cal> data/<new session>"; linecal-verify --help)
+verify: $(STAMP)
+	@test -n "$(ARGS)" || { echo "usage: make verify ARGS=\"results/sessions/<calibration> data/<new session>\"" >&2; exit 2; }
+	$(BIN)/linecal-verify $(ARGS)
+
+## drift: every lens's history over its sessions, k = 2 bands and a verdict (figures and JSON in $(RESULTS)/drift)
+drift: $(STAMP)
+	$(BIN)/linecal-drift $(RESULTS) --figures $(RESULTS)/drift --json $(RESULTS)/drift/drift.json $(ARGS)
+
+## export: the hand-over files of one calibration (CAL=results/sessions/<path> or results/mounts/<id>): pixel-to-angle table, resampling LUT, OpenCV YAML, covariance JSON
+export: $(STAMP)
+	@test -n "$(CAL)" || { echo "usage: make export CAL=results/sessions/<path>" >&2; exit 2; }
+	$(BIN)/linecal-export $(CAL) $(ARGS)
