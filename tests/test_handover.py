@@ -163,3 +163,49 @@ def test_errors_name_the_file(staged, tmp_path):
     cal = handover.load(res)
     with pytest.raises(LinecalError, match="sha256 differs"):
         handover.with_refit_covariance(cal)
+
+
+@pytest.fixture(scope="module")
+def mount_result(tmp_path_factory, workflow_config):
+    """A mount's joint fit written by the workflow's function (two observation-level
+    sessions of the catalog's 16mm-mount, three stripes)."""
+    from linecal import vnlog
+    from linecal.tools import sweeps
+    from linecal.workflow import mounts
+
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = 3
+    root = tmp_path_factory.mktemp("mount")
+    yamls, observations, names = [], [], []
+    for index in (1, 2):
+        obs, meta, _ = sweeps.simulated_sweep(sim_cfg, "16mm-mount", index, 0.03)
+        d = root / f"s{index:02d}"
+        d.mkdir()
+        (d / "session.yaml").write_text(yaml.safe_dump(meta))
+        table = {k: obs[k] for k in steps.OBS_COLUMNS}
+        (d / "observations.vnl.gz").write_bytes(
+            vnlog.encode(vnlog.format_table(table), d / "observations.vnl.gz")
+        )
+        yamls.append(d / "session.yaml")
+        observations.append(d / "observations.vnl.gz")
+        names.append(f"lab/s{index:02d}")
+    out = root / "mounts" / "m01"
+    mounts.fit_mount(
+        yamls, observations, out / "calibration.yaml", out / "camera.cameramodel", names
+    )
+    return out
+
+
+def test_a_mount_is_handed_over_like_a_session(mount_result, tmp_path):
+    cal = handover.load(mount_result)
+    assert cal.kind == "mount" and cal.method == "mrcal"
+    m = model_of(mount_result)
+    u = np.linspace(0, cal.pixels - 1, 41)
+    np.testing.assert_allclose(cal.pixel(cal.angle(u)), u, atol=PX_TOL)
+    a = np.radians(cal.angle(u))
+    p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
+    np.testing.assert_allclose(mrcal.project(p, *m.intrinsics())[:, 0], u, atol=PX_TOL)
+    full = handover.with_refit_covariance(cal)
+    assert full.covariance_source == "refit"
+    np.testing.assert_allclose(np.sqrt(np.diag(full.covariance)), cal.sigmas, rtol=1e-6)
+    assert set(handover.write_exports(full, tmp_path)) == set(handover.FILES)
