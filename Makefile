@@ -192,7 +192,7 @@ verify: $(STAMP)
 	@test -n "$(ARGS)" || { echo "usage: make verify ARGS=\"results/sessions/<calibration> data/<new session>\"" >&2; exit 2; }
 	$(BIN)/linecal-verify $(ARGS)
 
-## drift: every lens's history over its sessions, k = 2 bands and a verdict (figures and JSON in $(RESULTS)/drift)
+## drift: every lens's history over its sessions, k = 2 bands and a verdict (figures and JSON in results/drift; RESULTS=...)
 drift: $(STAMP)
 	$(BIN)/linecal-drift $(RESULTS) --figures $(RESULTS)/drift --json $(RESULTS)/drift/drift.json $(ARGS)
 
