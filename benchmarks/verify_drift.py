@@ -6,9 +6,10 @@ Per lens of the workflow's catalog: a calibration from observation-level session
 (`linecal.tools.sweeps`: the simulator's exact edges plus 0.03 px edge noise, the
 fit's stated covariance), then `linecal.tools.verify.verify_sweep` on sessions
 2 .. repeats + 1 of the same lens (each its own board, distance, pan errors and
-noise), on as many sessions with fx refocused by +0.05 %, and on as many of a
-different lens with the same label (u0 +10 px, k1 +0.008). Prints per lens and
-kind how many pass, and the d2 of each (its threshold: chi-square 99 %, 4 dof).
+noise), on as many sessions with fx refocused by +0.05 % (`refocus`), and on as
+many of a different lens with the same label (`other`: u0 +10 px, k1 +0.008).
+Prints per lens and kind how many pass, and the d2 of each (its threshold:
+chi-square 99 %, 4 dof); --same-turntable as verify_sweep's option.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ def main(argv=None) -> int:
     p.add_argument("--lenses", nargs="+", default=["06mm", "16mm"])
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--stripes", type=int, default=None, help="stripes per session")
+    p.add_argument("--kinds", nargs="+", choices=list(KINDS), default=list(KINDS))
+    p.add_argument("--same-turntable", action="store_true", help="verify_sweep's option")
     a = p.parse_args(argv)
     cfg = config.load_config(ROOT / "config" / "config.yaml")
     simulation = copy.deepcopy(cfg["simulation"])
@@ -68,13 +71,14 @@ def main(argv=None) -> int:
             f"(truth {truth['fx_px']}), u0 {cal.u0_px:.3f} +- {cal.sigmas[1]:.3f} px",
             flush=True,
         )
-        for kind, change in KINDS.items():
+        for kind in a.kinds:
+            change = KINDS[kind]
             d2, passed = [], 0
             for i in range(2, a.repeats + 2):
                 obs, meta, _ = sweeps.simulated_sweep(
                     simulation, lens_key, i, NOISE_PX, change(truth)
                 )
-                v = verify.verify_sweep(cal, obs, meta)
+                v = verify.verify_sweep(cal, obs, meta, same_turntable=a.same_turntable)
                 d2.append(v.d2)
                 passed += v.passed
             print(

@@ -5,7 +5,8 @@ built-in simulator (linecal.tools.sweeps; four stripes, known intrinsics):
   (chi-square 99 %, four intrinsics);
 - a repeat sweep of the same lens passes; a refocus of fx by +0.05 % and a lens of
   the same label with u0 10 px and k1 0.008 away fail; with the calibration's
-  intrinsics held the refocused sweep's residuals grow;
+  intrinsics held the refocused sweep's residuals grow; with the turntable's
+  systematic allowance common to both (same_turntable) the refocus stands out more;
 - projection_diff is eq. 15 (linecal.lensmodel, not mrcal) of B at A's rays; the
   fitted turn leaves a difference orthogonal to a turn; its sigma is the spread
   under draws from both covariances;
@@ -20,7 +21,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from linecal import lensmodel, linefit
+from linecal import LinecalError, lensmodel, linefit
 from linecal.tools import handover, sweeps, verify
 
 NAMES = ("fx", "u0", "k1", "k2")
@@ -74,10 +75,13 @@ def test_a_repeat_passes_a_refocus_and_another_lens_fail(calibrated, simulation)
     repeat = verify.verify_sweep(cal, *sweeps.simulated_sweep(simulation, "06mm", 2, 0.03)[:2])
     assert repeat.passed, repeat.summary()
     refocus = {"fx_px": t["fx_px"] * 1.0005}
-    moved = verify.verify_sweep(
-        cal, *sweeps.simulated_sweep(simulation, "06mm", 3, 0.03, refocus)[:2]
-    )
+    refocused = sweeps.simulated_sweep(simulation, "06mm", 3, 0.03, refocus)[:2]
+    moved = verify.verify_sweep(cal, *refocused)
     assert not moved.passed, moved.summary()
+    common = verify.verify_sweep(cal, *refocused, same_turntable=True)
+    assert common.d2 > moved.d2  # the systematic allowance cancels: a sharper test
+    with pytest.raises(LinecalError, match="covariance_free"):
+        verify.verify_sweep(replace(cal, covariance_free=None), *refocused, same_turntable=True)
     assert moved.rms_held_px > moved.rms_free_px
     other = {"u0_px": t["u0_px"] + 10.0, "k1": t["k1"] + 0.008}
     lens = verify.verify_sweep(cal, *sweeps.simulated_sweep(simulation, "06mm", 4, 0.03, other)[:2])

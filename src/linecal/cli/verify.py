@@ -12,7 +12,9 @@ calibration's intrinsics held; PASS where the two sets of intrinsics agree
 within their combined stated covariance (chi-square, 99 %). Exit status 0 on
 PASS, 3 on FAIL, 1 on an error. The calibration's full covariance comes from
 its export (linecal-export) or a refit of its inputs (--no-refit: the stated
-sigmas alone).
+sigmas alone). --same-turntable (the same turntable, its smooth error unchanged)
+combines only the fits' own covariances: the stated allowance for a systematic
+turntable error then cancels, and a refocus far below it is caught.
 """
 
 from __future__ import annotations
@@ -49,6 +51,11 @@ def main(argv=None) -> int:
     p.add_argument("--observations", type=Path, help="its observations.vnl(.gz), if extracted")
     p.add_argument("--json", type=Path, help="write the verdict and its numbers here")
     p.add_argument("--no-refit", action="store_true", help="the stated sigmas, no refit")
+    p.add_argument(
+        "--same-turntable",
+        action="store_true",
+        help="the turntable's systematic allowance common to both (it cancels)",
+    )
     a = p.parse_args(argv)
 
     def go():
@@ -57,7 +64,7 @@ def main(argv=None) -> int:
 
         cal = handover.load_with_covariance(a.calibration, refit=not a.no_refit)
         obs, meta = sweep_observations(a.session, a.observations)
-        v = verify.verify_sweep(cal, obs, meta)
+        v = verify.verify_sweep(cal, obs, meta, same_turntable=a.same_turntable)
         print(v.summary())
         if a.json:
             doc = {"session": str(a.session), **v.to_dict()}

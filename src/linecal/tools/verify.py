@@ -14,7 +14,8 @@ sweep's own `rms_free_px`). The verdict compares the two sets of intrinsics with
 both uncertainties: d2 = dp' (C_cal + C_sweep)^-1 dp, dp the difference of the
 intrinsics, C the stated covariances (`handover.fit_covariance`: the fit's and
 a smooth systematic turntable error's); it passes below the chi-square quantile
-`quantile` (0.99) of len(dp) degrees of freedom. To first order d2 is the
+`quantile` (0.99) of len(dp) degrees of freedom (`same_turntable`: the fits'
+own covariances only, the systematic allowance common to both). To first order d2 is the
 increase of the sweep's chi^2 when the intrinsics are held, with the
 calibration's own uncertainty added.
 
@@ -173,16 +174,30 @@ def chi2_quantile(q: float, dof: int) -> float:
 
 
 def verify_sweep(
-    cal: handover.LineCalibration, obs, meta, settings=None, quantile: float = QUANTILE
+    cal: handover.LineCalibration,
+    obs,
+    meta,
+    settings=None,
+    quantile: float = QUANTILE,
+    same_turntable: bool = False,
 ) -> Verification:
     """The new sweep `obs` (observations.vnl's columns) of session.yaml `meta` against
-    `cal` (module docstring). A LinecalError where the sweep gives no fit, or its
-    lens model or sensor is not the calibration's."""
+    `cal` (module docstring). With same_turntable the systematic turntable allowance
+    is taken as common to both (the same turntable, its smooth error unchanged: it
+    cancels in the difference) and only the fits' own covariances are combined (cal
+    needs `covariance_free`: a refit or an export). A LinecalError where the sweep
+    gives no fit, or its lens model or sensor is not the calibration's."""
     from linecal import linefit
 
     fs = settings or linefit.FitSettings(lensmodel=cal.lensmodel)
     if fs.lensmodel != cal.lensmodel:
         fs = replace(fs, lensmodel=cal.lensmodel)
+    if same_turntable and cal.covariance_free is None:
+        raise LinecalError(
+            cal.path,
+            "no covariance of the fit alone (covariance_free): the stated sigmas only",
+            "export the calibration first (linecal-export), or verify without --same-turntable",
+        )
     pixels = int(meta["sensor"]["pixels"])
     if pixels != cal.pixels:
         raise LinecalError(
@@ -201,9 +216,20 @@ def verify_sweep(
         )
     mine = sweep_calibration(fit, cal, fs.systematic_pan_shapes)
     dp = np.asarray(mine.values) - np.asarray(cal.values)
-    C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
+    if same_turntable:
+        notes.append("the turntable's systematic allowance taken as common: it cancels")
+        C = np.asarray(cal.covariance_free) + np.asarray(mine.covariance_free)
+    else:
+        C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
     d2 = float(dp @ np.linalg.solve(C, dp))
-    diff = projection_diff(cal, mine)
+    diff = (
+        projection_diff(
+            replace(cal, covariance=cal.covariance_free),
+            replace(mine, covariance=mine.covariance_free),
+        )
+        if same_turntable
+        else projection_diff(cal, mine)
+    )
     z = np.abs(diff["diff_px"]) / diff["sigma_px"]
     j = int(np.argmax(z))
     return Verification(
