@@ -27,13 +27,10 @@ from linecal.tools import handover, sweeps, verify
 
 ROOT = Path(__file__).resolve().parents[1]
 NOISE_PX = 0.03
-KINDS = {
+KINDS = {  # what a verified session's lens is, from the calibrated lens's truth t
     "repeat": lambda t: None,
-    "refocus fx +0.05 %": lambda t: {"fx_px": t["fx_px"] * 1.0005},
-    "other lens (u0 +10 px, k1 +0.008)": lambda t: {
-        "u0_px": t["u0_px"] + 10,
-        "k1": t["k1"] + 0.008,
-    },
+    "refocus": lambda t: {"fx_px": t["fx_px"] * 1.0005},  # fx +0.05 %
+    "other": lambda t: {"u0_px": t["u0_px"] + 10, "k1": t["k1"] + 0.008},  # another lens
 }
 
 
