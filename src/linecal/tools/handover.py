@@ -45,7 +45,6 @@ held global's share, a widening by `recommend`) added on the diagonal.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field, replace
@@ -53,7 +52,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import fileio, session, vnlog
+from linecal import fileio, provenance, session, vnlog
 from linecal.errors import LinecalError
 
 FILES = {
@@ -69,7 +68,7 @@ REFIT_RTOL = 1e-8
 
 
 def _lensmodels() -> dict:
-    from linecal.linefit.settings import LENSMODELS  # imports nothing heavy
+    from linecal.linefit.settings import LENSMODELS  # linefit (and mrcal) only when used
 
     return LENSMODELS
 
@@ -80,7 +79,8 @@ def intrinsic_names(lensmodel: str) -> tuple[str, ...]:
 
 
 def sha256(path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """The file's SHA-256 as provenance records it."""
+    return provenance.sha256_file(Path(path))
 
 
 @dataclass(frozen=True)
