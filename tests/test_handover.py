@@ -85,7 +85,7 @@ def test_the_true_rays_are_within_the_stated_angle_sigma(staged):
     cal, t = staged["refit"], staged["truth"]
     assert cal.covariance_source == "refit"
     sig = np.sqrt(np.diag(cal.covariance))
-    np.testing.assert_allclose(sig[:2], cal.sigmas[:2], rtol=1e-9)  # fx, u0 as stated
+    np.testing.assert_allclose(sig[:2], cal.sigmas[:2], rtol=1e-5)  # fx, u0 as stated
     assert np.all(np.linalg.eigvalsh(cal.covariance) > 0)
     u = np.linspace(0, cal.pixels - 1, 201)
     true = np.degrees(np.arctan(lensmodel.unproject_u(u, t["fx_px"], t["u0_px"], t["k1"], t["k2"])))

@@ -63,8 +63,9 @@ FILES = {
 }
 EXPORT_DIR = "handover"  # beside calibration.yaml, unless told otherwise
 COVARIANCE_FORMAT = 1
-# where a refit must land: relative agreement of fx and u0 with the recorded values
-REFIT_RTOL = 1e-8
+# where a refit must land: fx and u0 as recorded, relatively (a solve on other BLAS
+# threads ends within its tolerance, ~0.01 sigma; the same machine: bit for bit)
+REFIT_RTOL = 1e-6
 
 
 def _lensmodels() -> dict:
