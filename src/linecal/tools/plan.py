@@ -14,10 +14,11 @@ the extractor's measured error on the default imaging). Its sweeps are
 simulated at the observation level without noise (`linecal.tools.sweeps`) and
 the bound of the fit linecal runs is evaluated at the truth:
 
-- per session `linefit.cramer_rao_bound` with fx, u0, k1, k2 and the offset c_z,
-  c_x free (the fit frees them where the data fix them), the per-capture pan
+- per session the Cramer-Rao bound (as `linefit.cramer_rao_bound`) with fx, u0,
+  k1, k2 and the offset c_z, c_x free less what the fit's observability check
+  holds at the truth (`linefit.fit.held_globals`: `held`), the per-capture pan
   errors of turntable.accuracy_deg marginalised: `bound`, the spread the fit's
-  answers will have over repeat sessions (the Cramer-Rao bound);
+  answers will have over repeat sessions;
 - plus, for fx and u0, the allowance for a smooth systematic turntable error of
   accuracy_deg that the fit adds to its stated sigma (`linefit.fit.systematic_pan_sigma`
   at the truth): `stated`, the sigma calibration.yaml will state;
@@ -170,7 +171,7 @@ def session_bound(obs, meta, truth, noise_px: float, settings) -> dict:
     """{bound: {q: s}, systematic: {fx, u0}, stated: {q: s}} of one session at the truth."""
     from linecal.linefit import bound as bound_mod
     from linecal.linefit import layout, normal_equations, observable_psi
-    from linecal.linefit.fit import systematic_pan_sigma
+    from linecal.linefit.fit import held_globals, systematic_pan_sigma
     from linecal.linefit.noise import active_observations
     from linecal.linefit.problem import Problem
 
@@ -179,7 +180,9 @@ def session_bound(obs, meta, truth, noise_px: float, settings) -> dict:
     active, _ = active_observations(
         problem, np.zeros(problem.n_obs, dtype=bool), settings.min_edge_observations
     )
-    g_free = np.isin(problem.names, list(FREE))
+    # the globals the fit would hold (its observability check, at the truth)
+    held = held_globals(problem, state, active, settings, float(truth["fx"]))
+    g_free = np.isin(problem.names, [n for n in FREE if n not in held])
     psi = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
     lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
     cov = normal_equations(problem, lay, state).covariance().aa[: lay.col_psi, : lay.col_psi]
@@ -189,7 +192,7 @@ def session_bound(obs, meta, truth, noise_px: float, settings) -> dict:
     stated = dict(bound)
     for q, s in sysm.items():
         stated[q] = math.hypot(bound[q], s)
-    return {"bound": bound, "systematic": dict(sysm), "stated": stated}
+    return {"bound": bound, "systematic": dict(sysm), "stated": stated, "held": sorted(held)}
 
 
 def predict(setup: Setup, settings=None) -> Prediction:
