@@ -13,6 +13,10 @@ synthetic 6 mm session (three stripes) made by the stage functions the rules run
   same ray (mrcal on camera.cameramodel, 1e-6 px);
 - covariance.json is read back by load for the same calibration.yaml only;
 - errors name the file: no calibration.yaml, an observation file changed since the fit.
+- a mount's joint fit is handed over the same way;
+- linecal-drift over a results folder calls a lens whose newest session moved by 10
+  sigmas `drifted` (exit 3, its figure written); linecal-diff of identical
+  calibrations is 0 px.
 """
 
 import copy
@@ -209,3 +213,28 @@ def test_a_mount_is_handed_over_like_a_session(mount_result, tmp_path):
     assert full.covariance_source == "refit"
     np.testing.assert_allclose(np.sqrt(np.diag(full.covariance)), cal.sigmas, rtol=1e-6)
     assert set(handover.write_exports(full, tmp_path)) == set(handover.FILES)
+
+
+def test_drift_and_diff_over_a_results_folder(staged, tmp_path, capsys):
+    """linecal-drift on three copies of the session (the third's fx moved by 10 stated
+    sigmas: `drifted`), linecal-diff between the first two (identical: 0 px)."""
+    from linecal.cli import diff, drift
+
+    results = tmp_path / "results"
+    for name, shift in (("s01", 0.0), ("s02", 0.0), ("s03", 10.0)):
+        res = results / "sessions" / "lab" / name
+        shutil.copytree(staged["res"], res)
+        doc = yaml.safe_load((res / "calibration.yaml").read_text())
+        rec = doc["recommended"]
+        rec["fx_px"] += shift * rec["fx_sigma_px"]
+        doc["session_path"] = f"lab/{name}"
+        (res / "calibration.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    figures = tmp_path / "drift"
+    assert drift.main([str(results), "--figures", str(figures)]) == drift.DRIFT_STATUS
+    out = capsys.readouterr().out
+    assert "6mm: drifted (3 sessions)" in out and "fx: the newest session is" in out
+    assert (figures / "6mm.png").stat().st_size > 0
+    a, b = (results / "sessions" / "lab" / n for n in ("s01", "s02"))
+    table = tmp_path / "diff.vnl"
+    assert diff.main([str(a), str(b), "--no-refit", "--out", str(table)]) == 0
+    np.testing.assert_allclose(np.loadtxt(table)[:, 1], 0.0, atol=PX_TOL)
