@@ -46,19 +46,21 @@ def alias_bomb(levels: int = 9) -> str:
 
 def run_measured(code: str, timeout: float = 60.0) -> tuple[str, float, float]:
     """(stdout, wall seconds, peak RSS in MB) of `code` in a fresh Python process; the
-    times and memory are of the process's work after its imports (printed by it)."""
+    time is of the process's work after its imports (printed by it). The peak is the
+    process's own VmHWM: getrusage's ru_maxrss is not reset by exec, so in a child of a
+    large pytest process it reports the parent's size at fork."""
     prelude = textwrap.dedent(
         """
-        import resource, time
+        import time
         from linecal import LinecalError, check, session
         t0 = time.perf_counter()
-        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         """
     )
     epilogue = textwrap.dedent(
         """
         print("SECONDS", time.perf_counter() - t0)
-        print("RSS_MB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        hwm = [l for l in open("/proc/self/status") if l.startswith("VmHWM:")]
+        print("RSS_MB", int(hwm[0].split()[1]) / 1024)
         """
     )
     out = subprocess.run(
