@@ -2,7 +2,8 @@
 #
 #   make run                 bootstrap .venv if needed, then run the workflow
 #   make plan                what a run would do (a dry run), without running it
-#   make test                bootstrap .venv if needed, then lint + pytest
+#   make test                bootstrap .venv if needed, then lint + pytest (not the timing tests)
+#   make bench               the timing tests and benchmarks, their figures printed
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
 #   make import ARGS="..."   a session directory from a rig's own frames and motion log
 #   make audit               audit every result against its provenance; prints the verdict
@@ -64,7 +65,7 @@ endif
 $(STAMP): FORCE
 endif
 
-.PHONY: run plan test lint check import audit figures report bench-realism lock venv clean distclean help FORCE
+.PHONY: run plan test lint check import audit figures report bench bench-realism docs lock venv clean distclean help FORCE
 
 ## run: run the workflow (extra Snakemake arguments: ARGS="...", e.g. ARGS=--verbose for Snakemake's full console; cores: CORES=2)
 run: $(STAMP)
@@ -104,9 +105,14 @@ report: $(STAMP)
 	@$(BIN)/snakemake --cores $(CORES) figures $(ARGS) || echo "report: some figures could not be drawn (a failed session?); the report shows those that exist" >&2
 	@$(BIN)/snakemake --report $(REPORT) $(ARGS) && echo "report: $(REPORT) (one file; open it in a browser)"
 
+## bench: the timing tests (pytest marker bench, not in make test: the speed benchmark's quick mode end to end), then edge extraction's throughput on one core, printed (benchmarks/bench_edges.py; the full speed benchmark: snakemake --cores 2 benchmark_speed)
+bench: $(STAMP)
+	$(BIN)/python -m pytest -q -m bench $(PYTEST_ARGS)
+	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m benchmarks.bench_edges speed --repeats 3
+
 ## bench-realism: the randomised realism suite (benchmarks/realism.py: 200 observation-level and 40 rendered sessions of random rigs, about 40 min on 2 cores); its summary into docs/benchmarks/accuracy.md (ARGS="--observed N --rendered N")
 bench-realism: $(STAMP)
-	$(BIN)/python benchmarks/realism.py --jobs $(CORES) --doc docs/benchmarks/accuracy.md $(ARGS)
+	$(BIN)/python -m benchmarks.realism --jobs $(CORES) --doc docs/benchmarks/accuracy.md $(ARGS)
 
 ## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
 test: lint

@@ -1,6 +1,6 @@
 """Randomised realism suite (issue 20): the answer of record on sessions of random rigs.
 
-    .venv/bin/python benchmarks/realism.py --observed 200 --rendered 40 --jobs 2
+    .venv/bin/python -m benchmarks.realism --observed 200 --rendered 40 --jobs 2
     make bench-realism        # the same, then its summary into docs/benchmarks/accuracy.md
 
 Every seed draws its own rig from what real rigs vary (`draw_conditions`): the
@@ -16,7 +16,7 @@ Two kinds of session, each through the workflow's own stage functions
 is judged is the answer of record of calibration.yaml:
 
 - observation-level: the simulator's exact edge positions plus Gaussian edge
-  noise (`linecal.studies.obsim.observe`; no image, tracking without error),
+  noise (`benchmarks.obsim.observe`; no image, tracking without error),
   then the paper's solver, the fit and the recommendation;
 - rendered: the simulator's captures, written as a session, then the edge stage
   too; each track is checked against the simulator's exact edge positions (a
@@ -47,10 +47,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from benchmarks import obsim
 from linecal import config as linecal_config
 from linecal import session, simulate, vnlog
 from linecal.errors import LinecalError
-from linecal.studies import obsim
 from linecal.workflow import chain, steps
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ from linecal import audit as linecal_audit
 from linecal import config as linecal_config
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
-from linecal.studies import design as linecal_benchdesign
+from benchmarks import design as linecal_benchdesign
 from linecal.workflow import chain as linecal_chain
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial

@@ -1,9 +1,12 @@
 """Rule bench_accuracy_summary: the accuracy benchmark's summary, targets and figure
-(linecal.studies.accuracy.write_summary)."""
+(benchmarks.accuracy.write_summary)."""
 
+import sys
 from pathlib import Path
 
-from linecal.studies.accuracy import write_summary
+sys.path.insert(0, str(Path(snakemake.scriptdir).parent))  # the repo root: benchmarks/
+
+from benchmarks.accuracy import write_summary
 from linecal.workflow.stage import run_rule
 
 run_rule(

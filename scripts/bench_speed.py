@@ -1,14 +1,18 @@
-"""Rule bench_speed: the speed benchmark (linecal.studies.speed_benchmark.run).
+"""Rule bench_speed: the speed benchmark (benchmarks.speed_benchmark.run).
 
 BLAS on one thread in this process (its in-process fit timings) and in every process it
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
 threads (every core), which would time the fit and the reruns on two BLAS threads."""
 
+import sys
+from pathlib import Path
+
 from linecal import config
 
 config.set_job_environment()  # before numpy is imported (below)
+sys.path.insert(0, str(Path(snakemake.scriptdir).parent))  # the repo root: benchmarks/
 
-from linecal.studies import speed_benchmark  # noqa: E402
+from benchmarks import speed_benchmark  # noqa: E402
 from linecal.workflow.stage import run_rule  # noqa: E402
 
 run_rule(

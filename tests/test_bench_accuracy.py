@@ -1,4 +1,4 @@
-"""The accuracy benchmark's parts (linecal.studies.{design, sessions, obsim, methods, mount,
+"""The accuracy benchmark's parts (benchmarks.{design, sessions, obsim, methods, mount,
 summary, targets, accuracy}, linefit.cramer_rao_bound and the rules), on small, fast
 scenarios.
 
@@ -39,12 +39,12 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from benchmarks import accuracy as ba
+from benchmarks import mount, obsim, sessions
+from benchmarks import summary as summ
+from benchmarks.design import Scenario, scenarios, seed_plan, session_scenarios
+from benchmarks.methods import BenchSettings, run_least_squares
 from linecal import linefit, simulate, tables
-from linecal.studies import accuracy as ba
-from linecal.studies import mount, obsim, sessions
-from linecal.studies import summary as summ
-from linecal.studies.design import Scenario, scenarios, seed_plan, session_scenarios
-from linecal.studies.methods import BenchSettings, run_least_squares
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The speed benchmark (linecal.studies.speed_benchmark, its tools linecal.studies.speed).
+"""The speed benchmark (benchmarks.speed_benchmark, its tools benchmarks.speed).
 
 Proves:
 - Snakemake `benchmark:` files are read into one row per job (rule, session,
@@ -23,6 +23,9 @@ Proves:
   session series, one sensor preset, no-op Snakemake runs, the in-process timings)
   and writes every table and the figure with sane numbers. It checks that figures
   are produced, not that a timing is met.
+
+The quick mode and the process-tree sampling take wall time and bounds that a loaded
+machine can break: they are marked `bench`, left out of `make test`, run by `make bench`.
 """
 
 import csv
@@ -35,9 +38,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from benchmarks import speed as benchspeed
+from benchmarks import speed_benchmark
 from linecal import audit, config
-from linecal.studies import speed as benchspeed
-from linecal.studies import speed_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
@@ -117,6 +120,7 @@ def test_growth_fits():
     assert benchspeed.snakemake_steps("1 of 3 steps (33%) done\n3 of 3 steps (100%) done") == 3
 
 
+@pytest.mark.bench
 def test_peak_memory_is_summed_over_the_process_tree(tmp_path):
     child = textwrap.dedent(
         """
@@ -228,6 +232,7 @@ def positive(rows, *columns):
             assert math.isfinite(v) and v > 0, (c, row)
 
 
+@pytest.mark.bench
 def test_quick_benchmark_writes_every_file(quick):
     for name in speed_benchmark.OUTPUTS.values():
         assert (quick / name).is_file() and (quick / name).stat().st_size > 50, name
@@ -239,6 +244,7 @@ def test_quick_benchmark_writes_every_file(quick):
         assert w in md, w
 
 
+@pytest.mark.bench
 def test_quick_workflow_runs_and_floors_are_sane(quick):
     runs = {r["run"]: r for r in read_csv(quick / "workflow.csv")}
     assert set(runs) == {
@@ -275,6 +281,7 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     assert float(d["ratio"]) == pytest.approx(wall, rel=0.02)
 
 
+@pytest.mark.bench
 def test_quick_stage_times_are_sane(quick):
     summary = read_csv(quick / "stage_summary.csv")
     # the default run: one job per session, counted by its stages and what it spent
@@ -293,6 +300,7 @@ def test_quick_stage_times_are_sane(quick):
     }
 
 
+@pytest.mark.bench
 def test_quick_job_floor_and_noop_are_sane(quick):
     floor = {r["stage"]: r for r in read_csv(quick / "job_floor.csv")}
     stages = speed_benchmark.SESSION_STAGES + speed_benchmark.AGGREGATE_STAGES
@@ -311,6 +319,7 @@ def test_quick_job_floor_and_noop_are_sane(quick):
     positive(noop, "wall_s", "cpu_s", "snakemake_cpu_s")
 
 
+@pytest.mark.bench
 def test_quick_scale_and_chain_are_sane(quick):
     scale = read_csv(quick / "scale.csv")
     assert {r["sensor"] for r in scale} == {"default (06mm)", "2k-16mm"}
@@ -330,6 +339,7 @@ def test_quick_scale_and_chain_are_sane(quick):
         )
 
 
+@pytest.mark.bench
 def test_quick_edge_and_fit_timings_are_sane(quick):
     edges = {e["sensor"]: e for e in read_csv(quick / "edges.csv")}
     assert set(edges) == {"default", "2k-16mm"}

@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from benchmarks import obsim
 from linecal import linefit, simulate
 from linecal.linefit import board as board_mod
 from linecal.linefit.bound import truth_state
@@ -29,7 +30,6 @@ from linecal.linefit.layout import layout, pack, unpack
 from linecal.linefit.normal import normal_equations
 from linecal.linefit.problem import Problem
 from linecal.linefit.residuals import residuals
-from linecal.studies import obsim
 
 SETTINGS = linefit.FitSettings(cross_validation=False)
 

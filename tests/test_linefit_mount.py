@@ -1,6 +1,6 @@
 """The joint fit of a mount (linecal.linefit.mount: fit_mount, cramer_rao_bound_mount).
 
-Sessions come from the simulator's geometry without images (linecal.studies.obsim:
+Sessions come from the simulator's geometry without images (benchmarks.obsim:
 exact edge positions plus 0.03 px of noise), the catalog's 16mm-mount and
 35mm-mount (boards at 1000 and 2000 mm; each stated distance off its truth by
 the simulator's 5 mm spread, the stripes tilted), with the projection centre
@@ -28,9 +28,9 @@ import copy
 import numpy as np
 import pytest
 
+from benchmarks import obsim
 from linecal import linefit, simulate
 from linecal.errors import LinecalError
-from linecal.studies import obsim
 
 C_MM = (0.0, 8.0)  # [x, z] the true projection centre in the head frame
 NOISE_PX = 0.03

@@ -39,27 +39,29 @@ import numpy as np
 import pytest
 import yaml
 
+from benchmarks.paper_study import (
+    ESTIMATORS,
+    common_offset_sensitivity,
+    estimate,
+    round_map_eigenvalues,
+    rounds_fixed_point,
+)
 from linecal import paper as paper_module
 from linecal import simulate
 from linecal.errors import LinecalError
 from linecal.lensmodel import undistort, unproject_u
 from linecal.paper import (
-    ESTIMATORS,
     PaperSettings,
     applicability,
-    common_offset_sensitivity,
     distortion_eq16,
     edge_errors,
     eq15_model,
-    estimate,
     initial_fx,
     intrinsics_loop,
     intrinsics_round,
     joint_round,
     least_squares_bound,
     paper_uncertainty,
-    round_map_eigenvalues,
-    rounds_fixed_point,
     solve_paper,
     solve_tan_theta0,
 )

@@ -10,17 +10,12 @@ page is replaced, once, and the rest of the page kept.
 from __future__ import annotations
 
 import copy
-import importlib.util
 
 import numpy as np
 import pytest
-from conftest import ROOT
 
+from benchmarks import realism
 from linecal import simulate
-
-spec = importlib.util.spec_from_file_location("realism", ROOT / "benchmarks" / "realism.py")
-realism = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(realism)
 
 
 def test_each_seed_draws_one_rig_within_the_ranges():

@@ -21,9 +21,9 @@ The results and their files:
 - `vnlog`, `fileio`  plain-text tables; atomic, deterministic file output
 
 Subpackages: `workflow` (the stages as functions of files, and the runner of
-the rule adapters in scripts/), `plots` (figures), `studies` (the accuracy and
-speed benchmarks), `cli` (the linecal-* command-line tools). docs/code-map.md
-maps every rule to the function that does its work.
+the rule adapters in scripts/), `plots` (figures), `cli` (the linecal-* command-line
+tools). The benchmarks are not part of the package (the repository's benchmarks/).
+docs/code-map.md maps every rule to the function that does its work.
 """
 
 from linecal.errors import LinecalError

@@ -45,27 +45,27 @@ Meaning of the contract's fields (paper: ... converged iterations):
 - `iterations`: the Gauss-Newton iterations from the end of the Section 2.4
   rounds to that minimum.
 
-Why not the rounds' values (measured on Table 1 replicas; tests/test_paper_solver.py).
+Why not the rounds' values (studied on Table 1 replicas by the repository's
+benchmarks/paper_study.py; tests/test_paper_solver.py holds the bounds).
 - Eq. 16 taken literally (`distortion_step: literal`, the history's default)
   is what the paper says. Its Section 2.4 loop alternates two nearly collinear
   least-squares fits (x^3 is nearly collinear with x over the field) and
-  contracts slowly: leading eigenvalue of the round map at its fixed point
-  0.94 / 0.95 / 0.98 at 6 / 8 / 16 mm (`round_map_eigenvalues`). At 6 and 8
-  mm it does not meet the 0.5 % rule within 15 rounds; at 16 mm the rule is
-  met at round 1-2 with u0 still ~2.5 px from where the rounds lead.
+  contracts slowly: the leading eigenvalue of the round map at its fixed point
+  is close to 1 (`round_map_eigenvalues`). At 6 and 8 mm it does not meet the
+  0.5 % rule within 15 rounds; at 16 mm the rule is met in the first rounds
+  with u0 still px from where the rounds lead.
 - With the columns [1, x] added to eq. 16 as nuisance unknowns
-  (`distortion_step: affine`) the loop contracts at 0.40 / 0.52 / 0.90 and
-  has the same noise-free fixed point, but that fixed point is not the
-  least-squares solution on noisy data: at 16 mm its u0 spreads 1.5x the
-  least-squares bound, and a common offset delta of the crossings (all
-  measured on the same few pixels around u_m) moves its u0 by 120-220 px per
-  px, against 14-22 for least squares (`common_offset_sensitivity`).
+  (`distortion_step: affine`) the loop contracts faster and has the same
+  noise-free fixed point, but that fixed point is not the least-squares
+  solution on noisy data: its u0 spreads wider than the least-squares bound,
+  and a common offset delta of the crossings (all measured on the same few
+  pixels around u_m) moves its u0 many times more than the least-squares u0
+  (`common_offset_sensitivity`).
 - The paper's Table 3 (6 mm: first step +10.6 px in fx, +10.3 px in u0, then
   settled at its print precision by round 3-4; its steps shrink by 0.10-0.27
   per round) is not reproducible from the text: neither reading's round map
-  contracts that fast (literal: first step +0.5 px in fx, then 0.94 per round;
-  affine: +11.8 px, then 0.40 per round, u0 still moving 0.35 px from round 3
-  to 4), and the independent review found no other reading that does.
+  contracts that fast, and the independent review found no other reading
+  that does.
 Neither reading is "the paper's behaviour"; both are kept only as the record.
 """
 
@@ -83,7 +83,6 @@ RECAPTURE = (
     "check the stripe alignment, the turntable angles and the edges, and recapture the session "
     "if they are wrong"
 )
-ESTIMATORS = ("least_squares", "affine", "literal")
 PARAMS = ("fx_px", "u0_px", "k1", "k2")
 
 
@@ -560,83 +559,6 @@ def section24_rounds(u_px, theta_rad, u_m_px: float, settings: PaperSettings) ->
     met = met_at is not None and inner_ok
     rule = StopRule(met, met_at if met else None, r, failure)
     return Rounds(base, joint, rule, fx, u0, k[0], k[1], t0)
-
-
-@dataclass
-class FixedPoint:
-    """Where the Section 2.4 rounds of one eq. 16 reading lead (`rounds_fixed_point`)."""
-
-    params: np.ndarray  # fx, u0, k1, k2
-    tan_theta0: float
-    jacobian: np.ndarray  # of the round map (fx, u0, tan theta0) -> next, at the last state
-    reached: bool
-
-
-def _round_map(u, th, u_m, st: PaperSettings):
-    """One Section 2.4 round as a map of the state s = (fx, u0, tan theta0): (s', (k1, k2))."""
-
-    def step(s):
-        k1, k2, sub = joint_round(u, th, u_m, s[0], s[1], s[2], st)
-        return np.array([sub.fx_px, sub.u0_px, sub.tan_theta0]), (k1, k2)
-
-    return step
-
-
-def _map_jacobian(step, s, rel_step: float) -> np.ndarray:
-    """Central differences of the round map, steps rel_step * (fx, fx, 1)."""
-    h = rel_step * np.array([s[0], s[0], 1.0])
-    cols = [
-        (step(s + hj * e)[0] - step(s - hj * e)[0]) / (2 * hj)
-        for hj, e in zip(h, np.eye(3), strict=True)
-    ]
-    return np.column_stack(cols)
-
-
-def rounds_fixed_point(
-    u_px,
-    theta_rad,
-    u_m_px: float,
-    settings: PaperSettings,
-    tol_px: float = 1e-8,
-    max_newton: int = 20,
-    rel_step: float = 1e-4,
-) -> FixedPoint:
-    """The fixed point of the Section 2.4 rounds (`settings.distortion_step`), for comparisons.
-
-    The rounds contract slowly (module docstring), so the fixed point s = F(s) of
-    the round map is found by Newton's method on F(s) - s (F's Jacobian by
-    central differences), from the Section 2.2 result after three plain rounds,
-    with the Section 2.2 loops settled to tol_px / 100. Reached: one more round
-    moves no edge's predicted u by tol_px. Not the paper's rule, nor its procedure.
-    """
-    u, th, u_m = _check_input(u_px, theta_rad, u_m_px)
-    st = replace(settings, settle_tol_px=min(settings.settle_tol_px, tol_px / 100))
-    loop = intrinsics_loop(u, th, u_m, st, record=False)
-    step = _round_map(u, th, u_m, st)
-    s = np.array([loop.fx_px, loop.u0_px, loop.tan_theta0])
-    for _ in range(3):
-        s = step(s)[0]
-    jac, reached = np.eye(3), False
-    for _ in range(max_newton):
-        f, k = step(s)
-        moved = np.abs(_predicted_u(th, *f[[0, 2, 1]], *k) - _predicted_u(th, *s[[0, 2, 1]], *k))
-        jac = _map_jacobian(step, s, rel_step)
-        if float(np.max(moved)) < tol_px:
-            s, reached = f, True
-            break
-        s = s - np.linalg.solve(jac - np.eye(3), f - s)
-    return FixedPoint(np.array([s[0], s[1], *k]), float(s[2]), jac, reached)
-
-
-def round_map_eigenvalues(u_px, theta_rad, u_m_px: float, settings: PaperSettings) -> np.ndarray:
-    """Eigenvalues (largest modulus first) of the Section 2.4 round map at its fixed point.
-
-    The map takes the state (fx, u0, tan theta0) of one round to the next (k1, k2
-    follow from it by eq. 16); the leading modulus is the factor by which the
-    rounds shrink their error once close to the fixed point.
-    """
-    ev = np.linalg.eigvals(rounds_fixed_point(u_px, theta_rad, u_m_px, settings).jacobian)
-    return ev[np.argsort(-np.abs(ev))]
 
 
 # --------------------------------------------------------------------- least squares
@@ -1123,71 +1045,3 @@ def applicability(fx_px: float, u0_px: float, pixels: int, step_deg: float) -> d
     fov_rad = math.atan((u0_px + 0.5) / fx_px) + math.atan((pixels - 0.5 - u0_px) / fx_px)
     beta = math.degrees(fov_rad) / pixels
     return {"alpha_deg": float(step_deg), "beta_deg": float(beta), "ok": bool(beta > step_deg)}
-
-
-# --------------------------------------------------------------------- comparisons
-
-
-def estimate(
-    u_px,
-    theta_rad,
-    u_m_px: float,
-    estimator: str = "least_squares",
-    settings: PaperSettings | None = None,
-    **sigmas,
-) -> np.ndarray:
-    """fx, u0, k1, k2 by one of ESTIMATORS: the least-squares solution (`solve_paper`, NaN
-    unless converged; `sigmas` u_sigma_px / theta_sigma_rad weight it), or the fixed
-    point of the Section 2.4 rounds with eq. 16 `affine` or `literal` (unweighted,
-    `rounds_fixed_point`)."""
-    st = settings or PaperSettings()
-    if estimator == "least_squares":
-        sol = solve_paper(u_px, theta_rad, u_m_px, st, **sigmas)
-        return sol.params if sol.converged else np.full(4, math.nan)
-    if estimator not in ESTIMATORS:
-        raise LinecalError(None, f"estimator {estimator!r}", f"use one of {ESTIMATORS}")
-    return rounds_fixed_point(
-        u_px, theta_rad, u_m_px, replace(st, distortion_step=estimator)
-    ).params
-
-
-@dataclass
-class OffsetSensitivity:
-    """d(fx, u0, k1, k2) / d delta, delta a common shift (px) of every crossing's pixel."""
-
-    estimator: str
-    delta_px: float
-    d_params: np.ndarray  # per px of delta: fx px/px, u0 px/px, k1 /px, k2 /px
-
-    @property
-    def u0_px_per_px(self) -> float:
-        return float(self.d_params[1])
-
-    @property
-    def fx_px_per_px(self) -> float:
-        return float(self.d_params[0])
-
-
-def common_offset_sensitivity(
-    u_px,
-    theta_rad,
-    u_m_px: float,
-    estimator: str = "least_squares",
-    settings: PaperSettings | None = None,
-    delta_px: float = 0.01,
-    **sigmas,
-) -> OffsetSensitivity:
-    """How a common error of the crossings moves an estimator's result.
-
-    Every theta_i is measured where edge i crosses the same pixels around u_m,
-    so an error common to those pixels (a PRNU or vignetting bias of the edge
-    positions there, a misplaced u_m) puts every crossing at u_m + delta. To
-    first order that is crossings at u_m with the solver told u_m - delta, so
-    this is the central difference of `estimate` over u_m -/+ delta (tested
-    against crossings really placed at u_m +- delta). The reference pan's error,
-    common to every edge of a stripe, acts the same way: delta = its angle times
-    du/dtheta at u_m.
-    """
-    plus = estimate(u_px, theta_rad, u_m_px - delta_px, estimator, settings, **sigmas)
-    minus = estimate(u_px, theta_rad, u_m_px + delta_px, estimator, settings, **sigmas)
-    return OffsetSensitivity(estimator, float(delta_px), (plus - minus) / (2 * delta_px))

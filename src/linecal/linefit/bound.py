@@ -3,7 +3,7 @@
     crb = cramer_rao_bound(obs, meta, obsim.truth_geometry(sim), edge_noise_px)
     crb["fx"], crb["covariance"], crb["model_rms_px"]
 
-The accuracy benchmark (`linecal.studies.accuracy`) compares the fit with it.
+The accuracy benchmark (`benchmarks.accuracy`) compares the fit with it.
 """
 
 from __future__ import annotations

@@ -790,7 +790,7 @@ def cramer_rao_bound_mount(
     psi_free=None,
 ) -> dict:
     """The Cramer-Rao bound of the joint model at the truth: sessions [(obs, meta,
-    truth), ...], truth `linecal.studies.obsim.truth_geometry` (each mapped by
+    truth), ...], truth `benchmarks.obsim.truth_geometry` (each mapped by
     `truth_state`), iid edge noise edge_noise_px, the pan errors as the fit models
     them, the shared globals `free_names` free (the turntable terms held at the
     truth), every bearing free, psi_s as psi_free says (per session, per stripe,

@@ -263,7 +263,7 @@ properties:
         default: {}
         additionalProperties: false
         description: >
-          The accuracy benchmark (linecal.studies.accuracy): the paper as published, the
+          The accuracy benchmark (benchmarks.accuracy): the paper as published, the
           paper on sub-pixel edges and the mrcal fit on the same synthetic sessions, against
           the truth and the Cramer-Rao bound.
         properties:
@@ -378,7 +378,7 @@ properties:
         default: {}
         additionalProperties: false
         description: >
-          The speed benchmark (linecal.studies.speed_benchmark): the default run against the
+          The speed benchmark (benchmarks.speed_benchmark): the default run against the
           floor (with and without the session figures, and with one job per stage), the per-job
           floor, a sessions series, one session per sensor preset. The defaults are the reduced
           configuration (11 min measured on 2 cores at load 1-2); the full one is sessions [1, 10, 50, 100], scale_stripes null, repeats 3,

@@ -18,9 +18,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from benchmarks.methods import FAILURES, BenchSettings, estimate_row, problem_of
+from benchmarks.sessions import SessionData
 from linecal import linefit
-from linecal.studies.methods import FAILURES, BenchSettings, estimate_row, problem_of
-from linecal.studies.sessions import SessionData
 
 JOINT_METHOD = "mrcal_mount"
 

@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from benchmarks import speed as benchspeed
 from linecal import fileio, tables
-from linecal.studies import speed as benchspeed
 
 OUTPUTS = {
     "summary": "summary.md",

@@ -7,7 +7,7 @@ A seed of a `session` scenario is one simulator session; of a `fixed_pattern`
 scenario one rendered session with flat/dark captures, seen twice (edges
 extracted raw and flat-field corrected); of a `mount` scenario one mount, a
 session per board distance. Observation-level sessions come from
-`linecal.studies.obsim`; rendered ones from `linecal.simulate` images through
+`benchmarks.obsim`; rendered ones from `linecal.simulate` images through
 the edge stage's own function (`edges.extract_session`), flat-field corrected
 by `linecal.flatfield.FlatField` as the workflow's edge stage does.
 """
@@ -21,12 +21,12 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from benchmarks import obsim
+from benchmarks.design import Scenario
 from linecal import edges as edges_mod
 from linecal import paper, render, simulate
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
-from linecal.studies import obsim
-from linecal.studies.design import Scenario
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def crossing_bias_px(data: SessionData, settings: edges_mod.EdgeSettings | None)
     position errors cancel), b_i = du/dtheta(u_m) (theta_i - theta_ideal_i), eq. 15 at
     the true intrinsics; edges matched by their position in the reference capture
     (within 0.5 px). A PRNU or shading pattern biases every b_i alike; the paper's u0
-    then moves by -b times `paper.common_offset_sensitivity` (crossings at u_m - b).
+    then moves by -b times `paper_study.common_offset_sensitivity` (crossings at u_m - b).
     NaN without edges."""
     if data.edges is None:
         return math.nan

@@ -15,7 +15,7 @@ benchmark:
 
 - the default run (the config's sessions, the config's own settings: one job per
   session, rule session) and the floor of issue 15 on its sessions
-  (`linecal.studies.speed.FLOOR_CODE`: one process decoding every captures.png
+  (`benchmarks.speed.FLOOR_CODE`: one process decoding every captures.png
   and taking one numpy pass over its pixels), measured right after it: their
   ratio, per session, and each stage's share (the timing files its stages write,
   and the session job's own `benchmark:` file); then `snakemake figures` on it
@@ -35,7 +35,7 @@ benchmark:
 - edge extraction throughput and the generalised fit against its
   observations, in this process, on one core.
 
-Outputs: the keys of OUTPUTS (`linecal.studies.speed_report` writes them);
+Outputs: the keys of OUTPUTS (`benchmarks.speed_report` writes them);
 summary.md is the page for people. quick: tiny sizes, for the test suite.
 Timings are not results: no provenance, and the audit leaves
 results/benchmarks/speed out. The load average before and after every run is
@@ -55,10 +55,10 @@ from pathlib import Path
 
 import yaml
 
+from benchmarks import speed as benchspeed
+from benchmarks import speed_report
 from linecal import config, session
 from linecal.errors import LinecalError
-from linecal.studies import speed as benchspeed
-from linecal.studies import speed_report
 from linecal.workflow import chain
 
 LOG = logging.getLogger(__name__)

@@ -5,10 +5,10 @@ sessions, against the truth and the Cramer-Rao bounds (issues 11 and 12).
         rows += run_scenario(simulation, bench, sc, settings)
     summary = summary.summarise(rows, pixel_pitch_um)  # one row per scenario and method
 
-Scenarios (`studies.design`): session scenarios (a lens of the simulator's
+Scenarios (`benchmarks.design`): session scenarios (a lens of the simulator's
 catalog, an edge-noise level, the projection centre's offset c_z in front of
 the pan axis, the sweep stride), observation-level seeds
-(`studies.obsim`) and, at the baseline noise and offset, rendered seeds
+(`benchmarks.obsim`) and, at the baseline noise and offset, rendered seeds
 through the edge stage for every lens x stride; fixed-pattern scenarios (a
 camera PRNU shared by its sessions, rendered with flat/dark captures, edges
 extracted raw and flat-field corrected); mount scenarios (one session per
@@ -16,7 +16,7 @@ board distance, each fitted on its own and the mount jointly). Each seed is a
 complete simulator session (the default rig: ten stripes, the paper's 0.0129
 deg turntable with 0.0003 deg random error).
 
-Methods (`studies.methods`, `studies.mount`): `paper_published` (pixel edges,
+Methods (`benchmarks.methods`, `benchmarks.mount`): `paper_published` (pixel edges,
 nearest capture, the paper's rounds and stop rule), `paper_subpixel` (the paper
 block: least squares of eq. 15 on sub-pixel edges, with its bound and its
 sensitivity to a common crossing offset), `mrcal` (the fit from the tracked
@@ -31,16 +31,16 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from benchmarks import summary as summ
+from benchmarks.accuracy_figure import accuracy_figure
+from benchmarks.design import Scenario, scenarios, seed_plan
+from benchmarks.methods import SESSION_METHODS, BenchSettings, session_rows
+from benchmarks.mount import JOINT_METHOD, joint_available, joint_row
+from benchmarks.sessions import seed_sessions
+from benchmarks.targets import targets
 from linecal import config, linefit, paper, provenance, tables
 from linecal import edges as edges_mod
 from linecal.errors import LinecalError
-from linecal.studies import summary as summ
-from linecal.studies.accuracy_figure import accuracy_figure
-from linecal.studies.design import Scenario, scenarios, seed_plan
-from linecal.studies.methods import SESSION_METHODS, BenchSettings, session_rows
-from linecal.studies.mount import JOINT_METHOD, joint_available, joint_row
-from linecal.studies.sessions import seed_sessions
-from linecal.studies.targets import targets
 
 LOG = logging.getLogger(__name__)
 METHODS = (*SESSION_METHODS, JOINT_METHOD)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from linecal.studies.mount import JOINT_METHOD
+from benchmarks.mount import JOINT_METHOD
 
 NOT_MEASURED = "not measured"
 SPREAD_OVER_BOUND_MAX = 1.5

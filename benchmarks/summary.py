@@ -25,8 +25,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from benchmarks.methods import SESSION_METHODS, WRONG_MINIMUM_SIGMAS
 from linecal.errors import LinecalError
-from linecal.studies.methods import SESSION_METHODS, WRONG_MINIMUM_SIGMAS
 
 SCENARIO_COLUMNS = (
     "scenario",

@@ -1,4 +1,4 @@
-"""The speed benchmark's measuring tools (linecal.studies.speed_benchmark runs them).
+"""The speed benchmark's measuring tools (benchmarks.speed_benchmark runs them).
 
     run = run_monitored(["snakemake", ...], cwd=work, log_path=work / "run.log")
     run.wall_s, run.cpu_s, run.peak_rss_mb        # the whole process tree

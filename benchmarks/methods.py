@@ -1,4 +1,4 @@
-"""The accuracy benchmark's methods on one session (`studies.sessions.SessionData`).
+"""The accuracy benchmark's methods on one session (`benchmarks.sessions.SessionData`).
 
     rows = session_rows(data, BenchSettings(...))   # one row per method, with the bounds
 
@@ -13,7 +13,7 @@
   the edge stage gives it) and the reference pan's error common to a stripe
   (turntable.accuracy_deg); with the bound of the paper's model
   (`paper.least_squares_bound`, at the truth) and the sensitivity of its u0 and
-  fx to a common offset of the crossings (`paper.common_offset_sensitivity`);
+  fx to a common offset of the crossings (`paper_study.common_offset_sensitivity`);
 - `mrcal`: the generalised fit from the tracked edges alone
   (`linefit.fit_session(initial=None)`), with its split-half cross-validation
   verdict where the fit has one, and the Cramer-Rao bounds of its model
@@ -30,10 +30,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from benchmarks.paper_study import common_offset_sensitivity
+from benchmarks.sessions import SessionData, crossing_bias_px
 from linecal import edges as edges_mod
 from linecal import lensmodel, linefit, paper
 from linecal.errors import LinecalError
-from linecal.studies.sessions import SessionData, crossing_bias_px
 
 SESSION_METHODS = ("paper_published", "paper_subpixel", "mrcal")
 WRONG_MINIMUM_SIGMAS = 5.0  # |error| beyond this many stated sigmas: a wrong minimum
@@ -141,7 +142,7 @@ def run_least_squares(data: SessionData, st: BenchSettings) -> dict:
         cov = paper.least_squares_bound(th, data.u_m_px, truth, **{**errors, "u_sigma_px": noise})
         row["crb_ls_fx_px"], row["crb_ls_u0_px"] = np.sqrt(np.diag(cov))[:2]
         one_round = replace(st.solver, max_rounds=1, history_rounds=1)  # LS: start-free
-        sens = paper.common_offset_sensitivity(u, th, data.u_m_px, settings=one_round, **errors)
+        sens = common_offset_sensitivity(u, th, data.u_m_px, settings=one_round, **errors)
         row["fx_per_px"], row["u0_per_px"] = sens.fx_px_per_px, sens.u0_px_per_px
     except FAILURES:
         pass  # NaN bound / sensitivity: the row says so by its empty cells

@@ -1,14 +1,14 @@
 """The joint fit of a mount against its Cramer-Rao bound and the single-distance fits.
 
-    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python tests/bench_mount.py --seeds 20
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python -m benchmarks.bench_mount --seeds 20
     ... --seeds 2 --rendered    (captures rendered and through the edge stage)
 
 Not a test (pytest does not collect it): it prints measured figures. For every
 lens (16, 25, 35 mm) and unknown offset c_z (5, 10 mm): `--seeds` mounts of the
-accuracy benchmark's mount scenario (`linecal.studies`: two sessions of one
+accuracy benchmark's mount scenario (`benchmarks`: two sessions of one
 camera, boards at 1000 and 2000 mm (`--distances-mm`), 4 stripes, every 4 steps, observation-level
 edges with the benchmark's paper-like noise), each fitted jointly
-(`studies.mount.joint_row`: `linefit.fit_mount` and
+(`benchmarks.mount.joint_row`: `linefit.fit_mount` and
 `linefit.cramer_rao_bound_mount` at the truth) and each session on its own
 (`linefit.fit_session`). Printed per scenario: joint fits converged; the spread
 of the joint fx and u0 errors over the median bound; the mean stated sigma;
@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import mount, sessions
+from benchmarks.design import Scenario
+from benchmarks.methods import BenchSettings
 from linecal import config, linefit
-from linecal.studies import mount, sessions
-from linecal.studies.design import Scenario
-from linecal.studies.methods import BenchSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,7 +1,7 @@
 """Throughput and memory of edge extraction (linecal.edges.extract_session), one core.
 
-    OPENBLAS_NUM_THREADS=1 taskset -c 0 python tests/bench_edges.py speed [--repeats 5]
-    python tests/bench_edges.py memory --pixels 16384 --captures 3000 --stripes 10
+    OPENBLAS_NUM_THREADS=1 taskset -c 0 python -m benchmarks.bench_edges speed [--repeats 5]
+    python -m benchmarks.bench_edges memory --pixels 16384 --captures 3000 --stripes 10
 
 Not a test (pytest does not collect it): it prints measured figures.
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from linecal.studies.methods import SESSION_METHODS
+from benchmarks.methods import SESSION_METHODS
 
 METHOD_LABELS = {
     "paper_published": "paper as published (pixel edges, nearest capture, its rounds)",
