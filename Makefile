@@ -4,6 +4,7 @@
 #   make plan                what a run would do (a dry run), without running it
 #   make test                bootstrap .venv if needed, then lint + pytest (not the timing tests)
 #   make bench               the timing tests and benchmarks, their figures printed
+#   make docs                the docs' generated tables from what results/ holds
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
 #   make import ARGS="..."   a session directory from a rig's own frames and motion log
 #   make audit               audit every result against its provenance; prints the verdict
@@ -109,6 +110,10 @@ report: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python -m pytest -q -m bench $(PYTEST_ARGS)
 	OPENBLAS_NUM_THREADS=1 $(BIN)/python -m benchmarks.bench_edges speed --repeats 3
+
+## docs: the docs' generated tables (docs/results.md, docs/benchmarks/*.md; benchmarks/docpages.py) from what results/ holds now (snakemake docs); it runs nothing else: make run and the benchmarks first
+docs: $(STAMP)
+	$(BIN)/snakemake --cores 1 docs $(ARGS)
 
 ## bench-realism: the randomised realism suite (benchmarks/realism.py: 200 observation-level and 40 rendered sessions of random rigs, about 40 min on 2 cores); its summary into docs/benchmarks/accuracy.md (ARGS="--observed N --rendered N")
 bench-realism: $(STAMP)

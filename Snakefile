@@ -76,6 +76,7 @@ include: "rules/tables.smk"
 include: "rules/audit.smk"
 include: "rules/bench_accuracy.smk"
 include: "rules/bench_speed.smk"
+include: "rules/docs.smk"
 
 
 onerror:

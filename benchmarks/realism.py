@@ -27,7 +27,7 @@ and in the answer's own stated sigma (z). The property: |z| <= 3 in at least
 99 % of the sessions with an answer, never beyond 5; `method: none` states no
 value (counted apart). Writes sessions.csv (every session, its conditions) and
 summary.md (the property, the worst cases) into --out; with --doc, summary.md
-replaces the marked section of that page.
+replaces that page's generated region `realism` (benchmarks.docpages, as make docs).
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from benchmarks import obsim
+from benchmarks import docpages, obsim
 from linecal import config as linecal_config
 from linecal import session, simulate, vnlog
 from linecal.errors import LinecalError
@@ -67,8 +67,7 @@ STRONG_LENS = {
     "sweep_stride_steps": 4,
 }
 LENSES = ("04mm-strong", "06mm", "08mm", "16mm", "25mm", "35mm")
-MARK_BEGIN = "<!-- realism:begin (written by benchmarks/realism.py --doc; do not edit) -->"
-MARK_END = "<!-- realism:end -->"
+DOC_REGION = "realism"  # its generated region of the --doc page (benchmarks.docpages)
 
 
 def draw_conditions(seed: int, rendered: bool) -> dict:
@@ -408,18 +407,6 @@ def read_csv(path: Path) -> list[dict]:
         return [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def write_doc(page: Path, text: str) -> None:
-    """Replace the marked section of `page` with `text` (appended, marked, if absent)."""
-    body = page.read_text()
-    block = f"{MARK_BEGIN}\n{text}{MARK_END}"
-    if MARK_BEGIN in body and MARK_END in body:
-        head, rest = body.split(MARK_BEGIN, 1)
-        body = head + block + rest.split(MARK_END, 1)[1]
-    else:
-        body = body.rstrip("\n") + "\n\n" + block + "\n"
-    page.write_text(body)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -456,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "summary.md").write_text(text)
         print(text)
         if args.doc is not None:
-            write_doc(args.doc, text)
+            docpages.write_block(args.doc, DOC_REGION, text)
         return 0
     cfg = linecal_config.load_config(args.config)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -480,7 +467,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "summary.md").write_text(text)
     print(text)
     if args.doc is not None:
-        write_doc(args.doc, text)
+        docpages.write_block(args.doc, DOC_REGION, text)
     return 0
 
 

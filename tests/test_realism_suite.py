@@ -3,8 +3,8 @@
 Proves: every seed draws the same rig every time, within the ranges the suite
 names; the rig effects keep every stripe's reference capture first and only
 drop sweep captures, in the drawn direction; the swap check finds a track that
-was made to change true edge and none in exact tracks; the marked section of a
-page is replaced, once, and the rest of the page kept.
+was made to change true edge and none in exact tracks. (Its --doc region:
+tests/test_docpages.py.)
 """
 
 from __future__ import annotations
@@ -98,13 +98,3 @@ def test_the_swap_check_sees_a_track_change_edge(small_sim, tmp_path):
     first = np.flatnonzero((obs["stripe"] == 1) & (obs["edge"] == 5))[:5]
     swapped["edge"][first] = 3  # five observations of edge 5 put on edge 3's track
     assert write(swapped)[0] == 1
-
-
-def test_the_marked_section_is_replaced_once(tmp_path):
-    page = tmp_path / "page.md"
-    page.write_text("# Title\n\nprose\n")
-    realism.write_doc(page, "first\n")
-    realism.write_doc(page, "second\n")
-    text = page.read_text()
-    assert text.startswith("# Title\n\nprose\n") and text.count(realism.MARK_BEGIN) == 1
-    assert "second" in text and "first" not in text

@@ -1,0 +1,279 @@
+"""The generated regions of the docs: measured tables filled from results files.
+
+    python -m benchmarks.docpages --results results --record results/docs/generated.md
+    make docs        # the same through rule docs (snakemake docs)
+
+A page marks a region by name; what is between the marks is made from files under
+results/ (the prose around it stays hand-written):
+
+    <!-- generated: NAME (make docs; do not edit) -->
+    ...
+    <!-- /generated -->
+
+BLOCKS declares every region once: its page, its name, the results file it is made
+from and how (`quote`: the file, or one of its sections; or a function of the file).
+Each region opens with the line naming its file and the commit that file was made at
+(its provenance's git commit; a file without provenance: the checkout's commit when
+the region was made, said so). A region whose file does not exist is left as it is,
+and the record says so: `make docs` refreshes what results/ holds, it runs nothing.
+The realism suite writes its region with the same `write_block` (realism.py --doc).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import re
+import statistics
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from linecal import provenance
+from linecal.errors import LinecalError
+from linecal.fileio import write_text_atomic
+
+ROOT = Path(__file__).resolve().parents[1]
+BEGIN = "<!-- generated: {name} (make docs; do not edit) -->"
+END = "<!-- /generated -->"
+_BEGIN_RE = re.compile(r"<!-- generated: (?P<name>[\w.-]+)(?: \([^)]*\))? -->")
+
+
+def _region(body: str, name: str) -> tuple[int, int] | None:
+    """(start, end) of region `name` in `body`, marks included; None if absent."""
+    starts = [m for m in _BEGIN_RE.finditer(body) if m.group("name") == name]
+    if not starts:
+        return None
+    if len(starts) > 1:
+        raise LinecalError(None, f"region {name!r} is marked twice", "keep one pair of marks")
+    end = body.find(END, starts[0].end())
+    if end < 0:
+        raise LinecalError(None, f"region {name!r} has no end mark {END}", f"add {END}")
+    return starts[0].start(), end + len(END)
+
+
+def replace_block(body: str, name: str, text: str) -> str:
+    """`body` with region `name` holding `text` (the region appended at the end if absent)."""
+    block = f"{BEGIN.format(name=name)}\n{text.rstrip()}\n{END}"
+    span = _region(body, name)
+    if span is None:
+        return body.rstrip("\n") + "\n\n" + block + "\n"
+    return body[: span[0]] + block + body[span[1] :]
+
+
+def write_block(page: str | Path, name: str, text: str) -> None:
+    """Replace region `name` of `page` with `text` (atomically; see `replace_block`)."""
+    page = Path(page)
+    try:
+        body = page.read_text()
+        new = replace_block(body, name, text)
+    except LinecalError as e:
+        raise LinecalError(page, e.problem, e.fix) from None
+    if new != body:
+        write_text_atomic(page, new)
+
+
+# ------------------------------------------------------------------- sources -----
+
+
+def section(text: str, heading: str) -> str:
+    """The section of markdown `text` under the heading line `heading` (e.g. "### Scale"),
+    to the next heading of its level or above, the heading itself left out."""
+    level = len(heading) - len(heading.lstrip("#"))
+    lines = text.splitlines()
+    try:
+        start = lines.index(heading) + 1
+    except ValueError:
+        raise LinecalError(None, f"no heading {heading!r}", "fix BLOCKS or the file") from None
+    end = next(
+        (
+            i
+            for i in range(start, len(lines))
+            if lines[i].startswith("#") and len(lines[i]) - len(lines[i].lstrip("#")) <= level
+        ),
+        len(lines),
+    )
+    return "\n".join(lines[start:end]).strip("\n") + "\n"
+
+
+def quote(heading: str | None = None) -> Callable[[Path], str]:
+    """A maker: the file's text, or its section under `heading`."""
+
+    def make(path: Path) -> str:
+        text = path.read_text()
+        return text if heading is None else section(text, heading)
+
+    return make
+
+
+def _rows(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _num(value: str) -> float:
+    try:
+        return float(value)
+    except ValueError:
+        return math.nan
+
+
+def _mean_sd(values: list[float]) -> str:
+    v = [x for x in values if math.isfinite(x)]
+    if not v:
+        return "-"
+    sd = statistics.stdev(v) if len(v) > 1 else math.nan
+    return f"{statistics.fmean(v):+.3g} +- {sd:.2g}"
+
+
+def truth_by_lens(path: Path) -> str:
+    """Per lens, from accuracy_vs_truth.csv: the mean +- sd over its sessions of each
+    method's fx and u0 error, the generalised fit's mean stated sigma (error / its
+    error in sigmas), and the largest distortion error of either."""
+    rows = _rows(path)
+    lenses = list(dict.fromkeys(r["lens"] for r in rows))
+    out = [
+        "| lens | sessions | paper fx error, px | paper u0 error, px | fit fx error, px "
+        "(mean stated sigma) | fit u0 error, px (mean stated sigma) | largest distortion "
+        "error, px: fit (paper) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+
+    def sigma(rs, err, z):
+        s = [_num(r[err]) / _num(r[z]) for r in rs if _num(r[z]) not in (0.0,)]
+        s = [abs(x) for x in s if math.isfinite(x)]
+        return f"{statistics.fmean(s):.2g}" if s else "-"
+
+    def worst(rs, col):
+        v = [_num(r[col]) for r in rs if math.isfinite(_num(r[col]))]
+        return f"{max(v):.3g}" if v else "-"
+
+    for lens in lenses:
+        rs = [r for r in rows if r["lens"] == lens]
+        cells = [
+            lens,
+            str(len(rs)),
+            _mean_sd([_num(r["fx_err_px"]) for r in rs]),
+            _mean_sd([_num(r["u0_err_px"]) for r in rs]),
+            f"{_mean_sd([_num(r['mrcal_fx_err_px']) for r in rs])} "
+            f"({sigma(rs, 'mrcal_fx_err_px', 'mrcal_fx_err_sigma')})",
+            f"{_mean_sd([_num(r['mrcal_u0_err_px']) for r in rs])} "
+            f"({sigma(rs, 'mrcal_u0_err_px', 'mrcal_u0_err_sigma')})",
+            f"{worst(rs, 'mrcal_distortion_err_px')} ({worst(rs, 'distortion_err_px')})",
+        ]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def speed_floor(path: Path) -> str:
+    """From the speed benchmark's floor.csv: every run against the floor on its sessions."""
+    out = [
+        "| run | sessions | s per session | floor, s per session | x the floor | CPU x the "
+        "floor | load |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in _rows(path):
+        cells = [r["run"], r["sessions"], r["workflow_per_session_s"]]
+        cells += [r["floor_per_session_s"], f"**{r['ratio']}**", r["cpu_ratio"], r["load"]]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+@dataclass(frozen=True)
+class Block:
+    """One generated region: `page` relative to the repository's root, `source` to the
+    results folder (config results_dir)."""
+
+    page: str
+    name: str
+    source: str
+    make: Callable[[Path], str]
+
+
+TABLES = "tables"
+ACCURACY = "benchmarks/accuracy"
+SPEED = "benchmarks/speed"
+BLOCKS = (
+    Block("docs/results.md", "default-data", f"{TABLES}/accuracy_vs_truth.csv", truth_by_lens),
+    Block("docs/results.md", "table4", f"{TABLES}/table4.md", quote()),
+    Block("docs/results.md", "speed", f"{SPEED}/floor.csv", speed_floor),
+    Block("docs/benchmarks/speed.md", "speed-summary", f"{SPEED}/summary.md", quote()),
+    *(
+        Block("docs/benchmarks/accuracy.md", f"accuracy-{name}", f"{ACCURACY}/{file}", quote())
+        for name, file in (
+            ("sessions", "sessions.md"),
+            ("fixed-pattern", "fixed_pattern.md"),
+            ("mount", "mount.md"),
+            ("targets", "targets.md"),
+        )
+    ),
+    Block(
+        "docs/benchmarks/accuracy.md",
+        "realism",
+        "benchmarks/realism/summary.md",
+        quote(),
+    ),
+)
+
+
+def made_at(source: Path) -> str:
+    """Where `source`'s numbers come from: its provenance's commit, else the checkout's."""
+    git = (provenance.inspect(source).block or {}).get("git") or {}
+    if git.get("commit"):
+        dirty = " with uncommitted changes" if git.get("dirty") else ""
+        return f"made at commit {str(git['commit'])[:7]}{dirty} (its provenance)"
+    here = provenance.git_state(ROOT)
+    dirty = " with uncommitted changes" if here["dirty"] else ""
+    return f"no provenance; the docs made at commit {str(here['commit'])[:7]}{dirty}"
+
+
+def sources(results: str | Path, blocks=BLOCKS) -> list[str]:
+    """The source files of `blocks` that exist in `results` (rule docs' inputs)."""
+    return [str(Path(results, b.source)) for b in blocks if Path(results, b.source).is_file()]
+
+
+def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]:
+    """Fill every region of `blocks` whose source exists in `results` (pages under
+    `root`); a line per region saying what was done. Every text is made before any page
+    is written: a source that cannot be read leaves every page as it was."""
+    done, texts = [], {}
+    for b in blocks:
+        source = Path(results, b.source)
+        if not source.is_file():
+            done.append(f"- {b.page} `{b.name}`: kept as it is ({source} does not exist)")
+            continue
+        try:
+            text = b.make(source)
+        except (LinecalError, KeyError, ValueError) as e:
+            problem = e.problem if isinstance(e, LinecalError) else f"cannot be read: {e!r}"
+            fix = e.fix if isinstance(e, LinecalError) else "rerun what writes it"
+            raise LinecalError(source, problem, fix) from None
+        where = made_at(source)
+        texts[b] = f"_Generated by `make docs` from `{source}`, {where}._\n\n{text}"
+        done.append(f"- {b.page} `{b.name}`: from {source}, {where}")
+    for b, text in texts.items():
+        write_block(root / b.page, b.name, text)
+    return done
+
+
+def record_text(done: list[str]) -> str:
+    return "# Generated regions of the docs (make docs)\n\n" + "\n".join(done) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--results", type=Path, default=ROOT / "results")
+    ap.add_argument("--record", type=Path, default=None, help="write what was done here")
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    text = record_text(generate(args.results))
+    print(text)
+    if args.record is not None:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(args.record, text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,23 @@
+# The docs' generated regions (not part of the default run):
+#   snakemake --cores 1 docs        (make docs)
+# Fills each `<!-- generated: NAME -->` region of docs/results.md and docs/benchmarks/*.md
+# from the results that exist now (benchmarks.docpages.BLOCKS: tables and benchmark
+# outputs); it runs no benchmark. The pages are edited in place (their prose kept);
+# the record lists every region, its file and the commit that file was made at.
+
+from benchmarks import docpages as linecal_docpages
+
+
+rule docs:
+    input:
+        sources=linecal_docpages.sources(RESULTS),
+        pages=sorted({f"{workflow.basedir}/{b.page}" for b in linecal_docpages.BLOCKS}),
+    output:
+        record=f"{RESULTS}/docs/generated.md",
+    log:
+        f"{RESULTS}/logs/docs.log",
+    localrule: True
+    conda:
+        ENV
+    script:
+        "../scripts/docs.py"

@@ -1,0 +1,128 @@
+"""The docs' generated regions (benchmarks/docpages.py; rule docs, make docs).
+
+Proves: a region is replaced, once, the prose around it kept byte for byte, and a
+page without it gets it at its end; a mark without its end, or twice, is an error
+naming the page; a table is made from known numbers (mean +- sd per lens of a CSV
+written here, by hand arithmetic), its file's provenance commit stated; a region
+whose file is missing is left as it is and said so; a file that cannot be read
+leaves every page as it was; a section is cut at the next heading of its level;
+every declared region is marked once on its page in the repository, and the pages
+the realism suite and rule docs write are the ones BLOCKS names.
+"""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+from conftest import ROOT
+
+from benchmarks import docpages, realism
+from linecal.errors import LinecalError
+
+
+def region(name: str, text: str) -> str:
+    return f"{docpages.BEGIN.format(name=name)}\n{text}\n{docpages.END}"
+
+
+def test_a_region_is_replaced_once_and_the_prose_kept(tmp_path):
+    page = tmp_path / "page.md"
+    head, tail = "# Title\n\nprose before\n\n", "\n\nprose after\n"
+    page.write_text(head + region("one", "old") + "\n\n" + region("two", "keep") + tail)
+    docpages.write_block(page, "one", "first\n")
+    docpages.write_block(page, "one", "second\n")
+    text = page.read_text()
+    assert text == head + region("one", "second") + "\n\n" + region("two", "keep") + tail
+    other = tmp_path / "other.md"
+    other.write_text("# Other\n")
+    docpages.write_block(other, realism.DOC_REGION, "summary\n")
+    assert other.read_text() == "# Other\n\n" + region("realism", "summary") + "\n"
+
+
+def test_broken_marks_are_errors_naming_the_page(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("x\n" + docpages.BEGIN.format(name="one") + "\nno end\n")
+    with pytest.raises(LinecalError, match="no end mark") as e:
+        docpages.write_block(page, "one", "t")
+    assert e.value.path == str(page)
+    page.write_text(region("one", "a") + region("one", "b"))
+    with pytest.raises(LinecalError, match="marked twice"):
+        docpages.write_block(page, "one", "t")
+
+
+def test_section_stops_at_the_next_heading_of_its_level():
+    text = "# Page\n\n## A\n\na text\n\n### A.1\n\nsub\n\n## B\n\nb text\n"
+    assert docpages.section(text, "## A") == "a text\n\n### A.1\n\nsub\n"
+    assert docpages.section(text, "## B") == "b text\n"
+    with pytest.raises(LinecalError, match="no heading"):
+        docpages.section(text, "## C")
+
+
+def write_truth_csv(path, rows):
+    columns = ["lens", "fx_err_px", "u0_err_px", "mrcal_fx_err_px", "mrcal_u0_err_px"]
+    columns += ["mrcal_fx_err_sigma", "mrcal_u0_err_sigma", "distortion_err_px"]
+    columns += ["mrcal_distortion_err_px"]
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, columns)
+        w.writeheader()
+        for r in rows:
+            w.writerow(dict(zip(columns, r, strict=True)))
+
+
+def test_tables_from_known_numbers_with_their_commit(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    (results / "tables").mkdir(parents=True)
+    (root / "docs").mkdir(parents=True)
+    # 6mm: paper fx errors 0.1, 0.3 (mean 0.2, sd 0.141); fit fx errors 0.02, 0.04 at
+    # 0.5 and 1 sigma (stated sigmas 0.04, 0.04: mean 0.04); 8mm: one session
+    write_truth_csv(
+        results / "tables" / "accuracy_vs_truth.csv",
+        [
+            ("6mm", 0.1, -1.0, 0.02, 0.5, 0.5, 1.0, 0.3, 0.01),
+            ("6mm", 0.3, -3.0, 0.04, 1.5, 1.0, 3.0, 0.7, 0.05),
+            ("8mm", 2.0, 4.0, 0.5, 0.2, 0.25, 2.0, 0.9, "nan"),
+        ],
+    )
+    (results / "tables" / "accuracy_vs_truth.csv.provenance.yaml").write_text(
+        "stage: tables\ngit:\n  commit: 0123456789abcdef0123456789abcdef01234567\n  dirty: false\n"
+    )
+    page = root / "docs" / "results.md"
+    page.write_text("# R\n\n" + region("default-data", "old table") + "\n\nprose\n")
+    blocks = [b for b in docpages.BLOCKS if b.name in ("default-data", "speed")]
+    done = docpages.generate(results, root, blocks)
+    text = page.read_text()
+    assert text.startswith("# R\n\n") and text.endswith("\n\nprose\n") and "old" not in text
+    assert "made at commit 0123456 (its provenance)" in text
+    lines = {ln.split(" | ")[0]: ln.split(" | ") for ln in text.splitlines() if "mm |" in ln}
+    assert lines["| 6mm"][1:4] == ["2", "+0.2 +- 0.14", "-2 +- 1.4"]
+    assert lines["| 6mm"][4] == "+0.03 +- 0.014 (0.04)" and lines["| 6mm"][6] == "0.05 (0.7) |"
+    assert lines["| 8mm"][1:3] == ["1", "+2 +- nan"] and lines["| 8mm"][4] == "+0.5 +- nan (2)"
+    assert lines["| 8mm"][6] == "- (0.9) |"
+    missing = results / "benchmarks" / "speed" / "floor.csv"
+    assert done[1].endswith(f"kept as it is ({missing} does not exist)")
+
+
+def test_an_unreadable_source_leaves_every_page_as_it_was(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    (results / "tables").mkdir(parents=True)
+    (root / "docs").mkdir(parents=True)
+    (results / "tables" / "table4.md").write_text("### Table 4\n\n| a |\n")
+    (results / "tables" / "accuracy_vs_truth.csv").write_text("lens,nothing_else\n6mm,1\n")
+    page = root / "docs" / "results.md"
+    before = "# R\n\n" + region("table4", "t4") + "\n" + region("default-data", "dd") + "\n"
+    page.write_text(before)
+    blocks = [b for b in docpages.BLOCKS if b.name in ("table4", "default-data")]
+    with pytest.raises(LinecalError, match="cannot be read") as e:
+        docpages.generate(results, root, blocks)
+    assert e.value.path.endswith("accuracy_vs_truth.csv") and page.read_text() == before
+
+
+def test_every_declared_region_is_marked_once_on_its_page():
+    names = [(b.page, b.name) for b in docpages.BLOCKS]
+    assert len(set(names)) == len(names)
+    for page, name in names:
+        body = (ROOT / page).read_text()
+        assert body.count(docpages.BEGIN.format(name=name)) == 1, (page, name)
+    realism_pages = [b.page for b in docpages.BLOCKS if b.name == realism.DOC_REGION]
+    assert realism_pages == ["docs/benchmarks/accuracy.md"]  # make bench-realism's --doc
+    assert "--doc docs/benchmarks/accuracy.md" in (ROOT / "Makefile").read_text()
