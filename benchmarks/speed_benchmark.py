@@ -18,9 +18,11 @@ benchmark:
   (`benchmarks.speed.FLOOR_CODE`: one process decoding every captures.png
   and taking one numpy pass over its pixels), measured right after it: their
   ratio, per session, and each stage's share (the timing files its stages write,
-  and the session job's own `benchmark:` file); then `snakemake figures` on it
-  (the session figures, which a default run does not draw), timed and set against
-  the same floor with the run: the ratio with figures;
+  and the session job's own `benchmark:` file). The default run is `snakemake` with no
+  target, rule `all` as the user runs it, whatever it holds; its row counts the
+  sessions whose every figure it drew (`session_figures`). Then `snakemake figures`
+  on it (the session figures it left, none if rule all draws them), timed and set
+  against the same floor with the run: the ratio with figures;
 - the same sessions with one job per stage (config session_jobs: stages,
   session_figures: true: the workflow before rule session), its floor and ratio;
 - the per-job floor: interpreter start-up, each stage's imports (the very job
@@ -57,8 +59,9 @@ import yaml
 
 from benchmarks import speed as benchspeed
 from benchmarks import speed_report
-from linecal import config, session
+from linecal import config, provenance, session
 from linecal.errors import LinecalError
+from linecal.plots import SESSION_FIGURES
 from linecal.workflow import chain
 
 LOG = logging.getLogger(__name__)
@@ -303,6 +306,19 @@ def rule_jobs(work: Path, run: str) -> list[dict]:
 
 
 # ------------------------------------------------------------- the floors -----
+
+
+def figures_drawn(work: Path, rels) -> int:
+    """How many of the sessions `rels` have every session figure in `work`'s results."""
+    return sum(
+        all(
+            (
+                chain.session_paths(work / "data", work / "results", rel).figures / f"{name}.png"
+            ).is_file()
+            for name in SESSION_FIGURES
+        )
+        for rel in rels
+    )
 
 
 def floor_row(b: Bench, row: dict, data: Path) -> dict:
@@ -655,6 +671,7 @@ def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[
     rels = session.discover_sessions(pool)
     series = "default" if sizes.sessions_simulation else "default sessions"
     work, row = workflow_run(b, "default", series, pool, rels)
+    row["session_figures"] = figures_drawn(work, rels)
     m.runs.append(row)
     jobs = rule_jobs(work, row["run"])
     m.stages += jobs
@@ -715,7 +732,10 @@ def run(
         shutil.rmtree(root)
     root.mkdir(parents=True, exist_ok=True)
     b = Bench(root, Path(snakefile).resolve(), Path(configfile).resolve(), cores, sizes.repeats)
-    m = Measured(info=benchspeed.machine_info(), quick=quick, sizes=sizes_row(sizes, cores))
+    git = provenance.git_state()
+    sizes_info = sizes_row(sizes, cores)
+    sizes_info["commit"] = git["commit"][:7] + (" with uncommitted changes" if git["dirty"] else "")
+    m = Measured(info=benchspeed.machine_info(), quick=quick, sizes=sizes_info)
     LOG.info("machine: %s", ", ".join(f"{k} {v}" for k, v in m.info.items()))
     try:
         LOG.info("edge kernels compiled or loaded in %.1f s", warm_kernels())

@@ -54,7 +54,7 @@ COLUMNS = {
     "workflow": [
         "run", "series", "sessions", "captures", "megapixels", "jobs", "cores", "wall_s",
         "cpu_s", "parallelism", "snakemake_cpu_s", "peak_rss_mb", "data_mb", "load_before",
-        "load_after",
+        "load_after", "session_figures",
     ],
     "stages": ["run", "rule", "job", "s", "cpu_s", "max_rss_mb"],
     "stage_summary": [
@@ -190,16 +190,20 @@ def _ratio_findings(m) -> list[str]:
     verdict = "met" if f["ratio"] <= TARGET_RATIO else "NOT met"
     shares = sorted(stage_rows(m, d["run"]), key=lambda s: -s["share_pct"])
     top = ", ".join(f"{s['rule']} {s['share_pct']:.0f} %" for s in shares[:4])
+    drawn = d.get("session_figures")
+    left = "none left: rule all drew them" if drawn == d["sessions"] else "those it left"
     figures = [
         f"- **With the session figures** (`snakemake figures` after the run, as `make report` "
-        f"draws them; the default run does not): {x['workflow_per_session_s']:.2f} s per session: "
+        f"draws them; {left}): {x['workflow_per_session_s']:.2f} s per session: "
         f"**{x['ratio']:.0f}x the floor**, CPU {x['cpu_ratio']:.0f}x (the same floor)."
         for x in m.floors
         if x["run"] == f"{d['run']} + figures"
     ]
+    drew = "" if drawn is None else f"; it drew every figure of {drawn} of them"
     return [
-        f"- **Against the floor:** the default run ({d['sessions']} sessions, "
-        f"{d['megapixels']:.0f} Mpx) took {f['workflow_per_session_s']:.2f} s per session "
+        f"- **Against the floor:** the default run (`snakemake --cores {d['cores']}`, rule "
+        f"all as the user runs it; {d['sessions']} sessions, {d['megapixels']:.0f} Mpx{drew}) "
+        f"took {f['workflow_per_session_s']:.2f} s per session "
         f"(wall, {d['cores']} cores); the floor (one process decoding every captures.png and "
         f"taking one numpy pass) {f['floor_per_session_s']:.3f} s per session, of which "
         f"{f['decode_pass_s'] / f['sessions']:.3f} s the decoding and the pass: "

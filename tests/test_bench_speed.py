@@ -16,6 +16,8 @@ Proves:
 - the audit leaves the timings out (results/benchmarks/rules and speed) but
   still judges results/benchmarks/accuracy;
 - the default run does not run the benchmark;
+- the default run's figures are counted per session: a session counts when every one
+  of its figures exists (the default run is rule all, whatever it draws);
 - a session job (rule session) is summarised by its stages' timing files and what it
   spent outside them, each second once;
 - the quick mode runs end to end (simulations, the default run (one job per session)
@@ -41,6 +43,7 @@ import yaml
 from benchmarks import speed as benchspeed
 from benchmarks import speed_benchmark
 from linecal import audit, config
+from linecal.plots import SESSION_FIGURES
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
@@ -215,6 +218,18 @@ def test_the_default_run_does_not_run_the_benchmark(tmp_path):
     assert "session" in r.stdout and "bench_speed" not in r.stdout
 
 
+def test_the_default_runs_figures_are_counted_per_session(tmp_path):
+    """A session counts when every one of its figures exists (rule all may draw them)."""
+    rels = ["synthetic/06mm/s01", "synthetic/06mm/s02", "lab/cam1"]
+    for rel, names in zip(rels, (SESSION_FIGURES, SESSION_FIGURES[:-1], ()), strict=True):
+        folder = tmp_path / "results" / "figures" / "sessions" / rel
+        folder.mkdir(parents=True)
+        for name in names:
+            (folder / f"{name}.png").write_bytes(b"png")
+    assert speed_benchmark.figures_drawn(tmp_path, rels) == 1
+    assert speed_benchmark.figures_drawn(tmp_path, rels[1:]) == 0
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("speed")
@@ -259,6 +274,8 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     timed = [r for r in runs.values() if r["series"] != "simulate"]
     positive(timed, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
     assert int(runs["default"]["sessions"]) == 2 and int(runs["1 sessions"]["sessions"]) == 1
+    # the default run is rule all as it stands: it drew every session's figures or none
+    assert int(runs["default"]["session_figures"]) in (0, 2)
     assert int(runs["1 sessions"]["jobs"]) < int(runs["default"]["jobs"])
     # one job per session: fewer jobs than one per stage (2 sessions x 5 stages, figures)
     assert int(runs["default"]["jobs"]) < int(runs["default, one job per stage"]["jobs"])
