@@ -1,7 +1,8 @@
 """Compiled kernels of `linecal.edges` (numba): detection, the sub-pixel fit, tracking.
 
 Imported on first use by `linecal.edges` (numba's import and its cached machine
-code cost ~0.3 s per process, which obsim-only users do not pay). Every kernel is
+code cost every process that loads them time, which obsim-only users do not pay;
+the speed benchmark's job_floor.csv measures it). Every kernel is
 `cache=True`: compiled once per machine into __pycache__ (or NUMBA_CACHE_DIR),
 loaded from there by every later process. The maths is that of `linecal.edges`
 and `linecal.render.step_integral_parts`, one candidate or capture at a time.
@@ -151,7 +152,7 @@ def _row_threshold(g, scratch, noise_factor, strongest_fraction, floor):
     stride = _MAD_STRIDE if n >= _MAD_STRIDE * 128 else 1
     m = (n + stride - 1) // stride
     # max |g| in four running maxima: one would be a serial chain (max is not
-    # reassociated without "no-NaN"); four run side by side, 4x faster
+    # reassociated without "no-NaN"); four run side by side
     t0 = t1 = t2 = t3 = 0.0
     n4 = n - n % 4
     for j in range(0, n4, 4):

@@ -34,9 +34,9 @@ BLAS_ONE_THREAD = {
 
 # numpy advises transparent huge pages for arrays of 4 MB and more (on kernels whose
 # policy is `madvise`): in a job's fresh process every such first touch is a 2 MB
-# page the kernel must zero (and often compact memory for). Measured on the default
-# run (18 sessions, 2 cores): 15-20 s of kernel CPU with the advice, 7-8 s without,
-# 5-10 % less wall time, the same results. A user's own setting is kept.
+# page the kernel must zero (and often compact memory for): without the advice the
+# default run spends less kernel CPU and wall time, with the same results (measured:
+# docs/benchmarks/history.md). A user's own setting is kept.
 NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
 
 

@@ -53,7 +53,7 @@ benchmarks/paper_study.py; tests/test_paper_solver.py holds the bounds).
   contracts slowly: the leading eigenvalue of the round map at its fixed point
   is close to 1 (`round_map_eigenvalues`). At 6 and 8 mm it does not meet the
   0.5 % rule within 15 rounds; at 16 mm the rule is met in the first rounds
-  with u0 still px from where the rounds lead.
+  with u0 still pixels away from where the rounds lead.
 - With the columns [1, x] added to eq. 16 as nuisance unknowns
   (`distortion_step: affine`) the loop contracts faster and has the same
   noise-free fixed point, but that fixed point is not the least-squares
@@ -492,8 +492,8 @@ def joint_round(
     u' = u0 + fx * undistort((u - u0)/fx, k1, k2) with the current fx, u0.
     Correcting u_m as well keeps eq. 5 exact: after undistortion the centre
     pixel looks along theta0. Correcting u_i only is not equivalent: on the
-    6 mm replica u_m itself moves by only 0.02 px, but the fixed point of the
-    loop then moves by 0.29 px in u0, 0.01 px in fx, 1.6e-4 in tan theta0.
+    6 mm replica u_m itself moves by a small fraction of a pixel, but the fixed
+    point of the loop then moves many times more (docs/benchmarks/history.md).
 
     Returns (k1, k2, IntrinsicsLoop on the corrected coordinates).
     """

@@ -653,9 +653,8 @@ def flat_files(simulation: dict, lens_key: str) -> tuple[str, ...]:
     return ("flat.png", "dark.png") if int(block.get("dark_rows", 0)) > 0 else ("flat.png",)
 
 
-# Peak memory of one simulate job (measured, 8-bit PNGs: 1436 px x 8806 captures 199 MB,
-# 4096 x 11562 272 MB, 8192 x 19687 633 MB, 16384 x 30600 1.18 GB): a base plus
-# 3 bytes per PNG byte of the captures, rounded up for safety.
+# Peak memory of one simulate job: a base plus 3 bytes per PNG byte of the captures,
+# rounded up for safety over the sizes measured (docs/benchmarks/history.md).
 SIMULATE_BASE_MB = 300
 SIMULATE_BYTES_PER_PNG_BYTE = 3
 SIMULATE_MIN_MB = 1000

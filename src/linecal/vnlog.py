@@ -27,17 +27,15 @@ from isal import igzip, isal_zlib
 
 from linecal.errors import LinecalError
 
-# gzip by ISA-L (python-isal): standard gzip streams, 5x faster to write than zlib at
-# the same size (level 3 of its 0-3: 0.05 s against zlib level 4's 0.26 s for a 14 MB
-# observation table, 0.8 % larger) and 2.5x faster to read
+# gzip by ISA-L (python-isal): standard gzip streams, faster to write and to read than
+# zlib at about the same size (level 3 of its 0-3; measured: docs/benchmarks/history.md)
 GZIP_LEVEL = 3
 _GZIP_ERRORS = (OSError, EOFError, zlib.error, isal_zlib.error)
 _FORMAT_BLOCK = 1 << 15  # records formatted at a time
-# Tables from this size on are written and read by linecal._vnlog_kernels (3-5x
-# faster: 0.08 s against 0.39 s to write a 240k-record observation table, 0.10 s
-# against 0.31 s to read it) where numba is loaded already (edge extraction loads
-# it: rule session's later stages then pay nothing), or where the table is so large
-# that loading numba (~0.4 s) pays for itself; else by Python and numpy.
+# Tables from this size on are written and read by linecal._vnlog_kernels (faster;
+# measured: docs/benchmarks/history.md) where numba is loaded already (edge extraction
+# loads it: rule session's later stages then pay nothing), or where the table is so
+# large that loading numba pays for itself; else by Python and numpy.
 _COMPILED_MIN_ROWS = 4096
 _COMPILED_MIN_CHARS = 1 << 18
 _COMPILED_LOAD_ROWS = 1_000_000  # records from which loading numba pays

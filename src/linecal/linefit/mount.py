@@ -42,8 +42,8 @@ psi_s: as each session's fit decided (`observable_psi`: free where that
 session's offset alone is significant), and free on every stripe matched to
 board.layout_mm (below). Where only the joint data make c
 significant psi_s stays held: freeing it there needs the session fit's global
-search over the board yaw (`search`), not done here (measured at 35 mm without
-it: the common yaw wandered to 6.7 deg and fx's sigma rose 1.6x above the bound).
+search over the board yaw (`search`), not done here (without it, at 35 mm, the
+common yaw wandered and fx's sigma rose above the bound: docs/benchmarks/history.md).
 
 Held: fx, u0, k1 never; the other distortion terms where every session's fit
 held them; c_z and c_x as the settings say, or (auto, no prior) where the joint

@@ -35,7 +35,7 @@ class Solved:
 
 def trf(problem: Problem, lay: Layout, state: FitState, max_nfev: int) -> Solved:
     """scipy's least_squares (trf, lsmr steps, x_scale jac) from `state`."""
-    from scipy.optimize import least_squares  # 0.1-0.2 s to import: only where trf runs
+    from scipy.optimize import least_squares  # slow to import: only where trf runs
 
     res = least_squares(
         lambda x: residuals(problem, lay, unpack(lay, x, state)),
