@@ -5,9 +5,9 @@ page without it gets it at its end; a mark without its end, or twice, is an erro
 naming the page; a table is made from known numbers (mean +- sd per lens of a CSV
 written here, by hand arithmetic), its file's provenance commit stated; a region
 whose file is missing is left as it is and said so; a file that cannot be read
-leaves every page as it was; a section is cut at the next heading of its level;
-every declared region is marked once on its page in the repository, and the pages
-the realism suite and rule docs write are the ones BLOCKS names.
+leaves every page as it was, and so do broken marks on one page; a section is cut at
+the next heading of its level; every declared region is marked once on its page in
+the repository, and the page the realism suite writes is the one BLOCKS names.
 """
 
 from __future__ import annotations
@@ -126,3 +126,23 @@ def test_every_declared_region_is_marked_once_on_its_page():
     realism_pages = [b.page for b in docpages.BLOCKS if b.name == realism.DOC_REGION]
     assert realism_pages == ["docs/benchmarks/accuracy.md"]  # make bench-realism's --doc
     assert "--doc docs/benchmarks/accuracy.md" in (ROOT / "Makefile").read_text()
+
+
+def test_broken_marks_on_one_page_leave_every_page_as_it_was(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    (results / "tables").mkdir(parents=True)
+    (results / "benchmarks" / "speed").mkdir(parents=True)
+    (root / "docs" / "benchmarks").mkdir(parents=True)
+    (results / "tables" / "table4.md").write_text("### Table 4\n\n| a |\n")
+    (results / "benchmarks" / "speed" / "summary.md").write_text("# Speed\n")
+    good = root / "docs" / "results.md"
+    good.write_text(region("table4", "t4") + "\n")
+    broken = root / "docs" / "benchmarks" / "speed.md"
+    broken.write_text(docpages.BEGIN.format(name="speed-summary") + "\nno end\n")
+    blocks = [b for b in docpages.BLOCKS if b.name in ("table4", "speed-summary")]
+    with pytest.raises(LinecalError, match="no end mark") as e:
+        docpages.generate(results, root, blocks)
+    assert e.value.path == str(broken) and good.read_text() == region("table4", "t4") + "\n"
+    broken.write_text(region("speed-summary", "old") + "\n")
+    docpages.generate(results, root, blocks)
+    assert "| a |" in good.read_text() and "# Speed" in broken.read_text()
