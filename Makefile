@@ -168,7 +168,7 @@ lock: $(STAMP)
 ## clean: remove workflow outputs (results/, .snakemake/, generated data/synthetic/) and tool caches
 clean:
 	rm -rf results .snakemake data/synthetic .pytest_cache .ruff_cache src/*.egg-info build
-	find src scripts tests -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
+	find src scripts tests benchmarks -name __pycache__ -type d -prune -exec rm -rf {} + 2>/dev/null || true
 
 ## distclean: clean, and remove .venv
 distclean: clean

@@ -12,6 +12,7 @@ rule docs:
     input:
         sources=linecal_docpages.sources(RESULTS),
         pages=sorted({f"{workflow.basedir}/{b.page}" for b in linecal_docpages.BLOCKS}),
+        regions=f"{workflow.basedir}/benchmarks/docpages.py",
     output:
         record=f"{RESULTS}/docs/generated.md",
     log:

@@ -5,9 +5,11 @@ page without it gets it at its end; a mark without its end, or twice, is an erro
 naming the page; a table is made from known numbers (mean +- sd per lens of a CSV
 written here, by hand arithmetic), its file's provenance commit stated; a region
 whose file is missing is left as it is and said so; a file that cannot be read
-leaves every page as it was, and so do broken marks on one page; a section is cut at
-the next heading of its level; every declared region is marked once on its page in
-the repository, and the page the realism suite writes is the one BLOCKS names.
+leaves every page as it was, and so do broken marks on one page; a file without
+provenance states the commit its declared companion names (the speed summary), or
+says it is not recorded; a section is cut at the next heading of its level; every
+declared region is marked once on its page in the repository, and the page the
+realism suite writes is the one BLOCKS names.
 """
 
 from __future__ import annotations
@@ -146,3 +148,22 @@ def test_broken_marks_on_one_page_leave_every_page_as_it_was(tmp_path):
     broken.write_text(region("speed-summary", "old") + "\n")
     docpages.generate(results, root, blocks)
     assert "| a |" in good.read_text() and "# Speed" in broken.read_text()
+
+
+def test_the_speed_table_states_the_commit_its_summary_names(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    speed = results / "benchmarks" / "speed"
+    speed.mkdir(parents=True)
+    (root / "docs").mkdir(parents=True)
+    columns = "run,sessions,workflow_per_session_s,floor_per_session_s,ratio,cpu_ratio,load"
+    (speed / "floor.csv").write_text(f"{columns}\ndefault,18,3.0,0.15,20.0,31.5,1.2\n")
+    (speed / "summary.md").write_text("Configuration: cores 2; commit abcdef1.\n")
+    page = root / "docs" / "results.md"
+    page.write_text(region("speed", "") + "\n")
+    docpages.generate(results, root, [b for b in docpages.BLOCKS if b.name == "speed"])
+    text = page.read_text()
+    assert "made at commit abcdef1 (summary.md)" in text
+    assert "| default | 18 | 3.0 | 0.15 | **20.0** | 31.5 | 1.2 |" in text
+    (speed / "summary.md").write_text("no commit here\n")
+    docpages.generate(results, root, [b for b in docpages.BLOCKS if b.name == "speed"])
+    assert "its commit not recorded" in page.read_text()
