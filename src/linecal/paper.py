@@ -440,7 +440,7 @@ def intrinsics_loop(u_px, theta_rad, u_m_px: float, settings: PaperSettings, rec
 
     Stops when the paper's rule (fx and u0 change by < rel_tol) has been met,
     the model's prediction of every u_i changes by < settle_tol_px (the loop's
-    fixed point, which the paper's loose rule alone leaves up to ~1 px away at
+    fixed point, which the paper's loose rule alone can leave far from it at
     16 mm), and, when `record`, `history_rounds` rounds are on record.
     `converged` False: the paper's rule was not met within max_rounds.
     """
