@@ -330,7 +330,7 @@ def summary(rows: list[dict], argv: list[str], wall_s: float, note: str = "") ->
     lines = [
         "## Randomised realism suite (issue 20): measured",
         "",
-        f"`python benchmarks/realism.py {' '.join(argv)}`, {time.strftime('%Y-%m-%d')}, "
+        f"`python -m benchmarks.realism {' '.join(argv)}`, {time.strftime('%Y-%m-%d')}, "
         f"{wall_s / 60:.1f} min wall. Every number below is from results/benchmarks/realism/"
         "sessions.csv of that run (the conditions of each session are there)."
         + (f" {note}" if note else ""),
