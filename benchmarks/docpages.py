@@ -1,6 +1,6 @@
 """The generated regions of the docs: measured tables filled from results files.
 
-    python -m benchmarks.docpages --results results --record results/docs/generated.md
+    python -m benchmarks.docpages --results results --record results/logs/docs/regions.md
     make docs        # the same through rule docs (snakemake docs)
 
 A page marks a region by name; what is between the marks is made from files under

@@ -3,7 +3,8 @@
 # Fills each `<!-- generated: NAME -->` region of docs/results.md and docs/benchmarks/*.md
 # from the results that exist now (benchmarks.docpages.BLOCKS: tables and benchmark
 # outputs); it runs no benchmark. The pages are edited in place (their prose kept);
-# the record lists every region, its file and the commit that file was made at.
+# the record lists every region, its file and the commit that file was made at (under
+# logs/: not a result, the audit leaves it out).
 
 from benchmarks import docpages as linecal_docpages
 
@@ -14,7 +15,7 @@ rule docs:
         pages=sorted({f"{workflow.basedir}/{b.page}" for b in linecal_docpages.BLOCKS}),
         regions=f"{workflow.basedir}/benchmarks/docpages.py",
     output:
-        record=f"{RESULTS}/docs/generated.md",
+        record=f"{RESULTS}/logs/docs/regions.md",
     log:
         f"{RESULTS}/logs/docs.log",
     localrule: True

@@ -13,8 +13,8 @@ ROOT = Path(snakemake.scriptdir).parent  # the pages' docs/
 
 
 def work():
-    record = Path(snakemake.output.record)  # <results>/docs/generated.md
-    done = docpages.generate(record.parents[1], ROOT)
+    record = Path(snakemake.output.record)  # <results>/logs/docs/regions.md
+    done = docpages.generate(record.parents[2], ROOT)
     write_text_atomic(record, docpages.record_text(done))
 
 
