@@ -1,6 +1,6 @@
 """Randomised realism suite (issue 20): the answer of record on sessions of random rigs.
 
-    .venv/bin/python benchmarks/realism.py --observed 200 --rendered 40 --jobs 2
+    .venv/bin/python -m benchmarks.realism --observed 200 --rendered 40 --jobs 2
     make bench-realism        # the same, then its summary into docs/benchmarks/accuracy.md
 
 Every seed draws its own rig from what real rigs vary (`draw_conditions`): the
@@ -16,7 +16,7 @@ Two kinds of session, each through the workflow's own stage functions
 is judged is the answer of record of calibration.yaml:
 
 - observation-level: the simulator's exact edge positions plus Gaussian edge
-  noise (`linecal.studies.obsim.observe`; no image, tracking without error),
+  noise (`benchmarks.obsim.observe`; no image, tracking without error),
   then the paper's solver, the fit and the recommendation;
 - rendered: the simulator's captures, written as a session, then the edge stage
   too; each track is checked against the simulator's exact edge positions (a
@@ -27,7 +27,7 @@ and in the answer's own stated sigma (z). The property: |z| <= 3 in at least
 99 % of the sessions with an answer, never beyond 5; `method: none` states no
 value (counted apart). Writes sessions.csv (every session, its conditions) and
 summary.md (the property, the worst cases) into --out; with --doc, summary.md
-replaces the marked section of that page.
+replaces that page's generated region `realism` (benchmarks.docpages, as make docs).
 """
 
 from __future__ import annotations
@@ -47,10 +47,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from benchmarks import docpages, obsim
 from linecal import config as linecal_config
 from linecal import session, simulate, vnlog
 from linecal.errors import LinecalError
-from linecal.studies import obsim
 from linecal.workflow import chain, steps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,8 +67,7 @@ STRONG_LENS = {
     "sweep_stride_steps": 4,
 }
 LENSES = ("04mm-strong", "06mm", "08mm", "16mm", "25mm", "35mm")
-MARK_BEGIN = "<!-- realism:begin (written by benchmarks/realism.py --doc; do not edit) -->"
-MARK_END = "<!-- realism:end -->"
+DOC_REGION = "realism"  # its generated region of the --doc page (benchmarks.docpages)
 
 
 def draw_conditions(seed: int, rendered: bool) -> dict:
@@ -331,7 +330,7 @@ def summary(rows: list[dict], argv: list[str], wall_s: float, note: str = "") ->
     lines = [
         "## Randomised realism suite (issue 20): measured",
         "",
-        f"`python benchmarks/realism.py {' '.join(argv)}`, {time.strftime('%Y-%m-%d')}, "
+        f"`python -m benchmarks.realism {' '.join(argv)}`, {time.strftime('%Y-%m-%d')}, "
         f"{wall_s / 60:.1f} min wall. Every number below is from results/benchmarks/realism/"
         "sessions.csv of that run (the conditions of each session are there)."
         + (f" {note}" if note else ""),
@@ -408,18 +407,6 @@ def read_csv(path: Path) -> list[dict]:
         return [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def write_doc(page: Path, text: str) -> None:
-    """Replace the marked section of `page` with `text` (appended, marked, if absent)."""
-    body = page.read_text()
-    block = f"{MARK_BEGIN}\n{text}{MARK_END}"
-    if MARK_BEGIN in body and MARK_END in body:
-        head, rest = body.split(MARK_BEGIN, 1)
-        body = head + block + rest.split(MARK_END, 1)[1]
-    else:
-        body = body.rstrip("\n") + "\n\n" + block + "\n"
-    page.write_text(body)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -456,7 +443,7 @@ def main(argv: list[str] | None = None) -> int:
         (args.out / "summary.md").write_text(text)
         print(text)
         if args.doc is not None:
-            write_doc(args.doc, text)
+            docpages.write_block(args.doc, DOC_REGION, text)
         return 0
     cfg = linecal_config.load_config(args.config)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -480,7 +467,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "summary.md").write_text(text)
     print(text)
     if args.doc is not None:
-        write_doc(args.doc, text)
+        docpages.write_block(args.doc, DOC_REGION, text)
     return 0
 
 

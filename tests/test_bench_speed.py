@@ -1,4 +1,4 @@
-"""The speed benchmark (linecal.studies.speed_benchmark, its tools linecal.studies.speed).
+"""The speed benchmark (benchmarks.speed_benchmark, its tools benchmarks.speed).
 
 Proves:
 - Snakemake `benchmark:` files are read into one row per job (rule, session,
@@ -16,6 +16,8 @@ Proves:
 - the audit leaves the timings out (results/benchmarks/rules and speed) but
   still judges results/benchmarks/accuracy;
 - the default run does not run the benchmark;
+- the default run's figures are counted per session: a session counts when every one
+  of its figures exists (the default run is rule all, whatever it draws);
 - a session job (rule session) is summarised by its stages' timing files and what it
   spent outside them, each second once;
 - the quick mode runs end to end (simulations, the default run (one job per session)
@@ -23,6 +25,9 @@ Proves:
   session series, one sensor preset, no-op Snakemake runs, the in-process timings)
   and writes every table and the figure with sane numbers. It checks that figures
   are produced, not that a timing is met.
+
+The quick mode and the process-tree sampling take wall time and bounds that a loaded
+machine can break: they are marked `bench`, left out of `make test`, run by `make bench`.
 """
 
 import csv
@@ -35,9 +40,10 @@ from pathlib import Path
 import pytest
 import yaml
 
+from benchmarks import speed as benchspeed
+from benchmarks import speed_benchmark
 from linecal import audit, config
-from linecal.studies import speed as benchspeed
-from linecal.studies import speed_benchmark
+from linecal.plots import SESSION_FIGURES
 
 ROOT = Path(__file__).resolve().parents[1]
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
@@ -117,6 +123,7 @@ def test_growth_fits():
     assert benchspeed.snakemake_steps("1 of 3 steps (33%) done\n3 of 3 steps (100%) done") == 3
 
 
+@pytest.mark.bench
 def test_peak_memory_is_summed_over_the_process_tree(tmp_path):
     child = textwrap.dedent(
         """
@@ -211,6 +218,18 @@ def test_the_default_run_does_not_run_the_benchmark(tmp_path):
     assert "session" in r.stdout and "bench_speed" not in r.stdout
 
 
+def test_the_default_runs_figures_are_counted_per_session(tmp_path):
+    """A session counts when every one of its figures exists (rule all may draw them)."""
+    rels = ["synthetic/06mm/s01", "synthetic/06mm/s02", "lab/cam1"]
+    for rel, names in zip(rels, (SESSION_FIGURES, SESSION_FIGURES[:-1], ()), strict=True):
+        folder = tmp_path / "results" / "figures" / "sessions" / rel
+        folder.mkdir(parents=True)
+        for name in names:
+            (folder / f"{name}.png").write_bytes(b"png")
+    assert speed_benchmark.figures_drawn(tmp_path, rels) == 1
+    assert speed_benchmark.figures_drawn(tmp_path, rels[1:]) == 0
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("speed")
@@ -228,6 +247,7 @@ def positive(rows, *columns):
             assert math.isfinite(v) and v > 0, (c, row)
 
 
+@pytest.mark.bench
 def test_quick_benchmark_writes_every_file(quick):
     for name in speed_benchmark.OUTPUTS.values():
         assert (quick / name).is_file() and (quick / name).stat().st_size > 50, name
@@ -239,6 +259,7 @@ def test_quick_benchmark_writes_every_file(quick):
         assert w in md, w
 
 
+@pytest.mark.bench
 def test_quick_workflow_runs_and_floors_are_sane(quick):
     runs = {r["run"]: r for r in read_csv(quick / "workflow.csv")}
     assert set(runs) == {
@@ -253,6 +274,8 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     timed = [r for r in runs.values() if r["series"] != "simulate"]
     positive(timed, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
     assert int(runs["default"]["sessions"]) == 2 and int(runs["1 sessions"]["sessions"]) == 1
+    # the default run is rule all as it stands: it drew every session's figures or none
+    assert int(runs["default"]["session_figures"]) in (0, 2)
     assert int(runs["1 sessions"]["jobs"]) < int(runs["default"]["jobs"])
     # one job per session: fewer jobs than one per stage (2 sessions x 5 stages, figures)
     assert int(runs["default"]["jobs"]) < int(runs["default, one job per stage"]["jobs"])
@@ -275,6 +298,7 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     assert float(d["ratio"]) == pytest.approx(wall, rel=0.02)
 
 
+@pytest.mark.bench
 def test_quick_stage_times_are_sane(quick):
     summary = read_csv(quick / "stage_summary.csv")
     # the default run: one job per session, counted by its stages and what it spent
@@ -293,6 +317,7 @@ def test_quick_stage_times_are_sane(quick):
     }
 
 
+@pytest.mark.bench
 def test_quick_job_floor_and_noop_are_sane(quick):
     floor = {r["stage"]: r for r in read_csv(quick / "job_floor.csv")}
     stages = speed_benchmark.SESSION_STAGES + speed_benchmark.AGGREGATE_STAGES
@@ -311,6 +336,7 @@ def test_quick_job_floor_and_noop_are_sane(quick):
     positive(noop, "wall_s", "cpu_s", "snakemake_cpu_s")
 
 
+@pytest.mark.bench
 def test_quick_scale_and_chain_are_sane(quick):
     scale = read_csv(quick / "scale.csv")
     assert {r["sensor"] for r in scale} == {"default (06mm)", "2k-16mm"}
@@ -330,6 +356,7 @@ def test_quick_scale_and_chain_are_sane(quick):
         )
 
 
+@pytest.mark.bench
 def test_quick_edge_and_fit_timings_are_sane(quick):
     edges = {e["sensor"]: e for e in read_csv(quick / "edges.csv")}
     assert set(edges) == {"default", "2k-16mm"}

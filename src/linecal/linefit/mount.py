@@ -42,8 +42,8 @@ psi_s: as each session's fit decided (`observable_psi`: free where that
 session's offset alone is significant), and free on every stripe matched to
 board.layout_mm (below). Where only the joint data make c
 significant psi_s stays held: freeing it there needs the session fit's global
-search over the board yaw (`search`), not done here (measured at 35 mm without
-it: the common yaw wandered to 6.7 deg and fx's sigma rose 1.6x above the bound).
+search over the board yaw (`search`), not done here (without it, at 35 mm, the
+common yaw wandered and fx's sigma rose above the bound: docs/benchmarks/history.md).
 
 Held: fx, u0, k1 never; the other distortion terms where every session's fit
 held them; c_z and c_x as the settings say, or (auto, no prior) where the joint
@@ -790,7 +790,7 @@ def cramer_rao_bound_mount(
     psi_free=None,
 ) -> dict:
     """The Cramer-Rao bound of the joint model at the truth: sessions [(obs, meta,
-    truth), ...], truth `linecal.studies.obsim.truth_geometry` (each mapped by
+    truth), ...], truth `benchmarks.obsim.truth_geometry` (each mapped by
     `truth_state`), iid edge noise edge_noise_px, the pan errors as the fit models
     them, the shared globals `free_names` free (the turntable terms held at the
     truth), every bearing free, psi_s as psi_free says (per session, per stripe,
