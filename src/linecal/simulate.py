@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from linecal import headframe, lensmodel, render
+from linecal import head, headframe, lensmodel, render
 
 # Spawn keys of the noise streams of optional features: each draws from its own
 # stream, so enabling it never changes the draws of anything else.
@@ -210,6 +210,7 @@ class _Rig:
     phase_rad: float  # of the periodic pan error
     reference_steps: int  # pan reading of the reference captures, in steps
     margin_rad: float
+    head: dict | None = None  # spec["head"] (`head_view`); None: the paper's pan plane
 
     def pan_error_deg(self, reading_deg):
         a = float(self.turntable["periodic_amplitude_deg"])
@@ -217,13 +218,82 @@ class _Rig:
         return a * np.sin(2 * np.pi * reading_deg / period + self.phase_rad)
 
 
-def _place_stripe(rig: _Rig, geo: dict, D: float, rng):
+@dataclass(frozen=True)
+class _View:
+    """One stripe's 3-D view of a head (`head_view`): R (pan stage -> camera), the
+    board's vertical in the pan stage's frame (`up`, y down), the projection centre
+    (camera frame, mm), the row's eta = row_offset_px / fx, and the lens's k1, k2."""
+
+    R: np.ndarray
+    up: np.ndarray
+    c_cam_mm: np.ndarray
+    eta: float
+    k1k2: tuple[float, float]
+
+    @property
+    def centre_mm(self) -> np.ndarray:
+        """The projection centre in the pan stage's frame (mm)."""
+        return self.R.T @ self.c_cam_mm
+
+    def horizontal_ray(self, x_c: float) -> np.ndarray:
+        """Unit (x, z) of the horizontal direction of the camera ray (x_c, eta, 1)."""
+        d = self.R.T @ np.array([x_c, self.eta, 1.0])
+        return d[[0, 2]] / np.hypot(d[0], d[2])
+
+    def normalised(self, px, pz, phi):
+        """(x, y, z_cam) where the vertical edges at (px, pz) of the stage's horizontal
+        plane at its reference pan cross the sensor row at physical pan phi."""
+        cphi, sphi = _rot(phi)
+        X = px * cphi - pz * sphi
+        Z = px * sphi + pz * cphi
+        q = X[..., None] * self.R[:, 0] + Z[..., None] * self.R[:, 2] - self.c_cam_mm
+        return head.edge_on_row(q, self.R @ self.up, self.eta, *self.k1k2)
+
+    def project(self, lens: _Lens, x, y):
+        """u (px) of normalised (x, y): radial distortion over x^2 + y^2."""
+        return head.project_xy(x, y, lens.fx, lens.u0, lens.k1, lens.k2)
+
+
+def head_view(spec_head: dict, lens: _Lens, c_x: float, c_z: float, tilt_deg: float) -> _View:
+    """The 3-D view of a stripe logged at `tilt_deg` through a head (spec["head"]).
+
+    pan_over_tilt: the camera raised by tilt + tilt_offset_deg (the reading's zero
+    error) + pitch_deg, rolled by roll_deg; the pan axis and the board's edges
+    vertical. tilt_over_pan: the pan stage itself tilted by tilt + tilt_offset_deg
+    (the board's vertical leans in its frame), the camera on it pitched and rolled.
+    row_offset_px: the row's v - cy (its rays leave the optical plane by eta)."""
+    kind = spec_head["kind"]
+    stage_deg = tilt_deg + float(spec_head.get("tilt_offset_deg", 0.0))
+    pitch, roll = (float(spec_head.get(k, 0.0)) for k in ("pitch_deg", "roll_deg"))
+    if kind == "pan_over_tilt":
+        R = head.camera_rotation(np.radians(stage_deg + pitch), np.radians(roll))
+        up = np.array([0.0, 1.0, 0.0])
+    elif kind == "tilt_over_pan":
+        R = head.camera_rotation(np.radians(pitch), np.radians(roll))
+        t = np.radians(stage_deg)
+        up = np.array([0.0, np.cos(t), -np.sin(t)])
+    else:
+        raise ValueError(f"simulation head.kind {kind!r}: one of {', '.join(head.HEADS)}")
+    eta = float(spec_head.get("row_offset_px", 0.0)) / lens.fx
+    return _View(R, up, np.array([c_x, 0.0, c_z]), eta, (lens.k1, lens.k2))
+
+
+def head_tilts_deg(spec_head: dict, n_stripes: int) -> np.ndarray:
+    """The logged tilt of each stripe: evenly over +-tilt_span_deg, to 0.001 deg."""
+    span = float(spec_head.get("tilt_span_deg", 0.0))
+    return np.round(np.linspace(-span, span, n_stripes), 3)
+
+
+def _place_stripe(rig: _Rig, geo: dict, D: float, rng, view: _View | None = None):
     """(alignment px, p0, yaw rad, b): the stripe centre p0 on the line of sight of
-    u_m + alignment at distance D from the pan axis, the board along b."""
+    u_m + alignment at distance D from the pan axis, the board along b (with a head
+    `view`: in the horizontal plane, along the azimuth of that line of sight)."""
     align_px = rng.normal(0, float(geo["alignment_sigma_px"]))
     x_c = float(rig.lens.unproject(rig.lens.u_m + align_px))
     d = np.array([x_c, 1.0]) / np.hypot(x_c, 1.0)
     cvec = np.array([rig.c_x, rig.c_z])
+    if view is not None:
+        d, cvec = view.horizontal_ray(x_c), view.centre_mm[[0, 2]]
     t = -cvec @ d + np.sqrt((cvec @ d) ** 2 - cvec @ cvec + D**2)
     p0 = cvec + t * d
     yaw = np.radians(rng.normal(float(geo["board_yaw_deg"]), float(geo["board_yaw_sigma_deg"])))
@@ -237,15 +307,20 @@ def _place_stripe(rig: _Rig, geo: dict, D: float, rng):
     return align_px, p0, yaw, b
 
 
-def _sweep_stripe(rig: _Rig, geo: dict, D: float, X: np.ndarray, rng):
+def _sweep_stripe(rig: _Rig, geo: dict, D: float, X: np.ndarray, rng, view=None):
     """One stripe's sweep: (sweep dict, truth fields, edges_u (captures, edges) for rendering).
 
-    The pan range brings every edge seen in the reference capture to u_m, plus a margin."""
+    The pan range brings every edge seen in the reference capture to u_m, plus a margin.
+    With a head `view` the edges are vertical lines seen through it in 3-D."""
     lens, c_x, c_z = rig.lens, rig.c_x, rig.c_z
-    align_px, p0, yaw, b = _place_stripe(rig, geo, D, rng)
+    align_px, p0, yaw, b = _place_stripe(rig, geo, D, rng, view)
     px, pz = p0[0] + X * b[0], p0[1] + X * b[1]
-    xr, zr = world_to_camera(px, pz, 0.0, c_x, c_z)
-    u_ref = np.where(zr > 0, lens.project(xr / np.where(zr > 0, zr, 1)), np.nan)
+    if view is None:
+        xr, zr = world_to_camera(px, pz, 0.0, c_x, c_z)
+        u_ref = np.where(zr > 0, lens.project(xr / np.where(zr > 0, zr, 1)), np.nan)
+    else:
+        xr, yr, zr = view.normalised(px, pz, 0.0)
+        u_ref = np.where(zr > 0, view.project(lens, xr, yr), np.nan)
     seen = (u_ref > 0) & (u_ref < lens.pixels - 1)
     ang = np.arctan2(px[seen], pz[seen]) - np.arctan2(p0[0], p0[1])
     lo, hi = ang.min() - rig.margin_rad, ang.max() + rig.margin_rad
@@ -261,11 +336,18 @@ def _sweep_stripe(rig: _Rig, geo: dict, D: float, X: np.ndarray, rng):
     phys_deg = phys_deg + noise - noise[0]
     phi = np.radians(phys_deg)[:, None]
 
-    xc, zc = world_to_camera(px[None, :], pz[None, :], phi, c_x, c_z)
-    ahead = zc > 1.0
-    xn = np.where(ahead, xc / np.where(ahead, zc, 1.0), 0.0)
-    xn = np.clip(xn, -lens.x_clip, lens.x_clip)  # far outside the field of view
-    edges_u = lens.project(xn)
+    if view is None:
+        xc, zc = world_to_camera(px[None, :], pz[None, :], phi, c_x, c_z)
+        ahead = zc > 1.0
+        xn = np.where(ahead, xc / np.where(ahead, zc, 1.0), 0.0)
+        xn = np.clip(xn, -lens.x_clip, lens.x_clip)  # far outside the field of view
+        edges_u = lens.project(xn)
+    else:
+        xn, yn, zc = view.normalised(px[None, :], pz[None, :], phi)
+        ahead = zc > 1.0
+        xc = xn * zc  # the camera's x: its sign places an edge behind the camera
+        xn = np.clip(np.where(ahead, xn, 0.0), -lens.x_clip, lens.x_clip)
+        edges_u = view.project(lens, xn, np.where(ahead, yn, 0.0))
     edges_u = np.where(ahead, edges_u, np.where(xc > 0, 1e6, -1e6))
     edges_u = np.maximum.accumulate(edges_u, axis=1)  # keep order past the field edge
     sweep = {
@@ -391,11 +473,22 @@ def simulate_session(
     )
     prnu = camera_prnu(spec)
 
+    spec_head = spec.get("head")
+    if spec_head:  # the logged tilts of a head (revision 3), its 3-D view per stripe
+        tilts_deg = head_tilts_deg(spec_head, n_stripes)
     rows_image, records, sweeps, truth_stripes = [], [], [], []
     for s in range(n_stripes):
         D = distance_mm / np.cos(np.radians(tilts_deg[s]))
+        view = None
+        if spec_head:
+            view = head_view(spec_head, lens, c_x, c_z, float(tilts_deg[s]))
+            if spec_head["kind"] == "pan_over_tilt":  # the board vertical, D horizontal
+                D = distance_mm
+            else:
+                stage = tilts_deg[s] + float(spec_head.get("tilt_offset_deg", 0.0))
+                D = distance_mm / np.cos(np.radians(stage))
         X = layouts[s]
-        sweep, truth_stripe, edges_u = _sweep_stripe(rig, geo, D, X, rng)
+        sweep, truth_stripe, edges_u = _sweep_stripe(rig, geo, D, X, rng, view)
         n = sweep["reading_deg"].size
         records.append((s + 1, sweep["reading_deg"], tilts_deg[s]))
         sweeps.append(sweep)
@@ -417,6 +510,8 @@ def simulate_session(
     turntable = _turntable(records)
     meta = _session_meta(spec, layouts[0] if board.get("same_layout") else None)
     truth = _session_truth(spec, lens, distance_mm, truth_stripes, tt_phase)
+    if spec_head:
+        _head_meta_and_truth(spec_head, meta, truth)
     return SimulatedSession(meta, image, turntable, truth, sweeps, flat, dark)
 
 
@@ -541,6 +636,21 @@ def _session_meta(spec: dict, layout_mm) -> dict:
     if "camera" in spec:
         meta["extra"]["simulator"]["camera"] = spec["camera"]
     return meta
+
+
+def _head_meta_and_truth(spec_head: dict, meta: dict, truth: dict) -> None:
+    """A head's keys (revision 3): `turntable.head` unless `state_head: false`,
+    `sensor.row_offset_px` with `state_row_offset`; truth.yaml's `head` block."""
+    if spec_head.get("state_head", True):
+        meta["turntable"]["head"] = spec_head["kind"]
+    if spec_head.get("state_row_offset", False):
+        meta["sensor"]["row_offset_px"] = float(spec_head.get("row_offset_px", 0.0))
+    keys = ("tilt_span_deg", "tilt_offset_deg", "pitch_deg", "roll_deg", "row_offset_px")
+    truth["head"] = {"kind": spec_head["kind"]} | {k: float(spec_head.get(k, 0.0)) for k in keys}
+    # what the fit can see of the tilt: the reading's zero and the pitch act alike
+    truth["head"]["elevation_offset_deg"] = float(
+        spec_head.get("tilt_offset_deg", 0.0) + spec_head.get("pitch_deg", 0.0)
+    )
 
 
 def _session_truth(spec: dict, lens: _Lens, distance_mm, stripes, tt_phase) -> dict:

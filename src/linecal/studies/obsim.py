@@ -96,6 +96,10 @@ def observe(
                 "reason": reason,
             }
         )
+        if "head" in sim.truth:  # revision 3: the tilt reading of each observation's capture
+            obs_parts[-1]["tilt_deg"] = np.full(
+                cap.size, sim.truth["geometry"]["stripes"][stripe - 1]["tilt_deg"]
+            )
         row0 += n_cap
     join = lambda parts: {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}  # noqa: E731
     return join(edge_parts), join(obs_parts)
@@ -138,6 +142,7 @@ def truth_geometry(sim, settings: EdgeSettings | None = None) -> dict:
             "reference_reading_deg": float(reading[0]),
             "pan_error_deg": sw["phys_deg"] - (reading - reading[0]),
             "first_row": first_row,
+            "tilt_deg": float(t["geometry"]["stripes"][stripe - 1]["tilt_deg"]),
         }
         first_row += reading.size
     return {
@@ -148,4 +153,6 @@ def truth_geometry(sim, settings: EdgeSettings | None = None) -> dict:
         "c_x": float(c_x),
         "c_z": float(c_z),
         "stripes": stripes,
+        # revision 3: the head's common elevation offset (tilt zero + pitch), deg
+        **({"head": dict(t["head"])} if "head" in t else {}),
     }
