@@ -71,14 +71,39 @@ class Head:
         return self.kind == "pan_over_tilt"
 
 
-def stripe_tilts_deg(turntable: Mapping) -> dict[int, float] | None:
-    """{stripe id: median tilt reading (deg)} of turntable.vnl's `tilt_deg`, or None
-    without that column."""
+def tilt_readings_deg(turntable: Mapping) -> np.ndarray | None:
+    """turntable.vnl's `tilt_deg` as finite floats, or None (no such column, or one
+    that is not finite numbers: an extra column of a revision-2 log, carried along)."""
     if "tilt_deg" not in turntable:
         return None
-    tilt = np.asarray(turntable["tilt_deg"], dtype=float)
+    try:
+        tilt = np.asarray(turntable["tilt_deg"], dtype=float)
+    except ValueError:
+        return None
+    return tilt if np.all(np.isfinite(tilt)) else None
+
+
+def stripe_tilts_deg(turntable: Mapping) -> dict[int, float] | None:
+    """{stripe id: median tilt reading (deg)} of turntable.vnl's `tilt_deg`, or None
+    without finite readings."""
+    tilt = tilt_readings_deg(turntable)
+    if tilt is None:
+        return None
     stripe = np.asarray(turntable["stripe"], dtype=np.int64)
     return {int(s): float(np.median(tilt[stripe == s])) for s in np.unique(stripe)}
+
+
+def check_turntable(meta: Mapping, turntable: Mapping, path=None) -> None:
+    """A pan_over_tilt head needs the tilt of every capture: raise LinecalError (naming
+    turntable.vnl `path`) without a finite `tilt_deg` column."""
+    if Head.from_meta(meta).cone and tilt_readings_deg(turntable) is None:
+        raise LinecalError(
+            path,
+            "session.yaml states turntable.head: pan_over_tilt but turntable.vnl has no "
+            "finite tilt_deg column (the fit needs each stripe's tilt)",
+            f"log the tilt axis's reading of every capture as column tilt_deg, degrees, "
+            f"positive when the line of sight rises ({DOCS})",
+        )
 
 
 def tilt_warning(meta: Mapping, turntable: Mapping) -> str | None:
@@ -106,6 +131,18 @@ def observation_tilt_deg(turntable: Mapping, rows) -> np.ndarray:
     order = np.argsort(np.asarray(turntable["row"], dtype=np.int64))
     tilt = np.asarray(turntable["tilt_deg"], dtype=float)[order]
     return tilt[np.asarray(rows, dtype=np.int64)]
+
+
+def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl) -> Mapping:
+    """obs with column `tilt_deg` (each observation's capture, from turntable.vnl) where
+    session.yaml states a pan_over_tilt head; else obs itself (no new column)."""
+    if not Head.from_meta(meta).cone:
+        return obs
+    from linecal import session  # the reader; here to keep this module light
+
+    turntable = session.read_turntable(turntable_vnl)
+    check_turntable(meta, turntable, turntable_vnl)
+    return {**obs, "tilt_deg": observation_tilt_deg(turntable, obs["row"])}
 
 
 def camera_rotation(elevation_rad: float, roll_rad: float = 0.0) -> np.ndarray:

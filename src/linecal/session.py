@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import datetime
 import io
+import logging
 import os
 import re
 import struct
@@ -35,7 +36,7 @@ import yaml
 if TYPE_CHECKING:
     import jsonschema
 
-from linecal import vnlog
+from linecal import head, vnlog
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
 
@@ -635,6 +636,11 @@ def load_session_files(
     meta = read_session_meta(session_yaml)
     image = read_captures(captures_png, meta["sensor"]["pixels"])
     turntable = read_turntable(turntable_vnl, captures=image.shape[0])
+    # revision 3 (linecal.head): a pan_over_tilt head needs tilt_deg; a tilt logged
+    # differently per stripe with no turntable.head stated is worth a warning
+    head.check_turntable(meta, turntable, turntable_vnl)
+    if warning := head.tilt_warning(meta, turntable):
+        logging.getLogger(__name__).warning("%s: %s", session_yaml, warning)
     reference_row = {
         int(s): int(turntable["row"][(turntable["stripe"] == s) & turntable["reference"]][0])
         for s in np.unique(turntable["stripe"])

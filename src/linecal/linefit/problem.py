@@ -12,6 +12,10 @@ e (stripe s, capture k) at pan reading r_i is seen at
     rho = D / cos(beta_e - psi_s)
     p_cam = (rho sin(beta_e - phi_i) - c_x, 0, rho cos(beta_e - phi_i) - c_z)
     u_i = mrcal.project(p_cam, lensmodel, intrinsics)[0]
+
+On a pan_over_tilt head (session.yaml `turntable.head`, revision 3) the camera raised
+by tau_i = (the tilt reading of its capture) + tilt_offset sweeps a cone: p_cam's z is
+rho cos(beta_e - phi_i) / cos(tau_i) - c_z (`linecal.head`, docs/method.md "The head").
 """
 
 from __future__ import annotations
@@ -24,8 +28,13 @@ import mrcal
 import numpy as np
 
 from linecal.errors import LinecalError
+from linecal.head import Head
 
 from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
+
+# the global of a pan_over_tilt head (deg): the tilt reading's zero plus the camera's
+# pitch on the platform (both turn about the tilt axis: one offset of every stripe's tau)
+TILT_OFFSET = "tilt_offset"
 
 
 def turntable_name(kind: str, period_deg: float) -> str:
@@ -80,6 +89,11 @@ class Problem:
     sigma_yaw_rad: float  # prior sigma of the common board yaw FitState.yaw about 0
     sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
     u_m_px: float = math.nan  # sensor.image_center_px (the head frame's z: its ray, `headframe`)
+    # revision 3 (`linecal.head`): with a pan_over_tilt head the tilt reading of each
+    # observation (rad) and the global TILT_OFFSET; None: the paper's pan plane
+    tilt_rad: np.ndarray | None = None
+    head: str | None = None  # turntable.head as session.yaml states it
+    row_offset_px: float | None = None  # sensor.row_offset_px (held: its effect reported)
 
     def __post_init__(self):
         freeze_arrays(self)
@@ -99,6 +113,11 @@ class Problem:
     @property
     def n_captures(self) -> int:
         return self.capture_rows.size
+
+    @property
+    def cone(self) -> bool:
+        """Does the camera sweep a cone (a pan_over_tilt head, `linecal.head`)?"""
+        return self.tilt_rad is not None
 
     @property
     def has_pan_errors(self) -> bool:
@@ -140,6 +159,17 @@ class Problem:
         )
         periods = tuple(float(p) for p in settings.turntable_periods_deg)
         names = ["fx", "u0", *distortion_index, "c_z", "c_x"]
+        head = Head.from_meta(meta)
+        tilt_rad = None
+        if head.cone:  # revision 3: the tilt of each observation, its common offset
+            if "tilt_deg" not in obs:
+                raise LinecalError(
+                    None,
+                    "turntable.head is pan_over_tilt but the observations carry no tilt_deg",
+                    "give the fit observations with tilt_deg (linecal.head.with_tilt)",
+                )
+            tilt_rad = np.radians(np.array(obs["tilt_deg"], dtype=float))
+            names.append(TILT_OFFSET)
         col_turntable = len(names)
         for p in periods:
             names += [turntable_name("sin", p), turntable_name("cos", p)]
@@ -177,6 +207,9 @@ class Problem:
             u_m_px=float(
                 meta["sensor"].get("image_center_px", (int(meta["sensor"]["pixels"]) - 1) / 2)
             ),
+            **({"tilt_rad": tilt_rad} if tilt_rad is not None else {}),
+            **({"head": head.kind} if head.kind else {}),
+            **({"row_offset_px": head.row_offset_px} if head.row_offset_px is not None else {}),
         )
 
 
@@ -236,13 +269,14 @@ class Selection:
     pan_rad: np.ndarray
     basis: np.ndarray  # turntable_basis rows
     u_px: np.ndarray
+    tilt_rad: np.ndarray | None = None  # Problem.tilt_rad rows (a cone), or None
 
 
 def select(problem: Problem, idx: np.ndarray | None = None) -> Selection:
     """The observations idx (integer indices; None: all, without a copy)."""
     if idx is None:
         cols = (problem.obs_edge, problem.obs_capture, problem.pan_rad, problem.turntable_basis)
-        return Selection(problem.n_obs, *cols, problem.u_px)
+        return Selection(problem.n_obs, *cols, problem.u_px, problem.tilt_rad)
     return Selection(
         int(idx.size),
         problem.obs_edge[idx],
@@ -250,7 +284,16 @@ def select(problem: Problem, idx: np.ndarray | None = None) -> Selection:
         problem.pan_rad[idx],
         problem.turntable_basis[idx],
         problem.u_px[idx],
+        None if problem.tilt_rad is None else problem.tilt_rad[idx],
     )
+
+
+def cone_secant(problem: Problem, sel: Selection, g: np.ndarray) -> np.ndarray:
+    """1 / cos(tau) of each observation of sel, tau = its tilt reading + TILT_OFFSET (a
+    pan_over_tilt head: the view plane raised by tau meets a vertical edge at z_h / cos tau,
+    `linecal.head`)."""
+    tau = sel.tilt_rad + math.radians(float(g[problem.global_index[TILT_OFFSET]]))
+    return 1.0 / np.cos(tau)
 
 
 def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
@@ -289,6 +332,8 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
         float(g[gi["c_z"]]),
         p,
     )
+    if problem.cone:  # the cone of a pan_over_tilt head: z_h / cos(tau) (`cone_secant`)
+        p[:, 2] = zh * cone_secant(problem, sel, g) - float(g[gi["c_z"]])
     intr = intrinsics(problem, g)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p

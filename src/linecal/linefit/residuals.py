@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .layout import Layout, jacobian_structure
-from .problem import FitState, Problem, project
+from .problem import TILT_OFFSET, FitState, Problem, cone_secant, project
 
 
 def board_prior(problem: Problem, lay: Layout, state: FitState):
@@ -58,6 +58,11 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
         problem, state, lay.obs, jac=True
     )
     kind, arg = _column_kinds(problem, lay)
+    if problem.cone:  # d/dz_h of p_z = z_h sec(tau) - c_z: dudz sec (`_cone_columns`)
+        sec = cone_secant(problem, lay.obs, state.g)
+        dudz = dudp[:, 2].copy()
+        dudp = dudp.copy()
+        dudp[:, 2] *= sec
     V = np.empty((lay.obs.n, kind.size + 3), order="F")
     r = _kernels.jacobian_columns(
         u_fit,
@@ -77,7 +82,23 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
         1 / state.sigma_u_px,  # every column and the residuals are weighted
         V,
     )
+    if problem.cone:
+        _cone_columns(problem, lay, state, V, dudz, sec, zh)
     return r, V
+
+
+def _cone_columns(problem: Problem, lay: Layout, state: FitState, V, dudz, sec, zh) -> None:
+    """The columns of a pan_over_tilt head (`problem.project`: p_z = z_h sec(tau) - c_z),
+    in place: c_z's is -du/dz (the kernel saw du/dz sec), tilt_offset's (per degree)
+    du/dz z_h sec(tau) tan(tau); the kernel's psi, beta, delta and turntable columns
+    already carry sec through du/dz_h."""
+    w = 1 / state.sigma_u_px
+    names = list(lay.free_names)
+    if "c_z" in names:
+        V[:, names.index("c_z")] = -dudz * w
+    if TILT_OFFSET in names:
+        tau = lay.obs.tilt_rad + np.radians(state.g[problem.global_index[TILT_OFFSET]])
+        V[:, names.index(TILT_OFFSET)] = dudz * zh * sec * np.tan(tau) * (np.pi / 180) * w
 
 
 def _column_kinds(problem: Problem, lay: Layout):
@@ -97,7 +118,7 @@ def _column_kinds(problem: Problem, lay: Layout):
             kind[j], arg[j] = _kernels.DISTORTION, problem.distortion_index[name]
         elif name == "c_x":
             kind[j] = _kernels.C_X
-        elif name == "c_z":
+        elif name == "c_z" or name == TILT_OFFSET:  # tilt_offset: `_cone_columns` fills it
             kind[j] = _kernels.C_Z
         else:
             kind[j] = _kernels.TURNTABLE

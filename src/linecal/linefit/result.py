@@ -244,7 +244,7 @@ def unit(name: str) -> str:
         return "px"
     if name.startswith("c_"):
         return "mm"
-    return "deg" if name.startswith("tt_") else "1"
+    return "deg" if name.startswith("tt_") or name == "tilt_offset" else "1"
 
 
 def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list[dict]:

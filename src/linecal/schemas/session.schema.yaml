@@ -41,6 +41,11 @@ properties:
       image_center_px:
         description: Image centre u_m, px; default (pixels - 1) / 2.
         type: number
+      row_offset_px:
+        description: >
+          Revision 3, optional: v_row - cy of an area sensor's row used as the line, px
+          (its view plane is tilted by atan(row_offset_px / fy)).
+        type: number
   turntable:
     type: object
     additionalProperties: false
@@ -54,6 +59,12 @@ properties:
         description: 1-sigma error of one pan reading, degrees.
         type: number
         minimum: 0
+      head:
+        description: >
+          Revision 3, optional: pan_over_tilt (the tilt axis rides on the pan, the pan
+          axis stays vertical) or tilt_over_pan (the pan axis tilts with the camera);
+          absent means the paper's assumption.
+        enum: [pan_over_tilt, tilt_over_pan]
   board:
     type: object
     additionalProperties: false
