@@ -79,9 +79,10 @@ def test_pan_over_tilt_edges_follow_the_cone(workflow_config):
         assert ok.sum() > 1000
         np.testing.assert_allclose(sw["u_true_px"][ok], u[ok], atol=1e-8)
         # the board stands vertical at the stated distance (not distance / cos(tilt))
-        assert sim.truth["geometry"]["stripes"][s]["distance_mm"] == sim.truth["geometry"][
-            "distance_mm"
-        ]
+        assert (
+            sim.truth["geometry"]["stripes"][s]["distance_mm"]
+            == sim.truth["geometry"]["distance_mm"]
+        )
     # the logged tilt goes to turntable.vnl, one value per stripe
     np.testing.assert_allclose(np.unique(sim.turntable["tilt_deg"]), tilts)
 
@@ -115,7 +116,7 @@ def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
                 X = sw["px_mm"][e] * np.cos(phi) - sw["pz_mm"][e] * np.sin(phi)
                 Z = sw["px_mm"][e] * np.sin(phi) + sw["pz_mm"][e] * np.cos(phi)
 
-                def point(t, X=X, Z=Z):
+                def point(t, X=X, Z=Z, view=view):
                     stage = np.array([X, 0.0, Z]) + t * view.up
                     return view.R @ stage - view.c_cam_mm
 
@@ -134,3 +135,150 @@ def test_project_xy_is_mrcal():
     intr = np.array([fx, fx, u0, 10.0, k1, k2, 0.0, 0.0])
     q = mrcal.project(np.stack([x, y, np.ones(13)], 1), "LENSMODEL_OPENCV4", intr)
     np.testing.assert_allclose(head.project_xy(x, y, fx, u0, k1, k2), q[:, 0], atol=1e-9)
+
+
+# ------------------------------------------------------------ contract, revision 3 -----
+
+
+def _meta(**turntable):
+    return {
+        "format": 1,
+        "lens": "8mm",
+        "session": "s01",
+        "nominal_focal_length_mm": 8,
+        "sensor": {"pixels": 1436, "pixel_pitch_um": 3.2},
+        "turntable": {"step_deg": 0.01, **turntable},
+        "source": "measured",
+    }
+
+
+def test_schema_takes_the_revision_3_keys_and_refuses_a_wrong_head():
+    from linecal import session
+    from linecal.errors import LinecalError
+
+    meta = _meta(head="pan_over_tilt")
+    meta["sensor"]["row_offset_px"] = -12.5
+    assert session.validate_session_meta(meta)["turntable"]["head"] == "pan_over_tilt"
+    with pytest.raises(LinecalError, match="head"):
+        session.validate_session_meta(_meta(head="pan-over-tilt"))
+
+
+def _turntable(tilts):
+    stripe = np.repeat(np.arange(1, len(tilts) + 1), 3)
+    return {
+        "row": np.arange(stripe.size),
+        "stripe": stripe,
+        "tilt_deg": np.array([f"{t:.5f}" for t in np.repeat(tilts, 3)]),  # as read: text
+    }
+
+
+def test_a_logged_tilt_without_a_head_is_warned_with_its_bias():
+    tilts = [-4.0, 0.0, 4.0]
+    warning = head.tilt_warning(_meta(), _turntable(tilts))
+    # fx cos(tau): mean of 1 - cos over -4, 0, +4 deg is 0.1624 %
+    assert "turntable.head" in warning and "0.16 % low" in warning
+    assert head.tilt_warning(_meta(head="tilt_over_pan"), _turntable(tilts)) is None
+    assert head.tilt_warning(_meta(), _turntable([1.0, 1.0, 1.0])) is None
+    odd = _turntable(tilts) | {"tilt_deg": np.array(["-"] * 9)}  # a revision-2 extra column
+    assert head.tilt_warning(_meta(), odd) is None
+
+
+def test_a_pan_over_tilt_head_needs_the_tilt_column():
+    from linecal.errors import LinecalError
+
+    no_tilt = {k: v for k, v in _turntable([0.0, 1.0]).items() if k != "tilt_deg"}
+    with pytest.raises(LinecalError, match="tilt_deg"):
+        head.check_turntable(_meta(head="pan_over_tilt"), no_tilt, "turntable.vnl")
+    head.check_turntable(_meta(head="tilt_over_pan"), no_tilt, "turntable.vnl")  # not needed
+
+
+# ------------------------------------------------------------------- the model -----
+
+
+def _head_session(workflow_config, lens, head_spec, noise_px, stripes=6, stride=16, seed=1):
+    from linecal.studies import obsim
+
+    spec, seeds = _spec(workflow_config, lens, stripes, head_spec)
+    spec["turntable"]["sweep_stride_steps"] = stride  # fewer captures: a fast fit
+    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    _, obs = obsim.observe(sim, noise_px, np.random.default_rng(seed))
+    return sim, obs
+
+
+def _without_head(meta, obs):
+    meta = copy.deepcopy(meta)
+    meta["turntable"].pop("head")
+    return meta, {k: v for k, v in obs.items() if k != "tilt_deg"}
+
+
+CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
+
+
+def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
+    """Noise-free edges of a pan-over-tilt head (offset, tilt zero and pitch; no roll or
+    row offset): the fit's model at the true parameters reproduces them; the paper's
+    plane does not (fx cos(tau) per stripe)."""
+    from linecal.linefit import FitSettings, cramer_rao_bound
+    from linecal.studies import obsim
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.0)
+    truth = obsim.truth_geometry(sim)
+    settings = FitSettings(cross_validation=False)
+    bound = cramer_rao_bound(obs, sim.meta, truth, 0.03, settings=settings)
+    # 5e-5 px measured: one board distance for every stripe (their normal distances
+    # differ with the board's yaw per stripe, as in revision 2), not the head
+    assert bound["model_rms_px"] < 1e-3
+    meta, plain = _without_head(sim.meta, obs)
+    today = cramer_rao_bound(plain, meta, truth, 0.03, settings=settings)
+    assert today["model_rms_px"] > 0.3
+
+
+def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config):
+    from linecal.linefit import FitSettings, Problem, jacobian, residuals
+    from linecal.linefit.bound import truth_state
+    from linecal.linefit.layout import layout, pack, unpack
+    from linecal.studies import obsim
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03, stripes=3, stride=64)
+    problem = Problem.from_session(obs, sim.meta, FitSettings())
+    assert "tilt_offset" in problem.names
+    state = truth_state(problem, obsim.truth_geometry(sim), 0.03)
+    lay = layout(
+        problem, True, np.ones(problem.n_stripes, bool), True, np.ones(problem.n_obs, bool)
+    )
+    J = jacobian(problem, lay, state).toarray()
+    x0 = pack(lay, state)
+    cols = [*range(len(lay.free_names)), lay.col_psi, lay.col_psi + 1, lay.col_beta, lay.col_delta]
+    for j in cols:
+        h = 1e-6 * max(1.0, abs(x0[j]))
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        d = (
+            residuals(problem, lay, unpack(lay, xp, state))
+            - residuals(problem, lay, unpack(lay, xm, state))
+        ) / (2 * h)
+        np.testing.assert_allclose(J[:, j], d, rtol=1e-4, atol=1e-4 * np.abs(d).max())
+
+
+def test_the_head_model_removes_the_cone_bias(workflow_config):
+    """fx, u0 and the tilt offset within 3 sigma with the head; fx many sigmas off
+    without it (the paper's plane reads fx cos(tau) per stripe)."""
+    from linecal.linefit import FitSettings, fit_session
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    settings = FitSettings(cross_validation=False)
+    intr = sim.truth["intrinsics"]
+    fit = fit_session(obs, sim.meta, settings)
+    s = fit.stated_sigmas()
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
+    offset = fit.values["tilt_offset"] - sim.truth["head"]["elevation_offset_deg"]
+    assert abs(offset) < 3 * fit.sigmas["tilt_offset"]
+    assert fit.to_dict()["head"]["tilt_offset_deg"] == fit.values["tilt_offset"]
+    meta, plain = _without_head(sim.meta, obs)
+    today = fit_session(plain, meta, settings)
+    # (with the offset free the cone's bias goes into c as well: +12 px here, 128 sigma)
+    assert abs(intr["fx_px"] - today.fx_px) > 10 * today.stated_sigmas()["fx"]
+    assert "head" not in today.to_dict()

@@ -167,6 +167,8 @@ class LineFit(FittedIntrinsics):
             ),
             "rejected": self.rejected,
         }
+        if getattr(self.problem, "head", None):  # revision 3: only where session.yaml has one
+            out["head"] = self._head_dict()
         if not self.converged:  # the last iterate is no result: no sigmas as if it were
             for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
                 out[k] = None
@@ -175,6 +177,21 @@ class LineFit(FittedIntrinsics):
                 "calibration.yaml does not use them"
             )
         return fileio.to_plain(out, nan_as_none=True)
+
+    def _head_dict(self) -> dict:
+        """The turntable head (`linecal.head`): its kind, and on a pan_over_tilt head the
+        fitted tilt offset (the tilt reading's zero plus the camera's pitch, deg)."""
+        p = self.problem
+        out = {"kind": p.head, "row_offset_px": p.row_offset_px}
+        if p.cone:
+            out["tilt_offset_deg"] = self.values["tilt_offset"]
+            out["tilt_offset_sigma_deg"] = self.sigmas["tilt_offset"]
+            out["tilt_offset_held"] = "tilt_offset" in self.held
+            out["note"] = (
+                "the camera sweeps a cone: each stripe's tau = its tilt reading + "
+                "tilt_offset; its roll and the row's offset are not fitted"
+            )
+        return out
 
     def _head_frame(self) -> dict | None:
         """The offset in the contract's head frame (`headframe`), or None without u_m."""

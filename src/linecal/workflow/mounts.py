@@ -19,7 +19,7 @@ import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from linecal import config, provenance, session
+from linecal import config, head, provenance, session
 from linecal.errors import LinecalError
 
 LOG = logging.getLogger("linecal")
@@ -76,6 +76,11 @@ def fit_mount(
                 "rerun the workflow (the mounts are read from session.yaml when it starts)",
             )
     obs = [read_observations(p) for p in observations]
+    # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
+    obs = [
+        head.with_tilt(o, m, Path(y).parent / "turntable.vnl")
+        for o, m, y in zip(obs, metas, session_yamls, strict=True)
+    ]
     LOG.info("mount %s: %d sessions, %s", mount_id, len(metas), fs.lensmodel)
     fit = linefit.fit_mount(list(zip(obs, metas, strict=True)), fs, progress=LOG.info)
     block = fit.to_dict()

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import config, edges, fileio, lensmodel, paper, provenance, session, vnlog
+from linecal import config, edges, fileio, head, lensmodel, paper, provenance, session, vnlog
 from linecal import simulate as simulator
 from linecal.errors import LinecalError
 
@@ -437,6 +437,8 @@ def fit_mrcal(
     fit, obs = None, None
     try:
         obs = read_observations(observations_vnl)
+        # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
+        obs = head.with_tilt(obs, meta, Path(session_yaml).parent / "turntable.vnl")
         LOG.info(
             "%s: %d observations, %s, from the nominal focal length",
             name,

@@ -1,0 +1,284 @@
+"""The head as it is built (issue 22): fits with and without the pan-over-tilt model.
+
+    .venv/bin/python benchmarks/head.py --lenses 08mm 16mm --seeds 20
+    .venv/bin/python benchmarks/head.py --seeds 20 --doc docs/benchmarks/accuracy.md
+
+Sessions as a pan-over-tilt head makes them (`linecal.simulate`'s `head`: the camera
+sweeps a cone, `linecal.head`), observation level (`linecal.studies.obsim`: the exact
+edge positions plus 0.03 px of Gaussian edge noise): per seed the tilt readings span
++-`--tilt-span-deg` over the stripes, the reading's zero, the camera's pitch and roll
+on the platform are each drawn uniform in +-`--angle-deg`, and the row's offset from
+the principal point uniform in +-`--row-offset-px` (not stated to the fit). Each
+session is fitted twice (`linefit.fit_session`, no cross-validation):
+
+- "head": session.yaml states `turntable.head: pan_over_tilt`, the fit takes the tilt
+  readings and fits the common offset (tilt zero + pitch);
+- "today": the same observations without the head (the paper's pan plane).
+
+Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
+error / sigma; the spread of the errors over the seeds against the mean sigma; the
+tilt offset's error in its sigma. The witness (`--stripes`): today's model fitted to
+each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
+stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
+--doc, summary.md replaces the marked section of that page.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from linecal import config as linecal_config
+from linecal import linefit, simulate
+from linecal.errors import LinecalError
+from linecal.studies import obsim
+
+ROOT = Path(__file__).resolve().parents[1]
+MARK_BEGIN = "<!-- head:begin (written by benchmarks/head.py --doc; do not edit) -->"
+MARK_END = "<!-- head:end -->"
+EDGE_NOISE_PX = 0.03
+
+
+def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_px: float):
+    """One seed's head: spec["head"] of `linecal.simulate`."""
+    a = rng.uniform(-angle_deg, angle_deg, 3)
+    return {
+        "kind": "pan_over_tilt",
+        "tilt_span_deg": float(span_deg),
+        "tilt_offset_deg": float(a[0]),
+        "pitch_deg": float(a[1]),
+        "roll_deg": float(a[2]),
+        "row_offset_px": float(rng.uniform(-row_px, row_px)),
+    }
+
+
+def without_head(meta: dict, obs: dict) -> tuple[dict, dict]:
+    """The session as the paper's model sees it: no turntable.head, no tilt column."""
+    meta = copy.deepcopy(meta)
+    meta["turntable"].pop("head", None)
+    return meta, {k: v for k, v in obs.items() if k != "tilt_deg"}
+
+
+def fit_row(fit, truth: dict) -> dict:
+    """Errors and stated sigmas of one fit."""
+    block = fit.to_dict()
+    if not fit.converged or not block["fx_sigma_px"]:
+        return {"converged": False, "error": fit.message or "no sigma"}
+    intr = truth["intrinsics"]
+    fx_err = fit.fx_px - intr["fx_px"]
+    u0_err = fit.u0_px - intr["u0_px"]
+    row = {
+        "converged": bool(fit.converged),
+        "fx_err_px": fx_err,
+        "fx_err_pct": 100 * fx_err / intr["fx_px"],
+        "fx_sigma_px": block["fx_sigma_px"],
+        "fx_z": fx_err / block["fx_sigma_px"],
+        "u0_err_px": u0_err,
+        "u0_sigma_px": block["u0_sigma_px"],
+        "u0_z": u0_err / block["u0_sigma_px"],
+        "held": " ".join(sorted(fit.held)),
+    }
+    if "tilt_offset" in fit.values:
+        true = truth["head"]["elevation_offset_deg"]
+        sigma = fit.sigmas.get("tilt_offset")
+        row["tilt_offset_err_deg"] = fit.values["tilt_offset"] - true
+        row["tilt_offset_sigma_deg"] = sigma
+        row["tilt_offset_z"] = (fit.values["tilt_offset"] - true) / sigma if sigma else math.nan
+    return row
+
+
+def run_session(simulation: dict, lens: str, seed: int, args) -> list[dict]:
+    """The two fits of one seed's session (one row each)."""
+    spec, seeds = simulate.session_spec(simulation, lens, seed)
+    if args.stride:
+        spec["turntable"]["sweep_stride_steps"] = args.stride
+    rng = np.random.default_rng([seed, 22])
+    spec["head"] = draw_head(rng, args.tilt_span_deg, args.angle_deg, args.row_offset_px)
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+    settings = linefit.FitSettings(cross_validation=False)
+    base = {"lens": lens, "seed": seed} | {f"true_{k}": v for k, v in spec["head"].items()}
+    rows = []
+    for model, (meta, o) in (("head", (sim.meta, obs)), ("today", without_head(sim.meta, obs))):
+        try:
+            t0 = time.perf_counter()
+            fit = linefit.fit_session(o, meta, settings)
+            runtime = {"runtime_s": time.perf_counter() - t0}
+            rows.append(base | {"model": model} | fit_row(fit, sim.truth) | runtime)
+        except LinecalError as e:
+            rows.append(base | {"model": model, "converged": False, "error": e.problem})
+    return rows
+
+
+def stripe_witness(simulation: dict, lens: str, seed: int, span_deg: float) -> list[dict]:
+    """Today's model on each stripe alone of a head with no offset, pitch, roll or row
+    offset (c held at the truth, 0): fx_s / fx - 1 against cos(tau_s) - 1."""
+    spec, seeds = simulate.session_spec(simulation, lens, seed)
+    spec["head"] = {"kind": "pan_over_tilt", "tilt_span_deg": float(span_deg)}
+    spec["geometry"]["axis_offset_mm"] = [0.0, 0.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    _, obs = obsim.observe(sim, EDGE_NOISE_PX, np.random.default_rng([seed, 23]))
+    meta, obs = without_head(sim.meta, obs)
+    settings = linefit.FitSettings(
+        cross_validation=False, fit_axis_offset_z="hold", fit_axis_offset_x="hold"
+    )
+    fx = sim.truth["intrinsics"]["fx_px"]
+    rows = []
+    for s, st in enumerate(sim.truth["geometry"]["stripes"], start=1):
+        keep = obs["stripe"] == s
+        fit = linefit.fit_session({k: v[keep] for k, v in obs.items()}, meta, settings)
+        rows.append(
+            {
+                "lens": lens,
+                "seed": seed,
+                "stripe": s,
+                "tilt_deg": st["tilt_deg"],
+                "fx_bias_pct": 100 * (fit.fx_px / fx - 1),
+                "fx_sigma_pct": 100 * fit.stated_sigmas()["fx"] / fx,
+                "cos_tilt_minus_1_pct": 100 * (math.cos(math.radians(st["tilt_deg"])) - 1),
+            }
+        )
+    return rows
+
+
+def _stats(rows: list[dict], key: str):
+    v = np.array([r[key] for r in rows if r.get("converged") and np.isfinite(r.get(key, np.nan))])
+    return v
+
+
+def summary(rows: list[dict], witness: list[dict], args) -> str:
+    """summary.md: per lens and model, the errors, sigmas and z; the witness."""
+    out = [
+        f"Pan-over-tilt sessions (`benchmarks/head.py --seeds {args.seeds} --tilt-span-deg "
+        f"{args.tilt_span_deg:g} --angle-deg {args.angle_deg:g} --row-offset-px "
+        f"{args.row_offset_px:g}"
+        + (f" --stride {args.stride}" if args.stride else "")
+        + f"`): tilt readings over +-{args.tilt_span_deg:g} deg, the "
+        f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
+        f"deg, the row {args.row_offset_px:g} px off at most (unstated), observation level "
+        f'({EDGE_NOISE_PX} px edge noise). "today": the same sessions without '
+        "`turntable.head` (the paper's pan plane).",
+        "",
+        "| lens | model | fits | mean fx error (px, %) | fx spread (px) | mean fx sigma (px) "
+        "| spread / sigma | max abs z fx | mean u0 error (px) | u0 spread (px) "
+        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for lens in args.lenses:
+        for model in ("today", "head"):
+            sel = [r for r in rows if r["lens"] == lens and r["model"] == model]
+            fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
+            pct = _stats(sel, "fx_err_pct")
+            u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
+            zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
+            zt = _stats(sel, "tilt_offset_z")
+            if not fx.size:
+                out.append(f"| {lens} | {model} | 0 of {len(sel)} | | | | | | | | | | |")
+                continue
+            spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
+            u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
+            out.append(
+                f"| {lens} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
+                f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
+                f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
+                f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
+                + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
+            )
+    if witness:
+        out += [
+            "",
+            "The witness: today's model fitted to each stripe alone (a head with no offset, "
+            "pitch, roll or row offset, c held at the truth 0) reads fx cos(tilt):",
+            "",
+            "| lens | tilt (deg) | fx bias (%) | its sigma (%) | cos(tilt) - 1 (%) |",
+            "| --- | --- | --- | --- | --- |",
+        ]
+        for w in witness:
+            out.append(
+                f"| {w['lens']} | {w['tilt_deg']:+.3f} | {w['fx_bias_pct']:+.4f} | "
+                f"{w['fx_sigma_pct']:.4f} | {w['cos_tilt_minus_1_pct']:+.4f} |"
+            )
+        for lens in args.lenses:
+            sel = [w for w in witness if w["lens"] == lens]
+            if sel:
+                b = np.array([w["fx_bias_pct"] for w in sel])
+                c = np.array([w["cos_tilt_minus_1_pct"] for w in sel])
+                out.append(
+                    f"\n{lens}: mean bias over the stripes {b.mean():+.4f} % (cos(tilt) - 1: "
+                    f"{c.mean():+.4f} %), stripe to stripe {b.max() - b.min():.4f} % "
+                    f"({c.max() - c.min():.4f} %)."
+                )
+    return "\n".join(out) + "\n"
+
+
+def write_doc(page: Path, text: str) -> None:
+    """Replace the marked section of `page` with `text` (appended, marked, if absent)."""
+    body = page.read_text()
+    block = f"{MARK_BEGIN}\n{text}{MARK_END}"
+    if MARK_BEGIN in body and MARK_END in body:
+        before, rest = body.split(MARK_BEGIN, 1)
+        body = before + block + rest.split(MARK_END, 1)[1]
+    else:
+        body = body.rstrip("\n") + "\n\n" + block + "\n"
+    page.write_text(body)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--lenses", nargs="+", default=["08mm", "16mm"])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--tilt-span-deg", type=float, default=4.0)
+    ap.add_argument("--angle-deg", type=float, default=0.5)
+    ap.add_argument("--row-offset-px", type=float, default=30.0)
+    ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
+    ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
+    ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
+    ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "head")
+    ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
+    args = ap.parse_args(argv)
+    simulation = linecal_config.load_config(args.config)["simulation"]
+    rows, witness = [], []
+    for lens in args.lenses:
+        for seed in range(1, args.seeds + 1):
+            rows += run_session(simulation, lens, seed, args)
+            print(
+                f"{lens} seed {seed}: "
+                + ", ".join(
+                    f"{r['model']} fx {r.get('fx_err_px', math.nan):+.2f} px "
+                    f"(z {r.get('fx_z', math.nan):+.1f})"
+                    for r in rows[-2:]
+                ),
+                flush=True,
+            )
+        for seed in range(1, args.stripes + 1):
+            witness += stripe_witness(simulation, lens, seed, args.tilt_span_deg)
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_csv(args.out / "sessions.csv", rows)
+    if witness:
+        write_csv(args.out / "stripes.csv", witness)
+    text = summary(rows, witness, args)
+    (args.out / "summary.md").write_text(text)
+    print(text)
+    if args.doc is not None:
+        write_doc(args.doc, text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
