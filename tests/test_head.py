@@ -282,3 +282,11 @@ def test_the_head_model_removes_the_cone_bias(workflow_config):
     # (with the offset free the cone's bias goes into c as well: +12 px here, 128 sigma)
     assert abs(intr["fx_px"] - today.fx_px) > 10 * today.stated_sigmas()["fx"]
     assert "head" not in today.to_dict()
+
+
+def test_the_crosscheck_names_the_head():
+    from linecal.crosscheck import likely_cause
+
+    block = {"head": {"kind": "pan_over_tilt", "tilt_offset_deg": 0.42}, "axis_offset_mm": {}}
+    assert "pan_over_tilt head" in likely_cause(block) and "+0.420 deg" in likely_cause(block)
+    assert "head" not in likely_cause({"axis_offset_mm": {}})

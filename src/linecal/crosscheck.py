@@ -9,7 +9,8 @@ the sensor end farther from u0, each also in units of the combined 1-sigma
 (odd against even stripes, when the fit ran one: its worst |diff| / sigma over
 the sensor and whether it is within 3 sigma), the recommended method and a
 verdict. A session whose estimates differ by more than LIMIT_SIGMA is flagged,
-with the likely cause named where the fit can tell: a projection-centre
+with the likely cause named where the fit can tell: a pan-over-tilt head (the
+cone the paper's plane does not see), a projection-centre
 offset from the pan axis (which the paper assumes away), outliers, or a lens
 model too poor for the lens (residuals above the noise); one whose halves
 disagree says "halves disagree"; one where a method gave no result says which
@@ -60,6 +61,13 @@ def paper_displacement_sigma(block: dict, u_edge: float) -> float:
 
 def likely_cause(m: dict) -> str:
     """What the fit can tell about a disagreement (m: the mrcal block)."""
+    head = m.get("head") or {}
+    if head.get("kind") == "pan_over_tilt":  # revision 3: the paper assumes the pan plane
+        return (
+            "the pan_over_tilt head (turntable.head): the tilted camera sweeps a cone, which "
+            "the paper's method reads as fx cos(tilt) per stripe; the fit models it (tilt "
+            f"offset {head.get('tilt_offset_deg', math.nan):+.3f} deg)"
+        )
     off = m.get("axis_offset_mm", {})
     z, zs = off.get("z"), off.get("z_sigma")
     if not off.get("z_held") and z is not None and zs and abs(z) > 3 * zs and abs(z) > 0.2:
