@@ -104,6 +104,7 @@ def run_session(simulation: dict, lens: str, seed: int, args) -> list[dict]:
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     settings = linefit.FitSettings(cross_validation=False)
+    truth = obsim.truth_geometry(sim)
     base = {"lens": lens, "seed": seed} | {f"true_{k}": v for k, v in spec["head"].items()}
     rows = []
     for model, (meta, o) in (("head", (sim.meta, obs)), ("today", without_head(sim.meta, obs))):
@@ -111,10 +112,28 @@ def run_session(simulation: dict, lens: str, seed: int, args) -> list[dict]:
             t0 = time.perf_counter()
             fit = linefit.fit_session(o, meta, settings)
             runtime = {"runtime_s": time.perf_counter() - t0}
-            rows.append(base | {"model": model} | fit_row(fit, sim.truth) | runtime)
+            row = base | {"model": model} | fit_row(fit, sim.truth) | runtime
+            if model == "head" and row["converged"]:
+                row |= _bound(fit, o, meta, truth, settings)
+            rows.append(row)
         except LinecalError as e:
             rows.append(base | {"model": model, "converged": False, "error": e.problem})
     return rows
+
+
+def _bound(fit, obs: dict, meta: dict, truth: dict, settings) -> dict:
+    """The Cramer-Rao bound of the extended model at the truth, with the fit's free
+    globals and psi_s (`linefit.cramer_rao_bound`)."""
+    b = linefit.cramer_rao_bound(
+        obs,
+        meta,
+        truth,
+        EDGE_NOISE_PX,
+        free_names=tuple(fit.free_names),
+        settings=settings,
+        psi_free=fit.psi_free,
+    )
+    return {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
 
 
 def stripe_witness(simulation: dict, lens: str, seed: int, span_deg: float) -> list[dict]:
@@ -153,6 +172,11 @@ def _stats(rows: list[dict], key: str):
     return v
 
 
+def _ratio(spread: float, bounds: np.ndarray) -> str:
+    """A table cell: the spread over the mean bound, or - without bounds."""
+    return f" {spread / bounds.mean():.2f} |" if bounds.size else " - |"
+
+
 def summary(rows: list[dict], witness: list[dict], args) -> str:
     """summary.md: per lens and model, the errors, sigmas and z; the witness."""
     out = [
@@ -168,8 +192,10 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         "",
         "| lens | model | fits | mean fx error (px, %) | fx spread (px) | mean fx sigma (px) "
         "| spread / sigma | max abs z fx | mean u0 error (px) | u0 spread (px) "
-        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z "
+        "| fx spread / bound | u0 spread / bound |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
+        "| --- | --- |",
     ]
     for lens in args.lenses:
         for model in ("today", "head"):
@@ -180,7 +206,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
             zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
             zt = _stats(sel, "tilt_offset_z")
             if not fx.size:
-                out.append(f"| {lens} | {model} | 0 of {len(sel)} | | | | | | | | | | |")
+                out.append(f"| {lens} | {model} | 0 of {len(sel)} |" + " |" * 12)
                 continue
             spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
             u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
@@ -190,6 +216,8 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
                 f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
                 f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
                 + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
+                + _ratio(spread, _stats(sel, "fx_bound_px"))
+                + _ratio(u_spread, _stats(sel, "u0_bound_px"))
             )
     if witness:
         out += [
@@ -245,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--tilt-span-deg", type=float, default=4.0)
     ap.add_argument("--angle-deg", type=float, default=0.5)
-    ap.add_argument("--row-offset-px", type=float, default=30.0)
+    ap.add_argument("--row-offset-px", type=float, default=10.0)
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")

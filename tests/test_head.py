@@ -213,6 +213,7 @@ def _without_head(meta, obs):
 
 
 CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
+ROLLED = CONE | {"roll_deg": 0.4}
 
 
 def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
@@ -222,7 +223,7 @@ def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
     from linecal.linefit import FitSettings, cramer_rao_bound
     from linecal.studies import obsim
 
-    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.0)
+    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.0)
     truth = obsim.truth_geometry(sim)
     settings = FitSettings(cross_validation=False)
     bound = cramer_rao_bound(obs, sim.meta, truth, 0.03, settings=settings)
@@ -240,7 +241,7 @@ def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config):
     from linecal.linefit.layout import layout, pack, unpack
     from linecal.studies import obsim
 
-    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03, stripes=3, stride=64)
+    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.03, stripes=3, stride=64)
     problem = Problem.from_session(obs, sim.meta, FitSettings())
     assert "tilt_offset" in problem.names
     state = truth_state(problem, obsim.truth_geometry(sim), 0.03)

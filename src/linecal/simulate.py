@@ -511,7 +511,7 @@ def simulate_session(
     meta = _session_meta(spec, layouts[0] if board.get("same_layout") else None)
     truth = _session_truth(spec, lens, distance_mm, truth_stripes, tt_phase)
     if spec_head:
-        _head_meta_and_truth(spec_head, meta, truth)
+        _head_meta_and_truth(spec_head, meta, truth, lens.fx)
     return SimulatedSession(meta, image, turntable, truth, sweeps, flat, dark)
 
 
@@ -638,7 +638,7 @@ def _session_meta(spec: dict, layout_mm) -> dict:
     return meta
 
 
-def _head_meta_and_truth(spec_head: dict, meta: dict, truth: dict) -> None:
+def _head_meta_and_truth(spec_head: dict, meta: dict, truth: dict, fx: float) -> None:
     """A head's keys (revision 3): `turntable.head` unless `state_head: false`,
     `sensor.row_offset_px` with `state_row_offset`; truth.yaml's `head` block."""
     if spec_head.get("state_head", True):
@@ -647,9 +647,13 @@ def _head_meta_and_truth(spec_head: dict, meta: dict, truth: dict) -> None:
         meta["sensor"]["row_offset_px"] = float(spec_head.get("row_offset_px", 0.0))
     keys = ("tilt_span_deg", "tilt_offset_deg", "pitch_deg", "roll_deg", "row_offset_px")
     truth["head"] = {"kind": spec_head["kind"]} | {k: float(spec_head.get(k, 0.0)) for k in keys}
-    # what the fit can see of the tilt: the reading's zero and the pitch act alike
+    # what the fit can see of the tilt: the reading's zero and the pitch act alike, and a
+    # row below the principal point (row_offset_px > 0, v down) looks lower by atan(eta)
+    eta = float(spec_head.get("row_offset_px", 0.0)) / fx
     truth["head"]["elevation_offset_deg"] = float(
-        spec_head.get("tilt_offset_deg", 0.0) + spec_head.get("pitch_deg", 0.0)
+        spec_head.get("tilt_offset_deg", 0.0)
+        + spec_head.get("pitch_deg", 0.0)
+        - np.degrees(np.arctan(eta))
     )
 
 

@@ -17,7 +17,7 @@ from .layout import layout
 from .noise import active_observations
 from .normal import normal_equations
 from .observability import observable_psi
-from .problem import TILT_OFFSET, FitState, Problem, project
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, project
 from .settings import FitSettings
 
 
@@ -36,6 +36,7 @@ def truth_state(problem: Problem, truth: Mapping, edge_noise_px: float) -> FitSt
     g[gi["c_z"]] = float(truth["c_z"]) * scale
     if problem.cone:  # revision 3: a pan_over_tilt head's common tilt offset (deg)
         g[gi[TILT_OFFSET]] = float(truth["head"]["elevation_offset_deg"])
+        g[gi[ROLL]] = float(truth["head"]["roll_deg"])
     beta, psi = np.zeros(problem.n_edges), np.zeros(problem.n_stripes)
     delta = np.zeros(problem.n_captures)
     rows = problem.capture_rows[problem.obs_capture]

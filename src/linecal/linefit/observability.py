@@ -20,12 +20,12 @@ from linecal.errors import LinecalError
 
 from .layout import Layout, layout
 from .normal import normal_equations, solve_spd
-from .problem import TILT_OFFSET, FitState, Problem
+from .problem import ROLL, TILT_OFFSET, FitState, Problem
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
 
-# the plausible range of a pan_over_tilt head's tilt offset (deg): a tilt reading's zero
-# and a camera's pitch on its platform, set by eye
-TILT_OFFSET_RANGE_DEG = 1.0
+# the plausible range of a pan_over_tilt head's tilt offset and roll (deg): a tilt
+# reading's zero, a camera's pitch and roll on its platform, set by eye
+HEAD_ANGLE_RANGE_DEG = 1.0
 
 
 def global_information(problem: Problem, base: Layout, state: FitState) -> np.ndarray:
@@ -122,8 +122,8 @@ def plausible_ranges(problem: Problem, settings: FitSettings, fx0: float) -> dic
             scale[name] = settings.range_offset_x_mm
         elif name.startswith("c_"):
             scale[name] = settings.range_offset_rel * problem.scale_distance
-        elif name == TILT_OFFSET:
-            scale[name] = TILT_OFFSET_RANGE_DEG
+        elif name in (TILT_OFFSET, ROLL):
+            scale[name] = HEAD_ANGLE_RANGE_DEG
         else:
             scale[name] = settings.range_turntable_deg
     return scale

@@ -14,8 +14,9 @@ e (stripe s, capture k) at pan reading r_i is seen at
     u_i = mrcal.project(p_cam, lensmodel, intrinsics)[0]
 
 On a pan_over_tilt head (session.yaml `turntable.head`, revision 3) the camera raised
-by tau_i = (the tilt reading of its capture) + tilt_offset sweeps a cone: p_cam's z is
-rho cos(beta_e - phi_i) / cos(tau_i) - c_z (`linecal.head`, docs/method.md "The head").
+by tau_i = (the tilt reading of its capture) + tilt_offset and rolled by `roll` sweeps
+a cone: with x_h, z_h as above, p_cam = (x_h / cos(roll) - c_x, 0, z_h / cos(tau_i) -
+x_h tan(roll) tan(tau_i) - c_z) (`linecal.head`, docs/method.md "The head").
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
 # the global of a pan_over_tilt head (deg): the tilt reading's zero plus the camera's
 # pitch on the platform (both turn about the tilt axis: one offset of every stripe's tau)
 TILT_OFFSET = "tilt_offset"
+# and the camera's roll on the platform about its optical axis (deg)
+ROLL = "roll"
 
 
 def turntable_name(kind: str, period_deg: float) -> str:
@@ -169,7 +172,7 @@ class Problem:
                     "give the fit observations with tilt_deg (linecal.head.with_tilt)",
                 )
             tilt_rad = np.radians(np.array(obs["tilt_deg"], dtype=float))
-            names.append(TILT_OFFSET)
+            names += [TILT_OFFSET, ROLL]
         col_turntable = len(names)
         for p in periods:
             names += [turntable_name("sin", p), turntable_name("cos", p)]
@@ -288,12 +291,14 @@ def select(problem: Problem, idx: np.ndarray | None = None) -> Selection:
     )
 
 
-def cone_secant(problem: Problem, sel: Selection, g: np.ndarray) -> np.ndarray:
-    """1 / cos(tau) of each observation of sel, tau = its tilt reading + TILT_OFFSET (a
-    pan_over_tilt head: the view plane raised by tau meets a vertical edge at z_h / cos tau,
-    `linecal.head`)."""
+def cone_terms(problem: Problem, sel: Selection, g: np.ndarray):
+    """(sec tau, tan tau) of each observation of sel and (sec rho, tan rho): tau = its
+    tilt reading + TILT_OFFSET, rho = ROLL. On a pan_over_tilt head the view plane of
+    the camera raised by tau and rolled by rho meets a vertical edge at (x_h, z_h) at
+    p = (x_h sec rho - c_x, 0, z_h sec tau - x_h tan rho tan tau - c_z) (`linecal.head`)."""
     tau = sel.tilt_rad + math.radians(float(g[problem.global_index[TILT_OFFSET]]))
-    return 1.0 / np.cos(tau)
+    rho = math.radians(float(g[problem.global_index[ROLL]]))
+    return 1.0 / np.cos(tau), np.tan(tau), 1.0 / math.cos(rho), math.tan(rho)
 
 
 def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
@@ -332,8 +337,10 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
         float(g[gi["c_z"]]),
         p,
     )
-    if problem.cone:  # the cone of a pan_over_tilt head: z_h / cos(tau) (`cone_secant`)
-        p[:, 2] = zh * cone_secant(problem, sel, g) - float(g[gi["c_z"]])
+    if problem.cone:  # the cone of a pan_over_tilt head (`cone_terms`)
+        sec_t, tan_t, sec_r, tan_r = cone_terms(problem, sel, g)
+        p[:, 0] = xh * sec_r - float(g[gi["c_x"]])
+        p[:, 2] = zh * sec_t - xh * (tan_r * tan_t) - float(g[gi["c_z"]])
     intr = intrinsics(problem, g)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p

@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .layout import Layout, jacobian_structure
-from .problem import TILT_OFFSET, FitState, Problem, cone_secant, project
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, cone_terms, project
 
 
 def board_prior(problem: Problem, lay: Layout, state: FitState):
@@ -58,11 +58,13 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
         problem, state, lay.obs, jac=True
     )
     kind, arg = _column_kinds(problem, lay)
-    if problem.cone:  # d/dz_h of p_z = z_h sec(tau) - c_z: dudz sec (`_cone_columns`)
-        sec = cone_secant(problem, lay.obs, state.g)
-        dudz = dudp[:, 2].copy()
+    if problem.cone:  # du/d(x_h, z_h) through the cone (`problem.cone_terms`) for the kernel
+        terms = cone_terms(problem, lay.obs, state.g)
+        sec_t, tan_t, sec_r, tan_r = terms
+        dudx, dudz = dudp[:, 0].copy(), dudp[:, 2].copy()
         dudp = dudp.copy()
-        dudp[:, 2] *= sec
+        dudp[:, 0] = dudx * sec_r - dudz * (tan_r * tan_t)
+        dudp[:, 2] = dudz * sec_t
     V = np.empty((lay.obs.n, kind.size + 3), order="F")
     r = _kernels.jacobian_columns(
         u_fit,
@@ -83,22 +85,28 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
         V,
     )
     if problem.cone:
-        _cone_columns(problem, lay, state, V, dudz, sec, zh)
+        _cone_columns(lay, state, V, dudx, dudz, terms, xh, zh)
     return r, V
 
 
-def _cone_columns(problem: Problem, lay: Layout, state: FitState, V, dudz, sec, zh) -> None:
-    """The columns of a pan_over_tilt head (`problem.project`: p_z = z_h sec(tau) - c_z),
-    in place: c_z's is -du/dz (the kernel saw du/dz sec), tilt_offset's (per degree)
-    du/dz z_h sec(tau) tan(tau); the kernel's psi, beta, delta and turntable columns
-    already carry sec through du/dz_h."""
-    w = 1 / state.sigma_u_px
+def _cone_columns(lay: Layout, state: FitState, V, dudx, dudz, terms, xh, zh) -> None:
+    """The columns of a pan_over_tilt head (`problem.cone_terms`: p_x = x_h sec(rho) -
+    c_x, p_z = z_h sec(tau) - x_h tan(rho) tan(tau) - c_z), in place: c_x's and c_z's
+    are -du/dx and -du/dz (the kernel saw du/dx_h, du/dz_h), tilt_offset's and roll's
+    per degree; the kernel's psi, beta, delta and turntable columns carry the cone
+    through du/d(x_h, z_h)."""
+    sec_t, tan_t, sec_r, tan_r = terms
+    w = (np.pi / 180) / state.sigma_u_px
     names = list(lay.free_names)
-    if "c_z" in names:
-        V[:, names.index("c_z")] = -dudz * w
-    if TILT_OFFSET in names:
-        tau = lay.obs.tilt_rad + np.radians(state.g[problem.global_index[TILT_OFFSET]])
-        V[:, names.index(TILT_OFFSET)] = dudz * zh * sec * np.tan(tau) * (np.pi / 180) * w
+    columns = {
+        "c_x": -dudx / state.sigma_u_px,
+        "c_z": -dudz / state.sigma_u_px,
+        TILT_OFFSET: dudz * (zh * sec_t * tan_t - xh * tan_r * sec_t * sec_t) * w,
+        ROLL: (dudx * xh * sec_r * tan_r - dudz * xh * sec_r * sec_r * tan_t) * w,
+    }
+    for name, column in columns.items():
+        if name in names:
+            V[:, names.index(name)] = column
 
 
 def _column_kinds(problem: Problem, lay: Layout):
@@ -118,7 +126,7 @@ def _column_kinds(problem: Problem, lay: Layout):
             kind[j], arg[j] = _kernels.DISTORTION, problem.distortion_index[name]
         elif name == "c_x":
             kind[j] = _kernels.C_X
-        elif name == "c_z" or name == TILT_OFFSET:  # tilt_offset: `_cone_columns` fills it
+        elif name in ("c_z", TILT_OFFSET, ROLL):  # a head's: `_cone_columns` fills them
             kind[j] = _kernels.C_Z
         else:
             kind[j] = _kernels.TURNTABLE

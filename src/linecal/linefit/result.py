@@ -187,9 +187,13 @@ class LineFit(FittedIntrinsics):
             out["tilt_offset_deg"] = self.values["tilt_offset"]
             out["tilt_offset_sigma_deg"] = self.sigmas["tilt_offset"]
             out["tilt_offset_held"] = "tilt_offset" in self.held
+            out["roll_deg"] = self.values["roll"]
+            out["roll_sigma_deg"] = self.sigmas["roll"]
+            out["roll_held"] = "roll" in self.held
             out["note"] = (
                 "the camera sweeps a cone: each stripe's tau = its tilt reading + "
-                "tilt_offset; its roll and the row's offset are not fitted"
+                "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
+                "act alike); roll about the optical axis; the row's offset is not fitted"
             )
         return out
 
@@ -261,7 +265,7 @@ def unit(name: str) -> str:
         return "px"
     if name.startswith("c_"):
         return "mm"
-    return "deg" if name.startswith("tt_") or name == "tilt_offset" else "1"
+    return "deg" if name.startswith("tt_") or name in ("tilt_offset", "roll") else "1"
 
 
 def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list[dict]:
