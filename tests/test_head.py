@@ -291,3 +291,32 @@ def test_the_crosscheck_names_the_head():
     block = {"head": {"kind": "pan_over_tilt", "tilt_offset_deg": 0.42}, "axis_offset_mm": {}}
     assert "pan_over_tilt head" in likely_cause(block) and "+0.420 deg" in likely_cause(block)
     assert "head" not in likely_cause({"axis_offset_mm": {}})
+
+
+def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
+    """A two-distance mount (the catalog's 16mm-mount, 1000 and 2000 mm) on a
+    pan-over-tilt head: the joint fit recovers fx, u0 and the shared tilt offset within
+    3 of its sigmas (the head's globals are one value for the mount)."""
+    from linecal import linefit
+    from linecal.studies import obsim
+
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    entry = simulation["catalog"]["16mm-mount"]
+    entry["sweep_stride_steps"] = 16
+    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
+    entry["mount"].pop("prior_sigma_mm", None)
+    sessions, truth = [], None
+    for index in (1, 2):
+        spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+        spec["head"] = ROLLED
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        _, obs = obsim.observe(sim, 0.03, np.random.default_rng(index))
+        sessions.append((obs, dict(sim.meta)))
+        truth = sim.truth
+    fit = linefit.fit_mount(sessions, linefit.FitSettings(cross_validation=False))
+    s = fit.sigmas
+    assert abs(fit.fx_px - truth["intrinsics"]["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - truth["intrinsics"]["u0_px"]) < 3 * s["u0"]
+    offset = fit.values["tilt_offset"] - truth["head"]["elevation_offset_deg"]
+    assert abs(offset) < 3 * s["tilt_offset"]
