@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+from pathlib import Path
 
 import mrcal
 import numpy as np
@@ -320,3 +321,22 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
     assert abs(fit.u0_px - truth["intrinsics"]["u0_px"]) < 3 * s["u0"]
     offset = fit.values["tilt_offset"] - truth["head"]["elevation_offset_deg"]
     assert abs(offset) < 3 * s["tilt_offset"]
+
+
+def test_a_catalog_entry_makes_head_sessions(tmp_path):
+    import yaml
+
+    from linecal import config as linecal_config
+    from linecal.errors import LinecalError
+
+    root = Path(__file__).resolve().parents[1]
+    raw = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    raw["simulation"]["catalog"]["08mm"]["head"] = {"kind": "pan_over_tilt", "tilt_span_deg": 3}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(raw))
+    cfg = linecal_config.load_config(tmp_path / "c.yaml")
+    spec, _ = simulate.session_spec(cfg["simulation"], "08mm", 1)
+    assert spec["head"] == {"kind": "pan_over_tilt", "tilt_span_deg": 3}
+    raw["simulation"]["catalog"]["08mm"]["head"] = {"kind": "pan-over-tilt"}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(raw))
+    with pytest.raises(LinecalError, match="pan-over-tilt"):
+        linecal_config.load_config(tmp_path / "c.yaml")

@@ -838,6 +838,8 @@ def session_spec(
     }
     if camera is not None:
         spec["camera"] = camera
+    if lens.get("head"):  # revision 3: a turntable head (`head_view`)
+        spec["head"] = dict(lens["head"])
     if lens.get("mount"):
         spec["mount"] = _mount(simulation, lens_key, lens["mount"], index)
         spec["geometry"]["distance_mm"] = spec["mount"]["distance_mm"]

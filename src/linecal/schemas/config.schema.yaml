@@ -462,6 +462,23 @@ properties:
             turntable: {type: object, description: Overrides of simulation.turntable for this lens.}
             imaging: {type: object, description: Overrides of simulation.imaging for this lens.}
             board: {type: object, description: Overrides of simulation.board for this lens.}
+            head:
+              type: object
+              additionalProperties: false
+              required: [kind]
+              description: >
+                Revision 3: the turntable head these sessions are made with (linecal.simulate,
+                head_view); absent, the paper's pan plane (the stripes reached at distance /
+                cos(tilt)).
+              properties:
+                kind: {enum: [pan_over_tilt, tilt_over_pan]}
+                tilt_span_deg: {type: number, minimum: 0, description: Logged tilts evenly over +- this.}
+                tilt_offset_deg: {type: number, description: The tilt reading's zero error.}
+                pitch_deg: {type: number, description: The camera's pitch on the platform.}
+                roll_deg: {type: number, description: The camera's roll about its optical axis.}
+                row_offset_px: {type: number, description: The sensor row's v - cy.}
+                state_head: {type: boolean, description: Write turntable.head to session.yaml (default true).}
+                state_row_offset: {type: boolean, description: Write sensor.row_offset_px (default false).}
             flat_field:
               $ref: "#/$defs/flat_field"
               description: Overrides of simulation.flat_field for this lens.
