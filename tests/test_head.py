@@ -340,3 +340,45 @@ def test_a_catalog_entry_makes_head_sessions(tmp_path):
     (tmp_path / "c.yaml").write_text(yaml.safe_dump(raw))
     with pytest.raises(LinecalError, match="pan-over-tilt"):
         linecal_config.load_config(tmp_path / "c.yaml")
+
+
+def test_a_rendered_pan_over_tilt_session_through_the_stages(workflow_config, tmp_path, caplog):
+    """Rendered captures of a pan-over-tilt head (8 mm, 4 stripes over +-4 deg, tilt
+    zero, pitch and roll), written as a revision-3 session and run through the edge
+    stage and the fit stage (which reads each capture's tilt from turntable.vnl): fx
+    and u0 within 3 of the stated sigmas, mrcal.yaml's head block; the same session
+    with turntable.head left out is warned about and its fx is many sigmas off."""
+    import yaml
+
+    from linecal import session
+    from linecal.workflow import steps
+
+    head_spec = {"kind": "pan_over_tilt", "tilt_span_deg": 4.0, "tilt_offset_deg": 0.25}
+    head_spec |= {"pitch_deg": -0.15, "roll_deg": 0.3}
+    spec, seeds = _spec(workflow_config, "08mm", 4, head_spec)
+    spec["turntable"]["sweep_stride_steps"] = 8
+    sim = simulate.simulate_session(spec, seeds)
+    intr = sim.truth["intrinsics"]
+    fits = {}
+    for name, meta in (("head", sim.meta), ("today", _without_head(sim.meta, {})[0])):
+        d = tmp_path / name
+        session.write_session(d, meta, sim.image, sim.turntable, sim.truth)
+        with caplog.at_level("WARNING"):
+            caplog.clear()
+            steps.extract_edges(
+                d / "session.yaml", d / "captures.png", d / "turntable.vnl",
+                d / "edges.vnl", d / "observations.vnl.gz",
+            )  # fmt: skip
+            warned = "turntable.head" in caplog.text
+        assert warned == (name == "today")
+        steps.fit_mrcal(
+            d / "session.yaml", d / "observations.vnl.gz", d / "mrcal.yaml", d / "res.vnl.gz"
+        )
+        fits[name] = yaml.safe_load((d / "mrcal.yaml").read_text())["mrcal"]
+    m = fits["head"]
+    assert abs(m["fx_px"] - intr["fx_px"]) < 3 * m["fx_sigma_px"]
+    assert abs(m["u0_px"] - intr["u0_px"]) < 3 * m["u0_sigma_px"]
+    assert m["head"]["kind"] == "pan_over_tilt" and m["head"]["tilt_offset_sigma_deg"] > 0
+    t = fits["today"]
+    assert "head" not in t
+    assert abs(t["fx_px"] - intr["fx_px"]) > 5 * t["fx_sigma_px"]
