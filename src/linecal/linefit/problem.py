@@ -93,10 +93,10 @@ class Problem:
     sigma_pan_rad: float | None  # prior sigma of delta_k; None: delta not modelled
     u_m_px: float = math.nan  # sensor.image_center_px (the head frame's z: its ray, `headframe`)
     # revision 3 (`linecal.head`): with a pan_over_tilt head the tilt reading of each
-    # observation (rad) and the global TILT_OFFSET; None: the paper's pan plane
+    # observation (rad), and the globals TILT_OFFSET and ROLL; None: the paper's plane
     tilt_rad: np.ndarray | None = None
     head: str | None = None  # turntable.head as session.yaml states it
-    row_offset_px: float | None = None  # sensor.row_offset_px (held: its effect reported)
+    row_offset_px: float | None = None  # sensor.row_offset_px as stated (reported only)
 
     def __post_init__(self):
         freeze_arrays(self)

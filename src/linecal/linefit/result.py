@@ -18,7 +18,7 @@ import numpy as np
 from linecal import fileio, headframe
 
 from .layout import Layout
-from .problem import FitState, Problem, intrinsics, turntable_name
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, turntable_name
 from .settings import LENSMODELS
 
 
@@ -179,17 +179,16 @@ class LineFit(FittedIntrinsics):
         return fileio.to_plain(out, nan_as_none=True)
 
     def _head_dict(self) -> dict:
-        """The turntable head (`linecal.head`): its kind, and on a pan_over_tilt head the
-        fitted tilt offset (the tilt reading's zero plus the camera's pitch, deg)."""
+        """The turntable head (`linecal.head`): its kind, the stated row offset, and on a
+        pan_over_tilt head the fitted tilt offset (the tilt reading's zero plus the
+        camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
         p = self.problem
         out = {"kind": p.head, "row_offset_px": p.row_offset_px}
         if p.cone:
-            out["tilt_offset_deg"] = self.values["tilt_offset"]
-            out["tilt_offset_sigma_deg"] = self.sigmas["tilt_offset"]
-            out["tilt_offset_held"] = "tilt_offset" in self.held
-            out["roll_deg"] = self.values["roll"]
-            out["roll_sigma_deg"] = self.sigmas["roll"]
-            out["roll_held"] = "roll" in self.held
+            for name in (TILT_OFFSET, ROLL):
+                out[f"{name}_deg"] = self.values[name]
+                out[f"{name}_sigma_deg"] = self.sigmas[name]
+                out[f"{name}_held"] = name in self.held
             out["note"] = (
                 "the camera sweeps a cone: each stripe's tau = its tilt reading + "
                 "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
@@ -265,7 +264,7 @@ def unit(name: str) -> str:
         return "px"
     if name.startswith("c_"):
         return "mm"
-    return "deg" if name.startswith("tt_") or name in ("tilt_offset", "roll") else "1"
+    return "deg" if name.startswith("tt_") or name in (TILT_OFFSET, ROLL) else "1"
 
 
 def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list[dict]:
