@@ -16,8 +16,9 @@ session is fitted twice (`linefit.fit_session`, no cross-validation):
 - "today": the same observations without the head (the paper's pan plane).
 
 Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
-error / sigma; the spread of the errors over the seeds against the mean sigma; the
-tilt offset's error in its sigma. The witness (`--stripes`): today's model fitted to
+error / sigma; the spread of the errors over the seeds against the mean sigma and
+against the extended model's Cramer-Rao bound at the truth; the tilt offset's and
+the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
 --doc, summary.md replaces the marked section of that page.
@@ -38,6 +39,7 @@ import numpy as np
 from linecal import config as linecal_config
 from linecal import linefit, simulate
 from linecal.errors import LinecalError
+from linecal.linefit.problem import ROLL, TILT_OFFSET
 from linecal.studies import obsim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,12 +87,13 @@ def fit_row(fit, truth: dict) -> dict:
         "u0_z": u0_err / block["u0_sigma_px"],
         "held": " ".join(sorted(fit.held)),
     }
-    if "tilt_offset" in fit.values:
-        true = truth["head"]["elevation_offset_deg"]
-        sigma = fit.sigmas.get("tilt_offset")
-        row["tilt_offset_err_deg"] = fit.values["tilt_offset"] - true
-        row["tilt_offset_sigma_deg"] = sigma
-        row["tilt_offset_z"] = (fit.values["tilt_offset"] - true) / sigma if sigma else math.nan
+    true = {TILT_OFFSET: truth["head"]["elevation_offset_deg"], ROLL: truth["head"]["roll_deg"]}
+    for name in (n for n in (TILT_OFFSET, ROLL) if n in fit.values):
+        sigma = fit.sigmas.get(name)
+        err = fit.values[name] - true[name]
+        row[f"{name}_err_deg"] = err
+        row[f"{name}_sigma_deg"] = sigma
+        row[f"{name}_z"] = err / sigma if sigma else math.nan
     return row
 
 
@@ -192,10 +195,10 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         "",
         "| lens | model | fits | mean fx error (px, %) | fx spread (px) | mean fx sigma (px) "
         "| spread / sigma | max abs z fx | mean u0 error (px) | u0 spread (px) "
-        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z "
+        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z | roll: max abs z "
         "| fx spread / bound | u0 spread / bound |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- |",
+        "| --- | --- | --- |",
     ]
     for lens in args.lenses:
         for model in ("today", "head"):
@@ -204,9 +207,9 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
             pct = _stats(sel, "fx_err_pct")
             u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
             zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
-            zt = _stats(sel, "tilt_offset_z")
+            zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
             if not fx.size:
-                out.append(f"| {lens} | {model} | 0 of {len(sel)} |" + " |" * 12)
+                out.append(f"| {lens} | {model} | 0 of {len(sel)} |" + " |" * 13)
                 continue
             spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
             u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
@@ -216,6 +219,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
                 f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
                 f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
                 + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
+                + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
                 + _ratio(spread, _stats(sel, "fx_bound_px"))
                 + _ratio(u_spread, _stats(sel, "u0_bound_px"))
             )
