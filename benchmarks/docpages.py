@@ -223,6 +223,7 @@ BLOCKS = (
         "benchmarks/realism/summary.md",
         quote(),
     ),
+    Block("docs/benchmarks/accuracy.md", "head", "benchmarks/head/summary.md", quote()),
 )
 
 

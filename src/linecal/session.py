@@ -26,13 +26,14 @@ limits), `linecal.sessionmeta` (session.yaml and its mount block),
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from linecal import pngfile
+from linecal import head, pngfile
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
 from linecal.pngfile import (
@@ -199,6 +200,11 @@ def load_session_files(
     meta = read_session_meta(session_yaml)
     header = pngfile.check_header(captures_png, meta["sensor"]["pixels"], CAPTURES_PNG)
     turntable = read_turntable(turntable_vnl, captures=header.height)  # before decoding
+    # revision 3 (linecal.head): a pan_over_tilt head needs tilt_deg; a tilt logged
+    # differently per stripe with no turntable.head stated is worth a warning
+    head.check_turntable(meta, turntable, turntable_vnl)
+    if warning := head.tilt_warning(meta, turntable):
+        logging.getLogger(__name__).warning("%s: %s", session_yaml, warning)
     image = pngfile.decode(captures_png, header, CAPTURES_PNG)
     reference_row = {
         int(s): int(turntable["row"][(turntable["stripe"] == s) & turntable["reference"]][0])

@@ -64,6 +64,16 @@ COLUMNS = (
         fix="mark the aligned reference capture of each stripe with 1, all others with 0",
         values=("0", "1"),
     ),
+    Column(  # revision 3 (linecal.head)
+        "tilt_deg",
+        "number",
+        unit="deg",
+        required=False,
+        fix="write the tilt axis's reading in degrees (positive when the line of sight "
+        "rises), or drop the column",
+        nonfinite_fix="write the tilt axis's actual reading at every capture",
+        write_format="%.5f",
+    ),
 )
 TURNTABLE_COLUMNS = tuple(c.name for c in COLUMNS if c.required)
 
@@ -180,7 +190,6 @@ def read_turntable(path: str | Path, captures: int | None = None) -> dict[str, n
 def format_turntable(turntable: dict[str, np.ndarray], comments=()) -> str:
     """turntable.vnl text: the four contract columns first, extra columns after."""
     formats = {c.name: c.write_format for c in COLUMNS if c.write_format}
-    formats.setdefault("tilt_deg", "%.5f")
     ordered = {c: turntable[c] for c in TURNTABLE_COLUMNS}
     ordered.update({c: v for c, v in turntable.items() if c not in TURNTABLE_COLUMNS})
     return vnlog.format_table(ordered, formats, comments)

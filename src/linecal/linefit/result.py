@@ -19,7 +19,7 @@ from linecal import fileio, headframe
 from linecal import lensmodel as lm
 
 from .layout import Layout
-from .problem import FitState, Problem, intrinsics, turntable_name
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, turntable_name
 
 
 def intrinsics_block(lensmodel: str, intrinsics, values: Mapping, sigmas: Mapping) -> dict:
@@ -168,6 +168,8 @@ class LineFit(FittedIntrinsics):
             ),
             "rejected": self.rejected,
         }
+        if getattr(self.problem, "head", None):  # revision 3: only where session.yaml has one
+            out["head"] = self._head_dict()
         if not self.converged:  # the last iterate is no result: no sigmas as if it were
             for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
                 out[k] = None
@@ -176,6 +178,24 @@ class LineFit(FittedIntrinsics):
                 "calibration.yaml does not use them"
             )
         return fileio.to_plain(out, nan_as_none=True)
+
+    def _head_dict(self) -> dict:
+        """The turntable head (`linecal.head`): its kind, the stated row offset, and on a
+        pan_over_tilt head the fitted tilt offset (the tilt reading's zero plus the
+        camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
+        p = self.problem
+        out = {"kind": p.head, "row_offset_px": p.row_offset_px}
+        if p.cone:
+            for name in (TILT_OFFSET, ROLL):
+                out[f"{name}_deg"] = self.values[name]
+                out[f"{name}_sigma_deg"] = self.sigmas[name]
+                out[f"{name}_held"] = name in self.held
+            out["note"] = (
+                "the camera sweeps a cone: each stripe's tau = its tilt reading + "
+                "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
+                "act alike); roll about the optical axis; the row's offset is not fitted"
+            )
+        return out
 
     def _head_frame(self) -> dict | None:
         """The offset in the contract's head frame (`headframe`), or None without u_m."""
@@ -245,7 +265,7 @@ def unit(name: str) -> str:
         return "px"
     if name.startswith("c_"):
         return "mm"
-    return "deg" if name.startswith("tt_") else "1"
+    return "deg" if name.startswith("tt_") or name in (TILT_OFFSET, ROLL) else "1"
 
 
 def stripe_report(problem: Problem, lay: Layout, state: FitState, cov_a) -> list[dict]:

@@ -1,0 +1,384 @@
+"""The head as it is built (issue 22, data contract revision 3).
+
+Ground truth, not the code's own output:
+- revision-2 sessions render exactly as before the head existed: sha256 checksums of
+  two rendered sessions (06 mm, 16 mm, 2 stripes, seeded) taken with the simulator at
+  commit b598b8f, before any head code;
+- a pan-over-tilt session's edges obey the cone's closed form (docs/method.md): u =
+  fx x_d(cos(tau) X / Z) + u0, X, Z the edge's horizontal position after the pan;
+- with roll, pitch and a row offset, each edge is where mrcal itself (the full
+  LENSMODEL_OPENCV4 with cy) puts the point of the vertical edge line whose v is the
+  sensor row's, found by root finding along the line;
+- `project_xy` is mrcal.project's u at (x, y).
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+
+import mrcal
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from linecal import head, lensmodel, simulate
+
+# sha256 of image, turntable, meta and truth (see _checksum) at b598b8f
+REV2_CHECKSUMS = {
+    "06mm": "5f977b19cc0bf20c2160787b9aad5ba426a5326c0ffd3c7b4b1f56ca57f91a08",
+    "16mm": "8e9a5ec519aa5b26f75a7b162063139e63b39dfcf9c2aa73ed34cd9ee2b55a36",
+}
+
+
+def _checksum(sim) -> str:
+    h = hashlib.sha256()
+    h.update(sim.image.tobytes())
+    for k in sorted(sim.turntable):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(sim.turntable[k]).tobytes())
+    h.update(json.dumps(sim.meta, sort_keys=True).encode())
+    h.update(json.dumps(sim.truth, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def _spec(workflow_config, lens, stripes=2, head_spec=None):
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = stripes
+    spec, seeds = simulate.session_spec(sim_cfg, lens, 1)
+    if head_spec is not None:
+        spec["head"] = head_spec
+    return spec, seeds
+
+
+@pytest.mark.parametrize("lens", sorted(REV2_CHECKSUMS))
+def test_revision_2_sessions_render_as_before(workflow_config, lens):
+    spec, seeds = _spec(workflow_config, lens)
+    assert _checksum(simulate.simulate_session(spec, seeds)) == REV2_CHECKSUMS[lens]
+
+
+def test_pan_over_tilt_edges_follow_the_cone(workflow_config):
+    head_spec = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    spec, seeds = _spec(workflow_config, "08mm", 4, head_spec)
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    lens = sim.truth["intrinsics"]
+    assert sim.meta["turntable"]["head"] == "pan_over_tilt"
+    assert sim.truth["head"]["elevation_offset_deg"] == pytest.approx(0.3)
+    tilts = [s["tilt_deg"] for s in sim.truth["geometry"]["stripes"]]
+    np.testing.assert_allclose(tilts, [-5, -5 / 3, 5 / 3, 5], atol=1e-3)
+    for s, sw in enumerate(sim.sweeps):
+        tau = np.radians(tilts[s] + 0.3)
+        phi = np.radians(sw["phys_deg"])[:, None]
+        X = sw["px_mm"] * np.cos(phi) - sw["pz_mm"] * np.sin(phi)
+        Z = sw["px_mm"] * np.sin(phi) + sw["pz_mm"] * np.cos(phi)
+        u = lensmodel.project_x(
+            np.cos(tau) * X / Z, lens["fx_px"], lens["u0_px"], lens["k1"], lens["k2"]
+        )
+        ok = np.isfinite(sw["u_true_px"])
+        assert ok.sum() > 1000
+        np.testing.assert_allclose(sw["u_true_px"][ok], u[ok], atol=1e-8)
+        # the board stands vertical at the stated distance (not distance / cos(tilt))
+        assert (
+            sim.truth["geometry"]["stripes"][s]["distance_mm"]
+            == sim.truth["geometry"]["distance_mm"]
+        )
+    # the logged tilt goes to turntable.vnl, one value per stripe
+    np.testing.assert_allclose(np.unique(sim.turntable["tilt_deg"]), tilts)
+
+
+@pytest.mark.parametrize("kind", head.HEADS)
+def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
+    """Every edge where mrcal projects the point of its vertical line on the sensor row."""
+    head_spec = {
+        "kind": kind,
+        "tilt_span_deg": 4.0,
+        "tilt_offset_deg": -0.2,
+        "pitch_deg": 0.4,
+        "roll_deg": 0.5,
+        "row_offset_px": 40.0,
+    }
+    spec, seeds = _spec(workflow_config, "08mm", 2, head_spec)
+    spec["geometry"]["axis_offset_mm"] = [1.5, 12.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    L = sim.truth["intrinsics"]
+    cy = 300.0  # any principal row: v_row = cy + row_offset_px
+    intr = np.array([L["fx_px"], L["fx_px"], L["u0_px"], cy, L["k1"], L["k2"], 0.0, 0.0])
+    lens = simulate._Lens.from_spec(spec)
+    c_x, c_z = simulate.headframe.head_to_camera(1.5, 12.0, lens.angle_m)
+    for s, sw in enumerate(sim.sweeps):
+        tilt = sim.truth["geometry"]["stripes"][s]["tilt_deg"]
+        view = simulate.head_view(head_spec, lens, c_x, c_z, tilt)
+        rows = np.linspace(0, sw["phys_deg"].size - 1, 5).astype(int)
+        for r in rows:
+            for e in np.flatnonzero(np.isfinite(sw["u_true_px"][r]))[::7]:
+                phi = np.radians(sw["phys_deg"][r])
+                X = sw["px_mm"][e] * np.cos(phi) - sw["pz_mm"][e] * np.sin(phi)
+                Z = sw["px_mm"][e] * np.sin(phi) + sw["pz_mm"][e] * np.cos(phi)
+
+                def point(t, X=X, Z=Z, view=view):
+                    stage = np.array([X, 0.0, Z]) + t * view.up
+                    return view.R @ stage - view.c_cam_mm
+
+                def v_off(t):
+                    return mrcal.project(point(t), "LENSMODEL_OPENCV4", intr)[1] - cy - 40.0
+
+                t = brentq(v_off, -300.0, 300.0, xtol=1e-12)
+                u = mrcal.project(point(t), "LENSMODEL_OPENCV4", intr)[0]
+                assert sw["u_true_px"][r, e] == pytest.approx(u, abs=1e-6)
+
+
+def test_project_xy_is_mrcal():
+    x = np.linspace(-0.6, 0.6, 13)
+    y = np.full(13, 0.02)
+    fx, u0, k1, k2 = 2100.0, 700.0, -0.12, 0.05
+    intr = np.array([fx, fx, u0, 10.0, k1, k2, 0.0, 0.0])
+    q = mrcal.project(np.stack([x, y, np.ones(13)], 1), "LENSMODEL_OPENCV4", intr)
+    np.testing.assert_allclose(head.project_xy(x, y, fx, u0, k1, k2), q[:, 0], atol=1e-9)
+
+
+# ------------------------------------------------------------ contract, revision 3 -----
+
+
+def _meta(**turntable):
+    return {
+        "format": 1,
+        "lens": "8mm",
+        "session": "s01",
+        "nominal_focal_length_mm": 8,
+        "sensor": {"pixels": 1436, "pixel_pitch_um": 3.2},
+        "turntable": {"step_deg": 0.01, **turntable},
+        "source": "measured",
+    }
+
+
+def test_schema_takes_the_revision_3_keys_and_refuses_a_wrong_head():
+    from linecal import session
+    from linecal.errors import LinecalError
+
+    meta = _meta(head="pan_over_tilt")
+    meta["sensor"]["row_offset_px"] = -12.5
+    assert session.validate_session_meta(meta)["turntable"]["head"] == "pan_over_tilt"
+    with pytest.raises(LinecalError, match="head"):
+        session.validate_session_meta(_meta(head="pan-over-tilt"))
+
+
+def _turntable(tilts):
+    stripe = np.repeat(np.arange(1, len(tilts) + 1), 3)
+    return {
+        "row": np.arange(stripe.size),
+        "stripe": stripe,
+        "tilt_deg": np.array([f"{t:.5f}" for t in np.repeat(tilts, 3)]),  # as read: text
+    }
+
+
+def test_a_logged_tilt_without_a_head_is_warned_with_its_bias():
+    tilts = [-4.0, 0.0, 4.0]
+    warning = head.tilt_warning(_meta(), _turntable(tilts))
+    # fx cos(tau): mean of 1 - cos over -4, 0, +4 deg is 0.1624 %
+    assert "turntable.head" in warning and "0.16 % low" in warning
+    assert head.tilt_warning(_meta(head="tilt_over_pan"), _turntable(tilts)) is None
+    assert head.tilt_warning(_meta(), _turntable([1.0, 1.0, 1.0])) is None
+    odd = _turntable(tilts) | {"tilt_deg": np.array(["-"] * 9)}  # a revision-2 extra column
+    assert head.tilt_warning(_meta(), odd) is None
+
+
+def test_a_pan_over_tilt_head_needs_the_tilt_column():
+    from linecal.errors import LinecalError
+
+    no_tilt = {k: v for k, v in _turntable([0.0, 1.0]).items() if k != "tilt_deg"}
+    with pytest.raises(LinecalError, match="tilt_deg"):
+        head.check_turntable(_meta(head="pan_over_tilt"), no_tilt, "turntable.vnl")
+    head.check_turntable(_meta(head="tilt_over_pan"), no_tilt, "turntable.vnl")  # not needed
+
+
+# ------------------------------------------------------------------- the model -----
+
+
+def _head_session(workflow_config, lens, head_spec, noise_px, stripes=6, stride=16, seed=1):
+    from benchmarks import obsim
+
+    spec, seeds = _spec(workflow_config, lens, stripes, head_spec)
+    spec["turntable"]["sweep_stride_steps"] = stride  # fewer captures: a fast fit
+    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    _, obs = obsim.observe(sim, noise_px, np.random.default_rng(seed))
+    return sim, obs
+
+
+def _without_head(meta, obs):
+    meta = copy.deepcopy(meta)
+    meta["turntable"].pop("head")
+    return meta, {k: v for k, v in obs.items() if k != "tilt_deg"}
+
+
+CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
+ROLLED = CONE | {"roll_deg": 0.4}
+
+
+def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
+    """Noise-free edges of a pan-over-tilt head (offset, tilt zero and pitch; no roll or
+    row offset): the fit's model at the true parameters reproduces them; the paper's
+    plane does not (fx cos(tau) per stripe)."""
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, cramer_rao_bound
+
+    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.0)
+    truth = obsim.truth_geometry(sim)
+    settings = FitSettings(cross_validation=False)
+    bound = cramer_rao_bound(obs, sim.meta, truth, 0.03, settings=settings)
+    # 5e-5 px measured: one board distance for every stripe (their normal distances
+    # differ with the board's yaw per stripe, as in revision 2), not the head
+    assert bound["model_rms_px"] < 1e-3
+    meta, plain = _without_head(sim.meta, obs)
+    today = cramer_rao_bound(plain, meta, truth, 0.03, settings=settings)
+    assert today["model_rms_px"] > 0.3
+
+
+def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config):
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, Problem, jacobian, residuals
+    from linecal.linefit.bound import truth_state
+    from linecal.linefit.layout import layout, pack, unpack
+
+    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.03, stripes=3, stride=64)
+    problem = Problem.from_session(obs, sim.meta, FitSettings())
+    assert "tilt_offset" in problem.names
+    state = truth_state(problem, obsim.truth_geometry(sim), 0.03)
+    lay = layout(
+        problem, True, np.ones(problem.n_stripes, bool), True, np.ones(problem.n_obs, bool)
+    )
+    J = jacobian(problem, lay, state).toarray()
+    x0 = pack(lay, state)
+    cols = [*range(len(lay.free_names)), lay.col_psi, lay.col_psi + 1, lay.col_beta, lay.col_delta]
+    for j in cols:
+        h = 1e-6 * max(1.0, abs(x0[j]))
+        xp, xm = x0.copy(), x0.copy()
+        xp[j] += h
+        xm[j] -= h
+        d = (
+            residuals(problem, lay, unpack(lay, xp, state))
+            - residuals(problem, lay, unpack(lay, xm, state))
+        ) / (2 * h)
+        np.testing.assert_allclose(J[:, j], d, rtol=1e-4, atol=1e-4 * np.abs(d).max())
+
+
+def test_the_head_model_removes_the_cone_bias(workflow_config):
+    """fx, u0 and the tilt offset within 3 sigma with the head; fx many sigmas off
+    without it (the paper's plane reads fx cos(tau) per stripe)."""
+    from linecal.linefit import FitSettings, fit_session
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    settings = FitSettings(cross_validation=False)
+    intr = sim.truth["intrinsics"]
+    fit = fit_session(obs, sim.meta, settings)
+    s = fit.stated_sigmas()
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
+    offset = fit.values["tilt_offset"] - sim.truth["head"]["elevation_offset_deg"]
+    assert abs(offset) < 3 * fit.sigmas["tilt_offset"]
+    assert fit.to_dict()["head"]["tilt_offset_deg"] == fit.values["tilt_offset"]
+    meta, plain = _without_head(sim.meta, obs)
+    today = fit_session(plain, meta, settings)
+    # (with the offset free the cone's bias goes into c as well: +12 px here, 128 sigma)
+    assert abs(intr["fx_px"] - today.fx_px) > 10 * today.stated_sigmas()["fx"]
+    assert "head" not in today.to_dict()
+
+
+def test_the_crosscheck_names_the_head():
+    from linecal.crosscheck import likely_cause
+
+    block = {"head": {"kind": "pan_over_tilt", "tilt_offset_deg": 0.42}, "axis_offset_mm": {}}
+    assert "pan_over_tilt head" in likely_cause(block) and "+0.420 deg" in likely_cause(block)
+    assert "head" not in likely_cause({"axis_offset_mm": {}})
+
+
+def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
+    """A two-distance mount (the catalog's 16mm-mount, 1000 and 2000 mm) on a
+    pan-over-tilt head: the joint fit recovers fx, u0 and the shared tilt offset within
+    3 of its sigmas (the head's globals are one value for the mount)."""
+    from benchmarks import obsim
+    from linecal import linefit
+
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    entry = simulation["catalog"]["16mm-mount"]
+    entry["sweep_stride_steps"] = 16
+    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
+    entry["mount"].pop("prior_sigma_mm", None)
+    sessions, truth = [], None
+    for index in (1, 2):
+        spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+        spec["head"] = ROLLED
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        _, obs = obsim.observe(sim, 0.03, np.random.default_rng(index))
+        sessions.append((obs, dict(sim.meta)))
+        truth = sim.truth
+    fit = linefit.fit_mount(sessions, linefit.FitSettings(cross_validation=False))
+    s = fit.sigmas
+    assert abs(fit.fx_px - truth["intrinsics"]["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - truth["intrinsics"]["u0_px"]) < 3 * s["u0"]
+    offset = fit.values["tilt_offset"] - truth["head"]["elevation_offset_deg"]
+    assert abs(offset) < 3 * s["tilt_offset"]
+
+
+def test_a_catalog_entry_makes_head_sessions(tmp_path):
+    import yaml
+
+    from linecal import config as linecal_config
+    from linecal.errors import LinecalError
+
+    root = Path(__file__).resolve().parents[1]
+    raw = yaml.safe_load((root / "config" / "config.yaml").read_text())
+    raw["simulation"]["catalog"]["08mm"]["head"] = {"kind": "pan_over_tilt", "tilt_span_deg": 3}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(raw))
+    cfg = linecal_config.load_config(tmp_path / "c.yaml")
+    spec, _ = simulate.session_spec(cfg["simulation"], "08mm", 1)
+    assert spec["head"] == {"kind": "pan_over_tilt", "tilt_span_deg": 3}
+    raw["simulation"]["catalog"]["08mm"]["head"] = {"kind": "pan-over-tilt"}
+    (tmp_path / "c.yaml").write_text(yaml.safe_dump(raw))
+    with pytest.raises(LinecalError, match="pan-over-tilt"):
+        linecal_config.load_config(tmp_path / "c.yaml")
+
+
+def test_a_rendered_pan_over_tilt_session_through_the_stages(workflow_config, tmp_path, caplog):
+    """Rendered captures of a pan-over-tilt head (8 mm, 4 stripes over +-4 deg, tilt
+    zero, pitch and roll), written as a revision-3 session and run through the edge
+    stage and the fit stage (which reads each capture's tilt from turntable.vnl): fx
+    and u0 within 3 of the stated sigmas, mrcal.yaml's head block; the same session
+    with turntable.head left out is warned about and its fx is many sigmas off."""
+    import yaml
+
+    from linecal import session
+    from linecal.workflow import steps
+
+    head_spec = {"kind": "pan_over_tilt", "tilt_span_deg": 4.0, "tilt_offset_deg": 0.25}
+    head_spec |= {"pitch_deg": -0.15, "roll_deg": 0.3}
+    spec, seeds = _spec(workflow_config, "08mm", 4, head_spec)
+    spec["turntable"]["sweep_stride_steps"] = 8
+    sim = simulate.simulate_session(spec, seeds)
+    intr = sim.truth["intrinsics"]
+    fits = {}
+    for name, meta in (("head", sim.meta), ("today", _without_head(sim.meta, {})[0])):
+        d = tmp_path / name
+        session.write_session(d, meta, sim.image, sim.turntable, sim.truth)
+        with caplog.at_level("WARNING"):
+            caplog.clear()
+            steps.extract_edges(
+                d / "session.yaml", d / "captures.png", d / "turntable.vnl",
+                d / "edges.vnl", d / "observations.vnl.gz",
+            )  # fmt: skip
+            warned = "turntable.head" in caplog.text
+        assert warned == (name == "today")
+        steps.fit_mrcal(
+            d / "session.yaml", d / "observations.vnl.gz", d / "mrcal.yaml", d / "res.vnl.gz"
+        )
+        fits[name] = yaml.safe_load((d / "mrcal.yaml").read_text())["mrcal"]
+    m = fits["head"]
+    assert abs(m["fx_px"] - intr["fx_px"]) < 3 * m["fx_sigma_px"]
+    assert abs(m["u0_px"] - intr["u0_px"]) < 3 * m["u0_sigma_px"]
+    assert m["head"]["kind"] == "pan_over_tilt" and m["head"]["tilt_offset_sigma_deg"] > 0
+    t = fits["today"]
+    assert "head" not in t
+    assert abs(t["fx_px"] - intr["fx_px"]) > 5 * t["fx_sigma_px"]
