@@ -77,7 +77,7 @@ def test_good_session_loads(good):
     assert s.u_m_px == (PIXELS - 1) / 2
     assert s.reference_row == {1: 2, 2: 7}
     assert s.meta["captured"] == "2017-03-01"  # a YAML date is accepted
-    assert s.turntable["tilt_deg"][0] == "0.5"  # extra columns carried along
+    assert s.turntable["tilt_deg"][0] == 0.5  # revision 3's optional column, parsed
     assert s.fx_guess_px == pytest.approx(6000 / 3.2)
 
 
@@ -342,13 +342,14 @@ def test_docs_column_table_matches_the_column_spec():
     assert turntable.TURNTABLE_COLUMNS == tuple(c.name for c in turntable.COLUMNS if c.required)
 
 
-def test_optional_declared_column_parsed_and_missing_allowed(good, monkeypatch):
-    """A column declared with required=False (as issue 22's tilt_deg will be) is parsed by
-    its kind where present and not needed where absent: one entry extends the spec."""
-    from linecal import turntable
-
-    tilt = turntable.Column("tilt_deg", "number", unit="deg", required=False, fix="degrees")
-    monkeypatch.setattr(turntable, "COLUMNS", (*turntable.COLUMNS, tilt))
+def test_optional_declared_column_parsed_and_missing_allowed(good):
+    """A column declared with required=False (revision 3's tilt_deg) is parsed by its kind
+    where present and not needed where absent; an undeclared column is carried as text."""
+    edit_log(
+        good, lambda lines: [f"{line} {'time_s' if line[0] == '#' else '1.5'}" for line in lines]
+    )
+    assert list(session.read_turntable(good / "turntable.vnl")["time_s"]) == ["1.5"] * 10
+    edit_log(good, lambda lines: [line.rsplit(" ", 1)[0] for line in lines])
     table = session.read_turntable(good / "turntable.vnl")
     assert table["tilt_deg"].dtype == float and list(table["tilt_deg"]) == [0.5] * 10
     lines = (good / "turntable.vnl").read_text().splitlines()

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from linecal.errors import LinecalError
+from linecal.turntable import read_turntable
 
 HEADS = ("pan_over_tilt", "tilt_over_pan")
 # logged tilts of two stripes closer than this (deg) count as one tilt (no warning)
@@ -138,9 +139,7 @@ def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl) -> Mapping:
     session.yaml states a pan_over_tilt head; else obs itself (no new column)."""
     if not Head.from_meta(meta).cone:
         return obs
-    from linecal import session  # the reader; here to keep this module light
-
-    turntable = session.read_turntable(turntable_vnl)
+    turntable = read_turntable(turntable_vnl)
     check_turntable(meta, turntable, turntable_vnl)
     return {**obs, "tilt_deg": observation_tilt_deg(turntable, obs["row"])}
 
