@@ -382,3 +382,14 @@ def test_a_rendered_pan_over_tilt_session_through_the_stages(workflow_config, tm
     t = fits["today"]
     assert "head" not in t
     assert abs(t["fx_px"] - intr["fx_px"]) > 5 * t["fx_sigma_px"]
+
+
+def test_the_certificate_shows_the_head():
+    from linecal.certificate import head_html
+
+    block = {"head": {"kind": "pan_over_tilt", "tilt_offset_deg": 0.1234, "roll_deg": -0.3}}
+    block["head"] |= {"tilt_offset_sigma_deg": 0.0021, "roll_held": True}
+    text = "".join(head_html(block))
+    assert "pan_over_tilt" in text and "0.1234 +- 0.0021 deg" in text
+    assert "roll -0.3000 deg (held)" in text
+    assert head_html({"fx_px": 1.0}) == [] and head_html(None) == []

@@ -335,6 +335,21 @@ def provenance_html(prov: Mapping | None, calibration_sha256: str) -> str:
     return "\n".join(out)
 
 
+def head_html(mrcal: Mapping | None) -> list[str]:
+    """The turntable head's section (revision 3: mrcal.yaml's `head` block), or none."""
+    head = (mrcal or {}).get("head")
+    if not head:
+        return []
+    text = f"turntable.head: <b>{esc(head.get('kind'))}</b>"
+    for name, label in (("tilt_offset", "tilt offset (reading's zero + pitch)"), ("roll", "roll")):
+        if f"{name}_deg" in head:
+            held = " (held)" if head.get(f"{name}_held") else ""
+            sigma = head.get(f"{name}_sigma_deg")
+            pm = f" +- {two_digits(_num(sigma))}" if sigma is not None else ""
+            text += f"; {label} {_num(head[f'{name}_deg']):.4f}{pm} deg{held}"
+    return ["<h2>Turntable head</h2>", f"<p>{text}.</p>"]
+
+
 def result_html(res: Result, pitch_um: float) -> str:
     if res.method == "none":
         return f'<p class="bad">No result of record: {esc(res.reason.rstrip(". "))}.</p>'
@@ -393,6 +408,7 @@ def certificate_html(cal: Calibration, doc: Mapping, calibration_sha256: str) ->
         f"fx and u0 would image the ray. {esc(band_note)}</p>",
         "<h2>Applicability</h2>",
         applicability_html(cal.applicability),
+        *head_html(cal.mrcal),  # revision 3: only where session.yaml states a head
         "<h2>Cross-check: the paper's method against the generalised fit</h2>",
         crosscheck_html(cal),
         "<h2>Cross-validation: split halves</h2>",
