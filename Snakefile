@@ -63,11 +63,7 @@ if ONE_JOB:
 
 else:
 
-    include: "rules/edges.smk"
-    include: "rules/solve.smk"
-    include: "rules/mrcal.smk"
-    include: "rules/calibration.smk"
-    include: "rules/certificate.smk"
+    include: "rules/stages.smk"
 
 
 include: "rules/mounts.smk"

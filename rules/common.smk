@@ -15,9 +15,9 @@ from linecal import config as linecal_config
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
-from linecal.workflow import chain as linecal_chain
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
+from linecal.workflow import stages as linecal_stages
 
 # every job runs numpy's BLAS on one thread, without numpy's huge-page advice
 # (jobs inherit this environment; linecal.config says why)
@@ -158,43 +158,87 @@ def flat_files(wildcards):
     return {Path(n).stem: f"{DATA}/{wildcards.session}/{n}" for n in names}
 
 
-# The results of a session made after each stage: a stage that fails removes them
-# (linecal.workflow.stage.remove_stale), keeping only what it was made from and its
-# sibling method's result.
-SESSION_RESULTS = {
-    "edges": ("edges.vnl", "observations.vnl.gz"),
-    "paper": ("paper.yaml",),
-    "mrcal": ("mrcal.yaml", "residuals.vnl.gz"),
-}
-KEEP_ON_FAILURE = {
-    "extract_edges": (),
-    "solve_paper": ("edges", "mrcal"),
-    "fit_mrcal": ("edges", "paper"),
-    "calibration": ("edges", "paper", "mrcal"),
-}
+# The per-session stages, declared once (linecal.workflow.stages.STAGES): the stage
+# rules (rules/stages.smk, config session_jobs: stages) and rule session's job
+# (rules/session.smk, the default) are made from it by the helpers below.
+STAGES = linecal_stages.STAGES
+JOB_STAGES = tuple(st.name for st in STAGES)
+# config session_jobs: "one" job per session (rule session) or one job per "stages"
+ONE_JOB = config["session_jobs"] == "one"
+SESSION_DATA = f"{DATA}/{{session}}"
+SESSION_RESULTS = f"{RESULTS}/sessions/{{session}}"
+RESULT_FILES = linecal_stages.result_files()
+
+
+def session_result(key, session="{session}"):
+    """A session's result by its output key in the stage table (e.g. "calibration")."""
+    return f"{RESULTS}/sessions/{session}/{RESULT_FILES[key]}"
 
 
 def stale_results(stage):
-    """Param function: {folders, keep} of what a failure of `stage` leaves of the session."""
+    """Param function: {folders, keep} of what a failure of `stage` leaves of the session
+    (linecal.workflow.stage.remove_stale): what it was made from and its sibling
+    method's result."""
+    keep_keys = linecal_stages.kept_on_failure(stage)
+    names = linecal_stages.result_files()
 
     def stale(wildcards):
         folder = f"{RESULTS}/sessions/{wildcards.session}"
-        keep = [
-            f"{folder}/{n}"
-            for part in KEEP_ON_FAILURE[stage]
-            for n in SESSION_RESULTS[part]
-        ]
         return {
             "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
-            "keep": keep,
+            "keep": [f"{folder}/{names[k]}" for k in keep_keys],
         }
 
     return stale
 
 
-# config session_jobs: "one" job per session (rule session) or one job per "stages"
-ONE_JOB = config["session_jobs"] == "one"
-JOB_STAGES = linecal_chain.JOB_STAGES
+def stage_rule_files(stage):
+    """({input key: path}, {output key: path}) of a stage's rule (wildcard {session})."""
+    return linecal_stages.stage_files(stage, SESSION_DATA, SESSION_RESULTS)
+
+
+def stage_rule_params(stage):
+    """A stage rule's params: its failure record, the results its failure removes, the
+    config blocks it reads, the session path."""
+    params = {
+        "failure": f"{RESULTS}/failed/{{session}}/{stage.name}.yaml",
+        "settings": linecal_stages.job_settings(config, [stage]),
+        "session_path": "{session}",
+    }
+    if linecal_stages.removes_on_failure(stage.name):
+        params["stale"] = stale_results(stage.name)
+    return params
+
+
+def session_inputs():
+    """Rule session's input files of the data folder (every stage's), without the flat
+    field (flat_files)."""
+    inputs = {}
+    for stage in STAGES:
+        for key, path in stage_rule_files(stage)[0].items():
+            if key in linecal_stages.DATA_FILES:
+                inputs.setdefault(key, path)
+    return inputs
+
+
+def session_outputs():
+    """Rule session's outputs: every stage's results, then each stage's timing."""
+    outputs = {}
+    for stage in STAGES:
+        outputs.update(stage_rule_files(stage)[1])
+    for stage in STAGES:
+        outputs[f"timing_{stage.name}"] = (
+            f"{RULE_BENCHMARKS}/{stage.name}/{{session}}.tsv"
+        )
+    return outputs
+
+
+def session_logs():
+    """Rule session's logs: the job's own and each stage's."""
+    logs = {"session": f"{RESULTS}/logs/session/{{session}}.log"}
+    for stage in STAGES:
+        logs[stage.name] = f"{RESULTS}/logs/{stage.name}/{{session}}.log"
+    return logs
 
 
 def failure_records(stages):
@@ -209,17 +253,16 @@ def failure_records(stages):
 def session_stale_results(wildcards):
     """Param function: {stage: stale_results(stage)} of the stages that remove later
     results when they fail (rule session)."""
-    return {s: stale_results(s)(wildcards) for s in KEEP_ON_FAILURE}
+    return {
+        s: stale_results(s)(wildcards)
+        for s in JOB_STAGES
+        if linecal_stages.removes_on_failure(s)
+    }
 
 
 def session_settings():
     """The config blocks of rule session's stages (those their own rules pass)."""
-    return {
-        "edges": dict(config["edges"]),
-        "paper_solver": dict(config["paper_solver"]),
-        "paper_edges": config["paper_edges"],
-        "mrcal_fit": dict(config["mrcal_fit"]),
-    }
+    return linecal_stages.job_settings(config)
 
 
 def simulation_params(wildcards):
@@ -244,7 +287,7 @@ def iteration_tables_session():
 
 def calibration_files(sessions=None):
     return [
-        f"{RESULTS}/sessions/{s}/calibration.yaml"
+        session_result("calibration", s)
         for s in (SESSIONS if sessions is None else sessions)
     ]
 
@@ -296,13 +339,13 @@ def final_outputs():
 
 def mount_inputs(name):
     """Input function: a file of every session of the mount (`MOUNTS`): the session.yaml
-    (name "session.yaml") or a result of the session (e.g. "observations.vnl.gz")."""
+    (name "session.yaml") or a result of the session by its key (e.g. "observations")."""
 
     def paths(wildcards):
         sessions = MOUNTS[wildcards.mount]
         if name == "session.yaml":
             return [f"{DATA}/{s}/session.yaml" for s in sessions]
-        return [f"{RESULTS}/sessions/{s}/{name}" for s in sessions]
+        return [session_result(name, s) for s in sessions]
 
     return paths
 
@@ -348,12 +391,7 @@ def audit_state(wildcards):
 def stage_settings():
     """Each stage's config block as its rule passes it; results made with others are stale."""
     return {
-        "extract_edges": {"edges": dict(config["edges"])},
-        "solve_paper": {
-            "paper_solver": dict(config["paper_solver"]),
-            "paper_edges": config["paper_edges"],
-        },
-        "fit_mrcal": {"mrcal_fit": dict(config["mrcal_fit"])},
+        **linecal_stages.stage_settings(config),
         "mount_fit": {"mrcal_fit": dict(config["mrcal_fit"])},
     }
 

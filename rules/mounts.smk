@@ -7,7 +7,7 @@
 rule mount_fit:
     input:
         session_yamls=mount_inputs("session.yaml"),
-        observations=mount_inputs("observations.vnl.gz"),
+        observations=mount_inputs("observations"),
     output:
         calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
         model=f"{RESULTS}/mounts/{{mount}}/camera.cameramodel",

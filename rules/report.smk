@@ -10,12 +10,12 @@
 
 rule session_figures:
     input:
-        calibration=f"{RESULTS}/sessions/{{session}}/calibration.yaml",
-        edges=f"{RESULTS}/sessions/{{session}}/edges.vnl",
-        observations=f"{RESULTS}/sessions/{{session}}/observations.vnl.gz",
+        calibration=session_result("calibration"),
+        edges=session_result("edges"),
+        observations=session_result("observations"),
         captures=session_file("captures.png"),
         turntable=session_file("turntable.vnl"),
-        residuals=f"{RESULTS}/sessions/{{session}}/residuals.vnl.gz",
+        residuals=session_result("residuals"),
     output:
         residuals=f"{FIGURES}/sessions/{{session}}/residuals.png",
         distortion=f"{FIGURES}/sessions/{{session}}/distortion.png",

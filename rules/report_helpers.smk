@@ -36,7 +36,7 @@ def session_figure_files():
 
 
 def certificate_files():
-    return [f"{RESULTS}/sessions/{s}/certificate.html" for s in SESSIONS]
+    return [session_result("certificate", s) for s in SESSIONS]
 
 
 def report_entries():
@@ -47,7 +47,7 @@ def report_entries():
     for s in [s for s in SESSIONS if s not in failed]:
         entries.append(
             (
-                f"{RESULTS}/sessions/{s}/certificate.html",
+                session_result("certificate", s),
                 "certificate.rst",
                 "Certificates",
                 Path(s).parent.name or "sessions",

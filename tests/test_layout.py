@@ -2,7 +2,9 @@
 
 Proves:
 - every rule with a `script:` runs scripts/<its own name>.py, and every script
-  serves exactly one rule;
+  serves exactly one rule, but for the per-session stage rules, each made from one
+  entry of linecal.workflow.stages.STAGES (rules/stages.smk), which all run
+  scripts/stage.py;
 - a script imports the package (and the standard library) only, never another
   script, and holds no function of its own;
 - nothing edits the module search path (the package is installed, `make venv`);
@@ -12,6 +14,8 @@ Proves:
 import ast
 import re
 from pathlib import Path
+
+from linecal.workflow.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 RULE = re.compile(r"^rule (\w+):\n(.*?)(?=^rule |\Z)", re.M | re.S)
@@ -28,12 +32,22 @@ def rule_scripts() -> dict[str, str]:
     return found
 
 
+def stage_rules() -> dict[str, str]:
+    """The rules rules/stages.smk makes, one per stage of the table, and their script."""
+    text = (ROOT / "rules" / "stages.smk").read_text()
+    assert "for STAGE in STAGES:" in text and "name:\n            STAGE.name" in text
+    script = SCRIPT.search(text).group(1)
+    return {st.name: script for st in STAGES}
+
+
 def test_every_script_is_named_after_its_one_rule():
     found = rule_scripts()
-    assert len(found) >= 14, found
+    assert len(found) >= 10, found
     assert {rule: script for rule, script in found.items() if rule != script} == {}
+    assert set(stage_rules().values()) == {"stage"}
     scripts = sorted(p.stem for p in (ROOT / "scripts").glob("*.py"))
-    assert scripts == sorted(found.values()), "a script that no rule runs, or a rule without one"
+    served = {*found.values(), *stage_rules().values()}
+    assert scripts == sorted(served), "a script that no rule runs, or a rule without one"
 
 
 def test_scripts_are_adapters_over_the_package():
@@ -65,5 +79,5 @@ def test_nothing_edits_the_module_search_path():
 
 def test_code_map_names_every_rule():
     text = (ROOT / "docs" / "code-map.md").read_text()
-    missing = [rule for rule in rule_scripts() if f"`{rule}`" not in text]
+    missing = [rule for rule in {**rule_scripts(), **stage_rules()} if f"`{rule}`" not in text]
     assert missing == []

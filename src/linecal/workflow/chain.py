@@ -4,35 +4,37 @@
     run_rule(snakemake, lambda: session_job(inputs, outputs, logs, failures, stale, settings,
                                             session_path))
 
-With config `session_jobs: stages` each per-session stage (extract_edges,
-solve_paper, fit_mrcal, calibration, certificate) is its own job: a new Python
-process that starts an interpreter, unpickles Snakemake's job object and imports
-its own libraries (numba and its cached kernels, scipy, mrcal) before it works.
-`session_job` runs the same stages, the very functions their rules call
-(scripts/<rule>.py), in one process and in the same order. Each stage stays a
-file-based step: it reads its input files and writes its output files at its
-rule's paths, with their provenance, its own log (results/logs/<stage>/...), its
-failure record (results/failed/<session>/<stage>.yaml, cleared when it succeeds)
-and its timing (a Snakemake-style benchmark file, results/benchmarks/rules/<stage>/).
-The first stage that fails stops the job: its error (file, problem, fix) is in its
-log and failure record, it removes the session's results made after it
-(`stage.guard`, as the stage rules do), and the job exits non-zero, so Snakemake
-removes the job's outputs: a failed session keeps no result. Stages that did
-not run leave no log. A stage reading a table an earlier stage of the job has
-read (observations.vnl.gz: solve_paper, then fit_mrcal) still reads the file; its
-parse is reused when the bytes are the same (`vnlog.read_numeric`).
+The stages are linecal.workflow.stages.STAGES (each declared once there: files,
+config blocks, work). With config `session_jobs: stages` each is its own job: a
+new Python process that starts an interpreter, unpickles Snakemake's job object
+and imports its own libraries (numba and its cached kernels, scipy, mrcal)
+before it works. `session_job` runs the same stages, the very functions their
+rules call (scripts/stage.py), in one process and in the same order. Each stage
+stays a file-based step: it reads its input files and writes its output files at
+its rule's paths, with their provenance, its own log (results/logs/<stage>/...),
+its failure record (results/failed/<session>/<stage>.yaml, cleared when it
+succeeds) and its timing (a Snakemake-style benchmark file,
+results/benchmarks/rules/<stage>/). The first stage that fails stops the job:
+its error (file, problem, fix) is in its log and failure record, it removes the
+session's results made after it (`stage.guard`, as the stage rules do), and the
+job exits non-zero, so Snakemake removes the job's outputs: a failed session
+keeps no result. Stages that did not run leave no log. A stage reading a table
+an earlier stage of the job has read (observations.vnl.gz: solve_paper, then
+fit_mrcal) still reads the file; its parse is reused when the bytes are the same
+(`vnlog.read_numeric`).
 
 The session figures are not a stage of this job (rule session_figures, drawn for
 `make report` and the target `figures`, or in every run with config
 `session_figures: true`).
 
-`python -m linecal.workflow.chain DATA RESULTS CONFIG SESSION...` runs the six
-stages of the stage rules (figures included) on sessions one after another,
-outside Snakemake (`run_session`).
+`python -m linecal.workflow.chain DATA RESULTS CONFIG SESSION...` runs the stages
+and the session figures on sessions one after another, outside Snakemake
+(`run_session`).
 """
 
 from __future__ import annotations
 
+import functools
 import resource
 import sys
 import time
@@ -40,26 +42,13 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-# the per-session stage rules, in the order a session runs them
-STAGES = (
-    "extract_edges",
-    "solve_paper",
-    "fit_mrcal",
-    "calibration",
-    "session_figures",
-    "certificate",
-)
-# the stages of rule session's job (the figures are their own rule)
-JOB_STAGES = tuple(s for s in STAGES if s != "session_figures")
+from linecal.workflow import stages as stage_table
+
+# the stages of rule session's job, in the order it runs them
+JOB_STAGES = tuple(st.name for st in stage_table.STAGES)
+# what `run_session` runs: the job's stages, then the session figures
+STAGES = (*JOB_STAGES, "session_figures")
 FIGURE_ROWS = 300  # rule session_figures' params.max_rows
-# the output names of rule session (rules/session.smk), each stage's outputs
-JOB_OUTPUTS = {
-    "extract_edges": ("edges", "observations"),
-    "solve_paper": ("paper",),
-    "fit_mrcal": ("mrcal", "residuals"),
-    "calibration": ("calibration", "model"),
-    "certificate": ("certificate",),
-}
 # the columns of Snakemake's benchmark files (what speed.read_rule_benchmarks reads)
 TIMING_COLUMNS = ("s", "h:m:s", "max_rss", "cpu_time")
 
@@ -92,52 +81,16 @@ def session_paths(data_dir, results_dir, session: str) -> SessionPaths:
 
 
 def stage_work(
-    inputs: Mapping, outputs: Mapping, settings: Mapping, session_path: str
+    inputs: Mapping, outputs: Mapping, settings: Mapping, session_path: str, stages=None
 ) -> dict[str, Callable[[], object]]:
-    """{stage: its work} of JOB_STAGES on the files named in `inputs` (session_yaml,
-    captures, turntable, and flat / dark when the session has them) and `outputs`
-    (JOB_OUTPUTS' names), with the config blocks in `settings` (edges, paper_solver,
-    paper_edges, mrcal_fit), each the call its stage rule's script makes."""
-    from linecal.calibration import SESSION_FILES, write_calibration
-    from linecal.certificate import write_certificate
-    from linecal.workflow import steps
-
-    i, o = inputs, outputs
+    """{stage: its work} of `stages` (default stages.STAGES) on the files named in
+    `inputs` (session_yaml, captures, turntable, and flat / dark when the session has
+    them) and `outputs` (the stages' output keys), with the config blocks in `settings`
+    (edges, paper_solver, paper_edges, mrcal_fit), each the call its stage rule makes."""
+    files = {**inputs, **outputs}
     return {
-        "extract_edges": lambda: steps.extract_edges(
-            i["session_yaml"],
-            i["captures"],
-            i["turntable"],
-            o["edges"],
-            o["observations"],
-            dict(settings["edges"]),
-            flat_png=i.get("flat"),
-            dark_png=i.get("dark"),
-        ),
-        "solve_paper": lambda: steps.solve_paper(
-            i["session_yaml"],
-            o["edges"],
-            o["paper"],
-            dict(settings["paper_solver"]),
-            settings["paper_edges"],
-            o["observations"],
-        ),
-        "fit_mrcal": lambda: steps.fit_mrcal(
-            i["session_yaml"],
-            o["observations"],
-            o["mrcal"],
-            o["residuals"],
-            dict(settings["mrcal_fit"]),
-        ),
-        "calibration": lambda: write_calibration(
-            {name: i[name] for name in SESSION_FILES},
-            o["paper"],
-            session_path,
-            o["calibration"],
-            o["mrcal"],
-            o["model"],
-        ),
-        "certificate": lambda: write_certificate(o["calibration"], o["certificate"]),
+        st.name: functools.partial(st.work, files, settings, session_path)
+        for st in (stage_table.STAGES if stages is None else stages)
     }
 
 
@@ -234,22 +187,12 @@ def session_job(
 def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, float]:
     """Run `stages` (in STAGES order, figures included) of one session with the workflow
     config `cfg`, outside Snakemake; wall seconds per stage. A LinecalError stops it."""
-    from linecal.calibration import SESSION_FILES
     from linecal.plots import SESSION_FIGURES
     from linecal.plots.figure_files import write_session_figures
 
     p, r = paths.data_file, paths.result
-    inputs = {key: p(name) for key, name in SESSION_FILES.items()}
-    outputs = {
-        "edges": r("edges.vnl"),
-        "observations": r("observations.vnl.gz"),
-        "paper": r("paper.yaml"),
-        "mrcal": r("mrcal.yaml"),
-        "residuals": r("residuals.vnl.gz"),
-        "calibration": r("calibration.yaml"),
-        "model": r("camera.cameramodel"),
-        "certificate": r("certificate.html"),
-    }
+    inputs = {key: p(name) for key, name in stage_table.DATA_FILES.items()}
+    outputs = {key: r(name) for key, name in stage_table.result_files().items()}
     work = stage_work(inputs, outputs, cfg, paths.session)
     work["session_figures"] = lambda: write_session_figures(
         r("calibration.yaml"),

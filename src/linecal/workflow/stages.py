@@ -1,0 +1,223 @@
+"""Each per-session stage declared once: its files, the config blocks it reads, its work.
+
+    for st in STAGES: st.name, st.inputs, st.outputs, st.settings, st.work
+    files = stage_files(STAGES[0], "data", "results", "synthetic/06mm/s01")
+
+A stage reads files of the session's data folder (`DATA_FILES`' keys; the flat
+field's `flat` / `dark` when it has them) and results of the stages before it
+(their output keys), and writes its `outputs` to results/sessions/<session>/.
+Everything that names a stage's files is made from `STAGES`: the stage rules of
+config `session_jobs: stages` and the job of rule `session` (rules/common.smk's
+`stage_rule_*` / `session_*` helpers), the chain runner (`chain.stage_work`,
+`chain.run_session`), what a failure of a stage leaves of the session
+(`kept_on_failure`), the config a result is checked against (`stage_settings`).
+A new stage or a new output is one entry here (and its work function).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+from linecal.calibration import SESSION_FILES
+
+# the files of a session's data folder a stage may read (docs/session-format.md)
+DATA_FILES = SESSION_FILES
+FLAT_FILES = ("flat", "dark")  # flat.png, dark.png: read when the session has them
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One per-session stage: `work(files, settings, session_path)` with `files` every
+    input and output key -> its path, `settings` the config blocks named in
+    `settings`."""
+
+    name: str
+    inputs: tuple[str, ...]  # DATA_FILES keys and earlier stages' output keys
+    outputs: Mapping[str, str]  # output key -> file name in results/sessions/<session>/
+    settings: tuple[str, ...]  # the config blocks it reads
+    work: Callable[[Mapping, Mapping, str], object]
+    flat_field: bool = False  # reads flat.png / dark.png when the session has them
+    resources: Mapping[str, int] = field(default_factory=dict)  # its own job's (stages)
+    local: bool = False  # its own job runs on the submit host (session_jobs: stages)
+
+
+def _extract_edges(f: Mapping, s: Mapping, session_path: str):
+    from linecal.workflow import steps
+
+    return steps.extract_edges(
+        f["session_yaml"],
+        f["captures"],
+        f["turntable"],
+        f["edges"],
+        f["observations"],
+        dict(s["edges"]),
+        flat_png=f.get("flat"),
+        dark_png=f.get("dark"),
+    )
+
+
+def _solve_paper(f: Mapping, s: Mapping, session_path: str):
+    from linecal.workflow import steps
+
+    return steps.solve_paper(
+        f["session_yaml"],
+        f["edges"],
+        f["paper"],
+        dict(s["paper_solver"]),
+        s["paper_edges"],
+        f["observations"],
+    )
+
+
+def _fit_mrcal(f: Mapping, s: Mapping, session_path: str):
+    from linecal.workflow import steps
+
+    return steps.fit_mrcal(
+        f["session_yaml"], f["observations"], f["mrcal"], f["residuals"], dict(s["mrcal_fit"])
+    )
+
+
+def _calibration(f: Mapping, s: Mapping, session_path: str):
+    from linecal.calibration import write_calibration
+
+    return write_calibration(
+        {key: f[key] for key in SESSION_FILES},
+        f["paper"],
+        session_path,
+        f["calibration"],
+        f["mrcal"],
+        f["model"],
+    )
+
+
+def _certificate(f: Mapping, s: Mapping, session_path: str):
+    from linecal.certificate import write_certificate
+
+    return write_certificate(f["calibration"], f["certificate"])
+
+
+# in the order a session runs them; the graph: extract_edges -> {solve_paper, fit_mrcal}
+# (independent: the fit starts from the nominal focal length) -> calibration (which
+# fails the session only when neither method gave a result) -> certificate
+STAGES: tuple[Stage, ...] = (
+    Stage(
+        "extract_edges",
+        ("session_yaml", "captures", "turntable"),
+        {"edges": "edges.vnl", "observations": "observations.vnl.gz"},
+        ("edges",),
+        _extract_edges,
+        flat_field=True,
+        resources={"mem_mb": 2000, "runtime": 15},
+    ),
+    Stage(
+        "solve_paper",
+        ("session_yaml", "edges", "observations"),
+        {"paper": "paper.yaml"},
+        ("paper_solver", "paper_edges"),
+        _solve_paper,
+        resources={"mem_mb": 1000, "runtime": 10},
+    ),
+    Stage(
+        "fit_mrcal",
+        ("session_yaml", "observations"),
+        {"mrcal": "mrcal.yaml", "residuals": "residuals.vnl.gz"},
+        ("mrcal_fit",),
+        _fit_mrcal,
+        resources={"mem_mb": 3000, "runtime": 15},
+    ),
+    Stage(
+        "calibration",
+        ("session_yaml", "captures", "turntable", "paper", "mrcal"),
+        {"calibration": "calibration.yaml", "model": "camera.cameramodel"},
+        (),
+        _calibration,
+        local=True,
+    ),
+    Stage(
+        "certificate",
+        ("calibration",),
+        {"certificate": "certificate.html"},
+        (),
+        _certificate,
+        local=True,
+    ),
+)
+# the session figures read these results (rule session_figures); a stage they depend on
+# removes them when it fails
+FIGURE_INPUTS = ("calibration", "edges", "observations", "residuals")
+
+
+def by_name(stages=STAGES) -> dict[str, Stage]:
+    return {st.name: st for st in stages}
+
+
+def result_files(stages=STAGES) -> dict[str, str]:
+    """{output key: file name} of every stage's outputs, in stage order."""
+    return {key: name for st in stages for key, name in st.outputs.items()}
+
+
+def producer(stages=STAGES) -> dict[str, str]:
+    """{output key: the stage that writes it}."""
+    return {key: st.name for st in stages for key in st.outputs}
+
+
+def depends_on(stage: str, stages=STAGES) -> set[str]:
+    """The stages that read, directly or through others, a result of `stage`."""
+    made_by = producer(stages)
+    later: set[str] = set()
+    for st in stages:  # in order: a stage reads only earlier stages' results
+        upstream = {made_by[k] for k in st.inputs if k in made_by}
+        if stage in upstream or upstream & later:
+            later.add(st.name)
+    return later
+
+
+def removes_on_failure(stage: str, stages=STAGES) -> bool:
+    """Whether a failure of `stage` invalidates results made after it: a later stage or
+    the session figures read what it writes."""
+    made_by = producer(stages)
+    return bool(depends_on(stage, stages)) or any(made_by.get(k) == stage for k in FIGURE_INPUTS)
+
+
+def kept_on_failure(stage: str, stages=STAGES) -> list[str]:
+    """The output keys a failure of `stage` leaves of the session: those of the stages
+    neither it nor anything after it wrote (what it was made from, a sibling method's)."""
+    gone = {stage} | depends_on(stage, stages)
+    return [key for st in stages if st.name not in gone for key in st.outputs]
+
+
+def stage_settings(config: Mapping, stages=STAGES) -> dict[str, dict]:
+    """{stage: {block: config[block]}} of the stages that read config."""
+    return {st.name: {b: _plain(config[b]) for b in st.settings} for st in stages if st.settings}
+
+
+def job_settings(config: Mapping, stages=STAGES) -> dict:
+    """Every config block the stages read, once (rule session's params.settings)."""
+    return {b: _plain(config[b]) for st in stages for b in st.settings}
+
+
+def _plain(value):
+    return dict(value) if isinstance(value, Mapping) else value
+
+
+def stage_files(
+    stage: Stage,
+    data_folder,
+    results_folder,
+    flat: Mapping[str, str] | None = None,
+    stages=STAGES,
+) -> tuple[dict[str, str], dict[str, str]]:
+    """({input key: path}, {output key: path}) of `stage` for one session: its data
+    folder, its results folder (results/sessions/<session>) and the flat field's
+    {flat, dark: path} that it has."""
+    data, results = str(data_folder), str(results_folder)
+    files = result_files(stages)
+    inputs = {
+        key: f"{data}/{DATA_FILES[key]}" if key in DATA_FILES else f"{results}/{files[key]}"
+        for key in stage.inputs
+    }
+    if stage.flat_field:
+        inputs.update({k: v for k, v in (flat or {}).items() if k in FLAT_FILES})
+    outputs = {key: f"{results}/{name}" for key, name in stage.outputs.items()}
+    return inputs, outputs
