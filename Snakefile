@@ -74,6 +74,12 @@ include: "rules/bench_accuracy.smk"
 include: "rules/bench_speed.smk"
 
 
+onstart:
+    # one run at a time per results folder, whichever work folder it runs from
+    # (Snakemake's own lock is per work folder): held until this process ends
+    hold_results_lock()
+
+
 onerror:
     after_partial_run("error")
 

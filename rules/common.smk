@@ -3,6 +3,7 @@
 
 import os
 import re
+import sys
 from pathlib import Path
 
 from snakemake.utils import validate
@@ -15,6 +16,8 @@ from linecal import config as linecal_config
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from linecal.studies import design as linecal_benchdesign
+from linecal.workflow import folders as linecal_folders
+from linecal.workflow import freshness as linecal_freshness
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
 from linecal.workflow import stages as linecal_stages
@@ -47,6 +50,12 @@ DATA = str(Path(config["data_dir"]))
 RESULTS = str(Path(config["results_dir"]))
 SIM = config["simulation"]
 SIM_FOLDER = SIM["folder"]
+try:  # apart, neither a filesystem root, the simulator's folder a session path
+    linecal_folders.check_folders(
+        DATA, RESULTS, SIM_FOLDER if config["simulate"] else None
+    )
+except LinecalError as e:
+    raise ValueError(str(e)) from None
 ENV = "../env/linecal.yaml"
 # each job's wall time, CPU time and peak memory (the rules' `benchmark:` files);
 # not results: they differ run to run, and the audit leaves them out
@@ -102,6 +111,27 @@ except LinecalError as e:
     raise ValueError(str(e)) from None
 PARTIAL = SELECTED != SESSIONS
 one_data_root()
+
+
+def expire_altered():
+    """A result changed after its job wrote it (edited, truncated, its sidecar gone) is
+    made older than its inputs, so that Snakemake reruns its job before any job reads
+    it (linecal.workflow.freshness: what Snakemake's own freshness cannot see)."""
+    if not workflow.is_main_process:
+        return {}
+    altered = linecal_freshness.altered_results(RESULTS)
+    linecal_freshness.expire(altered)
+    for path, why in sorted(altered.items())[:10]:
+        print(
+            f"linecal: {path}: {why}; the job that writes it runs again",
+            file=sys.stderr,
+        )
+    if len(altered) > 10:
+        print(f"linecal: ... and {len(altered) - 10} more results", file=sys.stderr)
+    return altered
+
+
+ALTERED = expire_altered()
 
 
 def synthetic_mount_ids():
@@ -317,29 +347,35 @@ def table_files():
     return [f"{RESULTS}/tables/{name}" for name in table_files_names()]
 
 
+def session_results(sessions):
+    """Every result of the sessions (each stage's outputs): all asked for, so that
+    Snakemake reruns a session whose result was deleted (it checks only the outputs
+    some target or job asks for)."""
+    return [session_result(key, s) for s in sessions for key in RESULT_FILES]
+
+
 def final_outputs():
-    """Every session's calibration, the tables and the cross-check; with config `sessions`,
-    the selected sessions' calibrations alone (the tables follow after the run)."""
+    """Every session's results, the tables and the cross-check; with config `sessions`,
+    the selected sessions' results alone (the tables follow after the run)."""
     if not SESSIONS:
         raise ValueError(
             f"no sessions found below {DATA!r} (no session.yaml) and simulate is off; "
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     if PARTIAL:
-        return calibration_files(SELECTED) + mount_outputs(
-            selected_mounts(), table=False
-        )
+        return session_results(SELECTED) + mount_outputs(selected_mounts(), table=False)
     return (
-        calibration_files()
+        session_results(SESSIONS)
         + table_files()
-        + [f"{RESULTS}/tables/crosscheck.csv"]
+        + [f"{RESULTS}/tables/crosscheck.{ext}" for ext in ("csv", "md")]
         + mount_outputs()
     )
 
 
 def mount_inputs(name):
     """Input function: a file of every session of the mount (`MOUNTS`): the session.yaml
-    (name "session.yaml") or a result of the session by its key (e.g. "observations")."""
+    (name "session.yaml") or a result of the session by its key (e.g. "observations").
+    """
 
     def paths(wildcards):
         sessions = MOUNTS[wildcards.mount]
@@ -394,6 +430,18 @@ def stage_settings():
         **linecal_stages.stage_settings(config),
         "mount_fit": {"mrcal_fit": dict(config["mrcal_fit"])},
     }
+
+
+RESULTS_LOCK = []
+
+
+def hold_results_lock():
+    """onstart: the results folder's lock (linecal.workflow.folders.lock_results), held
+    by this process until it ends; another run on it stops here with a message."""
+    try:
+        RESULTS_LOCK.append(linecal_folders.lock_results(RESULTS))
+    except LinecalError as e:
+        raise ValueError(str(e)) from None
 
 
 def after_partial_run(when):

@@ -30,8 +30,9 @@ def mount_groups(
 ) -> dict[str, list[str]]:
     """{mount id: [session paths, sorted]} of the sessions with a `mount` block: the id
     from `known` (e.g. the synthetic sessions', whose session.yaml the run is yet to
-    write), else from <data_dir>/<session>/session.yaml. Sessions without a mount are
-    left out; a mount of one session is a mount too."""
+    write), else from <data_dir>/<session>/session.yaml. Sessions without a mount, or
+    whose mount block is not a mapping with a string id, are left out (their own job
+    fails, naming the file); a mount of one session is a mount too."""
     known = dict(known or {})
     groups: dict[str, list[str]] = {}
     for s in sessions:
@@ -42,9 +43,12 @@ def mount_groups(
                 meta = session.read_yaml_mapping(Path(data_dir) / s / "session.yaml")
             except LinecalError:
                 continue  # the session fails in its own rules, naming the problem
-            mount_id = (meta.get("mount") or {}).get("id")
-        if mount_id:
-            groups.setdefault(str(mount_id), []).append(s)
+            block = meta.get("mount")
+            # a mount block of the wrong shape (`mount: 5`, a list, an id not a
+            # string): the session fails in its own job, naming it (its schema check)
+            mount_id = block.get("id") if isinstance(block, Mapping) else None
+        if isinstance(mount_id, str) and mount_id:
+            groups.setdefault(mount_id, []).append(s)
     return {k: sorted(v) for k, v in sorted(groups.items())}
 
 
