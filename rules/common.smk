@@ -468,5 +468,6 @@ def after_partial_run(when):
         settings=stage_settings(),
         not_selected=[s for s in SESSIONS if s not in SELECTED],
         figures={name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
+        keep_going=bool(getattr(workflow.execution_settings, "keep_going", False)),
     )
     print(linecal_partial.write_partial(run))

@@ -44,6 +44,7 @@ class PartialRun:
     settings: Mapping[str, Mapping] = field(default_factory=dict)  # stage: its config block
     not_selected: Sequence[str] = ()  # sessions left out by config `sessions:`
     figures: Mapping[str, str] = field(default_factory=dict)  # aggregate figure: path
+    keep_going: bool = False  # the run went on past failed jobs (--keep-going)
 
     def calibration(self, session: str) -> Path:
         return Path(self.results_dir) / "sessions" / session / "calibration.yaml"
@@ -64,7 +65,8 @@ def current_sessions(run: PartialRun) -> tuple[list[str], dict[str, str]]:
         if s in failed:
             continue  # listed with its failure record
         if not path.exists():
-            why[s] = "not selected by config sessions" if s in skipped else stage.NOT_RUN
+            not_run = stage.NOT_FINISHED if run.keep_going else stage.NOT_RUN
+            why[s] = "not selected by config sessions" if s in skipped else not_run
             continue
         reason = check.why(path)
         if reason:
@@ -82,6 +84,15 @@ def write_partial(run: PartialRun) -> str:
     A table or figure that cannot describe them (accuracy_vs_truth without a
     synthetic session, the figures without any session) is removed, not left over.
     """
+    try:
+        return _write_partial(run)
+    except OSError as e:
+        if e.errno not in stage.DISK_FULL:
+            raise
+        return f"linecal: the tables and figures across sessions: {stage.disk_full_error(e)}"
+
+
+def _write_partial(run: PartialRun) -> str:
     done, why = current_sessions(run)
     failures = stage.read_failures(run.failed_dir, run.sessions, done, why)
     out = Path(run.results_dir) / "tables"

@@ -20,6 +20,7 @@ library modules never import this.
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import sys
@@ -97,6 +98,31 @@ def _remove_stale(stale: Mapping | None) -> None:
         )
 
 
+# errors of the machine, not of the input, that a user can fix: one message, no traceback
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def disk_full_error(e: OSError) -> LinecalError:
+    """A LinecalError of a write that found no space (ENOSPC, EDQUOT)."""
+    return LinecalError(
+        e.filename,
+        f"no space left to write it ({e.strerror})",
+        "free space on the device that holds the results (df -h shows it), then run again",
+    )
+
+
+def _report(e: LinecalError, name: str, failure) -> None:
+    log = logging.getLogger(LOGGER)
+    if log.handlers:
+        log.error("error: %s", e)
+    else:
+        print(f"{name}: error: {e}", file=sys.stderr)
+    if failure is not None:
+        record = {"stage": name, "file": e.path, "problem": e.problem, "fix": e.fix}
+        with contextlib.suppress(OSError):  # a full disk may refuse the record too
+            fileio.write_yaml_atomic(failure, record)
+
+
 def guard(
     func: Callable[[], object],
     name: str = "linecal",
@@ -109,22 +135,22 @@ def guard(
     when `start` has set one up, else on
     stderr. With `failure` (a session's failure record) the error is written
     there as {stage: name, file, problem, fix}, and a stale record is removed
-    on success. With `stale` ({folders, keep}: `remove_stale`), a failure of
-    any kind (a LinecalError, or another exception, which is re-raised) removes
-    the session's results made after this stage.
+    on success. A full disk (`DISK_FULL`) is reported the same way. With `stale`
+    ({folders, keep}: `remove_stale`), a failure of any kind (a LinecalError, or
+    another exception, which is re-raised) removes the session's results made
+    after this stage.
     """
     try:
         status = func()
     except LinecalError as e:
         _remove_stale(stale)
-        log = logging.getLogger(LOGGER)
-        if log.handlers:
-            log.error("error: %s", e)
-        else:
-            print(f"{name}: error: {e}", file=sys.stderr)
-        if failure is not None:
-            record = {"stage": name, "file": e.path, "problem": e.problem, "fix": e.fix}
-            fileio.write_yaml_atomic(failure, record)
+        _report(e, name, failure)
+        return 1
+    except OSError as e:
+        _remove_stale(stale)
+        if e.errno not in DISK_FULL:
+            raise
+        _report(disk_full_error(e), name, failure)
         return 1
     except Exception:
         _remove_stale(stale)
@@ -148,6 +174,11 @@ def run_rule(snakemake, func: Callable[[], object]) -> NoReturn:
 
 
 NOT_RUN = "not attempted (an earlier failure stopped the run; use --keep-going)"
+# a session neither done nor failed although the run went on past failures (--keep-going)
+NOT_FINISHED = (
+    "not finished (its job stopped without a failure record: out of disk space or "
+    "memory, or killed; its log in results/logs/ says where)"
+)
 
 
 def read_failures(
