@@ -6,7 +6,7 @@
 #   make check SESSION=DIR   check one session directory before a run (linecal-check)
 #   make import ARGS="..."   a session directory from a rig's own frames and motion log
 #   make audit               audit every result against its provenance; prints the verdict
-#   make figures             every session's figures (not drawn by make run by default)
+#   make figures             every session's figures (make run draws them too, by default)
 #   make report              results/report.html (snakemake --report), after any run
 #   make help                list all targets and variables
 #
@@ -35,7 +35,10 @@ CORES       ?= 2
 ARGS        ?=
 SESSION     ?=
 WORKDIR     ?= .
-RESULTS     ?= results
+# a run of another data root names its own results folder (ARGS="--config data_dir=lab
+# results_dir=lab-results"): the audit and the report then read and write that one
+ARGS_RESULTS := $(patsubst results_dir=%,%,$(filter results_dir=%,$(subst ',,$(subst ",,$(ARGS)))))
+RESULTS     ?= $(or $(lastword $(ARGS_RESULTS)),results)
 DATA        ?= data
 REPORT      ?= $(RESULTS)/report.html
 PYTEST_ARGS ?=
@@ -90,18 +93,16 @@ audit: $(STAMP)
 	  --table $(RESULTS)/audit/audit.csv $(if $(wildcard $(WORKDIR)/$(DATA)),--data-dir $(DATA)); rc=$$?; \
 	case $$rc in \
 	  0) echo "audit: every result matches its inputs (details: $(RESULTS)/audit/audit.md)";; \
-	  1) echo "audit: not every result matches its inputs; each file and why: $(RESULTS)/audit/audit.md" >&2; \
-	     echo "next: make run (recomputes what changed), then make audit again" >&2;; \
+	  1) echo "audit: not every result matches its inputs; each file and why: $(RESULTS)/audit/audit.md" >&2;; \
 	  *) echo "audit: nothing audited; next: make run first" >&2;; \
 	esac; exit $$rc
 
-## figures: draw every session's four figures and the two across sessions (snakemake figures; not in `make run` unless config session_figures: true)
+## figures: draw every session's four figures and the two across sessions (snakemake figures; `make run` draws them too unless config session_figures: false)
 figures: $(STAMP)
 	$(BIN)/snakemake --cores $(CORES) figures $(ARGS)
 
-## report: the HTML report of what results/ holds now, after any run, its session figures drawn first (REPORT=results/report.html)
+## report: the HTML report of what the results folder holds now, after any run (REPORT=results/report.html; with ARGS="--config results_dir=DIR", DIR/report.html)
 report: $(STAMP)
-	@$(BIN)/snakemake --cores $(CORES) figures $(ARGS) || echo "report: some figures could not be drawn (a failed session?); the report shows those that exist" >&2
 	@$(BIN)/snakemake --report $(REPORT) $(ARGS) && echo "report: $(REPORT) (one file; open it in a browser)"
 
 ## bench-realism: the randomised realism suite (benchmarks/realism.py: 200 observation-level and 40 rendered sessions of random rigs, about 40 min on 2 cores); its summary into docs/benchmarks/accuracy.md (ARGS="--observed N --rendered N")

@@ -20,9 +20,9 @@ simulate: true
 # ("stages": rules extract_edges, solve_paper, fit_mrcal, calibration, certificate).
 session_jobs: one
 
-# Draw each session's four figures in every run (results/figures/sessions/...). Off:
-# `make report` and `snakemake --cores 2 figures` draw them when asked.
-session_figures: false
+# Draw each session's four figures in every run (results/figures/sessions/...), one
+# job per lens folder. Off: `snakemake --cores 2 figures` draws them when asked.
+session_figures: true
 
 # Session path (relative to data_dir) whose iteration histories make Tables 2-3;
 # null = the first built-in synthetic session whose paper solve converged.

@@ -43,7 +43,7 @@ def coerce_booleans(cfg, keys=("simulate",)):
             cfg[key] = words[value.strip().lower()]
 
 
-coerce_booleans(config)
+coerce_booleans(config, ("simulate", "session_figures"))
 validate(config, str(linecal_config.schema_path("config")))
 
 DATA = str(Path(config["data_dir"]))

@@ -1,36 +1,40 @@
 # Figures and certificates for users and for `snakemake --report`: four figures
 # per session, two across sessions (per lens, and Section 3.3's applicability
 # chart), and one calibration certificate per mount (a session's certificate is
-# made by rule session, or rule certificate in rules/certificate.smk). Each output
+# made by rule session, or rule certificate of rules/stages.smk). Each output
 # is a plain file with a provenance sidecar; rules/report_helpers.smk marks those
 # that exist for the report, with a caption from report/. The session figures are
-# drawn for `make report` and the target `figures` (and in every run with config
-# session_figures: true).
+# drawn in every run (config session_figures: true, the default), one job per lens
+# folder, and by the target `figures`.
 
 
-rule session_figures:
-    input:
-        calibration=session_result("calibration"),
-        edges=session_result("edges"),
-        observations=session_result("observations"),
-        captures=session_file("captures.png"),
-        turntable=session_file("turntable.vnl"),
-        residuals=session_result("residuals"),
-    output:
-        residuals=f"{FIGURES}/sessions/{{session}}/residuals.png",
-        distortion=f"{FIGURES}/sessions/{{session}}/distortion.png",
-        convergence=f"{FIGURES}/sessions/{{session}}/convergence.png",
-        sweep=f"{FIGURES}/sessions/{{session}}/sweep.png",
-    log:
-        f"{RESULTS}/logs/session_figures/{{session}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/session_figures/{{session}}.tsv"
-    conda:
-        ENV
-    params:
-        max_rows=300,
-    script:
-        "../scripts/session_figures.py"
+# the figures of every session of one lens folder, in one job (the figure code's
+# imports and start-up paid once per folder, not per session)
+for FIGURE_FOLDER, FIGURE_SESSIONS in FIGURE_BATCHES.items():
+
+    rule:
+        name:
+            figure_rule_name(FIGURE_FOLDER)
+        input:
+            [
+                path
+                for files in figure_batch_sessions(FIGURE_SESSIONS)
+                for key, path in files.items()
+                if key != "outputs"
+            ],
+        output:
+            session_figure_files(FIGURE_SESSIONS),
+        log:
+            f"{RESULTS}/logs/session_figures/{FIGURE_FOLDER}.log",
+        benchmark:
+            f"{RULE_BENCHMARKS}/session_figures/{FIGURE_FOLDER}.tsv"
+        conda:
+            ENV
+        params:
+            sessions=figure_batch_sessions(FIGURE_SESSIONS),
+            max_rows=300,
+        script:
+            "../scripts/session_figures.py"
 
 
 rule aggregate_figures:

@@ -28,11 +28,48 @@ FIGURE_GROUPS = {
 }
 
 
-def session_figure_files():
-    """The four figures of every session (rule session_figures)."""
+def session_figure_files(sessions=None):
+    """The four figures of every session (the session_figures_* rules)."""
     return [
-        f"{FIGURES}/sessions/{s}/{n}.png" for s in SESSIONS for n in SESSION_FIGURES
+        f"{FIGURES}/sessions/{s}/{n}.png"
+        for s in (SESSIONS if sessions is None else sessions)
+        for n in SESSION_FIGURES
     ]
+
+
+def figure_batches():
+    """{lens folder: its sessions}: the sessions of one parent folder (a lens of the
+    simulator, e.g. synthetic/06mm) are drawn by one job, one rule per folder
+    (rules/report.smk); its name, log and timing name the folder ("_top": sessions
+    directly below the data root)."""
+    batches = {}
+    for s in SESSIONS:
+        folder = str(Path(s).parent)
+        batches.setdefault("_top" if folder == "." else folder, []).append(s)
+    return batches
+
+
+def figure_rule_name(folder):
+    """The name of the folder's figure rule (session_figures_ and its letters, digits, _)."""
+    return f"session_figures_{re.sub(r'[^A-Za-z0-9]', '_', folder)}"
+
+
+def figure_batch_sessions(sessions):
+    """The session_figures_* rules' params.sessions: each session's files and figures
+    (linecal.plots.figure_files.write_lens_figures)."""
+    out = []
+    for s in sessions:
+        files = {k: session_result(k, s) for k in linecal_stages.FIGURE_INPUTS}
+        for k in ("captures", "turntable"):
+            files[k] = f"{DATA}/{s}/{linecal_stages.DATA_FILES[k]}"
+        files["outputs"] = {
+            n: f"{FIGURES}/sessions/{s}/{n}.png" for n in SESSION_FIGURES
+        }
+        out.append(files)
+    return out
+
+
+FIGURE_BATCHES = figure_batches()
 
 
 def certificate_files():
@@ -92,11 +129,13 @@ def report_entries():
 
 
 def report_files():
-    """Rule all's figures (the session figures with config session_figures) and
-    certificates; in a report run, those that exist and the
-    report pages, each marked for the report."""
+    """Rule all's figures (the session figures with config session_figures, the default,
+    but on a run of selected sessions: a lens's figures are one job) and certificates;
+    in a report run, those that exist and the report pages, each marked for the report.
+    """
     if not REPORT_RUN:
-        figures = session_figure_files() if config["session_figures"] else []
+        drawn = config["session_figures"] and not PARTIAL
+        figures = session_figure_files() if drawn else []
         return (
             figures
             + [f"{FIGURES}/{n}.png" for n in AGGREGATE_FIGURES]

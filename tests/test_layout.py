@@ -2,9 +2,10 @@
 
 Proves:
 - every rule with a `script:` runs scripts/<its own name>.py, and every script
-  serves exactly one rule, but for the per-session stage rules, each made from one
-  entry of linecal.workflow.stages.STAGES (rules/stages.smk), which all run
-  scripts/stage.py;
+  serves exactly one rule, but for the rules made in a loop: the per-session
+  stage rules, one per entry of linecal.workflow.stages.STAGES (rules/stages.smk),
+  all running scripts/stage.py, and the session figures' rules, one per lens
+  folder (rules/report.smk), all running scripts/session_figures.py;
 - a script imports the package (and the standard library) only, never another
   script, and holds no function of its own;
 - nothing edits the module search path (the package is installed, `make venv`);
@@ -32,21 +33,31 @@ def rule_scripts() -> dict[str, str]:
     return found
 
 
-def stage_rules() -> dict[str, str]:
-    """The rules rules/stages.smk makes, one per stage of the table, and their script."""
-    text = (ROOT / "rules" / "stages.smk").read_text()
-    assert "for STAGE in STAGES:" in text and "name:\n            STAGE.name" in text
-    script = SCRIPT.search(text).group(1)
-    return {st.name: script for st in STAGES}
+LOOP_RULE = re.compile(
+    r"^for (\w+)(?:, \w+)? in [^\n]+:\n\n    rule:\n        name:\n            ([^\n]+)\n"
+    r".*?        script:\n\s+\"\.\./scripts/([^\"]+)\.py\"",
+    re.M | re.S,
+)
+
+
+def loop_rules() -> dict[str, str]:
+    """The rules made in a loop ({family: script}): one per stage of the stage table
+    (rules/stages.smk, each named after its stage) and one per lens folder of the
+    session figures (rules/report.smk, session_figures_<folder>)."""
+    found = {}
+    for smk in sorted((ROOT / "rules").glob("*.smk")):
+        for _, name, script in LOOP_RULE.findall(smk.read_text()):
+            found[name] = script
+    assert found == {"STAGE.name": "stage", "figure_rule_name(FIGURE_FOLDER)": "session_figures"}
+    return {**{st.name: "stage" for st in STAGES}, "session_figures": "session_figures"}
 
 
 def test_every_script_is_named_after_its_one_rule():
     found = rule_scripts()
     assert len(found) >= 10, found
     assert {rule: script for rule, script in found.items() if rule != script} == {}
-    assert set(stage_rules().values()) == {"stage"}
     scripts = sorted(p.stem for p in (ROOT / "scripts").glob("*.py"))
-    served = {*found.values(), *stage_rules().values()}
+    served = {*found.values(), *loop_rules().values()}
     assert scripts == sorted(served), "a script that no rule runs, or a rule without one"
 
 
@@ -79,5 +90,5 @@ def test_nothing_edits_the_module_search_path():
 
 def test_code_map_names_every_rule():
     text = (ROOT / "docs" / "code-map.md").read_text()
-    missing = [rule for rule in {**rule_scripts(), **stage_rules()} if f"`{rule}`" not in text]
+    missing = [rule for rule in {**rule_scripts(), **loop_rules()} if f"`{rule}`" not in text]
     assert missing == []

@@ -6,13 +6,13 @@ temporary --directory:
 - the first run's console fits on a screen: the plan, the progress, one
   closing line; no job blocks, no "Shell command: None", no rule `all`
   echoing its inputs (the lines and bytes are printed for the record);
-- `make report` (the target figures, which a run does not draw, then `--report`)
-  then holds every table as an HTML page titled as the paper's ("Table 4:
-  relative standard deviations, %"), a certificate per session, every figure,
-  and a landing page with the results per lens; a headless Chromium shows a
-  rendered table there and in a table's page (Debian's chromium: installed here
-  when CI=true and we are root with apt, else the browser check is skipped and
-  says why);
+- the run draws every session's figures (one job per lens folder), and
+  `make report` (`--report` alone) then holds every table as an HTML page
+  titled as the paper's ("Table 4: relative standard deviations, %"), a
+  certificate per session, every figure, and a landing page with the results
+  per lens; a headless Chromium shows a rendered table there and in a table's
+  page (Debian's chromium: installed here when CI=true and we are root with
+  apt, else the browser check is skipped and says why);
 - after a session is broken (truncated captures.png) and the run repeated
   with --keep-going, the failure is shown once with its file, problem and
   fix, `--report` still works and names it, without its old certificate;
@@ -53,7 +53,7 @@ PNG_BASE64 = "iVBORw0KGgo"  # the PNG signature, base64-encoded
 BROKEN = "synthetic/06mm/s01"
 # what the stage scripts print themselves (their warnings, under linecal's console)
 STAGE_OUTPUT = re.compile(
-    r"^(simulate|extract_edges|solve_paper|fit_mrcal|calibration|certificate|session_figures"
+    r"^(simulate|extract_edges|solve_paper|fit_mrcal|calibration|certificate|session_figures\w*"
     r"|aggregate_figures|tables|crosscheck): "
 )
 ADDED = "lab/16mm/new"
@@ -79,13 +79,14 @@ def embedded(html: str, name: str, mime: str = "text/html") -> list[str]:
 @pytest.fixture(scope="module")
 def run(small_workflow, tmp_path_factory):
     """A copy of the shared small run (conftest.small_workflow, its first console) and
-    its report as `make report` makes it: the session figures drawn (the target
-    figures; a run does not draw them), then --report."""
+    its report as `make report` makes it: --report alone (the run drew every session's
+    figures, one job per lens folder)."""
     src, console = small_workflow
     workdir = copy_workflow(src, tmp_path_factory.mktemp("report") / "run")
     report = workdir / "report.html"
-    assert not (workdir / "results" / "figures" / "sessions").exists()
-    snakemake(workdir, "figures")
+    drawn = sorted((workdir / "results" / "figures" / "sessions").rglob("*.png"))
+    assert len(drawn) == 4 * 4  # four figures of each of the four sessions
+    assert "Nothing to be done" in snakemake(workdir, "-n", "figures")
     snakemake(workdir, "--report", str(report))
     return {"dir": workdir, "console": console, "html": report.read_text()}
 
@@ -242,7 +243,12 @@ def test_make_audit_prints_its_verdict_and_the_next_step(run, broken):
     out = r.stdout + r.stderr
     assert r.returncode != 0
     assert re.search(r"linecal-audit: \d+ results: \d+ ok, \d+ stale", out), out
-    assert "next: make run (recomputes what changed), then make audit again" in out
+    # the results made from the log, and the report's pages made from them (which only
+    # `make report` rewrites)
+    assert (
+        "next: make run (recomputes what changed), then make report (its pages), "
+        "then make audit again"
+    ) in out
     for noise in ("Exiting because", "WorkflowError", "Traceback"):
         assert noise not in out
 

@@ -9,12 +9,17 @@
   (file, problem, fix) and the sessions not computed yet; a session listed as
   failed is not shown with an older result;
 - every page written has a provenance sidecar that verifies; only tables that
-  exist get a page.
+  exist get a page;
+- the landing page shows each mount's joint fit (the mounts table) after the
+  lenses; a table wider than the page scrolls inside it (not cut off);
+- the audit's next step: `make report` for the report's pages alone, `make run`
+  for the workflow's results, both (run first) when both are off.
 """
 
 import csv
 import html as htmllib
 import math
+from pathlib import Path
 
 import yaml
 
@@ -160,3 +165,52 @@ def test_an_unreadable_calibration_is_listed_not_fatal(tmp_path):
     text = htmllib.unescape((results / "report" / "overview.html").read_text())
     assert "Failed sessions (2)" in text and "lab/16mm/s02</span>, report: no " in text
     assert "4210.00 ± 0.80" in text  # the other 16 mm session is still shown
+
+
+MOUNTS_MD = """### Mounts: one set of intrinsics per mount
+
+| mount | sessions | fx_px | u0_px | axis_offset_mm |
+|---|---:|---:|---:|---:|
+| 16mm-mount-m01 | 2 | 4211.38 | 985.61 | 9.98 |
+"""
+
+
+def test_overview_shows_each_mounts_joint_fit_beside_the_lenses(tmp_path):
+    results = results_tree(tmp_path)
+    (results / "tables" / "mounts.md").write_text(MOUNTS_MD)
+    report.write_report_pages(results, SESSIONS, results / "report")
+    text = htmllib.unescape((results / "report" / "overview.html").read_text())
+    lenses, mounts = text.index("Results per lens"), text.index("Mounts: one joint fit")
+    assert lenses < mounts < text.index("Failed sessions")
+    assert "<td>16mm-mount-m01</td>" in text and '<td class="num">9.98</td>' in text
+    side = yaml.safe_load((results / "report" / "overview.html.provenance.yaml").read_text())
+    assert any(i["path"].endswith("tables/mounts.md") for i in side["inputs"])
+
+
+def test_wide_tables_scroll_inside_the_page():
+    from linecal.htmlpage import STYLE
+
+    rule = next(line for line in STYLE.split("}") if line.strip().startswith("table {"))
+    assert "display: block" in rule and "overflow-x: auto" in rule and "max-width: 100%" in rule
+
+
+def test_the_audits_next_step_for_each_kind_of_stale_result():
+    from linecal.audit import Finding, next_step
+
+    def finding(rel, verdict):
+        seen = provenance.Inspection("sidecar", {}, "d", "d")
+        return Finding(
+            Path("results") / rel, rel, seen, [] if verdict == "ok" else [(verdict, "x")]
+        )
+
+    ok = finding("tables/table1.csv", "ok")
+    page = finding("report/tables/table1.html", "stale")
+    table = finding("tables/table4.md", "stale")
+    edited = finding("sessions/lab/s01/calibration.yaml", "altered")
+    assert next_step([ok]) == ""
+    assert next_step([ok, page]).startswith("next: make report (")
+    assert next_step([table, edited]).startswith(
+        "next: make run (recomputes what changed), then make audit"
+    )
+    both = next_step([page, table])
+    assert "make run" in both and both.index("make run") < both.index("make report")

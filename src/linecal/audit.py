@@ -384,6 +384,29 @@ def all_ok(findings: list[Finding]) -> bool:
     return all(f.verdict == "ok" for f in findings)
 
 
+# the results folder's part that the report writes (linecal.report's pages): only
+# `make report` rewrites it, a run does not
+REPORT_PAGES = "report"
+
+
+def next_step(findings: list[Finding]) -> str:
+    """The command that brings the results that are not ok back: `make run` for the
+    workflow's results, `make report` for the report's pages, both when both are off
+    ("" when every result is ok)."""
+    bad = [f for f in findings if f.verdict != "ok"]
+    if not bad:
+        return ""
+    pages = [f for f in bad if Path(f.rel).parts[:1] == (REPORT_PAGES,)]
+    if len(pages) == len(bad):
+        return "next: make report (rewrites the report's pages), then make audit again"
+    if pages:
+        return (
+            "next: make run (recomputes what changed), then make report (its pages), "
+            "then make audit again"
+        )
+    return "next: make run (recomputes what changed), then make audit again"
+
+
 def verdict(table_csv: str | Path) -> int:
     """Exit status of an audit from its CSV: 0 when every result is ok, else 1 (rule `audit`)."""
     with open(table_csv, newline="") as f:

@@ -21,7 +21,8 @@ body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; ma
        color: #1f2328; max-width: 72rem; line-height: 1.45; }
 h1 { font-size: 1.45rem; margin: 0 0 .6rem; } h2 { font-size: 1.15rem; margin: 1.4rem 0 .4rem; }
 h3 { font-size: 1rem; margin: 1rem 0 .3rem; }
-table { border-collapse: collapse; margin: .4rem 0 1rem; font-size: .9rem; }
+table { border-collapse: collapse; margin: .4rem 0 1rem; font-size: .9rem;
+        display: block; max-width: 100%; overflow-x: auto; }
 th, td { border: 1px solid #d0d7de; padding: .25rem .55rem; vertical-align: top; }
 th { background: #f6f8fa; text-align: left; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }

@@ -217,9 +217,13 @@ def failed_sessions(results_dir) -> set[str]:
 
 
 def overview_html(
-    rows: Sequence[SessionRow], failures: Sequence[Mapping], pending: Sequence[str]
+    rows: Sequence[SessionRow],
+    failures: Sequence[Mapping],
+    pending: Sequence[str],
+    mounts_md: str | None = None,
 ) -> str:
-    """The landing page's results: per lens, what failed, what is not computed yet.
+    """The landing page's results: per lens, each mount's joint fit (the mounts table,
+    `mounts_md`), what failed, what is not computed yet.
 
     A fragment for the report's landing page, which centres it on the screen:
     it scrolls inside its own box so that nothing is cut off above."""
@@ -235,6 +239,9 @@ def overview_html(
         f"uncertainty U (k = {COVERAGE_K:g}); spread: the sessions' standard deviation "
         "(eq. 17's S). Every session: Tables, Sessions; in full: Certificates.</p>"
     )
+    if mounts_md:
+        parts.append("<h3>Mounts: one joint fit of each mount's sessions</h3>")
+        parts.append(markdown_html(mounts_md))
     if failures:
         shown = failures[:LANDING_FAILURES]
         more = len(failures) - len(shown)
@@ -291,9 +298,13 @@ def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Pa
     sources = {"calibrations": [cals[s] for s in done]}
     if failures_csv.is_file():
         sources["failed_sessions"] = failures_csv
+    mounts_md = results_dir / "tables" / "mounts.md"
+    if mounts_md.is_file():
+        sources["mounts"] = mounts_md
     prov = provenance.record("report_pages", sources)
     written = [out_dir / "overview.html", out_dir / "tables" / "sessions.html"]
-    fileio.write_text_atomic(written[0], overview_html(rows, failures, pending))
+    mounts = mounts_md.read_text() if mounts_md.is_file() else None
+    fileio.write_text_atomic(written[0], overview_html(rows, failures, pending, mounts))
     fileio.write_text_atomic(written[1], sessions_page(rows))
     for path in written:
         provenance.write_sidecar(path, prov)

@@ -9,7 +9,8 @@ was written), unknown (no provenance); see linecal.audit. Relative input paths
 are resolved against --root (default: the current directory, where Snakemake
 runs). With --data-dir the report also lists the data sessions that no result
 was made from. Writes a Markdown report and a CSV (path,verdict,reason), both
-atomically; exits 0 when every result is ok, 1 otherwise, 2 on a usage error.
+atomically; exits 0 when every result is ok, 1 otherwise (printing the next step:
+`make run`, `make report` for the report's pages, or both), 2 on a usage error.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from linecal.audit import all_ok, write_audit
+from linecal.audit import all_ok, next_step, write_audit
 from linecal.cli import parser
 from linecal.workflow.stage import guard, start
 
@@ -40,9 +41,12 @@ def main(argv=None) -> int:
             print(f"{p.prog}: {what} {d} is not a folder", file=sys.stderr)
             return 2
     start(p.prog)
-    return guard(
-        lambda: (
-            0 if all_ok(write_audit(a.results_dir, a.report, a.table, a.data_dir, a.root)) else 1
-        ),
-        p.prog,
-    )
+
+    def run() -> int:
+        findings = write_audit(a.results_dir, a.report, a.table, a.data_dir, a.root)
+        if all_ok(findings):
+            return 0
+        print(next_step(findings), file=sys.stderr)
+        return 1
+
+    return guard(run, p.prog)

@@ -4,6 +4,7 @@ the PNGs with their provenance.
     outputs = {name: f"{folder}/{name}.png" for name in SESSION_FIGURES}
     write_session_figures("calibration.yaml", "edges.vnl", "observations.vnl.gz",
                           "captures.png", "turntable.vnl", outputs, residuals="residuals.vnl.gz")
+    write_lens_figures([{"calibration": ..., "outputs": outputs}, ...])   # a lens's sessions
     write_aggregate_figures(calibration_yamls, {name: ... for name in AGGREGATE_FIGURES})
 
 Per session: residuals.png (both methods against u), distortion.png
@@ -110,6 +111,24 @@ def write_session_figures(
     for name in SESSION_FIGURES:
         provenance.write_sidecar(outputs[name], prov)
         LOG.info("wrote %s", outputs[name])
+
+
+def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None:
+    """The four figures of each session of one lens, one session after another in one
+    process (the figure code's imports and start-up paid once): each mapping holds the
+    session's files as write_session_figures takes them (calibration, edges,
+    observations, captures, turntable, residuals) and `outputs` ({figure: PNG path})."""
+    for files in sessions:
+        write_session_figures(
+            files["calibration"],
+            files["edges"],
+            files["observations"],
+            files["captures"],
+            files["turntable"],
+            dict(files["outputs"]),
+            residuals=files["residuals"],
+            max_rows=max_rows,
+        )
 
 
 def write_aggregate_figures(calibrations: Sequence, outputs: Mapping) -> None:

@@ -74,10 +74,10 @@ properties:
     type: boolean
     description: >
       Draw the four figures of every session (results/figures/sessions/<session>/) in a
-      run of the workflow. Off by default: they are not needed to calibrate and cost
-      about as much as a session's fit; `make report` and the target `figures`
-      (`snakemake --cores 2 figures`) draw them whatever this says.
-    default: false
+      run of the workflow, one job per lens folder (the sessions of one parent folder;
+      not in a run of selected sessions, config `sessions`). Off: the target `figures`
+      (`snakemake --cores 2 figures`) draws them whatever this says.
+    default: true
   iteration_tables_session:
     type: [string, "null"]
     description: >
