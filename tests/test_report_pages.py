@@ -188,9 +188,9 @@ def test_overview_shows_each_mounts_joint_fit_beside_the_lenses(tmp_path):
 
 
 def test_wide_tables_scroll_inside_the_page():
-    from linecal.htmlpage import STYLE
-
-    rule = next(line for line in STYLE.split("}") if line.strip().startswith("table {"))
+    page = report.table_page("crosscheck", "| path | verdict |\n|---|---|\n| lab/s01 | same |\n")
+    style = page[page.index("<style>") : page.index("</style>")]
+    rule = style[style.rindex("table {") :].split("}")[0]
     assert "display: block" in rule and "overflow-x: auto" in rule and "max-width: 100%" in rule
 
 

@@ -21,8 +21,7 @@ body { font-family: system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; ma
        color: #1f2328; max-width: 72rem; line-height: 1.45; }
 h1 { font-size: 1.45rem; margin: 0 0 .6rem; } h2 { font-size: 1.15rem; margin: 1.4rem 0 .4rem; }
 h3 { font-size: 1rem; margin: 1rem 0 .3rem; }
-table { border-collapse: collapse; margin: .4rem 0 1rem; font-size: .9rem;
-        display: block; max-width: 100%; overflow-x: auto; }
+table { border-collapse: collapse; margin: .4rem 0 1rem; font-size: .9rem; }
 th, td { border: 1px solid #d0d7de; padding: .25rem .55rem; vertical-align: top; }
 th { background: #f6f8fa; text-align: left; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: nowrap; }
@@ -31,6 +30,9 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 .result { font-size: 1.15rem; margin: .2rem 0; font-variant-numeric: tabular-nums; }
 code { font-family: ui-monospace, SFMono-Regular, Menlo, monospace; font-size: .85em; }
 """
+# the report's table pages: a table wider than the page scrolls inside it, not cut off
+# (the certificates keep STYLE as it is: their bytes are results)
+WIDE_TABLES = "table { display: block; max-width: 100%; overflow-x: auto; }\n"
 
 
 def esc(text) -> str:

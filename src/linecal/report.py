@@ -28,7 +28,15 @@ from linecal import crosscheck, fileio, provenance, session
 from linecal.calibration import read_calibration
 from linecal.certificate import COVERAGE_K, Result, answer_of_record, expanded
 from linecal.errors import LinecalError
-from linecal.htmlpage import esc, markdown_html, page, table_html, verdict_html
+from linecal.htmlpage import (
+    STYLE,
+    WIDE_TABLES,
+    esc,
+    markdown_html,
+    page,
+    table_html,
+    verdict_html,
+)
 
 # results/tables/<name>: (label, title after the paper's captions), in the report's order
 TABLE_TITLES = {
@@ -57,7 +65,7 @@ def table_title(name: str) -> str:
 
 def table_page(name: str, markdown: str) -> str:
     """The page of one table: the paper's title, then the table's Markdown rendered."""
-    return page(table_title(name), markdown_html(markdown))
+    return page(table_title(name), markdown_html(markdown), STYLE + WIDE_TABLES)
 
 
 @dataclass(frozen=True)
@@ -264,7 +272,7 @@ def overview_html(
 def sessions_page(rows: Sequence[SessionRow]) -> str:
     """Every calibrated session's answer of record and verdicts, one row each."""
     body = _session_table(rows) if rows else "<p>No session calibrated.</p>"
-    return page(table_title("sessions"), body)
+    return page(table_title("sessions"), body, STYLE + WIDE_TABLES)
 
 
 def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Path]:
