@@ -81,11 +81,11 @@ onstart:
 
 
 onerror:
-    after_partial_run("error")
+    after_run("error")
 
 
 onsuccess:
-    after_partial_run("success")
+    after_run("success")
 
 
 rule all:

@@ -4,6 +4,7 @@
 import os
 import re
 import sys
+import time
 from pathlib import Path
 
 from snakemake.utils import validate
@@ -132,6 +133,8 @@ def expire_altered():
 
 
 ALTERED = expire_altered()
+# when the DAG was built: the results modified since are this run's jobs' (mark_written)
+RUN_STARTED_NS = time.time_ns()
 
 
 def synthetic_mount_ids():
@@ -442,6 +445,13 @@ def hold_results_lock():
         RESULTS_LOCK.append(linecal_folders.lock_results(RESULTS))
     except LinecalError as e:
         raise ValueError(str(e)) from None
+
+
+def after_run(when):
+    """onerror / onsuccess: the tables after a partial run (after_partial_run), then
+    this run's results entered as intact (linecal.workflow.freshness.mark_written)."""
+    after_partial_run(when)
+    linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
 
 
 def after_partial_run(when):

@@ -6,9 +6,11 @@ Proves, on results written by linecal.provenance's writers:
   temporaries are not results;
 - a file found intact is not read again until its size or mtime changes (the
   cache), and an edit is found however the cache says it was before;
-- `expire` makes a result older than any input (the epoch).
+- `expire` makes a result older than any input (the epoch);
+- what a run wrote is entered in the cache when it ends, not read back.
 """
 
+import os
 from pathlib import Path
 
 import pytest
@@ -76,3 +78,16 @@ def test_expire_makes_a_result_older_than_any_input(results):
     _, cal, _ = results
     freshness.expire([cal, Path("no/such/file")])
     assert cal.stat().st_mtime_ns == 0
+
+
+def test_what_a_run_wrote_is_entered_unread(results, tmp_path, monkeypatch):
+    res, cal, table = results
+    cache = tmp_path / "cache.json"
+    since = cal.stat().st_mtime_ns  # the run started before it wrote calibration.yaml
+    os.utime(table, ns=(since - 10**9, since - 10**9))  # written by an earlier run
+    assert freshness.mark_written(res, since, cache) == 1
+    read = []
+    inspect = provenance.inspect
+    monkeypatch.setattr(provenance, "inspect", lambda p: read.append(p) or inspect(p))
+    assert freshness.altered_results(res, cache) == {}
+    assert read == [table]  # calibration.yaml was not read back

@@ -17,7 +17,10 @@ nothing: Snakemake reruns the job of a missing output itself.
 
 A file is read only when its size or modification time changed since it was
 last found intact (the cache, one JSON file in Snakemake's folder), so a run
-with nothing to do costs a `stat` per result.
+with nothing to do costs a `stat` per result. The files a run's jobs wrote are
+entered as intact when the run ends (`mark_written`, from the onsuccess and
+onerror hooks) without being read back: a result edited while the run that
+wrote it was still going is taken as written.
 """
 
 from __future__ import annotations
@@ -83,6 +86,24 @@ def altered_results(results_dir, cache_path: str | Path | None = CACHE) -> dict[
     if cache_path is not None and intact != cache:
         _save(cache_path, intact)
     return altered
+
+
+def mark_written(results_dir, since_ns: int, cache_path: str | Path = CACHE) -> int:
+    """Enter the results modified at or after `since_ns` (this run's start) in the cache
+    as intact, unread: this run's jobs wrote them. The number entered."""
+    cache = _load(cache_path)
+    entered = 0
+    for path in _results(Path(results_dir)):
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        if st.st_mtime_ns >= since_ns:
+            cache[os.path.abspath(path)] = [st.st_size, st.st_mtime_ns]
+            entered += 1
+    if entered:
+        _save(cache_path, cache)
+    return entered
 
 
 def expire(paths) -> None:
