@@ -491,7 +491,9 @@ def kept_jobs(workdir) -> list[KeptJob]:
         if job is not None:
             wildcards = dict(job.wildcards)
             session = wildcards.get("session") or "/".join(map(str, wildcards.values()))
-            jobs.append(KeptJob(job.rule, session or "all", path))
+            # the session figures: one job per lens folder (session_figures_<folder>)
+            rule = "session_figures" if job.rule.startswith("session_figures_") else job.rule
+            jobs.append(KeptJob(rule, session or "all", path))
     return sorted(jobs, key=lambda j: (j.rule, j.session))
 
 

@@ -462,7 +462,7 @@ def snakemake_noop(b: Bench, jobs: int) -> list[dict]:
 def stage_reruns(b: Bench, work: Path, label: str, data: Path, rel: str) -> list[dict]:
     """Each per-session stage of `rel` rerun as its own process (its kept job script):
     exact CPU seconds and peak memory, with the session's size (`stage_rows`)."""
-    kept = {j.rule: j for j in benchspeed.kept_jobs(work) if j.session == rel}
+    kept = {j.rule: j for j in benchspeed.kept_jobs(work) if j.session in (rel, "all")}
     runs = {}
     for rule in SESSION_STAGES:
         p = benchspeed.run_process([PYTHON, kept[rule].script], cwd=work)
