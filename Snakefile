@@ -63,11 +63,7 @@ if ONE_JOB:
 
 else:
 
-    include: "rules/edges.smk"
-    include: "rules/solve.smk"
-    include: "rules/mrcal.smk"
-    include: "rules/calibration.smk"
-    include: "rules/certificate.smk"
+    include: "rules/stages.smk"
 
 
 include: "rules/mounts.smk"
@@ -79,12 +75,18 @@ include: "rules/bench_speed.smk"
 include: "rules/docs.smk"
 
 
+onstart:
+    # one run at a time per results folder, whichever work folder it runs from
+    # (Snakemake's own lock is per work folder): held until this process ends
+    hold_results_lock()
+
+
 onerror:
-    after_partial_run("error")
+    after_run("error")
 
 
 onsuccess:
-    after_partial_run("success")
+    after_run("success")
 
 
 rule all:

@@ -3,6 +3,8 @@
 
 import os
 import re
+import sys
+import time
 from pathlib import Path
 
 from snakemake.utils import validate
@@ -14,9 +16,11 @@ from linecal import safeyaml as linecal_safeyaml
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from benchmarks import design as linecal_benchdesign
-from linecal.workflow import chain as linecal_chain
+from linecal.workflow import folders as linecal_folders
+from linecal.workflow import freshness as linecal_freshness
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
+from linecal.workflow import stages as linecal_stages
 
 # every job runs numpy's BLAS on one thread, without numpy's huge-page advice
 # (jobs inherit this environment; linecal.config says why)
@@ -39,13 +43,19 @@ def coerce_booleans(cfg, keys=("simulate",)):
             cfg[key] = words[value.strip().lower()]
 
 
-coerce_booleans(config)
+coerce_booleans(config, ("simulate", "session_figures"))
 validate(config, str(linecal_config.schema_path("config")))
 
 DATA = str(Path(config["data_dir"]))
 RESULTS = str(Path(config["results_dir"]))
 SIM = config["simulation"]
 SIM_FOLDER = SIM["folder"]
+try:  # apart, neither a filesystem root, the simulator's folder a session path
+    linecal_folders.check_folders(
+        DATA, RESULTS, SIM_FOLDER if config["simulate"] else None
+    )
+except LinecalError as e:
+    raise ValueError(str(e)) from None
 ENV = "../env/linecal.yaml"
 # each job's wall time, CPU time and peak memory (the rules' `benchmark:` files);
 # not results: they differ run to run, and the audit leaves them out
@@ -105,6 +115,29 @@ PARTIAL = SELECTED != SESSIONS
 one_data_root()
 
 
+def expire_altered():
+    """A result changed after its job wrote it (edited, truncated, its sidecar gone) is
+    made older than its inputs, so that Snakemake reruns its job before any job reads
+    it (linecal.workflow.freshness: what Snakemake's own freshness cannot see)."""
+    if not workflow.is_main_process:
+        return {}
+    altered = linecal_freshness.altered_results(RESULTS)
+    linecal_freshness.expire(altered)
+    for path, why in sorted(altered.items())[:10]:
+        print(
+            f"linecal: {path}: {why}; the job that writes it runs again",
+            file=sys.stderr,
+        )
+    if len(altered) > 10:
+        print(f"linecal: ... and {len(altered) - 10} more results", file=sys.stderr)
+    return altered
+
+
+ALTERED = expire_altered()
+# when the DAG was built: the results modified since are this run's jobs' (mark_written)
+RUN_STARTED_NS = time.time_ns()
+
+
 def synthetic_mount_ids():
     """{session path: mount.id or None} of the synthetic sessions (their session.yaml
     may not be written yet)."""
@@ -159,43 +192,87 @@ def flat_files(wildcards):
     return {Path(n).stem: f"{DATA}/{wildcards.session}/{n}" for n in names}
 
 
-# The results of a session made after each stage: a stage that fails removes them
-# (linecal.workflow.stage.remove_stale), keeping only what it was made from and its
-# sibling method's result.
-SESSION_RESULTS = {
-    "edges": ("edges.vnl", "observations.vnl.gz"),
-    "paper": ("paper.yaml",),
-    "mrcal": ("mrcal.yaml", "residuals.vnl.gz"),
-}
-KEEP_ON_FAILURE = {
-    "extract_edges": (),
-    "solve_paper": ("edges", "mrcal"),
-    "fit_mrcal": ("edges", "paper"),
-    "calibration": ("edges", "paper", "mrcal"),
-}
+# The per-session stages, declared once (linecal.workflow.stages.STAGES): the stage
+# rules (rules/stages.smk, config session_jobs: stages) and rule session's job
+# (rules/session.smk, the default) are made from it by the helpers below.
+STAGES = linecal_stages.STAGES
+JOB_STAGES = tuple(st.name for st in STAGES)
+# config session_jobs: "one" job per session (rule session) or one job per "stages"
+ONE_JOB = config["session_jobs"] == "one"
+SESSION_DATA = f"{DATA}/{{session}}"
+SESSION_RESULTS = f"{RESULTS}/sessions/{{session}}"
+RESULT_FILES = linecal_stages.result_files()
+
+
+def session_result(key, session="{session}"):
+    """A session's result by its output key in the stage table (e.g. "calibration")."""
+    return f"{RESULTS}/sessions/{session}/{RESULT_FILES[key]}"
 
 
 def stale_results(stage):
-    """Param function: {folders, keep} of what a failure of `stage` leaves of the session."""
+    """Param function: {folders, keep} of what a failure of `stage` leaves of the session
+    (linecal.workflow.stage.remove_stale): what it was made from and its sibling
+    method's result."""
+    keep_keys = linecal_stages.kept_on_failure(stage)
+    names = linecal_stages.result_files()
 
     def stale(wildcards):
         folder = f"{RESULTS}/sessions/{wildcards.session}"
-        keep = [
-            f"{folder}/{n}"
-            for part in KEEP_ON_FAILURE[stage]
-            for n in SESSION_RESULTS[part]
-        ]
         return {
             "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
-            "keep": keep,
+            "keep": [f"{folder}/{names[k]}" for k in keep_keys],
         }
 
     return stale
 
 
-# config session_jobs: "one" job per session (rule session) or one job per "stages"
-ONE_JOB = config["session_jobs"] == "one"
-JOB_STAGES = linecal_chain.JOB_STAGES
+def stage_rule_files(stage):
+    """({input key: path}, {output key: path}) of a stage's rule (wildcard {session})."""
+    return linecal_stages.stage_files(stage, SESSION_DATA, SESSION_RESULTS)
+
+
+def stage_rule_params(stage):
+    """A stage rule's params: its failure record, the results its failure removes, the
+    config blocks it reads, the session path."""
+    params = {
+        "failure": f"{RESULTS}/failed/{{session}}/{stage.name}.yaml",
+        "settings": linecal_stages.job_settings(config, [stage]),
+        "session_path": "{session}",
+    }
+    if linecal_stages.removes_on_failure(stage.name):
+        params["stale"] = stale_results(stage.name)
+    return params
+
+
+def session_inputs():
+    """Rule session's input files of the data folder (every stage's), without the flat
+    field (flat_files)."""
+    inputs = {}
+    for stage in STAGES:
+        for key, path in stage_rule_files(stage)[0].items():
+            if key in linecal_stages.DATA_FILES:
+                inputs.setdefault(key, path)
+    return inputs
+
+
+def session_outputs():
+    """Rule session's outputs: every stage's results, then each stage's timing."""
+    outputs = {}
+    for stage in STAGES:
+        outputs.update(stage_rule_files(stage)[1])
+    for stage in STAGES:
+        outputs[f"timing_{stage.name}"] = (
+            f"{RULE_BENCHMARKS}/{stage.name}/{{session}}.tsv"
+        )
+    return outputs
+
+
+def session_logs():
+    """Rule session's logs: the job's own and each stage's."""
+    logs = {"session": f"{RESULTS}/logs/session/{{session}}.log"}
+    for stage in STAGES:
+        logs[stage.name] = f"{RESULTS}/logs/{stage.name}/{{session}}.log"
+    return logs
 
 
 def failure_records(stages):
@@ -210,17 +287,16 @@ def failure_records(stages):
 def session_stale_results(wildcards):
     """Param function: {stage: stale_results(stage)} of the stages that remove later
     results when they fail (rule session)."""
-    return {s: stale_results(s)(wildcards) for s in KEEP_ON_FAILURE}
+    return {
+        s: stale_results(s)(wildcards)
+        for s in JOB_STAGES
+        if linecal_stages.removes_on_failure(s)
+    }
 
 
 def session_settings():
     """The config blocks of rule session's stages (those their own rules pass)."""
-    return {
-        "edges": dict(config["edges"]),
-        "paper_solver": dict(config["paper_solver"]),
-        "paper_edges": config["paper_edges"],
-        "mrcal_fit": dict(config["mrcal_fit"]),
-    }
+    return linecal_stages.job_settings(config)
 
 
 def simulation_params(wildcards):
@@ -245,7 +321,7 @@ def iteration_tables_session():
 
 def calibration_files(sessions=None):
     return [
-        f"{RESULTS}/sessions/{s}/calibration.yaml"
+        session_result("calibration", s)
         for s in (SESSIONS if sessions is None else sessions)
     ]
 
@@ -275,35 +351,41 @@ def table_files():
     return [f"{RESULTS}/tables/{name}" for name in table_files_names()]
 
 
+def session_results(sessions):
+    """Every result of the sessions (each stage's outputs): all asked for, so that
+    Snakemake reruns a session whose result was deleted (it checks only the outputs
+    some target or job asks for)."""
+    return [session_result(key, s) for s in sessions for key in RESULT_FILES]
+
+
 def final_outputs():
-    """Every session's calibration, the tables and the cross-check; with config `sessions`,
-    the selected sessions' calibrations alone (the tables follow after the run)."""
+    """Every session's results, the tables and the cross-check; with config `sessions`,
+    the selected sessions' results alone (the tables follow after the run)."""
     if not SESSIONS:
         raise ValueError(
             f"no sessions found below {DATA!r} (no session.yaml) and simulate is off; "
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     if PARTIAL:
-        return calibration_files(SELECTED) + mount_outputs(
-            selected_mounts(), table=False
-        )
+        return session_results(SELECTED) + mount_outputs(selected_mounts(), table=False)
     return (
-        calibration_files()
+        session_results(SESSIONS)
         + table_files()
-        + [f"{RESULTS}/tables/crosscheck.csv"]
+        + [f"{RESULTS}/tables/crosscheck.{ext}" for ext in ("csv", "md")]
         + mount_outputs()
     )
 
 
 def mount_inputs(name):
     """Input function: a file of every session of the mount (`MOUNTS`): the session.yaml
-    (name "session.yaml") or a result of the session (e.g. "observations.vnl.gz")."""
+    (name "session.yaml") or a result of the session by its key (e.g. "observations").
+    """
 
     def paths(wildcards):
         sessions = MOUNTS[wildcards.mount]
         if name == "session.yaml":
             return [f"{DATA}/{s}/session.yaml" for s in sessions]
-        return [f"{RESULTS}/sessions/{s}/{name}" for s in sessions]
+        return [session_result(name, s) for s in sessions]
 
     return paths
 
@@ -349,14 +431,28 @@ def audit_state(wildcards):
 def stage_settings():
     """Each stage's config block as its rule passes it; results made with others are stale."""
     return {
-        "extract_edges": {"edges": dict(config["edges"])},
-        "solve_paper": {
-            "paper_solver": dict(config["paper_solver"]),
-            "paper_edges": config["paper_edges"],
-        },
-        "fit_mrcal": {"mrcal_fit": dict(config["mrcal_fit"])},
+        **linecal_stages.stage_settings(config),
         "mount_fit": {"mrcal_fit": dict(config["mrcal_fit"])},
     }
+
+
+RESULTS_LOCK = []
+
+
+def hold_results_lock():
+    """onstart: the results folder's lock (linecal.workflow.folders.lock_results), held
+    by this process until it ends; another run on it stops here with a message."""
+    try:
+        RESULTS_LOCK.append(linecal_folders.lock_results(RESULTS))
+    except LinecalError as e:
+        raise ValueError(str(e)) from None
+
+
+def after_run(when):
+    """onerror / onsuccess: the tables after a partial run (after_partial_run), then
+    this run's results entered as intact (linecal.workflow.freshness.mark_written)."""
+    after_partial_run(when)
+    linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
 
 
 def after_partial_run(when):
@@ -383,5 +479,6 @@ def after_partial_run(when):
         settings=stage_settings(),
         not_selected=[s for s in SESSIONS if s not in SELECTED],
         figures={name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
+        keep_going=bool(getattr(workflow.execution_settings, "keep_going", False)),
     )
     print(linecal_partial.write_partial(run))

@@ -2,7 +2,10 @@
 
 Proves:
 - every rule with a `script:` runs scripts/<its own name>.py, and every script
-  serves exactly one rule;
+  serves exactly one rule, but for the rules made in a loop: the per-session
+  stage rules, one per entry of linecal.workflow.stages.STAGES (rules/stages.smk),
+  all running scripts/stage.py, and the session figures' rules, one per lens
+  folder (rules/report.smk), all running scripts/session_figures.py;
 - a script imports the package (and the standard library) only, never another
   script, and holds no function of its own;
 - nothing edits the module search path (the package is installed, `make venv`);
@@ -12,6 +15,8 @@ Proves:
 import ast
 import re
 from pathlib import Path
+
+from linecal.workflow.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 RULE = re.compile(r"^rule (\w+):\n(.*?)(?=^rule |\Z)", re.M | re.S)
@@ -28,12 +33,32 @@ def rule_scripts() -> dict[str, str]:
     return found
 
 
+LOOP_RULE = re.compile(
+    r"^for (\w+)(?:, \w+)? in [^\n]+:\n\n    rule:\n        name:\n            ([^\n]+)\n"
+    r".*?        script:\n\s+\"\.\./scripts/([^\"]+)\.py\"",
+    re.M | re.S,
+)
+
+
+def loop_rules() -> dict[str, str]:
+    """The rules made in a loop ({family: script}): one per stage of the stage table
+    (rules/stages.smk, each named after its stage) and one per lens folder of the
+    session figures (rules/report.smk, session_figures_<folder>)."""
+    found = {}
+    for smk in sorted((ROOT / "rules").glob("*.smk")):
+        for _, name, script in LOOP_RULE.findall(smk.read_text()):
+            found[name] = script
+    assert found == {"STAGE.name": "stage", "figure_rule_name(FIGURE_FOLDER)": "session_figures"}
+    return {**{st.name: "stage" for st in STAGES}, "session_figures": "session_figures"}
+
+
 def test_every_script_is_named_after_its_one_rule():
     found = rule_scripts()
-    assert len(found) >= 14, found
+    assert len(found) >= 10, found
     assert {rule: script for rule, script in found.items() if rule != script} == {}
     scripts = sorted(p.stem for p in (ROOT / "scripts").glob("*.py"))
-    assert scripts == sorted(found.values()), "a script that no rule runs, or a rule without one"
+    served = {*found.values(), *loop_rules().values()}
+    assert scripts == sorted(served), "a script that no rule runs, or a rule without one"
 
 
 def test_scripts_are_adapters_over_the_package():
@@ -65,5 +90,5 @@ def test_nothing_edits_the_module_search_path():
 
 def test_code_map_names_every_rule():
     text = (ROOT / "docs" / "code-map.md").read_text()
-    missing = [rule for rule in rule_scripts() if f"`{rule}`" not in text]
+    missing = [rule for rule in {**rule_scripts(), **loop_rules()} if f"`{rule}`" not in text]
     assert missing == []

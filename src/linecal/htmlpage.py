@@ -30,6 +30,9 @@ td.num { text-align: right; font-variant-numeric: tabular-nums; white-space: now
 .result { font-size: 1.15rem; margin: .2rem 0; font-variant-numeric: tabular-nums; }
 code { font-family: ui-monospace, SFMono-Regular, Menlo, monospace; font-size: .85em; }
 """
+# the report's table pages: a table wider than the page scrolls inside it, not cut off
+# (the certificates keep STYLE as it is: their bytes are results)
+WIDE_TABLES = "table { display: block; max-width: 100%; overflow-x: auto; }\n"
 
 
 def esc(text) -> str:

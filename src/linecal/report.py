@@ -27,7 +27,15 @@ from pathlib import Path
 from linecal import crosscheck, fileio, provenance, session
 from linecal.certificate import COVERAGE_K, Result, answer_of_record, expanded
 from linecal.errors import LinecalError
-from linecal.htmlpage import esc, markdown_html, page, table_html, verdict_html
+from linecal.htmlpage import (
+    STYLE,
+    WIDE_TABLES,
+    esc,
+    markdown_html,
+    page,
+    table_html,
+    verdict_html,
+)
 from linecal.record import read_calibration
 
 # results/tables/<name>: (label, title after the paper's captions), in the report's order
@@ -57,7 +65,7 @@ def table_title(name: str) -> str:
 
 def table_page(name: str, markdown: str) -> str:
     """The page of one table: the paper's title, then the table's Markdown rendered."""
-    return page(table_title(name), markdown_html(markdown))
+    return page(table_title(name), markdown_html(markdown), STYLE + WIDE_TABLES)
 
 
 @dataclass(frozen=True)
@@ -217,9 +225,13 @@ def failed_sessions(results_dir) -> set[str]:
 
 
 def overview_html(
-    rows: Sequence[SessionRow], failures: Sequence[Mapping], pending: Sequence[str]
+    rows: Sequence[SessionRow],
+    failures: Sequence[Mapping],
+    pending: Sequence[str],
+    mounts_md: str | None = None,
 ) -> str:
-    """The landing page's results: per lens, what failed, what is not computed yet.
+    """The landing page's results: per lens, each mount's joint fit (the mounts table,
+    `mounts_md`), what failed, what is not computed yet.
 
     A fragment for the report's landing page, which centres it on the screen:
     it scrolls inside its own box so that nothing is cut off above."""
@@ -235,6 +247,9 @@ def overview_html(
         f"uncertainty U (k = {COVERAGE_K:g}); spread: the sessions' standard deviation "
         "(eq. 17's S). Every session: Tables, Sessions; in full: Certificates.</p>"
     )
+    if mounts_md:
+        parts.append("<h3>Mounts: one joint fit of each mount's sessions</h3>")
+        parts.append(markdown_html(mounts_md))
     if failures:
         shown = failures[:LANDING_FAILURES]
         more = len(failures) - len(shown)
@@ -257,7 +272,7 @@ def overview_html(
 def sessions_page(rows: Sequence[SessionRow]) -> str:
     """Every calibrated session's answer of record and verdicts, one row each."""
     body = _session_table(rows) if rows else "<p>No session calibrated.</p>"
-    return page(table_title("sessions"), body)
+    return page(table_title("sessions"), body, STYLE + WIDE_TABLES)
 
 
 def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Path]:
@@ -291,9 +306,13 @@ def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Pa
     sources = {"calibrations": [cals[s] for s in done]}
     if failures_csv.is_file():
         sources["failed_sessions"] = failures_csv
+    mounts_md = results_dir / "tables" / "mounts.md"
+    if mounts_md.is_file():
+        sources["mounts"] = mounts_md
     prov = provenance.record("report_pages", sources)
     written = [out_dir / "overview.html", out_dir / "tables" / "sessions.html"]
-    fileio.write_text_atomic(written[0], overview_html(rows, failures, pending))
+    mounts = mounts_md.read_text() if mounts_md.is_file() else None
+    fileio.write_text_atomic(written[0], overview_html(rows, failures, pending, mounts))
     fileio.write_text_atomic(written[1], sessions_page(rows))
     for path in written:
         provenance.write_sidecar(path, prov)
