@@ -289,6 +289,12 @@ def record_text(done: list[str]) -> str:
     return "# Generated regions of the docs (make docs)\n\n" + "\n".join(done) + "\n"
 
 
+def write_docs(results: str | Path, record: str | Path, root: Path = ROOT) -> None:
+    """Rule docs: `generate` from `results` into the pages under `root`, and its record
+    (what was done per region) written to `record`."""
+    write_text_atomic(record, record_text(generate(results, root)))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--results", type=Path, default=ROOT / "results")

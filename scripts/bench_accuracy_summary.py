@@ -1,10 +1,7 @@
 """Rule bench_accuracy_summary: the accuracy benchmark's summary, targets and figure
 (benchmarks.accuracy.write_summary)."""
 
-import sys
 from pathlib import Path
-
-sys.path.insert(0, str(Path(snakemake.scriptdir).parent))  # the repo root: benchmarks/
 
 from benchmarks.accuracy import write_summary
 from linecal.workflow.stage import run_rule

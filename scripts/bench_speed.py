@@ -4,13 +4,9 @@ BLAS on one thread in this process (its in-process fit timings) and in every pro
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
 threads (every core), which would time the fit and the reruns on two BLAS threads."""
 
-import sys
-from pathlib import Path
-
 from linecal import config
 
 config.set_job_environment()  # before numpy is imported (below)
-sys.path.insert(0, str(Path(snakemake.scriptdir).parent))  # the repo root: benchmarks/
 
 from benchmarks import speed_benchmark  # noqa: E402
 from linecal.workflow.stage import run_rule  # noqa: E402

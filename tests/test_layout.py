@@ -61,9 +61,14 @@ def test_every_script_is_named_after_its_one_rule():
     assert scripts == sorted(served), "a script that no rule runs, or a rule without one"
 
 
+BENCH_SCRIPTS = {"bench_accuracy_scenario", "bench_accuracy_summary", "bench_speed", "docs"}
+
+
 def test_scripts_are_adapters_over_the_package():
     stems = {p.stem for p in (ROOT / "scripts").glob("*.py")}
     for path in sorted((ROOT / "scripts").glob("*.py")):
+        # the benchmark rules' adapters call the repository's benchmarks/ (not installed)
+        allowed = ("linecal", "pathlib", *(("benchmarks",) if path.stem in BENCH_SCRIPTS else ()))
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
@@ -74,7 +79,7 @@ def test_scripts_are_adapters_over_the_package():
                 assert not isinstance(node, (ast.FunctionDef, ast.ClassDef)), path.name
                 continue
             assert not set(names) & stems, f"{path.name} imports another script"
-            assert all(n in ("linecal", "pathlib") for n in names), (path.name, names)
+            assert all(n in allowed for n in names), (path.name, names)
         assert len(path.read_text().splitlines()) <= 80, f"{path.name} is not thin"
 
 
