@@ -18,11 +18,13 @@ benchmark:
   (`benchmarks.speed.FLOOR_CODE`: one process decoding every captures.png
   and taking one numpy pass over its pixels), measured right after it: their
   ratio, per session, and each stage's share (the timing files its stages write,
-  and the session job's own `benchmark:` file). The default run is `snakemake` with no
-  target, rule `all` as the user runs it, whatever it holds; its row counts the
-  sessions whose every figure it drew (`session_figures`). Then `snakemake figures`
-  on it (the session figures it left, none if rule all draws them), timed and set
-  against the same floor with the run: the ratio with figures;
+  the session job's own `benchmark:` file, the figure jobs' files). The default run
+  is `snakemake` with no target, rule `all` as the user runs it: it draws every
+  session's figures (config session_figures: true, the default), so its ratio is
+  the one with every figure; its row counts the sessions whose every figure it drew
+  (`session_figures`). Only if the config leaves them out is `snakemake figures`
+  run after it, timed and set against the same floor with the run ("default +
+  figures");
 - the same sessions with one job per stage (config session_jobs: stages,
   session_figures: true: the workflow before rule session), its floor and ratio;
 - the per-job floor: interpreter start-up, each stage's imports (the very job
@@ -637,8 +639,8 @@ def session_jobs(jobs) -> list[dict]:
 
 def figures_run(b: Bench, work: Path, data: Path, run_row: dict, m: Measured) -> None:
     """`snakemake figures` in a finished run's folder (the session figures a default run
-    leaves to `make report`), timed; its row, its jobs, and the run with it against the
-    floor of the same sessions."""
+    leaves out with config session_figures: false), timed; its row, its jobs, and the
+    run with it against the floor of the same sessions."""
     cmd = b.snakemake(work, {"simulate": False}, "figures")
     LOG.info("figures of %s in %s", run_row["run"], work)
     log = work / "figures.log"
@@ -662,10 +664,10 @@ def figures_run(b: Bench, work: Path, data: Path, run_row: dict, m: Measured) ->
 
 
 def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[Path, list]:
-    """The default run (one job per session) and its floor, stage shares and figures
-    (`figures_run`); the same sessions with one job per stage, its floor, per-job floor
-    and stage reruns; in-process timings. Returns the pool and its sessions (the quick
-    sessions series)."""
+    """The default run (one job per session, every session's figures) and its floor and
+    stage shares (`figures_run` if it left figures out); the same sessions with one job
+    per stage, its floor, per-job floor and stage reruns; in-process timings. Returns the
+    pool and its sessions (the quick sessions series)."""
     pool, row = simulate_pool(b, "default", sizes.default)
     m.runs.append(row)
     rels = session.discover_sessions(pool)
@@ -677,7 +679,8 @@ def default_benchmark(b: Bench, sizes: Sizes, m: Measured, configfile) -> tuple[
     m.stages += jobs
     m.chain = session_jobs(jobs)
     m.floors.append(floor_row(b, row, work / "data"))
-    figures_run(b, work, work / "data", row, m)
+    if row["session_figures"] < row["sessions"]:  # the config leaves them out of rule all
+        figures_run(b, work, work / "data", row, m)
     firsts = sorted({r.rsplit("/", 1)[0]: r for r in reversed(rels)}.values())
     m.edges += edge_throughput(work, firsts[: sizes.edge_sessions], b.repeats)
     m.fit = fit_scaling(work, rels[0], sizes.fit_strides, max(1, b.repeats - 1), configfile)

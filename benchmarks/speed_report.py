@@ -185,20 +185,26 @@ def findings(m) -> list[str]:
 
 
 def _ratio_findings(m) -> list[str]:
+    """The default run against the floor per session; issue 21's target (TARGET_RATIO)
+    is judged on the run with every session figure: the default run when rule all drew
+    them, else it with `snakemake figures` after it ("<run> + figures")."""
     d = default_run(m)
     f = next(x for x in m.floors if x["run"] == d["run"])
-    verdict = "met" if f["ratio"] <= TARGET_RATIO else "NOT met"
     shares = sorted(stage_rows(m, d["run"]), key=lambda s: -s["share_pct"])
     top = ", ".join(f"{s['rule']} {s['share_pct']:.0f} %" for s in shares[:4])
     drawn = d.get("session_figures")
-    left = "none left: rule all drew them" if drawn == d["sessions"] else "those it left"
-    figures = [
-        f"- **With the session figures** (`snakemake figures` after the run, as `make report` "
-        f"draws them; {left}): {x['workflow_per_session_s']:.2f} s per session: "
-        f"**{x['ratio']:.0f}x the floor**, CPU {x['cpu_ratio']:.0f}x (the same floor)."
-        for x in m.floors
-        if x["run"] == f"{d['run']} + figures"
-    ]
+    with_figures = next((x for x in m.floors if x["run"] == f"{d['run']} + figures"), None)
+    judged = f if with_figures is None else with_figures
+    verdict = "met" if judged["ratio"] <= TARGET_RATIO else "NOT met"
+    target = f" (target {TARGET_RATIO:.0f}x with every figure: {verdict}; then {NEXT_RATIO:.0f}x)"
+    figures = []
+    if with_figures is not None:
+        figures = [
+            f"- **With the session figures** (`snakemake figures` after the run: the config "
+            f"leaves them out of rule all): {with_figures['workflow_per_session_s']:.2f} s per "
+            f"session: **{with_figures['ratio']:.0f}x the floor**{target}, CPU "
+            f"{with_figures['cpu_ratio']:.0f}x (the same floor)."
+        ]
     drew = "" if drawn is None else f"; it drew every figure of {drawn} of them"
     return [
         f"- **Against the floor:** the default run (`snakemake --cores {d['cores']}`, rule "
@@ -207,8 +213,8 @@ def _ratio_findings(m) -> list[str]:
         f"(wall, {d['cores']} cores); the floor (one process decoding every captures.png and "
         f"taking one numpy pass) {f['floor_per_session_s']:.3f} s per session, of which "
         f"{f['decode_pass_s'] / f['sessions']:.3f} s the decoding and the pass: "
-        f"**{f['ratio']:.0f}x the floor** (target {TARGET_RATIO:.0f}x: {verdict}; then "
-        f"{NEXT_RATIO:.0f}x). In CPU seconds {f['workflow_cpu_per_session_s']:.2f} s against "
+        f"**{f['ratio']:.0f}x the floor**{target if with_figures is None else ''}. In CPU "
+        f"seconds {f['workflow_cpu_per_session_s']:.2f} s against "
         f"{f['floor_cpu_per_session_s']:.3f} s per session: {f['cpu_ratio']:.0f}x. Load "
         f"average {f['load']:.1f} on "
         f"{m.info.get('usable_cores')} cores.",
@@ -343,8 +349,8 @@ FORMATS = {
 }
 TITLES = {
     "floor": "The floor of issue 15 on each run's sessions, and the run's ratio to it",
-    "stage_summary": "Stages of the default run (its stages' timing files; the session "
-    "job outside its stages)",
+    "stage_summary": "Stages of the default run (its stages' and figure jobs' timing files; "
+    "the session job outside its stages)",
     "job_floor": "Per-job floor: start-up + imports (a process importing what the job "
     "imports) against the job itself (its kept script rerun); work = job - imports, CPU s",
     "snakemake": "Snakemake's own cost: no-op rules (shell touch; a Python script)",

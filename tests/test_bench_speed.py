@@ -20,8 +20,11 @@ Proves:
   of its figures exists (the default run is rule all, whatever it draws);
 - a session job (rule session) is summarised by its stages' timing files and what it
   spent outside them, each second once;
-- the quick mode runs end to end (simulations, the default run (one job per session)
-  and its floor, its figures, the run with one job per stage and the per-job floor, a
+- issue 21's target (20x the floor per session) is judged on the run with every
+  session figure: the default run when rule all drew them, else it with
+  `snakemake figures` after it;
+- the quick mode runs end to end (simulations, the default run (one job per session,
+  every session's figures) and its floor, the run with one job per stage and the per-job floor, a
   session series, one sensor preset, no-op Snakemake runs, the in-process timings)
   and writes every table and the figure with sane numbers. It checks that figures
   are produced, not that a timing is met.
@@ -41,7 +44,7 @@ import pytest
 import yaml
 
 from benchmarks import speed as benchspeed
-from benchmarks import speed_benchmark
+from benchmarks import speed_benchmark, speed_report
 from linecal import audit, config
 from linecal.plots import SESSION_FIGURES
 
@@ -230,6 +233,32 @@ def test_the_default_runs_figures_are_counted_per_session(tmp_path):
     assert speed_benchmark.figures_drawn(tmp_path, rels[1:]) == 0
 
 
+def _measured(default_s: float, figures_s: float | None):
+    """A Measured of a default run of 2 sessions over a floor of 1 s, and (figures_s not
+    None) its `snakemake figures` run."""
+    runs = [{"run": "default", "series": "default", "sessions": 2, "megapixels": 10.0,
+             "cores": 2, "session_figures": 2 if figures_s is None else 0}]  # fmt: skip
+    floor = {"sessions": 2, "floor_per_session_s": 0.5, "decode_pass_s": 0.8,
+             "floor_cpu_per_session_s": 0.4, "workflow_cpu_per_session_s": 1.0,
+             "cpu_ratio": 2.0, "load": 1.0}  # fmt: skip
+    floors = [{**floor, "run": "default", "ratio": default_s,
+               "workflow_per_session_s": default_s / 2}]  # fmt: skip
+    if figures_s is not None:
+        floors.append({**floor, "run": "default + figures", "ratio": default_s + figures_s,
+                       "workflow_per_session_s": (default_s + figures_s) / 2})  # fmt: skip
+    return speed_benchmark.Measured(info={"usable_cores": 2}, runs=runs, floors=floors)
+
+
+def test_the_target_is_judged_with_every_figure():
+    """Issue 21: the default run with every figure within 20x the floor per session."""
+    drew_them = speed_report._ratio_findings(_measured(15.0, None))
+    assert "**15x the floor** (target 20x with every figure: met" in drew_them[0]
+    assert not any("With the session figures" in line for line in drew_them)
+    left_them = speed_report._ratio_findings(_measured(15.0, 10.0))
+    assert "**15x the floor**." in left_them[0] and "target" not in left_them[0]
+    assert "**25x the floor** (target 20x with every figure: NOT met" in left_them[1]
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     out = tmp_path_factory.mktemp("speed")
@@ -262,10 +291,9 @@ def test_quick_benchmark_writes_every_file(quick):
 @pytest.mark.bench
 def test_quick_workflow_runs_and_floors_are_sane(quick):
     runs = {r["run"]: r for r in read_csv(quick / "workflow.csv")}
-    assert set(runs) == {
+    assert set(runs) == {  # rule all drew the figures: no `snakemake figures` run after it
         "simulate default",
         "default",
-        "default: snakemake figures",
         "default, one job per stage",
         "1 sessions",
         "simulate scale",
@@ -274,43 +302,36 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     timed = [r for r in runs.values() if r["series"] != "simulate"]
     positive(timed, "wall_s", "cpu_s", "peak_rss_mb", "jobs", "captures", "megapixels")
     assert int(runs["default"]["sessions"]) == 2 and int(runs["1 sessions"]["sessions"]) == 1
-    # the default run is rule all as it stands: it drew every session's figures or none
-    assert int(runs["default"]["session_figures"]) in (0, 2)
+    # the default run is rule all as the user runs it: every session's figures
+    assert int(runs["default"]["session_figures"]) == 2
     assert int(runs["1 sessions"]["jobs"]) < int(runs["default"]["jobs"])
     # one job per session: fewer jobs than one per stage (2 sessions x 5 stages, figures)
     assert int(runs["default"]["jobs"]) < int(runs["default, one job per stage"]["jobs"])
     assert all(50 < float(r["peak_rss_mb"]) < 20_000 for r in timed)
     floors = {f["run"]: f for f in read_csv(quick / "floor.csv")}
-    # the figures are set against the floor together with the run they were drawn after
-    assert set(floors) == {r["run"] for r in timed if r["series"] != "figures"} | {
-        "default + figures"
-    }
-    with_figures = float(runs["default"]["wall_s"]) + float(
-        runs["default: snakemake figures"]["wall_s"]
-    )
-    assert float(floors["default + figures"]["ratio"]) == pytest.approx(
-        with_figures / float(floors["default + figures"]["floor_wall_s"]), rel=0.02
-    )
+    assert set(floors) == {r["run"] for r in timed}
     positive(floors.values(), "floor_wall_s", "floor_cpu_s", "decode_pass_s", "ratio", "load")
     d = floors["default"]
     assert float(d["decode_pass_s"]) < float(d["floor_wall_s"])
     wall = float(runs["default"]["wall_s"]) / float(d["floor_wall_s"])
     assert float(d["ratio"]) == pytest.approx(wall, rel=0.02)
+    per_session = float(runs["default"]["wall_s"]) / int(runs["default"]["sessions"])
+    assert float(d["workflow_per_session_s"]) == pytest.approx(per_session, rel=0.02)
+    assert "with every figure" in (quick / "summary.md").read_text()
 
 
 @pytest.mark.bench
 def test_quick_stage_times_are_sane(quick):
     summary = read_csv(quick / "stage_summary.csv")
     # the default run: one job per session, counted by its stages and what it spent
-    # outside them, no session figures
-    assert [s["rule"] for s in summary] == [
-        s for s in benchspeed.STAGES if s not in ("simulate", "session_figures")
-    ]
+    # outside them, and one figure job per lens folder
+    assert [s["rule"] for s in summary] == [s for s in benchspeed.STAGES if s != "simulate"]
     positive([s for s in summary if s["rule"] != benchspeed.OUTSIDE_STAGES], "mean_s", "max_s")
     assert sum(float(s["share_pct"]) for s in summary) == pytest.approx(100, abs=0.5)
     jobs = [j for j in read_csv(quick / "stages.csv") if j["run"] == "default"]
     per_session = len(speed_benchmark.JOB_STAGES) + 1  # its stages' timings and the job's
-    assert len(jobs) == 2 * per_session + len(speed_benchmark.AGGREGATE_STAGES)
+    assert len(jobs) == 2 * per_session + 1 + len(speed_benchmark.AGGREGATE_STAGES)
+    assert [j["job"] for j in jobs if j["rule"] == "session_figures"] == ["synthetic/06mm"]
     assert {j["job"] for j in jobs if j["rule"] == "fit_mrcal"} == {
         "synthetic/06mm/s01",
         "synthetic/06mm/s02",
