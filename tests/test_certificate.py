@@ -6,7 +6,8 @@
   method's values with U (k = 2) in px and, through the pixel pitch, in mm, and
   its flags; without the block (the format before it), the mrcal fit, said so;
 - the cross-validation verdict when `mrcal.cross_validation` is there (and
-  "not run" when it is not), Section 3.3's applicability both ways, the
+  "not run" when it is not), Section 3.3's applicability both ways (saying
+  which focal length it uses, the nominal verdict beside it where it differs), the
   cross-check, the inputs' SHA-256 and the software versions;
 - the page is self-contained (no script, no link, nothing fetched), the same
   bytes on a rewrite, with a provenance sidecar that verifies;
@@ -199,6 +200,32 @@ def test_applicability_crosscheck_inputs_and_software(tmp_path):
     assert "2.5.2.post1" in html and "0123456789abcdef" in html
     doc["applicability"] = {"alpha_deg": 0.0129, "beta_deg": 0.0101, "ok": False}
     assert "beyond it: a finer turntable is needed" in certificate(tmp_path, doc)
+
+
+def test_section_3_3_names_its_focal_length_and_shows_both_where_they_differ(tmp_path):
+    """After a run the fitted verdict holds; the nominal estimate (linecal-check's) is
+    shown beside it only where its verdict differs. Nominal 6 mm on 1436 x 3.2 um:
+    fx = 1875 px, u0 = u_m = 717.5 px, FOV = 2 atan(718 / 1875), beta = FOV / 1436."""
+
+    def text(doc):  # the page's words, tags left out
+        return re.sub(r"<[a-zA-Z/!][^>]*>", "", certificate(tmp_path, doc))
+
+    doc = calibration_doc(tmp_path)
+    doc["applicability"]["fx_from"] = "paper"
+    words = text(doc)
+    assert "Section 3.3, from the fitted fx and u0 (paper): beta = 0.03480 deg" in words
+    assert "opposite verdict" not in words  # nominal and fitted both inside
+    doc["applicability"] = {"alpha_deg": 0.0129, "beta_deg": 0.0101, "ok": False}
+    doc["applicability"]["fx_from"] = "paper"
+    words = text(doc)
+    assert "(paper): beta = 0.01010 deg per pixel (field of view / pixels) <= alpha" in words
+    beta = np.degrees(2 * np.arctan(718 / 1875)) / 1436  # 0.02919 deg > alpha
+    assert (
+        "(fx = 1875.0 px, u0 = u_m, as linecal-check estimates before a run) gives "
+        f"beta = {beta:.5f} deg per pixel > alpha: the opposite verdict" in words
+    )
+    doc["applicability"]["fx_from"] = "nominal focal length"  # the paper's solve failed
+    assert "from the nominal focal length (the paper's solve has no result)" in text(doc)
 
 
 def test_certificate_is_self_contained_deterministic_and_has_provenance(tmp_path):

@@ -5,7 +5,10 @@
   stripe's counts as the edge stage finds them), and Section 3.3's estimate;
 - the same session with the wrong sensor width in session.yaml: exit 1 and the
   session reader's message (file, problem, fix), no summary;
-- the checker writes nothing into the session directory.
+- the checker writes nothing into the session directory;
+- Section 3.3 (linecal.applicability, shared with the certificate): before a run
+  the nominal focal length's verdict, after it the fitted one, the two differing
+  near the limit (hand-computed beta).
 """
 
 import copy
@@ -17,7 +20,8 @@ import numpy as np
 import pytest
 import yaml
 
-from linecal import session, simulate
+from linecal import paper, session, simulate
+from linecal.applicability import assess
 from linecal.check import check_session
 from linecal.cli import check as check_cli
 
@@ -93,3 +97,21 @@ def test_wrong_width_prints_the_message_and_exits_1(good, tmp_path, capsys, line
     assert "Fix: re-export the captures at full sensor width or correct sensor.pixels" in (
         captured.err
     )
+
+
+def test_before_a_run_the_nominal_verdict_after_it_the_fitted_one():
+    """Section 3.3 near its limit: 35 mm nominal on 1436 x 3.2 um, alpha 0.005 deg.
+    fx = 35000 / 3.2 = 10937.5 px: beta = 2 atan(718 / 10937.5) / 1436 = 0.00523 deg
+    > alpha; a fitted fx of 11500 px: 2 atan(718 / 11500) / 1436 = 0.00498 deg <= alpha."""
+    before = assess(35.0, 3.2, 1436, 717.5, 0.005)
+    nominal_beta = np.degrees(2 * np.arctan(718 / 10937.5)) / 1436
+    assert before.of_record["beta_deg"] == pytest.approx(nominal_beta, rel=1e-9)
+    assert before.of_record["ok"] and before.uses == "nominal focal length"
+    assert not before.verdicts_differ
+    fitted = {"alpha_deg": 0.005, "beta_deg": np.degrees(2 * np.arctan(718 / 11500)) / 1436}
+    fitted |= {"ok": False, "fx_from": "paper"}
+    after = assess(35.0, 3.2, 1436, 717.5, 0.005, fitted)
+    assert after.of_record["ok"] is False and after.uses == "paper"
+    assert after.nominal["ok"] and after.verdicts_differ
+    # linecal-check's verdict is the nominal one (the run's is the fit's)
+    assert paper.applicability(11500, 717.5, 1436, 0.005)["ok"] is False

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from linecal import crosscheck, fileio, lensmodel, provenance, session
+from linecal.applicability import NOMINAL, assess
 from linecal.errors import LinecalError
 from linecal.htmlpage import esc, page, table_html, verdict_html
 from linecal.record import Calibration, read_calibration
@@ -232,16 +233,38 @@ def distortion_curve(cal: Calibration, res: Result):
     return u, d, sigma
 
 
-def applicability_html(app: Mapping) -> str:
+def applicability_html(cal: Calibration) -> str:
+    """Section 3.3 after the run: the verdict of calibration.yaml's applicability block
+    (the fitted fx and u0; the nominal focal length if the paper's solve has no result),
+    saying which, and the nominal estimate (linecal-check's) where its verdict differs."""
+    app = cal.applicability
     if not app or "beta_deg" not in app:
         return "<p>Not assessed (no applicability block).</p>"
-    a, b, ok = _num(app.get("alpha_deg")), _num(app.get("beta_deg")), bool(app.get("ok"))
+    u_m_px = cal.sensor.get("image_center_px", (cal.pixels - 1) / 2)
+    a = assess(
+        cal.nominal_focal_length_mm, cal.pixel_pitch_um, cal.pixels, u_m_px, app["alpha_deg"], app
+    )
+    source = (
+        "from the nominal focal length (the paper's solve has no result)"
+        if a.uses == NOMINAL
+        else f"from the fitted fx and u0 ({a.uses})"
+    )
+    alpha, beta, ok = _num(app.get("alpha_deg")), _num(app.get("beta_deg")), bool(app.get("ok"))
     text = (
-        f"beta = {b:.5f} deg per pixel (field of view / pixels) "
-        f"{'>' if ok else '<='} alpha = {a:.5f} deg (turntable step): "
+        f"beta = {beta:.5f} deg per pixel (field of view / pixels) "
+        f"{'>' if ok else '<='} alpha = {alpha:.5f} deg (turntable step): "
         + ("within the method's reach" if ok else "beyond it: a finer turntable is needed")
     )
-    return f"<p>Section 3.3: {verdict_html(ok, text)}.</p>"
+    out = f"<p>Section 3.3, {esc(source)}: {verdict_html(ok, text)}.</p>"
+    if a.verdicts_differ:
+        n = a.nominal
+        out += (
+            f'\n<p class="note">The nominal focal length {cal.nominal_focal_length_mm:g} mm '
+            f"(fx = {n['fx_px']:.1f} px, u0 = u_m, as linecal-check estimates before a run) "
+            f"gives beta = {n['beta_deg']:.5f} deg per pixel "
+            f"{'>' if n['ok'] else '<='} alpha: the opposite verdict; the fitted one holds.</p>"
+        )
+    return out
 
 
 def crosscheck_html(cal: Calibration) -> str:
@@ -418,7 +441,7 @@ def certificate_html(cal: Calibration, doc: Mapping, calibration_sha256: str) ->
         f'<p class="note">Displacement of each pixel from where a pinhole camera of the same '
         f"fx and u0 would image the ray. {esc(band_note)}</p>",
         "<h2>Applicability</h2>",
-        applicability_html(cal.applicability),
+        applicability_html(cal),
         *head_html(cal.mrcal),  # revision 3: only where session.yaml states a head
         "<h2>Cross-check: the paper's method against the generalised fit</h2>",
         crosscheck_html(cal),

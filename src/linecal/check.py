@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import paper, session
+from linecal import session
+from linecal.applicability import assess
 from linecal.errors import LinecalError
 from linecal.workflow import steps
 
@@ -60,7 +61,7 @@ class SessionCheck:
     observations: int
     tracks: int
     stripes: list[StripeCheck]
-    applicability: dict  # Section 3.3 (paper.applicability) from the nominal focal length
+    applicability: dict  # Section 3.3 from the nominal focal length (applicability.assess)
 
 
 def load_checked(directory: Path, data_root) -> session.Session:
@@ -131,7 +132,10 @@ def check_session(directory, data_root=None) -> SessionCheck:
         observations=len(obs["row"]),
         tracks=len(edge_table["edge"]),
         stripes=stripes,
-        applicability=paper.applicability(s.fx_guess_px, s.u_m_px, s.pixels, s.step_deg),
+        # before a run only the nominal focal length is known (the run's verdict is the fit's)
+        applicability=assess(
+            meta["nominal_focal_length_mm"], s.pixel_pitch_um, s.pixels, s.u_m_px, s.step_deg
+        ).of_record,
     )
 
 
