@@ -8,7 +8,9 @@
   residuals.vnl, still gives every figure (the paper method alone);
 - the paper residuals recomputed from edges.vnl and the paper block are the
   solver's own (their rms matches paper.yaml's rms_px); the distortion
-  displacement matches the forward lens model.
+  displacement matches the forward lens model;
+- captures.png is read header first (as the session reader does): a header
+  promising far more rows than turntable.vnl holds is refused before decoding.
 """
 
 import copy
@@ -209,6 +211,45 @@ def test_applicability_curve_matches_the_paper():
     f16 = 4210.5 * 3.2e-3
     assert figures.beta_deg(f16) == pytest.approx(0.0134, abs=2e-4)
     assert figures.beta_deg(figures.limit_focal_mm(0.0129)) == pytest.approx(0.0129, rel=1e-12)
+
+
+def test_captures_promising_more_rows_than_turntable_are_refused_before_decoding(
+    solved, tmp_path, monkeypatch
+):
+    """The figures read captures.png as the session reader does: a header promising
+    40000 rows (57 MB decoded; under the bomb check's floor) against turntable.vnl's
+    under 4000 is refused from the header, nothing decoded, no figure written."""
+    import tracemalloc
+
+    import cv2
+
+    bomb = tmp_path / "captures.png"
+    bomb.write_bytes(session.encode_png(np.zeros((40_000, 1436), np.uint8)))
+    rows = len(vnlog.read_numeric(solved["files"]["turntable"], ("row",))["row"])
+    assert rows < 4000
+
+    def no_decoding(*args, **kwargs):
+        raise AssertionError("captures.png was decoded")
+
+    monkeypatch.setattr(cv2, "imdecode", no_decoding)
+    r = solved["results"]
+    outputs = {n: tmp_path / "out" / f"{n}.png" for n in SESSION_FIGURES}
+    tracemalloc.start()
+    try:
+        with pytest.raises(LinecalError, match="40000") as e:
+            figure_files.write_session_figures(
+                r / "calibration.yaml",
+                r / "edges.vnl",
+                r / "observations.vnl.gz",
+                bomb,
+                solved["files"]["turntable"],
+                outputs,
+            )
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20 * 2**20, f"{peak / 2**20:.0f} MB allocated"  # decoding: 57 MB
+    assert e.value.fix and not (tmp_path / "out").exists()
 
 
 def test_bad_calibration_is_one_clear_error(tmp_path):

@@ -24,10 +24,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from linecal import provenance, session, vnlog
+from linecal import pngfile, provenance, vnlog
 from linecal.errors import LinecalError
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
 from linecal.record import Calibration, read_calibration
+from linecal.turntable import read_turntable
 
 LOG = logging.getLogger(__name__)
 
@@ -74,6 +75,11 @@ def write_session_figures(
 ) -> None:
     """The four session figures; `outputs` maps each of SESSION_FIGURES to its PNG path."""
     cal = read_calibration(calibration)
+    # the session reader's header-first path (as session.load_session_files): the header
+    # checked and turntable.vnl's rows counted against it before anything is decoded
+    header = pngfile.check_header(captures, cal.pixels, pngfile.CAPTURES_PNG)
+    table = read_turntable(turntable, captures=header.height)
+    image = pngfile.decode(captures, header, pngfile.CAPTURES_PNG)
     label, paper, mrcal = _label(cal), cal.paper, cal.mrcal
     if mrcal is None:
         LOG.info("%s: no mrcal block in %s: the paper method alone", label, calibration)
@@ -84,8 +90,6 @@ def write_session_figures(
     figures.residuals_figure(outputs["residuals"], res, mrcal_res, cal.pixels, label)
     figures.distortion_figure(outputs["distortion"], cal.pixels, paper, mrcal, label)
     figures.convergence_figure(outputs["convergence"], paper, label)
-    image = session.read_captures(captures, cal.pixels)
-    table = session.read_turntable(turntable, captures=image.shape[0])
     obs = vnlog.read_numeric(observations, OBS_COLUMNS)
     u_m = float(cal.sensor.get("image_center_px", (cal.pixels - 1) / 2))
     figures.sweep_figure(
