@@ -21,6 +21,9 @@ The tests check:
 - every refusal names the rig's file, the problem and the fix, and leaves
   nothing behind: mismatched widths and counts, samples beyond the stated
   depth, unmatched and non-monotonic times, unknown columns, references;
+- a rig image whose header (PNG, classic TIFF of either byte order, several
+  pages) promises more samples than a session holds, or far more than its file
+  could compress to, is refused from the header, nothing decoded;
 - the imported session runs through the workflow to its calibration.yaml,
   and the paper's solver recovers the simulated fx and u0.
 """
@@ -482,3 +485,90 @@ def test_times_of_one_multi_row_image_and_iso_log_times(sim, tmp_path):
         os.utime(path, ns=(round(t * 1e9), round(t * 1e9)))
     caps = importer.read_captures(tmp_path / "frames", SampleFormat(12))
     np.testing.assert_allclose(importer.capture_times(caps, CaptureTimes("mtime")), t_s, atol=1e-6)
+
+
+# ------------------------------------------------ header bound before decoding -----
+
+
+def png_promising(width: int, height: int, bits: int = 8) -> bytes:
+    """A PNG whose IHDR promises width x height grayscale samples, with one tiny IDAT:
+    the chunk structure (and CRCs) of a real file, the rows not there."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+        )
+
+    ihdr = struct.pack(">IIBBBBB", width, height, bits, 0, 0, 0, 0)
+    idat = zlib.compress(b"\0" * (width + 1))
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def tiff_promising(pages: int, width: int, height: int, order: str = "<") -> bytes:
+    """A classic TIFF of `pages` IFDs, each promising width x height 8-bit samples (the
+    strips not there)."""
+    import struct
+
+    tag = order + "HHII"
+    out, offset = bytearray((b"II*\0" if order == "<" else b"MM\0*") + b"\0\0\0\0"), 8
+    struct.pack_into(order + "I", out, 4, offset)
+    for k in range(pages):
+        entries = [(256, 4, 1, width), (257, 4, 1, height), (258, 3, 1, 8), (277, 3, 1, 1)]
+        nxt = offset + 2 + 12 * len(entries) + 4 if k < pages - 1 else 0
+        out += struct.pack(order + "H", len(entries))
+        for t, kind, count, value in entries:
+            entry = struct.pack(tag, t, kind, count, 0)
+            fmt = order + ("H" if kind == 3 else "I")
+            entry = entry[:8] + struct.pack(fmt, value).ljust(4, b"\0")
+            out += entry
+        out += struct.pack(order + "I", nxt)
+        offset = nxt
+    return bytes(out)
+
+
+@pytest.fixture
+def no_decoding(monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("the image was decoded")
+
+    for name in ("imread", "imreadmulti", "imcount", "imdecode"):
+        monkeypatch.setattr(cv2, name, refuse)
+
+
+@pytest.mark.parametrize(
+    "name, data, problem",
+    [
+        # 2**16 x 2**15 = 2**31 samples: over pngfile.MAX_PNG_SAMPLES (2**30)
+        ("huge.png", png_promising(65536, 32768), "more than the limit of 1,073,741,824"),
+        # 4096 x 20000 x 2 bytes = 164 MB decoded from a file of a few hundred bytes
+        ("bomb.png", png_promising(4096, 20_000, 16), "no capture compresses that far"),
+        # two pages of 4096 x 10000 8-bit: 82 MB from a 100-byte file, either byte order
+        ("bomb.tif", tiff_promising(2, 4096, 10_000), "4096 x 10000 px, 2 pages"),
+        ("bomb-mm.tif", tiff_promising(2, 4096, 10_000, ">"), "no capture compresses that far"),
+        ("huge.tif", tiff_promising(3, 32768, 16384), "(1,610,612,736 samples)"),
+        ("photo.png", b"\xff\xd8\xff\xe0" + b"\0" * 100, "cannot be decoded as a PNG or TIFF"),
+    ],
+)
+def test_rig_images_are_bounded_by_their_header_before_decoding(
+    tmp_path, no_decoding, name, data, problem
+):
+    """pngfile's bounds (MAX_PNG_SAMPLES; BOMB_MIN_BYTES at MAX_COMPRESSION) on the rig's
+    own images, from the header alone: refused with the file named, nothing decoded."""
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(LinecalError) as e:
+        importer.read_image_pages(path)
+    assert e.value.path == str(path) and problem in e.value.problem and e.value.fix
+
+
+def test_rig_images_within_the_bound_are_read(tmp_path):
+    """The header parser reads real files as written by OpenCV: a 16-bit PNG and a
+    3-page TIFF, each page its own samples."""
+    pages = [np.full((2, 64), 1000 * (k + 1), np.uint16) for k in range(3)]
+    cv2.imwritemulti(str(tmp_path / "pages.tif"), pages)
+    cv2.imwrite(str(tmp_path / "one.png"), pages[0])
+    read = importer.read_image_pages(tmp_path / "pages.tif")
+    assert [int(p[0, 0]) for p in read] == [1000, 2000, 3000]
+    assert np.array_equal(importer.read_image_pages(tmp_path / "one.png")[0], pages[0])

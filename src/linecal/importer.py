@@ -18,7 +18,9 @@ Captures. A folder holds one capture per image file (PNG or TIFF, grayscale,
 `frame_10`); an image of several rows is one capture, its rows averaged. One
 multi-page TIFF holds one capture per page, likewise. One single-page image
 holds one capture per row, or per `rows_per_capture` consecutive rows
-(averaged).
+(averaged). Every image's header (a PNG's IHDR, each page of a TIFF) is bounded
+before it is decoded, as session PNGs are (`check_image_header`: pngfile's
+MAX_PNG_SAMPLES and compression bound).
 
 Samples. The ADC bit depth is stated (`SampleFormat.bits`): samples are
 LSB-aligned (0 .. 2**bits - 1, how most camera SDKs save 10- and 12-bit data
@@ -64,6 +66,7 @@ import os
 import re
 import secrets
 import shutil
+import struct
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from functools import partial
@@ -71,7 +74,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linecal import check, fileio, session
+from linecal import check, fileio, pngfile, session
 from linecal.errors import LinecalError
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
@@ -197,7 +200,8 @@ def read_image_pages(path: Path) -> list[np.ndarray]:
     import cv2
 
     try:
-        fileio.open_regular(path).close()  # a FIFO would block the decoder
+        with fileio.open_regular(path) as f:  # a FIFO would block the decoder
+            check_image_header(f, path)
     except FileNotFoundError:
         raise LinecalError(path, "file not found", "check the path") from None
     with _quiet_opencv():
@@ -228,6 +232,102 @@ def read_image_pages(path: Path) -> list[np.ndarray]:
                 "save 8- or 16-bit unsigned integer samples (the camera's raw codes)",
             )
     return pages
+
+
+# PNG colour types: samples per pixel (gray, RGB, palette, gray + alpha, RGBA)
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+_TIFF_MAX_PAGES = 100_000  # an IFD chain longer than this is not a rig's file
+
+
+def check_image_header(f, path: Path) -> None:
+    """Refuse a rig image before decoding it when its header (a PNG's IHDR, every page
+    of a TIFF) promises more samples than a session may hold, or a decoded size at a
+    compression no capture reaches: pngfile's bounds (MAX_PNG_SAMPLES; BOMB_MIN_BYTES
+    at MAX_COMPRESSION). `f`: the open regular file, read from its start; a file that
+    is neither PNG nor TIFF is refused too (the decoder would read other formats)."""
+    size = os.fstat(f.fileno()).st_size
+    head = f.read(16)
+    if head[:8] == b"\x89PNG\r\n\x1a\n":
+        ihdr = head[12:16] == b"IHDR" and f.read(10)
+        if not ihdr or len(ihdr) < 10:
+            raise LinecalError(path, "not a valid PNG (no IHDR header)", "re-export the image")
+        width, height, bits, colour = struct.unpack(">IIBB", ihdr)
+        pages = [(width, height, _PNG_CHANNELS.get(colour, 4), bits)]
+    elif head[:4] in (b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"):
+        pages = _tiff_pages(f, head, size, path)
+    else:
+        raise LinecalError(
+            path, "cannot be decoded as a PNG or TIFF image", "copy it again or re-export it"
+        )
+    samples = sum(w * h * c for w, h, c, _ in pages)
+    decoded = sum(w * h * c * (2 if b > 8 else 1) for w, h, c, b in pages)
+    what = f"{pages[0][0]} x {pages[0][1]} px" + (f", {len(pages)} pages" if len(pages) > 1 else "")
+    if samples > pngfile.MAX_PNG_SAMPLES:
+        raise LinecalError(
+            path,
+            f"its header promises {what} ({samples:,} samples): more than the limit of "
+            f"{pngfile.MAX_PNG_SAMPLES:,} samples per session",
+            "split the captures into several sessions (e.g. a few stripes each)",
+        )
+    if decoded > pngfile.BOMB_MIN_BYTES and decoded / max(size, 1) > pngfile.MAX_COMPRESSION:
+        raise LinecalError(
+            path,
+            f"a {size:,}-byte file whose header promises {what} ({decoded:,} bytes "
+            f"decoded, {decoded / max(size, 1):.0f}:1): no capture compresses that far",
+            "re-export the image: its header must state the rows it holds",
+        )
+
+
+def _tiff_pages(f, head: bytes, size: int, path: Path) -> list[tuple[int, int, int, int]]:
+    """(width, height, samples per pixel, bits per sample) of every page (IFD) of a
+    classic or big TIFF, from the tags alone."""
+    order = "<" if head[:2] == b"II" else ">"
+    big = head[2:4] in (b"+\0", b"\0+")
+    # offsets and value counts are 8 bytes in a big TIFF, 4 in a classic one; the
+    # number of entries of an IFD 8 and 2
+    word, count_fmt, entry_size = ("Q", "Q", 20) if big else ("I", "H", 12)
+    offset = struct.unpack(order + word, head[8:16] if big else head[4:8])[0]
+    truncated = LinecalError(path, "truncated TIFF (an IFD lies past the end)", "copy it again")
+    pages, seen = [], set()
+    while offset and offset not in seen and len(pages) < _TIFF_MAX_PAGES:
+        seen.add(offset)
+        f.seek(offset)
+        raw = f.read(struct.calcsize(count_fmt))
+        if offset + len(raw) > size or len(raw) < struct.calcsize(count_fmt):
+            raise truncated
+        n = struct.unpack(order + count_fmt, raw)[0]
+        needed = n * entry_size + struct.calcsize(word)
+        if offset + len(raw) + needed > size:  # checked before reading: n is the file's word
+            raise truncated
+        body = f.read(needed)
+        tags = {}
+        for k in range(n):
+            entry = body[k * entry_size : (k + 1) * entry_size]
+            tag, kind = struct.unpack(order + "HH", entry[:4])
+            if tag in (256, 257, 258, 277):
+                count = struct.unpack(order + word, entry[4 : 4 + struct.calcsize(word)])[0]
+                value = entry[12:] if big else entry[8:]
+                tags[tag] = _tiff_value(f, order, kind, count, value, word)
+        pages.append((tags.get(256, 0), tags.get(257, 0), tags.get(277, 1), tags.get(258, 1)))
+        offset = struct.unpack(order + word, body[n * entry_size :])[0]
+    if not pages:
+        raise LinecalError(path, "a TIFF without pages (no IFD)", "re-export the image")
+    return pages
+
+
+def _tiff_value(f, order: str, kind: int, count: int, value: bytes, word: str) -> int:
+    """The first value of a SHORT, LONG or LONG8 tag: inline, or at the offset the
+    entry holds when its values do not fit in it (BitsPerSample of several channels)."""
+    fmt = {3: "H", 4: "I", 16: "Q"}.get(kind)
+    if fmt is None or count < 1:
+        return 0
+    width = struct.calcsize(fmt)
+    if count * width > len(value):
+        f.seek(struct.unpack(order + word, value)[0])
+        value = f.read(width)
+        if len(value) < width:
+            return 0
+    return struct.unpack(order + fmt, value[:width])[0]
 
 
 def _natural_key(name: str):
