@@ -456,7 +456,8 @@ def tool_mains():
     [
         (
             OSError(errno.ENOSPC, "No space left on device", "results/x.yaml"),
-            "results/x.yaml: No space left on device. Fix: free space on that disk",
+            "results/x.yaml: no space left to write it (No space left on device). Fix: free "
+            "space on the device that holds the results",
         ),
         (RuntimeError("boom"), "unexpected RuntimeError (boom). Fix: this is a bug in linecal"),
     ],
@@ -476,5 +477,8 @@ def test_tools_end_in_one_line_without_a_traceback(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert err.startswith(f"{tool}: error: {expected}"), err
-    with pytest.raises(type(error)):
+    if isinstance(error, OSError):  # a full disk is the user's to fix: a message even so
+        assert module.main([*argv, "--verbose"]) == 1
+        return
+    with pytest.raises(type(error)):  # a bug: --verbose shows its traceback
         module.main([*argv, "--verbose"])

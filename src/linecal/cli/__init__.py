@@ -21,9 +21,8 @@ from collections.abc import Callable
 
 from linecal.workflow.stage import guard
 
+# a full disk or quota never reaches these: stage.guard reports it (stage.DISK_FULL)
 _OS_FIXES = {
-    errno.ENOSPC: "free space on that disk and run again",
-    errno.EDQUOT: "free space within your quota and run again",
     errno.EACCES: "check the permissions of the file and its folder",
     errno.EPERM: "check the permissions of the file and its folder",
     errno.EROFS: "write to a folder on a writable disk",
