@@ -166,7 +166,7 @@ distclean: clean
 ## help: this list
 help:
 	@echo "linecal make targets:"
-	@sed -n 's/^## \([a-z]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 14 | fold -s -w 100 | sed '2,$$s/^\([^ ]\)/              \1/' 
+	@sed -n 's/^## \([a-z][a-z-]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 17 | fold -s -w 100 | sed '2,$$s/^\([^ ]\)/                 \1/' 
 	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
 	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, LOCK_ARGS;"
 	@echo "           audit: WORKDIR=$(WORKDIR) (where Snakemake ran), RESULTS=$(RESULTS), DATA=$(DATA) (below it);"

@@ -273,3 +273,4 @@ def test_make_help_lists_what_a_user_runs():
     )
     targets = {line.split()[0] for line in r.stdout.splitlines() if line.startswith("  ")}
     assert {"run", "plan", "check", "audit", "report", "test", "clean"} <= targets
+    assert {"plan-capture", "bench-realism", "verify", "export"} <= targets  # hyphenated too
