@@ -1,17 +1,18 @@
 """Plan (issue 24.1, "Done when"): the fit's spread over simulated sessions against the plan.
 
-    .venv/bin/python benchmarks/plan_spread.py --lenses 06mm 16mm 35mm --seeds 20 --stripes 10
+    .venv/bin/python benchmarks/plan_spread.py --lenses 06mm 16mm 35mm --seeds 20 --stripes 4
 
 Per catalog lens, with one board distance (the catalog's) and with two (it and
 twice it, one mount): `linecal.tools.plan.predict` at the planned rig, then
---seeds sessions of that rig (`plan.planned_sweep`: each its own draws of board,
-distance, pan errors, 0.03 px edge noise) fitted as the workflow fits them
-(`linefit.fit_session`, or `linefit.fit_mount` of each seed's pair). Prints the
+--seeds sessions of that rig (`plan.planned_sweep`: each its own draws of board
+distance, yaw, alignment, pan errors, periodic turntable phase and 0.03 px edge
+noise) fitted as the workflow fits them (`linefit.fit_session`, or
+`linefit.fit_mount` of each seed's pair). Prints, as markdown table rows, the
 standard deviation of the fitted fx and u0 over the seeds against the plan's
-bound (the simulator's turntable has no systematic error, so the bound, not the
-stated sigma, is the spread to expect) and their ratio; the issue asks for
-ratios within 1.3 (the ratio's own 1-sigma from --seeds draws is about
-1 / sqrt(2 (seeds - 1)), 16 % at 20).
+predicted spread (`Prediction.spread`) and their ratio, and the sigma the plan
+says the fit will state (`stated`: with the systematic turntable allowance, not
+a spread); the issue asks for spread ratios within 1.3 (the ratio's own 1-sigma
+from --seeds draws is about 1 / sqrt(2 (seeds - 1)), 16 % at 20).
 """
 
 from __future__ import annotations
@@ -27,6 +28,12 @@ from linecal import config, linefit
 from linecal.tools import plan
 
 ROOT = Path(__file__).resolve().parents[1]
+QUANTITIES = ("fx", "u0")
+HEADER = (
+    "| lens | distances mm | seeds | plan spread fx px | fit spread fx px | ratio | "
+    "plan spread u0 px | fit spread u0 px | ratio | plan stated fx, u0 px |\n"
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+)
 
 
 def fitted(setup: plan.Setup, seed: int, fs) -> dict:
@@ -39,7 +46,21 @@ def fitted(setup: plan.Setup, seed: int, fs) -> dict:
         fit = linefit.fit_session(*pairs[0], fs)
     else:
         fit = linefit.fit_mount(pairs, fs)
-    return {q: float(fit.values[q]) for q in ("fx", "u0")}
+    return {q: float(fit.values[q]) for q in QUANTITIES}
+
+
+def row(setup: plan.Setup, seeds: int, fs) -> str:
+    """One markdown row: the plan's spread against the fits' over `seeds` sessions."""
+    pred = plan.predict(setup)
+    fits = [fitted(setup, seed, fs) for seed in range(1, seeds + 1)]
+    cells = []
+    for q in QUANTITIES:
+        spread = float(np.std([f[q] for f in fits], ddof=1))
+        cells += [f"{pred.spread[q]:.4g}", f"{spread:.4g}", f"{spread / pred.spread[q]:.2f}"]
+    stated = pred.answer
+    cells.append(f"{stated['fx']:.4g}, {stated['u0']:.4g}")
+    dist = ", ".join(f"{d:g}" for d in setup.distances_mm)
+    return f"| {setup.lens_key} | {dist} | {seeds} | " + " | ".join(cells) + " |"
 
 
 def main(argv=None) -> int:
@@ -54,25 +75,16 @@ def main(argv=None) -> int:
         simulation["board"]["stripes"] = a.stripes
     fs = linefit.FitSettings(cross_validation=False)
     t0 = time.perf_counter()
-    print(
-        "lens | distances mm | seeds | bound fx px | spread fx px | ratio | "
-        "bound u0 px | spread u0 px | ratio"
-    )
+    print(HEADER, flush=True)
     for lens in a.lenses:
         d0 = float(simulation["catalog"][lens]["distance_mm"])
         plans = {"one": (d0,), "two": (d0, 2 * d0)}
         for kind in ("one", "two") if a.distances == "both" else (a.distances,):
             setup = plan.Setup.from_catalog(simulation, lens, distances_mm=plans[kind])
-            pred = plan.predict(setup)
-            bound = pred.mount if pred.mount is not None else pred.sessions[0]["bound"]
-            rows = [fitted(setup, seed, fs) for seed in range(1, a.seeds + 1)]
-            cells = []
-            for q in ("fx", "u0"):
-                spread = float(np.std([r[q] for r in rows], ddof=1))
-                cells += [f"{bound[q]:.4g}", f"{spread:.4g}", f"{spread / bound[q]:.2f}"]
-            dist = ", ".join(f"{d:g}" for d in plans[kind])
-            print(f"{lens} | {dist} | {a.seeds} | " + " | ".join(cells), flush=True)
-    print(f"{time.perf_counter() - t0:.0f} s")
+            print(row(setup, a.seeds, fs), flush=True)
+    print(
+        f"({a.seeds} seeds, {a.stripes or 'the config'} stripes: {time.perf_counter() - t0:.0f} s)"
+    )
     return 0
 
 

@@ -57,3 +57,34 @@ def test_a_mount_and_the_ranked_changes(simulation):
     fx = [c.prediction.answer["fx"] for c in changes]
     assert fx == sorted(fx) and len(changes) == 5
     assert any("stride 4" in c.label for c in changes)
+
+
+def test_a_periodic_turntable_error_is_in_the_spread_as_the_fit_moves(simulation):
+    """Ground truth: one seed of the rig fitted with and without a periodic pan error
+    (0.0001 deg, 60 deg period; the simulator draws the same board, pan noise and edge
+    noise either way, the phase phi from the session's draws) moves fx and u0 by what
+    `periodic_response` predicts at that phase; `spread` adds its rms over the phase to the
+    bound, and on the default rig (no periodic error) it is the bound."""
+    amplitude, period = 0.0001, 60.0
+    base = plan.Setup.from_catalog(simulation, "06mm")
+    wavy = copy.deepcopy(simulation)
+    wavy["turntable"].update(periodic_amplitude_deg=amplitude, periodic_period_deg=period)
+    setup = plan.Setup.from_catalog(wavy, "06mm")
+    d = base.distances_mm[0]
+    fs = linefit.FitSettings(cross_validation=False)
+    obs0, meta0, sim0 = plan.planned_sweep(base, d, 1, noise_px=0.03)
+    obs1, meta1, sim1 = plan.planned_sweep(setup, d, 1, noise_px=0.03)
+    f0, f1 = linefit.fit_session(obs0, meta0, fs), linefit.fit_session(obs1, meta1, fs)
+    phi = sim1.truth["turntable"]["periodic_phase_rad"]
+    model = plan.truth_model(obs0, meta0, plan.sweeps.truth_geometry(sim0), 0.03, fs)
+    response = plan.periodic_response(*model[:3], amplitude, period)
+    for q in ("fx", "u0"):
+        r_sin, r_cos = response[q]
+        moved = f1.values[q] - f0.values[q]
+        assert abs(moved) > 0.5 * f0.sigmas[q], q  # a move the check can see
+        assert moved == pytest.approx(r_sin * np.cos(phi) + r_cos * np.sin(phi), rel=0.15), q
+    row, plain = plan.predict(setup).sessions[0], plan.predict(base).sessions[0]
+    for q in ("fx", "u0"):
+        rms = np.hypot(*response[q]) / np.sqrt(2)
+        assert row["spread"][q] == pytest.approx(np.hypot(row["bound"][q], rms), rel=0.05), q
+        assert plain["spread"][q] == plain["bound"][q], q

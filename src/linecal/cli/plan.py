@@ -7,9 +7,10 @@ the fit linecal runs), per session and mount, and what to change to reach a targ
 
 The rig starts from the workflow configuration's simulation block (--config,
 default config/config.yaml) and its catalog lens --lens; every option given
-replaces that value. Prints per session the bound (the spread of the fit over
-repeat sessions) and the stated sigma (the bound and the fit's allowance for a
-smooth systematic turntable error), the mount's bound with two or more
+replaces that value. Prints per session the bound, the spread of the fit over
+repeat sessions (the bound, with the rig's periodic turntable error where the
+simulation block has one) and the stated sigma (the bound and the fit's allowance
+for a smooth systematic turntable error), the mount's bound with two or more
 distances, then each change of CHANGES alone, best first, with its gain and
 whether it reaches --target-fx-pct (the answer of record: the mount, else the
 session's stated sigma). Exit 0 when the setup reaches the target (or none is
@@ -30,11 +31,12 @@ MISSED_STATUS = 3
 def _table(pred) -> list[str]:
     lines = []
     for row in pred.sessions:
-        b, s = row["bound"], row["stated"]
+        b, s, r = row["bound"], row["stated"], row["spread"]
         lines.append(
             f"  session at {row['distance_mm']:g} mm: bound fx {b['fx']:.4g} px, u0 "
-            f"{b['u0']:.4g} px, k1 {b['k1']:.3g}, k2 {b['k2']:.3g}; stated fx {s['fx']:.4g} px, "
-            f"u0 {s['u0']:.4g} px"
+            f"{b['u0']:.4g} px, k1 {b['k1']:.3g}, k2 {b['k2']:.3g}; spread over repeat "
+            f"sessions fx {r['fx']:.4g} px, u0 {r['u0']:.4g} px; stated sigma fx "
+            f"{s['fx']:.4g} px, u0 {s['u0']:.4g} px"
         )
     if pred.mount is not None:
         m = pred.mount

@@ -357,25 +357,34 @@ def systematic_responses(problem, lay, state, shapes: int) -> np.ndarray:
     """(shapes, n_globals): the fit's linear response to Legendre P1..P`shapes` of the pan
     reading with turntable.accuracy_deg at its ends, as `linefit.fit.systematic_pan_sigma`
     takes it (whose fx and u0 entries are these rows' norms), every global kept."""
-    from dataclasses import replace as dc_replace
-
-    from linecal.linefit.fit import _gauss_newton_globals
-    from linecal.linefit.layout import layout
-
     acc = problem.accuracy_deg
     r = problem.reading_deg
     half = 0.5 * float(np.ptp(r))
     if not acc or half <= 0 or shapes <= 0:
         return np.zeros((0, len(problem.names)))
     t = (r - 0.5 * (r.max() + r.min())) / half
+    errors = [
+        acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
+    ]
+    return pan_error_responses(problem, lay, state, errors)
+
+
+def pan_error_responses(problem, lay, state, errors_deg) -> np.ndarray:
+    """(len(errors_deg), n_globals): the fit's linear response (one Gauss-Newton step from
+    `state`, the unperturbed step subtracted) to each pan-reading error (deg, one value
+    per observation) added to the readings."""
+    from dataclasses import replace as dc_replace
+
+    from linecal.linefit.fit import _gauss_newton_globals
+    from linecal.linefit.layout import layout
+
     base = _gauss_newton_globals(problem, lay, state)
     rows = []
-    for n in range(1, shapes + 1):
-        e_deg = acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0])
+    for e_deg in errors_deg:
         shifted = dc_replace(problem, pan_rad=problem.pan_rad + np.radians(e_deg))
         lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
         rows.append(_gauss_newton_globals(shifted, lay_s, state) - base)
-    return np.array(rows)
+    return np.array(rows).reshape(len(rows), len(problem.names))
 
 
 def _check_refit(cal: LineCalibration, fit_values: dict, where: Path) -> None:

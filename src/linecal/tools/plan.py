@@ -19,9 +19,17 @@ the bound of the fit linecal runs is evaluated at the truth:
   holds at the truth (`linefit.fit.held_globals`: `held`), the per-capture pan
   errors of turntable.accuracy_deg marginalised: `bound`, the spread the fit's
   answers will have over repeat sessions;
+- `spread`, the spread the fit's fx, u0 will show over repeat sessions of the planned
+  rig: the bound, and where the rig's turntable has a smooth periodic error (the
+  simulation block's turntable.periodic_amplitude_deg, its phase random from session
+  to session) the fit's linear response to it, averaged over the phase (a sine and a
+  cosine of the amplitude: (r_sin^2 + r_cos^2) / 2); on a turntable without one
+  (the default rig) `spread` is the bound;
 - plus, for fx and u0, the allowance for a smooth systematic turntable error of
   accuracy_deg that the fit adds to its stated sigma (`linefit.fit.systematic_pan_sigma`
-  at the truth): `stated`, the sigma calibration.yaml will state;
+  at the truth): `stated`, the sigma calibration.yaml will state (an allowance for
+  an error no angle measurement sees: the bound on a rig whose error is unknown, not
+  the spread over sessions of one rig);
 - with two or more distances, the mount's joint bound (`linefit.cramer_rao_bound_mount`,
   the layout used where stated): `mount` (the systematic allowance is not in it).
 
@@ -127,7 +135,7 @@ class Prediction:
 
     setup: Setup = field(repr=False)
     fx_px: float
-    sessions: tuple[dict, ...]  # {distance_mm, bound: {q: s}, systematic: {fx, u0}, stated}
+    sessions: tuple[dict, ...]  # {distance_mm, bound, spread, systematic: {fx, u0}, stated}
     mount: dict | None  # {q: 1-sigma} of the joint fit
 
     @property
@@ -135,6 +143,13 @@ class Prediction:
         """The 1-sigma of the answer of record: the mount's where there is one, else the
         first session's stated."""
         return self.mount if self.mount is not None else self.sessions[0]["stated"]
+
+    @property
+    def spread(self) -> dict:
+        """{fx, u0: px} the fit's answers will spread by over repeat sessions: the mount's
+        bound where there is one (a periodic error not in it), else the first session's
+        `spread`."""
+        return self.mount if self.mount is not None else self.sessions[0]["spread"]
 
     @property
     def answer_fx_pct(self) -> float:
@@ -167,11 +182,38 @@ def planned_sweep(setup: Setup, distance_mm: float, index: int, noise_px: float 
     return sweeps.observations(sim, noise_px, rng), sweeps.session_meta(sim), sim
 
 
-def session_bound(obs, meta, truth, noise_px: float, settings) -> dict:
-    """{bound: {q: s}, systematic: {fx, u0}, stated: {q: s}} of one session at the truth."""
+def periodic_response(problem, lay, state, amplitude_deg: float, period_deg: float) -> dict:
+    """{fx, u0: (r_sin, r_cos) px}: the fit's linear response to the periodic turntable
+    errors amplitude_deg * sin(2 pi reading / period_deg) and * cos(...) (the physical pan
+    ahead of the reading; the fit's pan, reading-based, turns the other way); a phase phi
+    (the simulator's sin(2 pi reading / period + phi)) moves fx by r_sin cos phi +
+    r_cos sin phi."""
+    from linecal.tools.handover import pan_error_responses
+
+    if not amplitude_deg or not period_deg:
+        return {"fx": (0.0, 0.0), "u0": (0.0, 0.0)}
+    w = 2 * math.pi * problem.reading_deg / period_deg
+    resp = pan_error_responses(
+        problem, lay, state, [-amplitude_deg * np.sin(w), -amplitude_deg * np.cos(w)]
+    )
+    gi = problem.global_index
+    return {q: (float(resp[0, gi[q]]), float(resp[1, gi[q]])) for q in ("fx", "u0")}
+
+
+def periodic_spread(problem, lay, state, amplitude_deg: float, period_deg: float) -> dict:
+    """{fx, u0: px} rms over a uniform phase of `periodic_response`: sqrt((r_sin^2 +
+    r_cos^2) / 2)."""
+    r = periodic_response(problem, lay, state, amplitude_deg, period_deg)
+    return {q: math.sqrt(0.5 * (a * a + b * b)) for q, (a, b) in r.items()}
+
+
+def truth_model(obs, meta, truth, noise_px: float, settings):
+    """(problem, layout, state, held) of one session at the truth, as the fit would free
+    it: fx, u0, k1, k2, c_z, c_x less what its observability check holds at the truth
+    (`linefit.fit.held_globals`), psi as `observable_psi` says there."""
     from linecal.linefit import bound as bound_mod
-    from linecal.linefit import layout, normal_equations, observable_psi
-    from linecal.linefit.fit import held_globals, systematic_pan_sigma
+    from linecal.linefit import layout, observable_psi
+    from linecal.linefit.fit import held_globals
     from linecal.linefit.noise import active_observations
     from linecal.linefit.problem import Problem
 
@@ -180,19 +222,35 @@ def session_bound(obs, meta, truth, noise_px: float, settings) -> dict:
     active, _ = active_observations(
         problem, np.zeros(problem.n_obs, dtype=bool), settings.min_edge_observations
     )
-    # the globals the fit would hold (its observability check, at the truth)
     held = held_globals(problem, state, active, settings, float(truth["fx"]))
     g_free = np.isin(problem.names, [n for n in FREE if n not in held])
     psi = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
-    lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
+    return problem, layout(problem, g_free, psi, problem.has_pan_errors, active), state, held
+
+
+def session_bound(obs, meta, truth, noise_px: float, settings, periodic=(0.0, 0.0)) -> dict:
+    """{bound, spread, systematic: {fx, u0}, stated} ({q: 1-sigma}) of one session at the
+    truth; periodic: the rig's (amplitude_deg, period_deg) of a periodic pan error."""
+    from linecal.linefit import normal_equations
+    from linecal.linefit.fit import systematic_pan_sigma
+
+    problem, lay, state, held = truth_model(obs, meta, truth, noise_px, settings)
     cov = normal_equations(problem, lay, state).covariance().aa[: lay.col_psi, : lay.col_psi]
     names = list(lay.free_names)
     bound = {q: float(math.sqrt(cov[names.index(q), names.index(q)])) for q in QUANTITIES}
     sysm = systematic_pan_sigma(problem, lay, state, settings.systematic_pan_shapes)
-    stated = dict(bound)
+    stated, spread = dict(bound), dict(bound)
     for q, s in sysm.items():
         stated[q] = math.hypot(bound[q], s)
-    return {"bound": bound, "systematic": dict(sysm), "stated": stated, "held": sorted(held)}
+    for q, s in periodic_spread(problem, lay, state, *periodic).items():
+        spread[q] = math.hypot(bound[q], s)
+    return {
+        "bound": bound,
+        "spread": spread,
+        "systematic": dict(sysm),
+        "stated": stated,
+        "held": sorted(held),
+    }
 
 
 def predict(setup: Setup, settings=None) -> Prediction:
@@ -205,9 +263,12 @@ def predict(setup: Setup, settings=None) -> Prediction:
         obs, meta, sim = planned_sweep(setup, d, setup.seed_index)
         truth = sweeps.truth_geometry(sim)
         fx = truth["fx"]
-        rows.append(
-            {"distance_mm": d} | session_bound(obs, meta, truth, setup.edge_noise_px, settings)
+        periodic = (
+            float(setup.value("turntable", "periodic_amplitude_deg") or 0.0),
+            float(setup.value("turntable", "periodic_period_deg") or 0.0),
         )
+        row = session_bound(obs, meta, truth, setup.edge_noise_px, settings, periodic)
+        rows.append({"distance_mm": d} | row)
         items.append((obs, meta, truth))
     mount = None
     if len(items) > 1:
