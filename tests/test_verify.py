@@ -7,6 +7,10 @@ built-in simulator (linecal.tools.sweeps; four stripes, known intrinsics):
   the same label with u0 10 px and k1 0.008 away fail; with the calibration's
   intrinsics held the refocused sweep's residuals grow; with the turntable's
   systematic allowance common to both (same_turntable) the refocus stands out more;
+- the same turntable is decided from what the sessions state (extra.turntable, else
+  mount.id); the detection probability is the rate at which draws of the difference
+  from the combined covariance exceed the threshold, and the smallest detected
+  refocus is caught at 95 %;
 - projection_diff is eq. 15 (linecal.lensmodel, not mrcal) of B at A's rays; the
   fitted turn leaves a difference orthogonal to a turn; its sigma is the spread
   under draws from both covariances;
@@ -78,8 +82,13 @@ def test_a_repeat_passes_a_refocus_and_another_lens_fail(calibrated, simulation)
     refocused = sweeps.simulated_sweep(simulation, "06mm", 3, 0.03, refocus)[:2]
     moved = verify.verify_sweep(cal, *refocused)
     assert not moved.passed, moved.summary()
-    common = verify.verify_sweep(cal, *refocused, same_turntable=True)
+    assert not moved.same_turntable  # the simulated sessions name no turntable
+    obs, meta = refocused
+    on_t1 = {**meta, "extra": {"turntable": "T1"}}
+    common = verify.verify_sweep(cal, obs, on_t1, calibration_rig="turntable T1")
+    assert common.same_turntable  # decided: both on turntable T1
     assert common.d2 > moved.d2  # the systematic allowance cancels: a sharper test
+    assert common.smallest_fx_px < moved.smallest_fx_px < t["fx_px"] * 0.0005
     with pytest.raises(LinecalError, match="covariance_free"):
         verify.verify_sweep(replace(cal, covariance_free=None), *refocused, same_turntable=True)
     assert moved.rms_held_px > moved.rms_free_px
@@ -87,6 +96,29 @@ def test_a_repeat_passes_a_refocus_and_another_lens_fail(calibrated, simulation)
     lens = verify.verify_sweep(cal, *sweeps.simulated_sweep(simulation, "06mm", 4, 0.03, other)[:2])
     assert not lens.passed and lens.d2 > moved.d2, lens.summary()
     assert set(lens.to_dict()["intrinsics"]) == set(NAMES)
+
+
+def test_the_turntable_a_session_names():
+    assert verify.rig_of({"extra": {"turntable": "RT-7"}, "mount": {"id": "m1"}}) == (
+        "turntable RT-7"
+    )
+    assert verify.rig_of({"mount": {"id": "m1"}}) == "mount m1"
+    assert verify.rig_of({"sensor": {"pixels": 10}}) is None
+
+
+def test_detection_probability_is_the_rate_of_draws_beyond_the_threshold():
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=(4, 4))
+    C = a @ a.T + 0.5 * np.eye(4)
+    thr = verify.chi2_quantile(0.99, 4)
+    L = np.linalg.cholesky(C)
+    for change in ([1.5, 0, 0, 0], [0, 2.0, -1.0, 0.5], [0, 0, 0, 0]):
+        dp = np.asarray(change) + (L @ rng.normal(size=(4, 20000))).T
+        d2 = np.einsum("ij,ij->i", dp, np.linalg.solve(C, dp.T).T)
+        want = verify.detection_probability(change, C, thr)
+        assert np.mean(d2 > thr) == pytest.approx(want, abs=0.01), change
+    small = verify.smallest_detected(C, thr, 0)
+    assert verify.detection_probability([small, 0, 0, 0], C, thr) == pytest.approx(0.95)
 
 
 def test_projection_diff_is_eq15_of_b_at_as_rays():

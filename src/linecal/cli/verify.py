@@ -12,9 +12,13 @@ calibration's intrinsics held; PASS where the two sets of intrinsics agree
 within their combined stated covariance (chi-square, 99 %). Exit status 0 on
 PASS, 3 on FAIL, 1 on an error. The calibration's full covariance comes from
 its export (linecal-export) or a refit of its inputs (--no-refit: the stated
-sigmas alone). --same-turntable (the same turntable, its smooth error unchanged)
-combines only the fits' own covariances: the stated allowance for a systematic
-turntable error then cancels, and a refocus far below it is caught.
+sigmas alone). On the same turntable (its smooth error unchanged) only the fits'
+own covariances are combined: the stated allowance for a systematic turntable
+error then cancels, and a refocus far below it is caught. That is the default
+where the calibration's session.yaml and SESSION's name the same turntable
+(`extra: {turntable: NAME}`) or, else, the same mount.id; --same-turntable and
+--other-turntable decide it instead. The verdict prints the smallest refocus
+(fx change) the comparison catches 95 % of the time.
 """
 
 from __future__ import annotations
@@ -51,10 +55,20 @@ def main(argv=None) -> int:
     p.add_argument("--observations", type=Path, help="its observations.vnl(.gz), if extracted")
     p.add_argument("--json", type=Path, help="write the verdict and its numbers here")
     p.add_argument("--no-refit", action="store_true", help="the stated sigmas, no refit")
-    p.add_argument(
+    rig = p.add_mutually_exclusive_group()
+    rig.add_argument(
         "--same-turntable",
-        action="store_true",
+        dest="same_turntable",
+        action="store_const",
+        const=True,
         help="the turntable's systematic allowance common to both (it cancels)",
+    )
+    rig.add_argument(
+        "--other-turntable",
+        dest="same_turntable",
+        action="store_const",
+        const=False,
+        help="each one's systematic allowance in (default unless both name one turntable)",
     )
     a = p.parse_args(argv)
 
@@ -64,7 +78,13 @@ def main(argv=None) -> int:
 
         cal = handover.load_with_covariance(a.calibration, refit=not a.no_refit)
         obs, meta = sweep_observations(a.session, a.observations)
-        v = verify.verify_sweep(cal, obs, meta, same_turntable=a.same_turntable)
+        v = verify.verify_sweep(
+            cal,
+            obs,
+            meta,
+            same_turntable=a.same_turntable,
+            calibration_rig=verify.calibration_rig(cal),
+        )
         print(v.summary())
         if a.json:
             doc = {"session": str(a.session), **v.to_dict()}

@@ -14,10 +14,22 @@ sweep's own `rms_free_px`). The verdict compares the two sets of intrinsics with
 both uncertainties: d2 = dp' (C_cal + C_sweep)^-1 dp, dp the difference of the
 intrinsics, C the stated covariances (`handover.fit_covariance`: the fit's and
 a smooth systematic turntable error's); it passes below the chi-square quantile
-`quantile` (0.99) of len(dp) degrees of freedom (`same_turntable`: the fits'
-own covariances only, the systematic allowance common to both). To first order d2 is the
+`quantile` (0.99) of len(dp) degrees of freedom. To first order d2 is the
 increase of the sweep's chi^2 when the intrinsics are held, with the
 calibration's own uncertainty added.
+
+The same turntable: the stated covariance carries an allowance for a smooth
+systematic turntable error (a gear's, a scale's) that no angle measurement sees.
+Sessions on one turntable share that error: it moves both fits alike and cancels
+in dp, so there only the fits' own covariances are combined (`same_turntable`).
+By default (`same_turntable=None`) it is decided from what the two sessions
+state (`rig_of`): the same `extra.turntable` (a name or serial the rig's
+session.yaml carries), else the same `mount.id` (one mounting: one turntable);
+a session that states neither is taken as on another turntable (the allowance
+of each in C). What one session can resolve: a change dp is caught with the
+probability of a noncentral chi-square above the threshold
+(`detection_probability`); `smallest_detected` inverts it per quantity (for
+fx: the smallest refocus this verify catches).
 
 `projection_diff` is mrcal-show-projection-diff for a line: each pixel u of A
 sent through A's ray to B, diff = u_B - u, with its 1-sigma from both
@@ -64,6 +76,8 @@ class Verification:
     worst_u_px: float  # where the projections differ most, in sigmas
     worst_sigmas: float
     notes: tuple[str, ...] = ()
+    same_turntable: bool = False  # the systematic allowance taken as common (cancelled)
+    smallest_fx_px: float = math.nan  # the refocus (fx change, px) caught with 95 %
 
     @property
     def passed(self) -> bool:
@@ -97,6 +111,8 @@ class Verification:
             "rms_held_px": self.rms_held_px,
             "worst_u_px": self.worst_u_px,
             "worst_sigmas": self.worst_sigmas,
+            "same_turntable": self.same_turntable,
+            "smallest_fx_px": self.smallest_fx_px,
             "intrinsics": rows,
             "notes": list(self.notes),
         }
@@ -121,12 +137,66 @@ class Verification:
             f"projection: largest difference at u = {self.worst_u_px:.0f} px, "
             f"{self.worst_sigmas:.2f} sigma"
         )
+        fx = self.calibration_values[0]
+        lines.append(
+            f"resolves: a refocus of fx by {self.smallest_fx_px:.3g} px "
+            f"({100 * self.smallest_fx_px / fx:.3g} %) is caught 95 % of the time"
+        )
         if not self.passed:
             lines.append(
                 "next: the lens has changed (refocus, knock, temperature) or the sweep is "
                 "bad: check the sweep (make check), then recalibrate (a new session, make run)"
             )
         return "\n".join([*lines, *self.notes])
+
+
+def rig_of(meta) -> str | None:
+    """The turntable a session.yaml states it was captured on: `extra.turntable`, else
+    its `mount.id` ("mount <id>"); None where it states neither."""
+    extra = (meta or {}).get("extra") or {}
+    if extra.get("turntable") not in (None, ""):
+        return f"turntable {extra['turntable']}"
+    mount = (meta or {}).get("mount") or {}
+    return f"mount {mount['id']}" if mount.get("id") else None
+
+
+def calibration_rig(cal: handover.LineCalibration) -> str | None:
+    """`rig_of` the session.yaml(s) a calibration's fit read (its provenance: mrcal.yaml
+    beside a session's calibration.yaml, or a mount's calibration.yaml); None where
+    they cannot be found or do not agree."""
+    from linecal import session
+
+    path = Path(cal.path)
+    source = path if cal.kind == "mount" else path.parent / "mrcal.yaml"
+    try:
+        prov = handover.provenance_of(source)
+        metas = [session.read_session_meta(y) for y in handover._inputs(prov, "session_yaml", path)]
+    except (LinecalError, OSError):
+        return None
+    rigs = {rig_of(m) for m in metas}
+    return rigs.pop() if len(rigs) == 1 else None
+
+
+def detection_probability(dp, C, threshold: float) -> float:
+    """P(d2 > threshold) for a true change dp of the intrinsics, C the combined
+    covariance: the noncentral chi-square of len(dp) dof and dp' C^-1 dp."""
+    from scipy.stats import ncx2
+
+    dp = np.asarray(dp, dtype=float)
+    lam = float(dp @ np.linalg.solve(C, dp))
+    return float(ncx2.sf(threshold, dp.size, lam)) if lam > 0 else 1.0 - QUANTILE
+
+
+def smallest_detected(C, threshold: float, index: int = 0, probability: float = 0.95) -> float:
+    """The smallest change of intrinsic `index` alone (its unit; 0: fx px, a refocus)
+    caught with `probability`, C the combined covariance."""
+    from scipy.optimize import brentq
+    from scipy.stats import ncx2
+
+    dof = np.asarray(C).shape[0]
+    w = float(np.linalg.inv(C)[index, index])  # d2 per unit^2 of the change
+    lam = brentq(lambda x: ncx2.sf(threshold, dof, x) - probability, 1e-9, 1e6)
+    return math.sqrt(lam / w)
 
 
 def held_intrinsics_rms(fit, cal: handover.LineCalibration, max_iterations: int = 30) -> float:
@@ -179,25 +249,33 @@ def verify_sweep(
     meta,
     settings=None,
     quantile: float = QUANTILE,
-    same_turntable: bool = False,
+    same_turntable: bool | None = None,
+    calibration_rig: str | None = None,
 ) -> Verification:
     """The new sweep `obs` (observations.vnl's columns) of session.yaml `meta` against
-    `cal` (module docstring). With same_turntable the systematic turntable allowance
-    is taken as common to both (the same turntable, its smooth error unchanged: it
-    cancels in the difference) and only the fits' own covariances are combined (cal
-    needs `covariance_free`: a refit or an export). A LinecalError where the sweep
-    gives no fit, or its lens model or sensor is not the calibration's."""
+    `cal` (module docstring). same_turntable: the systematic turntable allowance common
+    to both (it cancels: only the fits' own covariances combined; cal needs
+    `covariance_free`, a refit or an export); None: where `calibration_rig` (the
+    calibration's `rig_of`, e.g. `calibration_rig(cal)`) is the sweep's. A LinecalError
+    where the sweep gives no fit, or its lens model or sensor is not the calibration's."""
     from linecal import linefit
 
     fs = settings or linefit.FitSettings(lensmodel=cal.lensmodel)
     if fs.lensmodel != cal.lensmodel:
         fs = replace(fs, lensmodel=cal.lensmodel)
+    rig = rig_of(meta)
+    decided = same_turntable is None
+    if decided:
+        same_turntable = rig is not None and rig == calibration_rig
     if same_turntable and cal.covariance_free is None:
-        raise LinecalError(
-            cal.path,
-            "no covariance of the fit alone (covariance_free): the stated sigmas only",
-            "export the calibration first (linecal-export), or verify without --same-turntable",
-        )
+        if decided:
+            same_turntable = False  # cannot cancel what is not separated
+        else:
+            raise LinecalError(
+                cal.path,
+                "no covariance of the fit alone (covariance_free): the stated sigmas only",
+                "export the calibration first (linecal-export), or verify without --same-turntable",
+            )
     pixels = int(meta["sensor"]["pixels"])
     if pixels != cal.pixels:
         raise LinecalError(
@@ -214,22 +292,45 @@ def verify_sweep(
             "note: the calibration's covariance is its stated sigmas only (no correlations): "
             "export it first (linecal-export) for the full one"
         )
+    if same_turntable:
+        why = f"both on {rig}" if decided else "as asked"
+        notes.append(f"the same turntable ({why}): its systematic allowance cancels")
+    elif decided:
+        notes.append(
+            f"turntables not known to be the same (calibration: {calibration_rig or 'none'}, "
+            f"sweep: {rig or 'none'} stated): each one's systematic allowance is in C"
+        )
     mine = sweep_calibration(fit, cal, fs.systematic_pan_shapes)
+    v = compare(cal, mine, same_turntable, quantile)
+    return replace(
+        v,
+        rms_free_px=float(fit.rms_px),
+        rms_held_px=held_intrinsics_rms(fit, cal),
+        notes=tuple(notes),
+    )
+
+
+def compare(
+    cal: handover.LineCalibration,
+    mine: handover.LineCalibration,
+    same_turntable: bool = False,
+    quantile: float = QUANTILE,
+) -> Verification:
+    """The verdict on two calibrations of the same names (`verify_sweep` without its fit:
+    the residual RMS fields NaN)."""
     dp = np.asarray(mine.values) - np.asarray(cal.values)
     if same_turntable:
-        notes.append("the turntable's systematic allowance taken as common: it cancels")
         C = np.asarray(cal.covariance_free) + np.asarray(mine.covariance_free)
-    else:
-        C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
-    d2 = float(dp @ np.linalg.solve(C, dp))
-    diff = (
-        projection_diff(
+        a, b = (
             replace(cal, covariance=cal.covariance_free),
             replace(mine, covariance=mine.covariance_free),
         )
-        if same_turntable
-        else projection_diff(cal, mine)
-    )
+    else:
+        C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
+        a, b = cal, mine
+    d2 = float(dp @ np.linalg.solve(C, dp))
+    threshold = chi2_quantile(quantile, len(dp))
+    diff = projection_diff(a, b)
     z = np.abs(diff["diff_px"]) / diff["sigma_px"]
     j = int(np.argmax(z))
     return Verification(
@@ -240,12 +341,13 @@ def verify_sweep(
         combined_sigmas=tuple(float(s) for s in np.sqrt(np.diag(C))),
         d2=d2,
         dof=len(dp),
-        threshold=chi2_quantile(quantile, len(dp)),
-        rms_free_px=float(fit.rms_px),
-        rms_held_px=held_intrinsics_rms(fit, cal),
+        threshold=threshold,
+        rms_free_px=math.nan,
+        rms_held_px=math.nan,
         worst_u_px=float(diff["u_px"][j]),
         worst_sigmas=float(z[j]),
-        notes=tuple(notes),
+        same_turntable=bool(same_turntable),
+        smallest_fx_px=smallest_detected(C, threshold, cal.names.index("fx")),
     )
 
 
