@@ -88,3 +88,25 @@ def test_a_periodic_turntable_error_is_in_the_spread_as_the_fit_moves(simulation
         rms = np.hypot(*response[q]) / np.sqrt(2)
         assert row["spread"][q] == pytest.approx(np.hypot(row["bound"][q], rms), rel=0.05), q
         assert plain["spread"][q] == plain["bound"][q], q
+
+
+def test_each_session_of_a_planned_mount_has_its_own_draws(simulation):
+    """Separate captures at two distances do not share their pan errors nor their board
+    distance error (sharing them cancels the pan errors in the mount's comparison of the
+    distances and halves the fx spread the bound predicts); one distance keeps session
+    `index`'s draws."""
+    setup = plan.Setup.from_catalog(simulation, "06mm", distances_mm=(600, 1200))
+    a, b = (plan.planned_sweep(setup, d, 1)[2] for d in setup.distances_mm)
+    err = [s.truth["geometry"]["distance_mm"] - d for s, d in ((a, 600), (b, 1200))]
+    assert err[0] != pytest.approx(err[1], abs=1e-9)
+    pan_a, pan_b = (plan.sweeps.truth_geometry(s)["stripes"][1]["pan_error_deg"] for s in (a, b))
+    n = min(pan_a.size, pan_b.size)
+    assert np.corrcoef(pan_a[1:n], pan_b[1:n])[0, 1] < 0.5
+    one = plan.Setup.from_catalog(simulation, "06mm")
+    s1 = plan.planned_sweep(one, 600, 2)[2]
+    from linecal import simulate
+
+    spec, seeds = simulate.session_spec(simulation, "06mm", 2)
+    spec["geometry"]["distance_mm"] = 600.0
+    s2 = simulate.simulate_session(spec, seeds, make_image=False)
+    assert s1.truth["geometry"]["distance_mm"] == s2.truth["geometry"]["distance_mm"]

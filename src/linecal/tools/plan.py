@@ -166,10 +166,15 @@ class Prediction:
 
 
 def planned_sweep(setup: Setup, distance_mm: float, index: int, noise_px: float = 0.0):
-    """(obs, meta, sim) of the planned rig at one distance (session `index`'s draws)."""
+    """(obs, meta, sim) of the planned rig at one distance: mount (or single session)
+    `index`; each session of a mount its own draws (board distance, yaw, alignment, pan
+    errors: session (index - 1) * n + j + 1 of the simulator, the j-th of n distances,
+    as its mounts number them), as separate captures on a real rig have."""
     from linecal import simulate
 
-    spec, seeds = simulate.session_spec(setup.simulation, setup.lens_key, index)
+    n = len(setup.distances_mm)
+    session_index = (index - 1) * n + setup.distances_mm.index(float(distance_mm)) + 1
+    spec, seeds = simulate.session_spec(setup.simulation, setup.lens_key, session_index)
     spec["geometry"]["distance_mm"] = float(distance_mm)
     if len(setup.distances_mm) > 1:  # one mount: one board printed for every distance
         spec["mount"] = {
