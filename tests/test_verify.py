@@ -21,12 +21,15 @@ built-in simulator (linecal.tools.sweeps; four stripes, known intrinsics):
 
 import copy
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from linecal import LinecalError, lensmodel, linefit
 from linecal.tools import handover, sweeps, verify
+
+ROOT = Path(__file__).resolve().parents[1]
 
 NAMES = ("fx", "u0", "k1", "k2")
 
@@ -177,3 +180,27 @@ def test_lens_history_verdicts():
     dated = history([1.0, 2.0, 3.0], dates=["2026-12-03", "2026-11-01", "2026-12-01"])
     assert dated.sessions == ("s01", "s02", "s00") and dated.dates[0] == "2026-11-01"
     assert history([1653.6]).verdict == "too few sessions"
+
+
+def test_the_calibrations_turntable_is_the_one_its_fit_read(tmp_path):
+    """calibration_rig reads the session.yaml the calibration's provenance names (its
+    sha256 checked): its extra.turntable; None where the file is not the one read."""
+    import yaml
+
+    src = ROOT / "tests/data/foreign/sessions/25mm-foreign/s01/session.yaml"
+    meta = yaml.safe_load(src.read_text())
+    session_yaml = tmp_path / "data/s01/session.yaml"
+    session_yaml.parent.mkdir(parents=True)
+    session_yaml.write_text(yaml.safe_dump({**meta, "extra": {"turntable": "RT-7"}}))
+    folder = tmp_path / "results/s01"
+    folder.mkdir(parents=True)
+    row = {
+        "name": "session_yaml",
+        "path": str(session_yaml),
+        "sha256": handover.sha256(session_yaml),
+    }
+    (folder / "mrcal.yaml").write_text(yaml.safe_dump({"provenance": {"inputs": [row]}}))
+    cal = replace(blank(), path=str(folder / "calibration.yaml"))
+    assert verify.calibration_rig(cal) == "turntable RT-7"
+    session_yaml.write_text(yaml.safe_dump(meta))  # changed since the fit read it
+    assert verify.calibration_rig(cal) is None
