@@ -190,14 +190,14 @@ def calibration_file(path) -> Path:
 
 
 def _floats(path, block: dict, keys, where: str) -> tuple[float, ...]:
-    from linecal.calibration import finite, required
+    from linecal.record import finite, required
 
     return tuple(finite(path, f"{where}{k}", required(path, block, k, where)) for k in keys)
 
 
 def _session_calibration(path: Path, doc: dict) -> dict:
     """The recommended result of a session's calibration.yaml, as LineCalibration fields."""
-    from linecal.calibration import read_calibration
+    from linecal.record import read_calibration
 
     cal = read_calibration(path)
     rec = cal.recommended
@@ -231,7 +231,7 @@ def _session_calibration(path: Path, doc: dict) -> dict:
 
 def _mount_calibration(path: Path, doc: dict) -> dict:
     """A mount's joint fit (results/mounts/<id>/calibration.yaml) as LineCalibration fields."""
-    from linecal.calibration import finite, required
+    from linecal.record import finite, required
 
     block = required(path, doc, "mrcal")
     lensmodel = str(required(path, block, "lensmodel", "mrcal."))
