@@ -57,3 +57,56 @@ def test_a_mount_and_the_ranked_changes(simulation):
     fx = [c.prediction.answer["fx"] for c in changes]
     assert fx == sorted(fx) and len(changes) == 5
     assert any("stride 4" in c.label for c in changes)
+
+
+def test_a_periodic_turntable_error_is_in_the_spread_as_the_fit_moves(simulation):
+    """Ground truth: one seed of the rig fitted with and without a periodic pan error
+    (0.0001 deg, 60 deg period; the simulator draws the same board, pan noise and edge
+    noise either way, the phase phi from the session's draws) moves fx and u0 by what
+    `periodic_response` predicts at that phase; `spread` adds its rms over the phase to the
+    bound, and on the default rig (no periodic error) it is the bound."""
+    amplitude, period = 0.0001, 60.0
+    base = plan.Setup.from_catalog(simulation, "06mm")
+    wavy = copy.deepcopy(simulation)
+    wavy["turntable"].update(periodic_amplitude_deg=amplitude, periodic_period_deg=period)
+    setup = plan.Setup.from_catalog(wavy, "06mm")
+    d = base.distances_mm[0]
+    fs = linefit.FitSettings(cross_validation=False)
+    obs0, meta0, sim0 = plan.planned_sweep(base, d, 1, noise_px=0.03)
+    obs1, meta1, sim1 = plan.planned_sweep(setup, d, 1, noise_px=0.03)
+    f0, f1 = linefit.fit_session(obs0, meta0, fs), linefit.fit_session(obs1, meta1, fs)
+    phi = sim1.truth["turntable"]["periodic_phase_rad"]
+    model = plan.truth_model(obs0, meta0, plan.sweeps.truth_geometry(sim0), 0.03, fs)
+    response = plan.periodic_response(*model[:3], amplitude, period)
+    for q in ("fx", "u0"):
+        r_sin, r_cos = response[q]
+        moved = f1.values[q] - f0.values[q]
+        assert abs(moved) > 0.5 * f0.sigmas[q], q  # a move the check can see
+        assert moved == pytest.approx(r_sin * np.cos(phi) + r_cos * np.sin(phi), rel=0.15), q
+    row, plain = plan.predict(setup).sessions[0], plan.predict(base).sessions[0]
+    for q in ("fx", "u0"):
+        rms = np.hypot(*response[q]) / np.sqrt(2)
+        assert row["spread"][q] == pytest.approx(np.hypot(row["bound"][q], rms), rel=0.05), q
+        assert plain["spread"][q] == plain["bound"][q], q
+
+
+def test_each_session_of_a_planned_mount_has_its_own_draws(simulation):
+    """Separate captures at two distances do not share their pan errors nor their board
+    distance error (sharing them cancels the pan errors in the mount's comparison of the
+    distances and halves the fx spread the bound predicts); one distance keeps session
+    `index`'s draws."""
+    setup = plan.Setup.from_catalog(simulation, "06mm", distances_mm=(600, 1200))
+    a, b = (plan.planned_sweep(setup, d, 1)[2] for d in setup.distances_mm)
+    err = [s.truth["geometry"]["distance_mm"] - d for s, d in ((a, 600), (b, 1200))]
+    assert err[0] != pytest.approx(err[1], abs=1e-9)
+    pan_a, pan_b = (plan.sweeps.truth_geometry(s)["stripes"][1]["pan_error_deg"] for s in (a, b))
+    n = min(pan_a.size, pan_b.size)
+    assert np.corrcoef(pan_a[1:n], pan_b[1:n])[0, 1] < 0.5
+    one = plan.Setup.from_catalog(simulation, "06mm")
+    s1 = plan.planned_sweep(one, 600, 2)[2]
+    from linecal import simulate
+
+    spec, seeds = simulate.session_spec(simulation, "06mm", 2)
+    spec["geometry"]["distance_mm"] = 600.0
+    s2 = simulate.simulate_session(spec, seeds, make_image=False)
+    assert s1.truth["geometry"]["distance_mm"] == s2.truth["geometry"]["distance_mm"]
