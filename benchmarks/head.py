@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import itertools
 import math
 import sys
 import time
@@ -38,13 +39,14 @@ import numpy as np
 
 from benchmarks import docpages, obsim
 from linecal import config as linecal_config
-from linecal import linefit, simulate
+from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.problem import ROLL, TILT_OFFSET
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_REGION = "head"  # its generated region of the --doc page (benchmarks.docpages)
 EDGE_NOISE_PX = 0.03
+GEAR_PERIODS_DEG = (60.0, 180.0)  # the smooth turntable error's period (`draw_gear`)
 
 
 def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_px: float):
@@ -60,11 +62,24 @@ def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_p
     }
 
 
-def without_head(meta: dict, obs: dict) -> tuple[dict, dict]:
-    """The session as the paper's model sees it: no turntable.head, no tilt column."""
+def draw_gear(rng: np.random.Generator, accuracy_deg: float, gear: float) -> dict:
+    """One seed's smooth turntable error (`linecal.simulate`'s periodic pan error): `gear`
+    x accuracy_deg in amplitude, a period uniform in GEAR_PERIODS_DEG (a third of a
+    period to a few over a lens's sweep), its phase the simulator's own draw. What
+    the fit's stated sigma allows for (`linefit.fit.systematic_pan_sigma`: smooth
+    errors with accuracy_deg at the sweep's ends), now in the data."""
+    period = float(rng.uniform(*GEAR_PERIODS_DEG))
+    return {"periodic_amplitude_deg": gear * float(accuracy_deg), "periodic_period_deg": period}
+
+
+def without_head(meta: dict, obs: dict, tilts: bool = True) -> tuple[dict, dict]:
+    """The session as the paper's model sees it: no turntable.head; the tilt column kept
+    where the logged tilt differs between stripes (as `linecal.head.with_tilt` gives it:
+    the fit reports the bias a cone would leave) unless not `tilts`."""
     meta = copy.deepcopy(meta)
     meta["turntable"].pop("head", None)
-    return meta, {k: v for k, v in obs.items() if k != "tilt_deg"}
+    varies = "tilt_deg" in obs and np.ptp(obs["tilt_deg"]) > head.TILT_SAME_DEG
+    return meta, {k: v for k, v in obs.items() if (tilts and varies) or k != "tilt_deg"}
 
 
 def fit_row(fit, truth: dict) -> dict:
@@ -85,7 +100,17 @@ def fit_row(fit, truth: dict) -> dict:
         "u0_sigma_px": block["u0_sigma_px"],
         "u0_z": u0_err / block["u0_sigma_px"],
         "held": " ".join(sorted(fit.held)),
+        # the stated sigma's shares (`linefit.fit`): held globals, smooth turntable error
+        "fx_free_sigma_px": fit.sigmas["fx"],
+        "fx_systematic_px": fit.systematic_sigma.get("fx", 0.0),
+        "fx_held_px": math.sqrt(
+            max(fit.held_sigma.get("fx", 0.0) ** 2 - fit.systematic_sigma.get("fx", 0.0) ** 2, 0)
+        ),
     }
+    bias = fit.unstated_head_px  # no head stated: the answer of record widened by it
+    if bias:
+        row["fx_z_widened"] = fx_err / math.hypot(block["fx_sigma_px"], bias["fx"])
+        row["u0_z_widened"] = u0_err / math.hypot(block["u0_sigma_px"], bias["u0"])
     true = {TILT_OFFSET: truth["head"]["elevation_offset_deg"], ROLL: truth["head"]["roll_deg"]}
     for name in (n for n in (TILT_OFFSET, ROLL) if n in fit.values):
         sigma = fit.sigmas.get(name)
@@ -96,13 +121,14 @@ def fit_row(fit, truth: dict) -> dict:
     return row
 
 
-def run_session(simulation: dict, lens: str, seed: int, args) -> list[dict]:
+def run_session(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
     """The two fits of one seed's session (one row each)."""
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
     rng = np.random.default_rng([seed, 22])
-    spec["head"] = draw_head(rng, args.tilt_span_deg, args.angle_deg, args.row_offset_px)
+    spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px)
+    spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     settings = linefit.FitSettings(cross_validation=False)
@@ -146,7 +172,7 @@ def stripe_witness(simulation: dict, lens: str, seed: int, span_deg: float) -> l
     spec["geometry"]["axis_offset_mm"] = [0.0, 0.0]
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, np.random.default_rng([seed, 23]))
-    meta, obs = without_head(sim.meta, obs)
+    meta, obs = without_head(sim.meta, obs, tilts=False)
     settings = linefit.FitSettings(
         cross_validation=False, fit_axis_offset_z="hold", fit_axis_offset_x="hold"
     )
@@ -179,49 +205,68 @@ def _ratio(spread: float, bounds: np.ndarray) -> str:
     return f" {spread / bounds.mean():.2f} |" if bounds.size else " - |"
 
 
+SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px")
+
+
+def _widened_z(sel: list[dict]) -> str:
+    """A table cell: max |z| of fx and u0 with the sigmas widened by the fit's
+    unstated-head bias (recommend's answer of record), or - where not widened."""
+    zf, zu = _stats(sel, "fx_z_widened"), _stats(sel, "u0_z_widened")
+    return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} |" if zf.size else " - |"
+
+
 def summary(rows: list[dict], witness: list[dict], args) -> str:
-    """summary.md: per lens and model, the errors, sigmas and z; the witness."""
+    """summary.md: per lens, tilt span and model, the errors, sigmas and z; the witness."""
+    spans = " ".join(f"{x:g}" for x in args.tilt_span_deg)
     out = [
-        f"Pan-over-tilt sessions (`benchmarks/head.py --seeds {args.seeds} --tilt-span-deg "
-        f"{args.tilt_span_deg:g} --angle-deg {args.angle_deg:g} --row-offset-px "
-        f"{args.row_offset_px:g}"
+        f"Pan-over-tilt sessions (`benchmarks/head.py --lenses {' '.join(args.lenses)} "
+        f"--seeds {args.seeds} --tilt-span-deg {spans} --angle-deg {args.angle_deg:g} "
+        f"--row-offset-px {args.row_offset_px:g} --gear {args.gear:g}"
         + (f" --stride {args.stride}" if args.stride else "")
-        + f"`): tilt readings over +-{args.tilt_span_deg:g} deg, the "
+        + f"`): tilt readings over +-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, the row {args.row_offset_px:g} px off at most (unstated), observation level "
+        f"deg, the row {args.row_offset_px:g} px off at most (unstated), a smooth pan error of "
+        f"{args.gear:g} x turntable.accuracy_deg (period {GEAR_PERIODS_DEG[0]:g} to "
+        f"{GEAR_PERIODS_DEG[1]:g} deg), observation level "
         f'({EDGE_NOISE_PX} px edge noise). "today": the same sessions without '
         "`turntable.head` (the paper's pan plane).",
         "",
-        "| lens | model | fits | mean fx error (px, %) | fx spread (px) | mean fx sigma (px) "
-        "| spread / sigma | max abs z fx | mean u0 error (px) | u0 spread (px) "
-        "| mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z | roll: max abs z "
-        "| fx spread / bound | u0 spread / bound |",
+        "| lens | tilt span (deg) | model | fits | mean fx error (px, %) | fx spread (px) "
+        "| mean fx sigma (px) | spread / sigma | max abs z fx | mean u0 error (px) "
+        "| u0 spread (px) | mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z "
+        "| roll: max abs z | fx spread / bound | u0 spread / bound "
+        "| mean fx sigma shares: free, held, systematic (px) | today widened: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
-    for lens in args.lenses:
-        for model in ("today", "head"):
-            sel = [r for r in rows if r["lens"] == lens and r["model"] == model]
-            fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
-            pct = _stats(sel, "fx_err_pct")
-            u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
-            zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
-            zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
-            if not fx.size:
-                out.append(f"| {lens} | {model} | 0 of {len(sel)} |" + " |" * 13)
-                continue
-            spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
-            u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
-            out.append(
-                f"| {lens} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
-                f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
-                f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
-                f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
-                + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
-                + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
-                + _ratio(spread, _stats(sel, "fx_bound_px"))
-                + _ratio(u_spread, _stats(sel, "u0_bound_px"))
-            )
+    for lens, span, model in itertools.product(args.lenses, args.tilt_span_deg, ("today", "head")):
+        sel = [
+            r
+            for r in rows
+            if r["lens"] == lens and r["model"] == model and r["true_tilt_span_deg"] == span
+        ]
+        fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
+        pct = _stats(sel, "fx_err_pct")
+        u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
+        zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
+        zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
+        if not fx.size:
+            out.append(f"| {lens} | {span:g} | {model} | 0 of {len(sel)} |" + " |" * 15)
+            continue
+        spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
+        u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
+        out.append(
+            f"| {lens} | {span:g} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
+            f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
+            f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
+            f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
+            + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
+            + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
+            + _ratio(spread, _stats(sel, "fx_bound_px"))
+            + _ratio(u_spread, _stats(sel, "u0_bound_px"))
+            + " {:.3g}, {:.3g}, {:.3g} |".format(*(_stats(sel, k).mean() for k in SHARES))
+            + _widened_z(sel)
+        )
     if witness:
         out += [
             "",
@@ -262,9 +307,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--lenses", nargs="+", default=["08mm", "16mm"])
     ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--tilt-span-deg", type=float, default=4.0)
+    ap.add_argument("--tilt-span-deg", type=float, nargs="+", default=[0.0, 2.0, 5.0])
     ap.add_argument("--angle-deg", type=float, default=0.5)
     ap.add_argument("--row-offset-px", type=float, default=10.0)
+    ap.add_argument(
+        "--gear", type=float, default=1.0, help="smooth pan error, in turntable.accuracy_deg"
+    )
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
@@ -274,10 +322,10 @@ def main(argv: list[str] | None = None) -> int:
     simulation = linecal_config.load_config(args.config)["simulation"]
     rows, witness = [], []
     for lens in args.lenses:
-        for seed in range(1, args.seeds + 1):
-            rows += run_session(simulation, lens, seed, args)
+        for span, seed in itertools.product(args.tilt_span_deg, range(1, args.seeds + 1)):
+            rows += run_session(simulation, lens, seed, args, span)
             print(
-                f"{lens} seed {seed}: "
+                f"{lens} +-{span:g} deg seed {seed}: "
                 + ", ".join(
                     f"{r['model']} fx {r.get('fx_err_px', math.nan):+.2f} px "
                     f"(z {r.get('fx_z', math.nan):+.1f})"
@@ -286,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
         for seed in range(1, args.stripes + 1):
-            witness += stripe_witness(simulation, lens, seed, args.tilt_span_deg)
+            witness += stripe_witness(simulation, lens, seed, max(args.tilt_span_deg))
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "sessions.csv", rows)
     if witness:

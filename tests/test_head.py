@@ -393,3 +393,75 @@ def test_the_certificate_shows_the_head():
     assert "pan_over_tilt" in text and "0.1234 +- 0.0021 deg" in text
     assert "roll -0.3000 deg (held)" in text
     assert head_html({"fx_px": 1.0}) == [] and head_html(None) == []
+
+
+def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_config):
+    """The pan-over-tilt session of `test_the_head_model_removes_the_cone_bias` with
+    turntable.head left out but its tilts logged (as `head.with_tilt` gives them): the
+    fit's own sigma misses the truth by many sigmas; the answer of record (linecal.
+    recommend) widens fx and u0 by the bias the fit reports, and covers the truth
+    within 3 of its sigmas, saying why."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.recommend import recommend
+    from linecal.record import Calibration
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    meta = copy.deepcopy(sim.meta)
+    meta["turntable"].pop("head")
+    today = fit_session(obs, meta, FitSettings(cross_validation=False))
+    intr = sim.truth["intrinsics"]
+    block = today.to_dict()
+    assert abs(block["fx_px"] - intr["fx_px"]) > 10 * block["fx_sigma_px"]
+    assert set(block["unstated_head_px"]) == {"fx", "u0"}
+    cal = Calibration(
+        path="x/calibration.yaml",
+        session_path="sim/08mm",
+        lens="08mm",
+        session="s01",
+        nominal_focal_length_mm=8.0,
+        pixels=int(meta["sensor"]["pixels"]),
+        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
+        sensor=meta["sensor"],
+        paper={"converged": False, "message": "not run"},
+        intrinsics_history=[],
+        joint_history=[],
+        mrcal=block,
+        applicability={},
+    )
+    rec = recommend(cal).to_dict()
+    assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
+    for q in ("fx", "u0"):
+        assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]
+    # a session whose head is stated, or whose tilts are not logged, is not widened
+    plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
+    assert (
+        "unstated_head_px"
+        not in fit_session(plain, meta, FitSettings(cross_validation=False)).to_dict()
+    )
+
+
+def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):
+    """A tilt_over_pan head (the pan stage tilts with the camera, the paper's Section 2)
+    with tilts logged per stripe and a tilt zero: the paper's plane is
+    the right model (at the truth it reproduces the noise-free edges), the tilts do not
+    enter the fit and no bias is reported; fx and u0 within 3 of the stated sigmas."""
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, cramer_rao_bound, fit_session
+
+    spec = {"kind": "tilt_over_pan", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.03)
+    assert sim.meta["turntable"]["head"] == "tilt_over_pan"
+    assert np.ptp(sim.turntable["tilt_deg"].astype(float)) > 9.0
+    settings = FitSettings(cross_validation=False)
+    exact, edges = _head_session(workflow_config, "08mm", spec, 0.0)
+    truth = obsim.truth_geometry(exact)
+    bound = cramer_rao_bound(edges, exact.meta, truth, 0.03, settings=settings)
+    # within a third of the edge noise (the stripes' slant distances, not a cone: today's
+    # cone-free plane misses a pan_over_tilt session by > 0.3 px, the test above)
+    assert bound["model_rms_px"] < 0.01
+    fit = fit_session(obs, sim.meta, settings)
+    s, intr = fit.stated_sigmas(), sim.truth["intrinsics"]
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
+    block = fit.to_dict()
+    assert block["head"]["kind"] == "tilt_over_pan" and "unstated_head_px" not in block

@@ -21,7 +21,10 @@ The rule (issue 11.5, made never confidently wrong by issue 20):
 - else none: a result exists but no method is trustworthy (the blocks stay in
   calibration.yaml, the reason says what is wrong).
 A widened sigma is sqrt(sigma^2 + d^2), d the difference it covers: a fallback
-never states a sigma that its own evidence contradicts.
+never states a sigma that its own evidence contradicts. Where the logged tilt
+differs between stripes and session.yaml states no turntable.head (linecal.head's
+warning), the answer's fx and u0 sigmas are widened the same way by the bias a
+pan_over_tilt head would leave (the fit's `unstated_head_px`).
 `flags` lists everything a reader must see whatever the choice: a method
 without a result, a lens outside Section 3.3's range, the methods differing
 (linecal.crosscheck, > 3 sigma), the split halves disagreeing.
@@ -30,7 +33,7 @@ without a result, a lens outside Section 3.3's range, the methods differing
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from linecal import crosscheck
 from linecal import lensmodel as lm
@@ -165,7 +168,25 @@ def _sigma_note(m: dict) -> str:
 
 
 def recommend(cal: Calibration) -> Recommendation:
-    """The answer of record of one session (module docstring)."""
+    """The answer of record of one session (module docstring), its fx and u0 sigmas
+    widened by the bias a pan_over_tilt head that session.yaml does not state would
+    leave (the fit's `unstated_head_px`, `linefit.fit.unstated_head_bias`), where the
+    logged tilt differs between stripes and no turntable.head is stated."""
+    rec = _recommend(cal)
+    bias = (cal.mrcal or {}).get("unstated_head_px")
+    if not bias or rec.method == "none":
+        return rec
+    reason = (
+        f"{rec.reason}; its fx and u0 sigmas widened by {bias['fx']:.3g} px and "
+        f"{bias['u0']:.3g} px, the bias a pan_over_tilt head would leave (the tilt logged "
+        "in turntable.vnl differs between stripes, session.yaml states no turntable.head)"
+    )
+    values = _widened(rec.values, {q: bias[q] for q in ("fx", "u0")})
+    note = f"{rec.method}: {reason}"
+    return replace(rec, reason=reason, values=values, model_note=note)
+
+
+def _recommend(cal: Calibration) -> Recommendation:
     row = crosscheck.crosscheck_row(cal)
     flags = _flags(cal, row)
     fit_ok, fit_said = _fit_state(cal, row)

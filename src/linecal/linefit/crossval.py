@@ -38,7 +38,7 @@ import numpy as np
 
 from linecal.errors import LinecalError
 
-from .fit import fit_observations, with_systematic_sigma
+from .fit import fit_observations, with_systematic_sigma, with_unstated_head
 from .result import LineFit, intrinsics_gradient
 from .settings import FitSettings
 
@@ -191,7 +191,7 @@ def fit_session(
     """
     settings = settings or FitSettings()
     fit = fit_observations(obs, meta, settings, initial, progress=progress)
-    fit = with_systematic_sigma(fit, settings.systematic_pan_shapes)
+    fit = with_unstated_head(with_systematic_sigma(fit, settings.systematic_pan_shapes))
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()

@@ -18,6 +18,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
+import mrcal
 import numpy as np
 
 from linecal import lensmodel as lm
@@ -27,6 +28,7 @@ from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
 from .normal import inv_spd, normal_equations
 from .observability import (
+    HEAD_ANGLE_RANGE_DEG,
     choose_held,
     global_information,
     hold_candidates,
@@ -372,6 +374,47 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
         for q in sq:
             sq[q] += float(d[gi[q]]) ** 2
     return {q: math.sqrt(v) for q, v in sq.items()}
+
+
+def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
+    """{fx, u0: px}: how far the paper's pan plane may be off on a pan_over_tilt head that
+    session.yaml does not state (its tilts logged per capture, `Problem.unstated_tilt_rad`).
+
+    The cone moves each edge from u(x_h, z_h) to u(x_h, z_h sec tau) (`linecal.head`,
+    docs/method.md "The head"; tau the tilt reading plus the unknown tilt zero and
+    pitch): that shift is added to the observations and the fit's linear response
+    taken (one Gauss-Newton step from its solution, the unperturbed step subtracted),
+    the largest |response| over a tilt zero of 0 and +-HEAD_ANGLE_RANGE_DEG. A bias,
+    not a sigma: recommend widens the answer of record by it. Zero without tilts."""
+    if problem.unstated_tilt_rad is None:
+        return {"fx": 0.0, "u0": 0.0}
+    gi = problem.global_index
+    u, p = project(problem, state)
+    c_z = float(state.g[gi["c_z"]])
+    z_h = p[:, 2] + c_z
+    intr = intrinsics(problem, state.g)
+    base = _gauss_newton_globals(problem, lay, state)
+    out = {"fx": 0.0, "u0": 0.0}
+    for zero_deg in (0.0, -HEAD_ANGLE_RANGE_DEG, HEAD_ANGLE_RANGE_DEG):
+        q = p.copy()
+        q[:, 2] = z_h / np.cos(problem.unstated_tilt_rad + math.radians(zero_deg)) - c_z
+        du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
+        shifted = replace(problem, u_px=problem.u_px + du)
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        d = _gauss_newton_globals(shifted, lay_s, state) - base
+        out = {k: max(out[k], abs(float(d[gi[k]]))) for k in out}
+    return out
+
+
+def with_unstated_head(fit: LineFit) -> LineFit:
+    """The fit with `unstated_head_bias` where its problem has unstated tilts."""
+    if fit.problem is None or fit.problem.unstated_tilt_rad is None or not fit.converged:
+        return fit
+    try:
+        bias = unstated_head_bias(fit.problem, fit.layout, fit.state)
+    except np.linalg.LinAlgError:
+        return fit
+    return replace(fit, unstated_head_px=bias)
 
 
 def with_systematic_sigma(fit: LineFit, shapes: int) -> LineFit:

@@ -97,6 +97,9 @@ class Problem:
     tilt_rad: np.ndarray | None = None
     head: str | None = None  # turntable.head as session.yaml states it
     row_offset_px: float | None = None  # sensor.row_offset_px as stated (reported only)
+    # no head stated but tilts logged that differ between stripes (`head.tilt_warning`):
+    # each observation's tilt reading (rad), for the bias a cone would leave (not fitted)
+    unstated_tilt_rad: np.ndarray | None = None
 
     def __post_init__(self):
         freeze_arrays(self)
@@ -173,6 +176,9 @@ class Problem:
                 )
             tilt_rad = np.radians(np.array(obs["tilt_deg"], dtype=float))
             names += [TILT_OFFSET, ROLL]
+        unstated = None
+        if head.kind is None and "tilt_deg" in obs:  # `head.with_tilt`: warned, not fitted
+            unstated = np.radians(np.array(obs["tilt_deg"], dtype=float))
         col_turntable = len(names)
         for p in periods:
             names += [turntable_name("sin", p), turntable_name("cos", p)]
@@ -213,6 +219,7 @@ class Problem:
             **({"tilt_rad": tilt_rad} if tilt_rad is not None else {}),
             **({"head": head.kind} if head.kind else {}),
             **({"row_offset_px": head.row_offset_px} if head.row_offset_px is not None else {}),
+            **({"unstated_tilt_rad": unstated} if unstated is not None else {}),
         )
 
 

@@ -112,6 +112,9 @@ class LineFit(FittedIntrinsics):
     held_sigma: dict[str, float] = field(default_factory=dict)
     # the part of it from a smooth systematic turntable error (`fit.systematic_pan_sigma`)
     systematic_sigma: dict[str, float] = field(default_factory=dict)
+    # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
+    # would leave (`fit.unstated_head_bias`); empty otherwise
+    unstated_head_px: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
@@ -170,6 +173,8 @@ class LineFit(FittedIntrinsics):
         }
         if getattr(self.problem, "head", None):  # revision 3: only where session.yaml has one
             out["head"] = self._head_dict()
+        if self.unstated_head_px:  # tilts logged, no head stated (`linecal.head`)
+            out["unstated_head_px"] = {q: float(x) for q, x in self.unstated_head_px.items()}
         if not self.converged:  # the last iterate is no result: no sigmas as if it were
             for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
                 out[k] = None
