@@ -465,3 +465,25 @@ def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):
     assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
     block = fit.to_dict()
     assert block["head"]["kind"] == "tilt_over_pan" and "unstated_head_px" not in block
+
+
+def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
+    """On a pan_over_tilt head without sensor.row_offset_px the row is held at the
+    principal point and its effect is in fx's and u0's sigmas: at the row's 1-sigma
+    (fit.ROW_OFFSET_SIGMA_PX) the distortion reads r^2 = x^2 + eta^2, scaling fx by
+    1 + k1 eta^2 (eta = row / fx; the tilt offset takes the view plane's atan(eta)):
+    the reported share is within a factor 2 of fx |k1| eta^2. Stated, no share."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    settings = FitSettings(cross_validation=False)
+    fit = fit_session(obs, sim.meta, settings)
+    intr = sim.truth["intrinsics"]
+    closed_form = abs(intr["k1"]) * ROW_OFFSET_SIGMA_PX**2 / intr["fx_px"]
+    share = fit.to_dict()["head"]["row_offset_sigma_px"]
+    assert 0.5 * closed_form < share["fx"] < 2 * closed_form
+    assert fit.held_sigma["fx"] >= share["fx"]
+    stated = copy.deepcopy(sim.meta)
+    stated["sensor"]["row_offset_px"] = 0.0
+    assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]

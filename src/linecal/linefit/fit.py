@@ -38,7 +38,7 @@ from .observability import (
     sensitivities,
     settings_held,
 )
-from .problem import FitState, Problem, intrinsics, project
+from .problem import FitState, Problem, cone_terms, intrinsics, project, select
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
@@ -406,15 +406,65 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
     return out
 
 
+# the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
+# 1-sigma (px): a lens's principal point within a few tens of rows of the sensor's middle
+ROW_OFFSET_SIGMA_PX = 10.0
+
+
+def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
+    """{fx, u0: 1-sigma px} that an unstated row offset leaves in fx and u0 on a
+    pan_over_tilt head (the row held at the principal point, `linecal.head`).
+
+    The row's rays have y = eta / (1 + k1 r^2 + k2 r^4), eta = row_offset_px / fx: its
+    view plane tilts by atan(eta) (the fitted tilt offset takes that) and the lens's
+    distortion reads r^2 = x^2 + y^2. Each edge moves to where its vertical line meets
+    those rays (`head.edge_on_row`, mrcal's projection at (x, y)); the fit's linear
+    response (one Gauss-Newton step, the unperturbed step subtracted) to +-
+    ROW_OFFSET_SIGMA_PX, the larger taken as one sigma. Zero off a cone, or where
+    sensor.row_offset_px is stated."""
+    if not problem.cone or problem.row_offset_px is not None:
+        return {"fx": 0.0, "u0": 0.0}
+    from linecal import head
+
+    gi = problem.global_index
+    sel = select(problem)
+    u, p = project(problem, state)
+    sec_t, tan_t, sec_r, tan_r = cone_terms(problem, sel, state.g)
+    cos_t, sin_t = 1 / sec_t, tan_t / sec_t
+    cos_r, sin_r = 1 / sec_r, tan_r / sec_r
+    w = np.stack([sin_r * cos_t, cos_r * cos_t, -sin_t], axis=1)  # the edge's vertical
+    intr = intrinsics(problem, state.g)
+    k = [float(state.g[gi[n]]) if n in gi else 0.0 for n in ("k1", "k2")]
+    base = _gauss_newton_globals(problem, lay, state)
+    out = {"fx": 0.0, "u0": 0.0}
+    for row_px in (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX):
+        x, y, z = head.edge_on_row(p, w, row_px / float(state.g[gi["fx"]]), *k)
+        q = np.stack([x * z, y * z, z], axis=1)
+        du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
+        shifted = replace(problem, u_px=problem.u_px + du)
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        d = _gauss_newton_globals(shifted, lay_s, state) - base
+        out = {n: max(out[n], abs(float(d[gi[n]]))) for n in out}
+    return out
+
+
 def with_unstated_head(fit: LineFit) -> LineFit:
-    """The fit with `unstated_head_bias` where its problem has unstated tilts."""
-    if fit.problem is None or fit.problem.unstated_tilt_rad is None or not fit.converged:
+    """The fit with `unstated_head_bias` where its problem has unstated tilts, and on a
+    pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its held_sigma
+    (and so its stated sigmas)."""
+    p = fit.problem
+    if p is None or not fit.converged or not (p.cone or p.unstated_tilt_rad is not None):
         return fit
     try:
-        bias = unstated_head_bias(fit.problem, fit.layout, fit.state)
+        if not p.cone:
+            return replace(fit, unstated_head_px=unstated_head_bias(p, fit.layout, fit.state))
+        if p.row_offset_px is not None:  # stated: reported, not held (`row_offset_sigma`)
+            return fit
+        row = row_offset_sigma(p, fit.layout, fit.state)
     except np.linalg.LinAlgError:
         return fit
-    return replace(fit, unstated_head_px=bias)
+    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), row[q]) for q in row}
+    return replace(fit, held_sigma=held, row_offset_sigma=row)
 
 
 def with_systematic_sigma(fit: LineFit, shapes: int) -> LineFit:

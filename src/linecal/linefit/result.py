@@ -115,6 +115,9 @@ class LineFit(FittedIntrinsics):
     # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
     # would leave (`fit.unstated_head_bias`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
+    # a pan_over_tilt head's unstated row offset: its 1-sigma share (px) of fx and u0 in
+    # held_sigma (`fit.row_offset_sigma`); empty otherwise
+    row_offset_sigma: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
@@ -190,6 +193,8 @@ class LineFit(FittedIntrinsics):
         camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
         p = self.problem
         out = {"kind": p.head, "row_offset_px": p.row_offset_px}
+        if self.row_offset_sigma:  # held at the principal point: its share of the sigmas
+            out["row_offset_sigma_px"] = {q: float(x) for q, x in self.row_offset_sigma.items()}
         if p.cone:
             for name in (TILT_OFFSET, ROLL):
                 out[f"{name}_deg"] = self.values[name]
@@ -198,7 +203,8 @@ class LineFit(FittedIntrinsics):
             out["note"] = (
                 "the camera sweeps a cone: each stripe's tau = its tilt reading + "
                 "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
-                "act alike); roll about the optical axis; the row's offset is not fitted"
+                "act alike); roll about the optical axis; the row's offset is not fitted "
+                "(unstated: its effect on fx and u0 is in their sigmas, row_offset_sigma_px)"
             )
         return out
 
