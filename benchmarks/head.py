@@ -131,7 +131,8 @@ def run_session(simulation: dict, lens: str, seed: int, args, span_deg: float) -
     spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
-    settings = linefit.FitSettings(cross_validation=False)
+    # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
+    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
     truth = obsim.truth_geometry(sim)
     base = {"lens": lens, "seed": seed} | {f"true_{k}": v for k, v in spec["head"].items()}
     rows = []

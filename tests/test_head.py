@@ -397,10 +397,11 @@ def test_the_certificate_shows_the_head():
 
 def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_config):
     """The pan-over-tilt session of `test_the_head_model_removes_the_cone_bias` with
-    turntable.head left out but its tilts logged (as `head.with_tilt` gives them): the
-    fit's own sigma misses the truth by many sigmas; the answer of record (linecal.
-    recommend) widens fx and u0 by the bias the fit reports, and covers the truth
-    within 3 of its sigmas, saying why."""
+    turntable.head left out but its tilts logged (as `head.with_tilt` gives them), the
+    fit set to mrcal_fit unstated_head: widen: the fit's own sigma misses the truth by
+    many sigmas; the answer of record (linecal.recommend) widens fx and u0 by the bias
+    the fit reports, and covers the truth within 3 of its sigmas, saying why. With the
+    default (warn) nothing is reported, as in revision 2."""
     from linecal.linefit import FitSettings, fit_session
     from linecal.recommend import recommend
     from linecal.record import Calibration
@@ -408,7 +409,8 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
     meta = copy.deepcopy(sim.meta)
     meta["turntable"].pop("head")
-    today = fit_session(obs, meta, FitSettings(cross_validation=False))
+    widen = FitSettings(cross_validation=False, unstated_head="widen")
+    today = fit_session(obs, meta, widen)
     intr = sim.truth["intrinsics"]
     block = today.to_dict()
     assert abs(block["fx_px"] - intr["fx_px"]) > 10 * block["fx_sigma_px"]
@@ -432,12 +434,11 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
     for q in ("fx", "u0"):
         assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]
-    # a session whose head is stated, or whose tilts are not logged, is not widened
+    # tilts not logged, or the default unstated_head: warn (revision 2 as before): no bias
     plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
-    assert (
-        "unstated_head_px"
-        not in fit_session(plain, meta, FitSettings(cross_validation=False)).to_dict()
-    )
+    assert "unstated_head_px" not in fit_session(plain, meta, widen).to_dict()
+    warn = FitSettings(cross_validation=False)
+    assert "unstated_head_px" not in fit_session(obs, meta, warn).to_dict()
 
 
 def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):

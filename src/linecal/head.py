@@ -137,8 +137,9 @@ def observation_tilt_deg(turntable: Mapping, rows) -> np.ndarray:
 def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl) -> Mapping:
     """obs with column `tilt_deg` (each observation's capture, from turntable.vnl) where
     session.yaml states a pan_over_tilt head, or states no head while the logged tilt
-    differs between stripes (`tilt_warning`: the fit then reports the bias a cone would
-    leave, `linefit.fit.unstated_head_bias`); else obs itself (no new column)."""
+    differs between stripes (`tilt_warning`: with mrcal_fit unstated_head: widen the fit
+    then reports the bias a cone would leave, `linefit.fit.unstated_head_bias`); else
+    obs itself (no new column)."""
     kind = Head.from_meta(meta).kind
     if kind is not None and kind != "pan_over_tilt":
         return obs

@@ -177,7 +177,8 @@ class Problem:
             tilt_rad = np.radians(np.array(obs["tilt_deg"], dtype=float))
             names += [TILT_OFFSET, ROLL]
         unstated = None
-        if head.kind is None and "tilt_deg" in obs:  # `head.with_tilt`: warned, not fitted
+        warned = head.kind is None and "tilt_deg" in obs  # `head.with_tilt`: not fitted
+        if warned and settings.unstated_head == "widen":
             unstated = np.radians(np.array(obs["tilt_deg"], dtype=float))
         col_turntable = len(names)
         for p in periods:

@@ -72,6 +72,10 @@ class FitSettings:
     # ... and ties each session's bearings and distance to board.layout_mm (`board`)
     use_board_layout: bool = True
     board_layout_sigma_mm: float = 0.01  # each printed edge position, 1-sigma
+    # tilts logged differently per stripe, no turntable.head stated (`linecal.head`): warn
+    # (the paper's plane, as in revision 2) | widen (also the bias a pan_over_tilt head
+    # would leave, `fit.unstated_head_bias`, which the answer of record is widened by)
+    unstated_head: str = "warn"
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> FitSettings:
@@ -96,6 +100,8 @@ class FitSettings:
             raise ValueError("search_yaw_points must be >= 1 and cv_points >= 2")
         if s.pan_noise not in ("auto", "none"):
             raise ValueError("pan_noise must be auto or none")
+        if s.unstated_head not in ("warn", "widen"):
+            raise ValueError("unstated_head must be warn or widen")
         if any(p <= 0 for p in s.turntable_periods_deg):
             raise ValueError("turntable_periods_deg must be positive")
         return s
