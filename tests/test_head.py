@@ -393,3 +393,98 @@ def test_the_certificate_shows_the_head():
     assert "pan_over_tilt" in text and "0.1234 +- 0.0021 deg" in text
     assert "roll -0.3000 deg (held)" in text
     assert head_html({"fx_px": 1.0}) == [] and head_html(None) == []
+
+
+def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_config):
+    """The pan-over-tilt session of `test_the_head_model_removes_the_cone_bias` with
+    turntable.head left out but its tilts logged (as `head.with_tilt` gives them), the
+    fit set to mrcal_fit unstated_head: widen: the fit's own sigma misses the truth by
+    many sigmas; the answer of record (linecal.recommend) widens fx and u0 by the bias
+    the fit reports, and covers the truth within 3 of its sigmas, saying why. With the
+    default (warn) nothing is reported, as in revision 2."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.recommend import recommend
+    from linecal.record import Calibration
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    meta = copy.deepcopy(sim.meta)
+    meta["turntable"].pop("head")
+    widen = FitSettings(cross_validation=False, unstated_head="widen")
+    today = fit_session(obs, meta, widen)
+    intr = sim.truth["intrinsics"]
+    block = today.to_dict()
+    assert abs(block["fx_px"] - intr["fx_px"]) > 10 * block["fx_sigma_px"]
+    assert set(block["unstated_head_px"]) == {"fx", "u0"}
+    cal = Calibration(
+        path="x/calibration.yaml",
+        session_path="sim/08mm",
+        lens="08mm",
+        session="s01",
+        nominal_focal_length_mm=8.0,
+        pixels=int(meta["sensor"]["pixels"]),
+        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
+        sensor=meta["sensor"],
+        paper={"converged": False, "message": "not run"},
+        intrinsics_history=[],
+        joint_history=[],
+        mrcal=block,
+        applicability={},
+    )
+    rec = recommend(cal).to_dict()
+    assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
+    for q in ("fx", "u0"):
+        assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]
+    # tilts not logged, or the default unstated_head: warn (revision 2 as before): no bias
+    plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
+    assert "unstated_head_px" not in fit_session(plain, meta, widen).to_dict()
+    warn = FitSettings(cross_validation=False)
+    assert "unstated_head_px" not in fit_session(obs, meta, warn).to_dict()
+
+
+def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):
+    """A tilt_over_pan head (the pan stage tilts with the camera, the paper's Section 2)
+    with tilts logged per stripe and a tilt zero: the paper's plane is
+    the right model (at the truth it reproduces the noise-free edges), the tilts do not
+    enter the fit and no bias is reported; fx and u0 within 3 of the stated sigmas."""
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, cramer_rao_bound, fit_session
+
+    spec = {"kind": "tilt_over_pan", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.03)
+    assert sim.meta["turntable"]["head"] == "tilt_over_pan"
+    assert np.ptp(sim.turntable["tilt_deg"].astype(float)) > 9.0
+    settings = FitSettings(cross_validation=False)
+    exact, edges = _head_session(workflow_config, "08mm", spec, 0.0)
+    truth = obsim.truth_geometry(exact)
+    bound = cramer_rao_bound(edges, exact.meta, truth, 0.03, settings=settings)
+    # within a third of the edge noise (the stripes' slant distances, not a cone: today's
+    # cone-free plane misses a pan_over_tilt session by > 0.3 px, the test above)
+    assert bound["model_rms_px"] < 0.01
+    fit = fit_session(obs, sim.meta, settings)
+    s, intr = fit.stated_sigmas(), sim.truth["intrinsics"]
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
+    block = fit.to_dict()
+    assert block["head"]["kind"] == "tilt_over_pan" and "unstated_head_px" not in block
+
+
+def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
+    """On a pan_over_tilt head without sensor.row_offset_px the row is held at the
+    principal point and its effect is in fx's and u0's sigmas: at the row's 1-sigma
+    (fit.ROW_OFFSET_SIGMA_PX) the distortion reads r^2 = x^2 + eta^2, scaling fx by
+    1 + k1 eta^2 (eta = row / fx; the tilt offset takes the view plane's atan(eta)):
+    the reported share is within a factor 2 of fx |k1| eta^2. Stated, no share."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
+
+    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    settings = FitSettings(cross_validation=False)
+    fit = fit_session(obs, sim.meta, settings)
+    intr = sim.truth["intrinsics"]
+    closed_form = abs(intr["k1"]) * ROW_OFFSET_SIGMA_PX**2 / intr["fx_px"]
+    share = fit.to_dict()["head"]["row_offset_sigma_px"]
+    assert 0.5 * closed_form < share["fx"] < 2 * closed_form
+    assert fit.held_sigma["fx"] >= share["fx"]
+    stated = copy.deepcopy(sim.meta)
+    stated["sensor"]["row_offset_px"] = 0.0
+    assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]
