@@ -377,14 +377,14 @@ def final_outputs():
 
 
 def mount_inputs(name):
-    """Input function: a file of every session of the mount (`MOUNTS`): the session.yaml
-    (name "session.yaml") or a result of the session by its key (e.g. "observations").
-    """
+    """Input function: a file of every session of the mount (`MOUNTS`): a file of its
+    data folder by its key (linecal.workflow.stages.DATA_FILES, e.g. "turntable") or a
+    result of the session by its key (e.g. "observations")."""
 
     def paths(wildcards):
         sessions = MOUNTS[wildcards.mount]
-        if name == "session.yaml":
-            return [f"{DATA}/{s}/session.yaml" for s in sessions]
+        if name in linecal_stages.DATA_FILES:
+            return [f"{DATA}/{s}/{linecal_stages.DATA_FILES[name]}" for s in sessions]
         return [session_result(name, s) for s in sessions]
 
     return paths

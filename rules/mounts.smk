@@ -6,8 +6,10 @@
 
 rule mount_fit:
     input:
-        session_yamls=mount_inputs("session.yaml"),
+        session_yamls=mount_inputs("session_yaml"),
         observations=mount_inputs("observations"),
+        # a pan_over_tilt head's tilts (linecal.head.with_tilt)
+        turntables=mount_inputs("turntable"),
     output:
         calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
         model=f"{RESULTS}/mounts/{{mount}}/camera.cameramodel",

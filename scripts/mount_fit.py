@@ -13,5 +13,6 @@ run_rule(
         snakemake.output.model,
         list(snakemake.params.sessions),
         dict(snakemake.params.settings),
+        list(snakemake.input.turntables),
     ),
 )

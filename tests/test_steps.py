@@ -337,3 +337,38 @@ def test_a_paper_result_that_folds_the_line_over_is_no_result():
     assert _monotonic_over_sensor(good, 1436) == good
     folded = _monotonic_over_sensor(good | {"k1": -3.0, "k2": 0.0}, 1436)
     assert folded["converged"] is False and "fold the line over" in folded["message"]
+
+
+def test_fit_mrcal_declares_the_turntable_it_reads_for_a_tilting_head(staged, tmp_path):
+    """A pan_over_tilt session (the staged one, its head stated and a zero tilt_deg
+    logged): fit_mrcal reads turntable.vnl, and its provenance lists it, so that the
+    audit finds mrcal.yaml stale once turntable.vnl changes; a revision-2 session's
+    provenance does not list it (its results unchanged by the declaration)."""
+    from linecal import audit, safeyaml
+
+    revision2 = safeyaml.load(staged["res"] / "mrcal.yaml", result=True)["provenance"]
+    assert "turntable" not in {i["name"] for i in revision2["inputs"]}
+    s = session.load_session_files(*staged["files"].values())
+    meta = yaml.safe_load(staged["files"]["session_yaml"].read_text())
+    meta["turntable"]["head"] = "pan_over_tilt"
+    table = session.read_turntable(staged["files"]["turntable"])
+    table["tilt_deg"] = np.zeros(len(table["row"]))
+    data, res = tmp_path / "data" / "lab" / "s01", tmp_path / "results" / "lab" / "s01"
+    session.write_session(data, meta, s.image, table)
+    res.mkdir(parents=True)
+    shutil.copy(staged["res"] / "observations.vnl.gz", res / "observations.vnl.gz")
+    steps.fit_mrcal(
+        data / "session.yaml",
+        res / "observations.vnl.gz",
+        res / "mrcal.yaml",
+        res / "residuals.vnl.gz",
+        turntable_vnl=data / "turntable.vnl",
+    )
+    doc = safeyaml.load(res / "mrcal.yaml", result=True)
+    assert doc["mrcal"]["head"]["kind"] == "pan_over_tilt"
+    listed = {i["name"]: i["path"] for i in doc["provenance"]["inputs"]}
+    assert listed["turntable"] == (data / "turntable.vnl").as_posix()
+    assert audit.CurrentCheck(tmp_path / "results").why(res / "mrcal.yaml") == ""
+    text = (data / "turntable.vnl").read_text()
+    (data / "turntable.vnl").write_text(text + "# edited after the fit\n")
+    assert "turntable.vnl" in audit.CurrentCheck(tmp_path / "results").why(res / "mrcal.yaml")

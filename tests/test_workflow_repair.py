@@ -9,6 +9,8 @@ From copies of the small run (conftest.small_workflow):
 - a run killed (SIGKILL) while its tables job runs, started again: the same;
 - `mount: 5` and a list as `mount` in one session.yaml: that session fails with
   its file, problem and fix, the other sessions are calibrated and tabled;
+- a captures.png linked to a file outside the data root: that session fails with
+  its file, problem and fix (as linecal-check refuses it), the other is calibrated;
 - results_dir inside data_dir, either one a filesystem root, a simulation folder
   '..': refused at once, naming the setting and the fix; two work folders on one
   results folder: the second run is refused while the first holds it.
@@ -111,6 +113,30 @@ def test_a_bad_mount_block_fails_its_session_alone(small_workflow, tmp_path):
     assert len(read_csv(tmp_path / "results" / "tables" / "table1.csv")) == 1
     crosscheck = read_csv(tmp_path / "results" / "tables" / "crosscheck.csv")
     assert [row["path"] for row in crosscheck] == ["bench/good"]
+
+
+def test_a_captures_link_out_of_the_data_root_fails_its_session_alone(small_workflow, tmp_path):
+    small_run = small_workflow[0]
+    data, outside = tmp_path / "lab", tmp_path / "elsewhere"
+    for name in ("good", "linked"):
+        shutil.copytree(small_run / "data" / SESSION, data / "bench" / name)
+    outside.mkdir()
+    linked = data / "bench" / "linked" / "captures.png"
+    linked.rename(outside / "captures.png")
+    os.symlink(outside / "captures.png", linked)
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(SMALL_WORKFLOW))
+    r = snakemake(
+        tmp_path, "--config", f"data_dir={data}", "simulate=false", "--keep-going", check=False
+    )
+    assert r.returncode != 0
+    results = tmp_path / "results" / "sessions" / "bench"
+    assert (results / "good" / "calibration.yaml").exists()
+    assert not (results / "linked" / "edges.vnl").exists()
+    failed = read_csv(tmp_path / "results" / "tables" / "failed_sessions.csv")
+    assert [(f["session_path"], f["stage"]) for f in failed] == [("bench/linked", "extract_edges")]
+    assert failed[0]["file"].endswith("bench/linked/captures.png"), failed[0]
+    assert "outside the data root" in failed[0]["problem"] and failed[0]["fix"], failed[0]
+    assert len(read_csv(tmp_path / "results" / "tables" / "table1.csv")) == 1
 
 
 def test_folders_that_would_mix_data_and_results_are_refused(small_workflow, tmp_path):

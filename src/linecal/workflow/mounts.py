@@ -59,10 +59,13 @@ def fit_mount(
     out_model,
     session_paths: Sequence[str],
     settings: dict | None = None,
+    turntables: Sequence | None = None,
 ):
     """results/mounts/<id>/calibration.yaml and camera.cameramodel of the joint fit of
     the sessions (their session.yaml and observations.vnl.gz, in the same order; named
-    by session_paths). Returns the linefit.MountFit."""
+    by session_paths). turntables: their turntable.vnl (default: beside session.yaml),
+    read and recorded in the provenance for a pan_over_tilt head only (linecal.head).
+    Returns the linefit.MountFit."""
     from linecal import linefit  # imports mrcal: only where the fit runs
     from linecal.calibration import write_cameramodel
     from linecal.workflow.steps import read_observations
@@ -79,12 +82,12 @@ def fit_mount(
                 f"its mount.id is not {mount_id!r}, the mount it was fitted with",
                 "rerun the workflow (the mounts are read from session.yaml when it starts)",
             )
+    if turntables is None:
+        turntables = [Path(y).parent / "turntable.vnl" for y in session_yamls]
     obs = [read_observations(p) for p in observations]
     # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
-    obs = [
-        head.with_tilt(o, m, Path(y).parent / "turntable.vnl")
-        for o, m, y in zip(obs, metas, session_yamls, strict=True)
-    ]
+    obs = [head.with_tilt(o, m, t) for o, m, t in zip(obs, metas, turntables, strict=True)]
+    tilted = any(head.Head.from_meta(m).cone for m in metas)
     LOG.info("mount %s: %d sessions, %s", mount_id, len(metas), fs.lensmodel)
     fit = linefit.fit_mount(list(zip(obs, metas, strict=True)), fs, progress=LOG.info)
     block = fit.to_dict()
@@ -122,6 +125,8 @@ def fit_mount(
         "mrcal": block,
     }
     inputs = {"session_yaml": list(session_yamls), "observations": list(observations)}
+    if tilted:  # read for the tilts (revision 2: not read), named as session_yaml[i]
+        inputs["turntable"] = list(turntables)
     prov = provenance.record("mount_fit", inputs, {"mrcal_fit": dict(settings or {})})
     provenance.write_yaml_with_provenance(
         out_yaml,

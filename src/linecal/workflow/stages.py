@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from linecal.calibration import SESSION_FILES
 
@@ -54,7 +55,19 @@ def _extract_edges(f: Mapping, s: Mapping, session_path: str):
         dict(s["edges"]),
         flat_png=f.get("flat"),
         dark_png=f.get("dark"),
+        data_root=data_root(f["session_yaml"], session_path),
     )
+
+
+def data_root(session_yaml, session_path: str) -> Path:
+    """The folder a session's files must resolve inside: its data root (session.yaml's
+    folder less the session path: data/<session_path>/session.yaml -> data), or, for
+    files not laid out so (a benchmark's scratch folder), session.yaml's own folder."""
+    folder = Path(session_yaml).parent
+    parts = Path(session_path).parts
+    if not parts or folder.parts[len(folder.parts) - len(parts) :] != parts:
+        return folder
+    return folder.parents[len(parts) - 1]
 
 
 def _solve_paper(f: Mapping, s: Mapping, session_path: str):
@@ -74,7 +87,12 @@ def _fit_mrcal(f: Mapping, s: Mapping, session_path: str):
     from linecal.workflow import steps
 
     return steps.fit_mrcal(
-        f["session_yaml"], f["observations"], f["mrcal"], f["residuals"], dict(s["mrcal_fit"])
+        f["session_yaml"],
+        f["observations"],
+        f["mrcal"],
+        f["residuals"],
+        dict(s["mrcal_fit"]),
+        turntable_vnl=f["turntable"],
     )
 
 
@@ -120,7 +138,8 @@ STAGES: tuple[Stage, ...] = (
     ),
     Stage(
         "fit_mrcal",
-        ("session_yaml", "observations"),
+        # turntable.vnl: a pan_over_tilt head's tilts (linecal.head.with_tilt)
+        ("session_yaml", "observations", "turntable"),
         {"mrcal": "mrcal.yaml", "residuals": "residuals.vnl.gz"},
         ("mrcal_fit",),
         _fit_mrcal,

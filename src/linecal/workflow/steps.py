@@ -113,6 +113,7 @@ def extract_edges(
     settings: dict | None = None,
     flat_png=None,
     dark_png=None,
+    data_root=None,
 ) -> None:
     """edges.vnl (one row per edge: u_i and theta_i of both variants) and
     observations.vnl.gz (one row per edge per capture) of one session.
@@ -120,9 +121,11 @@ def extract_edges(
     flat_png / dark_png (the rule's inputs when the session has them; None: the
     files beside the captures, if any) correct the captures first; their files
     and FlatField.summary() are recorded in the provenance of both outputs.
+    With `data_root` (the workflow's data_dir), a file that resolves outside it
+    (a symlink out) is refused, as linecal-check refuses it.
     """
     s = session.load_session_files(
-        session_yaml, captures, turntable, flat_png=flat_png, dark_png=dark_png
+        session_yaml, captures, turntable, flat_png=flat_png, dark_png=dark_png, data_root=data_root
     )
     LOG.info(
         "%s: %d captures x %d px, %d stripes", s.directory, *s.image.shape, len(s.reference_row)
@@ -417,7 +420,12 @@ def read_observations(path) -> dict[str, np.ndarray]:
 
 
 def fit_mrcal(
-    session_yaml, observations_vnl, out_yaml, out_residuals, settings: dict | None = None
+    session_yaml,
+    observations_vnl,
+    out_yaml,
+    out_residuals,
+    settings: dict | None = None,
+    turntable_vnl=None,
 ):
     """mrcal.yaml and residuals.vnl(.gz) of the generalised fit (linecal.linefit) of every
     observation, started from the nominal focal length (the paper's solve is not needed).
@@ -427,6 +435,8 @@ def fit_mrcal(
     cross-validation when it runs one); residuals: one row per observation.
     A fit that cannot give a result writes `mrcal: {lensmodel, converged: false,
     message}` and residuals without rows. A bad mrcal_fit setting is an error.
+    turntable_vnl (default: beside session.yaml) is read, and recorded in the
+    provenance, only for a pan_over_tilt head (linecal.head.with_tilt).
     Returns the linefit.LineFit, or None.
     """
     from linecal import linefit  # imports mrcal: only where the fit runs
@@ -435,10 +445,12 @@ def fit_mrcal(
     fs = config.settings(linefit.FitSettings, settings, "mrcal_fit")
     name = f"{meta['lens']}/{meta['session']}"
     fit, obs = None, None
+    if turntable_vnl is None:
+        turntable_vnl = Path(session_yaml).parent / "turntable.vnl"
     try:
         obs = read_observations(observations_vnl)
         # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
-        obs = head.with_tilt(obs, meta, Path(session_yaml).parent / "turntable.vnl")
+        obs = head.with_tilt(obs, meta, turntable_vnl)
         LOG.info(
             "%s: %d observations, %s, from the nominal focal length",
             name,
@@ -454,6 +466,8 @@ def fit_mrcal(
         )
         block = failed_fit_block(e, fs.lensmodel)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
+    if head.Head.from_meta(meta).cone:  # read for the tilts (revision 2: not read)
+        inputs["turntable"] = turntable_vnl
     prov = provenance.record("fit_mrcal", inputs, {"mrcal_fit": dict(settings or {})})
     listed = ", ".join(map(str, inputs.values()))
     provenance.write_yaml_with_provenance(
