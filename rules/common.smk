@@ -106,7 +106,7 @@ def one_data_root():
 SYNTHETIC = synthetic_sessions()
 SESSIONS = sorted(set(linecal_session.discover_sessions(DATA)) | set(SYNTHETIC))
 # config `sessions`: the sessions this run builds (all by default); the others stay as
-# they are, and the tables are rebuilt after the run (`after_partial_run`)
+# they are, and the tables are rebuilt after them (rule tables_of_selected)
 try:
     SELECTED = linecal_config.selected_sessions(SESSIONS, config["sessions"])
 except LinecalError as e:
@@ -367,7 +367,11 @@ def final_outputs():
             "point --config data_dir=... at your sessions or set simulate=true"
         )
     if PARTIAL:
-        return session_results(SELECTED) + mount_outputs(selected_mounts(), table=False)
+        return (
+            session_results(SELECTED)
+            + mount_outputs(selected_mounts(), table=False)
+            + [SELECTED_TABLES_DONE]
+        )
     return (
         session_results(SESSIONS)
         + table_files()
@@ -455,30 +459,52 @@ def after_run(when):
     linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
 
 
-def after_partial_run(when):
-    """onerror / onsuccess: the tables and figures across sessions from the sessions whose
-    result is current (linecal.workflow.partial), after a run that did not build them.
+def partial_run_fields(keep_going=False):
+    """The fields of linecal.workflow.partial.PartialRun of this run: what the tables
+    across sessions are written from after a run that did not build them all."""
+    return {
+        "results_dir": RESULTS,
+        "data_dir": DATA,
+        "sessions": list(SESSIONS),
+        "truths": {s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions()},
+        "iteration_session": iteration_tables_session(),
+        "builtin": SIM_FOLDER,
+        "settings": stage_settings(),
+        "not_selected": [s for s in SESSIONS if s not in SELECTED],
+        "figures": {name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
+        "keep_going": keep_going,
+    }
 
-    On error (a failed session, with or without --keep-going) and after a run of
-    selected sessions (config `sessions`); not for other targets (e.g. `snakemake
-    benchmark_accuracy`), which did not ask for the tables. Snakemake keeps no
+
+# a run of selected sessions: its tables job's record (rule tables_of_selected), in
+# logs/ with the other records the audit and the freshness check leave out
+SELECTED_TABLES_DONE = f"{RESULTS}/logs/tables_of_selected.done"
+
+
+def not_selected_state(wildcards):
+    """Param function: the state (stat) of the sessions a run of selected sessions does
+    not build: rule tables_of_selected runs again when one of them changed."""
+    return linecal_partial.sessions_state(
+        RESULTS, DATA, [s for s in SESSIONS if s not in SELECTED]
+    )
+
+
+def after_partial_run(when):
+    """onerror: the tables and figures across sessions from the sessions whose result is
+    current (linecal.workflow.partial), after a run that failed before building them.
+
+    On error (a failed session, with or without --keep-going), for the default target
+    only (not for e.g. `snakemake benchmark_accuracy`, which did not ask for the tables).
+    What Snakemake cannot do: a job whose input failed does not run. A run of selected
+    sessions that succeeds writes its tables in a job (rule tables_of_selected), so that
+    one killed while writing them is resumed by the next run. Snakemake keeps no
     metadata for these files; the next complete run rebuilds them through the rules.
     """
     targets = set(workflow.dag_settings.targets or ())
     if targets and "all" not in targets:
         return
-    if when == "success" and not PARTIAL:
+    if when == "success":
         return
-    run = linecal_partial.PartialRun(
-        results_dir=RESULTS,
-        data_dir=DATA,
-        sessions=SESSIONS,
-        truths={s: f"{DATA}/{s}/truth.yaml" for s in truth_sessions()},
-        iteration_session=iteration_tables_session(),
-        builtin=SIM_FOLDER,
-        settings=stage_settings(),
-        not_selected=[s for s in SESSIONS if s not in SELECTED],
-        figures={name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
-        keep_going=bool(getattr(workflow.execution_settings, "keep_going", False)),
-    )
+    keep_going = bool(getattr(workflow.execution_settings, "keep_going", False))
+    run = linecal_partial.PartialRun(**partial_run_fields(keep_going))
     print(linecal_partial.write_partial(run))

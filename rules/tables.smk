@@ -37,3 +37,28 @@ rule crosscheck:
         ENV
     script:
         "../scripts/crosscheck.py"
+
+
+# a run of selected sessions (config `sessions`): the tables, crosscheck and aggregate
+# figures from the sessions whose result is current (linecal.workflow.partial), after
+# the selected sessions' jobs; the other sessions stay as they are. A job, so that a run
+# killed while it writes them is resumed (its record SELECTED_TABLES_DONE written last).
+if PARTIAL:
+
+    rule tables_of_selected:
+        input:
+            calibrations=calibration_files(SELECTED),
+        output:
+            done=SELECTED_TABLES_DONE,
+        log:
+            f"{RESULTS}/logs/tables_of_selected.log",
+        benchmark:
+            f"{RULE_BENCHMARKS}/tables_of_selected.tsv"
+        localrule: True
+        conda:
+            ENV
+        params:
+            run=partial_run_fields(),
+            others=not_selected_state,
+        script:
+            "../scripts/tables_of_selected.py"

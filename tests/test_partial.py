@@ -62,3 +62,37 @@ def test_other_settings_are_not_current(run):
     other = dataclasses.replace(run, settings={"extract_edges": {"edges": {"noise_factor": 7.0}}})
     done, why = partial.current_sessions(other)
     assert done == [] and "other extract_edges settings" in why["lab/a"]
+
+
+def test_the_state_of_the_other_sessions_follows_their_files(run):
+    others = ["lab/a", "lab/c"]
+    before = partial.sessions_state("results", "data", others)
+    assert partial.sessions_state("results", "data", others) == before
+    Path("data/lab/b/session.yaml").write_text("edited\n")  # a selected session's file
+    assert partial.sessions_state("results", "data", others) == before
+    Path("data/lab/a/session.yaml").write_text("session: lab/a, edited\n")
+    edited = partial.sessions_state("results", "data", others)
+    assert edited != before
+    Path("results/failed/lab/c/extract_edges.yaml").unlink()  # its failure record gone
+    assert partial.sessions_state("results", "data", others) != edited
+
+
+def test_the_record_of_the_selected_tables_is_written_last(run, monkeypatch):
+    """Rule tables_of_selected's work: a table that cannot be written is its error, and
+    no record is left (the next run does it again); once written, the record."""
+    from linecal import LinecalError, tables
+
+    def refuse(*a, **k):
+        raise LinecalError("results/tables/table1.csv", "cannot be written", "free it")
+
+    written = []
+    monkeypatch.setattr(tables, "write_workflow_tables", refuse)
+    monkeypatch.setattr(tables, "write_crosscheck", lambda cals, out: written.append(cals) or [])
+    done = Path("results/logs/tables_of_selected.done")
+    with pytest.raises(LinecalError, match="cannot be written"):
+        partial.write_selected(run, done)
+    assert not done.exists()
+    monkeypatch.setattr(tables, "write_workflow_tables", lambda *a, **k: [])
+    partial.write_selected(run, done)
+    assert "describe the 3 of 5 sessions" in done.read_text(), done.read_text()
+    assert [len(cals) for cals in written] == [3]  # lab/a, b, d: current

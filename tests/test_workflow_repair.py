@@ -7,6 +7,9 @@ From copies of the small run (conftest.small_workflow):
   tables never built from the edited file);
 - a deleted and a truncated result (observations.vnl.gz, paper.yaml): the same;
 - a run killed (SIGKILL) while its tables job runs, started again: the same;
+- a run of selected sessions (config `sessions`) killed while it writes its tables,
+  started again: tables byte-identical to the same run uninterrupted (issue 23
+  item 4);
 - `mount: 5` and a list as `mount` in one session.yaml: that session fails with
   its file, problem and fix, the other sessions are calibrated and tabled;
 - a captures.png linked to a file outside the data root: that session fails with
@@ -88,6 +91,50 @@ def test_a_kill_in_the_tables_phase_resumes(small_workflow, tmp_path):
     snakemake(work, "--unlock")
     snakemake(work)
     assert_same_results(work, small_run)
+
+
+def kill_when(proc, started, seconds=0.3, timeout=180):
+    """SIGKILL the run `proc` (its process group) `seconds` after the file `started`
+    appears (its job has begun); asserts it was still running."""
+    deadline = time.monotonic() + timeout
+    try:
+        while not started.exists():
+            assert proc.poll() is None, "the run ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+        time.sleep(seconds)
+        assert proc.poll() is None, "the run ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+
+
+def test_a_kill_in_the_tables_of_selected_sessions_resumes(small_workflow, tmp_path):
+    small_run = small_workflow[0]
+    selected = ("--config", "sessions=lab/*")
+    runs = {}
+    for name in ("reference", "killed"):
+        runs[name] = copy_workflow(small_run, tmp_path / name)
+        lab = runs[name] / "data" / "lab" / "bench" / "s01"
+        shutil.copytree(runs[name] / "data" / SESSION, lab)
+        (lab / "truth.yaml").unlink()
+        meta = yaml.safe_load((lab / "session.yaml").read_text())
+        (lab / "session.yaml").write_text(yaml.safe_dump({**meta, "lens": "6mm-bench"}))
+    snakemake(runs["reference"], *selected)
+    work = runs["killed"]
+    proc = subprocess.Popen(
+        workflow_cmd(work, *selected),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    kill_when(proc, work / "results" / "logs" / "tables_of_selected.log")
+    snakemake(work, "--unlock")
+    snakemake(work, *selected)
+    assert_same_results(work, runs["reference"])
+    t1 = read_csv(work / "results" / "tables" / "table1.csv")
+    assert len(t1) == 5, t1
+    assert not list((work / "results" / "tables").glob(".*"))  # no writer's temporary left
 
 
 def test_a_bad_mount_block_fails_its_session_alone(small_workflow, tmp_path):

@@ -7,7 +7,8 @@ A run with a failed session (with or without --keep-going) cannot run the
 rules across sessions (tables, crosscheck, aggregate figures: their inputs
 are every session's calibration.yaml), and neither does a run of a subset
 (config `sessions:`), which must not recompute the other sessions. Snakemake's
-onerror and onsuccess hooks (rules/common.smk) then build them here, with the
+onerror hook and, after a run of selected sessions, rule tables_of_selected
+(rules/tables.smk: a job, resumed when killed) then build them here, with the
 functions the rules use, from the sessions whose calibration.yaml is current:
 no failure record, and its provenance chain (calibration.yaml, paper.yaml,
 mrcal.yaml, edges, observations) matches the data and the settings as they
@@ -19,12 +20,14 @@ result that the current inputs did not produce.
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from linecal import audit, provenance, tables
+from linecal import audit, fileio, provenance, tables
 from linecal.errors import LinecalError
 from linecal.workflow import stage
 
@@ -92,7 +95,35 @@ def write_partial(run: PartialRun) -> str:
         return f"linecal: the tables and figures across sessions: {stage.disk_full_error(e)}"
 
 
-def _write_partial(run: PartialRun) -> str:
+def write_selected(run: PartialRun, done) -> None:
+    """`write_partial`'s files as rule tables_of_selected's work, its summary printed, then
+    its record `done` (the summary; last: a job killed before it is run again); a
+    LinecalError when they cannot be written."""
+    try:
+        summary = _write_partial(run, strict=True)
+    except OSError as e:
+        if e.errno not in stage.DISK_FULL:
+            raise
+        raise stage.disk_full_error(e) from None
+    print(summary, flush=True)  # on the console, as the onerror hook prints it
+    fileio.write_bytes_atomic(done, (summary + "\n").encode())
+
+
+def sessions_state(results_dir, data_dir, sessions: Sequence[str]) -> str:
+    """A digest of the size and modification time of every file of `sessions` (their
+    data, results and failure records): it changes when one of them does."""
+    h = hashlib.sha256()
+    for s in sorted(sessions):
+        for top in (Path(data_dir), *(Path(results_dir) / d for d in ("sessions", "failed"))):
+            folder = top / s
+            for p in sorted(folder.rglob("*")) if folder.is_dir() else []:
+                with contextlib.suppress(OSError):
+                    st = p.stat()
+                    h.update(f"{p}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
+
+
+def _write_partial(run: PartialRun, strict: bool = False) -> str:
     done, why = current_sessions(run)
     failures = stage.read_failures(run.failed_dir, run.sessions, done, why)
     out = Path(run.results_dir) / "tables"
@@ -113,6 +144,8 @@ def _write_partial(run: PartialRun) -> str:
         else:
             _remove(map(Path, run.figures.values()))
     except LinecalError as e:
+        if strict:
+            raise
         return f"linecal: tables from the {len(done)} current sessions: {e}"
     return (
         f"linecal: tables and figures describe the {len(done)} of {len(run.sessions)} sessions "
