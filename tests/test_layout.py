@@ -19,7 +19,7 @@ from pathlib import Path
 from linecal.workflow.stages import STAGES
 
 ROOT = Path(__file__).resolve().parents[1]
-RULE = re.compile(r"^rule (\w+):\n(.*?)(?=^rule |\Z)", re.M | re.S)
+RULE = re.compile(r"^ *rule (\w+):\n(.*?)(?=^ *rule |\Z)", re.M | re.S)  # also under an if
 SCRIPT = re.compile(r'^\s+script:\n\s+"\.\./scripts/([^"]+)\.py"', re.M)
 
 
