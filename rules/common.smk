@@ -44,6 +44,13 @@ def coerce_booleans(cfg, keys=("simulate",)):
 
 
 coerce_booleans(config, ("simulate", "session_figures"))
+# Snakemake reads the config files with its own YAML reader, which takes a key given
+# twice (the last wins): read each again with linecal's, which refuses it by name
+for _configfile in workflow.configfiles:
+    try:
+        linecal_safeyaml.read_mapping(_configfile, "the config")
+    except LinecalError as e:
+        raise ValueError(str(e)) from None
 validate(config, str(linecal_config.schema_path("config")))
 
 DATA = str(Path(config["data_dir"]))

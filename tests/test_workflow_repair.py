@@ -201,6 +201,16 @@ def test_folders_that_would_mix_data_and_results_are_refused(small_workflow, tmp
         assert r.returncode != 0 and problem in out and "Fix:" in out, (setting, out[-1500:])
 
 
+def test_a_config_key_given_twice_is_refused(small_workflow, tmp_path):
+    """Snakemake's own reader would take the last of two `simulate:` keys; the run stops."""
+    work = small_workflow[0]
+    (tmp_path / "twice.yaml").write_text("simulate: true\nsimulate: false\n")
+    r = snakemake(work, "-n", "--configfile", str(tmp_path / "twice.yaml"), check=False)
+    out = r.stdout + r.stderr
+    assert r.returncode != 0 and "twice.yaml" in out and "simulate" in out, out[-1500:]
+    assert "Fix:" in out, out[-1500:]
+
+
 def test_one_run_at_a_time_per_results_folder(small_workflow, tmp_path):
     """Two work folders, one absolute results folder: the second run stops before any job."""
     shared = tmp_path / "shared-results"
