@@ -226,3 +226,29 @@ def test_one_run_at_a_time_per_results_folder(small_workflow, tmp_path):
         assert not (shared / "sessions").exists()
     finally:
         os.close(fd)
+
+
+def test_a_kill_in_the_figures_phase_resumes(small_workflow, tmp_path):
+    """SIGKILL inside a lens folder's figure job, --unlock, rerun: the figures (and their
+    sidecars) byte-identical to the unbroken run's."""
+    small_run = small_workflow[0]
+    work = copy_workflow(small_run, tmp_path / "run")
+    folder = "synthetic/06mm"
+    shutil.rmtree(work / "results" / "figures" / "sessions" / folder)
+    log = work / "results" / "logs" / "session_figures" / f"{folder}.log"
+    log.unlink()
+    proc = subprocess.Popen(
+        workflow_cmd(work),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    kill_when(proc, log, seconds=1.0)
+    snakemake(work, "--unlock")
+    snakemake(work)
+    figures = [p.relative_to(small_run) for p in (small_run / "results" / "figures").rglob("*")]
+    assert figures and sorted(figures) == sorted(
+        p.relative_to(work) for p in (work / "results" / "figures").rglob("*")
+    )
+    for rel in (f for f in figures if (small_run / f).is_file()):
+        assert (work / rel).read_bytes() == (small_run / rel).read_bytes(), rel
