@@ -31,9 +31,10 @@ def small_simulation(workflow_config):
     return sim
 
 
-@pytest.fixture
+@pytest.fixture(autouse=True)
 def linecal_log():
-    """Restores linecal's logger after a test that routes it (stage.start, run_rule)."""
+    """Restores linecal's logger after every test (one that calls a tool's main, or
+    stage.start / run_rule, routes it to a stream pytest then closes)."""
     log = logging.getLogger(stage.LOGGER)
     saved = (list(log.handlers), log.propagate, log.level)
     yield log

@@ -134,14 +134,14 @@ def observation_tilt_deg(turntable: Mapping, rows) -> np.ndarray:
     return tilt[np.asarray(rows, dtype=np.int64)]
 
 
-def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl) -> Mapping:
+def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl, widen: bool = False) -> Mapping:
     """obs with column `tilt_deg` (each observation's capture, from turntable.vnl) where
-    session.yaml states a pan_over_tilt head, or states no head while the logged tilt
-    differs between stripes (`tilt_warning`: with mrcal_fit unstated_head: widen the fit
-    then reports the bias a cone would leave, `linefit.fit.unstated_head_bias`); else
-    obs itself (no new column)."""
+    session.yaml states a pan_over_tilt head, or, with `widen` (mrcal_fit unstated_head:
+    widen), states no head while the logged tilt differs between stripes (`tilt_warning`;
+    the fit then reports the bias a cone would leave, `linefit.fit.unstated_head_bias`);
+    else obs itself (no new column, turntable.vnl not read)."""
     kind = Head.from_meta(meta).kind
-    if kind is not None and kind != "pan_over_tilt":
+    if (kind is not None and kind != "pan_over_tilt") or (kind is None and not widen):
         return obs
     turntable = read_turntable(turntable_vnl)
     check_turntable(meta, turntable, turntable_vnl)

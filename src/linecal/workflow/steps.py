@@ -450,7 +450,7 @@ def fit_mrcal(
     try:
         obs = read_observations(observations_vnl)
         # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
-        obs = head.with_tilt(obs, meta, turntable_vnl)
+        obs = head.with_tilt(obs, meta, turntable_vnl, fs.unstated_head == "widen")
         LOG.info(
             "%s: %d observations, %s, from the nominal focal length",
             name,
