@@ -71,26 +71,20 @@ def test_a_kill_in_the_tables_phase_resumes(small_workflow, tmp_path):
     shutil.rmtree(work / "results" / "tables")
     log = work / "results" / "logs" / "tables.log"
     log.unlink()
-    proc = subprocess.Popen(
-        workflow_cmd(work),
+    kill_when(start_run(work), log)  # once the tables job has started
+    snakemake(work, "--unlock")
+    snakemake(work)
+    assert_same_results(work, small_run)
+
+
+def start_run(work, *args: str) -> subprocess.Popen:
+    """The workflow on `work` started in its own process group (to be killed whole)."""
+    return subprocess.Popen(
+        workflow_cmd(work, *args),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
     )
-    deadline = time.monotonic() + 120
-    try:
-        while not log.exists():  # the tables job has started
-            assert proc.poll() is None, "the run ended before it could be killed"
-            assert time.monotonic() < deadline
-            time.sleep(0.02)
-        time.sleep(0.3)
-        assert proc.poll() is None, "the run ended before it could be killed"
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    snakemake(work, "--unlock")
-    snakemake(work)
-    assert_same_results(work, small_run)
 
 
 def kill_when(proc, started, seconds=0.3, timeout=180):
@@ -122,13 +116,7 @@ def test_a_kill_in_the_tables_of_selected_sessions_resumes(small_workflow, tmp_p
         (lab / "session.yaml").write_text(yaml.safe_dump({**meta, "lens": "6mm-bench"}))
     snakemake(runs["reference"], *selected)
     work = runs["killed"]
-    proc = subprocess.Popen(
-        workflow_cmd(work, *selected),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    kill_when(proc, work / "results" / "logs" / "tables_of_selected.log")
+    kill_when(start_run(work, *selected), work / "results" / "logs" / "tables_of_selected.log")
     snakemake(work, "--unlock")
     snakemake(work, *selected)
     assert_same_results(work, runs["reference"])
@@ -237,13 +225,7 @@ def test_a_kill_in_the_figures_phase_resumes(small_workflow, tmp_path):
     shutil.rmtree(work / "results" / "figures" / "sessions" / folder)
     log = work / "results" / "logs" / "session_figures" / f"{folder}.log"
     log.unlink()
-    proc = subprocess.Popen(
-        workflow_cmd(work),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
-    kill_when(proc, log, seconds=1.0)
+    kill_when(start_run(work), log, seconds=1.0)
     snakemake(work, "--unlock")
     snakemake(work)
     figures = [p.relative_to(small_run) for p in (small_run / "results" / "figures").rglob("*")]
