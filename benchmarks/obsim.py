@@ -28,8 +28,8 @@ from __future__ import annotations
 import numpy as np
 
 from linecal import edges as edges_mod
-from linecal import headframe
 from linecal.edges import EdgeSettings
+from linecal.tools import sweeps
 
 
 def _crossings(edge, pan_rel_deg, u_px, u_pixel_px, n_edges: int, u_m_px: float, st):
@@ -114,45 +114,9 @@ def truth_geometry(sim, settings: EdgeSettings | None = None) -> dict:
     `pan_error_deg` of each capture (physical pan minus the reading difference);
     `normal_distance_mm`, the board line's distance from the pan axis;
     `first_row`, the row of its first (reference) capture. Plus the
-    true `fx`, `u0`, `k1`, `k2` and the projection centre `c_x`, `c_z` (mm).
+    true `fx`, `u0`, `k1`, `k2` and the projection centre `c_x`, `c_z` (mm); each
+    stripe's `tilt_deg` and, on a head, `head`. One implementation:
+    `linecal.tools.sweeps.truth_geometry` (the planning tool's), at `observe`'s window.
     """
-    t = sim.truth
-    intr = t["intrinsics"]
-    # the fit's frame (z the optical axis) from the head frame the truth states it in
-    c_x, c_z = headframe.head_to_camera(
-        *t["geometry"]["axis_offset_mm"], float(np.arctan(t["tan_theta0"]))
-    )
-    pixels = int(sim.meta["sensor"]["pixels"])
-    st = settings or EdgeSettings()  # the settings `observe` was given
-    stripes = {}
-    first_row = 0
-    for stripe, sw in enumerate(sim.sweeps, start=1):
-        u_true = sw["u_true_px"]
-        seen = _observable(u_true, pixels, st).any(axis=0)
-        b = np.asarray(sw["b"], dtype=float)
-        n = np.array([b[1], -b[0]])
-        p0 = np.asarray(sw["p0_mm"], dtype=float)
-        if n @ p0 < 0:
-            n = -n
-        reading = sw["reading_deg"]
-        stripes[stripe] = {
-            "bearing_rad": np.arctan2(sw["px_mm"], sw["pz_mm"])[seen],
-            "psi_rad": float(np.arctan2(n[0], n[1])),
-            "normal_distance_mm": float(n @ p0),
-            "reference_reading_deg": float(reading[0]),
-            "pan_error_deg": sw["phys_deg"] - (reading - reading[0]),
-            "first_row": first_row,
-            "tilt_deg": float(t["geometry"]["stripes"][stripe - 1]["tilt_deg"]),
-        }
-        first_row += reading.size
-    return {
-        "fx": float(intr["fx_px"]),
-        "u0": float(intr["u0_px"]),
-        "k1": float(intr["k1"]),
-        "k2": float(intr["k2"]),
-        "c_x": float(c_x),
-        "c_z": float(c_z),
-        "stripes": stripes,
-        # revision 3: the head's common elevation offset (tilt zero + pitch), deg
-        **({"head": dict(t["head"])} if "head" in t else {}),
-    }
+    window = (settings or EdgeSettings()).window_half_px  # the settings `observe` was given
+    return sweeps.truth_geometry(sim, window)

@@ -84,6 +84,7 @@ def truth_geometry(sim, window_half_px=None) -> dict:
             "reference_reading_deg": float(reading[0]),
             "pan_error_deg": sw["phys_deg"] - (reading - reading[0]),
             "first_row": first_row,
+            "tilt_deg": float(t["geometry"]["stripes"][stripe - 1]["tilt_deg"]),
         }
         first_row += reading.size
     return {
@@ -94,6 +95,8 @@ def truth_geometry(sim, window_half_px=None) -> dict:
         "c_x": float(c_x),
         "c_z": float(c_z),
         "stripes": stripes,
+        # revision 3: the head's common elevation offset (tilt zero + pitch), deg
+        **({"head": dict(t["head"])} if "head" in t else {}),
     }
 
 
