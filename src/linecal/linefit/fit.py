@@ -345,6 +345,18 @@ def _gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.
     return unpack(lay, pack(lay, state) + dx, state).g
 
 
+def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) -> list:
+    """The fit's linear response to each perturbed copy of `problem` (its readings or
+    edges moved): the change of the globals one Gauss-Newton step from `state` reaches,
+    the same step of the unperturbed data subtracted. `perturbed`: any iterable."""
+    base = _gauss_newton_globals(problem, lay, state)
+    out = []
+    for shifted in perturbed:
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        out.append(_gauss_newton_globals(shifted, lay_s, state) - base)
+    return out
+
+
 def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes: int = 3) -> dict:
     """{fx, u0: 1-sigma px} of a smooth systematic turntable error of the stated size.
 
@@ -364,16 +376,16 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
         return {"fx": 0.0, "u0": 0.0}
     t = (r - 0.5 * (r.max() + r.min())) / half
     gi = problem.global_index
-    base = _gauss_newton_globals(problem, lay, state)
-    sq = {"fx": 0.0, "u0": 0.0}
-    for n in range(1, shapes + 1):
-        e_deg = acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0])
-        shifted = replace(problem, pan_rad=problem.pan_rad + np.radians(e_deg))
-        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        d = _gauss_newton_globals(shifted, lay_s, state) - base
-        for q in sq:
-            sq[q] += float(d[gi[q]]) ** 2
-    return {q: math.sqrt(v) for q, v in sq.items()}
+    shapes_deg = (
+        acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
+    )
+    responses = linear_responses(
+        problem,
+        lay,
+        state,
+        (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
+    )
+    return {q: math.sqrt(sum(float(d[gi[q]]) ** 2 for d in responses)) for q in ("fx", "u0")}
 
 
 def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
@@ -393,17 +405,21 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
     c_z = float(state.g[gi["c_z"]])
     z_h = p[:, 2] + c_z
     intr = intrinsics(problem, state.g)
-    base = _gauss_newton_globals(problem, lay, state)
-    out = {"fx": 0.0, "u0": 0.0}
-    for zero_deg in (0.0, -HEAD_ANGLE_RANGE_DEG, HEAD_ANGLE_RANGE_DEG):
+
+    def on_cone(zero_deg):
         q = p.copy()
         q[:, 2] = z_h / np.cos(problem.unstated_tilt_rad + math.radians(zero_deg)) - c_z
         du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
-        shifted = replace(problem, u_px=problem.u_px + du)
-        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        d = _gauss_newton_globals(shifted, lay_s, state) - base
-        out = {k: max(out[k], abs(float(d[gi[k]]))) for k in out}
-    return out
+        return replace(problem, u_px=problem.u_px + du)
+
+    zeros_deg = (0.0, -HEAD_ANGLE_RANGE_DEG, HEAD_ANGLE_RANGE_DEG)
+    responses = linear_responses(problem, lay, state, map(on_cone, zeros_deg))
+    return _largest(responses, gi)
+
+
+def _largest(responses, gi) -> dict:
+    """{fx, u0}: the largest |change| over `responses` (rows of `linear_responses`)."""
+    return {k: max(abs(float(d[gi[k]])) for d in responses) for k in ("fx", "u0")}
 
 
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
@@ -435,17 +451,15 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
     w = np.stack([sin_r * cos_t, cos_r * cos_t, -sin_t], axis=1)  # the edge's vertical
     intr = intrinsics(problem, state.g)
     k = [float(state.g[gi[n]]) if n in gi else 0.0 for n in ("k1", "k2")]
-    base = _gauss_newton_globals(problem, lay, state)
-    out = {"fx": 0.0, "u0": 0.0}
-    for row_px in (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX):
+
+    def on_row(row_px):
         x, y, z = head.edge_on_row(p, w, row_px / float(state.g[gi["fx"]]), *k)
         q = np.stack([x * z, y * z, z], axis=1)
         du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
-        shifted = replace(problem, u_px=problem.u_px + du)
-        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        d = _gauss_newton_globals(shifted, lay_s, state) - base
-        out = {n: max(out[n], abs(float(d[gi[n]]))) for n in out}
-    return out
+        return replace(problem, u_px=problem.u_px + du)
+
+    rows_px = (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX)
+    return _largest(linear_responses(problem, lay, state, map(on_row, rows_px)), gi)
 
 
 def with_unstated_head(fit: LineFit) -> LineFit:

@@ -375,15 +375,14 @@ def pan_error_responses(problem, lay, state, errors_deg) -> np.ndarray:
     per observation) added to the readings."""
     from dataclasses import replace as dc_replace
 
-    from linecal.linefit.fit import _gauss_newton_globals
-    from linecal.linefit.layout import layout
+    from linecal.linefit.fit import linear_responses  # linefit (mrcal) only when used
 
-    base = _gauss_newton_globals(problem, lay, state)
-    rows = []
-    for e_deg in errors_deg:
-        shifted = dc_replace(problem, pan_rad=problem.pan_rad + np.radians(e_deg))
-        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        rows.append(_gauss_newton_globals(shifted, lay_s, state) - base)
+    rows = linear_responses(
+        problem,
+        lay,
+        state,
+        (dc_replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in errors_deg),
+    )
     return np.array(rows).reshape(len(rows), len(problem.names))
 
 
