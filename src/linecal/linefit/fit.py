@@ -385,7 +385,11 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
         state,
         (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
     )
-    return {q: math.sqrt(sum(float(d[gi[q]]) ** 2 for d in responses)) for q in ("fx", "u0")}
+    sq = {"fx": 0.0, "u0": 0.0}
+    for d in responses:  # plain sums, in order (sum() of floats compensates since 3.12)
+        for q in sq:
+            sq[q] += float(d[gi[q]]) ** 2
+    return {q: math.sqrt(v) for q, v in sq.items()}
 
 
 def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
