@@ -15,6 +15,7 @@ rule audit_report:
     conda:
         ENV
     params:
+        code=code_digest("audit_report.py"),
         data_dir=DATA,
         state=audit_state,
     script:

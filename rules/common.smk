@@ -16,6 +16,7 @@ from linecal import safeyaml as linecal_safeyaml
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
 from benchmarks import design as linecal_benchdesign
+from linecal.workflow import codedigest as linecal_codedigest
 from linecal.workflow import folders as linecal_folders
 from linecal.workflow import freshness as linecal_freshness
 from linecal.workflow import mounts as linecal_mounts
@@ -233,6 +234,26 @@ def stale_results(stage):
     return stale
 
 
+# The package code each rule's work runs (linecal.workflow.codedigest): its params.code,
+# so that Snakemake's params trigger reruns the results whose code changed. Not the
+# benchmark rules: they run when asked for (an hour for the accuracy benchmark), and
+# their outputs record the commit they were made at.
+CODE = linecal_codedigest.CodeDigest(
+    [Path(linecal_session.__file__).parent, Path(linecal_benchdesign.__file__).parent],
+    cache=".snakemake/linecal/code-digest.json",
+)
+
+
+def code_digest(script, stage=None):
+    """The digest of the package code that scripts/<script> runs (of a stage rule: the
+    stage's own work, `stage.work`, of the stage table)."""
+    narrow = {stage.work.__module__: stage.work.__name__} if stage else None
+    digest = CODE.script(f"{workflow.basedir}/scripts/{script}", narrow)
+    if workflow.is_main_process:
+        CODE.save()
+    return digest
+
+
 def stage_rule_files(stage):
     """({input key: path}, {output key: path}) of a stage's rule (wildcard {session})."""
     return linecal_stages.stage_files(stage, SESSION_DATA, SESSION_RESULTS)
@@ -248,6 +269,7 @@ def stage_rule_params(stage):
     }
     if linecal_stages.removes_on_failure(stage.name):
         params["stale"] = stale_results(stage.name)
+    params["code"] = code_digest("stage.py", stage)  # the stage's package code
     return params
 
 

@@ -21,5 +21,7 @@ rule docs:
     localrule: True
     conda:
         ENV
+    params:
+        code=code_digest("docs.py"),
     script:
         "../scripts/docs.py"

@@ -23,6 +23,7 @@ rule mount_fit:
         mem_mb=4000,
         runtime=30,
     params:
+        code=code_digest("mount_fit.py"),
         sessions=lambda wildcards: MOUNTS[wildcards.mount],
         settings=config["mrcal_fit"],
     script:
@@ -42,5 +43,7 @@ rule mounts_table:
     localrule: True
     conda:
         ENV
+    params:
+        code=code_digest("mounts_table.py"),
     script:
         "../scripts/mounts_table.py"

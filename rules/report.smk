@@ -31,6 +31,7 @@ for FIGURE_FOLDER, FIGURE_SESSIONS in FIGURE_BATCHES.items():
         conda:
             ENV
         params:
+            code=code_digest("session_figures.py"),
             sessions=figure_batch_sessions(FIGURE_SESSIONS),
             max_rows=300,
         script:
@@ -49,6 +50,8 @@ rule aggregate_figures:
         f"{RULE_BENCHMARKS}/aggregate_figures.tsv"
     conda:
         ENV
+    params:
+        code=code_digest("aggregate_figures.py"),
     script:
         "../scripts/aggregate_figures.py"
 
@@ -65,6 +68,8 @@ rule mount_certificate:
     localrule: True
     conda:
         ENV
+    params:
+        code=code_digest("mount_certificate.py"),
     script:
         "../scripts/mount_certificate.py"
 

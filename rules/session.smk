@@ -25,6 +25,7 @@ rule session:
         mem_mb=3000,
         runtime=30,
     params:
+        code=code_digest("session.py"),
         failures=failure_records(JOB_STAGES),
         stale_by_stage=session_stale_results,
         settings=session_settings(),

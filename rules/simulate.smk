@@ -22,6 +22,7 @@ rule simulate:
         mem_mb=lambda wildcards: linecal_simulate.memory_mb(SIM, wildcards.lens),
         runtime=10,
     params:
+        code=code_digest("simulate.py"),
         simulation=simulation_params,
         lens="{lens}",
         index="{index}",

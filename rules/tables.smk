@@ -12,6 +12,7 @@ rule tables:
     conda:
         ENV
     params:
+        code=code_digest("tables.py"),
         truth_sessions=truth_sessions(),
         sessions=SESSIONS,
         failed_dir=f"{RESULTS}/failed",
@@ -35,6 +36,8 @@ rule crosscheck:
     localrule: True
     conda:
         ENV
+    params:
+        code=code_digest("crosscheck.py"),
     script:
         "../scripts/crosscheck.py"
 
@@ -58,6 +61,7 @@ if PARTIAL:
         conda:
             ENV
         params:
+            code=code_digest("tables_of_selected.py"),
             run=partial_run_fields(),
             others=not_selected_state,
         script:
