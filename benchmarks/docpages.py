@@ -31,7 +31,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from linecal import provenance
+from linecal import provenance, safeyaml
 from linecal.errors import LinecalError
 from linecal.fileio import write_text_atomic
 
@@ -181,6 +181,71 @@ def speed_floor(path: Path) -> str:
     return "\n".join(out) + "\n"
 
 
+def _cells(values: list[float], fmt: str = "+.3g") -> str:
+    return ", ".join("no result" if not math.isfinite(v) else f"{v:{fmt}}" for v in values)
+
+
+def beyond_by_lens(path: Path) -> str:
+    """Per lens, from a run's accuracy_vs_truth.csv and the crosscheck.csv beside it
+    (config/beyond.yaml's run): each session's paper fx error, the fit's fx error (in its
+    stated sigmas), u0 error and projection-centre offset c_z (+- its mean sigma)."""
+    rows = _rows(path)
+    offsets = {r["path"]: r for r in _rows(path.with_name("crosscheck.csv"))}
+    out = [
+        "| lens | paper fx error, px | fit fx error, px (in its sigmas) | fit u0 error, px "
+        "| fit offset c_z, mm |",
+        "|---|---|---|---|---|",
+    ]
+    for lens in dict.fromkeys(r["lens"] for r in rows):
+        rs = [r for r in rows if r["lens"] == lens]
+        cz = [offsets.get(r["path"], {}) for r in rs]
+        cz_sigma = [_num(c.get("axis_offset_z_sigma_mm", "")) for c in cz]
+        cz_sigma = [v for v in cz_sigma if math.isfinite(v)]
+        cells = [
+            lens,
+            _cells([_num(r["fx_err_px"]) for r in rs]),
+            f"{_cells([_num(r['mrcal_fx_err_px']) for r in rs])} "
+            f"({_cells([_num(r['mrcal_fx_err_sigma']) for r in rs], '+.1f')})",
+            _cells([_num(r["mrcal_u0_err_px"]) for r in rs]),
+            _cells([_num(c.get("axis_offset_z_mm", "")) for c in cz], ".3g")
+            + (f" +- {statistics.fmean(cz_sigma):.1g}" if cz_sigma else ""),
+        ]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def mount_table(path: Path) -> str:
+    """From the mount benchmark's <variant>.csv (benchmarks.bench_mount.SUMMARY_COLUMNS):
+    per lens and offset, the joint fit's spread over its bound, stated sigma, RMS error
+    and coverage, and the better single session's sigma."""
+    out = [
+        "| lens | c_z | converged | fx spread / bound | u0 spread / bound | fx sigma, px (%) "
+        "| single fx sigma, px (%) | fx error RMS, px (%) | u0 error RMS, px "
+        "| within 2 sigma (fx, u0) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+
+    def px_pct(r, key):
+        return f"{_num(r[key + '_px']):.3g} ({_num(r[key + '_pct']):.2g} %)"
+
+    for r in _rows(path):
+        n = r["converged"]
+        cells = [
+            r["lens"],
+            f"{_num(r['c_z_mm']):g} mm",
+            f"{n}/{r['seeds']}",
+            f"{_num(r['fx_spread_over_bound']):.2f}",
+            f"{_num(r['u0_spread_over_bound']):.2f}",
+            px_pct(r, "fx_sigma"),
+            px_pct(r, "single_fx_sigma"),
+            px_pct(r, "fx_err_rms"),
+            f"{_num(r['u0_err_rms_px']):.3g}",
+            f"{r['fx_within_2sigma']}/{n}, {r['u0_within_2sigma']}/{n}",
+        ]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 @dataclass(frozen=True)
 class Block:
     """One generated region: `page` relative to the repository's root, `source` to the
@@ -191,11 +256,19 @@ class Block:
     source: str
     make: Callable[[Path], str]
     commit_in: str | None = None  # a file without provenance: the file stating its commit
+    config: str | None = None  # made by a run of this config file: `source` in its results_dir
+
+    def folder(self, results: str | Path) -> Path:
+        """The results folder `source` is in: `results`, or that of `config`'s run."""
+        if self.config is None:
+            return Path(results)
+        return Path(safeyaml.read_mapping(ROOT / self.config, "the config")["results_dir"])
 
 
 TABLES = "tables"
 ACCURACY = "benchmarks/accuracy"
 SPEED = "benchmarks/speed"
+MOUNT = "benchmarks/mount"
 BLOCKS = (
     Block("docs/results.md", "default-data", f"{TABLES}/accuracy_vs_truth.csv", truth_by_lens),
     Block("docs/results.md", "table4", f"{TABLES}/table4.md", quote()),
@@ -224,6 +297,18 @@ BLOCKS = (
         quote(),
     ),
     Block("docs/benchmarks/accuracy.md", "head", "benchmarks/head/summary.md", quote()),
+    Block(
+        "docs/results.md",
+        "beyond",
+        f"{TABLES}/accuracy_vs_truth.csv",
+        beyond_by_lens,
+        config="config/beyond.yaml",
+    ),
+    # benchmarks/bench_mount.py --out: one file per variant
+    *(
+        Block("docs/benchmarks/mount.md", f"mount-{name}", f"{MOUNT}/{name}.csv", mount_table)
+        for name in ("two-distances", "rendered", "one-distance")
+    ),
 )
 
 
@@ -247,7 +332,8 @@ def made_at(source: Path, commit_in: Path | None = None) -> str:
 
 def sources(results: str | Path, blocks=BLOCKS) -> list[str]:
     """The source files of `blocks` that exist in `results` (rule docs' inputs)."""
-    return [str(Path(results, b.source)) for b in blocks if Path(results, b.source).is_file()]
+    paths = [b.folder(results) / b.source for b in blocks]
+    return [str(p) for p in paths if p.is_file()]
 
 
 def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]:
@@ -257,7 +343,7 @@ def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]
     as it was."""
     done, texts = [], {}
     for b in blocks:
-        source = Path(results, b.source)
+        source = b.folder(results) / b.source
         if not source.is_file():
             done.append(f"- {b.page} `{b.name}`: kept as it is ({source} does not exist)")
             continue
@@ -267,7 +353,7 @@ def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]
             problem = e.problem if isinstance(e, LinecalError) else f"cannot be read: {e!r}"
             fix = e.fix if isinstance(e, LinecalError) else "rerun what writes it"
             raise LinecalError(source, problem, fix) from None
-        commit_in = Path(results, b.commit_in) if b.commit_in else None
+        commit_in = b.folder(results) / b.commit_in if b.commit_in else None
         where = made_at(source, commit_in if commit_in and commit_in.is_file() else None)
         texts[b] = f"_Generated by `make docs` from `{source}`, {where}._\n\n{text}"
         done.append(f"- {b.page} `{b.name}`: from {source}, {where}")

@@ -15,6 +15,7 @@ realism suite writes is the one BLOCKS names.
 from __future__ import annotations
 
 import csv
+from pathlib import Path
 
 import pytest
 from conftest import ROOT
@@ -167,3 +168,63 @@ def test_the_speed_table_states_the_commit_its_summary_names(tmp_path):
     (speed / "summary.md").write_text("no commit here\n")
     docpages.generate(results, root, [b for b in docpages.BLOCKS if b.name == "speed"])
     assert "its commit not recorded" in page.read_text()
+
+
+def test_the_mount_tables_from_the_benchmarks_summary(tmp_path):
+    from benchmarks import bench_mount
+
+    # two seeds of a 16 mm mount, by hand: fx errors +0.01, -0.01 px (sd 0.01414), bound
+    # 0.02 -> spread / bound 0.71; RMS 0.01 px of a true fx of 4000 px: 0.00025 %
+    rows = [
+        {"converged": True, "fx_err_px": e, "u0_err_px": u, "crb_fx_px": 0.02,
+         "crb_u0_px": 0.1, "fx_sigma_px": 0.02, "u0_sigma_px": 0.05, "fx_truth_px": 4000.0,
+         "single_fx_sigma": s}
+        for e, u, s in ((0.01, 0.2, 0.6), (-0.01, 0.0, 0.8))
+    ] + [{"converged": False}]  # fmt: skip
+    summary = bench_mount.scenario_summary("16mm", 5.0, rows)
+    assert summary["fx_spread_over_bound"] == pytest.approx(0.014142 / 0.02, rel=1e-4)
+    assert summary["fx_err_rms_pct"] == pytest.approx(0.00025)
+    assert (summary["fx_within_2sigma"], summary["u0_within_2sigma"]) == (2, 1)
+    results, root = tmp_path / "results", tmp_path / "repo"
+    source = results / docpages.MOUNT / "two-distances.csv"
+    source.parent.mkdir(parents=True)
+    bench_mount.tableformat.write_csv(source, bench_mount.SUMMARY_COLUMNS, [summary])
+    (root / "docs" / "benchmarks").mkdir(parents=True)
+    page = root / "docs" / "benchmarks" / "mount.md"
+    page.write_text(region("mount-two-distances", "old") + "\n")
+    blocks = [b for b in docpages.BLOCKS if b.name == "mount-two-distances"]
+    docpages.generate(results, root, blocks)
+    row = next(ln for ln in page.read_text().splitlines() if ln.startswith("| 16mm"))
+    assert row.split(" | ")[1:] == [
+        "5 mm", "2/3", "0.71", "1.41", "0.02 (0.0005 %)", "0.7 (0.018 %)",
+        "0.01 (0.00025 %)", "0.141", "2/2, 1/2 |",
+    ]  # fmt: skip
+
+
+def test_the_beyond_table_joins_the_truth_and_the_crosscheck(tmp_path, monkeypatch):
+    tables = tmp_path / "beyond" / "tables"
+    tables.mkdir(parents=True)
+    truth_cols = ["lens", "path", "fx_err_px", "mrcal_fx_err_px", "mrcal_fx_err_sigma",
+                  "mrcal_u0_err_px"]  # fmt: skip
+    with (tables / "accuracy_vs_truth.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(truth_cols)
+        w.writerow(["6mm", "b/06mm/s01", "13.9", "-0.01", "-0.8", "0.007"])
+        w.writerow(["6mm", "b/06mm/s02", "nan", "0.011", "0.8", "-0.005"])
+    with (tables / "crosscheck.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["path", "axis_offset_z_mm", "axis_offset_z_sigma_mm"])
+        w.writerow(["b/06mm/s02", "4.95", "0.006"])  # in another order than the truth's
+        w.writerow(["b/06mm/s01", "4.97", "0.004"])
+    text = docpages.beyond_by_lens(tables / "accuracy_vs_truth.csv")
+    assert text.splitlines()[2] == (
+        "| 6mm | +13.9, no result | -0.01, +0.011 (-0.8, +0.8) | +0.007, -0.005 "
+        "| 4.97, 4.95 +- 0.005 |"
+    )
+    # the region's file is in the results folder of the config's run
+    (tmp_path / "beyond.yaml").write_text(f"results_dir: {tmp_path / 'beyond'}\n")
+    mine = docpages.Block("p.md", "beyond", "tables/accuracy_vs_truth.csv", docpages.beyond_by_lens,
+                          config=str(tmp_path / "beyond.yaml"))  # fmt: skip
+    assert mine.folder("results") == tmp_path / "beyond"
+    block = next(b for b in docpages.BLOCKS if b.name == "beyond")
+    assert block.folder("results") == Path("results-beyond")  # config/beyond.yaml's
