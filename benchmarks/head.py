@@ -102,9 +102,13 @@ def fit_row(fit, truth: dict) -> dict:
         "held": " ".join(sorted(fit.held)),
         # the stated sigma's shares (`linefit.fit`): held globals, smooth turntable error
         "fx_free_sigma_px": fit.sigmas["fx"],
-        "fx_systematic_px": fit.systematic_sigma.get("fx", 0.0),
+        "fx_systematic_px": fit.systematic_pan_sigma_px.get("fx", 0.0),
         "fx_held_px": math.sqrt(
-            max(fit.held_sigma.get("fx", 0.0) ** 2 - fit.systematic_sigma.get("fx", 0.0) ** 2, 0)
+            max(
+                fit.held_sigma_px.get("fx", 0.0) ** 2
+                - fit.systematic_pan_sigma_px.get("fx", 0.0) ** 2,
+                0,
+            )
         ),
     }
     bias = fit.unstated_head_px  # no head stated: the answer of record widened by it

@@ -484,7 +484,7 @@ def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
     closed_form = abs(intr["k1"]) * ROW_OFFSET_SIGMA_PX**2 / intr["fx_px"]
     share = fit.to_dict()["head"]["row_offset_sigma_px"]
     assert 0.5 * closed_form < share["fx"] < 2 * closed_form
-    assert fit.held_sigma["fx"] >= share["fx"]
+    assert fit.held_sigma_px["fx"] >= share["fx"]
     stated = copy.deepcopy(sim.meta)
     stated["sensor"]["row_offset_px"] = 0.0
     assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]

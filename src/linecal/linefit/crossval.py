@@ -38,7 +38,7 @@ import numpy as np
 
 from linecal.errors import LinecalError
 
-from .fit import fit_observations, with_systematic_sigma, with_unstated_head
+from .fit import fit_observations, with_systematic_pan_sigma, with_unstated_head
 from .result import LineFit, intrinsics_gradient
 from .settings import FitSettings
 
@@ -180,7 +180,7 @@ def fit_session(
     progress=None,
 ) -> LineFit:
     """Fit the line-camera model to every observation of a session (`fit.fit_observations`,
-    its stated sigmas with a smooth turntable error: `fit.with_systematic_sigma`); returns
+    its stated sigmas with a smooth turntable error: `fit.with_systematic_pan_sigma`); returns
     a LineFit, with the split-half cross-validation where settings.cross_validation.
 
     obs: columns row, stripe, edge, pan_deg, u_px (arrays); meta: session.yaml
@@ -191,7 +191,7 @@ def fit_session(
     """
     settings = settings or FitSettings()
     fit = fit_observations(obs, meta, settings, initial, progress=progress)
-    fit = with_unstated_head(with_systematic_sigma(fit, settings.systematic_pan_shapes))
+    fit = with_unstated_head(with_systematic_pan_sigma(fit, settings.systematic_pan_shapes))
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()

@@ -468,7 +468,7 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
 
 def with_unstated_head(fit: LineFit) -> LineFit:
     """The fit with `unstated_head_bias` where its problem has unstated tilts, and on a
-    pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its held_sigma
+    pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its held_sigma_px
     (and so its stated sigmas)."""
     p = fit.problem
     if p is None or not fit.converged or not (p.cone or p.unstated_tilt_rad is not None):
@@ -481,18 +481,18 @@ def with_unstated_head(fit: LineFit) -> LineFit:
         row = row_offset_sigma(p, fit.layout, fit.state)
     except np.linalg.LinAlgError:
         return fit
-    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), row[q]) for q in row}
-    return replace(fit, held_sigma=held, row_offset_sigma=row)
+    held = {q: math.hypot(fit.held_sigma_px.get(q, 0.0), row[q]) for q in row}
+    return replace(fit, held_sigma_px=held, row_offset_sigma_px=row)
 
 
-def with_systematic_sigma(fit: LineFit, shapes: int) -> LineFit:
-    """The fit with `systematic_pan_sigma` in its held_sigma (and so its stated sigmas)."""
+def with_systematic_pan_sigma(fit: LineFit, shapes: int) -> LineFit:
+    """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas)."""
     try:
         extra = systematic_pan_sigma(fit.problem, fit.layout, fit.state, shapes)
     except np.linalg.LinAlgError:
         return fit
-    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), extra[q]) for q in extra}
-    return replace(fit, held_sigma=held, systematic_sigma=extra)
+    held = {q: math.hypot(fit.held_sigma_px.get(q, 0.0), extra[q]) for q in extra}
+    return replace(fit, held_sigma_px=held, systematic_pan_sigma_px=extra)
 
 
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
@@ -553,7 +553,7 @@ def _line_fit(
         sigmas=sigmas,
         held=held,
         sensitivities=sens,
-        held_sigma=held_sigma(problem, held, sens, settings, start.nominal_fx_px),
+        held_sigma_px=held_sigma(problem, held, sens, settings, start.nominal_fx_px),
         free_names=free_names,
         covariance=cov,
         distance_mm=problem.distance_mm,

@@ -109,25 +109,25 @@ class LineFit(FittedIntrinsics):
     cross_validation: object = None  # crossval.CrossValidation, or None
     # 1-sigma (px) of fx and u0 from the held globals over half their plausible ranges
     # (`fit.held_sigma`): what holding them at 0 may cost; in the stated sigmas
-    held_sigma: dict[str, float] = field(default_factory=dict)
+    held_sigma_px: dict[str, float] = field(default_factory=dict)
     # the part of it from a smooth systematic turntable error (`fit.systematic_pan_sigma`)
-    systematic_sigma: dict[str, float] = field(default_factory=dict)
+    systematic_pan_sigma_px: dict[str, float] = field(default_factory=dict)
     # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
     # would leave (`fit.unstated_head_bias`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
     # a pan_over_tilt head's unstated row offset: its 1-sigma share (px) of fx and u0 in
-    # held_sigma (`fit.row_offset_sigma`); empty otherwise
-    row_offset_sigma: dict[str, float] = field(default_factory=dict)
+    # held_sigma_px (`fit.row_offset_sigma`); empty otherwise
+    row_offset_sigma_px: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
     state: FitState | None = field(default=None, repr=False)
 
     def stated_sigmas(self) -> dict[str, float | None]:
-        """The sigmas with the held globals' share in fx and u0 (`held_sigma`): the
+        """The sigmas with the held globals' share in fx and u0 (`held_sigma_px`): the
         covariance alone is conditional on every held global being exactly 0."""
         out = dict(self.sigmas)
-        for q, extra in self.held_sigma.items():
+        for q, extra in self.held_sigma_px.items():
             if out.get(q) is not None and extra:
                 out[q] = math.hypot(out[q], extra)
         return out
@@ -138,8 +138,10 @@ class LineFit(FittedIntrinsics):
             **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
             "fx_sigma_free_px": self.sigmas["fx"],
             "u0_sigma_free_px": self.sigmas["u0"],
-            "held_sigma_px": {q: float(x) for q, x in self.held_sigma.items()},
-            "systematic_pan_sigma_px": {q: float(x) for q, x in self.systematic_sigma.items()},
+            "held_sigma_px": {q: float(x) for q, x in self.held_sigma_px.items()},
+            "systematic_pan_sigma_px": {
+                q: float(x) for q, x in self.systematic_pan_sigma_px.items()
+            },
             "rms_px": self.rms_px,
             "noise_px": self.noise_px,
             "n_observations": self.n_observations,
@@ -193,8 +195,8 @@ class LineFit(FittedIntrinsics):
         camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
         p = self.problem
         out = {"kind": p.head, "row_offset_px": p.row_offset_px}
-        if self.row_offset_sigma:  # held at the principal point: its share of the sigmas
-            out["row_offset_sigma_px"] = {q: float(x) for q, x in self.row_offset_sigma.items()}
+        if self.row_offset_sigma_px:  # held at the principal point: its share of the sigmas
+            out["row_offset_sigma_px"] = {q: float(x) for q, x in self.row_offset_sigma_px.items()}
         if p.cone:
             for name in (TILT_OFFSET, ROLL):
                 out[f"{name}_deg"] = self.values[name]
