@@ -57,10 +57,10 @@ TIMING_COLUMNS = ("s", "h:m:s", "max_rss", "cpu_time")
 class SessionPaths:
     """The input and output files of one session's per-session rules."""
 
-    session: str  # the session path below the data folder
+    session_path: str  # below the data folder
     data: Path  # the session's data folder
-    results: Path  # results/sessions/<session>
-    figures: Path  # results/figures/sessions/<session>
+    results: Path  # results/sessions/<session_path>
+    figures: Path  # results/figures/sessions/<session_path>
 
     def data_file(self, name: str) -> Path:
         return self.data / name
@@ -69,14 +69,14 @@ class SessionPaths:
         return self.results / name
 
 
-def session_paths(data_dir, results_dir, session: str) -> SessionPaths:
-    """The rules' paths of `session` (rules/*.smk: results/sessions/<session>/...)."""
+def session_paths(data_dir, results_dir, session_path: str) -> SessionPaths:
+    """The rules' paths of a session (rules/*.smk: results/sessions/<session_path>/...)."""
     results_dir = Path(results_dir)
     return SessionPaths(
-        session,
-        Path(data_dir) / session,
-        results_dir / "sessions" / session,
-        results_dir / "figures" / "sessions" / session,
+        session_path,
+        Path(data_dir) / session_path,
+        results_dir / "sessions" / session_path,
+        results_dir / "figures" / "sessions" / session_path,
     )
 
 
@@ -193,7 +193,7 @@ def run_session(paths: SessionPaths, cfg: dict, stages=STAGES) -> dict[str, floa
     p, r = paths.data_file, paths.result
     inputs = {key: p(name) for key, name in stage_table.DATA_FILES.items()}
     outputs = {key: r(name) for key, name in stage_table.result_files().items()}
-    work = stage_work(inputs, outputs, cfg, paths.session)
+    work = stage_work(inputs, outputs, cfg, paths.session_path)
     work["session_figures"] = lambda: write_session_figures(
         r("calibration.yaml"),
         r("edges.vnl"),
