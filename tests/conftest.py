@@ -51,14 +51,16 @@ SMALL_WORKFLOW = {
 }
 
 
-def workflow_cmd(workdir: Path, *args: str, overlay: str = "small.yaml") -> list[str]:
+def workflow_cmd(
+    workdir: Path, *args: str, overlay: str = "small.yaml", root: Path = ROOT
+) -> list[str]:
     """The workflow's command line on `workdir`: the project's config, then the
-    workdir's `overlay` config, 2 cores, then `args`."""
+    workdir's `overlay` config, 2 cores, then `args` (`root`: the repository's)."""
     return [
         str(Path(sys.executable).parent / "snakemake"),
-        "--snakefile", str(ROOT / "Snakefile"),
+        "--snakefile", str(root / "Snakefile"),
         "--directory", str(workdir),
-        "--configfile", str(ROOT / "config" / "config.yaml"), str(workdir / overlay),
+        "--configfile", str(root / "config" / "config.yaml"), str(workdir / overlay),
         "--cores", "2",
         *args,
     ]  # fmt: skip

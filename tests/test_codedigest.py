@@ -17,11 +17,11 @@ import os
 import re
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
+from conftest import workflow_cmd
 
 from linecal.workflow.codedigest import CodeDigest
 
@@ -127,14 +127,7 @@ TINY = {
 def workflow(repo: Path, work: Path, *args: str) -> str:
     """The console of the workflow of `repo` on `work` (the copy's package and benchmarks
     first on the path), TINY merged into the project's config; fails on an error."""
-    cmd = [
-        str(Path(sys.executable).parent / "snakemake"),
-        "--snakefile", str(repo / "Snakefile"),
-        "--directory", str(work),
-        "--configfile", str(repo / "config" / "config.yaml"), str(work / "tiny.yaml"),
-        "--cores", "2",
-        *args,
-    ]  # fmt: skip
+    cmd = workflow_cmd(work, *args, overlay="tiny.yaml", root=repo)
     env = {**os.environ, "PYTHONPATH": f"{repo / 'src'}{os.pathsep}{repo}"}
     r = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
