@@ -247,7 +247,8 @@ CODE = linecal_codedigest.CodeDigest(
 def code_digest(script, stage=None):
     """The digest of the package code that scripts/<script> runs (of a stage rule: the
     stage's own work, `stage.work`, of the stage table)."""
-    narrow = {stage.work.__module__: stage.work.__name__} if stage else None
+    work = getattr(stage, "work", None)
+    narrow = {work.__module__: getattr(work, "__name__", "")} if work else None
     digest = CODE.script(f"{workflow.basedir}/scripts/{script}", narrow)
     if workflow.is_main_process:
         CODE.save()

@@ -88,6 +88,8 @@ def test_narrowed_to_one_function_follows_its_imports_and_helpers(tmp_path):
     assert code.closure(["pkg.work"], {"pkg.work": "_one"}) == ["pkg.c", "pkg.work"]
     # _two reaches d through a helper of its module
     assert code.closure(["pkg.work"], {"pkg.work": "_two"}) == ["pkg.d", "pkg.work"]
+    # a name that is no top-level function of it (a lambda, a method): all its imports
+    assert code.closure(["pkg.work"], {"pkg.work": "<lambda>"}) == code.closure(["pkg.work"])
     one = code.digest(["pkg.work"], {"pkg.work": "_one"})
     (pkg / "d.py").write_text("K = 4\n")
     assert CodeDigest([pkg]).digest(["pkg.work"], {"pkg.work": "_one"}) == one

@@ -1,6 +1,6 @@
 """A digest of the package code a rule's work runs, so that a change of that code reruns it.
 
-    code = CodeDigest([Path(linecal.__file__).parent], cache=".snakemake/linecal-code.json")
+    code = CodeDigest([Path(linecal.__file__).parent], cache=".snakemake/linecal/code-digest.json")
     code.script("scripts/tables.py")          # hex: the modules the script imports, transitively
     code.script("scripts/stage.py", narrow={"linecal.workflow.stages": "_fit_mrcal"})
 
@@ -13,15 +13,16 @@ that is a module, else to linecal.a; a package's `__init__` is a node of its own
 in tests/test_imports.py). A script's digest covers the package modules it imports and
 every module they import, transitively; `narrow` gives, for an entry module holding
 several rules' work (the stage table), the one function of it this rule runs: the
-module's imports outside any function, and that function's own, are followed, not
-those of the other functions (the module's own code is still in the digest).
+module's imports outside any function, that function's own and those of the module's
+functions it names are followed, not those of the others (the module's own code is
+still in the digest).
 
 Each module enters as its AST dump with docstrings removed: a docstring or comment
-edit, blank lines or moved code change nothing; any other edit does (as does a new
+edit, blank lines or a reformatting change nothing; any other edit does (as does a new
 Python, whose AST dump may differ). Not seen: a module imported by a computed name
 (importlib), the parents' `__init__` of an imported module, and code outside the
-packages (the installed libraries: Snakemake's software-env trigger, and the rules'
-own scripts: its code trigger).
+packages: the installed libraries (their versions are in every result's provenance)
+and the rules' own scripts (Snakemake's code trigger sees those).
 """
 
 from __future__ import annotations
@@ -54,13 +55,11 @@ class ModuleCode:
     startup: tuple[str, ...]
 
     def imports(self, function: str | None = None) -> Candidates:
-        """Every import (function None), or those that running `function` can reach:
-        the module's `top`, and those of the functions it (or the import) names,
-        transitively."""
-        if function is None:
-            return self.top + tuple(c for f in sorted(self.functions) for c in self.functions[f])
+        """Those that running `function` can reach: the module's `top`, and those of the
+        functions it (or the import) names, transitively; every import when `function`
+        is None or not a top-level function of the module (a lambda, a method)."""
         if function not in self.functions:
-            raise KeyError(f"no top-level function {function!r}")
+            return self.top + tuple(c for f in sorted(self.functions) for c in self.functions[f])
         seen, todo = set(), [function, *self.startup]
         while todo:
             name = todo.pop()
