@@ -13,6 +13,8 @@ rule mount_fit:
     output:
         calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
         model=f"{RESULTS}/mounts/{{mount}}/camera.cameramodel",
+        # the joint fit's covariance of the intrinsics, for the hand-over
+        covariance=f"{RESULTS}/mounts/{{mount}}/intrinsics_covariance.json",
     log:
         f"{RESULTS}/logs/mount_fit/{{mount}}.log",
     benchmark:

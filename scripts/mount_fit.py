@@ -14,5 +14,6 @@ run_rule(
         list(snakemake.params.sessions),
         dict(snakemake.params.settings),
         list(snakemake.input.turntables),
+        snakemake.output.covariance,
     ),
 )

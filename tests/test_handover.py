@@ -22,6 +22,7 @@ synthetic 6 mm session (three stripes) made by the stage functions the rules run
 import copy
 import json
 import shutil
+from dataclasses import replace
 
 import mrcal
 import numpy as np
@@ -54,6 +55,7 @@ def staged(tmp_path_factory, workflow_config):
         res / "mrcal.yaml",
         res / "residuals.vnl.gz",
         settings=workflow_config["mrcal_fit"],
+        out_covariance=res / handover.FIT_COVARIANCE,
     )
     write_calibration(
         files,
@@ -64,8 +66,9 @@ def staged(tmp_path_factory, workflow_config):
         res / "camera.cameramodel",
     )
     truth = yaml.safe_load((data / "truth.yaml").read_text())["intrinsics"]
-    refit = handover.with_refit_covariance(handover.load(res))
-    return {"res": res, "truth": truth, "refit": refit, "root": root}
+    fitted = handover.load(res)  # the fit's intrinsics_covariance.json
+    refit = handover.with_refit_covariance(replace(fitted, covariance_source="diagonal"))
+    return {"res": res, "truth": truth, "refit": refit, "fitted": fitted, "root": root}
 
 
 def model_of(res):
@@ -139,9 +142,31 @@ def test_the_exports_round_trip_through_opencv_and_mrcal(staged, tmp_path):
     assert doc["names"] == ["fx", "u0", "k1", "k2"] and doc["source"] == "refit"
 
 
+def test_the_fits_covariance_file_is_the_refits_covariance(staged):
+    """fit_mrcal's intrinsics_covariance.json gives load the covariance a refit of the
+    fit's inputs gives (linecal-export without the refit)."""
+    fitted, refit = staged["fitted"], staged["refit"]
+    assert fitted.covariance_source == "fit" and refit.covariance_source == "refit"
+    np.testing.assert_allclose(fitted.covariance, refit.covariance, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(fitted.covariance_free, refit.covariance_free, rtol=1e-6)
+    np.testing.assert_allclose(np.sqrt(np.diag(fitted.covariance))[:2], fitted.sigmas[:2])
+
+
+def test_the_fits_covariance_file_is_used_for_its_own_fit_only(staged, tmp_path):
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    path = res / handover.FIT_COVARIANCE
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps({**doc, "fit_sha256": "0" * 64}))  # another fit's
+    assert handover.load(res).covariance_source == "diagonal"
+    path.write_text(json.dumps({**doc, "converged": False}))
+    assert handover.load(res).covariance_source == "diagonal"
+
+
 def test_load_reads_the_exported_covariance_of_the_same_file_only(staged, tmp_path):
     res = tmp_path / "s01"
     shutil.copytree(staged["res"], res)
+    (res / handover.FIT_COVARIANCE).unlink()
     assert handover.load(res).covariance_source == "diagonal"
     assert export.main([str(res), "--no-refit"]) == 0
     handover.write_exports(staged["refit"], res / "handover")  # the refitted covariance
@@ -195,7 +220,12 @@ def mount_result(tmp_path_factory, workflow_config):
         names.append(f"lab/s{index:02d}")
     out = root / "mounts" / "m01"
     mounts.fit_mount(
-        yamls, observations, out / "calibration.yaml", out / "camera.cameramodel", names
+        yamls,
+        observations,
+        out / "calibration.yaml",
+        out / "camera.cameramodel",
+        names,
+        out_covariance=out / handover.FIT_COVARIANCE,
     )
     return out
 
@@ -209,9 +239,11 @@ def test_a_mount_is_handed_over_like_a_session(mount_result, tmp_path):
     a = np.radians(cal.angle(u))
     p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
     np.testing.assert_allclose(mrcal.project(p, *m.intrinsics())[:, 0], u, atol=PX_TOL)
-    full = handover.with_refit_covariance(cal)
+    assert cal.covariance_source == "fit"  # the mount_fit's intrinsics_covariance.json
+    full = handover.with_refit_covariance(replace(cal, covariance_source="diagonal"))
     assert full.covariance_source == "refit"
     np.testing.assert_allclose(np.sqrt(np.diag(full.covariance)), cal.sigmas, rtol=1e-6)
+    np.testing.assert_allclose(cal.covariance, full.covariance, rtol=1e-6, atol=0)
     assert set(handover.write_exports(full, tmp_path)) == set(handover.FILES)
 
 

@@ -46,9 +46,10 @@ def test_the_table_holds_the_contracts_files_in_a_runnable_order():
 def test_what_a_failure_of_each_stage_leaves():
     kept = {st.name: set(stages.kept_on_failure(st.name)) for st in stages.STAGES}
     assert kept["extract_edges"] == set()
-    assert kept["solve_paper"] == {"edges", "observations", "mrcal", "residuals"}
+    fit = {"mrcal", "residuals", "intrinsics_covariance"}
+    assert kept["solve_paper"] == {"edges", "observations", *fit}
     assert kept["fit_mrcal"] == {"edges", "observations", "paper"}
-    assert kept["calibration"] == {"edges", "observations", "paper", "mrcal", "residuals"}
+    assert kept["calibration"] == {"edges", "observations", "paper", *fit}
     # the certificate is read by nothing: its failure removes no other result
     assert not stages.removes_on_failure("certificate")
     assert all(stages.removes_on_failure(s) for s in ("extract_edges", "fit_mrcal"))

@@ -7,9 +7,11 @@ covariance JSON (linecal.tools.handover).
 
 Writes OUT (default: the calibration's folder/handover) / pixel_to_angle.vnl,
 resample_lut.vnl, opencv.yaml and covariance.json and prints their paths. The
-full covariance comes from a refit of the fit's own inputs (run it from the
-folder the workflow ran in; tens of seconds per session); with --no-refit, or
-for a result of the paper's method, the stated sigmas as a diagonal.
+full covariance comes from the fit's intrinsics_covariance.json (written by the
+workflow's fit), else from a refit of the fit's own inputs (run it from the
+folder the workflow ran in; tens of seconds per session); with --no-refit and
+no such file, or for a result of the paper's method, the stated sigmas as a
+diagonal.
 Afterwards `linecal.load(FOLDER)` reads the covariance from there.
 """
 
@@ -31,8 +33,8 @@ def main(argv=None) -> int:
     def go():
         from linecal.tools import handover
 
-        cal = handover.load(a.calibration)
-        if not a.no_refit:
+        cal = handover.load(a.calibration)  # the fit's covariance file where present
+        if not a.no_refit and cal.covariance_source == "diagonal":
             cal = handover.with_refit_covariance(cal)
         out = a.out or Path(cal.path).parent / handover.EXPORT_DIR
         for path in handover.write_exports(cal, out).values():

@@ -32,15 +32,20 @@ The exports (`write_exports`, `linecal-export`):
 
 The covariance: calibration.yaml states 1-sigma values but no correlations.
 `load` reads `handover/covariance.json` beside calibration.yaml where an export
-wrote one for this very calibration.yaml (its sha256), else takes the stated
+wrote one for this very calibration.yaml (its sha256); else the fit's own
+`intrinsics_covariance.json` (`FIT_COVARIANCE`: written by fit_mrcal beside
+mrcal.yaml, by mount_fit beside a mount's calibration.yaml; `fit_covariance_doc`)
+where it belongs to the fit the calibration recommends (the sha256 of that
+mrcal.yaml, or of the mount's calibration.yaml); else it takes the stated
 sigmas as a diagonal covariance (`covariance_source` says so: sigma_angle then
 ignores the strong fx-u0-k correlations and is only a rough guide).
 `with_refit_covariance` recomputes the full covariance by refitting the
 observations the fit's provenance names (checked by their sha256; the refit must
-reproduce the recorded intrinsics) with the recorded settings: the fit's
-covariance plus the linear response to a smooth systematic turntable error (the
-share the fit states in fx_sigma_px), the rest of a stated sigma not in it (a
-held global's share, a widening by `recommend`) added on the diagonal.
+reproduce the recorded intrinsics) with the recorded settings. Either way the
+stated covariance is the fit's covariance plus the linear response to a smooth
+systematic turntable error (the share the fit states in fx_sigma_px), the rest
+of a stated sigma not in it (a held global's share, a widening by `recommend`)
+added on the diagonal (`stated_covariance`).
 """
 
 from __future__ import annotations
@@ -54,6 +59,20 @@ import numpy as np
 
 from linecal import fileio, provenance, session, vnlog
 from linecal.errors import LinecalError
+from linecal.tools.fitcovariance import (  # noqa: F401 (re-exported: handover's API)
+    FIT_COVARIANCE,
+    FIT_COVARIANCE_FORMAT,
+    _lensmodels,
+    fit_covariance,
+    fit_covariance_doc,
+    fit_responses,
+    free_covariance,
+    intrinsic_names,
+    pan_error_responses,
+    stated_covariance,
+    systematic_responses,
+    write_fit_covariance,
+)
 
 FILES = {
     "table": "pixel_to_angle.vnl",
@@ -66,17 +85,6 @@ COVARIANCE_FORMAT = 1
 # where a refit must land: fx and u0 as recorded, relatively (a solve on other BLAS
 # threads ends within its tolerance, ~0.01 sigma; the same machine: bit for bit)
 REFIT_RTOL = 1e-6
-
-
-def _lensmodels() -> dict:
-    from linecal.linefit.settings import LENSMODELS  # linefit (and mrcal) only when used
-
-    return LENSMODELS
-
-
-def intrinsic_names(lensmodel: str) -> tuple[str, ...]:
-    """fx, u0 and the distortion coefficients of `lensmodel` (linefit.LENSMODELS)."""
-    return ("fx", "u0", *_lensmodels()[lensmodel][1])
 
 
 def sha256(path) -> str:
@@ -105,7 +113,7 @@ class LineCalibration:
     values: tuple[float, ...]
     sigmas: tuple[float, ...]
     covariance: np.ndarray = field(repr=False)
-    covariance_source: str = "diagonal"  # diagonal | refit | covariance.json
+    covariance_source: str = "diagonal"  # diagonal | fit | refit | covariance.json
     covariance_free: np.ndarray | None = field(default=None, repr=False)
     sha256: str = ""  # of calibration.yaml
 
@@ -283,12 +291,62 @@ def load(path) -> LineCalibration:
     sig = np.asarray(fields["sigmas"])
     cal = LineCalibration(path=str(p), covariance=np.diag(sig * sig), sha256=sha256(p), **fields)
     saved = p.parent / EXPORT_DIR / FILES["covariance"]
-    return with_saved_covariance(cal, saved) if saved.is_file() else cal
+    if saved.is_file():
+        cal = with_saved_covariance(cal, saved)
+    if cal.covariance_source == "diagonal":
+        cal = with_fit_covariance(cal, doc)
+    return cal
+
+
+def _recorded_fit_sha256(cal: LineCalibration, doc: dict) -> str | None:
+    """The sha256 of the fit a calibration stands on: a mount's calibration.yaml is the
+    fit; a session's names its mrcal.yaml in its provenance (input `mrcal`)."""
+    if cal.kind == "mount":
+        return cal.sha256
+    for row in (doc.get("provenance") or {}).get("inputs") or []:
+        if isinstance(row, dict) and row.get("name") == "mrcal":
+            return row.get("sha256")
+    return None
+
+
+def with_fit_covariance(cal: LineCalibration, doc: dict | None = None) -> LineCalibration:
+    """`cal` with the full covariance of its fit's intrinsics_covariance.json (beside its
+    calibration.yaml) where that file belongs to the fit `cal` recommends (its
+    `fit_sha256`, the fit converged, the same names and values); `cal` unchanged
+    otherwise (a paper result, an older run without the file). `doc`: calibration.yaml
+    as read (read again when not given)."""
+    path = Path(cal.path).parent / FIT_COVARIANCE
+    if cal.method != "mrcal" or not path.is_file():
+        return cal
+    if doc is None:
+        doc = session.read_result_yaml(Path(cal.path), "calibration.yaml")
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return cal
+    if (
+        not isinstance(saved, dict)
+        or saved.get("format") != FIT_COVARIANCE_FORMAT
+        or saved.get("converged") is not True
+        or saved.get("fit_sha256") != _recorded_fit_sha256(cal, doc)
+        or tuple(saved.get("names", ())) != cal.names
+        or not np.allclose(saved.get("values"), cal.values, rtol=1e-12, atol=0.0)
+    ):
+        return cal
+    cov_free = np.asarray(saved["covariance_free"], dtype=float)
+    resp = np.asarray(saved["systematic_responses"], dtype=float).reshape(-1, len(cal.names))
+    return replace(
+        cal,
+        covariance=stated_covariance(cal.names, cal.sigmas, cov_free, resp),
+        covariance_free=cov_free,
+        covariance_source="fit",
+    )
 
 
 def load_with_covariance(path, refit: bool = True) -> LineCalibration:
-    """`load`, then, where no exported covariance.json was found and `refit`, the full
-    covariance by `with_refit_covariance` (tens of seconds per session)."""
+    """`load`, then, where neither an exported covariance.json nor the fit's
+    intrinsics_covariance.json was found and `refit`, the full covariance by
+    `with_refit_covariance` (tens of seconds per session)."""
     cal = load(path)
     if refit and cal.covariance_source == "diagonal":
         cal = with_refit_covariance(cal)
@@ -353,39 +411,6 @@ def provenance_of(path: Path) -> dict:
     return doc["provenance"]
 
 
-def systematic_responses(problem, lay, state, shapes: int) -> np.ndarray:
-    """(shapes, n_globals): the fit's linear response to Legendre P1..P`shapes` of the pan
-    reading with turntable.accuracy_deg at its ends, as `linefit.fit.systematic_pan_sigma`
-    takes it (whose fx and u0 entries are these rows' norms), every global kept."""
-    acc = problem.accuracy_deg
-    r = problem.reading_deg
-    half = 0.5 * float(np.ptp(r))
-    if not acc or half <= 0 or shapes <= 0:
-        return np.zeros((0, len(problem.names)))
-    t = (r - 0.5 * (r.max() + r.min())) / half
-    errors = [
-        acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
-    ]
-    return pan_error_responses(problem, lay, state, errors)
-
-
-def pan_error_responses(problem, lay, state, errors_deg) -> np.ndarray:
-    """(len(errors_deg), n_globals): the fit's linear response (one Gauss-Newton step from
-    `state`, the unperturbed step subtracted) to each pan-reading error (deg, one value
-    per observation) added to the readings."""
-    from dataclasses import replace as dc_replace
-
-    from linecal.linefit.fit import linear_responses  # linefit (mrcal) only when used
-
-    rows = linear_responses(
-        problem,
-        lay,
-        state,
-        (dc_replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in errors_deg),
-    )
-    return np.array(rows).reshape(len(rows), len(problem.names))
-
-
 def _check_refit(cal: LineCalibration, fit_values: dict, where: Path) -> None:
     for n in ("fx", "u0"):
         got, want = fit_values[n], cal.values[cal.names.index(n)]
@@ -395,37 +420,6 @@ def _check_refit(cal: LineCalibration, fit_values: dict, where: Path) -> None:
                 f"the refit does not reproduce the recorded {n} ({got!r} against {want!r})",
                 "rerun the workflow with this software (make run), then export again",
             )
-
-
-def stated_covariance(names, sigmas, cov_free: np.ndarray, responses: np.ndarray) -> np.ndarray:
-    """The covariance whose diagonal is the stated sigmas^2: the fit's covariance, plus the
-    systematic responses' outer products (`responses`: (k, len(names))), plus on the
-    diagonal whatever of a stated variance neither covers (correlations unknown)."""
-    cov = np.array(cov_free, dtype=float)
-    if responses.size:
-        cov = cov + responses.T @ responses
-    gap = np.maximum(np.asarray(sigmas, dtype=float) ** 2 - np.diag(cov), 0.0)
-    return cov + np.diag(gap)
-
-
-def fit_covariance(fit, names, sigmas, shapes: int) -> tuple[np.ndarray, np.ndarray]:
-    """(stated, free) covariance of the intrinsics `names` of a fit: `free` its
-    covariance (0 for a held name), `stated` that plus the response to a smooth
-    systematic turntable error (a session's LineFit with its problem; `shapes`
-    Legendre terms) plus the rest of `sigmas`^2 on the diagonal (`stated_covariance`)."""
-    free = list(fit.free_names)
-    idx = [free.index(n) if n in free else None for n in names]
-    cov_free = np.zeros((len(idx), len(idx)))
-    for a, i in enumerate(idx):
-        for b, j in enumerate(idx):
-            if i is not None and j is not None:
-                cov_free[a, b] = fit.covariance[i, j]
-    resp = np.zeros((0, len(names)))
-    if getattr(fit, "problem", None) is not None and fit.state is not None:
-        full = systematic_responses(fit.problem, fit.layout, fit.state, shapes)
-        gi = fit.problem.global_index
-        resp = full[:, [gi[n] for n in names]] if full.size else resp
-    return stated_covariance(names, sigmas, cov_free, resp), cov_free
 
 
 def with_refit_covariance(cal: LineCalibration) -> LineCalibration:
@@ -488,6 +482,9 @@ def covariance_doc(cal: LineCalibration) -> dict:
         "refit": "the fit refitted from its recorded inputs and settings: its covariance, "
         "plus the response to a smooth systematic turntable error, plus on the diagonal "
         "what else the stated sigmas hold",
+        "fit": "the fit's covariance as it wrote it (intrinsics_covariance.json), plus "
+        "the response to a smooth systematic turntable error, plus on the diagonal what "
+        "else the stated sigmas hold",
         "diagonal": "the stated sigmas only: correlations unknown (run linecal-export "
         "without --no-refit for the full covariance)",
         "covariance.json": "read from an earlier export of this calibration.yaml",

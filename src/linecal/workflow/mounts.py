@@ -60,11 +60,14 @@ def fit_mount(
     session_paths: Sequence[str],
     settings: dict | None = None,
     turntables: Sequence | None = None,
+    out_covariance=None,
 ):
     """results/mounts/<id>/calibration.yaml and camera.cameramodel of the joint fit of
     the sessions (their session.yaml and observations.vnl.gz, in the same order; named
     by session_paths). turntables: their turntable.vnl (default: beside session.yaml),
     read and recorded in the provenance for a pan_over_tilt head only (linecal.head).
+    out_covariance: intrinsics_covariance.json, the joint fit's covariance of the
+    intrinsics (linecal.tools.fitcovariance, for the hand-over).
     Returns the linefit.MountFit."""
     from linecal import linefit  # imports mrcal: only where the fit runs
     from linecal.calibration import write_cameramodel
@@ -136,6 +139,12 @@ def fit_mount(
         header=f"linecal joint fit of mount {mount_id}: {', '.join(map(str, session_paths))}",
     )
     write_cameramodel(out_model, _Model(fit, mount_id), meta0, f"mount {mount_id}", prov)
+    if out_covariance is not None:
+        from linecal.tools import fitcovariance
+
+        fitcovariance.write_fit_covariance(
+            out_covariance, fit, fit.lensmodel, out_yaml, fs.systematic_pan_shapes, prov
+        )
     return fit
 
 

@@ -93,6 +93,7 @@ def _fit_mrcal(f: Mapping, s: Mapping, session_path: str):
         f["residuals"],
         dict(s["mrcal_fit"]),
         turntable_vnl=f["turntable"],
+        out_covariance=f["intrinsics_covariance"],
     )
 
 
@@ -140,7 +141,12 @@ STAGES: tuple[Stage, ...] = (
         "fit_mrcal",
         # turntable.vnl: a pan_over_tilt head's tilts (linecal.head.with_tilt)
         ("session_yaml", "observations", "turntable"),
-        {"mrcal": "mrcal.yaml", "residuals": "residuals.vnl.gz"},
+        {
+            "mrcal": "mrcal.yaml",
+            "residuals": "residuals.vnl.gz",
+            # the intrinsics' covariance, for the hand-over (linecal.tools.fitcovariance)
+            "intrinsics_covariance": "intrinsics_covariance.json",
+        },
         ("mrcal_fit",),
         _fit_mrcal,
         resources={"mem_mb": 3000, "runtime": 15},

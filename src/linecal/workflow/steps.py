@@ -426,9 +426,12 @@ def fit_mrcal(
     out_residuals,
     settings: dict | None = None,
     turntable_vnl=None,
+    out_covariance=None,
 ):
     """mrcal.yaml and residuals.vnl(.gz) of the generalised fit (linecal.linefit) of every
-    observation, started from the nominal focal length (the paper's solve is not needed).
+    observation, started from the nominal focal length (the paper's solve is not needed);
+    with out_covariance, intrinsics_covariance.json: the intrinsics' covariance the fit
+    has (linecal.tools.fitcovariance, for the hand-over; mrcal.yaml unchanged by it).
 
     mrcal.yaml's `mrcal:` block: intrinsics, sigmas, axis offset, turntable
     terms, distortion band, rejected observations (and the fit's split-half
@@ -477,6 +480,12 @@ def fit_mrcal(
         header=f"linecal generalised line-projection fit of {name}\ninputs: {listed}",
     )
     _write_residuals(out_residuals, obs, fit, name, prov)
+    if out_covariance is not None:
+        from linecal.tools import fitcovariance
+
+        fitcovariance.write_fit_covariance(
+            out_covariance, fit, fs.lensmodel, out_yaml, fs.systematic_pan_shapes, prov
+        )
     return fit
 
 
