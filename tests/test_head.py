@@ -39,7 +39,8 @@ def _checksum(sim) -> str:
     for k in sorted(sim.turntable):
         h.update(k.encode())
         h.update(np.ascontiguousarray(sim.turntable[k]).tobytes())
-    h.update(json.dumps(sim.meta, sort_keys=True).encode())
+    meta = {k: v for k, v in sim.meta.items() if k != "captured"}  # added after b598b8f
+    h.update(json.dumps(meta, sort_keys=True).encode())
     h.update(json.dumps(sim.truth, sort_keys=True, default=str).encode())
     return h.hexdigest()
 

@@ -13,7 +13,9 @@
   centre segments at fx * X / (D - c_z) at both distances;
 - the 2k-16k sensor presets give the stated beta = pitch / focal length (from
   1.94 alpha down to 0.44, as the paper's and the catalog's lenses), the board
-  covers their field, and the 16k session has 3000 captures per stripe or more.
+  covers their field, and the 16k session has 3000 captures per stripe or more;
+- session.yaml's `captured` is a date, distinct per session and in session order
+  (what linecal-drift orders a lens's history by), read back as written.
 """
 
 from __future__ import annotations
@@ -41,6 +43,21 @@ def test_written_session_is_valid(written):
     assert s.image.shape == (len(sim.turntable["row"]), 1436)
     assert sorted(s.reference_row) == [1, 2, 3]
     assert (directory / "truth.yaml").exists()
+
+
+def test_captured_dates_are_distinct_and_in_session_order(written, small_simulation):
+    from datetime import date
+
+    directory, _ = written
+    assert session.read_session_meta(directory / "session.yaml")["captured"] == "2026-01-05"
+    dates = [
+        simulate._session_meta(simulate.session_spec(small_simulation, "06mm", i)[0], None)[
+            "captured"
+        ]
+        for i in (1, 2, 3, 12)
+    ]
+    days = [date.fromisoformat(d) for d in dates]
+    assert days == sorted(set(days)) and len(days) == 4
 
 
 def test_deterministic(tmp_path, small_simulation):

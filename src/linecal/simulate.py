@@ -593,6 +593,21 @@ def _board_design_distance_mm(spec: dict) -> float:
     return far + 4 * float(geo["distance_sigma_mm"])
 
 
+# session.yaml `captured` of the built-in sessions: sNN one week after s(NN-1)
+CAPTURED_FIRST = "2026-01-05"
+CAPTURED_EVERY_DAYS = 7
+
+
+def captured_date(session_id: str) -> str:
+    """The `captured` date (ISO, a string) of simulated session `sNN`: distinct per
+    session, in session order, from the session number alone (deterministic)."""
+    from datetime import date, timedelta
+
+    index = int(str(session_id).lstrip("s"))
+    day = date.fromisoformat(CAPTURED_FIRST) + timedelta(days=CAPTURED_EVERY_DAYS * (index - 1))
+    return day.isoformat()
+
+
 def _session_meta(spec: dict, layout_mm) -> dict:
     """session.yaml of a simulated session (format 1; `mount` and `board.layout_mm`
     only where the spec has them)."""
@@ -619,6 +634,7 @@ def _session_meta(spec: dict, layout_mm) -> dict:
             "distance_mm": float(geo["distance_mm"]),
         },
         "source": "synthetic",
+        "captured": captured_date(spec["session_id"]),
         "notes": "made by linecal's simulator (scripts/simulate_session.py); truth in truth.yaml",
     }
     if layout_mm is not None:
