@@ -67,6 +67,7 @@ else:
 
 
 include: "rules/mounts.smk"
+include: "rules/handover.smk"
 include: "rules/report.smk"
 include: "rules/tables.smk"
 include: "rules/audit.smk"

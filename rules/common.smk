@@ -384,6 +384,7 @@ def final_outputs():
         + table_files()
         + [f"{RESULTS}/tables/crosscheck.{ext}" for ext in ("csv", "md")]
         + mount_outputs()
+        + handover_outputs()  # rules/handover.smk
     )
 
 

@@ -49,9 +49,14 @@ def figure_batches():
     return batches
 
 
+def folder_rule_name(prefix, folder):
+    """The name of a lens folder's rule: `prefix`_ and the folder's letters, digits, _."""
+    return f"{prefix}_{re.sub(r'[^A-Za-z0-9]', '_', folder)}"
+
+
 def figure_rule_name(folder):
-    """The name of the folder's figure rule (session_figures_ and its letters, digits, _)."""
-    return f"session_figures_{re.sub(r'[^A-Za-z0-9]', '_', folder)}"
+    """The name of the folder's figure rule (session_figures_<folder>)."""
+    return folder_rule_name("session_figures", folder)
 
 
 def figure_batch_sessions(sessions):

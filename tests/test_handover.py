@@ -270,3 +270,71 @@ def test_drift_and_diff_over_a_results_folder(staged, tmp_path, capsys):
     table = tmp_path / "diff.vnl"
     assert diff.main([str(a), str(b), "--no-refit", "--out", str(table)]) == 0
     np.testing.assert_allclose(np.loadtxt(table)[:, 1], 0.0, atol=PX_TOL)
+
+
+def test_the_workflows_exports_need_no_refit_and_round_trip(staged, tmp_path):
+    """Rule handover_<lens folder>'s function: the four files from the fit's covariance
+    (no refit), each with its provenance; the table's angles are mrcal's rays of
+    camera.cameramodel to 1e-6 px; load then reads the exported covariance."""
+    from linecal import provenance
+
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    outputs = handover.export_paths(res)
+    entry = {
+        "calibration": str(res / "calibration.yaml"),
+        "intrinsics_covariance": str(res / handover.FIT_COVARIANCE),
+        "outputs": {k: str(p) for k, p in outputs.items()},
+    }
+    handover.write_workflow_exports([entry])
+    for path in outputs.values():
+        found = provenance.inspect(path)
+        assert found.ok and found.block["stage"] == "handover", path
+    doc = json.loads(outputs["covariance"].read_text())
+    assert doc["source"] == "fit"
+    np.testing.assert_allclose(doc["covariance"], staged["refit"].covariance, rtol=1e-6)
+    table = np.loadtxt(outputs["table"])
+    a = np.radians(table[:, 1])
+    p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
+    u = mrcal.project(p, *model_of(res).intrinsics())[:, 0]
+    np.testing.assert_allclose(u, table[:, 0], atol=PX_TOL)
+    assert handover.load(res).covariance_source == "covariance.json"
+    bad = {**entry, "outputs": {**entry["outputs"], "lut": str(tmp_path / "elsewhere.vnl")}}
+    with pytest.raises(LinecalError, match="FILES in one folder"):
+        handover.write_workflow_exports([bad])
+
+
+def test_the_drift_rule_orders_by_captured_and_diffs_against_the_first(staged, tmp_path):
+    """Rule drift's function on three copies of the session: s01 (fx moved by 10 stated
+    sigmas) captured last, s02 first, s03 between: the history runs s02, s03, s01 and is
+    `drifted`; s03 against s02 (identical) differs by 0 px, s01 by many sigmas."""
+    from linecal import provenance
+    from linecal.tools import verify
+
+    cals, yamls = [], []
+    dates = {"s01": "2026-03-02", "s02": "2026-01-05", "s03": "2026-02-02"}
+    for name, date in dates.items():
+        res = tmp_path / "results" / name
+        shutil.copytree(staged["res"], res)
+        doc = yaml.safe_load((res / "calibration.yaml").read_text())
+        if name == "s01":
+            doc["recommended"]["fx_px"] += 10 * doc["recommended"]["fx_sigma_px"]
+        doc["session_path"] = f"lab/{name}"
+        (res / "calibration.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+        meta = yaml.safe_load((staged["root"] / "data/lab/s01/session.yaml").read_text())
+        meta["captured"] = date
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(meta))
+        cals.append(res / "calibration.yaml")
+        yamls.append(tmp_path / f"{name}.yaml")
+    outputs = {k: tmp_path / "drift" / n for k, n in verify.DRIFT_FILES.items()}
+    h = verify.write_lens_drift(cals, yamls, outputs)
+    assert h.sessions == ("lab/s02", "lab/s03", "lab/s01") and h.verdict == "drifted"
+    doc = json.loads(outputs["summary"].read_text())
+    assert doc["verdict"] == "drifted" and doc["reference"] == "lab/s02"
+    diffs = {d["session"]: d for d in doc["diffs"]}
+    assert diffs["lab/s03"]["max_abs_diff_px"] < PX_TOL
+    assert diffs["lab/s01"]["max_sigmas"] > 2.0  # the moved fx, beyond k = 2
+    assert diffs["lab/s01"]["covariances"] == ["fit", "diagonal"]  # s01 fx moved: not its fit
+    assert diffs["lab/s03"]["covariances"] == ["fit", "fit"]
+    for path in outputs.values():
+        assert provenance.inspect(path).ok, path

@@ -5,7 +5,9 @@ Proves:
   serves exactly one rule, but for the rules made in a loop: the per-session
   stage rules, one per entry of linecal.workflow.stages.STAGES (rules/stages.smk),
   all running scripts/stage.py, and the session figures' rules, one per lens
-  folder (rules/report.smk), all running scripts/session_figures.py;
+  folder (rules/report.smk), all running scripts/session_figures.py, and the
+  sessions' hand-over rules, one per lens folder (rules/handover.smk), all running
+  scripts/handover.py;
 - a script imports the package (and the standard library) only, never another
   script, and holds no function of its own;
 - nothing edits the module search path (the package is installed, `make venv`);
@@ -48,8 +50,16 @@ def loop_rules() -> dict[str, str]:
     for smk in sorted((ROOT / "rules").glob("*.smk")):
         for _, name, script in LOOP_RULE.findall(smk.read_text()):
             found[name] = script
-    assert found == {"STAGE.name": "stage", "figure_rule_name(FIGURE_FOLDER)": "session_figures"}
-    return {**{st.name: "stage" for st in STAGES}, "session_figures": "session_figures"}
+    assert found == {
+        "STAGE.name": "stage",
+        "figure_rule_name(FIGURE_FOLDER)": "session_figures",
+        'folder_rule_name("handover", HANDOVER_FOLDER)': "handover",
+    }
+    return {
+        **{st.name: "stage" for st in STAGES},
+        "session_figures": "session_figures",
+        "handover": "handover",
+    }
 
 
 def test_every_script_is_named_after_its_one_rule():

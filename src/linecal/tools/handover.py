@@ -279,10 +279,11 @@ def full_intrinsics(lensmodel: str, names, values) -> tuple[float, ...]:
     return tuple(float(x) for x in out)
 
 
-def load(path) -> LineCalibration:
+def load(path, exported: bool = True) -> LineCalibration:
     """A calibration for use: `path` a calibration.yaml or its folder (a session's or a
     mount's). Its covariance: `handover/covariance.json` when an export of this very
-    file is there, else the stated sigmas as a diagonal (`covariance_source`)."""
+    file is there (and `exported`), else its fit's intrinsics_covariance.json, else the
+    stated sigmas as a diagonal (`covariance_source`)."""
     p = calibration_file(path)
     doc = session.read_result_yaml(p, "calibration.yaml")
     fields = _mount_calibration(p, doc) if "recommended" not in doc else None
@@ -291,7 +292,7 @@ def load(path) -> LineCalibration:
     sig = np.asarray(fields["sigmas"])
     cal = LineCalibration(path=str(p), covariance=np.diag(sig * sig), sha256=sha256(p), **fields)
     saved = p.parent / EXPORT_DIR / FILES["covariance"]
-    if saved.is_file():
+    if exported and saved.is_file():
         cal = with_saved_covariance(cal, saved)
     if cal.covariance_source == "diagonal":
         cal = with_fit_covariance(cal, doc)
@@ -560,3 +561,46 @@ def write_exports(cal: LineCalibration, out_dir) -> dict[str, Path]:
         fileio.write_text_atomic(paths[key], text)
     write_opencv_yaml(cal, paths["opencv"])
     return paths
+
+
+def export_paths(folder) -> dict[str, Path]:
+    """{FILES key: path} of the hand-over files in `folder` (a results folder's
+    `EXPORT_DIR`, as the workflow writes them)."""
+    return {key: Path(folder) / EXPORT_DIR / name for key, name in FILES.items()}
+
+
+def write_workflow_exports(entries) -> None:
+    """The hand-over files of each calibration, one after another in one process (rules
+    handover_<lens folder> and handover_mount): each entry maps `calibration` (its
+    calibration.yaml), `intrinsics_covariance` (its fit's) and `outputs` ({FILES key:
+    path}, `export_paths` of its folder). No refit: the covariance is the fit's file's
+    (`with_fit_covariance`), the stated sigmas as a diagonal for a paper result. Each
+    file gets a provenance sidecar (both inputs)."""
+    import logging
+
+    log = logging.getLogger(__name__)
+    for entry in entries:
+        outputs = {k: Path(v) for k, v in dict(entry["outputs"]).items()}
+        folder = outputs["table"].parent
+        if outputs != {k: folder / name for k, name in FILES.items()}:
+            raise LinecalError(
+                folder,
+                "the hand-over's outputs are not its FILES in one folder",
+                "declare the rule's outputs with handover.export_paths",
+            )
+        cal = load(entry["calibration"], exported=False)
+        if cal.method == "mrcal" and cal.covariance_source != "fit":
+            log.warning(
+                "%s: its fit's %s does not belong to it: the stated sigmas as a diagonal",
+                cal.path,
+                FIT_COVARIANCE,
+            )
+        write_exports(cal, folder)
+        inputs = {
+            "calibration": entry["calibration"],
+            "intrinsics_covariance": entry["intrinsics_covariance"],
+        }
+        prov = provenance.record("handover", inputs)
+        for path in outputs.values():
+            provenance.write_sidecar(path, prov)
+        log.info("%s %s: %s (covariance: %s)", cal.kind, cal.name, folder, cal.covariance_source)

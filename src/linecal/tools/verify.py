@@ -41,6 +41,11 @@ against the weighted mean of the sessions before it, with k = 2 bands of the
 combined sigma; the verdict: `drifted` where the newest session is outside
 k = 2 of the earlier ones, `trend` where a weighted straight line through
 all of them has a slope beyond k = 2 of its sigma, else `stable`.
+
+`write_lens_drift` (rule drift, one job per lens label): the history's trend
+figure, the projection difference of each later session against the lens's
+first (its reference calibration: has the lens moved since?) with the k = 2
+band of the newest pair, and drift.json holding both.
 """
 
 from __future__ import annotations
@@ -604,3 +609,142 @@ def draw_diff(d: dict, path, title: str) -> None:
     with fileio.atomic_path(path, ".png") as tmp:
         fig.savefig(tmp, dpi=100)
     plt.close(fig)
+
+
+# --- drift as a workflow result: one lens label's history and diffs ------------------
+
+DRIFT_FILES = {"history": "history.png", "diff": "diff.png", "summary": "drift.json"}
+
+
+def _finite_or_none(value):
+    """JSON has no NaN: a non-finite float as null, containers walked."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_none(v) for v in value]
+    return value
+
+
+def lens_diffs(cals_in_order) -> list[dict]:
+    """`projection_diff` of each later calibration against the first (`cals_in_order`:
+    a LensHistory's order), each with its largest |diff| and largest |diff| / sigma."""
+    ref = cals_in_order[0]
+    out = []
+    for cal in cals_in_order[1:]:
+        d = projection_diff(ref, cal)
+        z = np.abs(d["diff_px"]) / np.where(d["sigma_px"] > 0, d["sigma_px"], np.inf)
+        out.append(
+            {
+                "session": cal.name,
+                "against": ref.name,
+                "max_abs_diff_px": float(np.max(np.abs(d["diff_px"]))),
+                "max_sigmas": float(np.max(z)),
+                "at_u_px": float(d["u_px"][int(np.argmax(z))]),
+                "rotation_deg": float(d["rotation_deg"]),
+                "covariances": [ref.covariance_source, cal.covariance_source],
+                "curve": d,
+            }
+        )
+    return out
+
+
+def draw_lens_diffs(lens: str, diffs: list[dict], dates: dict, path) -> None:
+    """Each later session's projection difference against the lens's first across the
+    line, the newest pair's k = 2 band shaded."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from linecal import fileio
+
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    if diffs:
+        newest = diffs[-1]["curve"]
+        band = K_BAND * newest["sigma_px"]
+        ax.fill_between(newest["u_px"], -band, band, color="0.85", label=f"k = {K_BAND:g}, newest")
+        for d in diffs:
+            when = dates.get(d["session"]) or ""
+            ax.plot(d["curve"]["u_px"], d["curve"]["diff_px"], lw=1, label=f"{d['session']} {when}")
+        ref = diffs[0]["against"]
+        title = f"lens {lens}: each session against {ref} {dates.get(ref) or ''} (A turned)"
+    else:
+        ax.text(0.5, 0.5, "one session: nothing to compare", ha="center", transform=ax.transAxes)
+        title = f"lens {lens}"
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("u_B - u (px)")
+    ax.set_title(title, fontsize=9)
+    if diffs:
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    with fileio.atomic_path(path, ".png") as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
+def write_lens_drift(calibrations, session_yamls, outputs, inputs=None) -> LensHistory:
+    """One lens label's drift (rule drift): `calibrations` its sessions' calibration.yaml
+    (their fits' intrinsics_covariance.json beside them), `session_yamls` theirs (for
+    `captured`, same order), `outputs` {DRIFT_FILES key: path}; each output with a
+    provenance sidecar of `inputs` (default: both lists). The verdict is in drift.json
+    and the history figure's title."""
+    import json
+
+    from linecal import fileio, provenance, session
+
+    cals = [handover.load(c, exported=False) for c in calibrations]
+    dates = []
+    for y in session_yamls:
+        value = session.read_session_meta(y).get("captured")
+        dates.append("" if value is None else str(value))
+    h = lens_history(cals, dates)
+    by_name = {c.name: c for c in cals}
+    diffs = lens_diffs([by_name[n] for n in h.sessions])
+    when = dict(zip(h.sessions, h.dates, strict=True))
+    draw_history(h, outputs["history"])
+    draw_lens_diffs(h.lens, diffs, when, outputs["diff"])
+    doc = {
+        "lens": h.lens,
+        "verdict": h.verdict,
+        "history": h.to_dict(),
+        "reference": h.sessions[0],
+        "diffs": [
+            {k: v for k, v in d.items() if k != "curve"} | {"captured": when[d["session"]]}
+            for d in diffs
+        ],
+    }
+    text = json.dumps(_finite_or_none(fileio.to_plain(doc)), indent=1) + "\n"
+    fileio.write_text_atomic(outputs["summary"], text)
+    record = inputs or {
+        "calibrations": list(calibrations),
+        "intrinsics_covariances": [
+            q for c in calibrations if (q := Path(c).parent / handover.FIT_COVARIANCE).is_file()
+        ],
+        "session_yamls": list(session_yamls),
+    }
+    prov = provenance.record("drift", record)
+    for key in DRIFT_FILES:
+        provenance.write_sidecar(outputs[key], prov)
+    return h
+
+
+def lens_groups(data_dir, sessions, known=None) -> dict[str, list[str]]:
+    """{lens label: its session paths, in order} (what drift groups by): the label from
+    `known` ({session: label}, e.g. the simulator's sessions not written yet), else
+    session.yaml's `lens`; a session whose session.yaml cannot be read is left out (its
+    own stages say why)."""
+    from linecal import session
+
+    groups: dict[str, list[str]] = {}
+    for s in sessions:
+        label = (known or {}).get(s)
+        if label is None:
+            try:
+                label = str(session.read_session_meta(Path(data_dir, s, "session.yaml"))["lens"])
+            except (LinecalError, OSError, KeyError):
+                continue
+        groups.setdefault(label, []).append(s)
+    return dict(sorted(groups.items()))

@@ -35,7 +35,7 @@ from linecal import provenance
 # the folders of results/ that hold rules' outputs with provenance (failed/ holds
 # failure records, logs/ and benchmarks/ no results, audit/ and report/ are remade
 # on every audit and report)
-CHECKED = ("sessions", "mounts", "tables", "figures")
+CHECKED = ("sessions", "mounts", "tables", "figures", "drift")
 CACHE = ".snakemake/linecal/intact.json"
 
 

@@ -1,0 +1,98 @@
+# After a calibration (issue 24): the hand-over files of every session and mount, and
+# each lens label's drift over its sessions' `captured` dates, as workflow results.
+#
+#   results/sessions/<session>/handover/   pixel_to_angle.vnl resample_lut.vnl
+#   results/mounts/<id>/handover/          opencv.yaml covariance.json
+#                                          (linecal.tools.handover.FILES; no refit:
+#                                          the fit's intrinsics_covariance.json)
+#   results/drift/<lens label>/            history.png diff.png drift.json
+#                                          (linecal.tools.verify.DRIFT_FILES)
+#
+# The sessions' exports run one job per lens folder (as their figures: the imports
+# paid once per folder), a mount's one job each, a lens label's drift one job each.
+# Not in a run of selected sessions (a folder or a label may hold others).
+
+# its helpers: the hand-over files, the lens labels, rule all's share
+
+
+include: "handover_helpers.smk"
+
+
+for HANDOVER_FOLDER, HANDOVER_SESSIONS in FIGURE_BATCHES.items():
+
+    rule:
+        name:
+            folder_rule_name("handover", HANDOVER_FOLDER)
+        input:
+            [
+                session_result(key, s)
+                for s in HANDOVER_SESSIONS
+                for key in ("calibration", "intrinsics_covariance")
+            ],
+        output:
+            [
+                f
+                for s in HANDOVER_SESSIONS
+                for f in handover_files(f"{RESULTS}/sessions/{s}")
+            ],
+        log:
+            f"{RESULTS}/logs/handover/{HANDOVER_FOLDER}.log",
+        benchmark:
+            f"{RULE_BENCHMARKS}/handover/{HANDOVER_FOLDER}.tsv"
+        conda:
+            ENV
+        params:
+            entries=handover_batch(HANDOVER_SESSIONS),
+        script:
+            "../scripts/handover.py"
+
+
+rule handover_mount:
+    input:
+        calibration=f"{RESULTS}/mounts/{{mount}}/calibration.yaml",
+        intrinsics_covariance=f"{RESULTS}/mounts/{{mount}}/{linecal_handover.FIT_COVARIANCE}",
+    output:
+        handover_files(f"{RESULTS}/mounts/{{mount}}"),
+    log:
+        f"{RESULTS}/logs/handover/mount_{{mount}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/handover/mount_{{mount}}.tsv"
+    conda:
+        ENV
+    params:
+        entries=lambda wildcards, input, output: [
+            {
+                "calibration": input.calibration,
+                "intrinsics_covariance": input.intrinsics_covariance,
+                "outputs": dict(
+                    zip(linecal_handover.FILES, map(str, output), strict=True)
+                ),
+            }
+        ],
+    script:
+        "../scripts/handover_mount.py"
+
+
+rule drift:
+    input:
+        calibrations=lambda wildcards: calibration_files(LENS_GROUPS[wildcards.label]),
+        intrinsics_covariances=lambda wildcards: [
+            session_result("intrinsics_covariance", s)
+            for s in LENS_GROUPS[wildcards.label]
+        ],
+        session_yamls=lambda wildcards: [
+            f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}"
+            for s in LENS_GROUPS[wildcards.label]
+        ],
+    output:
+        **drift_files("{label}"),
+    log:
+        f"{RESULTS}/logs/drift/{{label}}.log",
+    benchmark:
+        f"{RULE_BENCHMARKS}/drift/{{label}}.tsv"
+    wildcard_constraints:
+        label=alternatives(LENS_GROUPS),
+    conda:
+        ENV
+    script:
+        "../scripts/drift.py"

@@ -1,0 +1,47 @@
+# Helpers of rules/handover.smk (included from it): the hand-over files, the lens
+# labels drift groups by, and rule all's share of them (final_outputs).
+
+from linecal.tools import handover as linecal_handover
+from linecal.tools import verify as linecal_verify
+
+DRIFT = f"{RESULTS}/drift"
+# {lens label: its sessions}: what drift groups by (session.yaml's `lens`; the
+# simulator's label for a synthetic session not written yet)
+LENS_GROUPS = linecal_verify.lens_groups(
+    DATA, SESSIONS, {s: SIM["catalog"][k]["label"] for s, k in SYNTHETIC.items()}
+)
+
+
+def handover_files(folder):
+    """The hand-over files of the results folder of one calibration."""
+    return [str(p) for p in linecal_handover.export_paths(folder).values()]
+
+
+def handover_batch(sessions):
+    """Rule handover_<lens folder>'s params.entries (handover.write_workflow_exports)."""
+    return [
+        {
+            "calibration": session_result("calibration", s),
+            "intrinsics_covariance": session_result("intrinsics_covariance", s),
+            "outputs": {
+                k: str(p)
+                for k, p in linecal_handover.export_paths(
+                    f"{RESULTS}/sessions/{s}"
+                ).items()
+            },
+        }
+        for s in sessions
+    ]
+
+
+def drift_files(label):
+    """results/drift/<label>/: the history and diff figures and drift.json."""
+    return {k: f"{DRIFT}/{label}/{n}" for k, n in linecal_verify.DRIFT_FILES.items()}
+
+
+def handover_outputs():
+    """Every session's and mount's hand-over files and every lens label's drift (rule
+    all on a full run)."""
+    files = [f for s in SESSIONS for f in handover_files(f"{RESULTS}/sessions/{s}")]
+    files += [f for m in MOUNTS for f in handover_files(f"{RESULTS}/mounts/{m}")]
+    return files + [f for label in LENS_GROUPS for f in drift_files(label).values()]

@@ -1,0 +1,8 @@
+"""Rules handover_<lens folder>: the hand-over files of every session of one lens
+folder, in one process, from each fit's covariance
+(linecal.tools.handover.write_workflow_exports)."""
+
+from linecal.tools.handover import write_workflow_exports
+from linecal.workflow.stage import run_rule
+
+run_rule(snakemake, lambda: write_workflow_exports(list(snakemake.params.entries)))

@@ -1,0 +1,7 @@
+"""Rule handover_mount: a mount's hand-over files, from its joint fit's covariance
+(linecal.tools.handover.write_workflow_exports)."""
+
+from linecal.tools.handover import write_workflow_exports
+from linecal.workflow.stage import run_rule
+
+run_rule(snakemake, lambda: write_workflow_exports(list(snakemake.params.entries)))
