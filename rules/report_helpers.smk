@@ -17,7 +17,11 @@ REPORT_PAGES = f"{RESULTS}/report"
 CAPTIONS = Path(workflow.basedir) / "report"
 # `snakemake --report FILE` (--report-after-run is not: its pages would predate the run)
 REPORT_RUN = any(a == "--report" or a.startswith("--report=") for a in sys.argv)
-TABLE_GROUPS = {"sessions": "Results", **{t: "The paper's tables" for t in TABLES}}
+TABLE_GROUPS = {
+    "sessions": "Results",
+    "drift": "Results",
+    **{t: "The paper's tables" for t in TABLES},
+}
 FIGURE_GROUPS = {
     "residuals": "Residuals",
     "distortion": "Distortion",
@@ -115,6 +119,17 @@ def report_entries():
             {"figure": name},
         )
         for name in AGGREGATE_FIGURES
+    ]
+    entries += [  # each lens label's drift (rules/handover.smk)
+        (
+            drift_files(label)[key],
+            f"fig_drift_{key}.rst",
+            "Lenses",
+            "Drift (captured dates)",
+            {"figure": f"drift {key}", "lens": label},
+        )
+        for label in LENS_GROUPS
+        for key in ("history", "diff")
     ]
     entries += [
         (str(p), "certificate.rst", "Certificates", "mounts", {"mount": p.parent.name})

@@ -12,6 +12,9 @@
   exist get a page;
 - the landing page shows each mount's joint fit (the mounts table) after the
   lenses; a table wider than the page scrolls inside it (not cut off);
+- each lens label's drift (results/drift/<label>/drift.json) is on the landing
+  page and its own page: the captured span, the verdict and its reason, the
+  newest session's difference against the first; no page without one;
 - the audit's next step: `make report` for the report's pages alone, `make run`
   for the workflow's results, both (run first) when both are off.
 """
@@ -185,6 +188,43 @@ def test_overview_shows_each_mounts_joint_fit_beside_the_lenses(tmp_path):
     assert "<td>16mm-mount-m01</td>" in text and '<td class="num">9.98</td>' in text
     side = yaml.safe_load((results / "report" / "overview.html.provenance.yaml").read_text())
     assert any(i["path"].endswith("tables/mounts.md") for i in side["inputs"])
+
+
+def test_each_lens_labels_drift_is_on_the_landing_page_and_its_own(tmp_path):
+    import json
+
+    results = results_tree(tmp_path)
+    report.write_report_pages(results, SESSIONS, results / "report")
+    assert not (results / "report" / "tables" / "drift.html").exists()
+    sessions = [
+        {"session": "lab/16mm/s01", "captured": "2026-01-05"},
+        {"session": "lab/16mm/s02", "captured": "2026-02-02"},
+    ]
+    doc = {
+        "lens": "16mm",
+        "verdict": "drifted",
+        "history": {"sessions": sessions, "reasons": ["fx: the newest session is +5.0 sigma"]},
+        "reference": "lab/16mm/s01",
+        "diffs": [
+            {
+                "session": "lab/16mm/s02",
+                "against": "lab/16mm/s01",
+                "max_abs_diff_px": 0.125,
+                "max_sigmas": 3.5,
+            }
+        ],
+    }
+    (results / "drift" / "16mm").mkdir(parents=True)
+    (results / "drift" / "16mm" / "drift.json").write_text(json.dumps(doc))
+    written = report.write_report_pages(results, SESSIONS, results / "report")
+    assert results / "report" / "tables" / "drift.html" in written
+    for page in ("overview.html", "tables/drift.html"):
+        text = htmllib.unescape((results / "report" / page).read_text())
+        assert "2026-01-05 to 2026-02-02" in text and ">drifted</span>" in text
+        assert "fx: the newest session is +5.0 sigma" in text
+        assert "0.125 px, 3.50 sigma" in text
+    side = yaml.safe_load((results / "report" / "overview.html.provenance.yaml").read_text())
+    assert any(i["path"].endswith("16mm/drift.json") for i in side["inputs"])
 
 
 def test_wide_tables_scroll_inside_the_page():

@@ -4,7 +4,8 @@ failures). They are views of what exists under results/, remade each time the re
 
     write_report_pages("results", sessions, "results/report")
         -> results/report/overview.html            (a fragment: the report's landing page)
-           results/report/tables/<name>.html       (one page per results/tables/<name>.md)
+           results/report/tables/<name>.html       (one page per results/tables/<name>.md,
+                                                    sessions.html, drift.html)
     lens_summary([session_row(p) for p in calibration_yamls])   # the per-lens numbers
 
 A table page renders results/tables/<name>.md (its heading, table and notes)
@@ -12,7 +13,9 @@ under the paper's title ("Table 4: relative standard deviations, %"). The
 overview reads each session's calibration.yaml (the answer of record, as the
 certificates state it: linecal.certificate), and results/tables/
 failed_sessions.csv; a session of the data with neither is listed as not
-computed yet. Every page gets a provenance sidecar, so the audit checks them.
+computed yet. Each lens label's drift (results/drift/<label>/drift.json, rule
+drift) is on the landing page and its own page. Every page gets a provenance
+sidecar, so the audit checks them.
 """
 
 from __future__ import annotations
@@ -54,7 +57,10 @@ TABLE_TITLES = {
     "mounts": ("Mounts", "one intrinsics set per camera mount"),
 }
 # the pages of the report itself (not of results/tables)
-PAGE_TITLES = {"sessions": ("Sessions", "the answer of record of every session, k = 2")}
+PAGE_TITLES = {
+    "sessions": ("Sessions", "the answer of record of every session, k = 2"),
+    "drift": ("Drift", "each lens over its sessions' captured dates, k = 2"),
+}
 PAGE_NAMES = [*PAGE_TITLES, *TABLE_TITLES]  # results/report/tables/<name>.html
 
 
@@ -201,6 +207,70 @@ def _session_table(rows: Sequence[SessionRow]) -> str:
     )
 
 
+def drift_summaries(results_dir) -> list[dict]:
+    """Every lens label's drift.json under results_dir/drift (rule drift), by label."""
+    import json
+
+    out = []
+    for path in sorted(Path(results_dir, "drift").glob("*/drift.json")):
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(doc, dict) and "verdict" in doc:
+            out.append({**doc, "path": path})
+    return out
+
+
+def _drift_table(summaries: Sequence[Mapping]) -> str:
+    """Per lens label: its sessions, their captured dates, the drift verdict and the
+    newest session's projection difference against the first."""
+    rows = []
+    for d in summaries:
+        sessions = d["history"]["sessions"]
+        dates = [s.get("captured") for s in sessions if s.get("captured")]
+        span = f"{dates[0]} to {dates[-1]}" if dates else "not stated (session order)"
+        newest = d["diffs"][-1] if d.get("diffs") else None
+        diff = (
+            f"{newest['max_abs_diff_px']:.3g} px, {newest['max_sigmas']:.2f} sigma "
+            f"({_code(newest['session'])} against {_code(newest['against'])})"
+            if newest
+            else "-"
+        )
+        why = "; ".join(esc(r) for r in d["history"].get("reasons", []))
+        rows.append(
+            [
+                esc(d["lens"]),
+                str(len(sessions)),
+                esc(span),
+                verdict_html(
+                    {"stable": True, "drifted": False, "trend": False}.get(d["verdict"]),
+                    d["verdict"],
+                )
+                + (f'<br><span class="note">{why}</span>' if why else ""),
+                diff,
+            ]
+        )
+    header = ["lens", "sessions", "captured", "drift (fx, u0)", "newest against the first"]
+    return table_html(header, rows, [False, True, False, False, False], raw=True)
+
+
+def drift_page(summaries: Sequence[Mapping]) -> str:
+    """Every lens label's drift verdict and diff (the figures: Lenses, Drift)."""
+    body = _drift_table(summaries) + DRIFT_NOTE if summaries else "<p>No drift computed yet.</p>"
+    return page(table_title("drift"), body, STYLE + WIDE_TABLES)
+
+
+DRIFT_NOTE = (
+    "<p>Drift: the newest session's fx and u0 against the weighted mean of the earlier "
+    f"ones (drifted beyond k = {COVERAGE_K:g} combined sigmas), and a weighted line over "
+    "the sessions in captured order (trend where its slope is beyond k = 2 of its "
+    "sigma). Newest against the first: the projection difference across the line "
+    "(linecal-diff, after the one pan turn that fits best) and its largest value in "
+    "combined sigmas. Figures: Lenses, Drift.</p>"
+)
+
+
 def read_failures_csv(path) -> list[dict]:
     """failed_sessions.csv as rows (none when it does not exist)."""
     if not Path(path).is_file():
@@ -229,9 +299,11 @@ def overview_html(
     failures: Sequence[Mapping],
     pending: Sequence[str],
     mounts_md: str | None = None,
+    drift: Sequence[Mapping] = (),
 ) -> str:
     """The landing page's results: per lens, each mount's joint fit (the mounts table,
-    `mounts_md`), what failed, what is not computed yet.
+    `mounts_md`), each lens label's drift (`drift_summaries`), what failed, what is
+    not computed yet.
 
     A fragment for the report's landing page, which centres it on the screen:
     it scrolls inside its own box so that nothing is cut off above."""
@@ -250,6 +322,13 @@ def overview_html(
     if mounts_md:
         parts.append("<h3>Mounts: one joint fit of each mount's sessions</h3>")
         parts.append(markdown_html(mounts_md))
+    if drift:
+        parts.append("<h3>Drift per lens: its sessions over their captured dates</h3>")
+        parts.append(_drift_table(drift))
+        parts.append(
+            "<p>Figures: Lenses, Drift (the history with k = 2 bands, each session's "
+            "projection difference against the first); the numbers: Tables, Drift.</p>"
+        )
     if failures:
         shown = failures[:LANDING_FAILURES]
         more = len(failures) - len(shown)
@@ -309,11 +388,22 @@ def write_report_pages(results_dir, sessions: Sequence[str], out_dir) -> list[Pa
     mounts_md = results_dir / "tables" / "mounts.md"
     if mounts_md.is_file():
         sources["mounts"] = mounts_md
+    drift = drift_summaries(results_dir)
+    if drift:
+        sources["drift"] = [d["path"] for d in drift]
     prov = provenance.record("report_pages", sources)
     written = [out_dir / "overview.html", out_dir / "tables" / "sessions.html"]
     mounts = mounts_md.read_text() if mounts_md.is_file() else None
-    fileio.write_text_atomic(written[0], overview_html(rows, failures, pending, mounts))
+    overview = overview_html(rows, failures, pending, mounts, drift)
+    fileio.write_text_atomic(written[0], overview)
     fileio.write_text_atomic(written[1], sessions_page(rows))
+    drift_html = out_dir / "tables" / "drift.html"
+    if drift:  # a page only where rule drift has run
+        fileio.write_text_atomic(drift_html, drift_page(drift))
+        written.append(drift_html)
+    else:
+        for old in (drift_html, provenance.sidecar_path(drift_html)):
+            old.unlink(missing_ok=True)
     for path in written:
         provenance.write_sidecar(path, prov)
     for name in TABLE_TITLES:
