@@ -10,6 +10,9 @@ stripes, every second pan step. What the test proves:
 - the joint fit recovers fx, u0 and c_z within 4 sigma of the simulator's truth;
 - the mounts table has the contract's columns and one row per mount, and the
   mount certificate is built from the calibration.yaml;
+- rule handover_mount writes the mount's hand-over files from mount_fit's
+  intrinsics_covariance.json (no refit): the table's rays are mrcal's projection
+  of the mount's camera.cameramodel to 1e-6 px;
 - without a mount in any session there is no mount job; a run of selected sessions
   (config `sessions`) builds a mount whose sessions are all selected, and no other.
 """
@@ -89,6 +92,23 @@ def test_mounts_table(mount_run):
     assert [r["mount"] for r in rows] == [MOUNT]
     assert float(rows[0]["fx_px"]) == pytest.approx(TRUTH["fx"], abs=5)
     assert (mount_run / "results" / "tables" / "mounts.md").is_file()
+
+
+def test_a_mounts_handover_files_come_from_its_fits_covariance(mount_run):
+    import json
+
+    import numpy as np
+
+    folder = mount_run / "results" / "mounts" / MOUNT
+    snakemake(mount_run, TINY, f"results/mounts/{MOUNT}/handover/covariance.json")
+    doc = json.loads((folder / "handover" / "covariance.json").read_text())
+    assert doc["kind"] == "mount" and doc["source"] == "fit", doc["source"]
+    table = np.loadtxt(folder / "handover" / "pixel_to_angle.vnl")
+    a = np.radians(table[:, 1])
+    p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
+    model = mrcal.cameramodel(str(folder / "camera.cameramodel"))
+    np.testing.assert_allclose(mrcal.project(p, *model.intrinsics())[:, 0], table[:, 0], atol=1e-6)
+    assert (folder / "handover" / "opencv.yaml.provenance.yaml").is_file()
 
 
 def test_no_mount_no_mount_job(tmp_path):
