@@ -11,12 +11,20 @@ synthetic 6 mm session (three stripes) made by the stage functions the rules run
 - opencv.yaml reads back with cv2.FileStorage and cv2.projectPoints gives mrcal's u to
   1e-6 px; the resampling table maps each pinhole pixel to the calibrated pixel of the
   same ray (mrcal on camera.cameramodel, 1e-6 px);
+- fit_mrcal's intrinsics_covariance.json gives the covariance a refit gives (1e-6
+  relative), linecal-export takes it without refitting, and load uses it only for
+  the fit its calibration.yaml names (another fit's sha256, a fit without a result:
+  the diagonal);
 - covariance.json is read back by load for the same calibration.yaml only;
 - errors name the file: no calibration.yaml, an observation file changed since the fit.
 - a mount's joint fit is handed over the same way;
 - linecal-drift over a results folder calls a lens whose newest session moved by 10
   sigmas `drifted` (exit 3, its figure written); linecal-diff of identical
-  calibrations is 0 px.
+  calibrations is 0 px;
+- the workflow's functions: the hand-over files from the fit's covariance with their
+  provenance, the table's rays mrcal's to 1e-6 px; rule drift's history in the order
+  of the captured dates (not the session names), `drifted` where the session dated
+  last moved, each session's diff against the one dated first (0 px for a copy).
 """
 
 import copy
@@ -150,6 +158,20 @@ def test_the_fits_covariance_file_is_the_refits_covariance(staged):
     np.testing.assert_allclose(fitted.covariance, refit.covariance, rtol=1e-6, atol=0)
     np.testing.assert_allclose(fitted.covariance_free, refit.covariance_free, rtol=1e-6)
     np.testing.assert_allclose(np.sqrt(np.diag(fitted.covariance))[:2], fitted.sigmas[:2])
+
+
+def test_linecal_export_takes_the_fits_covariance_without_a_refit(staged, tmp_path, monkeypatch):
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+
+    def no_refit(cal):
+        raise AssertionError("refitted although the fit's covariance file is there")
+
+    monkeypatch.setattr(handover, "with_refit_covariance", no_refit)
+    assert export.main([str(res)]) == 0
+    doc = json.loads((res / "handover" / "covariance.json").read_text())
+    assert doc["source"] == "fit"
+    np.testing.assert_allclose(doc["covariance"], staged["refit"].covariance, rtol=1e-6)
 
 
 def test_the_fits_covariance_file_is_used_for_its_own_fit_only(staged, tmp_path):
