@@ -226,7 +226,11 @@ def stale_results(stage):
     def stale(wildcards):
         folder = f"{RESULTS}/sessions/{wildcards.session}"
         return {
-            "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
+            "folders": [
+                folder,
+                f"{RESULTS}/figures/sessions/{wildcards.session}",
+                *drift_folders(wildcards.session),  # rules/handover_helpers.smk
+            ],
             "keep": [f"{folder}/{names[k]}" for k in keep_keys],
         }
 

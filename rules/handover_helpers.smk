@@ -39,6 +39,13 @@ def drift_files(label):
     return {k: f"{DRIFT}/{label}/{n}" for k, n in linecal_verify.DRIFT_FILES.items()}
 
 
+def drift_folders(session):
+    """The drift folder of the session's lens label: a failure of the session removes it
+    with the session's results (rules/common.smk's stale_results), as it would describe
+    the session's older result."""
+    return [f"{DRIFT}/{label}" for label, ss in LENS_GROUPS.items() if session in ss]
+
+
 def handover_outputs():
     """Every session's and mount's hand-over files and every lens label's drift (rule
     all on a full run)."""
