@@ -227,7 +227,11 @@ def stale_results(stage):
     def stale(wildcards):
         folder = f"{RESULTS}/sessions/{wildcards.session}"
         return {
-            "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
+            "folders": [
+                folder,
+                f"{RESULTS}/figures/sessions/{wildcards.session}",
+                *drift_folders(wildcards.session),  # rules/handover_helpers.smk
+            ],
             "keep": [f"{folder}/{names[k]}" for k in keep_keys],
         }
 
@@ -407,6 +411,7 @@ def final_outputs():
         + table_files()
         + [f"{RESULTS}/tables/crosscheck.{ext}" for ext in ("csv", "md")]
         + mount_outputs()
+        + handover_outputs()  # rules/handover.smk
     )
 
 

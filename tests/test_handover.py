@@ -11,17 +11,26 @@ synthetic 6 mm session (three stripes) made by the stage functions the rules run
 - opencv.yaml reads back with cv2.FileStorage and cv2.projectPoints gives mrcal's u to
   1e-6 px; the resampling table maps each pinhole pixel to the calibrated pixel of the
   same ray (mrcal on camera.cameramodel, 1e-6 px);
+- fit_mrcal's intrinsics_covariance.json gives the covariance a refit gives (1e-6
+  relative), linecal-export takes it without refitting, and load uses it only for
+  the fit its calibration.yaml names (another fit's sha256, a fit without a result:
+  the diagonal);
 - covariance.json is read back by load for the same calibration.yaml only;
 - errors name the file: no calibration.yaml, an observation file changed since the fit.
 - a mount's joint fit is handed over the same way;
 - linecal-drift over a results folder calls a lens whose newest session moved by 10
   sigmas `drifted` (exit 3, its figure written); linecal-diff of identical
-  calibrations is 0 px.
+  calibrations is 0 px;
+- the workflow's functions: the hand-over files from the fit's covariance with their
+  provenance, the table's rays mrcal's to 1e-6 px; rule drift's history in the order
+  of the captured dates (not the session names), `drifted` where the session dated
+  last moved, each session's diff against the one dated first (0 px for a copy).
 """
 
 import copy
 import json
 import shutil
+from dataclasses import replace
 
 import mrcal
 import numpy as np
@@ -54,6 +63,7 @@ def staged(tmp_path_factory, workflow_config):
         res / "mrcal.yaml",
         res / "residuals.vnl.gz",
         settings=workflow_config["mrcal_fit"],
+        out_covariance=res / handover.FIT_COVARIANCE,
     )
     write_calibration(
         files,
@@ -64,8 +74,9 @@ def staged(tmp_path_factory, workflow_config):
         res / "camera.cameramodel",
     )
     truth = yaml.safe_load((data / "truth.yaml").read_text())["intrinsics"]
-    refit = handover.with_refit_covariance(handover.load(res))
-    return {"res": res, "truth": truth, "refit": refit, "root": root}
+    fitted = handover.load(res)  # the fit's intrinsics_covariance.json
+    refit = handover.with_refit_covariance(replace(fitted, covariance_source="diagonal"))
+    return {"res": res, "truth": truth, "refit": refit, "fitted": fitted, "root": root}
 
 
 def model_of(res):
@@ -139,9 +150,45 @@ def test_the_exports_round_trip_through_opencv_and_mrcal(staged, tmp_path):
     assert doc["names"] == ["fx", "u0", "k1", "k2"] and doc["source"] == "refit"
 
 
+def test_the_fits_covariance_file_is_the_refits_covariance(staged):
+    """fit_mrcal's intrinsics_covariance.json gives load the covariance a refit of the
+    fit's inputs gives (linecal-export without the refit)."""
+    fitted, refit = staged["fitted"], staged["refit"]
+    assert fitted.covariance_source == "fit" and refit.covariance_source == "refit"
+    np.testing.assert_allclose(fitted.covariance, refit.covariance, rtol=1e-6, atol=0)
+    np.testing.assert_allclose(fitted.covariance_free, refit.covariance_free, rtol=1e-6)
+    np.testing.assert_allclose(np.sqrt(np.diag(fitted.covariance))[:2], fitted.sigmas[:2])
+
+
+def test_linecal_export_takes_the_fits_covariance_without_a_refit(staged, tmp_path, monkeypatch):
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+
+    def no_refit(cal):
+        raise AssertionError("refitted although the fit's covariance file is there")
+
+    monkeypatch.setattr(handover, "with_refit_covariance", no_refit)
+    assert export.main([str(res)]) == 0
+    doc = json.loads((res / "handover" / "covariance.json").read_text())
+    assert doc["source"] == "fit"
+    np.testing.assert_allclose(doc["covariance"], staged["refit"].covariance, rtol=1e-6)
+
+
+def test_the_fits_covariance_file_is_used_for_its_own_fit_only(staged, tmp_path):
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    path = res / handover.FIT_COVARIANCE
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps({**doc, "fit_sha256": "0" * 64}))  # another fit's
+    assert handover.load(res).covariance_source == "diagonal"
+    path.write_text(json.dumps({**doc, "converged": False}))
+    assert handover.load(res).covariance_source == "diagonal"
+
+
 def test_load_reads_the_exported_covariance_of_the_same_file_only(staged, tmp_path):
     res = tmp_path / "s01"
     shutil.copytree(staged["res"], res)
+    (res / handover.FIT_COVARIANCE).unlink()
     assert handover.load(res).covariance_source == "diagonal"
     assert export.main([str(res), "--no-refit"]) == 0
     handover.write_exports(staged["refit"], res / "handover")  # the refitted covariance
@@ -195,7 +242,12 @@ def mount_result(tmp_path_factory, workflow_config):
         names.append(f"lab/s{index:02d}")
     out = root / "mounts" / "m01"
     mounts.fit_mount(
-        yamls, observations, out / "calibration.yaml", out / "camera.cameramodel", names
+        yamls,
+        observations,
+        out / "calibration.yaml",
+        out / "camera.cameramodel",
+        names,
+        out_covariance=out / handover.FIT_COVARIANCE,
     )
     return out
 
@@ -209,9 +261,11 @@ def test_a_mount_is_handed_over_like_a_session(mount_result, tmp_path):
     a = np.radians(cal.angle(u))
     p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
     np.testing.assert_allclose(mrcal.project(p, *m.intrinsics())[:, 0], u, atol=PX_TOL)
-    full = handover.with_refit_covariance(cal)
+    assert cal.covariance_source == "fit"  # the mount_fit's intrinsics_covariance.json
+    full = handover.with_refit_covariance(replace(cal, covariance_source="diagonal"))
     assert full.covariance_source == "refit"
     np.testing.assert_allclose(np.sqrt(np.diag(full.covariance)), cal.sigmas, rtol=1e-6)
+    np.testing.assert_allclose(cal.covariance, full.covariance, rtol=1e-6, atol=0)
     assert set(handover.write_exports(full, tmp_path)) == set(handover.FILES)
 
 
@@ -238,3 +292,71 @@ def test_drift_and_diff_over_a_results_folder(staged, tmp_path, capsys):
     table = tmp_path / "diff.vnl"
     assert diff.main([str(a), str(b), "--no-refit", "--out", str(table)]) == 0
     np.testing.assert_allclose(np.loadtxt(table)[:, 1], 0.0, atol=PX_TOL)
+
+
+def test_the_workflows_exports_need_no_refit_and_round_trip(staged, tmp_path):
+    """Rule handover_<lens folder>'s function: the four files from the fit's covariance
+    (no refit), each with its provenance; the table's angles are mrcal's rays of
+    camera.cameramodel to 1e-6 px; load then reads the exported covariance."""
+    from linecal import provenance
+
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    outputs = handover.export_paths(res)
+    entry = {
+        "calibration": str(res / "calibration.yaml"),
+        "intrinsics_covariance": str(res / handover.FIT_COVARIANCE),
+        "outputs": {k: str(p) for k, p in outputs.items()},
+    }
+    handover.write_workflow_exports([entry])
+    for path in outputs.values():
+        found = provenance.inspect(path)
+        assert found.ok and found.block["stage"] == "handover", path
+    doc = json.loads(outputs["covariance"].read_text())
+    assert doc["source"] == "fit"
+    np.testing.assert_allclose(doc["covariance"], staged["refit"].covariance, rtol=1e-6)
+    table = np.loadtxt(outputs["table"])
+    a = np.radians(table[:, 1])
+    p = np.stack([np.sin(a), 0 * a, np.cos(a)], 1)
+    u = mrcal.project(p, *model_of(res).intrinsics())[:, 0]
+    np.testing.assert_allclose(u, table[:, 0], atol=PX_TOL)
+    assert handover.load(res).covariance_source == "covariance.json"
+    bad = {**entry, "outputs": {**entry["outputs"], "lut": str(tmp_path / "elsewhere.vnl")}}
+    with pytest.raises(LinecalError, match="FILES in one folder"):
+        handover.write_workflow_exports([bad])
+
+
+def test_the_drift_rule_orders_by_captured_and_diffs_against_the_first(staged, tmp_path):
+    """Rule drift's function on three copies of the session: s01 (fx moved by 10 stated
+    sigmas) captured last, s02 first, s03 between: the history runs s02, s03, s01 and is
+    `drifted`; s03 against s02 (identical) differs by 0 px, s01 by many sigmas."""
+    from linecal import provenance
+    from linecal.tools import verify
+
+    cals, yamls = [], []
+    dates = {"s01": "2026-03-02", "s02": "2026-01-05", "s03": "2026-02-02"}
+    for name, date in dates.items():
+        res = tmp_path / "results" / name
+        shutil.copytree(staged["res"], res)
+        doc = yaml.safe_load((res / "calibration.yaml").read_text())
+        if name == "s01":
+            doc["recommended"]["fx_px"] += 10 * doc["recommended"]["fx_sigma_px"]
+        doc["session_path"] = f"lab/{name}"
+        (res / "calibration.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+        meta = yaml.safe_load((staged["root"] / "data/lab/s01/session.yaml").read_text())
+        meta["captured"] = date
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(meta))
+        cals.append(res / "calibration.yaml")
+        yamls.append(tmp_path / f"{name}.yaml")
+    outputs = {k: tmp_path / "drift" / n for k, n in verify.DRIFT_FILES.items()}
+    h = verify.write_lens_drift(cals, yamls, outputs)
+    assert h.sessions == ("lab/s02", "lab/s03", "lab/s01") and h.verdict == "drifted"
+    doc = json.loads(outputs["summary"].read_text())
+    assert doc["verdict"] == "drifted" and doc["reference"] == "lab/s02"
+    diffs = {d["session"]: d for d in doc["diffs"]}
+    assert diffs["lab/s03"]["max_abs_diff_px"] < PX_TOL
+    assert diffs["lab/s01"]["max_sigmas"] > 2.0  # the moved fx, beyond k = 2
+    assert diffs["lab/s01"]["covariances"] == ["fit", "diagonal"]  # s01 fx moved: not its fit
+    assert diffs["lab/s03"]["covariances"] == ["fit", "fit"]
+    for path in outputs.values():
+        assert provenance.inspect(path).ok, path
