@@ -41,6 +41,7 @@ from benchmarks import docpages, obsim
 from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
+from linecal.linefit.bound import true_tilt_offset_deg
 from linecal.linefit.problem import ROLL, TILT_OFFSET
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,16 +50,19 @@ EDGE_NOISE_PX = 0.03
 GEAR_PERIODS_DEG = (60.0, 180.0)  # the smooth turntable error's period (`draw_gear`)
 
 
-def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_px: float):
-    """One seed's head: spec["head"] of `linecal.simulate`."""
+def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_px: float, row=None):
+    """One seed's head: spec["head"] of `linecal.simulate`; the row's offset uniform in
+    +-row_px, or `row` (px) when given (the same draws either way), stated in
+    session.yaml when `row` is given with --state-row."""
     a = rng.uniform(-angle_deg, angle_deg, 3)
+    drawn = float(rng.uniform(-row_px, row_px))
     return {
         "kind": "pan_over_tilt",
         "tilt_span_deg": float(span_deg),
         "tilt_offset_deg": float(a[0]),
         "pitch_deg": float(a[1]),
         "roll_deg": float(a[2]),
-        "row_offset_px": float(rng.uniform(-row_px, row_px)),
+        "row_offset_px": drawn if row is None else float(row),
     }
 
 
@@ -111,9 +115,13 @@ def fit_row(fit, truth: dict) -> dict:
     if bias:
         row["fx_z_widened"] = fx_err / math.hypot(block["fx_sigma_px"], bias["fx"])
         row["u0_z_widened"] = u0_err / math.hypot(block["u0_sigma_px"], bias["u0"])
-    true = {TILT_OFFSET: truth["head"]["elevation_offset_deg"], ROLL: truth["head"]["roll_deg"]}
+    true = {
+        TILT_OFFSET: true_tilt_offset_deg(fit.problem, truth["head"]),
+        ROLL: truth["head"]["roll_deg"],
+    }
+    stated = fit.stated_sigmas()  # with an unstated row offset's share
     for name in (n for n in (TILT_OFFSET, ROLL) if n in fit.values):
-        sigma = fit.sigmas.get(name)
+        sigma = stated.get(name)
         err = fit.values[name] - true[name]
         row[f"{name}_err_deg"] = err
         row[f"{name}_sigma_deg"] = sigma
@@ -121,22 +129,27 @@ def fit_row(fit, truth: dict) -> dict:
     return row
 
 
-def run_session(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
-    """The two fits of one seed's session (one row each)."""
+def run_session(
+    simulation: dict, lens: str, seed: int, args, span_deg: float, row=None
+) -> list[dict]:
+    """The two fits of one seed's session (one row each); `row`: a fixed row offset."""
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
     rng = np.random.default_rng([seed, 22])
-    spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px)
+    spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row)
+    spec["head"]["state_row_offset"] = row is not None and args.state_row
     spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
     truth = obsim.truth_geometry(sim)
-    base = {"lens": lens, "seed": seed} | {f"true_{k}": v for k, v in spec["head"].items()}
+    base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
+    base |= {f"true_{k}": v for k, v in spec["head"].items()}
     rows = []
-    for model, (meta, o) in (("head", (sim.meta, obs)), ("today", without_head(sim.meta, obs))):
+    fits = {"head": (sim.meta, obs), "today": without_head(sim.meta, obs)}
+    for model, (meta, o) in ((m, fits[m]) for m in args.models):
         try:
             t0 = time.perf_counter()
             fit = linefit.fit_session(o, meta, settings)
@@ -216,52 +229,85 @@ def _widened_z(sel: list[dict]) -> str:
     return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} |" if zf.size else " - |"
 
 
+def command(args) -> str:
+    """The benchmark's arguments as given (summary.md's first line)."""
+    out = (
+        f"--lenses {' '.join(args.lenses)} --seeds {args.seeds} --tilt-span-deg "
+        + " ".join(f"{x:g}" for x in args.tilt_span_deg)
+        + f" --angle-deg {args.angle_deg:g} --row-offset-px {args.row_offset_px:g} "
+        f"--gear {args.gear:g}"
+    )
+    if args.rows_px is not None:
+        out += " --rows-px " + " ".join(f"{r:g}" for r in args.rows_px)
+        out += " --state-row" if args.state_row else ""
+    out += f" --stride {args.stride}" if args.stride else ""
+    out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
+    return out + f" --stripes {args.stripes}"
+
+
+def turntable_words(args) -> str:
+    """The turntable error the sessions carry, in words."""
+    return (
+        f"a smooth pan error of {args.gear:g} x turntable.accuracy_deg (period "
+        f"{GEAR_PERIODS_DEG[0]:g} to {GEAR_PERIODS_DEG[1]:g} deg)"
+    )
+
+
 def summary(rows: list[dict], witness: list[dict], args) -> str:
     """summary.md: per lens, tilt span and model, the errors, sigmas and z; the witness."""
     spans = " ".join(f"{x:g}" for x in args.tilt_span_deg)
+    if args.rows_px is None:
+        row_words = f"the row {args.row_offset_px:g} px off at most (unstated)"
+    else:
+        stated = "stated" if args.state_row else "unstated"
+        row_words = f"the row {', '.join(f'{r:g}' for r in args.rows_px)} px off ({stated})"
     out = [
-        f"Pan-over-tilt sessions (`benchmarks/head.py --lenses {' '.join(args.lenses)} "
-        f"--seeds {args.seeds} --tilt-span-deg {spans} --angle-deg {args.angle_deg:g} "
-        f"--row-offset-px {args.row_offset_px:g} --gear {args.gear:g}"
-        + (f" --stride {args.stride}" if args.stride else "")
-        + f"`): tilt readings over +-{spans.replace(' ', ', +-')} deg, the "
+        f"Pan-over-tilt sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
+        f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, the row {args.row_offset_px:g} px off at most (unstated), a smooth pan error of "
-        f"{args.gear:g} x turntable.accuracy_deg (period {GEAR_PERIODS_DEG[0]:g} to "
-        f"{GEAR_PERIODS_DEG[1]:g} deg), observation level "
+        f"deg, {row_words}, {turntable_words(args)}, observation level "
         f'({EDGE_NOISE_PX} px edge noise). "today": the same sessions without '
         "`turntable.head` (the paper's pan plane).",
         "",
-        "| lens | tilt span (deg) | model | fits | mean fx error (px, %) | fx spread (px) "
-        "| mean fx sigma (px) | spread / sigma | max abs z fx | mean u0 error (px) "
-        "| u0 spread (px) | mean u0 sigma (px) | max abs z u0 | tilt offset: max abs z "
-        "| roll: max abs z | fx spread / bound | u0 spread / bound "
-        "| mean fx sigma shares: free, held, systematic (px) | today widened: max abs z fx, u0 |",
+        "| lens | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
+        "| fx spread (px) | mean fx sigma (px) | spread / sigma | max abs z fx "
+        "| mean u0 error (px) | u0 spread (px) | mean u0 sigma (px) | max abs z u0 "
+        "| tilt offset: rms z, max abs z | roll: max abs z | fx spread / bound "
+        "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
+        "| today widened: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for lens, span, model in itertools.product(args.lenses, args.tilt_span_deg, ("today", "head")):
+    row_keys = list(dict.fromkeys(r["row"] for r in rows))
+    for lens, span, row, model in itertools.product(
+        args.lenses, args.tilt_span_deg, row_keys, ("today", "head")
+    ):
         sel = [
             r
             for r in rows
-            if r["lens"] == lens and r["model"] == model and r["true_tilt_span_deg"] == span
+            if r["lens"] == lens
+            and r["model"] == model
+            and r["true_tilt_span_deg"] == span
+            and r["row"] == row
         ]
+        if not sel:
+            continue
         fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
         pct = _stats(sel, "fx_err_pct")
         u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"| {lens} | {span:g} | {model} | 0 of {len(sel)} |" + " |" * 15)
+            out.append(f"| {lens} | {span:g} | {row} | {model} | 0 of {len(sel)} |" + " |" * 15)
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
         out.append(
-            f"| {lens} | {span:g} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
+            f"| {lens} | {span:g} | {row} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
             f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
             f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
             f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
-            + (f"{np.abs(zt).max():.1f} |" if zt.size else "- |")
+            + (f"{np.sqrt(np.mean(zt**2)):.2f}, {np.abs(zt).max():.1f} |" if zt.size else "- |")
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
@@ -310,11 +356,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--tilt-span-deg", type=float, nargs="+", default=[0.0, 2.0, 5.0])
     ap.add_argument("--angle-deg", type=float, default=0.5)
-    ap.add_argument("--row-offset-px", type=float, default=10.0)
+    ap.add_argument("--row-offset-px", type=float, default=10.0, help="drawn in +-this")
+    ap.add_argument("--rows-px", type=float, nargs="+", default=None, help="fixed row offsets")
+    ap.add_argument("--state-row", action="store_true", help="state --rows-px in session.yaml")
     ap.add_argument(
         "--gear", type=float, default=1.0, help="smooth pan error, in turntable.accuracy_deg"
     )
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
+    ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "head")
@@ -323,14 +372,16 @@ def main(argv: list[str] | None = None) -> int:
     simulation = linecal_config.load_config(args.config)["simulation"]
     rows, witness = [], []
     for lens in args.lenses:
-        for span, seed in itertools.product(args.tilt_span_deg, range(1, args.seeds + 1)):
-            rows += run_session(simulation, lens, seed, args, span)
+        for span, row, seed in itertools.product(
+            args.tilt_span_deg, args.rows_px or [None], range(1, args.seeds + 1)
+        ):
+            rows += run_session(simulation, lens, seed, args, span, row)
             print(
-                f"{lens} +-{span:g} deg seed {seed}: "
+                f"{lens} +-{span:g} deg row {rows[-1]['row']} seed {seed}: "
                 + ", ".join(
                     f"{r['model']} fx {r.get('fx_err_px', math.nan):+.2f} px "
                     f"(z {r.get('fx_z', math.nan):+.1f})"
-                    for r in rows[-2:]
+                    for r in rows[-len(args.models) :]
                 ),
                 flush=True,
             )

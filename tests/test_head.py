@@ -217,6 +217,25 @@ CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "
 ROLLED = CONE | {"roll_deg": 0.4}
 
 
+@pytest.mark.parametrize("row_px", [40.0, 200.0])
+def test_a_stated_row_offset_at_the_truth_is_the_simulator(workflow_config, row_px):
+    """Noise-free edges of a pan-over-tilt head with roll, pitch and the row row_px off
+    the principal point, stated: the fit's model at the truth (tilt offset = the
+    reading's zero + pitch) reproduces them; the same row unstated (held at 0) misses."""
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, cramer_rao_bound
+
+    spec = ROLLED | ROW | {"row_offset_px": row_px}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.0, stripes=3, stride=64)
+    truth = obsim.truth_geometry(sim)
+    settings = FitSettings(cross_validation=False)
+    bound = cramer_rao_bound(obs, sim.meta, truth, 0.03, settings=settings)
+    assert bound["model_rms_px"] < 1e-3
+    unstated = copy.deepcopy(sim.meta)
+    del unstated["sensor"]["row_offset_px"]
+    assert cramer_rao_bound(obs, unstated, truth, 0.03, settings=settings)["model_rms_px"] > 0.01
+
+
 def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
     """Noise-free edges of a pan-over-tilt head (offset, tilt zero and pitch; no roll or
     row offset): the fit's model at the true parameters reproduces them; the paper's
@@ -236,15 +255,25 @@ def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
     assert today["model_rms_px"] > 0.3
 
 
-def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config):
+# a stated row 40 px off the principal point (sensor.row_offset_px)
+ROW = {"row_offset_px": 40.0, "state_row_offset": True}
+
+
+@pytest.mark.parametrize(
+    "head_spec",
+    [ROLLED, ROLLED | ROW, {"kind": "tilt_over_pan", "tilt_span_deg": 2.0} | ROW],
+    ids=["cone", "cone-row", "plane-row"],
+)
+def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config, head_spec):
     from benchmarks import obsim
     from linecal.linefit import FitSettings, Problem, jacobian, residuals
     from linecal.linefit.bound import truth_state
     from linecal.linefit.layout import layout, pack, unpack
 
-    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.03, stripes=3, stride=64)
+    sim, obs = _head_session(workflow_config, "08mm", head_spec, 0.03, stripes=3, stride=64)
     problem = Problem.from_session(obs, sim.meta, FitSettings())
-    assert "tilt_offset" in problem.names
+    assert ("tilt_offset" in problem.names) == (head_spec["kind"] == "pan_over_tilt")
+    assert problem.row_offset_px == head_spec.get("row_offset_px")
     state = truth_state(problem, obsim.truth_geometry(sim), 0.03)
     lay = layout(
         problem, True, np.ones(problem.n_stripes, bool), True, np.ones(problem.n_obs, bool)
@@ -488,3 +517,32 @@ def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
     stated = copy.deepcopy(sim.meta)
     stated["sensor"]["row_offset_px"] = 0.0
     assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]
+
+
+def test_a_stated_row_offset_is_modelled(workflow_config):
+    """A pan-over-tilt session whose row is 200 px off the principal point (rolled 0.3
+    deg): stated, fx, u0 and the tilt offset (the reading's zero + pitch) within 3 of
+    their stated sigmas; the same row unstated (held at the principal point, its share
+    taken at ROW_OFFSET_SIGMA_PX = 10 px) leaves fx and the tilt offset far outside."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.bound import true_tilt_offset_deg
+
+    spec = CONE | {"roll_deg": 0.3} | ROW | {"row_offset_px": 200.0}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.03, stripes=5, stride=32)
+    settings = FitSettings(cross_validation=False)
+    intr, head_truth = sim.truth["intrinsics"], sim.truth["head"]
+
+    def z(meta):
+        fit = fit_session(obs, meta, settings)
+        s, tilt = fit.stated_sigmas(), true_tilt_offset_deg(fit.problem, head_truth)
+        return (
+            abs(fit.fx_px - intr["fx_px"]) / s["fx"],
+            abs(fit.u0_px - intr["u0_px"]) / s["u0"],
+            abs(fit.values["tilt_offset"] - tilt) / s["tilt_offset"],
+        )
+
+    assert max(z(sim.meta)) < 3
+    unstated = copy.deepcopy(sim.meta)
+    del unstated["sensor"]["row_offset_px"]
+    fx_z, _, tilt_z = z(unstated)
+    assert fx_z > 5 and tilt_z > 5

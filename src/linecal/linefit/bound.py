@@ -21,6 +21,16 @@ from .problem import ROLL, TILT_OFFSET, FitState, Problem, project
 from .settings import FitSettings
 
 
+def true_tilt_offset_deg(problem: Problem, head: Mapping) -> float:
+    """The tilt offset the fit's model has at the truth (truth.yaml's `head`): the
+    reading's zero plus the camera's pitch where sensor.row_offset_px is stated (the
+    row's own elevation, -atan(eta), is then in the model: `problem.along_edge`), else
+    the view plane's elevation, which includes -atan(eta) (`elevation_offset_deg`)."""
+    if problem.row_offset_px is not None:
+        return float(head["tilt_offset_deg"]) + float(head["pitch_deg"])
+    return float(head["elevation_offset_deg"])
+
+
 def truth_state(problem: Problem, truth: Mapping, edge_noise_px: float) -> FitState:
     """`linecal.obsim.truth_geometry` in the fit's frames: angles from each stripe's
     median pan reading r_s, c scaled by the fit's board distance D over the board's
@@ -35,7 +45,7 @@ def truth_state(problem: Problem, truth: Mapping, edge_noise_px: float) -> FitSt
     g[gi["c_x"]] = float(truth["c_x"]) * scale
     g[gi["c_z"]] = float(truth["c_z"]) * scale
     if problem.cone:  # revision 3: a pan_over_tilt head's common tilt offset (deg)
-        g[gi[TILT_OFFSET]] = float(truth["head"]["elevation_offset_deg"])
+        g[gi[TILT_OFFSET]] = true_tilt_offset_deg(problem, truth["head"])
         g[gi[ROLL]] = float(truth["head"]["roll_deg"])
     beta, psi = np.zeros(problem.n_edges), np.zeros(problem.n_stripes)
     delta = np.zeros(problem.n_captures)

@@ -38,7 +38,7 @@ from .observability import (
     sensitivities,
     settings_held,
 )
-from .problem import FitState, Problem, cone_terms, intrinsics, project, select
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, cone_terms, intrinsics, project, select
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
@@ -432,18 +432,20 @@ ROW_OFFSET_SIGMA_PX = 10.0
 
 
 def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
-    """{fx, u0: 1-sigma px} that an unstated row offset leaves in fx and u0 on a
-    pan_over_tilt head (the row held at the principal point, `linecal.head`).
+    """{fx, u0: 1-sigma px; tilt_offset, roll: 1-sigma deg} that an unstated row offset
+    leaves in fx, u0 and the head's angles on a pan_over_tilt head (the row held at the
+    principal point, `linecal.head`).
 
     The row's rays have y = eta / (1 + k1 r^2 + k2 r^4), eta = row_offset_px / fx: its
-    view plane tilts by atan(eta) (the fitted tilt offset takes that) and the lens's
-    distortion reads r^2 = x^2 + y^2. Each edge moves to where its vertical line meets
-    those rays (`head.edge_on_row`, mrcal's projection at (x, y)); the fit's linear
-    response (one Gauss-Newton step, the unperturbed step subtracted) to +-
-    ROW_OFFSET_SIGMA_PX, the larger taken as one sigma. Zero off a cone, or where
-    sensor.row_offset_px is stated."""
+    view plane tilts by atan(eta) (the fitted tilt offset takes that: it is the view
+    plane's elevation, so -atan(eta) is no error of it) and the lens's distortion reads
+    r^2 = x^2 + y^2. Each edge moves to where its vertical line meets those rays
+    (`head.edge_on_row`, mrcal's projection at (x, y)); the fit's linear response (one
+    Gauss-Newton step, the unperturbed step subtracted) to +- ROW_OFFSET_SIGMA_PX, the
+    larger taken as one sigma. Zero off a cone, or where sensor.row_offset_px is
+    stated (then modelled: `problem.along_edge`)."""
     if not problem.cone or problem.row_offset_px is not None:
-        return {"fx": 0.0, "u0": 0.0}
+        return {"fx": 0.0, "u0": 0.0, TILT_OFFSET: 0.0, ROLL: 0.0}
     from linecal import head
 
     gi = problem.global_index
@@ -463,7 +465,17 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
         return replace(problem, u_px=problem.u_px + du)
 
     rows_px = (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX)
-    return _largest(linear_responses(problem, lay, state, map(on_row, rows_px)), gi)
+    responses = linear_responses(problem, lay, state, map(on_row, rows_px))
+    out = _largest(responses, gi)
+    fx = float(state.g[gi["fx"]])
+    due_deg = {  # what each angle should take: the view plane's elevation, no roll
+        TILT_OFFSET: [-math.degrees(math.atan(row / fx)) for row in rows_px],
+        ROLL: [0.0, 0.0],
+    }
+    for name, due in due_deg.items():  # a held angle is not estimated: no share
+        moved = (abs(float(d[gi[name]]) - v) for d, v in zip(responses, due, strict=True))
+        out[name] = max(moved) if name in lay.free_names else 0.0
+    return out
 
 
 def with_unstated_head(fit: LineFit) -> LineFit:
@@ -481,7 +493,7 @@ def with_unstated_head(fit: LineFit) -> LineFit:
         row = row_offset_sigma(p, fit.layout, fit.state)
     except np.linalg.LinAlgError:
         return fit
-    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), row[q]) for q in row}
+    held = {q: math.hypot(fit.held_sigma.get(q, 0.0), row[q]) for q in ("fx", "u0")}
     return replace(fit, held_sigma=held, row_offset_sigma=row)
 
 

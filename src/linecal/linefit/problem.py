@@ -96,7 +96,7 @@ class Problem:
     # observation (rad), and the globals TILT_OFFSET and ROLL; None: the paper's plane
     tilt_rad: np.ndarray | None = None
     head: str | None = None  # turntable.head as session.yaml states it
-    row_offset_px: float | None = None  # sensor.row_offset_px as stated (reported only)
+    row_offset_px: float | None = None  # sensor.row_offset_px as stated (`along_edge`)
     # no head stated but tilts logged that differ between stripes (`head.tilt_warning`):
     # each observation's tilt reading (rad), for the bias a cone would leave (not fitted)
     unstated_tilt_rad: np.ndarray | None = None
@@ -350,7 +350,61 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
         p[:, 0] = xh * sec_r - float(g[gi["c_x"]])
         p[:, 2] = zh * sec_t - xh * (tan_r * tan_t) - float(g[gi["c_z"]])
     intr = intrinsics(problem, g)
+    pieces = (rho, np.tan(bp_edge), sg, cg, xh, zh)
+    if problem.row_offset_px:  # a stated row off the principal point (`along_edge`)
+        w = edge_direction(problem, sel, g)
+        s_mm = along_edge(problem, p, w, intr)
+        p = p + s_mm[:, None] * w
+        if jac:
+            u, du_dp, du_di = _row_gradients(problem, p, w, intr)
+            return u, p, du_dp, du_di, (*pieces, s_mm)
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
     q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
-    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], (rho, np.tan(bp_edge), sg, cg, xh, zh)
+    return q[:, 0], p, dq_dp[:, 0, :], dq_di[:, 0, :], pieces
+
+
+ROW_ITERATIONS = 6  # Newton steps onto the row (quadratic: 1e-15 px from eta's start)
+
+
+def edge_direction(problem: Problem, sel: Selection, g: np.ndarray) -> np.ndarray:
+    """(n, 3): the vertical edge's direction in the camera frame of each observation of
+    sel: R (0, 1, 0) of the camera raised by tau and rolled by rho on a pan_over_tilt
+    head (`linecal.head.camera_rotation`; `cone_terms`), else the camera's y."""
+    if not problem.cone:
+        return np.broadcast_to(np.array([0.0, 1.0, 0.0]), (sel.n, 3))
+    sec_t, tan_t, sec_r, tan_r = cone_terms(problem, sel, g)
+    cos_t, sin_t, cos_r, sin_r = 1 / sec_t, tan_t / sec_t, 1 / sec_r, tan_r / sec_r
+    return np.stack([sin_r * cos_t, np.full_like(cos_t, cos_r) * cos_t, -sin_t], axis=1)
+
+
+def along_edge(problem: Problem, p0: np.ndarray, w: np.ndarray, intr: np.ndarray):
+    """s (n,) mm: p0 + s w is where the edge through p0 (its crossing of the plane y = 0)
+    along w meets the sensor row's rays, the points mrcal projects to v =
+    sensor.row_offset_px (= v_row - cy; cy = 0 in the fit's intrinsics, fy = fx: square
+    pixels). For LENSMODEL_OPENCV4 these rays are y = eta / (1 + k1 r^2 + k2 r^4), eta
+    = row_offset_px / fy, r^2 = x^2 + y^2 (`linecal.head.edge_on_row`, the simulator's
+    geometry); for any lens model mrcal's projection at (x, y), by Newton's method on
+    v from the undistorted ray y = eta."""
+    row = float(problem.row_offset_px)
+    eta = row / float(intr[1])
+    s_mm = eta * p0[:, 2] / (w[:, 1] - eta * w[:, 2])
+    for _ in range(ROW_ITERATIONS):
+        pt = p0 + s_mm[:, None] * w
+        q, dq_dp, _ = mrcal.project(pt, problem.lensmodel, intr, get_gradients=True)
+        s_mm = s_mm - (q[:, 1] - row) / np.einsum("ij,ij->i", dq_dp[:, 1, :], w)
+    return s_mm
+
+
+def _row_gradients(problem: Problem, p: np.ndarray, w: np.ndarray, intr: np.ndarray):
+    """u, du/dp and du/dintrinsics of points p held on the row (v = row_offset_px) by
+    sliding along w: the implicit function's gradients, du - (du.w / dv.w) dv, so that
+    a change of p0 or of the intrinsics moves u as the refound crossing does."""
+    q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
+    du_dp, dv_dp = dq_dp[:, 0, :], dq_dp[:, 1, :]
+    kappa = np.einsum("ij,ij->i", du_dp, w) / np.einsum("ij,ij->i", dv_dp, w)
+    return (
+        q[:, 0],
+        du_dp - kappa[:, None] * dv_dp,
+        dq_di[:, 0, :] - kappa[:, None] * dq_di[:, 1, :],
+    )

@@ -54,14 +54,15 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
     """
     from . import _kernels
 
-    u_fit, _, dudp, dudi, (rho, tan_edge, sg, cg, xh, zh) = project(
-        problem, state, lay.obs, jac=True
-    )
+    u_fit, _, dudp, dudi, pieces = project(problem, state, lay.obs, jac=True)
+    rho, tan_edge, sg, cg, xh, zh = pieces[:6]
+    s_mm = pieces[6] if len(pieces) > 6 else None  # a stated row offset (`along_edge`)
     kind, arg = _column_kinds(problem, lay)
     if problem.cone:  # du/d(x_h, z_h) through the cone (`problem.cone_terms`) for the kernel
         terms = cone_terms(problem, lay.obs, state.g)
         sec_t, tan_t, sec_r, tan_r = terms
         dudx, dudz = dudp[:, 0].copy(), dudp[:, 2].copy()
+        dudp_row = dudp
         dudp = dudp.copy()
         dudp[:, 0] = dudx * sec_r - dudz * (tan_r * tan_t)
         dudp[:, 2] = dudz * sec_t
@@ -85,24 +86,34 @@ def jacobian_columns(problem: Problem, lay: Layout, state: FitState):
         V,
     )
     if problem.cone:
-        _cone_columns(lay, state, V, dudx, dudz, terms, xh, zh)
+        slide = None if s_mm is None else (s_mm, dudp_row)
+        _cone_columns(lay, state, V, dudx, dudz, terms, xh, zh, slide)
     return r, V
 
 
-def _cone_columns(lay: Layout, state: FitState, V, dudx, dudz, terms, xh, zh) -> None:
+def _cone_columns(lay: Layout, state: FitState, V, dudx, dudz, terms, xh, zh, slide) -> None:
     """The columns of a pan_over_tilt head (`problem.cone_terms`: p_x = x_h sec(rho) -
     c_x, p_z = z_h sec(tau) - x_h tan(rho) tan(tau) - c_z), in place: c_x's and c_z's
     are -du/dx and -du/dz (the kernel saw du/dx_h, du/dz_h), tilt_offset's and roll's
     per degree; the kernel's psi, beta, delta and turntable columns carry the cone
-    through du/d(x_h, z_h)."""
+    through du/d(x_h, z_h). slide: with a stated row offset (s, du/dp), the point's
+    distance s along the edge's direction w (`problem.along_edge`), which turns with
+    tau and rho: + du/dp . s dw/d(tau, rho)."""
     sec_t, tan_t, sec_r, tan_r = terms
     w = (np.pi / 180) / state.sigma_u_px
     names = list(lay.free_names)
+    d_tau = dudz * (zh * sec_t * tan_t - xh * tan_r * sec_t * sec_t)
+    d_roll = dudx * xh * sec_r * tan_r - dudz * xh * sec_r * sec_r * tan_t
+    if slide is not None:  # w = (sin rho cos tau, cos rho cos tau, -sin tau)
+        s_mm, g = slide
+        cos_t, sin_t, cos_r, sin_r = 1 / sec_t, tan_t / sec_t, 1 / sec_r, tan_r / sec_r
+        d_tau = d_tau - s_mm * (g[:, 0] * sin_r * sin_t + g[:, 1] * cos_r * sin_t + g[:, 2] * cos_t)
+        d_roll = d_roll + s_mm * (g[:, 0] * cos_r * cos_t - g[:, 1] * sin_r * cos_t)
     columns = {
         "c_x": -dudx / state.sigma_u_px,
         "c_z": -dudz / state.sigma_u_px,
-        TILT_OFFSET: dudz * (zh * sec_t * tan_t - xh * tan_r * sec_t * sec_t) * w,
-        ROLL: (dudx * xh * sec_r * tan_r - dudz * xh * sec_r * sec_r * tan_t) * w,
+        TILT_OFFSET: d_tau * w,
+        ROLL: d_roll * w,
     }
     for name, column in columns.items():
         if name in names:

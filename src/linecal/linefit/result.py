@@ -130,6 +130,9 @@ class LineFit(FittedIntrinsics):
         for q, extra in self.held_sigma.items():
             if out.get(q) is not None and extra:
                 out[q] = math.hypot(out[q], extra)
+        for q in (TILT_OFFSET, ROLL):  # an unstated row offset's share (deg)
+            if out.get(q) is not None and self.row_offset_sigma.get(q):
+                out[q] = math.hypot(out[q], self.row_offset_sigma[q])
         return out
 
     def to_dict(self) -> dict:
@@ -193,18 +196,22 @@ class LineFit(FittedIntrinsics):
         camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
         p = self.problem
         out = {"kind": p.head, "row_offset_px": p.row_offset_px}
-        if self.row_offset_sigma:  # held at the principal point: its share of the sigmas
-            out["row_offset_sigma_px"] = {q: float(x) for q, x in self.row_offset_sigma.items()}
+        share = self.row_offset_sigma
+        if share:  # held at the principal point: its share of the sigmas
+            out["row_offset_sigma_px"] = {q: float(share[q]) for q in ("fx", "u0")}
+            out["row_offset_sigma_deg"] = {q: float(share.get(q, 0.0)) for q in (TILT_OFFSET, ROLL)}
         if p.cone:
+            stated = self.stated_sigmas()
             for name in (TILT_OFFSET, ROLL):
                 out[f"{name}_deg"] = self.values[name]
-                out[f"{name}_sigma_deg"] = self.sigmas[name]
+                out[f"{name}_sigma_deg"] = stated[name]
                 out[f"{name}_held"] = name in self.held
             out["note"] = (
                 "the camera sweeps a cone: each stripe's tau = its tilt reading + "
-                "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
-                "act alike); roll about the optical axis; the row's offset is not fitted "
-                "(unstated: its effect on fx and u0 is in their sigmas, row_offset_sigma_px)"
+                "tilt_offset (the reading's zero and the camera's pitch act alike; an "
+                "unstated row offset's atan(row / fx) too); roll about the optical axis; "
+                "a stated row offset is modelled, an unstated one held at 0 with its effect "
+                "in the sigmas (row_offset_sigma_px, row_offset_sigma_deg)"
             )
         return out
 
