@@ -140,6 +140,7 @@ def run_session(
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
     spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
+    spec["turntable"]["systematic_shapes"] = args.systematic  # `simulate.systematic_pan`
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
@@ -241,16 +242,26 @@ def command(args) -> str:
         out += " --rows-px " + " ".join(f"{r:g}" for r in args.rows_px)
         out += " --state-row" if args.state_row else ""
     out += f" --stride {args.stride}" if args.stride else ""
+    out += f" --systematic {args.systematic}" if args.systematic else ""
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     return out + f" --stripes {args.stripes}"
 
 
 def turntable_words(args) -> str:
     """The turntable error the sessions carry, in words."""
-    return (
-        f"a smooth pan error of {args.gear:g} x turntable.accuracy_deg (period "
-        f"{GEAR_PERIODS_DEG[0]:g} to {GEAR_PERIODS_DEG[1]:g} deg)"
-    )
+    words = ["iid pan noise of turntable.accuracy_deg per capture"]
+    if args.gear:
+        words.append(
+            f"a smooth pan error of {args.gear:g} x turntable.accuracy_deg (period "
+            f"{GEAR_PERIODS_DEG[0]:g} to {GEAR_PERIODS_DEG[1]:g} deg)"
+        )
+    if args.systematic:
+        words.append(
+            f"a systematic error of Legendre P1..P{args.systematic} over the sweep, each "
+            "amplitude (at the sweep's ends) normal with sigma turntable.accuracy_deg "
+            "(`simulate.systematic_pan`)"
+        )
+    return ", ".join(words)
 
 
 def summary(rows: list[dict], witness: list[dict], args) -> str:
@@ -270,13 +281,15 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         "`turntable.head` (the paper's pan plane).",
         "",
         "| lens | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
-        "| fx spread (px) | mean fx sigma (px) | spread / sigma | max abs z fx "
-        "| mean u0 error (px) | u0 spread (px) | mean u0 sigma (px) | max abs z u0 "
+        "| fx spread (px) | mean fx sigma (px) | spread / sigma | spread / free sigma "
+        "| max abs z fx "
+        "| mean u0 error (px) | u0 spread (px) | mean u0 sigma (px) | u0 spread / sigma "
+        "| max abs z u0 "
         "| tilt offset: rms z, max abs z | roll: max abs z | fx spread / bound "
         "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
         "| today widened: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     for lens, span, row, model in itertools.product(
@@ -298,15 +311,16 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"| {lens} | {span:g} | {row} | {model} | 0 of {len(sel)} |" + " |" * 15)
+            out.append(f"| {lens} | {span:g} | {row} | {model} | 0 of {len(sel)} |" + " |" * 17)
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
         out.append(
             f"| {lens} | {span:g} | {row} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
             f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
-            f"{spread / fxs.mean():.2f} | {np.abs(zf).max():.1f} | {u0.mean():+.3f} | "
-            f"{u_spread:.3f} | {u0s.mean():.3f} | {np.abs(zu).max():.1f} | "
+            f"{spread / fxs.mean():.2f} | {spread / _stats(sel, SHARES[0]).mean():.2f} | "
+            f"{np.abs(zf).max():.1f} | {u0.mean():+.3f} | {u_spread:.3f} | {u0s.mean():.3f} | "
+            f"{u_spread / u0s.mean():.2f} | {np.abs(zu).max():.1f} | "
             + (f"{np.sqrt(np.mean(zt**2)):.2f}, {np.abs(zt).max():.1f} |" if zt.size else "- |")
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
@@ -363,6 +377,9 @@ def main(argv: list[str] | None = None) -> int:
         "--gear", type=float, default=1.0, help="smooth pan error, in turntable.accuracy_deg"
     )
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
+    ap.add_argument(
+        "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
+    )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")

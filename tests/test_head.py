@@ -546,3 +546,35 @@ def test_a_stated_row_offset_is_modelled(workflow_config):
     del unstated["sensor"]["row_offset_px"]
     fx_z, _, tilt_z = z(unstated)
     assert fx_z > 5 and tilt_z > 5
+
+
+def test_a_systematic_turntable_error_as_accuracy_deg_defines_it(workflow_config):
+    """turntable.systematic_shapes = 3: each capture's physical pan is the session
+    without it plus e(r) - e(r_ref), e = sum a_n P_n((r - r_ref) / h) (Legendre, the
+    amplitudes a_n and the half span h in truth.yaml), every other draw unchanged; over
+    40 sessions the amplitudes have the 1-sigma turntable.accuracy_deg (chi-square)."""
+    spec, seeds = _spec(workflow_config, "08mm")
+    spec["turntable"]["sweep_stride_steps"] = 64
+    plain = simulate.simulate_session(spec, seeds, make_image=False)
+    spec["turntable"]["systematic_shapes"] = 3
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    tt = sim.truth["turntable"]
+    a, h = tt["systematic_legendre_deg"], tt["systematic_half_span_deg"]
+    assert len(a) == 3 and "systematic_legendre_deg" not in plain.truth["turntable"]
+    for s, (got, base) in enumerate(zip(sim.sweeps, plain.sweeps, strict=True)):
+        r = got["reading_deg"]
+        np.testing.assert_array_equal(r, base["reading_deg"])
+        r_ref = sim.truth["geometry"]["stripes"][s]["reference_reading_deg"]
+        e = np.polynomial.legendre.legval((r - r_ref) / h, [0.0, *a])
+        e0 = np.polynomial.legendre.legval(0.0, [0.0, *a])
+        np.testing.assert_allclose(got["phys_deg"] - base["phys_deg"], e - e0, atol=1e-12)
+    # the half span is the sweep's: the readings reach its ends within 20 %
+    r_all = np.concatenate([sw["reading_deg"] for sw in sim.sweeps])
+    assert 0.8 < 0.5 * np.ptp(r_all) / h < 1.2
+    draws = []
+    for seed in range(40):
+        sq = np.random.SeedSequence([seed, 7])
+        draws += simulate.systematic_pan(spec, sq, 1.0)["systematic_deg"]
+    acc = float(spec["turntable"]["accuracy_deg"])
+    chi2 = float(np.sum((np.array(draws) / acc) ** 2))
+    assert 120 - 4 * np.sqrt(240) < chi2 < 120 + 4 * np.sqrt(240)  # 120 draws

@@ -67,6 +67,7 @@ from linecal import head, headframe, lensmodel, render
 # stream, so enabling it never changes the draws of anything else.
 FLAT_STREAM = 0x666C6174  # flat.png and dark.png of a session
 PRIOR_STREAM = 0x6D6F756E  # a mount's hand-measured axis-offset prior (one per mount)
+SYSTEMATIC_STREAM = 0x73797374  # a turntable's smooth systematic error (`systematic_pan`)
 # Normalised coordinates beyond the field are clipped here (kept beyond any field).
 X_CLIP = 2.0
 # Samples per rendered block of rows (float64 temporaries of 8 MB each).
@@ -211,11 +212,35 @@ class _Rig:
     reference_steps: int  # pan reading of the reference captures, in steps
     margin_rad: float
     head: dict | None = None  # spec["head"] (`head_view`); None: the paper's pan plane
+    # the smooth systematic error (`systematic_pan`): Legendre P1.. amplitudes (deg at
+    # +-systematic_half_deg about the reference reading); () none
+    systematic_deg: tuple[float, ...] = ()
+    systematic_half_deg: float = 1.0
 
     def pan_error_deg(self, reading_deg):
         a = float(self.turntable["periodic_amplitude_deg"])
         period = float(self.turntable["periodic_period_deg"])
-        return a * np.sin(2 * np.pi * reading_deg / period + self.phase_rad)
+        error = a * np.sin(2 * np.pi * reading_deg / period + self.phase_rad)
+        if self.systematic_deg:
+            t = (reading_deg - self.reference_steps * self.step_deg) / self.systematic_half_deg
+            error = error + np.polynomial.legendre.legval(t, [0.0, *self.systematic_deg])
+        return error
+
+
+def systematic_pan(spec: dict, seeds, half_span_deg: float) -> dict:
+    """A turntable's smooth systematic error as turntable.accuracy_deg defines it (the
+    1-sigma of a reading, random and systematic, docs/session-format.md): with
+    spec["turntable"]["systematic_shapes"] = n, per session Legendre P1 (an angle-scale
+    error), P2, .. Pn of the reading over +-half_span_deg (the sweep's half span) about
+    the reference reading, each amplitude (at the span's ends) normal with sigma
+    accuracy_deg, from its own stream (the other draws unchanged); {} without it.
+    Returns _Rig's systematic_deg and systematic_half_deg."""
+    tt = spec["turntable"]
+    n = int(tt.get("systematic_shapes", 0))
+    if n <= 0:
+        return {}
+    a = _stream(seeds, SYSTEMATIC_STREAM).normal(0, float(tt["accuracy_deg"]), n)
+    return {"systematic_deg": tuple(float(v) for v in a), "systematic_half_deg": half_span_deg}
 
 
 @dataclass(frozen=True)
@@ -460,6 +485,7 @@ def simulate_session(
     )
     tt_phase = rng.uniform(0, 2 * np.pi)
     reference_steps = rng.integers(-2000, 2000)
+    margin_rad = np.radians(float(tt["margin_deg"])) + np.hypot(c_x, c_z) / distance_mm
     rig = _Rig(
         lens,
         c_x,
@@ -469,7 +495,8 @@ def simulate_session(
         tt,
         tt_phase,
         reference_steps,
-        np.radians(float(tt["margin_deg"])) + np.hypot(c_x, c_z) / distance_mm,
+        margin_rad,
+        **systematic_pan(spec, seeds, float(np.degrees(lens.half_fov_rad + margin_rad))),
     )
     prnu = camera_prnu(spec)
 
@@ -510,6 +537,9 @@ def simulate_session(
     turntable = _turntable(records)
     meta = _session_meta(spec, layouts[0] if board.get("same_layout") else None)
     truth = _session_truth(spec, lens, distance_mm, truth_stripes, tt_phase)
+    if rig.systematic_deg:
+        truth["turntable"]["systematic_legendre_deg"] = list(rig.systematic_deg)
+        truth["turntable"]["systematic_half_span_deg"] = rig.systematic_half_deg
     if spec_head:
         _head_meta_and_truth(spec_head, meta, truth, lens.fx)
     return SimulatedSession(meta, image, turntable, truth, sweeps, flat, dark)
