@@ -90,7 +90,10 @@ def test_pan_over_tilt_edges_follow_the_cone(workflow_config):
 
 @pytest.mark.parametrize("kind", head.HEADS)
 def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
-    """Every edge where mrcal projects the point of its vertical line on the sensor row."""
+    """Every edge where mrcal projects the point of its vertical line on the sensor row;
+    the line vertical in the world: on a tilt_over_pan head it leans in the tilted pan
+    stage's frame, a lean fixed to the stage's base, so the pan turns it as it turns the
+    board's points."""
     head_spec = {
         "kind": kind,
         "tilt_span_deg": 4.0,
@@ -117,8 +120,14 @@ def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
                 X = sw["px_mm"][e] * np.cos(phi) - sw["pz_mm"][e] * np.sin(phi)
                 Z = sw["px_mm"][e] * np.sin(phi) + sw["pz_mm"][e] * np.cos(phi)
 
-                def point(t, X=X, Z=Z, view=view):
-                    stage = np.array([X, 0.0, Z]) + t * view.up
+                # the board's vertical after the pan (its lean in a tilted stage's
+                # frame turns with the board, as its points do)
+                ux, uy, uz = view.up
+                c, s_ = np.cos(phi), np.sin(phi)
+                up = np.array([ux * c - uz * s_, uy, ux * s_ + uz * c])
+
+                def point(t, X=X, Z=Z, view=view, up=up):
+                    stage = np.array([X, 0.0, Z]) + t * up
                     return view.R @ stage - view.c_cam_mm
 
                 def v_off(t):
@@ -578,3 +587,21 @@ def test_a_systematic_turntable_error_as_accuracy_deg_defines_it(workflow_config
     acc = float(spec["turntable"]["accuracy_deg"])
     chi2 = float(np.sum((np.array(draws) / acc) ** 2))
     assert 120 - 4 * np.sqrt(240) < chi2 < 120 + 4 * np.sqrt(240)  # 120 draws
+
+
+def test_a_pitched_camera_on_a_tilt_over_pan_head(workflow_config):
+    """A camera pitched 0.2 deg on a tilt_over_pan head, tilts +-5 deg: its view plane
+    is a cone about the tilted pan axis that the board's (leaning) edges cross off the
+    stage's horizontal plane, a shift per edge (about pitch tan(tilt) of its bearing
+    from the tilt's direction) that the free bearings take. fx and u0 within 3 of the
+    stated sigmas. (Rendered with the lean turning with the camera, as the simulator did
+    before, the shift was a scale of x per stripe, 1 - pitch tan(tilt), and fx ended
+    far outside its sigma.)"""
+    from linecal.linefit import FitSettings, fit_session
+
+    spec = {"kind": "tilt_over_pan", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    sim, obs = _head_session(workflow_config, "08mm", spec | {"pitch_deg": 0.2}, 0.03)
+    fit = fit_session(obs, sim.meta, FitSettings(cross_validation=False))
+    s, intr = fit.stated_sigmas(), sim.truth["intrinsics"]
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]

@@ -272,7 +272,13 @@ class _View:
         X = px * cphi - pz * sphi
         Z = px * sphi + pz * cphi
         q = X[..., None] * self.R[:, 0] + Z[..., None] * self.R[:, 2] - self.c_cam_mm
-        return head.edge_on_row(q, self.R @ self.up, self.eta, *self.k1k2)
+        # the board's vertical turns with the board, as its points do: its lean in a
+        # tilted pan stage's frame (tilt_over_pan) is fixed to the base, not the camera
+        ux, uy, uz = self.up
+        up = np.stack(
+            np.broadcast_arrays(ux * cphi - uz * sphi, uy + 0 * cphi, ux * sphi + uz * cphi), -1
+        )
+        return head.edge_on_row(q, up @ self.R.T, self.eta, *self.k1k2)
 
     def project(self, lens: _Lens, x, y):
         """u (px) of normalised (x, y): radial distortion over x^2 + y^2."""
