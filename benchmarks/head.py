@@ -50,14 +50,14 @@ EDGE_NOISE_PX = 0.03
 GEAR_PERIODS_DEG = (60.0, 180.0)  # the smooth turntable error's period (`draw_gear`)
 
 
-def draw_head(rng: np.random.Generator, span_deg: float, angle_deg: float, row_px: float, row=None):
+def draw_head(rng, span_deg: float, angle_deg: float, row_px: float, row=None, kind=None):
     """One seed's head: spec["head"] of `linecal.simulate`; the row's offset uniform in
     +-row_px, or `row` (px) when given (the same draws either way), stated in
-    session.yaml when `row` is given with --state-row."""
+    session.yaml when `row` is given with --state-row; `kind` the head (pan_over_tilt)."""
     a = rng.uniform(-angle_deg, angle_deg, 3)
     drawn = float(rng.uniform(-row_px, row_px))
     return {
-        "kind": "pan_over_tilt",
+        "kind": kind or "pan_over_tilt",
         "tilt_span_deg": float(span_deg),
         "tilt_offset_deg": float(a[0]),
         "pitch_deg": float(a[1]),
@@ -137,7 +137,7 @@ def run_session(
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
     rng = np.random.default_rng([seed, 22])
-    spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row)
+    spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
     spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
     spec["turntable"]["systematic_shapes"] = args.systematic  # `simulate.systematic_pan`
@@ -243,6 +243,7 @@ def command(args) -> str:
         out += " --state-row" if args.state_row else ""
     out += f" --stride {args.stride}" if args.stride else ""
     out += f" --systematic {args.systematic}" if args.systematic else ""
+    out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     return out + f" --stripes {args.stripes}"
 
@@ -273,7 +274,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         stated = "stated" if args.state_row else "unstated"
         row_words = f"the row {', '.join(f'{r:g}' for r in args.rows_px)} px off ({stated})"
     out = [
-        f"Pan-over-tilt sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
+        f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
         f"deg, {row_words}, {turntable_words(args)}, observation level "
@@ -381,6 +382,7 @@ def main(argv: list[str] | None = None) -> int:
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
     )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
+    ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "head")
