@@ -164,6 +164,61 @@ def run_session(
     return rows
 
 
+def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
+    """The joint fit of mount `seed` of catalog entry `lens` (its sessions at every
+    distance, one head drawn for the mount: the same camera on the same platform), on
+    the head (`linefit.fit_mount`), with the joint model's bound at the truth: one row."""
+    mount = simulation["catalog"][lens]["mount"]
+    n = int(mount.get("sessions_per_mount", len(mount["distances_mm"])))
+    rng = np.random.default_rng([seed, 22])
+    head_spec = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, None, args.kind)
+    sessions, items, sim = [], [], None
+    for index in range(n * (seed - 1) + 1, n * seed + 1):
+        spec, seeds = simulate.session_spec(simulation, lens, index)
+        if args.stride:
+            spec["turntable"]["sweep_stride_steps"] = args.stride
+        spec["head"] = head_spec
+        spec["turntable"]["systematic_shapes"] = args.systematic
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+        sessions.append((obs, dict(sim.meta)))
+        items.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
+    base = {"lens": lens, "seed": seed, "row": "drawn", "model": "mount"}
+    base |= {f"true_{k}": v for k, v in head_spec.items()}
+    settings = linefit.FitSettings(cross_validation=False)
+    try:
+        fit = linefit.fit_mount(sessions, settings)
+    except LinecalError as e:
+        return [base | {"converged": False, "error": e.problem}]
+    intr, s = sim.truth["intrinsics"], fit.sigmas
+    row = base | {
+        "converged": bool(fit.converged),
+        "fx_err_px": fit.values["fx"] - intr["fx_px"],
+        "fx_err_pct": 100 * (fit.values["fx"] / intr["fx_px"] - 1),
+        "fx_sigma_px": s["fx"],
+        "fx_free_sigma_px": s["fx"],
+        "fx_z": (fit.values["fx"] - intr["fx_px"]) / s["fx"],
+        "u0_err_px": fit.values["u0"] - intr["u0_px"],
+        "u0_sigma_px": s["u0"],
+        "u0_z": (fit.values["u0"] - intr["u0_px"]) / s["u0"],
+    }
+    problem = fit.session_fits[0].problem
+    true = {
+        TILT_OFFSET: true_tilt_offset_deg(problem, sim.truth["head"]),
+        ROLL: head_spec["roll_deg"],
+    }
+    for name in (n for n in (TILT_OFFSET, ROLL) if s.get(n)):
+        row[f"{name}_z"] = (fit.values[name] - true[name]) / s[name]
+    try:
+        b = linefit.cramer_rao_bound_mount(
+            items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free
+        )
+        row |= {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"]}
+    except (LinecalError, np.linalg.LinAlgError):
+        pass  # no bound: the row's cells stay empty
+    return [row]
+
+
 def _bound(fit, obs: dict, meta: dict, truth: dict, settings) -> dict:
     """The Cramer-Rao bound of the extended model at the truth, with the fit's free
     globals and psi_s (`linefit.cramer_rao_bound`)."""
@@ -244,6 +299,7 @@ def command(args) -> str:
     out += f" --stride {args.stride}" if args.stride else ""
     out += f" --systematic {args.systematic}" if args.systematic else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
+    out += " --mount" if args.mount else ""
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     return out + f" --stripes {args.stripes}"
 
@@ -294,7 +350,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     for lens, span, row, model in itertools.product(
-        args.lenses, args.tilt_span_deg, row_keys, ("today", "head")
+        args.lenses, args.tilt_span_deg, row_keys, ("today", "head", "mount")
     ):
         sel = [
             r
@@ -383,6 +439,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")
+    ap.add_argument("--mount", action="store_true", help="--lenses are mounts: the joint fit")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "head")
@@ -394,13 +451,16 @@ def main(argv: list[str] | None = None) -> int:
         for span, row, seed in itertools.product(
             args.tilt_span_deg, args.rows_px or [None], range(1, args.seeds + 1)
         ):
-            rows += run_session(simulation, lens, seed, args, span, row)
+            if args.mount:
+                rows += run_mount(simulation, lens, seed, args, span)
+            else:
+                rows += run_session(simulation, lens, seed, args, span, row)
             print(
                 f"{lens} +-{span:g} deg row {rows[-1]['row']} seed {seed}: "
                 + ", ".join(
                     f"{r['model']} fx {r.get('fx_err_px', math.nan):+.2f} px "
                     f"(z {r.get('fx_z', math.nan):+.1f})"
-                    for r in rows[-len(args.models) :]
+                    for r in rows[-(1 if args.mount else len(args.models)) :]
                 ),
                 flush=True,
             )
