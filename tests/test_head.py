@@ -508,24 +508,43 @@ def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):
 
 def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
     """On a pan_over_tilt head without sensor.row_offset_px the row is held at the
-    principal point and its effect is in fx's and u0's sigmas: at the row's 1-sigma
-    (fit.ROW_OFFSET_SIGMA_PX) the distortion reads r^2 = x^2 + eta^2, scaling fx by
-    1 + k1 eta^2 (eta = row / fx; the tilt offset takes the view plane's atan(eta)):
-    the reported share is within a factor 2 of fx |k1| eta^2. Stated, no share."""
+    principal point and its effect is in the sigmas of fx, u0, the tilt offset (beyond
+    the view plane's -atan(row / fx), which the tilt offset takes) and the roll, at
+    the row's 1-sigma fit.ROW_OFFSET_SIGMA_PX. Ground truth: the same session rendered
+    with the row that far off (the same edge noise on the same edges) moves each by
+    its share, within 25 %. Stated, no share."""
     from linecal.linefit import FitSettings, fit_session
     from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
 
-    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    spec = CONE | {"roll_deg": 0.4}
     settings = FitSettings(cross_validation=False)
-    fit = fit_session(obs, sim.meta, settings)
-    intr = sim.truth["intrinsics"]
-    closed_form = abs(intr["k1"]) * ROW_OFFSET_SIGMA_PX**2 / intr["fx_px"]
-    share = fit.to_dict()["head"]["row_offset_sigma_px"]
-    assert 0.5 * closed_form < share["fx"] < 2 * closed_form
-    assert fit.held_sigma["fx"] >= share["fx"]
-    stated = copy.deepcopy(sim.meta)
+    exact = [
+        _head_session(workflow_config, "08mm", spec | {"row_offset_px": r}, 0.0, 5, 32)
+        for r in (0.0, ROW_OFFSET_SIGMA_PX)
+    ]
+    keys = [o["row"] * 10**6 + o["stripe"] * 10**3 + o["edge"] for _, o in exact]
+    common = np.intersect1d(*keys)
+    noise = np.random.default_rng(5).normal(0, 0.03, common.size)
+    fits = []
+    for (sim, obs), k in zip(exact, keys, strict=True):
+        keep = np.isin(k, common)
+        noisy = {c: np.asarray(v)[keep] for c, v in obs.items()}
+        noisy["u_px"] = noisy["u_px"] + noise[np.searchsorted(common, k[keep])]
+        fits.append(fit_session(noisy, sim.meta, settings))
+    held, moved = fits
+    view_plane_deg = -np.degrees(np.arctan(ROW_OFFSET_SIGMA_PX / held.fx_px))
+    due = {"tilt_offset": view_plane_deg}
+    for name in ("fx", "u0", "tilt_offset", "roll"):
+        change = moved.values[name] - held.values[name] - due.get(name, 0.0)
+        assert held.row_offset_sigma[name] == pytest.approx(abs(change), rel=0.25), name
+    assert held.held_sigma["fx"] >= held.row_offset_sigma["fx"]
+    s = held.stated_sigmas()
+    assert s["tilt_offset"] == pytest.approx(
+        np.hypot(held.sigmas["tilt_offset"], held.row_offset_sigma["tilt_offset"])
+    )
+    stated = copy.deepcopy(exact[0][0].meta)
     stated["sensor"]["row_offset_px"] = 0.0
-    assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]
+    assert "row_offset_sigma_px" not in fit_session(exact[0][1], stated, settings).to_dict()["head"]
 
 
 def test_a_stated_row_offset_is_modelled(workflow_config):

@@ -38,7 +38,7 @@ from .observability import (
     sensitivities,
     settings_held,
 )
-from .problem import ROLL, TILT_OFFSET, FitState, Problem, cone_terms, intrinsics, project, select
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
@@ -436,45 +436,36 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
     leaves in fx, u0 and the head's angles on a pan_over_tilt head (the row held at the
     principal point, `linecal.head`).
 
-    The row's rays have y = eta / (1 + k1 r^2 + k2 r^4), eta = row_offset_px / fx: its
-    view plane tilts by atan(eta) (the fitted tilt offset takes that: it is the view
-    plane's elevation, so -atan(eta) is no error of it) and the lens's distortion reads
-    r^2 = x^2 + y^2. Each edge moves to where its vertical line meets those rays
-    (`head.edge_on_row`, mrcal's projection at (x, y)); the fit's linear response (one
-    Gauss-Newton step, the unperturbed step subtracted) to +- ROW_OFFSET_SIGMA_PX, the
-    larger taken as one sigma. Zero off a cone, or where sensor.row_offset_px is
-    stated (then modelled: `problem.along_edge`)."""
+    The row's rays (`problem.along_edge`: mrcal's projection at (x, y), v = the row)
+    leave the plane y = 0 by eta = row_offset_px / fx: the view plane tilts by
+    atan(eta), which the fitted tilt offset takes (it is the view plane's elevation,
+    so -atan(eta) is no error of it), x scales by sqrt(1 + eta^2) and the distortion
+    reads r^2 = x^2 + y^2. Each edge is moved to where the model with the row at +-
+    ROW_OFFSET_SIGMA_PX puts it, and the fit's response taken from the solution with
+    its tilt offset moved by that -atan(eta) (one Gauss-Newton step from there, the
+    unperturbed step subtracted: the second-order terms of a step of atan(eta) are
+    of the size of the rest), the larger of the two taken as one sigma. Zero off a
+    cone, or where sensor.row_offset_px is stated (then modelled)."""
     if not problem.cone or problem.row_offset_px is not None:
         return {"fx": 0.0, "u0": 0.0, TILT_OFFSET: 0.0, ROLL: 0.0}
-    from linecal import head
-
     gi = problem.global_index
-    sel = select(problem)
-    u, p = project(problem, state)
-    sec_t, tan_t, sec_r, tan_r = cone_terms(problem, sel, state.g)
-    cos_t, sin_t = 1 / sec_t, tan_t / sec_t
-    cos_r, sin_r = 1 / sec_r, tan_r / sec_r
-    w = np.stack([sin_r * cos_t, cos_r * cos_t, -sin_t], axis=1)  # the edge's vertical
-    intr = intrinsics(problem, state.g)
-    k = [float(state.g[gi[n]]) if n in gi else 0.0 for n in ("k1", "k2")]
-
-    def on_row(row_px):
-        x, y, z = head.edge_on_row(p, w, row_px / float(state.g[gi["fx"]]), *k)
-        q = np.stack([x * z, y * z, z], axis=1)
-        du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
-        return replace(problem, u_px=problem.u_px + du)
-
-    rows_px = (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX)
-    responses = linear_responses(problem, lay, state, map(on_row, rows_px))
-    out = _largest(responses, gi)
+    u = project(problem, state)[0]
     fx = float(state.g[gi["fx"]])
-    due_deg = {  # what each angle should take: the view plane's elevation, no roll
-        TILT_OFFSET: [-math.degrees(math.atan(row / fx)) for row in rows_px],
-        ROLL: [0.0, 0.0],
-    }
-    for name, due in due_deg.items():  # a held angle is not estimated: no share
-        moved = (abs(float(d[gi[name]]) - v) for d, v in zip(responses, due, strict=True))
-        out[name] = max(moved) if name in lay.free_names else 0.0
+    base = _gauss_newton_globals(problem, lay, state)
+    tilt_free = TILT_OFFSET in lay.free_names
+    out = dict.fromkeys(("fx", "u0", TILT_OFFSET, ROLL), 0.0)
+    for row_px in (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX):
+        du = project(replace(problem, row_offset_px=row_px), state)[0] - u
+        shifted = replace(problem, u_px=problem.u_px + du)
+        due_deg = -math.degrees(math.atan(row_px / fx)) if tilt_free else 0.0
+        g = state.g.copy()
+        g[gi[TILT_OFFSET]] += due_deg  # the view plane's elevation: where the fit goes
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        d = _gauss_newton_globals(shifted, lay_s, replace(state, g=g)) - base
+        moved = {"fx": d[gi["fx"]], "u0": d[gi["u0"]], TILT_OFFSET: d[gi[TILT_OFFSET]] - due_deg}
+        moved[ROLL] = d[gi[ROLL]]
+        for name, v in moved.items():
+            out[name] = max(out[name], abs(float(v)))
     return out
 
 
