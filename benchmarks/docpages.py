@@ -194,6 +194,16 @@ class Block:
 
 
 TABLES = "tables"
+# the head benchmark's regions (issue 22): its default run, then one per open target
+HEAD_REGIONS = (
+    "head",
+    "head-row-stated",
+    "head-row-unstated",
+    "head-coverage",
+    "head-iid",
+    "head-tilt-over-pan",
+    "head-mount",
+)
 ACCURACY = "benchmarks/accuracy"
 SPEED = "benchmarks/speed"
 BLOCKS = (
@@ -223,7 +233,10 @@ BLOCKS = (
         "benchmarks/realism/summary.md",
         quote(),
     ),
-    Block("docs/benchmarks/accuracy.md", "head", "benchmarks/head/summary.md", quote()),
+    *(  # benchmarks/head.py --region NAME: its summary.md under benchmarks/NAME
+        Block("docs/benchmarks/accuracy.md", name, f"benchmarks/{name}/summary.md", quote())
+        for name in HEAD_REGIONS
+    ),
 )
 
 

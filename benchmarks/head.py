@@ -21,7 +21,14 @@ against the extended model's Cramer-Rao bound at the truth; the tilt offset's an
 the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
---doc, summary.md replaces that page's generated region `head` (benchmarks.docpages).
+--doc, summary.md replaces that page's generated region `--region` (`head`, or one of
+the open targets' in docpages.HEAD_REGIONS).
+
+Options for the open targets of issue 22: `--rows-px R ..` fixed row offsets (stated
+with `--state-row`), `--systematic N` a systematic pan error of Legendre P1..PN as
+accuracy_deg defines it (`simulate.systematic_pan`; with `--gear 0` the sessions are
+drawn from the error model the stated sigma claims), `--kind tilt_over_pan`, `--mount`
+(the --lenses are catalog mounts: their joint fit, one head per mount), `--models`.
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ from linecal.linefit.bound import true_tilt_offset_deg
 from linecal.linefit.problem import ROLL, TILT_OFFSET
 
 ROOT = Path(__file__).resolve().parents[1]
-DOC_REGION = "head"  # its generated region of the --doc page (benchmarks.docpages)
+DOC_REGION = "head"  # its default generated region of the --doc page (docpages.HEAD_REGIONS)
 EDGE_NOISE_PX = 0.03
 GEAR_PERIODS_DEG = (60.0, 180.0)  # the smooth turntable error's period (`draw_gear`)
 
@@ -442,9 +449,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mount", action="store_true", help="--lenses are mounts: the joint fit")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
-    ap.add_argument("--out", type=Path, default=ROOT / "results" / "benchmarks" / "head")
+    ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/REGION")
     ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
+    ap.add_argument("--region", default=DOC_REGION, choices=docpages.HEAD_REGIONS)
     args = ap.parse_args(argv)
+    args.out = args.out or ROOT / "results" / "benchmarks" / args.region
     simulation = linecal_config.load_config(args.config)["simulation"]
     rows, witness = [], []
     for lens in args.lenses:
@@ -474,7 +483,7 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "summary.md").write_text(text)
     print(text)
     if args.doc is not None:
-        docpages.write_block(args.doc, DOC_REGION, text)
+        docpages.write_block(args.doc, args.region, text)
     return 0
 
 
