@@ -332,12 +332,15 @@ def test_the_crosscheck_names_the_head():
     assert "head" not in likely_cause({"axis_offset_mm": {}})
 
 
-def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
+@pytest.mark.parametrize("row_px", [None, 200.0], ids=["row-unstated", "row-stated"])
+def test_a_mount_on_a_pan_over_tilt_head(workflow_config, row_px):
     """A two-distance mount (the catalog's 16mm-mount, 1000 and 2000 mm) on a
     pan-over-tilt head: the joint fit recovers fx, u0 and the shared tilt offset within
-    3 of its sigmas (the head's globals are one value for the mount)."""
+    3 of its sigmas (the head's globals are one value for the mount); with the row 200
+    px off the principal point, stated, too (the mount fit models it)."""
     from benchmarks import obsim
     from linecal import linefit
+    from linecal.linefit.bound import true_tilt_offset_deg
 
     simulation = copy.deepcopy(workflow_config["simulation"])
     simulation["board"]["stripes"] = 5
@@ -348,7 +351,7 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
     sessions, truth = [], None
     for index in (1, 2):
         spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
-        spec["head"] = ROLLED
+        spec["head"] = ROLLED if row_px is None else ROLLED | ROW | {"row_offset_px": row_px}
         sim = simulate.simulate_session(spec, seeds, make_image=False)
         _, obs = obsim.observe(sim, 0.03, np.random.default_rng(index))
         sessions.append((obs, dict(sim.meta)))
@@ -357,7 +360,9 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
     s = fit.sigmas
     assert abs(fit.fx_px - truth["intrinsics"]["fx_px"]) < 3 * s["fx"]
     assert abs(fit.u0_px - truth["intrinsics"]["u0_px"]) < 3 * s["u0"]
-    offset = fit.values["tilt_offset"] - truth["head"]["elevation_offset_deg"]
+    problem = fit.session_fits[0].problem
+    assert problem.row_offset_px == row_px
+    offset = fit.values["tilt_offset"] - true_tilt_offset_deg(problem, truth["head"])
     assert abs(offset) < 3 * s["tilt_offset"]
 
 
