@@ -91,7 +91,10 @@ def test_pan_over_tilt_edges_follow_the_cone(workflow_config):
 
 @pytest.mark.parametrize("kind", head.HEADS)
 def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
-    """Every edge where mrcal projects the point of its vertical line on the sensor row."""
+    """Every edge where mrcal projects the point of its vertical line on the sensor row;
+    the line vertical in the world: on a tilt_over_pan head it leans in the tilted pan
+    stage's frame, a lean fixed to the stage's base, so the pan turns it as it turns the
+    board's points."""
     head_spec = {
         "kind": kind,
         "tilt_span_deg": 4.0,
@@ -118,8 +121,14 @@ def test_roll_pitch_and_row_offset_as_mrcal_sees_them(workflow_config, kind):
                 X = sw["px_mm"][e] * np.cos(phi) - sw["pz_mm"][e] * np.sin(phi)
                 Z = sw["px_mm"][e] * np.sin(phi) + sw["pz_mm"][e] * np.cos(phi)
 
-                def point(t, X=X, Z=Z, view=view):
-                    stage = np.array([X, 0.0, Z]) + t * view.up
+                # the board's vertical after the pan (its lean in a tilted stage's
+                # frame turns with the board, as its points do)
+                ux, uy, uz = view.up
+                c, s_ = np.cos(phi), np.sin(phi)
+                up = np.array([ux * c - uz * s_, uy, ux * s_ + uz * c])
+
+                def point(t, X=X, Z=Z, view=view, up=up):
+                    stage = np.array([X, 0.0, Z]) + t * up
                     return view.R @ stage - view.c_cam_mm
 
                 def v_off(t):
@@ -218,6 +227,25 @@ CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "
 ROLLED = CONE | {"roll_deg": 0.4}
 
 
+@pytest.mark.parametrize("row_px", [40.0, 200.0])
+def test_a_stated_row_offset_at_the_truth_is_the_simulator(workflow_config, row_px):
+    """Noise-free edges of a pan-over-tilt head with roll, pitch and the row row_px off
+    the principal point, stated: the fit's model at the truth (tilt offset = the
+    reading's zero + pitch) reproduces them; the same row unstated (held at 0) misses."""
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, cramer_rao_bound
+
+    spec = ROLLED | ROW | {"row_offset_px": row_px}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.0, stripes=3, stride=64)
+    truth = obsim.truth_geometry(sim)
+    settings = FitSettings(cross_validation=False)
+    bound = cramer_rao_bound(obs, sim.meta, truth, 0.03, settings=settings)
+    assert bound["model_rms_px"] < 1e-3
+    unstated = copy.deepcopy(sim.meta)
+    del unstated["sensor"]["row_offset_px"]
+    assert cramer_rao_bound(obs, unstated, truth, 0.03, settings=settings)["model_rms_px"] > 0.01
+
+
 def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
     """Noise-free edges of a pan-over-tilt head (offset, tilt zero and pitch; no roll or
     row offset): the fit's model at the true parameters reproduces them; the paper's
@@ -237,15 +265,25 @@ def test_the_fit_model_at_the_truth_is_the_simulator(workflow_config):
     assert today["model_rms_px"] > 0.3
 
 
-def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config):
+# a stated row 40 px off the principal point (sensor.row_offset_px)
+ROW = {"row_offset_px": 40.0, "state_row_offset": True}
+
+
+@pytest.mark.parametrize(
+    "head_spec",
+    [ROLLED, ROLLED | ROW, {"kind": "tilt_over_pan", "tilt_span_deg": 2.0} | ROW],
+    ids=["cone", "cone-row", "plane-row"],
+)
+def test_the_cone_jacobian_is_the_residuals_derivative(workflow_config, head_spec):
     from benchmarks import obsim
     from linecal.linefit import FitSettings, Problem, jacobian, residuals
     from linecal.linefit.bound import truth_state
     from linecal.linefit.layout import layout, pack, unpack
 
-    sim, obs = _head_session(workflow_config, "08mm", ROLLED, 0.03, stripes=3, stride=64)
+    sim, obs = _head_session(workflow_config, "08mm", head_spec, 0.03, stripes=3, stride=64)
     problem = Problem.from_session(obs, sim.meta, FitSettings())
-    assert "tilt_offset" in problem.names
+    assert ("tilt_offset" in problem.names) == (head_spec["kind"] == "pan_over_tilt")
+    assert problem.row_offset_px == head_spec.get("row_offset_px")
     state = truth_state(problem, obsim.truth_geometry(sim), 0.03)
     lay = layout(
         problem, True, np.ones(problem.n_stripes, bool), True, np.ones(problem.n_obs, bool)
@@ -295,12 +333,15 @@ def test_the_crosscheck_names_the_head():
     assert "head" not in likely_cause({"axis_offset_mm": {}})
 
 
-def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
+@pytest.mark.parametrize("row_px", [None, 200.0], ids=["row-unstated", "row-stated"])
+def test_a_mount_on_a_pan_over_tilt_head(workflow_config, row_px):
     """A two-distance mount (the catalog's 16mm-mount, 1000 and 2000 mm) on a
     pan-over-tilt head: the joint fit recovers fx, u0 and the shared tilt offset within
-    3 of its sigmas (the head's globals are one value for the mount)."""
+    3 of its sigmas (the head's globals are one value for the mount); with the row 200
+    px off the principal point, stated, too (the mount fit models it)."""
     from benchmarks import obsim
     from linecal import linefit
+    from linecal.linefit.bound import true_tilt_offset_deg
 
     simulation = copy.deepcopy(workflow_config["simulation"])
     simulation["board"]["stripes"] = 5
@@ -311,7 +352,7 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
     sessions, truth = [], None
     for index in (1, 2):
         spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
-        spec["head"] = ROLLED
+        spec["head"] = ROLLED if row_px is None else ROLLED | ROW | {"row_offset_px": row_px}
         sim = simulate.simulate_session(spec, seeds, make_image=False)
         _, obs = obsim.observe(sim, 0.03, np.random.default_rng(index))
         sessions.append((obs, dict(sim.meta)))
@@ -320,7 +361,9 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config):
     s = fit.sigmas
     assert abs(fit.fx_px - truth["intrinsics"]["fx_px"]) < 3 * s["fx"]
     assert abs(fit.u0_px - truth["intrinsics"]["u0_px"]) < 3 * s["u0"]
-    offset = fit.values["tilt_offset"] - truth["head"]["elevation_offset_deg"]
+    problem = fit.session_fits[0].problem
+    assert problem.row_offset_px == row_px
+    offset = fit.values["tilt_offset"] - true_tilt_offset_deg(problem, truth["head"])
     assert abs(offset) < 3 * s["tilt_offset"]
 
 
@@ -471,21 +514,119 @@ def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):
 
 def test_an_unstated_row_offset_is_in_the_sigmas(workflow_config):
     """On a pan_over_tilt head without sensor.row_offset_px the row is held at the
-    principal point and its effect is in fx's and u0's sigmas: at the row's 1-sigma
-    (fit.ROW_OFFSET_SIGMA_PX) the distortion reads r^2 = x^2 + eta^2, scaling fx by
-    1 + k1 eta^2 (eta = row / fx; the tilt offset takes the view plane's atan(eta)):
-    the reported share is within a factor 2 of fx |k1| eta^2. Stated, no share."""
+    principal point and its effect is in the sigmas of fx, u0, the tilt offset (beyond
+    the view plane's -atan(row / fx), which the tilt offset takes) and the roll, at
+    the row's 1-sigma fit.ROW_OFFSET_SIGMA_PX. Ground truth: the same session rendered
+    with the row that far off (the same edge noise on the same edges) moves each by
+    its share, within 25 %. Stated, no share."""
     from linecal.linefit import FitSettings, fit_session
     from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
 
-    sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
+    spec = CONE | {"roll_deg": 0.4}
     settings = FitSettings(cross_validation=False)
-    fit = fit_session(obs, sim.meta, settings)
-    intr = sim.truth["intrinsics"]
-    closed_form = abs(intr["k1"]) * ROW_OFFSET_SIGMA_PX**2 / intr["fx_px"]
-    share = fit.to_dict()["head"]["row_offset_sigma_px"]
-    assert 0.5 * closed_form < share["fx"] < 2 * closed_form
-    assert fit.held_sigma_px["fx"] >= share["fx"]
-    stated = copy.deepcopy(sim.meta)
+    exact = [
+        _head_session(workflow_config, "08mm", spec | {"row_offset_px": r}, 0.0, 5, 32)
+        for r in (0.0, ROW_OFFSET_SIGMA_PX)
+    ]
+    keys = [o["row"] * 10**6 + o["stripe"] * 10**3 + o["edge"] for _, o in exact]
+    common = np.intersect1d(*keys)
+    noise = np.random.default_rng(5).normal(0, 0.03, common.size)
+    fits = []
+    for (sim, obs), k in zip(exact, keys, strict=True):
+        keep = np.isin(k, common)
+        noisy = {c: np.asarray(v)[keep] for c, v in obs.items()}
+        noisy["u_px"] = noisy["u_px"] + noise[np.searchsorted(common, k[keep])]
+        fits.append(fit_session(noisy, sim.meta, settings))
+    held, moved = fits
+    view_plane_deg = -np.degrees(np.arctan(ROW_OFFSET_SIGMA_PX / held.fx_px))
+    due = {"tilt_offset": view_plane_deg}
+    for name in ("fx", "u0", "tilt_offset", "roll"):
+        change = moved.values[name] - held.values[name] - due.get(name, 0.0)
+        assert held.row_offset_share[name] == pytest.approx(abs(change), rel=0.25), name
+    assert held.held_sigma_px["fx"] >= held.row_offset_share["fx"]
+    s = held.stated_sigmas()
+    assert s["tilt_offset"] == pytest.approx(
+        np.hypot(held.sigmas["tilt_offset"], held.row_offset_share["tilt_offset"])
+    )
+    stated = copy.deepcopy(exact[0][0].meta)
     stated["sensor"]["row_offset_px"] = 0.0
-    assert "row_offset_sigma_px" not in fit_session(obs, stated, settings).to_dict()["head"]
+    assert "row_offset_sigma_px" not in fit_session(exact[0][1], stated, settings).to_dict()["head"]
+
+
+def test_a_stated_row_offset_is_modelled(workflow_config):
+    """A pan-over-tilt session whose row is 200 px off the principal point (rolled 0.3
+    deg): stated, fx, u0 and the tilt offset (the reading's zero + pitch) within 3 of
+    their stated sigmas; the same row unstated (held at the principal point, its share
+    taken at ROW_OFFSET_SIGMA_PX = 10 px) leaves fx and the tilt offset far outside."""
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.bound import true_tilt_offset_deg
+
+    spec = CONE | {"roll_deg": 0.3} | ROW | {"row_offset_px": 200.0}
+    sim, obs = _head_session(workflow_config, "08mm", spec, 0.03, stripes=5, stride=32)
+    settings = FitSettings(cross_validation=False)
+    intr, head_truth = sim.truth["intrinsics"], sim.truth["head"]
+
+    def z(meta):
+        fit = fit_session(obs, meta, settings)
+        s, tilt = fit.stated_sigmas(), true_tilt_offset_deg(fit.problem, head_truth)
+        return (
+            abs(fit.fx_px - intr["fx_px"]) / s["fx"],
+            abs(fit.u0_px - intr["u0_px"]) / s["u0"],
+            abs(fit.values["tilt_offset"] - tilt) / s["tilt_offset"],
+        )
+
+    assert max(z(sim.meta)) < 3
+    unstated = copy.deepcopy(sim.meta)
+    del unstated["sensor"]["row_offset_px"]
+    fx_z, _, tilt_z = z(unstated)
+    assert fx_z > 5 and tilt_z > 5
+
+
+def test_a_systematic_turntable_error_as_accuracy_deg_defines_it(workflow_config):
+    """turntable.systematic_shapes = 3: each capture's physical pan is the session
+    without it plus e(r) - e(r_ref), e = sum a_n P_n((r - r_ref) / h) (Legendre, the
+    amplitudes a_n and the half span h in truth.yaml), every other draw unchanged; over
+    40 sessions the amplitudes have the 1-sigma turntable.accuracy_deg (chi-square)."""
+    spec, seeds = _spec(workflow_config, "08mm")
+    spec["turntable"]["sweep_stride_steps"] = 64
+    plain = simulate.simulate_session(spec, seeds, make_image=False)
+    spec["turntable"]["systematic_shapes"] = 3
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    tt = sim.truth["turntable"]
+    a, h = tt["systematic_legendre_deg"], tt["systematic_half_span_deg"]
+    assert len(a) == 3 and "systematic_legendre_deg" not in plain.truth["turntable"]
+    for s, (got, base) in enumerate(zip(sim.sweeps, plain.sweeps, strict=True)):
+        r = got["reading_deg"]
+        np.testing.assert_array_equal(r, base["reading_deg"])
+        r_ref = sim.truth["geometry"]["stripes"][s]["reference_reading_deg"]
+        e = np.polynomial.legendre.legval((r - r_ref) / h, [0.0, *a])
+        e0 = np.polynomial.legendre.legval(0.0, [0.0, *a])
+        np.testing.assert_allclose(got["phys_deg"] - base["phys_deg"], e - e0, atol=1e-12)
+    # the half span is the sweep's: the readings reach its ends within 20 %
+    r_all = np.concatenate([sw["reading_deg"] for sw in sim.sweeps])
+    assert 0.8 < 0.5 * np.ptp(r_all) / h < 1.2
+    draws = []
+    for seed in range(40):
+        sq = np.random.SeedSequence([seed, 7])
+        draws += simulate.systematic_pan(spec, sq, 1.0)["systematic_deg"]
+    acc = float(spec["turntable"]["accuracy_deg"])
+    chi2 = float(np.sum((np.array(draws) / acc) ** 2))
+    assert 120 - 4 * np.sqrt(240) < chi2 < 120 + 4 * np.sqrt(240)  # 120 draws
+
+
+def test_a_pitched_camera_on_a_tilt_over_pan_head(workflow_config):
+    """A camera pitched 0.2 deg on a tilt_over_pan head, tilts +-5 deg: its view plane
+    is a cone about the tilted pan axis that the board's (leaning) edges cross off the
+    stage's horizontal plane, a shift per edge (about pitch tan(tilt) of its bearing
+    from the tilt's direction) that the free bearings take. fx and u0 within 3 of the
+    stated sigmas. (Rendered with the lean turning with the camera, as the simulator did
+    before, the shift was a scale of x per stripe, 1 - pitch tan(tilt), and fx ended
+    far outside its sigma.)"""
+    from linecal.linefit import FitSettings, fit_session
+
+    spec = {"kind": "tilt_over_pan", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    sim, obs = _head_session(workflow_config, "08mm", spec | {"pitch_deg": 0.2}, 0.03)
+    fit = fit_session(obs, sim.meta, FitSettings(cross_validation=False))
+    s, intr = fit.stated_sigmas(), sim.truth["intrinsics"]
+    assert abs(fit.fx_px - intr["fx_px"]) < 3 * s["fx"]
+    assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]

@@ -115,9 +115,10 @@ class LineFit(FittedIntrinsics):
     # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
     # would leave (`fit.unstated_head_bias`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
-    # a pan_over_tilt head's unstated row offset: its 1-sigma share (px) of fx and u0 in
-    # held_sigma_px (`fit.row_offset_sigma`); empty otherwise
-    row_offset_sigma_px: dict[str, float] = field(default_factory=dict)
+    # a pan_over_tilt head's unstated row offset: its 1-sigma share of fx and u0 (px, in
+    # held_sigma_px) and of the tilt offset and roll (deg, in stated_sigmas)
+    # (`fit.row_offset_sigma`); empty otherwise
+    row_offset_share: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
     layout: Layout | None = field(default=None, repr=False)
@@ -130,6 +131,9 @@ class LineFit(FittedIntrinsics):
         for q, extra in self.held_sigma_px.items():
             if out.get(q) is not None and extra:
                 out[q] = math.hypot(out[q], extra)
+        for q in (TILT_OFFSET, ROLL):  # an unstated row offset's share (deg)
+            if out.get(q) is not None and self.row_offset_share.get(q):
+                out[q] = math.hypot(out[q], self.row_offset_share[q])
         return out
 
     def to_dict(self) -> dict:
@@ -195,18 +199,22 @@ class LineFit(FittedIntrinsics):
         camera's pitch, deg) and roll (deg), each with its sigma and whether held."""
         p = self.problem
         out = {"kind": p.head, "row_offset_px": p.row_offset_px}
-        if self.row_offset_sigma_px:  # held at the principal point: its share of the sigmas
-            out["row_offset_sigma_px"] = {q: float(x) for q, x in self.row_offset_sigma_px.items()}
+        share = self.row_offset_share
+        if share:  # held at the principal point: its share of the sigmas
+            out["row_offset_sigma_px"] = {q: float(share[q]) for q in ("fx", "u0")}
+            out["row_offset_sigma_deg"] = {q: float(share.get(q, 0.0)) for q in (TILT_OFFSET, ROLL)}
         if p.cone:
+            stated = self.stated_sigmas()
             for name in (TILT_OFFSET, ROLL):
                 out[f"{name}_deg"] = self.values[name]
-                out[f"{name}_sigma_deg"] = self.sigmas[name]
+                out[f"{name}_sigma_deg"] = stated[name]
                 out[f"{name}_held"] = name in self.held
             out["note"] = (
                 "the camera sweeps a cone: each stripe's tau = its tilt reading + "
-                "tilt_offset (the reading's zero, the camera's pitch and the row's offset "
-                "act alike); roll about the optical axis; the row's offset is not fitted "
-                "(unstated: its effect on fx and u0 is in their sigmas, row_offset_sigma_px)"
+                "tilt_offset (the reading's zero and the camera's pitch act alike; an "
+                "unstated row offset's atan(row / fx) too); roll about the optical axis; "
+                "a stated row offset is modelled, an unstated one held at 0 with its effect "
+                "in the sigmas (row_offset_sigma_px, row_offset_sigma_deg)"
             )
         return out
 
