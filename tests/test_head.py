@@ -39,7 +39,10 @@ def _checksum(sim) -> str:
     for k in sorted(sim.turntable):
         h.update(k.encode())
         h.update(np.ascontiguousarray(sim.turntable[k]).tobytes())
-    h.update(json.dumps(sim.meta, sort_keys=True).encode())
+    # session.yaml as at b598b8f: turntable.head, which the simulator now states, left out
+    meta = copy.deepcopy(sim.meta)
+    meta["turntable"].pop("head", None)
+    h.update(json.dumps(meta, sort_keys=True).encode())
     h.update(json.dumps(sim.truth, sort_keys=True, default=str).encode())
     return h.hexdigest()
 
@@ -56,7 +59,9 @@ def _spec(workflow_config, lens, stripes=2, head_spec=None):
 @pytest.mark.parametrize("lens", sorted(REV2_CHECKSUMS))
 def test_revision_2_sessions_render_as_before(workflow_config, lens):
     spec, seeds = _spec(workflow_config, lens)
-    assert _checksum(simulate.simulate_session(spec, seeds)) == REV2_CHECKSUMS[lens]
+    sim = simulate.simulate_session(spec, seeds)
+    assert _checksum(sim) == REV2_CHECKSUMS[lens]
+    assert sim.meta["turntable"]["head"] == "tilt_over_pan"  # the geometry rendered
 
 
 def test_pan_over_tilt_edges_follow_the_cone(workflow_config):

@@ -21,8 +21,10 @@ so that at the reference pose the image centre u_m looks at the stripe centre
 (up to an alignment error of a fraction of a pixel), the board perpendicular to
 that line of sight (up to a small yaw error), at the stated distance from the
 pan axis (the turntable tilts between stripes, so each stripe's distance is
-distance / cos(tilt)). The board's layout comes from its own seed (the same
-draws in every session, each stripe long enough to cover the session's field);
+distance / cos(tilt): a tilt_over_pan head, which session.yaml states as
+`turntable.head`; a spec's `head` block renders either kind in 3-D). The board's
+layout comes from its own seed (the same draws in every session, each stripe long
+enough to cover the session's field);
 each stripe is symmetric about its centre, which is an edge; segments are 10,
 20 and 30 mm long. With `board.same_layout` every stripe is printed with one
 layout, long enough for the entry's farthest distance, and session.yaml states
@@ -69,6 +71,10 @@ FLAT_STREAM = 0x666C6174  # flat.png and dark.png of a session
 PRIOR_STREAM = 0x6D6F756E  # a mount's hand-measured axis-offset prior (one per mount)
 # Normalised coordinates beyond the field are clipped here (kept beyond any field).
 X_CLIP = 2.0
+# The head a spec without a `head` block is rendered with (session.yaml states it): the
+# paper's geometry, the pan stage tilted with the camera between stripes (each stripe at
+# distance / cos(tilt)), the camera without pitch or roll on it.
+DEFAULT_HEAD = "tilt_over_pan"
 # Samples per rendered block of rows (float64 temporaries of 8 MB each).
 BLOCK_SAMPLES = 1_000_000
 # White level of a simulated flat (full scale at the image centre) unless set.
@@ -621,6 +627,8 @@ def _session_meta(spec: dict, layout_mm) -> dict:
         "source": "synthetic",
         "notes": "made by linecal's simulator (scripts/simulate_session.py); truth in truth.yaml",
     }
+    if (kind := stated_head(spec)) is not None:  # revision 3: the head it is rendered with
+        meta["turntable"]["head"] = kind
     if layout_mm is not None:
         meta["board"]["layout_mm"] = [float(v) for v in layout_mm]
     mount = spec.get("mount")
@@ -638,11 +646,18 @@ def _session_meta(spec: dict, layout_mm) -> dict:
     return meta
 
 
+def stated_head(spec: dict) -> str | None:
+    """session.yaml's `turntable.head` (revision 3) of a session of `spec`: the head it is
+    rendered with, DEFAULT_HEAD without a `head` block; None with `state_head: false`."""
+    spec_head = spec.get("head")
+    if not spec_head:
+        return DEFAULT_HEAD
+    return spec_head["kind"] if spec_head.get("state_head", True) else None
+
+
 def _head_meta_and_truth(spec_head: dict, meta: dict, truth: dict, fx: float) -> None:
-    """A head's keys (revision 3): `turntable.head` unless `state_head: false`,
-    `sensor.row_offset_px` with `state_row_offset`; truth.yaml's `head` block."""
-    if spec_head.get("state_head", True):
-        meta["turntable"]["head"] = spec_head["kind"]
+    """A head's keys beside `turntable.head` (`stated_head`): `sensor.row_offset_px` with
+    `state_row_offset`; truth.yaml's `head` block."""
     if spec_head.get("state_row_offset", False):
         meta["sensor"]["row_offset_px"] = float(spec_head.get("row_offset_px", 0.0))
     keys = ("tilt_span_deg", "tilt_offset_deg", "pitch_deg", "roll_deg", "row_offset_px")
