@@ -42,6 +42,9 @@ edges: {}
 mrcal_fit:
   lensmodel: LENSMODEL_OPENCV4
   turntable_periods_deg: []
+  # tilts logged per stripe, no turntable.head stated: warn and widen the answer of
+  # record by the bias a pan_over_tilt head would leave (warn: the warning only)
+  unstated_head: widen
 
 # The paper's model solved by least squares, from its Section 2.2/2.4 rounds (10 on
 # record for Tables 2-3; the 0.5 % / 15-round stop rule reported, not decisive).

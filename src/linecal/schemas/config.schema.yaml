@@ -142,7 +142,7 @@ properties:
         default: []
         description: Periods (pan reading, deg) of periodic turntable errors to fit, e.g. one worm revolution.
       systematic_pan_shapes: {type: integer, minimum: 0, maximum: 6, default: 3, description: "Smooth systematic turntable errors the stated fx, u0 sigmas carry: Legendre shapes P1..Pn of turntable.accuracy_deg over the sweep, each added to the readings and the fit's response taken as one sigma (a gear's periodic error, a scale error: no angle measurement sees them). 0: the turntable's error is random from capture to capture."}
-      unstated_head: {type: string, enum: [warn, widen], default: warn, description: "Tilts logged differently per stripe and no turntable.head stated (linecal.head): warn (the paper's plane, as in revision 2), or widen (also the fx cos(tilt) bias a pan_over_tilt head would leave, mrcal.yaml unstated_head_px, by which the answer of record's sigmas are widened)."}
+      unstated_head: {type: string, enum: [warn, widen], default: widen, description: "Tilts logged differently per stripe and no turntable.head stated (linecal.head): widen (the default: the warning, and the fx cos(tilt) bias a pan_over_tilt head would leave, mrcal.yaml unstated_head_px, by which the answer of record's sigmas are widened), or warn (the warning only, the paper's plane's sigmas as in revision 2)."}
       outlier_k: {type: number, exclusiveMinimum: 0, default: 5.0, description: Reject residuals above k robust (MAD) sigmas.}
       max_outlier_rounds: {type: integer, minimum: 0, default: 6, description: Rounds of rejection and refit.}
       min_edge_observations: {type: integer, minimum: 1, default: 3, description: Edges seen fewer times are not used.}
