@@ -406,7 +406,7 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     fit set to mrcal_fit unstated_head: widen: the fit's own sigma misses the truth by
     many sigmas; the answer of record (linecal.recommend) widens fx and u0 by the bias
     the fit reports, and covers the truth within 3 of its sigmas, saying why. With the
-    default (warn) nothing is reported, as in revision 2."""
+    unstated_head: warn nothing is reported, as in revision 2."""
     from linecal.linefit import FitSettings, fit_session
     from linecal.recommend import recommend
     from linecal.record import Calibration
@@ -439,10 +439,10 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
     for q in ("fx", "u0"):
         assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]
-    # tilts not logged, or the default unstated_head: warn (revision 2 as before): no bias
+    # tilts not logged, or unstated_head: warn (revision 2 as before): no bias
     plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
     assert "unstated_head_px" not in fit_session(plain, meta, widen).to_dict()
-    warn = FitSettings(cross_validation=False)
+    warn = FitSettings(cross_validation=False, unstated_head="warn")
     assert "unstated_head_px" not in fit_session(obs, meta, warn).to_dict()
 
 

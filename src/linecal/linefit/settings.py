@@ -72,10 +72,10 @@ class FitSettings:
     # ... and ties each session's bearings and distance to board.layout_mm (`board`)
     use_board_layout: bool = True
     board_layout_sigma_mm: float = 0.01  # each printed edge position, 1-sigma
-    # tilts logged differently per stripe, no turntable.head stated (`linecal.head`): warn
-    # (the paper's plane, as in revision 2) | widen (also the bias a pan_over_tilt head
-    # would leave, `fit.unstated_head_bias`, which the answer of record is widened by)
-    unstated_head: str = "warn"
+    # tilts logged differently per stripe, no turntable.head stated (`linecal.head`): widen
+    # (the bias a pan_over_tilt head would leave, `fit.unstated_head_bias`, which the
+    # answer of record is widened by) | warn (the paper's plane, as in revision 2)
+    unstated_head: str = "widen"
 
     @classmethod
     def from_mapping(cls, values: Mapping | None) -> FitSettings:
