@@ -33,7 +33,7 @@ from pathlib import Path
 
 from benchmarks import summary as summ
 from benchmarks.accuracy_figure import accuracy_figure
-from benchmarks.design import Scenario, scenarios, seed_plan
+from benchmarks.design import HEAD_KINDS, Scenario, scenarios, seed_plan
 from benchmarks.methods import SESSION_METHODS, BenchSettings, session_rows
 from benchmarks.mount import JOINT_METHOD, joint_available, joint_row
 from benchmarks.sessions import seed_sessions
@@ -77,9 +77,9 @@ def run_seed(
     common = {**scenario_columns(sc, focal_mm), "seed": seed}
     rows = []
     for k, data in enumerate(sessions, start=1):
-        session = k if sc.kind == "mount" else 1
+        session = k if sc.is_mount else 1
         rows += [{**common, **r, "session": session} for r in session_rows(data, st)]
-    if sc.kind == "mount":
+    if sc.is_mount:
         rows.append({**common, **joint_row(sessions, st)})
     return [summ.output_row(r) for r in rows]
 
@@ -189,6 +189,16 @@ def write_scenario(cfg: Mapping, name: str, out) -> None:
     LOG.info("wrote %s (%d rows)", out, len(rows))
 
 
+def head_context(cfg: Mapping) -> tuple[dict[str, float], dict[str, float]]:
+    """({head scenario: its tilt span, deg}, {lens: true fx, px}) for `summary.head_table`."""
+    bench, catalog = cfg["benchmarks"]["accuracy"], cfg["simulation"]["catalog"]
+    heads = [sc for sc in scenarios(bench) if sc.kind in HEAD_KINDS]
+    return (
+        {sc.name: sc.tilt_span_deg for sc in heads},
+        {sc.lens: float(catalog[sc.lens]["fx_px"]) for sc in heads},
+    )
+
+
 def summary_texts(cfg: Mapping, rows: Sequence[Mapping]) -> tuple[dict[str, str], dict]:
     """{file name: text} of the summary's tables, and {"summary", "fixed_pattern",
     "targets"}: their rows."""
@@ -234,13 +244,23 @@ def summary_texts(cfg: Mapping, rows: Sequence[Mapping]) -> tuple[dict[str, str]
             [r for r in summary if r["kind"] == "mount"],
             SUMMARY_FORMATS,
         ),
+        "head.md": md(
+            "The head factor (pan_over_tilt): the fit with turntable.head stated and without "
+            "it on the same sessions (mrcal_no_head: sigmas widened by the bias it reports); "
+            "bias removed = mean error without minus with the head; spread over the extended "
+            "model's bound (crb)",
+            summ.HEAD_COLUMNS,
+            summ.head_table(rows, *head_context(cfg)),
+            {c: "sig3" for c in summ.HEAD_COLUMNS if c.endswith(("_px", "_pct", "_max"))}
+            | {c: "%.2f" for c in summ.HEAD_COLUMNS if "_over_" in c},
+        ),
         "targets.md": md("Accuracy targets", ("target", "measured", "met"), found),
     }
     return texts, {"summary": summary, "fixed_pattern": fixed, "targets": found}
 
 
 def write_summary(cfg: Mapping, row_files: Sequence, out_dir) -> list[dict]:
-    """summary.csv/.md, sessions.md, fixed_pattern.md, mount.md, targets.md and
+    """summary.csv/.md, sessions.md, fixed_pattern.md, mount.md, head.md, targets.md and
     accuracy.png in `out_dir`, each with a provenance sidecar; the targets."""
     rows = [r for path in row_files for r in summ.read_rows(path)]
     texts, made = summary_texts(cfg, rows)

@@ -4,8 +4,10 @@
 # 06mm-paper-z0mm-x4                 a session scenario: lens, edge noise, offset c_z (mm), stride
 # 16mm-paper-z0mm-x4-prnu2pct        fixed pattern: the camera's PRNU (%), raw and flat-corrected
 # 35mm-paper-z5mm-x4-mount1000+2000  a mount: one session per board distance (mm)
+# 08mm-paper-z0mm-x4-pot5deg         a pan-over-tilt head, tilts logged over +-5 deg
+# 16mm-paper-z10mm-x4-mount1000+2000-pot5deg  a mount on a pan-over-tilt head
 
-Three kinds of scenario:
+Five kinds of scenario:
 
 - `session`: one session per seed, observation-level (`seeds`), and rendered
   through the edge stage (`rendered_seeds`) wherever noise and offset are the
@@ -15,7 +17,15 @@ Three kinds of scenario:
   session's edges extracted raw and flat-field corrected;
 - `mount`: one mount per seed, a session at each of `distances_mm` (one
   distance repeated, or two), the projection centre `offset_mm` in front of the
-  pan axis, every session fitted on its own and the mount jointly.
+  pan axis, every session fitted on its own and the mount jointly;
+- `head`: the head factor, one level per `head.tilt_spans_deg` at the baseline
+  (observation-level and rendered seeds, `head.seeds`, `head.rendered_seeds`): the
+  sessions made on a pan_over_tilt head (`linecal.simulate`'s `head`), the tilt
+  readings evenly over +-tilt_span_deg, the reading's zero, the camera's pitch and
+  roll drawn per seed within +-`head.angle_deg`; the fit with the head stated and,
+  on the same sessions, without it (`benchmarks.methods`, "mrcal_no_head");
+- `head_mount`: a mount (as `mount`) whose sessions share one such head
+  (`head.mount`).
 """
 
 from __future__ import annotations
@@ -24,7 +34,11 @@ import itertools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-KINDS = ("session", "fixed_pattern", "mount")
+KINDS = ("session", "fixed_pattern", "mount", "head", "head_mount")
+MOUNT_KINDS = ("mount", "head_mount")  # a seed is one mount: a session per board distance
+HEAD_KINDS = ("head", "head_mount")  # made on a pan_over_tilt head (`head_spec`)
+HEAD_KIND = "pan_over_tilt"  # the head of the head factor
+HEAD_STREAM = 22  # the head's draws (`head_spec`): a stream of their own
 
 
 @dataclass(frozen=True)
@@ -36,15 +50,22 @@ class Scenario:
     kind: str = "session"
     prnu_pct: float | None = None  # fixed_pattern: the camera's PRNU, 1-sigma %
     distances_mm: tuple[float, ...] = ()  # mount: the board distance of each session
+    tilt_span_deg: float | None = None  # head kinds: the logged tilts span +- this
 
     @property
     def name(self) -> str:
         base = f"{self.lens}-{self.noise}-z{self.offset_mm:g}mm-x{self.stride}"
         if self.kind == "fixed_pattern":
             return f"{base}-prnu{self.prnu_pct:g}pct"
-        if self.kind == "mount":
-            return f"{base}-mount{'+'.join(f'{d:g}' for d in self.distances_mm)}"
+        if self.is_mount:
+            base = f"{base}-mount{'+'.join(f'{d:g}' for d in self.distances_mm)}"
+        if self.kind in HEAD_KINDS:
+            return f"{base}-pot{self.tilt_span_deg:g}deg"
         return base
+
+    @property
+    def is_mount(self) -> bool:
+        return self.kind in MOUNT_KINDS
 
     @property
     def board_mm(self) -> str:
@@ -94,9 +115,64 @@ def mount_scenarios(bench: Mapping) -> list[Scenario]:
     ]
 
 
+def head_scenarios(bench: Mapping) -> list[Scenario]:
+    """The head factor (`bench["head"]`): per lens, one scenario per tilt span at the
+    baseline noise, offset and stride (in either design: one factor at a time); then one
+    head mount per lens and distance set of `head.mount`, at its offset and tilt span."""
+    h, base = bench["head"], bench["baseline"]
+    noise, offset, stride = base["noise"], float(base["offset_mm"]), int(base["stride"])
+    out = [
+        Scenario(lens, noise, offset, stride, "head", tilt_span_deg=float(span))
+        for lens in h["lenses"]
+        for span in h["tilt_spans_deg"]
+    ]
+    m = h["mount"]
+    out += [
+        Scenario(
+            lens,
+            noise,
+            float(m["offset_mm"]),
+            stride,
+            "head_mount",
+            None,
+            tuple(map(float, ds)),
+            float(m["tilt_span_deg"]),
+        )
+        for lens in m["lenses"]
+        for ds in m["distances_mm"]
+    ]
+    return out
+
+
+def head_spec(sc: Scenario, bench: Mapping, seed: int) -> dict | None:
+    """spec["head"] (`linecal.simulate`) of seed `seed` of a head scenario, else None:
+    the tilt readings over +-tilt_span_deg, the reading's zero, the camera's pitch and
+    roll each uniform in +-`head.angle_deg`, from the seed's own stream (the same for
+    every session of a mount and every tilt span of a lens: only the span differs)."""
+    if sc.kind not in HEAD_KINDS:
+        return None
+    import numpy as np  # only where a session is made (the Snakefile reads this module)
+
+    angle = float(bench["head"]["angle_deg"])
+    rng = np.random.default_rng([int(bench["seed"]), seed, HEAD_STREAM])
+    zero, pitch, roll = (float(v) for v in rng.uniform(-angle, angle, 3))
+    return {
+        "kind": HEAD_KIND,
+        "tilt_span_deg": float(sc.tilt_span_deg),
+        "tilt_offset_deg": zero,
+        "pitch_deg": pitch,
+        "roll_deg": roll,
+    }
+
+
 def scenarios(bench: Mapping) -> list[Scenario]:
     """Every scenario of `bench` (config benchmarks.accuracy), session ones first."""
-    return [*session_scenarios(bench), *fixed_pattern_scenarios(bench), *mount_scenarios(bench)]
+    return [
+        *session_scenarios(bench),
+        *fixed_pattern_scenarios(bench),
+        *mount_scenarios(bench),
+        *head_scenarios(bench),
+    ]
 
 
 def is_baseline(sc: Scenario, bench: Mapping) -> bool:
@@ -118,8 +194,9 @@ def seed_plan(sc: Scenario, bench: Mapping) -> list[tuple[int, bool]]:
     """(seed, rendered) of every seed `sc` runs: observation-level seeds first."""
     if sc.kind == "fixed_pattern":
         return [(s, True) for s in range(1, int(bench["fixed_pattern"]["seeds"]) + 1)]
-    if sc.kind == "mount":
-        n_obs, n_rendered = int(bench["mount"]["seeds"]), int(bench["mount"]["rendered_seeds"])
+    blocks = {"mount": bench["mount"], "head": bench["head"], "head_mount": bench["head"]["mount"]}
+    if sc.kind in blocks:
+        n_obs, n_rendered = (int(blocks[sc.kind][k]) for k in ("seeds", "rendered_seeds"))
     else:
         n_obs = int(bench["seeds"])
         n_rendered = int(bench["rendered_seeds"]) if is_rendered_cell(sc, bench) else 0

@@ -214,6 +214,7 @@ BLOCKS = (
             ("sessions", "sessions.md"),
             ("fixed-pattern", "fixed_pattern.md"),
             ("mount", "mount.md"),
+            ("head-factor", "head.md"),
             ("targets", "targets.md"),
         )
     ),

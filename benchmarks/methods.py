@@ -17,7 +17,13 @@
 - `mrcal`: the generalised fit from the tracked edges alone
   (`linefit.fit_session(initial=None)`), with its split-half cross-validation
   verdict where the fit has one, and the Cramer-Rao bounds of its model
-  (`crb_*`) and of the model with the centre on the axis (`crb_axis_*`).
+  (`crb_*`) and of the model with the centre on the axis (`crb_axis_*`);
+- `mrcal_no_head`, on sessions of a pan_over_tilt head only: the same fit on the same
+  observations with `turntable.head` left out, the tilts logged (mrcal_fit
+  unstated_head: widen; no split-half cross-validation, which costs two more fits of
+  a model that converges slowly on cone data): its sigmas the stated ones widened by
+  the bias it reports (`unstated_head_px`), as the answer of record widens them. With
+  `mrcal` on the same sessions it gives the bias the head model removes.
 
 Every failure becomes a row with converged false and the problem, never an
 exception: the benchmark counts them.
@@ -33,10 +39,11 @@ import numpy as np
 from benchmarks.paper_study import common_offset_sensitivity
 from benchmarks.sessions import SessionData, crossing_bias_px
 from linecal import edges as edges_mod
-from linecal import lensmodel, linefit, paper
+from linecal import head, lensmodel, linefit, paper
 from linecal.errors import LinecalError
 
 SESSION_METHODS = ("paper_published", "paper_subpixel", "mrcal")
+NO_HEAD_METHOD = "mrcal_no_head"  # a pan_over_tilt session fitted without its head
 WRONG_MINIMUM_SIGMAS = 5.0  # |error| beyond this many stated sigmas: a wrong minimum
 FAILURES = (LinecalError, ValueError, np.linalg.LinAlgError)  # become rows, not errors
 
@@ -174,6 +181,29 @@ def run_fit(data: SessionData, settings: linefit.FitSettings) -> dict:
     return row
 
 
+def run_fit_no_head(data: SessionData, settings: linefit.FitSettings) -> dict:
+    """The fit of a pan_over_tilt session with turntable.head left out (module docstring)."""
+    meta = {**data.meta, "turntable": dict(data.meta["turntable"])}
+    meta["turntable"].pop("head")
+    row = {"method": NO_HEAD_METHOD, "n_obs": int(np.asarray(data.obs["u_px"]).size)}
+    try:
+        st = replace(settings, unstated_head="widen", cross_validation=False)
+        fit = linefit.fit_session(data.obs, meta, st)
+    except FAILURES as e:
+        return {**row, "converged": False, "failure": problem_of(e)}
+    v, s = fit.values, fit.stated_sigmas()
+    bias = fit.unstated_head_px or {"fx": 0.0, "u0": 0.0}
+    sigma = {q: math.hypot(s[q], bias[q]) if s[q] is not None else math.nan for q in bias}
+    row.update(estimate_row(data, (v["fx"], v["u0"], v["k1"], v["k2"]), *sigma.values()))
+    row.update(
+        converged=bool(fit.converged),
+        failure="" if fit.converged else f"did not converge: {fit.message}",
+        c_z_mm=v["c_z"],
+        held=" ".join(sorted(fit.held)),
+    )
+    return row
+
+
 def fit_bounds(data: SessionData, fit_row: dict, st: BenchSettings) -> dict:
     """crb_* (the fit's free set and psi layout) and crb_axis_* (the centre held on the
     axis) at the truth, with the edge noise (rendered: the fit's measured noise)."""
@@ -201,8 +231,11 @@ INTERNAL_KEYS = ("free_names", "psi_free", "noise_fit_px")
 
 
 def session_rows(data: SessionData, st: BenchSettings) -> list[dict]:
-    """The three methods on one session; one row per method (without the scenario's
-    columns), every row with the session's bounds and edge counts."""
+    """The three methods on one session (and `mrcal_no_head` on a pan_over_tilt head's);
+    one row per method (without the scenario's columns), every row with the session's
+    bounds and edge counts."""
+    cone = head.Head.from_meta(data.meta).cone
+    methods = (*SESSION_METHODS, NO_HEAD_METHOD) if cone else SESSION_METHODS
     common = {
         "flat_field": data.flat_field,
         "data": data.data,
@@ -211,8 +244,7 @@ def session_rows(data: SessionData, st: BenchSettings) -> list[dict]:
     }
     if data.edges is None:  # the edge stage refused it: no method runs
         return [
-            {**common, "method": m, "converged": False, "failure": data.failure}
-            for m in SESSION_METHODS
+            {**common, "method": m, "converged": False, "failure": data.failure} for m in methods
         ]
     common["n_tracks"] = int(np.asarray(data.edges["theta_deg"]).size)
     common["n_crossings"] = int(np.isfinite(data.edges["theta_deg"]).sum())
@@ -221,4 +253,6 @@ def session_rows(data: SessionData, st: BenchSettings) -> list[dict]:
         common["crossing_bias_px"] = crossing_bias_px(data, st.edges)
     rows = [run_published(data, st.solver), run_least_squares(data, st), run_fit(data, st.fit)]
     common.update(fit_bounds(data, rows[2], st))
+    if cone:
+        rows.append(run_fit_no_head(data, st.fit))
     return [{**common, **{k: v for k, v in r.items() if k not in INTERNAL_KEYS}} for r in rows]

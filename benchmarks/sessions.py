@@ -22,9 +22,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from benchmarks import obsim
-from benchmarks.design import Scenario
+from benchmarks.design import Scenario, head_spec
 from linecal import edges as edges_mod
-from linecal import paper, render, simulate
+from linecal import head, paper, render, simulate
 from linecal.errors import LinecalError
 from linecal.flatfield import FlatField
 
@@ -122,10 +122,11 @@ def _mount_simulation(simulation: Mapping, sc: Scenario) -> dict:
 def session_spec(simulation: Mapping, bench: Mapping, sc: Scenario, seed: int, session: int = 1):
     """(spec, seed sequence) of session `session` (1-based, mounts only) of seed `seed`:
     the catalog lens with the scenario's stride and offset (and PRNU, flat/dark
-    captures, mount). Seeds are shared by scenarios of the same lens and kind
-    (common random numbers: factor effects are not masked by seed-to-seed spread)."""
+    captures, mount, pan-over-tilt head: `design.head_spec`). Seeds are shared by
+    scenarios of the same lens and kind (common random numbers: factor effects are
+    not masked by seed-to-seed spread)."""
     sim_cfg = {**simulation, "seed": int(bench["seed"])}
-    if sc.kind == "mount":
+    if sc.is_mount:
         n = len(sc.distances_mm)
         spec, seeds = simulate.session_spec(
             _mount_simulation(sim_cfg, sc), sc.lens, (seed - 1) * n + session
@@ -142,6 +143,8 @@ def session_spec(simulation: Mapping, bench: Mapping, sc: Scenario, seed: int, s
             "dark_offset_e": float(fp["dark_offset_e"]),
         }
         spec["flat_field"] = dict(fp["flat_field"])
+    if (spec_head := head_spec(sc, bench, seed)) is not None:
+        spec["head"] = spec_head
     return spec, seeds
 
 
@@ -203,6 +206,8 @@ def rendered(sim, settings: edges_mod.EdgeSettings | None) -> list[SessionData]:
         except LinecalError as e:
             out.append(replace(view, failure=f"{step}: {e.problem}"))
             continue
+        if head.Head.from_meta(meta).cone:  # the fit's tilt per observation (head.with_tilt)
+            obs = {**obs, "tilt_deg": head.observation_tilt_deg(sim.turntable, obs["row"])}
         out.append(replace(view, edges=edges, obs=obs))
     return out
 
@@ -217,7 +222,7 @@ def seed_sessions(
 ) -> list[SessionData]:
     """Every SessionData of one seed of `sc`, in a fixed order (a mount: session by
     session; a flat-captured session: raw, then corrected)."""
-    n_sessions = len(sc.distances_mm) if sc.kind == "mount" else 1
+    n_sessions = len(sc.distances_mm) if sc.is_mount else 1
     out = []
     for k in range(1, n_sessions + 1):
         spec, seeds = session_spec(simulation, bench, sc, seed, k)

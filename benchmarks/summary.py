@@ -4,6 +4,7 @@
     summary = summarise(rows, pixel_pitch_um)                 # one row per scenario and method
     sessions_table(rows, bench), fixed_pattern_table(rows)    # issue 11's and 12's tables
     lens_stride_table(rows, bench)                            # issue 11's lens x stride
+    head_table(rows, tilt_spans, fx_px)                       # issue 22's head factor
 
 Statistics are over the runs whose estimate the method stands by (`used`):
 the paper block's converged least-squares solves; the published procedure's
@@ -25,7 +26,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from benchmarks.methods import SESSION_METHODS, WRONG_MINIMUM_SIGMAS
+from benchmarks.design import HEAD_KINDS
+from benchmarks.methods import NO_HEAD_METHOD, SESSION_METHODS, WRONG_MINIMUM_SIGMAS
 from linecal.errors import LinecalError
 
 SCENARIO_COLUMNS = (
@@ -80,7 +82,7 @@ TEXT_COLUMNS = {
     "failure", "held", "cv_ok",
 }  # fmt: skip
 INT_COLUMNS = {"seed", "session", "stride", "n_obs", "n_tracks", "n_crossings", "n_edges"}
-FIT_METHODS = ("mrcal", "mrcal_mount")
+FIT_METHODS = ("mrcal", "mrcal_mount", NO_HEAD_METHOD)
 CONVERGED_ONLY = ("paper_subpixel",)  # a least-squares solve that did not converge is no answer
 SUMMARY_COLUMNS = (
     *SCENARIO_COLUMNS,
@@ -515,3 +517,83 @@ def fixed_pattern_table(rows: Sequence[Mapping]) -> list[dict]:
         {"lens": lens, "prnu_pct": prnu, "method": method, **_fixed_pattern_cell(runs, method)}
         for (lens, prnu, method), runs in sorted(cells.items())
     ]
+
+
+HEAD_COLUMNS = (
+    "scenario",
+    "data",
+    "board_mm",
+    "tilt_span_deg",
+    "method",
+    "runs",
+    "used",
+    "fx_err_mean_px",
+    "fx_err_mean_pct",
+    "fx_err_sd_px",
+    "fx_sd_over_sigma",
+    "fx_sd_over_crb",
+    "fx_z_max",
+    "u0_err_mean_px",
+    "u0_err_sd_px",
+    "u0_sd_over_sigma",
+    "u0_sd_over_crb",
+    "u0_z_max",
+    "fx_bias_removed_px",
+    "fx_bias_removed_pct",
+    "u0_bias_removed_px",
+)
+
+
+def _head_row(rs: Sequence[Mapping], method: str, fx_true: float) -> dict:
+    """One method of one head cell: errors, spread over the mean sigma and the bound
+    (the median run's: `crb_*` is the extended model's), the largest |error| / sigma."""
+    ok = used_runs(method, rs)
+    fx, u0 = values(ok, "fx_err_px"), values(ok, "u0_err_px")
+    row = {"method": method, "runs": len(rs), "used": len(ok)}
+    for key, err in (("fx", fx), ("u0", u0)):
+        z = _z(ok, key)
+        row.update(
+            {
+                f"{key}_err_mean_px": mean(err),
+                f"{key}_err_sd_px": sd(err),
+                f"{key}_sd_over_sigma": ratio(sd(err), mean(values(ok, f"{key}_sigma_px"))),
+                f"{key}_sd_over_crb": ratio(sd(err), median(values(ok, f"crb_{key}_px"))),
+                f"{key}_z_max": float(np.max(np.abs(z))) if z.size else math.nan,
+            }
+        )
+    row["fx_err_mean_pct"] = 100 * row["fx_err_mean_px"] / fx_true
+    return row
+
+
+def head_table(
+    rows: Sequence[Mapping], tilt_spans: Mapping[str, float], fx_px: Mapping[str, float]
+) -> list[dict]:
+    """Issue 22's head factor: per head scenario, data and board (a mount's session,
+    or its joint fit, board "1000+2000"), the fit with the head stated (`mrcal`, the
+    joint `mrcal_mount`) and without it (`mrcal_no_head`, its sigmas widened as the
+    answer of record's); the bias removed = the mean error without the head minus
+    with it (px, % of the true fx). `tilt_spans`: {scenario: tilt span, deg};
+    `fx_px`: {lens: the true fx, px}."""
+    cells: dict[tuple, list[Mapping]] = {}
+    for r in rows:
+        if r["kind"] in HEAD_KINDS:
+            cells.setdefault((r["scenario"], r["data"], r["board_mm"]), []).append(r)
+    out = []
+    for (scenario, data, board), rs in cells.items():
+        fx_true = float(fx_px[rs[0]["lens"]])
+        by = {}
+        for method in ("mrcal", "mrcal_mount", NO_HEAD_METHOD):
+            sel = [r for r in rs if r["method"] == method]
+            if sel:
+                by[method] = _head_row(sel, method, fx_true)
+        with_head = by.get("mrcal") or by.get("mrcal_mount")
+        base = {"scenario": scenario, "data": data, "board_mm": board}
+        base["tilt_span_deg"] = tilt_spans.get(scenario, math.nan)
+        for method, row in by.items():
+            if method == NO_HEAD_METHOD and with_head is not None:
+                for key in ("fx", "u0"):
+                    d = row[f"{key}_err_mean_px"] - with_head[f"{key}_err_mean_px"]
+                    row[f"{key}_bias_removed_px"] = d
+                row["fx_bias_removed_pct"] = 100 * row["fx_bias_removed_px"] / fx_true
+            out.append({**base, **row})
+    return [{c: r.get(c, math.nan) for c in HEAD_COLUMNS} for r in out]

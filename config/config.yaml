@@ -78,6 +78,17 @@ benchmarks:
       distances_mm: [[1000, 1000], [1000, 2000]]   # one distance (twice) vs two
       seeds: 20
       rendered_seeds: 2
+    # the head factor: sessions on a pan_over_tilt head (tilts logged over +- each span,
+    # the reading's zero, the camera's pitch and roll within +-angle_deg), fitted with
+    # and without turntable.head; and mounts on one such head
+    head:
+      lenses: [06mm, 08mm, 16mm, 35mm]
+      tilt_spans_deg: [0.0, 2.0, 5.0]
+      angle_deg: 0.5
+      seeds: 20
+      rendered_seeds: 3
+      mount: {lenses: [16mm], distances_mm: [[1000, 2000]], offset_mm: 10.0,
+              tilt_span_deg: 5.0, seeds: 20, rendered_seeds: 2}
   # The reduced configuration (measured: 11 min on 2 cores at load 1-2, see
   # docs/benchmarks/speed.md); the full one: sessions [1, 10, 50, 100],
   # scale_stripes null, repeats 3, fit_strides [32, 16, 8, 4, 2, 1] (estimated

@@ -2,7 +2,8 @@
 #   snakemake --cores 2 benchmark_accuracy
 # One job per scenario (config benchmarks.accuracy: sessions, lens x edge noise x
 # offset x stride; fixed pattern, lens x PRNU; mounts, lens x offset x board
-# distances), then the summary tables, the targets and the figure.
+# distances; the head factor, lens x tilt span, and mounts on a pan_over_tilt head),
+# then the summary tables, the targets and the figure.
 
 
 rule bench_accuracy_scenario:
@@ -63,6 +64,13 @@ rule bench_accuracy_summary:
             category="Benchmarks",
             subcategory="Accuracy",
             labels={"benchmark": "accuracy", "file": "mount"},
+        ),
+        head=report(
+            f"{BENCH_DIR}/accuracy/head.md",
+            caption="../report/bench_accuracy_head.rst",
+            category="Benchmarks",
+            subcategory="Accuracy",
+            labels={"benchmark": "accuracy", "file": "head"},
         ),
         targets=report(
             f"{BENCH_DIR}/accuracy/targets.md",

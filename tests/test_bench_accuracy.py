@@ -149,6 +149,71 @@ def test_design(cfg):
     assert len(mounts) == 3 * 3 * 2
 
 
+def test_the_head_factor_is_what_the_config_says(cfg):
+    """One head scenario per lens and tilt span of benchmarks.accuracy.head, at the
+    baseline (star: one factor at a time), each with its observation-level and rendered
+    seeds; one head mount per lens and distance set; each seed's head a pan_over_tilt
+    one with the tilt zero, pitch and roll within +-angle_deg, shared by the spans."""
+    from benchmarks.design import head_scenarios, head_spec
+
+    bench = cfg["benchmarks"]["accuracy"]
+    h, base = bench["head"], bench["baseline"]
+    heads = [sc for sc in scenarios(bench) if sc.kind == "head"]
+    assert [(sc.lens, sc.tilt_span_deg) for sc in heads] == [
+        (lens, float(span)) for lens in h["lenses"] for span in h["tilt_spans_deg"]
+    ]
+    assert {(sc.noise, sc.offset_mm, sc.stride) for sc in heads} == {
+        (base["noise"], float(base["offset_mm"]), int(base["stride"]))
+    }
+    assert "08mm-paper-z0mm-x4-pot5deg" in {sc.name for sc in heads}
+    for sc in heads:
+        plan = seed_plan(sc, bench)
+        assert sum(not r for _, r in plan) == h["seeds"]
+        assert sum(r for _, r in plan) == h["rendered_seeds"]
+    mounts = [sc for sc in head_scenarios(bench) if sc.kind == "head_mount"]
+    m = h["mount"]
+    assert [(sc.lens, sc.distances_mm) for sc in mounts] == [
+        (lens, tuple(map(float, ds))) for lens in m["lenses"] for ds in m["distances_mm"]
+    ]
+    assert all(sc.is_mount and sc.tilt_span_deg == m["tilt_span_deg"] for sc in mounts)
+    assert mounts[0].name == "16mm-paper-z10mm-x4-mount1000+2000-pot5deg"
+    specs = [head_spec(sc, bench, 3) for sc in heads if sc.lens == heads[0].lens]
+    assert [s["tilt_span_deg"] for s in specs] == [float(v) for v in h["tilt_spans_deg"]]
+    for key in ("tilt_offset_deg", "pitch_deg", "roll_deg"):
+        assert len({s[key] for s in specs}) == 1 and abs(specs[0][key]) <= h["angle_deg"]
+    assert specs[0]["kind"] == "pan_over_tilt" and head_spec(heads[0], bench, 4) != specs[0]
+    assert head_spec(Scenario("08mm", "paper", 0.0, 4), bench, 3) is None
+
+
+def test_a_head_scenario_fits_with_and_without_the_head(cfg):
+    """A pan-over-tilt session (+-5 deg) observed and rendered: the fit with the head
+    (the cone model; the bound is the extended model's) is within a few of its sigmas,
+    the fit without it on the same data far off (the cone's fx cos(tilt)); the head
+    table reports the bias removed between them."""
+    simulation = small_simulation(cfg, 4)
+    bench = copy.deepcopy(cfg["benchmarks"]["accuracy"])
+    bench["head"].update(seeds=2, rendered_seeds=1)
+    sc = Scenario("08mm", "paper", 0.0, 16, "head", tilt_span_deg=5.0)
+    rows = ba.run_scenario(simulation, bench, sc)
+    assert {r["data"] for r in rows} == {"observations", "rendered"}
+    by = {(r["data"], r["seed"], r["method"]): r for r in rows}
+    fx_true = simulation["catalog"]["08mm"]["fx_px"]
+    for (data, seed, method), r in by.items():
+        if method == "mrcal":
+            assert r["converged"] and abs(r["fx_err_px"]) < 5 * r["fx_sigma_px"]
+            assert math.isfinite(r["crb_fx_px"])
+            far = by[(data, seed, "mrcal_no_head")]
+            # the cone: fx reads fx cos(tau) on average over the stripes (> 0.1 % at 5 deg)
+            assert far["fx_err_px"] < r["fx_err_px"] - 1e-3 * fx_true
+    spans = {sc.name: 5.0}
+    table = summ.head_table(rows, spans, {"08mm": fx_true})
+    no_head = [t for t in table if t["method"] == "mrcal_no_head"]
+    assert {t["data"] for t in no_head} == {"observations", "rendered"}
+    for t in no_head:
+        assert t["fx_bias_removed_px"] < -1e-3 * fx_true and t["tilt_span_deg"] == 5.0
+        assert t["fx_bias_removed_pct"] == pytest.approx(100 * t["fx_bias_removed_px"] / fx_true)
+
+
 def mount_scenario(lens="16mm", offset_mm=10.0, distances=(1000.0, 2000.0)):
     return Scenario(lens, "paper", offset_mm, 16, "mount", None, distances)
 
@@ -378,6 +443,7 @@ def test_snakemake_target_and_report(tmp_path):
                 "baseline": {"noise": "paper", "offset_mm": 0.0, "stride": 16},
                 "fixed_pattern": {"lenses": []},
                 "mount": {"lenses": []},
+                "head": {"lenses": [], "mount": {"lenses": []}},
             }
         },
     }

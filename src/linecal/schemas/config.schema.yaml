@@ -373,6 +373,53 @@ properties:
               seeds: {type: integer, minimum: 2, default: 20, description: Observation-level mounts per scenario.}
               rendered_seeds: {type: integer, minimum: 0, default: 2, description: Rendered mounts per scenario.}
               stride: {type: integer, minimum: 1, description: Sweep stride (default the baseline's).}
+          head:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: >
+              The head factor (benchmarks.design, kinds head and head_mount): sessions made on a
+              pan_over_tilt head at the baseline noise, offset and stride, fitted with
+              turntable.head stated (the cone model, its bound the extended model's) and
+              without it (mrcal_no_head: the tilts logged, mrcal_fit unstated_head widen).
+            properties:
+              lenses:
+                type: array
+                items: {type: string}
+                default: [06mm, 08mm, 16mm, 35mm]
+                description: Keys of simulation.catalog ([] - no head scenarios).
+              tilt_spans_deg:
+                type: array
+                items: {type: number, minimum: 0}
+                default: [0.0, 2.0, 5.0]
+                description: The levels, deg - the stripes' tilt readings evenly over +- each.
+              angle_deg:
+                type: number
+                minimum: 0
+                default: 0.5
+                description: The tilt reading's zero, the camera's pitch and roll, each uniform in +- this per seed, deg.
+              seeds: {type: integer, minimum: 2, default: 20, description: Observation-level sessions per scenario.}
+              rendered_seeds: {type: integer, minimum: 0, default: 3, description: Rendered sessions per scenario.}
+              mount:
+                type: object
+                default: {}
+                additionalProperties: false
+                description: Mounts on one pan_over_tilt head (its draws shared by the mount's sessions).
+                properties:
+                  lenses:
+                    type: array
+                    items: {type: string}
+                    default: [16mm]
+                    description: Keys of simulation.catalog ([] - no head mounts).
+                  distances_mm:
+                    type: array
+                    items: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1}
+                    default: [[1000, 2000]]
+                    description: Per distance set, the board distance of each session of a mount, mm.
+                  offset_mm: {type: number, default: 10.0, description: Projection centre in front of the pan axis (c_z), mm.}
+                  tilt_span_deg: {type: number, minimum: 0, default: 5.0, description: The tilt readings over +- this, deg.}
+                  seeds: {type: integer, minimum: 2, default: 20, description: Observation-level mounts per scenario.}
+                  rendered_seeds: {type: integer, minimum: 0, default: 2, description: Rendered mounts per scenario.}
       speed:
         type: object
         default: {}
