@@ -39,7 +39,10 @@ def _checksum(sim) -> str:
     for k in sorted(sim.turntable):
         h.update(k.encode())
         h.update(np.ascontiguousarray(sim.turntable[k]).tobytes())
-    meta = {k: v for k, v in sim.meta.items() if k != "captured"}  # added after b598b8f
+    # session.yaml as at b598b8f: `captured` and turntable.head, which the simulator now
+    # states, left out
+    meta = copy.deepcopy({k: v for k, v in sim.meta.items() if k != "captured"})
+    meta["turntable"].pop("head", None)
     h.update(json.dumps(meta, sort_keys=True).encode())
     h.update(json.dumps(sim.truth, sort_keys=True, default=str).encode())
     return h.hexdigest()
@@ -57,7 +60,9 @@ def _spec(workflow_config, lens, stripes=2, head_spec=None):
 @pytest.mark.parametrize("lens", sorted(REV2_CHECKSUMS))
 def test_revision_2_sessions_render_as_before(workflow_config, lens):
     spec, seeds = _spec(workflow_config, lens)
-    assert _checksum(simulate.simulate_session(spec, seeds)) == REV2_CHECKSUMS[lens]
+    sim = simulate.simulate_session(spec, seeds)
+    assert _checksum(sim) == REV2_CHECKSUMS[lens]
+    assert sim.meta["turntable"]["head"] == "tilt_over_pan"  # the geometry rendered
 
 
 def test_pan_over_tilt_edges_follow_the_cone(workflow_config):
@@ -445,7 +450,7 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     fit set to mrcal_fit unstated_head: widen: the fit's own sigma misses the truth by
     many sigmas; the answer of record (linecal.recommend) widens fx and u0 by the bias
     the fit reports, and covers the truth within 3 of its sigmas, saying why. With the
-    default (warn) nothing is reported, as in revision 2."""
+    unstated_head: warn nothing is reported, as in revision 2."""
     from linecal.linefit import FitSettings, fit_session
     from linecal.recommend import recommend
     from linecal.record import Calibration
@@ -478,10 +483,10 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
     for q in ("fx", "u0"):
         assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]
-    # tilts not logged, or the default unstated_head: warn (revision 2 as before): no bias
+    # tilts not logged, or unstated_head: warn (revision 2 as before): no bias
     plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
     assert "unstated_head_px" not in fit_session(plain, meta, widen).to_dict()
-    warn = FitSettings(cross_validation=False)
+    warn = FitSettings(cross_validation=False, unstated_head="warn")
     assert "unstated_head_px" not in fit_session(obs, meta, warn).to_dict()
 
 

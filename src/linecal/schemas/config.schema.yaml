@@ -142,7 +142,7 @@ properties:
         default: []
         description: Periods (pan reading, deg) of periodic turntable errors to fit, e.g. one worm revolution.
       systematic_pan_shapes: {type: integer, minimum: 0, maximum: 6, default: 3, description: "Smooth systematic turntable errors the stated fx, u0 sigmas carry: Legendre shapes P1..Pn of turntable.accuracy_deg over the sweep, each added to the readings and the fit's response taken as one sigma (a gear's periodic error, a scale error: no angle measurement sees them). 0: the turntable's error is random from capture to capture."}
-      unstated_head: {type: string, enum: [warn, widen], default: warn, description: "Tilts logged differently per stripe and no turntable.head stated (linecal.head): warn (the paper's plane, as in revision 2), or widen (also the fx cos(tilt) bias a pan_over_tilt head would leave, mrcal.yaml unstated_head_px, by which the answer of record's sigmas are widened)."}
+      unstated_head: {type: string, enum: [warn, widen], default: widen, description: "Tilts logged differently per stripe and no turntable.head stated (linecal.head): widen (the default: the warning, and the fx cos(tilt) bias a pan_over_tilt head would leave, mrcal.yaml unstated_head_px, by which the answer of record's sigmas are widened), or warn (the warning only, the paper's plane's sigmas as in revision 2)."}
       outlier_k: {type: number, exclusiveMinimum: 0, default: 5.0, description: Reject residuals above k robust (MAD) sigmas.}
       max_outlier_rounds: {type: integer, minimum: 0, default: 6, description: Rounds of rejection and refit.}
       min_edge_observations: {type: integer, minimum: 1, default: 3, description: Edges seen fewer times are not used.}
@@ -373,6 +373,53 @@ properties:
               seeds: {type: integer, minimum: 2, default: 20, description: Observation-level mounts per scenario.}
               rendered_seeds: {type: integer, minimum: 0, default: 2, description: Rendered mounts per scenario.}
               stride: {type: integer, minimum: 1, description: Sweep stride (default the baseline's).}
+          head:
+            type: object
+            default: {}
+            additionalProperties: false
+            description: >
+              The head factor (benchmarks.design, kinds head and head_mount): sessions made on a
+              pan_over_tilt head at the baseline noise, offset and stride, fitted with
+              turntable.head stated (the cone model, its bound the extended model's) and
+              without it (mrcal_no_head: the tilts logged, mrcal_fit unstated_head widen).
+            properties:
+              lenses:
+                type: array
+                items: {type: string}
+                default: [06mm, 08mm, 16mm, 35mm]
+                description: Keys of simulation.catalog ([] - no head scenarios).
+              tilt_spans_deg:
+                type: array
+                items: {type: number, minimum: 0}
+                default: [0.0, 2.0, 5.0]
+                description: The levels, deg - the stripes' tilt readings evenly over +- each.
+              angle_deg:
+                type: number
+                minimum: 0
+                default: 0.5
+                description: The tilt reading's zero, the camera's pitch and roll, each uniform in +- this per seed, deg.
+              seeds: {type: integer, minimum: 2, default: 20, description: Observation-level sessions per scenario.}
+              rendered_seeds: {type: integer, minimum: 0, default: 3, description: Rendered sessions per scenario.}
+              mount:
+                type: object
+                default: {}
+                additionalProperties: false
+                description: Mounts on one pan_over_tilt head (its draws shared by the mount's sessions).
+                properties:
+                  lenses:
+                    type: array
+                    items: {type: string}
+                    default: [16mm]
+                    description: Keys of simulation.catalog ([] - no head mounts).
+                  distances_mm:
+                    type: array
+                    items: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1}
+                    default: [[1000, 2000]]
+                    description: Per distance set, the board distance of each session of a mount, mm.
+                  offset_mm: {type: number, default: 10.0, description: Projection centre in front of the pan axis (c_z), mm.}
+                  tilt_span_deg: {type: number, minimum: 0, default: 5.0, description: The tilt readings over +- this, deg.}
+                  seeds: {type: integer, minimum: 2, default: 20, description: Observation-level mounts per scenario.}
+                  rendered_seeds: {type: integer, minimum: 0, default: 2, description: Rendered mounts per scenario.}
       speed:
         type: object
         default: {}
