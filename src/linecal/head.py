@@ -134,6 +134,13 @@ def observation_tilt_deg(turntable: Mapping, rows) -> np.ndarray:
     return tilt[np.asarray(rows, dtype=np.int64)]
 
 
+def reads_turntable(meta: Mapping, widen: bool = False) -> bool:
+    """Whether `with_tilt` reads turntable.vnl: for a pan_over_tilt head, or with `widen`
+    for a session that states no head (its provenance then lists the file)."""
+    kind = Head.from_meta(meta).kind
+    return kind == "pan_over_tilt" or (kind is None and widen)
+
+
 def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl, widen: bool = False) -> Mapping:
     """obs with column `tilt_deg` (each observation's capture, from turntable.vnl) where
     session.yaml states a pan_over_tilt head, or, with `widen` (mrcal_fit unstated_head:
@@ -141,7 +148,7 @@ def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl, widen: bool = False) -
     the fit then reports the bias a cone would leave, `linefit.fit.unstated_head_bias`);
     else obs itself (no new column, turntable.vnl not read)."""
     kind = Head.from_meta(meta).kind
-    if (kind is not None and kind != "pan_over_tilt") or (kind is None and not widen):
+    if not reads_turntable(meta, widen):
         return obs
     turntable = read_turntable(turntable_vnl)
     check_turntable(meta, turntable, turntable_vnl)

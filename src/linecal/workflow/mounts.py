@@ -91,7 +91,7 @@ def fit_mount(
     # revision 3 (linecal.head): a pan_over_tilt head's tilt per observation
     widen = fs.unstated_head == "widen"
     obs = [head.with_tilt(o, m, t, widen) for o, m, t in zip(obs, metas, turntables, strict=True)]
-    tilted = any(head.Head.from_meta(m).cone for m in metas)
+    tilted = any(head.reads_turntable(m, widen) for m in metas)
     LOG.info("mount %s: %d sessions, %s", mount_id, len(metas), fs.lensmodel)
     fit = linefit.fit_mount(list(zip(obs, metas, strict=True)), fs, progress=LOG.info)
     block = fit.to_dict()

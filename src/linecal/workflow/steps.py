@@ -439,7 +439,8 @@ def fit_mrcal(
     A fit that cannot give a result writes `mrcal: {lensmodel, converged: false,
     message}` and residuals without rows. A bad mrcal_fit setting is an error.
     turntable_vnl (default: beside session.yaml) is read, and recorded in the
-    provenance, only for a pan_over_tilt head (linecal.head.with_tilt).
+    provenance, for a pan_over_tilt head or, widening, no head stated
+    (linecal.head.reads_turntable).
     Returns the linefit.LineFit, or None.
     """
     from linecal import linefit  # imports mrcal: only where the fit runs
@@ -469,7 +470,7 @@ def fit_mrcal(
         )
         block = failed_fit_block(e, fs.lensmodel)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
-    if head.Head.from_meta(meta).cone:  # read for the tilts (revision 2: not read)
+    if head.reads_turntable(meta, fs.unstated_head == "widen"):  # read for the tilts
         inputs["turntable"] = turntable_vnl
     prov = provenance.record("fit_mrcal", inputs, {"mrcal_fit": dict(settings or {})})
     listed = ", ".join(map(str, inputs.values()))
