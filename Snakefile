@@ -27,7 +27,6 @@
 #       mounts.{csv,md}               one row per mount (when some session has a mount)
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
-#     failed/<session path>/<stage>.yaml   the failure record of a failed stage
 #     figures/...                     per session PNGs (`make report`, target figures)
 #                                     and per lens PNGs (also in the report)
 #     report.html                     `make report` (snakemake --report results/report.html)

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
 from linecal import LinecalError
@@ -216,38 +217,17 @@ def session_result(key, session="{session}"):
     return f"{RESULTS}/sessions/{session}/{RESULT_FILES[key]}"
 
 
-def stale_results(stage):
-    """Param function: {folders, keep} of what a failure of `stage` leaves of the session
-    (linecal.workflow.stage.remove_stale): what it was made from and its sibling
-    method's result."""
-    keep_keys = linecal_stages.kept_on_failure(stage)
-    names = linecal_stages.result_files()
-
-    def stale(wildcards):
-        folder = f"{RESULTS}/sessions/{wildcards.session}"
-        return {
-            "folders": [folder, f"{RESULTS}/figures/sessions/{wildcards.session}"],
-            "keep": [f"{folder}/{names[k]}" for k in keep_keys],
-        }
-
-    return stale
-
-
 def stage_rule_files(stage):
     """({input key: path}, {output key: path}) of a stage's rule (wildcard {session})."""
     return linecal_stages.stage_files(stage, SESSION_DATA, SESSION_RESULTS)
 
 
 def stage_rule_params(stage):
-    """A stage rule's params: its failure record, the results its failure removes, the
-    config blocks it reads, the session path."""
+    """A stage rule's params: the config blocks it reads, the session path."""
     params = {
-        "failure": f"{RESULTS}/failed/{{session}}/{stage.name}.yaml",
         "settings": linecal_stages.job_settings(config, [stage]),
         "session_path": "{session}",
     }
-    if linecal_stages.removes_on_failure(stage.name):
-        params["stale"] = stale_results(stage.name)
     return params
 
 
@@ -280,25 +260,6 @@ def session_logs():
     for stage in STAGES:
         logs[stage.name] = f"{RESULTS}/logs/{stage.name}/{{session}}.log"
     return logs
-
-
-def failure_records(stages):
-    """Param function: {stage: its failure record} of the session (rule session)."""
-
-    def records(wildcards):
-        return {s: f"{RESULTS}/failed/{wildcards.session}/{s}.yaml" for s in stages}
-
-    return records
-
-
-def session_stale_results(wildcards):
-    """Param function: {stage: stale_results(stage)} of the stages that remove later
-    results when they fail (rule session)."""
-    return {
-        s: stale_results(s)(wildcards)
-        for s in JOB_STAGES
-        if linecal_stages.removes_on_failure(s)
-    }
 
 
 def session_settings():
@@ -460,13 +421,21 @@ def hold_results_lock():
 
 
 def after_run(when):
-    """onerror / onsuccess: the tables after a partial run (after_partial_run), then
-    this run's results entered as intact (linecal.workflow.freshness.mark_written)."""
-    after_partial_run(when)
+    """onerror / onsuccess: this run's results entered as intact
+    (linecal.workflow.freshness.mark_written); then, after a run of the default target,
+    on error the results across sessions that are no longer current removed
+    (`drop_not_current`), on success the failed sessions said (`report_failures`)."""
     linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
+    targets = set(workflow.dag_settings.targets or ())
+    if targets and "all" not in targets:
+        return
+    if when == "success":
+        report_failures()
+    else:
+        drop_not_current()
 
 
-def partial_run_fields(keep_going=False):
+def partial_run_fields():
     """The fields of linecal.workflow.partial.PartialRun of this run: what the tables
     across sessions are written from after a run that did not build them all."""
     return {
@@ -479,7 +448,6 @@ def partial_run_fields(keep_going=False):
         "settings": stage_settings(),
         "not_selected": [s for s in SESSIONS if s not in SELECTED],
         "figures": {name: f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES},
-        "keep_going": keep_going,
     }
 
 
@@ -496,22 +464,25 @@ def not_selected_state(wildcards):
     )
 
 
-def after_partial_run(when):
-    """onerror: the tables and figures across sessions from the sessions whose result is
-    current (linecal.workflow.partial), after a run that failed before building them.
+def report_failures():
+    """onsuccess: each failed session's line (session, stage, file, problem, fix) from
+    failed_sessions.csv, one summary line, and a non-zero exit when any failed: a run
+    with a failed session did not calibrate everything (`make run` says so too)."""
+    summary = linecal_partial.failure_summary(RESULTS, DATA, len(SESSIONS))
+    if summary is None:
+        return
+    for line in summary:
+        print(line, file=sys.stderr)
+    raise WorkflowError(summary[-1])
 
-    On error (a failed session, with or without --keep-going), for the default target
-    only (not for e.g. `snakemake benchmark_accuracy`, which did not ask for the tables).
-    What Snakemake cannot do: a job whose input failed does not run. A run of selected
-    sessions that succeeds writes its tables in a job (rule tables_of_selected), so that
-    one killed while writing them is resumed by the next run. Snakemake keeps no
-    metadata for these files; the next complete run rebuilds them through the rules.
-    """
-    targets = set(workflow.dag_settings.targets or ())
-    if targets and "all" not in targets:
-        return
-    if when == "success":
-        return
-    keep_going = bool(getattr(workflow.execution_settings, "keep_going", False))
-    run = linecal_partial.PartialRun(**partial_run_fields(keep_going))
-    print(linecal_partial.write_partial(run))
+
+def drop_not_current():
+    """onerror: remove the tables and figures across sessions that are no longer current
+    (made from a result the run removed or replaced): what Snakemake cannot do, as it
+    removes only the outputs of a job that failed, not those of jobs that did not run
+    (linecal.workflow.partial.drop_not_current). A job fails on a bug or a full disk; a
+    session's bad input is its failure results, not an error of the run."""
+    across = table_files() + [f"{RESULTS}/tables/crosscheck.{e}" for e in ("csv", "md")]
+    across += [f"{FIGURES}/{name}.png" for name in AGGREGATE_FIGURES]
+    for line in linecal_partial.drop_not_current(RESULTS, across, stage_settings()):
+        print(line, file=sys.stderr)

@@ -1,8 +1,8 @@
 # config session_jobs: stages. One rule per stage of linecal.workflow.stages.STAGES
 # (extract_edges -> {solve_paper, fit_mrcal} -> calibration -> certificate), each its
 # own job, made from the stage table: its inputs and outputs, the config blocks it
-# reads (params.settings), its failure record and the results its failure removes
-# (rules/common.smk's stage_rule_*). scripts/stage.py runs the stage's work.
+# reads (params.settings) (rules/common.smk's stage_rule_*). scripts/stage.py runs the
+# stage's work; a failure on bad input is written as its results.
 
 for STAGE in STAGES:
 

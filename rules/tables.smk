@@ -14,7 +14,6 @@ rule tables:
     params:
         truth_sessions=truth_sessions(),
         sessions=SESSIONS,
-        failed_dir=f"{RESULTS}/failed",
         iteration_session=iteration_tables_session(),
         builtin=SIM_FOLDER,
         data_root=lambda wildcards: DATA,
@@ -40,7 +39,8 @@ rule crosscheck:
 
 
 # a run of selected sessions (config `sessions`): the tables, crosscheck and aggregate
-# figures from the sessions whose result is current (linecal.workflow.partial), after
+# figures from the sessions whose result is current (linecal.workflow.partial: what
+# Snakemake cannot do, as the other sessions are not in this run's DAG), after
 # the selected sessions' jobs; the other sessions stay as they are. A job, so that a run
 # killed while it writes them is resumed (its record SELECTED_TABLES_DONE written last).
 if PARTIAL:

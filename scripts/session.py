@@ -1,5 +1,6 @@
 """Rule session: a session's stages in one process, each a file-based step with its own
-log, failure record and timing (linecal.workflow.chain.session_job)."""
+log and timing, a failure on bad input written as its results
+(linecal.workflow.chain.session_job)."""
 
 from linecal.workflow.chain import session_job
 from linecal.workflow.stage import run_rule
@@ -10,8 +11,6 @@ run_rule(
         dict(snakemake.input.items()),
         dict(snakemake.output.items()),
         dict(snakemake.log.items()),
-        dict(snakemake.params.failures),
-        dict(snakemake.params.stale_by_stage),
         dict(snakemake.params.settings),
         snakemake.params.session_path,
         snakemake.params.figures,

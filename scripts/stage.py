@@ -1,13 +1,13 @@
 """Rules extract_edges ... certificate (config session_jobs: stages): one stage of
-linecal.workflow.stages.STAGES, the rule's name, on one session."""
+linecal.workflow.stages.STAGES, the rule's name, on one session; a failure on bad input
+written as its results (linecal.workflow.failure.stage_job)."""
 
+from linecal.workflow.failure import stage_job
 from linecal.workflow.stage import run_rule
 from linecal.workflow.stages import by_name
 
 files = {**dict(snakemake.input.items()), **dict(snakemake.output.items())}
-run_rule(
-    snakemake,
-    lambda: by_name()[snakemake.rule].work(
-        files, snakemake.params.settings, snakemake.params.session_path
-    ),
+work, on_failure = stage_job(
+    by_name()[snakemake.rule], files, snakemake.params.settings, snakemake.params.session_path
 )
+run_rule(snakemake, work, on_failure)

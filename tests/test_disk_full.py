@@ -2,13 +2,11 @@
 
 Proves, with the write that fails raising the OSError a full disk raises (ENOSPC):
 - inside a stage (`stage.guard`, as every rule's and rule session's stages run):
-  one `error:` line naming the file, the problem and the fix, status 1, the
-  session's later results removed; a failure record the disk refuses too is
-  skipped, not a second error; an OSError of another kind is not hidden;
-- in the hook that writes the tables after a failed run (`partial.write_partial`):
-  one line naming the file and the fix;
-- a session that neither finished nor failed in a run with --keep-going is not
-  told to "use --keep-going".
+  one `error:` line naming the file, the problem and the fix, status 1 (the job
+  fails, not written as a failure result); failure results the disk refuses
+  too are one more such line, status 1; an OSError of another kind is not hidden;
+- in the job that writes the tables after a run of selected sessions
+  (`partial.write_selected`): one error naming the file and the fix, no record.
 """
 
 import errno
@@ -16,9 +14,8 @@ import logging
 from pathlib import Path
 
 import pytest
-import yaml
 
-from linecal import fileio, tables
+from linecal import LinecalError, tables
 from linecal.workflow import partial, stage
 
 
@@ -32,28 +29,27 @@ def disk_full(path="results/sessions/lab/a/observations.vnl.gz"):
 def test_a_stage_on_a_full_disk_reports_one_line(tmp_path, capsys, linecal_log):
     log = tmp_path / "extract_edges.log"
     stage.start("extract_edges", log)
-    later = tmp_path / "results" / "calibration.yaml"
-    later.parent.mkdir(parents=True)
-    later.write_text("older\n")
-    failure = tmp_path / "failed" / "extract_edges.yaml"
-    stale = {"folders": [later.parent], "keep": []}
-    assert stage.guard(disk_full(), "extract_edges", failure, stale) == 1
+    written = []
+    assert stage.guard(disk_full(), "extract_edges", written.append) == 1
     text = log.read_text()
     assert "error: results/sessions/lab/a/observations.vnl.gz: no space left" in text
     assert "Fix: free space on the device" in text and "Traceback" not in text
-    assert not later.exists()
-    assert "no space left" in yaml.safe_load(failure.read_text())["problem"]
+    assert written == []  # no failure result: Snakemake removes the job's outputs
 
 
-def test_a_failure_record_the_full_disk_refuses_is_skipped(tmp_path, monkeypatch, linecal_log):
+def test_failure_results_the_full_disk_refuses_are_one_line(tmp_path, linecal_log):
     stage.start("fit_mrcal", tmp_path / "fit_mrcal.log")
 
-    def refuse(path, data):
-        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+    def bad():
+        raise LinecalError("data/lab/a/session.yaml", "no lens", "state the lens")
 
-    monkeypatch.setattr(fileio, "write_yaml_atomic", refuse)
-    assert stage.guard(disk_full(), "fit_mrcal", tmp_path / "failed.yaml") == 1
-    assert "no space left" in (tmp_path / "fit_mrcal.log").read_text()
+    def refuse(error):
+        raise OSError(errno.ENOSPC, "No space left on device", "results/sessions/lab/a/x.yaml")
+
+    assert stage.guard(bad, "fit_mrcal", refuse) == 1
+    text = (tmp_path / "fit_mrcal.log").read_text()
+    assert "error: data/lab/a/session.yaml: no lens" in text
+    assert "error: results/sessions/lab/a/x.yaml: no space left" in text
 
 
 def test_other_os_errors_are_not_hidden(linecal_log):
@@ -65,23 +61,13 @@ def test_other_os_errors_are_not_hidden(linecal_log):
         stage.guard(denied, "calibration")
 
 
-def test_the_tables_hook_on_a_full_disk_says_so(tmp_path, monkeypatch):
+def test_the_tables_of_selected_sessions_on_a_full_disk_say_so(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(
         tables, "write_workflow_tables", lambda *a, **k: disk_full("results/tables/table1.csv")()
     )
     run = partial.PartialRun(results_dir="results", data_dir="data", sessions=["lab/a"])
-    message = partial.write_partial(run)
-    assert message.startswith("linecal: the tables and figures across sessions: ")
-    assert "results/tables/table1.csv: no space left" in message and "Fix:" in message
-
-
-def test_not_finished_with_keep_going_is_not_told_to_keep_going(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    Path("results").mkdir()
-    for keep_going, reason in ((False, stage.NOT_RUN), (True, stage.NOT_FINISHED)):
-        run = partial.PartialRun(
-            results_dir="results", data_dir="data", sessions=["lab/a"], keep_going=keep_going
-        )
-        assert partial.current_sessions(run) == ([], {"lab/a": reason})
-    assert "--keep-going" not in stage.NOT_FINISHED
+    done = Path("results/logs/tables_of_selected.done")
+    with pytest.raises(LinecalError, match=r"results/tables/table1\.csv: no space left") as e:
+        partial.write_selected(run, done)
+    assert "Fix: free space" in str(e.value) and not done.exists()

@@ -3,13 +3,12 @@
 Proves:
 - the table's files are the documented ones (README.md names every result), each
   read only after the stage that writes it;
-- a failure of a stage leaves what the code map promises: nothing after the edges
-  fail, the sibling method's result when one method fails, both methods' when the
-  calibration fails;
+- every output of the table has a failure form that its reader refuses, naming
+  the failure (linecal.workflow.failure.FORMS), and that reads back as that failure;
 - the rule files spell no per-session result file (each comes from the table), and
   the stage rules are one loop over the table;
 - a new stage with a new output is one entry: the chain runs it in its place, logs
-  and times it, and a failure of the stage it reads removes its output.
+  and times it, and a failure of the stage it reads is written as its output.
 """
 
 import re
@@ -43,15 +42,35 @@ def test_the_table_holds_the_contracts_files_in_a_runnable_order():
     assert set(stages.FIGURE_INPUTS) <= written
 
 
-def test_what_a_failure_of_each_stage_leaves():
-    kept = {st.name: set(stages.kept_on_failure(st.name)) for st in stages.STAGES}
-    assert kept["extract_edges"] == set()
-    assert kept["solve_paper"] == {"edges", "observations", "mrcal", "residuals"}
-    assert kept["fit_mrcal"] == {"edges", "observations", "paper"}
-    assert kept["calibration"] == {"edges", "observations", "paper", "mrcal", "residuals"}
-    # the certificate is read by nothing: its failure removes no other result
-    assert not stages.removes_on_failure("certificate")
-    assert all(stages.removes_on_failure(s) for s in ("extract_edges", "fit_mrcal"))
+def test_every_output_has_a_failure_form_its_reader_refuses(tmp_path):
+    import mrcal
+
+    from linecal import provenance, safeyaml, vnlog
+    from linecal.failresult import Failure
+    from linecal.workflow import failure
+
+    made = Failure("extract_edges", "data/lab/s01/captures.png", "width is 1436 px", "re-export")
+    session_yaml = tmp_path / "session.yaml"
+    session_yaml.write_text("session: s01\n")
+    prov = provenance.record("x", {"session_yaml": session_yaml})
+    readers = {
+        ".yaml": safeyaml.read_result_yaml,
+        ".vnl": vnlog.read,
+        ".vnl.gz": lambda p: vnlog.read_numeric(p, ["u_px"]),
+    }
+    for name in stages.result_files().values():
+        path = tmp_path / name
+        failure.form(path)(path, made, prov, "lab/s01")
+        assert failure.read(path) == made, name
+        assert provenance.inspect(path).ok, name  # a result with its provenance
+        ends = [e for e in readers if name.endswith(e)]
+        if ends:
+            with pytest.raises(LinecalError, match="holds no result: extract_edges failed: "):
+                readers[max(ends, key=len)](path)
+    with pytest.raises(Exception, match="Couldn't parse"):
+        mrcal.cameramodel(str(tmp_path / "camera.cameramodel"))  # no model to load
+    page = (tmp_path / "certificate.html").read_text()
+    assert "No calibration." in page and "width is 1436 px" in page and "re-export" in page
 
 
 def test_the_rules_spell_no_session_result_file():
@@ -82,8 +101,6 @@ def test_a_new_stage_is_one_entry(tmp_path):
     summary = stages.Stage("summary", ("calibration",), {"summary": "summary.txt"}, (), _summary)
     table = (calibrate, summary)
     assert stages.result_files(table)["summary"] == "summary.txt"
-    assert "summary" not in stages.kept_on_failure("calibration", table)
-    assert stages.depends_on("calibration", table) == {"summary"}
 
     results = tmp_path / "results"
     results.mkdir()
@@ -101,27 +118,30 @@ def test_a_new_stage_is_one_entry(tmp_path):
     assert timings["summary"].read_text().startswith("\t".join(chain.TIMING_COLUMNS))
 
 
-def test_a_failed_stage_removes_the_new_output(tmp_path):
+def test_a_failed_stage_is_written_as_the_new_output(tmp_path):
+    from linecal.workflow import failure
+
     results = tmp_path / "results"
     results.mkdir()
     (results / "summary.txt").write_text("from an older calibration\n")
-    (results / "edges.vnl").write_text("# edges\n")
+    (tmp_path / "session.yaml").write_text("session: s01\n")
 
     def fail(f, s, p):
         raise LinecalError(f["session_yaml"], "no converged method", "check the session")
 
     table = (
-        *stages.STAGES[:3],
-        replace(stages.by_name()["calibration"], work=fail),
+        replace(stages.by_name()["calibration"], inputs=("session_yaml",), work=fail),
         stages.Stage("summary", ("calibration",), {"summary": "summary.txt"}, (), _summary),
     )
-    names = stages.result_files(table)
-    stale = {
-        "folders": [results],
-        "keep": [results / names[k] for k in stages.kept_on_failure("calibration", table)],
-    }
     inputs = {"session_yaml": tmp_path / "session.yaml"}
-    work = chain.stage_work(inputs, {}, {}, "lab/s01", stages=table[3:4])
-    logs = {"calibration": tmp_path / "calibration.log"}
-    assert chain.run_stages(work, logs, stale={"calibration": stale}) == 1
-    assert sorted(p.name for p in results.iterdir()) == ["edges.vnl"]
+    outputs = {k: results / n for k, n in stages.result_files(table).items()}
+    jobs = chain.job_work(inputs, outputs, {}, "lab/s01", stages=table)
+    logs = {name: tmp_path / f"{name}.log" for name in jobs}
+    work = {name: w for name, (w, _) in jobs.items()}
+    written = {name: f for name, (_, f) in jobs.items()}
+    assert chain.run_stages(work, logs, written) == 0
+    carried = failure.read(results / "summary.txt")  # the calibration's failure, carried
+    assert carried is not None and carried.stage == "calibration"
+    assert carried.problem == "no converged method" and carried.fix == "check the session"
+    assert failure.read(results / "calibration.yaml") == carried
+    assert "not run: an input is a failure result" in logs["summary"].read_text()

@@ -17,6 +17,10 @@ and the split-half cross-validation verdicts; the SHA-256 of every input and
 the software that made it (from the provenance block). The page has no
 script and loads nothing: it is the same file in the report and on disk.
 
+A session that failed gets a certificate that says so (`failed_certificate_html`:
+the stage, the file, the problem and the fix; no result), from its failure
+result (linecal.failresult).
+
 The `recommended` and `mrcal.cross_validation` blocks of calibration.yaml
 are optional: without `recommended` the generalised fit is taken (the paper's
 method when there is no fit), and the certificate says so.
@@ -30,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from linecal import crosscheck, fileio, lensmodel, provenance, session
+from linecal import crosscheck, failresult, fileio, lensmodel, provenance, session
 from linecal.applicability import NOMINAL, assess
 from linecal.errors import LinecalError
 from linecal.htmlpage import esc, page, table_html, verdict_html
@@ -455,6 +459,25 @@ def certificate_html(cal: Calibration, doc: Mapping, calibration_sha256: str) ->
 def _write(out, text: str, source, stage: str) -> None:
     fileio.write_text_atomic(out, text)
     provenance.write_sidecar(out, provenance.record(stage, {"calibration": source}))
+
+
+def failed_certificate_html(failure: failresult.Failure, session_path: str | None) -> str:
+    """The certificate of a session that failed: no result, the first failure (stage,
+    file, problem, fix) and its marker line (`failresult.Failure.line`)."""
+    what = f"session <code>{esc(session_path)}</code>" if session_path else "this session"
+    rows = [
+        ("stage", failure.stage),
+        ("file", failure.file or "-"),
+        ("problem", failure.problem),
+        ("fix", failure.fix or "-"),
+    ]
+    body = [
+        f"<!-- {failure.line()} -->",
+        f"<p>{verdict_html(False, 'No calibration.')} The {what} failed: it has no result "
+        "to certify. Fix the problem below and run the workflow again.</p>",
+        table_html(("", ""), rows),
+    ]
+    return page("Calibration certificate: failed", "\n".join(body))
 
 
 def write_certificate(calibration_yaml, out) -> None:

@@ -29,7 +29,7 @@ from pathlib import Path
 import yaml
 from yaml.nodes import MappingNode, ScalarNode, SequenceNode
 
-from linecal import fileio
+from linecal import failresult, fileio
 from linecal.errors import LinecalError
 
 DOCS = "docs/session-format.md"
@@ -257,8 +257,13 @@ def read_yaml_mapping(path: str | Path, what: str | None = None) -> dict:
 
 def read_result_yaml(path: str | Path, what: str | None = None) -> dict:
     """A result the workflow wrote (paper.yaml, mrcal.yaml, calibration.yaml), by libyaml;
-    a file it cannot read goes to the Python parser, for its message."""
-    return read_mapping(path, what, result=True)
+    a file it cannot read goes to the Python parser, for its message. A stage's failure
+    result (`status: failed`, linecal.failresult) is refused, naming that failure."""
+    doc = read_mapping(path, what, result=True)
+    failure = failresult.from_doc(doc)
+    if failure is not None:
+        raise failresult.refusal(path, failure)
+    return doc
 
 
 def read_truth(path: str | Path) -> dict:

@@ -548,7 +548,9 @@ def workflow_tables(
 
 
 def failed_table(failures: Sequence[Mapping]) -> Table:
-    """failed_sessions: one row per failure record (stage.read_failures), possibly none."""
+    """failed_sessions: one row per failed session (its session_path and the first
+    failure's stage, file, problem, fix: linecal.workflow.failure.split_calibrations),
+    possibly none."""
     return Table(
         "failed_sessions",
         f"Sessions that failed ({len(failures)}); the tables above leave them out",

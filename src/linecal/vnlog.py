@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from isal import igzip, isal_zlib
 
-from linecal import fileio
+from linecal import failresult, fileio
 from linecal.errors import LinecalError
 
 # gzip by ISA-L (python-isal): standard gzip streams, faster to write and to read than
@@ -101,6 +101,9 @@ def read_text(text: str, path: str | Path | None = None):
             )
         rows.append((lineno, fields))
     if columns is None:
+        failure = failresult.from_comments(comments)  # a stage's failure as its result
+        if failure is not None:
+            raise failresult.refusal(path, failure)
         raise LinecalError(
             path,
             "no legend line (a line '# col col ...') was found",

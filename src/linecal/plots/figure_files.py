@@ -24,7 +24,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from linecal import pngfile, provenance, vnlog
+from linecal import failresult, pngfile, provenance, safeyaml, vnlog
 from linecal.errors import LinecalError
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
 from linecal.record import Calibration, read_calibration
@@ -123,6 +123,10 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
     session's files as write_session_figures takes them (calibration, edges,
     observations, captures, turntable, residuals) and `outputs` ({figure: PNG path})."""
     for files in sessions:
+        failure = _failure(files["calibration"])
+        if failure is not None:  # its calibration.yaml is a failure result
+            write_failed_figures(files["calibration"], failure, dict(files["outputs"]))
+            continue
         write_session_figures(
             files["calibration"],
             files["edges"],
@@ -133,6 +137,25 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
             residuals=files["residuals"],
             max_rows=max_rows,
         )
+
+
+def _failure(calibration) -> failresult.Failure | None:
+    try:
+        return failresult.from_doc(safeyaml.read_mapping(calibration, result=True))
+    except LinecalError:
+        return None  # write_session_figures names the problem
+
+
+def write_failed_figures(calibration, failure: failresult.Failure, outputs: Mapping) -> None:
+    """The session figures of a session that failed: each says so and why (no plot), its
+    sidecar records the failure (`failed`) and the calibration.yaml that states it."""
+    lines = [f"stage: {failure.stage}", f"file: {failure.file or '-'}"]
+    lines += [f"problem: {failure.problem}", f"fix: {failure.fix or '-'}"]
+    prov = _record("session_figures", {"calibration": calibration}, {})
+    for name in SESSION_FIGURES:
+        figures.failed_figure(outputs[name], "No figure: the session failed", lines)
+        provenance.write_sidecar(outputs[name], prov, extra={"failed": failure.fields()})
+        LOG.info("wrote %s (the session failed: %s)", outputs[name], failure.sentence())
 
 
 def write_aggregate_figures(calibrations: Sequence, outputs: Mapping) -> None:

@@ -68,6 +68,16 @@ def _save(fig: Figure, path: str | Path) -> None:
         fig.savefig(f, format="png", dpi=DPI, metadata={"Software": None})
 
 
+def failed_figure(path, title: str, lines: Sequence[str]) -> None:
+    """A session figure of a session that failed: no plot, the failure's lines (stage,
+    file, problem, fix) in words."""
+    with matplotlib.rc_context(RC):
+        fig = _figure(7.0, 2.4)
+        fig.suptitle(title)
+        fig.text(0.02, 0.85, "\n".join(lines), va="top", ha="left", wrap=True)
+        _save(fig, path)
+
+
 def _note(text: str) -> Line2D:
     """A legend entry with no marker: a remark such as 'no mrcal fit'."""
     return Line2D([], [], linestyle="none", marker="none", label=text)

@@ -1,27 +1,25 @@
 """A session's stages in one process: the job of rule session (config session_jobs: one).
 
     # scripts/session.py, run by Snakemake's `script:` directive
-    run_rule(snakemake, lambda: session_job(inputs, outputs, logs, failures, stale, settings,
-                                            session_path))
+    run_rule(snakemake, lambda: session_job(inputs, outputs, logs, settings, session_path))
 
 The stages are linecal.workflow.stages.STAGES (each declared once there: files,
 config blocks, work). With config `session_jobs: stages` each is its own job: a
 new Python process that starts an interpreter, unpickles Snakemake's job object
 and imports its own libraries (numba and its cached kernels, scipy, mrcal)
 before it works. `session_job` runs the same stages, the very functions their
-rules call (scripts/stage.py), in one process and in the same order. Each stage
-stays a file-based step: it reads its input files and writes its output files at
-its rule's paths, with their provenance, its own log (results/logs/<stage>/...),
-its failure record (results/failed/<session>/<stage>.yaml, cleared when it
-succeeds) and its timing (a Snakemake-style benchmark file,
-results/benchmarks/rules/<stage>/). The first stage that fails stops the job:
-its error (file, problem, fix) is in its log and failure record, it removes the
-session's results made after it (`stage.guard`, as the stage rules do), and the
-job exits non-zero, so Snakemake removes the job's outputs: a failed session
-keeps no result. Stages that did not run leave no log. A stage reading a table
-an earlier stage of the job has read (observations.vnl.gz: solve_paper, then
-fit_mrcal) still reads the file; its parse is reused when the bytes are the same
-(`vnlog.read_numeric`).
+rules call (scripts/stage.py, linecal.workflow.failure.stage_job), in one
+process and in the same order. Each stage stays a file-based step: it reads its
+input files and writes its output files at its rule's paths, with their
+provenance, its own log (results/logs/<stage>/...) and its timing (a
+Snakemake-style benchmark file, results/benchmarks/rules/<stage>/). A stage
+that fails on bad input writes its failure as its results, and the stages
+after it write that failure as theirs (linecal.workflow.failure): the job
+succeeds, and the session's calibration.yaml states the failure. A bug or a
+full disk stops the job non-zero, and Snakemake removes the job's outputs. A
+stage reading a table an earlier stage of the job has read (observations.vnl.gz:
+solve_paper, then fit_mrcal) still reads the file; its parse is reused when the
+bytes are the same (`vnlog.read_numeric`).
 
 The session figures are not a stage of this job (rule session_figures, drawn for
 `make report` and the target `figures`, or in every run with config
@@ -42,6 +40,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+from linecal.workflow import failure
 from linecal.workflow import stages as stage_table
 
 # the stages of rule session's job, in the order it runs them
@@ -94,6 +93,16 @@ def stage_work(
     }
 
 
+def job_work(
+    inputs: Mapping, outputs: Mapping, settings: Mapping, session_path: str, stages=None
+) -> dict[str, tuple[Callable[[], object], Callable]]:
+    """{stage: (work, on_failure)} as `stage_work`, each a stage of rule session's job:
+    a failure written as its results (linecal.workflow.failure.stage_job)."""
+    files = {**inputs, **outputs}
+    table = stage_table.STAGES if stages is None else stages
+    return {st.name: failure.stage_job(st, files, settings, session_path, table) for st in table}
+
+
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
 
@@ -112,31 +121,33 @@ def write_timing(path, wall_s: float, cpu_s: float, peak_rss_mb: float) -> None:
 def run_stages(
     work: Mapping[str, Callable[[], object]],
     logs: Mapping,
-    failures: Mapping | None = None,
-    stale: Mapping | None = None,
+    on_failure: Mapping | None = None,
     timings: Mapping | None = None,
     session_log=None,
     notes=(),
 ) -> int:
-    """Run `work`'s stages in order, each under `stage.guard` with its log, failure
-    record and stale results (the mappings are by stage; a stage missing from
-    `failures` / `stale` has none); stop at the first that fails and return its
-    status (0: all done). Every stage's log is removed first, so a stage not reached
-    leaves none. Each finished stage's wall and CPU seconds go to its `timings` file
-    and, with `session_log`, one line each there, after the lines `notes`."""
+    """Run `work`'s stages in order, each under `stage.guard` with its log and its
+    `on_failure` (by stage: a LinecalError written as its results); stop at the first
+    whose status is not 0 and return it (0: all ran). Every stage's log is removed
+    first, so a stage not reached leaves none. Each finished stage's wall and CPU
+    seconds go to its `timings` file and, with `session_log`, one line each there,
+    after the lines `notes`."""
     from linecal.workflow import stage
 
-    failures, stale, timings = failures or {}, stale or {}, timings or {}
+    on_failure, timings = on_failure or {}, timings or {}
     for name in work:
         Path(logs[name]).unlink(missing_ok=True)
-    done, failed, status = [], None, 0
+    done, failed, stopped, status = [], [], None, 0
     for name, func in work.items():
         stage.start(name, logs[name])
         t0, c0 = time.perf_counter(), time.process_time()
-        status = stage.guard(func, name, failures.get(name), stale.get(name))
+        written = on_failure.get(name)
+        if written is not None:
+            written = functools.partial(_noting, failed, name, written)
+        status = stage.guard(func, name, written)
         wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
         if status != 0:
-            failed = name
+            stopped = name
             break
         done.append((name, wall_s, cpu_s))
         if name in timings:
@@ -145,40 +156,46 @@ def run_stages(
         log = stage.start("session", session_log)
         for note in notes:
             log.info("%s", note)
-        for name, wall_s, cpu_s in done:
+        for name, wall_s, cpu_s in (d for d in done if d[0] not in failed):
             log.info("%s done in %.2f s (%.2f s CPU)", name, wall_s, cpu_s)
-        if failed is not None:  # its error line is in its own log (printed once from there)
-            log.info("%s failed, see %s; the stages after it did not run", failed, logs[failed])
+        for name in failed:  # its error line is in its own log (printed once from there)
+            log.info("%s failed, see %s; its failure is its results and theirs after it",
+                     name, logs[name])  # fmt: skip
+        if stopped is not None:
+            log.info("%s stopped the job, see %s; the stages after it did not run",
+                     stopped, logs[stopped])  # fmt: skip
         log.info("peak memory %.0f MB", _peak_rss_mb())
     return status
+
+
+def _noting(failed: list, name: str, write: Callable, error) -> object:
+    failed.append(name)
+    return write(error)
 
 
 def session_job(
     inputs: Mapping,
     outputs: Mapping,
     logs: Mapping,
-    failures: Mapping,
-    stale: Mapping,
     settings: Mapping,
     session_path: str,
     figures=None,
 ) -> int:
-    """Rule session's work: JOB_STAGES of one session (`stage_work`, `run_stages`).
+    """Rule session's work: JOB_STAGES of one session (`job_work`, `run_stages`).
     `outputs` also holds each stage's timing file as "timing_<stage>", `logs` each
     stage's log and the job's own ("session"). figures: the session's figure folder,
     emptied first: figures drawn from the results this job replaces would be stale
-    (`make figures` draws them again)."""
+    (`make figures` draws them again; `stage.remove_stale` says why Snakemake cannot)."""
     from linecal.workflow import stage
 
     removed = stage.remove_stale([figures]) if figures is not None else []
     notes = [f"removed the older figures of this session: {', '.join(p.name for p in removed)}"]
-    work = stage_work(inputs, outputs, settings, session_path)
+    jobs = job_work(inputs, outputs, settings, session_path)
     return run_stages(
-        work,
+        {name: work for name, (work, _) in jobs.items()},
         logs,
-        failures,
-        stale,
-        {name: outputs[f"timing_{name}"] for name in work},
+        {name: written for name, (_, written) in jobs.items()},
+        {name: outputs[f"timing_{name}"] for name in jobs},
         session_log=logs["session"],
         notes=notes if removed else (),
     )

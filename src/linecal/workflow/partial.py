@@ -1,26 +1,34 @@
-"""The tables and figures across sessions after a run that did not build them all.
+"""What the workflow does across sessions that Snakemake's freshness cannot.
 
     run = PartialRun(results_dir="results", sessions=SESSIONS, ...)
-    print(write_partial(run))    # tables, crosscheck and aggregate figures; one summary line
+    write_selected(run, "results/logs/tables_of_selected.done")  # after config `sessions:`
+    failure_summary("results", "data", len(SESSIONS))   # the lines of a run's failures
+    drop_not_current("results", across_files, settings)  # after a run that stopped
 
-A run with a failed session (with or without --keep-going) cannot run the
-rules across sessions (tables, crosscheck, aggregate figures: their inputs
-are every session's calibration.yaml), and neither does a run of a subset
-(config `sessions:`), which must not recompute the other sessions. Snakemake's
-onerror hook and, after a run of selected sessions, rule tables_of_selected
-(rules/tables.smk: a job, resumed when killed) then build them here, with the
-functions the rules use, from the sessions whose calibration.yaml is current:
-no failure record, and its provenance chain (calibration.yaml, paper.yaml,
-mrcal.yaml, edges, observations) matches the data and the settings as they
-are now (linecal.audit.CurrentCheck). Every other session under the data root
-is listed in failed_sessions: its failure record, or "not run" and why. So the
-tables always describe the sessions under the current data root, and never a
-result that the current inputs did not produce.
+A session that fails on bad input writes its failure as its results
+(linecal.workflow.failure), so a full run always builds the tables through
+the rules, failed_sessions.csv from those results. Three things remain that
+Snakemake's own freshness cannot do:
+- a run of selected sessions (config `sessions:`) must not recompute the
+  other sessions, yet its tables describe every session under the data root:
+  rule tables_of_selected (a job, resumed when killed) builds them with the
+  rules' functions from the sessions whose calibration.yaml is current (its
+  provenance chain matches the data and the settings as they are now:
+  linecal.audit.CurrentCheck), lists the failure results among them in
+  failed_sessions and every other session as "not run", saying why
+  (`write_selected`);
+- a run that stopped on an error (a bug, a full disk: the failed job's outputs
+  removed by Snakemake) leaves the tables and figures across sessions of an
+  earlier run, which may hold a result the run removed: the onerror hook
+  removes those no longer current (`drop_not_current`);
+- a run that completed with a failed session says so and exits non-zero
+  (the onsuccess hook, `failure_summary`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 import hashlib
 import logging
 from collections.abc import Mapping, Sequence
@@ -29,14 +37,16 @@ from pathlib import Path
 
 from linecal import audit, fileio, provenance, tables
 from linecal.errors import LinecalError
-from linecal.workflow import stage
+from linecal.workflow import failure, stage
 
 LOG = logging.getLogger(__name__)
+
+NOT_RUN = "not run"  # failed_sessions' stage of a session without a current result
 
 
 @dataclass(frozen=True)
 class PartialRun:
-    """What the hooks know of the run: folders, sessions, the tables' choices."""
+    """What a run of selected sessions knows: folders, sessions, the tables' choices."""
 
     results_dir: str
     data_dir: str
@@ -47,29 +57,21 @@ class PartialRun:
     settings: Mapping[str, Mapping] = field(default_factory=dict)  # stage: its config block
     not_selected: Sequence[str] = ()  # sessions left out by config `sessions:`
     figures: Mapping[str, str] = field(default_factory=dict)  # aggregate figure: path
-    keep_going: bool = False  # the run went on past failed jobs (--keep-going)
 
     def calibration(self, session: str) -> Path:
         return Path(self.results_dir) / "sessions" / session / "calibration.yaml"
 
-    @property
-    def failed_dir(self) -> Path:
-        return Path(self.results_dir) / "failed"
 
-
-def current_sessions(run: PartialRun) -> tuple[list[str], dict[str, str]]:
-    """(sessions with a current calibration.yaml, {other session: why it is not})."""
+def current_sessions(run: PartialRun) -> tuple[list[str], list[dict]]:
+    """(sessions with a current calibration.yaml that is a result, failed_sessions rows:
+    the current failure results, then every other session as "not run" and why)."""
     check = audit.CurrentCheck(run.results_dir, settings=run.settings)
-    failed = {f["session_path"] for f in stage.read_failures(run.failed_dir, run.sessions)}
     skipped = set(run.not_selected)
-    done, why = [], {}
+    done, failed, why = [], [], {}
     for s in run.sessions:
         path = run.calibration(s)
-        if s in failed:
-            continue  # listed with its failure record
         if not path.exists():
-            not_run = stage.NOT_FINISHED if run.keep_going else stage.NOT_RUN
-            why[s] = "not selected by config sessions" if s in skipped else not_run
+            why[s] = "not selected by config sessions" if s in skipped else "never run"
             continue
         reason = check.why(path)
         if reason:
@@ -77,44 +79,40 @@ def current_sessions(run: PartialRun) -> tuple[list[str], dict[str, str]]:
             if s in skipped:
                 why[s] += "; not selected by config sessions"
             continue
-        done.append(s)
-    return done, why
-
-
-def write_partial(run: PartialRun) -> str:
-    """The tables, crosscheck and aggregate figures from the current sessions; a summary.
-
-    A table or figure that cannot describe them (accuracy_vs_truth without a
-    synthetic session, the figures without any session) is removed, not left over.
-    """
-    try:
-        return _write_partial(run)
-    except OSError as e:
-        if e.errno not in stage.DISK_FULL:
-            raise
-        return f"linecal: the tables and figures across sessions: {stage.disk_full_error(e)}"
+        found = failure.read(path)
+        if found is None:
+            done.append(s)
+        else:
+            failed.append({"session_path": s, **found.fields()})
+    failed += [
+        {"session_path": s, "stage": NOT_RUN, "file": None, "problem": w, "fix": None}
+        for s, w in sorted(why.items())
+    ]
+    return done, failed
 
 
 def write_selected(run: PartialRun, done) -> None:
-    """`write_partial`'s files as rule tables_of_selected's work, its summary printed, then
-    its record `done` (the summary; last: a job killed before it is run again); a
-    LinecalError when they cannot be written."""
+    """Rule tables_of_selected's work: the tables, crosscheck and aggregate figures of
+    the current sessions, its summary printed, then its record `done` (the summary;
+    last: a job killed before it is run again); a LinecalError when they cannot be
+    written. A table or figure that cannot describe them (accuracy_vs_truth without a
+    synthetic session, the figures without any session) is removed, not left over."""
     try:
-        summary = _write_partial(run, strict=True)
+        summary = _write_selected(run)
     except OSError as e:
         if e.errno not in stage.DISK_FULL:
             raise
         raise stage.disk_full_error(e) from None
-    print(summary, flush=True)  # on the console, as the onerror hook prints it
+    print(summary, flush=True)  # on the console
     fileio.write_bytes_atomic(done, (summary + "\n").encode())
 
 
 def sessions_state(results_dir, data_dir, sessions: Sequence[str]) -> str:
     """A digest of the size and modification time of every file of `sessions` (their
-    data, results and failure records): it changes when one of them does."""
+    data and results): it changes when one of them does."""
     h = hashlib.sha256()
     for s in sorted(sessions):
-        for top in (Path(data_dir), *(Path(results_dir) / d for d in ("sessions", "failed"))):
+        for top in (Path(data_dir), Path(results_dir) / "sessions"):
             folder = top / s
             for p in sorted(folder.rglob("*")) if folder.is_dir() else []:
                 with contextlib.suppress(OSError):
@@ -123,35 +121,72 @@ def sessions_state(results_dir, data_dir, sessions: Sequence[str]) -> str:
     return h.hexdigest()
 
 
-def _write_partial(run: PartialRun, strict: bool = False) -> str:
-    done, why = current_sessions(run)
-    failures = stage.read_failures(run.failed_dir, run.sessions, done, why)
+def _write_selected(run: PartialRun) -> str:
+    done, failures = current_sessions(run)
     out = Path(run.results_dir) / "tables"
     cals = [str(run.calibration(s)) for s in done]
     truths = {s: run.truths[s] for s in done if s in run.truths}
     iteration = run.iteration_session if run.iteration_session in done else None
-    try:
-        written = tables.write_workflow_tables(
-            out, cals, iteration, truths, failures, run.builtin, run.data_dir
-        )
-        written += tables.write_crosscheck(cals, out)
-        if not truths:
-            _remove(out / f"accuracy_vs_truth.{ext}" for ext in ("csv", "md"))
-        if cals and run.figures:
-            from linecal.plots.figure_files import write_aggregate_figures
+    tables.write_workflow_tables(out, cals, iteration, truths, failures, run.builtin, run.data_dir)
+    tables.write_crosscheck(cals, out)
+    if not truths:
+        _remove(out / f"accuracy_vs_truth.{ext}" for ext in ("csv", "md"))
+    if cals and run.figures:
+        from linecal.plots.figure_files import write_aggregate_figures  # matplotlib: when drawn
 
-            write_aggregate_figures(cals, dict(run.figures))
-        else:
-            _remove(map(Path, run.figures.values()))
-    except LinecalError as e:
-        if strict:
-            raise
-        return f"linecal: tables from the {len(done)} current sessions: {e}"
+        write_aggregate_figures(cals, dict(run.figures))
+    else:
+        _remove(map(Path, run.figures.values()))
+    return describe(len(done), len(run.sessions), run.data_dir, len(failures), out)
+
+
+def describe(done: int, sessions: int, data_dir, others: int, tables_dir) -> str:
+    """The one summary line of the tables across sessions."""
     return (
-        f"linecal: tables and figures describe the {len(done)} of {len(run.sessions)} sessions "
-        f"under {run.data_dir} with a current result; the {len(failures)} others are listed in "
-        f"{out / 'failed_sessions.csv'}"
+        f"linecal: tables and figures describe the {done} of {sessions} sessions "
+        f"under {data_dir} with a current result; the {others} others are listed in "
+        f"{Path(tables_dir) / 'failed_sessions.csv'}"
     )
+
+
+def failure_summary(results_dir, data_dir, sessions: int) -> list[str] | None:
+    """After a run: one line per failed session of failed_sessions.csv (its session,
+    stage, file, problem, fix, as linecal's console prints a failed job) and the summary
+    line last; None when no session failed (sessions only "not run" are not failures)."""
+    path = Path(results_dir) / "tables" / "failed_sessions.csv"
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return None
+    failed = [r for r in rows if r.get("stage") != NOT_RUN]
+    if not failed:
+        return None
+    lines = []
+    for r in failed:
+        where = f"{r['file']}: " if r.get("file") else ""
+        fix = f". Fix: {r['fix']}" if r.get("fix") else ""
+        lines.append(f"{r['stage']} {r['session_path']}: error: {where}{r['problem']}{fix}")
+    return [*lines, describe(sessions - len(rows), sessions, data_dir, len(rows), path.parent)]
+
+
+def drop_not_current(results_dir, paths: Sequence, settings: Mapping) -> list[str]:
+    """Remove each of `paths` (and its sidecar) that exists and is not current
+    (audit.CurrentCheck: made from a result that is gone, changed or out of date); a
+    line per file removed."""
+    check = audit.CurrentCheck(results_dir, settings=settings)
+    lines = []
+    for p in map(Path, paths):
+        if not p.exists():
+            continue
+        try:
+            reason = check.why(p)
+        except (OSError, LinecalError) as e:
+            reason = str(e)
+        if reason:
+            _remove([p])
+            lines.append(f"linecal: removed {p}: not current after this run ({reason})")
+    return lines
 
 
 def _remove(paths) -> None:

@@ -9,9 +9,10 @@ field's `flat` / `dark` when it has them) and results of the stages before it
 Everything that names a stage's files is made from `STAGES`: the stage rules of
 config `session_jobs: stages` and the job of rule `session` (rules/common.smk's
 `stage_rule_*` / `session_*` helpers), the chain runner (`chain.stage_work`,
-`chain.run_session`), what a failure of a stage leaves of the session
-(`kept_on_failure`), the config a result is checked against (`stage_settings`).
-A new stage or a new output is one entry here (and its work function).
+`chain.run_session`), the failure results a failed stage writes in place of
+its outputs (linecal.workflow.failure: one form per kind of file, by its
+suffix), the config a result is checked against (`stage_settings`). A new
+stage or a new output is one entry here (and its work function).
 """
 
 from __future__ import annotations
@@ -162,8 +163,7 @@ STAGES: tuple[Stage, ...] = (
         local=True,
     ),
 )
-# the session figures read these results (rule session_figures); a stage they depend on
-# removes them when it fails
+# the session figures read these results (rule session_figures)
 FIGURE_INPUTS = ("calibration", "edges", "observations", "residuals")
 
 
@@ -179,31 +179,6 @@ def result_files(stages=STAGES) -> dict[str, str]:
 def producer(stages=STAGES) -> dict[str, str]:
     """{output key: the stage that writes it}."""
     return {key: st.name for st in stages for key in st.outputs}
-
-
-def depends_on(stage: str, stages=STAGES) -> set[str]:
-    """The stages that read, directly or through others, a result of `stage`."""
-    made_by = producer(stages)
-    later: set[str] = set()
-    for st in stages:  # in order: a stage reads only earlier stages' results
-        upstream = {made_by[k] for k in st.inputs if k in made_by}
-        if stage in upstream or upstream & later:
-            later.add(st.name)
-    return later
-
-
-def removes_on_failure(stage: str, stages=STAGES) -> bool:
-    """Whether a failure of `stage` invalidates results made after it: a later stage or
-    the session figures read what it writes."""
-    made_by = producer(stages)
-    return bool(depends_on(stage, stages)) or any(made_by.get(k) == stage for k in FIGURE_INPUTS)
-
-
-def kept_on_failure(stage: str, stages=STAGES) -> list[str]:
-    """The output keys a failure of `stage` leaves of the session: those of the stages
-    neither it nor anything after it wrote (what it was made from, a sibling method's)."""
-    gone = {stage} | depends_on(stage, stages)
-    return [key for st in stages if st.name not in gone for key in st.outputs]
 
 
 def stage_settings(config: Mapping, stages=STAGES) -> dict[str, dict]:
