@@ -7,7 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-from snakemake.exceptions import WorkflowError
 from snakemake.utils import validate
 
 from linecal import LinecalError
@@ -142,6 +141,21 @@ def expire_altered():
 
 
 ALTERED = expire_altered()
+
+
+def rerun_tables_after_failures():
+    """A full run while failed_sessions.csv lists a failed session runs rule tables again
+    (its output set older than its inputs), so that its end says so and exits non-zero
+    (`report_failures`) as the run that found the failure did: what Snakemake cannot
+    do, as a failure result is a result to it, and a run with nothing to do has no end
+    hook."""
+    if not workflow.is_main_process or PARTIAL:
+        return
+    if linecal_partial.failure_summary(RESULTS, DATA, len(SESSIONS)):
+        linecal_freshness.expire([f"{RESULTS}/tables/failed_sessions.csv"])
+
+
+rerun_tables_after_failures()
 # when the DAG was built: the results modified since are this run's jobs' (mark_written)
 RUN_STARTED_NS = time.time_ns()
 
@@ -465,15 +479,16 @@ def not_selected_state(wildcards):
 
 
 def report_failures():
-    """onsuccess: each failed session's line (session, stage, file, problem, fix) from
-    failed_sessions.csv, one summary line, and a non-zero exit when any failed: a run
-    with a failed session did not calibrate everything (`make run` says so too)."""
+    """onsuccess: after a run with a failed session (failed_sessions.csv), its summary
+    line and a non-zero exit: the run did not calibrate everything. Each failure's
+    line (session, stage, file, problem, fix) is printed by linecal's console."""
     summary = linecal_partial.failure_summary(RESULTS, DATA, len(SESSIONS))
     if summary is None:
         return
-    for line in summary:
-        print(line, file=sys.stderr)
-    raise WorkflowError(summary[-1])
+    print(summary[-1], file=sys.stderr)  # each failure's line: linecal's console, once
+    # SystemExit, not an exception Snakemake would print with its traceback: its locks
+    # and console are closed on the way out
+    raise SystemExit(1)
 
 
 def drop_not_current():

@@ -283,3 +283,40 @@ def test_a_report_run_counts_files_without_metadata_in_one_line():
     lines = h.stream.getvalue().splitlines()
     assert lines[0] == "Report created."
     assert lines[1].startswith("linecal: 3 files have no Snakemake metadata") and len(lines) == 2
+
+
+def test_a_stage_that_wrote_its_failure_as_its_result_is_reported_once(tmp_path):
+    """A job that succeeds with an `error:` line in its log (a stage's failure written as
+    its results, linecal.workflow.failure) is shown as a failed job would be; a job
+    whose log holds none is not."""
+    logs = {n: tmp_path / n / "lab/s01.log" for n in ("extract_edges", "solve_paper")}
+    for log in logs.values():
+        log.parent.mkdir(parents=True)
+        log.write_text("2026-12-16 04:50:14,792 linecal.workflow.steps: 12 edges\n")
+    logs["extract_edges"].write_text(
+        "2026-12-16 04:50:14,792 linecal: error: data/lab/s01/captures.png: truncated PNG. "
+        "Fix: copy the file again\n"
+    )
+    h = handler()
+    h.emit(run_info(4))
+    for jobid, wildcards in ((4, {"session": "lab/s01"}), (5, {"session": "lab/s02"})):
+        h.emit(
+            record(
+                f" Rule: session, Jobid: {jobid}",
+                event=LogEvent.JOB_INFO,
+                jobid=jobid,
+                rule_name="session",
+                wildcards=wildcards,
+                log=[str(p) for p in logs.values()] if jobid == 4 else [],
+            )
+        )
+        h.emit(record(f"Finished jobid: {jobid}", event=LogEvent.JOB_FINISHED, job_id=jobid))
+    h.emit(record(event=LogEvent.PROGRESS, done=4, total=4))
+    h.close()
+    lines = h.stream.getvalue().splitlines()
+    failed = [line for line in lines if line.startswith("FAILED")]
+    assert failed == [
+        "FAILED extract_edges lab/s01: error: data/lab/s01/captures.png: truncated PNG. "
+        f"Fix: copy the file again (log: {logs['extract_edges'].as_posix()})"
+    ]
+    assert lines[-1].startswith("linecal: 1 of 4 jobs failed: extract_edges lab/s01; ")

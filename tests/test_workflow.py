@@ -10,13 +10,15 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
   and the `--config data_dir=... simulate=false` contract other tools rely on);
 - a run killed (SIGKILL) inside a stage and started again gives byte-identical
   results;
-- a broken session fails alone, names its file, and leaves no result behind;
-  with --keep-going the tables are built from the others and
-  failed_sessions.csv lists it with its problem and fix;
+- a broken session fails alone, names its file, and leaves no result behind
+  (each of its files a failure result that no reader takes for one); the run
+  exits non-zero, the tables are built from the others and failed_sessions.csv
+  lists it with its problem and fix;
 - a calibrated session broken afterwards (truncated captures.png), rerun with
-  and without --keep-going, keeps none of its results: no calibration.yaml,
-  paper.yaml, mrcal.yaml, camera.cameramodel or figures of it remain, and no
-  table or figure (their provenance lists their inputs) is made from it;
+  and without --keep-going, keeps none of its results: its calibration.yaml,
+  paper.yaml, mrcal.yaml, camera.cameramodel and figures are failure results
+  (the figures say so, no plot), and no table or figure across sessions (their
+  provenance lists their inputs) is made from it;
 - a run of selected sessions (config `sessions:`) builds those alone, rewrites
   no other session's result, makes no second folder, and its tables describe
   every session under the data root (Tables 2-3 still from the built-in
@@ -187,9 +189,7 @@ def test_broken_session_fails_alone_and_leaves_nothing(small_run, tmp_path):
     log = (tmp_path / "results" / "logs" / "extract_edges" / "bench" / "bad.log").read_text()
     assert "captures.png: width is 1436 px but session.yaml says sensor.pixels: 2048" in log
     assert "Fix:" in log
-    assert not (tmp_path / "results" / "sessions" / "bench" / "bad").exists() or not any(
-        (tmp_path / "results" / "sessions" / "bench" / "bad").iterdir()
-    )
+    assert_only_failure_results(tmp_path / "results" / "sessions" / "bench" / "bad")
     assert (tmp_path / "results" / "sessions" / "bench" / "good" / "calibration.yaml").exists()
     # the tables are built from the session that succeeded; the failure is listed with its fix
     t1 = read_csv(tmp_path / "results" / "tables" / "table1.csv")
@@ -263,11 +263,26 @@ def made_from(path: Path) -> list[str]:
 BROKEN = "synthetic/06mm/s02"
 
 
+def assert_only_failure_results(folder: Path, stage: str = "extract_edges") -> None:
+    """A failed session's results folder: every result a failure result naming the stage
+    that failed (linecal.workflow.failure.read; its reader refuses it), none other."""
+    from linecal.workflow import failure, stages
+
+    found = {
+        p.name: failure.read(p) for p in folder.iterdir() if not p.name.endswith(".provenance.yaml")
+    }
+    assert sorted(found) == sorted(stages.result_files().values()), sorted(found)
+    assert all(f is not None and f.stage == stage for f in found.values()), found
+
+
 def assert_nothing_of_broken(work: Path):
     res = work / "results"
-    left = res / "sessions" / BROKEN
-    assert not left.exists() or not list(left.iterdir()), list(left.iterdir())
-    assert not (res / "figures" / "sessions" / BROKEN).exists()
+    assert_only_failure_results(res / "sessions" / BROKEN)
+    pngs = sorted((res / "figures" / "sessions" / BROKEN).glob("*.png"))
+    assert len(pngs) == 4, pngs  # each says the session failed: no plot
+    for png in pngs:
+        side = yaml.safe_load(Path(f"{png}.provenance.yaml").read_text())
+        assert side["failed"]["stage"] == "extract_edges", png
     tables = res / "tables"
     assert ("6mm", "s02") not in [
         (r["lens"], r["session"]) for r in read_csv(tables / "table1.csv")

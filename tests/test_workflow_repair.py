@@ -29,7 +29,7 @@ import yaml
 from conftest import SMALL_WORKFLOW, copy_workflow, workflow_cmd
 from test_workflow import assert_same_results, read_csv, snakemake
 
-from linecal.workflow import folders
+from linecal.workflow import failure, folders
 
 SESSION = "synthetic/06mm/s01"
 OTHER = "synthetic/16mm/s02"
@@ -166,7 +166,7 @@ def test_a_captures_link_out_of_the_data_root_fails_its_session_alone(small_work
     assert r.returncode != 0
     results = tmp_path / "results" / "sessions" / "bench"
     assert (results / "good" / "calibration.yaml").exists()
-    assert not (results / "linked" / "edges.vnl").exists()
+    assert failure.read(results / "linked" / "edges.vnl").stage == "extract_edges"  # no result
     failed = read_csv(tmp_path / "results" / "tables" / "failed_sessions.csv")
     assert [(f["session_path"], f["stage"]) for f in failed] == [("bench/linked", "extract_edges")]
     assert failed[0]["file"].endswith("bench/linked/captures.png"), failed[0]

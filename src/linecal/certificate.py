@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from linecal import crosscheck, failresult, fileio, lensmodel, provenance, session
+from linecal import crosscheck, failresult, fileio, lensmodel, provenance, safeyaml, session
 from linecal.applicability import NOMINAL, assess
 from linecal.errors import LinecalError
 from linecal.htmlpage import esc, page, table_html, verdict_html
@@ -461,10 +461,12 @@ def _write(out, text: str, source, stage: str) -> None:
     provenance.write_sidecar(out, provenance.record(stage, {"calibration": source}))
 
 
-def failed_certificate_html(failure: failresult.Failure, session_path: str | None) -> str:
-    """The certificate of a session that failed: no result, the first failure (stage,
-    file, problem, fix) and its marker line (`failresult.Failure.line`)."""
-    what = f"session <code>{esc(session_path)}</code>" if session_path else "this session"
+def failed_certificate_html(
+    failure: failresult.Failure, session_path: str | None, of: str = "session"
+) -> str:
+    """The certificate of a session (or a mount: `of`) that failed: no result, the first
+    failure (stage, file, problem, fix) and its marker line (`failresult.Failure.line`)."""
+    what = f"{of} <code>{esc(session_path)}</code>" if session_path else f"this {of}"
     rows = [
         ("stage", failure.stage),
         ("file", failure.file or "-"),
@@ -473,8 +475,8 @@ def failed_certificate_html(failure: failresult.Failure, session_path: str | Non
     ]
     body = [
         f"<!-- {failure.line()} -->",
-        f"<p>{verdict_html(False, 'No calibration.')} The {what} failed: it has no result "
-        "to certify. Fix the problem below and run the workflow again.</p>",
+        f"<p>{verdict_html(False, 'No calibration.')} {what[0].upper() + what[1:]} failed: it "
+        "has no result to certify. Fix the problem below and run the workflow again.</p>",
         table_html(("", ""), rows),
     ]
     return page("Calibration certificate: failed", "\n".join(body))
@@ -520,7 +522,13 @@ def mount_certificate_html(doc: Mapping, calibration_sha256: str) -> str:
 
 
 def write_mount_certificate(calibration_yaml, out) -> None:
-    """certificate.html (and its provenance sidecar) of one mount's calibration.yaml."""
+    """certificate.html (and its provenance sidecar) of one mount's calibration.yaml; a
+    page that says the mount has no result and why when it is a failure result."""
+    failed = failresult.from_doc(safeyaml.read_mapping(calibration_yaml, result=True))
+    if failed is not None:
+        page_text = failed_certificate_html(failed, None, of="mount")
+        _write(out, page_text, calibration_yaml, "mount_certificate")
+        return
     doc = session.read_result_yaml(calibration_yaml, "calibration.yaml")
     digest = provenance.sha256_file(calibration_yaml)
     _write(out, mount_certificate_html(doc, digest), calibration_yaml, "mount_certificate")

@@ -5,7 +5,9 @@ A run fits on a screen: one line naming the jobs to run, one progress line
 the run) with the count done in Snakemake's words ("45 of 112 steps (40%)
 done", which tools parse), the time taken and an estimate of the time left,
 each failed job once (its session, stage and the `error:` line of its log:
-file, problem, fix), and a closing line. Snakemake's own job blocks,
+file, problem, fix; also a job that wrote its stage's failure as its
+results, linecal.workflow.failure, whose log holds the line), and a closing
+line. Snakemake's own job blocks,
 shell commands, "Select jobs to execute..." and the RuleException /
 CalledProcessError / WorkflowError repetitions of a job failure are left
 out; every other message (a workflow error, a warning, a dry run's job
@@ -137,6 +139,7 @@ class LogHandler(LogHandlerBase):
         self.progress = Progress()
         self.jobs: dict = {}  # jobid -> label
         self.wildcards: dict = {}  # jobid -> its wildcards
+        self.logs: dict = {}  # jobid -> its log files
         self.shown_decile = -1
         self.line_open = False  # a progress line waits to be rewritten (terminal)
         self.fallback = None
@@ -212,6 +215,9 @@ class LogHandler(LogHandlerBase):
         elif event == LogEvent.JOB_INFO:
             self.jobs[record.jobid] = job_label(record.rule_name, record.wildcards)
             self.wildcards[record.jobid] = dict(record.wildcards or {})
+            self.logs[record.jobid] = list(getattr(record, "log", None) or [])
+        elif event == LogEvent.JOB_FINISHED:
+            self.job_finished(record)
         elif event == LogEvent.PROGRESS:
             self.progress.done, self.progress.total = record.done, record.total
             self.show_progress()
@@ -245,8 +251,19 @@ class LogHandler(LogHandlerBase):
     def job_error(self, record) -> None:
         label = self.jobs.get(getattr(record, "jobid", None), getattr(record, "rule_name", "?"))
         logs = getattr(record, "log", None) or []
-        errors = log_errors(logs)
-        wildcards = self.wildcards.get(getattr(record, "jobid", None))
+        self.failed(label, logs, log_errors(logs), getattr(record, "jobid", None))
+
+    def job_finished(self, record) -> None:
+        """A job that succeeded with an `error:` line in its log: a stage that wrote its
+        failure as its results (the run goes on; the session failed)."""
+        jobid = getattr(record, "job_id", None)
+        logs = self.logs.get(jobid) or []
+        errors = [m.group(1) for log in logs for m in map(ERROR_LINE.search, _lines(log)) if m]
+        if errors:
+            self.failed(self.jobs.get(jobid, "?"), logs, errors, jobid)
+
+    def failed(self, label: str, logs, errors: list, jobid) -> None:
+        wildcards = self.wildcards.get(jobid)
         label, logs = stage_of(label, logs, wildcards)
         self.progress.failed.append(label)
         where = f" (log: {', '.join(logs)})" if logs else ""

@@ -72,7 +72,7 @@ def failed_figure(path, title: str, lines: Sequence[str]) -> None:
     """A session figure of a session that failed: no plot, the failure's lines (stage,
     file, problem, fix) in words."""
     with matplotlib.rc_context(RC):
-        fig = _figure(7.0, 2.4)
+        fig = _figure(7.0, 1.5)
         fig.suptitle(title)
         fig.text(0.02, 0.85, "\n".join(lines), va="top", ha="left", wrap=True)
         _save(fig, path)

@@ -32,9 +32,10 @@ from pathlib import Path
 
 from linecal import provenance
 
-# the folders of results/ that hold rules' outputs with provenance (failed/ holds
-# failure records, logs/ and benchmarks/ no results, audit/ and report/ are remade
-# on every audit and report)
+# the folders of results/ that hold rules' outputs with provenance (a failure result
+# too, linecal.workflow.failure; failed/ holds the failure records of older versions,
+# logs/ and benchmarks/ no results, audit/ and report/ are remade on every audit and
+# report)
 CHECKED = ("sessions", "mounts", "tables", "figures")
 CACHE = ".snakemake/linecal/intact.json"
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from linecal import config, head, provenance, session
 from linecal.errors import LinecalError
+from linecal.workflow import failure
 
 LOG = logging.getLogger("linecal")
 
@@ -65,11 +66,22 @@ def fit_mount(
     the sessions (their session.yaml and observations.vnl.gz, in the same order; named
     by session_paths). turntables: their turntable.vnl (default: beside session.yaml),
     read and recorded in the provenance for a pan_over_tilt head only (linecal.head).
-    Returns the linefit.MountFit."""
+    Returns the linefit.MountFit; None when a session's observations are a failure
+    result (linecal.workflow.failure): the mount's two files are then failure results
+    carrying it."""
     from linecal import linefit  # imports mrcal: only where the fit runs
     from linecal.calibration import write_cameramodel
     from linecal.workflow.steps import read_observations
 
+    carried = next(filter(None, map(failure.read, observations)), None)
+    if carried is not None:  # a session of the mount failed: the mount's results say so
+        files = [*session_yamls, *observations]
+        inputs = {"inputs": [p for p in files if Path(p).is_file()]}
+        prov = provenance.record("mount_fit", inputs, {"mrcal_fit": dict(settings or {})})
+        for out in (out_yaml, out_model):
+            failure.form(out)(out, carried, prov, None)
+        LOG.info("mount: no joint fit, a session failed (%s)", carried.sentence())
+        return None
     fs = config.settings(linefit.FitSettings, settings, "mrcal_fit")
     metas = [
         {**session.read_session_meta(y), "path": str(y)} for y in session_yamls
