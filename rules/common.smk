@@ -451,7 +451,7 @@ def after_run(when):
 
 def partial_run_fields():
     """The fields of linecal.workflow.partial.PartialRun of this run: what the tables
-    across sessions are written from after a run that did not build them all."""
+    across sessions are written from after a run of selected sessions."""
     return {
         "results_dir": RESULTS,
         "data_dir": DATA,
