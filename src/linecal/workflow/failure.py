@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import logging
+import zlib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -81,17 +82,27 @@ def form(path) -> Callable:
     return FORMS[ends[0]] if ends else _write_text
 
 
+HEAD_BYTES = 1 << 16  # a failure form states its failure within its first bytes
+
+
 def read(path) -> Failure | None:
     """The failure a result states when it is a failure result; None for a result, a
-    missing or an unreadable file (its reader then says what is wrong)."""
+    missing or an unreadable file (its reader then says what is wrong). Reads the file's
+    first HEAD_BYTES (decompressed), and parses a YAML result only when they hold
+    `status: failed`: the check costs a stage next to nothing."""
     path = Path(path)
     try:
+        with open(path, "rb") as f:
+            head = f.read(HEAD_BYTES)
+        if path.suffix == ".gz":
+            head = zlib.decompressobj(wbits=31).decompress(head, HEAD_BYTES)
         if form(path) is _write_yaml:
+            if f"status: {failresult.STATUS}".encode() not in head:
+                return None
             return failresult.from_doc(safeyaml.read_mapping(path, result=True))
-        data, _ = provenance.read_text_bytes(path)
-        text = data[: 1 << 16].decode("utf-8", errors="replace")
-    except (OSError, LinecalError):
+    except (OSError, zlib.error, LinecalError):
         return None
+    text = head.decode("utf-8", errors="replace")
     if form(path) is _write_vnlog:
         lines = text.splitlines()
         return failresult.from_comments(ln[2:].strip() for ln in lines if ln.startswith("##"))
