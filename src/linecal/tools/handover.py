@@ -578,6 +578,8 @@ def write_workflow_exports(entries) -> None:
     file gets a provenance sidecar (both inputs)."""
     import logging
 
+    from linecal.workflow import failure
+
     log = logging.getLogger(__name__)
     for entry in entries:
         outputs = {k: Path(v) for k, v in dict(entry["outputs"]).items()}
@@ -588,6 +590,17 @@ def write_workflow_exports(entries) -> None:
                 "the hand-over's outputs are not its FILES in one folder",
                 "declare the rule's outputs with handover.export_paths",
             )
+        inputs = {
+            "calibration": entry["calibration"],
+            "intrinsics_covariance": entry["intrinsics_covariance"],
+        }
+        first = failure.read(entry["calibration"])
+        if first is not None:  # a failed session's or mount's: its failure, carried
+            prov = provenance.record("handover", inputs)
+            for path in outputs.values():
+                failure.form(path)(path, first, prov, folder.parent.name)
+            log.info("%s: not exported: %s", entry["calibration"], first.sentence())
+            continue
         cal = load(entry["calibration"], exported=False)
         if cal.method == "mrcal" and cal.covariance_source != "fit":
             log.warning(
@@ -596,10 +609,6 @@ def write_workflow_exports(entries) -> None:
                 FIT_COVARIANCE,
             )
         write_exports(cal, folder)
-        inputs = {
-            "calibration": entry["calibration"],
-            "intrinsics_covariance": entry["intrinsics_covariance"],
-        }
         prov = provenance.record("handover", inputs)
         for path in outputs.values():
             provenance.write_sidecar(path, prov)

@@ -694,10 +694,20 @@ def write_lens_drift(calibrations, session_yamls, outputs, inputs=None) -> LensH
     import json
 
     from linecal import fileio, provenance, session
+    from linecal.workflow import failure
 
-    cals = [handover.load(c, exported=False) for c in calibrations]
+    # a failed session (its calibration.yaml a failure result) has no point in the history
+    kept = [(c, y) for c, y in zip(calibrations, session_yamls, strict=True)]
+    kept = [(c, y) for c, y in kept if failure.read(c) is None]
+    if not kept:
+        raise LinecalError(
+            calibrations[0] if calibrations else None,
+            "every session of this lens label failed: no history to draw",
+            "fix the sessions' failures (results/tables/failed_sessions.csv), then run again",
+        )
+    cals = [handover.load(c, exported=False) for c, _ in kept]
     dates = []
-    for y in session_yamls:
+    for _, y in kept:
         value = session.read_session_meta(y).get("captured")
         dates.append("" if value is None else str(value))
     h = lens_history(cals, dates)
