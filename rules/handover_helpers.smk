@@ -39,7 +39,6 @@ def drift_files(label):
     return {k: f"{DRIFT}/{label}/{n}" for k, n in linecal_verify.DRIFT_FILES.items()}
 
 
-
 def handover_outputs():
     """Every session's and mount's hand-over files and every lens label's drift (rule
     all on a full run)."""
