@@ -224,6 +224,13 @@ BLOCKS = (
         quote(),
     ),
     Block("docs/benchmarks/accuracy.md", "head", "benchmarks/head/summary.md", quote()),
+    Block(
+        "docs/tools.md",
+        "verify",
+        "benchmarks/verify/summary.md",
+        quote(),
+        "benchmarks/verify/summary.md",
+    ),
 )
 
 

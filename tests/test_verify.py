@@ -109,19 +109,33 @@ def test_the_turntable_a_session_names():
     assert verify.rig_of({"sensor": {"pixels": 10}}) is None
 
 
-def test_detection_probability_is_the_rate_of_draws_beyond_the_threshold():
+def test_detection_probability_is_the_rate_of_draws_that_fail():
+    """Draws of the difference from the combined covariance about a true change: the
+    rate at which either test fails (d2, or the refocus z2) is detection_probability's;
+    no change fails at most 1 %; a change of fx alone at smallest_detected fails 95 %,
+    sooner than by d2 alone (its 4-dof quantile at the same false-alarm rate)."""
     rng = np.random.default_rng(5)
     a = rng.normal(size=(4, 4))
     C = a @ a.T + 0.5 * np.eye(4)
-    thr = verify.chi2_quantile(0.99, 4)
+    t, t1 = verify.thresholds(0.99, 4)
     L = np.linalg.cholesky(C)
+    Ci = np.linalg.inv(C)
     for change in ([1.5, 0, 0, 0], [0, 2.0, -1.0, 0.5], [0, 0, 0, 0]):
-        dp = np.asarray(change) + (L @ rng.normal(size=(4, 20000))).T
-        d2 = np.einsum("ij,ij->i", dp, np.linalg.solve(C, dp.T).T)
-        want = verify.detection_probability(change, C, thr)
-        assert np.mean(d2 > thr) == pytest.approx(want, abs=0.01), change
-    small = verify.smallest_detected(C, thr, 0)
-    assert verify.detection_probability([small, 0, 0, 0], C, thr) == pytest.approx(0.95)
+        dp = np.asarray(change) + (L @ rng.normal(size=(4, 40000))).T
+        w = dp @ Ci
+        d2 = np.einsum("ij,ij->i", dp, w)
+        z2 = w[:, 0] ** 2 / Ci[0, 0]
+        want = verify.detection_probability(change, C)
+        assert np.mean((d2 > t) | (z2 > t1)) == pytest.approx(want, abs=0.006), change
+    assert verify.detection_probability([0, 0, 0, 0], C) <= 0.01
+    small = verify.smallest_detected(C)
+    assert verify.detection_probability([small, 0, 0, 0], C) == pytest.approx(0.95)
+    lam_4dof_alone = verify.chi2_quantile(0.99, 4)  # d2 alone: its 95 % noncentrality
+    from scipy.optimize import brentq
+    from scipy.stats import ncx2
+
+    lam = brentq(lambda x: ncx2.sf(lam_4dof_alone, 4, x) - 0.95, 1e-6, 1e3)
+    assert small < 0.9 * np.sqrt(lam / Ci[0, 0])
 
 
 def test_projection_diff_is_eq15_of_b_at_as_rays():

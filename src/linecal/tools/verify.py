@@ -11,12 +11,18 @@
 its own intrinsics), then refits its geometry with the calibration's intrinsics
 held (the prediction of the sweep by the calibration: `rms_held_px` against the
 sweep's own `rms_free_px`). The verdict compares the two sets of intrinsics with
-both uncertainties: d2 = dp' (C_cal + C_sweep)^-1 dp, dp the difference of the
-intrinsics, C the stated covariances (`handover.fit_covariance`: the fit's and
-a smooth systematic turntable error's); it passes below the chi-square quantile
-`quantile` (0.99) of len(dp) degrees of freedom. To first order d2 is the
-increase of the sweep's chi^2 when the intrinsics are held, with the
-calibration's own uncertainty added.
+both uncertainties, dp the difference of the intrinsics, C = C_cal + C_sweep the
+stated covariances (`handover.fit_covariance`: the fit's and a smooth systematic
+turntable error's), by two tests, each at half the false-alarm rate 1 - `quantile`
+(0.99; so at most 1 % in all): any change, d2 = dp' C^-1 dp against the chi-square
+quantile of len(dp) degrees of freedom (to first order the increase of the sweep's
+chi^2 when the intrinsics are held, with the calibration's own uncertainty added);
+and a refocus, a change of fx with the other intrinsics as they may fall:
+z2 = (e' C^-1 dp)^2 / (e' C^-1 e), e the fx axis, the generalised least-squares
+estimate of that change squared over its variance, against the quantile of 1
+degree of freedom (`statistics`). For a change of fx alone both have the
+noncentrality dp' C^-1 dp; the one-degree test, with a lower threshold, is the
+most powerful test of it, and d2 keeps any other change caught.
 
 The same turntable: the stated covariance carries an allowance for a smooth
 systematic turntable error (a gear's, a scale's) that no angle measurement sees.
@@ -27,9 +33,10 @@ state (`rig_of`): the same `extra.turntable` (a name or serial the rig's
 session.yaml carries), else the same `mount.id` (one mounting: one turntable);
 a session that states neither is taken as on another turntable (the allowance
 of each in C). What one session can resolve: a change dp is caught with the
-probability of a noncentral chi-square above the threshold
-(`detection_probability`); `smallest_detected` inverts it per quantity (for
-fx: the smallest refocus this verify catches).
+probability that either test fails (`detection_probability`: z2 and d2 - z2 are
+independent noncentral chi-squares of 1 and len(dp) - 1 degrees of freedom);
+`smallest_detected` inverts it per quantity (for fx: the smallest refocus this
+verify catches).
 
 `projection_diff` is mrcal-show-projection-diff for a line: each pixel u of A
 sent through A's ray to B, diff = u_B - u, with its 1-sigma from both
@@ -55,7 +62,7 @@ from linecal.errors import LinecalError
 from linecal.tools import handover
 
 K_BAND = 2.0  # the drift band, in combined sigmas
-QUANTILE = 0.99  # verify's chi-square quantile
+QUANTILE = 0.99  # verify's chi-square quantile: 1 - QUANTILE the false-alarm rate of both tests
 HISTORY_QUANTITIES = ("fx", "u0")
 
 
@@ -70,7 +77,7 @@ class Verification:
     combined_sigmas: tuple[float, ...]  # of the difference, per name
     d2: float  # Mahalanobis distance^2 of the difference
     dof: int
-    threshold: float  # chi-square quantile of dof
+    threshold: float  # d2's: chi-square quantile of dof at half the false-alarm rate
     rms_free_px: float  # the sweep's residuals, its own intrinsics
     rms_held_px: float  # ... the calibration's intrinsics held, its geometry refitted
     worst_u_px: float  # where the projections differ most, in sigmas
@@ -78,10 +85,12 @@ class Verification:
     notes: tuple[str, ...] = ()
     same_turntable: bool = False  # the systematic allowance taken as common (cancelled)
     smallest_fx_px: float = math.nan  # the refocus (fx change, px) caught with 95 %
+    refocus_z2: float = 0.0  # the refocus test's statistic (`statistics`)
+    refocus_threshold: float = math.inf  # its chi-square quantile of 1 dof
 
     @property
     def passed(self) -> bool:
-        return self.d2 <= self.threshold
+        return self.d2 <= self.threshold and self.refocus_z2 <= self.refocus_threshold
 
     def to_dict(self) -> dict:
         rows = {
@@ -106,6 +115,8 @@ class Verification:
             "d2": self.d2,
             "dof": self.dof,
             "threshold": self.threshold,
+            "refocus_z2": self.refocus_z2,
+            "refocus_threshold": self.refocus_threshold,
             "quantile": QUANTILE,
             "rms_free_px": self.rms_free_px,
             "rms_held_px": self.rms_held_px,
@@ -121,7 +132,9 @@ class Verification:
         """A few lines for the operator: the verdict, the numbers, what to do."""
         lines = [
             f"{'PASS' if self.passed else 'FAIL'}: d2 = {self.d2:.2f} against "
-            f"{self.threshold:.2f} (chi-square {QUANTILE:.0%}, {self.dof} dof)",
+            f"{self.threshold:.2f} ({self.dof} dof), refocus z2 = {self.refocus_z2:.2f} "
+            f"against {self.refocus_threshold:.2f} (1 dof; false alarms {1 - QUANTILE:.0%} "
+            "in all)",
             f"residuals: {self.rms_free_px:.4f} px with the sweep's own intrinsics, "
             f"{self.rms_held_px:.4f} px with the calibration's",
         ]
@@ -177,26 +190,65 @@ def calibration_rig(cal: handover.LineCalibration) -> str | None:
     return rigs.pop() if len(rigs) == 1 else None
 
 
-def detection_probability(dp, C, threshold: float) -> float:
-    """P(d2 > threshold) for a true change dp of the intrinsics, C the combined
-    covariance: the noncentral chi-square of len(dp) dof and dp' C^-1 dp."""
-    from scipy.stats import ncx2
+def thresholds(quantile: float, dof: int) -> tuple[float, float]:
+    """(d2's, z2's) thresholds: the chi-square quantiles of dof and of 1 degree of
+    freedom, each at half the false-alarm rate 1 - quantile."""
+    q = 1.0 - (1.0 - quantile) / 2
+    return chi2_quantile(q, dof), chi2_quantile(q, 1)
+
+
+def statistics(dp, C, index: int = 0) -> tuple[float, float]:
+    """(d2, z2) of a difference dp of the intrinsics, C its covariance (module
+    docstring): d2 = dp' C^-1 dp; z2 = (e' C^-1 dp)^2 / (e' C^-1 e), e the axis of
+    intrinsic `index` (0: fx, a refocus)."""
+    dp = np.asarray(dp, dtype=float)
+    w = np.linalg.solve(np.asarray(C, dtype=float), dp)
+    info = float(np.linalg.inv(C)[index, index])
+    return float(dp @ w), float(w[index] ** 2 / info)
+
+
+def detection_probability(dp, C, quantile: float = QUANTILE, index: int = 0) -> float:
+    """P(verify fails) for a true change dp of the intrinsics, C the combined
+    covariance: P(z2 > t1 or d2 > t), with z2 ~ noncentral chi-square of 1 dof and
+    noncentrality z2(dp), d2 - z2 independent of it, of len(dp) - 1 dof and
+    d2(dp) - z2(dp) (`thresholds`, `statistics`)."""
+    from scipy.integrate import quad
+    from scipy.stats import chi2, ncx2
 
     dp = np.asarray(dp, dtype=float)
-    lam = float(dp @ np.linalg.solve(C, dp))
-    return float(ncx2.sf(threshold, dp.size, lam)) if lam > 0 else 1.0 - QUANTILE
+    t, t1 = thresholds(quantile, dp.size)
+    lam, lam_z = statistics(dp, C, index)
+    lam_r = max(lam - lam_z, 0.0)
+    z2 = ncx2(1, lam_z) if lam_z > 0 else chi2(1)
+    if dp.size == 1:
+        return float(z2.sf(min(t, t1)))
+    rest = ncx2(dp.size - 1, lam_r) if lam_r > 0 else chi2(dp.size - 1)
+    # P(pass) = the integral over r = d2 - z2 of P(z2 <= min(t1, t - r)) f(r) dr
+    passed = float(z2.cdf(t1) * rest.cdf(t - t1))
+    passed += quad(lambda r: z2.cdf(t - r) * rest.pdf(r), t - t1, t, limit=200)[0]
+    return float(min(max(1.0 - passed, 0.0), 1.0))
 
 
-def smallest_detected(C, threshold: float, index: int = 0, probability: float = 0.95) -> float:
+def smallest_detected(
+    C, quantile: float = QUANTILE, index: int = 0, probability: float = 0.95
+) -> float:
     """The smallest change of intrinsic `index` alone (its unit; 0: fx px, a refocus)
-    caught with `probability`, C the combined covariance."""
+    caught with `probability` (`detection_probability`), C the combined covariance."""
     from scipy.optimize import brentq
-    from scipy.stats import ncx2
 
-    dof = np.asarray(C).shape[0]
-    w = float(np.linalg.inv(C)[index, index])  # d2 per unit^2 of the change
-    lam = brentq(lambda x: ncx2.sf(threshold, dof, x) - probability, 1e-9, 1e6)
-    return math.sqrt(lam / w)
+    C = np.asarray(C, dtype=float)
+    e = np.zeros(C.shape[0])
+    e[index] = 1.0
+    sigma = 1.0 / math.sqrt(float(np.linalg.inv(C)[index, index]))  # of the GLS estimate
+    return (
+        brentq(
+            lambda k: detection_probability(k * sigma * e, C, quantile, index) - probability,
+            1e-6,
+            1e3,
+            xtol=1e-10,
+        )
+        * sigma
+    )
 
 
 def held_intrinsics_rms(fit, cal: handover.LineCalibration, max_iterations: int = 30) -> float:
@@ -328,8 +380,9 @@ def compare(
     else:
         C = np.asarray(cal.covariance) + np.asarray(mine.covariance)
         a, b = cal, mine
-    d2 = float(dp @ np.linalg.solve(C, dp))
-    threshold = chi2_quantile(quantile, len(dp))
+    fx = cal.names.index("fx")
+    d2, z2 = statistics(dp, C, fx)
+    threshold, refocus_threshold = thresholds(quantile, len(dp))
     diff = projection_diff(a, b)
     z = np.abs(diff["diff_px"]) / diff["sigma_px"]
     j = int(np.argmax(z))
@@ -347,7 +400,9 @@ def compare(
         worst_u_px=float(diff["u_px"][j]),
         worst_sigmas=float(z[j]),
         same_turntable=bool(same_turntable),
-        smallest_fx_px=smallest_detected(C, threshold, cal.names.index("fx")),
+        smallest_fx_px=smallest_detected(C, quantile, fx),
+        refocus_z2=z2,
+        refocus_threshold=refocus_threshold,
     )
 
 
