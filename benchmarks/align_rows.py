@@ -7,7 +7,9 @@ step captured) with the stripe centre placed off u_m by N(0, 20 px) and the boar
 turned by N(0, 3 deg): each stripe's reference row through
 `linecal.tools.align.align_row` with the lens's true rays, and again with the
 nominal pinhole. Prints the errors against the truth in the sigmas stated
-(offset, yaw), and the centre's offset in the sweep's row at the pan advised.
+(offset, yaw), and the centre's offset in the sweep's row at the pan advised: at
+most half a pan step off, plus that row's own measurement error (how far beyond
+half a step, in its stated offset sigma).
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ def main(argv=None) -> int:
     sim["geometry"]["board_yaw_sigma_deg"] = 3.0
     sim["catalog"][a.lens]["sweep_stride_steps"] = 1
     t0 = time.perf_counter()
-    z_off, z_yaw, z_yaw_nominal, after, found, total = [], [], [], [], 0, 0
+    z_off, z_yaw, z_yaw_nominal, after, after_sigma = [], [], [], [], []
+    found = total = 0
     for i in range(1, a.sessions + 1):
         spec, seeds = simulate.session_spec(sim, a.lens, i)
         s = simulate.simulate_session(spec, seeds)
@@ -70,7 +73,9 @@ def main(argv=None) -> int:
                 z_yaw_nominal.append((n.yaw_deg - stripe["yaw_deg"]) / n.yaw_sigma_deg)
             target = tt["pan_deg"][ref] + r.pan_steps * step
             nxt = rows[np.argmin(np.abs(tt["pan_deg"][rows] - target))]
-            after.append(align.align_row(s.image[nxt], s.meta, cal).offset_px)
+            row_after = align.align_row(s.image[nxt], s.meta, cal)
+            after.append(row_after.offset_px)
+            after_sigma.append(row_after.offset_sigma_px)
     px_step = float(cal.fx_px * np.radians(step))
 
     def stats(z):
@@ -85,7 +90,9 @@ def main(argv=None) -> int:
     aft = np.abs(after)
     print(
         f"after the advised pan: |offset| max {aft.max():.3f} px, median {np.median(aft):.3f} px "
-        f"(half a pan step: {px_step / 2:.3f} px)"
+        f"(half a pan step: {px_step / 2:.3f} px); beyond half a step by at most "
+        f"{max(0.0, float(np.max((aft - px_step / 2) / np.asarray(after_sigma)))):.2f} of "
+        "that row's offset sigma"
     )
     print(f"{time.perf_counter() - t0:.0f} s")
     return 0
