@@ -9,7 +9,8 @@ are extracted as the workflow's edge stage does (default edge settings), unless
 --observations names its observations.vnl(.gz) already. The sweep is fitted
 (its geometry and its own intrinsics), then its geometry again with the
 calibration's intrinsics held; PASS where the two sets of intrinsics agree
-within their combined stated covariance (chi-square, 99 %). Exit status 0 on
+within their combined stated covariance (any change: d2, chi-square of 4 dof;
+a refocus: z2 of fx alone, 1 dof; 1 % false alarms in all). Exit status 0 on
 PASS, 3 on FAIL, 1 on an error. The calibration's full covariance comes from
 its export (linecal-export) or a refit of its inputs (--no-refit: the stated
 sigmas alone). On the same turntable (its smooth error unchanged) only the fits'
