@@ -323,6 +323,13 @@ BLOCKS = (
         Block("docs/benchmarks/accuracy.md", name, f"benchmarks/{name}/summary.md", quote())
         for name in HEAD_REGIONS
     ),
+    Block(
+        "docs/tools.md",
+        "verify",
+        "benchmarks/verify/summary.md",
+        quote(),
+        "benchmarks/verify/summary.md",
+    ),
 )
 
 
