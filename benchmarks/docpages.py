@@ -246,6 +246,66 @@ def mount_table(path: Path) -> str:
     return "\n".join(out) + "\n"
 
 
+def handover_round_trip(path: Path) -> str:
+    """The workflow's hand-over files of one session (`path` its pixel_to_angle.vnl)
+    against mrcal's projection of its camera.cameramodel: the table's angles, the LUT's
+    pinhole rays, opencv.yaml through cv2.projectPoints, and linecal.load's round trip
+    pixel(angle(u)) - u; the largest difference of each over the line, in px."""
+    import cv2
+    import mrcal
+    import numpy as np
+
+    from linecal.tools import handover
+
+    folder = path.parent
+    results = folder.parent
+    cal = handover.load(results)
+    intrinsics = mrcal.cameramodel(str(results / "camera.cameramodel")).intrinsics()
+
+    def projected(angle_rad):
+        rays = np.stack([np.sin(angle_rad), 0 * angle_rad, np.cos(angle_rad)], 1)
+        return mrcal.project(rays, *intrinsics)[:, 0]
+
+    table = np.loadtxt(folder / handover.FILES["table"])
+    lut = np.loadtxt(folder / handover.FILES["lut"])
+    inside = lut[:, 2] > 0
+    pinhole = np.arctan((lut[inside, 0] - cal.u0_px) / cal.fx_px)
+    fs = cv2.FileStorage(str(folder / handover.FILES["opencv"]), cv2.FILE_STORAGE_READ)
+    K, dist = fs.getNode("camera_matrix").mat(), fs.getNode("distortion_coefficients").mat()
+    fs.release()
+    x = np.tan(np.radians(table[:, 1]))
+    points = np.stack([x, 0 * x, 1 + 0 * x], 1).reshape(-1, 1, 3)
+    q, _ = cv2.projectPoints(points, np.zeros(3), np.zeros(3), K, dist)
+    u = table[:, 0]
+    rows = (
+        (
+            "pixel_to_angle.vnl: mrcal.project at angle_deg - u_px",
+            projected(np.radians(table[:, 1])) - u,
+        ),
+        (
+            "resample_lut.vnl: mrcal.project of the pinhole ray - u_source_px",
+            projected(pinhole) - lut[inside, 1],
+        ),
+        ("opencv.yaml: cv2.projectPoints - u_px", q[:, 0, 0] - u),
+        ("linecal.load: pixel(angle(u)) - u", cal.pixel(cal.angle(u)) - u),
+    )
+    name = "/".join(results.parts[-3:])
+    out = [
+        f"The workflow's hand-over files of `{name}` (rule handover; no refit) against",
+        "mrcal's projection of its camera.cameramodel, over every pixel of the line:",
+        "",
+        "| file: check | largest difference, px |",
+        "|---|---:|",
+    ]
+    out += [f"| {label} | {float(np.max(np.abs(d))):.1e} |" for label, d in rows]
+    sigma = cal.sigma_angle(u)
+    out += [
+        "",
+        f"sigma_angle over the line: {float(sigma.min()):.4f}-{float(sigma.max()):.4f} deg.",
+    ]
+    return "\n".join(out) + "\n"
+
+
 @dataclass(frozen=True)
 class Block:
     """One generated region: `page` relative to the repository's root, `source` to the
@@ -322,6 +382,12 @@ BLOCKS = (
     *(  # benchmarks/head.py --region NAME: its summary.md under benchmarks/NAME
         Block("docs/benchmarks/accuracy.md", name, f"benchmarks/{name}/summary.md", quote())
         for name in HEAD_REGIONS
+    ),
+    Block(
+        "docs/tools.md",
+        "handover",
+        "sessions/synthetic/16mm/s01/handover/pixel_to_angle.vnl",
+        handover_round_trip,
     ),
     Block(
         "docs/tools.md",

@@ -266,12 +266,21 @@ BROKEN = "synthetic/06mm/s02"
 def assert_only_failure_results(folder: Path, stage: str = "extract_edges") -> None:
     """A failed session's results folder: every result a failure result naming the stage
     that failed (linecal.workflow.failure.read; its reader refuses it), none other."""
+    from linecal.tools import handover
     from linecal.workflow import failure, stages
 
-    found = {
-        p.name: failure.read(p) for p in folder.iterdir() if not p.name.endswith(".provenance.yaml")
-    }
+    def failures(where: Path) -> dict:
+        return {
+            p.name: failure.read(p)
+            for p in where.iterdir()
+            if p.is_file() and not p.name.endswith(".provenance.yaml")
+        }
+
+    found = failures(folder)
     assert sorted(found) == sorted(stages.result_files().values()), sorted(found)
+    exported = failures(folder / handover.EXPORT_DIR)  # the hand-over files carry it too
+    assert sorted(exported) == sorted(handover.FILES.values()), sorted(exported)
+    found |= {f"handover/{k}": v for k, v in exported.items()}
     assert all(f is not None and f.stage == stage for f in found.values()), found
 
 
