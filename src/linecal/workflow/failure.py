@@ -37,20 +37,24 @@ LOG = logging.getLogger(__name__)
 
 
 def _write_yaml(path, failure: Failure, prov: Mapping, session_path) -> None:
+    """Provenance inline: a sidecar the result had (a hand-over file's) is removed."""
     provenance.write_yaml_with_provenance(
         path,
         {"status": failresult.STATUS, **failure.fields()},
         prov,
         header=f"linecal: no result: {failure.sentence()}",
     )
+    provenance.sidecar_path(path).unlink(missing_ok=True)
 
 
 def _write_vnlog(path, failure: Failure, prov: Mapping, session_path) -> None:
-    """No legend, so no reader takes it for a table: linecal's names the failure."""
+    """No legend, so no reader takes it for a table: linecal's names the failure.
+    Provenance inline: a sidecar the result had (a hand-over file's) is removed."""
     fields = json.dumps(failure.fields(), sort_keys=True, ensure_ascii=True)
     text = f"## {failresult.VNLOG_MARK}{fields}\n## no result: {failure.sentence()}\n"
     text = provenance.vnlog_text_with_provenance(text, prov)
     fileio.write_bytes_atomic(path, vnlog.encode(text, path))
+    provenance.sidecar_path(path).unlink(missing_ok=True)  # provenance inline
 
 
 def _write_text(path, failure: Failure, prov: Mapping, session_path) -> None:
