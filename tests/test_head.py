@@ -17,6 +17,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import math
 from pathlib import Path
 
 import mrcal
@@ -211,12 +212,14 @@ def test_a_pan_over_tilt_head_needs_the_tilt_column():
 # ------------------------------------------------------------------- the model -----
 
 
-def _head_session(workflow_config, lens, head_spec, noise_px, stripes=6, stride=16, seed=1):
+def _head_session(
+    workflow_config, lens, head_spec, noise_px, stripes=6, stride=16, seed=1, offset=(0.8, 6.0)
+):
     from benchmarks import obsim
 
     spec, seeds = _spec(workflow_config, lens, stripes, head_spec)
     spec["turntable"]["sweep_stride_steps"] = stride  # fewer captures: a fast fit
-    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    spec["geometry"]["axis_offset_mm"] = list(offset)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, noise_px, np.random.default_rng(seed))
     return sim, obs
@@ -488,6 +491,31 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     assert "unstated_head_px" not in fit_session(plain, meta, widen).to_dict()
     warn = FitSettings(cross_validation=False, unstated_head="warn")
     assert "unstated_head_px" not in fit_session(obs, meta, warn).to_dict()
+
+
+def test_off_the_axis_the_unstated_bias_is_the_cone_s(workflow_config):
+    """16 mm at 1000 mm, the centre 10 mm in front of the pan axis (the head mount's
+    sessions), a pan-over-tilt head over +-5 deg with a tilt zero and pitch,
+    turntable.head left out: the plane takes the cone along its weak fx-c_z direction, far beyond
+    one Gauss-Newton step's reach (whose response has the wrong sign there). Ground
+    truth: the cone's bias is the plane's fx and u0 minus the head model's on the
+    same edges (both hold c_x); the bias the fit reports reaches it, and fx and u0
+    with the bias in quadrature cover the truth within 3 sigmas."""
+    from linecal.linefit import FitSettings, fit_session
+
+    spec = CONE | {"tilt_offset_deg": -0.8}
+    sim, obs = _head_session(workflow_config, "16mm", spec, 0.03, offset=(0.0, 10.0))
+    settings = FitSettings(cross_validation=False, unstated_head="widen")
+    cone = fit_session(obs, sim.meta, settings)
+    meta = copy.deepcopy(sim.meta)
+    meta["turntable"].pop("head")
+    plane = fit_session(obs, meta, settings)
+    assert cone.converged and plane.converged
+    intr, s, bias = sim.truth["intrinsics"], plane.stated_sigmas(), plane.unstated_head_px
+    assert abs(plane.fx_px - intr["fx_px"]) > 3 * s["fx"]  # the fit's own sigma misses
+    for q in ("fx", "u0"):
+        assert 0.8 < bias[q] / abs(plane.values[q] - cone.values[q]) < 1.25
+        assert abs(plane.values[q] - intr[f"{q}_px"]) < 3 * math.hypot(s[q], bias[q])
 
 
 def test_a_tilt_over_pan_session_is_fitted_as_today(workflow_config):

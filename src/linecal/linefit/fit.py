@@ -18,7 +18,6 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-import mrcal
 import numpy as np
 
 from linecal import lensmodel as lm
@@ -28,7 +27,6 @@ from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
 from .normal import inv_spd, normal_equations
 from .observability import (
-    HEAD_ANGLE_RANGE_DEG,
     choose_held,
     global_information,
     hold_candidates,
@@ -392,38 +390,48 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
     return {q: math.sqrt(v) for q, v in sq.items()}
 
 
+def _as_cone(problem: Problem, lay: Layout, state: FitState):
+    """(problem, layout, state) of the pan_over_tilt head on the unstated tilts of the
+    plane's `problem`: TILT_OFFSET (free, at 0) and ROLL (held at 0: its share is a
+    fraction of the tilt's) inserted before the turntable terms, the plane's solution
+    as the start."""
+    c = problem.col_turntable
+    names = (*problem.names[:c], TILT_OFFSET, ROLL, *problem.names[c:])
+    cone = replace(
+        problem,
+        names=names,
+        global_index={n: i for i, n in enumerate(names)},
+        col_turntable=c + 2,
+        tilt_rad=problem.unstated_tilt_rad,
+        head="pan_over_tilt",
+        unstated_tilt_rad=None,
+    )
+    g_free = np.insert(np.asarray(lay.g_free, dtype=bool), c, [True, False])
+    cone_lay = layout(cone, g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+    return cone, cone_lay, replace(state, g=np.insert(state.g, c, [0.0, 0.0]))
+
+
 def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
     """{fx, u0: px}: how far the paper's pan plane may be off on a pan_over_tilt head that
     session.yaml does not state (its tilts logged per capture, `Problem.unstated_tilt_rad`).
 
     The cone moves each edge from u(x_h, z_h) to u(x_h, z_h sec tau) (`linecal.head`,
     docs/method.md "The head"; tau the tilt reading plus the unknown tilt zero and
-    pitch): that shift is added to the observations and the fit's linear response
-    taken (one Gauss-Newton step from its solution, the unperturbed step subtracted),
-    the largest |response| over a tilt zero of 0 and +-HEAD_ANGLE_RANGE_DEG. A bias,
-    not a sigma: recommend widens the answer of record by it. Zero without tilts."""
+    pitch). The bias is the plane's fx and u0 minus those of the cone's model refitted
+    from the plane's solution (`_as_cone`, the fit's solver): not a linear response,
+    which with the centre off the axis misses it (the plane takes the cone along its
+    weak fx-c_z direction, a response sharply peaked in the tilt zero; docs/method.md
+    "The head"). A bias, not a sigma: recommend widens the answer of record by it.
+    Zero without tilts."""
     if problem.unstated_tilt_rad is None:
         return {"fx": 0.0, "u0": 0.0}
+    cone, cone_lay, start = _as_cone(problem, lay, state)
+    g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
     gi = problem.global_index
-    u, p = project(problem, state)
-    c_z = float(state.g[gi["c_z"]])
-    z_h = p[:, 2] + c_z
-    intr = intrinsics(problem, state.g)
-
-    def on_cone(zero_deg):
-        q = p.copy()
-        q[:, 2] = z_h / np.cos(problem.unstated_tilt_rad + math.radians(zero_deg)) - c_z
-        du = mrcal.project(q, problem.lensmodel, intr)[:, 0] - u
-        return replace(problem, u_px=problem.u_px + du)
-
-    zeros_deg = (0.0, -HEAD_ANGLE_RANGE_DEG, HEAD_ANGLE_RANGE_DEG)
-    responses = linear_responses(problem, lay, state, map(on_cone, zeros_deg))
-    return _largest(responses, gi)
+    return {k: abs(float(state.g[gi[k]] - g[cone.global_index[k]])) for k in ("fx", "u0")}
 
 
-def _largest(responses, gi) -> dict:
-    """{fx, u0}: the largest |change| over `responses` (rows of `linear_responses`)."""
-    return {k: max(abs(float(d[gi[k]])) for d in responses) for k in ("fx", "u0")}
+UNSTATED_ITERATIONS = 60  # the cone's refit from the plane's solution
 
 
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
