@@ -28,7 +28,8 @@ Options for the open targets of issue 22: `--rows-px R ..` fixed row offsets (st
 with `--state-row`), `--systematic N` a systematic pan error of Legendre P1..PN as
 accuracy_deg defines it (`simulate.systematic_pan`; with `--gear 0` the sessions are
 drawn from the error model the stated sigma claims), `--kind tilt_over_pan`, `--mount`
-(the --lenses are catalog mounts: their joint fit, one head per mount), `--models`.
+(the --lenses are catalog mounts: their joint fit, one head per mount), `--models`,
+`--axis-offset-mm X Z` the projection centre off the pan axis (head frame).
 """
 
 from __future__ import annotations
@@ -147,6 +148,8 @@ def run_session(
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
+    if args.axis_offset_mm is not None:  # the head frame's (x, z), mm
+        spec["geometry"]["axis_offset_mm"] = list(args.axis_offset_mm)
     rng = np.random.default_rng([seed, 22])
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
@@ -188,6 +191,8 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         spec, seeds = simulate.session_spec(simulation, lens, index)
         if args.stride:
             spec["turntable"]["sweep_stride_steps"] = args.stride
+        if args.axis_offset_mm is not None:
+            spec["geometry"]["axis_offset_mm"] = list(args.axis_offset_mm)
         spec["head"] = head_spec
         spec["turntable"]["systematic_shapes"] = args.systematic
         sim = simulate.simulate_session(spec, seeds, make_image=False)
@@ -311,6 +316,8 @@ def command(args) -> str:
     out += f" --systematic {args.systematic}" if args.systematic else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
+    if args.axis_offset_mm is not None:
+        out += " --axis-offset-mm " + " ".join(f"{v:g}" for v in args.axis_offset_mm)
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     return out + f" --stripes {args.stripes}"
 
@@ -445,6 +452,14 @@ def main(argv: list[str] | None = None) -> int:
         "--gear", type=float, default=1.0, help="smooth pan error, in turntable.accuracy_deg"
     )
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
+    ap.add_argument(
+        "--axis-offset-mm",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("X", "Z"),
+        help="the projection centre's offset from the pan axis (head frame; default: the lens's)",
+    )
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
     )
