@@ -390,6 +390,9 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
     return {q: math.sqrt(v) for q, v in sq.items()}
 
 
+UNSTATED_ITERATIONS = 60  # the solver's iterations of the cone's refit (`unstated_head_bias`)
+
+
 def _as_cone(problem: Problem, lay: Layout, state: FitState):
     """(problem, layout, state) of the pan_over_tilt head on the unstated tilts of the
     plane's `problem`: TILT_OFFSET (free, at 0) and ROLL (held at 0: its share is a
@@ -429,9 +432,6 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
     g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
     gi = problem.global_index
     return {k: abs(float(state.g[gi[k]] - g[cone.global_index[k]])) for k in ("fx", "u0")}
-
-
-UNSTATED_ITERATIONS = 60  # the cone's refit from the plane's solution
 
 
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
