@@ -86,8 +86,9 @@ def levenberg_marquardt(
                 message = f"converged in {it} iterations"  # the step would change nothing
                 return Solved(unpack(lay, x, state), True, message, normal)
             if dx is not None and bent and lam == 0.0:
-                dx = _accelerated(problem, lay, state, normal, x, dx)
-            alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
+                dx, alpha, cost_new = _bent_step(problem, lay, state, normal, x, dx, cost_at, cost)
+            else:
+                alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
             if cost_new <= cost:
                 break
             lam = max(10 * lam, 1e-6)
@@ -118,6 +119,21 @@ def levenberg_marquardt(
         return Solved(unpack(lay, x, state), True, message, normal)
     message = f"not converged after {max_iterations} iterations"
     return Solved(unpack(lay, x, state), False, message, normal)
+
+
+def _bent_step(problem, lay, state, normal, x, dx, cost_at, cost: float):
+    """(step, alpha, cost) after a shortened step: the accelerated step (`_accelerated`)
+    searched; where no length of it lowers the cost, the plain Gauss-Newton step searched
+    instead. Without that fallback a bend that keeps failing (the second derivative
+    along the step a poor guide, e.g. a systematic pan error of a few accuracy_deg)
+    makes every iteration damp, lam 1e-6 diag(H), which stalls along the weak
+    directions: "not converged after 30 iterations" at 0.003 of a step each."""
+    bent = _accelerated(problem, lay, state, normal, x, dx)
+    alpha, cost_new = _search(cost_at, x, bent, cost, True)
+    if cost_new <= cost or bent is dx:
+        return bent, alpha, cost_new
+    alpha, cost_new = _search(cost_at, x, dx, cost, True)
+    return dx, alpha, cost_new
 
 
 def _accelerated(problem, lay, state, normal, x, v, h: float = 0.1, ratio: float = 0.75):
