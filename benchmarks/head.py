@@ -27,7 +27,9 @@ the open targets' in docpages.HEAD_REGIONS).
 Options for the open targets of issue 22: `--rows-px R ..` fixed row offsets (stated
 with `--state-row`), `--systematic N` a systematic pan error of Legendre P1..PN as
 accuracy_deg defines it (`simulate.systematic_pan`; with `--gear 0` the sessions are
-drawn from the error model the stated sigma claims), `--kind tilt_over_pan`, `--mount`
+drawn from the error model the stated sigma claims; with `--whole-error` the per-capture
+error and the shapes share the stated accuracy_deg, the whole error as the contract
+defines it), `--kind tilt_over_pan`, `--mount`
 (the --lenses are catalog mounts: their joint fit, one head per mount), `--models`.
 """
 
@@ -81,6 +83,14 @@ def draw_gear(rng: np.random.Generator, accuracy_deg: float, gear: float) -> dic
     errors with accuracy_deg at the sweep's ends), now in the data."""
     period = float(rng.uniform(*GEAR_PERIODS_DEG))
     return {"periodic_amplitude_deg": gear * float(accuracy_deg), "periodic_period_deg": period}
+
+
+def drawn_share(args) -> float:
+    """The simulator's turntable.accuracy_deg over the stated one: 1, or with
+    --whole-error 1 / sqrt(1 + --systematic), so that the per-capture error (drawn at
+    it) and each of the Legendre shapes (drawn at it) share the stated 1-sigma of a
+    reading's whole error at the sweep's ends (docs/session-format.md), one part each."""
+    return 1.0 / math.sqrt(1 + args.systematic) if args.whole_error else 1.0
 
 
 def without_head(meta: dict, obs: dict, tilts: bool = True) -> tuple[dict, dict]:
@@ -152,7 +162,10 @@ def run_session(
     spec["head"]["state_row_offset"] = row is not None and args.state_row
     spec["turntable"] |= draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
     spec["turntable"]["systematic_shapes"] = args.systematic  # `simulate.systematic_pan`
+    stated_deg = float(spec["turntable"]["accuracy_deg"])
+    spec["turntable"]["accuracy_deg"] = stated_deg * drawn_share(args)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
+    sim.meta["turntable"]["accuracy_deg"] = stated_deg  # what session.yaml states
     _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
@@ -309,6 +322,7 @@ def command(args) -> str:
         out += " --state-row" if args.state_row else ""
     out += f" --stride {args.stride}" if args.stride else ""
     out += f" --systematic {args.systematic}" if args.systematic else ""
+    out += " --whole-error" if args.whole_error else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
@@ -317,7 +331,8 @@ def command(args) -> str:
 
 def turntable_words(args) -> str:
     """The turntable error the sessions carry, in words."""
-    words = ["iid pan noise of turntable.accuracy_deg per capture"]
+    share = f"{drawn_share(args):.3g} x " if args.whole_error else ""
+    words = [f"iid pan noise of {share}turntable.accuracy_deg per capture"]
     if args.gear:
         words.append(
             f"a smooth pan error of {args.gear:g} x turntable.accuracy_deg (period "
@@ -326,9 +341,11 @@ def turntable_words(args) -> str:
     if args.systematic:
         words.append(
             f"a systematic error of Legendre P1..P{args.systematic} over the sweep, each "
-            "amplitude (at the sweep's ends) normal with sigma turntable.accuracy_deg "
+            f"amplitude (at the sweep's ends) normal with sigma {share}turntable.accuracy_deg "
             "(`simulate.systematic_pan`)"
         )
+    if args.whole_error:
+        words.append("the reading's whole error at the sweep's ends 1 x turntable.accuracy_deg")
     return ", ".join(words)
 
 
@@ -447,6 +464,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
+    )
+    ap.add_argument(
+        "--whole-error",
+        action="store_true",
+        help="the per-capture and systematic errors share the stated accuracy_deg",
     )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")
