@@ -368,7 +368,13 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
     reading over the session's span, with accuracy_deg at its ends,
     is added to the pan readings and the fit's linear response (one Gauss-Newton step
     from its solution, the same step of the unperturbed data subtracted) taken as one
-    sigma's worth; in quadrature. Zero without accuracy_deg."""
+    sigma's worth; in quadrature. Each shape takes the whole accuracy_deg, not a share:
+    an error within accuracy_deg at every reading (a gear's periodic error over about
+    the sweep's span) projects on P1 and P3 at nearly full size at once
+    (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). Where the error
+    makes the fit free psi_s (stage B0) its response is not linear: the first-order
+    allowance then understates it (docs/benchmarks/accuracy.md `head-coverage`).
+    Zero without accuracy_deg."""
     acc = problem.accuracy_deg
     r = problem.reading_deg
     half = 0.5 * float(np.ptp(r))

@@ -62,7 +62,8 @@ def levenberg_marquardt(
     (backtracking, or beyond the full step where the cost keeps falling), damped
     (Levenberg-Marquardt) only where no step length lowers the cost; after a step
     that had to be shortened, with geodesic acceleration (Transtrum & Sethna 2012:
-    the step bent along the valley by the residuals' second derivative along it).
+    the step bent along the valley by the residuals' second derivative along it), or
+    the plain step where no length of the bent one lowers the cost (`_bent_step`).
 
     Undamped first: over a narrow field the weak directions (fx with c_z, u0 with
     c_x) have eigenvalues many orders below the diagonal, and any Marquardt
