@@ -657,3 +657,52 @@ def test_a_session_whose_accelerated_steps_fail_converges(workflow_config):
     (row,) = bench.run_session(workflow_config["simulation"], "08mm", 7, args, 5.0)
     assert row["converged"], row.get("error")
     assert abs(row["fx_z"]) < 3 and abs(row["u0_z"]) < 3
+
+
+def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflow_config):
+    """The 8 mm seed 1 session of `benchmarks/head.py --gear 0 --stride 64`, fitted with
+    and without a systematic pan error of Legendre P1..P3 (`--systematic 3`, the
+    amplitudes a_n in truth.yaml, every other draw the same; psi_s held in both): the
+    change of fx is the sum of a_n / accuracy_deg times the fit's linear response to
+    each shape at accuracy_deg (what `systematic_pan_sigma` adds in quadrature), within
+    10 %; and the error is within 3 of the stated sigma."""
+    import argparse
+    from dataclasses import replace
+
+    from benchmarks import head as bench
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.fit import linear_responses
+
+    args = argparse.Namespace(stride=64, angle_deg=0.5, row_offset_px=10.0, gear=0.0)
+    fits = {}
+    for shapes in (0, 3):
+        spec, seeds = simulate.session_spec(workflow_config["simulation"], "08mm", 1)
+        spec["turntable"]["sweep_stride_steps"] = args.stride
+        rng = np.random.default_rng([1, 22])
+        spec["head"] = bench.draw_head(rng, 5.0, args.angle_deg, args.row_offset_px)
+        spec["turntable"] |= bench.draw_gear(rng, spec["turntable"]["accuracy_deg"], 0.0)
+        spec["turntable"]["systematic_shapes"] = shapes
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        _, obs = obsim.observe(sim, bench.EDGE_NOISE_PX, rng)
+        fits[shapes] = (fit_session(obs, sim.meta, FitSettings(cross_validation=False)), sim)
+    (plain, _), (drawn, sim) = fits[0], fits[3]
+    assert not any(plain.psi_free) and not any(drawn.psi_free)
+    p, acc = plain.problem, plain.accuracy_deg
+    r = p.reading_deg
+    t = (r - 0.5 * (r.max() + r.min())) / (0.5 * np.ptp(r))
+    shifted = (
+        replace(p, pan_rad=p.pan_rad + np.radians(acc * np.polynomial.legendre.legval(t, c)))
+        for c in ([0, 1], [0, 0, 1], [0, 0, 0, 1])
+    )
+    fx_resp = [
+        d[p.global_index["fx"]] for d in linear_responses(p, plain.layout, plain.state, shifted)
+    ]
+    a = sim.truth["turntable"]["systematic_legendre_deg"]
+    # the readings lag the physical pan by the error: the response to -e
+    predicted = -sum(ai / acc * d for ai, d in zip(a, fx_resp, strict=True))
+    change = drawn.fx_px - plain.fx_px
+    assert abs(change) > 3 * plain.sigmas["fx"]  # the drawn error moves fx: a real test
+    assert change == pytest.approx(predicted, rel=0.1)
+    assert np.linalg.norm(fx_resp) == pytest.approx(drawn.systematic_pan_sigma_px["fx"], rel=0.2)
+    assert abs(drawn.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * drawn.stated_sigmas()["fx"]
