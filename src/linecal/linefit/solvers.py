@@ -162,17 +162,22 @@ def _step(normal, lam: float):
         return None, 0.0
 
 
+BACKTRACK = (0.5, 0.25, 0.125, 1 / 16, 1 / 32, 1 / 64)  # step lengths `_search` tries
+
+
 def _search(cost_at, x, dx, cost: float, backtrack: bool):
     """(alpha, cost) of the full step, or, for an undamped step that raises the cost,
-    of the first of alpha = 1/2, 1/4, 1/8 that lowers it: over a curved valley the
-    Gauss-Newton direction is right and its length is not (damping would turn it
-    toward the gradient and crawl)."""
+    of the first of alpha = 1/2, 1/4, .. 1/64 (BACKTRACK) that lowers it: over a curved
+    valley the Gauss-Newton direction is right and its length is not (damping would
+    turn it toward the gradient and crawl: lam 1e-6 diag(H) gave steps a tenth of the
+    Gauss-Newton one where only 1/16 of it lowered the cost, and the fit ran out of
+    iterations)."""
     if dx is None:
         return 1.0, math.inf
     cost_new = cost_at(x + dx)
     if cost_new <= cost or not backtrack:
         return 1.0, cost_new
-    for alpha in (0.5, 0.25, 0.125):
+    for alpha in BACKTRACK:
         cost_a = cost_at(x + alpha * dx)
         if cost_a <= cost:
             return alpha, cost_a
