@@ -632,13 +632,15 @@ def test_a_pitched_camera_on_a_tilt_over_pan_head(workflow_config):
     assert abs(fit.u0_px - intr["u0_px"]) < 3 * s["u0"]
 
 
-def test_a_session_whose_accelerated_steps_fail_converges(workflow_config):
-    """The benchmark's 8 mm seed 7 with a systematic pan error of Legendre P1..P3 at
-    turntable.accuracy_deg (`benchmarks/head.py --gear 0 --systematic 3 --stride 64`):
-    stage B's geodesic-accelerated step raised the cost at every length, so every
-    iteration fell back to lam 1e-6 damping and crept ("not converged after 30
-    iterations"); with the plain Gauss-Newton step tried first it converges, fx and u0
-    within 3 of their stated sigmas of the truth."""
+@pytest.mark.parametrize("seed", [7, 11])
+def test_a_session_whose_accelerated_steps_fail_converges(workflow_config, seed):
+    """The benchmark's 8 mm seeds 7 and 11 with a systematic pan error of Legendre
+    P1..P3 at turntable.accuracy_deg (`benchmarks/head.py --gear 0 --systematic 3
+    --stride 64`): stage B's geodesic-accelerated step (seed 7), or the plain step down
+    to 1/8 of its length (seed 11), raised the cost, so every iteration fell back to
+    lam 1e-6 damping and crept ("not converged after 30 iterations"); with the plain
+    step tried and backtracked to 1/64 they converge, fx and u0 within 3 of their
+    stated sigmas of the truth."""
     import argparse
 
     from benchmarks import head as bench
@@ -654,7 +656,7 @@ def test_a_session_whose_accelerated_steps_fail_converges(workflow_config):
         whole_error=False,
         models=["head"],
     )
-    (row,) = bench.run_session(workflow_config["simulation"], "08mm", 7, args, 5.0)
+    (row,) = bench.run_session(workflow_config["simulation"], "08mm", seed, args, 5.0)
     assert row["converged"], row.get("error")
     assert abs(row["fx_z"]) < 3 and abs(row["u0_z"]) < 3
 
