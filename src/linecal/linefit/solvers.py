@@ -62,7 +62,8 @@ def levenberg_marquardt(
     (backtracking, or beyond the full step where the cost keeps falling), damped
     (Levenberg-Marquardt) only where no step length lowers the cost; after a step
     that had to be shortened, with geodesic acceleration (Transtrum & Sethna 2012:
-    the step bent along the valley by the residuals' second derivative along it).
+    the step bent along the valley by the residuals' second derivative along it), or
+    the plain step where no length of the bent one lowers the cost (`_bent_step`).
 
     Undamped first: over a narrow field the weak directions (fx with c_z, u0 with
     c_x) have eigenvalues many orders below the diagonal, and any Marquardt
@@ -86,8 +87,9 @@ def levenberg_marquardt(
                 message = f"converged in {it} iterations"  # the step would change nothing
                 return Solved(unpack(lay, x, state), True, message, normal)
             if dx is not None and bent and lam == 0.0:
-                dx = _accelerated(problem, lay, state, normal, x, dx)
-            alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
+                dx, alpha, cost_new = _bent_step(problem, lay, state, normal, x, dx, cost_at, cost)
+            else:
+                alpha, cost_new = _search(cost_at, x, dx, cost, lam == 0.0)
             if cost_new <= cost:
                 break
             lam = max(10 * lam, 1e-6)
@@ -120,6 +122,21 @@ def levenberg_marquardt(
     return Solved(unpack(lay, x, state), False, message, normal)
 
 
+def _bent_step(problem, lay, state, normal, x, dx, cost_at, cost: float):
+    """(step, alpha, cost) after a shortened step: the accelerated step (`_accelerated`)
+    searched; where no length of it lowers the cost, the plain Gauss-Newton step searched
+    instead. Without that fallback a bend that keeps failing (the second derivative
+    along the step a poor guide, e.g. a systematic pan error of a few accuracy_deg)
+    makes every iteration damp, lam 1e-6 diag(H), which stalls along the weak
+    directions: "not converged after 30 iterations" at 0.003 of a step each."""
+    bent = _accelerated(problem, lay, state, normal, x, dx)
+    alpha, cost_new = _search(cost_at, x, bent, cost, True)
+    if cost_new <= cost or bent is dx:
+        return bent, alpha, cost_new
+    alpha, cost_new = _search(cost_at, x, dx, cost, True)
+    return dx, alpha, cost_new
+
+
 def _accelerated(problem, lay, state, normal, x, v, h: float = 0.1, ratio: float = 0.75):
     """v + a / 2, a = -(J^T J)^-1 J^T r_vv with r_vv the second derivative of the data
     residuals along v (central differences at h v); v where |a| > 2 ratio |v| (in the
@@ -145,17 +162,22 @@ def _step(normal, lam: float):
         return None, 0.0
 
 
+BACKTRACK = (0.5, 0.25, 0.125, 1 / 16, 1 / 32, 1 / 64)  # step lengths `_search` tries
+
+
 def _search(cost_at, x, dx, cost: float, backtrack: bool):
     """(alpha, cost) of the full step, or, for an undamped step that raises the cost,
-    of the first of alpha = 1/2, 1/4, 1/8 that lowers it: over a curved valley the
-    Gauss-Newton direction is right and its length is not (damping would turn it
-    toward the gradient and crawl)."""
+    of the first of alpha = 1/2, 1/4, .. 1/64 (BACKTRACK) that lowers it: over a curved
+    valley the Gauss-Newton direction is right and its length is not (damping would
+    turn it toward the gradient and crawl: lam 1e-6 diag(H) gave steps a tenth of the
+    Gauss-Newton one where only 1/16 of it lowered the cost, and the fit ran out of
+    iterations)."""
     if dx is None:
         return 1.0, math.inf
     cost_new = cost_at(x + dx)
     if cost_new <= cost or not backtrack:
         return 1.0, cost_new
-    for alpha in (0.5, 0.25, 0.125):
+    for alpha in BACKTRACK:
         cost_a = cost_at(x + alpha * dx)
         if cost_a <= cost:
             return alpha, cost_a
