@@ -4,10 +4,14 @@ written as its results (linecal.workflow.failure.stage_job)."""
 
 from linecal.workflow.failure import stage_job
 from linecal.workflow.stage import run_rule
-from linecal.workflow.stages import by_name
+from linecal.workflow.stages import STAGES, by_name
 
 files = {**dict(snakemake.input.items()), **dict(snakemake.output.items())}
 work, on_failure = stage_job(
-    by_name()[snakemake.rule], files, snakemake.params.settings, snakemake.params.session_path
+    by_name()[snakemake.rule],
+    files,
+    snakemake.params.settings,
+    snakemake.params.session_path,
+    STAGES,
 )
 run_rule(snakemake, work, on_failure)

@@ -17,9 +17,9 @@ and the split-half cross-validation verdicts; the SHA-256 of every input and
 the software that made it (from the provenance block). The page has no
 script and loads nothing: it is the same file in the report and on disk.
 
-A session that failed gets a certificate that says so (`failed_certificate_html`:
-the stage, the file, the problem and the fix; no result), from its failure
-result (linecal.failresult).
+A session that failed gets a certificate that says so
+(`failresult.failed_certificate_html`: the stage, the file, the problem and the
+fix; no result), from its failure result.
 
 The `recommended` and `mrcal.cross_validation` blocks of calibration.yaml
 are optional: without `recommended` the generalised fit is taken (the paper's
@@ -461,27 +461,6 @@ def _write(out, text: str, source, stage: str) -> None:
     provenance.write_sidecar(out, provenance.record(stage, {"calibration": source}))
 
 
-def failed_certificate_html(
-    failure: failresult.Failure, session_path: str | None, of: str = "session"
-) -> str:
-    """The certificate of a session (or a mount: `of`) that failed: no result, the first
-    failure (stage, file, problem, fix) and its marker line (`failresult.Failure.line`)."""
-    what = f"{of} <code>{esc(session_path)}</code>" if session_path else f"this {of}"
-    rows = [
-        ("stage", failure.stage),
-        ("file", failure.file or "-"),
-        ("problem", failure.problem),
-        ("fix", failure.fix or "-"),
-    ]
-    body = [
-        f"<!-- {failure.line()} -->",
-        f"<p>{verdict_html(False, 'No calibration.')} {what[0].upper() + what[1:]} failed: it "
-        "has no result to certify. Fix the problem below and run the workflow again.</p>",
-        table_html(("", ""), rows),
-    ]
-    return page("Calibration certificate: failed", "\n".join(body))
-
-
 def write_certificate(calibration_yaml, out) -> None:
     """certificate.html (and its provenance sidecar) of one session's calibration.yaml."""
     cal = read_calibration(calibration_yaml)
@@ -526,7 +505,7 @@ def write_mount_certificate(calibration_yaml, out) -> None:
     page that says the mount has no result and why when it is a failure result."""
     failed = failresult.from_doc(safeyaml.read_mapping(calibration_yaml, result=True))
     if failed is not None:
-        page_text = failed_certificate_html(failed, None, of="mount")
+        page_text = failresult.failed_certificate_html(failed, None, of="mount")
         _write(out, page_text, calibration_yaml, "mount_certificate")
         return
     doc = session.read_result_yaml(calibration_yaml, "calibration.yaml")

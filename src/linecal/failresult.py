@@ -10,7 +10,8 @@ holds no legend and one `## failed: {...}` line; a camera model, a certificate
 or a text file a line `linecal failed: {...}` (a camera model mrcal refuses to
 load, a page that says why). Every reader of results refuses such a file with
 `refusal`: a LinecalError naming it and the stage that failed, its problem and
-its fix. This module reads no file (the readers that call it do).
+its fix; a failed session's certificate page is `failed_certificate_html`. This
+module reads no file (the readers that call it do).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from linecal.errors import LinecalError
+from linecal.htmlpage import esc, page, table_html, verdict_html
 
 STATUS = "failed"  # a YAML failure result's `status`
 FIELDS = ("stage", "file", "problem", "fix")
@@ -113,3 +115,24 @@ def refusal(path: str | Path | None, failure: Failure) -> LinecalError:
         f"holds no result: {failure.sentence()}",
         f"{fix} run the workflow again (results/tables/failed_sessions.csv lists it)",
     )
+
+
+# here, not in linecal.certificate: every stage writes it (a failed session's page), so
+# a change to the certificate's code reruns the certificate alone
+def failed_certificate_html(failure: Failure, session_path: str | None, of: str = "session") -> str:
+    """The certificate page of a session (or a mount: `of`) that failed: no result, the first
+    failure (stage, file, problem, fix) and its marker line (`Failure.line`)."""
+    what = f"{of} <code>{esc(session_path)}</code>" if session_path else f"this {of}"
+    rows = [
+        ("stage", failure.stage),
+        ("file", failure.file or "-"),
+        ("problem", failure.problem),
+        ("fix", failure.fix or "-"),
+    ]
+    body = [
+        f"<!-- {failure.line()} -->",
+        f"<p>{verdict_html(False, 'No calibration.')} {what[0].upper() + what[1:]} failed: it "
+        "has no result to certify. Fix the problem below and run the workflow again.</p>",
+        table_html(("", ""), rows),
+    ]
+    return page("Calibration certificate: failed", "\n".join(body))

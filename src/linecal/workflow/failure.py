@@ -1,6 +1,6 @@
 """Failure as data: a stage that fails writes its failure as its result (issue 21 item 2).
 
-    work, on_failure = stage_job(stage, files, settings, "lab/s01")
+    work, on_failure = stage_job(stage, files, settings, "lab/s01", STAGES)
     status = stage.guard(work, stage.name, on_failure)   # 0: its results, or its failure
     done, failed = split_calibrations({"lab/s01": ".../calibration.yaml", ...})
 
@@ -28,10 +28,9 @@ import zlib
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from linecal import certificate, failresult, fileio, provenance, safeyaml, vnlog
+from linecal import failresult, fileio, provenance, safeyaml, vnlog
 from linecal.errors import LinecalError
 from linecal.failresult import Failure
-from linecal.workflow import stages as stage_table
 
 LOG = logging.getLogger(__name__)
 
@@ -72,7 +71,7 @@ def _write_json(path, failure: Failure, prov: Mapping, session_path) -> None:
 
 
 def _write_page(path, failure: Failure, prov: Mapping, session_path) -> None:
-    fileio.write_text_atomic(path, certificate.failed_certificate_html(failure, session_path))
+    fileio.write_text_atomic(path, failresult.failed_certificate_html(failure, session_path))
     provenance.write_sidecar(path, prov)
 
 
@@ -143,9 +142,10 @@ def write_failure_results(
     LOG.info("wrote %s as failure results: %s", ", ".join(st.outputs.values()), failure.sentence())
 
 
-def upstream(st, files: Mapping, stages=None) -> Failure | None:
-    """The first failure an input result of stage `st` carries (None: none is one)."""
-    made_by = stage_table.producer(stage_table.STAGES if stages is None else stages)
+def upstream(st, files: Mapping, stages) -> Failure | None:
+    """The first failure an input result of stage `st` (an output of one of `stages`, the
+    stage table) carries (None: none is one)."""
+    made_by = {key for other in stages for key in other.outputs}
     for key in st.inputs:
         if key in made_by and key in files:
             found = read(files[key])
@@ -154,10 +154,12 @@ def upstream(st, files: Mapping, stages=None) -> Failure | None:
     return None
 
 
-def stage_job(st, files: Mapping, settings: Mapping, session_path: str, stages=None):
-    """(work, on_failure) of stage `st` for `stage.guard`: the work (or, when an input is
-    a failure result, that failure written as the stage's results, the work not run)
-    and what a LinecalError of the work writes (its failure results)."""
+def stage_job(st, files: Mapping, settings: Mapping, session_path: str, stages):
+    """(work, on_failure) of stage `st` of `stages` (the stage table,
+    linecal.workflow.stages.STAGES: passed in, so that the rules across sessions, which
+    read failure results here, do not depend on every stage's code) for `stage.guard`:
+    the work (or, when an input is a failure result, that failure written as the stage's
+    results, the work not run) and what a LinecalError of the work writes."""
 
     def work():
         first = upstream(st, files, stages)
