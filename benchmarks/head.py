@@ -455,8 +455,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         w.writerows(rows)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
+def parser() -> argparse.ArgumentParser:
+    """The benchmark's options (`parser().parse_args([...])`: its defaults, for a test)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--lenses", nargs="+", default=["08mm", "16mm"])
     ap.add_argument("--seeds", type=int, default=20)
@@ -493,7 +493,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/REGION")
     ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
     ap.add_argument("--region", default=DOC_REGION, choices=docpages.HEAD_REGIONS)
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     args.out = args.out or ROOT / "results" / "benchmarks" / args.region
     simulation = linecal_config.load_config(args.config)["simulation"]
     rows, witness = [], []

@@ -674,20 +674,11 @@ def test_a_session_whose_accelerated_steps_fail_converges(workflow_config, seed)
     lam 1e-6 damping and crept ("not converged after 30 iterations"); with the plain
     step tried and backtracked to 1/64 they converge, fx and u0 within 3 of their
     stated sigmas of the truth."""
-    import argparse
 
     from benchmarks import head as bench
 
-    args = argparse.Namespace(
-        stride=64,
-        angle_deg=0.5,
-        row_offset_px=10.0,
-        kind="pan_over_tilt",
-        state_row=False,
-        gear=0.0,
-        systematic=3,
-        whole_error=False,
-        models=["head"],
+    args = bench.parser().parse_args(
+        ["--stride", "64", "--gear", "0", "--systematic", "3", "--models", "head"]
     )
     (row,) = bench.run_session(workflow_config["simulation"], "08mm", seed, args, 5.0)
     assert row["converged"], row.get("error")
@@ -701,7 +692,6 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     change of fx is the sum of a_n / accuracy_deg times the fit's linear response to
     each shape at accuracy_deg (what `systematic_pan_sigma` adds in quadrature), within
     10 %; and the error is within 3 of the stated sigma."""
-    import argparse
     from dataclasses import replace
 
     from benchmarks import head as bench
@@ -709,7 +699,7 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     from linecal.linefit import FitSettings, fit_session
     from linecal.linefit.fit import linear_responses
 
-    args = argparse.Namespace(stride=64, angle_deg=0.5, row_offset_px=10.0, gear=0.0)
+    args = bench.parser().parse_args(["--stride", "64", "--gear", "0"])
     fits = {}
     for shapes in (0, 3):
         spec, seeds = simulate.session_spec(workflow_config["simulation"], "08mm", 1)
