@@ -31,6 +31,41 @@ def small_simulation(workflow_config):
     return sim
 
 
+@pytest.fixture
+def written(tmp_path, small_simulation):
+    """One small simulated 06mm session written to tmp_path/s01: (its folder, the sim)."""
+    from linecal import session, simulate
+
+    spec, seeds = simulate.session_spec(small_simulation, "06mm", 1)
+    sim = simulate.simulate_session(spec, seeds)
+    session.write_session(tmp_path / "s01", sim.meta, sim.image, sim.turntable, sim.truth)
+    return tmp_path / "s01", sim
+
+
+def recommend_fit_alone(block: dict, meta: dict) -> dict:
+    """linecal.recommend's answer (to_dict) for a session whose paper solve gave nothing
+    and whose generalised fit is `block` (LineFit.to_dict()), of an 8 mm session `meta`."""
+    from linecal.recommend import recommend
+    from linecal.record import Calibration
+
+    cal = Calibration(
+        path="x/calibration.yaml",
+        session_path="sim/08mm",
+        lens="08mm",
+        session="s01",
+        nominal_focal_length_mm=8.0,
+        pixels=int(meta["sensor"]["pixels"]),
+        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
+        sensor=meta["sensor"],
+        paper={"converged": False, "message": "not run"},
+        intrinsics_history=[],
+        joint_history=[],
+        mrcal=block,
+        applicability={},
+    )
+    return recommend(cal).to_dict()
+
+
 @pytest.fixture(autouse=True)
 def linecal_log():
     """Restores linecal's logger after every test (one that calls a tool's main, or

@@ -23,6 +23,7 @@ from pathlib import Path
 import mrcal
 import numpy as np
 import pytest
+from conftest import recommend_fit_alone
 from scipy.optimize import brentq
 
 from linecal import head, lensmodel, simulate
@@ -455,8 +456,6 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     the fit reports, and covers the truth within 3 of its sigmas, saying why. With the
     unstated_head: warn nothing is reported, as in revision 2."""
     from linecal.linefit import FitSettings, fit_session
-    from linecal.recommend import recommend
-    from linecal.record import Calibration
 
     sim, obs = _head_session(workflow_config, "08mm", CONE, 0.03)
     meta = copy.deepcopy(sim.meta)
@@ -467,22 +466,7 @@ def test_without_the_head_the_answer_of_record_covers_the_cone_bias(workflow_con
     block = today.to_dict()
     assert abs(block["fx_px"] - intr["fx_px"]) > 10 * block["fx_sigma_px"]
     assert set(block["unstated_head_px"]) == {"fx", "u0"}
-    cal = Calibration(
-        path="x/calibration.yaml",
-        session_path="sim/08mm",
-        lens="08mm",
-        session="s01",
-        nominal_focal_length_mm=8.0,
-        pixels=int(meta["sensor"]["pixels"]),
-        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
-        sensor=meta["sensor"],
-        paper={"converged": False, "message": "not run"},
-        intrinsics_history=[],
-        joint_history=[],
-        mrcal=block,
-        applicability={},
-    )
-    rec = recommend(cal).to_dict()
+    rec = recommend_fit_alone(block, meta)
     assert rec["method"] == "mrcal" and "turntable.head" in rec["reason"]
     for q in ("fx", "u0"):
         assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < 3 * rec[f"{q}_sigma_px"]

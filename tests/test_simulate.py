@@ -27,14 +27,6 @@ from linecal import lensmodel, session, simulate
 from linecal.flatfield import FlatField, smooth_shading
 
 
-@pytest.fixture
-def written(tmp_path, small_simulation):
-    spec, seeds = simulate.session_spec(small_simulation, "06mm", 1)
-    sim = simulate.simulate_session(spec, seeds)
-    session.write_session(tmp_path / "s01", sim.meta, sim.image, sim.turntable, sim.truth)
-    return tmp_path / "s01", sim
-
-
 def test_written_session_is_valid(written):
     directory, sim = written
     s = session.load_session_files(

@@ -19,16 +19,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import recommend_fit_alone
 
 from linecal import config, head, session, simulate
-
-
-@pytest.fixture
-def written(tmp_path, small_simulation):
-    spec, seeds = simulate.session_spec(small_simulation, "06mm", 1)
-    sim = simulate.simulate_session(spec, seeds)
-    session.write_session(tmp_path / "s01", sim.meta, sim.image, sim.turntable, sim.truth)
-    return tmp_path / "s01", sim
 
 
 def test_the_simulator_states_its_head_and_the_checker_accepts_it(written, caplog):
@@ -68,8 +61,6 @@ def test_widening_by_default_covers_a_pan_over_tilt_session_without_its_head(wor
     without its head misses fx by many of its own sigmas, the answer of record not."""
     from benchmarks import obsim
     from linecal import linefit
-    from linecal.recommend import recommend
-    from linecal.record import Calibration
 
     cfg = copy.deepcopy(workflow_config)
     cfg["mrcal_fit"].pop("unstated_head", None)
@@ -96,22 +87,7 @@ def test_widening_by_default_covers_a_pan_over_tilt_session_without_its_head(wor
     block = fit.to_dict()
     intr = sim.truth["intrinsics"]
     assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_px"]  # the cone bias
-    cal = Calibration(
-        path="x/calibration.yaml",
-        session_path="synthetic/08mm",
-        lens="08mm",
-        session="s01",
-        nominal_focal_length_mm=8.0,
-        pixels=int(sim.meta["sensor"]["pixels"]),
-        pixel_pitch_um=float(sim.meta["sensor"]["pixel_pitch_um"]),
-        sensor=sim.meta["sensor"],
-        paper={"converged": False, "message": "not run"},
-        intrinsics_history=[],
-        joint_history=[],
-        mrcal=block,
-        applicability={},
-    )
-    rec = recommend(cal).to_dict()
+    rec = recommend_fit_alone(block, sim.meta)
     assert "turntable.head" in rec["reason"]
     for q in ("fx", "u0"):
         assert abs(rec[f"{q}_px"] - intr[f"{q}_px"]) <= 3 * rec[f"{q}_sigma_px"]
