@@ -373,22 +373,34 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
     makes the fit free psi_s (stage B0) its response is not linear: the first-order
     allowance then understates it (docs/benchmarks/accuracy.md `head-coverage`).
     Zero without accuracy_deg."""
+    return pan_sigma_of(problem, systematic_pan_responses(problem, lay, state, shapes))
+
+
+def systematic_pan_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
+    """(shapes, n_globals): the fit's linear response to each of Legendre P1..P`shapes` of
+    the pan reading over the session's span, accuracy_deg at its ends
+    (`systematic_pan_sigma`); no rows without accuracy_deg."""
     acc = problem.accuracy_deg
     r = problem.reading_deg
     half = 0.5 * float(np.ptp(r))
     if not acc or half <= 0 or shapes <= 0:
-        return {"fx": 0.0, "u0": 0.0}
+        return np.zeros((0, len(problem.names)))
     t = (r - 0.5 * (r.max() + r.min())) / half
-    gi = problem.global_index
     shapes_deg = (
         acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
     )
-    responses = linear_responses(
+    rows = linear_responses(
         problem,
         lay,
         state,
         (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
     )
+    return np.array(rows).reshape(len(rows), len(problem.names))
+
+
+def pan_sigma_of(problem: Problem, responses) -> dict:
+    """{fx, u0: px}: the root sum of squares of `responses`' fx and u0 entries."""
+    gi = problem.global_index
     sq = {"fx": 0.0, "u0": 0.0}
     for d in responses:  # plain sums, in order (sum() of floats compensates since 3.12)
         for q in sq:
@@ -505,11 +517,17 @@ def with_unstated_head(fit: LineFit) -> LineFit:
 def with_systematic_pan_sigma(fit: LineFit, shapes: int) -> LineFit:
     """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas)."""
     try:
-        extra = systematic_pan_sigma(fit.problem, fit.layout, fit.state, shapes)
+        responses = systematic_pan_responses(fit.problem, fit.layout, fit.state, shapes)
     except np.linalg.LinAlgError:
         return fit
+    extra = pan_sigma_of(fit.problem, responses)
     held = {q: math.hypot(fit.held_sigma_px.get(q, 0.0), extra[q]) for q in extra}
-    return replace(fit, held_sigma_px=held, systematic_pan_sigma_px=extra)
+    return replace(
+        fit,
+        held_sigma_px=held,
+        systematic_pan_sigma_px=extra,
+        systematic_pan_responses=responses,
+    )
 
 
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:

@@ -112,6 +112,9 @@ class LineFit(FittedIntrinsics):
     held_sigma_px: dict[str, float] = field(default_factory=dict)
     # the part of it from a smooth systematic turntable error (`fit.systematic_pan_sigma`)
     systematic_pan_sigma_px: dict[str, float] = field(default_factory=dict)
+    # its responses, (shapes, n_globals) (`fit.systematic_pan_responses`; the hand-over's
+    # covariance reads them), None where not taken
+    systematic_pan_responses: np.ndarray | None = field(default=None, repr=False)
     # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
     # would leave (`fit.unstated_head_bias`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)

@@ -80,19 +80,12 @@ def write_fit_covariance(path, fit, lensmodel: str, fit_file, shapes: int, prov)
 
 
 def systematic_responses(problem, lay, state, shapes: int) -> np.ndarray:
-    """(shapes, n_globals): the fit's linear response to Legendre P1..P`shapes` of the pan
-    reading with turntable.accuracy_deg at its ends, as `linefit.fit.systematic_pan_sigma`
-    takes it (whose fx and u0 entries are these rows' norms), every global kept."""
-    acc = problem.accuracy_deg
-    r = problem.reading_deg
-    half = 0.5 * float(np.ptp(r))
-    if not acc or half <= 0 or shapes <= 0:
-        return np.zeros((0, len(problem.names)))
-    t = (r - 0.5 * (r.max() + r.min())) / half
-    errors = [
-        acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
-    ]
-    return pan_error_responses(problem, lay, state, errors)
+    """(shapes, n_globals): `linefit.fit.systematic_pan_responses`, the fit's linear
+    response to Legendre P1..P`shapes` of the pan reading with turntable.accuracy_deg at
+    its ends (whose fx and u0 entries' norms are `systematic_pan_sigma`)."""
+    from linecal.linefit.fit import systematic_pan_responses  # linefit (mrcal) only when used
+
+    return systematic_pan_responses(problem, lay, state, shapes)
 
 
 def pan_error_responses(problem, lay, state, errors_deg) -> np.ndarray:
@@ -150,7 +143,9 @@ def fit_responses(fit, names, shapes: int) -> np.ndarray:
     a fit without its problem, a mount's)."""
     resp = np.zeros((0, len(names)))
     if getattr(fit, "problem", None) is not None and fit.state is not None:
-        full = systematic_responses(fit.problem, fit.layout, fit.state, shapes)
+        full = getattr(fit, "systematic_pan_responses", None)  # the fit's own, when taken
+        if full is None or len(full) != shapes:
+            full = systematic_responses(fit.problem, fit.layout, fit.state, shapes)
         gi = fit.problem.global_index
         resp = full[:, [gi[n] for n in names]] if full.size else resp
     return resp
