@@ -11,11 +11,15 @@ results/ (the prose around it stays hand-written):
     <!-- /generated -->
 
 BLOCKS declares every region once: its page, its name, the results file it is made
-from and how (`quote`: the file, or one of its sections; or a function of the file).
+from and how (`quote`: the file, or one of its sections; or a function of the file: a
+table, or a sentence of the prose whose figures are measured). A source with a `*` is
+a pattern (e.g. every session's paper.yaml), its files made into one region.
 Each region opens with the line naming its file and the commit that file was made at
 (its provenance's git commit; a file without provenance: the checkout's commit when
-the region was made, said so). A region whose file does not exist is left as it is,
-and the record says so: `make docs` refreshes what results/ holds, it runs nothing.
+the region was made, said so); a file made with uncommitted changes is flagged there
+in bold (and in the record): no commit reproduces it. A region whose file does not
+exist is left as it is, and the record says so: `make docs` refreshes what results/
+holds, it runs nothing.
 The realism suite writes its region with the same `write_block` (realism.py --doc).
 """
 
@@ -23,12 +27,15 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import re
 import statistics
 import sys
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 from linecal import provenance, safeyaml
@@ -306,10 +313,171 @@ def handover_round_trip(path: Path) -> str:
     return "\n".join(out) + "\n"
 
 
+# ----------------------------------------------------------- sentences -----
+# The prose's measured figures, made from the file they are measured in.
+
+
+def _mean_se(values: list[float]) -> tuple[float, float]:
+    """Mean and its standard error (sd / sqrt(n)) of the finite `values`."""
+    v = [x for x in values if math.isfinite(x)]
+    if not v:
+        return math.nan, math.nan
+    se = statistics.stdev(v) / math.sqrt(len(v)) if len(v) > 1 else math.nan
+    return statistics.fmean(v), se
+
+
+def crosscheck_verdicts(path: Path) -> str:
+    """From a run's crosscheck.csv (and the failed_sessions.csv beside it): the sessions
+    calibrated and failed, the method each calibration recommends, and in how many the
+    two methods agree within crosscheck.LIMIT_SIGMA and the fit's split halves agree."""
+    from linecal.crosscheck import LIMIT_SIGMA
+
+    failed_csv = path.with_name("failed_sessions.csv")
+    failed = {r["session_path"] for r in _rows(failed_csv)} if failed_csv.is_file() else set()
+    rows = [r for r in _rows(path) if r["path"] not in failed]
+    n = len(rows)
+    chosen = Counter(r["recommended"] or "none" for r in rows)
+    agree = sum(r["verdict"] == "agree" for r in rows)
+    halves = [r["cv_ok"].lower() for r in rows if r["cv_ok"].lower() in ("true", "false")]
+    methods = ", ".join(f"{m} in {k}" for m, k in sorted(chosen.items()))
+    return (
+        f"{n} sessions calibrated and {len(failed)} failed (`{failed_csv.name}`); the "
+        f"recommended method: {methods or 'none'}; the two methods agree within "
+        f"{LIMIT_SIGMA:g} sigma in {agree} of {n} (verdict `agree`); the fit's split halves "
+        f"agree in {halves.count('true')} of the {len(halves)} sessions split.\n"
+    )
+
+
+def paper_rule(paths: list[Path]) -> str:
+    """From each session's paper.yaml: per lens folder, the sessions where the paper's
+    stop rule (`stop_rule.met`: fx and u0 changing by less than `rel_tol` within
+    `max_rounds` rounds, Section 2.3) was met; the thresholds from the files' provenance."""
+    met: dict[str, list[bool]] = {}
+    rules = set()
+    for p in paths:
+        doc = safeyaml.read_mapping(p, "a paper result")
+        rule = (doc.get("paper") or {}).get("stop_rule") or {}
+        met.setdefault(p.parent.parent.name, []).append(rule.get("met") is True)
+        solver = ((doc.get("provenance") or {}).get("config") or {}).get("paper_solver") or {}
+        rules.add((solver.get("rel_tol"), solver.get("max_rounds")))
+    n = sum(len(v) for v in met.values())
+    k = sum(sum(v) for v in met.values())
+    said = "; ".join(
+        f"{100 * tol:g} % within {rounds} rounds" if tol is not None else "not recorded"
+        for tol, rounds in sorted(rules, key=str)
+    )
+    per_lens = ", ".join(f"{lens} {sum(v)} of {len(v)}" for lens, v in sorted(met.items()))
+    return f"The paper's stop rule ({said}) is met in {k} of {n} sessions: {per_lens}.\n"
+
+
+def paper_u0_bias(path: Path) -> str:
+    """From accuracy_vs_truth.csv: per lens, the mean u0 error of the paper's method and of
+    the fit, each +- its standard error over the sessions; the lenses where it is beyond
+    twice that (a bias beyond the sessions' noise)."""
+    rows = _rows(path)
+    parts, biased = [], {"paper": [], "fit": []}
+    for lens in dict.fromkeys(r["lens"] for r in rows):
+        rs = [r for r in rows if r["lens"] == lens]
+        cells = []
+        for method, col in (("paper", "u0_err_px"), ("fit", "mrcal_u0_err_px")):
+            mean, se = _mean_se([_num(r[col]) for r in rs])
+            cells.append(f"{method} {mean:+.3g} +- {se:.2g} px")
+            if math.isfinite(se) and abs(mean) > 2 * se:
+                biased[method].append(lens)
+        parts.append(f"{lens} {', '.join(cells)}")
+    beyond = "; ".join(f"the {m}'s at {', '.join(v) or 'no lens'}" for m, v in biased.items())
+    return (
+        f"Mean `u0` error +- its standard error over the sessions: {'; '.join(parts)}. "
+        f"Beyond twice its standard error: {beyond}.\n"
+    )
+
+
+def mount_summary(path: Path, targets: bool = True) -> str:
+    """From a mount benchmark's <variant>.csv: the joint fits converged, their spread over
+    the joint bound, their coverage, fx's sigma against the better single session's per
+    lens; with `targets`, issue 12's figures to beat (benchmarks.targets)."""
+    from benchmarks.targets import MOUNT_FIGURES_TO_BEAT
+
+    rows = _rows(path)
+    conv = sum(int(r["converged"]) for r in rows)
+    seeds = sum(int(r["seeds"]) for r in rows)
+
+    def span(values, fmt=".2f"):
+        v = [x for x in values if math.isfinite(x)]
+        low, high = (f"{min(v):{fmt}}", f"{max(v):{fmt}}") if v else ("-", "-")
+        return low if low == high else f"{low}-{high}"
+
+    spread = {q: span([_num(r[f"{q}_spread_over_bound"]) for r in rows]) for q in ("fx", "u0")}
+    within = {q: sum(int(r[f"{q}_within_2sigma"]) for r in rows) for q in ("fx", "u0")}
+    gains = []
+    for lens in dict.fromkeys(r["lens"] for r in rows):
+        rs = [r for r in rows if r["lens"] == lens]
+        ratio = span([_num(r["single_fx_sigma_px"]) / _num(r["fx_sigma_px"]) for r in rs], ".3g")
+        sigma = span([_num(r["fx_sigma_px"]) for r in rs], ".2g")
+        pct = span([_num(r["fx_sigma_pct"]) for r in rs], ".2g")
+        gains.append(f"{lens} {ratio}x ({sigma} px, {pct} %)")
+    out = (
+        f"{conv} of {seeds} joint fits converged; their `fx` and `u0` spread are "
+        f"{spread['fx']} and {spread['u0']} of the joint Cramer-Rao bound; within 2 sigma "
+        f"(95 % expected): `fx` {within['fx']}, `u0` {within['u0']} of {conv}; `fx`'s sigma "
+        f"is smaller than the better single session's by: {'; '.join(gains)}."
+    )
+    if targets:
+        figures = []
+        for lens, what, checks in MOUNT_FIGURES_TO_BEAT:
+            rs = [r for r in rows if r["lens"] == lens]
+            if not rs:
+                continue
+            worst = {k: max(_num(r[k]) for r in rs) for k, _ in checks}
+            ok = all(worst[k] < limit for k, limit in checks)
+            said = ", ".join(f"{k} at most {worst[k]:.2g}" for k, _ in checks)
+            figures.append(f"{what}: {said} ({'met' if ok else 'missed'})")
+        out += " Issue 12's figures to beat: " + "; ".join(figures) + "."
+    return out + "\n"
+
+
+def drift_table(paths: list[Path]) -> str:
+    """From each lens label's drift.json (rule drift): its verdict, its sessions, and the
+    newest session against the reference (the first by captured date) and the pair
+    farthest apart in combined sigmas: largest |diff|, in sigmas, the fitted pan turn."""
+    out = [
+        "| lens | verdict | sessions | pair | largest \\|diff\\|, px | in combined sigmas "
+        "| turn, deg |",
+        "|---|---|---:|---|---:|---:|---:|",
+    ]
+
+    def cell(value, fmt):
+        return "-" if value is None else f"{value:{fmt}}"
+
+    for p in paths:
+        doc = json.loads(p.read_text())
+        diffs = doc.get("diffs") or []
+        pairs = {"newest": diffs[-1]} if diffs else {}
+        far = max(diffs, key=lambda d: d.get("max_sigmas") or 0.0) if diffs else None
+        if far is not None and far is not diffs[-1]:
+            pairs["farthest"] = far
+        n = len((doc.get("history") or {}).get("sessions") or [])
+        if not pairs:
+            out.append(f"| {doc['lens']} | {doc['verdict']} | {n} | - | - | - | - |")
+        for kind, d in pairs.items():
+            cells = [
+                doc["lens"],
+                doc["verdict"],
+                str(n),
+                f"{kind}: {d['session']} against {d['against']}",
+                cell(d.get("max_abs_diff_px"), ".3g"),
+                cell(d.get("max_sigmas"), ".2g"),
+                cell(d.get("rotation_deg"), "+.3g"),
+            ]
+            out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 @dataclass(frozen=True)
 class Block:
     """One generated region: `page` relative to the repository's root, `source` to the
-    results folder (config results_dir)."""
+    results folder (config results_dir): a file (`make` takes its path) or, with a `*`,
+    a pattern (`make` takes the list of its files, sorted)."""
 
     page: str
     name: str
@@ -323,6 +491,18 @@ class Block:
         if self.config is None:
             return Path(results)
         return Path(safeyaml.read_mapping(ROOT / self.config, "the config")["results_dir"])
+
+    @property
+    def pattern(self) -> bool:
+        return "*" in self.source
+
+    def files(self, results: str | Path) -> list[Path]:
+        """The source files that exist in `results` (none: the region is kept)."""
+        folder = self.folder(results)
+        if self.pattern:
+            return sorted(p for p in folder.glob(self.source) if p.is_file())
+        path = folder / self.source
+        return [path] if path.is_file() else []
 
 
 TABLES = "tables"
@@ -341,7 +521,12 @@ SPEED = "benchmarks/speed"
 MOUNT = "benchmarks/mount"
 BLOCKS = (
     Block("docs/results.md", "default-data", f"{TABLES}/accuracy_vs_truth.csv", truth_by_lens),
+    Block(
+        "docs/results.md", "default-data-verdicts", f"{TABLES}/crosscheck.csv", crosscheck_verdicts
+    ),
     Block("docs/results.md", "table4", f"{TABLES}/table4.md", quote()),
+    Block("docs/results.md", "paper-rule", "sessions/**/paper.yaml", paper_rule),
+    Block("docs/results.md", "paper-u0-bias", f"{TABLES}/accuracy_vs_truth.csv", paper_u0_bias),
     # the speed benchmark's summary.md states its commit (its Configuration line)
     Block("docs/results.md", "speed", f"{SPEED}/floor.csv", speed_floor, f"{SPEED}/summary.md"),
     Block(
@@ -374,10 +559,26 @@ BLOCKS = (
         beyond_by_lens,
         config="config/beyond.yaml",
     ),
+    Block(
+        "docs/results.md",
+        "beyond-verdicts",
+        f"{TABLES}/crosscheck.csv",
+        crosscheck_verdicts,
+        config="config/beyond.yaml",
+    ),
+    Block("docs/results.md", "mount-summary", f"{MOUNT}/two-distances.csv", mount_summary),
     # benchmarks/bench_mount.py --out: one file per variant
     *(
         Block("docs/benchmarks/mount.md", f"mount-{name}", f"{MOUNT}/{name}.csv", mount_table)
         for name in ("two-distances", "rendered", "one-distance")
+    ),
+    *(
+        Block("docs/benchmarks/mount.md", f"mount-{name}-reading", f"{MOUNT}/{name}.csv", make)
+        for name, make in (
+            ("two-distances", mount_summary),
+            ("rendered", mount_summary),
+            ("one-distance", partial(mount_summary, targets=False)),
+        )
     ),
     *(  # benchmarks/head.py --region NAME: its summary.md under benchmarks/NAME
         Block("docs/benchmarks/accuracy.md", name, f"benchmarks/{name}/summary.md", quote())
@@ -389,6 +590,7 @@ BLOCKS = (
         "sessions/synthetic/16mm/s01/handover/pixel_to_angle.vnl",
         handover_round_trip,
     ),
+    Block("docs/tools.md", "drift", "drift/*/drift.json", drift_table),
     Block(
         "docs/tools.md",
         "verify",
@@ -400,6 +602,8 @@ BLOCKS = (
 
 
 _STATED_COMMIT = re.compile(r"\bcommit ([0-9a-f]{7,40})( with uncommitted changes)?")
+# a source made with uncommitted changes: said in bold in its region's first line
+DIRTY = "**with uncommitted changes: no commit reproduces it; rerun it at a clean commit**"
 
 
 def made_at(source: Path, commit_in: Path | None = None) -> str:
@@ -407,20 +611,28 @@ def made_at(source: Path, commit_in: Path | None = None) -> str:
     ("commit <sha>"), else said to be unrecorded (with the checkout's, for reference)."""
     git = (provenance.inspect(source).block or {}).get("git") or {}
     if git.get("commit"):
-        dirty = " with uncommitted changes" if git.get("dirty") else ""
+        dirty = f" {DIRTY}" if git.get("dirty") else ""
         return f"made at commit {str(git['commit'])[:7]}{dirty} (its provenance)"
     stated = _STATED_COMMIT.search(commit_in.read_text()) if commit_in else None
     if stated:
-        return f"made at commit {stated.group(1)[:7]}{stated.group(2) or ''} ({commit_in.name})"
+        dirty = f" {DIRTY}" if stated.group(2) else ""
+        return f"made at commit {stated.group(1)[:7]}{dirty} ({commit_in.name})"
     here = provenance.git_state(ROOT)
     dirty = " with uncommitted changes" if here["dirty"] else ""
     return f"its commit not recorded (the docs made at {str(here['commit'])[:7]}{dirty})"
 
 
+def made_at_all(paths: list[Path]) -> str:
+    """`made_at` of a pattern's files: one phrase if they agree, else each with its count."""
+    said = Counter(made_at(p).replace(" (its provenance)", "") for p in paths)
+    if len(said) == 1:
+        return f"{next(iter(said))} (their provenance)"
+    return "; ".join(f"{n} {what}" for what, n in sorted(said.items())) + " (their provenance)"
+
+
 def sources(results: str | Path, blocks=BLOCKS) -> list[str]:
     """The source files of `blocks` that exist in `results` (rule docs' inputs)."""
-    paths = [b.folder(results) / b.source for b in blocks]
-    return [str(p) for p in paths if p.is_file()]
+    return [str(p) for b in blocks for p in b.files(results)]
 
 
 def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]:
@@ -431,19 +643,26 @@ def generate(results: str | Path, root: Path = ROOT, blocks=BLOCKS) -> list[str]
     done, texts = [], {}
     for b in blocks:
         source = b.folder(results) / b.source
-        if not source.is_file():
+        files = b.files(results)
+        if not files:
             done.append(f"- {b.page} `{b.name}`: kept as it is ({source} does not exist)")
             continue
         try:
-            text = b.make(source)
-        except (LinecalError, KeyError, ValueError) as e:
-            problem = e.problem if isinstance(e, LinecalError) else f"cannot be read: {e!r}"
-            fix = e.fix if isinstance(e, LinecalError) else "rerun what writes it"
-            raise LinecalError(source, problem, fix) from None
+            text = b.make(files) if b.pattern else b.make(source)
+        except (LinecalError, KeyError, ValueError, TypeError) as e:
+            mine = isinstance(e, LinecalError)
+            problem = e.problem if mine else f"cannot be read: {e!r}"
+            fix = e.fix if mine else "rerun what writes it"
+            raise LinecalError((e.path if mine else None) or source, problem, fix) from None
         commit_in = b.folder(results) / b.commit_in if b.commit_in else None
-        where = made_at(source, commit_in if commit_in and commit_in.is_file() else None)
-        texts[b] = f"_Generated by `make docs` from `{source}`, {where}._\n\n{text}"
-        done.append(f"- {b.page} `{b.name}`: from {source}, {where}")
+        if b.pattern:
+            where, named = made_at_all(files), f"`{source}` ({len(files)} files)"
+        else:
+            where = made_at(source, commit_in if commit_in and commit_in.is_file() else None)
+            named = f"`{source}`"
+        texts[b] = f"_Generated by `make docs` from {named}, {where}._\n\n{text}"
+        flag = "WARNING, made with uncommitted changes: " if DIRTY in where else ""
+        done.append(f"- {b.page} `{b.name}`: {flag}from {named}, {where}")
     pages: dict[Path, tuple[str, str]] = {}  # page: (its text now, its text to be)
     for b, text in texts.items():
         page = root / b.page

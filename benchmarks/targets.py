@@ -251,20 +251,25 @@ def mount_targets(summary: Sequence[Mapping], joint_missing: str) -> list[dict]:
     return rows
 
 
+# issue 12's mount figures to beat: (lens, the target, ((summary column, its limit), ...));
+# benchmarks.docpages reads them too (the mount benchmark's sentence)
+MOUNT_FIGURES_TO_BEAT = (
+    (
+        "35mm",
+        "35 mm mount fx error (RMS) < 0.02 % with the offset unknown",
+        (("fx_err_rms_pct", 0.02),),
+    ),
+    (
+        "16mm",
+        "16 mm mount fx error (RMS) < 0.1 px and u0 < 0.25 px",
+        (("fx_err_rms_px", 0.1), ("u0_err_rms_px", 0.25)),
+    ),
+)
+
+
 def _mount_figures_to_beat(summary, used: Sequence[Mapping], why: str) -> list[dict]:
     out = []
-    for lens, what, checks in (
-        (
-            "35mm",
-            "35 mm mount fx error (RMS) < 0.02 % with the offset unknown",
-            (("fx_err_rms_pct", 0.02),),
-        ),
-        (
-            "16mm",
-            "16 mm mount fx error (RMS) < 0.1 px and u0 < 0.25 px",
-            (("fx_err_rms_px", 0.1), ("u0_err_rms_px", 0.25)),
-        ),
-    ):
+    for lens, what, checks in MOUNT_FIGURES_TO_BEAT:
         rs = [r for r in used if r["lens"] == lens]
         if why or not rs:
             out.append(_row(f"issue 12: {what}", why or f"{lens} mounts not run", None))

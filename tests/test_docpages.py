@@ -228,3 +228,171 @@ def test_the_beyond_table_joins_the_truth_and_the_crosscheck(tmp_path, monkeypat
     assert mine.folder("results") == tmp_path / "beyond"
     block = next(b for b in docpages.BLOCKS if b.name == "beyond")
     assert block.folder("results") == Path("results-beyond")  # config/beyond.yaml's
+
+
+# ------------------------------------------ the prose's measured sentences -----
+
+
+def write_csv(path, columns, rows):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(columns)
+        w.writerows(rows)
+
+
+PROVENANCE = "git:\n  commit: 0123456789abcdef0123456789abcdef01234567\n  dirty: {dirty}\n"
+
+
+def test_the_verdict_sentence_counts_the_crosscheck_rows(tmp_path):
+    tables = tmp_path / "tables"
+    columns = ["lens", "session", "path", "cv_ok", "recommended", "verdict"]
+    write_csv(
+        tables / "crosscheck.csv",
+        columns,
+        [
+            ("6mm", "s01", "d/06mm/s01", "true", "mrcal", "agree"),
+            ("6mm", "s02", "d/06mm/s02", "false", "paper", "DIFFER (4.1 sigma): outliers"),
+            ("6mm", "s03", "d/06mm/s03", "", "mrcal", "agree"),
+        ],
+    )
+    write_csv(tables / "failed_sessions.csv", ["session_path", "stage"], [("d/06mm/s04", "x")])
+    # 3 calibrated, s04 failed; mrcal recommended in s01 and s03, the paper in s02; s02
+    # differs; halves compared in s01 (agree) and s02 (not)
+    assert docpages.crosscheck_verdicts(tables / "crosscheck.csv") == (
+        "3 sessions calibrated and 1 failed (`failed_sessions.csv`); the recommended method: "
+        "mrcal in 2, paper in 1; the two methods agree within 3 sigma in 2 of 3 (verdict "
+        "`agree`); the fit's split halves agree in 1 of the 2 sessions split.\n"
+    )
+
+
+def test_the_paper_rule_sentence_from_each_sessions_paper_yaml(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    (root / "docs").mkdir(parents=True)
+    for session, met in (("06mm/s01", "true"), ("06mm/s02", "false"), ("16mm/s01", "true")):
+        folder = results / "sessions" / "lab" / session
+        folder.mkdir(parents=True)
+        (folder / "paper.yaml").write_text(
+            f"paper:\n  fx_px: 1000.0\n  stop_rule:\n    met: {met}\n"
+            "provenance:\n  config:\n    paper_solver:\n      rel_tol: 0.005\n"
+            "      max_rounds: 15\n  " + PROVENANCE.format(dirty="false").replace("\n ", "\n   ")
+        )
+    page = root / "docs" / "results.md"
+    page.write_text(region("paper-rule", "old") + "\n")
+    blocks = [b for b in docpages.BLOCKS if b.name == "paper-rule"]
+    assert docpages.sources(results, blocks) == sorted(
+        str(p) for p in (results / "sessions").rglob("paper.yaml")
+    )
+    docpages.generate(results, root, blocks)
+    text = page.read_text()
+    assert "(3 files), made at commit 0123456 (their provenance)" in text
+    # met in s01 of 06mm and s01 of 16mm: 2 of 3
+    assert (
+        "The paper's stop rule (0.5 % within 15 rounds) is met in 2 of 3 sessions: "
+        "06mm 1 of 2, 16mm 1 of 1." in text
+    )
+
+
+def test_the_u0_bias_sentence_from_the_truth_table(tmp_path):
+    path = tmp_path / "accuracy_vs_truth.csv"
+    # 16mm paper u0 errors 1.0, 1.2, 1.4: mean 1.2, sd 0.2, se 0.2 / sqrt(3) = 0.115 (beyond
+    # 2 se); the fit's 0.5, -0.5, 0: mean 0, se 0.5 / sqrt(3) = 0.289; 6mm paper +-0.1: se 0.1;
+    # 6mm fit 0.02, 0.04: mean 0.03, se 0.01 (beyond 2 se)
+    write_csv(
+        path,
+        ["lens", "u0_err_px", "mrcal_u0_err_px"],
+        [
+            ("6mm", 0.1, 0.02),
+            ("6mm", -0.1, 0.04),
+            ("16mm", 1.0, 0.5),
+            ("16mm", 1.2, -0.5),
+            ("16mm", 1.4, 0.0),
+        ],
+    )
+    assert docpages.paper_u0_bias(path) == (
+        "Mean `u0` error +- its standard error over the sessions: 6mm paper +0 +- 0.1 px, fit "
+        "+0.03 +- 0.01 px; 16mm paper +1.2 +- 0.12 px, fit +0 +- 0.29 px. Beyond twice its "
+        "standard error: the paper's at 16mm; the fit's at 6mm.\n"
+    )
+
+
+def test_the_mount_sentence_from_the_benchmarks_summary(tmp_path):
+    from benchmarks import bench_mount
+
+    path = tmp_path / "two-distances.csv"
+    row = dict.fromkeys(bench_mount.SUMMARY_COLUMNS, 0)
+    # 16mm: single 0.6 px over joint 0.016 px = 37.5x; 35mm: 17.5 / 0.125 = 140x, 0.0013 %
+    rows = [
+        row | {"lens": "16mm", "c_z_mm": 5, "seeds": 20, "converged": 20,
+               "fx_spread_over_bound": 0.9, "u0_spread_over_bound": 0.8, "fx_sigma_px": 0.016,
+               "fx_sigma_pct": 0.0004, "single_fx_sigma_px": 0.6, "fx_err_rms_px": 0.014,
+               "u0_err_rms_px": 0.3, "fx_within_2sigma": 19, "u0_within_2sigma": 20},
+        row | {"lens": "35mm", "c_z_mm": 5, "seeds": 20, "converged": 18,
+               "fx_spread_over_bound": 1.1, "u0_spread_over_bound": 1.2, "fx_sigma_px": 0.125,
+               "fx_sigma_pct": 0.0011, "single_fx_sigma_px": 17.5, "fx_err_rms_pct": 0.0013,
+               "fx_within_2sigma": 17, "u0_within_2sigma": 16},
+    ]  # fmt: skip
+    bench_mount.tableformat.write_csv(path, bench_mount.SUMMARY_COLUMNS, rows)
+    text = docpages.mount_summary(path)
+    assert text.startswith(
+        "38 of 40 joint fits converged; their `fx` and `u0` spread are 0.90-1.10 and "
+        "0.80-1.20 of the joint Cramer-Rao bound; within 2 sigma (95 % expected): `fx` 36, "
+        "`u0` 36 of 38; `fx`'s sigma is smaller than the better single session's by: 16mm "
+        "37.5x (0.016 px, 0.0004 %); 35mm 140x (0.12 px, 0.0011 %)."
+    )
+    # issue 12: 35 mm fx RMS 0.0013 % < 0.02 % met; 16 mm fx 0.014 < 0.1 px but u0 0.3 > 0.25
+    assert "fx_err_rms_pct at most 0.0013 (met)" in text
+    assert "fx_err_rms_px at most 0.014, u0_err_rms_px at most 0.3 (missed)" in text
+    assert "figures to beat" not in docpages.mount_summary(path, targets=False)
+
+
+def test_the_drift_table_from_each_lens_drift_json(tmp_path):
+    import json
+
+    def doc(lens, verdict, diffs):
+        sessions = [{"session": "s01"}] + [{"session": d[0]} for d in diffs]
+        return {
+            "lens": lens,
+            "verdict": verdict,
+            "history": {"sessions": sessions},
+            "diffs": [
+                {"session": s, "against": "s01", "max_abs_diff_px": px, "max_sigmas": z,
+                 "rotation_deg": turn}
+                for s, px, z, turn in diffs
+            ],
+        }  # fmt: skip
+
+    a, b = tmp_path / "6mm" / "drift.json", tmp_path / "16mm" / "drift.json"
+    a.parent.mkdir()
+    b.parent.mkdir()
+    a.write_text(json.dumps(doc("6mm", "stable", [("s02", 0.02, 0.5, 0.001)])))
+    b.write_text(
+        json.dumps(doc("16mm", "drifted", [("s02", 0.09, 3.0, -0.0447), ("s03", 0.05, 0.2, 0.01)]))
+    )
+    lines = docpages.drift_table([b, a]).splitlines()
+    # 16mm: the newest pair s03, and s02 farthest apart (3 sigmas); 6mm: its one pair
+    assert lines[2:] == [
+        "| 16mm | drifted | 3 | newest: s03 against s01 | 0.05 | 0.2 | +0.01 |",
+        "| 16mm | drifted | 3 | farthest: s02 against s01 | 0.09 | 3 | -0.0447 |",
+        "| 6mm | stable | 2 | newest: s02 against s01 | 0.02 | 0.5 | +0.001 |",
+    ]
+
+
+def test_a_source_made_with_uncommitted_changes_is_flagged(tmp_path):
+    results, root = tmp_path / "results", tmp_path / "repo"
+    (root / "docs").mkdir(parents=True)
+    source = results / "tables" / "table4.md"
+    source.parent.mkdir(parents=True)
+    source.write_text("### Table 4\n")
+    page = root / "docs" / "results.md"
+    page.write_text(region("table4", "old") + "\n")
+    blocks = [b for b in docpages.BLOCKS if b.name == "table4"]
+    for dirty in ("false", "true"):
+        source.with_name("table4.md.provenance.yaml").write_text(PROVENANCE.format(dirty=dirty))
+        done = docpages.generate(results, root, blocks)
+        first = page.read_text().splitlines()[1]
+        assert first.startswith("_Generated by `make docs` from") and "commit 0123456" in first
+        assert (docpages.DIRTY in first) == (dirty == "true")
+        assert done[0].startswith(
+            f"- docs/results.md `table4`: {'WARNING' if dirty == 'true' else 'from'}"
+        )
