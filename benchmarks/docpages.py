@@ -437,9 +437,10 @@ def mount_summary(path: Path, targets: bool = True) -> str:
 
 
 def drift_table(paths: list[Path]) -> str:
-    """From each lens label's drift.json (rule drift): its verdict, its sessions, and the
-    newest session against the reference (the first by captured date) and the pair
-    farthest apart in combined sigmas: largest |diff|, in sigmas, the fitted pan turn."""
+    """From each lens label's drift.json (rule drift; in the labels' numeric order): its
+    verdict, its sessions, and the newest session against the reference (the first by
+    captured date) and the pair farthest apart in combined sigmas: largest |diff|, in
+    sigmas, the fitted pan turn."""
     out = [
         "| lens | verdict | sessions | pair | largest \\|diff\\|, px | in combined sigmas "
         "| turn, deg |",
@@ -449,7 +450,10 @@ def drift_table(paths: list[Path]) -> str:
     def cell(value, fmt):
         return "-" if value is None else f"{value:{fmt}}"
 
-    for p in paths:
+    def label_order(path):  # 6mm before 16mm
+        return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.parent.name)]
+
+    for p in sorted(paths, key=label_order):
         doc = json.loads(p.read_text())
         diffs = doc.get("diffs") or []
         pairs = {"newest": diffs[-1]} if diffs else {}
