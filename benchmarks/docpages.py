@@ -350,8 +350,9 @@ def crosscheck_verdicts(path: Path) -> str:
 
 def paper_rule(paths: list[Path]) -> str:
     """From each session's paper.yaml: per lens folder, the sessions where the paper's
-    stop rule (`stop_rule.met`: fx and u0 changing by less than `rel_tol` within
-    `max_rounds` rounds, Section 2.3) was met; the thresholds from the files' provenance."""
+    stop rule (`stop_rule.met`: every parameter changing by less than `rel_tol` within
+    `max_rounds` rounds, Sections 2.2 and 2.4) was met; the thresholds from the files'
+    provenance (config `paper_solver`)."""
     met: dict[str, list[bool]] = {}
     rules = set()
     for p in paths:
