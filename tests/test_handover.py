@@ -360,3 +360,18 @@ def test_the_drift_rule_orders_by_captured_and_diffs_against_the_first(staged, t
     assert diffs["lab/s03"]["covariances"] == ["fit", "fit"]
     for path in outputs.values():
         assert provenance.inspect(path).ok, path
+
+
+def test_a_held_coefficient_is_handed_over_with_no_sigma(staged, tmp_path):
+    """A coefficient the fit held (its sigma null in calibration.yaml, as the observability
+    step writes for k2 at 35 mm) is handed over at its value with sigma 0, not refused."""
+    res = tmp_path / "s01"
+    shutil.copytree(staged["res"], res)
+    path = res / "calibration.yaml"
+    doc = yaml.safe_load(path.read_text())
+    doc["recommended"]["k2_sigma"] = None
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    cal = handover.load(res)
+    assert cal.sigmas[cal.names.index("k2")] == 0.0
+    assert cal.sigmas[cal.names.index("k1")] == staged["fitted"].sigmas[2] > 0
+    assert np.isfinite(cal.sigma_angle(np.array([0.0, 717.5]))).all()

@@ -203,6 +203,25 @@ def _floats(path, block: dict, keys, where: str) -> tuple[float, ...]:
     return tuple(finite(path, f"{where}{k}", required(path, block, k, where)) for k in keys)
 
 
+def _block_keys(names) -> tuple[list[str], list[str]]:
+    """A result block's keys of each intrinsic and of its sigma (fx_px, fx_sigma_px; k1,
+    k1_sigma)."""
+    values = [{"fx": "fx_px", "u0": "u0_px"}.get(n, n) for n in names]
+    return values, [
+        f"{k.removesuffix('_px')}_sigma_px" if k.endswith("_px") else f"{k}_sigma" for k in values
+    ]
+
+
+def _sigmas(path, block: dict, keys, where: str) -> tuple[float, ...]:
+    """Each key's sigma, 0 for a held coefficient (its sigma null: it is not free, and its
+    effect on fx and u0 is in their stated sigmas)."""
+    from linecal.record import finite
+
+    return tuple(
+        0.0 if block.get(k) is None else finite(path, f"{where}{k}", block[k]) for k in keys
+    )
+
+
 def _session_calibration(path: Path, doc: dict) -> dict:
     """The recommended result of a session's calibration.yaml, as LineCalibration fields."""
     from linecal.record import read_calibration
@@ -220,10 +239,9 @@ def _session_calibration(path: Path, doc: dict) -> dict:
     if lensmodel not in _lensmodels():
         raise LinecalError(path, f"recommended.lensmodel {lensmodel!r} is not known", "rerun")
     names = intrinsic_names(lensmodel)
-    keys = [{"fx": "fx_px", "u0": "u0_px"}.get(n, n) for n in names]
-    sigma_keys = [{"fx": "fx_sigma_px", "u0": "u0_sigma_px"}.get(n, f"{n}_sigma") for n in names]
+    keys, sigma_keys = _block_keys(names)
     values = _floats(path, rec, keys, "recommended.")
-    sigmas = _floats(path, rec, sigma_keys, "recommended.")
+    sigmas = _sigmas(path, rec, sigma_keys, "recommended.")
     return {
         "kind": "session",
         "name": cal.session_path,
@@ -246,12 +264,9 @@ def _mount_calibration(path: Path, doc: dict) -> dict:
     if lensmodel not in _lensmodels() or block.get("converged") is not True:
         raise LinecalError(path, "the mount's joint fit has no result", "see its log; rerun")
     names = intrinsic_names(lensmodel)
-    values = _floats(path, block, [{"fx": "fx_px", "u0": "u0_px"}.get(n, n) for n in names], "")
-    sigmas = []
-    for n in names:
-        key = {"fx": "fx_sigma_px", "u0": "u0_sigma_px"}.get(n, f"{n}_sigma")
-        s = block.get(key)  # a held coefficient has no sigma: it is not free
-        sigmas.append(0.0 if s is None else finite(path, f"mrcal.{key}", s))
+    keys, sigma_keys = _block_keys(names)
+    values = _floats(path, block, keys, "")
+    sigmas = _sigmas(path, block, sigma_keys, "mrcal.")
     sensor = required(path, doc, "sensor")
     return {
         "kind": "mount",
@@ -262,7 +277,7 @@ def _mount_calibration(path: Path, doc: dict) -> dict:
         "pixels": int(finite(path, "sensor.pixels", required(path, sensor, "pixels", "sensor."))),
         "names": names,
         "values": values,
-        "sigmas": tuple(sigmas),
+        "sigmas": sigmas,
     }
 
 
