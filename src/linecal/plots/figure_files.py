@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import logging
+import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -122,6 +123,11 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
     process (the figure code's imports and start-up paid once): each mapping holds the
     session's files as write_session_figures takes them (calibration, edges,
     observations, captures, turntable, residuals) and `outputs` ({figure: PNG path})."""
+    if _tables_text(sessions) >= vnlog._COMPILED_LOAD_CHARS:
+        # vnlog reads through its compiled kernels once numba is loaded (rule session's
+        # stages have it from edge extraction); this job loads it where its tables
+        # together are as large as one table for which vnlog itself would
+        from linecal import _vnlog_kernels  # noqa: F401
     for files in sessions:
         failure = _failure(files["calibration"])
         if failure is not None:  # its calibration.yaml is a failure result
@@ -137,6 +143,26 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
             residuals=files["residuals"],
             max_rows=max_rows,
         )
+
+
+# text bytes per gzip byte of an observations or residuals table (about 2.7: a lower
+# bound, so that the estimate is not too large)
+_GZIP_RATIO = 2.5
+
+
+def _tables_text(sessions: Sequence[Mapping]) -> float:
+    """The text size (bytes, estimated from the files' sizes) of the sessions'
+    observations and residuals tables: what write_lens_figures reads besides PNGs."""
+    total = 0.0
+    for files in sessions:
+        for key in ("observations", "residuals"):
+            path = files.get(key)
+            try:
+                size = os.stat(path).st_size if path is not None else 0
+            except OSError:
+                continue  # write_session_figures names the problem
+            total += size * (_GZIP_RATIO if str(path).endswith(".gz") else 1.0)
+    return total
 
 
 def _failure(calibration) -> failresult.Failure | None:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -59,13 +60,63 @@ PAPER_ALPHA_DEG = 0.0129
 EDGE_COLUMNS = ("stripe", "in_reference", *(c for v in EDGE_VARIANTS.values() for c in v))
 
 
-def _figure(width: float, height: float) -> Figure:
-    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
+# zlib level of the PNGs: 2 deflates about twice as fast as PIL's default 6, for
+# files about 10 % larger (the same pixels)
+PNG_COMPRESS_LEVEL = 2
+
+
+@dataclass(frozen=True)
+class Margins:
+    """A fixed layout, in inches: from the figure's edges to its axes (left, right,
+    bottom, top) and between its rows and columns of axes (hgap, wgap), each wide
+    enough for the figure's own titles, labels and tick labels. The session figures
+    are drawn four per session in every run: constrained layout measures their text
+    before drawing it, which costs more than the drawing."""
+
+    left: float = 0.75
+    right: float = 0.15
+    bottom: float = 0.45
+    top: float = 0.55
+    hgap: float = 0.0
+    wgap: float = 0.0
+
+    def gridspec(self, width: float, height: float, rows: int, cols: int) -> dict:
+        """fig.subplots' gridspec_kw: the margins as fractions of the figure, the gaps
+        as fractions of the mean axes height and width (matplotlib's hspace, wspace)."""
+        axes_h = (height - self.top - self.bottom - (rows - 1) * self.hgap) / rows
+        axes_w = (width - self.left - self.right - (cols - 1) * self.wgap) / cols
+        return {
+            "left": self.left / width,
+            "right": 1.0 - self.right / width,
+            "bottom": self.bottom / height,
+            "top": 1.0 - self.top / height,
+            "hspace": self.hgap / axes_h,
+            "wspace": self.wgap / axes_w,
+        }
+
+
+def _figure(width: float, height: float, fixed: bool = False) -> Figure:
+    """A figure with constrained layout, or with none (`fixed`: `_subplots` places its
+    axes by Margins)."""
+    return Figure(figsize=(width, height), dpi=DPI, layout=None if fixed else "constrained")
+
+
+def _subplots(fig: Figure, rows: int, cols: int, margins: Margins, **kw):
+    """fig.subplots(rows, cols) placed by `margins` (a figure made with fixed=True)."""
+    width, height = fig.get_size_inches()
+    grid = {**(kw.pop("gridspec_kw", None) or {}), **margins.gridspec(width, height, rows, cols)}
+    return fig.subplots(rows, cols, gridspec_kw=grid, **kw)
 
 
 def _save(fig: Figure, path: str | Path) -> None:
     with fileio.atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", dpi=DPI, metadata={"Software": None})
+        fig.savefig(
+            f,
+            format="png",
+            dpi=DPI,
+            metadata={"Software": None},
+            pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL},
+        )
 
 
 def failed_figure(path, title: str, lines: Sequence[str]) -> None:
@@ -169,8 +220,10 @@ def residuals_figure(
     """
     have_mrcal = mrcal is not None and len(mrcal["u_px"]) > 0
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_mrcal else 3.2)
-        axes = fig.subplots(2 if have_mrcal else 1, 1, sharex=True, squeeze=False)[:, 0]
+        fig = _figure(9.0, 5.6 if have_mrcal else 3.2, fixed=True)
+        margins = Margins(top=0.55 if title else 0.3, hgap=0.35)
+        rows = 2 if have_mrcal else 1
+        axes = _subplots(fig, rows, 1, margins, sharex=True, squeeze=False)[:, 0]
         ax = axes[0]
         r = np.asarray(paper["residual_px"], float)
         rms = float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
@@ -278,10 +331,12 @@ def distortion_figure(
     args = (paper["fx_px"], paper["u0_px"], paper["k1"], paper["k2"])
     d = distortion_displacement(u, *args)
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_band else 3.4)
-        axes = fig.subplots(
+        fig = _figure(9.0, 5.6 if have_band else 3.4, fixed=True)
+        axes = _subplots(
+            fig,
             2 if have_band else 1,
             1,
+            Margins(top=0.55 if title else 0.3, hgap=0.15),
             sharex=True,
             squeeze=False,
             gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
@@ -350,8 +405,9 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
         ("k2", "k2"),
     ]
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.4)
-        grid = fig.subplots(2, 3).ravel()
+        fig = _figure(9.0, 5.4, fixed=True)
+        margins = Margins(top=0.55 if title else 0.3, hgap=0.75, wgap=0.75)
+        grid = _subplots(fig, 2, 3, margins).ravel()
         for ax, (key, label) in zip(grid, panels, strict=False):
             for rows, name, colour, marker in (
                 (t2, "Table 2: Section 2.2 loop", PAPER, "o"),
@@ -384,9 +440,9 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
             else f"stop rule not met in {rule.get('rounds_run', '?')} rounds"
         )
         ax.text(
-            0.0,
-            0.45,
-            f"{state};\n{met} (reported only);\nthe least-squares result:\n"
+            -0.05,
+            0.62,
+            f"{state};\n{met}\n(reported only);\nthe least-squares result:\n"
             f"fx = {paper['fx_px']:.2f} px\nu0 = {paper['u0_px']:.2f} px\n"
             f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}",
             transform=ax.transAxes,
@@ -450,8 +506,8 @@ def sweep_figure(
     pol = np.asarray(observations["polarity"])[keep]
     pixels = img.shape[1]
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 6.0)
-        ax = fig.subplots()
+        fig = _figure(9.0, 6.0, fixed=True)
+        ax = _subplots(fig, 1, 1, Margins(left=0.7, top=0.55 if title else 0.3))
         ax.grid(False)
         ax.imshow(
             img,
