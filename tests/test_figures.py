@@ -10,7 +10,10 @@
   solver's own (their rms matches paper.yaml's rms_px); the distortion
   displacement matches the forward lens model;
 - captures.png is read header first (as the session reader does): a header
-  promising far more rows than turntable.vnl holds is refused before decoding.
+  promising far more rows than turntable.vnl holds is refused before decoding;
+- the session figures' fixed layout (no text measured before drawing) keeps every
+  text they draw on the canvas and apart from the others, with and without the
+  mrcal fit and with a 16k-pixel sensor's five-digit focal lengths.
 """
 
 import copy
@@ -299,3 +302,83 @@ def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_
     finally:
         matplotlib.axes.Axes.axvline = real
     assert (tmp_path / "met.png").stat().st_size > 1000
+
+
+def _in_view(axis):
+    """The tick labels an axis draws: those of its ticks within the view limits."""
+    lo, hi = sorted(axis.get_view_interval())
+    pad = 1e-9 * max(abs(lo), abs(hi), 1.0)
+    locs = axis.get_majorticklocs()
+    ticks = axis.get_major_ticks(len(locs))
+    return [
+        label
+        for x, tick in zip(locs, ticks, strict=True)
+        if lo - pad <= x <= hi + pad
+        for label in (tick.label1, tick.label2)
+    ]
+
+
+def _drawn_texts(fig):
+    """(name, window extent) of every text a figure draws: its suptitle, each axes'
+    titles, axis labels, tick labels in view, legend entries and free texts."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    texts = [("suptitle", fig._suptitle)] if fig._suptitle is not None else []
+    for i, ax in enumerate(fig.axes):
+        if not ax.axison:  # the convergence figure's text panel: its legend and text
+            texts += [(f"ax{i} text", t) for t in ax.texts]
+        else:
+            texts += [(f"ax{i} title", ax.title), (f"ax{i} xlabel", ax.xaxis.label)]
+            texts += [(f"ax{i} ylabel", ax.yaxis.label), *[(f"ax{i} text", t) for t in ax.texts]]
+            texts += [(f"ax{i} xtick", t) for t in _in_view(ax.xaxis)]
+            texts += [(f"ax{i} ytick", t) for t in _in_view(ax.yaxis)]
+        if ax.get_legend() is not None:
+            texts += [(f"ax{i} legend", t) for t in ax.get_legend().get_texts()]
+    return [
+        (name, t.get_window_extent(renderer))
+        for name, t in texts
+        if t.get_visible() and t.get_text().strip()
+    ]
+
+
+def test_fixed_layout_keeps_every_text_on_the_canvas_and_apart(solved, tmp_path, monkeypatch):
+    """The session figures are placed by fixed margins (figures.Margins), not measured:
+    every title, label, tick label and legend entry they draw lies on the canvas and
+    overlaps no other, with and without the mrcal fit, and for a 16k-pixel sensor's
+    five-digit focal lengths in the convergence panels."""
+    drawn = {}
+    real_save = figures._save
+    monkeypatch.setattr(
+        figures, "_save", lambda fig, path: (drawn.__setitem__(path, fig), real_save(fig, path))
+    )
+    cal, res = with_mrcal(solved, tmp_path)
+    session_figures(solved, tmp_path / "with", cal, res)
+    session_figures(solved, tmp_path / "without")
+    paper = yaml.safe_load(cal.read_text())["paper"]
+    wide = [
+        {**row, "fx_px": 21234.5 + 0.01 * row["iteration"], "u0_px": 8191.25}
+        for row in paper["history"]["intrinsics"]
+    ]
+    big = {**paper, "fx_px": 21234.56, "history": {"intrinsics": wide, "joint": wide}}
+    figures.convergence_figure(tmp_path / "wide.png", big, "synthetic/16k-35mm/s01 (35mm)")
+    assert len(drawn) == 2 * len(SESSION_FIGURES) + 1
+    for path, fig in drawn.items():
+        canvas = fig.bbox
+        texts = _drawn_texts(fig)
+        assert len(texts) > 10, f"{path.name}: only {len(texts)} texts found"
+        for name, box in texts:
+            inside = (
+                box.x0 >= canvas.x0 - 1
+                and box.y0 >= canvas.y0 - 1
+                and box.x1 <= canvas.x1 + 1
+                and box.y1 <= canvas.y1 + 1
+            )
+            assert inside, f"{path}: {name} {box.bounds} off the {canvas.bounds} canvas"
+        for k, (name, box) in enumerate(texts):
+            for other, obox in texts[k + 1 :]:
+                w = min(box.x1, obox.x1) - max(box.x0, obox.x0)
+                h = min(box.y1, obox.y1) - max(box.y0, obox.y0)
+                assert w <= 1 or h <= 1, f"{path}: {name} overlaps {other}"
