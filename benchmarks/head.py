@@ -43,16 +43,20 @@ import itertools
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks import docpages, obsim
+from benchmarks import docpages, methods, obsim
+from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
-from linecal import head, linefit, simulate
+from linecal import head, linefit, paper, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.bound import true_tilt_offset_deg
 from linecal.linefit.problem import ROLL, TILT_OFFSET
+from linecal.recommend import recommend
+from linecal.record import Calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_REGION = "head"  # its default generated region of the --doc page (docpages.HEAD_REGIONS)
@@ -152,9 +156,11 @@ def fit_row(fit, truth: dict) -> dict:
 
 
 def run_session(
-    simulation: dict, lens: str, seed: int, args, span_deg: float, row=None
+    simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
 ) -> list[dict]:
-    """The two fits of one seed's session (one row each); `row`: a fixed row offset."""
+    """The fits of one seed's session (one row per model); `row`: a fixed row offset;
+    `rendered`: the session's captures rendered and run through the edge stage
+    (`benchmarks.sessions.rendered`; the bound then at the fit's measured noise)."""
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
@@ -167,28 +173,91 @@ def run_session(
     spec["turntable"]["systematic_shapes"] = args.systematic  # `simulate.systematic_pan`
     stated_deg = float(spec["turntable"]["accuracy_deg"])
     spec["turntable"]["accuracy_deg"] = stated_deg * drawn_share(args)
-    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    sim = simulate.simulate_session(spec, seeds, make_image=rendered)
     sim.meta["turntable"]["accuracy_deg"] = stated_deg  # what session.yaml states
-    _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+    edges, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+    ideal, noise = obs, EDGE_NOISE_PX  # the bound's observations and edge noise
+    base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
+    base |= {"data": "rendered" if rendered else "observations"}
+    base |= {f"true_{k}": v for k, v in spec["head"].items()}
+    meta = sim.meta
+    if rendered:  # the bound: noise-free observations of the truth (the tracker's ids differ)
+        ideal = obsim.observe(sim, 0.0, np.random.default_rng(0))[1]
+        view = bench_sessions.rendered(sim, None)[0]
+        if view.edges is None:
+            return [
+                base | {"model": m, "converged": False, "error": view.failure} for m in args.models
+            ]
+        edges, obs, meta = view.edges, view.obs, view.meta
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
     truth = obsim.truth_geometry(sim)
-    base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
-    base |= {f"true_{k}": v for k, v in spec["head"].items()}
     rows = []
-    fits = {"head": (sim.meta, obs), "today": without_head(sim.meta, obs)}
-    for model, (meta, o) in ((m, fits[m]) for m in args.models):
+    fits = {"head": (meta, obs, ideal), "today": (*without_head(meta, obs), ideal)}
+    for model, (meta_m, o, o_ideal) in ((m, fits[m]) for m in args.models):
+        cv = args.recommend and model == "head"  # the answer of record needs the halves
         try:
             t0 = time.perf_counter()
-            fit = linefit.fit_session(o, meta, settings)
+            fit = linefit.fit_session(o, meta_m, replace(settings, cross_validation=cv))
             runtime = {"runtime_s": time.perf_counter() - t0}
-            row = base | {"model": model} | fit_row(fit, sim.truth) | runtime
-            if model == "head" and row["converged"]:
-                row |= _bound(fit, o, meta, truth, settings)
-            rows.append(row)
+            out = base | {"model": model} | fit_row(fit, sim.truth) | runtime
+            if model == "head" and out["converged"]:
+                sigma_u = fit.noise_px if rendered else noise
+                out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u)
+            if cv and out["converged"]:
+                out |= recommended_row(
+                    fit, edges, meta_m, sim.truth, fit.noise_px if rendered else noise
+                )
+            rows.append(out)
         except LinecalError as e:
             rows.append(base | {"model": model, "converged": False, "error": e.problem})
     return rows
+
+
+def recommended_row(fit, edges: dict, meta: dict, truth: dict, u_sigma_px: float) -> dict:
+    """The answer of record (`linecal.recommend`) of the session: the fit with its
+    split-half cross-validation and the paper block (`paper.solve_paper` on the
+    sub-pixel reference edges, weighted as the workflow weighs them: the edge noise
+    u_sigma_px, each crossing's theta sigma, the stripe's reference pan error), as the
+    calibration stage chooses; its method and z = error / its own sigma."""
+    data = bench_sessions.SessionData(None, meta, {}, "", "", u_sigma_px, edges, None)
+    u, th, use = methods._paper_edges(data, "subpixel")
+    pixels, step = int(meta["sensor"]["pixels"]), float(meta["turntable"]["step_deg"])
+    u_m = float(meta["sensor"].get("image_center_px", (pixels - 1) / 2))
+    try:
+        sol = paper.solve_paper(
+            u, th, u_m, paper.PaperSettings(), **methods.paper_errors(data, use, u_sigma_px)
+        )
+        block = sol.to_dict()
+    except methods.FAILURES as e:
+        block = {"converged": False, "message": methods.problem_of(e)}
+    solved = bool(block.get("converged"))
+    fx, u0 = (block["fx_px"], block["u0_px"]) if solved else (fit.fx_px, fit.u0_px)
+    cal = Calibration(
+        path="benchmark/calibration.yaml",
+        session_path=str(meta.get("lens", "")),
+        lens=str(meta.get("lens", "")),
+        session="benchmark",
+        nominal_focal_length_mm=float(meta["nominal_focal_length_mm"]),
+        pixels=pixels,
+        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
+        sensor=meta["sensor"],
+        paper=block,
+        intrinsics_history=[],
+        joint_history=[],
+        mrcal=fit.to_dict(),
+        applicability=paper.applicability(fx, u0, pixels, step),
+        board_distance_mm=(meta.get("board") or {}).get("distance_mm"),
+    )
+    rec = recommend(cal).to_dict()
+    intr = truth["intrinsics"]
+    out = {"rec_method": rec["method"], "paper_converged": solved}
+    cv = fit.cross_validation
+    out["cv_ok"] = None if cv is None else bool(cv.ok)
+    if rec["method"] != "none":
+        for q in ("fx", "u0"):
+            out[f"rec_{q}_z"] = (rec[f"{q}_px"] - intr[f"{q}_px"]) / rec[f"{q}_sigma_px"]
+    return out
 
 
 def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
@@ -248,14 +317,14 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     return [row]
 
 
-def _bound(fit, obs: dict, meta: dict, truth: dict, settings) -> dict:
+def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -> dict:
     """The Cramer-Rao bound of the extended model at the truth, with the fit's free
-    globals and psi_s (`linefit.cramer_rao_bound`)."""
+    globals and psi_s (`linefit.cramer_rao_bound`), at edge noise noise_px."""
     b = linefit.cramer_rao_bound(
         obs,
         meta,
         truth,
-        EDGE_NOISE_PX,
+        noise_px,
         free_names=tuple(fit.free_names),
         settings=settings,
         psi_free=fit.psi_free,
@@ -299,9 +368,26 @@ def _stats(rows: list[dict], key: str):
     return v
 
 
+def _rms(v: np.ndarray) -> float:
+    """The root mean square of v: the spread a set of zero-mean errors of these 1-sigmas
+    has (where the seeds' sigmas differ, e.g. c_x held in some and free in others, their
+    mean understates it)."""
+    return float(np.sqrt(np.mean(np.square(v))))
+
+
 def _ratio(spread: float, bounds: np.ndarray) -> str:
-    """A table cell: the spread over the mean bound, or - without bounds."""
-    return f" {spread / bounds.mean():.2f} |" if bounds.size else " - |"
+    """A table cell: the spread over the rms of the seeds' bounds (`_rms`), or -."""
+    return f" {spread / _rms(bounds):.2f} |" if bounds.size else " - |"
+
+
+def _recommended_z(sel: list[dict]) -> str:
+    """A table cell: max |z| of the answer of record's fx and u0 in its own sigmas, and
+    how often it is the fit (`recommended_row`), or - where not computed."""
+    zf, zu = _stats(sel, "rec_fx_z"), _stats(sel, "rec_u0_z")
+    if not zf.size:
+        return " - |"
+    n_fit = sum(1 for r in sel if r.get("rec_method") == "mrcal")
+    return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} (fit {n_fit} of {zf.size}) |"
 
 
 SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px")
@@ -333,6 +419,8 @@ def command(args) -> str:
     if args.axis_offset_mm is not None:
         out += " --axis-offset-mm " + " ".join(f"{v:g}" for v in args.axis_offset_mm)
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
+    out += f" --rendered {args.rendered}" if args.rendered else ""
+    out += " --recommend" if args.recommend else ""
     return out + f" --stripes {args.stripes}"
 
 
@@ -369,56 +457,74 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
         f"deg, {row_words}, {turntable_words(args)}, observation level "
-        f'({EDGE_NOISE_PX} px edge noise). "today": the same sessions without '
-        "`turntable.head` (the paper's pan plane).",
+        f"({EDGE_NOISE_PX} px edge noise)"
+        + (
+            f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
+            if args.rendered
+            else ""
+        )
+        + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
+        "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
+        "they differ between seeds)."
+        + (
+            " recommended: the answer of record (`linecal.recommend`: the fit with its "
+            "split-half cross-validation and the paper block) in its own sigmas."
+            if args.recommend
+            else ""
+        ),
         "",
-        "| lens | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
-        "| fx spread (px) | mean fx sigma (px) | spread / sigma | spread / free sigma "
-        "| max abs z fx "
-        "| mean u0 error (px) | u0 spread (px) | mean u0 sigma (px) | u0 spread / sigma "
-        "| max abs z u0 "
-        "| tilt offset: rms z, max abs z | roll: max abs z | fx spread / bound "
+        "| lens | data | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
+        "| fx spread (px) | rms fx sigma (px) | spread / sigma | spread / free sigma "
+        "| fx z: rms, max abs "
+        "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
+        "| u0 z: rms, max abs "
+        "| tilt offset z: rms, max abs | roll: max abs z | fx spread / bound "
         "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
-        "| today widened: max abs z fx, u0 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
-    for lens, span, row, model in itertools.product(
-        args.lenses, args.tilt_span_deg, row_keys, ("today", "head", "mount")
+    datas = list(dict.fromkeys(r.get("data", "observations") for r in rows))
+    for lens, data, span, row, model in itertools.product(
+        args.lenses, datas, args.tilt_span_deg, row_keys, ("today", "head", "mount")
     ):
         sel = [
             r
             for r in rows
             if r["lens"] == lens
+            and r.get("data", "observations") == data
             and r["model"] == model
             and r["true_tilt_span_deg"] == span
             and r["row"] == row
         ]
         if not sel:
             continue
+        lead = f"| {lens} | {data} | {span:g} | {row} | {model} |"
         fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
         pct = _stats(sel, "fx_err_pct")
         u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"| {lens} | {span:g} | {row} | {model} | 0 of {len(sel)} |" + " |" * 17)
+            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 18)
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
         out.append(
-            f"| {lens} | {span:g} | {row} | {model} | {fx.size} of {len(sel)} | {fx.mean():+.3f} "
-            f"({pct.mean():+.4f} %) | {spread:.3f} | {fxs.mean():.3f} | "
-            f"{spread / fxs.mean():.2f} | {spread / _stats(sel, SHARES[0]).mean():.2f} | "
-            f"{np.abs(zf).max():.1f} | {u0.mean():+.3f} | {u_spread:.3f} | {u0s.mean():.3f} | "
-            f"{u_spread / u0s.mean():.2f} | {np.abs(zu).max():.1f} | "
-            + (f"{np.sqrt(np.mean(zt**2)):.2f}, {np.abs(zt).max():.1f} |" if zt.size else "- |")
+            f"{lead} {fx.size} of {len(sel)} | {fx.mean():+.3f} "
+            f"({pct.mean():+.4f} %) | {spread:.3f} | {_rms(fxs):.3f} | "
+            f"{spread / _rms(fxs):.2f} | {spread / _rms(_stats(sel, SHARES[0])):.2f} | "
+            f"{_rms(zf):.2f}, {np.abs(zf).max():.1f} | {u0.mean():+.3f} | {u_spread:.3f} | "
+            f"{_rms(u0s):.3f} | {u_spread / _rms(u0s):.2f} | "
+            f"{_rms(zu):.2f}, {np.abs(zu).max():.1f} | "
+            + (f"{_rms(zt):.2f}, {np.abs(zt).max():.1f} |" if zt.size else "- |")
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
             + " {:.3g}, {:.3g}, {:.3g} |".format(*(_stats(sel, k).mean() for k in SHARES))
             + _widened_z(sel)
+            + _recommended_z(sel)
         )
     if witness:
         out += [
@@ -489,6 +595,17 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")
     ap.add_argument("--mount", action="store_true", help="--lenses are mounts: the joint fit")
     ap.add_argument("--stripes", type=int, default=1, help="seeds of the per-stripe witness")
+    ap.add_argument(
+        "--rendered", type=int, default=0, help="seeds also rendered through the edge stage"
+    )
+    ap.add_argument(
+        "--recommend",
+        action="store_true",
+        help="the answer of record too (the fit's cross-validation and the paper block)",
+    )
+    ap.add_argument(
+        "--summarise", type=Path, default=None, help="a sessions.csv to summarise (no fits)"
+    )
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/REGION")
     ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
@@ -496,21 +613,52 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def read_csv(path: Path) -> list[dict]:
+    """sessions.csv's rows as `write_csv` wrote them: numbers as floats, True/False as
+    bools, empty cells left out."""
+
+    def value(v: str):
+        if v in ("True", "False"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with path.open(newline="") as f:
+        return [
+            {k: value(v) if k != "row" else v for k, v in r.items() if v != ""}
+            for r in csv.DictReader(f)
+        ]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     args.out = args.out or ROOT / "results" / "benchmarks" / args.region
-    simulation = linecal_config.load_config(args.config)["simulation"]
     rows, witness = [], []
+    if args.summarise is not None:  # the summary of an earlier run's sessions.csv
+        rows = read_csv(args.summarise)
+        text = summary(rows, witness, args)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "summary.md").write_text(text)
+        print(text)
+        if args.doc is not None:
+            docpages.write_block(args.doc, args.region, text)
+        return 0
+    simulation = linecal_config.load_config(args.config)["simulation"]
+    plan = [(s, False) for s in range(1, args.seeds + 1)]
+    plan += [(s, True) for s in range(1, args.rendered + 1)]
     for lens in args.lenses:
-        for span, row, seed in itertools.product(
-            args.tilt_span_deg, args.rows_px or [None], range(1, args.seeds + 1)
+        for span, row, (seed, rendered) in itertools.product(
+            args.tilt_span_deg, args.rows_px or [None], plan
         ):
             if args.mount:
                 rows += run_mount(simulation, lens, seed, args, span)
             else:
-                rows += run_session(simulation, lens, seed, args, span, row)
+                rows += run_session(simulation, lens, seed, args, span, row, rendered)
             print(
-                f"{lens} +-{span:g} deg row {rows[-1]['row']} seed {seed}: "
+                f"{lens} +-{span:g} deg row {rows[-1]['row']} seed {seed}"
+                + (" rendered: " if rendered else ": ")
                 + ", ".join(
                     f"{r['model']} fx {r.get('fx_err_px', math.nan):+.2f} px "
                     f"(z {r.get('fx_z', math.nan):+.1f})"
