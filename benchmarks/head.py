@@ -281,20 +281,20 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
         sessions.append((obs, dict(sim.meta)))
         items.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
-    base = {"lens": lens, "seed": seed, "row": "drawn", "model": "mount"}
+    base = {"lens": lens, "seed": seed, "row": "drawn", "data": "observations", "model": "mount"}
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     settings = linefit.FitSettings(cross_validation=False)
     try:
         fit = linefit.fit_mount(sessions, settings)
     except LinecalError as e:
         return [base | {"converged": False, "error": e.problem}]
-    intr, s = sim.truth["intrinsics"], fit.sigmas
+    intr, s = sim.truth["intrinsics"], fit.stated_sigmas()
     row = base | {
         "converged": bool(fit.converged),
         "fx_err_px": fit.values["fx"] - intr["fx_px"],
         "fx_err_pct": 100 * (fit.values["fx"] / intr["fx_px"] - 1),
         "fx_sigma_px": s["fx"],
-        "fx_free_sigma_px": s["fx"],
+        "fx_free_sigma_px": fit.sigmas["fx"],
         "fx_z": (fit.values["fx"] - intr["fx_px"]) / s["fx"],
         "u0_err_px": fit.values["u0"] - intr["u0_px"],
         "u0_sigma_px": s["u0"],
@@ -307,6 +307,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     }
     for name in (n for n in (TILT_OFFSET, ROLL) if s.get(n)):
         row[f"{name}_z"] = (fit.values[name] - true[name]) / s[name]
+        row[f"{name}_covariance_z"] = (fit.values[name] - true[name]) / fit.sigmas[name]
     try:
         b = linefit.cramer_rao_bound_mount(
             items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free

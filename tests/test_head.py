@@ -715,3 +715,58 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     assert change == pytest.approx(predicted, rel=0.1)
     assert np.linalg.norm(fx_resp) == pytest.approx(drawn.systematic_pan_sigma_px["fx"], rel=0.2)
     assert abs(drawn.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * drawn.stated_sigmas()["fx"]
+
+
+def test_an_unstated_row_offset_is_in_the_mount_s_sigmas(workflow_config):
+    """A two-distance mount (16mm-mount, 1000 and 2000 mm) on a pan_over_tilt head
+    without sensor.row_offset_px: the joint fit's stated sigmas of fx, u0 and the shared
+    tilt offset (beyond the view plane's -atan(row / fx)) carry the row's share at
+    fit.ROW_OFFSET_SIGMA_PX (`mount.joint_row_offset_share`; before, the covariance
+    alone, as if the row were known). Ground truth: the same mount made with the row
+    that far off (the same edge noise on the same edges) moves the joint fit's fx and
+    tilt offset by the share, within 25 %."""
+    from benchmarks import obsim
+    from linecal import linefit
+    from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
+
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    entry = simulation["catalog"]["16mm-mount"]
+    entry["sweep_stride_steps"] = 32
+    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
+    entry["mount"].pop("prior_sigma_mm", None)
+    exact = {}
+    for row_px in (0.0, ROW_OFFSET_SIGMA_PX):
+        for index in (1, 2):
+            spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+            spec["head"] = ROLLED | {"row_offset_px": row_px}
+            sim = simulate.simulate_session(spec, seeds, make_image=False)
+            exact[row_px, index] = (sim, obsim.observe(sim, 0.0, np.random.default_rng(0))[1])
+    fits = {}
+    for row_px in (0.0, ROW_OFFSET_SIGMA_PX):
+        sessions = []
+        for index in (1, 2):
+            keys = [
+                o["row"] * 10**6 + o["stripe"] * 10**3 + o["edge"]
+                for _, o in (exact[r, index] for r in (0.0, ROW_OFFSET_SIGMA_PX))
+            ]
+            common = np.intersect1d(*keys)
+            noise = np.random.default_rng(index).normal(0, 0.03, common.size)
+            sim, obs = exact[row_px, index]
+            k = keys[row_px != 0.0]
+            keep = np.isin(k, common)
+            noisy = {c: np.asarray(v)[keep] for c, v in obs.items()}
+            noisy["u_px"] = noisy["u_px"] + noise[np.searchsorted(common, k[keep])]
+            sessions.append((noisy, dict(sim.meta)))
+        fits[row_px] = linefit.fit_mount(sessions, linefit.FitSettings(cross_validation=False))
+    held, moved = fits[0.0], fits[ROW_OFFSET_SIGMA_PX]
+    share = held.row_offset_share
+    due = {"tilt_offset": -np.degrees(np.arctan(ROW_OFFSET_SIGMA_PX / held.fx_px))}
+    for name in ("fx", "tilt_offset"):  # u0: the row moves it by 0.02 of its sigma
+        change = moved.values[name] - held.values[name] - due.get(name, 0.0)
+        assert share[name] == pytest.approx(abs(change), rel=0.25), name
+    assert share["u0"] < 0.1 * held.sigmas["u0"]
+    s = held.stated_sigmas()
+    for name in ("fx", "u0", "tilt_offset"):
+        assert s[name] == pytest.approx(np.hypot(held.sigmas[name], share[name]))
+    assert held.to_dict()["fx_sigma_px"] == s["fx"]

@@ -80,12 +80,12 @@ from linecal.errors import LinecalError
 
 from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
 from .bound import truth_state
-from .fit import fit_observations
+from .fit import ROW_OFFSET_SIGMA_PX, fit_observations
 from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate
 from .normal import NormalEquations, inv_spd, normal_equations
 from .observability import observable_psi
-from .problem import FitState, Problem, intrinsics
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .residuals import residuals
 from .result import FittedIntrinsics, LineFit, intrinsics_block, offset_covariance
 from .settings import NEVER_HELD, FitSettings
@@ -458,10 +458,22 @@ class MountFit(FittedIntrinsics):
     u_m_angle_rad: float = 0.0  # the head frame's turn from the camera frame (`headframe`)
     notes: list[str] = field(default_factory=list)
     session_fits: list[LineFit] = field(default_factory=list, repr=False)
+    # on a pan_over_tilt head without sensor.row_offset_px: what an unstated row offset
+    # leaves in fx, u0 (px) and the head's angles (deg), `joint_row_offset_share`
+    row_offset_share: dict[str, float] = field(default_factory=dict)
+
+    def stated_sigmas(self) -> dict[str, float | None]:
+        """The sigmas with an unstated row offset's share (`row_offset_share`); the
+        covariance alone holds the row at the principal point."""
+        out = dict(self.sigmas)
+        for q, extra in self.row_offset_share.items():
+            if out.get(q) is not None and extra:
+                out[q] = math.hypot(out[q], extra)
+        return out
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
-        v, s = self.values, self.sigmas
+        v, s = self.values, self.stated_sigmas()
         a = self.u_m_angle_rad
         head = headframe.camera_to_head(v["c_x"], v["c_z"], a)
         head_sigma = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
@@ -665,7 +677,50 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
     say(f"joint fit: {solved.message}")
     cov = inv_spd(joint_information(sessions, shared, prior))
     sigma_k = scale_sigmas(sessions, shared, prior)
-    return _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved)
+    mount = _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved)
+    try:
+        return replace(mount, row_offset_share=joint_row_offset_share(sessions, shared, prior))
+    except np.linalg.LinAlgError:
+        return mount
+
+
+def _joint_step(sessions, shared, prior: OffsetPrior) -> np.ndarray:
+    """The shared globals' Gauss-Newton step (undamped) of the joint problem at the
+    sessions' states."""
+    normals = [m.normal() for m in sessions]
+    H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
+    return joint_system(sessions, normals, shared, H, g).step(0.0, g)[0]
+
+
+def joint_row_offset_share(sessions, shared, prior: OffsetPrior) -> dict[str, float]:
+    """{fx, u0: 1-sigma px; tilt_offset, roll: 1-sigma deg} that an unstated row offset
+    leaves in the mount's shared globals on a pan_over_tilt head: `fit.row_offset_sigma`
+    for the joint problem (one camera: one row in every session). Each session's edges
+    are moved to where the model with the row at +-ROW_OFFSET_SIGMA_PX puts them, its
+    tilt offset by the row's own elevation -atan(eta) (the view plane's, which the
+    fitted offset takes: no error of it), and the joint Gauss-Newton step taken from
+    there, the unperturbed step subtracted; the larger of the two. Empty off a cone,
+    where sensor.row_offset_px is stated (then modelled) or the tilt offset is held."""
+    p0 = sessions[0].problem
+    if not p0.cone or p0.row_offset_px is not None or TILT_OFFSET not in shared:
+        return {}
+    base = _joint_step(sessions, shared, prior)
+    out = dict.fromkeys(("fx", "u0", TILT_OFFSET, ROLL), 0.0)
+    for row_px in (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX):
+        moved = []
+        for ms in sessions:
+            p, lay, gi = ms.problem, ms.layout, ms.problem.global_index
+            du = project(replace(p, row_offset_px=row_px), ms.state)[0] - project(p, ms.state)[0]
+            g = ms.state.g.copy()
+            g[gi[TILT_OFFSET]] -= math.degrees(math.atan(row_px / float(g[gi["fx"]])))
+            p_s = replace(p, u_px=p.u_px + du)
+            lay_s = layout(p_s, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+            moved.append(replace(ms, problem=p_s, layout=lay_s, state=replace(ms.state, g=g)))
+        d = _joint_step(moved, shared, prior) - base
+        for name in out:
+            if name in shared:
+                out[name] = max(out[name], abs(float(d[shared.index(name)])))
+    return out
 
 
 def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> MountFit:
