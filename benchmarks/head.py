@@ -306,6 +306,8 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         ROLL: head_spec["roll_deg"],
     }
     for name in (n for n in (TILT_OFFSET, ROLL) if s.get(n)):
+        row[f"{name}_err_deg"] = fit.values[name] - true[name]
+        row[f"{name}_sigma_deg"] = s[name]
         row[f"{name}_z"] = (fit.values[name] - true[name]) / s[name]
         row[f"{name}_covariance_z"] = (fit.values[name] - true[name]) / fit.sigmas[name]
     try:
@@ -313,6 +315,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
             items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free
         )
         row |= {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"]}
+        row |= {f"{TILT_OFFSET}_bound_deg": b[TILT_OFFSET]} if TILT_OFFSET in b else {}
     except (LinecalError, np.linalg.LinAlgError):
         pass  # no bound: the row's cells stay empty
     return [row]
@@ -330,7 +333,8 @@ def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -
         settings=settings,
         psi_free=fit.psi_free,
     )
-    return {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
+    out = {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
+    return out | ({f"{TILT_OFFSET}_bound_deg": b[TILT_OFFSET]} if TILT_OFFSET in b else {})
 
 
 def stripe_witness(simulation: dict, lens: str, seed: int, span_deg: float) -> list[dict]:
