@@ -329,6 +329,7 @@ TABLES = "tables"
 # the head benchmark's regions (issue 22): its default run, then one per open target
 HEAD_REGIONS = (
     "head",
+    "head-stated",
     "head-row-stated",
     "head-row-unstated",
     "head-coverage",

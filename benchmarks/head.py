@@ -449,34 +449,10 @@ def turntable_words(args) -> str:
     return ", ".join(words)
 
 
-def summary(rows: list[dict], witness: list[dict], args) -> str:
-    """summary.md: per lens, tilt span and model, the errors, sigmas and z; the witness."""
-    spans = " ".join(f"{x:g}" for x in args.tilt_span_deg)
-    if args.rows_px is None:
-        row_words = f"the row {args.row_offset_px:g} px off at most (unstated)"
-    else:
-        stated = "stated" if args.state_row else "unstated"
-        row_words = f"the row {', '.join(f'{r:g}' for r in args.rows_px)} px off ({stated})"
+def table(rows: list[dict], args) -> list[str]:
+    """summary.md's table (after a blank line): one line per lens, data, tilt span, row and
+    model of `rows`."""
     out = [
-        f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
-        f"+-{spans.replace(' ', ', +-')} deg, the "
-        f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, {row_words}, {turntable_words(args)}, observation level "
-        f"({EDGE_NOISE_PX} px edge noise)"
-        + (
-            f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
-            if args.rendered
-            else ""
-        )
-        + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
-        "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
-        "they differ between seeds)."
-        + (
-            " recommended: the answer of record (`linecal.recommend`: the fit with its "
-            "split-half cross-validation and the paper block) in its own sigmas."
-            if args.recommend
-            else ""
-        ),
         "",
         "| lens | data | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
         "| fx spread (px) | rms fx sigma (px) | spread / sigma | spread / free sigma "
@@ -531,6 +507,54 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
             + _widened_z(sel)
             + _recommended_z(sel)
         )
+    return out
+
+
+def summary(rows: list[dict], witness: list[dict], args) -> str:
+    """summary.md: per lens, tilt span and model, the errors, sigmas and z; the witness."""
+    spans = " ".join(f"{x:g}" for x in args.tilt_span_deg)
+    if args.rows_px is None:
+        row_words = f"the row {args.row_offset_px:g} px off at most (unstated)"
+    else:
+        stated = "stated" if args.state_row else "unstated"
+        row_words = f"the row {', '.join(f'{r:g}' for r in args.rows_px)} px off ({stated})"
+    if args.summarise is not None:
+        files = ", ".join(f"`{Path(f).parent.name}/{Path(f).name}`" for f in args.summarise)
+        return (
+            "\n".join(
+                [
+                    f"The rows of {files} (`benchmarks/head.py --summarise`: the runs' commands "
+                    "and conditions are stated with the region), per lens, data, tilt span and "
+                    "model. Spreads are over the rms of the seeds' sigmas and bounds (the spread "
+                    "expected where they differ between seeds); recommended: the answer of "
+                    "record (`linecal.recommend`) in its own sigmas.",
+                    *table(rows, args),
+                ]
+            )
+            + "\n"
+        )
+    out = [
+        f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
+        f"+-{spans.replace(' ', ', +-')} deg, the "
+        f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
+        f"deg, {row_words}, {turntable_words(args)}, observation level "
+        f"({EDGE_NOISE_PX} px edge noise)"
+        + (
+            f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
+            if args.rendered
+            else ""
+        )
+        + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
+        "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
+        "they differ between seeds)."
+        + (
+            " recommended: the answer of record (`linecal.recommend`: the fit with its "
+            "split-half cross-validation and the paper block) in its own sigmas."
+            if args.recommend
+            else ""
+        ),
+    ]
+    out += table(rows, args)
     if witness:
         out += [
             "",
@@ -609,7 +633,11 @@ def parser() -> argparse.ArgumentParser:
         help="the answer of record too (the fit's cross-validation and the paper block)",
     )
     ap.add_argument(
-        "--summarise", type=Path, default=None, help="a sessions.csv to summarise (no fits)"
+        "--summarise",
+        type=Path,
+        nargs="+",
+        default=None,
+        help="sessions.csv files of earlier runs to summarise together (no fits)",
     )
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/REGION")
@@ -641,8 +669,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     args.out = args.out or ROOT / "results" / "benchmarks" / args.region
     rows, witness = [], []
-    if args.summarise is not None:  # the summary of an earlier run's sessions.csv
-        rows = read_csv(args.summarise)
+    if args.summarise is not None:  # the summary of earlier runs' sessions.csv
+        rows = [r for path in args.summarise for r in read_csv(path)]
+        args.lenses = list(dict.fromkeys(r["lens"] for r in rows))
+        args.tilt_span_deg = sorted({float(r["true_tilt_span_deg"]) for r in rows})
         text = summary(rows, witness, args)
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "summary.md").write_text(text)

@@ -770,3 +770,32 @@ def test_an_unstated_row_offset_is_in_the_mount_s_sigmas(workflow_config):
     for name in ("fx", "u0", "tilt_offset"):
         assert s[name] == pytest.approx(np.hypot(held.sigmas[name], share[name]))
     assert held.to_dict()["fx_sigma_px"] == s["fx"]
+
+
+def test_the_spread_of_seeds_with_different_bounds_is_over_their_rms():
+    """benchmarks/head.py's spread / bound (and spread / sigma): where the seeds' bounds
+    differ (16 mm on a pan-over-tilt head: c_x held in 17 of 20 seeds, u0's bound 0.18
+    px, free in 3, 8 px) the spread of errors drawn at each seed's own bound is the rms
+    of the bounds; over their mean, as before, the ratio read 2.1-2.4 for a fit at its
+    bound. Ground truth: errors drawn from normals of those sigmas."""
+    from benchmarks import head as bench
+
+    bounds = np.tile(np.r_[np.full(17, 0.18), np.full(3, 8.0)], 200)
+    errors = np.random.default_rng(3).normal(0.0, bounds)
+    spread = float(np.std(errors, ddof=1))
+    assert float(bench._ratio(spread, bounds).strip(" |")) == pytest.approx(1.0, abs=0.05)
+    assert spread / bounds.mean() > 2  # the mean's ratio: a fit at its bound looked 2x off
+
+
+def test_the_benchmark_s_answer_of_record(workflow_config):
+    """benchmarks/head.py --recommend on an 8 mm pan-over-tilt session (seed 1, stride
+    64): the answer of record is chosen as the calibration stage chooses it, from the fit
+    with its split-half cross-validation and the paper block; the halves agree, so it is
+    the fit with its stated sigmas, within 3 of them of the truth."""
+    from benchmarks import head as bench
+
+    args = bench.parser().parse_args(["--stride", "64", "--models", "head", "--recommend"])
+    (row,) = bench.run_session(workflow_config["simulation"], "08mm", 1, args, 5.0)
+    assert row["cv_ok"] and row["rec_method"] == "mrcal"
+    assert row["rec_fx_z"] == pytest.approx(row["fx_z"]) and abs(row["rec_fx_z"]) < 3
+    assert row["rec_u0_z"] == pytest.approx(row["u0_z"]) and abs(row["rec_u0_z"]) < 3
