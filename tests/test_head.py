@@ -715,3 +715,87 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     assert change == pytest.approx(predicted, rel=0.1)
     assert np.linalg.norm(fx_resp) == pytest.approx(drawn.systematic_pan_sigma_px["fx"], rel=0.2)
     assert abs(drawn.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * drawn.stated_sigmas()["fx"]
+
+
+def test_an_unstated_row_offset_is_in_the_mount_s_sigmas(workflow_config):
+    """A two-distance mount (16mm-mount, 1000 and 2000 mm) on a pan_over_tilt head
+    without sensor.row_offset_px: the joint fit's stated sigmas of fx, u0 and the shared
+    tilt offset (beyond the view plane's -atan(row / fx)) carry the row's share at
+    fit.ROW_OFFSET_SIGMA_PX (`mount.joint_row_offset_share`; before, the covariance
+    alone, as if the row were known). Ground truth: the same mount made with the row
+    that far off (the same edge noise on the same edges) moves the joint fit's fx and
+    tilt offset by the share, within 25 %."""
+    from benchmarks import obsim
+    from linecal import linefit
+    from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
+
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    entry = simulation["catalog"]["16mm-mount"]
+    entry["sweep_stride_steps"] = 32
+    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
+    entry["mount"].pop("prior_sigma_mm", None)
+    exact = {}
+    for row_px in (0.0, ROW_OFFSET_SIGMA_PX):
+        for index in (1, 2):
+            spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+            spec["head"] = ROLLED | {"row_offset_px": row_px}
+            sim = simulate.simulate_session(spec, seeds, make_image=False)
+            exact[row_px, index] = (sim, obsim.observe(sim, 0.0, np.random.default_rng(0))[1])
+    fits = {}
+    for row_px in (0.0, ROW_OFFSET_SIGMA_PX):
+        sessions = []
+        for index in (1, 2):
+            keys = [
+                o["row"] * 10**6 + o["stripe"] * 10**3 + o["edge"]
+                for _, o in (exact[r, index] for r in (0.0, ROW_OFFSET_SIGMA_PX))
+            ]
+            common = np.intersect1d(*keys)
+            noise = np.random.default_rng(index).normal(0, 0.03, common.size)
+            sim, obs = exact[row_px, index]
+            k = keys[row_px != 0.0]
+            keep = np.isin(k, common)
+            noisy = {c: np.asarray(v)[keep] for c, v in obs.items()}
+            noisy["u_px"] = noisy["u_px"] + noise[np.searchsorted(common, k[keep])]
+            sessions.append((noisy, dict(sim.meta)))
+        fits[row_px] = linefit.fit_mount(sessions, linefit.FitSettings(cross_validation=False))
+    held, moved = fits[0.0], fits[ROW_OFFSET_SIGMA_PX]
+    share = held.row_offset_share
+    due = {"tilt_offset": -np.degrees(np.arctan(ROW_OFFSET_SIGMA_PX / held.fx_px))}
+    for name in ("fx", "tilt_offset"):  # u0: the row moves it by 0.02 of its sigma
+        change = moved.values[name] - held.values[name] - due.get(name, 0.0)
+        assert share[name] == pytest.approx(abs(change), rel=0.25), name
+    assert share["u0"] < 0.1 * held.sigmas["u0"]
+    s = held.stated_sigmas()
+    for name in ("fx", "u0", "tilt_offset"):
+        assert s[name] == pytest.approx(np.hypot(held.sigmas[name], share[name]))
+    assert held.to_dict()["fx_sigma_px"] == s["fx"]
+
+
+def test_the_spread_of_seeds_with_different_bounds_is_over_their_rms():
+    """benchmarks/head.py's spread / bound (and spread / sigma): where the seeds' bounds
+    differ (16 mm on a pan-over-tilt head: c_x held in 17 of 20 seeds, u0's bound 0.18
+    px, free in 3, 8 px) the spread of errors drawn at each seed's own bound is the rms
+    of the bounds; over their mean, as before, the ratio read 2.1-2.4 for a fit at its
+    bound. Ground truth: errors drawn from normals of those sigmas."""
+    from benchmarks import head as bench
+
+    bounds = np.tile(np.r_[np.full(17, 0.18), np.full(3, 8.0)], 200)
+    errors = np.random.default_rng(3).normal(0.0, bounds)
+    spread = float(np.std(errors, ddof=1))
+    assert float(bench._ratio(spread, bounds).strip(" |")) == pytest.approx(1.0, abs=0.05)
+    assert spread / bounds.mean() > 2  # the mean's ratio: a fit at its bound looked 2x off
+
+
+def test_the_benchmark_s_answer_of_record(workflow_config):
+    """benchmarks/head.py --recommend on an 8 mm pan-over-tilt session (seed 1, stride
+    64): the answer of record is chosen as the calibration stage chooses it, from the fit
+    with its split-half cross-validation and the paper block; the halves agree, so it is
+    the fit with its stated sigmas, within 3 of them of the truth."""
+    from benchmarks import head as bench
+
+    args = bench.parser().parse_args(["--stride", "64", "--models", "head", "--recommend"])
+    (row,) = bench.run_session(workflow_config["simulation"], "08mm", 1, args, 5.0)
+    assert row["cv_ok"] and row["rec_method"] == "mrcal"
+    assert row["rec_fx_z"] == pytest.approx(row["fx_z"]) and abs(row["rec_fx_z"]) < 3
+    assert row["rec_u0_z"] == pytest.approx(row["u0_z"]) and abs(row["rec_u0_z"]) < 3
