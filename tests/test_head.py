@@ -681,7 +681,7 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     from benchmarks import head as bench
     from benchmarks import obsim
     from linecal.linefit import FitSettings, fit_session
-    from linecal.linefit.fit import linear_responses
+    from linecal.linefit.fit import linear_responses, systematic_pan_sigma
 
     args = bench.parser().parse_args(["--stride", "64", "--gear", "0"])
     fits = {}
@@ -713,5 +713,9 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
     change = drawn.fx_px - plain.fx_px
     assert abs(change) > 3 * plain.sigmas["fx"]  # the drawn error moves fx: a real test
     assert change == pytest.approx(predicted, rel=0.1)
-    assert np.linalg.norm(fx_resp) == pytest.approx(drawn.systematic_pan_sigma_px["fx"], rel=0.2)
+    # the linear allowance (the psi decision not re-taken: settings None); the stated one
+    # adds the refit where a shape at +-accuracy_deg frees psi_s (test_linefit_allowance.py)
+    linear = systematic_pan_sigma(drawn.problem, drawn.layout, drawn.state, 3)["fx"]
+    assert np.linalg.norm(fx_resp) == pytest.approx(linear, rel=0.2)
+    assert drawn.systematic_pan_sigma_px["fx"] >= linear
     assert abs(drawn.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * drawn.stated_sigmas()["fx"]

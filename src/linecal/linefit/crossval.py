@@ -191,7 +191,9 @@ def fit_session(
     """
     settings = settings or FitSettings()
     fit = fit_observations(obs, meta, settings, initial, progress=progress)
-    fit = with_unstated_head(with_systematic_pan_sigma(fit, settings.systematic_pan_shapes))
+    fit = with_unstated_head(
+        with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, settings)
+    )
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()

@@ -355,7 +355,9 @@ def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) 
     return out
 
 
-def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes: int = 3) -> dict:
+def systematic_pan_sigma(
+    problem: Problem, lay: Layout, state: FitState, shapes: int = 3, settings=None
+) -> dict:
     """{fx, u0: 1-sigma px} of a smooth systematic turntable error of the stated size.
 
     turntable.accuracy_deg is a datasheet's whole error: besides the per-capture error
@@ -366,36 +368,97 @@ def systematic_pan_sigma(problem: Problem, lay: Layout, state: FitState, shapes:
     reading over the session's span, with accuracy_deg at its ends,
     is added to the pan readings and the fit's linear response (one Gauss-Newton step
     from its solution, the same step of the unperturbed data subtracted) taken as one
-    sigma's worth; in quadrature. Each shape takes the whole accuracy_deg, not a share:
-    an error within accuracy_deg at every reading (a gear's periodic error over about
-    the sweep's span) projects on P1 and P3 at nearly full size at once
-    (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). Where the error
-    makes the fit free psi_s (stage B0) its response is not linear: the first-order
-    allowance then understates it (docs/benchmarks/accuracy.md `head-coverage`).
-    Zero without accuracy_deg."""
-    return pan_sigma_of(problem, systematic_pan_responses(problem, lay, state, shapes))
+    sigma's worth; in quadrature. Each shape takes the whole accuracy_deg, not a share
+    (the smooth error's rms over the sweep is then sqrt(1/3 + 1/5 + 1/7) = 0.82
+    accuracy_deg, within the stated 1-sigma, docs/session-format.md): an error within
+    accuracy_deg at every reading (a gear's periodic error over about the sweep's span)
+    projects on P1 and P3 at nearly full size at once
+    (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). With `settings`,
+    where a shape at +-accuracy_deg would change stage B0's psi_s decision its response
+    is the refit's in the other layout (`systematic_pan_responses`). Zero without
+    accuracy_deg."""
+    return pan_sigma_of(problem, systematic_pan_responses(problem, lay, state, shapes, settings))
 
 
-def systematic_pan_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
-    """(shapes, n_globals): the fit's linear response to each of Legendre P1..P`shapes` of
-    the pan reading over the session's span, accuracy_deg at its ends
-    (`systematic_pan_sigma`); no rows without accuracy_deg."""
+def systematic_pan_responses(
+    problem: Problem, lay: Layout, state: FitState, shapes: int, settings: FitSettings | None = None
+):
+    """(shapes, n_globals): the fit's response to each of Legendre P1..P`shapes` of the pan
+    reading over the session's span, accuracy_deg at its ends (`systematic_pan_sigma`);
+    no rows without accuracy_deg.
+
+    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings`, for a
+    shape at + or - accuracy_deg that would change stage B0's decision on psi_s
+    (`observable_psi` at the psi-held solution of the shifted readings): the fit then
+    jumps to the other layout's solution, a response no linearisation gives (measured:
+    2 to 4 times the linear one at 6 mm, docs/benchmarks/accuracy.md `head-coverage`).
+    That shape's row is the refit's change of the globals in the other layout at +- the
+    shape (`_psi_flip_responses`), taken as its root mean square over the two signs with
+    the sign of the linear row's direction (r+ - r-)."""
     acc = problem.accuracy_deg
     r = problem.reading_deg
     half = 0.5 * float(np.ptp(r))
     if not acc or half <= 0 or shapes <= 0:
         return np.zeros((0, len(problem.names)))
     t = (r - 0.5 * (r.max() + r.min())) / half
-    shapes_deg = (
+    shapes_deg = [
         acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
-    )
+    ]
     rows = linear_responses(
         problem,
         lay,
         state,
         (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
     )
-    return np.array(rows).reshape(len(rows), len(problem.names))
+    rows = np.array(rows).reshape(len(rows), len(problem.names))
+    if settings is None or not offset_free(problem, lay.g_free):
+        return rows
+    return _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings)
+
+
+def _psi_held_solution(problem: Problem, lay: Layout, state: FitState, settings: FitSettings):
+    """(layout, state) of the psi-held model (stage B0's) at the fit's solution: the fit's
+    own where psi_s is held, else refitted from it with psi_s back at its prior."""
+    held = layout(problem, lay.g_free, False, lay.pan_errors, lay.active_mask)
+    if not np.any(lay.psi_free):
+        return held, state
+    start = replace(state, psi=state.psi_prior)
+    return held, levenberg_marquardt(problem, held, start, settings.max_iterations).state
+
+
+def _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings: FitSettings):
+    """`rows` (the linear responses) with each shape whose + or - copy changes the psi_s
+    decision replaced by the refit's response (`systematic_pan_responses`)."""
+    freed = bool(np.any(lay.psi_free))
+    held_lay, held = _psi_held_solution(problem, lay, state, settings)
+    shifted = [replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg]
+    held_rows = rows if not freed else np.array(linear_responses(problem, held_lay, held, shifted))
+    base = _gauss_newton_globals(problem, held_lay, held) - held.g  # held's own residual step
+    out = rows.copy()
+    for n, e in enumerate(shapes_deg):
+        signed = []
+        for sign in (1.0, -1.0):
+            copy = replace(problem, pan_rad=problem.pan_rad + np.radians(sign * e))
+            g_h = held.g + base + sign * held_rows[n]  # the psi-held solution of the copy
+            psi = observable_psi(
+                copy,
+                lay.g_free,
+                lay.active_mask,
+                replace(held, g=g_h),
+                settings.psi_free_offset_sigmas,
+            )
+            if bool(np.any(psi)) == freed:
+                signed.append(sign * rows[n])  # no change of layout: linear
+            elif freed:  # the copy keeps psi_s held: the psi-held model's solution
+                signed.append(g_h - state.g)
+            else:  # the copy frees psi_s: the psi-free model refitted from the fit's
+                free_lay = layout(copy, lay.g_free, psi, lay.pan_errors, lay.active_mask)
+                solved = levenberg_marquardt(copy, free_lay, state, settings.max_iterations)
+                signed.append(solved.state.g - state.g)
+        if not np.array_equal(signed[1], -signed[0]):
+            size = np.sqrt(0.5 * (signed[0] ** 2 + signed[1] ** 2))
+            out[n] = np.where(signed[0] - signed[1] < 0, -size, size)
+    return out
 
 
 def pan_sigma_of(problem: Problem, responses) -> dict:
@@ -514,10 +577,13 @@ def with_unstated_head(fit: LineFit) -> LineFit:
     return replace(fit, held_sigma_px=held, row_offset_share=row)
 
 
-def with_systematic_pan_sigma(fit: LineFit, shapes: int) -> LineFit:
-    """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas)."""
+def with_systematic_pan_sigma(
+    fit: LineFit, shapes: int, settings: FitSettings | None = None
+) -> LineFit:
+    """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas);
+    with `settings`, where a shape would change the psi_s decision, its refit response."""
     try:
-        responses = systematic_pan_responses(fit.problem, fit.layout, fit.state, shapes)
+        responses = systematic_pan_responses(fit.problem, fit.layout, fit.state, shapes, settings)
     except np.linalg.LinAlgError:
         return fit
     extra = pan_sigma_of(fit.problem, responses)
