@@ -335,6 +335,9 @@ HEAD_REGIONS = (
     "head-iid",
     "head-tilt-over-pan",
     "head-mount",
+    "allowance-contract",
+    "allowance-split",
+    "allowance-iid",
 )
 ACCURACY = "benchmarks/accuracy"
 SPEED = "benchmarks/speed"
