@@ -157,13 +157,15 @@ def run_least_squares(data: SessionData, st: BenchSettings) -> dict:
 
 
 def run_fit(data: SessionData, settings: linefit.FitSettings) -> dict:
-    """The generalised fit from the tracked edges alone, with its cross-validation."""
+    """The generalised fit from the tracked edges alone, with its cross-validation; its
+    sigmas the stated ones (mrcal.yaml's fx_sigma_px, u0_sigma_px: the covariance's
+    with the held globals' and the systematic turntable allowance's shares)."""
     row = {"method": "mrcal", "n_obs": int(np.asarray(data.obs["u_px"]).size)}
     try:
         fit = linefit.fit_session(data.obs, data.meta, settings, initial=None)
     except FAILURES as e:
         return {**row, "converged": False, "failure": problem_of(e)}
-    v, s = fit.values, fit.sigmas
+    v, s = fit.values, fit.stated_sigmas()
     params = (v["fx"], v["u0"], v["k1"], v["k2"])
     row.update(estimate_row(data, params, s["fx"], s["u0"]))
     row.update(
