@@ -36,40 +36,40 @@ def _paired_fits(workflow_config, lens: str, seed: int):
     return plain, drawn, sim
 
 
-@pytest.mark.parametrize("seed", [3, 4])
-def test_the_allowance_covers_an_error_that_frees_psi(workflow_config, seed):
-    """6 mm seeds 3 and 4: the drawn error (P2 at 1.7 and 0.9 accuracy_deg) makes stage B0
-    free psi_s, which the same session without it holds. The fit's change (the error's
-    actual effect, plain to drawn) is then more than twice the linear allowance in u0
-    (measured 2.7x and 2.6x: the jump to the psi-free solution, which no linear response
-    has); the allowance with the psi decision re-taken on each shape at +-accuracy_deg
-    (the refit where it changes) covers it: |change| within 2 of it in fx and u0
-    (measured at most 1.5)."""
+@pytest.mark.parametrize(("lens", "seed"), [("06mm", 3), ("06mm", 4), ("35mm", 2)])
+def test_the_allowance_covers_an_error_that_frees_psi(workflow_config, lens, seed):
+    """Sessions where the drawn error makes stage B0 free psi_s, which the same session
+    without it holds. The fit's change (the error's actual effect, plain to drawn) is
+    then more than twice the linear allowance in fx or u0 (measured: u0 2.7x and 2.6x
+    at 6 mm, fx 2.9x at 35 mm, 87 px: the jump to the psi-free solution, which no linear
+    response has); the allowance with the psi decision's flip probability and jump
+    (`fit._psi_flip_responses`) covers it: |change| within 2 of it in fx and u0
+    (measured at most 1.7)."""
     from linecal.linefit.fit import pan_sigma_of, systematic_pan_responses
 
-    plain, drawn, _ = _paired_fits(workflow_config, "06mm", seed)
+    plain, drawn, _ = _paired_fits(workflow_config, lens, seed)
     assert not any(plain.psi_free) and all(drawn.psi_free)  # the premise: the error frees psi
     linear = pan_sigma_of(
         drawn.problem, systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3)
     )
     change = {q: abs(drawn.values[q] - plain.values[q]) for q in ("fx", "u0")}
-    assert change["u0"] > 2 * linear["u0"]  # the linear allowance misses it
+    assert max(change[q] / linear[q] for q in change) > 2  # the linear allowance misses it
     for q in ("fx", "u0"):
         assert change[q] < 2 * drawn.systematic_pan_sigma_px[q], (q, change, linear)
         assert drawn.systematic_pan_sigma_px[q] >= linear[q]
 
 
 def test_the_allowance_is_linear_where_psi_stays_held(workflow_config):
-    """16 mm seed 1 (psi_s held in both fits, and no shape at +-accuracy_deg frees it):
-    the allowance is the linear response, bit for bit (the built-in sessions' stated
-    sigmas unchanged where no shape changes the psi decision), and the change of fx
-    from the drawn error (measured 2.56 px) within 2.5 of it (1.87 px)."""
+    """35 mm seed 1 (psi_s held in both fits, and a flip of the decision improbable
+    under every shape: below fit.FLIP_MIN_PROBABILITY): the allowance is the linear
+    response, bit for bit, and the change of fx from the drawn error (measured
+    12.9 px) within 2.5 of it (18.4 px)."""
     from linecal.linefit.fit import pan_sigma_of, systematic_pan_responses
 
-    plain, drawn, _ = _paired_fits(workflow_config, "16mm", 1)
+    plain, drawn, _ = _paired_fits(workflow_config, "35mm", 1)
     assert not any(plain.psi_free) and not any(drawn.psi_free)
     linear = systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3)
     np.testing.assert_array_equal(linear, drawn.systematic_pan_responses)
     allowance = pan_sigma_of(drawn.problem, linear)
     change = abs(drawn.fx_px - plain.fx_px)
-    assert drawn.sigmas["fx"] < change < 2.5 * allowance["fx"]  # beyond the free sigma, covered
+    assert 0.5 * allowance["fx"] < change < 2.5 * allowance["fx"]

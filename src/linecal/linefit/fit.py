@@ -29,6 +29,7 @@ from .normal import inv_spd, normal_equations
 from .observability import (
     choose_held,
     global_information,
+    global_normal,
     hold_candidates,
     observable_psi,
     offset_free,
@@ -374,8 +375,8 @@ def systematic_pan_sigma(
     accuracy_deg at every reading (a gear's periodic error over about the sweep's span)
     projects on P1 and P3 at nearly full size at once
     (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). With `settings`,
-    where a shape at +-accuracy_deg would change stage B0's psi_s decision its response
-    is the refit's in the other layout (`systematic_pan_responses`). Zero without
+    where a shape may change stage B0's psi_s decision, its response adds the jump to
+    the other layout's solution (`systematic_pan_responses`). Zero without
     accuracy_deg."""
     return pan_sigma_of(problem, systematic_pan_responses(problem, lay, state, shapes, settings))
 
@@ -387,14 +388,11 @@ def systematic_pan_responses(
     reading over the session's span, accuracy_deg at its ends (`systematic_pan_sigma`);
     no rows without accuracy_deg.
 
-    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings`, for a
-    shape at + or - accuracy_deg that would change stage B0's decision on psi_s
-    (`observable_psi` at the psi-held solution of the shifted readings): the fit then
-    jumps to the other layout's solution, a response no linearisation gives (measured:
-    2 to 4 times the linear one at 6 mm, docs/benchmarks/accuracy.md `head-coverage`).
-    That shape's row is the refit's change of the globals in the other layout at +- the
-    shape (`_psi_flip_responses`), taken as its root mean square over the two signs with
-    the sign of the linear row's direction (r+ - r-)."""
+    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings`, where
+    the shape at its 1-sigma size (t ~ N(0, 1) times accuracy_deg) may change stage
+    B0's decision on psi_s: the fit then jumps to the other layout's solution, a
+    response no linearisation has (docs/benchmarks/accuracy.md `allowance-contract`).
+    That shape's row adds the jump's mean square over t (`_psi_flip_responses`)."""
     acc = problem.accuracy_deg
     r = problem.reading_deg
     half = 0.5 * float(np.ptp(r))
@@ -427,38 +425,77 @@ def _psi_held_solution(problem: Problem, lay: Layout, state: FitState, settings:
 
 
 def _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings: FitSettings):
-    """`rows` (the linear responses) with each shape whose + or - copy changes the psi_s
-    decision replaced by the refit's response (`systematic_pan_responses`)."""
+    """`rows` (the linear responses) with the psi_s decision's jump where a shape may change
+    it (`systematic_pan_responses`).
+
+    Stage B0 frees psi_s where d2 = c' C^-1 c > psi_free_offset_sigmas^2 (c the offset
+    at the psi-held solution, C its covariance: `observable_psi`). With the shape at t
+    accuracy_deg (t ~ N(0, 1)) c moves linearly, d2(t) = A t^2 + 2 B t + C0, so the
+    decision flips on an interval of t whose probability P_s on each side s = +-1 is
+    exact for that quadratic. The jump J_s: the other layout's solution of the copy at
+    s accuracy_deg (the psi-held model's linear solution, or the psi-free model
+    refitted from the fit's solution) minus the linear response s r. The row: r with
+    the jumps' mean square added, sqrt(r^2 + sum_s P_s J_s^2) in each global, r's
+    sign kept; unchanged where P_s < FLIP_MIN_PROBABILITY on both sides."""
     freed = bool(np.any(lay.psi_free))
     held_lay, held = _psi_held_solution(problem, lay, state, settings)
     shifted = [replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg]
     held_rows = rows if not freed else np.array(linear_responses(problem, held_lay, held, shifted))
-    base = _gauss_newton_globals(problem, held_lay, held) - held.g  # held's own residual step
+    g_held = _gauss_newton_globals(problem, held_lay, held)  # the psi-held solution
+    names = list(held_lay.free_names)
+    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
+    gc = [problem.global_index[names[i]] for i in ci]
+    cov = np.linalg.inv(global_normal(problem, held_lay, held, names))[np.ix_(ci, ci)]
+    w = np.linalg.inv(cov)
+    c0 = g_held[gc]
+    limit = settings.psi_free_offset_sigmas**2
     out = rows.copy()
     for n, e in enumerate(shapes_deg):
-        signed = []
-        for sign in (1.0, -1.0):
-            copy = replace(problem, pan_rad=problem.pan_rad + np.radians(sign * e))
-            g_h = held.g + base + sign * held_rows[n]  # the psi-held solution of the copy
-            psi = observable_psi(
-                copy,
-                lay.g_free,
-                lay.active_mask,
-                replace(held, g=g_h),
-                settings.psi_free_offset_sigmas,
-            )
-            if bool(np.any(psi)) == freed:
-                signed.append(sign * rows[n])  # no change of layout: linear
-            elif freed:  # the copy keeps psi_s held: the psi-held model's solution
-                signed.append(g_h - state.g)
+        dc = held_rows[n][gc]
+        probability = _flip_probability(
+            float(dc @ w @ dc), float(c0 @ w @ dc), float(c0 @ w @ c0) - limit, freed
+        )
+        extra = np.zeros(len(problem.names))
+        for sign, p_flip in probability.items():
+            if p_flip < FLIP_MIN_PROBABILITY:
+                continue
+            if freed:  # the copy keeps psi_s held: the psi-held model's solution
+                other = g_held + sign * held_rows[n]
             else:  # the copy frees psi_s: the psi-free model refitted from the fit's
-                free_lay = layout(copy, lay.g_free, psi, lay.pan_errors, lay.active_mask)
-                solved = levenberg_marquardt(copy, free_lay, state, settings.max_iterations)
-                signed.append(solved.state.g - state.g)
-        if not np.array_equal(signed[1], -signed[0]):
-            size = np.sqrt(0.5 * (signed[0] ** 2 + signed[1] ** 2))
-            out[n] = np.where(signed[0] - signed[1] < 0, -size, size)
+                copy = replace(problem, pan_rad=problem.pan_rad + np.radians(sign * e))
+                all_free = np.ones(problem.n_stripes, dtype=bool)
+                free_lay = layout(copy, lay.g_free, all_free, lay.pan_errors, lay.active_mask)
+                other = levenberg_marquardt(copy, free_lay, state, settings.max_iterations).state.g
+            jump = other - state.g - sign * rows[n]
+            extra += p_flip * jump**2
+        if extra.any():
+            out[n] = np.where(rows[n] < 0, -1.0, 1.0) * np.sqrt(rows[n] ** 2 + extra)
     return out
+
+
+FLIP_MIN_PROBABILITY = 1e-3  # a psi decision that flips less often: no jump added
+
+
+def _flip_probability(a: float, b: float, c: float, freed: bool) -> dict[float, float]:
+    """{+1: P, -1: P}: the probability, t ~ N(0, 1), that q(t) = a t^2 + 2 b t + c (a >= 0)
+    gives the other decision than the fit's (`freed`: q > 0), on the side t > 0 and
+    t < 0."""
+
+    def mass(lo: float, hi: float) -> float:  # of N(0, 1) on (lo, hi)
+        return max(0.0, 0.5 * (math.erf(hi / math.sqrt(2)) - math.erf(lo / math.sqrt(2))))
+
+    disc = b * b - a * c
+    if a <= 0 or disc <= 0:  # q keeps one sign (c's; a = 0: the shape does not move c)
+        other = (c > 0) != freed
+        return {1.0: 0.5 * other, -1.0: 0.5 * other}
+    lo, hi = (-b - math.sqrt(disc)) / a, (-b + math.sqrt(disc)) / a  # q < 0 between them
+    inf = math.inf
+    if freed:  # flips where q < 0: between the roots
+        return {1.0: mass(max(lo, 0.0), hi), -1.0: mass(lo, min(hi, 0.0))}
+    return {  # flips where q > 0: beyond the roots
+        1.0: mass(max(hi, 0.0), inf) + mass(0.0, max(lo, 0.0)),
+        -1.0: mass(-inf, min(lo, 0.0)) + mass(min(hi, 0.0), 0.0),
+    }
 
 
 def pan_sigma_of(problem: Problem, responses) -> dict:
@@ -581,7 +618,7 @@ def with_systematic_pan_sigma(
     fit: LineFit, shapes: int, settings: FitSettings | None = None
 ) -> LineFit:
     """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas);
-    with `settings`, where a shape would change the psi_s decision, its refit response."""
+    with `settings`, the psi_s decision's jumps in it (`systematic_pan_responses`)."""
     try:
         responses = systematic_pan_responses(fit.problem, fit.layout, fit.state, shapes, settings)
     except np.linalg.LinAlgError:
