@@ -335,6 +335,7 @@ HEAD_REGIONS = (
     "head-iid",
     "head-tilt-over-pan",
     "head-mount",
+    "head-unstated",  # benchmarks/unstated_head.py: the head left out
 )
 ACCURACY = "benchmarks/accuracy"
 SPEED = "benchmarks/speed"

@@ -23,8 +23,10 @@ The rule (issue 11.5, made never confidently wrong by issue 20):
 A widened sigma is sqrt(sigma^2 + d^2), d the difference it covers: a fallback
 never states a sigma that its own evidence contradicts. Where the logged tilt
 differs between stripes and session.yaml states no turntable.head (linecal.head's
-warning), the answer's fx and u0 sigmas are widened the same way by the bias a
-pan_over_tilt head would leave (the fit's `unstated_head_px`).
+warning), the answer's fx and u0 sigmas, whichever method gave it, are widened the
+same way by the bias a pan_over_tilt head would leave: the answer's distance from
+the cone's model refitted on the same edges (mrcal's `unstated_head_cone_px`, which
+the fit reports whether it converged or not; `unstated_head_bias`).
 `flags` lists everything a reader must see whatever the choice: a method
 without a result, a lens outside Section 3.3's range, the methods differing
 (linecal.crosscheck, > 3 sigma), the split halves disagreeing.
@@ -170,20 +172,36 @@ def _sigma_note(m: dict) -> str:
 def recommend(cal: Calibration) -> Recommendation:
     """The answer of record of one session (module docstring), its fx and u0 sigmas
     widened by the bias a pan_over_tilt head that session.yaml does not state would
-    leave (the fit's `unstated_head_px`, `linefit.fit.unstated_head_bias`), where the
-    logged tilt differs between stripes and no turntable.head is stated."""
+    leave (`unstated_head_bias`), where the logged tilt differs between stripes and no
+    turntable.head is stated."""
     rec = _recommend(cal)
-    bias = (cal.mrcal or {}).get("unstated_head_px")
-    if not bias or rec.method == "none":
+    bias = unstated_head_bias(cal, rec)
+    if not bias:
         return rec
     reason = (
         f"{rec.reason}; its fx and u0 sigmas widened by {bias['fx']:.3g} px and "
-        f"{bias['u0']:.3g} px, the bias a pan_over_tilt head would leave (the tilt logged "
-        "in turntable.vnl differs between stripes, session.yaml states no turntable.head)"
+        f"{bias['u0']:.3g} px, the bias a pan_over_tilt head would leave (its distance from "
+        "that head's model refitted on the same edges: the tilt logged in turntable.vnl "
+        "differs between stripes, session.yaml states no turntable.head)"
     )
-    values = _widened(rec.values, {q: bias[q] for q in ("fx", "u0")})
+    values = _widened(rec.values, bias)
     note = f"{rec.method}: {reason}"
     return replace(rec, reason=reason, values=values, model_note=note)
+
+
+def unstated_head_bias(cal: Calibration, rec: Recommendation) -> dict | None:
+    """{fx, u0: px} the answer `rec` may be off on a pan_over_tilt head that session.yaml
+    does not state: |its value - the cone's| (mrcal's `unstated_head_cone_px`,
+    `linefit.fit.unstated_head_cone`), for the fit's answer, the paper's as a fallback,
+    after a fit that did not converge too; without the cone's values (an mrcal.yaml
+    before them) the fit's `unstated_head_px` for the fit's answer; else None."""
+    if rec.method == "none":
+        return None
+    cone = cal.unstated_head_cone_px
+    if cone:
+        return {q: abs(float(rec.values[f"{q}_px"]) - cone[q]) for q in ("fx", "u0")}
+    bias = (cal.mrcal or {}).get("unstated_head_px") if rec.method == "mrcal" else None
+    return {q: float(bias[q]) for q in ("fx", "u0")} if bias else None
 
 
 def _recommend(cal: Calibration) -> Recommendation:

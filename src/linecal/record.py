@@ -62,6 +62,8 @@ class Calibration:
     mount: str | None = None
     mrcal_message: str = ""
     board_distance_mm: float | None = None  # session.yaml's board.distance_mm, where stated
+    # mrcal.unstated_head_cone_px ({fx, u0}), read whether the fit converged or not
+    unstated_head_cone_px: dict = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -171,7 +173,18 @@ def parse_calibration(doc: dict, path) -> Calibration:
             if doc.get("board_distance_mm") is not None
             else None
         ),
+        unstated_head_cone_px=_cone(path, doc),
     )
+
+
+def _cone(path, doc: dict) -> dict:
+    """mrcal.unstated_head_cone_px as {fx, u0: float}, or {} where the block has none."""
+    mrcal = doc.get("mrcal")
+    cone = mrcal.get("unstated_head_cone_px") if isinstance(mrcal, dict) else None
+    if not cone:
+        return {}
+    where = "mrcal.unstated_head_cone_px."
+    return {q: finite(path, f"{where}{q}", required(path, cone, q, where)) for q in ("fx", "u0")}
 
 
 def read_calibration(path: str | Path) -> Calibration:

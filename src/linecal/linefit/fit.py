@@ -432,24 +432,37 @@ def _as_cone(problem: Problem, lay: Layout, state: FitState):
     return cone, cone_lay, replace(state, g=np.insert(state.g, c, [0.0, 0.0]))
 
 
-def unstated_head_bias(problem: Problem, lay: Layout, state: FitState) -> dict:
+def unstated_head_cone(problem: Problem, lay: Layout, state: FitState) -> dict:
+    """{fx, u0: px} of the pan_over_tilt head's model on the unstated tilts of the plane's
+    `problem` (`Problem.unstated_tilt_rad`), refitted from the plane's `state`
+    (`_as_cone`, the fit's solver, UNSTATED_ITERATIONS): the answer the other hypothesis
+    about an unstated head gives on the same edges. From the plane's last iterate where
+    the plane did not converge (on a cone's edges it may not: the misfit the plane
+    cannot take). Empty without tilts."""
+    if problem.unstated_tilt_rad is None:
+        return {}
+    cone, cone_lay, start = _as_cone(problem, lay, state)
+    g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
+    return {k: float(g[cone.global_index[k]]) for k in ("fx", "u0")}
+
+
+def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None) -> dict:
     """{fx, u0: px}: how far the paper's pan plane may be off on a pan_over_tilt head that
     session.yaml does not state (its tilts logged per capture, `Problem.unstated_tilt_rad`).
 
     The cone moves each edge from u(x_h, z_h) to u(x_h, z_h sec tau) (`linecal.head`,
     docs/method.md "The head"; tau the tilt reading plus the unknown tilt zero and
     pitch). The bias is the plane's fx and u0 minus those of the cone's model refitted
-    from the plane's solution (`_as_cone`, the fit's solver): not a linear response,
+    from the plane's solution (`unstated_head_cone`): not a linear response,
     which with the centre off the axis misses it (the plane takes the cone along its
     weak fx-c_z direction, a response sharply peaked in the tilt zero; docs/method.md
     "The head"). A bias, not a sigma: recommend widens the answer of record by it.
-    Zero without tilts."""
-    if problem.unstated_tilt_rad is None:
+    cone: `unstated_head_cone` where already taken. Zero without tilts."""
+    cone = unstated_head_cone(problem, lay, state) if cone is None else cone
+    if not cone:
         return {"fx": 0.0, "u0": 0.0}
-    cone, cone_lay, start = _as_cone(problem, lay, state)
-    g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
     gi = problem.global_index
-    return {k: abs(float(state.g[gi[k]] - g[cone.global_index[k]])) for k in ("fx", "u0")}
+    return {k: abs(float(state.g[gi[k]]) - cone[k]) for k in ("fx", "u0")}
 
 
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
@@ -496,15 +509,21 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
 
 
 def with_unstated_head(fit: LineFit) -> LineFit:
-    """The fit with `unstated_head_bias` where its problem has unstated tilts, and on a
-    pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its held_sigma_px
-    (and so its stated sigmas)."""
+    """The fit with `unstated_head_bias` and the cone's fx and u0 (`unstated_head_cone`)
+    where its problem has unstated tilts, converged or not (where the plane did not
+    converge, recommend's fallback is widened by its distance from the cone's); and on a
+    converged pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its
+    held_sigma_px (and so its stated sigmas)."""
     p = fit.problem
-    if p is None or not fit.converged or not (p.cone or p.unstated_tilt_rad is not None):
+    if p is None or not (p.cone or p.unstated_tilt_rad is not None):
         return fit
     try:
-        if not p.cone:
-            return replace(fit, unstated_head_px=unstated_head_bias(p, fit.layout, fit.state))
+        if not p.cone:  # also where the plane did not converge: a fallback is widened by it
+            cone = unstated_head_cone(p, fit.layout, fit.state)
+            bias = unstated_head_bias(p, fit.layout, fit.state, cone)
+            return replace(fit, unstated_head_px=bias, unstated_head_cone_px=cone)
+        if not fit.converged:
+            return fit
         if p.row_offset_px is not None:  # stated: reported, not held (`row_offset_sigma`)
             return fit
         row = row_offset_sigma(p, fit.layout, fit.state)

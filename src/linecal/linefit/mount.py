@@ -458,10 +458,16 @@ class MountFit(FittedIntrinsics):
     u_m_angle_rad: float = 0.0  # the head frame's turn from the camera frame (`headframe`)
     notes: list[str] = field(default_factory=list)
     session_fits: list[LineFit] = field(default_factory=list, repr=False)
+    # tilts logged, no head stated: |fx|, |u0| bias (px) a pan_over_tilt head would leave
+    # and that head's joint fx, u0 (`with_unstated_head_mount`); empty otherwise
+    unstated_head_px: dict[str, float] = field(default_factory=dict)
+    unstated_head_cone_px: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
-        v, s = self.values, self.sigmas
+        v, s = self.values, dict(self.sigmas)
+        for q, d in self.unstated_head_px.items():  # the stated sigma covers the bias
+            s[q] = math.hypot(s[q], d) if s[q] is not None else None
         a = self.u_m_angle_rad
         head = headframe.camera_to_head(v["c_x"], v["c_z"], a)
         head_sigma = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
@@ -489,6 +495,13 @@ class MountFit(FittedIntrinsics):
             "notes": list(self.notes),
             "sessions": self.sessions,
         }
+        if self.unstated_head_px:  # `with_unstated_head_mount`
+            out["fx_sigma_joint_px"], out["u0_sigma_joint_px"] = (
+                self.sigmas["fx"],
+                self.sigmas["u0"],
+            )
+            out["unstated_head_px"] = dict(self.unstated_head_px)
+            out["unstated_head_cone_px"] = dict(self.unstated_head_cone_px)
         return fileio.to_plain(out, nan_as_none=True)
 
 
@@ -524,7 +537,42 @@ def fit_mount(
             "(mrcal_fit: fit_axis_offset_z / fit_axis_offset_x: hold)",
         ) from None
     a = headframe.u_m_angle_rad(mount.lensmodel, mount.intrinsics, f0.problem.u_m_px)
-    return replace(mount, prior=dict(stated.terms), u_m_angle_rad=a)
+    mount = replace(mount, prior=dict(stated.terms), u_m_angle_rad=a)
+    return with_unstated_head_mount(mount, sessions, settings, say)
+
+
+def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, say) -> MountFit:
+    """The mount with the bias a pan_over_tilt head that its session.yaml files do not
+    state would leave, where every session logs its tilts (its observations carry
+    tilt_deg, `linecal.head.with_tilt`) and mrcal_fit unstated_head is widen: the joint
+    fit again on the same edges with turntable.head: pan_over_tilt (the cone's model,
+    `fit_mount`), and |the mount's fx, u0 - the cone's| (`unstated_head_px`, by which
+    its stated fx and u0 sigmas are widened: `MountFit.to_dict`). Unchanged otherwise,
+    or with a note where the cone's joint fit gives no result."""
+    fits = mount.session_fits
+    if not fits or any(f.problem.unstated_tilt_rad is None for f in fits):
+        return mount
+    say("the mount again on a pan_over_tilt head (the tilts are logged, no head is stated)")
+    cones = [
+        (obs, {**meta, "turntable": {**meta["turntable"], "head": "pan_over_tilt"}})
+        for obs, meta in sessions
+    ]
+    try:
+        cone = fit_mount(cones, settings, progress=say)
+    except (LinecalError, np.linalg.LinAlgError) as e:
+        why = e.problem if isinstance(e, LinecalError) else str(e)
+        note = f"no bias of an unstated pan_over_tilt head: its joint fit failed ({why})"
+        return replace(mount, notes=[*mount.notes, note])
+    values = {q: float(cone.values[q]) for q in ("fx", "u0")}
+    bias = {q: abs(float(mount.values[q]) - values[q]) for q in values}
+    note = (
+        f"fx and u0 sigmas widened by {bias['fx']:.3g} px and {bias['u0']:.3g} px, the bias a "
+        "pan_over_tilt head would leave (the tilts logged differ between stripes, no "
+        "turntable.head stated): the mount's distance from that head's joint fit"
+    )
+    return replace(
+        mount, unstated_head_px=bias, unstated_head_cone_px=values, notes=[*mount.notes, note]
+    )
 
 
 def _shared_free(problem: Problem, fits, settings: FitSettings, prior) -> list[str]:

@@ -118,6 +118,9 @@ class LineFit(FittedIntrinsics):
     # no head stated, tilts logged per stripe: |fx|, |u0| bias (px) a pan_over_tilt head
     # would leave (`fit.unstated_head_bias`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
+    # there: the fx and u0 (px) of the cone's model refitted on the same edges
+    # (`fit.unstated_head_cone`): what a fallback's widening is measured from
+    unstated_head_cone_px: dict[str, float] = field(default_factory=dict)
     # a pan_over_tilt head's unstated row offset: its 1-sigma share of fx and u0 (px, in
     # held_sigma_px) and of the tilt offset and roll (deg, in stated_sigmas)
     # (`fit.row_offset_sigma`); empty otherwise
@@ -187,6 +190,10 @@ class LineFit(FittedIntrinsics):
             out["head"] = self._head_dict()
         if self.unstated_head_px:  # tilts logged, no head stated (`linecal.head`)
             out["unstated_head_px"] = {q: float(x) for q, x in self.unstated_head_px.items()}
+        if self.unstated_head_cone_px:
+            out["unstated_head_cone_px"] = {
+                q: float(x) for q, x in self.unstated_head_cone_px.items()
+            }
         if not self.converged:  # the last iterate is no result: no sigmas as if it were
             for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
                 out[k] = None

@@ -1,0 +1,355 @@
+"""Sessions of a pan-over-tilt head that session.yaml does not state (issue 22): the
+warning, the answer of record and the bias the head model removes.
+
+    .venv/bin/python -m benchmarks.unstated_head --lenses 08mm 16mm --seeds 20
+    .venv/bin/python -m benchmarks.unstated_head --lenses 16mm-mount --mount --seeds 20
+    .venv/bin/python -m benchmarks.unstated_head --summarise A.csv B.csv \
+        --doc docs/benchmarks/accuracy.md
+
+Per lens, tilt span and seed, the session of `benchmarks.head` (its draws: the head,
+the smooth pan error, the observations at its edge noise), turntable.head left out
+and its tilts logged (`head.without_head`, as `linecal.head.with_tilt` gives them):
+
+- the warning: `linecal.head.tilt_warning` on its session.yaml and turntable.vnl;
+- the answer of record as the workflow gives it (`record`): the fit with its
+  split-half cross-validation and mrcal_fit unstated_head: widen, the paper block
+  (`paper.solve_paper` on the sub-pixel reference edges, weighted as the workflow
+  weighs them), through calibration.yaml's reader and `linecal.recommend`: its
+  method (the path it took) and |error| / its stated sigma of fx and u0; beside it the
+  same record without the widening (`unwidened`);
+- the bias removed: the fit without the head minus the fit with it stated (no
+  cross-validation), px and %.
+
+With --mount the --lenses are catalog mounts: each session's record as above, and
+the mount's joint result (`linefit.fit_mount`, widened by `with_unstated_head_mount`)
+as the record of the mount. BLAS runs on one thread, as in the workflow's jobs
+(`linecal.config.BLAS_ONE_THREAD`): `main` restarts itself so where it is not set
+(on two busy cores a multithreaded dot product of the residuals took 16 ms, 3000x
+its single-thread time). Writes sessions.csv and summary.md into --out; --summarise
+CSV ..: the summary of earlier runs' sessions.csv; --doc: that page's region
+`head-unstated`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import docpages, methods, obsim
+from benchmarks import head as head_bench
+from benchmarks import sessions as bench_sessions
+from linecal import config as linecal_config
+from linecal import head, linefit, paper, simulate
+from linecal.errors import LinecalError
+from linecal.recommend import recommend
+from linecal.record import parse_calibration
+from linecal.workflow import steps
+
+ROOT = Path(__file__).resolve().parents[1]
+REGION = "head-unstated"
+QUANTITIES = ("fx", "u0")
+
+
+def session_data(simulation: dict, lens: str, index: int, args, head_spec: dict, rng):
+    """(sim, edges, obs) of session `index` of `lens` on head `head_spec` (benchmarks.head's
+    draws after the head: the smooth pan error, then the observations)."""
+    spec, seeds = simulate.session_spec(simulation, lens, index)
+    if args.stride:
+        spec["turntable"]["sweep_stride_steps"] = args.stride
+    spec["head"] = head_spec
+    spec["turntable"] |= head_bench.draw_gear(rng, spec["turntable"]["accuracy_deg"], args.gear)
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    edges, obs = obsim.observe(sim, head_bench.EDGE_NOISE_PX, rng)
+    return sim, edges, obs
+
+
+def paper_block(edges: dict, meta: dict, u_sigma_px: float) -> tuple[dict, dict]:
+    """(paper block, applicability) as the workflow's solve_paper writes them: eq. 15 by
+    least squares on the sub-pixel reference edges (`benchmarks.methods`' weights), no
+    result where it folds the line (`steps._monotonic_over_sensor`), Section 3.3 from its
+    fx (the nominal one without a result)."""
+    data = bench_sessions.SessionData(None, meta, {}, "", "", u_sigma_px, edges, None)
+    u, th, use = methods._paper_edges(data, "subpixel")
+    sensor = meta["sensor"]
+    settings = paper.PaperSettings()
+    u_m = float(sensor["image_center_px"])
+    try:
+        errors = methods.paper_errors(data, use, u_sigma_px)
+        block = paper.solve_paper(u, th, u_m, settings, **errors).to_dict()
+    except methods.FAILURES as e:
+        block = steps.unsolved_paper_block(e, u.size, settings)
+    block = steps._monotonic_over_sensor(block, int(sensor["pixels"]))
+    solved = bool(block["converged"])
+    nominal = meta["nominal_focal_length_mm"] * 1e3 / sensor["pixel_pitch_um"]
+    appl = paper.applicability(
+        block["fx_px"] if solved else nominal,
+        block["u0_px"] if solved else u_m,
+        int(sensor["pixels"]),
+        float(meta["turntable"]["step_deg"]),
+    )
+    return block, appl
+
+
+def record(fit_block: dict, paper: tuple[dict, dict], meta: dict) -> dict:
+    """calibration.yaml's `recommended` block of a session from its mrcal and paper blocks,
+    through the reader (`record.parse_calibration`) and `linecal.recommend`."""
+    block, appl = paper
+    doc = {
+        "session_path": f"bench/{meta['lens']}",
+        "lens": meta["lens"],
+        "session": meta["session"],
+        "nominal_focal_length_mm": meta["nominal_focal_length_mm"],
+        "sensor": meta["sensor"],
+        "paper": block,
+        "mrcal": fit_block,
+        "applicability": appl,
+        "board_distance_mm": (meta.get("board") or {}).get("distance_mm"),
+    }
+    return recommend(parse_calibration(doc, "bench/calibration.yaml")).to_dict()
+
+
+def _unwidened(fit_block: dict) -> dict:
+    """The mrcal block without what the answer of record is widened by."""
+    return {k: v for k, v in fit_block.items() if not k.startswith("unstated_head")}
+
+
+def record_row(rec: dict, truth: dict, prefix: str) -> dict:
+    """The record's method and |error| / stated sigma of fx and u0 (keys `prefix`_...)."""
+    out = {f"{prefix}_method": rec["method"]}
+    if rec["method"] == "none":
+        return out
+    for q in QUANTITIES:
+        err = float(rec[f"{q}_px"]) - truth[f"{q}_px"]
+        out[f"{prefix}_{q}_err_px"] = err
+        out[f"{prefix}_{q}_sigma_px"] = float(rec[f"{q}_sigma_px"])
+        out[f"{prefix}_{q}_abs_z"] = abs(err) / float(rec[f"{q}_sigma_px"])
+    return out
+
+
+def session_row(sim, edges: dict, obs: dict, settings) -> dict:
+    """One session's row (module docstring)."""
+    truth = sim.truth["intrinsics"]
+    stated_meta = bench_sessions.session_meta(sim)  # as read: with sensor.image_center_px
+    meta, o = head_bench.without_head(stated_meta, obs)
+    row = {"warned": head.tilt_warning(meta, sim.turntable) is not None}
+    row["tilt_in_obs"] = "tilt_deg" in o
+    try:
+        fit = linefit.fit_session(o, meta, settings)
+    except LinecalError as e:
+        fit, row["fit_error"] = None, e.problem
+    block = (
+        fit.to_dict()
+        if fit is not None
+        else {"lensmodel": settings.lensmodel, "converged": False, "message": row["fit_error"]}
+    )
+    row["fit_converged"] = bool(block.get("converged"))
+    row["cv_ok"] = (block.get("cross_validation") or {}).get("ok")
+    if fit is not None:
+        row |= {f"bias_{q}_px": fit.unstated_head_px.get(q, math.nan) for q in QUANTITIES}
+        row |= {f"today_{q}_err_px": fit.values[q] - truth[f"{q}_px"] for q in QUANTITIES}
+    pb = paper_block(edges, meta, head_bench.EDGE_NOISE_PX)
+    row["paper_converged"] = bool(pb[0].get("converged"))
+    row |= record_row(record(block, pb, meta), truth, "rec")
+    row |= record_row(record(_unwidened(block), pb, meta), truth, "unwidened")
+    try:  # the head stated: what its model removes
+        stated = linefit.fit_session(obs, stated_meta, replace(settings, cross_validation=False))
+        if stated.converged:
+            row |= {f"head_{q}_err_px": stated.values[q] - truth[f"{q}_px"] for q in QUANTITIES}
+    except LinecalError:
+        pass
+    if "today_fx_err_px" in row and "head_fx_err_px" in row:
+        for q in QUANTITIES:
+            row[f"removed_{q}_px"] = row[f"today_{q}_err_px"] - row[f"head_{q}_err_px"]
+        row["removed_fx_pct"] = 100 * row["removed_fx_px"] / truth["fx_px"]
+    return row
+
+
+def mount_row(items: list, settings) -> dict:
+    """The mount's joint result without its head (`linefit.fit_mount`): |error| / its
+    stated (widened) sigma of fx and u0, and the bias it was widened by."""
+    truth = items[0][0].truth["intrinsics"]
+    sessions, warned = [], True
+    for sim, _, obs in items:
+        meta, o = head_bench.without_head(bench_sessions.session_meta(sim), obs)
+        sessions.append((o, meta))
+        warned &= head.tilt_warning(meta, sim.turntable) is not None
+    row = {"warned": warned}
+    try:
+        fit = linefit.fit_mount(sessions, replace(settings, cross_validation=False))
+    except LinecalError as e:
+        return row | {"rec_method": "none", "fit_error": e.problem}
+    block = fit.to_dict()
+    row["fit_converged"] = bool(block["converged"])
+    row["rec_method"] = "mount" if fit.unstated_head_px else "mount (not widened)"
+    for q in QUANTITIES:
+        err = float(block[f"{q}_px"]) - truth[f"{q}_px"]
+        row[f"rec_{q}_err_px"] = err
+        row[f"rec_{q}_sigma_px"] = float(block[f"{q}_sigma_px"])
+        row[f"rec_{q}_abs_z"] = abs(err) / float(block[f"{q}_sigma_px"])
+        row[f"unwidened_{q}_abs_z"] = abs(err) / float(fit.sigmas[q])
+        row[f"bias_{q}_px"] = fit.unstated_head_px.get(q, math.nan)
+    row["unwidened_method"] = "mount"
+    return row
+
+
+def run(args) -> list[dict]:
+    simulation = linecal_config.load_config(args.config)["simulation"]
+    settings = linefit.FitSettings(cross_validation=True, unstated_head="widen")
+    rows = []
+    for lens in args.lenses:
+        n = 1
+        if args.mount:
+            mount = simulation["catalog"][lens]["mount"]
+            n = int(mount.get("sessions_per_mount", len(mount["distances_mm"])))
+        for span in args.tilt_span_deg:
+            for seed in range(1, args.seeds + 1):
+                rng = np.random.default_rng([seed, 22])
+                hs = head_bench.draw_head(rng, span, args.angle_deg, args.row_offset_px)
+                base = {"lens": lens, "tilt_span_deg": span, "seed": seed}
+                items = []
+                for index in range(n * (seed - 1) + 1, n * seed + 1):
+                    sim, edges, obs = session_data(simulation, lens, index, args, hs, rng)
+                    items.append((sim, edges, obs))
+                    distance = sim.meta["board"].get("distance_mm")
+                    rows.append(
+                        base
+                        | {"record": "session", "distance_mm": distance}
+                        | session_row(sim, edges, obs, settings)
+                    )
+                    _say(rows[-1])
+                if args.mount:
+                    rows.append(base | {"record": "mount"} | mount_row(items, settings))
+                    _say(rows[-1])
+    return rows
+
+
+def _say(r: dict) -> None:
+    z = {k: r.get(k, math.nan) for k in ("rec_fx_abs_z", "rec_u0_abs_z")}
+    z |= {k: r.get(k, math.nan) for k in ("unwidened_fx_abs_z", "unwidened_u0_abs_z")}
+    print(
+        f"{r['lens']} +-{r['tilt_span_deg']:g} seed {r['seed']} {r['record']}: warned "
+        f"{r.get('warned')}, {r.get('rec_method')}, |z| fx {z['rec_fx_abs_z']:.2f} u0 "
+        f"{z['rec_u0_abs_z']:.2f} (unwidened {z['unwidened_fx_abs_z']:.1f}, "
+        f"{z['unwidened_u0_abs_z']:.1f})",
+        flush=True,
+    )
+
+
+def _values(rows, key) -> np.ndarray:
+    v = np.array([float(r[key]) for r in rows if r.get(key) not in (None, "")], dtype=float)
+    return v[np.isfinite(v)]
+
+
+def summary(rows: list[dict], command: str) -> str:
+    """summary.md: per lens, tilt span and record kind (module docstring)."""
+    out = [
+        f"pan_over_tilt sessions with `turntable.head` left out, their tilts logged "
+        f"(`python -m benchmarks.unstated_head {command}`; the sessions of "
+        "`benchmarks/head.py`: the reading's zero, pitch and roll uniform in +-0.5 deg, the "
+        "row 10 px off at most, a smooth pan error of 1 x accuracy_deg, 0.03 px edge "
+        "noise). record: the answer of record (`linecal.recommend`, the fit with its "
+        "split-half cross-validation and the paper block; mount: the joint fit); |z| = "
+        "|error| / its stated sigma; unwidened: the same record without the unstated "
+        "head's widening; bias removed: the fit without the head minus the fit with it.",
+        "",
+        "| lens | tilt span (deg) | record | sessions | warned | paths (method: count) "
+        "| fx abs z: max, rms | u0 abs z: max, rms | unwidened max abs z: fx, u0 "
+        "| mean bias removed: fx px (%), u0 px |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    keys = dict.fromkeys((r["lens"], float(r["tilt_span_deg"]), r["record"]) for r in rows)
+    for lens, span, kind in keys:
+        sel = [
+            r
+            for r in rows
+            if r["lens"] == lens and float(r["tilt_span_deg"]) == span and r["record"] == kind
+        ]
+        warned = sum(1 for r in sel if r.get("warned") in (True, "True"))
+        paths = {}
+        for r in sel:
+            paths[r.get("rec_method", "?")] = paths.get(r.get("rec_method", "?"), 0) + 1
+        cells = []
+        for q in QUANTITIES:
+            z = _values(sel, f"rec_{q}_abs_z")
+            cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
+        unw = [_values(sel, f"unwidened_{q}_abs_z") for q in QUANTITIES]
+        unw_cell = ", ".join(f"{v.max():.1f}" if v.size else "-" for v in unw)
+        rf, rp, ru = (_values(sel, k) for k in ("removed_fx_px", "removed_fx_pct", "removed_u0_px"))
+        removed = f"{rf.mean():+.3g} ({rp.mean():+.3g} %), {ru.mean():+.3g}" if rf.size else "-"
+        path_cell = ", ".join(f"{k}: {v}" for k, v in sorted(paths.items()))
+        out.append(
+            f"| {lens} | {span:g} | {kind} | {len(sel)} | {warned} of {len(sel)} | {path_cell} "
+            f"| {cells[0]} | {cells[1]} | {unw_cell} | {removed} |"
+        )
+    return "\n".join(out) + "\n"
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def read_csv(path: Path) -> list[dict]:
+    with path.open(newline="") as f:
+        return [{k: v for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--lenses", nargs="+", default=["06mm", "08mm", "16mm", "35mm"])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--tilt-span-deg", type=float, nargs="+", default=[2.0, 5.0])
+    ap.add_argument("--angle-deg", type=float, default=0.5)
+    ap.add_argument("--row-offset-px", type=float, default=10.0)
+    ap.add_argument("--gear", type=float, default=1.0)
+    ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
+    ap.add_argument("--mount", action="store_true", help="--lenses are mounts")
+    ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
+    ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/" + REGION)
+    ap.add_argument("--summarise", type=Path, nargs="+", default=None)
+    ap.add_argument("--doc", type=Path, default=None, help="page whose region to write")
+    return ap
+
+
+def command(args) -> str:
+    out = f"--lenses {' '.join(args.lenses)} --seeds {args.seeds} --tilt-span-deg "
+    out += " ".join(f"{x:g}" for x in args.tilt_span_deg)
+    out += f" --stride {args.stride}" if args.stride else ""
+    return out + (" --mount" if args.mount else "")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if any(os.environ.get(k) != v for k, v in linecal_config.BLAS_ONE_THREAD.items()):
+        linecal_config.set_job_environment()  # numpy is imported: restart with it
+        os.execv(sys.executable, [sys.executable, "-m", "benchmarks.unstated_head", *argv])
+    args = parser().parse_args(argv)
+    out = args.out or ROOT / "results" / "benchmarks" / REGION
+    out.mkdir(parents=True, exist_ok=True)
+    if args.summarise:
+        rows = [r for p in args.summarise for r in read_csv(p)]
+        lines = [next(iter(read_csv(p)), {}).get("command", "") for p in args.summarise]
+        text = summary(rows, "; ".join(dict.fromkeys(lines)))
+    else:
+        rows = [r | {"command": command(args)} for r in run(args)]
+        write_csv(out / "sessions.csv", rows)
+        text = summary(rows, command(args))
+    (out / "summary.md").write_text(text)
+    print(text)
+    if args.doc is not None:
+        docpages.write_block(args.doc, REGION, text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,142 @@
+"""A pan-over-tilt head that session.yaml does not state (issue 22): every path of the
+answer of record carries the bias the head would leave.
+
+Ground truth, not the code's own output: small simulated pan-over-tilt sessions
+(`linecal.simulate`'s head, tilts logged per stripe, turntable.head left out) whose
+true fx and u0 the simulator knows:
+- the warning names turntable.head;
+- a plane fit that does not converge (its iterations cut short) still reports the
+  cone's fx and u0, close to the truth, and the paper's fallback is widened to cover
+  its own error, which its unwidened sigma does not;
+- each path of the record (the fit, the paper as fallback, the fit widened by its
+  halves) is widened by its own distance from the cone's answer and covers the truth;
+- the mount's joint result without its head is widened to cover its error.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from linecal import head, simulate
+
+CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
+
+
+def _session(workflow_config, lens="08mm", stripes=6, stride=16, seed=1, offset=(0.8, 6.0)):
+    """(sim, edges, obs, meta without the head): a pan-over-tilt session whose session.yaml
+    states no head, its tilts logged (obs carries tilt_deg, as `head.with_tilt` gives it)."""
+    from benchmarks import obsim
+    from benchmarks import sessions as bench_sessions
+
+    cfg = copy.deepcopy(workflow_config["simulation"])
+    cfg["board"]["stripes"] = stripes
+    spec, seeds = simulate.session_spec(cfg, lens, seed)
+    spec["turntable"]["sweep_stride_steps"] = stride  # fewer captures: a fast fit
+    spec["geometry"]["axis_offset_mm"] = list(offset)
+    spec["head"] = CONE | {"state_head": False}
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    edges, obs = obsim.observe(sim, 0.03, np.random.default_rng(seed))
+    meta = bench_sessions.session_meta(sim)
+    assert "head" not in meta["turntable"] and "tilt_deg" in obs
+    return sim, edges, obs, meta
+
+
+def _covers(rec: dict, intr: dict, k: float = 3.0) -> bool:
+    return all(
+        abs(rec[f"{q}_px"] - intr[f"{q}_px"]) < k * rec[f"{q}_sigma_px"] for q in "fx u0".split()
+    )
+
+
+def test_the_warning_names_the_head(workflow_config):
+    sim, _, _, meta = _session(workflow_config)
+    warning = head.tilt_warning(meta, sim.turntable)
+    assert warning is not None and "turntable.head" in warning and "pan_over_tilt" in warning
+
+
+def test_a_plane_fit_that_does_not_converge_still_widens_the_fallback(workflow_config):
+    """16 mm at 1000 mm, the centre 10 mm in front of the pan axis (the head mount's
+    sessions), the plane's iterations cut to 2 (as on a cone's edges at the cap): no
+    result, yet mrcal.yaml carries the cone's fx and u0 (near the truth: the cone's model
+    is right); the answer of record falls back to the paper's result, widened by its
+    distance from the cone's, and covers the truth, which the paper's own sigma misses."""
+    from benchmarks.unstated_head import _unwidened, paper_block, record
+    from linecal.linefit import FitSettings, fit_session
+
+    sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
+    intr = sim.truth["intrinsics"]
+    settings = FitSettings(cross_validation=False, unstated_head="widen", max_iterations=2)
+    fit = fit_session(obs, meta, settings)
+    block = fit.to_dict()
+    assert not fit.converged and block["fx_sigma_px"] is None
+    cone = block["unstated_head_cone_px"]
+    plane_error = abs(fit.values["fx"] - intr["fx_px"])
+    assert abs(cone["fx"] - intr["fx_px"]) < 0.2 * plane_error
+    paper = paper_block(edges, meta, 0.03)
+    rec = record(block, paper, meta)
+    assert rec["method"] == "paper" and "pan_over_tilt" in rec["reason"]
+    bare = record(_unwidened(block), paper, meta)
+    # the paper's fx is off by more than its own (offset-widened) sigma; widened, within it
+    assert bare["method"] == "paper" and not _covers(bare, intr, 1.0)
+    assert _covers(rec, intr, 1.0)
+    for q in ("fx", "u0"):  # widened by the paper's own distance from the cone's answer
+        d = abs(paper[0][f"{q}_px"] - cone[q])
+        assert rec[f"{q}_sigma_px"] == pytest.approx(math.hypot(bare[f"{q}_sigma_px"], d))
+
+
+@pytest.mark.parametrize("path", ["fit", "halves", "paper"])
+def test_every_path_of_the_record_covers_its_error(workflow_config, path):
+    """The converged plane fit with its split-half cross-validation; its halves made to
+    disagree (the fit widened by their difference, or, where the paper agrees with the
+    fit, the paper's result, here moved onto the fit's): each record is widened by its
+    own distance from the cone's answer and covers the truth within 3 of its sigmas."""
+    from benchmarks.unstated_head import paper_block, record
+    from linecal.linefit import FitSettings, fit_session
+
+    sim, edges, obs, meta = _session(workflow_config, stride=32)
+    intr = sim.truth["intrinsics"]
+    fit = fit_session(obs, meta, FitSettings(cross_validation=True, unstated_head="widen"))
+    block = fit.to_dict()
+    assert fit.converged and abs(fit.values["fx"] - intr["fx_px"]) > 3 * block["fx_sigma_px"]
+    paper = paper_block(edges, meta, 0.03)
+    if path != "fit":  # the halves disagree
+        block["cross_validation"] = block["cross_validation"] | {"ok": False, "worst_sigma": 9.0}
+    if path == "halves":  # the paper differs: not the paper's result
+        paper = ({**paper[0], "fx_px": paper[0]["fx_px"] + 500.0}, paper[1])
+    if path == "paper":  # the paper agrees with the fit: its result
+        paper = ({**paper[0], "fx_px": fit.values["fx"], "u0_px": fit.values["u0"]}, paper[1])
+    rec = record(block, paper, meta)
+    assert rec["method"] == {"fit": "mrcal", "halves": "mrcal", "paper": "paper"}[path]
+    cone = block["unstated_head_cone_px"]
+    assert "pan_over_tilt" in rec["reason"]
+    for q in ("fx", "u0"):
+        assert rec[f"{q}_sigma_px"] >= abs(rec[f"{q}_px"] - cone[q])
+    assert _covers(rec, intr)
+
+
+def test_the_mount_without_its_head_is_widened(workflow_config):
+    """Two sessions of one camera on one pan-over-tilt head, 1000 and 2000 mm, the centre
+    10 mm off the axis, no head stated: the joint fit's stated sigmas carry its distance
+    from the cone's joint fit and cover the truth; without the tilts nothing is widened."""
+    from linecal.linefit import FitSettings, fit_mount
+
+    sessions, intr = [], None
+    for seed, distance in ((1, 1000.0), (2, 2000.0)):
+        wf = copy.deepcopy(workflow_config)
+        wf["simulation"]["catalog"]["16mm"]["distance_mm"] = distance
+        sim, _, obs, meta = _session(wf, "16mm", stride=32, seed=seed, offset=(0.0, 10.0))
+        meta = {**meta, "mount": {"id": "m1"}, "lens": "16mm"}
+        sessions.append((obs, meta))
+        intr = sim.truth["intrinsics"]
+    settings = FitSettings(cross_validation=False, unstated_head="widen")
+    mount = fit_mount(sessions, settings)
+    block = mount.to_dict()
+    assert set(block["unstated_head_px"]) == {"fx", "u0"}
+    assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_joint_px"]
+    assert _covers(block, intr)
+    plain = [({k: v for k, v in o.items() if k != "tilt_deg"}, m) for o, m in sessions]
+    assert "unstated_head_px" not in fit_mount(plain, replace(settings)).to_dict()
