@@ -259,10 +259,11 @@ def summary(rows: list[dict], command: str) -> str:
         "|error| / its stated sigma; unwidened: the same record without the unstated "
         "head's widening; bias removed: the fit without the head minus the fit with it.",
         "",
-        "| lens | tilt span (deg) | record | sessions | warned | paths (method: count) "
-        "| fx abs z: max, rms | u0 abs z: max, rms | unwidened max abs z: fx, u0 "
+        "| lens | tilt span (deg) | record | sessions | warned "
+        "| paths: count (max abs z fx, u0) | fx abs z: max, rms | u0 abs z: max, rms "
+        "| unwidened max abs z: fx, u0 | mean widening: fx, u0 px "
         "| mean bias removed: fx px (%), u0 px |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     keys = dict.fromkeys((r["lens"], float(r["tilt_span_deg"]), r["record"]) for r in rows)
     for lens, span, kind in keys:
@@ -272,21 +273,26 @@ def summary(rows: list[dict], command: str) -> str:
             if r["lens"] == lens and float(r["tilt_span_deg"]) == span and r["record"] == kind
         ]
         warned = sum(1 for r in sel if r.get("warned") in (True, "True"))
-        paths = {}
-        for r in sel:
-            paths[r.get("rec_method", "?")] = paths.get(r.get("rec_method", "?"), 0) + 1
+        paths = []
+        for method in sorted({r.get("rec_method", "?") for r in sel}):
+            on = [r for r in sel if r.get("rec_method", "?") == method]
+            z = [_values(on, f"rec_{q}_abs_z") for q in QUANTITIES]
+            zs = ", ".join(f"{v.max():.2f}" if v.size else "-" for v in z)
+            paths.append(f"{method}: {len(on)} ({zs})")
         cells = []
         for q in QUANTITIES:
             z = _values(sel, f"rec_{q}_abs_z")
             cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
         unw = [_values(sel, f"unwidened_{q}_abs_z") for q in QUANTITIES]
         unw_cell = ", ".join(f"{v.max():.1f}" if v.size else "-" for v in unw)
+        widening = [_values(sel, f"bias_{q}_px") for q in QUANTITIES]
+        widen_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in widening)
         rf, rp, ru = (_values(sel, k) for k in ("removed_fx_px", "removed_fx_pct", "removed_u0_px"))
         removed = f"{rf.mean():+.3g} ({rp.mean():+.3g} %), {ru.mean():+.3g}" if rf.size else "-"
-        path_cell = ", ".join(f"{k}: {v}" for k, v in sorted(paths.items()))
         out.append(
-            f"| {lens} | {span:g} | {kind} | {len(sel)} | {warned} of {len(sel)} | {path_cell} "
-            f"| {cells[0]} | {cells[1]} | {unw_cell} | {removed} |"
+            f"| {lens} | {span:g} | {kind} | {len(sel)} | {warned} of {len(sel)} "
+            f"| {'; '.join(paths)} | {cells[0]} | {cells[1]} | {unw_cell} | {widen_cell} "
+            f"| {removed} |"
         )
     return "\n".join(out) + "\n"
 
