@@ -533,4 +533,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from benchmarks import one_blas_thread
+
+    one_blas_thread()  # as the workflow's jobs: one BLAS thread
     raise SystemExit(main())

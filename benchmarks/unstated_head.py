@@ -22,12 +22,10 @@ and its tilts logged (`head.without_head`, as `linecal.head.with_tilt` gives the
 
 With --mount the --lenses are catalog mounts: each session's record as above, and
 the mount's joint result (`linefit.fit_mount`, widened by `with_unstated_head_mount`)
-as the record of the mount. BLAS runs on one thread, as in the workflow's jobs
-(`linecal.config.BLAS_ONE_THREAD`): `main` restarts itself so where it is not set
-(on two busy cores a multithreaded dot product of the residuals took 16 ms, 3000x
-its single-thread time). Writes sessions.csv and summary.md into --out; --summarise
-CSV ..: the summary of earlier runs' sessions.csv; --doc: that page's region
-`head-unstated`.
+as the record of the mount. From the command line BLAS runs on one thread, as in
+the workflow's jobs (`benchmarks.one_blas_thread`). Writes sessions.csv and
+summary.md into --out; --summarise CSV ..: the summary of earlier runs'
+sessions.csv; --doc: that page's region `head-unstated`.
 """
 
 from __future__ import annotations
@@ -35,7 +33,6 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -335,11 +332,7 @@ def command(args) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if any(os.environ.get(k) != v for k, v in linecal_config.BLAS_ONE_THREAD.items()):
-        linecal_config.set_job_environment()  # numpy is imported: restart with it
-        os.execv(sys.executable, [sys.executable, "-m", "benchmarks.unstated_head", *argv])
-    args = parser().parse_args(argv)
+    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     out = args.out or ROOT / "results" / "benchmarks" / REGION
     out.mkdir(parents=True, exist_ok=True)
     if args.summarise:
@@ -358,4 +351,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    from benchmarks import one_blas_thread
+
+    one_blas_thread()  # as the workflow's jobs: one BLAS thread
     raise SystemExit(main())
