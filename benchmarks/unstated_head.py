@@ -244,6 +244,19 @@ def _values(rows, key) -> np.ndarray:
     return v[np.isfinite(v)]
 
 
+def path_of(r: dict) -> str:
+    """Which path of `linecal.recommend` a row's record took: `fit` (its halves agree),
+    `fit+halves` (widened by its halves' difference), `paper` (the fit's halves disagree,
+    the paper agrees with it), `paper/no fit` (the fit gave no result), `mount`, `none`."""
+    method = r.get("rec_method", "none")
+    converged = r.get("fit_converged") in (True, "True")
+    if method == "mrcal":
+        return "fit" if r.get("cv_ok") in (True, "True") else "fit+halves"
+    if method == "paper":
+        return "paper" if converged else "paper/no fit"
+    return method
+
+
 def summary(rows: list[dict], command: str) -> str:
     """summary.md: per lens, tilt span and record kind (module docstring)."""
     out = [
@@ -252,12 +265,14 @@ def summary(rows: list[dict], command: str) -> str:
         "`benchmarks/head.py`: the reading's zero, pitch and roll uniform in +-0.5 deg, the "
         "row 10 px off at most, a smooth pan error of 1 x accuracy_deg, 0.03 px edge "
         "noise). record: the answer of record (`linecal.recommend`, the fit with its "
-        "split-half cross-validation and the paper block; mount: the joint fit); |z| = "
+        "split-half cross-validation and the paper block; mount: the joint fit; its path: "
+        "fit, fit+halves: the fit (its halves agree; widened by their difference), paper: "
+        "the paper agreeing with the fit, paper/no fit: the fit gave no result); |z| = "
         "|error| / its stated sigma; unwidened: the same record without the unstated "
         "head's widening; bias removed: the fit without the head minus the fit with it.",
         "",
         "| lens | tilt span (deg) | record | sessions | warned "
-        "| paths: count (max abs z fx, u0) | fx abs z: max, rms | u0 abs z: max, rms "
+        "| paths (`path_of`): count (max abs z fx, u0) | fx abs z: max, rms | u0 abs z: max, rms "
         "| unwidened max abs z: fx, u0 | mean widening: fx, u0 px "
         "| mean bias removed: fx px (%), u0 px |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -271,8 +286,8 @@ def summary(rows: list[dict], command: str) -> str:
         ]
         warned = sum(1 for r in sel if r.get("warned") in (True, "True"))
         paths = []
-        for method in sorted({r.get("rec_method", "?") for r in sel}):
-            on = [r for r in sel if r.get("rec_method", "?") == method]
+        for method in sorted({path_of(r) for r in sel}):
+            on = [r for r in sel if path_of(r) == method]
             z = [_values(on, f"rec_{q}_abs_z") for q in QUANTITIES]
             zs = ", ".join(f"{v.max():.2f}" if v.size else "-" for v in z)
             paths.append(f"{method}: {len(on)} ({zs})")
