@@ -7,7 +7,8 @@ true fx and u0 the simulator knows:
 - the warning names turntable.head;
 - a plane fit that does not converge (its iterations cut short) still reports the
   cone's fx and u0, close to the truth, and the paper's fallback is widened to cover
-  its own error, which its unwidened sigma does not;
+  its own error, which its unwidened sigma does not; likewise where the plane fit
+  raises (fit_mrcal's failure block);
 - each path of the record (the fit, the paper as fallback, the fit widened by its
   halves) is widened by its own distance from the cone's answer and covers the truth;
 - the mount's joint result without its head is widened to cover its error.
@@ -86,6 +87,35 @@ def test_a_plane_fit_that_does_not_converge_still_widens_the_fallback(workflow_c
     for q in ("fx", "u0"):  # widened by the paper's own distance from the cone's answer
         d = abs(paper[0][f"{q}_px"] - cone[q])
         assert rec[f"{q}_sigma_px"] == pytest.approx(math.hypot(bare[f"{q}_sigma_px"], d))
+
+
+def test_a_plane_fit_that_raises_still_widens_the_fallback(workflow_config, monkeypatch):
+    """The session above, its plane fit made to raise (no usable start): the failure
+    block fit_mrcal writes carries the cone's fx and u0, fitted on the same edges (near
+    the truth), and the paper's fallback is widened by its distance from them, within
+    one of its sigmas of the truth, which its own sigma is not."""
+    from benchmarks.unstated_head import _unwidened, paper_block, record
+    from linecal.errors import LinecalError
+    from linecal.linefit import FitSettings, crossval, fit_session
+    from linecal.workflow.steps import failed_fit_block
+
+    def plane_fails(*_args, **_kwargs):
+        raise LinecalError(None, "no start of the fit is usable (made to fail)", "none")
+
+    sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
+    intr = sim.truth["intrinsics"]
+    monkeypatch.setattr(crossval, "fit_observations", plane_fails)
+    with pytest.raises(LinecalError) as raised:
+        fit_session(obs, meta, FitSettings(cross_validation=False, unstated_head="widen"))
+    block = failed_fit_block(raised.value, "LENSMODEL_OPENCV4")
+    assert block["converged"] is False and "made to fail" in block["message"]
+    paper = paper_block(edges, meta, 0.03)
+    paper_error = abs(paper[0]["fx_px"] - intr["fx_px"])
+    assert abs(block["unstated_head_cone_px"]["fx"] - intr["fx_px"]) < 0.1 * paper_error
+    rec = record(block, paper, meta)
+    assert rec["method"] == "paper" and "pan_over_tilt" in rec["reason"]
+    assert not _covers(record(_unwidened(block), paper, meta), intr, 1.0)
+    assert _covers(rec, intr, 1.0)
 
 
 @pytest.mark.parametrize("path", ["fit", "halves", "paper"])

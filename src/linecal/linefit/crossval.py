@@ -38,7 +38,12 @@ import numpy as np
 
 from linecal.errors import LinecalError
 
-from .fit import fit_observations, with_systematic_pan_sigma, with_unstated_head
+from .fit import (
+    fit_observations,
+    unstated_head_failure,
+    with_systematic_pan_sigma,
+    with_unstated_head,
+)
 from .result import LineFit, intrinsics_gradient
 from .settings import FitSettings
 
@@ -190,7 +195,10 @@ def fit_session(
     text per stage.
     """
     settings = settings or FitSettings()
-    fit = fit_observations(obs, meta, settings, initial, progress=progress)
+    try:
+        fit = fit_observations(obs, meta, settings, initial, progress=progress)
+    except LinecalError as e:  # an unstated head's cone still measured
+        raise unstated_head_failure(e, obs, meta, settings) from None
     fit = with_unstated_head(with_systematic_pan_sigma(fit, settings.systematic_pan_shapes))
     if not settings.cross_validation:
         return fit

@@ -465,6 +465,25 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
     return {k: abs(float(state.g[gi[k]]) - cone[k]) for k in ("fx", "u0")}
 
 
+def unstated_head_failure(error: LinecalError, obs: Mapping, meta: Mapping, settings):
+    """`error`, of a plane fit that gave no result, with `unstated_head_cone_px` ({fx, u0:
+    px}) where session.yaml states no head and the logged tilts differ between stripes
+    (obs carries tilt_deg, `linecal.head.with_tilt`; mrcal_fit unstated_head: widen):
+    the pan_over_tilt head's model fitted on the same edges, from which recommend
+    measures the paper's fallback (`failed_fit_block` writes it); `error` as it is where
+    that fit fails too."""
+    turntable = meta.get("turntable") or {}
+    if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
+        return error
+    cone_meta = {**meta, "turntable": {**turntable, "head": "pan_over_tilt"}}
+    try:
+        cone = fit_observations(obs, cone_meta, settings)
+    except LinecalError:
+        return error
+    error.unstated_head_cone_px = {q: float(cone.values[q]) for q in ("fx", "u0")}
+    return error
+
+
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
 # 1-sigma (px): a lens's principal point within a few tens of rows of the sensor's middle
 ROW_OFFSET_SIGMA_PX = 10.0

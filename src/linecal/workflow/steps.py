@@ -493,11 +493,13 @@ def fit_mrcal(
 def failed_fit_block(error: Exception, lensmodel: str) -> dict:
     """The mrcal block of a fit that gave no result: the error as the message (and its fix)."""
     if isinstance(error, LinecalError):
+        cone = getattr(error, "unstated_head_cone_px", None)  # `fit.unstated_head_failure`
         return {
             "lensmodel": lensmodel,
             "converged": False,
             "message": error.problem,
             "fix": error.fix,
+            **({"unstated_head_cone_px": cone} if cone else {}),
         }
     return {
         "lensmodel": lensmodel,
