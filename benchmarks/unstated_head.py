@@ -257,6 +257,24 @@ def path_of(r: dict) -> str:
     return method
 
 
+def _widening(r: dict, q: str) -> float:
+    """What the record's sigma of `q` was widened by (px): sqrt(stated^2 - unwidened^2)
+    where the row has both, else the bias it reports (a mount's: its widening)."""
+    try:
+        stated, bare = float(r[f"rec_{q}_sigma_px"]), float(r[f"unwidened_{q}_sigma_px"])
+        return math.sqrt(max(stated**2 - bare**2, 0.0))
+    except (KeyError, TypeError, ValueError):
+        return float(r.get(f"bias_{q}_px", math.nan))
+
+
+def _kind(r: dict) -> str:
+    """A row's record as the summary groups it: `session` (a mount's: at its distance),
+    or `mount`."""
+    if r["record"] == "session" and r.get("lens", "").endswith("-mount"):
+        return f"session at {float(r['distance_mm']):g} mm"
+    return r["record"]
+
+
 def summary(rows: list[dict], command: str) -> str:
     """summary.md: per lens, tilt span and record kind (module docstring)."""
     out = [
@@ -273,16 +291,16 @@ def summary(rows: list[dict], command: str) -> str:
         "",
         "| lens | tilt span (deg) | record | sessions | warned "
         "| paths (`path_of`): count (max abs z fx, u0) | fx abs z: max, rms | u0 abs z: max, rms "
-        "| unwidened max abs z: fx, u0 | mean widening: fx, u0 px "
+        "| unwidened max abs z: fx, u0 | mean widening of the record: fx, u0 px "
         "| mean bias removed: fx px (%), u0 px |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    keys = dict.fromkeys((r["lens"], float(r["tilt_span_deg"]), r["record"]) for r in rows)
+    keys = dict.fromkeys((r["lens"], float(r["tilt_span_deg"]), _kind(r)) for r in rows)
     for lens, span, kind in keys:
         sel = [
             r
             for r in rows
-            if r["lens"] == lens and float(r["tilt_span_deg"]) == span and r["record"] == kind
+            if r["lens"] == lens and float(r["tilt_span_deg"]) == span and _kind(r) == kind
         ]
         warned = sum(1 for r in sel if r.get("warned") in (True, "True"))
         paths = []
@@ -297,7 +315,8 @@ def summary(rows: list[dict], command: str) -> str:
             cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
         unw = [_values(sel, f"unwidened_{q}_abs_z") for q in QUANTITIES]
         unw_cell = ", ".join(f"{v.max():.1f}" if v.size else "-" for v in unw)
-        widening = [_values(sel, f"bias_{q}_px") for q in QUANTITIES]
+        widening = [np.array([_widening(r, q) for r in sel]) for q in QUANTITIES]
+        widening = [v[np.isfinite(v)] for v in widening]
         widen_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in widening)
         rf, rp, ru = (_values(sel, k) for k in ("removed_fx_px", "removed_fx_pct", "removed_u0_px"))
         removed = f"{rf.mean():+.3g} ({rp.mean():+.3g} %), {ru.mean():+.3g}" if rf.size else "-"
