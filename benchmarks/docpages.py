@@ -524,6 +524,7 @@ HEAD_REGIONS = (
     "allowance-contract",
     "allowance-split",
     "allowance-iid",
+    "head-unstated",  # benchmarks/unstated_head.py: the head left out
 )
 ACCURACY = "benchmarks/accuracy"
 SPEED = "benchmarks/speed"
