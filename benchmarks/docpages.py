@@ -396,6 +396,13 @@ BLOCKS = (
         quote(),
         "benchmarks/verify/summary.md",
     ),
+    Block(
+        "docs/tools.md",
+        "plan",
+        "benchmarks/plan/summary.md",
+        quote(),
+        "benchmarks/plan/summary.md",
+    ),
 )
 
 

@@ -110,3 +110,23 @@ def test_each_session_of_a_planned_mount_has_its_own_draws(simulation):
     spec["geometry"]["distance_mm"] = 600.0
     s2 = simulate.simulate_session(spec, seeds, make_image=False)
     assert s1.truth["geometry"]["distance_mm"] == s2.truth["geometry"]["distance_mm"]
+
+
+def test_the_first_order_error_is_the_fits_own_on_a_planned_mount(simulation):
+    """plan.linear_error (one Gauss-Newton step from the truth) against the joint fit's
+    error from the truth on two seeds of a small 6 mm mount: within a tenth of the plan's
+    spread, and not near zero (the step sees the edge noise and the pan errors)."""
+    setup = plan.Setup.from_catalog(simulation, "06mm", distances_mm=(600, 1200), stride_steps=8)
+    spread = plan.predict(setup).spread
+    fs = linefit.FitSettings(cross_validation=False)
+    sizes = []
+    for seed in (1, 2):
+        made = [plan.planned_sweep(setup, d, seed, noise_px=0.03) for d in setup.distances_mm]
+        fit = linefit.fit_mount([m[:2] for m in made], fs)
+        truth = plan.sweeps.truth_geometry(made[0][2])
+        lin = plan.linear_error(setup, seed)
+        for q in ("fx", "u0"):
+            err = fit.values[q] - truth[q]
+            assert abs(err - lin[q]) < 0.1 * spread[q], (seed, q, err, lin[q])
+            sizes.append(abs(lin[q]) / spread[q])
+    assert max(sizes) > 0.3, sizes

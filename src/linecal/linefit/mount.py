@@ -799,6 +799,32 @@ def cramer_rao_bound_mount(
     the mount's axis-offset prior where stated.
 
     Returns {name: 1-sigma} of the free globals, `covariance` and `free_names`."""
+    items, shared, prior = truth_sessions(sessions, edge_noise_px, free_names, settings, psi_free)
+    cov = inv_spd(joint_information(items, shared, prior))
+    out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}
+    return {**out, "covariance": cov, "free_names": list(shared)}
+
+
+def linear_error_mount(
+    sessions: Sequence[tuple[Mapping, Mapping, Mapping]],
+    edge_noise_px: float,
+    free_names=("fx", "u0", "k1", "k2", "c_z", "c_x"),
+    settings: FitSettings | None = None,
+) -> dict:
+    """{name: error} of the shared globals `free_names` one joint Gauss-Newton step from
+    the truth reaches on these (noisy) observations: the joint fit's error to first
+    order, in the model of `cramer_rao_bound_mount` (whose covariance it has when the
+    data's noise is the model's)."""
+    items, shared, prior = truth_sessions(sessions, edge_noise_px, free_names, settings)
+    H, g, _ = prior.normal(shared, items[0].shared_values(shared))
+    system = joint_system(items, [m.normal() for m in items], shared, H, g)
+    dx_s, _, _ = system.step(0.0, g)
+    return {n: float(v) for n, v in zip(shared, dx_s, strict=True)}
+
+
+def truth_sessions(sessions, edge_noise_px: float, free_names, settings=None, psi_free=None):
+    """(MountSessions at the truth, the shared free globals, the offset prior) of
+    `cramer_rao_bound_mount`'s joint model."""
     settings = settings or FitSettings()
     check_sessions([m for _, m, _ in sessions])
     shared = None
@@ -829,6 +855,4 @@ def cramer_rao_bound_mount(
     p0, s0 = items[0].problem, items[0].state
     a = headframe.u_m_angle_rad(p0.lensmodel, intrinsics(p0, s0.g), p0.u_m_px)
     prior = OffsetPrior.from_meta(sessions[0][1]).in_camera_frame(a)
-    cov = inv_spd(joint_information(items, shared, prior))
-    out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}
-    return {**out, "covariance": cov, "free_names": list(shared)}
+    return items, shared, prior

@@ -282,6 +282,33 @@ def predict(setup: Setup, settings=None) -> Prediction:
     return Prediction(setup, fx, tuple(rows), mount)
 
 
+def linear_error(setup: Setup, seed: int, settings=None) -> dict:
+    """{fx, u0: px} error of the fit of simulated session (or mount) `seed` of the planned
+    rig, with its edge noise, to first order: one Gauss-Newton step from the truth (the
+    model of `predict`: what it holds, its psi_s, for a mount the joint model of
+    `linefit.cramer_rao_bound_mount`). Cheap beside the fit (one step, no search) and, on
+    the planned rigs, within a few % of the fit's own error seed by seed
+    (benchmarks/plan_spread.py): its spread over many seeds tests `predict` apart from
+    the draw of the seeds the fits use."""
+    from linecal import linefit
+    from linecal.linefit import normal_equations, pack, unpack
+    from linecal.linefit.mount import linear_error_mount
+
+    settings = settings or linefit.FitSettings()
+    noise = setup.edge_noise_px
+    items = []
+    for d in setup.distances_mm:
+        obs, meta, sim = planned_sweep(setup, d, seed, noise_px=noise)
+        items.append((obs, meta, sweeps.truth_geometry(sim)))
+    if len(items) > 1:
+        err = linear_error_mount(items, noise, FREE, settings)
+        return {q: err[q] for q in ("fx", "u0")}
+    problem, lay, state, _ = truth_model(*items[0], noise, settings)
+    dx, _ = normal_equations(problem, lay, state).step(0.0)
+    g = unpack(lay, pack(lay, state) + dx, state).g - state.g
+    return {q: float(g[problem.global_index[q]]) for q in ("fx", "u0")}
+
+
 @dataclass(frozen=True)
 class Change:
     """One planned change and its prediction."""
