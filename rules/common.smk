@@ -375,6 +375,7 @@ def final_outputs():
         return (
             session_results(SELECTED)
             + mount_outputs(selected_mounts(), table=False)
+            + selected_handover_outputs()  # rules/handover_helpers.smk
             + [SELECTED_TABLES_DONE]
         )
     return (

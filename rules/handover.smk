@@ -10,7 +10,8 @@
 #
 # The sessions' exports run one job per lens folder (as their figures: the imports
 # paid once per folder), a mount's one job each, a lens label's drift one job each.
-# Not in a run of selected sessions (a folder or a label may hold others).
+# A run of selected sessions exports those (and its mounts), and draws the drift of
+# their labels from the sessions that are current (rules/handover_selected.smk).
 
 # its helpers: the hand-over files, the lens labels, rule all's share
 
@@ -18,7 +19,7 @@
 include: "handover_helpers.smk"
 
 
-for HANDOVER_FOLDER, HANDOVER_SESSIONS in FIGURE_BATCHES.items():
+for HANDOVER_FOLDER, HANDOVER_SESSIONS in handover_batches().items():
 
     rule:
         name:
@@ -96,3 +97,6 @@ rule drift:
         ENV
     script:
         "../scripts/drift.py"
+
+
+include: "handover_selected.smk"

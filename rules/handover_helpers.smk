@@ -12,6 +12,26 @@ LENS_GROUPS = linecal_verify.lens_groups(
 )
 
 
+def handover_batches():
+    """{lens folder: its sessions} of the rules handover_<lens folder> (as the figures'
+    FIGURE_BATCHES); on a run of selected sessions each folder's selected sessions alone
+    (the others' hand-over files stay as they are)."""
+    if not PARTIAL:
+        return FIGURE_BATCHES
+    batches = {f: [s for s in ss if s in SELECTED] for f, ss in FIGURE_BATCHES.items()}
+    return {f: ss for f, ss in batches.items() if ss}
+
+
+# a run of selected sessions: the lens labels with a selected session, whose drift it
+# draws again (rule drift_of_selected, rules/handover_selected.smk)
+SELECTED_LABELS = [lb for lb, ss in LENS_GROUPS.items() if set(ss) & set(SELECTED)]
+
+
+def selected_of_label(label):
+    """The selected sessions of lens label `label` (rule drift_of_selected)."""
+    return [s for s in LENS_GROUPS[label] if s in SELECTED]
+
+
 def handover_files(folder):
     """The hand-over files of the results folder of one calibration."""
     return [str(p) for p in linecal_handover.export_paths(folder).values()]
@@ -45,3 +65,13 @@ def handover_outputs():
     files = [f for s in SESSIONS for f in handover_files(f"{RESULTS}/sessions/{s}")]
     files += [f for m in MOUNTS for f in handover_files(f"{RESULTS}/mounts/{m}")]
     return files + [f for label in LENS_GROUPS for f in drift_files(label).values()]
+
+
+def selected_handover_outputs():
+    """A run of selected sessions' share: the selected sessions' and mounts' hand-over
+    files and the drift of each lens label with a selected session."""
+    files = [f for s in SELECTED for f in handover_files(f"{RESULTS}/sessions/{s}")]
+    files += [
+        f for m in selected_mounts() for f in handover_files(f"{RESULTS}/mounts/{m}")
+    ]
+    return files + [f for label in SELECTED_LABELS for f in drift_files(label).values()]

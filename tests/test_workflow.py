@@ -23,6 +23,9 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
   no other session's result, makes no second folder, and its tables describe
   every session under the data root (Tables 2-3 still from the built-in
   session); a run pointing another data root at the same results is refused;
+- such a run writes the selected sessions' hand-over files and redraws the drift of
+  their lens label from them and the label's other sessions that are current (a
+  session out of date left out), no other session's or label's file rewritten;
 - one job per stage (config session_jobs: stages) gives byte-identical results and
   tables to one job per session (the default), and a broken session keeps none of
   its results there too.
@@ -30,6 +33,7 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 
 import csv
 import gzip
+import json
 import os
 import re
 import shutil
@@ -356,6 +360,46 @@ def test_selected_sessions_run_alone(small_run, tmp_path):
     r = snakemake(work, "-n", "--config", "data_dir=data/lab", "simulate=false", check=False)
     out = r.stdout + r.stderr
     assert r.returncode != 0 and "sessions=lab/*" in out and "holds the results" in out, out[-2000:]
+
+
+def test_selected_sessions_get_their_handover_and_their_labels_drift(small_run, tmp_path):
+    work = copy_run(small_run, tmp_path)
+    res = work / "results"
+    lab = work / "data" / "lab" / "6mm-again" / "s01"  # another session of label 6mm
+    shutil.copytree(work / "data" / "synthetic" / "06mm" / "s02", lab)
+    (lab / "truth.yaml").unlink()
+    meta = yaml.safe_load((lab / "session.yaml").read_text())
+    assert meta["lens"] == "6mm"
+    again = {**meta, "session": "s07", "captured": "2026-03-01"}  # its own name and date
+    (lab / "session.yaml").write_text(yaml.safe_dump(again))
+    before = {p: p.stat().st_mtime_ns for p in res.rglob("*") if p.is_file()}
+    snakemake(work, "--config", "sessions=lab/*")
+    handover = res / "sessions" / "lab" / "6mm-again" / "s01" / "handover"
+    assert sorted(p.name for p in handover.glob("*") if ".provenance" not in p.name) == sorted(
+        ["pixel_to_angle.vnl", "resample_lut.vnl", "opencv.yaml", "covariance.json"]
+    )
+    table = [ln.split() for ln in (handover / "pixel_to_angle.vnl").read_text().splitlines()]
+    rows = [r for r in table if r and not r[0].startswith("#")]
+    assert len(rows) == int(meta["sensor"]["pixels"])
+    drift = res / "drift" / "6mm" / "drift.json"
+    history = json.loads(drift.read_text())["history"]["sessions"]
+    assert [h["session"] for h in history] == [
+        "synthetic/06mm/s01",
+        "synthetic/06mm/s02",
+        "lab/6mm-again/s01",
+    ]  # by captured date; the same data as s02: the same fx
+    assert history[2]["fx_px"] == pytest.approx(history[1]["fx_px"], abs=1e-9)
+    assert "/lab/6mm-again/s01/" in " ".join(made_from(drift))
+    rewritten = [p for p, t in before.items() if p.stat().st_mtime_ns != t]
+    kept = [res / "sessions", res / "mounts", *(d for d in (res / "drift").iterdir())]
+    kept.remove(res / "drift" / "6mm")  # no other session's or label's file rewritten
+    assert not [p for p in rewritten if any(p.is_relative_to(k) for k in kept)], rewritten
+    # another session of the label out of date (its data edited): left out, drift redrawn
+    yml = work / "data" / "synthetic" / "06mm" / "s01" / "session.yaml"
+    yml.write_text(yml.read_text() + "# edited\n")
+    snakemake(work, "--config", "sessions=lab/*")
+    history = json.loads(drift.read_text())["history"]["sessions"]
+    assert [h["session"] for h in history] == ["synthetic/06mm/s02", "lab/6mm-again/s01"]
 
 
 def test_one_job_per_stage_gives_the_same_results_and_failures(small_run, tmp_path):

@@ -17,6 +17,10 @@ Snakemake's own freshness cannot do:
   linecal.audit.CurrentCheck), lists the failure results among them in
   failed_sessions and every other session as "not run", saying why
   (`write_selected`);
+- its hand-over files are those of the selected sessions, but a lens label's
+  drift needs every session of the label: rule drift_of_selected draws it from
+  the selected sessions and the label's others whose calibration.yaml is current
+  (`drift_sessions`, `write_selected_drift`);
 - a run that stopped on an error (a bug, a full disk: the failed job's outputs
   removed by Snakemake) leaves the tables and figures across sessions of an
   earlier run, which may hold a result the run removed: the onerror hook
@@ -105,6 +109,42 @@ def write_selected(run: PartialRun, done) -> None:
         raise stage.disk_full_error(e) from None
     print(summary, flush=True)  # on the console
     fileio.write_bytes_atomic(done, (summary + "\n").encode())
+
+
+def drift_sessions(run: PartialRun, sessions: Sequence[str]) -> list[str]:
+    """Of one lens label's sessions (`sessions`, in order), those a run of selected
+    sessions draws its drift from: the selected ones (this run's results) and the others
+    whose calibration.yaml is current (as `current_sessions`: its provenance chain
+    matches the data and settings as they are now). A failure result among them the
+    drift leaves out itself."""
+    check = audit.CurrentCheck(run.results_dir, settings=run.settings)
+    skipped = set(run.not_selected)
+    out = []
+    for s in sessions:
+        path = run.calibration(s)
+        if s not in skipped or (path.exists() and not check.why(path)):
+            out.append(s)
+    return out
+
+
+def write_selected_drift(run: PartialRun, sessions: Sequence[str], outputs: Mapping) -> None:
+    """Rule drift_of_selected's work: the drift files `outputs` of one lens label
+    (`linecal.tools.verify.write_lens_drift`) from its `drift_sessions`, their provenance
+    naming those sessions' files."""
+    from linecal.tools.handover import FIT_COVARIANCE
+    from linecal.tools.verify import write_lens_drift
+    from linecal.workflow.stages import DATA_FILES
+
+    kept = drift_sessions(run, sessions)
+    cals = [str(run.calibration(s)) for s in kept]
+    yamls = [str(Path(run.data_dir, s, DATA_FILES["session_yaml"])) for s in kept]
+    covs = [run.calibration(s).parent / FIT_COVARIANCE for s in kept]
+    inputs = {
+        "calibrations": cals,
+        "intrinsics_covariances": [str(c) for c in covs if c.is_file()],
+        "session_yamls": yamls,
+    }
+    write_lens_drift(cals, yamls, dict(outputs), inputs)
 
 
 def sessions_state(results_dir, data_dir, sessions: Sequence[str]) -> str:
