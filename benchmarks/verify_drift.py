@@ -22,8 +22,11 @@ rows) how many pass verify (both its tests: d2 and the refocus z2, each at half
 the 1 % false-alarm rate), how many would pass the 4-dof d2 alone at 99 % (the
 test before the refocus test was added), the median d2, the pass rate the
 covariances predict for the true change (`detection_probability`, averaged over
-the pairs) and the smallest refocus verify catches 95 % of the time
-(`smallest_detected`, median over the pairs, px and % of fx). Writes the table
+the pairs), the smallest refocus verify catches 95 % of the time
+(`smallest_detected`, median over the pairs, px and % of fx), the probability of
+catching a +0.05 % refocus that verify states (`Verification.refocus_caught`, mean
+over the pairs) and how many of the passing pairs verify said had limited power
+(`power_limited`: that refocus caught less than 95 % of the time). Writes the table
 to --out/summary.md (with the command and commit) and, with --doc, into that
 page's generated region `verify` (benchmarks.docpages).
 """
@@ -49,15 +52,16 @@ ROOT = Path(__file__).resolve().parents[1]
 NOISE_PX = 0.03
 KINDS = {  # what a verified session's lens is, from the calibrated lens's truth t
     "repeat": lambda t: None,
-    "refocus": lambda t: {"fx_px": t["fx_px"] * 1.0005},  # fx +0.05 %
+    "refocus": lambda t: {"fx_px": t["fx_px"] * (1 + verify.REFOCUS_PCT / 100)},  # +0.05 %
     "other": lambda t: {"u0_px": t["u0_px"] + 10, "k1": t["k1"] + 0.008},  # another lens
 }
 TRUTH_KEYS = {"fx": "fx_px", "u0": "u0_px", "k1": "k1", "k2": "k2"}
 DOC_REGION = "verify"  # its generated region of the --doc page (benchmarks.docpages)
 HEADER = (
     "| lens | stripes | kind | turntable | pass | pass, d2 alone | d2 median | predicted pass | "
-    "refocus caught 95 %, px (% of fx) |\n"
-    "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    "refocus caught 95 %, px (% of fx) | +0.05 % refocus caught, stated | "
+    "passes said power limited |\n"
+    "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
 )
 
 
@@ -82,6 +86,7 @@ def judged(pairs, same: bool) -> dict:
     """pass count, d2 median, mean predicted pass rate, median smallest refocus over pairs
     ((calibration, truth), (sweep, truth))."""
     out = {"n": 0, "pass": 0, "pass_d2": 0, "d2": [], "predicted": [], "smallest": []}
+    out |= {"power": [], "limited": 0}
     d2_alone = verify.chi2_quantile(verify.QUANTILE, len(TRUTH_KEYS))
     for (cal, t_cal), (mine, t_mine) in pairs:
         v = verify.compare(cal, mine, same_turntable=same)
@@ -92,6 +97,8 @@ def judged(pairs, same: bool) -> dict:
         out["d2"].append(v.d2)
         out["predicted"].append(1 - verify.detection_probability(t_mine - t_cal, C))
         out["smallest"].append(v.smallest_fx_px)
+        out["power"].append(v.refocus_caught)
+        out["limited"] += v.passed and v.power_limited
     return out
 
 
@@ -120,7 +127,8 @@ def cell_rows(simulation, lens_key: str, stripes: int, n: int) -> list[str]:
                 f"| {lens_key} | {stripes} | {kind} | {'same' if same else 'other'} | "
                 f"{r['pass']} of {r['n']} | {r['pass_d2']} of {r['n']} | "
                 f"{np.median(r['d2']):.3g} | {np.mean(r['predicted']):.2f} | "
-                f"{small:.3g} ({100 * small / fx:.3g} %) |"
+                f"{small:.3g} ({100 * small / fx:.3g} %) | {np.mean(r['power']):.2f} | "
+                f"{r['limited']} of {r['pass']} |"
             )
             print(rows[-1], flush=True)
     return rows

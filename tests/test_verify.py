@@ -10,7 +10,9 @@ built-in simulator (linecal.tools.sweeps; four stripes, known intrinsics):
 - the same turntable is decided from what the sessions state (extra.turntable, else
   mount.id); the detection probability is the rate at which draws of the difference
   from the combined covariance exceed the threshold, and the smallest detected
-  refocus is caught at 95 %;
+  refocus is caught at 95 %; where a +0.05 % refocus is caught less often (another
+  turntable: its systematic allowance), a PASS says its power is limited, by how much
+  (the rate draws about the refocused truth fail), and what the same turntable resolves;
 - projection_diff is eq. 15 (linecal.lensmodel, not mrcal) of B at A's rays; the
   fitted turn leaves a difference orthogonal to a turn; its sigma is the spread
   under draws from both covariances;
@@ -136,6 +138,40 @@ def test_detection_probability_is_the_rate_of_draws_that_fail():
 
     lam = brentq(lambda x: ncx2.sf(lam_4dof_alone, 4, x) - 0.95, 1e-6, 1e3)
     assert small < 0.9 * np.sqrt(lam / Ci[0, 0])
+
+
+def test_a_pass_on_another_turntable_says_its_power_is_limited_and_by_how_much():
+    """Two calibrations of a 16 mm lens whose stated covariance is mostly the allowance
+    for an unknown systematic turntable error (fx 1.6 px of it, 0.3 px the fit's own): on
+    another turntable a +0.05 % refocus (2.1 px) is caught as often as draws of the
+    sweep about the refocused truth fail verify (their rate), under 95 %, so a PASS
+    reads "PASS, power limited" with the refocus caught 95 % of the time and the same
+    turntable's; on the same turntable the refocus is caught (not limited)."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 4)) * [0.3, 0.5, 1e-5, 4e-5]
+    free = a @ a.T + np.diag([0.3, 0.5, 1e-5, 4e-5]) ** 2
+    r = np.array([1.6, 3.0, 2e-5, -5e-5])  # the systematic error's response
+    truth = np.array([4211.4, 985.6, -0.0072, 0.0804])
+    cal = replace(known(truth, free + np.outer(r, r)), covariance_free=free)
+    refocus = np.array([truth[0] * verify.REFOCUS_PCT / 100, 0, 0, 0])
+    other = verify.compare(cal, replace(cal, values=tuple(truth + refocus)))
+    same = verify.compare(cal, replace(cal, values=tuple(truth + refocus)), same_turntable=True)
+    C = 2 * (free + np.outer(r, r))
+    dp = refocus + (np.linalg.cholesky(C) @ rng.normal(size=(4, 20000))).T
+    t, t1 = verify.thresholds(verify.QUANTILE, 4)
+    w = dp @ np.linalg.inv(C)
+    d2, z2 = np.einsum("ij,ij->i", dp, w), w[:, 0] ** 2 / np.linalg.inv(C)[0, 0]
+    caught = float(np.mean((d2 > t) | (z2 > t1)))
+    assert other.refocus_caught == pytest.approx(caught, abs=0.01) and caught < verify.POWER
+    assert other.power_limited and other.smallest_fx_px > refocus[0]
+    assert other.smallest_fx_same_px == pytest.approx(same.smallest_fx_px)
+    assert not same.power_limited and same.smallest_fx_px < refocus[0]
+    passing = verify.compare(cal, replace(cal, values=tuple(truth + np.array([0.5, 0, 0, 0]))))
+    text = passing.summary()
+    assert passing.passed and text.startswith("PASS, power limited"), text
+    assert f"caught only {passing.refocus_caught:.0%}" in text and "--same-turntable" in text
+    assert passing.to_dict()["power_limited"] is True
+    assert "power limited" not in same.summary() and "resolves:" in same.summary()
 
 
 def test_projection_diff_is_eq15_of_b_at_as_rays():

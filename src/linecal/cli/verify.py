@@ -19,7 +19,10 @@ error then cancels, and a refocus far below it is caught. That is the default
 where the calibration's session.yaml and SESSION's name the same turntable
 (`extra: {turntable: NAME}`) or, else, the same mount.id; --same-turntable and
 --other-turntable decide it instead. The verdict prints the smallest refocus
-(fx change) the comparison catches 95 % of the time.
+(fx change) the comparison catches 95 % of the time and the chance it catches one
+of --refocus-pct (default 0.05 %); where that is below 95 % a PASS reads "PASS,
+power limited" and says by how much, and (on another turntable) what the
+calibration's own turntable would resolve.
 """
 
 from __future__ import annotations
@@ -71,6 +74,12 @@ def main(argv=None) -> int:
         const=False,
         help="each one's systematic allowance in (default unless both name one turntable)",
     )
+    p.add_argument(
+        "--refocus-pct",
+        type=float,
+        default=None,
+        help="the fx change (%%) whose detection the verdict states (default 0.05)",
+    )
     a = p.parse_args(argv)
 
     def go():
@@ -85,6 +94,7 @@ def main(argv=None) -> int:
             meta,
             same_turntable=a.same_turntable,
             calibration_rig=verify.calibration_rig(cal),
+            refocus_pct=verify.REFOCUS_PCT if a.refocus_pct is None else a.refocus_pct,
         )
         print(v.summary())
         if a.json:

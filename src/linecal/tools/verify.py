@@ -36,7 +36,12 @@ of each in C). What one session can resolve: a change dp is caught with the
 probability that either test fails (`detection_probability`: z2 and d2 - z2 are
 independent noncentral chi-squares of 1 and len(dp) - 1 degrees of freedom);
 `smallest_detected` inverts it per quantity (for fx: the smallest refocus this
-verify catches).
+verify catches). Its power against a refocus of `refocus_pct` (default
+REFOCUS_PCT, the issue's fx +0.05 %) is stated with every verdict: where that
+refocus is caught less than 95 % of the time (`power_limited`: on another
+turntable the two allowances for its unknown systematic error set the floor), a
+PASS says so, by how much (the refocus caught 95 % of the time, and the chance of
+catching the stated one), and what the same turntable would resolve.
 
 `projection_diff` is mrcal-show-projection-diff for a line: each pixel u of A
 sent through A's ray to B, diff = u_B - u, with its 1-sigma from both
@@ -68,6 +73,8 @@ from linecal.tools import handover
 
 K_BAND = 2.0  # the drift band, in combined sigmas
 QUANTILE = 0.99  # verify's chi-square quantile: 1 - QUANTILE the false-alarm rate of both tests
+REFOCUS_PCT = 0.05  # the fx change (%) whose detection a verdict states (issue 24: +0.05 %)
+POWER = 0.95  # a refocus caught less often than this: verify's power is limited
 HISTORY_QUANTITIES = ("fx", "u0")
 
 
@@ -92,10 +99,44 @@ class Verification:
     smallest_fx_px: float = math.nan  # the refocus (fx change, px) caught with 95 %
     refocus_z2: float = 0.0  # the refocus test's statistic (`statistics`)
     refocus_threshold: float = math.inf  # its chi-square quantile of 1 dof
+    refocus_pct: float = REFOCUS_PCT  # the refocus whose detection is stated
+    refocus_caught: float = math.nan  # the probability this comparison catches it
+    smallest_fx_same_px: float = math.nan  # on another turntable: what the same resolves
 
     @property
     def passed(self) -> bool:
         return self.d2 <= self.threshold and self.refocus_z2 <= self.refocus_threshold
+
+    @property
+    def power_limited(self) -> bool:
+        """Is a refocus of refocus_pct caught less than POWER of the time?"""
+        return bool(self.refocus_caught < POWER)
+
+    def power_line(self) -> str:
+        """What this comparison resolves, and where its power is limited, by how much."""
+        fx = self.calibration_values[0]
+        small = f"{self.smallest_fx_px:.3g} px ({100 * self.smallest_fx_px / fx:.3g} %)"
+        target = f"{self.refocus_pct:g} % ({fx * self.refocus_pct / 100:.3g} px)"
+        if not self.power_limited:
+            return (
+                f"resolves: a refocus of fx by {small} is caught {POWER:.0%} of the time "
+                f"(one of {target}: {self.refocus_caught:.0%})"
+            )
+        line = (
+            f"power limited: a refocus of {target} is caught only {self.refocus_caught:.0%} "
+            f"of the time; {POWER:.0%} from {small}"
+        )
+        if self.same_turntable:
+            return line + ": recapture with more stripes or a finer stride"
+        if math.isfinite(self.smallest_fx_same_px):
+            same = self.smallest_fx_same_px
+            line += (
+                f"; on the calibration's turntable {same:.3g} px "
+                f"({100 * same / fx:.3g} %): its allowance for an unknown systematic "
+                "turntable error sets this floor (name the turntable in both session.yaml "
+                "files, extra: {turntable: NAME}, or --same-turntable)"
+            )
+        return line
 
     def to_dict(self) -> dict:
         rows = {
@@ -129,14 +170,21 @@ class Verification:
             "worst_sigmas": self.worst_sigmas,
             "same_turntable": self.same_turntable,
             "smallest_fx_px": self.smallest_fx_px,
+            "refocus_pct": self.refocus_pct,
+            "refocus_caught_probability": self.refocus_caught,
+            "power_limited": self.power_limited,
+            "smallest_fx_same_turntable_px": self.smallest_fx_same_px,
             "intrinsics": rows,
             "notes": list(self.notes),
         }
 
     def summary(self) -> str:
         """A few lines for the operator: the verdict, the numbers, what to do."""
+        verdict = (
+            "FAIL" if not self.passed else "PASS, power limited" if self.power_limited else "PASS"
+        )
         lines = [
-            f"{'PASS' if self.passed else 'FAIL'}: d2 = {self.d2:.2f} against "
+            f"{verdict}: d2 = {self.d2:.2f} against "
             f"{self.threshold:.2f} ({self.dof} dof), refocus z2 = {self.refocus_z2:.2f} "
             f"against {self.refocus_threshold:.2f} (1 dof; false alarms {1 - QUANTILE:.0%} "
             "in all)",
@@ -155,11 +203,7 @@ class Verification:
             f"projection: largest difference at u = {self.worst_u_px:.0f} px, "
             f"{self.worst_sigmas:.2f} sigma"
         )
-        fx = self.calibration_values[0]
-        lines.append(
-            f"resolves: a refocus of fx by {self.smallest_fx_px:.3g} px "
-            f"({100 * self.smallest_fx_px / fx:.3g} %) is caught 95 % of the time"
-        )
+        lines.append(self.power_line())
         if not self.passed:
             lines.append(
                 "next: the lens has changed (refocus, knock, temperature) or the sweep is "
@@ -308,6 +352,7 @@ def verify_sweep(
     quantile: float = QUANTILE,
     same_turntable: bool | None = None,
     calibration_rig: str | None = None,
+    refocus_pct: float = REFOCUS_PCT,
 ) -> Verification:
     """The new sweep `obs` (observations.vnl's columns) of session.yaml `meta` against
     `cal` (module docstring). same_turntable: the systematic turntable allowance common
@@ -358,7 +403,7 @@ def verify_sweep(
             f"sweep: {rig or 'none'} stated): each one's systematic allowance is in C"
         )
     mine = sweep_calibration(fit, cal, fs.systematic_pan_shapes)
-    v = compare(cal, mine, same_turntable, quantile)
+    v = compare(cal, mine, same_turntable, quantile, refocus_pct)
     return replace(
         v,
         rms_free_px=float(fit.rms_px),
@@ -372,9 +417,12 @@ def compare(
     mine: handover.LineCalibration,
     same_turntable: bool = False,
     quantile: float = QUANTILE,
+    refocus_pct: float = REFOCUS_PCT,
 ) -> Verification:
     """The verdict on two calibrations of the same names (`verify_sweep` without its fit:
-    the residual RMS fields NaN)."""
+    the residual RMS fields NaN), with its power against a refocus of refocus_pct (on
+    another turntable also what the fits' own covariances would resolve, where both
+    have one)."""
     dp = np.asarray(mine.values) - np.asarray(cal.values)
     if same_turntable:
         C = np.asarray(cal.covariance_free) + np.asarray(mine.covariance_free)
@@ -388,6 +436,12 @@ def compare(
     fx = cal.names.index("fx")
     d2, z2 = statistics(dp, C, fx)
     threshold, refocus_threshold = thresholds(quantile, len(dp))
+    refocus = np.zeros(len(dp))
+    refocus[fx] = cal.values[fx] * refocus_pct / 100
+    same_px = math.nan
+    if not same_turntable and cal.covariance_free is not None and mine.covariance_free is not None:
+        own = np.asarray(cal.covariance_free) + np.asarray(mine.covariance_free)
+        same_px = smallest_detected(own, quantile, fx)
     diff = projection_diff(a, b)
     z = np.abs(diff["diff_px"]) / diff["sigma_px"]
     j = int(np.argmax(z))
@@ -408,6 +462,9 @@ def compare(
         smallest_fx_px=smallest_detected(C, quantile, fx),
         refocus_z2=z2,
         refocus_threshold=refocus_threshold,
+        refocus_pct=float(refocus_pct),
+        refocus_caught=detection_probability(refocus, C, quantile, fx),
+        smallest_fx_same_px=same_px,
     )
 
 
