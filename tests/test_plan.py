@@ -10,11 +10,13 @@
 """
 
 import copy
+import math
 
 import numpy as np
 import pytest
 
 from linecal import linefit
+from linecal.linefit.fit import systematic_pan_sigma
 from linecal.tools import plan
 
 
@@ -32,9 +34,17 @@ def test_the_prediction_is_what_the_fit_states(simulation):
     fit = linefit.fit_session(obs, meta, linefit.FitSettings(cross_validation=False))
     row = pred.sessions[0]
     stated = fit.stated_sigmas()
+    # the plan takes the systematic allowance's linear response at the truth; the fit adds
+    # the jump of its psi_s decision where its own offset estimate may flip it (data-
+    # dependent: `linefit.fit.systematic_pan_responses`), so compare without that jump
+    linear = systematic_pan_sigma(fit.problem, fit.layout, fit.state, 3)
     for q in ("fx", "u0"):
         np.testing.assert_allclose(row["bound"][q], fit.sigmas[q], rtol=0.25, err_msg=q)
-        np.testing.assert_allclose(row["stated"][q], stated[q], rtol=0.25, err_msg=q)
+        without_jump = math.sqrt(
+            stated[q] ** 2 - fit.systematic_pan_sigma_px[q] ** 2 + linear[q] ** 2
+        )
+        np.testing.assert_allclose(row["stated"][q], without_jump, rtol=0.25, err_msg=q)
+        assert stated[q] >= without_jump
     assert pred.mount is None and pred.answer_fx_pct == pytest.approx(
         100 * row["stated"]["fx"] / pred.fx_px
     )
