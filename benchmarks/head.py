@@ -190,7 +190,9 @@ def run_session(
             ]
         edges, obs, meta = view.edges, view.obs, view.meta
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
-    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
+    settings = linefit.FitSettings(
+        cross_validation=False, unstated_head="widen", systematic_psi_flip=args.psi_flip
+    )
     truth = obsim.truth_geometry(sim)
     rows = []
     fits = {"head": (meta, obs, ideal), "today": (*without_head(meta, obs), ideal)}
@@ -619,6 +621,11 @@ def parser() -> argparse.ArgumentParser:
         "--whole-error",
         action="store_true",
         help="the per-capture and systematic errors share the stated accuracy_deg",
+    )
+    ap.add_argument(
+        "--psi-flip",
+        action="store_true",
+        help="mrcal_fit.systematic_psi_flip: the allowance with the psi_s decision's jump",
     )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")

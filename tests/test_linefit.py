@@ -344,8 +344,7 @@ def test_stated_sigma_covers_a_gear_error():
     which fx carries in full and no angle measurement can see: over 12 phases the
     covariance's own fx sigma misses the error (measured: |z| up to 4.3), the stated
     one (systematic_pan_sigma_px: Legendre P1-P3 of the stated accuracy added to the
-    readings, the fit's response, with the psi decision's flips) covers it within 3 sigma
-    (measured: up to 2.0)."""
+    readings, the fit's response) covers it within 3 sigma (measured: up to 1.7)."""
     lens = LENS_6MM
     meta = session_meta(lens, accuracy_deg=0.0005)
     z_free, z_stated = [], []

@@ -31,7 +31,14 @@ def _paired_fits(workflow_config, lens: str, seed: int):
         spec["turntable"]["systematic_shapes"] = shapes
         sim = simulate.simulate_session(spec, seeds, make_image=False)
         _, obs = obsim.observe(sim, bench.EDGE_NOISE_PX, rng)
-        out.append((fit_session(obs, sim.meta, FitSettings(cross_validation=False)), sim))
+        out.append(
+            (
+                fit_session(
+                    obs, sim.meta, FitSettings(cross_validation=False, systematic_psi_flip=True)
+                ),
+                sim,
+            )
+        )
     (plain, _), (drawn, sim) = out
     return plain, drawn, sim
 

@@ -200,7 +200,9 @@ def fit_session(
     except LinecalError as e:  # an unstated head's cone still measured
         raise unstated_head_failure(e, obs, meta, settings) from None
     fit = with_unstated_head(
-        with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, settings)
+        with_systematic_pan_sigma(
+            fit, settings.systematic_pan_shapes, settings if settings.systematic_psi_flip else None
+        )
     )
     if not settings.cross_validation:
         return fit

@@ -39,6 +39,8 @@ class FitSettings:
     # smooth systematic turntable errors in the stated sigmas (`fit.systematic_pan_sigma`):
     # Legendre shapes P1..Pn of accuracy_deg over the sweep; 0: the error is random per capture
     systematic_pan_shapes: int = 3
+    # the shapes' jump where they may flip stage B0's psi_s decision (`fit._psi_flip_responses`)
+    systematic_psi_flip: bool = False
     psi_prior_deg: float = 10.0  # the board's common yaw vs. facing its edges (Section 3.2)
     psi_stripe_sigma_deg: float = 0.5  # each stripe's normal vs. the common yaw
     psi_free_offset_sigmas: float = 3.0  # free psi_s where c differs from 0 by more sigmas
