@@ -90,6 +90,16 @@ def draw_gear(rng: np.random.Generator, accuracy_deg: float, gear: float) -> dic
     return {"periodic_amplitude_deg": gear * float(accuracy_deg), "periodic_period_deg": period}
 
 
+def pan_error_label(args) -> str:
+    """The turntable error of the sessions in a table cell: "iid" (per capture only), or
+    with "+ smooth Nx" (`--gear`) and "+ P1-PN" (`--systematic`, "whole" with
+    --whole-error)."""
+    out = "iid"
+    out += f" + smooth {args.gear:g}x" if args.gear else ""
+    out += f" + P1-P{args.systematic}" if args.systematic else ""
+    return out + (" (whole)" if args.whole_error else "")
+
+
 def drawn_share(args) -> float:
     """The simulator's turntable.accuracy_deg over the stated one: 1, or with
     --whole-error 1 / sqrt(1 + --systematic), so that the per-capture error (drawn at
@@ -178,7 +188,7 @@ def run_session(
     edges, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     ideal, noise = obs, EDGE_NOISE_PX  # the bound's observations and edge noise
     base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
-    base |= {"data": "rendered" if rendered else "observations"}
+    base |= {"data": "rendered" if rendered else "observations", "pan_error": pan_error_label(args)}
     base |= {f"true_{k}": v for k, v in spec["head"].items()}
     meta = sim.meta
     if rendered:  # the bound: noise-free observations of the truth (the tracker's ids differ)
@@ -282,6 +292,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         sessions.append((obs, dict(sim.meta)))
         items.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
     base = {"lens": lens, "seed": seed, "row": "drawn", "data": "observations", "model": "mount"}
+    base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     settings = linefit.FitSettings(cross_validation=False)
     try:
@@ -454,7 +465,8 @@ def table(rows: list[dict], args) -> list[str]:
     model of `rows`."""
     out = [
         "",
-        "| lens | data | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
+        "| lens | data | pan error | tilt span (deg) | row (px) | model | fits "
+        "| mean fx error (px, %) "
         "| fx spread (px) | rms fx sigma (px) | spread / sigma | spread / free sigma "
         "| fx z: rms, max abs "
         "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
@@ -463,25 +475,27 @@ def table(rows: list[dict], args) -> list[str]:
         "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     datas = list(dict.fromkeys(r.get("data", "observations") for r in rows))
-    for lens, data, span, row, model in itertools.product(
-        args.lenses, datas, args.tilt_span_deg, row_keys, ("today", "head", "mount")
+    errors = list(dict.fromkeys(r.get("pan_error", "") for r in rows))
+    for lens, data, error, span, row, model in itertools.product(
+        args.lenses, datas, errors, args.tilt_span_deg, row_keys, ("today", "head", "mount")
     ):
         sel = [
             r
             for r in rows
             if r["lens"] == lens
             and r.get("data", "observations") == data
+            and r.get("pan_error", "") == error
             and r["model"] == model
             and r["true_tilt_span_deg"] == span
             and r["row"] == row
         ]
         if not sel:
             continue
-        lead = f"| {lens} | {data} | {span:g} | {row} | {model} |"
+        lead = f"| {lens} | {data} | {error} | {span:g} | {row} | {model} |"
         fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
         pct = _stats(sel, "fx_err_pct")
         u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
