@@ -436,6 +436,7 @@ def command(args) -> str:
         out += " --axis-offset-mm " + " ".join(f"{v:g}" for v in args.axis_offset_mm)
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     out += f" --rendered {args.rendered}" if args.rendered else ""
+    out += f" --first-seed {args.first_seed}" if args.first_seed != 1 else ""
     out += " --recommend" if args.recommend else ""
     return out + f" --stripes {args.stripes}"
 
@@ -641,6 +642,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--rendered", type=int, default=0, help="seeds also rendered through the edge stage"
     )
+    ap.add_argument("--first-seed", type=int, default=1, help="the seeds from this one on")
     ap.add_argument(
         "--recommend",
         action="store_true",
@@ -695,8 +697,9 @@ def main(argv: list[str] | None = None) -> int:
             docpages.write_block(args.doc, args.region, text)
         return 0
     simulation = linecal_config.load_config(args.config)["simulation"]
-    plan = [(s, False) for s in range(1, args.seeds + 1)]
-    plan += [(s, True) for s in range(1, args.rendered + 1)]
+    first = args.first_seed
+    plan = [(s, False) for s in range(first, first + args.seeds)]
+    plan += [(s, True) for s in range(first, first + args.rendered)]
     for lens in args.lenses:
         for span, row, (seed, rendered) in itertools.product(
             args.tilt_span_deg, args.rows_px or [None], plan
