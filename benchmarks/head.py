@@ -16,8 +16,8 @@ session is fitted twice (`linefit.fit_session`, no cross-validation):
 - "today": the same observations without the head (the paper's pan plane).
 
 Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
-error / sigma; the spread of the errors over the seeds against the mean sigma and
-against the extended model's Cramer-Rao bound at the truth; the tilt offset's and
+error / sigma; the spread of the errors over the seeds against the rms of the seeds'
+sigmas and of the extended model's Cramer-Rao bounds at the truth; the tilt offset's and
 the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
@@ -32,6 +32,11 @@ error and the shapes share the stated accuracy_deg, the whole error as the contr
 defines it), `--kind tilt_over_pan`, `--mount`
 (the --lenses are catalog mounts: their joint fit, one head per mount), `--models`,
 `--axis-offset-mm X Z` the projection centre off the pan axis (head frame).
+
+Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
+first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`),
+`--recommend` the answer of record too (`recommended_row`), `--first-seed K` more
+seeds of a run, `--summarise CSV ..` one table of earlier runs' rows (no fits).
 """
 
 from __future__ import annotations
