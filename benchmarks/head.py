@@ -16,8 +16,8 @@ session is fitted twice (`linefit.fit_session`, no cross-validation):
 - "today": the same observations without the head (the paper's pan plane).
 
 Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
-error / sigma; the spread of the errors over the seeds against the mean sigma and
-against the extended model's Cramer-Rao bound at the truth; the tilt offset's and
+error / sigma; the spread of the errors over the seeds against the rms of the seeds'
+sigmas and of the extended model's Cramer-Rao bounds at the truth; the tilt offset's and
 the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
@@ -32,6 +32,11 @@ error and the shapes share the stated accuracy_deg, the whole error as the contr
 defines it), `--kind tilt_over_pan`, `--mount`
 (the --lenses are catalog mounts: their joint fit, one head per mount), `--models`,
 `--axis-offset-mm X Z` the projection centre off the pan axis (head frame).
+
+Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
+first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`),
+`--recommend` the answer of record too (`recommended_row`), `--first-seed K` more
+seeds of a run, `--summarise CSV ..` one table of earlier runs' rows (no fits).
 """
 
 from __future__ import annotations
@@ -88,6 +93,16 @@ def draw_gear(rng: np.random.Generator, accuracy_deg: float, gear: float) -> dic
     errors with accuracy_deg at the sweep's ends), now in the data."""
     period = float(rng.uniform(*GEAR_PERIODS_DEG))
     return {"periodic_amplitude_deg": gear * float(accuracy_deg), "periodic_period_deg": period}
+
+
+def pan_error_label(args) -> str:
+    """The turntable error of the sessions in a table cell: "iid" (per capture only), or
+    with "+ smooth Nx" (`--gear`) and "+ P1-PN" (`--systematic`, "whole" with
+    --whole-error)."""
+    out = "iid"
+    out += f" + smooth {args.gear:g}x" if args.gear else ""
+    out += f" + P1-P{args.systematic}" if args.systematic else ""
+    return out + (" (whole)" if args.whole_error else "")
 
 
 def drawn_share(args) -> float:
@@ -178,7 +193,7 @@ def run_session(
     edges, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
     ideal, noise = obs, EDGE_NOISE_PX  # the bound's observations and edge noise
     base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
-    base |= {"data": "rendered" if rendered else "observations"}
+    base |= {"data": "rendered" if rendered else "observations", "pan_error": pan_error_label(args)}
     base |= {f"true_{k}": v for k, v in spec["head"].items()}
     meta = sim.meta
     if rendered:  # the bound: noise-free observations of the truth (the tracker's ids differ)
@@ -284,6 +299,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         sessions.append((obs, dict(sim.meta)))
         items.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
     base = {"lens": lens, "seed": seed, "row": "drawn", "data": "observations", "model": "mount"}
+    base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     settings = linefit.FitSettings(cross_validation=False)
     try:
@@ -427,6 +443,7 @@ def command(args) -> str:
         out += " --axis-offset-mm " + " ".join(f"{v:g}" for v in args.axis_offset_mm)
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     out += f" --rendered {args.rendered}" if args.rendered else ""
+    out += f" --first-seed {args.first_seed}" if args.first_seed != 1 else ""
     out += " --recommend" if args.recommend else ""
     return out + f" --stripes {args.stripes}"
 
@@ -456,7 +473,8 @@ def table(rows: list[dict], args) -> list[str]:
     model of `rows`."""
     out = [
         "",
-        "| lens | data | tilt span (deg) | row (px) | model | fits | mean fx error (px, %) "
+        "| lens | data | pan error | tilt span (deg) | row (px) | model | fits "
+        "| mean fx error (px, %) "
         "| fx spread (px) | rms fx sigma (px) | spread / sigma | spread / free sigma "
         "| fx z: rms, max abs "
         "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
@@ -465,25 +483,27 @@ def table(rows: list[dict], args) -> list[str]:
         "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     datas = list(dict.fromkeys(r.get("data", "observations") for r in rows))
-    for lens, data, span, row, model in itertools.product(
-        args.lenses, datas, args.tilt_span_deg, row_keys, ("today", "head", "mount")
+    errors = list(dict.fromkeys(r.get("pan_error", "") for r in rows))
+    for lens, data, error, span, row, model in itertools.product(
+        args.lenses, datas, errors, args.tilt_span_deg, row_keys, ("today", "head", "mount")
     ):
         sel = [
             r
             for r in rows
             if r["lens"] == lens
             and r.get("data", "observations") == data
+            and r.get("pan_error", "") == error
             and r["model"] == model
             and r["true_tilt_span_deg"] == span
             and r["row"] == row
         ]
         if not sel:
             continue
-        lead = f"| {lens} | {data} | {span:g} | {row} | {model} |"
+        lead = f"| {lens} | {data} | {error} | {span:g} | {row} | {model} |"
         fx, fxs = _stats(sel, "fx_err_px"), _stats(sel, "fx_sigma_px")
         pct = _stats(sel, "fx_err_pct")
         u0, u0s = _stats(sel, "u0_err_px"), _stats(sel, "u0_sigma_px")
@@ -634,6 +654,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--rendered", type=int, default=0, help="seeds also rendered through the edge stage"
     )
+    ap.add_argument("--first-seed", type=int, default=1, help="the seeds from this one on")
     ap.add_argument(
         "--recommend",
         action="store_true",
@@ -688,8 +709,9 @@ def main(argv: list[str] | None = None) -> int:
             docpages.write_block(args.doc, args.region, text)
         return 0
     simulation = linecal_config.load_config(args.config)["simulation"]
-    plan = [(s, False) for s in range(1, args.seeds + 1)]
-    plan += [(s, True) for s in range(1, args.rendered + 1)]
+    first = args.first_seed
+    plan = [(s, False) for s in range(first, first + args.seeds)]
+    plan += [(s, True) for s in range(first, first + args.rendered)]
     for lens in args.lenses:
         for span, row, (seed, rendered) in itertools.product(
             args.tilt_span_deg, args.rows_px or [None], plan
