@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -267,6 +268,13 @@ def _widening(r: dict, q: str) -> float:
         return float(r.get(f"bias_{q}_px", math.nan))
 
 
+def _key(r: dict) -> tuple:
+    """(lens, stride, tilt span, record) of a row: a table line of the summary."""
+    stride = re.search(r"--stride (\d+)", r.get("command", ""))
+    stride = stride.group(1) if stride else "the catalog's"
+    return r["lens"], stride, float(r["tilt_span_deg"]), _kind(r)
+
+
 def _kind(r: dict) -> str:
     """A row's record as the summary groups it: `session` (a mount's: at its distance),
     or `mount`."""
@@ -289,19 +297,16 @@ def summary(rows: list[dict], command: str) -> str:
         "|error| / its stated sigma; unwidened: the same record without the unstated "
         "head's widening; bias removed: the fit without the head minus the fit with it.",
         "",
-        "| lens | tilt span (deg) | record | sessions | warned "
+        "| lens | stride | tilt span (deg) | record | sessions | warned "
         "| paths (`path_of`): count (max abs z fx, u0) | fx abs z: max, rms | u0 abs z: max, rms "
         "| unwidened max abs z: fx, u0 | mean widening of the record: fx, u0 px "
         "| mean bias removed: fx px (%), u0 px |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    keys = dict.fromkeys((r["lens"], float(r["tilt_span_deg"]), _kind(r)) for r in rows)
-    for lens, span, kind in keys:
-        sel = [
-            r
-            for r in rows
-            if r["lens"] == lens and float(r["tilt_span_deg"]) == span and _kind(r) == kind
-        ]
+    keys = dict.fromkeys(_key(r) for r in rows)
+    for key in keys:
+        lens, stride, span, kind = key
+        sel = [r for r in rows if _key(r) == key]
         warned = sum(1 for r in sel if r.get("warned") in (True, "True"))
         paths = []
         for method in sorted({path_of(r) for r in sel}):
@@ -321,7 +326,7 @@ def summary(rows: list[dict], command: str) -> str:
         rf, rp, ru = (_values(sel, k) for k in ("removed_fx_px", "removed_fx_pct", "removed_u0_px"))
         removed = f"{rf.mean():+.3g} ({rp.mean():+.3g} %), {ru.mean():+.3g}" if rf.size else "-"
         out.append(
-            f"| {lens} | {span:g} | {kind} | {len(sel)} | {warned} of {len(sel)} "
+            f"| {lens} | {stride} | {span:g} | {kind} | {len(sel)} | {warned} of {len(sel)} "
             f"| {'; '.join(paths)} | {cells[0]} | {cells[1]} | {unw_cell} | {widen_cell} "
             f"| {removed} |"
         )
