@@ -40,6 +40,7 @@ from linecal.errors import LinecalError
 
 from .fit import (
     fit_observations,
+    unstated_head_cone_fit,
     unstated_head_failure,
     with_systematic_pan_sigma,
     with_unstated_head,
@@ -199,7 +200,10 @@ def fit_session(
         fit = fit_observations(obs, meta, settings, initial, progress=progress)
     except LinecalError as e:  # an unstated head's cone still measured
         raise unstated_head_failure(e, obs, meta, settings) from None
-    fit = with_unstated_head(with_systematic_pan_sigma(fit, settings.systematic_pan_shapes))
+    unstated = fit.problem is not None and fit.problem.unstated_tilt_rad is not None
+    cone = unstated_head_cone_fit(obs, meta, settings) if unstated else None
+    fit = with_systematic_pan_sigma(fit, settings.systematic_pan_shapes)
+    fit = with_unstated_head(fit, cone)
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()

@@ -434,16 +434,35 @@ def _as_cone(problem: Problem, lay: Layout, state: FitState):
 
 def unstated_head_cone(problem: Problem, lay: Layout, state: FitState) -> dict:
     """{fx, u0: px} of the pan_over_tilt head's model on the unstated tilts of the plane's
-    `problem` (`Problem.unstated_tilt_rad`), refitted from the plane's `state`
-    (`_as_cone`, the fit's solver, UNSTATED_ITERATIONS): the answer the other hypothesis
-    about an unstated head gives on the same edges. From the plane's last iterate where
-    the plane did not converge (on a cone's edges it may not: the misfit the plane
-    cannot take). Empty without tilts."""
+    `problem` (`Problem.unstated_tilt_rad`), refitted from the plane's `state` with its
+    layout (`_as_cone`, the fit's solver, UNSTATED_ITERATIONS): where the head's own fit
+    of the edges (`unstated_head_cone_fit`) gives no result. Empty without tilts."""
     if problem.unstated_tilt_rad is None:
         return {}
     cone, cone_lay, start = _as_cone(problem, lay, state)
     g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
     return {k: float(g[cone.global_index[k]]) for k in ("fx", "u0")}
+
+
+def unstated_head_cone_fit(obs: Mapping, meta: Mapping, settings: FitSettings) -> dict:
+    """{fx, u0: px} of the fit of `obs` on a pan_over_tilt head (session.yaml's
+    turntable.head set to it: the fit the session gets with the head stated), where
+    session.yaml states no head and the logged tilts differ between stripes (obs
+    carries tilt_deg, `linecal.head.with_tilt`; mrcal_fit unstated_head: widen): the
+    answer of the other hypothesis on the same edges, from which recommend measures the
+    answer of record (the plane's or the paper's); empty otherwise or where that fit
+    gives no result. Its own fit, not the plane's solution refitted: the plane frees
+    psi_s where the cone's misfit makes the offset look significant, and with psi_s free
+    the cone's refit stops along u0's weak direction, short of the head's fit."""
+    turntable = meta.get("turntable") or {}
+    if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
+        return {}
+    cone_meta = {**meta, "turntable": {**turntable, "head": "pan_over_tilt"}}
+    try:
+        cone = fit_observations(obs, cone_meta, settings)
+    except LinecalError:
+        return {}
+    return {q: float(cone.values[q]) for q in ("fx", "u0")}
 
 
 def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None) -> dict:
@@ -452,8 +471,9 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
 
     The cone moves each edge from u(x_h, z_h) to u(x_h, z_h sec tau) (`linecal.head`,
     docs/method.md "The head"; tau the tilt reading plus the unknown tilt zero and
-    pitch). The bias is the plane's fx and u0 minus those of the cone's model refitted
-    from the plane's solution (`unstated_head_cone`): not a linear response,
+    pitch). The bias is the plane's fx and u0 minus those of the cone's model on the
+    same edges (`unstated_head_cone_fit`, else `unstated_head_cone`): not a linear
+    response,
     which with the centre off the axis misses it (the plane takes the cone along its
     weak fx-c_z direction, a response sharply peaked in the tilt zero; docs/method.md
     "The head"). A bias, not a sigma: recommend widens the answer of record by it.
@@ -467,20 +487,12 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
 
 def unstated_head_failure(error: LinecalError, obs: Mapping, meta: Mapping, settings):
     """`error`, of a plane fit that gave no result, with `unstated_head_cone_px` ({fx, u0:
-    px}) where session.yaml states no head and the logged tilts differ between stripes
-    (obs carries tilt_deg, `linecal.head.with_tilt`; mrcal_fit unstated_head: widen):
-    the pan_over_tilt head's model fitted on the same edges, from which recommend
-    measures the paper's fallback (`failed_fit_block` writes it); `error` as it is where
-    that fit fails too."""
-    turntable = meta.get("turntable") or {}
-    if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
-        return error
-    cone_meta = {**meta, "turntable": {**turntable, "head": "pan_over_tilt"}}
-    try:
-        cone = fit_observations(obs, cone_meta, settings)
-    except LinecalError:
-        return error
-    error.unstated_head_cone_px = {q: float(cone.values[q]) for q in ("fx", "u0")}
+    px}, `unstated_head_cone_fit`) where session.yaml states no head and the logged
+    tilts differ between stripes: recommend measures the paper's fallback from it
+    (`failed_fit_block` writes it); `error` as it is where that fit fails too."""
+    cone = unstated_head_cone_fit(obs, meta, settings)
+    if cone:
+        error.unstated_head_cone_px = cone
     return error
 
 
@@ -527,18 +539,19 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
     return out
 
 
-def with_unstated_head(fit: LineFit) -> LineFit:
-    """The fit with `unstated_head_bias` and the cone's fx and u0 (`unstated_head_cone`)
-    where its problem has unstated tilts, converged or not (where the plane did not
-    converge, recommend's fallback is widened by its distance from the cone's); and on a
-    converged pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its
-    held_sigma_px (and so its stated sigmas)."""
+def with_unstated_head(fit: LineFit, cone: Mapping | None = None) -> LineFit:
+    """The fit with `unstated_head_bias` and the cone's fx and u0 (`cone`: those of
+    `unstated_head_cone_fit`, else `unstated_head_cone`) where its problem has unstated
+    tilts, converged or not (where the plane did not converge, recommend's fallback is
+    widened by its distance from the cone's); and on a converged pan_over_tilt head
+    without sensor.row_offset_px `row_offset_sigma` in its held_sigma_px (and so its
+    stated sigmas)."""
     p = fit.problem
     if p is None or not (p.cone or p.unstated_tilt_rad is not None):
         return fit
     try:
         if not p.cone:  # also where the plane did not converge: a fallback is widened by it
-            cone = unstated_head_cone(p, fit.layout, fit.state)
+            cone = dict(cone) if cone else unstated_head_cone(p, fit.layout, fit.state)
             bias = unstated_head_bias(p, fit.layout, fit.state, cone)
             return replace(fit, unstated_head_px=bias, unstated_head_cone_px=cone)
         if not fit.converged:
