@@ -473,11 +473,11 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
     docs/method.md "The head"; tau the tilt reading plus the unknown tilt zero and
     pitch). The bias is the plane's fx and u0 minus those of the cone's model on the
     same edges (`unstated_head_cone_fit`, else `unstated_head_cone`): not a linear
-    response,
-    which with the centre off the axis misses it (the plane takes the cone along its
-    weak fx-c_z direction, a response sharply peaked in the tilt zero; docs/method.md
-    "The head"). A bias, not a sigma: recommend widens the answer of record by it.
-    cone: `unstated_head_cone` where already taken. Zero without tilts."""
+    response, which with the centre off the axis misses it (the plane takes the cone
+    along its weak fx-c_z direction, a response sharply peaked in the tilt zero;
+    docs/method.md "The head"). A bias, not a sigma: recommend widens the answer of
+    record by it. cone: the cone's {fx, u0} where already taken (else
+    `unstated_head_cone`). Zero without tilts."""
     cone = unstated_head_cone(problem, lay, state) if cone is None else cone
     if not cone:
         return {"fx": 0.0, "u0": 0.0}
