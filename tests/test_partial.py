@@ -140,3 +140,13 @@ def test_a_failed_session_is_one_line_after_the_run(run):
         "extract_edges lab/c: error: data/lab/c/captures.png: truncated. Fix: copy it"
     )
     assert len(lines) == 2 and "describe the 3 of 5 sessions" in lines[1]  # lab/e: not run
+
+
+def test_the_drift_of_a_selected_run_takes_the_labels_current_sessions(run):
+    """A lens label's sessions for its drift after a run of selected sessions: the
+    selected ones, and of the others those with a current calibration.yaml (not one out
+    of date, not one never run)."""
+    Path("data/lab/b/session.yaml").write_text("edited\n")
+    selected_c = dataclasses.replace(run, not_selected=["lab/a", "lab/b", "lab/e"])
+    label = ["lab/a", "lab/b", "lab/c", "lab/e"]
+    assert partial.drift_sessions(selected_c, label) == ["lab/a", "lab/c"]
