@@ -7,7 +7,8 @@ settings as they are now; a current failure result is listed with its failure;
 every other session is "not run", saying why (never run, not selected, out of
 date: an input edited, other settings). After a run that stopped, the results
 across sessions no longer current are removed; after one that completed, each
-failed session is one line.
+failed session is one line. A lens label's drift after a run of selected sessions
+takes its selected sessions and its others that are current.
 """
 
 import dataclasses
