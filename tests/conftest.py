@@ -4,16 +4,23 @@ from __future__ import annotations
 
 import copy
 import logging
+import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-import yaml
+# BLAS on one thread, as the workflow's jobs run it (linecal.config.BLAS_ONE_THREAD, which
+# test_config checks this against): set before numpy is first imported, which importing
+# linecal.config does. On a busy machine a threaded BLAS call waits for busy cores.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from linecal import config as linecal_config
-from linecal.workflow import stage
+import pytest  # noqa: E402 (after the BLAS threads)
+import yaml  # noqa: E402
+
+from linecal import config as linecal_config  # noqa: E402
+from linecal.workflow import stage  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

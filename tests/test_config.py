@@ -71,3 +71,12 @@ def test_selected_sessions():
     assert config.selected_sessions(sessions, ["*/s01", "lab/12mm/s02"]) == sessions
     with pytest.raises(LinecalError, match="config sessions: lab/8mm/\\* matches none"):
         config.selected_sessions(sessions, ["lab/*", "lab/8mm/*"])
+
+
+def test_the_tests_run_blas_as_the_jobs_do():
+    """tests/conftest.py sets the job environment's BLAS threads before numpy's import."""
+    import os
+
+    from linecal.config import BLAS_ONE_THREAD
+
+    assert {k: os.environ.get(k) for k in BLAS_ONE_THREAD} == BLAS_ONE_THREAD
