@@ -9,7 +9,7 @@
 #                                          (linecal.tools.verify.DRIFT_FILES)
 #
 # The sessions' exports run one job per lens folder (as their figures: the imports
-# paid once per folder), a mount's one job each, a lens label's drift one job each.
+# paid once per folder), a mount's one job each, every lens label's drift one job.
 # Not in a run of selected sessions (a folder or a label may hold others).
 
 # its helpers: the hand-over files, the lens labels, rule all's share
@@ -73,26 +73,24 @@ rule handover_mount:
         "../scripts/handover_mount.py"
 
 
-rule drift:
-    input:
-        calibrations=lambda wildcards: calibration_files(LENS_GROUPS[wildcards.label]),
-        intrinsics_covariances=lambda wildcards: [
-            session_result("intrinsics_covariance", s)
-            for s in LENS_GROUPS[wildcards.label]
-        ],
-        session_yamls=lambda wildcards: [
-            f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}"
-            for s in LENS_GROUPS[wildcards.label]
-        ],
-    output:
-        **drift_files("{label}"),
-    log:
-        f"{RESULTS}/logs/drift/{{label}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/drift/{{label}}.tsv"
-    wildcard_constraints:
-        label=alternatives(LENS_GROUPS),
-    conda:
-        ENV
-    script:
-        "../scripts/drift.py"
+# every lens label's drift in one job: the figure code's and the fit's imports paid once,
+# not once per label (linecal.tools.verify.write_lens_drift per label)
+if LENS_GROUPS:
+
+    rule drift:
+        input:
+            calibrations=drift_inputs("calibrations"),
+            intrinsics_covariances=drift_inputs("intrinsics_covariances"),
+            session_yamls=drift_inputs("session_yamls"),
+        output:
+            [f for label in LENS_GROUPS for f in drift_files(label).values()],
+        log:
+            f"{RESULTS}/logs/drift.log",
+        benchmark:
+            f"{RULE_BENCHMARKS}/drift.tsv"
+        conda:
+            ENV
+        params:
+            labels=drift_batch(),
+        script:
+            "../scripts/drift.py"

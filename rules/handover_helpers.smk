@@ -39,6 +39,31 @@ def drift_files(label):
     return {k: f"{DRIFT}/{label}/{n}" for k, n in linecal_verify.DRIFT_FILES.items()}
 
 
+def drift_batch():
+    """Rule drift's params.labels: each lens label's sessions' files, in LENS_GROUPS
+    order, and its outputs (scripts/drift.py, verify.write_lens_drift per label)."""
+    return [
+        {
+            "label": label,
+            "calibrations": calibration_files(sessions),
+            "intrinsics_covariances": [
+                session_result("intrinsics_covariance", s) for s in sessions
+            ],
+            "session_yamls": [
+                f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}"
+                for s in sessions
+            ],
+            "outputs": drift_files(label),
+        }
+        for label, sessions in LENS_GROUPS.items()
+    ]
+
+
+def drift_inputs(key):
+    """One of rule drift's inputs (`drift_batch`'s key) over every lens label."""
+    return [path for entry in drift_batch() for path in entry[key]]
+
+
 def handover_outputs():
     """Every session's and mount's hand-over files and every lens label's drift (rule
     all on a full run)."""

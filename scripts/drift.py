@@ -1,19 +1,21 @@
-"""Rule drift: one lens label's history over its sessions' captured dates and the
-projection difference of each against the first (linecal.tools.verify.write_lens_drift)."""
+"""Rule drift: each lens label's history over its sessions' captured dates and the
+projection difference of each against the first, every label in one process
+(linecal.tools.verify.write_lens_drift per label)."""
 
 from linecal.tools.verify import write_lens_drift
 from linecal.workflow.stage import run_rule
 
+KEYS = ("calibrations", "intrinsics_covariances", "session_yamls")
+
 run_rule(
     snakemake,
-    lambda: write_lens_drift(
-        list(snakemake.input.calibrations),
-        list(snakemake.input.session_yamls),
-        dict(snakemake.output.items()),
-        {
-            "calibrations": list(snakemake.input.calibrations),
-            "intrinsics_covariances": list(snakemake.input.intrinsics_covariances),
-            "session_yamls": list(snakemake.input.session_yamls),
-        },
-    ),
+    lambda: [
+        write_lens_drift(
+            list(entry["calibrations"]),
+            list(entry["session_yamls"]),
+            dict(entry["outputs"]),
+            {key: list(entry[key]) for key in KEYS},
+        )
+        for entry in snakemake.params.labels
+    ],
 )

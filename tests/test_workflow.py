@@ -30,6 +30,7 @@ Two lenses (6 and 16 mm) x two synthetic sessions x three stripes:
 
 import csv
 import gzip
+import json
 import os
 import re
 import shutil
@@ -156,6 +157,40 @@ def test_paper_solver_accuracy_against_truth(small_run):
 def test_second_run_has_nothing_to_do(small_run):
     r = snakemake(small_run, "-n")
     assert "Nothing to be done" in r.stdout + r.stderr
+
+
+def test_the_plain_run_makes_every_figure_handover_and_drift_file_current(small_run):
+    """Rule all (the plain run) leaves every session's four figures and hand-over files
+    and each lens label's drift (rule drift: every label in one job), each current by
+    the audit: its recorded inputs are the results and data it was made from."""
+    from linecal import audit
+    from linecal.plots import SESSION_FIGURES
+    from linecal.tools import handover, verify
+
+    results = small_run / "results"
+    sessions = [f"synthetic/{lens}/s{i:02d}" for lens in ("06mm", "16mm") for i in (1, 2)]
+    wanted = [
+        results / "figures" / "sessions" / s / f"{n}.png" for s in sessions for n in SESSION_FIGURES
+    ]
+    wanted += [
+        results / "sessions" / s / handover.EXPORT_DIR / name
+        for s in sessions
+        for name in handover.FILES.values()
+    ]
+    wanted += [
+        results / "drift" / label / n
+        for label in ("6mm", "16mm")
+        for n in verify.DRIFT_FILES.values()
+    ]
+    findings = {f.path.resolve(): f for f in audit.audit(results, root=small_run)}
+    for path in wanted:
+        assert path.is_file(), f"{path} not made by the plain run"
+        found = findings.get(path.resolve())
+        assert found is not None and found.verdict == "ok", (path, found and found.reason)
+    for label, lens in (("6mm", "06mm"), ("16mm", "16mm")):  # each label its own sessions
+        doc = json.loads((results / "drift" / label / "drift.json").read_text())
+        named = [entry["session"] for entry in doc["history"]["sessions"]]
+        assert named == [f"synthetic/{lens}/s01", f"synthetic/{lens}/s02"], (label, named)
 
 
 def test_other_data_root_without_simulation_is_identical(small_run, tmp_path):
