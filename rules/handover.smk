@@ -8,8 +8,8 @@
 #   results/drift/<lens label>/            history.png diff.png drift.json
 #                                          (linecal.tools.verify.DRIFT_FILES)
 #
-# The sessions' exports run one job per lens folder (as their figures: the imports
-# paid once per folder), a mount's one job each, every lens label's drift one job.
+# Every session's exports run in one job, a mount's one job each, every lens label's
+# drift in one job (the imports paid once, not per folder or label).
 # Not in a run of selected sessions (a folder or a label may hold others).
 
 # its helpers: the hand-over files, the lens labels, rule all's share
@@ -18,31 +18,27 @@
 include: "handover_helpers.smk"
 
 
-for HANDOVER_FOLDER, HANDOVER_SESSIONS in FIGURE_BATCHES.items():
+# every session's hand-over files in one job: the hand-over's imports (the fit's, scipy)
+# paid once, not once per lens folder
+if SESSIONS:
 
-    rule:
-        name:
-            folder_rule_name("handover", HANDOVER_FOLDER)
+    rule handover:
         input:
             [
                 session_result(key, s)
-                for s in HANDOVER_SESSIONS
+                for s in SESSIONS
                 for key in ("calibration", "intrinsics_covariance")
             ],
         output:
-            [
-                f
-                for s in HANDOVER_SESSIONS
-                for f in handover_files(f"{RESULTS}/sessions/{s}")
-            ],
+            [f for s in SESSIONS for f in handover_files(f"{RESULTS}/sessions/{s}")],
         log:
-            f"{RESULTS}/logs/handover/{HANDOVER_FOLDER}.log",
+            f"{RESULTS}/logs/handover/sessions.log",
         benchmark:
-            f"{RULE_BENCHMARKS}/handover/{HANDOVER_FOLDER}.tsv"
+            f"{RULE_BENCHMARKS}/handover/sessions.tsv"
         conda:
             ENV
         params:
-            entries=handover_batch(HANDOVER_SESSIONS),
+            entries=handover_batch(SESSIONS),
         script:
             "../scripts/handover.py"
 

@@ -18,7 +18,7 @@ def handover_files(folder):
 
 
 def handover_batch(sessions):
-    """Rule handover_<lens folder>'s params.entries (handover.write_workflow_exports)."""
+    """Rule handover's params.entries (handover.write_workflow_exports)."""
     return [
         {
             "calibration": session_result("calibration", s),

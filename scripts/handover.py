@@ -1,6 +1,5 @@
-"""Rules handover_<lens folder>: the hand-over files of every session of one lens
-folder, in one process, from each fit's covariance
-(linecal.tools.handover.write_workflow_exports)."""
+"""Rule handover: the hand-over files of every session, in one process, from each
+fit's covariance (linecal.tools.handover.write_workflow_exports)."""
 
 from linecal.tools.handover import write_workflow_exports
 from linecal.workflow.stage import run_rule

@@ -295,7 +295,7 @@ def test_drift_and_diff_over_a_results_folder(staged, tmp_path, capsys):
 
 
 def test_the_workflows_exports_need_no_refit_and_round_trip(staged, tmp_path):
-    """Rule handover_<lens folder>'s function: the four files from the fit's covariance
+    """Rule handover's function: the four files from the fit's covariance
     (no refit), each with its provenance; the table's angles are mrcal's rays of
     camera.cameramodel to 1e-6 px; load then reads the exported covariance."""
     from linecal import provenance

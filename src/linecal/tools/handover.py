@@ -571,7 +571,7 @@ def export_paths(folder) -> dict[str, Path]:
 
 def write_workflow_exports(entries) -> None:
     """The hand-over files of each calibration, one after another in one process (rules
-    handover_<lens folder> and handover_mount): each entry maps `calibration` (its
+    handover and handover_mount): each entry maps `calibration` (its
     calibration.yaml), `intrinsics_covariance` (its fit's) and `outputs` ({FILES key:
     path}, `export_paths` of its folder). No refit: the covariance is the fit's file's
     (`with_fit_covariance`), the stated sigmas as a diagonal for a paper result. Each
