@@ -43,14 +43,9 @@ from linecal.workflow.chain import STAGES as SESSION_STAGES
 # rule session's job, whose stages write their own timings (linecal.workflow.chain)
 SESSION_JOB = "session"
 OUTSIDE_STAGES = "session job outside its stages"
-STAGES = (
-    "simulate",
-    *SESSION_STAGES,
-    OUTSIDE_STAGES,
-    "tables",
-    "crosscheck",
-    "aggregate_figures",
-)
+# the rules over every session (one job each in the default run)
+ACROSS_SESSIONS = ("tables", "crosscheck", "aggregate_figures", "handover", "drift")
+STAGES = ("simulate", *SESSION_STAGES, OUTSIDE_STAGES, *ACROSS_SESSIONS)
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 
 

@@ -73,7 +73,7 @@ OUTPUTS = speed_report.OUTPUTS
 SESSION_STAGES = benchspeed.SESSION_STAGES  # the per-session rules (workflow.chain's)
 # one job per stage, every session's figures drawn: the stage rules' jobs (to rerun alone)
 PER_STAGE = {"session_jobs": "stages", "session_figures": True}
-AGGREGATE_STAGES = ("tables", "crosscheck", "aggregate_figures")
+AGGREGATE_STAGES = benchspeed.ACROSS_SESSIONS  # the rules over every session
 JOB_STAGES = chain.JOB_STAGES  # the stages of rule session's job
 SCALE_PRESETS = ("2k-16mm", "4k-25mm", "8k-12mm", "16k-35mm")
 

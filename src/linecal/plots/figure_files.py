@@ -145,8 +145,8 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
         )
 
 
-# text bytes per gzip byte of an observations or residuals table (about 2.7: a lower
-# bound, so that the estimate is not too large)
+# text bytes per gzip byte of an observations or residuals table: below their ratio at
+# vnlog.GZIP_LEVEL, so that the estimate errs small
 _GZIP_RATIO = 2.5
 
 

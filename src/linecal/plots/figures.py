@@ -60,8 +60,8 @@ PAPER_ALPHA_DEG = 0.0129
 EDGE_COLUMNS = ("stripe", "in_reference", *(c for v in EDGE_VARIANTS.values() for c in v))
 
 
-# zlib level of the PNGs: 2 deflates about twice as fast as PIL's default 6, for
-# files about 10 % larger (the same pixels)
+# zlib level of the PNGs: a fast one (PIL's default, 6, spends more time for slightly
+# smaller files); the pixels are the same
 PNG_COMPRESS_LEVEL = 2
 
 
@@ -70,8 +70,8 @@ class Margins:
     """A fixed layout, in inches: from the figure's edges to its axes (left, right,
     bottom, top) and between its rows and columns of axes (hgap, wgap), each wide
     enough for the figure's own titles, labels and tick labels. The session figures
-    are drawn four per session in every run: constrained layout measures their text
-    before drawing it, which costs more than the drawing."""
+    are drawn four per session in every run: constrained layout would measure their
+    text before drawing it, a cost per figure this layout does not pay."""
 
     left: float = 0.75
     right: float = 0.15
