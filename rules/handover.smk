@@ -38,6 +38,7 @@ if SESSIONS:
         conda:
             ENV
         params:
+            code=code_digest("handover.py"),
             entries=handover_batch(SESSIONS),
         script:
             "../scripts/handover.py"
@@ -56,6 +57,7 @@ rule handover_mount:
     conda:
         ENV
     params:
+        code=code_digest("handover_mount.py"),
         entries=lambda wildcards, input, output: [
             {
                 "calibration": input.calibration,
@@ -87,6 +89,7 @@ if LENS_GROUPS:
         conda:
             ENV
         params:
+            code=code_digest("drift.py"),
             labels=drift_batch(),
         script:
             "../scripts/drift.py"

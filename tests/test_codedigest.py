@@ -8,7 +8,8 @@
 - through Snakemake (session_jobs: stages, one tiny synthetic session, on a copy of the
   repository whose package is edited): an edit of linecal.certificate reruns the
   certificate stage alone, one of linecal.tables the tables and the cross-check alone,
-  a docstring edit nothing.
+  one of linecal.tools.handover the hand-over files and the drift (no edge or paper
+  stage), a docstring edit nothing.
 """
 
 from __future__ import annotations
@@ -180,3 +181,8 @@ def test_editing_a_module_reruns_the_rules_that_import_it(tiny_run):
     jobs = planned_jobs(repo, work)
     assert {"tables", "crosscheck", "certificate"} <= set(jobs), jobs
     assert not {"extract_edges", "solve_paper", "fit_mrcal", "simulate"} & set(jobs), jobs
+    # the hand-over's code: the hand-over files and the drift, which loads through it
+    edit(package / "tools" / "handover.py", "\ndef ", "\ndef _probe():\n    return 1\n\n\ndef ")
+    jobs = planned_jobs(repo, work)
+    assert {"handover", "drift"} <= set(jobs), jobs
+    assert not {"extract_edges", "solve_paper", "simulate"} & set(jobs), jobs
