@@ -8,10 +8,10 @@
 #   results/drift/<lens label>/            history.png diff.png drift.json
 #                                          (linecal.tools.verify.DRIFT_FILES)
 #
-# The sessions' exports run one job per lens folder (as their figures: the imports
-# paid once per folder), a mount's one job each, a lens label's drift one job each.
-# A run of selected sessions exports those (and its mounts), and draws the drift of
-# their labels from the sessions that are current (rules/handover_selected.smk).
+# Every session's exports run in one job, a mount's one job each, every lens label's
+# drift in one job (the imports paid once, not per folder or label). A run of selected
+# sessions exports those (one job, and its mounts), and draws the drift of their labels
+# from the sessions that are current (rules/handover_selected.smk).
 
 # its helpers: the hand-over files, the lens labels, rule all's share
 
@@ -19,11 +19,12 @@
 include: "handover_helpers.smk"
 
 
-for HANDOVER_FOLDER, HANDOVER_SESSIONS in handover_batches().items():
+# the hand-over files of every session (of the selected ones in a run of selected
+# sessions: the others' stay as they are) in one job: the hand-over's imports (the fit's,
+# scipy) paid once, not once per lens folder
+if HANDOVER_SESSIONS:
 
-    rule:
-        name:
-            folder_rule_name("handover", HANDOVER_FOLDER)
+    rule handover:
         input:
             [
                 session_result(key, s)
@@ -37,12 +38,13 @@ for HANDOVER_FOLDER, HANDOVER_SESSIONS in handover_batches().items():
                 for f in handover_files(f"{RESULTS}/sessions/{s}")
             ],
         log:
-            f"{RESULTS}/logs/handover/{HANDOVER_FOLDER}.log",
+            f"{RESULTS}/logs/handover/sessions.log",
         benchmark:
-            f"{RULE_BENCHMARKS}/handover/{HANDOVER_FOLDER}.tsv"
+            f"{RULE_BENCHMARKS}/handover/sessions.tsv"
         conda:
             ENV
         params:
+            code=code_digest("handover.py"),
             entries=handover_batch(HANDOVER_SESSIONS),
         script:
             "../scripts/handover.py"
@@ -61,6 +63,7 @@ rule handover_mount:
     conda:
         ENV
     params:
+        code=code_digest("handover_mount.py"),
         entries=lambda wildcards, input, output: [
             {
                 "calibration": input.calibration,
@@ -74,29 +77,28 @@ rule handover_mount:
         "../scripts/handover_mount.py"
 
 
-rule drift:
-    input:
-        calibrations=lambda wildcards: calibration_files(LENS_GROUPS[wildcards.label]),
-        intrinsics_covariances=lambda wildcards: [
-            session_result("intrinsics_covariance", s)
-            for s in LENS_GROUPS[wildcards.label]
-        ],
-        session_yamls=lambda wildcards: [
-            f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}"
-            for s in LENS_GROUPS[wildcards.label]
-        ],
-    output:
-        **drift_files("{label}"),
-    log:
-        f"{RESULTS}/logs/drift/{{label}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/drift/{{label}}.tsv"
-    wildcard_constraints:
-        label=alternatives(LENS_GROUPS),
-    conda:
-        ENV
-    script:
-        "../scripts/drift.py"
+# every lens label's drift in one job: the figure code's and the fit's imports paid once,
+# not once per label (linecal.tools.verify.write_lens_drift per label)
+if LENS_GROUPS:
+
+    rule drift:
+        input:
+            calibrations=drift_inputs("calibrations"),
+            intrinsics_covariances=drift_inputs("intrinsics_covariances"),
+            session_yamls=drift_inputs("session_yamls"),
+        output:
+            [f for label in LENS_GROUPS for f in drift_files(label).values()],
+        log:
+            f"{RESULTS}/logs/drift.log",
+        benchmark:
+            f"{RULE_BENCHMARKS}/drift.tsv"
+        conda:
+            ENV
+        params:
+            code=code_digest("drift.py"),
+            labels=drift_batch(),
+        script:
+            "../scripts/drift.py"
 
 
 include: "handover_selected.smk"

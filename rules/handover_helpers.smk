@@ -12,14 +12,9 @@ LENS_GROUPS = linecal_verify.lens_groups(
 )
 
 
-def handover_batches():
-    """{lens folder: its sessions} of the rules handover_<lens folder> (as the figures'
-    FIGURE_BATCHES); on a run of selected sessions each folder's selected sessions alone
-    (the others' hand-over files stay as they are)."""
-    if not PARTIAL:
-        return FIGURE_BATCHES
-    batches = {f: [s for s in ss if s in SELECTED] for f, ss in FIGURE_BATCHES.items()}
-    return {f: ss for f, ss in batches.items() if ss}
+# rule handover's sessions: every session, or on a run of selected sessions the
+# selected ones (the others' hand-over files stay as they are)
+HANDOVER_SESSIONS = SELECTED if PARTIAL else SESSIONS
 
 
 # a run of selected sessions: the lens labels with a selected session, whose drift it
@@ -38,7 +33,7 @@ def handover_files(folder):
 
 
 def handover_batch(sessions):
-    """Rule handover_<lens folder>'s params.entries (handover.write_workflow_exports)."""
+    """Rule handover's params.entries (handover.write_workflow_exports)."""
     return [
         {
             "calibration": session_result("calibration", s),
@@ -57,6 +52,31 @@ def handover_batch(sessions):
 def drift_files(label):
     """results/drift/<label>/: the history and diff figures and drift.json."""
     return {k: f"{DRIFT}/{label}/{n}" for k, n in linecal_verify.DRIFT_FILES.items()}
+
+
+def drift_batch():
+    """Rule drift's params.labels: each lens label's sessions' files, in LENS_GROUPS
+    order, and its outputs (scripts/drift.py, verify.write_lens_drift per label)."""
+    return [
+        {
+            "label": label,
+            "calibrations": calibration_files(sessions),
+            "intrinsics_covariances": [
+                session_result("intrinsics_covariance", s) for s in sessions
+            ],
+            "session_yamls": [
+                f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}"
+                for s in sessions
+            ],
+            "outputs": drift_files(label),
+        }
+        for label, sessions in LENS_GROUPS.items()
+    ]
+
+
+def drift_inputs(key):
+    """One of rule drift's inputs (`drift_batch`'s key) over every lens label."""
+    return [path for entry in drift_batch() for path in entry[key]]
 
 
 def handover_outputs():

@@ -53,12 +53,10 @@ def loop_rules() -> dict[str, str]:
     assert found == {
         "STAGE.name": "stage",
         "figure_rule_name(FIGURE_FOLDER)": "session_figures",
-        'folder_rule_name("handover", HANDOVER_FOLDER)': "handover",
     }
     return {
         **{st.name: "stage" for st in STAGES},
         "session_figures": "session_figures",
-        "handover": "handover",
     }
 
 
