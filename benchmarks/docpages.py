@@ -456,6 +456,9 @@ def drift_table(paths: list[Path]) -> str:
 
     for p in sorted(paths, key=label_order):
         doc = json.loads(p.read_text())
+        if doc.get("status") == "failed":  # every session of the label failed
+            out.append(f"| {p.parent.name} | failed: {doc.get('problem')} | - | - | - | - | - |")
+            continue
         diffs = doc.get("diffs") or []
         pairs = {"newest": diffs[-1]} if diffs else {}
         far = max(diffs, key=lambda d: d.get("max_sigmas") or 0.0) if diffs else None

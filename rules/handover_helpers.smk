@@ -12,8 +12,8 @@ LENS_GROUPS = linecal_verify.lens_groups(
 )
 
 
-# rule handover's sessions: every session, or on a run of selected sessions the
-# selected ones (the others' hand-over files stay as they are)
+# the sessions whose hand-over files rule handover writes; every session, or on a run of
+# selected sessions the selected ones (the others' hand-over files stay as they are)
 HANDOVER_SESSIONS = SELECTED if PARTIAL else SESSIONS
 
 

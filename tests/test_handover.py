@@ -375,3 +375,29 @@ def test_a_held_coefficient_is_handed_over_with_no_sigma(staged, tmp_path):
     assert cal.sigmas[cal.names.index("k2")] == 0.0
     assert cal.sigmas[cal.names.index("k1")] == staged["fitted"].sigmas[2] > 0
     assert np.isfinite(cal.sigma_angle(np.array([0.0, 717.5]))).all()
+
+
+def test_a_label_whose_every_session_failed_gets_failure_results(staged, tmp_path):
+    """Rule drift runs every label in one job: a label whose every session failed (its
+    calibration.yaml a failure result) gets drift.json as a failure result and figures
+    that say why, each with its provenance, instead of stopping the other labels; the
+    report's drift table leaves it out."""
+    from linecal import provenance, report
+    from linecal.failresult import Failure
+    from linecal.tools import verify
+    from linecal.workflow import failure
+
+    cal = tmp_path / "results" / "s01" / "calibration.yaml"
+    cal.parent.mkdir(parents=True)
+    bad = Failure("extract_edges", "data/lab/s01/captures.png", "width is 1 px", "re-export")
+    failure.form(cal)(cal, bad, provenance.record("calibration", {}), "lab/s01")
+    meta = staged["root"] / "data/lab/s01/session.yaml"
+    outputs = {k: tmp_path / "drift" / "6mm" / n for k, n in verify.DRIFT_FILES.items()}
+    assert verify.write_lens_drift([cal], [meta], outputs) is None
+    got = failure.read(outputs["summary"])
+    assert got is not None and got.stage == "drift" and "every session" in got.problem
+    for key in ("history", "diff"):
+        assert outputs[key].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for path in outputs.values():
+        assert provenance.inspect(path).ok, path
+    assert report.drift_summaries(tmp_path) == []

@@ -797,26 +797,32 @@ def draw_lens_diffs(lens: str, diffs: list[dict], dates: dict, path) -> None:
     plt.close(fig)
 
 
-def write_lens_drift(calibrations, session_yamls, outputs, inputs=None) -> LensHistory:
+def write_lens_drift(calibrations, session_yamls, outputs, inputs=None) -> LensHistory | None:
     """One lens label's drift (rule drift): `calibrations` its sessions' calibration.yaml
     (their fits' intrinsics_covariance.json beside them), `session_yamls` theirs (for
     `captured`, same order), `outputs` {DRIFT_FILES key: path}; each output with a
     provenance sidecar of `inputs` (default: both lists). The verdict is in drift.json
-    and the history figure's title."""
+    and the history figure's title. A label whose every session failed gets its files as
+    failure results (`_write_failed_drift`) and None: the other labels' job goes on."""
     import json
 
     from linecal import fileio, provenance, session
     from linecal.workflow import failure
 
+    record = inputs or {
+        "calibrations": list(calibrations),
+        "intrinsics_covariances": [
+            q for c in calibrations if (q := Path(c).parent / handover.FIT_COVARIANCE).is_file()
+        ],
+        "session_yamls": list(session_yamls),
+    }
+    prov = provenance.record("drift", record)
     # a failed session (its calibration.yaml a failure result) has no point in the history
     kept = [(c, y) for c, y in zip(calibrations, session_yamls, strict=True)]
     kept = [(c, y) for c, y in kept if failure.read(c) is None]
-    if not kept:
-        raise LinecalError(
-            calibrations[0] if calibrations else None,
-            "every session of this lens label failed: no history to draw",
-            "fix the sessions' failures (results/tables/failed_sessions.csv), then run again",
-        )
+    if not kept:  # failure as data: the label's files say so, the other labels go on
+        _write_failed_drift(calibrations, outputs, prov)
+        return None
     cals = [handover.load(c, exported=False) for c, _ in kept]
     dates = []
     for _, y in kept:
@@ -840,17 +846,31 @@ def write_lens_drift(calibrations, session_yamls, outputs, inputs=None) -> LensH
     }
     text = json.dumps(_finite_or_none(fileio.to_plain(doc)), indent=1) + "\n"
     fileio.write_text_atomic(outputs["summary"], text)
-    record = inputs or {
-        "calibrations": list(calibrations),
-        "intrinsics_covariances": [
-            q for c in calibrations if (q := Path(c).parent / handover.FIT_COVARIANCE).is_file()
-        ],
-        "session_yamls": list(session_yamls),
-    }
-    prov = provenance.record("drift", record)
     for key in DRIFT_FILES:
         provenance.write_sidecar(outputs[key], prov)
     return h
+
+
+def _write_failed_drift(calibrations, outputs, prov) -> None:
+    """A lens label whose every session failed: drift.json a failure result (status
+    failed, the fix), its figures saying why; each with its provenance."""
+    from linecal import provenance
+    from linecal.failresult import Failure
+    from linecal.plots.figures import failed_figure
+    from linecal.workflow import failure
+
+    failed = Failure(
+        "drift",
+        str(calibrations[0]) if calibrations else None,
+        "every session of this lens label failed: no history to draw",
+        "fix the sessions' failures (results/tables/failed_sessions.csv), then run again",
+    )
+    for key in DRIFT_FILES:
+        if key == "summary":
+            failure.form(outputs[key])(outputs[key], failed, prov, None)
+        else:
+            failed_figure(outputs[key], "drift: no result", [failed.sentence(), failed.fix])
+            provenance.write_sidecar(outputs[key], prov)
 
 
 def lens_groups(data_dir, sessions, known=None) -> dict[str, list[str]]:
