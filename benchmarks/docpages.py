@@ -70,6 +70,24 @@ def replace_block(body: str, name: str, text: str) -> str:
     return body[: span[0]] + block + body[span[1] :]
 
 
+def summary_commit(git) -> str:
+    """'made at commit <12 hex digits>', with ' with uncommitted changes' where the tree
+    was dirty (`linecal.provenance.git_state`): in a benchmark summary's first line, where
+    `made_at` reads it back."""
+    dirty = " with uncommitted changes" if git["dirty"] else ""
+    return f"made at commit {str(git['commit'])[:12]}{dirty}"
+
+
+def write_summary(out: Path, text: str, doc=None, region: str | None = None) -> None:
+    """A benchmark's `text` as out/summary.md and, with `doc`, as its region `region`."""
+    from linecal.fileio import write_text_atomic
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "summary.md", text)
+    if doc is not None:
+        write_block(doc, region, text)
+
+
 def write_block(page: str | Path, name: str, text: str) -> None:
     """Replace region `name` of `page` with `text` (atomically; see `replace_block`)."""
     page = Path(page)

@@ -42,7 +42,6 @@ import numpy as np
 
 from benchmarks import docpages
 from linecal import config, linefit, provenance
-from linecal.fileio import write_text_atomic
 from linecal.tools import plan, sweeps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,18 +120,10 @@ def write_summary(a, rows, wall_s: float, argv, git: dict) -> None:
     text = (
         f"`python -m benchmarks.plan_spread {args}`: {a.seeds} seeds from {a.first_seed} "
         f"fitted, the first-order errors of {max(a.seeds, a.linear_seeds)}, "
-        f"{a.stripes or 'the config'} stripes, {wall_s:.0f} s on the shared machine, made "
-        f"at commit {str(git['commit'])[:12]}"
-        f"{' with uncommitted changes' if git['dirty'] else ''}.\n\n"
-        + HEADER
-        + "\n"
-        + "\n".join(rows)
-        + "\n"
+        f"{a.stripes or 'the config'} stripes, {wall_s:.0f} s on the shared machine, "
+        f"{docpages.summary_commit(git)}.\n\n" + HEADER + "\n" + "\n".join(rows) + "\n"
     )
-    a.out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(a.out / "summary.md", text)
-    if a.doc is not None:
-        docpages.write_block(a.doc, DOC_REGION, text)
+    docpages.write_summary(a.out, text, a.doc, DOC_REGION)
 
 
 def main(argv=None) -> int:

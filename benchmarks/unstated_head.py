@@ -333,14 +333,6 @@ def summary(rows: list[dict], command: str) -> str:
     return "\n".join(out) + "\n"
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, keys)
-        w.writeheader()
-        w.writerows(rows)
-
-
 def read_csv(path: Path) -> list[dict]:
     with path.open(newline="") as f:
         return [{k: v for k, v in r.items() if v != ""} for r in csv.DictReader(f)]
@@ -380,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         text = summary(rows, "; ".join(dict.fromkeys(lines)))
     else:
         rows = [r | {"command": command(args)} for r in run(args)]
-        write_csv(out / "sessions.csv", rows)
+        head_bench.write_csv(out / "sessions.csv", rows)
         text = summary(rows, command(args))
     (out / "summary.md").write_text(text)
     print(text)

@@ -45,7 +45,6 @@ import numpy as np
 
 from benchmarks import docpages
 from linecal import config, linefit, provenance
-from linecal.fileio import write_text_atomic
 from linecal.tools import handover, sweeps, verify
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,17 +139,10 @@ def write_summary(a, rows, cells_done: str, wall_s: float, argv, git: dict) -> N
     args = " ".join(shlex.quote(x) for x in (sys.argv[1:] if argv is None else argv))
     text = (
         f"`python -m benchmarks.verify_drift {args}` ({cells_done}): {a.sessions} sessions "
-        f"of each kind a cell, {wall_s:.0f} s on the shared machine, made at commit "
-        f"{str(git['commit'])[:12]}{' with uncommitted changes' if git['dirty'] else ''}.\n\n"
-        + HEADER
-        + "\n"
-        + "\n".join(rows)
-        + "\n"
+        f"of each kind a cell, {wall_s:.0f} s on the shared machine, "
+        f"{docpages.summary_commit(git)}.\n\n" + HEADER + "\n" + "\n".join(rows) + "\n"
     )
-    a.out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(a.out / "summary.md", text)
-    if a.doc is not None:
-        docpages.write_block(a.doc, DOC_REGION, text)
+    docpages.write_summary(a.out, text, a.doc, DOC_REGION)
 
 
 def main(argv=None) -> int:
