@@ -16,6 +16,9 @@
 #       camera.cameramodel            the recommended result as an mrcal camera model
 #                                     (imagersize (N, 1))
 #       certificate.html              the result at a glance, k = 2 uncertainties
+#       intrinsics_covariance.json    the fit's full covariance (for the hand-over)
+#       handover/                     pixel_to_angle.vnl resample_lut.vnl opencv.yaml
+#                                     covariance.json (one job, every session)
 #     mounts/<mount id>/
 #       calibration.yaml              the joint fit of the sessions sharing mount.id: one
 #                                     set of intrinsics and one projection-centre offset
@@ -27,8 +30,9 @@
 #       mounts.{csv,md}               one row per mount (when some session has a mount)
 #       accuracy_vs_truth.{csv,md}    synthetic sessions: error of every parameter
 #       failed_sessions.{csv,md}      sessions that failed: file, problem, fix
-#     figures/...                     per session PNGs (`make report`, target figures)
+#     figures/...                     per session PNGs (every run, one job per lens folder)
 #                                     and per lens PNGs (also in the report)
+#     drift/<lens label>/             history.png diff.png drift.json (one job, every label)
 #     report.html                     `make report` (snakemake --report results/report.html)
 #     audit/audit.{md,csv}            `make audit`: every result checked against its inputs
 #     logs/<stage>/...                one log per stage of a session, per job otherwise
