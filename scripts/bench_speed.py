@@ -4,9 +4,9 @@ BLAS on one thread in this process (its in-process fit timings) and in every pro
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
 threads (every core), which would time the fit and the reruns on two BLAS threads."""
 
-from linecal import config
+from linecal import jobenv
 
-config.set_job_environment()  # before numpy is imported (below)
+jobenv.set_job_environment()  # before numpy is imported (below)
 
 from benchmarks import speed_benchmark  # noqa: E402
 from linecal.workflow.stage import run_rule  # noqa: E402

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import copy
 import logging
-import os
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
-# BLAS on one thread, as the workflow's jobs run it (linecal.config.BLAS_ONE_THREAD, which
-# test_config checks this against): set before numpy is first imported, which importing
-# linecal.config does. On a busy machine a threaded BLAS call waits for busy cores.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from linecal import jobenv
 
-import pytest  # noqa: E402 (after the BLAS threads)
+# the jobs' environment (BLAS on one thread, linecal.jobenv), set before numpy is first
+# imported (importing linecal.config does it): on a busy machine a threaded BLAS call
+# waits for busy cores
+jobenv.set_job_environment()
+
+import pytest  # noqa: E402 (after the job environment)
 import yaml  # noqa: E402
 
 from linecal import config as linecal_config  # noqa: E402

@@ -74,7 +74,7 @@ def test_selected_sessions():
 
 
 def test_the_tests_run_blas_as_the_jobs_do():
-    """tests/conftest.py sets the job environment's BLAS threads before numpy's import."""
+    """tests/conftest.py sets the job environment (linecal.jobenv) before numpy's import."""
     import os
 
     from linecal.config import BLAS_ONE_THREAD

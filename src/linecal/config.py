@@ -12,39 +12,18 @@ settings dataclasses (tests/test_config.py checks it).
 from __future__ import annotations
 
 import fnmatch
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from linecal import safeyaml
 from linecal.errors import LinecalError
+from linecal.jobenv import (  # noqa: F401 (the job environment, re-exported)
+    BLAS_ONE_THREAD,
+    NUMPY_NO_HUGEPAGES,
+    set_job_environment,
+)
 
 SCHEMAS = Path(__file__).resolve().parent / "schemas"
-
-# Every job of the workflow runs numpy's BLAS on one thread (rules/common.smk
-# puts these into the environment its jobs inherit): jobs run side by side, one
-# core each, and a fixed summation order keeps results byte-identical.
-BLAS_ONE_THREAD = {
-    "OPENBLAS_NUM_THREADS": "1",
-    "OMP_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-}
-
-
-# numpy advises transparent huge pages for arrays of 4 MB and more (on kernels whose
-# policy is `madvise`): in a job's fresh process every such first touch is a 2 MB
-# page the kernel must zero (and often compact memory for): without the advice the
-# default run spends less kernel CPU and wall time, with the same results (measured:
-# docs/benchmarks/history.md). A user's own setting is kept.
-NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
-
-
-def set_job_environment() -> None:
-    """BLAS_ONE_THREAD in this process's environment (and its children's), and
-    NUMPY_NO_HUGEPAGES unless set: effective only before numpy is first imported."""
-    os.environ.update(BLAS_ONE_THREAD)
-    for key, value in NUMPY_NO_HUGEPAGES.items():
-        os.environ.setdefault(key, value)
 
 
 def schema_path(name: str) -> Path:
