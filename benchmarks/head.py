@@ -56,12 +56,10 @@ import numpy as np
 from benchmarks import docpages, methods, obsim
 from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
-from linecal import head, linefit, paper, simulate
+from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.bound import true_tilt_offset_deg
 from linecal.linefit.problem import ROLL, TILT_OFFSET
-from linecal.recommend import recommend
-from linecal.record import Calibration
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_REGION = "head"  # its default generated region of the --doc page (docpages.HEAD_REGIONS)
@@ -233,40 +231,12 @@ def run_session(
 
 def recommended_row(fit, edges: dict, meta: dict, truth: dict, u_sigma_px: float) -> dict:
     """The answer of record (`linecal.recommend`) of the session: the fit with its
-    split-half cross-validation and the paper block (`paper.solve_paper` on the
-    sub-pixel reference edges, weighted as the workflow weighs them: the edge noise
-    u_sigma_px, each crossing's theta sigma, the stripe's reference pan error), as the
-    calibration stage chooses; its method and z = error / its own sigma."""
-    data = bench_sessions.SessionData(None, meta, {}, "", "", u_sigma_px, edges, None)
-    u, th, use = methods._paper_edges(data, "subpixel")
-    pixels, step = int(meta["sensor"]["pixels"]), float(meta["turntable"]["step_deg"])
-    u_m = float(meta["sensor"].get("image_center_px", (pixels - 1) / 2))
-    try:
-        sol = paper.solve_paper(
-            u, th, u_m, paper.PaperSettings(), **methods.paper_errors(data, use, u_sigma_px)
-        )
-        block = sol.to_dict()
-    except methods.FAILURES as e:
-        block = {"converged": False, "message": methods.problem_of(e)}
-    solved = bool(block.get("converged"))
-    fx, u0 = (block["fx_px"], block["u0_px"]) if solved else (fit.fx_px, fit.u0_px)
-    cal = Calibration(
-        path="benchmark/calibration.yaml",
-        session_path=str(meta.get("lens", "")),
-        lens=str(meta.get("lens", "")),
-        session="benchmark",
-        nominal_focal_length_mm=float(meta["nominal_focal_length_mm"]),
-        pixels=pixels,
-        pixel_pitch_um=float(meta["sensor"]["pixel_pitch_um"]),
-        sensor=meta["sensor"],
-        paper=block,
-        intrinsics_history=[],
-        joint_history=[],
-        mrcal=fit.to_dict(),
-        applicability=paper.applicability(fx, u0, pixels, step),
-        board_distance_mm=(meta.get("board") or {}).get("distance_mm"),
-    )
-    rec = recommend(cal).to_dict()
+    split-half cross-validation and the paper block as the workflow's solve_paper writes
+    it (`methods.paper_block`), through calibration.yaml's reader, as the calibration
+    stage chooses (`methods.answer_of_record`); its method and z = error / its own sigma."""
+    blocks = methods.paper_block(edges, meta, u_sigma_px)
+    solved = bool(blocks[0].get("converged"))
+    rec = methods.answer_of_record(fit.to_dict(), blocks, meta)
     intr = truth["intrinsics"]
     out = {"rec_method": rec["method"], "paper_converged": solved}
     cv = fit.cross_validation

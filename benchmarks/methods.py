@@ -41,6 +41,9 @@ from benchmarks.sessions import SessionData, crossing_bias_px
 from linecal import edges as edges_mod
 from linecal import head, lensmodel, linefit, paper
 from linecal.errors import LinecalError
+from linecal.recommend import recommend
+from linecal.record import parse_calibration
+from linecal.workflow import steps
 
 SESSION_METHODS = ("paper_published", "paper_subpixel", "mrcal")
 NO_HEAD_METHOD = "mrcal_no_head"  # a pan_over_tilt session fitted without its head
@@ -258,3 +261,48 @@ def session_rows(data: SessionData, st: BenchSettings) -> list[dict]:
     if cone:
         rows.append(run_fit_no_head(data, st.fit))
     return [{**common, **{k: v for k, v in r.items() if k not in INTERNAL_KEYS}} for r in rows]
+
+
+def paper_block(edges: dict, meta: dict, u_sigma_px: float) -> tuple[dict, dict]:
+    """(paper block, applicability) as the workflow's solve_paper writes them: eq. 15 by
+    least squares on the sub-pixel reference edges (`benchmarks.methods`' weights), no
+    result where it folds the line (`steps._monotonic_over_sensor`), Section 3.3 from its
+    fx (the nominal one without a result)."""
+    data = SessionData(None, meta, {}, "", "", u_sigma_px, edges, None)
+    u, th, use = _paper_edges(data, "subpixel")
+    sensor = meta["sensor"]
+    settings = paper.PaperSettings()
+    u_m = float(sensor.get("image_center_px", (int(sensor["pixels"]) - 1) / 2))
+    try:
+        errors = paper_errors(data, use, u_sigma_px)
+        block = paper.solve_paper(u, th, u_m, settings, **errors).to_dict()
+    except FAILURES as e:
+        block = steps.unsolved_paper_block(e, u.size, settings)
+    block = steps._monotonic_over_sensor(block, int(sensor["pixels"]))
+    solved = bool(block["converged"])
+    nominal = meta["nominal_focal_length_mm"] * 1e3 / sensor["pixel_pitch_um"]
+    appl = paper.applicability(
+        block["fx_px"] if solved else nominal,
+        block["u0_px"] if solved else u_m,
+        int(sensor["pixels"]),
+        float(meta["turntable"]["step_deg"]),
+    )
+    return block, appl
+
+
+def answer_of_record(fit_block: dict, paper_blocks: tuple[dict, dict], meta: dict) -> dict:
+    """calibration.yaml's `recommended` block of a session from its mrcal and paper blocks,
+    through the reader (`record.parse_calibration`) and `linecal.recommend`."""
+    block, appl = paper_blocks
+    doc = {
+        "session_path": f"bench/{meta['lens']}",
+        "lens": meta["lens"],
+        "session": meta.get("session", "benchmark"),
+        "nominal_focal_length_mm": meta["nominal_focal_length_mm"],
+        "sensor": meta["sensor"],
+        "paper": block,
+        "mrcal": fit_block,
+        "applicability": appl,
+        "board_distance_mm": (meta.get("board") or {}).get("distance_mm"),
+    }
+    return recommend(parse_calibration(doc, "bench/calibration.yaml")).to_dict()

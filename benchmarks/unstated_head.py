@@ -44,11 +44,8 @@ from benchmarks import docpages, methods, obsim
 from benchmarks import head as head_bench
 from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
-from linecal import head, linefit, paper, simulate
+from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
-from linecal.recommend import recommend
-from linecal.record import parse_calibration
-from linecal.workflow import steps
 
 ROOT = Path(__file__).resolve().parents[1]
 REGION = "head-unstated"
@@ -66,51 +63,6 @@ def session_data(simulation: dict, lens: str, index: int, args, head_spec: dict,
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     edges, obs = obsim.observe(sim, head_bench.EDGE_NOISE_PX, rng)
     return sim, edges, obs
-
-
-def paper_block(edges: dict, meta: dict, u_sigma_px: float) -> tuple[dict, dict]:
-    """(paper block, applicability) as the workflow's solve_paper writes them: eq. 15 by
-    least squares on the sub-pixel reference edges (`benchmarks.methods`' weights), no
-    result where it folds the line (`steps._monotonic_over_sensor`), Section 3.3 from its
-    fx (the nominal one without a result)."""
-    data = bench_sessions.SessionData(None, meta, {}, "", "", u_sigma_px, edges, None)
-    u, th, use = methods._paper_edges(data, "subpixel")
-    sensor = meta["sensor"]
-    settings = paper.PaperSettings()
-    u_m = float(sensor["image_center_px"])
-    try:
-        errors = methods.paper_errors(data, use, u_sigma_px)
-        block = paper.solve_paper(u, th, u_m, settings, **errors).to_dict()
-    except methods.FAILURES as e:
-        block = steps.unsolved_paper_block(e, u.size, settings)
-    block = steps._monotonic_over_sensor(block, int(sensor["pixels"]))
-    solved = bool(block["converged"])
-    nominal = meta["nominal_focal_length_mm"] * 1e3 / sensor["pixel_pitch_um"]
-    appl = paper.applicability(
-        block["fx_px"] if solved else nominal,
-        block["u0_px"] if solved else u_m,
-        int(sensor["pixels"]),
-        float(meta["turntable"]["step_deg"]),
-    )
-    return block, appl
-
-
-def record(fit_block: dict, paper: tuple[dict, dict], meta: dict) -> dict:
-    """calibration.yaml's `recommended` block of a session from its mrcal and paper blocks,
-    through the reader (`record.parse_calibration`) and `linecal.recommend`."""
-    block, appl = paper
-    doc = {
-        "session_path": f"bench/{meta['lens']}",
-        "lens": meta["lens"],
-        "session": meta["session"],
-        "nominal_focal_length_mm": meta["nominal_focal_length_mm"],
-        "sensor": meta["sensor"],
-        "paper": block,
-        "mrcal": fit_block,
-        "applicability": appl,
-        "board_distance_mm": (meta.get("board") or {}).get("distance_mm"),
-    }
-    return recommend(parse_calibration(doc, "bench/calibration.yaml")).to_dict()
 
 
 def _unwidened(fit_block: dict) -> dict:
@@ -152,10 +104,10 @@ def session_row(sim, edges: dict, obs: dict, settings) -> dict:
     if fit is not None:
         row |= {f"bias_{q}_px": fit.unstated_head_px.get(q, math.nan) for q in QUANTITIES}
         row |= {f"today_{q}_err_px": fit.values[q] - truth[f"{q}_px"] for q in QUANTITIES}
-    pb = paper_block(edges, meta, head_bench.EDGE_NOISE_PX)
+    pb = methods.paper_block(edges, meta, head_bench.EDGE_NOISE_PX)
     row["paper_converged"] = bool(pb[0].get("converged"))
-    row |= record_row(record(block, pb, meta), truth, "rec")
-    row |= record_row(record(_unwidened(block), pb, meta), truth, "unwidened")
+    row |= record_row(methods.answer_of_record(block, pb, meta), truth, "rec")
+    row |= record_row(methods.answer_of_record(_unwidened(block), pb, meta), truth, "unwidened")
     try:  # the head stated: what its model removes
         stated = linefit.fit_session(obs, stated_meta, replace(settings, cross_validation=False))
         if stated.converged:

@@ -65,7 +65,8 @@ def test_a_plane_fit_that_does_not_converge_still_widens_the_fallback(workflow_c
     result, yet mrcal.yaml carries the cone's fx and u0 (near the truth: the cone's model
     is right); the answer of record falls back to the paper's result, widened by its
     distance from the cone's, and covers the truth, which the paper's own sigma misses."""
-    from benchmarks.unstated_head import _unwidened, paper_block, record
+    from benchmarks.methods import answer_of_record, paper_block
+    from benchmarks.unstated_head import _unwidened
     from linecal.linefit import FitSettings, fit_session
 
     sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
@@ -78,9 +79,9 @@ def test_a_plane_fit_that_does_not_converge_still_widens_the_fallback(workflow_c
     plane_error = abs(fit.values["fx"] - intr["fx_px"])
     assert abs(cone["fx"] - intr["fx_px"]) < 0.2 * plane_error
     paper = paper_block(edges, meta, 0.03)
-    rec = record(block, paper, meta)
+    rec = answer_of_record(block, paper, meta)
     assert rec["method"] == "paper" and "pan_over_tilt" in rec["reason"]
-    bare = record(_unwidened(block), paper, meta)
+    bare = answer_of_record(_unwidened(block), paper, meta)
     # the paper's fx is off by more than its own (offset-widened) sigma; widened, within it
     assert bare["method"] == "paper" and not _covers(bare, intr, 1.0)
     assert _covers(rec, intr, 1.0)
@@ -94,7 +95,8 @@ def test_a_plane_fit_that_raises_still_widens_the_fallback(workflow_config, monk
     block fit_mrcal writes carries the cone's fx and u0, fitted on the same edges (near
     the truth), and the paper's fallback is widened by its distance from them, within
     one of its sigmas of the truth, which its own sigma is not."""
-    from benchmarks.unstated_head import _unwidened, paper_block, record
+    from benchmarks.methods import answer_of_record, paper_block
+    from benchmarks.unstated_head import _unwidened
     from linecal.errors import LinecalError
     from linecal.linefit import FitSettings, crossval, fit_session
     from linecal.workflow.steps import failed_fit_block
@@ -112,9 +114,9 @@ def test_a_plane_fit_that_raises_still_widens_the_fallback(workflow_config, monk
     paper = paper_block(edges, meta, 0.03)
     paper_error = abs(paper[0]["fx_px"] - intr["fx_px"])
     assert abs(block["unstated_head_cone_px"]["fx"] - intr["fx_px"]) < 0.1 * paper_error
-    rec = record(block, paper, meta)
+    rec = answer_of_record(block, paper, meta)
     assert rec["method"] == "paper" and "pan_over_tilt" in rec["reason"]
-    assert not _covers(record(_unwidened(block), paper, meta), intr, 1.0)
+    assert not _covers(answer_of_record(_unwidened(block), paper, meta), intr, 1.0)
     assert _covers(rec, intr, 1.0)
 
 
@@ -124,7 +126,7 @@ def test_every_path_of_the_record_covers_its_error(workflow_config, path):
     disagree (the fit widened by their difference, or, where the paper agrees with the
     fit, the paper's result, here moved onto the fit's): each record is widened by its
     own distance from the cone's answer and covers the truth within 3 of its sigmas."""
-    from benchmarks.unstated_head import paper_block, record
+    from benchmarks.methods import answer_of_record, paper_block
     from linecal.linefit import FitSettings, fit_session
 
     sim, edges, obs, meta = _session(workflow_config, stride=32)
@@ -139,7 +141,7 @@ def test_every_path_of_the_record_covers_its_error(workflow_config, path):
         paper = ({**paper[0], "fx_px": paper[0]["fx_px"] + 500.0}, paper[1])
     if path == "paper":  # the paper agrees with the fit: its result
         paper = ({**paper[0], "fx_px": fit.values["fx"], "u0_px": fit.values["u0"]}, paper[1])
-    rec = record(block, paper, meta)
+    rec = answer_of_record(block, paper, meta)
     assert rec["method"] == {"fit": "mrcal", "halves": "mrcal", "paper": "paper"}[path]
     cone = block["unstated_head_cone_px"]
     assert "pan_over_tilt" in rec["reason"]
