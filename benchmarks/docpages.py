@@ -41,6 +41,7 @@ from pathlib import Path
 from linecal import provenance, safeyaml
 from linecal.errors import LinecalError
 from linecal.fileio import write_text_atomic
+from linecal.workflow import failure
 
 ROOT = Path(__file__).resolve().parents[1]
 BEGIN = "<!-- generated: {name} (make docs; do not edit) -->"
@@ -473,10 +474,11 @@ def drift_table(paths: list[Path]) -> str:
         return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.parent.name)]
 
     for p in sorted(paths, key=label_order):
-        doc = json.loads(p.read_text())
-        if doc.get("status") == "failed":  # every session of the label failed
-            out.append(f"| {p.parent.name} | failed: {doc.get('problem')} | - | - | - | - | - |")
+        failed = failure.read(p)  # every session of the label failed
+        if failed is not None:
+            out.append(f"| {p.parent.name} | failed: {failed.problem} | - | - | - | - | - |")
             continue
+        doc = json.loads(p.read_text())
         diffs = doc.get("diffs") or []
         pairs = {"newest": diffs[-1]} if diffs else {}
         far = max(diffs, key=lambda d: d.get("max_sigmas") or 0.0) if diffs else None

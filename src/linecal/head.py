@@ -157,6 +157,13 @@ def with_tilt(obs: Mapping, meta: Mapping, turntable_vnl, widen: bool = False) -
     return {**obs, "tilt_deg": observation_tilt_deg(turntable, obs["row"])}
 
 
+def as_pan_over_tilt(meta: Mapping) -> dict:
+    """session.yaml's meta as if it stated `turntable.head: pan_over_tilt`: the other
+    hypothesis of a session that logs differing tilts and states no head (the fit and
+    the mount fit measure an unstated head's bias on the same edges with it)."""
+    return {**meta, "turntable": {**(meta.get("turntable") or {}), "head": "pan_over_tilt"}}
+
+
 def camera_rotation(elevation_rad: float, roll_rad: float = 0.0) -> np.ndarray:
     """R (3, 3), pan stage -> camera: the camera raised by `elevation_rad` about the
     stage's x axis, then rolled by `roll_rad` about its optical axis (toward +y)."""

@@ -202,8 +202,7 @@ def fit_session(
         raise unstated_head_failure(e, obs, meta, settings) from None
     unstated = fit.problem is not None and fit.problem.unstated_tilt_rad is not None
     cone = unstated_head_cone_fit(obs, meta, settings) if unstated else None
-    flip = settings if settings.systematic_psi_flip else None  # the psi_s decision's jump
-    fit = with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, flip)
+    fit = with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, settings)
     fit = with_unstated_head(fit, cone)
     if not settings.cross_validation:
         return fit

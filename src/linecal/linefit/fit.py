@@ -22,6 +22,7 @@ import numpy as np
 
 from linecal import lensmodel as lm
 from linecal.errors import LinecalError
+from linecal.head import as_pan_over_tilt
 
 from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
@@ -336,7 +337,7 @@ def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx0: float) 
     return out
 
 
-def _gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
+def gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
     """The globals one Gauss-Newton step from `state` reaches (the linear response)."""
     dx, _ = _step(normal_equations(problem, lay, state), 0.0)
     if dx is None:
@@ -348,11 +349,11 @@ def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) 
     """The fit's linear response to each perturbed copy of `problem` (its readings or
     edges moved): the change of the globals one Gauss-Newton step from `state` reaches,
     the same step of the unperturbed data subtracted. `perturbed`: any iterable."""
-    base = _gauss_newton_globals(problem, lay, state)
+    base = gauss_newton_globals(problem, lay, state)
     out = []
     for shifted in perturbed:
         lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        out.append(_gauss_newton_globals(shifted, lay_s, state) - base)
+        out.append(gauss_newton_globals(shifted, lay_s, state) - base)
     return out
 
 
@@ -374,10 +375,10 @@ def systematic_pan_sigma(
     accuracy_deg, within the stated 1-sigma, docs/session-format.md): an error within
     accuracy_deg at every reading (a gear's periodic error over about the sweep's span)
     projects on P1 and P3 at nearly full size at once
-    (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). With `settings`,
-    where a shape may change stage B0's psi_s decision, its response adds the jump to
-    the other layout's solution (`systematic_pan_responses`). Zero without
-    accuracy_deg."""
+    (tests/test_linefit.py::test_stated_sigma_covers_a_gear_error). With `settings`
+    whose systematic_psi_flip is set, where a shape may change stage B0's psi_s
+    decision, its response adds the jump to the other layout's solution
+    (`systematic_pan_responses`). Zero without accuracy_deg."""
     return pan_sigma_of(problem, systematic_pan_responses(problem, lay, state, shapes, settings))
 
 
@@ -388,9 +389,10 @@ def systematic_pan_responses(
     reading over the session's span, accuracy_deg at its ends (`systematic_pan_sigma`);
     no rows without accuracy_deg.
 
-    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings`, where
-    the shape at its 1-sigma size (t ~ N(0, 1) times accuracy_deg) may change stage
-    B0's decision on psi_s: the fit then jumps to the other layout's solution, a
+    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings` whose
+    systematic_psi_flip is set (mrcal_fit; off by default), where the shape at its
+    1-sigma size (t ~ N(0, 1) times accuracy_deg) may change stage B0's decision on
+    psi_s: the fit then jumps to the other layout's solution, a
     response no linearisation has (docs/benchmarks/accuracy.md `allowance-contract`).
     That shape's row adds the jump's mean square over t (`_psi_flip_responses`)."""
     acc = problem.accuracy_deg
@@ -409,7 +411,7 @@ def systematic_pan_responses(
         (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
     )
     rows = np.array(rows).reshape(len(rows), len(problem.names))
-    if settings is None or not offset_free(problem, lay.g_free):
+    if settings is None or not settings.systematic_psi_flip or not offset_free(problem, lay.g_free):
         return rows
     return _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings)
 
@@ -441,7 +443,7 @@ def _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings: FitSett
     held_lay, held = _psi_held_solution(problem, lay, state, settings)
     shifted = [replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg]
     held_rows = rows if not freed else np.array(linear_responses(problem, held_lay, held, shifted))
-    g_held = _gauss_newton_globals(problem, held_lay, held)  # the psi-held solution
+    g_held = gauss_newton_globals(problem, held_lay, held)  # the psi-held solution
     names = list(held_lay.free_names)
     ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
     gc = [problem.global_index[names[i]] for i in ci]
@@ -557,9 +559,8 @@ def unstated_head_cone_fit(obs: Mapping, meta: Mapping, settings: FitSettings) -
     turntable = meta.get("turntable") or {}
     if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
         return {}
-    cone_meta = {**meta, "turntable": {**turntable, "head": "pan_over_tilt"}}
     try:
-        cone = fit_observations(obs, cone_meta, settings)
+        cone = fit_observations(obs, as_pan_over_tilt(meta), settings)
     except LinecalError:
         return {}
     return {q: float(cone.values[q]) for q in ("fx", "u0")}
@@ -621,7 +622,7 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
     gi = problem.global_index
     u = project(problem, state)[0]
     fx = float(state.g[gi["fx"]])
-    base = _gauss_newton_globals(problem, lay, state)
+    base = gauss_newton_globals(problem, lay, state)
     tilt_free = TILT_OFFSET in lay.free_names
     out = dict.fromkeys(("fx", "u0", TILT_OFFSET, ROLL), 0.0)
     for row_px in (-ROW_OFFSET_SIGMA_PX, ROW_OFFSET_SIGMA_PX):
@@ -631,7 +632,7 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
         g = state.g.copy()
         g[gi[TILT_OFFSET]] += due_deg  # the view plane's elevation: where the fit goes
         lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        d = _gauss_newton_globals(shifted, lay_s, replace(state, g=g)) - base
+        d = gauss_newton_globals(shifted, lay_s, replace(state, g=g)) - base
         moved = {"fx": d[gi["fx"]], "u0": d[gi["u0"]], TILT_OFFSET: d[gi[TILT_OFFSET]] - due_deg}
         moved[ROLL] = d[gi[ROLL]]
         for name, v in moved.items():
@@ -669,7 +670,8 @@ def with_systematic_pan_sigma(
     fit: LineFit, shapes: int, settings: FitSettings | None = None
 ) -> LineFit:
     """The fit with `systematic_pan_sigma` in its held_sigma_px (and so its stated sigmas);
-    with `settings`, the psi_s decision's jumps in it (`systematic_pan_responses`)."""
+    with `settings` whose systematic_psi_flip is set, the psi_s decision's jumps in it
+    (`systematic_pan_responses`)."""
     try:
         responses = systematic_pan_responses(fit.problem, fit.layout, fit.state, shapes, settings)
     except np.linalg.LinAlgError:

@@ -77,6 +77,7 @@ import scipy.linalg
 
 from linecal import fileio, headframe
 from linecal.errors import LinecalError
+from linecal.head import as_pan_over_tilt
 
 from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
 from .bound import truth_state
@@ -565,10 +566,7 @@ def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, s
     if not fits or any(f.problem.unstated_tilt_rad is None for f in fits):
         return mount
     say("the mount again on a pan_over_tilt head (the tilts are logged, no head is stated)")
-    cones = [
-        (obs, {**meta, "turntable": {**meta["turntable"], "head": "pan_over_tilt"}})
-        for obs, meta in sessions
-    ]
+    cones = [(obs, as_pan_over_tilt(meta)) for obs, meta in sessions]
     try:
         cone = fit_mount(cones, settings, progress=say)
     except (LinecalError, np.linalg.LinAlgError) as e:
@@ -919,9 +917,7 @@ def linear_error_mount(
     order, in the model of `cramer_rao_bound_mount` (whose covariance it has when the
     data's noise is the model's)."""
     items, shared, prior = truth_sessions(sessions, edge_noise_px, free_names, settings)
-    H, g, _ = prior.normal(shared, items[0].shared_values(shared))
-    system = joint_system(items, [m.normal() for m in items], shared, H, g)
-    dx_s, _, _ = system.step(0.0, g)
+    dx_s = _joint_step(items, shared, prior)
     return {n: float(v) for n, v in zip(shared, dx_s, strict=True)}
 
 

@@ -291,7 +291,7 @@ def linear_error(setup: Setup, seed: int, settings=None) -> dict:
     (benchmarks/plan_spread.py): its spread over many seeds tests `predict` apart from
     the draw of the seeds the fits use."""
     from linecal import linefit
-    from linecal.linefit import normal_equations, pack, unpack
+    from linecal.linefit.fit import gauss_newton_globals
     from linecal.linefit.mount import linear_error_mount
 
     settings = settings or linefit.FitSettings()
@@ -304,8 +304,7 @@ def linear_error(setup: Setup, seed: int, settings=None) -> dict:
         err = linear_error_mount(items, noise, FREE, settings)
         return {q: err[q] for q in ("fx", "u0")}
     problem, lay, state, _ = truth_model(*items[0], noise, settings)
-    dx, _ = normal_equations(problem, lay, state).step(0.0)
-    g = unpack(lay, pack(lay, state) + dx, state).g - state.g
+    g = gauss_newton_globals(problem, lay, state) - state.g
     return {q: float(g[problem.global_index[q]]) for q in ("fx", "u0")}
 
 
