@@ -547,6 +547,9 @@ HEAD_REGIONS = (
     "allowance-contract",
     "allowance-split",
     "allowance-iid",
+    "allowance-decision",  # benchmarks/psi_decision.py: the psi_s decision, diagnosed
+    "allowance-decision-before",
+    "allowance-gear",
     "head-unstated",  # benchmarks/unstated_head.py: the head left out
 )
 ACCURACY = "benchmarks/accuracy"

@@ -23,7 +23,9 @@ both fitted (`linefit.fit_session`, no cross-validation). Per seed, from the tru
 
 The summary per lens: fx and u0 spread / rms stated sigma, how often each session
 freed psi_s, and how far the change is from its linear prediction where the drawn fit
-freed psi_s and where it held it. Writes sessions.csv and summary.md into --out.
+freed psi_s and where it held it. Writes sessions.csv and summary.md into --out; with
+--doc, summary.md replaces that page's generated region `--region` (allowance-decision,
+docpages.HEAD_REGIONS).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import head, obsim
+from benchmarks import docpages, head, obsim
 from linecal import config as linecal_config
 from linecal import linefit, simulate
 from linecal.errors import LinecalError
@@ -48,6 +50,7 @@ from linecal.linefit.problem import Problem
 from linecal.linefit.solvers import levenberg_marquardt
 
 ROOT = Path(__file__).resolve().parents[1]
+DOC_REGION = "allowance-decision"  # its generated region of the --doc page
 
 
 def paired(simulation: dict, lens: str, seed: int, args) -> list:
@@ -197,9 +200,11 @@ def _rms(v) -> float:
     return float(np.sqrt(np.mean(np.square(v)))) if v.size else math.nan
 
 
-def _miss(group: list[dict], q: str) -> float:
-    """The rms of the change of q less its linear prediction over `group`."""
-    return _rms(np.array([r[f"change_{q}_px"] - r[f"pred_drawn_{q}_px"] for r in group]))
+def _miss(group: list[dict], q: str) -> str:
+    """The rms of the change of q less its linear prediction over `group` (px), - if none."""
+    if not group:
+        return "-"
+    return f"{_rms(np.array([r[f'change_{q}_px'] - r[f'pred_drawn_{q}_px'] for r in group])):.3f}"
 
 
 def _over(sel: list[dict], key: str) -> str:
@@ -251,8 +256,8 @@ def summary(rows: list[dict], args) -> str:
             f"{ratio['fx']:.2f} | {ratio['u0']:.2f} | "
             f"{_sd(_col(sel, 'change_fx_px')):.3f}, {_sd(_col(sel, 'pred_drawn_fx_px')):.3f}, "
             f"{_rms(_col(sel, 'drawn_fx_allowance_px')):.3f} | "
-            f"{_miss(freed, 'fx'):.3f}, {_miss(held, 'fx'):.3f} | "
-            f"{_miss(freed, 'u0'):.3f}, {_miss(held, 'u0'):.3f} | "
+            f"{_miss(freed, 'fx')}, {_miss(held, 'fx')} | "
+            f"{_miss(freed, 'u0')}, {_miss(held, 'u0')} | "
             + " | ".join(_over(sel, k) for k in ("d2_first", "d2_settled", "d2_with_allowance"))
             + " |"
         )
@@ -288,7 +293,10 @@ def summary(rows: list[dict], args) -> str:
 
 
 def command(args) -> str:
+    """The benchmark's arguments as given (summary.md's first line)."""
     out = f"--lenses {' '.join(args.lenses)} --seeds {args.seeds} --stride {args.stride}"
+    out += f" --tilt-span-deg {args.tilt_span_deg:g} --angle-deg {args.angle_deg:g}"
+    out += f" --row-offset-px {args.row_offset_px:g}"
     out += f" --systematic {args.systematic}"
     return out + (" --whole-error" if args.whole_error else "")
 
@@ -297,19 +305,22 @@ def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--lenses", nargs="+", default=["06mm", "08mm"])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--tilt-span-deg", type=float, default=5.0)
+    ap.add_argument("--angle-deg", type=float, default=0.5)
+    ap.add_argument("--row-offset-px", type=float, default=10.0, help="drawn in +-this")
     ap.add_argument("--stride", type=int, default=64)
     ap.add_argument("--systematic", type=int, default=3)
     ap.add_argument("--whole-error", action="store_true")
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
-    ap.add_argument("--out", type=Path, default=None, help="default results/benchmarks/psi")
+    ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/REGION")
+    ap.add_argument("--doc", type=Path, default=None, help="page whose marked section to write")
+    ap.add_argument("--region", default=DOC_REGION, choices=docpages.HEAD_REGIONS)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
-    # the head benchmark's session parameters (`benchmarks/head.py`'s defaults)
-    args.tilt_span_deg, args.angle_deg, args.row_offset_px = 5.0, 0.5, 10.0
-    out = args.out or ROOT / "results" / "benchmarks" / "psi"
+    out = args.out or ROOT / "results" / "benchmarks" / args.region
     simulation = linecal_config.load_config(args.config)["simulation"]
     settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
     rows = []
@@ -328,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
     text = summary(rows, args)
     (out / "summary.md").write_text(text)
     print(text)
+    if args.doc is not None:
+        docpages.write_block(args.doc, args.region, text)
     return 0
 
 

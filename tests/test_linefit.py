@@ -342,9 +342,13 @@ def test_stated_sigma_covers_a_gear_error():
     """A gear's periodic error within the stated accuracy (amplitude 0.0005 deg, period
     about the sweep's span, accuracy_deg 0.0005) tilts the pan scale over the sweep,
     which fx carries in full and no angle measurement can see: over 12 phases the
-    covariance's own fx sigma misses the error (measured: |z| up to 4.3), the stated
-    one (systematic_pan_sigma_px: Legendre P1-P3 of the stated accuracy added to the
-    readings, the fit's response) covers it within 3 sigma (measured: up to 1.7)."""
+    covariance's own fx sigma misses the error (measured: rms z 1.71, |z| up to 3.0),
+    the stated one (systematic_pan_sigma_px: Legendre P1-P3 of the stated accuracy added
+    to the readings, the fit's response) covers it within 3 sigma (measured: up to 1.5).
+    Every phase converges and holds psi_s: the error the allowance carries does not make
+    the offset significant (`observability.offset_significance`; before it counted the
+    allowance, two phases freed psi_s, |z| 4.3 and 5.0, and four did not converge within
+    30 iterations)."""
     lens = LENS_6MM
     meta = session_meta(lens, accuracy_deg=0.0005)
     z_free, z_stated = [], []
@@ -352,17 +356,15 @@ def test_stated_sigma_covers_a_gear_error():
         obs = synthetic_observations(
             lens, stripes=3, stride=16, seed=300 + k, gear_error=(0.0005, 40.0, k * np.pi / 6)
         )
-        d = linefit.fit_session(obs, meta, NO_CV).to_dict()
-        if not d["converged"]:  # (4 of 12 need more than 30 iterations: no sigmas then)
-            assert d["fx_sigma_px"] is None and "not_a_result" in d
-            continue
+        f = linefit.fit_session(obs, meta, NO_CV)
+        d = f.to_dict()
+        assert d["converged"] and not any(f.psi_free)
         err = d["fx_px"] - lens["fx"]
         z_free.append(err / d["fx_sigma_free_px"])
         z_stated.append(err / d["fx_sigma_px"])
         assert d["systematic_pan_sigma_px"]["fx"] > 0
     print(f"|z| free max {np.max(np.abs(z_free)):.1f}, stated max {np.max(np.abs(z_stated)):.2f}")
-    assert len(z_stated) >= 6
-    assert np.max(np.abs(z_free)) > 3  # the conditional sigma is not enough here
+    assert np.sqrt(np.mean(np.square(z_free))) > 1.4  # the conditional sigma is not enough
     assert np.max(np.abs(z_stated)) <= 3
 
 

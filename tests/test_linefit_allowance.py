@@ -9,61 +9,71 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from linecal import simulate
 
-
-def _paired_fits(workflow_config, lens: str, seed: int):
+def _paired_fits(workflow_config, lens: str, seed: int, psi_flip: bool = True):
     """(plain fit, drawn fit, sim of the drawn) of `benchmarks/head.py --gear 0 --stride 64`'s
     session `seed`, without and with a systematic error of Legendre P1..P3
-    (`--systematic 3`: each amplitude 1-sigma turntable.accuracy_deg at the sweep's ends)."""
-    from benchmarks import head as bench
-    from benchmarks import obsim
+    (`--systematic 3`: each amplitude 1-sigma turntable.accuracy_deg at the sweep's ends;
+    the sessions of `benchmarks.psi_decision.paired`); psi_flip: mrcal_fit's
+    systematic_psi_flip."""
+    from benchmarks import psi_decision
     from linecal.linefit import FitSettings, fit_session
 
-    args = bench.parser().parse_args(["--stride", "64", "--gear", "0"])
-    out = []
-    for shapes in (0, 3):
-        spec, seeds = simulate.session_spec(workflow_config["simulation"], lens, seed)
-        spec["turntable"]["sweep_stride_steps"] = args.stride
-        rng = np.random.default_rng([seed, 22])
-        spec["head"] = bench.draw_head(rng, 5.0, args.angle_deg, args.row_offset_px)
-        spec["turntable"] |= bench.draw_gear(rng, spec["turntable"]["accuracy_deg"], 0.0)
-        spec["turntable"]["systematic_shapes"] = shapes
-        sim = simulate.simulate_session(spec, seeds, make_image=False)
-        _, obs = obsim.observe(sim, bench.EDGE_NOISE_PX, rng)
-        out.append(
-            (
-                fit_session(
-                    obs, sim.meta, FitSettings(cross_validation=False, systematic_psi_flip=True)
-                ),
-                sim,
-            )
-        )
-    (plain, _), (drawn, sim) = out
+    args = psi_decision.parser().parse_args([])
+    settings = FitSettings(cross_validation=False, systematic_psi_flip=psi_flip)
+    pairs = psi_decision.paired(workflow_config["simulation"], lens, seed, args)
+    (plain, _), (drawn, sim) = [(fit_session(obs, s.meta, settings), s) for s, obs in pairs]
     return plain, drawn, sim
 
 
 @pytest.mark.parametrize(("lens", "seed"), [("06mm", 3), ("06mm", 4), ("35mm", 2)])
-def test_the_allowance_covers_an_error_that_frees_psi(workflow_config, lens, seed):
-    """Sessions where the drawn error makes stage B0 free psi_s, which the same session
-    without it holds. The fit's change (the error's actual effect, plain to drawn) is
-    then more than twice the linear allowance in fx or u0 (measured: u0 2.7x and 2.6x
-    at 6 mm, fx 2.9x at 35 mm, 87 px: the jump to the psi-free solution, which no linear
-    response has); the allowance with the psi decision's flip probability and jump
-    (`fit._psi_flip_responses`) covers it: |change| within 2 of it in fx and u0
-    (measured at most 1.7)."""
+def test_an_error_the_allowance_carries_does_not_free_psi(workflow_config, lens, seed):
+    """Sessions where the drawn error made stage B0 free psi_s, which the same session
+    without it held, while its decision took c' C^-1 c at the first psi-held solve
+    (weighed with stage A's sigma_u): that d2 is still above 9 here and below it without
+    the error (`benchmarks.psi_decision.decision`). The fit then jumped to the psi-free
+    solution, fx and u0 moved by up to twice their linear response to the error
+    (docs/benchmarks/accuracy.md "The psi_s decision and the allowance"). With the
+    decision at the settled sigma_u and C + C_sys (`observability.offset_significance`)
+    psi_s stays held, and the change of fx and u0 (plain to drawn) is minus the fit's
+    linear response to the drawn error itself (truth.yaml's amplitudes, at every reading)
+    within 10 % + 0.01 px (measured at most 6 %, 35 mm fx): what the linear allowance
+    is the sigma of."""
+    from benchmarks import psi_decision
+    from linecal.linefit import FitSettings
+
+    plain, drawn, sim = _paired_fits(workflow_config, lens, seed, psi_flip=False)
+    args = psi_decision.parser().parse_args([])
+    pairs = psi_decision.paired(workflow_config["simulation"], lens, seed, args)
+    settings = FitSettings(cross_validation=False)
+    d2 = [psi_decision.decision(obs, s.meta, settings)["d2_first"] for s, obs in pairs]
+    assert d2[0] < 9 < d2[1]  # the premise: the rule before would have freed psi_s
+    assert not any(plain.psi_free) and not any(drawn.psi_free)
+    e_deg = psi_decision.drawn_error_deg(sim, drawn.problem)
+    predicted = psi_decision.predicted(drawn, e_deg)
+    for q in ("fx", "u0"):
+        change = drawn.values[q] - plain.values[q]
+        assert abs(change - predicted[q]) < 0.1 * abs(predicted[q]) + 0.01, (q, change, predicted)
+
+
+def test_the_psi_flip_adds_the_jump_where_psi_is_freed(workflow_config):
+    """6 mm seed 5, where the drawn error (amplitudes -1.7, -1.7, -2.3 accuracy_deg) still
+    frees psi_s (c' (C + C_sys)^-1 c = 14, `benchmarks/psi_decision.py`) and the same
+    session without it holds psi_s: the opt-in allowance with the decision's flip
+    (`fit._psi_flip_responses`) is at least the linear one in fx and u0 and adds the jump
+    back to the psi-held solution in u0 (measured 0.30 against 0.12 px), which then
+    covers u0's change (0.34 px) within 2 of it."""
     from linecal.linefit.fit import pan_sigma_of, systematic_pan_responses
 
-    plain, drawn, _ = _paired_fits(workflow_config, lens, seed)
+    plain, drawn, _ = _paired_fits(workflow_config, "06mm", 5)
     assert not any(plain.psi_free) and all(drawn.psi_free)  # the premise: the error frees psi
     linear = pan_sigma_of(
         drawn.problem, systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3)
     )
-    change = {q: abs(drawn.values[q] - plain.values[q]) for q in ("fx", "u0")}
-    assert max(change[q] / linear[q] for q in change) > 2  # the linear allowance misses it
-    for q in ("fx", "u0"):
-        assert change[q] < 2 * drawn.systematic_pan_sigma_px[q], (q, change, linear)
-        assert drawn.systematic_pan_sigma_px[q] >= linear[q]
+    flip = drawn.systematic_pan_sigma_px
+    assert all(flip[q] >= linear[q] for q in ("fx", "u0"))
+    assert flip["u0"] > 2 * linear["u0"]
+    assert abs(drawn.values["u0"] - plain.values["u0"]) < 2 * flip["u0"]
 
 
 def test_the_allowance_is_linear_where_psi_stays_held(workflow_config):

@@ -104,7 +104,8 @@ def cramer_rao_bound(
     active, _ = active_observations(problem, no_outliers, settings.min_edge_observations)
     g_free = np.isin(problem.names, list(free_names))
     if psi_free is None:
-        psi_free = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
+        sigmas, shapes = settings.psi_free_offset_sigmas, settings.systematic_pan_shapes
+        psi_free = observable_psi(problem, g_free, active, state, sigmas, shapes)
     else:
         psi_free = np.asarray(psi_free, dtype=bool)
         if psi_free.shape != (problem.n_stripes,):

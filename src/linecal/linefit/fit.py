@@ -24,30 +24,35 @@ from linecal import lensmodel as lm
 from linecal.errors import LinecalError
 from linecal.head import as_pan_over_tilt
 
-from .layout import Layout, layout, pack, unpack
+from .layout import Layout, layout
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
-from .normal import inv_spd, normal_equations
+from .normal import inv_spd
 from .observability import (
     choose_held,
+    gauss_newton_globals,
     global_information,
-    global_normal,
     hold_candidates,
+    linear_responses,
     observable_psi,
     offset_free,
+    offset_weight,
     plausible_ranges,
     sensitivities,
     settings_held,
+    systematic_responses,
+    systematic_shapes_deg,
 )
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
 from .settings import FitSettings
-from .solvers import _step, levenberg_marquardt
+from .solvers import levenberg_marquardt
 from .start import FitStart, fit_start, start_candidates
 
 # Stage A fits these globals only (the paper's parameters), with c = 0.
 STAGE_A_GLOBALS = ("fx", "u0", *lm.EQ15_DISTORTION)
 START_COST_MARGIN = 0.9  # a later start must lower stage A's cost by 10 % to win
+SIGMA_U_SETTLED = 0.1  # sigma_u within 10 % of the one a solve weighed with: settled
 
 
 def initial_globals(problem: Problem, meta: Mapping, initial: Mapping | None) -> np.ndarray:
@@ -165,8 +170,16 @@ def held_globals(problem: Problem, state: FitState, active, settings: FitSetting
 def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSettings):
     """With an offset free: the full model with psi held (pan errors as modelled), the
     offset's significance at the noise of that model, and so whether psi_s is free
-    (`observable_psi`). Returns (state, psi_free mask, the solved psi-held model or
-    None): stage B continues from it where psi stays held."""
+    (`observable_psi`, with the systematic allowance's shapes). Returns (state, psi_free
+    mask, the solved psi-held model or None): stage B continues from it where psi stays
+    held.
+
+    The significance is taken where the psi-held model weighs its data with its own
+    sigma_u (`reweighted`): stage A's sigma_u carries its misfit (the offset, a
+    pan_over_tilt head's angles: stage A fits neither), and the offset of a solve
+    weighed with it moves with a smooth turntable error further than the model's
+    response at its own noise, which C_sys is (docs/benchmarks/accuracy.md "The psi_s
+    decision and the allowance"). The state returned is the first solve's."""
     none = np.zeros(problem.n_stripes, dtype=bool)
     if not offset_free(problem, g_free):
         return state, none, None
@@ -175,8 +188,29 @@ def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSet
     # stage A's sigma_u carries its c = 0 misfit (x2 at 35 mm)
     sigma_u = noise_estimate(problem, lay, solved.state, solved.normal)
     state = replace(solved.state, sigma_u_px=sigma_u)
-    psi_free = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
+    decided = reweighted(problem, lay, state, solved.state.sigma_u_px, settings)
+    psi_free = observable_psi(
+        problem,
+        g_free,
+        active,
+        decided,
+        settings.psi_free_offset_sigmas,
+        settings.systematic_pan_shapes,
+    )
     return state, psi_free, (None if psi_free.any() else solved)
+
+
+def reweighted(problem: Problem, lay: Layout, state: FitState, weighed_px: float, settings):
+    """`state` (sigma_u re-estimated after a solve weighed with weighed_px) solved again
+    with its sigma_u until that settles (within SIGMA_U_SETTLED, at most
+    max_outlier_rounds solves, stage B's rule): `state` itself where it already has."""
+    for _ in range(settings.max_outlier_rounds):
+        if abs(state.sigma_u_px / weighed_px - 1) < SIGMA_U_SETTLED:
+            break
+        solved = levenberg_marquardt(problem, lay, state, settings.max_iterations)
+        weighed_px = solved.state.sigma_u_px
+        state = replace(solved.state, sigma_u_px=noise_estimate(problem, lay, solved.state))
+    return state
 
 
 @dataclass(frozen=True, eq=False)
@@ -210,7 +244,8 @@ def stage_b(
         state, converged, message = solved.state, solved.converged, solved.message
         sigma_new = noise_estimate(problem, lay, state, solved.normal)
         new = outliers(problem, state, active, edge_ok, settings.outlier_k)
-        stable = np.array_equal(new, outlier) and abs(sigma_new / state.sigma_u_px - 1) < 0.1
+        settled_u = abs(sigma_new / state.sigma_u_px - 1) < SIGMA_U_SETTLED
+        stable = np.array_equal(new, outlier) and settled_u
         state = replace(state, sigma_u_px=sigma_new)
         if stable:
             settled = True
@@ -337,26 +372,6 @@ def held_sigma(problem: Problem, held, sens, settings: FitSettings, fx0: float) 
     return out
 
 
-def gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
-    """The globals one Gauss-Newton step from `state` reaches (the linear response)."""
-    dx, _ = _step(normal_equations(problem, lay, state), 0.0)
-    if dx is None:
-        raise np.linalg.LinAlgError("singular normal equations")
-    return unpack(lay, pack(lay, state) + dx, state).g
-
-
-def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) -> list:
-    """The fit's linear response to each perturbed copy of `problem` (its readings or
-    edges moved): the change of the globals one Gauss-Newton step from `state` reaches,
-    the same step of the unperturbed data subtracted. `perturbed`: any iterable."""
-    base = gauss_newton_globals(problem, lay, state)
-    out = []
-    for shifted in perturbed:
-        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-        out.append(gauss_newton_globals(shifted, lay_s, state) - base)
-    return out
-
-
 def systematic_pan_sigma(
     problem: Problem, lay: Layout, state: FitState, shapes: int = 3, settings=None
 ) -> dict:
@@ -395,24 +410,10 @@ def systematic_pan_responses(
     psi_s: the fit then jumps to the other layout's solution, a
     response no linearisation has (docs/benchmarks/accuracy.md `allowance-contract`).
     That shape's row adds the jump's mean square over t (`_psi_flip_responses`)."""
-    acc = problem.accuracy_deg
-    r = problem.reading_deg
-    half = 0.5 * float(np.ptp(r))
-    if not acc or half <= 0 or shapes <= 0:
-        return np.zeros((0, len(problem.names)))
-    t = (r - 0.5 * (r.max() + r.min())) / half
-    shapes_deg = [
-        acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)
-    ]
-    rows = linear_responses(
-        problem,
-        lay,
-        state,
-        (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
-    )
-    rows = np.array(rows).reshape(len(rows), len(problem.names))
+    rows = systematic_responses(problem, lay, state, shapes)
     if settings is None or not settings.systematic_psi_flip or not offset_free(problem, lay.g_free):
         return rows
+    shapes_deg = systematic_shapes_deg(problem, shapes)
     return _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings)
 
 
@@ -430,8 +431,8 @@ def _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings: FitSett
     """`rows` (the linear responses) with the psi_s decision's jump where a shape may change
     it (`systematic_pan_responses`).
 
-    Stage B0 frees psi_s where d2 = c' C^-1 c > psi_free_offset_sigmas^2 (c the offset
-    at the psi-held solution, C its covariance: `observable_psi`). With the shape at t
+    Stage B0 frees psi_s where d2 = c' W c > psi_free_offset_sigmas^2 (c the offset
+    at the psi-held solution, W = (C + C_sys)^-1: `observable_psi`). With the shape at t
     accuracy_deg (t ~ N(0, 1)) c moves linearly, d2(t) = A t^2 + 2 B t + C0, so the
     decision flips on an interval of t whose probability P_s on each side s = +-1 is
     exact for that quadratic. The jump J_s: the other layout's solution of the copy at
@@ -444,11 +445,9 @@ def _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings: FitSett
     shifted = [replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg]
     held_rows = rows if not freed else np.array(linear_responses(problem, held_lay, held, shifted))
     g_held = gauss_newton_globals(problem, held_lay, held)  # the psi-held solution
-    names = list(held_lay.free_names)
-    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
-    gc = [problem.global_index[names[i]] for i in ci]
-    cov = np.linalg.inv(global_normal(problem, held_lay, held, names))[np.ix_(ci, ci)]
-    w = np.linalg.inv(cov)
+    gc, w = offset_weight(
+        problem, held_lay.g_free, held_lay.active_mask, held, settings.systematic_pan_shapes
+    )
     c0 = g_held[gc]
     limit = settings.psi_free_offset_sigmas**2
     out = rows.copy()

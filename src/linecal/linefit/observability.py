@@ -2,26 +2,31 @@
 
     held = settings_held(problem, settings)                         # {name: reason}
     held |= choose_held(problem, state, base, candidates, held, settings, fx0)
-    psi_free = observable_psi(problem, g_free, active_mask, state, settings.psi_free_offset_sigmas)
+    psi_free = observable_psi(problem, g_free, active_mask, state, sigmas, shapes)
+    d2 = offset_significance(problem, g_free, active_mask, state, shapes)  # its test
     info = global_information(problem, lay, state)                  # [globals | psi]
     sens = sensitivities(problem, lay.free_names, info)             # d(fx, u0) / d(held)
 
 `observable_psi` is the one rule for "which psi_s are free?" of the fit and of
-its Cramer-Rao bound.
+its Cramer-Rao bound; `linear_responses` the fit's linear response to perturbed data
+(the systematic-turntable allowance's, `systematic_responses`, which that rule takes
+into the offset's significance).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from linecal.errors import LinecalError
 
-from .layout import Layout, layout
+from .layout import Layout, layout, pack, unpack
 from .normal import normal_equations, solve_spd
 from .problem import ROLL, TILT_OFFSET, FitState, Problem
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
+from .solvers import _step
 
 # the plausible range of a pan_over_tilt head's tilt offset and roll (deg): a tilt
 # reading's zero, a camera's pitch and roll on its platform, set by eye
@@ -61,28 +66,110 @@ def offset_free(problem: Problem, g_free) -> bool:
     return bool(g_free[gi["c_z"]] or g_free[gi["c_x"]])
 
 
+def gauss_newton_globals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
+    """The globals one Gauss-Newton step from `state` reaches (the linear response)."""
+    dx, _ = _step(normal_equations(problem, lay, state), 0.0)
+    if dx is None:
+        raise np.linalg.LinAlgError("singular normal equations")
+    return unpack(lay, pack(lay, state) + dx, state).g
+
+
+def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) -> list:
+    """The fit's linear response to each perturbed copy of `problem` (its readings or
+    edges moved): the change of the globals one Gauss-Newton step from `state` reaches,
+    the same step of the unperturbed data subtracted. `perturbed`: any iterable."""
+    base = gauss_newton_globals(problem, lay, state)
+    out = []
+    for shifted in perturbed:
+        lay_s = layout(shifted, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        out.append(gauss_newton_globals(shifted, lay_s, state) - base)
+    return out
+
+
+def systematic_shapes_deg(problem: Problem, shapes: int) -> list[np.ndarray]:
+    """Legendre P1..P`shapes` of the pan reading over the session's span, accuracy_deg at
+    its ends (deg, one value per observation): the smooth turntable errors the stated
+    sigma allows for (`fit.systematic_pan_sigma`); none without accuracy_deg."""
+    acc = problem.accuracy_deg
+    r = problem.reading_deg
+    half = 0.5 * float(np.ptp(r))
+    if not acc or half <= 0 or shapes <= 0:
+        return []
+    t = (r - 0.5 * (r.max() + r.min())) / half
+    return [acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)]
+
+
+def systematic_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
+    """(shapes, n_globals): the fit's linear response (`linear_responses`) to each of
+    `systematic_shapes_deg` added to the pan readings; no rows without accuracy_deg."""
+    shapes_deg = systematic_shapes_deg(problem, shapes)
+    if not shapes_deg:
+        return np.zeros((0, len(problem.names)))
+    rows = linear_responses(
+        problem,
+        lay,
+        state,
+        (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
+    )
+    return np.array(rows).reshape(len(rows), len(problem.names))
+
+
+def offset_weight(problem: Problem, g_free, active_mask, state: FitState, shapes: int = 0):
+    """(the offsets' global indices, W): the inverse of the covariance of the offset c =
+    (c_z, c_x, those free in g_free) at `state` with psi held (pan errors as modelled),
+    C (the data's noise) plus C_sys = sum R_n R_n' (R_n: c's response to each of the
+    systematic allowance's Legendre shapes, `systematic_responses`, at one sigma); with
+    shapes 0, C alone. Where the offset is free, None otherwise."""
+    if not offset_free(problem, g_free):
+        return None
+    base = layout(problem, g_free, False, problem.has_pan_errors, active_mask)
+    names = list(base.free_names)
+    cov = np.linalg.inv(global_normal(problem, base, state, names))
+    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
+    gc = [problem.global_index[names[i]] for i in ci]
+    cov = cov[np.ix_(ci, ci)]
+    rows = systematic_responses(problem, base, state, shapes)[:, gc]
+    return gc, np.linalg.inv(cov + rows.T @ rows)
+
+
+def offset_significance(
+    problem: Problem, g_free, active_mask, state: FitState, shapes: int = 0
+) -> float | None:
+    """d2 = c' (C + C_sys)^-1 c of the offset c at `state` (`offset_weight`): how far c is
+    from 0 in the sigmas of the data's noise and of a smooth turntable error of the
+    stated size (each of Legendre P1..P`shapes` at accuracy_deg); None where the offset
+    is held."""
+    weight = offset_weight(problem, g_free, active_mask, state, shapes)
+    if weight is None:
+        return None
+    gc, w = weight
+    c = state.g[gc]
+    return float(c @ w @ c)
+
+
 def observable_psi(
-    problem: Problem, g_free, active_mask, state: FitState, offset_sigmas: float
+    problem: Problem, g_free, active_mask, state: FitState, offset_sigmas: float, shapes: int = 0
 ) -> np.ndarray:
     """psi_s free (mask, all stripes or none) where the offset c at `state` differs from
-    0 by more than offset_sigmas (Mahalanobis, psi held, pan errors as modelled).
+    0 by more than offset_sigmas (`offset_significance`, psi held, pan errors as
+    modelled, with the systematic allowance's `shapes`: mrcal_fit systematic_pan_shapes).
 
     psi acts only through c (the parallax of the board's edges, ~ c / rho_e with
     rho_e = D / cos(beta_e - psi_s)): with c held, or not distinguishable from
     0, psi_s has no effect worth fitting and, near c = 0, makes the cost a
     saddle in (c, psi) that Gauss-Newton crosses only slowly. Where c is
     significant psi is free, with its prior: holding it at a wrong board yaw
-    (1 deg) biases u0 by several sigmas at 25 mm.
+    (1 deg) biases u0 by several sigmas at 25 mm. A smooth turntable error that no
+    angle measurement can see moves c (its curvature and cubic are nearly degenerate
+    with c_z and c_x): the significance counts it (C_sys), so that an error the stated
+    sigma already allows for does not free psi_s (where it did, the fit jumped to the
+    psi-free solution, a response the allowance's linear one misses:
+    docs/benchmarks/accuracy.md "The psi_s decision and the allowance").
     """
     none = np.zeros(problem.n_stripes, dtype=bool)
-    if not offset_free(problem, g_free):
+    distance2 = offset_significance(problem, g_free, active_mask, state, shapes)
+    if distance2 is None:
         return none
-    base = layout(problem, g_free, False, problem.has_pan_errors, active_mask)
-    names = list(base.free_names)
-    cov = np.linalg.inv(global_normal(problem, base, state, names))
-    ci = [names.index(n) for n in ("c_z", "c_x") if n in names]
-    c = state.g[[problem.global_index[names[i]] for i in ci]]
-    distance2 = float(c @ np.linalg.solve(cov[np.ix_(ci, ci)], c))
     return none | (distance2 > offset_sigmas**2)
 
 
