@@ -71,7 +71,11 @@ def test_a_plane_fit_that_does_not_converge_still_widens_the_fallback(workflow_c
 
     sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
     intr = sim.truth["intrinsics"]
-    settings = FitSettings(cross_validation=False, unstated_head="widen", max_iterations=2)
+    # psi_s free as before the decision counted the allowance (d2 9.4 > 9 without it,
+    # 5.5 with it: held, and then 2 iterations suffice): the plane's slow psi-free solve
+    settings = FitSettings(
+        cross_validation=False, unstated_head="widen", max_iterations=2, systematic_pan_shapes=0
+    )
     fit = fit_session(obs, meta, settings)
     block = fit.to_dict()
     assert not fit.converged and block["fx_sigma_px"] is None
