@@ -43,7 +43,9 @@ class FitSettings:
     systematic_psi_flip: bool = False
     psi_prior_deg: float = 10.0  # the board's common yaw vs. facing its edges (Section 3.2)
     psi_stripe_sigma_deg: float = 0.5  # each stripe's normal vs. the common yaw
-    psi_free_offset_sigmas: float = 3.0  # free psi_s where c differs from 0 by more sigmas
+    # free psi_s where c differs from 0 by more sigmas (the data's noise and the systematic
+    # allowance's shapes: `observability.offset_significance`)
+    psi_free_offset_sigmas: float = 3.0
     # plausible ranges for the observability check
     range_fx_rel: float = 0.05
     range_u0_rel: float = 0.05  # of the sensor length

@@ -152,7 +152,7 @@ properties:
       pan_noise: {type: string, enum: [auto, none], default: auto, description: auto - per-capture pan errors when session.yaml states accuracy_deg.}
       psi_prior_deg: {type: number, exclusiveMinimum: 0, default: 10.0, description: "Prior (sigma) on the board's common yaw against facing its edges (Section 3.2's set-up), deg."}
       psi_stripe_sigma_deg: {type: number, exclusiveMinimum: 0, default: 0.5, description: "Each stripe's normal against the board's common yaw (a flat printed board), deg."}
-      psi_free_offset_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: "Board normals are fitted where the axis offset differs from 0 by more than this many sigmas."}
+      psi_free_offset_sigmas: {type: number, exclusiveMinimum: 0, default: 3.0, description: "Board normals are fitted where the axis offset differs from 0 by more than this many sigmas (of the data's noise and of the systematic allowance's smooth turntable error)."}
       range_fx_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of fx for the observability check, relative.}
       range_u0_rel: {type: number, exclusiveMinimum: 0, default: 0.05, description: Plausible range of u0, of the sensor length.}
       range_distortion: {type: number, exclusiveMinimum: 0, default: 0.5, description: Plausible range of the distortion coefficients.}
