@@ -213,6 +213,13 @@ def _over(sel: list[dict], key: str) -> str:
     return f"{plain}, {sum(r.get(f'drawn_{key}', 0) > 9 for r in sel)}"
 
 
+def _amplitudes_rms(sel: list[dict]) -> str:
+    """The rms over `sel` of each drawn Legendre amplitude, in accuracy_deg: 1 in the model
+    (20 seeds sample it within about +-0.16)."""
+    a = np.array([[float(v) for v in r["amplitudes_in_accuracy"].split()] for r in sel])
+    return ", ".join(f"{v:.2f}" for v in np.sqrt(np.mean(a**2, axis=0)))
+
+
 def _d2s(r: dict, tag: str) -> str:
     keys = ("d2_first", "d2_settled", "d2_with_allowance")
     return ", ".join(f"{r.get(f'{tag}_{k}', math.nan):.1f}" for k in keys)
@@ -236,13 +243,14 @@ def summary(rows: list[dict], args) -> str:
         "| fx change spread, predicted, rms allowance (px) "
         "| fx rms abs(change - predicted): freed, held (px) "
         "| u0 rms abs(change - predicted): freed, held (px) "
-        "| d2 > 9 first, C: plain, drawn | settled, C | settled, C + C_sys |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| d2 > 9 first, C: plain, drawn | settled, C | settled, C + C_sys "
+        "| rms drawn amplitudes P1.. (accuracy_deg) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for lens in args.lenses:
         sel = [r for r in rows if r["lens"] == lens and "change_fx_px" in r]
         if not sel:
-            out.append(f"| {lens} | 0 |" + " |" * 9)
+            out.append(f"| {lens} | 0 |" + " |" * 10)
             continue
         freed = [r for r in sel if r["drawn_psi_free"]]
         held = [r for r in sel if not r["drawn_psi_free"]]
@@ -259,7 +267,7 @@ def summary(rows: list[dict], args) -> str:
             f"{_miss(freed, 'fx')}, {_miss(held, 'fx')} | "
             f"{_miss(freed, 'u0')}, {_miss(held, 'u0')} | "
             + " | ".join(_over(sel, k) for k in ("d2_first", "d2_settled", "d2_with_allowance"))
-            + " |"
+            + f" | {_amplitudes_rms(sel)} |"
         )
     out += [
         "",
