@@ -57,7 +57,7 @@ def test_an_error_the_allowance_carries_does_not_free_psi(workflow_config, lens,
 
 
 def test_the_psi_flip_adds_the_jump_where_psi_is_freed(workflow_config):
-    """6 mm seed 5, where the drawn error (amplitudes -1.7, -1.7, -2.3 accuracy_deg) still
+    """6 mm seed 5, where the drawn error (amplitudes -1.7, -1.8, -2.5 accuracy_deg) still
     frees psi_s (c' (C + C_sys)^-1 c = 14, `benchmarks/psi_decision.py`) and the same
     session without it holds psi_s: the opt-in allowance with the decision's flip
     (`fit._psi_flip_responses`) is at least the linear one in fx and u0 and adds the jump
