@@ -46,6 +46,8 @@ from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
+from linecal.linefit.fit import unstated_head_failure
+from linecal.workflow.steps import failed_fit_block
 
 ROOT = Path(__file__).resolve().parents[1]
 REGION = "head-unstated"
@@ -92,13 +94,10 @@ def session_row(sim, edges: dict, obs: dict, settings) -> dict:
     row["tilt_in_obs"] = "tilt_deg" in o
     try:
         fit = linefit.fit_session(o, meta, settings)
-    except LinecalError as e:
+        block = fit.to_dict()
+    except LinecalError as e:  # the block fit_mrcal writes, with the cone and the bound
         fit, row["fit_error"] = None, e.problem
-    block = (
-        fit.to_dict()
-        if fit is not None
-        else {"lensmodel": settings.lensmodel, "converged": False, "message": row["fit_error"]}
-    )
+        block = failed_fit_block(e, settings.lensmodel, unstated_head_failure(o, meta, settings))
     row["fit_converged"] = bool(block.get("converged"))
     row["cv_ok"] = (block.get("cross_validation") or {}).get("ok")
     if fit is not None:

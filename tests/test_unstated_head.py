@@ -99,6 +99,7 @@ def test_a_plane_fit_that_raises_still_widens_the_fallback(workflow_config, monk
     from benchmarks.unstated_head import _unwidened
     from linecal.errors import LinecalError
     from linecal.linefit import FitSettings, crossval, fit_session
+    from linecal.linefit.fit import unstated_head_failure
     from linecal.workflow.steps import failed_fit_block
 
     def plane_fails(*_args, **_kwargs):
@@ -107,16 +108,99 @@ def test_a_plane_fit_that_raises_still_widens_the_fallback(workflow_config, monk
     sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
     intr = sim.truth["intrinsics"]
     monkeypatch.setattr(crossval, "fit_observations", plane_fails)
+    settings = FitSettings(cross_validation=False, unstated_head="widen")
     with pytest.raises(LinecalError) as raised:
-        fit_session(obs, meta, FitSettings(cross_validation=False, unstated_head="widen"))
-    block = failed_fit_block(raised.value, "LENSMODEL_OPENCV4")
+        fit_session(obs, meta, settings)
+    # the cone travels as a value into the block, not on the error
+    assert not hasattr(raised.value, "unstated_head_cone_px")
+    unstated = unstated_head_failure(obs, meta, settings)
+    block = failed_fit_block(raised.value, "LENSMODEL_OPENCV4", unstated)
     assert block["converged"] is False and "made to fail" in block["message"]
+    assert set(unstated) == {"unstated_head_cone_px", "unstated_head_bound"}
     paper = paper_block(edges, meta, 0.03)
     paper_error = abs(paper[0]["fx_px"] - intr["fx_px"])
     assert abs(block["unstated_head_cone_px"]["fx"] - intr["fx_px"]) < 0.1 * paper_error
     rec = answer_of_record(block, paper, meta)
     assert rec["method"] == "paper" and "pan_over_tilt" in rec["reason"]
     assert not _covers(answer_of_record(_unwidened(block), paper, meta), intr, 1.0)
+    assert _covers(rec, intr, 1.0)
+
+
+def _cone_fails(monkeypatch):
+    """The cone's own fit (`unstated_head_cone_fit`) and its refit from the plane's
+    solution (`unstated_head_cone`) made to give no result."""
+    from linecal.errors import LinecalError
+    from linecal.linefit import fit as fit_module
+
+    def fails(*_args, **_kwargs):
+        raise LinecalError(None, "the cone's fit made to fail", "none")
+
+    def singular(*_args, **_kwargs):
+        raise np.linalg.LinAlgError("the cone's refit made singular")
+
+    monkeypatch.setattr(fit_module, "fit_observations", fails)
+    monkeypatch.setattr(fit_module, "unstated_head_cone", singular)
+
+
+def test_both_fits_failing_the_paper_is_widened_by_the_tilts_bound(workflow_config, monkeypatch):
+    """The 16 mm session above, its plane fit and the cone's fit both made to raise: the
+    failure block carries the closed-form bound of the logged tilts alone (tau_max the
+    largest |tilt| plus the allowance for the zero and pitch), and the paper's fallback
+    is widened by it (fx (1 - cos tau_max), its share of the farthest pixel for u0),
+    covering its error within one sigma, which it does not without it."""
+    from benchmarks.methods import answer_of_record, paper_block
+    from linecal.errors import LinecalError
+    from linecal.headbound import TILT_ZERO_DEG
+    from linecal.linefit import FitSettings, crossval, fit_session
+    from linecal.linefit.fit import unstated_head_failure
+    from linecal.workflow.steps import failed_fit_block
+
+    def plane_fails(*_args, **_kwargs):
+        raise LinecalError(None, "no start of the fit is usable (made to fail)", "none")
+
+    sim, edges, obs, meta = _session(workflow_config, "16mm", offset=(0.0, 10.0))
+    intr = sim.truth["intrinsics"]
+    monkeypatch.setattr(crossval, "fit_observations", plane_fails)
+    _cone_fails(monkeypatch)
+    settings = FitSettings(cross_validation=False, unstated_head="widen")
+    with pytest.raises(LinecalError) as raised:
+        fit_session(obs, meta, settings)
+    unstated = unstated_head_failure(obs, meta, settings)
+    assert set(unstated) == {"unstated_head_bound"}  # no cone: the bound alone
+    tau = float(np.max(np.abs(obs["tilt_deg"]))) + TILT_ZERO_DEG
+    bound = unstated["unstated_head_bound"]
+    assert bound["tilt_max_deg"] == pytest.approx(tau)
+    assert bound["fx_ratio"] == pytest.approx(1 - math.cos(math.radians(tau)))
+    block = failed_fit_block(raised.value, "LENSMODEL_OPENCV4", unstated)
+    paper = paper_block(edges, meta, 0.03)
+    rec = answer_of_record(block, paper, meta)
+    bare = answer_of_record(failed_fit_block(raised.value, "LENSMODEL_OPENCV4"), paper, meta)
+    assert rec["method"] == bare["method"] == "paper" and "closed-form bound" in rec["reason"]
+    assert not _covers(bare, intr, 1.0) and _covers(rec, intr, 1.0)
+    fx_bound = bound["fx_ratio"] * paper[0]["fx_px"]
+    assert rec["fx_sigma_px"] == pytest.approx(math.hypot(bare["fx_sigma_px"], fx_bound))
+
+
+def test_a_converged_fit_without_the_cone_is_not_the_record(workflow_config, monkeypatch):
+    """The converged plane fit of the cross-validated session, the cone's fit and refit
+    made to give no result: no bias is measured, and the bound of the tilts does not
+    hold for the plane (which takes the cone along its fx-c_z direction): the fit's
+    result, off by more than 3 of its sigmas, is not the record; the paper's, widened
+    for the offset and by the bound, covers the truth."""
+    from benchmarks.methods import answer_of_record, paper_block
+    from linecal.linefit import FitSettings, fit_session
+
+    sim, edges, obs, meta = _session(workflow_config, stride=32)
+    intr = sim.truth["intrinsics"]
+    _cone_fails(monkeypatch)
+    fit = fit_session(obs, meta, FitSettings(cross_validation=True, unstated_head="widen"))
+    block = fit.to_dict()
+    assert fit.converged and abs(fit.values["fx"] - intr["fx_px"]) > 3 * block["fx_sigma_px"]
+    assert "unstated_head_px" not in block and "unstated_head_cone_px" not in block
+    assert set(block["unstated_head_bound"]) == {"tilt_max_deg", "fx_ratio"}
+    rec = answer_of_record(block, paper_block(edges, meta, 0.03), meta)
+    assert rec["method"] == "paper" and "closed-form bound" in rec["reason"]
+    assert any("none usable" in f for f in rec["flags"])
     assert _covers(rec, intr, 1.0)
 
 

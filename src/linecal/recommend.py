@@ -26,7 +26,11 @@ differs between stripes and session.yaml states no turntable.head (linecal.head'
 warning), the answer's fx and u0 sigmas, whichever method gave it, are widened the
 same way by the bias a pan_over_tilt head would leave: the answer's distance from
 the cone's model refitted on the same edges (mrcal's `unstated_head_cone_px`, which
-the fit reports whether it converged or not; `unstated_head_bias`).
+the fit reports whether it converged or not; `unstated_head_bias`). Where neither
+that head's fit nor its refit gave a result, the paper's result is widened by the
+closed-form bound of the logged tilts (mrcal's `unstated_head_bound`,
+`linecal.headbound`) and the fit's is not used, the plane that frees the offset
+taking the cone further than that bound (`_bounded`): the paper's answer, or none.
 `flags` lists everything a reader must see whatever the choice: a method
 without a result, a lens outside Section 3.3's range, the methods differing
 (linecal.crosscheck, > 3 sigma), the split halves disagreeing.
@@ -177,7 +181,7 @@ def recommend(cal: Calibration) -> Recommendation:
     rec = _recommend(cal)
     bias = unstated_head_bias(cal, rec)
     if not bias:
-        return rec
+        return _bounded(cal, rec) if cal.unstated_head_bound is not None else rec
     reason = (
         f"{rec.reason}; its fx and u0 sigmas widened by {bias['fx']:.3g} px and "
         f"{bias['u0']:.3g} px, the bias a pan_over_tilt head would leave (its distance from "
@@ -202,6 +206,39 @@ def unstated_head_bias(cal: Calibration, rec: Recommendation) -> dict | None:
         return {q: abs(float(rec.values[f"{q}_px"]) - cone[q]) for q in ("fx", "u0")}
     bias = (cal.mrcal or {}).get("unstated_head_px") if rec.method == "mrcal" else None
     return {q: float(bias[q]) for q in ("fx", "u0")} if bias else None
+
+
+UNBOUNDED = (
+    "none usable: its bias on a pan_over_tilt head that session.yaml does not state has no "
+    "bound (neither that head's fit nor its refit gave a result, and the closed-form bound "
+    "of the tilts does not hold for a fit that frees the projection centre's offset)"
+)
+
+
+def _bounded(cal: Calibration, rec: Recommendation) -> Recommendation:
+    """The answer of record where the logged tilt differs between stripes, no
+    turntable.head is stated and neither the cone's fit nor its refit gave a result
+    (no `unstated_head_bias`): the paper's result widened by the closed-form bound of
+    the tilts (mrcal.yaml's unstated_head_bound, `linecal.headbound`), or none. The
+    fit's result is no witness (the plane that frees the offset takes the cone further
+    than that bound: docs/benchmarks/accuracy.md, region head-unstated): neither the
+    answer nor what the paper's is measured against, the paper's taken as where the
+    fit has no result."""
+    if cal.mrcal is not None:
+        refused = _recommend(replace(cal, mrcal=None, mrcal_message=UNBOUNDED))
+        rec = replace(refused, flags=[*rec.flags, f"the generalised fit's result: {UNBOUNDED}"])
+    if rec.method == "none":
+        return rec
+    bound = cal.unstated_head_bound.bias_px(rec.values["fx_px"], rec.values["u0_px"], cal.pixels)
+    reason = (
+        f"{rec.reason}; its fx and u0 sigmas widened by {bound['fx']:.3g} px and "
+        f"{bound['u0']:.3g} px, the most a pan_over_tilt head would leave in the paper's "
+        f"plane ({cal.unstated_head_bound.describe()}: the tilt logged in turntable.vnl "
+        "differs between stripes, session.yaml states no turntable.head, and neither that "
+        "head's fit nor its refit gave a result)"
+    )
+    values = _widened(rec.values, bound)
+    return replace(rec, reason=reason, values=values, model_note=f"{rec.method}: {reason}")
 
 
 def _recommend(cal: Calibration) -> Recommendation:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from linecal import lensmodel, session
 from linecal.errors import LinecalError
+from linecal.headbound import HeadBound
 
 # the columns of paper.history (Tables 2 and 3 print them as they are)
 INTRINSICS_HISTORY_COLUMNS = ("iteration", "fx_px", "tan_theta0", "u0_px")  # Section 2.2
@@ -64,6 +65,8 @@ class Calibration:
     board_distance_mm: float | None = None  # session.yaml's board.distance_mm, where stated
     # mrcal.unstated_head_cone_px ({fx, u0}), read whether the fit converged or not
     unstated_head_cone_px: dict = field(default_factory=dict)
+    # mrcal.unstated_head_bound (`linecal.headbound`), read whether the fit converged or not
+    unstated_head_bound: HeadBound | None = None
 
     @property
     def converged(self) -> bool:
@@ -174,6 +177,7 @@ def parse_calibration(doc: dict, path) -> Calibration:
             else None
         ),
         unstated_head_cone_px=_cone(path, doc),
+        unstated_head_bound=_bound(path, doc),
     )
 
 
@@ -185,6 +189,17 @@ def _cone(path, doc: dict) -> dict:
         return {}
     where = "mrcal.unstated_head_cone_px."
     return {q: finite(path, f"{where}{q}", required(path, cone, q, where)) for q in ("fx", "u0")}
+
+
+def _bound(path, doc: dict) -> HeadBound | None:
+    """mrcal.unstated_head_bound as a HeadBound, or None where the block has none."""
+    mrcal = doc.get("mrcal")
+    bound = mrcal.get("unstated_head_bound") if isinstance(mrcal, dict) else None
+    if not bound:
+        return None
+    where = "mrcal.unstated_head_bound."
+    keys = ("tilt_max_deg", "fx_ratio")
+    return HeadBound(*(finite(path, f"{where}{k}", required(path, bound, k, where)) for k in keys))
 
 
 def read_calibration(path: str | Path) -> Calibration:

@@ -40,8 +40,8 @@ from linecal.errors import LinecalError
 
 from .fit import (
     fit_observations,
+    unstated_head_bound,
     unstated_head_cone_fit,
-    unstated_head_failure,
     with_systematic_pan_sigma,
     with_unstated_head,
 )
@@ -196,14 +196,11 @@ def fit_session(
     text per stage.
     """
     settings = settings or FitSettings()
-    try:
-        fit = fit_observations(obs, meta, settings, initial, progress=progress)
-    except LinecalError as e:  # an unstated head's cone still measured
-        raise unstated_head_failure(e, obs, meta, settings) from None
+    fit = fit_observations(obs, meta, settings, initial, progress=progress)
     unstated = fit.problem is not None and fit.problem.unstated_tilt_rad is not None
     cone = unstated_head_cone_fit(obs, meta, settings) if unstated else None
     fit = with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, settings)
-    fit = with_unstated_head(fit, cone)
+    fit = with_unstated_head(fit, cone, unstated_head_bound(obs, meta, settings))
     if not settings.cross_validation:
         return fit
     t0 = time.perf_counter()

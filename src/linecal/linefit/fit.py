@@ -23,6 +23,7 @@ import numpy as np
 from linecal import lensmodel as lm
 from linecal.errors import LinecalError
 from linecal.head import as_pan_over_tilt
+from linecal.headbound import HeadBound
 
 from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
@@ -538,32 +539,53 @@ def unstated_head_cone(problem: Problem, lay: Layout, state: FitState) -> dict:
     """{fx, u0: px} of the pan_over_tilt head's model on the unstated tilts of the plane's
     `problem` (`Problem.unstated_tilt_rad`), refitted from the plane's `state` with its
     layout (`_as_cone`, the fit's solver, UNSTATED_ITERATIONS): where the head's own fit
-    of the edges (`unstated_head_cone_fit`) gives no result. Empty without tilts."""
+    of the edges (`unstated_head_cone_fit`) gives no result. Empty without tilts or
+    where the refit ends on no finite value (the record then falls back on
+    `unstated_head_bound`)."""
     if problem.unstated_tilt_rad is None:
         return {}
     cone, cone_lay, start = _as_cone(problem, lay, state)
     g = levenberg_marquardt(cone, cone_lay, start, UNSTATED_ITERATIONS).state.g
-    return {k: float(g[cone.global_index[k]]) for k in ("fx", "u0")}
+    out = {k: float(g[cone.global_index[k]]) for k in ("fx", "u0")}
+    return out if all(math.isfinite(v) for v in out.values()) else {}
+
+
+def _unstated_tilts(obs: Mapping, meta: Mapping, settings: FitSettings):
+    """obs's tilt_deg where session.yaml states no head and the logged tilts differ
+    between stripes (obs carries them then, `linecal.head.with_tilt`) and mrcal_fit
+    unstated_head is widen; else None."""
+    turntable = meta.get("turntable") or {}
+    if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
+        return None
+    return np.asarray(obs["tilt_deg"], dtype=float)
 
 
 def unstated_head_cone_fit(obs: Mapping, meta: Mapping, settings: FitSettings) -> dict:
     """{fx, u0: px} of the fit of `obs` on a pan_over_tilt head (session.yaml's
     turntable.head set to it: the fit the session gets with the head stated), where
-    session.yaml states no head and the logged tilts differ between stripes (obs
-    carries tilt_deg, `linecal.head.with_tilt`; mrcal_fit unstated_head: widen): the
-    answer of the other hypothesis on the same edges, from which recommend measures the
-    answer of record (the plane's or the paper's); empty otherwise or where that fit
-    gives no result. Its own fit, not the plane's solution refitted: the plane frees
-    psi_s where the cone's misfit makes the offset look significant, and with psi_s free
-    the cone's refit stops along u0's weak direction, short of the head's fit."""
-    turntable = meta.get("turntable") or {}
-    if "tilt_deg" not in obs or settings.unstated_head != "widen" or turntable.get("head"):
+    obs carries unstated tilts (`_unstated_tilts`): the answer of the other hypothesis
+    on the same edges, from which recommend measures the answer of record (the plane's
+    or the paper's); empty otherwise or where that fit gives no result. Its own fit,
+    not the plane's solution refitted: the plane frees psi_s where the cone's misfit
+    makes the offset look significant, and with psi_s free the cone's refit stops
+    along u0's weak direction, short of the head's fit."""
+    if _unstated_tilts(obs, meta, settings) is None:
         return {}
     try:
         cone = fit_observations(obs, as_pan_over_tilt(meta), settings)
     except LinecalError:
         return {}
-    return {q: float(cone.values[q]) for q in ("fx", "u0")}
+    out = {q: float(cone.values[q]) for q in ("fx", "u0")}
+    return out if all(math.isfinite(v) for v in out.values()) else {}
+
+
+def unstated_head_bound(obs: Mapping, meta: Mapping, settings: FitSettings) -> dict:
+    """mrcal.yaml's unstated_head_bound ({tilt_max_deg, fx_ratio}): the closed-form
+    bound of the logged tilts alone (`linecal.headbound.HeadBound`), where obs carries
+    unstated tilts (`_unstated_tilts`); empty otherwise. What the answer of record falls
+    back on where neither the cone's fit nor its refit gives a result."""
+    tilt_deg = _unstated_tilts(obs, meta, settings)
+    return {} if tilt_deg is None else HeadBound.from_tilts(tilt_deg).to_dict()
 
 
 def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None) -> dict:
@@ -578,23 +600,28 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
     along its weak fx-c_z direction, a response sharply peaked in the tilt zero;
     docs/method.md "The head"). A bias, not a sigma: recommend widens the answer of
     record by it. cone: the cone's {fx, u0} where already taken (else
-    `unstated_head_cone`). Zero without tilts."""
+    `unstated_head_cone`). Empty without tilts or where the cone has no result: no bias
+    is measured then (not a bias of 0)."""
     cone = unstated_head_cone(problem, lay, state) if cone is None else cone
     if not cone:
-        return {"fx": 0.0, "u0": 0.0}
+        return {}
     gi = problem.global_index
     return {k: abs(float(state.g[gi[k]]) - cone[k]) for k in ("fx", "u0")}
 
 
-def unstated_head_failure(error: LinecalError, obs: Mapping, meta: Mapping, settings):
-    """`error`, of a plane fit that gave no result, with `unstated_head_cone_px` ({fx, u0:
-    px}, `unstated_head_cone_fit`) where session.yaml states no head and the logged
-    tilts differ between stripes: recommend measures the paper's fallback from it
-    (`failed_fit_block` writes it); `error` as it is where that fit fails too."""
+def unstated_head_failure(obs: Mapping, meta: Mapping, settings: FitSettings) -> dict:
+    """The unstated head's keys of the block of a plane fit of `obs` that gave no result
+    (`linecal.workflow.steps.failed_fit_block` writes them): unstated_head_cone_px
+    ({fx, u0: px}, `unstated_head_cone_fit`, where that fit gives one) and
+    unstated_head_bound (`unstated_head_bound`), where obs carries unstated tilts;
+    empty otherwise (the block as without a head). recommend measures the paper's
+    fallback from them."""
     cone = unstated_head_cone_fit(obs, meta, settings)
-    if cone:
-        error.unstated_head_cone_px = cone
-    return error
+    bound = unstated_head_bound(obs, meta, settings)
+    return {
+        **({"unstated_head_cone_px": cone} if cone else {}),
+        **({"unstated_head_bound": bound} if bound else {}),
+    }
 
 
 # the unstated sensor.row_offset_px (v_row - cy) of a pan_over_tilt head taken as this
@@ -640,25 +667,32 @@ def row_offset_sigma(problem: Problem, lay: Layout, state: FitState) -> dict:
     return out
 
 
-def with_unstated_head(fit: LineFit, cone: Mapping | None = None) -> LineFit:
+def with_unstated_head(
+    fit: LineFit, cone: Mapping | None = None, bound: Mapping | None = None
+) -> LineFit:
     """The fit with `unstated_head_bias` and the cone's fx and u0 (`cone`: those of
-    `unstated_head_cone_fit`, else `unstated_head_cone`) where its problem has unstated
-    tilts, converged or not (where the plane did not converge, recommend's fallback is
-    widened by its distance from the cone's); and on a converged pan_over_tilt head
-    without sensor.row_offset_px `row_offset_sigma` in its held_sigma_px (and so its
-    stated sigmas)."""
+    `unstated_head_cone_fit`, else `unstated_head_cone`) and `bound`
+    (`unstated_head_bound`) where its problem has unstated tilts, converged or not
+    (where the plane did not converge, recommend's fallback is widened by its distance
+    from the cone's; where the cone has no result, by the bound); and on a converged
+    pan_over_tilt head without sensor.row_offset_px `row_offset_sigma` in its
+    held_sigma_px (and so its stated sigmas)."""
     p = fit.problem
     if p is None or not (p.cone or p.unstated_tilt_rad is not None):
         return fit
-    try:
-        if not p.cone:  # also where the plane did not converge: a fallback is widened by it
+    if not p.cone:  # also where the plane did not converge: a fallback is widened by it
+        fit = replace(fit, unstated_head_bound=dict(bound or {}))
+        try:
             cone = dict(cone) if cone else unstated_head_cone(p, fit.layout, fit.state)
-            bias = unstated_head_bias(p, fit.layout, fit.state, cone)
-            return replace(fit, unstated_head_px=bias, unstated_head_cone_px=cone)
-        if not fit.converged:
+        except np.linalg.LinAlgError:
             return fit
-        if p.row_offset_px is not None:  # stated: reported, not held (`row_offset_sigma`)
-            return fit
+        bias = unstated_head_bias(p, fit.layout, fit.state, cone)
+        return replace(fit, unstated_head_px=bias, unstated_head_cone_px=cone)
+    if not fit.converged:
+        return fit
+    if p.row_offset_px is not None:  # stated: reported, not held (`row_offset_sigma`)
+        return fit
+    try:
         row = row_offset_sigma(p, fit.layout, fit.state)
     except np.linalg.LinAlgError:
         return fit

@@ -121,6 +121,9 @@ class LineFit(FittedIntrinsics):
     # there: the fx and u0 (px) of the cone's model refitted on the same edges
     # (`fit.unstated_head_cone`): what a fallback's widening is measured from
     unstated_head_cone_px: dict[str, float] = field(default_factory=dict)
+    # there: the closed-form bound of the logged tilts (`fit.unstated_head_bound`,
+    # `linecal.headbound`), what the record falls back on where the cone has no result
+    unstated_head_bound: dict[str, float] = field(default_factory=dict)
     # a pan_over_tilt head's unstated row offset: its 1-sigma share of fx and u0 (px, in
     # held_sigma_px) and of the tilt offset and roll (deg, in stated_sigmas)
     # (`fit.row_offset_sigma`); empty otherwise
@@ -194,6 +197,8 @@ class LineFit(FittedIntrinsics):
             out["unstated_head_cone_px"] = {
                 q: float(x) for q, x in self.unstated_head_cone_px.items()
             }
+        if self.unstated_head_bound:
+            out["unstated_head_bound"] = dict(self.unstated_head_bound)
         if not self.converged:  # the last iterate is no result: no sigmas as if it were
             for k in [k for k in out if k.endswith(("_sigma_px", "_sigma"))]:
                 out[k] = None

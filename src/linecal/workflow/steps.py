@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -444,6 +445,7 @@ def fit_mrcal(
     Returns the linefit.LineFit, or None.
     """
     from linecal import linefit  # imports mrcal: only where the fit runs
+    from linecal.linefit.fit import unstated_head_failure
 
     meta = session.read_session_meta(session_yaml)
     fs = config.settings(linefit.FitSettings, settings, "mrcal_fit")
@@ -468,7 +470,10 @@ def fit_mrcal(
         LOG.warning(
             "the generalised fit gave no result: %s", e, exc_info=not isinstance(e, LinecalError)
         )
-        block = failed_fit_block(e, fs.lensmodel)
+        # an unstated head's cone and bound, carried into the block (linefit.fit)
+        tilted = isinstance(e, LinecalError) and obs is not None
+        unstated = unstated_head_failure(obs, meta, fs) if tilted else {}
+        block = failed_fit_block(e, fs.lensmodel, unstated)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
     if head.reads_turntable(meta, fs.unstated_head == "widen"):  # read for the tilts
         inputs["turntable"] = turntable_vnl
@@ -490,16 +495,17 @@ def fit_mrcal(
     return fit
 
 
-def failed_fit_block(error: Exception, lensmodel: str) -> dict:
-    """The mrcal block of a fit that gave no result: the error as the message (and its fix)."""
+def failed_fit_block(error: Exception, lensmodel: str, unstated: Mapping | None = None) -> dict:
+    """The mrcal block of a fit that gave no result: the error as the message (and its
+    fix), with `unstated`, an unstated head's cone and bound
+    (`linefit.fit.unstated_head_failure`; empty without one: the block as before)."""
     if isinstance(error, LinecalError):
-        cone = getattr(error, "unstated_head_cone_px", None)  # `fit.unstated_head_failure`
         return {
             "lensmodel": lensmodel,
             "converged": False,
             "message": error.problem,
             "fix": error.fix,
-            **({"unstated_head_cone_px": cone} if cone else {}),
+            **dict(unstated or {}),
         }
     return {
         "lensmodel": lensmodel,
