@@ -28,9 +28,12 @@ from linecal import head, simulate
 CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
 
 
-def _session(workflow_config, lens="08mm", stripes=6, stride=16, seed=1, offset=(0.8, 6.0)):
+def _session(
+    workflow_config, lens="08mm", stripes=6, stride=16, seed=1, offset=(0.8, 6.0), span=None
+):
     """(sim, edges, obs, meta without the head): a pan-over-tilt session whose session.yaml
-    states no head, its tilts logged (obs carries tilt_deg, as `head.with_tilt` gives it)."""
+    states no head, its tilts logged (obs carries tilt_deg, as `head.with_tilt` gives it,
+    where they differ between stripes: not at `span` 0)."""
     from benchmarks import obsim
     from benchmarks import sessions as bench_sessions
 
@@ -40,10 +43,14 @@ def _session(workflow_config, lens="08mm", stripes=6, stride=16, seed=1, offset=
     spec["turntable"]["sweep_stride_steps"] = stride  # fewer captures: a fast fit
     spec["geometry"]["axis_offset_mm"] = list(offset)
     spec["head"] = CONE | {"state_head": False}
+    if span is not None:
+        spec["head"]["tilt_span_deg"] = span
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     edges, obs = obsim.observe(sim, 0.03, np.random.default_rng(seed))
     meta = bench_sessions.session_meta(sim)
-    assert "head" not in meta["turntable"] and "tilt_deg" in obs
+    if np.ptp(obs["tilt_deg"]) <= head.TILT_SAME_DEG:  # one tilt: not read (`head.with_tilt`)
+        obs = {k: v for k, v in obs.items() if k != "tilt_deg"}
+    assert "head" not in meta["turntable"] and ("tilt_deg" in obs) == (span != 0)
     return sim, edges, obs, meta
 
 
@@ -256,3 +263,27 @@ def test_the_mount_without_its_head_is_widened(workflow_config):
     assert _covers(block, intr)
     plain = [({k: v for k, v in o.items() if k != "tilt_deg"}, m) for o, m in sessions]
     assert "unstated_head_px" not in fit_mount(plain, replace(settings)).to_dict()
+
+
+def test_a_mount_whose_sessions_partly_log_tilts_is_widened(workflow_config):
+    """The mount above, its 2000 mm session reached without tilting (every stripe at
+    one tilt: no tilt_deg, as `head.with_tilt` gives it), no head stated: the 1000 mm
+    session's cone still biases the joint fit beyond 3 of its sigmas, and the joint
+    fit again with that session on the cone (the other at tilt 0) widens the stated
+    sigmas to cover the truth."""
+    from linecal.linefit import FitSettings, fit_mount
+
+    sessions, intr = [], None
+    for seed, distance, span in ((1, 1000.0, 5.0), (2, 2000.0, 0.0)):
+        wf = copy.deepcopy(workflow_config)
+        wf["simulation"]["catalog"]["16mm"]["distance_mm"] = distance
+        sim, _, obs, meta = _session(wf, "16mm", 6, 32, seed, (0.0, 10.0), span)
+        sessions.append(({**obs}, {**meta, "mount": {"id": "m1"}, "lens": "16mm"}))
+        intr = sim.truth["intrinsics"]
+    assert "tilt_deg" in sessions[0][0] and "tilt_deg" not in sessions[1][0]
+    block = fit_mount(
+        sessions, FitSettings(cross_validation=False, unstated_head="widen")
+    ).to_dict()
+    assert set(block["unstated_head_px"]) == {"fx", "u0"}
+    assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_joint_px"]
+    assert _covers(block, intr)

@@ -556,17 +556,25 @@ def fit_mount(
 
 def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, say) -> MountFit:
     """The mount with the bias a pan_over_tilt head that its session.yaml files do not
-    state would leave, where every session logs its tilts (its observations carry
+    state would leave, where a session logs its tilts (its observations carry
     tilt_deg, `linecal.head.with_tilt`) and mrcal_fit unstated_head is widen: the joint
     fit again on the same edges with turntable.head: pan_over_tilt (the cone's model,
-    `fit_mount`), and |the mount's fx, u0 - the cone's| (`unstated_head_px`, by which
-    its stated fx and u0 sigmas are widened: `MountFit.to_dict`). Unchanged otherwise,
-    or with a note where the cone's joint fit gives no result."""
+    `fit_mount`; a session that logs no tilts at tilt 0 there, the paper's plane but for
+    the shared tilt offset's cos, of second order), and |the mount's fx, u0 - the
+    cone's| (`unstated_head_px`, by which its stated fx and u0 sigmas are widened:
+    `MountFit.to_dict`). Unchanged otherwise, or with a note where the cone's joint fit
+    gives no result."""
     fits = mount.session_fits
-    if not fits or any(f.problem.unstated_tilt_rad is None for f in fits):
+    if not fits or all(f.problem.unstated_tilt_rad is None for f in fits):
         return mount
-    say("the mount again on a pan_over_tilt head (the tilts are logged, no head is stated)")
-    cones = [(obs, as_pan_over_tilt(meta)) for obs, meta in sessions]
+    say("the mount again on a pan_over_tilt head (tilts are logged, no head is stated)")
+    cones = [
+        (
+            obs if f.problem.unstated_tilt_rad is not None else _at_tilt_zero(obs),
+            as_pan_over_tilt(meta),
+        )
+        for (obs, meta), f in zip(sessions, fits, strict=True)
+    ]
     try:
         cone = fit_mount(cones, settings, progress=say)
     except (LinecalError, np.linalg.LinAlgError) as e:
@@ -583,6 +591,11 @@ def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, s
     return replace(
         mount, unstated_head_px=bias, unstated_head_cone_px=values, notes=[*mount.notes, note]
     )
+
+
+def _at_tilt_zero(obs: Mapping) -> dict:
+    """obs of a session that logs no tilts (or one tilt), at tilt 0 on the cone."""
+    return {**obs, "tilt_deg": np.zeros(np.size(obs["u_px"]))}
 
 
 def _shared_free(problem: Problem, fits, settings: FitSettings, prior) -> list[str]:
