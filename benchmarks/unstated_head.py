@@ -22,10 +22,15 @@ and its tilts logged (`head.without_head`, as `linecal.head.with_tilt` gives the
 
 With --mount the --lenses are catalog mounts: each session's record as above, and
 the mount's joint result (`linefit.fit_mount`, widened by `with_unstated_head_mount`)
-as the record of the mount. From the command line BLAS runs on one thread, as in
-the workflow's jobs (`benchmarks.one_blas_thread`). Writes sessions.csv and
-summary.md into --out; --summarise CSV ..: the summary of earlier runs'
-sessions.csv; --doc: that page's region `head-unstated`.
+as the record of the mount. With --fallback (sessions only) the record as where
+neither the cone's fit nor its refit gives a result (`fallback`: the block without
+the cone's values, `linecal.recommend._bounded`): its path, |error| / stated sigma,
+the closed-form bound it was widened by (`linecal.headbound`) and that bound over
+the head's actual bias on its answer (|its fx, u0 - the cone's|, the cone's fit as
+the record takes it); the head-stated fit is then not run. From the command line
+BLAS runs on one thread, as in the workflow's jobs (`benchmarks.one_blas_thread`).
+Writes sessions.csv and summary.md into --out; --summarise CSV ..: the summary of
+earlier runs' sessions.csv; --doc: that page's region `head-unstated`.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
+from linecal.headbound import HeadBound
 from linecal.linefit.fit import unstated_head_failure
 from linecal.workflow.steps import failed_fit_block
 
@@ -85,7 +91,29 @@ def record_row(rec: dict, truth: dict, prefix: str) -> dict:
     return out
 
 
-def session_row(sim, edges: dict, obs: dict, settings) -> dict:
+def fallback_row(block: dict, pb, meta: dict, truth: dict) -> dict:
+    """The record where the cone has no result (module docstring, --fallback): keys
+    `fallback_`..."""
+    cone = block.get("unstated_head_cone_px")
+    bare = {
+        k: v for k, v in block.items() if k not in ("unstated_head_cone_px", "unstated_head_px")
+    }
+    rec = methods.answer_of_record(bare, pb, meta)
+    row = record_row(rec, truth, "fallback")
+    bound = block.get("unstated_head_bound")
+    if rec["method"] == "none" or not bound:
+        return row
+    px = HeadBound(**bound).bias_px(rec["fx_px"], rec["u0_px"], int(meta["sensor"]["pixels"]))
+    for q in QUANTITIES:
+        row[f"fallback_bound_{q}_px"] = px[q]
+        if cone:
+            bias = abs(float(rec[f"{q}_px"]) - cone[q])
+            row[f"fallback_bias_{q}_px"] = bias
+            row[f"fallback_bound_over_bias_{q}"] = px[q] / bias if bias > 0 else math.inf
+    return row
+
+
+def session_row(sim, edges: dict, obs: dict, settings, fallback: bool = False) -> dict:
     """One session's row (module docstring)."""
     truth = sim.truth["intrinsics"]
     stated_meta = bench_sessions.session_meta(sim)  # as read: with sensor.image_center_px
@@ -107,6 +135,8 @@ def session_row(sim, edges: dict, obs: dict, settings) -> dict:
     row["paper_converged"] = bool(pb[0].get("converged"))
     row |= record_row(methods.answer_of_record(block, pb, meta), truth, "rec")
     row |= record_row(methods.answer_of_record(_unwidened(block), pb, meta), truth, "unwidened")
+    if fallback:  # the cone's fit and refit as if they gave no result
+        return row | fallback_row(block, pb, meta, truth)
     try:  # the head stated: what its model removes
         stated = linefit.fit_session(obs, stated_meta, replace(settings, cross_validation=False))
         if stated.converged:
@@ -170,7 +200,7 @@ def run(args) -> list[dict]:
                     rows.append(
                         base
                         | {"record": "session", "distance_mm": distance}
-                        | session_row(sim, edges, obs, settings)
+                        | session_row(sim, edges, obs, settings, args.fallback)
                     )
                     _say(rows[-1])
                 if args.mount:
@@ -254,6 +284,8 @@ def summary(rows: list[dict], command: str) -> str:
         "| mean bias removed: fx px (%), u0 px |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    forced = [r for r in rows if "fallback_method" in r]
+    rows = [r for r in rows if "--fallback" not in r.get("command", "")]
     keys = dict.fromkeys(_key(r) for r in rows)
     for key in keys:
         lens, stride, span, kind = key
@@ -281,7 +313,45 @@ def summary(rows: list[dict], command: str) -> str:
             f"| {'; '.join(paths)} | {cells[0]} | {cells[1]} | {unw_cell} | {widen_cell} "
             f"| {removed} |"
         )
-    return "\n".join(out) + "\n"
+    return "\n".join(out + (fallback_summary(forced) if forced else [])) + "\n"
+
+
+def fallback_summary(rows: list[dict]) -> list[str]:
+    """The summary's lines of the --fallback rows: the record as where neither the
+    cone's fit nor its refit gives a result (module docstring)."""
+    out = [
+        "",
+        "The record as where neither the cone's fit nor its refit gives a result "
+        "(`--fallback`: the same sessions, the block without the cone's values): the fit's "
+        "result not used, the paper's widened for the offset and by the closed-form bound "
+        "of the tilts (`linecal.headbound`), or none. bound / bias: that bound over the "
+        "head's actual bias on the answer (|its value - the cone's fit|).",
+        "",
+        "| lens | stride | tilt span (deg) | sessions | record: count | fx abs z: max, rms "
+        "| u0 abs z: max, rms | mean bound: fx, u0 px | bound / bias fx: min, median "
+        "| bound / bias u0: min, median |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key in dict.fromkeys(_key(r) for r in rows):
+        lens, stride, span, _ = key
+        sel = [r for r in rows if _key(r) == key]
+        methods_cell = "; ".join(
+            f"{m}: {sum(1 for r in sel if r['fallback_method'] == m)}"
+            for m in sorted({r["fallback_method"] for r in sel})
+        )
+        cells = []
+        for q in QUANTITIES:
+            z = _values(sel, f"fallback_{q}_abs_z")
+            cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
+        bound = [_values(sel, f"fallback_bound_{q}_px") for q in QUANTITIES]
+        bound_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in bound)
+        ratio = [_values(sel, f"fallback_bound_over_bias_{q}") for q in QUANTITIES]
+        ratio_cells = [f"{v.min():.2g}, {np.median(v):.2g}" if v.size else "-" for v in ratio]
+        out.append(
+            f"| {lens} | {stride} | {span:g} | {len(sel)} | {methods_cell} | {cells[0]} "
+            f"| {cells[1]} | {bound_cell} | {ratio_cells[0]} | {ratio_cells[1]} |"
+        )
+    return out
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -299,6 +369,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--gear", type=float, default=1.0)
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
     ap.add_argument("--mount", action="store_true", help="--lenses are mounts")
+    ap.add_argument(
+        "--fallback", action="store_true", help="also the record as if the cone had no result"
+    )
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/" + REGION)
     ap.add_argument("--summarise", type=Path, nargs="+", default=None)
@@ -310,7 +383,7 @@ def command(args) -> str:
     out = f"--lenses {' '.join(args.lenses)} --seeds {args.seeds} --tilt-span-deg "
     out += " ".join(f"{x:g}" for x in args.tilt_span_deg)
     out += f" --stride {args.stride}" if args.stride else ""
-    return out + (" --mount" if args.mount else "")
+    return out + (" --mount" if args.mount else "") + (" --fallback" if args.fallback else "")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -287,3 +287,31 @@ def test_a_mount_whose_sessions_partly_log_tilts_is_widened(workflow_config):
     assert set(block["unstated_head_px"]) == {"fx", "u0"}
     assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_joint_px"]
     assert _covers(block, intr)
+
+
+def test_a_mount_whose_cone_fails_states_no_sigma(workflow_config, monkeypatch):
+    """The partly tilting mount above, the joint fit on a pan_over_tilt head made to
+    fail: no bias is measured and the closed-form bound does not hold for a joint fit
+    that frees the offset, so the mount states no fx and u0 sigma (its joint fit's own
+    kept beside them, which misses the truth by more than 3 of them) and says why."""
+    from linecal.errors import LinecalError
+    from linecal.linefit import FitSettings, fit_mount
+    from linecal.linefit import mount as mount_module
+
+    def cone_fails(*_args, **_kwargs):
+        raise LinecalError(None, "the cone's joint fit made to fail", "none")
+
+    sessions, intr = [], None
+    for seed, distance, span in ((1, 1000.0, 5.0), (2, 2000.0, 0.0)):
+        wf = copy.deepcopy(workflow_config)
+        wf["simulation"]["catalog"]["16mm"]["distance_mm"] = distance
+        sim, _, obs, meta = _session(wf, "16mm", 6, 32, seed, (0.0, 10.0), span)
+        sessions.append((obs, {**meta, "mount": {"id": "m1"}, "lens": "16mm"}))
+        intr = sim.truth["intrinsics"]
+    monkeypatch.setattr(mount_module, "fit_mount", cone_fails)  # the refit's call only
+    settings = FitSettings(cross_validation=False, unstated_head="widen")
+    block = fit_mount(sessions, settings).to_dict()
+    assert block["fx_sigma_px"] is None and block["u0_sigma_px"] is None
+    assert "unstated_head_px" not in block
+    assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_joint_px"]
+    assert any("no fx and u0 sigma stated" in n and "made to fail" in n for n in block["notes"])

@@ -466,6 +466,8 @@ class MountFit(FittedIntrinsics):
     # and that head's joint fx, u0 (`with_unstated_head_mount`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
     unstated_head_cone_px: dict[str, float] = field(default_factory=dict)
+    # there, where that head's joint fit gave no result: why no fx, u0 sigma is stated
+    unstated_head_unbounded: str = ""
 
     def stated_sigmas(self) -> dict[str, float | None]:
         """The sigmas with an unstated row offset's share (`row_offset_share`); the
@@ -481,6 +483,8 @@ class MountFit(FittedIntrinsics):
         v, s = self.values, self.stated_sigmas()
         for q, d in self.unstated_head_px.items():  # the stated sigma covers the bias
             s[q] = math.hypot(s[q], d) if s[q] is not None else None
+        if self.unstated_head_unbounded:  # no bias measured, none bounded: no sigma claimed
+            s["fx"] = s["u0"] = None
         a = self.u_m_angle_rad
         head = headframe.camera_to_head(v["c_x"], v["c_z"], a)
         head_sigma = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
@@ -508,11 +512,12 @@ class MountFit(FittedIntrinsics):
             "notes": list(self.notes),
             "sessions": self.sessions,
         }
-        if self.unstated_head_px:  # `with_unstated_head_mount`
+        if self.unstated_head_px or self.unstated_head_unbounded:  # `with_unstated_head_mount`
             out["fx_sigma_joint_px"], out["u0_sigma_joint_px"] = (
                 self.sigmas["fx"],
                 self.sigmas["u0"],
             )
+        if self.unstated_head_px:
             out["unstated_head_px"] = dict(self.unstated_head_px)
             out["unstated_head_cone_px"] = dict(self.unstated_head_cone_px)
         return fileio.to_plain(out, nan_as_none=True)
@@ -562,8 +567,10 @@ def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, s
     `fit_mount`; a session that logs no tilts at tilt 0 there, the paper's plane but for
     the shared tilt offset's cos, of second order), and |the mount's fx, u0 - the
     cone's| (`unstated_head_px`, by which its stated fx and u0 sigmas are widened:
-    `MountFit.to_dict`). Unchanged otherwise, or with a note where the cone's joint fit
-    gives no result."""
+    `MountFit.to_dict`). Unchanged otherwise. Where the cone's joint fit gives no result
+    the mount states no fx and u0 sigma (`unstated_head_unbounded`, a note): the
+    closed-form bound of the tilts (`linecal.headbound`) does not hold for a joint fit
+    that frees the offset (docs/benchmarks/accuracy.md, region head-unstated)."""
     fits = mount.session_fits
     if not fits or all(f.problem.unstated_tilt_rad is None for f in fits):
         return mount
@@ -579,8 +586,11 @@ def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, s
         cone = fit_mount(cones, settings, progress=say)
     except (LinecalError, np.linalg.LinAlgError) as e:
         why = e.problem if isinstance(e, LinecalError) else str(e)
-        note = f"no bias of an unstated pan_over_tilt head: its joint fit failed ({why})"
-        return replace(mount, notes=[*mount.notes, note])
+        note = (
+            "no fx and u0 sigma stated: the bias of an unstated pan_over_tilt head (the "
+            f"tilts logged differ between stripes) is not measured, its joint fit failed ({why})"
+        )
+        return replace(mount, unstated_head_unbounded=why, notes=[*mount.notes, note])
     values = {q: float(cone.values[q]) for q in ("fx", "u0")}
     bias = {q: abs(float(mount.values[q]) - values[q]) for q in values}
     note = (
