@@ -22,12 +22,14 @@ and its tilts logged (`head.without_head`, as `linecal.head.with_tilt` gives the
 
 With --mount the --lenses are catalog mounts: each session's record as above, and
 the mount's joint result (`linefit.fit_mount`, widened by `with_unstated_head_mount`)
-as the record of the mount. With --fallback (sessions only) the record as where
+as the record of the mount. With --fallback (the sessions' records only) the record as where
 neither the cone's fit nor its refit gives a result (`fallback`: the block without
 the cone's values, `linecal.recommend._bounded`): its path, |error| / stated sigma,
 the closed-form bound it was widened by (`linecal.headbound`) and that bound over
-the head's actual bias on its answer (|its fx, u0 - the cone's|, the cone's fit as
-the record takes it); the head-stated fit is then not run. From the command line
+its answer's actual |error| (the head's bias and the rest: the cone's fit is no
+measure of it, its own u0 several px off at 16 mm), and the plane fit's bias (its
+`unstated_head_px`) over the bound, why the fit's result is not used; the
+head-stated fit is then not run. From the command line
 BLAS runs on one thread, as in the workflow's jobs (`benchmarks.one_blas_thread`).
 Writes sessions.csv and summary.md into --out; --summarise CSV ..: the summary of
 earlier runs' sessions.csv; --doc: that page's region `head-unstated`.
@@ -94,22 +96,26 @@ def record_row(rec: dict, truth: dict, prefix: str) -> dict:
 def fallback_row(block: dict, pb, meta: dict, truth: dict) -> dict:
     """The record where the cone has no result (module docstring, --fallback): keys
     `fallback_`..."""
-    cone = block.get("unstated_head_cone_px")
-    bare = {
-        k: v for k, v in block.items() if k not in ("unstated_head_cone_px", "unstated_head_px")
-    }
+    stripped = ("unstated_head_cone_px", "unstated_head_px")
+    bare = {k: v for k, v in block.items() if k not in stripped}
     rec = methods.answer_of_record(bare, pb, meta)
     row = record_row(rec, truth, "fallback")
     bound = block.get("unstated_head_bound")
-    if rec["method"] == "none" or not bound:
+    if not bound:
         return row
-    px = HeadBound(**bound).bias_px(rec["fx_px"], rec["u0_px"], int(meta["sensor"]["pixels"]))
+    pixels = int(meta["sensor"]["pixels"])
+    at_truth = HeadBound(**bound).bias_px(truth["fx_px"], truth["u0_px"], pixels)
+    for q in QUANTITIES:  # the plane fit's bias (the cone's fit minus it) over the bound
+        bias = block.get("unstated_head_px", {}).get(q)
+        if bias is not None:
+            row[f"fallback_fit_bias_over_bound_{q}"] = bias / at_truth[q]
+    if rec["method"] == "none":
+        return row
+    px = HeadBound(**bound).bias_px(rec["fx_px"], rec["u0_px"], pixels)
     for q in QUANTITIES:
         row[f"fallback_bound_{q}_px"] = px[q]
-        if cone:
-            bias = abs(float(rec[f"{q}_px"]) - cone[q])
-            row[f"fallback_bias_{q}_px"] = bias
-            row[f"fallback_bound_over_bias_{q}"] = px[q] / bias if bias > 0 else math.inf
+        err = abs(row[f"fallback_{q}_err_px"])
+        row[f"fallback_bound_over_error_{q}"] = px[q] / err if err > 0 else math.inf
     return row
 
 
@@ -203,7 +209,7 @@ def run(args) -> list[dict]:
                         | session_row(sim, edges, obs, settings, args.fallback)
                     )
                     _say(rows[-1])
-                if args.mount:
+                if args.mount and not args.fallback:  # --fallback: the sessions' records
                     rows.append(base | {"record": "mount"} | mount_row(items, settings))
                     _say(rows[-1])
     return rows
@@ -324,13 +330,15 @@ def fallback_summary(rows: list[dict]) -> list[str]:
         "The record as where neither the cone's fit nor its refit gives a result "
         "(`--fallback`: the same sessions, the block without the cone's values): the fit's "
         "result not used, the paper's widened for the offset and by the closed-form bound "
-        "of the tilts (`linecal.headbound`), or none. bound / bias: that bound over the "
-        "head's actual bias on the answer (|its value - the cone's fit|).",
+        "of the tilts (`linecal.headbound`), or none. bound / error: that bound over the "
+        "answer's actual |error| (the head's bias and the rest); the fit's bias / bound: "
+        "the plane fit's bias (|its value - the cone's fit|) over the same bound, why its "
+        "result is not used.",
         "",
         "| lens | stride | tilt span (deg) | sessions | record: count | fx abs z: max, rms "
-        "| u0 abs z: max, rms | mean bound: fx, u0 px | bound / bias fx: min, median "
-        "| bound / bias u0: min, median |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| u0 abs z: max, rms | mean bound: fx, u0 px | bound / error fx: min, median "
+        "| bound / error u0: min, median | the fit's bias / bound: max fx, u0 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key in dict.fromkeys(_key(r) for r in rows):
         lens, stride, span, _ = key
@@ -345,11 +353,13 @@ def fallback_summary(rows: list[dict]) -> list[str]:
             cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
         bound = [_values(sel, f"fallback_bound_{q}_px") for q in QUANTITIES]
         bound_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in bound)
-        ratio = [_values(sel, f"fallback_bound_over_bias_{q}") for q in QUANTITIES]
+        ratio = [_values(sel, f"fallback_bound_over_error_{q}") for q in QUANTITIES]
         ratio_cells = [f"{v.min():.2g}, {np.median(v):.2g}" if v.size else "-" for v in ratio]
+        fit = [_values(sel, f"fallback_fit_bias_over_bound_{q}") for q in QUANTITIES]
+        fit_cell = ", ".join(f"{v.max():.2g}" if v.size else "-" for v in fit)
         out.append(
             f"| {lens} | {stride} | {span:g} | {len(sel)} | {methods_cell} | {cells[0]} "
-            f"| {cells[1]} | {bound_cell} | {ratio_cells[0]} | {ratio_cells[1]} |"
+            f"| {cells[1]} | {bound_cell} | {ratio_cells[0]} | {ratio_cells[1]} | {fit_cell} |"
         )
     return out
 
