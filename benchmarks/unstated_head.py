@@ -335,13 +335,14 @@ def fallback_summary(rows: list[dict]) -> list[str]:
         "the plane fit's bias (|its value - the cone's fit|) over the same bound, why its "
         "result is not used.",
         "",
-        "| lens | stride | tilt span (deg) | sessions | record: count | fx abs z: max, rms "
+        "| lens | stride | tilt span (deg) | record | sessions | paths: count "
+        "| fx abs z: max, rms "
         "| u0 abs z: max, rms | mean bound: fx, u0 px | bound / error fx: min, median "
         "| bound / error u0: min, median | the fit's bias / bound: max fx, u0 |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for key in dict.fromkeys(_key(r) for r in rows):
-        lens, stride, span, _ = key
+        lens, stride, span, kind = key
         sel = [r for r in rows if _key(r) == key]
         methods_cell = "; ".join(
             f"{m}: {sum(1 for r in sel if r['fallback_method'] == m)}"
@@ -358,7 +359,7 @@ def fallback_summary(rows: list[dict]) -> list[str]:
         fit = [_values(sel, f"fallback_fit_bias_over_bound_{q}") for q in QUANTITIES]
         fit_cell = ", ".join(f"{v.max():.2g}" if v.size else "-" for v in fit)
         out.append(
-            f"| {lens} | {stride} | {span:g} | {len(sel)} | {methods_cell} | {cells[0]} "
+            f"| {lens} | {stride} | {span:g} | {kind} | {len(sel)} | {methods_cell} | {cells[0]} "
             f"| {cells[1]} | {bound_cell} | {ratio_cells[0]} | {ratio_cells[1]} | {fit_cell} |"
         )
     return out
