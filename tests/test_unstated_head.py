@@ -11,7 +11,11 @@ true fx and u0 the simulator knows:
   raises (fit_mrcal's failure block);
 - each path of the record (the fit, the paper as fallback, the fit widened by its
   halves) is widened by its own distance from the cone's answer and covers the truth;
-- the mount's joint result without its head is widened to cover its error.
+- the mount's joint result without its head is widened to cover its error, also
+  where only one of its sessions logs tilts;
+- where neither the cone's fit nor its refit gives a result, the logged tilts' own
+  bound widens the paper's fallback (the failure block fit_mrcal writes carries it
+  as a value), the fit's result is not the record, and a mount states no sigma.
 """
 
 from __future__ import annotations
@@ -315,3 +319,51 @@ def test_a_mount_whose_cone_fails_states_no_sigma(workflow_config, monkeypatch):
     assert "unstated_head_px" not in block
     assert abs(block["fx_px"] - intr["fx_px"]) > 3 * block["fx_sigma_joint_px"]
     assert any("no fx and u0 sigma stated" in n and "made to fail" in n for n in block["notes"])
+
+
+def test_the_failure_block_fit_mrcal_writes_carries_the_bound(workflow_config, tmp_path):
+    """A small 6 mm session written to disk, session.yaml stating no head and its
+    turntable.vnl logging a tilt per stripe (-3, 0, +3 deg), the fit made to give no
+    result (min_edge_observations out of reach, the cone's fit too): mrcal.yaml's
+    failure block carries the tilts' bound as a value (tau_max 3 deg + the zero's
+    allowance), no cone, and calibration.yaml's answer of record is the paper's,
+    widened by fx (1 - cos tau_max); the same session without the tilts writes the
+    failure block as before, without it."""
+    from linecal import safeyaml, session
+    from linecal.calibration import SESSION_FILES, write_calibration
+    from linecal.headbound import TILT_ZERO_DEG
+    from linecal.workflow import steps
+
+    cfg = copy.deepcopy(workflow_config["simulation"])
+    cfg["board"]["stripes"] = 3
+    data, res = tmp_path / "data" / "s01", tmp_path / "res"
+    steps.simulate(cfg, "06mm", 1, data)
+    files = {n: data / f for n, f in SESSION_FILES.items()}
+    meta = safeyaml.load(files["session_yaml"])
+    meta["turntable"].pop("head", None)
+    s = session.load_session_files(*files.values())
+    table = session.read_turntable(files["turntable"])
+    tilts = {1: -3.0, 2: 0.0, 3: 3.0}
+    table["tilt_deg"] = np.array([tilts[int(k)] for k in table["stripe"]])
+    session.write_session(data, meta, s.image, table)
+    steps.extract_edges(*files.values(), res / "edges.vnl", res / "observations.vnl.gz")
+    steps.solve_paper(files["session_yaml"], res / "edges.vnl", res / "paper.yaml")
+    fails = {**workflow_config["mrcal_fit"], "min_edge_observations": 1_000_000}
+    args = (files["session_yaml"], res / "observations.vnl.gz")
+    steps.fit_mrcal(*args, res / "mrcal.yaml", res / "r.vnl.gz", fails)
+    block = safeyaml.load(res / "mrcal.yaml", result=True)["mrcal"]
+    assert block["converged"] is False and "unstated_head_cone_px" not in block
+    tau = 3.0 + TILT_ZERO_DEG
+    assert block["unstated_head_bound"]["tilt_max_deg"] == pytest.approx(tau)
+    rec = write_calibration(
+        files, res / "paper.yaml", "lab/s01", res / "calibration.yaml", res / "mrcal.yaml"
+    )
+    paper = safeyaml.load(res / "paper.yaml", result=True)["paper"]
+    assert rec["method"] == "paper" and "closed-form bound" in rec["reason"]
+    fx_bound = (1 - math.cos(math.radians(tau))) * paper["fx_px"]
+    assert rec["fx_sigma_px"] > fx_bound
+    plain = {k: v for k, v in table.items() if k != "tilt_deg"}
+    session.write_session(data, meta, s.image, plain)
+    steps.fit_mrcal(*args, res / "plain.yaml", res / "p.vnl.gz", fails)
+    plain_block = safeyaml.load(res / "plain.yaml", result=True)["mrcal"]
+    assert set(plain_block) == {"lensmodel", "converged", "message", "fix"}

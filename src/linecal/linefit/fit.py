@@ -609,14 +609,19 @@ def unstated_head_bias(problem: Problem, lay: Layout, state: FitState, cone=None
     return {k: abs(float(state.g[gi[k]]) - cone[k]) for k in ("fx", "u0")}
 
 
-def unstated_head_failure(obs: Mapping, meta: Mapping, settings: FitSettings) -> dict:
+def unstated_head_failure(
+    obs: Mapping, meta: Mapping, settings: FitSettings, failures=(LinecalError,)
+) -> dict:
     """The unstated head's keys of the block of a plane fit of `obs` that gave no result
     (`linecal.workflow.steps.failed_fit_block` writes them): unstated_head_cone_px
-    ({fx, u0: px}, `unstated_head_cone_fit`, where that fit gives one) and
-    unstated_head_bound (`unstated_head_bound`), where obs carries unstated tilts;
-    empty otherwise (the block as without a head). recommend measures the paper's
-    fallback from them."""
-    cone = unstated_head_cone_fit(obs, meta, settings)
+    ({fx, u0: px}, `unstated_head_cone_fit`, where that fit gives one: `failures`, the
+    caller's exceptions of a fit without a result, are none) and unstated_head_bound
+    (`unstated_head_bound`), where obs carries unstated tilts; empty otherwise (the
+    block as without a head). recommend measures the paper's fallback from them."""
+    try:
+        cone = unstated_head_cone_fit(obs, meta, settings)
+    except failures:  # the plane's failure again, on the cone
+        cone = {}
     bound = unstated_head_bound(obs, meta, settings)
     return {
         **({"unstated_head_cone_px": cone} if cone else {}),

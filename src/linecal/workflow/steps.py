@@ -471,8 +471,7 @@ def fit_mrcal(
             "the generalised fit gave no result: %s", e, exc_info=not isinstance(e, LinecalError)
         )
         # an unstated head's cone and bound, carried into the block (linefit.fit)
-        tilted = isinstance(e, LinecalError) and obs is not None
-        unstated = unstated_head_failure(obs, meta, fs) if tilted else {}
+        unstated = {} if obs is None else unstated_head_failure(obs, meta, fs, METHOD_FAILURES)
         block = failed_fit_block(e, fs.lensmodel, unstated)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
     if head.reads_turntable(meta, fs.unstated_head == "widen"):  # read for the tilts
@@ -512,6 +511,7 @@ def failed_fit_block(error: Exception, lensmodel: str, unstated: Mapping | None 
         "converged": False,
         "message": f"the fit failed ({type(error).__name__}: {error})",
         "fix": "report it with the session (the log has the traceback)",
+        **dict(unstated or {}),
     }
 
 
