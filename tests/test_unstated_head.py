@@ -26,6 +26,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import yaml
 
 from linecal import head, simulate
 
@@ -331,7 +332,9 @@ def test_the_failure_block_fit_mrcal_writes_carries_the_bound(workflow_config, t
     failure block as before, without it."""
     from linecal import safeyaml, session
     from linecal.calibration import SESSION_FILES, write_calibration
+    from linecal.errors import LinecalError
     from linecal.headbound import TILT_ZERO_DEG
+    from linecal.record import read_calibration
     from linecal.workflow import steps
 
     cfg = copy.deepcopy(workflow_config["simulation"])
@@ -362,6 +365,11 @@ def test_the_failure_block_fit_mrcal_writes_carries_the_bound(workflow_config, t
     assert rec["method"] == "paper" and "closed-form bound" in rec["reason"]
     fx_bound = (1 - math.cos(math.radians(tau))) * paper["fx_px"]
     assert rec["fx_sigma_px"] > fx_bound
+    doc = yaml.safe_load((res / "calibration.yaml").read_text())  # a broken bound: named
+    doc["mrcal"]["unstated_head_bound"]["fx_ratio"] = "x"
+    (res / "broken.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(LinecalError, match=r"mrcal\.unstated_head_bound\.fx_ratio: 'x'"):
+        read_calibration(res / "broken.yaml")
     plain = {k: v for k, v in table.items() if k != "tilt_deg"}
     session.write_session(data, meta, s.image, plain)
     steps.fit_mrcal(*args, res / "plain.yaml", res / "p.vnl.gz", fails)
