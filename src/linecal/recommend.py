@@ -180,8 +180,9 @@ def recommend(cal: Calibration) -> Recommendation:
     turntable.head is stated."""
     rec = _recommend(cal)
     bias = unstated_head_bias(cal, rec)
-    if not bias:
-        return _bounded(cal, rec) if cal.unstated_head_bound is not None else rec
+    if not bias:  # with the cone's values measured: `rec` is none (or a block before them)
+        measured = cal.unstated_head_cone_px or (cal.mrcal or {}).get("unstated_head_px")
+        return rec if measured or cal.unstated_head_bound is None else _bounded(cal, rec)
     reason = (
         f"{rec.reason}; its fx and u0 sigmas widened by {bias['fx']:.3g} px and "
         f"{bias['u0']:.3g} px, the bias a pan_over_tilt head would leave (its distance from "
