@@ -22,10 +22,17 @@ and its tilts logged (`head.without_head`, as `linecal.head.with_tilt` gives the
 
 With --mount the --lenses are catalog mounts: each session's record as above, and
 the mount's joint result (`linefit.fit_mount`, widened by `with_unstated_head_mount`)
-as the record of the mount. From the command line BLAS runs on one thread, as in
-the workflow's jobs (`benchmarks.one_blas_thread`). Writes sessions.csv and
-summary.md into --out; --summarise CSV ..: the summary of earlier runs'
-sessions.csv; --doc: that page's region `head-unstated`.
+as the record of the mount. With --fallback (the sessions' records only) the record as where
+neither the cone's fit nor its refit gives a result (`fallback`: the block without
+the cone's values, `linecal.recommend._bounded`): its path, |error| / stated sigma,
+the closed-form bound it was widened by (`linecal.headbound`) and that bound over
+its answer's actual |error| (the head's bias and the rest: the cone's fit is no
+measure of it, its own u0 several px off at 16 mm), and the plane fit's bias (its
+`unstated_head_px`) over the bound, why the fit's result is not used; the
+head-stated fit is then not run. From the command line
+BLAS runs on one thread, as in the workflow's jobs (`benchmarks.one_blas_thread`).
+Writes sessions.csv and summary.md into --out; --summarise CSV ..: the summary of
+earlier runs' sessions.csv; --doc: that page's region `head-unstated`.
 """
 
 from __future__ import annotations
@@ -46,6 +53,9 @@ from benchmarks import sessions as bench_sessions
 from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
+from linecal.headbound import HeadBound
+from linecal.linefit.fit import unstated_head_failure
+from linecal.workflow.steps import failed_fit_block
 
 ROOT = Path(__file__).resolve().parents[1]
 REGION = "head-unstated"
@@ -83,7 +93,33 @@ def record_row(rec: dict, truth: dict, prefix: str) -> dict:
     return out
 
 
-def session_row(sim, edges: dict, obs: dict, settings) -> dict:
+def fallback_row(block: dict, pb, meta: dict, truth: dict) -> dict:
+    """The record where the cone has no result (module docstring, --fallback): keys
+    `fallback_`..."""
+    stripped = ("unstated_head_cone_px", "unstated_head_px")
+    bare = {k: v for k, v in block.items() if k not in stripped}
+    rec = methods.answer_of_record(bare, pb, meta)
+    row = record_row(rec, truth, "fallback")
+    bound = block.get("unstated_head_bound")
+    if not bound:
+        return row
+    pixels = int(meta["sensor"]["pixels"])
+    at_truth = HeadBound(**bound).bias_px(truth["fx_px"], truth["u0_px"], pixels)
+    for q in QUANTITIES:  # the plane fit's bias (the cone's fit minus it) over the bound
+        bias = block.get("unstated_head_px", {}).get(q)
+        if bias is not None:
+            row[f"fallback_fit_bias_over_bound_{q}"] = bias / at_truth[q]
+    if rec["method"] == "none":
+        return row
+    px = HeadBound(**bound).bias_px(rec["fx_px"], rec["u0_px"], pixels)
+    for q in QUANTITIES:
+        row[f"fallback_bound_{q}_px"] = px[q]
+        err = abs(row[f"fallback_{q}_err_px"])
+        row[f"fallback_bound_over_error_{q}"] = px[q] / err if err > 0 else math.inf
+    return row
+
+
+def session_row(sim, edges: dict, obs: dict, settings, fallback: bool = False) -> dict:
     """One session's row (module docstring)."""
     truth = sim.truth["intrinsics"]
     stated_meta = bench_sessions.session_meta(sim)  # as read: with sensor.image_center_px
@@ -92,13 +128,10 @@ def session_row(sim, edges: dict, obs: dict, settings) -> dict:
     row["tilt_in_obs"] = "tilt_deg" in o
     try:
         fit = linefit.fit_session(o, meta, settings)
-    except LinecalError as e:
+        block = fit.to_dict()
+    except LinecalError as e:  # the block fit_mrcal writes, with the cone and the bound
         fit, row["fit_error"] = None, e.problem
-    block = (
-        fit.to_dict()
-        if fit is not None
-        else {"lensmodel": settings.lensmodel, "converged": False, "message": row["fit_error"]}
-    )
+        block = failed_fit_block(e, settings.lensmodel, unstated_head_failure(o, meta, settings))
     row["fit_converged"] = bool(block.get("converged"))
     row["cv_ok"] = (block.get("cross_validation") or {}).get("ok")
     if fit is not None:
@@ -108,6 +141,8 @@ def session_row(sim, edges: dict, obs: dict, settings) -> dict:
     row["paper_converged"] = bool(pb[0].get("converged"))
     row |= record_row(methods.answer_of_record(block, pb, meta), truth, "rec")
     row |= record_row(methods.answer_of_record(_unwidened(block), pb, meta), truth, "unwidened")
+    if fallback:  # the cone's fit and refit as if they gave no result
+        return row | fallback_row(block, pb, meta, truth)
     try:  # the head stated: what its model removes
         stated = linefit.fit_session(obs, stated_meta, replace(settings, cross_validation=False))
         if stated.converged:
@@ -171,10 +206,10 @@ def run(args) -> list[dict]:
                     rows.append(
                         base
                         | {"record": "session", "distance_mm": distance}
-                        | session_row(sim, edges, obs, settings)
+                        | session_row(sim, edges, obs, settings, args.fallback)
                     )
                     _say(rows[-1])
-                if args.mount:
+                if args.mount and not args.fallback:  # --fallback: the sessions' records
                     rows.append(base | {"record": "mount"} | mount_row(items, settings))
                     _say(rows[-1])
     return rows
@@ -255,6 +290,8 @@ def summary(rows: list[dict], command: str) -> str:
         "| mean bias removed: fx px (%), u0 px |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
+    forced = [r for r in rows if "fallback_method" in r]
+    rows = [r for r in rows if "--fallback" not in r.get("command", "")]
     keys = dict.fromkeys(_key(r) for r in rows)
     for key in keys:
         lens, stride, span, kind = key
@@ -282,7 +319,50 @@ def summary(rows: list[dict], command: str) -> str:
             f"| {'; '.join(paths)} | {cells[0]} | {cells[1]} | {unw_cell} | {widen_cell} "
             f"| {removed} |"
         )
-    return "\n".join(out) + "\n"
+    return "\n".join(out + (fallback_summary(forced) if forced else [])) + "\n"
+
+
+def fallback_summary(rows: list[dict]) -> list[str]:
+    """The summary's lines of the --fallback rows: the record as where neither the
+    cone's fit nor its refit gives a result (module docstring)."""
+    out = [
+        "",
+        "The record as where neither the cone's fit nor its refit gives a result "
+        "(`--fallback`: the same sessions, the block without the cone's values): the fit's "
+        "result not used, the paper's widened for the offset and by the closed-form bound "
+        "of the tilts (`linecal.headbound`), or none. bound / error: that bound over the "
+        "answer's actual |error| (the head's bias and the rest); the fit's bias / bound: "
+        "the plane fit's bias (|its value - the cone's fit|) over the same bound, why its "
+        "result is not used.",
+        "",
+        "| lens | stride | tilt span (deg) | record | sessions | paths: count "
+        "| fx abs z: max, rms "
+        "| u0 abs z: max, rms | mean bound: fx, u0 px | bound / error fx: min, median "
+        "| bound / error u0: min, median | the fit's bias / bound: max fx, u0 |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for key in dict.fromkeys(_key(r) for r in rows):
+        lens, stride, span, kind = key
+        sel = [r for r in rows if _key(r) == key]
+        methods_cell = "; ".join(
+            f"{m}: {sum(1 for r in sel if r['fallback_method'] == m)}"
+            for m in sorted({r["fallback_method"] for r in sel})
+        )
+        cells = []
+        for q in QUANTITIES:
+            z = _values(sel, f"fallback_{q}_abs_z")
+            cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
+        bound = [_values(sel, f"fallback_bound_{q}_px") for q in QUANTITIES]
+        bound_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in bound)
+        ratio = [_values(sel, f"fallback_bound_over_error_{q}") for q in QUANTITIES]
+        ratio_cells = [f"{v.min():.2g}, {np.median(v):.2g}" if v.size else "-" for v in ratio]
+        fit = [_values(sel, f"fallback_fit_bias_over_bound_{q}") for q in QUANTITIES]
+        fit_cell = ", ".join(f"{v.max():.2g}" if v.size else "-" for v in fit)
+        out.append(
+            f"| {lens} | {stride} | {span:g} | {kind} | {len(sel)} | {methods_cell} | {cells[0]} "
+            f"| {cells[1]} | {bound_cell} | {ratio_cells[0]} | {ratio_cells[1]} | {fit_cell} |"
+        )
+    return out
 
 
 def read_csv(path: Path) -> list[dict]:
@@ -300,6 +380,9 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--gear", type=float, default=1.0)
     ap.add_argument("--stride", type=int, default=None, help="pan steps per capture")
     ap.add_argument("--mount", action="store_true", help="--lenses are mounts")
+    ap.add_argument(
+        "--fallback", action="store_true", help="also the record as if the cone had no result"
+    )
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     ap.add_argument("--out", type=Path, default=None, help="results/benchmarks/" + REGION)
     ap.add_argument("--summarise", type=Path, nargs="+", default=None)
@@ -311,7 +394,7 @@ def command(args) -> str:
     out = f"--lenses {' '.join(args.lenses)} --seeds {args.seeds} --tilt-span-deg "
     out += " ".join(f"{x:g}" for x in args.tilt_span_deg)
     out += f" --stride {args.stride}" if args.stride else ""
-    return out + (" --mount" if args.mount else "")
+    return out + (" --mount" if args.mount else "") + (" --fallback" if args.fallback else "")
 
 
 def main(argv: list[str] | None = None) -> int:
