@@ -199,6 +199,8 @@ def test_a_paper_solve_without_a_result_is_written(failed_methods):
 def test_a_fit_without_a_result_is_written(failed_methods):
     m = yaml.safe_load((failed_methods / "mrcal.yaml").read_text())["mrcal"]
     assert m["converged"] is False and m["message"] and m["fix"]
+    # named as bad input (fit.enough_observations), not a ZeroDivisionError of stage A
+    assert "min_edge_observations" in m["message"] and "min_edge_observations" in m["fix"]
     assert m["lensmodel"] == "LENSMODEL_OPENCV4"
     columns, rows, _ = vnlog.read(failed_methods / "res.vnl.gz")
     assert columns[-2:] == ["residual_px", "rejected"] and rows == []

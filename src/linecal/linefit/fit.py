@@ -330,7 +330,26 @@ def choose_start(problem: Problem, meta, settings: FitSettings, initial, say):
     return cand, state, outlier, active
 
 
+def enough_observations(problem: Problem, settings: FitSettings) -> None:
+    """Raise LinecalError where the edges seen at least min_edge_observations times
+    hold no more observations than stage A's unknowns (its globals and their bearings)."""
+    min_obs = settings.min_edge_observations
+    used, _ = active_observations(problem, np.zeros(problem.n_obs, dtype=bool), min_obs)
+    n_used = int(np.count_nonzero(used))
+    n_edges = int(np.unique(problem.obs_edge[used]).size)
+    if n_used <= len(STAGE_A_GLOBALS) + n_edges:
+        raise LinecalError(
+            None,
+            f"{n_used} observations of {n_edges} edges are seen at least "
+            f"{min_obs} times (mrcal_fit: min_edge_observations): too few for the "
+            f"{len(STAGE_A_GLOBALS)} intrinsics and a bearing per edge",
+            "lower mrcal_fit: min_edge_observations, or sweep the board so that each edge "
+            "crosses more of the sensor",
+        )
+
+
 def _stages(problem: Problem, meta, settings: FitSettings, initial, held, say, t0) -> LineFit:
+    enough_observations(problem, settings)
     start, state, outlier, active = choose_start(problem, meta, settings, initial, say)
     if held is None:
         held = held_globals(problem, state, active, settings, start.fx_px)
