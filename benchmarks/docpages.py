@@ -544,6 +544,8 @@ HEAD_REGIONS = (
     "head-iid",
     "head-tilt-over-pan",
     "head-mount",
+    "head-cx",  # the projection centre's sideways offset drawn per seed (--axis-offset-x-sd-mm)
+    "head-cx-iid",
     "allowance-contract",
     "allowance-split",
     "allowance-iid",

@@ -31,7 +31,10 @@ drawn from the error model the stated sigma claims; with `--whole-error` the per
 error and the shapes share the stated accuracy_deg, the whole error as the contract
 defines it), `--kind tilt_over_pan`, `--mount`
 (the --lenses are catalog mounts: their joint fit, one head per mount), `--models`,
-`--axis-offset-mm X Z` the projection centre off the pan axis (head frame).
+`--axis-offset-mm X Z` the projection centre off the pan axis (head frame),
+`--axis-offset-x-sd-mm S` its sideways offset drawn per seed (per mount) normal with
+sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigmas
+(`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS.
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
 first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`),
@@ -81,6 +84,28 @@ def draw_head(rng, span_deg: float, angle_deg: float, row_px: float, row=None, k
         "roll_deg": float(a[2]),
         "row_offset_px": drawn if row is None else float(row),
     }
+
+
+def draw_axis_offset_x(seed: int, sd_mm: float) -> float:
+    """One seed's sideways offset of the projection centre (head frame x, mm): normal with
+    sigma sd_mm, from its own stream, so that every other draw of the seed is the same
+    with or without it."""
+    return float(np.random.default_rng([seed, 22, 1]).normal(0.0, sd_mm))
+
+
+def axis_offset_mm(spec: dict, seed: int, args) -> list[float]:
+    """The head frame's (x, z) of the projection centre, mm: --axis-offset-mm or the
+    lens's, x moved by a draw of --axis-offset-x-sd-mm."""
+    x, z = args.axis_offset_mm or spec["geometry"]["axis_offset_mm"]
+    if args.axis_offset_x_sd_mm:
+        x += draw_axis_offset_x(seed, args.axis_offset_x_sd_mm)
+    return [float(x), float(z)]
+
+
+def axis_columns(spec: dict) -> dict:
+    """sessions.csv's cells of the projection centre's true head-frame offset (mm)."""
+    x, z = spec["geometry"]["axis_offset_mm"]
+    return {"true_axis_x_mm": float(x), "true_axis_z_mm": float(z)}
 
 
 def draw_gear(rng: np.random.Generator, accuracy_deg: float, gear: float) -> dict:
@@ -177,8 +202,7 @@ def run_session(
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
-    if args.axis_offset_mm is not None:  # the head frame's (x, z), mm
-        spec["geometry"]["axis_offset_mm"] = list(args.axis_offset_mm)
+    spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
     rng = np.random.default_rng([seed, 22])
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
@@ -193,6 +217,7 @@ def run_session(
     base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
     base |= {"data": "rendered" if rendered else "observations", "pan_error": pan_error_label(args)}
     base |= {f"true_{k}": v for k, v in spec["head"].items()}
+    base |= axis_columns(spec)
     meta = sim.meta
     if rendered:  # the bound: noise-free observations of the truth (the tracker's ids differ)
         ideal = obsim.observe(sim, 0.0, np.random.default_rng(0))[1]
@@ -260,8 +285,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         spec, seeds = simulate.session_spec(simulation, lens, index)
         if args.stride:
             spec["turntable"]["sweep_stride_steps"] = args.stride
-        if args.axis_offset_mm is not None:
-            spec["geometry"]["axis_offset_mm"] = list(args.axis_offset_mm)
+        spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
         spec["head"] = head_spec
         spec["turntable"]["systematic_shapes"] = args.systematic
         sim = simulate.simulate_session(spec, seeds, make_image=False)
@@ -271,6 +295,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     base = {"lens": lens, "seed": seed, "row": "drawn", "data": "observations", "model": "mount"}
     base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
+    base |= axis_columns(spec)
     settings = linefit.FitSettings(cross_validation=False)
     try:
         fit = linefit.fit_mount(sessions, settings)
@@ -411,11 +436,23 @@ def command(args) -> str:
     out += " --mount" if args.mount else ""
     if args.axis_offset_mm is not None:
         out += " --axis-offset-mm " + " ".join(f"{v:g}" for v in args.axis_offset_mm)
+    if args.axis_offset_x_sd_mm:
+        out += f" --axis-offset-x-sd-mm {args.axis_offset_x_sd_mm:g}"
     out += " --models " + " ".join(args.models) if args.models != ["head", "today"] else ""
     out += f" --rendered {args.rendered}" if args.rendered else ""
     out += f" --first-seed {args.first_seed}" if args.first_seed != 1 else ""
     out += " --recommend" if args.recommend else ""
     return out + f" --stripes {args.stripes}"
+
+
+def offset_words(args) -> str:
+    """The drawn sideways offset of the projection centre in words (with its comma), or ""."""
+    if not args.axis_offset_x_sd_mm:
+        return ""
+    return (
+        "the projection centre's sideways offset (head frame x) normal with sigma "
+        f"{args.axis_offset_x_sd_mm:g} mm per {'mount' if args.mount else 'seed'}, "
+    )
 
 
 def turntable_words(args) -> str:
@@ -529,7 +566,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, {row_words}, {turntable_words(args)}, observation level "
+        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, observation level "
         f"({EDGE_NOISE_PX} px edge noise)"
         + (
             f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
@@ -603,6 +640,12 @@ def parser() -> argparse.ArgumentParser:
         default=None,
         metavar=("X", "Z"),
         help="the projection centre's offset from the pan axis (head frame; default: the lens's)",
+    )
+    ap.add_argument(
+        "--axis-offset-x-sd-mm",
+        type=float,
+        default=None,
+        help="the projection centre's sideways offset drawn per seed, normal with this sigma",
     )
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"

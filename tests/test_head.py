@@ -803,3 +803,61 @@ def test_the_benchmark_s_answer_of_record(workflow_config):
     assert row["cv_ok"] and row["rec_method"] == "mrcal"
     assert row["rec_fx_z"] == pytest.approx(row["fx_z"]) and abs(row["rec_fx_z"]) < 3
     assert row["rec_u0_z"] == pytest.approx(row["u0_z"]) and abs(row["rec_u0_z"]) < 3
+
+
+def test_the_held_c_x_share_is_the_u0_error_of_an_offset_at_its_sigma(workflow_config):
+    """A 35 mm pan-over-tilt session (stride 64): the data do not fix c_x, the fit holds
+    it at 0 and states its share of u0's sigma, |d(u0)/d(c_x)| x range_offset_x_mm /
+    HELD_RANGE_SIGMAS (`fit.held_sigma`: the 1-sigma of a c_x normal with sigma 2.5 mm).
+    Ground truth: the same session made with the projection centre 2.5 mm sideways (the
+    same edge noise on the same edges) moves u0 by that share, within 10 %, far beyond
+    its free sigma; `benchmarks/head.py --axis-offset-x-sd-mm` draws the offset per seed
+    from that normal (sigma within 15 % over 400 seeds), every other draw as without it."""
+    from benchmarks import head as bench
+    from benchmarks import obsim
+    from linecal import linefit
+    from linecal.linefit.fit import HELD_RANGE_SIGMAS
+
+    settings = linefit.FitSettings(cross_validation=False)
+    sd_mm = settings.range_offset_x_mm / HELD_RANGE_SIGMAS
+    exact = {}
+    for x_mm in (0.0, sd_mm):
+        spec, seeds = simulate.session_spec(workflow_config["simulation"], "35mm", 1)
+        spec["turntable"]["sweep_stride_steps"] = 64
+        spec["geometry"]["axis_offset_mm"] = [x_mm, 0.0]
+        spec["head"] = CONE
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        obs = obsim.observe(sim, 0.0, np.random.default_rng(0))[1]
+        exact[x_mm] = (sim, obs, obs["row"] * 10**6 + obs["stripe"] * 10**3 + obs["edge"])
+    common = np.intersect1d(exact[0.0][2], exact[sd_mm][2])
+    noise = np.random.default_rng(1).normal(0, 0.03, common.size)
+    fits = {}
+    for x_mm, (sim, obs, key) in exact.items():
+        keep = np.isin(key, common)
+        noisy = {c: np.asarray(v)[keep] for c, v in obs.items()}
+        noisy["u_px"] = noisy["u_px"] + noise[np.searchsorted(common, key[keep])]
+        fits[x_mm] = linefit.fit_session(noisy, sim.meta, settings)
+    held, moved = fits[0.0], fits[sd_mm]
+    assert "c_x" in held.held and "c_x" in moved.held
+    share = abs(held.sensitivities["c_x"]["u0"]) * sd_mm
+    change = moved.u0_px - held.u0_px
+    assert abs(change) > 5 * held.sigmas["u0"]  # the offset moves u0: a real test
+    assert abs(change) == pytest.approx(share, rel=0.1)
+    assert held.held_sigma_px["u0"] >= share
+    # the benchmark's draw: that sigma, its own stream
+    opts = ["--stride", "64", "--models", "head", "--stripes", "0"]
+    args = bench.parser().parse_args([*opts, "--axis-offset-x-sd-mm", f"{sd_mm:g}"])
+    plain = bench.parser().parse_args(opts)
+    rows = [
+        bench.run_session(workflow_config["simulation"], "35mm", 2, a, 5.0)[0]
+        for a in (args, plain)
+    ]
+    truth = [
+        {k: v for k, v in r.items() if k.startswith("true_") and "axis" not in k} for r in rows
+    ]
+    assert truth[0] == truth[1] and rows[0]["true_axis_x_mm"] != rows[1]["true_axis_x_mm"] == 0
+    spec = {"geometry": {"axis_offset_mm": [0.0, 1.0]}}
+    draws = np.array([bench.axis_offset_mm(spec, s, args)[0] for s in range(1, 401)])
+    assert np.std(draws) == pytest.approx(sd_mm, rel=0.15)
+    assert bench.axis_offset_mm(spec, 3, args)[1] == 1.0
+    assert bench.axis_offset_mm(spec, 3, plain) == [0.0, 1.0]
