@@ -861,3 +861,35 @@ def test_the_held_c_x_share_is_the_u0_error_of_an_offset_at_its_sigma(workflow_c
     assert np.std(draws) == pytest.approx(sd_mm, rel=0.15)
     assert bench.axis_offset_mm(spec, 3, args)[1] == 1.0
     assert bench.axis_offset_mm(spec, 3, plain) == [0.0, 1.0]
+
+
+def test_a_mount_s_tilt_offset_with_stripes_set_up_at_a_yaw(workflow_config):
+    """Two-distance mounts (16mm-mount: board.layout_mm stated) on a pan_over_tilt head,
+    each stripe set up with its own yaw (board_yaw_sigma_deg 0.5): the layout's rows
+    place a stripe's printed centre at the stated distance (`linefit.board`), so its
+    normal distance is D cos(its yaw) and the joint tilt offset stays within 3 of its
+    stated sigma of the truth. Before (one normal distance D for every stripe) the
+    stripes' yaws read as scale errors of their bearings and the tilt offset took their
+    pattern: the first mount's was 6 of its sigmas off."""
+    from benchmarks import obsim
+    from linecal import linefit
+    from linecal.linefit.bound import true_tilt_offset_deg
+
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    simulation["geometry"]["board_yaw_sigma_deg"] = 0.5
+    simulation["catalog"]["16mm-mount"]["sweep_stride_steps"] = 32
+    head_spec = ROLLED | {"row_offset_px": 0.0, "state_row_offset": True}
+    for mount in (1, 2):
+        sessions = []
+        for index in (2 * mount - 1, 2 * mount):
+            spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+            spec["head"] = head_spec
+            sim = simulate.simulate_session(spec, seeds, make_image=False)
+            _, obs = obsim.observe(sim, 0.03, np.random.default_rng(index))
+            sessions.append((obs, dict(sim.meta)))
+        fit = linefit.fit_mount(sessions, linefit.FitSettings(cross_validation=False))
+        s = fit.stated_sigmas()
+        true = true_tilt_offset_deg(fit.session_fits[0].problem, sim.truth["head"])
+        assert abs(fit.values["tilt_offset"] - true) < 3 * s["tilt_offset"], mount
+        assert abs(fit.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * s["fx"], mount

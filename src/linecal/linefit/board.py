@@ -5,13 +5,19 @@ that tie a session's bearings and distance to it (issue 12).
     cost = board_cost(problem, board, state, k)                            # chi^2 / 2
     normal = with_board(normal, problem, lay, state, board, k)            # + a k column
 
-Model: the fit places edge e of stripe s at X_se = D tan(beta_e - psi_s) along the
-board line (D the stated board.distance_mm: the scale of the session's geometry,
-`problem`). With the distance scale k = D_stated / D_true, a printed position X_e
-(mm, from board.layout_mm) is seen at k X_e + t_s, t_s the stripe's unknown shift
-along the board. The rows
+Model: the fit places edge e of stripe s at X_se = D_s tan(beta_e - psi_s) along the
+board line, D_s = D cos(psi_s - alpha_s) the line's normal distance: D the stated
+board.distance_mm (the scale of the session's geometry, `problem`), measured from
+the pan axis to the stripe's centre (the layout's 0, Section 3.2's set-up puts it on
+the line of sight of u_m), alpha_s the centre's bearing at the match
+(`BoardLayout.centre_rad`), the board turned by psi_s - alpha_s from facing the axis.
+(A common D, as before, read the stripes' own set-up yaws as scale errors of their
+bearings: on a pan_over_tilt head the tilt offset took their pattern over the
+stripes.) With the distance scale k = D_stated / D_true, a
+printed position X_e (mm, from board.layout_mm) is seen at k X_e + t_s, t_s the
+stripe's unknown shift along the board. The rows
 
-    r_s = P_s (D tan(beta_e - psi_s) - k X_e) / sigma_mm      (e: the stripe's matched edges)
+    r_s = P_s (D_s tan(beta_e - psi_s) - k X_e) / sigma_mm    (e: the stripe's matched edges)
 
 with P_s = I - 1 1^T / n_s, the centring that eliminates t_s exactly (least squares
 over t_s), say that the stripe's bearings are rigid up to its shift, its normal psi_s
@@ -52,12 +58,15 @@ class BoardLayout:
     x_mm: (n_edges,) each edge's position from board.layout_mm (NaN: not matched);
     groups: per matched stripe, its matched edges (edge indices, board order);
     stripes: per stripe a report (stripe id, matched, edges, first layout index,
-    reversed, rms_mm, scale k of the match, reason where unmatched)."""
+    reversed, rms_mm, scale k of the match, reason where unmatched); centre_rad:
+    (n_stripes,) alpha_s, the bearing of each stripe's centre (module docstring; psi_s
+    at the match where unmatched)."""
 
     x_mm: np.ndarray
     groups: tuple[np.ndarray, ...]
     sigma_mm: float
     stripes: tuple[dict, ...]
+    centre_rad: np.ndarray
 
     @property
     def n_matched(self) -> int:
@@ -87,6 +96,7 @@ def match_layout(
     (module docstring). Needs board.distance_mm (problem.distance_mm): without it the
     scale k is not bounded and no stripe is matched."""
     L = np.asarray(layout_mm, dtype=float)
+    centre = np.array(state.psi, dtype=float)  # unmatched: no rows, no yaw
     x_mm = np.full(problem.n_edges, np.nan)
     groups, reports = [], []
     min_gap = float(np.min(np.diff(L))) if L.size > 1 else math.nan
@@ -106,8 +116,11 @@ def match_layout(
             if found["matched"]:
                 x_mm[edges] = found.pop("x_mm")
                 groups.append(edges)
+                # the printed centre (X = 0) sits at x = t, its bearing psi + atan(t / D)
+                t = float(np.mean(x - report["scale"] * x_mm[edges]))
+                centre[s] = state.psi[s] + math.atan(t / problem.scale_distance)
         reports.append(report)
-    return BoardLayout(x_mm, tuple(groups), float(sigma_mm), tuple(reports))
+    return BoardLayout(x_mm, tuple(groups), float(sigma_mm), tuple(reports), centre)
 
 
 def _match_run(x: np.ndarray, L: np.ndarray, min_gap: float) -> dict:
@@ -150,14 +163,18 @@ def _match_run(x: np.ndarray, L: np.ndarray, min_gap: float) -> dict:
 
 
 def _group_terms(problem: Problem, board: BoardLayout, state: FitState, k: float, e):
-    """Per matched stripe: (d = dX/dbeta, P y, P X, P d) with y = D tan(beta - psi) - k X."""
+    """Per matched stripe: (s, d = dy/dbeta, P y, P X, P q, q = -dy/dpsi) with
+    y = D_s tan(beta - psi) - k X, D_s = D cos(psi - alpha) (module docstring)."""
     s = problem.edge_stripe[e[0]]
     a = state.beta[e] - state.psi[s]
+    yaw = float(state.psi[s] - board.centre_rad[s])
     D = problem.scale_distance
+    D_s = D * math.cos(yaw)
     X = board.x_mm[e]
-    y = D * np.tan(a) - k * X
-    d = D / np.cos(a) ** 2
-    return s, d, y - y.mean(), X - X.mean(), d - d.mean()
+    y = D_s * np.tan(a) - k * X
+    d = D_s / np.cos(a) ** 2
+    q = d + D * math.sin(yaw) * np.tan(a)
+    return s, d, y - y.mean(), X - X.mean(), q - q.mean(), q
 
 
 def board_cost(problem: Problem, board: BoardLayout, state: FitState, k: float) -> float:
@@ -165,7 +182,7 @@ def board_cost(problem: Problem, board: BoardLayout, state: FitState, k: float) 
     w2 = 1.0 / board.sigma_mm**2
     return sum(
         0.5 * w2 * float(Py @ Py)
-        for _, _, Py, _, _ in (_group_terms(problem, board, state, k, e) for e in board.groups)
+        for _, _, Py, *_ in (_group_terms(problem, board, state, k, e) for e in board.groups)
     )
 
 
@@ -200,7 +217,7 @@ def with_board(
     ]
     start_of = np.array([blk.beta.start for blk in blocks])
     for e in board.groups:
-        s, d, Py, PX, Pd = _group_terms(problem, board, state, k, e)
+        s, d, Py, PX, Pq, q = _group_terms(problem, board, state, k, e)
         bi = lay.beta_column[e] - lay.col_beta
         i = int(np.searchsorted(start_of, bi[0], side="right") - 1)
         blk = blocks[i]
@@ -217,11 +234,11 @@ def with_board(
         g_a[na] += -w2 * float(PX @ Py)
         pc = lay.psi_column[s]
         if pc >= 0:
-            H_ab[pc, local] += -w2 * d * Pd
-            H_aa[pc, pc] += w2 * float(d @ Pd)
-            H_aa[pc, na] += w2 * float(d @ PX)
-            H_aa[na, pc] += w2 * float(d @ PX)
-            g_a[pc] += -w2 * float(d @ Py)
+            H_ab[pc, local] += -w2 * d * Pq
+            H_aa[pc, pc] += w2 * float(q @ Pq)
+            H_aa[pc, na] += w2 * float(q @ PX)
+            H_aa[na, pc] += w2 * float(q @ PX)
+            g_a[pc] += -w2 * float(q @ Py)
         blocks[i] = replace(blk, H_ab=H_ab, H_bb=H_bb, g_b=g_b, H_bb_dense=dense)
     H_ad = None if normal.H_ad is None else np.vstack([normal.H_ad, np.zeros(normal.H_ad.shape[1])])
     return replace(
