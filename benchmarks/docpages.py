@@ -546,6 +546,7 @@ HEAD_REGIONS = (
     "head-mount",
     "head-cx",  # the projection centre's sideways offset drawn per seed (--axis-offset-x-sd-mm)
     "head-cx-iid",
+    "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",
     "allowance-iid",
