@@ -118,12 +118,10 @@ def test_board_rows_gradient_and_matrix_are_their_cost(at_truth):
 
 
 def test_the_layout_tightens_the_mount_and_keeps_it_true(workflow_config):
-    sessions, centres_mm = [], []
+    sessions = []
     for index in (1, 2):
         sim, obs = simulated(workflow_config, index, stripes=3, stride=4)
         sessions.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
-        # the stated distance is to each stripe's centre (`board`: the layout's 0)
-        centres_mm.append(np.mean([np.hypot(*sweep["p0_mm"]) for sweep in sim.sweeps]))
     truth = sessions[0][2]
     fits = {}
     for use in (True, False):
@@ -138,6 +136,7 @@ def test_the_layout_tightens_the_mount_and_keeps_it_true(workflow_config):
     for q in ("fx", "u0", "c_z"):
         z = (with_layout.values[q] - truth[q]) / with_layout.sigmas[q]
         assert abs(z) < 4, (q, z)
-    for s, true_mm in zip(with_layout.sessions, centres_mm, strict=True):
+    for s, (_, _, t) in zip(with_layout.sessions, sessions, strict=True):
+        true_mm = np.mean([v["normal_distance_mm"] for v in t["stripes"].values()])
         assert abs(s["distance_fit_mm"] - true_mm) < 4 * s["distance_fit_sigma_mm"] + 1e-3
         assert s["board_layout"]["stripes_matched"] == 3

@@ -10,12 +10,14 @@ board line, D_s = D cos(psi_s - alpha_s) the line's normal distance: D the state
 board.distance_mm (the scale of the session's geometry, `problem`), measured from
 the pan axis to the stripe's centre (the layout's 0, Section 3.2's set-up puts it on
 the line of sight of u_m), alpha_s the centre's bearing at the match
-(`BoardLayout.centre_rad`), the board turned by psi_s - alpha_s from facing the axis.
-(A common D, as before, read the stripes' own set-up yaws as scale errors of their
-bearings: on a pan_over_tilt head the tilt offset took their pattern over the
-stripes.) With the distance scale k = D_stated / D_true, a
-printed position X_e (mm, from board.layout_mm) is seen at k X_e + t_s, t_s the
-stripe's unknown shift along the board. The rows
+(`BoardLayout.centre_rad`), the board turned by psi_s - alpha_s from facing the axis:
+on a pan_over_tilt head (revision 3, `Problem.cone`), where one D for every stripe read
+the stripes' own set-up yaws as scale errors of their bearings, whose pattern over the
+stripes the tilt offset took. Elsewhere D_s = D, as revision 2 has
+it: its sessions' results stay as they were (their stripes' slant distances D /
+cos(tilt) on a tilting turntable are not in the rows either). With the distance
+scale k = D_stated / D_true, a printed position X_e (mm, from board.layout_mm) is seen
+at k X_e + t_s, t_s the stripe's unknown shift along the board. The rows
 
     r_s = P_s (D_s tan(beta_e - psi_s) - k X_e) / sigma_mm    (e: the stripe's matched edges)
 
@@ -60,13 +62,13 @@ class BoardLayout:
     stripes: per stripe a report (stripe id, matched, edges, first layout index,
     reversed, rms_mm, scale k of the match, reason where unmatched); centre_rad:
     (n_stripes,) alpha_s, the bearing of each stripe's centre (module docstring; psi_s
-    at the match where unmatched)."""
+    at the match where unmatched), None off a cone (D_s = D)."""
 
     x_mm: np.ndarray
     groups: tuple[np.ndarray, ...]
     sigma_mm: float
     stripes: tuple[dict, ...]
-    centre_rad: np.ndarray
+    centre_rad: np.ndarray | None = None
 
     @property
     def n_matched(self) -> int:
@@ -96,7 +98,7 @@ def match_layout(
     (module docstring). Needs board.distance_mm (problem.distance_mm): without it the
     scale k is not bounded and no stripe is matched."""
     L = np.asarray(layout_mm, dtype=float)
-    centre = np.array(state.psi, dtype=float)  # unmatched: no rows, no yaw
+    centre = np.array(state.psi, dtype=float) if problem.cone else None  # module docstring
     x_mm = np.full(problem.n_edges, np.nan)
     groups, reports = [], []
     min_gap = float(np.min(np.diff(L))) if L.size > 1 else math.nan
@@ -116,9 +118,9 @@ def match_layout(
             if found["matched"]:
                 x_mm[edges] = found.pop("x_mm")
                 groups.append(edges)
-                # the printed centre (X = 0) sits at x = t, its bearing psi + atan(t / D)
-                t = float(np.mean(x - report["scale"] * x_mm[edges]))
-                centre[s] = state.psi[s] + math.atan(t / problem.scale_distance)
+                if centre is not None:  # the printed centre (X = 0) at x = t: psi + atan(t/D)
+                    t = float(np.mean(x - report["scale"] * x_mm[edges]))
+                    centre[s] = state.psi[s] + math.atan(t / problem.scale_distance)
         reports.append(report)
     return BoardLayout(x_mm, tuple(groups), float(sigma_mm), tuple(reports), centre)
 
@@ -167,10 +169,14 @@ def _group_terms(problem: Problem, board: BoardLayout, state: FitState, k: float
     y = D_s tan(beta - psi) - k X, D_s = D cos(psi - alpha) (module docstring)."""
     s = problem.edge_stripe[e[0]]
     a = state.beta[e] - state.psi[s]
-    yaw = float(state.psi[s] - board.centre_rad[s])
     D = problem.scale_distance
-    D_s = D * math.cos(yaw)
     X = board.x_mm[e]
+    if board.centre_rad is None:  # one normal distance D (revision 2)
+        y = D * np.tan(a) - k * X
+        d = D / np.cos(a) ** 2
+        return s, d, y - y.mean(), X - X.mean(), d - d.mean(), d
+    yaw = float(state.psi[s] - board.centre_rad[s])
+    D_s = D * math.cos(yaw)
     y = D_s * np.tan(a) - k * X
     d = D_s / np.cos(a) ** 2
     q = d + D * math.sin(yaw) * np.tan(a)
