@@ -34,12 +34,14 @@ from linecal.linefit.residuals import residuals
 SETTINGS = linefit.FitSettings(cross_validation=False)
 
 
-def simulated(cfg, index=1, stripes=2, stride=8, noise_px=0.03, seed=0):
+def simulated(cfg, index=1, stripes=2, stride=8, noise_px=0.03, seed=0, head=None):
     simulation = copy.deepcopy(cfg["simulation"])
     simulation["board"]["stripes"] = stripes
     entry = simulation["catalog"]["16mm-mount"]
     entry["sweep_stride_steps"] = stride
     spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+    if head is not None:  # revision 3: a pan_over_tilt head
+        spec["head"] = head
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     _, obs = obsim.observe(sim, noise_px, np.random.default_rng(seed + index))
     return sim, obs
@@ -84,7 +86,26 @@ def test_a_stripe_missing_an_edge_or_another_board_is_not_matched(at_truth):
 
 
 def test_board_rows_gradient_and_matrix_are_their_cost(at_truth):
-    _, meta, problem, state, used = at_truth
+    _check_rows_against_their_cost(*at_truth[1:])
+
+
+def test_a_cone_s_board_rows_gradient_and_matrix_are_their_cost(workflow_config):
+    """The same on a pan_over_tilt head, where each stripe's normal distance is
+    D cos(psi_s - alpha_s) (`board`): its stripes set up with yaws of their own."""
+    head = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3}
+    sim, obs = simulated(workflow_config, stripes=3, head=head)
+    meta = dict(sim.meta)
+    problem = Problem.from_session(obs, meta, SETTINGS)
+    state = truth_state(problem, obsim.truth_geometry(sim), 0.03)
+    used = np.ones(problem.n_edges, dtype=bool)
+    board = _check_rows_against_their_cost(meta, problem, state, used)
+    yaw = state.psi - board.centre_rad
+    assert np.all(np.abs(yaw) > 1e-4)  # the set-up yaws: the rows' psi terms are tested
+
+
+def _check_rows_against_their_cost(meta, problem, state, used):
+    """The rows' gradient and Gauss-Newton matrix (`with_board`) against finite
+    differences of their residuals, over every unknown and k; returns the layout."""
     rng = np.random.default_rng(3)
     board = board_mod.match_layout(problem, state, used, meta["board"]["layout_mm"], 0.01)
     g_free = np.isin(problem.names, ["fx", "u0", "k1", "c_z"])
@@ -115,6 +136,7 @@ def test_board_rows_gradient_and_matrix_are_their_cost(at_truth):
     np.testing.assert_allclose(g, J.T @ r0, rtol=1e-4, atol=1e-6 * np.abs(J.T @ r0).max())
     JtJ = J.T @ J
     np.testing.assert_allclose(H, JtJ, rtol=1e-4, atol=1e-6 * np.abs(JtJ).max())
+    return board
 
 
 def test_the_layout_tightens_the_mount_and_keeps_it_true(workflow_config):
