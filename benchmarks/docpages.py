@@ -544,6 +544,9 @@ HEAD_REGIONS = (
     "head-iid",
     "head-tilt-over-pan",
     "head-mount",
+    "head-cx",  # the projection centre's sideways offset drawn per seed (--axis-offset-x-sd-mm)
+    "head-cx-iid",
+    "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",
     "allowance-iid",
