@@ -17,7 +17,8 @@ session is fitted twice (`linefit.fit_session`, no cross-validation):
 
 Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
 error / sigma; the spread of the errors over the seeds against the rms of the seeds'
-sigmas and of the extended model's Cramer-Rao bounds at the truth; the tilt offset's and
+sigmas and of the extended model's Cramer-Rao bounds at the truth (a global the fit
+held for want of information free in it with its held share's prior); the tilt offset's and
 the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
@@ -336,7 +337,9 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
 
 def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -> dict:
     """The Cramer-Rao bound of the extended model at the truth, with the fit's free
-    globals and psi_s (`linefit.cramer_rao_bound`), at edge noise noise_px."""
+    globals and psi_s (`linefit.cramer_rao_bound`), at edge noise noise_px; a global
+    the fit held for lack of information free with the prior its held share claims
+    (`held`: the Bayesian bound; held by the settings or the missing distance: held)."""
     b = linefit.cramer_rao_bound(
         obs,
         meta,
@@ -345,6 +348,7 @@ def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -
         free_names=tuple(fit.free_names),
         settings=settings,
         psi_free=fit.psi_free,
+        held=tuple(fit.held),
     )
     out = {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
     return out | ({f"{TILT_OFFSET}_bound_deg": b[TILT_OFFSET]} if TILT_OFFSET in b else {})

@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
+from .fit import HELD_RANGE_SIGMAS
 from .layout import layout
 from .noise import active_observations
 from .normal import normal_equations
-from .observability import observable_psi
+from .observability import observable_psi, plausible_ranges, settings_held
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, project
 from .settings import FitSettings
 
@@ -77,6 +79,7 @@ def cramer_rao_bound(
     free_names=("fx", "u0", "k1", "k2"),
     settings: FitSettings | None = None,
     psi_free=None,
+    held=(),
 ) -> dict:
     """The Cramer-Rao bound of the fit's model at the true parameters.
 
@@ -91,8 +94,16 @@ def cramer_rao_bound(
     truth). `truth` is
     `linecal.obsim.truth_geometry` (mapped to the fit's frames by `truth_state`).
 
-    Returns {name: 1-sigma bound} of the free globals, `covariance` (free_names
-    order) and `model_rms_px`, the RMS of u_px minus the model at the truth (on
+    `held`: globals the fit held for lack of information (e.g. a fit's `held`; those
+    `observability.settings_held` names, held by fit_axis_offset_*: hold or for want of
+    board.distance_mm, are skipped and stay held at the truth). Each is free in the
+    bound with a Gaussian prior of the 1-sigma the fit's held share uses
+    (`held_prior_sigmas`): the Bayesian bound of the extended model, in which a global
+    the data cannot fix is not known but known to its plausible range.
+
+    Returns {name: 1-sigma bound} of the free globals (and the prior-held ones),
+    `covariance` (`free_names` order, the prior-held included), `prior_sigmas` and
+    `model_rms_px`, the RMS of u_px minus the model at the truth (on
     noise-free observations: the model's own mismatch with the simulator).
     """
     settings = settings or FitSettings()
@@ -103,6 +114,7 @@ def cramer_rao_bound(
     no_outliers = np.zeros(problem.n_obs, dtype=bool)
     active, _ = active_observations(problem, no_outliers, settings.min_edge_observations)
     g_free = np.isin(problem.names, list(free_names))
+    prior = held_prior_sigmas(problem, settings, float(truth["fx"]), held)
     if psi_free is None:
         sigmas, shapes = settings.psi_free_offset_sigmas, settings.systematic_pan_shapes
         psi_free = observable_psi(problem, g_free, active, state, sigmas, shapes)
@@ -110,8 +122,30 @@ def cramer_rao_bound(
         psi_free = np.asarray(psi_free, dtype=bool)
         if psi_free.shape != (problem.n_stripes,):
             raise ValueError(f"psi_free needs one flag per stripe ({problem.n_stripes})")
+    g_free = g_free | np.isin(problem.names, list(prior))
     lay = layout(problem, g_free, psi_free, problem.has_pan_errors, active)
-    cov = normal_equations(problem, lay, state).covariance().aa[: lay.col_psi, : lay.col_psi]
     names = list(lay.free_names)
+    normal = normal_equations(problem, lay, state)
+    H_aa = normal.H_aa.copy()
+    for n, sigma in prior.items():  # the prior's information, J^T J of its row
+        H_aa[names.index(n), names.index(n)] += 1.0 / sigma**2
+    normal = replace(normal, H_aa=H_aa)
+    cov = normal.covariance().aa[: lay.col_psi, : lay.col_psi]
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
-    return {**out, "covariance": cov, "free_names": names, "model_rms_px": model_rms}
+    return {
+        **out,
+        "covariance": cov,
+        "free_names": names,
+        "prior_sigmas": prior,
+        "model_rms_px": model_rms,
+    }
+
+
+def held_prior_sigmas(problem: Problem, settings: FitSettings, fx0: float, held) -> dict:
+    """{name: prior 1-sigma} of the globals in `held` the data could not fix: the 1-sigma
+    the fit's held share gives them (`linefit.fit.held_sigma`: the plausible range,
+    `observability.plausible_ranges`, over HELD_RANGE_SIGMAS); those held by the settings
+    or the missing board distance (`settings_held`) are left out (known: held)."""
+    fixed = settings_held(problem, settings)
+    ranges = plausible_ranges(problem, settings, fx0)
+    return {n: ranges[n] / HELD_RANGE_SIGMAS for n in problem.names if n in held and n not in fixed}
