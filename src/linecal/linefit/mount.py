@@ -963,7 +963,8 @@ def truth_sessions(sessions, edge_noise_px: float, free_names, settings=None, ps
         )
         g_free = np.isin(problem.names, shared)
         if psi_free is None:
-            psi = observable_psi(problem, g_free, active, state, settings.psi_free_offset_sigmas)
+            sigmas, shapes = settings.psi_free_offset_sigmas, settings.systematic_pan_shapes
+            psi = observable_psi(problem, g_free, active, state, sigmas, shapes)
         else:
             psi = np.asarray(psi_free[i], dtype=bool)
         lay = layout(problem, g_free, psi, problem.has_pan_errors, active)
