@@ -546,6 +546,8 @@ HEAD_REGIONS = (
     "head-mount",
     "head-cx",  # the projection centre's sideways offset drawn per seed (--axis-offset-x-sd-mm)
     "head-cx-iid",
+    "head-cx-prior",  # head-cx with the held globals' prior in the bound (the Bayesian bound)
+    "head-prior",  # the same without the drawn c_x (head-stated's sessions)
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",
