@@ -12,6 +12,7 @@ from snakemake.utils import validate
 from linecal import LinecalError
 from linecal import audit as linecal_audit
 from linecal import config as linecal_config
+from linecal import jobenv as linecal_jobenv
 from linecal import safeyaml as linecal_safeyaml
 from linecal import session as linecal_session
 from linecal import simulate as linecal_simulate
@@ -26,6 +27,8 @@ from linecal.workflow import stages as linecal_stages
 # every job runs numpy's BLAS on one thread, without numpy's huge-page advice
 # (jobs inherit this environment; linecal.config says why)
 linecal_config.set_job_environment()
+# the package byte-compiled once for every job (linecal.jobenv.compile_package)
+linecal_jobenv.compile_package()
 
 
 def coerce_booleans(cfg, keys=("simulate",)):

@@ -80,3 +80,37 @@ def test_the_tests_run_blas_as_the_jobs_do():
     from linecal.config import BLAS_ONE_THREAD
 
     assert {k: os.environ.get(k) for k in BLAS_ONE_THREAD} == BLAS_ONE_THREAD
+
+
+def test_compile_package_writes_the_bytecode_a_job_loads(tmp_path, monkeypatch):
+    """The jobs' bytecode (linecal.jobenv.compile_package): written with
+    PYTHONDONTWRITEBYTECODE set, rewritten after an edit, left alone when current, and
+    what a new process imports (no compile from source)."""
+    import importlib.util
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from linecal import jobenv
+
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    mod = pkg / "sub" / "mod.py"
+    mod.write_text("VALUE = 1\n")
+    pyc = Path(importlib.util.cache_from_source(str(mod)))
+    assert jobenv.compile_package(pkg) == 3 and pyc.is_file()
+    assert jobenv.compile_package(pkg) == 0
+    mod.write_text("VALUE = 22\n")  # another size: stale whatever the clock says
+    assert jobenv.compile_package(pkg) == 1
+    (pkg / "broken.py").write_text("def (:\n")  # left to its import's SyntaxError
+    assert jobenv.compile_package(pkg) == 0
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(tmp_path)}
+    code = "import pkg.sub.mod as m; print(m.VALUE)"
+    cmd = [sys.executable, "-v", "-c", code]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert out.stdout.split()[0] == "22"
+    assert f"matches {mod}" in out.stderr  # loaded from its .pyc, not compiled from source

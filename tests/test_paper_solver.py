@@ -612,3 +612,41 @@ def test_rejection_leaves_clean_edges_alone(sim_edges):
     plain = solve_paper(u, theta, U_M, ONE_ROUND, u_sigma_px=SIGMA_U_PX, reject_sigma=0.0)
     assert sol.n_rejected == 0
     np.testing.assert_array_equal(sol.params, plain.params)
+
+
+@pytest.mark.parametrize("xatol", [1e-12, 1e-5])
+def test_brent_bounded_is_scipys_bounded_method_to_the_bit(xatol):
+    """paper.brent_bounded (solve_paper's eq. 11 search without importing scipy.optimize)
+    takes scipy's `minimize_scalar(method="bounded")` steps: the same x to the bit and
+    the same number of calls, on eq. 11 of noisy edges and on functions whose minimum
+    is on a bound, at a kink, flat or NaN, and with too few calls allowed."""
+    from scipy.optimize import minimize_scalar
+
+    from linecal.paper import brent_bounded, eq11_objective
+
+    u, theta, _ = synth(1653.6, 801.0, -0.05, 0.1)
+    u = u + np.random.default_rng(3).normal(0.0, 0.03, u.size)
+    cases = [
+        (eq11_objective, (-0.2, 0.2), (u, theta, U_M, 1650.0), 500),
+        (eq11_objective, (-0.2, 0.2), (u, theta, U_M, 1660.0), 5),  # call limit
+        (lambda x: (x - 0.3) ** 2, (0.0, 0.2), (), 500),  # on the bound
+        (lambda x: abs(x - 1.0 / 3.0), (-1.0, 2.0), (), 500),  # a kink
+        (lambda x: 1.0, (-1.0, 1.0), (), 500),  # flat
+        (lambda x: math.nan if x > 0.1 else x * x, (-1.0, 1.0), (), 500),
+    ]
+    for func, (lo, hi), args, maxiter in cases:
+        calls = []
+
+        def counted(x, *a, func=func, calls=calls):
+            calls.append(float(x))
+            return func(x, *a)
+
+        ref = minimize_scalar(
+            func, bounds=(lo, hi), method="bounded", args=args,
+            options={"xatol": xatol, "maxiter": maxiter},
+        )  # fmt: skip
+        x, message = brent_bounded(counted, lo, hi, args, xatol=xatol, maxiter=maxiter)
+        assert np.array_equal(float(x), float(ref.x), equal_nan=True)
+        assert len(calls) == ref.nfev
+        assert (message is None) == bool(ref.success)
+        assert message in (None, ref.message)

@@ -5,6 +5,7 @@ numpy, so that it can be set before numpy is first imported, when it takes effec
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 # Every job of the workflow runs numpy's BLAS on one thread (rules/common.smk
 # puts these into the environment its jobs inherit): jobs run side by side, one
@@ -30,3 +31,38 @@ def set_job_environment() -> None:
     os.environ.update(BLAS_ONE_THREAD)
     for key, value in NUMPY_NO_HUGEPAGES.items():
         os.environ.setdefault(key, value)
+
+
+def compile_package(package: str | Path | None = None) -> int:
+    """Byte-compile the modules of `package` (a folder; default linecal's) whose .pyc is
+    missing or not of the source's time and size, as the import system checks it; the
+    number compiled. Every job is a new process: with PYTHONDONTWRITEBYTECODE set (the
+    environment may set it) none writes what it compiles, so each would compile the
+    package from source again (an editable install is not compiled at install time, as
+    the venv's other packages are). rules/common.smk calls it when the workflow starts;
+    py_compile writes a .pyc even with the variable set."""
+    import importlib.util
+    import py_compile
+
+    TIMESTAMP = py_compile.PycInvalidationMode.TIMESTAMP  # as the import system writes
+    package = Path(__file__).parent if package is None else Path(package)
+    compiled = 0
+    for source in sorted(package.rglob("*.py")):
+        cached = importlib.util.cache_from_source(str(source))
+        st = source.stat()
+        # a timestamp .pyc's header: magic, flags 0, source mtime and size (PEP 552)
+        header = importlib.util.MAGIC_NUMBER + b"\0\0\0\0"
+        header += (int(st.st_mtime) & 0xFFFFFFFF).to_bytes(4, "little")
+        header += (st.st_size & 0xFFFFFFFF).to_bytes(4, "little")
+        try:
+            with open(cached, "rb") as f:
+                if f.read(16) == header:
+                    continue
+        except OSError:
+            pass
+        try:
+            py_compile.compile(str(source), cached, doraise=True, invalidation_mode=TIMESTAMP)
+        except py_compile.PyCompileError:
+            continue  # its import says what is wrong
+        compiled += 1
+    return compiled

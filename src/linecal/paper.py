@@ -344,28 +344,22 @@ def solve_tan_theta0(
 ) -> float:
     """tan(theta0) = argmin of eq. 11 by golden section + parabolic interpolation.
 
-    That is Brent's bounded method (`minimize_scalar(method="bounded")`). Its
-    own resolution is about sqrt(eps) * |x| (~1e-9 for |x| ~ 0.05) whatever
-    `xatol` says. An optimum on (within 1e-6 of the width of) a bound is not an
-    answer: raises LinecalError.
+    That is Brent's bounded method (`brent_bounded`, scipy's
+    `minimize_scalar(method="bounded")`). Its own resolution is about
+    sqrt(eps) * |x| (~1e-9 for |x| ~ 0.05) whatever `xatol` says. An optimum on
+    (within 1e-6 of the width of) a bound is not an answer: raises LinecalError.
     """
-    from scipy.optimize import minimize_scalar  # here: scipy for solve_paper only
-
     lo, hi = float(bounds[0]), float(bounds[1])
     if not lo < hi:
         raise LinecalError(
             None, f"tan_theta0 bounds {bounds} are empty", "give (low, high), low < high"
         )
-    res = minimize_scalar(
-        eq11_objective,
-        bounds=(lo, hi),
-        method="bounded",
-        args=(u_px, theta_rad, u_m_px, fx_px),
-        options={"xatol": xatol, "maxiter": 500},
+    x, message = brent_bounded(
+        eq11_objective, lo, hi, (u_px, theta_rad, u_m_px, fx_px), xatol=xatol, maxiter=500
     )
-    x = float(res.x)
-    if not res.success or not np.isfinite(x):
-        raise LinecalError(None, f"Brent's search on eq. 11 failed: {res.message}", RECAPTURE)
+    x = float(x)
+    if message is not None or not np.isfinite(x):
+        raise LinecalError(None, f"Brent's search on eq. 11 failed: {message}", RECAPTURE)
     if min(x - lo, hi - x) <= 1e-6 * (hi - lo):
         raise LinecalError(
             None,
@@ -376,6 +370,82 @@ def solve_tan_theta0(
             "re-align the camera and recapture",
         )
     return x
+
+
+def brent_bounded(func, lo: float, hi: float, args=(), xatol: float = 1e-5, maxiter: int = 500):
+    """(x, None) at the minimum of func(x, *args) on [lo, hi] by Brent's bounded method
+    (golden section + parabolic interpolation), or (x, why) where it stopped short (the
+    call limit, a NaN; scipy's messages). The steps of scipy's `minimize_scalar(method="bounded")`
+    (scipy.optimize._optimize._minimize_scalar_bounded, scipy 1.18), operation for
+    operation, so its x to the bit, without importing scipy.optimize (a large import for
+    one small search, paid by every session's job)."""
+    sqrt_eps = math.sqrt(2.2e-16)
+    golden_mean = 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = lo, hi
+    fulc = a + golden_mean * (b - a)
+    nfc, xf = fulc, fulc
+    rat = e = 0.0
+    x = xf
+    fx = func(x, *args)
+    num, message = 1, None
+    fu = np.inf
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * np.abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    while np.abs(xf - xm) > (tol2 - 0.5 * (b - a)):
+        golden = True
+        if np.abs(e) > tol1:  # try a parabola through the three best points
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = np.abs(q)
+            r = e
+            e = rat
+            if (np.abs(p) < np.abs(0.5 * q * r)) and (p > q * (a - xf)) and (p < q * (b - xf)):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if ((x - a) < tol2) or ((b - x) < tol2):
+                    rat = tol1 * (np.sign(xm - xf) + ((xm - xf) == 0))
+            else:
+                golden = True
+        if golden:
+            e = a - xf if xf >= xm else b - xf
+            rat = golden_mean * e
+        x = xf + (np.sign(rat) + (rat == 0)) * np.maximum(np.abs(rat), tol1)
+        fu = func(x, *args)
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx = x, fu
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if (fu <= fnfc) or (nfc == xf):
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif (fu <= ffulc) or (fulc == xf) or (fulc == nfc):
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = sqrt_eps * np.abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+        if num >= maxiter:
+            message = "Maximum number of function calls reached."
+            break
+    if np.isnan(xf) or np.isnan(fx) or np.isnan(fu):
+        message = "NaN result encountered."
+    return xf, message
 
 
 def u0_from_eq5(u_m_px: float, fx_px: float, tan_theta0: float) -> float:
