@@ -145,3 +145,35 @@ def test_a_session_job_runs_every_stage_and_stops_only_on_a_status(tmp_path, lin
     assert not logs["c"].exists()  # ... and keeps no log of the run before
     assert timings["a"].exists() and not timings["b"].exists() and not timings["c"].exists()
     assert "b stopped the job" in session_log.read_text()
+
+
+def test_a_rule_job_exits_with_its_objects_frozen_and_its_log_whole(tmp_path):
+    """run_rule's process ends without the collector's teardown (stage.freeze_at_exit:
+    gc.freeze runs before the exit handlers registered earlier, once however often it
+    is asked for), with the work's status and every log line written."""
+    import subprocess
+    import sys
+
+    log = tmp_path / "logs" / "fit_mrcal" / "s01.log"
+    code = f"""
+import atexit, gc, logging
+from types import SimpleNamespace
+from linecal.workflow import stage
+atexit.register(lambda: print(gc.get_freeze_count() - before))
+stage.freeze_at_exit()  # asked twice: one freeze
+sm = SimpleNamespace(rule="fit_mrcal", log=[{str(log)!r}])
+def work():
+    for i in range(3):
+        logging.getLogger("linecal.workflow.steps").info("line %d", i)
+    return 3
+before = gc.get_freeze_count()
+stage.run_rule(sm, work)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 3, out.stderr
+    assert int(out.stdout) > 1000  # the objects alive at the exit, frozen before it
+    assert [line.split(": ", 1)[1] for line in log.read_text().splitlines()] == [
+        "line 0",
+        "line 1",
+        "line 2",
+    ]

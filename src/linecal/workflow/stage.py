@@ -16,9 +16,11 @@ LinecalError exits 1. The command-line tools (linecal.cli) use `start` and
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import errno
 import functools
+import gc
 import logging
 import os
 import sys
@@ -132,7 +134,20 @@ def guard(
 
 def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None = None) -> NoReturn:
     """Run one rule's work under Snakemake: log, exit status (`guard`, with `on_failure`
-    for a stage). The stage is the rule's name; its log the rule's first `log:` file."""
+    for a stage). The stage is the rule's name; its log the rule's first `log:` file.
+    The job's process ends without the garbage collector's teardown (`freeze_at_exit`)."""
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
     start(snakemake.rule, log_path)
+    freeze_at_exit()
     sys.exit(guard(func, snakemake.rule, on_failure))
+
+
+def freeze_at_exit() -> None:
+    """At the process's exit, before the other exit handlers, move every object to the
+    garbage collector's permanent generation (gc.freeze): the interpreter's teardown
+    then leaves what its collections would have found to the end of the process. With
+    numba's compiled code and mrcal loaded, those collections and the destructors they
+    run are a large part of a short job's CPU. Exit handlers still run, and logs and
+    files close as before (by reference count and their handlers)."""
+    atexit.unregister(gc.freeze)  # once, whoever called before
+    atexit.register(gc.freeze)
