@@ -114,3 +114,24 @@ def test_compile_package_writes_the_bytecode_a_job_loads(tmp_path, monkeypatch):
     out = subprocess.run(cmd, env=env, capture_output=True, text=True)
     assert out.stdout.split()[0] == "22"
     assert f"matches {mod}" in out.stderr  # loaded from its .pyc, not compiled from source
+
+
+def test_mrcal_is_imported_without_setuptools_and_distutils_stays_importable():
+    """Rule session's job imports mrcal (linecal.calibration) with `distutils` hidden
+    (linecal.jobenv.distutils_hidden): numpysane takes packaging's version class and
+    setuptools' shim loads no setuptools; after it the process imports distutils as
+    before. In a new process: what it imports is its own."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+import linecal.calibration, numpysane
+print(sorted({m.split(".")[0] for m in sys.modules} & {"setuptools", "distutils"}))
+print(numpysane.StrictVersion.__module__)
+import distutils.version
+print(distutils.version.__name__)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:3] == ["[]", "packaging.version", "distutils.version"]

@@ -21,12 +21,14 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import mrcal
 import numpy as np
 
-from linecal import fileio, provenance, recommend, session
+from linecal import fileio, jobenv, provenance, recommend, session
 from linecal.errors import LinecalError
 from linecal.record import parse_calibration
+
+with jobenv.distutils_hidden():  # the first import of mrcal in rule session's job
+    import mrcal
 
 SESSION_FILES = {
     "session_yaml": "session.yaml",

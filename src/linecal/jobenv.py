@@ -4,7 +4,9 @@ numpy, so that it can be set before numpy is first imported, when it takes effec
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 from pathlib import Path
 
 # Every job of the workflow runs numpy's BLAS on one thread (rules/common.smk
@@ -66,3 +68,21 @@ def compile_package(package: str | Path | None = None) -> int:
             continue  # its import says what is wrong
         compiled += 1
     return compiled
+
+
+@contextlib.contextmanager
+def distutils_hidden():
+    """`distutils` unimportable inside (where nothing has imported it yet), for mrcal's
+    first import: numpysane, mrcal's array library, takes its one version class from
+    `distutils.version` where it can, else from `packaging.version` (for a legacy
+    function mrcal does not call), and on Python 3.12 `distutils` is setuptools' shim,
+    whose import loads all of setuptools in every job that imports mrcal. Outside the
+    block the process imports distutils as before."""
+    hide = "distutils" not in sys.modules and "numpysane" not in sys.modules
+    if hide:
+        sys.modules["distutils"] = None  # an import of it raises ImportError
+    try:
+        yield
+    finally:
+        if hide and sys.modules.get("distutils", 0) is None:
+            del sys.modules["distutils"]
