@@ -147,10 +147,11 @@ def test_a_session_job_runs_every_stage_and_stops_only_on_a_status(tmp_path, lin
     assert "b stopped the job" in session_log.read_text()
 
 
-def test_a_rule_job_exits_with_its_objects_frozen_and_its_log_whole(tmp_path):
-    """run_rule's process ends without the collector's teardown (stage.freeze_at_exit:
-    gc.freeze runs before the exit handlers registered earlier, once however often it
-    is asked for), with the work's status and every log line written."""
+def test_a_rule_job_collects_less_often_exits_frozen_and_keeps_its_log(tmp_path):
+    """run_rule's process collects garbage less often (stage.GC_THRESHOLD) and ends
+    without the collector's teardown (stage.freeze_at_exit: gc.freeze runs before the
+    exit handlers registered earlier, once however often it is asked for), with the
+    work's status and every log line written."""
     import subprocess
     import sys
 
@@ -165,13 +166,16 @@ sm = SimpleNamespace(rule="fit_mrcal", log=[{str(log)!r}])
 def work():
     for i in range(3):
         logging.getLogger("linecal.workflow.steps").info("line %d", i)
+    print(gc.get_threshold() == stage.GC_THRESHOLD)
     return 3
 before = gc.get_freeze_count()
 stage.run_rule(sm, work)
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 3, out.stderr
-    assert int(out.stdout) > 1000  # the objects alive at the exit, frozen before it
+    threshold, frozen = out.stdout.split()
+    assert threshold == "True"  # the job's collector settings, while it works
+    assert int(frozen) > 1000  # the objects alive at the exit, frozen before it
     assert [line.split(": ", 1)[1] for line in log.read_text().splitlines()] == [
         "line 0",
         "line 1",

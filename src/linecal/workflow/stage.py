@@ -132,12 +132,21 @@ def guard(
     return status if isinstance(status, int) else 0
 
 
+# a job's garbage collector: its youngest generation collected every GC_THRESHOLD[0]
+# allocations of containers instead of Python's 700. A job allocates them in bursts
+# (its lazy imports, its dataclasses and dicts) and frees them by reference count, so
+# the frequent passes find little; peak memory is the arrays', which no pass frees
+GC_THRESHOLD = (20000, 10, 10)
+
+
 def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None = None) -> NoReturn:
     """Run one rule's work under Snakemake: log, exit status (`guard`, with `on_failure`
     for a stage). The stage is the rule's name; its log the rule's first `log:` file.
-    The job's process ends without the garbage collector's teardown (`freeze_at_exit`)."""
+    The job's process collects garbage less often (GC_THRESHOLD) and ends without the
+    collector's teardown (`freeze_at_exit`)."""
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
     start(snakemake.rule, log_path)
+    gc.set_threshold(*GC_THRESHOLD)
     freeze_at_exit()
     sys.exit(guard(func, snakemake.rule, on_failure))
 
