@@ -108,6 +108,10 @@ def test_compile_package_writes_the_bytecode_a_job_loads(tmp_path, monkeypatch):
     assert jobenv.compile_package(pkg) == 1
     (pkg / "broken.py").write_text("def (:\n")  # left to its import's SyntaxError
     assert jobenv.compile_package(pkg) == 0
+    unwritable = pkg / "ro.py"  # its .pyc's path a folder: no .pyc can be written there
+    unwritable.write_text("X = 1\n")
+    Path(importlib.util.cache_from_source(str(unwritable))).mkdir()
+    assert jobenv.compile_package(pkg) == 0  # left to its import, no error
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(tmp_path)}
     code = "import pkg.sub.mod as m; print(m.VALUE)"
     cmd = [sys.executable, "-v", "-c", code]

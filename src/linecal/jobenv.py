@@ -42,7 +42,8 @@ def compile_package(package: str | Path | None = None) -> int:
     environment may set it) none writes what it compiles, so each would compile the
     package from source again (an editable install is not compiled at install time, as
     the venv's other packages are). rules/common.smk calls it when the workflow starts;
-    py_compile writes a .pyc even with the variable set."""
+    py_compile writes a .pyc even with the variable set. A module that does not compile,
+    or whose .pyc cannot be written (a read-only install), is left to its import."""
     import importlib.util
     import py_compile
 
@@ -66,6 +67,8 @@ def compile_package(package: str | Path | None = None) -> int:
             py_compile.compile(str(source), cached, doraise=True, invalidation_mode=TIMESTAMP)
         except py_compile.PyCompileError:
             continue  # its import says what is wrong
+        except OSError:
+            continue  # a read-only install: its imports compile as before
         compiled += 1
     return compiled
 
