@@ -152,11 +152,12 @@ def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None 
 
 
 def freeze_at_exit() -> None:
-    """At the process's exit, before the other exit handlers, move every object to the
-    garbage collector's permanent generation (gc.freeze): the interpreter's teardown
-    then leaves what its collections would have found to the end of the process. With
-    numba's compiled code and mrcal loaded, those collections and the destructors they
-    run are a large part of a short job's CPU. Exit handlers still run, and logs and
-    files close as before (by reference count and their handlers)."""
+    """At the process's exit, before the exit handlers registered before this call
+    (logging's among them), move every object to the garbage collector's permanent
+    generation (gc.freeze): the interpreter's teardown then leaves what its collections
+    would have found to the end of the process. With numba's compiled code and mrcal
+    loaded, those collections and the destructors they run are a large part of a short
+    job's CPU. Exit handlers still run, and logs and files close as before (by reference
+    count and their handlers)."""
     atexit.unregister(gc.freeze)  # once, whoever called before
     atexit.register(gc.freeze)
