@@ -80,3 +80,62 @@ def test_the_tests_run_blas_as_the_jobs_do():
     from linecal.config import BLAS_ONE_THREAD
 
     assert {k: os.environ.get(k) for k in BLAS_ONE_THREAD} == BLAS_ONE_THREAD
+
+
+def test_compile_package_writes_the_bytecode_a_job_loads(tmp_path, monkeypatch):
+    """The jobs' bytecode (linecal.jobenv.compile_package): written with
+    PYTHONDONTWRITEBYTECODE set, rewritten after an edit, left alone when current, and
+    what a new process imports (no compile from source)."""
+    import importlib.util
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from linecal import jobenv
+
+    monkeypatch.setattr(sys, "dont_write_bytecode", True)
+    pkg = tmp_path / "pkg"
+    (pkg / "sub").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "sub" / "__init__.py").write_text("")
+    mod = pkg / "sub" / "mod.py"
+    mod.write_text("VALUE = 1\n")
+    pyc = Path(importlib.util.cache_from_source(str(mod)))
+    assert jobenv.compile_package(pkg) == 3 and pyc.is_file()
+    assert jobenv.compile_package(pkg) == 0
+    mod.write_text("VALUE = 22\n")  # another size: stale whatever the clock says
+    assert jobenv.compile_package(pkg) == 1
+    (pkg / "broken.py").write_text("def (:\n")  # left to its import's SyntaxError
+    assert jobenv.compile_package(pkg) == 0
+    unwritable = pkg / "ro.py"  # its .pyc's path a folder: no .pyc can be written there
+    unwritable.write_text("X = 1\n")
+    Path(importlib.util.cache_from_source(str(unwritable))).mkdir()
+    assert jobenv.compile_package(pkg) == 0  # left to its import, no error
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "PYTHONPATH": str(tmp_path)}
+    code = "import pkg.sub.mod as m; print(m.VALUE)"
+    cmd = [sys.executable, "-v", "-c", code]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert out.stdout.split()[0] == "22"
+    assert f"matches {mod}" in out.stderr  # loaded from its .pyc, not compiled from source
+
+
+def test_mrcal_is_imported_without_setuptools_and_distutils_stays_importable():
+    """Rule session's job imports mrcal (linecal.calibration) with `distutils` hidden
+    (linecal.jobenv.distutils_hidden): numpysane takes packaging's version class and
+    setuptools' shim loads no setuptools; after it the process imports distutils as
+    before. In a new process: what it imports is its own."""
+    import subprocess
+    import sys
+
+    code = """
+import sys
+import linecal.calibration, numpysane
+print(sorted({m.split(".")[0] for m in sys.modules} & {"setuptools", "distutils"}))
+print(numpysane.StrictVersion.__module__)
+import distutils.version
+print(distutils.version.__name__)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:3] == ["[]", "packaging.version", "distutils.version"]
