@@ -29,12 +29,12 @@ from linecal import failresult, pngfile, provenance, safeyaml, vnlog
 from linecal.errors import LinecalError
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
 from linecal.record import Calibration, read_calibration
-from linecal.turntable import read_turntable
 
 LOG = logging.getLogger(__name__)
 
 OBS_COLUMNS = ("row", "u_px", "polarity")
 RESIDUAL_COLUMNS = ("u_px", "residual_px", "rejected")
+SWEEP_COLUMNS = ("row", "stripe", "pan_deg", "reference")  # of turntable.vnl
 
 
 def read_residuals(path) -> dict | None:
@@ -58,6 +58,26 @@ def _record(name: str, inputs: dict, settings: dict) -> dict:
     )
 
 
+def read_sweep_columns(path, captures: int) -> dict[str, np.ndarray]:
+    """turntable.vnl's SWEEP_COLUMNS sorted by row (row, stripe as integers, reference as
+    flags), its records counted against the `captures` rows of captures.png before
+    anything is decoded. The file is the one rule session checked against the data
+    contract (linecal.turntable.read_turntable) before these figures' calibration.yaml
+    was made from it: here it is read as numbers, not checked field by field again."""
+    table = vnlog.read_numeric(path, SWEEP_COLUMNS)
+    if table["row"].size != captures:
+        raise LinecalError(
+            path,
+            f"{table['row'].size} records but captures.png has {captures} rows",
+            "write exactly one record per PNG row",
+        )
+    order = np.argsort(table["row"], kind="stable")
+    out = {c: table[c][order] for c in SWEEP_COLUMNS}
+    out["row"], out["stripe"] = out["row"].astype(np.int64), out["stripe"].astype(np.int64)
+    out["reference"] = out["reference"] != 0
+    return out
+
+
 def _reference_rows(turntable: Mapping) -> dict[int, int]:
     ref = turntable["reference"]
     rows, stripes = turntable["row"], turntable["stripe"]
@@ -79,7 +99,7 @@ def write_session_figures(
     # the session reader's header-first path (as session.load_session_files): the header
     # checked and turntable.vnl's rows counted against it before anything is decoded
     header = pngfile.check_header(captures, cal.pixels, pngfile.CAPTURES_PNG)
-    table = read_turntable(turntable, captures=header.height)
+    table = read_sweep_columns(turntable, header.height)
     image = pngfile.decode(captures, header, pngfile.CAPTURES_PNG)
     label, paper, mrcal = _label(cal), cal.paper, cal.mrcal
     if mrcal is None:
