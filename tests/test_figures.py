@@ -19,7 +19,6 @@
 import copy
 import math
 
-import matplotlib.axes
 import numpy as np
 import pytest
 import yaml
@@ -27,6 +26,7 @@ import yaml
 from linecal import LinecalError, lensmodel, provenance, session, simulate, vnlog
 from linecal.calibration import SESSION_FILES, write_calibration
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figure_files, figures
+from linecal.record import read_calibration
 from linecal.workflow import steps
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -283,25 +283,60 @@ def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_
         "history": {"intrinsics": rows, "joint": rows},
         "stop_rule": {"met": True, "round": 3, "rounds_run": 6},
     }
-    seen = []
-    real = matplotlib.axes.Axes.axvline
+    drawn = []
 
-    def spy(ax, x=0, *a, **k):
-        seen.append(x)
-        return real(ax, x, *a, **k)
+    def stop_lines(fig, path):
+        """The x of every visible dotted line the saved figure draws."""
+        drawn.append(
+            [
+                float(line.get_xdata()[0])
+                for ax in fig.axes
+                for line in ax.get_lines()
+                if line.get_visible() and line.get_linestyle() == ":"
+            ]
+        )
+        real_save(fig, path)
 
-    matplotlib.axes.Axes.axvline = spy
+    real_save = figures._save
+    figures._save = stop_lines
     try:
         figures.convergence_figure(tmp_path / "met.png", paper)
-        assert seen and set(seen) == {3}
-        seen.clear()
         figures.convergence_figure(
             tmp_path / "not.png", {**paper, "stop_rule": {"met": False, "rounds_run": 15}}
         )
-        assert seen == []
+        figures.convergence_figure(tmp_path / "again.png", paper)
     finally:
-        matplotlib.axes.Axes.axvline = real
+        figures._save = real_save
+    # the four panels whose key the joint rows hold (not tan_theta0), at round 3
+    assert drawn[0] == [3.0] * 4 and drawn[1] == [] and drawn[2] == drawn[0]
     assert (tmp_path / "met.png").stat().st_size > 1000
+
+
+def test_convergence_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The convergence figure is made once per process and given each session's data:
+    a session's PNG drawn after another's (different histories, limits, stop rule, and
+    one without Table 3) is byte for byte the PNG drawn first, nothing left over."""
+    paper = read_calibration(solved["results"] / "calibration.yaml").paper
+    rows = [
+        {"iteration": i, "fx_px": 900.0 - 3 * i, "u0_px": 500.0 + i, "k1": 0.01 * i}
+        for i in range(4)
+    ]
+    other = {
+        **paper,
+        "converged": False,
+        "history": {"intrinsics": rows, "joint": []},
+        "stop_rule": {"met": True, "round": 2, "rounds_run": 4},
+    }
+    figures._CONVERGENCE.clear()
+    figures.convergence_figure(tmp_path / "first.png", paper, "s01")
+    figures.convergence_figure(tmp_path / "other.png", other, "s02")
+    figures.convergence_figure(tmp_path / "again.png", paper, "s01")
+    figures._CONVERGENCE.clear()
+    figures.convergence_figure(tmp_path / "other_first.png", other, "s02")
+    first, again = (tmp_path / "first.png").read_bytes(), (tmp_path / "again.png").read_bytes()
+    assert first == again
+    assert (tmp_path / "other.png").read_bytes() == (tmp_path / "other_first.png").read_bytes()
+    assert first != (tmp_path / "other.png").read_bytes()
 
 
 def _in_view(axis):

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, NullFormatter, ScalarFormatter
@@ -387,72 +388,118 @@ def distortion_figure(
         _save(fig, path)
 
 
+CONVERGENCE_PANELS = (
+    ("fx_px", "fx (px)"),
+    ("u0_px", "u0 (px)"),
+    ("tan_theta0", "tan θ0"),
+    ("k1", "k1"),
+    ("k2", "k2"),
+)
+# the Table 2 and Table 3 series of each convergence panel: (history key, name, colour, marker)
+CONVERGENCE_SERIES = (
+    ("intrinsics", "Table 2: Section 2.2 loop", PAPER, "o"),
+    ("joint", "Table 3: Section 2.4 loop", "tab:green", "s"),
+)
+
+# the convergence figure of this process, one per layout (titled or not): its axes,
+# ticks and fixed texts made once, each session's data set on them (convergence_figure)
+_CONVERGENCE: dict = {}
+
+
 def convergence_figure(path, paper: Mapping, title: str = "") -> None:
     """(c) Tables 2 and 3 as plots: fx, u0, tan(theta0), k1, k2 against the iteration.
 
     paper: the `paper:` block with `history.intrinsics` (Table 2, the Section 2.2
     loop), `history.joint` (Table 3, the Section 2.4 loop) and `stop_rule` (the
     round where the paper's 0.5 % rule was met, if it was; reported, not decisive).
+    The figure is made once per process and layout and given each session's data
+    (its axes and ticks are most of its cost); each PNG is what a figure made for it
+    alone would draw.
     """
     rule = paper.get("stop_rule") or {}
     hist = paper.get("history") or {}
-    t2, t3 = hist.get("intrinsics") or [], hist.get("joint") or []
-    panels = [
-        ("fx_px", "fx (px)"),
-        ("u0_px", "u0 (px)"),
-        ("tan_theta0", "tan θ0"),
-        ("k1", "k1"),
-        ("k2", "k2"),
-    ]
-    with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.4, fixed=True)
-        margins = Margins(top=0.55 if title else 0.3, hgap=0.75, wgap=0.75)
-        grid = _subplots(fig, 2, 3, margins).ravel()
-        for ax, (key, label) in zip(grid, panels, strict=False):
-            for rows, name, colour, marker in (
-                (t2, "Table 2: Section 2.2 loop", PAPER, "o"),
-                (t3, "Table 3: Section 2.4 loop", "tab:green", "s"),
-            ):
-                pts = [(r["iteration"], r[key]) for r in rows if key in r]
-                if pts:
-                    it, val = np.array(pts, float).T
-                    ax.plot(it, val, marker=marker, ms=3.5, lw=1.2, color=colour, label=name)
-            if t3 and key in t3[0] and rule.get("met") and rule.get("round") is not None:
-                ax.axvline(rule["round"], color="0.4", ls=":", lw=1.0)
-            ax.set_xlabel("iteration")
-            ax.set_title(label)
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-            _plain_axis(ax)
-        ax = grid[-1]
-        ax.axis("off")
-        handles = [
-            Line2D([], [], marker="o", ms=3.5, color=PAPER, label="Table 2: Section 2.2 loop"),
-            Line2D(
-                [], [], marker="s", ms=3.5, color="tab:green", label="Table 3: Section 2.4 loop"
-            ),
-            Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"),
+    t3 = hist.get("joint") or []
+    series = {
+        key: [
+            np.array([(r["iteration"], r[key]) for r in hist.get(which) or [] if key in r], float)
+            for which, *_ in CONVERGENCE_SERIES
         ]
-        ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
+        for key, _ in CONVERGENCE_PANELS
+    }
+    # a panel without data keeps the limits it has: such a session gets a figure of its
+    # own (the unit limits of a new axes, as a figure made for it alone), not kept
+    keep = all(any(pts.size for pts in s) for s in series.values())
+    with matplotlib.rc_context(RC):
+        fig, panels, text = _convergence_layout(bool(title), keep)
+        for ax, key, lines, vline in panels:
+            for line, pts in zip(lines, series[key], strict=True):
+                it, val = pts.reshape(-1, 2).T
+                line.set_data(it, val)
+                line.set_visible(bool(pts.size))
+            met = bool(t3 and key in t3[0] and rule.get("met") and rule.get("round") is not None)
+            vline.set_xdata([rule["round"]] * 2 if met else [0.0, 0.0])
+            vline.set_visible(met)
+            if any(pts.size for pts in series[key]):
+                ax.relim(visible_only=True)
+                ax.autoscale_view()
         state = "least squares reached" if paper.get("converged") else "NO least-squares result"
         met = (
             f"stop rule met at round {rule.get('round')}"
             if rule.get("met")
             else f"stop rule not met in {rule.get('rounds_run', '?')} rounds"
         )
-        ax.text(
-            -0.05,
-            0.62,
+        text.set_text(
             f"{state};\n{met}\n(reported only);\nthe least-squares result:\n"
             f"fx = {paper['fx_px']:.2f} px\nu0 = {paper['u0_px']:.2f} px\n"
-            f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}",
-            transform=ax.transAxes,
-            va="top",
-            fontsize=8.5,
-            family="monospace",
+            f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}"
         )
         if title:
             fig.suptitle(f"{title}: convergence of the paper's iterations (Tables 2-3)")
         _save(fig, path)
+
+
+def _convergence_layout(titled: bool, keep: bool = True):
+    """(figure, [(axes, key, its series' lines, its stop-rule line)], result text) of the
+    convergence figure: five panels (CONVERGENCE_PANELS), the legend and the result's
+    text in the sixth; made at the first call of this process for the layout and kept
+    (`keep`), or made anew and not kept. Its lines are added without a request to
+    autoscale (as ax.plot and ax.axvline make): convergence_figure scales the panels
+    it gives data."""
+    if keep and titled in _CONVERGENCE:
+        return _CONVERGENCE[titled]
+    fig = _figure(9.0, 5.4, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    margins = Margins(top=0.55 if titled else 0.3, hgap=0.75, wgap=0.75)
+    grid = _subplots(fig, 2, 3, margins).ravel()
+    panels = []
+    for ax, (key, label) in zip(grid, CONVERGENCE_PANELS, strict=False):
+        lines = [
+            ax.add_line(Line2D([], [], marker=marker, ms=3.5, lw=1.2, color=colour, label=name))
+            for _, name, colour, marker in CONVERGENCE_SERIES
+        ]
+        # axvline's line: x in data, y across the axes
+        vline = Line2D([0.0, 0.0], [0.0, 1.0], color="0.4", ls=":", lw=1.0, visible=False)
+        vline.set_transform(ax.get_xaxis_transform(which="grid"))
+        ax.add_line(vline)
+        ax.set_xlabel("iteration")
+        ax.set_title(label)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        _plain_axis(ax)
+        panels.append((ax, key, lines, vline))
+    ax = grid[-1]
+    ax.axis("off")
+    handles = [
+        Line2D([], [], marker=marker, ms=3.5, color=colour, label=name)
+        for _, name, colour, marker in CONVERGENCE_SERIES
+    ]
+    handles.append(Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"))
+    ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
+    text = ax.text(
+        -0.05, 0.62, "", transform=ax.transAxes, va="top", fontsize=8.5, family="monospace"
+    )
+    if keep:
+        _CONVERGENCE[titled] = (fig, panels, text)
+    return fig, panels, text
 
 
 def sweep_rows(stripe_of_row, pan_deg_of_row, reference_row: int, max_rows: int = 300):
