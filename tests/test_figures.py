@@ -339,6 +339,31 @@ def test_convergence_figure_drawn_after_another_sessions_is_its_own(solved, tmp_
     assert first != (tmp_path / "other.png").read_bytes()
 
 
+def test_residuals_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The residuals figure is made once per process and layout and given each session's
+    data: a session's PNG drawn after others' (fewer observations: no bins; rejected ones
+    off scale; no mrcal fit) is byte for byte the PNG drawn first."""
+    cal, res = with_mrcal(solved, tmp_path)
+    paper = figures.paper_residuals(
+        vnlog.read_numeric(solved["results"] / "edges.vnl", figures.EDGE_COLUMNS),
+        read_calibration(cal).paper,
+    )
+    mrcal = figure_files.read_residuals(res)
+    few = {k: v[:150].copy() for k, v in mrcal.items()}
+    few["rejected"][::20], few["residual_px"][::40] = 1, 5.0
+    half = {k: v[: v.size // 2] for k, v in paper.items()}
+    figures._RESIDUALS.clear()
+    order = [("first", paper, mrcal), ("few", half, few), ("none", half, None)]
+    order += [("again", paper, mrcal), ("none_again", half, None)]
+    for name, p, m in order:
+        figures.residuals_figure(tmp_path / f"{name}.png", p, m, 1436, "s01")
+    figures._RESIDUALS.clear()
+    figures.residuals_figure(tmp_path / "few_first.png", half, few, 1436, "s01")
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["none"] == png["none_again"]
+    assert png["few"] == png["few_first"] and png["few"] != png["first"]
+
+
 def _in_view(axis):
     """The tick labels an axis draws: those of its ticks within the view limits."""
     lo, hi = sorted(axis.get_view_interval())

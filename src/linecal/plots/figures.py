@@ -207,6 +207,12 @@ def session_summary(cal: Calibration) -> dict:
 # ------------------------------------------------------------- per session -----
 
 
+# the residuals figure of this process, one per layout (with the mrcal fit or not,
+# titled or not): its axes, ticks and fixed texts made once (residuals_figure)
+_RESIDUALS: dict = {}
+MRCAL_BINS = 48  # the bins of u of the mrcal residuals' mean and rms
+
+
 def residuals_figure(
     path,
     paper: Mapping[str, np.ndarray],
@@ -218,51 +224,81 @@ def residuals_figure(
 
     paper: {"u_px", "residual_px"} (see `paper_residuals`); mrcal: columns of
     residuals.vnl ({"u_px", "residual_px", "rejected"}), None when there is no fit.
+    With `pixels` the figure is made once per process and layout and given each
+    session's data (its axes and ticks are most of its cost); each PNG is what a
+    figure made for it alone would draw.
     """
     have_mrcal = mrcal is not None and len(mrcal["u_px"]) > 0
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_mrcal else 3.2, fixed=True)
-        margins = Margins(top=0.55 if title else 0.3, hgap=0.35)
-        rows = 2 if have_mrcal else 1
-        axes = _subplots(fig, rows, 1, margins, sharex=True, squeeze=False)[:, 0]
-        ax = axes[0]
+        fig, top, paper_line, low = _residuals_layout(have_mrcal, bool(title), bool(pixels))
         r = np.asarray(paper["residual_px"], float)
         rms = float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
-        ax.axhline(0.0, color="0.4", lw=0.8)
-        ax.plot(
-            paper["u_px"],
-            r,
-            "o",
-            ms=3,
-            color=PAPER,
-            alpha=0.8,
-            label=f"paper method: {r.size} reference edges, rms {rms:.3f} px",
-        )
-        handles = ax.get_legend_handles_labels()[0]
-        if not have_mrcal:
-            handles.append(_note(NO_MRCAL))
-        _headroom(ax, 0.35 if have_mrcal else 0.45)
-        ax.legend(handles=handles, loc="upper right")
-        ax.set_ylabel("$u_i$ − model (px)")
-        ax.set_title("paper method (Sections 2.2-2.4): edges of the reference captures")
+        paper_line.set_data(np.asarray(paper["u_px"], float), r)
+        paper_line.set_label(f"paper method: {r.size} reference edges, rms {rms:.3f} px")
+        handles = [paper_line] + ([] if have_mrcal else [_note(NO_MRCAL)])
+        top.relim(visible_only=True)  # the line at 0 and the paper's residuals, then raised
+        top.set_autoscaley_on(True)
+        top.autoscale_view(scalex=False)
+        _headroom(top, 0.35 if have_mrcal else 0.45)
+        top.legend(handles=handles, loc="upper right")
         if have_mrcal:
-            _mrcal_residuals(axes[1], mrcal)
-        axes[-1].set_xlabel("u (px)")
+            _mrcal_residuals(low, mrcal)
         if pixels:
-            axes[-1].set_xlim(-0.5, pixels - 0.5)
+            fig.axes[-1].set_xlim(-0.5, pixels - 0.5)
         if title:
             fig.suptitle(f"{title}: residuals")
         _save(fig, path)
 
 
-def _mrcal_residuals(ax, mrcal: Mapping[str, np.ndarray]) -> None:
+def _residuals_layout(have_mrcal: bool, titled: bool, keep: bool):
+    """(figure, paper axes, paper residuals' line, mrcal axes and lines or None) of the
+    residuals figure, made at the first call of this process for the layout and kept
+    (`keep`), or made anew and not kept (no `pixels`: the x limits autoscaled)."""
+    key = (have_mrcal, titled)
+    if keep and key in _RESIDUALS:
+        return _RESIDUALS[key]
+    fig = _figure(9.0, 5.6 if have_mrcal else 3.2, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    margins = Margins(top=0.55 if titled else 0.3, hgap=0.35)
+    axes = _subplots(fig, 2 if have_mrcal else 1, 1, margins, sharex=True, squeeze=False)[:, 0]
+    top = axes[0]
+    top.axhline(0.0, color="0.4", lw=0.8)
+    (paper_line,) = top.plot([], [], "o", ms=3, color=PAPER, alpha=0.8)
+    top.set_ylabel("$u_i$ − model (px)")
+    top.set_title("paper method (Sections 2.2-2.4): edges of the reference captures")
+    low = None
+    if have_mrcal:
+        ax = axes[1]
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        low = {
+            "axes": ax,
+            "used": ax.plot([], [], ".", ms=1.0, color=MRCAL, alpha=0.25, rasterized=True)[0],
+            "mean": ax.plot([], [], color="black", lw=1.0, label=f"mean in {MRCAL_BINS} bins of u")[
+                0
+            ],
+            "plus": ax.plot([], [], color="black", lw=0.7, ls="--", label="mean ± rms")[0],
+            "minus": ax.plot([], [], color="black", lw=0.7, ls="--")[0],
+            "rejected": ax.plot([], [], "x", ms=3.5, color=REJECTED)[0],
+        }
+        ax.set_ylabel("$u$ − model (px)")
+        ax.set_title("mrcal line-projection fit: every observation of every capture")
+    axes[-1].set_xlabel("u (px)")
+    made = (fig, top, paper_line, low)
+    if keep:
+        _RESIDUALS[key] = made
+    return made
+
+
+def _mrcal_residuals(low: Mapping, mrcal: Mapping[str, np.ndarray]) -> None:
+    """The mrcal fit's residuals on the lower axes of the residuals figure (`low`: the
+    axes and its lines, _residuals_layout)."""
+    ax = low["axes"]
     u = np.asarray(mrcal["u_px"], float)
     r = np.asarray(mrcal["residual_px"], float)
     rej = np.asarray(mrcal["rejected"]) != 0
     used = ~rej & np.isfinite(r)
     rms = float(np.sqrt(np.mean(r[used] ** 2))) if used.any() else float("nan")
-    ax.axhline(0.0, color="0.4", lw=0.8)
-    ax.plot(u[used], r[used], ".", ms=1.0, color=MRCAL, alpha=0.25, rasterized=True)
+    low["used"].set_data(u[used], r[used])
     handles = [
         Line2D(
             [],
@@ -274,30 +310,29 @@ def _mrcal_residuals(ax, mrcal: Mapping[str, np.ndarray]) -> None:
             label=f"mrcal fit: {int(used.sum())} observations, rms {rms:.3f} px",
         )
     ]
-    if used.sum() > 200:
-        centres, mean, rms_bin = _binned(u[used], r[used], 48)
-        handles += ax.plot(centres, mean, color="black", lw=1.0, label="mean in 48 bins of u")
-        handles += ax.plot(
-            centres, mean + rms_bin, color="black", lw=0.7, ls="--", label="mean ± rms"
-        )
-        ax.plot(centres, mean - rms_bin, color="black", lw=0.7, ls="--")
+    binned = used.sum() > 200
+    if binned:
+        centres, mean, rms_bin = _binned(u[used], r[used], MRCAL_BINS)
+        low["mean"].set_data(centres, mean)
+        low["plus"].set_data(centres, mean + rms_bin)
+        low["minus"].set_data(centres, mean - rms_bin)
+        handles += [low["mean"], low["plus"]]
+    for name in ("mean", "plus", "minus"):
+        low[name].set_visible(binned)
     lim = 1.15 * float(np.max(np.abs(r[used]))) if used.any() else 1.0
+    low["rejected"].set_visible(bool(rej.any()))
     if rej.any():
         off = int(np.sum(np.abs(r[rej]) > lim))
-        handles += ax.plot(
-            u[rej],
-            np.clip(r[rej], -lim, lim),
-            "x",
-            ms=3.5,
-            color=REJECTED,
-            label=f"rejected: {int(rej.sum())}"
-            + (f" ({off} off scale, at the edge)" if off else ""),
+        low["rejected"].set_data(u[rej], np.clip(r[rej], -lim, lim))
+        low["rejected"].set_label(
+            f"rejected: {int(rej.sum())}" + (f" ({off} off scale, at the edge)" if off else "")
         )
+        handles.append(low["rejected"])
+    ax.relim(visible_only=True)  # the x limits, where autoscaled (no `pixels`), of both axes
+    ax.autoscale_view(scaley=False)
     ax.set_ylim(-1.05 * lim, 1.05 * lim)
     _headroom(ax, 0.55)
     ax.legend(handles=handles, loc="upper right")
-    ax.set_ylabel("$u$ − model (px)")
-    ax.set_title("mrcal line-projection fit: every observation of every capture")
 
 
 def _headroom(ax, fraction: float) -> None:
