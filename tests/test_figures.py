@@ -364,6 +364,30 @@ def test_residuals_figure_drawn_after_another_sessions_is_its_own(solved, tmp_pa
     assert png["few"] == png["few_first"] and png["few"] != png["first"]
 
 
+def test_distortion_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The distortion figure is made once per process and layout and given each session's
+    data: a session's PNG drawn after others' (another band and model, no mrcal fit, a
+    paper model not invertible) is byte for byte the PNG drawn first."""
+    cal, _ = with_mrcal(solved, tmp_path)
+    c = read_calibration(cal)
+    band = c.mrcal["distortion_band"]
+    other = {
+        **c.mrcal,
+        "distortion_band": {**band, "sigma_px": [5 * s for s in band["sigma_px"]]},
+    }
+    bent = {**c.paper, "k1": 5.0, "k2": -9.0}
+    figures._DISTORTION.clear()
+    order = [("first", c.paper, c.mrcal), ("other", bent, other), ("none", c.paper, None)]
+    order += [("again", c.paper, c.mrcal), ("none_again", c.paper, None)]
+    for name, p, m in order:
+        figures.distortion_figure(tmp_path / f"{name}.png", c.pixels, p, m, "s01")
+    figures._DISTORTION.clear()
+    figures.distortion_figure(tmp_path / "other_first.png", c.pixels, bent, other, "s01")
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["none"] == png["none_again"]
+    assert png["other"] == png["other_first"] and png["other"] != png["first"]
+
+
 def _in_view(axis):
     """The tick labels an axis draws: those of its ticks within the view limits."""
     lo, hi = sorted(axis.get_view_interval())

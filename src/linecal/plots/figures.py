@@ -367,60 +367,85 @@ def distortion_figure(
     args = (paper["fx_px"], paper["u0_px"], paper["k1"], paper["k2"])
     d = distortion_displacement(u, *args)
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_band else 3.4, fixed=True)
-        axes = _subplots(
-            fig,
-            2 if have_band else 1,
-            1,
-            Margins(top=0.55 if title else 0.3, hgap=0.15),
-            sharex=True,
-            squeeze=False,
-            gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
-        )[:, 0]
-        ax = axes[0]
-        ax.axhline(0.0, color="0.4", lw=0.8)
-        ax.axvline(paper["u0_px"], color=PAPER, ls=":", lw=0.9, label="u0 (paper method)")
-        ax.plot(
-            u,
-            d,
-            color=PAPER,
-            lw=1.8,
-            label=f"paper method: k1 {paper['k1']:.4f}, k2 {paper['k2']:.4f}",
-        )
+        fig, top, lines, low = _distortion_layout(have_band, bool(title))
+        lines["u0"].set_xdata([paper["u0_px"]] * 2)
+        lines["paper"].set_data(u, d)
+        lines["paper"].set_label(f"paper method: k1 {paper['k1']:.4f}, k2 {paper['k2']:.4f}")
         if have_band:
             bu = np.asarray(band["u_px"], float)
             bd = np.asarray(band["displacement_px"], float)
             bs = np.asarray(band["sigma_px"], float)
-            ax.fill_between(bu, bd - bs, bd + bs, color=MRCAL, alpha=0.3, lw=0, label="mrcal 1σ")
-            ax.plot(bu, bd, "--", color=MRCAL, lw=1.5, label=f"mrcal fit ({mrcal['lensmodel']})")
-            low = axes[1]
-            diff = distortion_displacement(bu, *args) - bd
-            low.fill_between(
-                bu,
-                -bs,
-                bs,
-                color=MRCAL,
-                alpha=0.3,
-                lw=0,
-                label=f"mrcal 1σ (at most {bs.max():.2g} px)",
-            )
-            low.axhline(0.0, color=MRCAL, lw=1.0, ls="--")
-            low.plot(bu, diff, color=PAPER, lw=1.5, label="paper − mrcal")
-            low.set_ylabel("difference (px)")
-            low.legend(loc="upper right")
-        handles = ax.get_legend_handles_labels()[0]
+            lines["mrcal"].set_data(bu, bd)
+            lines["mrcal"].set_label(f"mrcal fit ({mrcal['lensmodel']})")
+            low["diff"].set_data(bu, distortion_displacement(bu, *args) - bd)
+        for (
+            ax
+        ) in fig.axes:  # the last session's bands gone, the lines' limits; the bands add theirs
+            for band_of_last_session in ax.collections[:]:
+                band_of_last_session.remove()
+            ax.relim()
+        handles = [lines["u0"], lines["paper"]]
+        if have_band:
+            fill = top.fill_between(bu, bd - bs, bd + bs, color=MRCAL, alpha=0.3, lw=0)
+            fill.set_label("mrcal 1σ")
+            handles += [fill, lines["mrcal"]]
+            low_fill = low["axes"].fill_between(bu, -bs, bs, color=MRCAL, alpha=0.3, lw=0)
+            low_fill.set_label(f"mrcal 1σ (at most {bs.max():.2g} px)")
+            low["axes"].legend(handles=[low_fill, low["diff"]], loc="upper right")
         if mrcal is None:
             handles.append(_note(NO_MRCAL))
         elif not have_band:
             handles.append(_note("mrcal fit: no distortion_band in calibration.yaml"))
-        ax.legend(handles=handles, loc="best")
-        ax.set_ylabel("u distorted − u pinhole (px)")
-        axes[-1].set_xlabel("u (px)")
-        axes[-1].set_xlim(-0.5, pixels - 0.5)
-        ax.set_title("distortion of each method, against its own pinhole (fx, u0)")
+        for ax in fig.axes:
+            ax.set_autoscaley_on(True)
+            ax.autoscale_view()
+        fig.axes[-1].set_xlim(-0.5, pixels - 0.5)
+        top.legend(handles=handles, loc="best")
         if title:
             fig.suptitle(f"{title}: distortion across the sensor")
         _save(fig, path)
+
+
+# the distortion figure of this process, one per layout (with mrcal's band or not, titled
+# or not): its axes, ticks and fixed texts made once (distortion_figure)
+_DISTORTION: dict = {}
+
+
+def _distortion_layout(have_band: bool, titled: bool):
+    """(figure, upper axes, its lines {u0, paper, mrcal}, lower axes and its line or None)
+    of the distortion figure, made at the first call of this process for the layout."""
+    key = (have_band, titled)
+    if key in _DISTORTION:
+        return _DISTORTION[key]
+    fig = _figure(9.0, 5.6 if have_band else 3.4, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    axes = _subplots(
+        fig,
+        2 if have_band else 1,
+        1,
+        Margins(top=0.55 if titled else 0.3, hgap=0.15),
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
+    )[:, 0]
+    top = axes[0]
+    top.axhline(0.0, color="0.4", lw=0.8)
+    u0 = Line2D([0.0, 0.0], [0.0, 1.0], color=PAPER, ls=":", lw=0.9, label="u0 (paper method)")
+    u0.set_transform(top.get_xaxis_transform(which="grid"))  # axvline's line
+    top.add_line(u0)
+    lines = {"u0": u0, "paper": top.plot([], [], color=PAPER, lw=1.8)[0]}
+    low = None
+    if have_band:
+        lines["mrcal"] = top.plot([], [], "--", color=MRCAL, lw=1.5)[0]
+        ax = axes[1]
+        ax.axhline(0.0, color=MRCAL, lw=1.0, ls="--")
+        low = {"axes": ax, "diff": ax.plot([], [], color=PAPER, lw=1.5, label="paper − mrcal")[0]}
+        ax.set_ylabel("difference (px)")
+    top.set_ylabel("u distorted − u pinhole (px)")
+    axes[-1].set_xlabel("u (px)")
+    top.set_title("distortion of each method, against its own pinhole (fx, u0)")
+    _DISTORTION[key] = (fig, top, lines, low)
+    return _DISTORTION[key]
 
 
 CONVERGENCE_PANELS = (
