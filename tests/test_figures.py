@@ -388,6 +388,29 @@ def test_distortion_figure_drawn_after_another_sessions_is_its_own(solved, tmp_p
     assert png["other"] == png["other_first"] and png["other"] != png["first"]
 
 
+def test_sweep_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The sweep figure is made once per process and layout and given each session's
+    data: a sweep drawn after others' (fewer rows, a 16-bit image, another stripe) is
+    byte for byte the PNG drawn first."""
+    f = solved["files"]
+    image = session.read_captures(f["captures"], 1436)
+    table = figure_files.read_sweep_columns(f["turntable"], image.shape[0])
+    obs = vnlog.read_numeric(solved["results"] / "observations.vnl.gz", figure_files.OBS_COLUMNS)
+    refs = figure_files._reference_rows(table)
+    args = (table["stripe"], table["pan_deg"], refs, obs, 717.5)
+    wide = image.astype(np.uint16) * 257
+    figures._SWEEP.clear()
+    order = [("first", image, {}), ("few", wide, {"max_rows": 80, "stripe": max(refs)})]
+    order += [("again", image, {})]
+    for name, img, kw in order:
+        figures.sweep_figure(tmp_path / f"{name}.png", img, *args, title="s01", **kw)
+    figures._SWEEP.clear()
+    figures.sweep_figure(tmp_path / "few_first.png", wide, *args, title="s01", **order[1][2])
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["few"] == png["few_first"]
+    assert png["few"] != png["first"]
+
+
 def _in_view(axis):
     """The tick labels an axis draws: those of its ticks within the view limits."""
     lo, hi = sorted(axis.get_view_interval())

@@ -613,35 +613,17 @@ def sweep_figure(
     pol = np.asarray(observations["polarity"])[keep]
     pixels = img.shape[1]
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 6.0, fixed=True)
-        ax = _subplots(fig, 1, 1, Margins(left=0.7, top=0.55 if title else 0.3))
-        ax.grid(False)
-        ax.imshow(
-            img,
-            cmap="gray",
-            vmin=0,
-            vmax=full,
-            aspect="auto",
-            interpolation="nearest",
-            origin="lower",
-            extent=(-0.5, pixels - 0.5, -0.5, rows.size - 0.5),
-        )
-        for sign, colour, name in (
-            (1, "tab:red", "dark → bright edges"),
-            (-1, "tab:cyan", "bright → dark edges"),
-        ):
+        fig, ax, art = _sweep_layout(bool(title))
+        art["image"].set_data(img)
+        art["image"].set_clim(0, full)
+        art["image"].set_extent((-0.5, pixels - 0.5, -0.5, rows.size - 0.5))
+        for sign, name in ((1, "dark → bright edges"), (-1, "bright → dark edges")):
             m = pol == sign
-            ax.plot(
-                u[m],
-                y[m],
-                ".",
-                ms=1.6,
-                color=colour,
-                rasterized=True,
-                label=f"{name} ({int(m.sum())} detections)",
-            )
-        ax.axvline(u_m_px, color="yellow", ls="--", lw=0.9, label=f"image centre u_m = {u_m_px:g}")
-        ax.axhline(k_ref, color="tab:green", lw=0.9, label="reference capture")
+            art[sign].set_data(u[m], y[m])
+            art[sign].set_label(f"{name} ({int(m.sum())} detections)")
+        art["centre"].set_xdata([u_m_px] * 2)
+        art["centre"].set_label(f"image centre u_m = {u_m_px:g}")
+        art["reference"].set_ydata([k_ref] * 2)
         ax.set_xlim(-0.5, pixels - 0.5)
         ax.set_ylim(-0.5, rows.size - 0.5)
         ticks = MaxNLocator(8).tick_values(pan_rel.min(), pan_rel.max())
@@ -650,9 +632,8 @@ def sweep_figure(
             np.interp(ticks, pan_rel, np.arange(rows.size)),
             [f"{t:+g}" if t else "0" for t in ticks],
         )
-        ax.set_xlabel("u (px)")
-        ax.set_ylabel("pan − reference pan (deg)")
-        leg = ax.legend(loc="upper right", markerscale=5, framealpha=0.85)
+        handles = [art[1], art[-1], art["centre"], art["reference"]]
+        leg = ax.legend(handles=handles, loc="upper right", markerscale=5, framealpha=0.85)
         leg.set_zorder(5)
         ax.set_title(
             f"stripe {stripe}: {rows.size} of its {n_stripe} captures, sorted by pan "
@@ -661,6 +642,42 @@ def sweep_figure(
         if title:
             fig.suptitle(f"{title}: one sweep and its detected edges")
         _save(fig, path)
+
+
+# the sweep figure of this process, one per layout (titled or not): its axes, ticks and
+# fixed texts made once (sweep_figure)
+_SWEEP: dict = {}
+
+
+def _sweep_layout(titled: bool):
+    """(figure, axes, its artists {image, 1 and -1: the edges of each polarity, centre,
+    reference}) of the sweep figure, made at the first call of this process for the
+    layout; sweep_figure sets every limit it draws."""
+    if titled in _SWEEP:
+        return _SWEEP[titled]
+    fig = _figure(9.0, 6.0, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    ax = _subplots(fig, 1, 1, Margins(left=0.7, top=0.55 if titled else 0.3))
+    ax.grid(False)
+    art = {
+        "image": ax.imshow(
+            np.zeros((1, 1), np.uint8),
+            cmap="gray",
+            vmin=0,
+            vmax=1,
+            aspect="auto",
+            interpolation="nearest",
+            origin="lower",
+        )
+    }
+    for sign, colour in ((1, "tab:red"), (-1, "tab:cyan")):
+        art[sign] = ax.plot([], [], ".", ms=1.6, color=colour, rasterized=True)[0]
+    art["centre"] = ax.axvline(0.0, color="yellow", ls="--", lw=0.9)
+    art["reference"] = ax.axhline(0.0, color="tab:green", lw=0.9, label="reference capture")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("pan − reference pan (deg)")
+    _SWEEP[titled] = (fig, ax, art)
+    return _SWEEP[titled]
 
 
 # ----------------------------------------------------------------- per lens -----
