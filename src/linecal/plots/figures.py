@@ -12,6 +12,9 @@
 Every `*_figure` takes arrays or plain dicts and an output path, writes one PNG
 atomically (a temporary name beside it, then renamed) and returns nothing. The
 same input gives byte-identical files: no timestamp or software tag is written.
+The four session figures are each made once per process and layout and given each
+session's data (a figure job draws a lens's sessions one after another; their axes
+and ticks are most of a figure's cost): the PNG is the one a figure of its own draws.
 Where the mrcal fit is missing (None) the paper's method is drawn alone and the
 legend says so. The module reads no files.
 """
