@@ -19,7 +19,6 @@
 import copy
 import math
 
-import matplotlib.axes
 import numpy as np
 import pytest
 import yaml
@@ -27,6 +26,7 @@ import yaml
 from linecal import LinecalError, lensmodel, provenance, session, simulate, vnlog
 from linecal.calibration import SESSION_FILES, write_calibration
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figure_files, figures
+from linecal.record import read_calibration
 from linecal.workflow import steps
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -283,25 +283,132 @@ def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_
         "history": {"intrinsics": rows, "joint": rows},
         "stop_rule": {"met": True, "round": 3, "rounds_run": 6},
     }
-    seen = []
-    real = matplotlib.axes.Axes.axvline
+    drawn = []
 
-    def spy(ax, x=0, *a, **k):
-        seen.append(x)
-        return real(ax, x, *a, **k)
+    def stop_lines(fig, path):
+        """The x of every visible dotted line the saved figure draws."""
+        drawn.append(
+            [
+                float(line.get_xdata()[0])
+                for ax in fig.axes
+                for line in ax.get_lines()
+                if line.get_visible() and line.get_linestyle() == ":"
+            ]
+        )
+        real_save(fig, path)
 
-    matplotlib.axes.Axes.axvline = spy
+    real_save = figures._save
+    figures._save = stop_lines
     try:
         figures.convergence_figure(tmp_path / "met.png", paper)
-        assert seen and set(seen) == {3}
-        seen.clear()
         figures.convergence_figure(
             tmp_path / "not.png", {**paper, "stop_rule": {"met": False, "rounds_run": 15}}
         )
-        assert seen == []
+        figures.convergence_figure(tmp_path / "again.png", paper)
     finally:
-        matplotlib.axes.Axes.axvline = real
+        figures._save = real_save
+    # the four panels whose key the joint rows hold (not tan_theta0), at round 3
+    assert drawn[0] == [3.0] * 4 and drawn[1] == [] and drawn[2] == drawn[0]
     assert (tmp_path / "met.png").stat().st_size > 1000
+
+
+def test_convergence_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The convergence figure is made once per process and given each session's data:
+    a session's PNG drawn after another's (different histories, limits, stop rule, and
+    one without Table 3) is byte for byte the PNG drawn first, nothing left over."""
+    paper = read_calibration(solved["results"] / "calibration.yaml").paper
+    rows = [
+        {"iteration": i, "fx_px": 900.0 - 3 * i, "u0_px": 500.0 + i, "k1": 0.01 * i}
+        for i in range(4)
+    ]
+    other = {
+        **paper,
+        "converged": False,
+        "history": {"intrinsics": rows, "joint": []},
+        "stop_rule": {"met": True, "round": 2, "rounds_run": 4},
+    }
+    figures._CONVERGENCE.clear()
+    figures.convergence_figure(tmp_path / "first.png", paper, "s01")
+    figures.convergence_figure(tmp_path / "other.png", other, "s02")
+    figures.convergence_figure(tmp_path / "again.png", paper, "s01")
+    figures._CONVERGENCE.clear()
+    figures.convergence_figure(tmp_path / "other_first.png", other, "s02")
+    first, again = (tmp_path / "first.png").read_bytes(), (tmp_path / "again.png").read_bytes()
+    assert first == again
+    assert (tmp_path / "other.png").read_bytes() == (tmp_path / "other_first.png").read_bytes()
+    assert first != (tmp_path / "other.png").read_bytes()
+
+
+def test_residuals_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The residuals figure is made once per process and layout and given each session's
+    data: a session's PNG drawn after others' (fewer observations: no bins; rejected ones
+    off scale; no mrcal fit) is byte for byte the PNG drawn first."""
+    cal, res = with_mrcal(solved, tmp_path)
+    paper = figures.paper_residuals(
+        vnlog.read_numeric(solved["results"] / "edges.vnl", figures.EDGE_COLUMNS),
+        read_calibration(cal).paper,
+    )
+    mrcal = figure_files.read_residuals(res)
+    few = {k: v[:150].copy() for k, v in mrcal.items()}
+    few["rejected"][::20], few["residual_px"][::40] = 1, 5.0
+    half = {k: v[: v.size // 2] for k, v in paper.items()}
+    figures._RESIDUALS.clear()
+    order = [("first", paper, mrcal), ("few", half, few), ("none", half, None)]
+    order += [("again", paper, mrcal), ("none_again", half, None)]
+    for name, p, m in order:
+        figures.residuals_figure(tmp_path / f"{name}.png", p, m, 1436, "s01")
+    figures._RESIDUALS.clear()
+    figures.residuals_figure(tmp_path / "few_first.png", half, few, 1436, "s01")
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["none"] == png["none_again"]
+    assert png["few"] == png["few_first"] and png["few"] != png["first"]
+
+
+def test_distortion_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The distortion figure is made once per process and layout and given each session's
+    data: a session's PNG drawn after others' (another band and model, no mrcal fit, a
+    paper model not invertible) is byte for byte the PNG drawn first."""
+    cal, _ = with_mrcal(solved, tmp_path)
+    c = read_calibration(cal)
+    band = c.mrcal["distortion_band"]
+    other = {
+        **c.mrcal,
+        "distortion_band": {**band, "sigma_px": [5 * s for s in band["sigma_px"]]},
+    }
+    bent = {**c.paper, "k1": 5.0, "k2": -9.0}
+    figures._DISTORTION.clear()
+    order = [("first", c.paper, c.mrcal), ("other", bent, other), ("none", c.paper, None)]
+    order += [("again", c.paper, c.mrcal), ("none_again", c.paper, None)]
+    for name, p, m in order:
+        figures.distortion_figure(tmp_path / f"{name}.png", c.pixels, p, m, "s01")
+    figures._DISTORTION.clear()
+    figures.distortion_figure(tmp_path / "other_first.png", c.pixels, bent, other, "s01")
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["none"] == png["none_again"]
+    assert png["other"] == png["other_first"] and png["other"] != png["first"]
+
+
+def test_sweep_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
+    """The sweep figure is made once per process and layout and given each session's
+    data: a sweep drawn after others' (fewer rows, a 16-bit image, another stripe) is
+    byte for byte the PNG drawn first."""
+    f = solved["files"]
+    image = session.read_captures(f["captures"], 1436)
+    table = figure_files.read_sweep_columns(f["turntable"], image.shape[0])
+    obs = vnlog.read_numeric(solved["results"] / "observations.vnl.gz", figure_files.OBS_COLUMNS)
+    refs = figure_files._reference_rows(table)
+    args = (table["stripe"], table["pan_deg"], refs, obs, 717.5)
+    wide = image.astype(np.uint16) * 257
+    figures._SWEEP.clear()
+    order = [("first", image, {}), ("few", wide, {"max_rows": 80, "stripe": max(refs)})]
+    order += [("again", image, {})]
+    for name, img, kw in order:
+        figures.sweep_figure(tmp_path / f"{name}.png", img, *args, title="s01", **kw)
+    figures._SWEEP.clear()
+    figures.sweep_figure(tmp_path / "few_first.png", wide, *args, title="s01", **order[1][2])
+    png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
+    assert png["first"] == png["again"] and png["few"] == png["few_first"]
+    assert png["few"] != png["first"]
 
 
 def _in_view(axis):

@@ -12,6 +12,9 @@
 Every `*_figure` takes arrays or plain dicts and an output path, writes one PNG
 atomically (a temporary name beside it, then renamed) and returns nothing. The
 same input gives byte-identical files: no timestamp or software tag is written.
+The four session figures are each made once per process and layout and given each
+session's data (a figure job draws a lens's sessions one after another; their axes
+and ticks are most of a figure's cost): the PNG is the one a figure of its own draws.
 Where the mrcal fit is missing (None) the paper's method is drawn alone and the
 legend says so. The module reads no files.
 """
@@ -25,6 +28,7 @@ from pathlib import Path
 
 import matplotlib
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, NullFormatter, ScalarFormatter
@@ -206,6 +210,12 @@ def session_summary(cal: Calibration) -> dict:
 # ------------------------------------------------------------- per session -----
 
 
+# the residuals figure of this process, one per layout (with the mrcal fit or not,
+# titled or not): its axes, ticks and fixed texts made once (residuals_figure)
+_RESIDUALS: dict = {}
+MRCAL_BINS = 48  # the bins of u of the mrcal residuals' mean and rms
+
+
 def residuals_figure(
     path,
     paper: Mapping[str, np.ndarray],
@@ -217,51 +227,81 @@ def residuals_figure(
 
     paper: {"u_px", "residual_px"} (see `paper_residuals`); mrcal: columns of
     residuals.vnl ({"u_px", "residual_px", "rejected"}), None when there is no fit.
+    With `pixels` the figure is made once per process and layout and given each
+    session's data (its axes and ticks are most of its cost); each PNG is what a
+    figure made for it alone would draw.
     """
     have_mrcal = mrcal is not None and len(mrcal["u_px"]) > 0
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_mrcal else 3.2, fixed=True)
-        margins = Margins(top=0.55 if title else 0.3, hgap=0.35)
-        rows = 2 if have_mrcal else 1
-        axes = _subplots(fig, rows, 1, margins, sharex=True, squeeze=False)[:, 0]
-        ax = axes[0]
+        fig, top, paper_line, low = _residuals_layout(have_mrcal, bool(title), bool(pixels))
         r = np.asarray(paper["residual_px"], float)
         rms = float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
-        ax.axhline(0.0, color="0.4", lw=0.8)
-        ax.plot(
-            paper["u_px"],
-            r,
-            "o",
-            ms=3,
-            color=PAPER,
-            alpha=0.8,
-            label=f"paper method: {r.size} reference edges, rms {rms:.3f} px",
-        )
-        handles = ax.get_legend_handles_labels()[0]
-        if not have_mrcal:
-            handles.append(_note(NO_MRCAL))
-        _headroom(ax, 0.35 if have_mrcal else 0.45)
-        ax.legend(handles=handles, loc="upper right")
-        ax.set_ylabel("$u_i$ − model (px)")
-        ax.set_title("paper method (Sections 2.2-2.4): edges of the reference captures")
+        paper_line.set_data(np.asarray(paper["u_px"], float), r)
+        paper_line.set_label(f"paper method: {r.size} reference edges, rms {rms:.3f} px")
+        handles = [paper_line] + ([] if have_mrcal else [_note(NO_MRCAL)])
+        top.relim(visible_only=True)  # the line at 0 and the paper's residuals, then raised
+        top.set_autoscaley_on(True)
+        top.autoscale_view(scalex=False)
+        _headroom(top, 0.35 if have_mrcal else 0.45)
+        top.legend(handles=handles, loc="upper right")
         if have_mrcal:
-            _mrcal_residuals(axes[1], mrcal)
-        axes[-1].set_xlabel("u (px)")
+            _mrcal_residuals(low, mrcal)
         if pixels:
-            axes[-1].set_xlim(-0.5, pixels - 0.5)
+            fig.axes[-1].set_xlim(-0.5, pixels - 0.5)
         if title:
             fig.suptitle(f"{title}: residuals")
         _save(fig, path)
 
 
-def _mrcal_residuals(ax, mrcal: Mapping[str, np.ndarray]) -> None:
+def _residuals_layout(have_mrcal: bool, titled: bool, keep: bool):
+    """(figure, paper axes, paper residuals' line, mrcal axes and lines or None) of the
+    residuals figure, made at the first call of this process for the layout and kept
+    (`keep`), or made anew and not kept (no `pixels`: the x limits autoscaled)."""
+    key = (have_mrcal, titled)
+    if keep and key in _RESIDUALS:
+        return _RESIDUALS[key]
+    fig = _figure(9.0, 5.6 if have_mrcal else 3.2, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    margins = Margins(top=0.55 if titled else 0.3, hgap=0.35)
+    axes = _subplots(fig, 2 if have_mrcal else 1, 1, margins, sharex=True, squeeze=False)[:, 0]
+    top = axes[0]
+    top.axhline(0.0, color="0.4", lw=0.8)
+    (paper_line,) = top.plot([], [], "o", ms=3, color=PAPER, alpha=0.8)
+    top.set_ylabel("$u_i$ − model (px)")
+    top.set_title("paper method (Sections 2.2-2.4): edges of the reference captures")
+    low = None
+    if have_mrcal:
+        ax = axes[1]
+        ax.axhline(0.0, color="0.4", lw=0.8)
+        low = {
+            "axes": ax,
+            "used": ax.plot([], [], ".", ms=1.0, color=MRCAL, alpha=0.25, rasterized=True)[0],
+            "mean": ax.plot([], [], color="black", lw=1.0, label=f"mean in {MRCAL_BINS} bins of u")[
+                0
+            ],
+            "plus": ax.plot([], [], color="black", lw=0.7, ls="--", label="mean ± rms")[0],
+            "minus": ax.plot([], [], color="black", lw=0.7, ls="--")[0],
+            "rejected": ax.plot([], [], "x", ms=3.5, color=REJECTED)[0],
+        }
+        ax.set_ylabel("$u$ − model (px)")
+        ax.set_title("mrcal line-projection fit: every observation of every capture")
+    axes[-1].set_xlabel("u (px)")
+    made = (fig, top, paper_line, low)
+    if keep:
+        _RESIDUALS[key] = made
+    return made
+
+
+def _mrcal_residuals(low: Mapping, mrcal: Mapping[str, np.ndarray]) -> None:
+    """The mrcal fit's residuals on the lower axes of the residuals figure (`low`: the
+    axes and its lines, _residuals_layout)."""
+    ax = low["axes"]
     u = np.asarray(mrcal["u_px"], float)
     r = np.asarray(mrcal["residual_px"], float)
     rej = np.asarray(mrcal["rejected"]) != 0
     used = ~rej & np.isfinite(r)
     rms = float(np.sqrt(np.mean(r[used] ** 2))) if used.any() else float("nan")
-    ax.axhline(0.0, color="0.4", lw=0.8)
-    ax.plot(u[used], r[used], ".", ms=1.0, color=MRCAL, alpha=0.25, rasterized=True)
+    low["used"].set_data(u[used], r[used])
     handles = [
         Line2D(
             [],
@@ -273,30 +313,29 @@ def _mrcal_residuals(ax, mrcal: Mapping[str, np.ndarray]) -> None:
             label=f"mrcal fit: {int(used.sum())} observations, rms {rms:.3f} px",
         )
     ]
-    if used.sum() > 200:
-        centres, mean, rms_bin = _binned(u[used], r[used], 48)
-        handles += ax.plot(centres, mean, color="black", lw=1.0, label="mean in 48 bins of u")
-        handles += ax.plot(
-            centres, mean + rms_bin, color="black", lw=0.7, ls="--", label="mean ± rms"
-        )
-        ax.plot(centres, mean - rms_bin, color="black", lw=0.7, ls="--")
+    binned = used.sum() > 200
+    if binned:
+        centres, mean, rms_bin = _binned(u[used], r[used], MRCAL_BINS)
+        low["mean"].set_data(centres, mean)
+        low["plus"].set_data(centres, mean + rms_bin)
+        low["minus"].set_data(centres, mean - rms_bin)
+        handles += [low["mean"], low["plus"]]
+    for name in ("mean", "plus", "minus"):
+        low[name].set_visible(binned)
     lim = 1.15 * float(np.max(np.abs(r[used]))) if used.any() else 1.0
+    low["rejected"].set_visible(bool(rej.any()))
     if rej.any():
         off = int(np.sum(np.abs(r[rej]) > lim))
-        handles += ax.plot(
-            u[rej],
-            np.clip(r[rej], -lim, lim),
-            "x",
-            ms=3.5,
-            color=REJECTED,
-            label=f"rejected: {int(rej.sum())}"
-            + (f" ({off} off scale, at the edge)" if off else ""),
+        low["rejected"].set_data(u[rej], np.clip(r[rej], -lim, lim))
+        low["rejected"].set_label(
+            f"rejected: {int(rej.sum())}" + (f" ({off} off scale, at the edge)" if off else "")
         )
+        handles.append(low["rejected"])
+    ax.relim(visible_only=True)  # the x limits, where autoscaled (no `pixels`), of both axes
+    ax.autoscale_view(scaley=False)
     ax.set_ylim(-1.05 * lim, 1.05 * lim)
     _headroom(ax, 0.55)
     ax.legend(handles=handles, loc="upper right")
-    ax.set_ylabel("$u$ − model (px)")
-    ax.set_title("mrcal line-projection fit: every observation of every capture")
 
 
 def _headroom(ax, fraction: float) -> None:
@@ -331,60 +370,103 @@ def distortion_figure(
     args = (paper["fx_px"], paper["u0_px"], paper["k1"], paper["k2"])
     d = distortion_displacement(u, *args)
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.6 if have_band else 3.4, fixed=True)
-        axes = _subplots(
-            fig,
-            2 if have_band else 1,
-            1,
-            Margins(top=0.55 if title else 0.3, hgap=0.15),
-            sharex=True,
-            squeeze=False,
-            gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
-        )[:, 0]
-        ax = axes[0]
-        ax.axhline(0.0, color="0.4", lw=0.8)
-        ax.axvline(paper["u0_px"], color=PAPER, ls=":", lw=0.9, label="u0 (paper method)")
-        ax.plot(
-            u,
-            d,
-            color=PAPER,
-            lw=1.8,
-            label=f"paper method: k1 {paper['k1']:.4f}, k2 {paper['k2']:.4f}",
-        )
+        fig, top, lines, low = _distortion_layout(have_band, bool(title))
+        lines["u0"].set_xdata([paper["u0_px"]] * 2)
+        lines["paper"].set_data(u, d)
+        lines["paper"].set_label(f"paper method: k1 {paper['k1']:.4f}, k2 {paper['k2']:.4f}")
         if have_band:
             bu = np.asarray(band["u_px"], float)
             bd = np.asarray(band["displacement_px"], float)
             bs = np.asarray(band["sigma_px"], float)
-            ax.fill_between(bu, bd - bs, bd + bs, color=MRCAL, alpha=0.3, lw=0, label="mrcal 1σ")
-            ax.plot(bu, bd, "--", color=MRCAL, lw=1.5, label=f"mrcal fit ({mrcal['lensmodel']})")
-            low = axes[1]
-            diff = distortion_displacement(bu, *args) - bd
-            low.fill_between(
-                bu,
-                -bs,
-                bs,
-                color=MRCAL,
-                alpha=0.3,
-                lw=0,
-                label=f"mrcal 1σ (at most {bs.max():.2g} px)",
-            )
-            low.axhline(0.0, color=MRCAL, lw=1.0, ls="--")
-            low.plot(bu, diff, color=PAPER, lw=1.5, label="paper − mrcal")
-            low.set_ylabel("difference (px)")
-            low.legend(loc="upper right")
-        handles = ax.get_legend_handles_labels()[0]
+            lines["mrcal"].set_data(bu, bd)
+            lines["mrcal"].set_label(f"mrcal fit ({mrcal['lensmodel']})")
+            low["diff"].set_data(bu, distortion_displacement(bu, *args) - bd)
+        for (
+            ax
+        ) in fig.axes:  # the last session's bands gone, the lines' limits; the bands add theirs
+            for band_of_last_session in ax.collections[:]:
+                band_of_last_session.remove()
+            ax.relim()
+        handles = [lines["u0"], lines["paper"]]
+        if have_band:
+            fill = top.fill_between(bu, bd - bs, bd + bs, color=MRCAL, alpha=0.3, lw=0)
+            fill.set_label("mrcal 1σ")
+            handles += [fill, lines["mrcal"]]
+            low_fill = low["axes"].fill_between(bu, -bs, bs, color=MRCAL, alpha=0.3, lw=0)
+            low_fill.set_label(f"mrcal 1σ (at most {bs.max():.2g} px)")
+            low["axes"].legend(handles=[low_fill, low["diff"]], loc="upper right")
         if mrcal is None:
             handles.append(_note(NO_MRCAL))
         elif not have_band:
             handles.append(_note("mrcal fit: no distortion_band in calibration.yaml"))
-        ax.legend(handles=handles, loc="best")
-        ax.set_ylabel("u distorted − u pinhole (px)")
-        axes[-1].set_xlabel("u (px)")
-        axes[-1].set_xlim(-0.5, pixels - 0.5)
-        ax.set_title("distortion of each method, against its own pinhole (fx, u0)")
+        for ax in fig.axes:
+            ax.set_autoscaley_on(True)
+            ax.autoscale_view()
+        fig.axes[-1].set_xlim(-0.5, pixels - 0.5)
+        top.legend(handles=handles, loc="best")
         if title:
             fig.suptitle(f"{title}: distortion across the sensor")
         _save(fig, path)
+
+
+# the distortion figure of this process, one per layout (with mrcal's band or not, titled
+# or not): its axes, ticks and fixed texts made once (distortion_figure)
+_DISTORTION: dict = {}
+
+
+def _distortion_layout(have_band: bool, titled: bool):
+    """(figure, upper axes, its lines {u0, paper, mrcal}, lower axes and its line or None)
+    of the distortion figure, made at the first call of this process for the layout."""
+    key = (have_band, titled)
+    if key in _DISTORTION:
+        return _DISTORTION[key]
+    fig = _figure(9.0, 5.6 if have_band else 3.4, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    axes = _subplots(
+        fig,
+        2 if have_band else 1,
+        1,
+        Margins(top=0.55 if titled else 0.3, hgap=0.15),
+        sharex=True,
+        squeeze=False,
+        gridspec_kw={"height_ratios": [3, 2]} if have_band else None,
+    )[:, 0]
+    top = axes[0]
+    top.axhline(0.0, color="0.4", lw=0.8)
+    u0 = Line2D([0.0, 0.0], [0.0, 1.0], color=PAPER, ls=":", lw=0.9, label="u0 (paper method)")
+    u0.set_transform(top.get_xaxis_transform(which="grid"))  # axvline's line
+    top.add_line(u0)
+    lines = {"u0": u0, "paper": top.plot([], [], color=PAPER, lw=1.8)[0]}
+    low = None
+    if have_band:
+        lines["mrcal"] = top.plot([], [], "--", color=MRCAL, lw=1.5)[0]
+        ax = axes[1]
+        ax.axhline(0.0, color=MRCAL, lw=1.0, ls="--")
+        low = {"axes": ax, "diff": ax.plot([], [], color=PAPER, lw=1.5, label="paper − mrcal")[0]}
+        ax.set_ylabel("difference (px)")
+    top.set_ylabel("u distorted − u pinhole (px)")
+    axes[-1].set_xlabel("u (px)")
+    top.set_title("distortion of each method, against its own pinhole (fx, u0)")
+    _DISTORTION[key] = (fig, top, lines, low)
+    return _DISTORTION[key]
+
+
+CONVERGENCE_PANELS = (
+    ("fx_px", "fx (px)"),
+    ("u0_px", "u0 (px)"),
+    ("tan_theta0", "tan θ0"),
+    ("k1", "k1"),
+    ("k2", "k2"),
+)
+# the Table 2 and Table 3 series of each convergence panel: (history key, name, colour, marker)
+CONVERGENCE_SERIES = (
+    ("intrinsics", "Table 2: Section 2.2 loop", PAPER, "o"),
+    ("joint", "Table 3: Section 2.4 loop", "tab:green", "s"),
+)
+
+# the convergence figure of this process, one per layout (titled or not): its axes,
+# ticks and fixed texts made once, each session's data set on them (convergence_figure)
+_CONVERGENCE: dict = {}
 
 
 def convergence_figure(path, paper: Mapping, title: str = "") -> None:
@@ -393,66 +475,94 @@ def convergence_figure(path, paper: Mapping, title: str = "") -> None:
     paper: the `paper:` block with `history.intrinsics` (Table 2, the Section 2.2
     loop), `history.joint` (Table 3, the Section 2.4 loop) and `stop_rule` (the
     round where the paper's 0.5 % rule was met, if it was; reported, not decisive).
+    The figure is made once per process and layout and given each session's data
+    (its axes and ticks are most of its cost); each PNG is what a figure made for it
+    alone would draw.
     """
     rule = paper.get("stop_rule") or {}
     hist = paper.get("history") or {}
-    t2, t3 = hist.get("intrinsics") or [], hist.get("joint") or []
-    panels = [
-        ("fx_px", "fx (px)"),
-        ("u0_px", "u0 (px)"),
-        ("tan_theta0", "tan θ0"),
-        ("k1", "k1"),
-        ("k2", "k2"),
-    ]
-    with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 5.4, fixed=True)
-        margins = Margins(top=0.55 if title else 0.3, hgap=0.75, wgap=0.75)
-        grid = _subplots(fig, 2, 3, margins).ravel()
-        for ax, (key, label) in zip(grid, panels, strict=False):
-            for rows, name, colour, marker in (
-                (t2, "Table 2: Section 2.2 loop", PAPER, "o"),
-                (t3, "Table 3: Section 2.4 loop", "tab:green", "s"),
-            ):
-                pts = [(r["iteration"], r[key]) for r in rows if key in r]
-                if pts:
-                    it, val = np.array(pts, float).T
-                    ax.plot(it, val, marker=marker, ms=3.5, lw=1.2, color=colour, label=name)
-            if t3 and key in t3[0] and rule.get("met") and rule.get("round") is not None:
-                ax.axvline(rule["round"], color="0.4", ls=":", lw=1.0)
-            ax.set_xlabel("iteration")
-            ax.set_title(label)
-            ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-            _plain_axis(ax)
-        ax = grid[-1]
-        ax.axis("off")
-        handles = [
-            Line2D([], [], marker="o", ms=3.5, color=PAPER, label="Table 2: Section 2.2 loop"),
-            Line2D(
-                [], [], marker="s", ms=3.5, color="tab:green", label="Table 3: Section 2.4 loop"
-            ),
-            Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"),
+    t3 = hist.get("joint") or []
+    series = {
+        key: [
+            np.array([(r["iteration"], r[key]) for r in hist.get(which) or [] if key in r], float)
+            for which, *_ in CONVERGENCE_SERIES
         ]
-        ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
+        for key, _ in CONVERGENCE_PANELS
+    }
+    # a panel without data keeps the limits it has: such a session gets a figure of its
+    # own (the unit limits of a new axes, as a figure made for it alone), not kept
+    keep = all(any(pts.size for pts in s) for s in series.values())
+    with matplotlib.rc_context(RC):
+        fig, panels, text = _convergence_layout(bool(title), keep)
+        for ax, key, lines, vline in panels:
+            for line, pts in zip(lines, series[key], strict=True):
+                it, val = pts.reshape(-1, 2).T
+                line.set_data(it, val)
+                line.set_visible(bool(pts.size))
+            met = bool(t3 and key in t3[0] and rule.get("met") and rule.get("round") is not None)
+            vline.set_xdata([rule["round"]] * 2 if met else [0.0, 0.0])
+            vline.set_visible(met)
+            if any(pts.size for pts in series[key]):
+                ax.relim(visible_only=True)
+                ax.autoscale_view()
         state = "least squares reached" if paper.get("converged") else "NO least-squares result"
         met = (
             f"stop rule met at round {rule.get('round')}"
             if rule.get("met")
             else f"stop rule not met in {rule.get('rounds_run', '?')} rounds"
         )
-        ax.text(
-            -0.05,
-            0.62,
+        text.set_text(
             f"{state};\n{met}\n(reported only);\nthe least-squares result:\n"
             f"fx = {paper['fx_px']:.2f} px\nu0 = {paper['u0_px']:.2f} px\n"
-            f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}",
-            transform=ax.transAxes,
-            va="top",
-            fontsize=8.5,
-            family="monospace",
+            f"tan θ0 = {paper['tan_theta0']:.5f}\nk1 = {paper['k1']:.4f}\nk2 = {paper['k2']:.4f}"
         )
         if title:
             fig.suptitle(f"{title}: convergence of the paper's iterations (Tables 2-3)")
         _save(fig, path)
+
+
+def _convergence_layout(titled: bool, keep: bool = True):
+    """(figure, [(axes, key, its series' lines, its stop-rule line)], result text) of the
+    convergence figure: five panels (CONVERGENCE_PANELS), the legend and the result's
+    text in the sixth; made at the first call of this process for the layout and kept
+    (`keep`), or made anew and not kept. Its lines are added without a request to
+    autoscale (as ax.plot and ax.axvline make): convergence_figure scales the panels
+    it gives data."""
+    if keep and titled in _CONVERGENCE:
+        return _CONVERGENCE[titled]
+    fig = _figure(9.0, 5.4, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    margins = Margins(top=0.55 if titled else 0.3, hgap=0.75, wgap=0.75)
+    grid = _subplots(fig, 2, 3, margins).ravel()
+    panels = []
+    for ax, (key, label) in zip(grid, CONVERGENCE_PANELS, strict=False):
+        lines = [
+            ax.add_line(Line2D([], [], marker=marker, ms=3.5, lw=1.2, color=colour, label=name))
+            for _, name, colour, marker in CONVERGENCE_SERIES
+        ]
+        # axvline's line: x in data, y across the axes
+        vline = Line2D([0.0, 0.0], [0.0, 1.0], color="0.4", ls=":", lw=1.0, visible=False)
+        vline.set_transform(ax.get_xaxis_transform(which="grid"))
+        ax.add_line(vline)
+        ax.set_xlabel("iteration")
+        ax.set_title(label)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        _plain_axis(ax)
+        panels.append((ax, key, lines, vline))
+    ax = grid[-1]
+    ax.axis("off")
+    handles = [
+        Line2D([], [], marker=marker, ms=3.5, color=colour, label=name)
+        for _, name, colour, marker in CONVERGENCE_SERIES
+    ]
+    handles.append(Line2D([], [], ls=":", color="0.4", label="the paper's stop rule met"))
+    ax.legend(handles=handles, loc="upper left", frameon=False, fontsize=8.5)
+    text = ax.text(
+        -0.05, 0.62, "", transform=ax.transAxes, va="top", fontsize=8.5, family="monospace"
+    )
+    if keep:
+        _CONVERGENCE[titled] = (fig, panels, text)
+    return fig, panels, text
 
 
 def sweep_rows(stripe_of_row, pan_deg_of_row, reference_row: int, max_rows: int = 300):
@@ -506,35 +616,17 @@ def sweep_figure(
     pol = np.asarray(observations["polarity"])[keep]
     pixels = img.shape[1]
     with matplotlib.rc_context(RC):
-        fig = _figure(9.0, 6.0, fixed=True)
-        ax = _subplots(fig, 1, 1, Margins(left=0.7, top=0.55 if title else 0.3))
-        ax.grid(False)
-        ax.imshow(
-            img,
-            cmap="gray",
-            vmin=0,
-            vmax=full,
-            aspect="auto",
-            interpolation="nearest",
-            origin="lower",
-            extent=(-0.5, pixels - 0.5, -0.5, rows.size - 0.5),
-        )
-        for sign, colour, name in (
-            (1, "tab:red", "dark → bright edges"),
-            (-1, "tab:cyan", "bright → dark edges"),
-        ):
+        fig, ax, art = _sweep_layout(bool(title))
+        art["image"].set_data(img)
+        art["image"].set_clim(0, full)
+        art["image"].set_extent((-0.5, pixels - 0.5, -0.5, rows.size - 0.5))
+        for sign, name in ((1, "dark → bright edges"), (-1, "bright → dark edges")):
             m = pol == sign
-            ax.plot(
-                u[m],
-                y[m],
-                ".",
-                ms=1.6,
-                color=colour,
-                rasterized=True,
-                label=f"{name} ({int(m.sum())} detections)",
-            )
-        ax.axvline(u_m_px, color="yellow", ls="--", lw=0.9, label=f"image centre u_m = {u_m_px:g}")
-        ax.axhline(k_ref, color="tab:green", lw=0.9, label="reference capture")
+            art[sign].set_data(u[m], y[m])
+            art[sign].set_label(f"{name} ({int(m.sum())} detections)")
+        art["centre"].set_xdata([u_m_px] * 2)
+        art["centre"].set_label(f"image centre u_m = {u_m_px:g}")
+        art["reference"].set_ydata([k_ref] * 2)
         ax.set_xlim(-0.5, pixels - 0.5)
         ax.set_ylim(-0.5, rows.size - 0.5)
         ticks = MaxNLocator(8).tick_values(pan_rel.min(), pan_rel.max())
@@ -543,9 +635,8 @@ def sweep_figure(
             np.interp(ticks, pan_rel, np.arange(rows.size)),
             [f"{t:+g}" if t else "0" for t in ticks],
         )
-        ax.set_xlabel("u (px)")
-        ax.set_ylabel("pan − reference pan (deg)")
-        leg = ax.legend(loc="upper right", markerscale=5, framealpha=0.85)
+        handles = [art[1], art[-1], art["centre"], art["reference"]]
+        leg = ax.legend(handles=handles, loc="upper right", markerscale=5, framealpha=0.85)
         leg.set_zorder(5)
         ax.set_title(
             f"stripe {stripe}: {rows.size} of its {n_stripe} captures, sorted by pan "
@@ -554,6 +645,42 @@ def sweep_figure(
         if title:
             fig.suptitle(f"{title}: one sweep and its detected edges")
         _save(fig, path)
+
+
+# the sweep figure of this process, one per layout (titled or not): its axes, ticks and
+# fixed texts made once (sweep_figure)
+_SWEEP: dict = {}
+
+
+def _sweep_layout(titled: bool):
+    """(figure, axes, its artists {image, 1 and -1: the edges of each polarity, centre,
+    reference}) of the sweep figure, made at the first call of this process for the
+    layout; sweep_figure sets every limit it draws."""
+    if titled in _SWEEP:
+        return _SWEEP[titled]
+    fig = _figure(9.0, 6.0, fixed=True)
+    FigureCanvasAgg(fig)  # its own canvas, kept: savefig draws on it, not on a new one
+    ax = _subplots(fig, 1, 1, Margins(left=0.7, top=0.55 if titled else 0.3))
+    ax.grid(False)
+    art = {
+        "image": ax.imshow(
+            np.zeros((1, 1), np.uint8),
+            cmap="gray",
+            vmin=0,
+            vmax=1,
+            aspect="auto",
+            interpolation="nearest",
+            origin="lower",
+        )
+    }
+    for sign, colour in ((1, "tab:red"), (-1, "tab:cyan")):
+        art[sign] = ax.plot([], [], ".", ms=1.6, color=colour, rasterized=True)[0]
+    art["centre"] = ax.axvline(0.0, color="yellow", ls="--", lw=0.9)
+    art["reference"] = ax.axhline(0.0, color="tab:green", lw=0.9, label="reference capture")
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("pan − reference pan (deg)")
+    _SWEEP[titled] = (fig, ax, art)
+    return _SWEEP[titled]
 
 
 # ----------------------------------------------------------------- per lens -----
