@@ -546,6 +546,8 @@ HEAD_REGIONS = (
     "head-mount",
     "head-cx",  # the projection centre's sideways offset drawn per seed (--axis-offset-x-sd-mm)
     "head-cx-iid",
+    "head-cx-refit",  # head-cx at 6/8 mm, the allowance the refit's where psi_s is free
+    "head-cx-refit-iid",
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",

@@ -60,15 +60,19 @@ def test_the_psi_flip_adds_the_jump_where_psi_is_freed(workflow_config):
     """6 mm seed 5, where the drawn error (amplitudes -1.7, -1.8, -2.5 accuracy_deg) still
     frees psi_s (c' (C + C_sys)^-1 c = 14, `benchmarks/psi_decision.py`) and the same
     session without it holds psi_s: the opt-in allowance with the decision's flip
-    (`fit._psi_flip_responses`) is at least the linear one in fx and u0 and adds the jump
-    back to the psi-held solution in u0 (measured 0.30 against 0.12 px), which then
-    covers u0's change (0.34 px) within 2 of it."""
+    (`fit._psi_flip_responses`) is at least the one without it (the psi-free layout's
+    refit responses, `fit.refit_responses`) in fx and u0 and adds the jump back to the
+    psi-held solution in u0 (measured 0.30 against 0.12 px, the linear responses), which
+    then covers u0's change (0.34 px) within 2 of it."""
+    from linecal.linefit import FitSettings
     from linecal.linefit.fit import pan_sigma_of, systematic_pan_responses
 
     plain, drawn, _ = _paired_fits(workflow_config, "06mm", 5)
     assert not any(plain.psi_free) and all(drawn.psi_free)  # the premise: the error frees psi
+    no_flip = FitSettings(cross_validation=False)
     linear = pan_sigma_of(
-        drawn.problem, systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3)
+        drawn.problem,
+        systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3, no_flip),
     )
     flip = drawn.systematic_pan_sigma_px
     assert all(flip[q] >= linear[q] for q in ("fx", "u0"))
@@ -90,3 +94,36 @@ def test_the_allowance_is_linear_where_psi_stays_held(workflow_config):
     allowance = pan_sigma_of(drawn.problem, linear)
     change = abs(drawn.fx_px - plain.fx_px)
     assert 0.5 * allowance["fx"] < change < 2.5 * allowance["fx"]
+
+
+def test_the_allowance_is_the_refit_where_psi_is_free(workflow_config):
+    """6 mm seed 1 of `benchmarks/psi_free.py` (head-cx's session without the smooth
+    error: the projection centre 3.7 mm off the pan axis sideways, which frees psi_s):
+    each of the allowance's Legendre shapes added to the session's readings at +1 and -1
+    sigma and the session fitted again from scratch (`fit_session`) moves fx by the
+    allowance's row for that shape (the rms of the two changes) within 15 % + 0.02 px.
+    One Gauss-Newton step from the solution (the allowance where psi_s is held)
+    overshoots P3's by more than 1.5x there: the psi-free cost is curved along the
+    offset and psi_s."""
+    from benchmarks import psi_free
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.fit import systematic_pan_responses
+
+    args = psi_free.parser().parse_args(["--gear", "0"])
+    sim, obs = psi_free.session(workflow_config["simulation"], "06mm", 1, args)
+    settings = FitSettings(cross_validation=False)
+    fit = fit_session(obs, sim.meta, settings)
+    assert all(fit.psi_free)  # the premise: the offset frees psi_s
+    fx = fit.problem.global_index["fx"]
+    rows = fit.systematic_pan_responses
+    linear = systematic_pan_responses(fit.problem, fit.layout, fit.state, 3)
+    for n in range(3):
+        change = []
+        for sign in (1.0, -1.0):
+            shape = sign * psi_free.reading_shape(obs, fit.problem, n + 1)
+            shifted = dict(obs, pan_deg=obs["pan_deg"] + shape)
+            change.append(fit_session(shifted, sim.meta, settings).fx_px - fit.fx_px)
+        actual = float(np.sqrt(np.mean(np.square(change))))
+        assert abs(abs(rows[n][fx]) - actual) < 0.15 * actual + 0.02, (n + 1, rows[n][fx], change)
+    actual_p3 = abs(rows[2][fx])
+    assert abs(linear[2][fx]) > 1.5 * actual_p3  # the linear step's overshoot, P3

@@ -424,17 +424,46 @@ def systematic_pan_responses(
     reading over the session's span, accuracy_deg at its ends (`systematic_pan_sigma`);
     no rows without accuracy_deg.
 
-    Linear (one Gauss-Newton step, `linear_responses`), except, with `settings` whose
-    systematic_psi_flip is set (mrcal_fit; off by default), where the shape at its
-    1-sigma size (t ~ N(0, 1) times accuracy_deg) may change stage B0's decision on
-    psi_s: the fit then jumps to the other layout's solution, a
+    Linear (one Gauss-Newton step, `linear_responses`) where psi_s is held; with
+    `settings`, where the layout frees psi_s, the converged refit's (`refit_responses`).
+    With `settings` whose systematic_psi_flip is set (mrcal_fit; off by default), where
+    the shape at its 1-sigma size (t ~ N(0, 1) times accuracy_deg) may change stage B0's
+    decision on psi_s: the fit then jumps to the other layout's solution, a
     response no linearisation has (docs/benchmarks/accuracy.md `allowance-contract`).
     That shape's row adds the jump's mean square over t (`_psi_flip_responses`)."""
-    rows = systematic_responses(problem, lay, state, shapes)
+    if settings is not None and np.any(lay.psi_free):
+        rows = refit_responses(problem, lay, state, shapes, settings)
+    else:
+        rows = systematic_responses(problem, lay, state, shapes)
     if settings is None or not settings.systematic_psi_flip or not offset_free(problem, lay.g_free):
         return rows
     shapes_deg = systematic_shapes_deg(problem, shapes)
     return _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings)
+
+
+def refit_responses(problem: Problem, lay: Layout, state: FitState, shapes: int, settings):
+    """(shapes, n_globals): the converged refit's response to each of Legendre
+    P1..P`shapes` (`systematic_pan_responses`), for a layout with psi_s free.
+
+    There the cost is curved along the offset and psi_s (the flat (c, psi) saddle): one
+    Gauss-Newton step overshoots what the minimiser does (P2, P3), and the refit's change
+    is not odd in the shape's sign (docs/benchmarks/accuracy.md "The held c_x's share
+    sampled"). Each shape is added at +1 and -1 sigma, the layout
+    refitted from `state` (`levenberg_marquardt`, the fit's own solver and iterations);
+    the row is the rms of the two changes in each global, d = sqrt((d+^2 + d-^2) / 2),
+    signed as d+ - d-: the two-point mean square of t ~ N(0, 1) times the shape."""
+    shapes_deg = systematic_shapes_deg(problem, shapes)
+    rows = np.zeros((len(shapes_deg), len(problem.names)))
+    for n, e in enumerate(shapes_deg):
+        change = []
+        for sign in (1.0, -1.0):
+            copy = replace(problem, pan_rad=problem.pan_rad + np.radians(sign * e))
+            lay_c = layout(copy, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+            solved = levenberg_marquardt(copy, lay_c, state, settings.max_iterations)
+            change.append(solved.state.g - state.g)
+        up, down = change
+        rows[n] = np.where(up - down < 0, -1.0, 1.0) * np.sqrt(0.5 * (up**2 + down**2))
+    return rows
 
 
 def _psi_held_solution(problem: Problem, lay: Layout, state: FitState, settings: FitSettings):
