@@ -4,14 +4,15 @@
 
 Each seed's session of `benchmarks/head.py` (a pan_over_tilt head, tilts over +-5 deg,
 the projection centre's sideways offset drawn per seed at --axis-offset-x-sd-mm) is
-fitted (`linefit.fit_session`, no cross-validation). Where the fit frees psi_s, each of
-the allowance's Legendre shapes (`observability.systematic_shapes_deg`, accuracy_deg at
-the sweep's ends) is added to the readings at +1 and -1 sigma and the fit's layout
-refitted from its solution (`solvers.levenberg_marquardt`, converged): the refit's
-change of fx and u0 set beside the linear response the allowance takes
-(`observability.systematic_responses`, one Gauss-Newton step), and the fit's free
-sigma and stated sigma beside it. The summary per lens: the rms over seeds and shapes
-of each, and their ratio.
+fitted (`linefit.fit_session`, no cross-validation), and each of the allowance's
+Legendre shapes (`observability.systematic_shapes_deg`, accuracy_deg at the sweep's
+ends) is added to the readings at +1 and -1 sigma and the fit's layout refitted from
+its solution (`solvers.levenberg_marquardt`, converged; with --whole the shifted
+session also fitted from scratch, `linefit.fit_session`): the refit's change of fx and
+u0 set beside the linear response (`observability.systematic_responses`, one
+Gauss-Newton step: the allowance where psi_s is held), and the fit's free sigma and
+allowance beside it. The summary per lens, psi_s free and held apart: the rms over
+seeds, shapes and signs of each.
 """
 
 from __future__ import annotations
@@ -88,11 +89,13 @@ def run_seed(simulation: dict, lens: str, seed: int, args, settings) -> list[dic
             row = base | {"shape": n + 1, "sign": sign, "refit_converged": solved.converged}
             row["refit_s"] = t1 - t0
             shifted = dict(obs, pan_deg=obs["pan_deg"] + sign * reading_shape(obs, p, n + 1))
+            whole = None
             try:  # the whole fit of the same session with the shape in its readings
-                whole = linefit.fit_session(shifted, sim.meta, settings)
-                row["whole_psi_free"] = bool(any(whole.psi_free))
+                if args.whole:
+                    whole = linefit.fit_session(shifted, sim.meta, settings)
+                    row["whole_psi_free"] = bool(any(whole.psi_free))
             except LinecalError:
-                whole = None
+                pass
             row["whole_s"] = time.perf_counter() - t1
             for q in ("fx", "u0"):
                 row[f"lin_{q}"] = sign * float(linear[n][gi[q]])
@@ -144,6 +147,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--axis-offset-mm", type=float, nargs=2, default=None)
     ap.add_argument("--axis-offset-x-sd-mm", type=float, default=2.5)
     ap.add_argument("--shapes", type=int, default=3)
+    ap.add_argument("--whole", action="store_true", help="also fit each shifted session anew")
     ap.add_argument("--config", default=str(head.ROOT / "config" / "config.yaml"))
     return ap
 
