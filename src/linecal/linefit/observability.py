@@ -99,19 +99,25 @@ def systematic_shapes_deg(problem: Problem, shapes: int) -> list[np.ndarray]:
     return [acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)]
 
 
-def systematic_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
-    """(shapes, n_globals): the fit's linear response (`linear_responses`) to each of
-    `systematic_shapes_deg` added to the pan readings; no rows without accuracy_deg."""
-    shapes_deg = systematic_shapes_deg(problem, shapes)
-    if not shapes_deg:
-        return np.zeros((0, len(problem.names)))
+def pan_error_responses(problem: Problem, lay: Layout, state: FitState, errors_deg):
+    """(len(errors_deg), n_globals): the fit's linear response (`linear_responses`) to
+    each pan-reading error (deg, one value per observation) added to the readings."""
     rows = linear_responses(
         problem,
         lay,
         state,
-        (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in shapes_deg),
+        (replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in errors_deg),
     )
     return np.array(rows).reshape(len(rows), len(problem.names))
+
+
+def systematic_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
+    """(shapes, n_globals): the fit's linear response (`pan_error_responses`) to each of
+    `systematic_shapes_deg` added to the pan readings; no rows without accuracy_deg."""
+    shapes_deg = systematic_shapes_deg(problem, shapes)
+    if not shapes_deg:
+        return np.zeros((0, len(problem.names)))
+    return pan_error_responses(problem, lay, state, shapes_deg)
 
 
 def offset_weight(problem: Problem, g_free, active_mask, state: FitState, shapes: int = 0):
@@ -167,9 +173,13 @@ def observable_psi(
     docs/benchmarks/accuracy.md "The psi_s decision and the allowance").
     """
     none = np.zeros(problem.n_stripes, dtype=bool)
-    distance2 = offset_significance(problem, g_free, active_mask, state, shapes)
+    # C alone first: C + C_sys >= C, so d2 with C_sys is no larger, and where C alone
+    # holds psi_s the allowance's responses (three Gauss-Newton steps) are not needed
+    distance2 = offset_significance(problem, g_free, active_mask, state, 0)
     if distance2 is None:
         return none
+    if shapes and distance2 > offset_sigmas**2:
+        distance2 = offset_significance(problem, g_free, active_mask, state, shapes)
     return none | (distance2 > offset_sigmas**2)
 
 

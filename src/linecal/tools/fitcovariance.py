@@ -91,18 +91,10 @@ def systematic_responses(problem, lay, state, shapes: int) -> np.ndarray:
 def pan_error_responses(problem, lay, state, errors_deg) -> np.ndarray:
     """(len(errors_deg), n_globals): the fit's linear response (one Gauss-Newton step from
     `state`, the unperturbed step subtracted) to each pan-reading error (deg, one value
-    per observation) added to the readings."""
-    from dataclasses import replace as dc_replace
+    per observation) added to the readings (`linefit.observability.pan_error_responses`)."""
+    from linecal.linefit.observability import pan_error_responses as responses  # lazy: mrcal
 
-    from linecal.linefit.fit import linear_responses  # linefit (mrcal) only when used
-
-    rows = linear_responses(
-        problem,
-        lay,
-        state,
-        (dc_replace(problem, pan_rad=problem.pan_rad + np.radians(e)) for e in errors_deg),
-    )
-    return np.array(rows).reshape(len(rows), len(problem.names))
+    return responses(problem, lay, state, errors_deg)
 
 
 def stated_covariance(names, sigmas, cov_free: np.ndarray, responses: np.ndarray) -> np.ndarray:
