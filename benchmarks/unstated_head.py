@@ -227,6 +227,11 @@ def _say(r: dict) -> None:
     )
 
 
+def _max_rms(z: np.ndarray) -> str:
+    """A summary cell of |z| values: "max, rms", or "-" where there are none."""
+    return f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-"
+
+
 def _values(rows, key) -> np.ndarray:
     v = np.array([float(r[key]) for r in rows if r.get(key) not in (None, "")], dtype=float)
     return v[np.isfinite(v)]
@@ -303,10 +308,7 @@ def summary(rows: list[dict], command: str) -> str:
             z = [_values(on, f"rec_{q}_abs_z") for q in QUANTITIES]
             zs = ", ".join(f"{v.max():.2f}" if v.size else "-" for v in z)
             paths.append(f"{method}: {len(on)} ({zs})")
-        cells = []
-        for q in QUANTITIES:
-            z = _values(sel, f"rec_{q}_abs_z")
-            cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
+        cells = [_max_rms(_values(sel, f"rec_{q}_abs_z")) for q in QUANTITIES]
         unw = [_values(sel, f"unwidened_{q}_abs_z") for q in QUANTITIES]
         unw_cell = ", ".join(f"{v.max():.1f}" if v.size else "-" for v in unw)
         widening = [np.array([_widening(r, q) for r in sel]) for q in QUANTITIES]
@@ -348,10 +350,7 @@ def fallback_summary(rows: list[dict]) -> list[str]:
             f"{m}: {sum(1 for r in sel if r['fallback_method'] == m)}"
             for m in sorted({r["fallback_method"] for r in sel})
         )
-        cells = []
-        for q in QUANTITIES:
-            z = _values(sel, f"fallback_{q}_abs_z")
-            cells.append(f"{z.max():.2f}, {math.sqrt(np.mean(z**2)):.2f}" if z.size else "-")
+        cells = [_max_rms(_values(sel, f"fallback_{q}_abs_z")) for q in QUANTITIES]
         bound = [_values(sel, f"fallback_bound_{q}_px") for q in QUANTITIES]
         bound_cell = ", ".join(f"{v.mean():.3g}" if v.size else "-" for v in bound)
         ratio = [_values(sel, f"fallback_bound_over_error_{q}") for q in QUANTITIES]
