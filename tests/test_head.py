@@ -342,6 +342,18 @@ def test_the_crosscheck_names_the_head():
     assert "head" not in likely_cause({"axis_offset_mm": {}})
 
 
+def _mount_simulation(workflow_config, stride_steps: int) -> dict:
+    """The simulation config of a 5-stripe 16 mm two-distance mount at `stride_steps`,
+    the centre 8 mm in front of the pan axis, no prior on the offset."""
+    simulation = copy.deepcopy(workflow_config["simulation"])
+    simulation["board"]["stripes"] = 5
+    entry = simulation["catalog"]["16mm-mount"]
+    entry["sweep_stride_steps"] = stride_steps
+    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
+    entry["mount"].pop("prior_sigma_mm", None)
+    return simulation
+
+
 @pytest.mark.parametrize("row_px", [None, 200.0], ids=["row-unstated", "row-stated"])
 def test_a_mount_on_a_pan_over_tilt_head(workflow_config, row_px):
     """A two-distance mount (the catalog's 16mm-mount, 1000 and 2000 mm) on a
@@ -352,12 +364,7 @@ def test_a_mount_on_a_pan_over_tilt_head(workflow_config, row_px):
     from linecal import linefit
     from linecal.linefit.bound import true_tilt_offset_deg
 
-    simulation = copy.deepcopy(workflow_config["simulation"])
-    simulation["board"]["stripes"] = 5
-    entry = simulation["catalog"]["16mm-mount"]
-    entry["sweep_stride_steps"] = 16
-    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
-    entry["mount"].pop("prior_sigma_mm", None)
+    simulation = _mount_simulation(workflow_config, 16)
     sessions, truth = [], None
     for index in (1, 2):
         spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
@@ -733,12 +740,7 @@ def test_an_unstated_row_offset_is_in_the_mount_s_sigmas(workflow_config):
     from linecal import linefit
     from linecal.linefit.fit import ROW_OFFSET_SIGMA_PX
 
-    simulation = copy.deepcopy(workflow_config["simulation"])
-    simulation["board"]["stripes"] = 5
-    entry = simulation["catalog"]["16mm-mount"]
-    entry["sweep_stride_steps"] = 32
-    entry["mount"]["axis_offset_mm"] = [0.0, 8.0]
-    entry["mount"].pop("prior_sigma_mm", None)
+    simulation = _mount_simulation(workflow_config, 32)
     exact = {}
     for row_px in (0.0, ROW_OFFSET_SIGMA_PX):
         for index in (1, 2):
