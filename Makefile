@@ -44,6 +44,10 @@ RESULTS     ?= $(or $(lastword $(ARGS_RESULTS)),results)
 DATA        ?= data
 REPORT      ?= $(RESULTS)/report.html
 PYTEST_ARGS ?=
+# pytest's workers (pytest-xdist): a module's tests that share a module-scoped set-up
+# on one worker (tests/conftest.py); none with TEST_JOBS=0 or PYTEST_ARGS="-p no:xdist"
+TEST_JOBS   ?= $(CORES)
+TEST_WORKERS := $(if $(findstring no:xdist,$(PYTEST_ARGS)),,-n $(TEST_JOBS) --dist loadgroup)
 LOCK_ARGS   ?=
 
 UV_ENV := UV_PYTHON_DOWNLOADS=never VIRTUAL_ENV=$(CURDIR)/$(VENV)
@@ -120,9 +124,9 @@ docs: $(STAMP)
 bench-realism: $(STAMP)
 	$(BIN)/python -m benchmarks.realism --jobs $(CORES) --doc docs/benchmarks/accuracy.md $(ARGS)
 
-## test: lint, then pytest (extra pytest arguments: PYTEST_ARGS="...")
+## test: lint, then pytest on 2 workers (pytest-xdist; TEST_JOBS=N workers, 0: one process; extra pytest arguments: PYTEST_ARGS="...")
 test: lint
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q $(TEST_WORKERS) $(PYTEST_ARGS)
 
 ## lint: ruff, snakefmt --check, snakemake --lint
 lint: $(STAMP)
@@ -180,7 +184,7 @@ help:
 	@echo "linecal make targets:"
 	@sed -n 's/^## \([a-z][a-z-]*\): /  \1\t/p' $(MAKEFILE_LIST) | expand -t 17 | fold -s -w 100 | sed '2,$$s/^\([^ ]\)/                 \1/' 
 	@echo "variables: PYTHON (base interpreter for a new venv; else env/find-python.sh picks one),"
-	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, LOCK_ARGS;"
+	@echo "           CORES=$(CORES), ARGS, SESSION, REPORT, PYTEST_ARGS, TEST_JOBS=$(TEST_JOBS), LOCK_ARGS;"
 	@echo "           audit: WORKDIR=$(WORKDIR) (where Snakemake ran), RESULTS=$(RESULTS), DATA=$(DATA) (below it);"
 	@echo "           lock is for Python $(LOCK_PY), uv $(UV_VERSION)"
 

@@ -38,6 +38,7 @@ dependencies:
       - matplotlib==3.11.2
       - pygments==2.21.0
       - pytest==9.2.0
+      - pytest-xdist==3.9.0
       - hypothesis==6.173.2
       - ruff==0.17.7
       - snakefmt==2.1.0

@@ -1,12 +1,22 @@
-"""Shared fixtures: the workflow config and small synthetic sessions."""
+"""Shared fixtures: the workflow config and small synthetic sessions.
+
+`make test` runs pytest on two workers (pytest-xdist, `-n 2 --dist loadgroup`): the
+tests of a module that share a module-scoped fixture go to one worker (the fixture
+built once, `pytest_collection_modifyitems` below), the others one by one; the small
+workflow run is built once for both workers (`small_workflow`). A plain `pytest` (or
+`-n 0`, `-p no:xdist`) runs them all in one process.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import fcntl
 import logging
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from linecal import jobenv
@@ -108,18 +118,67 @@ def workflow_cmd(
     ]  # fmt: skip
 
 
+def pytest_collection_modifyitems(config, items):
+    """Under `--dist loadgroup`: every test that uses a module-scoped fixture is in its
+    module's xdist group, so that the module's set-up is built on one worker, once."""
+    # a worker's `dist` is "no", its `loadgroup` set (xdist.remote.setup_config)
+    if not config.getoption("loadgroup", default=False):
+        return
+    for item in items:
+        fixtures = getattr(item, "_fixtureinfo", None)
+        defs = fixtures.name2fixturedefs.values() if fixtures else ()
+        if any(d[-1].scope == "module" for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+
+@contextlib.contextmanager
+def exclusive(lock: Path):
+    """Held by one process at a time (an flock on `lock`, made if missing)."""
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def apt_lock():
+    """One apt-get at a time among the tests (and the test runs) of this machine: two
+    tests that install packages on two workers would otherwise fail on dpkg's lock."""
+    with exclusive(Path(tempfile.gettempdir()) / "linecal-tests-apt.lock"):
+        yield
+
+
+def run_shared_dir(tmp_path_factory, config) -> Path:
+    """A folder of this test run shared by its xdist workers (their basetemps' parent),
+    or the basetemp of a run in one process."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if hasattr(config, "workerinput") else base
+
+
 @pytest.fixture(scope="session")
-def small_workflow(tmp_path_factory):
+def small_workflow(tmp_path_factory, request):
     """One run of the small configuration from scratch, shared by the end-to-end tests
     (which read it, or copy it with `copy_workflow` to change it): its folder and the
-    console of that first run."""
-    work = tmp_path_factory.mktemp("small_workflow")
-    (work / "small.yaml").write_text(yaml.safe_dump(SMALL_WORKFLOW))
-    r = subprocess.run(workflow_cmd(work), capture_output=True, text=True, check=False)
-    console = r.stdout + r.stderr
-    if r.returncode != 0:
-        raise AssertionError(f"snakemake exit {r.returncode}:\n{console[-6000:]}")
-    return work, console
+    console of that first run. Built by the first worker that asks for it, under a lock
+    the other waits on; a failed build is redone (and fails again) by the next."""
+    top = run_shared_dir(tmp_path_factory, request.config)
+    work, console_file = top / "small_workflow", top / "small_workflow.console"
+    with exclusive(top / "small_workflow.lock"):
+        if not console_file.is_file():
+            shutil.rmtree(work, ignore_errors=True)  # a failed build's
+            work.mkdir()
+            (work / "small.yaml").write_text(yaml.safe_dump(SMALL_WORKFLOW))
+            r = subprocess.run(workflow_cmd(work), capture_output=True, text=True, check=False)
+            console = r.stdout + r.stderr
+            if r.returncode != 0:
+                raise AssertionError(f"snakemake exit {r.returncode}:\n{console[-6000:]}")
+            part = console_file.with_name(f".{console_file.name}.part")
+            part.write_text(console)
+            part.replace(console_file)  # whole, or not there
+    return work, console_file.read_text()
 
 
 def copy_workflow(src: Path, dest: Path) -> Path:

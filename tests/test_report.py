@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import SMALL_WORKFLOW, copy_workflow, workflow_cmd
+from conftest import SMALL_WORKFLOW, apt_lock, copy_workflow, workflow_cmd
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = SMALL_WORKFLOW
@@ -146,8 +146,9 @@ def chromium() -> str:
     if not can:
         pytest.skip("no chromium (Debian: apt-get install chromium; CI=true installs it here)")
     env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-    for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "chromium"]):
-        subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=900)
+    with apt_lock():
+        for cmd in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "chromium"]):
+            subprocess.run(cmd, check=True, env=env, capture_output=True, timeout=900)
     return shutil.which("chromium")
 
 

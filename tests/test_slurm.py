@@ -31,6 +31,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from conftest import apt_lock
 
 pytestmark = pytest.mark.slurm
 
@@ -47,7 +48,8 @@ RUN_TIMEOUT = 240  # s; a hung status query (sacct without slurmdbd) must not ha
 
 @pytest.fixture(scope="module")
 def slurm_cluster():
-    up = subprocess.run(["bash", str(UP)], capture_output=True, text=True, timeout=600)
+    with apt_lock():  # it may apt-get install Slurm, while another test installs chromium
+        up = subprocess.run(["bash", str(UP)], capture_output=True, text=True, timeout=600)
     if up.returncode == SKIP_CODE:
         pytest.skip(f"no Slurm test cluster: {up.stderr.strip()}")
     already_up = up.returncode == 0 and "already up" in up.stderr

@@ -60,7 +60,7 @@ def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.Compl
     return r
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def small_run(small_workflow):
     """The shared small run (conftest.small_workflow): read here, copied to be changed."""
     return small_workflow[0]
