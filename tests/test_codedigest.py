@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import shutil
@@ -153,13 +154,25 @@ def edit(path: Path, old: str, new: str) -> None:
     path.write_text(text.replace(old, new, 1))
 
 
+def copy_if_there(src: str, dst: str) -> None:
+    """shutil.copy2, a file gone meanwhile left out (a cache's temporary file renamed)."""
+    with contextlib.suppress(FileNotFoundError):
+        shutil.copy2(src, dst)
+
+
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    """The repository copied (its package with it), and one run of TINY on it."""
+def tiny_run(tmp_path_factory, request):
+    """The repository copied (its package with it, and the package's __pycache__: the
+    numba kernels compiled there are valid in the copy, whose jobs would compile them
+    again otherwise), and one run of TINY on it. Where this test run makes the shared
+    small run anyway, that goes first: its jobs compile the kernels the copy takes."""
+    if any("small_workflow" in item.fixturenames for item in request.session.items):
+        request.getfixturevalue("small_workflow")
     top = tmp_path_factory.mktemp("codedigest")
     repo, work = top / "repo", top / "work"
-    skip = (".venv", ".git", "results", "data", ".snakemake", "tests", "__pycache__")
-    shutil.copytree(ROOT, repo, ignore=shutil.ignore_patterns(*skip))
+    skip = (".venv", ".git", "results", "data", ".snakemake", "tests", "*.tmp.*")
+    ignore = shutil.ignore_patterns(*skip)
+    shutil.copytree(ROOT, repo, ignore=ignore, copy_function=copy_if_there)
     work.mkdir()
     (work / "tiny.yaml").write_text(yaml.safe_dump(TINY))
     workflow(repo, work)
