@@ -272,7 +272,8 @@ def intrinsics(problem: Problem, g: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Selection:
-    """The columns of a set of observations (`Problem.select`): what `project` reads."""
+    """The columns of a set of observations (`Problem.select`): what `project` reads.
+    Its arrays are not written once it is made (`project` knows them by identity)."""
 
     n: int
     edge: np.ndarray
@@ -320,10 +321,85 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
     The points: rho = D / cos(beta_e - psi_s), phi = pan + delta_k (+ the turntable's
     periodic terms), p = (rho sin(beta_e - phi) - c_x, 0, rho cos(beta_e - phi) - c_z)
     (`_kernels.camera_points`, one pass).
+
+    A fit projects one state several times (a step its line search accepted, then the
+    step's normal equations; the solution, then its noise, outliers and information):
+    the last PROJECTED_STATES projections are kept (`_Projected`) and a call on the
+    same observations at the same state bit for bit returns their arrays, the
+    doubles it would compute (mrcal's u is the same with and without its gradients).
+    The arrays returned may be shared with another call's: never write into them.
     """
+    sel = idx if isinstance(idx, Selection) else select(problem, idx)
+    key = _projection_key(problem, sel, state)
+    at = next((i for i, kept in enumerate(_PROJECTED) if kept.matches(key)), None)
+    kept = None if at is None else _PROJECTED.pop(at)
+    if kept is None or (jac and kept.grads is None):  # not kept, or not its gradients
+        points = _points(problem, state, sel) if kept is None else kept.points
+        result = _project(problem, points, jac)
+        kept = _Projected(key, points, result[:2], result[2:] if jac else None)
+    _PROJECTED.insert(0, kept)  # the most recent first
+    del _PROJECTED[PROJECTED_STATES:]
+    return (*kept.value, *kept.grads) if jac else kept.value
+
+
+# the projections `project` keeps: the last (a step its line search took, the solution)
+PROJECTED_STATES = 1
+
+
+@dataclass(frozen=True, eq=False)
+class _Projected:
+    """One projection: its key (`_projection_key`), its points (`_points`), (u, p) and,
+    when made with jac, (du/dp, du/dintrinsics, pieces)."""
+
+    key: tuple
+    points: tuple
+    value: tuple
+    grads: tuple | None
+
+    def matches(self, key: tuple) -> bool:
+        problem, n, columns, shape, state = self.key
+        return (
+            key[0] is problem
+            and key[1] == n
+            and key[3] == shape
+            and key[4] == state
+            and all(map(_same_array, key[2], columns))
+        )
+
+
+def _projection_key(problem: Problem, sel: Selection, state: FitState) -> tuple:
+    """What `project` reads: the problem (immutable: known by identity), the
+    selection's columns (each layout of one set of observations has its own copies)
+    and the state's g, psi, beta and delta as bytes."""
+    columns = (sel.edge, sel.capture, sel.pan_rad, sel.basis, sel.tilt_rad)
+    arrays = [np.asarray(a) for a in (state.g, state.psi, state.beta, state.delta)]
+    shape = tuple((a.dtype.str, a.shape) for a in arrays)
+    return problem, sel.n, columns, shape, b"".join(a.tobytes() for a in arrays)
+
+
+def _same_array(a, b) -> bool:
+    """a and b hold the same values bit for bit (or are both None)."""
+    if a is b:
+        return True
+    if a is None or b is None or a.dtype != b.dtype or a.shape != b.shape:
+        return False
+    return a.tobytes() == b.tobytes()
+
+
+def clear_projections() -> None:
+    """Forget the projections `project` keeps (their arrays are freed with them)."""
+    _PROJECTED.clear()
+
+
+_PROJECTED: list[_Projected] = []  # the most recent first
+
+
+def _points(problem: Problem, state: FitState, sel: Selection):
+    """(p, intrinsics, pieces, w) of `project`: the points (on the sensor row where
+    sensor.row_offset_px is stated: `along_edge`, its distance s_mm along the edge's
+    direction w then the last of the pieces; w None otherwise)."""
     from . import _kernels  # numba: loaded where a fit runs, not where results are read
 
-    sel = idx if isinstance(idx, Selection) else select(problem, idx)
     g = state.g
     gi = problem.global_index
     if problem.periods_deg:
@@ -351,13 +427,20 @@ def project(problem: Problem, state: FitState, idx=None, jac: bool = False):
         p[:, 2] = zh * sec_t - xh * (tan_r * tan_t) - float(g[gi["c_z"]])
     intr = intrinsics(problem, g)
     pieces = (rho, np.tan(bp_edge), sg, cg, xh, zh)
-    if problem.row_offset_px:  # a stated row off the principal point (`along_edge`)
-        w = edge_direction(problem, sel, g)
-        s_mm = along_edge(problem, p, w, intr)
-        p = p + s_mm[:, None] * w
-        if jac:
-            u, du_dp, du_di = _row_gradients(problem, p, w, intr)
-            return u, p, du_dp, du_di, (*pieces, s_mm)
+    if not problem.row_offset_px:
+        return p, intr, pieces, None
+    # a stated row off the principal point (`along_edge`)
+    w = edge_direction(problem, sel, g)
+    s_mm = along_edge(problem, p, w, intr)
+    return p + s_mm[:, None] * w, intr, (*pieces, s_mm), w
+
+
+def _project(problem: Problem, points: tuple, jac: bool):
+    """`project` of `_points`' points."""
+    p, intr, pieces, w = points
+    if w is not None and jac:
+        u, du_dp, du_di = _row_gradients(problem, p, w, intr)
+        return u, p, du_dp, du_di, pieces
     if not jac:
         return mrcal.project(p, problem.lensmodel, intr)[:, 0], p
     q, dq_dp, dq_di = mrcal.project(p, problem.lensmodel, intr, get_gradients=True)
