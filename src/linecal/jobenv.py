@@ -26,13 +26,29 @@ BLAS_ONE_THREAD = {
 # docs/benchmarks/history.md). A user's own setting is kept.
 NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
 
+# glibc's allocator maps each block of 128 kB and more (a threshold that follows the
+# largest block freed, up to 32 MB) from the kernel on its own and unmaps it when freed,
+# and trims the heap's top once twice the threshold lies free there: a job's arrays of a
+# few MB to a few tens of MB (a fit's projections and Jacobian columns, made and freed
+# every iteration) are then fresh pages each time, every one a page fault and zeroed.
+# Blocks below 64 MB come from the heap instead, which keeps up to 256 MB free at its
+# top for the next: the same results, half the page faults of a session job (measured:
+# docs/benchmarks/history.md). Read when a process starts: the jobs', not this one's.
+# A user's own setting is kept (these variables, or glibc.malloc tunables).
+GLIBC_MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(64 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20)}
+
 
 def set_job_environment() -> None:
     """BLAS_ONE_THREAD in this process's environment (and its children's), and
-    NUMPY_NO_HUGEPAGES unless set: effective only before numpy is first imported."""
+    NUMPY_NO_HUGEPAGES and GLIBC_MALLOC unless set: the BLAS and numpy variables
+    effective only before numpy is first imported, glibc's in the processes started
+    after."""
     os.environ.update(BLAS_ONE_THREAD)
     for key, value in NUMPY_NO_HUGEPAGES.items():
         os.environ.setdefault(key, value)
+    if "glibc.malloc." not in os.environ.get("GLIBC_TUNABLES", ""):
+        for key, value in GLIBC_MALLOC.items():
+            os.environ.setdefault(key, value)
 
 
 def compile_package(package: str | Path | None = None) -> int:
