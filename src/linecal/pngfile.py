@@ -246,6 +246,61 @@ def decode(path: str | Path, header: PngHeader, role: PngRole = CAPTURES_PNG) ->
     return image
 
 
+def decode_rows(
+    path: str | Path, header: PngHeader, stop: int, role: PngRole = CAPTURES_PNG
+) -> np.ndarray:
+    """The first `stop` rows of `decode`'s samples, the same values, decoding no further:
+    the filtered rows' bytes are inflated up to row `stop` and decoded as a PNG of
+    those rows (its other chunks before the image data kept; the rows stored, not
+    compressed again), so they are unfiltered as `decode` unfilters them. An interlaced
+    PNG, whose rows are not stored in order, is decoded whole."""
+    import cv2
+
+    path = Path(path)
+    stop = min(max(int(stop), 1), header.height)
+    with fileio.open_regular(path, role.name) as f:
+        data = f.read(header.file_bytes + 1)
+    if len(data) != header.file_bytes:
+        raise LinecalError(path, "the file changed while it was read", "read it again")
+    ihdr, before, rows = None, [], []
+    need = stop * (1 + header.width * header.bit_depth // 8)  # a filter byte a row
+    inflate, got, pos = zlib.decompressobj(), 0, 8
+    while pos + 8 <= len(data) and got < need:
+        length, ctype = struct.unpack(">I4s", data[pos : pos + 8])
+        body = data[pos + 8 : pos + 8 + length]
+        pos += 12 + length
+        if ctype == b"IHDR":
+            ihdr = body
+            if ihdr[12] != 0:  # Adam7: the first rows are spread over the file
+                return decode(path, header, role)[:stop]
+        elif ctype != b"IDAT":
+            before.append(_chunk(ctype, body))  # gAMA, sBIT, tRNS, ...: as decode sees them
+        else:
+            try:
+                rows.append(inflate.decompress(body, need - got))
+            except zlib.error:
+                break  # too short below: the error decode gives
+            got += len(rows[-1])
+    if ihdr is None or got < need:
+        raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
+    body = struct.pack(">II", header.width, stop) + ihdr[8:13]
+    png = (
+        b"\x89PNG\r\n\x1a\n"
+        + _chunk(b"IHDR", body)
+        + b"".join(before)
+        + _chunk(b"IDAT", zlib.compress(b"".join(rows), 0))
+    )
+    image = cv2.imdecode(np.frombuffer(png + _chunk(b"IEND", b""), np.uint8), cv2.IMREAD_UNCHANGED)
+    expected = np.uint8 if header.bit_depth == 8 else np.uint16
+    if image is None or image.shape != (stop, header.width) or image.dtype != expected:
+        raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
+    return image
+
+
+def _chunk(ctype: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + ctype + body + struct.pack(">I", zlib.crc32(ctype + body))
+
+
 def encode_png(image: np.ndarray) -> bytes:
     """Grayscale 8- or 16-bit PNG bytes (deterministic for equal input).
 

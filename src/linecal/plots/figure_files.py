@@ -97,10 +97,13 @@ def write_session_figures(
     """The four session figures; `outputs` maps each of SESSION_FIGURES to its PNG path."""
     cal = read_calibration(calibration)
     # the session reader's header-first path (as session.load_session_files): the header
-    # checked and turntable.vnl's rows counted against it before anything is decoded
+    # checked and turntable.vnl's rows counted against it before anything is decoded;
+    # then the captures up to the last the sweep shows (`figures.sweep_rows`), no further
     header = pngfile.check_header(captures, cal.pixels, pngfile.CAPTURES_PNG)
     table = read_sweep_columns(turntable, header.height)
-    image = pngfile.decode(captures, header, pngfile.CAPTURES_PNG)
+    refs = _reference_rows(table)
+    shown = figures.sweep_rows(table["stripe"], table["pan_deg"], refs[min(refs)], max_rows)[0]
+    image = pngfile.decode_rows(captures, header, int(shown.max()) + 1, pngfile.CAPTURES_PNG)
     label, paper, mrcal = _label(cal), cal.paper, cal.mrcal
     if mrcal is None:
         LOG.info("%s: no mrcal block in %s: the paper method alone", label, calibration)
@@ -118,7 +121,7 @@ def write_session_figures(
         image,
         table["stripe"],
         table["pan_deg"],
-        _reference_rows(table),
+        refs,
         obs,
         u_m,
         max_rows=max_rows,

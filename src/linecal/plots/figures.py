@@ -594,7 +594,8 @@ def sweep_figure(
 ) -> None:
     """(d) One sweep: captures of one stripe as an image, the detected edges drawn over it.
 
-    image: (captures, pixels) PNG samples (uint8/uint16); stripe_of_row,
+    image: (captures, pixels) PNG samples (uint8/uint16; rows up to the last shown
+    suffice, `pngfile.decode_rows`); stripe_of_row,
     pan_deg_of_row: (captures,); reference_row: stripe -> its reference row;
     observations: columns row, u_px, polarity (observations.vnl); stripe: the
     one to show (default: the first); up to `max_rows` captures around the
