@@ -32,7 +32,7 @@ NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
 # few MB to a few tens of MB (a fit's projections and Jacobian columns, made and freed
 # every iteration) are then fresh pages each time, every one a page fault and zeroed.
 # Blocks below 64 MB come from the heap instead, which keeps up to 256 MB free at its
-# top for the next: the same results, half the page faults of a session job (measured:
+# top for the next: the same results, far fewer page faults and less CPU (measured:
 # docs/benchmarks/history.md). Read when a process starts: the jobs', not this one's.
 # A user's own setting is kept (these variables, or glibc.malloc tunables).
 GLIBC_MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(64 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20)}

@@ -273,7 +273,8 @@ def intrinsics(problem: Problem, g: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True, eq=False)
 class Selection:
     """The columns of a set of observations (`Problem.select`): what `project` reads.
-    Its arrays are not written once it is made (`project` knows them by identity)."""
+    Its arrays are not written once it is made (`project` compares them with those of
+    the projections it keeps)."""
 
     n: int
     edge: np.ndarray

@@ -102,7 +102,8 @@ def write_session_figures(
     header = pngfile.check_header(captures, cal.pixels, pngfile.CAPTURES_PNG)
     table = read_sweep_columns(turntable, header.height)
     refs = _reference_rows(table)
-    shown = figures.sweep_rows(table["stripe"], table["pan_deg"], refs[min(refs)], max_rows)[0]
+    stripe = min(refs)  # the sweep's: the first stripe
+    shown = figures.sweep_rows(table["stripe"], table["pan_deg"], refs[stripe], max_rows)[0]
     image = pngfile.decode_rows(captures, header, int(shown.max()) + 1, pngfile.CAPTURES_PNG)
     label, paper, mrcal = _label(cal), cal.paper, cal.mrcal
     if mrcal is None:
@@ -124,6 +125,7 @@ def write_session_figures(
         refs,
         obs,
         u_m,
+        stripe=stripe,
         max_rows=max_rows,
         title=label,
     )
