@@ -489,3 +489,25 @@ def test_fixed_layout_keeps_every_text_on_the_canvas_and_apart(solved, tmp_path,
                 w = min(box.x1, obox.x1) - max(box.x0, obox.x0)
                 h = min(box.y1, obox.y1) - max(box.y0, obox.y0)
                 assert w <= 1 or h <= 1, f"{path}: {name} overlaps {other}"
+
+
+def test_the_sweep_is_drawn_from_the_captures_it_shows(solved, tmp_path, monkeypatch):
+    """The session figures decode captures.png only up to the last capture the sweep
+    shows (pngfile.decode_rows): fewer rows than the session holds, and every figure the
+    one drawn from the whole image, byte for byte."""
+    from linecal import pngfile
+
+    asked, decode_rows = [], pngfile.decode_rows
+
+    def rows(path, header, stop, role=pngfile.CAPTURES_PNG):
+        asked.append((stop, header.height))
+        return decode_rows(path, header, stop, role)
+
+    monkeypatch.setattr(pngfile, "decode_rows", rows)
+    first = session_figures(solved, tmp_path / "rows")
+    monkeypatch.setattr(pngfile, "decode_rows", lambda p, h, stop, role: pngfile.decode(p, h, role))
+    whole = session_figures(solved, tmp_path / "whole")
+    ((stop, height),) = asked
+    assert stop < height
+    for name in SESSION_FIGURES:
+        assert first[name].read_bytes() == whole[name].read_bytes(), name
