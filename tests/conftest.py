@@ -120,15 +120,25 @@ def workflow_cmd(
 
 def pytest_collection_modifyitems(config, items):
     """Under `--dist loadgroup`: every test that uses a module-scoped fixture is in its
-    module's xdist group, so that the module's set-up is built on one worker, once."""
+    module's xdist group, so that the module's set-up is built on one worker, once; of
+    the other tests, those that run the workflow (on a copy of the shared small run, or
+    on Slurm) are handed out first, so that the short ones fill both workers' ends."""
     # a worker's `dist` is "no", its `loadgroup` set (xdist.remote.setup_config)
     if not config.getoption("loadgroup", default=False):
         return
+    grouped = set()
     for item in items:
         fixtures = getattr(item, "_fixtureinfo", None)
         defs = fixtures.name2fixturedefs.values() if fixtures else ()
         if any(d[-1].scope == "module" for d in defs):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+            grouped.add(item)
+
+    def runs_the_workflow(item) -> bool:
+        return "small_workflow" in item.fixturenames or bool(item.get_closest_marker("slurm"))
+
+    # stable: a group's tests keep their order (xdist sends the groups first anyway)
+    items.sort(key=lambda item: not (item in grouped or runs_the_workflow(item)))
 
 
 @contextlib.contextmanager
