@@ -204,6 +204,8 @@ def run_session(
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
     spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
+    if args.board_yaw_sigma_deg is not None:  # the stripes' yaw draws scaled: the same seeds
+        spec["geometry"]["board_yaw_sigma_deg"] = args.board_yaw_sigma_deg
     rng = np.random.default_rng([seed, 22])
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
@@ -435,6 +437,8 @@ def command(args) -> str:
         out += " --state-row" if args.state_row else ""
     out += f" --stride {args.stride}" if args.stride else ""
     out += f" --systematic {args.systematic}" if args.systematic else ""
+    if args.board_yaw_sigma_deg is not None:
+        out += f" --board-yaw-sigma-deg {args.board_yaw_sigma_deg:g}"
     out += " --whole-error" if args.whole_error else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
@@ -650,6 +654,12 @@ def parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="the projection centre's sideways offset drawn per seed, normal with this sigma",
+    )
+    ap.add_argument(
+        "--board-yaw-sigma-deg",
+        type=float,
+        default=None,
+        help="each stripe's board yaw drawn normal with this sigma (default: the config's)",
     )
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
