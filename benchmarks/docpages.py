@@ -551,6 +551,7 @@ HEAD_REGIONS = (
     "head-cx-refit",  # head-cx at 6/8 mm, the allowance the refit's where psi_s is free
     "head-cx-refit-iid",
     "head-cx-refit-contract",  # with c_x drawn, the allowance's own error (--systematic 3)
+    "head-cx-contract",  # the same at 6-35 mm with the yaw branch's share, --recommend
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",

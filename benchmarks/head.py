@@ -171,10 +171,12 @@ def fit_row(fit, truth: dict) -> dict:
         "fx_held_px": math.sqrt(
             max(
                 fit.held_sigma_px.get("fx", 0.0) ** 2
-                - fit.systematic_pan_sigma_px.get("fx", 0.0) ** 2,
+                - fit.systematic_pan_sigma_px.get("fx", 0.0) ** 2
+                - fit.yaw_branch_px.get("fx", 0.0) ** 2,
                 0,
             )
         ),
+        "fx_yaw_branch_px": fit.yaw_branch_px.get("fx", 0.0),  # `linefit.fit.yaw_branch_share`
     }
     bias = fit.unstated_head_px  # no head stated: the answer of record widened by it
     if bias:
@@ -392,6 +394,13 @@ def _stats(rows: list[dict], key: str):
     return v
 
 
+def _mean(rows: list[dict], key: str) -> float:
+    """The mean of `key` over the converged rows, nan where none has it (rows of runs
+    before the column: `--summarise`)."""
+    v = _stats(rows, key)
+    return float(v.mean()) if v.size else math.nan
+
+
 def _rms(v: np.ndarray) -> float:
     """The root mean square of v: the spread a set of zero-mean errors of these 1-sigmas
     has (where the seeds' sigmas differ, e.g. c_x held in some and free in others, their
@@ -414,7 +423,7 @@ def _recommended_z(sel: list[dict]) -> str:
     return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} (fit {n_fit} of {zf.size}) |"
 
 
-SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px")
+SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px", "fx_yaw_branch_px")
 
 
 def _widened_z(sel: list[dict]) -> str:
@@ -495,7 +504,7 @@ def table(rows: list[dict], args) -> list[str]:
         "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
         "| u0 z: rms, max abs "
         "| tilt offset z: rms, max abs | roll: max abs z | fx spread / bound "
-        "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
+        "| u0 spread / bound | mean fx sigma shares: free, held, systematic, yaw branch (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -540,7 +549,7 @@ def table(rows: list[dict], args) -> list[str]:
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
-            + " {:.3g}, {:.3g}, {:.3g} |".format(*(_stats(sel, k).mean() for k in SHARES))
+            + " {:.3g}, {:.3g}, {:.3g}, {:.3g} |".format(*(_mean(sel, k) for k in SHARES))
             + _widened_z(sel)
             + _recommended_z(sel)
         )

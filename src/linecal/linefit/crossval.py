@@ -44,6 +44,7 @@ from .fit import (
     unstated_head_cone_fit,
     with_systematic_pan_sigma,
     with_unstated_head,
+    with_yaw_branch_share,
 )
 from .result import LineFit, intrinsics_gradient
 from .settings import FitSettings
@@ -200,6 +201,7 @@ def fit_session(
     unstated = fit.problem is not None and fit.problem.unstated_tilt_rad is not None
     cone = unstated_head_cone_fit(obs, meta, settings) if unstated else None
     fit = with_systematic_pan_sigma(fit, settings.systematic_pan_shapes, settings)
+    fit = with_yaw_branch_share(fit)
     fit = with_unstated_head(fit, cone, unstated_head_bound(obs, meta, settings))
     if not settings.cross_validation:
         return fit

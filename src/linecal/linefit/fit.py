@@ -772,6 +772,46 @@ def with_systematic_pan_sigma(
     )
 
 
+def yaw_branch_share(search) -> dict:
+    """{fx, u0: px} of the yaw search's chosen minimum away from the board facing its
+    edges: where the search ran (`search.yaw_search`, psi_s free and the common yaw
+    poorly fixed), fx and u0 of the profile at the chosen minimum's grid point minus
+    those at the grid point nearest yaw 0 (psi_s at their prior centres); empty
+    without a search.
+
+    Near yaw 0 the board's normal enters the parallax only to second order (rho_e =
+    D / cos(beta_e - psi_s)), so the cost along the common yaw, with the offset and fx
+    refitted along its c_z (psi - psi_0) valley, is flat at yaw 0 and curved away
+    from it: a perturbation of size t (a smooth turntable error, edge and pan noise)
+    moves the minimum out by ~sqrt(t), the fit's fx and u0 with it, and the
+    covariance and the allowance, taken at that minimum where the yaw is better
+    fixed, shrink as it moves (6 mm seed 5 of `head-cx-refit-contract`: yaw -13.2 deg,
+    fx 1.3 px off at 5 of its sigmas; docs/benchmarks/accuracy.md "The board yaw's
+    branch"). The move from yaw 0 is what such a perturbation did, where the truth is
+    near the board facing its edges (Section 3.2's adjustment), or a real yaw: it is
+    taken as one sigma's worth (`with_yaw_branch_share`)."""
+    if search is None or not len(search.psi0_deg):
+        return {}
+    grid = np.asarray(search.psi0_deg, dtype=float)
+    chosen = search.polished[0].psi0_deg if search.polished else grid[search.best]
+    i = int(np.argmin(np.abs(grid - chosen)))
+    c = int(np.argmin(np.abs(grid)))
+    return {
+        q: float(getattr(search, f"{q}_px")[i] - getattr(search, f"{q}_px")[c])
+        for q in ("fx", "u0")
+    }
+
+
+def with_yaw_branch_share(fit: LineFit) -> LineFit:
+    """The fit with `yaw_branch_share` (its size) in its held_sigma_px (and so its stated
+    sigmas) where the yaw search ran; the fit itself elsewhere."""
+    share = yaw_branch_share(fit.search)
+    if not share:
+        return fit
+    held = {q: math.hypot(fit.held_sigma_px.get(q, 0.0), share[q]) for q in ("fx", "u0")}
+    return replace(fit, held_sigma_px=held, yaw_branch_px={q: abs(v) for q, v in share.items()})
+
+
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
     notes = list(start.notes)
     if not np.any(end.layout.psi_free):
