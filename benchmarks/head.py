@@ -196,12 +196,13 @@ def fit_row(fit, truth: dict) -> dict:
     return row
 
 
-def run_session(
+def simulated(
     simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
-) -> list[dict]:
-    """The fits of one seed's session (one row per model); `row`: a fixed row offset;
-    `rendered`: the session's captures rendered and run through the edge stage
-    (`benchmarks.sessions.rendered`; the bound then at the fit's measured noise)."""
+):
+    """(spec, sim, edges, obs) of one seed's session (`run_session`'s draws): the
+    simulated session (rendered too where `rendered`) and its observations with
+    EDGE_NOISE_PX of edge noise; session.yaml states turntable.accuracy_deg as the
+    lens's, the simulator drew it at its `drawn_share`."""
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
@@ -218,6 +219,16 @@ def run_session(
     sim = simulate.simulate_session(spec, seeds, make_image=rendered)
     sim.meta["turntable"]["accuracy_deg"] = stated_deg  # what session.yaml states
     edges, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+    return spec, sim, edges, obs
+
+
+def run_session(
+    simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
+) -> list[dict]:
+    """The fits of one seed's session (one row per model); `row`: a fixed row offset;
+    `rendered`: the session's captures rendered and run through the edge stage
+    (`benchmarks.sessions.rendered`; the bound then at the fit's measured noise)."""
+    spec, sim, edges, obs = simulated(simulation, lens, seed, args, span_deg, row, rendered)
     ideal, noise = obs, EDGE_NOISE_PX  # the bound's observations and edge noise
     base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
     base |= {"data": "rendered" if rendered else "observations", "pan_error": pan_error_label(args)}

@@ -127,3 +127,33 @@ def test_the_allowance_is_the_refit_where_psi_is_free(workflow_config):
         assert abs(abs(rows[n][fx]) - actual) < 0.15 * actual + 0.02, (n + 1, rows[n][fx], change)
     actual_p3 = abs(rows[2][fx])
     assert abs(linear[2][fx]) > 1.5 * actual_p3  # the linear step's overshoot, P3
+
+
+def test_the_yaw_branch_share_covers_a_fit_moved_along_the_yaw(workflow_config):
+    """6 mm seed 5 of `benchmarks/head.py --gear 0 --stride 64 --systematic 3
+    --axis-offset-x-sd-mm 2.5` (region head-cx-refit-contract): the projection centre off
+    the pan axis sideways frees psi_s, and the drawn smooth error (each Legendre amplitude
+    about 2 accuracy_deg) moves the fit along the board yaw's c_z (psi - psi_0) valley far
+    from the true yaw (the stripes' yaws within a degree of 0), where the yaw is well
+    fixed and the covariance and the allowance are small: without the yaw branch's share
+    (`fit.yaw_branch_share`) fx is outside 3 of its stated sigmas. The share (the yaw
+    profile's move from yaw 0, the same sign as the error) brings it within 3."""
+    import math
+
+    from benchmarks import head
+    from linecal.linefit import FitSettings, fit_session
+
+    argv = ["--gear", "0", "--stride", "64", "--systematic", "3", "--axis-offset-x-sd-mm", "2.5"]
+    args = head.parser().parse_args(argv)
+    _, sim, _, obs = head.simulated(workflow_config["simulation"], "06mm", 5, args, 5.0)
+    fit = fit_session(obs, sim.meta, FitSettings(cross_validation=False))
+    true_yaw = [s["yaw_deg"] for s in sim.truth["geometry"]["stripes"]]
+    assert all(fit.psi_free) and max(abs(y) for y in true_yaw) < 1.0
+    assert abs(fit.yaw_deg) > 10.0  # the premise: the error moved the yaw beyond 10 deg
+    err = fit.fx_px - sim.truth["intrinsics"]["fx_px"]
+    share = fit.yaw_branch_px.get("fx", 0.0)
+    stated = fit.stated_sigmas()["fx"]
+    without = math.sqrt(stated**2 - share**2)
+    assert abs(err) > 3 * without  # the premise: outside 3 sigma without the share
+    assert abs(err) < 3 * stated
+    assert share > 0.4 * abs(err)
