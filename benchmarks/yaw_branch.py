@@ -8,8 +8,11 @@ fitted (`linefit.fit_session`, no cross-validation); per seed: whether psi_s is 
 fitted common board yaw (deg; the truth's stripes are within a degree of 0), the yaw
 search's profile minima (grid yaw, chi^2 above the lowest, fx there minus the fit's),
 the yaw branch's share of fx (`linefit.fit.yaw_branch_share`), fx's error against the
-truth and its z in the stated sigma with and without the share. Per lens: fx spread
-over the rms of the stated sigmas, with and without the share, and max |z|.
+truth and its z in the stated sigma with and without the share, and the same of u0
+(whose stated sigma does not carry its move: "with" is the stated sigma and the move in
+quadrature).
+Per lens: fx's and u0's spread over the rms of the stated sigmas, with and without the
+share, and max |z|.
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ def seed_row(simulation: dict, lens: str, seed: int, args) -> dict | None:
         return None
     stated = fit.stated_sigmas()["fx"]
     share = fit.yaw_branch_px.get("fx", 0.0)
+    u0_stated = fit.stated_sigmas()["u0"]  # without the u0 move (`with_yaw_branch_share`)
+    u0_share = fit.yaw_branch_px.get("u0", 0.0)
     s = fit.search
     minima = (
         []
@@ -54,6 +59,10 @@ def seed_row(simulation: dict, lens: str, seed: int, args) -> dict | None:
         "err": fit.fx_px - sim.truth["intrinsics"]["fx_px"],
         "stated": stated,
         "without": math.sqrt(max(stated**2 - share**2, 0.0)),
+        "u0_share": u0_share,
+        "u0_err": fit.u0_px - sim.truth["intrinsics"]["u0_px"],
+        "u0_stated": math.hypot(u0_stated, u0_share),
+        "u0_without": u0_stated,
     }
 
 
@@ -72,19 +81,22 @@ def main(argv: list[str] | None = None) -> int:
                 f"{lens} seed {seed}: psi free {r['psi_free']}, yaw {r['yaw_deg']:+.1f} deg, "
                 f"minima {', '.join(r['minima']) or '-'}; fx error {r['err']:+.2f} px, share "
                 f"{r['share']:.2f}, z {r['err'] / r['without']:+.1f} without, "
-                f"{r['err'] / r['stated']:+.1f} with",
+                f"{r['err'] / r['stated']:+.1f} with; u0 error {r['u0_err']:+.3f} px, share "
+                f"{r['u0_share']:.3f}, z {r['u0_err'] / r['u0_without']:+.1f} without, "
+                f"{r['u0_err'] / r['u0_stated']:+.1f} with",
                 flush=True,
             )
-        err = np.array([r["err"] for r in rows])
-        spread = float(np.std(err, ddof=1))
-        for key in ("without", "stated"):
-            sig = np.array([r[key] for r in rows])
-            print(
-                f"{lens}: {len(rows)} fits, fx spread {spread:.3f} px / rms sigma "
-                f"{math.sqrt(np.mean(sig**2)):.3f} ({'with' if key == 'stated' else key} the "
-                f"share) = {spread / math.sqrt(np.mean(sig**2)):.2f}, max |z| "
-                f"{np.abs(err / sig).max():.1f}"
-            )
+        for q, pre in (("fx", ""), ("u0", "u0_")):
+            err = np.array([r[f"{pre}err"] for r in rows])
+            spread = float(np.std(err, ddof=1))
+            for key in ("without", "stated"):
+                sig = np.array([r[f"{pre}{key}"] for r in rows])
+                print(
+                    f"{lens}: {len(rows)} fits, {q} spread {spread:.3f} px / rms sigma "
+                    f"{math.sqrt(np.mean(sig**2)):.3f} ({'with' if key == 'stated' else key} "
+                    f"the share) = {spread / math.sqrt(np.mean(sig**2)):.2f}, max |z| "
+                    f"{np.abs(err / sig).max():.1f}"
+                )
     return 0
 
 

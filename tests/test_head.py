@@ -503,7 +503,9 @@ def test_off_the_axis_the_unstated_bias_is_the_cone_s(workflow_config):
     plane = fit_session(obs, meta, settings)
     assert cone.converged and plane.converged
     intr, s, bias = sim.truth["intrinsics"], plane.stated_sigmas(), plane.unstated_head_px
-    assert abs(plane.fx_px - intr["fx_px"]) > 3 * s["fx"]  # the fit's own sigma misses
+    # the fit's own sigma misses (beyond 2.5 of it: its yaw branch's share, `fit.yaw_branch_share`,
+    # widens it a little)
+    assert abs(plane.fx_px - intr["fx_px"]) > 2.5 * s["fx"]
     for q in ("fx", "u0"):
         assert 0.8 < bias[q] / abs(plane.values[q] - cone.values[q]) < 1.25
         assert abs(plane.values[q] - intr[f"{q}_px"]) < 3 * math.hypot(s[q], bias[q])

@@ -788,7 +788,7 @@ def yaw_branch_share(search) -> dict:
     fixed, shrink as it moves (6 mm seed 5 of `head-cx-refit-contract`: yaw -13.2 deg,
     fx 1.3 px off at 5 of its sigmas; docs/benchmarks/accuracy.md "The board yaw's
     branch"). The move from yaw 0 is what such a perturbation did, where the truth is
-    near the board facing its edges (Section 3.2's adjustment), or a real yaw: it is
+    near the board facing its edges (Section 3.2's adjustment), or a real yaw: fx's is
     taken as one sigma's worth (`with_yaw_branch_share`)."""
     if search is None or not len(search.psi0_deg):
         return {}
@@ -803,12 +803,16 @@ def yaw_branch_share(search) -> dict:
 
 
 def with_yaw_branch_share(fit: LineFit) -> LineFit:
-    """The fit with `yaw_branch_share` (its size) in its held_sigma_px (and so its stated
-    sigmas) where the yaw search ran; the fit itself elsewhere."""
+    """The fit with `yaw_branch_share`'s fx (its size) in its held_sigma_px (and so its
+    stated fx sigma) where the yaw search ran, both moves in yaw_branch_px; the fit itself
+    elsewhere. fx only: the valley moves fx (by ~2 c_z fx / D, `search`), and u0's own
+    sigma covered u0's error there while its move over-covered it
+    (docs/benchmarks/accuracy.md "The board yaw's branch")."""
     share = yaw_branch_share(fit.search)
     if not share:
         return fit
-    held = {q: math.hypot(fit.held_sigma_px.get(q, 0.0), share[q]) for q in ("fx", "u0")}
+    held = dict(fit.held_sigma_px)
+    held["fx"] = math.hypot(held.get("fx", 0.0), share["fx"])
     return replace(fit, held_sigma_px=held, yaw_branch_px={q: abs(v) for q, v in share.items()})
 
 
