@@ -785,11 +785,10 @@ def yaw_branch_share(search) -> dict:
     from it: a perturbation of size t (a smooth turntable error, edge and pan noise)
     moves the minimum out by ~sqrt(t), the fit's fx and u0 with it, and the
     covariance and the allowance, taken at that minimum where the yaw is better
-    fixed, shrink as it moves (6 mm seed 5 of `head-cx-refit-contract`: yaw -13.2 deg,
-    fx 1.3 px off at 5 of its sigmas; docs/benchmarks/accuracy.md "The board yaw's
-    branch"). The move from yaw 0 is what such a perturbation did, where the truth is
-    near the board facing its edges (Section 3.2's adjustment), or a real yaw: fx's is
-    taken as one sigma's worth (`with_yaw_branch_share`)."""
+    fixed, shrink as it moves (docs/benchmarks/accuracy.md "The board yaw's branch",
+    tests/test_linefit_allowance.py). The move from yaw 0 is what such a perturbation
+    did, where the truth is near the board facing its edges (Section 3.2's adjustment),
+    or a real yaw: fx's is taken as one sigma's worth (`with_yaw_branch_share`)."""
     if search is None or not len(search.psi0_deg):
         return {}
     grid = np.asarray(search.psi0_deg, dtype=float)
