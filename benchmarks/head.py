@@ -171,10 +171,12 @@ def fit_row(fit, truth: dict) -> dict:
         "fx_held_px": math.sqrt(
             max(
                 fit.held_sigma_px.get("fx", 0.0) ** 2
-                - fit.systematic_pan_sigma_px.get("fx", 0.0) ** 2,
+                - fit.systematic_pan_sigma_px.get("fx", 0.0) ** 2
+                - fit.yaw_branch_px.get("fx", 0.0) ** 2,
                 0,
             )
         ),
+        "fx_yaw_branch_px": fit.yaw_branch_px.get("fx", 0.0),  # `linefit.fit.yaw_branch_share`
     }
     bias = fit.unstated_head_px  # no head stated: the answer of record widened by it
     if bias:
@@ -194,16 +196,19 @@ def fit_row(fit, truth: dict) -> dict:
     return row
 
 
-def run_session(
+def simulated(
     simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
-) -> list[dict]:
-    """The fits of one seed's session (one row per model); `row`: a fixed row offset;
-    `rendered`: the session's captures rendered and run through the edge stage
-    (`benchmarks.sessions.rendered`; the bound then at the fit's measured noise)."""
+):
+    """(spec, sim, edges, obs) of one seed's session (`run_session`'s draws): the
+    simulated session (rendered too where `rendered`) and its observations with
+    EDGE_NOISE_PX of edge noise; session.yaml states turntable.accuracy_deg as the
+    lens's, the simulator drew it at its `drawn_share`."""
     spec, seeds = simulate.session_spec(simulation, lens, seed)
     if args.stride:
         spec["turntable"]["sweep_stride_steps"] = args.stride
     spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
+    if args.board_yaw_sigma_deg is not None:  # the stripes' yaw draws scaled: the same seeds
+        spec["geometry"]["board_yaw_sigma_deg"] = args.board_yaw_sigma_deg
     rng = np.random.default_rng([seed, 22])
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
@@ -214,6 +219,16 @@ def run_session(
     sim = simulate.simulate_session(spec, seeds, make_image=rendered)
     sim.meta["turntable"]["accuracy_deg"] = stated_deg  # what session.yaml states
     edges, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
+    return spec, sim, edges, obs
+
+
+def run_session(
+    simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
+) -> list[dict]:
+    """The fits of one seed's session (one row per model); `row`: a fixed row offset;
+    `rendered`: the session's captures rendered and run through the edge stage
+    (`benchmarks.sessions.rendered`; the bound then at the fit's measured noise)."""
+    spec, sim, edges, obs = simulated(simulation, lens, seed, args, span_deg, row, rendered)
     ideal, noise = obs, EDGE_NOISE_PX  # the bound's observations and edge noise
     base = {"lens": lens, "seed": seed, "row": "drawn" if row is None else f"{row:g}"}
     base |= {"data": "rendered" if rendered else "observations", "pan_error": pan_error_label(args)}
@@ -390,6 +405,13 @@ def _stats(rows: list[dict], key: str):
     return v
 
 
+def _mean(rows: list[dict], key: str) -> float:
+    """The mean of `key` over the converged rows, nan where none has it (rows of runs
+    before the column: `--summarise`)."""
+    v = _stats(rows, key)
+    return float(v.mean()) if v.size else math.nan
+
+
 def _rms(v: np.ndarray) -> float:
     """The root mean square of v: the spread a set of zero-mean errors of these 1-sigmas
     has (where the seeds' sigmas differ, e.g. c_x held in some and free in others, their
@@ -412,7 +434,7 @@ def _recommended_z(sel: list[dict]) -> str:
     return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} (fit {n_fit} of {zf.size}) |"
 
 
-SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px")
+SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px", "fx_yaw_branch_px")
 
 
 def _widened_z(sel: list[dict]) -> str:
@@ -435,6 +457,8 @@ def command(args) -> str:
         out += " --state-row" if args.state_row else ""
     out += f" --stride {args.stride}" if args.stride else ""
     out += f" --systematic {args.systematic}" if args.systematic else ""
+    if args.board_yaw_sigma_deg is not None:
+        out += f" --board-yaw-sigma-deg {args.board_yaw_sigma_deg:g}"
     out += " --whole-error" if args.whole_error else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
@@ -491,7 +515,7 @@ def table(rows: list[dict], args) -> list[str]:
         "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
         "| u0 z: rms, max abs "
         "| tilt offset z: rms, max abs | roll: max abs z | fx spread / bound "
-        "| u0 spread / bound | mean fx sigma shares: free, held, systematic (px) "
+        "| u0 spread / bound | mean fx sigma shares: free, held, systematic, yaw branch (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -536,7 +560,7 @@ def table(rows: list[dict], args) -> list[str]:
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
-            + " {:.3g}, {:.3g}, {:.3g} |".format(*(_stats(sel, k).mean() for k in SHARES))
+            + " {:.3g}, {:.3g}, {:.3g}, {:.3g} |".format(*(_mean(sel, k) for k in SHARES))
             + _widened_z(sel)
             + _recommended_z(sel)
         )
@@ -650,6 +674,12 @@ def parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="the projection centre's sideways offset drawn per seed, normal with this sigma",
+    )
+    ap.add_argument(
+        "--board-yaw-sigma-deg",
+        type=float,
+        default=None,
+        help="each stripe's board yaw drawn normal with this sigma (default: the config's)",
     )
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"

@@ -772,6 +772,49 @@ def with_systematic_pan_sigma(
     )
 
 
+def yaw_branch_share(search) -> dict:
+    """{fx, u0: px} of the yaw search's chosen minimum away from the board facing its
+    edges: where the search ran (`search.yaw_search`, psi_s free and the common yaw
+    poorly fixed), fx and u0 of the profile at the chosen minimum's grid point minus
+    those at the grid point nearest yaw 0 (psi_s at their prior centres); empty
+    without a search.
+
+    Near yaw 0 the board's normal enters the parallax only to second order (rho_e =
+    D / cos(beta_e - psi_s)), so the cost along the common yaw, with the offset and fx
+    refitted along its c_z (psi - psi_0) valley, is flat at yaw 0 and curved away
+    from it: a perturbation of size t (a smooth turntable error, edge and pan noise)
+    moves the minimum out by ~sqrt(t), the fit's fx and u0 with it, and the
+    covariance and the allowance, taken at that minimum where the yaw is better
+    fixed, shrink as it moves (docs/benchmarks/accuracy.md "The board yaw's branch",
+    tests/test_linefit_allowance.py). The move from yaw 0 is what such a perturbation
+    did, where the truth is near the board facing its edges (Section 3.2's adjustment),
+    or a real yaw: fx's is taken as one sigma's worth (`with_yaw_branch_share`)."""
+    if search is None or not len(search.psi0_deg):
+        return {}
+    grid = np.asarray(search.psi0_deg, dtype=float)
+    chosen = search.polished[0].psi0_deg if search.polished else grid[search.best]
+    i = int(np.argmin(np.abs(grid - chosen)))
+    c = int(np.argmin(np.abs(grid)))
+    return {
+        q: float(getattr(search, f"{q}_px")[i] - getattr(search, f"{q}_px")[c])
+        for q in ("fx", "u0")
+    }
+
+
+def with_yaw_branch_share(fit: LineFit) -> LineFit:
+    """The fit with `yaw_branch_share`'s fx (its size) in its held_sigma_px (and so its
+    stated fx sigma) where the yaw search ran, both moves in yaw_branch_px; the fit itself
+    elsewhere. fx only: the valley moves fx (by ~2 c_z fx / D, `search`), and u0's own
+    sigma covered u0's error there while its move over-covered it
+    (docs/benchmarks/accuracy.md "The board yaw's branch")."""
+    share = yaw_branch_share(fit.search)
+    if not share:
+        return fit
+    held = dict(fit.held_sigma_px)
+    held["fx"] = math.hypot(held.get("fx", 0.0), share["fx"])
+    return replace(fit, held_sigma_px=held, yaw_branch_px={q: abs(v) for q, v in share.items()})
+
+
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
     notes = list(start.notes)
     if not np.any(end.layout.psi_free):
