@@ -4,14 +4,18 @@
   umask (0664 under 002, 0644 under 022, 0600 under 077), not the 0600 of the
   temporary it was written to; so do files written through a path (mrcal's
   cameramodel.write) and generated sessions (session.write_session);
-- a writer that fails leaves neither the file nor its temporary behind.
+- a writer that fails leaves neither the file nor its temporary behind;
+- YAML is the text of PyYAML's Python emitter, whichever emitter writes it (libyaml's
+  writes result-like data; hostile strings, which libyaml writes otherwise, are not its).
 """
 
+import math
 import os
 import stat
 
 import numpy as np
 import pytest
+import yaml
 
 from linecal import fileio, session
 
@@ -70,3 +74,67 @@ def test_a_failing_writer_leaves_nothing(tmp_path):
         tmp.write_text("partial")
         raise RuntimeError("killed")
     assert list(tmp_path.iterdir()) == []
+
+
+def python_emitter(data) -> str:
+    """The text PyYAML's Python emitter writes with dump_yaml's options (the reference)."""
+    return yaml.safe_dump(
+        fileio.to_plain(data), sort_keys=False, default_flow_style=False, allow_unicode=True,
+        width=100,
+    )  # fmt: skip
+
+
+RESULT_LIKE = {
+    "stage": "fit_mrcal",
+    "intrinsics": np.array([1653.6, 801.02, -0.0987, 0.2437]),
+    "sigma_px": [np.float64(0.128), math.nan, math.inf, -math.inf, -0.0, 1e300, 5e-324],
+    "counts": {"observations": np.int64(239204), "big": 2**70, "ok": np.bool_(True)},
+    "none": None,
+    "quoted": ["null", "1.0", "yes", "~", ": x", "#x", "it's", 'say "hi"', " lead", "tail "],
+    "note": " ".join(["a long sentence that wraps"] * 12),
+    "k" * 140: "a key longer than a simple key may be",
+    "path": "results/sessions/synthetic/06mm/s01/calibration.yaml",
+}
+
+HOSTILE = [
+    {"é" * 60 + " " + "é" * 60: "ü " * 70},  # widths in characters, not bytes
+    {"lens": "35 mm \N{DEGREE SIGN} \U0001f600 \u2028 \x85 \ufeff"},
+    {"": "an empty key"},
+    {"tab": "a\tb", "newline": "a\nb\n", "control": "\x01\x1b\x7f"},
+    {"long": "\x01" + "x" * 130 + " y" * 20},
+]
+
+
+@pytest.mark.parametrize("data", [RESULT_LIKE, *HOSTILE], ids=["result", *map(str, range(5))])
+def test_yaml_text_is_the_python_emitters(data):
+    text = fileio.dump_yaml(data)
+    assert text == python_emitter(data)
+    assert yaml.safe_load(text) == yaml.safe_load(python_emitter(data))
+
+
+@pytest.mark.skipif(fileio._C_DUMPER is None, reason="PyYAML built without libyaml")
+def test_libyaml_writes_result_like_data_only(monkeypatch):
+    used = []
+
+    class Spy(yaml.CSafeDumper):
+        def __init__(self, *args, **kwargs):
+            used.append(True)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(fileio, "_C_DUMPER", Spy)
+    fileio.dump_yaml(RESULT_LIKE)
+    assert used == [True]
+    used.clear()
+    for data in HOSTILE:
+        fileio.dump_yaml(data)
+    assert used == []
+    # the hostile strings are ones libyaml writes otherwise (so the guard is needed)
+    libyaml = [yaml.dump(fileio.to_plain(d), Dumper=yaml.CSafeDumper, sort_keys=False,
+                         default_flow_style=False, allow_unicode=True, width=100)
+               for d in HOSTILE]  # fmt: skip
+    assert sum(a != python_emitter(d) for a, d in zip(libyaml, HOSTILE, strict=True)) >= 3
+
+
+def test_yaml_without_libyaml_is_the_same(monkeypatch):
+    monkeypatch.setattr(fileio, "_C_DUMPER", None)
+    assert fileio.dump_yaml(RESULT_LIKE) == python_emitter(RESULT_LIKE)

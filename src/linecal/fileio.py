@@ -114,10 +114,37 @@ def to_plain(value, nan_as_none: bool = False):
     return value
 
 
+# libyaml's emitter (PyYAML's C extension, where it is built) writes the text of
+# PyYAML's own Python emitter several times faster when every string is printable ASCII
+# and no key is empty, as in the workflow's results. On other strings the two differ
+# (libyaml counts a line's width in bytes, has its own set of printable characters, and
+# writes an empty key in another style), and the Python emitter writes them as before.
+_C_DUMPER = getattr(yaml, "CSafeDumper", None)
+
+
+def _printable_ascii(value, key: bool = False) -> bool:
+    """Whether every string in plain YAML data `value` is printable ASCII, no key empty."""
+    if isinstance(value, str):
+        return value.isascii() and value.isprintable() and bool(value or not key)
+    if isinstance(value, dict):
+        return all(_printable_ascii(k, True) and _printable_ascii(v) for k, v in value.items())
+    if isinstance(value, list):
+        return all(map(_printable_ascii, value))
+    return True
+
+
 def dump_yaml(data) -> str:
-    """YAML text with keys in insertion order (deterministic for equal input)."""
-    return yaml.safe_dump(
-        to_plain(data), sort_keys=False, default_flow_style=False, allow_unicode=True, width=100
+    """YAML text with keys in insertion order (deterministic for equal input): the same
+    text by libyaml's emitter where it writes what the Python emitter writes."""
+    plain = to_plain(data)
+    fast = _C_DUMPER is not None and _printable_ascii(plain)
+    return yaml.dump(
+        plain,
+        Dumper=_C_DUMPER if fast else yaml.SafeDumper,
+        sort_keys=False,
+        default_flow_style=False,
+        allow_unicode=True,
+        width=100,
     )
 
 
