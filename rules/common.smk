@@ -15,6 +15,7 @@ from linecal import config as linecal_config
 from linecal import jobenv as linecal_jobenv
 from linecal import safeyaml as linecal_safeyaml
 from linecal import session as linecal_session
+from linecal import sessionmeta as linecal_sessionmeta
 from linecal import simulate as linecal_simulate
 from benchmarks import design as linecal_benchdesign
 from linecal.workflow import codedigest as linecal_codedigest
@@ -123,6 +124,14 @@ try:
 except LinecalError as e:
     raise ValueError(str(e)) from None
 PARTIAL = SELECTED != SESSIONS
+# the selected sessions' session.yaml that pass the schema check now (this process has
+# jsonschema loaded), by digest, in the jobs' environment: rule session's job checks
+# only other bytes (linecal.sessionmeta)
+os.environ[linecal_sessionmeta.SCHEMA_CHECKED_ENV] = (
+    linecal_sessionmeta.schema_checked_environment(
+        f"{DATA}/{s}/{linecal_stages.DATA_FILES['session_yaml']}" for s in SELECTED
+    )
+)
 one_data_root()
 
 

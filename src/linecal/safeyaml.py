@@ -224,23 +224,34 @@ def loads(raw: bytes | str, path: str | Path | None = None, result: bool = False
         ) from None
 
 
-def load(path: str | Path, what: str | None = None, result: bool = False):
-    """The YAML value of the file `path` (a regular file, size-limited; see `loads`)."""
+def read_bytes(path: str | Path, what: str | None = None, result: bool = False) -> bytes:
+    """The bytes of the YAML file `path`, for `loads`: a regular file, size-limited."""
     path = Path(path)
     what = what or path.name
     limit = MAX_RESULT_YAML_BYTES if result else MAX_YAML_BYTES
     try:
-        raw = fileio.read_regular(path, what, limit, f"keep {path.name} under {limit} bytes")
+        return fileio.read_regular(path, what, limit, f"keep {path.name} under {limit} bytes")
     except FileNotFoundError:
         raise LinecalError(path, f"{what} is missing", f"write {path.name} (see {DOCS})") from None
-    return loads(raw, path, result)
+
+
+def load(path: str | Path, what: str | None = None, result: bool = False):
+    """The YAML value of the file `path` (`read_bytes`, then `loads`)."""
+    return loads(read_bytes(path, what, result), Path(path), result)
 
 
 def read_mapping(path: str | Path, what: str | None = None, result: bool = False) -> dict:
     """`load` of a file that must hold a mapping."""
+    return loads_mapping(read_bytes(path, what, result), path, what, result)
+
+
+def loads_mapping(
+    raw: bytes, path: str | Path, what: str | None = None, result: bool = False
+) -> dict:
+    """`loads` of the bytes `raw` of the file `path`, which must hold a mapping."""
     path = Path(path)
     what = what or path.name
-    data = load(path, what, result)
+    data = loads(raw, path, result)
     if not isinstance(data, dict):
         raise LinecalError(
             path,

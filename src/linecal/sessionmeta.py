@@ -3,11 +3,20 @@
 meta = read_session_meta("data/6mm/s01/session.yaml")   # defaults filled in
 meta = validate_session_meta(parsed, "session.yaml")
 Mount.from_meta(meta)                                   # or None
+
+The workflow checks its sessions' session.yaml against the schema when it builds its
+jobs (`schema_checked_environment`, in Snakemake's process, which has jsonschema loaded
+for the config) and hands the digests of the bytes that passed to its jobs in their
+environment (SCHEMA_CHECKED_ENV; not in params, which would make a rerun of every job
+whose session.yaml the run itself wrote). Rule session's job checks only other bytes
+(`trust_schema_check`), so that it imports no jsonschema for a file checked already.
 """
 
 from __future__ import annotations
 
 import datetime
+import hashlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -19,9 +28,17 @@ if TYPE_CHECKING:
     import jsonschema
 
 from linecal.errors import LinecalError
-from linecal.safeyaml import DOCS, load, read_mapping
+from linecal.safeyaml import DOCS, load, loads_mapping, read_bytes
 
 SCHEMA_PATH = Path(__file__).resolve().parent / "schemas" / "session.schema.yaml"
+
+# SHA-256 digests of session.yaml bytes that passed the schema check (`trust_schema_check`)
+_SCHEMA_CHECKED: set[str] = set()
+# the environment variable of the digests the workflow's jobs are given, space-separated
+SCHEMA_CHECKED_ENV = "LINECAL_SCHEMA_CHECKED"
+# at most this many characters in it (Linux refuses one of more than 128 kB to a new
+# process): beyond, no digest is given and the jobs check every session.yaml
+MAX_SCHEMA_CHECKED_CHARS = 65_000
 
 
 @cache
@@ -87,8 +104,11 @@ def _first_non_finite(value, where=""):
     return None
 
 
-def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
-    """Validate a parsed session.yaml against the package's session schema; fill defaults."""
+def validate_session_meta(
+    meta: dict, path: str | Path | None = None, schema_checked: bool = False
+) -> dict:
+    """Validate a parsed session.yaml against the package's session schema (unless
+    `schema_checked`: its bytes passed already) and the checks beyond it; fill defaults."""
     if not isinstance(meta, dict):
         raise LinecalError(
             path, "session.yaml must be a YAML mapping", "write key: value pairs at the top level"
@@ -96,13 +116,14 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
     bad_keys = [k for k in meta if not isinstance(k, str)]
     if bad_keys:
         raise LinecalError(path, f"key {bad_keys[0]!r} is not a string", "use plain names as keys")
-    import jsonschema  # here: jobs that read no session.yaml do not import it
-
     meta = _dates_to_strings(meta)
-    validator = jsonschema.Draft202012Validator(session_schema())
-    errors = sorted(validator.iter_errors(meta), key=lambda e: (list(e.path), e.message))
-    if errors:
-        raise _schema_error(errors[0], path)
+    if not schema_checked:
+        import jsonschema  # here: jobs that read no session.yaml do not import it
+
+        validator = jsonschema.Draft202012Validator(session_schema())
+        errors = sorted(validator.iter_errors(meta), key=lambda e: (list(e.path), e.message))
+        if errors:
+            raise _schema_error(errors[0], path)
     bad = _first_non_finite({k: v for k, v in meta.items() if k != "extra"})
     if bad is not None:
         raise LinecalError(
@@ -125,8 +146,37 @@ def validate_session_meta(meta: dict, path: str | Path | None = None) -> dict:
 
 
 def read_session_meta(path: str | Path) -> dict:
+    """session.yaml `path` read and validated (`validate_session_meta`), its schema check
+    left out when its bytes are those of a digest `trust_schema_check` was given."""
     path = Path(path)
-    return validate_session_meta(read_mapping(path, "session.yaml"), path)
+    raw = read_bytes(path, "session.yaml")
+    checked = bool(_SCHEMA_CHECKED) and hashlib.sha256(raw).hexdigest() in _SCHEMA_CHECKED
+    return validate_session_meta(loads_mapping(raw, path, "session.yaml"), path, checked)
+
+
+def schema_checked_sha256(path: str | Path) -> str:
+    """The SHA-256 of session.yaml `path`'s bytes if they pass `validate_session_meta`, else
+    "" (missing, unreadable or invalid: the job that reads it says why)."""
+    path = Path(path)
+    try:
+        raw = read_bytes(path, "session.yaml")
+        validate_session_meta(loads_mapping(raw, path, "session.yaml"), path)
+    except (LinecalError, OSError):
+        return ""
+    return hashlib.sha256(raw).hexdigest()
+
+
+def schema_checked_environment(paths: Iterable[str | Path]) -> str:
+    """SCHEMA_CHECKED_ENV's value: the digests (`schema_checked_sha256`) of the session.yaml
+    files `paths` that pass the check, space-separated; "" beyond MAX_SCHEMA_CHECKED_CHARS."""
+    value = " ".join(sorted(set(filter(None, map(schema_checked_sha256, paths)))))
+    return value if len(value) <= MAX_SCHEMA_CHECKED_CHARS else ""
+
+
+def trust_schema_check(sha256s: Iterable[str]) -> None:
+    """Let this process's `read_session_meta` leave out the schema check of session.yaml
+    bytes with these digests (of `schema_checked_sha256`; "" is ignored)."""
+    _SCHEMA_CHECKED.update(s for s in sha256s if s)
 
 
 @dataclass(frozen=True)

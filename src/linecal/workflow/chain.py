@@ -33,6 +33,7 @@ and the session figures on sessions one after another, outside Snakemake
 from __future__ import annotations
 
 import functools
+import os
 import resource
 import sys
 import time
@@ -185,8 +186,13 @@ def session_job(
     `outputs` also holds each stage's timing file as "timing_<stage>", `logs` each
     stage's log and the job's own ("session"). figures: the session's figure folder,
     emptied first: figures drawn from the results this job replaces would be stale
-    (`make figures` draws them again; `stage.remove_stale` says why Snakemake cannot)."""
+    (`make figures` draws them again; `stage.remove_stale` says why Snakemake cannot).
+    The stages leave out the schema check of session.yaml bytes the workflow checked
+    when it built its jobs (linecal.sessionmeta.SCHEMA_CHECKED_ENV)."""
+    from linecal import sessionmeta
     from linecal.workflow import stage
+
+    sessionmeta.trust_schema_check(os.environ.get(sessionmeta.SCHEMA_CHECKED_ENV, "").split())
 
     removed = stage.remove_stale([figures]) if figures is not None else []
     notes = [f"removed the older figures of this session: {', '.join(p.name for p in removed)}"]

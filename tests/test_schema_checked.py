@@ -1,0 +1,72 @@
+"""session.yaml checked against the schema once per run (linecal.sessionmeta):
+
+- the bytes that pass get their SHA-256; invalid, missing or non-regular files none;
+- a process given that digest reads those bytes to the same contents without importing
+  jsonschema; any other bytes at the same path (an edit after the check) are checked
+  and refused with the schema's message, as without a digest;
+- the digests in the jobs' environment stay under Linux's limit for one variable.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+
+import pytest
+from test_session_reader import make_session, write_meta
+
+from linecal import LinecalError, sessionmeta
+
+
+@pytest.fixture
+def session_yaml(tmp_path):
+    return make_session(tmp_path / "data" / "lensA" / "s01") / "session.yaml"
+
+
+@pytest.fixture
+def untrusted(monkeypatch):
+    monkeypatch.setattr(sessionmeta, "_SCHEMA_CHECKED", set())
+
+
+def test_passing_bytes_get_their_digest(tmp_path, session_yaml, untrusted):
+    digest = hashlib.sha256(session_yaml.read_bytes()).hexdigest()
+    assert sessionmeta.schema_checked_sha256(session_yaml) == digest
+    bad = make_session(tmp_path / "data" / "lensA" / "s02")
+    write_meta(bad, lambda m: m.update(lense="6mm"))
+    os.mkfifo(tmp_path / "fifo.yaml")
+    for path in (bad / "session.yaml", tmp_path / "missing.yaml", tmp_path / "fifo.yaml",
+                 tmp_path):  # fmt: skip
+        assert sessionmeta.schema_checked_sha256(path) == ""
+    paths = [session_yaml, bad / "session.yaml", tmp_path / "missing.yaml", session_yaml]
+    assert sessionmeta.schema_checked_environment(paths) == digest
+
+
+def test_too_many_digests_give_none(session_yaml, monkeypatch):
+    monkeypatch.setattr(sessionmeta, "MAX_SCHEMA_CHECKED_CHARS", 63)
+    assert sessionmeta.schema_checked_environment([session_yaml]) == ""
+
+
+def test_checked_bytes_read_alike_without_jsonschema(session_yaml, untrusted):
+    expected = sessionmeta.read_session_meta(session_yaml)
+    digest = sessionmeta.schema_checked_sha256(session_yaml)
+    code = (
+        "import sys\n"
+        "from linecal import sessionmeta\n"
+        f"sessionmeta.trust_schema_check([{digest!r}])\n"
+        f"meta = sessionmeta.read_session_meta({str(session_yaml)!r})\n"
+        "print(repr(meta)); print('jsonschema' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    meta, imported = out.stdout.splitlines()
+    assert meta == repr(expected)
+    assert imported == "False"
+
+
+def test_bytes_edited_after_the_check_are_checked(session_yaml, untrusted):
+    sessionmeta.trust_schema_check([sessionmeta.schema_checked_sha256(session_yaml)])
+    write_meta(session_yaml.parent, lambda m: m["sensor"].update(pixels="1436"))
+    with pytest.raises(LinecalError, match=r"sensor\.pixels") as e:
+        sessionmeta.read_session_meta(session_yaml)
+    assert "Fix:" in str(e.value) and str(session_yaml) in str(e.value)
