@@ -63,7 +63,9 @@ from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.bound import true_tilt_offset_deg
+from linecal.linefit.fit import unstated_head_failure
 from linecal.linefit.problem import ROLL, TILT_OFFSET
+from linecal.workflow.steps import failed_fit_block
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_REGION = "head"  # its default generated region of the --doc page (docpages.HEAD_REGIONS)
@@ -260,31 +262,39 @@ def run_session(
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
                 out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u)
-            if cv and out["converged"]:
-                out |= recommended_row(
-                    fit, edges, meta_m, sim.truth, fit.noise_px if rendered else noise
-                )
+            if cv:  # converged or not: the calibration stage's answer of record
+                sigma_u = fit.noise_px if rendered else noise
+                out |= recommended_row(fit.to_dict(), edges, meta_m, sim.truth, sigma_u)
+                out["cv_ok"] = None if fit.cross_validation is None else fit.cross_validation.ok
             rows.append(out)
         except LinecalError as e:
-            rows.append(base | {"model": model, "converged": False, "error": e.problem})
+            out = base | {"model": model, "converged": False, "error": e.problem}
+            if cv:  # the block the calibration stage writes for a fit that raised
+                unstated = unstated_head_failure(o, meta_m, settings)
+                block = failed_fit_block(e, settings.lensmodel, unstated)
+                out |= recommended_row(block, edges, meta_m, sim.truth, noise) | {"cv_ok": None}
+            rows.append(out)
     return rows
 
 
-def recommended_row(fit, edges: dict, meta: dict, truth: dict, u_sigma_px: float) -> dict:
-    """The answer of record (`linecal.recommend`) of the session: the fit with its
-    split-half cross-validation and the paper block as the workflow's solve_paper writes
-    it (`methods.paper_block`), through calibration.yaml's reader, as the calibration
-    stage chooses (`methods.answer_of_record`); its method and z = error / its own sigma."""
+def recommended_row(
+    fit_block: dict, edges: dict, meta: dict, truth: dict, u_sigma_px: float
+) -> dict:
+    """The answer of record (`linecal.recommend`) of the session: the fit's mrcal block
+    (`fit_block`: converged or not, or a failed fit's, `failed_fit_block`) and the paper
+    block as the workflow's solve_paper writes it (`methods.paper_block`), through
+    calibration.yaml's reader, as the calibration stage chooses
+    (`methods.answer_of_record`); its method, z = error / its own sigma, error and sigma."""
     blocks = methods.paper_block(edges, meta, u_sigma_px)
     solved = bool(blocks[0].get("converged"))
-    rec = methods.answer_of_record(fit.to_dict(), blocks, meta)
+    rec = methods.answer_of_record(fit_block, blocks, meta)
     intr = truth["intrinsics"]
     out = {"rec_method": rec["method"], "paper_converged": solved}
-    cv = fit.cross_validation
-    out["cv_ok"] = None if cv is None else bool(cv.ok)
     if rec["method"] != "none":
         for q in ("fx", "u0"):
-            out[f"rec_{q}_z"] = (rec[f"{q}_px"] - intr[f"{q}_px"]) / rec[f"{q}_sigma_px"]
+            err = rec[f"{q}_px"] - intr[f"{q}_px"]
+            out |= {f"rec_{q}_err_px": err, f"rec_{q}_sigma_px": rec[f"{q}_sigma_px"]}
+            out[f"rec_{q}_z"] = err / rec[f"{q}_sigma_px"]
     return out
 
 
@@ -425,13 +435,20 @@ def _ratio(spread: float, bounds: np.ndarray) -> str:
 
 
 def _recommended_z(sel: list[dict]) -> str:
-    """A table cell: max |z| of the answer of record's fx and u0 in its own sigmas, and
-    how often it is the fit (`recommended_row`), or - where not computed."""
-    zf, zu = _stats(sel, "rec_fx_z"), _stats(sel, "rec_u0_z")
-    if not zf.size:
+    """A table cell: max |z| of the answer of record's fx and u0 in its own sigmas over
+    every seed whose answer was computed (`recommended_row`: the fit converged or not),
+    and how many answers are which method, or - where not computed."""
+    done = [r for r in sel if r.get("rec_method")]
+    if not done:
         return " - |"
-    n_fit = sum(1 for r in sel if r.get("rec_method") == "mrcal")
-    return f" {np.abs(zf).max():.1f}, {np.abs(zu).max():.1f} (fit {n_fit} of {zf.size}) |"
+    z = {q: [abs(r[f"rec_{q}_z"]) for r in done if f"rec_{q}_z" in r] for q in ("fx", "u0")}
+    counts = ", ".join(
+        f"{m} {sum(r['rec_method'] == m for r in done)}"
+        for m in ("mrcal", "paper", "none")
+        if any(r["rec_method"] == m for r in done)
+    )
+    head = f"{max(z['fx']):.1f}, {max(z['u0']):.1f}" if z["fx"] else "-, -"
+    return f" {head} ({counts} of {len(done)}) |"
 
 
 SHARES = ("fx_free_sigma_px", "fx_held_px", "fx_systematic_px", "fx_yaw_branch_px")
@@ -545,7 +562,7 @@ def table(rows: list[dict], args) -> list[str]:
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 18)
+            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 17 + _recommended_z(sel))
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
