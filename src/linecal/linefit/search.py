@@ -36,7 +36,7 @@ from .solvers import levenberg_marquardt
 @dataclass(frozen=True)
 class Minimum:
     """A minimum polished by stage B on all observations: its grid start (deg), chi^2
-    above the lowest polished one (a common layout and sigma_u) and where it ended."""
+    above the chosen one (a common layout and sigma_u; `polished`) and where it ended."""
 
     psi0_deg: float
     delta_chi2: float
@@ -163,14 +163,19 @@ def yaw_search(problem: Problem, state: FitState, g_free, active, settings: FitS
 
 
 def polished(problem: Problem, search: YawSearch, ends, starts_deg) -> tuple[int, YawSearch]:
-    """The lowest of stage B's ends (chi^2 on the first end's layout and sigma_u: the
-    same residuals for all), and the search with the polished minima recorded."""
+    """The lowest of stage B's ends that converged, the lowest of all where none did
+    (chi^2 on the first end's layout and sigma_u: the same residuals for all), and the
+    search with the polished minima recorded, the chosen first. An end that did not
+    converge is no minimum: on a flat valley of the common yaw a start at the grid's
+    edge can run on along it, its chi^2 below a converged end's only because it has not
+    stopped (its delta_chi2 then negative)."""
     lay, sigma_u = ends[0].layout, ends[0].state.sigma_u_px
     chi2 = []
     for end in ends:
         r = residuals(problem, lay, replace(end.state, sigma_u_px=sigma_u))
         chi2.append(float(r @ r))
-    order = np.argsort(chi2, kind="stable")
+    # converged ends first, each group by chi^2: where all or none converged, by chi^2
+    order = np.lexsort((chi2, [not end.converged for end in ends]))
     gi = problem.global_index
     minima = tuple(
         Minimum(
