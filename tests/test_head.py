@@ -809,6 +809,50 @@ def test_the_benchmark_s_answer_of_record(workflow_config):
     assert row["rec_u0_z"] == pytest.approx(row["u0_z"]) and abs(row["rec_u0_z"]) < 3
 
 
+CONTRACT_08 = (  # docs/benchmarks/accuracy.md head-cx-contract's 8 mm sessions
+    "--lenses 08mm --tilt-span-deg 5 --angle-deg 0.5 --row-offset-px 10 --gear 0 --stride 64 "
+    "--systematic 3 --axis-offset-x-sd-mm 2.5 --models head --recommend --stripes 0"
+).split()
+
+
+def test_a_yaw_search_end_that_did_not_converge_is_not_chosen(workflow_config):
+    """Seed 8 of head-cx-contract's 8 mm sessions: the common yaw's chi^2 profile is flat,
+    its lowest grid point the range's edge (+10 deg), and stage B from there runs on along
+    the valley (yaw 27 deg after 30 iterations, unconverged) with a chi^2 below the
+    converged end from +2 deg; the fit is the converged end (`search.polished`), near
+    the true common yaw (about 0: the board faces the middle of its edges, 0.2 deg per
+    stripe) and within 3 of its stated sigmas of the true fx and u0."""
+    from benchmarks import head as bench
+    from linecal import linefit
+
+    args = bench.parser().parse_args(CONTRACT_08)
+    _, sim, _, obs = bench.simulated(workflow_config["simulation"], "08mm", 8, args, 5.0)
+    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
+    fit = linefit.fit_session(obs, sim.meta, settings)
+    assert fit.search is not None and fit.converged, fit.message
+    assert any(m.delta_chi2 < 0 for m in fit.search.polished)  # the unconverged end
+    assert abs(fit.yaw_deg) < 5
+    block, intr = fit.to_dict(), sim.truth["intrinsics"]
+    for q in ("fx", "u0"):
+        assert abs(block[f"{q}_px"] - intr[f"{q}_px"]) < 3 * block[f"{q}_sigma_px"], q
+
+
+def test_the_benchmark_s_answer_of_record_where_the_fit_did_not_converge(workflow_config):
+    """Seed 20 of head-cx-contract's 8 mm sessions: the yaw search's only polished end
+    runs off along the valley (unconverged), so the fit gives no result; the benchmark
+    still states the answer of record the calibration stage gives (the paper's, widened
+    for the offset it assumes away), within 3 of its own sigmas of the truth."""
+    from benchmarks import head as bench
+
+    args = bench.parser().parse_args(CONTRACT_08)
+    (row,) = bench.run_session(workflow_config["simulation"], "08mm", 20, args, 5.0)
+    assert not row["converged"] and row["rec_method"] == "paper"
+    for q in ("fx", "u0"):
+        assert row[f"rec_{q}_z"] == pytest.approx(row[f"rec_{q}_err_px"] / row[f"rec_{q}_sigma_px"])
+        assert abs(row[f"rec_{q}_z"]) < 3, q
+    assert "(paper 1 of 1)" in bench._recommended_z([row])  # counted, the fit's absent
+
+
 def test_the_held_c_x_share_is_the_u0_error_of_an_offset_at_its_sigma(workflow_config):
     """A 35 mm pan-over-tilt session (stride 64): the data do not fix c_x, the fit holds
     it at 0 and states its share of u0's sigma, |d(u0)/d(c_x)| x range_offset_x_mm /
