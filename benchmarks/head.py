@@ -623,7 +623,8 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         "they differ between seeds)."
         + (
             " recommended: the answer of record (`linecal.recommend`: the fit with its "
-            "split-half cross-validation and the paper block) in its own sigmas."
+            "split-half cross-validation and the paper block) in its own sigmas, of every "
+            "seed, the fit converged or not, and how many are which method."
             if args.recommend
             else ""
         ),
