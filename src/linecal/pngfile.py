@@ -226,15 +226,26 @@ def check_header(path: str | Path, pixels: int, role: PngRole = CAPTURES_PNG) ->
 def decode(path: str | Path, header: PngHeader, role: PngRole = CAPTURES_PNG) -> np.ndarray:
     """The samples of a PNG whose header `check_header` passed, decoded from the bytes
     of the regular file read once (the file checked is the file decoded)."""
-    import cv2
-
     path = Path(path)
+    return _decoded(_file_bytes(path, header, role), header.height, header, path, role)
+
+
+def _file_bytes(path: Path, header: PngHeader, role: PngRole) -> bytes:
+    """The bytes of the regular file `path`, as many as `check_header` found."""
     with fileio.open_regular(path, role.name) as f:
         data = f.read(header.file_bytes + 1)
     if len(data) != header.file_bytes:
         raise LinecalError(path, "the file changed while it was read", "read it again")
+    return data
+
+
+def _decoded(data: bytes, height: int, header: PngHeader, path: Path, role: PngRole):
+    """PNG bytes `data` decoded (cv2), checked to be `height` rows of `header`'s width
+    and bit depth."""
+    import cv2
+
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim != 2 or image.shape != (header.height, header.width):
+    if image is None or image.ndim != 2 or image.shape != (height, header.width):
         raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
     expected = np.uint8 if header.bit_depth == 8 else np.uint16
     if image.dtype != expected:
@@ -254,14 +265,9 @@ def decode_rows(
     those rows (its other chunks before the image data kept; the rows stored, not
     compressed again), so they are unfiltered as `decode` unfilters them. An interlaced
     PNG, whose rows are not stored in order, is decoded whole."""
-    import cv2
-
     path = Path(path)
     stop = min(max(int(stop), 1), header.height)
-    with fileio.open_regular(path, role.name) as f:
-        data = f.read(header.file_bytes + 1)
-    if len(data) != header.file_bytes:
-        raise LinecalError(path, "the file changed while it was read", "read it again")
+    data = _file_bytes(path, header, role)
     ihdr, before, rows = None, [], []
     need = stop * (1 + header.width * header.bit_depth // 8)  # a filter byte a row
     inflate, got, pos = zlib.decompressobj(), 0, 8
@@ -290,11 +296,7 @@ def decode_rows(
         + b"".join(before)
         + _chunk(b"IDAT", zlib.compress(b"".join(rows), 0))
     )
-    image = cv2.imdecode(np.frombuffer(png + _chunk(b"IEND", b""), np.uint8), cv2.IMREAD_UNCHANGED)
-    expected = np.uint8 if header.bit_depth == 8 else np.uint16
-    if image is None or image.shape != (stop, header.width) or image.dtype != expected:
-        raise LinecalError(path, "PNG could not be decoded", f"re-export {role.noun}")
-    return image
+    return _decoded(png + _chunk(b"IEND", b""), stop, header, path, role)
 
 
 def _chunk(ctype: bytes, body: bytes) -> bytes:
