@@ -63,9 +63,8 @@ from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.bound import true_tilt_offset_deg
-from linecal.linefit.fit import unstated_head_failure
 from linecal.linefit.problem import ROLL, TILT_OFFSET
-from linecal.workflow.steps import failed_fit_block
+from linecal.workflow.steps import no_result_block
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC_REGION = "head"  # its default generated region of the --doc page (docpages.HEAD_REGIONS)
@@ -270,8 +269,7 @@ def run_session(
         except LinecalError as e:
             out = base | {"model": model, "converged": False, "error": e.problem}
             if cv:  # the block the calibration stage writes for a fit that raised
-                unstated = unstated_head_failure(o, meta_m, settings)
-                block = failed_fit_block(e, settings.lensmodel, unstated)
+                block = no_result_block(e, o, meta_m, settings)
                 out |= recommended_row(block, edges, meta_m, sim.truth, noise) | {"cv_ok": None}
             rows.append(out)
     return rows

@@ -445,7 +445,6 @@ def fit_mrcal(
     Returns the linefit.LineFit, or None.
     """
     from linecal import linefit  # imports mrcal: only where the fit runs
-    from linecal.linefit.fit import unstated_head_failure
 
     meta = session.read_session_meta(session_yaml)
     fs = config.settings(linefit.FitSettings, settings, "mrcal_fit")
@@ -470,9 +469,7 @@ def fit_mrcal(
         LOG.warning(
             "the generalised fit gave no result: %s", e, exc_info=not isinstance(e, LinecalError)
         )
-        # an unstated head's cone and bound, carried into the block (linefit.fit)
-        unstated = {} if obs is None else unstated_head_failure(obs, meta, fs, METHOD_FAILURES)
-        block = failed_fit_block(e, fs.lensmodel, unstated)
+        block = no_result_block(e, obs, meta, fs)
     inputs = {"session_yaml": session_yaml, "observations": observations_vnl}
     if head.reads_turntable(meta, fs.unstated_head == "widen"):  # read for the tilts
         inputs["turntable"] = turntable_vnl
@@ -492,6 +489,16 @@ def fit_mrcal(
             out_covariance, fit, fs.lensmodel, out_yaml, fs.systematic_pan_shapes, prov
         )
     return fit
+
+
+def no_result_block(error: Exception, obs, meta: Mapping, fs) -> dict:
+    """fit_mrcal's mrcal block where the fit of `obs` (None: not read) raised `error`
+    (`failed_fit_block`), an unstated head's cone and bound carried into it
+    (`linefit.fit.unstated_head_failure`)."""
+    from linecal.linefit.fit import unstated_head_failure  # imports mrcal: where a fit ran
+
+    unstated = {} if obs is None else unstated_head_failure(obs, meta, fs, METHOD_FAILURES)
+    return failed_fit_block(error, fs.lensmodel, unstated)
 
 
 def failed_fit_block(error: Exception, lensmodel: str, unstated: Mapping | None = None) -> dict:
