@@ -1,5 +1,6 @@
 """linefit.bound: the Bayesian Cramer-Rao bound where the fit holds a global the data
-cannot fix (issue 22), against the fit's errors on simulated sessions of known truth."""
+cannot fix (issue 22), against the fit's errors on simulated sessions of known truth;
+and with the contract's smooth turntable error (`shapes`), against Monte Carlo draws."""
 
 from __future__ import annotations
 
@@ -67,3 +68,163 @@ def test_a_global_held_by_the_settings_gets_no_prior(workflow_config):
     auto = FitSettings(cross_validation=False)
     a = cramer_rao_bound(ideal, sim.meta, truth, 0.03, names, auto, held=("c_x",))
     assert "c_x" in a["free_names"] and a["u0"] > b["u0"]
+
+
+SHAPES = 3  # mrcal_fit systematic_pan_shapes' default: the contract's P1..P3
+NAMES = ("fx", "u0", "k1", "k2", "c_z", "c_x", "tilt_offset")
+
+
+def _exact_problem(workflow_config, accuracy_scale=10.0):
+    """(problem, lay, state, meta, ideal, truth): a small 8 mm pan-over-tilt session (3
+    stripes, stride 64), noise-free edges, the readings put back on the physical pan (the
+    simulator's per-capture errors taken out: each draw below brings its own), psi_s
+    held; turntable.accuracy_deg accuracy_scale x the lens's, so that the smooth error's
+    share of fx and u0 is well above the per-capture bound (a test that can fail)."""
+    import copy
+    from dataclasses import replace
+
+    from benchmarks import obsim
+    from linecal.linefit import FitSettings, Problem
+    from linecal.linefit.bound import truth_state
+    from linecal.linefit.layout import layout
+
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = 3
+    spec, seeds = simulate.session_spec(sim_cfg, "08mm", 1)
+    spec["turntable"]["sweep_stride_steps"] = 64
+    spec["turntable"]["accuracy_deg"] *= accuracy_scale
+    spec["head"] = dict(HEAD)
+    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    ideal = obsim.observe(sim, 0.0, np.random.default_rng(0))[1]
+    truth = obsim.truth_geometry(sim)
+    settings = FitSettings(cross_validation=False)
+    problem = Problem.from_session(ideal, sim.meta, settings)
+    state = truth_state(problem, truth, 0.03)
+    problem = replace(problem, pan_rad=problem.pan_rad + state.delta[problem.obs_capture])
+    state = replace(state, delta=np.zeros_like(state.delta))
+    g_free = np.isin(problem.names, NAMES)
+    lay = layout(problem, g_free, False, True, np.ones(problem.n_obs, dtype=bool))
+    return problem, lay, state, sim.meta, ideal, truth
+
+
+def _shifted(problem, shapes_deg, t, extra_rad=0.0, noise_px=0.0):
+    """`problem` with the smooth error sum t_n e_n (deg) and extra_rad on its readings
+    and noise_px added to its edges (a copy; the layout's observations unchanged)."""
+    from dataclasses import replace
+
+    e = np.radians(sum(tn * en for tn, en in zip(t, shapes_deg, strict=True)))
+    return replace(problem, pan_rad=problem.pan_rad + e + extra_rad, u_px=problem.u_px + noise_px)
+
+
+def test_a_shape_no_angle_measurement_separates_is_the_ignorant_fit_s_spread(workflow_config):
+    """P1 (an angle-scale error) alone: the data cannot separate it from fx (its amplitude's
+    sd after the data is its prior's), so the bound's fx and u0 variance beyond the
+    per-capture bound is what the shape does to an estimator that knows nothing of it.
+    Ground truth: the model's least-squares fit (`levenberg_marquardt`, psi_s held) of
+    noise-free edges with 40 draws of the shape on the readings; its fx and u0 spread
+    over the draws' own spread (the response is linear: checked) within 3 % of the
+    bound's."""
+    from linecal.linefit import FitSettings, cramer_rao_bound
+    from linecal.linefit.layout import layout
+    from linecal.linefit.observability import systematic_shapes_deg
+    from linecal.linefit.solvers import levenberg_marquardt
+
+    problem, lay, state, meta, ideal, truth = _exact_problem(workflow_config)
+    settings = FitSettings(cross_validation=False)
+    b = cramer_rao_bound(ideal, meta, truth, 0.03, NAMES, settings, psi_free=lay.psi_free, shapes=1)
+    assert b["shape_sd"][0] > 0.99  # the data say nothing of P1's amplitude
+    p1 = systematic_shapes_deg(problem, 1)
+    gi = problem.global_index
+    t = np.random.default_rng(3).normal(size=40)
+    got = []
+    for tn in (0.0, *t):
+        p = _shifted(problem, p1, [tn])
+        lay_p = layout(p, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        solved = levenberg_marquardt(p, lay_p, state, settings.max_iterations)
+        got.append(solved.state.g[[gi["fx"], gi["u0"]]])
+    got = np.array(got[1:]) - got[0]
+    slope = np.linalg.lstsq(t[:, None], got, rcond=None)[0][0]
+    assert np.abs(got - t[:, None] * slope).max() < 0.01 * np.abs(got).max()  # linear
+    for j, q in enumerate(("fx", "u0")):
+        spread = np.std(got[:, j], ddof=1) / np.std(t, ddof=1)
+        share = np.sqrt(b[q] ** 2 - b["without_shapes"][q] ** 2)
+        assert share == pytest.approx(spread, rel=0.03), q
+    assert b["fx"] > 1.5 * b["without_shapes"]["fx"]  # the shape's share is no rounding
+
+
+def test_the_bound_of_the_contract_s_error_model_is_attained_by_an_estimator_of_its_shapes(
+    workflow_config,
+):
+    """P1..P3 with their prior, the per-capture error and the edge noise, each drawn from
+    its normal (600 draws): an estimator that fits the shapes' amplitudes with their
+    prior (the linear MAP step at the truth, from the dense Jacobian with the shapes'
+    columns by finite differences of the residuals: not the bound's algebra) has the
+    bound's fx and u0 spread, within 10 %. The data separate P2 and P3 from the
+    per-capture error's iid scatter (their amplitudes' sd after the data well below
+    their prior's); P1 not at all."""
+    from linecal.linefit import FitSettings, cramer_rao_bound, jacobian, residuals
+    from linecal.linefit.layout import layout
+    from linecal.linefit.observability import systematic_shapes_deg
+
+    problem, lay, state, meta, ideal, truth = _exact_problem(workflow_config)
+    settings = FitSettings(cross_validation=False)
+    b = cramer_rao_bound(
+        ideal, meta, truth, 0.03, NAMES, settings, psi_free=lay.psi_free, shapes=SHAPES
+    )
+    shapes_deg = systematic_shapes_deg(problem, SHAPES)
+    assert b["shape_sd"][0] > 0.99 and max(b["shape_sd"][1:]) < 0.5
+
+    def r_of(p):  # the weighted residuals at the truth of a perturbed copy
+        return residuals(p, layout(p, lay.g_free, False, True, lay.active_mask), state)
+
+    J = jacobian(problem, lay, state).toarray()
+    h = 1e-3  # of the prior's sigma
+    J_t = np.column_stack(
+        [
+            r_of(_shifted(problem, shapes_deg, h * np.eye(SHAPES)[n]))
+            - r_of(_shifted(problem, shapes_deg, -h * np.eye(SHAPES)[n]))
+            for n in range(SHAPES)
+        ]
+    ) / (2 * h)
+    A = np.block([[J, J_t], [np.zeros((SHAPES, J.shape[1])), np.eye(SHAPES)]])
+    names = list(lay.free_names)
+    rows = [names.index("fx"), names.index("u0")]
+    map_rows = np.linalg.solve(A.T @ A, A.T)[rows]  # x - truth = -these @ r
+    rng = np.random.default_rng(7)
+    est = []
+    for _ in range(600):
+        pan = rng.normal(0.0, problem.sigma_pan_rad, problem.n_captures)[problem.obs_capture]
+        p = _shifted(
+            problem, shapes_deg, rng.normal(size=SHAPES), pan, rng.normal(0, 0.03, problem.n_obs)
+        )
+        r = r_of(p)
+        est.append(-map_rows @ np.r_[r, np.zeros(SHAPES)])
+    spread = np.std(est, axis=0, ddof=1)
+    for j, q in enumerate(("fx", "u0")):
+        assert spread[j] == pytest.approx(b[q], rel=0.1), q
+    assert b["fx"] > 1.3 * b["without_shapes"]["fx"]  # the shapes' share: a real test
+
+
+def test_without_the_smooth_error_the_bound_is_the_per_capture_one(workflow_config):
+    """The iid limit: shapes 0 (systematic_pan_shapes off) gives the bound as before,
+    to the bit, which is also `without_shapes` of the bound with them; a session that
+    states no turntable.accuracy_deg has no smooth error to allow for (shapes ignored)."""
+    import copy
+
+    from linecal.linefit import FitSettings, cramer_rao_bound
+
+    _, lay, _, meta, ideal, truth = _exact_problem(workflow_config, accuracy_scale=1.0)
+    kw = {"free_names": NAMES, "settings": FitSettings(), "psi_free": lay.psi_free}
+    before = cramer_rao_bound(ideal, meta, truth, 0.03, **kw)
+    off = cramer_rao_bound(ideal, meta, truth, 0.03, **kw, shapes=0)
+    on = cramer_rao_bound(ideal, meta, truth, 0.03, **kw, shapes=SHAPES)
+    for q in NAMES:
+        assert off[q] == before[q] == on["without_shapes"][q] == before["without_shapes"][q]
+    assert np.array_equal(off["covariance"], before["covariance"]) and off["shape_sd"] == []
+    assert on["fx"] > before["fx"] and len(on["shape_sd"]) == SHAPES
+    unstated = copy.deepcopy(meta)
+    del unstated["turntable"]["accuracy_deg"]
+    plain = cramer_rao_bound(ideal, unstated, truth, 0.03, **kw)
+    none = cramer_rao_bound(ideal, unstated, truth, 0.03, **kw, shapes=SHAPES)
+    assert none["shape_sd"] == [] and all(none[q] == plain[q] for q in NAMES)

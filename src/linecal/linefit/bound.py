@@ -2,6 +2,8 @@
 
     crb = cramer_rao_bound(obs, meta, obsim.truth_geometry(sim), edge_noise_px)
     crb["fx"], crb["covariance"], crb["model_rms_px"]
+    crb = cramer_rao_bound(..., shapes=settings.systematic_pan_shapes)  # the contract's
+    crb["fx"], crb["without_shapes"]["fx"]  # with the smooth error; the per-capture alone
 
 The accuracy benchmark (`benchmarks.accuracy`) compares the fit with it.
 """
@@ -15,10 +17,10 @@ from dataclasses import replace
 import numpy as np
 
 from .fit import HELD_RANGE_SIGMAS
-from .layout import layout
+from .layout import Layout, layout
 from .noise import active_observations
-from .normal import normal_equations
-from .observability import observable_psi, plausible_ranges, settings_held
+from .normal import NormalEquations, normal_equations
+from .observability import observable_psi, plausible_ranges, settings_held, systematic_shapes_deg
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, project
 from .settings import FitSettings
 
@@ -80,6 +82,7 @@ def cramer_rao_bound(
     settings: FitSettings | None = None,
     psi_free=None,
     held=(),
+    shapes: int = 0,
 ) -> dict:
     """The Cramer-Rao bound of the fit's model at the true parameters.
 
@@ -101,10 +104,26 @@ def cramer_rao_bound(
     (`held_prior_sigmas`): the Bayesian bound of the extended model, in which a global
     the data cannot fix is not known but known to its plausible range.
 
+    `shapes`: the readings also carry the contract's smooth error (docs/session-format.md
+    turntable.accuracy_deg; `shapes` = mrcal_fit systematic_pan_shapes): Legendre
+    P1..P`shapes` of the reading over the sweep (`systematic_shapes_deg`, the fit's
+    allowance's), each amplitude a nuisance unknown with its prior, normal with sigma
+    accuracy_deg at the sweep's ends (`with_systematic_shapes`): the Bayesian bound of
+    that error model, which an estimator fitting the amplitudes with their prior
+    attains. No angle measurement separates P1 from fx; P2 and P3 the data separate in
+    part from the per-capture error's iid scatter (`shape_sd`), which an estimator that
+    ignores them (the fit: its allowance is its response to them) does not exploit, so
+    its spread may exceed this bound. 0 (or no accuracy_deg): the per-capture error
+    alone, as before.
+
     Returns {name: 1-sigma bound} of the free globals (and the prior-held ones),
-    `covariance` (`free_names` order, the prior-held included), `prior_sigmas` and
-    `model_rms_px`, the RMS of u_px minus the model at the truth (on
-    noise-free observations: the model's own mismatch with the simulator).
+    `covariance` (`free_names` order, the prior-held included), `prior_sigmas`,
+    `without_shapes` ({name: 1-sigma}: the same bound with the smooth error known, the
+    per-capture error alone; = the bound where no shape applies), `shape_sd` (per shape,
+    its amplitude's 1-sigma after the data in its prior's sigmas: 1 where the data do
+    not separate it, as P1 from fx; far below 1 where they do, against the per-capture
+    error's iid scatter) and `model_rms_px`, the RMS of u_px minus the model at the
+    truth (on noise-free observations: the model's own mismatch with the simulator).
     """
     settings = settings or FitSettings()
     problem = Problem.from_session(obs, meta, settings)
@@ -130,15 +149,60 @@ def cramer_rao_bound(
     for n, sigma in prior.items():  # the prior's information, J^T J of its row
         H_aa[names.index(n), names.index(n)] += 1.0 / sigma**2
     normal = replace(normal, H_aa=H_aa)
-    cov = normal.covariance().aa[: lay.col_psi, : lay.col_psi]
+    cov_known = normal.covariance().aa[: lay.col_psi, : lay.col_psi]
+    known = {n: float(math.sqrt(cov_known[j, j])) for j, n in enumerate(names)}
+    cov, shape_sd = cov_known, []
+    if systematic_shapes_deg(problem, shapes):
+        full = with_systematic_shapes(problem, lay, normal, shapes).covariance().aa
+        cov = full[: lay.col_psi, : lay.col_psi]
+        shape_sd = [float(math.sqrt(v)) for v in np.diag(full)[normal.n_a :]]
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
     return {
         **out,
         "covariance": cov,
         "free_names": names,
         "prior_sigmas": prior,
+        "without_shapes": known,
+        "shape_sd": shape_sd,
         "model_rms_px": model_rms,
     }
+
+
+def with_systematic_shapes(
+    problem: Problem, lay: Layout, normal: NormalEquations, shapes: int
+) -> NormalEquations:
+    """`normal` (J^T J of layout lay) with the amplitudes t_n of the smooth turntable
+    error (`systematic_shapes_deg`: Legendre P1..P`shapes`, accuracy_deg at the sweep's
+    ends) as unknowns after a's, each with its prior t_n ~ N(0, 1): the information
+    of the extended model plus the prior's precision (the Bayesian bound).
+
+    A shape e_n (deg, per observation) moves the pan reading as a per-capture error
+    does (phi = pan + delta_k, Section 2; the allowance's `pan_error_responses` adds it
+    to pan_rad), so its column is J_n = du/d(delta) x radians(e_n), observation by
+    observation; its rows of J^T J against [a | b | d] are J_n's sums with the data's
+    columns. `normal` unchanged where no shape applies."""
+    shapes_deg = systematic_shapes_deg(problem, shapes)
+    if not shapes_deg:
+        return normal
+    c, na, n = normal.columns, normal.n_a, len(shapes_deg)
+    J = np.column_stack([c.vd * np.radians(e[lay.active]) for e in shapes_deg])
+    H_aa = np.zeros((na + n, na + n))
+    H_aa[:na, :na] = normal.H_aa
+    H_aa[:na, na:] = c.Va.T @ J
+    H_aa[na:, :na] = H_aa[:na, na:].T
+    H_aa[na:, na:] = J.T @ J + np.eye(n)  # the prior: t_n ~ N(0, 1), at the truth t = 0
+    g_a = np.concatenate([normal.g_a, J.T @ normal.r])
+    H_tb = np.array([np.bincount(c.eb, c.vb * J[:, j], normal.n_b) for j in range(n)])
+    blocks = tuple(
+        replace(blk, H_ab=np.vstack([blk.H_ab, H_tb[:, blk.beta]])) for blk in normal.blocks
+    )
+    H_ad = normal.H_ad
+    if normal.has_pan_errors:
+        K = normal.H_dd.size
+        H_td = np.array([np.bincount(c.kk, c.vd * J[:, j], K) for j in range(n)])
+        H_ad = np.vstack([H_ad, H_td])
+    Va = np.asfortranarray(np.column_stack([c.Va, J]))
+    return replace(normal, H_aa=H_aa, g_a=g_a, blocks=blocks, H_ad=H_ad, columns=replace(c, Va=Va))
 
 
 def held_prior_sigmas(problem: Problem, settings: FitSettings, fx0: float, held) -> dict:
