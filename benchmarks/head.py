@@ -18,7 +18,9 @@ session is fitted twice (`linefit.fit_session`, no cross-validation):
 Per fit: the error of fx and u0 against the truth (px, %), its stated sigma, z =
 error / sigma; the spread of the errors over the seeds against the rms of the seeds'
 sigmas and of the extended model's Cramer-Rao bounds at the truth (a global the fit
-held for want of information free in it with its held share's prior); the tilt offset's and
+held for want of information free in it with its held share's prior; with --systematic
+the smooth error's amplitudes too, with their prior, and the per-capture bound beside
+it); the tilt offset's and
 the roll's errors in their sigmas. The witness (`--stripes`): today's model fitted to
 each stripe alone (the offset held at the truth's 0) reads fx cos(tau_s) (its bias per
 stripe against cos(tau_s) - 1). Writes sessions.csv and summary.md into --out; with
@@ -260,7 +262,7 @@ def run_session(
             out = base | {"model": model} | fit_row(fit, sim.truth) | runtime
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
-                out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u)
+                out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, args.systematic)
             if cv:  # converged or not: the calibration stage's answer of record
                 sigma_u = fit.noise_px if rendered else noise
                 out |= recommended_row(fit.to_dict(), edges, meta_m, sim.truth, sigma_u)
@@ -358,11 +360,16 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     return [row]
 
 
-def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -> dict:
+def _bound(
+    fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float, shapes: int = 0
+) -> dict:
     """The Cramer-Rao bound of the extended model at the truth, with the fit's free
     globals and psi_s (`linefit.cramer_rao_bound`), at edge noise noise_px; a global
     the fit held for lack of information free with the prior its held share claims
-    (`held`: the Bayesian bound; held by the settings or the missing distance: held)."""
+    (`held`: the Bayesian bound; held by the settings or the missing distance: held);
+    with `shapes` (the sessions drawn with --systematic) the smooth error's Legendre
+    amplitudes too, each with its prior (`shapes`), and the per-capture bound without
+    them in the `_iid_` cells, each amplitude's sd after the data in `shape_sd_Pn`."""
     b = linefit.cramer_rao_bound(
         obs,
         meta,
@@ -372,8 +379,12 @@ def _bound(fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float) -
         settings=settings,
         psi_free=fit.psi_free,
         held=tuple(fit.held),
+        shapes=shapes,
     )
     out = {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
+    if b["shape_sd"]:
+        out |= {f"{q}_bound_iid_px": b["without_shapes"][q] for q in ("fx", "u0")}
+        out |= {f"shape_sd_P{n}": sd for n, sd in enumerate(b["shape_sd"], start=1)}
     return out | ({f"{TILT_OFFSET}_bound_deg": b[TILT_OFFSET]} if TILT_OFFSET in b else {})
 
 
@@ -430,6 +441,15 @@ def _rms(v: np.ndarray) -> float:
 def _ratio(spread: float, bounds: np.ndarray) -> str:
     """A table cell: the spread over the rms of the seeds' bounds (`_rms`), or -."""
     return f" {spread / _rms(bounds):.2f} |" if bounds.size else " - |"
+
+
+def _iid_ratios(spread: float, u_spread: float, sel: list[dict]) -> str:
+    """A table cell: fx and u0 spread over the rms of the per-capture bounds (the smooth
+    error known: `_bound`'s `_iid_` cells), or - where the bound had no shapes."""
+    fx, u0 = _stats(sel, "fx_bound_iid_px"), _stats(sel, "u0_bound_iid_px")
+    if not fx.size:
+        return " - |"
+    return f" {spread / _rms(fx):.2f}, {u_spread / _rms(u0):.2f} |"
 
 
 def _recommended_z(sel: list[dict]) -> str:
@@ -518,6 +538,21 @@ def turntable_words(args) -> str:
     return ", ".join(words)
 
 
+def bound_words(args) -> str:
+    """What the bound columns' bound is, in words (with a leading space), where the
+    session fit's bound has the smooth error (`--systematic`; the mount's has not)."""
+    if not args.systematic or args.mount:
+        return ""
+    return (
+        " The bound (`linefit.cramer_rao_bound` at the truth, Bayesian): the per-capture "
+        "error, the held globals' prior and the smooth error's Legendre "
+        f"P1..P{args.systematic} amplitudes, each a nuisance parameter with its prior "
+        "(normal, sigma turntable.accuracy_deg at the sweep's ends: the contract's error "
+        "model); the per-capture bound: the same with the smooth error known (the bound "
+        "without `shapes`)."
+    )
+
+
 def table(rows: list[dict], args) -> list[str]:
     """summary.md's table (after a blank line): one line per lens, data, tilt span, row and
     model of `rows`."""
@@ -530,10 +565,11 @@ def table(rows: list[dict], args) -> list[str]:
         "| mean u0 error (px) | u0 spread (px) | rms u0 sigma (px) | u0 spread / sigma "
         "| u0 z: rms, max abs "
         "| tilt offset z: rms, max abs | roll: max abs z | fx spread / bound "
-        "| u0 spread / bound | mean fx sigma shares: free, held, systematic, yaw branch (px) "
+        "| u0 spread / bound | spread / per-capture bound: fx, u0 "
+        "| mean fx sigma shares: free, held, systematic, yaw branch (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     datas = list(dict.fromkeys(r.get("data", "observations") for r in rows))
@@ -560,7 +596,7 @@ def table(rows: list[dict], args) -> list[str]:
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 17 + _recommended_z(sel))
+            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 18 + _recommended_z(sel))
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
@@ -575,6 +611,7 @@ def table(rows: list[dict], args) -> list[str]:
             + (f" {np.abs(zr).max():.1f} |" if zr.size else " - |")
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
+            + _iid_ratios(spread, u_spread, sel)
             + " {:.3g}, {:.3g}, {:.3g}, {:.3g} |".format(*(_mean(sel, k) for k in SHARES))
             + _widened_z(sel)
             + _recommended_z(sel)
@@ -619,6 +656,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
         "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
         "they differ between seeds)."
+        + bound_words(args)
         + (
             " recommended: the answer of record (`linecal.recommend`: the fit with its "
             "split-half cross-validation and the paper block) in its own sigmas, of every "

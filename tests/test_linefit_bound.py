@@ -228,3 +228,35 @@ def test_without_the_smooth_error_the_bound_is_the_per_capture_one(workflow_conf
     plain = cramer_rao_bound(ideal, unstated, truth, 0.03, **kw)
     none = cramer_rao_bound(ideal, unstated, truth, 0.03, **kw, shapes=SHAPES)
     assert none["shape_sd"] == [] and all(none[q] == plain[q] for q in NAMES)
+
+
+def test_the_benchmark_s_table_shows_both_bounds_where_the_sessions_carry_the_shapes():
+    """benchmarks/head.py's table: rows whose bound had the smooth error (`_bound`'s
+    per-capture cells present) show the spread over the per-capture bound beside the
+    spread over the bound; rows without show "-"; every line has the header's cells.
+    Ground truth: errors drawn at 2 px, bounds 2 px (with the shapes) and 1 px (without)."""
+    from benchmarks import head as bench
+
+    args = bench.parser().parse_args(["--lenses", "08mm", "16mm", "--tilt-span-deg", "5"])
+    rng = np.random.default_rng(2)
+    rows = []
+    for lens, shapes in (("08mm", True), ("16mm", False)):
+        for seed in range(400):
+            err = rng.normal(0.0, 2.0, 2)
+            row = {"lens": lens, "seed": seed, "row": "drawn", "model": "head"}
+            row |= {"true_tilt_span_deg": 5.0, "converged": True, "fx_err_pct": 0.0}
+            row |= {"fx_err_px": err[0], "u0_err_px": err[1], "fx_bound_px": 2.0}
+            row |= {"u0_bound_px": 2.0, "fx_sigma_px": 2.0, "u0_sigma_px": 2.0}
+            row |= {"fx_z": err[0] / 2, "u0_z": err[1] / 2, "fx_free_sigma_px": 2.0}
+            if shapes:
+                row |= {"fx_bound_iid_px": 1.0, "u0_bound_iid_px": 1.0}
+            rows.append(row)
+    lines = bench.table(rows, args)[1:]
+    header, body = lines[0], lines[2:]
+    column = header.split(" | ").index("spread / per-capture bound: fx, u0")
+    assert all(line.count("|") == header.count("|") for line in lines)
+    with_shapes, without = (line.split(" | ") for line in body)
+    fx, u0 = (float(v) for v in with_shapes[column].split(", "))
+    assert fx == pytest.approx(2.0, rel=0.1) and u0 == pytest.approx(2.0, rel=0.1)
+    assert float(with_shapes[column - 2]) == pytest.approx(1.0, rel=0.1)  # over the bound
+    assert without[column] == "-"
