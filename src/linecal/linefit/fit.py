@@ -29,6 +29,7 @@ from .layout import Layout, layout
 from .noise import active_observations, noise_estimate, noise_within_captures, outliers
 from .normal import inv_spd
 from .observability import (
+    allowance_shapes_deg,
     choose_held,
     gauss_newton_globals,
     global_information,
@@ -41,7 +42,6 @@ from .observability import (
     sensitivities,
     settings_held,
     systematic_responses,
-    systematic_shapes_deg,
 )
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
@@ -165,7 +165,9 @@ def held_globals(problem: Problem, state: FitState, active, settings: FitSetting
     base = layout(problem, stage_a_free, False, problem.has_pan_errors, active)
     candidates = hold_candidates(problem, settings)
     neutral = replace(state, g=np.where(np.isin(problem.names, candidates), 0.0, state.g))
-    return {**fixed, **choose_held(problem, neutral, base, candidates, fixed, settings, fx0)}
+    # the estimated shapes' amplitudes have their prior: free, and left out of the analysis
+    known = fixed | dict.fromkeys(problem.shape_names, "estimated with its prior")
+    return {**fixed, **choose_held(problem, neutral, base, candidates, known, settings, fx0)}
 
 
 def stage_b0(problem: Problem, state: FitState, g_free, active, settings: FitSettings):
@@ -422,7 +424,9 @@ def systematic_pan_responses(
 ):
     """(shapes, n_globals): the fit's response to each of Legendre P1..P`shapes` of the pan
     reading over the session's span, accuracy_deg at its ends (`systematic_pan_sigma`);
-    no rows without accuracy_deg.
+    no rows without accuracy_deg, nor for the shapes the layout estimates (mrcal_fit
+    systematic_pan_estimate: their amplitudes with their prior are in the covariance,
+    `allowance_shapes_deg`).
 
     Linear (one Gauss-Newton step, `linear_responses`) where psi_s is held; with
     `settings`, where the layout frees psi_s, the converged refit's (`refit_responses`).
@@ -437,7 +441,7 @@ def systematic_pan_responses(
         rows = systematic_responses(problem, lay, state, shapes)
     if settings is None or not settings.systematic_psi_flip or not offset_free(problem, lay.g_free):
         return rows
-    shapes_deg = systematic_shapes_deg(problem, shapes)
+    shapes_deg = allowance_shapes_deg(problem, lay.g_free, shapes)
     return _psi_flip_responses(problem, lay, state, shapes_deg, rows, settings)
 
 
@@ -451,8 +455,9 @@ def refit_responses(problem: Problem, lay: Layout, state: FitState, shapes: int,
     sampled"). Each shape is added at +1 and -1 sigma, the layout
     refitted from `state` (`levenberg_marquardt`, the fit's own solver and iterations);
     the row is the rms of the two changes in each global, d = sqrt((d+^2 + d-^2) / 2),
-    signed as d+ - d-: the two-point mean square of t ~ N(0, 1) times the shape."""
-    shapes_deg = systematic_shapes_deg(problem, shapes)
+    signed as d+ - d-: the two-point mean square of t ~ N(0, 1) times the shape. Shapes
+    the layout estimates are left out (`allowance_shapes_deg`)."""
+    shapes_deg = allowance_shapes_deg(problem, lay.g_free, shapes)
     rows = np.zeros((len(shapes_deg), len(problem.names)))
     for n, e in enumerate(shapes_deg):
         change = []

@@ -8,7 +8,7 @@ x = [free globals | the board: yaw, free psi_s | bearings of used edges | delta_
 the columns start at 0, col_psi, col_beta and col_delta; the common board yaw is
 free (column col_psi) with any psi_s. The residuals (rows) are [data of the used
 observations | priors of the free psi_s (about psi_prior + yaw) | the yaw's prior |
-delta priors].
+the free shape amplitudes' priors | delta priors].
 The Jacobian's sparsity (`jacobian_structure`) is built only for scipy's trf.
 """
 
@@ -90,7 +90,8 @@ def layout(problem: Problem, g_free, psi_free, pan_errors: bool, active_mask) ->
     counts = np.bincount(problem.edge_stripe[edge_used], minlength=problem.n_stripes)
     ends = np.cumsum(counts)
     blocks = tuple((int(e - c), int(e)) for c, e in zip(counts, ends, strict=True) if c)
-    n_prior = n_board + (problem.n_captures if pan_errors else 0)
+    n_shapes = sum(bool(g_free[problem.global_index[n]]) for n in problem.shape_names)
+    n_prior = n_board + n_shapes + (problem.n_captures if pan_errors else 0)
     obs_stripe = problem.obs_stripe[active]
     return Layout(
         g_free=g_free,

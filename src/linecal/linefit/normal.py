@@ -27,7 +27,7 @@ import scipy.linalg
 
 from .layout import Layout
 from .problem import FitState, Problem
-from .residuals import board_prior, jacobian_columns
+from .residuals import board_prior, jacobian_columns, shape_prior
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,6 +282,10 @@ def normal_equations(problem: Problem, lay: Layout, state: FitState) -> NormalEq
     r_board, J_board = board_prior(problem, lay, state)
     H_aa[ng:, ng:] += J_board.T @ J_board
     g_a[ng:] += J_board.T @ r_board
+    if problem.n_shapes:  # the estimated shapes' prior rows (`shape_prior`)
+        r_shape, J_shape = shape_prior(problem, lay, state)
+        H_aa[:ng, :ng] += J_shape.T @ J_shape
+        g_a[:ng] += J_shape.T @ r_shape
     H_ab = _sum_per(c.Va, c.eb, c.vb, nb)
     H_bb = np.bincount(c.eb, c.vb * c.vb, nb)
     g_b = np.bincount(c.eb, c.vb * r, nb)

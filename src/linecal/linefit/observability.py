@@ -24,7 +24,7 @@ from linecal.errors import LinecalError
 
 from .layout import Layout, layout, pack, unpack
 from .normal import normal_equations, solve_spd
-from .problem import ROLL, TILT_OFFSET, FitState, Problem
+from .problem import ROLL, TILT_OFFSET, FitState, Problem, legendre_shapes, shape_name
 from .settings import HOLD_PRIORITY, NEVER_HELD, FitSettings
 from .solvers import _step
 
@@ -88,15 +88,26 @@ def linear_responses(problem: Problem, lay: Layout, state: FitState, perturbed) 
 
 def systematic_shapes_deg(problem: Problem, shapes: int) -> list[np.ndarray]:
     """Legendre P1..P`shapes` of the pan reading over the session's span, accuracy_deg at
-    its ends (deg, one value per observation): the smooth turntable errors the stated
-    sigma allows for (`fit.systematic_pan_sigma`); none without accuracy_deg."""
+    its ends (deg, one value per observation; `problem.legendre_shapes`): the smooth
+    turntable errors the stated sigma allows for (`fit.systematic_pan_sigma`); none
+    without accuracy_deg."""
     acc = problem.accuracy_deg
-    r = problem.reading_deg
-    half = 0.5 * float(np.ptp(r))
-    if not acc or half <= 0 or shapes <= 0:
+    if not acc:
         return []
-    t = (r - 0.5 * (r.max() + r.min())) / half
-    return [acc * np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)]
+    return [acc * p for p in legendre_shapes(problem.reading_deg, shapes)]
+
+
+def allowance_shapes_deg(problem: Problem, g_free, shapes: int) -> list[np.ndarray]:
+    """`systematic_shapes_deg` less those whose amplitude the mask g_free estimates
+    (mrcal_fit systematic_pan_estimate, `Problem.shape_names`): with its prior it is in
+    the covariance, and the allowance must not count it twice."""
+    gi = problem.global_index
+    names = [shape_name(n) for n in range(1, shapes + 1)]
+    return [
+        e
+        for name, e in zip(names, systematic_shapes_deg(problem, shapes), strict=False)
+        if name not in gi or not g_free[gi[name]]
+    ]
 
 
 def pan_error_responses(problem: Problem, lay: Layout, state: FitState, errors_deg):
@@ -113,8 +124,9 @@ def pan_error_responses(problem: Problem, lay: Layout, state: FitState, errors_d
 
 def systematic_responses(problem: Problem, lay: Layout, state: FitState, shapes: int):
     """(shapes, n_globals): the fit's linear response (`pan_error_responses`) to each of
-    `systematic_shapes_deg` added to the pan readings; no rows without accuracy_deg."""
-    shapes_deg = systematic_shapes_deg(problem, shapes)
+    `systematic_shapes_deg` added to the pan readings, but those lay estimates
+    (`allowance_shapes_deg`); no rows without accuracy_deg."""
+    shapes_deg = allowance_shapes_deg(problem, lay.g_free, shapes)
     if not shapes_deg:
         return np.zeros((0, len(problem.names)))
     return pan_error_responses(problem, lay, state, shapes_deg)

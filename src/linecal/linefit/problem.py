@@ -9,6 +9,7 @@ The model (the pan plane; see the package docstring): observation i of edge
 e (stripe s, capture k) at pan reading r_i is seen at
 
     phi_i = (r_i - r_s) + sum_j [a_j sin(2 pi r_i / P_j) + b_j cos(...)] + delta_k
+            (+ sum_n t_n P_n(r_i): the smooth error's estimated shapes, `legendre_shapes`)
     rho = D / cos(beta_e - psi_s)
     p_cam = (rho sin(beta_e - phi_i) - c_x, 0, rho cos(beta_e - phi_i) - c_z)
     u_i = mrcal.project(p_cam, lensmodel, intrinsics)[0]
@@ -43,6 +44,23 @@ ROLL = "roll"
 def turntable_name(kind: str, period_deg: float) -> str:
     """Name of a turntable term (kind sin or cos) of period period_deg: tt_sin_7."""
     return f"tt_{kind}_{period_deg:g}"
+
+
+def shape_name(n: int) -> str:
+    """Name of the amplitude of Legendre P`n` of the smooth turntable error: tt_legendre_2."""
+    return f"tt_legendre_{n}"
+
+
+def legendre_shapes(reading_deg: np.ndarray, shapes: int) -> list[np.ndarray]:
+    """Legendre P1..P`shapes` of the pan reading over its span (1 at its ends; one value
+    per reading): the smooth turntable error's shapes (`observability.systematic_shapes_deg`
+    scales them by accuracy_deg); none for an empty span."""
+    r = reading_deg
+    half = 0.5 * float(np.ptp(r))
+    if half <= 0 or shapes <= 0:
+        return []
+    t = (r - 0.5 * (r.max() + r.min())) / half
+    return [np.polynomial.legendre.legval(t, [0.0] * n + [1.0]) for n in range(1, shapes + 1)]
 
 
 def freeze_arrays(obj) -> None:
@@ -83,7 +101,7 @@ class Problem:
     capture_stripe: np.ndarray  # (n_captures,) stripe index of each capture
     reference_pan_deg: np.ndarray  # (n_stripes,) r_s: median pan reading of the stripe
     pan_rad: np.ndarray  # (n_obs,) r_i - r_s
-    turntable_basis: np.ndarray  # (n_obs, 2 n_periods) d phi / d(a_j, b_j) (rad per deg)
+    turntable_basis: np.ndarray  # (n_obs, 2 n_periods + n_shapes): d phi / d(a_j, b_j, t_n)
     distance_mm: float | None  # board.distance_mm
     scale_distance: float  # D: board.distance_mm, or 1 without it (c in units of D)
     accuracy_deg: float | None  # turntable.accuracy_deg
@@ -100,6 +118,10 @@ class Problem:
     # no head stated but tilts logged that differ between stripes (`head.tilt_warning`):
     # each observation's tilt reading (rad), for the bias a cone would leave (not fitted)
     unstated_tilt_rad: np.ndarray | None = None
+    # mrcal_fit systematic_pan_estimate: the amplitudes of Legendre P1..P`n_shapes` of the
+    # smooth turntable error (`legendre_shapes`; deg at the sweep's ends, globals
+    # `shape_names` after the periodic terms, prior N(0, accuracy_deg)); 0: not estimated
+    n_shapes: int = 0
 
     def __post_init__(self):
         freeze_arrays(self)
@@ -124,6 +146,11 @@ class Problem:
     def cone(self) -> bool:
         """Does the camera sweep a cone (a pan_over_tilt head, `linecal.head`)?"""
         return self.tilt_rad is not None
+
+    @property
+    def shape_names(self) -> tuple[str, ...]:
+        """The globals of the smooth error's estimated amplitudes (`n_shapes`)."""
+        return tuple(shape_name(n) for n in range(1, self.n_shapes + 1))
 
     @property
     def has_pan_errors(self) -> bool:
@@ -186,6 +213,9 @@ class Problem:
         dist = (meta.get("board") or {}).get("distance_mm")
         acc = (meta.get("turntable") or {}).get("accuracy_deg")
         accuracy_deg = float(acc) if acc else None
+        estimated = settings.systematic_pan_estimate and accuracy_deg is not None
+        shapes = legendre_shapes(reading_deg, settings.systematic_pan_shapes if estimated else 0)
+        names += [shape_name(n) for n in range(1, len(shapes) + 1)]
         return cls(
             lensmodel=settings.lensmodel,
             n_intrinsics=n_intrinsics,
@@ -206,7 +236,7 @@ class Problem:
             capture_stripe=capture_stripe,
             reference_pan_deg=reference_pan_deg,
             pan_rad=np.radians(reading_deg - reference_pan_deg[obs_stripe]),
-            turntable_basis=_turntable_basis(reading_deg, periods),
+            turntable_basis=_turntable_basis(reading_deg, periods, shapes),
             distance_mm=float(dist) if dist else None,
             scale_distance=float(dist) if dist else 1.0,
             accuracy_deg=accuracy_deg,
@@ -221,16 +251,21 @@ class Problem:
             **({"head": head.kind} if head.kind else {}),
             **({"row_offset_px": head.row_offset_px} if head.row_offset_px is not None else {}),
             **({"unstated_tilt_rad": unstated} if unstated is not None else {}),
+            **({"n_shapes": len(shapes)} if shapes else {}),
         )
 
 
-def _turntable_basis(reading_deg: np.ndarray, periods_deg) -> np.ndarray:
-    """(n_obs, 2 n_periods): sin and cos of 2 pi r / P_j, in rad per deg of amplitude."""
-    basis = np.zeros((reading_deg.size, 2 * len(periods_deg)))
+def _turntable_basis(reading_deg: np.ndarray, periods_deg, shapes=()) -> np.ndarray:
+    """(n_obs, 2 n_periods + len(shapes)): sin and cos of 2 pi r / P_j, then the smooth
+    error's Legendre shapes (`legendre_shapes`), in rad per deg of amplitude."""
+    n = 2 * len(periods_deg)
+    basis = np.zeros((reading_deg.size, n + len(shapes)))
     for j, p in enumerate(periods_deg):
         w = 2 * np.pi * reading_deg / p
         basis[:, 2 * j] = np.radians(np.sin(w))  # amplitudes in degrees
         basis[:, 2 * j + 1] = np.radians(np.cos(w))
+    for j, shape in enumerate(shapes):
+        basis[:, n + j] = np.radians(shape)
     return basis
 
 
@@ -403,7 +438,7 @@ def _points(problem: Problem, state: FitState, sel: Selection):
 
     g = state.g
     gi = problem.global_index
-    if problem.periods_deg:
+    if problem.turntable_basis.shape[1]:  # the periodic terms, the estimated shapes
         phi_extra = sel.basis @ g[problem.col_turntable :]
     else:
         phi_extra = np.zeros(0)

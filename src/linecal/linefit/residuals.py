@@ -6,7 +6,8 @@
 
 Rows: [(u_fit - u) / sigma_u of the used observations | the board's prior
 (`board_prior`: (psi_s - psi_prior_s - yaw) / sigma_psi of the free psi_s, yaw /
-sigma_yaw) | delta / sigma_pan when the layout frees the pan errors].
+sigma_yaw) | the estimated shapes' prior (`shape_prior`: t_n / accuracy_deg) |
+delta / sigma_pan when the layout frees the pan errors].
 """
 
 from __future__ import annotations
@@ -35,11 +36,27 @@ def board_prior(problem: Problem, lay: Layout, state: FitState):
     return r, J
 
 
+def shape_prior(problem: Problem, lay: Layout, state: FitState):
+    """The prior rows of the smooth error's free amplitudes (`Problem.shape_names`, each
+    N(0, accuracy_deg)) and their Jacobian over the free globals' columns: (r (n,), J
+    (n, lay.col_psi)); empty where none is free."""
+    names = list(lay.free_names)
+    cols = [names.index(n) for n in problem.shape_names if n in names]
+    J = np.zeros((len(cols), lay.col_psi))
+    if not cols:
+        return np.zeros(0), J
+    s = problem.accuracy_deg
+    J[np.arange(len(cols)), cols] = 1 / s
+    return state.g[[problem.global_index[names[j]] for j in cols]] / s, J
+
+
 def residuals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
     """The weighted residuals (dimensionless) of `state` under layout lay."""
     u_fit, _ = project(problem, state, lay.obs)
     parts = [(u_fit - lay.obs.u_px) / state.sigma_u_px]
     parts.append(board_prior(problem, lay, state)[0])
+    if problem.n_shapes:
+        parts.append(shape_prior(problem, lay, state)[0])
     if lay.pan_errors:
         parts.append(state.delta / problem.sigma_pan_rad)
     return np.concatenate(parts)
@@ -158,6 +175,11 @@ def jacobian(problem: Problem, lay: Layout, state: FitState) -> sp.csr_matrix:
     board = sp.lil_matrix((J_board.shape[0], lay.n_unknowns))
     board[:, lay.col_psi : lay.col_beta] = J_board
     parts = [data, board.tocsr()]
+    if problem.n_shapes:
+        _, J_shape = shape_prior(problem, lay, state)
+        shape = sp.lil_matrix((J_shape.shape[0], lay.n_unknowns))
+        shape[:, : lay.col_psi] = J_shape
+        parts.append(shape.tocsr())
     if lay.pan_errors:
         K = problem.n_captures
         parts.append(

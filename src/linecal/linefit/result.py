@@ -287,15 +287,27 @@ class LineFit(FittedIntrinsics):
                 row[f"{kind}_sigma_deg"] = self.sigmas[name]
                 row[f"{kind}_held"] = name in self.held
             terms.append(row)
+        shapes = getattr(self.problem, "shape_names", ())
+        estimated = _shape_rows(self.values, self.sigmas, shapes)
         return {
             "periods_deg": list(self.periods_deg),
             "terms": terms,
+            **({"legendre_shapes": estimated} if estimated else {}),
             "accuracy_deg": self.accuracy_deg,
             "per_capture_errors": "estimated with the accuracy_deg prior (marginalised)"
             if self.accuracy_deg
             else "not modelled (no turntable.accuracy_deg)",
             "scale": "unobservable: degenerate with fx (fx is in the turntable's angle units)",
         }
+
+
+def _shape_rows(values, sigmas, shapes) -> list[dict]:
+    """mrcal.yaml turntable.legendre_shapes: each estimated amplitude (mrcal_fit
+    systematic_pan_estimate; deg at the sweep's ends) and its sigma."""
+    return [
+        {"legendre": n, "amplitude_deg": values[name], "sigma_deg": sigmas[name]}
+        for n, name in enumerate(shapes, start=1)
+    ]
 
 
 def unit(name: str) -> str:

@@ -39,6 +39,9 @@ class FitSettings:
     # smooth systematic turntable errors in the stated sigmas (`fit.systematic_pan_sigma`):
     # Legendre shapes P1..Pn of accuracy_deg over the sweep; 0: the error is random per capture
     systematic_pan_shapes: int = 3
+    # estimate those shapes' amplitudes with their prior N(0, accuracy_deg) in stage B
+    # (in the covariance, out of the allowance: `Problem.n_shapes`); false: the allowance
+    systematic_pan_estimate: bool = False
     # the shapes' jump where they may flip stage B0's psi_s decision (`fit._psi_flip_responses`)
     systematic_psi_flip: bool = False
     psi_prior_deg: float = 10.0  # the board's common yaw vs. facing its edges (Section 3.2)
