@@ -65,7 +65,7 @@ from linecal import config as linecal_config
 from linecal import head, linefit, simulate
 from linecal.errors import LinecalError
 from linecal.linefit.bound import true_tilt_offset_deg
-from linecal.linefit.problem import ROLL, TILT_OFFSET
+from linecal.linefit.problem import ROLL, TILT_OFFSET, legendre_shapes
 from linecal.workflow.steps import no_result_block
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -248,7 +248,10 @@ def run_session(
         edges, obs, meta = view.edges, view.obs, view.meta
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(
-        cross_validation=False, unstated_head="widen", systematic_psi_flip=args.psi_flip
+        cross_validation=False,
+        unstated_head="widen",
+        systematic_psi_flip=args.psi_flip,
+        systematic_pan_estimate=args.estimate_shapes,
     )
     truth = obsim.truth_geometry(sim)
     rows = []
@@ -260,6 +263,7 @@ def run_session(
             fit = linefit.fit_session(o, meta_m, replace(settings, cross_validation=cv))
             runtime = {"runtime_s": time.perf_counter() - t0}
             out = base | {"model": model} | fit_row(fit, sim.truth) | runtime
+            out |= shape_columns(fit, sim) if out["converged"] else {}
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
                 out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, args.systematic)
@@ -275,6 +279,28 @@ def run_session(
                 out |= recommended_row(block, edges, meta_m, sim.truth, noise) | {"cv_ok": None}
             rows.append(out)
     return rows
+
+
+def shape_columns(fit, sim) -> dict:
+    """Where the fit estimated the smooth error's amplitudes (--estimate-shapes: mrcal_fit
+    systematic_pan_estimate): each one's error against the drawn error (in accuracy_deg)
+    and z, the drawn error (`psi_decision.drawn_error_deg`, a cubic in the reading) put
+    in the fit's Legendre shapes of its readings (`legendre_shapes`, and a constant) by
+    least squares: exact for P1..P3."""
+    from benchmarks.psi_decision import drawn_error_deg  # it imports this module
+
+    p = fit.problem
+    if not p.n_shapes:
+        return {}
+    shapes = legendre_shapes(p.reading_deg, p.n_shapes)
+    basis = np.column_stack([np.ones(p.n_obs), *shapes])
+    true = np.linalg.lstsq(basis, drawn_error_deg(sim, p), rcond=None)[0][1:]
+    out = {}
+    for n, (name, t) in enumerate(zip(p.shape_names, true, strict=True), start=1):
+        err = fit.values[name] - t
+        out[f"shape_err_P{n}"] = err / p.accuracy_deg
+        out[f"shape_z_P{n}"] = err / fit.sigmas[name]
+    return out
 
 
 def recommended_row(
@@ -376,7 +402,7 @@ def _bound(
         truth,
         noise_px,
         free_names=tuple(fit.free_names),
-        settings=settings,
+        settings=replace(settings, systematic_pan_estimate=False),  # the shapes: `shapes`
         psi_free=fit.psi_free,
         held=tuple(fit.held),
         shapes=shapes,
@@ -505,6 +531,7 @@ def command(args) -> str:
     out += f" --rendered {args.rendered}" if args.rendered else ""
     out += f" --first-seed {args.first_seed}" if args.first_seed != 1 else ""
     out += " --recommend" if args.recommend else ""
+    out += " --estimate-shapes" if args.estimate_shapes else ""
     return out + f" --stripes {args.stripes}"
 
 
@@ -658,6 +685,13 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         "they differ between seeds)."
         + bound_words(args)
         + (
+            " The fit estimates the smooth error's Legendre amplitudes with their prior "
+            "(`--estimate-shapes`: mrcal_fit systematic_pan_estimate): their uncertainty "
+            "in its covariance (free sigma), none of them in the allowance (systematic)."
+            if args.estimate_shapes
+            else ""
+        )
+        + (
             " recommended: the answer of record (`linecal.recommend`: the fit with its "
             "split-half cross-validation and the paper block) in its own sigmas, of every "
             "seed, the fit converged or not, and how many are which method."
@@ -747,6 +781,11 @@ def parser() -> argparse.ArgumentParser:
         "--psi-flip",
         action="store_true",
         help="mrcal_fit.systematic_psi_flip: the allowance with the psi_s decision's jump",
+    )
+    ap.add_argument(
+        "--estimate-shapes",
+        action="store_true",
+        help="mrcal_fit.systematic_pan_estimate: the fit estimates the smooth error's amplitudes",
     )
     ap.add_argument("--models", nargs="+", default=["head", "today"], choices=["head", "today"])
     ap.add_argument("--kind", default="pan_over_tilt", choices=head.HEADS, help="the head")

@@ -45,6 +45,9 @@ mrcal_fit:
   # tilts logged per stripe, no turntable.head stated: warn and widen the answer of
   # record by the bias a pan_over_tilt head would leave (warn: the warning only)
   unstated_head: widen
+  # systematic_pan_estimate: true fits the smooth turntable error's Legendre amplitudes
+  # (P1..P`systematic_pan_shapes`, prior N(0, accuracy_deg)) instead of allowing for them
+  # in the stated sigmas; false (the schema's default) keeps the allowance
 
 # The paper's model solved by least squares, from its Section 2.2/2.4 rounds (10 on
 # record for Tables 2-3; the 0.5 % / 15-round stop rule reported, not decisive).
