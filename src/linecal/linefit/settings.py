@@ -39,7 +39,7 @@ class FitSettings:
     # smooth systematic turntable errors in the stated sigmas (`fit.systematic_pan_sigma`):
     # Legendre shapes P1..Pn of accuracy_deg over the sweep; 0: the error is random per capture
     systematic_pan_shapes: int = 3
-    # estimate those shapes' amplitudes with their prior N(0, accuracy_deg) in stage B
+    # estimate those shapes' amplitudes with their prior N(0, accuracy_deg) after stage A
     # (in the covariance, out of the allowance: `Problem.n_shapes`); false: the allowance
     systematic_pan_estimate: bool = False
     # the shapes' jump where they may flip stage B0's psi_s decision (`fit._psi_flip_responses`)
