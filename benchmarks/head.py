@@ -332,6 +332,11 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         "fx_err_pct": 100 * (fit.values["fx"] / intr["fx_px"] - 1),
         "fx_sigma_px": s["fx"],
         "fx_free_sigma_px": fit.sigmas["fx"],
+        # the stated sigma's shares (`linefit.mount`): the smooth turntable error's, the rest
+        "fx_systematic_px": fit.systematic_pan_share.get("fx", 0.0),
+        "fx_held_px": math.sqrt(
+            max(fit.held_sigma_px["fx"] ** 2 - fit.systematic_pan_share.get("fx", 0.0) ** 2, 0)
+        ),
         "fx_z": (fit.values["fx"] - intr["fx_px"]) / s["fx"],
         "u0_err_px": fit.values["u0"] - intr["u0_px"],
         "u0_sigma_px": s["u0"],

@@ -61,7 +61,7 @@ def joint_row(sessions: Sequence[SessionData], st: BenchSettings) -> dict:
         fit = _fit_mount(sessions, st)
     except FAILURES as e:
         return {**row, "converged": False, "failure": problem_of(e)}
-    v, s = fit.values, fit.sigmas  # a mount's stated sigmas: its covariance's (no allowance)
+    v, s = fit.values, fit.sigmas  # the covariance's, as the bound (stated: + the allowance)
     params = (v["fx"], v["u0"], v["k1"], v["k2"])
     row.update(estimate_row(sessions[0], params, s["fx"], s["u0"]))
     row.update(

@@ -452,16 +452,23 @@ def refit_responses(problem: Problem, lay: Layout, state: FitState, shapes: int,
     refitted from `state` (`levenberg_marquardt`, the fit's own solver and iterations);
     the row is the rms of the two changes in each global, d = sqrt((d+^2 + d-^2) / 2),
     signed as d+ - d-: the two-point mean square of t ~ N(0, 1) times the shape."""
-    shapes_deg = systematic_shapes_deg(problem, shapes)
-    rows = np.zeros((len(shapes_deg), len(problem.names)))
+
+    def refit(e_deg: np.ndarray) -> np.ndarray:
+        copy = replace(problem, pan_rad=problem.pan_rad + np.radians(e_deg))
+        lay_c = layout(copy, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+        return levenberg_marquardt(copy, lay_c, state, settings.max_iterations).state.g - state.g
+
+    return two_sided_responses(systematic_shapes_deg(problem, shapes), refit, len(problem.names))
+
+
+def two_sided_responses(shapes_deg, refit, n_columns: int) -> np.ndarray:
+    """(len(shapes_deg), n_columns): each shape's row of `refit_responses` from refit(e),
+    the change the refit makes with e (deg) added to the pan readings, taken at +1 and -1
+    sigma (e and -e): sqrt((d+^2 + d-^2) / 2), signed as d+ - d-. The mount's joint fit
+    passes its own refit (`mount.joint_systematic_responses`)."""
+    rows = np.zeros((len(shapes_deg), n_columns))
     for n, e in enumerate(shapes_deg):
-        change = []
-        for sign in (1.0, -1.0):
-            copy = replace(problem, pan_rad=problem.pan_rad + np.radians(sign * e))
-            lay_c = layout(copy, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
-            solved = levenberg_marquardt(copy, lay_c, state, settings.max_iterations)
-            change.append(solved.state.g - state.g)
-        up, down = change
+        up, down = (refit(sign * e) for sign in (1.0, -1.0))
         rows[n] = np.where(up - down < 0, -1.0, 1.0) * np.sqrt(0.5 * (up**2 + down**2))
     return rows
 
@@ -548,10 +555,11 @@ def _flip_probability(a: float, b: float, c: float, freed: bool) -> dict[float, 
     }
 
 
-def pan_sigma_of(problem: Problem, responses) -> dict:
-    """{fx, u0: px}: the root sum of squares of `responses`' fx and u0 entries."""
+def pan_sigma_of(problem: Problem, responses, names=("fx", "u0")) -> dict:
+    """{name: its unit}, by default {fx, u0: px}: the root sum of squares of `responses`'
+    entries of each of `names` (globals of `problem`)."""
     gi = problem.global_index
-    sq = {"fx": 0.0, "u0": 0.0}
+    sq = dict.fromkeys(names, 0.0)
     for d in responses:  # plain sums, in order (sum() of floats compensates since 3.12)
         for q in sq:
             sq[q] += float(d[gi[q]]) ** 2

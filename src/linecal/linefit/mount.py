@@ -36,7 +36,10 @@ unknowns re-fitted at that start; Gauss-Newton on the joint problem (damped
 where no step length lowers the cost), sigma_u of each session re-estimated
 from its residuals (`noise_estimate`) and the joint problem solved again until
 they settle. The covariance of g_s is S^-1 at the solution: its sigmas carry the
-residual noise through sigma_u, as the session fit's do.
+residual noise through sigma_u, as the session fit's do. The stated sigmas add, as the
+session fit's do, the allowance turntable.accuracy_deg takes for a smooth error over
+each session's sweep (`joint_systematic_responses`: each session's Legendre shapes on
+their own, the sessions' errors independent) and an unstated row offset's share.
 
 psi_s: as each session's fit decided (`observable_psi`: free where that
 session's offset alone is significant), and free on every stripe matched to
@@ -81,11 +84,11 @@ from linecal.head import as_pan_over_tilt
 
 from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
 from .bound import truth_state
-from .fit import ROW_OFFSET_SIGMA_PX, fit_observations
+from .fit import ROW_OFFSET_SIGMA_PX, fit_observations, pan_sigma_of, two_sided_responses
 from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate
 from .normal import NormalEquations, inv_spd, normal_equations
-from .observability import observable_psi
+from .observability import observable_psi, systematic_shapes_deg
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .residuals import residuals
 from .result import FittedIntrinsics, LineFit, intrinsics_block, offset_covariance
@@ -462,6 +465,11 @@ class MountFit(FittedIntrinsics):
     # on a pan_over_tilt head without sensor.row_offset_px: what an unstated row offset
     # leaves in fx, u0 (px) and the head's angles (deg), `joint_row_offset_share`
     row_offset_share: dict[str, float] = field(default_factory=dict)
+    # with turntable.accuracy_deg: what a smooth turntable error leaves in fx, u0 (px) and
+    # the tilt offset (deg) (`with_systematic_pan_share`) and its responses, (rows,
+    # n_globals) (`joint_systematic_responses`); empty / None without accuracy_deg
+    systematic_pan_share: dict[str, float] = field(default_factory=dict)
+    systematic_pan_responses: np.ndarray | None = field(default=None, repr=False)
     # tilts logged, no head stated: |fx|, |u0| bias (px) a pan_over_tilt head would leave
     # and that head's joint fx, u0 (`with_unstated_head_mount`); empty otherwise
     unstated_head_px: dict[str, float] = field(default_factory=dict)
@@ -470,13 +478,23 @@ class MountFit(FittedIntrinsics):
     unstated_head_unbounded: str = ""
 
     def stated_sigmas(self) -> dict[str, float | None]:
-        """The sigmas with an unstated row offset's share (`row_offset_share`); the
-        covariance alone holds the row at the principal point."""
+        """The sigmas with a smooth turntable error's share (`systematic_pan_share`) and
+        an unstated row offset's (`row_offset_share`); the covariance alone takes the
+        turntable's error as random per capture and the row at the principal point."""
         out = dict(self.sigmas)
-        for q, extra in self.row_offset_share.items():
-            if out.get(q) is not None and extra:
-                out[q] = math.hypot(out[q], extra)
+        for share in (self.systematic_pan_share, self.row_offset_share):
+            for q, extra in share.items():
+                if out.get(q) is not None and extra:
+                    out[q] = math.hypot(out[q], extra)
         return out
+
+    @property
+    def held_sigma_px(self) -> dict[str, float]:
+        """{fx, u0: px}: the shares of the stated fx and u0 sigmas beyond the covariance
+        (the session block's held_sigma_px): the smooth turntable error's and the
+        unstated row offset's, in quadrature."""
+        shares = (self.systematic_pan_share, self.row_offset_share)
+        return {q: math.hypot(*(s.get(q, 0.0) for s in shares)) for q in ("fx", "u0")}
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""
@@ -490,6 +508,12 @@ class MountFit(FittedIntrinsics):
         head_sigma = headframe.head_sigmas(offset_covariance(self.free_names, self.covariance), a)
         out = {
             **intrinsics_block(self.lensmodel, self.intrinsics, v, s),
+            "fx_sigma_free_px": self.sigmas["fx"],
+            "u0_sigma_free_px": self.sigmas["u0"],
+            "held_sigma_px": self.held_sigma_px,
+            "systematic_pan_sigma_px": {
+                q: x for q, x in self.systematic_pan_share.items() if q in ("fx", "u0")
+            },
             # the contract's head frame (z along u_m's line of sight, `linefit.headframe`)
             "axis_offset_mm": list(head),
             "axis_offset_sigma_mm": [
@@ -747,6 +771,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
     cov = inv_spd(joint_information(sessions, shared, prior))
     sigma_k = scale_sigmas(sessions, shared, prior)
     mount = _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved)
+    mount = with_systematic_pan_share(mount, sessions, shared, prior, settings)
     try:
         return replace(mount, row_offset_share=joint_row_offset_share(sessions, shared, prior))
     except np.linalg.LinAlgError:
@@ -790,6 +815,83 @@ def joint_row_offset_share(sessions, shared, prior: OffsetPrior) -> dict[str, fl
             if name in shared:
                 out[name] = max(out[name], abs(float(d[shared.index(name)])))
     return out
+
+
+def _with_pan_error(ms: MountSession, e_deg: np.ndarray) -> MountSession:
+    """The session with e_deg (deg, one value per observation) added to its pan readings,
+    its layout rebuilt on them."""
+    p, lay = ms.problem, ms.layout
+    p_s = replace(p, pan_rad=p.pan_rad + np.radians(e_deg))
+    lay_s = layout(p_s, lay.g_free, lay.psi_free, lay.pan_errors, lay.active_mask)
+    return replace(ms, problem=p_s, layout=lay_s)
+
+
+def joint_systematic_responses(
+    sessions, shared, prior: OffsetPrior, shapes: int, settings: FitSettings
+) -> np.ndarray:
+    """(n_sessions x shapes, n_globals of the first session's problem): the joint fit's
+    response in its shared globals to each session's Legendre P1..P`shapes` of its pan
+    reading over its own sweep, accuracy_deg at the sweep's ends
+    (`observability.systematic_shapes_deg`), added to that session's readings alone; 0
+    in every other global. `fit.systematic_pan_responses` for the joint problem.
+
+    One row per session and shape, not one per shape for all sessions at once: the
+    sessions' smooth errors are independent (docs/session-format.md, accuracy_deg).
+    Each session sweeps its own span of the turntable's readings (the board placed anew
+    at each distance; the simulator's sessions each at their own reference reading,
+    `simulate.systematic_pan` drawing each session's amplitudes on its own), and the
+    low-order shape of a gear's error over one span says nothing of its shape over
+    another. Only an angle-scale error is one number for the turntable: P1 at one
+    amplitude in every session, which the joint fit takes mostly into fx (its sessions'
+    own P1 rows move fx in opposite directions through c_z), a smaller response than
+    the independent rows' sum of squares (docs/benchmarks/accuracy.md, region
+    head-mount-contract).
+
+    Linear (one joint Gauss-Newton step, the unperturbed step subtracted) where every
+    session holds psi_s; where some session frees psi_s (its own fit's decision, or the
+    stripes matched to board.layout_mm), the joint refit's change from the solution
+    (`joint_gauss_newton`, the fit's iterations) at +1 and -1 sigma, combined as the
+    session fit's (`fit.two_sided_responses`)."""
+    p0 = sessions[0].problem
+    n = len(p0.names)
+    cols = [p0.global_index[q] for q in shared]
+    refit = any(np.any(ms.layout.psi_free) for ms in sessions)
+    base = sessions[0].shared_values(shared) if refit else _joint_step(sessions, shared, prior)
+    rows = []
+    for i, ms in enumerate(sessions):
+
+        def change(e_deg: np.ndarray, i=i, ms=ms) -> np.ndarray:
+            moved = [*sessions[:i], _with_pan_error(ms, e_deg), *sessions[i + 1 :]]
+            out = np.zeros(n)
+            if refit:
+                solved = joint_gauss_newton(moved, shared, prior, settings.max_iterations)
+                out[cols] = solved.sessions[0].shared_values(shared) - base
+            else:
+                out[cols] = _joint_step(moved, shared, prior) - base
+            return out
+
+        shapes_deg = systematic_shapes_deg(ms.problem, shapes)
+        if refit:
+            rows.extend(two_sided_responses(shapes_deg, change, n))
+        else:
+            rows.extend(change(e) for e in shapes_deg)
+    return np.array(rows, dtype=float).reshape(len(rows), n)
+
+
+def with_systematic_pan_share(mount: MountFit, sessions, shared, prior, settings) -> MountFit:
+    """The mount with the smooth turntable error's allowance in its stated sigmas
+    (`fit.with_systematic_pan_sigma` for the joint fit): the root sum of squares of
+    `joint_systematic_responses` in fx, u0 (px) and, where free, the tilt offset (deg)
+    in systematic_pan_share. Unchanged where the joint system is singular there."""
+    try:
+        responses = joint_systematic_responses(
+            sessions, shared, prior, settings.systematic_pan_shapes, settings
+        )
+    except np.linalg.LinAlgError:
+        return mount
+    names = ("fx", "u0", *((TILT_OFFSET,) if TILT_OFFSET in shared else ()))
+    share = pan_sigma_of(sessions[0].problem, responses, names)
+    return replace(mount, systematic_pan_share=share, systematic_pan_responses=responses)
 
 
 def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> MountFit:

@@ -1,0 +1,80 @@
+"""The mount's systematic-turntable allowance (`linefit.mount.joint_systematic_responses`)
+against the truth: small simulated 16mm-mount mounts (two sessions at 1 and 2 m, 4
+stripes, every 32nd step, the board's layout stated) whose turntable carries the smooth
+error turntable.accuracy_deg allows for (`simulate.systematic_pan`: Legendre P1..P3 over
+each session's sweep, each amplitude 1-sigma accuracy_deg, drawn per session), fitted
+jointly with it and without it (every other draw the same), so that the change of fx
+and u0 is the joint fit's actual response to the drawn error.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+
+from benchmarks import obsim
+from linecal import linefit, simulate
+
+SETTINGS = linefit.FitSettings(cross_validation=False)
+
+
+def _mount(cfg, seed: int, systematic: int):
+    """([(obs, meta)] of mount `seed` (sessions 2 seed - 1 and 2 seed of the catalog's
+    16mm-mount), the truth's intrinsics), with `systematic` Legendre shapes of a smooth
+    pan error drawn per session (0: none)."""
+    simulation = copy.deepcopy(cfg["simulation"])
+    simulation["board"]["stripes"] = 4
+    simulation["catalog"]["16mm-mount"]["sweep_stride_steps"] = 32
+    out = []
+    for index in (2 * seed - 1, 2 * seed):
+        spec, seeds = simulate.session_spec(simulation, "16mm-mount", index)
+        spec["turntable"]["systematic_shapes"] = systematic
+        sim = simulate.simulate_session(spec, seeds, make_image=False)
+        _, obs = obsim.observe(sim, 0.03, np.random.default_rng([seed, index]))
+        out.append((obs, dict(sim.meta)))
+    return out, sim.truth["intrinsics"]
+
+
+def test_stated_sigmas_cover_a_smooth_turntable_error(workflow_config):
+    """Over three mounts the joint fit's covariance alone puts the truth up to 6 of its
+    sigmas off (the smooth error moves fx and u0 by up to 1 and 2.6 px; its sigmas
+    0.04-0.4 px), the stated sigmas, with the allowance, within 3 (measured at most
+    1.2). The change the drawn error makes (drawn fit minus plain fit), in units
+    of the allowance's share, has rms 0.5-1.5 over the six (fx, u0 of three mounts;
+    measured about 1): the share is the spread of the joint fit over the error model's
+    draws, neither a bound far above it nor below it."""
+    z, z_free, z_change = [], [], []
+    for seed in (1, 2, 3):
+        drawn, truth = _mount(workflow_config, seed, 3)
+        plain, _ = _mount(workflow_config, seed, 0)
+        fit = linefit.fit_mount(drawn, SETTINGS)
+        ref = linefit.fit_mount(plain, SETTINGS)
+        assert fit.converged and ref.converged
+        stated, block = fit.stated_sigmas(), fit.to_dict()
+        for q in ("fx", "u0"):
+            err = fit.values[q] - truth[f"{q}_px"]
+            share = fit.systematic_pan_share[q]
+            # the block states the share and the stated sigma that carries it
+            assert block["systematic_pan_sigma_px"][q] == share
+            assert block[f"{q}_sigma_px"] == math.hypot(fit.sigmas[q], share)
+            z.append(err / stated[q])
+            z_free.append(err / fit.sigmas[q])
+            z_change.append((fit.values[q] - ref.values[q]) / share)
+        print(f"mount {seed}: z {z[-2:]}, covariance alone {z_free[-2:]}, change {z_change[-2:]}")
+    assert max(abs(v) for v in z_free) > 3  # the premise: the covariance alone misses it
+    assert max(abs(v) for v in z) < 3
+    assert 0.5 < math.sqrt(np.mean(np.square(z_change))) < 1.5
+
+
+def test_no_accuracy_no_allowance(workflow_config):
+    """Without turntable.accuracy_deg the mount allows for no smooth turntable error: its
+    stated sigmas are its covariance's."""
+    sessions, _ = _mount(workflow_config, 1, 0)
+    sessions = [(obs, {**meta, "turntable": {**meta["turntable"]}}) for obs, meta in sessions]
+    for _, meta in sessions:
+        meta["turntable"].pop("accuracy_deg")
+    fit = linefit.fit_mount(sessions, SETTINGS)
+    assert fit.systematic_pan_share == {"fx": 0.0, "u0": 0.0}
+    assert fit.stated_sigmas()["fx"] == fit.sigmas["fx"]
