@@ -775,8 +775,9 @@ def test_an_unstated_row_offset_is_in_the_mount_s_sigmas(workflow_config):
         assert share[name] == pytest.approx(abs(change), rel=0.25), name
     assert share["u0"] < 0.1 * held.sigmas["u0"]
     s = held.stated_sigmas()
-    for name in ("fx", "u0", "tilt_offset"):
-        assert s[name] == pytest.approx(np.hypot(held.sigmas[name], share[name]))
+    for name in ("fx", "u0", "tilt_offset"):  # with the smooth turntable error's share
+        extra = np.hypot(share[name], held.systematic_pan_share[name])
+        assert s[name] == pytest.approx(np.hypot(held.sigmas[name], extra))
     assert held.to_dict()["fx_sigma_px"] == s["fx"]
 
 

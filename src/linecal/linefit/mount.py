@@ -699,6 +699,38 @@ def _sessions_at(fits, attempts, names, shared, g_s, g_free_local, settings) -> 
     return out
 
 
+CENTRE_SETTLED_RAD = 1e-5  # the stripes' centre bearings moved less: settled (`recentred`)
+
+
+def recentred(ms: MountSession, meta: Mapping) -> tuple[MountSession, bool]:
+    """(the session with its board's stripe centres alpha_s taken at its state, whether
+    one moved by more than CENTRE_SETTLED_RAD): on a pan_over_tilt head, where the rows
+    place each stripe's printed centre at the stated distance (D_s = D cos(psi_s -
+    alpha_s), `board`). The match is made at the session's own fit, whose bearings a
+    smooth turntable error can turn by mrad (docs/benchmarks/accuracy.md, region
+    head-mount-contract): alpha_s frozen there read as scale errors of the
+    stripes' bearings, which the tilt offset took (docs/benchmarks/accuracy.md "The
+    mount's tilt offset"). The joint fit re-centres at its solution and solves again
+    until they settle. The match itself (which edge at which printed position) is
+    kept: where the match at the state differs, the session as it is. Unchanged off a
+    cone (one D for every stripe) or without the layout."""
+    board = ms.board
+    if board is None or board.centre_rad is None:
+        return ms, False
+    p = ms.problem
+    layout_mm = meta["board"]["layout_mm"]
+    again = match_layout(p, ms.state, ms.layout.edge_used, layout_mm, board.sigma_mm)
+    same = len(again.groups) == len(board.groups) and all(
+        np.array_equal(a, b) for a, b in zip(again.groups, board.groups, strict=True)
+    )
+    if not same or not np.array_equal(again.x_mm, board.x_mm, equal_nan=True):
+        return ms, False
+    matched = board.matched_stripes(p)
+    change = np.abs(again.centre_rad - board.centre_rad)[matched]
+    moved = bool(change.size) and float(change.max()) > CENTRE_SETTLED_RAD
+    return replace(ms, board=replace(board, centre_rad=again.centre_rad)), moved
+
+
 def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
     """The information-weighted mean of the sessions' shared globals: each session's
     marginal information over those of `shared` it fitted (held ones carry none)."""
@@ -764,7 +796,9 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
         for i, ms in enumerate(sessions):
             sigma = noise_estimate(ms.problem, ms.layout, ms.state)
             settled &= abs(sigma / ms.state.sigma_u_px - 1) < 0.1
-            sessions[i] = replace(ms, state=replace(ms.state, sigma_u_px=sigma))
+            ms, moved = recentred(replace(ms, state=replace(ms.state, sigma_u_px=sigma)), metas[i])
+            sessions[i] = ms
+            settled &= not moved
         if settled:
             break
     say(f"joint fit: {solved.message}")
