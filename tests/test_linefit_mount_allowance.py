@@ -78,3 +78,24 @@ def test_no_accuracy_no_allowance(workflow_config):
     fit = linefit.fit_mount(sessions, SETTINGS)
     assert fit.systematic_pan_share == {"fx": 0.0, "u0": 0.0}
     assert fit.stated_sigmas()["fx"] == fit.sigmas["fx"]
+
+
+def test_the_stripes_centres_follow_the_joint_fit(workflow_config):
+    """Mount 18 of region head-mount-contract (`benchmarks/head.py --mount --systematic 3
+    --stride 16`: 16mm-mount on a pan_over_tilt head, a smooth pan error drawn per
+    session, P2 at -2.4 accuracy_deg at 2 m): the board rows' stripe centres alpha_s
+    matched at each session's own fit, whose bearings the error turned by up to 14
+    mrad, put the joint fit's tilt offset 4.4 of its stated sigmas off the truth;
+    re-centred at the joint solution (`mount.recentred`) it is within 3 (measured 0.4),
+    and so are fx and u0."""
+    from benchmarks import head
+
+    args = head.parser().parse_args(
+        "--lenses 16mm-mount --seeds 1 --tilt-span-deg 5 --angle-deg 0.5 --row-offset-px 10 "
+        "--gear 0 --stride 16 --systematic 3 --mount --stripes 0".split()
+    )
+    row = head.run_mount(workflow_config["simulation"], "16mm-mount", 18, args, 5.0)[0]
+    print({k: round(v, 2) for k, v in row.items() if k.endswith("_z")})
+    assert row["converged"]
+    for q in ("tilt_offset", "fx", "u0"):
+        assert abs(row[f"{q}_z"]) < 3, q
