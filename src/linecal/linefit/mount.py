@@ -876,10 +876,9 @@ def joint_systematic_responses(
     `simulate.systematic_pan` drawing each session's amplitudes on its own), and the
     low-order shape of a gear's error over one span says nothing of its shape over
     another. Only an angle-scale error is one number for the turntable: P1 at one
-    amplitude in every session, which the joint fit takes mostly into fx (its sessions'
-    own P1 rows move fx in opposite directions through c_z), a smaller response than
-    the independent rows' sum of squares (docs/benchmarks/accuracy.md, region
-    head-mount-contract).
+    amplitude in every session, whose response in fx is smaller than the sessions' own
+    P1 rows' in quadrature (they move fx in opposite directions, through c_z); the two
+    models compared: docs/benchmarks/accuracy.md, region head-mount-contract.
 
     Linear (one joint Gauss-Newton step, the unperturbed step subtracted) where every
     session holds psi_s; where some session frees psi_s (its own fit's decision, or the
