@@ -13,8 +13,9 @@ edges with the benchmark's paper-like noise), each fitted jointly
 (`linefit.fit_session`). Printed per scenario, and written one row per scenario to
 `--out`/<variant>.csv with its provenance (`make docs` makes docs/benchmarks/mount.md's
 tables from them): joint fits converged; the spread of the joint fx and u0 errors over
-the median bound; the mean stated sigma; joint errors within 2 stated sigmas; the
-better single-distance fit's median fx sigma; the RMS errors.
+the median bound; the mean sigma of the joint covariance (the stated one adds the
+smooth turntable error's allowance, `linefit.mount.joint_systematic_responses`); joint
+errors within 2 of it; the better single-distance fit's median fx sigma; the RMS errors.
 """
 
 from __future__ import annotations
