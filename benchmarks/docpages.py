@@ -553,6 +553,7 @@ HEAD_REGIONS = (
     "head-cx-refit-contract",  # with c_x drawn, the allowance's own error (--systematic 3)
     "head-cx-contract",  # the same at 6-35 mm with the yaw branch's share, --recommend
     "head-cx-contract-08",  # its 8 mm row: every seed's answer of record, converged or not
+    "head-cx-contract-rendered",  # head-cx-contract's seeds rendered through the edge stage
     "head-mount-contract",  # the two-distance mount on the allowance's own error model
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",

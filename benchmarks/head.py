@@ -244,6 +244,7 @@ def run_session(
                 base | {"model": m, "converged": False, "error": view.failure} for m in args.models
             ]
         edges, obs, meta = view.edges, view.obs, view.meta
+        base |= edge_truth(sim, obs)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(
         cross_validation=False, unstated_head="widen", systematic_psi_flip=args.psi_flip
@@ -258,6 +259,7 @@ def run_session(
             fit = linefit.fit_session(o, meta_m, replace(settings, cross_validation=cv))
             runtime = {"runtime_s": time.perf_counter() - t0}
             out = base | {"model": model} | fit_row(fit, sim.truth) | runtime
+            out |= {"fit_noise_px": fit.noise_px} if rendered else {}  # against edge_truth's
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
                 out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u)
@@ -273,6 +275,28 @@ def run_session(
                 out |= recommended_row(block, edges, meta_m, sim.truth, noise) | {"cv_ok": None}
             rows.append(out)
     return rows
+
+
+def edge_truth(sim, obs: dict) -> dict:
+    """sessions.csv's cells of a rendered session's edge positions against the truth: each
+    observation matched to the nearest true edge of its capture (`sim.sweeps`' u_true_px),
+    the rms of u_px - u_true (the edge stage's real noise, against the fit's noise_px), and
+    how many tracks meet more than one true edge (the tracker's swaps)."""
+    err, track, true_edge = [], [], []
+    row0 = 0
+    for stripe, sweep in enumerate(sim.sweeps, start=1):
+        u_true = sweep["u_true_px"]
+        sel = np.flatnonzero(obs["stripe"] == stripe)
+        near = np.abs(u_true[obs["row"][sel] - row0] - obs["u_px"][sel, None])
+        j = np.nanargmin(near, axis=1)
+        err.append(obs["u_px"][sel] - u_true[obs["row"][sel] - row0, j])
+        track.append(obs["edge"][sel] + stripe * (1 << 20))
+        true_edge.append(j + stripe * (1 << 20))
+        row0 += u_true.shape[0]
+    err, track, true_edge = (np.concatenate(v) for v in (err, track, true_edge))
+    tracks = np.unique(np.stack([track, true_edge]), axis=1)[0]  # one per (track, edge) met
+    swapped = int(np.count_nonzero(np.unique(tracks, return_counts=True)[1] > 1))
+    return {"edge_error_rms_px": float(np.sqrt(np.mean(err**2))), "tracks_swapped": swapped}
 
 
 def recommended_row(
@@ -498,6 +522,20 @@ def offset_words(args) -> str:
     )
 
 
+def data_words(args) -> str:
+    """The sessions' data in words: observation level, with the rendered seeds (or only
+    rendered seeds, `--seeds 0`)."""
+    if not args.seeds and args.rendered:
+        return (
+            f"every session rendered through the edge stage (`rendered`, {args.rendered} "
+            "seeds; no observation-level seeds)"
+        )
+    words = f"observation level ({EDGE_NOISE_PX} px edge noise)"
+    if args.rendered:
+        words += f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
+    return words
+
+
 def turntable_words(args) -> str:
     """The turntable error the sessions carry, in words."""
     share = f"{drawn_share(args):.3g} x " if args.whole_error else ""
@@ -609,13 +647,8 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, observation level "
-        f"({EDGE_NOISE_PX} px edge noise)"
-        + (
-            f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
-            if args.rendered
-            else ""
-        )
+        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, "
+        + data_words(args)
         + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
         "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
         "they differ between seeds)."

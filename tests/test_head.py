@@ -815,6 +815,26 @@ CONTRACT_08 = (  # docs/benchmarks/accuracy.md head-cx-contract's 8 mm sessions
 ).split()
 
 
+def test_the_benchmark_s_edge_truth_reads_the_noise_and_a_tracker_swap(workflow_config):
+    """benchmarks/head.py's `edge_truth` (a rendered seed's edge positions against the
+    truth): on an 8 mm observation-level session made with 0.05 px of Gaussian edge noise
+    it reads that noise (within 5 %) and no swap; a track whose later half is relabelled
+    as its neighbour's (a tracker swap) is counted, and only that one."""
+    from benchmarks import head as bench
+    from benchmarks import obsim
+
+    args = bench.parser().parse_args(CONTRACT_08)
+    sim = bench.simulated(workflow_config["simulation"], "08mm", 1, args, 5.0)[1]
+    obs = obsim.observe(sim, 0.05, np.random.default_rng(5))[1]
+    truth = bench.edge_truth(sim, obs)
+    assert truth["edge_error_rms_px"] == pytest.approx(0.05, rel=0.05)
+    assert truth["tracks_swapped"] == 0
+    edge = obs["edge"].copy()
+    track = np.flatnonzero((obs["stripe"] == 2) & (edge == 7))
+    edge[track[track.size // 2 :]] = 8
+    assert bench.edge_truth(sim, obs | {"edge": edge})["tracks_swapped"] == 1
+
+
 def test_a_yaw_search_end_that_did_not_converge_is_not_chosen(workflow_config):
     """Seed 8 of head-cx-contract's 8 mm sessions: the common yaw's chi^2 profile is flat,
     its lowest grid point the range's edge (+10 deg), and stage B from there runs on along
