@@ -38,7 +38,8 @@ sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigma
 (`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS.
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
-first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`),
+first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`; with
+`--seeds 0` rendered only; their rows carry `edge_truth`'s edge noise against the truth),
 `--recommend` the answer of record too (`recommended_row`), `--first-seed K` more
 seeds of a run, `--summarise CSV ..` one table of earlier runs' rows (no fits).
 """
