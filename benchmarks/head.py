@@ -40,7 +40,8 @@ sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigma
 (`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS.
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
-first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`),
+first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`; with
+`--seeds 0` rendered only; their rows carry `edge_truth`'s edge noise against the truth),
 `--recommend` the answer of record too (`recommended_row`), `--first-seed K` more
 seeds of a run, `--summarise CSV ..` one table of earlier runs' rows (no fits).
 """
@@ -246,6 +247,7 @@ def run_session(
                 base | {"model": m, "converged": False, "error": view.failure} for m in args.models
             ]
         edges, obs, meta = view.edges, view.obs, view.meta
+        base |= edge_truth(sim, obs)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
     settings = linefit.FitSettings(
         cross_validation=False,
@@ -264,6 +266,7 @@ def run_session(
             runtime = {"runtime_s": time.perf_counter() - t0}
             out = base | {"model": model} | fit_row(fit, sim.truth) | runtime
             out |= shape_columns(fit, sim) if out["converged"] else {}
+            out |= {"fit_noise_px": fit.noise_px} if rendered else {}  # against edge_truth's
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
                 out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, args.systematic)
@@ -301,6 +304,28 @@ def shape_columns(fit, sim) -> dict:
         out[f"shape_err_P{n}"] = err / p.accuracy_deg
         out[f"shape_z_P{n}"] = err / fit.sigmas[name]
     return out
+
+
+def edge_truth(sim, obs: dict) -> dict:
+    """sessions.csv's cells of a rendered session's edge positions against the truth: each
+    observation matched to the nearest true edge of its capture (`sim.sweeps`' u_true_px),
+    the rms of u_px - u_true (the edge stage's real noise, against the fit's noise_px), and
+    how many tracks meet more than one true edge (the tracker's swaps)."""
+    err, track, true_edge = [], [], []
+    row0 = 0
+    for stripe, sweep in enumerate(sim.sweeps, start=1):
+        u_true = sweep["u_true_px"]
+        sel = np.flatnonzero(obs["stripe"] == stripe)
+        near = np.abs(u_true[obs["row"][sel] - row0] - obs["u_px"][sel, None])
+        j = np.nanargmin(near, axis=1)
+        err.append(obs["u_px"][sel] - u_true[obs["row"][sel] - row0, j])
+        track.append(obs["edge"][sel] + stripe * (1 << 20))
+        true_edge.append(j + stripe * (1 << 20))
+        row0 += u_true.shape[0]
+    err, track, true_edge = (np.concatenate(v) for v in (err, track, true_edge))
+    tracks = np.unique(np.stack([track, true_edge]), axis=1)[0]  # one per (track, edge) met
+    swapped = int(np.count_nonzero(np.unique(tracks, return_counts=True)[1] > 1))
+    return {"edge_error_rms_px": float(np.sqrt(np.mean(err**2))), "tracks_swapped": swapped}
 
 
 def recommended_row(
@@ -550,6 +575,20 @@ def offset_words(args) -> str:
     )
 
 
+def data_words(args) -> str:
+    """The sessions' data in words: observation level, with the rendered seeds (or only
+    rendered seeds, `--seeds 0`)."""
+    if not args.seeds and args.rendered:
+        return (
+            f"every session rendered through the edge stage (`rendered`, {args.rendered} "
+            "seeds; no observation-level seeds)"
+        )
+    words = f"observation level ({EDGE_NOISE_PX} px edge noise)"
+    if args.rendered:
+        words += f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
+    return words
+
+
 def turntable_words(args) -> str:
     """The turntable error the sessions carry, in words."""
     share = f"{drawn_share(args):.3g} x " if args.whole_error else ""
@@ -678,13 +717,8 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, observation level "
-        f"({EDGE_NOISE_PX} px edge noise)"
-        + (
-            f" and {args.rendered} seeds rendered through the edge stage (`rendered`)"
-            if args.rendered
-            else ""
-        )
+        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, "
+        + data_words(args)
         + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
         "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
         "they differ between seeds)."
