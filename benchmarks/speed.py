@@ -15,7 +15,9 @@
 Timings are not results: they differ run to run and carry no provenance. The
 peak memory of a process tree is the largest sum, over one sample, of the
 resident set sizes of every process in it (shared pages count once per
-process, so it is an upper bound of the memory the tree needs); that of one
+process, so it is an upper bound of the memory the tree needs; sampled every
+MONITOR_INTERVAL_S, so a peak shorter than that can be missed, and the
+monitor's own CPU is recorded beside the run: `Run.monitor_cpu_s`); that of one
 process (`run_process`) is its own high-water mark (VmHWM, polled).
 """
 
@@ -47,6 +49,18 @@ OUTSIDE_STAGES = "session job outside its stages"
 ACROSS_SESSIONS = ("tables", "crosscheck", "aggregate_figures", "handover", "drift")
 STAGES = ("simulate", *SESSION_STAGES, OUTSIDE_STAGES, *ACROSS_SESSIONS)
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
+# what Snakemake sets in every job's environment (snakemake.shell: the job's threads):
+# in the benchmark's own job they are the outer run's, which a user's shell has not
+SNAKEMAKE_JOB_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "GOTO_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
+# the process-tree monitor's sampling interval (`run_monitored`), seconds
+MONITOR_INTERVAL_S = 0.2
 
 
 # ----------------------------------------------------------- process trees -----
@@ -63,10 +77,18 @@ def _start(cmd: Sequence, cwd, env, out) -> subprocess.Popen:
     )
 
 
+def user_environment(environ: Mapping[str, str]) -> dict[str, str]:
+    """`environ` without SNAKEMAKE_JOB_VARIABLES: the environment a user's own
+    `snakemake --cores 2` starts in, from that of a job of an outer Snakemake run (the
+    benchmark's), taken before the job set anything itself."""
+    return {k: v for k, v in environ.items() if k not in SNAKEMAKE_JOB_VARIABLES}
+
+
 @dataclass(frozen=True)
 class Run:
     """One monitored command: wall and CPU seconds (of the tree, and of the command's own
-    process: Snakemake's overhead), peak memory of its tree, exit status."""
+    process: Snakemake's overhead), peak memory of its tree, exit status; the monitor's
+    own CPU seconds (this process's, sampling every `interval_s`)."""
 
     wall_s: float
     cpu_s: float
@@ -76,6 +98,8 @@ class Run:
     samples: int
     load_before: tuple[float, float, float]
     load_after: tuple[float, float, float]
+    monitor_cpu_s: float = math.nan
+    interval_s: float = MONITOR_INTERVAL_S
 
 
 def tree_rss(root) -> int:
@@ -100,14 +124,16 @@ def run_monitored(
     cwd: str | Path | None = None,
     env: Mapping[str, str] | None = None,
     log_path: str | Path | None = None,
-    interval_s: float = 0.2,
+    interval_s: float = MONITOR_INTERVAL_S,
 ) -> Run:
     """Run `cmd` to completion, sampling its process tree's memory every `interval_s`.
 
     CPU seconds are the user + system time of every descendant that was waited
     for (all of them, for a command that waits for its children, as Snakemake
-    does); `own_cpu_s` is the command's own process at its last sample. stdout
-    and stderr go to `log_path` (else are discarded).
+    does); `own_cpu_s` is the command's own process at its last sample;
+    `monitor_cpu_s` this process's CPU meanwhile (the sampling: it runs beside the
+    command, on the same cores). stdout and stderr go to `log_path` (else are
+    discarded).
     """
     import resource
 
@@ -117,7 +143,7 @@ def run_monitored(
     load_before = os.getloadavg()
     out = open(log_path, "w") if log_path else subprocess.DEVNULL
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         proc = _start(cmd, cwd, env, out)
         root = psutil.Process(proc.pid)
         peak, samples, own = 0, 0, 0.0
@@ -130,13 +156,18 @@ def run_monitored(
                 pass
             samples += 1
             time.sleep(interval_s)
-        wall = time.perf_counter() - t0
+        wall, monitor = time.perf_counter() - t0, time.process_time() - c0
     finally:
         if log_path:
             out.close()
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return Run(wall, cpu, own, peak / 2**20, proc.returncode, samples, load_before, os.getloadavg())
+    peak_mb, load_after = peak / 2**20, os.getloadavg()
+    return Run(
+        *(wall, cpu, own, peak_mb, proc.returncode, samples, load_before, load_after),
+        monitor_cpu_s=monitor,
+        interval_s=interval_s,
+    )
 
 
 @dataclass(frozen=True)
@@ -579,9 +610,10 @@ rule noop_script:
 NOOP_SCRIPT = "open(snakemake.output[0], 'w').close()\n"
 
 
-def noop_run(snakemake, folder, kind: str, jobs: int, cores: int) -> Run:
+def noop_run(snakemake, folder, kind: str, jobs: int, cores: int, env=None) -> Run:
     """A Snakemake run of `jobs` no-op jobs (kind "shell": `touch`; "script": a Python
-    script that touches its output) in `folder`, from scratch."""
+    script that touches its output) in `folder`, from scratch, in environment `env`
+    (None: this process's)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "Snakefile").write_text(NOOP_SNAKEFILE)
@@ -594,7 +626,7 @@ def noop_run(snakemake, folder, kind: str, jobs: int, cores: int) -> Run:
         "--config", f"jobs={jobs}", f"kind={kind}",
         "--forceall",
     ]  # fmt: skip
-    return run_monitored(cmd, cwd=folder, log_path=folder / f"{kind}-{jobs}.log")
+    return run_monitored(cmd, cwd=folder, env=env, log_path=folder / f"{kind}-{jobs}.log")
 
 
 def python_executable() -> str:

@@ -178,13 +178,16 @@ class Measured:
 
 @dataclass(frozen=True)
 class Bench:
-    """Where and how the runs are made."""
+    """Where and how the runs are made. env: the Snakemake runs' environment (a user's:
+    `benchspeed.user_environment`), not this process's, which is the jobs' (the reruns
+    of their scripts run in it)."""
 
     root: Path
     snakefile: Path
     configfile: Path
     cores: int
     repeats: int
+    env: dict | None = None
 
     def snakemake(self, work: Path, override: dict, *extra) -> list:
         (work / "bench.yaml").write_text(yaml.safe_dump(override))
@@ -223,7 +226,7 @@ def simulate_pool(b: Bench, name: str, simulation: dict) -> tuple[Path, dict]:
     work.mkdir(parents=True)
     cmd = b.snakemake(work, {"simulation": simulation} if simulation else {}, "--until", "simulate")
     LOG.info("simulating %s in %s", name, work)
-    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
+    run = benchspeed.run_monitored(cmd, cwd=work, env=b.env, log_path=work / "run.log")
     text = _checked(run, work / "run.log", f"simulating {name}")
     row = _run_row(f"simulate {name}", "simulate", work / "data", run, text, b.cores)
     return work / "data", row
@@ -250,7 +253,7 @@ def workflow_run(
     extra = ["--skip-script-cleanup"] if keep_scripts else []
     cmd = b.snakemake(work, {"simulate": False, **(override or {})}, *extra)
     LOG.info("%s: %d sessions in %s", name, len(sessions), work)
-    run = benchspeed.run_monitored(cmd, cwd=work, log_path=work / "run.log")
+    run = benchspeed.run_monitored(cmd, cwd=work, env=b.env, log_path=work / "run.log")
     row = _run_row(name, series, data, run, _checked(run, work / "run.log", name), b.cores)
     LOG.info(
         "%s: %d jobs, %.1f s wall, %.1f s CPU (Snakemake %.1f s), peak %.0f MB, load %.1f",
@@ -274,6 +277,7 @@ def _run_row(name, series, data: Path, run: benchspeed.Run, text: str, cores: in
         "cpu_s": round(run.cpu_s, 2),
         "parallelism": round(run.cpu_s / run.wall_s, 2),
         "snakemake_cpu_s": round(run.own_cpu_s, 2),
+        "monitor_cpu_s": round(run.monitor_cpu_s, 2),
         "peak_rss_mb": round(run.peak_rss_mb, 1),
         "data_mb": round(benchspeed.tree_size_mb(data), 1),
         "load_before": round(run.load_before[0], 2),
@@ -458,7 +462,7 @@ def snakemake_noop(b: Bench, jobs: int) -> list[dict]:
     for kind in ("shell", "script"):
         for n in (1, jobs):
             folder = b.root / f"noop-{kind}-{n}"
-            run = benchspeed.noop_run(SNAKEMAKE, folder, kind, n, b.cores)
+            run = benchspeed.noop_run(SNAKEMAKE, folder, kind, n, b.cores, b.env)
             _checked(run, folder / f"{kind}-{n}.log", f"the no-op {kind} run")
             rows.append(
                 {
@@ -644,7 +648,7 @@ def figures_run(b: Bench, work: Path, data: Path, run_row: dict, m: Measured) ->
     cmd = b.snakemake(work, {"simulate": False}, "figures")
     LOG.info("figures of %s in %s", run_row["run"], work)
     log = work / "figures.log"
-    run = benchspeed.run_monitored(cmd, cwd=work, log_path=log)
+    run = benchspeed.run_monitored(cmd, cwd=work, env=b.env, log_path=log)
     name = f"{run_row['run']}: snakemake figures"
     row = _run_row(name, "figures", data, run, _checked(run, log, name), b.cores)
     m.runs.append(row)
@@ -722,11 +726,15 @@ def run(
     simulation: dict | None = None,
     scratch: str | Path | None = None,
     keep_scratch: bool = False,
+    environment: dict | None = None,
 ) -> Measured:
     """Every measurement of the benchmark, written into `outputs` (keys of OUTPUTS).
     settings: config `benchmarks.speed` (None: the reduced configuration), simulation: the
-    config's `simulation` block; quick: the QUICK sizes instead."""
+    config's `simulation` block; quick: the QUICK sizes instead. environment: the one the
+    benchmark was started in, before it set the jobs' (None: this process's now); the
+    Snakemake runs get it as a user's shell has it (`benchspeed.user_environment`)."""
     sizes = QUICK if quick else sizes_from_settings(settings, simulation)
+    env = benchspeed.user_environment(os.environ if environment is None else environment)
     # every process it starts runs BLAS on one thread, as the workflow's jobs do: the rule
     # holds every core, and Snakemake sets OMP/OPENBLAS/MKL_NUM_THREADS to its threads
     config.set_job_environment()
@@ -734,7 +742,10 @@ def run(
     if root.exists() and any(root.iterdir()):
         shutil.rmtree(root)
     root.mkdir(parents=True, exist_ok=True)
-    b = Bench(root, Path(snakefile).resolve(), Path(configfile).resolve(), cores, sizes.repeats)
+    b = Bench(
+        *(root, Path(snakefile).resolve(), Path(configfile).resolve(), cores, sizes.repeats),
+        env=env,
+    )
     git = provenance.git_state()
     sizes_info = sizes_row(sizes, cores)
     sizes_info["commit"] = git["commit"][:7] + (" with uncommitted changes" if git["dirty"] else "")

@@ -53,8 +53,8 @@ JOB_STAGES = (*CALIBRATE, "certificate")  # rule session's stages
 COLUMNS = {
     "workflow": [
         "run", "series", "sessions", "captures", "megapixels", "jobs", "cores", "wall_s",
-        "cpu_s", "parallelism", "snakemake_cpu_s", "peak_rss_mb", "data_mb", "load_before",
-        "load_after", "session_figures",
+        "cpu_s", "parallelism", "snakemake_cpu_s", "monitor_cpu_s", "peak_rss_mb", "data_mb",
+        "load_before", "load_after", "session_figures",
     ],
     "stages": ["run", "rule", "job", "s", "cpu_s", "max_rss_mb"],
     "stage_summary": [
@@ -217,11 +217,22 @@ def _ratio_findings(m) -> list[str]:
         f"seconds {f['workflow_cpu_per_session_s']:.2f} s against "
         f"{f['floor_cpu_per_session_s']:.3f} s per session: {f['cpu_ratio']:.0f}x. Load "
         f"average {f['load']:.1f} on "
-        f"{m.info.get('usable_cores')} cores.",
+        f"{m.info.get('usable_cores')} cores.{_monitor_note(d)}",
         *figures,
         f"- **Where it goes** (the jobs' and stages' timing files, share of all jobs' seconds): "
         f"{top}.",
     ]
+
+
+def _monitor_note(run: dict) -> str:
+    """The process-tree monitor's own CPU beside a run (when its row has it)."""
+    cpu = run.get("monitor_cpu_s")
+    if cpu is None or not math.isfinite(cpu):
+        return ""
+    return (
+        f" The monitor beside it (the process tree's memory sampled every "
+        f"{benchspeed.MONITOR_INTERVAL_S:g} s) took {cpu:.2f} s CPU."
+    )
 
 
 def _floor_findings(m) -> list[str]:

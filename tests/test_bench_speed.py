@@ -9,6 +9,11 @@ Proves:
   and a grandchild each holding memory), and its CPU time is counted;
 - the peak memory of one process is its own, not the high-water mark of the
   large process that started it (which Linux's ru_maxrss would report);
+- the monitor samples a known child at its interval and states its own CPU, which
+  is a small part of the child's time (it does not take a core beside the run);
+- the Snakemake runs the benchmark times start in a user's environment: of a job of
+  an outer Snakemake run (the benchmark's own), only what Snakemake set for the job
+  (its thread variables) differs from the shell it was started from, and those go;
 - `python -X importtime` output is read into seconds per top-level package and
   the modules imported at the top;
 - config benchmarks.speed gives the benchmark's sizes (the reduced configuration
@@ -35,8 +40,10 @@ machine can break: they are marked `bench`, left out of `make test`, run by `mak
 
 import csv
 import math
+import os
 import subprocess
 import sys
+import tempfile
 import textwrap
 from pathlib import Path
 
@@ -143,6 +150,50 @@ def test_peak_memory_is_summed_over_the_process_tree(tmp_path):
     assert run.returncode == 0 and run.wall_s >= 1.5 and run.samples > 5
     assert run.peak_rss_mb > 290  # two processes holding 150 MB each
     assert run.cpu_s > 0
+
+
+@pytest.mark.bench
+def test_the_monitor_samples_at_its_interval_and_states_its_cost(tmp_path):
+    hold = "a = bytearray(100 * 2**20); a[::4096] = b'x' * len(a[::4096]); time.sleep(2.0)"
+    run = benchspeed.run_monitored(
+        [sys.executable, "-c", "import time\n" + hold], log_path=tmp_path / "log", interval_s=0.1
+    )
+    assert run.returncode == 0 and run.interval_s == 0.1 and run.peak_rss_mb > 100
+    assert 10 <= run.samples <= run.wall_s / 0.1 + 1  # one sample per interval, no more
+    assert 0 < run.monitor_cpu_s < 0.1 * run.wall_s, run  # a tenth of a core would fail
+
+
+def test_the_timed_runs_get_a_users_environment(tmp_path):
+    (tmp_path / "Snakefile").write_text(
+        textwrap.dedent(
+            """
+            rule all:
+                output: "env.yaml"
+                threads: workflow.cores
+                script: "env.py"
+            """
+        )
+    )
+    (tmp_path / "env.py").write_text(  # a `script:` job, as rule bench_speed's
+        "import os, yaml\nyaml.safe_dump(dict(os.environ), open(snakemake.output[0], 'w'))\n"
+    )
+    shell = {k: v for k, v in os.environ.items() if k not in benchspeed.SNAKEMAKE_JOB_VARIABLES}
+    subprocess.run(
+        [SNAKEMAKE, "--cores", "2", "-q"],
+        cwd=tmp_path,
+        env=shell,
+        check=True,
+        capture_output=True,
+    )
+    job = yaml.safe_load((tmp_path / "env.yaml").read_text())
+
+    def differ(env):  # the shell's bookkeeping (the last command, the folder) aside
+        return {k for k in set(env) | set(shell) if env.get(k) != shell.get(k)} - {"_", "PWD"}
+
+    assert set(benchspeed.SNAKEMAKE_JOB_VARIABLES) <= differ(job)  # the outer job's
+    user = benchspeed.user_environment(job)
+    # all that is left: the temporary folder Snakemake names, the one tempfile uses anyway
+    assert {user.get(k) for k in differ(user)} <= {tempfile.gettempdir()}, differ(user)
 
 
 def test_one_process_peak_memory_is_its_own(tmp_path):
