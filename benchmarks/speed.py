@@ -78,9 +78,13 @@ def _start(cmd: Sequence, cwd, env, out) -> subprocess.Popen:
 
 
 def user_environment(environ: Mapping[str, str]) -> dict[str, str]:
-    """`environ` without SNAKEMAKE_JOB_VARIABLES: the environment a user's own
-    `snakemake --cores 2` starts in, from that of a job of an outer Snakemake run (the
-    benchmark's), taken before the job set anything itself."""
+    """The environment a user's own `snakemake --cores 2` starts in, from that of a job of
+    an outer Snakemake run of the workflow (the benchmark's): without
+    SNAKEMAKE_JOB_VARIABLES and the jobs' settings the workflow put there
+    (`linecal.jobenv.without_job_settings`)."""
+    from linecal import jobenv
+
+    environ = jobenv.without_job_settings(environ)
     return {k: v for k, v in environ.items() if k not in SNAKEMAKE_JOB_VARIABLES}
 
 

@@ -726,18 +726,17 @@ def run(
     simulation: dict | None = None,
     scratch: str | Path | None = None,
     keep_scratch: bool = False,
-    environment: dict | None = None,
 ) -> Measured:
     """Every measurement of the benchmark, written into `outputs` (keys of OUTPUTS).
     settings: config `benchmarks.speed` (None: the reduced configuration), simulation: the
-    config's `simulation` block; quick: the QUICK sizes instead. environment: the one the
-    benchmark was started in, before it set the jobs' (None: this process's now); the
-    Snakemake runs get it as a user's shell has it (`benchspeed.user_environment`)."""
+    config's `simulation` block; quick: the QUICK sizes instead. The Snakemake runs start in
+    a user's environment (`benchspeed.user_environment`), its other processes in this one's
+    (the jobs')."""
     sizes = QUICK if quick else sizes_from_settings(settings, simulation)
-    env = benchspeed.user_environment(os.environ if environment is None else environment)
     # every process it starts runs BLAS on one thread, as the workflow's jobs do: the rule
     # holds every core, and Snakemake sets OMP/OPENBLAS/MKL_NUM_THREADS to its threads
     config.set_job_environment()
+    env = benchspeed.user_environment(os.environ)  # the Snakemake runs': a user's shell's
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="linecal-speed-"))
     if root.exists() and any(root.iterdir()):
         shutil.rmtree(root)

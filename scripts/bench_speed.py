@@ -3,14 +3,10 @@
 BLAS on one thread in this process (its in-process fit timings) and in every process it
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
 threads (every core), which would time the fit and the reruns on two BLAS threads. The
-workflow runs it times start in the environment this job started in (less those thread
-variables), as a user's `snakemake --cores 2` does."""
-
-import os
+workflow runs it times start in a user's environment (benchmarks.speed.user_environment)."""
 
 from linecal import jobenv
 
-USER_ENVIRONMENT = dict(os.environ)  # before the jobs' settings (below)
 jobenv.set_job_environment()  # before numpy is imported (below)
 
 from benchmarks import speed_benchmark  # noqa: E402
@@ -26,6 +22,5 @@ run_rule(
         cores=int(snakemake.params.cores),
         settings=dict(snakemake.params.settings),
         simulation=dict(snakemake.params.simulation),
-        environment=USER_ENVIRONMENT,
     ),
 )

@@ -52,7 +52,7 @@ import yaml
 
 from benchmarks import speed as benchspeed
 from benchmarks import speed_benchmark, speed_report
-from linecal import audit, config
+from linecal import audit, config, jobenv
 from linecal.plots import SESSION_FIGURES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -164,9 +164,14 @@ def test_the_monitor_samples_at_its_interval_and_states_its_cost(tmp_path):
 
 
 def test_the_timed_runs_get_a_users_environment(tmp_path):
+    # an outer run of a workflow that sets the jobs' environment (as rules/common.smk
+    # does), and a `script:` job of every core in it (as rule bench_speed)
     (tmp_path / "Snakefile").write_text(
         textwrap.dedent(
             """
+            from linecal import jobenv
+            jobenv.set_job_environment()
+
             rule all:
                 output: "env.yaml"
                 threads: workflow.cores
@@ -174,16 +179,14 @@ def test_the_timed_runs_get_a_users_environment(tmp_path):
             """
         )
     )
-    (tmp_path / "env.py").write_text(  # a `script:` job, as rule bench_speed's
+    (tmp_path / "env.py").write_text(
         "import os, yaml\nyaml.safe_dump(dict(os.environ), open(snakemake.output[0], 'w'))\n"
     )
-    shell = {k: v for k, v in os.environ.items() if k not in benchspeed.SNAKEMAKE_JOB_VARIABLES}
+    shell = jobenv.without_job_settings(os.environ)  # a user's (this test's has them)
+    shell = {k: v for k, v in shell.items() if k not in benchspeed.SNAKEMAKE_JOB_VARIABLES}
+    shell["MALLOC_TRIM_THRESHOLD_"] = "1048576"  # a user's own setting
     subprocess.run(
-        [SNAKEMAKE, "--cores", "2", "-q"],
-        cwd=tmp_path,
-        env=shell,
-        check=True,
-        capture_output=True,
+        [SNAKEMAKE, "--cores", "2", "-q"], cwd=tmp_path, env=shell, check=True, capture_output=True
     )
     job = yaml.safe_load((tmp_path / "env.yaml").read_text())
 
@@ -191,9 +194,11 @@ def test_the_timed_runs_get_a_users_environment(tmp_path):
         return {k for k in set(env) | set(shell) if env.get(k) != shell.get(k)} - {"_", "PWD"}
 
     assert set(benchspeed.SNAKEMAKE_JOB_VARIABLES) <= differ(job)  # the outer job's
+    assert "NUMPY_MADVISE_HUGEPAGE" in differ(job)  # the workflow's, for its jobs
     user = benchspeed.user_environment(job)
     # all that is left: the temporary folder Snakemake names, the one tempfile uses anyway
     assert {user.get(k) for k in differ(user)} <= {tempfile.gettempdir()}, differ(user)
+    assert user["MALLOC_TRIM_THRESHOLD_"] == "1048576"
 
 
 def test_one_process_peak_memory_is_its_own(tmp_path):

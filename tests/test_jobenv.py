@@ -5,7 +5,10 @@ What the tests prove, in child processes started with and without them:
   fresh zeroed pages each time without them (glibc maps it on its own), and is reused
   from the heap with them: a tenth of the page faults or fewer;
 - set_job_environment sets them for the processes it starts and keeps a user's own
-  (the variables, or glibc.malloc tunables).
+  (the variables, or glibc.malloc tunables);
+- with numpy's tool submodules deferred (defer_numpy_tools), importing scipy.linalg (as a
+  job's fit and numba's kernels do) runs neither f2py nor numpy.testing, which still work
+  at their first use; without it, it runs both.
 """
 
 from __future__ import annotations
@@ -60,3 +63,28 @@ def test_set_job_environment_keeps_a_users_own(monkeypatch):
     monkeypatch.setenv("GLIBC_TUNABLES", "glibc.malloc.mmap_threshold=1048576")
     jobenv.set_job_environment()
     assert not any(k in os.environ for k in jobenv.GLIBC_MALLOC)
+
+
+DEFERRED = """
+import sys
+from linecal import jobenv
+if sys.argv[1] == "deferred":
+    jobenv.defer_numpy_tools()
+import scipy.linalg
+ran = [m for m in ("numpy.f2py.f2py2e", "numpy.testing._private.utils") if m in sys.modules]
+print(" ".join(ran) or "-")
+import numpy
+numpy.testing.assert_equal(scipy.linalg.det([[2.0, 0.0], [0.0, 3.0]]), 6.0)
+from numpy.f2py import crackfortran  # noqa: F401
+assert callable(numpy.f2py.run_main)
+"""
+
+
+@pytest.mark.parametrize(
+    "mode, ran", [("deferred", "-"), ("plain", "numpy.f2py.f2py2e numpy.testing._private.utils")]
+)
+def test_numpy_tools_run_only_when_used(mode, ran):
+    out = subprocess.run(
+        [sys.executable, "-c", DEFERRED, mode], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.splitlines()[0] == ran, out.stdout

@@ -37,6 +37,9 @@ NUMPY_NO_HUGEPAGES = {"NUMPY_MADVISE_HUGEPAGE": "0"}
 # A user's own setting is kept (these variables, or glibc.malloc tunables).
 GLIBC_MALLOC = {"MALLOC_MMAP_THRESHOLD_": str(64 << 20), "MALLOC_TRIM_THRESHOLD_": str(256 << 20)}
 
+# everything set_job_environment may set, at the value it sets
+JOB_SETTINGS = {**BLAS_ONE_THREAD, **NUMPY_NO_HUGEPAGES, **GLIBC_MALLOC}
+
 
 def set_job_environment() -> None:
     """BLAS_ONE_THREAD in this process's environment (and its children's), and
@@ -49,6 +52,13 @@ def set_job_environment() -> None:
     if "glibc.malloc." not in os.environ.get("GLIBC_TUNABLES", ""):
         for key, value in GLIBC_MALLOC.items():
             os.environ.setdefault(key, value)
+
+
+def without_job_settings(environ) -> dict[str, str]:
+    """`environ` less every JOB_SETTINGS variable at the value set_job_environment gives
+    it: the environment before a process set the jobs' (a user's own, other values,
+    kept), e.g. the one a user's `snakemake` starts in, from a job of the workflow."""
+    return {k: v for k, v in environ.items() if JOB_SETTINGS.get(k) != v}
 
 
 def compile_package(package: str | Path | None = None) -> int:
@@ -87,6 +97,32 @@ def compile_package(package: str | Path | None = None) -> int:
             continue  # a read-only install: its imports compile as before
         compiled += 1
     return compiled
+
+
+# numpy's tool submodules that scipy's import touches (its array-API layer copies every
+# public name of numpy, and numpy imports a submodule at its first access): f2py, the
+# Fortran wrapper generator, and testing (unittest with it). No job uses them.
+NUMPY_TOOLS = ("numpy.f2py", "numpy.testing")
+
+
+def defer_numpy_tools() -> None:
+    """NUMPY_TOOLS as lazy modules (importlib.util.LazyLoader): each runs at its first
+    attribute access instead of when scipy's import copies numpy's names. A job calls it
+    before scipy is first imported (`linecal.workflow.stage.run_rule`); one already
+    imported is left as it is."""
+    import importlib.util
+
+    import numpy
+
+    for name in NUMPY_TOOLS:
+        spec = None if name in sys.modules else importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:
+            continue
+        spec.loader = importlib.util.LazyLoader(spec.loader)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        setattr(numpy, name.rpartition(".")[2], module)  # numpy's own lookup imports it
+        spec.loader.exec_module(module)
 
 
 @contextlib.contextmanager

@@ -142,10 +142,14 @@ GC_THRESHOLD = (20000, 10, 10)
 def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None = None) -> NoReturn:
     """Run one rule's work under Snakemake: log, exit status (`guard`, with `on_failure`
     for a stage). The stage is the rule's name; its log the rule's first `log:` file.
-    The job's process collects garbage less often (GC_THRESHOLD) and ends without the
-    collector's teardown (`freeze_at_exit`)."""
+    The job's process collects garbage less often (GC_THRESHOLD), imports numpy's tool
+    submodules only if it uses them (`linecal.jobenv.defer_numpy_tools`) and ends without
+    the collector's teardown (`freeze_at_exit`)."""
+    from linecal import jobenv
+
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
     start(snakemake.rule, log_path)
+    jobenv.defer_numpy_tools()
     gc.set_threshold(*GC_THRESHOLD)
     freeze_at_exit()
     sys.exit(guard(func, snakemake.rule, on_failure))
