@@ -277,7 +277,7 @@ def _run_row(name, series, data: Path, run: benchspeed.Run, text: str, cores: in
         "cpu_s": round(run.cpu_s, 2),
         "parallelism": round(run.cpu_s / run.wall_s, 2),
         "snakemake_cpu_s": round(run.own_cpu_s, 2),
-        "monitor_cpu_s": round(run.monitor_cpu_s, 2),
+        "monitor_cpu_s": round(run.monitor_cpu_s, 3),
         "peak_rss_mb": round(run.peak_rss_mb, 1),
         "data_mb": round(benchspeed.tree_size_mb(data), 1),
         "load_before": round(run.load_before[0], 2),

@@ -340,6 +340,7 @@ def test_quick_benchmark_writes_every_file(quick):
     md = (quick / "summary.md").read_text()
     words = ["Against the floor", "Where it goes", "Per-job floor", "Snakemake's own", "Scale"]
     words += ["One job per session", "Edge extraction", "Configuration: cores 2"]
+    words += ["The monitor beside it"]
     for w in words:
         assert w in md, w
 
@@ -364,6 +365,8 @@ def test_quick_workflow_runs_and_floors_are_sane(quick):
     # one job per session: fewer jobs than one per stage (2 sessions x 5 stages, figures)
     assert int(runs["default"]["jobs"]) < int(runs["default, one job per stage"]["jobs"])
     assert all(50 < float(r["peak_rss_mb"]) < 20_000 for r in timed)
+    # the monitor beside each run: measured, and far from a tenth of a core
+    assert all(0 <= float(r["monitor_cpu_s"]) < 0.1 * float(r["wall_s"]) for r in timed)
     floors = {f["run"]: f for f in read_csv(quick / "floor.csv")}
     assert set(floors) == {r["run"] for r in timed}
     positive(floors.values(), "floor_wall_s", "floor_cpu_s", "decode_pass_s", "ratio", "load")
