@@ -121,7 +121,7 @@ def defer_numpy_tools() -> None:
         spec.loader = importlib.util.LazyLoader(spec.loader)
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module
-        setattr(numpy, name.rpartition(".")[2], module)  # numpy's own lookup imports it
+        setattr(numpy, name.rpartition(".")[2], module)  # else numpy's __getattr__ imports it
         spec.loader.exec_module(module)
 
 

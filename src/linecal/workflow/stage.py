@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import NoReturn
 
+from linecal import jobenv
 from linecal.errors import LinecalError
 
 LOGGER = "linecal"  # the parent of every module's logger
@@ -145,8 +146,6 @@ def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None 
     The job's process collects garbage less often (GC_THRESHOLD), imports numpy's tool
     submodules only if it uses them (`linecal.jobenv.defer_numpy_tools`) and ends without
     the collector's teardown (`freeze_at_exit`)."""
-    from linecal import jobenv
-
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
     start(snakemake.rule, log_path)
     jobenv.defer_numpy_tools()
