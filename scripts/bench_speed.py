@@ -2,7 +2,8 @@
 
 BLAS on one thread in this process (its in-process fit timings) and in every process it
 starts, as in the workflow's jobs: Snakemake sets the thread variables to the rule's
-threads (every core), which would time the fit and the reruns on two BLAS threads."""
+threads (every core), which would time the fit and the reruns on two BLAS threads. The
+workflow runs it times start in a user's environment (benchmarks.speed.user_environment)."""
 
 from linecal import jobenv
 
