@@ -269,7 +269,8 @@ def run_session(
             out |= {"fit_noise_px": fit.noise_px} if rendered else {}  # against edge_truth's
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
-                out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, args.systematic)
+                shapes, drawn = args.systematic, board_drawn_deg(spec)
+                out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, shapes, drawn)
             if cv:  # converged or not: the calibration stage's answer of record
                 sigma_u = fit.noise_px if rendered else noise
                 out |= recommended_row(fit.to_dict(), edges, meta_m, sim.truth, sigma_u)
@@ -416,8 +417,23 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     return [row]
 
 
+def board_drawn_deg(spec: dict) -> tuple[float, float]:
+    """(common yaw, each stripe's normal): the 1-sigmas (deg) with which the simulator
+    drew the board about the fit's prior mean: no common yaw, each stripe's yaw normal
+    with sigma geometry.board_yaw_sigma_deg (`simulate`'s `_place_stripe`; its mean
+    board_yaw_deg, 0 in the catalog, is not a draw)."""
+    return 0.0, float(spec["geometry"]["board_yaw_sigma_deg"])
+
+
 def _bound(
-    fit, obs: dict, meta: dict, truth: dict, settings, noise_px: float, shapes: int = 0
+    fit,
+    obs: dict,
+    meta: dict,
+    truth: dict,
+    settings,
+    noise_px: float,
+    shapes: int = 0,
+    board_drawn_deg: tuple[float, float] | None = None,
 ) -> dict:
     """The Cramer-Rao bound of the extended model at the truth, with the fit's free
     globals and psi_s (`linefit.cramer_rao_bound`), at edge noise noise_px; a global
@@ -425,7 +441,9 @@ def _bound(
     (`held`: the Bayesian bound; held by the settings or the missing distance: held);
     with `shapes` (the sessions drawn with --systematic) the smooth error's Legendre
     amplitudes too, each with its prior (`shapes`), and the per-capture bound without
-    them in the `_iid_` cells, each amplitude's sd after the data in `shape_sd_Pn`."""
+    them in the `_iid_` cells, each amplitude's sd after the data in `shape_sd_Pn`; with
+    `board_drawn_deg` the fit's expected spread at the simulator's board (`at_draw`) in
+    the `_at_draw_` cells."""
     b = linefit.cramer_rao_bound(
         obs,
         meta,
@@ -436,8 +454,11 @@ def _bound(
         psi_free=fit.psi_free,
         held=tuple(fit.held),
         shapes=shapes,
+        board_drawn_deg=board_drawn_deg,
     )
     out = {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"], "model_rms_px": b["model_rms_px"]}
+    if "at_draw" in b:
+        out |= {f"{q}_at_draw_px": b["at_draw"][q] for q in ("fx", "u0")}
     if b["shape_sd"]:
         out |= {f"{q}_bound_iid_px": b["without_shapes"][q] for q in ("fx", "u0")}
         out |= {f"shape_sd_P{n}": sd for n, sd in enumerate(b["shape_sd"], start=1)}
@@ -503,6 +524,15 @@ def _iid_ratios(spread: float, u_spread: float, sel: list[dict]) -> str:
     """A table cell: fx and u0 spread over the rms of the per-capture bounds (the smooth
     error known: `_bound`'s `_iid_` cells), or - where the bound had no shapes."""
     fx, u0 = _stats(sel, "fx_bound_iid_px"), _stats(sel, "u0_bound_iid_px")
+    if not fx.size:
+        return " - |"
+    return f" {spread / _rms(fx):.2f}, {u_spread / _rms(u0):.2f} |"
+
+
+def _at_draw_ratios(spread: float, u_spread: float, sel: list[dict]) -> str:
+    """A table cell: fx and u0 spread over the rms of the fit's expected spreads at the
+    simulator's board (`_bound`'s `_at_draw_` cells), or - where not computed."""
+    fx, u0 = _stats(sel, "fx_at_draw_px"), _stats(sel, "u0_at_draw_px")
     if not fx.size:
         return " - |"
     return f" {spread / _rms(fx):.2f}, {u_spread / _rms(u0):.2f} |"
@@ -620,7 +650,10 @@ def bound_words(args) -> str:
         f"P1..P{args.systematic} amplitudes, each a nuisance parameter with its prior "
         "(normal, sigma turntable.accuracy_deg at the sweep's ends: the contract's error "
         "model); the per-capture bound: the same with the smooth error known (the bound "
-        "without `shapes`)."
+        "without `shapes`); expected at the drawn board: the fit's spread the bound's model "
+        "predicts where the board is drawn as the simulator draws it (each stripe's yaw "
+        "normal with sigma geometry.board_yaw_sigma_deg, no common yaw: the yaw prior's "
+        "mean) rather than from the fit's prior (common yaw 10 deg; `at_draw`, not a bound)."
     )
 
 
@@ -637,10 +670,11 @@ def table(rows: list[dict], args) -> list[str]:
         "| u0 z: rms, max abs "
         "| tilt offset z: rms, max abs | roll: max abs z | fx spread / bound "
         "| u0 spread / bound | spread / per-capture bound: fx, u0 "
+        "| spread / expected at the drawn board: fx, u0 "
         "| mean fx sigma shares: free, held, systematic, yaw branch (px) "
         "| today widened: max abs z fx, u0 | recommended: max abs z fx, u0 |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- "
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     row_keys = list(dict.fromkeys(r["row"] for r in rows))
     datas = list(dict.fromkeys(r.get("data", "observations") for r in rows))
@@ -667,7 +701,7 @@ def table(rows: list[dict], args) -> list[str]:
         zf, zu = _stats(sel, "fx_z"), _stats(sel, "u0_z")
         zt, zr = _stats(sel, "tilt_offset_z"), _stats(sel, "roll_z")
         if not fx.size:
-            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 18 + _recommended_z(sel))
+            out.append(f"{lead} 0 of {len(sel)} |" + " |" * 19 + _recommended_z(sel))
             continue
         spread = float(np.std(fx, ddof=1)) if fx.size > 1 else math.nan
         u_spread = float(np.std(u0, ddof=1)) if u0.size > 1 else math.nan
@@ -683,6 +717,7 @@ def table(rows: list[dict], args) -> list[str]:
             + _ratio(spread, _stats(sel, "fx_bound_px"))
             + _ratio(u_spread, _stats(sel, "u0_bound_px"))
             + _iid_ratios(spread, u_spread, sel)
+            + _at_draw_ratios(spread, u_spread, sel)
             + " {:.3g}, {:.3g}, {:.3g}, {:.3g} |".format(*(_mean(sel, k) for k in SHARES))
             + _widened_z(sel)
             + _recommended_z(sel)

@@ -74,7 +74,7 @@ SHAPES = 3  # mrcal_fit systematic_pan_shapes' default: the contract's P1..P3
 NAMES = ("fx", "u0", "k1", "k2", "c_z", "c_x", "tilt_offset")
 
 
-def _exact_problem(workflow_config, accuracy_scale=10.0):
+def _exact_problem(workflow_config, accuracy_scale=10.0, axis_offset_mm=(0.8, 6.0)):
     """(problem, lay, state, meta, ideal, truth): a small 8 mm pan-over-tilt session (3
     stripes, stride 64), noise-free edges, the readings put back on the physical pan (the
     simulator's per-capture errors taken out: each draw below brings its own), psi_s
@@ -94,7 +94,7 @@ def _exact_problem(workflow_config, accuracy_scale=10.0):
     spec["turntable"]["sweep_stride_steps"] = 64
     spec["turntable"]["accuracy_deg"] *= accuracy_scale
     spec["head"] = dict(HEAD)
-    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    spec["geometry"]["axis_offset_mm"] = list(axis_offset_mm)
     sim = simulate.simulate_session(spec, seeds, make_image=False)
     ideal = obsim.observe(sim, 0.0, np.random.default_rng(0))[1]
     truth = obsim.truth_geometry(sim)
@@ -260,3 +260,65 @@ def test_the_benchmark_s_table_shows_both_bounds_where_the_sessions_carry_the_sh
     assert fx == pytest.approx(2.0, rel=0.1) and u0 == pytest.approx(2.0, rel=0.1)
     assert float(with_shapes[column - 2]) == pytest.approx(1.0, rel=0.1)  # over the bound
     assert without[column] == "-"
+
+
+def test_a_board_drawn_near_its_prior_s_mean_leaves_the_estimator_below_the_bound(
+    workflow_config,
+):
+    """psi_s free, the shapes unknown: P2 and P3 trade with the board's common yaw, which
+    the data then fix poorly, so the yaw prior's 10 deg enters the Bayesian bound's fx.
+    A board drawn as the simulator draws it (no common yaw, each stripe's normal 0.2 deg
+    off facing its edges) leaves the estimator near the prior's mean: the linear MAP step
+    at the truth (dense Jacobian, the shapes' columns by finite differences, as above) over
+    600 draws of the shapes, the per-capture errors, the edge noise and the stripes'
+    normals has `at_draw`'s fx and u0 spread within 10 %, and fx's is well below the
+    bound's (the bound is the spread where the yaw is drawn from its 10 deg prior)."""
+    from dataclasses import replace
+
+    from linecal.linefit import FitSettings, cramer_rao_bound, jacobian, residuals
+    from linecal.linefit.layout import layout
+    from linecal.linefit.observability import systematic_shapes_deg
+
+    # c_x at the contract's held 1-sigma, c_z 0 (the 8 mm catalog's): psi_s free
+    problem, lay0, state, meta, ideal, truth = _exact_problem(workflow_config, 1.0, (CX_MM, 0.0))
+    settings = FitSettings(cross_validation=False)
+    stripe_deg = 0.2
+    lay = layout(problem, lay0.g_free, True, True, lay0.active_mask)
+    state = replace(state, psi_prior=state.psi)  # the truth at the board prior's mean
+    kw = {"psi_free": lay.psi_free, "shapes": SHAPES, "board_drawn_deg": (0.0, stripe_deg)}
+    b = cramer_rao_bound(ideal, meta, truth, 0.03, NAMES, settings, **kw)
+    shapes_deg = systematic_shapes_deg(problem, SHAPES)
+
+    def r_of(p):
+        return residuals(p, layout(p, lay.g_free, True, True, lay.active_mask), state)
+
+    J = jacobian(problem, lay, state).toarray()
+    h = 1e-3
+    J_t = np.column_stack(
+        [
+            r_of(_shifted(problem, shapes_deg, h * np.eye(SHAPES)[n]))
+            - r_of(_shifted(problem, shapes_deg, -h * np.eye(SHAPES)[n]))
+            for n in range(SHAPES)
+        ]
+    ) / (2 * h)
+    A = np.block([[J, J_t], [np.zeros((SHAPES, J.shape[1])), np.eye(SHAPES)]])
+    names = list(lay.free_names)
+    rows = [names.index("fx"), names.index("u0")]
+    map_rows = np.linalg.solve(A.T @ A, A.T)[rows]
+    psi_rows = lay.active.size + np.arange(lay.n_psi_free)  # `board_prior`'s psi_s rows
+    rng = np.random.default_rng(11)
+    est = []
+    for _ in range(600):
+        pan = rng.normal(0.0, problem.sigma_pan_rad, problem.n_captures)[problem.obs_capture]
+        p = _shifted(
+            problem, shapes_deg, rng.normal(size=SHAPES), pan, rng.normal(0, 0.03, problem.n_obs)
+        )
+        r = r_of(p)
+        r[psi_rows] += rng.normal(0.0, np.radians(stripe_deg), lay.n_psi_free) / (
+            problem.sigma_psi_rad
+        )
+        est.append(-map_rows @ np.r_[r, np.zeros(SHAPES)])
+    spread = np.std(est, axis=0, ddof=1)
+    for j, q in enumerate(("fx", "u0")):
+        assert spread[j] == pytest.approx(b["at_draw"][q], rel=0.1), q
+    assert b["fx"] > 1.5 * spread[0]  # the yaw prior's share of the bound: not rounding

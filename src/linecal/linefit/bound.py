@@ -4,6 +4,8 @@
     crb["fx"], crb["covariance"], crb["model_rms_px"]
     crb = cramer_rao_bound(..., shapes=settings.systematic_pan_shapes)  # the contract's
     crb["fx"], crb["without_shapes"]["fx"]  # with the smooth error; the per-capture alone
+    crb = cramer_rao_bound(..., board_drawn_deg=(0.0, 0.2))  # the board as it was drawn
+    crb["at_draw"]["fx"]  # the fit's expected spread there (not a bound)
 
 The accuracy benchmark (`benchmarks.accuracy`) compares the fit with it.
 """
@@ -22,6 +24,7 @@ from .noise import active_observations
 from .normal import NormalEquations, normal_equations
 from .observability import observable_psi, plausible_ranges, settings_held, systematic_shapes_deg
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, project
+from .residuals import board_prior
 from .settings import FitSettings
 
 
@@ -83,6 +86,7 @@ def cramer_rao_bound(
     psi_free=None,
     held=(),
     shapes: int = 0,
+    board_drawn_deg: tuple[float, float] | None = None,
 ) -> dict:
     """The Cramer-Rao bound of the fit's model at the true parameters.
 
@@ -122,8 +126,9 @@ def cramer_rao_bound(
     per-capture error alone; = the bound where no shape applies), `shape_sd` (per shape,
     its amplitude's 1-sigma after the data in its prior's sigmas: 1 where the data do
     not separate it, as P1 from fx; far below 1 where they do, against the per-capture
-    error's iid scatter) and `model_rms_px`, the RMS of u_px minus the model at the
-    truth (on noise-free observations: the model's own mismatch with the simulator).
+    error's iid scatter), `model_rms_px`, the RMS of u_px minus the model at the
+    truth (on noise-free observations: the model's own mismatch with the simulator),
+    and with `board_drawn_deg` `at_draw` ({name: 1-sigma}: `expected_at_draw`).
     """
     settings = settings or FitSettings()
     problem = Problem.from_session(obs, meta, settings)
@@ -149,7 +154,8 @@ def cramer_rao_bound(
     for n, sigma in prior.items():  # the prior's information, J^T J of its row
         H_aa[names.index(n), names.index(n)] += 1.0 / sigma**2
     normal = replace(normal, H_aa=H_aa)
-    cov_known = normal.covariance().aa[: lay.col_psi, : lay.col_psi]
+    full = normal.covariance().aa
+    cov_known = full[: lay.col_psi, : lay.col_psi]
     known = {n: float(math.sqrt(cov_known[j, j])) for j, n in enumerate(names)}
     cov, shape_sd = cov_known, []
     if systematic_shapes_deg(problem, shapes):
@@ -157,6 +163,9 @@ def cramer_rao_bound(
         cov = full[: lay.col_psi, : lay.col_psi]
         shape_sd = [float(math.sqrt(v)) for v in np.diag(full)[normal.n_a :]]
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}
+    if board_drawn_deg is not None:
+        drawn = expected_at_draw(problem, lay, state, full, board_drawn_deg)
+        out["at_draw"] = {n: float(math.sqrt(drawn[j, j])) for j, n in enumerate(names)}
     return {
         **out,
         "covariance": cov,
@@ -203,6 +212,32 @@ def with_systematic_shapes(
         H_ad = np.vstack([H_ad, H_td])
     Va = np.asfortranarray(np.column_stack([c.Va, J]))
     return replace(normal, H_aa=H_aa, g_a=g_a, blocks=blocks, H_ad=H_ad, columns=replace(c, Va=Va))
+
+
+def expected_at_draw(
+    problem: Problem, lay: Layout, state: FitState, cov_a: np.ndarray, board_drawn_deg
+) -> np.ndarray:
+    """The error covariance of the fit's estimator (the MAP of its model and priors, to
+    first order) over [free globals] where the truth's board is drawn about the board
+    prior's mean with board_drawn_deg = (common yaw, each stripe's normal) 1-sigmas (deg),
+    every other prior's unknown drawn from its prior: C - C dP C, C the posterior
+    covariance (`cov_a`, of the a-block [free globals | yaw | free psi_s | shapes]) and
+    dP the board prior's information (`residuals.board_prior`'s rows) times 1 - (drawn
+    sigma / prior sigma)^2 per row (the estimate x - C J^T r, r's prior rows of the
+    truth's draw). Not a bound: the spread expected of this estimator at this draw (the
+    bound's C where the board is drawn from its prior, or psi_s is held)."""
+    _, J_board = board_prior(problem, lay, state)
+    ng = lay.col_psi
+    if not J_board.size:
+        return cov_a[:ng, :ng]
+    yaw_deg, stripe_deg = board_drawn_deg
+    ratio = np.r_[
+        np.full(lay.n_psi_free, math.radians(stripe_deg) / problem.sigma_psi_rad),
+        math.radians(yaw_deg) / problem.sigma_yaw_rad,
+    ]
+    dP = J_board.T @ ((1.0 - ratio**2)[:, None] * J_board)
+    c_board = cov_a[:ng, ng : lay.col_beta]
+    return cov_a[:ng, :ng] - c_board @ dP @ c_board.T
 
 
 def held_prior_sigmas(problem: Problem, settings: FitSettings, fx0: float, held) -> dict:
