@@ -233,8 +233,9 @@ def test_without_the_smooth_error_the_bound_is_the_per_capture_one(workflow_conf
 def test_the_benchmark_s_table_shows_both_bounds_where_the_sessions_carry_the_shapes():
     """benchmarks/head.py's table: rows whose bound had the smooth error (`_bound`'s
     per-capture cells present) show the spread over the per-capture bound beside the
-    spread over the bound; rows without show "-"; every line has the header's cells.
-    Ground truth: errors drawn at 2 px, bounds 2 px (with the shapes) and 1 px (without)."""
+    spread over the bound, and over the expected spread at the drawn board; rows without
+    show "-"; every line has the header's cells. Ground truth: errors drawn at 2 px,
+    bounds 2 px (with the shapes) and 1 px (without), expected 4 px (fx) and 1 px (u0)."""
     from benchmarks import head as bench
 
     args = bench.parser().parse_args(["--lenses", "08mm", "16mm", "--tilt-span-deg", "5"])
@@ -250,6 +251,7 @@ def test_the_benchmark_s_table_shows_both_bounds_where_the_sessions_carry_the_sh
             row |= {"fx_z": err[0] / 2, "u0_z": err[1] / 2, "fx_free_sigma_px": 2.0}
             if shapes:
                 row |= {"fx_bound_iid_px": 1.0, "u0_bound_iid_px": 1.0}
+                row |= {"fx_at_draw_px": 4.0, "u0_at_draw_px": 1.0}
             rows.append(row)
     lines = bench.table(rows, args)[1:]
     header, body = lines[0], lines[2:]
@@ -260,6 +262,10 @@ def test_the_benchmark_s_table_shows_both_bounds_where_the_sessions_carry_the_sh
     assert fx == pytest.approx(2.0, rel=0.1) and u0 == pytest.approx(2.0, rel=0.1)
     assert float(with_shapes[column - 2]) == pytest.approx(1.0, rel=0.1)  # over the bound
     assert without[column] == "-"
+    drawn = header.split(" | ").index("spread / expected at the drawn board: fx, u0")
+    fx, u0 = (float(v) for v in with_shapes[drawn].split(", "))
+    assert fx == pytest.approx(0.5, rel=0.1) and u0 == pytest.approx(2.0, rel=0.1)
+    assert without[drawn] == "-"
 
 
 def test_a_board_drawn_near_its_prior_s_mean_leaves_the_estimator_below_the_bound(
