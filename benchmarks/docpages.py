@@ -555,6 +555,7 @@ HEAD_REGIONS = (
     "head-cx-contract-08",  # its 8 mm row: every seed's answer of record, converged or not
     "head-cx-contract-shapes",  # head-cx-contract, the shapes estimated (--estimate-shapes)
     "head-cx-contract-rendered",  # head-cx-contract's seeds rendered through the edge stage
+    "head-cx-contract-rendered-shapes",  # the same, the shapes estimated (--estimate-shapes)
     "head-mount-contract",  # the two-distance mount on the allowance's own error model
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
