@@ -117,6 +117,34 @@ def _shifted(problem, shapes_deg, t, extra_rad=0.0, noise_px=0.0):
     return replace(problem, pan_rad=problem.pan_rad + e + extra_rad, u_px=problem.u_px + noise_px)
 
 
+def _shape_estimator(problem, lay, state, shapes_deg, psi_free: bool):
+    """(rows, r_of): fx's and u0's rows (2, n_free + shapes) of the linear MAP estimator
+    of the globals and the shapes' amplitudes (x - truth = -rows @ [r, 0]), and r_of(p),
+    the weighted residuals at the truth of a perturbed copy p: the dense Jacobian, the
+    shapes' columns by central differences of r_of (not the bound's algebra), each
+    amplitude's N(0, 1) prior row."""
+    from linecal.linefit import jacobian, residuals
+    from linecal.linefit.layout import layout
+
+    def r_of(p):
+        return residuals(p, layout(p, lay.g_free, psi_free, True, lay.active_mask), state)
+
+    J = jacobian(problem, lay, state).toarray()
+    h = 1e-3  # of the prior's sigma
+    n_shapes = len(shapes_deg)
+    J_t = np.column_stack(
+        [
+            r_of(_shifted(problem, shapes_deg, h * np.eye(n_shapes)[n]))
+            - r_of(_shifted(problem, shapes_deg, -h * np.eye(n_shapes)[n]))
+            for n in range(n_shapes)
+        ]
+    ) / (2 * h)
+    A = np.block([[J, J_t], [np.zeros((n_shapes, J.shape[1])), np.eye(n_shapes)]])
+    names = list(lay.free_names)
+    rows = [names.index("fx"), names.index("u0")]
+    return np.linalg.solve(A.T @ A, A.T)[rows], r_of
+
+
 def test_a_shape_no_angle_measurement_separates_is_the_ignorant_fit_s_spread(workflow_config):
     """P1 (an angle-scale error) alone: the data cannot separate it from fx (its amplitude's
     sd after the data is its prior's), so the bound's fx and u0 variance beyond the
@@ -163,8 +191,7 @@ def test_the_bound_of_the_contract_s_error_model_is_attained_by_an_estimator_of_
     bound's fx and u0 spread, within 10 %. The data separate P2 and P3 from the
     per-capture error's iid scatter (their amplitudes' sd after the data well below
     their prior's); P1 not at all."""
-    from linecal.linefit import FitSettings, cramer_rao_bound, jacobian, residuals
-    from linecal.linefit.layout import layout
+    from linecal.linefit import FitSettings, cramer_rao_bound
     from linecal.linefit.observability import systematic_shapes_deg
 
     problem, lay, state, meta, ideal, truth = _exact_problem(workflow_config)
@@ -175,22 +202,7 @@ def test_the_bound_of_the_contract_s_error_model_is_attained_by_an_estimator_of_
     shapes_deg = systematic_shapes_deg(problem, SHAPES)
     assert b["shape_sd"][0] > 0.99 and max(b["shape_sd"][1:]) < 0.5
 
-    def r_of(p):  # the weighted residuals at the truth of a perturbed copy
-        return residuals(p, layout(p, lay.g_free, False, True, lay.active_mask), state)
-
-    J = jacobian(problem, lay, state).toarray()
-    h = 1e-3  # of the prior's sigma
-    J_t = np.column_stack(
-        [
-            r_of(_shifted(problem, shapes_deg, h * np.eye(SHAPES)[n]))
-            - r_of(_shifted(problem, shapes_deg, -h * np.eye(SHAPES)[n]))
-            for n in range(SHAPES)
-        ]
-    ) / (2 * h)
-    A = np.block([[J, J_t], [np.zeros((SHAPES, J.shape[1])), np.eye(SHAPES)]])
-    names = list(lay.free_names)
-    rows = [names.index("fx"), names.index("u0")]
-    map_rows = np.linalg.solve(A.T @ A, A.T)[rows]  # x - truth = -these @ r
+    map_rows, r_of = _shape_estimator(problem, lay, state, shapes_deg, psi_free=False)
     rng = np.random.default_rng(7)
     est = []
     for _ in range(600):
@@ -281,7 +293,7 @@ def test_a_board_drawn_near_its_prior_s_mean_leaves_the_estimator_below_the_boun
     bound's (the bound is the spread where the yaw is drawn from its 10 deg prior)."""
     from dataclasses import replace
 
-    from linecal.linefit import FitSettings, cramer_rao_bound, jacobian, residuals
+    from linecal.linefit import FitSettings, cramer_rao_bound
     from linecal.linefit.layout import layout
     from linecal.linefit.observability import systematic_shapes_deg
 
@@ -295,22 +307,7 @@ def test_a_board_drawn_near_its_prior_s_mean_leaves_the_estimator_below_the_boun
     b = cramer_rao_bound(ideal, meta, truth, 0.03, NAMES, settings, **kw)
     shapes_deg = systematic_shapes_deg(problem, SHAPES)
 
-    def r_of(p):
-        return residuals(p, layout(p, lay.g_free, True, True, lay.active_mask), state)
-
-    J = jacobian(problem, lay, state).toarray()
-    h = 1e-3
-    J_t = np.column_stack(
-        [
-            r_of(_shifted(problem, shapes_deg, h * np.eye(SHAPES)[n]))
-            - r_of(_shifted(problem, shapes_deg, -h * np.eye(SHAPES)[n]))
-            for n in range(SHAPES)
-        ]
-    ) / (2 * h)
-    A = np.block([[J, J_t], [np.zeros((SHAPES, J.shape[1])), np.eye(SHAPES)]])
-    names = list(lay.free_names)
-    rows = [names.index("fx"), names.index("u0")]
-    map_rows = np.linalg.solve(A.T @ A, A.T)[rows]
+    map_rows, r_of = _shape_estimator(problem, lay, state, shapes_deg, psi_free=True)
     psi_rows = lay.active.size + np.arange(lay.n_psi_free)  # `board_prior`'s psi_s rows
     rng = np.random.default_rng(11)
     est = []
