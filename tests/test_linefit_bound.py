@@ -145,6 +145,22 @@ def _shape_estimator(problem, lay, state, shapes_deg, psi_free: bool):
     return np.linalg.solve(A.T @ A, A.T)[rows], r_of
 
 
+def _estimator_spread(problem, shapes_deg, rows, r_of, seed: int, drawn=None) -> np.ndarray:
+    """The sd of fx and u0 of `_shape_estimator` over 600 draws of the contract's error
+    model: the shapes' amplitudes N(0, 1), the per-capture pan error, 0.03 px of edge
+    noise; drawn(r, rng) adds to the residuals what else a draw carries."""
+    rng = np.random.default_rng(seed)
+    est = []
+    for _ in range(600):
+        pan = rng.normal(0.0, problem.sigma_pan_rad, problem.n_captures)[problem.obs_capture]
+        t = rng.normal(size=len(shapes_deg))
+        r = r_of(_shifted(problem, shapes_deg, t, pan, rng.normal(0, 0.03, problem.n_obs)))
+        if drawn is not None:
+            drawn(r, rng)
+        est.append(-rows @ np.r_[r, np.zeros(len(shapes_deg))])
+    return np.std(est, axis=0, ddof=1)
+
+
 def test_a_shape_no_angle_measurement_separates_is_the_ignorant_fit_s_spread(workflow_config):
     """P1 (an angle-scale error) alone: the data cannot separate it from fx (its amplitude's
     sd after the data is its prior's), so the bound's fx and u0 variance beyond the
@@ -203,16 +219,7 @@ def test_the_bound_of_the_contract_s_error_model_is_attained_by_an_estimator_of_
     assert b["shape_sd"][0] > 0.99 and max(b["shape_sd"][1:]) < 0.5
 
     map_rows, r_of = _shape_estimator(problem, lay, state, shapes_deg, psi_free=False)
-    rng = np.random.default_rng(7)
-    est = []
-    for _ in range(600):
-        pan = rng.normal(0.0, problem.sigma_pan_rad, problem.n_captures)[problem.obs_capture]
-        p = _shifted(
-            problem, shapes_deg, rng.normal(size=SHAPES), pan, rng.normal(0, 0.03, problem.n_obs)
-        )
-        r = r_of(p)
-        est.append(-map_rows @ np.r_[r, np.zeros(SHAPES)])
-    spread = np.std(est, axis=0, ddof=1)
+    spread = _estimator_spread(problem, shapes_deg, map_rows, r_of, seed=7)
     for j, q in enumerate(("fx", "u0")):
         assert spread[j] == pytest.approx(b[q], rel=0.1), q
     assert b["fx"] > 1.3 * b["without_shapes"]["fx"]  # the shapes' share: a real test
@@ -309,19 +316,13 @@ def test_a_board_drawn_near_its_prior_s_mean_leaves_the_estimator_below_the_boun
 
     map_rows, r_of = _shape_estimator(problem, lay, state, shapes_deg, psi_free=True)
     psi_rows = lay.active.size + np.arange(lay.n_psi_free)  # `board_prior`'s psi_s rows
-    rng = np.random.default_rng(11)
-    est = []
-    for _ in range(600):
-        pan = rng.normal(0.0, problem.sigma_pan_rad, problem.n_captures)[problem.obs_capture]
-        p = _shifted(
-            problem, shapes_deg, rng.normal(size=SHAPES), pan, rng.normal(0, 0.03, problem.n_obs)
-        )
-        r = r_of(p)
+
+    def drawn_board(r, rng):  # the stripes' yaws drawn about the prior's mean
         r[psi_rows] += rng.normal(0.0, np.radians(stripe_deg), lay.n_psi_free) / (
             problem.sigma_psi_rad
         )
-        est.append(-map_rows @ np.r_[r, np.zeros(SHAPES)])
-    spread = np.std(est, axis=0, ddof=1)
+
+    spread = _estimator_spread(problem, shapes_deg, map_rows, r_of, seed=11, drawn=drawn_board)
     for j, q in enumerate(("fx", "u0")):
         assert spread[j] == pytest.approx(b["at_draw"][q], rel=0.1), q
     assert b["fx"] > 1.5 * spread[0]  # the yaw prior's share of the bound: not rounding
