@@ -83,7 +83,7 @@ from linecal.errors import LinecalError
 from linecal.head import as_pan_over_tilt
 
 from .board import BoardLayout, board_cost, board_residuals_mm, match_layout, with_board
-from .bound import truth_state
+from .bound import truth_state, with_systematic_shapes
 from .fit import ROW_OFFSET_SIGMA_PX, fit_observations, pan_sigma_of, two_sided_responses
 from .layout import Layout, layout, pack, unpack
 from .noise import active_observations, noise_estimate
@@ -308,6 +308,8 @@ def joint_system(
         b_d = ne.g_d
         r, ys = factor.reduce(ne.g_a, ne.g_b, b_d)
         A = factor.schur
+        if A.shape[0] > ms.n_a:  # nuisance columns after a (`joint_information`'s shapes)
+            A, r = _marginalised(A, r, ms.n_a)
         si, li = ms.shared_columns(shared)
         T, g_k = ms.transform(shared), 0.0
         if T is not None:  # the mount's unknowns: c in its frame and the distance scale k
@@ -334,10 +336,24 @@ def joint_system(
     return JointSystem(S, rhs, tuple(parts), tuple(grads))
 
 
-def joint_information(sessions, shared, prior: OffsetPrior) -> np.ndarray:
+def _marginalised(A: np.ndarray, r: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A, r) over the first n unknowns, the rest eliminated (their Schur complement)."""
+    chol = scipy.linalg.cho_factor(A[n:, n:])
+    Y = scipy.linalg.cho_solve(chol, A[n:, :n])
+    return A[:n, :n] - A[:n, n:] @ Y, r[:n] - Y.T @ r[n:]
+
+
+def joint_information(sessions, shared, prior: OffsetPrior, shapes: int = 0) -> np.ndarray:
     """The information (S at lam 0) of the shared globals at the sessions' states, every
-    session's own unknowns and distance scale marginalised."""
-    normals = [m.normal() for m in sessions]
+    session's own unknowns and distance scale marginalised; with `shapes`, each
+    session's own smooth-error amplitudes P1..P`shapes` too, each with its N(0, 1) prior
+    (`bound.with_systematic_shapes`; the sessions' smooth errors independent,
+    docs/session-format.md accuracy_deg). Information only: the system's
+    back-substitution (`JointSystem.step`) does not apply to it where shapes are given."""
+    normals = [
+        with_systematic_shapes(m.problem, m.layout, m.normal(), shapes) if shapes else m.normal()
+        for m in sessions
+    ]
     H, g, _ = prior.normal(shared, sessions[0].shared_values(shared))
     return joint_system(sessions, normals, shared, H, g).S
 
@@ -1048,6 +1064,7 @@ def cramer_rao_bound_mount(
     free_names=("fx", "u0", "k1", "k2", "c_z", "c_x"),
     settings: FitSettings | None = None,
     psi_free=None,
+    shapes: int = 0,
 ) -> dict:
     """The Cramer-Rao bound of the joint model at the truth: sessions [(obs, meta,
     truth), ...], truth `benchmarks.obsim.truth_geometry` (each mapped by
@@ -1058,11 +1075,18 @@ def cramer_rao_bound_mount(
     significant (`observable_psi`), each stated distance a prior as in the fit, and
     the mount's axis-offset prior where stated.
 
-    Returns {name: 1-sigma} of the free globals, `covariance` and `free_names`."""
+    `shapes`: each session's readings also carry the contract's smooth error, its own
+    Legendre P1..P`shapes` amplitudes nuisance unknowns with their N(0, 1) prior
+    (`joint_information`; as `bound.cramer_rao_bound`'s `shapes`, no accuracy_deg: none).
+
+    Returns {name: 1-sigma} of the free globals, `covariance`, `free_names` and
+    `without_shapes` ({name: 1-sigma}: the per-capture bound, the smooth error known)."""
     items, shared, prior = truth_sessions(sessions, edge_noise_px, free_names, settings, psi_free)
-    cov = inv_spd(joint_information(items, shared, prior))
+    known = inv_spd(joint_information(items, shared, prior))
+    cov = inv_spd(joint_information(items, shared, prior, shapes)) if shapes else known
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(shared)}
-    return {**out, "covariance": cov, "free_names": list(shared)}
+    without = {n: float(math.sqrt(known[j, j])) for j, n in enumerate(shared)}
+    return {**out, "covariance": cov, "free_names": list(shared), "without_shapes": without}
 
 
 def linear_error_mount(
