@@ -353,7 +353,9 @@ def recommended_row(
 def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
     """The joint fit of mount `seed` of catalog entry `lens` (its sessions at every
     distance, one head drawn for the mount: the same camera on the same platform), on
-    the head (`linefit.fit_mount`), with the joint model's bound at the truth: one row."""
+    the head (`linefit.fit_mount`), with the joint model's bound at the truth (with
+    --systematic each session's smooth-error amplitudes nuisance unknowns with their
+    prior, `shapes`, and the per-capture bound in the `_iid_` cells): one row."""
     mount = simulation["catalog"][lens]["mount"]
     n = int(mount.get("sessions_per_mount", len(mount["distances_mm"])))
     rng = np.random.default_rng([seed, 22])
@@ -408,9 +410,11 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         row[f"{name}_covariance_z"] = (fit.values[name] - true[name]) / fit.sigmas[name]
     try:
         b = linefit.cramer_rao_bound_mount(
-            items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free
+            items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free, args.systematic
         )
         row |= {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"]}
+        if args.systematic:  # the per-capture bound beside it (`_bound`'s `_iid_` cells)
+            row |= {f"{q}_bound_iid_px": b["without_shapes"][q] for q in ("fx", "u0")}
         row |= {f"{TILT_OFFSET}_bound_deg": b[TILT_OFFSET]} if TILT_OFFSET in b else {}
     except (LinecalError, np.linalg.LinAlgError):
         pass  # no bound: the row's cells stay empty
@@ -641,9 +645,18 @@ def turntable_words(args) -> str:
 
 def bound_words(args) -> str:
     """What the bound columns' bound is, in words (with a leading space), where the
-    session fit's bound has the smooth error (`--systematic`; the mount's has not)."""
-    if not args.systematic or args.mount:
+    bound has the smooth error (`--systematic`)."""
+    if not args.systematic:
         return ""
+    if args.mount:
+        return (
+            " The bound (`linefit.cramer_rao_bound_mount` at the truth, Bayesian): the "
+            "per-capture error and each session's own smooth-error Legendre "
+            f"P1..P{args.systematic} amplitudes, each a nuisance parameter with its prior "
+            "(normal, sigma turntable.accuracy_deg at its sweep's ends; the sessions' "
+            "errors independent: the contract's error model); the per-capture bound: the "
+            "same with the smooth error known (the bound without `shapes`)."
+        )
     return (
         " The bound (`linefit.cramer_rao_bound` at the truth, Bayesian): the per-capture "
         "error, the held globals' prior and the smooth error's Legendre "
