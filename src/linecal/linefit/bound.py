@@ -158,8 +158,9 @@ def cramer_rao_bound(
     cov_known = full[: lay.col_psi, : lay.col_psi]
     known = {n: float(math.sqrt(cov_known[j, j])) for j, n in enumerate(names)}
     cov, shape_sd = cov_known, []
-    if systematic_shapes_deg(problem, shapes):
-        full = with_systematic_shapes(problem, lay, normal, shapes).covariance().aa
+    extended = with_systematic_shapes(problem, lay, normal, shapes)
+    if extended is not normal:  # a shape applies
+        full = extended.covariance().aa
         cov = full[: lay.col_psi, : lay.col_psi]
         shape_sd = [float(math.sqrt(v)) for v in np.diag(full)[normal.n_a :]]
     out = {n: float(math.sqrt(cov[j, j])) for j, n in enumerate(names)}

@@ -498,19 +498,23 @@ class MountFit(FittedIntrinsics):
         an unstated row offset's (`row_offset_share`); the covariance alone takes the
         turntable's error as random per capture and the row at the principal point."""
         out = dict(self.sigmas)
-        for share in (self.systematic_pan_share, self.row_offset_share):
+        for share in self._shares:
             for q, extra in share.items():
                 if out.get(q) is not None and extra:
                     out[q] = math.hypot(out[q], extra)
         return out
 
     @property
+    def _shares(self) -> tuple[dict[str, float], ...]:
+        """The shares of the stated sigmas beyond the covariance: the smooth turntable
+        error's and the unstated row offset's."""
+        return (self.systematic_pan_share, self.row_offset_share)
+
+    @property
     def held_sigma_px(self) -> dict[str, float]:
-        """{fx, u0: px}: the shares of the stated fx and u0 sigmas beyond the covariance
-        (the session block's held_sigma_px): the smooth turntable error's and the
-        unstated row offset's, in quadrature."""
-        shares = (self.systematic_pan_share, self.row_offset_share)
-        return {q: math.hypot(*(s.get(q, 0.0) for s in shares)) for q in ("fx", "u0")}
+        """{fx, u0: px}: `_shares` of the stated fx and u0 sigmas in quadrature (the
+        session block's held_sigma_px)."""
+        return {q: math.hypot(*(s.get(q, 0.0) for s in self._shares)) for q in ("fx", "u0")}
 
     def to_dict(self) -> dict:
         """The per-mount `mrcal` block (docs/session-format.md, revision 2)."""

@@ -41,13 +41,13 @@ def shape_prior(problem: Problem, lay: Layout, state: FitState):
     N(0, accuracy_deg)) and their Jacobian over the free globals' columns: (r (n,), J
     (n, lay.col_psi)); empty where none is free."""
     names = list(lay.free_names)
-    cols = [names.index(n) for n in problem.shape_names if n in names]
-    J = np.zeros((len(cols), lay.col_psi))
-    if not cols:
+    free = [n for n in problem.shape_names if n in names]
+    J = np.zeros((len(free), lay.col_psi))
+    if not free:
         return np.zeros(0), J
     s = problem.accuracy_deg
-    J[np.arange(len(cols)), cols] = 1 / s
-    return state.g[[problem.global_index[names[j]] for j in cols]] / s, J
+    J[np.arange(len(free)), [names.index(n) for n in free]] = 1 / s
+    return state.g[[problem.global_index[n] for n in free]] / s, J
 
 
 def residuals(problem: Problem, lay: Layout, state: FitState) -> np.ndarray:
