@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "config.yaml")
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)
     simulation = linecal_config.load_config(args.config)["simulation"]
-    settings = linefit.FitSettings(cross_validation=False)
+    # the smooth error not estimated, as when this benchmark was recorded
+    settings = linefit.FitSettings(cross_validation=False, systematic_pan_estimate=False)
     rows = []
     for seed, d in itertools.product(range(args.seed, args.seed + args.seeds), range(args.draws)):
         if d == 0:

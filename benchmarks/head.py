@@ -376,7 +376,8 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     base |= axis_columns(spec)
-    settings = linefit.FitSettings(cross_validation=False)
+    # the mount's allowance, as recorded (--estimate-shapes: the session rows only)
+    settings = linefit.FitSettings(cross_validation=False, systematic_pan_estimate=False)
     try:
         fit = linefit.fit_mount(sessions, settings)
     except LinecalError as e:

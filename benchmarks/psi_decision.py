@@ -330,7 +330,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     out = args.out or ROOT / "results" / "benchmarks" / args.region
     simulation = linecal_config.load_config(args.config)["simulation"]
-    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
+    # the smooth error in the allowance (the decision counts its shapes)
+    settings = linefit.FitSettings(
+        cross_validation=False, unstated_head="widen", systematic_pan_estimate=False
+    )
     rows = []
     for lens in args.lenses:
         for seed in range(1, args.seeds + 1):

@@ -155,7 +155,10 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     simulation = linecal_config.load_config(args.config)["simulation"]
-    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
+    # the smooth error in the allowance (its responses are what this diagnoses)
+    settings = linefit.FitSettings(
+        cross_validation=False, unstated_head="widen", systematic_pan_estimate=False
+    )
     rows = []
     for lens in args.lenses:
         for seed in range(args.first_seed, args.first_seed + args.seeds):

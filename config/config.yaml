@@ -47,7 +47,8 @@ mrcal_fit:
   unstated_head: widen
   # systematic_pan_estimate: true fits the smooth turntable error's Legendre amplitudes
   # (P1..P`systematic_pan_shapes`, prior N(0, accuracy_deg)) instead of allowing for them
-  # in the stated sigmas; false (the schema's default) keeps the allowance
+  # in the stated sigmas; false keeps the allowance; auto (the schema's default): true
+  # where session.yaml states turntable.head: pan_over_tilt, false elsewhere
 
 # The paper's model solved by least squares, from its Section 2.2/2.4 rounds (10 on
 # record for Tables 2-3; the 0.5 % / 15-round stop rule reported, not decisive).

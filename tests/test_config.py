@@ -7,7 +7,8 @@ Proves:
 - config/config.yaml, validated, gives exactly the dataclass defaults (nothing
   it restates differs from them);
 - a misspelt or mistyped setting is a LinecalError naming the config block, in
-  the schema's validation and in `config.settings`.
+  the schema's validation and in `config.settings`; mrcal_fit systematic_pan_estimate
+  takes auto, true or false and nothing else (not "true", not 1).
 """
 
 import dataclasses
@@ -62,6 +63,27 @@ def test_bad_settings_are_a_linecal_error(tmp_path, workflow_config):
     with pytest.raises(LinecalError, match="window_half_pixels") as e:
         config.load_config(bad)
     assert e.value.path == str(bad)
+
+
+@pytest.mark.parametrize("value", ["auto", True, False])
+def test_systematic_pan_estimate_takes_auto_true_or_false(tmp_path, value):
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump({"mrcal_fit": {"systematic_pan_estimate": value}}))
+    cfg = config.load_config(path)
+    fs = config.settings(linefit.FitSettings, cfg["mrcal_fit"], "mrcal_fit")
+    assert fs.systematic_pan_estimate == value and type(fs.systematic_pan_estimate) is type(value)
+
+
+@pytest.mark.parametrize("junk", ["yes", "true", 1, None])
+def test_systematic_pan_estimate_refuses_anything_else(tmp_path, junk):
+    path = tmp_path / "config.yaml"
+    path.write_text(yaml.safe_dump({"mrcal_fit": {"systematic_pan_estimate": junk}}))
+    with pytest.raises(LinecalError, match="systematic_pan_estimate") as e:
+        config.load_config(path)
+    assert e.value.path == str(path) and "auto" in e.value.problem
+    with pytest.raises(LinecalError, match="use auto, true or false") as e:
+        config.settings(linefit.FitSettings, {"systematic_pan_estimate": junk}, "mrcal_fit")
+    assert "mrcal_fit" in e.value.fix
 
 
 def test_selected_sessions():

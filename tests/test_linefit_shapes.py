@@ -15,6 +15,8 @@ What the tests prove:
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from test_linefit import LENS_6MM, finite_difference_jacobian, session_meta, synthetic_observations
 
@@ -125,3 +127,95 @@ def test_without_accuracy_the_setting_changes_nothing():
     assert on.problem.n_shapes == 0 and on.names == off.names
     assert on.values == off.values and on.stated_sigmas() == off.stated_sigmas()
     assert on.to_dict() == off.to_dict()
+
+
+# ------------------------------------------------ the default: auto (issue 22) -----
+
+# a pan_over_tilt head (tilts over +-5 deg, the reading's zero and the camera's pitch)
+CONE = {"kind": "pan_over_tilt", "tilt_span_deg": 5.0, "tilt_offset_deg": 0.3, "pitch_deg": 0.2}
+
+
+def _smooth_error_session(workflow_config, head_spec, seed=3):
+    """An 8 mm session of the simulator on `head_spec` (6 stripes every 16 steps, the
+    centre 0.8 mm sideways and 6 mm forward) with a smooth turntable error of Legendre
+    P1..P3 drawn by the simulator (`simulate.systematic_pan`, each amplitude normal with
+    sigma accuracy_deg), per-capture pan noise and 0.03 px edge noise: (sim, obs)."""
+    import copy
+
+    from benchmarks import obsim
+    from linecal import simulate
+
+    sim_cfg = copy.deepcopy(workflow_config["simulation"])
+    sim_cfg["board"]["stripes"] = 6
+    spec, seeds = simulate.session_spec(sim_cfg, "08mm", seed)
+    spec["head"] = head_spec
+    spec["turntable"]["sweep_stride_steps"] = 16
+    spec["turntable"]["systematic_shapes"] = 3
+    spec["geometry"]["axis_offset_mm"] = [0.8, 6.0]
+    sim = simulate.simulate_session(spec, seeds, make_image=False)
+    _, obs = obsim.observe(sim, 0.03, np.random.default_rng(seed))
+    return sim, obs
+
+
+def _drawn_in_fit_shapes(sim, problem) -> np.ndarray:
+    """The simulator's drawn smooth error (its Legendre amplitudes over its own span about
+    the reference reading, truth.yaml) at each observation's reading, put in the fit's
+    Legendre shapes of its readings (`legendre_shapes`, and a constant) by least squares:
+    exact for P1..P3 (a cubic in the reading)."""
+    tt = sim.truth["turntable"]
+    ref = sim.truth["geometry"]["stripes"][0]["reference_reading_deg"]
+    x = (problem.reading_deg - ref) / tt["systematic_half_span_deg"]
+    drawn = np.polynomial.legendre.legval(x, [0.0, *tt["systematic_legendre_deg"]])
+    shapes = legendre_shapes(problem.reading_deg, problem.n_shapes)
+    basis = np.column_stack([np.ones(problem.n_obs), *shapes])
+    return np.linalg.lstsq(basis, drawn, rcond=None)[0][1:]
+
+
+def test_the_default_estimates_the_shapes_where_a_pan_over_tilt_head_is_stated(
+    workflow_config,
+):
+    """The workflow's default mrcal_fit block (systematic_pan_estimate: auto) on one
+    simulated session with a drawn smooth error: with turntable.head: pan_over_tilt
+    stated the fit estimates P1..P3, each amplitude within 3 of its sigma of the drawn
+    error, fx and u0 within 3 of their stated sigmas of the truth, no allowance; the same
+    edges as a revision-2 session (no turntable.head; its tilts logged or not) or on a
+    stated tilt_over_pan head fit exactly as with the setting false (the allowance, no
+    shapes; an unstated head's bias from the pan_over_tilt hypothesis fitted as the
+    plane is)."""
+    from linecal import config
+
+    default = config.settings(linefit.FitSettings, workflow_config["mrcal_fit"], "mrcal_fit")
+    assert default.systematic_pan_estimate == "auto"
+    default = replace(default, cross_validation=False)
+    off = replace(default, systematic_pan_estimate=False)
+    sim, obs = _smooth_error_session(workflow_config, CONE)
+    assert sim.meta["turntable"]["head"] == "pan_over_tilt"
+    assert any(sim.truth["turntable"]["systematic_legendre_deg"])
+    fit = linefit.fit_session(obs, sim.meta, default)
+    assert fit.converged, fit.message
+    assert fit.problem.n_shapes == 3
+    assert fit.systematic_pan_sigma_px == {"fx": 0.0, "u0": 0.0}  # not in the allowance
+    rows = fit.to_dict()["turntable"]["legendre_shapes"]
+    drawn = _drawn_in_fit_shapes(sim, fit.problem)
+    for r, a in zip(rows, drawn, strict=True):
+        assert abs(r["amplitude_deg"] - a) < 3 * r["sigma_deg"], (r, a)
+    intr, stated = sim.truth["intrinsics"], fit.stated_sigmas()
+    for q in ("fx", "u0"):
+        assert abs(fit.values[q] - intr[f"{q}_px"]) < 3 * stated[q], (q, fit.values[q])
+
+    plain_meta = {**sim.meta, "turntable": {**sim.meta["turntable"]}}
+    del plain_meta["turntable"]["head"]
+    plain = {k: v for k, v in obs.items() if k != "tilt_deg"}
+    tilt_over_pan = {
+        **plain_meta,
+        "turntable": {**plain_meta["turntable"], "head": "tilt_over_pan"},
+    }
+    # the tilts logged but no head stated: the pan_over_tilt hypothesis on the same edges
+    # (unstated_head_px) keeps the plane's decision
+    for meta, edges in ((plain_meta, plain), (tilt_over_pan, plain), (plain_meta, obs)):
+        rev2 = linefit.fit_session(edges, meta, default)
+        assert rev2.problem.n_shapes == 0 and rev2.systematic_pan_sigma_px["fx"] > 0
+        block = rev2.to_dict()
+        assert "legendre_shapes" not in block["turntable"]
+        assert ("unstated_head_px" in block) == ("tilt_deg" in edges)
+        assert block == linefit.fit_session(edges, meta, off).to_dict()

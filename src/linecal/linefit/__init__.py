@@ -77,7 +77,7 @@ The fit as values (each immutable; every function takes them explicitly):
     normal = normal_equations(problem, lay, state)        # normal.step(lam), .covariance()
     state = levenberg_marquardt(problem, lay, state, max_iterations).state
 
-Modules: settings (FitSettings, the pan-noise decision), problem (Problem,
+Modules: settings (FitSettings, the pan-noise and smooth-error decisions), problem (Problem,
 FitState, the projection), layout (Layout, pack/unpack), residuals (residuals
 and Jacobian), normal (normal equations, arrow solvers, covariance), solvers
 (Levenberg-Marquardt, trf), noise (used observations, outliers, sigma_u),
@@ -113,7 +113,7 @@ from .problem import FitState, Problem, intrinsics, project
 from .residuals import jacobian, jacobian_columns, residuals
 from .result import LineFit, cameramodel
 from .search import YawSearch, yaw_search
-from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
+from .settings import LENSMODELS, FitSettings, estimates_shapes, for_session, pan_error_sigma_rad
 from .solvers import Solved, levenberg_marquardt, trf
 from .start import FitStart, fit_start, track_start
 
@@ -133,10 +133,12 @@ __all__ = [
     "cameramodel",
     "cramer_rao_bound",
     "cramer_rao_bound_mount",
+    "estimates_shapes",
     "fit_mount",
     "fit_observations",
     "fit_session",
     "fit_start",
+    "for_session",
     "initial_bearings",
     "initial_globals",
     "initial_state",

@@ -46,7 +46,7 @@ from .observability import (
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .result import LineFit, distortion_band, stripe_report
 from .search import needs_search, polished, subsample, yaw_search
-from .settings import FitSettings
+from .settings import FitSettings, for_session
 from .solvers import levenberg_marquardt
 from .start import FitStart, fit_start, start_candidates
 
@@ -629,11 +629,12 @@ def unstated_head_cone_fit(obs: Mapping, meta: Mapping, settings: FitSettings) -
     or the paper's); empty otherwise or where that fit gives no result. Its own fit,
     not the plane's solution refitted: the plane frees psi_s where the cone's misfit
     makes the offset look significant, and with psi_s free the cone's refit stops
-    along u0's weak direction, short of the head's fit."""
+    along u0's weak direction, short of the head's fit. The smooth error's amplitudes
+    estimated or not as in the plane's fit (`settings.for_session` of `meta`)."""
     if _unstated_tilts(obs, meta, settings) is None:
         return {}
     try:
-        cone = fit_observations(obs, as_pan_over_tilt(meta), settings)
+        cone = fit_observations(obs, as_pan_over_tilt(meta), for_session(settings, meta))
     except LinecalError:
         return {}
     out = {q: float(cone.values[q]) for q in ("fx", "u0")}

@@ -92,7 +92,7 @@ from .observability import allowance_shapes_deg, observable_psi
 from .problem import ROLL, TILT_OFFSET, FitState, Problem, intrinsics, project
 from .residuals import residuals
 from .result import FittedIntrinsics, LineFit, intrinsics_block, offset_covariance
-from .settings import NEVER_HELD, FitSettings
+from .settings import NEVER_HELD, FitSettings, for_session
 from .solvers import levenberg_marquardt
 
 OFFSETS = ("c_z", "c_x")
@@ -626,8 +626,12 @@ def with_unstated_head_mount(mount: MountFit, sessions, settings: FitSettings, s
         )
         for (obs, meta), f in zip(sessions, fits, strict=True)
     ]
+    # the smooth error's amplitudes estimated or not as in the plane's fit of a session
+    # whose tilts are unstated (`settings.for_session`)
+    logged = [f.problem.unstated_tilt_rad is not None for f in fits]
+    hypothesis = for_session(settings, sessions[logged.index(True)][1])
     try:
-        cone = fit_mount(cones, settings, progress=say)
+        cone = fit_mount(cones, hypothesis, progress=say)
     except (LinecalError, np.linalg.LinAlgError) as e:
         why = e.problem if isinstance(e, LinecalError) else str(e)
         note = (

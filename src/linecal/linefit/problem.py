@@ -32,7 +32,7 @@ import numpy as np
 from linecal.errors import LinecalError
 from linecal.head import Head
 
-from .settings import LENSMODELS, FitSettings, pan_error_sigma_rad
+from .settings import LENSMODELS, FitSettings, estimates_shapes, pan_error_sigma_rad
 
 # the global of a pan_over_tilt head (deg): the tilt reading's zero plus the camera's
 # pitch on the platform (both turn about the tilt axis: one offset of every stripe's tau)
@@ -213,7 +213,7 @@ class Problem:
         dist = (meta.get("board") or {}).get("distance_mm")
         acc = (meta.get("turntable") or {}).get("accuracy_deg")
         accuracy_deg = float(acc) if acc else None
-        estimated = settings.systematic_pan_estimate and accuracy_deg is not None
+        estimated = estimates_shapes(settings, meta) and accuracy_deg is not None
         shapes = legendre_shapes(reading_deg, settings.systematic_pan_shapes if estimated else 0)
         names += [shape_name(n) for n in range(1, len(shapes) + 1)]
         return cls(

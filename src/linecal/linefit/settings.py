@@ -2,6 +2,8 @@
 
     s = FitSettings.from_mapping(config["mrcal_fit"])   # ValueError on a bad key or value
     sigma = pan_error_sigma_rad(accuracy_deg, s)        # None: no per-capture pan errors
+    on = estimates_shapes(s, meta)                      # the smooth error's amplitudes fitted?
+    s = for_session(s, meta)                            # that decision taken (true / false)
 
 The workflow's `mrcal_fit` config block comes in through `FitSettings.from_mapping`.
 """
@@ -10,9 +12,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from linecal import lensmodel as lm
+from linecal.head import Head
 
 # name -> (number of intrinsics, {distortion coefficient: index in the mrcal vector}) of
 # every supported lens model (`lensmodel.describe`)
@@ -40,8 +43,9 @@ class FitSettings:
     # Legendre shapes P1..Pn of accuracy_deg over the sweep; 0: the error is random per capture
     systematic_pan_shapes: int = 3
     # estimate those shapes' amplitudes with their prior N(0, accuracy_deg) after stage A
-    # (in the covariance, out of the allowance: `Problem.n_shapes`); false: the allowance
-    systematic_pan_estimate: bool = False
+    # (in the covariance, out of the allowance: `Problem.n_shapes`); false: the allowance;
+    # auto: on where session.yaml states a pan_over_tilt head (`estimates_shapes`)
+    systematic_pan_estimate: bool | str = "auto"
     # the shapes' jump where they may flip stage B0's psi_s decision (`fit._psi_flip_responses`)
     systematic_psi_flip: bool = False
     psi_prior_deg: float = 10.0  # the board's common yaw vs. facing its edges (Section 3.2)
@@ -107,6 +111,10 @@ class FitSettings:
             raise ValueError("search_yaw_points must be >= 1 and cv_points >= 2")
         if s.pan_noise not in ("auto", "none"):
             raise ValueError("pan_noise must be auto or none")
+        if not isinstance(s.systematic_pan_estimate, bool) and s.systematic_pan_estimate != "auto":
+            raise ValueError(
+                f"systematic_pan_estimate is {s.systematic_pan_estimate!r}: use auto, true or false"
+            )
         if s.unstated_head not in ("warn", "widen"):
             raise ValueError("unstated_head must be warn or widen")
         if any(p <= 0 for p in s.turntable_periods_deg):
@@ -123,3 +131,26 @@ def pan_error_sigma_rad(accuracy_deg: float | None, settings: FitSettings) -> fl
     if accuracy_deg is not None and settings.pan_noise == "auto":
         return math.radians(accuracy_deg)
     return None
+
+
+def estimates_shapes(settings: FitSettings, meta: Mapping) -> bool:
+    """Does the fit of session `meta` (session.yaml) estimate the smooth turntable error's
+    Legendre amplitudes (mrcal_fit systematic_pan_estimate), where it states
+    turntable.accuracy_deg (`Problem.from_session`)?
+
+    The one decision of the session fit, the mount's sessions, the bound and the planner:
+    true or false as set; auto on where session.yaml states turntable.head: pan_over_tilt
+    (the head's model, data contract revision 3: docs/benchmarks/accuracy.md "The smooth
+    error's amplitudes estimated"), off elsewhere (format-1 and revision-2 sessions, and a
+    tilt_over_pan head's, the paper's plane, fitted as before).
+    """
+    if isinstance(settings.systematic_pan_estimate, bool):
+        return settings.systematic_pan_estimate
+    return Head.from_meta(meta).cone
+
+
+def for_session(settings: FitSettings, meta: Mapping) -> FitSettings:
+    """`settings` with systematic_pan_estimate decided for session `meta` (`estimates_shapes`):
+    what a fit of the same edges under another hypothesis of its head keeps
+    (`fit.unstated_head_cone_fit`, `mount.with_unstated_head_mount`: the plane's decision)."""
+    return replace(settings, systematic_pan_estimate=estimates_shapes(settings, meta))
