@@ -703,7 +703,9 @@ def test_the_allowance_is_the_fit_s_response_to_a_drawn_systematic_error(workflo
         spec["turntable"]["systematic_shapes"] = shapes
         sim = simulate.simulate_session(spec, seeds, make_image=False)
         _, obs = obsim.observe(sim, bench.EDGE_NOISE_PX, rng)
-        fits[shapes] = (fit_session(obs, sim.meta, FitSettings(cross_validation=False)), sim)
+        # the allowance's test: the shapes not estimated (the default would on this head)
+        allowance = FitSettings(cross_validation=False, systematic_pan_estimate=False)
+        fits[shapes] = (fit_session(obs, sim.meta, allowance), sim)
     (plain, _), (drawn, sim) = fits[0], fits[3]
     assert not any(plain.psi_free) and not any(drawn.psi_free)
     p, acc = plain.problem, plain.accuracy_deg
@@ -848,7 +850,10 @@ def test_a_yaw_search_end_that_did_not_converge_is_not_chosen(workflow_config):
 
     args = bench.parser().parse_args(CONTRACT_08)
     _, sim, _, obs = bench.simulated(workflow_config["simulation"], "08mm", 8, args, 5.0)
-    settings = linefit.FitSettings(cross_validation=False, unstated_head="widen")
+    # as in the region (the allowance: the smooth error's amplitudes not estimated)
+    settings = linefit.FitSettings(
+        cross_validation=False, unstated_head="widen", systematic_pan_estimate=False
+    )
     fit = linefit.fit_session(obs, sim.meta, settings)
     assert fit.search is not None and fit.converged, fit.message
     assert any(m.delta_chi2 < 0 for m in fit.search.polished)  # the unconverged end
