@@ -2,6 +2,8 @@
 against the truth: the same simulated session fitted with and without a drawn smooth pan
 error (`simulate.systematic_pan`, the amplitudes in truth.yaml, every other draw the
 same), so that the change of fx and u0 is the fit's actual response to that error.
+The sessions state a pan_over_tilt head, where the default estimates the smooth error's
+amplitudes instead (mrcal_fit systematic_pan_estimate: auto): these fits set it false.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ def _paired_fits(workflow_config, lens: str, seed: int, psi_flip: bool = True):
     from linecal.linefit import FitSettings, fit_session
 
     args = psi_decision.parser().parse_args([])
-    settings = FitSettings(cross_validation=False, systematic_psi_flip=psi_flip)
+    settings = FitSettings(
+        cross_validation=False, systematic_pan_estimate=False, systematic_psi_flip=psi_flip
+    )
     pairs = psi_decision.paired(workflow_config["simulation"], lens, seed, args)
     (plain, _), (drawn, sim) = [(fit_session(obs, s.meta, settings), s) for s, obs in pairs]
     return plain, drawn, sim
@@ -45,7 +49,7 @@ def test_an_error_the_allowance_carries_does_not_free_psi(workflow_config, lens,
     plain, drawn, sim = _paired_fits(workflow_config, lens, seed, psi_flip=False)
     args = psi_decision.parser().parse_args([])
     pairs = psi_decision.paired(workflow_config["simulation"], lens, seed, args)
-    settings = FitSettings(cross_validation=False)
+    settings = FitSettings(cross_validation=False, systematic_pan_estimate=False)
     d2 = [psi_decision.decision(obs, s.meta, settings)["d2_first"] for s, obs in pairs]
     assert d2[0] < 9 < d2[1]  # the premise: the rule before would have freed psi_s
     assert not any(plain.psi_free) and not any(drawn.psi_free)
@@ -69,7 +73,7 @@ def test_the_psi_flip_adds_the_jump_where_psi_is_freed(workflow_config):
 
     plain, drawn, _ = _paired_fits(workflow_config, "06mm", 5)
     assert not any(plain.psi_free) and all(drawn.psi_free)  # the premise: the error frees psi
-    no_flip = FitSettings(cross_validation=False)
+    no_flip = FitSettings(cross_validation=False, systematic_pan_estimate=False)
     linear = pan_sigma_of(
         drawn.problem,
         systematic_pan_responses(drawn.problem, drawn.layout, drawn.state, 3, no_flip),
@@ -111,7 +115,7 @@ def test_the_allowance_is_the_refit_where_psi_is_free(workflow_config):
 
     args = psi_free.parser().parse_args(["--gear", "0"])
     sim, obs = psi_free.session(workflow_config["simulation"], "06mm", 1, args)
-    settings = FitSettings(cross_validation=False)
+    settings = FitSettings(cross_validation=False, systematic_pan_estimate=False)
     fit = fit_session(obs, sim.meta, settings)
     assert all(fit.psi_free)  # the premise: the offset frees psi_s
     fx = fit.problem.global_index["fx"]
@@ -146,7 +150,9 @@ def test_the_yaw_branch_share_covers_a_fit_moved_along_the_yaw(workflow_config):
     argv = ["--gear", "0", "--stride", "64", "--systematic", "3", "--axis-offset-x-sd-mm", "2.5"]
     args = head.parser().parse_args(argv)
     _, sim, _, obs = head.simulated(workflow_config["simulation"], "06mm", 5, args, 5.0)
-    fit = fit_session(obs, sim.meta, FitSettings(cross_validation=False))
+    fit = fit_session(
+        obs, sim.meta, FitSettings(cross_validation=False, systematic_pan_estimate=False)
+    )
     true_yaw = [s["yaw_deg"] for s in sim.truth["geometry"]["stripes"]]
     assert all(fit.psi_free) and max(abs(y) for y in true_yaw) < 1.0
     assert abs(fit.yaw_deg) > 10.0  # the premise: the error moved the yaw beyond 10 deg
