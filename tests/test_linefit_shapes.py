@@ -10,7 +10,13 @@ What the tests prove:
   the setting on recovers the drawn amplitudes within 3 of its sigmas, its u0 error
   against the truth is smaller than without the setting, fx's no larger, its stated
   sigmas cover fx and u0, and the allowance no longer counts the shapes;
-- without turntable.accuracy_deg the setting changes nothing (no prior, no shapes).
+- without turntable.accuracy_deg the setting changes nothing (no prior, no shapes);
+- the default (auto), on a simulated session with a drawn smooth error: estimated where
+  turntable.head: pan_over_tilt is stated (each amplitude within 3 of its sigma of the
+  drawn error, fx and u0 within 3 stated sigmas), and the fit as with the setting false,
+  to the bit, on the same edges as a revision-2 session (its tilts logged or not) or a
+  tilt_over_pan one, and for a mount of revision-2 sessions that log tilts (the unstated
+  head's pan_over_tilt hypothesis keeps the plane's decision).
 """
 
 from __future__ import annotations
@@ -219,3 +225,27 @@ def test_the_default_estimates_the_shapes_where_a_pan_over_tilt_head_is_stated(
         assert "legendre_shapes" not in block["turntable"]
         assert ("unstated_head_px" in block) == ("tilt_deg" in edges)
         assert block == linefit.fit_session(edges, meta, off).to_dict()
+
+
+def test_an_unstated_head_s_mount_keeps_the_plane_s_decision(workflow_config):
+    """A mount of two revision-2 sessions (16 mm at 1 and 2 m, the centre 10 mm in front
+    of the pan axis) that log differing tilts and state no head
+    (`test_unstated_head._session`): under the default its joint fit and its
+    pan_over_tilt hypothesis (unstated_head_px) are those with the setting false, to the
+    bit: the hypothesis takes the plane's sessions' decision, not the stated head's."""
+    import copy
+
+    from test_unstated_head import _session
+
+    sessions = []
+    for seed, distance in ((1, 1000.0), (2, 2000.0)):
+        wf = copy.deepcopy(workflow_config)
+        wf["simulation"]["catalog"]["16mm"]["distance_mm"] = distance
+        _, _, obs, meta = _session(wf, "16mm", stride=32, seed=seed, offset=(0.0, 10.0))
+        sessions.append((obs, {**meta, "mount": {"id": "m1"}, "lens": "16mm"}))
+    default = linefit.FitSettings(cross_validation=False)
+    assert default.systematic_pan_estimate == "auto"
+    block = linefit.fit_mount(sessions, default).to_dict()
+    assert set(block["unstated_head_px"]) == {"fx", "u0"}
+    off = replace(default, systematic_pan_estimate=False)
+    assert block == linefit.fit_mount(sessions, off).to_dict()
