@@ -40,7 +40,8 @@ sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigma
 (`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS;
 `--board-yaw-sd-deg S` the board's common yaw (geometry.board_yaw_deg) drawn per seed
 normal with sigma S (`draw_board_yaw_deg`; the fit's board prior claims mrcal_fit
-psi_prior_deg), the stripes' yaws about it (not on the mount path).
+psi_prior_deg), the stripes' yaws about it (not on the mount path); `--psi-prior-deg P`
+the fit's (and the bound's) common yaw prior mrcal_fit psi_prior_deg.
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
 first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`; with
@@ -268,6 +269,8 @@ def run_session(
         systematic_psi_flip=args.psi_flip,
         systematic_pan_estimate=args.estimate_shapes,
     )
+    if args.psi_prior_deg is not None:  # the fit's (and the bound's) common yaw prior
+        settings = replace(settings, psi_prior_deg=args.psi_prior_deg)
     truth = obsim.truth_geometry(sim)
     rows = []
     fits = {"head": (meta, obs, ideal), "today": (*without_head(meta, obs), ideal)}
@@ -599,6 +602,7 @@ def command(args) -> str:
     if args.board_yaw_sigma_deg is not None:
         out += f" --board-yaw-sigma-deg {args.board_yaw_sigma_deg:g}"
     out += f" --board-yaw-sd-deg {args.board_yaw_sd_deg:g}" if args.board_yaw_sd_deg else ""
+    out += f" --psi-prior-deg {args.psi_prior_deg:g}" if args.psi_prior_deg is not None else ""
     out += " --whole-error" if args.whole_error else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
@@ -674,6 +678,8 @@ def bound_words(args) -> str:
     if not args.systematic:
         return ""
     common = "no common yaw: the yaw prior's mean"
+    prior = args.psi_prior_deg
+    prior = linefit.FitSettings().psi_prior_deg if prior is None else prior
     if args.board_yaw_sd_deg:
         common = f"about a common yaw normal with sigma {args.board_yaw_sd_deg:g} deg"
     if args.mount:
@@ -694,7 +700,7 @@ def bound_words(args) -> str:
         "without `shapes`); expected at the drawn board: the fit's spread the bound's model "
         "predicts where the board is drawn as the simulator draws it (each stripe's yaw "
         f"normal with sigma geometry.board_yaw_sigma_deg, {common}) rather than from the "
-        "fit's prior (common yaw 10 deg; `at_draw`, not a bound)."
+        f"fit's prior (common yaw {prior:g} deg; `at_draw`, not a bound)."
     )
 
 
@@ -889,6 +895,12 @@ def parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="the board's common yaw drawn per seed, normal with this sigma (default: none)",
+    )
+    ap.add_argument(
+        "--psi-prior-deg",
+        type=float,
+        default=None,
+        help="mrcal_fit psi_prior_deg: the fit's board common yaw prior (default: the setting's)",
     )
     ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
