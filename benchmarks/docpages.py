@@ -554,6 +554,7 @@ HEAD_REGIONS = (
     "head-cx-contract",  # the same at 6-35 mm with the yaw branch's share, --recommend
     "head-cx-contract-08",  # its 8 mm row: every seed's answer of record, converged or not
     "head-cx-contract-shapes",  # head-cx-contract, the shapes estimated (--estimate-shapes)
+    "head-cx-contract-shapes-yaw",  # the same, the board's common yaw drawn (--board-yaw-sd-deg)
     "head-cx-contract-rendered",  # head-cx-contract's seeds rendered through the edge stage
     "head-cx-contract-rendered-shapes",  # the same, the shapes estimated (--estimate-shapes)
     "head-mount-contract",  # the two-distance mount on the allowance's own error model
