@@ -157,3 +157,59 @@ def test_the_yaw_branch_share_covers_a_fit_moved_along_the_yaw(workflow_config):
     assert abs(err) > 3 * without  # the premise: outside 3 sigma without the share
     assert abs(err) < 3 * stated
     assert share > 0.4 * abs(err)
+
+
+def test_the_yaw_minima_share_covers_a_fit_on_the_other_branch(workflow_config):
+    """6 mm seed 7 of region head-cx-contract-shapes-yaw (`benchmarks/head.py
+    --board-yaw-sd-deg 10 --estimate-shapes`): the board's common yaw drawn at 14 deg,
+    the yaw profile has two minima within 1 in chi^2 (the hyperbola's two branches,
+    `linefit.search`), the fit takes the one whose fx is 1.4 px off while the other's
+    is within 0.3 px of the truth. Without the minima's share (`fit.yaw_minima_share`)
+    fx is outside 3 of its stated sigmas; with it within 2."""
+    import math
+
+    from benchmarks import head
+    from linecal.linefit import FitSettings, fit_session
+    from linecal.linefit.fit import yaw_branch_share, yaw_minima_share
+
+    argv = ["--gear", "0", "--stride", "64", "--systematic", "3", "--axis-offset-x-sd-mm", "2.5"]
+    args = head.parser().parse_args([*argv, "--board-yaw-sd-deg", "10", "--estimate-shapes"])
+    _, sim, _, obs = head.simulated(workflow_config["simulation"], "06mm", 7, args, 5.0)
+    settings = FitSettings(cross_validation=False, systematic_pan_estimate=True)
+    fit = fit_session(obs, sim.meta, settings)
+    true_fx = sim.truth["intrinsics"]["fx_px"]
+    chosen, other = fit.search.polished[:2]
+    err = fit.fx_px - true_fx
+    # the premise: two near-equal minima, the truth on the one not taken
+    assert chosen.fx_px == pytest.approx(fit.fx_px) and other.delta_chi2 < 1.0 and abs(err) > 1.0
+    assert abs(other.fx_px - true_fx) < 0.3 * abs(err)
+    stated = fit.stated_sigmas()["fx"]
+    minima = yaw_minima_share(fit.search)["fx"]
+    move = yaw_branch_share(fit.search)["fx"]
+    assert fit.yaw_branch_px["fx"] == pytest.approx(math.hypot(move, minima))
+    without = math.sqrt(stated**2 - minima**2)
+    assert abs(err) > 3 * without  # the premise: outside 3 sigma without the share
+    assert abs(err) < 2 * stated
+
+
+def test_the_yaw_minima_share_is_a_mixture_s_mean_square():
+    """Two minima of equal chi^2 fx 2 px apart: half the posterior mass on each, so the
+    mean square about the chosen one is 2 px^2 (share sqrt(2)); a third end whose chi^2
+    is below the chosen's did not stop (`search.polished`) and is left out; one of
+    delta_chi2 2 ln 3 has a quarter of the mass: 1 px^2 at 2 px."""
+    from linecal.linefit.fit import yaw_minima_share
+    from linecal.linefit.search import Minimum, YawSearch
+
+    def search(*minima):
+        empty = np.zeros(1)
+        return YawSearch(empty, empty, empty, empty, empty, empty, (0,), 1, 1.0, minima)
+
+    chosen = Minimum(0.0, 0.0, 1000.0, 700.0, 0.0, 0.0)
+    other = Minimum(10.0, 0.0, 1002.0, 700.0, 0.0, 0.0)
+    running = Minimum(-10.0, -5.0, 1010.0, 700.0, 0.0, 0.0)
+    assert yaw_minima_share(search(chosen, other, running))["fx"] == pytest.approx(2**0.5)
+    assert yaw_minima_share(search(chosen, other, running))["u0"] == 0.0
+    third = Minimum(10.0, 2 * np.log(3.0), 1002.0, 700.0, 0.0, 0.0)
+    assert yaw_minima_share(search(chosen, third))["fx"] == pytest.approx(1.0)
+    assert yaw_minima_share(search(chosen)) == {"fx": 0.0, "u0": 0.0}
+    assert yaw_minima_share(None) == {}

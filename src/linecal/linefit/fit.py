@@ -815,18 +815,46 @@ def yaw_branch_share(search) -> dict:
     }
 
 
+def yaw_minima_share(search) -> dict:
+    """{fx, u0: px} of the yaw profile's other minima: the rms distance of fx and u0 from
+    the chosen minimum's over stage B's polished minima (`search.polished`), each
+    weighted by its posterior mass exp(-delta_chi2 / 2) (the chosen's 1; an end with
+    delta_chi2 < 0 did not stop and is no minimum: left out); empty without a search.
+
+    On a board yawed by more than the grid's reach the profile can have two minima
+    of nearly equal chi^2 (the two branches of the hyperbola c_z (psi - psi_0) =
+    const, `search`) with fx px apart: the data do not choose, the yaw prior tips it,
+    and the covariance at either one knows nothing of the other. A mixture's mean
+    square about the reported minimum (modes' widths taken equal) is what that
+    choice leaves in fx (docs/benchmarks/accuracy.md "The board's common yaw drawn")."""
+    if search is None or not search.polished:
+        return {}
+    chosen = search.polished[0]
+    ms = [m for m in search.polished[1:] if m.delta_chi2 >= 0]
+    w = np.array([1.0, *(math.exp(-0.5 * m.delta_chi2) for m in ms)])
+    p = w[1:] / w.sum()
+    out = {}
+    for q in ("fx", "u0"):
+        d = np.array([getattr(m, f"{q}_px") - getattr(chosen, f"{q}_px") for m in ms])
+        out[q] = float(math.sqrt(p @ d**2)) if ms else 0.0
+    return out
+
+
 def with_yaw_branch_share(fit: LineFit) -> LineFit:
-    """The fit with `yaw_branch_share`'s fx (its size) in its held_sigma_px (and so its
-    stated fx sigma) where the yaw search ran, both moves in yaw_branch_px; the fit itself
-    elsewhere. fx only: the valley moves fx (by ~2 c_z fx / D, `search`), and u0's own
-    sigma covered u0's error there while its move over-covered it
-    (docs/benchmarks/accuracy.md "The board yaw's branch")."""
-    share = yaw_branch_share(fit.search)
-    if not share:
+    """The fit with `yaw_branch_share`'s fx (its size) and `yaw_minima_share`'s in
+    quadrature in its held_sigma_px (and so its stated fx sigma) where the yaw search
+    ran, both in yaw_branch_px (in quadrature, fx and u0); the fit itself elsewhere. fx
+    only: the valley moves fx (by ~2 c_z fx / D, `search`), and u0's own sigma covered
+    u0's error there while its move over-covered it (docs/benchmarks/accuracy.md "The
+    board yaw's branch")."""
+    move = yaw_branch_share(fit.search)
+    if not move:
         return fit
+    minima = yaw_minima_share(fit.search)
+    share = {q: math.hypot(move[q], minima.get(q, 0.0)) for q in move}
     held = dict(fit.held_sigma_px)
     held["fx"] = math.hypot(held.get("fx", 0.0), share["fx"])
-    return replace(fit, held_sigma_px=held, yaw_branch_px={q: abs(v) for q, v in share.items()})
+    return replace(fit, held_sigma_px=held, yaw_branch_px=share)
 
 
 def _notes(problem: Problem, end: StageB, start: FitStart) -> list[str]:
