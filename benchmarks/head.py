@@ -192,7 +192,7 @@ def fit_row(fit, truth: dict) -> dict:
                 0,
             )
         ),
-        "fx_yaw_branch_px": fit.yaw_branch_px.get("fx", 0.0),  # `linefit.fit.yaw_branch_share`
+        "fx_yaw_branch_px": fit.yaw_branch_px.get("fx", 0.0),  # `fit.with_yaw_branch_share`
     }
     bias = fit.unstated_head_px  # no head stated: the answer of record widened by it
     if bias:

@@ -128,8 +128,9 @@ class LineFit(FittedIntrinsics):
     # held_sigma_px) and of the tilt offset and roll (deg, in stated_sigmas)
     # (`fit.row_offset_sigma`); empty otherwise
     row_offset_share: dict[str, float] = field(default_factory=dict)
-    # the yaw search's chosen minimum away from yaw 0: |fx|, |u0| (px; fx's in
-    # held_sigma_px) (`fit.yaw_branch_share`); empty where the search did not run
+    # the yaw search's chosen minimum away from yaw 0 and from its other minima: fx, u0
+    # (px; fx's in held_sigma_px) (`fit.with_yaw_branch_share`); empty where the search
+    # did not run
     yaw_branch_px: dict[str, float] = field(default_factory=dict)
     # where stage B ended (a mount's joint fit starts each session from there)
     problem: Problem | None = field(default=None, repr=False)
