@@ -350,17 +350,15 @@ def recommended_row(
     return out
 
 
-def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
-    """The joint fit of mount `seed` of catalog entry `lens` (its sessions at every
-    distance, one head drawn for the mount: the same camera on the same platform), on
-    the head (`linefit.fit_mount`), with the joint model's bound at the truth (with
-    --systematic each session's smooth-error amplitudes nuisance unknowns with their
-    prior, `shapes`, and the per-capture bound in the `_iid_` cells): one row."""
+def mount_sessions(simulation: dict, lens: str, seed: int, args, span_deg: float):
+    """Mount `seed` of catalog entry `lens` as `run_mount` fits it: ([(obs, meta)], [(obs,
+    meta, truth_geometry)], the simulations, the head drawn for the mount, the last
+    session's spec)."""
     mount = simulation["catalog"][lens]["mount"]
     n = int(mount.get("sessions_per_mount", len(mount["distances_mm"])))
     rng = np.random.default_rng([seed, 22])
     head_spec = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, None, args.kind)
-    sessions, items, sim = [], [], None
+    sessions, items, sims, spec = [], [], [], None
     for index in range(n * (seed - 1) + 1, n * seed + 1):
         spec, seeds = simulate.session_spec(simulation, lens, index)
         if args.stride:
@@ -372,11 +370,25 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
         sessions.append((obs, dict(sim.meta)))
         items.append((obs, dict(sim.meta), obsim.truth_geometry(sim)))
+        sims.append(sim)
+    return sessions, items, sims, head_spec, spec
+
+
+def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> list[dict]:
+    """The joint fit of mount `seed` of catalog entry `lens` (its sessions at every
+    distance, one head drawn for the mount: the same camera on the same platform), on
+    the head (`linefit.fit_mount`), with the joint model's bound at the truth (with
+    --systematic each session's smooth-error amplitudes nuisance unknowns with their
+    prior, `shapes`, and the per-capture bound in the `_iid_` cells): one row."""
+    sessions, items, sims, head_spec, spec = mount_sessions(simulation, lens, seed, args, span_deg)
+    sim = sims[-1]
     base = {"lens": lens, "seed": seed, "row": "drawn", "data": "observations", "model": "mount"}
     base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     base |= axis_columns(spec)
-    settings = linefit.FitSettings(cross_validation=False)
+    settings = linefit.FitSettings(
+        cross_validation=False, systematic_pan_estimate=args.estimate_shapes
+    )
     try:
         fit = linefit.fit_mount(sessions, settings)
     except LinecalError as e:
@@ -397,6 +409,11 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         "u0_err_px": fit.values["u0"] - intr["u0_px"],
         "u0_sigma_px": s["u0"],
         "u0_z": (fit.values["u0"] - intr["u0_px"]) / s["u0"],
+        **{f"board_yaw_deg_{i}": v for i, v in enumerate(fit.board_yaw_deg, start=1)},
+        **{
+            f"board_matched_{i}": (r["board_layout"] or {}).get("stripes_matched", 0)
+            for i, r in enumerate(fit.sessions, start=1)
+        },
     }
     problem = fit.session_fits[0].problem
     true = {
@@ -410,7 +427,12 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
         row[f"{name}_covariance_z"] = (fit.values[name] - true[name]) / fit.sigmas[name]
     try:
         b = linefit.cramer_rao_bound_mount(
-            items, EDGE_NOISE_PX, tuple(fit.free_names), settings, fit.psi_free, args.systematic
+            items,
+            EDGE_NOISE_PX,
+            tuple(fit.free_names),
+            replace(settings, systematic_pan_estimate=False),  # the shapes: `shapes`
+            fit.psi_free,
+            args.systematic,
         )
         row |= {"fx_bound_px": b["fx"], "u0_bound_px": b["u0"]}
         if args.systematic:  # the per-capture bound beside it (`_bound`'s `_iid_` cells)

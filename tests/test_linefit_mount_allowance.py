@@ -99,3 +99,27 @@ def test_the_stripes_centres_follow_the_joint_fit(workflow_config):
     assert row["converged"]
     for q in ("tilt_offset", "fx", "u0"):
         assert abs(row[f"{q}_z"]) < 3, q
+
+
+def test_the_layout_is_matched_where_the_own_fit_turned_the_board(workflow_config):
+    """Mount 5 of region head-mount-contract (as above): the 2 m session's own fit took its
+    board's common yaw to -10 deg (the truth's 0), where no stripe's spacing matched
+    board.layout_mm; without the layout the joint fit kept the yaw and its u0 was 3.7 px
+    off, 48 of the joint model's bound at the truth (`cramer_rao_bound_mount`, 0.076 px).
+    Matched with the board facing its edges (`mount.start_layout_match`), every stripe
+    of both sessions matches and fx and u0 are within 3 of the bound, the yaw within
+    0.5 deg of the truth's."""
+    from benchmarks import head
+
+    args = head.parser().parse_args(
+        "--lenses 16mm-mount --seeds 1 --tilt-span-deg 5 --angle-deg 0.5 --row-offset-px 10 "
+        "--gear 0 --stride 16 --systematic 3 --mount --stripes 0".split()
+    )
+    row = head.run_mount(workflow_config["simulation"], "16mm-mount", 5, args, 5.0)[0]
+    print({k: round(v, 3) for k, v in row.items() if isinstance(v, float)})
+    assert row["converged"]
+    assert row["board_matched_1"] == row["board_matched_2"] == 10
+    assert max(abs(row["board_yaw_deg_1"]), abs(row["board_yaw_deg_2"])) < 0.5
+    for q in ("fx", "u0"):
+        assert abs(row[f"{q}_err_px"]) < 3 * row[f"{q}_bound_px"], q
+        assert abs(row[f"{q}_z"]) < 3, q

@@ -60,7 +60,9 @@ k_i c, k_i = D_stated_i / D_i its distance scale, a local unknown with the prior
 1 +- mount_distance_sigma_mm / D_stated_i (the stated distance as a prior, not a
 constant). Held at 1, a 10 mm error at 1 m biased fx by 13 sigma at 16 mm.
 Where the session states board.layout_mm (`board`), its edges are matched to the
-printed positions and the board's rows tie its bearings and k to them: the
+printed positions (at its own fit, or with the board facing its edges where that
+matches more stripes: `start_layout_match`) and the board's rows tie its bearings and
+k to them: the
 segment lengths fix each D_i (to ~0.01 mm at 1 m) and leave a stripe three
 unknowns (shift, psi_s, k) instead of one bearing per edge; psi_s is then free on
 every matched stripe (the layout fixes the board's normal). k is a column of the
@@ -492,6 +494,8 @@ class MountFit(FittedIntrinsics):
     unstated_head_cone_px: dict[str, float] = field(default_factory=dict)
     # there, where that head's joint fit gave no result: why no fx, u0 sigma is stated
     unstated_head_unbounded: str = ""
+    # per session, the board's common yaw at the joint solution (deg; FitState.yaw)
+    board_yaw_deg: list[float] = field(default_factory=list)
 
     def stated_sigmas(self) -> dict[str, float | None]:
         """The sigmas with a smooth turntable error's share (`systematic_pan_share`) and
@@ -685,6 +689,28 @@ def session_layout_match(problem: Problem, state: FitState, edge_used, meta: Map
     return match_layout(problem, state, edge_used, layout_mm, settings.board_layout_sigma_mm)
 
 
+def start_layout_match(fit: LineFit, meta: Mapping, settings):
+    """The session's board.layout_mm matched for the joint start (`session_layout_match`)
+    at its own fit or, where that leaves stripes unmatched, with the board facing its
+    edges (psi_s at their prior centres, no common yaw: Section 3.2's set-up), whichever
+    matches more stripes (the own fit's on a tie).
+
+    The match places each edge at D tan(beta_e - psi_s) on the board line, and a session
+    alone fixes its board's yaw poorly: on the 16 mm two-distance mount with the
+    contract's smooth turntable error its own fit took the 2 m board's common yaw to
+    -10 deg (the truth's 0), where no stripe's spacing matched (13.5 mm RMS against a
+    2.5 mm tolerance); without the layout the joint fit kept that yaw and u0 was 3.7 px
+    off (docs/benchmarks/accuracy.md, region head-mount-contract). The layout fixes the
+    board's normal once it is matched (the joint fit frees psi_s on the matched stripes)."""
+    p, used = fit.problem, fit.layout.edge_used
+    own = session_layout_match(p, fit.state, used, meta, settings)
+    if own is None or own.n_matched == p.n_stripes:
+        return own
+    facing = replace(fit.state, psi=fit.state.psi_prior, yaw=0.0)
+    other = session_layout_match(p, facing, used, meta, settings)
+    return other if other.n_matched > own.n_matched else own
+
+
 def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
     """`session_layout_match` where some stripe matched (the layout then enters the
     fit), else None."""
@@ -771,10 +797,7 @@ def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
 
 def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> MountFit:
     names = [session_name(m) for m in metas]
-    boards = [
-        session_layout_match(f.problem, f.state, f.layout.edge_used, m, settings)
-        for f, m in zip(fits, metas, strict=True)
-    ]
+    boards = [start_layout_match(f, m, settings) for f, m in zip(fits, metas, strict=True)]
     p0 = fits[0].problem
     shared = _shared_free(p0, fits, settings, prior)
     g_s = weighted_start(fits, shared)
@@ -994,6 +1017,7 @@ def _mount_fit(fits, sessions, shared, cov, sigma_k, held, prior, solved) -> Mou
         prior=dict(prior.terms),
         notes=notes,
         session_fits=list(fits),
+        board_yaw_deg=[math.degrees(m.state.yaw) for m in sessions],
     )
 
 
