@@ -37,7 +37,10 @@ defines it), `--kind tilt_over_pan`, `--mount`
 `--axis-offset-mm X Z` the projection centre off the pan axis (head frame),
 `--axis-offset-x-sd-mm S` its sideways offset drawn per seed (per mount) normal with
 sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigmas
-(`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS.
+(`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS;
+`--board-yaw-sd-deg S` the board's common yaw (geometry.board_yaw_deg) drawn per seed
+normal with sigma S (`draw_board_yaw_deg`; the fit's board prior claims mrcal_fit
+psi_prior_deg), the stripes' yaws about it (not on the mount path).
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
 first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`; with
@@ -96,6 +99,14 @@ def draw_axis_offset_x(seed: int, sd_mm: float) -> float:
     sigma sd_mm, from its own stream, so that every other draw of the seed is the same
     with or without it."""
     return float(np.random.default_rng([seed, 22, 1]).normal(0.0, sd_mm))
+
+
+def draw_board_yaw_deg(seed: int, sd_deg: float) -> float:
+    """One seed's common board yaw (deg, geometry.board_yaw_deg: every stripe's yaw is
+    drawn about it, `simulate`'s `_place_stripe`): normal with sigma sd_deg about the
+    board facing its edges (the fit's board prior's mean), from its own stream, so that
+    every other draw of the seed is the same with or without it."""
+    return float(np.random.default_rng([seed, 22, 2]).normal(0.0, sd_deg))
 
 
 def axis_offset_mm(spec: dict, seed: int, args) -> list[float]:
@@ -213,6 +224,8 @@ def simulated(
     spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
     if args.board_yaw_sigma_deg is not None:  # the stripes' yaw draws scaled: the same seeds
         spec["geometry"]["board_yaw_sigma_deg"] = args.board_yaw_sigma_deg
+    if args.board_yaw_sd_deg:  # the board's common yaw, its own stream
+        spec["geometry"]["board_yaw_deg"] = draw_board_yaw_deg(seed, args.board_yaw_sd_deg)
     rng = np.random.default_rng([seed, 22])
     spec["head"] = draw_head(rng, span_deg, args.angle_deg, args.row_offset_px, row, args.kind)
     spec["head"]["state_row_offset"] = row is not None and args.state_row
@@ -269,7 +282,7 @@ def run_session(
             out |= {"fit_noise_px": fit.noise_px} if rendered else {}  # against edge_truth's
             if model == "head" and out["converged"]:
                 sigma_u = fit.noise_px if rendered else noise
-                shapes, drawn = args.systematic, board_drawn_deg(spec)
+                shapes, drawn = args.systematic, board_drawn_deg(spec, args.board_yaw_sd_deg)
                 out |= _bound(fit, o_ideal, meta_m, truth, settings, sigma_u, shapes, drawn)
             if cv:  # converged or not: the calibration stage's answer of record
                 sigma_u = fit.noise_px if rendered else noise
@@ -443,12 +456,13 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     return [row]
 
 
-def board_drawn_deg(spec: dict) -> tuple[float, float]:
+def board_drawn_deg(spec: dict, common_sd_deg: float | None = None) -> tuple[float, float]:
     """(common yaw, each stripe's normal): the 1-sigmas (deg) with which the simulator
-    drew the board about the fit's prior mean: no common yaw, each stripe's yaw normal
-    with sigma geometry.board_yaw_sigma_deg (`simulate`'s `_place_stripe`; its mean
-    board_yaw_deg, 0 in the catalog, is not a draw)."""
-    return 0.0, float(spec["geometry"]["board_yaw_sigma_deg"])
+    drew the board about the fit's prior mean: the common yaw geometry.board_yaw_deg
+    drawn with sigma common_sd_deg (--board-yaw-sd-deg, `draw_board_yaw_deg`; none
+    drawn without it: the catalog's 0), each stripe's yaw normal about it with sigma
+    geometry.board_yaw_sigma_deg (`simulate`'s `_place_stripe`)."""
+    return float(common_sd_deg or 0.0), float(spec["geometry"]["board_yaw_sigma_deg"])
 
 
 def _bound(
@@ -606,6 +620,7 @@ def command(args) -> str:
     out += f" --systematic {args.systematic}" if args.systematic else ""
     if args.board_yaw_sigma_deg is not None:
         out += f" --board-yaw-sigma-deg {args.board_yaw_sigma_deg:g}"
+    out += f" --board-yaw-sd-deg {args.board_yaw_sd_deg:g}" if args.board_yaw_sd_deg else ""
     out += " --whole-error" if args.whole_error else ""
     out += f" --kind {args.kind}" if args.kind != "pan_over_tilt" else ""
     out += " --mount" if args.mount else ""
@@ -619,6 +634,16 @@ def command(args) -> str:
     out += " --recommend" if args.recommend else ""
     out += " --estimate-shapes" if args.estimate_shapes else ""
     return out + f" --stripes {args.stripes}"
+
+
+def board_words(args) -> str:
+    """The drawn common board yaw in words (with its comma), or ""."""
+    if not args.board_yaw_sd_deg:
+        return ""
+    return (
+        "the board's common yaw (geometry.board_yaw_deg, each stripe's drawn about it) "
+        f"normal with sigma {args.board_yaw_sd_deg:g} deg per seed, "
+    )
 
 
 def offset_words(args) -> str:
@@ -670,6 +695,9 @@ def bound_words(args) -> str:
     bound has the smooth error (`--systematic`)."""
     if not args.systematic:
         return ""
+    common = "no common yaw: the yaw prior's mean"
+    if args.board_yaw_sd_deg:
+        common = f"about a common yaw normal with sigma {args.board_yaw_sd_deg:g} deg"
     if args.mount:
         return (
             " The bound (`linefit.cramer_rao_bound_mount` at the truth, Bayesian): the "
@@ -687,8 +715,8 @@ def bound_words(args) -> str:
         "model); the per-capture bound: the same with the smooth error known (the bound "
         "without `shapes`); expected at the drawn board: the fit's spread the bound's model "
         "predicts where the board is drawn as the simulator draws it (each stripe's yaw "
-        "normal with sigma geometry.board_yaw_sigma_deg, no common yaw: the yaw prior's "
-        "mean) rather than from the fit's prior (common yaw 10 deg; `at_draw`, not a bound)."
+        f"normal with sigma geometry.board_yaw_sigma_deg, {common}) rather than from the "
+        "fit's prior (common yaw 10 deg; `at_draw`, not a bound)."
     )
 
 
@@ -787,7 +815,7 @@ def summary(rows: list[dict], witness: list[dict], args) -> str:
         f"{args.kind} sessions (`benchmarks/head.py {command(args)}`): tilt readings over "
         f"+-{spans.replace(' ', ', +-')} deg, the "
         f"reading's zero, the camera's pitch and roll each uniform in +-{args.angle_deg:g} "
-        f"deg, {row_words}, {offset_words(args)}{turntable_words(args)}, "
+        f"deg, {row_words}, {offset_words(args)}{board_words(args)}{turntable_words(args)}, "
         + data_words(args)
         + '. "today": the same sessions without `turntable.head` (the paper\'s pan plane). '
         "Spreads are over the rms of the seeds' sigmas and bounds (the spread expected where "
@@ -879,6 +907,12 @@ def parser() -> argparse.ArgumentParser:
         help="each stripe's board yaw drawn normal with this sigma (default: the config's)",
     )
     ap.add_argument(
+        "--board-yaw-sd-deg",
+        type=float,
+        default=None,
+        help="the board's common yaw drawn per seed, normal with this sigma (default: none)",
+    )
+    ap.add_argument(
         "--systematic", type=int, default=0, help="Legendre shapes of a systematic pan error"
     )
     ap.add_argument(
@@ -943,7 +977,10 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
+    ap = parser()
+    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.mount and args.board_yaw_sd_deg:
+        ap.error("--board-yaw-sd-deg: the session path's (the mount path draws no common yaw)")
     args.out = args.out or ROOT / "results" / "benchmarks" / args.region
     rows, witness = [], []
     if args.summarise is not None:  # the summary of earlier runs' sessions.csv

@@ -962,3 +962,32 @@ def test_a_mount_s_tilt_offset_with_stripes_set_up_at_a_yaw(workflow_config):
         true = true_tilt_offset_deg(fit.session_fits[0].problem, sim.truth["head"])
         assert abs(fit.values["tilt_offset"] - true) < 3 * s["tilt_offset"], mount
         assert abs(fit.fx_px - sim.truth["intrinsics"]["fx_px"]) < 3 * s["fx"], mount
+
+
+def test_the_benchmark_draws_the_board_s_common_yaw(workflow_config):
+    """benchmarks/head.py --board-yaw-sd-deg S: each seed's common board yaw normal with
+    sigma S (its own stream: the head and c_x draws unchanged), every stripe's yaw drawn
+    about it (the first stripe's by exactly the common draw: the same normal draw), and
+    the bound's drawn board (`board_drawn_deg`, `at_draw`) the common S with the
+    stripes' geometry.board_yaw_sigma_deg."""
+    from benchmarks import head as bench
+
+    opts = ["--stride", "64", "--models", "head", "--stripes", "0"]
+    args = bench.parser().parse_args([*opts, "--board-yaw-sd-deg", "10"])
+    plain = bench.parser().parse_args(opts)
+    draws = np.array([bench.draw_board_yaw_deg(s, 10.0) for s in range(1, 401)])
+    assert np.std(draws) == pytest.approx(10.0, rel=0.15) and abs(np.mean(draws)) < 1.5
+    common = bench.draw_board_yaw_deg(3, 10.0)
+    assert abs(common) > 0.5  # the premise: a yaw the stripes' 0.2 deg draws do not reach
+    sims = [
+        bench.simulated(workflow_config["simulation"], "08mm", 3, a, 5.0) for a in (args, plain)
+    ]
+    (spec, sim, _, _), (spec0, sim0, _, _) = sims
+    assert spec["head"] == spec0["head"]
+    assert spec["geometry"]["axis_offset_mm"] == spec0["geometry"]["axis_offset_mm"]
+    yaws = [[s["yaw_deg"] for s in x.truth["geometry"]["stripes"]] for x in (sim, sim0)]
+    assert yaws[0][0] - yaws[1][0] == pytest.approx(common, abs=1e-9)
+    sigma = float(spec["geometry"]["board_yaw_sigma_deg"])
+    assert np.std(np.array(yaws[0]) - common) < 3 * sigma  # the stripes about the common yaw
+    assert bench.board_drawn_deg(spec, args.board_yaw_sd_deg) == (10.0, sigma)
+    assert bench.board_drawn_deg(spec0, plain.board_yaw_sd_deg) == (0.0, sigma)
