@@ -40,7 +40,7 @@ sigma S about X (`draw_axis_offset_x`): the held c_x's share of the stated sigma
 (`linefit.fit.held_sigma`) claims S = range_offset_x_mm / HELD_RANGE_SIGMAS;
 `--board-yaw-sd-deg S` the board's common yaw (geometry.board_yaw_deg) drawn per seed
 normal with sigma S (`draw_board_yaw_deg`; the fit's board prior claims mrcal_fit
-psi_prior_deg), the stripes' yaws about it (not on the mount path).
+psi_prior_deg), the stripes' yaws about it (with --mount each session's on its own).
 
 Issue 22's done-when (docs/benchmarks/accuracy.md `head-stated`): `--rendered N` the
 first N seeds also rendered through the edge stage (`benchmarks.sessions.rendered`; with
@@ -379,6 +379,8 @@ def mount_sessions(simulation: dict, lens: str, seed: int, args, span_deg: float
         spec["geometry"]["axis_offset_mm"] = axis_offset_mm(spec, seed, args)
         spec["head"] = head_spec
         spec["turntable"]["systematic_shapes"] = args.systematic
+        if args.board_yaw_sd_deg:  # the board placed anew at each distance: its own yaw
+            spec["geometry"]["board_yaw_deg"] = draw_board_yaw_deg(index, args.board_yaw_sd_deg)
         sim = simulate.simulate_session(spec, seeds, make_image=False)
         _, obs = obsim.observe(sim, EDGE_NOISE_PX, rng)
         sessions.append((obs, dict(sim.meta)))
@@ -642,7 +644,8 @@ def board_words(args) -> str:
         return ""
     return (
         "the board's common yaw (geometry.board_yaw_deg, each stripe's drawn about it) "
-        f"normal with sigma {args.board_yaw_sd_deg:g} deg per seed, "
+        f"normal with sigma {args.board_yaw_sd_deg:g} deg per "
+        f"{'session' if args.mount else 'seed'}, "
     )
 
 
@@ -977,10 +980,7 @@ def read_csv(path: Path) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = parser()
-    args = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    if args.mount and args.board_yaw_sd_deg:
-        ap.error("--board-yaw-sd-deg: the session path's (the mount path draws no common yaw)")
+    args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     args.out = args.out or ROOT / "results" / "benchmarks" / args.region
     rows, witness = [], []
     if args.summarise is not None:  # the summary of earlier runs' sessions.csv
