@@ -106,7 +106,7 @@ def test_the_layout_is_matched_where_the_own_fit_turned_the_board(workflow_confi
     board's common yaw to -10 deg (the truth's 0), where no stripe's spacing matched
     board.layout_mm; without the layout the joint fit kept the yaw and its u0 was 3.7 px
     off, 48 of the joint model's bound at the truth (`cramer_rao_bound_mount`, 0.076 px).
-    Matched with the board facing its edges (`mount.start_layout_match`), every stripe
+    Matched over the board's common yaw (`mount.start_layout_match`), every stripe
     of both sessions matches and fx and u0 are within 3 of the bound, the yaw within
     0.5 deg of the truth's."""
     from benchmarks import head
@@ -123,3 +123,34 @@ def test_the_layout_is_matched_where_the_own_fit_turned_the_board(workflow_confi
     for q in ("fx", "u0"):
         assert abs(row[f"{q}_err_px"]) < 3 * row[f"{q}_bound_px"], q
         assert abs(row[f"{q}_z"]) < 3, q
+
+
+def test_the_layout_is_matched_at_the_board_s_own_yaw(workflow_config):
+    """A board set up at a yaw (`benchmarks/head.py --mount --board-yaw-sd-deg 10`, mount
+    1's 1 m session): its own fit keeps the common yaw near the prior's 0, where no
+    stripe's spacing matches board.layout_mm; the scan over the yaw
+    (`mount.start_layout_match`) matches every stripe, at a yaw within 2 deg of the
+    truth's (the mean over the stripes of the true psi_s less the fit's prior centre,
+    `bound.truth_state`), and starts the session there."""
+    from benchmarks import head
+    from linecal.linefit import mount
+    from linecal.linefit.bound import truth_state
+
+    args = head.parser().parse_args(
+        "--lenses 16mm-mount --seeds 1 --tilt-span-deg 5 --angle-deg 0.5 --row-offset-px 10 "
+        "--gear 0 --stride 16 --mount --stripes 0 --board-yaw-sd-deg 10".split()
+    )
+    sessions, items, _, _, _ = head.mount_sessions(
+        workflow_config["simulation"], "16mm-mount", 1, args, 5.0
+    )
+    (obs, meta), truth = sessions[0], items[0][2]
+    fit = linefit.fit.fit_observations(obs, meta, SETTINGS)
+    true_yaw = np.mean(truth_state(fit.problem, truth, 0.03).psi - fit.state.psi_prior)
+    own = mount.session_layout_match(fit.problem, fit.state, fit.layout.edge_used, meta, SETTINGS)
+    board, start = mount.start_layout_match(fit, meta, SETTINGS)
+    print(f"true yaw {math.degrees(true_yaw):.2f} deg, own fit's {math.degrees(fit.state.yaw):.2f}")
+    assert abs(fit.state.yaw - true_yaw) > math.radians(5)  # the premise: the own fit's off
+    assert own.n_matched < fit.problem.n_stripes
+    assert board.n_matched == fit.problem.n_stripes
+    assert abs(start.yaw - true_yaw) < math.radians(2)
+    assert np.allclose(start.psi, fit.state.psi_prior + start.yaw)

@@ -60,10 +60,9 @@ k_i c, k_i = D_stated_i / D_i its distance scale, a local unknown with the prior
 1 +- mount_distance_sigma_mm / D_stated_i (the stated distance as a prior, not a
 constant). Held at 1, a 10 mm error at 1 m biased fx by 13 sigma at 16 mm.
 Where the session states board.layout_mm (`board`), its edges are matched to the
-printed positions (at its own fit, or with the board facing its edges where that
-matches more stripes: `start_layout_match`) and the board's rows tie its bearings and
-k to them: the
-segment lengths fix each D_i (to ~0.01 mm at 1 m) and leave a stripe three
+printed positions (at its own fit, or at the board's common yaw that matches more
+stripes: `start_layout_match`) and the board's rows tie its bearings and k to them:
+the segment lengths fix each D_i (to ~0.01 mm at 1 m) and leave a stripe three
 unknowns (shift, psi_s, k) instead of one bearing per edge; psi_s is then free on
 every matched stripe (the layout fixes the board's normal). k is a column of the
 session's reduced system, eliminated with its other own unknowns. Without the
@@ -689,26 +688,45 @@ def session_layout_match(problem: Problem, state: FitState, edge_used, meta: Map
     return match_layout(problem, state, edge_used, layout_mm, settings.board_layout_sigma_mm)
 
 
-def start_layout_match(fit: LineFit, meta: Mapping, settings):
-    """The session's board.layout_mm matched for the joint start (`session_layout_match`)
-    at its own fit or, where that leaves stripes unmatched, with the board facing its
-    edges (psi_s at their prior centres, no common yaw: Section 3.2's set-up), whichever
-    matches more stripes (the own fit's on a tie).
+LAYOUT_YAW_SIGMAS = 3.0  # the layout's yaw scan spans +- this many of the yaw prior's sigma
+LAYOUT_YAW_STEP_DEG = 1.0  # its step: a match holds over a few deg of yaw (16 mm at 2 m: ~3)
+
+
+def start_layout_match(
+    fit: LineFit, meta: Mapping, settings
+) -> tuple[BoardLayout | None, FitState]:
+    """(the session's board.layout_mm matched for the joint start, the state to start
+    from): the match at its own fit (`session_layout_match`) or, where that leaves
+    stripes unmatched, the best over the board's common yaw y: psi_s = psi_prior_s + y,
+    y on a grid of LAYOUT_YAW_STEP_DEG over +-LAYOUT_YAW_SIGMAS of the yaw prior
+    (mrcal_fit psi_prior_deg) about the board facing its edges (Section 3.2's set-up),
+    the most stripes matched, then the smallest mean misfit; the own fit's match and state
+    unless the scan matches more stripes, else the scan's with its yaw.
 
     The match places each edge at D tan(beta_e - psi_s) on the board line, and a session
     alone fixes its board's yaw poorly: on the 16 mm two-distance mount with the
     contract's smooth turntable error its own fit took the 2 m board's common yaw to
     -10 deg (the truth's 0), where no stripe's spacing matched (13.5 mm RMS against a
-    2.5 mm tolerance); without the layout the joint fit kept that yaw and u0 was 3.7 px
-    off (docs/benchmarks/accuracy.md, region head-mount-contract). The layout fixes the
-    board's normal once it is matched (the joint fit frees psi_s on the matched stripes)."""
+    2.5 mm tolerance), and with a board set up at a yaw its fit stays near the prior's
+    0; without the layout the joint fit kept that yaw and u0 was 3.7 px off
+    (docs/benchmarks/accuracy.md, region head-mount-contract). The layout fixes the
+    board's normal once it is matched (the joint fit frees psi_s on the matched
+    stripes)."""
     p, used = fit.problem, fit.layout.edge_used
     own = session_layout_match(p, fit.state, used, meta, settings)
     if own is None or own.n_matched == p.n_stripes:
-        return own
-    facing = replace(fit.state, psi=fit.state.psi_prior, yaw=0.0)
-    other = session_layout_match(p, facing, used, meta, settings)
-    return other if other.n_matched > own.n_matched else own
+        return own, fit.state
+    n = round(LAYOUT_YAW_SIGMAS * math.degrees(p.sigma_yaw_rad) / LAYOUT_YAW_STEP_DEG)
+    best, start, key = own, fit.state, (own.n_matched, 0.0)
+    for y in sorted(LAYOUT_YAW_STEP_DEG * np.arange(-n, n + 1), key=abs):  # ties: nearest 0
+        yaw = math.radians(y)
+        state = replace(fit.state, psi=fit.state.psi_prior + yaw, yaw=yaw)
+        match = session_layout_match(p, state, used, meta, settings)
+        rms = [r["rms_mm"] for r in match.stripes if r["matched"]]
+        mine = (match.n_matched, -float(np.mean(rms)) if rms else 0.0)
+        if mine > key:
+            best, start, key = match, state, mine
+    return best, start
 
 
 def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, settings):
@@ -718,18 +736,21 @@ def session_board(problem: Problem, state: FitState, edge_used, meta: Mapping, s
     return board if board is not None and board.n_matched else None
 
 
-def _sessions_at(fits, attempts, names, shared, g_s, g_free_local, settings) -> list[MountSession]:
-    """Every session at the shared values g_s (held shared globals at 0), its layout
+def _sessions_at(
+    fits, attempts, starts, names, shared, g_s, g_free_local, settings
+) -> list[MountSession]:
+    """Every session at the shared values g_s (held shared globals at 0) from its start
+    state (starts: `start_layout_match`'s, else its own fit's), its layout
     freeing `shared` and (g_free_local) its own free turntable terms; with its board's
     layout matched (attempts: `session_layout_match` of each, or None; a layout enters
     where some stripe matched), k from the match and psi_s free on the matched stripes
     (the layout fixes the board's normal), else k = 1."""
     out = []
-    for f, attempt, name in zip(fits, attempts, names, strict=True):
+    for f, attempt, start, name in zip(fits, attempts, starts, names, strict=True):
         board = attempt if attempt is not None and attempt.n_matched else None
         p = f.problem
         k = board.scale() if board is not None else 1.0
-        g = f.state.g.copy()
+        g = start.g.copy()
         for n in p.names:
             if is_shared(n):
                 g[p.global_index[n]] = 0.0
@@ -740,7 +761,7 @@ def _sessions_at(fits, attempts, names, shared, g_s, g_free_local, settings) -> 
         psi_free = f.layout.psi_free | (board.matched_stripes(p) if board is not None else False)
         lay = layout(p, g_free, psi_free, p.has_pan_errors, f.layout.active_mask)
         sigma_k = distance_scale_sigma(p, shared, settings)
-        state = replace(f.state, g=g)
+        state = replace(start, g=g)
         out.append(MountSession(name, p, lay, state, k, sigma_k, board, attempt))
     return out
 
@@ -797,7 +818,10 @@ def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
 
 def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> MountFit:
     names = [session_name(m) for m in metas]
-    boards = [start_layout_match(f, m, settings) for f, m in zip(fits, metas, strict=True)]
+    boards, starts = zip(
+        *(start_layout_match(f, m, settings) for f, m in zip(fits, metas, strict=True)),
+        strict=True,
+    )
     p0 = fits[0].problem
     shared = _shared_free(p0, fits, settings, prior)
     g_s = weighted_start(fits, shared)
@@ -806,7 +830,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
         if is_shared(n) and n not in shared and n not in OFFSETS:
             held[n] = "held in every session's fit: the data do not fix it"
     # auto offsets the joint data do not fix within their plausible ranges are held
-    sessions = _sessions_at(fits, boards, names, shared, g_s, False, settings)
+    sessions = _sessions_at(fits, boards, starts, names, shared, g_s, False, settings)
     info = joint_information(sessions, shared, prior)
     cov = inv_spd(info)
     near_mm = min(f.problem.scale_distance for f in fits)
@@ -824,7 +848,7 @@ def _joint(fits, metas, settings: FitSettings, prior: OffsetPrior, say) -> Mount
     say(f"joint start: fx {g_s[0]:.2f} px, u0 {g_s[1]:.2f} px; free: {', '.join(shared)}")
     # each session's own unknowns re-fitted at the joint start
     sessions = []
-    for ms in _sessions_at(fits, boards, names, shared, g_s, True, settings):
+    for ms in _sessions_at(fits, boards, starts, names, shared, g_s, True, settings):
         own = ms.layout.g_free & ~np.isin(ms.problem.names, shared)
         lay = layout(
             ms.problem, own, ms.layout.psi_free, ms.layout.pan_errors, ms.layout.active_mask
