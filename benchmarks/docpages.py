@@ -557,6 +557,7 @@ HEAD_REGIONS = (
     "head-cx-contract-rendered",  # head-cx-contract's seeds rendered through the edge stage
     "head-cx-contract-rendered-shapes",  # the same, the shapes estimated (--estimate-shapes)
     "head-mount-contract",  # the two-distance mount on the allowance's own error model
+    "head-mount-contract-shapes",  # the same, the shapes estimated (--estimate-shapes)
     "head-mount-board",  # the mount after the board rows' per-stripe normal distance
     "allowance-contract",
     "allowance-split",
