@@ -154,3 +154,27 @@ def test_the_layout_is_matched_at_the_board_s_own_yaw(workflow_config):
     assert board.n_matched == fit.problem.n_stripes
     assert abs(start.yaw - true_yaw) < math.radians(2)
     assert np.allclose(start.psi, fit.state.psi_prior + start.yaw)
+
+
+def test_a_board_set_up_at_a_yaw_leaves_fx_unbiased(workflow_config):
+    """Mount 5 of `benchmarks/head.py --mount --board-yaw-sd-deg 10` on iid pan noise (its
+    boards set up at -1.0 and +25.4 deg): with each stripe's normal distance D
+    cos(psi_s - alpha_s) in the board rows and one D in the parallax, the 2 m board's
+    common turn read as a 10 % distance error and fx was 4.1 px off at a covariance sigma
+    of 0.017 px; with the common turn in the distance scale (`board`, D_s over
+    cos(psi_0)) fx and u0 are within 3 of their covariance's sigmas of the truth."""
+    from benchmarks import head
+
+    args = head.parser().parse_args(
+        "--lenses 16mm-mount --seeds 1 --tilt-span-deg 5 --angle-deg 0.5 --row-offset-px 10 "
+        "--gear 0 --stride 16 --mount --stripes 0 --board-yaw-sd-deg 10".split()
+    )
+    sessions, _, sims, _, _ = head.mount_sessions(
+        workflow_config["simulation"], "16mm-mount", 5, args, 5.0
+    )
+    fit = linefit.fit_mount(sessions, SETTINGS)
+    truth = sims[0].truth["intrinsics"]
+    print(f"yaws {fit.board_yaw_deg}, fx {fit.values['fx'] - truth['fx_px']:+.3f} px")
+    assert fit.converged and abs(fit.board_yaw_deg[1]) > 20  # the premise: a turned board
+    for q in ("fx", "u0"):
+        assert abs(fit.values[q] - truth[f"{q}_px"]) < 3 * fit.sigmas[q], q

@@ -6,17 +6,22 @@ that tie a session's bearings and distance to it (issue 12).
     normal = with_board(normal, problem, lay, state, board, k)            # + a k column
 
 Model: the fit places edge e of stripe s at X_se = D_s tan(beta_e - psi_s) along the
-board line, D_s = D cos(psi_s - alpha_s) the line's normal distance: D the stated
-board.distance_mm (the scale of the session's geometry, `problem`), measured from
-the pan axis to the stripe's centre (the layout's 0, Section 3.2's set-up puts it on
-the line of sight of u_m), alpha_s the centre's bearing at the match
-(`BoardLayout.centre_rad`), the board turned by psi_s - alpha_s from facing the axis:
-on a pan_over_tilt head (revision 3, `Problem.cone`), where one D for every stripe read
-the stripes' own set-up yaws as scale errors of their bearings, whose pattern over the
-stripes the tilt offset took. Elsewhere D_s = D, as revision 2 has
-it: its sessions' results stay as they were (their stripes' slant distances D /
-cos(tilt) on a tilting turntable are not in the rows either). With the distance
-scale k = D_stated / D_true, a printed position X_e (mm, from board.layout_mm) is seen
+board line, D_s = D cos(psi_s - alpha_s) / cos(psi_0) the line's normal distance: D the
+stated board.distance_mm (the scale of the session's geometry, `problem`), measured
+from the pan axis to the stripe's centre (the layout's 0, Section 3.2's set-up puts it
+on the line of sight of u_m), alpha_s the centre's bearing at the match
+(`BoardLayout.centre_rad`), the board turned by psi_s - alpha_s from facing the axis,
+psi_0 the mean of that turn over the matched stripes at the match (`BoardLayout.yaw_rad`:
+the parallax, `problem`, takes one normal distance D for every stripe, so the board's
+common turn goes into the distance scale k; with cos(psi_s - alpha_s) alone a board set
+up at 25 deg put the 16 mm mount's fx 4 px off, docs/benchmarks/accuracy.md "Boards set
+up at a yaw"), on a pan_over_tilt head (revision 3, `Problem.cone`), where one D for
+every stripe read the stripes' own set-up yaws as scale errors of their bearings, whose
+pattern over the stripes the tilt offset took. Elsewhere D_s = D, as revision 2 has it:
+its sessions' results stay as they were (their stripes' slant distances D / cos(tilt)
+on a tilting turntable are not in the rows either). With the distance scale k =
+D_stated / D_true (D_true the board's normal distance, the centres' distance times
+cos(psi_0) on a cone), a printed position X_e (mm, from board.layout_mm) is seen
 at k X_e + t_s, t_s the stripe's unknown shift along the board. The rows
 
     r_s = P_s (D_s tan(beta_e - psi_s) - k X_e) / sigma_mm    (e: the stripe's matched edges)
@@ -62,13 +67,15 @@ class BoardLayout:
     stripes: per stripe a report (stripe id, matched, edges, first layout index,
     reversed, rms_mm, scale k of the match, reason where unmatched); centre_rad:
     (n_stripes,) alpha_s, the bearing of each stripe's centre (module docstring; psi_s
-    at the match where unmatched), None off a cone (D_s = D)."""
+    at the match where unmatched), None off a cone (D_s = D); yaw_rad: psi_0, the mean of
+    psi_s - alpha_s over the matched stripes (0 off a cone)."""
 
     x_mm: np.ndarray
     groups: tuple[np.ndarray, ...]
     sigma_mm: float
     stripes: tuple[dict, ...]
     centre_rad: np.ndarray | None = None
+    yaw_rad: float = 0.0
 
     @property
     def n_matched(self) -> int:
@@ -122,7 +129,11 @@ def match_layout(
                     t = float(np.mean(x - report["scale"] * x_mm[edges]))
                     centre[s] = state.psi[s] + math.atan(t / problem.scale_distance)
         reports.append(report)
-    return BoardLayout(x_mm, tuple(groups), float(sigma_mm), tuple(reports), centre)
+    yaw = 0.0
+    if centre is not None and groups:
+        matched = [int(problem.edge_stripe[e[0]]) for e in groups]
+        yaw = float(np.mean(state.psi[matched] - centre[matched]))
+    return BoardLayout(x_mm, tuple(groups), float(sigma_mm), tuple(reports), centre, yaw)
 
 
 def _match_run(x: np.ndarray, L: np.ndarray, min_gap: float) -> dict:
@@ -176,10 +187,11 @@ def _group_terms(problem: Problem, board: BoardLayout, state: FitState, k: float
         d = D / np.cos(a) ** 2
         return s, d, y - y.mean(), X - X.mean(), d - d.mean(), d
     yaw = float(state.psi[s] - board.centre_rad[s])
-    D_s = D * math.cos(yaw)
+    D_0 = D / math.cos(board.yaw_rad)  # the board's common turn in k (module docstring)
+    D_s = D_0 * math.cos(yaw)
     y = D_s * np.tan(a) - k * X
     d = D_s / np.cos(a) ** 2
-    q = d + D * math.sin(yaw) * np.tan(a)
+    q = d + D_0 * math.sin(yaw) * np.tan(a)
     return s, d, y - y.mean(), X - X.mean(), q - q.mean(), q
 
 

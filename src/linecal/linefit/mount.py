@@ -795,7 +795,9 @@ def recentred(ms: MountSession, meta: Mapping) -> tuple[MountSession, bool]:
     matched = board.matched_stripes(p)
     change = np.abs(again.centre_rad - board.centre_rad)[matched]
     moved = bool(change.size) and float(change.max()) > CENTRE_SETTLED_RAD
-    return replace(ms, board=replace(board, centre_rad=again.centre_rad)), moved
+    moved |= abs(again.yaw_rad - board.yaw_rad) > CENTRE_SETTLED_RAD
+    centred = replace(board, centre_rad=again.centre_rad, yaw_rad=again.yaw_rad)
+    return replace(ms, board=centred), moved
 
 
 def weighted_start(fits, shared: Sequence[str]) -> np.ndarray:
