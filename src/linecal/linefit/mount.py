@@ -714,8 +714,8 @@ def start_layout_match(
     stripes)."""
     p, used = fit.problem, fit.layout.edge_used
     own = session_layout_match(p, fit.state, used, meta, settings)
-    if own is None or own.n_matched == p.n_stripes:
-        return own, fit.state
+    if own is None or own.n_matched == p.n_stripes or p.distance_mm is None:
+        return own, fit.state  # without board.distance_mm no yaw matches (`match_layout`)
     n = round(LAYOUT_YAW_SIGMAS * math.degrees(p.sigma_yaw_rad) / LAYOUT_YAW_STEP_DEG)
     best, start, key = own, fit.state, (own.n_matched, 0.0)
     for y in sorted(LAYOUT_YAW_STEP_DEG * np.arange(-n, n + 1), key=abs):  # ties: nearest 0
