@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -144,10 +145,12 @@ def test_the_layout_is_matched_at_the_board_s_own_yaw(workflow_config):
         workflow_config["simulation"], "16mm-mount", 1, args, 5.0
     )
     (obs, meta), truth = sessions[0], items[0][2]
-    fit = linefit.fit.fit_observations(obs, meta, SETTINGS)
+    # the allowance fit (the shapes not estimated): its own fit's yaw is the premise
+    settings = replace(SETTINGS, systematic_pan_estimate=False)
+    fit = linefit.fit.fit_observations(obs, meta, settings)
     true_yaw = np.mean(truth_state(fit.problem, truth, 0.03).psi - fit.state.psi_prior)
-    own = mount.session_layout_match(fit.problem, fit.state, fit.layout.edge_used, meta, SETTINGS)
-    board, start = mount.start_layout_match(fit, meta, SETTINGS)
+    own = mount.session_layout_match(fit.problem, fit.state, fit.layout.edge_used, meta, settings)
+    board, start = mount.start_layout_match(fit, meta, settings)
     print(f"true yaw {math.degrees(true_yaw):.2f} deg, own fit's {math.degrees(fit.state.yaw):.2f}")
     assert abs(fit.state.yaw - true_yaw) > math.radians(5)  # the premise: the own fit's off
     assert own.n_matched < fit.problem.n_stripes
