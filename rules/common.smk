@@ -23,6 +23,7 @@ from linecal.workflow import folders as linecal_folders
 from linecal.workflow import freshness as linecal_freshness
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
+from linecal.workflow import scheduler as linecal_scheduler
 from linecal.workflow import stages as linecal_stages
 
 # every job runs numpy's BLAS on one thread, without numpy's huge-page advice
@@ -475,7 +476,10 @@ def after_run(when):
     """onerror / onsuccess: this run's results entered as intact
     (linecal.workflow.freshness.mark_written); then, after a run of the default target,
     on error the results across sessions that are no longer current removed
-    (`drop_not_current`), on success the failed sessions said (`report_failures`)."""
+    (`drop_not_current`), on success the failed sessions said (`report_failures`).
+    Snakemake's scheduling is over: its pending re-evaluation timer, which the process
+    would wait for before it exits, is cancelled (linecal.workflow.scheduler)."""
+    linecal_scheduler.end_rescheduling_timers()
     linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
     targets = set(workflow.dag_settings.targets or ())
     if targets and "all" not in targets:
