@@ -4,7 +4,7 @@
     run.wall_s, run.cpu_s, run.peak_rss_mb        # the whole process tree
     proc = best_of(3, lambda: run_process([python, "-c", "pass"]))  # exact CPU, peak RSS
     floor = measure_floor(python, captures_pngs)  # decode every captures.png + one pass
-    jobs = read_rule_benchmarks("results/benchmarks/rules")  # Snakemake benchmark: files
+    jobs = read_rule_benchmarks("results/benchmarks/rules")  # the jobs' timing files
     stage_summary(jobs)                           # per rule: jobs, mean/median/max s, CPU, memory
     kept = kept_jobs(work)                        # job scripts of --skip-script-cleanup
     profile = parse_importtime(stderr)            # python -X importtime: seconds per package
@@ -257,7 +257,8 @@ def snakemake_steps(log_text: str) -> int | None:
 
 
 def read_rule_benchmarks(folder: str | Path) -> list[dict]:
-    """One row per job from Snakemake `benchmark:` files below `folder`.
+    """One row per job from the timing files below `folder` (the rules' output `timing`,
+    linecal.workflow.stage.job_timing, in the columns of Snakemake's `benchmark:` files).
 
     The layout is <folder>/<rule>/<wildcards>.tsv (a rule over all sessions:
     <folder>/<rule>.tsv, job "all"). Columns: rule, job, s, cpu_s, max_rss_mb

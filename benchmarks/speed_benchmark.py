@@ -18,7 +18,7 @@ benchmark:
   (`benchmarks.speed.FLOOR_CODE`: one process decoding every captures.png
   and taking one numpy pass over its pixels), measured right after it: their
   ratio, per session, and each stage's share (the timing files its stages write,
-  the session job's own `benchmark:` file, the figure jobs' files). The default run
+  the session job's own timing file, the figure jobs' files). The default run
   is `snakemake` with no target, rule `all` as the user runs it: it draws every
   session's figures (config session_figures: true, the default), so its ratio is
   the one with every figure; its row counts the sessions whose every figure it drew

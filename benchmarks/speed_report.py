@@ -5,7 +5,7 @@
 - summary.md         the page for people: the ratio to the floor, where the time
                      goes, the per-job floor, scale, sessions, one job per session
 - workflow.csv       every run (simulations, timed workflow runs, the figures)
-- stages.csv         every job of every timed run (the rules' benchmark: files)
+- stages.csv         every job of every timed run (the rules' timing files)
 - stage_summary.csv  per rule of the default run: time, CPU, memory, share
 - floor.csv          the floor on each run's sessions and the run's ratio to it
 - job_floor.csv      per stage: start-up, imports, the job, the work left

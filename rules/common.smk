@@ -70,9 +70,17 @@ try:  # apart, neither a filesystem root, the simulator's folder a session path
 except LinecalError as e:
     raise ValueError(str(e)) from None
 ENV = "../env/linecal.yaml"
-# each job's wall time, CPU time and peak memory (the rules' `benchmark:` files);
-# not results: they differ run to run, and the audit leaves them out
+# each job's wall time, CPU time and peak memory: the rules' output `timing` (written by
+# the job, linecal.workflow.stage.job_timing, in the columns of Snakemake's `benchmark:`
+# files, which Snakemake's own process would sample); not results: they differ run to
+# run, and the audit leaves them out
 RULE_BENCHMARKS = f"{RESULTS}/benchmarks/rules"
+
+
+def timing(name):
+    """A rule's output `timing`: its job's time, CPU and peak memory, RULE_BENCHMARKS/
+    <name>.tsv (linecal.workflow.stage.run_rule writes it)."""
+    return f"{RULE_BENCHMARKS}/{name}.tsv"
 
 
 def synthetic_sessions():
@@ -293,14 +301,14 @@ def session_inputs():
 
 
 def session_outputs():
-    """Rule session's outputs: every stage's results, then each stage's timing."""
+    """Rule session's outputs: every stage's results, then each stage's timing and the
+    job's own."""
     outputs = {}
     for stage in STAGES:
         outputs.update(stage_rule_files(stage)[1])
     for stage in STAGES:
-        outputs[f"timing_{stage.name}"] = (
-            f"{RULE_BENCHMARKS}/{stage.name}/{{session}}.tsv"
-        )
+        outputs[f"timing_{stage.name}"] = timing(f"{stage.name}/{{session}}")
+    outputs["timing"] = timing("session/{session}")
     return outputs
 
 

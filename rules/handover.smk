@@ -37,10 +37,9 @@ if HANDOVER_SESSIONS:
                 for s in HANDOVER_SESSIONS
                 for f in handover_files(f"{RESULTS}/sessions/{s}")
             ],
+            timing=timing("handover/sessions"),
         log:
             f"{RESULTS}/logs/handover/sessions.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/handover/sessions.tsv"
         conda:
             ENV
         params:
@@ -56,10 +55,9 @@ rule handover_mount:
         intrinsics_covariance=f"{RESULTS}/mounts/{{mount}}/{linecal_handover.FIT_COVARIANCE}",
     output:
         handover_files(f"{RESULTS}/mounts/{{mount}}"),
+        timing=timing("handover/mount_{mount}"),
     log:
         f"{RESULTS}/logs/handover/mount_{{mount}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/handover/mount_{{mount}}.tsv"
     conda:
         ENV
     params:
@@ -69,7 +67,11 @@ rule handover_mount:
                 "calibration": input.calibration,
                 "intrinsics_covariance": input.intrinsics_covariance,
                 "outputs": dict(
-                    zip(linecal_handover.FILES, map(str, output), strict=True)
+                    zip(
+                        linecal_handover.FILES,
+                        map(str, output[: len(linecal_handover.FILES)]),
+                        strict=True,
+                    )
                 ),
             }
         ],
@@ -88,10 +90,9 @@ if LENS_GROUPS:
             session_yamls=drift_inputs("session_yamls"),
         output:
             [f for label in LENS_GROUPS for f in drift_files(label).values()],
+            timing=timing("drift"),
         log:
             f"{RESULTS}/logs/drift.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/drift.tsv"
         conda:
             ENV
         params:

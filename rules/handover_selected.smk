@@ -25,10 +25,9 @@ if PARTIAL:
             ],
         output:
             **drift_files("{label}"),
+            timing=timing("drift/{label}"),
         log:
             f"{RESULTS}/logs/drift/{{label}}.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/drift/{{label}}.tsv"
         wildcard_constraints:
             label=alternatives(SELECTED_LABELS),
         conda:

@@ -15,10 +15,9 @@ rule mount_fit:
         model=f"{RESULTS}/mounts/{{mount}}/camera.cameramodel",
         # the joint fit's covariance of the intrinsics, for the hand-over
         covariance=f"{RESULTS}/mounts/{{mount}}/intrinsics_covariance.json",
+        timing=timing("mount_fit/{mount}"),
     log:
         f"{RESULTS}/logs/mount_fit/{{mount}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/mount_fit/{{mount}}.tsv"
     conda:
         ENV
     resources:
@@ -38,10 +37,9 @@ rule mounts_table:
     output:
         csv=f"{RESULTS}/tables/mounts.csv",
         md=f"{RESULTS}/tables/mounts.md",
+        timing=timing("mounts_table"),
     log:
         f"{RESULTS}/logs/mounts_table.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/mounts_table.tsv"
     localrule: True
     conda:
         ENV

@@ -24,10 +24,9 @@ for FIGURE_FOLDER, FIGURE_SESSIONS in FIGURE_BATCHES.items():
             ],
         output:
             session_figure_files(FIGURE_SESSIONS),
+            timing=timing(f"session_figures/{FIGURE_FOLDER}"),
         log:
             f"{RESULTS}/logs/session_figures/{FIGURE_FOLDER}.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/session_figures/{FIGURE_FOLDER}.tsv"
         conda:
             ENV
         params:
@@ -44,10 +43,9 @@ rule aggregate_figures:
     output:
         repeatability=f"{FIGURES}/repeatability.png",
         applicability=f"{FIGURES}/applicability.png",
+        timing=timing("aggregate_figures"),
     log:
         f"{RESULTS}/logs/aggregate_figures.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/aggregate_figures.tsv"
     conda:
         ENV
     params:

@@ -17,8 +17,6 @@ rule session:
         **session_outputs(),
     log:
         **session_logs(),
-    benchmark:
-        f"{RULE_BENCHMARKS}/session/{{session}}.tsv"
     conda:
         ENV
     resources:

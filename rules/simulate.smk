@@ -10,10 +10,9 @@ rule simulate:
         captures=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/captures.png",
         turntable=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/turntable.vnl",
         truth=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/truth.yaml",
+        timing=timing(f"simulate/{SIM_FOLDER}/{{lens}}/s{{index}}"),
     log:
         f"{RESULTS}/logs/simulate/{{lens}}/s{{index}}.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/simulate/{SIM_FOLDER}/{{lens}}/s{{index}}.tsv"
     wildcard_constraints:
         lens=alternatives(linecal_simulate.lenses_with_files(SIM, ())),
     conda:
@@ -37,6 +36,7 @@ use rule simulate as simulate_flat with:
         turntable=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/turntable.vnl",
         truth=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/truth.yaml",
         flat=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/flat.png",
+        timing=timing(f"simulate/{SIM_FOLDER}/{{lens}}/s{{index}}"),
     wildcard_constraints:
         lens=alternatives(linecal_simulate.lenses_with_files(SIM, ("flat.png",))),
 
@@ -49,6 +49,7 @@ use rule simulate as simulate_flat_dark with:
         truth=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/truth.yaml",
         flat=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/flat.png",
         dark=f"{DATA}/{SIM_FOLDER}/{{lens}}/s{{index}}/dark.png",
+        timing=timing(f"simulate/{SIM_FOLDER}/{{lens}}/s{{index}}"),
     wildcard_constraints:
         lens=alternatives(
             linecal_simulate.lenses_with_files(SIM, ("flat.png", "dark.png"))

@@ -14,10 +14,9 @@ for STAGE in STAGES:
             **stage_rule_files(STAGE)[0],
         output:
             **stage_rule_files(STAGE)[1],
+            timing=timing(f"{STAGE.name}/{{session}}"),
         log:
             f"{RESULTS}/logs/{STAGE.name}/{{session}}.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/{STAGE.name}/{{session}}.tsv"
         localrule: STAGE.local
         conda:
             ENV

@@ -4,10 +4,9 @@ rule tables:
         truths=truth_files(),
     output:
         report_table_files(),
+        timing=timing("tables"),
     log:
         f"{RESULTS}/logs/tables.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/tables.tsv"
     localrule: True
     conda:
         ENV
@@ -28,10 +27,9 @@ rule crosscheck:
     output:
         csv=f"{RESULTS}/tables/crosscheck.csv",
         md=f"{RESULTS}/tables/crosscheck.md",
+        timing=timing("crosscheck"),
     log:
         f"{RESULTS}/logs/crosscheck.log",
-    benchmark:
-        f"{RULE_BENCHMARKS}/crosscheck.tsv"
     localrule: True
     conda:
         ENV
@@ -53,10 +51,9 @@ if PARTIAL:
             calibrations=calibration_files(SELECTED),
         output:
             done=SELECTED_TABLES_DONE,
+            timing=timing("tables_of_selected"),
         log:
             f"{RESULTS}/logs/tables_of_selected.log",
-        benchmark:
-            f"{RULE_BENCHMARKS}/tables_of_selected.tsv"
         localrule: True
         conda:
             ENV

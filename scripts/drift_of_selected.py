@@ -3,13 +3,13 @@ its selected sessions and its other current ones
 (linecal.workflow.partial.write_selected_drift)."""
 
 from linecal.workflow.partial import PartialRun, write_selected_drift
-from linecal.workflow.stage import run_rule
+from linecal.workflow.stage import TIMING_OUTPUT, run_rule
 
 run_rule(
     snakemake,
     lambda: write_selected_drift(
         PartialRun(**snakemake.params.run),
         list(snakemake.params.sessions),
-        dict(snakemake.output.items()),
+        {k: v for k, v in snakemake.output.items() if k != TIMING_OUTPUT},
     ),
 )

@@ -181,3 +181,42 @@ stage.run_rule(sm, work)
         "line 1",
         "line 2",
     ]
+
+
+def test_a_rule_with_a_timing_output_gets_its_jobs_whole_cost(tmp_path):
+    """run_rule writes a rule's output `timing` (stage.TIMING_OUTPUT) when the work
+    succeeds: the job's wall seconds and CPU seconds since its process started (the
+    start-up before the work included) and its peak memory, in the columns of
+    Snakemake's benchmark files; a failed work writes none."""
+    import csv
+    import subprocess
+    import sys
+
+    timing = tmp_path / "benchmarks" / "rules" / "tables.tsv"
+    code = f"""
+import time
+from types import SimpleNamespace
+from linecal.workflow import stage
+t0 = time.process_time()
+while time.process_time() - t0 < 0.3:  # CPU before the work: the job's start-up
+    pass
+blob = bytearray(200 << 20)  # 200 MB touched: the peak
+sm = SimpleNamespace(rule="tables", log=[], output={{"csv": "t.csv", "timing": {str(timing)!r}}})
+def work():
+    t1 = time.process_time()
+    while time.process_time() - t1 < 0.3:
+        pass
+    return int(sys.argv[1])
+import sys
+stage.run_rule(sm, work)
+"""
+    failed = subprocess.run([sys.executable, "-c", code, "1"], capture_output=True, text=True)
+    assert failed.returncode == 1, failed.stderr
+    assert not timing.exists()
+    done = subprocess.run([sys.executable, "-c", code, "0"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    (row,) = list(csv.DictReader(timing.open(), delimiter="\t"))
+    assert tuple(row) == stage.TIMING_COLUMNS
+    assert float(row["cpu_time"]) >= 0.6  # both busy loops, the one before the work too
+    assert float(row["s"]) >= float(row["cpu_time"]) - 0.05  # one thread: wall >= CPU
+    assert float(row["max_rss"]) >= 200  # MB: the 200 MB block

@@ -43,14 +43,14 @@ from pathlib import Path
 
 from linecal.workflow import failure
 from linecal.workflow import stages as stage_table
+from linecal.workflow.stage import TIMING_COLUMNS, write_timing  # noqa: F401 (the columns)
 
 # the stages of rule session's job, in the order it runs them
 JOB_STAGES = tuple(st.name for st in stage_table.STAGES)
 # what `run_session` runs: the job's stages, then the session figures
 STAGES = (*JOB_STAGES, "session_figures")
 FIGURE_ROWS = 300  # rule session_figures' params.max_rows
-# the columns of Snakemake's benchmark files (what speed.read_rule_benchmarks reads)
-TIMING_COLUMNS = ("s", "h:m:s", "max_rss", "cpu_time")
+# each stage's timing file: TIMING_COLUMNS, by write_timing (linecal.workflow.stage)
 
 
 @dataclass(frozen=True)
@@ -106,17 +106,6 @@ def job_work(
 
 def _peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
-
-
-def write_timing(path, wall_s: float, cpu_s: float, peak_rss_mb: float) -> None:
-    """One stage's timing as a Snakemake benchmark file (s, h:m:s, max_rss in MB: the
-    process's peak so far, cpu_time)."""
-    whole = int(wall_s)
-    hms = f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(
-        "\t".join(TIMING_COLUMNS) + "\n" + f"{wall_s:.4f}\t{hms}\t{peak_rss_mb:.2f}\t{cpu_s:.4f}\n"
-    )
 
 
 def run_stages(

@@ -23,7 +23,9 @@ import functools
 import gc
 import logging
 import os
+import resource
 import sys
+import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import NoReturn
@@ -145,13 +147,62 @@ def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None 
     for a stage). The stage is the rule's name; its log the rule's first `log:` file.
     The job's process collects garbage less often (GC_THRESHOLD), imports numpy's tool
     submodules only if it uses them (`linecal.jobenv.defer_numpy_tools`) and ends without
-    the collector's teardown (`freeze_at_exit`)."""
+    the collector's teardown (`freeze_at_exit`). A rule with an output TIMING_OUTPUT gets
+    its job's time, CPU and peak memory there when the work succeeds (`job_timing`)."""
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
+    timing = dict(getattr(snakemake, "output", {}).items()).get(TIMING_OUTPUT)
     start(snakemake.rule, log_path)
     jobenv.defer_numpy_tools()
     gc.set_threshold(*GC_THRESHOLD)
     freeze_at_exit()
-    sys.exit(guard(func, snakemake.rule, on_failure))
+    status = guard(func, snakemake.rule, on_failure)
+    if status == 0 and timing is not None:
+        write_timing(timing, *job_timing())
+    sys.exit(status)
+
+
+# A job's timing file: the rule's output TIMING_OUTPUT, in the columns TIMING_COLUMNS of
+# Snakemake's benchmark files (what benchmarks.speed.read_rule_benchmarks reads), written
+# by the job itself from what the kernel counted. Snakemake's `benchmark:` directive
+# would sample the job from Snakemake's own process every half second instead (psutil:
+# each sample reads every process's /proc entry and the job's memory map), a cost in
+# that process that grows with the processes on the machine (docs/benchmarks/speed.md).
+TIMING_OUTPUT = "timing"
+TIMING_COLUMNS = ("s", "h:m:s", "max_rss", "cpu_time")
+_IMPORTED_AT = time.perf_counter()  # the age's fallback where /proc cannot say
+
+
+def write_timing(path, wall_s: float, cpu_s: float, peak_rss_mb: float) -> None:
+    """A timing file (TIMING_COLUMNS: s, h:m:s, max_rss in MB, cpu_time)."""
+    whole = int(wall_s)
+    hms = f"{whole // 3600}:{whole % 3600 // 60:02d}:{whole % 60:02d}"
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(
+        "\t".join(TIMING_COLUMNS) + "\n" + f"{wall_s:.4f}\t{hms}\t{peak_rss_mb:.2f}\t{cpu_s:.4f}\n"
+    )
+
+
+def job_timing() -> tuple[float, float, float]:
+    """This process's (wall seconds since it started, CPU seconds, user and system, its
+    own and those of the children it waited for, peak resident memory in MB): a job's
+    whole cost, its start-up and imports included."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_s = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    peak_mb = max(own.ru_maxrss, children.ru_maxrss) / 1024.0  # Linux: kB
+    return process_age_s(), cpu_s, peak_mb
+
+
+def process_age_s() -> float:
+    """Wall seconds since this process started (Linux: /proc/self/stat's start time,
+    in clock ticks since boot; elsewhere since this module was imported)."""
+    try:
+        with open("/proc/self/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()  # after the command name
+        started_s = int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22, starttime
+        return max(time.clock_gettime(time.CLOCK_BOOTTIME) - started_s, 0.0)
+    except (OSError, ValueError, IndexError, AttributeError):
+        return time.perf_counter() - _IMPORTED_AT
 
 
 def freeze_at_exit() -> None:
