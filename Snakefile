@@ -40,7 +40,7 @@
 #                                     the Cramer-Rao bound (summary.csv, targets.md, accuracy.png)
 #     benchmarks/speed/...            `snakemake benchmark_speed`: stage times, edge throughput,
 #                                     fit time, wall time and memory (summary.md, speed.png)
-#     benchmarks/rules/<rule>/...     every job's time and memory (Snakemake benchmark: files)
+#     benchmarks/rules/<rule>/...     every job's time and memory (its output timing)
 
 
 from snakemake.utils import min_version
@@ -83,6 +83,8 @@ onstart:
     # one run at a time per results folder, whichever work folder it runs from
     # (Snakemake's own lock is per work folder): held until this process ends
     hold_results_lock()
+    # no scheduling round every second (a local run at Snakemake's default rate limit)
+    local_rate_limit()
 
 
 onerror:

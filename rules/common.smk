@@ -480,13 +480,20 @@ def hold_results_lock():
         raise ValueError(str(e)) from None
 
 
+def local_rate_limit():
+    """onstart: a local run's scheduler without Snakemake's default rate limit, which
+    would start a scheduling round every second (linecal.workflow.scheduler)."""
+    linecal_scheduler.drop_default_rate_limit(workflow)
+
+
 def after_run(when):
     """onerror / onsuccess: this run's results entered as intact
     (linecal.workflow.freshness.mark_written); then, after a run of the default target,
     on error the results across sessions that are no longer current removed
     (`drop_not_current`), on success the failed sessions said (`report_failures`).
-    Snakemake's scheduling is over: its pending re-evaluation timer, which the process
-    would wait for before it exits, is cancelled (linecal.workflow.scheduler)."""
+    Snakemake's scheduling is over: a pending re-evaluation timer (a run that keeps its
+    rate limit), which the process would wait for before it exits, is cancelled
+    (linecal.workflow.scheduler)."""
     linecal_scheduler.end_rescheduling_timers()
     linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
     targets = set(workflow.dag_settings.targets or ())

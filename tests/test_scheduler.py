@@ -1,12 +1,55 @@
-"""linecal.workflow.scheduler: the run's end cancels Snakemake's own re-evaluation timers
-(made by Snakemake's code, not a stand-in), and no other timer."""
+"""linecal.workflow.scheduler: a local run at Snakemake's default rate limit (read from
+Snakemake's own command line) runs without the limiter, any other keeps it; the run's end
+cancels Snakemake's own re-evaluation timers (made by Snakemake's code, not a stand-in),
+and no other timer."""
 
 import threading
 import types
 
-from snakemake.scheduling.job_scheduler import JobScheduler
+import pytest
+from snakemake.cli import get_argument_parser
+from snakemake.scheduling.job_scheduler import JobRateLimiter, JobScheduler
+from snakemake.settings.types import MaxJobsPerTimespan
 
 from linecal.workflow import scheduler
+
+SNAKEMAKE_DEFAULT = get_argument_parser().get_default("max_jobs_per_timespan")
+
+
+def _workflow(limit: str, local: bool = True):
+    """A stand-in of Snakemake's workflow at onstart: its settings' limit (as Snakemake's
+    command line parses it) and its scheduler's limiter made from it."""
+    parsed = MaxJobsPerTimespan.parse_choice(limit)
+    return types.SimpleNamespace(
+        scheduling_settings=types.SimpleNamespace(max_jobs_per_timespan=parsed),
+        scheduler=types.SimpleNamespace(job_rate_limiter=JobRateLimiter(parsed)),
+        local_exec=local,
+    )
+
+
+def test_the_default_rate_is_snakemakes():
+    parsed = MaxJobsPerTimespan.parse_choice(SNAKEMAKE_DEFAULT)
+    assert (parsed.max_jobs, float(parsed.timespan)) == scheduler.DEFAULT_RATE
+
+
+def test_a_local_run_at_the_default_rate_runs_without_the_limiter():
+    wf = _workflow(SNAKEMAKE_DEFAULT)
+    assert scheduler.drop_default_rate_limit(wf)
+    assert wf.scheduler.job_rate_limiter is None  # Snakemake's dry-run state
+    assert not scheduler.drop_default_rate_limit(wf)  # nothing left to drop
+
+
+@pytest.mark.parametrize("limit", ["10/1s", "100/2s", "1/1m"])
+def test_a_users_own_limit_is_kept(limit):
+    wf = _workflow(limit)
+    assert not scheduler.drop_default_rate_limit(wf)
+    assert wf.scheduler.job_rate_limiter is not None
+
+
+def test_a_cluster_run_keeps_the_limit():
+    wf = _workflow(SNAKEMAKE_DEFAULT, local=False)
+    assert not scheduler.drop_default_rate_limit(wf)
+    assert wf.scheduler.job_rate_limiter is not None
 
 
 def _snakemake_timer(delay_s: float) -> tuple[threading.Timer, threading.Semaphore]:
