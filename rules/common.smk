@@ -23,6 +23,7 @@ from linecal.workflow import folders as linecal_folders
 from linecal.workflow import freshness as linecal_freshness
 from linecal.workflow import mounts as linecal_mounts
 from linecal.workflow import partial as linecal_partial
+from linecal.workflow import scheduler as linecal_scheduler
 from linecal.workflow import stages as linecal_stages
 
 # every job runs numpy's BLAS on one thread, without numpy's huge-page advice
@@ -69,9 +70,17 @@ try:  # apart, neither a filesystem root, the simulator's folder a session path
 except LinecalError as e:
     raise ValueError(str(e)) from None
 ENV = "../env/linecal.yaml"
-# each job's wall time, CPU time and peak memory (the rules' `benchmark:` files);
-# not results: they differ run to run, and the audit leaves them out
+# each job's wall time, CPU time and peak memory: the rules' output `timing` (written by
+# the job, linecal.workflow.stage.job_timing, in the columns of Snakemake's `benchmark:`
+# files, which Snakemake's own process would sample); not results: they differ run to
+# run, and the audit leaves them out
 RULE_BENCHMARKS = f"{RESULTS}/benchmarks/rules"
+
+
+def timing(name):
+    """A rule's output `timing`: its job's time, CPU and peak memory, RULE_BENCHMARKS/
+    <name>.tsv (linecal.workflow.stage.run_rule writes it)."""
+    return f"{RULE_BENCHMARKS}/{name}.tsv"
 
 
 def synthetic_sessions():
@@ -292,14 +301,14 @@ def session_inputs():
 
 
 def session_outputs():
-    """Rule session's outputs: every stage's results, then each stage's timing."""
+    """Rule session's outputs: every stage's results, then each stage's timing and the
+    job's own."""
     outputs = {}
     for stage in STAGES:
         outputs.update(stage_rule_files(stage)[1])
     for stage in STAGES:
-        outputs[f"timing_{stage.name}"] = (
-            f"{RULE_BENCHMARKS}/{stage.name}/{{session}}.tsv"
-        )
+        outputs[f"timing_{stage.name}"] = timing(f"{stage.name}/{{session}}")
+    outputs["timing"] = timing("session/{session}")
     return outputs
 
 
@@ -471,11 +480,21 @@ def hold_results_lock():
         raise ValueError(str(e)) from None
 
 
+def local_rate_limit():
+    """onstart: a local run's scheduler without Snakemake's default rate limit, which
+    would start a scheduling round every second (linecal.workflow.scheduler)."""
+    linecal_scheduler.drop_default_rate_limit(workflow)
+
+
 def after_run(when):
     """onerror / onsuccess: this run's results entered as intact
     (linecal.workflow.freshness.mark_written); then, after a run of the default target,
     on error the results across sessions that are no longer current removed
-    (`drop_not_current`), on success the failed sessions said (`report_failures`)."""
+    (`drop_not_current`), on success the failed sessions said (`report_failures`).
+    Snakemake's scheduling is over: a pending re-evaluation timer (a run that keeps its
+    rate limit), which the process would wait for before it exits, is cancelled
+    (linecal.workflow.scheduler)."""
+    linecal_scheduler.end_rescheduling_timers()
     linecal_freshness.mark_written(RESULTS, RUN_STARTED_NS)
     targets = set(workflow.dag_settings.targets or ())
     if targets and "all" not in targets:
