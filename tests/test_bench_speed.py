@@ -105,13 +105,13 @@ def test_rule_benchmarks_are_read_and_summarised(tmp_path):
 
 def test_a_session_job_counts_by_its_stages_and_what_it_spent_outside_them(tmp_path):
     """Rule session's job (its benchmark file) and the timing files its stages write
-    (linecal.workflow.chain.write_timing): each second once in the summary."""
-    from linecal.workflow import chain
+    (linecal.workflow.stage.write_timing): each second once in the summary."""
+    from linecal.workflow import stage
 
     rules = tmp_path / "rules"
     write_tsv(rules / "session" / "lab" / "s01.tsv", "5.0\t0:00:05\t300.0\t1\t1\t1\t0\t0\t90\t4.5")
-    chain.write_timing(rules / "extract_edges" / "lab" / "s01.tsv", 2.0, 1.75, 250.0)
-    chain.write_timing(rules / "fit_mrcal" / "lab" / "s01.tsv", 1.5, 1.25, 290.0)
+    stage.write_timing(rules / "extract_edges" / "lab" / "s01.tsv", 2.0, 1.75, 250.0)
+    stage.write_timing(rules / "fit_mrcal" / "lab" / "s01.tsv", 1.5, 1.25, 290.0)
     jobs = benchspeed.read_rule_benchmarks(rules)
     assert {j["rule"] for j in jobs} == {"session", "extract_edges", "fit_mrcal"}
     fit = next(j for j in jobs if j["rule"] == "fit_mrcal")

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from linecal.errors import LinecalError
-from linecal.workflow import chain, stages
+from linecal.workflow import chain, stage, stages
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -115,7 +115,7 @@ def test_a_new_stage_is_one_entry(tmp_path):
     timings = {name: tmp_path / "timing" / f"{name}.tsv" for name in work}
     assert chain.run_stages(work, logs, timings=timings) == 0
     assert (results / "summary.txt").read_text() == "lab/s01: 14 bytes\n"
-    assert timings["summary"].read_text().startswith("\t".join(chain.TIMING_COLUMNS))
+    assert timings["summary"].read_text().startswith("\t".join(stage.TIMING_COLUMNS))
 
 
 def test_a_failed_stage_is_written_as_the_new_output(tmp_path):

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import functools
 import os
-import resource
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -43,7 +42,7 @@ from pathlib import Path
 
 from linecal.workflow import failure
 from linecal.workflow import stages as stage_table
-from linecal.workflow.stage import TIMING_COLUMNS, write_timing  # noqa: F401 (the columns)
+from linecal.workflow.stage import peak_rss_mb, write_timing
 
 # the stages of rule session's job, in the order it runs them
 JOB_STAGES = tuple(st.name for st in stage_table.STAGES)
@@ -104,10 +103,6 @@ def job_work(
     return {st.name: failure.stage_job(st, files, settings, session_path, table) for st in table}
 
 
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: kB
-
-
 def run_stages(
     work: Mapping[str, Callable[[], object]],
     logs: Mapping,
@@ -141,7 +136,7 @@ def run_stages(
             break
         done.append((name, wall_s, cpu_s))
         if name in timings:
-            write_timing(timings[name], wall_s, cpu_s, _peak_rss_mb())
+            write_timing(timings[name], wall_s, cpu_s, peak_rss_mb())
     if session_log is not None:
         log = stage.start("session", session_log)
         for note in notes:
@@ -154,7 +149,7 @@ def run_stages(
         if stopped is not None:
             log.info("%s stopped the job, see %s; the stages after it did not run",
                      stopped, logs[stopped])  # fmt: skip
-        log.info("peak memory %.0f MB", _peak_rss_mb())
+        log.info("peak memory %.0f MB", peak_rss_mb())
     return status
 
 

@@ -189,8 +189,12 @@ def job_timing() -> tuple[float, float, float]:
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
-    peak_mb = max(own.ru_maxrss, children.ru_maxrss) / 1024.0  # Linux: kB
-    return process_age_s(), cpu_s, peak_mb
+    return process_age_s(), cpu_s, max(peak_rss_mb(), children.ru_maxrss / 1024.0)
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory so far, MB (getrusage's ru_maxrss: kB on Linux)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def process_age_s() -> float:
