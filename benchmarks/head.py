@@ -212,6 +212,19 @@ def fit_row(fit, truth: dict) -> dict:
     return row
 
 
+def fit_settings(args, **given) -> linefit.FitSettings:
+    """The benchmark's fit settings: no cross-validation, the smooth error's amplitudes
+    estimated as `--estimate-shapes` says (set, not the config's auto, so a recorded
+    command keeps its meaning), `--psi-prior-deg` the board's common yaw prior (the
+    fit's and the bound's), and `given`."""
+    settings = linefit.FitSettings(
+        cross_validation=False, systematic_pan_estimate=args.estimate_shapes, **given
+    )
+    if args.psi_prior_deg is None:
+        return settings
+    return replace(settings, psi_prior_deg=args.psi_prior_deg)
+
+
 def simulated(
     simulation: dict, lens: str, seed: int, args, span_deg: float, row=None, rendered=False
 ):
@@ -263,14 +276,7 @@ def run_session(
         edges, obs, meta = view.edges, view.obs, view.meta
         base |= edge_truth(sim, obs)
     # widen: today's fit reports the bias an unstated head leaves (mrcal_fit unstated_head)
-    settings = linefit.FitSettings(
-        cross_validation=False,
-        unstated_head="widen",
-        systematic_psi_flip=args.psi_flip,
-        systematic_pan_estimate=args.estimate_shapes,
-    )
-    if args.psi_prior_deg is not None:  # the fit's (and the bound's) common yaw prior
-        settings = replace(settings, psi_prior_deg=args.psi_prior_deg)
+    settings = fit_settings(args, unstated_head="widen", systematic_psi_flip=args.psi_flip)
     truth = obsim.truth_geometry(sim)
     rows = []
     fits = {"head": (meta, obs, ideal), "today": (*without_head(meta, obs), ideal)}
@@ -404,11 +410,7 @@ def run_mount(simulation: dict, lens: str, seed: int, args, span_deg: float) -> 
     base["pan_error"] = pan_error_label(argparse.Namespace(**{**vars(args), "gear": 0}))
     base |= {f"true_{k}": v for k, v in head_spec.items()}
     base |= axis_columns(spec)
-    settings = linefit.FitSettings(
-        cross_validation=False, systematic_pan_estimate=args.estimate_shapes
-    )
-    if args.psi_prior_deg is not None:  # the sessions' (and the bound's) common yaw prior
-        settings = replace(settings, psi_prior_deg=args.psi_prior_deg)
+    settings = fit_settings(args)
     try:
         fit = linefit.fit_mount(sessions, settings)
     except LinecalError as e:
