@@ -372,3 +372,37 @@ def test_turntable_numbers_are_ascii_decimals(good, text):
     (good / "turntable.vnl").write_text("\n".join(lines) + "\n")
     with pytest.raises(LinecalError, match=f"line 3: stripe {text!r} is not an integer"):
         session.read_turntable(good / "turntable.vnl")
+
+
+def test_turntable_columns_at_once_read_each_field_as_the_checker_does():
+    """A file of good fields is parsed a column at a time (`turntable._parse_valid`): the
+    values and types of the field-by-field parse (`turntable._parse`) of every spelling
+    the contract allows; a bad, non-finite or beyond-int64 field leaves it to that parse."""
+    from linecal import turntable
+
+    spellings = {
+        "integer": ["0", "+7", "-3", "007", "9223372036854775807"],
+        "flag": ["0", "1", "1", "0", "0"],
+        "number": ["1.5", "-.25", "+3.", "1e-3", "12.3456789E+2"],
+    }
+    present = [(c, i) for i, c in enumerate(turntable.COLUMNS)]
+    rows = [
+        (n, [spellings["integer" if c.kind == "integer" else c.kind][n] for c, _ in present])
+        for n in range(5)
+    ]
+    fast = turntable._parse_valid(present, rows)
+    for column, at in present:
+        slow = [turntable._parse(column, fields[at], n, None) for n, fields in rows]
+        assert fast[column.name].dtype == column.dtype
+        assert fast[column.name].tolist() == slow, column.name
+    at = {c.name: i for c, i in present}
+    for name, bad in [
+        ("pan_deg", "1e999"),
+        ("pan_deg", "nan"),
+        ("row", "1_0"),
+        ("row", "9223372036854775808"),
+        ("reference", "2"),
+    ]:
+        fields = [list(f) for _, f in rows]
+        fields[2][at[name]] = bad
+        assert turntable._parse_valid(present, list(enumerate(fields))) is None, bad

@@ -394,8 +394,9 @@ def _check_links(track, pos, azimuth, polarity, k_ref: int, st: EdgeSettings, u_
     med = np.full(n_piece, np.nan)
     order = np.lexsort((azimuth[o], piece))
     bounds = np.searchsorted(piece[order], np.arange(n_piece + 1))
+    az_sorted = azimuth[o][order]  # by piece, then azimuth
     for t in range(1, n_piece):
-        med[t] = azimuth[o][order][bounds[t] : bounds[t + 1]][(bounds[t + 1] - bounds[t]) // 2]
+        med[t] = az_sorted[bounds[t] : bounds[t + 1]][(bounds[t + 1] - bounds[t]) // 2]
     pol = np.zeros(n_piece, dtype=np.int64)
     pol[piece] = polarity[o]
     first = np.searchsorted(piece, np.arange(n_piece))  # o is by piece, then pan

@@ -103,8 +103,12 @@ def _parse(column: Column, text: str, lineno: int, path):
 
 def _read_columns(path, columns: list[str], rows) -> dict[str, np.ndarray]:
     """The declared columns present in the legend, parsed per COLUMNS, in file order;
-    the first bad field in file order (then column order) is the error."""
+    the first bad field in file order (then column order) is the error. A file whose
+    every field is good is parsed a column at a time (`_parse_valid`: the same values)."""
     present = [(c, columns.index(c.name)) for c in COLUMNS if c.name in columns]
+    valid = _parse_valid(present, rows)
+    if valid is not None:
+        return valid
     out = {c.name: np.empty(len(rows), c.dtype) for c, _ in present}
     for i, (lineno, fields) in enumerate(rows):
         for column, at in present:
@@ -116,6 +120,34 @@ def _read_columns(path, columns: list[str], rows) -> dict[str, np.ndarray]:
                     f"line {lineno}: {column.name} {fields[at]!r} is not an integer",
                     column.fix,
                 ) from None
+    return out
+
+
+def _parse_valid(present, rows) -> dict[str, np.ndarray] | None:
+    """`_read_columns`' arrays a column at a time, each field read as `_parse` reads it
+    (int(), the flag's word, float()); None where any field is not of its kind, not
+    finite or beyond int64: `_read_columns` then finds the first bad field in order."""
+    out = {}
+    for column, at in present:
+        texts = [fields[at] for _, fields in rows]
+        if column.kind == "integer":
+            if not all(map(_INTEGER.fullmatch, texts)):
+                return None
+            try:
+                out[column.name] = np.fromiter(map(int, texts), np.int64, len(texts))
+            except OverflowError:
+                return None
+        elif column.kind == "flag":
+            if not set(texts) <= set(column.values):
+                return None
+            out[column.name] = np.array(texts) == column.values[-1]
+        else:
+            if not all(map(_NUMBER.fullmatch, texts)):
+                return None
+            values = np.fromiter(map(float, texts), float, len(texts))
+            if not np.all(np.isfinite(values)):
+                return None
+            out[column.name] = values
     return out
 
 
