@@ -487,3 +487,19 @@ def test_median_per_group_is_numpys_median_of_each_group():
     assert np.isnan(got[2]) and np.isnan(got[6])
     keep = [0, 1, 3, 4, 5]
     assert np.array_equal(got[keep], expect[keep])
+
+
+def test_median_per_sorts_as_lexsort_bit_for_bit():
+    """fit._sorted_per (median_per's one sort) is values[np.lexsort((values, index))] to the
+    bit: with repeated values, and with -0.0 beside 0.0 (equal, not the same double)."""
+    from linecal.linefit.fit import _sorted_per
+
+    rng = np.random.default_rng(11)
+    index = rng.integers(0, 40, 5000)
+    values = np.round(rng.normal(size=index.size), 2)  # many ties
+    no_zero = np.where(values == 0, 0.25, values)  # the one sort of the key
+    zeros = np.where(rng.random(index.size) < 0.1, -0.0, no_zero)
+    zeros[rng.random(index.size) < 0.1] = 0.0
+    for v in (no_zero, zeros):
+        expect = v[np.lexsort((v, index))]
+        assert np.array_equal(_sorted_per(index, v).view(np.int64), expect.view(np.int64))

@@ -95,9 +95,22 @@ def median_per(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
         with np.errstate(invalid="ignore"):
             groups = np.split(values[order], starts)
             return np.array([np.median(v) if v.size else np.nan for v in groups])
-    v = values[np.lexsort((values, index))]
+    v = _sorted_per(index, values)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     return 0.5 * (v[starts + (counts - 1) // 2] + v[starts + counts // 2])
+
+
+def _sorted_per(index: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """values[np.lexsort((values, index))] of finite values: the values by index, then
+    value, as one sort of the int64 key index * n + (the value's rank). Where a value is 0
+    (-0.0 and 0.0 tie but differ), lexsort itself: its ties keep their order."""
+    n = values.size
+    if np.any(values == 0) or int(index.max(initial=0)) >= np.iinfo(np.int64).max // max(n, 1):
+        return values[np.lexsort((values, index))]
+    by_value = np.argsort(values)  # ties are equal doubles (no 0): any order of them
+    rank = np.empty(n, np.int64)
+    rank[by_value] = np.arange(n)
+    return values[by_value][np.sort(index * n + rank) % n]
 
 
 def facing_middle(problem: Problem, beta: np.ndarray) -> np.ndarray:
