@@ -82,13 +82,8 @@ class NormalEquations:
         return np.concatenate([blk.g_b for blk in self.blocks]) if self.blocks else np.zeros(0)
 
     def factor(self, lam: float = 0.0) -> Factor:
-        """The system damped by lam diag(J^T J) (Marquardt), d and b eliminated; the
-        undamped one made once (a step, then its covariance or its acceleration)."""
-        return self._undamped if lam == 0.0 else Factor(self, lam)
-
-    @cached_property
-    def _undamped(self) -> Factor:
-        return Factor(self, 0.0)
+        """The system damped by lam diag(J^T J) (Marquardt), d and b eliminated."""
+        return Factor(self, lam)
 
     def covariance(self) -> Covariance:
         """The inverse of J^T J: of a, of each stripe's bearings, and var(delta_k)."""
