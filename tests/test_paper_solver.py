@@ -650,3 +650,27 @@ def test_brent_bounded_is_scipys_bounded_method_to_the_bit(xatol):
         assert len(calls) == ref.nfev
         assert (message is None) == bool(ref.success)
         assert message in (None, ref.message)
+
+
+def test_eq11_search_is_scipys_on_the_equation_to_the_bit():
+    """solve_tan_theta0 (eq. 11's vectors made once per search, `paper.eq11_vectors`) finds
+    scipy's bounded minimum of eq. 11 as the paper writes it, evaluated afresh at each x:
+    the same x to the bit, at several focal lengths."""
+    from scipy.optimize import minimize_scalar
+
+    from linecal.paper import solve_tan_theta0
+
+    u, theta, _ = synth(1653.6, 801.0, -0.05, 0.1)
+    u = u + np.random.default_rng(5).normal(0.0, 0.03, u.size)
+
+    def eq11(x, fx):  # ||A x^2 + B x + C||^2, eqs. 9-11
+        t, r = np.tan(theta), (u - U_M) / fx
+        res = t * x * x + r * t * x + (t - r)
+        return float(res @ res)
+
+    for fx in (1640.0, 1653.6, 1670.0):
+        ref = minimize_scalar(
+            eq11, bounds=(-0.2, 0.2), method="bounded", args=(fx,),
+            options={"xatol": 1e-12, "maxiter": 500},
+        )  # fmt: skip
+        assert solve_tan_theta0(u, theta, U_M, fx) == float(ref.x)

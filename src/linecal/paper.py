@@ -333,9 +333,20 @@ def initial_fx(u_px, theta_rad, u_m_px: float) -> float:
 
 def eq11_objective(x, u_px, theta_rad, u_m_px: float, fx_px: float) -> float:
     """Eq. 11: f(x) = ||A x^2 + B x + C||^2 with the vectors of eqs. 9-10."""
+    return eq11_at(x, *eq11_vectors(u_px, theta_rad, u_m_px, fx_px))
+
+
+def eq11_vectors(u_px, theta_rad, u_m_px: float, fx_px: float):
+    """A, B, C of eqs. 9-10: A = tan(theta_i), B = r_i A, C = A - r_i, r_i = (u_i - u_m) / fx
+    (fixed over a search on eq. 11: made once, `eq11_at` per x)."""
     t = np.tan(np.asarray(theta_rad, dtype=float))
     r = (np.asarray(u_px, dtype=float) - u_m_px) / fx_px
-    res = t * x * x + r * t * x + (t - r)
+    return t, r * t, t - r
+
+
+def eq11_at(x, a, b, c) -> float:
+    """Eq. 11's ||A x^2 + B x + C||^2 at x of `eq11_vectors`."""
+    res = a * x * x + b * x + c
     return float(res @ res)
 
 
@@ -354,9 +365,8 @@ def solve_tan_theta0(
         raise LinecalError(
             None, f"tan_theta0 bounds {bounds} are empty", "give (low, high), low < high"
         )
-    x, message = brent_bounded(
-        eq11_objective, lo, hi, (u_px, theta_rad, u_m_px, fx_px), xatol=xatol, maxiter=500
-    )
+    vectors = eq11_vectors(u_px, theta_rad, u_m_px, fx_px)
+    x, message = brent_bounded(eq11_at, lo, hi, vectors, xatol=xatol, maxiter=500)
     x = float(x)
     if message is not None or not np.isfinite(x):
         raise LinecalError(None, f"Brent's search on eq. 11 failed: {message}", RECAPTURE)
