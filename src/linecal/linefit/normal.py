@@ -261,13 +261,14 @@ class _Columns:
 
 def _columns(problem: Problem, lay: Layout, V: np.ndarray) -> _Columns:
     ng = lay.col_psi
-    n = V.shape[0]
-    Va = np.zeros((n, lay.col_beta), order="F")  # the board's yaw: no data column
-    Va[:, :ng] = V[:, :ng]
     if lay.n_psi_free:
+        Va = np.zeros((V.shape[0], lay.col_beta), order="F")  # the board's yaw: no data column
+        Va[:, :ng] = V[:, :ng]
         pc = lay.psi_column[problem.obs_stripe[lay.active]]
         free = pc >= 0
         Va[np.flatnonzero(free), pc[free]] = V[free, ng]
+    else:  # a = the free globals: V's first columns (F-order), not a copy of them
+        Va = V[:, :ng]
     eb = lay.beta_column[problem.obs_edge[lay.active]] - lay.col_beta
     return _Columns(Va, V[:, ng + 1], V[:, ng + 2], eb, problem.obs_capture[lay.active])
 
