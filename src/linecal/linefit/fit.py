@@ -908,6 +908,9 @@ def _line_fit(
 ) -> LineFit:
     """The LineFit of stage B's end: covariance with the final sigma_u, reports."""
     lay, state, g = end.layout, end.state, end.state.g
+    # every observation's projection first: the information's projection (its gradients,
+    # on the used ones) is then the one `project` keeps, for the allowance's step from here
+    u_fit, p_cam = project(problem, state)
     info = global_information(problem, lay, state)  # every global: the sensitivities too
     free_names = list(lay.free_names)
     ng = len(problem.names)
@@ -917,7 +920,6 @@ def _line_fit(
     cov = cov_a[:ng_free, :ng_free]
     sigmas = dict.fromkeys(problem.names)
     sigmas.update({n: float(math.sqrt(cov[i, i])) for i, n in enumerate(free_names)})
-    u_fit, p_cam = project(problem, state)
     resid = problem.u_px - u_fit
     active = lay.active_mask
     sens = sensitivities(problem, free_names, info)
