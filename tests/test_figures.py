@@ -411,6 +411,31 @@ def test_sweep_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
     assert png["few"] != png["first"]
 
 
+def _clear_kept_figures():
+    for kept in (figures._RESIDUALS, figures._DISTORTION, figures._CONVERGENCE, figures._SWEEP):
+        kept.clear()
+
+
+@pytest.mark.parametrize("mrcal", [True, False])
+def test_placed_titles_are_where_matplotlib_places_them(solved, tmp_path, monkeypatch, mrcal):
+    """The titles given a place (figures.TITLE_Y: the convergence panels', the sweep's,
+    the repeatability panels') draw every figure byte for byte as matplotlib's own
+    placement of them does (TITLE_Y None: each title measured against its y axis)."""
+    cal, res = with_mrcal(solved, tmp_path) if mrcal else (None, None)
+    paths = calibrations(solved, tmp_path, mrcal)
+    png = {}
+    for run, title_y in (("placed", figures.TITLE_Y), ("matplotlib", None)):
+        monkeypatch.setattr(figures, "TITLE_Y", title_y)
+        _clear_kept_figures()
+        outputs = session_figures(solved, tmp_path / run, cal, res)
+        aggregate = {n: tmp_path / run / f"{n}.png" for n in AGGREGATE_FIGURES}
+        figure_files.write_aggregate_figures(paths, aggregate)
+        png[run] = {n: p.read_bytes() for n, p in {**outputs, **aggregate}.items()}
+    _clear_kept_figures()
+    for name, data in png["placed"].items():
+        assert data == png["matplotlib"][name], f"{name}: a title is not where matplotlib puts it"
+
+
 def _in_view(axis):
     """The tick labels an axis draws: those of its ticks within the view limits."""
     lo, hi = sorted(axis.get_view_interval())

@@ -99,6 +99,13 @@ class Margins:
         }
 
 
+# An axes title at the top of its axes, placed (as matplotlib places it by itself when no
+# text is above the axes): given to the axes whose y axis has no offset text, the plain
+# formatter's (`_plain_axis`) or fixed tick labels, it spares the draw a measure of
+# every y tick label that the title's place does not depend on.
+TITLE_Y = 1.0
+
+
 def _figure(width: float, height: float, fixed: bool = False) -> Figure:
     """A figure with constrained layout, or with none (`fixed`: `_subplots` places its
     axes by Margins)."""
@@ -545,7 +552,7 @@ def _convergence_layout(titled: bool, keep: bool = True):
         vline.set_transform(ax.get_xaxis_transform(which="grid"))
         ax.add_line(vline)
         ax.set_xlabel("iteration")
-        ax.set_title(label)
+        ax.set_title(label, y=TITLE_Y)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         _plain_axis(ax)
         panels.append((ax, key, lines, vline))
@@ -641,7 +648,8 @@ def sweep_figure(
         leg.set_zorder(5)
         ax.set_title(
             f"stripe {stripe}: {rows.size} of its {n_stripe} captures, sorted by pan "
-            f"(one row per capture)"
+            f"(one row per capture)",
+            y=TITLE_Y,
         )
         if title:
             fig.suptitle(f"{title}: one sweep and its detected edges")
@@ -754,7 +762,7 @@ def _repeat_panel(ax, group, key: str, name: str, lens: str) -> None:
     ax.set_xticks(x, [s["session"] for s in group])
     ax.set_xlim(-0.5, len(group) - 0.5)
     ax.set_ylabel(f"{name} − paper mean (px)")
-    ax.set_title(f"{lens}: {name}")
+    ax.set_title(f"{lens}: {name}", y=TITLE_Y)  # its y axis plain (below)
     ax.margins(y=0.15)
     lo, hi = ax.get_ylim()
     if hi - lo < 0.01:  # identical values: show +-0.005 px, not 1e-13
