@@ -265,6 +265,31 @@ def test_bad_calibration_is_one_clear_error(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ("format: 1\nlens: 6mm\nsession: s01\n", "no sensor"),
+        ("format: 2\n", "format 1"),
+        ("[1, 2]\n", "mapping"),
+        ("a: [\n", "not valid YAML"),
+    ],
+)
+def test_a_lens_job_names_a_bad_calibration_as_the_reader_does(tmp_path, text, problem):
+    """write_lens_figures reads each calibration.yaml once (a failure result, else the
+    figures'): a bad one is the LinecalError read_calibration gives, no figure written."""
+    bad = tmp_path / "calibration.yaml"
+    bad.write_text(text)
+    outputs = {n: tmp_path / "out" / f"{n}.png" for n in SESSION_FIGURES}
+    files = {k: tmp_path / f"{k}.missing" for k in ("edges", "observations", "residuals")}
+    files |= {"captures": tmp_path / "captures.png", "turntable": tmp_path / "turntable.vnl"}
+    with pytest.raises(LinecalError, match=problem) as e:
+        figure_files.write_lens_figures([{"calibration": bad, "outputs": outputs, **files}])
+    with pytest.raises(LinecalError) as direct:
+        read_calibration(bad)
+    assert (e.value.path, e.value.problem) == (direct.value.path, direct.value.problem)
+    assert e.value.fix and not (tmp_path / "out").exists()
+
+
 def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_path):
     """The dotted line is the round where the paper's 0.5 % rule was met (stop_rule),
     not the least-squares iteration count; a rule not met draws no line."""

@@ -206,7 +206,13 @@ def read_calibration(path: str | Path) -> Calibration:
     """One calibration.yaml (format 1), every field the tables, figures and cross-check use
     checked: a LinecalError names the file and the field."""
     path = Path(path)
-    doc = session.read_result_yaml(path, "calibration.yaml")
+    return calibration_of(session.read_result_yaml(path, "calibration.yaml"), path)
+
+
+def calibration_of(doc: dict, path: str | Path) -> Calibration:
+    """`read_calibration` of calibration.yaml's contents `doc` (a mapping, not a failure
+    result), read once by a caller that also looks at them."""
+    path = Path(path)
     if doc.get("format") != 1:
         raise LinecalError(
             path, "not a calibration.yaml of format 1", "pass the workflow's calibration.yaml files"

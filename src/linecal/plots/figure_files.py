@@ -28,7 +28,7 @@ import numpy as np
 from linecal import failresult, pngfile, provenance, safeyaml, vnlog
 from linecal.errors import LinecalError
 from linecal.plots import AGGREGATE_FIGURES, SESSION_FIGURES, figures
-from linecal.record import Calibration, read_calibration
+from linecal.record import Calibration, calibration_of, read_calibration
 
 LOG = logging.getLogger(__name__)
 
@@ -93,9 +93,14 @@ def write_session_figures(
     outputs: Mapping,
     residuals=None,
     max_rows: int = 300,
+    calibration_doc: dict | None = None,
 ) -> None:
-    """The four session figures; `outputs` maps each of SESSION_FIGURES to its PNG path."""
-    cal = read_calibration(calibration)
+    """The four session figures; `outputs` maps each of SESSION_FIGURES to its PNG path.
+    `calibration_doc`: the contents of `calibration` where the caller has read them."""
+    if calibration_doc is None:
+        cal = read_calibration(calibration)
+    else:
+        cal = calibration_of(calibration_doc, calibration)
     # the session reader's header-first path (as session.load_session_files): the header
     # checked and turntable.vnl's rows counted against it before anything is decoded;
     # then the captures up to the last the sweep shows (`figures.sweep_rows`), no further
@@ -154,7 +159,8 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
         # together are as large as one table for which vnlog itself would
         from linecal import _vnlog_kernels  # noqa: F401
     for files in sessions:
-        failure = _failure(files["calibration"])
+        doc = _result_doc(files["calibration"])  # read once: a failure, else the figures'
+        failure = failresult.from_doc(doc)
         if failure is not None:  # its calibration.yaml is a failure result
             write_failed_figures(files["calibration"], failure, dict(files["outputs"]))
             continue
@@ -167,6 +173,7 @@ def write_lens_figures(sessions: Sequence[Mapping], max_rows: int = 300) -> None
             dict(files["outputs"]),
             residuals=files["residuals"],
             max_rows=max_rows,
+            calibration_doc=doc,
         )
 
 
@@ -190,11 +197,13 @@ def _tables_text(sessions: Sequence[Mapping]) -> float:
     return total
 
 
-def _failure(calibration) -> failresult.Failure | None:
+def _result_doc(calibration) -> dict | None:
+    """calibration.yaml's contents, None where they cannot be read as a mapping
+    (write_session_figures then names the problem)."""
     try:
-        return failresult.from_doc(safeyaml.read_mapping(calibration, result=True))
+        return safeyaml.read_mapping(calibration, "calibration.yaml", result=True)
     except LinecalError:
-        return None  # write_session_figures names the problem
+        return None
 
 
 def write_failed_figures(calibration, failure: failresult.Failure, outputs: Mapping) -> None:
