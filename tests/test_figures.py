@@ -265,6 +265,31 @@ def test_bad_calibration_is_one_clear_error(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize(
+    "text, problem",
+    [
+        ("format: 1\nlens: 6mm\nsession: s01\n", "no sensor"),
+        ("format: 2\n", "format 1"),
+        ("[1, 2]\n", "mapping"),
+        ("a: [\n", "not valid YAML"),
+    ],
+)
+def test_a_lens_job_names_a_bad_calibration_as_the_reader_does(tmp_path, text, problem):
+    """write_lens_figures reads each calibration.yaml once (a failure result, else the
+    figures'): a bad one is the LinecalError read_calibration gives, no figure written."""
+    bad = tmp_path / "calibration.yaml"
+    bad.write_text(text)
+    outputs = {n: tmp_path / "out" / f"{n}.png" for n in SESSION_FIGURES}
+    files = {k: tmp_path / f"{k}.missing" for k in ("edges", "observations", "residuals")}
+    files |= {"captures": tmp_path / "captures.png", "turntable": tmp_path / "turntable.vnl"}
+    with pytest.raises(LinecalError, match=problem) as e:
+        figure_files.write_lens_figures([{"calibration": bad, "outputs": outputs, **files}])
+    with pytest.raises(LinecalError) as direct:
+        read_calibration(bad)
+    assert (e.value.path, e.value.problem) == (direct.value.path, direct.value.problem)
+    assert e.value.fix and not (tmp_path / "out").exists()
+
+
 def test_convergence_figure_marks_the_stop_rule_round_only_where_it_was_met(tmp_path):
     """The dotted line is the round where the paper's 0.5 % rule was met (stop_rule),
     not the least-squares iteration count; a rule not met draws no line."""
@@ -409,6 +434,31 @@ def test_sweep_figure_drawn_after_another_sessions_is_its_own(solved, tmp_path):
     png = {p.stem: p.read_bytes() for p in tmp_path.glob("*.png")}
     assert png["first"] == png["again"] and png["few"] == png["few_first"]
     assert png["few"] != png["first"]
+
+
+def _clear_kept_figures():
+    for kept in (figures._RESIDUALS, figures._DISTORTION, figures._CONVERGENCE, figures._SWEEP):
+        kept.clear()
+
+
+@pytest.mark.parametrize("mrcal", [True, False])
+def test_placed_titles_are_where_matplotlib_places_them(solved, tmp_path, monkeypatch, mrcal):
+    """The titles given a place (figures.TITLE_Y: the convergence panels', the sweep's,
+    the repeatability panels') draw every figure byte for byte as matplotlib's own
+    placement of them does (TITLE_Y None: each title measured against its y axis)."""
+    cal, res = with_mrcal(solved, tmp_path) if mrcal else (None, None)
+    paths = calibrations(solved, tmp_path, mrcal)
+    png = {}
+    for run, title_y in (("placed", figures.TITLE_Y), ("matplotlib", None)):
+        monkeypatch.setattr(figures, "TITLE_Y", title_y)
+        _clear_kept_figures()
+        outputs = session_figures(solved, tmp_path / run, cal, res)
+        aggregate = {n: tmp_path / run / f"{n}.png" for n in AGGREGATE_FIGURES}
+        figure_files.write_aggregate_figures(paths, aggregate)
+        png[run] = {n: p.read_bytes() for n, p in {**outputs, **aggregate}.items()}
+    _clear_kept_figures()
+    for name, data in png["placed"].items():
+        assert data == png["matplotlib"][name], f"{name}: a title is not where matplotlib puts it"
 
 
 def _in_view(axis):
