@@ -7,8 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-from snakemake.utils import validate
-
 from linecal import LinecalError
 from linecal import audit as linecal_audit
 from linecal import config as linecal_config
@@ -52,12 +50,13 @@ def coerce_booleans(cfg, keys=("simulate",)):
 coerce_booleans(config, ("simulate", "session_figures"))
 # Snakemake reads the config files with its own YAML reader, which takes a key given
 # twice (the last wins): read each again with linecal's, which refuses it by name
-for _configfile in workflow.configfiles:
-    try:
-        linecal_safeyaml.read_mapping(_configfile, "the config")
-    except LinecalError as e:
-        raise ValueError(str(e)) from None
-validate(config, str(linecal_config.schema_path("config")))
+try:
+    linecal_config.check_config_files(workflow.configfiles)
+except LinecalError as e:
+    raise ValueError(str(e)) from None
+# snakemake.utils.validate's check and defaults, its schema parsed by libyaml
+if not workflow.modifier.skip_validation:
+    linecal_config.validate(config)
 
 DATA = str(Path(config["data_dir"]))
 RESULTS = str(Path(config["results_dir"]))

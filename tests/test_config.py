@@ -11,13 +11,16 @@ Proves:
   takes auto, true or false and nothing else (not "true", not 1).
 """
 
+import copy
 import dataclasses
+from pathlib import Path
 
 import pytest
 import yaml
 
 from linecal import LinecalError, config, edges, linefit, paper
 
+ROOT = Path(__file__).resolve().parents[1]
 BLOCKS = {
     "edges": edges.EdgeSettings,
     "paper_solver": paper.PaperSettings,
@@ -161,3 +164,45 @@ print(distutils.version.__name__)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split("\n")[:3] == ["[]", "packaging.version", "distutils.version"]
+
+
+VALID_CASES = {
+    "the config file": None,
+    "empty": {},
+    "nested defaults": {"simulation": {"lenses": ["06mm"]}},
+}
+BAD_CASES = {
+    "a typo in a block": {"edges": {"window_half_pixels": 8}},
+    "a bad enum": {"mrcal_fit": {"systematic_pan_estimate": "yes"}},
+    "an unknown key": {"simulat": True},
+    "a wrong type": {"simulate": "maybe", "sessions": 5},
+    "a block not a mapping": {"edges": 5},
+}
+
+
+@pytest.mark.parametrize("case", [*VALID_CASES, *BAD_CASES])
+def test_validate_is_snakemakes(case):
+    """linecal.config.validate fills and refuses as snakemake.utils.validate does, on the
+    same schema: the same defaults filled in, the same error for a bad config."""
+    from snakemake.utils import validate as snakemake_validate
+
+    given = {**VALID_CASES, **BAD_CASES}[case]
+    if given is None:  # the config file as read, its defaults not filled in
+        given = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    outcome = {}
+    for name in ("linecal", "snakemake"):
+        cfg = copy.deepcopy(given)
+        try:
+            if name == "linecal":
+                config.validate(cfg)
+            else:
+                snakemake_validate(cfg, str(config.CONFIG_SCHEMA))
+            outcome[name] = ("valid", cfg)
+        except Exception as e:  # the errors are what is compared
+            outcome[name] = (type(e).__name__, str(e))
+    assert outcome["linecal"] == outcome["snakemake"]
+    kind, value = outcome["linecal"]
+    if case in BAD_CASES:
+        assert kind == "WorkflowError" and "Error validating config file" in value, value
+    else:  # the defaults were filled in
+        assert kind == "valid" and value["mrcal_fit"]["lensmodel"] == "LENSMODEL_OPENCV4"

@@ -482,3 +482,32 @@ def test_tools_end_in_one_line_without_a_traceback(
         return
     with pytest.raises(type(error)):  # a bug: --verbose shows its traceback
         module.main([*argv, "--verbose"])
+
+
+FOREIGN = os.path.join(os.path.dirname(__file__), "data", "foreign")
+
+
+def test_truth_yaml_read_by_libyaml_as_by_the_python_parser(tmp_path):
+    """truth.yaml is parsed by libyaml (safeyaml.read_truth): the same values as the
+    Python parser on the foreign truth files, and a broken or doubled truth.yaml the
+    Python parser's message, the duplicate key's lines, the size limit of people's files."""
+    found = sorted(
+        os.path.join(d, "truth.yaml") for d, _, files in os.walk(FOREIGN) if "truth.yaml" in files
+    )
+    assert found
+    for path in found:
+        assert safeyaml.read_truth(path) == safeyaml.read_yaml_mapping(path, "truth.yaml")
+    bad = tmp_path / "truth.yaml"
+    bad.write_text("intrinsics:\n  fx_px: [1, 2\n")
+    with pytest.raises(LinecalError) as by_libyaml:
+        safeyaml.read_truth(bad)
+    with pytest.raises(LinecalError) as by_python:
+        safeyaml.read_yaml_mapping(bad, "truth.yaml")
+    assert by_libyaml.value.problem == by_python.value.problem
+    assert "not valid YAML" in by_libyaml.value.problem
+    bad.write_text("tan_theta0: 0.1\nintrinsics: {}\ntan_theta0: 0.2\n")
+    with pytest.raises(LinecalError, match=r"line 3: key 'tan_theta0' is given a second time"):
+        safeyaml.read_truth(bad)
+    bad.write_bytes(b"a: " + b"x" * safeyaml.MAX_YAML_BYTES + b"\n")
+    with pytest.raises(LinecalError, match=f"under {safeyaml.MAX_YAML_BYTES} bytes"):
+        safeyaml.read_truth(bad)

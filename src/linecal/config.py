@@ -34,16 +34,59 @@ def schema_path(name: str) -> Path:
 CONFIG_SCHEMA = schema_path("config")
 
 
-def load_config(path: str | Path, overrides: dict | None = None) -> dict:
-    from snakemake.utils import validate
+def validate(cfg: dict) -> dict:
+    """`cfg` checked against the config schema (CONFIG_SCHEMA) and filled with its
+    defaults in place, as `snakemake.utils.validate(cfg, CONFIG_SCHEMA)` does: JSON Schema
+    Draft 2020-12, each property's default set before its block is checked, the schema's
+    `$id` its file's URI (its `$ref`s are local), the first violation raised as
+    Snakemake's WorkflowError("Error validating config file.", error). The schema is
+    parsed by libyaml (Snakemake's reader takes PyYAML's Python parser, most of its
+    cost at the workflow's start); returns `cfg`."""
+    # imported here: a job that reads its settings from params imports no jsonschema
+    import jsonschema
+    from referencing import Registry, Resource
+    from snakemake_interface_common.exceptions import WorkflowError
 
+    schema = safeyaml.load(CONFIG_SCHEMA, "the config schema", result=True)
+    schema["$id"] = CONFIG_SCHEMA.as_uri()
+    registry = Registry().with_resource(str(CONFIG_SCHEMA), Resource.from_contents(schema))
+    base = jsonschema.Draft202012Validator
+    check_properties = base.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, schema):
+        if isinstance(instance, dict):
+            for name, subschema in properties.items():
+                if "default" in subschema:
+                    instance.setdefault(name, subschema["default"])
+        yield from check_properties(validator, properties, instance, schema)
+
+    filling = jsonschema.validators.extend(base, {"properties": set_defaults})
+    try:
+        filling(schema, registry=registry).validate(cfg)
+    except jsonschema.ValidationError as e:
+        raise WorkflowError("Error validating config file.", e) from None
+    return cfg
+
+
+def check_config_files(paths) -> None:
+    """Each config file read again by linecal's reader, which refuses what Snakemake's
+    takes (a key given twice: the last wins there), as a LinecalError naming the file;
+    by libyaml (a file libyaml refuses by the Python parser, for its message)."""
+    for path in paths:
+        raw = safeyaml.read_bytes(path, "the config")
+        safeyaml.loads_mapping(raw, path, "the config", result=True)
+
+
+def load_config(path: str | Path, overrides: dict | None = None) -> dict:
+    """config file `path` (with `overrides`) read by linecal's reader and `validate`d;
+    every problem a LinecalError naming the file."""
     path = Path(path)
     cfg = safeyaml.load(path, "the config") or {}
     if not isinstance(cfg, dict):
         raise LinecalError(path, "the config must be a YAML mapping", "write key: value pairs")
     cfg.update(overrides or {})
     try:
-        validate(cfg, str(CONFIG_SCHEMA))
+        validate(cfg)
     except Exception as e:  # snakemake's WorkflowError carries the jsonschema message
         raise LinecalError(
             path,

@@ -15,10 +15,10 @@ The limits, checked before anything is built from the file:
 - numbers with underscores (YAML 1.1's `1_0.5`, read by PyYAML as 10.5) are read as
   text, as YAML 1.2 reads them: a schema asking for a number then refuses them.
 
-What people write (session.yaml, templates, truth.yaml, the config) is read by
-PyYAML's Python parser, whose messages the errors quote; the workflow's results by
-libyaml where PyYAML has it (several times faster), the same loader
-otherwise.
+What people write (session.yaml, templates) is read by PyYAML's Python parser, whose
+messages the errors quote; the workflow's results, truth.yaml and the config's check by
+libyaml where PyYAML has it (several times faster; the same checks, the same values),
+a text libyaml refuses then by the Python parser, for its message.
 """
 
 from __future__ import annotations
@@ -278,4 +278,8 @@ def read_result_yaml(path: str | Path, what: str | None = None) -> dict:
 
 
 def read_truth(path: str | Path) -> dict:
-    return read_yaml_mapping(path, "truth.yaml")
+    """A session's truth.yaml (the simulator writes it: tens of kB per session), parsed by
+    libyaml (several times faster than the Python parser, the same values); a file libyaml
+    refuses goes to the Python parser, for its message. The size limit of a file people
+    write (MAX_YAML_BYTES)."""
+    return loads_mapping(read_bytes(path, "truth.yaml"), path, "truth.yaml", result=True)
