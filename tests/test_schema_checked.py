@@ -70,3 +70,42 @@ def test_bytes_edited_after_the_check_are_checked(session_yaml, untrusted):
     with pytest.raises(LinecalError, match=r"sensor\.pixels") as e:
         sessionmeta.read_session_meta(session_yaml)
     assert "Fix:" in str(e.value) and str(session_yaml) in str(e.value)
+
+
+def test_an_edited_session_yaml_is_read_again(tmp_path, session_yaml, untrusted, monkeypatch):
+    """The parse and the check are made once per content (sessionmeta._read): three
+    readers of one file at DAG build parse it once; an edit of the same size with the
+    file's times put back is read again, as is an edit that breaks it; a reader that
+    changes what it was given changes nothing the next one gets."""
+    from linecal.tools import verify
+    from linecal.workflow import mounts
+
+    parses = []
+    parse = sessionmeta.loads_mapping
+    monkeypatch.setattr(
+        sessionmeta, "loads_mapping", lambda *a, **k: parses.append(a[1]) or parse(*a, **k)
+    )
+    write_meta(session_yaml.parent, lambda m: m.update(mount={"id": "rig-1"}))
+    data = tmp_path / "data"
+    assert sessionmeta.schema_checked_sha256(session_yaml)
+    assert mounts.mount_groups(data, ["lensA/s01"]) == {"rig-1": ["lensA/s01"]}
+    assert verify.lens_groups(data, ["lensA/s01"]) == {"6mm": ["lensA/s01"]}
+    assert len(parses) == 1, parses
+    before = os.stat(session_yaml)
+    text = session_yaml.read_text()
+    session_yaml.write_text(text.replace("lens: 6mm", "lens: 7mm").replace("rig-1", "rig-2"))
+    os.utime(session_yaml, ns=(before.st_atime_ns, before.st_mtime_ns))
+    assert os.stat(session_yaml).st_size == before.st_size
+    assert verify.lens_groups(data, ["lensA/s01"]) == {"7mm": ["lensA/s01"]}
+    assert mounts.mount_groups(data, ["lensA/s01"]) == {"rig-2": ["lensA/s01"]}
+    meta = sessionmeta.read_session_meta(session_yaml)
+    meta["sensor"]["pixels"] = -1
+    meta.pop("lens")
+    again = sessionmeta.read_session_meta(session_yaml)
+    assert again["lens"] == "7mm" and again["sensor"]["pixels"] > 0
+    assert len(parses) == 2, parses
+    write_meta(session_yaml.parent, lambda m: m["sensor"].update(pixels="1436"))
+    with pytest.raises(LinecalError, match=r"sensor\.pixels"):
+        sessionmeta.read_session_meta(session_yaml)
+    assert sessionmeta.schema_checked_sha256(session_yaml) == ""
+    assert verify.lens_groups(data, ["lensA/s01"]) == {}

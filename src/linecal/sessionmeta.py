@@ -10,10 +10,17 @@ for the config) and hands the digests of the bytes that passed to its jobs in th
 environment (SCHEMA_CHECKED_ENV; not in params, which would make a rerun of every job
 whose session.yaml the run itself wrote). Rule session's job checks only other bytes
 (`trust_schema_check`), so that it imports no jsonschema for a file checked already.
+
+The workflow reads each session.yaml several times when it builds its jobs (the digests
+above, the mounts, drift's lens labels): the bytes are read every time (every file check
+of `safeyaml.read_bytes` made), their parse and their check done once per process for
+the same bytes (`read_session_yaml`, `read_session_meta`: by their SHA-256, so an edited
+file is parsed and checked again, whatever its size or times).
 """
 
 from __future__ import annotations
 
+import copy
 import datetime
 import hashlib
 from collections.abc import Iterable
@@ -145,13 +152,38 @@ def validate_session_meta(
     return meta
 
 
+# session.yaml contents parsed (not validated) and validated (the schema checked) in this
+# process, by the SHA-256 of the bytes: a file's parse and check made once per content
+_PARSED: dict[str, dict] = {}
+_VALIDATED: dict[str, dict] = {}
+
+
+def _read(path: Path) -> tuple[str, dict]:
+    """(the SHA-256 of session.yaml `path`'s bytes, their parsed mapping: shared, not to be
+    changed); the bytes read now, their parse by `_PARSED` when seen before."""
+    raw = read_bytes(path, "session.yaml")
+    sha256 = hashlib.sha256(raw).hexdigest()
+    if sha256 not in _PARSED:
+        _PARSED[sha256] = loads_mapping(raw, path, "session.yaml")
+    return sha256, _PARSED[sha256]
+
+
+def read_session_yaml(path: str | Path) -> dict:
+    """session.yaml `path` parsed, not validated (what `safeyaml.read_yaml_mapping` gives
+    and the same errors), parsed once per process while its bytes are the same."""
+    return copy.deepcopy(_read(Path(path))[1])
+
+
 def read_session_meta(path: str | Path) -> dict:
     """session.yaml `path` read and validated (`validate_session_meta`), its schema check
-    left out when its bytes are those of a digest `trust_schema_check` was given."""
+    left out when its bytes are those of a digest `trust_schema_check` was given;
+    parsed and checked once per process while its bytes are the same."""
     path = Path(path)
-    raw = read_bytes(path, "session.yaml")
-    checked = bool(_SCHEMA_CHECKED) and hashlib.sha256(raw).hexdigest() in _SCHEMA_CHECKED
-    return validate_session_meta(loads_mapping(raw, path, "session.yaml"), path, checked)
+    sha256, parsed = _read(path)
+    if sha256 not in _VALIDATED:
+        trusted = sha256 in _SCHEMA_CHECKED
+        _VALIDATED[sha256] = validate_session_meta(copy.deepcopy(parsed), path, trusted)
+    return copy.deepcopy(_VALIDATED[sha256])
 
 
 def schema_checked_sha256(path: str | Path) -> str:
@@ -159,11 +191,12 @@ def schema_checked_sha256(path: str | Path) -> str:
     "" (missing, unreadable or invalid: the job that reads it says why)."""
     path = Path(path)
     try:
-        raw = read_bytes(path, "session.yaml")
-        validate_session_meta(loads_mapping(raw, path, "session.yaml"), path)
+        sha256, parsed = _read(path)
+        if sha256 not in _VALIDATED:
+            _VALIDATED[sha256] = validate_session_meta(copy.deepcopy(parsed), path)
     except (LinecalError, OSError):
         return ""
-    return hashlib.sha256(raw).hexdigest()
+    return sha256
 
 
 def schema_checked_environment(paths: Iterable[str | Path]) -> str:

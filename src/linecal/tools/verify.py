@@ -876,7 +876,8 @@ def _write_failed_drift(calibrations, outputs, prov) -> None:
 def lens_groups(data_dir, sessions, known=None) -> dict[str, list[str]]:
     """{lens label: its session paths, in order} (what drift groups by): the label from
     `known` ({session: label}, e.g. the simulator's sessions not written yet), else
-    session.yaml's `lens`; a session whose session.yaml cannot be read is left out (its
+    session.yaml's `lens` (parsed and checked once per run for the same bytes:
+    linecal.sessionmeta); a session whose session.yaml cannot be read is left out (its
     own stages say why)."""
     from linecal import session
 

@@ -19,7 +19,7 @@ import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from linecal import config, head, provenance, session
+from linecal import config, head, provenance, session, sessionmeta
 from linecal.errors import LinecalError
 from linecal.workflow import failure
 
@@ -41,7 +41,8 @@ def mount_groups(
             mount_id = known[s]
         else:
             try:
-                meta = session.read_yaml_mapping(Path(data_dir) / s / "session.yaml")
+                # parsed once per run for the same bytes (linecal.sessionmeta)
+                meta = sessionmeta.read_session_yaml(Path(data_dir) / s / "session.yaml")
             except LinecalError:
                 continue  # the session fails in its own rules, naming the problem
             block = meta.get("mount")
