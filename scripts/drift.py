@@ -2,8 +2,11 @@
 projection difference of each against the first, every label in one process
 (linecal.tools.verify.write_lens_drift per label)."""
 
+from linecal.sessionmeta import trust_job_environment
 from linecal.tools.verify import write_lens_drift
 from linecal.workflow.stage import run_rule
+
+trust_job_environment()  # the session.yaml checked at DAG build: no jsonschema import here
 
 KEYS = ("calibrations", "intrinsics_covariances", "session_yamls")
 

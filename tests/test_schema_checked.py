@@ -109,3 +109,23 @@ def test_an_edited_session_yaml_is_read_again(tmp_path, session_yaml, untrusted,
         sessionmeta.read_session_meta(session_yaml)
     assert sessionmeta.schema_checked_sha256(session_yaml) == ""
     assert verify.lens_groups(data, ["lensA/s01"]) == {}
+
+
+def test_a_job_trusts_the_digests_of_its_environment(session_yaml, untrusted):
+    """rule drift's job (scripts/drift.py) takes the digests the workflow put in its
+    environment: the same contents, no jsonschema imported; other bytes still checked."""
+    expected = sessionmeta.read_session_meta(session_yaml)
+    digest = sessionmeta.schema_checked_sha256(session_yaml)
+    code = (
+        "import sys\n"
+        "from linecal import sessionmeta\n"
+        "sessionmeta.trust_job_environment()\n"
+        f"meta = sessionmeta.read_session_meta({str(session_yaml)!r})\n"
+        "print(repr(meta)); print('jsonschema' in sys.modules)\n"
+    )
+    for given, imported in ((digest, "False"), ("0" * 64, "True")):
+        env = {**os.environ, sessionmeta.SCHEMA_CHECKED_ENV: given}
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env
+        )
+        assert out.stdout.splitlines() == [repr(expected), imported]

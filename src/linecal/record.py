@@ -202,11 +202,13 @@ def _bound(path, doc: dict) -> HeadBound | None:
     return HeadBound(*(finite(path, f"{where}{k}", required(path, bound, k, where)) for k in keys))
 
 
-def read_calibration(path: str | Path) -> Calibration:
+def read_calibration(path: str | Path, doc: dict | None = None) -> Calibration:
     """One calibration.yaml (format 1), every field the tables, figures and cross-check use
-    checked: a LinecalError names the file and the field."""
+    checked: a LinecalError names the file and the field. `doc`: its contents where the
+    caller has read them already (`session.read_result_yaml`), not read again."""
     path = Path(path)
-    doc = session.read_result_yaml(path, "calibration.yaml")
+    if doc is None:
+        doc = session.read_result_yaml(path, "calibration.yaml")
     if doc.get("format") != 1:
         raise LinecalError(
             path, "not a calibration.yaml of format 1", "pass the workflow's calibration.yaml files"

@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import datetime
 import hashlib
+import os
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache
@@ -210,6 +211,12 @@ def trust_schema_check(sha256s: Iterable[str]) -> None:
     """Let this process's `read_session_meta` leave out the schema check of session.yaml
     bytes with these digests (of `schema_checked_sha256`; "" is ignored)."""
     _SCHEMA_CHECKED.update(s for s in sha256s if s)
+
+
+def trust_job_environment() -> None:
+    """`trust_schema_check` of the digests the workflow gave this job in its environment
+    (SCHEMA_CHECKED_ENV: the session.yaml bytes checked when it built its jobs)."""
+    trust_schema_check(os.environ.get(SCHEMA_CHECKED_ENV, "").split())
 
 
 @dataclass(frozen=True)

@@ -223,10 +223,11 @@ def _sigmas(path, block: dict, keys, where: str) -> tuple[float, ...]:
 
 
 def _session_calibration(path: Path, doc: dict) -> dict:
-    """The recommended result of a session's calibration.yaml, as LineCalibration fields."""
+    """The recommended result of a session's calibration.yaml (`doc`, as read), as
+    LineCalibration fields."""
     from linecal.record import read_calibration
 
-    cal = read_calibration(path)
+    cal = read_calibration(path, doc)
     rec = cal.recommended
     if rec.get("method") not in ("mrcal", "paper"):
         raise LinecalError(
