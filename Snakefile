@@ -85,13 +85,17 @@ onstart:
     hold_results_lock()
     # no scheduling round every second (a local run at Snakemake's default rate limit)
     local_rate_limit()
+    # the local jobs of rule session and the figures forked from one warm process
+    start_warm_server()
 
 
 onerror:
+    stop_warm_server()
     after_run("error")
 
 
 onsuccess:
+    stop_warm_server()
     after_run("success")
 
 

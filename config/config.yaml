@@ -24,6 +24,11 @@ session_jobs: one
 # job per lens folder. Off: `snakemake --cores 2 figures` draws them when asked.
 session_figures: true
 
+# Fork a local run's session and figure jobs from one process that has imported their
+# libraries and loaded numba's kernels once (linecal.workflow.warm): the same results,
+# less start-up CPU per job. Local runs only (a cluster's jobs start on their own).
+warm_jobs: true
+
 # Session path (relative to data_dir) whose iteration histories make Tables 2-3;
 # null = the first built-in synthetic session whose paper solve converged.
 iteration_tables_session: null

@@ -50,6 +50,7 @@ def coerce_booleans(cfg, keys=("simulate",)):
 
 
 coerce_booleans(config, ("simulate", "session_figures"))
+coerce_booleans(config, ("warm_jobs",))  # linecal.workflow.warm's switch
 # Snakemake reads the config files with its own YAML reader, which takes a key given
 # twice (the last wins): read each again with linecal's, which refuses it by name
 for _configfile in workflow.configfiles:
@@ -484,6 +485,38 @@ def local_rate_limit():
     """onstart: a local run's scheduler without Snakemake's default rate limit, which
     would start a scheduling round every second (linecal.workflow.scheduler)."""
     linecal_scheduler.drop_default_rate_limit(workflow)
+
+
+# The warm fork server of a local run's jobs (config warm_jobs; linecal.workflow.warm):
+# the jobs of these rules (their scripts call warm.run) fork from it, their libraries
+# imported and numba's kernels loaded once per run
+WARM_RULES = ("session", "session_figures_", "aggregate_figures")
+WARM_FIGURE_RULES = ("session_figures_", "aggregate_figures")
+WARM_SERVER = []
+
+
+def start_warm_server():
+    """onstart: on a local run with config warm_jobs that has jobs of WARM_RULES, the
+    warm server (its log logs/warm.log, its own CPU RULE_BENCHMARKS/warm.tsv), with the
+    figure jobs' libraries when it has figure jobs."""
+    from linecal.workflow import warm as linecal_warm
+
+    if not config.get("warm_jobs", True) or not workflow.local_exec:
+        return
+    rules = {job.rule.name for job in workflow.dag.needrun_jobs()}
+    if not any(r.startswith(WARM_RULES) for r in rules):
+        return
+    figures = any(r.startswith(WARM_FIGURE_RULES) for r in rules)
+    server = linecal_warm.start(f"{RESULTS}/logs/warm.log", timing("warm"), figures)
+    WARM_SERVER.append(server)
+
+
+def stop_warm_server():
+    """onsuccess / onerror: the warm server ended, its socket removed."""
+    from linecal.workflow import warm as linecal_warm
+
+    while WARM_SERVER:
+        linecal_warm.stop(WARM_SERVER.pop())
 
 
 def after_run(when):

@@ -1,9 +1,14 @@
 """Rule session: a session's stages in one process, each a file-based step with its own
 log and timing, a failure on bad input written as its results
-(linecal.workflow.chain.session_job)."""
+(linecal.workflow.chain.session_job); in a child of the run's warm server when there
+is one (linecal.workflow.warm)."""
 
-from linecal.workflow.chain import session_job
-from linecal.workflow.stage import run_rule
+from linecal.workflow import warm
+
+warm.run(snakemake, __file__)
+
+from linecal.workflow.chain import session_job  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 run_rule(
     snakemake,

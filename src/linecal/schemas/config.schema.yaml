@@ -78,6 +78,15 @@ properties:
       not in a run of selected sessions, config `sessions`). Off: the target `figures`
       (`snakemake --cores 2 figures`) draws them whatever this says.
     default: true
+  warm_jobs:
+    type: boolean
+    description: >
+      On a local run, fork the jobs of rule session and the figure jobs from one warm
+      process (linecal.workflow.warm: started when the run starts, ended with it) that
+      has imported their libraries and loaded numba's cached kernels once, instead of
+      each job starting its own interpreter: the same results, less CPU per job. A job
+      that cannot reach it runs in its own process; cluster runs never use it.
+    default: true
   iteration_tables_session:
     type: [string, "null"]
     description: >

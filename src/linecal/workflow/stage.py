@@ -26,7 +26,7 @@ import os
 import resource
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import NoReturn
 
@@ -182,14 +182,20 @@ def write_timing(path, wall_s: float, cpu_s: float, peak_rss_mb: float) -> None:
     )
 
 
-def job_timing() -> tuple[float, float, float]:
+def job_timing(others: Iterable[Mapping] = ()) -> tuple[float, float, float]:
     """This process's (wall seconds since it started, CPU seconds, user and system, its
     own and those of the children it waited for, peak resident memory in MB): a job's
-    whole cost, its start-up and imports included."""
+    whole cost, its start-up and imports included. others: the rusage of processes that
+    worked for it and that it did not wait for itself (a warm server's child:
+    linecal.workflow.warm), as {"utime", "stime", "maxrss_kb"}, added."""
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu_s = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
-    return process_age_s(), cpu_s, max(peak_rss_mb(), children.ru_maxrss / 1024.0)
+    peak_mb = max(peak_rss_mb(), children.ru_maxrss / 1024.0)
+    for other in others:
+        cpu_s += other["utime"] + other["stime"]
+        peak_mb = max(peak_mb, other["maxrss_kb"] / 1024.0)
+    return process_age_s(), cpu_s, peak_mb
 
 
 def peak_rss_mb() -> float:
