@@ -488,27 +488,29 @@ def local_rate_limit():
 
 
 # The warm fork server of a local run's jobs (config warm_jobs; linecal.workflow.warm):
-# the jobs of these rules (their scripts call warm.run) fork from it, their libraries
-# imported and numba's kernels loaded once per run
-WARM_RULES = ("session", "session_figures_", "aggregate_figures")
-WARM_FIGURE_RULES = ("session_figures_", "aggregate_figures")
+# the jobs of these rules (their scripts call warm.run; the session figures' rules are
+# one per lens folder) fork from it, their libraries imported and numba's kernels loaded
+# once per run; the figure rules' jobs have matplotlib's imported there too
+WARM_RULES = ("session", "tables", "crosscheck", "handover")
+WARM_FIGURE_RULES = ("aggregate_figures", "drift")
+WARM_FIGURE_PREFIX = "session_figures_"
 WARM_SERVER = []
 
 
 def start_warm_server():
-    """onstart: on a local run with config warm_jobs that has jobs of WARM_RULES, the
-    warm server (its log logs/warm.log, its own CPU RULE_BENCHMARKS/warm.tsv), with the
-    figure jobs' libraries when it has figure jobs."""
+    """onstart: on a local run with config warm_jobs that has jobs of those rules, the
+    warm server (its log logs/warm.log, its own CPU RULE_BENCHMARKS/warm.tsv)."""
     from linecal.workflow import warm as linecal_warm
 
     if not config.get("warm_jobs", True) or not workflow.local_exec:
         return
     rules = {job.rule.name for job in workflow.dag.needrun_jobs()}
-    if not any(r.startswith(WARM_RULES) for r in rules):
-        return
-    figures = any(r.startswith(WARM_FIGURE_RULES) for r in rules)
-    server = linecal_warm.start(f"{RESULTS}/logs/warm.log", timing("warm"), figures)
-    WARM_SERVER.append(server)
+    figures = any(
+        r in WARM_FIGURE_RULES or r.startswith(WARM_FIGURE_PREFIX) for r in rules
+    )
+    if figures or rules & set(WARM_RULES):
+        server = linecal_warm.start(f"{RESULTS}/logs/warm.log", timing("warm"), figures)
+        WARM_SERVER.append(server)
 
 
 def stop_warm_server():

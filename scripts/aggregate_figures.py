@@ -1,10 +1,15 @@
 """Rule aggregate_figures: the figures across sessions, per lens
-(linecal.plots.figure_files.write_aggregate_figures), failed sessions left out."""
+(linecal.plots.figure_files.write_aggregate_figures), failed sessions left out; in a
+child of the run's warm server when there is one (linecal.workflow.warm)."""
 
-from linecal.plots import AGGREGATE_FIGURES
-from linecal.plots.figure_files import write_aggregate_figures
-from linecal.workflow.failure import results_only
-from linecal.workflow.stage import run_rule
+from linecal.workflow import warm
+
+warm.run(snakemake, __file__)
+
+from linecal.plots import AGGREGATE_FIGURES  # noqa: E402
+from linecal.plots.figure_files import write_aggregate_figures  # noqa: E402
+from linecal.workflow.failure import results_only  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 run_rule(
     snakemake,

@@ -1,11 +1,15 @@
 """Rule crosscheck: the paper's method against the generalised fit, per session
 (linecal.crosscheck.write_crosscheck), failed sessions left out."""
 
-from pathlib import Path
+from linecal.workflow import warm
 
-from linecal.tables import write_crosscheck
-from linecal.workflow.failure import results_only
-from linecal.workflow.stage import run_rule
+warm.run(snakemake, __file__)
+
+from pathlib import Path  # noqa: E402
+
+from linecal.tables import write_crosscheck  # noqa: E402
+from linecal.workflow.failure import results_only  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 run_rule(
     snakemake,

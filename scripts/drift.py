@@ -2,8 +2,12 @@
 projection difference of each against the first, every label in one process
 (linecal.tools.verify.write_lens_drift per label)."""
 
-from linecal.tools.verify import write_lens_drift
-from linecal.workflow.stage import run_rule
+from linecal.workflow import warm
+
+warm.run(snakemake, __file__)
+
+from linecal.tools.verify import write_lens_drift  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 KEYS = ("calibrations", "intrinsics_covariances", "session_yamls")
 

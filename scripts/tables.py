@@ -2,11 +2,15 @@
 (linecal.tables.write_workflow_tables); the sessions whose calibration.yaml is a failure
 result are failed_sessions' rows (linecal.workflow.failure.split_calibrations)."""
 
-from pathlib import Path
+from linecal.workflow import warm
 
-from linecal.tables import write_workflow_tables
-from linecal.workflow.failure import split_calibrations
-from linecal.workflow.stage import run_rule
+warm.run(snakemake, __file__)
+
+from pathlib import Path  # noqa: E402
+
+from linecal.tables import write_workflow_tables  # noqa: E402
+from linecal.workflow.failure import split_calibrations  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 params = snakemake.params
 done, failed = split_calibrations(

@@ -56,8 +56,9 @@ STOP_TIMEOUT_S = 10.0  # `stop` waits this long for the server to end, then kill
 PID_FILE = "server.pid"  # beside the socket: the server's pid, for the jobs to look at
 
 # what rule session's job imports before it works (its stages' modules and libraries;
-# lazily imported ones included) and Snakemake's script preamble (unpickling the job's
-# object), imported once by the server
+# lazily imported ones included), the modules of the other rules whose scripts call
+# `run` (rules/common.smk's WARM_RULES) and Snakemake's script preamble (unpickling the
+# job's object), imported once by the server
 WARM_IMPORTS = (
     "numpy",
     "scipy.linalg",
@@ -83,6 +84,10 @@ WARM_IMPORTS = (
     "linecal.certificate",
     "linecal.recommend",
     "linecal.tools.fitcovariance",
+    "linecal.tables",
+    "linecal.crosscheck",
+    "linecal.tools.handover",
+    "linecal.tools.verify",
 )
 # and the figure jobs' (warm_up(figures=True)): matplotlib's figure and Agg canvas
 FIGURE_IMPORTS = (
