@@ -183,12 +183,14 @@ def _connect(path: str) -> socket.socket | None:
 
 
 def _server_alive(folder: str) -> bool:
+    """Whether the server of `folder` runs (its pid file there, its process not ended:
+    an ended one stays a zombie until the workflow's process reaps it)."""
     try:
         pid = int(Path(folder, PID_FILE).read_text())
-        os.kill(pid, 0)
-    except (OSError, ValueError):
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return f.read().rsplit(b")", 1)[1].split()[0] != b"Z"
+    except (OSError, ValueError, IndexError):
         return False
-    return True
 
 
 def _ask(conn: socket.socket, snakemake, script) -> tuple[int, dict] | None:
@@ -205,7 +207,10 @@ def _ask(conn: socket.socket, snakemake, script) -> tuple[int, dict] | None:
         "rule": str(getattr(snakemake, "rule", "")),
     }
     payload = json.dumps(header).encode()
-    body = pickle.dumps(snakemake, protocol=pickle.HIGHEST_PROTOCOL)
+    try:
+        body = pickle.dumps(snakemake, protocol=pickle.HIGHEST_PROTOCOL)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None  # a job object the child could not get: run here
     sizes = len(payload).to_bytes(8, "little") + len(body).to_bytes(8, "little")
     try:
         socket.send_fds(conn, [sizes], [0, 1, 2])
@@ -221,17 +226,21 @@ def _ask(conn: socket.socket, snakemake, script) -> tuple[int, dict] | None:
     except OSError:
         done = b""
     if not done.startswith(b"D "):
-        return _lost()
+        return _lost(snakemake)
     answer = json.loads(done[2:])
     return int(answer["status"]), answer["usage"]
 
 
-def _lost() -> tuple[int, dict]:
-    print(
-        f"warm server: the job's process ended with the server ({SOCKET_ENV}): "
-        "its outputs are removed; run the workflow again",
-        file=sys.stderr,
+def _lost(snakemake) -> tuple[int, dict]:
+    """The server ended while the job's child ran (the child with it): the job fails."""
+    from linecal.errors import LinecalError
+
+    e = LinecalError(
+        os.environ.get(SOCKET_ENV),
+        "the warm server ended while this job ran in it (its log: logs/warm.log)",
+        "run the workflow again (config warm_jobs: false runs every job in its own process)",
     )
+    print(f"{getattr(snakemake, 'rule', 'job')}: error: {e}", file=sys.stderr)
     return 1, {}
 
 
@@ -266,7 +275,8 @@ def start(log_path, timing_path, figures: bool = False) -> Server | None:
     Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     env.update({name: "1" for name in THREAD_VARIABLES})  # as in a job of one thread
-    cmd = [sys.executable, "-m", __name__, path, str(timing_path)]
+    # -P: no working folder on the module path (a job's script has its own folder there)
+    cmd = [sys.executable, "-P", "-m", __name__, path, str(timing_path)]
     with open(log_path, "w") as log:
         process = subprocess.Popen(
             [*cmd, *(["--figures"] if figures else [])],
@@ -369,7 +379,9 @@ class _Job:
 
 def serve(path: str, timing_path, figures: bool = False) -> int:
     """The server: warm up, listen on `path`, fork a child per job, until SIGTERM or
-    the workflow's process ends; its timing file then written, its socket removed."""
+    the workflow's process ends; its socket then removed and its timing file written
+    (TIMING_COLUMNS: its seconds until it was ready, its own CPU, not its children's,
+    which their jobs' timing files count, and its peak memory)."""
     from linecal.workflow import stage
 
     parent = os.getppid()
@@ -379,6 +391,7 @@ def serve(path: str, timing_path, figures: bool = False) -> int:
     t0 = time.perf_counter()
     jobs: dict[int, _Job] = {}  # by connection fd
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    ready_s = None
     try:
         modules, kernels = warm_up(figures, parent)
         _WARM_ENV_CHANGES.update(_changes(_STARTED_ENV, os.environ))
@@ -389,6 +402,7 @@ def serve(path: str, timing_path, figures: bool = False) -> int:
         listener.bind(path + ".new")
         listener.listen(64)
         os.replace(path + ".new", path)  # the socket appears when the server is ready
+        ready_s = stage.process_age_s()
         cpu_s, wall_s = _own_cpu_s(), time.perf_counter() - t0
         _log(f"ready in {wall_s:.2f} s ({cpu_s:.2f} s CPU): {modules} modules, {kernels} kernels")
         _loop(listener, jobs, parent)
@@ -398,10 +412,12 @@ def serve(path: str, timing_path, figures: bool = False) -> int:
         for job in jobs.values():
             _kill(job)
         listener.close()
-        for name in (path, path + ".new"):
+        for name in (path, path + ".new", os.path.join(os.path.dirname(path), PID_FILE)):
             with contextlib.suppress(OSError):
                 os.unlink(name)
-        stage.write_timing(timing_path, stage.process_age_s(), _own_cpu_s(), stage.peak_rss_mb())
+        # its seconds are its warm-up's (it waits idle after), its CPU all of its own
+        ready_s = ready_s if ready_s is not None else stage.process_age_s()
+        stage.write_timing(timing_path, ready_s, _own_cpu_s(), stage.peak_rss_mb())
         _log(f"ended: {_own_cpu_s():.2f} s CPU of its own")
     return 0
 
