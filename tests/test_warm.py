@@ -8,7 +8,7 @@
   environment), it runs in its own process, at once;
 - a job killed while its child works leaves no child running and no output, and the
   server runs the next job;
-- the server ends when the workflow's process dies, its socket removed;
+- the server ends when the workflow's process dies, its socket and folder removed;
 - the job's timing file counts the child's CPU and peak memory and the job's own.
 """
 
@@ -231,7 +231,7 @@ def test_the_server_ends_when_the_workflows_process_dies(tmp_path):
     parent.kill()
     parent.wait()
     wait_for(lambda: gone(int(pid)), 10 + warm.POLL_S, "the server outlived its parent")
-    assert not Path(socket_path).exists()
+    assert not Path(socket_path).parent.exists()  # its socket and folder removed
     assert (tmp_path / "warm.tsv").read_text().startswith("s\th:m:s\tmax_rss\tcpu_time\n")
 
 

@@ -38,7 +38,6 @@ import contextlib
 import json
 import os
 import pickle
-import shutil
 import signal
 import socket
 import subprocess
@@ -54,6 +53,7 @@ POLL_S = 1.0  # how often the server looks whether the workflow's process still 
 REQUEST_TIMEOUT_S = 10.0  # a job's request read by the server within this
 STOP_TIMEOUT_S = 10.0  # `stop` waits this long for the server to end, then kills it
 PID_FILE = "server.pid"  # beside the socket: the server's pid, for the jobs to look at
+FOLDER_PREFIX = "linecal-warm-"  # the socket's folder, in the system's temporary folder
 
 # what rule session's job imports before it works (its stages' modules and libraries;
 # lazily imported ones included), the modules of the other rules whose scripts call
@@ -270,7 +270,8 @@ def start(log_path, timing_path, figures: bool = False) -> Server | None:
     platform has no pidfd. figures: import the figure jobs' libraries too."""
     if not hasattr(os, "pidfd_open") or not hasattr(socket, "send_fds"):
         return None
-    folder = tempfile.mkdtemp(prefix="linecal-warm-")
+    _remove_ended_folders()
+    folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)
     path = os.path.join(folder, "socket")
     Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
@@ -290,6 +291,25 @@ def start(log_path, timing_path, figures: bool = False) -> Server | None:
     return Server(process, folder)
 
 
+def _remove_folder(folder: str) -> None:
+    """A server's socket folder and its files (only those a server makes there)."""
+    for name in ("socket", "socket.new", PID_FILE):
+        with contextlib.suppress(OSError):
+            os.unlink(os.path.join(folder, name))
+    with contextlib.suppress(OSError):
+        os.rmdir(folder)
+
+
+def _remove_ended_folders() -> None:
+    """The socket folders of this user's servers that ended without removing theirs
+    (killed: SIGKILL leaves it)."""
+    for folder in Path(tempfile.gettempdir()).glob(f"{FOLDER_PREFIX}*"):
+        with contextlib.suppress(OSError):
+            if folder.stat().st_uid == os.getuid() and not _server_alive(str(folder)):
+                if (folder / PID_FILE).exists() or time.time() - folder.stat().st_mtime > 60:
+                    _remove_folder(str(folder))
+
+
 def stop(server: Server | None) -> None:
     """End the server (SIGTERM; SIGKILL after STOP_TIMEOUT_S) and remove its socket."""
     if server is None:
@@ -302,7 +322,7 @@ def stop(server: Server | None) -> None:
     except subprocess.TimeoutExpired:
         server.process.kill()
         server.process.wait()
-    shutil.rmtree(server.folder, ignore_errors=True)
+    _remove_folder(server.folder)
 
 
 # -------------------------------------------------------------------- the server
@@ -412,9 +432,7 @@ def serve(path: str, timing_path, figures: bool = False) -> int:
         for job in jobs.values():
             _kill(job)
         listener.close()
-        for name in (path, path + ".new", os.path.join(os.path.dirname(path), PID_FILE)):
-            with contextlib.suppress(OSError):
-                os.unlink(name)
+        _remove_folder(os.path.dirname(path))
         # its seconds are its warm-up's (it waits idle after), its CPU all of its own
         ready_s = ready_s if ready_s is not None else stage.process_age_s()
         stage.write_timing(timing_path, ready_s, _own_cpu_s(), stage.peak_rss_mb())
