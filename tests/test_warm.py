@@ -6,12 +6,15 @@
   environment, and exits with the child's status; without a server (no variable, no
   socket) or when the server cannot run it as its own process would (another start-up
   environment), it runs in its own process, at once;
+- each child starts from a new process's state (numpy's random state reseeded, its
+  error state and the loggers untouched by the server);
 - a job killed while its child works leaves no child running and no output, and the
   server runs the next job;
 - the server ends when the workflow's process dies, its socket and folder removed;
 - the job's timing file counts the child's CPU and peak memory and the job's own.
 """
 
+import json
 import os
 import pickle
 import resource
@@ -158,6 +161,46 @@ def test_a_job_the_server_cannot_take_runs_in_its_own_process_at_once(server, tm
     assert proc.wait(60) == 0
     assert time.monotonic() - t0 < warm.WAIT_S  # no wait for a server that cannot take it
     assert int(out.read_text().split()[0]) == proc.pid
+
+
+STATE_SCRIPT = """\
+from linecal.workflow import warm
+
+warm.run(snakemake, __file__)
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+Path(snakemake.output.state).write_text(
+    json.dumps(
+        {
+            "random": np.random.random(),
+            "errstate": np.geterr(),
+            "root_handlers": len(logging.getLogger().handlers),
+            "linecal_handlers": len(logging.getLogger("linecal").handlers),
+        }
+    )
+)
+"""
+
+
+def test_each_child_starts_from_a_new_processs_state(server, tmp_path):
+    """numpy's global random state reseeded in each child (a fork would share the
+    server's), numpy's error state and the loggers a new process's."""
+    script = tmp_path / "state_script.py"
+    script.write_text(STATE_SCRIPT)
+    states = []
+    for n, env in enumerate((job_env(), job_env(), job_env(**{warm.SOCKET_ENV: None}))):
+        out = tmp_path / f"state{n}.json"
+        path = job_file(tmp_path, script, job_object("state", {"state": out}, {}))
+        subprocess.run([sys.executable, str(path)], env=env, check=True, timeout=60)
+        states.append(json.loads(out.read_text()))
+    warm_a, warm_b, own = states
+    assert warm_a["random"] != warm_b["random"]
+    for key in ("errstate", "root_handlers", "linecal_handlers"):
+        assert warm_a[key] == warm_b[key] == own[key], key
 
 
 SLEEP_SCRIPT = """\
