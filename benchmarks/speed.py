@@ -39,6 +39,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from linecal.workflow import warm
 from linecal.workflow.chain import STAGES as SESSION_STAGES
 
 # the per-session stages in pipeline order, then the ones over all sessions; "session" is
@@ -51,14 +52,7 @@ STAGES = ("simulate", *SESSION_STAGES, OUTSIDE_STAGES, *ACROSS_SESSIONS)
 _STEPS = re.compile(r"(\d+) of (\d+) steps \(\d+%\) done")
 # what Snakemake sets in every job's environment (snakemake.shell: the job's threads):
 # in the benchmark's own job they are the outer run's, which a user's shell has not
-SNAKEMAKE_JOB_VARIABLES = (
-    "OMP_NUM_THREADS",
-    "GOTO_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-)
+SNAKEMAKE_JOB_VARIABLES = warm.THREAD_VARIABLES
 # the process-tree monitor's sampling interval (`run_monitored`), seconds
 MONITOR_INTERVAL_S = 0.2
 
@@ -85,7 +79,8 @@ def user_environment(environ: Mapping[str, str]) -> dict[str, str]:
     from linecal import jobenv
 
     environ = jobenv.without_job_settings(environ)
-    return {k: v for k, v in environ.items() if k not in SNAKEMAKE_JOB_VARIABLES}
+    outer = (*SNAKEMAKE_JOB_VARIABLES, warm.SOCKET_ENV)  # and the outer run's warm server
+    return {k: v for k, v in environ.items() if k not in outer}
 
 
 @dataclass(frozen=True)

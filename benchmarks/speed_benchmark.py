@@ -64,7 +64,7 @@ from benchmarks import speed_report
 from linecal import config, provenance, session
 from linecal.errors import LinecalError
 from linecal.plots import SESSION_FIGURES
-from linecal.workflow import chain
+from linecal.workflow import chain, warm
 
 LOG = logging.getLogger(__name__)
 SNAKEMAKE = Path(sys.executable).parent / "snakemake"
@@ -736,6 +736,7 @@ def run(
     # every process it starts runs BLAS on one thread, as the workflow's jobs do: the rule
     # holds every core, and Snakemake sets OMP/OPENBLAS/MKL_NUM_THREADS to its threads
     config.set_job_environment()
+    warm.forget()  # its reruns of job scripts: in their own processes, not an outer server
     env = benchspeed.user_environment(os.environ)  # the Snakemake runs': a user's shell's
     root = Path(scratch) if scratch else Path(tempfile.mkdtemp(prefix="linecal-speed-"))
     if root.exists() and any(root.iterdir()):

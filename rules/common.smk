@@ -502,6 +502,7 @@ def start_warm_server():
     warm server (its log logs/warm.log, its own CPU RULE_BENCHMARKS/warm.tsv)."""
     from linecal.workflow import warm as linecal_warm
 
+    linecal_warm.forget()  # an outer run's, inherited
     if not config.get("warm_jobs", True) or not workflow.local_exec:
         return
     rules = {job.rule.name for job in workflow.dag.needrun_jobs()}

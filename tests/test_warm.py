@@ -203,6 +203,19 @@ def test_each_child_starts_from_a_new_processs_state(server, tmp_path):
         assert warm_a[key] == warm_b[key] == own[key], key
 
 
+def test_a_job_of_another_linecal_checkout_runs_in_its_own_process(server, tmp_path):
+    out = tmp_path / "where.txt"
+    script = tmp_path / "where_script.py"
+    script.write_text(WHERE_SCRIPT)
+    sm = job_object("where", {"where": out}, {"status": 0})
+    other = "from linecal.workflow import warm as _w; _w._package_folder = lambda: '/elsewhere'"
+    path = job_file(tmp_path, script, sm, before=other)
+    proc = subprocess.Popen([sys.executable, str(path)], env=job_env())
+    assert proc.wait(60) == 0
+    assert int(out.read_text().split()[0]) == proc.pid
+    assert "another linecal (/elsewhere)" in (server[0] / "warm.log").read_text()
+
+
 SLEEP_SCRIPT = """\
 from linecal.workflow import warm
 

@@ -204,6 +204,7 @@ def _ask(conn: socket.socket, snakemake, script) -> tuple[int, dict] | None:
         "path": list(sys.path),
         "argv": list(sys.argv),
         "script": os.path.abspath(script),
+        "package": _package_folder(),
         "rule": str(getattr(snakemake, "rule", "")),
     }
     payload = json.dumps(header).encode()
@@ -261,6 +262,12 @@ class Server:
 
     process: subprocess.Popen
     folder: str
+
+
+def forget() -> None:
+    """SOCKET_ENV out of this process's environment: a run that starts no server of its
+    own must not hand its jobs the server of an outer run (a job of which started it)."""
+    os.environ.pop(SOCKET_ENV, None)
 
 
 def start(log_path, timing_path, figures: bool = False) -> Server | None:
@@ -529,6 +536,8 @@ def _refusal(header: dict, n_fds: int) -> str:
         return f"another interpreter ({header.get('executable')})"
     if header.get("version") != sys.version:
         return "another Python version"
+    if header.get("package") != _package_folder():
+        return f"another linecal ({header.get('package')})"
     theirs, ours = start_environment(header.get("env", {})), start_environment(_STARTED_ENV)
     if theirs != ours:
         differ = sorted(k for k in theirs.keys() | ours.keys() if theirs.get(k) != ours.get(k))
@@ -541,6 +550,13 @@ def _changes(before, after) -> dict[str, str | None]:
     changed: dict[str, str | None] = {k: v for k, v in after.items() if before.get(k) != v}
     changed.update({k: None for k in before if k not in after})
     return changed
+
+
+def _package_folder() -> str:
+    """The folder linecal is imported from (a server of another checkout refuses)."""
+    import linecal
+
+    return os.path.dirname(os.path.realpath(linecal.__file__))
 
 
 def _kill(job: _Job) -> None:
