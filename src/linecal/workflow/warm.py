@@ -206,6 +206,7 @@ def _ask(conn: socket.socket, snakemake, script) -> tuple[int, dict] | None:
         "script": os.path.abspath(script),
         "package": _package_folder(),
         "rule": str(getattr(snakemake, "rule", "")),
+        "job": "/".join(map(str, dict(getattr(snakemake, "wildcards", {}).items()).values())),
     }
     payload = json.dumps(header).encode()
     try:
@@ -401,7 +402,7 @@ class _Job:
     pid: int
     pidfd: int
     conn: socket.socket
-    rule: str
+    rule: str  # and its wildcards, for the log
 
 
 def serve(path: str, timing_path, figures: bool = False) -> int:
@@ -507,7 +508,8 @@ def _take(conn: socket.socket, listener, jobs: dict) -> _Job | None:
             _child(conn, listener, jobs, fds, header, data[n_head:])  # never returns
         conn.sendall(f"S {pid}\n".encode())
         conn.settimeout(None)
-        return _Job(pid, os.pidfd_open(pid), conn, str(header.get("rule")))
+        name = " ".join(filter(None, (header.get("rule"), header.get("job"))))
+        return _Job(pid, os.pidfd_open(pid), conn, name)
     except (OSError, ValueError, json.JSONDecodeError) as e:
         _log(f"a request dropped: {e}")
         conn.close()
