@@ -11,7 +11,8 @@
 - a job killed while its child works leaves no child running and no output, and the
   server runs the next job;
 - the server ends when the workflow's process dies, its socket and folder removed;
-- the job's timing file counts the child's CPU and peak memory and the job's own.
+- the job's timing file counts the child's CPU and peak memory and the job's own;
+- a server that cannot start sets no variable: every job runs in its own process.
 """
 
 import json
@@ -20,6 +21,7 @@ import pickle
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -390,3 +392,13 @@ def test_a_session_job_in_the_server_writes_the_bytes_of_its_own_process(server,
     assert runs["warm"].keys() == runs["own"].keys()
     assert [k for k in runs["own"] if runs["own"][k] != runs["warm"][k]] == []
     assert "(rule session) ended: 0" in (base / "warm.log").read_text()
+
+
+def test_a_server_that_cannot_start_leaves_every_job_to_its_own_process(tmp_path):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")  # its log's folder cannot be made below a file
+    before = os.environ.get(warm.SOCKET_ENV)
+    folders = set(Path(tempfile.gettempdir()).glob(f"{warm.FOLDER_PREFIX}*"))
+    assert warm.start(blocked / "logs" / "warm.log", tmp_path / "warm.tsv") is None
+    assert os.environ.get(warm.SOCKET_ENV) == before  # no variable for the jobs
+    assert set(Path(tempfile.gettempdir()).glob(f"{warm.FOLDER_PREFIX}*")) <= folders

@@ -275,26 +275,33 @@ def start(log_path, timing_path, figures: bool = False) -> Server | None:
     """Start the server (`python -m linecal.workflow.warm`) from the workflow's process,
     its output to `log_path`, its timing file `timing_path`; SOCKET_ENV set in this
     process's environment, which the jobs inherit. None (no variable set) where the
-    platform has no pidfd. figures: import the figure jobs' libraries too."""
+    platform has no pidfd or the server could not be started. figures: import the figure
+    jobs' libraries too."""
     if not hasattr(os, "pidfd_open") or not hasattr(socket, "send_fds"):
         return None
     _remove_ended_folders()
-    folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)
-    path = os.path.join(folder, "socket")
-    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ)
     env.update({name: "1" for name in THREAD_VARIABLES})  # as in a job of one thread
-    # -P: no working folder on the module path (a job's script has its own folder there)
-    cmd = [sys.executable, "-P", "-m", __name__, path, str(timing_path)]
-    with open(log_path, "w") as log:
-        process = subprocess.Popen(
-            [*cmd, *(["--figures"] if figures else [])],
-            stdin=subprocess.DEVNULL,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            env=env,
-        )
-    Path(folder, PID_FILE).write_text(str(process.pid))
+    folder = None
+    try:
+        folder = tempfile.mkdtemp(prefix=FOLDER_PREFIX)
+        path = os.path.join(folder, "socket")
+        # -P: no working folder on the module path (a job's script has its own there)
+        cmd = [sys.executable, "-P", "-m", __name__, path, str(timing_path)]
+        Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+        with open(log_path, "w") as log:
+            process = subprocess.Popen(
+                [*cmd, *(["--figures"] if figures else [])],
+                stdin=subprocess.DEVNULL,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+            )
+        Path(folder, PID_FILE).write_text(str(process.pid))
+    except OSError:  # no temporary folder, no log: every job runs in its own process
+        if folder is not None:
+            _remove_folder(folder)
+        return None
     os.environ[SOCKET_ENV] = path
     return Server(process, folder)
 
