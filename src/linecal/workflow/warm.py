@@ -499,6 +499,7 @@ def _take(conn: socket.socket, listener, jobs: dict) -> _Job | None:
     fds: list[int] = []
     try:
         sizes, fds, _, _ = socket.recv_fds(conn, 16, 3)
+        sizes += _read(conn, 16 - len(sizes))
         n_head, n_body = int.from_bytes(sizes[:8], "little"), int.from_bytes(sizes[8:], "little")
         data = _read(conn, n_head + n_body)
         header = json.loads(data[:n_head])
@@ -510,13 +511,20 @@ def _take(conn: socket.socket, listener, jobs: dict) -> _Job | None:
             return None
         sys.stdout.flush()
         sys.stderr.flush()
+        server = os.getpid()
         pid = os.fork()
         if pid == 0:
-            _child(conn, listener, jobs, fds, header, data[n_head:])  # never returns
-        conn.sendall(f"S {pid}\n".encode())
-        conn.settimeout(None)
+            _child(server, conn, listener, jobs, fds, header, data[n_head:])  # never returns
         name = " ".join(filter(None, (header.get("rule"), header.get("job"))))
-        return _Job(pid, os.pidfd_open(pid), conn, name)
+        job = _Job(pid, os.pidfd_open(pid), conn, name)
+        try:
+            conn.sendall(f"S {pid}\n".encode())
+        except OSError:  # its job's process is gone already: so is its child
+            _kill(job)
+            _reap(job, answer=False)
+            return None
+        conn.settimeout(None)
+        return job
     except (OSError, ValueError, json.JSONDecodeError) as e:
         _log(f"a request dropped: {e}")
         conn.close()
@@ -589,15 +597,16 @@ def _reap(job: _Job, answer: bool) -> None:
     job.conn.close()
 
 
-def _child(conn, listener, jobs: dict, fds: list[int], header: dict, body: bytes):
-    """The forked child: the job's streams, folder, environment, then its script."""
+def _child(server: int, conn, listener, jobs: dict, fds: list[int], header: dict, body: bytes):
+    """The forked child of process `server`: the job's streams, folder, environment,
+    then its script."""
     global _IN_CHILD
     status = 1
     try:
         import ctypes
 
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-        if os.getppid() == 1:  # the server ended already
+        if os.getppid() != server:  # the server ended before the signal was set
             os._exit(1)
         listener.close()
         for job in jobs.values():
