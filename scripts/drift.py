@@ -2,9 +2,13 @@
 projection difference of each against the first, every label in one process
 (linecal.tools.verify.write_lens_drift per label)."""
 
-from linecal.sessionmeta import trust_job_environment
-from linecal.tools.verify import write_lens_drift
-from linecal.workflow.stage import run_rule
+from linecal.workflow import warm
+
+warm.run(snakemake, __file__)
+
+from linecal.sessionmeta import trust_job_environment  # noqa: E402
+from linecal.tools.verify import write_lens_drift  # noqa: E402
+from linecal.workflow.stage import run_rule  # noqa: E402
 
 trust_job_environment()  # the session.yaml checked at DAG build: no jsonschema import here
 
