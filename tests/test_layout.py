@@ -92,13 +92,22 @@ def test_scripts_are_adapters_over_the_package():
 
 
 SEARCH_PATH = re.compile(r"\bsys\.path\b")
+# the warm server's child takes the module search path of the job's own process (as it
+# takes its folder and environment): a copy of what Snakemake gave the job, not a path
+# edited to find code
+MIRRORS_A_JOBS_PATH = ROOT / "src" / "linecal" / "workflow" / "warm.py"
 
 
 def test_nothing_edits_the_module_search_path():
     files = [ROOT / "Snakefile", *(ROOT / "rules").glob("*.smk")]
     for folder in ("src", "scripts", "tests"):
         files += (ROOT / folder).rglob("*.py")
-    assert [str(p) for p in files if SEARCH_PATH.search(p.read_text())] == []
+    edits = [str(p) for p in files if SEARCH_PATH.search(p.read_text())]
+    assert edits == [str(MIRRORS_A_JOBS_PATH)]
+    uses = [line.strip() for line in MIRRORS_A_JOBS_PATH.read_text().splitlines()
+            if SEARCH_PATH.search(line)]  # fmt: skip
+    # two lines: the job's path sent with its request, the child's set to it
+    assert len(uses) == 2 and uses[0].startswith('"path": list(') and 'header["path"]' in uses[1]
 
 
 def test_code_map_names_every_rule():
