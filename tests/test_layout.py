@@ -114,3 +114,23 @@ def test_code_map_names_every_rule():
     text = (ROOT / "docs" / "code-map.md").read_text()
     missing = [rule for rule in {**rule_scripts(), **loop_rules()} if f"`{rule}`" not in text]
     assert missing == []
+
+
+def _common_smk_tuple(name: str) -> tuple[str, ...]:
+    """A tuple of strings assigned on one line at the top level of rules/common.smk."""
+    m = re.search(rf"^{name} = (\(.*\))$", (ROOT / "rules" / "common.smk").read_text(), re.M)
+    assert m, f"rules/common.smk assigns no {name}"
+    return tuple(ast.literal_eval(m.group(1)))
+
+
+def test_the_warm_servers_rules_are_those_whose_script_asks_it():
+    # rules/common.smk starts the server for a run with jobs of WARM_RULES or the figure
+    # rules; a script calling warm.run whose rule is not there would never find one, and
+    # a rule listed whose script does not call it would start a server for nothing
+    calls = {
+        rule
+        for rule, script in {**rule_scripts(), **loop_rules()}.items()
+        if "warm.run(snakemake, __file__)" in (ROOT / "scripts" / f"{script}.py").read_text()
+    }
+    listed = {*_common_smk_tuple("WARM_RULES"), *_common_smk_tuple("WARM_FIGURE_RULES")}
+    assert calls == listed | {"session_figures"}
