@@ -33,7 +33,6 @@ and the session figures on sessions one after another, outside Snakemake
 from __future__ import annotations
 
 import functools
-import os
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -176,7 +175,7 @@ def session_job(
     from linecal import sessionmeta
     from linecal.workflow import stage
 
-    sessionmeta.trust_schema_check(os.environ.get(sessionmeta.SCHEMA_CHECKED_ENV, "").split())
+    sessionmeta.trust_job_environment()
 
     removed = stage.remove_stale([figures]) if figures is not None else []
     notes = [f"removed the older figures of this session: {', '.join(p.name for p in removed)}"]

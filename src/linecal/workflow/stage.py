@@ -150,15 +150,21 @@ def run_rule(snakemake, func: Callable[[], object], on_failure: Callable | None 
     the collector's teardown (`freeze_at_exit`). A rule with an output TIMING_OUTPUT gets
     its job's time, CPU and peak memory there when the work succeeds (`job_timing`)."""
     log_path = str(snakemake.log[0]) if len(snakemake.log) else None
-    timing = dict(getattr(snakemake, "output", {}).items()).get(TIMING_OUTPUT)
     start(snakemake.rule, log_path)
     jobenv.defer_numpy_tools()
     gc.set_threshold(*GC_THRESHOLD)
     freeze_at_exit()
     status = guard(func, snakemake.rule, on_failure)
-    if status == 0 and timing is not None:
-        write_timing(timing, *job_timing())
+    if status == 0:
+        write_job_timing(snakemake)
     sys.exit(status)
+
+
+def write_job_timing(snakemake, others: Iterable[Mapping] = ()) -> None:
+    """The job's `job_timing(others)` in its rule's output TIMING_OUTPUT, if it has one."""
+    timing = dict(getattr(snakemake, "output", {}).items()).get(TIMING_OUTPUT)
+    if timing is not None:
+        write_timing(timing, *job_timing(others))
 
 
 # A job's timing file: the rule's output TIMING_OUTPUT, in the columns TIMING_COLUMNS of

@@ -161,7 +161,9 @@ def run(snakemake, script) -> None:
         return  # refused or gone before its child started: run here
     status, usage = answer
     if status == 0:
-        _write_timing(snakemake, usage)
+        from linecal.workflow import stage
+
+        stage.write_job_timing(snakemake, others=[usage])
     sys.exit(status)
 
 
@@ -244,14 +246,6 @@ def _lost(snakemake) -> tuple[int, dict]:
     )
     print(f"{getattr(snakemake, 'rule', 'job')}: error: {e}", file=sys.stderr)
     return 1, {}
-
-
-def _write_timing(snakemake, usage: dict) -> None:
-    from linecal.workflow import stage
-
-    timing = dict(getattr(snakemake, "output", {}).items()).get(stage.TIMING_OUTPUT)
-    if timing is not None:
-        stage.write_timing(timing, *stage.job_timing(others=[usage]))
 
 
 # ------------------------------------------------------------- the workflow's side
